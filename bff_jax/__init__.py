@@ -1,0 +1,58 @@
+"""Bayesian Floor Field maps of dynamics in JAX."""
+
+from bff_jax.directions import bin_centres, bin_vectors, direction_bins
+from bff_jax.floor_field import count_outside, cumulative_counts, floor_field, transition_counts
+from bff_jax.grid import Grid
+from bff_jax.likelihood import (
+    Curves,
+    LikelihoodReport,
+    average_likelihood,
+    chunk_checkpoints,
+    likelihood_curves,
+    likelihood_report,
+    percent_of_range,
+)
+from bff_jax.maps import OccupancyMap, read_ros_map, write_ros_map
+from bff_jax.posterior import dirichlet_posterior_mean, posterior, uniform_prior
+from bff_jax.tracks import (
+    Tracks,
+    iter_atc_raw_csv,
+    iter_curated_csv,
+    motion_angles_from_positions,
+    read_atc_raw_csv,
+    read_atc_subsampled,
+    read_curated_csv,
+    read_kth_csv,
+)
+
+__all__ = [
+    "Curves",
+    "Grid",
+    "LikelihoodReport",
+    "OccupancyMap",
+    "Tracks",
+    "average_likelihood",
+    "bin_centres",
+    "bin_vectors",
+    "chunk_checkpoints",
+    "count_outside",
+    "cumulative_counts",
+    "direction_bins",
+    "dirichlet_posterior_mean",
+    "floor_field",
+    "iter_atc_raw_csv",
+    "iter_curated_csv",
+    "likelihood_curves",
+    "likelihood_report",
+    "motion_angles_from_positions",
+    "percent_of_range",
+    "posterior",
+    "read_atc_raw_csv",
+    "read_atc_subsampled",
+    "read_curated_csv",
+    "read_kth_csv",
+    "read_ros_map",
+    "transition_counts",
+    "uniform_prior",
+    "write_ros_map",
+]

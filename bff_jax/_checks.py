@@ -1,0 +1,66 @@
+"""Argument checks shared by the public functions (concrete values only)."""
+
+from __future__ import annotations
+
+import jax
+import numpy as np
+
+PRIOR_SUM_ATOL = 1e-3
+
+
+def is_traced(*values) -> bool:
+    """True if any value is a JAX tracer (inside jit, vmap or grad)."""
+    return any(isinstance(v, jax.core.Tracer) for v in values)
+
+
+def check_prior(prior, name: str = "prior") -> None:
+    """Raise ValueError unless prior (..., k) is non-negative with rows summing to 1."""
+    p = np.asarray(prior, dtype=np.float64)
+    if p.ndim < 1 or p.shape[-1] < 1:
+        raise ValueError(f"{name}: expected shape (..., k), got {p.shape}")
+    if not np.all(np.isfinite(p)):
+        raise ValueError(f"{name}: {int((~np.isfinite(p)).sum())} entries are NaN or infinite")
+    if np.any(p < 0):
+        raise ValueError(f"{name}: {int((p < 0).sum())} entries are negative (min {p.min():.3g})")
+    sums = p.sum(axis=-1)
+    bad = np.abs(sums - 1.0) > PRIOR_SUM_ATOL
+    if np.any(bad):
+        worst = sums.flat[np.argmax(np.abs(sums - 1.0))]
+        raise ValueError(
+            f"{name}: {int(bad.sum())} of {bad.size} rows do not sum to 1 "
+            f"(within {PRIOR_SUM_ATOL}); worst sums to {worst:.6g}"
+        )
+
+
+def check_counts(counts, name: str = "counts") -> None:
+    c = np.asarray(counts)
+    if c.ndim < 1:
+        raise ValueError(f"{name}: expected shape (..., k), got a scalar")
+    if not np.all(np.isfinite(c)):
+        raise ValueError(f"{name}: contains NaN or infinite entries")
+    if np.any(c < 0):
+        raise ValueError(f"{name}: {int((c < 0).sum())} entries are negative")
+
+
+def check_alpha(alpha, name: str = "alpha") -> None:
+    a = np.asarray(alpha, dtype=np.float64)
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"{name}: must be finite, got {alpha!r}")
+    if np.any(a < 0):
+        raise ValueError(f"{name}: must be >= 0, got min {a.min():.6g}")
+
+
+def check_points(x, y, angles) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Shapes equal and values finite; returns the inputs unchanged."""
+    shapes = {np.shape(x), np.shape(y), np.shape(angles)}
+    if len(shapes) != 1:
+        raise ValueError(f"x, y and angles must have the same shape, got {np.shape(x)}, {np.shape(y)}, {np.shape(angles)}")
+    if not is_traced(x, y, angles):
+        for name, v in (("x", x), ("y", y), ("angles", angles)):
+            finite = np.isfinite(np.asarray(v))
+            if not finite.all():
+                raise ValueError(
+                    f"{name}: {int(finite.size - finite.sum())} values are NaN or infinite "
+                    "(the track readers drop such rows and count them)"
+                )
+    return x, y, angles

@@ -1,0 +1,58 @@
+"""Motion directions as k bins centred on E, NE, N, ... (counter-clockwise)."""
+
+from __future__ import annotations
+
+import math
+
+import jax.numpy as jnp
+import numpy as np
+
+# Angles this many float ulps (relative) from a bin edge count as on the edge,
+# so pi/8 lands in bin 1 whether it was rounded to float32 or not.
+_EDGE_ULPS = 8
+
+
+def _check_k(k) -> int:
+    if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 1:
+        raise ValueError(f"k must be a positive integer number of direction bins, got {k!r}")
+    return int(k)
+
+
+def direction_bins(angles, k: int = 8):
+    """Direction bin of each motion angle.
+
+    Bin i is centred at i * 2pi/k and covers [centre - pi/k, centre + pi/k):
+    lower edge inclusive, upper exclusive, angles taken mod 2pi. Jittable.
+
+    Args:
+      angles: (...) radians, counter-clockwise from the +x (east) axis; any
+        finite value (negative or above 2pi) is valid.
+      k: number of bins.
+
+    Returns:
+      (...) int32 bins in [0, k). Non-finite angles give bin 0; readers drop
+      them before binning.
+    """
+    k = _check_k(k)
+    angles = jnp.asarray(angles)
+    if not jnp.issubdtype(angles.dtype, jnp.floating):
+        angles = angles.astype(jnp.result_type(float))
+    two_pi = 2 * math.pi
+    u = jnp.mod(angles, two_pi) * (k / two_pi) + 0.5
+    nearest = jnp.round(u)
+    tol = _EDGE_ULPS * jnp.finfo(u.dtype).eps * jnp.maximum(1.0, jnp.abs(u))
+    u = jnp.where(jnp.abs(u - nearest) <= tol, nearest, u)
+    bins = jnp.mod(jnp.floor(u), k)
+    return jnp.where(jnp.isfinite(bins), bins, 0).astype(jnp.int32)
+
+
+def bin_centres(k: int = 8) -> np.ndarray:
+    """(k,) float64 centre angle of each bin in radians."""
+    k = _check_k(k)
+    return np.arange(k) * (2 * math.pi / k)
+
+
+def bin_vectors(k: int = 8) -> np.ndarray:
+    """(k, 2) unit vectors (dx, dy) of the bin centres."""
+    c = bin_centres(k)
+    return np.stack([np.cos(c), np.sin(c)], axis=-1)

@@ -1,0 +1,109 @@
+"""Floor fields: transition counts per cell and direction, in one vectorized pass."""
+
+from __future__ import annotations
+
+import functools
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from bff_jax._checks import check_points, is_traced
+from bff_jax.directions import _check_k, direction_bins
+from bff_jax.grid import Grid
+
+
+def _flat_index(grid: Grid, x, y, angles, k: int):
+    row, col, inside = grid.cell_index(x, y)
+    flat = (row * grid.shape[1] + col) * k + direction_bins(angles, k)
+    return flat.ravel(), inside.ravel()
+
+
+@functools.partial(jax.jit, static_argnames=("grid", "k"))
+def _transition_counts(grid: Grid, x, y, angles, k: int):
+    flat, inside = _flat_index(grid, x, y, angles, k)
+    counts = jnp.zeros(grid.n_cells * k, jnp.int32).at[flat].add(inside.astype(jnp.int32))
+    return counts.reshape(*grid.shape, k)
+
+
+def transition_counts(grid: Grid, x, y, angles, k: int = 8):
+    """Counts q[row, col, i] of observations per cell and direction bin.
+
+    Args:
+      grid: the cells.
+      x, y: (n,) metres; angles: (n,) radians. Finite values only.
+      k: direction bins.
+
+    Returns:
+      (rows, cols, k) int32; observations outside the grid are not counted
+      (see `count_outside`).
+    """
+    if not isinstance(grid, Grid):
+        raise ValueError(f"grid: expected a bff_jax.Grid, got {type(grid).__name__}")
+    k = _check_k(k)
+    check_points(x, y, angles)
+    return _transition_counts(grid, x, y, angles, k)
+
+
+def count_outside(grid: Grid, x, y) -> int:
+    """Number of points outside the grid."""
+    _, _, inside = grid.cell_index(x, y)
+    return int(inside.size - jnp.sum(inside))
+
+
+@functools.partial(jax.jit, static_argnames=("grid", "k"))
+def _cumulative_counts(grid: Grid, x, y, angles, checkpoints, index_offset, k: int):
+    flat, inside = _flat_index(grid, x, y, angles, k)
+    n_checkpoints = checkpoints.shape[0]
+    obs_index = index_offset + jnp.arange(flat.shape[0])
+    # Observation j is in every checkpoint n_t > j: bucket it at the first such t.
+    bucket = jnp.searchsorted(checkpoints, obs_index, side="right")
+    size = grid.n_cells * k
+    target = bucket * size + flat
+    per_bucket = jnp.zeros((n_checkpoints + 1) * size, jnp.int32).at[target].add(inside.astype(jnp.int32))
+    per_bucket = per_bucket.reshape(n_checkpoints + 1, *grid.shape, k)
+    return jnp.cumsum(per_bucket[:n_checkpoints], axis=0, dtype=jnp.int32)
+
+
+def cumulative_counts(grid: Grid, x, y, angles, checkpoints, k: int = 8, index_offset: int = 0):
+    """Counts of the first n_t observations (file order) for every checkpoint n_t.
+
+    One scatter-add over all observations, then a cumulative sum over
+    checkpoints. For a file streamed in parts, call once per part with
+    `index_offset` = rows before it and add the results.
+
+    Args:
+      grid: the cells.
+      x, y: (n,) metres; angles: (n,) radians.
+      checkpoints: (T,) non-decreasing ints >= 0, numbers of observations.
+      k: direction bins.
+      index_offset: file index of the first observation given.
+
+    Returns:
+      (T, rows, cols, k) int32.
+    """
+    k = _check_k(k)
+    check_points(x, y, angles)
+    if not is_traced(checkpoints):
+        cp = np.asarray(checkpoints)
+        if cp.ndim != 1 or cp.size == 0 or not np.issubdtype(cp.dtype, np.integer):
+            raise ValueError(f"checkpoints: expected a non-empty 1-D integer array, got shape {cp.shape} {cp.dtype}")
+        if np.any(cp < 0) or np.any(np.diff(cp) < 0):
+            raise ValueError("checkpoints: must be non-negative and non-decreasing")
+    checkpoints = jnp.asarray(checkpoints, jnp.int32)
+    return _cumulative_counts(grid, x, y, angles, checkpoints, index_offset, k)
+
+
+def floor_field(counts):
+    """The floor field d = q / N per cell; cells without observations are all 0.
+
+    Args:
+      counts: (..., k) counts.
+
+    Returns:
+      (..., k) float; rows sum to 1 where N > 0 and to 0 ("no model") elsewhere.
+    """
+    q = jnp.asarray(counts)
+    q = q.astype(jnp.result_type(q.dtype, float)) if not jnp.issubdtype(q.dtype, jnp.floating) else q
+    n = q.sum(axis=-1, keepdims=True)
+    return jnp.where(n > 0, q / jnp.where(n > 0, n, 1), 0)

@@ -1,0 +1,95 @@
+"""The metric grid of a map of dynamics: world metres to (row, col) cells."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import jax.numpy as jnp
+import numpy as np
+
+
+@dataclasses.dataclass(frozen=True)
+class Grid:
+    """A regular grid of square cells, rows counted bottom-up.
+
+    Cell (row, col) covers x in [ox + col * res, ox + (col + 1) * res) and
+    y in [oy + row * res, oy + (row + 1) * res), so row 0 is the lowest y.
+
+    Attributes:
+      origin: (ox, oy), world position in metres of the grid's lower-left corner.
+      resolution: cell side in metres.
+      shape: (rows, cols).
+    """
+
+    origin: tuple[float, float]
+    resolution: float
+    shape: tuple[int, int]
+
+    def __post_init__(self):
+        try:
+            origin = tuple(float(v) for v in self.origin)
+            shape = tuple(int(v) for v in self.shape)
+            resolution = float(self.resolution)
+        except (TypeError, ValueError) as err:
+            raise ValueError(f"Grid: origin, resolution and shape must be numbers: {err}") from None
+        if len(origin) != 2 or not all(math.isfinite(v) for v in origin):
+            raise ValueError(f"Grid: origin must be two finite numbers (x, y) in metres, got {self.origin!r}")
+        if not (math.isfinite(resolution) and resolution > 0):
+            raise ValueError(f"Grid: resolution must be a positive number of metres, got {self.resolution!r}")
+        if len(shape) != 2 or min(shape) < 1:
+            raise ValueError(f"Grid: shape must be two positive integers (rows, cols), got {self.shape!r}")
+        object.__setattr__(self, "origin", origin)
+        object.__setattr__(self, "resolution", resolution)
+        object.__setattr__(self, "shape", shape)
+
+    @classmethod
+    def covering(cls, x_min: float, y_min: float, x_max: float, y_max: float, resolution: float) -> Grid:
+        """The smallest grid with origin (x_min, y_min) whose cells cover the box."""
+        rows = max(1, math.ceil((y_max - y_min) / resolution))
+        cols = max(1, math.ceil((x_max - x_min) / resolution))
+        return cls((x_min, y_min), resolution, (rows, cols))
+
+    @property
+    def n_cells(self) -> int:
+        return self.shape[0] * self.shape[1]
+
+    @property
+    def extent(self) -> tuple[float, float, float, float]:
+        """(x_min, x_max, y_min, y_max) in metres, as matplotlib's `extent`."""
+        ox, oy = self.origin
+        rows, cols = self.shape
+        return ox, ox + cols * self.resolution, oy, oy + rows * self.resolution
+
+    def cell_index(self, x, y):
+        """Cells of world points.
+
+        Args:
+          x, y: (...) metres.
+
+        Returns:
+          (row, col, inside): int32 (...) indices and a bool (...) mask of the
+          points inside the grid; indices of outside points are clipped into
+          range, so mask them before use.
+        """
+        x = jnp.asarray(x)
+        y = jnp.asarray(y)
+        row = jnp.floor((y - self.origin[1]) / self.resolution)
+        col = jnp.floor((x - self.origin[0]) / self.resolution)
+        rows, cols = self.shape
+        inside = (row >= 0) & (row < rows) & (col >= 0) & (col < cols)
+        row = jnp.clip(row, 0, rows - 1).astype(jnp.int32)
+        col = jnp.clip(col, 0, cols - 1).astype(jnp.int32)
+        return row, col, inside
+
+    def cell_centres(self) -> tuple[np.ndarray, np.ndarray]:
+        """World (x, y) of every cell centre, each (rows, cols) float64 metres."""
+        rows, cols = self.shape
+        ox, oy = self.origin
+        xs = ox + (np.arange(cols) + 0.5) * self.resolution
+        ys = oy + (np.arange(rows) + 0.5) * self.resolution
+        cx, cy = np.meshgrid(xs, ys)
+        return cx, cy
+
+    def to_dict(self) -> dict:
+        return {"origin": list(self.origin), "resolution": self.resolution, "shape": list(self.shape)}

@@ -1,0 +1,256 @@
+"""The paper's metric: average likelihood of observed motions, and its curves."""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from bff_jax._checks import check_alpha, check_points, check_prior
+from bff_jax.directions import _check_k
+from bff_jax.floor_field import count_outside, cumulative_counts, floor_field, transition_counts
+from bff_jax.grid import Grid
+from bff_jax.posterior import dirichlet_posterior_mean, uniform_prior
+
+MISSING_POLICIES = ("uniform", "skip", "zero")
+FF = "FF"
+UNIFORM = "BFF(uniform)"
+
+
+def _check_missing(missing: str) -> None:
+    if missing not in MISSING_POLICIES:
+        raise ValueError(f"missing: must be one of {', '.join(MISSING_POLICIES)}, got {missing!r}")
+
+
+def _combine(numerator: float, n_missing: int, n_total: int, missing: str, k: int) -> float:
+    """Average over observations, given the sum over modelled ones."""
+    if missing == "skip":
+        n = n_total - n_missing
+        return float(numerator) / n if n > 0 else float("nan")
+    value = 1.0 / k if missing == "uniform" else 0.0
+    return (float(numerator) + value * n_missing) / n_total
+
+
+@dataclasses.dataclass(frozen=True)
+class LikelihoodReport:
+    """Average likelihood with the bookkeeping behind it.
+
+    Attributes:
+      value: L(D | d), NaN with missing="skip" when nothing was modelled.
+      n_observations: all observations given.
+      n_outside: of them, outside the grid.
+      n_no_model: of them, inside the grid in a cell whose model row sums to 0.
+      missing: the policy applied to outside and no-model observations.
+    """
+
+    value: float
+    n_observations: int
+    n_outside: int
+    n_no_model: int
+    missing: str
+
+
+@jax.jit
+def _modelled_sums(model, eval_counts):
+    has_model = model.sum(axis=-1) > 0
+    e = eval_counts.astype(model.dtype)
+    numerator = jnp.sum(jnp.where(has_model[..., None], e * model, 0))
+    n_no_model = jnp.sum(jnp.where(has_model, 0, eval_counts.sum(axis=-1)))
+    return numerator, n_no_model
+
+
+def likelihood_report(model, grid: Grid, x, y, angles, missing: str = "uniform") -> LikelihoodReport:
+    """L(D | d) = (1/N) sum_j d[c_j, bin_j], computed as sum_{c,i} E[c,i] d[c,i] / N.
+
+    Args:
+      model: (rows, cols, k) transition probabilities on `grid`; a row
+        summing to 0 means "no model" for that cell.
+      grid: the model's cells.
+      x, y: (n,) metres; angles: (n,) radians of the observations D.
+      missing: observations outside the grid or in a cell without a model
+        count as 1/k ("uniform"), are left out ("skip"), or count 0 ("zero").
+    """
+    _check_missing(missing)
+    model = jnp.asarray(model)
+    if model.ndim != 3 or model.shape[:2] != grid.shape:
+        raise ValueError(f"model: expected shape {(*grid.shape, 'k')}, got {model.shape}")
+    if not jnp.issubdtype(model.dtype, jnp.floating):
+        model = model.astype(jnp.result_type(float))
+    k = model.shape[-1]
+    check_points(x, y, angles)
+    n = int(np.size(x))
+    if n == 0:
+        raise ValueError("average_likelihood: the dataset has no observations")
+    e = transition_counts(grid, x, y, angles, k)
+    numerator, n_no_model = _modelled_sums(model, e)
+    n_outside = n - int(e.sum())
+    n_no_model = int(n_no_model)
+    value = _combine(numerator, n_outside + n_no_model, n, missing, k)
+    return LikelihoodReport(value, n, n_outside, n_no_model, missing)
+
+
+def average_likelihood(model, grid: Grid, x, y, angles, missing: str = "uniform") -> float:
+    """The average likelihood L(D | d) as a float; see `likelihood_report`."""
+    return likelihood_report(model, grid, x, y, angles, missing).value
+
+
+@dataclasses.dataclass(frozen=True)
+class Curves:
+    """Average likelihood of each model as a function of observations used.
+
+    Attributes:
+      n: (T,) numbers of observations the models were built from.
+      values: model name -> (T,) float64 L on the evaluation set. Names:
+        "FF", "BFF(uniform)" and "BFF(<prior name>)".
+      upper_bound: L of the floor field of the evaluation set on itself.
+      alpha: the concentration used.
+      missing: the policy for observations without a model.
+      n_eval: evaluation observations; n_eval_outside of them outside the grid.
+      n_fit: observations available for building models; n_fit_outside of
+        them outside the grid (never counted).
+    """
+
+    n: np.ndarray
+    values: dict[str, np.ndarray]
+    upper_bound: float
+    alpha: float
+    missing: str
+    n_eval: int
+    n_eval_outside: int
+    n_fit: int
+    n_fit_outside: int
+
+    def table(self, index: int = 0) -> dict[str, dict[str, float]]:
+        """Table I row at n[index]: model -> {"L": ..., "percent": ...}.
+
+        percent = 100 (L - L_uniform) / (L_upper - L_uniform), with L_uniform
+        the BFF(uniform) value at the same n.
+        """
+        base = float(self.values[UNIFORM][index])
+        return {
+            name: {"L": float(v[index]), "percent": percent_of_range(float(v[index]), base, self.upper_bound)}
+            for name, v in self.values.items()
+        } | {"upper bound": {"L": self.upper_bound, "percent": 100.0}}
+
+    def to_dict(self) -> dict:
+        return {
+            "n": self.n.tolist(),
+            "L": {name: v.tolist() for name, v in self.values.items()},
+            "upper_bound": self.upper_bound,
+            "alpha": self.alpha,
+            "missing": self.missing,
+            "n_eval": self.n_eval,
+            "n_eval_outside": self.n_eval_outside,
+            "n_fit": self.n_fit,
+            "n_fit_outside": self.n_fit_outside,
+        }
+
+
+def percent_of_range(value: float, uniform: float, upper: float) -> float:
+    """Table I's "%": 100 (L - L_uniform) / (L_upper - L_uniform)."""
+    span = upper - uniform
+    return 100.0 * (value - uniform) / span if span != 0 else float("nan")
+
+
+@jax.jit
+def _curve_sums(cum_counts, eval_counts, priors, alpha):
+    """Numerators and no-model counts for FF and each prior at each checkpoint.
+
+    cum_counts (T, R, C, k), eval_counts (R, C, k), priors (M, R, C, k).
+    Returns bff (M, T), ff (T,), ff_no_model (T,), upper numerator ().
+    """
+    e = eval_counts.astype(priors.dtype)
+    q = cum_counts.astype(priors.dtype)
+
+    def bff_sum(prior, counts):
+        return jnp.sum(e * dirichlet_posterior_mean(prior, counts, alpha))
+
+    bff = jax.vmap(lambda p: jax.vmap(lambda c: bff_sum(p, c))(q))(priors)
+    n_cell = q.sum(axis=-1)
+    ff = jax.vmap(lambda c: jnp.sum(e * floor_field(c)))(q)
+    e_cell = eval_counts.sum(axis=-1)
+    ff_no_model = jnp.sum(jnp.where(n_cell > 0, 0, e_cell[None]), axis=(1, 2))
+    upper = jnp.sum(e * floor_field(e))
+    return bff, ff, ff_no_model, upper
+
+
+def chunk_checkpoints(n_observations: int, chunk: int = 2000, stop: int | None = None) -> np.ndarray:
+    """n = 0, chunk, 2 chunk, ... up to min(stop, n_observations), inclusive."""
+    if chunk < 1:
+        raise ValueError(f"chunk: must be a positive number of observations, got {chunk}")
+    last = n_observations if stop is None else min(stop, n_observations)
+    return np.arange(0, last + 1, chunk, dtype=np.int64)
+
+
+def likelihood_curves(
+    grid: Grid,
+    fit: tuple,
+    evaluation: tuple,
+    checkpoints,
+    priors: Mapping[str, object] | None = None,
+    alpha: float = 5.0,
+    missing: str = "uniform",
+    k: int = 8,
+) -> Curves:
+    """The paper's curves: models from the first n observations of `fit`, scored on `evaluation`.
+
+    For every checkpoint n: FF(fit[:n]), BFF(uniform, fit[:n]) and
+    BFF(prior, fit[:n]) for each named prior, all evaluated on the whole
+    evaluation set, in one jitted computation over counts (cost
+    O(T * cells * k) after one pass over the data). With fit = evaluation this
+    is the paper's protocol; the upper bound is FF(evaluation) on itself.
+
+    Args:
+      grid: cells of the models.
+      fit, evaluation: (x, y, angles) tuples of (n,) arrays (metres, radians).
+      checkpoints: (T,) non-decreasing observation counts, e.g. range(0, N, 2000).
+      priors: name -> (rows, cols, k) or (k,) prior.
+      alpha: Dirichlet concentration (>= 0).
+      missing: policy for observations with no model ("uniform", "skip", "zero").
+      k: direction bins.
+    """
+    _check_missing(missing)
+    k = _check_k(k)
+    check_alpha(alpha)
+    fx, fy, fa = check_points(*fit)
+    ex, ey, ea = check_points(*evaluation)
+    n_eval = int(np.size(ex))
+    if n_eval == 0:
+        raise ValueError("likelihood_curves: the evaluation set has no observations")
+    checkpoints = np.asarray(checkpoints)
+    if checkpoints.size and checkpoints.max() > np.size(fx):
+        raise ValueError(f"checkpoints: largest {checkpoints.max()} exceeds the {np.size(fx)} fit observations")
+    dtype = jnp.result_type(float)
+    stacked = [uniform_prior(k, grid.shape)]
+    names = [UNIFORM]
+    for name, prior in (priors or {}).items():
+        check_prior(prior, name=f"priors[{name!r}]")
+        prior = jnp.asarray(prior, dtype)
+        if prior.shape[-1] != k:
+            raise ValueError(f"priors[{name!r}]: has k={prior.shape[-1]} bins, expected {k}")
+        try:
+            stacked.append(jnp.broadcast_to(prior, (*grid.shape, k)))
+        except ValueError:
+            raise ValueError(f"priors[{name!r}]: shape {prior.shape} does not fit the grid {(*grid.shape, k)}") from None
+        names.append(f"BFF({name})")
+    q = cumulative_counts(grid, fx, fy, fa, checkpoints, k)
+    e = transition_counts(grid, ex, ey, ea, k)
+    n_eval_outside = n_eval - int(e.sum())
+    bff, ff, ff_no_model, upper = jax.device_get(_curve_sums(q, e, jnp.stack(stacked), jnp.asarray(alpha, dtype)))
+    values = {FF: np.array([_combine(v, n_eval_outside + m, n_eval, missing, k) for v, m in zip(ff, ff_no_model)])}
+    for name, row in zip(names, bff):
+        values[name] = np.array([_combine(v, n_eval_outside, n_eval, missing, k) for v in row])
+    return Curves(
+        n=checkpoints.astype(np.int64),
+        values=values,
+        upper_bound=_combine(upper, n_eval_outside, n_eval, missing, k),
+        alpha=float(alpha),
+        missing=missing,
+        n_eval=n_eval,
+        n_eval_outside=n_eval_outside,
+        n_fit=int(np.size(fx)),
+        n_fit_outside=count_outside(grid, fx, fy),
+    )

@@ -1,0 +1,84 @@
+"""The Bayesian floor field: Dirichlet posterior mean of transitions per cell."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+from bff_jax._checks import check_alpha, check_counts, check_prior, is_traced
+from bff_jax.directions import _check_k
+
+
+def _float_dtype(*arrays):
+    dtype = jnp.result_type(*arrays)
+    return dtype if jnp.issubdtype(dtype, jnp.floating) else jnp.result_type(dtype, float)
+
+
+def dirichlet_posterior_mean(prior, counts, alpha):
+    """(q + alpha * prior) / (N + alpha), the prior where N + alpha == 0.
+
+    Unchecked and traceable: the kernel behind `posterior`.
+    """
+    dtype = _float_dtype(prior, counts, alpha)
+    prior = jnp.asarray(prior, dtype)
+    counts = jnp.asarray(counts, dtype)
+    alpha = jnp.asarray(alpha, dtype)[..., None]
+    n = counts.sum(axis=-1, keepdims=True)
+    denom = n + alpha
+    ok = denom > 0
+    mean = (counts + alpha * prior) / jnp.where(ok, denom, 1)
+    return jnp.where(ok, mean, prior)
+
+
+_posterior_jit = jax.jit(dirichlet_posterior_mean)
+
+
+def posterior(prior, counts, alpha):
+    """Expected transition probabilities of the Dirichlet posterior, jit-compiled.
+
+    E[d[c, i]] = (q[c, i] + alpha[c] * prior[c, i]) / (N_c + alpha[c]), with
+    N_c = sum_i q[c, i]. Cells with N_c = 0 give the prior; alpha = 0 gives
+    the floor field where N_c > 0 and the prior (never NaN) where N_c = 0.
+    Pure and differentiable in prior and alpha; usable inside jit, vmap and grad.
+    Concrete inputs are checked (prior rows non-negative summing to 1, counts
+    non-negative, alpha >= 0); traced inputs get shape checks only.
+
+    Args:
+      prior: (..., k) probabilities; one (k,) vector serves a whole map.
+      counts: (..., k) observation counts (int or float).
+      alpha: scalar or array broadcasting against (...), the concentration.
+
+    Returns:
+      (..., k) expected transitions in the broadcast shape of prior and counts;
+      float32, or float64 when x64 is enabled and an input is float64.
+    """
+    prior_shape, counts_shape, alpha_shape = jnp.shape(prior), jnp.shape(counts), jnp.shape(alpha)
+    if len(prior_shape) < 1 or len(counts_shape) < 1:
+        raise ValueError(f"posterior: prior and counts need a last axis of k bins, got shapes {prior_shape} and {counts_shape}")
+    if prior_shape[-1] != counts_shape[-1]:
+        raise ValueError(f"posterior: prior has k={prior_shape[-1]} bins but counts has k={counts_shape[-1]}")
+    try:
+        cells = jnp.broadcast_shapes(prior_shape[:-1], counts_shape[:-1])
+        jnp.broadcast_shapes(cells, alpha_shape)
+    except ValueError:
+        raise ValueError(
+            f"posterior: shapes do not broadcast: prior {prior_shape}, counts {counts_shape}, alpha {alpha_shape} "
+            "(alpha must broadcast against the cell axes (...), not the k axis)"
+        ) from None
+    if not is_traced(prior):
+        check_prior(prior)
+    if not is_traced(counts):
+        check_counts(counts)
+    if not is_traced(alpha):
+        check_alpha(alpha)
+    return _posterior_jit(prior, counts, alpha)
+
+
+def uniform_prior(k: int = 8, shape: tuple[int, ...] = ()):
+    """(*shape, k) float prior with every entry 1/k."""
+    k = _check_k(k)
+    return jnp.full((*shape, k), 1.0 / k, dtype=jnp.result_type(float))
+
+
+# Ahead-of-time lowering as for any jitted function (the checks run only on calls).
+posterior.lower = _posterior_jit.lower

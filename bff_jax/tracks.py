@@ -1,0 +1,327 @@
+"""People tracks as columns: the ATC raw CSV and the curated BFF CSV, streamed."""
+
+from __future__ import annotations
+
+import dataclasses
+import gzip
+import warnings
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+
+CURATED_COLUMNS = ("time", "person_id", "x", "y", "velocity", "motion_angle")
+ATC_RAW_COLUMNS = ("time", "person_id", "x", "y", "z", "velocity", "motion_angle", "facing_angle")
+LENGTH_UNITS = {"m": 1.0, "mm": 1e-3, "cm": 1e-2}
+DEFAULT_CHUNK_BYTES = 1 << 24
+
+# Spans that no pedestrian dataset has in the stated unit: a hint of the wrong unit.
+_MAX_PLAUSIBLE_SPAN_M = 20_000.0
+_MIN_PLAUSIBLE_SPAN_M = 0.5
+
+
+@dataclasses.dataclass(frozen=True)
+class Tracks:
+    """Observations of people as columns (structure of arrays), each (n,).
+
+    Attributes:
+      time: seconds.
+      person_id: int64 track id.
+      x, y: metres.
+      velocity: m/s (NaN where the source has none).
+      motion_angle: radians, counter-clockwise from +x.
+      n_dropped: rows the reader dropped for non-finite x, y or motion angle.
+    """
+
+    time: np.ndarray
+    person_id: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    velocity: np.ndarray
+    motion_angle: np.ndarray
+    n_dropped: int = 0
+
+    def __len__(self) -> int:
+        return int(self.x.shape[0])
+
+    def __getitem__(self, index) -> Tracks:
+        """Rows selected by a slice, index array or bool mask."""
+        cols = {f: getattr(self, f)[index] for f in _ARRAY_FIELDS}
+        return Tracks(**cols, n_dropped=self.n_dropped)
+
+    @staticmethod
+    def concatenate(parts: list[Tracks]) -> Tracks:
+        if not parts:
+            raise ValueError("Tracks.concatenate: no parts")
+        cols = {f: np.concatenate([getattr(p, f) for p in parts]) for f in _ARRAY_FIELDS}
+        return Tracks(**cols, n_dropped=sum(p.n_dropped for p in parts))
+
+
+_ARRAY_FIELDS = ("time", "person_id", "x", "y", "velocity", "motion_angle")
+
+
+def _open_binary(path: Path):
+    with open(path, "rb") as probe:
+        magic = probe.read(2)
+    return gzip.open(path, "rb") if magic == b"\x1f\x8b" else open(path, "rb")
+
+
+def _iter_text_blocks(path: Path, chunk_bytes: int) -> Iterator[tuple[int, bytes]]:
+    """Yield (first line number, block of whole lines) from a plain or gzip file."""
+    line_no = 1
+    tail = b""
+    with _open_binary(path) as f:
+        while True:
+            block = f.read(chunk_bytes)
+            if not block:
+                break
+            block = tail + block
+            cut = block.rfind(b"\n") + 1
+            if cut == 0:
+                tail = block
+                continue
+            tail = block[cut:]
+            yield line_no, block[:cut]
+            line_no += block.count(b"\n", 0, cut)
+    if tail.strip():
+        yield line_no, tail + b"\n"
+
+
+def _parse_block(path: Path, first_line: int, block: bytes, n_cols: int) -> np.ndarray:
+    """(rows, n_cols) float64 of a block of comma-separated numeric lines.
+
+    Empty lines are skipped; any other line must have exactly n_cols fields.
+    """
+    buf = np.frombuffer(block, np.uint8)
+    ends = np.flatnonzero(buf == 10)
+    starts = np.concatenate([[0], ends[:-1] + 1])
+    length = ends - starts
+    length -= (length > 0) & (buf[np.maximum(ends - 1, 0)] == 13)
+    commas = np.bincount(np.searchsorted(ends, np.flatnonzero(buf == 44)), minlength=ends.size)
+    blank = length == 0
+    wrong = ~blank & (commas != n_cols - 1)
+    if wrong.any():
+        i = int(np.argmax(wrong))
+        line = block[starts[i] : ends[i]]
+        raise ValueError(
+            f"{path}, line {first_line + i}: expected {n_cols} comma-separated fields, "
+            f"found {commas[i] + 1}: {line[:120]!r}"
+        )
+    n_rows = int((~blank).sum())
+    try:
+        flat = np.fromstring(block.replace(b",", b" "), sep=" ")
+    except ValueError:
+        flat = None
+    if flat is None or flat.size != n_rows * n_cols:
+        _raise_non_numeric(path, first_line, block)
+    return flat.reshape(n_rows, n_cols)
+
+
+def _raise_non_numeric(path: Path, first_line: int, block: bytes):
+    for offset, line in enumerate(block.split(b"\n")):
+        for field in line.decode(errors="replace").split(","):
+            if not field.strip():
+                if line.strip():
+                    raise ValueError(f"{path}, line {first_line + offset}: empty field in {line[:120]!r}")
+                continue
+            try:
+                float(field)
+            except ValueError:
+                raise ValueError(f"{path}, line {first_line + offset}: non-numeric field {field.strip()!r}") from None
+    raise ValueError(f"{path}: could not parse the lines from {first_line}")
+
+
+def _check_unit(length_unit: str) -> float:
+    if length_unit not in LENGTH_UNITS:
+        raise ValueError(f"length_unit must be one of {sorted(LENGTH_UNITS)}, got {length_unit!r}")
+    return LENGTH_UNITS[length_unit]
+
+
+def _warn_if_implausible(path: Path, tracks: Tracks, length_unit: str):
+    if len(tracks) < 2:
+        return
+    span = max(np.ptp(tracks.x), np.ptp(tracks.y))
+    if span > _MAX_PLAUSIBLE_SPAN_M:
+        warnings.warn(
+            f"{path}: positions span {span:.0f} m with length_unit={length_unit!r}; "
+            "are the coordinates in a smaller unit (e.g. millimetres)?",
+            stacklevel=3,
+        )
+    elif span < _MIN_PLAUSIBLE_SPAN_M:
+        warnings.warn(
+            f"{path}: positions span only {span:.3g} m with length_unit={length_unit!r}; "
+            "are the coordinates in a larger unit (e.g. metres)?",
+            stacklevel=3,
+        )
+
+
+def _finite_rows(path: Path, cols: dict) -> tuple[dict, int]:
+    ok = np.isfinite(cols["x"]) & np.isfinite(cols["y"]) & np.isfinite(cols["motion_angle"])
+    n_bad = int(ok.size - ok.sum())
+    if n_bad:
+        cols = {name: v[ok] for name, v in cols.items()}
+    return cols, n_bad
+
+
+def _header_columns(path: Path, first_line: bytes) -> list[str]:
+    names = [c.strip() for c in first_line.decode(errors="replace").strip().split(",")]
+    missing = [c for c in CURATED_COLUMNS if c not in names]
+    if missing:
+        raise ValueError(
+            f"{path}: header {','.join(names)!r} lacks column(s) {', '.join(missing)}; "
+            f"expected {','.join(CURATED_COLUMNS)}"
+        )
+    return names
+
+
+def iter_curated_csv(
+    path: str | Path, length_unit: str, chunk_bytes: int = DEFAULT_CHUNK_BYTES
+) -> Iterator[Tracks]:
+    """Stream a curated BFF CSV (header `time,person_id,x,y,velocity,motion_angle`).
+
+    Columns may come in any order; extra columns are ignored. x and y are in
+    `length_unit` ("mm" in the published ATC subsampled files, "m" in the KTH
+    file); velocity is m/s, angles radians. Plain or gzip. Rows with
+    non-finite x, y or motion_angle are dropped and counted in `n_dropped`
+    (and warned about).
+
+    Yields:
+      Tracks of about `chunk_bytes` of text each, in file order.
+    """
+    path = Path(path)
+    scale = _check_unit(length_unit)
+    if not path.is_file():
+        raise ValueError(f"{path}: no such file")
+    blocks = _iter_text_blocks(path, chunk_bytes)
+    try:
+        first_line_no, first = next(blocks)
+    except StopIteration:
+        raise ValueError(f"{path}: empty file (expected header {','.join(CURATED_COLUMNS)})") from None
+    except (OSError, EOFError) as err:
+        raise ValueError(f"{path}: cannot read: {err}") from None
+    header_end = first.index(b"\n") + 1
+    names = _header_columns(path, first[:header_end])
+    index = [names.index(c) for c in CURATED_COLUMNS]
+    pending = [(first_line_no + 1, first[header_end:])]
+    for line_no, block in _chain(pending, blocks, path):
+        if not block.strip():
+            continue
+        table = _parse_block(path, line_no, block, len(names))
+        cols = {c: table[:, i] for c, i in zip(CURATED_COLUMNS, index)}
+        cols["x"] = cols["x"] * scale
+        cols["y"] = cols["y"] * scale
+        yield _make_tracks(path, cols)
+
+
+def iter_atc_raw_csv(
+    path: str | Path, length_unit: str = "mm", chunk_bytes: int = DEFAULT_CHUNK_BYTES
+) -> Iterator[Tracks]:
+    """Stream an ATC raw CSV: no header, columns time [s], person_id, x, y, z
+    [length_unit], velocity [length_unit/s], motion_angle, facing_angle [rad].
+
+    Yields Tracks in file order, x, y in metres and velocity in m/s.
+    """
+    path = Path(path)
+    scale = _check_unit(length_unit)
+    if not path.is_file():
+        raise ValueError(f"{path}: no such file")
+    n_cols = len(ATC_RAW_COLUMNS)
+    for line_no, block in _chain([], _iter_text_blocks(path, chunk_bytes), path):
+        if not block.strip():
+            continue
+        table = _parse_block(path, line_no, block, n_cols)
+        cols = {c: table[:, ATC_RAW_COLUMNS.index(c)] for c in CURATED_COLUMNS}
+        for c in ("x", "y", "velocity"):
+            cols[c] = cols[c] * scale
+        yield _make_tracks(path, cols)
+
+
+def _chain(pending, blocks, path):
+    yield from pending
+    try:
+        yield from blocks
+    except (OSError, EOFError) as err:
+        raise ValueError(f"{path}: cannot read: {err}") from None
+
+
+def _make_tracks(path: Path, cols: dict) -> Tracks:
+    cols, n_bad = _finite_rows(path, cols)
+    return Tracks(
+        time=cols["time"],
+        person_id=cols["person_id"].astype(np.int64),
+        x=cols["x"],
+        y=cols["y"],
+        velocity=cols["velocity"],
+        motion_angle=cols["motion_angle"],
+        n_dropped=n_bad,
+    )
+
+
+def _collect(path, chunks: Iterator[Tracks], length_unit: str) -> Tracks:
+    parts = list(chunks)
+    if not parts or sum(len(p) for p in parts) == 0:
+        dropped = sum(p.n_dropped for p in parts)
+        raise ValueError(f"{path}: no valid observations" + (f" ({dropped} rows dropped as non-finite)" if dropped else ""))
+    tracks = Tracks.concatenate(parts)
+    if tracks.n_dropped:
+        warnings.warn(f"{path}: dropped {tracks.n_dropped} rows with non-finite x, y or motion_angle", stacklevel=3)
+    _warn_if_implausible(Path(path), tracks, length_unit)
+    return tracks
+
+
+def read_curated_csv(path: str | Path, length_unit: str) -> Tracks:
+    """All of a curated BFF CSV in memory; see `iter_curated_csv`."""
+    return _collect(path, iter_curated_csv(path, length_unit), length_unit)
+
+
+def read_atc_subsampled(path: str | Path, length_unit: str = "mm") -> Tracks:
+    """An ATC subsampled file of the BFF data (`atc-<day>_5.csv`, x and y in mm)."""
+    return read_curated_csv(path, length_unit)
+
+
+def read_kth_csv(path: str | Path, length_unit: str = "m") -> Tracks:
+    """The KTH file of the BFF data (`kth_trajectory_data.csv`, x and y in m)."""
+    return read_curated_csv(path, length_unit)
+
+
+def read_atc_raw_csv(path: str | Path, length_unit: str = "mm") -> Tracks:
+    """All of an ATC raw CSV in memory; see `iter_atc_raw_csv`."""
+    return _collect(path, iter_atc_raw_csv(path, length_unit), length_unit)
+
+
+def motion_angles_from_positions(person_id, time, x, y) -> np.ndarray:
+    """Motion angle of each observation from consecutive positions of its person.
+
+    For each person in time order the angle points to the next position
+    (the last observation uses the step from the previous one). A person seen
+    once, or a step of zero length, gives NaN.
+
+    Args:
+      person_id, time, x, y: (n,) arrays; x, y in metres.
+
+    Returns:
+      (n,) float64 radians, aligned with the inputs.
+    """
+    person_id = np.asarray(person_id)
+    time = np.asarray(time, float)
+    x = np.asarray(x, float)
+    y = np.asarray(y, float)
+    n = x.shape[0]
+    if not (person_id.shape == time.shape == x.shape == y.shape == (n,)):
+        raise ValueError("motion_angles_from_positions: person_id, time, x, y must be 1-D of equal length")
+    order = np.lexsort((time, person_id))
+    pid, xs, ys = person_id[order], x[order], y[order]
+    dx = np.diff(xs)
+    dy = np.diff(ys)
+    same = pid[1:] == pid[:-1]
+    forward = np.full(n, np.nan)
+    backward = np.full(n, np.nan)
+    step = np.where(same & ((dx != 0) | (dy != 0)), np.arctan2(dy, dx), np.nan)
+    forward[:-1] = step
+    backward[1:] = step
+    last = np.ones(n, bool)
+    last[:-1] = ~same
+    angles_sorted = np.where(last, backward, forward)
+    out = np.empty(n)
+    out[order] = angles_sorted
+    return out

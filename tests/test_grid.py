@@ -1,0 +1,59 @@
+import jax
+import numpy as np
+import pytest
+
+from bff_jax import Grid
+
+
+def test_cell_index_convention():
+    g = Grid((-42.0, -40.0), 1.0, (50, 80))
+    row, col, inside = g.cell_index(np.array([-42.0, -41.5, 37.99, 38.0, -42.01]), np.array([-40.0, -38.2, 9.5, 0.0, 0.0]))
+    np.testing.assert_array_equal(row[:3], [0, 1, 49])
+    np.testing.assert_array_equal(col[:3], [0, 0, 79])
+    np.testing.assert_array_equal(inside, [True, True, True, False, False])
+    assert row.dtype == np.int32 and col.dtype == np.int32
+
+
+def test_matches_floor_formula(rng):
+    g = Grid((-58.9, -30.75), 0.5, (30, 40))
+    x = rng.uniform(-65, -30, 300)
+    y = rng.uniform(-35, -10, 300)
+    row, col, inside = jax.jit(g.cell_index)(x, y)
+    r = np.floor((y - g.origin[1]) / g.resolution)
+    c = np.floor((x - g.origin[0]) / g.resolution)
+    ok = (r >= 0) & (r < 30) & (c >= 0) & (c < 40)
+    np.testing.assert_array_equal(inside, ok)
+    np.testing.assert_array_equal(row[ok], r[ok])
+    np.testing.assert_array_equal(col[ok], c[ok])
+
+
+def test_centres_map_back_to_their_cells():
+    g = Grid((1.0, 2.0), 0.25, (3, 5))
+    cx, cy = g.cell_centres()
+    assert cx.shape == (3, 5)
+    row, col, inside = g.cell_index(cx, cy)
+    assert inside.all()
+    np.testing.assert_array_equal(row, np.repeat(np.arange(3)[:, None], 5, 1))
+    np.testing.assert_array_equal(col, np.repeat(np.arange(5)[None], 3, 0))
+    assert g.extent == (1.0, 2.25, 2.0, 2.75)
+
+
+def test_covering():
+    g = Grid.covering(0.0, 0.0, 10.2, 5.0, 1.0)
+    assert g.shape == (5, 11)
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (((0, 0), 0.0, (2, 2)), "resolution"),
+        (((0, 0), -1.0, (2, 2)), "resolution"),
+        (((0, 0, 0), 1.0, (2, 2)), "origin"),
+        (((float("nan"), 0), 1.0, (2, 2)), "origin"),
+        (((0, 0), 1.0, (0, 2)), "shape"),
+        (((0, 0), "a", (2, 2)), "numbers"),
+    ],
+)
+def test_bad_grid(args, message):
+    with pytest.raises(ValueError, match=message):
+        Grid(*args)

@@ -1,0 +1,122 @@
+import numpy as np
+import pytest
+import yaml
+from PIL import Image
+
+from bff_jax import OccupancyMap, read_ros_map, write_ros_map
+from bff_jax.maps import FREE, OCCUPIED, UNKNOWN
+
+
+def write_yaml(path, **meta):
+    path.write_text(yaml.safe_dump(meta))
+    return path
+
+
+@pytest.fixture
+def image_map(tmp_path):
+    """A 3x4 PGM: top row black (occupied), middle grey 205 (unknown), bottom white."""
+    pixels = np.array([[0, 0, 0, 0], [205, 205, 205, 205], [254, 254, 254, 10]], np.uint8)
+    Image.fromarray(pixels, "L").save(tmp_path / "m.pgm")
+    return write_yaml(tmp_path / "m.yaml", image="m.pgm", resolution=0.5, origin=[-1.0, 2.0, 0.0],
+                      negate=0, occupied_thresh=0.65, free_thresh=0.196)
+
+
+def test_read_binarises_like_map_server(image_map):
+    m = read_ros_map(image_map)
+    assert m.values.shape == (3, 4) and m.values.dtype == np.int8
+    # Row 0 is the image's bottom row.
+    np.testing.assert_array_equal(m.values[0], [FREE, FREE, FREE, OCCUPIED])
+    np.testing.assert_array_equal(m.values[1], [UNKNOWN] * 4)
+    np.testing.assert_array_equal(m.values[2], [OCCUPIED] * 4)
+    assert m.origin == (-1.0, 2.0) and m.resolution == 0.5
+
+
+def test_negate_and_scale_and_raw(tmp_path):
+    pixels = np.array([[0, 128, 255]], np.uint8)
+    Image.fromarray(pixels, "L").save(tmp_path / "m.png")
+    neg = read_ros_map(write_yaml(tmp_path / "a.yaml", image="m.png", resolution=1, origin=[0, 0, 0], negate=1))
+    np.testing.assert_array_equal(neg.values[0], [FREE, UNKNOWN, OCCUPIED])
+    scale = read_ros_map(write_yaml(tmp_path / "b.yaml", image="m.png", resolution=1, origin=[0, 0, 0], mode="scale"))
+    occ = (255 - 128) / 255
+    assert scale.values[0, 1] == round(1 + 98 * (occ - 0.196) / (0.65 - 0.196))
+    raw = read_ros_map(write_yaml(tmp_path / "c.yaml", image="m.png", resolution=1, origin=[0, 0, 0], mode="raw"))
+    np.testing.assert_array_equal(raw.values[0], [0, 127, 127])
+
+
+def test_rgb_image_is_averaged(tmp_path):
+    pixels = np.zeros((1, 2, 3), np.uint8)
+    pixels[0, 1] = 255
+    Image.fromarray(pixels, "RGB").save(tmp_path / "m.png")
+    m = read_ros_map(write_yaml(tmp_path / "m.yaml", image="m.png", resolution=1, origin=[0, 0, 0]))
+    np.testing.assert_array_equal(m.values[0], [OCCUPIED, FREE])
+
+
+def test_round_trip(tmp_path, rng):
+    values = rng.choice(np.array([FREE, OCCUPIED, UNKNOWN], np.int8), size=(7, 9))
+    from bff_jax import Grid
+    m = OccupancyMap(values, Grid((3.25, -1.5), 0.05, (7, 9)))
+    path = write_ros_map(m, tmp_path / "out" / "map.yaml")
+    assert (tmp_path / "out" / "map.pgm").read_bytes()[:2] == b"P5"
+    back = read_ros_map(path)
+    np.testing.assert_array_equal(back.values, m.values)
+    assert back.grid == m.grid
+    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["map.pgm", "map.yaml"]
+
+
+def test_pixel_conversions_and_crop():
+    occ = np.zeros((4, 6), bool)
+    occ[0, 5] = True  # lowest row, rightmost column
+    m = OccupancyMap.from_occupied(occ, origin=(10.0, 20.0), resolution=0.5)
+    x, y = 10.0 + 5.5 * 0.5, 20.0 + 0.25
+    r, c = m.image_pixel(x, y)
+    assert (int(r), int(c)) == (3, 5)
+    px, py = m.pixel_centre(3, 5)
+    assert (float(px), float(py)) == (x, y)
+    crop = m.crop(12.0, 20.0, 13.0, 21.0)
+    assert crop.grid.shape == (2, 2) and crop.origin == (12.0, 20.0)
+    assert crop.occupied[0, 1]
+    with pytest.raises(ValueError, match="does not overlap"):
+        m.crop(100, 100, 101, 101)
+
+
+@pytest.mark.parametrize(
+    "meta, message",
+    [
+        ({"resolution": 1, "origin": [0, 0, 0]}, "missing key 'image'"),
+        ({"image": "m.pgm", "origin": [0, 0, 0]}, "missing key 'resolution'"),
+        ({"image": "m.pgm", "resolution": 1}, "missing key 'origin'"),
+        ({"image": "m.pgm", "resolution": -1, "origin": [0, 0, 0]}, "resolution must be positive"),
+        ({"image": "m.pgm", "resolution": "x", "origin": [0, 0, 0]}, "finite number"),
+        ({"image": "m.pgm", "resolution": 1, "origin": [0]}, "origin"),
+        ({"image": "m.pgm", "resolution": 1, "origin": [0, 0, 0.5]}, "yaw"),
+        ({"image": "m.pgm", "resolution": 1, "origin": [0, 0, 0], "mode": "fancy"}, "mode"),
+        ({"image": "m.pgm", "resolution": 1, "origin": [0, 0, 0], "negate": 3}, "negate"),
+        ({"image": "m.pgm", "resolution": 1, "origin": [0, 0, 0], "free_thresh": 0.9}, "free_thresh"),
+        ({"image": "gone.pgm", "resolution": 1, "origin": [0, 0, 0]}, "not found"),
+    ],
+)
+def test_bad_yaml(tmp_path, meta, message):
+    Image.fromarray(np.zeros((2, 2), np.uint8), "L").save(tmp_path / "m.pgm")
+    path = write_yaml(tmp_path / "bad.yaml", **meta)
+    with pytest.raises(ValueError, match=message) as err:
+        read_ros_map(path)
+    assert "bad.yaml" in str(err.value)
+
+
+def test_unreadable_image_and_yaml(tmp_path):
+    (tmp_path / "m.pgm").write_bytes(b"P5 not really")
+    path = write_yaml(tmp_path / "m.yaml", image="m.pgm", resolution=1, origin=[0, 0, 0])
+    with pytest.raises(ValueError, match="m.pgm"):
+        read_ros_map(path)
+    (tmp_path / "broken.yaml").write_text("image: [unclosed")
+    with pytest.raises(ValueError, match="invalid YAML"):
+        read_ros_map(tmp_path / "broken.yaml")
+    with pytest.raises(ValueError, match="cannot read"):
+        read_ros_map(tmp_path / "none.yaml")
+
+
+def test_sixteen_bit_image_rejected(tmp_path):
+    Image.fromarray(np.zeros((2, 2), np.uint16)).save(tmp_path / "m.png")
+    path = write_yaml(tmp_path / "m.yaml", image="m.png", resolution=1, origin=[0, 0, 0])
+    with pytest.raises(ValueError, match="unsupported image mode"):
+        read_ros_map(path)
