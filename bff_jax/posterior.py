@@ -22,7 +22,13 @@ def dirichlet_posterior_mean(prior, counts, alpha):
     dtype = _float_dtype(prior, counts, alpha)
     prior = jnp.asarray(prior, dtype)
     counts = jnp.asarray(counts, dtype)
-    alpha = jnp.asarray(alpha, dtype)[..., None]
+    alpha = jnp.asarray(alpha, dtype)
+    # Broadcasting is part of the contract, so make it explicit (rank promotion may be set to raise).
+    cells = jnp.broadcast_shapes(prior.shape[:-1], counts.shape[:-1], alpha.shape)
+    k = prior.shape[-1]
+    prior = jnp.broadcast_to(prior, (*cells, k))
+    counts = jnp.broadcast_to(counts, (*cells, k))
+    alpha = jnp.broadcast_to(alpha, cells)[..., None]
     n = counts.sum(axis=-1, keepdims=True)
     denom = n + alpha
     ok = denom > 0

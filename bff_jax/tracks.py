@@ -18,6 +18,7 @@ DEFAULT_CHUNK_BYTES = 1 << 24
 # Spans that no pedestrian dataset has in the stated unit: a hint of the wrong unit.
 _MAX_PLAUSIBLE_SPAN_M = 20_000.0
 _MIN_PLAUSIBLE_SPAN_M = 0.5
+_MIN_ROWS_FOR_SPAN_CHECK = 20
 
 
 @dataclasses.dataclass(frozen=True)
@@ -147,7 +148,7 @@ def _warn_if_implausible(path: Path, tracks: Tracks, length_unit: str):
             "are the coordinates in a smaller unit (e.g. millimetres)?",
             stacklevel=3,
         )
-    elif span < _MIN_PLAUSIBLE_SPAN_M:
+    elif span < _MIN_PLAUSIBLE_SPAN_M and len(tracks) >= _MIN_ROWS_FOR_SPAN_CHECK:
         warnings.warn(
             f"{path}: positions span only {span:.3g} m with length_unit={length_unit!r}; "
             "are the coordinates in a larger unit (e.g. metres)?",

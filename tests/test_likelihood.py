@@ -1,0 +1,132 @@
+import numpy as np
+import pytest
+from helpers import loop_counts, loop_likelihood, loop_posterior, random_points, random_prior
+
+from bff_jax import (
+    Grid,
+    average_likelihood,
+    chunk_checkpoints,
+    floor_field,
+    likelihood_curves,
+    likelihood_report,
+    percent_of_range,
+    transition_counts,
+)
+from bff_jax.likelihood import FF, UNIFORM
+
+GRID = Grid((0.0, 0.0), 1.0, (5, 7))
+
+
+@pytest.mark.parametrize("missing", ["uniform", "skip", "zero"])
+def test_average_likelihood_matches_loop(rng, missing):
+    x, y, a = random_points(rng, GRID, 400, margin=1.0)
+    fit = random_points(rng, GRID, 60, margin=0.0)
+    model = np.asarray(floor_field(transition_counts(GRID, *fit)))
+    assert (model.sum(-1) == 0).any()  # some cells without a model
+    value = average_likelihood(model, GRID, x, y, a, missing=missing)
+    assert isinstance(value, float)
+    assert value == pytest.approx(loop_likelihood(model, GRID, x, y, a, missing), rel=1e-5)
+
+
+def test_report_counts(rng):
+    model = np.zeros((5, 7, 8))
+    model[0, 0] = 1 / 8
+    x = np.array([0.5, 1.5, -3.0, 0.2])
+    y = np.array([0.5, 0.5, 0.0, 0.9])
+    r = likelihood_report(model, GRID, x, y, np.zeros(4))
+    assert (r.n_observations, r.n_outside, r.n_no_model) == (4, 1, 1)
+    assert r.value == pytest.approx(1 / 8)
+    assert likelihood_report(model, GRID, x, y, np.zeros(4), missing="zero").value == pytest.approx(2 / 8 / 4)
+
+
+def test_bad_likelihood_input():
+    model = np.full((5, 7, 8), 1 / 8)
+    with pytest.raises(ValueError, match="no observations"):
+        average_likelihood(model, GRID, np.zeros(0), np.zeros(0), np.zeros(0))
+    with pytest.raises(ValueError, match="missing"):
+        average_likelihood(model, GRID, np.zeros(1), np.zeros(1), np.zeros(1), missing="ignore")
+    with pytest.raises(ValueError, match="model: expected shape"):
+        average_likelihood(model[:2], GRID, np.zeros(1), np.zeros(1), np.zeros(1))
+
+
+def loop_curves(grid, fit, evaluation, checkpoints, prior, alpha, missing):
+    fx, fy, fa = fit
+    out = {FF: [], UNIFORM: [], "BFF(p)": []}
+    uniform = np.full((*grid.shape, 8), 1 / 8)
+    for n in checkpoints:
+        q = loop_counts(grid, fx[:n], fy[:n], fa[:n], 8)
+        n_c = q.sum(-1, keepdims=True)
+        ff = np.where(n_c > 0, q / np.maximum(n_c, 1), 0)
+        out[FF].append(loop_likelihood(ff, grid, *evaluation, missing))
+        out[UNIFORM].append(loop_likelihood(loop_posterior(uniform, q, alpha), grid, *evaluation, missing))
+        out["BFF(p)"].append(loop_likelihood(loop_posterior(prior, q, alpha), grid, *evaluation, missing))
+    return out
+
+
+@pytest.mark.parametrize("missing", ["uniform", "skip", "zero"])
+@pytest.mark.parametrize("same", [True, False])
+def test_curves_match_per_observation_loop(rng, missing, same):
+    fit = random_points(rng, GRID, 300, margin=1.0)
+    evaluation = fit if same else random_points(rng, GRID, 250, margin=1.0)
+    prior = random_prior(rng, GRID.shape, 8)
+    checkpoints = chunk_checkpoints(300, 50)
+    curves = likelihood_curves(GRID, fit, evaluation, checkpoints, {"p": prior}, alpha=3.0, missing=missing)
+    expected = loop_curves(GRID, fit, evaluation, checkpoints, prior, 3.0, missing)
+    assert set(curves.values) == set(expected)
+    for name, values in expected.items():
+        assert curves.values[name].shape == (len(checkpoints),)
+        np.testing.assert_allclose(curves.values[name], values, rtol=1e-5, err_msg=name)
+    e_counts = loop_counts(GRID, *evaluation, 8)
+    n_c = e_counts.sum(-1, keepdims=True)
+    upper = loop_likelihood(np.where(n_c > 0, e_counts / np.maximum(n_c, 1), 0), GRID, *evaluation, missing)
+    assert curves.upper_bound == pytest.approx(upper, rel=1e-5)
+    assert curves.n_eval == len(evaluation[0])
+    assert curves.n_eval_outside == len(evaluation[0]) - int(e_counts.sum())
+
+
+def test_curve_invariants(rng):
+    data = random_points(rng, GRID, 1000, margin=0.0)
+    curves = likelihood_curves(GRID, data, data, chunk_checkpoints(1000, 200), {"flat": np.full(8, 1 / 8)})
+    assert curves.values[UNIFORM][0] == 1 / 8
+    assert curves.values[FF][0] == 1 / 8
+    assert curves.values[FF][-1] == pytest.approx(curves.upper_bound, rel=1e-6)
+    for v in curves.values.values():
+        assert np.all(v <= 1.0)
+    assert set(curves.to_dict()) >= {"n", "L", "upper_bound", "alpha"}
+
+
+def test_table_row_and_paper_check():
+    assert round(percent_of_range(0.206, 0.125, 0.236), 1) == 73.0
+    rng = np.random.default_rng(1)
+    data = random_points(rng, GRID, 200, margin=0.0)
+    curves = likelihood_curves(GRID, data, data, [0, 100], {"p": random_prior(rng, GRID.shape, 8)})
+    row = curves.table(0)
+    assert row[UNIFORM]["percent"] == 0.0 and row["upper bound"]["percent"] == 100.0
+    expected = percent_of_range(row["BFF(p)"]["L"], 1 / 8, curves.upper_bound)
+    assert row["BFF(p)"]["percent"] == pytest.approx(expected)
+
+
+def test_chunk_checkpoints():
+    np.testing.assert_array_equal(chunk_checkpoints(5000), [0, 2000, 4000])
+    np.testing.assert_array_equal(chunk_checkpoints(4000), [0, 2000, 4000])
+    np.testing.assert_array_equal(chunk_checkpoints(9000, 2000, stop=4500), [0, 2000, 4000])
+    with pytest.raises(ValueError, match="chunk"):
+        chunk_checkpoints(10, 0)
+
+
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        ({"priors": {"p": np.full(8, 0.2)}}, "priors\\['p'\\].*sum to 1"),
+        ({"priors": {"p": np.full(4, 0.25)}}, "k=4"),
+        ({"priors": {"p": np.full((3, 3, 8), 1 / 8)}}, "does not fit the grid"),
+        ({"alpha": -1.0}, "alpha"),
+        ({"checkpoints": [0, 99]}, "exceeds"),
+        ({"evaluation": (np.zeros(0), np.zeros(0), np.zeros(0))}, "no observations"),
+    ],
+)
+def test_bad_curve_input(rng, kwargs, message):
+    data = random_points(rng, GRID, 20, margin=0.0)
+    args = {"fit": data, "evaluation": data, "checkpoints": [0, 10]} | kwargs
+    with pytest.raises(ValueError, match=message):
+        likelihood_curves(GRID, **args)

@@ -1,0 +1,150 @@
+import gzip
+import warnings
+
+import numpy as np
+import pytest
+
+from bff_jax import (
+    iter_curated_csv,
+    motion_angles_from_positions,
+    read_atc_raw_csv,
+    read_atc_subsampled,
+    read_curated_csv,
+    read_kth_csv,
+)
+
+HEADER = "time,person_id,x,y,velocity,motion_angle\n"
+
+
+def curated_rows(rng, n, scale=1000.0):
+    t = np.sort(rng.uniform(0, 100, n))
+    pid = rng.integers(1, 50, n)
+    x = rng.uniform(-40, 40, n) * scale
+    y = rng.uniform(-30, 30, n) * scale
+    v = rng.uniform(0, 2, n)
+    a = rng.uniform(-np.pi, np.pi, n)
+    return np.column_stack([t, pid, x, y, v, a])
+
+
+def write_csv(path, rows, header=HEADER, opener=open):
+    with opener(path, "wt") as f:
+        f.write(header)
+        for r in rows:
+            f.write(f"{r[0]:.3f},{int(r[1])},{r[2]:.3f},{r[3]:.3f},{r[4]:.4f},{r[5]:.6f}\n")
+    return path
+
+
+@pytest.mark.parametrize("opener", [open, gzip.open])
+def test_curated_mm_plain_and_gzip(tmp_path, rng, opener):
+    rows = curated_rows(rng, 300)
+    path = write_csv(tmp_path / "atc-1_5.csv", rows, opener=opener)
+    tracks = read_atc_subsampled(path)
+    assert len(tracks) == 300 and tracks.n_dropped == 0
+    assert tracks.x.dtype == np.float64 and tracks.person_id.dtype == np.int64
+    np.testing.assert_allclose(tracks.x, np.round(rows[:, 2], 3) / 1000, atol=1e-9)
+    np.testing.assert_allclose(tracks.motion_angle, rows[:, 5], atol=1e-6)
+    np.testing.assert_array_equal(tracks.person_id, rows[:, 1])
+
+
+def test_chunks_preserve_file_order(tmp_path, rng):
+    rows = curated_rows(rng, 1000, scale=1.0)
+    path = write_csv(tmp_path / "kth.csv", rows)
+    chunks = list(iter_curated_csv(path, "m", chunk_bytes=500))
+    assert len(chunks) > 10
+    x = np.concatenate([c.x for c in chunks])
+    np.testing.assert_allclose(x, np.round(rows[:, 2], 3))
+    np.testing.assert_allclose(read_kth_csv(path).y, np.round(rows[:, 3], 3))
+
+
+def test_column_order_and_extra_columns(tmp_path):
+    path = tmp_path / "t.csv"
+    path.write_text("motion_angle,x,y,extra,time,person_id,velocity\n0.5,1,2,9,3.0,7,1.2\n\n0.25,4,5,9,3.5,7,1.1")
+    t = read_curated_csv(path, "m")
+    np.testing.assert_array_equal(t.x, [1, 4])
+    np.testing.assert_array_equal(t.motion_angle, [0.5, 0.25])
+    np.testing.assert_array_equal(t.person_id, [7, 7])
+
+
+def test_atc_raw(tmp_path):
+    path = tmp_path / "atc.csv"
+    path.write_text("1351651349.0,9200,41125,-18575,1206,820,2.0,1.9\n1351651349.1,9200,41100,-18570,1206,800,2.1,1.9\n")
+    t = read_atc_raw_csv(path)
+    np.testing.assert_allclose(t.x, [41.125, 41.1])
+    np.testing.assert_allclose(t.y, [-18.575, -18.570])
+    np.testing.assert_allclose(t.velocity, [0.82, 0.8])
+    np.testing.assert_allclose(t.motion_angle, [2.0, 2.1])
+
+
+def test_non_finite_rows_dropped_and_counted(tmp_path):
+    path = tmp_path / "t.csv"
+    path.write_text(HEADER + "0,1,1000,2000,1,0.1\n1,1,nan,2000,1,0.1\n2,1,1000,inf,1,0.1\n3,1,1000,2000,1,nan\n4,1,5000,2000,1,0.2\n")
+    with pytest.warns(UserWarning, match="dropped 3 rows"):
+        t = read_atc_subsampled(path)
+    assert len(t) == 2 and t.n_dropped == 3
+
+
+@pytest.mark.parametrize(
+    "body, message",
+    [
+        (HEADER + "0,1,1,2,1\n", "line 2: expected 6 comma-separated fields, found 5"),
+        (HEADER + "0,1,1,2,1,0.5\n0,1,1,2,1,0.5,7\n", "line 3: expected 6"),
+        (HEADER + "0,1,1,2,1,0.5\n0,1,abc,2,1,0.5\n", "line 3: non-numeric field 'abc'"),
+        (HEADER + "0,1,,2,1,0.5\n", "line 2: empty field"),
+        ("time,person_id,x,velocity,motion_angle\n1,2,3,4,5\n", "lacks column.*y"),
+        ("", "empty file"),
+        (HEADER, "no valid observations"),
+    ],
+)
+def test_bad_csv(tmp_path, body, message):
+    path = tmp_path / "bad.csv"
+    path.write_text(body)
+    with pytest.raises(ValueError, match=message) as err:
+        read_curated_csv(path, "m")
+    assert "bad.csv" in str(err.value)
+
+
+def test_bad_unit_and_missing_file(tmp_path):
+    with pytest.raises(ValueError, match="length_unit"):
+        read_curated_csv(tmp_path / "x.csv", "feet")
+    with pytest.raises(ValueError, match="no such file"):
+        read_curated_csv(tmp_path / "x.csv", "m")
+
+
+def test_unit_warnings(tmp_path, rng):
+    metres = write_csv(tmp_path / "m.csv", curated_rows(rng, 50, scale=1.0))
+    with pytest.warns(UserWarning, match="larger unit"):
+        read_atc_subsampled(metres)  # metres read as millimetres
+    mm = write_csv(tmp_path / "mm.csv", curated_rows(rng, 50, scale=1000.0))
+    with pytest.warns(UserWarning, match="smaller unit"):
+        read_kth_csv(mm)  # millimetres read as metres
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        read_kth_csv(metres)
+
+
+def test_motion_angles_from_positions():
+    pid = np.array([2, 1, 2, 1, 1, 3, 2])
+    time = np.array([0.0, 0.0, 1.0, 1.0, 2.0, 0.0, 2.0])
+    x = np.array([0.0, 0.0, 1.0, 0.0, 0.0, 5.0, 1.0])
+    y = np.array([0.0, 0.0, 1.0, 1.0, 1.0, 5.0, 2.0])
+    a = motion_angles_from_positions(pid, time, x, y)
+    expected = [np.pi / 4, np.pi / 2, np.pi / 2, np.nan, np.nan, np.nan, np.pi / 2]
+    np.testing.assert_allclose(a, expected)
+
+
+def test_motion_angles_loop_agreement(rng):
+    n = 200
+    pid = rng.integers(0, 10, n)
+    time = rng.permutation(n).astype(float)
+    x = rng.normal(size=n)
+    y = rng.normal(size=n)
+    a = motion_angles_from_positions(pid, time, x, y)
+    for p in np.unique(pid):
+        idx = np.flatnonzero(pid == p)
+        idx = idx[np.argsort(time[idx])]
+        for j, i in enumerate(idx):
+            if len(idx) == 1:
+                assert np.isnan(a[i])
+                continue
+            nxt, prv = (idx[j + 1], i) if j + 1 < len(idx) else (i, idx[j - 1])
+            assert a[i] == pytest.approx(np.arctan2(y[nxt] - y[prv], x[nxt] - x[prv]))
