@@ -10,6 +10,8 @@ from pathlib import Path
 
 import numpy as np
 
+from bff_jax._io import atomic_path
+
 CURATED_COLUMNS = ("time", "person_id", "x", "y", "velocity", "motion_angle")
 ATC_RAW_COLUMNS = ("time", "person_id", "x", "y", "z", "velocity", "motion_angle", "facing_angle")
 LENGTH_UNITS = {"m": 1.0, "mm": 1e-3, "cm": 1e-2}
@@ -326,3 +328,22 @@ def motion_angles_from_positions(person_id, time, x, y) -> np.ndarray:
     out = np.empty(n)
     out[order] = angles_sorted
     return out
+
+
+def write_curated_csv(tracks: Tracks, path: str | Path, length_unit: str = "m") -> Path:
+    """Write tracks in the curated BFF format, x and y in `length_unit`.
+
+    A path ending in .gz is gzip-compressed. Written atomically.
+    """
+    path = Path(path)
+    scale = _check_unit(length_unit)
+    table = np.column_stack(
+        [tracks.time, tracks.person_id, tracks.x / scale, tracks.y / scale, tracks.velocity, tracks.motion_angle]
+    )
+    xy_format = "%.1f" if length_unit == "mm" else "%.4f"
+    with atomic_path(path) as tmp:
+        opener = gzip.open if path.suffix == ".gz" else open
+        with opener(tmp, "wt") as f:
+            f.write(",".join(CURATED_COLUMNS) + "\n")
+            np.savetxt(f, table, fmt=["%.3f", "%d", xy_format, xy_format, "%.4f", "%.5f"], delimiter=",")
+    return path

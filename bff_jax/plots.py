@@ -1,0 +1,98 @@
+"""Figures: maps of dynamics as arrows over the occupancy map, and likelihood curves."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+import numpy as np
+from matplotlib.figure import Figure
+
+from bff_jax._io import atomic_path
+from bff_jax.directions import bin_vectors
+from bff_jax.grid import Grid
+from bff_jax.likelihood import FF, UNIFORM, Curves
+from bff_jax.maps import OccupancyMap
+
+
+def save_figure(fig: Figure, path: str | Path, dpi: int = 120) -> Path:
+    """Write a figure as PNG atomically."""
+    path = Path(path)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png", dpi=dpi, bbox_inches="tight")
+    return path
+
+
+def draw_occupancy(ax, occupancy: OccupancyMap, box=None):
+    """Occupied pixels dark, free white, unknown grey; world metres on the axes."""
+    shade = np.where(occupancy.occupied, 0.2, np.where(occupancy.unknown, 0.7, 1.0))
+    ax.imshow(shade, origin="lower", extent=occupancy.grid.extent, cmap="gray", vmin=0, vmax=1, interpolation="nearest")
+    if box is not None:
+        ax.set_xlim(box[0], box[2])
+        ax.set_ylim(box[1], box[3])
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+
+
+def draw_arrows(ax, model, grid: Grid, box=None, color="tab:red", scale: float = 0.9):
+    """One arrow per cell and direction, length proportional to its probability.
+
+    Args:
+      model: (rows, cols, k) probabilities on `grid`; rows summing to 0 are not drawn.
+      box: optional (x_min, y_min, x_max, y_max) in metres; cells outside are skipped.
+    """
+    model = np.asarray(model, dtype=float)
+    k = model.shape[-1]
+    cx, cy = grid.cell_centres()
+    keep = model.sum(-1) > 0
+    if box is not None:
+        keep &= (cx >= box[0]) & (cx <= box[2]) & (cy >= box[1]) & (cy <= box[3])
+    vec = bin_vectors(k)
+    p = model[keep]
+    length = p * grid.resolution * scale
+    x = np.repeat(cx[keep][:, None], k, 1)
+    y = np.repeat(cy[keep][:, None], k, 1)
+    ax.quiver(
+        x.ravel(), y.ravel(), (length * vec[:, 0]).ravel(), (length * vec[:, 1]).ravel(),
+        angles="xy", scale_units="xy", scale=1, color=color, width=0.004, headwidth=3, headlength=3,
+    )
+
+
+def map_of_dynamics_figure(
+    panels: Mapping[str, np.ndarray], grid: Grid, occupancy: OccupancyMap | None = None, box=None, title=None
+) -> Figure:
+    """Side-by-side arrow plots, one per named (rows, cols, k) model (the paper's Fig. 4)."""
+    fig = Figure(figsize=(4.2 * len(panels), 4.4))
+    axes = fig.subplots(1, len(panels), squeeze=False)[0]
+    for ax, (name, model) in zip(axes, panels.items()):
+        if occupancy is not None:
+            draw_occupancy(ax, occupancy, box)
+        elif box is not None:
+            ax.set_xlim(box[0], box[2])
+            ax.set_ylim(box[1], box[3])
+        draw_arrows(ax, model, grid, box)
+        ax.set_title(name)
+        ax.set_aspect("equal")
+    if title:
+        fig.suptitle(title)
+    return fig
+
+
+def curves_figure(curves: Mapping[str, Curves], titles: Sequence[str] | None = None) -> Figure:
+    """One panel per environment: L against n for each model, upper bound dashed (the paper's Fig. 3)."""
+    fig = Figure(figsize=(6 * len(curves), 4.2))
+    axes = fig.subplots(1, len(curves), squeeze=False)[0]
+    for i, (ax, (env, c)) in enumerate(zip(axes, curves.items())):
+        for name, values in c.values.items():
+            style = {"color": "black", "lw": 1.5} if name == FF else {}
+            if name == UNIFORM:
+                style = {"color": "tab:gray", "ls": "-."}
+            ax.plot(c.n, values, label=name, **style)
+        ax.axhline(c.upper_bound, color="black", ls="--", lw=1, label="upper bound")
+        ax.set_xlabel("observations used n")
+        ax.set_ylabel("average likelihood L")
+        ax.set_title(titles[i] if titles else env)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8, loc="lower right")
+    return fig
