@@ -96,3 +96,43 @@ def curves_figure(curves: Mapping[str, Curves], titles: Sequence[str] | None = N
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8, loc="lower right")
     return fig
+
+
+def loss_figure(history: Sequence[Mapping[str, float]]) -> Figure:
+    """Training and validation loss per epoch."""
+    fig = Figure(figsize=(5.5, 3.8))
+    ax = fig.subplots()
+    epochs = [h["epoch"] for h in history]
+    ax.plot(epochs, [h["train_loss"] for h in history], marker=".", label="train (augmented)")
+    ax.plot(epochs, [h["val_loss"] for h in history], marker=".", label="validation")
+    ax.set_xlabel("epoch")
+    ax.set_ylabel("MSE")
+    ax.set_yscale("log")
+    ax.grid(alpha=0.3)
+    ax.legend()
+    return fig
+
+
+DIRECTION_NAMES_8 = ("E", "NE", "N", "NW", "W", "SW", "S", "SE")
+
+
+def directions_figure(prior, grid: Grid, title: str | None = None) -> Figure:
+    """One image per direction bin of a (rows, cols, k) map, shared colour scale."""
+    prior = np.asarray(prior)
+    k = prior.shape[-1]
+    names = DIRECTION_NAMES_8 if k == 8 else [f"bin {i}" for i in range(k)]
+    cols = min(k, 4)
+    rows = -(-k // cols)
+    fig = Figure(figsize=(3.6 * cols, 3.0 * rows), layout="constrained")
+    axes = fig.subplots(rows, cols, squeeze=False).ravel()
+    vmax = float(prior.max()) if prior.size else 1.0
+    for i, ax in enumerate(axes):
+        if i >= k:
+            ax.set_axis_off()
+            continue
+        im = ax.imshow(prior[..., i], origin="lower", extent=grid.extent, vmin=0, vmax=vmax, cmap="viridis")
+        ax.set_title(names[i])
+    fig.colorbar(im, ax=axes.tolist(), shrink=0.8, label="probability")
+    if title:
+        fig.suptitle(title)
+    return fig

@@ -1,8 +1,13 @@
 """Strict, fast JAX for the whole suite."""
 
-import jax
-import numpy as np
-import pytest
+import os
+
+# Tests build tiny networks: LLVM optimisation costs more compile time than it saves.
+os.environ.setdefault("XLA_FLAGS", "--xla_backend_optimization_level=0")
+
+import jax  # noqa: E402
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
 
 jax.config.update("jax_numpy_rank_promotion", "raise")
 jax.config.update("jax_platforms", "cpu")

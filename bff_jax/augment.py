@@ -1,0 +1,50 @@
+"""Flips and quarter turns of windows, with the direction bins permuted to match."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+
+def transform_window(window, flip_x, flip_y, quarter_turns):
+    """One (h, w, c) window, rows bottom-up: flips, then counter-clockwise quarter turns."""
+    window = jnp.where(flip_x, window[:, ::-1], window)
+    window = jnp.where(flip_y, window[::-1], window)
+    # With rows bottom-up, a counter-clockwise turn in the world is new[r, c] = old[w - 1 - c, r].
+    turns = [window, *(jnp.rot90(window, k=-q, axes=(0, 1)) for q in (1, 2, 3))]
+    return jax.lax.select_n(quarter_turns, *turns)
+
+
+def transform_target(target, flip_x, flip_y, quarter_turns):
+    """(k,) distribution moved with its window: new[perm[i]] = old[i]."""
+    k = target.shape[-1]
+    i = jnp.arange(k)
+    i = jnp.where(flip_x, (k // 2 - i) % k, i)
+    i = jnp.where(flip_y, (-i) % k, i)
+    perm = (i + quarter_turns * (k // 4)) % k
+    return jnp.zeros_like(target).at[perm].set(target)
+
+
+def augment(key, windows, targets):
+    """Random flips (each with probability 1/2) then a random quarter turn, per sample.
+
+    Args:
+      key: PRNG key.
+      windows: (B, h, h, 1) square windows, rows bottom-up.
+      targets: (B, k) distributions, k divisible by 4.
+
+    Returns:
+      (windows, targets) of the same shapes. Jittable.
+    """
+    if windows.shape[1] != windows.shape[2]:
+        raise ValueError(f"augment: windows must be square, got {windows.shape}")
+    if targets.shape[-1] % 4:
+        raise ValueError(f"augment: quarter turns need k divisible by 4, got k={targets.shape[-1]}")
+    b = windows.shape[0]
+    kx, ky, kr = jax.random.split(key, 3)
+    flip_x = jax.random.bernoulli(kx, 0.5, (b,))
+    flip_y = jax.random.bernoulli(ky, 0.5, (b,))
+    turns = jax.random.randint(kr, (b,), 0, 4)
+    windows = jax.vmap(transform_window)(windows, flip_x, flip_y, turns)
+    targets = jax.vmap(transform_target)(targets, flip_x, flip_y, turns)
+    return windows, targets

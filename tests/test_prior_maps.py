@@ -1,0 +1,73 @@
+import jax
+import numpy as np
+import pytest
+
+from bff_jax import Grid, OccupancyMap, plots
+from bff_jax.nets import init_variables, tiny_config
+from bff_jax.prior_maps import PriorMap, free_cells, prior_map
+from bff_jax.train import make_predict
+from bff_jax.windows import windows_at
+
+NET = tiny_config()
+
+
+@pytest.fixture(scope="module")
+def setup():
+    rng = np.random.default_rng(3)
+    occ = np.zeros((60, 80), bool)
+    occ[:20] = True  # the lowest metre is a wall
+    occ[30:35, 40:45] = rng.random((5, 5)) < 0.7
+    occupancy = OccupancyMap.from_occupied(occ, origin=(1.0, -2.0), resolution=0.05)
+    grid = Grid((1.0, -2.0), 1.0, (3, 4))
+    variables = init_variables(NET, jax.random.key(1))
+    return occupancy, grid, variables
+
+
+def test_prior_map_matches_per_cell_inference(setup):
+    occupancy, grid, variables = setup
+    pm = prior_map(variables, NET, occupancy, grid, input_resolution=0.1, batch=5)
+    assert pm.prior.shape == (3, 4, 8) and pm.prior.dtype == np.float32
+    np.testing.assert_allclose(pm.prior.sum(-1), 1.0, atol=1e-6)
+    assert pm.window_scale == 2 and pm.computed.all()
+    predict = jax.jit(make_predict(NET))
+    cx, cy = grid.cell_centres()
+    for r in range(3):
+        for c in range(4):
+            w = windows_at(occupancy, [cx[r, c]], [cy[r, c]], 2, NET.window)
+            np.testing.assert_allclose(pm.prior[r, c], predict(variables, w)[0], atol=1e-5)
+
+
+def test_free_cells_only(setup):
+    occupancy, grid, variables = setup
+    free = free_cells(occupancy, grid)
+    np.testing.assert_array_equal(free[0], False)
+    assert free[1:].all()
+    pm = prior_map(variables, NET, occupancy, grid, input_resolution=0.1, cells="free")
+    np.testing.assert_array_equal(pm.computed, free)
+    np.testing.assert_allclose(pm.prior[0], 1 / 8)
+    with pytest.raises(ValueError, match="cells"):
+        prior_map(variables, NET, occupancy, grid, 0.1, cells="some")
+    with pytest.raises(ValueError, match="whole multiple"):
+        prior_map(variables, NET, occupancy, grid, 0.12)
+
+
+def test_save_load_and_figures(setup, tmp_path):
+    occupancy, grid, variables = setup
+    pm = prior_map(variables, NET, occupancy, grid, 0.1, source={"checkpoint": "somewhere"})
+    path = pm.save(tmp_path / "prior.npz")
+    back = PriorMap.load(path)
+    np.testing.assert_array_equal(back.prior, pm.prior)
+    assert back.grid == grid and back.window_scale == 2 and back.input_resolution == 0.1
+    assert back.source["checkpoint"] == "somewhere" and back.source["net"] == NET.to_dict()
+    plots.save_figure(plots.directions_figure(pm.prior, grid), tmp_path / "dirs.png")
+    plots.save_figure(plots.map_of_dynamics_figure({"prior": pm.prior}, grid, occupancy), tmp_path / "arrows.png")
+    assert (tmp_path / "dirs.png").stat().st_size > 1000 and (tmp_path / "arrows.png").stat().st_size > 1000
+
+
+def test_load_rejects_other_files(tmp_path):
+    (tmp_path / "x.npz").write_bytes(b"not a zip")
+    with pytest.raises(ValueError, match="not a prior map file"):
+        PriorMap.load(tmp_path / "x.npz")
+    np.savez(tmp_path / "y.npz", prior=np.zeros((2, 2, 8)))
+    with pytest.raises(ValueError, match="lacks"):
+        PriorMap.load(tmp_path / "y.npz")
