@@ -1,11 +1,14 @@
-"""Benchmarks of the Bayesian core at the paper's scale.
+"""Benchmarks at the paper's scale.
 
-python -m experiments.bench [--n-eval 8500000] [--out runs/bench]
+python -m experiments.bench [--sections core,network] [--n-eval 8500000] [--out runs/bench]
 
-Synthetic observations on an ATC-sized 1 m grid (60 x 100 cells): counts of
-the evaluation set plus full curves (71 checkpoints of 2000, five models: FF,
-BFF(uniform) and three priors), against a plain per-observation Python loop
-on a subset. Writes bench.json and bench.md with machine, versions and command.
+core: synthetic observations on an ATC-sized 1 m grid (60 x 100 cells):
+counts of the evaluation set plus full curves (71 checkpoints of 2000, five
+models: FF, BFF(uniform) and three priors), against a plain per-observation
+Python loop on a subset.
+network: the default FC-DenseNet's train step at batch 32 and prior-map
+inference at batch 256, compile time apart, FLOPs from XLA's cost analysis.
+Writes bench.json and bench.md with machine, versions and command.
 """
 
 from __future__ import annotations
@@ -22,6 +25,7 @@ import jax
 import numpy as np
 
 import bff_jax
+from bff_jax import nets, train
 
 GRID = bff_jax.Grid((-42.0, -40.0), 1.0, (60, 100))
 
@@ -76,15 +80,7 @@ def machine() -> dict:
     }
 
 
-def main(argv=None):
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--n-eval", type=int, default=8_500_000)
-    parser.add_argument("--n-fit", type=int, default=140_000)
-    parser.add_argument("--chunk", type=int, default=2000)
-    parser.add_argument("--loop-subset", type=int, default=200_000)
-    parser.add_argument("--out", type=Path, default=Path("runs/bench"))
-    args = parser.parse_args(argv)
-
+def bench_core(args) -> tuple[list[tuple[str, float, float]], dict]:
     x, y, a = synthetic_observations(args.n_eval)
     rng = np.random.default_rng(1)
     priors = {f"prior{i}": rng.dirichlet(np.ones(8), GRID.shape) for i in range(3)}
@@ -99,35 +95,103 @@ def main(argv=None):
     per_obs = loop_curves_seconds_per_observation(x, y, a, list(priors.values()), args.loop_subset)
     loop_total = per_obs * args.n_eval * len(checkpoints) * n_models
     rows = [
-        ("counts of the evaluation set", first_c, best_c),
+        (f"counts of {args.n_eval:,} observations", first_c, best_c),
         (f"counts + full curves ({len(checkpoints)} checkpoints x {n_models} models)", first_k, best_k),
+        (f"per-observation Python loop, estimated for the same curves ({per_obs * 1e6:.2f} us per observation and model)",
+         float("nan"), loop_total),
     ]
+    extra = {"n_eval": args.n_eval, "n_checkpoints": len(checkpoints), "n_models": n_models,
+             "loop_seconds_per_observation_and_model": per_obs, "speedup_vs_loop": loop_total / best_k}
+    return rows, extra
+
+
+def flops(compiled) -> float:
+    cost = compiled.cost_analysis()
+    cost = cost[0] if isinstance(cost, list) else cost
+    return float(cost.get("flops", float("nan")))
+
+
+def bench_network(args) -> tuple[list[tuple[str, float, float]], dict]:
+    net = nets.NetConfig()
+    cfg = train.TrainConfig(batch_size=args.train_batch)
+    state = train.create_state(net, cfg)
+    rng = np.random.default_rng(0)
+    windows = (rng.random((args.train_batch, 64, 64, 1)) < 0.3).astype(np.float32)
+    targets = rng.dirichlet(np.ones(8), args.train_batch).astype(np.float32)
+    step = jax.jit(train.make_train_step(net, cfg))
+    t0 = time.perf_counter()
+    step_compiled = step.lower(state, windows, targets).compile()
+    step_compile = time.perf_counter() - t0
+    _, step_s, _ = timed(lambda: step_compiled(state, windows, targets), repeats=args.repeats)
+
+    predict = jax.jit(train.make_predict(net))
+    variables = train.variables_of(state)
+    infer_windows = (rng.random((args.infer_batch, 64, 64, 1)) < 0.3).astype(np.float32)
+    t0 = time.perf_counter()
+    predict_compiled = predict.lower(variables, infer_windows).compile()
+    predict_compile = time.perf_counter() - t0
+    _, predict_s, _ = timed(lambda: predict_compiled(variables, infer_windows), repeats=args.repeats)
+    window_flops = flops(predict_compiled) / args.infer_batch
+    rows = [
+        (f"train step, batch {args.train_batch} (compile apart)", step_compile, step_s),
+        (f"prior-map inference, batch {args.infer_batch} (compile apart)", predict_compile, predict_s),
+    ]
+    extra = {
+        "parameters": nets.parameter_count(net),
+        "train_step_flops": flops(step_compiled),
+        "inference_flops_per_window": window_flops,
+        "windows_per_second": args.infer_batch / predict_s,
+    }
+    return rows, extra
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--sections", default="core,network", help="comma-separated: core, network")
+    parser.add_argument("--n-eval", type=int, default=8_500_000)
+    parser.add_argument("--n-fit", type=int, default=140_000)
+    parser.add_argument("--chunk", type=int, default=2000)
+    parser.add_argument("--loop-subset", type=int, default=200_000)
+    parser.add_argument("--train-batch", type=int, default=32)
+    parser.add_argument("--infer-batch", type=int, default=256)
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--out", type=Path, default=Path("runs/bench"))
+    args = parser.parse_args(argv)
+    sections = {"core": bench_core, "network": bench_network}
+    chosen = [s.strip() for s in args.sections.split(",") if s.strip()]
+    unknown = set(chosen) - set(sections)
+    if unknown:
+        parser.error(f"unknown sections {sorted(unknown)}; choose from {sorted(sections)}")
+
+    rows, extra = [], {}
+    for name in chosen:
+        r, e = sections[name](args)
+        rows += r
+        extra[name] = e
     result = {
-        "command": " ".join([Path(sys.executable).name, "-m", "experiments.bench", *(argv or sys.argv[1:])]),
+        "command": " ".join(["python", "-m", "experiments.bench", *(sys.argv[1:] if argv is None else argv)]),
         "machine": machine(),
-        "n_eval": args.n_eval,
-        "n_checkpoints": len(checkpoints),
-        "n_models": n_models,
-        "steps": [{"step": s, "first_call_s": f, "steady_s": b} for s, f, b in rows],
-        "loop_seconds_per_observation_and_model": per_obs,
-        "loop_estimate_full_curves_s": loop_total,
-        "speedup_vs_loop": loop_total / best_k,
+        "steps": [{"step": s, "first_call_or_compile_s": f, "steady_s": b} for s, f, b in rows],
+        **extra,
     }
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "bench.json").write_text(json.dumps(result, indent=1))
+    m = result["machine"]
     lines = [
         f"Command: `{result['command']}`  ",
-        f"Machine: {result['machine']['processor']}, {result['machine']['cpus']} CPUs, "
-        f"JAX {jax.__version__} on {result['machine']['devices'][0]}",
+        f"Machine: {m['processor']}, {m['cpus']} CPUs, JAX {m['jax']} on {m['devices'][0]}",
         "",
-        "| step | first call (s, incl. compile) | steady (s) |",
+        "| step | first call or compile (s) | steady (s) |",
         "|---|---|---|",
-        *[f"| {s} | {f:.2f} | {b:.3f} |" for s, f, b in rows],
-        f"| per-observation Python loop, estimated for the same curves | | {loop_total:,.0f} |",
-        "",
-        f"Speed-up over the loop: {result['speedup_vs_loop']:,.0f}x "
-        f"(loop measured on {args.loop_subset:,} observations: {per_obs * 1e6:.2f} us per observation and model).",
+        *[f"| {s} | {'' if np.isnan(f) else f'{f:.2f}'} | {b:,.3f} |" for s, f, b in rows],
     ]
+    if "core" in extra:
+        lines += ["", f"Curves speed-up over the loop: {extra['core']['speedup_vs_loop']:,.0f}x."]
+    if "network" in extra:
+        n = extra["network"]
+        lines += ["", f"Default network: {n['parameters']:,} parameters, {n['inference_flops_per_window'] / 1e9:.2f} "
+                  f"GFLOP per window forward, {n['train_step_flops'] / 1e9:.0f} GFLOP per train step; "
+                  f"{n['windows_per_second']:.1f} windows/s."]
     (args.out / "bench.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
 
