@@ -12,7 +12,7 @@ from bff_jax._io import atomic_path
 from bff_jax.grid import Grid
 from bff_jax.maps import OccupancyMap
 from bff_jax.nets import NetConfig
-from bff_jax.train import batched, jitted_predict
+from bff_jax.train import batched, jitted_predict, load_variables
 from bff_jax.windows import window_scale, windows_at
 
 FORMAT_VERSION = 1
@@ -130,3 +130,18 @@ def prior_map(
         prior[rows, cols] = p / p.sum(axis=-1, keepdims=True)
     src = {"net": net.to_dict(), "cells": cells, "unknown": unknown} | (source or {})
     return PriorMap(prior, grid, float(input_resolution), scale, mask, src)
+
+
+def prior_map_from_checkpoint(
+    checkpoint_dir: str | Path,
+    occupancy: OccupancyMap,
+    grid: Grid,
+    input_resolution: float,
+    net: NetConfig | None = None,
+    which: str = "best",
+    **kwargs,
+) -> PriorMap:
+    """`prior_map` with the network restored from a run's checkpoints, recorded in `source`."""
+    net, variables, meta = load_variables(checkpoint_dir, net=net, which=which)
+    source = {"checkpoint": meta["checkpoint"], "epoch": meta["epoch"]} | kwargs.pop("source", {})
+    return prior_map(variables, net, occupancy, grid, input_resolution, source=source, **kwargs)

@@ -113,3 +113,15 @@ def test_interrupted_save_is_never_listed(straight, tmp_path):
     ckpt = train.Checkpoints(run / "checkpoints")
     assert ckpt.latest_epoch() == 4
     ckpt.close()
+
+
+def test_prior_map_from_checkpoint_records_its_source(straight):
+    from bff_jax import Grid, OccupancyMap
+    from bff_jax.prior_maps import prior_map_from_checkpoint
+
+    occupancy = OccupancyMap.from_occupied(np.zeros((40, 40), bool), resolution=0.05)
+    pm = prior_map_from_checkpoint(straight.run_dir, occupancy, Grid((0, 0), 1.0, (2, 2)), 0.1)
+    assert pm.prior.shape == (2, 2, 8)
+    assert pm.source["checkpoint"].endswith(f"best/{straight.best_epoch}") and pm.source["epoch"] == straight.best_epoch
+    with pytest.raises(ValueError, match="different network configuration"):
+        prior_map_from_checkpoint(straight.run_dir, occupancy, Grid((0, 0), 1.0, (2, 2)), 0.1, net=tiny_config(k=4))
