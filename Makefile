@@ -3,7 +3,7 @@ VENV ?= .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test bench clean
+.PHONY: demo test bench scenes scenes-deps clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -16,6 +16,13 @@ demo: $(STAMP)
 
 test: $(STAMP)
 	$(PY) -m pytest -q
+
+scenes-deps: $(STAMP)
+	$(PY) -m pip install --quiet -e '.[test,scenes]'
+	$(PY) -m pip install --quiet --no-deps 'jupedsim>=1.4,<1.5'
+
+scenes: scenes-deps
+	$(PY) -m experiments.make_scenes
 
 bench: $(STAMP)
 	$(PY) -m experiments.bench_core

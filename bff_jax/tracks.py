@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import gzip
+import io
 import warnings
 from collections.abc import Iterator
 from pathlib import Path
@@ -340,10 +341,11 @@ def write_curated_csv(tracks: Tracks, path: str | Path, length_unit: str = "m") 
     table = np.column_stack(
         [tracks.time, tracks.person_id, tracks.x / scale, tracks.y / scale, tracks.velocity, tracks.motion_angle]
     )
-    xy_format = "%.1f" if length_unit == "mm" else "%.4f"
-    with atomic_path(path) as tmp:
-        opener = gzip.open if path.suffix == ".gz" else open
-        with opener(tmp, "wt") as f:
+    xy_format = "%.0f" if length_unit == "mm" else "%.3f"
+    with atomic_path(path) as tmp, open(tmp, "wb") as raw:
+        # mtime=0 and no file name in the gzip header: the same tracks give the same bytes.
+        binary = gzip.GzipFile(fileobj=raw, mode="wb", mtime=0, filename="") if path.suffix == ".gz" else raw
+        with io.TextIOWrapper(binary, encoding="ascii", newline="\n") as f:
             f.write(",".join(CURATED_COLUMNS) + "\n")
-            np.savetxt(f, table, fmt=["%.3f", "%d", xy_format, xy_format, "%.4f", "%.5f"], delimiter=",")
+            np.savetxt(f, table, fmt=["%.2f", "%d", xy_format, xy_format, "%.3f", "%.4f"], delimiter=",")
     return path

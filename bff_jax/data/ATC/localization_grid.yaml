@@ -1,0 +1,10 @@
+image: localization_grid.pgm
+mode: trinary
+resolution: 0.05
+origin:
+- -42.0
+- -40.0
+- 0.0
+negate: 0
+occupied_thresh: 0.65
+free_thresh: 0.196

@@ -1,0 +1,10 @@
+image: map.pgm
+mode: trinary
+resolution: 0.05
+origin:
+- -58.9
+- -30.75
+- 0.0
+negate: 0
+occupied_thresh: 0.65
+free_thresh: 0.196
