@@ -3,7 +3,7 @@ VENV ?= .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test bench scenes scenes-deps clean
+.PHONY: demo quick test bench scenes scenes-deps clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -12,7 +12,12 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 demo: $(STAMP)
-	$(PY) -m experiments.demo
+	$(PY) -m experiments.train_atc
+	$(PY) -m experiments.transfer_kth
+
+quick: $(STAMP)
+	$(PY) -m experiments.train_atc --preset quick --out runs/quick_atc
+	$(PY) -m experiments.transfer_kth --priors runs/quick_atc --out runs/quick_kth
 
 test: $(STAMP)
 	$(PY) -m pytest -q
@@ -25,7 +30,7 @@ scenes: scenes-deps
 	$(PY) -m experiments.make_scenes
 
 bench: $(STAMP)
-	$(PY) -m experiments.bench_core
+	$(PY) -m experiments.bench
 
 clean:
 	rm -rf $(VENV) runs

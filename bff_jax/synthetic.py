@@ -5,8 +5,12 @@ These walkers follow polylines with noise; they are not a pedestrian model.
 
 from __future__ import annotations
 
+import dataclasses
+from pathlib import Path
+
 import numpy as np
 
+from bff_jax.grid import Grid
 from bff_jax.maps import OccupancyMap
 from bff_jax.tracks import Tracks, motion_angles_from_positions
 
@@ -90,3 +94,51 @@ def walk_routes(
     angle = motion_angles_from_positions(arrays["person_id"], arrays["time"], arrays["x"], arrays["y"])
     keep = np.isfinite(angle)
     return Tracks(**{k: v[keep] for k, v in arrays.items()}, motion_angle=angle[keep], n_dropped=int((~keep).sum()))
+
+
+# An L-shaped corridor, the tiny layout's "unseen" environment.
+L_CORRIDOR_ROUTES = {
+    "west-north": [(0.5, 3.0), (17.0, 3.0), (17.0, 15.5)],
+    "north-west": [(17.0, 15.5), (17.0, 3.0), (0.5, 3.0)],
+}
+
+
+def l_corridor_map(resolution: float = 0.05) -> OccupancyMap:
+    """A 4 m wide corridor going east along y in [1, 5] then north along x in [15, 19]; 20 m x 16 m."""
+    cols, rows = round(20.0 / resolution), round(16.0 / resolution)
+    xx, yy = np.meshgrid((np.arange(cols) + 0.5) * resolution, (np.arange(rows) + 0.5) * resolution)
+    free = ((yy >= 1) & (yy <= 5) & (xx <= 19)) | ((xx >= 15) & (xx <= 19) & (yy >= 1))
+    return OccupancyMap.from_occupied(~free, origin=(0.0, 0.0), resolution=resolution)
+
+
+def write_tiny_layout(out_dir, people: int = 150, seed: int = 0) -> Path:
+    """A small data folder in the published BFF layout, for tests and smoke runs.
+
+    ATC is the T-junction (two days with other route weights), KTH the L-shaped corridor.
+    """
+    from bff_jax import datasets
+    from bff_jax.maps import write_ros_map
+    from bff_jax.tracks import write_curated_csv
+
+    out = Path(out_dir)
+    atc, kth = datasets.ATC_GRID_ORIGIN, datasets.KTH_GRID_ORIGIN
+    write_ros_map(_moved(t_junction_map(), atc), out / "ATC" / "localization_grid.yaml")
+    weights = [
+        {"west-east": 3, "east-west": 3, "south-west": 2, "south-east": 1, "west-south": 1, "east-south": 2},
+        {"west-east": 2, "east-west": 4, "south-west": 1, "south-east": 2, "west-south": 2, "east-south": 1},
+    ]
+    for i, day in enumerate((datasets.ATC_TRAIN_DAY, datasets.ATC_TEST_DAY)):
+        tracks = _shifted(walk_routes(T_JUNCTION_ROUTES, weights[i], people, seed=seed + i), atc)
+        write_curated_csv(tracks, out / "ATC" / "subsampled" / f"atc-{day}_5.csv", length_unit="mm")
+    write_ros_map(_moved(l_corridor_map(), kth), out / "KTH_track" / "map.yaml")
+    tracks = _shifted(walk_routes(L_CORRIDOR_ROUTES, {"west-north": 1, "north-west": 1}, people, seed=seed + 2), kth)
+    write_curated_csv(tracks, out / "KTH_track" / "kth_trajectory_data.csv", length_unit="m")
+    return out
+
+
+def _moved(occupancy: OccupancyMap, origin) -> OccupancyMap:
+    return OccupancyMap(occupancy.values, Grid(origin, occupancy.resolution, occupancy.grid.shape))
+
+
+def _shifted(tracks: Tracks, origin) -> Tracks:
+    return dataclasses.replace(tracks, x=tracks.x + origin[0], y=tracks.y + origin[1])

@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import dataclasses
 import functools
 import io
 import json
+import logging
 from pathlib import Path
 from typing import Any
 
@@ -227,6 +229,7 @@ def fit(
     resume: bool = True,
     progress: bool = True,
     stop_after_epochs: int | None = None,
+    desc: str | None = None,
 ) -> FitResult:
     """Train for config.epochs, checkpointing every epoch; resumes from the last checkpoint.
 
@@ -237,6 +240,7 @@ def fit(
       run_dir: folder for checkpoints/, history.json, history.csv, loss.png.
       resume: continue from run_dir's last checkpoint if there is one.
       stop_after_epochs: return after this many epochs of this call (to test resuming).
+      desc: label of the progress bar (one bar over all steps, with the time left).
 
     Each epoch shuffles with fold_in(key, epoch) and drops the last partial
     batch; the result is deterministic given the seed.
@@ -264,23 +268,24 @@ def fit(
         shuffle_key = jax.random.fold_in(jax.random.key(config.seed), 1)
         best = min((h["val_loss"] for h in history), default=np.inf)
         end = config.epochs if stop_after_epochs is None else min(config.epochs, start + stop_after_epochs)
+        bar = tqdm(total=(end - start) * steps, desc=desc or "training", unit="step", disable=not progress)
         for epoch in range(start, end):
             order = np.asarray(jax.random.permutation(jax.random.fold_in(shuffle_key, epoch), windows.shape[0]))
-            bar = tqdm(range(steps), desc=f"epoch {epoch + 1}/{config.epochs}", unit="step", disable=not progress, leave=False)
             losses = []
-            for i in bar:
+            for i in range(steps):
                 idx = order[i * batch : (i + 1) * batch]
                 state, metrics = step_fn(state, windows[idx], targets[idx])
                 losses.append(float(metrics["loss"]))
-                bar.set_postfix(loss=f"{np.mean(losses):.5f}")
+                bar.set_postfix(epoch=f"{epoch + 1}/{config.epochs}", loss=f"{np.mean(losses):.5f}", refresh=False)
+                bar.update()
             val = evaluate_loss(predict, variables_of(state), val_windows, val_targets, config.eval_batch)
             history.append({"epoch": epoch + 1, "train_loss": float(np.mean(losses)), "val_loss": val, "step": int(state.step)})
             meta = {"epoch": epoch + 1, "net": net.to_dict(), "train": dataclasses.asdict(config), "history": history}
             ckpt.save(epoch + 1, state, meta, is_best=val < best)
             best = min(best, val)
             write_history(history, run_dir)
-            if progress:
-                tqdm.write(f"epoch {epoch + 1}/{config.epochs}: train {history[-1]['train_loss']:.5f}, val {val:.5f}")
+            bar.set_postfix(epoch=f"{epoch + 1}/{config.epochs}", loss=f"{history[-1]['train_loss']:.5f}", val=f"{val:.5f}")
+        bar.close()
         best_epoch = min(history, key=lambda h: h["val_loss"])["epoch"] if history else 0
         return FitResult(state, history, best_epoch, run_dir)
     finally:
@@ -309,6 +314,18 @@ def write_history(history: list[dict], run_dir: Path):
     save_figure(loss_figure(history), run_dir / "loss.png")
 
 
+@contextlib.contextmanager
+def _quiet_absl():
+    """Silence orbax's notices that a read-only manager will not save."""
+    logger = logging.getLogger("absl")
+    level = logger.level
+    logger.setLevel(logging.ERROR)
+    try:
+        yield
+    finally:
+        logger.setLevel(level)
+
+
 def load_variables(checkpoint_dir: str | Path, net: NetConfig | None = None, which: str = "best") -> tuple[NetConfig, dict, dict]:
     """(network config, {'params', 'batch_stats'}, metadata) from a run's checkpoints.
 
@@ -324,7 +341,8 @@ def load_variables(checkpoint_dir: str | Path, net: NetConfig | None = None, whi
         path = path / which
     if not path.is_dir():
         raise ValueError(f"{checkpoint_dir}: no checkpoint folder")
-    manager = ocp.CheckpointManager(path, options=ocp.CheckpointManagerOptions(read_only=True))
+    with _quiet_absl():
+        manager = ocp.CheckpointManager(path, options=ocp.CheckpointManagerOptions(read_only=True))
     try:
         step = manager.latest_step()
         if step is None:

@@ -1,0 +1,266 @@
+"""The paper's experiments as steps: load an environment, train priors, map them, score curves, write results."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import subprocess
+from pathlib import Path
+
+import numpy as np
+
+from bff_jax import datasets, plots
+from bff_jax._io import atomic_path
+from bff_jax.floor_field import floor_field, transition_counts
+from bff_jax.grid import Grid
+from bff_jax.likelihood import FF, UNIFORM, Curves, likelihood_curves
+from bff_jax.maps import OccupancyMap
+from bff_jax.posterior import posterior
+from bff_jax.presets import Settings
+from bff_jax.prior_maps import PriorMap, prior_map_from_checkpoint
+from bff_jax.tracks import Tracks
+from bff_jax.train import FitResult, fit
+from bff_jax.windows import training_pairs, window_scale
+
+PAPER_TABLE_I = {
+    "ATC-S": {"uniform": 0.125, "0.4 m": 0.206, "0.8 m": 0.184, "1 m": 0.189, "upper bound": 0.236},
+    "KTH": {"uniform": 0.125, "0.4 m": 0.126, "0.8 m": 0.138, "1 m": 0.151, "upper bound": 0.193},
+}
+FIG4_SIDE_M = 12.0
+
+
+@dataclasses.dataclass(frozen=True)
+class Environment:
+    """One evaluation environment.
+
+    Attributes:
+      name: "ATC-S" or "KTH" (the paper's names).
+      label: what it is here, for figures.
+      occupancy, grid: the map and the floor-field cells.
+      fit: the tracks whose first n observations build the models.
+      evaluation: the tracks every model is scored on.
+    """
+
+    name: str
+    label: str
+    occupancy: OccupancyMap
+    grid: Grid
+    fit: Tracks
+    evaluation: Tracks
+
+
+def resolution_label(resolution: float) -> str:
+    return f"{resolution:g} m"
+
+
+def data_source(data_dir: Path) -> dict:
+    info = datasets.scenes_info(data_dir)
+    if info is None:
+        return {"kind": "real", "path": str(data_dir)}
+    return {"kind": "simulated scenes", "path": str(data_dir), "seed": info.get("seed"), "simulator": info.get("simulator")}
+
+
+def describe_source(source: dict) -> str:
+    if source["kind"] == "real":
+        return f"data from {source['path']}"
+    return f"embedded simulated scenes ({source['simulator']}, seed {source['seed']}), not the paper's data"
+
+
+def git_commit() -> str:
+    try:
+        out = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, cwd=Path(__file__).parent, timeout=10)
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+    return out.stdout.strip() if out.returncode == 0 else "unknown"
+
+
+def load_atc(data_dir: Path, settings: Settings) -> tuple[Environment, Tracks]:
+    """ATC-S as an environment (models from the test or training day), and the training day."""
+    occupancy = datasets.load_atc_map(data_dir)
+    grid = datasets.floor_field_grid(occupancy, datasets.ATC_GRID_ORIGIN, settings.grid_resolution)
+    train_day = datasets.load_atc_day(data_dir, datasets.ATC_TRAIN_DAY)
+    test_day = datasets.load_atc_day(data_dir, datasets.ATC_TEST_DAY)
+    fit_tracks = test_day if settings.fit_on == "test" else train_day
+    label = "ATC-S (models from " + ("ATC-S itself)" if settings.fit_on == "test" else "the training day ATC-W)")
+    return Environment("ATC-S", label, occupancy, grid, fit_tracks, test_day), train_day
+
+
+def load_kth(data_dir: Path, settings: Settings) -> Environment:
+    occupancy = datasets.load_kth_map(data_dir)
+    grid = datasets.floor_field_grid(occupancy, datasets.KTH_GRID_ORIGIN, settings.grid_resolution)
+    tracks = datasets.load_kth_tracks(data_dir)
+    return Environment("KTH", "KTH (unseen environment)", occupancy, grid, tracks, tracks)
+
+
+def counts_of(grid: Grid, tracks: Tracks, k: int) -> np.ndarray:
+    return np.asarray(transition_counts(grid, tracks.x, tracks.y, tracks.motion_angle, k))
+
+
+def train_prior(
+    occupancy: OccupancyMap, grid: Grid, train_day: Tracks, val_day: Tracks, resolution: float, settings: Settings,
+    run_dir: Path, progress: bool = True,
+) -> FitResult:
+    """Train one prior network on the floor field of `train_day`, validated on `val_day`."""
+    scale = window_scale(resolution, occupancy.resolution)
+    k = settings.net.k
+    train_w, train_t, _ = training_pairs(occupancy, grid, counts_of(grid, train_day, k), scale, settings.net.window)
+    val_w, val_t, _ = training_pairs(occupancy, grid, counts_of(grid, val_day, k), scale, settings.net.window)
+    return fit(settings.net, settings.train, (train_w, train_t), (val_w, val_t), run_dir, progress=progress,
+               desc=f"prior {resolution_label(resolution)}/px")
+
+
+def map_priors(
+    checkpoints: dict[float, Path], env: Environment, out_dir: Path, settings: Settings, expected_net=None,
+    progress: bool = True,
+) -> dict[str, PriorMap]:
+    """Prior maps of the environment for each trained network; npz + PNGs in out_dir."""
+    maps = {}
+    for resolution, run in checkpoints.items():
+        label = resolution_label(resolution)
+        pm = prior_map_from_checkpoint(run, env.occupancy, env.grid, resolution, net=expected_net, progress=progress,
+                                       source={"environment": env.name})
+        stem = f"prior_{env.name.lower().replace('-', '')}_{resolution:g}"
+        pm.save(out_dir / f"{stem}.npz")
+        plots.save_figure(plots.directions_figure(pm.prior, env.grid, f"{env.name} prior, {label}/px"), out_dir / f"{stem}_directions.png")
+        fig = plots.map_of_dynamics_figure({f"{env.name} prior, {label}/px": pm.prior}, env.grid, env.occupancy)
+        plots.save_figure(fig, out_dir / f"{stem}_arrows.png")
+        maps[label] = pm
+    return maps
+
+
+def curve_checkpoints(n_fit: int, settings: Settings) -> np.ndarray:
+    """0, chunk, ... up to max_n; the whole fit set as the last point when it is within max_n."""
+    last = min(settings.max_n, n_fit)
+    n = np.arange(0, last + 1, settings.chunk, dtype=np.int64)
+    if settings.max_n >= n_fit and n[-1] != n_fit:
+        n = np.append(n, n_fit)
+    return n
+
+
+def evaluate(env: Environment, priors: dict[str, PriorMap], settings: Settings) -> Curves:
+    """The paper's curves on one environment: FF, BFF(uniform), BFF(each prior)."""
+    fit_xy = (env.fit.x, env.fit.y, env.fit.motion_angle)
+    eval_xy = (env.evaluation.x, env.evaluation.y, env.evaluation.motion_angle)
+    return likelihood_curves(
+        env.grid, fit_xy, eval_xy, curve_checkpoints(len(env.fit), settings),
+        {label: pm.prior for label, pm in priors.items()}, alpha=settings.alpha, missing=settings.missing, k=settings.net.k,
+    )
+
+
+def curves_record(env: Environment, curves: Curves, settings: Settings, source: dict, priors: dict[str, PriorMap]) -> dict:
+    """The documented JSON schema of a curves file."""
+    return {
+        "schema": "bff_jax.curves/1",
+        "environment": env.name,
+        "label": env.label,
+        "data_source": source,
+        "git_commit": git_commit(),
+        "settings": settings.to_dict(),
+        "priors": {label: pm.source for label, pm in priors.items()},
+        "grid": env.grid.to_dict(),
+        **curves.to_dict(),
+    }
+
+
+def write_json(path: Path, record) -> Path:
+    with atomic_path(path) as tmp:
+        tmp.write_text(json.dumps(record, indent=1))
+    return path
+
+
+def curves_from_record(record: dict) -> Curves:
+    return Curves(
+        n=np.asarray(record["n"]), values={k: np.asarray(v) for k, v in record["L"].items()},
+        upper_bound=record["upper_bound"], alpha=record["alpha"], missing=record["missing"],
+        n_eval=record["n_eval"], n_eval_outside=record["n_eval_outside"], n_fit=record["n_fit"],
+        n_fit_outside=record["n_fit_outside"],
+    )
+
+
+def table_one(records: dict[str, dict]) -> tuple[str, dict]:
+    """Table I (L and % at n = 0 per prior, upper bound) as Markdown and JSON, with the paper's values beside."""
+    rows = {}
+    for env, record in records.items():
+        row = curves_from_record(record).table(0)
+        for name, cell in row.items():
+            key = "uniform" if name == UNIFORM else name.removeprefix("BFF(").removesuffix(")")
+            if name == FF:
+                continue
+            rows.setdefault(key, {})[env] = cell | {"paper_L": PAPER_TABLE_I.get(env, {}).get(key)}
+    envs = list(records)
+    head = "| prior | " + " | ".join(f"{e} L | {e} % | {e} paper L" for e in envs) + " |"
+    lines = [head, "|---|" + "---|" * (3 * len(envs))]
+    for key, cells in rows.items():
+        parts = []
+        for e in envs:
+            c = cells.get(e)
+            if c is None:
+                parts += ["", "", ""]
+                continue
+            paper = "" if c["paper_L"] is None else f"{c['paper_L']:.3f}"
+            parts += [f"{c['L']:.3f}", f"{c['percent']:.1f}", paper]
+        lines.append(f"| {key} | " + " | ".join(parts) + " |")
+    return "\n".join(lines) + "\n", {"n": 0, "rows": rows}
+
+
+def write_table(out_dir: Path, records: dict[str, dict]) -> str:
+    markdown, data = table_one(records)
+    with atomic_path(out_dir / "table1.md") as tmp:
+        tmp.write_text(markdown)
+    write_json(out_dir / "table1.json", data)
+    return markdown
+
+
+def busiest_box(env: Environment, side_m: float = FIG4_SIDE_M) -> tuple[float, float, float, float]:
+    """The side x side metre box (on cell edges) with the most cells observed in the evaluation set."""
+    counts = counts_of(env.grid, env.evaluation, 8).sum(-1)
+    cells = max(1, int(round(side_m / env.grid.resolution)))
+    rows, cols = counts.shape
+    h, w = min(cells, rows), min(cells, cols)
+    seen = np.pad(np.cumsum(np.cumsum(counts > 0, 0), 1), ((1, 0), (1, 0)))
+    window = seen[h:, w:] - seen[:-h, w:] - seen[h:, :-w] + seen[:-h, :-w]
+    r, c = np.unravel_index(np.argmax(window), window.shape)
+    ox, oy = env.grid.origin
+    res = env.grid.resolution
+    return ox + c * res, oy + r * res, ox + (c + w) * res, oy + (r + h) * res
+
+
+def fig4(env: Environment, label: str, prior: PriorMap, settings: Settings, path: Path) -> Path:
+    """The prior, BFF and FF at n = fig4_n, and the gold standard, as arrows over a 12 m x 12 m area."""
+    n = min(settings.fig4_n, len(env.fit))
+    k = settings.net.k
+    counts_n = counts_of(env.grid, env.fit[:n], k)
+    gold = floor_field(counts_of(env.grid, env.evaluation, k))
+    panels = {
+        f"prior ({label}/px)": prior.prior,
+        f"BFF, n = {n:,}": posterior(prior.prior, counts_n, settings.alpha),
+        f"FF, n = {n:,}": floor_field(counts_n),
+        "gold standard (FF of all data)": gold,
+    }
+    fig = plots.map_of_dynamics_figure(panels, env.grid, env.occupancy, box=busiest_box(env), title=env.label)
+    return plots.save_figure(fig, path)
+
+
+def fig3(records: dict[str, dict], path: Path) -> Path:
+    curves = {env: curves_from_record(r) for env, r in records.items()}
+    return plots.save_figure(plots.curves_figure(curves, [r["label"] for r in records.values()]), path)
+
+
+def best_prior(curves: Curves) -> str:
+    """The prior label with the highest L at n = 0."""
+    priors = {k: v for k, v in curves.values.items() if k not in (FF, UNIFORM)}
+    name = max(priors, key=lambda k: priors[k][0])
+    return name.removeprefix("BFF(").removesuffix(")")
+
+
+def summary(title: str, settings: Settings, source: dict, table_md: str, out_dir: Path, files: list[str]) -> str:
+    lines = [
+        f"== {title} ==",
+        f"data: {describe_source(source)}; preset {settings.preset}, alpha {settings.alpha:g}, "
+        f"network window {settings.net.window}, {settings.train.epochs} epochs",
+        "",
+        table_md.rstrip(),
+        "",
+        f"results in {out_dir}/: " + ", ".join(files),
+    ]
+    return "\n".join(lines)

@@ -1,0 +1,127 @@
+"""Both experiment modules end to end with --preset quick on a tiny scene, and their error paths."""
+
+import argparse
+import json
+import shutil
+
+import numpy as np
+import pytest
+
+from bff_jax import presets, synthetic
+from experiments import train_atc, transfer_kth
+
+COMMON = ["--preset", "quick", "--max-n", "100000", "--chunk", "1000", "--no-progress"]
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory):
+    return synthetic.write_tiny_layout(tmp_path_factory.mktemp("data"), people=100)
+
+
+@pytest.fixture(scope="module")
+def atc_run(tiny, tmp_path_factory):
+    out = tmp_path_factory.mktemp("atc")
+    record = train_atc.main(["--data-dir", str(tiny), "--out", str(out), *COMMON])
+    return out, record
+
+
+@pytest.fixture(scope="module")
+def kth_run(tiny, atc_run, tmp_path_factory):
+    out = tmp_path_factory.mktemp("kth")
+    record = transfer_kth.main(["--data-dir", str(tiny), "--out", str(out), "--priors", str(atc_run[0]),
+                                "--max-n", "100000", "--chunk", "1000", "--no-progress"])
+    return out, record
+
+
+def check_curves(record, k=8):
+    assert record["schema"] == "bff_jax.curves/1"
+    for key in ("n", "L", "upper_bound", "alpha", "data_source", "git_commit", "settings", "environment"):
+        assert key in record, key
+    assert set(record["L"]) == {"FF", "BFF(uniform)", "BFF(0.4 m)", "BFF(0.8 m)", "BFF(1 m)"}
+    assert record["L"]["BFF(uniform)"][0] == 1 / k
+    for values in record["L"].values():
+        assert len(values) == len(record["n"]) and max(values) <= 1.0
+    assert record["n"][-1] == record["n_fit"]
+    assert record["L"]["FF"][-1] == pytest.approx(record["upper_bound"], rel=1e-6)
+
+
+def test_train_atc_outputs(atc_run):
+    out, record = atc_run
+    check_curves(record)
+    assert json.loads((out / "curves_atc.json").read_text()) == record
+    assert record["data_source"]["kind"] == "real"  # a folder without scenes.json
+    for name in ("fig3.png", "fig4_atc.png", "table1.md", "table1.json", "settings.json",
+                 "prior_atcs_0.4.npz", "prior_atcs_1_directions.png", "priors/0.8/loss.png"):
+        assert (out / name).stat().st_size > 0, name
+    table = json.loads((out / "table1.json").read_text())
+    assert table["rows"]["uniform"]["ATC-S"]["L"] == 0.125
+    assert "| upper bound |" in (out / "table1.md").read_text()
+
+
+def test_transfer_kth_outputs(kth_run):
+    out, record = kth_run
+    check_curves(record)
+    assert record["environment"] == "KTH"
+    table = json.loads((out / "table1.json").read_text())
+    assert set(table["rows"]["0.4 m"]) == {"ATC-S", "KTH"}
+    for name in ("fig3.png", "fig4_kth.png", "prior_kth_0.8_arrows.png"):
+        assert (out / name).stat().st_size > 0, name
+
+
+def test_fit_on_training_day(tiny, tmp_path):
+    record = train_atc.main(["--data-dir", str(tiny), "--out", str(tmp_path), *COMMON, "--fit-on", "train",
+                             "--resolutions", "1.0", "--epochs", "1"])
+    assert record["settings"]["fit_on"] == "train" and "ATC-W" in record["label"]
+    assert record["L"]["BFF(uniform)"][0] == 0.125
+
+
+def test_missing_data_names_file_and_layout(tmp_path, capsys):
+    with pytest.raises(SystemExit) as err:
+        train_atc.main(["--data-dir", str(tmp_path), "--out", str(tmp_path / "o"), *COMMON])
+    assert err.value.code == 2
+    message = capsys.readouterr().err
+    assert "localization_grid.yaml" in message and "expected layout" in message
+
+
+def test_priors_of_another_network_are_refused(tiny, atc_run, tmp_path, capsys):
+    with pytest.raises(SystemExit) as err:
+        transfer_kth.main(["--data-dir", str(tiny), "--out", str(tmp_path / "a"), "--priors", str(atc_run[0]),
+                           "--preset", "cpu", "--no-progress"])
+    assert err.value.code == 2 and "another network configuration" in capsys.readouterr().err
+    forged = tmp_path / "forged"
+    shutil.copytree(atc_run[0] / "priors", forged / "priors")
+    settings = json.loads((atc_run[0] / "settings.json").read_text())
+    settings["net"]["growth"] = 6
+    (forged / "settings.json").write_text(json.dumps(settings))
+    with pytest.raises(SystemExit) as err:
+        transfer_kth.main(["--data-dir", str(tiny), "--out", str(tmp_path / "b"), "--priors", str(forged), "--no-progress"])
+    assert err.value.code == 2 and "different network configuration" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        transfer_kth.main(["--priors", str(tmp_path / "nothing"), "--no-progress"])
+    assert "holds no trained priors" in capsys.readouterr().err
+
+
+def test_presets_and_overrides():
+    name, why = presets.default_preset()
+    assert name == "cpu" and "CPU" in why
+    parser = argparse.ArgumentParser()
+    presets.add_arguments(parser)
+    args = parser.parse_args(["--preset", "paper", "--epochs", "3", "--resolutions", "0.4,1", "--net", '{"growth": 8}',
+                              "--alpha", "2"])
+    s, why = presets.settings_from_args(args)
+    assert (s.train.epochs, s.resolutions, s.net.growth, s.alpha, s.train.batch_size) == (3, (0.4, 1.0), 8, 2.0, 32)
+    assert s.net.first_filters == 48 and "command line" in why
+    with pytest.raises(ValueError, match="--net"):
+        presets.settings_from_args(parser.parse_args(["--net", '{"depth": 3}']))
+    assert presets.preset("paper").train.epochs == 120
+    with pytest.raises(ValueError, match="unknown preset"):
+        presets.preset("fast")
+
+
+def test_curve_checkpoints_end_at_the_whole_dataset():
+    from bff_jax.pipeline import curve_checkpoints
+
+    s = presets.preset("quick")
+    np.testing.assert_array_equal(curve_checkpoints(4500, s.__class__(**{**s.__dict__, "chunk": 2000})), [0, 2000, 4000, 4500])
+    s = presets.preset("paper")
+    assert curve_checkpoints(254_982, s)[-1] == 140_000 and len(curve_checkpoints(254_982, s)) == 71
