@@ -98,28 +98,31 @@ def counts_of(grid: Grid, tracks: Tracks, k: int) -> np.ndarray:
 
 def train_prior(
     occupancy: OccupancyMap, grid: Grid, train_day: Tracks, val_day: Tracks, resolution: float, settings: Settings,
-    run_dir: Path, progress: bool = True,
+    run_dir: Path, progress: bool = True, unknown: float = 1.0,
 ) -> FitResult:
     """Train one prior network on the floor field of `train_day`, validated on `val_day`."""
     scale = window_scale(resolution, occupancy.resolution)
-    k = settings.net.k
-    train_w, train_t, _ = training_pairs(occupancy, grid, counts_of(grid, train_day, k), scale, settings.net.window)
-    val_w, val_t, _ = training_pairs(occupancy, grid, counts_of(grid, val_day, k), scale, settings.net.window)
+    k, w = settings.net.k, settings.net.window
+    train_w, train_t, _ = training_pairs(occupancy, grid, counts_of(grid, train_day, k), scale, w, unknown=unknown)
+    val_w, val_t, _ = training_pairs(occupancy, grid, counts_of(grid, val_day, k), scale, w, unknown=unknown)
     return fit(settings.net, settings.train, (train_w, train_t), (val_w, val_t), run_dir, progress=progress,
                desc=f"prior {resolution_label(resolution)}/px")
 
 
 def map_priors(
     checkpoints: dict[float, Path], env: Environment, out_dir: Path, settings: Settings, expected_net=None,
-    progress: bool = True,
+    progress: bool = True, unknown: float = 1.0, tag: str = "",
 ) -> dict[str, PriorMap]:
-    """Prior maps of the environment for each trained network; npz + PNGs in out_dir."""
+    """Prior maps of the environment for each trained network; npz + PNGs in out_dir.
+
+    Labels are "<resolution> m" with `tag` appended (e.g. " mall" for priors from another building).
+    """
     maps = {}
     for resolution, run in checkpoints.items():
-        label = resolution_label(resolution)
+        label = resolution_label(resolution) + tag
         pm = prior_map_from_checkpoint(run, env.occupancy, env.grid, resolution, net=expected_net, progress=progress,
-                                       source={"environment": env.name})
-        stem = f"prior_{env.name.lower().replace('-', '')}_{resolution:g}"
+                                       unknown=unknown, source={"environment": env.name, "unknown": unknown})
+        stem = f"prior_{env.name.lower().replace('-', '')}_{resolution:g}{tag.strip().replace(' ', '_')}"
         pm.save(out_dir / f"{stem}.npz")
         plots.save_figure(plots.directions_figure(pm.prior, env.grid, f"{env.name} prior, {label}/px"), out_dir / f"{stem}_directions.png")
         fig = plots.map_of_dynamics_figure({f"{env.name} prior, {label}/px": pm.prior}, env.grid, env.occupancy)
@@ -188,17 +191,16 @@ def table_one(records: dict[str, dict]) -> tuple[str, dict]:
                 continue
             rows.setdefault(key, {})[env] = cell | {"paper_L": PAPER_TABLE_I.get(env, {}).get(key)}
     envs = list(records)
-    head = "| prior | " + " | ".join(f"{e} L | {e} % | {e} paper L" for e in envs) + " |"
-    lines = [head, "|---|" + "---|" * (3 * len(envs))]
+    with_paper = [e in PAPER_TABLE_I for e in envs]
+    head = "| prior | " + " | ".join(f"{e} L | {e} %" + (f" | {e} paper L" if p else "") for e, p in zip(envs, with_paper)) + " |"
+    lines = [head, "|---|" + "---|" * (2 * len(envs) + sum(with_paper))]
     for key, cells in rows.items():
         parts = []
-        for e in envs:
+        for e, p in zip(envs, with_paper):
             c = cells.get(e)
-            if c is None:
-                parts += ["", "", ""]
-                continue
-            paper = "" if c["paper_L"] is None else f"{c['paper_L']:.3f}"
-            parts += [f"{c['L']:.3f}", f"{c['percent']:.1f}", paper]
+            parts += ["", ""] if c is None else [f"{c['L']:.3f}", f"{c['percent']:.1f}"]
+            if p:
+                parts.append("" if c is None or c["paper_L"] is None else f"{c['paper_L']:.3f}")
         lines.append(f"| {key} | " + " | ".join(parts) + " |")
     return "\n".join(lines) + "\n", {"n": 0, "rows": rows}
 
@@ -264,3 +266,13 @@ def summary(title: str, settings: Settings, source: dict, table_md: str, out_dir
         f"results in {out_dir}/: " + ", ".join(files),
     ]
     return "\n".join(lines)
+
+
+def ewap_environment(scene, settings: Settings) -> Environment:
+    """An EWAP scene as an environment: moving observations only, grid from the map's origin."""
+    from bff_jax.ewap import moving
+
+    tracks = moving(scene.tracks)
+    grid = datasets.floor_field_grid(scene.occupancy, scene.occupancy.origin, settings.grid_resolution)
+    name = scene.name.removeprefix("seq_")
+    return Environment(name, f"{name} (ETH walking pedestrians, real)", scene.occupancy, grid, tracks, tracks)

@@ -10,6 +10,7 @@ from matplotlib.figure import Figure
 
 from bff_jax._io import atomic_path
 from bff_jax.directions import bin_vectors
+from bff_jax.floor_field import floor_field, transition_counts
 from bff_jax.grid import Grid
 from bff_jax.likelihood import FF, UNIFORM, Curves
 from bff_jax.maps import OccupancyMap
@@ -135,4 +136,25 @@ def directions_figure(prior, grid: Grid, title: str | None = None) -> Figure:
     fig.colorbar(im, ax=axes.tolist(), shrink=0.8, label="probability")
     if title:
         fig.suptitle(title)
+    return fig
+
+
+def scene_figure(occupancy: OccupancyMap, tracks, title: str, n_people: int = 60, seed: int = 0) -> Figure:
+    """Occupancy map, a sample of trajectories, and the 1 m floor field as arrows."""
+    x0, x1, y0, y1 = occupancy.grid.extent
+    grid = Grid.covering(x0, y0, x1, y1, 1.0)
+    fig = Figure(figsize=(14, 6.5))
+    left, right = fig.subplots(1, 2)
+    rng = np.random.default_rng(seed)
+    people = rng.choice(np.unique(tracks.person_id), size=min(n_people, np.unique(tracks.person_id).size), replace=False)
+    draw_occupancy(left, occupancy)
+    for p in people:
+        sel = tracks.person_id == p
+        order = np.argsort(tracks.time[sel])
+        left.plot(tracks.x[sel][order], tracks.y[sel][order], lw=0.8, alpha=0.8)
+    left.set_title(f"{title}: {len(people)} of {np.unique(tracks.person_id).size} trajectories")
+    draw_occupancy(right, occupancy)
+    ff = floor_field(transition_counts(grid, tracks.x, tracks.y, tracks.motion_angle))
+    draw_arrows(right, ff, grid)
+    right.set_title("floor field at 1 m")
     return fig

@@ -10,7 +10,7 @@ import numpy as np
 
 from bff_jax import datasets, plots
 from bff_jax._io import atomic_path
-from bff_jax.floor_field import floor_field, transition_counts
+from bff_jax.floor_field import transition_counts
 from bff_jax.maps import write_ros_map
 from bff_jax.scenes.crowd import Demand, SimulationReport, simulate
 from bff_jax.scenes.plans import FloorPlan, library_plan, mall_plan, rasterize
@@ -95,8 +95,8 @@ def write_scenes(out_dir: str | Path, seed: int = 0, scale: float = 1.0, figures
         tmp.write_text(json.dumps(info, indent=1))
     if figures_dir is not None:
         figures = Path(figures_dir)
-        plots.save_figure(scene_figure(mall_map, days[datasets.ATC_TRAIN_DAY].tracks, "mall (ATC stand-in), day 1"), figures / "mall.png")
-        plots.save_figure(scene_figure(library_map, tracks, "library (KTH stand-in)"), figures / "library.png")
+        plots.save_figure(plots.scene_figure(mall_map, days[datasets.ATC_TRAIN_DAY].tracks, "mall (ATC stand-in), day 1"), figures / "mall.png")
+        plots.save_figure(plots.scene_figure(library_map, tracks, "library (KTH stand-in)"), figures / "library.png")
     return info
 
 
@@ -115,28 +115,6 @@ def _describe(plan: FloorPlan, occupancy, days: dict[str, Scene], grid_origin) -
             "simulation": dataclasses.asdict(scene.report),
         }
     return out
-
-
-def scene_figure(occupancy, tracks: Tracks, title: str, n_people: int = 60, seed: int = 0):
-    """Occupancy map, a sample of trajectories, and the 1 m floor field as arrows."""
-    from matplotlib.figure import Figure
-
-    grid = datasets.floor_field_grid(occupancy, occupancy.origin)
-    fig = Figure(figsize=(14, 6.5))
-    left, right = fig.subplots(1, 2)
-    rng = np.random.default_rng(seed)
-    people = rng.choice(np.unique(tracks.person_id), size=min(n_people, np.unique(tracks.person_id).size), replace=False)
-    plots.draw_occupancy(left, occupancy)
-    for p in people:
-        sel = tracks.person_id == p
-        order = np.argsort(tracks.time[sel])
-        left.plot(tracks.x[sel][order], tracks.y[sel][order], lw=0.8, alpha=0.8)
-    left.set_title(f"{title}: {n_people} of {np.unique(tracks.person_id).size} trajectories")
-    plots.draw_occupancy(right, occupancy)
-    ff = floor_field(transition_counts(grid, tracks.x, tracks.y, tracks.motion_angle))
-    plots.draw_arrows(right, ff, grid)
-    right.set_title("floor field at 1 m")
-    return fig
 
 
 def _jupedsim_version() -> str:
