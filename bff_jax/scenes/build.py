@@ -18,7 +18,7 @@ from bff_jax.tracks import Tracks, write_curated_csv
 
 MALL_DAYS = {
     datasets.ATC_TRAIN_DAY: Demand(
-        duration_s=1500,
+        duration_s=600,
         entrance_rates={"west": 0.30, "east": 0.25, "north": 0.15, "south": 0.20},
         shop_rate=0.30,
         exit_weights={"west": 1.0, "east": 1.2, "north": 0.6, "south": 0.8},
@@ -26,7 +26,7 @@ MALL_DAYS = {
         browse_probability=0.4,
     ),
     datasets.ATC_TEST_DAY: Demand(
-        duration_s=1700,
+        duration_s=650,
         entrance_rates={"west": 0.22, "east": 0.30, "north": 0.25, "south": 0.12},
         shop_rate=0.40,
         exit_weights={"west": 1.1, "east": 0.8, "north": 1.0, "south": 0.5},
@@ -36,7 +36,7 @@ MALL_DAYS = {
     ),
 }
 LIBRARY_DAY = Demand(
-    duration_s=3000,
+    duration_s=1200,
     entrance_rates={"west": 0.25, "east": 0.20, "stairs": 0.15},
     shop_rate=0.10,
     exit_weights={"west": 1.0, "east": 0.9, "stairs": 0.7},

@@ -31,6 +31,9 @@ class Demand:
       browse_probability: chance of stopping by places on the way.
       max_browse: at most this many places (uniform 1..max_browse).
       browse_weights: place name -> weight (default 1 for places not named).
+      wander_probability: chance of also walking via one or two random
+        points of the walkable area (people who look around, wait for
+        someone, change their mind), so not everybody takes the shortest path.
     """
 
     duration_s: float
@@ -41,6 +44,7 @@ class Demand:
     browse_probability: float = 0.4
     max_browse: int = 3
     browse_weights: dict[str, float] = dataclasses.field(default_factory=dict)
+    wander_probability: float = 0.3
 
 
 @dataclasses.dataclass(frozen=True)
@@ -85,7 +89,7 @@ def simulate(
     demand: Demand,
     seed: int,
     dt: float = 0.05,
-    sample_period: float = 0.5,
+    sample_period: float = 0.2,
     max_age_s: float = 400.0,
     progress: bool = True,
 ) -> tuple[Tracks, SimulationReport]:
@@ -164,6 +168,9 @@ def _add_person(sim, jps, rng, plan, kind, origin, exits, waypoints, exit_weight
     if rng.random() < demand.browse_probability:
         for _ in range(rng.integers(1, demand.max_browse + 1)):
             stages.append(waypoints[_choose(rng, browse_weights)])
+    if rng.random() < demand.wander_probability:
+        for _ in range(rng.integers(1, 3)):
+            stages.insert(rng.integers(0, len(stages) + 1), sim.add_waypoint_stage(_random_point(rng, plan), 1.0))
     stages.append(exits[destination])
     journey = jps.JourneyDescription(stages)
     for a, b in zip(stages[:-1], stages[1:]):
@@ -180,6 +187,15 @@ def _add_person(sim, jps, rng, plan, kind, origin, exits, waypoints, exit_weight
         return sim.add_agent(params)
     except RuntimeError:
         return None
+
+
+def _random_point(rng, plan: FloorPlan, clearance: float = 0.6) -> tuple[float, float]:
+    """A uniform point of the walkable area at least `clearance` from any obstacle."""
+    x0, y0, x1, y1 = plan.walkable.bounds
+    while True:
+        p = (float(rng.uniform(x0, x1)), float(rng.uniform(y0, y1)))
+        if plan.walkable.contains(Point(p).buffer(clearance)):
+            return p
 
 
 def _to_tracks(samples: dict, sample_period: float) -> tuple[Tracks, int]:
