@@ -185,12 +185,3 @@ def tiny_config(**overrides) -> NetConfig:
     """A 2-level, 1-layer, 8-filter network on 16-pixel windows, for tests."""
     base = dict(window=16, first_filters=8, growth=4, down_layers=(1, 1), bottleneck_layers=1, up_layers=(1, 1))
     return NetConfig(**(base | overrides))
-
-
-def describe(config: NetConfig) -> str:
-    return (
-        f"FC-DenseNet window {config.window}, {config.first_filters} first filters, growth {config.growth}, "
-        f"down {list(config.down_layers)}, bottleneck {config.bottleneck_layers}, up {list(config.up_layers)}, "
-        f"{config.upsampling} upsampling, {parameter_count(config):,} parameters"
-    )
-

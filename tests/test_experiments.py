@@ -4,6 +4,7 @@ import argparse
 import json
 import shutil
 
+import jax
 import numpy as np
 import pytest
 
@@ -125,3 +126,17 @@ def test_curve_checkpoints_end_at_the_whole_dataset():
     np.testing.assert_array_equal(curve_checkpoints(4500, s.__class__(**{**s.__dict__, "chunk": 2000})), [0, 2000, 4000, 4500])
     s = presets.preset("paper")
     assert curve_checkpoints(254_982, s)[-1] == 140_000 and len(curve_checkpoints(254_982, s)) == 71
+
+
+def test_shipped_pretrained_priors_load():
+    from bff_jax import datasets, nets, train
+
+    shipped = datasets.pretrained_priors_dir()
+    assert transfer_kth.complete_run(shipped)
+    settings = json.loads((shipped / "settings.json").read_text())
+    assert settings["preset"] == "cpu" and settings["data_source"]["kind"] == "simulated scenes"
+    assert nets.NetConfig.from_dict(settings["net"]) == presets.preset("cpu").net
+    for r in settings["resolutions"]:
+        net, variables, meta = train.load_variables(shipped / "priors" / f"{r:g}")
+        assert net == presets.preset("cpu").net and meta["epoch"] >= 1
+        assert sum(v.size for v in jax.tree_util.tree_leaves(variables["params"])) == nets.parameter_count(net)
