@@ -122,7 +122,8 @@ def map_priors(
         label = resolution_label(resolution) + tag
         pm = prior_map_from_checkpoint(run, env.occupancy, env.grid, resolution, net=expected_net, progress=progress,
                                        unknown=unknown, source={"environment": env.name, "unknown": unknown})
-        stem = f"prior_{env.name.lower().replace('-', '')}_{resolution:g}{tag.strip().replace(' ', '_')}"
+        suffix = "_" + tag.strip().replace(" ", "_") if tag.strip() else ""
+        stem = f"prior_{env.name.lower().replace('-', '')}_{resolution:g}{suffix}"
         pm.save(out_dir / f"{stem}.npz")
         plots.save_figure(plots.directions_figure(pm.prior, env.grid, f"{env.name} prior, {label}/px"), out_dir / f"{stem}_directions.png")
         fig = plots.map_of_dynamics_figure({f"{env.name} prior, {label}/px": pm.prior}, env.grid, env.occupancy)
