@@ -10,6 +10,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from bff_jax._checks import check_alpha, check_points, check_prior
+from bff_jax.alpha import empirical_bayes_alpha
 from bff_jax.directions import _check_k
 from bff_jax.floor_field import count_outside, cumulative_counts, floor_field, transition_counts
 from bff_jax.grid import Grid
@@ -111,17 +112,19 @@ class Curves:
       n_eval: evaluation observations; n_eval_outside of them outside the grid.
       n_fit: observations available for building models; n_fit_outside of
         them outside the grid (never counted).
+      alphas: BFF model name -> (T,) concentration used at each n.
     """
 
     n: np.ndarray
     values: dict[str, np.ndarray]
     upper_bound: float
-    alpha: float
+    alpha: float | str
     missing: str
     n_eval: int
     n_eval_outside: int
     n_fit: int
     n_fit_outside: int
+    alphas: dict[str, np.ndarray] | None = None
 
     def table(self, index: int = 0) -> dict[str, dict[str, float]]:
         """Table I row at n[index]: model -> {"L": ..., "percent": ...}.
@@ -146,6 +149,7 @@ class Curves:
             "n_eval_outside": self.n_eval_outside,
             "n_fit": self.n_fit,
             "n_fit_outside": self.n_fit_outside,
+            "alphas": {name: v.tolist() for name, v in (self.alphas or {}).items()},
         }
 
 
@@ -156,19 +160,19 @@ def percent_of_range(value: float, uniform: float, upper: float) -> float:
 
 
 @jax.jit
-def _curve_sums(cum_counts, eval_counts, priors, alpha):
+def _curve_sums(cum_counts, eval_counts, priors, alphas):
     """Numerators and no-model counts for FF and each prior at each checkpoint.
 
-    cum_counts (T, R, C, k), eval_counts (R, C, k), priors (M, R, C, k).
-    Returns bff (M, T), ff (T,), ff_no_model (T,), upper numerator ().
+    cum_counts (T, R, C, k), eval_counts (R, C, k), priors (M, R, C, k),
+    alphas (M, T). Returns bff (M, T), ff (T,), ff_no_model (T,), upper numerator ().
     """
     e = eval_counts.astype(priors.dtype)
     q = cum_counts.astype(priors.dtype)
 
-    def bff_sum(prior, counts):
+    def bff_sum(prior, counts, alpha):
         return jnp.sum(e * dirichlet_posterior_mean(prior, counts, alpha))
 
-    bff = jax.vmap(lambda p: jax.vmap(lambda c: bff_sum(p, c))(q))(priors)
+    bff = jax.vmap(lambda p, a: jax.vmap(lambda c, at: bff_sum(p, c, at))(q, a))(priors, alphas)
     n_cell = q.sum(axis=-1)
     ff = jax.vmap(lambda c: jnp.sum(e * floor_field(c)))(q)
     e_cell = eval_counts.sum(axis=-1)
@@ -208,13 +212,16 @@ def likelihood_curves(
       fit, evaluation: (x, y, angles) tuples of (n,) arrays (metres, radians).
       checkpoints: (T,) non-decreasing observation counts, e.g. range(0, N, 2000).
       priors: name -> (rows, cols, k) or (k,) prior.
-      alpha: Dirichlet concentration (>= 0).
+      alpha: Dirichlet concentration (>= 0), or "fit" for the empirical-Bayes
+        alpha of each prior at each checkpoint (`bff_jax.alpha.fit_alpha` on
+        the first n observations), reported in `Curves.alphas`.
       missing: policy for observations with no model ("uniform", "skip", "zero").
       k: direction bins.
     """
     _check_missing(missing)
     k = _check_k(k)
-    check_alpha(alpha)
+    if alpha != "fit":
+        check_alpha(alpha)
     fx, fy, fa = check_points(*fit)
     ex, ey, ea = check_points(*evaluation)
     n_eval = int(np.size(ex))
@@ -239,7 +246,13 @@ def likelihood_curves(
     q = cumulative_counts(grid, fx, fy, fa, checkpoints, k)
     e = transition_counts(grid, ex, ey, ea, k)
     n_eval_outside = n_eval - int(e.sum())
-    bff, ff, ff_no_model, upper = jax.device_get(_curve_sums(q, e, jnp.stack(stacked), jnp.asarray(alpha, dtype)))
+    stacked = jnp.stack(stacked)
+    if alpha == "fit":
+        # Empirical Bayes on the first n observations, per prior and checkpoint (n = 0 gives the prior anyway).
+        alphas = jax.vmap(lambda p: jax.vmap(lambda c: empirical_bayes_alpha(p, c))(q.astype(dtype)))(stacked)
+    else:
+        alphas = jnp.full((stacked.shape[0], q.shape[0]), alpha, dtype)
+    bff, ff, ff_no_model, upper = jax.device_get(_curve_sums(q, e, stacked, alphas))
     values = {FF: np.array([_combine(v, n_eval_outside + m, n_eval, missing, k) for v, m in zip(ff, ff_no_model)])}
     for name, row in zip(names, bff):
         values[name] = np.array([_combine(v, n_eval_outside, n_eval, missing, k) for v in row])
@@ -247,10 +260,11 @@ def likelihood_curves(
         n=checkpoints.astype(np.int64),
         values=values,
         upper_bound=_combine(upper, n_eval_outside, n_eval, missing, k),
-        alpha=float(alpha),
+        alpha=alpha if alpha == "fit" else float(alpha),
         missing=missing,
         n_eval=n_eval,
         n_eval_outside=n_eval_outside,
         n_fit=int(np.size(fx)),
         n_fit_outside=count_outside(grid, fx, fy),
+        alphas={name: np.asarray(row, np.float64) for name, row in zip(names, jax.device_get(alphas))},
     )

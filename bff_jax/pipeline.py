@@ -178,6 +178,7 @@ def curves_from_record(record: dict) -> Curves:
         upper_bound=record["upper_bound"], alpha=record["alpha"], missing=record["missing"],
         n_eval=record["n_eval"], n_eval_outside=record["n_eval_outside"], n_fit=record["n_fit"],
         n_fit_outside=record["n_fit_outside"],
+        alphas={k: np.asarray(v) for k, v in record.get("alphas", {}).items()},
     )
 
 

@@ -158,3 +158,21 @@ def scene_figure(occupancy: OccupancyMap, tracks, title: str, n_people: int = 60
     draw_arrows(right, ff, grid)
     right.set_title("floor field at 1 m")
     return fig
+
+
+def uncertainty_figure(variance, information_gain, grid: Grid, occupancy: OccupancyMap | None = None) -> Figure:
+    """Posterior variance (summed over directions) and expected information gain per cell:
+    where the map is least sure, and where one more observed person would teach it most."""
+    fig = Figure(figsize=(12, 5), layout="constrained")
+    for ax, values, title in zip(fig.subplots(1, 2), (variance, information_gain),
+                                 ("posterior variance (sum over directions)", "expected information gain [nats]: collect data here")):
+        im = ax.imshow(np.asarray(values), origin="lower", extent=grid.extent, cmap="magma")
+        if occupancy is not None:
+            walls = np.ma.masked_where(~occupancy.occupied, np.ones(occupancy.grid.shape))
+            ax.imshow(walls, origin="lower", extent=occupancy.grid.extent, cmap="Greys", vmin=0, vmax=1,
+                      interpolation="nearest", alpha=0.6)
+        fig.colorbar(im, ax=ax, shrink=0.8)
+        ax.set_title(title)
+        ax.set_xlabel("x [m]")
+        ax.set_ylabel("y [m]")
+    return fig

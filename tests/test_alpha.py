@@ -1,0 +1,85 @@
+import numpy as np
+import pytest
+
+from bff_jax import Grid, likelihood_curves
+from bff_jax.alpha import (
+    dirichlet_multinomial_log_marginal,
+    entropy_feature,
+    fit_alpha,
+    fit_alpha_heldout,
+    fit_alpha_per_cell,
+)
+from math import lgamma
+
+
+def sample(rng, prior, alpha, n_per_cell):
+    d = np.array([rng.dirichlet(a * p) for a, p in zip(np.broadcast_to(alpha, len(prior)), prior)])
+    return np.array([rng.multinomial(n, di) for n, di in zip(n_per_cell, d)])
+
+
+@pytest.fixture(scope="module")
+def prior():
+    return np.random.default_rng(7).dirichlet(np.full(8, 2.0), 3000)
+
+
+def test_marginal_matches_closed_form(rng):
+    p = rng.dirichlet(np.ones(4), 3)
+    q = rng.integers(0, 6, (3, 4))
+    a = 2.5
+    expected = sum(
+        lgamma(a) - lgamma(q[c].sum() + a) + sum(lgamma(q[c, i] + a * p[c, i]) - lgamma(a * p[c, i]) for i in range(4))
+        for c in range(3)
+    )
+    assert float(dirichlet_multinomial_log_marginal(p, q, a)) == pytest.approx(expected, rel=1e-5)
+
+
+@pytest.mark.parametrize("true_alpha", [2.0, 5.0, 20.0])
+def test_global_alpha_recovered_within_15_percent(prior, true_alpha):
+    rng = np.random.default_rng(int(true_alpha))
+    counts = sample(rng, prior, true_alpha, rng.integers(3, 40, len(prior)))
+    assert fit_alpha(prior, counts) == pytest.approx(true_alpha, rel=0.15)
+    heldout = sample(np.random.default_rng(1), prior, true_alpha, rng.integers(3, 40, len(prior)))
+    assert fit_alpha_heldout(prior, counts, heldout) > 0
+
+
+def test_heldout_alpha_recovered_from_the_same_cells(prior):
+    rng = np.random.default_rng(3)
+    d = np.array([rng.dirichlet(5.0 * p) for p in prior])
+    n = rng.integers(3, 40, len(prior))
+    fit = np.array([rng.multinomial(k, di) for k, di in zip(n, d)])
+    held = np.array([rng.multinomial(k, di) for k, di in zip(n, d)])
+    assert fit_alpha_heldout(prior, fit, held) == pytest.approx(5.0, rel=0.25)
+
+
+def test_per_cell_alpha_recovered(prior):
+    rng = np.random.default_rng(4)
+    feature = rng.random(len(prior))
+    true = np.exp(0.5 + 2.0 * feature)
+    counts = sample(rng, prior, true, rng.integers(3, 40, len(prior)))
+    params, alpha = fit_alpha_per_cell(prior, counts, feature=feature)
+    assert alpha.shape == (len(prior),)
+    assert np.median(np.abs(alpha / true - 1)) < 0.2
+    assert params[1] == pytest.approx(2.0, abs=0.6)
+    assert entropy_feature(np.full((2, 8), 1 / 8)).shape == (2,)
+
+
+def test_bad_input(prior):
+    with pytest.raises(ValueError, match="all zero"):
+        fit_alpha(prior, np.zeros_like(prior))
+    with pytest.raises(ValueError, match="no held-out"):
+        fit_alpha_heldout(prior, np.ones_like(prior), np.zeros_like(prior))
+    with pytest.raises(ValueError, match="sum to 1"):
+        fit_alpha(prior * 2, np.ones_like(prior))
+
+
+def test_curves_with_fitted_alpha(rng):
+    grid = Grid((0.0, 0.0), 1.0, (4, 4))
+    x, y = rng.uniform(0, 4, 3000), rng.uniform(0, 4, 3000)
+    a = np.where(x < 2, 0.0, np.pi) + rng.normal(0, 0.3, 3000)
+    curves = likelihood_curves(grid, (x, y, a), (x, y, a), [0, 100, 1000, 3000], alpha="fit")
+    assert curves.alpha == "fit" and curves.alphas["BFF(uniform)"].shape == (4,)
+    assert curves.values["BFF(uniform)"][0] == 0.125
+    fixed = likelihood_curves(grid, (x, y, a), (x, y, a), [0, 100, 1000, 3000], alpha=5.0)
+    np.testing.assert_array_equal(fixed.alphas["BFF(uniform)"], 5.0)
+    # Sharp flows: the fitted alpha is small and tracks the data faster than alpha = 5.
+    assert curves.values["BFF(uniform)"][1] > fixed.values["BFF(uniform)"][1]

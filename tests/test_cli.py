@@ -1,0 +1,100 @@
+"""Every `bff` command end to end on a small map and tracks, and its error paths."""
+
+import csv
+
+import numpy as np
+import pytest
+
+from bff_jax import cli, datasets, synthetic
+from bff_jax.model_file import load_model, save_model
+
+PRIORS = datasets.pretrained_priors_dir() / "priors" / "1"
+
+
+@pytest.fixture(scope="module")
+def data(tmp_path_factory):
+    return synthetic.write_tiny_layout(tmp_path_factory.mktemp("cli"), people=60)
+
+
+@pytest.fixture(scope="module")
+def prior_file(data, tmp_path_factory):
+    out = tmp_path_factory.mktemp("prior") / "prior.npz"
+    assert cli.main(["prior", "--map", str(data / "KTH_track/map.yaml"), "--checkpoint", str(PRIORS),
+                     "--resolution", "1.0", "--out", str(out), "--png", "--csv", str(out.with_suffix(".csv"))]) == 0
+    return out
+
+
+def test_prior(prior_file):
+    model = load_model(prior_file)
+    assert model.kind == "prior" and model.probabilities.shape == (16, 20, 8) and model.k == 8
+    np.testing.assert_allclose(model.probabilities.sum(-1), 1, atol=1e-5)
+    assert model.provenance["checkpoint"].endswith(tuple("0123456789"))
+    for name in ("prior.png", "prior_directions.png", "prior.csv"):
+        assert (prior_file.parent / name).stat().st_size > 0
+    with open(prior_file.with_suffix(".csv")) as f:
+        rows = list(csv.reader(f))
+    assert rows[0] == ["x", "y", *(f"p{i}" for i in range(8))] and len(rows) == 16 * 20 + 1
+
+
+@pytest.mark.parametrize("alpha_args", [["--alpha", "5"], ["--fit-alpha"]])
+def test_update_evaluate_plot_export(data, prior_file, tmp_path, capsys, alpha_args):
+    tracks = str(data / "KTH_track/kth_trajectory_data.csv")
+    post = tmp_path / "post.npz"
+    assert cli.main(["update", "--prior", str(prior_file), "--tracks", tracks, *alpha_args, "--out", str(post),
+                     "--png", "--map", str(data / "KTH_track/map.yaml")]) == 0
+    model = load_model(post)
+    assert model.kind == "posterior" and set(model.arrays) >= {"prior", "counts", "alpha", "variance", "information_gain"}
+    assert model.provenance["alpha_fitted"] == (alpha_args == ["--fit-alpha"])
+    assert (tmp_path / "post_uncertainty.png").stat().st_size > 0
+    capsys.readouterr()
+    assert cli.main(["evaluate", "--model", str(post), "--tracks", tracks]) == 0
+    out = capsys.readouterr().out
+    assert "average likelihood L =" in out and "| post.npz |" in out
+    assert cli.main(["plot", str(post), "--map", str(data / "KTH_track/map.yaml"), "--out", str(tmp_path / "f.png")]) == 0
+    assert cli.main(["export", str(post), "--out", str(tmp_path / "post.csv")]) == 0
+    assert (tmp_path / "f.png").stat().st_size > 0 and (tmp_path / "post.csv").read_text().startswith("x,y,p0")
+
+
+def test_help_for_each_command(capsys):
+    for command in ("prior", "update", "evaluate", "plot", "export"):
+        with pytest.raises(SystemExit) as err:
+            cli.main([command, "--help"])
+        assert err.value.code == 0
+        assert "usage: bff " + command in capsys.readouterr().out
+
+
+def test_error_paths(data, prior_file, tmp_path, capsys):
+    tracks = str(data / "KTH_track/kth_trajectory_data.csv")
+    assert cli.main(["update", "--prior", str(tmp_path / "none.npz"), "--tracks", tracks, "--out", str(tmp_path / "o.npz")]) == 2
+    assert "no such model file" in capsys.readouterr().err
+    (tmp_path / "bad.csv").write_text("time,person_id,x\n1,2,3\n")
+    assert cli.main(["evaluate", "--model", str(prior_file), "--tracks", str(tmp_path / "bad.csv")]) == 2
+    assert "lacks column" in capsys.readouterr().err
+    far = tmp_path / "far.csv"
+    far.write_text("time,person_id,x,y,velocity,motion_angle\n0,1,500,500,1,0\n")
+    assert cli.main(["update", "--prior", str(prior_file), "--tracks", str(far), "--out", str(tmp_path / "o.npz")]) == 2
+    assert "none of its 1 observations" in capsys.readouterr().err
+    assert cli.main(["prior", "--map", str(tmp_path / "no.yaml"), "--checkpoint", str(PRIORS), "--resolution", "1",
+                     "--out", str(tmp_path / "p.npz")]) == 2
+    assert "no.yaml" in capsys.readouterr().err
+    assert cli.main(["prior", "--map", str(data / "KTH_track/map.yaml"), "--checkpoint", str(PRIORS), "--resolution", "0.33",
+                     "--out", str(tmp_path / "p.npz")]) == 2
+    assert "whole multiple" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        cli.main(["update", "--prior", str(prior_file), "--tracks", tracks, "--alpha", "-1", "--out", str(tmp_path / "o.npz")])
+    (tmp_path / "junk.npz").write_bytes(b"junk")
+    assert cli.main(["export", str(tmp_path / "junk.npz"), "--out", str(tmp_path / "j.csv")]) == 2
+    assert "not a model file" in capsys.readouterr().err
+    assert not (tmp_path / "o.npz").exists() and not (tmp_path / "p.npz").exists()
+
+
+def test_model_file_round_trip(tmp_path):
+    from bff_jax import Grid
+
+    grid = Grid((1.0, 2.0), 0.5, (2, 3))
+    p = np.full((2, 3, 8), 1 / 8)
+    path = save_model(tmp_path / "m.npz", p, grid, "posterior", {"a": 1}, counts=np.ones((2, 3, 8)))
+    m = load_model(path)
+    assert m.grid == grid and m.provenance == {"a": 1} and m.arrays["counts"].shape == (2, 3, 8)
+    with pytest.raises(ValueError, match="do not match grid"):
+        save_model(tmp_path / "x.npz", p[:1], grid, "prior", {})

@@ -1,0 +1,41 @@
+import jax
+import numpy as np
+import pytest
+
+from bff_jax.uncertainty import dirichlet_entropy, expected_information_gain, posterior_variance
+
+
+def test_variance_closed_form_and_monte_carlo(rng):
+    p = rng.dirichlet(np.ones(8))
+    q = rng.integers(0, 5, 8)
+    a = q + 3.0 * p
+    a0 = a.sum()
+    expected = a * (a0 - a) / (a0**2 * (a0 + 1))
+    out = posterior_variance(p, q, 3.0)
+    assert out.shape == (8,)
+    np.testing.assert_allclose(out, expected, rtol=1e-5)
+    samples = rng.dirichlet(a, 200_000)
+    np.testing.assert_allclose(out, samples.var(0), rtol=0.03)
+
+
+def test_entropy_known_values():
+    # Beta(1, 1) is uniform on [0, 1]: entropy 0.
+    assert float(dirichlet_entropy(np.array([0.5, 0.5]), np.zeros(2), 2.0)) == pytest.approx(0.0, abs=1e-6)
+    # Beta(2, 2): log B(2, 2) + (4 - 2) psi(4) - 2 (2 - 1) psi(2) = log(1/6) + 2 (psi(4) - psi(2)), psi(4) - psi(2) = 1/2 + 1/3.
+    got = float(dirichlet_entropy(np.array([0.5, 0.5]), np.zeros(2), 4.0))
+    assert got == pytest.approx(np.log(1 / 6) + 2 * (1 / 2 + 1 / 3), rel=1e-5)
+
+
+def test_information_gain_monte_carlo_and_shapes(rng):
+    p = rng.dirichlet(np.ones(8))
+    q = rng.integers(0, 5, 8)
+    a = q + 2.0 * p
+    d = rng.dirichlet(a, 400_000)
+    m = a / a.sum()
+    mc = -(m * np.log(m)).sum() + (d * np.log(d)).sum(1).mean()
+    assert float(expected_information_gain(p, q, 2.0)) == pytest.approx(mc, rel=0.02)
+    many = expected_information_gain(np.full((3, 4, 8), 1 / 8), rng.integers(0, 9, (3, 4, 8)), 5.0)
+    assert many.shape == (3, 4)
+    few, lots = expected_information_gain(np.full((2, 8), 1 / 8), np.array([np.zeros(8), np.full(8, 100)]), 5.0)
+    assert few > lots > 0  # a cell with no data teaches most
+    assert jax.jit(posterior_variance)(p, q, 1.0).shape == (8,)
