@@ -18,7 +18,7 @@ from bff_jax.model_file import export_csv, load_model, save_model
 from bff_jax.posterior import posterior, uniform_prior
 from bff_jax.prior_maps import prior_map_from_checkpoint
 from bff_jax.tracks import read_atc_raw_csv, read_curated_csv
-from bff_jax.uncertainty import expected_information_gain, posterior_variance
+from bff_jax.uncertainty import dirichlet_entropy, expected_information_gain, posterior_variance
 
 
 def _pair(text: str) -> tuple[float, float]:
@@ -84,12 +84,13 @@ def cmd_update(args):
     alpha = fit_alpha(prior.probabilities, counts) if args.fit_alpha else args.alpha
     post = np.asarray(posterior(prior.probabilities, counts, alpha))
     variance = np.asarray(posterior_variance(prior.probabilities, counts, alpha)).sum(-1)
+    entropy = np.asarray(dirichlet_entropy(prior.probabilities, counts, alpha))
     gain = np.asarray(expected_information_gain(prior.probabilities, counts, alpha))
     provenance = {"prior": str(args.prior), "prior_provenance": prior.provenance, "tracks": str(args.tracks),
                   "alpha": float(alpha), "alpha_fitted": bool(args.fit_alpha), "observations": len(tracks),
                   "observations_on_grid": n_inside, "dropped_non_finite": tracks.n_dropped}
     save_model(args.out, post, prior.grid, "posterior", provenance, prior=prior.probabilities, counts=counts,
-               alpha=np.array(alpha), variance=variance, information_gain=gain)
+               alpha=np.array(alpha), variance=variance, entropy=entropy, information_gain=gain)
     print(f"alpha {alpha:.4g} ({'fitted by empirical Bayes' if args.fit_alpha else 'given'}); "
           f"{n_inside} of {len(tracks)} observations on the grid")
     written = [args.out]
@@ -98,7 +99,7 @@ def cmd_update(args):
         out = Path(args.out)
         fig = plots.map_of_dynamics_figure({f"posterior, alpha {alpha:.3g}": post}, prior.grid, occupancy)
         written.append(plots.save_figure(fig, out.with_suffix(".png")))
-        fig = plots.uncertainty_figure(variance, gain, prior.grid, occupancy)
+        fig = plots.uncertainty_figure(variance, entropy, gain, prior.grid, occupancy)
         written.append(plots.save_figure(fig, out.with_name(out.stem + "_uncertainty.png")))
     if args.csv:
         written.append(export_csv(load_model(args.out), args.csv))

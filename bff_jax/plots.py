@@ -160,12 +160,16 @@ def scene_figure(occupancy: OccupancyMap, tracks, title: str, n_people: int = 60
     return fig
 
 
-def uncertainty_figure(variance, information_gain, grid: Grid, occupancy: OccupancyMap | None = None) -> Figure:
-    """Posterior variance (summed over directions) and expected information gain per cell:
-    where the map is least sure, and where one more observed person would teach it most."""
-    fig = Figure(figsize=(12, 5), layout="constrained")
-    for ax, values, title in zip(fig.subplots(1, 2), (variance, information_gain),
-                                 ("posterior variance (sum over directions)", "expected information gain [nats]: collect data here")):
+def uncertainty_figure(variance, entropy, information_gain, grid: Grid, occupancy: OccupancyMap | None = None) -> Figure:
+    """Per cell: posterior variance (summed over directions), Dirichlet entropy, and expected
+    information gain: where the map is least sure, and where one more observed person would teach it most."""
+    fig = Figure(figsize=(18, 5), layout="constrained")
+    panels = (
+        (variance, "posterior variance (sum over directions)"),
+        (entropy, "Dirichlet entropy [nats]"),
+        (information_gain, "expected information gain [nats]: collect data here"),
+    )
+    for ax, (values, title) in zip(fig.subplots(1, 3), panels):
         im = ax.imshow(np.asarray(values), origin="lower", extent=grid.extent, cmap="magma")
         if occupancy is not None:
             walls = np.ma.masked_where(~occupancy.occupied, np.ones(occupancy.grid.shape))

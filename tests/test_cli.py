@@ -43,7 +43,7 @@ def test_update_evaluate_plot_export(data, prior_file, tmp_path, capsys, alpha_a
     assert cli.main(["update", "--prior", str(prior_file), "--tracks", tracks, *alpha_args, "--out", str(post),
                      "--png", "--map", str(data / "KTH_track/map.yaml")]) == 0
     model = load_model(post)
-    assert model.kind == "posterior" and set(model.arrays) >= {"prior", "counts", "alpha", "variance", "information_gain"}
+    assert model.kind == "posterior" and set(model.arrays) >= {"prior", "counts", "alpha", "variance", "entropy", "information_gain"}
     assert model.provenance["alpha_fitted"] == (alpha_args == ["--fit-alpha"])
     assert (tmp_path / "post_uncertainty.png").stat().st_size > 0
     capsys.readouterr()
