@@ -68,7 +68,6 @@ def table(records: list[dict]) -> str:
         idx = [int(np.argmin(np.abs(n - v))) for v in REPORT_N]
         for name, fixed in r["L_fixed_alpha_5"].items():
             if name == FF:
-                cells = [f"{fixed[i]:.3f} | " for i in idx]
                 lines.append(f"| {r['environment']} | FF | " + " | ".join(f"{fixed[i]:.3f} | -" for i in idx) + " | - | - |")
                 continue
             fitted = r["L_fitted_alpha"][name]
@@ -102,9 +101,8 @@ def main(argv=None):
     envs = [pipeline.load_atc(data_dir, settings)[0], pipeline.load_kth(data_dir, settings)]
     unknown = [1.0, 1.0]
     if args.ewap_dir:
-        eth_settings = settings
         for name in ("eth", "hotel"):
-            envs.append(pipeline.ewap_environment(ewap.load_scene(args.ewap_dir, f"seq_{name}"), eth_settings))
+            envs.append(pipeline.ewap_environment(ewap.load_scene(args.ewap_dir, f"seq_{name}"), settings))
             unknown.append(0.0)
     records, curves = [], {}
     for env, unk in zip(envs, unknown):

@@ -140,3 +140,17 @@ def test_shipped_pretrained_priors_load():
         net, variables, meta = train.load_variables(shipped / "priors" / f"{r:g}")
         assert net == presets.preset("cpu").net and meta["epoch"] >= 1
         assert sum(v.size for v in jax.tree_util.tree_leaves(variables["params"])) == nets.parameter_count(net)
+
+
+def test_alpha_study_on_tiny_scene(tiny, atc_run, tmp_path):
+    from experiments import alpha_study
+
+    records = alpha_study.main(["--priors", str(atc_run[0]), "--data-dir", str(tiny), "--ewap-dir", "",
+                                "--max-n", "4000", "--out", str(tmp_path)])
+    assert [r["environment"] for r in records] == ["ATC-S", "KTH"]
+    for r in records:
+        assert set(r["L_fitted_alpha"]) == set(r["L_fixed_alpha_5"]) - {"FF"}
+        assert r["L_fitted_alpha"]["BFF(uniform)"][0] == 0.125
+        assert all(a > 0 for a in r["alpha_per_n"]["BFF(0.4 m)"])
+        assert r["fitted_on_all_data"]["1 m"]["empirical_bayes"] > 0
+    assert (tmp_path / "alpha_curves.png").stat().st_size > 0 and "| KTH |" in (tmp_path / "alpha_table.md").read_text()
