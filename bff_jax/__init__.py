@@ -8,12 +8,14 @@ from bff_jax.likelihood import (
     LikelihoodReport,
     average_likelihood,
     chunk_checkpoints,
+    curves_from_counts,
     likelihood_curves,
     likelihood_report,
     percent_of_range,
 )
 from bff_jax.maps import OccupancyMap, read_ros_map, write_ros_map
 from bff_jax.posterior import dirichlet_posterior_mean, posterior, uniform_prior
+from bff_jax.streaming import StreamedCounts, stream_counts, stream_curves
 from bff_jax.tracks import (
     Tracks,
     iter_atc_raw_csv,
@@ -30,6 +32,7 @@ __all__ = [
     "Grid",
     "LikelihoodReport",
     "OccupancyMap",
+    "StreamedCounts",
     "Tracks",
     "average_likelihood",
     "bin_centres",
@@ -37,6 +40,7 @@ __all__ = [
     "chunk_checkpoints",
     "count_outside",
     "cumulative_counts",
+    "curves_from_counts",
     "direction_bins",
     "dirichlet_posterior_mean",
     "floor_field",
@@ -52,6 +56,8 @@ __all__ = [
     "read_curated_csv",
     "read_kth_csv",
     "read_ros_map",
+    "stream_counts",
+    "stream_curves",
     "transition_counts",
     "uniform_prior",
     "write_ros_map",

@@ -218,18 +218,39 @@ def likelihood_curves(
       missing: policy for observations with no model ("uniform", "skip", "zero").
       k: direction bins.
     """
-    _check_missing(missing)
     k = _check_k(k)
-    if alpha != "fit":
-        check_alpha(alpha)
     fx, fy, fa = check_points(*fit)
     ex, ey, ea = check_points(*evaluation)
-    n_eval = int(np.size(ex))
-    if n_eval == 0:
-        raise ValueError("likelihood_curves: the evaluation set has no observations")
     checkpoints = np.asarray(checkpoints)
     if checkpoints.size and checkpoints.max() > np.size(fx):
         raise ValueError(f"checkpoints: largest {checkpoints.max()} exceeds the {np.size(fx)} fit observations")
+    return curves_from_counts(
+        cumulative_counts(grid, fx, fy, fa, checkpoints, k), transition_counts(grid, ex, ey, ea, k),
+        checkpoints, grid, int(np.size(ex)), int(np.size(fx)), count_outside(grid, fx, fy), priors, alpha, missing,
+    )
+
+
+def curves_from_counts(
+    cum_counts, eval_counts, checkpoints, grid: Grid, n_eval: int, n_fit: int, n_fit_outside: int,
+    priors: Mapping[str, object] | None = None, alpha: float | str = 5.0, missing: str = "uniform",
+) -> Curves:
+    """`likelihood_curves` from counts already made (e.g. streamed from a file).
+
+    Args:
+      cum_counts: (T, rows, cols, k) counts of the first n_t fit observations.
+      eval_counts: (rows, cols, k) counts of the evaluation set.
+      checkpoints: (T,) the n_t.
+      n_eval: evaluation observations, those off the grid included.
+      n_fit, n_fit_outside: fit observations, and those off the grid.
+    """
+    _check_missing(missing)
+    if alpha != "fit":
+        check_alpha(alpha)
+    if n_eval == 0:
+        raise ValueError("likelihood_curves: the evaluation set has no observations")
+    q = jnp.asarray(cum_counts)
+    e = jnp.asarray(eval_counts)
+    k = e.shape[-1]
     dtype = jnp.result_type(float)
     stacked = [uniform_prior(k, grid.shape)]
     names = [UNIFORM]
@@ -243,8 +264,6 @@ def likelihood_curves(
         except ValueError:
             raise ValueError(f"priors[{name!r}]: shape {prior.shape} does not fit the grid {(*grid.shape, k)}") from None
         names.append(f"BFF({name})")
-    q = cumulative_counts(grid, fx, fy, fa, checkpoints, k)
-    e = transition_counts(grid, ex, ey, ea, k)
     n_eval_outside = n_eval - int(e.sum())
     stacked = jnp.stack(stacked)
     if alpha == "fit":
@@ -257,14 +276,14 @@ def likelihood_curves(
     for name, row in zip(names, bff):
         values[name] = np.array([_combine(v, n_eval_outside, n_eval, missing, k) for v in row])
     return Curves(
-        n=checkpoints.astype(np.int64),
+        n=np.asarray(checkpoints).astype(np.int64),
         values=values,
         upper_bound=_combine(upper, n_eval_outside, n_eval, missing, k),
         alpha=alpha if alpha == "fit" else float(alpha),
         missing=missing,
         n_eval=n_eval,
         n_eval_outside=n_eval_outside,
-        n_fit=int(np.size(fx)),
-        n_fit_outside=count_outside(grid, fx, fy),
+        n_fit=n_fit,
+        n_fit_outside=n_fit_outside,
         alphas={name: np.asarray(row, np.float64) for name, row in zip(names, jax.device_get(alphas))},
     )
