@@ -45,6 +45,14 @@ def augment(key, windows, targets):
     flip_x = jax.random.bernoulli(kx, 0.5, (b,))
     flip_y = jax.random.bernoulli(ky, 0.5, (b,))
     turns = jax.random.randint(kr, (b,), 0, 4)
-    windows = jax.vmap(transform_window)(windows, flip_x, flip_y, turns)
-    targets = jax.vmap(transform_target)(targets, flip_x, flip_y, turns)
-    return windows, targets
+    # Broadcast over the batch rather than vmap, so a batch sharded over devices stays sharded.
+    windows = jnp.where(flip_x[:, None, None, None], windows[:, :, ::-1], windows)
+    windows = jnp.where(flip_y[:, None, None, None], windows[:, ::-1], windows)
+    turned = [windows, *(jnp.rot90(windows, k=-q, axes=(1, 2)) for q in (1, 2, 3))]
+    windows = sum(jnp.where((turns == q)[:, None, None, None], w, 0) for q, w in enumerate(turned))
+    k = targets.shape[-1]
+    # new[j] = old[inverse(j)], with inverse(j) = flips(j - turns * k/4) (flips are their own inverse).
+    j = (jnp.arange(k)[None, :] - turns[:, None] * (k // 4)) % k
+    j = jnp.where(flip_y[:, None], (-j) % k, j)
+    j = jnp.where(flip_x[:, None], (k // 2 - j) % k, j)
+    return windows, jnp.take_along_axis(targets, j, axis=1)

@@ -11,6 +11,8 @@ import pytest  # noqa: E402
 
 jax.config.update("jax_numpy_rank_promotion", "raise")
 jax.config.update("jax_platforms", "cpu")
+# Two host devices, so data parallelism is tested on CPU.
+jax.config.update("jax_num_cpu_devices", 2)
 
 
 @pytest.fixture
