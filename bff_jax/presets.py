@@ -75,6 +75,7 @@ def default_preset() -> tuple[str, str]:
 def add_arguments(parser: argparse.ArgumentParser, training: bool = True):
     """Options shared by the experiment modules; every setting can be overridden."""
     parser.add_argument("--preset", choices=PRESETS, help="paper, cpu or quick (default: paper on GPU/TPU, else cpu)")
+    parser.add_argument("--quick", action="store_const", const="quick", dest="preset", help="the same as --preset quick")
     parser.add_argument("--data-dir", help="folder in the published BFF layout (default: the embedded simulated scenes)")
     parser.add_argument("--out", help="results folder (default runs/<experiment>/)")
     parser.add_argument("--alpha", type=float)

@@ -56,7 +56,7 @@ def test_angles_agree_with_stored_velocities(scenes, name):
 def test_quick_experiment(tmp_path):
     from experiments import transfer_eth
 
-    records = transfer_eth.main(["--data-dir", str(EWAP), "--preset", "quick", "--out", str(tmp_path),
+    records = transfer_eth.main(["--data-dir", str(EWAP), "--quick", "--out", str(tmp_path),
                                  "--resolutions", "1.0", "--no-progress", "--priors", str(tmp_path / "none")])
     record = records["eth"]
     assert record["L"]["BFF(uniform)"][0] == 0.125 and record["n"][-1] == record["n_fit"]
