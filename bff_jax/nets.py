@@ -150,10 +150,10 @@ class FCDenseNet(nn.Module):
             skips.append(x)
             x = TransitionDown(cfg.dropout)(x, train=train)
         _, new = DenseBlock(cfg.bottleneck_layers, cfg.growth, cfg.dropout)(x, train=train)
-        last = len(cfg.up_layers) - 1
-        for i, (layers, skip) in enumerate(zip(cfg.up_layers, reversed(skips))):
+        for layers, skip in zip(cfg.up_layers, reversed(skips)):
             x = jnp.concatenate([TransitionUp(cfg.upsampling)(new), skip], axis=-1)
             x, new = DenseBlock(layers, cfg.growth, cfg.dropout)(x, train=train)
+        # Each up block passes on its new features; the last one's output is all of x.
         x = nn.Conv(cfg.k, (1, 1))(x)
         return nn.softmax(x, axis=-1)
 
