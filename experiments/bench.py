@@ -1,11 +1,12 @@
 """Benchmarks at the paper's scale.
 
-python -m experiments.bench [--sections core,network] [--n-eval 8500000] [--out runs/bench]
+python -m experiments.bench [--sections core,ingest,network] [--n-eval 8500000] [--out runs/bench]
 
 core: synthetic observations on an ATC-sized 1 m grid (60 x 100 cells):
 counts of the evaluation set plus full curves (71 checkpoints of 2000, five
 models: FF, BFF(uniform) and three priors), against a plain per-observation
 Python loop on a subset.
+ingest: reading the curated CSV format, plain and gzip (MB/s, rows/s).
 network: the default FC-DenseNet's train step at batch 32 and prior-map
 inference at batch 256, compile time apart, FLOPs from XLA's cost analysis.
 Writes bench.json and bench.md with machine, versions and command.
@@ -105,6 +106,31 @@ def bench_core(args) -> tuple[list[tuple[str, float, float]], dict]:
     return rows, extra
 
 
+def bench_ingest(args) -> tuple[list[tuple[str, float, float]], dict]:
+    """Reading the curated CSV format, plain and gzip, streamed in 16 MB blocks."""
+    import tempfile
+
+    from bff_jax.tracks import Tracks, iter_curated_csv, write_curated_csv
+
+    x, y, a = synthetic_observations(args.ingest_rows, seed=2)
+    n = len(x)
+    tracks = Tracks(time=np.arange(n) * 0.04, person_id=np.arange(n) // 300, x=x, y=y,
+                    velocity=np.full(n, 1.2), motion_angle=a)
+    rows, extra = [], {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for name in ("plain", "gzip"):
+            path = Path(tmp) / ("obs.csv.gz" if name == "gzip" else "obs.csv")
+            write_curated_csv(tracks, path, length_unit="mm")
+            size = path.stat().st_size
+            t0 = time.perf_counter()
+            read = sum(len(chunk) for chunk in iter_curated_csv(path, "mm"))
+            seconds = time.perf_counter() - t0
+            assert read == n
+            rows.append((f"ingest {name} CSV ({size / 1e6:.0f} MB on disk, {n:,} rows)", float("nan"), seconds))
+            extra[name] = {"bytes": size, "seconds": seconds, "MB_per_s": size / 1e6 / seconds, "rows_per_s": n / seconds}
+    return rows, extra
+
+
 def flops(compiled) -> float:
     cost = compiled.cost_analysis()
     cost = cost[0] if isinstance(cost, list) else cost
@@ -147,7 +173,8 @@ def bench_network(args) -> tuple[list[tuple[str, float, float]], dict]:
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--sections", default="core,network", help="comma-separated: core, network")
+    parser.add_argument("--sections", default="core,ingest,network", help="comma-separated: core, ingest, network")
+    parser.add_argument("--ingest-rows", type=int, default=2_000_000)
     parser.add_argument("--n-eval", type=int, default=8_500_000)
     parser.add_argument("--n-fit", type=int, default=140_000)
     parser.add_argument("--chunk", type=int, default=2000)
@@ -157,7 +184,7 @@ def main(argv=None):
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--out", type=Path, default=Path("runs/bench"))
     args = parser.parse_args(argv)
-    sections = {"core": bench_core, "network": bench_network}
+    sections = {"core": bench_core, "ingest": bench_ingest, "network": bench_network}
     chosen = [s.strip() for s in args.sections.split(",") if s.strip()]
     unknown = set(chosen) - set(sections)
     if unknown:
@@ -187,6 +214,9 @@ def main(argv=None):
     ]
     if "core" in extra:
         lines += ["", f"Curves speed-up over the loop: {extra['core']['speedup_vs_loop']:,.0f}x."]
+    if "ingest" in extra:
+        i = extra["ingest"]
+        lines += ["", "Ingest: " + ", ".join(f"{k} {v['MB_per_s']:.0f} MB/s ({v['rows_per_s'] / 1e6:.2f} M rows/s)" for k, v in i.items()) + "."]
     if "network" in extra:
         n = extra["network"]
         lines += ["", f"Default network: {n['parameters']:,} parameters, {n['inference_flops_per_window'] / 1e9:.2f} "
