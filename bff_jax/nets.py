@@ -7,6 +7,8 @@ import flax.linen as nn
 import jax
 import jax.numpy as jnp
 
+from bff_jax.conv import flax_conv_same
+
 UPSAMPLING = ("nearest", "transposed")
 
 
@@ -71,6 +73,11 @@ class NetConfig:
         return cls(**d)
 
 
+def same_conv(features: int, kernel: tuple[int, int]) -> nn.Conv:
+    """A SAME, stride-1 convolution with the fast CPU kernel gradient of `bff_jax.conv`."""
+    return nn.Conv(features, kernel, padding="SAME", conv_general_dilated=flax_conv_same)
+
+
 class DenseLayer(nn.Module):
     """BatchNorm -> ReLU -> 3x3 convolution (growth filters) -> channel dropout."""
 
@@ -81,7 +88,7 @@ class DenseLayer(nn.Module):
     def __call__(self, x, *, train: bool):
         x = nn.BatchNorm(use_running_average=not train, momentum=0.9, epsilon=1e-5)(x)
         x = nn.relu(x)
-        x = nn.Conv(self.growth, (3, 3), padding="SAME")(x)
+        x = same_conv(self.growth, (3, 3))(x)
         return nn.Dropout(self.dropout, broadcast_dims=(1, 2), deterministic=not train)(x)
 
 
@@ -114,9 +121,22 @@ class TransitionDown(nn.Module):
     def __call__(self, x, *, train: bool):
         x = nn.BatchNorm(use_running_average=not train, momentum=0.9, epsilon=1e-5)(x)
         x = nn.relu(x)
-        x = nn.Conv(x.shape[-1], (1, 1))(x)
+        x = same_conv(x.shape[-1], (1, 1))(x)
         x = nn.Dropout(self.dropout, broadcast_dims=(1, 2), deterministic=not train)(x)
-        return nn.max_pool(x, (2, 2), strides=(2, 2))
+        return max_pool_2x2(x)
+
+
+def max_pool_2x2(x):
+    """2x2 max-pool, stride 2, of (B, H, W, C) with even H and W.
+
+    The same values as `nn.max_pool(x, (2, 2), strides=(2, 2))`, written as a
+    reshape and a max: on CPU its gradient is an elementwise mask, where the
+    reduce-window form builds index tensors and a scatter (measured here:
+    about 0.5 s of a 4.5 s train step). At ties the gradient is shared
+    equally rather than given to one element.
+    """
+    b, h, w, c = x.shape
+    return x.reshape(b, h // 2, 2, w // 2, 2, c).max(axis=(2, 4))
 
 
 class TransitionUp(nn.Module):
@@ -130,32 +150,78 @@ class TransitionUp(nn.Module):
         if self.upsampling == "transposed":
             return nn.ConvTranspose(channels, (3, 3), strides=(2, 2), padding="SAME")(x)
         x = jnp.repeat(jnp.repeat(x, 2, axis=1), 2, axis=2)
-        return nn.relu(nn.Conv(channels, (3, 3), padding="SAME")(x))
+        return nn.relu(same_conv(channels, (3, 3))(x))
 
 
 class FCDenseNet(nn.Module):
-    """Occupancy windows (B, window, window, 1) -> per-pixel direction probabilities (B, window, window, k)."""
+    """Occupancy windows (B, window, window, 1) -> per-pixel direction probabilities (B, window, window, k).
+
+    With centre_only=True the up path computes only the region that feeds the
+    centre pixel (see `up_path_crops`) and the result is (B, k), the centre's
+    probabilities. In inference mode these equal the full output's centre to
+    float rounding; in training mode batch statistics come from the cropped
+    regions, so the two differ. Parameters are the same in both modes.
+    """
 
     config: NetConfig = NetConfig()
 
     @nn.compact
-    def __call__(self, x, *, train: bool):
+    def __call__(self, x, *, train: bool, centre_only: bool = False):
         cfg = self.config
         if x.ndim != 4 or x.shape[1:] != (cfg.window, cfg.window, 1):
             raise ValueError(f"FCDenseNet: expected input (B, {cfg.window}, {cfg.window}, 1), got {x.shape}")
-        x = nn.Conv(cfg.first_filters, (3, 3), padding="SAME")(x)
+        x = same_conv(cfg.first_filters, (3, 3))(x)
         skips = []
         for layers in cfg.down_layers:
             x, _ = DenseBlock(layers, cfg.growth, cfg.dropout)(x, train=train)
             skips.append(x)
             x = TransitionDown(cfg.dropout)(x, train=train)
         _, new = DenseBlock(cfg.bottleneck_layers, cfg.growth, cfg.dropout)(x, train=train)
-        for layers, skip in zip(cfg.up_layers, reversed(skips)):
-            x = jnp.concatenate([TransitionUp(cfg.upsampling)(new), skip], axis=-1)
+        crops = up_path_crops(cfg) if centre_only else [None] * len(skips)
+        offset = 0  # first row (and column) of `new` within its level
+        for layers, skip, crop in zip(cfg.up_layers, reversed(skips), crops):
+            if crop is None:
+                x = jnp.concatenate([TransitionUp(cfg.upsampling)(new), skip], axis=-1)
+            else:
+                (src_lo, src_hi), (lo, hi) = crop
+                up = TransitionUp(cfg.upsampling)(_square(new, src_lo - offset, src_hi - offset))
+                x = jnp.concatenate([_square(up, lo - 2 * src_lo, hi - 2 * src_lo), _square(skip, lo, hi)], axis=-1)
+                offset = lo
             x, new = DenseBlock(layers, cfg.growth, cfg.dropout)(x, train=train)
         # Each up block passes on its new features; the last one's output is all of x.
-        x = nn.Conv(cfg.k, (1, 1))(x)
-        return nn.softmax(x, axis=-1)
+        if centre_only:
+            c = cfg.centre - offset
+            x = x[:, c : c + 1, c : c + 1, :]
+        x = nn.softmax(same_conv(cfg.k, (1, 1))(x), axis=-1)
+        return x[:, 0, 0, :] if centre_only else x
+
+
+def _square(x, lo: int, hi: int):
+    """Rows and columns lo..hi (inclusive) of a (B, H, W, C) tensor."""
+    return x[:, lo : hi + 1, lo : hi + 1, :]
+
+
+def up_path_crops(config: NetConfig) -> list[tuple[tuple[int, int], tuple[int, int]]]:
+    """Per up block, from the coarsest: ((lo, hi) of the features it upsamples, (lo, hi) of its input).
+
+    Ranges are inclusive rows (the same for columns) at the block's own level
+    and the level below. Walking back from the centre pixel at full
+    resolution: a block of L 3x3 layers needs its input L pixels further out;
+    a transition up (3x3 on a 2x nearest upsampling, or a 3x3 stride-2
+    transposed convolution) needs the coarser features covering 2 more
+    pixels. Outside these ranges the cropped up path's SAME padding differs
+    from the full network's, but that never reaches the pixels kept.
+    """
+    levels = len(config.up_layers)
+    need = (config.centre, config.centre)
+    crops = []
+    for level, layers in zip(range(levels), reversed(config.up_layers)):
+        size = config.window >> level
+        block_in = (max(need[0] - layers, 0), min(need[1] + layers, size - 1))
+        coarse = size // 2
+        need = (max((block_in[0] - 2) // 2, 0), min((block_in[1] + 2) // 2, coarse - 1))
+        crops.append((need, block_in))
+    return crops[::-1]
 
 
 def init_variables(config: NetConfig, key, batch: int = 1):
@@ -176,7 +242,7 @@ def parameter_count(config: NetConfig) -> int:
 
 
 def centre_output(probabilities, config: NetConfig):
-    """(B, window, window, k) -> (B, k), the prior of each window's centre cell."""
+    """(B, window, window, k) -> (B, k), the prior of each window's centre cell (full-output mode)."""
     c = config.centre
     return probabilities[:, c, c, :]
 

@@ -1,4 +1,9 @@
-"""Data parallelism: the batch sharded over a mesh with a `data` axis, state replicated.
+"""Data parallelism: work split over a mesh with a `data` axis, state replicated.
+
+Training and prior-map inference take a mesh (`train.fit(..., mesh=)`,
+`train.jitted_train_step`, `train.jitted_predict`, `prior_maps.prior_map`);
+`sharded_likelihood_curves` splits the observations for counting and the
+checkpoints for the curves.
 
 Multi-host: call `jax.distributed.initialize()` on every host first (see the
 JAX docs); `data_mesh()` then spans all hosts' devices and each host feeds
@@ -7,13 +12,18 @@ its share of the global batch.
 
 from __future__ import annotations
 
-import functools
+import dataclasses
+from collections.abc import Mapping
 
 import jax
+import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-from bff_jax.nets import NetConfig
-from bff_jax.train import TrainConfig, make_predict, make_train_step
+from bff_jax._checks import check_points
+from bff_jax.directions import _check_k
+from bff_jax.floor_field import count_outside, cumulative_counts, transition_counts
+from bff_jax.grid import Grid
+from bff_jax.likelihood import Curves, curves_from_counts
 
 DATA = "data"
 
@@ -43,20 +53,44 @@ def check_divisible(batch: int, mesh: Mesh, what: str = "batch"):
         raise ValueError(f"{what} {batch} is not divisible by the {n} devices of the mesh")
 
 
-@functools.lru_cache(maxsize=8)
-def sharded_train_step(net: NetConfig, config: TrainConfig, mesh: Mesh):
-    """The pure train step jitted with the batch split over `data` and the state replicated.
 
-    Batch statistics are means over the whole (global) batch: XLA inserts the
-    cross-device reductions, so the result equals one device's up to float rounding.
+
+def _padded_points(grid: Grid, x, y, angles, n_devices: int):
+    """The points padded to a multiple of n_devices with points off the grid (never counted)."""
+    x, y, angles = (np.asarray(a) for a in (x, y, angles))
+    pad = -x.size % n_devices
+    off_x = grid.origin[0] - grid.resolution  # one cell left of the grid
+    return (np.concatenate([x, np.full(pad, off_x, x.dtype)]), np.concatenate([y, np.full(pad, grid.origin[1], y.dtype)]),
+            np.concatenate([angles, np.zeros(pad, angles.dtype)]))
+
+
+def sharded_likelihood_curves(
+    mesh: Mesh, grid: Grid, fit: tuple, evaluation: tuple, checkpoints, priors: Mapping[str, object] | None = None,
+    alpha: float | str = 5.0, missing: str = "uniform", k: int = 8,
+) -> Curves:
+    """`likelihood.likelihood_curves` with the work split over the mesh's `data` axis.
+
+    Both observation sets are split over the devices for counting (each
+    device scatter-adds its share; XLA sums the partial counts), and the
+    checkpoint axis of the count tensors is split for the curves, so each
+    device evaluates its checkpoints' models for all priors. The result
+    equals `likelihood_curves` (counts exactly, curves to float rounding).
     """
-    rep, data = replicated(mesh), batch_sharding(mesh)
-    return jax.jit(make_train_step(net, config), in_shardings=(rep, data, data), out_shardings=(rep, rep),
-                   donate_argnums=0)
-
-
-@functools.lru_cache(maxsize=8)
-def sharded_predict(net: NetConfig, mesh: Mesh):
-    """Centre-pixel priors with the windows split over `data`, variables replicated."""
-    return jax.jit(make_predict(net), in_shardings=(replicated(mesh), batch_sharding(mesh)),
-                   out_shardings=batch_sharding(mesh))
+    k = _check_k(k)
+    fit, evaluation = check_points(*fit), check_points(*evaluation)
+    checkpoints = np.asarray(checkpoints, np.int64)
+    n_fit, n_eval = int(np.size(fit[0])), int(np.size(evaluation[0]))
+    if checkpoints.size and checkpoints.max() > n_fit:
+        raise ValueError(f"checkpoints: largest {checkpoints.max()} exceeds the {n_fit} fit observations")
+    n_dev = mesh.devices.size
+    data = batch_sharding(mesh)
+    fit_sharded = [jax.device_put(a, data) for a in _padded_points(grid, *fit, n_dev)]
+    eval_sharded = [jax.device_put(a, data) for a in _padded_points(grid, *evaluation, n_dev)]
+    # Padded checkpoints repeat the last; their curves are dropped below.
+    n_t = checkpoints.size
+    padded = np.concatenate([checkpoints, np.full(-n_t % n_dev, checkpoints[-1], np.int64)])
+    cumulative = jax.device_put(cumulative_counts(grid, *fit_sharded, padded, k), data)
+    curves = curves_from_counts(cumulative, transition_counts(grid, *eval_sharded, k), padded, grid, n_eval, n_fit,
+                                count_outside(grid, *fit[:2]), priors, alpha, missing)
+    return dataclasses.replace(curves, n=curves.n[:n_t], values={m: v[:n_t] for m, v in curves.values.items()},
+                               alphas={m: v[:n_t] for m, v in curves.alphas.items()})

@@ -12,7 +12,8 @@ from bff_jax._io import atomic_path
 from bff_jax.grid import Grid
 from bff_jax.maps import OccupancyMap
 from bff_jax.nets import NetConfig
-from bff_jax.train import batched, jitted_predict, load_variables
+from bff_jax.parallel import Mesh
+from bff_jax.train import batch_placer, batched, jitted_predict, load_variables
 from bff_jax.windows import window_scale, windows_at
 
 FORMAT_VERSION = 1
@@ -100,6 +101,7 @@ def prior_map(
     unknown: float = 1.0,
     progress: bool = False,
     source: dict | None = None,
+    mesh: Mesh | None = None,
 ) -> PriorMap:
     """The network's prior at the centre of each cell of `grid` over `occupancy`.
 
@@ -113,6 +115,8 @@ def prior_map(
       input_resolution: metres per network input pixel (0.4, 0.8, 1.0 in the paper).
       cells: "all" or "free" (cells with a free map pixel; others get uniform).
       batch: windows per inference call.
+      mesh: a `bff_jax.parallel.data_mesh()` to split each batch over its
+        devices (batch must divide over them).
     """
     if cells not in ("all", "free"):
         raise ValueError(f"cells: must be 'all' or 'free', got {cells!r}")
@@ -120,9 +124,10 @@ def prior_map(
     mask = np.ones(grid.shape, bool) if cells == "all" else free_cells(occupancy, grid)
     cx, cy = grid.cell_centres()
     rows, cols = np.nonzero(mask)
-    predict = jitted_predict(net)
+    predict = jitted_predict(net, mesh)
+    put = batch_placer(mesh, batch=batch)
     windows = windows_at(occupancy, cx[rows, cols], cy[rows, cols], scale, net.window, unknown)
-    probs = batched(lambda w: predict(variables, w), windows, batch, progress="prior map" if progress else None)
+    probs = batched(lambda w: predict(variables, put(w)), windows, batch, progress="prior map" if progress else None)
     prior = np.full((*grid.shape, net.k), 1.0 / net.k, np.float32)
     if rows.size:
         # Renormalise in float64: softmax outputs sum to 1 only to float32 rounding.

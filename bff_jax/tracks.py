@@ -91,6 +91,9 @@ def _iter_text_blocks(path: Path, chunk_bytes: int) -> Iterator[tuple[int, bytes
         yield line_no, tail + b"\n"
 
 
+_COMMA_TO_SPACE = bytes.maketrans(b",", b" ")
+
+
 def _parse_block(path: Path, first_line: int, block: bytes, n_cols: int) -> np.ndarray:
     """(rows, n_cols) float64 of a block of comma-separated numeric lines.
 
@@ -101,11 +104,10 @@ def _parse_block(path: Path, first_line: int, block: bytes, n_cols: int) -> np.n
     starts = np.concatenate([[0], ends[:-1] + 1])
     length = ends - starts
     length -= (length > 0) & (buf[np.maximum(ends - 1, 0)] == 13)
-    commas = np.bincount(np.searchsorted(ends, np.flatnonzero(buf == 44)), minlength=ends.size)
     blank = length == 0
-    wrong = ~blank & (commas != n_cols - 1)
-    if wrong.any():
-        i = int(np.argmax(wrong))
+    if not _fields_ok(np.flatnonzero(buf == 44), starts[~blank], ends[~blank], n_cols):
+        commas = np.bincount(np.searchsorted(ends, np.flatnonzero(buf == 44)), minlength=ends.size)
+        i = int(np.argmax(~blank & (commas != n_cols - 1)))
         line = block[starts[i] : ends[i]]
         raise ValueError(
             f"{path}, line {first_line + i}: expected {n_cols} comma-separated fields, "
@@ -113,12 +115,27 @@ def _parse_block(path: Path, first_line: int, block: bytes, n_cols: int) -> np.n
         )
     n_rows = int((~blank).sum())
     try:
-        flat = np.fromstring(block.replace(b",", b" "), sep=" ")
+        flat = np.fromstring(block.translate(_COMMA_TO_SPACE), sep=" ")
     except ValueError:
         flat = None
     if flat is None or flat.size != n_rows * n_cols:
         _raise_non_numeric(path, first_line, block)
     return flat.reshape(n_rows, n_cols)
+
+
+def _fields_ok(commas: np.ndarray, starts: np.ndarray, ends: np.ndarray, n_cols: int) -> bool:
+    """Whether every (non-blank) line holds exactly n_cols - 1 of the sorted comma positions.
+
+    If the total is right and the i-th group of n_cols - 1 commas lies within
+    line i for every i, each line has at least n_cols - 1 and so exactly that.
+    """
+    per_line = n_cols - 1
+    if commas.size != per_line * starts.size:
+        return False
+    if per_line == 0 or starts.size == 0:
+        return True
+    groups = commas.reshape(starts.size, per_line)
+    return bool(np.all(groups[:, 0] >= starts) and np.all(groups[:, -1] < ends))
 
 
 def _raise_non_numeric(path: Path, first_line: int, block: bytes):

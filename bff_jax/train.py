@@ -23,12 +23,18 @@ from tqdm.auto import tqdm
 from bff_jax._io import atomic_path
 from bff_jax.augment import augment
 from bff_jax.nets import FCDenseNet, NetConfig, centre_output, init_variables
+from bff_jax.parallel import Mesh, batch_sharding, check_divisible, replicated
 from bff_jax.plots import loss_figure, save_figure
 
 
 @dataclasses.dataclass(frozen=True)
 class TrainConfig:
-    """Optimisation settings; the defaults are the paper's (120 epochs, Adam 1e-3, batch 32, MSE)."""
+    """Optimisation settings; the defaults are the paper's (120 epochs, Adam 1e-3, batch 32, MSE).
+
+    centre_only trains through the cropped up path (`FCDenseNet(centre_only=True)`):
+    the loss and gradients are those of the centre pixel as before, but batch
+    statistics come from the cropped regions instead of whole windows.
+    """
 
     epochs: int = 120
     batch_size: int = 32
@@ -37,6 +43,7 @@ class TrainConfig:
     augment: bool = True
     eval_batch: int = 256
     keep_last: int = 3
+    centre_only: bool = False
 
     def __post_init__(self):
         if self.epochs < 1 or self.batch_size < 1 or self.eval_batch < 1 or self.keep_last < 1:
@@ -95,10 +102,13 @@ def make_train_step(net: NetConfig, config: TrainConfig):
                 {"params": params, "batch_stats": state.batch_stats},
                 windows,
                 train=True,
+                centre_only=config.centre_only,
                 rngs={"dropout": dropout_key},
                 mutable=["batch_stats"],
             )
-            loss = jnp.mean((centre_output(probs, net) - targets) ** 2)
+            if not config.centre_only:
+                probs = centre_output(probs, net)
+            loss = jnp.mean((probs - targets) ** 2)
             return loss, updates["batch_stats"]
 
         (loss, batch_stats), grads = jax.value_and_grad(loss_fn, has_aux=True)(state.params)
@@ -115,21 +125,54 @@ def make_train_step(net: NetConfig, config: TrainConfig):
 
 
 @functools.lru_cache(maxsize=8)
-def jitted_train_step(net: NetConfig, config: TrainConfig):
-    """make_train_step jitted with the state donated, one per configuration."""
-    return jax.jit(make_train_step(net, config), donate_argnums=0)
+def jitted_train_step(net: NetConfig, config: TrainConfig, mesh: Mesh | None = None):
+    """make_train_step jitted with the state donated, one per configuration and mesh.
+
+    With a mesh (`bff_jax.parallel.data_mesh`), the batch is split over its
+    `data` axis and the state replicated. Batch statistics are means over the
+    whole (global) batch: XLA inserts the cross-device reductions, so the
+    result equals one device's up to float rounding.
+    """
+    step = make_train_step(net, config)
+    if mesh is None:
+        return jax.jit(step, donate_argnums=0)
+    rep, data = replicated(mesh), batch_sharding(mesh)
+    return jax.jit(step, in_shardings=(rep, data, data), out_shardings=(rep, rep), donate_argnums=0)
 
 
 @functools.lru_cache(maxsize=8)
-def jitted_predict(net: NetConfig):
-    return jax.jit(make_predict(net))
+def jitted_predict(net: NetConfig, mesh: Mesh | None = None):
+    """make_predict jitted; with a mesh, windows split over `data` and variables replicated."""
+    if mesh is None:
+        return jax.jit(make_predict(net))
+    return jax.jit(make_predict(net), in_shardings=(replicated(mesh), batch_sharding(mesh)),
+                   out_shardings=batch_sharding(mesh))
 
 
-def make_predict(net: NetConfig):
-    """A pure `predict(variables, windows) -> (B, k)` centre-pixel priors in inference mode."""
+def batch_placer(mesh: Mesh | None, **batch_sizes: int):
+    """A function putting arrays split over the mesh's `data` axis (identity without a mesh).
+
+    Checks that every named batch size divides over the mesh's devices.
+    """
+    if mesh is None:
+        return lambda a: a
+    for name, size in batch_sizes.items():
+        check_divisible(size, mesh, name)
+    sharding = batch_sharding(mesh)
+    return lambda a: jax.device_put(a, sharding)
+
+
+def make_predict(net: NetConfig, centre_only: bool = True):
+    """A pure `predict(variables, windows) -> (B, k)` centre-pixel priors in inference mode.
+
+    centre_only (the default) runs the cropped up path; False runs the full
+    network and takes its centre pixel (the same numbers, slower).
+    """
     model = FCDenseNet(net)
 
     def predict(variables, windows):
+        if centre_only:
+            return model.apply(variables, windows, train=False, centre_only=True)
         return centre_output(model.apply(variables, windows, train=False), net)
 
     return predict
@@ -230,6 +273,7 @@ def fit(
     progress: bool = True,
     stop_after_epochs: int | None = None,
     desc: str | None = None,
+    mesh: Mesh | None = None,
 ) -> FitResult:
     """Train for config.epochs, checkpointing every epoch; resumes from the last checkpoint.
 
@@ -241,6 +285,9 @@ def fit(
       resume: continue from run_dir's last checkpoint if there is one.
       stop_after_epochs: return after this many epochs of this call (to test resuming).
       desc: label of the progress bar (one bar over all steps, with the time left).
+      mesh: a `bff_jax.parallel.data_mesh()` to train data-parallel over its
+        devices (batch_size and eval_batch must divide over them); the
+        results equal one device's to float rounding.
 
     Each epoch shuffles with fold_in(key, epoch) and drops the last partial
     batch; the result is deterministic given the seed.
@@ -258,12 +305,16 @@ def fit(
         latest = ckpt.latest_epoch() if resume else None
         if latest is not None:
             state, meta = restore_state(ckpt.last, latest, net, config)
-            if dict(meta["train"], epochs=config.epochs) != dataclasses.asdict(config):
+            saved = dataclasses.asdict(TrainConfig()) | meta["train"] | {"epochs": config.epochs}
+            if saved != dataclasses.asdict(config):
                 raise ValueError(f"{run_dir}: checkpoint was made with other training settings {meta['train']}")
             history, start = meta["history"], latest
-        step_fn = jitted_train_step(net, config)
-        predict = jitted_predict(net)
+        step_fn = jitted_train_step(net, config, mesh)
+        predict = jitted_predict(net, mesh)
         batch = min(config.batch_size, windows.shape[0])
+        put = batch_placer(mesh, batch_size=batch, eval_batch=config.eval_batch)
+        if mesh is not None:
+            state = jax.device_put(state, replicated(mesh))
         steps = windows.shape[0] // batch
         shuffle_key = jax.random.fold_in(jax.random.key(config.seed), 1)
         best = min((h["val_loss"] for h in history), default=np.inf)
@@ -274,11 +325,12 @@ def fit(
             losses = []
             for i in range(steps):
                 idx = order[i * batch : (i + 1) * batch]
-                state, metrics = step_fn(state, windows[idx], targets[idx])
+                state, metrics = step_fn(state, put(windows[idx]), put(targets[idx]))
                 losses.append(float(metrics["loss"]))
                 bar.set_postfix(epoch=f"{epoch + 1}/{config.epochs}", loss=f"{np.mean(losses):.5f}", refresh=False)
                 bar.update()
-            val = evaluate_loss(predict, variables_of(state), val_windows, val_targets, config.eval_batch)
+            val = evaluate_loss(lambda v, w: predict(v, put(w)), variables_of(state), val_windows, val_targets,
+                                config.eval_batch)
             history.append({"epoch": epoch + 1, "train_loss": float(np.mean(losses)), "val_loss": val, "step": int(state.step)})
             meta = {"epoch": epoch + 1, "net": net.to_dict(), "train": dataclasses.asdict(config), "history": history}
             ckpt.save(epoch + 1, state, meta, is_best=val < best)

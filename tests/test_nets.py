@@ -1,9 +1,12 @@
+import flax.linen as nn
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from bff_jax.nets import FCDenseNet, NetConfig, abstract_variables, centre_output, init_variables, parameter_count, tiny_config
+from bff_jax import nets
+from bff_jax.nets import (FCDenseNet, NetConfig, abstract_variables, centre_output, init_variables, max_pool_2x2,
+                          parameter_count, tiny_config, up_path_crops)
 
 PAPER_PARAMETERS = 1_375_352
 
@@ -86,3 +89,89 @@ def test_bad_input_shape(tiny):
     cfg, variables, _ = tiny
     with pytest.raises(ValueError, match=r"expected input \(B, 16, 16, 1\)"):
         FCDenseNet(cfg).apply(variables, jnp.zeros((1, 32, 32, 1)), train=False)
+
+
+def with_random_batch_stats(variables, key):
+    """Inference-mode batch norm that is not the identity: means ~ N(0, 0.2), variances in [0.5, 1.5]."""
+    flat, tree = jax.tree_util.tree_flatten_with_path(variables["batch_stats"])
+    keys = jax.random.split(key, len(flat))
+    stats = [0.5 + jax.random.uniform(k, a.shape) if "var" in str(path[-1]) else 0.2 * jax.random.normal(k, a.shape)
+             for (path, a), k in zip(flat, keys)]
+    return {"params": variables["params"], "batch_stats": jax.tree_util.tree_unflatten(tree, stats)}
+
+
+CENTRE_CONFIGS = {
+    "tiny": tiny_config(),
+    "tiny-transposed": tiny_config(upsampling="transposed"),
+    "three-levels": tiny_config(window=32, down_layers=(2, 1, 1), up_layers=(1, 1, 2)),
+}
+
+
+def full_and_centre(cfg, rng):
+    variables = with_random_batch_stats(init_variables(cfg, jax.random.key(0)), jax.random.key(1))
+    x = jnp.asarray(rng.random((3, cfg.window, cfg.window, 1)) < 0.4, jnp.float32)
+    model = FCDenseNet(cfg)
+    full = jax.jit(lambda v, x: centre_output(model.apply(v, x, train=False), cfg))(variables, x)
+    centre = jax.jit(lambda v, x: model.apply(v, x, train=False, centre_only=True))(variables, x)
+    return full, centre
+
+
+@pytest.mark.parametrize("name", sorted(CENTRE_CONFIGS))
+def test_centre_only_equals_full_network_in_inference(name, rng):
+    full, centre = full_and_centre(CENTRE_CONFIGS[name], rng)
+    assert centre.shape == (3, 8) and centre.dtype == jnp.float32
+    assert float(jnp.std(full, axis=0).max()) > 1e-3  # the windows give different priors
+    np.testing.assert_allclose(centre, full, rtol=1e-5, atol=1e-6)
+
+
+def test_centre_only_needs_its_whole_crop(rng, monkeypatch):
+    """One pixel less of context at full resolution changes the result: the crop is not oversized."""
+    cfg = CENTRE_CONFIGS["tiny"]
+    exact = up_path_crops(cfg)
+    shrunk = exact[:-1] + [(exact[-1][0], (exact[-1][1][0] + 1, exact[-1][1][1] - 1))]
+    monkeypatch.setattr(nets, "up_path_crops", lambda _: shrunk)
+    full, centre = full_and_centre(cfg, rng)
+    assert not np.allclose(centre, full, rtol=1e-5, atol=1e-6)
+
+
+def test_up_path_crops_of_the_default_network():
+    crops = up_path_crops(NetConfig())
+    assert len(crops) == 5
+    # Full resolution: the centre (32) plus 4 pixels for the block's 4 layers; 32 x 32: 13..19 plus 4.
+    assert crops[-1] == ((13, 19), (28, 36))
+    assert crops[-2] == ((3, 12), (9, 23))
+    assert crops[0] == ((0, 1), (0, 3))  # coarse levels are needed whole
+
+
+def test_centre_only_default_network_shape_without_compiling():
+    cfg = NetConfig()
+    out = jax.eval_shape(lambda v, x: FCDenseNet(cfg).apply(v, x, train=False, centre_only=True),
+                         abstract_variables(cfg), jnp.zeros((2, 64, 64, 1)))
+    assert out.shape == (2, 8) and out.dtype == jnp.float32
+
+
+def test_centre_only_training_uses_cropped_statistics(tiny, rng):
+    cfg, variables, _ = tiny
+    x = jnp.asarray(rng.random((4, 16, 16, 1)) < 0.4, jnp.float32)
+
+    def run(centre_only):
+        return FCDenseNet(cfg).apply(variables, x, train=True, centre_only=centre_only,
+                                     rngs={"dropout": jax.random.key(3)}, mutable=["batch_stats"])
+
+    (full, full_stats), (centre, centre_stats) = jax.jit(lambda: run(False))(), jax.jit(lambda: run(True))()
+    assert centre.shape == (4, 8)
+    assert jax.tree_util.tree_structure(full_stats) == jax.tree_util.tree_structure(centre_stats)
+    # The last up block sees a crop, so its statistics differ; the down path sees whole windows in both.
+    last_up = f"DenseBlock_{len(cfg.down_layers) * 2}"
+    assert not np.allclose(full_stats["batch_stats"][last_up]["DenseLayer_0"]["BatchNorm_0"]["mean"],
+                           centre_stats["batch_stats"][last_up]["DenseLayer_0"]["BatchNorm_0"]["mean"])
+    np.testing.assert_allclose(full_stats["batch_stats"]["DenseBlock_0"]["DenseLayer_0"]["BatchNorm_0"]["mean"],
+                               centre_stats["batch_stats"]["DenseBlock_0"]["DenseLayer_0"]["BatchNorm_0"]["mean"],
+                               rtol=1e-6)
+
+
+def test_max_pool_2x2_matches_flax(rng):
+    x = jnp.asarray(rng.normal(size=(2, 6, 4, 3)), jnp.float32)
+    out = max_pool_2x2(x)
+    assert out.shape == (2, 3, 2, 3)
+    np.testing.assert_array_equal(out, nn.max_pool(x, (2, 2), strides=(2, 2)))

@@ -88,6 +88,9 @@ def test_non_finite_rows_dropped_and_counted(tmp_path):
     [
         (HEADER + "0,1,1,2,1\n", "line 2: expected 6 comma-separated fields, found 5"),
         (HEADER + "0,1,1,2,1,0.5\n0,1,1,2,1,0.5,7\n", "line 3: expected 6"),
+        # The right number of commas in the block, but one line too many and the next too few.
+        (HEADER + "0,1,1,2,1,0.5\n0,1,1,2,1,0.5,7\n0,1,1,2,1\n", "line 3: expected 6 comma-separated fields, found 7"),
+        (HEADER + "0,1,1,2,1\n\n0,1,1,2,1,0.5,7\n", "line 2: expected 6 comma-separated fields, found 5"),
         (HEADER + "0,1,1,2,1,0.5\n0,1,abc,2,1,0.5\n", "line 3: non-numeric field 'abc'"),
         (HEADER + "0,1,,2,1,0.5\n", "line 2: empty field"),
         ("time,person_id,x,velocity,motion_angle\n1,2,3,4,5\n", "lacks column.*y"),
