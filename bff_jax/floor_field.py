@@ -45,6 +45,19 @@ def transition_counts(grid: Grid, x, y, angles, k: int = 8):
     return _transition_counts(grid, x, y, angles, k)
 
 
+def pad_off_grid(grid: Grid, x, y, angles, multiple: int):
+    """NumPy x, y, angles padded to a multiple of `multiple` with points one cell left of the grid.
+
+    The padding is never counted, so counts are unchanged; it lets jitted
+    counting see a few shapes (streamed chunks) or split evenly (devices).
+    """
+    x, y, angles = (np.asarray(a) for a in (x, y, angles))
+    pad = -x.size % multiple
+    return (np.concatenate([x, np.full(pad, grid.origin[0] - grid.resolution, x.dtype)]),
+            np.concatenate([y, np.full(pad, grid.origin[1], y.dtype)]),
+            np.concatenate([angles, np.zeros(pad, angles.dtype)]))
+
+
 def count_outside(grid: Grid, x, y) -> int:
     """Number of points outside the grid."""
     _, _, inside = grid.cell_index(x, y)

@@ -21,7 +21,7 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from bff_jax._checks import check_points
 from bff_jax.directions import _check_k
-from bff_jax.floor_field import count_outside, cumulative_counts, transition_counts
+from bff_jax.floor_field import count_outside, cumulative_counts, pad_off_grid, transition_counts
 from bff_jax.grid import Grid
 from bff_jax.likelihood import Curves, curves_from_counts
 
@@ -55,15 +55,6 @@ def check_divisible(batch: int, mesh: Mesh, what: str = "batch"):
 
 
 
-def _padded_points(grid: Grid, x, y, angles, n_devices: int):
-    """The points padded to a multiple of n_devices with points off the grid (never counted)."""
-    x, y, angles = (np.asarray(a) for a in (x, y, angles))
-    pad = -x.size % n_devices
-    off_x = grid.origin[0] - grid.resolution  # one cell left of the grid
-    return (np.concatenate([x, np.full(pad, off_x, x.dtype)]), np.concatenate([y, np.full(pad, grid.origin[1], y.dtype)]),
-            np.concatenate([angles, np.zeros(pad, angles.dtype)]))
-
-
 def sharded_likelihood_curves(
     mesh: Mesh, grid: Grid, fit: tuple, evaluation: tuple, checkpoints, priors: Mapping[str, object] | None = None,
     alpha: float | str = 5.0, missing: str = "uniform", k: int = 8,
@@ -84,8 +75,8 @@ def sharded_likelihood_curves(
         raise ValueError(f"checkpoints: largest {checkpoints.max()} exceeds the {n_fit} fit observations")
     n_dev = mesh.devices.size
     data = batch_sharding(mesh)
-    fit_sharded = [jax.device_put(a, data) for a in _padded_points(grid, *fit, n_dev)]
-    eval_sharded = [jax.device_put(a, data) for a in _padded_points(grid, *evaluation, n_dev)]
+    fit_sharded = [jax.device_put(a, data) for a in pad_off_grid(grid, *fit, n_dev)]
+    eval_sharded = [jax.device_put(a, data) for a in pad_off_grid(grid, *evaluation, n_dev)]
     # Padded checkpoints repeat the last; their curves are dropped below.
     n_t = checkpoints.size
     padded = np.concatenate([checkpoints, np.full(-n_t % n_dev, checkpoints[-1], np.int64)])

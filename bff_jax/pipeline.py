@@ -15,6 +15,7 @@ from bff_jax.floor_field import floor_field, transition_counts
 from bff_jax.grid import Grid
 from bff_jax.likelihood import FF, UNIFORM, Curves, likelihood_curves
 from bff_jax.maps import OccupancyMap
+from bff_jax.parallel import data_mesh
 from bff_jax.posterior import posterior
 from bff_jax.presets import Settings
 from bff_jax.prior_maps import PriorMap, prior_map_from_checkpoint
@@ -105,8 +106,9 @@ def train_prior(
     k, w = settings.net.k, settings.net.window
     train_w, train_t, _ = training_pairs(occupancy, grid, counts_of(grid, train_day, k), scale, w, unknown=unknown)
     val_w, val_t, _ = training_pairs(occupancy, grid, counts_of(grid, val_day, k), scale, w, unknown=unknown)
+    mesh = data_mesh() if settings.data_parallel else None
     return fit(settings.net, settings.train, (train_w, train_t), (val_w, val_t), run_dir, progress=progress,
-               desc=f"prior {resolution_label(resolution)}/px")
+               desc=f"prior {resolution_label(resolution)}/px", mesh=mesh)
 
 
 def map_priors(

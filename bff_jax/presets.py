@@ -30,6 +30,8 @@ class Settings:
       missing: metric policy for observations without a model.
       fig4_n: n of the BFF and FF panels of Fig. 4.
       grid_resolution: floor-field cell size in metres.
+      data_parallel: train with the batch split over all devices
+        (`bff_jax.parallel.data_mesh`).
     """
 
     preset: str
@@ -43,6 +45,7 @@ class Settings:
     missing: str = "uniform"
     fig4_n: int = 10_000
     grid_resolution: float = 1.0
+    data_parallel: bool = False
 
     def to_dict(self) -> dict:
         d = dataclasses.asdict(self)
@@ -91,6 +94,10 @@ def add_arguments(parser: argparse.ArgumentParser, training: bool = True):
         parser.add_argument("--batch-size", type=int)
         parser.add_argument("--learning-rate", type=float)
         parser.add_argument("--seed", type=int)
+        parser.add_argument("--centre-only-training", action="store_const", const=True, dest="centre_only",
+                            help="train through the cropped up path (faster; batch statistics from the crops)")
+        parser.add_argument("--data-parallel", action="store_const", const=True,
+                            help="split each batch over all devices (batch size must divide over them)")
         parser.add_argument("--fit-on", choices=("test", "train"),
                             help="build the ATC models from the test day (default) or the training day")
         parser.add_argument("--net", type=json.loads, default=None,
@@ -110,11 +117,11 @@ def settings_from_args(args) -> tuple[Settings, str]:
             s = dataclasses.replace(s, net=NetConfig(**(s.net.to_dict() | net_overrides)))
         except TypeError as err:
             raise ValueError(f"--net: {err}") from None
-    train_overrides = {k: getattr(args, k, None) for k in ("epochs", "batch_size", "learning_rate", "seed")}
+    train_overrides = {k: getattr(args, k, None) for k in ("epochs", "batch_size", "learning_rate", "seed", "centre_only")}
     train_overrides = {k: v for k, v in train_overrides.items() if v is not None}
     if train_overrides:
         s = dataclasses.replace(s, train=dataclasses.replace(s.train, **train_overrides))
-    for key in ("resolutions", "alpha", "chunk", "max_n", "fit_on", "missing", "fig4_n"):
+    for key in ("resolutions", "alpha", "chunk", "max_n", "fit_on", "missing", "fig4_n", "data_parallel"):
         value = getattr(args, key, None)
         if value is not None:
             s = dataclasses.replace(s, **{key: value})

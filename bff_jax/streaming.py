@@ -8,7 +8,7 @@ from collections.abc import Iterable, Mapping
 import numpy as np
 
 from bff_jax.directions import _check_k
-from bff_jax.floor_field import count_outside, cumulative_counts, transition_counts
+from bff_jax.floor_field import cumulative_counts, pad_off_grid, transition_counts
 from bff_jax.grid import Grid
 from bff_jax.likelihood import Curves, curves_from_counts
 from bff_jax.tracks import Tracks
@@ -34,10 +34,15 @@ class StreamedCounts:
     n_dropped: int
 
 
+PAD_TO = 1 << 16  # chunks are padded to a multiple of this many rows
+
+
 def stream_counts(chunks: Iterable[Tracks], grid: Grid, checkpoints, k: int = 8) -> StreamedCounts:
     """Counts of a stream of track chunks in file order (e.g. `iter_curated_csv(path, "mm")`).
 
-    Memory is one chunk plus the count tensors, whatever the file's length.
+    Memory is one chunk plus the count tensors, whatever the file's length;
+    chunks are padded to a multiple of PAD_TO rows so the counting compiles
+    for a few shapes only.
     Checkpoints beyond the end of the stream hold the counts of everything.
     """
     k = _check_k(k)
@@ -51,9 +56,10 @@ def stream_counts(chunks: Iterable[Tracks], grid: Grid, checkpoints, k: int = 8)
         dropped += chunk.n_dropped
         if len(chunk) == 0:
             continue
-        xy = (chunk.x, chunk.y, chunk.motion_angle)
-        total += np.asarray(transition_counts(grid, *xy, k))
-        outside += count_outside(grid, chunk.x, chunk.y)
+        xy = pad_off_grid(grid, chunk.x, chunk.y, chunk.motion_angle, PAD_TO)
+        counts = np.asarray(transition_counts(grid, *xy, k))
+        total += counts
+        outside += len(chunk) - int(counts.sum())
         if offset < checkpoints[-1]:
             cumulative += np.asarray(cumulative_counts(grid, *xy, checkpoints, k, index_offset=offset))
         offset += len(chunk)

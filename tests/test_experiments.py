@@ -112,6 +112,9 @@ def test_presets_and_overrides():
     s, why = presets.settings_from_args(args)
     assert (s.train.epochs, s.resolutions, s.net.growth, s.alpha, s.train.batch_size) == (3, (0.4, 1.0), 8, 2.0, 32)
     assert s.net.first_filters == 48 and "command line" in why
+    assert not s.train.centre_only and not s.data_parallel
+    s, _ = presets.settings_from_args(parser.parse_args(["--quick", "--centre-only-training", "--data-parallel"]))
+    assert s.train.centre_only and s.data_parallel and s.preset == "quick"
     with pytest.raises(ValueError, match="--net"):
         presets.settings_from_args(parser.parse_args(["--net", '{"depth": 3}']))
     assert presets.preset("paper").train.epochs == 120

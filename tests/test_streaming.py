@@ -1,3 +1,5 @@
+import importlib
+
 import numpy as np
 import pytest
 from helpers import random_points, random_prior
@@ -44,3 +46,26 @@ def test_stream_counts_errors(csv_file):
         stream_curves(iter_curated_csv(path, "m"), GRID, [0, 10_000])
     with pytest.raises(ValueError, match="no observations"):
         stream_curves(iter([]), GRID, [0])
+
+
+def test_chunks_of_many_lengths_compile_one_shape(csv_file):
+    """Padding keeps the jitted counting to one shape for chunks under PAD_TO rows."""
+    floor_field = importlib.import_module("bff_jax.floor_field")  # the package exports a function of that name
+    path, _ = csv_file
+    chunks = list(iter_curated_csv(path, "m", chunk_bytes=4096))
+    assert len({len(c) for c in chunks}) > 3
+    stream_counts(chunks[:1], GRID, [0, 10])
+    before = floor_field._transition_counts._cache_size(), floor_field._cumulative_counts._cache_size()
+    stream_counts(chunks, GRID, [0, 10, 5000])
+    after = floor_field._transition_counts._cache_size(), floor_field._cumulative_counts._cache_size()
+    assert after[0] == before[0]
+    assert after[1] <= before[1] + 1  # a new checkpoint count is a new shape, chunk lengths are not
+
+
+def test_pad_off_grid_is_never_counted(rng):
+    from bff_jax.floor_field import pad_off_grid, transition_counts
+
+    x, y, a = random_points(rng, GRID, 37)
+    px, py, pa = pad_off_grid(GRID, x, y, a, 16)
+    assert px.shape == py.shape == pa.shape == (48,) and px.dtype == x.dtype
+    np.testing.assert_array_equal(transition_counts(GRID, px, py, pa), transition_counts(GRID, x, y, a))
