@@ -100,6 +100,16 @@ def _high_water_mark_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 
 
+def available_mb() -> float:
+    """Memory the kernel says is available (Linux), MB; infinite where unknown."""
+    meminfo = Path("/proc/meminfo")
+    if meminfo.exists():
+        for line in meminfo.read_text().splitlines():
+            if line.startswith("MemAvailable:"):
+                return int(line.split()[1]) / 1024
+    return float("inf")
+
+
 def current_rss_mb() -> float:
     for line in Path("/proc/self/status").read_text().splitlines():
         if line.startswith("VmRSS:"):
@@ -313,9 +323,15 @@ def bench_network(args) -> tuple[list[dict], dict]:
         for centre_only in (False, True):
             cfg = train.TrainConfig(batch_size=batch, centre_only=centre_only)
             compiled, compile_s, inputs = compiled_train_step(net, cfg, batch)
-            _, step_s, peak, _ = timed(lambda: compiled(*inputs), repeats=args.repeats)
             mode = "centre-only" if centre_only else "whole windows"
-            rows.append(row(f"train step, batch {batch}, {mode}", compile_s, step_s, peak, xla_mb=xla_bytes(compiled),
+            needs, free = xla_bytes(compiled), available_mb()
+            if needs > 0.6 * free:  # XLA's total undercounts the process's peak
+                rows.append(row(f"train step, batch {batch}, {mode}: not run, XLA needs {needs / 1e3:.1f} GB "
+                                f"of buffers, {free / 1e3:.1f} GB available", compile_s, float("nan"), float("nan"),
+                                xla_mb=needs, gflop=flops(compiled) / 1e9))
+                continue
+            _, step_s, peak, _ = timed(lambda: compiled(*inputs), repeats=args.repeats)
+            rows.append(row(f"train step, batch {batch}, {mode}", compile_s, step_s, peak, xla_mb=needs,
                             gflop=flops(compiled) / 1e9))
     variables = nets.init_variables(net, jax.random.key(0))
     windows, _ = random_pairs(args.infer_batch, seed=1)
@@ -391,7 +407,8 @@ def markdown(result: dict) -> str:
         first = "" if np.isnan(r["first_call_or_compile_s"]) else f"{r['first_call_or_compile_s']:.2f}"
         peak = "" if np.isnan(r["peak_rss_mb"]) else f"{r['peak_rss_mb']:,.0f}"
         note = f" ({r['windows_per_s']:.1f} windows/s)" if "windows_per_s" in r else ""
-        lines.append(f"| {r['step']} | {first} | {r['steady_s']:,.3f}{note} | {peak} |")
+        steady = "" if np.isnan(r["steady_s"]) else f"{r['steady_s']:,.3f}"
+        lines.append(f"| {r['step']} | {first} | {steady}{note} | {peak} |")
     if "limits" in result:
         lim = result["limits"]
         lines += ["", f"Limits: memory bandwidth {lim['memory_bandwidth_GB_per_s']:.1f} GB/s (copy, read + write), "
@@ -449,17 +466,20 @@ def main(argv=None):
         "machine": machine(),
         "steps": [],
     }
+    args.out.mkdir(parents=True, exist_ok=True)
     for name in chosen:
         print(f"bench: {name}", flush=True)
         rows, extra = SECTIONS[name](args)
         result["steps"] += rows
         result[name] = extra
-    args.out.mkdir(parents=True, exist_ok=True)
-    text = markdown(result)
-    for name, content in (("bench.json", json.dumps(result, indent=1)), ("bench.md", text)):
-        with atomic_path(args.out / name) as tmp:
+        write_results(result, args.out)  # after every section, so a later failure keeps what was measured
+    print(markdown(result))
+
+
+def write_results(result: dict, out: Path):
+    for name, content in (("bench.json", json.dumps(result, indent=1)), ("bench.md", markdown(result))):
+        with atomic_path(out / name) as tmp:
             tmp.write_text(content)
-    print(text)
 
 
 if __name__ == "__main__":
