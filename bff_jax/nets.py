@@ -212,10 +212,9 @@ def up_path_crops(config: NetConfig) -> list[tuple[tuple[int, int], tuple[int, i
     pixels. Outside these ranges the cropped up path's SAME padding differs
     from the full network's, but that never reaches the pixels kept.
     """
-    levels = len(config.up_layers)
     need = (config.centre, config.centre)
     crops = []
-    for level, layers in zip(range(levels), reversed(config.up_layers)):
+    for level, layers in enumerate(reversed(config.up_layers)):
         size = config.window >> level
         block_in = (max(need[0] - layers, 0), min(need[1] + layers, size - 1))
         coarse = size // 2
