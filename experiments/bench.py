@@ -73,7 +73,7 @@ class PeakMemory:
     """
 
     def __enter__(self):
-        self.reset = _reset_high_water_mark()
+        _reset_high_water_mark()
         return self
 
     def __exit__(self, *exc):
@@ -81,40 +81,41 @@ class PeakMemory:
         return False
 
 
-def _reset_high_water_mark() -> bool:
+def _reset_high_water_mark():
     try:
         Path("/proc/self/clear_refs").write_text("5")
-        return True
     except OSError:
-        return False
+        pass  # not Linux: the peak is the process's so far
+
+
+def _proc_mb(path: str, key: str) -> float | None:
+    """A kB field of a /proc file in MB; None where there is none (not Linux)."""
+    file = Path(path)
+    if file.exists():
+        for line in file.read_text().splitlines():
+            if line.startswith(key + ":"):
+                return int(line.split()[1]) / 1024
+    return None
 
 
 def _high_water_mark_mb() -> float:
-    status = Path("/proc/self/status")
-    if status.exists():
-        for line in status.read_text().splitlines():
-            if line.startswith("VmHWM:"):
-                return int(line.split()[1]) / 1024
-    import resource
+    peak = _proc_mb("/proc/self/status", "VmHWM")
+    if peak is None:
+        import resource
 
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+        peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    return peak
 
 
 def available_mb() -> float:
-    """Memory the kernel says is available (Linux), MB; infinite where unknown."""
-    meminfo = Path("/proc/meminfo")
-    if meminfo.exists():
-        for line in meminfo.read_text().splitlines():
-            if line.startswith("MemAvailable:"):
-                return int(line.split()[1]) / 1024
-    return float("inf")
+    """Memory the kernel says is available, MB; infinite where unknown."""
+    free = _proc_mb("/proc/meminfo", "MemAvailable")
+    return float("inf") if free is None else free
 
 
 def current_rss_mb() -> float:
-    for line in Path("/proc/self/status").read_text().splitlines():
-        if line.startswith("VmRSS:"):
-            return int(line.split()[1]) / 1024
-    return float("nan")
+    rss = _proc_mb("/proc/self/status", "VmRSS")
+    return float("nan") if rss is None else rss
 
 
 def timed(fn, repeats: int = 3):
