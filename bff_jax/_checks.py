@@ -64,3 +64,10 @@ def check_points(x, y, angles) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
                     "(the track readers drop such rows and count them)"
                 )
     return x, y, angles
+
+
+def check_checkpoints_within(checkpoints, n: int, what: str = "fit observations"):
+    """Checkpoints may not ask for more observations than there are."""
+    checkpoints = np.asarray(checkpoints)
+    if checkpoints.size and checkpoints.max() > n:
+        raise ValueError(f"checkpoints: largest {checkpoints.max()} exceeds the {n} {what}")

@@ -9,7 +9,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from bff_jax._checks import check_alpha, check_points, check_prior
+from bff_jax._checks import check_alpha, check_checkpoints_within, check_points, check_prior
 from bff_jax.alpha import empirical_bayes_alpha
 from bff_jax.directions import _check_k
 from bff_jax.floor_field import count_outside, cumulative_counts, floor_field, transition_counts
@@ -222,8 +222,7 @@ def likelihood_curves(
     fx, fy, fa = check_points(*fit)
     ex, ey, ea = check_points(*evaluation)
     checkpoints = np.asarray(checkpoints)
-    if checkpoints.size and checkpoints.max() > np.size(fx):
-        raise ValueError(f"checkpoints: largest {checkpoints.max()} exceeds the {np.size(fx)} fit observations")
+    check_checkpoints_within(checkpoints, np.size(fx))
     return curves_from_counts(
         cumulative_counts(grid, fx, fy, fa, checkpoints, k), transition_counts(grid, ex, ey, ea, k),
         checkpoints, grid, int(np.size(ex)), int(np.size(fx)), count_outside(grid, fx, fy), priors, alpha, missing,

@@ -19,7 +19,7 @@ import jax
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-from bff_jax._checks import check_points
+from bff_jax._checks import check_checkpoints_within, check_points
 from bff_jax.directions import _check_k
 from bff_jax.floor_field import count_outside, cumulative_counts, pad_off_grid, transition_counts
 from bff_jax.grid import Grid
@@ -71,8 +71,7 @@ def sharded_likelihood_curves(
     fit, evaluation = check_points(*fit), check_points(*evaluation)
     checkpoints = np.asarray(checkpoints, np.int64)
     n_fit, n_eval = int(np.size(fit[0])), int(np.size(evaluation[0]))
-    if checkpoints.size and checkpoints.max() > n_fit:
-        raise ValueError(f"checkpoints: largest {checkpoints.max()} exceeds the {n_fit} fit observations")
+    check_checkpoints_within(checkpoints, n_fit)
     n_dev = mesh.devices.size
     data = batch_sharding(mesh)
     fit_sharded = [jax.device_put(a, data) for a in pad_off_grid(grid, *fit, n_dev)]

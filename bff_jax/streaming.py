@@ -7,6 +7,7 @@ from collections.abc import Iterable, Mapping
 
 import numpy as np
 
+from bff_jax._checks import check_checkpoints_within
 from bff_jax.directions import _check_k
 from bff_jax.floor_field import cumulative_counts, pad_off_grid, transition_counts
 from bff_jax.grid import Grid
@@ -74,8 +75,7 @@ def stream_curves(
     counts = stream_counts(chunks, grid, checkpoints, k)
     if counts.n_observations == 0:
         raise ValueError("stream_curves: the stream holds no observations")
-    if counts.checkpoints[-1] > counts.n_observations:
-        raise ValueError(f"checkpoints: largest {counts.checkpoints[-1]} exceeds the {counts.n_observations} observations")
+    check_checkpoints_within(counts.checkpoints, counts.n_observations, "observations")
     curves = curves_from_counts(counts.cumulative, counts.total, counts.checkpoints, grid, counts.n_observations,
                                 counts.n_observations, counts.n_outside, priors, alpha, missing)
     return curves, counts
