@@ -3,12 +3,12 @@ VENV ?= .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: demo quick test bench scenes scenes-deps clean
+.PHONY: demo quick test test-fast lint bench scenes scenes-deps clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -e '.[test]'
+	$(PY) -m pip install --quiet -e '.[test,lint]'
 	touch $(STAMP)
 
 demo: $(STAMP)
@@ -22,8 +22,16 @@ quick: $(STAMP)
 test: $(STAMP)
 	$(PY) -m pytest -q
 
+test-fast: $(STAMP)
+	$(PY) -m pytest -q -m "not slow"
+
+lint: $(STAMP)
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/ruff format --check .
+	$(VENV)/bin/mypy
+
 scenes-deps: $(STAMP)
-	$(PY) -m pip install --quiet -e '.[test,scenes]'
+	$(PY) -m pip install --quiet -e '.[test,lint,scenes]'
 	$(PY) -m pip install --quiet --no-deps 'jupedsim>=1.4,<1.5'
 
 scenes: scenes-deps

@@ -1,31 +1,39 @@
-"""Bayesian Floor Field maps of dynamics in JAX."""
+"""Bayesian Floor Field maps of dynamics in JAX.
+
+The names here are the numerical core (grid, direction bins, counts, the
+Dirichlet posterior, the metric and its curves) and the readers of
+`bff_jax.io`. The prior network is in `bff_jax.prior` (flax, optax, orbax),
+the experiments, figures and the `bff` command in `bff_jax.app`; importing
+this package loads neither.
+"""
 
 from bff_jax.directions import bin_centres, bin_vectors, direction_bins
 from bff_jax.floor_field import count_outside, cumulative_counts, floor_field, transition_counts
 from bff_jax.grid import Grid
-from bff_jax.likelihood import (
-    Curves,
-    LikelihoodReport,
-    average_likelihood,
-    chunk_checkpoints,
-    curves_from_counts,
-    likelihood_curves,
-    likelihood_report,
-    percent_of_range,
-)
-from bff_jax.maps import OccupancyMap, read_ros_map, write_ros_map
-from bff_jax.posterior import dirichlet_posterior_mean, posterior, uniform_prior
-from bff_jax.streaming import StreamedCounts, stream_counts, stream_curves
-from bff_jax.tracks import (
+from bff_jax.io.maps import OccupancyMap, read_ros_map, write_ros_map
+from bff_jax.io.tracks import (
     Tracks,
     iter_atc_raw_csv,
     iter_curated_csv,
-    motion_angles_from_positions,
     read_atc_raw_csv,
     read_atc_subsampled,
     read_curated_csv,
     read_kth_csv,
+    write_curated_csv,
 )
+from bff_jax.likelihood import (
+    Curves,
+    LikelihoodReport,
+    average_likelihood,
+    curves_from_counts,
+    likelihood_curves,
+    likelihood_report,
+    percent_of_range,
+    sample_sizes,
+)
+from bff_jax.posterior import dirichlet_posterior_mean, posterior, uniform_prior
+from bff_jax.streaming import StreamedCounts, stream_counts, stream_curves
+from bff_jax.trajectories import motion_angles_from_positions, speeds_from_positions
 
 __all__ = [
     "Curves",
@@ -37,7 +45,6 @@ __all__ = [
     "average_likelihood",
     "bin_centres",
     "bin_vectors",
-    "chunk_checkpoints",
     "count_outside",
     "cumulative_counts",
     "curves_from_counts",
@@ -56,9 +63,12 @@ __all__ = [
     "read_curated_csv",
     "read_kth_csv",
     "read_ros_map",
+    "sample_sizes",
+    "speeds_from_positions",
     "stream_counts",
     "stream_curves",
     "transition_counts",
     "uniform_prior",
+    "write_curated_csv",
     "write_ros_map",
 ]

@@ -1,5 +1,5 @@
 import sys
 
-from bff_jax.cli import main
+from bff_jax.app.cli import main
 
 sys.exit(main())

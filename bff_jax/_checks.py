@@ -8,6 +8,13 @@ import numpy as np
 PRIOR_SUM_ATOL = 1e-3
 
 
+def check_k(k) -> int:
+    """k as an int, or ValueError unless it is a positive integer number of direction bins."""
+    if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 1:
+        raise ValueError(f"k must be a positive integer number of direction bins, got {k!r}")
+    return int(k)
+
+
 def is_traced(*values) -> bool:
     """True if any value is a JAX tracer (inside jit, vmap or grad)."""
     return any(isinstance(v, jax.core.Tracer) for v in values)
@@ -54,7 +61,9 @@ def check_points(x, y, angles) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Shapes equal and values finite; returns the inputs unchanged."""
     shapes = {np.shape(x), np.shape(y), np.shape(angles)}
     if len(shapes) != 1:
-        raise ValueError(f"x, y and angles must have the same shape, got {np.shape(x)}, {np.shape(y)}, {np.shape(angles)}")
+        raise ValueError(
+            f"x, y and angles must have the same shape, got {np.shape(x)}, {np.shape(y)}, {np.shape(angles)}"
+        )
     if not is_traced(x, y, angles):
         for name, v in (("x", x), ("y", y), ("angles", angles)):
             finite = np.isfinite(np.asarray(v))
@@ -66,8 +75,20 @@ def check_points(x, y, angles) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return x, y, angles
 
 
-def check_checkpoints_within(checkpoints, n: int, what: str = "fit observations"):
-    """Checkpoints may not ask for more observations than there are."""
-    checkpoints = np.asarray(checkpoints)
-    if checkpoints.size and checkpoints.max() > n:
-        raise ValueError(f"checkpoints: largest {checkpoints.max()} exceeds the {n} {what}")
+def check_sizes(sizes, name: str = "sizes") -> np.ndarray:
+    """Sample sizes n_t of a curve: a non-empty, non-decreasing 1-D integer array >= 0, returned as int64."""
+    s = np.asarray(sizes)
+    if s.ndim != 1 or s.size == 0 or not np.issubdtype(s.dtype, np.integer):
+        raise ValueError(
+            f"{name}: expected a non-empty 1-D integer array of observation counts, got shape {s.shape} {s.dtype}"
+        )
+    if np.any(s < 0) or np.any(np.diff(s) < 0):
+        raise ValueError(f"{name}: must be non-negative and non-decreasing")
+    return s.astype(np.int64)
+
+
+def check_sizes_within(sizes, n: int, what: str = "fit observations") -> None:
+    """Sample sizes may not ask for more observations than there are."""
+    sizes = np.asarray(sizes)
+    if sizes.size and sizes.max() > n:
+        raise ValueError(f"sizes: largest {sizes.max()} exceeds the {n} {what}")

@@ -7,7 +7,6 @@ import functools
 import jax
 import jax.numpy as jnp
 import numpy as np
-import optax
 from jax.scipy.special import gammaln
 
 from bff_jax._checks import check_counts, check_prior
@@ -88,8 +87,13 @@ def alpha_from_feature(params, feature):
 
 @functools.partial(jax.jit, static_argnames="steps")
 def _fit_feature(prior, counts, feature, init, steps: int):
+    import optax  # only this fit needs it; `import bff_jax` stays free of optax
+
     tx = optax.adam(0.05)
-    loss = lambda p: -dirichlet_multinomial_log_marginal(prior, counts, alpha_from_feature(p, feature)) / jnp.maximum(counts.sum(), 1)
+    loss = lambda p: (
+        -dirichlet_multinomial_log_marginal(prior, counts, alpha_from_feature(p, feature))
+        / jnp.maximum(counts.sum(), 1)
+    )
 
     def step(carry, _):
         params, state = carry
@@ -115,7 +119,11 @@ def fit_alpha_per_cell(prior, counts, feature=None, steps: int = 1500) -> tuple[
     check_counts(counts)
     counts = jnp.asarray(counts)
     prior = jnp.broadcast_to(jnp.asarray(prior, jnp.result_type(float)), counts.shape)
-    feature = entropy_feature(prior) if feature is None else jnp.broadcast_to(jnp.asarray(feature, prior.dtype), counts.shape[:-1])
+    feature = (
+        entropy_feature(prior)
+        if feature is None
+        else jnp.broadcast_to(jnp.asarray(feature, prior.dtype), counts.shape[:-1])
+    )
     init = jnp.array([jnp.log(fit_alpha(prior, counts)), 0.0], prior.dtype)
     params = _fit_feature(prior, counts, feature, init, steps)
     return np.asarray(params), np.asarray(alpha_from_feature(params, feature))

@@ -7,15 +7,11 @@ import math
 import jax.numpy as jnp
 import numpy as np
 
+from bff_jax._checks import check_k
+
 # Angles this many float ulps (relative) from a bin edge count as on the edge,
 # so pi/8 lands in bin 1 whether it was rounded to float32 or not.
 _EDGE_ULPS = 8
-
-
-def _check_k(k) -> int:
-    if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 1:
-        raise ValueError(f"k must be a positive integer number of direction bins, got {k!r}")
-    return int(k)
 
 
 def direction_bins(angles, k: int = 8):
@@ -33,7 +29,7 @@ def direction_bins(angles, k: int = 8):
       (...) int32 bins in [0, k). Non-finite angles give bin 0; readers drop
       them before binning.
     """
-    k = _check_k(k)
+    k = check_k(k)
     angles = jnp.asarray(angles)
     if not jnp.issubdtype(angles.dtype, jnp.floating):
         angles = angles.astype(jnp.result_type(float))
@@ -48,7 +44,7 @@ def direction_bins(angles, k: int = 8):
 
 def bin_centres(k: int = 8) -> np.ndarray:
     """(k,) float64 centre angle of each bin in radians."""
-    k = _check_k(k)
+    k = check_k(k)
     return np.arange(k) * (2 * math.pi / k)
 
 

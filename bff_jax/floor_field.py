@@ -8,8 +8,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from bff_jax._checks import check_points, is_traced
-from bff_jax.directions import _check_k, direction_bins
+from bff_jax._checks import check_k, check_points, check_sizes, is_traced
+from bff_jax.directions import direction_bins
 from bff_jax.grid import Grid
 
 
@@ -40,12 +40,12 @@ def transition_counts(grid: Grid, x, y, angles, k: int = 8):
     """
     if not isinstance(grid, Grid):
         raise ValueError(f"grid: expected a bff_jax.Grid, got {type(grid).__name__}")
-    k = _check_k(k)
+    k = check_k(k)
     check_points(x, y, angles)
     return _transition_counts(grid, x, y, angles, k)
 
 
-def pad_off_grid(grid: Grid, x, y, angles, multiple: int):
+def pad_off_grid(grid: Grid, x, y, angles, multiple: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """NumPy x, y, angles padded to a multiple of `multiple` with points one cell left of the grid.
 
     The padding is never counted, so counts are unchanged; it lets jitted
@@ -53,9 +53,11 @@ def pad_off_grid(grid: Grid, x, y, angles, multiple: int):
     """
     x, y, angles = (np.asarray(a) for a in (x, y, angles))
     pad = -x.size % multiple
-    return (np.concatenate([x, np.full(pad, grid.origin[0] - grid.resolution, x.dtype)]),
-            np.concatenate([y, np.full(pad, grid.origin[1], y.dtype)]),
-            np.concatenate([angles, np.zeros(pad, angles.dtype)]))
+    return (
+        np.concatenate([x, np.full(pad, grid.origin[0] - grid.resolution, x.dtype)]),
+        np.concatenate([y, np.full(pad, grid.origin[1], y.dtype)]),
+        np.concatenate([angles, np.zeros(pad, angles.dtype)]),
+    )
 
 
 def count_outside(grid: Grid, x, y) -> int:
@@ -65,46 +67,43 @@ def count_outside(grid: Grid, x, y) -> int:
 
 
 @functools.partial(jax.jit, static_argnames=("grid", "k"))
-def _cumulative_counts(grid: Grid, x, y, angles, checkpoints, index_offset, k: int):
+def _cumulative_counts(grid: Grid, x, y, angles, sizes, index_offset, k: int):
     flat, inside = _flat_index(grid, x, y, angles, k)
-    n_checkpoints = checkpoints.shape[0]
+    n_sizes = sizes.shape[0]
     obs_index = index_offset + jnp.arange(flat.shape[0])
-    # Observation j is in every checkpoint n_t > j: bucket it at the first such t.
-    bucket = jnp.searchsorted(checkpoints, obs_index, side="right")
+    # Observation j is among the first n_t for every n_t > j: bucket it at the first such t.
+    bucket = jnp.searchsorted(sizes, obs_index, side="right")
     size = grid.n_cells * k
     target = bucket * size + flat
-    per_bucket = jnp.zeros((n_checkpoints + 1) * size, jnp.int32).at[target].add(inside.astype(jnp.int32))
-    per_bucket = per_bucket.reshape(n_checkpoints + 1, *grid.shape, k)
-    return jnp.cumsum(per_bucket[:n_checkpoints], axis=0, dtype=jnp.int32)
+    per_bucket = jnp.zeros((n_sizes + 1) * size, jnp.int32).at[target].add(inside.astype(jnp.int32))
+    per_bucket = per_bucket.reshape(n_sizes + 1, *grid.shape, k)
+    return jnp.cumsum(per_bucket[:n_sizes], axis=0, dtype=jnp.int32)
 
 
-def cumulative_counts(grid: Grid, x, y, angles, checkpoints, k: int = 8, index_offset: int = 0):
-    """Counts of the first n_t observations (file order) for every checkpoint n_t.
+def cumulative_counts(grid: Grid, x, y, angles, sizes, k: int = 8, index_offset: int = 0):
+    """Counts of the first n_t observations (file order) for every sample size n_t.
 
-    One scatter-add over all observations, then a cumulative sum over
-    checkpoints. For a file streamed in parts, call once per part with
+    One scatter-add over all observations, then a cumulative sum over the
+    sizes. For a file streamed in parts, call once per part with
     `index_offset` = rows before it and add the results.
 
     Args:
       grid: the cells.
       x, y: (n,) metres; angles: (n,) radians.
-      checkpoints: (T,) non-decreasing ints >= 0, numbers of observations.
+      sizes: (T,) non-decreasing ints >= 0, numbers of observations n_t
+        (e.g. `sample_sizes(n)`).
       k: direction bins.
       index_offset: file index of the first observation given.
 
     Returns:
       (T, rows, cols, k) int32.
     """
-    k = _check_k(k)
+    k = check_k(k)
     check_points(x, y, angles)
-    if not is_traced(checkpoints):
-        cp = np.asarray(checkpoints)
-        if cp.ndim != 1 or cp.size == 0 or not np.issubdtype(cp.dtype, np.integer):
-            raise ValueError(f"checkpoints: expected a non-empty 1-D integer array, got shape {cp.shape} {cp.dtype}")
-        if np.any(cp < 0) or np.any(np.diff(cp) < 0):
-            raise ValueError("checkpoints: must be non-negative and non-decreasing")
-    checkpoints = jnp.asarray(checkpoints, jnp.int32)
-    return _cumulative_counts(grid, x, y, angles, checkpoints, index_offset, k)
+    if not is_traced(sizes):
+        sizes = check_sizes(sizes)
+    sizes = jnp.asarray(sizes, jnp.int32)
+    return _cumulative_counts(grid, x, y, angles, sizes, index_offset, k)
 
 
 def floor_field(counts):

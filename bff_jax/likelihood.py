@@ -4,19 +4,20 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Mapping
+from typing import Literal, get_args
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from bff_jax._checks import check_alpha, check_checkpoints_within, check_points, check_prior
+from bff_jax._checks import check_alpha, check_k, check_points, check_prior, check_sizes_within
 from bff_jax.alpha import empirical_bayes_alpha
-from bff_jax.directions import _check_k
 from bff_jax.floor_field import count_outside, cumulative_counts, floor_field, transition_counts
 from bff_jax.grid import Grid
 from bff_jax.posterior import dirichlet_posterior_mean, uniform_prior
 
-MISSING_POLICIES = ("uniform", "skip", "zero")
+Missing = Literal["uniform", "skip", "zero"]
+MISSING_POLICIES: tuple[str, ...] = get_args(Missing)
 FF = "FF"
 UNIFORM = "BFF(uniform)"
 
@@ -63,7 +64,7 @@ def _modelled_sums(model, eval_counts):
     return numerator, n_no_model
 
 
-def likelihood_report(model, grid: Grid, x, y, angles, missing: str = "uniform") -> LikelihoodReport:
+def likelihood_report(model, grid: Grid, x, y, angles, missing: Missing = "uniform") -> LikelihoodReport:
     """L(D | d) = (1/N) sum_j d[c_j, bin_j], computed as sum_{c,i} E[c,i] d[c,i] / N.
 
     Args:
@@ -93,7 +94,7 @@ def likelihood_report(model, grid: Grid, x, y, angles, missing: str = "uniform")
     return LikelihoodReport(value, n, n_outside, n_no_model, missing)
 
 
-def average_likelihood(model, grid: Grid, x, y, angles, missing: str = "uniform") -> float:
+def average_likelihood(model, grid: Grid, x, y, angles, missing: Missing = "uniform") -> float:
     """The average likelihood L(D | d) as a float; see `likelihood_report`."""
     return likelihood_report(model, grid, x, y, angles, missing).value
 
@@ -124,7 +125,7 @@ class Curves:
     n_eval_outside: int
     n_fit: int
     n_fit_outside: int
-    alphas: dict[str, np.ndarray] | None = None
+    alphas: dict[str, np.ndarray] = dataclasses.field(default_factory=dict)
 
     def table(self, index: int = 0) -> dict[str, dict[str, float]]:
         """Table I row at n[index]: model -> {"L": ..., "percent": ...}.
@@ -149,7 +150,7 @@ class Curves:
             "n_eval_outside": self.n_eval_outside,
             "n_fit": self.n_fit,
             "n_fit_outside": self.n_fit_outside,
-            "alphas": {name: v.tolist() for name, v in (self.alphas or {}).items()},
+            "alphas": {name: v.tolist() for name, v in self.alphas.items()},
         }
 
 
@@ -161,7 +162,7 @@ def percent_of_range(value: float, uniform: float, upper: float) -> float:
 
 @jax.jit
 def _curve_sums(cum_counts, eval_counts, priors, alphas):
-    """Numerators and no-model counts for FF and each prior at each checkpoint.
+    """Numerators and no-model counts for FF and each prior at each sample size.
 
     cum_counts (T, R, C, k), eval_counts (R, C, k), priors (M, R, C, k),
     alphas (M, T). Returns bff (M, T), ff (T,), ff_no_model (T,), upper numerator ().
@@ -181,27 +182,38 @@ def _curve_sums(cum_counts, eval_counts, priors, alphas):
     return bff, ff, ff_no_model, upper
 
 
-def chunk_checkpoints(n_observations: int, chunk: int = 2000, stop: int | None = None) -> np.ndarray:
-    """n = 0, chunk, 2 chunk, ... up to min(stop, n_observations), inclusive."""
-    if chunk < 1:
-        raise ValueError(f"chunk: must be a positive number of observations, got {chunk}")
+def sample_sizes(
+    n_observations: int, every: int = 2000, stop: int | None = None, include_all: bool = False
+) -> np.ndarray:
+    """Sample sizes n = 0, every, 2 every, ... up to min(stop, n_observations), inclusive.
+
+    With include_all, n_observations itself is added as the last size when
+    it is within `stop` (so the curve ends at the whole dataset).
+    """
+    if isinstance(every, bool) or not isinstance(every, (int, np.integer)) or every < 1:
+        raise ValueError(f"every: must be a positive number of observations, got {every!r}")
+    if n_observations < 0:
+        raise ValueError(f"n_observations: must be >= 0, got {n_observations}")
     last = n_observations if stop is None else min(stop, n_observations)
-    return np.arange(0, last + 1, chunk, dtype=np.int64)
+    n = np.arange(0, last + 1, every, dtype=np.int64)
+    if include_all and last == n_observations and n[-1] != n_observations:
+        n = np.append(n, n_observations)
+    return n
 
 
 def likelihood_curves(
     grid: Grid,
     fit: tuple,
     evaluation: tuple,
-    checkpoints,
+    sizes,
     priors: Mapping[str, object] | None = None,
-    alpha: float = 5.0,
-    missing: str = "uniform",
+    alpha: float | str = 5.0,
+    missing: Missing = "uniform",
     k: int = 8,
 ) -> Curves:
     """The paper's curves: models from the first n observations of `fit`, scored on `evaluation`.
 
-    For every checkpoint n: FF(fit[:n]), BFF(uniform, fit[:n]) and
+    For every sample size n: FF(fit[:n]), BFF(uniform, fit[:n]) and
     BFF(prior, fit[:n]) for each named prior, all evaluated on the whole
     evaluation set, in one jitted computation over counts (cost
     O(T * cells * k) after one pass over the data). With fit = evaluation this
@@ -210,35 +222,51 @@ def likelihood_curves(
     Args:
       grid: cells of the models.
       fit, evaluation: (x, y, angles) tuples of (n,) arrays (metres, radians).
-      checkpoints: (T,) non-decreasing observation counts, e.g. range(0, N, 2000).
+      sizes: (T,) non-decreasing numbers of observations n, e.g. `sample_sizes(N)`.
       priors: name -> (rows, cols, k) or (k,) prior.
       alpha: Dirichlet concentration (>= 0), or "fit" for the empirical-Bayes
-        alpha of each prior at each checkpoint (`bff_jax.alpha.fit_alpha` on
+        alpha of each prior at each n (`bff_jax.alpha.fit_alpha` on
         the first n observations), reported in `Curves.alphas`.
       missing: policy for observations with no model ("uniform", "skip", "zero").
       k: direction bins.
     """
-    k = _check_k(k)
+    k = check_k(k)
     fx, fy, fa = check_points(*fit)
     ex, ey, ea = check_points(*evaluation)
-    checkpoints = np.asarray(checkpoints)
-    check_checkpoints_within(checkpoints, np.size(fx))
+    sizes = np.asarray(sizes)
+    check_sizes_within(sizes, np.size(fx))
     return curves_from_counts(
-        cumulative_counts(grid, fx, fy, fa, checkpoints, k), transition_counts(grid, ex, ey, ea, k),
-        checkpoints, grid, int(np.size(ex)), int(np.size(fx)), count_outside(grid, fx, fy), priors, alpha, missing,
+        cumulative_counts(grid, fx, fy, fa, sizes, k),
+        transition_counts(grid, ex, ey, ea, k),
+        sizes,
+        grid,
+        int(np.size(ex)),
+        int(np.size(fx)),
+        count_outside(grid, fx, fy),
+        priors,
+        alpha,
+        missing,
     )
 
 
 def curves_from_counts(
-    cum_counts, eval_counts, checkpoints, grid: Grid, n_eval: int, n_fit: int, n_fit_outside: int,
-    priors: Mapping[str, object] | None = None, alpha: float | str = 5.0, missing: str = "uniform",
+    cum_counts,
+    eval_counts,
+    sizes,
+    grid: Grid,
+    n_eval: int,
+    n_fit: int,
+    n_fit_outside: int,
+    priors: Mapping[str, object] | None = None,
+    alpha: float | str = 5.0,
+    missing: Missing = "uniform",
 ) -> Curves:
     """`likelihood_curves` from counts already made (e.g. streamed from a file).
 
     Args:
       cum_counts: (T, rows, cols, k) counts of the first n_t fit observations.
       eval_counts: (rows, cols, k) counts of the evaluation set.
-      checkpoints: (T,) the n_t.
+      sizes: (T,) the n_t.
       n_eval: evaluation observations, those off the grid included.
       n_fit, n_fit_outside: fit observations, and those off the grid.
     """
@@ -251,7 +279,7 @@ def curves_from_counts(
     e = jnp.asarray(eval_counts)
     k = e.shape[-1]
     dtype = jnp.result_type(float)
-    stacked = [uniform_prior(k, grid.shape)]
+    rows = [uniform_prior(k, grid.shape)]
     names = [UNIFORM]
     for name, prior in (priors or {}).items():
         check_prior(prior, name=f"priors[{name!r}]")
@@ -259,23 +287,25 @@ def curves_from_counts(
         if prior.shape[-1] != k:
             raise ValueError(f"priors[{name!r}]: has k={prior.shape[-1]} bins, expected {k}")
         try:
-            stacked.append(jnp.broadcast_to(prior, (*grid.shape, k)))
+            rows.append(jnp.broadcast_to(prior, (*grid.shape, k)))
         except ValueError:
-            raise ValueError(f"priors[{name!r}]: shape {prior.shape} does not fit the grid {(*grid.shape, k)}") from None
+            raise ValueError(
+                f"priors[{name!r}]: shape {prior.shape} does not fit the grid {(*grid.shape, k)}"
+            ) from None
         names.append(f"BFF({name})")
     n_eval_outside = n_eval - int(e.sum())
-    stacked = jnp.stack(stacked)
+    stacked = jnp.stack(rows)
     if alpha == "fit":
-        # Empirical Bayes on the first n observations, per prior and checkpoint (n = 0 gives the prior anyway).
+        # Empirical Bayes on the first n observations, per prior and n (n = 0 gives the prior anyway).
         alphas = jax.vmap(lambda p: jax.vmap(lambda c: empirical_bayes_alpha(p, c))(q.astype(dtype)))(stacked)
     else:
-        alphas = jnp.full((stacked.shape[0], q.shape[0]), alpha, dtype)
+        alphas = jnp.full((stacked.shape[0], q.shape[0]), float(alpha), dtype)
     bff, ff, ff_no_model, upper = jax.device_get(_curve_sums(q, e, stacked, alphas))
     values = {FF: np.array([_combine(v, n_eval_outside + m, n_eval, missing, k) for v, m in zip(ff, ff_no_model)])}
     for name, row in zip(names, bff):
         values[name] = np.array([_combine(v, n_eval_outside, n_eval, missing, k) for v in row])
     return Curves(
-        n=np.asarray(checkpoints).astype(np.int64),
+        n=np.asarray(sizes).astype(np.int64),
         values=values,
         upper_bound=_combine(upper, n_eval_outside, n_eval, missing, k),
         alpha=alpha if alpha == "fit" else float(alpha),

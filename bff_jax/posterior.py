@@ -5,8 +5,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from bff_jax._checks import check_alpha, check_counts, check_prior, is_traced
-from bff_jax.directions import _check_k
+from bff_jax._checks import check_alpha, check_counts, check_k, check_prior, is_traced
 
 
 def _float_dtype(*arrays):
@@ -14,21 +13,31 @@ def _float_dtype(*arrays):
     return dtype if jnp.issubdtype(dtype, jnp.floating) else jnp.result_type(dtype, float)
 
 
-def dirichlet_posterior_mean(prior, counts, alpha):
-    """(q + alpha * prior) / (N + alpha), the prior where N + alpha == 0.
+def broadcast_dirichlet(prior, counts, alpha):
+    """prior and counts broadcast to (..., k) and alpha to (..., 1), in one float dtype.
 
-    Unchecked and traceable: the kernel behind `posterior`.
+    Broadcasting is part of the contract, so it is made explicit (rank
+    promotion may be set to raise).
     """
     dtype = _float_dtype(prior, counts, alpha)
     prior = jnp.asarray(prior, dtype)
     counts = jnp.asarray(counts, dtype)
     alpha = jnp.asarray(alpha, dtype)
-    # Broadcasting is part of the contract, so make it explicit (rank promotion may be set to raise).
     cells = jnp.broadcast_shapes(prior.shape[:-1], counts.shape[:-1], alpha.shape)
     k = prior.shape[-1]
-    prior = jnp.broadcast_to(prior, (*cells, k))
-    counts = jnp.broadcast_to(counts, (*cells, k))
-    alpha = jnp.broadcast_to(alpha, cells)[..., None]
+    return (
+        jnp.broadcast_to(prior, (*cells, k)),
+        jnp.broadcast_to(counts, (*cells, k)),
+        jnp.broadcast_to(alpha, cells)[..., None],
+    )
+
+
+def dirichlet_posterior_mean(prior, counts, alpha):
+    """(q + alpha * prior) / (N + alpha), the prior where N + alpha == 0.
+
+    Unchecked and traceable: the kernel behind `posterior`.
+    """
+    prior, counts, alpha = broadcast_dirichlet(prior, counts, alpha)
     n = counts.sum(axis=-1, keepdims=True)
     denom = n + alpha
     ok = denom > 0
@@ -60,7 +69,9 @@ def posterior(prior, counts, alpha):
     """
     prior_shape, counts_shape, alpha_shape = jnp.shape(prior), jnp.shape(counts), jnp.shape(alpha)
     if len(prior_shape) < 1 or len(counts_shape) < 1:
-        raise ValueError(f"posterior: prior and counts need a last axis of k bins, got shapes {prior_shape} and {counts_shape}")
+        raise ValueError(
+            f"posterior: prior and counts need a last axis of k bins, got shapes {prior_shape} and {counts_shape}"
+        )
     if prior_shape[-1] != counts_shape[-1]:
         raise ValueError(f"posterior: prior has k={prior_shape[-1]} bins but counts has k={counts_shape[-1]}")
     try:
@@ -82,9 +93,9 @@ def posterior(prior, counts, alpha):
 
 def uniform_prior(k: int = 8, shape: tuple[int, ...] = ()):
     """(*shape, k) float prior with every entry 1/k."""
-    k = _check_k(k)
+    k = check_k(k)
     return jnp.full((*shape, k), 1.0 / k, dtype=jnp.result_type(float))
 
 
 # Ahead-of-time lowering as for any jitted function (the checks run only on calls).
-posterior.lower = _posterior_jit.lower
+posterior.lower = _posterior_jit.lower  # type: ignore[attr-defined]  # a function attribute, as jit gives

@@ -6,16 +6,13 @@ import jax
 import jax.numpy as jnp
 from jax.scipy.special import digamma, gammaln
 
+from bff_jax.posterior import broadcast_dirichlet
+
 
 def _concentrations(prior, counts, alpha):
-    prior = jnp.asarray(prior)
-    dtype = jnp.result_type(prior.dtype, float)
-    counts = jnp.asarray(counts, dtype)
-    alpha = jnp.asarray(alpha, dtype)
-    cells = jnp.broadcast_shapes(prior.shape[:-1], counts.shape[:-1], alpha.shape)
-    k = prior.shape[-1]
-    a = jnp.broadcast_to(counts, (*cells, k)) + jnp.broadcast_to(alpha, cells)[..., None] * jnp.broadcast_to(prior, (*cells, k))
-    return a
+    """a = q + alpha prior, (..., k)."""
+    prior, counts, alpha = broadcast_dirichlet(prior, counts, alpha)
+    return counts + alpha * prior
 
 
 @jax.jit

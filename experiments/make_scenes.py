@@ -3,7 +3,7 @@
 python -m experiments.make_scenes [--out bff_jax/data] [--seed 0] [--scale 1.0] [--figures docs]
 
 Needs the scenes extra: `make scenes-deps` (JuPedSim without its viewer).
-The same seed gives the same files.
+The same seed gives the same files. The work is done by `bff_jax.app.make_scenes.run`.
 """
 
 from __future__ import annotations
@@ -12,7 +12,8 @@ import argparse
 import json
 from pathlib import Path
 
-from bff_jax import datasets
+from bff_jax.app import make_scenes
+from bff_jax.io import datasets
 
 
 def main(argv=None):
@@ -23,10 +24,9 @@ def main(argv=None):
     parser.add_argument("--figures", type=Path, default=Path("docs"))
     args = parser.parse_args(argv)
     try:
-        from bff_jax.scenes.build import write_scenes
+        info = make_scenes.run(args.out, args.seed, args.scale, args.figures)
     except ImportError as err:
         parser.exit(2, f"make_scenes needs JuPedSim and shapely ({err}); run `make scenes-deps` first\n")
-    info = write_scenes(args.out, seed=args.seed, scale=args.scale, figures_dir=args.figures)
     print(json.dumps(info["environments"], indent=1))
     print(f"wrote {args.out} and {args.figures}/mall.png, {args.figures}/library.png")
 

@@ -2,6 +2,8 @@
 
 import math
 
+import jax
+import jax.numpy as jnp
 import numpy as np
 
 
@@ -62,3 +64,22 @@ def random_points(rng, grid, n, margin=3.0):
 def random_prior(rng, shape, k):
     p = rng.gamma(0.5, size=(*shape, k))
     return p / p.sum(axis=-1, keepdims=True)
+
+
+def transform_window(window, flip_x, flip_y, quarter_turns):
+    """One (h, w, c) window, rows bottom-up: flips, then counter-clockwise quarter turns."""
+    window = jnp.where(flip_x, window[:, ::-1], window)
+    window = jnp.where(flip_y, window[::-1], window)
+    # With rows bottom-up, a counter-clockwise turn in the world is new[r, c] = old[w - 1 - c, r].
+    turns = [window, *(jnp.rot90(window, k=-q, axes=(0, 1)) for q in (1, 2, 3))]
+    return jax.lax.select_n(quarter_turns, *turns)
+
+
+def transform_target(target, flip_x, flip_y, quarter_turns):
+    """(k,) distribution moved with its window: new[perm[i]] = old[i]."""
+    k = target.shape[-1]
+    i = jnp.arange(k)
+    i = jnp.where(flip_x, (k // 2 - i) % k, i)
+    i = jnp.where(flip_y, (-i) % k, i)
+    perm = (i + quarter_turns * (k // 4)) % k
+    return jnp.zeros_like(target).at[perm].set(target)

@@ -1,3 +1,5 @@
+from math import lgamma
+
 import numpy as np
 import pytest
 
@@ -9,7 +11,6 @@ from bff_jax.alpha import (
     fit_alpha_heldout,
     fit_alpha_per_cell,
 )
-from math import lgamma
 
 
 def sample(rng, prior, alpha, n_per_cell):

@@ -5,9 +5,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from helpers import transform_target, transform_window
 
 from bff_jax import direction_bins
-from bff_jax.augment import augment, transform_target, transform_window
+from bff_jax.prior.augment import augment
 
 TRANSFORMS = list(itertools.product([False, True], [False, True], range(4)))
 SIZE = 32
@@ -63,7 +64,8 @@ def test_augment_batch(rng):
     np.testing.assert_allclose(t1.sum(-1), 1.0, rtol=1e-6)
     for i in range(6):
         found = [
-            (f, g, r) for f, g, r in TRANSFORMS
+            (f, g, r)
+            for f, g, r in TRANSFORMS
             if np.array_equal(transform_window(windows[i], f, g, r), w1[i])
             and np.array_equal(transform_target(targets[i], f, g, r), t1[i])
         ]

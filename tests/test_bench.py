@@ -4,25 +4,46 @@ import jax
 import jax.numpy as jnp
 import pytest
 
+from bff_jax.app import bench as bench_lib
 from experiments import bench
 
 
 @pytest.fixture(scope="module")
 def small_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("bench")
-    bench.main(["--sections", "limits,core,ingest,stream", "--n-eval", "20000", "--n-fit", "20000", "--stream-rows", "60000",
-                "--loop-subset", "2000", "--ingest-rows", "5000", "--bandwidth-bytes", "8000000",
-                "--repeats", "1", "--out", str(out)])
+    bench.main(
+        [
+            "--sections",
+            "limits,core,ingest,stream",
+            "--n-eval",
+            "20000",
+            "--n-fit",
+            "20000",
+            "--stream-rows",
+            "60000",
+            "--loop-subset",
+            "2000",
+            "--ingest-rows",
+            "5000",
+            "--bandwidth-bytes",
+            "8000000",
+            "--repeats",
+            "1",
+            "--out",
+            str(out),
+        ]
+    )
     return out
 
 
+@pytest.mark.slow
 def test_writes_json_and_markdown(small_run):
     result = json.loads((small_run / "bench.json").read_text())
     assert result["command"].startswith("python -m experiments.bench --sections limits,core")
     assert result["machine"]["jax"] == jax.__version__ and result["machine"]["cpus"] >= 1
     assert all(r["steady_s"] > 0 for r in result["steps"])
     assert result["limits"]["memory_bandwidth_GB_per_s"] > 0 and result["limits"]["matmul_GFLOP_per_s"] > 0
-    assert result["core"]["n_eval"] == 20000 and result["core"]["n_checkpoints"] == 11
+    assert result["core"]["n_eval"] == 20000 and result["core"]["n_sizes"] == 11
     assert result["core"]["n_models"] == 5 and result["core"]["speedup_vs_loop"] > 0
     assert set(result["ingest"]) == {"plain", "gzip"}
     text = (small_run / "bench.md").read_text()
@@ -30,6 +51,7 @@ def test_writes_json_and_markdown(small_run):
     assert "Stream: 60,000 rows" in text
 
 
+@pytest.mark.slow
 def test_stream_counts_every_row_and_checks_memory(small_run):
     stream = json.loads((small_run / "bench.json").read_text())["stream"]
     assert stream["rows"] == 60000 and stream["bounded"]
@@ -37,20 +59,27 @@ def test_stream_counts_every_row_and_checks_memory(small_run):
 
 
 def test_stream_rows_must_be_a_multiple(tmp_path):
-    with pytest.raises(SystemExit, match="multiple of --n-eval"):
-        bench.main(["--sections", "stream", "--n-eval", "20000", "--n-fit", "20000", "--stream-rows", "30000", "--out", str(tmp_path)])
+    with pytest.raises(ValueError, match="multiple of n_eval"):
+        bench_lib.BenchOptions(sections=("stream",), n_eval=20000, n_fit=20000, stream_rows=30000)
 
 
 def test_unknown_section(tmp_path, capsys):
     with pytest.raises(SystemExit):
         bench.main(["--sections", "core,gpu", "--out", str(tmp_path)])
-    assert "unknown sections ['gpu']" in capsys.readouterr().err
+    assert "unknown ['gpu']" in capsys.readouterr().err
 
 
 def test_profile_attributes_operations_to_layers():
-    compiled = jax.jit(jax.grad(lambda w, x: jnp.sum(jnp.tanh(x @ w)))).lower(jnp.ones((3, 2)), jnp.ones((4, 3))).compile()
-    assert bench._op_metadata(compiled.as_text())  # instruction names with their JAX call paths
-    assert bench._layer_of("jit(train_step)/transpose(jvp(FCDenseNet))/DenseBlock_3/DenseLayer_1/Conv_0/conv") == (
-        "DenseBlock_3", "backward")
-    assert bench._layer_of("jit(train_step)/jvp(FCDenseNet)/TransitionDown_0/max") == ("TransitionDown_0", "forward")
-    assert bench._layer_of("jit(train_step)/adam/mul")[0] == "(optimizer, loss, augmentation)"
+    compiled = (
+        jax.jit(jax.grad(lambda w, x: jnp.sum(jnp.tanh(x @ w)))).lower(jnp.ones((3, 2)), jnp.ones((4, 3))).compile()
+    )
+    assert bench_lib._op_metadata(compiled.as_text())  # instruction names with their JAX call paths
+    assert bench_lib._layer_of("jit(train_step)/transpose(jvp(FCDenseNet))/DenseBlock_3/DenseLayer_1/Conv_0/conv") == (
+        "DenseBlock_3",
+        "backward",
+    )
+    assert bench_lib._layer_of("jit(train_step)/jvp(FCDenseNet)/TransitionDown_0/max") == (
+        "TransitionDown_0",
+        "forward",
+    )
+    assert bench_lib._layer_of("jit(train_step)/adam/mul")[0] == "(optimizer, loss, augmentation)"

@@ -5,22 +5,42 @@ import csv
 import numpy as np
 import pytest
 
-from bff_jax import cli, datasets, synthetic
-from bff_jax.model_file import load_model, save_model
+from bff_jax import testing
+from bff_jax.app import cli, rundir
+from bff_jax.io.model_file import load_model, save_model
 
-PRIORS = datasets.pretrained_priors_dir() / "priors" / "1"
+pytestmark = pytest.mark.slow
+
+PRIORS = rundir.pretrained().prior_dir(1.0)
 
 
 @pytest.fixture(scope="module")
 def data(tmp_path_factory):
-    return synthetic.write_tiny_layout(tmp_path_factory.mktemp("cli"), people=60)
+    return testing.write_tiny_layout(tmp_path_factory.mktemp("cli"), people=60)
 
 
 @pytest.fixture(scope="module")
 def prior_file(data, tmp_path_factory):
     out = tmp_path_factory.mktemp("prior") / "prior.npz"
-    assert cli.main(["prior", "--map", str(data / "KTH_track/map.yaml"), "--checkpoint", str(PRIORS),
-                     "--resolution", "1.0", "--out", str(out), "--png", "--csv", str(out.with_suffix(".csv"))]) == 0
+    assert (
+        cli.main(
+            [
+                "prior",
+                "--map",
+                str(data / "KTH_track/map.yaml"),
+                "--checkpoint",
+                str(PRIORS),
+                "--resolution",
+                "1.0",
+                "--out",
+                str(out),
+                "--png",
+                "--csv",
+                str(out.with_suffix(".csv")),
+            ]
+        )
+        == 0
+    )
     return out
 
 
@@ -40,17 +60,42 @@ def test_prior(prior_file):
 def test_update_evaluate_plot_export(data, prior_file, tmp_path, capsys, alpha_args):
     tracks = str(data / "KTH_track/kth_trajectory_data.csv")
     post = tmp_path / "post.npz"
-    assert cli.main(["update", "--prior", str(prior_file), "--tracks", tracks, *alpha_args, "--out", str(post),
-                     "--png", "--map", str(data / "KTH_track/map.yaml")]) == 0
+    assert (
+        cli.main(
+            [
+                "update",
+                "--prior",
+                str(prior_file),
+                "--tracks",
+                tracks,
+                *alpha_args,
+                "--out",
+                str(post),
+                "--png",
+                "--map",
+                str(data / "KTH_track/map.yaml"),
+            ]
+        )
+        == 0
+    )
     model = load_model(post)
-    assert model.kind == "posterior" and set(model.arrays) >= {"prior", "counts", "alpha", "variance", "entropy", "information_gain"}
+    assert model.kind == "posterior" and set(model.arrays) >= {
+        "prior",
+        "counts",
+        "alpha",
+        "variance",
+        "entropy",
+        "information_gain",
+    }
     assert model.provenance["alpha_fitted"] == (alpha_args == ["--fit-alpha"])
     assert (tmp_path / "post_uncertainty.png").stat().st_size > 0
     capsys.readouterr()
     assert cli.main(["evaluate", "--model", str(post), "--tracks", tracks]) == 0
     out = capsys.readouterr().out
     assert "average likelihood L =" in out and "| post.npz |" in out
-    assert cli.main(["plot", str(post), "--map", str(data / "KTH_track/map.yaml"), "--out", str(tmp_path / "f.png")]) == 0
+    assert (
+        cli.main(["plot", str(post), "--map", str(data / "KTH_track/map.yaml"), "--out", str(tmp_path / "f.png")]) == 0
+    )
     assert cli.main(["export", str(post), "--out", str(tmp_path / "post.csv")]) == 0
     assert (tmp_path / "f.png").stat().st_size > 0 and (tmp_path / "post.csv").read_text().startswith("x,y,p0")
 
@@ -65,7 +110,12 @@ def test_help_for_each_command(capsys):
 
 def test_error_paths(data, prior_file, tmp_path, capsys):
     tracks = str(data / "KTH_track/kth_trajectory_data.csv")
-    assert cli.main(["update", "--prior", str(tmp_path / "none.npz"), "--tracks", tracks, "--out", str(tmp_path / "o.npz")]) == 2
+    assert (
+        cli.main(
+            ["update", "--prior", str(tmp_path / "none.npz"), "--tracks", tracks, "--out", str(tmp_path / "o.npz")]
+        )
+        == 2
+    )
     assert "no such model file" in capsys.readouterr().err
     (tmp_path / "bad.csv").write_text("time,person_id,x\n1,2,3\n")
     assert cli.main(["evaluate", "--model", str(prior_file), "--tracks", str(tmp_path / "bad.csv")]) == 2
@@ -74,14 +124,54 @@ def test_error_paths(data, prior_file, tmp_path, capsys):
     far.write_text("time,person_id,x,y,velocity,motion_angle\n0,1,500,500,1,0\n")
     assert cli.main(["update", "--prior", str(prior_file), "--tracks", str(far), "--out", str(tmp_path / "o.npz")]) == 2
     assert "none of its 1 observations" in capsys.readouterr().err
-    assert cli.main(["prior", "--map", str(tmp_path / "no.yaml"), "--checkpoint", str(PRIORS), "--resolution", "1",
-                     "--out", str(tmp_path / "p.npz")]) == 2
+    assert (
+        cli.main(
+            [
+                "prior",
+                "--map",
+                str(tmp_path / "no.yaml"),
+                "--checkpoint",
+                str(PRIORS),
+                "--resolution",
+                "1",
+                "--out",
+                str(tmp_path / "p.npz"),
+            ]
+        )
+        == 2
+    )
     assert "no.yaml" in capsys.readouterr().err
-    assert cli.main(["prior", "--map", str(data / "KTH_track/map.yaml"), "--checkpoint", str(PRIORS), "--resolution", "0.33",
-                     "--out", str(tmp_path / "p.npz")]) == 2
+    assert (
+        cli.main(
+            [
+                "prior",
+                "--map",
+                str(data / "KTH_track/map.yaml"),
+                "--checkpoint",
+                str(PRIORS),
+                "--resolution",
+                "0.33",
+                "--out",
+                str(tmp_path / "p.npz"),
+            ]
+        )
+        == 2
+    )
     assert "whole multiple" in capsys.readouterr().err
     with pytest.raises(SystemExit):
-        cli.main(["update", "--prior", str(prior_file), "--tracks", tracks, "--alpha", "-1", "--out", str(tmp_path / "o.npz")])
+        cli.main(
+            [
+                "update",
+                "--prior",
+                str(prior_file),
+                "--tracks",
+                tracks,
+                "--alpha",
+                "-1",
+                "--out",
+                str(tmp_path / "o.npz"),
+            ]
+        )
     (tmp_path / "junk.npz").write_bytes(b"junk")
     assert cli.main(["export", str(tmp_path / "junk.npz"), "--out", str(tmp_path / "j.csv")]) == 2
     assert "not a model file" in capsys.readouterr().err

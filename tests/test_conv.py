@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 from jax import lax
 
-from bff_jax.conv import conv_same, flax_conv_same
+from bff_jax.prior.conv import conv_general_dilated_for, conv_same, flax_conv_same
+from bff_jax.prior.nets import FCDenseNet, init_variables, tiny_config
 
 
 def reference(x, w):
@@ -61,3 +62,37 @@ def test_flax_wrapper_rejects_what_it_does_not_compute(kwargs, message):
 def test_even_kernel_rejected():
     with pytest.raises(ValueError, match="odd kernel"):
         flax_conv_same(jnp.zeros((1, 4, 4, 2)), jnp.zeros((2, 2, 2, 2)), (1, 1), "SAME")
+
+
+def test_kernel_gradient_choices_give_the_same_gradients(rng):
+    """The runtime choice changes the weight gradient's kernel, not its value (on CPU both run)."""
+    net = tiny_config(dropout=0.0)
+    variables = init_variables(net, jax.random.key(0))
+    windows = jnp.asarray(rng.random((3, 16, 16, 1)) < 0.4, jnp.float32)
+
+    def grads(kernel_gradient):
+        model = FCDenseNet(net, kernel_gradient=kernel_gradient)
+
+        def loss(params):
+            out, _ = model.apply(
+                {"params": params, "batch_stats": variables["batch_stats"]},
+                windows,
+                train=True,
+                mutable=["batch_stats"],
+            )
+            return jnp.sum(out[:, 5:11, 4:9] ** 2)
+
+        return jax.jit(jax.grad(loss))(variables["params"])
+
+    cpu, xla = grads("cpu"), grads("xla")
+    assert jax.tree_util.tree_structure(cpu) == jax.tree_util.tree_structure(xla)
+    for a, b in zip(jax.tree_util.tree_leaves(cpu), jax.tree_util.tree_leaves(xla)):
+        np.testing.assert_allclose(a, b, rtol=1e-4, atol=1e-6)
+
+
+def test_auto_follows_the_backend():
+    assert jax.default_backend() == "cpu"
+    assert conv_general_dilated_for("auto") is flax_conv_same
+    assert conv_general_dilated_for("xla") is lax.conv_general_dilated
+    with pytest.raises(ValueError, match="kernel_gradient"):
+        conv_general_dilated_for("gpu")

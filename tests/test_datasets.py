@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 
-from bff_jax import datasets, transition_counts
+from bff_jax import transition_counts
+from bff_jax.io import datasets
 
 DATA = datasets.default_data_dir()
 

@@ -7,11 +7,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from bff_jax import ewap
+from bff_jax.io import ewap
 
 EWAP = Path(os.environ.get("BFF_EWAP_DIR", Path(__file__).resolve().parents[1].parent / "shared" / "data" / "ewap"))
-needs_data = pytest.mark.skipif(not (EWAP / "seq_eth" / "obsmat.txt").is_file(),
-                                reason=f"EWAP data not found at {EWAP} (set BFF_EWAP_DIR)")
+needs_data = pytest.mark.skipif(
+    not (EWAP / "seq_eth" / "obsmat.txt").is_file(), reason=f"EWAP data not found at {EWAP} (set BFF_EWAP_DIR)"
+)
 
 
 @pytest.fixture(scope="module")
@@ -52,12 +53,25 @@ def test_angles_agree_with_stored_velocities(scenes, name):
     assert np.median(np.abs(diff)) < 0.1 and np.mean(np.abs(diff) < 0.5) > 0.95
 
 
+@pytest.mark.slow
 @needs_data
 def test_quick_experiment(tmp_path):
     from experiments import transfer_eth
 
-    records = transfer_eth.main(["--data-dir", str(EWAP), "--quick", "--out", str(tmp_path),
-                                 "--resolutions", "1.0", "--no-progress", "--priors", str(tmp_path / "none")])
+    records = transfer_eth.main(
+        [
+            "--data-dir",
+            str(EWAP),
+            "--quick",
+            "--out",
+            str(tmp_path),
+            "--resolutions",
+            "1.0",
+            "--no-progress",
+            "--priors",
+            str(tmp_path / "none"),
+        ]
+    )
     record = records["eth"]
     assert record["L"]["BFF(uniform)"][0] == 0.125 and record["n"][-1] == record["n_fit"]
     assert record["L"]["FF"][-1] == pytest.approx(record["upper_bound"], rel=1e-6)
@@ -73,7 +87,7 @@ def test_bad_folders_and_files(tmp_path):
     scene = tmp_path / "seq_eth"
     shutil.copytree(EWAP / "seq_eth", scene)
     (scene / "H.txt").unlink()
-    with pytest.raises(ValueError, match="missing H.txt"):
+    with pytest.raises(ValueError, match=r"missing H\.txt"):
         ewap.load_scene(tmp_path, "seq_eth")
     (scene / "H.txt").write_text("1 2 3\n2 4 6\n0 0 1\n")
     with pytest.raises(ValueError, match="singular"):

@@ -1,22 +1,25 @@
 """Both experiment modules end to end with --preset quick on a tiny scene, and their error paths."""
 
-import argparse
 import json
 import shutil
 
 import jax
-import numpy as np
 import pytest
 
-from bff_jax import presets, synthetic
-from experiments import train_atc, transfer_kth
+from bff_jax import testing
+from bff_jax.app import rundir
+from bff_jax.app import settings as presets
+from bff_jax.prior import inference, nets
+from experiments import alpha_study, train_atc, transfer_kth
+
+pytestmark = pytest.mark.slow
 
 COMMON = ["--preset", "quick", "--max-n", "100000", "--chunk", "1000", "--no-progress"]
 
 
 @pytest.fixture(scope="module")
 def tiny(tmp_path_factory):
-    return synthetic.write_tiny_layout(tmp_path_factory.mktemp("data"), people=100)
+    return testing.write_tiny_layout(tmp_path_factory.mktemp("data"), people=100)
 
 
 @pytest.fixture(scope="module")
@@ -29,8 +32,21 @@ def atc_run(tiny, tmp_path_factory):
 @pytest.fixture(scope="module")
 def kth_run(tiny, atc_run, tmp_path_factory):
     out = tmp_path_factory.mktemp("kth")
-    record = transfer_kth.main(["--data-dir", str(tiny), "--out", str(out), "--priors", str(atc_run[0]),
-                                "--max-n", "100000", "--chunk", "1000", "--no-progress"])
+    record = transfer_kth.main(
+        [
+            "--data-dir",
+            str(tiny),
+            "--out",
+            str(out),
+            "--priors",
+            str(atc_run[0]),
+            "--max-n",
+            "100000",
+            "--chunk",
+            "1000",
+            "--no-progress",
+        ]
+    )
     return out, record
 
 
@@ -51,8 +67,16 @@ def test_train_atc_outputs(atc_run):
     check_curves(record)
     assert json.loads((out / "curves_atc.json").read_text()) == record
     assert record["data_source"]["kind"] == "real"  # a folder without scenes.json
-    for name in ("fig3.png", "fig4_atc.png", "table1.md", "table1.json", "settings.json",
-                 "prior_atcs_0.4.npz", "prior_atcs_1_directions.png", "priors/0.8/loss.png"):
+    for name in (
+        "fig3.png",
+        "fig4_atc.png",
+        "table1.md",
+        "table1.json",
+        "settings.json",
+        "prior_atcs_0.4.npz",
+        "prior_atcs_1_directions.png",
+        "priors/0.8/loss.png",
+    ):
         assert (out / name).stat().st_size > 0, name
     table = json.loads((out / "table1.json").read_text())
     assert table["rows"]["uniform"]["ATC-S"]["L"] == 0.125
@@ -70,8 +94,21 @@ def test_transfer_kth_outputs(kth_run):
 
 
 def test_fit_on_training_day(tiny, tmp_path):
-    record = train_atc.main(["--data-dir", str(tiny), "--out", str(tmp_path), *COMMON, "--fit-on", "train",
-                             "--resolutions", "1.0", "--epochs", "1"])
+    record = train_atc.main(
+        [
+            "--data-dir",
+            str(tiny),
+            "--out",
+            str(tmp_path),
+            *COMMON,
+            "--fit-on",
+            "train",
+            "--resolutions",
+            "1.0",
+            "--epochs",
+            "1",
+        ]
+    )
     assert record["settings"]["fit_on"] == "train" and "ATC-W" in record["label"]
     assert record["L"]["BFF(uniform)"][0] == 0.125
 
@@ -86,8 +123,19 @@ def test_missing_data_names_file_and_layout(tmp_path, capsys):
 
 def test_priors_of_another_network_are_refused(tiny, atc_run, tmp_path, capsys):
     with pytest.raises(SystemExit) as err:
-        transfer_kth.main(["--data-dir", str(tiny), "--out", str(tmp_path / "a"), "--priors", str(atc_run[0]),
-                           "--preset", "cpu", "--no-progress"])
+        transfer_kth.main(
+            [
+                "--data-dir",
+                str(tiny),
+                "--out",
+                str(tmp_path / "a"),
+                "--priors",
+                str(atc_run[0]),
+                "--preset",
+                "cpu",
+                "--no-progress",
+            ]
+        )
     assert err.value.code == 2 and "another network configuration" in capsys.readouterr().err
     forged = tmp_path / "forged"
     shutil.copytree(atc_run[0] / "priors", forged / "priors")
@@ -95,61 +143,42 @@ def test_priors_of_another_network_are_refused(tiny, atc_run, tmp_path, capsys):
     settings["net"]["growth"] = 6
     (forged / "settings.json").write_text(json.dumps(settings))
     with pytest.raises(SystemExit) as err:
-        transfer_kth.main(["--data-dir", str(tiny), "--out", str(tmp_path / "b"), "--priors", str(forged), "--no-progress"])
+        transfer_kth.main(
+            ["--data-dir", str(tiny), "--out", str(tmp_path / "b"), "--priors", str(forged), "--no-progress"]
+        )
     assert err.value.code == 2 and "different network configuration" in capsys.readouterr().err
     with pytest.raises(SystemExit):
         transfer_kth.main(["--priors", str(tmp_path / "nothing"), "--no-progress"])
     assert "holds no trained priors" in capsys.readouterr().err
 
 
-def test_presets_and_overrides():
-    name, why = presets.default_preset()
-    assert name == "cpu" and "CPU" in why
-    parser = argparse.ArgumentParser()
-    presets.add_arguments(parser)
-    args = parser.parse_args(["--preset", "paper", "--epochs", "3", "--resolutions", "0.4,1", "--net", '{"growth": 8}',
-                              "--alpha", "2"])
-    s, why = presets.settings_from_args(args)
-    assert (s.train.epochs, s.resolutions, s.net.growth, s.alpha, s.train.batch_size) == (3, (0.4, 1.0), 8, 2.0, 32)
-    assert s.net.first_filters == 48 and "command line" in why
-    assert not s.train.centre_only and not s.data_parallel
-    s, _ = presets.settings_from_args(parser.parse_args(["--quick", "--centre-only-training", "--data-parallel"]))
-    assert s.train.centre_only and s.data_parallel and s.preset == "quick"
-    with pytest.raises(ValueError, match="--net"):
-        presets.settings_from_args(parser.parse_args(["--net", '{"depth": 3}']))
-    assert presets.preset("paper").train.epochs == 120
-    with pytest.raises(ValueError, match="unknown preset"):
-        presets.preset("fast")
-
-
-def test_curve_checkpoints_end_at_the_whole_dataset():
-    from bff_jax.pipeline import curve_checkpoints
-
-    s = presets.preset("quick")
-    np.testing.assert_array_equal(curve_checkpoints(4500, s.__class__(**{**s.__dict__, "chunk": 2000})), [0, 2000, 4000, 4500])
-    s = presets.preset("paper")
-    assert curve_checkpoints(254_982, s)[-1] == 140_000 and len(curve_checkpoints(254_982, s)) == 71
-
-
 def test_shipped_pretrained_priors_load():
-    from bff_jax import datasets, nets, train
-
-    shipped = datasets.pretrained_priors_dir()
-    assert transfer_kth.complete_run(shipped)
-    settings = json.loads((shipped / "settings.json").read_text())
+    shipped = rundir.pretrained()
+    assert shipped.has_trained_priors()
+    settings = shipped.settings()
     assert settings["preset"] == "cpu" and settings["data_source"]["kind"] == "simulated scenes"
     assert nets.NetConfig.from_dict(settings["net"]) == presets.preset("cpu").net
-    for r in settings["resolutions"]:
-        net, variables, meta = train.load_variables(shipped / "priors" / f"{r:g}")
+    for folder in shipped.prior_dirs().values():
+        net, variables, meta = inference.load_variables(folder)
         assert net == presets.preset("cpu").net and meta["epoch"] >= 1
         assert sum(v.size for v in jax.tree_util.tree_leaves(variables["params"])) == nets.parameter_count(net)
 
 
 def test_alpha_study_on_tiny_scene(tiny, atc_run, tmp_path):
-    from experiments import alpha_study
-
-    records = alpha_study.main(["--priors", str(atc_run[0]), "--data-dir", str(tiny), "--ewap-dir", "",
-                                "--max-n", "4000", "--out", str(tmp_path)])
+    records = alpha_study.main(
+        [
+            "--priors",
+            str(atc_run[0]),
+            "--data-dir",
+            str(tiny),
+            "--ewap-dir",
+            "",
+            "--max-n",
+            "4000",
+            "--out",
+            str(tmp_path),
+        ]
+    )
     assert [r["environment"] for r in records] == ["ATC-S", "KTH"]
     for r in records:
         assert set(r["L_fitted_alpha"]) == set(r["L_fixed_alpha_5"]) - {"FF"}

@@ -28,27 +28,27 @@ def test_counts_empty_and_jit(rng):
 
 def test_cumulative_counts_match_prefixes(rng):
     x, y, a = random_points(rng, GRID, 1000)
-    checkpoints = np.array([0, 1, 250, 250, 999, 1000])
-    cum = cumulative_counts(GRID, x, y, a, checkpoints)
+    sizes = np.array([0, 1, 250, 250, 999, 1000])
+    cum = cumulative_counts(GRID, x, y, a, sizes)
     assert cum.shape == (6, 6, 9, 8) and cum.dtype == jnp.int32
-    for t, n in enumerate(checkpoints):
+    for t, n in enumerate(sizes):
         np.testing.assert_array_equal(cum[t], loop_counts(GRID, x[:n], y[:n], a[:n], 8))
 
 
 def test_cumulative_counts_streamed_parts_add_up(rng):
     x, y, a = random_points(rng, GRID, 900)
-    checkpoints = np.arange(0, 901, 200)
-    whole = cumulative_counts(GRID, x, y, a, checkpoints)
+    sizes = np.arange(0, 901, 200)
+    whole = cumulative_counts(GRID, x, y, a, sizes)
     parts = sum(
-        cumulative_counts(GRID, x[s : s + 300], y[s : s + 300], a[s : s + 300], checkpoints, index_offset=s)
+        cumulative_counts(GRID, x[s : s + 300], y[s : s + 300], a[s : s + 300], sizes, index_offset=s)
         for s in range(0, 900, 300)
     )
     np.testing.assert_array_equal(parts, whole)
 
 
 @pytest.mark.parametrize("bad", [np.array([5, 2]), np.array([-1, 3]), np.array([0.5, 1.0]), np.array([])])
-def test_bad_checkpoints(bad):
-    with pytest.raises(ValueError, match="checkpoints"):
+def test_bad_sizes(bad):
+    with pytest.raises(ValueError, match="sizes"):
         cumulative_counts(GRID, np.zeros(3), np.zeros(3), np.zeros(3), bad)
 
 

@@ -7,7 +7,9 @@ from bff_jax import Grid
 
 def test_cell_index_convention():
     g = Grid((-42.0, -40.0), 1.0, (50, 80))
-    row, col, inside = g.cell_index(np.array([-42.0, -41.5, 37.99, 38.0, -42.01]), np.array([-40.0, -38.2, 9.5, 0.0, 0.0]))
+    row, col, inside = g.cell_index(
+        np.array([-42.0, -41.5, 37.99, 38.0, -42.01]), np.array([-40.0, -38.2, 9.5, 0.0, 0.0])
+    )
     np.testing.assert_array_equal(row[:3], [0, 1, 49])
     np.testing.assert_array_equal(col[:3], [0, 0, 79])
     np.testing.assert_array_equal(inside, [True, True, True, False, False])

@@ -5,11 +5,11 @@ from helpers import loop_counts, loop_likelihood, loop_posterior, random_points,
 from bff_jax import (
     Grid,
     average_likelihood,
-    chunk_checkpoints,
     floor_field,
     likelihood_curves,
     likelihood_report,
     percent_of_range,
+    sample_sizes,
     transition_counts,
 )
 from bff_jax.likelihood import FF, UNIFORM
@@ -49,11 +49,11 @@ def test_bad_likelihood_input():
         average_likelihood(model[:2], GRID, np.zeros(1), np.zeros(1), np.zeros(1))
 
 
-def loop_curves(grid, fit, evaluation, checkpoints, prior, alpha, missing):
+def loop_curves(grid, fit, evaluation, sizes, prior, alpha, missing):
     fx, fy, fa = fit
     out = {FF: [], UNIFORM: [], "BFF(p)": []}
     uniform = np.full((*grid.shape, 8), 1 / 8)
-    for n in checkpoints:
+    for n in sizes:
         q = loop_counts(grid, fx[:n], fy[:n], fa[:n], 8)
         n_c = q.sum(-1, keepdims=True)
         ff = np.where(n_c > 0, q / np.maximum(n_c, 1), 0)
@@ -69,12 +69,12 @@ def test_curves_match_per_observation_loop(rng, missing, same):
     fit = random_points(rng, GRID, 300, margin=1.0)
     evaluation = fit if same else random_points(rng, GRID, 250, margin=1.0)
     prior = random_prior(rng, GRID.shape, 8)
-    checkpoints = chunk_checkpoints(300, 50)
-    curves = likelihood_curves(GRID, fit, evaluation, checkpoints, {"p": prior}, alpha=3.0, missing=missing)
-    expected = loop_curves(GRID, fit, evaluation, checkpoints, prior, 3.0, missing)
+    sizes = sample_sizes(300, 50)
+    curves = likelihood_curves(GRID, fit, evaluation, sizes, {"p": prior}, alpha=3.0, missing=missing)
+    expected = loop_curves(GRID, fit, evaluation, sizes, prior, 3.0, missing)
     assert set(curves.values) == set(expected)
     for name, values in expected.items():
-        assert curves.values[name].shape == (len(checkpoints),)
+        assert curves.values[name].shape == (len(sizes),)
         np.testing.assert_allclose(curves.values[name], values, rtol=1e-5, err_msg=name)
     e_counts = loop_counts(GRID, *evaluation, 8)
     n_c = e_counts.sum(-1, keepdims=True)
@@ -86,7 +86,7 @@ def test_curves_match_per_observation_loop(rng, missing, same):
 
 def test_curve_invariants(rng):
     data = random_points(rng, GRID, 1000, margin=0.0)
-    curves = likelihood_curves(GRID, data, data, chunk_checkpoints(1000, 200), {"flat": np.full(8, 1 / 8)})
+    curves = likelihood_curves(GRID, data, data, sample_sizes(1000, 200), {"flat": np.full(8, 1 / 8)})
     assert curves.values[UNIFORM][0] == 1 / 8
     assert curves.values[FF][0] == 1 / 8
     assert curves.values[FF][-1] == pytest.approx(curves.upper_bound, rel=1e-6)
@@ -106,12 +106,17 @@ def test_table_row_and_paper_check():
     assert row["BFF(p)"]["percent"] == pytest.approx(expected)
 
 
-def test_chunk_checkpoints():
-    np.testing.assert_array_equal(chunk_checkpoints(5000), [0, 2000, 4000])
-    np.testing.assert_array_equal(chunk_checkpoints(4000), [0, 2000, 4000])
-    np.testing.assert_array_equal(chunk_checkpoints(9000, 2000, stop=4500), [0, 2000, 4000])
-    with pytest.raises(ValueError, match="chunk"):
-        chunk_checkpoints(10, 0)
+def test_sample_sizes():
+    np.testing.assert_array_equal(sample_sizes(5000), [0, 2000, 4000])
+    np.testing.assert_array_equal(sample_sizes(4000), [0, 2000, 4000])
+    np.testing.assert_array_equal(sample_sizes(9000, 2000, stop=4500), [0, 2000, 4000])
+    np.testing.assert_array_equal(sample_sizes(4500, 2000, include_all=True), [0, 2000, 4000, 4500])
+    np.testing.assert_array_equal(sample_sizes(4000, 2000, include_all=True), [0, 2000, 4000])
+    np.testing.assert_array_equal(sample_sizes(9000, 2000, stop=4500, include_all=True), [0, 2000, 4000])
+    assert sample_sizes(254_982, 2000, stop=140_000, include_all=True)[-1] == 140_000
+    assert sample_sizes(0).tolist() == [0]
+    with pytest.raises(ValueError, match="every"):
+        sample_sizes(10, 0)
 
 
 @pytest.mark.parametrize(
@@ -121,12 +126,12 @@ def test_chunk_checkpoints():
         ({"priors": {"p": np.full(4, 0.25)}}, "k=4"),
         ({"priors": {"p": np.full((3, 3, 8), 1 / 8)}}, "does not fit the grid"),
         ({"alpha": -1.0}, "alpha"),
-        ({"checkpoints": [0, 99]}, "exceeds"),
+        ({"sizes": [0, 99]}, "exceeds"),
         ({"evaluation": (np.zeros(0), np.zeros(0), np.zeros(0))}, "no observations"),
     ],
 )
 def test_bad_curve_input(rng, kwargs, message):
     data = random_points(rng, GRID, 20, margin=0.0)
-    args = {"fit": data, "evaluation": data, "checkpoints": [0, 10]} | kwargs
+    args = {"fit": data, "evaluation": data, "sizes": [0, 10]} | kwargs
     with pytest.raises(ValueError, match=message):
         likelihood_curves(GRID, **args)

@@ -4,7 +4,7 @@ import yaml
 from PIL import Image
 
 from bff_jax import OccupancyMap, read_ros_map, write_ros_map
-from bff_jax.maps import FREE, OCCUPIED, UNKNOWN
+from bff_jax.io.maps import FREE, OCCUPIED, UNKNOWN
 
 
 def write_yaml(path, **meta):
@@ -17,8 +17,15 @@ def image_map(tmp_path):
     """A 3x4 PGM: top row black (occupied), middle grey 205 (unknown), bottom white."""
     pixels = np.array([[0, 0, 0, 0], [205, 205, 205, 205], [254, 254, 254, 10]], np.uint8)
     Image.fromarray(pixels, "L").save(tmp_path / "m.pgm")
-    return write_yaml(tmp_path / "m.yaml", image="m.pgm", resolution=0.5, origin=[-1.0, 2.0, 0.0],
-                      negate=0, occupied_thresh=0.65, free_thresh=0.196)
+    return write_yaml(
+        tmp_path / "m.yaml",
+        image="m.pgm",
+        resolution=0.5,
+        origin=[-1.0, 2.0, 0.0],
+        negate=0,
+        occupied_thresh=0.65,
+        free_thresh=0.196,
+    )
 
 
 def test_read_binarises_like_map_server(image_map):
@@ -54,6 +61,7 @@ def test_rgb_image_is_averaged(tmp_path):
 def test_round_trip(tmp_path, rng):
     values = rng.choice(np.array([FREE, OCCUPIED, UNKNOWN], np.int8), size=(7, 9))
     from bff_jax import Grid
+
     m = OccupancyMap(values, Grid((3.25, -1.5), 0.05, (7, 9)))
     path = write_ros_map(m, tmp_path / "out" / "map.yaml")
     assert (tmp_path / "out" / "map.pgm").read_bytes()[:2] == b"P5"
@@ -106,7 +114,7 @@ def test_bad_yaml(tmp_path, meta, message):
 def test_unreadable_image_and_yaml(tmp_path):
     (tmp_path / "m.pgm").write_bytes(b"P5 not really")
     path = write_yaml(tmp_path / "m.yaml", image="m.pgm", resolution=1, origin=[0, 0, 0])
-    with pytest.raises(ValueError, match="m.pgm"):
+    with pytest.raises(ValueError, match=r"m\.pgm"):
         read_ros_map(path)
     (tmp_path / "broken.yaml").write_text("image: [unclosed")
     with pytest.raises(ValueError, match="invalid YAML"):

@@ -4,9 +4,18 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from bff_jax import nets
-from bff_jax.nets import (FCDenseNet, NetConfig, abstract_variables, centre_output, init_variables, max_pool_2x2,
-                          parameter_count, tiny_config, up_path_crops)
+from bff_jax.prior import nets
+from bff_jax.prior.nets import (
+    FCDenseNet,
+    NetConfig,
+    abstract_variables,
+    centre_output,
+    init_variables,
+    max_pool_2x2,
+    parameter_count,
+    tiny_config,
+    up_path_crops,
+)
 
 PAPER_PARAMETERS = 1_375_352
 
@@ -48,10 +57,14 @@ def test_eval_deterministic_train_random(tiny, rng):
     a = apply(variables, x, train=False, rngs={"dropout": jax.random.key(1)})
     b = apply(variables, x, train=False, rngs={"dropout": jax.random.key(2)})
     np.testing.assert_array_equal(a, b)
-    train = jax.jit(lambda key: FCDenseNet(cfg).apply(variables, x, train=True, rngs={"dropout": key}, mutable=["batch_stats"]))
+    train = jax.jit(
+        lambda key: FCDenseNet(cfg).apply(variables, x, train=True, rngs={"dropout": key}, mutable=["batch_stats"])
+    )
     (c, c_stats), (d, _) = train(jax.random.key(1)), train(jax.random.key(2))
     assert not np.allclose(c, d)
-    changed = jax.tree_util.tree_map(lambda u, v: not np.allclose(u, v), c_stats["batch_stats"], variables["batch_stats"])
+    changed = jax.tree_util.tree_map(
+        lambda u, v: not np.allclose(u, v), c_stats["batch_stats"], variables["batch_stats"]
+    )
     assert all(jax.tree_util.tree_leaves(changed))
 
 
@@ -95,8 +108,10 @@ def with_random_batch_stats(variables, key):
     """Inference-mode batch norm that is not the identity: means ~ N(0, 0.2), variances in [0.5, 1.5]."""
     flat, tree = jax.tree_util.tree_flatten_with_path(variables["batch_stats"])
     keys = jax.random.split(key, len(flat))
-    stats = [0.5 + jax.random.uniform(k, a.shape) if "var" in str(path[-1]) else 0.2 * jax.random.normal(k, a.shape)
-             for (path, a), k in zip(flat, keys)]
+    stats = [
+        0.5 + jax.random.uniform(k, a.shape) if "var" in str(path[-1]) else 0.2 * jax.random.normal(k, a.shape)
+        for (path, a), k in zip(flat, keys)
+    ]
     return {"params": variables["params"], "batch_stats": jax.tree_util.tree_unflatten(tree, stats)}
 
 
@@ -128,7 +143,7 @@ def test_centre_only_needs_its_whole_crop(rng, monkeypatch):
     """One pixel less of context at full resolution changes the result: the crop is not oversized."""
     cfg = CENTRE_CONFIGS["tiny"]
     exact = up_path_crops(cfg)
-    shrunk = exact[:-1] + [(exact[-1][0], (exact[-1][1][0] + 1, exact[-1][1][1] - 1))]
+    shrunk = [*exact[:-1], (exact[-1][0], (exact[-1][1][0] + 1, exact[-1][1][1] - 1))]
     monkeypatch.setattr(nets, "up_path_crops", lambda _: shrunk)
     full, centre = full_and_centre(cfg, rng)
     assert not np.allclose(centre, full, rtol=1e-5, atol=1e-6)
@@ -145,8 +160,11 @@ def test_up_path_crops_of_the_default_network():
 
 def test_centre_only_default_network_shape_without_compiling():
     cfg = NetConfig()
-    out = jax.eval_shape(lambda v, x: FCDenseNet(cfg).apply(v, x, train=False, centre_only=True),
-                         abstract_variables(cfg), jnp.zeros((2, 64, 64, 1)))
+    out = jax.eval_shape(
+        lambda v, x: FCDenseNet(cfg).apply(v, x, train=False, centre_only=True),
+        abstract_variables(cfg),
+        jnp.zeros((2, 64, 64, 1)),
+    )
     assert out.shape == (2, 8) and out.dtype == jnp.float32
 
 
@@ -155,19 +173,29 @@ def test_centre_only_training_uses_cropped_statistics(tiny, rng):
     x = jnp.asarray(rng.random((4, 16, 16, 1)) < 0.4, jnp.float32)
 
     def run(centre_only):
-        return FCDenseNet(cfg).apply(variables, x, train=True, centre_only=centre_only,
-                                     rngs={"dropout": jax.random.key(3)}, mutable=["batch_stats"])
+        return FCDenseNet(cfg).apply(
+            variables,
+            x,
+            train=True,
+            centre_only=centre_only,
+            rngs={"dropout": jax.random.key(3)},
+            mutable=["batch_stats"],
+        )
 
-    (full, full_stats), (centre, centre_stats) = jax.jit(lambda: run(False))(), jax.jit(lambda: run(True))()
+    (_, full_stats), (centre, centre_stats) = jax.jit(lambda: run(False))(), jax.jit(lambda: run(True))()
     assert centre.shape == (4, 8)
     assert jax.tree_util.tree_structure(full_stats) == jax.tree_util.tree_structure(centre_stats)
     # The last up block sees a crop, so its statistics differ; the down path sees whole windows in both.
     last_up = f"DenseBlock_{len(cfg.down_layers) * 2}"
-    assert not np.allclose(full_stats["batch_stats"][last_up]["DenseLayer_0"]["BatchNorm_0"]["mean"],
-                           centre_stats["batch_stats"][last_up]["DenseLayer_0"]["BatchNorm_0"]["mean"])
-    np.testing.assert_allclose(full_stats["batch_stats"]["DenseBlock_0"]["DenseLayer_0"]["BatchNorm_0"]["mean"],
-                               centre_stats["batch_stats"]["DenseBlock_0"]["DenseLayer_0"]["BatchNorm_0"]["mean"],
-                               rtol=1e-6)
+    assert not np.allclose(
+        full_stats["batch_stats"][last_up]["DenseLayer_0"]["BatchNorm_0"]["mean"],
+        centre_stats["batch_stats"][last_up]["DenseLayer_0"]["BatchNorm_0"]["mean"],
+    )
+    np.testing.assert_allclose(
+        full_stats["batch_stats"]["DenseBlock_0"]["DenseLayer_0"]["BatchNorm_0"]["mean"],
+        centre_stats["batch_stats"]["DenseBlock_0"]["DenseLayer_0"]["BatchNorm_0"]["mean"],
+        rtol=1e-6,
+    )
 
 
 def test_max_pool_2x2_matches_flax(rng):

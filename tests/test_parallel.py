@@ -2,8 +2,9 @@ import jax
 import numpy as np
 import pytest
 
-from bff_jax import Grid, likelihood_curves, parallel, prior_maps, synthetic, train
-from bff_jax.nets import init_variables, tiny_config
+from bff_jax import Grid, likelihood_curves, parallel, testing
+from bff_jax.prior import inference, prior_maps, train
+from bff_jax.prior.nets import init_variables, tiny_config
 
 NET = tiny_config()
 CONFIG = train.TrainConfig(batch_size=8, epochs=2, eval_batch=8)
@@ -38,6 +39,7 @@ def test_sharded_step_equals_single_device(mesh, rng):
     assert_states_close(single, sharded)
 
 
+@pytest.mark.slow
 def test_fit_over_a_mesh_equals_one_device(mesh, rng, tmp_path):
     windows = (rng.random((24, 16, 16, 1)) < 0.3).astype(np.float32)
     targets = rng.dirichlet(np.ones(8), 24).astype(np.float32)
@@ -52,26 +54,35 @@ def test_fit_over_a_mesh_equals_one_device(mesh, rng, tmp_path):
     assert_states_close(one.state, two.state, stats_rtol=1e-3)
 
 
+@pytest.mark.slow
 def test_fit_batch_must_divide_over_the_mesh(mesh, rng, tmp_path):
     windows = np.zeros((8, 16, 16, 1), np.float32)
     targets = np.full((8, 8), 1 / 8, np.float32)
     with pytest.raises(ValueError, match="eval_batch 7 is not divisible by the 2 devices"):
-        train.fit(NET, train.TrainConfig(batch_size=8, eval_batch=7), (windows, targets), None, tmp_path, mesh=mesh,
-                  progress=False)
+        train.fit(
+            NET,
+            train.TrainConfig(batch_size=8, eval_batch=7),
+            (windows, targets),
+            None,
+            tmp_path,
+            mesh=mesh,
+            progress=False,
+        )
 
 
 def test_sharded_predict_equals_single_device(mesh, rng):
     variables = init_variables(NET, jax.random.key(0))
     windows = rng.random((6, 16, 16, 1)).astype(np.float32)
-    one = jax.jit(train.make_predict(NET))(variables, windows)
-    two = train.jitted_predict(NET, mesh)(jax.device_put(variables, parallel.replicated(mesh)),
-                                          jax.device_put(windows, parallel.batch_sharding(mesh)))
+    one = jax.jit(inference.make_predict(NET))(variables, windows)
+    two = inference.jitted_predict(NET, mesh)(
+        jax.device_put(variables, parallel.replicated(mesh)), jax.device_put(windows, parallel.batch_sharding(mesh))
+    )
     np.testing.assert_allclose(two, one, rtol=1e-5, atol=1e-6)
 
 
 def test_prior_map_over_a_mesh(mesh):
     variables = init_variables(NET, jax.random.key(0))
-    occupancy = synthetic.t_junction_map()
+    occupancy = testing.t_junction_map()
     grid = Grid(occupancy.origin, 1.0, (6, 7))
     one = prior_maps.prior_map(variables, NET, occupancy, grid, 0.4, batch=8)
     two = prior_maps.prior_map(variables, NET, occupancy, grid, 0.4, batch=8, mesh=mesh)
@@ -88,13 +99,17 @@ def test_sharded_curves_equal_likelihood_curves(mesh, rng, alpha):
         return rng.uniform(-1, 7, n), rng.uniform(-1, 6, n), rng.uniform(-np.pi, np.pi, n)
 
     fit, evaluation = points(1001), points(777)
-    checkpoints = np.arange(0, 1001, 100)  # 11: not a multiple of the 2 devices
+    sizes = np.arange(0, 1001, 100)  # 11: not a multiple of the 2 devices
     priors = {"p": rng.dirichlet(np.ones(8), (5, 6))}
-    want = likelihood_curves(grid, fit, evaluation, checkpoints, priors, alpha=alpha)
-    got = parallel.sharded_likelihood_curves(mesh, grid, fit, evaluation, checkpoints, priors, alpha=alpha)
+    want = likelihood_curves(grid, fit, evaluation, sizes, priors, alpha=alpha)
+    got = parallel.sharded_likelihood_curves(mesh, grid, fit, evaluation, sizes, priors, alpha=alpha)
     np.testing.assert_array_equal(got.n, want.n)
     assert (got.n_eval, got.n_eval_outside, got.n_fit, got.n_fit_outside) == (
-        want.n_eval, want.n_eval_outside, want.n_fit, want.n_fit_outside)
+        want.n_eval,
+        want.n_eval_outside,
+        want.n_fit,
+        want.n_fit_outside,
+    )
     assert got.upper_bound == pytest.approx(want.upper_bound, rel=1e-6)
     assert set(got.values) == set(want.values)
     for name in want.values:
@@ -102,7 +117,7 @@ def test_sharded_curves_equal_likelihood_curves(mesh, rng, alpha):
         np.testing.assert_allclose(got.alphas.get(name, 0), want.alphas.get(name, 0), rtol=1e-4)
 
 
-def test_sharded_curves_reject_checkpoints_past_the_data(mesh):
+def test_sharded_curves_reject_sizes_past_the_data(mesh):
     grid = Grid((0.0, 0.0), 1.0, (2, 2))
     pts = (np.zeros(3), np.zeros(3), np.zeros(3))
     with pytest.raises(ValueError, match="exceeds the 3 fit observations"):

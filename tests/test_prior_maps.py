@@ -2,11 +2,12 @@ import jax
 import numpy as np
 import pytest
 
-from bff_jax import Grid, OccupancyMap, plots
-from bff_jax.nets import init_variables, tiny_config
-from bff_jax.prior_maps import PriorMap, free_cells, prior_map
-from bff_jax.train import make_predict
-from bff_jax.windows import windows_at
+from bff_jax import Grid, OccupancyMap
+from bff_jax.app import plots
+from bff_jax.prior.inference import make_predict
+from bff_jax.prior.nets import init_variables, tiny_config
+from bff_jax.prior.prior_maps import PriorMap, free_cells, prior_map
+from bff_jax.prior.windows import windows_at
 
 NET = tiny_config()
 

@@ -8,16 +8,25 @@ pytest.importorskip("jupedsim", reason="jupedsim not installed: run `make scenes
 
 from shapely.geometry import Point  # noqa: E402
 
-from bff_jax import datasets  # noqa: E402
-from bff_jax.scenes import build, crowd, plans  # noqa: E402
+from bff_jax.app import make_scenes  # noqa: E402
+from bff_jax.io import datasets  # noqa: E402
+from bff_jax.scenes import build, plans  # noqa: E402
+
+pytestmark = pytest.mark.slow
 
 SCALE = 0.03
+
+
+def in_free_space(plan, x, y):
+    """(n,) bool: positions inside the plan's walkable area."""
+    shapely.prepare(plan.walkable)
+    return shapely.contains_xy(plan.walkable, np.asarray(x), np.asarray(y))
 
 
 @pytest.fixture(scope="module")
 def written(tmp_path_factory):
     out = tmp_path_factory.mktemp("scenes")
-    info = build.write_scenes(out, seed=0, scale=SCALE, figures_dir=out / "fig", progress=False)
+    info = make_scenes.run(out, seed=0, scale=SCALE, figures_dir=out / "fig", progress=False)
     return out, info
 
 
@@ -32,7 +41,7 @@ def test_plans_are_consistent(plan):
     x, y = occ.grid.cell_centres()
     free = ~occ.occupied
     assert free.sum() * 0.05**2 == pytest.approx(plan.area_m2, rel=0.01)
-    assert crowd.in_free_space(plan, x[free][::97], y[free][::97]).all()
+    assert in_free_space(plan, x[free][::97], y[free][::97]).all()
 
 
 def test_maps_and_tracks_load_and_stay_in_free_space(written):
@@ -68,6 +77,10 @@ def test_same_seed_same_files(written, tmp_path):
     out, _ = written
     again = tmp_path / "again"
     build.write_scenes(again, seed=0, scale=SCALE, progress=False)
-    for rel in ["ATC/localization_grid.pgm", f"ATC/subsampled/atc-{datasets.ATC_TEST_DAY}_5.csv.gz",
-                "KTH_track/kth_trajectory_data.csv.gz", "scenes.json"]:
+    for rel in [
+        "ATC/localization_grid.pgm",
+        f"ATC/subsampled/atc-{datasets.ATC_TEST_DAY}_5.csv.gz",
+        "KTH_track/kth_trajectory_data.csv.gz",
+        "scenes.json",
+    ]:
         assert (again / rel).read_bytes() == (out / rel).read_bytes(), rel

@@ -5,8 +5,8 @@ import pytest
 from helpers import random_points, random_prior
 
 from bff_jax import Grid, Tracks, iter_curated_csv, likelihood_curves
+from bff_jax.io.tracks import write_curated_csv
 from bff_jax.streaming import stream_counts, stream_curves
-from bff_jax.tracks import write_curated_csv
 
 GRID = Grid((0.0, 0.0), 1.0, (6, 8))
 
@@ -16,8 +16,14 @@ def csv_file(tmp_path_factory):
     rng = np.random.default_rng(5)
     x, y, a = random_points(rng, GRID, 5000, margin=1.0)
     a = np.round(a, 4)  # the file stores 4 decimals
-    tracks = Tracks(time=np.arange(5000.0), person_id=np.arange(5000) // 50, x=np.round(x, 3), y=np.round(y, 3),
-                    velocity=np.ones(5000), motion_angle=a)
+    tracks = Tracks(
+        time=np.arange(5000.0),
+        person_id=np.arange(5000) // 50,
+        x=np.round(x, 3),
+        y=np.round(y, 3),
+        velocity=np.ones(5000),
+        motion_angle=a,
+    )
     path = write_curated_csv(tracks, tmp_path_factory.mktemp("s") / "big.csv.gz", length_unit="m")
     return path, tracks
 
@@ -27,10 +33,10 @@ def test_streamed_curves_equal_in_memory(csv_file):
     chunks = list(iter_curated_csv(path, "m", chunk_bytes=4096))
     assert len(chunks) > 20
     prior = random_prior(np.random.default_rng(1), GRID.shape, 8)
-    checkpoints = np.arange(0, 5001, 500)
-    streamed, counts = stream_curves(iter(chunks), GRID, checkpoints, {"p": prior})
+    sizes = np.arange(0, 5001, 500)
+    streamed, counts = stream_curves(iter(chunks), GRID, sizes, {"p": prior})
     data = (tracks.x, tracks.y, tracks.motion_angle)
-    whole = likelihood_curves(GRID, data, data, checkpoints, {"p": prior})
+    whole = likelihood_curves(GRID, data, data, sizes, {"p": prior})
     for name, v in whole.values.items():
         np.testing.assert_allclose(streamed.values[name], v, rtol=1e-6, err_msg=name)
     assert streamed.upper_bound == pytest.approx(whole.upper_bound)
@@ -40,7 +46,7 @@ def test_streamed_curves_equal_in_memory(csv_file):
 
 def test_stream_counts_errors(csv_file):
     path, _ = csv_file
-    with pytest.raises(ValueError, match="checkpoints"):
+    with pytest.raises(ValueError, match="sizes"):
         stream_counts(iter_curated_csv(path, "m"), GRID, [5, 1])
     with pytest.raises(ValueError, match="exceeds"):
         stream_curves(iter_curated_csv(path, "m"), GRID, [0, 10_000])

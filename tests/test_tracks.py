@@ -6,7 +6,6 @@ import pytest
 
 from bff_jax import (
     iter_curated_csv,
-    motion_angles_from_positions,
     read_atc_raw_csv,
     read_atc_subsampled,
     read_curated_csv,
@@ -67,7 +66,9 @@ def test_column_order_and_extra_columns(tmp_path):
 
 def test_atc_raw(tmp_path):
     path = tmp_path / "atc.csv"
-    path.write_text("1351651349.0,9200,41125,-18575,1206,820,2.0,1.9\n1351651349.1,9200,41100,-18570,1206,800,2.1,1.9\n")
+    path.write_text(
+        "1351651349.0,9200,41125,-18575,1206,820,2.0,1.9\n1351651349.1,9200,41100,-18570,1206,800,2.1,1.9\n"
+    )
     t = read_atc_raw_csv(path)
     np.testing.assert_allclose(t.x, [41.125, 41.1])
     np.testing.assert_allclose(t.y, [-18.575, -18.570])
@@ -77,7 +78,10 @@ def test_atc_raw(tmp_path):
 
 def test_non_finite_rows_dropped_and_counted(tmp_path):
     path = tmp_path / "t.csv"
-    path.write_text(HEADER + "0,1,1000,2000,1,0.1\n1,1,nan,2000,1,0.1\n2,1,1000,inf,1,0.1\n3,1,1000,2000,1,nan\n4,1,5000,2000,1,0.2\n")
+    path.write_text(
+        HEADER
+        + "0,1,1000,2000,1,0.1\n1,1,nan,2000,1,0.1\n2,1,1000,inf,1,0.1\n3,1,1000,2000,1,nan\n4,1,5000,2000,1,0.2\n"
+    )
     with pytest.warns(UserWarning, match="dropped 3 rows"):
         t = read_atc_subsampled(path)
     assert len(t) == 2 and t.n_dropped == 3
@@ -91,7 +95,7 @@ def test_non_finite_rows_dropped_and_counted(tmp_path):
         # The right number of commas in the block, but one line too many and the next too few.
         (HEADER + "0,1,1,2,1,0.5\n0,1,1,2,1,0.5,7\n0,1,1,2,1\n", "line 3: expected 6 comma-separated fields, found 7"),
         (HEADER + "0,1,1,2,1\n\n0,1,1,2,1,0.5,7\n", "line 2: expected 6 comma-separated fields, found 5"),
-        (HEADER + "0,1,1,2,1,0.5\n0,1,abc,2,1,0.5\n", "line 3: non-numeric field 'abc'"),
+        (HEADER + "0,1,1,2,1,0.5\n0,1,abc,2,1,0.5\n", "line 3: non-numeric field 'x': 'abc'"),
         (HEADER + "0,1,,2,1,0.5\n", "line 2: empty field"),
         ("time,person_id,x,velocity,motion_angle\n1,2,3,4,5\n", "lacks column.*y"),
         ("", "empty file"),
@@ -123,31 +127,3 @@ def test_unit_warnings(tmp_path, rng):
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         read_kth_csv(metres)
-
-
-def test_motion_angles_from_positions():
-    pid = np.array([2, 1, 2, 1, 1, 3, 2])
-    time = np.array([0.0, 0.0, 1.0, 1.0, 2.0, 0.0, 2.0])
-    x = np.array([0.0, 0.0, 1.0, 0.0, 0.0, 5.0, 1.0])
-    y = np.array([0.0, 0.0, 1.0, 1.0, 1.0, 5.0, 2.0])
-    a = motion_angles_from_positions(pid, time, x, y)
-    expected = [np.pi / 4, np.pi / 2, np.pi / 2, np.nan, np.nan, np.nan, np.pi / 2]
-    np.testing.assert_allclose(a, expected)
-
-
-def test_motion_angles_loop_agreement(rng):
-    n = 200
-    pid = rng.integers(0, 10, n)
-    time = rng.permutation(n).astype(float)
-    x = rng.normal(size=n)
-    y = rng.normal(size=n)
-    a = motion_angles_from_positions(pid, time, x, y)
-    for p in np.unique(pid):
-        idx = np.flatnonzero(pid == p)
-        idx = idx[np.argsort(time[idx])]
-        for j, i in enumerate(idx):
-            if len(idx) == 1:
-                assert np.isnan(a[i])
-                continue
-            nxt, prv = (idx[j + 1], i) if j + 1 < len(idx) else (i, idx[j - 1])
-            assert a[i] == pytest.approx(np.arctan2(y[nxt] - y[prv], x[nxt] - x[prv]))

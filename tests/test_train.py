@@ -5,10 +5,16 @@ import textwrap
 
 import jax
 import numpy as np
+import orbax.checkpoint as ocp
 import pytest
 
-from bff_jax import train
-from bff_jax.nets import tiny_config
+from bff_jax import Grid, OccupancyMap
+from bff_jax.prior import checkpoints, train
+from bff_jax.prior.inference import load_variables
+from bff_jax.prior.nets import tiny_config
+from bff_jax.prior.prior_maps import prior_map_from_checkpoint
+
+pytestmark = pytest.mark.slow
 
 NET = tiny_config()
 CONFIG = train.TrainConfig(epochs=4, batch_size=8, eval_batch=16, keep_last=3)
@@ -49,10 +55,11 @@ def test_fit_outputs(straight):
     run = straight.run_dir
     assert json.loads((run / "history.json").read_text()) == straight.history
     assert (run / "history.csv").read_text().startswith("epoch,train_loss,val_loss,step")
-    assert (run / "loss.png").stat().st_size > 0
-    assert sorted(p.name for p in (run / "checkpoints" / "last").iterdir() if p.name.isdigit()) == ["2", "3", "4"]
-    best = [p.name for p in (run / "checkpoints" / "best").iterdir() if p.name.isdigit()]
-    assert best == [str(straight.best_epoch)]
+    kept = sorted(int(p.name) for p in (run / "checkpoints").iterdir() if p.name.isdigit())
+    assert kept == sorted({2, 3, 4, straight.best_epoch})
+    mgr = checkpoints.manager(run / "checkpoints", read_only=True)
+    assert mgr.best_step() == straight.best_epoch and mgr.latest_step() == 4
+    mgr.close()
 
 
 def test_fit_is_deterministic_and_resume_is_bitwise(data, straight, tmp_path):
@@ -64,13 +71,13 @@ def test_fit_is_deterministic_and_resume_is_bitwise(data, straight, tmp_path):
 
 
 def test_load_variables_and_config_mismatch(straight):
-    net, variables, meta = train.load_variables(straight.run_dir)
+    net, variables, meta = load_variables(straight.run_dir)
     assert net == NET and meta["epoch"] == straight.best_epoch
     assert set(variables) == {"params", "batch_stats"}
-    net, variables, meta = train.load_variables(straight.run_dir, which="last")
+    net, variables, meta = load_variables(straight.run_dir, which="latest")
     assert meta["epoch"] == 4 and leaves_equal(variables["params"], jax.device_get(straight.state.params))
-    with pytest.raises(ValueError, match="different network configuration.*growth=4 vs 6"):
-        train.load_variables(straight.run_dir, net=tiny_config(growth=6))
+    with pytest.raises(ValueError, match=r"different network configuration.*growth=4 vs 6"):
+        load_variables(straight.run_dir, net=tiny_config(growth=6))
 
 
 def test_resume_refuses_other_network(data, straight):
@@ -83,8 +90,8 @@ def test_bad_training_data(data, tmp_path):
         train.fit(NET, CONFIG, (data[0][:, :8, :8], data[1]), None, tmp_path, progress=False)
     with pytest.raises(ValueError, match="targets must be"):
         train.fit(NET, CONFIG, (data[0], data[1][:, :4]), None, tmp_path, progress=False)
-    with pytest.raises(ValueError, match="no checkpoint"):
-        train.load_variables(tmp_path / "nothing")
+    with pytest.raises(ValueError, match="no such run or checkpoint folder"):
+        load_variables(tmp_path / "nothing")
 
 
 def test_interrupted_save_is_never_listed(straight, tmp_path):
@@ -95,33 +102,73 @@ def test_interrupted_save_is_never_listed(straight, tmp_path):
     shutil.copytree(straight.run_dir, run)
     script = textwrap.dedent(
         f"""
-        import os, jax
-        from bff_jax import train
-        from bff_jax.nets import tiny_config
-        net, variables, meta = train.load_variables({str(run)!r}, which="last")
-        state = train.create_state(net, train.TrainConfig(**meta["train"]))
-        ckpt = train.Checkpoints({str(run / "checkpoints")!r})
+        import os
+        from bff_jax.prior import checkpoints, train
+        from bff_jax.prior.nets import tiny_config
+        net, config = tiny_config(), train.TrainConfig(**{CONFIG.__dict__!r})
+        state = train.create_state(net, config)
+        mgr = checkpoints.manager({str(run / "checkpoints")!r})
         os.rename = lambda *a, **k: os._exit(3)
-        ckpt.save(5, state, meta | {{"epoch": 5}}, is_best=True)
+        checkpoints.save(mgr, 5, state.variables, state.optimisation, {{"epoch": 5}}, 0.0)
         """
     )
     proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True)
     assert proc.returncode == 3, proc.stderr
-    assert any("tmp" in p.name for p in (run / "checkpoints" / "last").iterdir())
-    _, _, meta = train.load_variables(run, which="last")
+    assert any("tmp" in p.name for p in (run / "checkpoints").iterdir())
+    _, _, meta = load_variables(run, which="latest")
     assert meta["epoch"] == 4
-    ckpt = train.Checkpoints(run / "checkpoints")
-    assert ckpt.latest_epoch() == 4
-    ckpt.close()
+    mgr = checkpoints.manager(run / "checkpoints")
+    assert mgr.latest_step() == 4
+    mgr.close()
 
 
 def test_prior_map_from_checkpoint_records_its_source(straight):
-    from bff_jax import Grid, OccupancyMap
-    from bff_jax.prior_maps import prior_map_from_checkpoint
-
     occupancy = OccupancyMap.from_occupied(np.zeros((40, 40), bool), resolution=0.05)
     pm = prior_map_from_checkpoint(straight.run_dir, occupancy, Grid((0, 0), 1.0, (2, 2)), 0.1)
     assert pm.prior.shape == (2, 2, 8)
-    assert pm.source["checkpoint"].endswith(f"best/{straight.best_epoch}") and pm.source["epoch"] == straight.best_epoch
+    assert (
+        pm.source["checkpoint"].endswith(f"checkpoints/{straight.best_epoch}")
+        and pm.source["epoch"] == straight.best_epoch
+    )
     with pytest.raises(ValueError, match="different network configuration"):
         prior_map_from_checkpoint(straight.run_dir, occupancy, Grid((0, 0), 1.0, (2, 2)), 0.1, net=tiny_config(k=4))
+
+
+@pytest.fixture(scope="module")
+def legacy_run(straight, tmp_path_factory):
+    """A run folder in the layout before bff_jax 0.2: checkpoints/best/<epoch>/state holding the whole TrainState."""
+    run = tmp_path_factory.mktemp("legacy")
+    meta = {"epoch": 4, "net": NET.to_dict(), "train": CONFIG.__dict__, "history": straight.history}
+    mgr = ocp.CheckpointManager(
+        run / "checkpoints" / "best", options=ocp.CheckpointManagerOptions(enable_async_checkpointing=False)
+    )
+    mgr.save(4, args=ocp.args.Composite(state=ocp.args.StandardSave(straight.state), meta=ocp.args.JsonSave(meta)))
+    mgr.wait_until_finished()
+    mgr.close()
+    return run
+
+
+def test_legacy_runs_load_but_do_not_resume(legacy_run, straight, data):
+    net, variables, meta = load_variables(legacy_run)
+    assert net == NET and meta["epoch"] == 4 and meta["checkpoint"].endswith("best/4")
+    assert leaves_equal(variables["params"], jax.device_get(straight.state.params))
+    assert leaves_equal(load_variables(legacy_run / "checkpoints" / "best")[1], variables)
+    with pytest.raises(checkpoints.LegacyLayoutError, match="earlier bff_jax"):
+        train.fit(NET, CONFIG, data, data, legacy_run, progress=False)
+    assert checkpoints.has_checkpoint(legacy_run) and not checkpoints.has_checkpoint(legacy_run / "nothing")
+
+
+def test_convert_legacy_gives_the_same_network(legacy_run, straight, tmp_path):
+    assert train.convert_legacy(legacy_run, tmp_path) == 4
+    _, variables, meta = load_variables(tmp_path)
+    assert meta["checkpoint"].endswith("checkpoints/4") and meta["history"] == straight.history
+    assert leaves_equal(variables, jax.device_get(straight.state.variables))
+    resumed = train.fit(
+        NET,
+        CONFIG,
+        (np.zeros((8, 16, 16, 1), np.float32), np.full((8, 8), 1 / 8, np.float32)),
+        None,
+        tmp_path,
+        progress=False,
+    )
+    assert leaves_equal(jax.device_get(resumed.state), jax.device_get(straight.state))  # 4 of 4 epochs: nothing to do

@@ -21,7 +21,8 @@ def test_variance_closed_form_and_monte_carlo(rng):
 def test_entropy_known_values():
     # Beta(1, 1) is uniform on [0, 1]: entropy 0.
     assert float(dirichlet_entropy(np.array([0.5, 0.5]), np.zeros(2), 2.0)) == pytest.approx(0.0, abs=1e-6)
-    # Beta(2, 2): log B(2, 2) + (4 - 2) psi(4) - 2 (2 - 1) psi(2) = log(1/6) + 2 (psi(4) - psi(2)), psi(4) - psi(2) = 1/2 + 1/3.
+    # Beta(2, 2): log B(2, 2) + (4 - 2) psi(4) - 2 (2 - 1) psi(2) = log(1/6) + 2 (psi(4) - psi(2)),
+    # with psi(4) - psi(2) = 1/2 + 1/3.
     got = float(dirichlet_entropy(np.array([0.5, 0.5]), np.zeros(2), 4.0))
     assert got == pytest.approx(np.log(1 / 6) + 2 * (1 / 2 + 1 / 3), rel=1e-5)
 

@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from bff_jax import Grid, OccupancyMap
-from bff_jax.windows import occupancy_values, training_pairs, window_scale, windows_at
+from bff_jax.prior.windows import occupancy_values, training_pairs, window_scale, windows_at
 
 
 def loop_window(occupancy, x, y, scale, size):

@@ -1,20 +1,21 @@
-"""Writing the simulated scenes in the published BFF data layout, with figures."""
+"""Writing the simulated scenes in the published BFF data layout."""
 
 from __future__ import annotations
 
 import dataclasses
 import json
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
-from bff_jax import datasets, plots
-from bff_jax._io import atomic_path
+from bff_jax._files import atomic_path
 from bff_jax.floor_field import transition_counts
-from bff_jax.maps import write_ros_map
+from bff_jax.io import datasets
+from bff_jax.io.maps import write_ros_map
+from bff_jax.io.tracks import Tracks, write_curated_csv
 from bff_jax.scenes.crowd import Demand, SimulationReport, simulate
 from bff_jax.scenes.plans import FloorPlan, library_plan, mall_plan, rasterize
-from bff_jax.tracks import Tracks, write_curated_csv
 
 MALL_DAYS = {
     datasets.ATC_TRAIN_DAY: Demand(
@@ -60,22 +61,20 @@ def scaled(demand: Demand, scale: float) -> Demand:
     return dataclasses.replace(demand, duration_s=demand.duration_s * scale)
 
 
-def write_scenes(out_dir: str | Path, seed: int = 0, scale: float = 1.0, figures_dir: str | Path | None = None,
-                 progress: bool = True) -> dict:
+def write_scenes(out_dir: str | Path, seed: int = 0, scale: float = 1.0, progress: bool = True) -> dict:
     """Simulate the mall (two days) and the library and write them in the BFF layout.
 
     Args:
       out_dir: the data folder (ATC/ and KTH_track/ are created in it).
       seed: added to each scene's seed; the same seed gives the same files.
       scale: fraction of the default durations (1.0 for the shipped scenes).
-      figures_dir: where to write mall.png and library.png (None: skip).
 
     Returns:
       The metadata also written to out_dir/scenes.json.
     """
     out = Path(out_dir)
     mall, library = mall_plan(), library_plan()
-    info = {"seed": seed, "scale": scale, "simulator": _jupedsim_version(), "environments": {}}
+    info: dict[str, Any] = {"seed": seed, "scale": scale, "simulator": _jupedsim_version(), "environments": {}}
     mall_map = rasterize(mall)
     write_ros_map(mall_map, out / "ATC" / "localization_grid.yaml")
     days = {}
@@ -88,25 +87,30 @@ def write_scenes(out_dir: str | Path, seed: int = 0, scale: float = 1.0, figures
     tracks, report = simulate(library, scaled(LIBRARY_DAY, scale), seed=SEEDS["library"] + seed, progress=progress)
     write_curated_csv(tracks, out / "KTH_track" / "kth_trajectory_data.csv.gz", length_unit="m")
     info["environments"]["mall"] = _describe(mall, mall_map, days, datasets.ATC_GRID_ORIGIN)
-    info["environments"]["library"] = _describe(library, library_map, {"all": Scene(library, tracks, report)},
-                                                datasets.KTH_GRID_ORIGIN)
-    info["demand"] = {"mall": {d: dataclasses.asdict(v) for d, v in MALL_DAYS.items()}, "library": dataclasses.asdict(LIBRARY_DAY)}
+    info["environments"]["library"] = _describe(
+        library, library_map, {"all": Scene(library, tracks, report)}, datasets.KTH_GRID_ORIGIN
+    )
+    info["demand"] = {
+        "mall": {d: dataclasses.asdict(v) for d, v in MALL_DAYS.items()},
+        "library": dataclasses.asdict(LIBRARY_DAY),
+    }
     with atomic_path(out / datasets.SCENES_INFO) as tmp:
         tmp.write_text(json.dumps(info, indent=1))
-    if figures_dir is not None:
-        figures = Path(figures_dir)
-        plots.save_figure(plots.scene_figure(mall_map, days[datasets.ATC_TRAIN_DAY].tracks, "mall (ATC stand-in), day 1"), figures / "mall.png")
-        plots.save_figure(plots.scene_figure(library_map, tracks, "library (KTH stand-in)"), figures / "library.png")
     return info
 
 
 def _describe(plan: FloorPlan, occupancy, days: dict[str, Scene], grid_origin) -> dict:
     grid = datasets.floor_field_grid(occupancy, grid_origin)
-    out = {"area_m2": round(plan.area_m2, 1), "map_pixels": list(occupancy.grid.shape), "grid": grid.to_dict(), "days": {}}
+    out = {
+        "area_m2": round(plan.area_m2, 1),
+        "map_pixels": list(occupancy.grid.shape),
+        "grid": grid.to_dict(),
+    }
+    per_day: dict[str, dict] = {}
     for day, scene in days.items():
         t = scene.tracks
         counts = np.asarray(transition_counts(grid, t.x, t.y, t.motion_angle))
-        out["days"][day] = {
+        per_day[day] = {
             "observations": len(t),
             "trajectories": int(np.unique(t.person_id).size),
             "cells_with_observations": int((counts.sum(-1) > 0).sum()),
@@ -114,6 +118,7 @@ def _describe(plan: FloorPlan, occupancy, days: dict[str, Scene], grid_origin) -
             "mean_speed_m_s": round(float(np.nanmean(t.velocity)), 3),
             "simulation": dataclasses.asdict(scene.report),
         }
+    out["days"] = per_day
     return out
 
 

@@ -3,14 +3,15 @@
 from __future__ import annotations
 
 import dataclasses
+import itertools
 
 import numpy as np
-import shapely
 from shapely.geometry import Point
 from tqdm.auto import tqdm
 
+from bff_jax.io.tracks import Tracks
 from bff_jax.scenes.plans import FloorPlan
-from bff_jax.tracks import Tracks, motion_angles_from_positions
+from bff_jax.trajectories import motion_angles_from_positions, speeds_from_positions
 
 # Weidmann's free walking speed: mean 1.34 m/s, sd 0.26 m/s.
 SPEED_MEAN = 1.34
@@ -72,7 +73,9 @@ def _arrivals(rng, plan: FloorPlan, demand: Demand) -> list[tuple[float, str, st
         events += [(t, "entrance", name) for t in rng.uniform(0, demand.duration_s, n)]
     n = rng.poisson(demand.shop_rate * demand.duration_s)
     shops = sorted(plan.shops)
-    events += [(t, "shop", shops[i]) for t, i in zip(rng.uniform(0, demand.duration_s, n), rng.integers(0, len(shops), n))]
+    events += [
+        (t, "shop", shops[i]) for t, i in zip(rng.uniform(0, demand.duration_s, n), rng.integers(0, len(shops), n))
+    ]
     return sorted(events)
 
 
@@ -119,7 +122,7 @@ def simulate(
     arrivals = _arrivals(rng, plan, demand)
     pending: list[tuple[float, str, str]] = []
     born: dict[int, float] = {}
-    samples = {"time": [], "person_id": [], "x": [], "y": []}
+    samples: dict[str, list[float]] = {"time": [], "person_id": [], "x": [], "y": []}
     every = max(1, round(sample_period / dt))
     retries = stuck = 0
     steps = int(np.ceil((demand.duration_s + max_age_s) / dt))
@@ -133,7 +136,9 @@ def simulate(
         still_pending = []
         for event in pending:
             _, kind, origin = event
-            agent = _add_person(sim, jps, rng, plan, kind, origin, exits, waypoints, exit_weights, browse_weights, demand)
+            agent = _add_person(
+                sim, jps, rng, plan, kind, origin, exits, waypoints, exit_weights, browse_weights, demand
+            )
             if agent is None:
                 still_pending.append(event)
                 retries += 1
@@ -173,14 +178,17 @@ def _add_person(sim, jps, rng, plan, kind, origin, exits, waypoints, exit_weight
             stages.insert(rng.integers(0, len(stages) + 1), sim.add_waypoint_stage(_random_point(rng, plan), 1.0))
     stages.append(exits[destination])
     journey = jps.JourneyDescription(stages)
-    for a, b in zip(stages[:-1], stages[1:]):
+    for a, b in itertools.pairwise(stages):
         journey.set_transition_for_stage(a, jps.Transition.create_fixed_transition(b))
     position = _spawn_point(rng, plan, kind, origin)
     if not plan.walkable.contains(Point(position).buffer(0.25)):
         return None
     speed = float(np.clip(rng.normal(SPEED_MEAN, SPEED_SD), *SPEED_RANGE))
     params = jps.CollisionFreeSpeedModelAgentParameters(
-        journey_id=sim.add_journey(journey), stage_id=stages[0], position=position, desired_speed=speed,
+        journey_id=sim.add_journey(journey),
+        stage_id=stages[0],
+        position=position,
+        desired_speed=speed,
         radius=float(rng.uniform(0.18, 0.25)),
     )
     try:
@@ -206,30 +214,15 @@ def _to_tracks(samples: dict, sample_period: float) -> tuple[Tracks, int]:
     rank[np.argsort(first)] = np.arange(first.size)
     pid = rank[inverse].astype(np.int64) + 1
     angle = motion_angles_from_positions(pid, cols["time"], cols["x"], cols["y"])
-    speed = _speeds(pid, cols["time"], cols["x"], cols["y"])
+    speed = speeds_from_positions(pid, cols["time"], cols["x"], cols["y"])
     keep = np.isfinite(angle)
     tracks = Tracks(
-        time=cols["time"][keep], person_id=pid[keep], x=cols["x"][keep], y=cols["y"][keep],
-        velocity=speed[keep], motion_angle=angle[keep], n_dropped=int((~keep).sum()),
+        time=cols["time"][keep],
+        person_id=pid[keep],
+        x=cols["x"][keep],
+        y=cols["y"][keep],
+        velocity=speed[keep],
+        motion_angle=angle[keep],
+        n_dropped=int((~keep).sum()),
     )
     return tracks, int((~keep).sum())
-
-
-def _speeds(pid, time, x, y) -> np.ndarray:
-    """Speed (m/s) to each person's next sample (the last one uses the previous step)."""
-    order = np.lexsort((time, pid))
-    same = pid[order][1:] == pid[order][:-1]
-    step = np.hypot(np.diff(x[order]), np.diff(y[order])) / np.maximum(np.diff(time[order]), 1e-9)
-    step = np.where(same, step, np.nan)
-    fwd = np.append(step, np.nan)
-    bwd = np.insert(step, 0, np.nan)
-    s = np.where(np.isfinite(fwd), fwd, bwd)
-    out = np.empty_like(s)
-    out[order] = s
-    return out
-
-
-def in_free_space(plan: FloorPlan, x, y) -> np.ndarray:
-    """(n,) bool: positions inside the plan's walkable area."""
-    shapely.prepare(plan.walkable)
-    return shapely.contains_xy(plan.walkable, np.asarray(x), np.asarray(y))

@@ -9,7 +9,7 @@ import shapely
 from shapely.affinity import translate
 from shapely.geometry import Point, Polygon, box
 
-from bff_jax.maps import OccupancyMap
+from bff_jax.io.maps import OccupancyMap
 
 
 @dataclasses.dataclass(frozen=True)
@@ -92,7 +92,7 @@ def mall_plan(origin: tuple[float, float] = (-42.0, -40.0)) -> FloorPlan:
         "north": box(34, 51.0, 38, 52),
         "south": box(34, 0, 38, 1.0),
     }
-    shops = {}
+    shops: dict[str, tuple[float, float]] = {}
     for x in (3, 9, 15, 21, 51, 57, 63, 69):
         if not 8 <= x <= 13:
             shops[f"n{x}"] = (x, 30.2)
@@ -105,8 +105,14 @@ def mall_plan(origin: tuple[float, float] = (-42.0, -40.0)) -> FloorPlan:
         shops[f"hall{x}s"] = (x, 8.8)
     shops["plaza"] = (21.2, 46.5)
     browse = {f"window-{k}": (x, y + (1.2 if y < 26 else -1.2)) for k, (x, y) in shops.items() if y in (21.8, 30.2)}
-    browse |= {"kiosk-a": (30.75, 18.5), "kiosk-b": (41.75, 33.2), "planter": (36, 29.5), "hall-w": (25.5, 26),
-               "hall-e": (46.5, 26), "plaza": (14, 47)}
+    browse |= {
+        "kiosk-a": (30.75, 18.5),
+        "kiosk-b": (41.75, 33.2),
+        "planter": (36, 29.5),
+        "hall-w": (25.5, 26),
+        "hall-e": (46.5, 26),
+        "plaza": (14, 47),
+    }
     dx, dy = origin
     return FloorPlan(
         name="mall",
@@ -130,7 +136,12 @@ def library_plan(origin: tuple[float, float] = (-58.9, -30.75)) -> FloorPlan:
     area = shapely.union_all([corridor, stairs, room, *doors])
     shelves = [box(x, y0, x + 0.6, y0 + 8) for x in np.arange(2.5, 17, 2.2) for y0 in (10.0, 20.0)]
     tables = [box(x, y, x + 1.4, y + 2.6) for x in (25, 29.5, 34, 38.5) for y in (10, 15.5, 21)]
-    furniture = [box(17.5, 7.5, 21.5, 8.6), box(39.5, 26.0, 42.5, 27.2), Point(22.5, 17).buffer(0.4), Point(22.5, 24).buffer(0.4)]
+    furniture = [
+        box(17.5, 7.5, 21.5, 8.6),
+        box(39.5, 26.0, 42.5, 27.2),
+        Point(22.5, 17).buffer(0.4),
+        Point(22.5, 24).buffer(0.4),
+    ]
     area = area.difference(shapely.union_all(shelves + tables + furniture))
     entrances = {"west": box(0, 1.0, 1.0, 4.0), "east": box(43.0, 1.0, 44, 4.0), "stairs": box(20.2, 0, 22.8, 1.0)}
     shops = {}
@@ -139,7 +150,9 @@ def library_plan(origin: tuple[float, float] = (-58.9, -30.75)) -> FloorPlan:
             shops[f"seat-{i}{j}w"] = (x - 0.45, y + 1.3)
             shops[f"seat-{i}{j}e"] = (x + 1.85, y + 1.3)
     aisles = [x + 1.7 for x in np.arange(2.5, 15, 2.2)]
-    browse = {f"aisle-{i}-{half}": (float(x), y) for i, x in enumerate(aisles) for half, y in (("s", 14.0), ("n", 24.0))}
+    browse = {
+        f"aisle-{i}-{half}": (float(x), y) for i, x in enumerate(aisles) for half, y in (("s", 14.0), ("n", 24.0))
+    }
     browse |= {"desk": (19.5, 9.4), "lounge": (41, 25.2), "catalogue": (22.5, 12.0), "reading-n": (32, 27.5)}
     dx, dy = origin
     return FloorPlan(

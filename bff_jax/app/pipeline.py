@@ -1,0 +1,341 @@
+"""The paper's experiments as steps: load an environment, train priors, map them, score curves, write results."""
+
+from __future__ import annotations
+
+import dataclasses
+import subprocess
+from pathlib import Path
+
+import numpy as np
+
+from bff_jax.app import plots
+from bff_jax.app.rundir import RunDir
+from bff_jax.app.settings import Settings
+from bff_jax.app.tables import markdown_table
+from bff_jax.floor_field import floor_field, transition_counts
+from bff_jax.grid import Grid
+from bff_jax.io import datasets
+from bff_jax.io.ewap import Scene, moving
+from bff_jax.io.maps import OccupancyMap
+from bff_jax.io.tracks import Tracks
+from bff_jax.likelihood import FF, UNIFORM, Curves, likelihood_curves, sample_sizes
+from bff_jax.parallel import data_mesh
+from bff_jax.posterior import posterior
+from bff_jax.prior.nets import NetConfig
+from bff_jax.prior.prior_maps import PriorMap, prior_map_from_checkpoint
+from bff_jax.prior.train import FitResult, fit
+from bff_jax.prior.windows import training_pairs, window_scale
+
+PAPER_TABLE_I = {
+    "ATC-S": {"uniform": 0.125, "0.4 m": 0.206, "0.8 m": 0.184, "1 m": 0.189, "upper bound": 0.236},
+    "KTH": {"uniform": 0.125, "0.4 m": 0.126, "0.8 m": 0.138, "1 m": 0.151, "upper bound": 0.193},
+}
+FIG4_SIDE_M = 12.0
+
+
+@dataclasses.dataclass(frozen=True)
+class Environment:
+    """One evaluation environment.
+
+    Attributes:
+      name: "ATC-S" or "KTH" (the paper's names).
+      label: what it is here, for figures.
+      occupancy, grid: the map and the floor-field cells.
+      fit: the tracks whose first n observations build the models.
+      evaluation: the tracks every model is scored on.
+    """
+
+    name: str
+    label: str
+    occupancy: OccupancyMap
+    grid: Grid
+    fit: Tracks
+    evaluation: Tracks
+
+
+def resolution_label(resolution: float) -> str:
+    return f"{resolution:g} m"
+
+
+def data_source(data_dir: Path) -> dict:
+    info = datasets.scenes_info(data_dir)
+    if info is None:
+        return {"kind": "real", "path": str(data_dir)}
+    return {
+        "kind": "simulated scenes",
+        "path": str(data_dir),
+        "seed": info.get("seed"),
+        "simulator": info.get("simulator"),
+    }
+
+
+def describe_source(source: dict) -> str:
+    if source["kind"] == "real":
+        return f"data from {source['path']}"
+    return f"embedded simulated scenes ({source['simulator']}, seed {source['seed']}), not the paper's data"
+
+
+def git_commit() -> str:
+    try:
+        out = subprocess.run(
+            ["git", "rev-parse", "HEAD"], capture_output=True, text=True, cwd=Path(__file__).parent, timeout=10
+        )
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+    return out.stdout.strip() if out.returncode == 0 else "unknown"
+
+
+def load_atc(data_dir: Path, settings: Settings) -> tuple[Environment, Tracks]:
+    """ATC-S as an environment (models from the test or training day), and the training day."""
+    occupancy = datasets.load_atc_map(data_dir)
+    grid = datasets.floor_field_grid(occupancy, datasets.ATC_GRID_ORIGIN, settings.grid_resolution)
+    train_day = datasets.load_atc_day(data_dir, datasets.ATC_TRAIN_DAY)
+    test_day = datasets.load_atc_day(data_dir, datasets.ATC_TEST_DAY)
+    fit_tracks = test_day if settings.fit_on == "test" else train_day
+    label = "ATC-S (models from " + ("ATC-S itself)" if settings.fit_on == "test" else "the training day ATC-W)")
+    return Environment("ATC-S", label, occupancy, grid, fit_tracks, test_day), train_day
+
+
+def load_kth(data_dir: Path, settings: Settings) -> Environment:
+    occupancy = datasets.load_kth_map(data_dir)
+    grid = datasets.floor_field_grid(occupancy, datasets.KTH_GRID_ORIGIN, settings.grid_resolution)
+    tracks = datasets.load_kth_tracks(data_dir)
+    return Environment("KTH", "KTH (unseen environment)", occupancy, grid, tracks, tracks)
+
+
+def counts_of(grid: Grid, tracks: Tracks, k: int) -> np.ndarray:
+    return np.asarray(transition_counts(grid, tracks.x, tracks.y, tracks.motion_angle, k))
+
+
+def train_prior(
+    occupancy: OccupancyMap,
+    grid: Grid,
+    train_day: Tracks,
+    val_day: Tracks,
+    resolution: float,
+    settings: Settings,
+    run_dir: Path,
+    progress: bool = True,
+    unknown: float = 1.0,
+) -> FitResult:
+    """Train one prior network on the floor field of `train_day`, validated on `val_day`; loss.png at the end."""
+    scale = window_scale(resolution, occupancy.resolution)
+    k, w = settings.net.k, settings.net.window
+    train_w, train_t, _ = training_pairs(occupancy, grid, counts_of(grid, train_day, k), scale, w, unknown=unknown)
+    val_w, val_t, _ = training_pairs(occupancy, grid, counts_of(grid, val_day, k), scale, w, unknown=unknown)
+    mesh = data_mesh() if settings.data_parallel else None
+    result = fit(
+        settings.net,
+        settings.train,
+        (train_w, train_t),
+        (val_w, val_t),
+        run_dir,
+        progress=progress,
+        desc=f"prior {resolution_label(resolution)}/px",
+        mesh=mesh,
+    )
+    plots.save_figure(plots.loss_figure(result.history), run_dir / "loss.png")
+    return result
+
+
+def train_priors(
+    run: RunDir,
+    occupancy: OccupancyMap,
+    grid: Grid,
+    train_day: Tracks,
+    val_day: Tracks,
+    settings: Settings,
+    progress: bool = True,
+    unknown: float = 1.0,
+) -> dict[float, Path]:
+    """One prior per resolution of the settings, under <run>/priors/<resolution>/ (resumed if there)."""
+    dirs = run.prior_dirs(settings.resolutions)
+    for resolution, folder in dirs.items():
+        train_prior(occupancy, grid, train_day, val_day, resolution, settings, folder, progress, unknown)
+    return dirs
+
+
+def map_priors(
+    networks: dict[float, Path],
+    env: Environment,
+    out: RunDir,
+    k: int,
+    expected_net: NetConfig | None = None,
+    progress: bool = True,
+    unknown: float = 1.0,
+    tag: str = "",
+) -> dict[str, PriorMap]:
+    """Prior maps of the environment for each trained network; npz + PNGs in `out`.
+
+    Labels are "<resolution> m" with `tag` appended (e.g. " mall" for priors from another building).
+    """
+    maps = {}
+    for resolution, folder in networks.items():
+        label = resolution_label(resolution) + tag
+        pm = prior_map_from_checkpoint(
+            folder,
+            env.occupancy,
+            env.grid,
+            resolution,
+            net=expected_net,
+            progress=progress,
+            unknown=unknown,
+            source={"environment": env.name, "unknown": unknown},
+        )
+        if pm.prior.shape[-1] != k:
+            raise ValueError(
+                f"{folder}: the network predicts {pm.prior.shape[-1]} directions, the settings ask for {k}"
+            )
+        pm.save(out.prior_map_file(env.name, resolution, tag))
+        title = f"{env.name} prior, {label}/px"
+        plots.save_figure(
+            plots.directions_figure(pm.prior, env.grid, title),
+            out.prior_map_file(env.name, resolution, tag, "_directions.png"),
+        )
+        fig = plots.map_of_dynamics_figure({title: pm.prior}, env.grid, env.occupancy)
+        plots.save_figure(fig, out.prior_map_file(env.name, resolution, tag, "_arrows.png"))
+        maps[label] = pm
+    return maps
+
+
+def evaluate(env: Environment, priors: dict[str, PriorMap], settings: Settings) -> Curves:
+    """The paper's curves on one environment: FF, BFF(uniform), BFF(each prior)."""
+    fit_xy = (env.fit.x, env.fit.y, env.fit.motion_angle)
+    eval_xy = (env.evaluation.x, env.evaluation.y, env.evaluation.motion_angle)
+    return likelihood_curves(
+        env.grid,
+        fit_xy,
+        eval_xy,
+        sample_sizes(len(env.fit), settings.chunk, settings.max_n, include_all=True),
+        {label: pm.prior for label, pm in priors.items()},
+        alpha=settings.alpha,
+        missing=settings.missing,
+        k=settings.net.k,
+    )
+
+
+def curves_record(
+    env: Environment, curves: Curves, settings: Settings, source: dict, priors: dict[str, PriorMap]
+) -> dict:
+    """The documented JSON schema of a curves file."""
+    return {
+        "schema": "bff_jax.curves/1",
+        "environment": env.name,
+        "label": env.label,
+        "data_source": source,
+        "git_commit": git_commit(),
+        "settings": settings.to_dict(),
+        "priors": {label: pm.source for label, pm in priors.items()},
+        "grid": env.grid.to_dict(),
+        **curves.to_dict(),
+    }
+
+
+def curves_from_record(record: dict) -> Curves:
+    return Curves(
+        n=np.asarray(record["n"]),
+        values={k: np.asarray(v) for k, v in record["L"].items()},
+        upper_bound=record["upper_bound"],
+        alpha=record["alpha"],
+        missing=record["missing"],
+        n_eval=record["n_eval"],
+        n_eval_outside=record["n_eval_outside"],
+        n_fit=record["n_fit"],
+        n_fit_outside=record["n_fit_outside"],
+        alphas={k: np.asarray(v) for k, v in record.get("alphas", {}).items()},
+    )
+
+
+def table_one(records: dict[str, dict]) -> tuple[str, dict]:
+    """Table I (L and % at n = 0 per prior, upper bound) as Markdown and JSON, with the paper's values beside."""
+    rows: dict[str, dict] = {}
+    for env, record in records.items():
+        for name, cell in curves_from_record(record).table(0).items():
+            if name == FF:
+                continue
+            key = "uniform" if name == UNIFORM else name.removeprefix("BFF(").removesuffix(")")
+            rows.setdefault(key, {})[env] = cell | {"paper_L": PAPER_TABLE_I.get(env, {}).get(key)}
+    envs = list(records)
+    header = ["prior"]
+    for e in envs:
+        header += [f"{e} L", f"{e} %"] + ([f"{e} paper L"] if e in PAPER_TABLE_I else [])
+    body = []
+    for key, cells in rows.items():
+        line = [key]
+        for e in envs:
+            c = cells.get(e)
+            line += ["", ""] if c is None else [f"{c['L']:.3f}", f"{c['percent']:.1f}"]
+            if e in PAPER_TABLE_I:
+                line.append("" if c is None or c["paper_L"] is None else f"{c['paper_L']:.3f}")
+        body.append(line)
+    return markdown_table(header, body), {"n": 0, "rows": rows}
+
+
+def write_table(out: RunDir, records: dict[str, dict]) -> str:
+    markdown, data = table_one(records)
+    out.write_text("table1.md", markdown)
+    out.write_json("table1.json", data)
+    return markdown
+
+
+def busiest_box(env: Environment, side_m: float = FIG4_SIDE_M) -> tuple[float, float, float, float]:
+    """The side x side metre box (on cell edges) with the most cells observed in the evaluation set."""
+    counts = counts_of(env.grid, env.evaluation, 8).sum(-1)
+    cells = max(1, int(round(side_m / env.grid.resolution)))
+    rows, cols = counts.shape
+    h, w = min(cells, rows), min(cells, cols)
+    seen = np.pad(np.cumsum(np.cumsum(counts > 0, 0), 1), ((1, 0), (1, 0)))
+    window = seen[h:, w:] - seen[:-h, w:] - seen[h:, :-w] + seen[:-h, :-w]
+    r, c = np.unravel_index(np.argmax(window), window.shape)
+    ox, oy = env.grid.origin
+    res = env.grid.resolution
+    return ox + c * res, oy + r * res, ox + (c + w) * res, oy + (r + h) * res
+
+
+def fig4(env: Environment, label: str, prior: PriorMap, settings: Settings, path: Path) -> Path:
+    """The prior, BFF and FF at n = fig4_n, and the gold standard, as arrows over a 12 m x 12 m area."""
+    n = min(settings.fig4_n, len(env.fit))
+    k = settings.net.k
+    counts_n = counts_of(env.grid, env.fit[:n], k)
+    gold = floor_field(counts_of(env.grid, env.evaluation, k))
+    panels = {
+        f"prior ({label}/px)": prior.prior,
+        f"BFF, n = {n:,}": posterior(prior.prior, counts_n, settings.alpha),
+        f"FF, n = {n:,}": floor_field(counts_n),
+        "gold standard (FF of all data)": gold,
+    }
+    fig = plots.map_of_dynamics_figure(panels, env.grid, env.occupancy, box=busiest_box(env), title=env.label)
+    return plots.save_figure(fig, path)
+
+
+def fig3(records: dict[str, dict], path: Path) -> Path:
+    curves = {env: curves_from_record(r) for env, r in records.items()}
+    return plots.save_figure(plots.curves_figure(curves, [r["label"] for r in records.values()]), path)
+
+
+def best_prior(curves: Curves) -> str:
+    """The prior label with the highest L at n = 0."""
+    priors = {k: v for k, v in curves.values.items() if k not in (FF, UNIFORM)}
+    name = max(priors, key=lambda k: priors[k][0])
+    return name.removeprefix("BFF(").removesuffix(")")
+
+
+def summary(title: str, settings: Settings, source: dict, table_md: str, out_dir: Path, files: list[str]) -> str:
+    lines = [
+        f"== {title} ==",
+        f"data: {describe_source(source)}; preset {settings.preset}, alpha {settings.alpha:g}, "
+        f"network window {settings.net.window}, {settings.train.epochs} epochs",
+        "",
+        table_md.rstrip(),
+        "",
+        f"results in {out_dir}/: " + ", ".join(files),
+    ]
+    return "\n".join(lines)
+
+
+def ewap_environment(scene: Scene, settings: Settings) -> Environment:
+    """An EWAP scene as an environment: moving observations only, grid from the map's origin."""
+    tracks = moving(scene.tracks)
+    grid = datasets.floor_field_grid(scene.occupancy, scene.occupancy.origin, settings.grid_resolution)
+    name = scene.name.removeprefix("seq_")
+    return Environment(name, f"{name} (ETH walking pedestrians, real)", scene.occupancy, grid, tracks, tracks)

@@ -1,0 +1,203 @@
+"""Figures: maps of dynamics as arrows over the occupancy map, and likelihood curves."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+import numpy as np
+from matplotlib.figure import Figure
+
+from bff_jax._files import atomic_path
+from bff_jax.directions import bin_vectors
+from bff_jax.floor_field import floor_field, transition_counts
+from bff_jax.grid import Grid
+from bff_jax.io.maps import OccupancyMap
+from bff_jax.likelihood import FF, UNIFORM, Curves
+
+
+def save_figure(fig: Figure, path: str | Path, dpi: int = 120) -> Path:
+    """Write a figure as PNG atomically."""
+    path = Path(path)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png", dpi=dpi, bbox_inches="tight")
+    return path
+
+
+def draw_occupancy(ax, occupancy: OccupancyMap, box=None):
+    """Occupied pixels dark, free white, unknown grey; world metres on the axes."""
+    shade = np.where(occupancy.occupied, 0.2, np.where(occupancy.unknown, 0.7, 1.0))
+    ax.imshow(shade, origin="lower", extent=occupancy.grid.extent, cmap="gray", vmin=0, vmax=1, interpolation="nearest")
+    if box is not None:
+        ax.set_xlim(box[0], box[2])
+        ax.set_ylim(box[1], box[3])
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+
+
+def draw_arrows(ax, model, grid: Grid, box=None, color="tab:red", scale: float = 0.9):
+    """One arrow per cell and direction, length proportional to its probability.
+
+    Args:
+      model: (rows, cols, k) probabilities on `grid`; rows summing to 0 are not drawn.
+      box: optional (x_min, y_min, x_max, y_max) in metres; cells outside are skipped.
+    """
+    model = np.asarray(model, dtype=float)
+    k = model.shape[-1]
+    cx, cy = grid.cell_centres()
+    keep = model.sum(-1) > 0
+    if box is not None:
+        keep &= (cx >= box[0]) & (cx <= box[2]) & (cy >= box[1]) & (cy <= box[3])
+    vec = bin_vectors(k)
+    p = model[keep]
+    length = p * grid.resolution * scale
+    x = np.repeat(cx[keep][:, None], k, 1)
+    y = np.repeat(cy[keep][:, None], k, 1)
+    ax.quiver(
+        x.ravel(),
+        y.ravel(),
+        (length * vec[:, 0]).ravel(),
+        (length * vec[:, 1]).ravel(),
+        angles="xy",
+        scale_units="xy",
+        scale=1,
+        color=color,
+        width=0.004,
+        headwidth=3,
+        headlength=3,
+    )
+
+
+def map_of_dynamics_figure(
+    panels: Mapping[str, np.ndarray], grid: Grid, occupancy: OccupancyMap | None = None, box=None, title=None
+) -> Figure:
+    """Side-by-side arrow plots, one per named (rows, cols, k) model (the paper's Fig. 4)."""
+    fig = Figure(figsize=(4.2 * len(panels), 4.4))
+    axes = fig.subplots(1, len(panels), squeeze=False)[0]
+    for ax, (name, model) in zip(axes, panels.items()):
+        if occupancy is not None:
+            draw_occupancy(ax, occupancy, box)
+        elif box is not None:
+            ax.set_xlim(box[0], box[2])
+            ax.set_ylim(box[1], box[3])
+        draw_arrows(ax, model, grid, box)
+        ax.set_title(name)
+        ax.set_aspect("equal")
+    if title:
+        fig.suptitle(title)
+    return fig
+
+
+def curves_figure(curves: Mapping[str, Curves], titles: Sequence[str] | None = None) -> Figure:
+    """One panel per environment: L against n for each model, upper bound dashed (the paper's Fig. 3)."""
+    fig = Figure(figsize=(6 * len(curves), 4.2))
+    axes = fig.subplots(1, len(curves), squeeze=False)[0]
+    for i, (ax, (env, c)) in enumerate(zip(axes, curves.items())):
+        for name, values in c.values.items():
+            style = {"color": "black", "lw": 1.5} if name == FF else {}
+            if name == UNIFORM:
+                style = {"color": "tab:gray", "ls": "-."}
+            ax.plot(c.n, values, label=name, **style)
+        ax.axhline(c.upper_bound, color="black", ls="--", lw=1, label="upper bound")
+        ax.set_xlabel("observations used n")
+        ax.set_ylabel("average likelihood L")
+        ax.set_title(titles[i] if titles else env)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8, loc="lower right")
+    return fig
+
+
+def loss_figure(history: Sequence[Mapping[str, float]]) -> Figure:
+    """Training and validation loss per epoch."""
+    fig = Figure(figsize=(5.5, 3.8))
+    ax = fig.subplots()
+    epochs = [h["epoch"] for h in history]
+    ax.plot(epochs, [h["train_loss"] for h in history], marker=".", label="train (augmented)")
+    ax.plot(epochs, [h["val_loss"] for h in history], marker=".", label="validation")
+    ax.set_xlabel("epoch")
+    ax.set_ylabel("MSE")
+    ax.set_yscale("log")
+    ax.grid(alpha=0.3)
+    ax.legend()
+    return fig
+
+
+DIRECTION_NAMES_8 = ("E", "NE", "N", "NW", "W", "SW", "S", "SE")
+
+
+def directions_figure(prior, grid: Grid, title: str | None = None) -> Figure:
+    """One image per direction bin of a (rows, cols, k) map, shared colour scale."""
+    prior = np.asarray(prior)
+    k = prior.shape[-1]
+    names = DIRECTION_NAMES_8 if k == 8 else [f"bin {i}" for i in range(k)]
+    cols = min(k, 4)
+    rows = -(-k // cols)
+    fig = Figure(figsize=(3.6 * cols, 3.0 * rows), layout="constrained")
+    axes = fig.subplots(rows, cols, squeeze=False).ravel()
+    vmax = float(prior.max()) if prior.size else 1.0
+    for i, ax in enumerate(axes):
+        if i >= k:
+            ax.set_axis_off()
+            continue
+        im = ax.imshow(prior[..., i], origin="lower", extent=grid.extent, vmin=0, vmax=vmax, cmap="viridis")
+        ax.set_title(names[i])
+    fig.colorbar(im, ax=axes.tolist(), shrink=0.8, label="probability")
+    if title:
+        fig.suptitle(title)
+    return fig
+
+
+def scene_figure(occupancy: OccupancyMap, tracks, title: str, n_people: int = 60, seed: int = 0) -> Figure:
+    """Occupancy map, a sample of trajectories, and the 1 m floor field as arrows."""
+    x0, x1, y0, y1 = occupancy.grid.extent
+    grid = Grid.covering(x0, y0, x1, y1, 1.0)
+    fig = Figure(figsize=(14, 6.5))
+    left, right = fig.subplots(1, 2)
+    rng = np.random.default_rng(seed)
+    people = rng.choice(
+        np.unique(tracks.person_id), size=min(n_people, np.unique(tracks.person_id).size), replace=False
+    )
+    draw_occupancy(left, occupancy)
+    for p in people:
+        sel = tracks.person_id == p
+        order = np.argsort(tracks.time[sel])
+        left.plot(tracks.x[sel][order], tracks.y[sel][order], lw=0.8, alpha=0.8)
+    left.set_title(f"{title}: {len(people)} of {np.unique(tracks.person_id).size} trajectories")
+    draw_occupancy(right, occupancy)
+    ff = floor_field(transition_counts(grid, tracks.x, tracks.y, tracks.motion_angle))
+    draw_arrows(right, ff, grid)
+    right.set_title("floor field at 1 m")
+    return fig
+
+
+def uncertainty_figure(
+    variance, entropy, information_gain, grid: Grid, occupancy: OccupancyMap | None = None
+) -> Figure:
+    """Per cell: posterior variance (summed over directions), Dirichlet entropy, and expected
+    information gain: where the map is least sure, and where one more observed person would teach it most."""
+    fig = Figure(figsize=(18, 5), layout="constrained")
+    panels = (
+        (variance, "posterior variance (sum over directions)"),
+        (entropy, "Dirichlet entropy [nats]"),
+        (information_gain, "expected information gain [nats]: collect data here"),
+    )
+    for ax, (values, title) in zip(fig.subplots(1, 3), panels):
+        im = ax.imshow(np.asarray(values), origin="lower", extent=grid.extent, cmap="magma")
+        if occupancy is not None:
+            walls = np.ma.masked_where(~occupancy.occupied, np.ones(occupancy.grid.shape))
+            ax.imshow(
+                walls,
+                origin="lower",
+                extent=occupancy.grid.extent,
+                cmap="Greys",
+                vmin=0,
+                vmax=1,
+                interpolation="nearest",
+                alpha=0.6,
+            )
+        fig.colorbar(im, ax=ax, shrink=0.8)
+        ax.set_title(title)
+        ax.set_xlabel("x [m]")
+        ax.set_ylabel("y [m]")
+    return fig

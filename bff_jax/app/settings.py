@@ -1,0 +1,157 @@
+"""Experiment settings: the paper's, a CPU-sized one and a smoke test, validated however they are built."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import math
+from typing import Literal, get_args
+
+import jax
+
+from bff_jax.app import config
+from bff_jax.likelihood import MISSING_POLICIES, Missing
+from bff_jax.prior.nets import NetConfig, tiny_config
+from bff_jax.prior.train import TrainConfig
+
+Preset = Literal["paper", "cpu", "quick"]
+PRESETS: tuple[str, ...] = get_args(Preset)
+FitOn = Literal["test", "train"]
+FIT_ON: tuple[str, ...] = get_args(FitOn)
+
+# Settings fields that only matter when an experiment trains networks.
+TRAINING_FIELDS = ("resolutions", "fit_on", "data_parallel")
+
+
+@dataclasses.dataclass(frozen=True)
+class Settings:
+    """Everything an experiment run depends on.
+
+    Attributes:
+      preset: the preset the rest started from.
+      net: network settings.
+      train: optimisation settings.
+      resolutions: network input resolutions in m/px, one prior each.
+      alpha: Dirichlet concentration (>= 0), or "fit" for empirical Bayes at every n.
+      chunk: observations per curve step.
+      max_n: the largest n of the curves (the whole dataset is added as the
+        last point when it is smaller).
+      fit_on: build the ATC models from the "test" day's first n observations
+        (the paper's text) or the "train" day's (the published scripts).
+      missing: metric policy for observations without a model.
+      fig4_n: n of the BFF and FF panels of Fig. 4.
+      grid_resolution: floor-field cell size in metres.
+      data_parallel: split each training batch over all devices (batch sizes
+        must divide over them).
+    """
+
+    preset: Preset
+    net: NetConfig
+    train: TrainConfig
+    resolutions: tuple[float, ...] = (0.4, 0.8, 1.0)
+    alpha: float | Literal["fit"] = 5.0
+    chunk: int = 2000
+    max_n: int = 140_000
+    fit_on: FitOn = "test"
+    missing: Missing = "uniform"
+    fig4_n: int = 10_000
+    grid_resolution: float = 1.0
+    data_parallel: bool = False
+
+    def __post_init__(self):
+        object.__setattr__(self, "resolutions", tuple(float(r) for r in self.resolutions))
+        if self.preset not in PRESETS:
+            raise ValueError(f"preset: must be one of {', '.join(PRESETS)}, got {self.preset!r}")
+        if not isinstance(self.net, NetConfig) or not isinstance(self.train, TrainConfig):
+            raise ValueError("Settings: net must be a NetConfig and train a TrainConfig")
+        if not self.resolutions or not all(math.isfinite(r) and r > 0 for r in self.resolutions):
+            raise ValueError(f"resolutions: need at least one positive resolution in m/px, got {self.resolutions}")
+        if len(set(self.resolutions)) != len(self.resolutions):
+            raise ValueError(f"resolutions: each may appear once, got {self.resolutions}")
+        if self.alpha != "fit" and not (_is_number(self.alpha) and math.isfinite(self.alpha) and self.alpha >= 0):
+            raise ValueError(f"alpha: must be a number >= 0 or 'fit', got {self.alpha!r}")
+        for name in ("chunk", "max_n", "fig4_n"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < (0 if name == "max_n" else 1):
+                raise ValueError(f"{name}: must be an integer >= {0 if name == 'max_n' else 1}, got {value!r}")
+        if self.fit_on not in FIT_ON:
+            raise ValueError(f"fit_on: must be one of {', '.join(FIT_ON)}, got {self.fit_on!r}")
+        if self.missing not in MISSING_POLICIES:
+            raise ValueError(f"missing: must be one of {', '.join(MISSING_POLICIES)}, got {self.missing!r}")
+        if not (_is_number(self.grid_resolution) and math.isfinite(self.grid_resolution) and self.grid_resolution > 0):
+            raise ValueError(f"grid_resolution: must be a positive number of metres, got {self.grid_resolution!r}")
+        if not isinstance(self.data_parallel, bool):
+            raise ValueError(f"data_parallel: must be true or false, got {self.data_parallel!r}")
+
+    def to_dict(self) -> dict:
+        d = dataclasses.asdict(self)
+        d["net"] = self.net.to_dict()
+        d["resolutions"] = list(self.resolutions)
+        return d
+
+
+def _is_number(value) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def preset(name: str) -> Settings:
+    if name == "paper":
+        return Settings("paper", NetConfig(), TrainConfig())
+    if name == "cpu":
+        # About 0.3 s per step at batch 32 on 2 cores: 3 x 30 epochs of the
+        # mall's ~1,450 cells in about 25 minutes.
+        net = NetConfig(
+            window=32, first_filters=16, growth=8, down_layers=(2,) * 4, bottleneck_layers=2, up_layers=(2,) * 4
+        )
+        return Settings("cpu", net, TrainConfig(epochs=30))
+    if name == "quick":
+        return Settings("quick", tiny_config(), TrainConfig(epochs=2, eval_batch=64), max_n=20_000, fig4_n=2000)
+    raise ValueError(f"unknown preset {name!r}; choose from {', '.join(PRESETS)}")
+
+
+def default_preset() -> tuple[str, str]:
+    """(preset, reason): paper on a GPU or TPU, cpu otherwise."""
+    platform = jax.default_backend()
+    if platform in ("gpu", "tpu", "cuda", "rocm"):
+        return "paper", f"JAX sees a {platform.upper()}: using the paper's settings"
+    return (
+        "cpu",
+        "JAX sees only a CPU: using the cpu preset (compact network, 30 epochs); --preset paper for the paper's",
+    )
+
+
+def add_arguments(parser: argparse.ArgumentParser, training: bool = True) -> None:
+    """The options every experiment shares, and one per setting (network and training ones when `training`)."""
+    parser.add_argument("--preset", choices=PRESETS, help="paper, cpu or quick (default: paper on GPU/TPU, else cpu)")
+    parser.add_argument(
+        "--quick", action="store_const", const="quick", dest="preset", help="the same as --preset quick"
+    )
+    parser.add_argument(
+        "--data-dir", help="folder in the published BFF layout (default: the embedded simulated scenes)"
+    )
+    parser.add_argument("--out", help="results folder (default runs/<experiment>/)")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bars")
+    skip = ("preset",) if training else ("preset", *TRAINING_FIELDS)
+    config.add_arguments(
+        parser, Settings, "experiment settings (the preset's unless given)", skip=skip, default_note="paper"
+    )
+    if training:
+        config.add_arguments(parser, NetConfig, "network settings (NetConfig)", prefix="net.", default_note="paper")
+        config.add_arguments(
+            parser, TrainConfig, "training settings (TrainConfig)", prefix="train.", default_note="paper"
+        )
+
+
+def settings_from_args(args: argparse.Namespace) -> tuple[Settings, str]:
+    """The settings the arguments ask for, and a line saying how the preset was chosen.
+
+    Raises ValueError (naming the setting) for values the dataclasses reject.
+    """
+    if args.preset:
+        name, why = args.preset, f"preset {args.preset} (from the command line)"
+    else:
+        name, why = default_preset()
+    s = preset(name)
+    net = dataclasses.replace(s.net, **config.overrides(args, NetConfig, "net."))
+    train = dataclasses.replace(s.train, **config.overrides(args, TrainConfig, "train."))
+    return dataclasses.replace(s, net=net, train=train, **config.overrides(args, Settings)), why

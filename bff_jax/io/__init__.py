@@ -1,0 +1,1 @@
+"""File formats: people tracks, ROS maps, the ETH scenes, the published data layout and model files."""

@@ -1,0 +1,158 @@
+"""The ETH walking-pedestrian scenes (EWAP): obsmat tracks and obstacle maps in the world frame.
+
+Each scene folder holds obsmat.txt (frame, id, x, z, y, vx, vz, vy; metres, m/s),
+H.txt (image (row, col, 1) -> world (x, y, 1)) and map.png (obstacles bright,
+in image pixels). Tracks come from obsmat.txt; the occupancy map is map.png
+brought to the world frame through H, since it carries every annotated
+obstacle at pixel detail (map.xml holds only a few outline segments and
+circles). Ground outside the camera's view is marked unknown (-1).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+from PIL import Image
+
+from bff_jax.grid import Grid
+from bff_jax.io.maps import FREE, OCCUPIED, UNKNOWN, OccupancyMap
+from bff_jax.io.tracks import Tracks
+from bff_jax.trajectories import median_interval, motion_angles_from_positions
+
+SCENES = ("seq_eth", "seq_hotel")
+FILES = ("obsmat.txt", "H.txt", "map.png")
+ANNOTATION_PERIOD_S = 0.4  # 2.5 fps
+OBSMAT_COLUMNS = 8
+MIN_CONDITION_RECIPROCAL = 1e-12
+
+
+@dataclasses.dataclass(frozen=True)
+class Scene:
+    name: str
+    tracks: Tracks
+    occupancy: OccupancyMap
+    homography: np.ndarray
+
+
+def scene_dir(data_dir: str | Path, name: str) -> Path:
+    """The scene's folder, with every needed file checked."""
+    folder = Path(data_dir) / name
+    if not folder.is_dir():
+        raise ValueError(f"{folder}: no such EWAP scene folder (expected {', '.join(SCENES)} under {data_dir})")
+    for f in FILES:
+        if not (folder / f).is_file():
+            raise ValueError(f"{folder}: missing {f} (an EWAP scene needs {', '.join(FILES)})")
+    return folder
+
+
+def read_obsmat(path: str | Path) -> Tracks:
+    """All observations of an obsmat.txt, in file order.
+
+    Time is frame / (frames per annotation step) * 0.4 s. The motion angle
+    points to the person's next position (the last one from the previous);
+    where that is undefined (a person standing still, or seen once) it comes
+    from the stored velocity, and is NaN when that is zero too: use
+    `moving(tracks)` before counting.
+    """
+    path = Path(path)
+    rows = []
+    with open(path) as f:
+        for line_no, line in enumerate(f, 1):
+            fields = line.split()
+            if not fields:
+                continue
+            if len(fields) != OBSMAT_COLUMNS:
+                raise ValueError(f"{path}, line {line_no}: expected {OBSMAT_COLUMNS} numbers, found {len(fields)}")
+            try:
+                rows.append([float(v) for v in fields])
+            except ValueError:
+                raise ValueError(f"{path}, line {line_no}: non-numeric field in {line.strip()[:120]!r}") from None
+    if not rows:
+        raise ValueError(f"{path}: no observations")
+    a = np.asarray(rows)
+    if not np.all(np.isfinite(a)):
+        bad = int(np.argmax(~np.all(np.isfinite(a), axis=1))) + 1
+        raise ValueError(f"{path}: non-finite values (first in data row {bad})")
+    frame, pid, x, y, vx, vy = a[:, 0], a[:, 1].astype(np.int64), a[:, 2], a[:, 4], a[:, 5], a[:, 7]
+    time = frame / median_interval(pid, frame) * ANNOTATION_PERIOD_S
+    angle = motion_angles_from_positions(pid, time, x, y)
+    from_velocity = np.where((vx != 0) | (vy != 0), np.arctan2(vy, vx), np.nan)
+    angle = np.where(np.isfinite(angle), angle, from_velocity)
+    return Tracks(time=time, person_id=pid, x=x, y=y, velocity=np.hypot(vx, vy), motion_angle=angle)
+
+
+def moving(tracks: Tracks) -> Tracks:
+    """The observations with a defined motion angle; the others are counted in n_dropped."""
+    ok = np.isfinite(tracks.motion_angle)
+    kept = tracks[ok]
+    return dataclasses.replace(kept, n_dropped=tracks.n_dropped + int((~ok).sum()))
+
+
+def read_homography(path: str | Path) -> np.ndarray:
+    """The 3x3 image-to-world homography, rejected when singular."""
+    path = Path(path)
+    try:
+        h = np.loadtxt(path, ndmin=2)
+    except ValueError as err:
+        raise ValueError(f"{path}: not a 3x3 matrix of numbers: {err}") from None
+    if h.shape != (3, 3) or not np.all(np.isfinite(h)):
+        raise ValueError(f"{path}: expected a finite 3x3 homography, got shape {h.shape}")
+    if 1.0 / np.linalg.cond(h) < MIN_CONDITION_RECIPROCAL:
+        raise ValueError(
+            f"{path}: the homography is singular (condition number {np.linalg.cond(h):.3g}), it cannot be inverted"
+        )
+    return h
+
+
+def image_to_world(h: np.ndarray, row, col) -> tuple[np.ndarray, np.ndarray]:
+    p = h @ np.stack([np.asarray(row, float), np.asarray(col, float), np.ones(np.shape(row))]).reshape(3, -1)
+    return (p[0] / p[2]).reshape(np.shape(row)), (p[1] / p[2]).reshape(np.shape(row))
+
+
+def world_to_image(h: np.ndarray, x, y) -> tuple[np.ndarray, np.ndarray]:
+    inv = np.linalg.inv(h)
+    p = inv @ np.stack([np.ravel(x), np.ravel(y), np.ones(np.size(x))])
+    return (p[0] / p[2]).reshape(np.shape(x)), (p[1] / p[2]).reshape(np.shape(x))
+
+
+def world_occupancy(
+    map_png: str | Path, h: np.ndarray, resolution: float = 0.05, margin: float = 1.0, tracks: Tracks | None = None
+) -> OccupancyMap:
+    """map.png resampled to a world-frame grid (nearest image pixel per world pixel centre).
+
+    The map covers the camera's ground footprint (and the tracks, if given)
+    plus `margin` metres. Bright image pixels are occupied, dark ones free;
+    world pixels whose centre falls outside the image are unknown.
+    """
+    path = Path(map_png)
+    try:
+        with Image.open(path) as img:
+            pixels = np.asarray(img.convert("L"))
+    except (OSError, ValueError) as err:
+        raise ValueError(f"{path}: cannot read the obstacle image: {err}") from None
+    rows, cols = pixels.shape
+    corner_r = np.array([0, 0, rows - 1, rows - 1], float)
+    corner_c = np.array([0, cols - 1, 0, cols - 1], float)
+    wx, wy = image_to_world(h, corner_r, corner_c)
+    if tracks is not None:
+        wx, wy = np.concatenate([wx, tracks.x]), np.concatenate([wy, tracks.y])
+    x0 = round(float(np.floor((wx.min() - margin) / resolution)) * resolution, 6)
+    y0 = round(float(np.floor((wy.min() - margin) / resolution)) * resolution, 6)
+    grid = Grid.covering(x0, y0, wx.max() + margin, wy.max() + margin, resolution)
+    cx, cy = grid.cell_centres()
+    ir, ic = world_to_image(h, cx, cy)
+    ir, ic = np.round(ir).astype(np.int64), np.round(ic).astype(np.int64)
+    inside = (ir >= 0) & (ir < rows) & (ic >= 0) & (ic < cols)
+    values = np.full(grid.shape, UNKNOWN, np.int8)
+    obstacle = pixels[np.clip(ir, 0, rows - 1), np.clip(ic, 0, cols - 1)] > 0
+    values[inside] = np.where(obstacle[inside], OCCUPIED, FREE)
+    return OccupancyMap(values, grid)
+
+
+def load_scene(data_dir: str | Path, name: str, resolution: float = 0.05) -> Scene:
+    folder = scene_dir(data_dir, name)
+    tracks = read_obsmat(folder / "obsmat.txt")
+    h = read_homography(folder / "H.txt")
+    return Scene(name, tracks, world_occupancy(folder / "map.png", h, resolution, tracks=tracks), h)

@@ -1,0 +1,242 @@
+"""Occupancy maps in the ROS map_server format (YAML + PGM/PNG image)."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+
+import numpy as np
+import yaml
+from PIL import Image
+
+from bff_jax._files import atomic_path
+from bff_jax.grid import Grid
+
+OCCUPIED = 100
+FREE = 0
+UNKNOWN = -1
+
+_MODES = ("trinary", "scale", "raw")
+_REQUIRED_KEYS = ("image", "resolution", "origin")
+
+
+@dataclasses.dataclass(frozen=True)
+class OccupancyMap:
+    """An occupancy grid as nav_msgs/OccupancyGrid holds it.
+
+    Attributes:
+      values: (rows, cols) int8, row 0 at the lowest y (the image's bottom
+        row): 100 occupied, 0 free, -1 unknown, 1..99 in "scale" mode.
+      grid: the pixels as a Grid (origin = world position of the lower-left
+        pixel's corner, resolution in metres per pixel).
+    """
+
+    values: np.ndarray
+    grid: Grid
+
+    def __post_init__(self):
+        values = np.asarray(self.values)
+        if values.ndim != 2 or values.shape != self.grid.shape:
+            raise ValueError(f"OccupancyMap: values shape {values.shape} does not match grid shape {self.grid.shape}")
+        object.__setattr__(self, "values", values.astype(np.int8, copy=False))
+
+    @classmethod
+    def from_occupied(cls, occupied, origin=(0.0, 0.0), resolution: float = 0.05) -> OccupancyMap:
+        """A trinary map from a bool (rows, cols) array, row 0 at the lowest y."""
+        occupied = np.asarray(occupied, dtype=bool)
+        values = np.where(occupied, OCCUPIED, FREE).astype(np.int8)
+        return cls(values, Grid(origin, resolution, occupied.shape))
+
+    @property
+    def occupied(self) -> np.ndarray:
+        """(rows, cols) bool, True where the cell is occupied (value > 50)."""
+        return self.values > 50
+
+    @property
+    def unknown(self) -> np.ndarray:
+        return self.values < 0
+
+    @property
+    def resolution(self) -> float:
+        return self.grid.resolution
+
+    @property
+    def origin(self) -> tuple[float, float]:
+        return self.grid.origin
+
+    def image_pixel(self, x, y) -> tuple[np.ndarray, np.ndarray]:
+        """Image (row, col) of world points, rows top-down as in the file.
+
+        Args:
+          x, y: (...) metres.
+
+        Returns:
+          int64 (...) image row and column; points off the map give indices
+          outside [0, height) x [0, width).
+        """
+        rows = self.grid.shape[0]
+        col = np.floor((np.asarray(x, float) - self.origin[0]) / self.resolution).astype(np.int64)
+        row = np.floor((np.asarray(y, float) - self.origin[1]) / self.resolution).astype(np.int64)
+        return rows - 1 - row, col
+
+    def pixel_centre(self, image_row, image_col) -> tuple[np.ndarray, np.ndarray]:
+        """World (x, y) in metres of image pixel centres (rows top-down)."""
+        rows = self.grid.shape[0]
+        x = self.origin[0] + (np.asarray(image_col, float) + 0.5) * self.resolution
+        y = self.origin[1] + (rows - 1 - np.asarray(image_row, float) + 0.5) * self.resolution
+        return x, y
+
+    def crop(self, x_min: float, y_min: float, x_max: float, y_max: float) -> OccupancyMap:
+        """The pixels that overlap the world box [x_min, x_max] x [y_min, y_max]."""
+        if not (x_max > x_min and y_max > y_min):
+            raise ValueError(f"crop: empty box x [{x_min}, {x_max}], y [{y_min}, {y_max}]")
+        ox, oy = self.origin
+        res = self.resolution
+        rows, cols = self.grid.shape
+        c0 = max(0, math.floor((x_min - ox) / res))
+        r0 = max(0, math.floor((y_min - oy) / res))
+        c1 = min(cols, math.ceil((x_max - ox) / res))
+        r1 = min(rows, math.ceil((y_max - oy) / res))
+        if c1 <= c0 or r1 <= r0:
+            raise ValueError(f"crop: box x [{x_min}, {x_max}], y [{y_min}, {y_max}] does not overlap the map")
+        grid = Grid((ox + c0 * res, oy + r0 * res), res, (r1 - r0, c1 - c0))
+        return OccupancyMap(self.values[r0:r1, c0:c1].copy(), grid)
+
+
+def _yaml_error(path, message):
+    return ValueError(f"{path}: {message}")
+
+
+def _number(meta, key, path, default=None):
+    if key not in meta:
+        if default is None:
+            raise _yaml_error(path, f"missing key '{key}'")
+        return default
+    value = meta[key]
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise _yaml_error(path, f"key '{key}' must be a finite number, got {value!r}")
+    return float(value)
+
+
+def _occupancy_from_pixels(pixels: np.ndarray, negate: bool, occ_th: float, free_th: float, mode: str) -> np.ndarray:
+    """map_server's binarisation of an (h, w[, c]) uint8 image, rows top-down."""
+    if pixels.ndim == 2:
+        colour, alpha = pixels.astype(np.float64), None
+    else:
+        channels = pixels.shape[2]
+        has_alpha = channels in (2, 4)
+        colour = pixels[..., : channels - 1 if has_alpha else channels].astype(np.float64).mean(axis=2)
+        alpha = pixels[..., -1] if has_alpha else None
+    if negate:
+        colour = 255.0 - colour
+    if mode == "raw":
+        return np.clip(np.round(colour), -128, 127).astype(np.int8)
+    occ = (255.0 - colour) / 255.0
+    values = np.full(occ.shape, UNKNOWN, dtype=np.int8)
+    values[occ > occ_th] = OCCUPIED
+    values[occ < free_th] = FREE
+    if mode == "scale":
+        between = (occ <= occ_th) & (occ >= free_th)
+        if alpha is not None:
+            between &= alpha > 0
+        ratio = (occ - free_th) / (occ_th - free_th)
+        values[between] = np.round(1 + 98 * ratio[between]).astype(np.int8)
+    return values
+
+
+def _read_image(image_path: Path, yaml_path: Path) -> np.ndarray:
+    """(h, w[, c]) uint8 pixels of an 8-bit grey, grey+alpha, RGB or RGBA image."""
+    try:
+        with Image.open(image_path) as img:
+            mode = img.mode
+            converted = img.convert("RGBA" if mode == "P" else "L") if mode in ("1", "P") else img
+            pixels = np.asarray(converted)
+    except FileNotFoundError:
+        raise ValueError(f"{yaml_path}: image file {image_path} not found") from None
+    except (OSError, SyntaxError, ValueError) as err:
+        raise ValueError(f"{image_path}: cannot read map image: {err}") from None
+    if pixels.dtype != np.uint8:
+        raise ValueError(f"{image_path}: unsupported image mode {mode} (need 8-bit grey or colour)")
+    if pixels.ndim < 2 or min(pixels.shape[:2]) < 1:
+        raise ValueError(f"{image_path}: image has no pixels (shape {pixels.shape})")
+    return pixels
+
+
+def read_ros_map(yaml_path: str | Path) -> OccupancyMap:
+    """Read a ROS map_server map (YAML with image, resolution, origin, ...).
+
+    Keys: `image` (path relative to the YAML), `resolution` (m/px), `origin`
+    [x, y, yaw] of the lower-left pixel (yaw must be 0), and optional
+    `negate` (0), `occupied_thresh` (0.65), `free_thresh` (0.196), `mode`
+    (trinary, scale or raw). Binarised as map_server does.
+    """
+    path = Path(yaml_path)
+    try:
+        meta = yaml.safe_load(path.read_text())
+    except OSError as err:
+        raise ValueError(f"{path}: cannot read map YAML: {err.strerror}") from None
+    except yaml.YAMLError as err:
+        raise _yaml_error(path, f"invalid YAML: {err}") from None
+    if not isinstance(meta, dict):
+        raise _yaml_error(path, "expected a mapping with keys image, resolution, origin")
+    for key in _REQUIRED_KEYS:
+        if key not in meta:
+            raise _yaml_error(path, f"missing key '{key}' (a ROS map YAML needs {', '.join(_REQUIRED_KEYS)})")
+    resolution = _number(meta, "resolution", path)
+    if resolution <= 0:
+        raise _yaml_error(path, f"resolution must be positive, got {resolution}")
+    origin = meta["origin"]
+    if not isinstance(origin, (list, tuple)) or len(origin) not in (2, 3):
+        raise _yaml_error(path, f"origin must be a list [x, y, yaw], got {origin!r}")
+    if not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in origin):
+        raise _yaml_error(path, f"origin entries must be finite numbers, got {origin!r}")
+    if len(origin) == 3 and origin[2] != 0:
+        raise _yaml_error(path, f"origin yaw {origin[2]} is not supported: rotated maps cannot be gridded axis-aligned")
+    negate = meta.get("negate", 0)
+    if negate not in (0, 1, True, False):
+        raise _yaml_error(path, f"negate must be 0 or 1, got {negate!r}")
+    occ_th = _number(meta, "occupied_thresh", path, 0.65)
+    free_th = _number(meta, "free_thresh", path, 0.196)
+    if not 0 <= free_th < occ_th <= 1:
+        raise _yaml_error(path, f"need 0 <= free_thresh < occupied_thresh <= 1, got {free_th} and {occ_th}")
+    mode = meta.get("mode", "trinary")
+    if mode not in _MODES:
+        raise _yaml_error(path, f"mode must be one of {', '.join(_MODES)}, got {mode!r}")
+    if not isinstance(meta["image"], str) or not meta["image"]:
+        raise _yaml_error(path, f"image must be a file name, got {meta['image']!r}")
+    image_path = path.parent / meta["image"]
+    pixels = _read_image(image_path, path)
+    values = _occupancy_from_pixels(pixels, bool(negate), occ_th, free_th, mode)
+    grid = Grid((float(origin[0]), float(origin[1])), resolution, values.shape)
+    return OccupancyMap(np.flipud(values), grid)
+
+
+def write_ros_map(occupancy: OccupancyMap, yaml_path: str | Path, image_name: str | None = None) -> Path:
+    """Write a trinary map as map_saver does: PGM (0 occupied, 254 free, 205 unknown) + YAML.
+
+    Returns the YAML path. Both files are written atomically.
+    """
+    yaml_path = Path(yaml_path)
+    image_name = image_name or yaml_path.with_suffix(".pgm").name
+    image_path = yaml_path.parent / image_name
+    if image_path.suffix.lower() not in (".pgm", ".png"):
+        raise ValueError(f"write_ros_map: image {image_name} must end in .pgm or .png")
+    values = np.flipud(occupancy.values)
+    pixels = np.full(values.shape, 205, dtype=np.uint8)
+    pixels[values == FREE] = 254
+    pixels[values > 50] = 0
+    with atomic_path(image_path) as tmp:
+        Image.fromarray(pixels, mode="L").save(tmp, format=image_path.suffix[1:].upper().replace("PGM", "PPM"))
+    meta = {
+        "image": image_name,
+        "mode": "trinary",
+        "resolution": occupancy.resolution,
+        "origin": [occupancy.origin[0], occupancy.origin[1], 0.0],
+        "negate": 0,
+        "occupied_thresh": 0.65,
+        "free_thresh": 0.196,
+    }
+    with atomic_path(yaml_path) as tmp:
+        tmp.write_text(yaml.safe_dump(meta, sort_keys=False))
+    return yaml_path

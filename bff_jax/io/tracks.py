@@ -1,0 +1,317 @@
+"""People tracks as columns: the ATC raw CSV and the curated BFF CSV, streamed."""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import gzip
+import io
+import itertools
+import re
+import warnings
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.csv as pcsv
+
+from bff_jax._files import atomic_path
+
+CURATED_COLUMNS = ("time", "person_id", "x", "y", "velocity", "motion_angle")
+ATC_RAW_COLUMNS = ("time", "person_id", "x", "y", "z", "velocity", "motion_angle", "facing_angle")
+LENGTH_UNITS = {"m": 1.0, "mm": 1e-3, "cm": 1e-2}
+DEFAULT_CHUNK_BYTES = 1 << 24
+
+# Spans that no pedestrian dataset has in the stated unit: a hint of the wrong unit.
+_MAX_PLAUSIBLE_SPAN_M = 20_000.0
+_MIN_PLAUSIBLE_SPAN_M = 0.5
+_MIN_ROWS_FOR_SPAN_CHECK = 20
+
+
+@dataclasses.dataclass(frozen=True)
+class Tracks:
+    """Observations of people as columns (structure of arrays), each (n,).
+
+    Attributes:
+      time: seconds.
+      person_id: int64 track id.
+      x, y: metres.
+      velocity: m/s (NaN where the source has none).
+      motion_angle: radians, counter-clockwise from +x.
+      n_dropped: rows the reader dropped for non-finite x, y or motion angle.
+    """
+
+    time: np.ndarray
+    person_id: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    velocity: np.ndarray
+    motion_angle: np.ndarray
+    n_dropped: int = 0
+
+    def __len__(self) -> int:
+        return int(self.x.shape[0])
+
+    def __getitem__(self, index) -> Tracks:
+        """Rows selected by a slice, index array or bool mask."""
+        cols = {f: getattr(self, f)[index] for f in _ARRAY_FIELDS}
+        return Tracks(**cols, n_dropped=self.n_dropped)
+
+    @staticmethod
+    def concatenate(parts: list[Tracks]) -> Tracks:
+        if not parts:
+            raise ValueError("Tracks.concatenate: no parts")
+        cols = {f: np.concatenate([getattr(p, f) for p in parts]) for f in _ARRAY_FIELDS}
+        return Tracks(**cols, n_dropped=sum(p.n_dropped for p in parts))
+
+
+_ARRAY_FIELDS = ("time", "person_id", "x", "y", "velocity", "motion_angle")
+
+
+def _open_binary(path: Path):
+    """A binary stream of the file's text, inflated when it starts with the gzip magic bytes."""
+    with open(path, "rb") as probe:
+        magic = probe.read(2)
+    return pa.input_stream(str(path), compression="gzip" if magic == b"\x1f\x8b" else None)
+
+
+def _iter_text_blocks(path: Path, chunk_bytes: int) -> Iterator[tuple[int, bytes]]:
+    """Yield (first line number, block of whole lines) from a plain or gzip file."""
+    line_no = 1
+    tail = b""
+    with _open_binary(path) as f:
+        while True:
+            block = f.read(chunk_bytes)
+            if not block:
+                break
+            block = tail + block
+            cut = block.rfind(b"\n") + 1
+            if cut == 0:
+                tail = block
+                continue
+            tail = block[cut:]
+            yield line_no, block[:cut]
+            line_no += block.count(b"\n", 0, cut)
+    if tail.strip():
+        yield line_no, tail + b"\n"
+
+
+# pyarrow trims spaces around numbers and reads nan and inf; only an empty field is missing.
+_CONVERT = {"null_values": [""], "strings_can_be_null": False, "quoted_strings_can_be_null": False}
+_NUMBER = re.compile(rb"[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?|[+-]?(nan|inf|infinity)", re.IGNORECASE)
+
+
+def _parse_block(path: Path, first_line: int, block: bytes, names: list[str], wanted: tuple[str, ...]) -> dict:
+    """The `wanted` columns, float64 (rows,) each, of a block of comma-separated lines with `names` as fields.
+
+    Blank lines are skipped; any other line must have len(names) fields, and
+    the wanted ones must be numbers. Parsed by pyarrow on all cores.
+    """
+    try:
+        table = pcsv.read_csv(
+            pa.BufferReader(block),
+            read_options=pcsv.ReadOptions(column_names=names, use_threads=True),
+            convert_options=pcsv.ConvertOptions(
+                column_types={c: pa.float64() for c in wanted}, include_columns=list(wanted), **_CONVERT
+            ),
+        )
+    except pa.ArrowInvalid as err:
+        _raise_bad_line(path, first_line, block, names, wanted, str(err))
+    if any(table.column(c).null_count for c in wanted):
+        _raise_bad_line(path, first_line, block, names, wanted, "an empty field")
+    return {c: table.column(c).to_numpy() for c in wanted}
+
+
+def _raise_bad_line(path: Path, first_line: int, block: bytes, names: list[str], wanted: tuple[str, ...], why: str):
+    """Find the first malformed line of a block (the slow path, for the error message only) and raise."""
+    index = [names.index(c) for c in wanted]
+    for offset, line in enumerate(block.split(b"\n")):
+        line = line.rstrip(b"\r")
+        if not line.strip():
+            continue
+        fields = next(csv.reader([line.decode(errors="replace")]))
+        where = f"{path}, line {first_line + offset}"
+        if len(fields) != len(names):
+            raise ValueError(
+                f"{where}: expected {len(names)} comma-separated fields, found {len(fields)}: {line[:120]!r}"
+            )
+        for i in index:
+            field = fields[i].strip()
+            if not field:
+                raise ValueError(f"{where}: empty field {names[i]!r} in {line[:120]!r}")
+            if not _NUMBER.fullmatch(field.encode()):
+                raise ValueError(f"{where}: non-numeric field {names[i]!r}: {field[:60]!r}")
+    raise ValueError(f"{path}: cannot parse the lines from {first_line}: {why}")
+
+
+def _check_unit(length_unit: str) -> float:
+    if length_unit not in LENGTH_UNITS:
+        raise ValueError(f"length_unit must be one of {sorted(LENGTH_UNITS)}, got {length_unit!r}")
+    return LENGTH_UNITS[length_unit]
+
+
+def _warn_if_implausible(path: Path, tracks: Tracks, length_unit: str):
+    if len(tracks) < 2:
+        return
+    span = max(np.ptp(tracks.x), np.ptp(tracks.y))
+    if span > _MAX_PLAUSIBLE_SPAN_M:
+        warnings.warn(
+            f"{path}: positions span {span:.0f} m with length_unit={length_unit!r}; "
+            "are the coordinates in a smaller unit (e.g. millimetres)?",
+            stacklevel=3,
+        )
+    elif span < _MIN_PLAUSIBLE_SPAN_M and len(tracks) >= _MIN_ROWS_FOR_SPAN_CHECK:
+        warnings.warn(
+            f"{path}: positions span only {span:.3g} m with length_unit={length_unit!r}; "
+            "are the coordinates in a larger unit (e.g. metres)?",
+            stacklevel=3,
+        )
+
+
+def _finite_rows(path: Path, cols: dict) -> tuple[dict, int]:
+    ok = np.isfinite(cols["x"]) & np.isfinite(cols["y"]) & np.isfinite(cols["motion_angle"])
+    n_bad = int(ok.size - ok.sum())
+    if n_bad:
+        cols = {name: v[ok] for name, v in cols.items()}
+    return cols, n_bad
+
+
+def _header_columns(path: Path, first_line: bytes) -> list[str]:
+    names = [c.strip() for c in first_line.decode(errors="replace").strip().split(",")]
+    missing = [c for c in CURATED_COLUMNS if c not in names]
+    if missing:
+        raise ValueError(
+            f"{path}: header {','.join(names)!r} lacks column(s) {', '.join(missing)}; "
+            f"expected {','.join(CURATED_COLUMNS)}"
+        )
+    return names
+
+
+def iter_curated_csv(path: str | Path, length_unit: str, chunk_bytes: int = DEFAULT_CHUNK_BYTES) -> Iterator[Tracks]:
+    """Stream a curated BFF CSV (header `time,person_id,x,y,velocity,motion_angle`).
+
+    Columns may come in any order; extra columns are ignored. x and y are in
+    `length_unit` ("mm" in the published ATC subsampled files, "m" in the KTH
+    file); velocity is m/s, angles radians. Plain or gzip. Rows with
+    non-finite x, y or motion_angle are dropped and counted in `n_dropped`
+    (and warned about).
+
+    Yields:
+      Tracks of about `chunk_bytes` of text each, in file order.
+    """
+    return _iter_csv(Path(path), length_unit, chunk_bytes, header=True, scaled=("x", "y"))
+
+
+def iter_atc_raw_csv(
+    path: str | Path, length_unit: str = "mm", chunk_bytes: int = DEFAULT_CHUNK_BYTES
+) -> Iterator[Tracks]:
+    """Stream an ATC raw CSV: no header, columns time [s], person_id, x, y, z
+    [length_unit], velocity [length_unit/s], motion_angle, facing_angle [rad].
+
+    Yields Tracks in file order, x, y in metres and velocity in m/s.
+    """
+    return _iter_csv(Path(path), length_unit, chunk_bytes, header=False, scaled=("x", "y", "velocity"))
+
+
+def _iter_csv(
+    path: Path, length_unit: str, chunk_bytes: int, header: bool, scaled: tuple[str, ...]
+) -> Iterator[Tracks]:
+    scale = _check_unit(length_unit)
+    if not path.is_file():
+        raise ValueError(f"{path}: no such file")
+    return _read_blocks(path, scale, chunk_bytes, header, scaled)
+
+
+def _read_blocks(path: Path, scale: float, chunk_bytes: int, header: bool, scaled: tuple[str, ...]) -> Iterator[Tracks]:
+    blocks = _chain(_iter_text_blocks(path, chunk_bytes), path)
+    names = list(ATC_RAW_COLUMNS)
+    if header:
+        try:
+            first_line_no, first = next(blocks)
+        except StopIteration:
+            raise ValueError(f"{path}: empty file (expected header {','.join(CURATED_COLUMNS)})") from None
+        header_end = first.index(b"\n") + 1
+        names = _header_columns(path, first[:header_end])
+        blocks = itertools.chain([(first_line_no + 1, first[header_end:])], blocks)
+    for line_no, block in blocks:
+        if not block.strip():
+            continue
+        cols = _parse_block(path, line_no, block, names, CURATED_COLUMNS)
+        for c in scaled:
+            cols[c] = cols[c] * scale
+        yield _make_tracks(path, cols)
+
+
+def _chain(blocks, path):
+    try:
+        yield from blocks
+    except (OSError, EOFError, pa.ArrowException) as err:
+        raise ValueError(f"{path}: cannot read: {err}") from None
+
+
+def _make_tracks(path: Path, cols: dict) -> Tracks:
+    cols, n_bad = _finite_rows(path, cols)
+    return Tracks(
+        time=cols["time"],
+        person_id=cols["person_id"].astype(np.int64),
+        x=cols["x"],
+        y=cols["y"],
+        velocity=cols["velocity"],
+        motion_angle=cols["motion_angle"],
+        n_dropped=n_bad,
+    )
+
+
+def _collect(path, chunks: Iterator[Tracks], length_unit: str) -> Tracks:
+    parts = list(chunks)
+    if not parts or sum(len(p) for p in parts) == 0:
+        dropped = sum(p.n_dropped for p in parts)
+        raise ValueError(
+            f"{path}: no valid observations" + (f" ({dropped} rows dropped as non-finite)" if dropped else "")
+        )
+    tracks = Tracks.concatenate(parts)
+    if tracks.n_dropped:
+        warnings.warn(f"{path}: dropped {tracks.n_dropped} rows with non-finite x, y or motion_angle", stacklevel=3)
+    _warn_if_implausible(Path(path), tracks, length_unit)
+    return tracks
+
+
+def read_curated_csv(path: str | Path, length_unit: str) -> Tracks:
+    """All of a curated BFF CSV in memory; see `iter_curated_csv`."""
+    return _collect(path, iter_curated_csv(path, length_unit), length_unit)
+
+
+def read_atc_subsampled(path: str | Path, length_unit: str = "mm") -> Tracks:
+    """An ATC subsampled file of the BFF data (`atc-<day>_5.csv`, x and y in mm)."""
+    return read_curated_csv(path, length_unit)
+
+
+def read_kth_csv(path: str | Path, length_unit: str = "m") -> Tracks:
+    """The KTH file of the BFF data (`kth_trajectory_data.csv`, x and y in m)."""
+    return read_curated_csv(path, length_unit)
+
+
+def read_atc_raw_csv(path: str | Path, length_unit: str = "mm") -> Tracks:
+    """All of an ATC raw CSV in memory; see `iter_atc_raw_csv`."""
+    return _collect(path, iter_atc_raw_csv(path, length_unit), length_unit)
+
+
+def write_curated_csv(tracks: Tracks, path: str | Path, length_unit: str = "m") -> Path:
+    """Write tracks in the curated BFF format, x and y in `length_unit`.
+
+    A path ending in .gz is gzip-compressed. Written atomically.
+    """
+    path = Path(path)
+    scale = _check_unit(length_unit)
+    table = np.column_stack(
+        [tracks.time, tracks.person_id, tracks.x / scale, tracks.y / scale, tracks.velocity, tracks.motion_angle]
+    )
+    xy_format = "%.0f" if length_unit == "mm" else "%.3f"
+    with atomic_path(path) as tmp, open(tmp, "wb") as raw:
+        # mtime=0 and no file name in the gzip header: the same tracks give the same bytes.
+        binary = gzip.GzipFile(fileobj=raw, mode="wb", mtime=0, filename="") if path.suffix == ".gz" else raw
+        with io.TextIOWrapper(binary, encoding="ascii", newline="\n") as f:
+            f.write(",".join(CURATED_COLUMNS) + "\n")
+            np.savetxt(f, table, fmt=["%.2f", "%d", xy_format, xy_format, "%.3f", "%.4f"], delimiter=",")
+    return path

@@ -1,0 +1,1 @@
+"""The prior network: FC-DenseNet, occupancy windows, augmentation, training, checkpoints and inference."""

@@ -1,0 +1,140 @@
+"""Checkpoints of a training run: one orbax manager keeping the last few epochs and the best.
+
+Layout (bff_jax >= 0.2): `<run>/checkpoints/<epoch>/` with three items,
+`variables` ({'params', 'batch_stats'}), `train` ({'step', 'opt_state',
+'rng'}) and `meta` (JSON: epoch, network and training configuration, loss
+history), and the validation loss as the checkpoint's metric. Inference
+restores `variables` alone, so it needs neither the optimizer nor optax.
+
+Runs of earlier versions kept two managers, `checkpoints/last/<epoch>/` and
+`checkpoints/best/<epoch>/`, each holding the whole training state as one
+item `state`; their networks still load (`inference.load_variables`), but
+training does not resume from them (`LegacyLayoutError`).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+from pathlib import Path
+from typing import Any, Literal
+
+import orbax.checkpoint as ocp
+from orbax.checkpoint import checkpoint_managers as policies
+
+from bff_jax.prior.nets import NetConfig
+
+Which = Literal["best", "latest"]
+METRIC = "val_loss"
+LEGACY_FOLDERS = ("best", "last")
+
+
+class LegacyLayoutError(ValueError):
+    """A run folder in the checkpoint layout of bff_jax before 0.2."""
+
+
+def _metric(metrics) -> float:
+    return float(metrics[METRIC])
+
+
+def manager(directory: str | Path, keep_last: int = 3, read_only: bool = False) -> ocp.CheckpointManager:
+    """The run's checkpoint manager: keeps the `keep_last` latest epochs and the one with the lowest val_loss.
+
+    Saves are synchronous and atomic: orbax writes each checkpoint to a
+    temporary folder and renames it when complete, so an interrupted save is
+    never listed.
+    """
+    directory = Path(directory).absolute()
+    if read_only:
+        options = ocp.CheckpointManagerOptions(read_only=True, best_fn=_metric, best_mode="min")
+    else:
+        keep = policies.AnyPreservationPolicy(
+            [
+                policies.LatestN(keep_last),
+                policies.BestN(get_metric_fn=_metric, reverse=True, n=1),
+            ]
+        )
+        options = ocp.CheckpointManagerOptions(
+            preservation_policy=keep,
+            best_fn=_metric,
+            best_mode="min",
+            enable_async_checkpointing=False,
+            cleanup_tmp_directories=True,
+        )
+    with _quiet_absl():
+        return ocp.CheckpointManager(directory, options=options)
+
+
+def save(mgr: ocp.CheckpointManager, epoch: int, variables, train_state, meta: dict, val_loss: float) -> None:
+    """Write one epoch's checkpoint (and let the policy drop what it no longer keeps)."""
+    args = ocp.args.Composite(
+        variables=ocp.args.StandardSave(variables),
+        train=ocp.args.StandardSave(train_state),
+        meta=ocp.args.JsonSave(meta),
+    )
+    mgr.save(epoch, args=args, metrics={METRIC: float(val_loss)}, force=True)
+    mgr.wait_until_finished()
+
+
+def step_of(mgr: ocp.CheckpointManager, which: Which) -> int | None:
+    return mgr.best_step() if which == "best" else mgr.latest_step()
+
+
+def read_meta(mgr: ocp.CheckpointManager, step: int) -> dict:
+    return mgr.restore(step, args=ocp.args.Composite(meta=ocp.args.JsonRestore()))["meta"]
+
+
+def restore(mgr: ocp.CheckpointManager, step: int, variables_target, train_target=None) -> tuple[Any, Any, dict]:
+    """(variables, training state or None, meta) of one checkpoint, restored against the given abstract trees."""
+    args = {"variables": ocp.args.StandardRestore(variables_target), "meta": ocp.args.JsonRestore()}
+    if train_target is not None:
+        args["train"] = ocp.args.StandardRestore(train_target)
+    restored = mgr.restore(step, args=ocp.args.Composite(**args))
+    return restored["variables"], restored.get("train") if train_target is not None else None, restored["meta"]
+
+
+def check_net(meta: dict, net: NetConfig, where: str) -> None:
+    """ValueError naming the differing fields unless the checkpoint was made for `net`."""
+    saved = meta.get("net") or {}
+    if saved != net.to_dict():
+        diff = {k: (saved.get(k), v) for k, v in net.to_dict().items() if saved.get(k) != v}
+        raise ValueError(
+            f"{where}: checkpoint was made for a different network configuration; "
+            "differing fields (checkpoint, requested): "
+            + ", ".join(f"{k}={a!r} vs {b!r}" for k, (a, b) in diff.items())
+        )
+
+
+def is_legacy(checkpoints_dir: Path) -> bool:
+    return any((checkpoints_dir / name).is_dir() for name in LEGACY_FOLDERS)
+
+
+def checkpoints_dir(path: str | Path) -> Path:
+    """The checkpoints/ folder of a run folder (or the folder itself, or a legacy best/ or last/ folder)."""
+    path = Path(path).absolute()
+    if (path / "checkpoints").is_dir():
+        return path / "checkpoints"
+    if path.name in LEGACY_FOLDERS and path.parent.name == "checkpoints":
+        return path.parent
+    if path.is_dir():
+        return path
+    raise ValueError(f"{path}: no such run or checkpoint folder")
+
+
+@contextlib.contextmanager
+def _quiet_absl():
+    """Silence orbax's notices that a read-only manager will not save."""
+    logger = logging.getLogger("absl")
+    level = logger.level
+    logger.setLevel(logging.ERROR)
+    try:
+        yield
+    finally:
+        logger.setLevel(level)
+
+
+def has_checkpoint(run_dir: str | Path) -> bool:
+    """Whether a run folder holds at least one complete checkpoint (either layout), without opening it."""
+    directory = Path(run_dir) / "checkpoints"
+    folders = [directory / name for name in LEGACY_FOLDERS] if is_legacy(directory) else [directory]
+    return any(p.is_dir() and p.name.isdigit() for folder in folders if folder.is_dir() for p in folder.iterdir())

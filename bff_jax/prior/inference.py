@@ -1,0 +1,110 @@
+"""Running a trained network: centre-pixel priors of windows, in fixed-size batches, from checkpoints."""
+
+from __future__ import annotations
+
+import functools
+from pathlib import Path
+
+import jax
+import numpy as np
+import orbax.checkpoint as ocp
+from tqdm.auto import tqdm
+
+from bff_jax.parallel import Mesh, batch_sharding, replicated
+from bff_jax.prior import checkpoints
+from bff_jax.prior.checkpoints import Which
+from bff_jax.prior.nets import FCDenseNet, NetConfig, abstract_variables, centre_output
+
+
+def make_predict(net: NetConfig, centre_only: bool = True):
+    """A pure `predict(variables, windows) -> (B, k)` centre-pixel priors in inference mode.
+
+    centre_only (the default) runs the cropped up path; False runs the full
+    network and takes its centre pixel (the same numbers, slower).
+    """
+    model = FCDenseNet(net)
+
+    def predict(variables, windows):
+        if centre_only:
+            return model.apply(variables, windows, train=False, centre_only=True)
+        return centre_output(model.apply(variables, windows, train=False), net)
+
+    return predict
+
+
+@functools.lru_cache(maxsize=8)
+def jitted_predict(net: NetConfig, mesh: Mesh | None = None):
+    """make_predict jitted; with a mesh, windows split over `data` and variables replicated."""
+    if mesh is None:
+        return jax.jit(make_predict(net))
+    return jax.jit(
+        make_predict(net), in_shardings=(replicated(mesh), batch_sharding(mesh)), out_shardings=batch_sharding(mesh)
+    )
+
+
+def batched(fn, inputs: np.ndarray, batch: int, progress: str | None = None) -> np.ndarray:
+    """Apply fn to fixed-size batches (the last one padded), so fn compiles once."""
+    n = inputs.shape[0]
+    outputs = []
+    steps = range(0, n, batch)
+    for start in tqdm(steps, desc=progress, unit="batch", leave=False, disable=progress is None):
+        chunk = inputs[start : start + batch]
+        pad = batch - chunk.shape[0]
+        if pad:
+            chunk = np.concatenate([chunk, np.zeros((pad, *chunk.shape[1:]), chunk.dtype)])
+        outputs.append(np.asarray(fn(chunk))[: batch - pad])
+    return np.concatenate(outputs) if outputs else np.zeros((0,))
+
+
+def load_variables(
+    path: str | Path, net: NetConfig | None = None, which: Which = "best"
+) -> tuple[NetConfig, dict, dict]:
+    """(network config, {'params', 'batch_stats'}, metadata) of a run's best or latest checkpoint.
+
+    Args:
+      path: a run folder or its checkpoints/ folder (earlier layouts: also
+        checkpoints/best or checkpoints/last).
+      net: if given, the checkpoint must have been made for it (clear error otherwise).
+      which: "best" (lowest validation loss) or "latest".
+    """
+    given = Path(path)
+    directory = checkpoints.checkpoints_dir(path)
+    if checkpoints.is_legacy(directory):
+        return _load_legacy(given, directory, net, which)
+    mgr = checkpoints.manager(directory, read_only=True)
+    try:
+        step = checkpoints.step_of(mgr, which)
+        if step is None:
+            raise ValueError(f"{directory}: holds no complete checkpoint")
+        meta = checkpoints.read_meta(mgr, step)
+        saved = NetConfig.from_dict(meta["net"])
+        if net is not None:
+            checkpoints.check_net(meta, net, str(directory / str(step)))
+        target = abstract_variables(saved)
+        variables, _, meta = checkpoints.restore(mgr, step, target)
+    finally:
+        mgr.close()
+    return saved, variables, meta | {"checkpoint": str(directory / str(step))}
+
+
+def _load_legacy(given: Path, directory: Path, net: NetConfig | None, which: Which) -> tuple[NetConfig, dict, dict]:
+    folder = "last" if which == "latest" else "best"
+    if given.name in checkpoints.LEGACY_FOLDERS:
+        folder = given.name
+    mgr = checkpoints.manager(directory / folder, read_only=True)
+    try:
+        step = mgr.latest_step()
+        if step is None:
+            raise ValueError(f"{directory / folder}: holds no complete checkpoint")
+        meta = checkpoints.read_meta(mgr, step)
+        saved = NetConfig.from_dict(meta["net"])
+        if net is not None:
+            checkpoints.check_net(meta, net, str(directory / folder / str(step)))
+        state = mgr.restore(step, args=ocp.args.Composite(state=ocp.args.StandardRestore()))["state"]
+    finally:
+        mgr.close()
+    variables = {"params": state["params"], "batch_stats": state["batch_stats"]}
+    expected = jax.tree_util.tree_structure(abstract_variables(saved))
+    if str(jax.tree_util.tree_structure(variables)) != str(expected):
+        raise ValueError(f"{directory / folder / str(step)}: the stored variables do not fit the network it names")
+    return saved, variables, meta | {"checkpoint": str(directory / folder / str(step))}

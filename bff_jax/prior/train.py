@@ -1,0 +1,371 @@
+"""Training the prior network: a pure jitted train step, epochs, validation, checkpoints every epoch."""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import functools
+import io
+import json
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import flax
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+import orbax.checkpoint as ocp
+from tqdm.auto import tqdm
+
+from bff_jax._files import atomic_path
+from bff_jax.parallel import Mesh, batch_placer, batch_sharding, replicated
+from bff_jax.prior import checkpoints
+from bff_jax.prior.augment import augment
+from bff_jax.prior.conv import KernelGradient
+from bff_jax.prior.inference import batched, jitted_predict
+from bff_jax.prior.nets import FCDenseNet, NetConfig, centre_output, init_variables
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainConfig:
+    """Optimisation settings; the defaults are the paper's (120 epochs, Adam 1e-3, batch 32, MSE).
+
+    Attributes:
+      epochs: passes over the training pairs.
+      batch_size: pairs per step; the last partial batch of an epoch is dropped.
+      learning_rate: Adam's step size.
+      seed: initialisation, shuffling, augmentation and dropout all derive from it.
+      augment: random flips and quarter turns of each window (and its target).
+      eval_batch: windows per validation call.
+      keep_last: checkpoints of the latest epochs kept (the best is kept too).
+      centre_only: train through the cropped up path (`FCDenseNet(centre_only=True)`);
+        the loss and gradients are those of the centre pixel as before, but
+        batch statistics come from the cropped regions instead of whole windows.
+    """
+
+    epochs: int = 120
+    batch_size: int = 32
+    learning_rate: float = 1e-3
+    seed: int = 0
+    augment: bool = True
+    eval_batch: int = 256
+    keep_last: int = 3
+    centre_only: bool = False
+
+    def __post_init__(self):
+        for name in ("epochs", "batch_size", "eval_batch", "keep_last", "seed"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int):
+                raise ValueError(f"TrainConfig: {name} must be an integer, got {value!r}")
+        if min(self.epochs, self.batch_size, self.eval_batch, self.keep_last) < 1:
+            raise ValueError("TrainConfig: epochs, batch_size, eval_batch and keep_last must be positive")
+        if not (isinstance(self.learning_rate, (int, float)) and self.learning_rate > 0):
+            raise ValueError(f"TrainConfig: learning_rate must be a positive number, got {self.learning_rate!r}")
+
+
+@flax.struct.dataclass
+class TrainState:
+    """Everything that changes during training, as one pytree."""
+
+    step: jax.Array
+    params: Any
+    batch_stats: Any
+    opt_state: Any
+    rng: jax.Array  # raw key data (uint32), so the state checkpoints as plain arrays
+
+    @property
+    def variables(self) -> dict:
+        """{'params', 'batch_stats'}: what inference needs."""
+        return {"params": self.params, "batch_stats": self.batch_stats}
+
+    @property
+    def optimisation(self) -> dict:
+        """{'step', 'opt_state', 'rng'}: the rest, needed only to continue training."""
+        return {"step": self.step, "opt_state": self.opt_state, "rng": self.rng}
+
+    @classmethod
+    def join(cls, variables: dict, optimisation: dict) -> TrainState:
+        return cls(params=variables["params"], batch_stats=variables["batch_stats"], **optimisation)
+
+
+def optimizer(config: TrainConfig) -> optax.GradientTransformation:
+    return optax.adam(config.learning_rate)
+
+
+@functools.partial(jax.jit, static_argnums=(0, 1))
+def create_state(net: NetConfig, config: TrainConfig) -> TrainState:
+    """The initial state for a seed, compiled (initialising op by op is slow)."""
+    init_key, rng = jax.random.split(jax.random.key(config.seed))
+    variables = init_variables(net, init_key)
+    params = variables["params"]
+    return TrainState(
+        step=jnp.zeros((), jnp.int32),
+        params=params,
+        batch_stats=variables["batch_stats"],
+        opt_state=optimizer(config).init(params),
+        rng=jax.random.key_data(rng),
+    )
+
+
+def make_train_step(net: NetConfig, config: TrainConfig, kernel_gradient: KernelGradient = "auto"):
+    """A pure `train_step(state, windows, targets) -> (state, metrics)`; jit it at the call site.
+
+    windows (B, w, w, 1), targets (B, k). Augmentation and dropout keys come
+    from fold_in(state.rng, state.step), so a resumed run replays them.
+    kernel_gradient picks the convolutions' weight gradient (`bff_jax.prior.conv`);
+    it changes speed, not results.
+    """
+    model = FCDenseNet(net, kernel_gradient=kernel_gradient)
+    tx = optimizer(config)
+
+    def train_step(state: TrainState, windows, targets):
+        key = jax.random.fold_in(jax.random.wrap_key_data(state.rng), state.step)
+        aug_key, dropout_key = jax.random.split(key)
+        if config.augment:
+            windows, targets = augment(aug_key, windows, targets)
+
+        def loss_fn(params):
+            probs, updates = model.apply(
+                {"params": params, "batch_stats": state.batch_stats},
+                windows,
+                train=True,
+                centre_only=config.centre_only,
+                rngs={"dropout": dropout_key},
+                mutable=["batch_stats"],
+            )
+            if not config.centre_only:
+                probs = centre_output(probs, net)
+            loss = jnp.mean((probs - targets) ** 2)
+            return loss, updates["batch_stats"]
+
+        (loss, batch_stats), grads = jax.value_and_grad(loss_fn, has_aux=True)(state.params)
+        updates, opt_state = tx.update(grads, state.opt_state, state.params)
+        new_state = dataclasses.replace(
+            state,
+            step=state.step + 1,
+            params=optax.apply_updates(state.params, updates),
+            batch_stats=batch_stats,
+            opt_state=opt_state,
+        )
+        return new_state, {"loss": loss}
+
+    return train_step
+
+
+@functools.lru_cache(maxsize=8)
+def jitted_train_step(
+    net: NetConfig, config: TrainConfig, mesh: Mesh | None = None, kernel_gradient: KernelGradient = "auto"
+):
+    """make_train_step jitted with the state donated, one per configuration, mesh and kernel choice.
+
+    With a mesh (`bff_jax.parallel.data_mesh`), the batch is split over its
+    `data` axis and the state replicated. Batch statistics are means over the
+    whole (global) batch: XLA inserts the cross-device reductions, so the
+    result equals one device's up to float rounding.
+    """
+    step = make_train_step(net, config, kernel_gradient)
+    if mesh is None:
+        return jax.jit(step, donate_argnums=0)
+    rep, data = replicated(mesh), batch_sharding(mesh)
+    return jax.jit(step, in_shardings=(rep, data, data), out_shardings=(rep, rep), donate_argnums=0)
+
+
+@dataclasses.dataclass
+class FitResult:
+    state: TrainState
+    history: list[dict]
+    best_epoch: int
+    run_dir: Path
+
+
+def restore_or_init(
+    mgr, net: NetConfig, config: TrainConfig, run_dir: Path, resume: bool
+) -> tuple[TrainState, list[dict]]:
+    """The state and loss history to continue from: the latest checkpoint, or a fresh state.
+
+    Refuses (ValueError) a checkpoint made for another network or other
+    training settings (the number of epochs may differ), and a run folder in
+    the layout of earlier versions.
+    """
+    ckpt_dir = run_dir / "checkpoints"
+    if resume and checkpoints.is_legacy(ckpt_dir):
+        raise checkpoints.LegacyLayoutError(
+            f"{ckpt_dir}: made by an earlier bff_jax (checkpoints/last and checkpoints/best); its networks still "
+            "load for prior maps, but training cannot resume from it: train into another folder, or delete it"
+        )
+    latest = mgr.latest_step() if resume else None
+    if latest is None:
+        return create_state(net, config), []
+    meta = checkpoints.read_meta(mgr, latest)
+    checkpoints.check_net(meta, net, str(ckpt_dir / str(latest)))
+    saved = dataclasses.asdict(TrainConfig()) | meta["train"] | {"epochs": config.epochs}
+    if saved != dataclasses.asdict(config):
+        raise ValueError(f"{run_dir}: checkpoint was made with other training settings {meta['train']}")
+    target = jax.eval_shape(lambda: create_state(net, config))
+    variables, optimisation, meta = checkpoints.restore(mgr, latest, target.variables, target.optimisation)
+    return TrainState.join(variables, optimisation), meta["history"]
+
+
+def train_epoch(
+    step_fn,
+    state: TrainState,
+    windows: np.ndarray,
+    targets: np.ndarray,
+    epoch: int,
+    config: TrainConfig,
+    batch: int,
+    put: Callable,
+    on_step: Callable[[float], None],
+) -> tuple[TrainState, float]:
+    """One pass over shuffled batches (shuffle key fold_in(seed key, epoch)); returns the state and mean loss."""
+    shuffle_key = jax.random.fold_in(jax.random.fold_in(jax.random.key(config.seed), 1), epoch)
+    order = np.asarray(jax.random.permutation(shuffle_key, windows.shape[0]))
+    losses = []
+    for i in range(windows.shape[0] // batch):
+        idx = order[i * batch : (i + 1) * batch]
+        state, metrics = step_fn(state, put(windows[idx]), put(targets[idx]))
+        losses.append(float(metrics["loss"]))
+        on_step(float(np.mean(losses)))
+    return state, float(np.mean(losses))
+
+
+def eval_model(predict, variables, windows: np.ndarray, targets: np.ndarray, batch: int) -> float:
+    """Mean squared error of the centre priors against targets, inference mode."""
+    preds = batched(lambda w: predict(variables, w), windows, batch)
+    return float(np.mean((preds - targets) ** 2))
+
+
+def end_epoch(mgr, run_dir: Path, state: TrainState, history: list[dict], net: NetConfig, config: TrainConfig) -> None:
+    """Checkpoint the epoch just finished (the last entry of `history`) and write the history files."""
+    last = history[-1]
+    meta = {"epoch": last["epoch"], "net": net.to_dict(), "train": dataclasses.asdict(config), "history": history}
+    checkpoints.save(mgr, last["epoch"], state.variables, state.optimisation, meta, last["val_loss"])
+    write_history(history, run_dir)
+
+
+def fit(
+    net: NetConfig,
+    config: TrainConfig,
+    train_data: tuple[np.ndarray, np.ndarray],
+    val_data: tuple[np.ndarray, np.ndarray] | None,
+    run_dir: str | Path,
+    resume: bool = True,
+    progress: bool = True,
+    stop_after_epochs: int | None = None,
+    desc: str | None = None,
+    mesh: Mesh | None = None,
+    kernel_gradient: KernelGradient = "auto",
+) -> FitResult:
+    """Train for config.epochs, checkpointing every epoch; resumes from the last checkpoint.
+
+    Args:
+      net, config: the network and optimisation settings.
+      train_data: windows (n, w, w, 1) and targets (n, k).
+      val_data: the same for validation, or None to validate on train_data.
+      run_dir: folder for checkpoints/, history.json and history.csv.
+      resume: continue from run_dir's latest checkpoint if there is one.
+      stop_after_epochs: return after this many epochs of this call (to test resuming).
+      desc: label of the progress bar (one bar over all steps, with the time left).
+      mesh: a `bff_jax.parallel.data_mesh()` to train data-parallel over its
+        devices (batch_size and eval_batch must divide over them); the
+        results equal one device's to float rounding.
+      kernel_gradient: the convolutions' weight gradient, "auto" (the custom
+        CPU kernel on CPU, XLA's elsewhere), "cpu" or "xla"; not saved, so a
+        checkpoint resumes on any backend.
+
+    Each epoch shuffles with fold_in(key, epoch) and drops the last partial
+    batch; the result is deterministic given the seed.
+    """
+    windows, targets = (np.asarray(a, np.float32) for a in train_data)
+    _check_data(windows, targets, net, "train_data")
+    val_windows, val_targets = (windows, targets) if val_data is None else (np.asarray(a, np.float32) for a in val_data)
+    _check_data(val_windows, val_targets, net, "val_data")
+    run_dir = Path(run_dir)
+    mgr = checkpoints.manager(run_dir / "checkpoints", config.keep_last)
+    try:
+        state, history = restore_or_init(mgr, net, config, run_dir, resume)
+        start = len(history)
+        step_fn = jitted_train_step(net, config, mesh, kernel_gradient)
+        predict = jitted_predict(net, mesh)
+        batch = min(config.batch_size, windows.shape[0])
+        put = batch_placer(mesh, batch_size=batch, eval_batch=config.eval_batch)
+        if mesh is not None:
+            state = jax.device_put(state, replicated(mesh))
+        end = config.epochs if stop_after_epochs is None else min(config.epochs, start + stop_after_epochs)
+        bar = tqdm(
+            total=(end - start) * (windows.shape[0] // batch),
+            desc=desc or "training",
+            unit="step",
+            disable=not progress,
+        )
+        for epoch in range(start, end):
+            on_step = functools.partial(_show_step, bar, f"{epoch + 1}/{config.epochs}")
+            state, train_loss = train_epoch(step_fn, state, windows, targets, epoch, config, batch, put, on_step)
+            val = eval_model(
+                lambda v, w: predict(v, put(w)), state.variables, val_windows, val_targets, config.eval_batch
+            )
+            history.append({"epoch": epoch + 1, "train_loss": train_loss, "val_loss": val, "step": int(state.step)})
+            end_epoch(mgr, run_dir, state, history, net, config)
+            bar.set_postfix(epoch=f"{epoch + 1}/{config.epochs}", loss=f"{train_loss:.5f}", val=f"{val:.5f}")
+        bar.close()
+        best_epoch = min(history, key=lambda h: h["val_loss"])["epoch"] if history else 0
+        return FitResult(state, history, best_epoch, run_dir)
+    finally:
+        mgr.close()
+
+
+def _show_step(bar, epoch: str, loss: float) -> None:
+    bar.set_postfix(epoch=epoch, loss=f"{loss:.5f}", refresh=False)
+    bar.update()
+
+
+def _check_data(windows, targets, net: NetConfig, name: str):
+    if windows.ndim != 4 or windows.shape[1:] != (net.window, net.window, 1):
+        raise ValueError(f"{name}: windows must be (n, {net.window}, {net.window}, 1), got {windows.shape}")
+    if targets.shape != (windows.shape[0], net.k):
+        raise ValueError(f"{name}: targets must be ({windows.shape[0]}, {net.k}), got {targets.shape}")
+    if windows.shape[0] == 0:
+        raise ValueError(f"{name}: no training pairs")
+
+
+def write_history(history: list[dict], run_dir: Path) -> None:
+    """history.json and history.csv (epoch, train_loss, val_loss, step), each written atomically."""
+    with atomic_path(run_dir / "history.json") as tmp:
+        tmp.write_text(json.dumps(history, indent=1))
+    buf = io.StringIO()
+    writer = csv.DictWriter(buf, fieldnames=list(history[0]))
+    writer.writeheader()
+    writer.writerows(history)
+    with atomic_path(run_dir / "history.csv") as tmp:
+        tmp.write_text(buf.getvalue())
+
+
+def convert_legacy(run_dir: str | Path, dest_dir: str | Path) -> int:
+    """Re-save the best checkpoint of a run in the layout of bff_jax before 0.2 in today's layout.
+
+    Reads `<run_dir>/checkpoints/best/<epoch>/` (the whole TrainState as one
+    item), restored against the state its network and training settings
+    give, and writes `<dest_dir>/checkpoints/<epoch>/` with the validation
+    loss of that epoch as metric. Returns the epoch.
+    """
+    source = Path(run_dir).absolute() / "checkpoints" / "best"
+    legacy = checkpoints.manager(source, read_only=True)
+    try:
+        epoch = legacy.latest_step()
+        if epoch is None:
+            raise ValueError(f"{source}: holds no complete checkpoint")
+        meta = checkpoints.read_meta(legacy, epoch)
+        net, config = NetConfig.from_dict(meta["net"]), TrainConfig(**meta["train"])
+        target = jax.eval_shape(lambda: create_state(net, config))
+        state = legacy.restore(epoch, args=ocp.args.Composite(state=ocp.args.StandardRestore(target)))["state"]
+    finally:
+        legacy.close()
+    val_loss = next(h["val_loss"] for h in meta["history"] if h["epoch"] == epoch)
+    mgr = checkpoints.manager(Path(dest_dir).absolute() / "checkpoints", config.keep_last)
+    try:
+        checkpoints.save(mgr, epoch, state.variables, state.optimisation, meta, val_loss)
+    finally:
+        mgr.close()
+    return epoch

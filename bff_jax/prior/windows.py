@@ -1,0 +1,104 @@
+"""Occupancy windows around cells: the network's input, and training pairs."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from bff_jax.grid import Grid
+from bff_jax.io.maps import OccupancyMap
+
+
+def window_scale(input_resolution: float, map_resolution: float) -> int:
+    """s = input resolution / map resolution, which must be a whole number."""
+    s = input_resolution / map_resolution
+    if s < 1 - 1e-6 or abs(s - round(s)) > 1e-6:
+        raise ValueError(
+            f"input resolution {input_resolution} m/px must be a whole multiple of the map resolution "
+            f"{map_resolution} m/px (ratio {s:.4g})"
+        )
+    return int(round(s))
+
+
+def occupancy_values(occupancy: OccupancyMap, unknown: float = 1.0) -> np.ndarray:
+    """(rows, cols) float32: 1 occupied, 0 free, `unknown` for unknown pixels."""
+    return np.where(occupancy.occupied, 1.0, np.where(occupancy.unknown, unknown, 0.0)).astype(np.float32)
+
+
+def windows_at(occupancy: OccupancyMap, x, y, scale: int, size: int = 64, unknown: float = 1.0) -> np.ndarray:
+    """Occupancy windows centred on world points.
+
+    Each window is a crop of (size * scale)^2 map pixels centred on (x, y),
+    box-filtered (antialiased) down to size x size; outside the map counts as
+    free. Rows run bottom-up like `OccupancyMap.values`, so the window's pixel
+    (size // 2, size // 2) covers [x, x + scale * res) x [y, y + scale * res).
+
+    Args:
+      occupancy: the map.
+      x, y: (n,) metres.
+      scale: map pixels per window pixel (see `window_scale`).
+      size: window side in pixels.
+      unknown: value of unknown map pixels.
+
+    Returns:
+      (n, size, size, 1) float32 in [0, 1].
+    """
+    x = np.atleast_1d(np.asarray(x, float))
+    y = np.atleast_1d(np.asarray(y, float))
+    if x.shape != y.shape or x.ndim != 1:
+        raise ValueError(f"windows_at: x and y must be 1-D of equal length, got {x.shape} and {y.shape}")
+    if not (np.all(np.isfinite(x)) and np.all(np.isfinite(y))):
+        raise ValueError("windows_at: x and y must be finite")
+    scale = int(scale)
+    span = size * scale
+    res = occupancy.resolution
+    ox, oy = occupancy.origin
+    # Top-left (lowest row, col) map pixel of each crop, in map pixels.
+    col0 = np.round((x - ox) / res - span / 2).astype(np.int64)
+    row0 = np.round((y - oy) / res - span / 2).astype(np.int64)
+    values = occupancy_values(occupancy, unknown)
+    pad = span + scale
+    padded = np.pad(values, pad, constant_values=0.0)
+    out = np.empty((x.size, size, size, 1), np.float32)
+    col0 = np.clip(col0 + pad, 0, padded.shape[1] - span)
+    row0 = np.clip(row0 + pad, 0, padded.shape[0] - span)
+    # Box-filter the map once per phase (start mod scale) instead of once per window.
+    for pr in np.unique(row0 % scale):
+        for pc in np.unique(col0 % scale):
+            sel = np.flatnonzero((row0 % scale == pr) & (col0 % scale == pc))
+            if sel.size == 0:
+                continue
+            sub = padded[pr:, pc:]
+            h, w = sub.shape[0] // scale, sub.shape[1] // scale
+            coarse = sub[: h * scale, : w * scale].reshape(h, scale, w, scale).mean(axis=(1, 3))
+            r = (row0[sel] - pr) // scale
+            c = (col0[sel] - pc) // scale
+            idx = np.arange(size)
+            out[sel, :, :, 0] = coarse[r[:, None, None] + idx[None, :, None], c[:, None, None] + idx[None, None, :]]
+    return out
+
+
+def training_pairs(
+    occupancy: OccupancyMap, grid: Grid, counts, scale: int, size: int = 64, min_count: int = 1, unknown: float = 1.0
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(window, target) for every grid cell with at least `min_count` observations.
+
+    Args:
+      occupancy: the map the windows come from.
+      grid: the floor field's cells (e.g. 1 m).
+      counts: (rows, cols, k) transition counts on `grid`.
+
+    Returns:
+      windows (n, size, size, 1) float32, targets (n, k) float32 floor-field
+      distributions, cells (n, 2) int (row, col).
+    """
+    counts = np.asarray(counts)
+    if counts.ndim != 3 or counts.shape[:2] != grid.shape:
+        raise ValueError(f"counts: expected shape {(*grid.shape, 'k')}, got {counts.shape}")
+    n = counts.sum(axis=-1)
+    rows, cols = np.nonzero(n >= max(1, min_count))
+    if rows.size == 0:
+        raise ValueError(f"training_pairs: no cell has at least {max(1, min_count)} observations")
+    cx, cy = grid.cell_centres()
+    windows = windows_at(occupancy, cx[rows, cols], cy[rows, cols], scale, size, unknown)
+    targets = (counts[rows, cols] / n[rows, cols, None]).astype(np.float32)
+    return windows, targets, np.stack([rows, cols], axis=1)

@@ -1,0 +1,90 @@
+"""Per-person steps between consecutive observations: motion angles, speeds, sampling intervals."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def person_steps(person_id, time) -> tuple[np.ndarray, np.ndarray]:
+    """The observations sorted by person, then time, and which neighbours are one person's.
+
+    Args:
+      person_id, time: (n,) arrays.
+
+    Returns:
+      order (n,) indices sorting the observations, and same (n - 1,) bool:
+      sorted observations i and i + 1 belong to one person.
+    """
+    person_id = np.asarray(person_id)
+    order = np.lexsort((np.asarray(time), person_id))
+    pid = person_id[order]
+    return order, pid[1:] == pid[:-1]
+
+
+def to_observations(step, order: np.ndarray, same: np.ndarray) -> np.ndarray:
+    """Each observation's value of the step to its person's next observation.
+
+    A person's last observation takes the step before it; a person seen once
+    gets NaN.
+
+    Args:
+      step: (n - 1,) values of the steps between sorted observations i and
+        i + 1 (ignored where `same` is False).
+      order, same: from `person_steps`.
+
+    Returns:
+      (n,) float64, aligned with the unsorted inputs.
+    """
+    step = np.where(same, step, np.nan)
+    forward = np.append(step, np.nan)
+    backward = np.insert(step, 0, np.nan)
+    last = np.append(~same, True)
+    out = np.empty(order.size)
+    out[order] = np.where(last, backward, forward)
+    return out
+
+
+def _checked(person_id, time, x, y, name: str):
+    arrays = [np.asarray(person_id), np.asarray(time, float), np.asarray(x, float), np.asarray(y, float)]
+    n = arrays[2].shape[0] if arrays[2].ndim == 1 else -1
+    if any(a.shape != (n,) for a in arrays):
+        raise ValueError(
+            f"{name}: person_id, time, x, y must be 1-D of equal length, got shapes {[a.shape for a in arrays]}"
+        )
+    return arrays
+
+
+def motion_angles_from_positions(person_id, time, x, y) -> np.ndarray:
+    """Motion angle of each observation from consecutive positions of its person.
+
+    For each person in time order the angle points to the next position
+    (the last observation uses the step from the previous one). A person seen
+    once, or a step of zero length, gives NaN.
+
+    Args:
+      person_id, time, x, y: (n,) arrays; x, y in metres.
+
+    Returns:
+      (n,) float64 radians, aligned with the inputs.
+    """
+    person_id, time, x, y = _checked(person_id, time, x, y, "motion_angles_from_positions")
+    order, same = person_steps(person_id, time)
+    dx, dy = np.diff(x[order]), np.diff(y[order])
+    return to_observations(np.where((dx != 0) | (dy != 0), np.arctan2(dy, dx), np.nan), order, same)
+
+
+def speeds_from_positions(person_id, time, x, y) -> np.ndarray:
+    """Speed (m/s) of each observation to its person's next one (the last uses the step before); (n,) float64."""
+    person_id, time, x, y = _checked(person_id, time, x, y, "speeds_from_positions")
+    order, same = person_steps(person_id, time)
+    dt = np.maximum(np.diff(time[order]), 1e-9)
+    return to_observations(np.hypot(np.diff(x[order]), np.diff(y[order])) / dt, order, same)
+
+
+def median_interval(person_id, time) -> float:
+    """The median positive time between a person's consecutive observations (1.0 if there is none)."""
+    time = np.asarray(time, float)
+    order, same = person_steps(person_id, time)
+    steps = np.diff(time[order])[same]
+    steps = steps[steps > 0]
+    return float(np.median(steps)) if steps.size else 1.0

@@ -1,0 +1,139 @@
+"""Experiment settings, their command line derived from the dataclasses, and run folders."""
+
+import argparse
+import dataclasses
+
+import pytest
+
+from bff_jax.app import config, rundir
+from bff_jax.app import settings as presets
+
+
+def test_presets_and_overrides():
+    name, why = presets.default_preset()
+    assert name == "cpu" and "CPU" in why
+    parser = argparse.ArgumentParser()
+    presets.add_arguments(parser)
+    args = parser.parse_args(
+        [
+            "--preset",
+            "paper",
+            "--epochs",
+            "3",
+            "--resolutions",
+            "0.4,1",
+            "--growth",
+            "8",
+            "--alpha",
+            "2",
+            "--down-layers",
+            "2,2,2,2,2",
+            "--upsampling",
+            "transposed",
+        ]
+    )
+    s, why = presets.settings_from_args(args)
+    assert (s.train.epochs, s.resolutions, s.net.growth, s.alpha, s.train.batch_size) == (3, (0.4, 1.0), 8, 2.0, 32)
+    assert s.net.down_layers == (2,) * 5 and s.net.upsampling == "transposed"
+    assert s.net.first_filters == 48 and "command line" in why
+    assert not s.train.centre_only and not s.data_parallel and s.train.augment
+    s, _ = presets.settings_from_args(
+        parser.parse_args(
+            ["--quick", "--centre-only", "--data-parallel", "--no-augment", "--alpha", "fit", "--missing", "skip"]
+        )
+    )
+    assert s.train.centre_only and s.data_parallel and not s.train.augment and s.preset == "quick"
+    assert s.alpha == "fit" and s.missing == "skip" and s.net == presets.preset("quick").net
+    assert presets.preset("paper").train.epochs == 120
+    with pytest.raises(ValueError, match="unknown preset"):
+        presets.preset("fast")
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["--upsampling", "bilinear"],
+        ["--missing", "drop"],
+        ["--alpha", "many"],
+        ["--down-layers", "4,x"],
+        ["--epochs", "2.5"],
+    ],
+)
+def test_bad_options_are_refused_by_argparse(argv, capsys):
+    parser = argparse.ArgumentParser()
+    presets.add_arguments(parser)
+    with pytest.raises(SystemExit):
+        parser.parse_args(argv)
+    assert argv[0] in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["--alpha", "-1"], "alpha"),
+        (["--chunk", "0"], "chunk"),
+        (["--resolutions", "0.4,-1"], "resolutions"),
+        (["--grid-resolution", "0"], "grid_resolution"),
+        (["--epochs", "0"], "epochs"),
+        (["--window", "30"], "window"),
+        (["--dropout", "1.5"], "dropout"),
+        (["--learning-rate", "0"], "learning_rate"),
+    ],
+)
+def test_bad_values_are_refused_by_the_dataclasses(argv, message):
+    parser = argparse.ArgumentParser()
+    presets.add_arguments(parser)
+    with pytest.raises(ValueError, match=message):
+        presets.settings_from_args(parser.parse_args(argv))
+
+
+def test_settings_are_checked_however_they_are_built():
+    s = presets.preset("quick")
+    with pytest.raises(ValueError, match="fit_on"):
+        dataclasses.replace(s, fit_on="tomorrow")
+    with pytest.raises(ValueError, match="max_n"):
+        dataclasses.replace(s, max_n=-5)
+    with pytest.raises(ValueError, match="preset"):
+        dataclasses.replace(s, preset="fast")
+    assert dataclasses.replace(s, resolutions=[1, 2]).resolutions == (1.0, 2.0)
+
+
+def test_help_lists_every_setting(capsys):
+    parser = argparse.ArgumentParser()
+    presets.add_arguments(parser)
+    with pytest.raises(SystemExit):
+        parser.parse_args(["--help"])
+    text = capsys.readouterr().out
+    for flag in ("--growth", "--down-layers", "--keep-last", "--no-augment", "--fig4-n", "--grid-resolution"):
+        assert flag in text, flag
+    assert "--growth GROWTH filters each dense layer adds. (paper: 12)" in " ".join(text.split())
+
+
+def test_run_dir_layout(tmp_path):
+    run = rundir.RunDir(tmp_path)
+    assert not run.has_trained_priors()
+    with pytest.raises(ValueError, match=r"settings\.json"):
+        run.settings()
+    run.write_settings(presets.preset("quick").to_dict())
+    assert run.resolutions() == (0.4, 0.8, 1.0) and run.prior_dir(1.0) == tmp_path / "priors" / "1"
+    assert run.prior_map_file("ATC-S", 0.4, " mall") == tmp_path / "prior_atcs_0.4_mall.npz"
+    assert run.prior_map_file("KTH", 1.0, suffix="_arrows.png") == tmp_path / "prior_kth_1_arrows.png"
+    assert not run.has_trained_priors()
+    (tmp_path / "settings.json").write_text("{")
+    with pytest.raises(ValueError, match="not valid JSON"):
+        run.settings()
+
+
+def test_field_help_reads_the_attributes_section():
+    helps = config.field_help(presets.Settings)
+    assert helps["chunk"] == "observations per curve step."
+    assert helps["max_n"].startswith("the largest n of the curves (the whole dataset is added")
+    assert "net" in helps and "preset" in helps
+
+
+def test_overrides_only_what_was_given():
+    parser = argparse.ArgumentParser()
+    presets.add_arguments(parser)
+    args = parser.parse_args(["--chunk", "500"])
+    assert config.overrides(args, presets.Settings) == {"chunk": 500}
+    assert config.overrides(args, presets.NetConfig, "net.") == {}
