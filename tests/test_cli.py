@@ -1,17 +1,23 @@
 """Every `bff` command end to end on a small map and tracks, and its error paths."""
 
 import csv
+import shlex
 
 import numpy as np
 import pytest
 
-from bff_jax import testing
+from bff_jax import Grid, testing
 from bff_jax.app import cli, rundir
 from bff_jax.io.model_file import load_model, save_model
 
 pytestmark = pytest.mark.slow
 
 PRIORS = rundir.pretrained().prior_dir(1.0)
+
+
+def bff(command: str) -> int:
+    """Run `bff <command>` (split like a shell line) and return its exit code."""
+    return cli.main(shlex.split(command))
 
 
 @pytest.fixture(scope="module")
@@ -22,25 +28,9 @@ def data(tmp_path_factory):
 @pytest.fixture(scope="module")
 def prior_file(data, tmp_path_factory):
     out = tmp_path_factory.mktemp("prior") / "prior.npz"
-    assert (
-        cli.main(
-            [
-                "prior",
-                "--map",
-                str(data / "KTH_track/map.yaml"),
-                "--checkpoint",
-                str(PRIORS),
-                "--resolution",
-                "1.0",
-                "--out",
-                str(out),
-                "--png",
-                "--csv",
-                str(out.with_suffix(".csv")),
-            ]
-        )
-        == 0
-    )
+    kth_map = data / "KTH_track/map.yaml"
+    table = out.with_suffix(".csv")
+    assert bff(f"prior --map {kth_map} --checkpoint {PRIORS} --resolution 1.0 --out {out} --png --csv {table}") == 0
     return out
 
 
@@ -56,131 +46,58 @@ def test_prior(prior_file):
     assert rows[0] == ["x", "y", *(f"p{i}" for i in range(8))] and len(rows) == 16 * 20 + 1
 
 
-@pytest.mark.parametrize("alpha_args", [["--alpha", "5"], ["--fit-alpha"]])
+@pytest.mark.parametrize("alpha_args", ["--alpha 5", "--fit-alpha"])
 def test_update_evaluate_plot_export(data, prior_file, tmp_path, capsys, alpha_args):
-    tracks = str(data / "KTH_track/kth_trajectory_data.csv")
+    tracks, kth_map = data / "KTH_track/kth_trajectory_data.csv", data / "KTH_track/map.yaml"
     post = tmp_path / "post.npz"
-    assert (
-        cli.main(
-            [
-                "update",
-                "--prior",
-                str(prior_file),
-                "--tracks",
-                tracks,
-                *alpha_args,
-                "--out",
-                str(post),
-                "--png",
-                "--map",
-                str(data / "KTH_track/map.yaml"),
-            ]
-        )
-        == 0
-    )
+    assert bff(f"update --prior {prior_file} --tracks {tracks} {alpha_args} --out {post} --png --map {kth_map}") == 0
     model = load_model(post)
-    assert model.kind == "posterior" and set(model.arrays) >= {
-        "prior",
-        "counts",
-        "alpha",
-        "variance",
-        "entropy",
-        "information_gain",
-    }
-    assert model.provenance["alpha_fitted"] == (alpha_args == ["--fit-alpha"])
+    assert model.kind == "posterior"
+    assert set(model.arrays) >= {"prior", "counts", "alpha", "variance", "entropy", "information_gain"}
+    assert model.provenance["alpha_fitted"] == (alpha_args == "--fit-alpha")
     assert (tmp_path / "post_uncertainty.png").stat().st_size > 0
     capsys.readouterr()
-    assert cli.main(["evaluate", "--model", str(post), "--tracks", tracks]) == 0
+    assert bff(f"evaluate --model {post} --tracks {tracks}") == 0
     out = capsys.readouterr().out
     assert "average likelihood L =" in out and "| post.npz |" in out
-    assert (
-        cli.main(["plot", str(post), "--map", str(data / "KTH_track/map.yaml"), "--out", str(tmp_path / "f.png")]) == 0
-    )
-    assert cli.main(["export", str(post), "--out", str(tmp_path / "post.csv")]) == 0
+    assert bff(f"plot {post} --map {kth_map} --out {tmp_path / 'f.png'}") == 0
+    assert bff(f"export {post} --out {tmp_path / 'post.csv'}") == 0
     assert (tmp_path / "f.png").stat().st_size > 0 and (tmp_path / "post.csv").read_text().startswith("x,y,p0")
 
 
 def test_help_for_each_command(capsys):
     for command in ("prior", "update", "evaluate", "plot", "export"):
         with pytest.raises(SystemExit) as err:
-            cli.main([command, "--help"])
+            bff(f"{command} --help")
         assert err.value.code == 0
         assert "usage: bff " + command in capsys.readouterr().out
 
 
 def test_error_paths(data, prior_file, tmp_path, capsys):
-    tracks = str(data / "KTH_track/kth_trajectory_data.csv")
-    assert (
-        cli.main(
-            ["update", "--prior", str(tmp_path / "none.npz"), "--tracks", tracks, "--out", str(tmp_path / "o.npz")]
-        )
-        == 2
-    )
+    tracks, kth_map = data / "KTH_track/kth_trajectory_data.csv", data / "KTH_track/map.yaml"
+    out, prior_out = tmp_path / "o.npz", tmp_path / "p.npz"
+    assert bff(f"update --prior {tmp_path / 'none.npz'} --tracks {tracks} --out {out}") == 2
     assert "no such model file" in capsys.readouterr().err
     (tmp_path / "bad.csv").write_text("time,person_id,x\n1,2,3\n")
-    assert cli.main(["evaluate", "--model", str(prior_file), "--tracks", str(tmp_path / "bad.csv")]) == 2
+    assert bff(f"evaluate --model {prior_file} --tracks {tmp_path / 'bad.csv'}") == 2
     assert "lacks column" in capsys.readouterr().err
     far = tmp_path / "far.csv"
     far.write_text("time,person_id,x,y,velocity,motion_angle\n0,1,500,500,1,0\n")
-    assert cli.main(["update", "--prior", str(prior_file), "--tracks", str(far), "--out", str(tmp_path / "o.npz")]) == 2
+    assert bff(f"update --prior {prior_file} --tracks {far} --out {out}") == 2
     assert "none of its 1 observations" in capsys.readouterr().err
-    assert (
-        cli.main(
-            [
-                "prior",
-                "--map",
-                str(tmp_path / "no.yaml"),
-                "--checkpoint",
-                str(PRIORS),
-                "--resolution",
-                "1",
-                "--out",
-                str(tmp_path / "p.npz"),
-            ]
-        )
-        == 2
-    )
+    assert bff(f"prior --map {tmp_path / 'no.yaml'} --checkpoint {PRIORS} --resolution 1 --out {prior_out}") == 2
     assert "no.yaml" in capsys.readouterr().err
-    assert (
-        cli.main(
-            [
-                "prior",
-                "--map",
-                str(data / "KTH_track/map.yaml"),
-                "--checkpoint",
-                str(PRIORS),
-                "--resolution",
-                "0.33",
-                "--out",
-                str(tmp_path / "p.npz"),
-            ]
-        )
-        == 2
-    )
+    assert bff(f"prior --map {kth_map} --checkpoint {PRIORS} --resolution 0.33 --out {prior_out}") == 2
     assert "whole multiple" in capsys.readouterr().err
     with pytest.raises(SystemExit):
-        cli.main(
-            [
-                "update",
-                "--prior",
-                str(prior_file),
-                "--tracks",
-                tracks,
-                "--alpha",
-                "-1",
-                "--out",
-                str(tmp_path / "o.npz"),
-            ]
-        )
+        bff(f"update --prior {prior_file} --tracks {tracks} --alpha -1 --out {out}")
     (tmp_path / "junk.npz").write_bytes(b"junk")
-    assert cli.main(["export", str(tmp_path / "junk.npz"), "--out", str(tmp_path / "j.csv")]) == 2
+    assert bff(f"export {tmp_path / 'junk.npz'} --out {tmp_path / 'j.csv'}") == 2
     assert "not a model file" in capsys.readouterr().err
-    assert not (tmp_path / "o.npz").exists() and not (tmp_path / "p.npz").exists()
+    assert not out.exists() and not prior_out.exists()
 
 
 def test_model_file_round_trip(tmp_path):
-    from bff_jax import Grid
-
     grid = Grid((1.0, 2.0), 0.5, (2, 3))
     p = np.full((2, 3, 8), 1 / 8)
     path = save_model(tmp_path / "m.npz", p, grid, "posterior", {"a": 1}, counts=np.ones((2, 3, 8)))

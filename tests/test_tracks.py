@@ -97,6 +97,12 @@ def test_non_finite_rows_dropped_and_counted(tmp_path):
         (HEADER + "0,1,1,2,1\n\n0,1,1,2,1,0.5,7\n", "line 2: expected 6 comma-separated fields, found 5"),
         (HEADER + "0,1,1,2,1,0.5\n0,1,abc,2,1,0.5\n", "line 3: non-numeric field 'x': 'abc'"),
         (HEADER + "0,1,,2,1,0.5\n", "line 2: empty field"),
+        # An inner space and an empty field in one block: each is an error, the first one named.
+        (
+            HEADER + "0.0,1,10 5,2.0,1.0,0.1\n0.2,1,11.0,2.0,1.0,0.1\n0.4,1,12.0,2.0,,0.1\n",
+            "line 2: non-numeric field 'x': '10 5'",
+        ),
+        (HEADER + "0.2,1,11.0,2.0,1.0,0.1\n0.4,1,12.0,2.0,,0.1\n", "line 3: empty field 'velocity'"),
         ("time,person_id,x,velocity,motion_angle\n1,2,3,4,5\n", "lacks column.*y"),
         ("", "empty file"),
         (HEADER, "no valid observations"),
@@ -127,3 +133,14 @@ def test_unit_warnings(tmp_path, rng):
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         read_kth_csv(metres)
+
+
+def test_errors_name_the_line_across_blocks(tmp_path, rng):
+    rows = curated_rows(rng, 400)
+    lines = (HEADER + "".join(",".join(f"{v:.3f}" for v in r) + "\n" for r in rows)).splitlines(keepends=True)
+    lines[301] = lines[301].replace(",", ",x", 1)  # line 302 of the file
+    path = tmp_path / "bad.csv"
+    path.write_text("".join(lines))
+    with pytest.raises(ValueError, match="line 302: non-numeric field 'person_id'"):
+        list(iter_curated_csv(path, "mm", chunk_bytes=1000))
+    assert sum(len(c) for c in iter_curated_csv(write_csv(tmp_path / "ok.csv", rows), "mm", chunk_bytes=1000)) == 400

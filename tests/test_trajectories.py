@@ -17,39 +17,41 @@ def test_motion_angles_from_positions():
     np.testing.assert_allclose(a, expected)
 
 
-def test_motion_angles_loop_agreement(rng):
-    n = 200
-    pid = rng.integers(0, 10, n)
-    time = rng.permutation(n).astype(float)
-    x = rng.normal(size=n)
-    y = rng.normal(size=n)
-    a = motion_angles_from_positions(pid, time, x, y)
+def loop_steps(pid, time):
+    """(observation, step start, step end) for every observation of a person seen more than once, by a plain loop."""
     for p in np.unique(pid):
         idx = np.flatnonzero(pid == p)
         idx = idx[np.argsort(time[idx])]
         for j, i in enumerate(idx):
             if len(idx) == 1:
-                assert np.isnan(a[i])
-                continue
-            nxt, prv = (idx[j + 1], i) if j + 1 < len(idx) else (i, idx[j - 1])
-            assert a[i] == pytest.approx(np.arctan2(y[nxt] - y[prv], x[nxt] - x[prv]))
+                yield i, None, None
+            else:
+                yield (i, idx[j], idx[j + 1]) if j + 1 < len(idx) else (i, idx[j - 1], idx[j])
 
 
-def test_speeds_loop_agreement(rng):
-    n = 150
-    pid = rng.integers(0, 8, n)
-    time = rng.permutation(n).astype(float) * 0.5
-    x, y = rng.normal(size=n), rng.normal(size=n)
-    s = speeds_from_positions(pid, time, x, y)
-    for p in np.unique(pid):
-        idx = np.flatnonzero(pid == p)
-        idx = idx[np.argsort(time[idx])]
-        for j, i in enumerate(idx):
-            if len(idx) == 1:
-                assert np.isnan(s[i])
-                continue
-            a, b = (idx[j], idx[j + 1]) if j + 1 < len(idx) else (idx[j - 1], idx[j])
-            assert s[i] == pytest.approx(np.hypot(x[b] - x[a], y[b] - y[a]) / (time[b] - time[a]))
+def random_people(rng, n):
+    return rng.integers(0, 10, n), rng.permutation(n).astype(float) * 0.5, rng.normal(size=n), rng.normal(size=n)
+
+
+def step_angle(x, y, time, start, end):
+    return np.arctan2(y[end] - y[start], x[end] - x[start])
+
+
+def step_speed(x, y, time, start, end):
+    return np.hypot(x[end] - x[start], y[end] - y[start]) / (time[end] - time[start])
+
+
+@pytest.mark.parametrize(
+    "vectorized, loop", [(motion_angles_from_positions, step_angle), (speeds_from_positions, step_speed)]
+)
+def test_loop_agreement(rng, vectorized, loop):
+    pid, time, x, y = random_people(rng, 200)
+    got = vectorized(pid, time, x, y)
+    for i, start, end in loop_steps(pid, time):
+        if start is None:
+            assert np.isnan(got[i])
+        else:
+            assert got[i] == pytest.approx(loop(x, y, time, start, end))
 
 
 def test_median_interval():

@@ -23,7 +23,7 @@ from bff_jax.parallel import data_mesh
 from bff_jax.posterior import posterior
 from bff_jax.prior.nets import NetConfig
 from bff_jax.prior.prior_maps import PriorMap, prior_map_from_checkpoint
-from bff_jax.prior.train import FitResult, fit
+from bff_jax.prior.train import fit
 from bff_jax.prior.windows import training_pairs, window_scale
 
 PAPER_TABLE_I = {
@@ -107,37 +107,6 @@ def counts_of(grid: Grid, tracks: Tracks, k: int) -> np.ndarray:
     return np.asarray(transition_counts(grid, tracks.x, tracks.y, tracks.motion_angle, k))
 
 
-def train_prior(
-    occupancy: OccupancyMap,
-    grid: Grid,
-    train_day: Tracks,
-    val_day: Tracks,
-    resolution: float,
-    settings: Settings,
-    run_dir: Path,
-    progress: bool = True,
-    unknown: float = 1.0,
-) -> FitResult:
-    """Train one prior network on the floor field of `train_day`, validated on `val_day`; loss.png at the end."""
-    scale = window_scale(resolution, occupancy.resolution)
-    k, w = settings.net.k, settings.net.window
-    train_w, train_t, _ = training_pairs(occupancy, grid, counts_of(grid, train_day, k), scale, w, unknown=unknown)
-    val_w, val_t, _ = training_pairs(occupancy, grid, counts_of(grid, val_day, k), scale, w, unknown=unknown)
-    mesh = data_mesh() if settings.data_parallel else None
-    result = fit(
-        settings.net,
-        settings.train,
-        (train_w, train_t),
-        (val_w, val_t),
-        run_dir,
-        progress=progress,
-        desc=f"prior {resolution_label(resolution)}/px",
-        mesh=mesh,
-    )
-    plots.save_figure(plots.loss_figure(result.history), run_dir / "loss.png")
-    return result
-
-
 def train_priors(
     run: RunDir,
     occupancy: OccupancyMap,
@@ -148,10 +117,31 @@ def train_priors(
     progress: bool = True,
     unknown: float = 1.0,
 ) -> dict[float, Path]:
-    """One prior per resolution of the settings, under <run>/priors/<resolution>/ (resumed if there)."""
+    """One prior network per resolution of the settings, on the floor field of `train_day`, validated on `val_day`.
+
+    Each trains under <run>/priors/<resolution>/ (resumed from its checkpoints
+    if there are some) and gets its loss.png when done. Returns resolution -> folder.
+    """
+    k, w = settings.net.k, settings.net.window
+    train_counts, val_counts = counts_of(grid, train_day, k), counts_of(grid, val_day, k)
+    mesh = data_mesh() if settings.data_parallel else None
     dirs = run.prior_dirs(settings.resolutions)
     for resolution, folder in dirs.items():
-        train_prior(occupancy, grid, train_day, val_day, resolution, settings, folder, progress, unknown)
+        scale = window_scale(resolution, occupancy.resolution)
+        train_w, train_t, _ = training_pairs(occupancy, grid, train_counts, scale, w, unknown=unknown)
+        val_w, val_t, _ = training_pairs(occupancy, grid, val_counts, scale, w, unknown=unknown)
+        desc = f"prior {resolution_label(resolution)}/px"
+        result = fit(
+            settings.net,
+            settings.train,
+            (train_w, train_t),
+            (val_w, val_t),
+            folder,
+            progress=progress,
+            desc=desc,
+            mesh=mesh,
+        )
+        plots.save_figure(plots.loss_figure(result.history), folder / "loss.png")
     return dirs
 
 

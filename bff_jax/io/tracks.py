@@ -13,8 +13,6 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
-import pyarrow as pa
-import pyarrow.csv as pcsv
 
 from bff_jax._files import atomic_path
 
@@ -69,10 +67,19 @@ class Tracks:
 _ARRAY_FIELDS = ("time", "person_id", "x", "y", "velocity", "motion_angle")
 
 
+def _pyarrow():
+    """pyarrow and pyarrow.csv, imported on the first read so that `import bff_jax` stays light."""
+    import pyarrow
+    import pyarrow.csv
+
+    return pyarrow, pyarrow.csv
+
+
 def _open_binary(path: Path):
     """A binary stream of the file's text, inflated when it starts with the gzip magic bytes."""
     with open(path, "rb") as probe:
         magic = probe.read(2)
+    pa, _ = _pyarrow()
     return pa.input_stream(str(path), compression="gzip" if magic == b"\x1f\x8b" else None)
 
 
@@ -108,6 +115,7 @@ def _parse_block(path: Path, first_line: int, block: bytes, names: list[str], wa
     Blank lines are skipped; any other line must have len(names) fields, and
     the wanted ones must be numbers. Parsed by pyarrow on all cores.
     """
+    pa, pcsv = _pyarrow()
     try:
         table = pcsv.read_csv(
             pa.BufferReader(block),
@@ -246,7 +254,7 @@ def _read_blocks(path: Path, scale: float, chunk_bytes: int, header: bool, scale
 def _chain(blocks, path):
     try:
         yield from blocks
-    except (OSError, EOFError, pa.ArrowException) as err:
+    except (OSError, EOFError, ValueError) as err:  # pyarrow's read errors are OSError or ValueError
         raise ValueError(f"{path}: cannot read: {err}") from None
 
 
