@@ -66,9 +66,9 @@ def test_even_kernel_rejected():
 
 def test_kernel_gradient_choices_give_the_same_gradients(rng):
     """The runtime choice changes the weight gradient's kernel, not its value (on CPU both run)."""
-    net = tiny_config(dropout=0.0)
+    net = tiny_config(dropout=0.0, window=8, first_filters=4, down_layers=(1,), up_layers=(1,))
     variables = init_variables(net, jax.random.key(0))
-    windows = jnp.asarray(rng.random((3, 16, 16, 1)) < 0.4, jnp.float32)
+    windows = jnp.asarray(rng.random((2, 8, 8, 1)) < 0.4, jnp.float32)
 
     def grads(kernel_gradient):
         model = FCDenseNet(net, kernel_gradient=kernel_gradient)
@@ -80,11 +80,15 @@ def test_kernel_gradient_choices_give_the_same_gradients(rng):
                 train=True,
                 mutable=["batch_stats"],
             )
-            return jnp.sum(out[:, 5:11, 4:9] ** 2)
+            return jnp.sum(out[:, 1:7, 2:6] ** 2)
 
-        return jax.jit(jax.grad(loss))(variables["params"])
+        jaxpr = str(jax.make_jaxpr(loss)(variables["params"]))
+        custom = jaxpr.count("custom_vjp_call")
+        return jax.jit(jax.grad(loss))(variables["params"]), (custom, jaxpr.count("conv_general_dilated"))
 
-    cpu, xla = grads("cpu"), grads("xla")
+    (cpu, cpu_convs), (xla, xla_convs) = grads("cpu"), grads("xla")
+    # Every convolution of the network follows the choice: all 7 custom with "cpu", none with "xla".
+    assert cpu_convs == (7, 7) and xla_convs == (0, 7)
     assert jax.tree_util.tree_structure(cpu) == jax.tree_util.tree_structure(xla)
     for a, b in zip(jax.tree_util.tree_leaves(cpu), jax.tree_util.tree_leaves(xla)):
         np.testing.assert_allclose(a, b, rtol=1e-4, atol=1e-6)
