@@ -18,6 +18,7 @@ from bff_jax.posterior import dirichlet_posterior_mean, uniform_prior
 
 Missing = Literal["uniform", "skip", "zero"]
 MISSING_POLICIES: tuple[str, ...] = get_args(Missing)
+Alpha = float | Literal["fit"]  # a concentration >= 0, or "fit" for empirical Bayes at every n
 FF = "FF"
 UNIFORM = "BFF(uniform)"
 
@@ -52,7 +53,7 @@ class LikelihoodReport:
     n_observations: int
     n_outside: int
     n_no_model: int
-    missing: str
+    missing: Missing
 
 
 @jax.jit
@@ -120,7 +121,7 @@ class Curves:
     values: dict[str, np.ndarray]
     upper_bound: float
     alpha: float | str
-    missing: str
+    missing: Missing
     n_eval: int
     n_eval_outside: int
     n_fit: int
@@ -207,7 +208,7 @@ def likelihood_curves(
     evaluation: tuple,
     sizes,
     priors: Mapping[str, object] | None = None,
-    alpha: float | str = 5.0,
+    alpha: Alpha = 5.0,
     missing: Missing = "uniform",
     k: int = 8,
 ) -> Curves:
@@ -258,7 +259,7 @@ def curves_from_counts(
     n_fit: int,
     n_fit_outside: int,
     priors: Mapping[str, object] | None = None,
-    alpha: float | str = 5.0,
+    alpha: Alpha = 5.0,
     missing: Missing = "uniform",
 ) -> Curves:
     """`likelihood_curves` from counts already made (e.g. streamed from a file).

@@ -19,10 +19,10 @@ import jax
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-from bff_jax._checks import check_k, check_points, check_sizes_within
+from bff_jax._checks import check_k, check_points, check_sizes, check_sizes_within
 from bff_jax.floor_field import count_outside, cumulative_counts, pad_off_grid, transition_counts
 from bff_jax.grid import Grid
-from bff_jax.likelihood import Curves, Missing, curves_from_counts
+from bff_jax.likelihood import Alpha, Curves, Missing, curves_from_counts
 
 DATA = "data"
 
@@ -72,7 +72,7 @@ def sharded_likelihood_curves(
     evaluation: tuple,
     sizes,
     priors: Mapping[str, object] | None = None,
-    alpha: float | str = 5.0,
+    alpha: Alpha = 5.0,
     missing: Missing = "uniform",
     k: int = 8,
 ) -> Curves:
@@ -86,7 +86,7 @@ def sharded_likelihood_curves(
     """
     k = check_k(k)
     fit, evaluation = check_points(*fit), check_points(*evaluation)
-    sizes = np.asarray(sizes, np.int64)
+    sizes = check_sizes(sizes)
     n_fit, n_eval = int(np.size(fit[0])), int(np.size(evaluation[0]))
     check_sizes_within(sizes, n_fit)
     n_dev = mesh.devices.size

@@ -11,7 +11,7 @@ import numpy as np
 from bff_jax._checks import check_k, check_sizes, check_sizes_within
 from bff_jax.floor_field import cumulative_counts, pad_off_grid, transition_counts
 from bff_jax.grid import Grid
-from bff_jax.likelihood import Curves, Missing, curves_from_counts
+from bff_jax.likelihood import Alpha, Curves, Missing, curves_from_counts
 
 
 class Chunk(Protocol):
@@ -87,7 +87,7 @@ def stream_curves(
     grid: Grid,
     sizes,
     priors: Mapping[str, object] | None = None,
-    alpha: float | str = 5.0,
+    alpha: Alpha = 5.0,
     missing: Missing = "uniform",
     k: int = 8,
 ) -> tuple[Curves, StreamedCounts]:

@@ -24,7 +24,7 @@ def main(argv=None):
         parser.error(str(err))
     print(why)
     try:
-        return train_atc.run(settings, args.out or "runs/train_atc", args.data_dir, progress=not args.no_progress)
+        return train_atc.run(settings, args.out or train_atc.DEFAULT_OUT, args.data_dir, progress=not args.no_progress)
     except ValueError as err:
         parser.exit(2, f"train_atc: {err}\n")
 

@@ -11,8 +11,8 @@ from __future__ import annotations
 
 import argparse
 
-from bff_jax.app import rundir, transfer_kth
 from bff_jax.app import settings as app_settings
+from bff_jax.app import transfer_kth
 
 
 def main(argv=None):
@@ -26,14 +26,15 @@ def main(argv=None):
         settings, why = app_settings.settings_from_args(args)
     except ValueError as err:
         parser.error(str(err))
-    priors, chosen = rundir.choose_priors(args.priors)
+    print(f"evaluation settings: {why}")
     try:
-        settings = transfer_kth.trained_settings(priors, settings, preset_given=bool(args.preset))
-        print(
-            f"priors: {chosen} ({priors.path}), trained with the {settings.preset} preset; evaluation settings: {why}"
-        )
         return transfer_kth.run(
-            settings, args.out or "runs/transfer_kth", priors, args.data_dir, progress=not args.no_progress
+            settings,
+            args.out or transfer_kth.DEFAULT_OUT,
+            args.priors,
+            args.data_dir,
+            preset_given=bool(args.preset),
+            progress=not args.no_progress,
         )
     except ValueError as err:
         parser.exit(2, f"transfer_kth: {err}\n")

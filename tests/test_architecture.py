@@ -10,13 +10,21 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGE = ROOT / "bff_jax"
-LAYERS = {"core": 0, "io": 1, "prior": 2, "scenes": 2, "testing": 3, "app": 3}
+# What each layer may import (besides itself).
+ALLOWED = {
+    "core": {"core"},
+    "io": {"core", "io"},
+    "prior": {"core", "io", "prior"},
+    "scenes": {"core", "io", "scenes"},
+    "testing": {"core", "io", "testing"},
+    "app": {"core", "io", "prior", "scenes", "app"},
+}
 
 
 def layer_of(module: str) -> str:
     """bff_jax.io.tracks -> io; bff_jax.grid -> core."""
     parts = module.split(".")
-    if len(parts) > 1 and parts[1] in LAYERS:
+    if len(parts) > 1 and parts[1] in ALLOWED:
         return parts[1]
     return "core"
 
@@ -43,14 +51,10 @@ def package_modules():
 def test_imports_go_down_the_layers(module, path):
     if module in ("bff_jax", "bff_jax.__main__"):
         return  # the package re-exports the core and io's readers; `python -m bff_jax` runs the bff command
-    own = LAYERS[layer_of(module)]
+    allowed = ALLOWED[layer_of(module)]
     for name in imports_of(path):
-        if not name.startswith("bff_jax."):
-            continue
-        target = layer_of(name)
-        assert LAYERS[target] <= own and not (target == "app" and layer_of(module) != "app"), f"{module} imports {name}"
-        if layer_of(module) == "scenes":
-            assert target in ("core", "io", "scenes"), f"{module} imports {name}"
+        if name.startswith("bff_jax."):
+            assert layer_of(name) in allowed, f"{module} imports {name}"
 
 
 def test_experiments_import_no_other_experiment():

@@ -8,7 +8,7 @@ import pytest
 
 from bff_jax import testing
 from bff_jax.app import rundir
-from bff_jax.app import settings as presets
+from bff_jax.app import settings as app_settings
 from bff_jax.prior import inference, nets
 from experiments import alpha_study, train_atc, transfer_kth
 
@@ -93,6 +93,28 @@ def test_transfer_kth_outputs(kth_run):
         assert (out / name).stat().st_size > 0, name
 
 
+def test_fitted_alpha_end_to_end(tiny, atc_run, tmp_path):
+    record = transfer_kth.main(
+        [
+            "--data-dir",
+            str(tiny),
+            "--out",
+            str(tmp_path),
+            "--priors",
+            str(atc_run[0]),
+            "--alpha",
+            "fit",
+            "--chunk",
+            "1000",
+            "--no-progress",
+        ]
+    )
+    assert record["alpha"] == "fit" and record["settings"]["alpha"] == "fit"
+    alphas = record["alphas"]["BFF(1 m)"]
+    assert len(alphas) == len(record["n"]) and all(a > 0 for a in alphas) and len(set(alphas[1:])) > 1
+    assert (tmp_path / "fig4_kth.png").stat().st_size > 0
+
+
 def test_fit_on_training_day(tiny, tmp_path):
     record = train_atc.main(
         [
@@ -157,10 +179,10 @@ def test_shipped_pretrained_priors_load():
     assert shipped.has_trained_priors()
     settings = shipped.settings()
     assert settings["preset"] == "cpu" and settings["data_source"]["kind"] == "simulated scenes"
-    assert nets.NetConfig.from_dict(settings["net"]) == presets.preset("cpu").net
+    assert nets.NetConfig.from_dict(settings["net"]) == app_settings.preset("cpu").net
     for folder in shipped.prior_dirs().values():
         net, variables, meta = inference.load_variables(folder)
-        assert net == presets.preset("cpu").net and meta["epoch"] >= 1
+        assert net == app_settings.preset("cpu").net and meta["epoch"] >= 1
         assert sum(v.size for v in jax.tree_util.tree_leaves(variables["params"])) == nets.parameter_count(net)
 
 

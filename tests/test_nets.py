@@ -91,6 +91,9 @@ def test_config_round_trip():
         ({"growth": 0}, "positive"),
         ({"dropout": 1.0}, "dropout"),
         ({"upsampling": "bilinear"}, "upsampling"),
+        ({"growth": 2.5}, "growth must be an integer"),
+        ({"down_layers": "44"}, "down_layers must be integers"),
+        ({"k": True}, "k must be an integer"),
     ],
 )
 def test_bad_config(kwargs, message):

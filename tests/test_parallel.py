@@ -122,6 +122,8 @@ def test_sharded_curves_reject_sizes_past_the_data(mesh):
     pts = (np.zeros(3), np.zeros(3), np.zeros(3))
     with pytest.raises(ValueError, match="exceeds the 3 fit observations"):
         parallel.sharded_likelihood_curves(mesh, grid, pts, pts, [0, 4])
+    with pytest.raises(ValueError, match="sizes"):
+        parallel.sharded_likelihood_curves(mesh, grid, pts, pts, [])
 
 
 def test_batch_must_divide(mesh):

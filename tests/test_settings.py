@@ -6,14 +6,14 @@ import dataclasses
 import pytest
 
 from bff_jax.app import config, rundir
-from bff_jax.app import settings as presets
+from bff_jax.app import settings as app_settings
 
 
 def test_presets_and_overrides():
-    name, why = presets.default_preset()
+    name, why = app_settings.default_preset()
     assert name == "cpu" and "CPU" in why
     parser = argparse.ArgumentParser()
-    presets.add_arguments(parser)
+    app_settings.add_arguments(parser)
     args = parser.parse_args(
         [
             "--preset",
@@ -32,21 +32,21 @@ def test_presets_and_overrides():
             "transposed",
         ]
     )
-    s, why = presets.settings_from_args(args)
+    s, why = app_settings.settings_from_args(args)
     assert (s.train.epochs, s.resolutions, s.net.growth, s.alpha, s.train.batch_size) == (3, (0.4, 1.0), 8, 2.0, 32)
     assert s.net.down_layers == (2,) * 5 and s.net.upsampling == "transposed"
     assert s.net.first_filters == 48 and "command line" in why
     assert not s.train.centre_only and not s.data_parallel and s.train.augment
-    s, _ = presets.settings_from_args(
+    s, _ = app_settings.settings_from_args(
         parser.parse_args(
             ["--quick", "--centre-only", "--data-parallel", "--no-augment", "--alpha", "fit", "--missing", "skip"]
         )
     )
     assert s.train.centre_only and s.data_parallel and not s.train.augment and s.preset == "quick"
-    assert s.alpha == "fit" and s.missing == "skip" and s.net == presets.preset("quick").net
-    assert presets.preset("paper").train.epochs == 120
+    assert s.alpha == "fit" and s.missing == "skip" and s.net == app_settings.preset("quick").net
+    assert app_settings.preset("paper").train.epochs == 120
     with pytest.raises(ValueError, match="unknown preset"):
-        presets.preset("fast")
+        app_settings.preset("fast")
 
 
 @pytest.mark.parametrize(
@@ -61,7 +61,7 @@ def test_presets_and_overrides():
 )
 def test_bad_options_are_refused_by_argparse(argv, capsys):
     parser = argparse.ArgumentParser()
-    presets.add_arguments(parser)
+    app_settings.add_arguments(parser)
     with pytest.raises(SystemExit):
         parser.parse_args(argv)
     assert argv[0] in capsys.readouterr().err
@@ -82,13 +82,13 @@ def test_bad_options_are_refused_by_argparse(argv, capsys):
 )
 def test_bad_values_are_refused_by_the_dataclasses(argv, message):
     parser = argparse.ArgumentParser()
-    presets.add_arguments(parser)
+    app_settings.add_arguments(parser)
     with pytest.raises(ValueError, match=message):
-        presets.settings_from_args(parser.parse_args(argv))
+        app_settings.settings_from_args(parser.parse_args(argv))
 
 
 def test_settings_are_checked_however_they_are_built():
-    s = presets.preset("quick")
+    s = app_settings.preset("quick")
     with pytest.raises(ValueError, match="fit_on"):
         dataclasses.replace(s, fit_on="tomorrow")
     with pytest.raises(ValueError, match="max_n"):
@@ -100,7 +100,7 @@ def test_settings_are_checked_however_they_are_built():
 
 def test_help_lists_every_setting(capsys):
     parser = argparse.ArgumentParser()
-    presets.add_arguments(parser)
+    app_settings.add_arguments(parser)
     with pytest.raises(SystemExit):
         parser.parse_args(["--help"])
     text = capsys.readouterr().out
@@ -114,7 +114,7 @@ def test_run_dir_layout(tmp_path):
     assert not run.has_trained_priors()
     with pytest.raises(ValueError, match=r"settings\.json"):
         run.settings()
-    run.write_settings(presets.preset("quick").to_dict())
+    run.write_settings(app_settings.preset("quick").to_dict())
     assert run.resolutions() == (0.4, 0.8, 1.0) and run.prior_dir(1.0) == tmp_path / "priors" / "1"
     assert run.prior_map_file("ATC-S", 0.4, " mall") == tmp_path / "prior_atcs_0.4_mall.npz"
     assert run.prior_map_file("KTH", 1.0, suffix="_arrows.png") == tmp_path / "prior_kth_1_arrows.png"
@@ -125,7 +125,7 @@ def test_run_dir_layout(tmp_path):
 
 
 def test_field_help_reads_the_attributes_section():
-    helps = config.field_help(presets.Settings)
+    helps = config.field_help(app_settings.Settings)
     assert helps["chunk"] == "observations per curve step."
     assert helps["max_n"].startswith("the largest n of the curves (the whole dataset is added")
     assert "net" in helps and "preset" in helps
@@ -133,7 +133,7 @@ def test_field_help_reads_the_attributes_section():
 
 def test_overrides_only_what_was_given():
     parser = argparse.ArgumentParser()
-    presets.add_arguments(parser)
+    app_settings.add_arguments(parser)
     args = parser.parse_args(["--chunk", "500"])
-    assert config.overrides(args, presets.Settings) == {"chunk": 500}
-    assert config.overrides(args, presets.NetConfig, "net.") == {}
+    assert config.overrides(args, app_settings.Settings) == {"chunk": 500}
+    assert config.overrides(args, app_settings.NetConfig, "net.") == {}

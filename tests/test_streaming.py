@@ -65,7 +65,7 @@ def test_chunks_of_many_lengths_compile_one_shape(csv_file):
     stream_counts(chunks, GRID, [0, 10, 5000])
     after = floor_field._transition_counts._cache_size(), floor_field._cumulative_counts._cache_size()
     assert after[0] == before[0]
-    assert after[1] <= before[1] + 1  # a new checkpoint count is a new shape, chunk lengths are not
+    assert after[1] <= before[1] + 1  # a new number of sample sizes is a new shape, chunk lengths are not
 
 
 def test_pad_off_grid_is_never_counted(rng):

@@ -1,3 +1,4 @@
+import dataclasses
 import json
 import subprocess
 import sys
@@ -85,6 +86,31 @@ def test_resume_refuses_other_network(data, straight):
         train.fit(tiny_config(first_filters=6), CONFIG, data, data, straight.run_dir, progress=False)
 
 
+def test_resume_refuses_other_settings_and_names_them(data, straight, tmp_path):
+    train.fit(NET, CONFIG, data, data, tmp_path, progress=False, stop_after_epochs=1)
+    other = dataclasses.replace(CONFIG, learning_rate=0.01, seed=3)
+    with pytest.raises(ValueError, match=r"learning_rate=0\.001 vs 0\.01, seed=0 vs 3"):
+        train.fit(NET, other, data, data, tmp_path, progress=False)
+    # Settings that do not change the result may differ on resume.
+    lenient = dataclasses.replace(CONFIG, eval_batch=8, keep_last=2)
+    resumed = train.fit(NET, lenient, data, data, tmp_path, progress=False)
+    assert [h["train_loss"] for h in resumed.history] == [h["train_loss"] for h in straight.history]
+    # Validation in batches of 8 rather than 16 rounds differently.
+    np.testing.assert_allclose(
+        [h["val_loss"] for h in resumed.history], [h["val_loss"] for h in straight.history], rtol=1e-5
+    )
+
+
+def test_a_run_resumes_with_the_other_kernel_gradient(data, straight, tmp_path):
+    """The kernel-gradient choice is not saved: half a run with XLA's, the rest with the CPU kernel."""
+    train.fit(NET, CONFIG, data, data, tmp_path, progress=False, stop_after_epochs=2, kernel_gradient="xla")
+    resumed = train.fit(NET, CONFIG, data, data, tmp_path, progress=False, kernel_gradient="cpu")
+    assert [h["epoch"] for h in resumed.history] == [1, 2, 3, 4]
+    for got, want in zip(resumed.history, straight.history):
+        assert got["train_loss"] == pytest.approx(want["train_loss"], rel=1e-3)
+        assert got["val_loss"] == pytest.approx(want["val_loss"], rel=1e-3)
+
+
 def test_bad_training_data(data, tmp_path):
     with pytest.raises(ValueError, match="train_data: windows must be"):
         train.fit(NET, CONFIG, (data[0][:, :8, :8], data[1]), None, tmp_path, progress=False)
@@ -153,8 +179,9 @@ def test_legacy_runs_load_but_do_not_resume(legacy_run, straight, data):
     assert net == NET and meta["epoch"] == 4 and meta["checkpoint"].endswith("best/4")
     assert leaves_equal(variables["params"], jax.device_get(straight.state.params))
     assert leaves_equal(load_variables(legacy_run / "checkpoints" / "best")[1], variables)
-    with pytest.raises(checkpoints.LegacyLayoutError, match="earlier bff_jax"):
-        train.fit(NET, CONFIG, data, data, legacy_run, progress=False)
+    for resume in (True, False):  # never new checkpoints beside the old ones
+        with pytest.raises(checkpoints.LegacyLayoutError, match=r"made by bff_jax 0\.1"):
+            train.fit(NET, CONFIG, data, data, legacy_run, progress=False, resume=resume)
     assert checkpoints.has_checkpoint(legacy_run) and not checkpoints.has_checkpoint(legacy_run / "nothing")
 
 

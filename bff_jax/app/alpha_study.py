@@ -14,15 +14,15 @@ from pathlib import Path
 import numpy as np
 
 from bff_jax import alpha as alpha_fit
-from bff_jax.app import pipeline, plots
-from bff_jax.app.rundir import RunDir
-from bff_jax.app.settings import preset
+from bff_jax.app import pipeline, plots, transfer_eth
+from bff_jax.app.rundir import RunDir, choose_priors
+from bff_jax.app.settings import Settings
 from bff_jax.app.tables import markdown_table
 from bff_jax.io import datasets, ewap
 from bff_jax.likelihood import FF, UNIFORM, Curves
 
 REPORT_N = (0, 2000, 10000)
-EWAP_CHUNK = 200
+DEFAULT_OUT = Path("runs/alpha_study")
 
 
 def fitted_alphas(env: pipeline.Environment, priors: dict, k: int) -> dict:
@@ -61,7 +61,7 @@ def study(env, priors, settings, out: RunDir) -> tuple[dict, Curves]:
         "fitted_on_all_data": fitted_alphas(env, priors, settings.net.k),
         "git_commit": pipeline.git_commit(),
     }
-    out.write_json(f"alpha_curves_{env.name}.json", record)
+    out.write_json(out.alpha_curves_file(env.name), record)
     return record, merged(fixed, fitted)
 
 
@@ -93,33 +93,44 @@ def table(records: list[dict]) -> str:
 
 
 def run(
+    settings: Settings,
     workdir: str | Path,
-    priors: RunDir,
+    priors: str | Path | None = None,
     data_dir: str | Path | None = None,
     ewap_dir: str | Path | None = None,
-    max_n: int = 140_000,
+    preset_given: bool = False,
 ) -> list[dict]:
-    """The study on the mall and library (and the ETH scenes when `ewap_dir` is given); one record per environment."""
-    if not priors.has_trained_priors():
-        raise ValueError(f"{priors.path} holds no trained priors")
-    _, net, _ = priors.trained()
-    settings = dataclasses.replace(preset("cpu"), net=net, resolutions=priors.resolutions(), max_n=max_n)
+    """The study on the mall and library (and the ETH scenes when `ewap_dir` is given); one record per environment.
+
+    The network and resolutions come from the priors' run (default:
+    runs/train_atc when complete, else the shipped priors); the ETH scenes
+    use curve steps of `transfer_eth.DEFAULT_CHUNK` observations.
+    """
+    source_run, chosen = choose_priors(priors)
+    settings = source_run.settings_for_priors(settings, preset_given)
+    print(f"priors: {chosen} ({source_run.path})")
     out = RunDir(Path(workdir))
     data_dir = Path(data_dir) if data_dir else datasets.default_data_dir()
     envs = [(pipeline.load_atc(data_dir, settings)[0], 1.0), (pipeline.load_kth(data_dir, settings), 1.0)]
     if ewap_dir:
-        for name in ("eth", "hotel"):
-            envs.append((pipeline.ewap_environment(ewap.load_scene(ewap_dir, f"seq_{name}"), settings), 0.0))
+        for name in ewap.SCENE_NAMES:
+            env = pipeline.ewap_environment(ewap.load_scene(ewap_dir, f"seq_{name}"), settings)
+            envs.append((env, transfer_eth.UNKNOWN_AS))
     records, curves = [], {}
     for env, unknown in envs:
-        s = dataclasses.replace(settings, chunk=EWAP_CHUNK if env.name in ("eth", "hotel") else settings.chunk)
-        maps = pipeline.map_priors(priors.prior_dirs(), env, RunDir(out / "priors"), net.k, unknown=unknown)
+        s = (
+            dataclasses.replace(settings, chunk=transfer_eth.DEFAULT_CHUNK)
+            if env.name in ewap.SCENE_NAMES
+            else settings
+        )
+        maps = pipeline.map_priors(source_run.prior_dirs(), env, out, settings.net.k, unknown=unknown)
         record, merged_curves = study(env, maps, s, out)
         records.append(record)
         curves[env.name] = merged_curves
-    plots.save_figure(plots.curves_figure(curves, [r["label"] for r in records]), out / "alpha_curves.png")
+    table_file, figure_file = out.alpha_files
+    plots.save_figure(plots.curves_figure(curves, [r["label"] for r in records]), figure_file)
     text = table(records)
-    out.write_text("alpha_table.md", text)
+    out.write_text(table_file, text)
     print(text)
-    print(f"results in {out.path}/: alpha_curves.png, alpha_table.md, alpha_curves_<env>.json")
+    print(f"results in {out.path}/: {figure_file.name}, {table_file.name}, alpha_curves_<environment>.json, prior maps")
     return records

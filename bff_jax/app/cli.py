@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
+from typing import Literal, get_args
 
 import numpy as np
 
@@ -21,7 +22,8 @@ from bff_jax.posterior import posterior, uniform_prior
 from bff_jax.prior.prior_maps import CELLS, prior_map_from_checkpoint
 from bff_jax.uncertainty import dirichlet_entropy, expected_information_gain, posterior_variance
 
-TRACK_FORMATS = ("curated", "atc-raw")
+TrackFormat = Literal["curated", "atc-raw"]
+TRACK_FORMATS: tuple[str, ...] = get_args(TrackFormat)
 
 
 def _pair(text: str) -> tuple[float, float]:
@@ -196,7 +198,11 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("prior", help="prior map of dynamics for an occupancy map, from a trained network")
     p.add_argument("--map", required=True, help="ROS map YAML")
-    p.add_argument("--checkpoint", required=True, help="a trained prior: run folder, or its checkpoints/best")
+    p.add_argument(
+        "--checkpoint",
+        required=True,
+        help="a trained prior: its folder, e.g. bff_jax/pretrained/priors/1 (or its checkpoints/)",
+    )
     p.add_argument("--resolution", type=float, required=True, help="network input resolution in m/px (as trained)")
     p.add_argument("--out", required=True, help="model file to write (.npz)")
     p.add_argument("--cell", type=float, default=1.0, help="grid cell size in metres (1.0)")

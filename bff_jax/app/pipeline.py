@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
+from bff_jax.alpha import fit_alpha
 from bff_jax.app import plots
 from bff_jax.app.rundir import RunDir
 from bff_jax.app.settings import Settings
@@ -263,8 +264,9 @@ def table_one(records: dict[str, dict]) -> tuple[str, dict]:
 
 def write_table(out: RunDir, records: dict[str, dict]) -> str:
     markdown, data = table_one(records)
-    out.write_text("table1.md", markdown)
-    out.write_json("table1.json", data)
+    md_file, json_file = out.table_files
+    out.write_text(md_file, markdown)
+    out.write_json(json_file, data)
     return markdown
 
 
@@ -288,9 +290,11 @@ def fig4(env: Environment, label: str, prior: PriorMap, settings: Settings, path
     k = settings.net.k
     counts_n = counts_of(env.grid, env.fit[:n], k)
     gold = floor_field(counts_of(env.grid, env.evaluation, k))
+    # With alpha = "fit", the empirical-Bayes alpha of these n observations, as the curves use at this n.
+    alpha = settings.alpha if settings.alpha != "fit" else fit_alpha(prior.prior, counts_n) if counts_n.any() else 1.0
     panels = {
         f"prior ({label}/px)": prior.prior,
-        f"BFF, n = {n:,}": posterior(prior.prior, counts_n, settings.alpha),
+        f"BFF, n = {n:,}, alpha {alpha:.3g}": posterior(prior.prior, counts_n, alpha),
         f"FF, n = {n:,}": floor_field(counts_n),
         "gold standard (FF of all data)": gold,
     }
@@ -310,15 +314,17 @@ def best_prior(curves: Curves) -> str:
     return name.removeprefix("BFF(").removesuffix(")")
 
 
-def summary(title: str, settings: Settings, source: dict, table_md: str, out_dir: Path, files: list[str]) -> str:
+def summary(title: str, settings: Settings, source: dict, table_md: str, out: RunDir, files: list[Path]) -> str:
+    """What a run prints at the end: the data, the settings, Table I and the files written."""
+    names = sorted({str(f.relative_to(out.path)) if f.is_relative_to(out.path) else str(f) for f in files})
     lines = [
         f"== {title} ==",
-        f"data: {describe_source(source)}; preset {settings.preset}, alpha {settings.alpha:g}, "
+        f"data: {describe_source(source)}; preset {settings.preset}, alpha {settings.alpha}, "
         f"network window {settings.net.window}, {settings.train.epochs} epochs",
         "",
         table_md.rstrip(),
         "",
-        f"results in {out_dir}/: " + ", ".join(files),
+        f"results in {out.path}/: " + ", ".join(names),
     ]
     return "\n".join(lines)
 

@@ -1,13 +1,16 @@
 """Run folders: where an experiment's settings, trained priors, curves, tables and figures lie.
 
-    <run>/settings.json                      the Settings (and data source) of the run
-    <run>/priors/<resolution>/               one trained network per input resolution (m/px):
+    <run>/settings.json                           the Settings (and data source) of the run
+    <run>/priors/<resolution>/                    one trained network per input resolution (m/px):
         checkpoints/, history.json, history.csv, loss.png
-    <run>/curves_<name>.json                 schema bff_jax.curves/1
-    <run>/prior_<environment>_<res>[_<tag>].npz (+ _directions.png, _arrows.png)
-    <run>/table1.md, table1.json, fig3.png, fig4_<environment>.png
+    <run>/prior_<environment>_<res>[_<tag>].npz   prior maps (+ _directions.png, _arrows.png)
+    <run>/curves_<name>.json                      curves, schema bff_jax.curves/1
+    <run>/table1.md, table1.json, fig3.png, fig4_<name>.png
+    <run>/maps/<scene>.yaml (+ .pgm), scene_<scene>.png       world-frame maps of real scenes
+    <run>/alpha_curves_<environment>.json, alpha_table.md, alpha_curves.png   the alpha study
 
 The priors shipped with the package are a run folder too (`pretrained()`).
+Every file name of a run is made here; the experiments ask for them.
 """
 
 from __future__ import annotations
@@ -19,7 +22,7 @@ from pathlib import Path
 from typing import cast
 
 from bff_jax._files import atomic_path
-from bff_jax.app.settings import PRESETS, Preset
+from bff_jax.app.settings import PRESETS, Preset, Settings
 from bff_jax.prior.checkpoints import has_checkpoint
 from bff_jax.prior.nets import NetConfig
 from bff_jax.prior.train import TrainConfig
@@ -35,74 +38,131 @@ def slug(name: str) -> str:
 
 @dataclasses.dataclass(frozen=True)
 class RunDir:
-    """One experiment's results folder."""
+    """One experiment's results folder: its file names, and reading and writing its records."""
 
     path: Path
 
     def __post_init__(self):
         object.__setattr__(self, "path", Path(self.path))
 
-    def __truediv__(self, name: str) -> Path:
-        return self.path / name
+    # Where things lie.
 
-    def write_json(self, name: str, record) -> Path:
-        """Write `record` as <run>/<name> (JSON), atomically."""
-        with atomic_path(self.path / name) as tmp:
-            tmp.write_text(json.dumps(record, indent=1))
-        return self.path / name
-
-    def write_text(self, name: str, text: str) -> Path:
-        with atomic_path(self.path / name) as tmp:
-            tmp.write_text(text)
-        return self.path / name
-
-    def write_settings(self, record: dict) -> Path:
-        return self.write_json(SETTINGS, record)
-
-    def settings(self) -> dict:
-        """The settings.json record; ValueError naming the file when it is missing or unreadable."""
-        path = self.path / SETTINGS
-        try:
-            return json.loads(path.read_text())
-        except OSError:
-            raise ValueError(f"{path}: no settings file (not a run folder)") from None
-        except ValueError as err:
-            raise ValueError(f"{path}: not valid JSON: {err}") from None
-
-    def resolutions(self) -> tuple[float, ...]:
-        return tuple(float(r) for r in self.settings()["resolutions"])
-
-    def trained(self) -> tuple[Preset, NetConfig, TrainConfig]:
-        """(preset, network, training settings) the run's priors were trained with."""
-        record = self.settings()
-        preset = record.get("preset")
-        if preset not in PRESETS:
-            raise ValueError(f"{self.path / SETTINGS}: unknown preset {preset!r}")
-        return cast(Preset, preset), NetConfig.from_dict(record["net"]), TrainConfig(**record["train"])
+    @property
+    def settings_file(self) -> Path:
+        return self.path / SETTINGS
 
     def prior_dir(self, resolution: float) -> Path:
+        """priors/<resolution>/: the network trained at this input resolution (m/px)."""
         return self.path / "priors" / f"{resolution:g}"
 
     def prior_dirs(self, resolutions=None) -> dict[float, Path]:
         """resolution -> trained network folder, for the given or the run's own resolutions."""
         return {r: self.prior_dir(r) for r in (self.resolutions() if resolutions is None else resolutions)}
 
+    def prior_map_file(self, environment: str, resolution: float, tag: str = "", suffix: str = ".npz") -> Path:
+        """prior_<environment>_<res>[_<tag>]<suffix>, suffix ".npz", "_directions.png" or "_arrows.png"."""
+        extra = "_" + tag.strip().replace(" ", "_") if tag.strip() else ""
+        return self.path / f"prior_{slug(environment)}_{resolution:g}{extra}{suffix}"
+
+    def curves_file(self, name: str) -> Path:
+        """curves_<name>.json (name e.g. "atc", "kth", "eth", "hotel_mall_priors")."""
+        return self.path / f"curves_{name}.json"
+
+    @property
+    def table_files(self) -> tuple[Path, Path]:
+        """Table I as Markdown and JSON."""
+        return self.path / "table1.md", self.path / "table1.json"
+
+    @property
+    def fig3_file(self) -> Path:
+        return self.path / "fig3.png"
+
+    def fig4_file(self, name: str) -> Path:
+        return self.path / f"fig4_{name}.png"
+
+    def map_file(self, scene: str) -> Path:
+        """maps/<scene>.yaml: a scene's occupancy map as a ROS map (its image beside it)."""
+        return self.path / "maps" / f"{scene}.yaml"
+
+    def scene_figure_file(self, scene: str) -> Path:
+        return self.path / f"scene_{scene}.png"
+
+    def alpha_curves_file(self, environment: str) -> Path:
+        return self.path / f"alpha_curves_{environment}.json"
+
+    @property
+    def alpha_files(self) -> tuple[Path, Path]:
+        """The alpha study's table (Markdown) and figure."""
+        return self.path / "alpha_table.md", self.path / "alpha_curves.png"
+
+    # Records.
+
+    def write_json(self, path: Path, record) -> Path:
+        """Write `record` as JSON to `path` (one of this run's files), atomically."""
+        with atomic_path(path) as tmp:
+            tmp.write_text(json.dumps(record, indent=1))
+        return path
+
+    def write_text(self, path: Path, text: str) -> Path:
+        with atomic_path(path) as tmp:
+            tmp.write_text(text)
+        return path
+
+    def write_settings(self, record: dict) -> Path:
+        return self.write_json(self.settings_file, record)
+
+    def settings(self) -> dict:
+        """The settings.json record; ValueError naming the file when it is missing or unreadable."""
+        try:
+            return json.loads(self.settings_file.read_text())
+        except OSError:
+            raise ValueError(f"{self.settings_file}: no settings file (not a run folder)") from None
+        except ValueError as err:
+            raise ValueError(f"{self.settings_file}: not valid JSON: {err}") from None
+
+    def resolutions(self) -> tuple[float, ...]:
+        try:
+            return tuple(float(r) for r in self.settings()["resolutions"])
+        except (KeyError, TypeError, ValueError) as err:
+            raise ValueError(f"{self.settings_file}: no valid resolutions ({err})") from None
+
+    def trained(self) -> tuple[Preset, NetConfig, TrainConfig]:
+        """(preset, network, training settings) the run's priors were trained with."""
+        record = self.settings()
+        preset = record.get("preset")
+        if preset not in PRESETS:
+            raise ValueError(f"{self.settings_file}: unknown preset {preset!r}")
+        try:
+            return cast(Preset, preset), NetConfig.from_dict(record["net"]), TrainConfig(**record["train"])
+        except (KeyError, TypeError) as err:
+            raise ValueError(f"{self.settings_file}: no valid network or training settings ({err})") from None
+
     def has_trained_priors(self) -> bool:
-        """settings.json and a complete checkpoint for each of its resolutions."""
+        """Whether the run is complete as a source of priors: settings.json and a checkpoint per resolution."""
         try:
             dirs = self.prior_dirs()
-        except (ValueError, KeyError, TypeError):
+        except ValueError:
             return False
         return all(has_checkpoint(d) for d in dirs.values())
 
-    def curves_file(self, name: str) -> Path:
-        """<run>/curves_<name>.json (name e.g. "atc", "kth", "eth")."""
-        return self.path / f"curves_{name}.json"
+    def settings_for_priors(self, settings: Settings, preset_given: bool = False) -> Settings:
+        """`settings` with the network, training settings, resolutions and preset the run's priors were trained with.
 
-    def prior_map_file(self, environment: str, resolution: float, tag: str = "", suffix: str = ".npz") -> Path:
-        """<run>/prior_<environment>_<res>[_<tag>]<suffix>, suffix ".npz", "_directions.png" or "_arrows.png"."""
-        extra = "_" + tag.strip().replace(" ", "_") if tag.strip() else ""
-        return self.path / f"prior_{slug(environment)}_{resolution:g}{extra}{suffix}"
+        With `preset_given` (the user asked for a preset), a preset whose
+        network differs from the priors' is refused rather than replaced.
+        """
+        if not self.has_trained_priors():
+            raise ValueError(
+                f"{self.path} holds no trained priors (settings.json and priors/<resolution>/checkpoints); "
+                "run experiments.train_atc first"
+            )
+        preset, net, train = self.trained()
+        if preset_given and settings.net != net:
+            raise ValueError(
+                f"the priors in {self.path} were trained with another network configuration ({preset} preset: "
+                f"{net}) than --preset {settings.preset} asks for; drop --preset to use theirs"
+            )
+        return dataclasses.replace(settings, net=net, train=train, resolutions=self.resolutions(), preset=preset)
 
 
 def pretrained() -> RunDir:

@@ -10,7 +10,7 @@ from typing import Literal, get_args
 import jax
 
 from bff_jax.app import config
-from bff_jax.likelihood import MISSING_POLICIES, Missing
+from bff_jax.likelihood import MISSING_POLICIES, Alpha, Missing
 from bff_jax.prior.nets import NetConfig, tiny_config
 from bff_jax.prior.train import TrainConfig
 
@@ -19,8 +19,8 @@ PRESETS: tuple[str, ...] = get_args(Preset)
 FitOn = Literal["test", "train"]
 FIT_ON: tuple[str, ...] = get_args(FitOn)
 
-# Settings fields that only matter when an experiment trains networks.
-TRAINING_FIELDS = ("resolutions", "fit_on", "data_parallel")
+# Marks the Settings fields that only matter when an experiment trains networks.
+TRAINING = {"training": True}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -48,18 +48,21 @@ class Settings:
     preset: Preset
     net: NetConfig
     train: TrainConfig
-    resolutions: tuple[float, ...] = (0.4, 0.8, 1.0)
-    alpha: float | Literal["fit"] = 5.0
+    resolutions: tuple[float, ...] = dataclasses.field(default=(0.4, 0.8, 1.0), metadata=TRAINING)
+    alpha: Alpha = 5.0
     chunk: int = 2000
     max_n: int = 140_000
-    fit_on: FitOn = "test"
+    fit_on: FitOn = dataclasses.field(default="test", metadata=TRAINING)
     missing: Missing = "uniform"
     fig4_n: int = 10_000
     grid_resolution: float = 1.0
-    data_parallel: bool = False
+    data_parallel: bool = dataclasses.field(default=False, metadata=TRAINING)
 
     def __post_init__(self):
-        object.__setattr__(self, "resolutions", tuple(float(r) for r in self.resolutions))
+        try:
+            object.__setattr__(self, "resolutions", tuple(float(r) for r in self.resolutions))
+        except (TypeError, ValueError):
+            raise ValueError(f"resolutions: expected numbers in m/px, got {self.resolutions!r}") from None
         if self.preset not in PRESETS:
             raise ValueError(f"preset: must be one of {', '.join(PRESETS)}, got {self.preset!r}")
         if not isinstance(self.net, NetConfig) or not isinstance(self.train, TrainConfig):
@@ -120,20 +123,30 @@ def default_preset() -> tuple[str, str]:
     )
 
 
-def add_arguments(parser: argparse.ArgumentParser, training: bool = True) -> None:
-    """The options every experiment shares, and one per setting (network and training ones when `training`)."""
+def add_arguments(
+    parser: argparse.ArgumentParser,
+    training: bool = True,
+    skip: tuple[str, ...] = (),
+    data_dir_help: str = "folder in the published BFF layout (default: the embedded simulated scenes)",
+) -> None:
+    """The options every experiment shares, and one per setting (network and training ones when `training`).
+
+    `skip` names Settings fields an experiment has no use for.
+    """
     parser.add_argument("--preset", choices=PRESETS, help="paper, cpu or quick (default: paper on GPU/TPU, else cpu)")
     parser.add_argument(
         "--quick", action="store_const", const="quick", dest="preset", help="the same as --preset quick"
     )
-    parser.add_argument(
-        "--data-dir", help="folder in the published BFF layout (default: the embedded simulated scenes)"
-    )
+    parser.add_argument("--data-dir", help=data_dir_help)
     parser.add_argument("--out", help="results folder (default runs/<experiment>/)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bars")
-    skip = ("preset",) if training else ("preset", *TRAINING_FIELDS)
+    unused = [f.name for f in dataclasses.fields(Settings) if f.metadata.get("training") and not training]
     config.add_arguments(
-        parser, Settings, "experiment settings (the preset's unless given)", skip=skip, default_note="paper"
+        parser,
+        Settings,
+        "experiment settings (the preset's unless given)",
+        skip=("preset", *unused, *skip),
+        default_note="paper",
     )
     if training:
         config.add_arguments(parser, NetConfig, "network settings (NetConfig)", prefix="net.", default_note="paper")

@@ -2,7 +2,7 @@
 
 Copies settings.json, curves_atc.json, table1.md, fig3.png and, per
 resolution, history.json, history.csv, loss.png and the best checkpoint
-only (runs in the layout before bff_jax 0.2 are converted on the way), and
+only (runs in the checkpoint layout of bff_jax 0.1 are converted on the way), and
 replaces what was there only once the copy is whole.
 """
 
@@ -44,7 +44,7 @@ def run(run_dir: RunDir, target: RunDir | None = None) -> Path:
     staging = Path(tempfile.mkdtemp(prefix=".pretrained-", dir=target.path.parent))
     try:
         for name in RUN_FILES:
-            shutil.copy2(run_dir / name, staging / name)
+            shutil.copy2(run_dir.path / name, staging / name)
         for resolution, prior in run_dir.prior_dirs().items():
             dest = RunDir(staging).prior_dir(resolution)
             dest.mkdir(parents=True)

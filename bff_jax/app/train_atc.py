@@ -10,19 +10,11 @@ from __future__ import annotations
 from pathlib import Path
 
 from bff_jax.app import pipeline
-from bff_jax.app.rundir import RunDir
+from bff_jax.app.rundir import DEFAULT_TRAIN_RUN, RunDir
 from bff_jax.app.settings import Settings
 from bff_jax.io import datasets
 
-OUTPUTS = [
-    "curves_atc.json",
-    "fig3.png",
-    "table1.md",
-    "table1.json",
-    "fig4_atc.png",
-    "prior_atcs_*.npz/png",
-    "priors/<res>/",
-]
+DEFAULT_OUT = DEFAULT_TRAIN_RUN
 
 
 def run(settings: Settings, workdir: str | Path, data_dir: str | Path | None = None, progress: bool = True) -> dict:
@@ -35,7 +27,7 @@ def run(settings: Settings, workdir: str | Path, data_dir: str | Path | None = N
     out = RunDir(Path(workdir))
     env, train_day = pipeline.load_atc(data_dir, settings)
     source = pipeline.data_source(data_dir)
-    out.write_settings(settings.to_dict() | {"data_source": source})
+    written = [out.write_settings(settings.to_dict() | {"data_source": source})]
     try:
         networks = pipeline.train_priors(out, env.occupancy, env.grid, train_day, env.evaluation, settings, progress)
     except ValueError as err:
@@ -43,10 +35,11 @@ def run(settings: Settings, workdir: str | Path, data_dir: str | Path | None = N
     priors = pipeline.map_priors(networks, env, out, settings.net.k, expected_net=settings.net, progress=progress)
     curves = pipeline.evaluate(env, priors, settings)
     record = pipeline.curves_record(env, curves, settings, source, priors)
-    out.write_json("curves_atc.json", record)
-    pipeline.fig3({env.name: record}, out / "fig3.png")
+    written.append(out.write_json(out.curves_file("atc"), record))
+    written.append(pipeline.fig3({env.name: record}, out.fig3_file))
     table = pipeline.write_table(out, {env.name: record})
     best = pipeline.best_prior(curves)
-    pipeline.fig4(env, best, priors[best], settings, out / "fig4_atc.png")
-    print(pipeline.summary(f"train_atc: {env.label}", settings, source, table, out.path, OUTPUTS))
+    written += [*out.table_files, pipeline.fig4(env, best, priors[best], settings, out.fig4_file("atc"))]
+    written += [out.prior_map_file(env.name, r) for r in networks] + list(networks.values())
+    print(pipeline.summary(f"train_atc: {env.label}", settings, source, table, out, written))
     return record

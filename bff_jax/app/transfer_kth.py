@@ -2,59 +2,54 @@
 
 from __future__ import annotations
 
-import dataclasses
 import json
 from pathlib import Path
 
 from bff_jax.app import pipeline
-from bff_jax.app.rundir import RunDir
+from bff_jax.app.rundir import RunDir, choose_priors
 from bff_jax.app.settings import Settings
 from bff_jax.io import datasets
 
-OUTPUTS = ["curves_kth.json", "fig3.png", "table1.md", "table1.json", "fig4_kth.png", "prior_kth_*.npz/png"]
-
-
-def trained_settings(priors: RunDir, settings: Settings, preset_given: bool) -> Settings:
-    """The evaluation settings with the network, training settings, resolutions and preset of the priors' run.
-
-    With `preset_given`, a preset whose network differs from the priors' is
-    refused rather than silently replaced.
-    """
-    if not priors.has_trained_priors():
-        raise ValueError(
-            f"{priors.path} holds no trained priors (settings.json and priors/<resolution>/checkpoints); "
-            "run experiments.train_atc first"
-        )
-    preset, net, train = priors.trained()
-    if preset_given and settings.net != net:
-        raise ValueError(
-            f"the priors in {priors.path} were trained with another network configuration ({preset} preset: "
-            f"{net}) than --preset {settings.preset} asks for; drop --preset to use theirs"
-        )
-    return dataclasses.replace(settings, net=net, train=train, resolutions=priors.resolutions(), preset=preset)
+DEFAULT_OUT = Path("runs/transfer_kth")
 
 
 def run(
-    settings: Settings, workdir: str | Path, priors: RunDir, data_dir: str | Path | None = None, progress: bool = True
+    settings: Settings,
+    workdir: str | Path,
+    priors: str | Path | None = None,
+    data_dir: str | Path | None = None,
+    preset_given: bool = False,
+    progress: bool = True,
 ) -> dict:
-    """Map the priors of `priors` over KTH and score them (`settings` from `trained_settings`); the curves record."""
+    """Map the priors of a train_atc run over KTH and score them; returns the curves record.
+
+    Args:
+      settings: evaluation settings; the network, training settings and
+        resolutions are taken from the priors' run (`RunDir.settings_for_priors`).
+      workdir: the results folder.
+      priors: a train_atc run folder (default: runs/train_atc when complete,
+        else the priors shipped with the package).
+      preset_given: the user chose the preset; a network other than the priors' is then refused.
+    """
+    source_run, chosen = choose_priors(priors)
+    settings = source_run.settings_for_priors(settings, preset_given)
+    print(f"priors: {chosen} ({source_run.path}), trained with the {settings.preset} preset")
     data_dir = Path(data_dir) if data_dir else datasets.default_data_dir()
     out = RunDir(Path(workdir))
     env = pipeline.load_kth(data_dir, settings)
     source = pipeline.data_source(data_dir)
-    maps = pipeline.map_priors(
-        priors.prior_dirs(settings.resolutions), env, out, settings.net.k, expected_net=settings.net, progress=progress
-    )
+    networks = source_run.prior_dirs(settings.resolutions)
+    maps = pipeline.map_priors(networks, env, out, settings.net.k, expected_net=settings.net, progress=progress)
     curves = pipeline.evaluate(env, maps, settings)
-    record = pipeline.curves_record(env, curves, settings, source, maps) | {"priors_from": str(priors.path)}
-    out.write_json("curves_kth.json", record)
+    record = pipeline.curves_record(env, curves, settings, source, maps) | {"priors_from": str(source_run.path)}
+    written = [out.write_json(out.curves_file("kth"), record)]
     records = {env.name: record}
-    atc_curves = priors.curves_file("atc")
-    if atc_curves.is_file():
-        records = {"ATC-S": json.loads(atc_curves.read_text())} | records
-    pipeline.fig3(records, out / "fig3.png")
+    if source_run.curves_file("atc").is_file():
+        records = {"ATC-S": json.loads(source_run.curves_file("atc").read_text())} | records
+    written.append(pipeline.fig3(records, out.fig3_file))
     table = pipeline.write_table(out, records)
     best = pipeline.best_prior(curves)
-    pipeline.fig4(env, best, maps[best], settings, out / "fig4_kth.png")
-    print(pipeline.summary(f"transfer_kth: {env.label}", settings, source, table, out.path, OUTPUTS))
+    written += [*out.table_files, pipeline.fig4(env, best, maps[best], settings, out.fig4_file("kth"))]
+    written += [out.prior_map_file(env.name, r) for r in networks]
+    print(pipeline.summary(f"transfer_kth: {env.label}", settings, source, table, out, written))
     return record

@@ -87,8 +87,3 @@ def scenes_info(data_dir: str | Path) -> dict | None:
     """The metadata of simulated scenes (seeds, demand, counts), None for real data."""
     path = Path(data_dir) / SCENES_INFO
     return json.loads(path.read_text()) if path.is_file() else None
-
-
-def pretrained_priors_dir() -> Path:
-    """The priors trained on the embedded mall and shipped with the package (a train_atc results folder)."""
-    return Path(str(importlib.resources.files("bff_jax") / "pretrained"))

@@ -22,6 +22,7 @@ from bff_jax.io.tracks import Tracks
 from bff_jax.trajectories import median_interval, motion_angles_from_positions
 
 SCENES = ("seq_eth", "seq_hotel")
+SCENE_NAMES = tuple(s.removeprefix("seq_") for s in SCENES)  # "eth", "hotel"
 FILES = ("obsmat.txt", "H.txt", "map.png")
 ANNOTATION_PERIOD_S = 0.4  # 2.5 fps
 OBSMAT_COLUMNS = 8

@@ -11,6 +11,7 @@ import re
 import warnings
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 
@@ -18,7 +19,8 @@ from bff_jax._files import atomic_path
 
 CURATED_COLUMNS = ("time", "person_id", "x", "y", "velocity", "motion_angle")
 ATC_RAW_COLUMNS = ("time", "person_id", "x", "y", "z", "velocity", "motion_angle", "facing_angle")
-LENGTH_UNITS = {"m": 1.0, "mm": 1e-3, "cm": 1e-2}
+LengthUnit = Literal["m", "mm", "cm"]
+LENGTH_UNITS: dict[str, float] = {"m": 1.0, "mm": 1e-3, "cm": 1e-2}
 DEFAULT_CHUNK_BYTES = 1 << 24
 
 # Spans that no pedestrian dataset has in the stated unit: a hint of the wrong unit.
@@ -153,13 +155,13 @@ def _raise_bad_line(path: Path, first_line: int, block: bytes, names: list[str],
     raise ValueError(f"{path}: cannot parse the lines from {first_line}: {why}")
 
 
-def _check_unit(length_unit: str) -> float:
+def _check_unit(length_unit: LengthUnit) -> float:
     if length_unit not in LENGTH_UNITS:
         raise ValueError(f"length_unit must be one of {sorted(LENGTH_UNITS)}, got {length_unit!r}")
     return LENGTH_UNITS[length_unit]
 
 
-def _warn_if_implausible(path: Path, tracks: Tracks, length_unit: str):
+def _warn_if_implausible(path: Path, tracks: Tracks, length_unit: LengthUnit):
     if len(tracks) < 2:
         return
     span = max(np.ptp(tracks.x), np.ptp(tracks.y))
@@ -177,7 +179,7 @@ def _warn_if_implausible(path: Path, tracks: Tracks, length_unit: str):
         )
 
 
-def _finite_rows(path: Path, cols: dict) -> tuple[dict, int]:
+def _finite_rows(cols: dict) -> tuple[dict, int]:
     ok = np.isfinite(cols["x"]) & np.isfinite(cols["y"]) & np.isfinite(cols["motion_angle"])
     n_bad = int(ok.size - ok.sum())
     if n_bad:
@@ -196,7 +198,9 @@ def _header_columns(path: Path, first_line: bytes) -> list[str]:
     return names
 
 
-def iter_curated_csv(path: str | Path, length_unit: str, chunk_bytes: int = DEFAULT_CHUNK_BYTES) -> Iterator[Tracks]:
+def iter_curated_csv(
+    path: str | Path, length_unit: LengthUnit, chunk_bytes: int = DEFAULT_CHUNK_BYTES
+) -> Iterator[Tracks]:
     """Stream a curated BFF CSV (header `time,person_id,x,y,velocity,motion_angle`).
 
     Columns may come in any order; extra columns are ignored. x and y are in
@@ -212,7 +216,7 @@ def iter_curated_csv(path: str | Path, length_unit: str, chunk_bytes: int = DEFA
 
 
 def iter_atc_raw_csv(
-    path: str | Path, length_unit: str = "mm", chunk_bytes: int = DEFAULT_CHUNK_BYTES
+    path: str | Path, length_unit: LengthUnit = "mm", chunk_bytes: int = DEFAULT_CHUNK_BYTES
 ) -> Iterator[Tracks]:
     """Stream an ATC raw CSV: no header, columns time [s], person_id, x, y, z
     [length_unit], velocity [length_unit/s], motion_angle, facing_angle [rad].
@@ -223,7 +227,7 @@ def iter_atc_raw_csv(
 
 
 def _iter_csv(
-    path: Path, length_unit: str, chunk_bytes: int, header: bool, scaled: tuple[str, ...]
+    path: Path, length_unit: LengthUnit, chunk_bytes: int, header: bool, scaled: tuple[str, ...]
 ) -> Iterator[Tracks]:
     scale = _check_unit(length_unit)
     if not path.is_file():
@@ -248,7 +252,7 @@ def _read_blocks(path: Path, scale: float, chunk_bytes: int, header: bool, scale
         cols = _parse_block(path, line_no, block, names, CURATED_COLUMNS)
         for c in scaled:
             cols[c] = cols[c] * scale
-        yield _make_tracks(path, cols)
+        yield _make_tracks(cols)
 
 
 def _chain(blocks, path):
@@ -258,8 +262,8 @@ def _chain(blocks, path):
         raise ValueError(f"{path}: cannot read: {err}") from None
 
 
-def _make_tracks(path: Path, cols: dict) -> Tracks:
-    cols, n_bad = _finite_rows(path, cols)
+def _make_tracks(cols: dict) -> Tracks:
+    cols, n_bad = _finite_rows(cols)
     return Tracks(
         time=cols["time"],
         person_id=cols["person_id"].astype(np.int64),
@@ -271,7 +275,7 @@ def _make_tracks(path: Path, cols: dict) -> Tracks:
     )
 
 
-def _collect(path, chunks: Iterator[Tracks], length_unit: str) -> Tracks:
+def _collect(path, chunks: Iterator[Tracks], length_unit: LengthUnit) -> Tracks:
     parts = list(chunks)
     if not parts or sum(len(p) for p in parts) == 0:
         dropped = sum(p.n_dropped for p in parts)
@@ -285,27 +289,27 @@ def _collect(path, chunks: Iterator[Tracks], length_unit: str) -> Tracks:
     return tracks
 
 
-def read_curated_csv(path: str | Path, length_unit: str) -> Tracks:
+def read_curated_csv(path: str | Path, length_unit: LengthUnit) -> Tracks:
     """All of a curated BFF CSV in memory; see `iter_curated_csv`."""
     return _collect(path, iter_curated_csv(path, length_unit), length_unit)
 
 
-def read_atc_subsampled(path: str | Path, length_unit: str = "mm") -> Tracks:
+def read_atc_subsampled(path: str | Path, length_unit: LengthUnit = "mm") -> Tracks:
     """An ATC subsampled file of the BFF data (`atc-<day>_5.csv`, x and y in mm)."""
     return read_curated_csv(path, length_unit)
 
 
-def read_kth_csv(path: str | Path, length_unit: str = "m") -> Tracks:
+def read_kth_csv(path: str | Path, length_unit: LengthUnit = "m") -> Tracks:
     """The KTH file of the BFF data (`kth_trajectory_data.csv`, x and y in m)."""
     return read_curated_csv(path, length_unit)
 
 
-def read_atc_raw_csv(path: str | Path, length_unit: str = "mm") -> Tracks:
+def read_atc_raw_csv(path: str | Path, length_unit: LengthUnit = "mm") -> Tracks:
     """All of an ATC raw CSV in memory; see `iter_atc_raw_csv`."""
     return _collect(path, iter_atc_raw_csv(path, length_unit), length_unit)
 
 
-def write_curated_csv(tracks: Tracks, path: str | Path, length_unit: str = "m") -> Path:
+def write_curated_csv(tracks: Tracks, path: str | Path, length_unit: LengthUnit = "m") -> Path:
     """Write tracks in the curated BFF format, x and y in `length_unit`.
 
     A path ending in .gz is gzip-compressed. Written atomically.

@@ -1,14 +1,16 @@
 """Checkpoints of a training run: one orbax manager keeping the last few epochs and the best.
 
-Layout (bff_jax >= 0.2): `<run>/checkpoints/<epoch>/` with three items,
+Layout (bff_jax 0.2): `<run>/checkpoints/<epoch>/` with the items
 `variables` ({'params', 'batch_stats'}), `train` ({'step', 'opt_state',
 'rng'}) and `meta` (JSON: epoch, network and training configuration, loss
-history), and the validation loss as the checkpoint's metric. Inference
-restores `variables` alone, so it needs neither the optimizer nor optax.
+history), and the validation loss as the checkpoint's metric (orbax keeps
+it as a `metrics` item). Inference restores `variables` alone, so it needs
+neither the optimizer nor optax.
 
-Runs of earlier versions kept two managers, `checkpoints/last/<epoch>/` and
+Runs of bff_jax 0.1 kept two managers, `checkpoints/last/<epoch>/` and
 `checkpoints/best/<epoch>/`, each holding the whole training state as one
-item `state`; their networks still load (`inference.load_variables`), but
+item `state` (the "legacy" layout); their networks still load
+(`inference.load_variables`), `train.convert_legacy` converts them, but
 training does not resume from them (`LegacyLayoutError`).
 """
 
@@ -30,7 +32,7 @@ LEGACY_FOLDERS = ("best", "last")
 
 
 class LegacyLayoutError(ValueError):
-    """A run folder in the checkpoint layout of bff_jax before 0.2."""
+    """A run folder in the checkpoint layout of bff_jax 0.1."""
 
 
 def _metric(metrics) -> float:
@@ -45,23 +47,20 @@ def manager(directory: str | Path, keep_last: int = 3, read_only: bool = False) 
     never listed.
     """
     directory = Path(directory).absolute()
-    if read_only:
-        options = ocp.CheckpointManagerOptions(read_only=True, best_fn=_metric, best_mode="min")
-    else:
-        keep = policies.AnyPreservationPolicy(
-            [
-                policies.LatestN(keep_last),
-                policies.BestN(get_metric_fn=_metric, reverse=True, n=1),
-            ]
-        )
-        options = ocp.CheckpointManagerOptions(
-            preservation_policy=keep,
-            best_fn=_metric,
-            best_mode="min",
-            enable_async_checkpointing=False,
-            cleanup_tmp_directories=True,
-        )
-    with _quiet_absl():
+    with _quiet_absl():  # orbax logs that a read-only manager will neither save nor create folders
+        if read_only:
+            options = ocp.CheckpointManagerOptions(read_only=True, best_fn=_metric, best_mode="min")
+        else:
+            keep = policies.AnyPreservationPolicy(
+                [policies.LatestN(keep_last), policies.BestN(get_metric_fn=_metric, reverse=True, n=1)]
+            )
+            options = ocp.CheckpointManagerOptions(
+                preservation_policy=keep,
+                best_fn=_metric,
+                best_mode="min",
+                enable_async_checkpointing=False,
+                cleanup_tmp_directories=True,
+            )
         return ocp.CheckpointManager(directory, options=options)
 
 
@@ -131,6 +130,25 @@ def _quiet_absl():
         yield
     finally:
         logger.setLevel(level)
+
+
+def read_legacy(folder: Path, target_for=None) -> tuple[int, dict, Any]:
+    """(epoch, meta, state) of the checkpoint in a legacy `checkpoints/best` or `checkpoints/last` folder.
+
+    The state is restored against `target_for(meta)` (an abstract tree), or
+    as saved (nested dicts) when `target_for` is None.
+    """
+    mgr = manager(folder, read_only=True)
+    try:
+        epoch = mgr.latest_step()
+        if epoch is None:
+            raise ValueError(f"{folder}: holds no complete checkpoint")
+        meta = read_meta(mgr, epoch)
+        target = None if target_for is None else target_for(meta)
+        state = mgr.restore(epoch, args=ocp.args.Composite(state=ocp.args.StandardRestore(target)))["state"]
+    finally:
+        mgr.close()
+    return epoch, meta, state
 
 
 def has_checkpoint(run_dir: str | Path) -> bool:

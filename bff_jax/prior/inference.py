@@ -7,7 +7,6 @@ from pathlib import Path
 
 import jax
 import numpy as np
-import orbax.checkpoint as ocp
 from tqdm.auto import tqdm
 
 from bff_jax.parallel import Mesh, batch_sharding, replicated
@@ -88,23 +87,15 @@ def load_variables(
 
 
 def _load_legacy(given: Path, directory: Path, net: NetConfig | None, which: Which) -> tuple[NetConfig, dict, dict]:
-    folder = "last" if which == "latest" else "best"
-    if given.name in checkpoints.LEGACY_FOLDERS:
-        folder = given.name
-    mgr = checkpoints.manager(directory / folder, read_only=True)
-    try:
-        step = mgr.latest_step()
-        if step is None:
-            raise ValueError(f"{directory / folder}: holds no complete checkpoint")
-        meta = checkpoints.read_meta(mgr, step)
-        saved = NetConfig.from_dict(meta["net"])
-        if net is not None:
-            checkpoints.check_net(meta, net, str(directory / folder / str(step)))
-        state = mgr.restore(step, args=ocp.args.Composite(state=ocp.args.StandardRestore()))["state"]
-    finally:
-        mgr.close()
+    folder = directory / (
+        given.name if given.name in checkpoints.LEGACY_FOLDERS else "last" if which == "latest" else "best"
+    )
+    epoch, meta, state = checkpoints.read_legacy(folder)
+    where = str(folder / str(epoch))
+    saved = NetConfig.from_dict(meta["net"])
+    if net is not None:
+        checkpoints.check_net(meta, net, where)
     variables = {"params": state["params"], "batch_stats": state["batch_stats"]}
-    expected = jax.tree_util.tree_structure(abstract_variables(saved))
-    if str(jax.tree_util.tree_structure(variables)) != str(expected):
-        raise ValueError(f"{directory / folder / str(step)}: the stored variables do not fit the network it names")
-    return saved, variables, meta | {"checkpoint": str(directory / folder / str(step))}
+    if str(jax.tree_util.tree_structure(variables)) != str(jax.tree_util.tree_structure(abstract_variables(saved))):
+        raise ValueError(f"{where}: the stored variables do not fit the network it names")
+    return saved, variables, meta | {"checkpoint": where}

@@ -9,6 +9,7 @@ from typing import Any, Literal, get_args
 import flax.linen as nn
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from bff_jax.prior.conv import KernelGradient, conv_general_dilated_for
 
@@ -45,8 +46,14 @@ class NetConfig:
     upsampling: Upsampling = "nearest"
 
     def __post_init__(self):
-        object.__setattr__(self, "down_layers", tuple(int(v) for v in self.down_layers))
-        object.__setattr__(self, "up_layers", tuple(int(v) for v in self.up_layers))
+        for name in ("window", "first_filters", "growth", "bottleneck_layers", "k"):
+            if not _is_int(getattr(self, name)):
+                raise ValueError(f"NetConfig: {name} must be an integer, got {getattr(self, name)!r}")
+        for name in ("down_layers", "up_layers"):
+            layers = getattr(self, name)
+            if isinstance(layers, (str, bytes)) or not all(_is_int(v) for v in layers):
+                raise ValueError(f"NetConfig: {name} must be integers (layers per block), got {layers!r}")
+            object.__setattr__(self, name, tuple(int(v) for v in layers))
         if len(self.down_layers) != len(self.up_layers) or not self.down_layers:
             raise ValueError(
                 f"NetConfig: down_layers {self.down_layers} and up_layers {self.up_layers} "
@@ -80,6 +87,10 @@ class NetConfig:
         if unknown:
             raise ValueError(f"NetConfig: unknown fields {sorted(unknown)}")
         return cls(**d)
+
+
+def _is_int(value) -> bool:
+    return isinstance(value, (int, np.integer)) and not isinstance(value, bool)
 
 
 def same_conv(features: int, kernel: tuple[int, int], kernel_gradient: KernelGradient) -> nn.Conv:

@@ -16,7 +16,6 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import optax
-import orbax.checkpoint as ocp
 from tqdm.auto import tqdm
 
 from bff_jax._files import atomic_path
@@ -180,29 +179,38 @@ class FitResult:
     run_dir: Path
 
 
+# Training settings that change what a run computes; the others (epochs, eval_batch, keep_last) may differ on resume.
+RESUME_FIELDS = ("batch_size", "learning_rate", "seed", "augment", "centre_only")
+
+
 def restore_or_init(
     mgr, net: NetConfig, config: TrainConfig, run_dir: Path, resume: bool
 ) -> tuple[TrainState, list[dict]]:
     """The state and loss history to continue from: the latest checkpoint, or a fresh state.
 
-    Refuses (ValueError) a checkpoint made for another network or other
-    training settings (the number of epochs may differ), and a run folder in
-    the layout of earlier versions.
+    Refuses (ValueError naming the differing fields) a checkpoint made for
+    another network or with other training settings among RESUME_FIELDS,
+    and a run folder in the layout of bff_jax 0.1, resumed or not.
     """
     ckpt_dir = run_dir / "checkpoints"
-    if resume and checkpoints.is_legacy(ckpt_dir):
+    if checkpoints.is_legacy(ckpt_dir):
         raise checkpoints.LegacyLayoutError(
-            f"{ckpt_dir}: made by an earlier bff_jax (checkpoints/last and checkpoints/best); its networks still "
-            "load for prior maps, but training cannot resume from it: train into another folder, or delete it"
+            f"{ckpt_dir}: made by bff_jax 0.1 (checkpoints/last and checkpoints/best); its networks still "
+            "load for prior maps, but training cannot continue in it: train into another folder, or delete it"
         )
     latest = mgr.latest_step() if resume else None
     if latest is None:
         return create_state(net, config), []
     meta = checkpoints.read_meta(mgr, latest)
-    checkpoints.check_net(meta, net, str(ckpt_dir / str(latest)))
-    saved = dataclasses.asdict(TrainConfig()) | meta["train"] | {"epochs": config.epochs}
-    if saved != dataclasses.asdict(config):
-        raise ValueError(f"{run_dir}: checkpoint was made with other training settings {meta['train']}")
+    where = str(ckpt_dir / str(latest))
+    checkpoints.check_net(meta, net, where)
+    saved = dataclasses.asdict(TrainConfig()) | meta["train"]
+    wanted = dataclasses.asdict(config)
+    differ = [f"{k}={saved[k]!r} vs {wanted[k]!r}" for k in RESUME_FIELDS if saved[k] != wanted[k]]
+    if differ:
+        raise ValueError(
+            f"{where}: checkpoint was made with other training settings (checkpoint, requested): " + ", ".join(differ)
+        )
     target = jax.eval_shape(lambda: create_state(net, config))
     variables, optimisation, meta = checkpoints.restore(mgr, latest, target.variables, target.optimisation)
     return TrainState.join(variables, optimisation), meta["history"]
@@ -343,27 +351,20 @@ def write_history(history: list[dict], run_dir: Path) -> None:
 
 
 def convert_legacy(run_dir: str | Path, dest_dir: str | Path) -> int:
-    """Re-save the best checkpoint of a run in the layout of bff_jax before 0.2 in today's layout.
+    """Re-save the best checkpoint of a run in the layout of bff_jax 0.1 in today's layout.
 
     Reads `<run_dir>/checkpoints/best/<epoch>/` (the whole TrainState as one
     item), restored against the state its network and training settings
     give, and writes `<dest_dir>/checkpoints/<epoch>/` with the validation
     loss of that epoch as metric. Returns the epoch.
     """
-    source = Path(run_dir).absolute() / "checkpoints" / "best"
-    legacy = checkpoints.manager(source, read_only=True)
-    try:
-        epoch = legacy.latest_step()
-        if epoch is None:
-            raise ValueError(f"{source}: holds no complete checkpoint")
-        meta = checkpoints.read_meta(legacy, epoch)
-        net, config = NetConfig.from_dict(meta["net"]), TrainConfig(**meta["train"])
-        target = jax.eval_shape(lambda: create_state(net, config))
-        state = legacy.restore(epoch, args=ocp.args.Composite(state=ocp.args.StandardRestore(target)))["state"]
-    finally:
-        legacy.close()
+
+    def target_for(meta: dict):
+        return jax.eval_shape(lambda: create_state(NetConfig.from_dict(meta["net"]), TrainConfig(**meta["train"])))
+
+    epoch, meta, state = checkpoints.read_legacy(Path(run_dir).absolute() / "checkpoints" / "best", target_for)
     val_loss = next(h["val_loss"] for h in meta["history"] if h["epoch"] == epoch)
-    mgr = checkpoints.manager(Path(dest_dir).absolute() / "checkpoints", config.keep_last)
+    mgr = checkpoints.manager(Path(dest_dir).absolute() / "checkpoints", TrainConfig(**meta["train"]).keep_last)
     try:
         checkpoints.save(mgr, epoch, state.variables, state.optimisation, meta, val_loss)
     finally:
