@@ -25,11 +25,7 @@ def main(argv=None):
         default=str(default_ewap) if default_ewap.is_dir() else None,
         help="the ETH scenes (default ../shared/data/ewap when there); '' to leave them out",
     )
-    args = parser.parse_args(argv)
-    try:
-        settings, _ = app_settings.settings_from_args(args)
-    except ValueError as err:
-        parser.error(str(err))
+    args, settings, _ = app_settings.parse(parser, argv)
     try:
         return alpha_study.run(
             settings,

@@ -17,11 +17,7 @@ from bff_jax.app import train_atc
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     app_settings.add_arguments(parser, training=True)
-    args = parser.parse_args(argv)
-    try:
-        settings, why = app_settings.settings_from_args(args)
-    except ValueError as err:
-        parser.error(str(err))
+    args, settings, why = app_settings.parse(parser, argv)
     print(why)
     try:
         return train_atc.run(settings, args.out or train_atc.DEFAULT_OUT, args.data_dir, progress=not args.no_progress)

@@ -27,13 +27,9 @@ def main(argv=None):
         "--priors", help="a train_atc results folder with mall priors (default: runs/train_atc, else the shipped ones)"
     )
     parser.set_defaults(chunk=transfer_eth.DEFAULT_CHUNK)
-    args = parser.parse_args(argv)
+    args, settings, why = app_settings.parse(parser, argv)
     if args.data_dir is None:
         parser.error("--data-dir is required: the folder holding seq_eth/ and seq_hotel/")
-    try:
-        settings, why = app_settings.settings_from_args(args)
-    except ValueError as err:
-        parser.error(str(err))
     print(why)
     try:
         return transfer_eth.run(

@@ -21,11 +21,7 @@ def main(argv=None):
     parser.add_argument(
         "--priors", help="a train_atc results folder (default: runs/train_atc, else the shipped priors)"
     )
-    args = parser.parse_args(argv)
-    try:
-        settings, why = app_settings.settings_from_args(args)
-    except ValueError as err:
-        parser.error(str(err))
+    args, settings, why = app_settings.parse(parser, argv)
     print(f"evaluation settings: {why}")
     try:
         return transfer_kth.run(

@@ -168,3 +168,13 @@ def settings_from_args(args: argparse.Namespace) -> tuple[Settings, str]:
     net = dataclasses.replace(s.net, **config.overrides(args, NetConfig, "net."))
     train = dataclasses.replace(s.train, **config.overrides(args, TrainConfig, "train."))
     return dataclasses.replace(s, net=net, train=train, **config.overrides(args, Settings)), why
+
+
+def parse(parser: argparse.ArgumentParser, argv=None) -> tuple[argparse.Namespace, Settings, str]:
+    """Parse the command line into (arguments, settings, how the preset was chosen); a bad setting ends it (exit 2)."""
+    args = parser.parse_args(argv)
+    try:
+        settings, why = settings_from_args(args)
+    except ValueError as err:
+        parser.error(str(err))
+    return args, settings, why
