@@ -39,6 +39,25 @@ def check_prior(prior, name: str = "prior") -> None:
         )
 
 
+def check_model(model, name: str = "model") -> None:
+    """Raise ValueError unless every row of model (..., k) is all zero ("no model") or a distribution.
+
+    A distribution here: finite, non-negative entries summing to 1 within
+    PRIOR_SUM_ATOL. The message names the first bad cell.
+    """
+    m = np.asarray(model, dtype=np.float64)
+    sums = m.sum(axis=-1)
+    empty = np.all(m == 0, axis=-1)
+    ok = empty | (np.all(np.isfinite(m) & (m >= 0), axis=-1) & (np.abs(sums - 1.0) <= PRIOR_SUM_ATOL))
+    if not ok.all():
+        cell = tuple(int(i) for i in np.argwhere(~ok)[0])
+        raise ValueError(
+            f"{name}: {int((~ok).sum())} of {ok.size} cells are neither all zero (no model) nor a distribution "
+            f"(non-negative, summing to 1 within {PRIOR_SUM_ATOL}); the first is cell {cell}: "
+            f"{m[cell].round(4).tolist()}"
+        )
+
+
 def check_counts(counts, name: str = "counts") -> None:
     c = np.asarray(counts)
     if c.ndim < 1:
@@ -49,10 +68,28 @@ def check_counts(counts, name: str = "counts") -> None:
         raise ValueError(f"{name}: {int((c < 0).sum())} entries are negative")
 
 
+# Beyond this a concentration overflows float32 arithmetic (alpha * prior + counts, N + alpha).
+MAX_ALPHA = 1e30
+
+
+def check_alpha_type(alpha, name: str = "alpha") -> None:
+    """ValueError unless alpha is a number or an array (a str, list or tuple is not: jit takes arrays)."""
+    if isinstance(alpha, (str, bytes, list, tuple)):
+        raise ValueError(
+            f"{name}: must be a number >= 0 or an array of them (not a {type(alpha).__name__}), got {alpha!r}"
+        )
+
+
 def check_alpha(alpha, name: str = "alpha") -> None:
-    a = np.asarray(alpha, dtype=np.float64)
+    check_alpha_type(alpha, name)
+    try:
+        a = np.asarray(alpha, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name}: must be a number >= 0 or an array of them, got {alpha!r}") from None
     if not np.all(np.isfinite(a)):
         raise ValueError(f"{name}: must be finite, got {alpha!r}")
+    if np.any(a > MAX_ALPHA):
+        raise ValueError(f"{name}: {a.max():.3g} is too large (at most {MAX_ALPHA:g}; float32 would overflow)")
     if np.any(a < 0):
         raise ValueError(f"{name}: must be >= 0, got min {a.min():.6g}")
 

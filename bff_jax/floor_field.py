@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 
 import jax
@@ -11,6 +12,21 @@ import numpy as np
 from bff_jax._checks import check_k, check_points, check_sizes, is_traced
 from bff_jax.directions import direction_bins
 from bff_jax.grid import Grid
+
+
+def _at_origin(grid: Grid, x, y) -> tuple[Grid, object, object]:
+    """Concrete coordinates relative to the grid's origin, subtracted in float64, and the grid moved to (0, 0).
+
+    Jitted counting then works in float32 on small numbers, so any origin
+    (e.g. UTM, 1e5 to 1e6 m) gives the cells a float64 computation gives.
+    Traced coordinates are left as they are: inside a caller's jit the
+    caller's dtype rules.
+    """
+    if is_traced(x, y) or grid.origin == (0.0, 0.0):
+        return grid, x, y
+    ox, oy = grid.origin
+    moved = dataclasses.replace(grid, origin=(0.0, 0.0))
+    return moved, np.asarray(x, np.float64) - ox, np.asarray(y, np.float64) - oy
 
 
 def _flat_index(grid: Grid, x, y, angles, k: int):
@@ -42,6 +58,7 @@ def transition_counts(grid: Grid, x, y, angles, k: int = 8):
         raise ValueError(f"grid: expected a bff_jax.Grid, got {type(grid).__name__}")
     k = check_k(k)
     check_points(x, y, angles)
+    grid, x, y = _at_origin(grid, x, y)
     return _transition_counts(grid, x, y, angles, k)
 
 
@@ -103,6 +120,7 @@ def cumulative_counts(grid: Grid, x, y, angles, sizes, k: int = 8, index_offset:
     if not is_traced(sizes):
         sizes = check_sizes(sizes)
     sizes = jnp.asarray(sizes, jnp.int32)
+    grid, x, y = _at_origin(grid, x, y)
     return _cumulative_counts(grid, x, y, angles, sizes, index_offset, k)
 
 

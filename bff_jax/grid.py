@@ -8,6 +8,8 @@ import math
 import jax.numpy as jnp
 import numpy as np
 
+from bff_jax._checks import is_traced
+
 
 @dataclasses.dataclass(frozen=True)
 class Grid:
@@ -29,8 +31,10 @@ class Grid:
     def __post_init__(self):
         try:
             origin = tuple(float(v) for v in self.origin)
-            shape = tuple(int(v) for v in self.shape)
             resolution = float(self.resolution)
+            if any(isinstance(v, (bool, str)) or not float(v).is_integer() for v in self.shape):
+                raise ValueError(f"shape must be whole numbers of cells, got {self.shape!r}")
+            shape = tuple(int(v) for v in self.shape)
         except (TypeError, ValueError) as err:
             raise ValueError(f"Grid: origin, resolution and shape must be numbers: {err}") from None
         if len(origin) != 2 or not all(math.isfinite(v) for v in origin):
@@ -46,6 +50,11 @@ class Grid:
     @classmethod
     def covering(cls, x_min: float, y_min: float, x_max: float, y_max: float, resolution: float) -> Grid:
         """The smallest grid with origin (x_min, y_min) whose cells cover the box."""
+        box = (x_min, y_min, x_max, y_max)
+        if not all(isinstance(v, (int, float)) and math.isfinite(v) for v in (*box, resolution)):
+            raise ValueError(f"Grid.covering: box {box} and resolution {resolution!r} must be finite numbers")
+        if resolution <= 0:
+            raise ValueError(f"Grid.covering: resolution must be a positive number of metres, got {resolution!r}")
         rows = max(1, math.ceil((y_max - y_min) / resolution))
         cols = max(1, math.ceil((x_max - x_min) / resolution))
         return cls((x_min, y_min), resolution, (rows, cols))
@@ -72,10 +81,12 @@ class Grid:
           points inside the grid; indices of outside points are clipped into
           range, so mask them before use.
         """
-        x = jnp.asarray(x)
-        y = jnp.asarray(y)
-        row = jnp.floor((y - self.origin[1]) / self.resolution)
-        col = jnp.floor((x - self.origin[0]) / self.resolution)
+        if is_traced(x, y):  # inside a caller's jit the caller's dtype rules
+            row = jnp.floor((jnp.asarray(y) - self.origin[1]) / self.resolution)
+            col = jnp.floor((jnp.asarray(x) - self.origin[0]) / self.resolution)
+        else:  # in float64, so that far-away origins (e.g. UTM) lose nothing to float32
+            row = jnp.asarray(np.floor((np.asarray(y, np.float64) - self.origin[1]) / self.resolution))
+            col = jnp.asarray(np.floor((np.asarray(x, np.float64) - self.origin[0]) / self.resolution))
         rows, cols = self.shape
         inside = (row >= 0) & (row < rows) & (col >= 0) & (col < cols)
         row = jnp.clip(row, 0, rows - 1).astype(jnp.int32)

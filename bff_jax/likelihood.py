@@ -10,7 +10,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from bff_jax._checks import check_alpha, check_k, check_points, check_prior, check_sizes_within
+from bff_jax._checks import check_alpha, check_k, check_model, check_points, check_prior, check_sizes_within
 from bff_jax.alpha import empirical_bayes_alpha
 from bff_jax.floor_field import count_outside, cumulative_counts, floor_field, transition_counts
 from bff_jax.grid import Grid
@@ -82,6 +82,7 @@ def likelihood_report(model, grid: Grid, x, y, angles, missing: Missing = "unifo
         raise ValueError(f"model: expected shape {(*grid.shape, 'k')}, got {model.shape}")
     if not jnp.issubdtype(model.dtype, jnp.floating):
         model = model.astype(jnp.result_type(float))
+    check_model(model)
     k = model.shape[-1]
     check_points(x, y, angles)
     n = int(np.size(x))

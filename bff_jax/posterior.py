@@ -5,7 +5,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from bff_jax._checks import check_alpha, check_counts, check_k, check_prior, is_traced
+from bff_jax._checks import check_alpha, check_alpha_type, check_counts, check_k, check_prior, is_traced
 
 
 def _float_dtype(*arrays):
@@ -67,6 +67,7 @@ def posterior(prior, counts, alpha):
       (..., k) expected transitions in the broadcast shape of prior and counts;
       float32, or float64 when x64 is enabled and an input is float64.
     """
+    check_alpha_type(alpha)
     prior_shape, counts_shape, alpha_shape = jnp.shape(prior), jnp.shape(counts), jnp.shape(alpha)
     if len(prior_shape) < 1 or len(counts_shape) < 1:
         raise ValueError(

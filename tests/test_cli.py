@@ -94,6 +94,11 @@ def test_error_paths(data, prior_file, tmp_path, capsys):
     (tmp_path / "junk.npz").write_bytes(b"junk")
     assert bff(f"export {tmp_path / 'junk.npz'} --out {tmp_path / 'j.csv'}") == 2
     assert "not a model file" in capsys.readouterr().err
+    with pytest.raises(SystemExit):  # argparse: a value of unknown pixels outside 0..1
+        bff(f"prior --map {kth_map} --checkpoint {PRIORS} --resolution 1 --unknown nan --out {prior_out}")
+    assert "--unknown: expected a number from 0 to 1" in capsys.readouterr().err
+    assert bff(f"evaluate --model {prior_file} --tracks {far}") == 2
+    assert "none of its 1 observations lies on the model's grid" in capsys.readouterr().err
     assert not out.exists() and not prior_out.exists()
 
 
@@ -105,3 +110,6 @@ def test_model_file_round_trip(tmp_path):
     assert m.grid == grid and m.provenance == {"a": 1} and m.arrays["counts"].shape == (2, 3, 8)
     with pytest.raises(ValueError, match="do not match grid"):
         save_model(tmp_path / "x.npz", p[:1], grid, "prior", {})
+    inflated = save_model(tmp_path / "inflated.npz", p * 1.5, grid, "posterior", {})
+    with pytest.raises(ValueError, match=r"inflated\.npz: 6 of 6 cells are neither all zero"):
+        load_model(inflated)

@@ -77,3 +77,17 @@ def test_bad_points(args, message):
 def test_bad_grid_argument():
     with pytest.raises(ValueError, match="grid"):
         transition_counts((0, 0), np.zeros(1), np.zeros(1), np.zeros(1))
+
+
+def test_utm_sized_coordinates_land_in_their_cells(rng):
+    """A grid at UTM-like coordinates: cells as float64 arithmetic gives them (float32 put 22 % wrong)."""
+    origin = (512_345.6, 5_012_345.7)
+    grid = Grid(origin, 1.0, (40, 60))
+    x = origin[0] + rng.uniform(0, 60, 5000)
+    y = origin[1] + rng.uniform(0, 40, 5000)
+    a = rng.uniform(-3, 3, 5000)
+    np.testing.assert_array_equal(transition_counts(grid, x, y, a), loop_counts(grid, x, y, a, 8))
+    sizes = np.array([0, 2500, 5000])
+    cum = cumulative_counts(grid, x, y, a, sizes)
+    np.testing.assert_array_equal(cum[1], loop_counts(grid, x[:2500], y[:2500], a[:2500], 8))
+    assert count_outside(grid, x, y) == 0

@@ -59,3 +59,15 @@ def test_covering():
 def test_bad_grid(args, message):
     with pytest.raises(ValueError, match=message):
         Grid(*args)
+
+
+@pytest.mark.parametrize("shape", [(2.7, 3), (2, True), ("2", 3)])
+def test_fractional_or_odd_shapes_are_refused(shape):
+    with pytest.raises(ValueError, match="shape"):
+        Grid((0, 0), 1.0, shape)
+
+
+@pytest.mark.parametrize("resolution", [0, -1, float("nan"), float("inf")])
+def test_covering_needs_a_positive_resolution(resolution):
+    with pytest.raises(ValueError, match="resolution"):
+        Grid.covering(0, 0, 10, 10, resolution)

@@ -135,3 +135,18 @@ def test_bad_curve_input(rng, kwargs, message):
     args = {"fit": data, "evaluation": data, "sizes": [0, 10]} | kwargs
     with pytest.raises(ValueError, match=message):
         likelihood_curves(GRID, **args)
+
+
+@pytest.mark.parametrize(
+    "row, message",
+    [([1.5] + [0] * 7, "neither all zero"), ([-0.5, 1.5] + [0] * 6, "cell"), ([np.nan] + [0] * 7, "cell")],
+)
+def test_models_that_are_not_distributions_are_refused(rng, row, message):
+    model = np.full((*GRID.shape, 8), 1 / 8)
+    model[2, 3] = row
+    x, y, a = random_points(rng, GRID, 50, margin=0.0)
+    with pytest.raises(ValueError, match=message) as err:
+        average_likelihood(model, GRID, x, y, a)
+    assert "(2, 3)" in str(err.value)
+    model[2, 3] = 0  # an all-zero row is "no model", which is valid
+    assert 0 < average_likelihood(model, GRID, x, y, a) < 1

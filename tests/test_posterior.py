@@ -114,6 +114,9 @@ def test_float64_under_x64():
         (np.full((3, 8), 1 / 8), np.zeros((4, 8)), 5.0, "do not broadcast"),
         (np.full((3, 8), 1 / 8), np.zeros((3, 8)), np.ones(8), "do not broadcast"),
         (np.float32(1.0), np.zeros(8), 5.0, "last axis"),
+        (np.full(8, 1 / 8), np.zeros(8), 1e39, "too large"),
+        (np.full(8, 1 / 8), np.zeros(8), "5", "alpha: must be a number"),
+        (np.full(8, 1 / 8), np.zeros(8), [5.0], "alpha: must be a number"),
     ],
 )
 def test_bad_input(prior, counts, alpha, message):

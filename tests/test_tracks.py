@@ -104,6 +104,8 @@ def test_non_finite_rows_dropped_and_counted(tmp_path):
         ),
         (HEADER + "0.2,1,11.0,2.0,1.0,0.1\n0.4,1,12.0,2.0,,0.1\n", "line 3: empty field 'velocity'"),
         ("time,person_id,x,velocity,motion_angle\n1,2,3,4,5\n", "lacks column.*y"),
+        (HEADER + "0,1,1,2,1,0.5\n\n0,2.7,1,2,1,0.5\n", "line 4: person_id must be a whole number, got 2.7"),
+        (HEADER + "0,nan,1,2,1,0.5\n", "line 2: person_id must be a whole number"),
         ("", "empty file"),
         (HEADER, "no valid observations"),
     ],
@@ -144,3 +146,17 @@ def test_errors_name_the_line_across_blocks(tmp_path, rng):
     with pytest.raises(ValueError, match="line 302: non-numeric field 'person_id'"):
         list(iter_curated_csv(path, "mm", chunk_bytes=1000))
     assert sum(len(c) for c in iter_curated_csv(write_csv(tmp_path / "ok.csv", rows), "mm", chunk_bytes=1000)) == 400
+
+
+def test_degrees_are_refused_as_radians_and_read_as_degrees(tmp_path):
+    path = tmp_path / "deg.csv"
+    path.write_text(HEADER + "0,1,1000,2000,1.0,90\n0.4,1,1000,2100,1.0,6.2832\n")
+    with pytest.raises(ValueError, match=r"line 2: motion_angle 90\.0 is not in radians.*angle_unit=\"deg\""):
+        read_curated_csv(path, "mm")
+    tracks = read_curated_csv(path, "mm", angle_unit="deg")
+    np.testing.assert_allclose(tracks.motion_angle, [np.pi / 2, np.deg2rad(6.2832)])
+    ok = tmp_path / "rad.csv"
+    ok.write_text(HEADER + "0,1,1000,2000,1.0,6.2832\n0.4,1,1000,2100,1.0,-6.2831\n")
+    assert len(read_curated_csv(ok, "mm")) == 2  # 2 pi rounded up is still radians
+    with pytest.raises(ValueError, match="angle_unit"):
+        read_curated_csv(ok, "mm", angle_unit="grad")

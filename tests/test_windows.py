@@ -76,3 +76,10 @@ def test_bad_points():
         windows_at(m, [np.nan], [0.0], 1, 4)
     with pytest.raises(ValueError, match="equal length"):
         windows_at(m, [0.0, 1.0], [0.0], 1, 4)
+
+
+@pytest.mark.parametrize("unknown", [float("nan"), -0.5, 2.0])
+def test_unknown_must_be_between_0_and_1(unknown):
+    occupancy = OccupancyMap.from_occupied(np.zeros((4, 4), bool))
+    with pytest.raises(ValueError, match="unknown"):
+        occupancy_values(occupancy, unknown)

@@ -98,7 +98,7 @@ def synthetic_observations(n: int, seed: int = 0):
     x = rng.uniform(x0, x1, n)
     y = rng.uniform(y0, y1, n)
     # Direction depends on position so that floor fields carry information.
-    a = np.arctan2(np.sin(0.1 * y), np.cos(0.07 * x)) + rng.normal(0, 0.6, n)
+    a = np.mod(np.arctan2(np.sin(0.1 * y), np.cos(0.07 * x)) + rng.normal(0, 0.6, n), 2 * np.pi)
     return x, y, a
 
 

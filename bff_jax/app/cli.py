@@ -16,7 +16,7 @@ from bff_jax.floor_field import floor_field, transition_counts
 from bff_jax.grid import Grid
 from bff_jax.io.maps import read_ros_map
 from bff_jax.io.model_file import export_csv, load_model, save_model
-from bff_jax.io.tracks import LENGTH_UNITS, read_atc_raw_csv, read_curated_csv
+from bff_jax.io.tracks import ANGLE_UNITS, LENGTH_UNITS, read_atc_raw_csv, read_curated_csv
 from bff_jax.likelihood import MISSING_POLICIES, likelihood_report, percent_of_range
 from bff_jax.posterior import posterior, uniform_prior
 from bff_jax.prior.prior_maps import CELLS, prior_map_from_checkpoint
@@ -34,6 +34,16 @@ def _pair(text: str) -> tuple[float, float]:
     return x, y
 
 
+def _unit_interval(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
+    if not 0.0 <= value <= 1.0:
+        raise argparse.ArgumentTypeError(f"expected a number from 0 to 1, got {text!r}")
+    return value
+
+
 def _box(text: str) -> tuple[float, float, float, float]:
     try:
         values = tuple(float(v) for v in text.split(","))
@@ -46,8 +56,8 @@ def _box(text: str) -> tuple[float, float, float, float]:
 
 def _read_tracks(args):
     if args.format == "atc-raw":
-        return read_atc_raw_csv(args.tracks, args.length_unit or "mm")
-    return read_curated_csv(args.tracks, args.length_unit or "m")
+        return read_atc_raw_csv(args.tracks, args.length_unit or "mm", args.angle_unit)
+    return read_curated_csv(args.tracks, args.length_unit or "m", args.angle_unit)
 
 
 def _add_tracks_args(p):
@@ -56,6 +66,7 @@ def _add_tracks_args(p):
     )
     p.add_argument("--format", choices=TRACK_FORMATS, default="curated")
     p.add_argument("--length-unit", choices=sorted(LENGTH_UNITS), help="unit of x, y (default m; mm for atc-raw)")
+    p.add_argument("--angle-unit", choices=ANGLE_UNITS, default="rad", help="unit of motion_angle (default rad)")
 
 
 def cmd_prior(args):
@@ -158,6 +169,8 @@ def cmd_evaluate(args):
     tracks = _read_tracks(args)
     xy = (tracks.x, tracks.y, tracks.motion_angle)
     report = likelihood_report(model.probabilities, model.grid, *xy, missing=args.missing)
+    if report.n_outside == report.n_observations:
+        raise ValueError(f"{args.tracks}: none of its {len(tracks)} observations lies on the model's grid {model.grid}")
     upper = likelihood_report(
         np.asarray(floor_field(transition_counts(model.grid, *xy, model.k))), model.grid, *xy, missing=args.missing
     ).value
@@ -209,7 +222,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--origin", type=_pair, help="grid origin 'x,y' in metres (default: the map's origin)")
     p.add_argument("--cells", choices=CELLS, default="all")
     p.add_argument(
-        "--unknown", type=float, default=1.0, help="value of unknown map pixels in the windows (1 = occupied)"
+        "--unknown",
+        type=_unit_interval,
+        default=1.0,
+        help="value of unknown map pixels in the windows, 0..1 (1 = occupied)",
     )
     p.add_argument("--png", action="store_true", help="also write OUT.png (arrows) and OUT_directions.png")
     p.add_argument("--csv", help="also export x, y, p0..p7 to this CSV")

@@ -131,7 +131,9 @@ def _occupancy_from_pixels(pixels: np.ndarray, negate: bool, occ_th: float, free
     if negate:
         colour = 255.0 - colour
     if mode == "raw":
-        return np.clip(np.round(colour), -128, 127).astype(np.int8)
+        # As ROS map servers read raw maps: the value itself where it is 0..100, unknown elsewhere.
+        raw = np.round(colour)
+        return np.where((raw >= 0) & (raw <= 100), raw, UNKNOWN).astype(np.int8)
     occ = (255.0 - colour) / 255.0
     values = np.full(occ.shape, UNKNOWN, dtype=np.int8)
     values[occ > occ_th] = OCCUPIED

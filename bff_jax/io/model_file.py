@@ -9,6 +9,7 @@ from typing import Any
 
 import numpy as np
 
+from bff_jax._checks import check_model
 from bff_jax._files import atomic_path
 from bff_jax.grid import Grid
 
@@ -86,6 +87,7 @@ def load_model(path: str | Path) -> Model:
     probabilities = fields.pop(key)
     if probabilities.ndim != 3 or probabilities.shape[:2] != grid.shape:
         raise ValueError(f"{path}: probabilities of shape {probabilities.shape} do not fit the grid {grid.shape}")
+    check_model(probabilities, name=str(path))
     kind = str(fields.pop("kind", "prior"))
     provenance = json.loads(str(fields.pop("provenance", fields.pop("source", "{}"))))
     for name in ("k", "format", "format_version"):

@@ -11,7 +11,7 @@ import re
 import warnings
 from collections.abc import Iterator
 from pathlib import Path
-from typing import Literal
+from typing import Literal, get_args
 
 import numpy as np
 
@@ -21,6 +21,9 @@ CURATED_COLUMNS = ("time", "person_id", "x", "y", "velocity", "motion_angle")
 ATC_RAW_COLUMNS = ("time", "person_id", "x", "y", "z", "velocity", "motion_angle", "facing_angle")
 LengthUnit = Literal["m", "mm", "cm"]
 LENGTH_UNITS: dict[str, float] = {"m": 1.0, "mm": 1e-3, "cm": 1e-2}
+AngleUnit = Literal["rad", "deg"]
+ANGLE_UNITS: tuple[str, ...] = get_args(AngleUnit)
+MAX_RADIANS = 2 * np.pi + 1e-3  # angles written to 3 or 4 decimals may round just past 2 pi
 DEFAULT_CHUNK_BYTES = 1 << 24
 
 # Spans that no pedestrian dataset has in the stated unit: a hint of the wrong unit.
@@ -130,7 +133,24 @@ def _parse_block(path: Path, first_line: int, block: bytes, names: list[str], wa
         _raise_bad_line(path, first_line, block, names, wanted, str(err))
     if any(table.column(c).null_count for c in wanted):
         _raise_bad_line(path, first_line, block, names, wanted, "an empty field")
-    return {c: table.column(c).to_numpy() for c in wanted}
+    cols = {c: table.column(c).to_numpy() for c in wanted}
+    pid = cols["person_id"]
+    whole = np.isfinite(pid) & (pid == np.round(pid))
+    if not whole.all():
+        row = int(np.argmin(whole))
+        line = _line_of_row(first_line, block, row)
+        raise ValueError(f"{path}, line {line}: person_id must be a whole number, got {float(pid[row])!r}")
+    return cols
+
+
+def _line_of_row(first_line: int, block: bytes, row: int) -> int:
+    """The file line of the row-th non-blank line of a block."""
+    seen = -1
+    for offset, line in enumerate(block.split(b"\n")):
+        seen += bool(line.strip())
+        if seen == row:
+            return first_line + offset
+    return first_line
 
 
 def _raise_bad_line(path: Path, first_line: int, block: bytes, names: list[str], wanted: tuple[str, ...], why: str):
@@ -199,43 +219,51 @@ def _header_columns(path: Path, first_line: bytes) -> list[str]:
 
 
 def iter_curated_csv(
-    path: str | Path, length_unit: LengthUnit, chunk_bytes: int = DEFAULT_CHUNK_BYTES
+    path: str | Path, length_unit: LengthUnit, chunk_bytes: int = DEFAULT_CHUNK_BYTES, angle_unit: AngleUnit = "rad"
 ) -> Iterator[Tracks]:
     """Stream a curated BFF CSV (header `time,person_id,x,y,velocity,motion_angle`).
 
     Columns may come in any order; extra columns are ignored. x and y are in
     `length_unit` ("mm" in the published ATC subsampled files, "m" in the KTH
-    file); velocity is m/s, angles radians. Plain or gzip. Rows with
+    file); velocity is m/s, motion angles in `angle_unit` ("rad": within
+    +-2 pi, a larger value is an error pointing to "deg"). Plain or gzip. Rows with
     non-finite x, y or motion_angle are dropped and counted in `n_dropped`
     (and warned about).
 
     Yields:
       Tracks of about `chunk_bytes` of text each, in file order.
     """
-    return _iter_csv(Path(path), length_unit, chunk_bytes, header=True, scaled=("x", "y"))
+    return _iter_csv(Path(path), length_unit, angle_unit, chunk_bytes, header=True, scaled=("x", "y"))
 
 
 def iter_atc_raw_csv(
-    path: str | Path, length_unit: LengthUnit = "mm", chunk_bytes: int = DEFAULT_CHUNK_BYTES
+    path: str | Path,
+    length_unit: LengthUnit = "mm",
+    chunk_bytes: int = DEFAULT_CHUNK_BYTES,
+    angle_unit: AngleUnit = "rad",
 ) -> Iterator[Tracks]:
     """Stream an ATC raw CSV: no header, columns time [s], person_id, x, y, z
     [length_unit], velocity [length_unit/s], motion_angle, facing_angle [rad].
 
     Yields Tracks in file order, x, y in metres and velocity in m/s.
     """
-    return _iter_csv(Path(path), length_unit, chunk_bytes, header=False, scaled=("x", "y", "velocity"))
+    return _iter_csv(Path(path), length_unit, angle_unit, chunk_bytes, header=False, scaled=("x", "y", "velocity"))
 
 
 def _iter_csv(
-    path: Path, length_unit: LengthUnit, chunk_bytes: int, header: bool, scaled: tuple[str, ...]
+    path: Path, length_unit: LengthUnit, angle_unit: AngleUnit, chunk_bytes: int, header: bool, scaled: tuple[str, ...]
 ) -> Iterator[Tracks]:
     scale = _check_unit(length_unit)
     if not path.is_file():
         raise ValueError(f"{path}: no such file")
-    return _read_blocks(path, scale, chunk_bytes, header, scaled)
+    if angle_unit not in ANGLE_UNITS:
+        raise ValueError(f"angle_unit must be one of {', '.join(ANGLE_UNITS)}, got {angle_unit!r}")
+    return _read_blocks(path, scale, angle_unit, chunk_bytes, header, scaled)
 
 
-def _read_blocks(path: Path, scale: float, chunk_bytes: int, header: bool, scaled: tuple[str, ...]) -> Iterator[Tracks]:
+def _read_blocks(
+    path: Path, scale: float, angle_unit: AngleUnit, chunk_bytes: int, header: bool, scaled: tuple[str, ...]
+) -> Iterator[Tracks]:
     blocks = _chain(_iter_text_blocks(path, chunk_bytes), path)
     names = list(ATC_RAW_COLUMNS)
     if header:
@@ -252,7 +280,23 @@ def _read_blocks(path: Path, scale: float, chunk_bytes: int, header: bool, scale
         cols = _parse_block(path, line_no, block, names, CURATED_COLUMNS)
         for c in scaled:
             cols[c] = cols[c] * scale
+        cols["motion_angle"] = _radians(path, line_no, block, cols["motion_angle"], angle_unit)
         yield _make_tracks(cols)
+
+
+def _radians(path: Path, first_line: int, block: bytes, angle: np.ndarray, angle_unit: AngleUnit) -> np.ndarray:
+    """Motion angles in radians; in "rad", a value beyond +-2 pi (more than rounding) is an error naming its line."""
+    if angle_unit == "deg":
+        return np.deg2rad(angle)
+    bad = np.isfinite(angle) & (np.abs(angle) > MAX_RADIANS)
+    if bad.any():
+        row = int(np.argmax(bad))
+        line = _line_of_row(first_line, block, row)
+        raise ValueError(
+            f"{path}, line {line}: motion_angle {float(angle[row])!r} is not in radians (beyond +-2 pi); "
+            'for degrees read with angle_unit="deg" (--angle-unit deg)'
+        )
+    return angle
 
 
 def _chain(blocks, path):
@@ -289,9 +333,9 @@ def _collect(path, chunks: Iterator[Tracks], length_unit: LengthUnit) -> Tracks:
     return tracks
 
 
-def read_curated_csv(path: str | Path, length_unit: LengthUnit) -> Tracks:
+def read_curated_csv(path: str | Path, length_unit: LengthUnit, angle_unit: AngleUnit = "rad") -> Tracks:
     """All of a curated BFF CSV in memory; see `iter_curated_csv`."""
-    return _collect(path, iter_curated_csv(path, length_unit), length_unit)
+    return _collect(path, iter_curated_csv(path, length_unit, angle_unit=angle_unit), length_unit)
 
 
 def read_atc_subsampled(path: str | Path, length_unit: LengthUnit = "mm") -> Tracks:
@@ -304,9 +348,9 @@ def read_kth_csv(path: str | Path, length_unit: LengthUnit = "m") -> Tracks:
     return read_curated_csv(path, length_unit)
 
 
-def read_atc_raw_csv(path: str | Path, length_unit: LengthUnit = "mm") -> Tracks:
+def read_atc_raw_csv(path: str | Path, length_unit: LengthUnit = "mm", angle_unit: AngleUnit = "rad") -> Tracks:
     """All of an ATC raw CSV in memory; see `iter_atc_raw_csv`."""
-    return _collect(path, iter_atc_raw_csv(path, length_unit), length_unit)
+    return _collect(path, iter_atc_raw_csv(path, length_unit, angle_unit=angle_unit), length_unit)
 
 
 def write_curated_csv(tracks: Tracks, path: str | Path, length_unit: LengthUnit = "m") -> Path:

@@ -20,7 +20,9 @@ def window_scale(input_resolution: float, map_resolution: float) -> int:
 
 
 def occupancy_values(occupancy: OccupancyMap, unknown: float = 1.0) -> np.ndarray:
-    """(rows, cols) float32: 1 occupied, 0 free, `unknown` for unknown pixels."""
+    """(rows, cols) float32: 1 occupied, 0 free, `unknown` (0..1) for unknown pixels."""
+    if not 0.0 <= unknown <= 1.0:
+        raise ValueError(f"unknown: the value of unknown map pixels must be from 0 to 1, got {unknown!r}")
     return np.where(occupancy.occupied, 1.0, np.where(occupancy.unknown, unknown, 0.0)).astype(np.float32)
 
 
