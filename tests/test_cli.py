@@ -97,6 +97,17 @@ def test_error_paths(data, prior_file, tmp_path, capsys):
     with pytest.raises(SystemExit):  # argparse: a value of unknown pixels outside 0..1
         bff(f"prior --map {kth_map} --checkpoint {PRIORS} --resolution 1 --unknown nan --out {prior_out}")
     assert "--unknown: expected a number from 0 to 1" in capsys.readouterr().err
+    for option, value, message in (
+        ("--cell", "nan", "--cell: must be a positive number"),
+        ("--resolution", "0", "--resolution: must be a positive number"),
+        ("--origin", "nan,0", "--origin: expected two finite numbers"),
+    ):
+        with pytest.raises(SystemExit):
+            bff(f"prior --map {kth_map} --checkpoint {PRIORS} --resolution 1 {option} {value} --out {prior_out}")
+        assert message in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        bff(f"plot {prior_file} --box nan,0,1,1 --out {tmp_path / 'x.png'}")
+    assert "--box: expected four finite numbers" in capsys.readouterr().err
     assert bff(f"evaluate --model {prior_file} --tracks {far}") == 2
     assert "none of its 1 observations lies on the model's grid" in capsys.readouterr().err
     assert not out.exists() and not prior_out.exists()

@@ -129,3 +129,10 @@ def test_sixteen_bit_image_rejected(tmp_path):
     path = write_yaml(tmp_path / "m.yaml", image="m.png", resolution=1, origin=[0, 0, 0])
     with pytest.raises(ValueError, match="unsupported image mode"):
         read_ros_map(path)
+
+
+def test_yaml_with_a_non_utf8_byte_names_the_file(tmp_path):
+    path = tmp_path / "latin.yaml"
+    path.write_bytes(b"image: m\xe4p.pgm\nresolution: 0.05\norigin: [0, 0, 0]\n")
+    with pytest.raises(ValueError, match=r"latin\.yaml: the map YAML is not UTF-8"):
+        read_ros_map(path)

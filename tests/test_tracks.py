@@ -160,3 +160,24 @@ def test_degrees_are_refused_as_radians_and_read_as_degrees(tmp_path):
     assert len(read_curated_csv(ok, "mm")) == 2  # 2 pi rounded up is still radians
     with pytest.raises(ValueError, match="angle_unit"):
         read_curated_csv(ok, "mm", angle_unit="grad")
+
+
+def test_spreadsheet_csv_with_bom_quoted_names_and_an_extra_text_column(tmp_path):
+    path = tmp_path / "excel.csv"
+    path.write_bytes(
+        b'\xef\xbb\xbf"time","person_id","x","y","velocity","motion_angle","note"\r\n'
+        b'0,1,1.5,2.5,1.0,0.5,walking fast\r\n0.4,1,1.6,2.5,1.0,0.5,"a, b"\r\n'
+    )
+    tracks = read_curated_csv(path, "m")
+    np.testing.assert_allclose(tracks.x, [1.5, 1.6])
+    assert tracks.person_id.tolist() == [1, 1]
+
+
+@pytest.mark.parametrize(
+    "start, what", [(b"PK\x03\x04", "zip archive"), (b"BZh91AY", "bzip2"), ("time,x\n".encode("utf-16"), "UTF-16")]
+)
+def test_other_file_kinds_are_named(tmp_path, start, what):
+    path = tmp_path / "odd.csv"
+    path.write_bytes(start + b"\x00" * 20)
+    with pytest.raises(ValueError, match=f"odd.csv: not a CSV text file but .*{what}"):
+        read_curated_csv(path, "m")

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from pathlib import Path
 from typing import Literal, get_args
@@ -30,7 +31,9 @@ def _pair(text: str) -> tuple[float, float]:
     try:
         x, y = (float(v) for v in text.split(","))
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected two numbers 'x,y', got {text!r}") from None
+        x = y = float("nan")
+    if not (math.isfinite(x) and math.isfinite(y)):
+        raise argparse.ArgumentTypeError(f"expected two finite numbers 'x,y' in metres, got {text!r}")
     return x, y
 
 
@@ -49,9 +52,25 @@ def _box(text: str) -> tuple[float, float, float, float]:
         values = tuple(float(v) for v in text.split(","))
     except ValueError:
         values = ()
-    if len(values) != 4:
-        raise argparse.ArgumentTypeError(f"expected 'x_min,y_min,x_max,y_max', got {text!r}")
+    if (
+        len(values) != 4
+        or not all(math.isfinite(v) for v in values)
+        or not (values[0] < values[2] and values[1] < values[3])
+    ):
+        raise argparse.ArgumentTypeError(
+            f"expected four finite numbers 'x_min,y_min,x_max,y_max' in metres, got {text!r}"
+        )
     return values
+
+
+def _positive(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"must be a positive number of metres, got {text!r}")
+    return value
 
 
 def _read_tracks(args):
@@ -216,9 +235,9 @@ def build_parser() -> argparse.ArgumentParser:
         required=True,
         help="a trained prior: its folder, e.g. bff_jax/pretrained/priors/1 (or its checkpoints/)",
     )
-    p.add_argument("--resolution", type=float, required=True, help="network input resolution in m/px (as trained)")
+    p.add_argument("--resolution", type=_positive, required=True, help="network input resolution in m/px (as trained)")
     p.add_argument("--out", required=True, help="model file to write (.npz)")
-    p.add_argument("--cell", type=float, default=1.0, help="grid cell size in metres (1.0)")
+    p.add_argument("--cell", type=_positive, default=1.0, help="grid cell size in metres (1.0)")
     p.add_argument("--origin", type=_pair, help="grid origin 'x,y' in metres (default: the map's origin)")
     p.add_argument("--cells", choices=CELLS, default="all")
     p.add_argument(

@@ -178,6 +178,10 @@ def read_ros_map(yaml_path: str | Path) -> OccupancyMap:
         meta = yaml.safe_load(path.read_text())
     except OSError as err:
         raise ValueError(f"{path}: cannot read map YAML: {err.strerror}") from None
+    except UnicodeDecodeError as err:
+        raise ValueError(
+            f"{path}: the map YAML is not UTF-8 text (byte {err.start}: {err.object[err.start : err.start + 1]!r})"
+        ) from None
     except yaml.YAMLError as err:
         raise _yaml_error(path, f"invalid YAML: {err}") from None
     if not isinstance(meta, dict):

@@ -80,12 +80,26 @@ def _pyarrow():
     return pyarrow, pyarrow.csv
 
 
+# Files that are not (gzip-compressed) UTF-8 or ASCII text, told by their first bytes.
+_NOT_TEXT = {
+    b"PK\x03\x04": "a zip archive: unpack it first",
+    b"BZh": "bzip2-compressed: decompress it (or gzip it, which is read directly)",
+    b"\xfd7zXZ": "xz-compressed: decompress it (or gzip it, which is read directly)",
+    b"\xff\xfe": 'UTF-16 text: save it as UTF-8 ("CSV UTF-8" in spreadsheet programs)',
+    b"\xfe\xff": 'UTF-16 text: save it as UTF-8 ("CSV UTF-8" in spreadsheet programs)',
+}
+_UTF8_BOM = b"\xef\xbb\xbf"
+
+
 def _open_binary(path: Path):
     """A binary stream of the file's text, inflated when it starts with the gzip magic bytes."""
     with open(path, "rb") as probe:
-        magic = probe.read(2)
+        magic = probe.read(4)
+    for start, what in _NOT_TEXT.items():
+        if magic.startswith(start):
+            raise ValueError(f"{path}: not a CSV text file but {what}")
     pa, _ = _pyarrow()
-    return pa.input_stream(str(path), compression="gzip" if magic == b"\x1f\x8b" else None)
+    return pa.input_stream(str(path), compression="gzip" if magic[:2] == b"\x1f\x8b" else None)
 
 
 def _iter_text_blocks(path: Path, chunk_bytes: int) -> Iterator[tuple[int, bytes]]:
@@ -208,7 +222,9 @@ def _finite_rows(cols: dict) -> tuple[dict, int]:
 
 
 def _header_columns(path: Path, first_line: bytes) -> list[str]:
-    names = [c.strip() for c in first_line.decode(errors="replace").strip().split(",")]
+    """The column names of a header line; a UTF-8 byte-order mark and quotes around names are fine."""
+    text = first_line.removeprefix(_UTF8_BOM).decode(errors="replace").strip()
+    names = [c.strip() for c in next(csv.reader([text]), [])]
     missing = [c for c in CURATED_COLUMNS if c not in names]
     if missing:
         raise ValueError(
