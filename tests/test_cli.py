@@ -108,6 +108,15 @@ def test_error_paths(data, prior_file, tmp_path, capsys):
     with pytest.raises(SystemExit):
         bff(f"plot {prior_file} --box nan,0,1,1 --out {tmp_path / 'x.png'}")
     assert "--box: expected four finite numbers" in capsys.readouterr().err
+    for bad_model, content in (("empty.npz", b""), ("trunc.npz", prior_file.read_bytes()[:300])):
+        (tmp_path / bad_model).write_bytes(content)
+        assert bff(f"evaluate --model {tmp_path / bad_model} --tracks {tracks}") == 2
+        assert f"{bad_model}: not a model file" in capsys.readouterr().err
+    (tmp_path / "folder").mkdir()
+    assert bff(f"export {prior_file} --out {tmp_path / 'folder'}") == 2
+    assert "--out" in (err := capsys.readouterr().err) and "is a folder" in err
+    assert bff(f"update --prior {prior_file} --tracks {tracks} --out {out} --png --map {tmp_path / 'no.yaml'}") == 2
+    assert "no.yaml" in capsys.readouterr().err and not out.exists()  # the map is read before anything is written
     assert bff(f"evaluate --model {prior_file} --tracks {far}") == 2
     assert "none of its 1 observations lies on the model's grid" in capsys.readouterr().err
     assert not out.exists() and not prior_out.exists()

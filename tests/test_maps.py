@@ -136,3 +136,17 @@ def test_yaml_with_a_non_utf8_byte_names_the_file(tmp_path):
     path.write_bytes(b"image: m\xe4p.pgm\nresolution: 0.05\norigin: [0, 0, 0]\n")
     with pytest.raises(ValueError, match=r"latin\.yaml: the map YAML is not UTF-8"):
         read_ros_map(path)
+
+
+def test_a_map_too_large_is_refused_before_it_is_decoded(tmp_path, monkeypatch):
+    # A PGM header claiming 15000 x 15000 pixels, with no pixel data behind it.
+    (tmp_path / "huge.pgm").write_bytes(b"P5\n15000 15000\n255\n" + b"\x00" * 16)
+    path = write_yaml(tmp_path / "huge.yaml", image="huge.pgm", resolution=0.05, origin=[0, 0, 0])
+    with pytest.raises(ValueError, match=r"huge\.pgm: cannot read map image: more than the 100,000,000 pixels"):
+        read_ros_map(path)
+    # Below Pillow's own limit our limit names the size.
+    monkeypatch.setattr("bff_jax.io.maps.MAX_MAP_PIXELS", 1000)
+    (tmp_path / "big.pgm").write_bytes(b"P5\n40 30\n255\n" + b"\xfe" * 1200)
+    path = write_yaml(tmp_path / "big.yaml", image="big.pgm", resolution=0.05, origin=[0, 0, 0])
+    with pytest.raises(ValueError, match="40 x 30 pixels is more than the 1,000 pixels"):
+        read_ros_map(path)

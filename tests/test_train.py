@@ -199,3 +199,27 @@ def test_convert_legacy_gives_the_same_network(legacy_run, straight, tmp_path):
         progress=False,
     )
     assert leaves_equal(jax.device_get(resumed.state), jax.device_get(straight.state))  # 4 of 4 epochs: nothing to do
+
+
+def test_corrupted_or_foreign_checkpoints_are_named(straight, tmp_path):
+    import shutil
+
+    run = tmp_path / "run"
+    shutil.copytree(straight.run_dir, run)
+    best = run / "checkpoints" / str(straight.best_epoch)
+    meta_file = best / "meta" / "metadata"
+    meta = json.loads(meta_file.read_text())
+    meta["net"]["depth"] = 3
+    meta_file.write_text(json.dumps(meta))
+    with pytest.raises(ValueError, match=rf"checkpoints/{straight.best_epoch}: NetConfig: unknown fields \['depth'\]"):
+        load_variables(run)
+    meta_file.write_text("{not json")
+    with pytest.raises(ValueError, match=rf"checkpoints/{straight.best_epoch}: cannot read the checkpoint"):
+        load_variables(run)
+    for data in (best / "variables").rglob("d/*"):
+        data.write_bytes(data.read_bytes()[:20])
+    latest = run / "checkpoints" / "4"
+    for data in (latest / "variables").rglob("d/*"):
+        data.write_bytes(data.read_bytes()[:20])
+    with pytest.raises(ValueError, match=r"checkpoints/4: cannot read the checkpoint \(truncated or corrupted\?\)"):
+        load_variables(run, which="latest")

@@ -83,3 +83,12 @@ def test_unknown_must_be_between_0_and_1(unknown):
     occupancy = OccupancyMap.from_occupied(np.zeros((4, 4), bool))
     with pytest.raises(ValueError, match="unknown"):
         occupancy_values(occupancy, unknown)
+
+
+def test_windows_that_would_not_fit_in_memory_are_refused():
+    occupancy = OccupancyMap.from_occupied(np.zeros((200, 300), bool), resolution=0.05)
+    with pytest.raises(ValueError, match=r"need about [0-9.]+ GB, more than half of the"):
+        windows_at(occupancy, [1.0], [1.0], scale=1000, size=64)  # 50 m/px windows on a 0.05 m/px map
+    # THÖR's case: a 0.01 m/px map, 64 px windows at 1 m/px (scale 100) still fits.
+    thor = OccupancyMap.from_occupied(np.zeros((1200, 1500), bool), resolution=0.01)
+    assert windows_at(thor, [5.0], [5.0], scale=100, size=64).shape == (1, 64, 64, 1)

@@ -41,6 +41,7 @@ import numpy as np
 
 import bff_jax
 from bff_jax._files import atomic_path
+from bff_jax._system import available_bytes, proc_mb
 from bff_jax.app.tables import markdown_table
 from bff_jax.io.tracks import Tracks, iter_curated_csv, write_curated_csv
 from bff_jax.prior import inference, nets, train
@@ -128,18 +129,8 @@ def _reset_high_water_mark():
         Path("/proc/self/clear_refs").write_text("5")
 
 
-def _proc_mb(path: str, key: str) -> float | None:
-    """A kB field of a /proc file in MB; None where there is none (not Linux)."""
-    file = Path(path)
-    if file.exists():
-        for line in file.read_text().splitlines():
-            if line.startswith(key + ":"):
-                return int(line.split()[1]) / 1024
-    return None
-
-
 def _high_water_mark_mb() -> float:
-    peak = _proc_mb("/proc/self/status", "VmHWM")
+    peak = proc_mb("/proc/self/status", "VmHWM")
     if peak is None:
         import resource
 
@@ -149,12 +140,11 @@ def _high_water_mark_mb() -> float:
 
 def available_mb() -> float:
     """Memory the kernel says is available, MB; infinite where unknown."""
-    free = _proc_mb("/proc/meminfo", "MemAvailable")
-    return float("inf") if free is None else free
+    return available_bytes() / 2**20
 
 
 def current_rss_mb() -> float:
-    rss = _proc_mb("/proc/self/status", "VmRSS")
+    rss = proc_mb("/proc/self/status", "VmRSS")
     return float("nan") if rss is None else rss
 
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
 from pathlib import Path
 from typing import Literal, get_args
@@ -134,6 +135,7 @@ def _model_pngs(probabilities, grid, occupancy, out: Path, title: str) -> list[P
 def cmd_update(args):
     prior = load_model(args.prior)
     tracks = _read_tracks(args)
+    occupancy = read_ros_map(args.map) if args.png and args.map else None  # read before anything is written
     counts = np.asarray(transition_counts(prior.grid, tracks.x, tracks.y, tracks.motion_angle, prior.k))
     n_inside = int(counts.sum())
     if n_inside == 0:
@@ -172,7 +174,6 @@ def cmd_update(args):
     )
     written = [args.out]
     if args.png:
-        occupancy = read_ros_map(args.map) if args.map else None
         out = Path(args.out)
         fig = plots.map_of_dynamics_figure({f"posterior, alpha {alpha:.3g}": post}, prior.grid, occupancy)
         written.append(plots.save_figure(fig, out.with_suffix(".png")))
@@ -282,15 +283,33 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def check_outputs(args) -> None:
+    """ValueError naming the option unless every output path (--out, --csv) can be written as a file."""
+    for option in ("out", "csv"):
+        value = getattr(args, option, None)
+        if value is None:
+            continue
+        path = Path(value)
+        if path.is_dir():
+            raise ValueError(f"--{option} {value}: is a folder; name a file")
+        folder = next((p for p in path.absolute().parents if p.exists()), Path("/"))
+        if not folder.is_dir() or not os.access(folder, os.W_OK | os.X_OK):
+            raise ValueError(f"--{option} {value}: cannot write into {folder}")
+
+
 def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     if getattr(args, "alpha", None) is not None and args.alpha < 0:
         parser.error("--alpha must be >= 0")
     try:
+        check_outputs(args)
         result = args.run(args)
     except ValueError as err:
         print(f"bff {args.command}: {err}", file=sys.stderr)
+        return 2
+    except OSError as err:  # a file system error the checks could not foresee (disk full, permissions changed)
+        print(f"bff {args.command}: {err.filename or ''}: {err.strerror or err}", file=sys.stderr)
         return 2
     if isinstance(result, list):
         print("wrote " + ", ".join(str(p) for p in result))

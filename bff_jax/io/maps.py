@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -18,6 +19,8 @@ FREE = 0
 UNKNOWN = -1
 
 _MODES = ("trinary", "scale", "raw")
+# 10,000 x 10,000 pixels: 500 m x 500 m at 0.05 m/px, or 100 m x 100 m at 0.01 m/px.
+MAX_MAP_PIXELS = 100_000_000
 _REQUIRED_KEYS = ("image", "resolution", "origin")
 
 
@@ -148,14 +151,29 @@ def _occupancy_from_pixels(pixels: np.ndarray, negate: bool, occ_th: float, free
 
 
 def _read_image(image_path: Path, yaml_path: Path) -> np.ndarray:
-    """(h, w[, c]) uint8 pixels of an 8-bit grey, grey+alpha, RGB or RGBA image."""
+    """(h, w[, c]) uint8 pixels of an 8-bit grey, grey+alpha, RGB or RGBA image of at most MAX_MAP_PIXELS."""
     try:
-        with Image.open(image_path) as img:
+        with warnings.catch_warnings():
+            # Pillow's own bomb check warns from 89 M pixels and fails from 179 M; ours is below, with a clear message.
+            warnings.simplefilter("ignore", Image.DecompressionBombWarning)
+            img = Image.open(image_path)
+        with img:
+            width, height = img.size
+            if width * height > MAX_MAP_PIXELS:
+                raise ValueError(
+                    f"{width} x {height} pixels is more than the {MAX_MAP_PIXELS:,} pixels a map may have; "
+                    "crop or downsample it"
+                )
             mode = img.mode
             converted = img.convert("RGBA" if mode == "P" else "L") if mode in ("1", "P") else img
             pixels = np.asarray(converted)
     except FileNotFoundError:
         raise ValueError(f"{yaml_path}: image file {image_path} not found") from None
+    except Image.DecompressionBombError as err:
+        raise ValueError(
+            f"{image_path}: cannot read map image: more than the {MAX_MAP_PIXELS:,} pixels a map may have ({err}); "
+            "crop or downsample it"
+        ) from None
     except (OSError, SyntaxError, ValueError) as err:
         raise ValueError(f"{image_path}: cannot read map image: {err}") from None
     if pixels.dtype != np.uint8:

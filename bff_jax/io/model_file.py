@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -67,15 +68,24 @@ def _as_arrays(arrays: dict) -> dict[str, Any]:
 
 
 def load_model(path: str | Path) -> Model:
-    """Read a model file, or a prior map written by `PriorMap.save`."""
+    """Read a model file, or a prior map written by `PriorMap.save`.
+
+    Raises ValueError naming the file for anything that is not a readable
+    model: a missing, empty, truncated or non-.npz file, missing fields,
+    fields of the wrong type or shape, bad JSON provenance, rows that are not
+    distributions.
+    """
     path = Path(path)
     try:
-        with np.load(path, allow_pickle=False) as z:
+        # Our own handle: np.load leaves its file open when the archive is truncated.
+        with open(path, "rb") as f, np.load(f, allow_pickle=False) as z:
             fields = {name: z[name] for name in z.files}
     except FileNotFoundError:
         raise ValueError(f"{path}: no such model file") from None
-    except (OSError, ValueError) as err:
-        raise ValueError(f"{path}: not a model file (.npz): {err}") from None
+    except IsADirectoryError:
+        raise ValueError(f"{path}: is a folder, not a model file") from None
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as err:
+        raise ValueError(f"{path}: not a model file (.npz): {err or type(err).__name__}") from None
     key = "probabilities" if "probabilities" in fields else "prior" if "prior" in fields else None
     missing = {"origin", "resolution", "shape"} - set(fields)
     if key is None or missing:
@@ -83,16 +93,23 @@ def load_model(path: str | Path) -> Model:
             f"{path}: not a bff_jax model or prior map "
             f"(lacks {'probabilities' if key is None else ', '.join(sorted(missing))})"
         )
-    grid = Grid(tuple(fields.pop("origin")), float(fields.pop("resolution")), tuple(fields.pop("shape")))
-    probabilities = fields.pop(key)
+    try:
+        grid = Grid(
+            tuple(fields.pop("origin").tolist()), fields.pop("resolution").item(), tuple(fields.pop("shape").tolist())
+        )
+        probabilities = np.asarray(fields.pop(key), np.float64)
+        kind = str(fields.pop("kind", "prior"))
+        provenance = json.loads(str(fields.pop("provenance", fields.pop("source", "{}"))))
+    except (TypeError, ValueError) as err:
+        raise ValueError(f"{path}: malformed model file: {err}") from None
     if probabilities.ndim != 3 or probabilities.shape[:2] != grid.shape:
         raise ValueError(f"{path}: probabilities of shape {probabilities.shape} do not fit the grid {grid.shape}")
+    if not isinstance(provenance, dict):
+        raise ValueError(f"{path}: malformed model file: provenance is not a JSON object")
     check_model(probabilities, name=str(path))
-    kind = str(fields.pop("kind", "prior"))
-    provenance = json.loads(str(fields.pop("provenance", fields.pop("source", "{}"))))
     for name in ("k", "format", "format_version"):
         fields.pop(name, None)
-    return Model(probabilities, grid, kind, provenance, fields)
+    return Model(probabilities.astype(np.float32), grid, kind, provenance, fields)
 
 
 def export_csv(model: Model, path: str | Path) -> Path:

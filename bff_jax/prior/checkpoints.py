@@ -17,6 +17,7 @@ training does not resume from them (`LegacyLayoutError`).
 from __future__ import annotations
 
 import contextlib
+import json
 import logging
 from pathlib import Path
 from typing import Any, Literal
@@ -80,7 +81,35 @@ def step_of(mgr: ocp.CheckpointManager, which: Which) -> int | None:
 
 
 def read_meta(mgr: ocp.CheckpointManager, step: int) -> dict:
-    return mgr.restore(step, args=ocp.args.Composite(meta=ocp.args.JsonRestore()))["meta"]
+    """The JSON metadata of one checkpoint; ValueError naming it when unreadable."""
+    with unreadable_as_value_error(Path(mgr.directory) / str(step)):
+        meta = mgr.restore(step, args=ocp.args.Composite(meta=ocp.args.JsonRestore()))["meta"]
+    if not isinstance(meta, dict) or not isinstance(meta.get("net"), dict):
+        raise ValueError(f"{Path(mgr.directory) / str(step)}: checkpoint metadata without a network configuration")
+    return meta
+
+
+def net_of(meta: dict, where) -> NetConfig:
+    """The NetConfig a checkpoint names; ValueError naming the checkpoint for fields this version does not know."""
+    try:
+        return NetConfig.from_dict(meta["net"])
+    except (TypeError, ValueError) as err:
+        raise ValueError(f"{where}: {err} (made by another version of bff_jax?)") from None
+
+
+@contextlib.contextmanager
+def unreadable_as_value_error(where):
+    """Errors of orbax and TensorStore reading a truncated or corrupted checkpoint, as one ValueError naming it.
+
+    Wraps only calls into orbax, so every error inside is about the files.
+    """
+    try:
+        yield
+    except json.JSONDecodeError as err:
+        raise ValueError(f"{where}: cannot read the checkpoint: its metadata is not valid JSON ({err})") from None
+    except Exception as err:  # orbax and TensorStore raise Exception or ValueError, with long specs
+        first = str(err).splitlines()[0][:200] if str(err) else type(err).__name__
+        raise ValueError(f"{where}: cannot read the checkpoint (truncated or corrupted?): {first}") from None
 
 
 def restore(mgr: ocp.CheckpointManager, step: int, variables_target, train_target=None) -> tuple[Any, Any, dict]:
@@ -88,7 +117,8 @@ def restore(mgr: ocp.CheckpointManager, step: int, variables_target, train_targe
     args = {"variables": ocp.args.StandardRestore(variables_target), "meta": ocp.args.JsonRestore()}
     if train_target is not None:
         args["train"] = ocp.args.StandardRestore(train_target)
-    restored = mgr.restore(step, args=ocp.args.Composite(**args))
+    with unreadable_as_value_error(Path(mgr.directory) / str(step)):
+        restored = mgr.restore(step, args=ocp.args.Composite(**args))
     return restored["variables"], restored.get("train") if train_target is not None else None, restored["meta"]
 
 
@@ -145,7 +175,8 @@ def read_legacy(folder: Path, target_for=None) -> tuple[int, dict, Any]:
             raise ValueError(f"{folder}: holds no complete checkpoint")
         meta = read_meta(mgr, epoch)
         target = None if target_for is None else target_for(meta)
-        state = mgr.restore(epoch, args=ocp.args.Composite(state=ocp.args.StandardRestore(target)))["state"]
+        with unreadable_as_value_error(folder / str(epoch)):
+            state = mgr.restore(epoch, args=ocp.args.Composite(state=ocp.args.StandardRestore(target)))["state"]
     finally:
         mgr.close()
     return epoch, meta, state

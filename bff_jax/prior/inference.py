@@ -76,7 +76,7 @@ def load_variables(
         if step is None:
             raise ValueError(f"{directory}: holds no complete checkpoint")
         meta = checkpoints.read_meta(mgr, step)
-        saved = NetConfig.from_dict(meta["net"])
+        saved = checkpoints.net_of(meta, directory / str(step))
         if net is not None:
             checkpoints.check_net(meta, net, str(directory / str(step)))
         target = abstract_variables(saved)
@@ -92,7 +92,7 @@ def _load_legacy(given: Path, directory: Path, net: NetConfig | None, which: Whi
     )
     epoch, meta, state = checkpoints.read_legacy(folder)
     where = str(folder / str(epoch))
-    saved = NetConfig.from_dict(meta["net"])
+    saved = checkpoints.net_of(meta, where)
     if net is not None:
         checkpoints.check_net(meta, net, where)
     variables = {"params": state["params"], "batch_stats": state["batch_stats"]}

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from bff_jax._system import available_bytes
 from bff_jax.grid import Grid
 from bff_jax.io.maps import OccupancyMap
 
@@ -54,6 +55,7 @@ def windows_at(occupancy: OccupancyMap, x, y, scale: int, size: int = 64, unknow
     span = size * scale
     res = occupancy.resolution
     ox, oy = occupancy.origin
+    _check_memory(occupancy, x.size, size, scale)
     # Top-left (lowest row, col) map pixel of each crop, in map pixels.
     col0 = np.round((x - ox) / res - span / 2).astype(np.int64)
     row0 = np.round((y - oy) / res - span / 2).astype(np.int64)
@@ -77,6 +79,26 @@ def windows_at(occupancy: OccupancyMap, x, y, scale: int, size: int = 64, unknow
             idx = np.arange(size)
             out[sel, :, :, 0] = coarse[r[:, None, None] + idx[None, :, None], c[:, None, None] + idx[None, None, :]]
     return out
+
+
+def _check_memory(occupancy: OccupancyMap, n: int, size: int, scale: int) -> None:
+    """ValueError, with the figure, when the windows would need more than half the available memory.
+
+    The map is padded by a window's span on every side and box-filtered once
+    per crop phase, so the float32 arrays are the padded map, one coarse copy
+    of it and the windows themselves.
+    """
+    rows, cols = occupancy.grid.shape
+    pad = 2 * (size * scale + scale)
+    padded = (rows + pad) * (cols + pad) * 4
+    needed = 2 * padded + n * size * size * 4
+    available = available_bytes()
+    if needed > available / 2:
+        raise ValueError(
+            f"windows of {size} px at {scale} map pixels each ({size * scale * occupancy.resolution:g} m) over a "
+            f"{rows} x {cols} px map need about {needed / 1e9:.1f} GB, more than half of the {available / 1e9:.1f} GB "
+            "available; use a coarser input resolution or crop the map"
+        )
 
 
 def training_pairs(
