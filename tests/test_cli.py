@@ -2,6 +2,10 @@
 
 import csv
 import shlex
+import signal
+import subprocess
+import sys
+import textwrap
 
 import numpy as np
 import pytest
@@ -133,3 +137,28 @@ def test_model_file_round_trip(tmp_path):
     inflated = save_model(tmp_path / "inflated.npz", p * 1.5, grid, "posterior", {})
     with pytest.raises(ValueError, match=r"inflated\.npz: 6 of 6 cells are neither all zero"):
         load_model(inflated)
+
+
+def test_sigterm_during_a_write_leaves_nothing_behind(prior_file, tmp_path):
+    """bff export killed (SIGTERM) while it writes: no output and no temporary; a SIGKILL leftover goes next time."""
+    out = tmp_path / "slow.csv"
+    script = textwrap.dedent(f"""
+        import time, numpy as np
+        from bff_jax.app import cli
+        write = np.savetxt
+        def slow(*args, **kwargs):
+            write(*args, **kwargs)
+            print("writing", flush=True)
+            time.sleep(30)
+        np.savetxt = slow
+        cli.main(["export", {str(prior_file)!r}, "--out", {str(out)!r}])
+        """)
+    with subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, text=True) as proc:
+        assert proc.stdout.readline().strip() == "writing"
+        assert list(tmp_path.glob(".slow.csv.*.tmp"))  # the temporary exists while the write is under way
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(timeout=30) == 128 + signal.SIGTERM
+    assert not out.exists() and not list(tmp_path.glob(".slow.csv.*.tmp"))
+    (tmp_path / ".slow.csv.abc123.tmp").write_text("left by a killed process")
+    assert bff(f"export {prior_file} --out {out}") == 0
+    assert out.exists() and not list(tmp_path.glob(".slow.csv.*.tmp"))

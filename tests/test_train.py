@@ -201,8 +201,13 @@ def test_convert_legacy_gives_the_same_network(legacy_run, straight, tmp_path):
     assert leaves_equal(jax.device_get(resumed.state), jax.device_get(straight.state))  # 4 of 4 epochs: nothing to do
 
 
+# TensorStore reads still pending when orbax gives up on a truncated file call back into orbax's closed
+# event loop ("Event loop is closed", reported as unraisable); they are waited for and let through here.
+@pytest.mark.filterwarnings("ignore::pytest.PytestUnraisableExceptionWarning")
 def test_corrupted_or_foreign_checkpoints_are_named(straight, tmp_path):
+    import gc
     import shutil
+    import time
 
     run = tmp_path / "run"
     shutil.copytree(straight.run_dir, run)
@@ -223,3 +228,5 @@ def test_corrupted_or_foreign_checkpoints_are_named(straight, tmp_path):
         data.write_bytes(data.read_bytes()[:20])
     with pytest.raises(ValueError, match=r"checkpoints/4: cannot read the checkpoint \(truncated or corrupted\?\)"):
         load_variables(run, which="latest")
+    time.sleep(1.0)
+    gc.collect()

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import signal
 import sys
 from pathlib import Path
 from typing import Literal, get_args
@@ -283,6 +284,11 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _terminate(signum, frame):
+    """SIGTERM as an exception, so that every open atomic write removes its temporary on the way out."""
+    raise SystemExit(128 + signum)
+
+
 def check_outputs(args) -> None:
     """ValueError naming the option unless every output path (--out, --csv) can be written as a file."""
     for option in ("out", "csv"):
@@ -302,6 +308,7 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     if getattr(args, "alpha", None) is not None and args.alpha < 0:
         parser.error("--alpha must be >= 0")
+    previous = signal.signal(signal.SIGTERM, _terminate)  # so that half-written temporaries are removed
     try:
         check_outputs(args)
         result = args.run(args)
@@ -311,6 +318,8 @@ def main(argv=None) -> int:
     except OSError as err:  # a file system error the checks could not foresee (disk full, permissions changed)
         print(f"bff {args.command}: {err.filename or ''}: {err.strerror or err}", file=sys.stderr)
         return 2
+    finally:
+        signal.signal(signal.SIGTERM, previous)
     if isinstance(result, list):
         print("wrote " + ", ".join(str(p) for p in result))
     return 0
