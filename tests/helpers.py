@@ -1,10 +1,14 @@
 """Plain-loop references the vectorized code is checked against."""
 
 import math
+import os
 
 import jax
 import jax.numpy as jnp
 import numpy as np
+
+# On CI (CI=true) the scenes extra and ../shared/data are there: a test that needs them fails rather than skips.
+ON_CI = os.environ.get("CI", "").lower() == "true"
 
 
 def loop_bin(angle, k):

@@ -6,13 +6,18 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import ON_CI
 
 from bff_jax.io import ewap
 
 EWAP = Path(os.environ.get("BFF_EWAP_DIR", Path(__file__).resolve().parents[1].parent / "shared" / "data" / "ewap"))
-needs_data = pytest.mark.skipif(
-    not (EWAP / "seq_eth" / "obsmat.txt").is_file(), reason=f"EWAP data not found at {EWAP} (set BFF_EWAP_DIR)"
-)
+FOUND = (EWAP / "seq_eth" / "obsmat.txt").is_file()
+# Skipped without the data, except on CI, which has ../shared: there the tests run and fail.
+needs_data = pytest.mark.skipif(not FOUND and not ON_CI, reason=f"EWAP data not found at {EWAP} (set BFF_EWAP_DIR)")
+
+
+def test_the_data_is_there_on_ci():
+    assert FOUND or not ON_CI, f"CI=true but the EWAP data is not at {EWAP}"
 
 
 @pytest.fixture(scope="module")

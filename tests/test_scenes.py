@@ -2,15 +2,20 @@
 
 import numpy as np
 import pytest
+from helpers import ON_CI
 
-shapely = pytest.importorskip("shapely", reason="scenes extra not installed (make scenes-deps)")
-pytest.importorskip("jupedsim", reason="jupedsim not installed: run `make scenes-deps` (CI does)")
+if ON_CI:  # CI installs the scenes extra: missing, it is a failure, not a skip
+    import jupedsim  # noqa: F401
+    import shapely
+else:
+    shapely = pytest.importorskip("shapely", reason="scenes extra not installed (make scenes-deps)")
+    pytest.importorskip("jupedsim", reason="jupedsim not installed: run `make scenes-deps` (CI does)")
 
-from shapely.geometry import Point  # noqa: E402
+from shapely.geometry import Point
 
-from bff_jax.app import make_scenes  # noqa: E402
-from bff_jax.io import datasets  # noqa: E402
-from bff_jax.scenes import build, plans  # noqa: E402
+from bff_jax.app import make_scenes
+from bff_jax.io import datasets
+from bff_jax.scenes import build, plans
 
 pytestmark = pytest.mark.slow
 
