@@ -3,7 +3,7 @@ from math import lgamma
 import numpy as np
 import pytest
 
-from bff_jax import Grid, likelihood_curves
+from bff_jax import Grid, likelihood_curves, transition_counts
 from bff_jax.alpha import (
     dirichlet_multinomial_log_marginal,
     entropy_feature,
@@ -84,3 +84,30 @@ def test_curves_with_fitted_alpha(rng):
     np.testing.assert_array_equal(fixed.alphas["BFF(uniform)"], 5.0)
     # Sharp flows: the fitted alpha is small and tracks the data faster than alpha = 5.
     assert curves.values["BFF(uniform)"][1] > fixed.values["BFF(uniform)"][1]
+
+
+def test_newton_refines_between_grid_points(prior):
+    """The fitted alpha is the marginal's maximum to 0.1 %, finer than the 6 % steps of the starting grid.
+
+    (The optimum here, 7.18, is 1.4 % from the nearest grid point, 7.08; float32 sums of lgamma are flat to
+    about 1e-3 at the top, hence 0.1 %.)
+    """
+    rng = np.random.default_rng(7)
+    counts = sample(rng, prior, 7.3, rng.integers(3, 40, len(prior)))
+    fine = np.exp(np.linspace(np.log(0.5), np.log(100.0), 40001))
+    scores = [float(dirichlet_multinomial_log_marginal(prior, counts, a)) for a in fine[::100]]
+    best = fine[::100][int(np.argmax(scores))]
+    window = fine[(fine > best / 1.02) & (fine < best * 1.02)]
+    scores = [float(dirichlet_multinomial_log_marginal(prior, counts, a)) for a in window]
+    assert fit_alpha(prior, counts) == pytest.approx(window[int(np.argmax(scores))], rel=1e-3)
+
+
+def test_fitted_alpha_uses_the_first_n_observations_not_the_evaluation_set(rng):
+    grid = Grid((0.0, 0.0), 1.0, (3, 3))
+    fit_xy = (rng.uniform(0, 3, 2000), rng.uniform(0, 3, 2000), rng.normal(0.0, 0.4, 2000))
+    eval_xy = (rng.uniform(0, 3, 2000), rng.uniform(0, 3, 2000), rng.uniform(-3, 3, 2000))
+    p = np.random.default_rng(3).dirichlet(np.ones(8), grid.shape)
+    curves = likelihood_curves(grid, fit_xy, eval_xy, [0, 500, 2000], {"p": p}, alpha="fit")
+    for t, n in enumerate([500, 2000]):
+        counts = transition_counts(grid, fit_xy[0][:n], fit_xy[1][:n], fit_xy[2][:n])
+        assert curves.alphas["BFF(p)"][t + 1] == pytest.approx(fit_alpha(p, counts), rel=1e-4)

@@ -17,11 +17,12 @@ from bff_jax.likelihood import FF, UNIFORM
 GRID = Grid((0.0, 0.0), 1.0, (5, 7))
 
 
+@pytest.mark.parametrize("k", [4, 8])
 @pytest.mark.parametrize("missing", ["uniform", "skip", "zero"])
-def test_average_likelihood_matches_loop(rng, missing):
+def test_average_likelihood_matches_loop(rng, missing, k):
     x, y, a = random_points(rng, GRID, 400, margin=1.0)
     fit = random_points(rng, GRID, 60, margin=0.0)
-    model = np.asarray(floor_field(transition_counts(GRID, *fit)))
+    model = np.asarray(floor_field(transition_counts(GRID, *fit, k=k)))
     assert (model.sum(-1) == 0).any()  # some cells without a model
     value = average_likelihood(model, GRID, x, y, a, missing=missing)
     assert isinstance(value, float)
@@ -150,3 +151,22 @@ def test_models_that_are_not_distributions_are_refused(rng, row, message):
     assert "(2, 3)" in str(err.value)
     model[2, 3] = 0  # an all-zero row is "no model", which is valid
     assert 0 < average_likelihood(model, GRID, x, y, a) < 1
+
+
+def test_table_percent_is_against_uniform_at_the_same_n():
+    from bff_jax import Curves
+
+    values = {FF: np.array([0.1, 0.3]), UNIFORM: np.array([0.125, 0.2]), "BFF(p)": np.array([0.2, 0.3])}
+    curves = Curves(
+        n=np.array([0, 10]),
+        values=values,
+        upper_bound=0.4,
+        alpha=5.0,
+        missing="uniform",
+        n_eval=10,
+        n_eval_outside=0,
+        n_fit=10,
+        n_fit_outside=0,
+    )
+    assert curves.table(1)["BFF(p)"]["percent"] == pytest.approx(100 * (0.3 - 0.2) / (0.4 - 0.2))
+    assert curves.table(0)["BFF(p)"]["percent"] == pytest.approx(100 * (0.2 - 0.125) / (0.4 - 0.125))
