@@ -3,7 +3,7 @@ VENV ?= .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: demo quick test test-fast lint bench scenes scenes-deps clean
+.PHONY: demo quick test test-fast lint mutants bench scenes scenes-deps clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -29,6 +29,9 @@ lint: $(STAMP)
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/ruff format --check .
 	$(VENV)/bin/mypy
+
+mutants: $(STAMP)
+	$(PY) tests/mutants.py
 
 scenes-deps: $(STAMP)
 	$(PY) -m pip install --quiet -e '.[test,lint,scenes]'

@@ -162,3 +162,29 @@ def test_sigterm_during_a_write_leaves_nothing_behind(prior_file, tmp_path):
     (tmp_path / ".slow.csv.abc123.tmp").write_text("left by a killed process")
     assert bff(f"export {prior_file} --out {out}") == 0
     assert out.exists() and not list(tmp_path.glob(".slow.csv.*.tmp"))
+
+
+def test_cli_numbers_are_the_library_numbers(data, prior_file, tmp_path, capsys):
+    """bff update's posterior and bff evaluate's L, checked against the library on the same inputs."""
+    from bff_jax import average_likelihood, posterior, read_kth_csv, transition_counts
+
+    tracks_file = data / "KTH_track/kth_trajectory_data.csv"
+    prior = load_model(prior_file)
+    tracks = read_kth_csv(tracks_file)
+    counts = np.asarray(transition_counts(prior.grid, tracks.x, tracks.y, tracks.motion_angle))
+    post = tmp_path / "post.npz"
+    assert bff(f"update --prior {prior_file} --tracks {tracks_file} --alpha 3 --out {post}") == 0
+    model = load_model(post)
+    np.testing.assert_allclose(model.probabilities, posterior(prior.probabilities, counts, 3.0), atol=1e-6)
+    np.testing.assert_array_equal(model.arrays["counts"], counts)
+    capsys.readouterr()
+    assert bff(f"evaluate --model {post} --tracks {tracks_file}") == 0
+    printed = float(capsys.readouterr().out.split("average likelihood L = ")[1].split()[0])
+    want = average_likelihood(model.probabilities, model.grid, tracks.x, tracks.y, tracks.motion_angle)
+    assert printed == pytest.approx(want, abs=5e-5) and abs(want - 0.125) > 0.01
+    assert bff(f"export {post} --out {tmp_path / 'post.csv'}") == 0
+    table = np.loadtxt(tmp_path / "post.csv", delimiter=",", skiprows=1)
+    cx, cy = model.grid.cell_centres()
+    keep = model.probabilities.sum(-1) > 0
+    np.testing.assert_allclose(table[:, :2], np.column_stack([cx[keep], cy[keep]]), atol=1e-3)
+    np.testing.assert_allclose(table[:, 2:], model.probabilities[keep], atol=1e-6)
