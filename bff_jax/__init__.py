@@ -1,13 +1,14 @@
 """Bayesian Floor Field maps of dynamics in JAX.
 
 The names here are the numerical core (grid, direction bins, counts, the
-Dirichlet posterior, the metric and its curves) and the readers of
+Dirichlet posterior and the `DirichletMap` pytree, the metric and its curves) and the readers of
 `bff_jax.io`. The prior network is in `bff_jax.prior` (flax, optax, orbax),
 the experiments, figures and the `bff` command in `bff_jax.app`; importing
 this package loads neither.
 """
 
 from bff_jax.directions import bin_centres, bin_vectors, direction_bins
+from bff_jax.dirichlet import DEFAULT_ALPHA, DirichletMap
 from bff_jax.floor_field import count_outside, cumulative_counts, floor_field, transition_counts
 from bff_jax.grid import Grid
 from bff_jax.io.maps import OccupancyMap, read_ros_map, write_ros_map
@@ -36,7 +37,9 @@ from bff_jax.streaming import StreamedCounts, stream_counts, stream_curves
 from bff_jax.trajectories import motion_angles_from_positions, speeds_from_positions
 
 __all__ = [
+    "DEFAULT_ALPHA",
     "Curves",
+    "DirichletMap",
     "Grid",
     "LikelihoodReport",
     "OccupancyMap",

@@ -26,17 +26,29 @@ def check_prior(prior, name: str = "prior") -> None:
     if p.ndim < 1 or p.shape[-1] < 1:
         raise ValueError(f"{name}: expected shape (..., k), got {p.shape}")
     if not np.all(np.isfinite(p)):
-        raise ValueError(f"{name}: {int((~np.isfinite(p)).sum())} entries are NaN or infinite")
+        raise ValueError(
+            f"{name}: {int((~np.isfinite(p)).sum())} entries are NaN or infinite{_first((~np.isfinite(p)).any(-1))}"
+        )
     if np.any(p < 0):
-        raise ValueError(f"{name}: {int((p < 0).sum())} entries are negative (min {p.min():.3g})")
+        raise ValueError(
+            f"{name}: {int((p < 0).sum())} entries are negative (min {p.min():.3g}){_first((p < 0).any(-1))}"
+        )
     sums = p.sum(axis=-1)
     bad = np.abs(sums - 1.0) > PRIOR_SUM_ATOL
     if np.any(bad):
         worst = sums.flat[np.argmax(np.abs(sums - 1.0))]
         raise ValueError(
             f"{name}: {int(bad.sum())} of {bad.size} rows do not sum to 1 "
-            f"(within {PRIOR_SUM_ATOL}); worst sums to {worst:.6g}"
+            f"(within {PRIOR_SUM_ATOL}); worst sums to {worst:.6g}{_first(bad)}"
         )
+
+
+def _first(bad_cells) -> str:
+    """ "; the first at cell (r, c)" for a boolean array over the cell axes (...), "" without cell axes."""
+    bad_cells = np.asarray(bad_cells)
+    if bad_cells.ndim == 0:
+        return ""
+    return f"; the first at cell {tuple(int(i) for i in np.argwhere(bad_cells)[0])}"
 
 
 def check_model(model, name: str = "model") -> None:

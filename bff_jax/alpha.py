@@ -15,12 +15,12 @@ from bff_jax.posterior import dirichlet_posterior_mean
 LOG_ALPHA_GRID = jnp.linspace(np.log(1e-2), np.log(1e4), 241)
 
 
-def dirichlet_multinomial_log_marginal(prior, counts, alpha):
-    """log p(sequence of observations | alpha * prior) summed over cells.
+def dirichlet_multinomial_log_marginals(prior, counts, alpha):
+    """(...,) log p(sequence of observations in the cell | alpha * prior), per cell.
 
-    For each cell: lgamma(alpha) - lgamma(N + alpha)
-    + sum_i [lgamma(q_i + alpha p_i) - lgamma(alpha p_i)] (the probability of
-    the observed sequence; the multinomial coefficient does not depend on alpha).
+    lgamma(alpha) - lgamma(N + alpha) + sum_i [lgamma(q_i + alpha p_i) - lgamma(alpha p_i)]
+    (the probability of the observed sequence; the multinomial coefficient
+    does not depend on alpha).
 
     Args:
       prior: (..., k) probabilities (entries > 0 where counts > 0).
@@ -33,7 +33,12 @@ def dirichlet_multinomial_log_marginal(prior, counts, alpha):
     a = alpha[..., None] * prior
     n = counts.sum(-1)
     per_bin = jnp.where(counts > 0, gammaln(counts + a) - gammaln(jnp.where(counts > 0, a, 1.0)), 0.0)
-    return jnp.sum(gammaln(alpha) - gammaln(n + alpha) + per_bin.sum(-1))
+    return gammaln(alpha) - gammaln(n + alpha) + per_bin.sum(-1)
+
+
+def dirichlet_multinomial_log_marginal(prior, counts, alpha):
+    """The sum over cells of `dirichlet_multinomial_log_marginals`: what empirical Bayes maximises."""
+    return jnp.sum(dirichlet_multinomial_log_marginals(prior, counts, alpha))
 
 
 @jax.jit

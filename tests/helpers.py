@@ -11,6 +11,15 @@ import numpy as np
 ON_CI = os.environ.get("CI", "").lower() == "true"
 
 
+def assert_trees_close(a, b, rtol=0.0, atol=0.0, what="tree"):
+    """Same structure (keys, nesting, leaf count) and every pair of leaves equal within rtol/atol."""
+    ta, tb = jax.tree_util.tree_structure(a), jax.tree_util.tree_structure(b)
+    assert ta == tb, f"{what}: structures differ: {ta} vs {tb}"
+    pairs = zip(jax.tree_util.tree_leaves_with_path(a), jax.tree_util.tree_leaves(b), strict=True)
+    for (path, x), y in pairs:
+        np.testing.assert_allclose(x, y, rtol=rtol, atol=atol, err_msg=f"{what} {jax.tree_util.keystr(path)}")
+
+
 def loop_bin(angle, k):
     width = 2 * math.pi / k
     return int(math.floor(((angle % (2 * math.pi)) + width / 2) / width)) % k
@@ -25,7 +34,7 @@ def loop_cell(grid, x, y):
 
 def loop_counts(grid, x, y, a, k):
     q = np.zeros((*grid.shape, k), np.int64)
-    for xi, yi, ai in zip(x, y, a):
+    for xi, yi, ai in zip(x, y, a, strict=True):
         cell = loop_cell(grid, xi, yi)
         if cell is not None:
             q[cell[0], cell[1], loop_bin(ai, k)] += 1
@@ -35,7 +44,7 @@ def loop_counts(grid, x, y, a, k):
 def loop_likelihood(model, grid, x, y, a, missing="uniform"):
     k = model.shape[-1]
     total, n = 0.0, 0
-    for xi, yi, ai in zip(x, y, a):
+    for xi, yi, ai in zip(x, y, a, strict=True):
         cell = loop_cell(grid, xi, yi)
         if cell is None or model[cell].sum() == 0:
             if missing == "skip":

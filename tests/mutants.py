@@ -19,9 +19,27 @@ ROOT = Path(__file__).resolve().parents[1]
 MUTANTS = {
     "update writes the prior": (
         "bff_jax/app/cli.py",
-        "post = np.asarray(posterior(prior.probabilities, counts, alpha))",
-        "post = np.asarray(prior.probabilities)",
+        "updated = model.dirichlet.update(counts)",
+        "updated = model.dirichlet",
         ["tests/test_cli.py"],
+    ),
+    "an update forgets the counts already in": (
+        "bff_jax/dirichlet.py",
+        "counts=self.counts + jnp.asarray(counts)",
+        "counts=jnp.asarray(counts)",
+        ["tests/test_dirichlet.py"],
+    ),
+    "--fit-alpha fits on the new counts only": (
+        "bff_jax/app/cli.py",
+        "fit_alpha(updated.prior, updated.counts)",
+        "fit_alpha(updated.prior, counts)",
+        ["tests/test_cli.py"],
+    ),
+    "old posteriors load without their counts": (
+        "bff_jax/io/model_file.py",
+        "dirichlet = DirichletMap.create(prior, alpha, counts)",
+        "dirichlet = DirichletMap.create(prior, alpha)",
+        ["tests/test_model_file.py"],
     ),
     "evaluate prints uniform's L": (
         "bff_jax/app/cli.py",

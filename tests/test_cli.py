@@ -12,7 +12,7 @@ import pytest
 
 from bff_jax import Grid, testing
 from bff_jax.app import cli, rundir
-from bff_jax.io.model_file import load_model, save_model
+from bff_jax.io.model_file import load_model
 
 pytestmark = pytest.mark.slow
 
@@ -47,7 +47,8 @@ def test_prior(prior_file):
         assert (prior_file.parent / name).stat().st_size > 0
     with open(prior_file.with_suffix(".csv")) as f:
         rows = list(csv.reader(f))
-    assert rows[0] == ["x", "y", *(f"p{i}" for i in range(8))] and len(rows) == 16 * 20 + 1
+    assert rows[0] == ["x", "y", "n", *(f"p{i}" for i in range(8))] and len(rows) == 16 * 20 + 1
+    assert model.n_observations == 0 and float(model.dirichlet.alpha) == 5.0
 
 
 @pytest.mark.parametrize("alpha_args", ["--alpha 5", "--fit-alpha"])
@@ -56,9 +57,9 @@ def test_update_evaluate_plot_export(data, prior_file, tmp_path, capsys, alpha_a
     post = tmp_path / "post.npz"
     assert bff(f"update --prior {prior_file} --tracks {tracks} {alpha_args} --out {post} --png --map {kth_map}") == 0
     model = load_model(post)
-    assert model.kind == "posterior"
-    assert set(model.arrays) >= {"prior", "counts", "alpha", "variance", "entropy", "information_gain"}
-    assert model.provenance["alpha_fitted"] == (alpha_args == "--fit-alpha")
+    assert model.kind == "posterior" and model.cells.keys() == {"computed"}
+    np.testing.assert_array_equal(model.dirichlet.prior, load_model(prior_file).dirichlet.prior)
+    assert model.provenance["updates"][-1]["alpha_fitted"] == (alpha_args == "--fit-alpha")
     assert (tmp_path / "post_uncertainty.png").stat().st_size > 0
     capsys.readouterr()
     assert bff(f"evaluate --model {post} --tracks {tracks}") == 0
@@ -66,7 +67,7 @@ def test_update_evaluate_plot_export(data, prior_file, tmp_path, capsys, alpha_a
     assert "average likelihood L =" in out and "| post.npz |" in out
     assert bff(f"plot {post} --map {kth_map} --out {tmp_path / 'f.png'}") == 0
     assert bff(f"export {post} --out {tmp_path / 'post.csv'}") == 0
-    assert (tmp_path / "f.png").stat().st_size > 0 and (tmp_path / "post.csv").read_text().startswith("x,y,p0")
+    assert (tmp_path / "f.png").stat().st_size > 0 and (tmp_path / "post.csv").read_text().startswith("x,y,n,p0")
 
 
 def test_help_for_each_command(capsys):
@@ -126,19 +127,6 @@ def test_error_paths(data, prior_file, tmp_path, capsys):
     assert not out.exists() and not prior_out.exists()
 
 
-def test_model_file_round_trip(tmp_path):
-    grid = Grid((1.0, 2.0), 0.5, (2, 3))
-    p = np.full((2, 3, 8), 1 / 8)
-    path = save_model(tmp_path / "m.npz", p, grid, "posterior", {"a": 1}, counts=np.ones((2, 3, 8)))
-    m = load_model(path)
-    assert m.grid == grid and m.provenance == {"a": 1} and m.arrays["counts"].shape == (2, 3, 8)
-    with pytest.raises(ValueError, match="do not match grid"):
-        save_model(tmp_path / "x.npz", p[:1], grid, "prior", {})
-    inflated = save_model(tmp_path / "inflated.npz", p * 1.5, grid, "posterior", {})
-    with pytest.raises(ValueError, match=r"inflated\.npz: 6 of 6 cells are neither all zero"):
-        load_model(inflated)
-
-
 def test_sigterm_during_a_write_leaves_nothing_behind(prior_file, tmp_path):
     """bff export killed (SIGTERM) while it writes: no output and no temporary; a SIGKILL leftover goes next time."""
     out = tmp_path / "slow.csv"
@@ -176,7 +164,7 @@ def test_cli_numbers_are_the_library_numbers(data, prior_file, tmp_path, capsys)
     assert bff(f"update --prior {prior_file} --tracks {tracks_file} --alpha 3 --out {post}") == 0
     model = load_model(post)
     np.testing.assert_allclose(model.probabilities, posterior(prior.probabilities, counts, 3.0), atol=1e-6)
-    np.testing.assert_array_equal(model.arrays["counts"], counts)
+    np.testing.assert_array_equal(model.dirichlet.counts, counts)
     capsys.readouterr()
     assert bff(f"evaluate --model {post} --tracks {tracks_file}") == 0
     printed = float(capsys.readouterr().out.split("average likelihood L = ")[1].split()[0])
@@ -185,6 +173,173 @@ def test_cli_numbers_are_the_library_numbers(data, prior_file, tmp_path, capsys)
     assert bff(f"export {post} --out {tmp_path / 'post.csv'}") == 0
     table = np.loadtxt(tmp_path / "post.csv", delimiter=",", skiprows=1)
     cx, cy = model.grid.cell_centres()
-    keep = model.probabilities.sum(-1) > 0
-    np.testing.assert_allclose(table[:, :2], np.column_stack([cx[keep], cy[keep]]), atol=1e-3)
-    np.testing.assert_allclose(table[:, 2:], model.probabilities[keep], atol=1e-6)
+    np.testing.assert_allclose(table[:, :2], np.column_stack([cx.ravel(), cy.ravel()]), atol=1e-3)
+    np.testing.assert_array_equal(table[:, 2], counts.sum(-1).ravel())
+    np.testing.assert_allclose(table[:, 3:], model.probabilities.reshape(-1, 8), atol=1e-6)
+
+
+@pytest.fixture(scope="module")
+def days(data, tmp_path_factory):
+    """The KTH tracks as two "days" (first and second half) and as one file with both, curated CSV in m."""
+    from bff_jax import read_kth_csv, write_curated_csv
+
+    folder = tmp_path_factory.mktemp("days")
+    tracks = read_kth_csv(data / "KTH_track/kth_trajectory_data.csv")
+    half = len(tracks) // 2
+    files = {name: folder / f"{name}.csv" for name in ("day1", "day2", "both")}
+    for name, part in (("day1", tracks[:half]), ("day2", tracks[half:]), ("both", tracks)):
+        write_curated_csv(part, files[name])
+    return tracks, files
+
+
+def test_sequential_updates_are_one_update(prior_file, days, tmp_path, capsys):
+    """Day 1 then day 2 gives the map one update with both days gives: counts add up, alpha stays."""
+    _, files = days
+    p1, p2, p12 = tmp_path / "p1.npz", tmp_path / "p2.npz", tmp_path / "p12.npz"
+    capsys.readouterr()
+    assert bff(f"update --prior {prior_file} --tracks {files['day1']} --alpha 3 --out {p1}") == 0
+    assert f"{prior_file}: a prior, alpha 5" in capsys.readouterr().out
+    assert bff(f"update --prior {p1} --tracks {files['day2']} --out {p2}") == 0
+    first = load_model(p1).n_observations
+    out = capsys.readouterr().out
+    assert f"a posterior with {first:,} observations already in, alpha 3" in out and f"kept from {p1}" in out
+    assert bff(f"update --prior {prior_file} --tracks {files['both']} --alpha 3 --out {p12}") == 0
+    two, one = load_model(p2), load_model(p12)
+    assert 0 < first < two.n_observations == one.n_observations
+    np.testing.assert_array_equal(two.dirichlet.counts, one.dirichlet.counts)
+    np.testing.assert_allclose(two.probabilities, one.probabilities, atol=1e-6)
+    assert len(two.provenance["updates"]) == 2 and len(one.provenance["updates"]) == 1
+    capsys.readouterr()
+    scores = []
+    for model in (p2, p12):
+        assert bff(f"evaluate --model {model} --tracks {files['both']}") == 0
+        scores.append(capsys.readouterr().out.split("L = ")[1].split()[0])
+    assert scores[0] == scores[1]
+
+
+def test_fit_alpha_refits_on_all_counts(prior_file, days, tmp_path, capsys):
+    from bff_jax.alpha import fit_alpha
+
+    _, files = days
+    p1, p2 = tmp_path / "p1.npz", tmp_path / "p2.npz"
+    assert bff(f"update --prior {prior_file} --tracks {files['day1']} --fit-alpha --out {p1}") == 0
+    capsys.readouterr()
+    assert bff(f"update --prior {p1} --tracks {files['day2']} --fit-alpha --out {p2}") == 0
+    model = load_model(p2)
+    want = fit_alpha(model.dirichlet.prior, model.dirichlet.counts)
+    assert float(model.dirichlet.alpha) == pytest.approx(want, rel=1e-5)
+    assert float(load_model(p1).dirichlet.alpha) != pytest.approx(want, rel=1e-3)  # day 1 alone fits another
+    assert f"refitted by empirical Bayes on all {model.n_observations:,} observations" in capsys.readouterr().out
+
+
+def test_track_formats_and_units_give_the_same_counts(prior_file, days, tmp_path):
+    """The same tracks as curated CSV in m, in mm (--length-unit), with degrees (--angle-unit) and in the ATC
+    raw format (--format atc-raw, mm): the posterior's counts are the library's counts of the tracks in m."""
+    from bff_jax import transition_counts, write_curated_csv
+
+    tracks, files = days
+    prior = load_model(prior_file)
+    want = np.asarray(transition_counts(prior.grid, tracks.x, tracks.y, tracks.motion_angle))
+    mm = tmp_path / "mm.csv"
+    write_curated_csv(tracks, mm, length_unit="mm")
+    raw = tmp_path / "raw.csv"
+    rows = np.column_stack(
+        [
+            tracks.time,
+            tracks.person_id,
+            tracks.x * 1000,
+            tracks.y * 1000,
+            np.zeros(len(tracks)),
+            tracks.velocity * 1000,
+            tracks.motion_angle,
+            np.zeros(len(tracks)),
+        ]
+    )
+    np.savetxt(raw, rows, delimiter=",", fmt=["%.3f", "%d", "%.6f", "%.6f", "%.1f", "%.6f", "%.9f", "%.1f"])
+    deg = tmp_path / "deg.csv"
+    lines = files["both"].read_text().splitlines()
+    column = lines[0].split(",").index("motion_angle")
+    cells = [line.split(",") for line in lines[1:]]
+    for c in cells:
+        c[column] = repr(float(np.degrees(float(c[column]))))
+    deg.write_text("\n".join([lines[0], *(",".join(c) for c in cells)]) + "\n")
+    for i, options in enumerate(
+        (
+            f"--tracks {files['both']}",
+            f"--tracks {mm} --length-unit mm",
+            f"--tracks {raw} --format atc-raw",
+            f"--tracks {deg} --angle-unit deg",
+        )
+    ):
+        out = tmp_path / f"post{i}.npz"
+        assert bff(f"update --prior {prior_file} {options} --out {out}") == 0, options
+        np.testing.assert_array_equal(load_model(out).dirichlet.counts, want, err_msg=options)
+    assert bff(f"update --prior {prior_file} --tracks {mm} --out {tmp_path / 'wrong.npz'}") == 2  # mm read as m
+
+
+def test_prior_options_are_the_library_prior(data, prior_file, tmp_path):
+    """--origin, --cell, --cells free and --unknown give what prior_map_from_checkpoint gives for them."""
+    from bff_jax import OccupancyMap, read_ros_map, write_ros_map
+    from bff_jax.prior.prior_maps import prior_map_from_checkpoint
+
+    kth = read_ros_map(data / "KTH_track/map.yaml")
+    values = kth.values.copy()
+    values[: values.shape[0] // 2][values[: values.shape[0] // 2] == 100] = -1  # half the walls unknown
+    kth_map = write_ros_map(OccupancyMap(values, kth.grid), tmp_path / "unknown.yaml")
+    occupancy = read_ros_map(kth_map)
+    assert (occupancy.values == -1).any()
+    ox, oy = occupancy.origin
+    out = tmp_path / "p.npz"
+    command = f"prior --map {kth_map} --checkpoint {PRIORS} --resolution 1.0 --out {out}"
+    assert bff(f"{command} --origin={ox + 1.5},{oy + 2} --cell 2 --cells free --unknown 0.5") == 0
+    model = load_model(out)
+    _, x1, _, y1 = occupancy.grid.extent
+    grid = Grid.covering(ox + 1.5, oy + 2, x1, y1, 2.0)
+    want = prior_map_from_checkpoint(PRIORS, occupancy, grid, 1.0, cells="free", unknown=0.5)
+    assert model.grid == grid and model.grid.origin == (ox + 1.5, oy + 2)
+    np.testing.assert_allclose(model.dirichlet.prior, want.prior, atol=1e-6)
+    np.testing.assert_array_equal(model.cells["computed"], want.computed)
+    assert not want.computed.all() and want.computed.any()  # "free" skipped some cells and computed others
+    default = prior_map_from_checkpoint(PRIORS, occupancy, grid, 1.0, cells="free")
+    assert np.abs(default.prior - want.prior).max() > 1e-3  # --unknown made a difference
+
+
+def test_outputs_are_checked_before_anything_is_written(data, prior_file, tmp_path, capsys):
+    tracks = data / "KTH_track/kth_trajectory_data.csv"
+    out = tmp_path / "post.npz"
+    for extra, message in (
+        (f"--csv {out}", f"--csv {out}: is also --out"),
+        (f"--csv {tracks}", f"--csv {tracks}: is also --tracks"),
+        ("--png", "--png " + str(tmp_path / "post.png") + ": is a folder"),
+    ):
+        (tmp_path / "post.png").mkdir(exist_ok=True)
+        assert bff(f"update --prior {prior_file} --tracks {tracks} --out {out} {extra}") == 2, extra
+        assert message in capsys.readouterr().err, extra
+        assert not out.exists()
+    before = prior_file.read_bytes()
+    in_place = tmp_path / "in_place.npz"
+    in_place.write_bytes(before)
+    assert bff(f"update --prior {in_place} --tracks {tracks} --out {in_place}") == 0  # read first, then replaced
+    assert load_model(in_place).kind == "posterior" and prior_file.read_bytes() == before
+
+
+def test_a_failure_after_the_first_write_removes_what_was_written(data, prior_file, tmp_path, monkeypatch, capsys):
+    """The model is written, then a figure fails: the command exits 2 and leaves no output at all."""
+    from bff_jax.app import plots
+
+    tracks, kth_map = data / "KTH_track/kth_trajectory_data.csv", data / "KTH_track/map.yaml"
+    save = plots.save_figure
+
+    def fail_on_uncertainty(fig, path):
+        if "uncertainty" in str(path):
+            raise ValueError(f"{path}: cannot draw")
+        return save(fig, path)
+
+    monkeypatch.setattr(plots, "save_figure", fail_on_uncertainty)
+    out = tmp_path / "post.npz"
+    kept = tmp_path / "post.csv"
+    kept.write_text("an older export the failing command never reached\n")
+    assert bff(f"update --prior {prior_file} --tracks {tracks} --out {out} --png --map {kth_map} --csv {kept}") == 2
+    assert "cannot draw" in capsys.readouterr().err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["post.csv"]  # post.npz and post.png removed
+    assert kept.read_text().startswith("an older export")

@@ -2,6 +2,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from helpers import assert_trees_close
 from jax import lax
 
 from bff_jax.prior.conv import conv_general_dilated_for, conv_same, flax_conv_same
@@ -21,7 +22,7 @@ def test_values_and_gradients_match_lax(kernel, rng):
     ref, ref_vjp = jax.vjp(reference, x, w)
     assert out.shape == (2, 7, 6, 3) and out.dtype == jnp.float32
     np.testing.assert_allclose(out, ref, rtol=1e-5, atol=1e-5)
-    for got, want in zip(vjp(dy), ref_vjp(dy)):
+    for got, want in zip(vjp(dy), ref_vjp(dy), strict=True):
         assert got.shape == want.shape and got.dtype == want.dtype
         np.testing.assert_allclose(got, want, rtol=1e-4, atol=1e-4)
 
@@ -89,9 +90,7 @@ def test_kernel_gradient_choices_give_the_same_gradients(rng):
     (cpu, cpu_convs), (xla, xla_convs) = grads("cpu"), grads("xla")
     # Every convolution of the network follows the choice: all 7 custom with "cpu", none with "xla".
     assert cpu_convs == (7, 7) and xla_convs == (0, 7)
-    assert jax.tree_util.tree_structure(cpu) == jax.tree_util.tree_structure(xla)
-    for a, b in zip(jax.tree_util.tree_leaves(cpu), jax.tree_util.tree_leaves(xla)):
-        np.testing.assert_allclose(a, b, rtol=1e-4, atol=1e-6)
+    assert_trees_close(cpu, xla, rtol=1e-4, atol=1e-6, what="gradients")
 
 
 def test_auto_follows_the_backend():

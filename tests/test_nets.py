@@ -113,7 +113,7 @@ def with_random_batch_stats(variables, key):
     keys = jax.random.split(key, len(flat))
     stats = [
         0.5 + jax.random.uniform(k, a.shape) if "var" in str(path[-1]) else 0.2 * jax.random.normal(k, a.shape)
-        for (path, a), k in zip(flat, keys)
+        for (path, a), k in zip(flat, keys, strict=True)
     ]
     return {"params": variables["params"], "batch_stats": jax.tree_util.tree_unflatten(tree, stats)}
 

@@ -1,6 +1,7 @@
 import jax
 import numpy as np
 import pytest
+from helpers import assert_trees_close
 
 from bff_jax import Grid, likelihood_curves, parallel, testing
 from bff_jax.prior import inference, prior_maps, train
@@ -18,12 +19,10 @@ def mesh():
 
 def assert_states_close(one, two, stats_rtol=1e-5):
     one, two = jax.device_get(one), jax.device_get(two)
-    for a, b in zip(jax.tree_util.tree_leaves(one.batch_stats), jax.tree_util.tree_leaves(two.batch_stats)):
-        np.testing.assert_allclose(a, b, rtol=stats_rtol, atol=1e-6)  # global batch statistics
+    assert_trees_close(one.batch_stats, two.batch_stats, rtol=stats_rtol, atol=1e-6, what="batch statistics")
     # Adam's first step is lr * g / (|g| + eps): for gradients near eps it amplifies reduction-order
     # rounding, so parameters agree to a tenth of one step (lr = 1e-3) per step, not to float epsilon.
-    for a, b in zip(jax.tree_util.tree_leaves(one.params), jax.tree_util.tree_leaves(two.params)):
-        np.testing.assert_allclose(a, b, atol=1e-4 * max(int(one.step), 1))
+    assert_trees_close(one.params, two.params, atol=1e-4 * max(int(one.step), 1), what="params")
 
 
 def test_sharded_step_equals_single_device(mesh, rng):
@@ -46,7 +45,7 @@ def test_fit_over_a_mesh_equals_one_device(mesh, rng, tmp_path):
     one = train.fit(NET, CONFIG, (windows, targets), None, tmp_path / "one", progress=False)
     two = train.fit(NET, CONFIG, (windows, targets), None, tmp_path / "two", progress=False, mesh=mesh)
     assert two.state.params["Conv_0"]["kernel"].sharding.is_fully_replicated
-    for a, b in zip(one.history, two.history):
+    for a, b in zip(one.history, two.history, strict=True):
         assert a["step"] == b["step"] and a["epoch"] == b["epoch"]
         assert b["train_loss"] == pytest.approx(a["train_loss"], rel=1e-4)
         assert b["val_loss"] == pytest.approx(a["val_loss"], rel=1e-3)

@@ -19,7 +19,9 @@ def test_matches_loop(rng):
 
 def test_exported_at_top_level():
     assert bff_jax.posterior is posterior
-    assert posterior.lower(jnp.ones(8) / 8, jnp.zeros(8), 5.0).compile() is not None
+    compiled = posterior.lower(jnp.ones(8) / 8, jnp.zeros(8), 5.0).compile()
+    q = jnp.arange(8.0)
+    np.testing.assert_allclose(compiled(jnp.ones(8) / 8, q, 5.0), posterior(jnp.ones(8) / 8, q, 5.0), rtol=1e-6)
 
 
 def test_zero_counts_give_prior_and_alpha_zero_gives_floor_field(rng):

@@ -2,8 +2,9 @@ import jax
 import numpy as np
 import pytest
 
-from bff_jax import Grid, OccupancyMap
+from bff_jax import DEFAULT_ALPHA, DirichletMap, Grid, OccupancyMap
 from bff_jax.app import plots
+from bff_jax.io.model_file import MODEL_FORMAT, load_model, save_model
 from bff_jax.prior.inference import make_predict
 from bff_jax.prior.nets import init_variables, tiny_config
 from bff_jax.prior.prior_maps import PriorMap, free_cells, prior_map
@@ -58,6 +59,9 @@ def test_save_load_and_figures(setup, tmp_path):
     path = pm.save(tmp_path / "prior.npz")
     back = PriorMap.load(path)
     np.testing.assert_array_equal(back.prior, pm.prior)
+    np.testing.assert_array_equal(back.computed, pm.computed)
+    model = load_model(path)
+    assert model.kind == "prior" and model.layout == MODEL_FORMAT and float(model.dirichlet.alpha) == DEFAULT_ALPHA
     assert back.grid == grid and back.window_scale == 2 and back.input_resolution == 0.1
     assert back.source["checkpoint"] == "somewhere" and back.source["net"] == NET.to_dict()
     plots.save_figure(plots.directions_figure(pm.prior, grid), tmp_path / "dirs.png")
@@ -67,8 +71,19 @@ def test_save_load_and_figures(setup, tmp_path):
 
 def test_load_rejects_other_files(tmp_path):
     (tmp_path / "x.npz").write_bytes(b"not a zip")
-    with pytest.raises(ValueError, match="not a prior map file"):
+    with pytest.raises(ValueError, match=r"x\.npz: not a model file"):
         PriorMap.load(tmp_path / "x.npz")
     np.savez(tmp_path / "y.npz", prior=np.zeros((2, 2, 8)))
-    with pytest.raises(ValueError, match="lacks"):
+    with pytest.raises(ValueError, match=r"y\.npz: malformed model file: not a bff_jax model or prior map"):
         PriorMap.load(tmp_path / "y.npz")
+
+
+def test_load_rejects_posteriors_and_models_without_the_network_fields(tmp_path):
+    grid = Grid((0.0, 0.0), 1.0, (2, 3))
+    prior = np.full((2, 3, 8), 1 / 8)
+    save_model(tmp_path / "post.npz", DirichletMap.create(prior, 5.0, np.ones((2, 3, 8), np.int32)), grid, {})
+    with pytest.raises(ValueError, match=r"post\.npz: not a prior map of the network \(a posterior with 48"):
+        PriorMap.load(tmp_path / "post.npz")
+    save_model(tmp_path / "bare.npz", DirichletMap.create(prior), grid, {})
+    with pytest.raises(ValueError, match="lacks input_resolution, window_scale, cell_computed"):
+        PriorMap.load(tmp_path / "bare.npz")

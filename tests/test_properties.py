@@ -107,3 +107,33 @@ def test_one_character_of_damage_is_an_error_naming_a_line_or_reads_as_a_plain_r
     tracks = read_curated_csv(path, "m")
     got = np.column_stack([getattr(tracks, c) for c in COLUMNS])
     np.testing.assert_array_equal(got, expected)
+
+
+@st.composite
+def dirichlet_maps(draw):
+    """A random DirichletMap (1 to 3 x 1 to 4 cells, k from 2 to 8, scalar or per-cell alpha) and two count arrays."""
+    from bff_jax import DirichletMap
+
+    rows, cols, k = draw(st.integers(1, 3)), draw(st.integers(1, 4)), draw(st.integers(2, 8))
+    seed = draw(st.integers(0, 2**32 - 1))
+    rng = np.random.default_rng(seed)
+    prior = rng.dirichlet(np.full(k, draw(st.sampled_from([0.1, 1.0, 10.0]))), (rows, cols))
+    prior = np.maximum(prior, 1e-6)
+    prior /= prior.sum(-1, keepdims=True)
+    alpha = draw(st.floats(0.0, 1e4)) if draw(st.booleans()) else rng.uniform(0, 100, (rows, cols))
+    high = draw(st.sampled_from([1, 10, 10**6]))
+    start, a, b = (rng.integers(0, high, (rows, cols, k)).astype(np.int32) for _ in range(3))
+    return DirichletMap.create(prior, alpha, start), a, b
+
+
+@PROPERTY
+@given(case=dirichlet_maps())
+def test_two_updates_are_one_update_with_the_sum(case):
+    m, a, b = case
+    twice, once = m.update(a).update(b), m.update(a + b)
+    np.testing.assert_array_equal(twice.counts, once.counts)
+    assert twice.counts.dtype == once.counts.dtype
+    np.testing.assert_array_equal(twice.prior, once.prior)
+    np.testing.assert_array_equal(twice.alpha, once.alpha)
+    np.testing.assert_allclose(twice.mean(), once.mean(), rtol=1e-6, atol=1e-7)
+    np.testing.assert_allclose(np.asarray(twice.mean()).sum(-1), 1.0, atol=1e-5)

@@ -36,7 +36,12 @@ def straight(data, tmp_path_factory):
 
 
 def leaves_equal(a, b):
-    return all(np.array_equal(x, y) for x, y in zip(jax.tree_util.tree_leaves(a), jax.tree_util.tree_leaves(b)))
+    """Same structure and bitwise the same leaves."""
+    if jax.tree_util.tree_structure(a) != jax.tree_util.tree_structure(b):
+        return False
+    return all(
+        np.array_equal(x, y) for x, y in zip(jax.tree_util.tree_leaves(a), jax.tree_util.tree_leaves(b), strict=True)
+    )
 
 
 def test_one_step_changes_state(data):
@@ -106,7 +111,7 @@ def test_a_run_resumes_with_the_other_kernel_gradient(data, straight, tmp_path):
     train.fit(NET, CONFIG, data, data, tmp_path, progress=False, stop_after_epochs=2, kernel_gradient="xla")
     resumed = train.fit(NET, CONFIG, data, data, tmp_path, progress=False, kernel_gradient="cpu")
     assert [h["epoch"] for h in resumed.history] == [1, 2, 3, 4]
-    for got, want in zip(resumed.history, straight.history):
+    for got, want in zip(resumed.history, straight.history, strict=True):
         assert got["train_loss"] == pytest.approx(want["train_loss"], rel=1e-3)
         assert got["val_loss"] == pytest.approx(want["val_loss"], rel=1e-3)
 

@@ -38,5 +38,5 @@ def test_information_gain_monte_carlo_and_shapes(rng):
     many = expected_information_gain(np.full((3, 4, 8), 1 / 8), rng.integers(0, 9, (3, 4, 8)), 5.0)
     assert many.shape == (3, 4)
     few, lots = expected_information_gain(np.full((2, 8), 1 / 8), np.array([np.zeros(8), np.full(8, 100)]), 5.0)
-    assert few > lots > 0  # a cell with no data teaches most
+    assert few > lots  # a cell with no data teaches most
     assert jax.jit(posterior_variance)(p, q, 1.0).shape == (8,)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
 import os
 import signal
@@ -12,18 +13,19 @@ from typing import Literal, get_args
 
 import numpy as np
 
+from bff_jax._checks import MAX_ALPHA
 from bff_jax.alpha import fit_alpha
 from bff_jax.app import plots
 from bff_jax.app.tables import markdown_table
+from bff_jax.dirichlet import DEFAULT_ALPHA
 from bff_jax.floor_field import floor_field, transition_counts
 from bff_jax.grid import Grid
 from bff_jax.io.maps import read_ros_map
 from bff_jax.io.model_file import export_csv, load_model, save_model
 from bff_jax.io.tracks import ANGLE_UNITS, LENGTH_UNITS, read_atc_raw_csv, read_curated_csv
 from bff_jax.likelihood import MISSING_POLICIES, likelihood_report, percent_of_range
-from bff_jax.posterior import posterior, uniform_prior
+from bff_jax.posterior import uniform_prior
 from bff_jax.prior.prior_maps import CELLS, prior_map_from_checkpoint
-from bff_jax.uncertainty import dirichlet_entropy, expected_information_gain, posterior_variance
 
 TrackFormat = Literal["curated", "atc-raw"]
 TRACK_FORMATS: tuple[str, ...] = get_args(TrackFormat)
@@ -63,6 +65,16 @@ def _box(text: str) -> tuple[float, float, float, float]:
             f"expected four finite numbers 'x_min,y_min,x_max,y_max' in metres, got {text!r}"
         )
     return values
+
+
+def _non_negative(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
+    if not (math.isfinite(value) and 0 <= value <= MAX_ALPHA):
+        raise argparse.ArgumentTypeError(f"must be a number from 0 to {MAX_ALPHA:g}, got {text!r}")
+    return value
 
 
 def _positive(text: str) -> float:
@@ -105,17 +117,7 @@ def cmd_prior(args):
         progress=True,
         source={"map": str(args.map)},
     )
-    save_model(
-        args.out,
-        pm.prior,
-        grid,
-        "prior",
-        pm.source | {"input_resolution": args.resolution},
-        computed=pm.computed,
-        input_resolution=np.array(args.resolution),
-        window_scale=np.array(pm.window_scale),
-    )
-    written = [args.out]
+    written = [pm.save(args.out, alpha=args.alpha)]
     if args.png:
         written += _model_pngs(pm.prior, grid, occupancy, Path(args.out), f"prior, {args.resolution:g} m/px")
     if args.csv:
@@ -133,52 +135,59 @@ def _model_pngs(probabilities, grid, occupancy, out: Path, title: str) -> list[P
     return [arrows, dirs]
 
 
+def _alpha_text(alpha) -> str:
+    a = np.asarray(alpha)
+    return f"{float(a):.4g}" if a.ndim == 0 else f"per cell {float(a.min()):.4g} to {float(a.max()):.4g}"
+
+
 def cmd_update(args):
-    prior = load_model(args.prior)
+    model = load_model(args.prior)
     tracks = _read_tracks(args)
     occupancy = read_ros_map(args.map) if args.png and args.map else None  # read before anything is written
-    counts = np.asarray(transition_counts(prior.grid, tracks.x, tracks.y, tracks.motion_angle, prior.k))
+    before = model.n_observations
+    origin = "a prior" if before == 0 else f"a posterior with {before:,} observations already in"
+    print(f"{args.prior}: {origin}, alpha {_alpha_text(model.dirichlet.alpha)}")
+    counts = np.asarray(transition_counts(model.grid, tracks.x, tracks.y, tracks.motion_angle, model.k))
     n_inside = int(counts.sum())
     if n_inside == 0:
-        raise ValueError(f"{args.tracks}: none of its {len(tracks)} observations lies on the prior's grid {prior.grid}")
-    alpha = fit_alpha(prior.probabilities, counts) if args.fit_alpha else args.alpha
-    post = np.asarray(posterior(prior.probabilities, counts, alpha))
-    variance = np.asarray(posterior_variance(prior.probabilities, counts, alpha)).sum(-1)
-    entropy = np.asarray(dirichlet_entropy(prior.probabilities, counts, alpha))
-    gain = np.asarray(expected_information_gain(prior.probabilities, counts, alpha))
-    provenance = {
-        "prior": str(args.prior),
-        "prior_provenance": prior.provenance,
+        raise ValueError(f"{args.tracks}: none of its {len(tracks)} observations lies on the model's grid {model.grid}")
+    updated = model.dirichlet.update(counts)
+    total = before + n_inside
+    if args.fit_alpha:
+        updated = updated.with_alpha(fit_alpha(updated.prior, updated.counts))
+        how = f"refitted by empirical Bayes on all {total:,} observations"
+    elif args.alpha is not None:
+        updated = updated.with_alpha(args.alpha)
+        how = "given by --alpha"
+    else:
+        how = f"kept from {args.prior}"
+    step = {
         "tracks": str(args.tracks),
-        "alpha": float(alpha),
-        "alpha_fitted": bool(args.fit_alpha),
         "observations": len(tracks),
         "observations_on_grid": n_inside,
         "dropped_non_finite": tracks.n_dropped,
+        "alpha": np.asarray(updated.alpha).tolist(),
+        "alpha_fitted": bool(args.fit_alpha),
     }
-    save_model(
-        args.out,
-        post,
-        prior.grid,
-        "posterior",
-        provenance,
-        prior=prior.probabilities,
-        counts=counts,
-        alpha=np.array(alpha),
-        variance=variance,
-        entropy=entropy,
-        information_gain=gain,
-    )
+    earlier = model.provenance.get("updates", [])
+    provenance = model.provenance | {"updates": [*(earlier if isinstance(earlier, list) else [earlier]), step]}
+    save_model(args.out, updated, model.grid, provenance, cells=model.cells)
     print(
-        f"alpha {alpha:.4g} ({'fitted by empirical Bayes' if args.fit_alpha else 'given'}); "
-        f"{n_inside} of {len(tracks)} observations on the grid"
+        f"alpha {_alpha_text(updated.alpha)} ({how}); {n_inside:,} of {len(tracks):,} observations on the grid; "
+        f"{total:,} in the posterior"
     )
-    written = [args.out]
+    written = [Path(args.out)]
     if args.png:
         out = Path(args.out)
-        fig = plots.map_of_dynamics_figure({f"posterior, alpha {alpha:.3g}": post}, prior.grid, occupancy)
+        mean = np.asarray(updated.mean())
+        fig = plots.map_of_dynamics_figure(
+            {f"posterior, alpha {_alpha_text(updated.alpha)}": mean}, model.grid, occupancy
+        )
         written.append(plots.save_figure(fig, out.with_suffix(".png")))
-        fig = plots.uncertainty_figure(variance, entropy, gain, prior.grid, occupancy)
+        variance, entropy, gain = (
+            np.asarray(v) for v in (updated.variance().sum(-1), updated.entropy(), updated.information_gain())
+        )
+        fig = plots.uncertainty_figure(variance, entropy, gain, model.grid, occupancy)
         written.append(plots.save_figure(fig, out.with_name(out.stem + "_uncertainty.png")))
     if args.csv:
         written.append(export_csv(load_model(args.out), args.csv))
@@ -240,7 +249,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--resolution", type=_positive, required=True, help="network input resolution in m/px (as trained)")
     p.add_argument("--out", required=True, help="model file to write (.npz)")
     p.add_argument("--cell", type=_positive, default=1.0, help="grid cell size in metres (1.0)")
-    p.add_argument("--origin", type=_pair, help="grid origin 'x,y' in metres (default: the map's origin)")
+    p.add_argument(
+        "--origin",
+        type=_pair,
+        help="grid origin 'x,y' in metres (default: the map's origin); write --origin=-12.5,-3 when x is negative",
+    )
     p.add_argument("--cells", choices=CELLS, default="all")
     p.add_argument(
         "--unknown",
@@ -248,16 +261,24 @@ def build_parser() -> argparse.ArgumentParser:
         default=1.0,
         help="value of unknown map pixels in the windows, 0..1 (1 = occupied)",
     )
+    p.add_argument(
+        "--alpha",
+        type=_non_negative,
+        default=DEFAULT_ALPHA,
+        help="concentration stored with the prior (5, the paper's)",
+    )
     p.add_argument("--png", action="store_true", help="also write OUT.png (arrows) and OUT_directions.png")
     p.add_argument("--csv", help="also export x, y, p0..p7 to this CSV")
     p.set_defaults(run=cmd_prior)
 
-    p = sub.add_parser("update", help="Bayesian update of a prior with observed tracks")
-    p.add_argument("--prior", required=True, help="prior model file (.npz)")
+    p = sub.add_parser("update", help="Bayesian update of a prior or a posterior with observed tracks (counts add up)")
+    p.add_argument("--prior", required=True, help="prior or posterior model file (.npz)")
     _add_tracks_args(p)
     group = p.add_mutually_exclusive_group()
-    group.add_argument("--alpha", type=float, default=5.0, help="concentration (5, the paper's)")
-    group.add_argument("--fit-alpha", action="store_true", help="fit alpha by empirical Bayes on the tracks")
+    group.add_argument("--alpha", type=_non_negative, help="concentration (default: the one in the --prior file)")
+    group.add_argument(
+        "--fit-alpha", action="store_true", help="refit alpha by empirical Bayes on all the counts, old and new"
+    )
     p.add_argument("--out", required=True, help="posterior model file to write (.npz)")
     p.add_argument("--png", action="store_true", help="also write OUT.png and OUT_uncertainty.png")
     p.add_argument("--map", help="ROS map YAML drawn under the PNGs")
@@ -274,7 +295,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("model")
     p.add_argument("--map", help="ROS map YAML")
     p.add_argument("--out", required=True, help="PNG to write")
-    p.add_argument("--box", type=_box, help="x_min,y_min,x_max,y_max in metres")
+    p.add_argument(
+        "--box", type=_box, help="x_min,y_min,x_max,y_max in metres (--box=-5,-5,5,5 when x_min is negative)"
+    )
     p.set_defaults(run=cmd_plot)
 
     p = sub.add_parser("export", help="a model as CSV: x, y, p0..p7 per cell")
@@ -289,29 +312,58 @@ def _terminate(signum, frame):
     raise SystemExit(128 + signum)
 
 
+_PNG_SUFFIXES = {"prior": ("_directions.png",), "update": ("_uncertainty.png",)}
+_INPUTS = ("tracks", "map", "model", "checkpoint")
+
+
+def planned_outputs(args) -> list[tuple[str, Path]]:
+    """(option, path) of every file the command will write: --out, --csv and the PNGs --png adds beside --out."""
+    outputs = [(f"--{option}", Path(v)) for option in ("out", "csv") if (v := getattr(args, option, None)) is not None]
+    if getattr(args, "png", False):
+        out = Path(args.out)
+        names = [out.with_suffix(".png"), *(out.with_name(out.stem + s) for s in _PNG_SUFFIXES[args.command])]
+        outputs += [("--png", p) for p in names]
+    return outputs
+
+
 def check_outputs(args) -> None:
-    """ValueError naming the option unless every output path (--out, --csv) can be written as a file."""
-    for option in ("out", "csv"):
-        value = getattr(args, option, None)
-        if value is None:
-            continue
-        path = Path(value)
+    """ValueError naming the option unless every output can be written as a file, and no two outputs, nor an
+    output and an input, are one file (--out may be the --prior of an update: the file is read first)."""
+    inputs = {Path(v).absolute(): f"--{name}" for name in _INPUTS if (v := getattr(args, name, None)) is not None}
+    seen: dict[Path, str] = {}
+    for option, path in planned_outputs(args):
+        where = path.absolute()
+        if where in seen or where in inputs:
+            raise ValueError(f"{option} {path}: is also {seen.get(where) or inputs[where]}; name another file")
+        seen[where] = option
         if path.is_dir():
-            raise ValueError(f"--{option} {value}: is a folder; name a file")
-        folder = next((p for p in path.absolute().parents if p.exists()), Path("/"))
+            raise ValueError(f"{option} {path}: is a folder; name a file")
+        folder = next((p for p in where.parents if p.exists()), Path("/"))
         if not folder.is_dir() or not os.access(folder, os.W_OK | os.X_OK):
-            raise ValueError(f"--{option} {value}: cannot write into {folder}")
+            raise ValueError(f"{option} {path}: cannot write into {folder}")
+
+
+@contextlib.contextmanager
+def all_or_nothing(paths: list[Path]):
+    """On any failure, remove the outputs this command wrote before it failed, so that it leaves no output."""
+    before = {p: p.stat().st_mtime_ns if p.exists() else None for p in paths}
+    try:
+        yield
+    except BaseException:
+        for path, mtime in before.items():
+            if path.exists() and path.stat().st_mtime_ns != mtime:
+                path.unlink()
+        raise
 
 
 def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    if getattr(args, "alpha", None) is not None and args.alpha < 0:
-        parser.error("--alpha must be >= 0")
     previous = signal.signal(signal.SIGTERM, _terminate)  # so that half-written temporaries are removed
     try:
         check_outputs(args)
-        result = args.run(args)
+        with all_or_nothing([path for _, path in planned_outputs(args)]):
+            result = args.run(args)
     except ValueError as err:
         print(f"bff {args.command}: {err}", file=sys.stderr)
         return 2

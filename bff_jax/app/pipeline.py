@@ -13,6 +13,7 @@ from bff_jax.app import plots
 from bff_jax.app.rundir import RunDir
 from bff_jax.app.settings import Settings
 from bff_jax.app.tables import markdown_table
+from bff_jax.dirichlet import DirichletMap
 from bff_jax.floor_field import floor_field, transition_counts
 from bff_jax.grid import Grid
 from bff_jax.io import datasets
@@ -21,7 +22,6 @@ from bff_jax.io.maps import OccupancyMap
 from bff_jax.io.tracks import Tracks
 from bff_jax.likelihood import FF, UNIFORM, Curves, likelihood_curves, sample_sizes
 from bff_jax.parallel import data_mesh
-from bff_jax.posterior import posterior
 from bff_jax.prior.nets import NetConfig
 from bff_jax.prior.prior_maps import PriorMap, prior_map_from_checkpoint
 from bff_jax.prior.train import fit
@@ -294,7 +294,7 @@ def fig4(env: Environment, label: str, prior: PriorMap, settings: Settings, path
     alpha = settings.alpha if settings.alpha != "fit" else fit_alpha(prior.prior, counts_n) if counts_n.any() else 1.0
     panels = {
         f"prior ({label}/px)": prior.prior,
-        f"BFF, n = {n:,}, alpha {alpha:.3g}": posterior(prior.prior, counts_n, alpha),
+        f"BFF, n = {n:,}, alpha {alpha:.3g}": DirichletMap.create(prior.prior, alpha).update(counts_n).mean(),
         f"FF, n = {n:,}": floor_field(counts_n),
         "gold standard (FF of all data)": gold,
     }

@@ -239,7 +239,7 @@ def read_ros_map(yaml_path: str | Path) -> OccupancyMap:
 def write_ros_map(occupancy: OccupancyMap, yaml_path: str | Path, image_name: str | None = None) -> Path:
     """Write a trinary map as map_saver does: PGM (0 occupied, 254 free, 205 unknown) + YAML.
 
-    Returns the YAML path. Both files are written atomically.
+    Returns the YAML path. Both files are written atomically, together.
     """
     yaml_path = Path(yaml_path)
     image_name = image_name or yaml_path.with_suffix(".pgm").name
@@ -250,8 +250,6 @@ def write_ros_map(occupancy: OccupancyMap, yaml_path: str | Path, image_name: st
     pixels = np.full(values.shape, 205, dtype=np.uint8)
     pixels[values == FREE] = 254
     pixels[values > 50] = 0
-    with atomic_path(image_path) as tmp:
-        Image.fromarray(pixels, mode="L").save(tmp, format=image_path.suffix[1:].upper().replace("PGM", "PPM"))
     meta = {
         "image": image_name,
         "mode": "trinary",
@@ -261,6 +259,8 @@ def write_ros_map(occupancy: OccupancyMap, yaml_path: str | Path, image_name: st
         "occupied_thresh": 0.65,
         "free_thresh": 0.196,
     }
-    with atomic_path(yaml_path) as tmp:
-        tmp.write_text(yaml.safe_dump(meta, sort_keys=False))
+    # Both temporaries are written before either is renamed: an interruption leaves neither file.
+    with atomic_path(image_path) as image_tmp, atomic_path(yaml_path) as yaml_tmp:
+        Image.fromarray(pixels, mode="L").save(image_tmp, format=image_path.suffix[1:].upper().replace("PGM", "PPM"))
+        yaml_tmp.write_text(yaml.safe_dump(meta, sort_keys=False))
     return yaml_path

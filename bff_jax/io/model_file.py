@@ -1,8 +1,23 @@
-"""Map-of-dynamics files: probabilities on a grid with provenance (.npz), and CSV export."""
+"""Map-of-dynamics files: a map of Dirichlets on a grid with provenance (.npz), and CSV export.
+
+One versioned layout, `bff_jax.model/2`, for priors and posteriors:
+
+- `format` "bff_jax.model/2";
+- `prior` (rows, cols, k) float32, rows summing to 1;
+- `alpha` () or (rows, cols) float32, the concentration;
+- `counts` (rows, cols, k), the observations already in (all zero for a prior);
+- `origin` (x, y) m, `resolution` m, `shape` (rows, cols): the grid;
+- `provenance`, a JSON object: how the map was made;
+- `cell_<name>`: further per-cell arrays (rows, cols, ...), e.g. `cell_computed`.
+
+The two layouts of bff_jax 0.2 still load: `bff_jax.model/1` (`bff prior` and
+`bff update`) and the prior maps of `PriorMap.save` (`format_version` 1).
+"""
 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import zipfile
 from pathlib import Path
@@ -10,11 +25,18 @@ from typing import Any
 
 import numpy as np
 
-from bff_jax._checks import check_model
 from bff_jax._files import atomic_path
+from bff_jax.dirichlet import DEFAULT_ALPHA, DirichletMap
 from bff_jax.grid import Grid
 
-MODEL_FORMAT = "bff_jax.model/1"
+MODEL_FORMAT = "bff_jax.model/2"
+LEGACY_MODEL_FORMAT = "bff_jax.model/1"
+LEGACY_PRIOR_MAP = "prior map (format_version 1)"
+CELL_PREFIX = "cell_"
+_GRID_FIELDS = ("origin", "resolution", "shape")
+_FIELDS = {"format", "prior", "alpha", "counts", "provenance"}
+# Derived arrays bff_jax 0.2 stored beside a posterior; the Dirichlet gives them again.
+_LEGACY_DERIVED = ("probabilities", "variance", "entropy", "information_gain", "k", "kind", "format")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -22,103 +44,238 @@ class Model:
     """A map of dynamics read from a file.
 
     Attributes:
-      probabilities: (rows, cols, k); rows summing to 0 mean "no model".
+      dirichlet: the map of Dirichlets, (rows, cols, k) prior and counts.
       grid: its cells.
-      kind: "prior" or "posterior" (or "floor field").
       provenance: JSON-able description of how it was made.
-      arrays: any further arrays stored with it (prior, counts, alpha, ...).
+      cells: further per-cell arrays (rows, cols, ...) stored with it.
+      layout: the file layout it was read from (`MODEL_FORMAT` or an older one).
     """
 
-    probabilities: np.ndarray
+    dirichlet: DirichletMap
     grid: Grid
-    kind: str
     provenance: dict
-    arrays: dict
+    cells: dict
+    layout: str = MODEL_FORMAT
+
+    @functools.cached_property
+    def probabilities(self) -> np.ndarray:
+        """(rows, cols, k) float32 expected transitions (the posterior mean)."""
+        return np.asarray(self.dirichlet.mean(), np.float32)
 
     @property
     def k(self) -> int:
-        return int(self.probabilities.shape[-1])
+        return self.dirichlet.k
+
+    @property
+    def n_observations(self) -> int:
+        """Observations already in the map (0 for a prior)."""
+        return int(np.asarray(self.dirichlet.counts, np.int64).sum())
+
+    @property
+    def kind(self) -> str:
+        """ "prior" without observations, "posterior" with."""
+        return "posterior" if self.n_observations else "prior"
 
 
-def save_model(path: str | Path, probabilities, grid: Grid, kind: str, provenance: dict, **arrays) -> Path:
-    """Write a .npz with keys probabilities, origin, resolution, shape, k, kind,
-    format, provenance (JSON) and the extra arrays. Atomic."""
+def save_model(
+    path: str | Path, dirichlet: DirichletMap, grid: Grid, provenance: dict, cells: dict | None = None
+) -> Path:
+    """Write a map of Dirichlets as a `bff_jax.model/2` .npz. Atomic.
+
+    Args:
+      path: the file to write.
+      dirichlet: prior and counts (rows, cols, k) on `grid`, alpha () or (rows, cols).
+      grid: its cells.
+      provenance: a JSON object: how the map was made.
+      cells: further per-cell arrays (rows, cols, ...), stored as `cell_<name>`.
+    """
     path = Path(path)
-    probabilities = np.asarray(probabilities, np.float32)
-    if probabilities.shape[:2] != grid.shape:
-        raise ValueError(f"save_model: probabilities {probabilities.shape} do not match grid {grid.shape}")
+    prior, counts, alpha = (np.asarray(v) for v in (dirichlet.prior, dirichlet.counts, dirichlet.alpha))
+    if prior.ndim != 3 or prior.shape[:2] != grid.shape:
+        raise ValueError(f"save_model: prior of shape {prior.shape} does not fit the grid {grid.shape}")
+    if alpha.shape not in ((), grid.shape):
+        raise ValueError(f"save_model: alpha must be a scalar or of shape {grid.shape}, got {alpha.shape}")
+    extra: dict[str, Any] = {f"{CELL_PREFIX}{name}": np.asarray(v) for name, v in (cells or {}).items()}
+    for name, v in extra.items():
+        if v.shape[:2] != grid.shape:
+            raise ValueError(f"save_model: cell array {name[len(CELL_PREFIX) :]!r} {v.shape} does not fit {grid.shape}")
     with atomic_path(path) as tmp, open(tmp, "wb") as f:
         np.savez_compressed(
             f,
-            probabilities=probabilities,
+            format=np.array(MODEL_FORMAT),
+            prior=prior.astype(np.float32),
+            alpha=alpha.astype(np.float32),
+            counts=counts,
             origin=np.array(grid.origin),
             resolution=np.array(grid.resolution),
             shape=np.array(grid.shape),
-            k=np.array(probabilities.shape[-1]),
-            kind=np.array(kind),
-            format=np.array(MODEL_FORMAT),
             provenance=np.array(json.dumps(provenance)),
-            **_as_arrays(arrays),
+            **extra,
         )
     return path
 
 
-def _as_arrays(arrays: dict) -> dict[str, Any]:
-    return {name: np.asarray(v) for name, v in arrays.items()}
-
-
-def load_model(path: str | Path) -> Model:
-    """Read a model file, or a prior map written by `PriorMap.save`.
-
-    Raises ValueError naming the file for anything that is not a readable
-    model: a missing, empty, truncated or non-.npz file, missing fields,
-    fields of the wrong type or shape, bad JSON provenance, rows that are not
-    distributions.
-    """
-    path = Path(path)
+def _read_npz(path: Path) -> dict[str, np.ndarray]:
     try:
         # Our own handle: np.load leaves its file open when the archive is truncated.
         with open(path, "rb") as f, np.load(f, allow_pickle=False) as z:
-            fields = {name: z[name] for name in z.files}
+            return {name: z[name] for name in z.files}
     except FileNotFoundError:
         raise ValueError(f"{path}: no such model file") from None
     except IsADirectoryError:
         raise ValueError(f"{path}: is a folder, not a model file") from None
     except (OSError, ValueError, EOFError, zipfile.BadZipFile) as err:
         raise ValueError(f"{path}: not a model file (.npz): {err or type(err).__name__}") from None
-    key = "probabilities" if "probabilities" in fields else "prior" if "prior" in fields else None
-    missing = {"origin", "resolution", "shape"} - set(fields)
-    if key is None or missing:
-        raise ValueError(
-            f"{path}: not a bff_jax model or prior map "
-            f"(lacks {'probabilities' if key is None else ', '.join(sorted(missing))})"
-        )
+
+
+def _text(fields: dict, name: str) -> str:
+    value = fields.pop(name)
+    if value.shape != () or value.dtype.kind != "U":
+        raise ValueError(f"field {name!r} is not a string")
+    return str(value)
+
+
+def _json_object(fields: dict, name: str) -> dict:
     try:
-        grid = Grid(
-            tuple(fields.pop("origin").tolist()), fields.pop("resolution").item(), tuple(fields.pop("shape").tolist())
+        value = json.loads(_text(fields, name)) if name in fields else {}
+    except json.JSONDecodeError as err:
+        raise ValueError(f"field {name!r} is not valid JSON: {err}") from None
+    if not isinstance(value, dict):
+        raise ValueError(f"field {name!r} is not a JSON object")
+    return value
+
+
+def _grid(fields: dict) -> Grid:
+    origin, resolution, shape = (fields.pop(name) for name in _GRID_FIELDS)
+    if origin.shape != (2,) or resolution.shape != () or shape.shape != (2,):
+        raise ValueError(
+            f"grid fields have the wrong shapes: origin {origin.shape}, resolution {resolution.shape}, "
+            f"shape {shape.shape} (expected (2,), (), (2,))"
         )
-        probabilities = np.asarray(fields.pop(key), np.float64)
-        kind = str(fields.pop("kind", "prior"))
-        provenance = json.loads(str(fields.pop("provenance", fields.pop("source", "{}"))))
+    if not (np.issubdtype(origin.dtype, np.number) and np.issubdtype(resolution.dtype, np.number)):
+        raise ValueError("grid fields origin and resolution are not numbers")
+    if not np.issubdtype(shape.dtype, np.integer):
+        raise ValueError(f"grid field shape is not integer ({shape.dtype})")
+    return Grid((float(origin[0]), float(origin[1])), float(resolution), (int(shape[0]), int(shape[1])))
+
+
+def _numeric(fields: dict, name: str) -> np.ndarray:
+    value = fields.pop(name)
+    if value.dtype == bool or not np.issubdtype(value.dtype, np.number):
+        raise ValueError(f"field {name!r} is not numeric ({value.dtype})")
+    return value
+
+
+def _from_current(fields: dict) -> tuple[DirichletMap, dict, dict]:
+    missing = _FIELDS - set(fields)
+    if missing:
+        raise ValueError(f"lacks {', '.join(sorted(missing))}")
+    fields.pop("format")
+    prior, alpha, counts = (_numeric(fields, name) for name in ("prior", "alpha", "counts"))
+    provenance = _json_object(fields, "provenance")
+    cells = {name[len(CELL_PREFIX) :]: fields.pop(name) for name in list(fields) if name.startswith(CELL_PREFIX)}
+    if fields:
+        raise ValueError(
+            f"unknown fields {', '.join(sorted(fields))} (further per-cell arrays are named {CELL_PREFIX}*)"
+        )
+    return DirichletMap.create(prior, alpha, counts), provenance, cells
+
+
+def _from_model_v1(fields: dict) -> tuple[DirichletMap, dict, dict]:
+    """bff_jax 0.2's `bff prior` / `bff update` files: probabilities, kind, provenance, and for a posterior
+    prior, counts and alpha."""
+    kind = _text(fields, "kind") if "kind" in fields else "prior"
+    provenance = _json_object(fields, "provenance")
+    if "probabilities" not in fields:
+        raise ValueError("lacks probabilities")
+    if kind == "prior":
+        dirichlet = DirichletMap.create(_numeric(fields, "probabilities"), DEFAULT_ALPHA)
+        provenance["alpha_default"] = DEFAULT_ALPHA
+    elif kind == "posterior" and {"prior", "counts", "alpha"} <= set(fields):
+        prior, counts, alpha = (_numeric(fields, name) for name in ("prior", "counts", "alpha"))
+        dirichlet = DirichletMap.create(prior, alpha, counts)
+    else:
+        raise ValueError(
+            f"a {LEGACY_MODEL_FORMAT} file of kind {kind!r} without prior, counts and alpha: it holds no Dirichlet "
+            "to convert; make it again with `bff prior` / `bff update` of this version"
+        )
+    for name in ("input_resolution", "window_scale"):
+        if name in fields:
+            provenance[name] = fields.pop(name).item()
+    cells = {"computed": fields.pop("computed")} if "computed" in fields else {}
+    return dirichlet, provenance, cells
+
+
+def _from_prior_map_v1(fields: dict) -> tuple[DirichletMap, dict, dict]:
+    """bff_jax 0.2's `PriorMap.save`: prior, computed, input_resolution, window_scale, source."""
+    provenance = _json_object(fields, "source") | {"alpha_default": DEFAULT_ALPHA}
+    for name in ("input_resolution", "window_scale"):
+        if name in fields:
+            provenance[name] = fields.pop(name).item()
+    cells = {"computed": fields.pop("computed")} if "computed" in fields else {}
+    return DirichletMap.create(_numeric(fields, "prior"), DEFAULT_ALPHA), provenance, cells
+
+
+def _layout(fields: dict) -> str:
+    if "format" in fields:
+        value = fields["format"]
+        name = str(value) if value.shape == () and value.dtype.kind == "U" else repr(value)
+        if name in (MODEL_FORMAT, LEGACY_MODEL_FORMAT):
+            return name
+        if name.startswith("bff_jax.model/"):
+            raise ValueError(f"written in layout {name}, which this version of bff_jax cannot read; upgrade bff_jax")
+        raise ValueError(f"unknown format {name}")
+    if "format_version" in fields and "prior" in fields:
+        return LEGACY_PRIOR_MAP
+    if "probabilities" in fields:
+        return LEGACY_MODEL_FORMAT
+    raise ValueError("not a bff_jax model or prior map (no format field)")
+
+
+def load_model(path: str | Path) -> Model:
+    """Read a model file (`bff_jax.model/2`, or either layout of bff_jax 0.2).
+
+    Files of bff_jax 0.2 load as they are: a prior gets alpha = 5 (the
+    paper's; it stored none) and no counts, a posterior its prior, alpha and
+    counts; arrays derived from them (probabilities, variance, ...) are
+    computed again.
+
+    Raises ValueError naming the file for anything that is not a readable
+    model: a missing, empty, truncated or non-.npz file, missing or unknown
+    fields, fields of the wrong type or shape, bad JSON provenance, a prior
+    whose rows are not distributions, negative counts or alpha, a layout
+    newer than this version.
+    """
+    path = Path(path)
+    fields = _read_npz(path)
+    try:
+        layout = _layout(fields)
+        missing = set(_GRID_FIELDS) - set(fields)
+        if missing:
+            raise ValueError(f"lacks {', '.join(sorted(missing))}")
+        grid = _grid(fields)
+        read = {MODEL_FORMAT: _from_current, LEGACY_MODEL_FORMAT: _from_model_v1, LEGACY_PRIOR_MAP: _from_prior_map_v1}
+        dirichlet, provenance, cells = read[layout](fields)
     except (TypeError, ValueError) as err:
         raise ValueError(f"{path}: malformed model file: {err}") from None
-    if probabilities.ndim != 3 or probabilities.shape[:2] != grid.shape:
-        raise ValueError(f"{path}: probabilities of shape {probabilities.shape} do not fit the grid {grid.shape}")
-    if not isinstance(provenance, dict):
-        raise ValueError(f"{path}: malformed model file: provenance is not a JSON object")
-    check_model(probabilities, name=str(path))
-    for name in ("k", "format", "format_version"):
-        fields.pop(name, None)
-    return Model(probabilities.astype(np.float32), grid, kind, provenance, fields)
+    if dirichlet.prior.ndim != 3 or dirichlet.shape != grid.shape:
+        raise ValueError(f"{path}: prior of shape {dirichlet.prior.shape} does not fit the grid {grid.shape}")
+    if np.shape(dirichlet.alpha) not in ((), grid.shape):
+        raise ValueError(f"{path}: alpha of shape {np.shape(dirichlet.alpha)} does not fit the grid {grid.shape}")
+    for name, value in cells.items():
+        if value.shape[:2] != grid.shape:
+            raise ValueError(f"{path}: cell array {name!r} of shape {value.shape} does not fit the grid {grid.shape}")
+    return Model(dirichlet, grid, provenance, cells, layout)
 
 
 def export_csv(model: Model, path: str | Path) -> Path:
-    """CSV with x, y (cell centre, metres) and p0..p{k-1}, one row per cell that has a model."""
+    """CSV with x, y (cell centre, metres), n (observations in the cell) and p0..p{k-1}, one row per cell."""
     cx, cy = model.grid.cell_centres()
     p = model.probabilities
-    keep = p.sum(-1) > 0
-    table = np.column_stack([cx[keep], cy[keep], p[keep]])
-    header = ",".join(["x", "y", *(f"p{i}" for i in range(model.k))])
+    n = np.asarray(model.dirichlet.n_observations(), np.float64)
+    table = np.column_stack([cx.ravel(), cy.ravel(), n.ravel(), p.reshape(-1, model.k)])
+    header = ",".join(["x", "y", "n", *(f"p{i}" for i in range(model.k))])
+    fmt = ["%.3f", "%.3f", "%.10g", *["%.6f"] * model.k]
     with atomic_path(Path(path)) as tmp:
-        np.savetxt(tmp, table, delimiter=",", header=header, comments="", fmt=["%.3f", "%.3f", *["%.6f"] * model.k])
+        np.savetxt(tmp, table, delimiter=",", header=header, comments="", fmt=fmt)
     return Path(path)

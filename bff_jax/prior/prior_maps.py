@@ -3,22 +3,22 @@
 from __future__ import annotations
 
 import dataclasses
-import json
 from pathlib import Path
 from typing import Literal, get_args
 
 import numpy as np
 
-from bff_jax._files import atomic_path
+from bff_jax.dirichlet import DEFAULT_ALPHA, DirichletMap
 from bff_jax.grid import Grid
 from bff_jax.io.maps import OccupancyMap
+from bff_jax.io.model_file import load_model, save_model
 from bff_jax.parallel import Mesh, batch_placer
 from bff_jax.prior.checkpoints import Which
 from bff_jax.prior.inference import batched, jitted_predict, load_variables
 from bff_jax.prior.nets import NetConfig
 from bff_jax.prior.windows import window_scale, windows_at
 
-FORMAT_VERSION = 1
+_MADE_BY = ("input_resolution", "window_scale")
 Cells = Literal["all", "free"]
 CELLS: tuple[str, ...] = get_args(Cells)
 
@@ -44,56 +44,32 @@ class PriorMap:
     computed: np.ndarray
     source: dict
 
-    def save(self, path: str | Path) -> Path:
-        """Write a .npz: prior, computed, origin, resolution, shape, input_resolution,
-        window_scale, format_version, and source as a JSON string. Atomic."""
-        path = Path(path)
-        with atomic_path(path) as tmp, open(tmp, "wb") as f:
-            np.savez_compressed(
-                f,
-                prior=self.prior.astype(np.float32),
-                computed=self.computed,
-                origin=np.array(self.grid.origin),
-                resolution=np.array(self.grid.resolution),
-                shape=np.array(self.grid.shape),
-                input_resolution=np.array(self.input_resolution),
-                window_scale=np.array(self.window_scale),
-                format_version=np.array(FORMAT_VERSION),
-                source=np.array(json.dumps(self.source)),
-            )
-        return path
+    def save(self, path: str | Path, alpha=DEFAULT_ALPHA) -> Path:
+        """Write it as a `bff_jax.model/2` file: a prior (no counts) with concentration `alpha`,
+        `cell_computed`, and provenance `source` with input_resolution and window_scale. Atomic."""
+        provenance = self.source | {"input_resolution": self.input_resolution, "window_scale": self.window_scale}
+        dirichlet = DirichletMap.create(self.prior, alpha)
+        return save_model(path, dirichlet, self.grid, provenance, cells={"computed": self.computed})
 
     @classmethod
     def load(cls, path: str | Path) -> PriorMap:
-        path = Path(path)
-        try:
-            with np.load(path, allow_pickle=False) as z:
-                fields = {name: z[name] for name in z.files}
-        except (OSError, ValueError) as err:
-            raise ValueError(f"{path}: not a prior map file: {err}") from None
-        missing = {
-            "prior",
-            "computed",
-            "origin",
-            "resolution",
-            "shape",
-            "input_resolution",
-            "window_scale",
-            "source",
-        } - set(fields)
-        if missing:
-            raise ValueError(f"{path}: prior map file lacks {', '.join(sorted(missing))}")
-        grid = Grid(tuple(fields["origin"]), float(fields["resolution"]), tuple(fields["shape"]))
-        prior = fields["prior"]
-        if prior.shape[:2] != grid.shape:
-            raise ValueError(f"{path}: prior shape {prior.shape} does not match grid {grid.shape}")
+        """Read a prior map written by `save` (or by bff_jax 0.2); ValueError naming the file otherwise."""
+        model = load_model(path)
+        source = dict(model.provenance)
+        missing = [name for name in _MADE_BY if name not in source] + (
+            ["cell_computed"] if "computed" not in model.cells else []
+        )
+        if model.kind != "prior" or missing:
+            raise ValueError(
+                f"{path}: not a prior map of the network"
+                + (f" (a posterior with {model.n_observations} observations)" if model.kind != "prior" else "")
+                + (f" (lacks {', '.join(missing)})" if missing else "")
+            )
+        input_resolution, scale = (source.pop(name) for name in _MADE_BY)
+        source.pop("alpha_default", None)
+        prior = np.asarray(model.dirichlet.prior, np.float32)
         return cls(
-            prior,
-            grid,
-            float(fields["input_resolution"]),
-            int(fields["window_scale"]),
-            fields["computed"],
-            json.loads(str(fields["source"])),
+            prior, model.grid, float(input_resolution), int(scale), np.asarray(model.cells["computed"], bool), source
         )
 
 

@@ -1,0 +1,114 @@
+"""A map of Dirichlets: prior, concentration and counts per cell, as one pytree."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+
+from bff_jax._checks import check_alpha, check_alpha_type, check_counts, check_prior, is_traced
+from bff_jax.alpha import dirichlet_multinomial_log_marginals
+from bff_jax.posterior import dirichlet_posterior_mean
+from bff_jax.uncertainty import dirichlet_entropy, expected_information_gain, posterior_variance
+
+DEFAULT_ALPHA = 5.0  # the paper's concentration
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class DirichletMap:
+    """Dir(q + alpha * prior) in every cell: a pytree usable under jit, vmap and grad.
+
+    Build one with `DirichletMap.create` (checks concrete inputs); the
+    methods are pure and traceable.
+
+    Attributes:
+      prior: (..., k) float, rows summing to 1.
+      alpha: () or (...) float concentration >= 0.
+      counts: (..., k) observations per cell and direction (int32 unless
+        given otherwise; integer counts add exactly).
+    """
+
+    prior: jax.Array
+    alpha: jax.Array
+    counts: jax.Array
+
+    @classmethod
+    def create(cls, prior, alpha=DEFAULT_ALPHA, counts=None) -> DirichletMap:
+        """A map from a prior (..., k), alpha () or (...), and counts (..., k) (default none).
+
+        Concrete inputs are checked; prior and counts are broadcast to one
+        shape. ValueError names the argument that is wrong.
+        """
+        check_alpha_type(alpha)
+        if not is_traced(alpha):
+            check_alpha(alpha)  # before a cast to float32 could overflow
+        prior = jnp.asarray(prior)
+        if not jnp.issubdtype(prior.dtype, jnp.floating):
+            prior = prior.astype(jnp.result_type(float))
+        if prior.ndim < 1:
+            raise ValueError(f"prior: expected shape (..., k), got {prior.shape}")
+        counts = jnp.zeros(prior.shape, jnp.int32) if counts is None else jnp.asarray(counts)
+        if counts.ndim < 1 or counts.shape[-1] != prior.shape[-1]:
+            raise ValueError(f"counts: expected shape (..., {prior.shape[-1]}) like the prior, got {counts.shape}")
+        if counts.dtype == jnp.bool_ or not jnp.issubdtype(counts.dtype, jnp.number):
+            raise ValueError(f"counts: expected numbers, got dtype {counts.dtype}")
+        alpha = jnp.asarray(alpha, prior.dtype)
+        try:
+            shape = jnp.broadcast_shapes(prior.shape, counts.shape)
+            jnp.broadcast_shapes(shape[:-1], alpha.shape)
+        except ValueError:
+            raise ValueError(
+                f"shapes do not broadcast: prior {prior.shape}, counts {counts.shape}, alpha {alpha.shape} "
+                "(alpha broadcasts against the cell axes (...), not the k axis)"
+            ) from None
+        if not is_traced(prior, counts):
+            check_prior(prior)
+            check_counts(counts)
+        return cls(jnp.broadcast_to(prior, shape), alpha, jnp.broadcast_to(counts, shape))
+
+    @property
+    def k(self) -> int:
+        return self.prior.shape[-1]
+
+    @property
+    def shape(self) -> tuple[int, ...]:
+        """The cell axes (...)."""
+        return self.prior.shape[:-1]
+
+    def n_observations(self) -> jax.Array:
+        """(...,) observations per cell, N = sum_i q_i."""
+        return self.counts.sum(-1)
+
+    def update(self, counts) -> DirichletMap:
+        """The posterior after further observations: the counts (..., k) added to those already in."""
+        return dataclasses.replace(self, counts=self.counts + jnp.asarray(counts))
+
+    def with_alpha(self, alpha) -> DirichletMap:
+        """The same prior and counts under another concentration () or (...)."""
+        return dataclasses.replace(self, alpha=jnp.asarray(alpha, self.prior.dtype))
+
+    def concentrations(self) -> jax.Array:
+        """(..., k) Dirichlet parameters a = q + alpha * prior."""
+        return self.counts + jnp.asarray(self.alpha)[..., None] * self.prior
+
+    def mean(self) -> jax.Array:
+        """(..., k) expected transitions (q + alpha prior) / (N + alpha); the prior where N + alpha = 0."""
+        return dirichlet_posterior_mean(self.prior, self.counts, self.alpha)
+
+    def variance(self) -> jax.Array:
+        """(..., k) variance of each transition probability."""
+        return posterior_variance(self.prior, self.counts, self.alpha)
+
+    def entropy(self) -> jax.Array:
+        """(...,) differential entropy of each cell's Dirichlet (nats)."""
+        return dirichlet_entropy(self.prior, self.counts, self.alpha)
+
+    def information_gain(self) -> jax.Array:
+        """(...,) expected information (nats) one more observation in the cell would bring."""
+        return expected_information_gain(self.prior, self.counts, self.alpha)
+
+    def log_marginal(self) -> jax.Array:
+        """(...,) log probability of each cell's observed sequence under Dir(alpha * prior) (alpha > 0)."""
+        return dirichlet_multinomial_log_marginals(self.prior, self.counts, self.alpha)

@@ -1,0 +1,99 @@
+"""DirichletMap: the pytree of prior, alpha and counts, its methods under jit/vmap/grad, and its checks."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from scipy.special import betaln
+
+from bff_jax import DEFAULT_ALPHA, DirichletMap, posterior
+from bff_jax.alpha import dirichlet_multinomial_log_marginal
+from bff_jax.uncertainty import dirichlet_entropy, expected_information_gain, posterior_variance
+
+
+@pytest.fixture
+def dm(rng):
+    prior = rng.dirichlet(np.ones(8), (3, 4))
+    return DirichletMap.create(prior, rng.uniform(0.5, 9, (3, 4)), rng.integers(0, 6, (3, 4, 8)))
+
+
+def test_create_defaults_shapes_and_dtypes(rng):
+    m = DirichletMap.create(rng.dirichlet(np.ones(8), (3, 4)))
+    assert m.prior.shape == m.counts.shape == (3, 4, 8) and m.shape == (3, 4) and m.k == 8
+    assert m.prior.dtype == jnp.float32 and m.counts.dtype == jnp.int32 and m.alpha.shape == ()
+    assert float(m.alpha) == DEFAULT_ALPHA and int(m.n_observations().sum()) == 0
+    one = DirichletMap.create(np.full(8, 1 / 8), 2.0, np.ones((2, 5, 8), np.int32))
+    assert one.prior.shape == (2, 5, 8)  # one (k,) prior serves the whole map
+    np.testing.assert_array_equal(one.mean(), np.full((2, 5, 8), 1 / 8))
+
+
+def test_methods_are_the_functions(dm):
+    p, q, a = dm.prior, dm.counts, dm.alpha
+    np.testing.assert_allclose(dm.mean(), posterior(p, q, a), rtol=1e-6)
+    np.testing.assert_allclose(dm.variance(), posterior_variance(p, q, a), rtol=1e-6)
+    np.testing.assert_allclose(dm.entropy(), dirichlet_entropy(p, q, a), rtol=1e-6)
+    np.testing.assert_allclose(dm.information_gain(), expected_information_gain(p, q, a), rtol=1e-6)
+    np.testing.assert_allclose(dm.concentrations(), np.asarray(q) + np.asarray(a)[..., None] * np.asarray(p), rtol=1e-6)
+    np.testing.assert_array_equal(dm.n_observations(), np.asarray(q).sum(-1))
+    assert dm.mean().shape == dm.variance().shape == (3, 4, 8)
+    assert dm.entropy().shape == dm.information_gain().shape == dm.log_marginal().shape == (3, 4)
+    assert float(dm.log_marginal().sum()) == pytest.approx(float(dirichlet_multinomial_log_marginal(p, q, a)), rel=1e-5)
+
+
+def test_log_marginal_is_the_beta_binomial_sequence_probability(rng):
+    """k = 2: p(sequence with q0, q1) = B(q0 + a p0, q1 + a p1) / B(a p0, a p1), per cell, against a plain loop."""
+    prior = rng.dirichlet(np.ones(2), 5)
+    counts = rng.integers(0, 7, (5, 2))
+    alpha = rng.uniform(0.5, 6, 5)
+    got = DirichletMap.create(prior, alpha, counts).log_marginal()
+    for c in range(5):
+        a = alpha[c] * prior[c]
+        want = betaln(counts[c, 0] + a[0], counts[c, 1] + a[1]) - betaln(a[0], a[1])
+        assert float(got[c]) == pytest.approx(want, rel=1e-4), c
+
+
+def test_update_adds_counts_and_keeps_prior_and_alpha(dm, rng):
+    more = rng.integers(0, 4, (3, 4, 8)).astype(np.int32)
+    up = dm.update(more)
+    np.testing.assert_array_equal(up.counts, np.asarray(dm.counts) + more)
+    assert up.counts.dtype == jnp.int32 and up.prior is dm.prior and up.alpha is dm.alpha
+    np.testing.assert_allclose(up.mean(), posterior(dm.prior, np.asarray(dm.counts) + more, dm.alpha), rtol=1e-6)
+    np.testing.assert_array_equal(dm.with_alpha(0.0).mean(), posterior(dm.prior, dm.counts, 0.0))
+
+
+def test_a_pytree_under_jit_vmap_and_grad(dm, rng):
+    leaves, tree = jax.tree_util.tree_flatten(dm)
+    assert len(leaves) == 3 and jax.tree_util.tree_unflatten(tree, leaves) == dm
+    more = rng.integers(0, 4, (3, 4, 8))
+    jitted = jax.jit(lambda m, c: m.update(c))(dm, more)
+    assert isinstance(jitted, DirichletMap)
+    np.testing.assert_array_equal(jitted.counts, dm.update(more).counts)
+    np.testing.assert_allclose(jax.jit(DirichletMap.mean)(dm), dm.mean(), rtol=1e-6)
+    # vmap over a stack of maps (e.g. one per day) equals a loop over them.
+    stack = jax.tree_util.tree_map(lambda *v: jnp.stack(v), dm, dm.update(more), dm.with_alpha(np.ones((3, 4))))
+    for method in (DirichletMap.mean, DirichletMap.entropy, DirichletMap.information_gain, DirichletMap.log_marginal):
+        batched = jax.vmap(method)(stack)
+        for i, m in enumerate((dm, dm.update(more), dm.with_alpha(np.ones((3, 4))))):
+            np.testing.assert_allclose(batched[i], method(m), rtol=1e-5, err_msg=f"{method.__name__} {i}")
+    # Empirical Bayes by gradient: d/d alpha of the log marginal, against a central difference.
+    f = lambda a: dm.with_alpha(a).log_marginal().sum()
+    g = float(jax.grad(f)(3.0))
+    assert g == pytest.approx(float(f(3.0 + 1e-2) - f(3.0 - 1e-2)) / 2e-2, rel=1e-2)
+
+
+def test_create_rejects_bad_input(rng):
+    prior = rng.dirichlet(np.ones(8), (2, 3))
+    for kwargs, message in (
+        ({"prior": prior * 2}, "prior: 6 of 6 rows do not sum to 1"),
+        ({"prior": 0.5}, r"prior: expected shape \(..., k\)"),
+        ({"counts": -np.ones((2, 3, 8))}, "counts: 48 entries are negative"),
+        ({"counts": np.ones((2, 3, 4))}, r"counts: expected shape \(..., 8\)"),
+        ({"counts": np.ones((2, 3, 8), bool)}, "counts: expected numbers"),
+        ({"alpha": -1.0}, "alpha: must be >= 0"),
+        ({"alpha": 1e39}, "too large"),
+        ({"alpha": "5"}, "alpha: must be a number >= 0"),
+        ({"alpha": np.ones(5)}, "shapes do not broadcast"),
+    ):
+        args = {"prior": prior, "alpha": 5.0, "counts": None} | kwargs
+        with pytest.raises(ValueError, match=message):
+            DirichletMap.create(**args)

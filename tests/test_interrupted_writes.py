@@ -1,0 +1,78 @@
+"""Writers interrupted half-way (an exception, as Ctrl-C or the CLI's SIGTERM handler raises) leave nothing behind."""
+
+import numpy as np
+import pytest
+import yaml
+
+from bff_jax import DirichletMap, Grid, OccupancyMap, read_ros_map, write_ros_map
+from bff_jax.io import maps, model_file
+from bff_jax.io.model_file import load_model, save_model
+from bff_jax.prior.prior_maps import PriorMap
+
+GRID = Grid((0.0, 0.0), 1.0, (2, 3))
+
+
+class Interrupted(BaseException):
+    """Raised by a patched writer after it wrote part of its file (BaseException, like KeyboardInterrupt)."""
+
+
+def half_then_interrupt(write):
+    """A writer that writes its file, truncates it to half and raises."""
+
+    def patched(target, *args, **kwargs):
+        write(target, *args, **kwargs)
+        if hasattr(target, "truncate"):
+            target.truncate(max(target.tell() // 2, 1))
+        raise Interrupted
+
+    return patched
+
+
+def leftovers(folder) -> list[str]:
+    return sorted(p.name for p in folder.iterdir())
+
+
+def test_model_file_interrupted(tmp_path, monkeypatch):
+    dirichlet = DirichletMap.create(np.full((2, 3, 8), 1 / 8), 5.0, np.ones((2, 3, 8), np.int32))
+    old = save_model(tmp_path / "m.npz", DirichletMap.create(np.full((2, 3, 8), 1 / 8)), GRID, {"old": True})
+    monkeypatch.setattr(model_file.np, "savez_compressed", half_then_interrupt(np.savez_compressed))
+    with pytest.raises(Interrupted):
+        save_model(tmp_path / "m.npz", dirichlet, GRID, {"new": True})
+    with pytest.raises(Interrupted):
+        save_model(tmp_path / "fresh.npz", dirichlet, GRID, {})
+    assert leftovers(tmp_path) == ["m.npz"]
+    assert load_model(old).provenance == {"old": True}  # the earlier file is intact
+
+
+def test_prior_map_interrupted(tmp_path, monkeypatch):
+    pm = PriorMap(np.full((2, 3, 8), 1 / 8, np.float32), GRID, 0.4, 4, np.ones((2, 3), bool), {"checkpoint": "c"})
+    monkeypatch.setattr(model_file.np, "savez_compressed", half_then_interrupt(np.savez_compressed))
+    with pytest.raises(Interrupted):
+        pm.save(tmp_path / "prior.npz")
+    assert leftovers(tmp_path) == []
+
+
+def test_ros_map_interrupted_leaves_neither_image_nor_yaml(tmp_path, monkeypatch):
+    occupancy = OccupancyMap(np.zeros((4, 5), np.int8), Grid((0.0, 0.0), 0.1, (4, 5)))
+
+    def interrupted_dump(*args, **kwargs):
+        assert any(p.name.startswith(".map.pgm.") for p in tmp_path.iterdir())  # the image is written by now
+        raise Interrupted
+
+    original = yaml.safe_dump
+    monkeypatch.setattr(maps.yaml, "safe_dump", interrupted_dump)
+    with pytest.raises(Interrupted):
+        write_ros_map(occupancy, tmp_path / "map.yaml")
+    assert leftovers(tmp_path) == []
+    monkeypatch.setattr(maps.yaml, "safe_dump", original)
+    (tmp_path / ".map.pgm.abc.tmp").write_bytes(b"left by a killed process")
+    write_ros_map(occupancy, tmp_path / "map.yaml")
+    assert leftovers(tmp_path) == ["map.pgm", "map.yaml"]
+    assert read_ros_map(tmp_path / "map.yaml").values.shape == (4, 5)
+
+
+def test_a_killed_writers_temporary_goes_with_the_next_write(tmp_path):
+    (tmp_path / ".m.npz.x1y2.tmp").write_bytes(b"\0" * 1000)
+    (tmp_path / ".other.npz.x1y2.tmp").write_bytes(b"not ours")
+    save_model(tmp_path / "m.npz", DirichletMap.create(np.full((2, 3, 8), 1 / 8)), GRID, {})
+    assert leftovers(tmp_path) == [".other.npz.x1y2.tmp", "m.npz"]

@@ -1,0 +1,164 @@
+"""Model files: one versioned layout for priors and posteriors, the layouts of bff_jax 0.2, and bad files."""
+
+import json
+
+import numpy as np
+import pytest
+
+from bff_jax import DirichletMap, Grid
+from bff_jax.io.model_file import (
+    LEGACY_MODEL_FORMAT,
+    LEGACY_PRIOR_MAP,
+    MODEL_FORMAT,
+    export_csv,
+    load_model,
+    save_model,
+)
+
+GRID = Grid((100.0, -20.0), 0.5, (2, 3))
+
+
+@pytest.fixture
+def dirichlet(rng):
+    prior = rng.dirichlet(np.ones(8), (2, 3)).astype(np.float32)
+    counts = rng.integers(0, 9, (2, 3, 8)).astype(np.int32)
+    return DirichletMap.create(prior, rng.uniform(0.5, 9, (2, 3)), counts)
+
+
+def test_round_trip_keeps_the_dirichlet_bit_for_bit(dirichlet, tmp_path):
+    cells = {"computed": np.array([[True, False, True], [True, True, False]]), "score": np.ones((2, 3, 4))}
+    path = save_model(tmp_path / "m.npz", dirichlet, GRID, {"made": "here"}, cells=cells)
+    model = load_model(path)
+    assert model.grid == GRID and model.provenance == {"made": "here"} and model.layout == MODEL_FORMAT
+    for name in ("prior", "alpha", "counts"):
+        a, b = np.asarray(getattr(model.dirichlet, name)), np.asarray(getattr(dirichlet, name))
+        assert a.dtype == b.dtype and a.shape == b.shape, name
+        np.testing.assert_array_equal(a, b, err_msg=name)
+    assert model.cells.keys() == cells.keys()
+    for name, value in cells.items():
+        np.testing.assert_array_equal(model.cells[name], value)
+    assert model.kind == "posterior" and model.n_observations == int(np.asarray(dirichlet.counts).sum())
+    assert model.probabilities.shape == (2, 3, 8) and model.probabilities.dtype == np.float32
+    np.testing.assert_allclose(model.probabilities, dirichlet.mean(), rtol=1e-6)
+    with np.load(path) as z:
+        assert str(z["format"]) == MODEL_FORMAT and "cell_computed" in z.files
+
+
+def test_a_prior_has_no_counts_and_a_scalar_alpha(rng, tmp_path):
+    prior = DirichletMap.create(rng.dirichlet(np.ones(4), (2, 3)), 2.5)
+    model = load_model(save_model(tmp_path / "p.npz", prior, GRID, {}))
+    assert model.kind == "prior" and model.n_observations == 0 and model.k == 4
+    assert np.shape(model.dirichlet.alpha) == () and float(model.dirichlet.alpha) == 2.5
+    np.testing.assert_allclose(model.probabilities, prior.prior, rtol=1e-6)
+
+
+def test_save_rejects_what_does_not_fit_the_grid(dirichlet, tmp_path):
+    with pytest.raises(ValueError, match=r"prior of shape \(1, 3, 8\) does not fit the grid \(2, 3\)"):
+        save_model(tmp_path / "x.npz", DirichletMap.create(dirichlet.prior[:1]), GRID, {})
+    with pytest.raises(ValueError, match="alpha must be a scalar or of shape"):
+        save_model(tmp_path / "x.npz", dirichlet.with_alpha(np.ones(3)), GRID, {})
+    with pytest.raises(ValueError, match="cell array 'bad'"):
+        save_model(tmp_path / "x.npz", dirichlet, GRID, {}, cells={"bad": np.ones((3, 2))})
+    assert not list(tmp_path.iterdir())
+
+
+def write_v1(path, **fields):
+    """A file as bff_jax 0.2's save_model wrote it."""
+    base = dict(origin=np.array(GRID.origin), resolution=np.array(GRID.resolution), shape=np.array(GRID.shape))
+    np.savez_compressed(path, **base, **fields)
+    return path
+
+
+def test_layouts_of_bff_jax_0_2_still_load(dirichlet, tmp_path):
+    prior, counts, alpha = (np.asarray(v) for v in (dirichlet.prior, dirichlet.counts, dirichlet.alpha))
+    v1 = dict(k=np.array(8), format=np.array(LEGACY_MODEL_FORMAT), provenance=np.array(json.dumps({"map": "m"})))
+    old_prior = write_v1(tmp_path / "prior1.npz", probabilities=prior, kind=np.array("prior"), **v1)
+    old_post = write_v1(
+        tmp_path / "post1.npz",
+        probabilities=np.asarray(dirichlet.mean()),
+        kind=np.array("posterior"),
+        prior=prior,
+        counts=counts,
+        alpha=alpha,
+        variance=np.zeros((2, 3)),
+        entropy=np.zeros((2, 3)),
+        information_gain=np.zeros((2, 3)),
+        computed=np.ones((2, 3), bool),
+        **v1,
+    )
+    old_map = write_v1(
+        tmp_path / "map1.npz",
+        prior=prior,
+        computed=np.ones((2, 3), bool),
+        input_resolution=np.array(0.4),
+        window_scale=np.array(4),
+        format_version=np.array(1),
+        source=np.array(json.dumps({"checkpoint": "c"})),
+    )
+    a = load_model(old_prior)
+    assert a.layout == LEGACY_MODEL_FORMAT and a.kind == "prior" and float(a.dirichlet.alpha) == 5.0
+    np.testing.assert_array_equal(a.dirichlet.prior, prior)
+    assert a.provenance == {"map": "m", "alpha_default": 5.0}
+    b = load_model(old_post)
+    assert b.layout == LEGACY_MODEL_FORMAT and b.kind == "posterior" and b.cells.keys() == {"computed"}
+    np.testing.assert_array_equal(b.dirichlet.counts, counts)
+    np.testing.assert_array_equal(b.dirichlet.alpha, alpha)
+    np.testing.assert_allclose(b.probabilities, dirichlet.mean(), rtol=1e-6)
+    c = load_model(old_map)
+    assert c.layout == LEGACY_PRIOR_MAP and c.provenance["input_resolution"] == 0.4
+    assert c.provenance["window_scale"] == 4 and c.provenance["checkpoint"] == "c"
+    resaved = load_model(save_model(tmp_path / "new.npz", b.dirichlet, b.grid, b.provenance, b.cells))
+    assert resaved.layout == MODEL_FORMAT
+    np.testing.assert_array_equal(resaved.dirichlet.counts, counts)
+
+
+def test_old_files_without_a_dirichlet_say_how_to_remake_them(tmp_path):
+    ff = write_v1(
+        tmp_path / "ff.npz",
+        probabilities=np.zeros((2, 3, 8)),
+        kind=np.array("floor field"),
+        format=np.array(LEGACY_MODEL_FORMAT),
+    )
+    with pytest.raises(
+        ValueError, match=r"ff\.npz: .*kind 'floor field'.*make it again with `bff prior` / `bff update`"
+    ):
+        load_model(ff)
+
+
+def test_newer_and_foreign_layouts_are_refused(dirichlet, tmp_path):
+    path = save_model(tmp_path / "m.npz", dirichlet, GRID, {})
+    with np.load(path) as z:
+        fields = dict(z)
+    for name, change, message in (
+        ("newer.npz", {"format": np.array("bff_jax.model/9")}, "layout bff_jax.model/9.*upgrade bff_jax"),
+        ("other.npz", {"format": np.array("somebody.else/1")}, "unknown format somebody.else/1"),
+        ("extra.npz", {"mystery": np.ones(3)}, r"unknown fields mystery \(further per-cell arrays are named cell_\*\)"),
+        ("json.npz", {"provenance": np.array("{not json")}, "field 'provenance' is not valid JSON"),
+        ("list.npz", {"provenance": np.array("[1, 2]")}, "field 'provenance' is not a JSON object"),
+        ("text.npz", {"prior": np.array("x")}, "field 'prior' is not numeric"),
+        ("bools.npz", {"counts": np.ones((2, 3, 8), bool)}, "field 'counts' is not numeric"),
+        ("negative.npz", {"counts": -np.ones((2, 3, 8))}, "counts: 48 entries are negative"),
+        ("alpha.npz", {"alpha": np.array(-1.0)}, "alpha: must be >= 0"),
+        ("sums.npz", {"prior": fields["prior"] * 1.5}, r"rows do not sum to 1.*the first at cell \(0, 0\)"),
+        ("nan.npz", {"prior": np.where(np.arange(8) == 2, np.nan, fields["prior"])}, "NaN"),
+        ("gridshape.npz", {"shape": np.array([3, 3])}, r"prior of shape \(2, 3, 8\) does not fit the grid \(3, 3\)"),
+        ("gridtype.npz", {"shape": np.array([2.5, 3])}, "grid field shape is not integer"),
+        ("alphashape.npz", {"alpha": np.ones(3)}, "alpha of shape"),
+        ("cell.npz", {"cell_x": np.ones(4)}, "cell array 'x' of shape"),
+    ):
+        np.savez(tmp_path / name, **(fields | change))
+        with pytest.raises(ValueError, match=rf"{name.replace('.', '.')}: .*{message}"):
+            load_model(tmp_path / name)
+    np.savez(tmp_path / "lacks.npz", **{k: v for k, v in fields.items() if k != "counts"})
+    with pytest.raises(ValueError, match=r"lacks\.npz: malformed model file: lacks counts"):
+        load_model(tmp_path / "lacks.npz")
+
+
+def test_export_csv(dirichlet, tmp_path):
+    model = load_model(save_model(tmp_path / "m.npz", dirichlet, GRID, {}))
+    table = np.loadtxt(export_csv(model, tmp_path / "m.csv"), delimiter=",", skiprows=1)
+    assert (tmp_path / "m.csv").read_text().splitlines()[0] == "x,y,n," + ",".join(f"p{i}" for i in range(8))
+    cx, cy = GRID.cell_centres()
+    np.testing.assert_allclose(table[:, :2], np.column_stack([cx.ravel(), cy.ravel()]), atol=1e-3)
+    np.testing.assert_array_equal(table[:, 2], np.asarray(dirichlet.counts).sum(-1).ravel())
+    np.testing.assert_allclose(table[:, 3:], model.probabilities.reshape(-1, 8), atol=1e-6)
