@@ -1,5 +1,3 @@
-import sys
+from bff_jax.app.cli import run
 
-from bff_jax.app.cli import main
-
-sys.exit(main())
+run()

@@ -22,6 +22,7 @@ def is_traced(*values) -> bool:
 
 def check_prior(prior, name: str = "prior") -> None:
     """Raise ValueError unless prior (..., k) is non-negative with rows summing to 1."""
+    _check_real(prior, name)
     p = np.asarray(prior, dtype=np.float64)
     if p.ndim < 1 or p.shape[-1] < 1:
         raise ValueError(f"{name}: expected shape (..., k), got {p.shape}")
@@ -70,7 +71,13 @@ def check_model(model, name: str = "model") -> None:
         )
 
 
+def _check_real(value, name: str) -> None:
+    if np.iscomplexobj(value):
+        raise ValueError(f"{name}: complex numbers are not allowed; pass real ones")
+
+
 def check_counts(counts, name: str = "counts") -> None:
+    _check_real(counts, name)
     c = np.asarray(counts)
     if c.ndim < 1:
         raise ValueError(f"{name}: expected shape (..., k), got a scalar")
@@ -94,6 +101,7 @@ def check_alpha_type(alpha, name: str = "alpha") -> None:
 
 def check_alpha(alpha, name: str = "alpha") -> None:
     check_alpha_type(alpha, name)
+    _check_real(alpha, name)
     try:
         a = np.asarray(alpha, dtype=np.float64)
     except (TypeError, ValueError):

@@ -6,6 +6,7 @@ import dataclasses
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from bff_jax._checks import check_alpha, check_alpha_type, check_counts, check_prior, is_traced
 from bff_jax.alpha import dirichlet_multinomial_log_marginals
@@ -13,10 +14,18 @@ from bff_jax.posterior import dirichlet_posterior_mean
 from bff_jax.uncertainty import dirichlet_entropy, expected_information_gain, posterior_variance
 
 DEFAULT_ALPHA = 5.0  # the paper's concentration
+_INT32_MAX = int(np.iinfo(np.int32).max)
+
+
+def _check_int32(counts: np.ndarray, name: str = "counts") -> None:
+    """Integer counts beyond int32 would wrap around in JAX's default integers: refuse them."""
+    if np.issubdtype(counts.dtype, np.integer) and counts.size and int(counts.max()) > _INT32_MAX:
+        cell = tuple(int(i) for i in np.unravel_index(np.argmax(counts), counts.shape))
+        raise ValueError(f"{name}: {int(counts.max()):,} at {cell} is beyond the int32 range ({_INT32_MAX:,})")
 
 
 @jax.tree_util.register_dataclass
-@dataclasses.dataclass(frozen=True)
+@dataclasses.dataclass(frozen=True, eq=False)  # arrays have no single truth value: compare the fields
 class DirichletMap:
     """Dir(q + alpha * prior) in every cell: a pytree usable under jit, vmap and grad.
 
@@ -44,6 +53,11 @@ class DirichletMap:
         check_alpha_type(alpha)
         if not is_traced(alpha):
             check_alpha(alpha)  # before a cast to float32 could overflow
+        for name, value in (("prior", prior), ("counts", counts)):
+            if not is_traced(value) and value is not None and np.iscomplexobj(value):
+                raise ValueError(f"{name}: complex numbers are not allowed; pass real ones")
+        if counts is not None and not is_traced(counts):
+            _check_int32(np.asarray(counts))
         prior = jnp.asarray(prior)
         if not jnp.issubdtype(prior.dtype, jnp.floating):
             prior = prior.astype(jnp.result_type(float))
@@ -82,8 +96,20 @@ class DirichletMap:
         return self.counts.sum(-1)
 
     def update(self, counts) -> DirichletMap:
-        """The posterior after further observations: the counts (..., k) added to those already in."""
-        return dataclasses.replace(self, counts=self.counts + jnp.asarray(counts))
+        """The posterior after further observations: the counts (..., k) added to those already in.
+
+        Concrete counts are checked: non-negative, broadcasting to the map's
+        shape, and (integers) keeping the sum within int32.
+        """
+        if not is_traced(counts, self.counts):
+            check_counts(counts)
+            if np.broadcast_shapes(np.shape(counts), self.counts.shape) != self.counts.shape:
+                raise ValueError(f"counts: shape {np.shape(counts)} does not fit the map's {self.counts.shape}")
+            if np.issubdtype(np.asarray(counts).dtype, np.integer) and jnp.issubdtype(self.counts.dtype, jnp.integer):
+                _check_int32(
+                    np.asarray(self.counts, np.int64) + np.asarray(counts, np.int64), "counts after the update"
+                )
+        return dataclasses.replace(self, counts=self.counts + jnp.broadcast_to(jnp.asarray(counts), self.counts.shape))
 
     def with_alpha(self, alpha) -> DirichletMap:
         """The same prior and counts under another concentration () or (...)."""

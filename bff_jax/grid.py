@@ -4,11 +4,19 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 
 import jax.numpy as jnp
 import numpy as np
 
 from bff_jax._checks import is_traced
+
+MAX_GRID_CELLS = 100_000_000  # 3.2 GB of float32 per (rows, cols, 8) array: far beyond any building at 1 m
+
+
+def _is_real(v) -> bool:
+    """A real number, Python's or NumPy's (np.float32 included), not a bool."""
+    return isinstance(v, (numbers.Real, np.floating, np.integer)) and not isinstance(v, (bool, np.bool_))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -49,15 +57,29 @@ class Grid:
 
     @classmethod
     def covering(cls, x_min: float, y_min: float, x_max: float, y_max: float, resolution: float) -> Grid:
-        """The smallest grid with origin (x_min, y_min) whose cells cover the box."""
+        """The smallest grid with origin (x_min, y_min) whose cells cover the box (x_min < x_max, y_min < y_max).
+
+        ValueError for an empty box, a resolution that is not a positive
+        number, or a grid of more than MAX_GRID_CELLS cells.
+        """
         box = (x_min, y_min, x_max, y_max)
-        if not all(isinstance(v, (int, float)) and math.isfinite(v) for v in (*box, resolution)):
+        if not all(_is_real(v) and math.isfinite(v) for v in (*box, resolution)):
             raise ValueError(f"Grid.covering: box {box} and resolution {resolution!r} must be finite numbers")
+        x_min, y_min, x_max, y_max, resolution = (float(v) for v in (*box, resolution))
         if resolution <= 0:
             raise ValueError(f"Grid.covering: resolution must be a positive number of metres, got {resolution!r}")
-        rows = max(1, math.ceil((y_max - y_min) / resolution))
-        cols = max(1, math.ceil((x_max - x_min) / resolution))
-        return cls((x_min, y_min), resolution, (rows, cols))
+        if not (x_min < x_max and y_min < y_max):
+            raise ValueError(
+                f"Grid.covering: the box from ({x_min:g}, {y_min:g}) to ({x_max:g}, {y_max:g}) is empty "
+                "(the origin must lie below and left of the far corner)"
+            )
+        rows, cols = (y_max - y_min) / resolution, (x_max - x_min) / resolution
+        if rows * cols > MAX_GRID_CELLS:
+            raise ValueError(
+                f"Grid.covering: {rows:.3g} x {cols:.3g} cells of {resolution:g} m is more than the "
+                f"{MAX_GRID_CELLS:,} cells a grid may have; use larger cells"
+            )
+        return cls((x_min, y_min), resolution, (max(1, math.ceil(rows)), max(1, math.ceil(cols))))
 
     @property
     def n_cells(self) -> int:

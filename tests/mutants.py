@@ -25,8 +25,8 @@ MUTANTS = {
     ),
     "an update forgets the counts already in": (
         "bff_jax/dirichlet.py",
-        "counts=self.counts + jnp.asarray(counts)",
-        "counts=jnp.asarray(counts)",
+        "counts=self.counts + jnp.broadcast_to(",
+        "counts=0 * self.counts + jnp.broadcast_to(",
         ["tests/test_dirichlet.py"],
     ),
     "--fit-alpha fits on the new counts only": (

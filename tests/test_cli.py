@@ -6,6 +6,7 @@ import signal
 import subprocess
 import sys
 import textwrap
+import warnings
 
 import numpy as np
 import pytest
@@ -343,3 +344,94 @@ def test_a_failure_after_the_first_write_removes_what_was_written(data, prior_fi
     assert "cannot draw" in capsys.readouterr().err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["post.csv"]  # post.npz and post.png removed
     assert kept.read_text().startswith("an older export")
+
+
+def test_one_file_under_two_spellings_is_refused(data, prior_file, tmp_path, capsys):
+    tracks = tmp_path / "t.csv"
+    tracks.write_bytes((data / "KTH_track/kth_trajectory_data.csv").read_bytes())
+    (tmp_path / "sub").mkdir()
+    (tmp_path / "link.csv").symlink_to(tracks)
+    out = tmp_path / "post.npz"
+    for csv_path, what in ((tmp_path / "sub/../t.csv", "--tracks"), (tmp_path / "link.csv", "--tracks")):
+        assert bff(f"update --prior {prior_file} --tracks {tracks} --out {out} --csv {csv_path}") == 2
+        assert f"is also {what}" in capsys.readouterr().err
+    assert bff(f"update --prior {prior_file} --tracks {tracks} --out {out} --csv {tmp_path / 'sub/../post.npz'}") == 2
+    assert "is also --out" in capsys.readouterr().err
+    assert tracks.read_bytes() == (data / "KTH_track/kth_trajectory_data.csv").read_bytes() and not out.exists()
+
+
+def test_a_failed_update_in_place_puts_the_input_back(data, prior_file, tmp_path, monkeypatch, capsys):
+    """--out is the --prior (or an earlier result) and a later output fails: the file is what it was before."""
+    from bff_jax.app import plots
+
+    def broken(fig, path):
+        raise OSError(28, "No space left on device", str(path))
+
+    monkeypatch.setattr(plots, "save_figure", broken)
+    tracks = data / "KTH_track/kth_trajectory_data.csv"
+    model = tmp_path / "m.npz"
+    model.write_bytes(prior_file.read_bytes())
+    assert bff(f"update --prior {model} --tracks {tracks} --out {model} --png") == 2
+    assert f"--png {tmp_path / 'm.png'}: No space left on device" in capsys.readouterr().err
+    assert model.read_bytes() == prior_file.read_bytes()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["m.npz"]  # no backup, no temporary left
+
+
+def test_outputs_that_cannot_be_made_are_named_before_any_work(data, prior_file, tmp_path, capsys):
+    tracks = data / "KTH_track/kth_trajectory_data.csv"
+    (tmp_path / "file").write_text("a file, not a folder")
+    long_name = "a" * 250 + ".csv"
+    for option, target, message in (
+        ("--out", tmp_path / "file/post.npz", "not a folder"),
+        ("--csv", tmp_path / long_name, "File name too long"),
+    ):
+        extra = f"--out {tmp_path / 'p.npz'} --csv {target}" if option == "--csv" else f"--out {target}"
+        assert bff(f"update --prior {prior_file} --tracks {tracks} {extra}") == 2
+        err = capsys.readouterr().err
+        assert f"{option} {target}: cannot write into" in err and message in err, err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["file"]
+
+
+def test_ctrl_c_is_one_line_and_exit_130(prior_file, tmp_path, monkeypatch, capsys):
+    def interrupted(model, path):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(cli, "export_csv", interrupted)
+    assert bff(f"export {prior_file} --out {tmp_path / 'e.csv'}") == 130
+    assert capsys.readouterr().err == "bff export: interrupted; nothing written\n"
+
+
+def test_messages_for_tracks_off_the_grid_a_box_off_the_map_and_an_origin_past_it(data, prior_file, tmp_path, capsys):
+    from bff_jax import read_kth_csv, write_curated_csv
+
+    metres = tmp_path / "m.csv"
+    write_curated_csv(read_kth_csv(data / "KTH_track/kth_trajectory_data.csv"), metres)
+    with warnings.catch_warnings():
+        warnings.simplefilter("always")  # the reader warns (metres read as mm), then the command fails
+        assert bff(f"evaluate --model {prior_file} --tracks {metres} --length-unit mm") == 2
+    err = capsys.readouterr().err
+    assert err.startswith("bff: warning: ") and "positions span only" in err
+    assert "none of its" in err and "(tracks: x -0.05" in err and "another --length-unit (mm, cm)" in err
+    assert bff(f"plot {prior_file} --box=100,100,110,110 --out {tmp_path / 'f.png'}") == 2
+    assert "--box 100,100,110,110: lies outside the model's grid" in capsys.readouterr().err
+    kth_map = data / "KTH_track/map.yaml"
+    assert (
+        bff(f"prior --map {kth_map} --checkpoint {PRIORS} --resolution 1 --origin=100,100 --out {tmp_path / 'p.npz'}")
+        == 2
+    )
+    assert "from origin 100,100 with --cell 1: Grid.covering: the box from (100, 100)" in capsys.readouterr().err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["m.csv"]
+
+
+def test_the_console_script_prints_warnings_on_one_line(data, prior_file, tmp_path):
+    from bff_jax import read_kth_csv, write_curated_csv
+
+    metres = tmp_path / "m.csv"
+    write_curated_csv(read_kth_csv(data / "KTH_track/kth_trajectory_data.csv"), metres)
+    command = [sys.executable, "-m", "bff_jax", "evaluate", "--model", str(prior_file), "--tracks", str(metres)]
+    command += ["--length-unit", "mm"]
+    proc = subprocess.run(command, capture_output=True, text=True)
+    lines = proc.stderr.strip().splitlines()
+    assert proc.returncode == 2 and len(lines) == 2, proc.stderr
+    assert lines[0].startswith("bff: warning: ") and "positions span" in lines[0]
+    assert lines[1].startswith("bff evaluate: ") and "none of its" in lines[1]

@@ -63,7 +63,8 @@ def test_update_adds_counts_and_keeps_prior_and_alpha(dm, rng):
 
 def test_a_pytree_under_jit_vmap_and_grad(dm, rng):
     leaves, tree = jax.tree_util.tree_flatten(dm)
-    assert len(leaves) == 3 and jax.tree_util.tree_unflatten(tree, leaves) == dm
+    back = jax.tree_util.tree_unflatten(tree, leaves)
+    assert len(leaves) == 3 and all(getattr(back, f) is getattr(dm, f) for f in ("prior", "alpha", "counts"))
     more = rng.integers(0, 4, (3, 4, 8))
     jitted = jax.jit(lambda m, c: m.update(c))(dm, more)
     assert isinstance(jitted, DirichletMap)
@@ -93,7 +94,21 @@ def test_create_rejects_bad_input(rng):
         ({"alpha": 1e39}, "too large"),
         ({"alpha": "5"}, "alpha: must be a number >= 0"),
         ({"alpha": np.ones(5)}, "shapes do not broadcast"),
+        ({"prior": prior.astype(np.complex64) + 0.5j}, "prior: complex numbers are not allowed"),
+        ({"alpha": 5.0 + 1j}, "alpha: complex numbers are not allowed"),
+        ({"counts": np.full((2, 3, 8), 2**32 + 5, np.int64)}, r"counts: 4,294,967,301 at \(0, 0, 0\) is beyond"),
     ):
         args = {"prior": prior, "alpha": 5.0, "counts": None} | kwargs
         with pytest.raises(ValueError, match=message):
             DirichletMap.create(**args)
+
+
+def test_update_checks_concrete_counts(dm):
+    with pytest.raises(ValueError, match="counts: 1 entries are negative"):
+        dm.update(np.zeros((3, 4, 8), np.int32) - (np.arange(8) == 3) * np.eye(1, 12, dtype=np.int32).reshape(3, 4, 1))
+    with pytest.raises(ValueError, match=r"counts: shape \(2, 3, 4, 8\) does not fit the map's \(3, 4, 8\)"):
+        dm.update(np.ones((2, 3, 4, 8), np.int32))
+    full = DirichletMap.create(dm.prior, 5.0, np.full((3, 4, 8), 2**31 - 1, np.int32))
+    with pytest.raises(ValueError, match="counts after the update: 2,147,483,648 at"):
+        full.update(np.ones((3, 4, 8), np.int32))
+    np.testing.assert_array_equal(dm.update(np.ones(8, np.int32)).counts, np.asarray(dm.counts) + 1)  # (k,) broadcasts

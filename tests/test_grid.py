@@ -71,3 +71,17 @@ def test_fractional_or_odd_shapes_are_refused(shape):
 def test_covering_needs_a_positive_resolution(resolution):
     with pytest.raises(ValueError, match="resolution"):
         Grid.covering(0, 0, 10, 10, resolution)
+
+
+def test_covering_takes_numpy_numbers_and_refuses_empty_or_huge_grids():
+    g = Grid.covering(np.float32(0.0), np.int64(0), np.float64(4.5), 2, np.float32(0.5))
+    assert g.shape == (4, 9) and g.resolution == 0.5 and isinstance(g.origin[0], float)
+    with pytest.raises(ValueError, match=r"the box from \(10, 10\) to \(0, 0\) is empty"):
+        Grid.covering(10.0, 10.0, 0.0, 0.0, 1.0)
+    with pytest.raises(ValueError, match="is empty"):
+        Grid.covering(0.0, 0.0, 0.0, 5.0, 1.0)
+    for resolution in (1e-7, 1e-300, 5e-324):
+        with pytest.raises(ValueError, match="cells a grid may have; use larger cells"):
+            Grid.covering(0.0, 0.0, 16.0, 20.0, resolution)
+    with pytest.raises(ValueError, match="finite numbers"):
+        Grid.covering(0.0, 0.0, 1.0, True, 1.0)

@@ -150,3 +150,23 @@ def test_a_map_too_large_is_refused_before_it_is_decoded(tmp_path, monkeypatch):
     path = write_yaml(tmp_path / "big.yaml", image="big.pgm", resolution=0.05, origin=[0, 0, 0])
     with pytest.raises(ValueError, match="40 x 30 pixels is more than the 1,000 pixels"):
         read_ros_map(path)
+
+
+def test_cmyk_and_other_modes_read_as_their_grey_map(tmp_path):
+    """A CMYK image's four channels are not colour plus alpha: it reads as the same map as its grey version."""
+    pixels = np.array([[0, 254, 205], [254, 0, 254]], np.uint8)
+    grey = Image.fromarray(pixels, "L")
+    grey.save(tmp_path / "grey.png")
+    want = read_ros_map(write_yaml(tmp_path / "grey.yaml", image="grey.png", resolution=1, origin=[0, 0, 0])).values
+    for mode, suffix in (("CMYK", "tif"), ("YCbCr", "jpg"), ("P", "png")):
+        name = f"m_{mode}.{suffix}"
+        grey.convert(mode).save(tmp_path / name, **({"quality": 100} if suffix == "jpg" else {}))
+        got = read_ros_map(write_yaml(tmp_path / f"{mode}.yaml", image=name, resolution=1, origin=[0, 0, 0])).values
+        np.testing.assert_array_equal(got, want, err_msg=mode)
+
+
+def test_invalid_yaml_is_one_line_naming_where(tmp_path):
+    (tmp_path / "m.yaml").write_text("image: m.pgm\nresolution: 1\n- origin: [0, 0, 0]\n")
+    with pytest.raises(ValueError, match=r"m\.yaml: invalid YAML at line 3, column 1: ") as err:
+        read_ros_map(tmp_path / "m.yaml")
+    assert "\n" not in str(err.value)

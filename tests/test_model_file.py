@@ -135,9 +135,13 @@ def test_newer_and_foreign_layouts_are_refused(dirichlet, tmp_path):
         ("extra.npz", {"mystery": np.ones(3)}, r"unknown fields mystery \(further per-cell arrays are named cell_\*\)"),
         ("json.npz", {"provenance": np.array("{not json")}, "field 'provenance' is not valid JSON"),
         ("list.npz", {"provenance": np.array("[1, 2]")}, "field 'provenance' is not a JSON object"),
-        ("text.npz", {"prior": np.array("x")}, "field 'prior' is not numeric"),
-        ("bools.npz", {"counts": np.ones((2, 3, 8), bool)}, "field 'counts' is not numeric"),
-        ("negative.npz", {"counts": -np.ones((2, 3, 8))}, "counts: 48 entries are negative"),
+        ("text.npz", {"prior": np.array("x")}, "field 'prior' is not real numbers"),
+        ("bools.npz", {"counts": np.ones((2, 3, 8), bool)}, "field 'counts' is not real numbers"),
+        ("negative.npz", {"counts": -np.ones((2, 3, 8))}, "counts: must be from 0 to 2,147,483,647"),
+        ("fraction.npz", {"counts": np.full((2, 3, 8), 0.4)}, "counts: must be whole numbers of observations"),
+        ("huge.npz", {"counts": np.full((2, 3, 8), 1e30)}, "counts: must be from 0 to 2,147,483,647, got 1e"),
+        ("wide.npz", {"counts": np.full((2, 3, 8), 2**32 + 5, np.int64)}, "counts: must be from 0 to 2,147,483,647"),
+        ("complex.npz", {"prior": fields["prior"] + 0.5j}, r"field 'prior' is not real numbers \(complex"),
         ("alpha.npz", {"alpha": np.array(-1.0)}, "alpha: must be >= 0"),
         ("sums.npz", {"prior": fields["prior"] * 1.5}, r"rows do not sum to 1.*the first at cell \(0, 0\)"),
         ("nan.npz", {"prior": np.where(np.arange(8) == 2, np.nan, fields["prior"])}, "NaN"),
@@ -162,3 +166,16 @@ def test_export_csv(dirichlet, tmp_path):
     np.testing.assert_allclose(table[:, :2], np.column_stack([cx.ravel(), cy.ravel()]), atol=1e-3)
     np.testing.assert_array_equal(table[:, 2], np.asarray(dirichlet.counts).sum(-1).ravel())
     np.testing.assert_allclose(table[:, 3:], model.probabilities.reshape(-1, 8), atol=1e-6)
+
+
+def test_files_that_are_not_zip_archives_are_named_for_what_they_are(tmp_path):
+    (tmp_path / "text.npz").write_text("hello, not a zip")
+    np.save(tmp_path / "array.npy", np.ones(3))
+    (tmp_path / "empty.npz").write_bytes(b"")
+    for name, message in (
+        ("text.npz", r"not a zip archive \(it starts with b'hello,'\)"),
+        ("array.npy", r"a single NumPy array \(\.npy\)"),
+        ("empty.npz", "the file is empty"),
+    ):
+        with pytest.raises(ValueError, match=rf"{name.replace('.', '[.]')}: not a model file \(\.npz\): {message}"):
+            load_model(tmp_path / name)

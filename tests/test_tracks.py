@@ -181,3 +181,27 @@ def test_other_file_kinds_are_named(tmp_path, start, what):
     path.write_bytes(start + b"\x00" * 20)
     with pytest.raises(ValueError, match=f"odd.csv: not a CSV text file but .*{what}"):
         read_curated_csv(path, "m")
+
+
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        (
+            "time,person_id,x,y,velocity,motion_angle\r0,1,2,3,1,0\r",
+            r"line 1: a carriage return inside the line.*CR alone",
+        ),
+        ("time,person_id,x,y,velocity,motion_angle\n0,1,2,3,1,0\n1\r,1,2,3,1,0\n", r"line 3: a carriage return inside"),
+        ("time,person_id,x,x,y,velocity,motion_angle\n0,1,2,2,3,1,0\n", "names column.s. x more than once"),
+        ('time,person_id,x,y,velocity,motion_angle\n0,1,"2,3,1,0\n', r"t\.csv"),
+    ],
+)
+def test_line_ends_and_headers_that_cannot_be_read(tmp_path, text, message):
+    path = tmp_path / "t.csv"
+    path.write_bytes(text.encode())
+    with pytest.raises(ValueError, match=message):
+        read_curated_csv(path, "m")
+
+
+def test_a_folder_is_not_a_track_file(tmp_path):
+    with pytest.raises(ValueError, match="is a folder, not a track file"):
+        read_curated_csv(tmp_path, "m")

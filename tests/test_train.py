@@ -235,3 +235,52 @@ def test_corrupted_or_foreign_checkpoints_are_named(straight, tmp_path):
         load_variables(run, which="latest")
     time.sleep(1.0)
     gc.collect()
+
+
+def test_checkpoints_carry_a_digest_of_their_variables(straight, tmp_path):
+    """Array data that decode to other numbers are caught by the digest saved with them; damaged metrics are not
+    fatal (the checkpoint ranks last for "best")."""
+    import shutil
+
+    run = tmp_path / "run"
+    shutil.copytree(straight.run_dir, run)
+    best = run / "checkpoints" / str(straight.best_epoch)
+    _, variables, meta = load_variables(run)
+    assert meta[checkpoints.DIGEST] == checkpoints.variables_digest(variables)
+    changed = jax.tree_util.tree_map(lambda a: a, variables)
+    changed["params"]["Conv_0"]["kernel"] = np.asarray(changed["params"]["Conv_0"]["kernel"]) + 1e-6
+    assert checkpoints.variables_digest(changed) != meta[checkpoints.DIGEST]
+    meta_file = best / "meta" / "metadata"
+    stored = json.loads(meta_file.read_text())
+    meta_file.write_text(json.dumps(stored | {checkpoints.DIGEST: "0" * 64}))
+    with pytest.raises(ValueError, match=rf"checkpoints/{straight.best_epoch}: the checkpoint's arrays do not match"):
+        load_variables(run)
+    meta_file.write_text(json.dumps(stored))
+    (best / "metrics" / "metrics").write_text("{}")
+    epochs = {int(p.name) for p in (run / "checkpoints").iterdir() if p.name.isdigit()}
+    loaded = load_variables(run)[2]["epoch"]
+    assert len(epochs) > 1 and loaded in epochs - {straight.best_epoch}  # the damaged one is no longer "best"
+
+
+def test_a_damaged_checkpoint_gives_bff_prior_one_line_of_stderr(straight, tmp_path):
+    """The console command (python -m bff_jax) on a checkpoint whose network does not fit its arrays: exit 2, one
+    line, none of the tracebacks orbax's pending reads print as they fail."""
+    import shutil
+
+    from bff_jax import write_ros_map
+
+    run = tmp_path / "run"
+    shutil.copytree(straight.run_dir, run)
+    meta_file = run / "checkpoints" / str(straight.best_epoch) / "meta" / "metadata"
+    stored = json.loads(meta_file.read_text())
+    stored["net"]["k"] = 4
+    meta_file.write_text(json.dumps(stored))
+    occupancy = OccupancyMap(np.zeros((40, 40), np.int8), Grid((0.0, 0.0), 0.05, (40, 40)))
+    yaml_path = write_ros_map(occupancy, tmp_path / "map.yaml")
+    out = tmp_path / "p.npz"
+    command = [sys.executable, "-m", "bff_jax", "prior", "--map", str(yaml_path), "--checkpoint", str(run)]
+    proc = subprocess.run([*command, "--resolution", "0.1", "--out", str(out)], capture_output=True, text=True)
+    assert proc.returncode == 2, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("bff prior: ") and "cannot read the checkpoint" in lines[0], lines
+    assert not out.exists()

@@ -4,10 +4,14 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import io
 import math
 import os
+import shutil
 import signal
 import sys
+import tempfile
+import warnings
 from pathlib import Path
 from typing import Literal, get_args
 
@@ -25,7 +29,8 @@ from bff_jax.io.model_file import export_csv, load_model, save_model
 from bff_jax.io.tracks import ANGLE_UNITS, LENGTH_UNITS, read_atc_raw_csv, read_curated_csv
 from bff_jax.likelihood import MISSING_POLICIES, likelihood_report, percent_of_range
 from bff_jax.posterior import uniform_prior
-from bff_jax.prior.prior_maps import CELLS, prior_map_from_checkpoint
+from bff_jax.prior.inference import load_variables
+from bff_jax.prior.prior_maps import CELLS, prior_map
 
 TrackFormat = Literal["curated", "atc-raw"]
 TRACK_FORMATS: tuple[str, ...] = get_args(TrackFormat)
@@ -106,16 +111,26 @@ def cmd_prior(args):
     occupancy = read_ros_map(args.map)
     _, x1, _, y1 = occupancy.grid.extent
     origin = args.origin or occupancy.origin
-    grid = Grid.covering(origin[0], origin[1], x1, y1, args.cell)
-    pm = prior_map_from_checkpoint(
-        args.checkpoint,
+    try:
+        grid = Grid.covering(origin[0], origin[1], x1, y1, args.cell)
+    except ValueError as err:
+        raise ValueError(
+            f"--map {args.map} (up to x {x1:g}, y {y1:g} m) from origin {origin[0]:g},{origin[1]:g} "
+            f"with --cell {args.cell:g}: {err}"
+        ) from None
+    with _stderr_kept_on_failure():
+        net, variables, meta = load_variables(args.checkpoint)
+    source = {"map": str(args.map), "checkpoint": meta["checkpoint"], "epoch": meta["epoch"]}
+    pm = prior_map(
+        variables,
+        net,
         occupancy,
         grid,
         args.resolution,
         cells=args.cells,
         unknown=args.unknown,
         progress=True,
-        source={"map": str(args.map)},
+        source=source,
     )
     written = [pm.save(args.out, alpha=args.alpha)]
     if args.png:
@@ -150,8 +165,11 @@ def cmd_update(args):
     counts = np.asarray(transition_counts(model.grid, tracks.x, tracks.y, tracks.motion_angle, model.k))
     n_inside = int(counts.sum())
     if n_inside == 0:
-        raise ValueError(f"{args.tracks}: none of its {len(tracks)} observations lies on the model's grid {model.grid}")
-    updated = model.dirichlet.update(counts)
+        raise _off_grid(args, tracks, model.grid)
+    try:
+        updated = model.dirichlet.update(counts)
+    except ValueError as err:
+        raise ValueError(f"{args.tracks}: cannot add its counts to {args.prior}: {err}") from None
     total = before + n_inside
     if args.fit_alpha:
         updated = updated.with_alpha(fit_alpha(updated.prior, updated.counts))
@@ -194,13 +212,28 @@ def cmd_update(args):
     return written
 
 
+def _off_grid(args, tracks, grid: Grid) -> ValueError:
+    """The error for tracks that all miss the grid, with both extents and a hint at the likely cause."""
+    x0, x1, y0, y1 = grid.extent
+    where = (
+        f"x {tracks.x.min():.6g} to {tracks.x.max():.6g}, y {tracks.y.min():.6g} to {tracks.y.max():.6g} m"
+        if len(tracks)
+        else "no rows"
+    )
+    return ValueError(
+        f"{args.tracks}: none of its {len(tracks)} observations lies on the model's grid "
+        f"(tracks: {where}; grid: x {x0:g} to {x1:g}, y {y0:g} to {y1:g} m); "
+        "another --length-unit (mm, cm), or tracks of another place?"
+    )
+
+
 def cmd_evaluate(args):
     model = load_model(args.model)
     tracks = _read_tracks(args)
     xy = (tracks.x, tracks.y, tracks.motion_angle)
     report = likelihood_report(model.probabilities, model.grid, *xy, missing=args.missing)
     if report.n_outside == report.n_observations:
-        raise ValueError(f"{args.tracks}: none of its {len(tracks)} observations lies on the model's grid {model.grid}")
+        raise _off_grid(args, tracks, model.grid)
     upper = likelihood_report(
         np.asarray(floor_field(transition_counts(model.grid, *xy, model.k))), model.grid, *xy, missing=args.missing
     ).value
@@ -224,6 +257,14 @@ def cmd_evaluate(args):
 
 def cmd_plot(args):
     model = load_model(args.model)
+    if args.box is not None:
+        x0, x1, y0, y1 = model.grid.extent
+        bx0, by0, bx1, by1 = args.box
+        if bx1 <= x0 or bx0 >= x1 or by1 <= y0 or by0 >= y1:
+            raise ValueError(
+                f"--box {bx0:g},{by0:g},{bx1:g},{by1:g}: lies outside the model's grid "
+                f"(x {x0:g} to {x1:g}, y {y0:g} to {y1:g} m)"
+            )
     occupancy = read_ros_map(args.map) if args.map else None
     fig = plots.map_of_dynamics_figure(
         {f"{Path(args.model).name} ({model.kind})": model.probabilities}, model.grid, occupancy, box=args.box
@@ -326,56 +367,150 @@ def planned_outputs(args) -> list[tuple[str, Path]]:
     return outputs
 
 
+@contextlib.contextmanager
+def _stderr_kept_on_failure():
+    """Hold what is written to stderr while reading a checkpoint; on success pass it on, on failure keep holding.
+
+    A damaged checkpoint makes orbax fail with reads still in flight, and
+    those print tracebacks (from other threads, also after the error) that
+    say nothing the command's one error line does not; `main` puts stderr
+    back after it printed that line.
+    """
+    real = sys.stderr
+    sys.stderr = held = io.StringIO()
+    yield  # an exception leaves here, with stderr still held
+    sys.stderr = real
+    real.write(held.getvalue())
+
+
 def check_outputs(args) -> None:
     """ValueError naming the option unless every output can be written as a file, and no two outputs, nor an
-    output and an input, are one file (--out may be the --prior of an update: the file is read first)."""
-    inputs = {Path(v).absolute(): f"--{name}" for name in _INPUTS if (v := getattr(args, name, None)) is not None}
-    seen: dict[Path, str] = {}
+    output and an input, are one file (--out may be the --prior of an update: the file is read first).
+
+    Writability is tried, not guessed: a temporary file is made and removed in each output's folder (or the
+    nearest folder that exists), which also catches names too long for the file system.
+    """
+    inputs = {_same_file_key(v): f"--{name}" for name in _INPUTS if (v := getattr(args, name, None)) is not None}
+    seen: dict[str, str] = {}
     for option, path in planned_outputs(args):
-        where = path.absolute()
-        if where in seen or where in inputs:
-            raise ValueError(f"{option} {path}: is also {seen.get(where) or inputs[where]}; name another file")
-        seen[where] = option
+        key = _same_file_key(path)
+        if key in seen or key in inputs:
+            raise ValueError(f"{option} {path}: is also {seen.get(key) or inputs[key]}; name another file")
+        seen[key] = option
         if path.is_dir():
             raise ValueError(f"{option} {path}: is a folder; name a file")
-        folder = next((p for p in where.parents if p.exists()), Path("/"))
-        if not folder.is_dir() or not os.access(folder, os.W_OK | os.X_OK):
-            raise ValueError(f"{option} {path}: cannot write into {folder}")
+        folder = next((p for p in path.absolute().parents if p.exists()), Path("/"))
+        if not folder.is_dir():
+            raise ValueError(f"{option} {path}: cannot write into {folder}: not a folder")
+        trial = folder / path.name if folder == path.absolute().parent else folder / "x"
+        try:
+            fd, tmp = tempfile.mkstemp(prefix=f".{trial.name}.", suffix=".tmp", dir=folder)
+        except OSError as err:
+            raise ValueError(f"{option} {path}: cannot write into {folder}: {err.strerror or err}") from None
+        os.close(fd)
+        os.unlink(tmp)
+
+
+def _same_file_key(path) -> str:
+    """One spelling per file: symbolic links, '..' and relative paths resolved."""
+    return os.path.realpath(path)
 
 
 @contextlib.contextmanager
 def all_or_nothing(paths: list[Path]):
-    """On any failure, remove the outputs this command wrote before it failed, so that it leaves no output."""
-    before = {p: p.stat().st_mtime_ns if p.exists() else None for p in paths}
+    """On any failure, put back what the outputs were before the command: files it created are removed,
+    files it replaced (an update in place, an earlier result) are restored from a hard link made first."""
+    backups: dict[Path, Path | None] = {}
+    for path in paths:
+        backup = None
+        if path.is_file():
+            backup = path.with_name(f".{path.name}.{os.getpid()}.backup")
+            try:
+                os.link(path, backup)
+            except OSError:  # a file system without hard links: a copy
+                shutil.copy2(path, backup)
+        backups[path] = backup
     try:
         yield
     except BaseException:
-        for path, mtime in before.items():
-            if path.exists() and path.stat().st_mtime_ns != mtime:
-                path.unlink()
+        for path, backup in backups.items():
+            if backup is None:
+                path.unlink(missing_ok=True)
+            elif path.exists() and os.path.samefile(path, backup):
+                backup.unlink()  # never replaced (rename onto another link of the same file would do nothing)
+            else:
+                os.replace(backup, path)
         raise
+    else:
+        for backup in backups.values():
+            if backup is not None:
+                backup.unlink(missing_ok=True)
 
 
-def main(argv=None) -> int:
+def _output_option(args, filename) -> str:
+    """The option whose output an OSError's file (or its temporary) belongs to, for the message."""
+    name = Path(filename or "").name
+    for option, path in planned_outputs(args):
+        if name == path.name or name.startswith(f".{path.name}."):
+            return f"{option} {path}"
+    return str(filename or "")
+
+
+def _one_line_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    print(f"bff: warning: {message}", file=sys.stderr)
+
+
+def main(argv=None, mute_after_failure: bool = False) -> int:
+    """Run one `bff` command; 0 on success, 2 (one line on stderr) on bad input, 130 on Ctrl-C.
+
+    With `mute_after_failure` (the console script), stderr stays muted after
+    a failure's line, for the background noise `_stderr_kept_on_failure`
+    describes; otherwise it is put back as it was.
+    """
     parser = build_parser()
     args = parser.parse_args(argv)
+    stderr = sys.stderr
+    code = 2
     previous = signal.signal(signal.SIGTERM, _terminate)  # so that half-written temporaries are removed
     try:
-        check_outputs(args)
-        with all_or_nothing([path for _, path in planned_outputs(args)]):
-            result = args.run(args)
+        with warnings.catch_warnings():
+            warnings.showwarning = _one_line_warning  # catch_warnings restores it
+            check_outputs(args)
+            with all_or_nothing([path for _, path in planned_outputs(args)]):
+                result = args.run(args)
+        code = 0
     except ValueError as err:
-        print(f"bff {args.command}: {err}", file=sys.stderr)
-        return 2
+        print(f"bff {args.command}: {err}", file=stderr)
     except OSError as err:  # a file system error the checks could not foresee (disk full, permissions changed)
-        print(f"bff {args.command}: {err.filename or ''}: {err.strerror or err}", file=sys.stderr)
-        return 2
+        print(f"bff {args.command}: {_output_option(args, err.filename)}: {err.strerror or err}", file=stderr)
+    except KeyboardInterrupt:
+        print(f"bff {args.command}: interrupted; nothing written", file=stderr)
+        code = 130
     finally:
         signal.signal(signal.SIGTERM, previous)
+        failed = sys.exc_info()[0] is not None or code != 0
+        stderr.flush()
+        sys.stderr = open(os.devnull, "w") if failed and mute_after_failure else stderr  # noqa: SIM115
+    if code:
+        return code
     if isinstance(result, list):
         print("wrote " + ", ".join(str(p) for p in result))
     return 0
 
 
+def run() -> None:
+    """The console script `bff`.
+
+    After Ctrl-C the process ends at once (its temporaries are already
+    removed): finalising the interpreter while XLA still compiles on other
+    threads would abort with C++ runtime messages.
+    """
+    code = main(sys.argv[1:], mute_after_failure=True)
+    if code == 130:
+        sys.stdout.flush()
+        os._exit(code)
+    sys.exit(code)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    run()

@@ -150,6 +150,21 @@ def _occupancy_from_pixels(pixels: np.ndarray, negate: bool, occ_th: float, free
     return values
 
 
+# Image modes read through a conversion to grey or colour (CMYK's four channels are not RGB plus alpha).
+_CONVERTED = {
+    "1": "L",
+    "P": "RGBA",
+    "PA": "RGBA",
+    "La": "LA",
+    "RGBa": "RGBA",
+    "RGBX": "RGB",
+    "CMYK": "RGB",
+    "YCbCr": "RGB",
+    "LAB": "RGB",
+    "HSV": "RGB",
+}
+
+
 def _read_image(image_path: Path, yaml_path: Path) -> np.ndarray:
     """(h, w[, c]) uint8 pixels of an 8-bit grey, grey+alpha, RGB or RGBA image of at most MAX_MAP_PIXELS."""
     try:
@@ -165,8 +180,7 @@ def _read_image(image_path: Path, yaml_path: Path) -> np.ndarray:
                     "crop or downsample it"
                 )
             mode = img.mode
-            converted = img.convert("RGBA" if mode == "P" else "L") if mode in ("1", "P") else img
-            pixels = np.asarray(converted)
+            pixels = np.asarray(img.convert(_CONVERTED[mode]) if mode in _CONVERTED else img)
     except FileNotFoundError:
         raise ValueError(f"{yaml_path}: image file {image_path} not found") from None
     except Image.DecompressionBombError as err:
@@ -201,7 +215,9 @@ def read_ros_map(yaml_path: str | Path) -> OccupancyMap:
             f"{path}: the map YAML is not UTF-8 text (byte {err.start}: {err.object[err.start : err.start + 1]!r})"
         ) from None
     except yaml.YAMLError as err:
-        raise _yaml_error(path, f"invalid YAML: {err}") from None
+        mark = getattr(err, "problem_mark", None)
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
+        raise _yaml_error(path, f"invalid YAML{where}: {getattr(err, 'problem', None) or err}") from None
     if not isinstance(meta, dict):
         raise _yaml_error(path, "expected a mapping with keys image, resolution, origin")
     for key in _REQUIRED_KEYS:

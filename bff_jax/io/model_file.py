@@ -117,15 +117,28 @@ def save_model(
 
 def _read_npz(path: Path) -> dict[str, np.ndarray]:
     try:
-        # Our own handle: np.load leaves its file open when the archive is truncated.
-        with open(path, "rb") as f, np.load(f, allow_pickle=False) as z:
-            return {name: z[name] for name in z.files}
+        with open(path, "rb") as f:
+            magic = f.read(6)
+            f.seek(0)
+            if not magic.startswith(b"PK"):
+                raise ValueError(_not_a_zip(magic))
+            # Our own handle: np.load leaves its file open when the archive is truncated.
+            with np.load(f, allow_pickle=False) as z:
+                return {name: z[name] for name in z.files}
     except FileNotFoundError:
         raise ValueError(f"{path}: no such model file") from None
     except IsADirectoryError:
         raise ValueError(f"{path}: is a folder, not a model file") from None
     except (OSError, ValueError, EOFError, zipfile.BadZipFile) as err:
         raise ValueError(f"{path}: not a model file (.npz): {err or type(err).__name__}") from None
+
+
+def _not_a_zip(magic: bytes) -> str:
+    if not magic:
+        return "the file is empty"
+    if magic.startswith(b"\x93NUMPY"):
+        return "a single NumPy array (.npy)"
+    return f"not a zip archive (it starts with {magic!r})"
 
 
 def _text(fields: dict, name: str) -> str:
@@ -161,9 +174,22 @@ def _grid(fields: dict) -> Grid:
 
 def _numeric(fields: dict, name: str) -> np.ndarray:
     value = fields.pop(name)
-    if value.dtype == bool or not np.issubdtype(value.dtype, np.number):
-        raise ValueError(f"field {name!r} is not numeric ({value.dtype})")
+    if value.dtype == bool or not np.issubdtype(value.dtype, np.number) or np.iscomplexobj(value):
+        raise ValueError(f"field {name!r} is not real numbers ({value.dtype})")
     return value
+
+
+def _whole_counts(counts: np.ndarray) -> np.ndarray:
+    """Counts of a file as int32: whole numbers of observations from 0 to the int32 maximum."""
+    if np.iscomplexobj(counts) or not np.all(np.isfinite(counts)):
+        raise ValueError("counts: must be finite real numbers")
+    if not np.all(counts == np.round(counts)):
+        raise ValueError("counts: must be whole numbers of observations")
+    if counts.size and (counts.min() < 0 or counts.max() > np.iinfo(np.int32).max):
+        raise ValueError(
+            f"counts: must be from 0 to {np.iinfo(np.int32).max:,}, got {counts.min():g} to {counts.max():g}"
+        )
+    return counts.astype(np.int32)
 
 
 def _from_current(fields: dict) -> tuple[DirichletMap, dict, dict]:
@@ -171,7 +197,8 @@ def _from_current(fields: dict) -> tuple[DirichletMap, dict, dict]:
     if missing:
         raise ValueError(f"lacks {', '.join(sorted(missing))}")
     fields.pop("format")
-    prior, alpha, counts = (_numeric(fields, name) for name in ("prior", "alpha", "counts"))
+    prior, alpha = (_numeric(fields, name) for name in ("prior", "alpha"))
+    counts = _whole_counts(_numeric(fields, "counts"))
     provenance = _json_object(fields, "provenance")
     cells = {name[len(CELL_PREFIX) :]: fields.pop(name) for name in list(fields) if name.startswith(CELL_PREFIX)}
     if fields:
@@ -193,7 +220,7 @@ def _from_model_v1(fields: dict) -> tuple[DirichletMap, dict, dict]:
         provenance["alpha_default"] = DEFAULT_ALPHA
     elif kind == "posterior" and {"prior", "counts", "alpha"} <= set(fields):
         prior, counts, alpha = (_numeric(fields, name) for name in ("prior", "counts", "alpha"))
-        dirichlet = DirichletMap.create(prior, alpha, counts)
+        dirichlet = DirichletMap.create(prior, alpha, _whole_counts(counts))
     else:
         raise ValueError(
             f"a {LEGACY_MODEL_FORMAT} file of kind {kind!r} without prior, counts and alpha: it holds no Dirichlet "

@@ -174,8 +174,10 @@ def _raise_bad_line(path: Path, first_line: int, block: bytes, names: list[str],
         line = line.rstrip(b"\r")
         if not line.strip():
             continue
-        fields = next(csv.reader([line.decode(errors="replace")]))
         where = f"{path}, line {first_line + offset}"
+        if b"\r" in line:
+            raise ValueError(f"{where}: a carriage return inside the line: {line[:120]!r}")
+        fields = _split(where, line.decode(errors="replace"))
         if len(fields) != len(names):
             raise ValueError(
                 f"{where}: expected {len(names)} comma-separated fields, found {len(fields)}: {line[:120]!r}"
@@ -221,10 +223,26 @@ def _finite_rows(cols: dict) -> tuple[dict, int]:
     return cols, n_bad
 
 
+def _split(where: str, line: str) -> list[str]:
+    """The comma-separated fields of one line, or ValueError naming the line."""
+    try:
+        return next(csv.reader([line]), [])
+    except csv.Error as err:
+        raise ValueError(f"{where}: {err}") from None
+
+
 def _header_columns(path: Path, first_line: bytes) -> list[str]:
     """The column names of a header line; a UTF-8 byte-order mark and quotes around names are fine."""
     text = first_line.removeprefix(_UTF8_BOM).decode(errors="replace").strip()
-    names = [c.strip() for c in next(csv.reader([text]), [])]
+    if "\r" in text:
+        raise ValueError(
+            f"{path}, line 1: a carriage return inside the line: the file's lines end with CR alone "
+            "(classic Mac OS); convert its line ends to LF or CRLF"
+        )
+    names = [c.strip() for c in _split(f"{path}, line 1", text)]
+    twice = sorted({c for c in CURATED_COLUMNS if names.count(c) > 1})
+    if twice:
+        raise ValueError(f"{path}: header names column(s) {', '.join(twice)} more than once")
     missing = [c for c in CURATED_COLUMNS if c not in names]
     if missing:
         raise ValueError(
@@ -270,6 +288,8 @@ def _iter_csv(
     path: Path, length_unit: LengthUnit, angle_unit: AngleUnit, chunk_bytes: int, header: bool, scaled: tuple[str, ...]
 ) -> Iterator[Tracks]:
     scale = _check_unit(length_unit)
+    if path.is_dir():
+        raise ValueError(f"{path}: is a folder, not a track file")
     if not path.is_file():
         raise ValueError(f"{path}: no such file")
     if angle_unit not in ANGLE_UNITS:

@@ -3,7 +3,8 @@
 Layout (bff_jax 0.2): `<run>/checkpoints/<epoch>/` with the items
 `variables` ({'params', 'batch_stats'}), `train` ({'step', 'opt_state',
 'rng'}) and `meta` (JSON: epoch, network and training configuration, loss
-history), and the validation loss as the checkpoint's metric (orbax keeps
+history, and `variables_sha256`, the digest of the variables checked on
+restore), and the validation loss as the checkpoint's metric (orbax keeps
 it as a `metrics` item). Inference restores `variables` alone, so it needs
 neither the optimizer nor optax.
 
@@ -17,11 +18,15 @@ training does not resume from them (`LegacyLayoutError`).
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import json
 import logging
+import math
 from pathlib import Path
 from typing import Any, Literal
 
+import jax
+import numpy as np
 import orbax.checkpoint as ocp
 from orbax.checkpoint import checkpoint_managers as policies
 
@@ -29,6 +34,7 @@ from bff_jax.prior.nets import NetConfig
 
 Which = Literal["best", "latest"]
 METRIC = "val_loss"
+DIGEST = "variables_sha256"
 LEGACY_FOLDERS = ("best", "last")
 
 
@@ -37,7 +43,26 @@ class LegacyLayoutError(ValueError):
 
 
 def _metric(metrics) -> float:
-    return float(metrics[METRIC])
+    """The validation loss a checkpoint was saved with; +inf (never the best) if its metrics are missing or bad."""
+    try:
+        return float(metrics[METRIC])
+    except (KeyError, TypeError, ValueError):
+        return math.inf
+
+
+def variables_digest(variables) -> str:
+    """SHA-256 of a variables tree: every leaf's path, dtype, shape and bytes.
+
+    Stored in each checkpoint's metadata and checked on restore, so damaged
+    array data is an error rather than a quietly different network (orbax's
+    array files carry no checksum of their own).
+    """
+    h = hashlib.sha256()
+    for path, leaf in jax.tree_util.tree_leaves_with_path(variables):
+        a = np.ascontiguousarray(np.asarray(leaf))
+        h.update(f"{jax.tree_util.keystr(path)}|{a.dtype}|{a.shape}|".encode())
+        h.update(a.tobytes())
+    return h.hexdigest()
 
 
 def manager(directory: str | Path, keep_last: int = 3, read_only: bool = False) -> ocp.CheckpointManager:
@@ -66,11 +91,11 @@ def manager(directory: str | Path, keep_last: int = 3, read_only: bool = False) 
 
 
 def save(mgr: ocp.CheckpointManager, epoch: int, variables, train_state, meta: dict, val_loss: float) -> None:
-    """Write one epoch's checkpoint (and let the policy drop what it no longer keeps)."""
+    """Write one epoch's checkpoint (and let the policy drop what it no longer keeps), with the variables' digest."""
     args = ocp.args.Composite(
         variables=ocp.args.StandardSave(variables),
         train=ocp.args.StandardSave(train_state),
-        meta=ocp.args.JsonSave(meta),
+        meta=ocp.args.JsonSave(meta | {DIGEST: variables_digest(variables)}),
     )
     mgr.save(epoch, args=args, metrics={METRIC: float(val_loss)}, force=True)
     mgr.wait_until_finished()
@@ -117,9 +142,22 @@ def restore(mgr: ocp.CheckpointManager, step: int, variables_target, train_targe
     args = {"variables": ocp.args.StandardRestore(variables_target), "meta": ocp.args.JsonRestore()}
     if train_target is not None:
         args["train"] = ocp.args.StandardRestore(train_target)
-    with unreadable_as_value_error(Path(mgr.directory) / str(step)):
+    where = Path(mgr.directory) / str(step)
+    with unreadable_as_value_error(where):
         restored = mgr.restore(step, args=ocp.args.Composite(**args))
-    return restored["variables"], restored.get("train") if train_target is not None else None, restored["meta"]
+    variables, meta = restored["variables"], restored["meta"]
+    check_digest(variables, meta, where)
+    return variables, restored.get("train") if train_target is not None else None, meta
+
+
+def check_digest(variables, meta: dict, where) -> None:
+    """ValueError naming the checkpoint when its variables differ from the digest saved with them
+    (checkpoints written before digests were stored are not checked)."""
+    saved = meta.get(DIGEST)
+    if saved is not None and saved != variables_digest(variables):
+        raise ValueError(
+            f"{where}: the checkpoint's arrays do not match the digest saved with them: its files are corrupted"
+        )
 
 
 def check_net(meta: dict, net: NetConfig, where: str) -> None:

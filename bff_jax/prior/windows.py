@@ -89,14 +89,14 @@ def _check_memory(occupancy: OccupancyMap, n: int, size: int, scale: int) -> Non
     of it and the windows themselves.
     """
     rows, cols = occupancy.grid.shape
-    pad = 2 * (size * scale + scale)
+    pad = 2.0 * (size * scale + scale)  # floats: an absurd scale must give a figure, not an overflow
     padded = (rows + pad) * (cols + pad) * 4
-    needed = 2 * padded + n * size * size * 4
+    needed = 2 * padded + float(n) * size * size * 4
     available = available_bytes()
     if needed > available / 2:
         raise ValueError(
             f"windows of {size} px at {scale} map pixels each ({size * scale * occupancy.resolution:g} m) over a "
-            f"{rows} x {cols} px map need about {needed / 1e9:.1f} GB, more than half of the {available / 1e9:.1f} GB "
+            f"{rows} x {cols} px map need about {needed / 1e9:.3g} GB, more than half of the {available / 1e9:.1f} GB "
             "available; use a coarser input resolution or crop the map"
         )
 
