@@ -37,7 +37,7 @@ MUTANTS = {
     ),
     "old posteriors load without their counts": (
         "bff_jax/io/model_file.py",
-        "dirichlet = DirichletMap.create(prior, alpha, counts)",
+        "dirichlet = DirichletMap.create(prior, alpha, _whole_counts(counts))",
         "dirichlet = DirichletMap.create(prior, alpha)",
         ["tests/test_model_file.py"],
     ),
@@ -159,6 +159,9 @@ def run(name: str, file: str, old: str, new: str, tests: list[str]) -> bool:
 
 def main(names: list[str]) -> int:
     chosen = {n: MUTANTS[n] for n in names} if names else MUTANTS
+    for name, (file, old, _, _) in chosen.items():  # every mutant applies, before any test runs
+        if (ROOT / file).read_text().count(old) != 1:
+            raise SystemExit(f"mutant {name!r}: {old!r} is not in {file} exactly once (stale mutant)")
     # The control: the unmutated copy must pass the same tests, or a "kill" would mean nothing.
     tests = sorted({t for *_, files in chosen.values() for t in files})
     if run("control", "pyproject.toml", "[project]", "[project]", tests):
