@@ -87,6 +87,17 @@ def check_counts(counts, name: str = "counts") -> None:
         raise ValueError(f"{name}: {int((c < 0).sum())} entries are negative")
 
 
+def check_prior_fits(prior, counts) -> None:
+    """ValueError unless prior (..., k) broadcasts to the shape of counts (..., k)."""
+    p, c = np.shape(prior), np.shape(counts)
+    try:
+        fits = np.broadcast_shapes(p, c) == c
+    except ValueError:
+        fits = False
+    if not fits:
+        raise ValueError(f"prior of shape {p} does not fit counts of shape {c} (one (k,) prior or one per cell)")
+
+
 # Beyond this a concentration overflows float32 arithmetic (alpha * prior + counts, N + alpha).
 MAX_ALPHA = 1e30
 

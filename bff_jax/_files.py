@@ -15,14 +15,16 @@ def atomic_path(path: str | os.PathLike):
 
     A crash or exception leaves `path` as it was, never half-written, and the
     temporary is removed. A temporary a killed process (SIGKILL) could not
-    remove, `.<name>.*.tmp`, is removed by the next write of the same path.
+    remove, `.<name>.*.tmp` (the name cut to 239 characters), is removed by
+    the next write of the same path.
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    for stale in path.parent.glob(f".{glob.escape(path.name)}.*.tmp"):
+    prefix = temp_prefix(path)
+    for stale in path.parent.glob(f"{glob.escape(prefix)}*.tmp"):
         with contextlib.suppress(FileNotFoundError):
             stale.unlink()
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    fd, tmp = tempfile.mkstemp(prefix=prefix, suffix=".tmp", dir=path.parent)
     os.close(fd)
     try:
         yield Path(tmp)
@@ -33,6 +35,15 @@ def atomic_path(path: str | os.PathLike):
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
         raise
+
+
+# A temporary's name adds 14 characters to its file's; names are kept to what file systems allow (255).
+_MAX_TEMP_STEM = 255 - 14 - 2
+
+
+def temp_prefix(path: Path) -> str:
+    """`.<name>.` for the temporaries of `path`, the name cut short so that any legal name has a legal temporary."""
+    return f".{path.name[:_MAX_TEMP_STEM]}."
 
 
 def _umask() -> int:

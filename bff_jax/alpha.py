@@ -9,7 +9,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.scipy.special import gammaln
 
-from bff_jax._checks import check_counts, check_prior
+from bff_jax._checks import check_counts, check_prior, check_prior_fits
 from bff_jax.posterior import dirichlet_posterior_mean
 
 LOG_ALPHA_GRID = jnp.linspace(np.log(1e-2), np.log(1e4), 241)
@@ -70,6 +70,7 @@ def fit_alpha(prior, counts) -> float:
     """
     check_prior(prior)
     check_counts(counts)
+    check_prior_fits(prior, counts)
     prior = jnp.asarray(prior, jnp.result_type(float))
     counts = jnp.asarray(counts)
     prior = jnp.broadcast_to(prior, counts.shape)
@@ -122,6 +123,7 @@ def fit_alpha_per_cell(prior, counts, feature=None, steps: int = 1500) -> tuple[
     """
     check_prior(prior)
     check_counts(counts)
+    check_prior_fits(prior, counts)
     counts = jnp.asarray(counts)
     prior = jnp.broadcast_to(jnp.asarray(prior, jnp.result_type(float)), counts.shape)
     feature = (
@@ -153,6 +155,7 @@ def fit_alpha_heldout(prior, counts, heldout_counts) -> float:
     """
     check_prior(prior)
     check_counts(counts)
+    check_prior_fits(prior, counts)
     check_counts(heldout_counts, "heldout_counts")
     counts = jnp.asarray(counts)
     prior = jnp.broadcast_to(jnp.asarray(prior, jnp.result_type(float)), counts.shape)

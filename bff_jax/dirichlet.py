@@ -103,7 +103,11 @@ class DirichletMap:
         """
         if not is_traced(counts, self.counts):
             check_counts(counts)
-            if np.broadcast_shapes(np.shape(counts), self.counts.shape) != self.counts.shape:
+            try:
+                fits = np.broadcast_shapes(np.shape(counts), self.counts.shape) == self.counts.shape
+            except ValueError:
+                fits = False
+            if not fits:
                 raise ValueError(f"counts: shape {np.shape(counts)} does not fit the map's {self.counts.shape}")
             if np.issubdtype(np.asarray(counts).dtype, np.integer) and jnp.issubdtype(self.counts.dtype, jnp.integer):
                 _check_int32(

@@ -109,3 +109,10 @@ def test_fitted_alpha_uses_the_first_n_observations_not_the_evaluation_set(rng):
     for t, n in enumerate([500, 2000]):
         counts = transition_counts(grid, fit_xy[0][:n], fit_xy[1][:n], fit_xy[2][:n])
         assert curves.alphas["BFF(p)"][t + 1] == pytest.approx(fit_alpha(p, counts), rel=1e-4)
+
+
+def test_fits_name_mismatched_shapes():
+    prior, counts = np.full((4, 5, 8), 1 / 8), np.ones((5, 4, 8), np.int32)
+    for fit in (fit_alpha, fit_alpha_per_cell, lambda p, c: fit_alpha_heldout(p, c, c)):
+        with pytest.raises(ValueError, match=r"prior of shape \(4, 5, 8\) does not fit counts of shape \(5, 4, 8\)"):
+            fit(prior, counts)

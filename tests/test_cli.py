@@ -380,15 +380,15 @@ def test_a_failed_update_in_place_puts_the_input_back(data, prior_file, tmp_path
 def test_outputs_that_cannot_be_made_are_named_before_any_work(data, prior_file, tmp_path, capsys):
     tracks = data / "KTH_track/kth_trajectory_data.csv"
     (tmp_path / "file").write_text("a file, not a folder")
-    long_name = "a" * 250 + ".csv"
+    long_name = "a" * 260 + ".csv"  # over the 255 a file name may have
     for option, target, message in (
         ("--out", tmp_path / "file/post.npz", "not a folder"),
-        ("--csv", tmp_path / long_name, "File name too long"),
+        ("--csv", tmp_path / long_name, "a name of 264 bytes, more than the 255 a file or folder name may have"),
     ):
         extra = f"--out {tmp_path / 'p.npz'} --csv {target}" if option == "--csv" else f"--out {target}"
         assert bff(f"update --prior {prior_file} --tracks {tracks} {extra}") == 2
         err = capsys.readouterr().err
-        assert f"{option} {target}: cannot write into" in err and message in err, err
+        assert f"{option} {target}: " in err and message in err, err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["file"]
 
 
@@ -435,3 +435,39 @@ def test_the_console_script_prints_warnings_on_one_line(data, prior_file, tmp_pa
     assert proc.returncode == 2 and len(lines) == 2, proc.stderr
     assert lines[0].startswith("bff: warning: ") and "positions span" in lines[0]
     assert lines[1].startswith("bff evaluate: ") and "none of its" in lines[1]
+
+
+def test_outputs_may_not_overwrite_the_prior_or_the_maps_image(data, prior_file, tmp_path, capsys):
+    """Only --out may be the --prior (an update in place); no output may be the image a --map YAML names."""
+    tracks = data / "KTH_track/kth_trajectory_data.csv"
+    model = tmp_path / "post.png"
+    model.write_bytes(prior_file.read_bytes())
+    assert bff(f"update --prior {model} --tracks {tracks} --out {tmp_path / 'post.npz'} --png") == 2
+    assert "--png " + str(model) + ": is also --prior" in capsys.readouterr().err
+    assert bff(f"update --prior {model} --tracks {tracks} --out {tmp_path / 'x.npz'} --csv {model}") == 2
+    assert "is also --prior" in capsys.readouterr().err
+    kth_map = data / "KTH_track/map.yaml"
+    image = data / "KTH_track/map.pgm"
+    before = image.read_bytes()
+    assert bff(f"plot {prior_file} --map {kth_map} --out {image}") == 2
+    assert f"--out {image}: is also the image of --map {kth_map}" in capsys.readouterr().err
+    assert image.read_bytes() == before and model.read_bytes() == prior_file.read_bytes()
+
+
+def test_long_names_and_a_checkpoint_step_folder(data, prior_file, tmp_path, capsys):
+    name = "b" * 250 + ".csv"  # legal (255 at most); its temporary is cut short to stay legal too
+    assert bff(f"export {prior_file} --out {tmp_path / name}") == 0
+    assert sorted(p.name for p in tmp_path.iterdir()) == [name]
+    step = next(p for p in (PRIORS / "checkpoints").iterdir() if p.name.isdigit())
+    kth_map = data / "KTH_track/map.yaml"
+    assert bff(f"prior --map {kth_map} --checkpoint {step} --resolution 1 --out {tmp_path / 'p.npz'}") == 2
+    assert f"is one checkpoint (epoch {step.name}) of a run; give the run folder" in capsys.readouterr().err
+
+
+def test_alpha_zero_figures_say_where_the_uncertainty_is_undefined(data, prior_file, tmp_path, capsys):
+    tracks = data / "KTH_track/kth_trajectory_data.csv"
+    with warnings.catch_warnings():
+        warnings.simplefilter("always")
+        assert bff(f"update --prior {prior_file} --tracks {tracks} --alpha 0 --out {tmp_path / 'p.npz'} --png") == 0
+    err = capsys.readouterr().err
+    assert "bff: warning: p_uncertainty.png: entropy or information gain undefined in" in err

@@ -106,8 +106,9 @@ def test_create_rejects_bad_input(rng):
 def test_update_checks_concrete_counts(dm):
     with pytest.raises(ValueError, match="counts: 1 entries are negative"):
         dm.update(np.zeros((3, 4, 8), np.int32) - (np.arange(8) == 3) * np.eye(1, 12, dtype=np.int32).reshape(3, 4, 1))
-    with pytest.raises(ValueError, match=r"counts: shape \(2, 3, 4, 8\) does not fit the map's \(3, 4, 8\)"):
-        dm.update(np.ones((2, 3, 4, 8), np.int32))
+    for shape in ((2, 3, 4, 8), (3, 4, 4), (4, 3, 8)):
+        with pytest.raises(ValueError, match=rf"counts: shape \({', '.join(map(str, shape))}\) does not fit the map's"):
+            dm.update(np.ones(shape, np.int32))
     full = DirichletMap.create(dm.prior, 5.0, np.full((3, 4, 8), 2**31 - 1, np.int32))
     with pytest.raises(ValueError, match="counts after the update: 2,147,483,648 at"):
         full.update(np.ones((3, 4, 8), np.int32))

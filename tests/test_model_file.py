@@ -179,3 +179,10 @@ def test_files_that_are_not_zip_archives_are_named_for_what_they_are(tmp_path):
     ):
         with pytest.raises(ValueError, match=rf"{name.replace('.', '[.]')}: not a model file \(\.npz\): {message}"):
             load_model(tmp_path / name)
+
+
+def test_save_refuses_counts_a_file_could_not_read_back(tmp_path):
+    weighted = DirichletMap.create(np.full((2, 3, 8), 1 / 8)).update(np.full((2, 3, 8), 0.5, np.float32))
+    with pytest.raises(ValueError, match="save_model: counts: must be whole numbers of observations"):
+        save_model(tmp_path / "w.npz", weighted, GRID, {})
+    assert not list(tmp_path.iterdir())

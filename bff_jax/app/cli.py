@@ -18,13 +18,14 @@ from typing import Literal, get_args
 import numpy as np
 
 from bff_jax._checks import MAX_ALPHA
+from bff_jax._files import temp_prefix
 from bff_jax.alpha import fit_alpha
 from bff_jax.app import plots
 from bff_jax.app.tables import markdown_table
 from bff_jax.dirichlet import DEFAULT_ALPHA
 from bff_jax.floor_field import floor_field, transition_counts
 from bff_jax.grid import Grid
-from bff_jax.io.maps import read_ros_map
+from bff_jax.io.maps import map_image_path, read_ros_map
 from bff_jax.io.model_file import export_csv, load_model, save_model
 from bff_jax.io.tracks import ANGLE_UNITS, LENGTH_UNITS, read_atc_raw_csv, read_curated_csv
 from bff_jax.likelihood import MISSING_POLICIES, likelihood_report, percent_of_range
@@ -205,6 +206,13 @@ def cmd_update(args):
         variance, entropy, gain = (
             np.asarray(v) for v in (updated.variance().sum(-1), updated.entropy(), updated.information_gain())
         )
+        undefined = int((~np.isfinite(entropy) | ~np.isfinite(gain) | ~np.isfinite(variance)).sum())
+        if undefined:
+            warnings.warn(
+                f"{out.stem}_uncertainty.png: entropy or information gain undefined in {undefined} of {entropy.size} "
+                "cells, left blank (a direction with no count and alpha * prior = 0 makes the Dirichlet improper)",
+                stacklevel=1,
+            )
         fig = plots.uncertainty_figure(variance, entropy, gain, model.grid, occupancy)
         written.append(plots.save_figure(fig, out.with_name(out.stem + "_uncertainty.png")))
     if args.csv:
@@ -354,7 +362,17 @@ def _terminate(signum, frame):
 
 
 _PNG_SUFFIXES = {"prior": ("_directions.png",), "update": ("_uncertainty.png",)}
-_INPUTS = ("tracks", "map", "model", "checkpoint")
+_INPUTS = ("tracks", "map", "model", "checkpoint", "prior")
+_NAME_MAX = 255  # bytes in one file or folder name on Linux, macOS and Windows file systems
+
+
+def _inputs(args) -> dict[str, str]:
+    """Real path -> the option naming it, for every file the command reads (a map's image included)."""
+    inputs = {_same_file_key(v): f"--{name}" for name in _INPUTS if (v := getattr(args, name, None)) is not None}
+    image = map_image_path(args.map) if getattr(args, "map", None) else None
+    if image is not None:
+        inputs.setdefault(_same_file_key(image), f"the image of --map {args.map}")
+    return inputs
 
 
 def planned_outputs(args) -> list[tuple[str, Path]]:
@@ -390,25 +408,39 @@ def check_outputs(args) -> None:
     Writability is tried, not guessed: a temporary file is made and removed in each output's folder (or the
     nearest folder that exists), which also catches names too long for the file system.
     """
-    inputs = {_same_file_key(v): f"--{name}" for name in _INPUTS if (v := getattr(args, name, None)) is not None}
+    inputs = _inputs(args)
     seen: dict[str, str] = {}
     for option, path in planned_outputs(args):
         key = _same_file_key(path)
-        if key in seen or key in inputs:
+        in_place = option == "--out" and inputs.get(key) == "--prior"  # an update in place: read first, then replaced
+        if key in seen or (key in inputs and not in_place):
             raise ValueError(f"{option} {path}: is also {seen.get(key) or inputs[key]}; name another file")
         seen[key] = option
-        if path.is_dir():
-            raise ValueError(f"{option} {path}: is a folder; name a file")
-        folder = next((p for p in path.absolute().parents if p.exists()), Path("/"))
-        if not folder.is_dir():
-            raise ValueError(f"{option} {path}: cannot write into {folder}: not a folder")
-        trial = folder / path.name if folder == path.absolute().parent else folder / "x"
         try:
-            fd, tmp = tempfile.mkstemp(prefix=f".{trial.name}.", suffix=".tmp", dir=folder)
-        except OSError as err:
-            raise ValueError(f"{option} {path}: cannot write into {folder}: {err.strerror or err}") from None
-        os.close(fd)
-        os.unlink(tmp)
+            _check_writable(option, path)
+        except OSError as err:  # e.g. a folder name too long for the file system
+            raise ValueError(f"{option} {path}: cannot write there: {err.strerror or err}") from None
+
+
+def _check_writable(option: str, path: Path) -> None:
+    too_long = [part for part in path.parts if len(os.fsencode(part)) > _NAME_MAX]
+    if too_long:
+        raise ValueError(
+            f"{option} {path}: a name of {len(os.fsencode(too_long[0]))} bytes, more than the {_NAME_MAX} "
+            "a file or folder name may have"
+        )
+    if path.is_dir():
+        raise ValueError(f"{option} {path}: is a folder; name a file")
+    folder = next((p for p in path.absolute().parents if p.exists()), Path("/"))
+    if not folder.is_dir():
+        raise ValueError(f"{option} {path}: cannot write into {folder}: not a folder")
+    trial = path if folder == path.absolute().parent else folder / "x"
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=temp_prefix(trial), suffix=".tmp", dir=folder)
+    except OSError as err:
+        raise ValueError(f"{option} {path}: cannot write into {folder}: {err.strerror or err}") from None
+    os.close(fd)
+    os.unlink(tmp)
 
 
 def _same_file_key(path) -> str:
@@ -424,7 +456,7 @@ def all_or_nothing(paths: list[Path]):
     for path in paths:
         backup = None
         if path.is_file():
-            backup = path.with_name(f".{path.name}.{os.getpid()}.backup")
+            backup = path.with_name(f"{temp_prefix(path)}{os.getpid()}.backup")
             try:
                 os.link(path, backup)
             except OSError:  # a file system without hard links: a copy

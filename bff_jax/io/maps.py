@@ -252,6 +252,17 @@ def read_ros_map(yaml_path: str | Path) -> OccupancyMap:
     return OccupancyMap(np.flipud(values), grid)
 
 
+def map_image_path(yaml_path: str | Path) -> Path | None:
+    """The image a ROS map YAML names, or None when the YAML cannot say (`read_ros_map` explains why)."""
+    path = Path(yaml_path)
+    try:
+        meta = yaml.safe_load(path.read_text())
+    except (OSError, UnicodeDecodeError, yaml.YAMLError):
+        return None
+    image = meta.get("image") if isinstance(meta, dict) else None
+    return path.parent / image if isinstance(image, str) and image else None
+
+
 def write_ros_map(occupancy: OccupancyMap, yaml_path: str | Path, image_name: str | None = None) -> Path:
     """Write a trinary map as map_saver does: PGM (0 occupied, 254 free, 205 unknown) + YAML.
 

@@ -95,6 +95,10 @@ def save_model(
         raise ValueError(f"save_model: prior of shape {prior.shape} does not fit the grid {grid.shape}")
     if alpha.shape not in ((), grid.shape):
         raise ValueError(f"save_model: alpha must be a scalar or of shape {grid.shape}, got {alpha.shape}")
+    try:
+        counts = _whole_counts(counts)
+    except ValueError as err:
+        raise ValueError(f"save_model: {err} (a model file holds observation counts)") from None
     extra: dict[str, Any] = {f"{CELL_PREFIX}{name}": np.asarray(v) for name, v in (cells or {}).items()}
     for name, v in extra.items():
         if v.shape[:2] != grid.shape:

@@ -183,6 +183,11 @@ def checkpoints_dir(path: str | Path) -> Path:
         return path / "checkpoints"
     if path.name in LEGACY_FOLDERS and path.parent.name == "checkpoints":
         return path.parent
+    if path.name.isdigit() and (path / "_CHECKPOINT_METADATA").is_file():
+        raise ValueError(
+            f"{path}: is one checkpoint (epoch {path.name}) of a run; give the run folder {path.parent.parent} "
+            "(its best checkpoint is used) or its checkpoints/ folder"
+        )
     if path.is_dir():
         return path
     raise ValueError(f"{path}: no such run or checkpoint folder")
