@@ -471,3 +471,26 @@ def test_alpha_zero_figures_say_where_the_uncertainty_is_undefined(data, prior_f
         assert bff(f"update --prior {prior_file} --tracks {tracks} --alpha 0 --out {tmp_path / 'p.npz'} --png") == 0
     err = capsys.readouterr().err
     assert "bff: warning: p_uncertainty.png: entropy or information gain undefined in" in err
+
+
+def test_format_auto_and_min_speed(data, prior_file, tmp_path, capsys):
+    """--format auto says what it found; headerless files give the curated file's counts; --min-speed filters."""
+    from bff_jax import read_kth_csv
+
+    tracks = read_kth_csv(data / "KTH_track/kth_trajectory_data.csv", min_speed=0)
+    rows = np.column_stack([tracks.time, tracks.person_id, tracks.x, tracks.y, tracks.velocity, tracks.motion_angle])
+    rows[:10, 4] = 0.0  # ten standing rows
+    headerless = tmp_path / "h.csv"
+    np.savetxt(headerless, rows, delimiter=",", fmt=["%.2f", "%d", "%.3f", "%.3f", "%.3f", "%.4f"])
+    out = tmp_path / "p.npz"
+    capsys.readouterr()
+    assert bff(f"update --prior {prior_file} --tracks {headerless} --out {out}") == 0
+    printed = capsys.readouterr().out
+    assert "no header, 6 columns" in printed and "10 rows slower than --min-speed 0.1 m/s left out" in printed
+    model = load_model(out)
+    assert model.n_observations == len(tracks) - 10 and model.provenance["updates"][-1]["dropped_slow"] == 10
+    assert bff(f"update --prior {prior_file} --tracks {headerless} --min-speed 0 --format headerless --out {out}") == 0
+    assert load_model(out).n_observations == len(tracks)
+    with pytest.raises(SystemExit):
+        bff(f"update --prior {prior_file} --tracks {headerless} --min-speed -1 --out {out}")
+    assert "--min-speed: must be a number of m/s >= 0" in capsys.readouterr().err

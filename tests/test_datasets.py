@@ -28,7 +28,11 @@ def test_layout_and_sizes(info):
     grid = datasets.floor_field_grid(atc, datasets.ATC_GRID_ORIGIN)
     counts = np.asarray(transition_counts(grid, train_day.x, train_day.y, train_day.motion_angle))
     assert (counts.sum(-1) > 0).sum() >= 1000
-    assert info["environments"]["mall"]["days"][datasets.ATC_TRAIN_DAY]["observations"] == len(train_day)
+    # The scenes record every row they wrote; the reader drops standing ones (below DEFAULT_MIN_SPEED) and counts them.
+    assert (
+        info["environments"]["mall"]["days"][datasets.ATC_TRAIN_DAY]["observations"]
+        == len(train_day) + train_day.n_slow
+    )
     shipped = sum(p.stat().st_size for p in DATA.rglob("*") if p.is_file())
     assert shipped < 15e6
 

@@ -170,3 +170,31 @@ def test_invalid_yaml_is_one_line_naming_where(tmp_path):
     with pytest.raises(ValueError, match=r"m\.yaml: invalid YAML at line 3, column 1: ") as err:
         read_ros_map(tmp_path / "m.yaml")
     assert "\n" not in str(err.value)
+
+
+def test_jpeg_and_rgba_maps_at_a_centimetre_give_bounded_windows(tmp_path):
+    """THOR's kind of map: RGBA PNG at 0.01 m/px; ATC's: grey JPEG. 64 px windows at 0.4 m/px cover 2,560 pixels."""
+    from bff_jax import Grid
+    from bff_jax.prior.windows import window_scale, windows_at
+
+    pixels = np.full((600, 500, 4), 255, np.uint8)
+    pixels[:100, :, :3] = 0  # the lowest metre (image bottom rows are low y) is a wall
+    pixels = np.flipud(pixels).copy()
+    Image.fromarray(pixels, "RGBA").save(tmp_path / "room.png")
+    room = read_ros_map(write_yaml(tmp_path / "room.yaml", image="room.png", resolution=0.01, origin=[0, 0, 0]))
+    assert (
+        room.values.shape == (600, 500) and (room.values[:100] == OCCUPIED).all() and (room.values[100:] == FREE).all()
+    )
+    Image.fromarray(pixels[..., 0], "L").save(tmp_path / "room.jpg", quality=95)
+    jpeg = read_ros_map(write_yaml(tmp_path / "jpeg.yaml", image="room.jpg", resolution=0.01, origin=[0, 0, 0]))
+    assert (jpeg.values == room.values).mean() > 0.99  # JPEG blurs only the edge
+    scale = window_scale(0.4, room.resolution)
+    assert scale == 40
+    grid = Grid((0.0, 0.0), 1.0, (6, 5))
+    cx, cy = grid.cell_centres()
+    windows = windows_at(room, cx.ravel(), cy.ravel(), scale, 64, 1.0)
+    assert windows.shape == (30, 64, 64, 1) and windows.dtype == np.float32
+    assert windows.min() >= 0 and windows.max() <= 1 and 0 < windows.mean() < 1
+    # The same room at 0.1 m/px (each pixel a 10 x 10 block) gives the same windows: the box filter is exact.
+    coarse = OccupancyMap(room.values[::10, ::10].copy(), Grid((0.0, 0.0), 0.1, (60, 50)))
+    np.testing.assert_array_equal(windows_at(coarse, cx.ravel(), cy.ravel(), 4, 64, 1.0), windows)

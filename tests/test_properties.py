@@ -35,7 +35,7 @@ def track_tables(draw):
 @given(tracks=track_tables(), gz=st.booleans(), chunk_bytes=st.sampled_from([64, 300, 1 << 24]))
 def test_written_tracks_read_back_the_same(tmp_path, tracks, gz, chunk_bytes):
     path = write_curated_csv(tracks, tmp_path / ("t.csv.gz" if gz else "t.csv"), length_unit="m")
-    read = Tracks.concatenate(list(iter_curated_csv(path, "m", chunk_bytes=chunk_bytes)))
+    read = Tracks.concatenate(list(iter_curated_csv(path, "m", chunk_bytes=chunk_bytes, min_speed=0)))
     for name in COLUMNS:
         np.testing.assert_array_equal(getattr(read, name), getattr(tracks, name), err_msg=name)
     assert read.n_dropped == 0
@@ -102,9 +102,9 @@ def test_one_character_of_damage_is_an_error_naming_a_line_or_reads_as_a_plain_r
         expected = reference_read(text)
     except ValueError:
         with pytest.raises(ValueError, match=r"line \d+|header|no valid observations|empty file"):
-            read_curated_csv(path, "m")
+            read_curated_csv(path, "m", min_speed=0)
         return
-    tracks = read_curated_csv(path, "m")
+    tracks = read_curated_csv(path, "m", min_speed=0)
     got = np.column_stack([getattr(tracks, c) for c in COLUMNS])
     np.testing.assert_array_equal(got, expected)
 

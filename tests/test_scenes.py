@@ -13,6 +13,7 @@ else:
 
 from shapely.geometry import Point
 
+from bff_jax import read_kth_csv
 from bff_jax.app import make_scenes
 from bff_jax.io import datasets
 from bff_jax.scenes import build, plans
@@ -66,7 +67,7 @@ def test_maps_and_tracks_load_and_stay_in_free_space(written):
 
 def test_angles_match_positions(written):
     out, _ = written
-    t = datasets.load_kth_tracks(out)
+    t = read_kth_csv(datasets.kth_tracks_path(out), min_speed=0)  # every row: consecutive samples of each person
     order = np.lexsort((t.time, t.person_id))
     pid, x, y, a = t.person_id[order], t.x[order], t.y[order], t.motion_angle[order]
     same = pid[1:] == pid[:-1]

@@ -1,8 +1,10 @@
 import gzip
 import warnings
+from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import ON_CI
 
 from bff_jax import (
     iter_curated_csv,
@@ -13,6 +15,7 @@ from bff_jax import (
 )
 
 HEADER = "time,person_id,x,y,velocity,motion_angle\n"
+SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 
 
 def curated_rows(rng, n, scale=1000.0):
@@ -37,7 +40,7 @@ def write_csv(path, rows, header=HEADER, opener=open):
 def test_curated_mm_plain_and_gzip(tmp_path, rng, opener):
     rows = curated_rows(rng, 300)
     path = write_csv(tmp_path / "atc-1_5.csv", rows, opener=opener)
-    tracks = read_atc_subsampled(path)
+    tracks = read_atc_subsampled(path, min_speed=0)
     assert len(tracks) == 300 and tracks.n_dropped == 0
     assert tracks.x.dtype == np.float64 and tracks.person_id.dtype == np.int64
     np.testing.assert_allclose(tracks.x, np.round(rows[:, 2], 3) / 1000, atol=1e-9)
@@ -48,11 +51,11 @@ def test_curated_mm_plain_and_gzip(tmp_path, rng, opener):
 def test_chunks_preserve_file_order(tmp_path, rng):
     rows = curated_rows(rng, 1000, scale=1.0)
     path = write_csv(tmp_path / "kth.csv", rows)
-    chunks = list(iter_curated_csv(path, "m", chunk_bytes=500))
+    chunks = list(iter_curated_csv(path, "m", chunk_bytes=500, min_speed=0))
     assert len(chunks) > 10
     x = np.concatenate([c.x for c in chunks])
     np.testing.assert_allclose(x, np.round(rows[:, 2], 3))
-    np.testing.assert_allclose(read_kth_csv(path).y, np.round(rows[:, 3], 3))
+    np.testing.assert_allclose(read_kth_csv(path, min_speed=0).y, np.round(rows[:, 3], 3))
 
 
 def test_column_order_and_extra_columns(tmp_path):
@@ -144,8 +147,9 @@ def test_errors_name_the_line_across_blocks(tmp_path, rng):
     path = tmp_path / "bad.csv"
     path.write_text("".join(lines))
     with pytest.raises(ValueError, match="line 302: non-numeric field 'person_id'"):
-        list(iter_curated_csv(path, "mm", chunk_bytes=1000))
-    assert sum(len(c) for c in iter_curated_csv(write_csv(tmp_path / "ok.csv", rows), "mm", chunk_bytes=1000)) == 400
+        list(iter_curated_csv(path, "mm", chunk_bytes=1000, min_speed=0))
+    ok = write_csv(tmp_path / "ok.csv", rows)
+    assert sum(len(c) for c in iter_curated_csv(ok, "mm", chunk_bytes=1000, min_speed=0)) == 400
 
 
 def test_degrees_are_refused_as_radians_and_read_as_degrees(tmp_path):
@@ -205,3 +209,54 @@ def test_line_ends_and_headers_that_cannot_be_read(tmp_path, text, message):
 def test_a_folder_is_not_a_track_file(tmp_path):
     with pytest.raises(ValueError, match="is a folder, not a track file"):
         read_curated_csv(tmp_path, "m")
+
+
+def test_headerless_six_columns_and_standing_rows(tmp_path):
+    """The pre-processed ATC/THOR format: no header, metres; rows below min_speed are left out and counted."""
+    from bff_jax import read_headerless_csv
+    from bff_jax.io.tracks import DEFAULT_MIN_SPEED, detect_format
+
+    rows = "0.0,7,1.5,2.5,1.2,0.5\n0.4,7,2.0,2.5,0.0,0.0\n0.8,7,2.5,2.6,0.05,0.1\n1.2,8,3.0,2.7,nan,0.2\n"
+    path = tmp_path / "thor.csv"
+    path.write_text(rows)
+    assert detect_format(path) == "headerless" and DEFAULT_MIN_SPEED == 0.1
+    t = read_headerless_csv(path)
+    assert len(t) == 2 and t.n_slow == 2 and t.n_dropped == 0  # NaN velocity (unknown) is kept
+    np.testing.assert_array_equal(t.person_id, [7, 8])
+    np.testing.assert_allclose(t.x, [1.5, 3.0])
+    assert len(read_headerless_csv(path, min_speed=0)) == 4
+    assert len(read_headerless_csv(path, min_speed=0.01)) == 3
+    mm = read_headerless_csv(path, length_unit="mm", min_speed=0)
+    np.testing.assert_allclose(mm.velocity[:1], [1.2e-3])  # velocity in the length unit per second, as x and y
+    with pytest.raises(ValueError, match="min_speed must be a finite number of m/s >= 0"):
+        read_headerless_csv(path, min_speed=-1)
+    (tmp_path / "slow.csv").write_text("0.0,7,1.5,2.5,0.0,0.0\n")
+    with pytest.raises(ValueError, match=r"no valid observations \(1 rows slower than min_speed"):
+        read_headerless_csv(tmp_path / "slow.csv")
+
+
+def test_detect_format(tmp_path):
+    from bff_jax.io.tracks import detect_format
+
+    for text, want in (
+        ("\ufefftime,person_id,x,y,velocity,motion_angle\n0,1,2,3,1,0\n", "curated"),
+        ("0,1,2,3,1,0\n", "headerless"),
+        ("0,1,2000,3000,0,1000,0.5,0.1\n", "atc-raw"),
+    ):
+        (tmp_path / "t.csv").write_text(text, encoding="utf-8")
+        assert detect_format(tmp_path / "t.csv") == want, text
+    (tmp_path / "t.csv").write_text("0,1,2,3\n")
+    with pytest.raises(ValueError, match=r"line 1: 4 numeric fields and no header: expected 6"):
+        detect_format(tmp_path / "t.csv")
+
+
+@pytest.mark.skipif(not ON_CI and not SHARED.is_dir(), reason="../shared/data (real THOR and ATC files) is not here")
+def test_the_real_headerless_files_read_as_their_readmes_say():
+    from bff_jax import read_headerless_csv
+
+    thor = read_headerless_csv(SHARED / "thor/thor3_exp-3-run-2.csv", min_speed=0)
+    assert len(thor) == 2721 and len(np.unique(thor.person_id)) == 126
+    standing = read_headerless_csv(SHARED / "thor/thor3_exp-3-run-2.csv")
+    assert standing.n_slow + len(standing) == 2721 and 0.02 < standing.n_slow / 2721 < 0.05  # "about 3 %"
+    atc = read_headerless_csv(SHARED / "atc-20121024/hourly/atc-1024-15_test.csv", min_speed=0)
+    assert np.abs(atc.motion_angle).max() <= np.pi + 1e-3 and atc.x.min() >= -60 and atc.x.max() <= 80

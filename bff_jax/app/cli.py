@@ -13,7 +13,6 @@ import sys
 import tempfile
 import warnings
 from pathlib import Path
-from typing import Literal, get_args
 
 import numpy as np
 
@@ -27,14 +26,21 @@ from bff_jax.floor_field import floor_field, transition_counts
 from bff_jax.grid import Grid
 from bff_jax.io.maps import map_image_path, read_ros_map
 from bff_jax.io.model_file import export_csv, load_model, save_model
-from bff_jax.io.tracks import ANGLE_UNITS, LENGTH_UNITS, read_atc_raw_csv, read_curated_csv
+from bff_jax.io.tracks import (
+    ANGLE_UNITS,
+    DEFAULT_MIN_SPEED,
+    LENGTH_UNITS,
+    TRACK_FORMATS,
+    LengthUnit,
+    detect_format,
+    read_atc_raw_csv,
+    read_curated_csv,
+    read_headerless_csv,
+)
 from bff_jax.likelihood import MISSING_POLICIES, likelihood_report, percent_of_range
 from bff_jax.posterior import uniform_prior
 from bff_jax.prior.inference import load_variables
 from bff_jax.prior.prior_maps import CELLS, prior_map
-
-TrackFormat = Literal["curated", "atc-raw"]
-TRACK_FORMATS: tuple[str, ...] = get_args(TrackFormat)
 
 
 def _pair(text: str) -> tuple[float, float]:
@@ -83,6 +89,16 @@ def _non_negative(text: str) -> float:
     return value
 
 
+def _speed(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
+    if not (math.isfinite(value) and value >= 0):
+        raise argparse.ArgumentTypeError(f"must be a number of m/s >= 0, got {text!r}")
+    return value
+
+
 def _positive(text: str) -> float:
     try:
         value = float(text)
@@ -93,19 +109,49 @@ def _positive(text: str) -> float:
     return value
 
 
+_READERS = {"curated": read_curated_csv, "headerless": read_headerless_csv, "atc-raw": read_atc_raw_csv}
+_FOUND = {
+    "curated": "a header: curated CSV",
+    "headerless": "no header, 6 columns: time,person_id,x,y,velocity,motion_angle",
+    "atc-raw": "no header, 8 columns: ATC raw (mm unless --length-unit)",
+}
+
+
 def _read_tracks(args):
-    if args.format == "atc-raw":
-        return read_atc_raw_csv(args.tracks, args.length_unit or "mm", args.angle_unit)
-    return read_curated_csv(args.tracks, args.length_unit or "m", args.angle_unit)
+    track_format = args.format
+    if track_format == "auto":
+        track_format = detect_format(args.tracks)
+        print(f"{args.tracks}: {_FOUND[track_format]} (--format auto)")
+    unit: LengthUnit = args.length_unit or ("mm" if track_format == "atc-raw" else "m")
+    tracks = _READERS[track_format](args.tracks, unit, args.angle_unit, args.min_speed)
+    if tracks.n_slow:
+        print(
+            f"{args.tracks}: {tracks.n_slow:,} rows slower than --min-speed {args.min_speed:g} m/s left out (standing)"
+        )
+    return tracks
 
 
 def _add_tracks_args(p):
     p.add_argument(
-        "--tracks", required=True, help="CSV with header time,person_id,x,y,velocity,motion_angle (or --format atc-raw)"
+        "--tracks",
+        required=True,
+        help="track CSV: with header time,person_id,x,y,velocity,motion_angle, headerless with those 6 columns, "
+        "or ATC raw",
     )
-    p.add_argument("--format", choices=TRACK_FORMATS, default="curated")
+    p.add_argument(
+        "--format",
+        choices=("auto", *TRACK_FORMATS),
+        default="auto",
+        help="auto (default): a first line with a non-number is a header; else 6 columns headerless, 8 ATC raw",
+    )
     p.add_argument("--length-unit", choices=sorted(LENGTH_UNITS), help="unit of x, y (default m; mm for atc-raw)")
     p.add_argument("--angle-unit", choices=ANGLE_UNITS, default="rad", help="unit of motion_angle (default rad)")
+    p.add_argument(
+        "--min-speed",
+        type=_speed,
+        default=DEFAULT_MIN_SPEED,
+        help=f"rows slower than this (m/s) are people standing: left out, counted ({DEFAULT_MIN_SPEED:g}; 0: keep)",
+    )
 
 
 def cmd_prior(args):
@@ -185,6 +231,8 @@ def cmd_update(args):
         "observations": len(tracks),
         "observations_on_grid": n_inside,
         "dropped_non_finite": tracks.n_dropped,
+        "dropped_slow": tracks.n_slow,
+        "min_speed": args.min_speed,
         "alpha": np.asarray(updated.alpha).tolist(),
         "alpha_fitted": bool(args.fit_alpha),
     }

@@ -7,6 +7,7 @@ import dataclasses
 import gzip
 import io
 import itertools
+import math
 import re
 import warnings
 from collections.abc import Iterator
@@ -18,6 +19,10 @@ import numpy as np
 from bff_jax._files import atomic_path
 
 CURATED_COLUMNS = ("time", "person_id", "x", "y", "velocity", "motion_angle")
+TrackFormat = Literal["curated", "headerless", "atc-raw"]
+TRACK_FORMATS: tuple[str, ...] = get_args(TrackFormat)
+# Slower than this a person stands: the motion angle of the row carries no direction (THOR writes 0 there).
+DEFAULT_MIN_SPEED = 0.1
 ATC_RAW_COLUMNS = ("time", "person_id", "x", "y", "z", "velocity", "motion_angle", "facing_angle")
 LengthUnit = Literal["m", "mm", "cm"]
 LENGTH_UNITS: dict[str, float] = {"m": 1.0, "mm": 1e-3, "cm": 1e-2}
@@ -43,6 +48,8 @@ class Tracks:
       velocity: m/s (NaN where the source has none).
       motion_angle: radians, counter-clockwise from +x.
       n_dropped: rows the reader dropped for non-finite x, y or motion angle.
+      n_slow: rows the reader dropped for a velocity below its `min_speed`
+        (standing people: their motion angle is no direction).
     """
 
     time: np.ndarray
@@ -52,6 +59,7 @@ class Tracks:
     velocity: np.ndarray
     motion_angle: np.ndarray
     n_dropped: int = 0
+    n_slow: int = 0
 
     def __len__(self) -> int:
         return int(self.x.shape[0])
@@ -59,14 +67,14 @@ class Tracks:
     def __getitem__(self, index) -> Tracks:
         """Rows selected by a slice, index array or bool mask."""
         cols = {f: getattr(self, f)[index] for f in _ARRAY_FIELDS}
-        return Tracks(**cols, n_dropped=self.n_dropped)
+        return Tracks(**cols, n_dropped=self.n_dropped, n_slow=self.n_slow)
 
     @staticmethod
     def concatenate(parts: list[Tracks]) -> Tracks:
         if not parts:
             raise ValueError("Tracks.concatenate: no parts")
         cols = {f: np.concatenate([getattr(p, f) for p in parts]) for f in _ARRAY_FIELDS}
-        return Tracks(**cols, n_dropped=sum(p.n_dropped for p in parts))
+        return Tracks(**cols, n_dropped=sum(p.n_dropped for p in parts), n_slow=sum(p.n_slow for p in parts))
 
 
 _ARRAY_FIELDS = ("time", "person_id", "x", "y", "velocity", "motion_angle")
@@ -253,7 +261,11 @@ def _header_columns(path: Path, first_line: bytes) -> list[str]:
 
 
 def iter_curated_csv(
-    path: str | Path, length_unit: LengthUnit, chunk_bytes: int = DEFAULT_CHUNK_BYTES, angle_unit: AngleUnit = "rad"
+    path: str | Path,
+    length_unit: LengthUnit,
+    chunk_bytes: int = DEFAULT_CHUNK_BYTES,
+    angle_unit: AngleUnit = "rad",
+    min_speed: float = DEFAULT_MIN_SPEED,
 ) -> Iterator[Tracks]:
     """Stream a curated BFF CSV (header `time,person_id,x,y,velocity,motion_angle`).
 
@@ -262,12 +274,37 @@ def iter_curated_csv(
     file); velocity is m/s, motion angles in `angle_unit` ("rad": within
     +-2 pi, a larger value is an error pointing to "deg"). Plain or gzip. Rows with
     non-finite x, y or motion_angle are dropped and counted in `n_dropped`
-    (and warned about).
+    (and warned about), rows with a velocity below `min_speed` m/s (0: keep
+    all) in `n_slow`; a NaN velocity (unknown) is kept.
 
     Yields:
       Tracks of about `chunk_bytes` of text each, in file order.
     """
-    return _iter_csv(Path(path), length_unit, angle_unit, chunk_bytes, header=True, scaled=("x", "y"))
+    return _iter_csv(Path(path), length_unit, angle_unit, chunk_bytes, min_speed, header=True, scaled=("x", "y"))
+
+
+def iter_headerless_csv(
+    path: str | Path,
+    length_unit: LengthUnit = "m",
+    chunk_bytes: int = DEFAULT_CHUNK_BYTES,
+    angle_unit: AngleUnit = "rad",
+    min_speed: float = DEFAULT_MIN_SPEED,
+) -> Iterator[Tracks]:
+    """Stream a headerless six-column CSV `time,person_id,x,y,velocity,motion_angle` (x, y [length_unit],
+    velocity [length_unit/s]): the pre-processed ATC and THOR files of public map-of-dynamics code.
+
+    The same rules as `iter_curated_csv` otherwise.
+    """
+    return _iter_csv(
+        Path(path),
+        length_unit,
+        angle_unit,
+        chunk_bytes,
+        min_speed,
+        header=False,
+        scaled=("x", "y", "velocity"),
+        columns=CURATED_COLUMNS,
+    )
 
 
 def iter_atc_raw_csv(
@@ -275,17 +312,27 @@ def iter_atc_raw_csv(
     length_unit: LengthUnit = "mm",
     chunk_bytes: int = DEFAULT_CHUNK_BYTES,
     angle_unit: AngleUnit = "rad",
+    min_speed: float = DEFAULT_MIN_SPEED,
 ) -> Iterator[Tracks]:
     """Stream an ATC raw CSV: no header, columns time [s], person_id, x, y, z
     [length_unit], velocity [length_unit/s], motion_angle, facing_angle [rad].
 
     Yields Tracks in file order, x, y in metres and velocity in m/s.
     """
-    return _iter_csv(Path(path), length_unit, angle_unit, chunk_bytes, header=False, scaled=("x", "y", "velocity"))
+    return _iter_csv(
+        Path(path), length_unit, angle_unit, chunk_bytes, min_speed, header=False, scaled=("x", "y", "velocity")
+    )
 
 
 def _iter_csv(
-    path: Path, length_unit: LengthUnit, angle_unit: AngleUnit, chunk_bytes: int, header: bool, scaled: tuple[str, ...]
+    path: Path,
+    length_unit: LengthUnit,
+    angle_unit: AngleUnit,
+    chunk_bytes: int,
+    min_speed: float,
+    header: bool,
+    scaled: tuple[str, ...],
+    columns: tuple[str, ...] = ATC_RAW_COLUMNS,
 ) -> Iterator[Tracks]:
     scale = _check_unit(length_unit)
     if path.is_dir():
@@ -294,14 +341,22 @@ def _iter_csv(
         raise ValueError(f"{path}: no such file")
     if angle_unit not in ANGLE_UNITS:
         raise ValueError(f"angle_unit must be one of {', '.join(ANGLE_UNITS)}, got {angle_unit!r}")
-    return _read_blocks(path, scale, angle_unit, chunk_bytes, header, scaled)
+    if isinstance(min_speed, bool) or not isinstance(min_speed, (int, float)) or not 0 <= min_speed < math.inf:
+        raise ValueError(f"min_speed must be a finite number of m/s >= 0 (0 keeps every row), got {min_speed!r}")
+    return _read_blocks(path, scale, angle_unit, chunk_bytes, float(min_speed), header, scaled, list(columns))
 
 
 def _read_blocks(
-    path: Path, scale: float, angle_unit: AngleUnit, chunk_bytes: int, header: bool, scaled: tuple[str, ...]
+    path: Path,
+    scale: float,
+    angle_unit: AngleUnit,
+    chunk_bytes: int,
+    min_speed: float,
+    header: bool,
+    scaled: tuple[str, ...],
+    names: list[str],
 ) -> Iterator[Tracks]:
     blocks = _chain(_iter_text_blocks(path, chunk_bytes), path)
-    names = list(ATC_RAW_COLUMNS)
     if header:
         try:
             first_line_no, first = next(blocks)
@@ -317,7 +372,7 @@ def _read_blocks(
         for c in scaled:
             cols[c] = cols[c] * scale
         cols["motion_angle"] = _radians(path, line_no, block, cols["motion_angle"], angle_unit)
-        yield _make_tracks(cols)
+        yield _make_tracks(cols, min_speed)
 
 
 def _radians(path: Path, first_line: int, block: bytes, angle: np.ndarray, angle_unit: AngleUnit) -> np.ndarray:
@@ -342,8 +397,12 @@ def _chain(blocks, path):
         raise ValueError(f"{path}: cannot read: {err}") from None
 
 
-def _make_tracks(cols: dict) -> Tracks:
+def _make_tracks(cols: dict, min_speed: float) -> Tracks:
     cols, n_bad = _finite_rows(cols)
+    slow = cols["velocity"] < min_speed  # NaN (unknown) compares False: kept
+    n_slow = int(slow.sum())
+    if n_slow:
+        cols = {name: v[~slow] for name, v in cols.items()}
     return Tracks(
         time=cols["time"],
         person_id=cols["person_id"].astype(np.int64),
@@ -352,15 +411,18 @@ def _make_tracks(cols: dict) -> Tracks:
         velocity=cols["velocity"],
         motion_angle=cols["motion_angle"],
         n_dropped=n_bad,
+        n_slow=n_slow,
     )
 
 
 def _collect(path, chunks: Iterator[Tracks], length_unit: LengthUnit) -> Tracks:
     parts = list(chunks)
     if not parts or sum(len(p) for p in parts) == 0:
-        dropped = sum(p.n_dropped for p in parts)
+        dropped, slow = sum(p.n_dropped for p in parts), sum(p.n_slow for p in parts)
         raise ValueError(
-            f"{path}: no valid observations" + (f" ({dropped} rows dropped as non-finite)" if dropped else "")
+            f"{path}: no valid observations"
+            + (f" ({dropped} rows dropped as non-finite)" if dropped else "")
+            + (f" ({slow} rows slower than min_speed, standing)" if slow else "")
         )
     tracks = Tracks.concatenate(parts)
     if tracks.n_dropped:
@@ -369,24 +431,63 @@ def _collect(path, chunks: Iterator[Tracks], length_unit: LengthUnit) -> Tracks:
     return tracks
 
 
-def read_curated_csv(path: str | Path, length_unit: LengthUnit, angle_unit: AngleUnit = "rad") -> Tracks:
+def read_curated_csv(
+    path: str | Path, length_unit: LengthUnit, angle_unit: AngleUnit = "rad", min_speed: float = DEFAULT_MIN_SPEED
+) -> Tracks:
     """All of a curated BFF CSV in memory; see `iter_curated_csv`."""
-    return _collect(path, iter_curated_csv(path, length_unit, angle_unit=angle_unit), length_unit)
+    chunks = iter_curated_csv(path, length_unit, angle_unit=angle_unit, min_speed=min_speed)
+    return _collect(path, chunks, length_unit)
 
 
-def read_atc_subsampled(path: str | Path, length_unit: LengthUnit = "mm") -> Tracks:
+def read_headerless_csv(
+    path: str | Path, length_unit: LengthUnit = "m", angle_unit: AngleUnit = "rad", min_speed: float = DEFAULT_MIN_SPEED
+) -> Tracks:
+    """All of a headerless six-column CSV in memory; see `iter_headerless_csv`."""
+    chunks = iter_headerless_csv(path, length_unit, angle_unit=angle_unit, min_speed=min_speed)
+    return _collect(path, chunks, length_unit)
+
+
+def read_atc_subsampled(
+    path: str | Path, length_unit: LengthUnit = "mm", min_speed: float = DEFAULT_MIN_SPEED
+) -> Tracks:
     """An ATC subsampled file of the BFF data (`atc-<day>_5.csv`, x and y in mm)."""
-    return read_curated_csv(path, length_unit)
+    return read_curated_csv(path, length_unit, min_speed=min_speed)
 
 
-def read_kth_csv(path: str | Path, length_unit: LengthUnit = "m") -> Tracks:
+def read_kth_csv(path: str | Path, length_unit: LengthUnit = "m", min_speed: float = DEFAULT_MIN_SPEED) -> Tracks:
     """The KTH file of the BFF data (`kth_trajectory_data.csv`, x and y in m)."""
-    return read_curated_csv(path, length_unit)
+    return read_curated_csv(path, length_unit, min_speed=min_speed)
 
 
-def read_atc_raw_csv(path: str | Path, length_unit: LengthUnit = "mm", angle_unit: AngleUnit = "rad") -> Tracks:
+def read_atc_raw_csv(
+    path: str | Path,
+    length_unit: LengthUnit = "mm",
+    angle_unit: AngleUnit = "rad",
+    min_speed: float = DEFAULT_MIN_SPEED,
+) -> Tracks:
     """All of an ATC raw CSV in memory; see `iter_atc_raw_csv`."""
-    return _collect(path, iter_atc_raw_csv(path, length_unit, angle_unit=angle_unit), length_unit)
+    return _collect(path, iter_atc_raw_csv(path, length_unit, angle_unit=angle_unit, min_speed=min_speed), length_unit)
+
+
+def detect_format(path: str | Path) -> TrackFormat:
+    """The format of a track file from its first line: a field that is not a number means a header
+    ("curated"); otherwise 6 fields are "headerless", 8 are "atc-raw". ValueError for anything else."""
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"{path}: {'is a folder, not a track file' if path.is_dir() else 'no such file'}")
+    first = next((block for _, block in _chain(_iter_text_blocks(path, 1 << 16), path)), b"")
+    line = first.split(b"\n", 1)[0].removeprefix(_UTF8_BOM).strip()
+    fields = [f.strip() for f in _split(f"{path}, line 1", line.decode(errors="replace"))]
+    if not fields:
+        raise ValueError(f"{path}: empty file")
+    if not all(_NUMBER.fullmatch(f.encode()) for f in fields):
+        return "curated"
+    if len(fields) in (6, 8):
+        return "headerless" if len(fields) == 6 else "atc-raw"
+    raise ValueError(
+        f"{path}, line 1: {len(fields)} numeric fields and no header: expected 6 (headerless "
+        f"{','.join(CURATED_COLUMNS)}) or 8 (ATC raw {','.join(ATC_RAW_COLUMNS)})"
+    )
 
 
 def write_curated_csv(tracks: Tracks, path: str | Path, length_unit: LengthUnit = "m") -> Path:
