@@ -3,6 +3,7 @@
 import argparse
 import dataclasses
 
+import numpy as np
 import pytest
 
 from bff_jax.app import config, rundir
@@ -78,6 +79,7 @@ def test_bad_options_are_refused_by_argparse(argv, capsys):
         (["--window", "30"], "window"),
         (["--dropout", "1.5"], "dropout"),
         (["--learning-rate", "0"], "learning_rate"),
+        (["--min-speed", "-0.1"], "min_speed"),
     ],
 )
 def test_bad_values_are_refused_by_the_dataclasses(argv, message):
@@ -137,3 +139,26 @@ def test_overrides_only_what_was_given():
     args = parser.parse_args(["--chunk", "500"])
     assert config.overrides(args, app_settings.Settings) == {"chunk": 500}
     assert config.overrides(args, app_settings.NetConfig, "net.") == {}
+
+
+def test_min_speed_reaches_the_environments(tmp_path):
+    """The experiments read tracks with the readers' default speed filter, or the one --min-speed sets."""
+    from bff_jax import testing, write_curated_csv
+    from bff_jax.app import pipeline
+    from bff_jax.io import datasets
+
+    data = testing.write_tiny_layout(tmp_path, people=20)
+    day = datasets.atc_day_path(data, datasets.ATC_TRAIN_DAY)
+    tracks = datasets.load_atc_day(data, datasets.ATC_TRAIN_DAY, min_speed=0)
+    write_curated_csv(
+        dataclasses.replace(tracks, velocity=np.where(np.arange(len(tracks)) < 5, 0.0, tracks.velocity)), day, "mm"
+    )
+    parser = argparse.ArgumentParser()
+    app_settings.add_arguments(parser)
+    default, _ = app_settings.settings_from_args(parser.parse_args(["--preset", "quick"]))
+    keep_all, _ = app_settings.settings_from_args(parser.parse_args(["--preset", "quick", "--min-speed", "0"]))
+    assert default.min_speed == 0.1 and keep_all.min_speed == 0.0
+    _, train_day = pipeline.load_atc(data, default)
+    _, train_day0 = pipeline.load_atc(data, keep_all)
+    assert train_day.n_slow == 5 and train_day0.n_slow == 0 and len(train_day0) == len(train_day) + 5
+    assert len(pipeline.load_kth(data, keep_all).fit) >= len(pipeline.load_kth(data, default).fit)

@@ -90,8 +90,8 @@ def load_atc(data_dir: Path, settings: Settings) -> tuple[Environment, Tracks]:
     """ATC-S as an environment (models from the test or training day), and the training day."""
     occupancy = datasets.load_atc_map(data_dir)
     grid = datasets.floor_field_grid(occupancy, datasets.ATC_GRID_ORIGIN, settings.grid_resolution)
-    train_day = datasets.load_atc_day(data_dir, datasets.ATC_TRAIN_DAY)
-    test_day = datasets.load_atc_day(data_dir, datasets.ATC_TEST_DAY)
+    train_day = datasets.load_atc_day(data_dir, datasets.ATC_TRAIN_DAY, settings.min_speed)
+    test_day = datasets.load_atc_day(data_dir, datasets.ATC_TEST_DAY, settings.min_speed)
     fit_tracks = test_day if settings.fit_on == "test" else train_day
     label = "ATC-S (models from " + ("ATC-S itself)" if settings.fit_on == "test" else "the training day ATC-W)")
     return Environment("ATC-S", label, occupancy, grid, fit_tracks, test_day), train_day
@@ -100,7 +100,7 @@ def load_atc(data_dir: Path, settings: Settings) -> tuple[Environment, Tracks]:
 def load_kth(data_dir: Path, settings: Settings) -> Environment:
     occupancy = datasets.load_kth_map(data_dir)
     grid = datasets.floor_field_grid(occupancy, datasets.KTH_GRID_ORIGIN, settings.grid_resolution)
-    tracks = datasets.load_kth_tracks(data_dir)
+    tracks = datasets.load_kth_tracks(data_dir, settings.min_speed)
     return Environment("KTH", "KTH (unseen environment)", occupancy, grid, tracks, tracks)
 
 

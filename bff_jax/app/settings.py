@@ -10,6 +10,7 @@ from typing import Literal, get_args
 import jax
 
 from bff_jax.app import config
+from bff_jax.io.tracks import DEFAULT_MIN_SPEED
 from bff_jax.likelihood import MISSING_POLICIES, Alpha, Missing
 from bff_jax.prior.nets import NetConfig, tiny_config
 from bff_jax.prior.train import TrainConfig
@@ -43,6 +44,8 @@ class Settings:
       grid_resolution: floor-field cell size in metres.
       data_parallel: split each training batch over all devices (batch sizes
         must divide over them).
+      min_speed: track rows slower than this (m/s) are people standing, left
+        out of every floor field and counted (0 keeps all rows).
     """
 
     preset: Preset
@@ -57,6 +60,7 @@ class Settings:
     fig4_n: int = 10_000
     grid_resolution: float = 1.0
     data_parallel: bool = dataclasses.field(default=False, metadata=TRAINING)
+    min_speed: float = DEFAULT_MIN_SPEED
 
     def __post_init__(self):
         try:
@@ -73,6 +77,8 @@ class Settings:
             raise ValueError(f"resolutions: each may appear once, got {self.resolutions}")
         if self.alpha != "fit" and not (_is_number(self.alpha) and math.isfinite(self.alpha) and self.alpha >= 0):
             raise ValueError(f"alpha: must be a number >= 0 or 'fit', got {self.alpha!r}")
+        if not (_is_number(self.min_speed) and math.isfinite(self.min_speed) and self.min_speed >= 0):
+            raise ValueError(f"min_speed: must be a number of m/s >= 0 (0 keeps every row), got {self.min_speed!r}")
         for name in ("chunk", "max_n", "fig4_n"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < (0 if name == "max_n" else 1):

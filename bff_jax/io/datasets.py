@@ -14,7 +14,7 @@ from pathlib import Path
 
 from bff_jax.grid import Grid
 from bff_jax.io.maps import OccupancyMap, read_ros_map
-from bff_jax.io.tracks import Tracks, read_atc_subsampled, read_kth_csv
+from bff_jax.io.tracks import DEFAULT_MIN_SPEED, Tracks, read_atc_subsampled, read_kth_csv
 
 ATC_TRAIN_DAY = "20121114"  # the paper's ATC-W (a Wednesday)
 ATC_TEST_DAY = "20121118"  # the paper's ATC-S (a Sunday)
@@ -63,16 +63,16 @@ def load_atc_map(data_dir: str | Path) -> OccupancyMap:
     return read_ros_map(atc_map_path(data_dir))
 
 
-def load_atc_day(data_dir: str | Path, day: str) -> Tracks:
-    return read_atc_subsampled(atc_day_path(data_dir, day))
+def load_atc_day(data_dir: str | Path, day: str, min_speed: float = DEFAULT_MIN_SPEED) -> Tracks:
+    return read_atc_subsampled(atc_day_path(data_dir, day), min_speed=min_speed)
 
 
 def load_kth_map(data_dir: str | Path) -> OccupancyMap:
     return read_ros_map(kth_map_path(data_dir))
 
 
-def load_kth_tracks(data_dir: str | Path) -> Tracks:
-    return read_kth_csv(kth_tracks_path(data_dir))
+def load_kth_tracks(data_dir: str | Path, min_speed: float = DEFAULT_MIN_SPEED) -> Tracks:
+    return read_kth_csv(kth_tracks_path(data_dir), min_speed=min_speed)
 
 
 def floor_field_grid(occupancy: OccupancyMap, origin: tuple[float, float], resolution: float = 1.0) -> Grid:
