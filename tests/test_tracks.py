@@ -225,6 +225,8 @@ def test_headerless_six_columns_and_standing_rows(tmp_path):
     np.testing.assert_array_equal(t.person_id, [7, 8])
     np.testing.assert_allclose(t.x, [1.5, 3.0])
     assert len(read_headerless_csv(path, min_speed=0)) == 4
+    (tmp_path / "odd.csv").write_text("0.0,7,1.5,2.5,-0.2,0.5\n")
+    assert len(read_headerless_csv(tmp_path / "odd.csv", min_speed=0)) == 1  # 0 keeps every row, odd ones too
     assert len(read_headerless_csv(path, min_speed=0.01)) == 3
     mm = read_headerless_csv(path, length_unit="mm", min_speed=0)
     np.testing.assert_allclose(mm.velocity[:1], [1.2e-3])  # velocity in the length unit per second, as x and y

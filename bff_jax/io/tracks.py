@@ -399,7 +399,7 @@ def _chain(blocks, path):
 
 def _make_tracks(cols: dict, min_speed: float) -> Tracks:
     cols, n_bad = _finite_rows(cols)
-    slow = cols["velocity"] < min_speed  # NaN (unknown) compares False: kept
+    slow = (cols["velocity"] < min_speed) & (min_speed > 0)  # 0 keeps every row; a NaN (unknown) compares False
     n_slow = int(slow.sum())
     if n_slow:
         cols = {name: v[~slow] for name, v in cols.items()}
