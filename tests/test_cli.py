@@ -72,7 +72,7 @@ def test_update_evaluate_plot_export(data, prior_file, tmp_path, capsys, alpha_a
 
 
 def test_help_for_each_command(capsys):
-    for command in ("prior", "update", "evaluate", "plot", "export"):
+    for command in ("prior", "update", "evaluate", "plot", "export", "pretrained"):
         with pytest.raises(SystemExit) as err:
             bff(f"{command} --help")
         assert err.value.code == 0
@@ -494,3 +494,28 @@ def test_format_auto_and_min_speed(data, prior_file, tmp_path, capsys):
     with pytest.raises(SystemExit):
         bff(f"update --prior {prior_file} --tracks {headerless} --min-speed -1 --out {out}")
     assert "--min-speed: must be a number of m/s >= 0" in capsys.readouterr().err
+
+
+def test_shipped_prior_sets_by_name(data, prior_file, tmp_path, capsys):
+    """pretrained:sim-mall at a resolution is that resolution's folder; bff pretrained lists each set's scores."""
+    import json
+
+    kth_map = data / "KTH_track/map.yaml"
+    out = tmp_path / "named.npz"
+    assert bff(f"prior --map {kth_map} --checkpoint pretrained:sim-mall --resolution 1.0 --out {out}") == 0
+    np.testing.assert_array_equal(load_model(out).dirichlet.prior, load_model(prior_file).dirichlet.prior)
+    for checkpoint, resolution, message in (
+        ("pretrained:sim-mall", "0.5", "no prior at --resolution 0.5; it has 0.4, 0.8, 1 m/px"),
+        ("pretrained:nowhere", "1", "pretrained:nowhere: no such prior set; shipped: sim-mall"),
+    ):
+        assert bff(f"prior --map {kth_map} --checkpoint {checkpoint} --resolution {resolution} --out {out}") == 2
+        assert message in capsys.readouterr().err
+    assert bff("pretrained") == 0
+    table = capsys.readouterr().out
+    history = json.loads((rundir.pretrained().prior_dir(0.4) / "history.json").read_text())
+    best = min(history, key=lambda h: h["val_loss"])
+    assert (
+        f"| pretrained:sim-mall | simulated scenes | cpu | 0.4 | {len(history)} | {best['val_loss']:.5f} (epoch "
+        in table
+    )
+    assert rundir.choose_priors("pretrained:sim-mall")[0].path == rundir.pretrained().path

@@ -19,7 +19,7 @@ import numpy as np
 from bff_jax._checks import MAX_ALPHA
 from bff_jax._files import temp_prefix
 from bff_jax.alpha import fit_alpha
-from bff_jax.app import plots
+from bff_jax.app import plots, rundir
 from bff_jax.app.tables import markdown_table
 from bff_jax.dirichlet import DEFAULT_ALPHA
 from bff_jax.floor_field import floor_field, transition_counts
@@ -166,7 +166,7 @@ def cmd_prior(args):
             f"with --cell {args.cell:g}: {err}"
         ) from None
     with _stderr_kept_on_failure():
-        net, variables, meta = load_variables(args.checkpoint)
+        net, variables, meta = load_variables(_checkpoint_folder(args.checkpoint, args.resolution))
     source = {"map": str(args.map), "checkpoint": meta["checkpoint"], "epoch": meta["epoch"]}
     pm = prior_map(
         variables,
@@ -185,6 +185,40 @@ def cmd_prior(args):
     if args.csv:
         written.append(export_csv(load_model(args.out), args.csv))
     return written
+
+
+def _checkpoint_folder(checkpoint: str, resolution: float) -> str | Path:
+    """A checkpoint folder as given, or the one of a shipped set (`pretrained:<name>`) at `resolution`."""
+    if not checkpoint.startswith(rundir.PRETRAINED_PREFIX):
+        return checkpoint
+    run = rundir.run_dir(checkpoint)
+    folders = run.prior_dirs()
+    if resolution not in folders:
+        raise ValueError(
+            f"--checkpoint {checkpoint}: no prior at --resolution {resolution:g}; "
+            f"it has {', '.join(f'{r:g}' for r in folders)} m/px (bff pretrained lists them)"
+        )
+    return folders[resolution]
+
+
+def cmd_pretrained(args):
+    rows = []
+    for name in rundir.PRETRAINED_SETS:
+        info = rundir.describe_pretrained(name)
+        data = info["data_source"].get("kind", "?")
+        for resolution, score in info["scores"].items():
+            rows.append(
+                [
+                    f"{rundir.PRETRAINED_PREFIX}{name}",
+                    data,
+                    str(info["preset"]),
+                    f"{resolution:g}",
+                    str(score["epochs"]),
+                    f"{score['val_loss']:.5f} (epoch {score['epoch']})",
+                ]
+            )
+    header = ["set", "training data", "preset", "m/px", "epochs", "best validation MSE"]
+    print(markdown_table(header, rows), end="")
 
 
 def _model_pngs(probabilities, grid, occupancy, out: Path, title: str) -> list[Path]:
@@ -341,7 +375,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--checkpoint",
         required=True,
-        help="a trained prior: its folder, e.g. bff_jax/pretrained/priors/1 (or its checkpoints/)",
+        help="a trained prior: its folder, e.g. bff_jax/pretrained/priors/1 (or its checkpoints/), "
+        "or a shipped set, pretrained:sim-mall, at --resolution (bff pretrained lists them)",
     )
     p.add_argument("--resolution", type=_positive, required=True, help="network input resolution in m/px (as trained)")
     p.add_argument("--out", required=True, help="model file to write (.npz)")
@@ -396,6 +431,9 @@ def build_parser() -> argparse.ArgumentParser:
         "--box", type=_box, help="x_min,y_min,x_max,y_max in metres (--box=-5,-5,5,5 when x_min is negative)"
     )
     p.set_defaults(run=cmd_plot)
+
+    p = sub.add_parser("pretrained", help="the prior sets shipped with the package, with their training and scores")
+    p.set_defaults(run=cmd_pretrained)
 
     p = sub.add_parser("export", help="a model as CSV: x, y, p0..p7 per cell")
     p.add_argument("model")

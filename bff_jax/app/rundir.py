@@ -165,15 +165,48 @@ class RunDir:
         return dataclasses.replace(settings, net=net, train=train, resolutions=self.resolutions(), preset=preset)
 
 
-def pretrained() -> RunDir:
-    """The priors trained on the embedded mall and shipped with the package (a train_atc run folder)."""
-    return RunDir(Path(str(importlib.resources.files("bff_jax") / "pretrained")))
+# The prior sets shipped with the package: name -> folder under bff_jax/ (a train_atc run folder each).
+PRETRAINED_SETS = {"sim-mall": "pretrained"}
+PRETRAINED_PREFIX = "pretrained:"
+
+
+def pretrained(name: str = "sim-mall") -> RunDir:
+    """A shipped prior set; "sim-mall": trained on the embedded simulated mall."""
+    if name not in PRETRAINED_SETS:
+        raise ValueError(f"{PRETRAINED_PREFIX}{name}: no such prior set; shipped: {', '.join(PRETRAINED_SETS)}")
+    return RunDir(Path(str(importlib.resources.files("bff_jax") / PRETRAINED_SETS[name])))
+
+
+def run_dir(text: str | Path) -> RunDir:
+    """A run folder, or a shipped set named `pretrained:<name>`."""
+    text = str(text)
+    return (
+        pretrained(text.removeprefix(PRETRAINED_PREFIX)) if text.startswith(PRETRAINED_PREFIX) else RunDir(Path(text))
+    )
+
+
+def describe_pretrained(name: str) -> dict:
+    """What a shipped set was trained on and how well: data, preset, epochs, and per resolution the best
+    validation loss (held-out windows) with its epoch."""
+    run = pretrained(name)
+    record = run.settings()
+    scores = {}
+    for resolution, folder in run.prior_dirs().items():
+        history = json.loads((folder / "history.json").read_text())
+        best = min(history, key=lambda h: h["val_loss"])
+        scores[resolution] = {"val_loss": best["val_loss"], "epoch": best["epoch"], "epochs": len(history)}
+    return {
+        "name": name,
+        "data_source": record.get("data_source", {}),
+        "preset": record.get("preset"),
+        "scores": scores,
+    }
 
 
 def choose_priors(path: str | Path | None) -> tuple[RunDir, str]:
     """The run whose priors to use, and why: the given folder, else a complete runs/train_atc, else the shipped ones."""
     if path:
-        return RunDir(Path(path)), "from --priors"
+        return run_dir(path), "from --priors"
     if RunDir(DEFAULT_TRAIN_RUN).has_trained_priors():
         return RunDir(DEFAULT_TRAIN_RUN), "the latest train_atc run"
     return pretrained(), "the pretrained priors shipped with the package"
