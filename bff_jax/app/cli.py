@@ -53,14 +53,25 @@ def _pair(text: str) -> tuple[float, float]:
     return x, y
 
 
-def _unit_interval(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        value = float("nan")
-    if not 0.0 <= value <= 1.0:
-        raise argparse.ArgumentTypeError(f"expected a number from 0 to 1, got {text!r}")
-    return value
+def _number(ok, requirement: str):
+    """An argparse type: a finite float for which `ok` holds, else an error saying `requirement`."""
+
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            value = math.nan
+        if not (math.isfinite(value) and ok(value)):
+            raise argparse.ArgumentTypeError(f"{requirement}, got {text!r}")
+        return value
+
+    return parse
+
+
+_unit_interval = _number(lambda v: 0 <= v <= 1, "expected a number from 0 to 1")
+_non_negative = _number(lambda v: 0 <= v <= MAX_ALPHA, f"must be a number from 0 to {MAX_ALPHA:g}")
+_speed = _number(lambda v: v >= 0, "must be a number of m/s >= 0")
+_positive = _number(lambda v: v > 0, "must be a positive number of metres")
 
 
 def _box(text: str) -> tuple[float, float, float, float]:
@@ -77,36 +88,6 @@ def _box(text: str) -> tuple[float, float, float, float]:
             f"expected four finite numbers 'x_min,y_min,x_max,y_max' in metres, got {text!r}"
         )
     return values
-
-
-def _non_negative(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        value = float("nan")
-    if not (math.isfinite(value) and 0 <= value <= MAX_ALPHA):
-        raise argparse.ArgumentTypeError(f"must be a number from 0 to {MAX_ALPHA:g}, got {text!r}")
-    return value
-
-
-def _speed(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        value = float("nan")
-    if not (math.isfinite(value) and value >= 0):
-        raise argparse.ArgumentTypeError(f"must be a number of m/s >= 0, got {text!r}")
-    return value
-
-
-def _positive(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        value = float("nan")
-    if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"must be a positive number of metres, got {text!r}")
-    return value
 
 
 _READERS = {"curated": read_curated_csv, "headerless": read_headerless_csv, "atc-raw": read_atc_raw_csv}
