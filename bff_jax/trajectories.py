@@ -88,3 +88,25 @@ def median_interval(person_id, time) -> float:
     steps = np.diff(time[order])[same]
     steps = steps[steps > 0]
     return float(np.median(steps)) if steps.size else 1.0
+
+
+def people_seen(person_id, sizes) -> np.ndarray:
+    """How many distinct people the first n observations hold, for each n of `sizes`.
+
+    Args:
+      person_id: (N,) ids in the order observations are taken.
+      sizes: (T,) numbers of observations, each in 0..N.
+
+    Returns:
+      (T,) int64.
+    """
+    person_id = np.asarray(person_id)
+    sizes = np.asarray(sizes, dtype=np.int64)
+    if person_id.ndim != 1:
+        raise ValueError(f"person_id: must be 1-D, got shape {person_id.shape}")
+    if sizes.size and (sizes.min() < 0 or sizes.max() > person_id.size):
+        raise ValueError(f"sizes: must lie in 0..{person_id.size}, got {sizes.min()}..{sizes.max()}")
+    first = np.zeros(person_id.size + 1, np.int64)
+    _, index = np.unique(person_id, return_index=True)
+    first[index + 1] = 1
+    return np.cumsum(first)[sizes]

@@ -24,7 +24,7 @@ def main(argv=None):
     parser.add_argument("--train-scene", default="hotel", choices=ewap.SCENE_NAMES)
     parser.add_argument("--test-scene", default="eth", choices=ewap.SCENE_NAMES)
     parser.add_argument(
-        "--priors", help="a train_atc results folder with mall priors (default: runs/train_atc, else the shipped ones)"
+        "--priors", help="a run folder or pretrained:NAME with mall priors (default: the best shipped set)"
     )
     parser.set_defaults(chunk=transfer_eth.DEFAULT_CHUNK)
     args, settings, why = app_settings.parse(parser, argv)

@@ -2,8 +2,9 @@
 
 python -m experiments.transfer_kth [--priors RUN] [--data-dir DIR] [--out runs/transfer_kth] [...]
 
---priors is a train_atc results folder; the default is runs/train_atc when it
-holds trained priors, else the pretrained priors shipped with the package.
+--priors is a run folder or pretrained:NAME; the default is runs/train_atc when
+it holds trained priors (the demo's first step), else the best shipped set
+(`bff pretrained` says which).
 The work is done by `bff_jax.app.transfer_kth.run`.
 """
 
@@ -19,7 +20,7 @@ def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     app_settings.add_arguments(parser, training=False)
     parser.add_argument(
-        "--priors", help="a train_atc results folder (default: runs/train_atc, else the shipped priors)"
+        "--priors", help="a run folder or pretrained:NAME (default: runs/train_atc, else the best shipped set)"
     )
     args, settings, why = app_settings.parse(parser, argv)
     print(f"evaluation settings: {why}")

@@ -506,16 +506,42 @@ def test_shipped_prior_sets_by_name(data, prior_file, tmp_path, capsys):
     np.testing.assert_array_equal(load_model(out).dirichlet.prior, load_model(prior_file).dirichlet.prior)
     for checkpoint, resolution, message in (
         ("pretrained:sim-mall", "0.5", "no prior at --resolution 0.5; it has 0.4, 0.8, 1 m/px"),
-        ("pretrained:nowhere", "1", "pretrained:nowhere: no such prior set; shipped: sim-mall"),
+        ("pretrained:nowhere", "1", "pretrained:nowhere: no such prior set; shipped: sim-mall, atc-real"),
     ):
         assert bff(f"prior --map {kth_map} --checkpoint {checkpoint} --resolution {resolution} --out {out}") == 2
         assert message in capsys.readouterr().err
+    assert bff(f"prior --map {kth_map} --checkpoint {PRIORS} --out {out}") == 2
+    assert "--resolution is required with a checkpoint folder" in capsys.readouterr().err
     assert bff("pretrained") == 0
     table = capsys.readouterr().out
     history = json.loads((rundir.pretrained().prior_dir(0.4) / "history.json").read_text())
     best = min(history, key=lambda h: h["val_loss"])
+    mean = rundir.mean_transfer_percent(rundir.transfer_scores(rundir.pretrained()))[0.4]
     assert (
         f"| pretrained:sim-mall | simulated scenes | cpu | 0.4 | {len(history)} | {best['val_loss']:.5f} (epoch "
-        in table
+        f"{best['epoch']}) | {mean:.1f} |" in table
     )
+    assert "| pretrained:atc-real" in table and "real: ATC pedestrian tracking, hours 9-14 |" in table
     assert rundir.choose_priors("pretrained:sim-mall")[0].path == rundir.pretrained().path
+
+
+def test_the_default_prior_set_is_the_best_on_unseen_real_scenes(data, tmp_path, capsys):
+    """Without --checkpoint (and --resolution), bff prior takes the shipped set and resolution of the highest
+    mean transfer %; the same as the transfer experiments' default set."""
+    means = {
+        (name, r): m
+        for name in rundir.PRETRAINED_SETS
+        for r, m in rundir.mean_transfer_percent(rundir.transfer_scores(rundir.pretrained(name))).items()
+    }
+    name, resolution = max(means, key=lambda key: means[key])
+    assert rundir.default_pretrained()[:2] == (name, resolution)
+    assert rundir.choose_priors(None, latest_run=False)[0].path == rundir.pretrained(name).path
+    kth_map = data / "KTH_track/map.yaml"
+    out, named = tmp_path / "default.npz", tmp_path / "named.npz"
+    assert bff(f"prior --map {kth_map} --out {out}") == 0
+    printed = capsys.readouterr().out
+    assert f"--checkpoint: pretrained:{name} (highest mean % at n = 0" in printed
+    assert f"--resolution: {resolution:g} m/px" in printed
+    assert bff(f"prior --map {kth_map} --checkpoint pretrained:{name} --resolution {resolution} --out {named}") == 0
+    np.testing.assert_array_equal(load_model(out).dirichlet.prior, load_model(named).dirichlet.prior)
+    assert load_model(out).provenance["input_resolution"] == resolution

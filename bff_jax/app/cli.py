@@ -146,6 +146,7 @@ def cmd_prior(args):
             f"--map {args.map} (up to x {x1:g}, y {y1:g} m) from origin {origin[0]:g},{origin[1]:g} "
             f"with --cell {args.cell:g}: {err}"
         ) from None
+    args.checkpoint, args.resolution = _prior_network(args.checkpoint, args.resolution)
     with _stderr_kept_on_failure():
         net, variables, meta = load_variables(_checkpoint_folder(args.checkpoint, args.resolution))
     source = {"map": str(args.map), "checkpoint": meta["checkpoint"], "epoch": meta["epoch"]}
@@ -168,6 +169,29 @@ def cmd_prior(args):
     return written
 
 
+def _prior_network(checkpoint: str | None, resolution: float | None) -> tuple[str, float]:
+    """(--checkpoint, --resolution) with the defaults filled in: the best shipped set, at its best resolution."""
+    if checkpoint is None:
+        name, best, why = rundir.default_pretrained()
+        checkpoint = f"{rundir.PRETRAINED_PREFIX}{name}"
+        print(f"--checkpoint: {checkpoint} ({why}; bff pretrained lists the sets)")
+        if resolution is None:
+            print(f"--resolution: {best:g} m/px (that set's best)")
+            return checkpoint, best
+        return checkpoint, resolution
+    if resolution is not None:
+        return checkpoint, resolution
+    if not checkpoint.startswith(rundir.PRETRAINED_PREFIX):
+        raise ValueError(
+            f"--resolution is required with a checkpoint folder ({checkpoint}): the m/px it was trained at"
+        )
+    run = rundir.run_dir(checkpoint)
+    means = rundir.mean_transfer_percent(rundir.transfer_scores(run) or {})
+    best = max(means, key=lambda r: means[r]) if means else max(run.resolutions())
+    print(f"--resolution: {best:g} m/px ({checkpoint}'s best; bff pretrained lists them)")
+    return checkpoint, best
+
+
 def _checkpoint_folder(checkpoint: str, resolution: float) -> str | Path:
     """A checkpoint folder as given, or the one of a shipped set (`pretrained:<name>`) at `resolution`."""
     if not checkpoint.startswith(rundir.PRETRAINED_PREFIX):
@@ -182,24 +206,35 @@ def _checkpoint_folder(checkpoint: str, resolution: float) -> str | Path:
     return folders[resolution]
 
 
+def _training_data(source: dict) -> str:
+    if source.get("kind") == "real":
+        hours = f", hours {source['train_hours']}" if "train_hours" in source else ""
+        return f"real: {source.get('dataset', source.get('path', '?')).split(' (')[0]}{hours}"
+    return str(source.get("kind", "?"))
+
+
 def cmd_pretrained(args):
     rows = []
+    default = rundir.default_pretrained()
     for name in rundir.PRETRAINED_SETS:
         info = rundir.describe_pretrained(name)
-        data = info["data_source"].get("kind", "?")
         for resolution, score in info["scores"].items():
+            transfer = score["transfer_percent"]
             rows.append(
                 [
-                    f"{rundir.PRETRAINED_PREFIX}{name}",
-                    data,
+                    f"{rundir.PRETRAINED_PREFIX}{name}" + (" (default)" if default[:2] == (name, resolution) else ""),
+                    _training_data(info["data_source"]),
                     str(info["preset"]),
                     f"{resolution:g}",
                     str(score["epochs"]),
                     f"{score['val_loss']:.5f} (epoch {score['epoch']})",
+                    "" if transfer is None else f"{transfer:.1f}",
                 ]
             )
-    header = ["set", "training data", "preset", "m/px", "epochs", "best validation MSE"]
+    scenes = ", ".join(rundir.UNSEEN_REAL_SCENES)
+    header = ["set", "training data", "preset", "m/px", "epochs", "best validation MSE", f"mean % at n = 0 ({scenes})"]
     print(markdown_table(header, rows), end="")
+    print(f"default of bff prior and the transfer experiments: {default[0]} at {default[1]:g} m/px ({default[2]})")
 
 
 def _model_pngs(probabilities, grid, occupancy, out: Path, title: str) -> list[Path]:
@@ -355,11 +390,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--map", required=True, help="ROS map YAML")
     p.add_argument(
         "--checkpoint",
-        required=True,
         help="a trained prior: its folder, e.g. bff_jax/pretrained/priors/1 (or its checkpoints/), "
-        "or a shipped set, pretrained:sim-mall, at --resolution (bff pretrained lists them)",
+        "or a shipped set, pretrained:atc-real, at --resolution (default: the shipped set with the highest "
+        "mean %% at n = 0 on unseen real scenes; bff pretrained lists them)",
     )
-    p.add_argument("--resolution", type=_positive, required=True, help="network input resolution in m/px (as trained)")
+    p.add_argument(
+        "--resolution",
+        type=_positive,
+        help="network input resolution in m/px, as trained (required with a folder; default for a shipped set: "
+        "its best)",
+    )
     p.add_argument("--out", required=True, help="model file to write (.npz)")
     p.add_argument("--cell", type=_positive, default=1.0, help="grid cell size in metres (1.0)")
     p.add_argument(

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import subprocess
+from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
@@ -32,6 +33,22 @@ PAPER_TABLE_I = {
     "KTH": {"uniform": 0.125, "0.4 m": 0.126, "0.8 m": 0.138, "1 m": 0.151, "upper bound": 0.193},
 }
 FIG4_SIDE_M = 12.0
+
+
+@dataclasses.dataclass(frozen=True)
+class NamedPrior:
+    """A prior that no network made (e.g. a floor field used as prior), beside `PriorMap`s in the curves.
+
+    Attributes:
+      prior: (rows, cols, k) rows summing to 1.
+      source: provenance recorded in the curves file.
+    """
+
+    prior: np.ndarray
+    source: dict
+
+
+Prior = PriorMap | NamedPrior
 
 
 @dataclasses.dataclass(frozen=True)
@@ -149,14 +166,14 @@ def train_priors(
 def map_priors(
     networks: dict[float, Path],
     env: Environment,
-    out: RunDir,
+    out: RunDir | None,
     k: int,
     expected_net: NetConfig | None = None,
     progress: bool = True,
     unknown: float = 1.0,
     tag: str = "",
 ) -> dict[str, PriorMap]:
-    """Prior maps of the environment for each trained network; npz + PNGs in `out`.
+    """Prior maps of the environment for each trained network; npz + PNGs in `out` (None: not written).
 
     Labels are "<resolution> m" with `tag` appended (e.g. " mall" for priors from another building).
     """
@@ -177,6 +194,9 @@ def map_priors(
             raise ValueError(
                 f"{folder}: the network predicts {pm.prior.shape[-1]} directions, the settings ask for {k}"
             )
+        maps[label] = pm
+        if out is None:
+            continue
         pm.save(out.prior_map_file(env.name, resolution, tag))
         title = f"{env.name} prior, {label}/px"
         plots.save_figure(
@@ -185,11 +205,10 @@ def map_priors(
         )
         fig = plots.map_of_dynamics_figure({title: pm.prior}, env.grid, env.occupancy)
         plots.save_figure(fig, out.prior_map_file(env.name, resolution, tag, "_arrows.png"))
-        maps[label] = pm
     return maps
 
 
-def evaluate(env: Environment, priors: dict[str, PriorMap], settings: Settings) -> Curves:
+def evaluate(env: Environment, priors: Mapping[str, Prior], settings: Settings) -> Curves:
     """The paper's curves on one environment: FF, BFF(uniform), BFF(each prior)."""
     fit_xy = (env.fit.x, env.fit.y, env.fit.motion_angle)
     eval_xy = (env.evaluation.x, env.evaluation.y, env.evaluation.motion_angle)
@@ -206,7 +225,7 @@ def evaluate(env: Environment, priors: dict[str, PriorMap], settings: Settings) 
 
 
 def curves_record(
-    env: Environment, curves: Curves, settings: Settings, source: dict, priors: dict[str, PriorMap]
+    env: Environment, curves: Curves, settings: Settings, source: dict, priors: Mapping[str, Prior]
 ) -> dict:
     """The documented JSON schema of a curves file."""
     return {
@@ -238,25 +257,30 @@ def curves_from_record(record: dict) -> Curves:
 
 
 def table_one(records: dict[str, dict]) -> tuple[str, dict]:
-    """Table I (L and % at n = 0 per prior, upper bound) as Markdown and JSON, with the paper's values beside."""
+    """Table I (L and % at n = 0 per prior, upper bound) as Markdown and JSON, with the paper's values beside.
+
+    A record's "paper_counterpart" names the paper's environment to set beside it (default: its own name).
+    """
     rows: dict[str, dict] = {}
+    paper = {env: record.get("paper_counterpart", env) for env, record in records.items()}
     for env, record in records.items():
         for name, cell in curves_from_record(record).table(0).items():
             if name == FF:
                 continue
             key = "uniform" if name == UNIFORM else name.removeprefix("BFF(").removesuffix(")")
-            rows.setdefault(key, {})[env] = cell | {"paper_L": PAPER_TABLE_I.get(env, {}).get(key)}
+            rows.setdefault(key, {})[env] = cell | {"paper_L": PAPER_TABLE_I.get(paper[env], {}).get(key)}
     envs = list(records)
     header = ["prior"]
     for e in envs:
-        header += [f"{e} L", f"{e} %"] + ([f"{e} paper L"] if e in PAPER_TABLE_I else [])
+        named = f"paper {paper[e]}" if paper[e] == e else f"paper's {paper[e]}"
+        header += [f"{e} L", f"{e} %"] + ([f"{e} {named} L"] if paper[e] in PAPER_TABLE_I else [])
     body = []
     for key, cells in rows.items():
         line = [key]
         for e in envs:
             c = cells.get(e)
             line += ["", ""] if c is None else [f"{c['L']:.3f}", f"{c['percent']:.1f}"]
-            if e in PAPER_TABLE_I:
+            if paper[e] in PAPER_TABLE_I:
                 line.append("" if c is None or c["paper_L"] is None else f"{c['paper_L']:.3f}")
         body.append(line)
     return markdown_table(header, body), {"n": 0, "rows": rows}
@@ -284,7 +308,7 @@ def busiest_box(env: Environment, side_m: float = FIG4_SIDE_M) -> tuple[float, f
     return ox + c * res, oy + r * res, ox + (c + w) * res, oy + (r + h) * res
 
 
-def fig4(env: Environment, label: str, prior: PriorMap, settings: Settings, path: Path) -> Path:
+def fig4(env: Environment, label: str, prior: Prior, settings: Settings, path: Path) -> Path:
     """The prior, BFF and FF at n = fig4_n, and the gold standard, as arrows over a 12 m x 12 m area."""
     n = min(settings.fig4_n, len(env.fit))
     k = settings.net.k
@@ -302,9 +326,12 @@ def fig4(env: Environment, label: str, prior: PriorMap, settings: Settings, path
     return plots.save_figure(fig, path)
 
 
-def fig3(records: dict[str, dict], path: Path) -> Path:
+def fig3(records: dict[str, dict], path: Path, titles: list[str] | None = None) -> Path:
+    """Fig. 3: one panel per record; a people axis on top where the record counts them ("people")."""
     curves = {env: curves_from_record(r) for env, r in records.items()}
-    return plots.save_figure(plots.curves_figure(curves, [r["label"] for r in records.values()]), path)
+    people = {env: np.asarray(r["people"]) for env, r in records.items() if "people" in r}
+    titles = titles or [r["label"] for r in records.values()]
+    return plots.save_figure(plots.curves_figure(curves, titles, people), path)
 
 
 def best_prior(curves: Curves) -> str:

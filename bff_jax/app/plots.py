@@ -89,9 +89,15 @@ def map_of_dynamics_figure(
     return fig
 
 
-def curves_figure(curves: Mapping[str, Curves], titles: Sequence[str] | None = None) -> Figure:
-    """One panel per environment: L against n for each model, upper bound dashed (the paper's Fig. 3)."""
-    fig = Figure(figsize=(6 * len(curves), 4.2))
+def curves_figure(
+    curves: Mapping[str, Curves], titles: Sequence[str] | None = None, people: Mapping[str, np.ndarray] | None = None
+) -> Figure:
+    """One panel per environment: L against n for each model, upper bound dashed (the paper's Fig. 3).
+
+    `people` gives, per environment, the (T,) number of people the first n
+    observations hold, drawn as a second axis on top.
+    """
+    fig = Figure(figsize=(6 * len(curves), 4.2), layout="constrained")
     axes = fig.subplots(1, len(curves), squeeze=False)[0]
     for i, (ax, (env, c)) in enumerate(zip(axes, curves.items())):
         for name, values in c.values.items():
@@ -105,7 +111,17 @@ def curves_figure(curves: Mapping[str, Curves], titles: Sequence[str] | None = N
         ax.set_title(titles[i] if titles else env)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8, loc="lower right")
+        if people is not None and env in people:
+            _people_axis(ax, np.asarray(c.n, float), np.asarray(people[env], float))
     return fig
+
+
+def _people_axis(ax, n: np.ndarray, people: np.ndarray):
+    """A top axis reading the people behind n (linear between the curve's points)."""
+    if n.size < 2 or np.any(np.diff(n) <= 0) or np.any(np.diff(people) < 0):
+        return
+    top = ax.secondary_xaxis("top", functions=(lambda v: np.interp(v, n, people), lambda p: np.interp(p, people, n)))
+    top.set_xlabel("people (trajectories) behind n")
 
 
 def loss_figure(history: Sequence[Mapping[str, float]]) -> Figure:

@@ -165,13 +165,17 @@ class RunDir:
         return dataclasses.replace(settings, net=net, train=train, resolutions=self.resolutions(), preset=preset)
 
 
-# The prior sets shipped with the package: name -> folder under bff_jax/ (a train_atc run folder each).
-PRETRAINED_SETS = {"sim-mall": "pretrained"}
+# The prior sets shipped with the package: name -> folder under bff_jax/ (a run folder each).
+PRETRAINED_SETS = {"sim-mall": "pretrained", "atc-real": "pretrained_atc_real"}
 PRETRAINED_PREFIX = "pretrained:"
+# A shipped set's % of the uniform-to-upper-bound range at n = 0 on real scenes no network saw (score_priors).
+TRANSFER_SCORES = "transfer_scores.json"
+UNSEEN_REAL_SCENES = ("thor3", "eth", "hotel")
+FALLBACK_SET = "sim-mall"
 
 
 def pretrained(name: str = "sim-mall") -> RunDir:
-    """A shipped prior set; "sim-mall": trained on the embedded simulated mall."""
+    """A shipped prior set: "sim-mall" (trained on the embedded simulated mall) or "atc-real" (the real ATC mall)."""
     if name not in PRETRAINED_SETS:
         raise ValueError(f"{PRETRAINED_PREFIX}{name}: no such prior set; shipped: {', '.join(PRETRAINED_SETS)}")
     return RunDir(Path(str(importlib.resources.files("bff_jax") / PRETRAINED_SETS[name])))
@@ -185,16 +189,61 @@ def run_dir(text: str | Path) -> RunDir:
     )
 
 
+def transfer_scores(run: RunDir) -> dict | None:
+    """The set's recorded transfer scores ({"percent": {scene: {resolution: %}}, ...}), None when it has none."""
+    path = run.path / TRANSFER_SCORES
+    if not path.is_file():
+        return None
+    try:
+        return json.loads(path.read_text())
+    except ValueError as err:
+        raise ValueError(f"{path}: not valid JSON: {err}") from None
+
+
+def mean_transfer_percent(scores: dict) -> dict[float, float]:
+    """resolution -> mean % at n = 0 over the unseen real scenes (`UNSEEN_REAL_SCENES`) the scores hold all of."""
+    percent = scores.get("percent", {})
+    if not all(scene in percent for scene in UNSEEN_REAL_SCENES):
+        return {}
+    resolutions = set.intersection(*(set(percent[scene]) for scene in UNSEEN_REAL_SCENES))
+    return {
+        float(r): sum(percent[scene][r] for scene in UNSEEN_REAL_SCENES) / len(UNSEEN_REAL_SCENES)
+        for r in sorted(resolutions, key=float)
+    }
+
+
+def default_pretrained() -> tuple[str, float, str]:
+    """(set, resolution, why): the shipped set and resolution with the highest mean transfer % at n = 0
+    over the unseen real scenes; the sim-mall set at its largest resolution when no set has scores."""
+    best = None
+    for name in PRETRAINED_SETS:
+        scores = transfer_scores(pretrained(name))
+        for resolution, mean in mean_transfer_percent(scores or {}).items():
+            if best is None or mean > best[2]:
+                best = (name, resolution, mean)
+    if best is None:
+        run = pretrained(FALLBACK_SET)
+        return FALLBACK_SET, max(run.resolutions()), "no shipped set has transfer scores"
+    scenes = ", ".join(UNSEEN_REAL_SCENES)
+    return best[0], best[1], f"highest mean % at n = 0 over {scenes}: {best[2]:.1f} %"
+
+
 def describe_pretrained(name: str) -> dict:
-    """What a shipped set was trained on and how well: data, preset, epochs, and per resolution the best
-    validation loss (held-out windows) with its epoch."""
+    """What a shipped set was trained on and how well: data, preset, per resolution the best validation
+    loss (held-out windows) with its epoch, and the mean transfer % on unseen real scenes when recorded."""
     run = pretrained(name)
     record = run.settings()
+    means = mean_transfer_percent(transfer_scores(run) or {})
     scores = {}
     for resolution, folder in run.prior_dirs().items():
         history = json.loads((folder / "history.json").read_text())
         best = min(history, key=lambda h: h["val_loss"])
-        scores[resolution] = {"val_loss": best["val_loss"], "epoch": best["epoch"], "epochs": len(history)}
+        scores[resolution] = {
+            "val_loss": best["val_loss"],
+            "epoch": best["epoch"],
+            "epochs": len(history),
+            "transfer_percent": means.get(resolution),
+        }
     return {
         "name": name,
         "data_source": record.get("data_source", {}),
@@ -203,10 +252,12 @@ def describe_pretrained(name: str) -> dict:
     }
 
 
-def choose_priors(path: str | Path | None) -> tuple[RunDir, str]:
-    """The run whose priors to use, and why: the given folder, else a complete runs/train_atc, else the shipped ones."""
+def choose_priors(path: str | Path | None, latest_run: bool = True) -> tuple[RunDir, str]:
+    """The run whose priors to use, and why: the given folder or `pretrained:<name>`, else (with
+    `latest_run`) a complete runs/train_atc, else the shipped set of `default_pretrained`."""
     if path:
         return run_dir(path), "from --priors"
-    if RunDir(DEFAULT_TRAIN_RUN).has_trained_priors():
+    if latest_run and RunDir(DEFAULT_TRAIN_RUN).has_trained_priors():
         return RunDir(DEFAULT_TRAIN_RUN), "the latest train_atc run"
-    return pretrained(), "the pretrained priors shipped with the package"
+    name, _, why = default_pretrained()
+    return pretrained(name), f"the shipped set pretrained:{name} ({why})"

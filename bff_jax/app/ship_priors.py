@@ -1,9 +1,11 @@
-"""Copy a train_atc run's best networks into the package as its pretrained priors.
+"""Copy a run's best networks into the package as one of its shipped prior sets.
 
-Copies settings.json, curves_atc.json, table1.md, fig3.png and, per
+Copies settings.json, table1.md, fig3.png and the curves_*.json and
+curves_*.md files (results and provenance only, never the data) and, per
 resolution, history.json, history.csv, loss.png and the best checkpoint
 only (runs in the checkpoint layout of bff_jax 0.1 are converted on the way), and
-replaces what was there only once the copy is whole.
+replaces what was there only once the copy is whole. A set's
+transfer_scores.json is made afterwards by `score_priors`.
 """
 
 from __future__ import annotations
@@ -16,7 +18,8 @@ from bff_jax.app.rundir import RunDir, pretrained
 from bff_jax.prior import checkpoints
 from bff_jax.prior.train import convert_legacy
 
-RUN_FILES = ("settings.json", "curves_atc.json", "table1.md", "fig3.png")
+RUN_FILES = ("settings.json", "table1.md", "fig3.png")
+RUN_PATTERNS = ("curves_*.json", "curves_*.md")
 PRIOR_FILES = ("history.json", "history.csv", "loss.png")
 
 
@@ -37,13 +40,18 @@ def copy_best(prior_dir: Path, dest: Path) -> int:
 
 
 def run(run_dir: RunDir, target: RunDir | None = None) -> Path:
-    """Ship `run_dir` as `target` (default: the package's pretrained priors); returns the target folder."""
-    target = target or pretrained()
+    """Ship `run_dir` as `target` (default: the sim-mall set); returns the target folder."""
+    target = target or pretrained("sim-mall")
     if not run_dir.has_trained_priors():
-        raise ValueError(f"{run_dir.path} is not a complete train_atc run")
+        raise ValueError(f"{run_dir.path} is not a complete run (settings.json and trained priors)")
+    missing = [name for name in RUN_FILES if not (run_dir.path / name).is_file()]
+    if missing:
+        raise ValueError(f"{run_dir.path}: lacks {', '.join(missing)} (has the run finished?)")
+    target.path.parent.mkdir(parents=True, exist_ok=True)
     staging = Path(tempfile.mkdtemp(prefix=".pretrained-", dir=target.path.parent))
     try:
-        for name in RUN_FILES:
+        names = list(RUN_FILES) + sorted({p.name for pattern in RUN_PATTERNS for p in run_dir.path.glob(pattern)})
+        for name in names:
             shutil.copy2(run_dir.path / name, staging / name)
         for resolution, prior in run_dir.prior_dirs().items():
             dest = RunDir(staging).prior_dir(resolution)

@@ -38,9 +38,9 @@ def run(
       settings: training and evaluation settings.
       workdir: the results folder.
       data_dir: the folder holding seq_eth/ and seq_hotel/.
-      mall: a train_atc run with mall priors (default: runs/train_atc when
-        complete, else the shipped priors); skipped, with a line saying so,
-        when it holds none.
+      mall: a run folder or `pretrained:<name>` with mall priors (default:
+        the shipped set of `rundir.default_pretrained`); skipped, with a line
+        saying so, when it holds none.
     """
     for name, scene in (("train_scene", train_scene), ("test_scene", test_scene)):
         if scene not in ewap.SCENE_NAMES:
@@ -83,7 +83,7 @@ def run(
     written.append(pipeline.fig4(test_env, best, priors[best], settings, out.fig4_file(test_env.name)))
 
     records = {test_env.name: record}
-    mall_run, chosen = choose_priors(mall)
+    mall_run, chosen = choose_priors(mall, latest_run=False)
     if mall_run.has_trained_priors():
         _, mall_net, _ = mall_run.trained()
         mall_settings = dataclasses.replace(settings, net=mall_net, max_n=0)

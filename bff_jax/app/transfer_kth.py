@@ -27,8 +27,8 @@ def run(
       settings: evaluation settings; the network, training settings and
         resolutions are taken from the priors' run (`RunDir.settings_for_priors`).
       workdir: the results folder.
-      priors: a train_atc run folder (default: runs/train_atc when complete,
-        else the priors shipped with the package).
+      priors: a run folder or `pretrained:<name>` (default: runs/train_atc
+        when complete, else the shipped set of `rundir.default_pretrained`).
       preset_given: the user chose the preset; a network other than the priors' is then refused.
     """
     source_run, chosen = choose_priors(priors)

@@ -1,0 +1,99 @@
+"""real_atc, transfer_thor and score_priors end to end on the shared real data, quick preset, a slice of hours."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from bff_jax.app import rundir
+from experiments import real_atc, score_priors, transfer_thor
+from helpers import ON_CI
+
+SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "data"
+pytestmark = [
+    pytest.mark.slow,
+    pytest.mark.skipif(
+        not ON_CI and not SHARED.is_dir(), reason="../shared/data (real ATC and THOR files) is not here"
+    ),
+]
+QUICK = ["--preset", "quick", "--resolutions", "1", "--no-progress"]
+
+
+@pytest.fixture(scope="module")
+def atc_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("real_atc")
+    argv = ["--data-dir", str(SHARED / "atc-20121024"), "--out", str(out), "--train-hours", "9", "--test-hours", "20"]
+    records = real_atc.main([*argv, "--max-n", "6000", "--chunk", "2000", *QUICK])
+    return out, records
+
+
+def test_real_atc_writes_curves_with_people_orders_and_both_alphas(atc_run):
+    out, records = atc_run
+    assert set(records) == {"trajectory alpha 5.0", "trajectory alpha fit", "time alpha 5.0", "time alpha fit"}
+    main = json.loads((out / "curves_atc_real.json").read_text())
+    assert main == records["trajectory alpha 5.0"]
+    assert main["n"] == [0, 2000, 4000, 6000] and main["train_hours"] == "9" and main["test_hours"] == "20"
+    models = {"FF", "BFF(uniform)", "BFF(1 m)", "BFF(oracle)"} | {f"BFF({r:g} m sim-mall)" for r in (0.4, 0.8, 1)}
+    assert set(main["L"]) == models
+    people = main["people"]
+    assert people[0] == 0 and all(b > a for a, b in zip(people, people[1:])) and people[-1] < 6000
+    source = main["data_source"]
+    assert source["files"]["train"] == ["atc-1024-9_train.csv"] and source["files"]["validation"] == [
+        "atc-1024-9_test.csv"
+    ]
+    assert source["files"]["evaluation"] == ["atc-1024-20_train.csv", "atc-1024-20_test.csv"]
+    assert source["observations"]["evaluation"] + source["dropped_slow"]["evaluation"] == 12_165
+    fit = records["trajectory alpha fit"]
+    assert fit["alpha"] == "fit" and fit["n"] == main["n"] and fit["upper_bound"] == main["upper_bound"]
+    assert np.all(np.asarray(fit["alphas"]["BFF(1 m)"][1:]) > 0)
+    timed = records["time alpha 5.0"]
+    assert timed["order"] == "time" and timed["people"][1] > people[1]  # time order mixes people
+    assert timed["L"]["BFF(oracle)"][0] == main["L"]["BFF(oracle)"][0]  # n = 0 is the prior in either order
+    for name in ("fig3.png", "fig3_time_order.png", "fig4_atc_real.png", "table1.md", "curves_atc_real.md"):
+        assert (out / name).stat().st_size > 0, name
+    table = (out / "table1.md").read_text()
+    assert "| oracle |" in table and "| 1 m sim-mall |" in table and "paper's ATC-S" in table
+
+
+def test_the_oracle_prior_beats_uniform_on_other_hours(atc_run):
+    main = atc_run[1]["trajectory alpha 5.0"]
+    assert main["L"]["BFF(oracle)"][0] > main["L"]["BFF(uniform)"][0] + 0.02
+    overtakes = main["ff_overtakes"]["BFF(oracle)"]
+    assert overtakes is None or overtakes["people"] == main["people"][main["n"].index(overtakes["n"])]
+
+
+def test_real_atc_refuses_overlapping_hours_and_bad_hours(tmp_path, capsys):
+    argv = ["--data-dir", str(SHARED / "atc-20121024"), "--out", str(tmp_path), *QUICK]
+    with pytest.raises(SystemExit) as exit_info:
+        real_atc.main([*argv, "--train-hours", "9-15", "--test-hours", "15-20"])
+    assert exit_info.value.code == 2 and "overlap in hours 15" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        real_atc.main([*argv, "--train-hours", "25"])
+    assert "--train-hours" in capsys.readouterr().err
+
+
+def test_transfer_thor_and_score_priors_on_the_real_room(atc_run, tmp_path):
+    out = tmp_path / "thor"
+    record = transfer_thor.main(
+        ["--data-dir", str(SHARED / "thor"), "--priors", str(atc_run[0]), "--out", str(out), "--no-progress"]
+    )
+    assert record["environment"] == "thor3" and record["paper_counterpart"] == "KTH"
+    assert record["n"][:3] == [0, 100, 200] and record["n"][-1] == record["n_fit"] == record["n_eval"]
+    assert record["data_source"]["observations"] + record["data_source"]["dropped_slow"] == 2721
+    shipped = {f"BFF({r:g} m {name})" for name in rundir.PRETRAINED_SETS for r in rundir.pretrained(name).resolutions()}
+    assert set(record["L"]) == {"FF", "BFF(uniform)", "BFF(1 m)"} | shipped
+    for name in ("priors_thor3.png", "scene_thor3.png", "fig3.png", "fig4_thor3.png", "prior_thor3_1.npz"):
+        assert (out / name).stat().st_size > 0, name
+
+    score_priors.main(["--priors", str(atc_run[0]), "--data-root", str(SHARED), "--no-progress"])
+    scores = json.loads((atc_run[0] / rundir.TRANSFER_SCORES).read_text())
+    assert scores["percent"]["thor3"]["1"] == pytest.approx(_percent(record, "BFF(1 m)"), abs=1e-9)
+    assert set(scores["percent"]) == set(rundir.UNSEEN_REAL_SCENES)
+    mean = np.mean([scores["percent"][s]["1"] for s in rundir.UNSEEN_REAL_SCENES])
+    assert rundir.mean_transfer_percent(scores) == {1.0: pytest.approx(mean)}
+
+
+def _percent(record, name):
+    L, uniform, upper = record["L"][name][0], record["L"]["BFF(uniform)"][0], record["upper_bound"]
+    return 100 * (L - uniform) / (upper - uniform)
