@@ -44,7 +44,8 @@ def dirichlet_multinomial_log_marginal(prior, counts, alpha):
 @jax.jit
 def empirical_bayes_alpha(prior, counts):
     """Unchecked, traceable kernel of `fit_alpha`: prior and counts (..., k) of one shape."""
-    scores = jax.vmap(lambda la: dirichlet_multinomial_log_marginal(prior, counts, jnp.exp(la)))(LOG_ALPHA_GRID)
+    # One grid point at a time: a vmap would hold (grid, ..., k) at once, and callers vmap this over many maps.
+    scores = jax.lax.map(lambda la: dirichlet_multinomial_log_marginal(prior, counts, jnp.exp(la)), LOG_ALPHA_GRID)
     start = LOG_ALPHA_GRID[jnp.argmax(scores)]
     # Refine between the grid's neighbours with Newton steps on log alpha.
     f = lambda la: dirichlet_multinomial_log_marginal(prior, counts, jnp.exp(la))

@@ -63,7 +63,7 @@ def main(argv=None):
             args.data_dir,
             args.train_hours,
             args.test_hours,
-            None if args.sim_priors == "none" else args.sim_priors,
+            None if args.sim_priors.lower() == "none" else args.sim_priors,
             progress=not args.no_progress,
         )
     except ValueError as err:

@@ -13,7 +13,7 @@ import argparse
 from pathlib import Path
 
 from bff_jax.app import ship_priors
-from bff_jax.app.rundir import PRETRAINED_SETS, RunDir, pretrained
+from bff_jax.app.rundir import PRETRAINED_SETS, RunDir, pretrained_folder
 
 
 def main(argv=None):
@@ -22,7 +22,7 @@ def main(argv=None):
     parser.add_argument("--name", choices=PRETRAINED_SETS, default="sim-mall", help="the shipped set to replace")
     args = parser.parse_args(argv)
     try:
-        target = ship_priors.run(RunDir(args.run), pretrained(args.name))
+        target = ship_priors.run(RunDir(args.run), pretrained_folder(args.name))
     except ValueError as err:
         parser.exit(2, f"ship_priors: {err}\n")
     size = sum(p.stat().st_size for p in target.rglob("*") if p.is_file())

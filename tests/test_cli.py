@@ -530,7 +530,7 @@ def test_the_default_prior_set_is_the_best_on_unseen_real_scenes(data, tmp_path,
     mean transfer %; the same as the transfer experiments' default set."""
     means = {
         (name, r): m
-        for name in rundir.PRETRAINED_SETS
+        for name in rundir.installed_sets()
         for r, m in rundir.mean_transfer_percent(rundir.transfer_scores(rundir.pretrained(name))).items()
     }
     name, resolution = max(means, key=lambda key: means[key])

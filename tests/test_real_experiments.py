@@ -5,10 +5,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import ON_CI
 
 from bff_jax.app import rundir
 from experiments import real_atc, score_priors, transfer_thor
-from helpers import ON_CI
 
 SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 pytestmark = [
@@ -37,7 +37,7 @@ def test_real_atc_writes_curves_with_people_orders_and_both_alphas(atc_run):
     models = {"FF", "BFF(uniform)", "BFF(1 m)", "BFF(oracle)"} | {f"BFF({r:g} m sim-mall)" for r in (0.4, 0.8, 1)}
     assert set(main["L"]) == models
     people = main["people"]
-    assert people[0] == 0 and all(b > a for a, b in zip(people, people[1:])) and people[-1] < 6000
+    assert people[0] == 0 and all(np.diff(people) > 0) and people[-1] < 6000
     source = main["data_source"]
     assert source["files"]["train"] == ["atc-1024-9_train.csv"] and source["files"]["validation"] == [
         "atc-1024-9_test.csv"
@@ -81,7 +81,9 @@ def test_transfer_thor_and_score_priors_on_the_real_room(atc_run, tmp_path):
     assert record["environment"] == "thor3" and record["paper_counterpart"] == "KTH"
     assert record["n"][:3] == [0, 100, 200] and record["n"][-1] == record["n_fit"] == record["n_eval"]
     assert record["data_source"]["observations"] + record["data_source"]["dropped_slow"] == 2721
-    shipped = {f"BFF({r:g} m {name})" for name in rundir.PRETRAINED_SETS for r in rundir.pretrained(name).resolutions()}
+    shipped = {
+        f"BFF({r:g} m {name})" for name in rundir.installed_sets() for r in rundir.pretrained(name).resolutions()
+    }
     assert set(record["L"]) == {"FF", "BFF(uniform)", "BFF(1 m)"} | shipped
     for name in ("priors_thor3.png", "scene_thor3.png", "fig3.png", "fig4_thor3.png", "prior_thor3_1.npz"):
         assert (out / name).stat().st_size > 0, name
@@ -97,3 +99,18 @@ def test_transfer_thor_and_score_priors_on_the_real_room(atc_run, tmp_path):
 def _percent(record, name):
     L, uniform, upper = record["L"][name][0], record["L"]["BFF(uniform)"][0], record["upper_bound"]
     return 100 * (L - uniform) / (upper - uniform)
+
+
+def test_ship_a_real_run_with_its_notice_and_best_checkpoints_only(atc_run, tmp_path):
+    from bff_jax.app import ship_priors
+
+    out, _ = atc_run
+    target = ship_priors.run(rundir.RunDir(out), rundir.RunDir(tmp_path / "shipped"))
+    shipped = rundir.RunDir(target)
+    assert shipped.has_trained_priors() and shipped.resolutions() == (1.0,)
+    assert len(list((target / "priors/1/checkpoints").iterdir())) == 1  # the best epoch only
+    for name in ("settings.json", "table1.md", "fig3.png", "curves_atc_real.json", "curves_atc_real.md"):
+        assert (target / name).is_file(), name
+    notice = (target / ship_priors.NOTICE).read_text()
+    assert "Brščić" in notice and "research purposes only" in notice and "hours 9 " in notice
+    assert not list(target.rglob("*.csv")) or all(p.name == "history.csv" for p in target.rglob("*.csv"))

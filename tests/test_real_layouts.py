@@ -4,12 +4,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import ON_CI
 
 from bff_jax import testing
 from bff_jax.io import atc_hourly, thor
 from bff_jax.io.maps import write_ros_map
 from bff_jax.trajectories import people_seen
-from helpers import ON_CI
 
 SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 needs_shared = pytest.mark.skipif(
@@ -59,6 +59,17 @@ def test_load_hours_orders_by_person_then_time_and_names_missing_files(hourly):
     assert atc_hourly.load_hours(hourly, (9,), ("test",), min_speed=0).tracks.person_id.tolist() == [8, 8]
 
 
+def test_a_walk_across_the_full_hour_is_one_trajectory(hourly):
+    write_rows(hourly / "hourly" / "atc-1024-10_train.csv", [row(3599, 3, 5.0), row(3600, 11, 6.0)])
+    got = atc_hourly.load_hours(hourly, "9-10")
+    assert got.tracks.person_id.tolist() == [3, 3, 3, 7, 7, 8, 11, 9]
+    assert got.tracks.time.tolist() == [1, 2, 3599, 4, 5, 1, 3600, 9]
+    assert atc_hourly.parse_hours_of((10, 9, 10)) == (9, 10)
+    for bad in ((), (24,), (9.5,), "nine", None, 9):
+        with pytest.raises(ValueError, match="hours"):
+            atc_hourly.load_hours(hourly, bad)
+
+
 def test_hourly_errors_name_the_folder(hourly, tmp_path_factory):
     with pytest.raises(ValueError, match=r"no file for hours 11-12 \(train/test\); it holds hours 9-10"):
         atc_hourly.load_hours(hourly, (11, 12))
@@ -67,7 +78,7 @@ def test_hourly_errors_name_the_folder(hourly, tmp_path_factory):
     empty = tmp_path_factory.mktemp("empty")
     with pytest.raises(ValueError, match=r"hourly: no such folder; expected layout"):
         atc_hourly.hour_files(empty)
-    with pytest.raises(ValueError, match="missing file .*localization_grid.yaml"):
+    with pytest.raises(ValueError, match=r"missing file .*localization_grid\.yaml"):
         atc_hourly.load_map(empty)
     (empty / "hourly").mkdir()
     with pytest.raises(ValueError, match="no atc-<mmdd>-<h>"):
@@ -113,7 +124,7 @@ def test_room_errors_name_the_folder(tmp_path):
     with pytest.raises(ValueError, match="no CSV runs"):
         thor.load_room(tmp_path)
     write_ros_map(testing.t_junction_map(), tmp_path / "b.yaml")
-    with pytest.raises(ValueError, match="found a.yaml, b.yaml"):
+    with pytest.raises(ValueError, match=r"found a\.yaml, b\.yaml"):
         thor.load_room(tmp_path)
 
 

@@ -216,7 +216,7 @@ def _training_data(source: dict) -> str:
 def cmd_pretrained(args):
     rows = []
     default = rundir.default_pretrained()
-    for name in rundir.PRETRAINED_SETS:
+    for name in rundir.installed_sets():
         info = rundir.describe_pretrained(name)
         for resolution, score in info["scores"].items():
             transfer = score["transfer_percent"]

@@ -146,8 +146,12 @@ def train_priors(
     dirs = run.prior_dirs(settings.resolutions)
     for resolution, folder in dirs.items():
         scale = window_scale(resolution, occupancy.resolution)
-        train_w, train_t, _ = training_pairs(occupancy, grid, train_counts, scale, w, unknown=unknown)
-        val_w, val_t, _ = training_pairs(occupancy, grid, val_counts, scale, w, unknown=unknown)
+        m = settings.min_cell_count
+        train_w, train_t, _ = training_pairs(occupancy, grid, train_counts, scale, w, min_count=m, unknown=unknown)
+        try:
+            val_w, val_t, _ = training_pairs(occupancy, grid, val_counts, scale, w, min_count=m, unknown=unknown)
+        except ValueError as err:
+            raise ValueError(f"validation tracks: {err}") from None
         desc = f"prior {resolution_label(resolution)}/px"
         result = fit(
             settings.net,

@@ -35,10 +35,15 @@ TRAIN_HOURS = atc_hourly.parse_hours(DEFAULT_TRAIN_HOURS)
 TEST_HOURS = atc_hourly.parse_hours(DEFAULT_TEST_HOURS)
 DEFAULT_SIM_PRIORS = "pretrained:sim-mall"
 NAME = "ATC"
+CITATION = (
+    'D. Brščić, T. Kanda, T. Ikeda and T. Miyashita, "Person tracking in large public spaces using 3-D range '
+    'sensors", IEEE Transactions on Human-Machine Systems 43(6), 522-534, 2013'
+)
+TERMS = "the ATC dataset is for research purposes only; its files are not redistributed here"
 ORACLE = "oracle"
 ORDERS = {
-    "trajectory": "hour after hour, the _train file before the _test file, person after person "
-    "(order of first appearance in the file), each person's samples in time order",
+    "trajectory": "person after person in order of first appearance, reading the files hour after hour and "
+    "the _train file before the _test file; each person's samples, from every file, together in time order",
     "time": "all observations of the evaluation hours sorted by time (stable)",
 }
 
@@ -49,21 +54,35 @@ def set_name(priors: str | Path) -> str:
     return text.removeprefix(PRETRAINED_PREFIX) if text.startswith(PRETRAINED_PREFIX) else Path(text).name
 
 
+ORACLE_UNIFORM_WEIGHT = 1e-3
+
+
 def oracle_prior(grid, tracks, k: int, hours: str) -> NamedPrior:
-    """The floor field of `tracks` as a prior, uniform in cells they never visit."""
-    ff = np.asarray(floor_field(pipeline.counts_of(grid, tracks, k)), np.float32)
-    prior = np.where(ff.sum(-1, keepdims=True) > 0, ff, np.float32(1.0 / k))
-    return NamedPrior(prior, {"kind": "oracle", "floor_field_of": f"hours {hours} (_train files)"})
+    """The floor field of `tracks` as a prior, uniform in cells they never visit.
+
+    Mixed with uniform at weight `ORACLE_UNIFORM_WEIGHT` so that no direction
+    has probability 0 (a Dirichlet with a zero entry has no marginal
+    likelihood to fit alpha by).
+    """
+    ff = np.asarray(floor_field(pipeline.counts_of(grid, tracks, k)), np.float64)
+    ff = np.where(ff.sum(-1, keepdims=True) > 0, ff, 1.0 / k)
+    prior = ((1 - ORACLE_UNIFORM_WEIGHT) * ff + ORACLE_UNIFORM_WEIGHT / k).astype(np.float32)
+    source = {
+        "kind": "oracle",
+        "floor_field_of": f"hours {hours} (_train files, the networks' training target)",
+        "uniform_weight": ORACLE_UNIFORM_WEIGHT,
+    }
+    return NamedPrior(prior, source)
 
 
 def ff_overtakes(curves: Curves, people: np.ndarray) -> dict[str, dict | None]:
-    """Per BFF model, the first n (and people) where FF is above it; None where it never is."""
+    """Per BFF model, the first n > 0 (and people) where FF is above it; None where it never is."""
     ff = curves.values[FF]
     out: dict[str, dict | None] = {}
     for name, values in curves.values.items():
         if name in (FF, UNIFORM):
             continue
-        ahead = np.flatnonzero(ff > values)
+        ahead = np.flatnonzero((ff > values) & (curves.n > 0))
         out[name] = None if not ahead.size else {"n": int(curves.n[ahead[0]]), "people": int(people[ahead[0]])}
     return out
 
@@ -91,8 +110,8 @@ def run(
     settings: Settings,
     workdir: str | Path,
     data_dir: str | Path,
-    train_hours: tuple[int, ...] = TRAIN_HOURS,
-    test_hours: tuple[int, ...] = TEST_HOURS,
+    train_hours: tuple[int, ...] | str = TRAIN_HOURS,
+    test_hours: tuple[int, ...] | str = TEST_HOURS,
     sim_priors: str | Path | None = DEFAULT_SIM_PRIORS,
     progress: bool = True,
 ) -> dict:
@@ -102,14 +121,20 @@ def run(
       settings: training and evaluation settings.
       workdir: the results folder.
       data_dir: a folder in the hourly ATC layout (`bff_jax.io.atc_hourly`).
-      train_hours, test_hours: hours of the day, disjoint.
+      train_hours, test_hours: hours of the day, disjoint (or text such as "9-14").
       sim_priors: a run folder or `pretrained:<name>` whose priors get Table I
         rows too (None: none).
 
     Raises ValueError for missing or malformed data, overlapping hours and
     checkpoints made with other settings.
     """
+    train_hours, test_hours = atc_hourly.parse_hours_of(train_hours), atc_hourly.parse_hours_of(test_hours)
     _check_hours(train_hours, test_hours)
+    sim = None
+    if sim_priors is not None:
+        sim = run_dir(sim_priors)
+        if not sim.has_trained_priors():
+            raise ValueError(f"sim_priors: {sim.path} holds no trained priors (settings.json and priors/<res>/)")
     train_text, test_text = atc_hourly.format_hours(train_hours), atc_hourly.format_hours(test_hours)
     k = settings.net.k
     out = RunDir(Path(workdir))
@@ -125,6 +150,8 @@ def run(
         "kind": "real",
         "path": str(data_dir),
         "dataset": "ATC pedestrian tracking (Brscic et al., IEEE THMS 2013), research use only",
+        "citation": CITATION,
+        "terms": TERMS,
         "train_hours": train_text,
         "test_hours": test_text,
         "files": {name: list(p.files) for name, p in parts.items()},
@@ -146,10 +173,7 @@ def run(
         pipeline.map_priors(networks, env, out, k, expected_net=settings.net, progress=progress)
     )
     learned = list(priors)
-    if sim_priors is not None:
-        sim = run_dir(sim_priors)
-        if not sim.has_trained_priors():
-            raise ValueError(f"sim_priors: {sim.path} holds no trained priors")
+    if sim is not None and sim_priors is not None:
         priors |= pipeline.map_priors(sim.prior_dirs(), env, out, k, progress=progress, tag=" " + set_name(sim_priors))
     priors[ORACLE] = oracle_prior(grid, train.tracks, k, train_text)
 

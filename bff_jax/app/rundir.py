@@ -174,11 +174,24 @@ UNSEEN_REAL_SCENES = ("thor3", "eth", "hotel")
 FALLBACK_SET = "sim-mall"
 
 
-def pretrained(name: str = "sim-mall") -> RunDir:
-    """A shipped prior set: "sim-mall" (trained on the embedded simulated mall) or "atc-real" (the real ATC mall)."""
+def pretrained_folder(name: str) -> RunDir:
+    """Where a shipped prior set lies (or is to be shipped to by `ship_priors`)."""
     if name not in PRETRAINED_SETS:
         raise ValueError(f"{PRETRAINED_PREFIX}{name}: no such prior set; shipped: {', '.join(PRETRAINED_SETS)}")
     return RunDir(Path(str(importlib.resources.files("bff_jax") / PRETRAINED_SETS[name])))
+
+
+def installed_sets() -> list[str]:
+    """The names of the shipped sets present in this installation."""
+    return [name for name in PRETRAINED_SETS if pretrained_folder(name).settings_file.is_file()]
+
+
+def pretrained(name: str = "sim-mall") -> RunDir:
+    """A shipped prior set: "sim-mall" (trained on the embedded simulated mall) or "atc-real" (the real ATC mall)."""
+    run = pretrained_folder(name)
+    if not run.settings_file.is_file():
+        raise ValueError(f"{PRETRAINED_PREFIX}{name}: not installed ({run.path} lacks settings.json)")
+    return run
 
 
 def run_dir(text: str | Path) -> RunDir:
@@ -216,7 +229,7 @@ def default_pretrained() -> tuple[str, float, str]:
     """(set, resolution, why): the shipped set and resolution with the highest mean transfer % at n = 0
     over the unseen real scenes; the sim-mall set at its largest resolution when no set has scores."""
     best = None
-    for name in PRETRAINED_SETS:
+    for name in installed_sets():
         scores = transfer_scores(pretrained(name))
         for resolution, mean in mean_transfer_percent(scores or {}).items():
             if best is None or mean > best[2]:

@@ -46,6 +46,8 @@ class Settings:
         must divide over them).
       min_speed: track rows slower than this (m/s) are people standing, left
         out of every floor field and counted (0 keeps all rows).
+      min_cell_count: cells with fewer observations than this are left out
+        of training and validation (their floor field is a noisy target).
     """
 
     preset: Preset
@@ -61,6 +63,7 @@ class Settings:
     grid_resolution: float = 1.0
     data_parallel: bool = dataclasses.field(default=False, metadata=TRAINING)
     min_speed: float = DEFAULT_MIN_SPEED
+    min_cell_count: int = dataclasses.field(default=1, metadata=TRAINING)
 
     def __post_init__(self):
         try:
@@ -79,7 +82,7 @@ class Settings:
             raise ValueError(f"alpha: must be a number >= 0 or 'fit', got {self.alpha!r}")
         if not (_is_number(self.min_speed) and math.isfinite(self.min_speed) and self.min_speed >= 0):
             raise ValueError(f"min_speed: must be a number of m/s >= 0 (0 keeps every row), got {self.min_speed!r}")
-        for name in ("chunk", "max_n", "fig4_n"):
+        for name in ("chunk", "max_n", "fig4_n", "min_cell_count"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < (0 if name == "max_n" else 1):
                 raise ValueError(f"{name}: must be an integer >= {0 if name == 'max_n' else 1}, got {value!r}")

@@ -14,7 +14,7 @@ import shutil
 import tempfile
 from pathlib import Path
 
-from bff_jax.app.rundir import RunDir, pretrained
+from bff_jax.app.rundir import RunDir, pretrained_folder
 from bff_jax.prior import checkpoints
 from bff_jax.prior.train import convert_legacy
 
@@ -39,9 +39,33 @@ def copy_best(prior_dir: Path, dest: Path) -> int:
     return epoch
 
 
+NOTICE = "NOTICE.md"
+
+
+def notice(settings: dict) -> str | None:
+    """What a set trained on real data owes its data: the dataset, its citation and terms (None for other sets)."""
+    source = settings.get("data_source", {})
+    if source.get("kind") != "real":
+        return None
+    hours = (
+        f", hours {source['train_hours']} (validation: the same hours' _test files)" if "train_hours" in source else ""
+    )
+    lines = [
+        "# Trained on real data",
+        "",
+        f"These networks were trained on {source.get('dataset', source.get('path'))}{hours}.",
+        "Only the trained weights, their training histories and the results are shipped, no data.",
+    ]
+    if "citation" in source:
+        lines += ["", f"Cite the data: {source['citation']}."]
+    if "terms" in source:
+        lines += ["", f"Terms: {source['terms']}."]
+    return "\n".join(lines) + "\n"
+
+
 def run(run_dir: RunDir, target: RunDir | None = None) -> Path:
     """Ship `run_dir` as `target` (default: the sim-mall set); returns the target folder."""
-    target = target or pretrained("sim-mall")
+    target = target or pretrained_folder("sim-mall")
     if not run_dir.has_trained_priors():
         raise ValueError(f"{run_dir.path} is not a complete run (settings.json and trained priors)")
     missing = [name for name in RUN_FILES if not (run_dir.path / name).is_file()]
@@ -53,6 +77,9 @@ def run(run_dir: RunDir, target: RunDir | None = None) -> Path:
         names = list(RUN_FILES) + sorted({p.name for pattern in RUN_PATTERNS for p in run_dir.path.glob(pattern)})
         for name in names:
             shutil.copy2(run_dir.path / name, staging / name)
+        text = notice(run_dir.settings())
+        if text is not None:
+            (staging / NOTICE).write_text(text, encoding="utf-8")
         for resolution, prior in run_dir.prior_dirs().items():
             dest = RunDir(staging).prior_dir(resolution)
             dest.mkdir(parents=True)

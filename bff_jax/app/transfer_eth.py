@@ -96,7 +96,7 @@ def run(
             records[key] = sim | {"priors_from": str(mall_run.path)}
             written.append(out.write_json(out.curves_file(f"{name}_mall_priors"), records[key]))
     else:
-        print(f"no mall priors found ({chosen}: {mall_run.path}); skipping simulation to reality")
+        print(f"no mall priors found ({chosen}: {mall_run.path}); skipping the mall priors' rows")
     table = pipeline.write_table(out, records)
     written += list(out.table_files)
     title = f"transfer_eth: {train_env.name} -> {test_env.name}"

@@ -11,7 +11,7 @@ from pathlib import Path
 
 from bff_jax.app import pipeline, plots
 from bff_jax.app.pipeline import Environment
-from bff_jax.app.rundir import PRETRAINED_PREFIX, PRETRAINED_SETS, RunDir, choose_priors, pretrained
+from bff_jax.app.rundir import PRETRAINED_PREFIX, RunDir, choose_priors, installed_sets, pretrained
 from bff_jax.app.settings import Settings
 from bff_jax.io import datasets, thor
 from bff_jax.trajectories import people_seen
@@ -30,11 +30,8 @@ def environment(room: thor.Room, settings: Settings) -> Environment:
 def shipped_sets_besides(run: RunDir) -> dict[str, RunDir]:
     """The shipped sets other than `run` that exist, by name."""
     sets = {}
-    for name in PRETRAINED_SETS:
-        try:
-            other = pretrained(name)
-        except ValueError:
-            continue
+    for name in installed_sets():
+        other = pretrained(name)
         if other.has_trained_priors() and other.path.resolve() != run.path.resolve():
             sets[name] = other
     return sets

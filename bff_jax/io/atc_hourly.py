@@ -66,6 +66,8 @@ def hour_files(data_dir: str | Path) -> dict[tuple[int, str], Path]:
         if not match:
             continue
         key = (int(match.group(2)), match.group(3))
+        if key[0] > 23:
+            raise ValueError(f"{path}: hour {key[0]} is not an hour of the day (0..23)")
         if key in found:
             raise ValueError(f"{folder}: two files for hour {key[0]} {key[1]}: {found[key].name} and {path.name}")
         days.add(match.group(1))
@@ -82,10 +84,12 @@ class HourlyTracks:
     """Tracks of some hours, in a fixed order, and where they came from.
 
     Attributes:
-      tracks: the observations, hour after hour (ascending), within an hour
-        the parts in the order asked (train before test by default), within a
-        file person after person (in order of first appearance), each
-        person's samples in time order.
+      tracks: the observations as whole trajectories: person after person,
+        in order of first appearance when the files are read hour after hour
+        (ascending) and, within an hour, in the order of the parts asked
+        (train before test by default); each person's samples, from every
+        file (a walk across the full hour lies in two files), together and in
+        time order.
       files: the files read, in that order (names only).
       missing: "<h>_<part>" of the hours and parts asked for that have no file.
     """
@@ -112,8 +116,9 @@ def load_hours(
     Raises ValueError when none of the asked files exists or one is malformed.
     """
     bad = [p for p in parts if p not in PARTS]
-    if bad or not parts:
+    if bad or not parts or isinstance(parts, str):
         raise ValueError(f"parts: each must be one of {', '.join(PARTS)}, got {parts!r}")
+    hours = parse_hours_of(hours)
     files = hour_files(data_dir)
     chunks, used, missing = [], [], []
     for hour in hours:
@@ -122,14 +127,27 @@ def load_hours(
             if path is None:
                 missing.append(f"{hour}_{part}")
                 continue
-            chunks.append(_by_person(read_headerless_csv(path, min_speed=min_speed)))
+            chunks.append(read_headerless_csv(path, min_speed=min_speed))
             used.append(path.name)
     if not chunks:
         raise ValueError(
             f"{Path(data_dir) / 'hourly'}: no file for hours {format_hours(hours)} ({'/'.join(parts)}); "
             f"it holds hours {format_hours(sorted({h for h, _ in files}))}"
         )
-    return HourlyTracks(Tracks.concatenate(chunks), tuple(used), tuple(missing))
+    return HourlyTracks(_by_person(Tracks.concatenate(chunks)), tuple(used), tuple(missing))
+
+
+def parse_hours_of(hours) -> tuple[int, ...]:
+    """Hours (ints in 0..23, or text like "9-14") as sorted distinct ints; ValueError otherwise."""
+    if isinstance(hours, str):
+        return parse_hours(hours)
+    try:
+        values = [int(h) for h in hours if int(h) == h]
+    except (TypeError, ValueError):
+        raise ValueError(f"hours: expected hours of the day (0..23), got {hours!r}") from None
+    if not values or len(values) != len(list(hours)) or not all(0 <= h <= 23 for h in values):
+        raise ValueError(f"hours: expected one or more whole hours in 0..23, got {hours!r}")
+    return tuple(sorted(set(values)))
 
 
 def load_map(data_dir: str | Path) -> OccupancyMap:

@@ -1,6 +1,6 @@
 """THÖR runs as the public CLiFF-LHMP code pre-processes them: one map and headerless CSV runs in a folder.
 
-<data-dir>/<map>.yaml (+ its image)      one ROS map of the room
+<data-dir>/<map>.yaml (+ its image)      one ROS map of the room (.yml too)
 <data-dir>/*.csv                          headerless time, person_id, x, y, velocity, motion_angle (s, m, m/s, rad)
 """
 
@@ -27,7 +27,9 @@ class Room:
       name: the map's file stem (e.g. "thor3").
       occupancy: the map.
       tracks: every run, run after run (files in name order), each in time
-        order (stable), person ids offset so that runs share none.
+        order (stable; runs count time from their own start), person ids
+        renumbered per run from the previous run's largest + 1 (the first
+        run's from 0) so that runs share none.
       files: the CSV file names, in that order.
     """
 
@@ -42,7 +44,7 @@ def load_room(data_dir: str | Path, min_speed: float = DEFAULT_MIN_SPEED) -> Roo
     folder = Path(data_dir)
     if not folder.is_dir():
         raise ValueError(f"{folder}: no such folder; {LAYOUT}")
-    maps = sorted(folder.glob("*.yaml"))
+    maps = sorted(p for p in folder.iterdir() if p.suffix in (".yaml", ".yml"))
     runs = sorted(p for p in folder.iterdir() if p.suffix == ".csv" or p.name.endswith(".csv.gz"))
     if len(maps) != 1:
         found = ", ".join(p.name for p in maps) or "none"
@@ -53,9 +55,7 @@ def load_room(data_dir: str | Path, min_speed: float = DEFAULT_MIN_SPEED) -> Roo
     for path in runs:
         tracks = read_headerless_csv(path, min_speed=min_speed)
         tracks = tracks[np.argsort(tracks.time, kind="stable")]
-        if len(tracks):
-            ids = tracks.person_id - tracks.person_id.min() + offset
-            tracks = dataclasses.replace(tracks, person_id=ids)
-            offset = int(ids.max()) + 1
-        parts.append(tracks)
+        ids = tracks.person_id - tracks.person_id.min() + offset
+        offset = int(ids.max()) + 1
+        parts.append(dataclasses.replace(tracks, person_id=ids))
     return Room(maps[0].stem, read_ros_map(maps[0]), Tracks.concatenate(parts), tuple(p.name for p in runs))
