@@ -30,6 +30,7 @@ def main(argv=None):
         parser,
         training=True,
         skip=("fit_on",),
+        defaults={"min_cell_count": real_atc.DEFAULT_MIN_CELL_COUNT},
         data_dir_help="the hourly ATC folder (localization_grid.yaml, hourly/atc-<mmdd>-<h>_<train|test>.csv)",
     )
     hours = parser.add_argument_group("the hour split")

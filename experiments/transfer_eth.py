@@ -19,14 +19,17 @@ from bff_jax.io import ewap
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     app_settings.add_arguments(
-        parser, training=True, skip=("fit_on",), data_dir_help="the EWAP folder (seq_eth/, seq_hotel/)"
+        parser,
+        defaults={"chunk": transfer_eth.DEFAULT_CHUNK},
+        training=True,
+        skip=("fit_on",),
+        data_dir_help="the EWAP folder (seq_eth/, seq_hotel/)",
     )
     parser.add_argument("--train-scene", default="hotel", choices=ewap.SCENE_NAMES)
     parser.add_argument("--test-scene", default="eth", choices=ewap.SCENE_NAMES)
     parser.add_argument(
         "--priors", help="a run folder or pretrained:NAME with mall priors (default: the best shipped set)"
     )
-    parser.set_defaults(chunk=transfer_eth.DEFAULT_CHUNK)
     args, settings, why = app_settings.parse(parser, argv)
     if args.data_dir is None:
         parser.error("--data-dir is required: the folder holding seq_eth/ and seq_hotel/")

@@ -20,10 +20,12 @@ from bff_jax.app import transfer_thor
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     app_settings.add_arguments(
-        parser, training=False, data_dir_help="the THÖR folder (one map YAML + headerless CSV runs)"
+        parser,
+        defaults={"chunk": transfer_thor.DEFAULT_CHUNK},
+        training=False,
+        data_dir_help="the THÖR folder (one map YAML + headerless CSV runs)",
     )
     parser.add_argument("--priors", help="a run folder or pretrained:NAME (default: the best shipped set)")
-    parser.set_defaults(chunk=transfer_thor.DEFAULT_CHUNK)
     args, settings, why = app_settings.parse(parser, argv)
     if args.data_dir is None:
         parser.error("--data-dir is required: the THÖR folder, e.g. ../shared/data/thor")

@@ -162,3 +162,15 @@ def test_min_speed_reaches_the_environments(tmp_path):
     _, train_day0 = pipeline.load_atc(data, keep_all)
     assert train_day.n_slow == 5 and train_day0.n_slow == 0 and len(train_day0) == len(train_day) + 5
     assert len(pipeline.load_kth(data, keep_all).fit) >= len(pipeline.load_kth(data, default).fit)
+
+
+def test_an_experiments_own_defaults_beat_the_preset_and_show_in_the_help():
+    parser = argparse.ArgumentParser()
+    app_settings.add_arguments(parser, training=True, defaults={"min_cell_count": 10, "chunk": 100})
+    _, settings, _ = app_settings.parse(parser, ["--preset", "quick"])
+    assert settings.min_cell_count == 10 and settings.chunk == 100 and settings.preset == "quick"
+    _, settings, _ = app_settings.parse(parser, ["--preset", "quick", "--min-cell-count", "3"])
+    assert settings.min_cell_count == 3
+    assert "(default here: 10; paper: 1)" in " ".join(parser.format_help().split())
+    with pytest.raises(SystemExit):
+        app_settings.parse(parser, ["--min-cell-count", "0"])

@@ -88,12 +88,16 @@ def add_arguments(
     skip: Iterable[str] = (),
     prefix: str = "",
     default_note: str = "default",
+    defaults: dict | None = None,
 ) -> None:
     """Add one option per field of `cls` (dataclass fields are skipped: add them with their own call).
 
     Each help text ends with the field's default, introduced by `default_note`
-    (e.g. "paper" where the defaults are the paper's values).
+    (e.g. "paper" where the defaults are the paper's values). `defaults`
+    (field -> value) are set by this parser whatever the preset, and shown as
+    "default here".
     """
+    defaults = defaults or {}
     hints = typing.get_type_hints(cls)
     helps = field_help(cls)
     group = parser.add_argument_group(title)
@@ -104,9 +108,11 @@ def add_arguments(
         flag = "--" + f.name.replace("_", "-")
         default = f.default if f.default is not dataclasses.MISSING else None
         text = helps.get(f.name, "")
-        if default is not None:
+        if f.name in defaults:
+            text = f"{text} (default here: {_show(defaults[f.name])}; {default_note}: {_show(default)})".lstrip()
+        elif default is not None:
             text = f"{text} ({default_note}: {_show(default)})".lstrip()
-        kwargs: dict[str, Any] = {"dest": prefix + f.name, "default": None, "help": text}
+        kwargs: dict[str, Any] = {"dest": prefix + f.name, "default": defaults.get(f.name), "help": text}
         if hint is bool:
             kwargs["action"] = argparse.BooleanOptionalAction
         else:

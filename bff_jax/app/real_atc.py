@@ -34,6 +34,8 @@ DEFAULT_TEST_HOURS = "15-20"
 TRAIN_HOURS = atc_hourly.parse_hours(DEFAULT_TRAIN_HOURS)
 TEST_HOURS = atc_hourly.parse_hours(DEFAULT_TEST_HOURS)
 DEFAULT_SIM_PRIORS = "pretrained:sim-mall"
+# Cells with fewer training observations are noisy targets; leaving them out gave +5 points at n = 0 (README).
+DEFAULT_MIN_CELL_COUNT = 10
 NAME = "ATC"
 CITATION = (
     'D. Brščić, T. Kanda, T. Ikeda and T. Miyashita, "Person tracking in large public spaces using 3-D range '

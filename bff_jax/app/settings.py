@@ -137,10 +137,13 @@ def add_arguments(
     training: bool = True,
     skip: tuple[str, ...] = (),
     data_dir_help: str = "folder in the published BFF layout (default: the embedded simulated scenes)",
+    defaults: dict | None = None,
 ) -> None:
     """The options every experiment shares, and one per setting (network and training ones when `training`).
 
-    `skip` names Settings fields an experiment has no use for.
+    `skip` names Settings fields an experiment has no use for; `defaults`
+    gives Settings fields this experiment sets whatever the preset (shown in
+    the help as this experiment's default).
     """
     parser.add_argument("--preset", choices=PRESETS, help="paper, cpu or quick (default: paper on GPU/TPU, else cpu)")
     parser.add_argument(
@@ -156,6 +159,7 @@ def add_arguments(
         "experiment settings (the preset's unless given)",
         skip=("preset", *unused, *skip),
         default_note="paper",
+        defaults=defaults,
     )
     if training:
         config.add_arguments(parser, NetConfig, "network settings (NetConfig)", prefix="net.", default_note="paper")
