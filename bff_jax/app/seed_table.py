@@ -1,0 +1,73 @@
+"""Table I over several runs of one experiment that differ only in their seed: mean and spread of each row."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from bff_jax.app.rundir import RunDir
+from bff_jax.app.tables import markdown_table
+
+
+def _rows(run: RunDir) -> dict:
+    path = run.table_files[1]
+    try:
+        return json.loads(path.read_text())["rows"]
+    except OSError:
+        raise ValueError(f"{path}: no Table I (has the run finished?)") from None
+    except (ValueError, KeyError) as err:
+        raise ValueError(f"{path}: not a Table I record ({err})") from None
+
+
+def summarize(runs: list[RunDir]) -> tuple[str, dict]:
+    """(Markdown, JSON) of Table I over `runs`: per prior and environment the mean, standard deviation
+    (ddof 1) and range of L and %, and the seeds; rows every run has, in the first run's order."""
+    if len(runs) < 2:
+        raise ValueError(f"runs: need at least two runs to give a spread, got {len(runs)}")
+    tables = [_rows(r) for r in runs]
+    seeds = [r.settings().get("train", {}).get("seed") for r in runs]
+    summary: dict = {"runs": [str(r.path) for r in runs], "seeds": seeds, "rows": {}}
+    envs = list(next(iter(tables[0].values())))
+    header = ["prior"] + [f"{e} {what}" for e in envs for what in ("L", "%")]
+    body = []
+    for name in tables[0]:
+        if not all(name in t for t in tables):
+            continue
+        line = [name]
+        for env in envs:
+            cells = [t[name].get(env) for t in tables]
+            if any(c is None for c in cells):
+                line += ["", ""]
+                continue
+            stats = {}
+            for key in ("L", "percent"):
+                values = np.array([c[key] for c in cells], float)
+                stats[key] = {
+                    "mean": float(values.mean()),
+                    "std": float(values.std(ddof=1)),
+                    "min": float(values.min()),
+                    "max": float(values.max()),
+                    "values": values.tolist(),
+                }
+            summary["rows"].setdefault(name, {})[env] = stats
+            L, p = stats["L"], stats["percent"]
+            same = L["std"] == 0
+            line += [f"{L['mean']:.3f}" if same else f"{L['mean']:.3f} ± {L['std']:.3f}"]
+            line += [
+                f"{p['mean']:.1f}" if same else f"{p['mean']:.1f} ± {p['std']:.1f} ({p['min']:.1f} to {p['max']:.1f})"
+            ]
+        body.append(line)
+    return markdown_table(header, body), summary
+
+
+def run(runs: list[str | Path], out: str | Path | None = None) -> str:
+    """Summarize the runs; write <out>.md and <out>.json when `out` is given. Returns the Markdown."""
+    markdown, summary = summarize([RunDir(Path(r)) for r in runs])
+    if out is not None:
+        target = RunDir(Path(out).parent)
+        target.path.mkdir(parents=True, exist_ok=True)
+        target.write_text(Path(out).with_suffix(".md"), markdown)
+        target.write_json(Path(out).with_suffix(".json"), summary)
+    return markdown

@@ -1,0 +1,49 @@
+"""Table I over seeds: mean, spread and range per row, against numbers computed by hand."""
+
+import json
+
+import numpy as np
+import pytest
+
+from bff_jax.app import seed_table
+from bff_jax.app.rundir import RunDir
+from experiments import seed_table as seed_table_cli
+
+
+def write_run(path, seed, one_m, extra=True):
+    path.mkdir()
+    (path / "settings.json").write_text(json.dumps({"train": {"seed": seed}}))
+    rows = {
+        "uniform": {"ATC": {"L": 0.125, "percent": 0.0}},
+        "1 m": {"ATC": {"L": one_m, "percent": 100 * (one_m - 0.125) / 0.15}},
+        "upper bound": {"ATC": {"L": 0.275, "percent": 100.0}},
+    }
+    if extra:
+        rows["oracle"] = {"ATC": {"L": 0.25, "percent": 83.3}}
+    (path / "table1.json").write_text(json.dumps({"n": 0, "rows": rows}))
+    return RunDir(path)
+
+
+def test_mean_spread_and_range_of_each_row(tmp_path):
+    runs = [write_run(tmp_path / f"s{s}", s, L, extra=s != 2) for s, L in enumerate((0.19, 0.20, 0.21))]
+    markdown, summary = seed_table.summarize(runs)
+    assert summary["seeds"] == [0, 1, 2] and list(summary["rows"]) == ["uniform", "1 m", "upper bound"]
+    stats = summary["rows"]["1 m"]["ATC"]
+    assert stats["L"]["mean"] == pytest.approx(0.20) and stats["L"]["std"] == pytest.approx(0.01)
+    percents = [100 * (L - 0.125) / 0.15 for L in (0.19, 0.20, 0.21)]
+    assert stats["percent"]["std"] == pytest.approx(np.std(percents, ddof=1))
+    assert f"| 1 m | 0.200 ± 0.010 | 50.0 ± 6.7 ({percents[0]:.1f} to {percents[2]:.1f}) |" in markdown
+    assert "| uniform | 0.125 | 0.0 |" in markdown and "oracle" not in markdown  # not in every run
+
+
+def test_writes_both_files_and_refuses_one_run_or_a_missing_table(tmp_path, capsys):
+    runs = [str(write_run(tmp_path / f"s{s}", s, L).path) for s, L in enumerate((0.19, 0.21))]
+    seed_table_cli.main([*runs, "--out", str(tmp_path / "out/table1_seeds")])
+    assert "| 1 m |" in (tmp_path / "out/table1_seeds.md").read_text()
+    assert json.loads((tmp_path / "out/table1_seeds.json").read_text())["runs"] == runs
+    with pytest.raises(ValueError, match="at least two runs"):
+        seed_table.summarize([RunDir(tmp_path / "s0")])
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(SystemExit) as exit_info:
+        seed_table_cli.main([runs[0], str(tmp_path / "empty")])
+    assert exit_info.value.code == 2 and "table1.json: no Table I" in capsys.readouterr().err
