@@ -512,6 +512,10 @@ def test_shipped_prior_sets_by_name(data, prior_file, tmp_path, capsys):
         assert message in capsys.readouterr().err
     assert bff(f"prior --map {kth_map} --checkpoint {PRIORS} --out {out}") == 2
     assert "--resolution is required with a checkpoint folder" in capsys.readouterr().err
+    with warnings.catch_warnings():
+        warnings.simplefilter("always")
+        assert bff(f"prior --map {kth_map} --checkpoint {PRIORS} --resolution 0.8 --out {out}") == 0
+    assert "bff: warning: --resolution 0.8 m/px, but" in capsys.readouterr().err
     assert bff("pretrained") == 0
     table = capsys.readouterr().out
     history = json.loads((rundir.pretrained().prior_dir(0.4) / "history.json").read_text())

@@ -71,8 +71,14 @@ def test_a_walk_across_the_full_hour_is_one_trajectory(hourly):
 
 
 def test_hourly_errors_name_the_folder(hourly, tmp_path_factory):
-    with pytest.raises(ValueError, match=r"no file for hours 11-12 \(train/test\); it holds hours 9-10"):
+    with pytest.raises(
+        ValueError, match=r"no file for hours 11-12 \(train/test\); it holds train/test files for hours 9-10"
+    ):
         atc_hourly.load_hours(hourly, (11, 12))
+    with pytest.raises(ValueError, match=r"no file for hours 10 \(train\); it holds train files for hours 9$"):
+        atc_hourly.load_hours(hourly, (10,), ("train",))
+    with pytest.raises(ValueError, match="is a file, not a folder"):
+        atc_hourly.load_map(hourly / "localization_grid.yaml")
     with pytest.raises(ValueError, match="parts"):
         atc_hourly.load_hours(hourly, (9,), ("val",))
     empty = tmp_path_factory.mktemp("empty")

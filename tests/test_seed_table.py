@@ -43,6 +43,18 @@ def test_writes_both_files_and_refuses_one_run_or_a_missing_table(tmp_path, caps
     assert json.loads((tmp_path / "out/table1_seeds.json").read_text())["runs"] == runs
     with pytest.raises(ValueError, match="at least two runs"):
         seed_table.summarize([RunDir(tmp_path / "s0")])
+    with pytest.raises(ValueError, match="given twice"):
+        seed_table.summarize([RunDir(tmp_path / "s0"), RunDir(tmp_path / "s0")])
+    other = write_run(tmp_path / "other", 5, 0.2)
+    (other.path / "settings.json").write_text(json.dumps({"train": {"seed": 5, "epochs": 60}}))
+    with pytest.raises(ValueError, match=r"differ in more than the seed: train\.epochs"):
+        seed_table.summarize([RunDir(tmp_path / "s0"), other])
+    (other.path / "settings.json").write_text(json.dumps({"train": {"seed": 0}}))
+    with pytest.raises(ValueError, match="same seed"):
+        seed_table.summarize([RunDir(tmp_path / "s0"), other])
+    (other.path / "table1.json").write_text("[1, 2]")
+    with pytest.raises(ValueError, match="not a Table I record"):
+        seed_table.summarize([RunDir(tmp_path / "s1"), other])
     (tmp_path / "empty").mkdir()
     with pytest.raises(SystemExit) as exit_info:
         seed_table_cli.main([runs[0], str(tmp_path / "empty")])

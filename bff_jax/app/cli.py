@@ -180,6 +180,7 @@ def _prior_network(checkpoint: str | None, resolution: float | None) -> tuple[st
             return checkpoint, best
         return checkpoint, resolution
     if resolution is not None:
+        _warn_if_named_otherwise(checkpoint, resolution)
         return checkpoint, resolution
     if not checkpoint.startswith(rundir.PRETRAINED_PREFIX):
         raise ValueError(
@@ -190,6 +191,20 @@ def _prior_network(checkpoint: str | None, resolution: float | None) -> tuple[st
     best = max(means, key=lambda r: means[r]) if means else max(run.resolutions())
     print(f"--resolution: {best:g} m/px ({checkpoint}'s best; bff pretrained lists them)")
     return checkpoint, best
+
+
+def _warn_if_named_otherwise(checkpoint: str, resolution: float) -> None:
+    """A run's priors/<resolution>/ folder used at another --resolution is most likely a mistake."""
+    folder = Path(checkpoint)
+    folder = folder.parent if folder.name == "checkpoints" else folder
+    try:
+        named = float(folder.name)
+    except ValueError:
+        return
+    if folder.parent.name == "priors" and not math.isclose(named, resolution):
+        warnings.warn(
+            f"--resolution {resolution:g} m/px, but {folder} is a run's network for {named:g} m/px", stacklevel=2
+        )
 
 
 def _checkpoint_folder(checkpoint: str, resolution: float) -> str | Path:

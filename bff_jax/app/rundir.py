@@ -44,6 +44,8 @@ class RunDir:
 
     def __post_init__(self):
         object.__setattr__(self, "path", Path(self.path))
+        if self.path.exists() and not self.path.is_dir():
+            raise ValueError(f"{self.path}: is a file, not a run folder")
 
     # Where things lie.
 
@@ -197,9 +199,11 @@ def pretrained(name: str = "sim-mall") -> RunDir:
 def run_dir(text: str | Path) -> RunDir:
     """A run folder, or a shipped set named `pretrained:<name>`."""
     text = str(text)
-    return (
-        pretrained(text.removeprefix(PRETRAINED_PREFIX)) if text.startswith(PRETRAINED_PREFIX) else RunDir(Path(text))
-    )
+    if text.startswith(PRETRAINED_PREFIX):
+        return pretrained(text.removeprefix(PRETRAINED_PREFIX))
+    if not Path(text).is_dir():
+        raise ValueError(f"{text}: no such folder (expected a run folder or {PRETRAINED_PREFIX}NAME)")
+    return RunDir(Path(text))
 
 
 def transfer_scores(run: RunDir) -> dict | None:

@@ -17,8 +17,26 @@ def _rows(run: RunDir) -> dict:
         return json.loads(path.read_text())["rows"]
     except OSError:
         raise ValueError(f"{path}: no Table I (has the run finished?)") from None
-    except (ValueError, KeyError) as err:
-        raise ValueError(f"{path}: not a Table I record ({err})") from None
+    except (ValueError, KeyError, TypeError) as err:
+        raise ValueError(f"{path}: not a Table I record ({err!r})") from None
+
+
+def _differences(settings: list[dict]) -> set[str]:
+    """Settings (dotted names) that differ between runs, leaving out the seed and the data's local path."""
+
+    def flat(record: dict, prefix: str = "") -> dict:
+        out: dict = {}
+        for key, value in record.items():
+            if isinstance(value, dict):
+                out |= flat(value, f"{prefix}{key}.")
+            else:
+                out[prefix + key] = value
+        return out
+
+    ignored = {"train.seed", "data_source.path"}
+    flats = [flat(s) for s in settings]
+    keys = set().union(*flats) - ignored
+    return {key for key in keys if any(f.get(key) != flats[0].get(key) for f in flats)}
 
 
 def summarize(runs: list[RunDir]) -> tuple[str, dict]:
@@ -26,8 +44,17 @@ def summarize(runs: list[RunDir]) -> tuple[str, dict]:
     (ddof 1) and range of L and %, and the seeds; rows every run has, in the first run's order."""
     if len(runs) < 2:
         raise ValueError(f"runs: need at least two runs to give a spread, got {len(runs)}")
+    paths = [r.path.resolve() for r in runs]
+    if len(set(paths)) < len(paths):
+        raise ValueError("runs: a run is given twice")
     tables = [_rows(r) for r in runs]
-    seeds = [r.settings().get("train", {}).get("seed") for r in runs]
+    settings = [r.settings() for r in runs]
+    seeds = [s.get("train", {}).get("seed") for s in settings]
+    if len(set(map(str, seeds))) < len(seeds):
+        raise ValueError(f"runs: two runs have the same seed ({seeds})")
+    differ = sorted(_differences(settings))
+    if differ:
+        raise ValueError(f"runs: differ in more than the seed: {', '.join(differ)}")
     summary: dict = {"runs": [str(r.path) for r in runs], "seeds": seeds, "rows": {}}
     envs = list(next(iter(tables[0].values())))
     header = ["prior"] + [f"{e} {what}" for e in envs for what in ("L", "%")]

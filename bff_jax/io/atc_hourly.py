@@ -56,6 +56,7 @@ def format_hours(hours) -> str:
 
 def hour_files(data_dir: str | Path) -> dict[tuple[int, str], Path]:
     """(hour, "train" | "test") -> file, for every hourly file of the folder."""
+    _check_folder(data_dir)
     folder = Path(data_dir) / "hourly"
     if not folder.is_dir():
         raise ValueError(f"{folder}: no such folder; {LAYOUT}")
@@ -130,9 +131,10 @@ def load_hours(
             chunks.append(read_headerless_csv(path, min_speed=min_speed))
             used.append(path.name)
     if not chunks:
+        held = format_hours(sorted({h for h, part in files if part in parts})) or "none"
         raise ValueError(
             f"{Path(data_dir) / 'hourly'}: no file for hours {format_hours(hours)} ({'/'.join(parts)}); "
-            f"it holds hours {format_hours(sorted({h for h, _ in files}))}"
+            f"it holds {'/'.join(parts)} files for hours {held}"
         )
     return HourlyTracks(_by_person(Tracks.concatenate(chunks)), tuple(used), tuple(missing))
 
@@ -150,7 +152,14 @@ def parse_hours_of(hours) -> tuple[int, ...]:
     return tuple(sorted(set(values)))
 
 
+def _check_folder(data_dir: str | Path) -> None:
+    if not Path(data_dir).is_dir():
+        what = "is a file, not a folder" if Path(data_dir).exists() else "no such folder"
+        raise ValueError(f"{data_dir}: {what}; {LAYOUT}")
+
+
 def load_map(data_dir: str | Path) -> OccupancyMap:
+    _check_folder(data_dir)
     path = Path(data_dir) / MAP_FILE
     if not path.is_file():
         raise ValueError(f"missing file {path}; {LAYOUT}")

@@ -43,7 +43,8 @@ def load_room(data_dir: str | Path, min_speed: float = DEFAULT_MIN_SPEED) -> Roo
     """The room of a THÖR folder; ValueError naming the folder when the layout is not there."""
     folder = Path(data_dir)
     if not folder.is_dir():
-        raise ValueError(f"{folder}: no such folder; {LAYOUT}")
+        what = "is a file, not a folder" if folder.exists() else "no such folder"
+        raise ValueError(f"{folder}: {what}; {LAYOUT}")
     maps = sorted(p for p in folder.iterdir() if p.suffix in (".yaml", ".yml"))
     runs = sorted(p for p in folder.iterdir() if p.suffix == ".csv" or p.name.endswith(".csv.gz"))
     if len(maps) != 1:
