@@ -27,13 +27,16 @@ def write_run(path, seed, one_m, extra=True):
 def test_mean_spread_and_range_of_each_row(tmp_path):
     runs = [write_run(tmp_path / f"s{s}", s, L, extra=s != 2) for s, L in enumerate((0.19, 0.20, 0.21))]
     markdown, summary = seed_table.summarize(runs)
-    assert summary["seeds"] == [0, 1, 2] and list(summary["rows"]) == ["uniform", "1 m", "upper bound"]
+    assert summary["seeds"] == [0, 1, 2] and list(summary["rows"]) == ["uniform", "1 m", "upper bound", "oracle"]
     stats = summary["rows"]["1 m"]["ATC"]
     assert stats["L"]["mean"] == pytest.approx(0.20) and stats["L"]["std"] == pytest.approx(0.01)
     percents = [100 * (L - 0.125) / 0.15 for L in (0.19, 0.20, 0.21)]
     assert stats["percent"]["std"] == pytest.approx(np.std(percents, ddof=1))
-    assert f"| 1 m | 0.200 ± 0.010 | 50.0 ± 6.7 ({percents[0]:.1f} to {percents[2]:.1f}) |" in markdown
-    assert "| uniform | 0.125 | 0.0 |" in markdown and "oracle" not in markdown  # not in every run
+    assert f"| 1 m | 0.200 ± 0.010 | 50.0 ± 6.7 ({percents[0]:.1f} to {percents[2]:.1f}) | 3 |" in markdown
+    assert "| uniform | 0.125 | 0.0 | 3 |" in markdown
+    assert "| oracle | 0.250 | 83.3 | 2 |" in markdown and summary["rows"]["oracle"]["ATC"]["seeds"] == [0, 1]
+    alone = seed_table.summarize([runs[0], write_run(tmp_path / "s3", 3, 0.2, extra=False)])[0]
+    assert "| oracle | 0.250 | 83.3 | 1 (seed 0) |" in alone
 
 
 def test_writes_both_files_and_refuses_one_run_or_a_missing_table(tmp_path, capsys):

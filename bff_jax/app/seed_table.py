@@ -22,7 +22,8 @@ def _rows(run: RunDir) -> dict:
 
 
 def _differences(settings: list[dict]) -> set[str]:
-    """Settings (dotted names) that differ between runs, leaving out the seed and the data's local path."""
+    """Settings (dotted names) that differ between runs, leaving out the seed, the data's local path and the
+    resolutions (a run may train fewer of them; their rows then have fewer runs)."""
 
     def flat(record: dict, prefix: str = "") -> dict:
         out: dict = {}
@@ -33,7 +34,7 @@ def _differences(settings: list[dict]) -> set[str]:
                 out[prefix + key] = value
         return out
 
-    ignored = {"train.seed", "data_source.path"}
+    ignored = {"train.seed", "data_source.path", "resolutions"}
     flats = [flat(s) for s in settings]
     keys = set().union(*flats) - ignored
     return {key for key in keys if any(f.get(key) != flats[0].get(key) for f in flats)}
@@ -41,7 +42,8 @@ def _differences(settings: list[dict]) -> set[str]:
 
 def summarize(runs: list[RunDir]) -> tuple[str, dict]:
     """(Markdown, JSON) of Table I over `runs`: per prior and environment the mean, standard deviation
-    (ddof 1) and range of L and %, and the seeds; rows every run has, in the first run's order."""
+    (ddof 1) and range of L and % over the runs that have the row, and the seeds. Rows in the order they
+    first appear; a row from one run only shows its value and "(1 run)"."""
     if len(runs) < 2:
         raise ValueError(f"runs: need at least two runs to give a spread, got {len(runs)}")
     paths = [r.path.resolve() for r in runs]
@@ -57,15 +59,15 @@ def summarize(runs: list[RunDir]) -> tuple[str, dict]:
         raise ValueError(f"runs: differ in more than the seed: {', '.join(differ)}")
     summary: dict = {"runs": [str(r.path) for r in runs], "seeds": seeds, "rows": {}}
     envs = list(next(iter(tables[0].values())))
-    header = ["prior"] + [f"{e} {what}" for e in envs for what in ("L", "%")]
+    header = ["prior"] + [f"{e} {what}" for e in envs for what in ("L", "%")] + ["runs"]
     body = []
-    for name in tables[0]:
-        if not all(name in t for t in tables):
-            continue
+    names = list(dict.fromkeys(name for t in tables for name in t))
+    for name in names:
         line = [name]
+        had = [i for i, t in enumerate(tables) if name in t]
         for env in envs:
-            cells = [t[name].get(env) for t in tables]
-            if any(c is None for c in cells):
+            cells = [tables[i][name][env] for i in had if env in tables[i][name]]
+            if not cells:
                 line += ["", ""]
                 continue
             stats = {}
@@ -73,19 +75,19 @@ def summarize(runs: list[RunDir]) -> tuple[str, dict]:
                 values = np.array([c[key] for c in cells], float)
                 stats[key] = {
                     "mean": float(values.mean()),
-                    "std": float(values.std(ddof=1)),
+                    "std": float(values.std(ddof=1)) if values.size > 1 else 0.0,
                     "min": float(values.min()),
                     "max": float(values.max()),
                     "values": values.tolist(),
                 }
-            summary["rows"].setdefault(name, {})[env] = stats
+            summary["rows"].setdefault(name, {})[env] = stats | {"seeds": [seeds[i] for i in had]}
             L, p = stats["L"], stats["percent"]
             same = L["std"] == 0
             line += [f"{L['mean']:.3f}" if same else f"{L['mean']:.3f} ± {L['std']:.3f}"]
             line += [
                 f"{p['mean']:.1f}" if same else f"{p['mean']:.1f} ± {p['std']:.1f} ({p['min']:.1f} to {p['max']:.1f})"
             ]
-        body.append(line)
+        body.append([*line, str(len(had)) if len(had) > 1 else f"1 (seed {seeds[had[0]]})"])
     return markdown_table(header, body), summary
 
 
