@@ -155,3 +155,21 @@ def test_the_shared_thor_room_reads_as_its_readme_says():
     assert room.name == "thor3" and len(room.tracks) == 2721 and np.unique(room.tracks.person_id).size == 126
     assert np.all(np.diff(room.tracks.time) >= 0)
     assert room.occupancy.values.shape == (2350, 2300) and room.occupancy.grid.resolution == pytest.approx(0.01)
+
+
+def test_free_cells_against_a_loop(tmp_path):
+    from bff_jax.app import settings as app_settings
+    from bff_jax.app import transfer_thor
+
+    write_ros_map(testing.t_junction_map(), tmp_path / "room.yaml")
+    write_rows(tmp_path / "run.csv", [row(0, 1, 1.0), row(1, 1, 1.5)])
+    env = transfer_thor.environment(thor.load_room(tmp_path), app_settings.preset("quick"))
+    free = transfer_thor.free_cells(env)
+    assert free.shape == env.grid.shape and free.dtype == bool and 0 < free.sum() < free.size
+    occ, (ox, oy), res = env.occupancy, env.occupancy.origin, env.occupancy.resolution
+    cx, cy = env.grid.cell_centres()
+    for r in range(free.shape[0]):
+        for c in range(free.shape[1]):
+            i, j = int((cy[r, c] - oy) // res), int((cx[r, c] - ox) // res)
+            inside = 0 <= i < occ.values.shape[0] and 0 <= j < occ.values.shape[1]
+            assert free[r, c] == (inside and occ.values[i, j] == 0), (r, c)

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 from matplotlib.figure import Figure
+from matplotlib.ticker import MaxNLocator
 
 from bff_jax._files import atomic_path
 from bff_jax.directions import bin_vectors
@@ -121,6 +122,7 @@ def _people_axis(ax, n: np.ndarray, people: np.ndarray):
     if n.size < 2 or np.any(np.diff(n) <= 0) or np.any(np.diff(people) < 0):
         return
     top = ax.secondary_xaxis("top", functions=(lambda v: np.interp(v, n, people), lambda p: np.interp(p, people, n)))
+    top.xaxis.set_major_locator(MaxNLocator(5, integer=True))
     top.set_xlabel("people (trajectories) behind n")
 
 

@@ -73,6 +73,7 @@ def run(run_dir: RunDir, target: RunDir | None = None) -> Path:
         raise ValueError(f"{run_dir.path}: lacks {', '.join(missing)} (has the run finished?)")
     target.path.parent.mkdir(parents=True, exist_ok=True)
     staging = Path(tempfile.mkdtemp(prefix=".pretrained-", dir=target.path.parent))
+    staging.chmod(0o755)  # mkdtemp's 0700 would hide the set from other users of an installation
     try:
         names = list(RUN_FILES) + sorted({p.name for pattern in RUN_PATTERNS for p in run_dir.path.glob(pattern)})
         for name in names:

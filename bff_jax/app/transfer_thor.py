@@ -9,9 +9,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
+
 from bff_jax.app import pipeline, plots
 from bff_jax.app.pipeline import Environment
-from bff_jax.app.rundir import PRETRAINED_PREFIX, RunDir, choose_priors, installed_sets, pretrained
+from bff_jax.app.rundir import RunDir, choose_priors, installed_sets, pretrained
 from bff_jax.app.settings import Settings
 from bff_jax.io import datasets, thor
 from bff_jax.trajectories import people_seen
@@ -25,6 +27,14 @@ def environment(room: thor.Room, settings: Settings) -> Environment:
     grid = datasets.floor_field_grid(room.occupancy, room.occupancy.origin, settings.grid_resolution)
     label = f"{room.name.upper().replace('THOR', 'THÖR')} (real lab room, unseen)"
     return Environment(room.name, label, room.occupancy, grid, room.tracks, room.tracks)
+
+
+def free_cells(env: Environment) -> np.ndarray:
+    """(rows, cols) bool: cells whose centre lies on a free map pixel."""
+    cx, cy = env.grid.cell_centres()
+    row, col, inside = env.occupancy.grid.cell_index(cx, cy)
+    values = env.occupancy.values[np.asarray(row), np.asarray(col)]
+    return np.asarray(inside) & (values == 0)
 
 
 def shipped_sets_besides(run: RunDir) -> dict[str, RunDir]:
@@ -90,13 +100,16 @@ def run(
     written.append(out.write_json(out.curves_file(room.name), record))
     written.append(pipeline.fig3({env.name: record}, out.fig3_file))
     table = pipeline.write_table(out, {env.name: record})
+    walkable = free_cells(env)[..., None]
     over_room = plots.map_of_dynamics_figure(
-        {f"prior {label}/px": pm.prior for label, pm in chosen_maps.items()}, env.grid, env.occupancy, title=env.label
+        {f"prior {label}/px": np.where(walkable, pm.prior, 0) for label, pm in chosen_maps.items()},
+        env.grid,
+        env.occupancy,
+        title=f"{env.label}: the priors where the room is free",
     )
     written.append(plots.save_figure(over_room, out.path / f"priors_{room.name}.png"))
     best = pipeline.best_prior(curves)
     written += [*out.table_files, pipeline.fig4(env, best, maps[best], settings, out.fig4_file(room.name))]
     written += [out.prior_map_file(env.name, r) for r in networks]
-    used = chosen if not str(priors or "").startswith(PRETRAINED_PREFIX) else str(priors)
-    print(pipeline.summary(f"transfer_thor: {env.label}, priors {used}", settings, source, table, out, written))
+    print(pipeline.summary(f"transfer_thor: {env.label}", settings, source, table, out, written))
     return record
