@@ -93,7 +93,9 @@ def test_error_paths(data, prior_file, tmp_path, capsys):
     assert "none of its 1 observations" in capsys.readouterr().err
     assert bff(f"prior --map {tmp_path / 'no.yaml'} --checkpoint {PRIORS} --resolution 1 --out {prior_out}") == 2
     assert "no.yaml" in capsys.readouterr().err
-    assert bff(f"prior --map {kth_map} --checkpoint {PRIORS} --resolution 0.33 --out {prior_out}") == 2
+    with warnings.catch_warnings():
+        warnings.simplefilter("always")  # 0.33 is not the 1 m/px the folder was trained at: a warning, then the error
+        assert bff(f"prior --map {kth_map} --checkpoint {PRIORS} --resolution 0.33 --out {prior_out}") == 2
     assert "whole multiple" in capsys.readouterr().err
     with pytest.raises(SystemExit):
         bff(f"update --prior {prior_file} --tracks {tracks} --alpha -1 --out {out}")

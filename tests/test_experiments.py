@@ -171,6 +171,10 @@ def test_priors_of_another_network_are_refused(tiny, atc_run, tmp_path, capsys):
     assert err.value.code == 2 and "different network configuration" in capsys.readouterr().err
     with pytest.raises(SystemExit):
         transfer_kth.main(["--priors", str(tmp_path / "nothing"), "--no-progress"])
+    assert "nothing: no such folder (expected a run folder or pretrained:NAME)" in capsys.readouterr().err
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(SystemExit):
+        transfer_kth.main(["--priors", str(tmp_path / "empty"), "--no-progress"])
     assert "holds no trained priors" in capsys.readouterr().err
 
 
