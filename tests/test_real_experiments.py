@@ -63,6 +63,15 @@ def test_the_oracle_prior_beats_uniform_on_other_hours(atc_run):
     assert overtakes is None or overtakes["people"] == main["people"][main["n"].index(overtakes["n"])]
 
 
+def test_resuming_with_other_training_cells_is_refused(atc_run, capsys):
+    out = atc_run[0]
+    argv = ["--data-dir", str(SHARED / "atc-20121024"), "--out", str(out), "--train-hours", "9", "--test-hours", "20"]
+    with pytest.raises(SystemExit) as exit_info:
+        real_atc.main([*argv, "--min-cell-count", "3", *QUICK])
+    err = capsys.readouterr().err
+    assert exit_info.value.code == 2 and "trained on other cells (min_cell_count 10 vs 3" in err
+
+
 def test_real_atc_refuses_overlapping_hours_and_bad_hours(tmp_path, capsys):
     argv = ["--data-dir", str(SHARED / "atc-20121024"), "--out", str(tmp_path), *QUICK]
     with pytest.raises(SystemExit) as exit_info:

@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import dataclasses
+import json
 import subprocess
 from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
 
+from bff_jax._files import atomic_path
 from bff_jax.alpha import fit_alpha
 from bff_jax.app import plots
 from bff_jax.app.rundir import RunDir
@@ -152,6 +154,7 @@ def train_priors(
             val_w, val_t, _ = training_pairs(occupancy, grid, val_counts, scale, w, min_count=m, unknown=unknown)
         except ValueError as err:
             raise ValueError(f"validation tracks: {err}") from None
+        _check_targets(folder, {"min_cell_count": m, "train_cells": len(train_t), "val_cells": len(val_t)})
         desc = f"prior {resolution_label(resolution)}/px"
         result = fit(
             settings.net,
@@ -165,6 +168,23 @@ def train_priors(
         )
         plots.save_figure(plots.loss_figure(result.history), folder / "loss.png")
     return dirs
+
+
+TARGETS_FILE = "targets.json"
+
+
+def _check_targets(folder: Path, targets: dict) -> None:
+    """Record what a network trains on; refuse to resume one that was trained on other cells."""
+    path = folder / TARGETS_FILE
+    if path.is_file():
+        saved = json.loads(path.read_text())
+        differ = [f"{k} {saved.get(k)} vs {v}" for k, v in targets.items() if saved.get(k) != v]
+        if differ:
+            raise ValueError(f"{folder}: its network was trained on other cells ({', '.join(differ)})")
+        return
+    folder.mkdir(parents=True, exist_ok=True)
+    with atomic_path(path) as tmp:
+        tmp.write_text(json.dumps(targets))
 
 
 def map_priors(
