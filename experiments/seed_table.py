@@ -1,6 +1,7 @@
 """Table I over runs that differ only in their seed: mean ± standard deviation (and range) of each row.
 
-python -m experiments.seed_table runs/real_atc_s0 runs/real_atc_s1 runs/real_atc_s2 [--out docs/results/real_atc/table1_seeds]
+python -m experiments.seed_table runs/real_atc_s0 runs/real_atc_s1 runs/real_atc_s2
+       [--out docs/results/real_atc/table1_seeds]
 
 The work is done by `bff_jax.app.seed_table.run`.
 """
