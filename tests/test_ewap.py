@@ -60,9 +60,10 @@ def test_angles_agree_with_stored_velocities(scenes, name):
 
 @pytest.mark.slow
 @needs_data
-def test_quick_experiment(tmp_path):
+def test_quick_experiment(tmp_path, capsys):
     from experiments import transfer_eth
 
+    (tmp_path / "none").mkdir()  # a folder without priors: the mall rows are skipped, with a line saying so
     records = transfer_eth.main(
         [
             "--data-dir",
@@ -77,6 +78,7 @@ def test_quick_experiment(tmp_path):
             str(tmp_path / "none"),
         ]
     )
+    assert "no mall priors found" in capsys.readouterr().out and set(records) == {"eth"}
     record = records["eth"]
     assert record["L"]["BFF(uniform)"][0] == 0.125 and record["n"][-1] == record["n_fit"]
     assert record["L"]["FF"][-1] == pytest.approx(record["upper_bound"], rel=1e-6)
