@@ -186,9 +186,7 @@ def _prior_network(checkpoint: str | None, resolution: float | None) -> tuple[st
         raise ValueError(
             f"--resolution is required with a checkpoint folder ({checkpoint}): the m/px it was trained at"
         )
-    run = rundir.run_dir(checkpoint)
-    means = rundir.mean_transfer_percent(rundir.transfer_scores(run) or {})
-    best = max(means, key=lambda r: means[r]) if means else max(run.resolutions())
+    best, _ = rundir.best_resolution(rundir.run_dir(checkpoint))
     print(f"--resolution: {best:g} m/px ({checkpoint}'s best; bff pretrained lists them)")
     return checkpoint, best
 

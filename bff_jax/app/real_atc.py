@@ -132,9 +132,9 @@ def run(
     """
     train_hours, test_hours = atc_hourly.parse_hours_of(train_hours), atc_hourly.parse_hours_of(test_hours)
     _check_hours(train_hours, test_hours)
-    sim = None
+    sim, sim_tag = None, ""
     if sim_priors is not None:
-        sim = run_dir(sim_priors)
+        sim, sim_tag = run_dir(sim_priors), " " + set_name(sim_priors)
         if not sim.has_trained_priors():
             raise ValueError(f"sim_priors: {sim.path} holds no trained priors (settings.json and priors/<res>/)")
     train_text, test_text = atc_hourly.format_hours(train_hours), atc_hourly.format_hours(test_hours)
@@ -175,8 +175,8 @@ def run(
         pipeline.map_priors(networks, env, out, k, expected_net=settings.net, progress=progress)
     )
     learned = list(priors)
-    if sim is not None and sim_priors is not None:
-        priors |= pipeline.map_priors(sim.prior_dirs(), env, out, k, progress=progress, tag=" " + set_name(sim_priors))
+    if sim is not None:
+        priors |= pipeline.map_priors(sim.prior_dirs(), env, out, k, progress=progress, tag=sim_tag)
     priors[ORACLE] = oracle_prior(grid, train.tracks, k, train_text)
 
     time_env = dataclasses.replace(env, fit=test.tracks[np.argsort(test.tracks.time, kind="stable")])

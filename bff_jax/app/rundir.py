@@ -229,18 +229,26 @@ def mean_transfer_percent(scores: dict) -> dict[float, float]:
     }
 
 
+def best_resolution(run: RunDir) -> tuple[float, float | None]:
+    """(resolution, its mean transfer %): the run's resolution with the highest mean transfer %, or its
+    largest resolution and None when it has no transfer scores."""
+    means = mean_transfer_percent(transfer_scores(run) or {})
+    if not means:
+        return max(run.resolutions()), None
+    best = max(means, key=lambda r: means[r])
+    return best, means[best]
+
+
 def default_pretrained() -> tuple[str, float, str]:
     """(set, resolution, why): the shipped set and resolution with the highest mean transfer % at n = 0
     over the unseen real scenes; the sim-mall set at its largest resolution when no set has scores."""
     best = None
     for name in installed_sets():
-        scores = transfer_scores(pretrained(name))
-        for resolution, mean in mean_transfer_percent(scores or {}).items():
-            if best is None or mean > best[2]:
-                best = (name, resolution, mean)
+        resolution, mean = best_resolution(pretrained(name))
+        if mean is not None and (best is None or mean > best[2]):
+            best = (name, resolution, mean)
     if best is None:
-        run = pretrained(FALLBACK_SET)
-        return FALLBACK_SET, max(run.resolutions()), "no shipped set has transfer scores"
+        return FALLBACK_SET, best_resolution(pretrained(FALLBACK_SET))[0], "no shipped set has transfer scores"
     scenes = ", ".join(UNSEEN_REAL_SCENES)
     return best[0], best[1], f"highest mean % at n = 0 over {scenes}: {best[2]:.1f} %"
 
