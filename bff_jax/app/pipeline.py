@@ -296,7 +296,7 @@ def table_one(records: dict[str, dict]) -> tuple[str, dict]:
     envs = list(records)
     header = ["prior"]
     for e in envs:
-        named = f"paper {paper[e]}" if paper[e] == e else f"paper's {paper[e]}"
+        named = "paper" if paper[e] == e else f"paper's {paper[e]}"
         header += [f"{e} L", f"{e} %"] + ([f"{e} {named} L"] if paper[e] in PAPER_TABLE_I else [])
     body = []
     for key, cells in rows.items():
