@@ -2,8 +2,13 @@ PYTHON ?= python3
 VENV ?= .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
+PEER_VENV ?= .venv-peer
+# glibc malloc asks for transparent huge pages: without it each CPU train step
+# page-faults in its 3.5 GB of temporaries anew (docs/speed.md). A value of
+# your own is kept; other systems ignore it.
+export GLIBC_TUNABLES ?= glibc.malloc.hugetlb=1
 
-.PHONY: demo quick test test-fast lint mutants bench scenes scenes-deps clean
+.PHONY: demo quick test test-fast lint mutants bench bench-peer peer-env scenes scenes-deps clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -43,5 +48,16 @@ scenes: scenes-deps
 bench: $(STAMP)
 	$(PY) -m experiments.bench
 
+# A throwaway environment with PyTorch (CPU build) for the bench's peer section; never a project dependency.
+peer-env: $(PEER_VENV)/.installed
+
+$(PEER_VENV)/.installed:
+	$(PYTHON) -m venv $(PEER_VENV)
+	$(PEER_VENV)/bin/python -m pip install --quiet 'torch==2.13.0' numpy
+	touch $@
+
+bench-peer: $(STAMP) peer-env
+	$(PY) -m experiments.bench --sections peer --peer-python $(PEER_VENV)/bin/python --out runs/bench_peer
+
 clean:
-	rm -rf $(VENV) runs
+	rm -rf $(VENV) $(PEER_VENV) runs

@@ -1,5 +1,7 @@
 import json
 import math
+import os
+import sys
 
 import jax
 import jax.numpy as jnp
@@ -84,3 +86,44 @@ def test_profile_attributes_operations_to_layers():
         "forward",
     )
     assert bench_lib._layer_of("jit(train_step)/adam/mul")[0] == "(optimizer, loss, augmentation)"
+
+
+def test_peer_kernels_are_checked():
+    with pytest.raises(ValueError, match="peer_kernels: unknown"):
+        bench_lib.BenchOptions(sections=("peer",), peer_kernels=("narrow", "cuda"))
+
+
+def test_peer_interpreter_prefers_the_given_one(tmp_path, monkeypatch):
+    assert bench_lib.peer_interpreter("/opt/python") == "/opt/python"
+    monkeypatch.chdir(tmp_path)  # no .venv-peer here
+    found = bench_lib.peer_interpreter("")
+    assert found is None or found == sys.executable  # this interpreter only if it has torch
+
+
+def test_peer_summary_says_when_torch_did_not_run():
+    text = bench_lib.peer_summary({"kernel": "narrow", "windows_per_s": 101.0, "torch": None})
+    assert "101.0 windows/s" in text and "did not run" in text and "make peer-env" in text
+    text = bench_lib.peer_summary(
+        {
+            "kernel": "narrow",
+            "windows_per_s": 101.0,
+            "torch": {},
+            "train_step_ratio": 1.25,
+            "inference_ratio": 2.5,
+            "train_step_ratio_default_allocator": 1.75,
+        }
+    )
+    assert "= 1.25" in text and "= 2.50" in text and "ratio is 1.75" in text
+
+
+def test_the_pytorch_twin_has_the_networks_parameters():
+    """experiments/peer_torch.py builds the same layers: the parameter counts of a tiny network agree."""
+    python = bench_lib.peer_interpreter("")
+    if python is None:
+        pytest.skip("no interpreter with torch (make peer-env builds .venv-peer)")
+    from bff_jax.prior import nets
+
+    net = nets.tiny_config()
+    peer = bench_lib.run_peer(python, net, batch=2, infer_batch=2, repeats=1, env=dict(os.environ))
+    assert peer["parameters"] == nets.parameter_count(net)
+    assert peer["train_step_s"] > 0 and peer["inference_windows_per_s"] > 0

@@ -77,8 +77,11 @@ def test_transposed_variant_shapes():
 
 
 def test_config_round_trip():
-    cfg = tiny_config(k=4)
+    cfg = tiny_config(k=4, conv="xla")
     assert NetConfig.from_dict(cfg.to_dict()) == cfg
+    assert "conv" not in cfg.architecture() and cfg.architecture() == tiny_config(k=4).architecture()
+    # Configurations saved before the conv setting existed read as "auto".
+    assert NetConfig.from_dict({k: v for k, v in cfg.to_dict().items() if k != "conv"}).conv == "auto"
     with pytest.raises(ValueError, match="unknown fields"):
         NetConfig.from_dict(cfg.to_dict() | {"depth": 3})
 
@@ -94,6 +97,7 @@ def test_config_round_trip():
         ({"growth": 2.5}, "growth must be an integer"),
         ({"down_layers": "44"}, "down_layers must be integers"),
         ({"k": True}, "k must be an integer"),
+        ({"conv": "gpu"}, "conv must be one of"),
     ],
 )
 def test_bad_config(kwargs, message):

@@ -106,10 +106,12 @@ def test_resume_refuses_other_settings_and_names_them(data, straight, tmp_path):
     )
 
 
-def test_a_run_resumes_with_the_other_kernel_gradient(data, straight, tmp_path):
-    """The kernel-gradient choice is not saved: half a run with XLA's, the rest with the CPU kernel."""
-    train.fit(NET, CONFIG, data, data, tmp_path, progress=False, stop_after_epochs=2, kernel_gradient="xla")
-    resumed = train.fit(NET, CONFIG, data, data, tmp_path, progress=False, kernel_gradient="cpu")
+def test_a_run_resumes_with_another_conv_kernel(data, straight, tmp_path):
+    """NetConfig.conv is a speed setting: half a run with XLA's convolutions, the rest with the narrow kernels."""
+    xla, narrow = dataclasses.replace(NET, conv="xla"), dataclasses.replace(NET, conv="narrow")
+    train.fit(xla, CONFIG, data, data, tmp_path, progress=False, stop_after_epochs=2)
+    resumed = train.fit(narrow, CONFIG, data, data, tmp_path, progress=False)
+    load_variables(tmp_path, narrow)  # the checkpoints saved "xla" and "narrow"; either loads for either
     assert [h["epoch"] for h in resumed.history] == [1, 2, 3, 4]
     for got, want in zip(resumed.history, straight.history, strict=True):
         assert got["train_loss"] == pytest.approx(want["train_loss"], rel=1e-3)

@@ -15,6 +15,10 @@ windows and centre-only training) and prior-map inference (centre-only and
 whole network), compile time apart, FLOPs from XLA's cost analysis.
 profile: where the train step's time goes, per layer and per XLA operation
 kind, from a profiler trace.
+peer: the same network written in PyTorch (experiments/peer_torch.py, run by
+an interpreter that has torch, never this project's) against this one, in
+the same run: batch-32 train step on whole windows and whole-network
+inference, and this network under each convolution kernel (NetConfig.conv).
 Every step's peak resident memory is measured (Linux: VmHWM, reset before it).
 """
 
@@ -31,6 +35,8 @@ import os
 import platform
 import re
 import shutil
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -45,6 +51,7 @@ from bff_jax._system import available_bytes, proc_mb
 from bff_jax.app.tables import markdown_table
 from bff_jax.io.tracks import Tracks, iter_curated_csv, write_curated_csv
 from bff_jax.prior import inference, nets, train
+from bff_jax.prior.conv import CONV_KERNELS
 from bff_jax.streaming import stream_curves
 
 GRID = bff_jax.Grid((-42.0, -40.0), 1.0, (60, 100))
@@ -68,6 +75,9 @@ class BenchOptions:
       repeats: timed calls after the first; the best is reported.
       bandwidth_bytes: size of the memory-bandwidth copy.
       tmp: folder for the benchmark's temporary files (default: the system's).
+      peer_python: the interpreter that runs the PyTorch twin; "" takes this one
+        if it can import torch, else .venv-peer/bin/python (`make peer-env`).
+      peer_kernels: the NetConfig.conv choices timed in the peer section.
     """
 
     sections: tuple[str, ...] = ("limits", "core", "ingest", "stream", "network", "profile")
@@ -82,6 +92,8 @@ class BenchOptions:
     repeats: int = 3
     bandwidth_bytes: int = 1 << 30
     tmp: str | None = None
+    peer_python: str = ""
+    peer_kernels: tuple[str, ...] = ("narrow", "cpu", "xla")
 
     def __post_init__(self):
         unknown = set(self.sections) - set(SECTIONS)
@@ -91,6 +103,9 @@ class BenchOptions:
             raise ValueError(f"n_fit {self.n_fit} must be in 1..n_eval ({self.n_eval})")
         if self.stream_rows < self.n_eval or self.stream_rows % self.n_eval:
             raise ValueError(f"stream_rows {self.stream_rows:,} must be a multiple of n_eval ({self.n_eval:,})")
+        bad = [k for k in self.peer_kernels if k not in CONV_KERNELS]
+        if bad or not self.peer_kernels:
+            raise ValueError(f"peer_kernels: unknown {bad}; choose from {', '.join(CONV_KERNELS)}")
 
 
 def synthetic_observations(n: int, seed: int = 0):
@@ -178,7 +193,19 @@ def machine() -> dict:
         "numpy": np.__version__,
         "devices": [str(d) for d in jax.devices()],
         "xla_flags": os.environ.get("XLA_FLAGS", ""),
+        "glibc_tunables": os.environ.get("GLIBC_TUNABLES", ""),
+        "transparent_hugepages": _transparent_hugepages(),
     }
+
+
+def _transparent_hugepages() -> str:
+    """The kernel's THP mode (the bracketed word of /sys/kernel/mm/transparent_hugepage/enabled), or ""."""
+    try:
+        text = Path("/sys/kernel/mm/transparent_hugepage/enabled").read_text()
+    except OSError:
+        return ""
+    match = re.search(r"\[(\w+)\]", text)
+    return match.group(1) if match else ""
 
 
 def _cpu_name() -> str:
@@ -434,6 +461,120 @@ def bench_network(args) -> tuple[list[dict], dict]:
     return rows, extra
 
 
+PEER_SCRIPT = Path(__file__).resolve().parents[2] / "experiments" / "peer_torch.py"
+PEER_VENV_PYTHON = Path(".venv-peer") / "bin" / "python"
+
+
+def peer_interpreter(given: str) -> str | None:
+    """The interpreter for the PyTorch twin: `given`, else this one if it has torch, else .venv-peer's; None if none."""
+    if given:
+        return given
+    import importlib.util
+
+    if importlib.util.find_spec("torch") is not None:
+        return sys.executable
+    return str(PEER_VENV_PYTHON) if PEER_VENV_PYTHON.exists() else None
+
+
+def run_peer(python: str, net: nets.NetConfig, batch: int, infer_batch: int, repeats: int, env: dict) -> dict:
+    """The twin's JSON (experiments/peer_torch.py) from `python` with environment `env`."""
+    command = [python, str(PEER_SCRIPT), "--config", json.dumps(net.architecture())]
+    command += ["--batch", str(batch), "--infer-batch", str(infer_batch), "--repeats", str(repeats)]
+    done = subprocess.run(command, capture_output=True, text=True, env=env)
+    if done.returncode:
+        raise RuntimeError(f"peer: {python} {PEER_SCRIPT.name} failed:\n{done.stderr.strip()[-2000:]}")
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def bench_peer(args) -> tuple[list[dict], dict]:
+    """This network (each of args.peer_kernels) against its PyTorch twin: batch-32 train step and inference."""
+    base = nets.NetConfig()
+    batch = 32
+    rows, jax_times = [], {}
+    windows, _ = random_pairs(args.infer_batch, seed=1)
+    for kernel in args.peer_kernels:
+        net = dataclasses.replace(base, conv=kernel)
+        compiled, compile_s, inputs = compiled_train_step(net, train.TrainConfig(batch_size=batch), batch)
+        _, step_s, peak, _ = timed(functools.partial(compiled, *inputs), repeats=args.repeats)
+        rows.append(row(f"JAX ({kernel}) train step, batch {batch}, whole windows", compile_s, step_s, peak))
+        variables = nets.init_variables(net, jax.random.key(0))
+        infer = {}
+        for centre_only in (True, False):
+            mode = "centre-only" if centre_only else "whole network"
+            predict = jax.jit(inference.make_predict(net, centre_only=centre_only)).lower(variables, windows)
+            t0 = time.perf_counter()
+            compiled_predict = predict.compile()
+            predict_compile = time.perf_counter() - t0
+            _, infer_s, infer_peak, _ = timed(functools.partial(compiled_predict, variables, windows), args.repeats)
+            infer[mode] = args.infer_batch / infer_s
+            rows.append(
+                row(
+                    f"JAX ({kernel}) inference, batch {args.infer_batch}, {mode}",
+                    predict_compile,
+                    infer_s,
+                    infer_peak,
+                    windows_per_s=infer[mode],
+                )
+            )
+        jax_times[kernel] = {
+            "train_step_s": step_s,
+            "windows_per_s": infer["centre-only"],
+            "whole_network_windows_per_s": infer["whole network"],
+        }
+    extra: dict = {"batch": batch, "infer_batch": args.infer_batch, "jax": jax_times}
+    ours = jax_times[args.peer_kernels[0]]
+    extra |= {"kernel": args.peer_kernels[0], "windows_per_s": ours["windows_per_s"]}
+    python = peer_interpreter(args.peer_python)
+    if python is None:
+        rows.append(
+            row(
+                "PyTorch twin: not run, torch not importable here and no .venv-peer (make peer-env)",
+                *[float("nan")] * 3,
+            )
+        )
+        return rows, extra | {"torch": None}
+    env = dict(os.environ)
+    runs = {"same environment": env}
+    if env.get("GLIBC_TUNABLES"):
+        runs["default allocator"] = {k: v for k, v in env.items() if k != "GLIBC_TUNABLES"}
+    peers = {}
+    for label, peer_env in runs.items():
+        peer = run_peer(python, base, batch, args.infer_batch, args.repeats, peer_env)
+        if peer["parameters"] != nets.parameter_count(base):
+            raise RuntimeError(
+                f"peer: the PyTorch twin has {peer['parameters']:,} parameters, "
+                f"JAX's network {nets.parameter_count(base):,}"
+            )
+        peers[label] = peer
+        note = f"torch {peer['torch']}, {peer['threads']} threads, {label}"
+        rows.append(
+            row(
+                f"PyTorch train step, batch {batch}, whole windows ({note})",
+                peer["train_step_first_s"],
+                peer["train_step_s"],
+                float("nan"),
+            )
+        )
+        rows.append(
+            row(
+                f"PyTorch inference, batch {args.infer_batch}, whole network ({note})",
+                peer["inference_first_s"],
+                peer["inference_s"],
+                float("nan"),
+                windows_per_s=peer["inference_windows_per_s"],
+            )
+        )
+    same = peers["same environment"]
+    extra |= {
+        "torch": peers,
+        "train_step_ratio": same["train_step_s"] / ours["train_step_s"],
+        "inference_ratio": ours["whole_network_windows_per_s"] / same["inference_windows_per_s"],
+    }
+    if "default allocator" in peers:
+        extra["train_step_ratio_default_allocator"] = peers["default allocator"]["train_step_s"] / ours["train_step_s"]
+    return rows, extra
+
+
 def _op_metadata(hlo_text: str) -> dict[str, str]:
     """HLO instruction name -> its op_name metadata (the JAX/Flax call path)."""
     names = {}
@@ -483,6 +624,7 @@ SECTIONS = {
     "stream": bench_stream,
     "network": bench_network,
     "profile": bench_profile,
+    "peer": bench_peer,
 }
 
 
@@ -533,6 +675,8 @@ def markdown(result: dict) -> str:
             f"Default network: {result['network']['parameters']:,} parameters; the xla_mb field of "
             "bench.json is XLA's own buffer total per step.",
         ]
+    if "peer" in result:
+        lines += ["", peer_summary(result["peer"])]
     if "profile" in result:
         p = result["profile"]
         layers = [[r["layer"], r["direction"], f"{r['seconds']:.3f}"] for r in p["layers"][:12]]
@@ -546,6 +690,21 @@ def markdown(result: dict) -> str:
             markdown_table(["XLA operation kind", "s"], kinds).rstrip(),
         ]
     return "\n".join(lines) + "\n"
+
+
+def peer_summary(peer: dict) -> str:
+    """One paragraph: the ratios against the PyTorch twin, or why there are none."""
+    ours = f"JAX ({peer['kernel']}) prior-map inference {peer['windows_per_s']:.1f} windows/s (centre-only)"
+    if peer.get("torch") is None:
+        return f"Peer: {ours}; the PyTorch twin did not run (no torch: `make peer-env`)."
+    text = (
+        f"Peer: {ours}. PyTorch train step / JAX train step = {peer['train_step_ratio']:.2f} "
+        f"(>= 1 means JAX is as fast or faster); whole-network inference JAX / PyTorch = {peer['inference_ratio']:.2f}"
+    )
+    if "train_step_ratio_default_allocator" in peer:
+        ratio = peer["train_step_ratio_default_allocator"]
+        text += f"; against PyTorch without GLIBC_TUNABLES the train-step ratio is {ratio:.2f}"
+    return text + "."
 
 
 def run(options: BenchOptions, out: str | Path, command: str) -> dict:

@@ -159,7 +159,7 @@ class RunDir:
                 "run experiments.train_atc first"
             )
         preset, net, train = self.trained()
-        if preset_given and settings.net != net:
+        if preset_given and settings.net.architecture() != net.architecture():
             raise ValueError(
                 f"the priors in {self.path} were trained with another network configuration ({preset} preset: "
                 f"{net}) than --preset {settings.preset} asks for; drop --preset to use theirs"

@@ -161,10 +161,10 @@ def check_digest(variables, meta: dict, where) -> None:
 
 
 def check_net(meta: dict, net: NetConfig, where: str) -> None:
-    """ValueError naming the differing fields unless the checkpoint was made for `net`."""
-    saved = meta.get("net") or {}
-    if saved != net.to_dict():
-        diff = {k: (saved.get(k), v) for k, v in net.to_dict().items() if saved.get(k) != v}
+    """ValueError naming the differing fields unless the checkpoint was made for `net` (`conv` may differ)."""
+    saved = {k: v for k, v in (meta.get("net") or {}).items() if k != "conv"}
+    if saved != net.architecture():
+        diff = {k: (saved.get(k), v) for k, v in net.architecture().items() if saved.get(k) != v}
         raise ValueError(
             f"{where}: checkpoint was made for a different network configuration; "
             "differing fields (checkpoint, requested): "

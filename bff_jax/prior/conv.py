@@ -1,15 +1,24 @@
-"""A stride-1 SAME convolution whose kernel gradient is cheap on CPU.
+"""Stride-1 SAME convolutions that run fast on CPU, and the switch that picks them.
 
-XLA's CPU weight gradient of a convolution with few output channels (the
-dense layers' 12) first transposes the activations to (C, H, W, B) and then
-runs a poorly shaped convolution; measured here that was about a third of a
-train step. `conv_same` keeps XLA's forward pass and input gradient and
-computes the kernel gradient as one contraction over (B, H, W) per kernel
-tap, with the output gradient shifted instead of the (wider) input.
+XLA's CPU convolutions with few output channels (the dense layers' 12 fill
+less than one AVX-512 register) run at 11 to 17 % of its matmul rate, and
+its weight gradient for them first transposes the activations. Two
+replacements, both checked against `lax.conv_general_dilated`:
 
-Which gradient a network uses is a runtime choice (`KernelGradient`), not
-part of its configuration: "auto" takes this kernel on CPU and XLA's own
-gradient on GPU and TPU, and either gives the same numbers.
+- `conv_narrow`: a kh x kw convolution to O outputs as one wide product,
+  C -> kh * kw * O channels (108 for 3x3 to 12), then kh * kw shifted sums.
+  Its custom gradient is wide products too: the output gradient's kh * kw
+  shifts stacked to kh * kw * O channels (`_stacked_shifts`), times the
+  kernel transposed for the input gradient and against the input for the
+  kernel gradient.
+- `conv_same`: XLA's forward pass and input gradient with the kernel
+  gradient as one contraction over (B, H, W) per kernel tap.
+
+`ConvKernel` names the choice: "narrow" (`conv_narrow` for convolutions of
+at most `NARROW_MAX_OUTPUTS` outputs and a kernel wider than 1x1,
+`conv_same` for the rest), "cpu" (`conv_same` everywhere), "xla" (XLA's
+own) or "auto" (narrow on CPU, xla on GPU and TPU). All give the same
+numbers to float rounding.
 """
 
 from __future__ import annotations
@@ -18,12 +27,14 @@ from typing import Literal, get_args
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jax import lax
 
 _DIMENSIONS = ("NHWC", "HWIO", "NHWC")
 
-KernelGradient = Literal["auto", "cpu", "xla"]
-KERNEL_GRADIENTS: tuple[str, ...] = get_args(KernelGradient)
+ConvKernel = Literal["auto", "narrow", "cpu", "xla"]
+CONV_KERNELS: tuple[str, ...] = get_args(ConvKernel)
+NARROW_MAX_OUTPUTS = 16
 
 
 def _conv(x, w):
@@ -36,11 +47,11 @@ def conv_same(x, w):
     return _conv(x, w)
 
 
-def _forward(x, w):
+def _same_forward(x, w):
     return _conv(x, w), (x, w)
 
 
-def _backward(residuals, dy):
+def _same_backward(residuals, dy):
     x, w = residuals
     dx = jax.vjp(lambda x: _conv(x, w), x)[1](dy)[0]
     kh, kw = w.shape[:2]
@@ -63,53 +74,127 @@ def _backward(residuals, dy):
     return dx, dw.astype(w.dtype)
 
 
-conv_same.defvjp(_forward, _backward)
+conv_same.defvjp(_same_forward, _same_backward)
 
 
-def flax_conv_same(
-    lhs,
-    rhs,
-    window_strides,
-    padding,
-    *,
-    lhs_dilation=None,
-    rhs_dilation=None,
-    dimension_numbers=None,
-    feature_group_count=1,
-    precision=None,
-):
-    """`conv_same` with the signature `flax.linen.Conv(conv_general_dilated=...)` calls.
+def _as_matrix(w):
+    """(kh, kw, C, O) -> (C, kh * kw * O), tap (i, j) in columns (i * kw + j) * O onwards."""
+    kh, kw, c, o = w.shape
+    return w.transpose(2, 0, 1, 3).reshape(c, kh * kw * o)
 
-    Accepts only what `conv_same` computes (2-D, stride 1, no dilation, one
+
+def _shifted_sum(z, kh: int, kw: int):
+    """y[b, h, w] = sum over taps (i, j) of z[b, h + i - kh // 2, w + j - kw // 2, tap (i, j)'s channels], 0 outside."""
+    height, width = z.shape[1:3]
+    o = z.shape[-1] // (kh * kw)
+    padded = jnp.pad(z, ((0, 0), (kh // 2, kh // 2), (kw // 2, kw // 2), (0, 0)))
+    taps = [
+        padded[:, i : i + height, j : j + width, (i * kw + j) * o : (i * kw + j + 1) * o]
+        for i in range(kh)
+        for j in range(kw)
+    ]
+    return sum(taps[1:], taps[0])
+
+
+def _stacked_shifts(dy, kh: int, kw: int):
+    """(B, H, W, O) -> (B, H, W, kh * kw * O): tap (i, j)'s channels hold dy[b, h - i + kh // 2, w - j + kw // 2].
+
+    Written as one convolution with a fixed 0/1 kernel rather than a
+    concatenation of shifted slices: XLA fused dy's producer (in a dense
+    block, the sum of the later layers' gradients) into each of the slices
+    and computed it kh * kw times over (measured: 3.7 s of a 5 s step).
+    """
+    o = dy.shape[-1]
+    picks = np.zeros((kh, kw, o, kh * kw * o), np.float32)
+    for i in range(kh):
+        for j in range(kw):
+            tap = (i * kw + j) * o
+            picks[kh - 1 - i, kw - 1 - j, np.arange(o), tap + np.arange(o)] = 1
+    return _conv(dy, jnp.asarray(picks, dy.dtype))
+
+
+@jax.custom_vjp
+def conv_narrow(x, w):
+    """(B, H, W, C) * (kh, kw, C, O) -> (B, H, W, O), stride 1, SAME zero padding, odd kh and kw; wide products."""
+    kh, kw = w.shape[:2]
+    return _shifted_sum(jnp.einsum("bhwc,ck->bhwk", x, _as_matrix(w)), kh, kw)
+
+
+def _narrow_forward(x, w):
+    return conv_narrow(x, w), (x, w)
+
+
+def _narrow_backward(residuals, dy):
+    x, w = residuals
+    kh, kw, c, o = w.shape
+    stacked = _stacked_shifts(dy, kh, kw)
+    dx = jnp.einsum("bhwk,ck->bhwc", stacked, _as_matrix(w))
+    dw = jnp.einsum("bhwc,bhwk->ck", x, stacked).reshape(c, kh, kw, o).transpose(1, 2, 0, 3)
+    return dx.astype(x.dtype), dw.astype(w.dtype)
+
+
+conv_narrow.defvjp(_narrow_forward, _narrow_backward)
+
+
+def _narrow_or_same(x, w):
+    kh, kw, _, o = w.shape
+    return conv_narrow(x, w) if o <= NARROW_MAX_OUTPUTS and kh * kw > 1 else conv_same(x, w)
+
+
+def _checked(conv):
+    """`conv` with the signature `flax.linen.Conv(conv_general_dilated=...)` calls.
+
+    Accepts only what the kernels compute (2-D, stride 1, no dilation, one
     feature group, SAME padding, odd kernel) and says which argument is not.
     """
-    kh, kw = rhs.shape[:2]
-    checks = {
-        "rank": lhs.ndim == 4,
-        "window_strides": tuple(window_strides) == (1, 1),
-        "padding": padding == "SAME",
-        "lhs_dilation": lhs_dilation in (None, (1, 1)),
-        "rhs_dilation": rhs_dilation in (None, (1, 1)),
-        "feature_group_count": feature_group_count == 1,
-        "precision": precision is None,
-        "odd kernel": kh % 2 == 1 and kw % 2 == 1,
-        "dimension_numbers": dimension_numbers is None
-        or tuple(dimension_numbers) == lax.conv_dimension_numbers(lhs.shape, rhs.shape, _DIMENSIONS),
-    }
-    bad = [name for name, ok in checks.items() if not ok]
-    if bad:
-        raise ValueError(f"flax_conv_same: unsupported {', '.join(bad)}")
-    return conv_same(lhs, rhs)
+
+    def conv_general_dilated(
+        lhs,
+        rhs,
+        window_strides,
+        padding,
+        *,
+        lhs_dilation=None,
+        rhs_dilation=None,
+        dimension_numbers=None,
+        feature_group_count=1,
+        precision=None,
+    ):
+        kh, kw = rhs.shape[:2]
+        checks = {
+            "rank": lhs.ndim == 4,
+            "window_strides": tuple(window_strides) == (1, 1),
+            "padding": padding == "SAME",
+            "lhs_dilation": lhs_dilation in (None, (1, 1)),
+            "rhs_dilation": rhs_dilation in (None, (1, 1)),
+            "feature_group_count": feature_group_count == 1,
+            "precision": precision is None,
+            "odd kernel": kh % 2 == 1 and kw % 2 == 1,
+            "dimension_numbers": dimension_numbers is None
+            or tuple(dimension_numbers) == lax.conv_dimension_numbers(lhs.shape, rhs.shape, _DIMENSIONS),
+        }
+        bad = [name for name, ok in checks.items() if not ok]
+        if bad:
+            raise ValueError(f"{conv.__name__}: unsupported {', '.join(bad)}")
+        return conv(lhs, rhs)
+
+    conv_general_dilated.__name__ = f"flax_{conv.__name__}"
+    return conv_general_dilated
 
 
-def conv_general_dilated_for(kernel_gradient: KernelGradient = "auto"):
-    """The convolution `flax.linen.Conv` should call: `flax_conv_same` ("cpu") or `lax.conv_general_dilated` ("xla").
+flax_conv_same = _checked(conv_same)
+flax_conv_narrow = _checked(_narrow_or_same)
 
-    "auto" follows `jax.default_backend()`: the custom kernel gradient on CPU,
-    XLA's own on every other backend.
-    """
-    if kernel_gradient not in KERNEL_GRADIENTS:
-        raise ValueError(f"kernel_gradient: must be one of {', '.join(KERNEL_GRADIENTS)}, got {kernel_gradient!r}")
-    if kernel_gradient == "auto":
-        kernel_gradient = "cpu" if jax.default_backend() == "cpu" else "xla"
-    return flax_conv_same if kernel_gradient == "cpu" else lax.conv_general_dilated
+
+def resolve(kernel: ConvKernel) -> str:
+    """ "narrow", "cpu" or "xla": "auto" is "narrow" when `jax.default_backend()` is the CPU, "xla" otherwise."""
+    if kernel not in CONV_KERNELS:
+        raise ValueError(f"conv: must be one of {', '.join(CONV_KERNELS)}, got {kernel!r}")
+    if kernel == "auto":
+        return "narrow" if jax.default_backend() == "cpu" else "xla"
+    return kernel
+
+
+def conv_general_dilated_for(kernel: ConvKernel = "auto"):
+    """The convolution `flax.linen.Conv` should call for this choice (see the module docstring)."""
+    return {"narrow": flax_conv_narrow, "cpu": flax_conv_same, "xla": lax.conv_general_dilated}[resolve(kernel)]

@@ -11,7 +11,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from bff_jax.prior.conv import KernelGradient, conv_general_dilated_for
+from bff_jax.prior.conv import CONV_KERNELS, ConvKernel, conv_general_dilated_for
 
 Upsampling = Literal["nearest", "transposed"]
 UPSAMPLING: tuple[str, ...] = get_args(Upsampling)
@@ -33,6 +33,10 @@ class NetConfig:
       upsampling: "nearest" (2x nearest neighbour then 3x3 convolution, the
         published code's default) or "transposed" (3x3 transposed convolution,
         stride 2, as the paper's text says).
+      conv: which convolution kernels run (`bff_jax.prior.conv.ConvKernel`):
+        "auto" (the wide-product "narrow" kernels on CPU, XLA's own on GPU and
+        TPU), "narrow", "cpu" or "xla". A speed setting: every choice gives
+        the same numbers, and checkpoints load and resume under any of them.
     """
 
     window: int = 64
@@ -44,6 +48,7 @@ class NetConfig:
     dropout: float = 0.2
     k: int = 8
     upsampling: Upsampling = "nearest"
+    conv: ConvKernel = "auto"
 
     def __post_init__(self):
         for name in ("window", "first_filters", "growth", "bottleneck_layers", "k"):
@@ -69,11 +74,17 @@ class NetConfig:
             raise ValueError(f"NetConfig: dropout must be in [0, 1), got {self.dropout}")
         if self.upsampling not in UPSAMPLING:
             raise ValueError(f"NetConfig: upsampling must be one of {UPSAMPLING}, got {self.upsampling!r}")
+        if self.conv not in CONV_KERNELS:
+            raise ValueError(f"NetConfig: conv must be one of {CONV_KERNELS}, got {self.conv!r}")
 
     @property
     def centre(self) -> int:
         """Row and column of the output pixel that is the window centre's prior."""
         return self.window // 2
+
+    def architecture(self) -> dict:
+        """`to_dict()` without the speed setting `conv`: what a checkpoint's arrays depend on."""
+        return {k: v for k, v in self.to_dict().items() if k != "conv"}
 
     def to_dict(self) -> dict:
         d = dataclasses.asdict(self)
@@ -93,17 +104,15 @@ def _is_int(value) -> bool:
     return isinstance(value, (int, np.integer)) and not isinstance(value, bool)
 
 
-def same_conv(features: int, kernel: tuple[int, int], kernel_gradient: KernelGradient) -> nn.Conv:
-    """A SAME, stride-1 convolution whose weight gradient is `kernel_gradient`'s (see `bff_jax.prior.conv`)."""
-    return nn.Conv(features, kernel, padding="SAME", conv_general_dilated=conv_general_dilated_for(kernel_gradient))
+def same_conv(features: int, kernel: tuple[int, int], conv: ConvKernel) -> nn.Conv:
+    """A SAME, stride-1 convolution run by `conv`'s kernels (see `bff_jax.prior.conv`)."""
+    return nn.Conv(features, kernel, padding="SAME", conv_general_dilated=conv_general_dilated_for(conv))
 
 
-def _norm_relu_conv_dropout(
-    x, features: int, kernel: tuple[int, int], dropout: float, train: bool, kernel_gradient: KernelGradient
-):
+def _norm_relu_conv_dropout(x, features: int, kernel: tuple[int, int], dropout: float, train: bool, conv: ConvKernel):
     """BatchNorm -> ReLU -> convolution -> channel dropout, as submodules of the calling module."""
     x = nn.BatchNorm(use_running_average=not train, momentum=0.9, epsilon=1e-5)(x)
-    x = same_conv(features, kernel, kernel_gradient)(nn.relu(x))
+    x = same_conv(features, kernel, conv)(nn.relu(x))
     return nn.Dropout(dropout, broadcast_dims=(1, 2), deterministic=not train)(x)
 
 
@@ -112,11 +121,11 @@ class DenseLayer(nn.Module):
 
     growth: int
     dropout: float
-    kernel_gradient: KernelGradient = "auto"
+    conv: ConvKernel = "auto"
 
     @nn.compact
     def __call__(self, x, *, train: bool):
-        return _norm_relu_conv_dropout(x, self.growth, (3, 3), self.dropout, train, self.kernel_gradient)
+        return _norm_relu_conv_dropout(x, self.growth, (3, 3), self.dropout, train, self.conv)
 
 
 class DenseBlock(nn.Module):
@@ -128,13 +137,13 @@ class DenseBlock(nn.Module):
     layers: int
     growth: int
     dropout: float
-    kernel_gradient: KernelGradient = "auto"
+    conv: ConvKernel = "auto"
 
     @nn.compact
     def __call__(self, x, *, train: bool):
         new = []
         for _ in range(self.layers):
-            out = DenseLayer(self.growth, self.dropout, self.kernel_gradient)(x, train=train)
+            out = DenseLayer(self.growth, self.dropout, self.conv)(x, train=train)
             new.append(out)
             x = jnp.concatenate([x, out], axis=-1)
         return x, jnp.concatenate(new, axis=-1)
@@ -144,11 +153,11 @@ class TransitionDown(nn.Module):
     """BatchNorm -> ReLU -> 1x1 convolution (same channels) -> dropout -> 2x2 max-pool."""
 
     dropout: float
-    kernel_gradient: KernelGradient = "auto"
+    conv: ConvKernel = "auto"
 
     @nn.compact
     def __call__(self, x, *, train: bool):
-        x = _norm_relu_conv_dropout(x, x.shape[-1], (1, 1), self.dropout, train, self.kernel_gradient)
+        x = _norm_relu_conv_dropout(x, x.shape[-1], (1, 1), self.dropout, train, self.conv)
         return max_pool_2x2(x)
 
 
@@ -169,7 +178,7 @@ class TransitionUp(nn.Module):
     """Doubles the resolution, keeping the channel count."""
 
     upsampling: Upsampling
-    kernel_gradient: KernelGradient = "auto"
+    conv: ConvKernel = "auto"
 
     @nn.compact
     def __call__(self, x):
@@ -177,7 +186,7 @@ class TransitionUp(nn.Module):
         if self.upsampling == "transposed":
             return nn.ConvTranspose(channels, (3, 3), strides=(2, 2), padding="SAME")(x)
         x = jnp.repeat(jnp.repeat(x, 2, axis=1), 2, axis=2)
-        return nn.relu(same_conv(channels, (3, 3), self.kernel_gradient)(x))
+        return nn.relu(same_conv(channels, (3, 3), self.conv)(x))
 
 
 class FCDenseNet(nn.Module):
@@ -188,21 +197,16 @@ class FCDenseNet(nn.Module):
     probabilities. In inference mode these equal the full output's centre to
     float rounding; in training mode batch statistics come from the cropped
     regions, so the two differ. Parameters are the same in both modes.
-
-    kernel_gradient chooses the convolutions' weight gradient at run time
-    (`bff_jax.prior.conv.conv_general_dilated_for`); it is not part of the
-    configuration, so checkpoints move freely between backends.
     """
 
     config: NetConfig = NetConfig()
-    kernel_gradient: KernelGradient = "auto"
 
     @nn.compact
     def __call__(self, x, *, train: bool, centre_only: bool = False):
         cfg = self.config
         if x.ndim != 4 or x.shape[1:] != (cfg.window, cfg.window, 1):
             raise ValueError(f"FCDenseNet: expected input (B, {cfg.window}, {cfg.window}, 1), got {x.shape}")
-        grad = self.kernel_gradient
+        grad = cfg.conv
         x = same_conv(cfg.first_filters, (3, 3), grad)(x)
         skips = []
         for layers in cfg.down_layers:

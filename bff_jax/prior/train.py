@@ -22,7 +22,6 @@ from bff_jax._files import atomic_path
 from bff_jax.parallel import Mesh, batch_placer, batch_sharding, replicated
 from bff_jax.prior import checkpoints
 from bff_jax.prior.augment import augment
-from bff_jax.prior.conv import KernelGradient
 from bff_jax.prior.inference import batched, jitted_predict
 from bff_jax.prior.nets import FCDenseNet, NetConfig, centre_output, init_variables
 
@@ -108,15 +107,13 @@ def create_state(net: NetConfig, config: TrainConfig) -> TrainState:
     )
 
 
-def make_train_step(net: NetConfig, config: TrainConfig, kernel_gradient: KernelGradient = "auto"):
+def make_train_step(net: NetConfig, config: TrainConfig):
     """A pure `train_step(state, windows, targets) -> (state, metrics)`; jit it at the call site.
 
     windows (B, w, w, 1), targets (B, k). Augmentation and dropout keys come
     from fold_in(state.rng, state.step), so a resumed run replays them.
-    kernel_gradient picks the convolutions' weight gradient (`bff_jax.prior.conv`);
-    it changes speed, not results.
     """
-    model = FCDenseNet(net, kernel_gradient=kernel_gradient)
+    model = FCDenseNet(net)
     tx = optimizer(config)
 
     def train_step(state: TrainState, windows, targets):
@@ -154,17 +151,15 @@ def make_train_step(net: NetConfig, config: TrainConfig, kernel_gradient: Kernel
 
 
 @functools.lru_cache(maxsize=8)
-def jitted_train_step(
-    net: NetConfig, config: TrainConfig, mesh: Mesh | None = None, kernel_gradient: KernelGradient = "auto"
-):
-    """make_train_step jitted with the state donated, one per configuration, mesh and kernel choice.
+def jitted_train_step(net: NetConfig, config: TrainConfig, mesh: Mesh | None = None):
+    """make_train_step jitted with the state donated, one per configuration (`net.conv` included) and mesh.
 
     With a mesh (`bff_jax.parallel.data_mesh`), the batch is split over its
     `data` axis and the state replicated. Batch statistics are means over the
     whole (global) batch: XLA inserts the cross-device reductions, so the
     result equals one device's up to float rounding.
     """
-    step = make_train_step(net, config, kernel_gradient)
+    step = make_train_step(net, config)
     if mesh is None:
         return jax.jit(step, donate_argnums=0)
     rep, data = replicated(mesh), batch_sharding(mesh)
@@ -264,7 +259,6 @@ def fit(
     stop_after_epochs: int | None = None,
     desc: str | None = None,
     mesh: Mesh | None = None,
-    kernel_gradient: KernelGradient = "auto",
 ) -> FitResult:
     """Train for config.epochs, checkpointing every epoch; resumes from the last checkpoint.
 
@@ -279,9 +273,6 @@ def fit(
       mesh: a `bff_jax.parallel.data_mesh()` to train data-parallel over its
         devices (batch_size and eval_batch must divide over them); the
         results equal one device's to float rounding.
-      kernel_gradient: the convolutions' weight gradient, "auto" (the custom
-        CPU kernel on CPU, XLA's elsewhere), "cpu" or "xla"; not saved, so a
-        checkpoint resumes on any backend.
 
     Each epoch shuffles with fold_in(key, epoch) and drops the last partial
     batch; the result is deterministic given the seed.
@@ -295,7 +286,7 @@ def fit(
     try:
         state, history = restore_or_init(mgr, net, config, run_dir, resume)
         start = len(history)
-        step_fn = jitted_train_step(net, config, mesh, kernel_gradient)
+        step_fn = jitted_train_step(net, config, mesh)
         predict = jitted_predict(net, mesh)
         batch = min(config.batch_size, windows.shape[0])
         put = batch_placer(mesh, batch_size=batch, eval_batch=config.eval_batch)
