@@ -48,7 +48,9 @@ scenes: scenes-deps
 bench: $(STAMP)
 	$(PY) -m experiments.bench
 
-# A throwaway environment with PyTorch (CPU build) for the bench's peer section; never a project dependency.
+# A throwaway environment with PyTorch for the bench's peer section; never a project dependency. On this
+# project's machines pip finds the CPU wheel of torch 2.13.0 on disk; from plain PyPI the same pin is the
+# CUDA build (several GB): add --index-url https://download.pytorch.org/whl/cpu there.
 peer-env: $(PEER_VENV)/.installed
 
 $(PEER_VENV)/.installed:

@@ -1,6 +1,6 @@
 """Benchmarks at the paper's scale, written to bench.json and bench.md.
 
-python -m experiments.bench [--sections limits,core,ingest,stream,network,profile] [--out runs/bench] [...]
+python -m experiments.bench [--sections limits,core,ingest,stream,network,profile,peer] [--out runs/bench] [...]
 
 Every option is a field of `bff_jax.app.bench.BenchOptions` (--help lists
 them); the work is done by `bff_jax.app.bench.run`.

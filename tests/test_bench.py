@@ -113,7 +113,9 @@ def test_peer_summary_says_when_torch_did_not_run():
             "train_step_ratio_default_allocator": 1.75,
         }
     )
-    assert "= 1.25" in text and "= 2.50" in text and "ratio is 1.75" in text
+    assert "= 1.25" in text and "= 2.50" in text and "JAX is 1.75" in text
+    failed = bench_lib.peer_summary({"kernel": "narrow", "windows_per_s": 1.0, "torch": None, "peer_error": "boom\nx"})
+    assert "failed: boom" in failed
 
 
 def test_the_pytorch_twin_has_the_networks_parameters():

@@ -76,7 +76,7 @@ def test_against_a_plain_loop(conv, rng):
     np.testing.assert_allclose(dw, want, rtol=1e-5, atol=1e-5)
 
 
-def test_narrow_under_jit_and_second_order_free_use(rng):
+def test_narrow_gradients_under_jit(rng):
     """conv_narrow jits, and its custom gradient agrees with lax under jit too."""
     x = jnp.asarray(rng.normal(size=(2, 6, 6, 4)), jnp.float32)
     w = jnp.asarray(rng.normal(size=(3, 3, 4, 12)), jnp.float32)

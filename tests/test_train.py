@@ -111,7 +111,9 @@ def test_a_run_resumes_with_another_conv_kernel(data, straight, tmp_path):
     xla, narrow = dataclasses.replace(NET, conv="xla"), dataclasses.replace(NET, conv="narrow")
     train.fit(xla, CONFIG, data, data, tmp_path, progress=False, stop_after_epochs=2)
     resumed = train.fit(narrow, CONFIG, data, data, tmp_path, progress=False)
-    load_variables(tmp_path, narrow)  # the checkpoints saved "xla" and "narrow"; either loads for either
+    # The checkpoints saved "xla" (epochs 1-2) and "narrow"; loading for a network keeps that network's kernels.
+    assert load_variables(tmp_path, narrow)[0].conv == "narrow"
+    assert load_variables(tmp_path, xla)[0].conv == "xla"
     assert [h["epoch"] for h in resumed.history] == [1, 2, 3, 4]
     for got, want in zip(resumed.history, straight.history, strict=True):
         assert got["train_loss"] == pytest.approx(want["train_loss"], rel=1e-3)

@@ -462,7 +462,8 @@ def bench_network(args) -> tuple[list[dict], dict]:
 
 
 PEER_SCRIPT = Path(__file__).resolve().parents[2] / "experiments" / "peer_torch.py"
-PEER_VENV_PYTHON = Path(".venv-peer") / "bin" / "python"
+PEER_VENV_PYTHON = PEER_SCRIPT.parents[1] / ".venv-peer" / "bin" / "python"
+PEER_TIMEOUT_S = 1800
 
 
 def peer_interpreter(given: str) -> str | None:
@@ -480,10 +481,18 @@ def run_peer(python: str, net: nets.NetConfig, batch: int, infer_batch: int, rep
     """The twin's JSON (experiments/peer_torch.py) from `python` with environment `env`."""
     command = [python, str(PEER_SCRIPT), "--config", json.dumps(net.architecture())]
     command += ["--batch", str(batch), "--infer-batch", str(infer_batch), "--repeats", str(repeats)]
-    done = subprocess.run(command, capture_output=True, text=True, env=env)
+    try:
+        done = subprocess.run(command, capture_output=True, text=True, env=env, timeout=PEER_TIMEOUT_S)
+    except (OSError, subprocess.TimeoutExpired) as err:
+        raise RuntimeError(f"peer: {python} {PEER_SCRIPT.name} did not run: {err}") from err
     if done.returncode:
         raise RuntimeError(f"peer: {python} {PEER_SCRIPT.name} failed:\n{done.stderr.strip()[-2000:]}")
-    return json.loads(done.stdout.strip().splitlines()[-1])
+    for line in reversed(done.stdout.strip().splitlines()):
+        with contextlib.suppress(json.JSONDecodeError):
+            result = json.loads(line)
+            if isinstance(result, dict):
+                return result
+    raise RuntimeError(f"peer: {PEER_SCRIPT.name} printed no JSON object; stdout ends {done.stdout[-500:]!r}")
 
 
 def bench_peer(args) -> tuple[list[dict], dict]:
@@ -539,7 +548,11 @@ def bench_peer(args) -> tuple[list[dict], dict]:
         runs["default allocator"] = {k: v for k, v in env.items() if k != "GLIBC_TUNABLES"}
     peers = {}
     for label, peer_env in runs.items():
-        peer = run_peer(python, base, batch, args.infer_batch, args.repeats, peer_env)
+        try:
+            peer = run_peer(python, base, batch, args.infer_batch, args.repeats, peer_env)
+        except RuntimeError as err:  # keep the JAX rows measured above
+            rows.append(row(f"PyTorch twin ({label}): not run, {str(err).splitlines()[0]}", *[float("nan")] * 3))
+            return rows, extra | {"torch": None, "peer_error": str(err)}
         if peer["parameters"] != nets.parameter_count(base):
             raise RuntimeError(
                 f"peer: the PyTorch twin has {peer['parameters']:,} parameters, "
@@ -695,6 +708,8 @@ def markdown(result: dict) -> str:
 def peer_summary(peer: dict) -> str:
     """One paragraph: the ratios against the PyTorch twin, or why there are none."""
     ours = f"JAX ({peer['kernel']}) prior-map inference {peer['windows_per_s']:.1f} windows/s (centre-only)"
+    if peer.get("peer_error"):
+        return f"Peer: {ours}; the PyTorch twin failed: {peer['peer_error'].splitlines()[0]}"
     if peer.get("torch") is None:
         return f"Peer: {ours}; the PyTorch twin did not run (no torch: `make peer-env`)."
     text = (
@@ -703,7 +718,7 @@ def peer_summary(peer: dict) -> str:
     )
     if "train_step_ratio_default_allocator" in peer:
         ratio = peer["train_step_ratio_default_allocator"]
-        text += f"; against PyTorch without GLIBC_TUNABLES the train-step ratio is {ratio:.2f}"
+        text += f"; PyTorch without GLIBC_TUNABLES (this process keeps it) / JAX is {ratio:.2f}"
     return text + "."
 
 

@@ -164,6 +164,7 @@ class RunDir:
                 f"the priors in {self.path} were trained with another network configuration ({preset} preset: "
                 f"{net}) than --preset {settings.preset} asks for; drop --preset to use theirs"
             )
+        net = dataclasses.replace(net, conv=settings.net.conv)  # a speed setting: the caller's, not the run's
         return dataclasses.replace(settings, net=net, train=train, resolutions=self.resolutions(), preset=preset)
 
 

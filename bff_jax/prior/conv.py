@@ -141,7 +141,7 @@ def _narrow_or_same(x, w):
     return conv_narrow(x, w) if o <= NARROW_MAX_OUTPUTS and kh * kw > 1 else conv_same(x, w)
 
 
-def _checked(conv):
+def _checked(conv, name: str):
     """`conv` with the signature `flax.linen.Conv(conv_general_dilated=...)` calls.
 
     Accepts only what the kernels compute (2-D, stride 1, no dilation, one
@@ -175,15 +175,15 @@ def _checked(conv):
         }
         bad = [name for name, ok in checks.items() if not ok]
         if bad:
-            raise ValueError(f"{conv.__name__}: unsupported {', '.join(bad)}")
+            raise ValueError(f"{name}: unsupported {', '.join(bad)}")
         return conv(lhs, rhs)
 
-    conv_general_dilated.__name__ = f"flax_{conv.__name__}"
+    conv_general_dilated.__name__ = name
     return conv_general_dilated
 
 
-flax_conv_same = _checked(conv_same)
-flax_conv_narrow = _checked(_narrow_or_same)
+flax_conv_same = _checked(conv_same, "flax_conv_same")
+flax_conv_narrow = _checked(_narrow_or_same, "flax_conv_narrow")
 
 
 def resolve(kernel: ConvKernel) -> str:

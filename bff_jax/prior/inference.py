@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 from pathlib import Path
 
@@ -79,6 +80,7 @@ def load_variables(
         saved = checkpoints.net_of(meta, directory / str(step))
         if net is not None:
             checkpoints.check_net(meta, net, str(directory / str(step)))
+            saved = dataclasses.replace(saved, conv=net.conv)
         target = abstract_variables(saved)
         variables, _, meta = checkpoints.restore(mgr, step, target)
     finally:
@@ -95,6 +97,7 @@ def _load_legacy(given: Path, directory: Path, net: NetConfig | None, which: Whi
     saved = checkpoints.net_of(meta, where)
     if net is not None:
         checkpoints.check_net(meta, net, where)
+        saved = dataclasses.replace(saved, conv=net.conv)
     variables = {"params": state["params"], "batch_stats": state["batch_stats"]}
     if str(jax.tree_util.tree_structure(variables)) != str(jax.tree_util.tree_structure(abstract_variables(saved))):
         raise ValueError(f"{where}: the stored variables do not fit the network it names")

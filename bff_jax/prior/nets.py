@@ -206,30 +206,30 @@ class FCDenseNet(nn.Module):
         cfg = self.config
         if x.ndim != 4 or x.shape[1:] != (cfg.window, cfg.window, 1):
             raise ValueError(f"FCDenseNet: expected input (B, {cfg.window}, {cfg.window}, 1), got {x.shape}")
-        grad = cfg.conv
-        x = same_conv(cfg.first_filters, (3, 3), grad)(x)
+        conv = cfg.conv
+        x = same_conv(cfg.first_filters, (3, 3), conv)(x)
         skips = []
         for layers in cfg.down_layers:
-            x, _ = DenseBlock(layers, cfg.growth, cfg.dropout, grad)(x, train=train)
+            x, _ = DenseBlock(layers, cfg.growth, cfg.dropout, conv)(x, train=train)
             skips.append(x)
-            x = TransitionDown(cfg.dropout, grad)(x, train=train)
-        _, new = DenseBlock(cfg.bottleneck_layers, cfg.growth, cfg.dropout, grad)(x, train=train)
+            x = TransitionDown(cfg.dropout, conv)(x, train=train)
+        _, new = DenseBlock(cfg.bottleneck_layers, cfg.growth, cfg.dropout, conv)(x, train=train)
         crops = up_path_crops(cfg) if centre_only else [None] * len(skips)
         offset = 0  # first row (and column) of `new` within its level
         for layers, skip, crop in zip(cfg.up_layers, reversed(skips), crops):
             if crop is None:
-                x = jnp.concatenate([TransitionUp(cfg.upsampling, grad)(new), skip], axis=-1)
+                x = jnp.concatenate([TransitionUp(cfg.upsampling, conv)(new), skip], axis=-1)
             else:
                 (src_lo, src_hi), (lo, hi) = crop
-                up = TransitionUp(cfg.upsampling, grad)(_square(new, src_lo - offset, src_hi - offset))
+                up = TransitionUp(cfg.upsampling, conv)(_square(new, src_lo - offset, src_hi - offset))
                 x = jnp.concatenate([_square(up, lo - 2 * src_lo, hi - 2 * src_lo), _square(skip, lo, hi)], axis=-1)
                 offset = lo
-            x, new = DenseBlock(layers, cfg.growth, cfg.dropout, grad)(x, train=train)
+            x, new = DenseBlock(layers, cfg.growth, cfg.dropout, conv)(x, train=train)
         # Each up block passes on its new features; the last one's output is all of x.
         if centre_only:
             c = cfg.centre - offset
             x = x[:, c : c + 1, c : c + 1, :]
-        x = nn.softmax(same_conv(cfg.k, (1, 1), grad)(x), axis=-1)
+        x = nn.softmax(same_conv(cfg.k, (1, 1), conv)(x), axis=-1)
         return x[:, 0, 0, :] if centre_only else x
 
 
