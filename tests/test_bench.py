@@ -95,9 +95,12 @@ def test_peer_kernels_are_checked():
 
 def test_peer_interpreter_prefers_the_given_one(tmp_path, monkeypatch):
     assert bench_lib.peer_interpreter("/opt/python") == "/opt/python"
-    monkeypatch.chdir(tmp_path)  # no .venv-peer here
+    monkeypatch.setattr(bench_lib, "PEER_VENV_PYTHON", tmp_path / "bin" / "python")  # no .venv-peer
     found = bench_lib.peer_interpreter("")
     assert found is None or found == sys.executable  # this interpreter only if it has torch
+    (tmp_path / "bin").mkdir()
+    (tmp_path / "bin" / "python").touch()
+    assert bench_lib.peer_interpreter("") in (sys.executable, str(tmp_path / "bin" / "python"))
 
 
 def test_peer_summary_says_when_torch_did_not_run():
