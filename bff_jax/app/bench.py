@@ -405,6 +405,15 @@ def compiled_train_step(net, cfg, batch):
     return compiled, time.perf_counter() - t0, (state, windows, targets)
 
 
+def timed_inference(net, variables, windows, centre_only: bool, repeats: int):
+    """(compiled predict, compile seconds, best call seconds, peak MB) of prior inference on `windows`."""
+    t0 = time.perf_counter()
+    compiled = jax.jit(inference.make_predict(net, centre_only=centre_only)).lower(variables, windows).compile()
+    compile_s = time.perf_counter() - t0
+    _, seconds, peak, _ = timed(functools.partial(compiled, variables, windows), repeats=repeats)
+    return compiled, compile_s, seconds, peak
+
+
 def bench_network(args) -> tuple[list[dict], dict]:
     net = nets.NetConfig()
     rows, extra = [], {"parameters": nets.parameter_count(net)}
@@ -441,11 +450,7 @@ def bench_network(args) -> tuple[list[dict], dict]:
     variables = nets.init_variables(net, jax.random.key(0))
     windows, _ = random_pairs(args.infer_batch, seed=1)
     for centre_only in (True, False):
-        predict = jax.jit(inference.make_predict(net, centre_only=centre_only))
-        t0 = time.perf_counter()
-        compiled = predict.lower(variables, windows).compile()
-        compile_s = time.perf_counter() - t0
-        _, predict_s, peak, _ = timed(functools.partial(compiled, variables, windows), repeats=args.repeats)
+        compiled, compile_s, predict_s, peak = timed_inference(net, variables, windows, centre_only, args.repeats)
         mode = "centre-only" if centre_only else "whole network"
         rows.append(
             row(
@@ -510,11 +515,9 @@ def bench_peer(args) -> tuple[list[dict], dict]:
         infer = {}
         for centre_only in (True, False):
             mode = "centre-only" if centre_only else "whole network"
-            predict = jax.jit(inference.make_predict(net, centre_only=centre_only)).lower(variables, windows)
-            t0 = time.perf_counter()
-            compiled_predict = predict.compile()
-            predict_compile = time.perf_counter() - t0
-            _, infer_s, infer_peak, _ = timed(functools.partial(compiled_predict, variables, windows), args.repeats)
+            _, predict_compile, infer_s, infer_peak = timed_inference(
+                net, variables, windows, centre_only, args.repeats
+            )
             infer[mode] = args.infer_batch / infer_s
             rows.append(
                 row(
@@ -546,18 +549,15 @@ def bench_peer(args) -> tuple[list[dict], dict]:
     runs = {"same environment": env}
     if env.get("GLIBC_TUNABLES"):
         runs["default allocator"] = {k: v for k, v in env.items() if k != "GLIBC_TUNABLES"}
-    peers = {}
+    peers, parameters = {}, nets.parameter_count(base)
     for label, peer_env in runs.items():
         try:
             peer = run_peer(python, base, batch, args.infer_batch, args.repeats, peer_env)
         except RuntimeError as err:  # keep the JAX rows measured above
             rows.append(row(f"PyTorch twin ({label}): not run, {str(err).splitlines()[0]}", *[float("nan")] * 3))
             return rows, extra | {"torch": None, "peer_error": str(err)}
-        if peer["parameters"] != nets.parameter_count(base):
-            raise RuntimeError(
-                f"peer: the PyTorch twin has {peer['parameters']:,} parameters, "
-                f"JAX's network {nets.parameter_count(base):,}"
-            )
+        if peer["parameters"] != parameters:
+            raise RuntimeError(f"peer: the PyTorch twin has {peer['parameters']:,} parameters, JAX's {parameters:,}")
         peers[label] = peer
         note = f"torch {peer['torch']}, {peer['threads']} threads, {label}"
         rows.append(
