@@ -7,12 +7,13 @@ PEER_VENV ?= .venv-peer
 # page-faults in its 3.5 GB of temporaries anew (docs/speed.md). A value of
 # your own is kept; other systems ignore it.
 export GLIBC_TUNABLES ?= glibc.malloc.hugetlb=1
-# XLA's CPU backend runs elementwise work (batch norm, ReLU, concatenations) as
-# YNNPACK fusions, vectorised and on all cores: on the 2-core machine the train
-# step read 3.5 to 3.9 s against 3.7 to 4.8 s without, inference batch 16 93
-# against 82 windows/s (docs/speed.md). Only for the jobs, not the tests; a
-# value of your own is kept.
-JOB_XLA_FLAGS ?= --xla_cpu_experimental_ynn_fusion_type=eltwise
+# XLA's CPU backend runs elementwise work (batch norm, ReLU, concatenations)
+# and reductions (batch statistics) as YNNPACK fusions, vectorised and on all
+# cores. Elementwise alone made XLA split each reduction into a slow
+# reduce-window; with both, the 2-core machine's train step read 3.3 to 3.7 s
+# against 3.6 to 4.9 s with elementwise alone (docs/speed.md). Only for the
+# jobs, not the tests; a value of your own is kept.
+JOB_XLA_FLAGS ?= --xla_cpu_experimental_ynn_fusion_type=eltwise,reduce
 demo quick bench bench-peer scenes: export XLA_FLAGS ?= $(JOB_XLA_FLAGS)
 
 .PHONY: demo quick test test-fast lint mutants bench bench-peer peer-env scenes scenes-deps clean

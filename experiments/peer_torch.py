@@ -1,6 +1,7 @@
 """The default FC-DenseNet written in PyTorch, timed on the CPU: the bench's `peer` section runs this.
 
-python experiments/peer_torch.py --config '<NetConfig as JSON>' [--batch 32] [--infer-batch 256] [--repeats 3]
+python experiments/peer_torch.py --config '<NetConfig as JSON>' [--batch 32] [--infer-batch 4]
+    [--infer-calls 16] [--repeats 3]
 
 Needs only torch and NumPy (never the project's own environment: `make
 peer-env` builds `.venv-peer` for it). The layers, channels, input size,
@@ -128,7 +129,7 @@ def best_of(fn, repeats: int) -> tuple[float, float]:
     return first, best
 
 
-def measure(config: dict, batch: int, infer_batch: int, repeats: int) -> dict:
+def measure(config: dict, batch: int, infer_batch: int, repeats: int, infer_calls: int = 1) -> dict:
     torch.manual_seed(0)
     rng = np.random.default_rng(0)
     window, centre = config["window"], config["window"] // 2
@@ -151,10 +152,12 @@ def measure(config: dict, batch: int, infer_batch: int, repeats: int) -> dict:
     def infer():
         model.eval()
         with torch.inference_mode():
-            model(infer_windows)[:, :, centre, centre].numpy()
+            for _ in range(infer_calls):
+                model(infer_windows)[:, :, centre, centre].numpy()
 
     train_first, train_best = best_of(train_step, repeats)
     infer_first, infer_best = best_of(infer, repeats)
+    infer_first, infer_best = infer_first / infer_calls, infer_best / infer_calls
     return {
         "torch": torch.__version__,
         "threads": torch.get_num_threads(),
@@ -171,12 +174,13 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--config", required=True, help="the network's NetConfig.to_dict() as JSON")
     parser.add_argument("--batch", type=int, default=32)
-    parser.add_argument("--infer-batch", type=int, default=256)
+    parser.add_argument("--infer-batch", type=int, default=4)
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--infer-calls", type=int, default=16, help="inference calls per timed repeat")
     parser.add_argument("--threads", type=int, default=os.cpu_count())
     args = parser.parse_args(argv)
     torch.set_num_threads(args.threads)
-    print(json.dumps(measure(json.loads(args.config), args.batch, args.infer_batch, args.repeats)))
+    print(json.dumps(measure(json.loads(args.config), args.batch, args.infer_batch, args.repeats, args.infer_calls)))
     return 0
 
 

@@ -89,6 +89,9 @@ def test_prior_map_over_a_mesh(mesh):
     np.testing.assert_allclose(two.prior, one.prior, rtol=1e-5, atol=1e-6)
     with pytest.raises(ValueError, match="batch 5 is not divisible"):
         prior_maps.prior_map(variables, NET, occupancy, grid, 0.4, batch=5, mesh=mesh)
+    assert prior_maps.default_batch(mesh) == 4 * mesh.devices.size
+    three = prior_maps.prior_map(variables, NET, occupancy, grid, 0.4, mesh=mesh)
+    np.testing.assert_allclose(three.prior, one.prior, rtol=1e-5, atol=1e-6)
 
 
 @pytest.mark.parametrize("alpha", [3.0, "fit"])

@@ -7,7 +7,7 @@ from bff_jax.app import plots
 from bff_jax.io.model_file import MODEL_FORMAT, load_model, save_model
 from bff_jax.prior.inference import make_predict
 from bff_jax.prior.nets import init_variables, tiny_config
-from bff_jax.prior.prior_maps import PriorMap, free_cells, prior_map
+from bff_jax.prior.prior_maps import PriorMap, default_batch, free_cells, prior_map
 from bff_jax.prior.windows import windows_at
 
 NET = tiny_config()
@@ -37,6 +37,16 @@ def test_prior_map_matches_per_cell_inference(setup):
         for c in range(4):
             w = windows_at(occupancy, [cx[r, c]], [cy[r, c]], 2, NET.window)
             np.testing.assert_allclose(pm.prior[r, c], predict(variables, w)[0], atol=1e-5)
+
+
+def test_default_batch_and_bad_batches(setup):
+    occupancy, grid, variables = setup
+    assert jax.default_backend() == "cpu" and default_batch() == 4
+    one = prior_map(variables, NET, occupancy, grid, input_resolution=0.1)  # 12 cells: three batches of 4
+    np.testing.assert_allclose(one.prior, prior_map(variables, NET, occupancy, grid, 0.1, batch=5).prior, atol=1e-6)
+    for bad in (0, -3, 2.5, True, "4"):
+        with pytest.raises(ValueError, match="batch: must be a positive integer"):
+            prior_map(variables, NET, occupancy, grid, 0.1, batch=bad)
 
 
 def test_free_cells_only(setup):

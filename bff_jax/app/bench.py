@@ -50,7 +50,7 @@ from bff_jax._files import atomic_path
 from bff_jax._system import available_bytes, proc_mb
 from bff_jax.app.tables import markdown_table
 from bff_jax.io.tracks import Tracks, iter_curated_csv, write_curated_csv
-from bff_jax.prior import inference, nets, train
+from bff_jax.prior import inference, nets, prior_maps, train
 from bff_jax.prior.conv import CONV_KERNELS
 from bff_jax.streaming import stream_curves
 
@@ -71,7 +71,7 @@ class BenchOptions:
       stream_bound_mb: allowed memory growth during the streamed pass, MB.
       loop_subset: observations timed in the per-observation Python loop.
       train_batches: batch sizes of the train-step rows.
-      infer_batch: windows per inference call.
+      infer_batch: windows per inference call (prior maps' CPU default).
       repeats: timed calls after the first; the best is reported.
       bandwidth_bytes: size of the memory-bandwidth copy.
       tmp: folder for the benchmark's temporary files (default: the system's).
@@ -88,7 +88,7 @@ class BenchOptions:
     stream_bound_mb: float = 1000.0
     loop_subset: int = 200_000
     train_batches: tuple[int, ...] = (32, 256)
-    infer_batch: int = 16
+    infer_batch: int = prior_maps.CPU_BATCH_PER_DEVICE
     repeats: int = 3
     bandwidth_bytes: int = 1 << 30
     tmp: str | None = None
@@ -405,13 +405,29 @@ def compiled_train_step(net, cfg, batch):
     return compiled, time.perf_counter() - t0, (state, windows, targets)
 
 
+INFER_WINDOWS_PER_TIMING = 64
+
+
+def inference_calls(batch: int) -> int:
+    """Calls per timed inference repeat: at least 64 windows, so one repeat of a small batch is not one short call."""
+    return max(1, -(-INFER_WINDOWS_PER_TIMING // batch))
+
+
 def timed_inference(net, variables, windows, centre_only: bool, repeats: int):
-    """(compiled predict, compile seconds, best call seconds, peak MB) of prior inference on `windows`."""
+    """(compiled predict, compile seconds, best seconds per call, peak MB) of prior inference on `windows`.
+
+    Each timed repeat runs `inference_calls(batch)` calls back to back.
+    """
     t0 = time.perf_counter()
     compiled = jax.jit(inference.make_predict(net, centre_only=centre_only)).lower(variables, windows).compile()
     compile_s = time.perf_counter() - t0
-    _, seconds, peak, _ = timed(functools.partial(compiled, variables, windows), repeats=repeats)
-    return compiled, compile_s, seconds, peak
+    calls = inference_calls(windows.shape[0])
+
+    def run():
+        return [compiled(variables, windows) for _ in range(calls)]
+
+    _, seconds, peak, _ = timed(run, repeats=repeats)
+    return compiled, compile_s, seconds / calls, peak
 
 
 def bench_network(args) -> tuple[list[dict], dict]:
@@ -486,6 +502,7 @@ def run_peer(python: str, net: nets.NetConfig, batch: int, infer_batch: int, rep
     """The twin's JSON (experiments/peer_torch.py) from `python` with environment `env`."""
     command = [python, str(PEER_SCRIPT), "--config", json.dumps(net.architecture())]
     command += ["--batch", str(batch), "--infer-batch", str(infer_batch), "--repeats", str(repeats)]
+    command += ["--infer-calls", str(inference_calls(infer_batch))]
     try:
         done = subprocess.run(command, capture_output=True, text=True, env=env, timeout=PEER_TIMEOUT_S)
     except (OSError, subprocess.TimeoutExpired) as err:
@@ -508,9 +525,9 @@ def bench_peer(args) -> tuple[list[dict], dict]:
     windows, _ = random_pairs(args.infer_batch, seed=1)
     for kernel in args.peer_kernels:
         net = dataclasses.replace(base, conv=kernel)
-        compiled, compile_s, inputs = compiled_train_step(net, train.TrainConfig(batch_size=batch), batch)
-        _, step_s, peak, _ = timed(functools.partial(compiled, *inputs), repeats=args.repeats)
-        rows.append(row(f"JAX ({kernel}) train step, batch {batch}, whole windows", compile_s, step_s, peak))
+        # Inference first: prior maps are made in a process that has not
+        # trained, and after the 6 GB train step it read 76 against 108
+        # windows/s (docs/speed.md).
         variables = nets.init_variables(net, jax.random.key(0))
         infer = {}
         for centre_only in (True, False):
@@ -528,6 +545,9 @@ def bench_peer(args) -> tuple[list[dict], dict]:
                     windows_per_s=infer[mode],
                 )
             )
+        compiled, compile_s, inputs = compiled_train_step(net, train.TrainConfig(batch_size=batch), batch)
+        _, step_s, peak, _ = timed(functools.partial(compiled, *inputs), repeats=args.repeats)
+        rows.append(row(f"JAX ({kernel}) train step, batch {batch}, whole windows", compile_s, step_s, peak))
         jax_times[kernel] = {
             "train_step_s": step_s,
             "windows_per_s": infer["centre-only"],

@@ -6,6 +6,7 @@ import dataclasses
 from pathlib import Path
 from typing import Literal, get_args
 
+import jax
 import numpy as np
 
 from bff_jax.dirichlet import DEFAULT_ALPHA, DirichletMap
@@ -21,6 +22,8 @@ from bff_jax.prior.windows import window_scale, windows_at
 _MADE_BY = ("input_resolution", "window_scale")
 Cells = Literal["all", "free"]
 CELLS: tuple[str, ...] = get_args(Cells)
+CPU_BATCH_PER_DEVICE = 4
+OTHER_BATCH_PER_DEVICE = 16
 
 
 @dataclasses.dataclass(frozen=True)
@@ -91,7 +94,7 @@ def prior_map(
     grid: Grid,
     input_resolution: float,
     cells: Cells = "all",
-    batch: int = 16,
+    batch: int | None = None,
     unknown: float = 1.0,
     progress: bool = False,
     source: dict | None = None,
@@ -108,12 +111,15 @@ def prior_map(
       grid: the cells (e.g. the floor field's 1 m grid).
       input_resolution: metres per network input pixel (0.4, 0.8, 1.0 in the paper).
       cells: "all" or "free" (cells with a free map pixel; others get uniform).
-      batch: windows per inference call (16 ran fastest on 2 CPU cores; 256 was 1.3x slower).
+      batch: windows per inference call; None is `default_batch(mesh)`.
       mesh: a `bff_jax.parallel.data_mesh()` to split each batch over its
         devices (batch must divide over them).
     """
     if cells not in CELLS:
         raise ValueError(f"cells: must be one of {', '.join(CELLS)}, got {cells!r}")
+    batch = default_batch(mesh) if batch is None else batch
+    if not isinstance(batch, (int, np.integer)) or isinstance(batch, bool) or batch < 1:
+        raise ValueError(f"batch: must be a positive integer (windows per inference call), got {batch!r}")
     scale = window_scale(input_resolution, occupancy.resolution)
     mask = np.ones(grid.shape, bool) if cells == "all" else free_cells(occupancy, grid)
     cx, cy = grid.cell_centres()
@@ -129,6 +135,17 @@ def prior_map(
         prior[rows, cols] = p / p.sum(axis=-1, keepdims=True)
     src = {"net": net.to_dict(), "cells": cells, "unknown": unknown} | (source or {})
     return PriorMap(prior, grid, float(input_resolution), scale, mask, src)
+
+
+def default_batch(mesh: Mesh | None = None) -> int:
+    """Windows per inference call: 4 per device on CPU, 16 per device on other backends.
+
+    On the 2-core CPU machine, interleaved in one process, batch 4 ran at 111
+    to 124 windows/s against 105 to 119 at 8 and 16 and 87 to 92 at 64
+    (docs/speed.md); 16 elsewhere is unmeasured, kept from before.
+    """
+    per_device = CPU_BATCH_PER_DEVICE if jax.default_backend() == "cpu" else OTHER_BATCH_PER_DEVICE
+    return per_device * (1 if mesh is None else int(mesh.devices.size))
 
 
 def prior_map_from_checkpoint(
