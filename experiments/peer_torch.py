@@ -1,7 +1,7 @@
 """The default FC-DenseNet written in PyTorch, timed on the CPU: the bench's `peer` section runs this.
 
 python experiments/peer_torch.py --config '<NetConfig as JSON>' [--batch 32] [--infer-batch 4]
-    [--infer-calls 16] [--repeats 3]
+    [--infer-calls N] [--repeats 3]
 
 Needs only torch and NumPy (never the project's own environment: `make
 peer-env` builds `.venv-peer` for it). The layers, channels, input size,
@@ -129,7 +129,15 @@ def best_of(fn, repeats: int) -> tuple[float, float]:
     return first, best
 
 
-def measure(config: dict, batch: int, infer_batch: int, repeats: int, infer_calls: int = 1) -> dict:
+def measure(config: dict, batch: int, infer_batch: int, repeats: int, infer_calls: int | None = None) -> dict:
+    """Train-step and inference times; each inference repeat is `infer_calls` calls (None: at least 64 windows)."""
+    if infer_calls is None:
+        infer_calls = -(-64 // infer_batch)
+    if min(batch, infer_batch, repeats, infer_calls) < 1:
+        raise ValueError(
+            f"batch, infer_batch, repeats and infer_calls must be at least 1, got "
+            f"{batch}, {infer_batch}, {repeats}, {infer_calls}"
+        )
     torch.manual_seed(0)
     rng = np.random.default_rng(0)
     window, centre = config["window"], config["window"] // 2
@@ -149,15 +157,15 @@ def measure(config: dict, batch: int, infer_batch: int, repeats: int, infer_call
 
     infer_windows = torch.from_numpy((rng.random((infer_batch, 1, window, window)) < 0.3).astype(np.float32))
 
-    def infer():
+    def infer(calls: int):
         model.eval()
         with torch.inference_mode():
-            for _ in range(infer_calls):
+            for _ in range(calls):
                 model(infer_windows)[:, :, centre, centre].numpy()
 
     train_first, train_best = best_of(train_step, repeats)
-    infer_first, infer_best = best_of(infer, repeats)
-    infer_first, infer_best = infer_first / infer_calls, infer_best / infer_calls
+    infer_first = best_of(lambda: infer(1), 0)[0]
+    infer_best = best_of(lambda: infer(infer_calls), repeats)[1] / infer_calls
     return {
         "torch": torch.__version__,
         "threads": torch.get_num_threads(),
@@ -176,7 +184,9 @@ def main(argv=None) -> int:
     parser.add_argument("--batch", type=int, default=32)
     parser.add_argument("--infer-batch", type=int, default=4)
     parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--infer-calls", type=int, default=16, help="inference calls per timed repeat")
+    parser.add_argument(
+        "--infer-calls", type=int, default=None, help="inference calls per timed repeat (default: 64 windows)"
+    )
     parser.add_argument("--threads", type=int, default=os.cpu_count())
     args = parser.parse_args(argv)
     torch.set_num_threads(args.threads)

@@ -93,6 +93,23 @@ def test_peer_kernels_are_checked():
         bench_lib.BenchOptions(sections=("peer",), peer_kernels=("narrow", "cuda"))
 
 
+def test_inference_is_timed_over_at_least_64_windows():
+    assert [bench_lib.inference_calls(b) for b in (1, 4, 16, 60, 64, 65, 256)] == [64, 16, 4, 2, 1, 1, 1]
+    for bad in ({"infer_batch": 0}, {"repeats": 0}):
+        with pytest.raises(ValueError, match="must be at least 1"):
+            bench_lib.BenchOptions(sections=("peer",), **bad)
+
+
+def test_timed_inference_reports_seconds_per_call():
+    from bff_jax.prior import nets
+
+    net = nets.tiny_config()
+    variables = nets.init_variables(net, jax.random.key(0))
+    windows = jnp.zeros((32, net.window, net.window, 1), jnp.float32)
+    compiled, _, per_call, _ = bench_lib.timed_inference(net, variables, windows, True, repeats=1)
+    assert compiled(variables, windows).shape == (32, net.k) and per_call > 0
+
+
 def test_peer_interpreter_prefers_the_given_one(tmp_path, monkeypatch):
     assert bench_lib.peer_interpreter("/opt/python") == "/opt/python"
     monkeypatch.setattr(bench_lib, "PEER_VENV_PYTHON", tmp_path / "bin" / "python")  # no .venv-peer

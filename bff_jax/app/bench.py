@@ -103,6 +103,8 @@ class BenchOptions:
             raise ValueError(f"n_fit {self.n_fit} must be in 1..n_eval ({self.n_eval})")
         if self.stream_rows < self.n_eval or self.stream_rows % self.n_eval:
             raise ValueError(f"stream_rows {self.stream_rows:,} must be a multiple of n_eval ({self.n_eval:,})")
+        if self.infer_batch < 1 or self.repeats < 1:
+            raise ValueError(f"infer_batch ({self.infer_batch}) and repeats ({self.repeats}) must be at least 1")
         bad = [k for k in self.peer_kernels if k not in CONV_KERNELS]
         if bad or not self.peer_kernels:
             raise ValueError(f"peer_kernels: unknown {bad}; choose from {', '.join(CONV_KERNELS)}")
@@ -525,9 +527,7 @@ def bench_peer(args) -> tuple[list[dict], dict]:
     windows, _ = random_pairs(args.infer_batch, seed=1)
     for kernel in args.peer_kernels:
         net = dataclasses.replace(base, conv=kernel)
-        # Inference first: prior maps are made in a process that has not
-        # trained, and after the 6 GB train step it read 76 against 108
-        # windows/s (docs/speed.md).
+        # Inference first: prior maps are made in a process that has not trained.
         variables = nets.init_variables(net, jax.random.key(0))
         infer = {}
         for centre_only in (True, False):
