@@ -131,7 +131,7 @@ def best_of(fn, repeats: int) -> tuple[float, float]:
 
 def measure(config: dict, batch: int, infer_batch: int, repeats: int, infer_calls: int | None = None) -> dict:
     """Train-step and inference times; each inference repeat is `infer_calls` calls (None: at least 64 windows)."""
-    if infer_calls is None:
+    if infer_calls is None:  # the bench passes its own count (bench.inference_calls); this file imports no bff_jax
         infer_calls = -(-64 // infer_batch)
     if min(batch, infer_batch, repeats, infer_calls) < 1:
         raise ValueError(

@@ -412,7 +412,7 @@ INFER_WINDOWS_PER_TIMING = 64
 
 def inference_calls(batch: int) -> int:
     """Calls per timed inference repeat: at least 64 windows, so one repeat of a small batch is not one short call."""
-    return max(1, -(-INFER_WINDOWS_PER_TIMING // batch))
+    return -(-INFER_WINDOWS_PER_TIMING // batch)
 
 
 def timed_inference(net, variables, windows, centre_only: bool, repeats: int):
