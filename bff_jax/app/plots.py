@@ -219,3 +219,19 @@ def uncertainty_figure(
         ax.set_xlabel("x [m]")
         ax.set_ylabel("y [m]")
     return fig
+
+
+def corpus_figure(buildings, columns: int = 8) -> Figure:
+    """Every corpus building: its map and the 1 m floor field of its counts, titled with name and role."""
+    rows = max(1, -(-len(buildings) // columns))
+    fig = Figure(figsize=(2.6 * columns, 2.6 * rows), layout="constrained")
+    axes = np.atleast_1d(fig.subplots(rows, columns)).ravel()
+    for ax, b in zip(axes, buildings):
+        draw_occupancy(ax, b.occupancy)
+        draw_arrows(ax, floor_field(b.counts), b.grid, scale=0.8)
+        ax.set_title(f"{b.name} ({b.role})", fontsize=8)
+        ax.set_xticks([])
+        ax.set_yticks([])
+    for ax in axes[len(buildings) :]:
+        ax.set_axis_off()
+    return fig

@@ -35,6 +35,17 @@ class Demand:
       wander_probability: chance of also walking via one or two random
         points of the walkable area (people who look around, wait for
         someone, change their mind), so not everybody takes the shortest path.
+      max_wander: at most this many random points (uniform 1..max_wander).
+      stand_probability: chance, at each place stopped by, of standing there
+        for a time drawn uniformly from `stand_s` seconds.
+      queue_probability: chance that a person arriving at an entrance first
+        lines up in one of the plan's queues, whose heads are served one
+        every `service_s` seconds.
+      group_probability: chance that an arrival is a group of 2 to
+        `max_group` people who share one journey and the slowest speed.
+      speed_mean, speed_sd: desired speeds, normal, clipped to `SPEED_RANGE`.
+      time_gap: range of the model's time gap per person (s; how closely
+        one follows the person ahead); None keeps JuPedSim's 1 s.
     """
 
     duration_s: float
@@ -46,15 +57,31 @@ class Demand:
     max_browse: int = 3
     browse_weights: dict[str, float] = dataclasses.field(default_factory=dict)
     wander_probability: float = 0.3
+    max_wander: int = 2
+    stand_probability: float = 0.0
+    stand_s: tuple[float, float] = (3.0, 30.0)
+    queue_probability: float = 0.0
+    service_s: float = 8.0
+    group_probability: float = 0.0
+    max_group: int = 3
+    speed_mean: float = SPEED_MEAN
+    speed_sd: float = SPEED_SD
+    time_gap: tuple[float, float] | None = None
 
 
 @dataclasses.dataclass(frozen=True)
 class SimulationReport:
+    """Counts of one simulation; `group_members_not_placed` are group members whose spawn point was taken."""
+
     people: int
     finished: int
     removed_stuck: int
     spawn_retries: int
     dropped_stationary: int
+    groups: int = 0
+    group_members_not_placed: int = 0
+    stood: int = 0
+    queued: int = 0
 
 
 def _choose(rng, weights: dict[str, float]):
@@ -71,8 +98,12 @@ def _arrivals(rng, plan: FloorPlan, demand: Demand) -> list[tuple[float, str, st
             raise ValueError(f"demand: unknown entrance {name!r} for plan {plan.name}")
         n = rng.poisson(rate * demand.duration_s)
         events += [(t, "entrance", name) for t in rng.uniform(0, demand.duration_s, n)]
-    n = rng.poisson(demand.shop_rate * demand.duration_s)
     shops = sorted(plan.shops)
+    if not shops:
+        if demand.shop_rate > 0:
+            raise ValueError(f"demand: shop_rate {demand.shop_rate} but plan {plan.name} has no shops")
+        return sorted(events)
+    n = rng.poisson(demand.shop_rate * demand.duration_s)
     events += [
         (t, "shop", shops[i]) for t, i in zip(rng.uniform(0, demand.duration_s, n), rng.integers(0, len(shops), n))
     ]
@@ -119,11 +150,15 @@ def simulate(
     for name in shop_names:
         exit_weights[f"shop:{name}"] = demand.shop_weight / len(shop_names)
 
+    queues = {name: sim.add_queue_stage(list(positions)) for name, positions in sorted(plan.queues.items())}
     arrivals = _arrivals(rng, plan, demand)
     pending: list[tuple[float, str, str]] = []
     born: dict[int, float] = {}
     samples: dict[str, list[float]] = {"time": [], "person_id": [], "x": [], "y": []}
     every = max(1, round(sample_period / dt))
+    service_every = max(1, round(demand.service_s / dt))
+    stands = _Stands()
+    counts = {"groups": 0, "group_members_not_placed": 0, "queued": 0}
     retries = stuck = 0
     steps = int(np.ceil((demand.duration_s + max_age_s) / dt))
     next_arrival = 0
@@ -136,15 +171,27 @@ def simulate(
         still_pending = []
         for event in pending:
             _, kind, origin = event
-            agent = _add_person(
-                sim, jps, rng, plan, kind, origin, exits, waypoints, exit_weights, browse_weights, demand
+            group = _add_person(
+                sim, jps, rng, plan, kind, origin, exits, waypoints, exit_weights, browse_weights, demand, queues
             )
-            if agent is None:
+            if group is None:
                 still_pending.append(event)
                 retries += 1
-            else:
+                continue
+            for agent in group.agents:
                 born[agent] = now
+                stands.add(agent, group.stands)
+            counts["groups"] += len(group.agents) > 1 or group.missing > 0
+            counts["group_members_not_placed"] += group.missing
+            counts["queued"] += len(group.agents) if group.queued else 0
         pending = still_pending
+        if queues and step % service_every == 0:
+            for stage in queues.values():
+                queue = sim.get_stage(stage)
+                if queue.count_enqueued() > 0:
+                    queue.pop(1)
+        if stands.active and step % every == 0:
+            stands.update(sim, now)
         if step % every == 0:
             for agent in sim.agents():
                 x, y = agent.position
@@ -161,40 +208,135 @@ def simulate(
             break
     bar.close()
     tracks, dropped = _to_tracks(samples, sample_period)
-    report = SimulationReport(len(born), len(born) - sim.agent_count() - stuck, stuck, retries, dropped)
+    report = SimulationReport(
+        len(born), len(born) - sim.agent_count() - stuck, stuck, retries, dropped, stood=stands.stood, **counts
+    )
     return tracks, report
 
 
-def _add_person(sim, jps, rng, plan, kind, origin, exits, waypoints, exit_weights, browse_weights, demand):
-    """Add one person with a fresh journey; None if the spawn point is taken."""
+@dataclasses.dataclass
+class _Group:
+    agents: list[int]
+    stands: list[tuple[int, float]]
+    queued: bool
+    missing: int
+
+
+class _Stands:
+    """People who stand still for a while when they reach given waypoints.
+
+    Each person has an ordered list of (waypoint stage, seconds). Once the
+    person's current stage has been the head waypoint and then moves on,
+    the desired speed is set to 0 for that long, then restored.
+    """
+
+    def __init__(self):
+        self.todo: dict[int, list[list]] = {}
+        self.resume: dict[int, tuple[float, float]] = {}
+        self.stood = 0
+
+    @property
+    def active(self) -> bool:
+        return bool(self.todo or self.resume)
+
+    def add(self, agent: int, stands: list[tuple[int, float]]) -> None:
+        if stands:
+            self.todo[agent] = [[stage, seconds, False] for stage, seconds in stands]
+
+    def update(self, sim, now: float) -> None:
+        alive = {a.id: a for a in sim.agents()}
+        for agent, (at, speed) in list(self.resume.items()):
+            if agent not in alive:
+                del self.resume[agent]
+            elif now >= at:
+                alive[agent].model.desired_speed = speed
+                del self.resume[agent]
+        for agent, todo in list(self.todo.items()):
+            person = alive.get(agent)
+            if person is None:
+                del self.todo[agent]
+                continue
+            head = todo[0]
+            if person.stage_id == head[0]:
+                head[2] = True
+            elif head[2] and agent not in self.resume:
+                self.resume[agent] = (now + head[1], person.model.desired_speed)
+                person.model.desired_speed = 0.0
+                self.stood += 1
+                todo.pop(0)
+                if not todo:
+                    del self.todo[agent]
+
+
+def _add_person(sim, jps, rng, plan, kind, origin, exits, waypoints, exit_weights, browse_weights, demand, queues):
+    """Add one person, or a group, with a fresh journey; None if the spawn point is taken."""
     weights = {k: w for k, w in exit_weights.items() if k != origin and k != f"shop:{origin}" and w > 0}
     destination = _choose(rng, weights)
     stages = []
-    if rng.random() < demand.browse_probability:
+    stands = []
+    if waypoints and rng.random() < demand.browse_probability:
         for _ in range(rng.integers(1, demand.max_browse + 1)):
             stages.append(waypoints[_choose(rng, browse_weights)])
+            if demand.stand_probability > 0 and rng.random() < demand.stand_probability:
+                stands.append((stages[-1], float(rng.uniform(*demand.stand_s))))
     if rng.random() < demand.wander_probability:
-        for _ in range(rng.integers(1, 3)):
+        for _ in range(rng.integers(1, demand.max_wander + 1)):
             stages.insert(rng.integers(0, len(stages) + 1), sim.add_waypoint_stage(_random_point(rng, plan), 1.0))
+    queued = bool(queues) and kind == "entrance" and demand.queue_probability > 0
+    queued = queued and rng.random() < demand.queue_probability
+    if queued:
+        stages.insert(0, queues[sorted(queues)[rng.integers(0, len(queues))]])
     stages.append(exits[destination])
-    journey = jps.JourneyDescription(stages)
-    for a, b in itertools.pairwise(stages):
-        journey.set_transition_for_stage(a, jps.Transition.create_fixed_transition(b))
+    size = 1
+    if demand.group_probability > 0 and rng.random() < demand.group_probability:
+        size = int(rng.integers(2, demand.max_group + 1))
     position = _spawn_point(rng, plan, kind, origin)
     if not plan.walkable.contains(Point(position).buffer(0.25)):
         return None
-    speed = float(np.clip(rng.normal(SPEED_MEAN, SPEED_SD), *SPEED_RANGE))
-    params = jps.CollisionFreeSpeedModelAgentParameters(
-        journey_id=sim.add_journey(journey),
-        stage_id=stages[0],
-        position=position,
-        desired_speed=speed,
-        radius=float(rng.uniform(0.18, 0.25)),
-    )
-    try:
-        return sim.add_agent(params)
-    except RuntimeError:
+    journey = jps.JourneyDescription(stages)
+    for a, b in itertools.pairwise(stages):
+        journey.set_transition_for_stage(a, jps.Transition.create_fixed_transition(b))
+    journey_id = sim.add_journey(journey)
+    speed = float(np.clip(rng.normal(demand.speed_mean, demand.speed_sd), *SPEED_RANGE))
+    if size > 1:
+        speed = min(
+            speed,
+            *(float(np.clip(rng.normal(demand.speed_mean, demand.speed_sd), *SPEED_RANGE)) for _ in range(size - 1)),
+        )
+    agents: list[int] = []
+    for member in range(size):
+        at = position
+        if member:
+            at = _beside(rng, plan, position, agents and [sim.agent(a).position for a in agents])
+            if at is None:
+                continue
+        params = jps.CollisionFreeSpeedModelAgentParameters(
+            journey_id=journey_id,
+            stage_id=stages[0],
+            position=at,
+            desired_speed=speed,
+            radius=float(rng.uniform(0.18, 0.25)),
+        )
+        if demand.time_gap is not None:
+            params.time_gap = float(rng.uniform(*demand.time_gap))
+        try:
+            agents.append(sim.add_agent(params))
+        except RuntimeError:
+            if not member:
+                return None
+    if not agents:
         return None
+    return _Group(agents, stands, queued, size - len(agents))
+
+
+def _beside(rng, plan: FloorPlan, position, taken, tries: int = 6):
+    """A free point within 1 m of `position`, 0.5 m from the group members already `taken`; None if none found."""
+    for _ in range(tries):
+        at = (position[0] + rng.uniform(-1.0, 1.0), position[1] + rng.uniform(-1.0, 1.0))
+        clear = all(np.hypot(at[0] - p[0], at[1] - p[1]) >= 0.55 for p in taken or ())
+        if clear and plan.walkable.contains(Point(at).buffer(0.25)):
+            return at
+    return None
 
 
 def _random_point(rng, plan: FloorPlan, clearance: float = 0.6) -> tuple[float, float]:

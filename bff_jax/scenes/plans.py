@@ -25,6 +25,9 @@ class FloorPlan:
         people come out of and go into (shop doors, seats).
       browse: name -> (x, y) places people stop by on the way (shop windows,
         kiosks, shelf aisles).
+      queues: name -> waiting positions, head first (ticket machines, gates,
+        counters) where people line up and are served one at a time.
+      family: the kind of building ("mall", "hall", "station", ...).
     """
 
     name: str
@@ -33,6 +36,8 @@ class FloorPlan:
     entrances: dict[str, Polygon]
     shops: dict[str, tuple[float, float]]
     browse: dict[str, tuple[float, float]]
+    queues: dict[str, tuple[tuple[float, float], ...]] = dataclasses.field(default_factory=dict)
+    family: str = ""
 
     def door(self, shop: str, half: float = 0.4) -> Polygon:
         """A small square at a shop's door, the polygon people enter it through."""
@@ -116,6 +121,7 @@ def mall_plan(origin: tuple[float, float] = (-42.0, -40.0)) -> FloorPlan:
     dx, dy = origin
     return FloorPlan(
         name="mall",
+        family="mall",
         walkable=_shift(area, dx, dy),
         bounds=(dx, dy, dx + 72, dy + 52),
         entrances={k: _shift(v, dx, dy) for k, v in entrances.items()},
@@ -157,6 +163,7 @@ def library_plan(origin: tuple[float, float] = (-58.9, -30.75)) -> FloorPlan:
     dx, dy = origin
     return FloorPlan(
         name="library",
+        family="library",
         walkable=_shift(area, dx, dy),
         bounds=(dx, dy, dx + 44, dy + 30),
         entrances={k: _shift(v, dx, dy) for k, v in entrances.items()},

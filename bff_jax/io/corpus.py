@@ -1,0 +1,138 @@
+"""Reading a corpus of buildings: per building a ROS map, floor-field counts at 1 m, tracks at 1 Hz and metadata.
+
+<corpus>/corpus.json                   index: format, seed, buildings (name, family, role)
+<corpus>/<name>/map.yaml + map.png      ROS map_server map, 0.05 m/px
+<corpus>/<name>/counts.npz              counts (rows, cols, k) int32 at the tracker's rate, counts_1hz at 1 Hz,
+                                        both of observations at least MIN_SPEED, on the 1 m grid from the map origin
+<corpus>/<name>/tracks_1hz.csv.gz       test buildings only: curated CSV (metres), time order, each person's
+                                        first observation in every second (`realism.resample`)
+<corpus>/<name>/meta.json               family, role, seeds, demand, simulation report, realism at 1 Hz
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib.resources
+import json
+from pathlib import Path
+
+import numpy as np
+
+from bff_jax.grid import Grid
+from bff_jax.io.maps import OccupancyMap, read_ros_map
+from bff_jax.io.tracks import DEFAULT_MIN_SPEED, Tracks, read_curated_csv
+
+FORMAT = "bff-corpus-1"
+INDEX = "corpus.json"
+MAP_YAML = "map.yaml"
+MAP_IMAGE = "map.png"
+COUNTS = "counts.npz"
+TRACKS = "tracks_1hz.csv.gz"
+META = "meta.json"
+MIN_SPEED = DEFAULT_MIN_SPEED
+ROLES = ("train", "validation", "test")
+TRACK_ROLES = ("test",)  # buildings whose tracks are kept (curves need them); the others keep counts only
+
+
+@dataclasses.dataclass(frozen=True)
+class Building:
+    """One corpus building.
+
+    Attributes:
+      name, family, role: from the index ("train", "validation" or "test").
+      occupancy: the map.
+      grid: the 1 m floor-field grid from the map's origin.
+      counts: (rows, cols, k) int32 at the simulated tracker's rate.
+      counts_1hz: (rows, cols, k) int32 of the 1 Hz tracks.
+      meta: the building's metadata.
+      folder: where it lies.
+    """
+
+    name: str
+    family: str
+    role: str
+    occupancy: OccupancyMap
+    grid: Grid
+    counts: np.ndarray
+    counts_1hz: np.ndarray
+    meta: dict
+    folder: Path
+
+    def tracks(self, min_speed: float = MIN_SPEED) -> Tracks:
+        """The 1 Hz tracks in time order (people standing, below `min_speed`, left out and counted)."""
+        if not (self.folder / TRACKS).is_file():
+            raise ValueError(
+                f"{self.folder}: no {TRACKS}; a corpus keeps tracks of its {', '.join(TRACK_ROLES)} buildings"
+            )
+        return read_curated_csv(self.folder / TRACKS, length_unit="m", min_speed=min_speed)
+
+
+def default_corpus_dir() -> Path:
+    """The corpus shipped inside the package."""
+    return Path(str(importlib.resources.files("bff_jax") / "data" / "corpus"))
+
+
+def read_index(corpus_dir: str | Path) -> dict:
+    path = Path(corpus_dir) / INDEX
+    if not path.is_file():
+        raise ValueError(
+            f"{corpus_dir}: no {INDEX}; not a corpus folder (make one with python -m experiments.make_corpus)"
+        )
+    try:
+        index = json.loads(path.read_text())
+    except json.JSONDecodeError as e:
+        raise ValueError(f"{path}: not valid JSON ({e})") from None
+    if index.get("format") != FORMAT:
+        raise ValueError(f"{path}: format {index.get('format')!r}, expected {FORMAT!r}")
+    for entry in index.get("buildings", []):
+        if entry.get("role") not in ROLES:
+            raise ValueError(
+                f"{path}: building {entry.get('name')!r} has role {entry.get('role')!r}, not one of {ROLES}"
+            )
+    return index
+
+
+def load_corpus(corpus_dir: str | Path, roles: tuple[str, ...] = ROLES) -> list[Building]:
+    """The buildings of the given roles, in index order."""
+    bad = [r for r in roles if r not in ROLES]
+    if bad or isinstance(roles, str):
+        raise ValueError(f"roles: each must be one of {', '.join(ROLES)}, got {roles!r}")
+    index = read_index(corpus_dir)
+    return [load_building(Path(corpus_dir) / e["name"], e["role"]) for e in index["buildings"] if e["role"] in roles]
+
+
+def load_building(folder: str | Path, role: str | None = None) -> Building:
+    folder = Path(folder)
+    for name in (MAP_YAML, COUNTS, META):
+        if not (folder / name).is_file():
+            raise ValueError(f"{folder}: missing {name}")
+    meta = json.loads((folder / META).read_text())
+    occupancy = read_ros_map(folder / MAP_YAML)
+    try:
+        g = meta["grid"]
+        grid = Grid((float(g["origin"][0]), float(g["origin"][1])), float(g["resolution"]), tuple(g["shape"]))
+        name, family = meta["name"], meta["family"]
+    except (KeyError, TypeError, ValueError, IndexError) as e:
+        raise ValueError(f"{folder / META}: no valid name, family and grid ({e!r})") from None
+    with np.load(folder / COUNTS) as data:
+        missing = {"counts", "counts_1hz"} - set(data.files)
+        if missing:
+            raise ValueError(f"{folder / COUNTS}: missing arrays {sorted(missing)}")
+        counts, counts_1hz = data["counts"], data["counts_1hz"]
+    for label, c in (("counts", counts), ("counts_1hz", counts_1hz)):
+        if c.shape[:2] != grid.shape or c.ndim != 3 or c.dtype != np.int32 or (c < 0).any():
+            raise ValueError(
+                f"{folder / COUNTS}: {label} must be non-negative int32 of shape {grid.shape} + (k,), "
+                f"got {c.dtype} {c.shape}"
+            )
+    return Building(
+        name=name,
+        family=family,
+        role=role or meta["role"],
+        occupancy=occupancy,
+        grid=grid,
+        counts=counts,
+        counts_1hz=counts_1hz,
+        meta=meta,
+        folder=folder,
+    )

@@ -1,0 +1,162 @@
+"""A small corpus end to end: built, deterministic, resumed, loaded; the loader's errors; the crowd behaviours."""
+
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+from helpers import ON_CI
+
+if ON_CI:
+    import jupedsim  # noqa: F401
+    import shapely  # noqa: F401
+else:
+    pytest.importorskip("shapely", reason="scenes extra not installed (make scenes-deps)")
+    pytest.importorskip("jupedsim", reason="jupedsim not installed: run `make scenes-deps` (CI does)")
+
+from shapely.geometry import box
+
+from bff_jax import transition_counts
+from bff_jax.app import make_corpus
+from bff_jax.io import corpus as layout
+from bff_jax.realism import resample
+from bff_jax.scenes import corpus, crowd, plans
+
+pytestmark = pytest.mark.slow
+
+N, SEED, SCALE = 3, 5, 0.04
+
+
+@pytest.fixture(scope="module")
+def built(tmp_path_factory):
+    out = tmp_path_factory.mktemp("corpus")
+    index = make_corpus.run(out, N, SEED, SCALE, progress=False)
+    return out, index
+
+
+def test_index_roles_and_files(built):
+    out, index = built
+    assert [b["role"] for b in index["buildings"]] == ["train", "validation", "test"]
+    assert [b["family"] for b in index["buildings"]] == list(corpus.ORDER[:N])
+    for b in index["buildings"]:
+        folder = out / b["name"]
+        assert (folder / "map.yaml").is_file() and (folder / "map.png").is_file()
+        assert (folder / layout.TRACKS).is_file() == (b["role"] == "test")
+    assert (out / "corpus.png").stat().st_size > 0
+    assert "FF reaches 90 %" in (out / "corpus.md").read_text()
+
+
+def test_loader_gives_maps_counts_and_tracks_that_agree(built):
+    out, _ = built
+    buildings = layout.load_corpus(out)
+    assert [b.role for b in buildings] == ["train", "validation", "test"]
+    for b in buildings:
+        assert b.counts.dtype == np.int32 and b.counts.shape == (*b.grid.shape, 8)
+        assert b.counts_1hz.shape == b.counts.shape and b.counts_1hz.sum() <= b.counts.sum()
+        assert b.counts.sum() == b.meta["observations"] > 0
+        assert b.grid.origin == b.occupancy.origin and b.occupancy.resolution == 0.05
+        assert b.meta["realism_1hz"]["total_observations"] == b.counts_1hz.sum()
+    test = layout.load_corpus(out, roles=("test",))
+    assert len(test) == 1
+    t = test[0].tracks()
+    assert np.all(np.diff(t.time) >= 0)
+    np.testing.assert_array_equal(transition_counts(test[0].grid, t.x, t.y, t.motion_angle), test[0].counts_1hz)
+    with pytest.raises(ValueError, match="keeps tracks of its test"):
+        buildings[0].tracks()
+
+
+def test_same_seed_same_corpus_and_a_rerun_resumes(built, tmp_path):
+    out, _ = built
+    first = {p.name: p.stat().st_mtime_ns for p in out.glob("*/meta.json")}
+    make_corpus.run(out, N, SEED, SCALE, progress=False)
+    assert {p.name: p.stat().st_mtime_ns for p in out.glob("*/meta.json")} == first
+    again = tmp_path / "again"
+    corpus.build_corpus(again, N, SEED, SCALE, progress=False)
+    for b in layout.load_corpus(out):
+        c = layout.load_building(again / b.name)
+        np.testing.assert_array_equal(c.counts, b.counts)
+        np.testing.assert_array_equal(c.occupancy.values, b.occupancy.values)
+        strip = lambda m: {k: v for k, v in m.items() if k != "seconds"}
+        assert strip(c.meta) == strip(b.meta)
+
+
+def test_buildings_do_not_depend_on_the_corpus_size():
+    a, b = corpus.draw(SEED, 2), corpus.draw(SEED, 2, people_scale=1.0)
+    assert a.plan.walkable.equals(b.plan.walkable) and a.demand == b.demand
+    assert corpus.roles(40).count("test") == 5 and corpus.roles(40).count("validation") == 5
+    with pytest.raises(ValueError, match="at least 3"):
+        corpus.roles(2)
+    with pytest.raises(ValueError, match="people_scale"):
+        corpus.build_corpus("unused", 3, people_scale=0.0)
+
+
+def test_loader_rejects_broken_corpora(built, tmp_path):
+    out, index = built
+    with pytest.raises(ValueError, match="not a corpus folder"):
+        layout.load_corpus(tmp_path)
+    (tmp_path / layout.INDEX).write_text(json.dumps({**index, "format": "other"}))
+    with pytest.raises(ValueError, match="format"):
+        layout.load_corpus(tmp_path)
+    bad_role = {**index, "buildings": [{**index["buildings"][0], "role": "holdout"}]}
+    (tmp_path / layout.INDEX).write_text(json.dumps(bad_role))
+    with pytest.raises(ValueError, match="holdout"):
+        layout.load_corpus(tmp_path)
+    with pytest.raises(ValueError, match="roles"):
+        layout.load_corpus(out, roles=("tests",))
+    name = index["buildings"][0]["name"]
+    folder = tmp_path / name
+    folder.mkdir()
+    for f in (layout.MAP_YAML, layout.MAP_IMAGE, layout.META):
+        (folder / f).write_bytes((out / name / f).read_bytes())
+    with pytest.raises(ValueError, match=r"missing counts\.npz"):
+        layout.load_building(folder)
+    np.savez(folder / layout.COUNTS, counts=np.zeros((2, 2, 8), np.int32), counts_1hz=np.zeros((2, 2, 8), np.int32))
+    with pytest.raises(ValueError, match="shape"):
+        layout.load_building(folder)
+    np.savez(folder / layout.COUNTS, counts=np.zeros((2, 2, 8), np.int32))
+    with pytest.raises(ValueError, match="counts_1hz"):
+        layout.load_building(folder)
+
+
+def hall_plan():
+    walkable = box(0, 0, 20, 12).difference(box(9, 5, 11, 7))
+    return plans.FloorPlan(
+        name="hall",
+        walkable=walkable,
+        bounds=(0.0, 0.0, 20.0, 12.0),
+        entrances={"w": box(0, 4, 1, 8), "e": box(19, 4, 20, 8)},
+        shops={},
+        browse={"n": (10.0, 10.0), "s": (10.0, 2.0)},
+        queues={"counter": ((4.0, 10.5), (4.0, 9.9), (4.0, 9.3), (4.0, 8.7))},
+    )
+
+
+def test_crowd_behaviours_stand_queue_and_walk_in_groups():
+    demand = crowd.Demand(
+        duration_s=40,
+        entrance_rates={"w": 0.4, "e": 0.4},
+        shop_rate=0.0,
+        exit_weights={"w": 1.0, "e": 1.0},
+        shop_weight=0.0,
+        browse_probability=1.0,
+        max_browse=1,
+        wander_probability=0.0,
+        stand_probability=1.0,
+        stand_s=(3.0, 4.0),
+        queue_probability=0.5,
+        service_s=2.0,
+        group_probability=0.5,
+        max_group=2,
+    )
+    tracks, report = crowd.simulate(hall_plan(), demand, seed=1, sample_period=0.5, progress=False)
+    assert report.stood > 0 and report.queued > 0 and report.groups > 0
+    assert report.finished + report.removed_stuck == report.people
+    assert np.allclose(np.diff(np.unique(tracks.time)) % 0.5, 0, atol=1e-9) or len(np.unique(tracks.time)) > 10
+    slow = np.sum(tracks.velocity < 0.1)
+    plain = dataclasses.replace(demand, stand_probability=0.0, queue_probability=0.0, group_probability=0.0)
+    tracks0, report0 = crowd.simulate(hall_plan(), plain, seed=1, sample_period=0.5, progress=False)
+    assert report0.stood == report0.queued == report0.groups == 0
+    assert slow > np.sum(tracks0.velocity < 0.1)
+    assert len(resample(tracks)) <= len(tracks)
+    with pytest.raises(ValueError, match="no shops"):
+        crowd.simulate(hall_plan(), dataclasses.replace(demand, shop_rate=0.1), seed=1, progress=False)
