@@ -2,6 +2,7 @@
 
 import dataclasses
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -17,7 +18,9 @@ else:
 from shapely.geometry import box
 
 from bff_jax import transition_counts
-from bff_jax.app import make_corpus
+from bff_jax.app import make_corpus, train_corpus
+from bff_jax.app import settings as app_settings
+from bff_jax.app.rundir import RunDir
 from bff_jax.io import corpus as layout
 from bff_jax.realism import resample
 from bff_jax.scenes import corpus, crowd, plans
@@ -160,3 +163,48 @@ def test_crowd_behaviours_stand_queue_and_walk_in_groups():
     assert len(resample(tracks)) <= len(tracks)
     with pytest.raises(ValueError, match="no shops"):
         crowd.simulate(hall_plan(), dataclasses.replace(demand, shop_rate=0.1), seed=1, progress=False)
+
+
+SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "data"
+
+
+@pytest.fixture(scope="module")
+def corpus_run(built, tmp_path_factory):
+    out, _ = built
+    settings = dataclasses.replace(app_settings.preset("quick"), resolutions=(0.8,))
+    run = tmp_path_factory.mktemp("train_corpus")
+    dirs = train_corpus.run(settings, run, out, progress=False)
+    return settings, run, dirs
+
+
+def test_train_corpus_trains_on_train_buildings_and_validates_on_validation_ones(built, corpus_run):
+    out, index = built
+    settings, run, dirs = corpus_run
+    record = json.loads((run / "settings.json").read_text())
+    names = {b["role"]: b["name"] for b in index["buildings"]}
+    assert record["data_source"]["train_buildings"] == [names["train"]]
+    assert record["data_source"]["validation_buildings"] == [names["validation"]]
+    targets = json.loads((dirs[0.8] / "targets.json").read_text())
+    assert set(targets["train_cells"]) == {names["train"]} and set(targets["val_cells"]) == {names["validation"]}
+    history = json.loads((dirs[0.8] / "history.json").read_text())
+    assert len(history) == settings.train.epochs and all(np.isfinite(h["val_loss"]) for h in history)
+    assert (dirs[0.8] / "loss.png").is_file()
+    assert RunDir(run).has_trained_priors()
+    again = train_corpus.run(settings, run, out, progress=False)  # resumes: nothing left to train
+    assert json.loads((again[0.8] / "history.json").read_text()) == history
+    with pytest.raises(ValueError, match="trained on other cells"):
+        train_corpus.run(settings, run, out, balance=1.0, progress=False)
+
+
+@pytest.mark.skipif(
+    not ON_CI and not (SHARED / "atc-20121024").is_dir(), reason="../shared/data/atc-20121024 is not here"
+)
+def test_train_corpus_adds_the_real_atc_hours_as_one_more_building(built, tmp_path):
+    out, _ = built
+    settings = dataclasses.replace(app_settings.preset("quick"), resolutions=(1.0,))
+    settings = dataclasses.replace(settings, train=dataclasses.replace(settings.train, epochs=1))
+    dirs = train_corpus.run(settings, tmp_path, out, atc_dir=SHARED / "atc-20121024", progress=False)
+    targets = json.loads((dirs[1.0] / "targets.json").read_text())
+    assert targets["train_cells"][train_corpus.ATC_NAME] > 1000
+    source = json.loads((tmp_path / "settings.json").read_text())["data_source"]
+    assert source["atc"]["hours"] == "9-14" and all(f.endswith("_train.csv") for f in source["atc"]["files"])

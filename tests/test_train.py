@@ -288,3 +288,15 @@ def test_a_damaged_checkpoint_gives_bff_prior_one_line_of_stderr(straight, tmp_p
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("bff prior: ") and "cannot read the checkpoint" in lines[0], lines
     assert not out.exists()
+
+
+def test_weighted_fit_replays_after_a_restart_and_checks_the_weights(data, tmp_path):
+    weights = np.r_[np.full(30, 1.0), np.full(10, 3.0)]
+    whole = train.fit(NET, CONFIG, data, data, tmp_path / "whole", progress=False, weights=weights)
+    train.fit(NET, CONFIG, data, data, tmp_path / "parts", progress=False, weights=weights, stop_after_epochs=1)
+    parts = train.fit(NET, CONFIG, data, data, tmp_path / "parts", progress=False, weights=weights)
+    assert parts.history == whole.history
+    assert leaves_equal(jax.device_get(parts.state), jax.device_get(whole.state))
+    for bad, match in ((np.ones(39), "40 finite"), (np.full(40, -1.0), "non-negative"), (np.zeros(40), "all zero")):
+        with pytest.raises(ValueError, match=match):
+            train.fit(NET, CONFIG, data, data, tmp_path / "bad", progress=False, weights=bad)

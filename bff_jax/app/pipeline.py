@@ -154,7 +154,7 @@ def train_priors(
             val_w, val_t, _ = training_pairs(occupancy, grid, val_counts, scale, w, min_count=m, unknown=unknown)
         except ValueError as err:
             raise ValueError(f"validation tracks: {err}") from None
-        _check_targets(folder, {"min_cell_count": m, "train_cells": len(train_t), "val_cells": len(val_t)})
+        check_targets(folder, {"min_cell_count": m, "train_cells": len(train_t), "val_cells": len(val_t)})
         desc = f"prior {resolution_label(resolution)}/px"
         result = fit(
             settings.net,
@@ -173,7 +173,7 @@ def train_priors(
 TARGETS_FILE = "targets.json"
 
 
-def _check_targets(folder: Path, targets: dict) -> None:
+def check_targets(folder: Path, targets: dict) -> None:
     """Record what a network trains on; refuse to resume one that was trained on other cells."""
     path = folder / TARGETS_FILE
     if path.is_file():

@@ -221,10 +221,10 @@ def train_epoch(
     batch: int,
     put: Callable,
     on_step: Callable[[float], None],
+    weights: np.ndarray | None = None,
 ) -> tuple[TrainState, float]:
-    """One pass over shuffled batches (shuffle key fold_in(seed key, epoch)); returns the state and mean loss."""
-    shuffle_key = jax.random.fold_in(jax.random.fold_in(jax.random.key(config.seed), 1), epoch)
-    order = np.asarray(jax.random.permutation(shuffle_key, windows.shape[0]))
+    """One pass over the batches of `epoch_order`; returns the state and mean loss."""
+    order = epoch_order(config, epoch, windows.shape[0], weights)
     losses = []
     for i in range(windows.shape[0] // batch):
         idx = order[i * batch : (i + 1) * batch]
@@ -232,6 +232,19 @@ def train_epoch(
         losses.append(float(metrics["loss"]))
         on_step(float(np.mean(losses)))
     return state, float(np.mean(losses))
+
+
+def epoch_order(config: TrainConfig, epoch: int, n: int, weights: np.ndarray | None = None) -> np.ndarray:
+    """The pairs one epoch visits, in order (key fold_in(fold_in(seed key, 1), epoch)).
+
+    Without weights a permutation of all n pairs; with (n,) weights, n draws
+    with replacement, pair i with probability weights[i] / sum(weights).
+    """
+    key = jax.random.fold_in(jax.random.fold_in(jax.random.key(config.seed), 1), epoch)
+    if weights is None:
+        return np.asarray(jax.random.permutation(key, n))
+    p = jnp.asarray(weights, jnp.float32)
+    return np.asarray(jax.random.choice(key, n, (n,), replace=True, p=p / p.sum()))
 
 
 def eval_model(predict, variables, windows: np.ndarray, targets: np.ndarray, batch: int) -> float:
@@ -259,6 +272,7 @@ def fit(
     stop_after_epochs: int | None = None,
     desc: str | None = None,
     mesh: Mesh | None = None,
+    weights: np.ndarray | None = None,
 ) -> FitResult:
     """Train for config.epochs, checkpointing every epoch; resumes from the last checkpoint.
 
@@ -273,6 +287,10 @@ def fit(
       mesh: a `bff_jax.parallel.data_mesh()` to train data-parallel over its
         devices (batch_size and eval_batch must divide over them); the
         results equal one device's to float rounding.
+      weights: (n,) non-negative sampling weights of the training pairs: each
+        epoch then draws n pairs with replacement in proportion (e.g.
+        `environments.balanced_weights`, so that big buildings do not
+        dominate); None visits every pair once per epoch.
 
     Each epoch shuffles with fold_in(key, epoch) and drops the last partial
     batch; the result is deterministic given the seed.
@@ -281,6 +299,14 @@ def fit(
     _check_data(windows, targets, net, "train_data")
     val_windows, val_targets = (windows, targets) if val_data is None else (np.asarray(a, np.float32) for a in val_data)
     _check_data(val_windows, val_targets, net, "val_data")
+    if weights is not None:
+        weights = np.asarray(weights, np.float64)
+        if weights.shape != (windows.shape[0],) or not np.all(np.isfinite(weights)) or (weights < 0).any():
+            raise ValueError(
+                f"weights: must be {windows.shape[0]} finite non-negative numbers, got shape {weights.shape}"
+            )
+        if weights.sum() <= 0:
+            raise ValueError("weights: all zero")
     run_dir = Path(run_dir)
     mgr = checkpoints.manager(run_dir / "checkpoints", config.keep_last)
     try:
@@ -301,7 +327,9 @@ def fit(
         )
         for epoch in range(start, end):
             on_step = functools.partial(_show_step, bar, f"{epoch + 1}/{config.epochs}")
-            state, train_loss = train_epoch(step_fn, state, windows, targets, epoch, config, batch, put, on_step)
+            state, train_loss = train_epoch(
+                step_fn, state, windows, targets, epoch, config, batch, put, on_step, weights
+            )
             val = eval_model(
                 lambda v, w: predict(v, put(w)), state.variables, val_windows, val_targets, config.eval_batch
             )

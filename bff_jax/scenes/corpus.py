@@ -33,6 +33,8 @@ ORDER = ("corridors", "hall", "street", "reading_room", "station", "lab")
 MAP_RESOLUTION = 0.05
 PEOPLE_PER_M2 = (0.15, 1.0)  # people per walkable m2 over a building's simulated period
 PEOPLE_RANGE = (150, 1500)  # the demand cap
+MAX_PHASES = 4  # times of day: 1 to 4 parts of the period, each with its own flows
+PHASE_SIGMA = (0.2, 1.2)  # spread (log-normal sigma) of a place's rate and weight between phases
 TARGET_OBSERVATIONS_PER_PERSON = 40  # at 1 Hz: the stated target is this times the people
 
 
@@ -50,13 +52,26 @@ class Draw:
 
 
 def draw_demand(rng: np.random.Generator, plan: FloorPlan, people: int) -> Demand:
-    """A demand for the plan expecting about `people` arrivals (groups count as one arrival)."""
+    """A demand for the plan expecting about `people` arrivals (groups count as one arrival).
+
+    Every behaviour is drawn from a range: arrival rate, how concentrated the
+    flows are, browsing, wandering, standing, queuing, groups, speeds, time
+    gaps, and 1 to `MAX_PHASES` phases whose flows differ (the same number
+    of people in each).
+    """
     rate = float(rng.uniform(0.15, 1.0))
     sources = sorted(plan.entrances)
     spread = float(rng.uniform(0.3, 3.0))  # low: a few main flows; high: everybody everywhere
     shares = rng.dirichlet(np.full(len(sources) + bool(plan.shops), spread))
     exits = rng.dirichlet(np.full(len(sources) + bool(plan.shops), spread))
     browse = {name: float(rng.gamma(0.7)) + 0.05 for name in sorted(plan.browse)}
+    base = {name: float(s) for name, s in zip(sources, shares)} | ({"shops": float(shares[-1])} if plan.shops else {})
+    phases = []
+    sigma = float(rng.uniform(*PHASE_SIGMA))
+    for _ in range(int(rng.integers(1, MAX_PHASES + 1))):
+        factor = {name: float(rng.lognormal(0.0, sigma)) for name in base}
+        scale = sum(base.values()) / sum(base[k] * f for k, f in factor.items())  # the same people per phase
+        phases.append({k: round(f * scale, 4) for k, f in factor.items()})
     return Demand(
         duration_s=round(people / rate, 1),
         entrance_rates={name: rate * float(s) for name, s in zip(sources, shares)},
@@ -76,6 +91,7 @@ def draw_demand(rng: np.random.Generator, plan: FloorPlan, people: int) -> Deman
         speed_mean=float(rng.uniform(1.1, 1.45)),
         speed_sd=float(rng.uniform(0.15, 0.3)),
         time_gap=(0.6, float(rng.uniform(0.9, 1.6))),
+        phases=tuple(phases) if len(phases) > 1 else (),
     )
 
 

@@ -39,13 +39,17 @@ class Demand:
       stand_probability: chance, at each place stopped by, of standing there
         for a time drawn uniformly from `stand_s` seconds.
       queue_probability: chance that a person arriving at an entrance first
-        lines up in one of the plan's queues, whose heads are served one
-        every `service_s` seconds.
+        lines up in one of the plan's queues (unless it is full), whose
+        heads are served one every `service_s` seconds.
       group_probability: chance that an arrival is a group of 2 to
         `max_group` people who share one journey and the slowest speed.
       speed_mean, speed_sd: desired speeds, normal, clipped to `SPEED_RANGE`.
       time_gap: range of the model's time gap per person (s; how closely
         one follows the person ahead); None keeps JuPedSim's 1 s.
+      phases: the period cut into this many equal parts (times of day); in
+        part j each entrance's arrival rate and exit weight are multiplied by
+        phases[j].get(entrance, 1), the shops' by phases[j].get("shops", 1).
+        Empty: the same demand throughout.
     """
 
     duration_s: float
@@ -67,6 +71,17 @@ class Demand:
     speed_mean: float = SPEED_MEAN
     speed_sd: float = SPEED_SD
     time_gap: tuple[float, float] | None = None
+    phases: tuple[dict[str, float], ...] = ()
+
+    def phase_at(self, t: float) -> int:
+        """The part of the period time t falls in (0 without phases)."""
+        if not self.phases:
+            return 0
+        return min(int(t / self.duration_s * len(self.phases)), len(self.phases) - 1)
+
+    def factor(self, phase: int, place: str) -> float:
+        """The multiplier of an entrance's (or, for "shops", the shops') rate and weight in a phase."""
+        return self.phases[phase].get(place, 1.0) if self.phases else 1.0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -93,20 +108,23 @@ def _choose(rng, weights: dict[str, float]):
 def _arrivals(rng, plan: FloorPlan, demand: Demand) -> list[tuple[float, str, str]]:
     """(time, kind, origin) of every arrival, sorted by time."""
     events = []
+    parts = max(1, len(demand.phases))
+    length = demand.duration_s / parts
     for name, rate in demand.entrance_rates.items():
         if name not in plan.entrances:
             raise ValueError(f"demand: unknown entrance {name!r} for plan {plan.name}")
-        n = rng.poisson(rate * demand.duration_s)
-        events += [(t, "entrance", name) for t in rng.uniform(0, demand.duration_s, n)]
+        for j in range(parts):
+            n = rng.poisson(rate * demand.factor(j, name) * length)
+            events += [(t, "entrance", name) for t in rng.uniform(j * length, (j + 1) * length, n)]
     shops = sorted(plan.shops)
     if not shops:
         if demand.shop_rate > 0:
             raise ValueError(f"demand: shop_rate {demand.shop_rate} but plan {plan.name} has no shops")
         return sorted(events)
-    n = rng.poisson(demand.shop_rate * demand.duration_s)
-    events += [
-        (t, "shop", shops[i]) for t, i in zip(rng.uniform(0, demand.duration_s, n), rng.integers(0, len(shops), n))
-    ]
+    for j in range(parts):
+        n = rng.poisson(demand.shop_rate * demand.factor(j, "shops") * length)
+        times = rng.uniform(j * length, (j + 1) * length, n)
+        events += [(t, "shop", shops[i]) for t, i in zip(times, rng.integers(0, len(shops), n))]
     return sorted(events)
 
 
@@ -270,7 +288,13 @@ class _Stands:
 
 def _add_person(sim, jps, rng, plan, kind, origin, exits, waypoints, exit_weights, browse_weights, demand, queues):
     """Add one person, or a group, with a fresh journey; None if the spawn point is taken."""
-    weights = {k: w for k, w in exit_weights.items() if k != origin and k != f"shop:{origin}" and w > 0}
+    phase = demand.phase_at(sim.elapsed_time())
+    weights = {
+        k: w * demand.factor(phase, "shops" if k.startswith("shop:") else k)
+        for k, w in exit_weights.items()
+        if k != origin and k != f"shop:{origin}"
+    }
+    weights = {k: w for k, w in weights.items() if w > 0}
     destination = _choose(rng, weights)
     stages = []
     stands = []
@@ -285,7 +309,11 @@ def _add_person(sim, jps, rng, plan, kind, origin, exits, waypoints, exit_weight
     queued = bool(queues) and kind == "entrance" and demand.queue_probability > 0
     queued = queued and rng.random() < demand.queue_probability
     if queued:
-        stages.insert(0, queues[sorted(queues)[rng.integers(0, len(queues))]])
+        name = sorted(queues)[rng.integers(0, len(queues))]
+        queue = sim.get_stage(queues[name])
+        queued = queue.count_enqueued() + queue.count_targeting() < len(plan.queues[name])  # a full queue: walk on
+        if queued:
+            stages.insert(0, queues[name])
     stages.append(exits[destination])
     size = 1
     if demand.group_probability > 0 and rng.random() < demand.group_probability:

@@ -1,0 +1,112 @@
+"""Training pairs from many environments, and sampling weights that keep big ones from dominating."""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Sequence
+
+import numpy as np
+
+from bff_jax.grid import Grid
+from bff_jax.io.maps import OccupancyMap
+from bff_jax.prior.windows import training_pairs, window_scale
+
+
+@dataclasses.dataclass(frozen=True)
+class Environment:
+    """One building's training material: its map, its floor-field grid and counts on it.
+
+    Attributes:
+      name: for messages and per-environment reports.
+      occupancy: the map the windows come from.
+      grid: the floor field's cells.
+      counts: (rows, cols, k) observations per cell and direction on `grid`.
+    """
+
+    name: str
+    occupancy: OccupancyMap
+    grid: Grid
+    counts: np.ndarray
+
+
+@dataclasses.dataclass(frozen=True)
+class PairSet:
+    """Training pairs of several environments, stacked.
+
+    Attributes:
+      windows: (n, size, size, 1) float32.
+      targets: (n, k) float32 floor-field distributions.
+      group: (n,) int32 index into `names` of each pair's environment.
+      observations: (n,) int32 observations each target rests on.
+      names: the environments, in order.
+    """
+
+    windows: np.ndarray
+    targets: np.ndarray
+    group: np.ndarray
+    observations: np.ndarray
+    names: tuple[str, ...]
+
+    def __len__(self) -> int:
+        return int(self.targets.shape[0])
+
+    def sizes(self) -> dict[str, int]:
+        """Pairs per environment."""
+        counts = np.bincount(self.group, minlength=len(self.names))
+        return dict(zip(self.names, (int(c) for c in counts)))
+
+
+def pair_set(
+    environments: Sequence[Environment],
+    input_resolution: float,
+    size: int = 64,
+    min_count: int = 1,
+    unknown: float = 1.0,
+) -> PairSet:
+    """(window, target) for every cell with at least `min_count` observations of every environment.
+
+    Each environment's windows are cut from its own map at `input_resolution`
+    m/px (a whole multiple of that map's resolution).
+    """
+    if not environments:
+        raise ValueError("environments: none given")
+    names = [e.name for e in environments]
+    if len(set(names)) != len(names):
+        raise ValueError(f"environments: names must differ, got {names}")
+    parts = []
+    for i, env in enumerate(environments):
+        try:
+            scale = window_scale(input_resolution, env.occupancy.resolution)
+            windows, targets, cells = training_pairs(
+                env.occupancy, env.grid, env.counts, scale, size, min_count, unknown
+            )
+        except ValueError as err:
+            raise ValueError(f"environment {env.name!r}: {err}") from None
+        observations = np.asarray(env.counts).sum(-1)[cells[:, 0], cells[:, 1]].astype(np.int32)
+        parts.append((windows, targets, np.full(len(targets), i, np.int32), observations))
+    return PairSet(
+        windows=np.concatenate([p[0] for p in parts]),
+        targets=np.concatenate([p[1] for p in parts]),
+        group=np.concatenate([p[2] for p in parts]),
+        observations=np.concatenate([p[3] for p in parts]),
+        names=tuple(names),
+    )
+
+
+def balanced_weights(group: np.ndarray, power: float = 1.0) -> np.ndarray:
+    """(n,) sampling weights 1 / (pairs of the pair's environment) ** power, summing to n.
+
+    power 0 samples pairs uniformly (big environments dominate in proportion
+    to their size); power 1 gives every environment the same share; between,
+    an environment's share grows as size ** (1 - power).
+    """
+    group = np.asarray(group)
+    if group.ndim != 1 or group.size == 0 or not np.issubdtype(group.dtype, np.integer) or (group < 0).any():
+        raise ValueError(
+            f"group: must be a non-empty 1-D array of environment indices >= 0, got {group.dtype} {group.shape}"
+        )
+    if not 0.0 <= power <= 1.0:
+        raise ValueError(f"power: must lie in [0, 1], got {power}")
+    size = np.bincount(group)[group].astype(np.float64)
+    w = size**-power
+    return w * (group.size / w.sum())
