@@ -12,13 +12,17 @@ import numpy as np
 
 from bff_jax._checks import check_alpha, check_k, check_model, check_points, check_prior, check_sizes_within
 from bff_jax.alpha import empirical_bayes_alpha
+from bff_jax.effective_counts import cumulative_people_per_cell
 from bff_jax.floor_field import count_outside, cumulative_counts, floor_field, transition_counts
 from bff_jax.grid import Grid
 from bff_jax.posterior import dirichlet_posterior_mean, uniform_prior
 
 Missing = Literal["uniform", "skip", "zero"]
 MISSING_POLICIES: tuple[str, ...] = get_args(Missing)
-Alpha = float | Literal["fit"]  # a concentration >= 0, or "fit" for empirical Bayes at every n
+# A concentration >= 0; "fit" for empirical Bayes on the counts at every n; "fit-people" for empirical Bayes on the
+# effective counts (each person once per cell, `bff_jax.effective_counts`), whose posterior weighs the data by people.
+Alpha = float | Literal["fit", "fit-people"]
+FITTED_ALPHAS = ("fit", "fit-people")
 FF = "FF"
 UNIFORM = "BFF(uniform)"
 
@@ -212,6 +216,7 @@ def likelihood_curves(
     alpha: Alpha = 5.0,
     missing: Missing = "uniform",
     k: int = 8,
+    fit_person_id=None,
 ) -> Curves:
     """The paper's curves: models from the first n observations of `fit`, scored on `evaluation`.
 
@@ -228,15 +233,26 @@ def likelihood_curves(
       priors: name -> (rows, cols, k) or (k,) prior.
       alpha: Dirichlet concentration (>= 0), or "fit" for the empirical-Bayes
         alpha of each prior at each n (`bff_jax.alpha.fit_alpha` on
-        the first n observations), reported in `Curves.alphas`.
+        the first n observations), reported in `Curves.alphas`; or
+        "fit-people": the same on effective counts, each person once per
+        cell, with the posterior (q_eff + alpha prior) / (P + alpha) (P the
+        people seen in the cell; needs `fit_person_id`).
       missing: policy for observations with no model ("uniform", "skip", "zero").
       k: direction bins.
+      fit_person_id: (n,) person ids of `fit` (for alpha="fit-people").
     """
     k = check_k(k)
     fx, fy, fa = check_points(*fit)
     ex, ey, ea = check_points(*evaluation)
     sizes = np.asarray(sizes)
     check_sizes_within(sizes, np.size(fx))
+    cum_people = None
+    if alpha == "fit-people":
+        if fit_person_id is None or np.shape(fit_person_id) != np.shape(fx):
+            raise ValueError(
+                f'alpha="fit-people" needs fit_person_id of shape {np.shape(fx)}, one id per fit observation'
+            )
+        cum_people = cumulative_people_per_cell(grid, fit_person_id, fx, fy, sizes)
     return curves_from_counts(
         cumulative_counts(grid, fx, fy, fa, sizes, k),
         transition_counts(grid, ex, ey, ea, k),
@@ -248,6 +264,7 @@ def likelihood_curves(
         priors,
         alpha,
         missing,
+        cum_people,
     )
 
 
@@ -262,6 +279,7 @@ def curves_from_counts(
     priors: Mapping[str, object] | None = None,
     alpha: Alpha = 5.0,
     missing: Missing = "uniform",
+    cum_people=None,
 ) -> Curves:
     """`likelihood_curves` from counts already made (e.g. streamed from a file).
 
@@ -271,9 +289,11 @@ def curves_from_counts(
       sizes: (T,) the n_t.
       n_eval: evaluation observations, those off the grid included.
       n_fit, n_fit_outside: fit observations, and those off the grid.
+      cum_people: (T, rows, cols) people seen per cell among the first n_t
+        (`effective_counts.cumulative_people_per_cell`); alpha="fit-people" needs it.
     """
     _check_missing(missing)
-    if alpha != "fit":
+    if alpha not in FITTED_ALPHAS:
         check_alpha(alpha)
     if n_eval == 0:
         raise ValueError("likelihood_curves: the evaluation set has no observations")
@@ -281,6 +301,14 @@ def curves_from_counts(
     e = jnp.asarray(eval_counts)
     k = e.shape[-1]
     dtype = jnp.result_type(float)
+    if alpha == "fit-people":
+        if cum_people is None or np.shape(cum_people) != q.shape[:-1]:
+            raise ValueError(
+                f'alpha="fit-people": cum_people must have shape {q.shape[:-1]}, got {np.shape(cum_people)}'
+            )
+        # The floor field q / N is unchanged and a cell weighs its people: q_eff = q P / N.
+        n = q.sum(-1, keepdims=True).astype(dtype)
+        q = q.astype(dtype) * jnp.where(n > 0, jnp.asarray(cum_people, dtype)[..., None] / jnp.maximum(n, 1), 0.0)
     rows = [uniform_prior(k, grid.shape)]
     names = [UNIFORM]
     for name, prior in (priors or {}).items():
@@ -297,7 +325,7 @@ def curves_from_counts(
         names.append(f"BFF({name})")
     n_eval_outside = n_eval - int(e.sum())
     stacked = jnp.stack(rows)
-    if alpha == "fit":
+    if alpha in FITTED_ALPHAS:
         # Empirical Bayes on the first n observations, per prior and n (n = 0 gives the prior anyway).
         alphas = jax.vmap(lambda p: jax.vmap(lambda c: empirical_bayes_alpha(p, c))(q.astype(dtype)))(stacked)
     else:
@@ -310,7 +338,7 @@ def curves_from_counts(
         n=np.asarray(sizes).astype(np.int64),
         values=values,
         upper_bound=_combine(upper, n_eval_outside, n_eval, missing, k),
-        alpha=alpha if alpha == "fit" else float(alpha),
+        alpha=alpha if alpha in FITTED_ALPHAS else float(alpha),
         missing=missing,
         n_eval=n_eval,
         n_eval_outside=n_eval_outside,

@@ -92,6 +92,8 @@ def stream_curves(
     k: int = 8,
 ) -> tuple[Curves, StreamedCounts]:
     """The paper's curves (models from the first n observations, scored on all) in one pass over a stream."""
+    if alpha == "fit-people":
+        raise ValueError('stream_curves: alpha="fit-people" needs person ids; use likelihood_curves(fit_person_id=...)')
     counts = stream_counts(chunks, grid, sizes, k)
     if counts.n_observations == 0:
         raise ValueError("stream_curves: the stream holds no observations")

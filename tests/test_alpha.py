@@ -3,7 +3,7 @@ from math import lgamma
 import numpy as np
 import pytest
 
-from bff_jax import Grid, likelihood_curves, transition_counts
+from bff_jax import Grid, likelihood_curves, posterior, transition_counts
 from bff_jax.alpha import (
     dirichlet_multinomial_log_marginal,
     entropy_feature,
@@ -11,6 +11,7 @@ from bff_jax.alpha import (
     fit_alpha_heldout,
     fit_alpha_per_cell,
 )
+from bff_jax.effective_counts import counts_by_person, effective_counts
 
 
 def sample(rng, prior, alpha, n_per_cell):
@@ -116,3 +117,31 @@ def test_fits_name_mismatched_shapes():
     for fit in (fit_alpha, fit_alpha_per_cell, lambda p, c: fit_alpha_heldout(p, c, c)):
         with pytest.raises(ValueError, match=r"prior of shape \(4, 5, 8\) does not fit counts of shape \(5, 4, 8\)"):
             fit(prior, counts)
+
+
+def test_fit_people_curves_match_a_loop_over_effective_counts(rng):
+    grid = Grid((0.0, 0.0), 1.0, (3, 4))
+    n = 1500
+    pid = np.repeat(np.arange(n // 5), 5)  # five sightings per person, close together
+    x = np.repeat(rng.uniform(0, 4, n // 5), 5) + rng.normal(0, 0.2, n)
+    y = np.repeat(rng.uniform(0, 3, n // 5), 5) + rng.normal(0, 0.2, n)
+    a = np.repeat(rng.normal(0.0, 0.8, n // 5), 5)
+    p = np.random.default_rng(4).dirichlet(np.ones(8), grid.shape)
+    sizes = [0, 40, 400, 1500]
+    curves = likelihood_curves(grid, (x, y, a), (x, y, a), sizes, {"p": p}, alpha="fit-people", fit_person_id=pid)
+    plain = likelihood_curves(grid, (x, y, a), (x, y, a), sizes, {"p": p}, alpha="fit")
+    np.testing.assert_allclose(curves.values["FF"], plain.values["FF"], rtol=1e-6)
+    assert curves.alpha == "fit-people"
+    e = transition_counts(grid, x, y, a)
+    for t, m in enumerate(sizes[1:], start=1):
+        q, people = counts_by_person(grid, pid[:m], x[:m], y[:m], a[:m])
+        q_eff = effective_counts(q, people)
+        alpha = fit_alpha(p, q_eff)
+        assert curves.alphas["BFF(p)"][t] == pytest.approx(alpha, rel=2e-3)  # float32 q_eff against float64
+        model = posterior(p, q_eff, curves.alphas["BFF(p)"][t])
+        inside = int(np.asarray(e).sum())
+        expected = (float(np.sum(np.asarray(e) * np.asarray(model))) + (n - inside) / 8) / n
+        assert curves.values["BFF(p)"][t] == pytest.approx(expected, rel=1e-5)
+    assert curves.alphas["BFF(p)"][2] > plain.alphas["BFF(p)"][2]  # repeats no longer read as agreement
+    with pytest.raises(ValueError, match="fit_person_id"):
+        likelihood_curves(grid, (x, y, a), (x, y, a), sizes, {"p": p}, alpha="fit-people")

@@ -16,15 +16,16 @@ from bff_jax.app import plots
 from bff_jax.app.rundir import RunDir
 from bff_jax.app.settings import Settings
 from bff_jax.app.tables import markdown_table
-from bff_jax.dirichlet import DirichletMap
+from bff_jax.effective_counts import effective_counts, people_per_cell
 from bff_jax.floor_field import floor_field, transition_counts
 from bff_jax.grid import Grid
 from bff_jax.io import datasets
 from bff_jax.io.ewap import Scene, moving
 from bff_jax.io.maps import OccupancyMap
 from bff_jax.io.tracks import Tracks
-from bff_jax.likelihood import FF, UNIFORM, Curves, likelihood_curves, sample_sizes
+from bff_jax.likelihood import FF, FITTED_ALPHAS, UNIFORM, Curves, likelihood_curves, sample_sizes
 from bff_jax.parallel import data_mesh
+from bff_jax.posterior import posterior
 from bff_jax.prior.nets import NetConfig
 from bff_jax.prior.prior_maps import PriorMap, prior_map_from_checkpoint
 from bff_jax.prior.train import fit
@@ -245,6 +246,7 @@ def evaluate(env: Environment, priors: Mapping[str, Prior], settings: Settings) 
         alpha=settings.alpha,
         missing=settings.missing,
         k=settings.net.k,
+        fit_person_id=env.fit.person_id if settings.alpha == "fit-people" else None,
     )
 
 
@@ -338,11 +340,16 @@ def fig4(env: Environment, label: str, prior: Prior, settings: Settings, path: P
     k = settings.net.k
     counts_n = counts_of(env.grid, env.fit[:n], k)
     gold = floor_field(counts_of(env.grid, env.evaluation, k))
-    # With alpha = "fit", the empirical-Bayes alpha of these n observations, as the curves use at this n.
-    alpha = settings.alpha if settings.alpha != "fit" else fit_alpha(prior.prior, counts_n) if counts_n.any() else 1.0
+    # With a fitted alpha, the empirical-Bayes alpha of these n observations, as the curves use at this n.
+    data = counts_n
+    if settings.alpha == "fit-people":
+        people = people_per_cell(env.grid, env.fit.person_id[:n], env.fit.x[:n], env.fit.y[:n])
+        data = effective_counts(counts_n, people)
+    alpha = settings.alpha if settings.alpha not in FITTED_ALPHAS else fit_alpha(prior.prior, data) if n else 1.0
+    bff = posterior(prior.prior, data, alpha)
     panels = {
         f"prior ({label}/px)": prior.prior,
-        f"BFF, n = {n:,}, alpha {alpha:.3g}": DirichletMap.create(prior.prior, alpha).update(counts_n).mean(),
+        f"BFF, n = {n:,}, alpha {alpha:.3g}": bff,
         f"FF, n = {n:,}": floor_field(counts_n),
         "gold standard (FF of all data)": gold,
     }

@@ -11,7 +11,7 @@ import jax
 
 from bff_jax.app import config
 from bff_jax.io.tracks import DEFAULT_MIN_SPEED
-from bff_jax.likelihood import MISSING_POLICIES, Alpha, Missing
+from bff_jax.likelihood import FITTED_ALPHAS, MISSING_POLICIES, Alpha, Missing
 from bff_jax.prior.nets import NetConfig, tiny_config
 from bff_jax.prior.train import TrainConfig
 
@@ -33,7 +33,8 @@ class Settings:
       net: network settings.
       train: optimisation settings.
       resolutions: network input resolutions in m/px, one prior each.
-      alpha: Dirichlet concentration (>= 0), or "fit" for empirical Bayes at every n.
+      alpha: Dirichlet concentration (>= 0), "fit" for empirical Bayes at every n, or
+        "fit-people" for empirical Bayes on effective counts (each person once per cell).
       chunk: observations per curve step.
       max_n: the largest n of the curves (the whole dataset is added as the
         last point when it is smaller).
@@ -78,8 +79,11 @@ class Settings:
             raise ValueError(f"resolutions: need at least one positive resolution in m/px, got {self.resolutions}")
         if len(set(self.resolutions)) != len(self.resolutions):
             raise ValueError(f"resolutions: each may appear once, got {self.resolutions}")
-        if self.alpha != "fit" and not (_is_number(self.alpha) and math.isfinite(self.alpha) and self.alpha >= 0):
-            raise ValueError(f"alpha: must be a number >= 0 or 'fit', got {self.alpha!r}")
+        a = self.alpha
+        if a not in FITTED_ALPHAS and not (
+            isinstance(a, (int, float)) and _is_number(a) and math.isfinite(a) and a >= 0
+        ):
+            raise ValueError(f"alpha: must be a number >= 0, 'fit' or 'fit-people', got {self.alpha!r}")
         if not (_is_number(self.min_speed) and math.isfinite(self.min_speed) and self.min_speed >= 0):
             raise ValueError(f"min_speed: must be a number of m/s >= 0 (0 keeps every row), got {self.min_speed!r}")
         for name in ("chunk", "max_n", "fig4_n", "min_cell_count"):
