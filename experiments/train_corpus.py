@@ -1,7 +1,7 @@
 """Train the BFF priors on many buildings: a corpus of procedural buildings, plus the real ATC training hours.
 
 python -m experiments.train_corpus [--corpus runs/corpus] [--atc ../shared/data/atc-20121024]
-       [--balance 0.5] [--preset paper|cpu|quick] [--out runs/train_corpus] [...]
+       [--balance 0.5] [--cell-weight none|sqrt|log] [--preset paper|cpu|quick] [--out runs/train_corpus] [...]
 
 --corpus is a folder made by `python -m experiments.make_corpus`; --atc
 adds the real ATC hours 9-14 (their _train files) as one more building.
@@ -17,6 +17,7 @@ from pathlib import Path
 
 from bff_jax.app import make_corpus, train_corpus
 from bff_jax.app import settings as app_settings
+from bff_jax.prior.environments import CELL_WEIGHTS
 
 
 def main(argv=None):
@@ -25,6 +26,9 @@ def main(argv=None):
     parser.add_argument("--corpus", type=Path, default=make_corpus.DEFAULT_OUT, help="a corpus folder")
     parser.add_argument("--atc", type=Path, help="the real ATC folder (hourly layout) to add its hours 9-14")
     parser.add_argument("--balance", type=float, default=train_corpus.DEFAULT_BALANCE, help="sampler power, 0..1")
+    parser.add_argument(
+        "--cell-weight", choices=CELL_WEIGHTS, default="none", help="weigh cells by their observations too"
+    )
     args, settings, why = app_settings.parse(parser, argv)
     if args.data_dir is not None:
         parser.error("--data-dir is not used by train_corpus: give the corpus with --corpus")
@@ -36,6 +40,7 @@ def main(argv=None):
             args.corpus,
             args.atc,
             args.balance,
+            args.cell_weight,
             progress=not args.no_progress,
         )
     except ValueError as err:

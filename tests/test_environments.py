@@ -5,7 +5,7 @@ import pytest
 
 from bff_jax import Grid, OccupancyMap
 from bff_jax.prior import train
-from bff_jax.prior.environments import Environment, balanced_weights, pair_set
+from bff_jax.prior.environments import Environment, balanced_weights, observation_weights, pair_set
 from bff_jax.prior.windows import training_pairs, window_scale
 
 
@@ -83,3 +83,19 @@ def test_weighted_epochs_draw_in_proportion_and_replay():
     assert not np.array_equal(train.epoch_order(config, 4, group.size, w), train.epoch_order(config, 5, group.size, w))
     plain = train.epoch_order(config, 4, group.size)
     np.testing.assert_array_equal(np.sort(plain), np.arange(group.size))
+
+
+@pytest.mark.parametrize("kind", ["none", "sqrt", "log"])
+def test_observation_weights_keep_each_environments_share(kind):
+    group = np.array([0, 0, 0, 1, 1])
+    obs = np.array([1, 4, 16, 9, 0])
+    w = observation_weights(obs, group, kind)
+    f = {"none": np.ones(5), "sqrt": np.sqrt(obs), "log": np.log1p(obs)}[kind]
+    for g in (0, 1):
+        sel = group == g
+        np.testing.assert_allclose(w[sel], f[sel] / f[sel].mean())
+        assert w[sel].sum() == pytest.approx(sel.sum())
+    with pytest.raises(ValueError, match="cell weight"):
+        observation_weights(obs, group, "square")
+    with pytest.raises(ValueError, match="observations"):
+        observation_weights(obs[:3], group)

@@ -300,3 +300,25 @@ def test_weighted_fit_replays_after_a_restart_and_checks_the_weights(data, tmp_p
     for bad, match in ((np.ones(39), "40 finite"), (np.full(40, -1.0), "non-negative"), (np.zeros(40), "all zero")):
         with pytest.raises(ValueError, match=match):
             train.fit(NET, CONFIG, data, data, tmp_path / "bad", progress=False, weights=bad)
+
+
+def test_centre_losses_match_loops():
+    rng = np.random.default_rng(5)
+    probs = rng.dirichlet(np.ones(8), 6).astype(np.float32)
+    targets = rng.dirichlet(np.full(8, 0.3), 6).astype(np.float32)
+    targets[0] = np.eye(8)[2]  # a target with zeros: 0 log 0 = 0
+    mse = np.mean([np.mean((p - t) ** 2) for p, t in zip(probs, targets)])
+    kl = np.mean([sum(ti * np.log(ti / pi) for ti, pi in zip(t, p) if ti > 0) for p, t in zip(probs, targets)])
+    assert float(train.centre_loss(probs, targets, "mse")) == pytest.approx(mse, rel=1e-5)
+    assert float(train.centre_loss(probs, targets, "kl")) == pytest.approx(kl, rel=1e-5)
+    assert float(train.centre_loss(targets, targets, "kl")) == pytest.approx(0.0, abs=1e-6)
+    with pytest.raises(ValueError, match="loss must be one of"):
+        train.TrainConfig(loss="l1")
+
+
+def test_kl_training_learns_and_a_run_does_not_resume_under_another_loss(data, straight, tmp_path):
+    kl = dataclasses.replace(CONFIG, loss="kl", epochs=2)
+    result = train.fit(NET, kl, data, data, tmp_path, progress=False)
+    assert all(np.isfinite(h["train_loss"]) for h in result.history)
+    with pytest.raises(ValueError, match="loss='kl' vs 'mse'"):
+        train.fit(NET, dataclasses.replace(CONFIG, epochs=3), data, data, tmp_path, progress=False)

@@ -17,7 +17,13 @@ from bff_jax.app.rundir import RunDir
 from bff_jax.app.settings import Settings
 from bff_jax.io import atc_hourly, corpus, datasets
 from bff_jax.parallel import data_mesh
-from bff_jax.prior.environments import Environment, balanced_weights, pair_set
+from bff_jax.prior.environments import (
+    CELL_WEIGHTS,
+    Environment,
+    balanced_weights,
+    observation_weights,
+    pair_set,
+)
 from bff_jax.prior.train import fit
 
 DEFAULT_OUT = Path("runs/train_corpus")
@@ -55,9 +61,19 @@ def run(
     corpus_dir: str | Path,
     atc_dir: str | Path | None = None,
     balance: float = DEFAULT_BALANCE,
+    cell_weight: str = "none",
     progress: bool = True,
 ) -> dict[float, Path]:
-    """Train one network per resolution under `workdir`/priors/ (resuming from checkpoints); returns their folders."""
+    """Train one network per resolution under `workdir`/priors/ (resuming from checkpoints); returns their folders.
+
+    Args:
+      balance: the sampler's power (`environments.balanced_weights`).
+      cell_weight: also weigh cells by their observations ("none", "sqrt", "log"; `observation_weights`).
+    """
+    if cell_weight not in CELL_WEIGHTS:
+        raise ValueError(f"cell_weight: must be one of {', '.join(CELL_WEIGHTS)}, got {cell_weight!r}")
+    if not 0.0 <= balance <= 1.0:
+        raise ValueError(f"balance: must lie in [0, 1], got {balance}")
     train_envs = corpus_environments(corpus_dir, "train")
     val_envs = corpus_environments(corpus_dir, "validation")
     source: dict = {
@@ -67,6 +83,7 @@ def run(
         "train_buildings": [e.name for e in train_envs],
         "validation_buildings": [e.name for e in val_envs],
         "balance": balance,
+        "cell_weight": cell_weight,
     }
     if atc_dir is not None:
         atc, source["atc"] = atc_environment(atc_dir, settings)
@@ -79,7 +96,13 @@ def run(
     for resolution, folder in dirs.items():
         train = pair_set(train_envs, resolution, w, min_count=m)
         val = pair_set(val_envs, resolution, w, min_count=m)
-        targets = {"min_cell_count": m, "train_cells": train.sizes(), "val_cells": val.sizes(), "balance": balance}
+        targets = {
+            "min_cell_count": m,
+            "train_cells": train.sizes(),
+            "val_cells": val.sizes(),
+            "balance": balance,
+            "cell_weight": cell_weight,
+        }
         try:
             pipeline.check_targets(folder, targets)
         except ValueError as err:
@@ -93,7 +116,8 @@ def run(
             progress=progress,
             desc=f"corpus prior {pipeline.resolution_label(resolution)}/px",
             mesh=mesh,
-            weights=balanced_weights(train.group, balance),
+            weights=balanced_weights(train.group, balance)
+            * observation_weights(train.observations, train.group, cell_weight),
         )
         written.append(plots.save_figure(plots.loss_figure(result.history), folder / "loss.png"))
     print(

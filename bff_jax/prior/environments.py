@@ -110,3 +110,26 @@ def balanced_weights(group: np.ndarray, power: float = 1.0) -> np.ndarray:
     size = np.bincount(group)[group].astype(np.float64)
     w = size**-power
     return w * (group.size / w.sum())
+
+
+CELL_WEIGHTS = ("none", "sqrt", "log")
+
+
+def observation_weights(observations: np.ndarray, group: np.ndarray, kind: str = "none") -> np.ndarray:
+    """(n,) factors that weigh cells by the observations their target rests on, within each environment.
+
+    "sqrt" weighs a cell by sqrt(N), "log" by log(1 + N), "none" equally;
+    each environment's factors average 1, so the balance between
+    environments (`balanced_weights`) is kept. Multiply the two.
+    """
+    if kind not in CELL_WEIGHTS:
+        raise ValueError(f"cell weight: must be one of {', '.join(CELL_WEIGHTS)}, got {kind!r}")
+    observations = np.asarray(observations, np.float64)
+    group = np.asarray(group)
+    if observations.shape != group.shape or (observations < 0).any():
+        raise ValueError(f"observations: must be >= 0 with the shape of group {group.shape}, got {observations.shape}")
+    if kind == "none":
+        return np.ones_like(observations)
+    f = np.sqrt(observations) if kind == "sqrt" else np.log1p(observations)
+    mean = np.bincount(group, f) / np.maximum(np.bincount(group), 1)
+    return f / np.where(mean[group] > 0, mean[group], 1.0)

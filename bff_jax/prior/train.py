@@ -9,13 +9,14 @@ import io
 import json
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal, get_args
 
 import flax
 import jax
 import jax.numpy as jnp
 import numpy as np
 import optax
+from jax.scipy.special import xlogy
 from tqdm.auto import tqdm
 
 from bff_jax._files import atomic_path
@@ -24,6 +25,17 @@ from bff_jax.prior import checkpoints
 from bff_jax.prior.augment import augment
 from bff_jax.prior.inference import batched, jitted_predict
 from bff_jax.prior.nets import FCDenseNet, NetConfig, centre_output, init_variables
+
+Loss = Literal["mse", "kl"]
+LOSSES: tuple[str, ...] = get_args(Loss)
+KL_FLOOR = 1e-7  # predicted probabilities are floored here inside the KL's log
+
+
+def centre_loss(probs, targets, kind: str):
+    """Mean over the batch of the per-window loss of priors (B, k) against targets (B, k)."""
+    if kind == "kl":
+        return jnp.mean(jnp.sum(xlogy(targets, targets) - xlogy(targets, jnp.maximum(probs, KL_FLOOR)), -1))
+    return jnp.mean((probs - targets) ** 2)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -41,6 +53,9 @@ class TrainConfig:
       centre_only: train through the cropped up path (`FCDenseNet(centre_only=True)`);
         the loss and gradients are those of the centre pixel as before, but
         batch statistics come from the cropped regions instead of whole windows.
+      loss: "mse" (the paper's: mean squared error of the centre prior
+        against the floor-field target) or "kl" (KL(target || prior), the
+        cross-entropy up to a constant). Validation is MSE either way.
     """
 
     epochs: int = 120
@@ -51,6 +66,7 @@ class TrainConfig:
     eval_batch: int = 256
     keep_last: int = 3
     centre_only: bool = False
+    loss: Loss = "mse"
 
     def __post_init__(self):
         for name in ("epochs", "batch_size", "eval_batch", "keep_last", "seed"):
@@ -59,6 +75,8 @@ class TrainConfig:
                 raise ValueError(f"TrainConfig: {name} must be an integer, got {value!r}")
         if min(self.epochs, self.batch_size, self.eval_batch, self.keep_last) < 1:
             raise ValueError("TrainConfig: epochs, batch_size, eval_batch and keep_last must be positive")
+        if self.loss not in LOSSES:
+            raise ValueError(f"TrainConfig: loss must be one of {LOSSES}, got {self.loss!r}")
         if not (isinstance(self.learning_rate, (int, float)) and self.learning_rate > 0):
             raise ValueError(f"TrainConfig: learning_rate must be a positive number, got {self.learning_rate!r}")
 
@@ -133,8 +151,7 @@ def make_train_step(net: NetConfig, config: TrainConfig):
             )
             if not config.centre_only:
                 probs = centre_output(probs, net)
-            loss = jnp.mean((probs - targets) ** 2)
-            return loss, updates["batch_stats"]
+            return centre_loss(probs, targets, config.loss), updates["batch_stats"]
 
         (loss, batch_stats), grads = jax.value_and_grad(loss_fn, has_aux=True)(state.params)
         updates, opt_state = tx.update(grads, state.opt_state, state.params)
@@ -175,7 +192,7 @@ class FitResult:
 
 
 # Training settings that change what a run computes; the others (epochs, eval_batch, keep_last) may differ on resume.
-RESUME_FIELDS = ("batch_size", "learning_rate", "seed", "augment", "centre_only")
+RESUME_FIELDS = ("batch_size", "learning_rate", "seed", "augment", "centre_only", "loss")
 
 
 def restore_or_init(
