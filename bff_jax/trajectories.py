@@ -110,3 +110,22 @@ def people_seen(person_id, sizes) -> np.ndarray:
     _, index = np.unique(person_id, return_index=True)
     first[index + 1] = 1
     return np.cumsum(first)[sizes]
+
+
+def by_person_order(person_id, time) -> np.ndarray:
+    """Indices putting observations person after person, in order of first appearance, each in time order (stable).
+
+    "First appearance" is the first row of a person in the given order.
+    """
+    person_id = np.asarray(person_id)
+    _, first, inverse = np.unique(person_id, return_index=True, return_inverse=True)
+    return np.lexsort((np.asarray(time), first[inverse.ravel()]))
+
+
+def trajectory_ends(person_id) -> np.ndarray:
+    """(P,) int64: for observations already person after person, the number of observations up to each person's end."""
+    person_id = np.asarray(person_id)
+    if person_id.size == 0:
+        return np.zeros(0, np.int64)
+    change = np.flatnonzero(person_id[1:] != person_id[:-1]) + 1
+    return np.append(change, person_id.size).astype(np.int64)

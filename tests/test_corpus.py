@@ -17,13 +17,14 @@ else:
 
 from shapely.geometry import box
 
-from bff_jax import transition_counts
-from bff_jax.app import make_corpus, train_corpus
+from bff_jax import average_likelihood, floor_field, transition_counts
+from bff_jax.app import make_corpus, train_corpus, transfer_table
 from bff_jax.app import settings as app_settings
 from bff_jax.app.rundir import RunDir
 from bff_jax.io import corpus as layout
 from bff_jax.realism import resample
 from bff_jax.scenes import corpus, crowd, plans
+from bff_jax.trajectories import trajectory_ends
 
 pytestmark = pytest.mark.slow
 
@@ -208,3 +209,37 @@ def test_train_corpus_adds_the_real_atc_hours_as_one_more_building(built, tmp_pa
     assert targets["train_cells"][train_corpus.ATC_NAME] > 1000
     source = json.loads((tmp_path / "settings.json").read_text())["data_source"]
     assert source["atc"]["hours"] == "9-14" and all(f.endswith("_train.csv") for f in source["atc"]["files"])
+
+
+def test_transfer_table_scores_rows_on_unseen_buildings(built, corpus_run, tmp_path):
+    out, index = built
+    _, run, _ = corpus_run
+    record = transfer_table.run(tmp_path, {"corpus": [str(run), str(run)]}, None, out, progress=False)
+    test_name = next(b["name"] for b in index["buildings"] if b["role"] == "test")
+    assert record["scenes"] == ["sim library", test_name]
+    assert list(record["rows"]) == ["uniform", "corpus"]
+    uniform = record["rows"]["uniform"]["scores"]["sim library"][0]
+    assert uniform["percent0"] == pytest.approx(0.0, abs=1e-9) and uniform["L0"] == pytest.approx(0.125)
+    runs = record["rows"]["corpus"]["runs"]
+    assert [r["resolution"] for r in runs] == [0.8, 0.8] and not runs[0]["saw_atc"]
+    a, b = record["rows"]["corpus"]["scores"][test_name]
+    assert a == b  # the same run twice: no spread
+    # FF's mean over the first 50 trajectories, from scratch
+    scene = next(s for s in transfer_table.scenes(None, out, app_settings.preset("cpu")) if s.name == test_name)
+    t = scene.env.fit
+    ends = trajectory_ends(t.person_id)[: transfer_table.TRAJECTORIES]
+    ff = [
+        average_likelihood(
+            floor_field(transition_counts(scene.env.grid, t.x[:n], t.y[:n], t.motion_angle[:n])),
+            scene.env.grid,
+            t.x,
+            t.y,
+            t.motion_angle,
+        )
+        for n in ends
+    ]
+    assert a["mean_L_50_ff"] == pytest.approx(np.mean(ff), rel=1e-5)
+    text = (tmp_path / "table_transfer.md").read_text()
+    assert f"| {test_name} | corpus |" in text and "(" in text
+    with pytest.raises(ValueError, match="holds no trained priors"):
+        transfer_table.run(tmp_path, {"empty": [str(tmp_path)]}, None, None, progress=False)

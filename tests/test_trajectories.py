@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from bff_jax import motion_angles_from_positions, speeds_from_positions
-from bff_jax.trajectories import median_interval
+from bff_jax.trajectories import by_person_order, median_interval, trajectory_ends
 
 
 def test_motion_angles_from_positions():
@@ -64,3 +64,22 @@ def test_median_interval():
 def test_bad_shapes():
     with pytest.raises(ValueError, match="equal length"):
         motion_angles_from_positions(np.zeros(3), np.zeros(3), np.zeros(2), np.zeros(3))
+
+
+def test_by_person_order_and_trajectory_ends_match_loops():
+    rng = np.random.default_rng(8)
+    pid = rng.integers(0, 9, 80)
+    time = rng.permutation(80).astype(float)
+    order = by_person_order(pid, time)
+    first_seen = []
+    for p in pid:
+        if p not in first_seen:
+            first_seen.append(p)
+    expected = [i for p in first_seen for i in sorted(np.flatnonzero(pid == p), key=lambda i: time[i])]
+    np.testing.assert_array_equal(order, expected)
+    sorted_pid = pid[order]
+    ends = trajectory_ends(sorted_pid)
+    assert ends.dtype == np.int64 and ends[-1] == 80 and len(ends) == len(first_seen)
+    for e in ends[:-1]:
+        assert sorted_pid[e] != sorted_pid[e - 1]
+    assert trajectory_ends(np.zeros(0)).size == 0

@@ -15,10 +15,9 @@ import dataclasses
 import re
 from pathlib import Path
 
-import numpy as np
-
 from bff_jax.io.maps import OccupancyMap, read_ros_map
 from bff_jax.io.tracks import DEFAULT_MIN_SPEED, Tracks, read_headerless_csv
+from bff_jax.trajectories import by_person_order
 
 PARTS = ("train", "test")
 MAP_FILE = "localization_grid.yaml"
@@ -100,12 +99,6 @@ class HourlyTracks:
     missing: tuple[str, ...]
 
 
-def _by_person(tracks: Tracks) -> Tracks:
-    """Person after person in order of first appearance, each in time order (stable)."""
-    _, first, inverse = np.unique(tracks.person_id, return_index=True, return_inverse=True)
-    return tracks[np.lexsort((tracks.time, first[inverse]))]
-
-
 def load_hours(
     data_dir: str | Path,
     hours,
@@ -136,7 +129,8 @@ def load_hours(
             f"{Path(data_dir) / 'hourly'}: no file for hours {format_hours(hours)} ({'/'.join(parts)}); "
             f"it holds {'/'.join(parts)} files for hours {held}"
         )
-    return HourlyTracks(_by_person(Tracks.concatenate(chunks)), tuple(used), tuple(missing))
+    tracks = Tracks.concatenate(chunks)
+    return HourlyTracks(tracks[by_person_order(tracks.person_id, tracks.time)], tuple(used), tuple(missing))
 
 
 def parse_hours_of(hours) -> tuple[int, ...]:

@@ -1,0 +1,171 @@
+"""One transfer table on buildings no network saw: prior sets against uniform and FF, at n = 0 and over 50 trajectories.
+
+Scenes: the simulated library, the real THÖR3 room, the ETH scenes eth and
+hotel, the real ATC afternoon hours (for sets that never saw ATC) and the
+corpus' test buildings. Each scene's tracks are taken person after person
+(whole trajectories, in order of first appearance); the models after each of
+the first 50 trajectories use alpha fitted on effective counts
+("fit-people"). A set's resolution is the one with the lowest validation loss
+in its own run, so no test scene chooses anything. Trained rows with several
+runs (seeds) give the mean and the spread (min .. max).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from collections.abc import Mapping
+from pathlib import Path
+
+import numpy as np
+
+from bff_jax._files import atomic_path
+from bff_jax.app import pipeline, score_priors
+from bff_jax.app.rundir import RunDir, run_dir
+from bff_jax.app.settings import preset
+from bff_jax.io import atc_hourly, corpus, datasets
+from bff_jax.likelihood import FF, UNIFORM, Alpha, likelihood_curves, percent_of_range
+from bff_jax.trajectories import by_person_order, trajectory_ends
+
+DEFAULT_OUT = Path("runs/transfer_table")
+TRAJECTORIES = 50
+ALPHA: Alpha = "fit-people"
+ATC_SCENE = "ATC 15-20 h"
+DEFAULT_ROWS = {"sim-mall": ["pretrained:sim-mall"], "atc-real": ["pretrained:atc-real"]}
+
+
+@dataclasses.dataclass(frozen=True)
+class Scene:
+    name: str
+    env: pipeline.Environment
+    unknown: float
+
+
+def scenes(shared: Path | None, corpus_dir: Path | None, settings) -> list[Scene]:
+    """The scenes that are there: the embedded library always, real ones from `shared`, corpus test buildings."""
+    out = [Scene("sim library", pipeline.load_kth(datasets.default_data_dir(), settings), 1.0)]
+    if shared is not None:
+        if (shared / score_priors.THOR_DIR).is_dir() and (shared / score_priors.EWAP_DIR).is_dir():
+            out += [Scene(n, env, u) for n, (env, u) in score_priors.environments(shared, settings).items()]
+        atc_dir = shared / "atc-20121024"
+        if atc_dir.is_dir():
+            occupancy = atc_hourly.load_map(atc_dir)
+            grid = datasets.floor_field_grid(occupancy, datasets.ATC_GRID_ORIGIN)
+            test = atc_hourly.load_hours(atc_dir, atc_hourly.parse_hours("15-20"), atc_hourly.PARTS).tracks
+            out.append(Scene(ATC_SCENE, pipeline.Environment("atc", ATC_SCENE, occupancy, grid, test, test), 1.0))
+    if corpus_dir is not None:
+        for b in corpus.load_corpus(corpus_dir, roles=("test",)):
+            t = b.tracks()
+            env = pipeline.Environment(b.name, f"{b.name} (corpus test building)", b.occupancy, b.grid, t, t)
+            out.append(Scene(b.name, env, 1.0))
+    return [dataclasses.replace(s, env=_whole_trajectories(s.env)) for s in out]
+
+
+def _whole_trajectories(env: pipeline.Environment) -> pipeline.Environment:
+    t = env.evaluation
+    t = t[by_person_order(t.person_id, t.time)]
+    return dataclasses.replace(env, fit=t, evaluation=t)
+
+
+def chosen_resolution(run: RunDir) -> float:
+    """The run's resolution whose network reached the lowest validation loss."""
+    best = {}
+    for resolution, folder in run.prior_dirs().items():
+        history = json.loads((folder / "history.json").read_text())
+        best[resolution] = min(h["val_loss"] for h in history)
+    return min(best, key=lambda r: best[r])
+
+
+def saw_atc(run: RunDir) -> bool:
+    """Whether the run's networks were trained on (real) ATC data."""
+    source = run.settings().get("data_source", {})
+    return "atc" in source or "ATC" in str(source.get("dataset", ""))
+
+
+def scene_scores(scene: Scene, prior) -> dict:
+    """L and % at n = 0, and the mean L over the models after each of the first 50 trajectories (BFF and FF)."""
+    env = scene.env
+    ends = trajectory_ends(env.fit.person_id)[:TRAJECTORIES]
+    sizes = np.concatenate([[0], ends])
+    fit = (env.fit.x, env.fit.y, env.fit.motion_angle)
+    priors = {"p": prior} if prior is not None else {}
+    curves = likelihood_curves(env.grid, fit, fit, sizes, priors, alpha=ALPHA, fit_person_id=env.fit.person_id)
+    name = "BFF(p)" if prior is not None else UNIFORM
+    values = curves.values[name]
+    uniform = float(curves.values[UNIFORM][0])
+    return {
+        "L0": float(values[0]),
+        "percent0": percent_of_range(float(values[0]), uniform, curves.upper_bound),
+        "mean_L_50": float(np.mean(values[1:])),
+        "mean_L_50_ff": float(np.mean(curves.values[FF][1:])),
+        "trajectories": int(ends.size),
+        "observations_50": int(sizes[-1]),
+        "upper_bound": curves.upper_bound,
+    }
+
+
+def run(
+    out: str | Path,
+    rows: Mapping[str, list[str]],
+    shared: str | Path | None = None,
+    corpus_dir: str | Path | None = None,
+    progress: bool = True,
+) -> dict:
+    """Score every row's runs on every scene and write table_transfer.md and .json under `out`; the record."""
+    settings = preset("cpu")
+    table_scenes = scenes(Path(shared) if shared else None, Path(corpus_dir) if corpus_dir else None, settings)
+    record: dict = {"alpha": ALPHA, "trajectories": TRAJECTORIES, "scenes": [s.name for s in table_scenes], "rows": {}}
+    record["rows"]["uniform"] = {"runs": [], "scores": {s.name: [scene_scores(s, None)] for s in table_scenes}}
+    for row, paths in rows.items():
+        entry: dict = {"runs": [], "scores": {s.name: [] for s in table_scenes}}
+        for path in paths:
+            run_ = run_dir(path)
+            if not run_.has_trained_priors():
+                raise ValueError(f"row {row!r}: {path} holds no trained priors")
+            resolution = chosen_resolution(run_)
+            entry["runs"].append({"run": str(path), "resolution": resolution, "saw_atc": saw_atc(run_)})
+            networks = {resolution: run_.prior_dir(resolution)}
+            for s in table_scenes:
+                if s.name == ATC_SCENE and saw_atc(run_):
+                    continue
+                maps = pipeline.map_priors(networks, s.env, None, settings.net.k, progress=progress, unknown=s.unknown)
+                entry["scores"][s.name].append(scene_scores(s, next(iter(maps.values())).prior))
+        record["rows"][row] = entry
+    record["git_commit"] = pipeline.git_commit()
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    with atomic_path(out / "table_transfer.json") as tmp:
+        tmp.write_text(json.dumps(record, indent=1))
+    with atomic_path(out / "table_transfer.md") as tmp:
+        tmp.write_text(table(record))
+    return record
+
+
+def _cell(values: list[float], fmt: str) -> str:
+    if not values:
+        return "seen"
+    if len(values) == 1:
+        return format(values[0], fmt)
+    return f"{format(np.mean(values), fmt)} ({format(min(values), fmt)}..{format(max(values), fmt)})"
+
+
+def table(record: dict) -> str:
+    """Markdown: per scene a block of rows; columns L and % at n = 0, mean L over 50 trajectories, FF's."""
+    lines = [
+        f"Models after each of the first {record['trajectories']} whole trajectories use alpha {record['alpha']}; "
+        "trained rows: mean (min..max) over their runs; 'seen': the set was trained on that building.",
+        "",
+        "| scene | prior | L at n = 0 | % at n = 0 | mean L, 50 trajectories | FF's mean L | BFF >= FF |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for scene in record["scenes"]:
+        for row, entry in record["rows"].items():
+            scores = entry["scores"][scene]
+            bff = [s["mean_L_50"] for s in scores]
+            ff = [s["mean_L_50_ff"] for s in scores]
+            wins = "yes" if bff and min(b - f for b, f in zip(bff, ff)) >= 0 else "no" if bff else "-"
+            lines.append(
+                f"| {scene} | {row} | {_cell([s['L0'] for s in scores], '.4f')} | "
+                f"{_cell([s['percent0'] for s in scores], '.1f')} | {_cell(bff, '.4f')} | {_cell(ff, '.4f')} | {wins} |"
+            )
+    return "\n".join(lines) + "\n"
