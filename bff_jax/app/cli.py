@@ -223,7 +223,17 @@ def _training_data(source: dict) -> str:
     if source.get("kind") == "real":
         hours = f", hours {source['train_hours']}" if "train_hours" in source else ""
         return f"real: {source.get('dataset', source.get('path', '?')).split(' (')[0]}{hours}"
+    if source.get("kind") == "corpus":
+        atc = f" + real ATC hours {source['atc']['hours']}" if "atc" in source else ""
+        return f"corpus of {len(source.get('train_buildings', []))} buildings{atc}"
     return str(source.get("kind", "?"))
+
+
+def _resolution_text(resolution: float, scales) -> str:
+    """ "0.4", or for a multi-scale network "0.4, 0.8, 1.6 (one network)"."""
+    if list(scales) == [1]:
+        return f"{resolution:g}"
+    return ", ".join(f"{resolution * m:g}" for m in scales) + " (one network)"
 
 
 def cmd_pretrained(args):
@@ -238,7 +248,7 @@ def cmd_pretrained(args):
                     f"{rundir.PRETRAINED_PREFIX}{name}" + (" (default)" if default[:2] == (name, resolution) else ""),
                     _training_data(info["data_source"]),
                     str(info["preset"]),
-                    f"{resolution:g}",
+                    _resolution_text(resolution, info["scales"]),
                     str(score["epochs"]),
                     f"{score['val_loss']:.5f} (epoch {score['epoch']})",
                     "" if transfer is None else f"{transfer:.1f}",

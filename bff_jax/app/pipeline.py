@@ -29,7 +29,7 @@ from bff_jax.posterior import posterior
 from bff_jax.prior.nets import NetConfig
 from bff_jax.prior.prior_maps import PriorMap, prior_map_from_checkpoint
 from bff_jax.prior.train import fit
-from bff_jax.prior.windows import training_pairs, window_scale
+from bff_jax.prior.windows import training_pairs, window_scales
 
 PAPER_TABLE_I = {
     "ATC-S": {"uniform": 0.125, "0.4 m": 0.206, "0.8 m": 0.184, "1 m": 0.189, "upper bound": 0.236},
@@ -148,7 +148,7 @@ def train_priors(
     mesh = data_mesh() if settings.data_parallel else None
     dirs = run.prior_dirs(settings.resolutions)
     for resolution, folder in dirs.items():
-        scale = window_scale(resolution, occupancy.resolution)
+        scale = window_scales(resolution, occupancy.resolution, settings.net.scales)
         m = settings.min_cell_count
         train_w, train_t, _ = training_pairs(occupancy, grid, train_counts, scale, w, min_count=m, unknown=unknown)
         try:

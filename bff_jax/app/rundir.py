@@ -274,6 +274,7 @@ def describe_pretrained(name: str) -> dict:
         "name": name,
         "data_source": record.get("data_source", {}),
         "preset": record.get("preset"),
+        "scales": list(run.trained()[1].scales),
         "scores": scores,
     }
 

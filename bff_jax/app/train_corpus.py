@@ -94,8 +94,8 @@ def run(
     dirs = out.prior_dirs(settings.resolutions)
     m, w = settings.min_cell_count, settings.net.window
     for resolution, folder in dirs.items():
-        train = pair_set(train_envs, resolution, w, min_count=m)
-        val = pair_set(val_envs, resolution, w, min_count=m)
+        train = pair_set(train_envs, resolution, w, min_count=m, scales=settings.net.scales)
+        val = pair_set(val_envs, resolution, w, min_count=m, scales=settings.net.scales)
         targets = {
             "min_cell_count": m,
             "train_cells": train.sizes(),

@@ -9,7 +9,7 @@ import numpy as np
 
 from bff_jax.grid import Grid
 from bff_jax.io.maps import OccupancyMap
-from bff_jax.prior.windows import training_pairs, window_scale
+from bff_jax.prior.windows import training_pairs, window_scales
 
 
 @dataclasses.dataclass(frozen=True)
@@ -34,7 +34,7 @@ class PairSet:
     """Training pairs of several environments, stacked.
 
     Attributes:
-      windows: (n, size, size, 1) float32.
+      windows: (n, size, size, channels) float32.
       targets: (n, k) float32 floor-field distributions.
       group: (n,) int32 index into `names` of each pair's environment.
       observations: (n,) int32 observations each target rests on.
@@ -62,11 +62,13 @@ def pair_set(
     size: int = 64,
     min_count: int = 1,
     unknown: float = 1.0,
+    scales=(1,),
 ) -> PairSet:
     """(window, target) for every cell with at least `min_count` observations of every environment.
 
     Each environment's windows are cut from its own map at `input_resolution`
-    m/px (a whole multiple of that map's resolution).
+    m/px (a whole multiple of that map's resolution), one channel per entry
+    of `scales` (`NetConfig.scales`).
     """
     if not environments:
         raise ValueError("environments: none given")
@@ -76,7 +78,7 @@ def pair_set(
     parts = []
     for i, env in enumerate(environments):
         try:
-            scale = window_scale(input_resolution, env.occupancy.resolution)
+            scale = window_scales(input_resolution, env.occupancy.resolution, scales)
             windows, targets, cells = training_pairs(
                 env.occupancy, env.grid, env.counts, scale, size, min_count, unknown
             )

@@ -33,6 +33,9 @@ class NetConfig:
       upsampling: "nearest" (2x nearest neighbour then 3x3 convolution, the
         published code's default) or "transposed" (3x3 transposed convolution,
         stride 2, as the paper's text says).
+      scales: input channels as multiples of the input resolution: (1,) is
+        one window; (1, 2, 4) stacks windows of the same cell at r, 2r and 4r
+        m/px (e.g. 0.4, 0.8 and 1.6) as three channels of one network.
       conv: which convolution kernels run (`bff_jax.prior.conv.ConvKernel`):
         "auto" (the wide-product "narrow" kernels on CPU, XLA's own on GPU and
         TPU), "narrow", "cpu" or "xla". A speed setting: every choice gives
@@ -48,6 +51,7 @@ class NetConfig:
     dropout: float = 0.2
     k: int = 8
     upsampling: Upsampling = "nearest"
+    scales: tuple[int, ...] = (1,)
     conv: ConvKernel = "auto"
 
     def __post_init__(self):
@@ -59,6 +63,13 @@ class NetConfig:
             if isinstance(layers, (str, bytes)) or not all(_is_int(v) for v in layers):
                 raise ValueError(f"NetConfig: {name} must be integers (layers per block), got {layers!r}")
             object.__setattr__(self, name, tuple(int(v) for v in layers))
+        if isinstance(self.scales, (str, bytes)) or not self.scales or not all(_is_int(v) for v in self.scales):
+            raise ValueError(
+                f"NetConfig: scales must be positive integers (multiples of the resolution), got {self.scales!r}"
+            )
+        object.__setattr__(self, "scales", tuple(int(v) for v in self.scales))
+        if min(self.scales) < 1 or len(set(self.scales)) != len(self.scales):
+            raise ValueError(f"NetConfig: scales must be distinct positive integers, got {self.scales}")
         if len(self.down_layers) != len(self.up_layers) or not self.down_layers:
             raise ValueError(
                 f"NetConfig: down_layers {self.down_layers} and up_layers {self.up_layers} "
@@ -78,6 +89,11 @@ class NetConfig:
             raise ValueError(f"NetConfig: conv must be one of {CONV_KERNELS}, got {self.conv!r}")
 
     @property
+    def channels(self) -> int:
+        """Input channels: one window per scale."""
+        return len(self.scales)
+
+    @property
     def centre(self) -> int:
         """Row and column of the output pixel that is the window centre's prior."""
         return self.window // 2
@@ -90,6 +106,7 @@ class NetConfig:
         d = dataclasses.asdict(self)
         d["down_layers"] = list(self.down_layers)
         d["up_layers"] = list(self.up_layers)
+        d["scales"] = list(self.scales)
         return d
 
     @classmethod
@@ -190,7 +207,7 @@ class TransitionUp(nn.Module):
 
 
 class FCDenseNet(nn.Module):
-    """Occupancy windows (B, window, window, 1) -> per-pixel direction probabilities (B, window, window, k).
+    """Occupancy windows (B, window, window, channels) -> per-pixel direction probabilities (B, window, window, k).
 
     With centre_only=True the up path computes only the region that feeds the
     centre pixel (see `up_path_crops`) and the result is (B, k), the centre's
@@ -204,8 +221,10 @@ class FCDenseNet(nn.Module):
     @nn.compact
     def __call__(self, x, *, train: bool, centre_only: bool = False):
         cfg = self.config
-        if x.ndim != 4 or x.shape[1:] != (cfg.window, cfg.window, 1):
-            raise ValueError(f"FCDenseNet: expected input (B, {cfg.window}, {cfg.window}, 1), got {x.shape}")
+        if x.ndim != 4 or x.shape[1:] != (cfg.window, cfg.window, cfg.channels):
+            raise ValueError(
+                f"FCDenseNet: expected input (B, {cfg.window}, {cfg.window}, {cfg.channels}), got {x.shape}"
+            )
         conv = cfg.conv
         x = same_conv(cfg.first_filters, (3, 3), conv)(x)
         skips = []
@@ -263,7 +282,7 @@ def up_path_crops(config: NetConfig) -> list[tuple[tuple[int, int], tuple[int, i
 def init_variables(config: NetConfig, key, batch: int = 1):
     """{'params': ..., 'batch_stats': ...} for a network of this configuration."""
     model = FCDenseNet(config)
-    x = jnp.zeros((batch, config.window, config.window, 1), jnp.float32)
+    x = jnp.zeros((batch, config.window, config.window, config.channels), jnp.float32)
     return model.init({"params": key}, x, train=False)
 
 

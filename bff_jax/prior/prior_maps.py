@@ -17,7 +17,7 @@ from bff_jax.parallel import Mesh, batch_placer
 from bff_jax.prior.checkpoints import Which
 from bff_jax.prior.inference import batched, jitted_predict, load_variables
 from bff_jax.prior.nets import NetConfig
-from bff_jax.prior.windows import window_scale, windows_at
+from bff_jax.prior.windows import window_scale, window_scales, windows_at
 
 _MADE_BY = ("input_resolution", "window_scale")
 Cells = Literal["all", "free"]
@@ -33,8 +33,9 @@ class PriorMap:
     Attributes:
       prior: (rows, cols, k) float32, rows summing to 1.
       grid: its cells.
-      input_resolution: metres per network input pixel.
-      window_scale: map pixels per input pixel.
+      input_resolution: metres per network input pixel (of the first channel
+        of a multi-scale network, whose `source` lists `input_resolutions`).
+      window_scale: map pixels per input pixel (of that channel).
       computed: (rows, cols) bool, cells the network was applied to (the rest
         are uniform).
       source: provenance, e.g. {"checkpoint": ..., "map": ..., "net": {...}}.
@@ -126,7 +127,8 @@ def prior_map(
     rows, cols = np.nonzero(mask)
     predict = jitted_predict(net, mesh)
     put = batch_placer(mesh, batch=batch)
-    windows = windows_at(occupancy, cx[rows, cols], cy[rows, cols], scale, net.window, unknown)
+    scales = window_scales(input_resolution, occupancy.resolution, net.scales)
+    windows = windows_at(occupancy, cx[rows, cols], cy[rows, cols], scales, net.window, unknown)
     probs = batched(lambda w: predict(variables, put(w)), windows, batch, progress="prior map" if progress else None)
     prior = np.full((*grid.shape, net.k), 1.0 / net.k, np.float32)
     if rows.size:
@@ -134,6 +136,8 @@ def prior_map(
         p = probs.astype(np.float64)
         prior[rows, cols] = p / p.sum(axis=-1, keepdims=True)
     src = {"net": net.to_dict(), "cells": cells, "unknown": unknown} | (source or {})
+    if net.channels > 1:
+        src["input_resolutions"] = [float(input_resolution) * m for m in net.scales]
     return PriorMap(prior, grid, float(input_resolution), scale, mask, src)
 
 

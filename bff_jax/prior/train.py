@@ -366,8 +366,10 @@ def _show_step(bar, epoch: str, loss: float) -> None:
 
 
 def _check_data(windows, targets, net: NetConfig, name: str):
-    if windows.ndim != 4 or windows.shape[1:] != (net.window, net.window, 1):
-        raise ValueError(f"{name}: windows must be (n, {net.window}, {net.window}, 1), got {windows.shape}")
+    if windows.ndim != 4 or windows.shape[1:] != (net.window, net.window, net.channels):
+        raise ValueError(
+            f"{name}: windows must be (n, {net.window}, {net.window}, {net.channels}), got {windows.shape}"
+        )
     if targets.shape != (windows.shape[0], net.k):
         raise ValueError(f"{name}: targets must be ({windows.shape[0]}, {net.k}), got {targets.shape}")
     if windows.shape[0] == 0:

@@ -20,6 +20,13 @@ def window_scale(input_resolution: float, map_resolution: float) -> int:
     return int(round(s))
 
 
+def window_scales(input_resolution: float, map_resolution: float, multiples=(1,)) -> int | tuple[int, ...]:
+    """`window_scale`, or for a multi-scale network (`NetConfig.scales` other than (1,)) one scale per channel."""
+    base = window_scale(input_resolution, map_resolution)
+    multiples = tuple(multiples)
+    return base if multiples == (1,) else tuple(base * m for m in multiples)
+
+
 def occupancy_values(occupancy: OccupancyMap, unknown: float = 1.0) -> np.ndarray:
     """(rows, cols) float32: 1 occupied, 0 free, `unknown` (0..1) for unknown pixels."""
     if not 0.0 <= unknown <= 1.0:
@@ -27,8 +34,13 @@ def occupancy_values(occupancy: OccupancyMap, unknown: float = 1.0) -> np.ndarra
     return np.where(occupancy.occupied, 1.0, np.where(occupancy.unknown, unknown, 0.0)).astype(np.float32)
 
 
-def windows_at(occupancy: OccupancyMap, x, y, scale: int, size: int = 64, unknown: float = 1.0) -> np.ndarray:
+def windows_at(
+    occupancy: OccupancyMap, x, y, scale: int | tuple[int, ...], size: int = 64, unknown: float = 1.0
+) -> np.ndarray:
     """Occupancy windows centred on world points.
+
+    With a tuple of scales, the windows of each scale are stacked as channels
+    (channel j is exactly the single-scale window at scale[j]).
 
     Each window is a crop of (size * scale)^2 map pixels centred on (x, y),
     box-filtered (antialiased) down to size x size; outside the map counts as
@@ -43,8 +55,10 @@ def windows_at(occupancy: OccupancyMap, x, y, scale: int, size: int = 64, unknow
       unknown: value of unknown map pixels.
 
     Returns:
-      (n, size, size, 1) float32 in [0, 1].
+      (n, size, size, 1) float32 in [0, 1], or (n, size, size, len(scale)).
     """
+    if isinstance(scale, tuple):
+        return np.concatenate([windows_at(occupancy, x, y, s, size, unknown) for s in scale], axis=-1)
     x = np.atleast_1d(np.asarray(x, float))
     y = np.atleast_1d(np.asarray(y, float))
     if x.shape != y.shape or x.ndim != 1:
@@ -102,7 +116,13 @@ def _check_memory(occupancy: OccupancyMap, n: int, size: int, scale: int) -> Non
 
 
 def training_pairs(
-    occupancy: OccupancyMap, grid: Grid, counts, scale: int, size: int = 64, min_count: int = 1, unknown: float = 1.0
+    occupancy: OccupancyMap,
+    grid: Grid,
+    counts,
+    scale: int | tuple[int, ...],
+    size: int = 64,
+    min_count: int = 1,
+    unknown: float = 1.0,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(window, target) for every grid cell with at least `min_count` observations.
 
@@ -112,8 +132,8 @@ def training_pairs(
       counts: (rows, cols, k) transition counts on `grid`.
 
     Returns:
-      windows (n, size, size, 1) float32, targets (n, k) float32 floor-field
-      distributions, cells (n, 2) int (row, col).
+      windows (n, size, size, channels) float32 (one channel per scale),
+      targets (n, k) float32 floor-field distributions, cells (n, 2) int (row, col).
     """
     counts = np.asarray(counts)
     if counts.ndim != 3 or counts.shape[:2] != grid.shape:
