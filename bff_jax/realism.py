@@ -3,7 +3,7 @@
 Upper bounds alone do not separate simulated scenes from real ones; how many
 observations (and people) the floor field needs to come close to its upper
 bound does. Scenes recorded at different rates are first brought to one rate
-(`resample`) so that observation counts compare.
+(`resample_index`) so that observation counts compare.
 """
 
 from __future__ import annotations
@@ -14,27 +14,32 @@ import numpy as np
 
 from bff_jax.directions import direction_bins
 from bff_jax.grid import Grid
-from bff_jax.io.tracks import Tracks
 
 COMMON_PERIOD = 1.0  # seconds: the real ATC files' rate
 SLACK = 0.1  # of a period: how early a sample may come and still open the next period
 
 
-def resample(tracks: Tracks, period: float = COMMON_PERIOD) -> Tracks:
-    """Each person's first observation in every `period` seconds since that person's first one, in time order.
+def resample_index(person_id, time, period: float = COMMON_PERIOD) -> np.ndarray:
+    """Indices of each person's first observation in every `period` seconds since their first one, in time order.
 
     A person seen every 0.2 s keeps every fifth observation; data already at
     `period` or slower keeps (nearly) every row: a time up to `SLACK` periods
     before a boundary counts as on it, so the +-3 % jitter of a real 1 Hz
-    tracker loses no rows. The result is sorted by time (stable).
+    tracker loses no rows. The indices are sorted by time (stable).
+
+    Args:
+      person_id, time: (n,) arrays.
     """
     if not period > 0:
         raise ValueError(f"period: must be positive seconds, got {period}")
-    n = len(tracks)
+    person_id, time = np.asarray(person_id), np.asarray(time, float)
+    if person_id.shape != time.shape or time.ndim != 1:
+        raise ValueError(f"person_id, time: must be 1-D of equal length, got {person_id.shape} and {time.shape}")
+    n = time.size
     if n == 0:
-        return tracks
-    order = np.lexsort((tracks.time, tracks.person_id))
-    pid, t = tracks.person_id[order], tracks.time[order]
+        return np.zeros(0, np.int64)
+    order = np.lexsort((time, person_id))
+    pid, t = person_id[order], time[order]
     new_person = np.ones(n, bool)
     new_person[1:] = pid[1:] != pid[:-1]
     start = np.maximum.accumulate(np.where(new_person, np.arange(n), 0))
@@ -42,8 +47,7 @@ def resample(tracks: Tracks, period: float = COMMON_PERIOD) -> Tracks:
     keep = new_person.copy()
     keep[1:] |= slot[1:] != slot[:-1]
     rows = order[keep]
-    rows = rows[np.argsort(tracks.time[rows], kind="stable")]
-    return tracks[rows]
+    return rows[np.argsort(time[rows], kind="stable")]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -80,7 +84,7 @@ def _likelihoods_of(cell: np.ndarray, bins: np.ndarray, inside: np.ndarray, n: i
     return float(score.mean())
 
 
-def learning_speed(grid: Grid, tracks: Tracks, level: float = 0.9, k: int = 8) -> LearningSpeed:
+def learning_speed(grid: Grid, person_id, x, y, angles, level: float = 0.9, k: int = 8) -> LearningSpeed:
     """The smallest n at which the floor field of the first n observations reaches `level` of the upper bound.
 
     The observations are taken in the order given (sort by time first, as a
@@ -89,39 +93,41 @@ def learning_speed(grid: Grid, tracks: Tracks, level: float = 0.9, k: int = 8) -
     The crossing is found by scanning 64 sample sizes spaced evenly in log n,
     then bisecting the first bracket, so it is exact where L grows
     monotonically within that bracket.
+
+    Args:
+      grid: the floor field's cells.
+      person_id, x, y, angles: (n,) arrays (metres, radians).
     """
     if not 0 < level <= 1:
         raise ValueError(f"level: must lie in (0, 1], got {level}")
-    n = len(tracks)
+    person_id = np.asarray(person_id)
+    n = person_id.size
     if n == 0:
-        raise ValueError("tracks: no observations")
-    row, col, inside = grid.cell_index(tracks.x, tracks.y)
+        raise ValueError("no observations")
+    row, col, inside = grid.cell_index(x, y)
     inside = np.asarray(inside)
     cell = np.where(inside, np.asarray(row, np.int64) * grid.shape[1] + np.asarray(col, np.int64), 0)
-    bins = np.asarray(direction_bins(np.asarray(tracks.motion_angle), k), np.int64)
+    bins = np.asarray(direction_bins(np.asarray(angles), k), np.int64)
     n_cells = grid.shape[0] * grid.shape[1]
     score = lambda m: _likelihoods_of(cell, bins, inside, m, n_cells, k)
     upper = score(n)
     target = level * upper
     sizes = np.unique(np.round(np.geomspace(1, n, 64)).astype(np.int64))
-    lo = 0
+    lo, hi = 0, n
     for m in sizes:
         if score(int(m)) >= target:
             hi = int(m)
             break
         lo = int(m)
-    else:  # pragma: no cover - the last size is n, which reaches the upper bound
-        hi = n
     while hi - lo > 1:
         mid = (lo + hi) // 2
         lo, hi = (lo, mid) if score(mid) >= target else (mid, hi)
-    people = int(np.unique(tracks.person_id[:hi]).size)
     return LearningSpeed(
         upper_bound=upper,
         uniform=1.0 / k,
         level=level,
         observations=hi,
-        people=people,
+        people=int(np.unique(person_id[:hi]).size),
         total_observations=n,
-        total_people=int(np.unique(tracks.person_id).size),
+        total_people=int(np.unique(person_id).size),
     )

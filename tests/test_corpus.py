@@ -22,7 +22,7 @@ from bff_jax.app import make_corpus, train_corpus, transfer_table
 from bff_jax.app import settings as app_settings
 from bff_jax.app.rundir import RunDir
 from bff_jax.io import corpus as layout
-from bff_jax.realism import resample
+from bff_jax.realism import resample_index
 from bff_jax.scenes import corpus, crowd, plans
 from bff_jax.trajectories import trajectory_ends
 
@@ -161,7 +161,7 @@ def test_crowd_behaviours_stand_queue_and_walk_in_groups():
     tracks0, report0 = crowd.simulate(hall_plan(), plain, seed=1, sample_period=0.5, progress=False)
     assert report0.stood == report0.queued == report0.groups == 0
     assert slow > np.sum(tracks0.velocity < 0.1)
-    assert len(resample(tracks)) <= len(tracks)
+    assert len(resample_index(tracks.person_id, tracks.time)) <= len(tracks)
     with pytest.raises(ValueError, match="no shops"):
         crowd.simulate(hall_plan(), dataclasses.replace(demand, shop_rate=0.1), seed=1, progress=False)
 

@@ -6,7 +6,8 @@ from helpers import loop_bin, loop_cell
 
 from bff_jax import Grid
 from bff_jax.io.tracks import Tracks
-from bff_jax.realism import SLACK, LearningSpeed, learning_speed, resample
+from bff_jax.realism import SLACK, LearningSpeed, resample_index
+from bff_jax.realism import learning_speed as speed_of_arrays
 
 
 def random_tracks(rng, people=12, per_person=30, period=0.2, jitter=0.0, size=6.0):
@@ -21,6 +22,14 @@ def random_tracks(rng, people=12, per_person=30, period=0.2, jitter=0.0, size=6.
     pid = np.array([r[1] for r in rows], np.int64)
     n = t.size
     return Tracks(t, pid, rng.uniform(0, size, n), rng.uniform(0, size, n), rng.uniform(0, 2, n), rng.uniform(-3, 3, n))
+
+
+def resample(tracks, period=1.0):
+    return tracks[resample_index(tracks.person_id, tracks.time, period)]
+
+
+def learning_speed(grid, t, level=0.9):
+    return speed_of_arrays(grid, t.person_id, t.x, t.y, t.motion_angle, level=level)
 
 
 def loop_resample(tracks, period):
@@ -59,6 +68,8 @@ def test_resample_keeps_a_jittered_one_hertz_tracker_and_thins_a_fast_one():
     np.testing.assert_allclose(resample(fast).time, np.arange(11.0))
     with pytest.raises(ValueError, match="period"):
         resample(fast, 0.0)
+    with pytest.raises(ValueError, match="equal length"):
+        resample_index(fast.person_id[:-1], fast.time)
 
 
 def loop_likelihood(grid, tracks, n, k=8):

@@ -1,6 +1,6 @@
 """Realism of a corpus, measured: upper bound and how many people the floor field needs, beside real scenes.
 
-Every scene is brought to 1 Hz (`realism.resample`) and taken in time order;
+Every scene is brought to 1 Hz (`realism.resample_index`) and taken in time order;
 `realism.learning_speed` gives its upper bound and the observations and
 people after which the floor field reaches 90 % of it. The corpus buildings'
 numbers come from their metadata (computed when they were simulated); the
@@ -19,7 +19,7 @@ from bff_jax._files import atomic_path
 from bff_jax.app import plots
 from bff_jax.io import atc_hourly, corpus, datasets, ewap, thor
 from bff_jax.io.tracks import DEFAULT_MIN_SPEED, Tracks
-from bff_jax.realism import learning_speed, resample
+from bff_jax.realism import learning_speed, resample_index
 
 DEFAULT_OUT = Path("runs/realism")
 ATC_HOURS = "15-20"  # the hours the transfer table evaluates on
@@ -49,8 +49,8 @@ def real_scenes(data_dir: str | Path) -> dict[str, dict]:
             found[name] = (grid, _moving(scene.tracks))
     out = {}
     for name, (grid, tracks) in found.items():
-        ordered = tracks[np.argsort(tracks.time, kind="stable")]
-        out[name] = learning_speed(grid, resample(ordered)).to_dict()
+        t = tracks[resample_index(tracks.person_id, tracks.time)]
+        out[name] = learning_speed(grid, t.person_id, t.x, t.y, t.motion_angle).to_dict()
     return out
 
 

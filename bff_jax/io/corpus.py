@@ -5,7 +5,7 @@
 <corpus>/<name>/counts.npz              counts (rows, cols, k) int32 at the tracker's rate, counts_1hz at 1 Hz,
                                         both of observations at least MIN_SPEED, on the 1 m grid from the map origin
 <corpus>/<name>/tracks_1hz.csv.gz       test buildings only: curated CSV (metres), time order, each person's
-                                        first observation in every second (`realism.resample`)
+                                        first observation in every second (`realism.resample_index`)
 <corpus>/<name>/meta.json               family, role, seeds, demand, simulation report, realism at 1 Hz
 """
 

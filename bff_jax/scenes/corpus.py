@@ -23,7 +23,7 @@ from bff_jax.io import corpus as layout
 from bff_jax.io.datasets import floor_field_grid
 from bff_jax.io.maps import write_ros_map
 from bff_jax.io.tracks import read_curated_csv, write_curated_csv
-from bff_jax.realism import COMMON_PERIOD, learning_speed, resample
+from bff_jax.realism import COMMON_PERIOD, learning_speed, resample_index
 from bff_jax.scenes.crowd import Demand, simulate
 from bff_jax.scenes.generator import generate
 from bff_jax.scenes.plans import FloorPlan, rasterize
@@ -134,14 +134,15 @@ def build_one(d: Draw, out: Path, role: str, progress: bool = False) -> dict:
     folder.mkdir(parents=True, exist_ok=True)
     # The 1 Hz tracks go through the CSV's precision first, so that the stored tracks give the stored counts.
     kept = folder / layout.TRACKS
-    write_curated_csv(resample(tracks, COMMON_PERIOD), kept, length_unit="m")
+    write_curated_csv(tracks[resample_index(tracks.person_id, tracks.time, COMMON_PERIOD)], kept, length_unit="m")
     moving_common = read_curated_csv(kept, length_unit="m", min_speed=layout.MIN_SPEED)
     if role not in layout.TRACK_ROLES:
         kept.unlink()
     moving = tracks[tracks.velocity >= layout.MIN_SPEED]
     counts = np.asarray(transition_counts(grid, moving.x, moving.y, moving.motion_angle))
     counts_common = np.asarray(transition_counts(grid, moving_common.x, moving_common.y, moving_common.motion_angle))
-    speed = learning_speed(grid, moving_common) if len(moving_common) else None
+    t = moving_common
+    speed = learning_speed(grid, t.person_id, t.x, t.y, t.motion_angle) if len(t) else None
     write_ros_map(occupancy, folder / layout.MAP_YAML, image_name=layout.MAP_IMAGE)
     with atomic_path(folder / layout.COUNTS) as tmp, open(tmp, "wb") as f:
         np.savez_compressed(f, counts=counts.astype(np.int32), counts_1hz=counts_common.astype(np.int32))
