@@ -1,6 +1,6 @@
 """How real is the corpus? Upper bound and people the floor field needs, for corpus buildings and real scenes.
 
-python -m experiments.realism [--corpus runs/corpus] [--data-dir ../shared/data] [--out runs/realism]
+python -m experiments.realism [--corpus bff_jax/data/corpus] [--data-dir ../shared/data] [--out runs/realism]
 
 --data-dir is a folder holding any of atc-20121024/, thor/, ewap/ (real
 scenes, each optional); without it only the corpus is tabulated. Writes
@@ -13,12 +13,13 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from bff_jax.app import make_corpus, realism_report
+from bff_jax.app import realism_report
+from bff_jax.io import corpus
 
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--corpus", type=Path, default=make_corpus.DEFAULT_OUT)
+    parser.add_argument("--corpus", type=Path, default=corpus.default_corpus_dir(), help="default: the shipped one")
     parser.add_argument("--data-dir", type=Path, help="folder with atc-20121024/, thor/, ewap/ (any of them)")
     parser.add_argument("--out", type=Path, default=realism_report.DEFAULT_OUT)
     args = parser.parse_args(argv)

@@ -1,9 +1,10 @@
 """Train the BFF priors on many buildings: a corpus of procedural buildings, plus the real ATC training hours.
 
-python -m experiments.train_corpus [--corpus runs/corpus] [--atc ../shared/data/atc-20121024]
+python -m experiments.train_corpus [--corpus bff_jax/data/corpus] [--atc ../shared/data/atc-20121024]
        [--balance 0.5] [--cell-weight none|sqrt|log] [--preset paper|cpu|quick] [--out runs/train_corpus] [...]
 
---corpus is a folder made by `python -m experiments.make_corpus`; --atc
+--corpus is a folder made by `python -m experiments.make_corpus` (default:
+the 40 buildings shipped in the package); --atc
 adds the real ATC hours 9-14 (their _train files) as one more building.
 --balance is the sampler's power: 0 samples cells uniformly, 1 gives every
 building the same share. A stopped run resumes from its checkpoints. The
@@ -15,15 +16,18 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from bff_jax.app import make_corpus, train_corpus
 from bff_jax.app import settings as app_settings
+from bff_jax.app import train_corpus
+from bff_jax.io import corpus
 from bff_jax.prior.environments import CELL_WEIGHTS
 
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     app_settings.add_arguments(parser, training=True, skip=("fit_on",), data_dir_help="unused here: see --corpus")
-    parser.add_argument("--corpus", type=Path, default=make_corpus.DEFAULT_OUT, help="a corpus folder")
+    parser.add_argument(
+        "--corpus", type=Path, default=corpus.default_corpus_dir(), help="a corpus folder (default: the shipped one)"
+    )
     parser.add_argument("--atc", type=Path, help="the real ATC folder (hourly layout) to add its hours 9-14")
     parser.add_argument("--balance", type=float, default=train_corpus.DEFAULT_BALANCE, help="sampler power, 0..1")
     parser.add_argument(

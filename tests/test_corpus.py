@@ -18,13 +18,14 @@ else:
 from shapely.geometry import box
 
 from bff_jax import average_likelihood, floor_field, transition_counts
-from bff_jax.app import make_corpus, train_corpus, transfer_table
+from bff_jax.app import make_corpus, realism_report, train_corpus, transfer_table
 from bff_jax.app import settings as app_settings
 from bff_jax.app.rundir import RunDir
 from bff_jax.io import corpus as layout
 from bff_jax.realism import resample_index
 from bff_jax.scenes import corpus, crowd, plans
 from bff_jax.trajectories import trajectory_ends
+from experiments import make_corpus as make_corpus_cli
 
 pytestmark = pytest.mark.slow
 
@@ -243,3 +244,40 @@ def test_transfer_table_scores_rows_on_unseen_buildings(built, corpus_run, tmp_p
     assert f"| {test_name} | corpus |" in text and "(" in text
     with pytest.raises(ValueError, match="holds no trained priors"):
         transfer_table.run(tmp_path, {"empty": [str(tmp_path)]}, None, None, progress=False)
+
+
+def test_realism_report_tabulates_the_corpus_beside_real_scenes(built, tmp_path):
+    out, index = built
+    shared = SHARED if (ON_CI or (SHARED / "thor").is_dir()) else None
+    record = realism_report.run(out, shared, tmp_path)
+    assert set(record["buildings"]) == {b["name"] for b in index["buildings"]}
+    for name, r in record["buildings"].items():
+        assert r == {**layout.load_building(out / name).meta["realism_1hz"], "family": r["family"], "role": r["role"]}
+    text = (tmp_path / "realism.md").read_text()
+    assert "corpus (all)" in text and (tmp_path / "realism.png").stat().st_size > 0
+    if shared is not None:
+        assert {"thor3", "eth", "hotel", "ATC 15-20 h"} == set(record["real"])
+        assert all(
+            0.125 < r["upper_bound"] < 1 and 0 < r["people"] <= r["total_people"] for r in record["real"].values()
+        )
+
+
+def test_make_corpus_cli_rejects_a_corpus_too_small(capsys):
+    with pytest.raises(SystemExit) as exit_:
+        make_corpus_cli.main(["--n", "2", "--out", "unused"])
+    assert exit_.value.code == 2 and "at least 3" in capsys.readouterr().err
+
+
+def test_the_shipped_corpus_loads_and_agrees_with_its_metadata():
+    index = layout.read_index(layout.default_corpus_dir())
+    assert (index["n"], index["seed"], index["people_scale"]) == (40, 0, 1.0)
+    buildings = layout.load_corpus(layout.default_corpus_dir())
+    roles = [b.role for b in buildings]
+    assert (roles.count("train"), roles.count("validation"), roles.count("test")) == (30, 5, 5)
+    assert {b.family for b in buildings} == set(corpus.ORDER)
+    for b in buildings:
+        assert b.counts.sum() == b.meta["observations"] and b.counts_1hz.sum() == b.meta["observations_1hz"]
+        assert 15 <= max(b.meta["size_m"]) <= 120 and b.meta["map"]["cut_off_free_pixels"] == 0
+        assert b.meta["role"] == b.role and b.occupancy.values.shape == tuple(b.meta["map"]["pixels"])
+    for b in buildings[-5:]:
+        assert len(b.tracks()) == b.meta["observations_1hz"]

@@ -16,37 +16,33 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from bff_jax._files import atomic_path
-from bff_jax.app import plots
-from bff_jax.io import atc_hourly, corpus, datasets, ewap, thor
-from bff_jax.io.tracks import DEFAULT_MIN_SPEED, Tracks
+from bff_jax.app import plots, score_priors
+from bff_jax.app.settings import preset
+from bff_jax.io import atc_hourly, corpus, datasets
 from bff_jax.realism import learning_speed, resample_index
 
 DEFAULT_OUT = Path("runs/realism")
 ATC_HOURS = "15-20"  # the hours the transfer table evaluates on
 
 
-def _moving(tracks: Tracks) -> Tracks:
-    keep = ~(tracks.velocity < DEFAULT_MIN_SPEED)
-    return tracks[keep]
-
-
 def real_scenes(data_dir: str | Path) -> dict[str, dict]:
-    """Learning speed at 1 Hz of each real scene found under `data_dir` (atc-20121024, thor, ewap), by name."""
+    """Learning speed at 1 Hz of each real scene found under `data_dir`, by name.
+
+    The scenes are built as the transfer experiments build them: the ATC
+    hours 15-20 (whole files), THÖR3 and the ETH scenes eth and hotel.
+    """
     data = Path(data_dir)
+    settings = preset("cpu")
     found: dict[str, tuple] = {}
     if (data / "atc-20121024").is_dir():
         m = atc_hourly.load_map(data / "atc-20121024")
-        hours = atc_hourly.load_hours(data / "atc-20121024", atc_hourly.parse_hours(ATC_HOURS))
+        hours = atc_hourly.load_hours(
+            data / "atc-20121024", atc_hourly.parse_hours(ATC_HOURS), min_speed=settings.min_speed
+        )
         found[f"ATC {ATC_HOURS} h"] = (datasets.floor_field_grid(m, datasets.ATC_GRID_ORIGIN), hours.tracks)
-    if (data / "thor").is_dir():
-        room = thor.load_room(data / "thor")
-        grid = datasets.floor_field_grid(room.occupancy, room.occupancy.origin)
-        found["THÖR3"] = (grid, room.tracks)
-    if (data / "ewap").is_dir():
-        for name in ewap.SCENE_NAMES:
-            scene = ewap.load_scene(data / "ewap", f"seq_{name}")
-            grid = datasets.floor_field_grid(scene.occupancy, scene.occupancy.origin)
-            found[name] = (grid, _moving(scene.tracks))
+    if (data / score_priors.THOR_DIR).is_dir() and (data / score_priors.EWAP_DIR).is_dir():
+        for name, (env, _) in score_priors.environments(data, settings).items():
+            found[name] = (env.grid, env.evaluation)
     out = {}
     for name, (grid, tracks) in found.items():
         t = tracks[resample_index(tracks.person_id, tracks.time)]

@@ -34,7 +34,7 @@ MAP_RESOLUTION = 0.05
 PEOPLE_PER_M2 = (0.15, 1.0)  # people per walkable m2 over a building's simulated period
 PEOPLE_RANGE = (150, 1500)  # the demand cap
 MAX_PHASES = 4  # times of day: 1 to 4 parts of the period, each with its own flows
-PHASE_SIGMA = (0.2, 1.2)  # spread (log-normal sigma) of a place's rate and weight between phases
+PHASE_SIGMA = (0.3, 2.0)  # spread (log-normal sigma) of a place's rate and weight between phases
 TARGET_OBSERVATIONS_PER_PERSON = 40  # at 1 Hz: the stated target is this times the people
 
 
