@@ -58,9 +58,9 @@ def test_update_evaluate_plot_export(data, prior_file, tmp_path, capsys, alpha_a
     post = tmp_path / "post.npz"
     assert bff(f"update --prior {prior_file} --tracks {tracks} {alpha_args} --out {post} --png --map {kth_map}") == 0
     model = load_model(post)
-    assert model.kind == "posterior" and model.cells.keys() == {"computed"}
+    assert model.kind == "posterior" and model.cells.keys() == {"computed", "people"}
     np.testing.assert_array_equal(model.dirichlet.prior, load_model(prior_file).dirichlet.prior)
-    assert model.provenance["updates"][-1]["alpha_fitted"] == (alpha_args == "--fit-alpha")
+    assert model.provenance["updates"][-1]["alpha_fitted"] == ("counts" if alpha_args == "--fit-alpha" else False)
     assert (tmp_path / "post_uncertainty.png").stat().st_size > 0
     capsys.readouterr()
     assert bff(f"evaluate --model {post} --tracks {tracks}") == 0
@@ -551,3 +551,34 @@ def test_the_default_prior_set_is_the_best_on_unseen_real_scenes(data, tmp_path,
     assert bff(f"prior --map {kth_map} --checkpoint pretrained:{name} --resolution {resolution} --out {named}") == 0
     np.testing.assert_array_equal(load_model(out).dirichlet.prior, load_model(named).dirichlet.prior)
     assert load_model(out).provenance["input_resolution"] == resolution
+
+
+def test_fit_alpha_people_keeps_people_per_cell_and_gives_the_effective_posterior(prior_file, days, tmp_path, capsys):
+    from bff_jax.alpha import fit_alpha
+    from bff_jax.effective_counts import effective_counts, people_per_cell
+    from bff_jax.posterior import posterior
+
+    tracks, files = days
+    p1, p2 = tmp_path / "p1.npz", tmp_path / "p2.npz"
+    assert bff(f"update --prior {prior_file} --tracks {files['day1']} --out {p1}") == 0
+    assert bff(f"update --prior {p1} --tracks {files['day2']} --fit-alpha-people --out {p2}") == 0
+    model = load_model(p2)
+    grid, d = model.grid, model.dirichlet
+    half = len(tracks) // 2  # each update adds its own people (one walking across the split counts twice)
+    people = sum(people_per_cell(grid, t.person_id, t.x, t.y) for t in (tracks[:half], tracks[half:]))
+    np.testing.assert_array_equal(model.cells["people"], people)
+    counts = np.asarray(d.counts)
+    alpha = fit_alpha(d.prior, effective_counts(counts, people))
+    n = counts.sum(-1)
+    np.testing.assert_allclose(
+        np.asarray(d.alpha), np.where(people > 0, alpha * n / np.maximum(people, 1), alpha), rtol=1e-5
+    )
+    want = posterior(d.prior, effective_counts(counts, people), alpha)
+    np.testing.assert_allclose(model.probabilities, want, atol=1e-5)
+    assert "fitted on effective counts" in capsys.readouterr().out
+    old = tmp_path / "old.npz"  # a posterior written before people were kept
+    from bff_jax.io.model_file import save_model
+
+    save_model(old, d, grid, model.provenance, cells={"computed": model.cells["computed"]})
+    assert bff(f"update --prior {old} --tracks {files['day2']} --fit-alpha-people --out {tmp_path / 'x.npz'}") == 2
+    assert "no people per cell" in capsys.readouterr().err

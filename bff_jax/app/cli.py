@@ -22,6 +22,7 @@ from bff_jax.alpha import fit_alpha
 from bff_jax.app import plots, rundir
 from bff_jax.app.tables import markdown_table
 from bff_jax.dirichlet import DEFAULT_ALPHA
+from bff_jax.effective_counts import effective_counts, people_per_cell
 from bff_jax.floor_field import floor_field, transition_counts
 from bff_jax.grid import Grid
 from bff_jax.io.maps import map_image_path, read_ros_map
@@ -291,9 +292,16 @@ def cmd_update(args):
     except ValueError as err:
         raise ValueError(f"{args.tracks}: cannot add its counts to {args.prior}: {err}") from None
     total = before + n_inside
+    people = _people_after(model, tracks, args)
     if args.fit_alpha:
         updated = updated.with_alpha(fit_alpha(updated.prior, updated.counts))
         how = f"refitted by empirical Bayes on all {total:,} observations"
+    elif args.fit_alpha_people:
+        updated, global_alpha = _effective_alpha(updated, people)
+        how = (
+            f"alpha {global_alpha:.4g} fitted on effective counts (each person once per cell), "
+            "stored per cell as alpha N / P"
+        )
     elif args.alpha is not None:
         updated = updated.with_alpha(args.alpha)
         how = "given by --alpha"
@@ -307,11 +315,12 @@ def cmd_update(args):
         "dropped_slow": tracks.n_slow,
         "min_speed": args.min_speed,
         "alpha": np.asarray(updated.alpha).tolist(),
-        "alpha_fitted": bool(args.fit_alpha),
+        "alpha_fitted": "counts" if args.fit_alpha else "people" if args.fit_alpha_people else False,
     }
     earlier = model.provenance.get("updates", [])
     provenance = model.provenance | {"updates": [*(earlier if isinstance(earlier, list) else [earlier]), step]}
-    save_model(args.out, updated, model.grid, provenance, cells=model.cells)
+    cells = dict(model.cells) | ({"people": people} if people is not None else {})
+    save_model(args.out, updated, model.grid, provenance, cells=cells)
     print(
         f"alpha {_alpha_text(updated.alpha)} ({how}); {n_inside:,} of {len(tracks):,} observations on the grid; "
         f"{total:,} in the posterior"
@@ -339,6 +348,30 @@ def cmd_update(args):
     if args.csv:
         written.append(export_csv(load_model(args.out), args.csv))
     return written
+
+
+def _people_after(model, tracks, args) -> np.ndarray | None:
+    """People seen per cell, the file's (a prior starts at none) plus the tracks'; None when the file
+    holds counts without them (made before people were kept), which `--fit-alpha-people` refuses."""
+    stored = model.cells.get("people")
+    if stored is None and model.n_observations:
+        if args.fit_alpha_people:
+            raise ValueError(
+                f"{args.prior}: holds {model.n_observations:,} observations but no people per cell (cell_people); "
+                "--fit-alpha-people needs them: update the prior with all the tracks instead"
+            )
+        return None
+    new = people_per_cell(model.grid, tracks.person_id, tracks.x, tracks.y)
+    return (np.zeros(model.grid.shape, np.int32) if stored is None else np.asarray(stored, np.int32)) + new
+
+
+def _effective_alpha(dirichlet, people) -> tuple:
+    """The map with alpha fitted on effective counts, stored per cell as alpha N / P (the same posterior mean)."""
+    counts = np.asarray(dirichlet.counts)
+    alpha = fit_alpha(dirichlet.prior, effective_counts(counts, people))
+    n = counts.sum(-1)
+    per_cell = np.where(people > 0, alpha * n / np.maximum(people, 1), alpha).astype(np.float32)
+    return dirichlet.with_alpha(per_cell), alpha
 
 
 def _off_grid(args, tracks, grid: Grid) -> ValueError:
@@ -454,6 +487,12 @@ def build_parser() -> argparse.ArgumentParser:
     group.add_argument("--alpha", type=_non_negative, help="concentration (default: the one in the --prior file)")
     group.add_argument(
         "--fit-alpha", action="store_true", help="refit alpha by empirical Bayes on all the counts, old and new"
+    )
+    group.add_argument(
+        "--fit-alpha-people",
+        action="store_true",
+        help="refit alpha on effective counts (each person once per cell; held out, the better fit on the "
+        "simulated and ETH scenes), stored per cell",
     )
     p.add_argument("--out", required=True, help="posterior model file to write (.npz)")
     p.add_argument("--png", action="store_true", help="also write OUT.png and OUT_uncertainty.png")
