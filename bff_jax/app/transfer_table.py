@@ -82,26 +82,28 @@ def saw_atc(run: RunDir) -> bool:
     return "atc" in source or "ATC" in str(source.get("dataset", ""))
 
 
-def scene_scores(scene: Scene, prior) -> dict:
-    """L and % at n = 0, and the mean L over the models after each of the first 50 trajectories (BFF and FF)."""
+def scene_scores(scene: Scene, priors: Mapping[str, np.ndarray]) -> dict[str, dict]:
+    """Per prior (and "uniform"): L and % at n = 0, and the mean L over the models after each of the first 50
+    trajectories, BFF's and FF's. One curves computation for all priors of the scene."""
     env = scene.env
     ends = trajectory_ends(env.fit.person_id)[:TRAJECTORIES]
     sizes = np.concatenate([[0], ends])
     fit = (env.fit.x, env.fit.y, env.fit.motion_angle)
-    priors = {"p": prior} if prior is not None else {}
     curves = likelihood_curves(env.grid, fit, fit, sizes, priors, alpha=ALPHA, fit_person_id=env.fit.person_id)
-    name = "BFF(p)" if prior is not None else UNIFORM
-    values = curves.values[name]
     uniform = float(curves.values[UNIFORM][0])
-    return {
-        "L0": float(values[0]),
-        "percent0": percent_of_range(float(values[0]), uniform, curves.upper_bound),
-        "mean_L_50": float(np.mean(values[1:])),
-        "mean_L_50_ff": float(np.mean(curves.values[FF][1:])),
-        "trajectories": int(ends.size),
-        "observations_50": int(sizes[-1]),
-        "upper_bound": curves.upper_bound,
-    }
+    out = {}
+    for name in ["uniform", *priors]:
+        values = curves.values[UNIFORM if name == "uniform" else f"BFF({name})"]
+        out[name] = {
+            "L0": float(values[0]),
+            "percent0": percent_of_range(float(values[0]), uniform, curves.upper_bound),
+            "mean_L_50": float(np.mean(values[1:])),
+            "mean_L_50_ff": float(np.mean(curves.values[FF][1:])),
+            "trajectories": int(ends.size),
+            "observations_50": int(sizes[-1]),
+            "upper_bound": curves.upper_bound,
+        }
+    return out
 
 
 def run(
@@ -114,23 +116,35 @@ def run(
     """Score every row's runs on every scene and write table_transfer.md and .json under `out`; the record."""
     settings = preset("cpu")
     table_scenes = scenes(Path(shared) if shared else None, Path(corpus_dir) if corpus_dir else None, settings)
+    runs: dict[str, list[tuple[RunDir, float]]] = {}
     record: dict = {"alpha": ALPHA, "trajectories": TRAJECTORIES, "scenes": [s.name for s in table_scenes], "rows": {}}
-    record["rows"]["uniform"] = {"runs": [], "scores": {s.name: [scene_scores(s, None)] for s in table_scenes}}
+    record["rows"]["uniform"] = {"runs": [], "scores": {}}
     for row, paths in rows.items():
-        entry: dict = {"runs": [], "scores": {s.name: [] for s in table_scenes}}
+        runs[row] = []
         for path in paths:
             run_ = run_dir(path)
             if not run_.has_trained_priors():
                 raise ValueError(f"row {row!r}: {path} holds no trained priors")
-            resolution = chosen_resolution(run_)
-            entry["runs"].append({"run": str(path), "resolution": resolution, "saw_atc": saw_atc(run_)})
-            networks = {resolution: run_.prior_dir(resolution)}
-            for s in table_scenes:
+            runs[row].append((run_, chosen_resolution(run_)))
+        entries = [{"run": str(p), "resolution": r, "saw_atc": saw_atc(d)} for p, (d, r) in zip(paths, runs[row])]
+        record["rows"][row] = {"runs": entries, "scores": {}}
+    for s in table_scenes:
+        priors = {}
+        for row, row_runs in runs.items():
+            for i, (run_, resolution) in enumerate(row_runs):
                 if s.name == ATC_SCENE and saw_atc(run_):
                     continue
+                networks = {resolution: run_.prior_dir(resolution)}
                 maps = pipeline.map_priors(networks, s.env, None, settings.net.k, progress=progress, unknown=s.unknown)
-                entry["scores"][s.name].append(scene_scores(s, next(iter(maps.values())).prior))
-        record["rows"][row] = entry
+                priors[f"{row}#{i}"] = next(iter(maps.values())).prior
+        scores = scene_scores(s, priors)
+        record["rows"]["uniform"]["scores"][s.name] = [scores["uniform"]]
+        for row, row_runs in runs.items():
+            record["rows"][row]["scores"][s.name] = [
+                scores[k] for i in range(len(row_runs)) if (k := f"{row}#{i}") in scores
+            ]
+        if progress:
+            print(f"transfer_table: {s.name} done", flush=True)
     record["git_commit"] = pipeline.git_commit()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
