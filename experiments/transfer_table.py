@@ -1,6 +1,6 @@
 """One transfer table on buildings no network saw: the simulated library, THÖR3, eth, hotel, ATC, corpus tests.
 
-python -m experiments.transfer_table [--shared ../shared/data] [--corpus runs/corpus]
+python -m experiments.transfer_table [--shared ../shared/data] [--corpus bff_jax/data/corpus]
        [--row NAME=RUN[,RUN...]]... [--out runs/transfer_table]
 
 Rows: uniform, the shipped sim-mall and atc-real sets, and each --row (a
@@ -15,6 +15,7 @@ import argparse
 from pathlib import Path
 
 from bff_jax.app import transfer_table
+from bff_jax.io import corpus
 
 
 def parse_row(text: str) -> tuple[str, list[str]]:
@@ -27,7 +28,12 @@ def parse_row(text: str) -> tuple[str, list[str]]:
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--shared", type=Path, help="folder with thor/, ewap/, atc-20121024/ (each optional)")
-    parser.add_argument("--corpus", type=Path, help="a corpus folder: its test buildings become scenes")
+    parser.add_argument(
+        "--corpus",
+        type=Path,
+        default=corpus.default_corpus_dir(),
+        help="a corpus folder whose test buildings become scenes (default: the shipped corpus)",
+    )
     parser.add_argument("--row", type=parse_row, action="append", default=[], help="NAME=RUN[,RUN...]")
     parser.add_argument("--out", type=Path, default=transfer_table.DEFAULT_OUT)
     parser.add_argument("--no-progress", action="store_true")

@@ -2,6 +2,7 @@
 
 import dataclasses
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -86,8 +87,12 @@ def test_same_seed_same_corpus_and_a_rerun_resumes(built, tmp_path):
 
 
 def test_buildings_do_not_depend_on_the_corpus_size():
-    a, b = corpus.draw(SEED, 2), corpus.draw(SEED, 2, people_scale=1.0)
-    assert a.plan.walkable.equals(b.plan.walkable) and a.demand == b.demand
+    # a draw depends on (seed, index) only: the demand scale changes the people, nothing else
+    a, b = corpus.draw(SEED, 2, people_scale=SCALE), corpus.draw(SEED, 2)
+    assert a.plan.walkable.equals(b.plan.walkable) and a.sample_period == b.sample_period
+    assert a.demand.duration_s < b.demand.duration_s
+    assert dataclasses.replace(a.demand, duration_s=b.demand.duration_s) == b.demand
+    assert not corpus.draw(SEED + 1, 2).plan.walkable.equals(b.plan.walkable)
     assert corpus.roles(40).count("test") == 5 and corpus.roles(40).count("validation") == 5
     with pytest.raises(ValueError, match="at least 3"):
         corpus.roles(2)
@@ -156,13 +161,16 @@ def test_crowd_behaviours_stand_queue_and_walk_in_groups():
     tracks, report = crowd.simulate(hall_plan(), demand, seed=1, sample_period=0.5, progress=False)
     assert report.stood > 0 and report.queued > 0 and report.groups > 0
     assert report.finished + report.removed_stuck == report.people
-    assert np.allclose(np.diff(np.unique(tracks.time)) % 0.5, 0, atol=1e-9) or len(np.unique(tracks.time)) > 10
+    assert np.allclose(tracks.time / 0.5, np.round(tracks.time / 0.5), atol=1e-9)  # sampled every 0.5 s
     slow = np.sum(tracks.velocity < 0.1)
     plain = dataclasses.replace(demand, stand_probability=0.0, queue_probability=0.0, group_probability=0.0)
     tracks0, report0 = crowd.simulate(hall_plan(), plain, seed=1, sample_period=0.5, progress=False)
     assert report0.stood == report0.queued == report0.groups == 0
     assert slow > np.sum(tracks0.velocity < 0.1)
-    assert len(resample_index(tracks.person_id, tracks.time)) <= len(tracks)
+    kept = tracks[resample_index(tracks.person_id, tracks.time)]
+    for p in np.unique(tracks.person_id)[:20]:  # every other 0.5 s sample, give or take a dropped one
+        n, m = int((tracks.person_id == p).sum()), int((kept.person_id == p).sum())
+        assert (n + 1) // 2 - 2 <= m <= (n + 1) // 2 + 1
     with pytest.raises(ValueError, match="no shops"):
         crowd.simulate(hall_plan(), dataclasses.replace(demand, shop_rate=0.1), seed=1, progress=False)
 
@@ -194,8 +202,15 @@ def test_train_corpus_trains_on_train_buildings_and_validates_on_validation_ones
     assert RunDir(run).has_trained_priors()
     again = train_corpus.run(settings, run, out, progress=False)  # resumes: nothing left to train
     assert json.loads((again[0.8] / "history.json").read_text()) == history
-    with pytest.raises(ValueError, match="trained on other cells"):
+    before = (run / "settings.json").read_bytes()
+    with pytest.raises(ValueError, match=r"balance 0\.5 vs 1\.0"):
         train_corpus.run(settings, run, out, balance=1.0, progress=False)
+    kl = dataclasses.replace(settings, train=dataclasses.replace(settings.train, loss="kl"))
+    with pytest.raises(ValueError, match="loss 'mse' vs 'kl'"):
+        train_corpus.run(kl, run, out, progress=False)
+    assert (run / "settings.json").read_bytes() == before  # a refused resume writes nothing
+    with pytest.raises(ValueError, match="1 m cells"):
+        train_corpus.run(dataclasses.replace(settings, grid_resolution=0.5), run, out, progress=False)
 
 
 @pytest.mark.skipif(
@@ -241,7 +256,10 @@ def test_transfer_table_scores_rows_on_unseen_buildings(built, corpus_run, tmp_p
     ]
     assert a["mean_L_50_ff"] == pytest.approx(np.mean(ff), rel=1e-5)
     text = (tmp_path / "table_transfer.md").read_text()
-    assert f"| {test_name} | corpus |" in text and "(" in text
+    row = next(line for line in text.splitlines() if line.startswith(f"| {test_name} | corpus |"))
+    assert re.search(r"\| \d\.\d{4} \(\d\.\d{4}\.\.\d\.\d{4}\) \|", row)  # mean (min..max) of two runs
+    with pytest.raises(ValueError, match="table's own row"):
+        transfer_table.run(tmp_path, {"uniform": [str(run)]}, None, None, progress=False)
     with pytest.raises(ValueError, match="holds no trained priors"):
         transfer_table.run(tmp_path, {"empty": [str(tmp_path)]}, None, None, progress=False)
 
@@ -281,3 +299,31 @@ def test_the_shipped_corpus_loads_and_agrees_with_its_metadata():
         assert b.meta["role"] == b.role and b.occupancy.values.shape == tuple(b.meta["map"]["pixels"])
     for b in buildings[-5:]:
         assert len(b.tracks()) == b.meta["observations_1hz"]
+
+
+def test_demand_phases_and_checks():
+    plan = hall_plan()
+    base = dict(
+        duration_s=4000.0,
+        entrance_rates={"w": 0.5, "e": 0.5},
+        shop_rate=0.0,
+        exit_weights={"w": 1, "e": 1},
+        shop_weight=0.0,
+    )
+    demand = crowd.Demand(**base, phases=({"w": 3.0, "e": 0.0}, {"w": 0.0, "e": 1.0}))
+    assert [demand.phase_at(t) for t in (0, 1999, 2000, 4000, 5000)] == [0, 0, 1, 1, 1]
+    events = crowd._arrivals(np.random.default_rng(0), plan, demand)
+    first = [o for t, _, o in events if t < 2000]
+    second = [o for t, _, o in events if t >= 2000]
+    assert set(first) == {"w"} and set(second) == {"e"}
+    assert abs(len(first) - 3000) < 200 and abs(len(second) - 1000) < 120  # Poisson(1.5 * 2000), Poisson(0.5 * 2000)
+    with pytest.raises(ValueError, match=r"phases name \['north'\]"):
+        crowd._arrivals(np.random.default_rng(0), plan, crowd.Demand(**base, phases=({"north": 2.0},)))
+    for bad, match in (
+        ({"max_group": 1}, "max_group"),
+        ({"stand_s": (5.0, 2.0)}, "stand_s"),
+        ({"queue_probability": 1.5}, "queue_probability"),
+        ({"duration_s": 0.0}, "duration_s"),
+    ):
+        with pytest.raises(ValueError, match=match):
+            crowd.Demand(**(base | bad))

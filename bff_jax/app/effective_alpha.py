@@ -17,7 +17,7 @@ import numpy as np
 
 from bff_jax import alpha as alpha_fit
 from bff_jax._files import atomic_path
-from bff_jax.app import pipeline, transfer_thor
+from bff_jax.app import pipeline, transfer_eth, transfer_thor
 from bff_jax.app.rundir import best_resolution, pretrained
 from bff_jax.app.settings import Settings
 from bff_jax.app.tables import markdown_table
@@ -99,7 +99,7 @@ def run(settings: Settings, workdir: str | Path, shared: str | Path | None, prog
     for name, (env, set_name) in environments(settings, Path(shared) if shared else None).items():
         run_dir = pretrained(set_name)
         resolution, _ = best_resolution(run_dir)
-        unknown = 0.0 if env.name in ewap.SCENE_NAMES else 1.0
+        unknown = transfer_eth.UNKNOWN_AS if env.name in ewap.SCENE_NAMES else 1.0
         networks = {resolution: run_dir.prior_dir(resolution)}
         pm = pipeline.map_priors(networks, env, None, k, progress=progress, unknown=unknown)
         prior = np.asarray(next(iter(pm.values())).prior, np.float64)

@@ -34,6 +34,9 @@ def real_scenes(data_dir: str | Path) -> dict[str, dict]:
     data = Path(data_dir)
     settings = preset("cpu")
     found: dict[str, tuple] = {}
+    missing = [d for d in ("atc-20121024", score_priors.THOR_DIR, score_priors.EWAP_DIR) if not (data / d).is_dir()]
+    if missing:
+        print(f"realism: {data} has no {', '.join(missing)}/: those scenes are left out", flush=True)
     if (data / "atc-20121024").is_dir():
         m = atc_hourly.load_map(data / "atc-20121024")
         hours = atc_hourly.load_hours(
@@ -54,10 +57,15 @@ def run(corpus_dir: str | Path, data_dir: str | Path | None, out: str | Path = D
     """Write realism.json, realism.md and realism.png under `out`; returns the record."""
     index = corpus.read_index(corpus_dir)
     buildings = {}
+    without = []
     for entry in index["buildings"]:
         meta = json.loads((Path(corpus_dir) / entry["name"] / corpus.META).read_text())
         if meta.get("realism_1hz"):
             buildings[entry["name"]] = {"family": meta["family"], "role": meta["role"], **meta["realism_1hz"]}
+        else:
+            without.append(entry["name"])
+    if without:
+        print(f"realism: {len(without)} buildings have no moving observations and no realism: {', '.join(without)}")
     real = real_scenes(data_dir) if data_dir is not None else {}
     record = {"corpus": str(corpus_dir), "level": 0.9, "period_s": 1.0, "real": real, "buildings": buildings}
     out = Path(out)

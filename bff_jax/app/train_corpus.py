@@ -24,7 +24,7 @@ from bff_jax.prior.environments import (
     observation_weights,
     pair_set,
 )
-from bff_jax.prior.train import fit
+from bff_jax.prior.train import RESUME_FIELDS, fit
 
 DEFAULT_OUT = Path("runs/train_corpus")
 DEFAULT_BALANCE = 0.5
@@ -55,6 +55,34 @@ def atc_environment(data_dir: str | Path, settings: Settings) -> tuple[Environme
     return Environment(ATC_NAME, occupancy, grid, counts), source
 
 
+RUN_FIELDS = ("train_buildings", "validation_buildings", "balance", "cell_weight")
+
+
+def _check_same_run(out: RunDir, record: dict) -> None:
+    """Refuse, before anything is written, to continue a run folder made from other data or settings."""
+    if not out.settings_file.is_file():
+        return
+    saved = out.settings()
+    old, new = saved.get("data_source", {}), record["data_source"]
+    differ = [f"{k} {old.get(k)!r} vs {new.get(k)!r}" for k in RUN_FIELDS if old.get(k) != new.get(k)]
+    if ("atc" in old) != ("atc" in new):
+        differ.append(
+            f"ATC hours {'given' if 'atc' in old else 'not given'} vs {'given' if 'atc' in new else 'not given'}"
+        )
+    net_old = {k: v for k, v in saved.get("net", {}).items() if k != "conv"}
+    if net_old != {k: v for k, v in record["net"].items() if k != "conv"}:
+        differ.append("network settings")
+    train_old, train_new = saved.get("train", {}), record["train"]
+    differ += [
+        f"{k} {train_old.get(k)!r} vs {train_new[k]!r}" for k in RESUME_FIELDS if train_old.get(k) != train_new[k]
+    ]
+    if differ:
+        raise ValueError(
+            f"{out.path}: made from other data or settings (run folder, requested): {'; '.join(differ)} "
+            f"(to start afresh, choose another --out or remove {out.path})"
+        )
+
+
 def run(
     settings: Settings,
     workdir: str | Path,
@@ -74,6 +102,11 @@ def run(
         raise ValueError(f"cell_weight: must be one of {', '.join(CELL_WEIGHTS)}, got {cell_weight!r}")
     if not 0.0 <= balance <= 1.0:
         raise ValueError(f"balance: must lie in [0, 1], got {balance}")
+    if settings.grid_resolution != 1.0 or settings.min_speed != corpus.MIN_SPEED:
+        raise ValueError(
+            f"grid_resolution and min_speed: a corpus holds counts on 1 m cells of observations of at least "
+            f"{corpus.MIN_SPEED} m/s; got {settings.grid_resolution} m and {settings.min_speed} m/s"
+        )
     train_envs = corpus_environments(corpus_dir, "train")
     val_envs = corpus_environments(corpus_dir, "validation")
     source: dict = {
@@ -89,7 +122,9 @@ def run(
         atc, source["atc"] = atc_environment(atc_dir, settings)
         train_envs.append(atc)
     out = RunDir(Path(workdir))
-    written = [out.write_settings(settings.to_dict() | {"data_source": source})]
+    record = settings.to_dict() | {"data_source": source}
+    _check_same_run(out, record)
+    written = [out.write_settings(record)]
     mesh = data_mesh() if settings.data_parallel else None
     dirs = out.prior_dirs(settings.resolutions)
     m, w = settings.min_cell_count, settings.net.window
@@ -116,7 +151,9 @@ def run(
             progress=progress,
             desc=f"corpus prior {pipeline.resolution_label(resolution)}/px",
             mesh=mesh,
-            weights=balanced_weights(train.group, balance)
+            weights=None
+            if balance == 0 and cell_weight == "none"
+            else balanced_weights(train.group, balance)
             * observation_weights(train.observations, train.group, cell_weight),
         )
         written.append(plots.save_figure(plots.loss_figure(result.history), folder / "loss.png"))

@@ -31,6 +31,7 @@ DEFAULT_OUT = Path("runs/transfer_table")
 TRAJECTORIES = 50
 ALPHA: Alpha = "fit-people"
 ATC_SCENE = "ATC 15-20 h"
+ATC_DIR = "atc-20121024"
 DEFAULT_ROWS = {"sim-mall": ["pretrained:sim-mall"], "atc-real": ["pretrained:atc-real"]}
 
 
@@ -45,9 +46,12 @@ def scenes(shared: Path | None, corpus_dir: Path | None, settings) -> list[Scene
     """The scenes that are there: the embedded library always, real ones from `shared`, corpus test buildings."""
     out = [Scene("sim library", pipeline.load_kth(datasets.default_data_dir(), settings), 1.0)]
     if shared is not None:
-        if (shared / score_priors.THOR_DIR).is_dir() and (shared / score_priors.EWAP_DIR).is_dir():
+        missing = [d for d in (score_priors.THOR_DIR, score_priors.EWAP_DIR, ATC_DIR) if not (shared / d).is_dir()]
+        if missing:
+            print(f"transfer_table: {shared} has no {', '.join(missing)}/: those scenes are left out", flush=True)
+        if not {score_priors.THOR_DIR, score_priors.EWAP_DIR} & set(missing):
             out += [Scene(n, env, u) for n, (env, u) in score_priors.environments(shared, settings).items()]
-        atc_dir = shared / "atc-20121024"
+        atc_dir = shared / ATC_DIR
         if atc_dir.is_dir():
             occupancy = atc_hourly.load_map(atc_dir)
             grid = datasets.floor_field_grid(occupancy, datasets.ATC_GRID_ORIGIN)
@@ -114,6 +118,8 @@ def run(
     progress: bool = True,
 ) -> dict:
     """Score every row's runs on every scene and write table_transfer.md and .json under `out`; the record."""
+    if "uniform" in rows:
+        raise ValueError("rows: 'uniform' is the table's own row; name yours otherwise")
     settings = preset("cpu")
     table_scenes = scenes(Path(shared) if shared else None, Path(corpus_dir) if corpus_dir else None, settings)
     runs: dict[str, list[tuple[RunDir, float]]] = {}

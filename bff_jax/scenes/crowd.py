@@ -40,7 +40,9 @@ class Demand:
         for a time drawn uniformly from `stand_s` seconds.
       queue_probability: chance that a person arriving at an entrance first
         lines up in one of the plan's queues (unless it is full), whose
-        heads are served one every `service_s` seconds.
+        heads are served one every `service_s` seconds. A group joins when
+        the queue has room for one; members beyond its positions wait at
+        its back.
       group_probability: chance that an arrival is a group of 2 to
         `max_group` people who share one journey and the slowest speed.
       speed_mean, speed_sd: desired speeds, normal, clipped to `SPEED_RANGE`.
@@ -72,6 +74,32 @@ class Demand:
     speed_sd: float = SPEED_SD
     time_gap: tuple[float, float] | None = None
     phases: tuple[dict[str, float], ...] = ()
+
+    def __post_init__(self):
+        if not self.duration_s > 0:
+            raise ValueError(f"Demand: duration_s must be positive, got {self.duration_s}")
+        for name in (
+            "browse_probability",
+            "wander_probability",
+            "stand_probability",
+            "queue_probability",
+            "group_probability",
+        ):
+            if not 0.0 <= getattr(self, name) <= 1.0:
+                raise ValueError(f"Demand: {name} must lie in [0, 1], got {getattr(self, name)}")
+        for name in ("max_browse", "max_wander"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"Demand: {name} must be at least 1, got {getattr(self, name)}")
+        if self.max_group < 2:
+            raise ValueError(f"Demand: max_group must be at least 2 (a group), got {self.max_group}")
+        for name in ("stand_s", "time_gap"):
+            lo_hi = getattr(self, name)
+            if lo_hi is not None and not 0 <= lo_hi[0] <= lo_hi[1]:
+                raise ValueError(f"Demand: {name} must be a range (low, high) with 0 <= low <= high, got {lo_hi}")
+        if not (self.service_s > 0 and self.speed_mean > 0 and self.speed_sd >= 0):
+            raise ValueError("Demand: service_s and speed_mean must be positive and speed_sd non-negative")
+        if any(f < 0 for phase in self.phases for f in phase.values()):
+            raise ValueError("Demand: phase factors must be non-negative")
 
     def phase_at(self, t: float) -> int:
         """The part of the period time t falls in (0 without phases)."""
@@ -108,6 +136,10 @@ def _choose(rng, weights: dict[str, float]):
 def _arrivals(rng, plan: FloorPlan, demand: Demand) -> list[tuple[float, str, str]]:
     """(time, kind, origin) of every arrival, sorted by time."""
     events = []
+    places = set(plan.entrances) | {"shops"}
+    unknown = sorted({k for phase in demand.phases for k in phase} - places)
+    if unknown:
+        raise ValueError(f"demand: phases name {unknown}, which are neither entrances of plan {plan.name} nor 'shops'")
     parts = max(1, len(demand.phases))
     length = demand.duration_s / parts
     for name, rate in demand.entrance_rates.items():
