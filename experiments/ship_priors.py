@@ -1,6 +1,6 @@
 """Copy a run's best networks into the package as one of its shipped prior sets.
 
-python -m experiments.ship_priors [--run runs/train_atc] [--name sim-mall | atc-real]
+python -m experiments.ship_priors [--run runs/train_atc] [--name sim-mall | atc-real | general]
 
 Then score it on the unseen real scenes: python -m experiments.score_priors --priors pretrained:NAME ...
 

@@ -508,7 +508,7 @@ def test_shipped_prior_sets_by_name(data, prior_file, tmp_path, capsys):
     np.testing.assert_array_equal(load_model(out).dirichlet.prior, load_model(prior_file).dirichlet.prior)
     for checkpoint, resolution, message in (
         ("pretrained:sim-mall", "0.5", "no prior at --resolution 0.5; it has 0.4, 0.8, 1 m/px"),
-        ("pretrained:nowhere", "1", "pretrained:nowhere: no such prior set; shipped: sim-mall, atc-real"),
+        ("pretrained:nowhere", "1", "pretrained:nowhere: no such prior set; shipped: sim-mall, atc-real, general"),
     ):
         assert bff(f"prior --map {kth_map} --checkpoint {checkpoint} --resolution {resolution} --out {out}") == 2
         assert message in capsys.readouterr().err
@@ -524,7 +524,7 @@ def test_shipped_prior_sets_by_name(data, prior_file, tmp_path, capsys):
     best = min(history, key=lambda h: h["val_loss"])
     mean = rundir.mean_transfer_percent(rundir.transfer_scores(rundir.pretrained()))[0.4]
     assert (
-        f"| pretrained:sim-mall | simulated scenes | cpu | 0.4 | {len(history)} | {best['val_loss']:.5f} (epoch "
+        f"| pretrained:sim-mall | simulated scenes | cpu | 0.4 | {len(history)} | {best['val_loss']:.5f} MSE (epoch "
         f"{best['epoch']}) | {mean:.1f} |" in table
     )
     assert "| pretrained:atc-real" in table and "real: ATC pedestrian tracking, hours 9-14 |" in table

@@ -19,10 +19,11 @@ else:
 from shapely.geometry import box
 
 from bff_jax import average_likelihood, floor_field, transition_counts
-from bff_jax.app import make_corpus, realism_report, train_corpus, transfer_table
+from bff_jax.app import make_corpus, real_atc, realism_report, ship_priors, train_corpus, transfer_table
 from bff_jax.app import settings as app_settings
 from bff_jax.app.rundir import RunDir
 from bff_jax.io import corpus as layout
+from bff_jax.likelihood import UNIFORM, likelihood_curves
 from bff_jax.realism import resample_index
 from bff_jax.scenes import corpus, crowd, plans
 from bff_jax.trajectories import trajectory_ends
@@ -225,6 +226,21 @@ def test_train_corpus_adds_the_real_atc_hours_as_one_more_building(built, tmp_pa
     assert targets["train_cells"][train_corpus.ATC_NAME] > 1000
     source = json.loads((tmp_path / "settings.json").read_text())["data_source"]
     assert source["atc"]["hours"] == "9-14" and all(f.endswith("_train.csv") for f in source["atc"]["files"])
+    shipped = ship_priors.run(RunDir(tmp_path), RunDir(tmp_path / "shipped"))
+    notice = (shipped / ship_priors.NOTICE).read_text()
+    assert "hours 9-14, beside procedurally generated buildings" in notice and real_atc.CITATION in notice
+
+
+def test_a_corpus_run_ships_as_a_prior_set_without_a_notice(corpus_run, tmp_path):
+    _, run, _ = corpus_run
+    shipped = RunDir(ship_priors.run(RunDir(run), RunDir(tmp_path / "general")))
+    assert shipped.has_trained_priors() and shipped.resolutions() == (0.8,)
+    assert not (shipped.path / ship_priors.NOTICE).exists() and not (shipped.path / "table1.md").exists()
+    assert shipped.settings() == RunDir(run).settings()
+    (tmp_path / "unfinished").mkdir()
+    (tmp_path / "unfinished" / "settings.json").write_text(json.dumps({"data_source": {"kind": "real"}}))
+    with pytest.raises(ValueError, match="not a complete run"):
+        ship_priors.run(RunDir(tmp_path / "unfinished"), RunDir(tmp_path / "x"))
 
 
 def test_transfer_table_scores_rows_on_unseen_buildings(built, corpus_run, tmp_path):
@@ -255,9 +271,14 @@ def test_transfer_table_scores_rows_on_unseen_buildings(built, corpus_run, tmp_p
         for n in ends
     ]
     assert a["mean_L_50_ff"] == pytest.approx(np.mean(ff), rel=1e-5)
+    # the raw-count fit beside the effective one, for the uniform prior
+    fit = (t.x, t.y, t.motion_angle)
+    raw = likelihood_curves(scene.env.grid, fit, fit, np.concatenate([[0], ends]), alpha="fit").values[UNIFORM]
+    u = record["rows"]["uniform"]["scores"][test_name][0]
+    assert u["mean_L_50_raw"] == pytest.approx(np.mean(raw[1:]), rel=1e-5) and u["mean_L_50_raw"] != u["mean_L_50"]
     text = (tmp_path / "table_transfer.md").read_text()
     row = next(line for line in text.splitlines() if line.startswith(f"| {test_name} | corpus |"))
-    assert re.search(r"\| \d\.\d{4} \(\d\.\d{4}\.\.\d\.\d{4}\) \|", row)  # mean (min..max) of two runs
+    assert row.count("|") == 10 and re.search(r"\| \d\.\d{4} \(\d\.\d{4}\.\.\d\.\d{4}\) \|", row)
     with pytest.raises(ValueError, match="table's own row"):
         transfer_table.run(tmp_path, {"uniform": [str(run)]}, None, None, progress=False)
     with pytest.raises(ValueError, match="holds no trained priors"):

@@ -37,6 +37,7 @@ DEFAULT_SIM_PRIORS = "pretrained:sim-mall"
 # Cells with fewer training observations are noisy targets; leaving them out gave +5 points at n = 0 (README).
 DEFAULT_MIN_CELL_COUNT = 10
 NAME = "ATC"
+DATASET = "ATC pedestrian tracking (Brscic et al., IEEE THMS 2013)"
 CITATION = (
     'D. Brščić, T. Kanda, T. Ikeda and T. Miyashita, "Person tracking in large public spaces using 3-D range '
     'sensors", IEEE Transactions on Human-Machine Systems 43(6), 522-534, 2013'
@@ -151,7 +152,7 @@ def run(
     source = {
         "kind": "real",
         "path": str(data_dir),
-        "dataset": "ATC pedestrian tracking (Brscic et al., IEEE THMS 2013), research use only",
+        "dataset": f"{DATASET}, research use only",
         "citation": CITATION,
         "terms": TERMS,
         "train_hours": train_text,

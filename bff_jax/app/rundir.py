@@ -169,7 +169,7 @@ class RunDir:
 
 
 # The prior sets shipped with the package: name -> folder under bff_jax/ (a run folder each).
-PRETRAINED_SETS = {"sim-mall": "pretrained", "atc-real": "pretrained_atc_real"}
+PRETRAINED_SETS = {"sim-mall": "pretrained", "atc-real": "pretrained_atc_real", "general": "pretrained_general"}
 PRETRAINED_PREFIX = "pretrained:"
 # A shipped set's % of the uniform-to-upper-bound range at n = 0 on real scenes no network saw (score_priors).
 TRANSFER_SCORES = "transfer_scores.json"
@@ -190,7 +190,8 @@ def installed_sets() -> list[str]:
 
 
 def pretrained(name: str = "sim-mall") -> RunDir:
-    """A shipped prior set: "sim-mall" (trained on the embedded simulated mall) or "atc-real" (the real ATC mall)."""
+    """A shipped prior set: "sim-mall" (trained on the embedded simulated mall), "atc-real" (the real ATC mall)
+    or "general" (many buildings: `train_corpus`)."""
     run = pretrained_folder(name)
     if not run.settings_file.is_file():
         raise ValueError(f"{PRETRAINED_PREFIX}{name}: not installed ({run.path} lacks settings.json)")
@@ -255,8 +256,8 @@ def default_pretrained() -> tuple[str, float, str]:
 
 
 def describe_pretrained(name: str) -> dict:
-    """What a shipped set was trained on and how well: data, preset, per resolution the best validation
-    loss (held-out windows) with its epoch, and the mean transfer % on unseen real scenes when recorded."""
+    """What a shipped set was trained on and how well: data, preset, training loss ("mse" or "kl"), per
+    resolution the best validation loss (held-out windows) with its epoch, and the mean transfer % on unseen real scenes when recorded."""
     run = pretrained(name)
     record = run.settings()
     means = mean_transfer_percent(transfer_scores(run) or {})
@@ -275,6 +276,7 @@ def describe_pretrained(name: str) -> dict:
         "data_source": record.get("data_source", {}),
         "preset": record.get("preset"),
         "scales": list(run.trained()[1].scales),
+        "loss": run.trained()[2].loss,
         "scores": scores,
     }
 

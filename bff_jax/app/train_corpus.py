@@ -12,7 +12,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from bff_jax.app import pipeline, plots
+from bff_jax.app import pipeline, plots, real_atc
 from bff_jax.app.rundir import RunDir
 from bff_jax.app.settings import Settings
 from bff_jax.io import atc_hourly, corpus, datasets
@@ -51,6 +51,9 @@ def atc_environment(data_dir: str | Path, settings: Settings) -> tuple[Environme
         "hours": ATC_TRAIN_HOURS,
         "files": list(hours.files),
         "observations": len(hours.tracks),
+        "dataset": f"{real_atc.DATASET}, research use only",
+        "citation": real_atc.CITATION,
+        "terms": real_atc.TERMS,
     }
     return Environment(ATC_NAME, occupancy, grid, counts), source
 

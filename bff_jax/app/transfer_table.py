@@ -5,7 +5,8 @@ hotel, the real ATC afternoon hours (for sets that never saw ATC) and the
 corpus' test buildings. Each scene's tracks are taken person after person
 (whole trajectories, in order of first appearance); the models after each of
 the first 50 trajectories use alpha fitted on effective counts
-("fit-people"). A set's resolution is the one with the lowest validation loss
+("fit-people"), and beside them alpha fitted on the raw counts ("fit", which
+the paper's average likelihood favours: see the README). A set's resolution is the one with the lowest validation loss
 in its own run, so no test scene chooses anything. Trained rows with several
 runs (seeds) give the mean and the spread (min .. max).
 """
@@ -30,6 +31,7 @@ from bff_jax.trajectories import by_person_order, trajectory_ends
 DEFAULT_OUT = Path("runs/transfer_table")
 TRAJECTORIES = 50
 ALPHA: Alpha = "fit-people"
+RAW_ALPHA: Alpha = "fit"
 ATC_SCENE = "ATC 15-20 h"
 ATC_DIR = "atc-20121024"
 DEFAULT_ROWS = {"sim-mall": ["pretrained:sim-mall"], "atc-real": ["pretrained:atc-real"]}
@@ -88,20 +90,25 @@ def saw_atc(run: RunDir) -> bool:
 
 def scene_scores(scene: Scene, priors: Mapping[str, np.ndarray]) -> dict[str, dict]:
     """Per prior (and "uniform"): L and % at n = 0, and the mean L over the models after each of the first 50
-    trajectories, BFF's and FF's. One curves computation for all priors of the scene."""
+    trajectories, BFF's and FF's, with alpha `ALPHA` and ("_raw") `RAW_ALPHA`."""
     env = scene.env
     ends = trajectory_ends(env.fit.person_id)[:TRAJECTORIES]
     sizes = np.concatenate([[0], ends])
     fit = (env.fit.x, env.fit.y, env.fit.motion_angle)
-    curves = likelihood_curves(env.grid, fit, fit, sizes, priors, alpha=ALPHA, fit_person_id=env.fit.person_id)
+    curves, raw = (
+        likelihood_curves(env.grid, fit, fit, sizes, priors, alpha=a, fit_person_id=env.fit.person_id)
+        for a in (ALPHA, RAW_ALPHA)
+    )
     uniform = float(curves.values[UNIFORM][0])
     out = {}
     for name in ["uniform", *priors]:
-        values = curves.values[UNIFORM if name == "uniform" else f"BFF({name})"]
+        key = UNIFORM if name == "uniform" else f"BFF({name})"
+        values = curves.values[key]
         out[name] = {
             "L0": float(values[0]),
             "percent0": percent_of_range(float(values[0]), uniform, curves.upper_bound),
             "mean_L_50": float(np.mean(values[1:])),
+            "mean_L_50_raw": float(np.mean(raw.values[key][1:])),
             "mean_L_50_ff": float(np.mean(curves.values[FF][1:])),
             "trajectories": int(ends.size),
             "observations_50": int(sizes[-1]),
@@ -123,7 +130,13 @@ def run(
     settings = preset("cpu")
     table_scenes = scenes(Path(shared) if shared else None, Path(corpus_dir) if corpus_dir else None, settings)
     runs: dict[str, list[tuple[RunDir, float]]] = {}
-    record: dict = {"alpha": ALPHA, "trajectories": TRAJECTORIES, "scenes": [s.name for s in table_scenes], "rows": {}}
+    record: dict = {
+        "alpha": ALPHA,
+        "raw_alpha": RAW_ALPHA,
+        "trajectories": TRAJECTORIES,
+        "scenes": [s.name for s in table_scenes],
+        "rows": {},
+    }
     record["rows"]["uniform"] = {"runs": [], "scores": {}}
     for row, paths in rows.items():
         runs[row] = []
@@ -169,23 +182,30 @@ def _cell(values: list[float], fmt: str) -> str:
     return f"{format(np.mean(values), fmt)} ({format(min(values), fmt)}..{format(max(values), fmt)})"
 
 
+def _wins(bff: list[float], ff: list[float]) -> str:
+    return "yes" if bff and min(b - f for b, f in zip(bff, ff)) >= 0 else "no" if bff else "-"
+
+
 def table(record: dict) -> str:
-    """Markdown: per scene a block of rows; columns L and % at n = 0, mean L over 50 trajectories, FF's."""
+    """Markdown: per scene a block of rows; columns L and % at n = 0, mean L over 50 trajectories with each
+    alpha, FF's, and whether BFF is at or above FF (in every run) with each."""
+    a, raw = record["alpha"], record["raw_alpha"]
     lines = [
-        f"Models after each of the first {record['trajectories']} whole trajectories use alpha {record['alpha']}; "
+        f"Models after each of the first {record['trajectories']} whole trajectories, alpha {a} and {raw}; "
         "trained rows: mean (min..max) over their runs; 'seen': the set was trained on that building.",
         "",
-        "| scene | prior | L at n = 0 | % at n = 0 | mean L, 50 trajectories | FF's mean L | BFF >= FF |",
-        "|---|---|---|---|---|---|---|",
+        f"| scene | prior | L at n = 0 | % at n = 0 | mean L, 50 trajectories, {a} | BFF >= FF | "
+        f"mean L, {raw} | BFF >= FF | FF's mean L |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for scene in record["scenes"]:
         for row, entry in record["rows"].items():
             scores = entry["scores"][scene]
-            bff = [s["mean_L_50"] for s in scores]
+            bff, bff_raw = [s["mean_L_50"] for s in scores], [s["mean_L_50_raw"] for s in scores]
             ff = [s["mean_L_50_ff"] for s in scores]
-            wins = "yes" if bff and min(b - f for b, f in zip(bff, ff)) >= 0 else "no" if bff else "-"
             lines.append(
                 f"| {scene} | {row} | {_cell([s['L0'] for s in scores], '.4f')} | "
-                f"{_cell([s['percent0'] for s in scores], '.1f')} | {_cell(bff, '.4f')} | {_cell(ff, '.4f')} | {wins} |"
+                f"{_cell([s['percent0'] for s in scores], '.1f')} | {_cell(bff, '.4f')} | {_wins(bff, ff)} | "
+                f"{_cell(bff_raw, '.4f')} | {_wins(bff_raw, ff)} | {_cell(ff, '.4f')} |"
             )
     return "\n".join(lines) + "\n"
