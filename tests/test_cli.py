@@ -524,7 +524,7 @@ def test_shipped_prior_sets_by_name(data, prior_file, tmp_path, capsys):
     best = min(history, key=lambda h: h["val_loss"])
     mean = rundir.mean_transfer_percent(rundir.transfer_scores(rundir.pretrained()))[0.4]
     assert (
-        f"| pretrained:sim-mall | simulated scenes | cpu | 0.4 | {len(history)} | {best['val_loss']:.5f} MSE (epoch "
+        f"| pretrained:sim-mall | simulated scenes | cpu | 0.4 | {len(history)} | {best['val_loss']:.5f} (epoch "
         f"{best['epoch']}) | {mean:.1f} |" in table
     )
     assert "| pretrained:atc-real" in table and "real: ATC pedestrian tracking, hours 9-14 |" in table

@@ -251,12 +251,12 @@ def cmd_pretrained(args):
                     str(info["preset"]),
                     _resolution_text(resolution, info["scales"]),
                     str(score["epochs"]),
-                    f"{score['val_loss']:.5f} {info['loss'].upper()} (epoch {score['epoch']})",
+                    f"{score['val_loss']:.5f} (epoch {score['epoch']})",
                     "" if transfer is None else f"{transfer:.1f}",
                 ]
             )
     scenes = ", ".join(rundir.UNSEEN_REAL_SCENES)
-    header = ["set", "training data", "preset", "m/px", "epochs", "best validation loss", f"mean % at n = 0 ({scenes})"]
+    header = ["set", "training data", "preset", "m/px", "epochs", "best validation MSE", f"mean % at n = 0 ({scenes})"]
     print(markdown_table(header, rows), end="")
     print(f"default of bff prior and the transfer experiments: {default[0]} at {default[1]:g} m/px ({default[2]})")
 

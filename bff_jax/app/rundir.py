@@ -256,8 +256,8 @@ def default_pretrained() -> tuple[str, float, str]:
 
 
 def describe_pretrained(name: str) -> dict:
-    """What a shipped set was trained on and how well: data, preset, training loss ("mse" or "kl"), per
-    resolution the best validation loss (held-out windows) with its epoch, and the mean transfer % on unseen real scenes when recorded."""
+    """What a shipped set was trained on and how well: data, preset, per resolution the best validation
+    loss (held-out windows) with its epoch, and the mean transfer % on unseen real scenes when recorded."""
     run = pretrained(name)
     record = run.settings()
     means = mean_transfer_percent(transfer_scores(run) or {})
@@ -276,7 +276,6 @@ def describe_pretrained(name: str) -> dict:
         "data_source": record.get("data_source", {}),
         "preset": record.get("preset"),
         "scales": list(run.trained()[1].scales),
-        "loss": run.trained()[2].loss,
         "scores": scores,
     }
 
