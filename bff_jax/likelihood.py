@@ -326,8 +326,11 @@ def curves_from_counts(
     n_eval_outside = n_eval - int(e.sum())
     stacked = jnp.stack(rows)
     if alpha in FITTED_ALPHAS:
-        # Empirical Bayes on the first n observations, per prior and n (n = 0 gives the prior anyway).
-        alphas = jax.vmap(lambda p: jax.vmap(lambda c: empirical_bayes_alpha(p, c))(q.astype(dtype)))(stacked)
+        # Empirical Bayes on the first n observations, per prior and n (n = 0 gives the prior anyway), over
+        # the cells the fit ever reaches: a cell without counts adds exactly 0 to the marginal likelihood.
+        seen = np.asarray(q.sum(-1).max(0) > 0)
+        q_seen, p_seen = q[:, seen].astype(dtype), stacked[:, seen]
+        alphas = jax.vmap(lambda p: jax.vmap(lambda c: empirical_bayes_alpha(p, c))(q_seen))(p_seen)
     else:
         alphas = jnp.full((stacked.shape[0], q.shape[0]), float(alpha), dtype)
     bff, ff, ff_no_model, upper = jax.device_get(_curve_sums(q, e, stacked, alphas))

@@ -112,6 +112,28 @@ def test_fitted_alpha_uses_the_first_n_observations_not_the_evaluation_set(rng):
         assert curves.alphas["BFF(p)"][t + 1] == pytest.approx(fit_alpha(p, counts), rel=1e-4)
 
 
+def test_fitted_alpha_in_curves_ignores_cells_without_fit_counts(prior):
+    """The curves fit alpha only over the cells the fit reaches; the alpha is the whole grid's."""
+    rng = np.random.default_rng(11)
+    grid = Grid((0.0, 0.0), 1.0, (30, 100))
+    p = prior.reshape(30, 100, 8)
+    counts = np.zeros((30, 100, 8), np.int64)
+    counts[:, :20] = sample(rng, p[:, :20].reshape(-1, 8), 6.0, rng.integers(2, 30, 600)).reshape(30, 20, 8)
+    cells = np.argwhere(counts.sum(-1) > 0)
+    per_cell = counts[tuple(cells.T)]
+    x = np.repeat(cells[:, 1] + 0.5, per_cell.sum(-1))
+    y = np.repeat(cells[:, 0] + 0.5, per_cell.sum(-1))
+    a = np.concatenate([np.repeat(np.arange(8) * np.pi / 4, c) for c in per_cell])
+    order = rng.permutation(x.size)
+    x, y, a = x[order], y[order], a[order]
+    curves = likelihood_curves(grid, (x, y, a), (x, y, a), [0, x.size // 3, x.size], {"p": p}, alpha="fit")
+    np.testing.assert_array_equal(transition_counts(grid, x, y, a), counts)
+    for t, n in enumerate([x.size // 3, x.size]):
+        first = transition_counts(grid, x[:n], y[:n], a[:n])
+        assert curves.alphas["BFF(p)"][t + 1] == pytest.approx(fit_alpha(p, first), rel=1e-3)
+    assert curves.alphas["BFF(p)"][2] == pytest.approx(6.0, rel=0.3)
+
+
 def test_fits_name_mismatched_shapes():
     prior, counts = np.full((4, 5, 8), 1 / 8), np.ones((5, 4, 8), np.int32)
     for fit in (fit_alpha, fit_alpha_per_cell, lambda p, c: fit_alpha_heldout(p, c, c)):
