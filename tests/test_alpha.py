@@ -126,12 +126,24 @@ def test_fitted_alpha_in_curves_ignores_cells_without_fit_counts(prior):
     a = np.concatenate([np.repeat(np.arange(8) * np.pi / 4, c) for c in per_cell])
     order = rng.permutation(x.size)
     x, y, a = x[order], y[order], a[order]
-    curves = likelihood_curves(grid, (x, y, a), (x, y, a), [0, x.size // 3, x.size], {"p": p}, alpha="fit")
+    # The evaluation set covers the whole grid, the cells the fit never reaches too.
+    ev = (rng.uniform(0, 100, 5000), rng.uniform(0, 30, 5000), rng.uniform(-3, 3, 5000))
+    sizes = [0, x.size // 3, x.size]
+    curves = likelihood_curves(grid, (x, y, a), ev, sizes, {"p": p}, alpha="fit")
     np.testing.assert_array_equal(transition_counts(grid, x, y, a), counts)
-    for t, n in enumerate([x.size // 3, x.size]):
+    for t, n in enumerate(sizes[1:]):
         first = transition_counts(grid, x[:n], y[:n], a[:n])
         assert curves.alphas["BFF(p)"][t + 1] == pytest.approx(fit_alpha(p, first), rel=1e-3)
     assert curves.alphas["BFF(p)"][2] == pytest.approx(6.0, rel=0.3)
+    # Each observation its own person: effective counts are the counts, and so is the fit.
+    people = likelihood_curves(
+        grid, (x, y, a), ev, sizes, {"p": p}, alpha="fit-people", fit_person_id=np.arange(x.size)
+    )
+    np.testing.assert_allclose(people.alphas["BFF(p)"], curves.alphas["BFF(p)"], rtol=1e-3)
+    # No fit observation on the grid: nothing is fitted, and the models are the priors.
+    off = likelihood_curves(grid, (x + 200, y, a), ev, sizes, {"p": p}, alpha="fit")
+    assert np.all(np.isfinite(off.alphas["BFF(p)"]))
+    np.testing.assert_allclose(off.values["BFF(p)"], off.values["BFF(p)"][0], rtol=1e-6)
 
 
 def test_fits_name_mismatched_shapes():

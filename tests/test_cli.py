@@ -508,7 +508,7 @@ def test_shipped_prior_sets_by_name(data, prior_file, tmp_path, capsys):
     np.testing.assert_array_equal(load_model(out).dirichlet.prior, load_model(prior_file).dirichlet.prior)
     for checkpoint, resolution, message in (
         ("pretrained:sim-mall", "0.5", "no prior at --resolution 0.5; it has 0.4, 0.8, 1 m/px"),
-        ("pretrained:nowhere", "1", "pretrained:nowhere: no such prior set; shipped: sim-mall, atc-real, general"),
+        ("pretrained:nowhere", "1", "pretrained:nowhere: no such prior set; known: sim-mall, atc-real, general"),
     ):
         assert bff(f"prior --map {kth_map} --checkpoint {checkpoint} --resolution {resolution} --out {out}") == 2
         assert message in capsys.readouterr().err

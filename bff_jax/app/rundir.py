@@ -180,7 +180,7 @@ FALLBACK_SET = "sim-mall"
 def pretrained_folder(name: str) -> RunDir:
     """Where a shipped prior set lies (or is to be shipped to by `ship_priors`)."""
     if name not in PRETRAINED_SETS:
-        raise ValueError(f"{PRETRAINED_PREFIX}{name}: no such prior set; shipped: {', '.join(PRETRAINED_SETS)}")
+        raise ValueError(f"{PRETRAINED_PREFIX}{name}: no such prior set; known: {', '.join(PRETRAINED_SETS)}")
     return RunDir(Path(str(importlib.resources.files("bff_jax") / PRETRAINED_SETS[name])))
 
 
