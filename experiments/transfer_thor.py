@@ -1,7 +1,7 @@
 """Priors on a real lab room no network saw (THÖR3): prior maps over the room, Table I, curves, Fig. 4.
 
 python -m experiments.transfer_thor --data-dir ../shared/data/thor [--priors RUN_OR_PRETRAINED]
-       [--chunk 100] [--out runs/transfer_thor] [...]
+       [--chunk 100] [--cliff FILE] [--out runs/transfer_thor] [...]
 
 --data-dir holds one ROS map YAML and headerless CSV runs; --priors is a run
 folder or pretrained:NAME (default: the shipped set with the highest mean %
@@ -26,6 +26,10 @@ def main(argv=None):
         data_dir_help="the THÖR folder (one map YAML + headerless CSV runs)",
     )
     parser.add_argument("--priors", help="a run folder or pretrained:NAME (default: the best shipped set)")
+    parser.add_argument(
+        "--cliff",
+        help="a CLiFF-map of the room (XML or CSV) for a Table I row, e.g. ../shared/data/cliff/thor3_cliff.csv",
+    )
     args, settings, why = app_settings.parse(parser, argv)
     if args.data_dir is None:
         parser.error("--data-dir is required: the THÖR folder, e.g. ../shared/data/thor")
@@ -38,6 +42,7 @@ def main(argv=None):
             args.priors,
             preset_given=bool(args.preset),
             progress=not args.no_progress,
+            cliff=args.cliff,
         )
     except ValueError as err:
         parser.exit(2, f"transfer_thor: {err}\n")

@@ -582,3 +582,85 @@ def test_fit_alpha_people_keeps_people_per_cell_and_gives_the_effective_posterio
     save_model(old, d, grid, model.provenance, cells={"computed": model.cells["computed"]})
     assert bff(f"update --prior {old} --tracks {files['day2']} --fit-alpha-people --out {tmp_path / 'x.npz'}") == 2
     assert "no people per cell" in capsys.readouterr().err
+
+
+def test_export_to_cliff_maps_and_evaluate_them_on_a_map_grid(data, prior_file, tmp_path, capsys):
+    tracks, kth_map = data / "KTH_track/kth_trajectory_data.csv", data / "KTH_track/map.yaml"
+    model = load_model(prior_file)
+    scores = {}
+    for to, name in (("cliff-xml", "m.xml"), ("cliff-csv", "m.csv")):
+        out = tmp_path / name
+        assert bff(f"export {prior_file} --to {to} --out {out} --speed 1.2") == 0
+        capsys.readouterr()
+        assert bff(f"evaluate --model {out} --map {kth_map} --tracks {tracks}") == 0
+        text = capsys.readouterr().out
+        assert f"| {name} |" in text and "nearest location per observation" in text
+        scores[name] = float(text.split("average likelihood L = ")[1].split()[0])
+    capsys.readouterr()
+    assert bff(f"evaluate --model {prior_file} --tracks {tracks}") == 0
+    direct = float(capsys.readouterr().out.split("average likelihood L = ")[1].split()[0])
+    # Written with sigma pi/16 each bin keeps 95 % of its mass: read back, L moves by less than the leak.
+    assert scores["m.xml"] == pytest.approx(scores["m.csv"], abs=1e-4)
+    assert abs(scores["m.csv"] - direct) < 0.05 * direct
+    from bff_jax.io.cliff import read_cliff
+
+    cliff = read_cliff(tmp_path / "m.csv")
+    assert cliff.n_locations == int((model.probabilities.sum(-1) > 0).sum()) and np.allclose(cliff.speed, 1.2)
+    assert bff(f"export {prior_file} --to cliff-csv --out {tmp_path / 's.csv'} --tracks {tracks}") == 0
+    speeds = read_cliff(tmp_path / "s.csv").speed
+    assert speeds.min() > 0 and speeds.std() > 0  # the tracks' mean speeds, per cell and direction
+
+
+def test_update_by_period_writes_a_model_per_hour_with_the_all_day_prior(data, prior_file, tmp_path, capsys):
+    from bff_jax.io.tracks import read_curated_csv
+    from bff_jax.periods import period_index
+
+    tracks_file = data / "KTH_track/kth_trajectory_data.csv"
+    tracks = read_curated_csv(tracks_file, "m")
+    out = tmp_path / "day.npz"
+    assert bff(f"update --prior {prior_file} --tracks {tracks_file} --out {out} --period 1min --utc-offset 1") == 0
+    minutes = np.floor(np.mod(tracks.time + 3600, 86_400) / 60).astype(int)
+    np.testing.assert_array_equal(minutes, period_index(tracks.time, 60, 3600))
+    files = sorted(tmp_path.glob("day_*.npz"))
+    assert [f.name for f in files] == [f"day_{m // 60:02d}{m % 60:02d}.npz" for m in sorted(set(minutes))]
+    all_day = load_model(out)
+    for f in files:
+        m = int(f.stem[-4:-2]) * 60 + int(f.stem[-2:])
+        period = load_model(f)
+        assert period.n_observations == int((minutes == m).sum())  # every tiny track lies on the grid
+        info = period.provenance["updates"][-1]["period"]
+        assert info["alpha_t_fitted"] and info["alpha_t"] > 0
+        np.testing.assert_allclose(np.asarray(period.dirichlet.prior).sum(-1), 1, atol=1e-5)
+    assert all_day.n_observations == len(tracks)
+    hour_args = "--period hour --period-alpha 7"
+    assert bff(f"update --prior {prior_file} --tracks {tracks_file} --out {tmp_path / 'h.npz'} {hour_args}") == 0
+    hourly = sorted(tmp_path.glob("h_*.npz"))
+    assert hourly and all(len(f.stem) == 4 for f in hourly)
+    assert {load_model(f).provenance["updates"][-1]["period"]["alpha_t"] for f in hourly} == {7.0}
+
+
+@pytest.mark.parametrize(
+    ("command", "message"),
+    [
+        ("evaluate --model {prior} --tracks {tracks} --map {map}", "--map: only for a CLiFF-map --model"),
+        ("evaluate --model {tmp}/c.csv --tracks {tracks}", "a CLiFF-map needs --map"),
+        ("export {prior} --out {tmp}/x.csv --speed 2", "--speed: only with --to cliff-xml"),
+        ("export {prior} --to cliff-csv --out {tmp}/x.csv --speed 2 --tracks {tracks}", "give one"),
+    ],
+)
+def test_cliff_options_are_refused_where_they_mean_nothing(data, prior_file, tmp_path, capsys, command, message):
+    (tmp_path / "c.csv").write_text("0,0,1,1,0.1,0,0,0.1,1,1,1\n")
+    line = command.format(
+        prior=prior_file,
+        tracks=data / "KTH_track/kth_trajectory_data.csv",
+        map=data / "KTH_track/map.yaml",
+        tmp=tmp_path,
+    )
+    assert bff(line) == 2
+    assert message in capsys.readouterr().err
+
+
+def test_period_must_divide_the_day(prior_file, tmp_path, capsys):
+    with pytest.raises(SystemExit):
+        bff(f"update --prior {prior_file} --tracks x.csv --out {tmp_path / 'o.npz'} --period 7min")
+    assert "dividing the 1440 minutes" in capsys.readouterr().err

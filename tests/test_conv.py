@@ -167,5 +167,7 @@ def test_auto_follows_the_backend():
 def test_checkpoints_ignore_the_conv_setting():
     net = tiny_config()
     checkpoints.check_net({"net": dataclasses.replace(net, conv="xla").to_dict()}, net, "here")
+    older = {k: v for k, v in net.to_dict().items() if k != "scales"}  # a checkpoint made before multi-scale inputs
+    checkpoints.check_net({"net": older}, net, "here")
     with pytest.raises(ValueError, match="growth=4 vs 5"):
         checkpoints.check_net({"net": net.to_dict()}, tiny_config(growth=5), "here")

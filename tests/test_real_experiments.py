@@ -7,8 +7,9 @@ import numpy as np
 import pytest
 from helpers import ON_CI
 
+from bff_jax.app import real_atc as real_atc_app
 from bff_jax.app import rundir
-from experiments import real_atc, score_priors, transfer_thor
+from experiments import hourly_atc, real_atc, score_priors, transfer_thor
 
 SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 pytestmark = [
@@ -24,7 +25,8 @@ QUICK = ["--preset", "quick", "--resolutions", "1", "--no-progress"]
 def atc_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("real_atc")
     argv = ["--data-dir", str(SHARED / "atc-20121024"), "--out", str(out), "--train-hours", "9", "--test-hours", "20"]
-    records = real_atc.main([*argv, "--max-n", "6000", "--chunk", "2000", *QUICK])
+    cliff = ["--cliff", str(SHARED / "cliff" / "atc-20121024-cliff.csv")]
+    records = real_atc.main([*argv, "--max-n", "6000", "--chunk", "2000", *cliff, *QUICK])
     return out, records
 
 
@@ -54,6 +56,18 @@ def test_real_atc_writes_curves_with_people_orders_and_both_alphas(atc_run):
         assert (out / name).stat().st_size > 0, name
     table = (out / "table1.md").read_text()
     assert "| oracle |" in table and "| 1 m sim-mall |" in table and "paper's ATC-S" in table
+    assert f"| {real_atc_app.CLIFF_LABEL} |" in table and table.strip().splitlines()[-1].startswith("| upper bound")
+
+
+def test_real_atc_scores_the_cliff_map_beside_ff_and_bff(atc_run):
+    main = atc_run[1]["trajectory alpha 5.0"]
+    cliff = main["fixed_models"]["cliff"]
+    assert cliff["source"]["kind"] == "cliff-map" and cliff["source"]["locations"] == 1368
+    assert main["L"]["BFF(uniform)"][0] < cliff["L"] < main["upper_bound"]
+    assert set(cliff["reached_at_n"]) == set(main["L"])
+    for name, n in cliff["reached_at_n"].items():
+        values = np.asarray(main["L"][name])
+        assert (n is None and values.max() < cliff["L"]) or values[main["n"].index(n)] >= cliff["L"]
 
 
 def test_the_oracle_prior_beats_uniform_on_other_hours(atc_run):
@@ -84,9 +98,12 @@ def test_real_atc_refuses_overlapping_hours_and_bad_hours(tmp_path, capsys):
 
 def test_transfer_thor_and_score_priors_on_the_real_room(atc_run, tmp_path):
     out = tmp_path / "thor"
+    cliff = ["--cliff", str(SHARED / "cliff" / "thor3_cliff.csv")]
     record = transfer_thor.main(
-        ["--data-dir", str(SHARED / "thor"), "--priors", str(atc_run[0]), "--out", str(out), "--no-progress"]
+        ["--data-dir", str(SHARED / "thor"), "--priors", str(atc_run[0]), "--out", str(out), "--no-progress", *cliff]
     )
+    assert record["fixed_models"]["cliff"]["source"]["components"] == 474
+    assert "| CLiFF-map (given; built from THÖR3 runs" in (out / "table1.md").read_text()
     assert record["environment"] == "thor3" and record["paper_counterpart"] == "KTH"
     assert record["n"][:3] == [0, 100, 200] and record["n"][-1] == record["n_fit"] == record["n_eval"]
     assert record["data_source"]["observations"] + record["data_source"]["dropped_slow"] == 2721
@@ -123,3 +140,32 @@ def test_ship_a_real_run_with_its_notice_and_best_checkpoints_only(atc_run, tmp_
     notice = (target / ship_priors.NOTICE).read_text()
     assert "Brščić" in notice and "research purposes only" in notice and "hours 9 " in notice
     assert not list(target.rglob("*.csv")) or all(p.name == "history.csv" for p in target.rglob("*.csv"))
+
+
+def test_hourly_atc_all_day_hourly_ff_and_hourly_bff(tmp_path):
+    out = tmp_path / "hourly"
+    argv = ["--data-dir", str(SHARED / "atc-20121024"), "--all-day-hours", "9", "--hours", "19-20"]
+    records = hourly_atc.main([*argv, "--out", str(out), "--no-progress"])
+    assert set(records) == {19, 20}
+    for r in records.values():
+        L = {name: np.asarray(v) for name, v in r["L"].items()}
+        assert set(L) == {"(a) all-day BFF", "(b) hourly FF", "(c) hourly BFF"}
+        assert r["n"][0] == 0 and r["n"][-1] == r["n_fit"] and all(np.diff(r["n"]) > 0)
+        assert L["(a) all-day BFF"][0] == pytest.approx(L["(c) hourly BFF"][0], abs=1e-6)  # n = 0: the all-day map
+        assert L["(b) hourly FF"][0] == pytest.approx(r["uniform"])  # no observations: no model, uniform
+        assert L["(c) hourly BFF"][-1] > L["(c) hourly BFF"][0] and L["(c) hourly BFF"][0] > r["uniform"]
+        assert all(a > 0 for a in r["alpha_t"][1:])
+        check = r["hour_check"]
+        assert (
+            check["in_the_file_hour"] + check["other_hours"] == r["n_fit"]
+            and check["in_the_file_hour"] > 0.9 * r["n_fit"]
+        )
+    saved = json.loads((out / "hourly_atc.json").read_text())
+    assert saved["source"]["all_day_hours"] == "9" and set(saved["source"]["all_day_counts_per_local_hour"]) <= {
+        "9",
+        "10",
+    }
+    for name in ("hourly_atc.md", "hourly_atc.png"):
+        assert (out / name).stat().st_size > 0
+    with pytest.raises(SystemExit):
+        hourly_atc.main([*argv[:2], "--all-day-hours", "9-15", "--hours", "15", "--out", str(out)])

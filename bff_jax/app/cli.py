@@ -7,6 +7,7 @@ import contextlib
 import io
 import math
 import os
+import re
 import shutil
 import signal
 import sys
@@ -21,10 +22,23 @@ from bff_jax._files import temp_prefix
 from bff_jax.alpha import fit_alpha
 from bff_jax.app import plots, rundir
 from bff_jax.app.tables import markdown_table
-from bff_jax.dirichlet import DEFAULT_ALPHA
+from bff_jax.cliff_maps import (
+    DEFAULT_ANGLE_SIGMA,
+    DEFAULT_SPEED,
+    DEFAULT_SPEED_SIGMA,
+    RADIUS_OF_SPACING,
+    bin_leak,
+    cliff_from_probabilities,
+    cliff_to_grid,
+    default_radius,
+    mean_speeds,
+    observation_likelihood,
+)
+from bff_jax.dirichlet import DEFAULT_ALPHA, DirichletMap
 from bff_jax.effective_counts import effective_counts, people_per_cell
 from bff_jax.floor_field import floor_field, transition_counts
 from bff_jax.grid import Grid
+from bff_jax.io.cliff import read_cliff, write_cliff_csv, write_cliff_xml
 from bff_jax.io.maps import map_image_path, read_ros_map
 from bff_jax.io.model_file import export_csv, load_model, save_model
 from bff_jax.io.tracks import (
@@ -39,6 +53,7 @@ from bff_jax.io.tracks import (
     read_headerless_csv,
 )
 from bff_jax.likelihood import MISSING_POLICIES, likelihood_report, percent_of_range
+from bff_jax.periods import HOUR_S, all_day_maps, fit_period_alphas, n_periods, period_counts, period_index
 from bff_jax.posterior import uniform_prior
 from bff_jax.prior.inference import load_variables
 from bff_jax.prior.prior_maps import CELLS, prior_map
@@ -73,6 +88,8 @@ _unit_interval = _number(lambda v: 0 <= v <= 1, "expected a number from 0 to 1")
 _non_negative = _number(lambda v: 0 <= v <= MAX_ALPHA, f"must be a number from 0 to {MAX_ALPHA:g}")
 _speed = _number(lambda v: v >= 0, "must be a number of m/s >= 0")
 _positive = _number(lambda v: v > 0, "must be a positive number of metres")
+_positive_angle = _number(lambda v: 0 < v <= 2 * math.pi, "must be a positive angle of radians, at most 2 pi")
+_positive_speed = _number(lambda v: v > 0, "must be a positive number of m/s")
 
 
 def _box(text: str) -> tuple[float, float, float, float]:
@@ -113,11 +130,11 @@ def _read_tracks(args):
     return tracks
 
 
-def _add_tracks_args(p):
+def _add_tracks_args(p, required: bool = True, purpose: str = "track CSV"):
     p.add_argument(
         "--tracks",
-        required=True,
-        help="track CSV: with header time,person_id,x,y,velocity,motion_angle, headerless with those 6 columns, "
+        required=required,
+        help=f"{purpose}: with header time,person_id,x,y,velocity,motion_angle, headerless with those 6 columns, "
         "or ATC raw",
     )
     p.add_argument(
@@ -136,17 +153,22 @@ def _add_tracks_args(p):
     )
 
 
-def cmd_prior(args):
-    occupancy = read_ros_map(args.map)
+def _map_grid(occupancy, args) -> Grid:
+    """The grid of --cell cells from --origin (default: the map's) over the map, as `bff prior` makes it."""
     _, x1, _, y1 = occupancy.grid.extent
     origin = args.origin or occupancy.origin
     try:
-        grid = Grid.covering(origin[0], origin[1], x1, y1, args.cell)
+        return Grid.covering(origin[0], origin[1], x1, y1, args.cell)
     except ValueError as err:
         raise ValueError(
             f"--map {args.map} (up to x {x1:g}, y {y1:g} m) from origin {origin[0]:g},{origin[1]:g} "
             f"with --cell {args.cell:g}: {err}"
         ) from None
+
+
+def cmd_prior(args):
+    occupancy = read_ros_map(args.map)
+    grid = _map_grid(occupancy, args)
     args.checkpoint, args.resolution = _prior_network(args.checkpoint, args.resolution)
     with _stderr_kept_on_failure():
         net, variables, meta = load_variables(_checkpoint_folder(args.checkpoint, args.resolution))
@@ -326,6 +348,8 @@ def cmd_update(args):
         f"{total:,} in the posterior"
     )
     written = [Path(args.out)]
+    if args.period is not None:
+        written += _update_periods(args, model, tracks, updated.alpha, step)
     if args.png:
         out = Path(args.out)
         mean = np.asarray(updated.mean())
@@ -347,6 +371,79 @@ def cmd_update(args):
         written.append(plots.save_figure(fig, out.with_name(out.stem + "_uncertainty.png")))
     if args.csv:
         written.append(export_csv(load_model(args.out), args.csv))
+    return written
+
+
+def _period_seconds(text: str) -> float:
+    """Seconds of a --period: "hour" or "<N>min" (N minutes dividing the day)."""
+    if text == "hour":
+        return HOUR_S
+    match = re.fullmatch(r"(\d+)\s*min", text)
+    if not match or int(match.group(1)) < 1 or 1440 % int(match.group(1)):
+        raise argparse.ArgumentTypeError(
+            f"expected hour or <N>min with N dividing the 1440 minutes of a day, got {text!r}"
+        )
+    return 60.0 * int(match.group(1))
+
+
+def _period_text(text: str) -> str:
+    _period_seconds(text)
+    return text
+
+
+def period_files(args) -> list[tuple[str, Path]]:
+    """(local start, file) of every period of --period: OUT_<hh>.npz by the hour, OUT_<hhmm>.npz by minutes."""
+    out, period_s = Path(args.out), _period_seconds(args.period)
+    files = []
+    for t in range(n_periods(period_s)):
+        minutes = round(t * period_s / 60)
+        label = f"{minutes // 60:02d}" if args.period == "hour" else f"{minutes // 60:02d}{minutes % 60:02d}"
+        files.append((f"{minutes // 60:02d}:{minutes % 60:02d}", out.with_name(f"{out.stem}_{label}{out.suffix}")))
+    return files
+
+
+def _update_periods(args, model, tracks, alpha, step: dict) -> list[Path]:
+    """One model per period with observations: Dir(alpha_t x all-day map) updated with the period's counts.
+
+    The all-day map of a period is the --prior file (its counts included)
+    updated with the tracks of every other period, at the all-day alpha.
+    """
+    period_s = _period_seconds(args.period)
+    index = period_index(tracks.time, period_s, args.utc_offset * HOUR_S)
+    files = period_files(args)
+    q = np.asarray(period_counts(model.grid, tracks.x, tracks.y, tracks.motion_angle, index, len(files), model.k))
+    base = np.asarray(model.dirichlet.counts)
+    maps = np.asarray(all_day_maps(model.dirichlet.prior, q, alpha, base), np.float32)
+    present = np.flatnonzero(q.sum((1, 2, 3)) > 0)
+    if args.period_alpha is not None:
+        alphas = np.full(len(present), args.period_alpha)
+    else:
+        try:
+            alphas = fit_period_alphas(maps[present], q[present])
+        except ValueError as err:
+            raise ValueError(f"--period {args.period}: cannot fit alpha_t by empirical Bayes: {err}") from None
+    written, lines = [], []
+    for t, alpha_t in zip(present, alphas):
+        start, path = files[t]
+        dirichlet = DirichletMap.create(maps[t] / maps[t].sum(-1, keepdims=True), float(alpha_t), q[t])
+        period = {
+            "period": args.period,
+            "start_local": start,
+            "length_s": period_s,
+            "utc_offset_h": args.utc_offset,
+            "alpha_t": float(alpha_t),
+            "alpha_t_fitted": args.period_alpha is None,
+            "all_day_map": f"{args.prior} updated with the tracks outside this period, alpha {_alpha_text(alpha)}",
+            "observations_on_grid": int(q[t].sum()),
+        }
+        save_model(path, dirichlet, model.grid, model.provenance | {"updates": [step | {"period": period}]})
+        written.append(path)
+        lines.append([start, f"{int(q[t].sum()):,}", f"{float(alpha_t):.4g}", path.name])
+    how = "fitted by empirical Bayes" if args.period_alpha is None else "given by --period-alpha"
+    print(
+        f"--period {args.period} (UTC{args.utc_offset:+g} h): {len(present)} periods with observations; alpha_t {how}"
+    )
+    print(markdown_table(["period (local)", "observations", "alpha_t", "file"], lines), end="")
     return written
 
 
@@ -389,31 +486,67 @@ def _off_grid(args, tracks, grid: Grid) -> ValueError:
     )
 
 
+def _is_cliff(path: str) -> bool:
+    return Path(path).suffix.lower() in (".xml", ".csv")
+
+
+def _evaluated_model(args):
+    """(name, probabilities, grid, CLiFF-map or None) of --model: a model file, or a CLiFF-map on a --map grid."""
+    grid_options = [f"--{o}" for o in ("map", "origin", "radius") if getattr(args, o) is not None]
+    if not _is_cliff(args.model):
+        if grid_options:
+            raise ValueError(
+                f"{', '.join(grid_options)}: only for a CLiFF-map --model (.xml or .csv); "
+                f"{args.model} is a model file with its own grid"
+            )
+        model = load_model(args.model)
+        return Path(args.model).name, model.probabilities, model.grid, None
+    if args.map is None:
+        raise ValueError(
+            f"--model {args.model}: a CLiFF-map needs --map (the ROS map YAML whose grid it is put on, "
+            "with --origin and --cell as in bff prior)"
+        )
+    cliff = read_cliff(args.model)
+    grid = _map_grid(read_ros_map(args.map), args)
+    radius = args.radius if args.radius is not None else default_radius(cliff)
+    probabilities = cliff_to_grid(cliff, grid, 8, radius)
+    modelled = int((probabilities.sum(-1) > 0).sum())
+    print(
+        f"{args.model}: CLiFF-map of {cliff.n_locations:,} locations ({cliff.n_components:,} components) on "
+        f"{grid.shape[0]} x {grid.shape[1]} cells of {grid.resolution:g} m; {modelled:,} cells have a location "
+        f"within {radius:g} m of their centre"
+    )
+    return Path(args.model).name, probabilities, grid, (cliff, radius)
+
+
 def cmd_evaluate(args):
-    model = load_model(args.model)
     tracks = _read_tracks(args)
+    name, probabilities, grid, cliff = _evaluated_model(args)
+    k = probabilities.shape[-1]
     xy = (tracks.x, tracks.y, tracks.motion_angle)
-    report = likelihood_report(model.probabilities, model.grid, *xy, missing=args.missing)
+    report = likelihood_report(probabilities, grid, *xy, missing=args.missing)
     if report.n_outside == report.n_observations:
-        raise _off_grid(args, tracks, model.grid)
+        raise _off_grid(args, tracks, grid)
     upper = likelihood_report(
-        np.asarray(floor_field(transition_counts(model.grid, *xy, model.k))), model.grid, *xy, missing=args.missing
+        np.asarray(floor_field(transition_counts(grid, *xy, k))), grid, *xy, missing=args.missing
     ).value
-    uniform = likelihood_report(
-        np.asarray(uniform_prior(model.k, model.grid.shape)), model.grid, *xy, missing=args.missing
-    ).value
+    uniform = likelihood_report(np.asarray(uniform_prior(k, grid.shape)), grid, *xy, missing=args.missing).value
     pct = percent_of_range(report.value, uniform, upper)
     print(
         f"average likelihood L = {report.value:.4f} over {report.n_observations} observations "
         f"({report.n_outside} outside the grid, {report.n_no_model} in cells without a model; missing={args.missing})"
     )
-    print(
-        markdown_table(
-            ["model", "L", "%", "uniform", "upper bound"],
-            [[Path(args.model).name, f"{report.value:.4f}", f"{pct:.1f}", f"{uniform:.4f}", f"{upper:.4f}"]],
-        ),
-        end="",
-    )
+    rows = [[name, f"{report.value:.4f}", f"{pct:.1f}", f"{uniform:.4f}", f"{upper:.4f}"]]
+    if cliff is not None:
+        cliff_map, radius = cliff
+        nearest = observation_likelihood(cliff_map, *xy, k, radius, args.missing)
+        print(
+            f"each observation at its nearest location instead (within {radius:g} m): L = {nearest.value:.4f} "
+            f"({nearest.n_no_model} without one)"
+        )
+        share = percent_of_range(nearest.value, uniform, upper)
+        rows.append([f"{name} (nearest location per observation)", f"{nearest.value:.4f}", f"{share:.1f}", "", ""])
+    print(markdown_table(["model", "L", "%", "uniform", "upper bound"], rows), end="")
     return report
 
 
@@ -434,8 +567,49 @@ def cmd_plot(args):
     return [plots.save_figure(fig, args.out)]
 
 
+EXPORT_FORMATS = ("csv", "cliff-xml", "cliff-csv")
+
+
 def cmd_export(args):
-    return [export_csv(load_model(args.model), args.out)]
+    model = load_model(args.model)
+    cliff_only = [
+        f"--{o.replace('_', '-')}"
+        for o in ("speed", "tracks", "angle_sigma", "speed_sigma")
+        if getattr(args, o) is not None
+    ]
+    if args.to == "csv":
+        if cliff_only:
+            raise ValueError(f"{', '.join(cliff_only)}: only with --to cliff-xml or --to cliff-csv")
+        return [export_csv(model, args.out)]
+    if args.speed is not None and args.tracks is not None:
+        raise ValueError("--speed and --tracks: give one (a speed for every component, or the tracks' mean speeds)")
+    speed: float | np.ndarray
+    if args.tracks is not None:
+        tracks = _read_tracks(args)
+        try:
+            speed = mean_speeds(model.grid, tracks.x, tracks.y, tracks.motion_angle, tracks.velocity, model.k)
+        except ValueError as err:
+            raise ValueError(f"--tracks {args.tracks}: {err}") from None
+        how = f"mean speeds per cell and direction of {args.tracks}"
+    else:
+        speed = DEFAULT_SPEED if args.speed is None else args.speed
+        how = f"{speed:g} m/s" + (
+            "" if args.speed is not None else " (model files hold no speeds; --speed or --tracks)"
+        )
+    angle_sigma = DEFAULT_ANGLE_SIGMA if args.angle_sigma is None else args.angle_sigma
+    speed_sigma = DEFAULT_SPEED_SIGMA if args.speed_sigma is None else args.speed_sigma
+    observations = np.asarray(model.dirichlet.n_observations()) if model.n_observations else None
+    cliff = cliff_from_probabilities(model.probabilities, model.grid, speed, angle_sigma, speed_sigma, observations)
+    if args.to == "cliff-xml":
+        written = write_cliff_xml(cliff, args.out, model.grid.resolution)
+    else:
+        written = write_cliff_csv(cliff, args.out)
+    print(
+        f"{args.model}: one component per direction bin in each of {int((model.probabilities.sum(-1) > 0).sum()):,} "
+        f"cells; angle sigma {angle_sigma:.4g} rad (variance {angle_sigma**2:.4g} rad^2: read back, a bin keeps "
+        f"{100 * (1 - bin_leak(angle_sigma, model.k)):.1f} % of its mass), speed {how}, speed sigma {speed_sigma:g} m/s"
+    )
+    return [written]
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -498,12 +672,44 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--png", action="store_true", help="also write OUT.png and OUT_uncertainty.png")
     p.add_argument("--map", help="ROS map YAML drawn under the PNGs")
     p.add_argument("--csv", help="also export x, y, p0..p7 to this CSV")
+    times = p.add_argument_group("time-of-day maps")
+    times.add_argument(
+        "--period",
+        type=_period_text,
+        help="also write one model per period of the day, OUT_<hh>.npz (hour) or OUT_<hhmm>.npz (<N>min), each "
+        "a BFF whose prior is the all-day map (the posterior from the tracks outside the period)",
+    )
+    times.add_argument(
+        "--utc-offset",
+        type=_number(lambda v: -24 < v < 24, "expected hours between -24 and 24"),
+        default=0.0,
+        help="hours added to the tracks' times to get local time (ATC, Unix seconds in UTC: 9; default 0)",
+    )
+    times.add_argument(
+        "--period-alpha",
+        type=_non_negative,
+        help="alpha_t of every period (default: fitted by empirical Bayes per period)",
+    )
     p.set_defaults(run=cmd_update)
 
     p = sub.add_parser("evaluate", help="average likelihood of tracks under a model, and its Table I row")
-    p.add_argument("--model", required=True)
+    p.add_argument(
+        "--model",
+        required=True,
+        help="a model file (.npz), or a CLiFF-map (.xml for mod_ros, .csv for CLiFF-LHMP) on the grid of --map",
+    )
     _add_tracks_args(p)
     p.add_argument("--missing", choices=MISSING_POLICIES, default="uniform")
+    cliff = p.add_argument_group("a CLiFF-map --model")
+    cliff.add_argument("--map", help="ROS map YAML whose grid the CLiFF-map is put on, as bff prior makes it")
+    cliff.add_argument("--cell", type=_positive, default=1.0, help="grid cell size in metres (1.0)")
+    cliff.add_argument("--origin", type=_pair, help="grid origin 'x,y' in metres (default: the map's origin)")
+    cliff.add_argument(
+        "--radius",
+        type=_positive,
+        help="a cell takes the CLiFF location nearest its centre within this many metres, else it has no model "
+        f"(default {RADIUS_OF_SPACING:g} x the spacing of the locations)",
+    )
     p.set_defaults(run=cmd_evaluate)
 
     p = sub.add_parser("plot", help="arrows of a model over its map")
@@ -518,9 +724,31 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("pretrained", help="the prior sets shipped with the package, with their training and scores")
     p.set_defaults(run=cmd_pretrained)
 
-    p = sub.add_parser("export", help="a model as CSV: x, y, p0..p7 per cell")
+    p = sub.add_parser(
+        "export", help="a model as CSV (x, y, n, p0..p7 per cell) or as a CLiFF-map (mod_ros XML, CLiFF-LHMP CSV)"
+    )
     p.add_argument("model")
     p.add_argument("--out", required=True)
+    p.add_argument(
+        "--to",
+        choices=EXPORT_FORMATS,
+        default="csv",
+        help="csv (default): x, y, n, p0..p7 per cell; cliff-xml: the mod_ros XML; cliff-csv: the CLiFF-LHMP CSV "
+        "(a location per cell, a component per direction bin weighted by its probability)",
+    )
+    p.add_argument("--speed", type=_speed, help=f"mean speed of every CLiFF component, m/s ({DEFAULT_SPEED:g})")
+    p.add_argument(
+        "--angle-sigma",
+        type=_positive_angle,
+        help=f"angular standard deviation of the CLiFF components, rad (pi/16 = {DEFAULT_ANGLE_SIGMA:.4f}: 95 %% "
+        "of a bin's mass stays in it)",
+    )
+    p.add_argument(
+        "--speed-sigma",
+        type=_positive_speed,
+        help=f"speed standard deviation of the components, m/s ({DEFAULT_SPEED_SIGMA:g})",
+    )
+    _add_tracks_args(p, required=False, purpose="tracks whose mean speed per cell and direction the components take")
     p.set_defaults(run=cmd_export)
     return parser
 
@@ -547,6 +775,8 @@ def _inputs(args) -> dict[str, str]:
 def planned_outputs(args) -> list[tuple[str, Path]]:
     """(option, path) of every file the command will write: --out, --csv and the PNGs --png adds beside --out."""
     outputs = [(f"--{option}", Path(v)) for option in ("out", "csv") if (v := getattr(args, option, None)) is not None]
+    if getattr(args, "period", None) is not None:
+        outputs += [("--period", path) for _, path in period_files(args)]
     if getattr(args, "png", False):
         out = Path(args.out)
         names = [out.with_suffix(".png"), *(out.with_name(out.stem + s) for s in _PNG_SUFFIXES[args.command])]

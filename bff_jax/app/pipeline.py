@@ -16,14 +16,25 @@ from bff_jax.app import plots
 from bff_jax.app.rundir import RunDir
 from bff_jax.app.settings import Settings
 from bff_jax.app.tables import markdown_table
+from bff_jax.cliff_maps import cliff_to_grid, default_radius, observation_likelihood
 from bff_jax.effective_counts import effective_counts, people_per_cell
 from bff_jax.floor_field import floor_field, transition_counts
 from bff_jax.grid import Grid
 from bff_jax.io import datasets
+from bff_jax.io.cliff import read_cliff
 from bff_jax.io.ewap import Scene, moving
 from bff_jax.io.maps import OccupancyMap
 from bff_jax.io.tracks import Tracks
-from bff_jax.likelihood import FF, FITTED_ALPHAS, UNIFORM, Curves, likelihood_curves, sample_sizes
+from bff_jax.likelihood import (
+    FF,
+    FITTED_ALPHAS,
+    UNIFORM,
+    Curves,
+    likelihood_curves,
+    likelihood_report,
+    percent_of_range,
+    sample_sizes,
+)
 from bff_jax.parallel import data_mesh
 from bff_jax.posterior import posterior
 from bff_jax.prior.nets import NetConfig
@@ -282,6 +293,45 @@ def curves_from_record(record: dict) -> Curves:
     )
 
 
+def cliff_model(path: str | Path, env: Environment, label: str, radius: float | None = None) -> dict:
+    """A CLiFF-map file on the environment's grid, scored on its evaluation set: a `fixed_models` entry.
+
+    The map does not learn from the n observations: one L, and for each
+    curve of `add_reached` the first n at which it is as good.
+    """
+    cliff = read_cliff(path)
+    radius = default_radius(cliff) if radius is None else radius
+    probabilities = cliff_to_grid(cliff, env.grid, 8, radius)
+    ev = env.evaluation
+    report = likelihood_report(probabilities, env.grid, ev.x, ev.y, ev.motion_angle)
+    nearest = observation_likelihood(cliff, ev.x, ev.y, ev.motion_angle, 8, radius)
+    return {
+        "label": label,
+        "L": report.value,
+        "L_nearest_location_per_observation": nearest.value,
+        "n_no_model": report.n_no_model,
+        "n_outside": report.n_outside,
+        "source": {
+            "kind": "cliff-map",
+            "file": str(path),
+            "locations": cliff.n_locations,
+            "components": cliff.n_components,
+            "radius_m": radius,
+            "cells_with_a_model": int((probabilities.sum(-1) > 0).sum()),
+        },
+    }
+
+
+def add_reached(fixed: dict, curves: Curves) -> dict:
+    """The fixed model's % at n = 0 and, per curve, the first n whose L is at least its L (None: never)."""
+    base = float(curves.values[UNIFORM][0])
+    reached = {}
+    for name, values in curves.values.items():
+        at = np.flatnonzero(np.asarray(values) >= fixed["L"])
+        reached[name] = int(curves.n[at[0]]) if at.size else None
+    return fixed | {"percent": percent_of_range(fixed["L"], base, curves.upper_bound), "reached_at_n": reached}
+
+
 def table_one(records: dict[str, dict]) -> tuple[str, dict]:
     """Table I (L and % at n = 0 per prior, upper bound) as Markdown and JSON, with the paper's values beside.
 
@@ -295,6 +345,9 @@ def table_one(records: dict[str, dict]) -> tuple[str, dict]:
                 continue
             key = "uniform" if name == UNIFORM else name.removeprefix("BFF(").removesuffix(")")
             rows.setdefault(key, {})[env] = cell | {"paper_L": PAPER_TABLE_I.get(paper[env], {}).get(key)}
+        for fixed in record.get("fixed_models", {}).values():
+            rows.setdefault(fixed["label"], {})[env] = {"L": fixed["L"], "percent": fixed["percent"], "paper_L": None}
+    rows = {key: cells for key, cells in rows.items() if key != "upper bound"} | {"upper bound": rows["upper bound"]}
     envs = list(records)
     header = ["prior"]
     for e in envs:

@@ -20,6 +20,7 @@ from bff_jax.trajectories import people_seen
 
 DEFAULT_OUT = Path("runs/transfer_thor")
 DEFAULT_CHUNK = 100
+CLIFF_LABEL = "CLiFF-map (given; built from THÖR3 runs its source does not name)"
 
 
 def environment(room: thor.Room, settings: Settings) -> Environment:
@@ -54,6 +55,7 @@ def run(
     priors: str | Path | None = None,
     preset_given: bool = False,
     progress: bool = True,
+    cliff: str | Path | None = None,
 ) -> dict:
     """Map the priors over the room and score them; returns the curves record.
 
@@ -64,6 +66,7 @@ def run(
       priors: a run folder or `pretrained:<name>` (default: the shipped set
         of `rundir.default_pretrained`).
       preset_given: the user chose the preset; a network other than the priors' is then refused.
+      cliff: a CLiFF-map file (XML or CSV) of the room for a Table I row (None: none).
     """
     source_run, chosen = choose_priors(priors, latest_run=False)
     settings = source_run.settings_for_priors(settings, preset_given)
@@ -97,6 +100,8 @@ def run(
         "order": "time",
         "paper_counterpart": "KTH",
     }
+    if cliff is not None:
+        record["fixed_models"] = {"cliff": pipeline.add_reached(pipeline.cliff_model(cliff, env, CLIFF_LABEL), curves)}
     written.append(out.write_json(out.curves_file(room.name), record))
     written.append(pipeline.fig3({env.name: record}, out.fig3_file))
     table = pipeline.write_table(out, {env.name: record})

@@ -161,8 +161,14 @@ def check_digest(variables, meta: dict, where) -> None:
 
 
 def check_net(meta: dict, net: NetConfig, where: str) -> None:
-    """ValueError naming the differing fields unless the checkpoint was made for `net` (`conv` may differ)."""
-    saved = {k: v for k, v in (meta.get("net") or {}).items() if k != "conv"}
+    """ValueError naming the differing fields unless the checkpoint was made for `net` (`conv` may differ).
+
+    Fields a checkpoint predates (e.g. `scales`) take their defaults, as when it is rebuilt.
+    """
+    try:
+        saved = NetConfig.from_dict(meta["net"]).architecture()
+    except (KeyError, TypeError, ValueError):  # not a configuration this version builds: compared as stored
+        saved = {k: v for k, v in (meta.get("net") or {}).items() if k != "conv"}
     if saved != net.architecture():
         diff = {k: (saved.get(k), v) for k, v in net.architecture().items() if saved.get(k) != v}
         raise ValueError(

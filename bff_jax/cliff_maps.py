@@ -1,0 +1,245 @@
+"""CLiFF-maps as direction probabilities on a grid, and maps of direction probabilities as CLiFF-maps.
+
+A CLiFF-map component's angle marginal is a wrapped normal (mean angle,
+variance cov11); its mass in direction bin i (centred at i 2pi/k, half-width
+pi/k) is the normal CDF difference summed over the wraps of the circle.
+A location's mixture weights are normalised before they are summed, since
+the files' weights do not always add up to 1.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax.scipy.special import ndtr
+from scipy.spatial import cKDTree
+
+from bff_jax._checks import check_k, check_model, check_points
+from bff_jax.directions import bin_centres, direction_bins
+from bff_jax.grid import Grid
+from bff_jax.io.cliff import CliffMap
+from bff_jax.likelihood import LikelihoodReport, Missing, _check_missing, _combine
+
+# Wraps of the circle summed on each side: with sigma capped at UNIFORM_SIGMA the normal's mass beyond
+# WRAPS turns (9 x 2pi = 56 rad, over 9 sigma) is below 1e-19.
+WRAPS = 9
+# From this sigma on a wrapped normal is uniform to within exp(-sigma^2 / 2) = 1.5e-8 (its first Fourier
+# coefficient): those components are taken as uniform.
+UNIFORM_SIGMA = 6.0
+_MIN_SIGMA = 1e-9  # a zero variance is a point mass: kept finite so the CDF differences stay defined
+DEFAULT_ANGLE_SIGMA = math.pi / 16  # the written components' angle spread: about 95 % of a bin's mass stays in it
+DEFAULT_SPEED = 1.0  # m/s, written where a map has no speeds
+DEFAULT_SPEED_SIGMA = 0.3  # m/s, the spread of walking speeds written with them
+RADIUS_OF_SPACING = 0.75  # default radius: this fraction of the spacing of the map's locations
+
+
+@functools.partial(jax.jit, static_argnames="k")
+def wrapped_normal_bins(mean, variance, k: int = 8):
+    """The mass of a wrapped normal in each of k direction bins.
+
+    Args:
+      mean: (...) mean angles, radians.
+      variance: (...) angle variances, rad^2 (>= 0; 0 is a point mass).
+      k: number of bins (static).
+
+    Returns:
+      (..., k) probabilities summing to 1.
+    """
+    mean, variance = jnp.asarray(mean, float), jnp.asarray(variance, float)
+    shape = jnp.broadcast_shapes(mean.shape, variance.shape)
+    mean, variance = jnp.broadcast_to(mean, shape).ravel(), jnp.broadcast_to(variance, shape).ravel()
+    sigma = jnp.maximum(jnp.sqrt(variance), _MIN_SIGMA)[:, None, None]
+    half = math.pi / k
+    centres = jnp.asarray(bin_centres(k), mean.dtype)[None, :, None]
+    shifts = 2 * math.pi * jnp.arange(-WRAPS, WRAPS + 1, dtype=mean.dtype)[None, None, :]
+    offset = jnp.mod(mean, 2 * math.pi)[:, None, None]
+    lo = (centres - half + shifts - offset) / sigma
+    hi = (centres + half + shifts - offset) / sigma
+    # Above 0 the difference is taken in the lower tail, where the CDF keeps its precision.
+    mass = jnp.where(lo > 0, ndtr(-lo) - ndtr(-hi), ndtr(hi) - ndtr(lo)).sum(-1)
+    mass = jnp.where(sigma[:, :, 0] >= UNIFORM_SIGMA, 1.0 / k, mass).reshape(*shape, k)
+    return mass / mass.sum(-1, keepdims=True)
+
+
+def bin_leak(angle_sigma: float, k: int = 8) -> float:
+    """The mass a component at a bin's centre with angle spread `angle_sigma` puts outside that bin.
+
+    Written as one component per bin, a map read back moves at most this
+    much probability in any bin: the round trip's tolerance.
+    """
+    return float(1.0 - wrapped_normal_bins(0.0, angle_sigma**2, check_k(k))[0])
+
+
+def location_probabilities(cliff: CliffMap, k: int = 8) -> np.ndarray:
+    """(L, k) float32 direction probabilities per location; all 0 where a location has no weight."""
+    k = check_k(k)
+    weight = np.asarray(cliff.weight, np.float64)
+    total = weight.sum(-1, keepdims=True)
+    share = np.divide(weight, total, out=np.zeros_like(weight), where=total > 0)
+    bins = np.asarray(wrapped_normal_bins(np.asarray(cliff.angle), np.asarray(cliff.cov)[..., 0, 0], k))
+    return (share[..., None] * bins).sum(-2).astype(np.float32)
+
+
+def location_spacing(cliff: CliffMap) -> float:
+    """The median distance from a location to its nearest neighbour, metres (1.0 for a single location)."""
+    if cliff.n_locations < 2:
+        return 1.0
+    distances, _ = cKDTree(cliff.xy).query(cliff.xy, k=2)
+    return float(np.median(distances[:, 1]))
+
+
+def default_radius(cliff: CliffMap) -> float:
+    """`RADIUS_OF_SPACING` times the map's location spacing (0.75 m on a 1 m CLiFF grid)."""
+    return RADIUS_OF_SPACING * location_spacing(cliff)
+
+
+def _check_radius(radius) -> float:
+    if isinstance(radius, bool) or not isinstance(radius, (int, float, np.floating, np.integer)):
+        raise ValueError(f"radius: expected a positive number of metres, got {radius!r}")
+    if not (math.isfinite(radius) and radius > 0):
+        raise ValueError(f"radius: expected a positive number of metres, got {radius!r}")
+    return float(radius)
+
+
+def nearest_locations(cliff: CliffMap, x, y, radius: float | None = None) -> np.ndarray:
+    """(n,) int64 index of the location nearest each point (x, y), -1 where none lies within `radius` m.
+
+    Only locations with a model (weight above 0) are candidates; `radius`
+    defaults to `default_radius`.
+    """
+    radius = default_radius(cliff) if radius is None else _check_radius(radius)
+    x, y = np.asarray(x, np.float64).ravel(), np.asarray(y, np.float64).ravel()
+    modelled = np.flatnonzero(np.asarray(cliff.weight).sum(-1) > 0)
+    if not modelled.size:
+        return np.full(x.shape, -1, np.int64)
+    distance, index = cKDTree(np.asarray(cliff.xy)[modelled]).query(np.column_stack([x, y]), k=1)
+    return np.where(distance <= radius, modelled[np.minimum(index, modelled.size - 1)], -1)
+
+
+def cliff_to_grid(cliff: CliffMap, grid: Grid, k: int = 8, radius: float | None = None) -> np.ndarray:
+    """The map as direction probabilities on `grid`: each cell takes the location nearest its centre.
+
+    Args:
+      cliff: the CLiFF-map.
+      grid: the cells.
+      k: direction bins.
+      radius: metres; a cell whose centre has no location with a model this
+        close has no model (default `default_radius`).
+
+    Returns:
+      (rows, cols, k) float32, rows summing to 1, or to 0 where a cell has no model.
+    """
+    if not isinstance(grid, Grid):
+        raise ValueError(f"grid: expected a bff_jax.Grid, got {type(grid).__name__}")
+    cx, cy = grid.cell_centres()
+    index = nearest_locations(cliff, cx, cy, radius)
+    probabilities = location_probabilities(cliff, k)
+    out = np.where((index >= 0)[:, None], probabilities[np.maximum(index, 0)], 0)
+    return out.reshape(*grid.shape, k).astype(np.float32)
+
+
+def observation_likelihood(
+    cliff: CliffMap, x, y, angles, k: int = 8, radius: float | None = None, missing: Missing = "uniform"
+) -> LikelihoodReport:
+    """The average likelihood of observations when each takes the location nearest itself (not its cell's).
+
+    Observations with no location within `radius` are the report's
+    `n_no_model` (`n_outside` is 0: no grid is involved) and count as the
+    `missing` policy says.
+    """
+    _check_missing(missing)
+    k = check_k(k)
+    x, y, angles = check_points(x, y, angles)
+    if not np.size(x):
+        raise ValueError("observation_likelihood: the dataset has no observations")
+    index = nearest_locations(cliff, x, y, radius)
+    probabilities = location_probabilities(cliff, k)
+    found = index >= 0
+    bins = np.asarray(direction_bins(np.asarray(angles)[found], k))
+    numerator = float(probabilities[index[found], bins].astype(np.float64).sum())
+    n, n_missing = int(np.size(x)), int(np.count_nonzero(~found))
+    return LikelihoodReport(_combine(numerator, n_missing, n, missing, k), n, 0, n_missing, missing)
+
+
+def cliff_from_probabilities(
+    probabilities,
+    grid: Grid,
+    speed=DEFAULT_SPEED,
+    angle_sigma: float = DEFAULT_ANGLE_SIGMA,
+    speed_sigma: float = DEFAULT_SPEED_SIGMA,
+    observations=None,
+) -> CliffMap:
+    """A map of direction probabilities as a CLiFF-map: a location at every cell centre, a component per bin.
+
+    Component i of a cell has the bin's probability as weight, the bin centre
+    as mean angle, covariance diag(angle_sigma^2, speed_sigma^2) and mean
+    speed `speed`. Cells without a model (rows summing to 0) become locations
+    without components.
+
+    Args:
+      probabilities: (rows, cols, k) rows summing to 1 or 0.
+      grid: their cells.
+      speed: m/s, a number or (rows, cols, k) per cell and bin.
+      angle_sigma, speed_sigma: the components' spreads (rad, m/s), > 0.
+      observations: (rows, cols) observations behind each cell, for the CSV's
+        observation_ratio (a cell's share); None writes 1 / cells with a model.
+    """
+    p = np.asarray(probabilities, np.float64)
+    if p.ndim != 3 or p.shape[:2] != grid.shape:
+        raise ValueError(f"probabilities: expected shape {(*grid.shape, 'k')}, got {p.shape}")
+    check_model(p, "probabilities")
+    for name, value in (("angle_sigma", angle_sigma), ("speed_sigma", speed_sigma)):
+        if isinstance(value, bool) or not isinstance(value, (int, float, np.number)) or not 0 < value < math.inf:
+            raise ValueError(f"{name}: expected a positive number, got {value!r}")
+    speeds = np.broadcast_to(np.asarray(speed, np.float64), p.shape)
+    if not np.isfinite(speeds).all() or (speeds < 0).any():
+        raise ValueError("speed: expected finite speeds >= 0 m/s")
+    rows, cols, k = p.shape
+    cx, cy = grid.cell_centres()
+    modelled = p.sum(-1) > 0
+    if observations is None:
+        share = np.where(modelled, 1.0 / max(int(modelled.sum()), 1), 0.0)
+    else:
+        n = np.asarray(observations, np.float64).reshape(rows, cols)
+        share = n / n.sum() if n.sum() > 0 else np.zeros_like(n)
+    cov = np.zeros((rows * cols, k, 2, 2))
+    cov[..., 0, 0], cov[..., 1, 1] = angle_sigma**2, speed_sigma**2
+    return CliffMap(
+        np.column_stack([cx.ravel(), cy.ravel()]),
+        np.broadcast_to(bin_centres(k), (rows * cols, k)).copy(),
+        speeds.reshape(-1, k).copy(),
+        cov,
+        p.reshape(-1, k),
+        np.ones(rows * cols),
+        share.ravel(),
+    )
+
+
+def mean_speeds(grid: Grid, x, y, angles, speed, k: int = 8) -> np.ndarray:
+    """(rows, cols, k) mean speed of the observations per cell and direction bin, m/s.
+
+    Where a bin has none, the cell's mean; where the cell has none, the mean
+    of all observations on the grid. Rows with a non-finite speed are left out.
+    ValueError when no observation on the grid has a speed.
+    """
+    k = check_k(k)
+    x, y, angles = check_points(x, y, angles)
+    speed = np.asarray(speed, np.float64)
+    if speed.shape != np.shape(x):
+        raise ValueError(f"speed: expected shape {np.shape(x)}, one per observation, got {speed.shape}")
+    row, col, inside = (np.asarray(v) for v in grid.cell_index(x, y))
+    keep = inside & np.isfinite(speed)
+    if not keep.any():
+        raise ValueError("speed: no observation on the grid has a finite speed")
+    flat = (row * grid.shape[1] + col)[keep] * k + np.asarray(direction_bins(np.asarray(angles)[keep], k))
+    size = grid.n_cells * k
+    total = np.bincount(flat, speed[keep], size).reshape(*grid.shape, k)
+    count = np.bincount(flat, minlength=size).reshape(*grid.shape, k)
+    overall = total.sum() / count.sum()
+    cell_total, cell_count = total.sum(-1, keepdims=True), count.sum(-1, keepdims=True)
+    cell = np.where(cell_count > 0, cell_total / np.maximum(cell_count, 1), overall)
+    return np.where(count > 0, total / np.maximum(count, 1), cell)

@@ -1,0 +1,297 @@
+"""CLiFF-maps, the mixture maps of dynamics of mod_ros and CLiFF-LHMP: reading and writing both file formats.
+
+A CLiFF-map (Kucner et al., IEEE RA-L 2017) holds, at each location of a
+regular grid, a mixture of semi-wrapped Gaussians over (motion angle, speed).
+Two formats are in use:
+
+- CSV (CLiFF-LHMP): no header, one component per line, 11 columns
+  `x, y, motion_angle, speed, cov11, cov12, cov21, cov22, weight,
+  motion_ratio, observation_ratio`; a location's components share its x, y.
+- XML (the mod_ros server and RViz plugin): `<map><parameters>` (x_min,
+  x_max, y_min, y_max, step, radious, wind) and `<locations>`, each
+  `<location>` with `<id>`, `<pose><x><y>` and zero or more `<distribution>`
+  with `<P>` (weight), `<M><th><r>` (mean angle, speed) and `<Cov>`
+  (`e_11`, `e_12`, `e_21`, `e_22`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import jax
+import numpy as np
+
+from bff_jax._files import atomic_path
+
+CSV_COLUMNS = (
+    "x",
+    "y",
+    "motion_angle",
+    "speed",
+    "cov11",
+    "cov12",
+    "cov21",
+    "cov22",
+    "weight",
+    "motion_ratio",
+    "observation_ratio",
+)
+FORMATS = ("xml", "csv")
+_XML_PARAMETERS = ("x_min", "x_max", "y_min", "y_max", "step", "radious", "wind")
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True, eq=False)
+class CliffMap:
+    """Mixture components per location, padded to the largest mixture: a pytree.
+
+    Attributes:
+      xy: (L, 2) float64 positions of the locations, metres.
+      angle: (L, M) mean motion angle of each component, radians.
+      speed: (L, M) mean speed, m/s.
+      cov: (L, M, 2, 2) covariance over (angle, speed).
+      weight: (L, M) mixture weights as stored (not normalised); 0 pads the
+        mixtures of locations with fewer than M components, and a location
+        without components (the XML allows them) has only zeros.
+      motion_ratio: (L,) the file's share of moving observations (1 where the format has none).
+      observation_ratio: (L,) the file's share of observations (NaN where the format has none).
+    """
+
+    xy: np.ndarray
+    angle: np.ndarray
+    speed: np.ndarray
+    cov: np.ndarray
+    weight: np.ndarray
+    motion_ratio: np.ndarray
+    observation_ratio: np.ndarray
+
+    @property
+    def n_locations(self) -> int:
+        return int(self.xy.shape[0])
+
+    @property
+    def n_components(self) -> int:
+        """Components with a weight above 0 (padding excluded)."""
+        return int(np.count_nonzero(np.asarray(self.weight) > 0))
+
+    @classmethod
+    def from_components(cls, components: list[list[tuple]], xy, motion_ratio=None, observation_ratio=None) -> CliffMap:
+        """A map from per-location lists of (angle, speed, cov 2x2, weight); ratios default to 1 and NaN."""
+        n = len(components)
+        m = max([len(c) for c in components] + [1])
+        angle, speed, weight = np.zeros((n, m)), np.zeros((n, m)), np.zeros((n, m))
+        cov = np.tile(np.eye(2), (n, m, 1, 1))
+        for i, mixture in enumerate(components):
+            for j, (a, s, c, w) in enumerate(mixture):
+                angle[i, j], speed[i, j], cov[i, j], weight[i, j] = a, s, c, w
+        ones, nans = np.ones(n), np.full(n, np.nan)
+        return cls(
+            np.asarray(xy, np.float64).reshape(n, 2),
+            angle,
+            speed,
+            cov,
+            weight,
+            ones if motion_ratio is None else np.asarray(motion_ratio, np.float64),
+            nans if observation_ratio is None else np.asarray(observation_ratio, np.float64),
+        )
+
+
+def _check_component(where: str, angle: float, speed: float, cov: np.ndarray, weight: float) -> None:
+    values = [angle, speed, weight, *cov.ravel()]
+    if not all(math.isfinite(v) for v in values):
+        raise ValueError(f"{where}: a value is not a finite number")
+    if weight < 0:
+        raise ValueError(f"{where}: weight {weight:g} is negative")
+    if speed < 0:
+        raise ValueError(f"{where}: mean speed {speed:g} m/s is negative")
+    if cov[0, 0] < 0 or cov[1, 1] < 0:
+        raise ValueError(f"{where}: a variance is negative (cov11 {cov[0, 0]:g}, cov22 {cov[1, 1]:g})")
+    if not math.isclose(cov[0, 1], cov[1, 0], rel_tol=1e-6, abs_tol=1e-9):
+        raise ValueError(f"{where}: the covariance is not symmetric (cov12 {cov[0, 1]:g}, cov21 {cov[1, 0]:g})")
+
+
+def read_cliff_csv(path: str | Path) -> CliffMap:
+    """A CLiFF-LHMP CSV (11 columns, no header), locations in order of first appearance.
+
+    Raises ValueError naming the file, line and location for a malformed row,
+    and for components of one location that disagree on its ratios.
+    """
+    path = Path(path)
+    _check_file(path)
+    order: dict[tuple[float, float], list[tuple]] = {}
+    ratios: dict[tuple[float, float], tuple[float, float, int]] = {}
+    with path.open(encoding="utf-8", errors="replace") as f:
+        for line_no, line in enumerate(f, 1):
+            text = line.strip()
+            if not text:
+                continue
+            fields = text.split(",")
+            if len(fields) != len(CSV_COLUMNS):
+                raise ValueError(
+                    f"{path}: line {line_no}: {len(fields)} columns, expected {len(CSV_COLUMNS)} "
+                    f"({', '.join(CSV_COLUMNS)}; no header)"
+                )
+            try:
+                v = [float(s) for s in fields]
+            except ValueError:
+                raise ValueError(f"{path}: line {line_no}: not numbers: {text[:80]!r}") from None
+            key = (v[0], v[1])
+            where = f"{path}: line {line_no} (location x {v[0]:g}, y {v[1]:g})"
+            if not (math.isfinite(v[0]) and math.isfinite(v[1])):
+                raise ValueError(f"{where}: the position is not finite")
+            cov = np.array(v[4:8]).reshape(2, 2)
+            _check_component(where, v[2], v[3], cov, v[8])
+            if key in ratios and ratios[key][:2] != (v[9], v[10]):
+                raise ValueError(
+                    f"{where}: motion_ratio, observation_ratio {v[9]:g}, {v[10]:g} differ from "
+                    f"{ratios[key][0]:g}, {ratios[key][1]:g} on line {ratios[key][2]} of the same location"
+                )
+            ratios.setdefault(key, (v[9], v[10], line_no))
+            order.setdefault(key, []).append((v[2], v[3], cov, v[8]))
+    if not order:
+        raise ValueError(f"{path}: no components (an empty CLiFF-map CSV)")
+    keys = list(order)
+    return CliffMap.from_components(
+        [order[k] for k in keys],
+        np.array(keys),
+        [ratios[k][0] for k in keys],
+        [ratios[k][1] for k in keys],
+    )
+
+
+def _number(element: ET.Element, tag: str, where: str) -> float:
+    child = element.find(tag)
+    if child is None or child.text is None or not child.text.strip():
+        raise ValueError(f"{where}: missing <{tag.replace('/', '><')}>")
+    try:
+        return float(child.text)
+    except ValueError:
+        raise ValueError(f"{where}: <{tag}> is not a number: {child.text.strip()[:40]!r}") from None
+
+
+def read_cliff_xml(path: str | Path) -> CliffMap:
+    """A mod_ros XML CLiFF-map; locations without distributions are kept (all weights 0, no model).
+
+    Raises ValueError naming the file and the location (id and position) for
+    malformed XML, a missing field or a value that is not a finite number.
+    """
+    path = Path(path)
+    _check_file(path)
+    try:
+        root = ET.parse(path).getroot()
+    except ET.ParseError as err:
+        raise ValueError(f"{path}: not well-formed XML: {err}") from None
+    locations = root.find("locations")
+    if root.tag != "map" or locations is None:
+        raise ValueError(f"{path}: not a mod_ros CLiFF-map (expected <map> with <locations>, got <{root.tag}>)")
+    xy, components = [], []
+    for index, location in enumerate(locations.findall("location"), 1):
+        ident = location.findtext("id", default=str(index)).strip()
+        where = f"{path}: location {index} (id {ident})"
+        x, y = _number(location, "pose/x", where), _number(location, "pose/y", where)
+        if not (math.isfinite(x) and math.isfinite(y)):
+            raise ValueError(f"{where}: the position is not finite")
+        where = f"{path}: location {index} (id {ident}, x {x:g}, y {y:g})"
+        mixture = []
+        for j, dist in enumerate(location.findall("distribution"), 1):
+            at = f"{where}: distribution {j}"
+            cov = np.array([[_number(dist, f"Cov/e_{r}{c}", at) for c in (1, 2)] for r in (1, 2)])
+            angle, speed, weight = _number(dist, "M/th", at), _number(dist, "M/r", at), _number(dist, "P", at)
+            _check_component(at, angle, speed, cov, weight)
+            mixture.append((angle, speed, cov, weight))
+        xy.append((x, y))
+        components.append(mixture)
+    if not xy:
+        raise ValueError(f"{path}: <locations> holds no <location>")
+    return CliffMap.from_components(components, np.array(xy))
+
+
+def read_cliff(path: str | Path) -> CliffMap:
+    """A CLiFF-map file, XML or CSV by its suffix (.xml; anything else is read as CSV)."""
+    return read_cliff_xml(path) if cliff_format(path) == "xml" else read_cliff_csv(path)
+
+
+def cliff_format(path: str | Path) -> str:
+    """ "xml" for a .xml file, else "csv"."""
+    return "xml" if Path(path).suffix.lower() == ".xml" else "csv"
+
+
+def _check_file(path: Path) -> None:
+    if not path.is_file():
+        raise ValueError(f"{path}: {'is a folder, not a file' if path.is_dir() else 'no such file'}")
+
+
+def _rows(cliff: CliffMap):
+    """(location, component) index pairs of the components with a weight above 0."""
+    return zip(*np.nonzero(np.asarray(cliff.weight) > 0))
+
+
+def write_cliff_csv(cliff: CliffMap, path: str | Path) -> Path:
+    """The CLiFF-LHMP CSV of a map (components of weight 0 and locations without any are not written).
+
+    Ratios the map lacks (NaN) are written as 1.
+    """
+    xy, angle, speed, cov, weight = (
+        np.asarray(a, np.float64) for a in (cliff.xy, cliff.angle, cliff.speed, cliff.cov, cliff.weight)
+    )
+    motion = np.nan_to_num(np.asarray(cliff.motion_ratio, np.float64), nan=1.0)
+    observed = np.nan_to_num(np.asarray(cliff.observation_ratio, np.float64), nan=1.0)
+    lines = []
+    for i, j in _rows(cliff):
+        values = (*xy[i], angle[i, j], speed[i, j], *cov[i, j].ravel(), weight[i, j], motion[i], observed[i])
+        lines.append(",".join(f"{v:.8g}" for v in values))
+    with atomic_path(Path(path)) as tmp:
+        tmp.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    return Path(path)
+
+
+def write_cliff_xml(cliff: CliffMap, path: str | Path, step: float, radius: float | None = None) -> Path:
+    """The mod_ros XML of a map: every location, with its components of weight above 0.
+
+    Args:
+      step: the spacing of the locations, metres (`<step>`).
+      radius: `<radious>`, the radius each location stood for when the map
+        was built (default: `step`).
+    """
+    xy = np.asarray(cliff.xy, np.float64)
+    angle, speed, cov, weight = (np.asarray(a, np.float64) for a in (cliff.angle, cliff.speed, cliff.cov, cliff.weight))
+    radius = step if radius is None else radius
+    box = (xy[:, 0].min(), xy[:, 0].max(), xy[:, 1].min(), xy[:, 1].max())
+    values = (*box, step, radius, 0)
+    out = ['<?xml version="1.0" encoding="utf-8"?>', '<map version="0.1">', "   <parameters>"]
+    out += [f"      <{name}>{_g(v)}</{name}>" for name, v in zip(_XML_PARAMETERS, values)]
+    out += ["   </parameters>", "   <locations>"]
+    for i in range(len(xy)):
+        out += [
+            "      <location>",
+            f"         <id>{i + 1}</id>",
+            "         <p/>",
+            "         <q/>",
+            f"         <pose>\n            <x>{_g(xy[i, 0])}</x>\n            <y>{_g(xy[i, 1])}</y>\n         </pose>",
+            "         <p/>",
+        ]
+        for j in np.flatnonzero(weight[i] > 0):
+            c = cov[i, j]
+            out += [
+                "         <distribution>",
+                "            <Cluster>-1</Cluster>",
+                f"            <P>{_g(weight[i, j])}</P>",
+                f"            <M>\n               <th>{_g(angle[i, j])}</th>\n               <r>{_g(speed[i, j])}</r>",
+                "            </M>",
+                "            <Cov>",
+                *(f"               <e_{r + 1}{s + 1}>{_g(c[r, s])}</e_{r + 1}{s + 1}>" for r in (0, 1) for s in (0, 1)),
+                "            </Cov>",
+                "         </distribution>",
+            ]
+        out.append("      </location>")
+    out += ["   </locations>", "</map>"]
+    with atomic_path(Path(path)) as tmp:
+        tmp.write_text("\n".join(out) + "\n", encoding="utf-8")
+    return Path(path)
+
+
+def _g(value: float) -> str:
+    return f"{float(value):.8g}"

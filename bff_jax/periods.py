@@ -1,0 +1,179 @@
+"""Time-of-day maps: counts with a time axis, and a BFF per period whose prior is the all-day map.
+
+The hierarchy: period map theta_t ~ Dir(alpha_t * m_t), all-day map
+m ~ Dir(alpha * learned prior). Each period's all-day map m_t is the
+posterior mean of the all-day level from every observation except the
+period's own (or from counts given for it), so no observation is counted
+twice; with a single period the all-day map is the learned prior and the
+period's map is the flat BFF.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from bff_jax._checks import check_alpha, check_counts, check_k, check_points, check_prior, is_traced
+from bff_jax.alpha import fit_alpha
+from bff_jax.floor_field import _at_origin, _flat_index
+from bff_jax.grid import Grid
+from bff_jax.posterior import dirichlet_posterior_mean
+
+DAY_S = 86_400.0
+HOUR_S = 3_600.0
+
+
+def _positive(value, name: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise ValueError(f"{name}: expected a number of seconds, got {value!r}")
+    if not (math.isfinite(value) and value > 0):
+        raise ValueError(f"{name}: expected a positive number of seconds, got {value!r}")
+    return float(value)
+
+
+def n_periods(period_s: float = HOUR_S, cycle_s: float = DAY_S) -> int:
+    """Periods in a cycle (24 hours in a day); ValueError unless the period divides the cycle."""
+    period_s, cycle_s = _positive(period_s, "period_s"), _positive(cycle_s, "cycle_s")
+    t = cycle_s / period_s
+    if abs(t - round(t)) > 1e-9 * t or round(t) < 1:
+        raise ValueError(f"period_s: {period_s:g} s does not divide the cycle of {cycle_s:g} s into whole periods")
+    return int(round(t))
+
+
+def period_index(time, period_s: float = HOUR_S, utc_offset_s: float = 0.0, cycle_s: float = DAY_S) -> np.ndarray:
+    """(n,) int32 period of each time: floor(((time + utc_offset_s) mod cycle_s) / period_s).
+
+    Args:
+      time: (n,) seconds (e.g. Unix seconds in UTC, or seconds from the start of a run).
+      period_s: length of a period (3600: the hour of the day).
+      utc_offset_s: added to the times first (ATC: 9 h, Japan's time).
+      cycle_s: the cycle the periods repeat in (a day).
+    """
+    t = n_periods(period_s, cycle_s)
+    if isinstance(utc_offset_s, bool) or not np.isfinite(utc_offset_s):
+        raise ValueError(f"utc_offset_s: expected a finite number of seconds, got {utc_offset_s!r}")
+    time = np.asarray(time, np.float64)
+    if not np.isfinite(time).all():
+        raise ValueError(f"time: {int(np.count_nonzero(~np.isfinite(time)))} times are not finite")
+    local = np.mod(time + float(utc_offset_s), float(cycle_s))
+    return np.minimum(np.floor(local / float(period_s)), t - 1).astype(np.int32)
+
+
+@functools.partial(jax.jit, static_argnames=("grid", "n_periods", "k"))
+def _period_counts(grid: Grid, x, y, angles, periods, n_periods: int, k: int):
+    flat, inside = _flat_index(grid, x, y, angles, k)
+    size = grid.n_cells * k
+    target = jnp.asarray(periods).ravel() * size + flat
+    counts = jnp.zeros(n_periods * size, jnp.int32).at[target].add(inside.astype(jnp.int32))
+    return counts.reshape(n_periods, *grid.shape, k)
+
+
+def period_counts(grid: Grid, x, y, angles, periods, n_periods: int, k: int = 8):
+    """Counts per period, cell and direction bin.
+
+    Args:
+      grid: the cells.
+      x, y: (n,) metres; angles: (n,) radians.
+      periods: (n,) int period of each observation in [0, n_periods) (`period_index`).
+      n_periods: T.
+      k: direction bins.
+
+    Returns:
+      (T, rows, cols, k) int32; observations off the grid are not counted.
+    """
+    if not isinstance(grid, Grid):
+        raise ValueError(f"grid: expected a bff_jax.Grid, got {type(grid).__name__}")
+    k = check_k(k)
+    x, y, angles = check_points(x, y, angles)
+    if isinstance(n_periods, bool) or not isinstance(n_periods, (int, np.integer)) or n_periods < 1:
+        raise ValueError(f"n_periods: expected a positive whole number, got {n_periods!r}")
+    periods = np.asarray(periods)
+    if periods.shape != np.shape(x) or not np.issubdtype(periods.dtype, np.integer):
+        raise ValueError(
+            f"periods: expected {np.shape(x)} whole numbers, one per observation, got {periods.dtype} {periods.shape}"
+        )
+    if periods.size and (periods.min() < 0 or periods.max() >= n_periods):
+        raise ValueError(f"periods: must lie in 0..{n_periods - 1}, got {periods.min()}..{periods.max()}")
+    grid, x, y = _at_origin(grid, x, y)
+    return _period_counts(grid, x, y, angles, periods.astype(np.int32), int(n_periods), k)
+
+
+def all_day_maps(prior, counts, alpha, base_counts=None):
+    """The all-day map each period's BFF takes as its prior: (T, ..., k).
+
+    m_t = (C_t + alpha prior) / (N_t + alpha), where C_t holds `base_counts`
+    plus the counts of every period but t (with base_counts given and T = 1,
+    just base_counts). Traceable.
+
+    Args:
+      prior: (..., k) the learned prior.
+      counts: (T, ..., k) counts per period.
+      alpha: the all-day concentration, scalar or (...).
+      base_counts: (..., k) further all-day counts (e.g. other days), or None.
+    """
+    counts = jnp.asarray(counts)
+    others = counts.sum(0, keepdims=True) - counts
+    if base_counts is not None:
+        others = others + jnp.asarray(base_counts)[None]
+    return jax.vmap(lambda c: dirichlet_posterior_mean(prior, c, alpha))(others)
+
+
+def hierarchical_posterior(prior, counts, alpha, alpha_t, base_counts=None):
+    """The period maps' posterior means (q_t + alpha_t m_t) / (n_t + alpha_t), m_t from `all_day_maps`.
+
+    Args:
+      prior: (..., k) the learned prior.
+      counts: (T, ..., k) counts per period.
+      alpha: the all-day concentration.
+      alpha_t: (T,) or scalar, the periods' concentrations.
+      base_counts: as in `all_day_maps`.
+
+    Returns:
+      (T, ..., k) expected transitions per period. Traceable; with T = 1 and
+      no base counts it is `posterior(prior, counts[0], alpha_t)`.
+    """
+    if not is_traced(prior, counts, alpha, alpha_t, base_counts):
+        _check_hierarchy(prior, counts, alpha, alpha_t, base_counts)
+    return _hierarchical(prior, counts, alpha, alpha_t, base_counts)
+
+
+@jax.jit
+def _hierarchical(prior, counts, alpha, alpha_t, base_counts):
+    counts = jnp.asarray(counts)
+    m = all_day_maps(prior, counts, alpha, base_counts)
+    alpha_t = jnp.broadcast_to(jnp.asarray(alpha_t, m.dtype), counts.shape[:1])
+    return jax.vmap(dirichlet_posterior_mean)(m, counts, alpha_t)
+
+
+def _check_hierarchy(prior, counts, alpha, alpha_t, base_counts) -> None:
+    check_prior(prior)
+    check_counts(counts)
+    check_alpha(alpha)
+    counts_shape, prior_shape = np.shape(counts), np.shape(prior)
+    if len(counts_shape) < 2 or counts_shape[-1] != prior_shape[-1]:
+        raise ValueError(f"counts: expected (T, ..., {prior_shape[-1]}) like the prior, got {counts_shape}")
+    check_alpha(alpha_t, "alpha_t")
+    if np.shape(alpha_t) not in ((), counts_shape[:1]):
+        raise ValueError(f"alpha_t: expected a number or ({counts_shape[0]},) one per period, got {np.shape(alpha_t)}")
+    if base_counts is not None:
+        check_counts(base_counts, "base_counts")
+        if np.shape(base_counts) != counts_shape[1:]:
+            raise ValueError(f"base_counts: expected shape {counts_shape[1:]}, got {np.shape(base_counts)}")
+
+
+def fit_period_alphas(all_day, counts, default: float = float("nan")) -> np.ndarray:
+    """(T,) alpha_t by empirical Bayes: the concentration of Dir(alpha_t m_t) that best explains period t's counts.
+
+    Args:
+      all_day: (T, ..., k) the periods' all-day maps (`all_day_maps`).
+      counts: (T, ..., k) counts per period.
+      default: alpha_t of a period without observations (nothing to fit).
+    """
+    all_day, counts = np.asarray(all_day), np.asarray(counts)
+    if all_day.shape != counts.shape:
+        raise ValueError(f"all_day and counts must have one shape (T, ..., k), got {all_day.shape} and {counts.shape}")
+    return np.array([fit_alpha(m, q) if q.sum() > 0 else default for m, q in zip(all_day, counts)])

@@ -1,0 +1,280 @@
+"""CLiFF-maps: the readers, the bin integration, the map onto a grid, the export round trip."""
+
+import itertools
+import math
+from pathlib import Path
+
+import jax
+import numpy as np
+import pytest
+from helpers import ON_CI, loop_bin
+
+from bff_jax import cliff_maps as cm
+from bff_jax.grid import Grid
+from bff_jax.io import atc_hourly
+from bff_jax.io.cliff import CliffMap, read_cliff, read_cliff_csv, read_cliff_xml, write_cliff_csv, write_cliff_xml
+from bff_jax.likelihood import likelihood_report
+
+SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "data"
+CLIFF = SHARED / "cliff"
+needs_cliff = pytest.mark.skipif(not ON_CI and not CLIFF.is_dir(), reason="../shared/data/cliff is not here")
+
+ROW = "1.5,2.5,0.5,1.1,0.2,0.01,0.01,0.3,{w},1,0.25"
+XML_LOCATION = """<location><id>{i}</id><pose><x>{x}</x><y>{y}</y></pose>{dists}</location>"""
+XML_DIST = (
+    "<distribution><P>{w}</P><M><th>{th}</th><r>1.2</r></M><Cov><e_11>{v}</e_11><e_12>0</e_12>"
+    "<e_21>0</e_21><e_22>0.1</e_22></Cov></distribution>"
+)
+
+
+def xml_map(locations: str) -> str:
+    return f"<?xml version='1.0'?><map><parameters><step>1</step></parameters><locations>{locations}</locations></map>"
+
+
+def numeric_bins(mean, variance, k, points=200_001):
+    """Bin masses of a wrapped normal by the trapezoid rule over the circle, its density summed over 40 wraps."""
+    t = np.linspace(-math.pi / k, 2 * math.pi - math.pi / k, points)
+    sigma = math.sqrt(variance)
+    density = sum(np.exp(-0.5 * ((t - mean + 2 * math.pi * w) / sigma) ** 2) for w in range(-40, 41)) / (
+        sigma * math.sqrt(2 * math.pi)
+    )
+    edges = np.searchsorted(t, -math.pi / k + np.arange(k + 1) * 2 * math.pi / k)
+    return np.array([np.trapezoid(density[a : b + 1], t[a : b + 1]) for a, b in itertools.pairwise(edges)])
+
+
+@pytest.mark.parametrize(("mean", "variance"), [(0.0, 0.05), (0.3, 0.5), (2.0, 2.0), (-1.0, 9.0), (6.0, 0.001)])
+def test_wrapped_normal_bins_match_numerical_integration(mean, variance):
+    got = np.asarray(cm.wrapped_normal_bins(np.float32(mean), np.float32(variance), 8))
+    assert got.shape == (8,) and got.dtype == np.float32
+    np.testing.assert_allclose(got, numeric_bins(mean, variance, 8), atol=2e-5)
+
+
+def test_wrapped_normal_bins_batch_point_mass_and_huge_variance():
+    got = np.asarray(
+        cm.wrapped_normal_bins(np.array([[0.1, math.pi], [1.0, 0.0]]), np.array([[0.0, 1e6], [1e-4, 0]]), 4)
+    )
+    assert got.shape == (2, 2, 4)
+    np.testing.assert_allclose(got.sum(-1), 1, atol=1e-6)
+    np.testing.assert_allclose(got[0, 0], [1, 0, 0, 0], atol=1e-6)  # a point mass lands in its bin
+    np.testing.assert_allclose(got[0, 1], 0.25, atol=1e-6)  # a huge spread is uniform
+    assert np.argmax(got[1, 0]) == loop_bin(1.0, 4)
+    jitted = jax.jit(lambda m, v: cm.wrapped_normal_bins(m, v, 4))
+    np.testing.assert_allclose(jitted(np.float32(1.0), np.float32(1e-4)), got[1, 0], atol=1e-6)
+
+
+def test_csv_reader_groups_components_by_location(tmp_path):
+    path = tmp_path / "m.csv"
+    path.write_text(
+        ROW.format(w=0.5)
+        + "\n"
+        + "0,0,3.0,0.9,0.1,0,0,0.2,1,0.5,0.75\n"
+        + ROW.replace("0.5,1.1", "2.0,1.3").format(w=0.25)
+        + "\n"
+    )
+    c = read_cliff_csv(path)
+    assert isinstance(c, CliffMap) and c.n_locations == 2 and c.n_components == 3
+    assert c.xy.shape == (2, 2) and c.angle.shape == c.weight.shape == c.speed.shape == (2, 2)
+    assert c.cov.shape == (2, 2, 2, 2)
+    np.testing.assert_allclose(c.xy, [[1.5, 2.5], [0, 0]])
+    np.testing.assert_allclose(c.angle, [[0.5, 2.0], [3.0, 0]])
+    np.testing.assert_allclose(c.weight, [[0.5, 0.25], [1, 0]])  # as stored; padding weighs 0
+    np.testing.assert_allclose(c.cov[0, 0], [[0.2, 0.01], [0.01, 0.3]])
+    np.testing.assert_allclose(c.motion_ratio, [1, 0.5])
+    np.testing.assert_allclose(c.observation_ratio, [0.25, 0.75])
+    leaves = jax.tree_util.tree_leaves(c)
+    assert len(leaves) == 7  # a pytree of its arrays
+    assert read_cliff(path).n_components == 3
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("1,2,3\n", "line 1: 3 columns, expected 11"),
+        (ROW.format(w=1) + "\nx,2,3,4,5,6,7,8,9,1,1\n", "line 2: not numbers"),
+        (ROW.format(w=-0.5), "location x 1.5, y 2.5): weight -0.5 is negative"),
+        (ROW.format(w="nan"), "not a finite number"),
+        (ROW.replace("0.2,0.01,0.01", "-0.2,0.01,0.01").format(w=1), "a variance is negative"),
+        (ROW.replace("0.01,0.01", "0.01,0.02").format(w=1), "not symmetric"),
+        (
+            ROW.format(w=1) + "\n" + ROW.format(w=1).replace("1,0.25", "1,0.5"),
+            "line 2 (location x 1.5, y 2.5): motion_ratio",
+        ),
+        ("\n\n", "no components"),
+    ],
+)
+def test_csv_reader_rejects_malformed_files(tmp_path, text, message):
+    path = tmp_path / "bad.csv"
+    path.write_text(text)
+    with pytest.raises(ValueError, match=r"bad\.csv") as err:
+        read_cliff_csv(path)
+    assert message in str(err.value)
+
+
+def test_xml_reader_keeps_locations_without_distributions(tmp_path):
+    dists = XML_DIST.format(w=0.6, th=0.5, v=0.2) + XML_DIST.format(w=0.2, th=2.0, v=0.1)
+    path = tmp_path / "m.xml"
+    path.write_text(
+        xml_map(XML_LOCATION.format(i=7, x=1, y=2, dists=dists) + XML_LOCATION.format(i=8, x=2, y=2, dists=""))
+    )
+    c = read_cliff_xml(path)
+    assert c.n_locations == 2 and c.n_components == 2
+    np.testing.assert_allclose(c.weight, [[0.6, 0.2], [0, 0]])
+    np.testing.assert_allclose(c.speed[0], [1.2, 1.2])
+    np.testing.assert_allclose(c.cov[0, 1], [[0.1, 0], [0, 0.1]])
+    assert np.isnan(c.observation_ratio).all() and (c.motion_ratio == 1).all()
+    p = cm.location_probabilities(c, 8)
+    assert p.shape == (2, 8) and p.dtype == np.float32
+    np.testing.assert_allclose(p[0].sum(), 1, atol=1e-6)  # weights 0.6 + 0.2 normalised
+    assert p[1].sum() == 0
+
+
+@pytest.mark.parametrize(
+    ("body", "message"),
+    [
+        ("<map><locations>", "not well-formed XML"),
+        ("<other/>", "not a mod_ros CLiFF-map"),
+        (xml_map(""), "holds no <location>"),
+        (xml_map("<location><id>3</id><pose><x>1</x></pose></location>"), "location 1 (id 3): missing <pose><y>"),
+        (
+            xml_map(XML_LOCATION.format(i=4, x=1, y=2, dists=XML_DIST.format(w=1, th="east", v=0.1))),
+            "location 1 (id 4, x 1, y 2): distribution 1: <M/th> is not a number",
+        ),
+        (
+            xml_map(
+                XML_LOCATION.format(
+                    i=4, x=1, y=2, dists=XML_DIST.format(w=1, th=1, v=0.1).replace("<e_22>0.1</e_22>", "")
+                )
+            ),
+            "distribution 1: missing <Cov><e_22>",
+        ),
+    ],
+)
+def test_xml_reader_rejects_malformed_files(tmp_path, body, message):
+    path = tmp_path / "bad.xml"
+    path.write_text(body)
+    with pytest.raises(ValueError, match=r"bad\.xml") as err:
+        read_cliff(path)
+    assert message in str(err.value)
+
+
+def test_readers_reject_missing_files(tmp_path):
+    with pytest.raises(ValueError, match="no such file"):
+        read_cliff(tmp_path / "none.xml")
+    with pytest.raises(ValueError, match="is a folder"):
+        read_cliff_csv(tmp_path)
+
+
+def loop_grid(cliff, grid, k, radius):
+    """Each cell centre's nearest location with a model, by a plain loop."""
+    p = cm.location_probabilities(cliff, k)
+    out = np.zeros((*grid.shape, k))
+    cx, cy = grid.cell_centres()
+    for r in range(grid.shape[0]):
+        for c in range(grid.shape[1]):
+            best, index = math.inf, -1
+            for i, (x, y) in enumerate(cliff.xy):
+                d = math.hypot(x - cx[r, c], y - cy[r, c])
+                if cliff.weight[i].sum() > 0 and d < best:
+                    best, index = d, i
+            if best <= radius:
+                out[r, c] = p[index]
+    return out
+
+
+def random_cliff(rng, n, m):
+    components = [
+        [
+            (rng.uniform(-4, 8), rng.uniform(0, 2), np.diag(rng.uniform(0, 3, 2)), rng.uniform(0, 1))
+            for _ in range(rng.integers(0, m + 1))
+        ]
+        for _ in range(n)
+    ]
+    return CliffMap.from_components(components, rng.uniform(0, 5, (n, 2)))
+
+
+def test_cliff_to_grid_matches_a_plain_loop():
+    rng = np.random.default_rng(0)
+    cliff = random_cliff(rng, 25, 3)
+    grid = Grid((0.2, -0.3), 0.7, (7, 8))
+    for radius in (0.3, 1.0, 10.0):
+        got = cm.cliff_to_grid(cliff, grid, 8, radius)
+        assert got.shape == (7, 8, 8) and got.dtype == np.float32
+        np.testing.assert_allclose(got, loop_grid(cliff, grid, 8, radius), atol=1e-6)
+    assert cm.default_radius(CliffMap.from_components([[(0, 1, np.eye(2), 1)]] * 3, [[0, 0], [0, 1], [0, 2]])) == 0.75
+
+
+def test_observation_likelihood_matches_a_plain_loop():
+    rng = np.random.default_rng(1)
+    cliff = random_cliff(rng, 10, 2)
+    x, y, a = rng.uniform(-1, 6, 50), rng.uniform(-1, 6, 50), rng.uniform(0, 7, 50)
+    p = cm.location_probabilities(cliff, 8)
+    index = cm.nearest_locations(cliff, x, y, 0.8)
+    expected = np.mean([p[i, loop_bin(ai, 8)] if i >= 0 else 1 / 8 for i, ai in zip(index, a)])
+    report = cm.observation_likelihood(cliff, x, y, a, 8, 0.8)
+    assert report.n_no_model == int((index < 0).sum()) and report.n_observations == 50
+    np.testing.assert_allclose(report.value, expected, rtol=1e-6)
+    with pytest.raises(ValueError, match="radius"):
+        cm.observation_likelihood(cliff, x, y, a, 8, -1.0)
+
+
+@pytest.mark.parametrize("write", ["csv", "xml"])
+def test_export_round_trip_within_the_bin_leak(tmp_path, write):
+    rng = np.random.default_rng(2)
+    grid = Grid((-3.0, 4.0), 0.5, (4, 6))
+    p = rng.dirichlet(np.full(8, 0.5), grid.shape).astype(np.float32)
+    p[1, 2] = 0  # a cell without a model
+    cliff = cm.cliff_from_probabilities(p, grid, speed=1.3)
+    path = tmp_path / f"m.{write}"
+    (write_cliff_csv(cliff, path) if write == "csv" else write_cliff_xml(cliff, path, grid.resolution))
+    back = cm.cliff_to_grid(read_cliff(path), grid, 8, radius=grid.resolution / 2)
+    leak = cm.bin_leak(cm.DEFAULT_ANGLE_SIGMA)
+    assert 0.04 < leak < 0.05  # sigma pi/16: about 95 % of the mass stays in its bin
+    assert np.abs(back - p).max() <= leak + 1e-5
+    assert back[1, 2].sum() == 0
+    sharp = cm.cliff_from_probabilities(p, grid, angle_sigma=0.05)
+    write_cliff_csv(sharp, tmp_path / "sharp.csv")
+    back = cm.cliff_to_grid(read_cliff(tmp_path / "sharp.csv"), grid, 8, radius=grid.resolution / 2)
+    np.testing.assert_allclose(back, p, atol=1e-5)  # a narrow spread keeps the probabilities
+
+
+def test_cliff_from_probabilities_shapes_and_errors():
+    grid = Grid((0, 0), 1.0, (2, 3))
+    p = np.full((2, 3, 8), 1 / 8, np.float32)
+    c = cm.cliff_from_probabilities(p, grid, speed=np.full((2, 3, 8), 0.8), observations=np.arange(6).reshape(2, 3))
+    assert c.xy.shape == (6, 2) and c.angle.shape == (6, 8) and c.cov.shape == (6, 8, 2, 2)
+    np.testing.assert_allclose(c.observation_ratio, np.arange(6) / 15)
+    np.testing.assert_allclose(c.speed, 0.8)
+    with pytest.raises(ValueError, match="probabilities: expected shape"):
+        cm.cliff_from_probabilities(p[0], grid)
+    with pytest.raises(ValueError, match="angle_sigma"):
+        cm.cliff_from_probabilities(p, grid, angle_sigma=0)
+    with pytest.raises(ValueError, match="speed"):
+        cm.cliff_from_probabilities(p, grid, speed=-1)
+
+
+@needs_cliff
+def test_shared_cliff_files_read_with_the_readme_counts():
+    atc = read_cliff(CLIFF / "atc-20121024-cliff.csv")
+    assert (atc.n_locations, atc.n_components) == (1368, 2423)
+    off = np.abs(atc.weight.sum(-1) - 1) > 1e-3
+    assert int(off.sum()) == 105
+    thor = read_cliff(CLIFF / "thor3_cliff.csv")
+    assert (thor.n_locations, thor.n_components) == (308, 474)
+    assert cm.location_spacing(thor) == pytest.approx(0.5)
+    xml = read_cliff(CLIFF / "shopping_center_20121024_1s.xml")
+    assert xml.n_locations == 1599 and int((xml.weight.sum(-1) > 0).sum()) == 909
+    assert xml.xy[:, 0].min() == -33 and xml.xy[:, 0].max() == 5
+
+
+@needs_cliff
+def test_shared_atc_cliff_map_gives_the_readme_reference_point():
+    cliff = read_cliff(CLIFF / "atc-20121024-cliff.csv")
+    tracks = atc_hourly.load_hours(SHARED / "atc-20121024", range(15, 21), min_speed=0).tracks
+    assert len(tracks) == 346_703
+    per_observation = cm.observation_likelihood(cliff, tracks.x, tracks.y, tracks.motion_angle, radius=0.75)
+    assert per_observation.value == pytest.approx(0.2275, abs=5e-4)
+    grid = Grid((-42, -40), 1.0, (60, 122))
+    model = cm.cliff_to_grid(cliff, grid)
+    assert likelihood_report(model, grid, tracks.x, tracks.y, tracks.motion_angle).value == pytest.approx(
+        0.2313, abs=1e-3
+    )
