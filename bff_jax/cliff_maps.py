@@ -9,6 +9,7 @@ the files' weights do not always add up to 1.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 
@@ -16,12 +17,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 from jax.scipy.special import ndtr
-from scipy.spatial import cKDTree
 
 from bff_jax._checks import check_k, check_model, check_points
 from bff_jax.directions import bin_centres, direction_bins
 from bff_jax.grid import Grid
-from bff_jax.io.cliff import CliffMap
 from bff_jax.likelihood import LikelihoodReport, Missing, _check_missing, _combine
 
 # Wraps of the circle summed on each side: with sigma capped at UNIFORM_SIGMA the normal's mass beyond
@@ -35,6 +34,62 @@ DEFAULT_ANGLE_SIGMA = math.pi / 16  # the written components' angle spread: abou
 DEFAULT_SPEED = 1.0  # m/s, written where a map has no speeds
 DEFAULT_SPEED_SIGMA = 0.3  # m/s, the spread of walking speeds written with them
 RADIUS_OF_SPACING = 0.75  # default radius: this fraction of the spacing of the map's locations
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True, eq=False)
+class CliffMap:
+    """Mixture components per location, padded to the largest mixture: a pytree.
+
+    Attributes:
+      xy: (L, 2) float64 positions of the locations, metres.
+      angle: (L, M) mean motion angle of each component, radians.
+      speed: (L, M) mean speed, m/s.
+      cov: (L, M, 2, 2) covariance over (angle, speed).
+      weight: (L, M) mixture weights as stored (not normalised); 0 pads the
+        mixtures of locations with fewer than M components, and a location
+        without components (the XML allows them) has only zeros.
+      motion_ratio: (L,) the file's share of moving observations (1 where the format has none).
+      observation_ratio: (L,) the file's share of observations (NaN where the format has none).
+    """
+
+    xy: np.ndarray
+    angle: np.ndarray
+    speed: np.ndarray
+    cov: np.ndarray
+    weight: np.ndarray
+    motion_ratio: np.ndarray
+    observation_ratio: np.ndarray
+
+    @property
+    def n_locations(self) -> int:
+        return int(self.xy.shape[0])
+
+    @property
+    def n_components(self) -> int:
+        """Components with a weight above 0 (padding excluded)."""
+        return int(np.count_nonzero(np.asarray(self.weight) > 0))
+
+    @classmethod
+    def from_components(cls, components: list[list[tuple]], xy, motion_ratio=None, observation_ratio=None) -> CliffMap:
+        """A map from per-location lists of (angle, speed, cov 2x2, weight); ratios default to 1 and NaN."""
+        n = len(components)
+        m = max([len(c) for c in components] + [1])
+        angle, speed, weight = np.zeros((n, m)), np.zeros((n, m)), np.zeros((n, m))
+        cov = np.tile(np.eye(2), (n, m, 1, 1))
+        for i, mixture in enumerate(components):
+            for j, (a, s, c, w) in enumerate(mixture):
+                angle[i, j], speed[i, j], cov[i, j], weight[i, j] = a, s, c, w
+        ones, nans = np.ones(n), np.full(n, np.nan)
+        return cls(
+            np.asarray(xy, np.float64).reshape(n, 2),
+            angle,
+            speed,
+            cov,
+            weight,
+            ones if motion_ratio is None else np.asarray(motion_ratio, np.float64),
+            nans if observation_ratio is None else np.asarray(observation_ratio, np.float64),
+        )
 
 
 @functools.partial(jax.jit, static_argnames="k")
@@ -88,7 +143,7 @@ def location_spacing(cliff: CliffMap) -> float:
     """The median distance from a location to its nearest neighbour, metres (1.0 for a single location)."""
     if cliff.n_locations < 2:
         return 1.0
-    distances, _ = cKDTree(cliff.xy).query(cliff.xy, k=2)
+    distances, _ = _kd_tree(np.asarray(cliff.xy)).query(cliff.xy, k=2)
     return float(np.median(distances[:, 1]))
 
 
@@ -116,8 +171,17 @@ def nearest_locations(cliff: CliffMap, x, y, radius: float | None = None) -> np.
     modelled = np.flatnonzero(np.asarray(cliff.weight).sum(-1) > 0)
     if not modelled.size:
         return np.full(x.shape, -1, np.int64)
-    distance, index = cKDTree(np.asarray(cliff.xy)[modelled]).query(np.column_stack([x, y]), k=1)
-    return np.where(distance <= radius, modelled[np.minimum(index, modelled.size - 1)], -1)
+    tree = _kd_tree(np.asarray(cliff.xy)[modelled])
+    distance, index = tree.query(np.column_stack([x, y]), k=1, distance_upper_bound=np.nextafter(radius, np.inf))
+    found = np.isfinite(distance)  # beyond the bound the tree answers inf and index len(modelled)
+    return np.where(found, modelled[np.where(found, index, 0)], -1)
+
+
+def _kd_tree(points: np.ndarray):
+    """A k-d tree of the points (scipy's, imported here so that `import bff_jax` does not load scipy.spatial)."""
+    from scipy.spatial import cKDTree
+
+    return cKDTree(points)
 
 
 def cliff_to_grid(cliff: CliffMap, grid: Grid, k: int = 8, radius: float | None = None) -> np.ndarray:

@@ -1,7 +1,8 @@
 """The paper's experiment on the real ATC mall: priors from the morning hours, curves on the afternoon.
 
 python -m experiments.real_atc --data-dir ../shared/data/atc-20121024 [--train-hours 9-14] [--test-hours 15-20]
-       [--sim-priors pretrained:sim-mall | none] [--cliff FILE] [--preset paper|cpu|quick] [--out runs/real_atc] [...]
+       [--sim-priors pretrained:sim-mall | none] [--cliff FILE ...] [--preset paper|cpu|quick]
+       [--out runs/real_atc] [...]
 
 --data-dir is a folder in the hourly layout of the public map-of-dynamics
 code (localization_grid.yaml, hourly/atc-<mmdd>-<h>_<train|test>.csv). The
@@ -55,7 +56,10 @@ def main(argv=None):
     )
     parser.add_argument(
         "--cliff",
-        help="a CLiFF-map of the mall (mod_ros XML or CLiFF-LHMP CSV) for a Table I row beside FF and BFF, "
+        nargs="+",
+        default=[],
+        metavar="FILE",
+        help="CLiFF-maps of the mall (mod_ros XML or CLiFF-LHMP CSV), each a Table I row beside FF and BFF, "
         "e.g. ../shared/data/cliff/atc-20121024-cliff.csv (default: none)",
     )
     args, settings, why = app_settings.parse(parser, argv)
@@ -71,7 +75,7 @@ def main(argv=None):
             args.test_hours,
             None if args.sim_priors.lower() == "none" else args.sim_priors,
             progress=not args.no_progress,
-            cliff=args.cliff,
+            cliffs=args.cliff,
         )
     except ValueError as err:
         parser.exit(2, f"real_atc: {err}\n")

@@ -1,7 +1,7 @@
 """Priors on a real lab room no network saw (THÖR3): prior maps over the room, Table I, curves, Fig. 4.
 
 python -m experiments.transfer_thor --data-dir ../shared/data/thor [--priors RUN_OR_PRETRAINED]
-       [--chunk 100] [--cliff FILE] [--out runs/transfer_thor] [...]
+       [--chunk 100] [--cliff FILE ...] [--out runs/transfer_thor] [...]
 
 --data-dir holds one ROS map YAML and headerless CSV runs; --priors is a run
 folder or pretrained:NAME (default: the shipped set with the highest mean %
@@ -28,7 +28,10 @@ def main(argv=None):
     parser.add_argument("--priors", help="a run folder or pretrained:NAME (default: the best shipped set)")
     parser.add_argument(
         "--cliff",
-        help="a CLiFF-map of the room (XML or CSV) for a Table I row, e.g. ../shared/data/cliff/thor3_cliff.csv",
+        nargs="+",
+        default=[],
+        metavar="FILE",
+        help="CLiFF-maps of the room (XML or CSV), each a Table I row, e.g. ../shared/data/cliff/thor3_cliff.csv",
     )
     args, settings, why = app_settings.parse(parser, argv)
     if args.data_dir is None:
@@ -42,7 +45,7 @@ def main(argv=None):
             args.priors,
             preset_given=bool(args.preset),
             progress=not args.no_progress,
-            cliff=args.cliff,
+            cliffs=args.cliff,
         )
     except ValueError as err:
         parser.exit(2, f"transfer_thor: {err}\n")

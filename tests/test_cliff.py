@@ -10,9 +10,10 @@ import pytest
 from helpers import ON_CI, loop_bin
 
 from bff_jax import cliff_maps as cm
+from bff_jax.cliff_maps import CliffMap
 from bff_jax.grid import Grid
 from bff_jax.io import atc_hourly
-from bff_jax.io.cliff import CliffMap, read_cliff, read_cliff_csv, read_cliff_xml, write_cliff_csv, write_cliff_xml
+from bff_jax.io.cliff import read_cliff, read_cliff_csv, read_cliff_xml, write_cliff_csv, write_cliff_xml
 from bff_jax.likelihood import likelihood_report
 
 SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "data"

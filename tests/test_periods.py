@@ -1,5 +1,7 @@
 """Time-of-day maps: periods of timestamps, counts with a time axis, the hierarchical posterior."""
 
+import datetime
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -7,6 +9,7 @@ import pytest
 from helpers import loop_counts
 
 from bff_jax import periods
+from bff_jax.alpha import fit_alpha
 from bff_jax.grid import Grid
 from bff_jax.posterior import posterior
 
@@ -25,6 +28,15 @@ def test_period_index_hours_of_the_day_with_an_offset():
         periods.period_index([0, np.nan])
     with pytest.raises(ValueError, match="period_s"):
         periods.period_index([0], period_s=0)
+
+
+def test_period_index_matches_the_calendar_hour():
+    rng = np.random.default_rng(3)
+    times = rng.uniform(1.3e9, 1.4e9, 300)
+    for offset_h in (0, 9, -5.5):
+        zone = datetime.timezone(datetime.timedelta(hours=offset_h))
+        hours = [datetime.datetime.fromtimestamp(t, zone).hour for t in times]
+        np.testing.assert_array_equal(periods.period_index(times, utc_offset_s=offset_h * 3600), hours)
 
 
 def test_period_counts_match_a_plain_loop_per_period():
@@ -79,8 +91,6 @@ def test_hierarchical_update_reduces_to_the_flat_one_for_one_period():
     m = periods.all_day_maps(prior, counts, 5.0)
     np.testing.assert_allclose(m[0], prior, rtol=1e-6)  # one period: the all-day map is the learned prior
     fitted = periods.fit_period_alphas(m, counts)
-    from bff_jax.alpha import fit_alpha
-
     assert fitted.shape == (1,) and fitted[0] == pytest.approx(fit_alpha(prior, counts[0]))
 
 

@@ -18,6 +18,7 @@ pytestmark = [
         not ON_CI and not SHARED.is_dir(), reason="../shared/data (real ATC and THOR files) is not here"
     ),
 ]
+XML = "shopping_center_20121024_1s.xml"
 QUICK = ["--preset", "quick", "--resolutions", "1", "--no-progress"]
 
 
@@ -25,7 +26,7 @@ QUICK = ["--preset", "quick", "--resolutions", "1", "--no-progress"]
 def atc_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("real_atc")
     argv = ["--data-dir", str(SHARED / "atc-20121024"), "--out", str(out), "--train-hours", "9", "--test-hours", "20"]
-    cliff = ["--cliff", str(SHARED / "cliff" / "atc-20121024-cliff.csv")]
+    cliff = ["--cliff", str(SHARED / "cliff" / "atc-20121024-cliff.csv"), str(SHARED / "cliff" / XML)]
     records = real_atc.main([*argv, "--max-n", "6000", "--chunk", "2000", *cliff, *QUICK])
     return out, records
 
@@ -56,12 +57,17 @@ def test_real_atc_writes_curves_with_people_orders_and_both_alphas(atc_run):
         assert (out / name).stat().st_size > 0, name
     table = (out / "table1.md").read_text()
     assert "| oracle |" in table and "| 1 m sim-mall |" in table and "paper's ATC-S" in table
-    assert f"| {real_atc_app.CLIFF_LABEL} |" in table and table.strip().splitlines()[-1].startswith("| upper bound")
+    assert f"| {real_atc_app.cliff_label(XML)} |" in table and table.strip().splitlines()[-1].startswith(
+        "| upper bound"
+    )
 
 
 def test_real_atc_scores_the_cliff_map_beside_ff_and_bff(atc_run):
     main = atc_run[1]["trajectory alpha 5.0"]
-    cliff = main["fixed_models"]["cliff"]
+    assert set(main["fixed_models"]) == {"atc-20121024-cliff.csv", XML}
+    west = main["fixed_models"][XML]
+    assert west["source"]["locations"] == 1599 and west["n_no_model"] > 0  # the XML covers only the west part
+    cliff = main["fixed_models"]["atc-20121024-cliff.csv"]
     assert cliff["source"]["kind"] == "cliff-map" and cliff["source"]["locations"] == 1368
     assert main["L"]["BFF(uniform)"][0] < cliff["L"] < main["upper_bound"]
     assert set(cliff["reached_at_n"]) == set(main["L"])
@@ -102,8 +108,8 @@ def test_transfer_thor_and_score_priors_on_the_real_room(atc_run, tmp_path):
     record = transfer_thor.main(
         ["--data-dir", str(SHARED / "thor"), "--priors", str(atc_run[0]), "--out", str(out), "--no-progress", *cliff]
     )
-    assert record["fixed_models"]["cliff"]["source"]["components"] == 474
-    assert "| CLiFF-map (given; built from THÖR3 runs" in (out / "table1.md").read_text()
+    assert record["fixed_models"]["thor3_cliff.csv"]["source"]["components"] == 474
+    assert "| CLiFF-map thor3_cliff.csv (given; built from THÖR3 runs" in (out / "table1.md").read_text()
     assert record["environment"] == "thor3" and record["paper_counterpart"] == "KTH"
     assert record["n"][:3] == [0, 100, 200] and record["n"][-1] == record["n_fit"] == record["n_eval"]
     assert record["data_source"]["observations"] + record["data_source"]["dropped_slow"] == 2721

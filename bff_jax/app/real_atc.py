@@ -14,6 +14,7 @@ empirical Bayes, and from the first n in time order (as a robot collects them).
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -44,7 +45,14 @@ CITATION = (
 )
 TERMS = "the ATC dataset is for research purposes only; its files are not redistributed here"
 ORACLE = "oracle"
-CLIFF_LABEL = "CLiFF-map (given; built from the whole day, test hours included)"
+CLIFF_NOTE = "given; built from the whole day, test hours included"
+
+
+def cliff_label(path: str | Path) -> str:
+    """The Table I row of a CLiFF-map file of the mall."""
+    return f"CLiFF-map {Path(path).name} ({CLIFF_NOTE})"
+
+
 ORDERS = {
     "trajectory": "person after person in order of first appearance, reading the files hour after hour and "
     "the _train file before the _test file; each person's samples, from every file, together in time order",
@@ -118,7 +126,7 @@ def run(
     test_hours: tuple[int, ...] | str = TEST_HOURS,
     sim_priors: str | Path | None = DEFAULT_SIM_PRIORS,
     progress: bool = True,
-    cliff: str | Path | None = None,
+    cliffs: Sequence[str | Path] = (),
 ) -> dict:
     """Train, map, score and write everything under `workdir` (resumes from its checkpoints); the curves records.
 
@@ -129,8 +137,8 @@ def run(
       train_hours, test_hours: hours of the day, disjoint (or text such as "9-14").
       sim_priors: a run folder or `pretrained:<name>` whose priors get Table I
         rows too (None: none).
-      cliff: a CLiFF-map file (XML or CSV) of the mall for a Table I row
-        beside FF and BFF, marked as built from the whole day (None: none).
+      cliffs: CLiFF-map files (XML or CSV) of the mall, each a Table I row
+        beside FF and BFF, marked as built from the whole day.
 
     Raises ValueError for missing or malformed data, overlapping hours and
     checkpoints made with other settings.
@@ -184,7 +192,7 @@ def run(
         priors |= pipeline.map_priors(sim.prior_dirs(), env, out, k, progress=progress, tag=sim_tag)
     priors[ORACLE] = oracle_prior(grid, train.tracks, k, train_text)
 
-    fixed = pipeline.cliff_model(cliff, env, CLIFF_LABEL) if cliff is not None else None
+    fixed = {Path(c).name: pipeline.cliff_model(c, env, cliff_label(c)) for c in cliffs}
     time_env = dataclasses.replace(env, fit=test.tracks[np.argsort(test.tracks.time, kind="stable")])
     alphas = list(dict.fromkeys([settings.alpha, "fit"]))
     runs = {(order, alpha): (time_env if order == "time" else env, alpha) for order in ORDERS for alpha in alphas}
@@ -202,8 +210,8 @@ def run(
             "train_hours": train_text,
             "test_hours": test_text,
         }
-        if fixed is not None:
-            records[order, alpha]["fixed_models"] = {"cliff": pipeline.add_reached(fixed, curves)}
+        if fixed:
+            records[order, alpha]["fixed_models"] = {n: pipeline.add_reached(f, curves) for n, f in fixed.items()}
         suffix = ("" if order == "trajectory" else "_time") + ("" if a == settings.alpha else "_alpha_fit")
         written.append(out.write_json(out.curves_file(f"atc_real{suffix}"), records[order, alpha]))
 

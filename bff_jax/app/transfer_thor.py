@@ -7,6 +7,7 @@ observations). Beside the chosen priors, every shipped prior set gets rows.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -20,7 +21,12 @@ from bff_jax.trajectories import people_seen
 
 DEFAULT_OUT = Path("runs/transfer_thor")
 DEFAULT_CHUNK = 100
-CLIFF_LABEL = "CLiFF-map (given; built from THÖR3 runs its source does not name)"
+CLIFF_NOTE = "given; built from THÖR3 runs its source does not name"
+
+
+def cliff_label(path: str | Path) -> str:
+    """The Table I row of a CLiFF-map file of the room."""
+    return f"CLiFF-map {Path(path).name} ({CLIFF_NOTE})"
 
 
 def environment(room: thor.Room, settings: Settings) -> Environment:
@@ -55,7 +61,7 @@ def run(
     priors: str | Path | None = None,
     preset_given: bool = False,
     progress: bool = True,
-    cliff: str | Path | None = None,
+    cliffs: Sequence[str | Path] = (),
 ) -> dict:
     """Map the priors over the room and score them; returns the curves record.
 
@@ -66,7 +72,7 @@ def run(
       priors: a run folder or `pretrained:<name>` (default: the shipped set
         of `rundir.default_pretrained`).
       preset_given: the user chose the preset; a network other than the priors' is then refused.
-      cliff: a CLiFF-map file (XML or CSV) of the room for a Table I row (None: none).
+      cliffs: CLiFF-map files (XML or CSV) of the room, each a Table I row.
     """
     source_run, chosen = choose_priors(priors, latest_run=False)
     settings = source_run.settings_for_priors(settings, preset_given)
@@ -100,8 +106,10 @@ def run(
         "order": "time",
         "paper_counterpart": "KTH",
     }
-    if cliff is not None:
-        record["fixed_models"] = {"cliff": pipeline.add_reached(pipeline.cliff_model(cliff, env, CLIFF_LABEL), curves)}
+    if cliffs:
+        record["fixed_models"] = {
+            Path(c).name: pipeline.add_reached(pipeline.cliff_model(c, env, cliff_label(c)), curves) for c in cliffs
+        }
     written.append(out.write_json(out.curves_file(room.name), record))
     written.append(pipeline.fig3({env.name: record}, out.fig3_file))
     table = pipeline.write_table(out, {env.name: record})

@@ -16,15 +16,14 @@ Two formats are in use:
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
-import jax
 import numpy as np
 
 from bff_jax._files import atomic_path
+from bff_jax.cliff_maps import CliffMap
 
 CSV_COLUMNS = (
     "x",
@@ -41,62 +40,6 @@ CSV_COLUMNS = (
 )
 FORMATS = ("xml", "csv")
 _XML_PARAMETERS = ("x_min", "x_max", "y_min", "y_max", "step", "radious", "wind")
-
-
-@jax.tree_util.register_dataclass
-@dataclasses.dataclass(frozen=True, eq=False)
-class CliffMap:
-    """Mixture components per location, padded to the largest mixture: a pytree.
-
-    Attributes:
-      xy: (L, 2) float64 positions of the locations, metres.
-      angle: (L, M) mean motion angle of each component, radians.
-      speed: (L, M) mean speed, m/s.
-      cov: (L, M, 2, 2) covariance over (angle, speed).
-      weight: (L, M) mixture weights as stored (not normalised); 0 pads the
-        mixtures of locations with fewer than M components, and a location
-        without components (the XML allows them) has only zeros.
-      motion_ratio: (L,) the file's share of moving observations (1 where the format has none).
-      observation_ratio: (L,) the file's share of observations (NaN where the format has none).
-    """
-
-    xy: np.ndarray
-    angle: np.ndarray
-    speed: np.ndarray
-    cov: np.ndarray
-    weight: np.ndarray
-    motion_ratio: np.ndarray
-    observation_ratio: np.ndarray
-
-    @property
-    def n_locations(self) -> int:
-        return int(self.xy.shape[0])
-
-    @property
-    def n_components(self) -> int:
-        """Components with a weight above 0 (padding excluded)."""
-        return int(np.count_nonzero(np.asarray(self.weight) > 0))
-
-    @classmethod
-    def from_components(cls, components: list[list[tuple]], xy, motion_ratio=None, observation_ratio=None) -> CliffMap:
-        """A map from per-location lists of (angle, speed, cov 2x2, weight); ratios default to 1 and NaN."""
-        n = len(components)
-        m = max([len(c) for c in components] + [1])
-        angle, speed, weight = np.zeros((n, m)), np.zeros((n, m)), np.zeros((n, m))
-        cov = np.tile(np.eye(2), (n, m, 1, 1))
-        for i, mixture in enumerate(components):
-            for j, (a, s, c, w) in enumerate(mixture):
-                angle[i, j], speed[i, j], cov[i, j], weight[i, j] = a, s, c, w
-        ones, nans = np.ones(n), np.full(n, np.nan)
-        return cls(
-            np.asarray(xy, np.float64).reshape(n, 2),
-            angle,
-            speed,
-            cov,
-            weight,
-            ones if motion_ratio is None else np.asarray(motion_ratio, np.float64),
-            nans if observation_ratio is None else np.asarray(observation_ratio, np.float64),
-        )
 
 
 def _check_component(where: str, angle: float, speed: float, cov: np.ndarray, weight: float) -> None:
