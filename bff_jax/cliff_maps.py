@@ -34,6 +34,8 @@ DEFAULT_ANGLE_SIGMA = math.pi / 16  # the written components' angle spread: abou
 DEFAULT_SPEED = 1.0  # m/s, written where a map has no speeds
 DEFAULT_SPEED_SIGMA = 0.3  # m/s, the spread of walking speeds written with them
 RADIUS_OF_SPACING = 0.75  # default radius: this fraction of the spacing of the map's locations
+_TIE_M = 1e-9  # locations this much farther than the nearest are as near
+_TIES_CHECKED = 8  # the nearest locations looked at for ties
 
 
 @jax.tree_util.register_dataclass
@@ -141,15 +143,18 @@ def location_probabilities(cliff: CliffMap, k: int = 8) -> np.ndarray:
 
 def location_spacing(cliff: CliffMap) -> float:
     """The median distance from a location to its nearest neighbour, metres (1.0 for a single location)."""
-    if cliff.n_locations < 2:
+    xy = np.unique(np.asarray(cliff.xy, np.float64), axis=0)
+    if len(xy) < 2:
         return 1.0
-    distances, _ = _kd_tree(np.asarray(cliff.xy)).query(cliff.xy, k=2)
+    distances, _ = _kd_tree(xy).query(xy, k=2)
     return float(np.median(distances[:, 1]))
 
 
-def default_radius(cliff: CliffMap) -> float:
-    """`RADIUS_OF_SPACING` times the map's location spacing (0.75 m on a 1 m CLiFF grid)."""
-    return RADIUS_OF_SPACING * location_spacing(cliff)
+def default_radius(cliff: CliffMap, cell: float | None = None) -> float:
+    """`RADIUS_OF_SPACING` times the map's location spacing (0.75 m on a 1 m CLiFF grid), and for cells of
+    side `cell` at least half their diagonal (so that a cell holding a location finds one)."""
+    radius = RADIUS_OF_SPACING * location_spacing(cliff)
+    return radius if cell is None else max(radius, cell * math.sqrt(0.5))
 
 
 def _check_radius(radius) -> float:
@@ -161,20 +166,29 @@ def _check_radius(radius) -> float:
 
 
 def nearest_locations(cliff: CliffMap, x, y, radius: float | None = None) -> np.ndarray:
-    """(n,) int64 index of the location nearest each point (x, y), -1 where none lies within `radius` m.
+    """(n,) int64 index of the location nearest each point (x, y); -1 where none lies within `radius` m
+    or the nearest has no model.
 
-    Only locations with a model (weight above 0) are candidates; `radius`
-    defaults to `default_radius`.
+    Every location is a candidate: one without components (the XML has them)
+    is a place the map saw nobody walk, so a point nearest to it has no
+    model. Among locations equally near (within 1 nm: a cell centre halfway
+    between four locations of a grid offset by half a cell), one with a
+    model wins, then the first in file order. `radius` defaults to
+    `default_radius(cliff)`.
     """
     radius = default_radius(cliff) if radius is None else _check_radius(radius)
     x, y = np.asarray(x, np.float64).ravel(), np.asarray(y, np.float64).ravel()
-    modelled = np.flatnonzero(np.asarray(cliff.weight).sum(-1) > 0)
-    if not modelled.size:
-        return np.full(x.shape, -1, np.int64)
-    tree = _kd_tree(np.asarray(cliff.xy)[modelled])
-    distance, index = tree.query(np.column_stack([x, y]), k=1, distance_upper_bound=np.nextafter(radius, np.inf))
-    found = np.isfinite(distance)  # beyond the bound the tree answers inf and index len(modelled)
-    return np.where(found, modelled[np.where(found, index, 0)], -1)
+    n_locations = cliff.n_locations
+    k = min(_TIES_CHECKED, n_locations)
+    tree = _kd_tree(np.asarray(cliff.xy, np.float64))
+    distance, index = tree.query(np.column_stack([x, y]), k=k, distance_upper_bound=np.nextafter(radius, np.inf))
+    distance, index = distance.reshape(len(x), k), index.reshape(len(x), k)
+    tie = np.isfinite(distance) & (distance <= distance[:, :1] + _TIE_M)  # beyond the bound: inf, index L
+    index = np.where(tie, index, 0)
+    has_model = np.asarray(cliff.weight).sum(-1) > 0
+    rank = np.where(tie & has_model[index], index, 2 * n_locations)  # the first tied location with a model
+    best = rank.min(1)
+    return np.where(best < n_locations, best, -1).astype(np.int64)
 
 
 def _kd_tree(points: np.ndarray):
@@ -191,8 +205,9 @@ def cliff_to_grid(cliff: CliffMap, grid: Grid, k: int = 8, radius: float | None 
       cliff: the CLiFF-map.
       grid: the cells.
       k: direction bins.
-      radius: metres; a cell whose centre has no location with a model this
-        close has no model (default `default_radius`).
+      radius: metres; a cell whose centre has no location this close, or
+        whose nearest location has no components, has no model (default
+        `default_radius(cliff, grid.resolution)`).
 
     Returns:
       (rows, cols, k) float32, rows summing to 1, or to 0 where a cell has no model.
@@ -200,7 +215,7 @@ def cliff_to_grid(cliff: CliffMap, grid: Grid, k: int = 8, radius: float | None 
     if not isinstance(grid, Grid):
         raise ValueError(f"grid: expected a bff_jax.Grid, got {type(grid).__name__}")
     cx, cy = grid.cell_centres()
-    index = nearest_locations(cliff, cx, cy, radius)
+    index = nearest_locations(cliff, cx, cy, default_radius(cliff, grid.resolution) if radius is None else radius)
     probabilities = location_probabilities(cliff, k)
     out = np.where((index >= 0)[:, None], probabilities[np.maximum(index, 0)], 0)
     return out.reshape(*grid.shape, k).astype(np.float32)

@@ -632,6 +632,12 @@ def test_update_by_period_writes_a_model_per_hour_with_the_all_day_prior(data, p
         assert info["alpha_t_fitted"] and info["alpha_t"] > 0
         np.testing.assert_allclose(np.asarray(period.dirichlet.prior).sum(-1), 1, atol=1e-5)
     assert all_day.n_observations == len(tracks)
+    (tmp_path / "day_2359.npz").write_bytes(b"from an earlier run")  # a period the tracks do not reach
+    capsys.readouterr()
+    with warnings.catch_warnings():
+        warnings.simplefilter("always")
+        assert bff(f"update --prior {prior_file} --tracks {tracks_file} --out {out} --period 1min --utc-offset 1") == 0
+    assert "bff: warning: --period: day_2359.npz are of periods without observations" in capsys.readouterr().err
     hour_args = "--period hour --period-alpha 7"
     assert bff(f"update --prior {prior_file} --tracks {tracks_file} --out {tmp_path / 'h.npz'} {hour_args}") == 0
     hourly = sorted(tmp_path.glob("h_*.npz"))
@@ -646,6 +652,13 @@ def test_update_by_period_writes_a_model_per_hour_with_the_all_day_prior(data, p
         ("evaluate --model {tmp}/c.csv --tracks {tracks}", "a CLiFF-map needs --map"),
         ("export {prior} --out {tmp}/x.csv --speed 2", "--speed: only with --to cliff-xml"),
         ("export {prior} --to cliff-csv --out {tmp}/x.csv --speed 2 --tracks {tracks}", "give one"),
+        ("export {prior} --to cliff-xml --out {tmp}/x.csv", "--to cliff-xml writes a .xml file"),
+        ("evaluate --model {prior} --tracks {tracks} --cell 2", "--cell: only for a CLiFF-map --model"),
+        ("evaluate --model {tmp}/none.xml --map {map} --tracks {tracks}", "none.xml: no such file"),
+        (
+            "update --prior {prior} --tracks {tracks} --out {tmp}/o.npz --utc-offset 9",
+            "--utc-offset: only with --period",
+        ),
     ],
 )
 def test_cliff_options_are_refused_where_they_mean_nothing(data, prior_file, tmp_path, capsys, command, message):

@@ -66,7 +66,8 @@ def test_wrapped_normal_bins_batch_point_mass_and_huge_variance():
 def test_csv_reader_groups_components_by_location(tmp_path):
     path = tmp_path / "m.csv"
     path.write_text(
-        ROW.format(w=0.5)
+        "\ufeff"
+        + ROW.format(w=0.5)
         + "\n"
         + "0,0,3.0,0.9,0.1,0,0,0.2,1,0.5,0.75\n"
         + ROW.replace("0.5,1.1", "2.0,1.3").format(w=0.25)
@@ -101,11 +102,17 @@ def test_csv_reader_groups_components_by_location(tmp_path):
             "line 2 (location x 1.5, y 2.5): motion_ratio",
         ),
         ("\n\n", "no components"),
+        (ROW.format(w=0), "no component has a weight above 0"),
+        (ROW.format(w=1).replace("1,0.25", "1.5,0.25"), "must lie in 0..1"),
+        (ROW.replace("0.01,0.01", "0.9,0.9").format(w=1), "not positive semi-definite"),
+        ("x,y,motion_angle,speed,a,b,c,d,e,f,g\n" + ROW.format(w=1), "line 1: not numbers (a header?"),
+        (ROW.format(w="1_0"), "line 1: not numbers"),
+        (b"\xff\xfe" + ROW.format(w=1).encode("utf-16-le"), "not UTF-8 text"),
     ],
 )
 def test_csv_reader_rejects_malformed_files(tmp_path, text, message):
     path = tmp_path / "bad.csv"
-    path.write_text(text)
+    (path.write_bytes if isinstance(text, bytes) else path.write_text)(text)
     with pytest.raises(ValueError, match=r"bad\.csv") as err:
         read_cliff_csv(path)
     assert message in str(err.value)
@@ -137,6 +144,14 @@ def test_xml_reader_keeps_locations_without_distributions(tmp_path):
         (xml_map(""), "holds no <location>"),
         (xml_map("<location><id>3</id><pose><x>1</x></pose></location>"), "location 1 (id 3): missing <pose><y>"),
         (
+            xml_map(
+                XML_LOCATION.format(i=4, x=1, y=2, dists=XML_DIST.format(w=1, th=0, v=0.1))
+                + XML_LOCATION.format(i=9, x=1, y=2, dists="")
+            ),
+            "location 2 (id 9, x 1, y 2): the same position as the location with id 4",
+        ),
+        (xml_map(XML_LOCATION.format(i=4, x=1, y=2, dists="")), "no component has a weight above 0"),
+        (
             xml_map(XML_LOCATION.format(i=4, x=1, y=2, dists=XML_DIST.format(w=1, th="east", v=0.1))),
             "location 1 (id 4, x 1, y 2): distribution 1: <M/th> is not a number",
         ),
@@ -165,21 +180,39 @@ def test_readers_reject_missing_files(tmp_path):
         read_cliff_csv(tmp_path)
 
 
+def loop_nearest(cliff, x, y, radius):
+    """The nearest location (ties: one with a model, then the first), -1 beyond radius or without a model."""
+    d = [math.hypot(lx - x, ly - y) for lx, ly in cliff.xy]
+    best = min(d)
+    if best > radius:
+        return -1
+    tied = [i for i, di in enumerate(d) if di <= best + 1e-9]
+    modelled = [i for i in tied if cliff.weight[i].sum() > 0]
+    return modelled[0] if modelled else -1
+
+
 def loop_grid(cliff, grid, k, radius):
-    """Each cell centre's nearest location with a model, by a plain loop."""
+    """Each cell centre's nearest location, by a plain loop."""
     p = cm.location_probabilities(cliff, k)
     out = np.zeros((*grid.shape, k))
     cx, cy = grid.cell_centres()
     for r in range(grid.shape[0]):
         for c in range(grid.shape[1]):
-            best, index = math.inf, -1
-            for i, (x, y) in enumerate(cliff.xy):
-                d = math.hypot(x - cx[r, c], y - cy[r, c])
-                if cliff.weight[i].sum() > 0 and d < best:
-                    best, index = d, i
-            if best <= radius:
-                out[r, c] = p[index]
+            i = loop_nearest(cliff, cx[r, c], cy[r, c], radius)
+            if i >= 0:
+                out[r, c] = p[i]
     return out
+
+
+def test_nearest_location_ties_and_locations_without_components():
+    one = [(0.0, 1.0, np.eye(2) * 0.1, 1.0)]
+    # Four locations at the corners of a unit square; the first has no components, the rest one each.
+    cliff = CliffMap.from_components([[], one, one, one], [[0, 0], [1, 0], [0, 1], [1, 1]])
+    assert cm.nearest_locations(cliff, [0.5], [0.5], 1.0).tolist() == [1]  # tie: the first with a model
+    assert cm.nearest_locations(cliff, [0.1], [0.1], 1.0).tolist() == [-1]  # nearest has no model
+    assert cm.nearest_locations(cliff, [0.9], [0.1], 1.0).tolist() == [1]
+    assert cm.nearest_locations(cliff, [3.0], [3.0], 1.0).tolist() == [-1]  # beyond the radius
+    assert cm.default_radius(cliff) == 0.75 and cm.default_radius(cliff, 2.0) == pytest.approx(math.sqrt(2))
 
 
 def random_cliff(rng, n, m):
@@ -213,6 +246,7 @@ def test_observation_likelihood_matches_a_plain_loop():
     expected = np.mean([p[i, loop_bin(ai, 8)] if i >= 0 else 1 / 8 for i, ai in zip(index, a)])
     report = cm.observation_likelihood(cliff, x, y, a, 8, 0.8)
     assert report.n_no_model == int((index < 0).sum()) and report.n_observations == 50
+    assert [loop_nearest(cliff, xi, yi, 0.8) for xi, yi in zip(x, y)] == index.tolist()
     np.testing.assert_allclose(report.value, expected, rtol=1e-6)
     with pytest.raises(ValueError, match="radius"):
         cm.observation_likelihood(cliff, x, y, a, 8, -1.0)

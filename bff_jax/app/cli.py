@@ -299,6 +299,10 @@ def _alpha_text(alpha) -> str:
 
 
 def cmd_update(args):
+    if args.period is None:
+        extra = [f"--{o.replace('_', '-')}" for o in ("utc_offset", "period_alpha") if getattr(args, o) is not None]
+        if extra:
+            raise ValueError(f"{', '.join(extra)}: only with --period")
     model = load_model(args.prior)
     tracks = _read_tracks(args)
     occupancy = read_ros_map(args.map) if args.png and args.map else None  # read before anything is written
@@ -408,8 +412,11 @@ def _update_periods(args, model, tracks, alpha, step: dict) -> list[Path]:
     The all-day map of a period is the --prior file (its counts included)
     updated with the tracks of every other period, at the all-day alpha.
     """
-    period_s = _period_seconds(args.period)
-    index = period_index(tracks.time, period_s, args.utc_offset * HOUR_S)
+    period_s, offset_h = _period_seconds(args.period), args.utc_offset or 0.0
+    try:
+        index = period_index(tracks.time, period_s, offset_h * HOUR_S)
+    except ValueError as err:
+        raise ValueError(f"--tracks {args.tracks}: {err}") from None
     files = period_files(args)
     q = np.asarray(period_counts(model.grid, tracks.x, tracks.y, tracks.motion_angle, index, len(files), model.k))
     base = np.asarray(model.dirichlet.counts)
@@ -422,6 +429,8 @@ def _update_periods(args, model, tracks, alpha, step: dict) -> list[Path]:
             alphas = fit_period_alphas(maps[present], q[present])
         except ValueError as err:
             raise ValueError(f"--period {args.period}: cannot fit alpha_t by empirical Bayes: {err}") from None
+    earlier = model.provenance.get("updates", [])
+    earlier = earlier if isinstance(earlier, list) else [earlier]
     written, lines = [], []
     for t, alpha_t in zip(present, alphas):
         start, path = files[t]
@@ -430,20 +439,26 @@ def _update_periods(args, model, tracks, alpha, step: dict) -> list[Path]:
             "period": args.period,
             "start_local": start,
             "length_s": period_s,
-            "utc_offset_h": args.utc_offset,
+            "utc_offset_h": offset_h,
             "alpha_t": float(alpha_t),
             "alpha_t_fitted": args.period_alpha is None,
             "all_day_map": f"{args.prior} updated with the tracks outside this period, alpha {_alpha_text(alpha)}",
             "observations_on_grid": int(q[t].sum()),
         }
-        save_model(path, dirichlet, model.grid, model.provenance | {"updates": [step | {"period": period}]})
+        save_model(path, dirichlet, model.grid, model.provenance | {"updates": [*earlier, step | {"period": period}]})
         written.append(path)
         lines.append([start, f"{int(q[t].sum()):,}", f"{float(alpha_t):.4g}", path.name])
     how = "fitted by empirical Bayes" if args.period_alpha is None else "given by --period-alpha"
-    print(
-        f"--period {args.period} (UTC{args.utc_offset:+g} h): {len(present)} periods with observations; alpha_t {how}"
-    )
+    print(f"--period {args.period} (UTC{offset_h:+g} h): {len(present)} periods with observations; alpha_t {how}")
     print(markdown_table(["period (local)", "observations", "alpha_t", "file"], lines), end="")
+    written_periods = set(present.tolist())
+    stale = [path.name for t, (_, path) in enumerate(files) if t not in written_periods and path.exists()]
+    if stale:
+        warnings.warn(
+            f"--period: {', '.join(stale)} are of periods without observations in --tracks: "
+            "left as they were (from an earlier run?)",
+            stacklevel=1,
+        )
     return written
 
 
@@ -492,7 +507,7 @@ def _is_cliff(path: str) -> bool:
 
 def _evaluated_model(args):
     """(name, probabilities, grid, CLiFF-map or None) of --model: a model file, or a CLiFF-map on a --map grid."""
-    grid_options = [f"--{o}" for o in ("map", "origin", "radius") if getattr(args, o) is not None]
+    grid_options = [f"--{o}" for o in ("map", "origin", "cell", "radius") if getattr(args, o) is not None]
     if not _is_cliff(args.model):
         if grid_options:
             raise ValueError(
@@ -507,8 +522,10 @@ def _evaluated_model(args):
             "with --origin and --cell as in bff prior)"
         )
     cliff = read_cliff(args.model)
+    if args.cell is None:
+        args.cell = 1.0
     grid = _map_grid(read_ros_map(args.map), args)
-    radius = args.radius if args.radius is not None else default_radius(cliff)
+    radius = args.radius if args.radius is not None else default_radius(cliff, grid.resolution)
     probabilities = cliff_to_grid(cliff, grid, 8, radius)
     modelled = int((probabilities.sum(-1) > 0).sum())
     print(
@@ -520,8 +537,8 @@ def _evaluated_model(args):
 
 
 def cmd_evaluate(args):
-    tracks = _read_tracks(args)
     name, probabilities, grid, cliff = _evaluated_model(args)
+    tracks = _read_tracks(args)
     k = probabilities.shape[-1]
     xy = (tracks.x, tracks.y, tracks.motion_angle)
     report = likelihood_report(probabilities, grid, *xy, missing=args.missing)
@@ -581,6 +598,9 @@ def cmd_export(args):
         if cliff_only:
             raise ValueError(f"{', '.join(cliff_only)}: only with --to cliff-xml or --to cliff-csv")
         return [export_csv(model, args.out)]
+    wanted = ".xml" if args.to == "cliff-xml" else ".csv"
+    if Path(args.out).suffix.lower() != wanted:
+        raise ValueError(f"--out {args.out}: --to {args.to} writes a {wanted} file (readers tell the formats by it)")
     if args.speed is not None and args.tracks is not None:
         raise ValueError("--speed and --tracks: give one (a speed for every component, or the tracks' mean speeds)")
     speed: float | np.ndarray
@@ -682,7 +702,6 @@ def build_parser() -> argparse.ArgumentParser:
     times.add_argument(
         "--utc-offset",
         type=_number(lambda v: -24 < v < 24, "expected hours between -24 and 24"),
-        default=0.0,
         help="hours added to the tracks' times to get local time (ATC, Unix seconds in UTC: 9; default 0)",
     )
     times.add_argument(
@@ -702,13 +721,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--missing", choices=MISSING_POLICIES, default="uniform")
     cliff = p.add_argument_group("a CLiFF-map --model")
     cliff.add_argument("--map", help="ROS map YAML whose grid the CLiFF-map is put on, as bff prior makes it")
-    cliff.add_argument("--cell", type=_positive, default=1.0, help="grid cell size in metres (1.0)")
+    cliff.add_argument("--cell", type=_positive, help="grid cell size in metres (1.0)")
     cliff.add_argument("--origin", type=_pair, help="grid origin 'x,y' in metres (default: the map's origin)")
     cliff.add_argument(
         "--radius",
         type=_positive,
         help="a cell takes the CLiFF location nearest its centre within this many metres, else it has no model "
-        f"(default {RADIUS_OF_SPACING:g} x the spacing of the locations)",
+        f"(default {RADIUS_OF_SPACING:g} x the spacing of the locations, at least half a cell's diagonal)",
     )
     p.set_defaults(run=cmd_evaluate)
 
@@ -932,12 +951,12 @@ def main(argv=None, mute_after_failure: bool = False) -> int:
 def run() -> None:
     """The console script `bff`.
 
-    After Ctrl-C the process ends at once (its temporaries are already
-    removed): finalising the interpreter while XLA still compiles on other
-    threads would abort with C++ runtime messages.
+    After a failure or Ctrl-C the process ends at once (its temporaries are
+    already removed): finalising the interpreter while XLA still compiles
+    on other threads would abort with C++ runtime messages (exit 134).
     """
     code = main(sys.argv[1:], mute_after_failure=True)
-    if code == 130:
+    if code:
         sys.stdout.flush()
         os._exit(code)
     sys.exit(code)

@@ -16,7 +16,7 @@ from bff_jax.app import plots
 from bff_jax.app.rundir import RunDir
 from bff_jax.app.settings import Settings
 from bff_jax.app.tables import markdown_table
-from bff_jax.cliff_maps import cliff_to_grid, default_radius, observation_likelihood
+from bff_jax.cliff_maps import CliffMap, cliff_to_grid, default_radius, observation_likelihood
 from bff_jax.effective_counts import effective_counts, people_per_cell
 from bff_jax.floor_field import floor_field, transition_counts
 from bff_jax.grid import Grid
@@ -293,14 +293,23 @@ def curves_from_record(record: dict) -> Curves:
     )
 
 
-def cliff_model(path: str | Path, env: Environment, label: str, radius: float | None = None) -> dict:
-    """A CLiFF-map file on the environment's grid, scored on its evaluation set: a `fixed_models` entry.
+def read_cliffs(paths) -> dict[str, tuple[Path, CliffMap]]:
+    """File name -> (path, map) of CLiFF-map files, read before any long work; ValueError for two of one name."""
+    maps: dict[str, tuple[Path, CliffMap]] = {}
+    for path in map(Path, paths):
+        if path.name in maps:
+            raise ValueError(f"cliff: {maps[path.name][0]} and {path} share a name; rename one (rows are named by it)")
+        maps[path.name] = (path, read_cliff(path))
+    return maps
+
+
+def cliff_model(cliff: CliffMap, path: Path, env: Environment, label: str, radius: float | None = None) -> dict:
+    """A CLiFF-map on the environment's grid, scored on its evaluation set: a `fixed_models` entry.
 
     The map does not learn from the n observations: one L, and for each
     curve of `add_reached` the first n at which it is as good.
     """
-    cliff = read_cliff(path)
-    radius = default_radius(cliff) if radius is None else radius
+    radius = default_radius(cliff, env.grid.resolution) if radius is None else radius
     probabilities = cliff_to_grid(cliff, env.grid, 8, radius)
     ev = env.evaluation
     report = likelihood_report(probabilities, env.grid, ev.x, ev.y, ev.motion_angle)

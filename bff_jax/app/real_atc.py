@@ -144,6 +144,7 @@ def run(
     checkpoints made with other settings.
     """
     train_hours, test_hours = atc_hourly.parse_hours_of(train_hours), atc_hourly.parse_hours_of(test_hours)
+    cliff_maps = pipeline.read_cliffs(cliffs)
     _check_hours(train_hours, test_hours)
     sim, sim_tag = None, ""
     if sim_priors is not None:
@@ -192,7 +193,7 @@ def run(
         priors |= pipeline.map_priors(sim.prior_dirs(), env, out, k, progress=progress, tag=sim_tag)
     priors[ORACLE] = oracle_prior(grid, train.tracks, k, train_text)
 
-    fixed = {Path(c).name: pipeline.cliff_model(c, env, cliff_label(c)) for c in cliffs}
+    fixed = {name: pipeline.cliff_model(c, path, env, cliff_label(path)) for name, (path, c) in cliff_maps.items()}
     time_env = dataclasses.replace(env, fit=test.tracks[np.argsort(test.tracks.time, kind="stable")])
     alphas = list(dict.fromkeys([settings.alpha, "fit"]))
     runs = {(order, alpha): (time_env if order == "time" else env, alpha) for order in ORDERS for alpha in alphas}

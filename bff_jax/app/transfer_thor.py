@@ -75,6 +75,7 @@ def run(
       cliffs: CLiFF-map files (XML or CSV) of the room, each a Table I row.
     """
     source_run, chosen = choose_priors(priors, latest_run=False)
+    cliff_maps = pipeline.read_cliffs(cliffs)
     settings = source_run.settings_for_priors(settings, preset_given)
     print(f"priors: {chosen} ({source_run.path}), trained with the {settings.preset} preset")
     room = thor.load_room(data_dir, settings.min_speed)
@@ -106,9 +107,10 @@ def run(
         "order": "time",
         "paper_counterpart": "KTH",
     }
-    if cliffs:
+    if cliff_maps:
         record["fixed_models"] = {
-            Path(c).name: pipeline.add_reached(pipeline.cliff_model(c, env, cliff_label(c)), curves) for c in cliffs
+            name: pipeline.add_reached(pipeline.cliff_model(c, path, env, cliff_label(path)), curves)
+            for name, (path, c) in cliff_maps.items()
         }
     written.append(out.write_json(out.curves_file(room.name), record))
     written.append(pipeline.fig3({env.name: record}, out.fig3_file))

@@ -39,6 +39,7 @@ CSV_COLUMNS = (
     "observation_ratio",
 )
 FORMATS = ("xml", "csv")
+_MAX_CORRELATION = 1.005
 _XML_PARAMETERS = ("x_min", "x_max", "y_min", "y_max", "step", "radious", "wind")
 
 
@@ -54,48 +55,74 @@ def _check_component(where: str, angle: float, speed: float, cov: np.ndarray, we
         raise ValueError(f"{where}: a variance is negative (cov11 {cov[0, 0]:g}, cov22 {cov[1, 1]:g})")
     if not math.isclose(cov[0, 1], cov[1, 0], rel_tol=1e-6, abs_tol=1e-9):
         raise ValueError(f"{where}: the covariance is not symmetric (cov12 {cov[0, 1]:g}, cov21 {cov[1, 0]:g})")
+    # Files round to 5 digits: the shared ones hold correlations up to 1.00004 in magnitude; 1.005 is rounding.
+    if cov[0, 1] ** 2 > _MAX_CORRELATION**2 * cov[0, 0] * cov[1, 1] + 1e-12:
+        raise ValueError(
+            f"{where}: the covariance is not positive semi-definite (cov11 {cov[0, 0]:g}, cov12 {cov[0, 1]:g}, "
+            f"cov22 {cov[1, 1]:g}: a correlation beyond +-1)"
+        )
+
+
+def _float(text: str) -> float:
+    """A number as the formats write it (Python's float() also takes '1_0'; the formats do not)."""
+    if "_" in text:
+        raise ValueError(text)
+    return float(text)
+
+
+def _check_some_weight(path: Path, weights) -> None:
+    if not any(w > 0 for w in weights):
+        raise ValueError(f"{path}: no component has a weight above 0: the map models no motion")
 
 
 def read_cliff_csv(path: str | Path) -> CliffMap:
     """A CLiFF-LHMP CSV (11 columns, no header), locations in order of first appearance.
 
-    Raises ValueError naming the file, line and location for a malformed row,
-    and for components of one location that disagree on its ratios.
+    Raises ValueError naming the file, line and location for a malformed row
+    (ratios outside 0..1 included), for components of one location that
+    disagree on its ratios, and for a map without any weight above 0.
     """
     path = Path(path)
     _check_file(path)
     order: dict[tuple[float, float], list[tuple]] = {}
     ratios: dict[tuple[float, float], tuple[float, float, int]] = {}
-    with path.open(encoding="utf-8", errors="replace") as f:
-        for line_no, line in enumerate(f, 1):
-            text = line.strip()
-            if not text:
-                continue
-            fields = text.split(",")
-            if len(fields) != len(CSV_COLUMNS):
-                raise ValueError(
-                    f"{path}: line {line_no}: {len(fields)} columns, expected {len(CSV_COLUMNS)} "
-                    f"({', '.join(CSV_COLUMNS)}; no header)"
-                )
-            try:
-                v = [float(s) for s in fields]
-            except ValueError:
-                raise ValueError(f"{path}: line {line_no}: not numbers: {text[:80]!r}") from None
-            key = (v[0], v[1])
-            where = f"{path}: line {line_no} (location x {v[0]:g}, y {v[1]:g})"
-            if not (math.isfinite(v[0]) and math.isfinite(v[1])):
-                raise ValueError(f"{where}: the position is not finite")
-            cov = np.array(v[4:8]).reshape(2, 2)
-            _check_component(where, v[2], v[3], cov, v[8])
-            if key in ratios and ratios[key][:2] != (v[9], v[10]):
-                raise ValueError(
-                    f"{where}: motion_ratio, observation_ratio {v[9]:g}, {v[10]:g} differ from "
-                    f"{ratios[key][0]:g}, {ratios[key][1]:g} on line {ratios[key][2]} of the same location"
-                )
-            ratios.setdefault(key, (v[9], v[10], line_no))
-            order.setdefault(key, []).append((v[2], v[3], cov, v[8]))
+    try:
+        lines = path.read_text(encoding="utf-8-sig").splitlines()
+    except UnicodeDecodeError as err:
+        raise ValueError(f"{path}: not UTF-8 text (byte {err.start}): not a CLiFF-map CSV") from None
+    for line_no, line in enumerate(lines, 1):
+        text = line.strip()
+        if not text:
+            continue
+        fields = text.split(",")
+        if len(fields) != len(CSV_COLUMNS):
+            raise ValueError(
+                f"{path}: line {line_no}: {len(fields)} columns, expected {len(CSV_COLUMNS)} "
+                f"({', '.join(CSV_COLUMNS)}; no header)"
+            )
+        try:
+            v = [_float(s) for s in fields]
+        except ValueError:
+            header = " (a header? CLiFF-map CSVs have none)" if line_no == 1 else ""
+            raise ValueError(f"{path}: line {line_no}: not numbers{header}: {text[:80]!r}") from None
+        key = (v[0], v[1])
+        where = f"{path}: line {line_no} (location x {v[0]:g}, y {v[1]:g})"
+        if not (math.isfinite(v[0]) and math.isfinite(v[1])):
+            raise ValueError(f"{where}: the position is not finite")
+        cov = np.array(v[4:8]).reshape(2, 2)
+        _check_component(where, v[2], v[3], cov, v[8])
+        if not all(0 <= r <= 1 for r in v[9:]):
+            raise ValueError(f"{where}: motion_ratio {v[9]:g} and observation_ratio {v[10]:g} must lie in 0..1")
+        if key in ratios and ratios[key][:2] != (v[9], v[10]):
+            raise ValueError(
+                f"{where}: motion_ratio, observation_ratio {v[9]:g}, {v[10]:g} differ from "
+                f"{ratios[key][0]:g}, {ratios[key][1]:g} on line {ratios[key][2]} of the same location"
+            )
+        ratios.setdefault(key, (v[9], v[10], line_no))
+        order.setdefault(key, []).append((v[2], v[3], cov, v[8]))
     if not order:
         raise ValueError(f"{path}: no components (an empty CLiFF-map CSV)")
+    _check_some_weight(path, [c[3] for mixture in order.values() for c in mixture])
     keys = list(order)
     return CliffMap.from_components(
         [order[k] for k in keys],
@@ -110,7 +137,7 @@ def _number(element: ET.Element, tag: str, where: str) -> float:
     if child is None or child.text is None or not child.text.strip():
         raise ValueError(f"{where}: missing <{tag.replace('/', '><')}>")
     try:
-        return float(child.text)
+        return _float(child.text.strip())
     except ValueError:
         raise ValueError(f"{where}: <{tag}> is not a number: {child.text.strip()[:40]!r}") from None
 
@@ -119,7 +146,8 @@ def read_cliff_xml(path: str | Path) -> CliffMap:
     """A mod_ros XML CLiFF-map; locations without distributions are kept (all weights 0, no model).
 
     Raises ValueError naming the file and the location (id and position) for
-    malformed XML, a missing field or a value that is not a finite number.
+    malformed XML, a missing field, a value that is not a finite number, two
+    locations at one position, and a map without any weight above 0.
     """
     path = Path(path)
     _check_file(path)
@@ -131,6 +159,7 @@ def read_cliff_xml(path: str | Path) -> CliffMap:
     if root.tag != "map" or locations is None:
         raise ValueError(f"{path}: not a mod_ros CLiFF-map (expected <map> with <locations>, got <{root.tag}>)")
     xy, components = [], []
+    seen: dict[tuple[float, float], str] = {}
     for index, location in enumerate(locations.findall("location"), 1):
         ident = location.findtext("id", default=str(index)).strip()
         where = f"{path}: location {index} (id {ident})"
@@ -138,6 +167,9 @@ def read_cliff_xml(path: str | Path) -> CliffMap:
         if not (math.isfinite(x) and math.isfinite(y)):
             raise ValueError(f"{where}: the position is not finite")
         where = f"{path}: location {index} (id {ident}, x {x:g}, y {y:g})"
+        if (x, y) in seen:
+            raise ValueError(f"{where}: the same position as the location with id {seen[x, y]}")
+        seen[x, y] = ident
         mixture = []
         for j, dist in enumerate(location.findall("distribution"), 1):
             at = f"{where}: distribution {j}"
@@ -149,6 +181,7 @@ def read_cliff_xml(path: str | Path) -> CliffMap:
         components.append(mixture)
     if not xy:
         raise ValueError(f"{path}: <locations> holds no <location>")
+    _check_some_weight(path, [c[3] for mixture in components for c in mixture])
     return CliffMap.from_components(components, np.array(xy))
 
 
