@@ -1,7 +1,7 @@
 """Time-of-day maps on the real ATC mall: all-day BFF, hourly FF and hourly BFF for each afternoon hour.
 
 python -m experiments.hourly_atc --data-dir ../shared/data/atc-20121024 [--all-day-hours 9-14] [--hours 15-20]
-       [--priors pretrained:atc-real] [--resolution M] [--utc-offset 9] [--out runs/hourly_atc]
+       [--priors pretrained:atc-real] [--resolution 1] [--utc-offset 9] [--out runs/hourly_atc]
 
 The work is done by `bff_jax.app.hourly_atc.run`.
 """
@@ -42,7 +42,12 @@ def main(argv=None):
         default=hourly_atc.DEFAULT_PRIORS,
         help=f"the learned prior's run (default {hourly_atc.DEFAULT_PRIORS})",
     )
-    parser.add_argument("--resolution", type=float, help="its input resolution in m/px (default: the set's best)")
+    parser.add_argument(
+        "--resolution",
+        type=float,
+        default=hourly_atc.DEFAULT_RESOLUTION,
+        help=f"its input resolution in m/px (default {hourly_atc.DEFAULT_RESOLUTION:g}: atc-real's best on ATC)",
+    )
     parser.add_argument(
         "--utc-offset",
         type=float,

@@ -1,7 +1,8 @@
 """Time-of-day maps on the real ATC mall: an all-day map from the morning, a BFF per afternoon hour.
 
 The all-day map is the BFF of every file of the all-day hours (9-14) with the
-learned prior (the shipped `atc-real` network, trained on those hours), its
+learned prior (the shipped `atc-real` network at 1 m/px, its best on hours
+15-20; it was trained on the `_train` files of those same hours 9-14), its
 alpha fitted by empirical Bayes. For each evaluation hour, models are built
 from the first n observations (time order) of that hour's `_train` file and
 scored on its `_test` file:
@@ -37,6 +38,7 @@ DEFAULT_OUT = Path("runs/hourly_atc")
 DEFAULT_ALL_DAY_HOURS = "9-14"
 DEFAULT_HOURS = "15-20"
 DEFAULT_PRIORS = "pretrained:atc-real"
+DEFAULT_RESOLUTION = 1.0
 ATC_UTC_OFFSET_H = 9  # ATC's times are Unix seconds in UTC; the mall is in Japan (UTC+9)
 SIZES = (0, 50, 100, 200, 500, 1_000, 2_000, 5_000, 10_000, 20_000, 50_000)
 ALL_DAY, HOURLY_FF, HOURLY_BFF = "(a) all-day BFF", "(b) hourly FF", "(c) hourly BFF"
@@ -148,7 +150,7 @@ def run(
     all_day_hours="9-14",
     hours="15-20",
     priors: str = DEFAULT_PRIORS,
-    resolution: float | None = None,
+    resolution: float = DEFAULT_RESOLUTION,
     utc_offset_h: float = ATC_UTC_OFFSET_H,
     min_speed: float = DEFAULT_MIN_SPEED,
     progress: bool = True,
@@ -164,8 +166,6 @@ def run(
     source_run = rundir.run_dir(priors)
     if not source_run.has_trained_priors():
         raise ValueError(f"priors: {source_run.path} holds no trained priors")
-    if resolution is None:
-        resolution, _ = rundir.best_resolution(source_run)
     networks = source_run.prior_dirs()
     if resolution not in networks:
         raise ValueError(f"resolution: {priors} has no prior at {resolution:g} m/px; it has {sorted(networks)}")
