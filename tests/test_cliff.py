@@ -313,3 +313,25 @@ def test_shared_atc_cliff_map_gives_the_readme_reference_point():
     assert likelihood_report(model, grid, tracks.x, tracks.y, tracks.motion_angle).value == pytest.approx(
         0.2313, abs=1e-3
     )
+
+
+def test_curves_figure_draws_fixed_maps_as_lines():
+    from bff_jax.app import plots
+    from bff_jax.likelihood import Curves
+
+    n = np.array([0, 10, 20])
+    curves = Curves(
+        n,
+        {"FF": np.array([0.125, 0.2, 0.3]), "BFF(uniform)": np.array([0.125, 0.2, 0.3])},
+        0.35,
+        5.0,
+        "uniform",
+        9,
+        0,
+        20,
+        0,
+    )
+    fig = plots.curves_figure({"ATC": curves}, fixed={"ATC": {"CLiFF-map m.csv (given)": 0.27}})
+    lines = {line.get_label(): line for line in fig.axes[0].get_lines()}
+    assert set(lines) == {"FF", "BFF(uniform)", "upper bound", "CLiFF-map m.csv"}
+    np.testing.assert_allclose(lines["CLiFF-map m.csv"].get_ydata(), 0.27)

@@ -420,11 +420,13 @@ def fig4(env: Environment, label: str, prior: Prior, settings: Settings, path: P
 
 
 def fig3(records: dict[str, dict], path: Path, titles: list[str] | None = None) -> Path:
-    """Fig. 3: one panel per record; a people axis on top where the record counts them ("people")."""
+    """Fig. 3: one panel per record; a people axis on top where the record counts them ("people"), and the
+    maps that do not learn from n (`fixed_models`, e.g. CLiFF-maps) as dotted lines."""
     curves = {env: curves_from_record(r) for env, r in records.items()}
     people = {env: np.asarray(r["people"]) for env, r in records.items() if "people" in r}
+    fixed = {env: {f["label"]: f["L"] for f in r.get("fixed_models", {}).values()} for env, r in records.items()}
     titles = titles or [r["label"] for r in records.values()]
-    return plots.save_figure(plots.curves_figure(curves, titles, people), path)
+    return plots.save_figure(plots.curves_figure(curves, titles, people, fixed), path)
 
 
 def best_prior(curves: Curves) -> str:

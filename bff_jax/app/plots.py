@@ -90,13 +90,21 @@ def map_of_dynamics_figure(
     return fig
 
 
+_FIXED_COLOURS = ("tab:purple", "tab:brown", "tab:pink", "tab:olive")
+
+
 def curves_figure(
-    curves: Mapping[str, Curves], titles: Sequence[str] | None = None, people: Mapping[str, np.ndarray] | None = None
+    curves: Mapping[str, Curves],
+    titles: Sequence[str] | None = None,
+    people: Mapping[str, np.ndarray] | None = None,
+    fixed: Mapping[str, Mapping[str, float]] | None = None,
 ) -> Figure:
     """One panel per environment: L against n for each model, upper bound dashed (the paper's Fig. 3).
 
     `people` gives, per environment, the (T,) number of people the first n
-    observations hold, drawn as a second axis on top.
+    observations hold, drawn as a second axis on top; `fixed`, per
+    environment, the L of maps that do not learn from n (label -> L),
+    drawn as dotted lines.
     """
     fig = Figure(figsize=(6 * len(curves), 4.2), layout="constrained")
     axes = fig.subplots(1, len(curves), squeeze=False)[0]
@@ -107,6 +115,8 @@ def curves_figure(
                 style = {"color": "tab:gray", "ls": "-."}
             ax.plot(c.n, values, label=name, **style)
         ax.axhline(c.upper_bound, color="black", ls="--", lw=1, label="upper bound")
+        for j, (label, value) in enumerate(((fixed or {}).get(env) or {}).items()):
+            ax.axhline(value, ls=":", lw=1.8, color=_FIXED_COLOURS[j % len(_FIXED_COLOURS)], label=label.split(" (")[0])
         ax.set_xlabel("observations used n")
         ax.set_ylabel("average likelihood L")
         ax.set_title(titles[i] if titles else env)
