@@ -153,22 +153,22 @@ def _add_tracks_args(p, required: bool = True, purpose: str = "track CSV"):
     )
 
 
-def _map_grid(occupancy, args) -> Grid:
-    """The grid of --cell cells from --origin (default: the map's) over the map, as `bff prior` makes it."""
+def _map_grid(occupancy, args, cell: float) -> Grid:
+    """The grid of `cell`-metre cells from --origin (default: the map's) over the map, as `bff prior` makes it."""
     _, x1, _, y1 = occupancy.grid.extent
     origin = args.origin or occupancy.origin
     try:
-        return Grid.covering(origin[0], origin[1], x1, y1, args.cell)
+        return Grid.covering(origin[0], origin[1], x1, y1, cell)
     except ValueError as err:
         raise ValueError(
             f"--map {args.map} (up to x {x1:g}, y {y1:g} m) from origin {origin[0]:g},{origin[1]:g} "
-            f"with --cell {args.cell:g}: {err}"
+            f"with --cell {cell:g}: {err}"
         ) from None
 
 
 def cmd_prior(args):
     occupancy = read_ros_map(args.map)
-    grid = _map_grid(occupancy, args)
+    grid = _map_grid(occupancy, args, args.cell)
     args.checkpoint, args.resolution = _prior_network(args.checkpoint, args.resolution)
     with _stderr_kept_on_failure():
         net, variables, meta = load_variables(_checkpoint_folder(args.checkpoint, args.resolution))
@@ -522,9 +522,7 @@ def _evaluated_model(args):
             "with --origin and --cell as in bff prior)"
         )
     cliff = read_cliff(args.model)
-    if args.cell is None:
-        args.cell = 1.0
-    grid = _map_grid(read_ros_map(args.map), args)
+    grid = _map_grid(read_ros_map(args.map), args, 1.0 if args.cell is None else args.cell)
     radius = args.radius if args.radius is not None else default_radius(cliff, grid.resolution)
     probabilities = cliff_to_grid(cliff, grid, 8, radius)
     modelled = int((probabilities.sum(-1) > 0).sum())
