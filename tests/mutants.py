@@ -17,6 +17,36 @@ ROOT = Path(__file__).resolve().parents[1]
 
 # name: (file, original text, mutated text, test files that must fail)
 MUTANTS = {
+    "wrapped normals without their wraps": (
+        "bff_jax/cliff_maps.py",
+        "jnp.arange(-WRAPS, WRAPS + 1, dtype=mean.dtype)",
+        "jnp.arange(0, 1, dtype=mean.dtype)",
+        ["tests/test_cliff.py"],
+    ),
+    "CLiFF weights not normalised per location": (
+        "bff_jax/cliff_maps.py",
+        "share = np.divide(weight, total, out=np.zeros_like(weight), where=total > 0)",
+        "share = weight",
+        ["tests/test_cliff.py"],
+    ),
+    "a tie goes to a location without a model": (
+        "bff_jax/cliff_maps.py",
+        "rank = np.where(tie & has_model[index], index, 2 * n_locations)",
+        "rank = np.where(tie, index, 2 * n_locations)",
+        ["tests/test_cliff.py"],
+    ),
+    "the all-day map counts the period's own observations": (
+        "bff_jax/periods.py",
+        "others = counts.sum(0, keepdims=True) - counts",
+        "others = counts.sum(0, keepdims=True) + 0 * counts",
+        ["tests/test_periods.py"],
+    ),
+    "periods ignore the time-zone offset": (
+        "bff_jax/periods.py",
+        "local = np.mod(time + float(utc_offset_s), float(cycle_s))",
+        "local = np.mod(time, float(cycle_s))",
+        ["tests/test_periods.py"],
+    ),
     "update writes the prior": (
         "bff_jax/app/cli.py",
         "updated = model.dirichlet.update(counts)",
@@ -49,8 +79,8 @@ MUTANTS = {
     ),
     "fitted alpha leaks the evaluation set": (
         "bff_jax/likelihood.py",
-        "empirical_bayes_alpha(p, c))(q.astype(dtype))",
-        "empirical_bayes_alpha(p, e.astype(dtype)))(q.astype(dtype))",
+        "empirical_bayes_alpha(p, c))(q_seen)",
+        "empirical_bayes_alpha(p, e[seen].astype(dtype)))(q_seen)",
         ["tests/test_alpha.py"],
     ),
     "no model counts 1/8, not 1/k": (
