@@ -34,7 +34,8 @@ DEFAULT_ANGLE_SIGMA = math.pi / 16  # the written components' angle spread: abou
 DEFAULT_SPEED = 1.0  # m/s, written where a map has no speeds
 DEFAULT_SPEED_SIGMA = 0.3  # m/s, the spread of walking speeds written with them
 RADIUS_OF_SPACING = 0.75  # default radius: this fraction of the spacing of the map's locations
-_TIE_M = 1e-9  # locations this much farther than the nearest are as near
+_TIE_M = 1e-9  # locations this much farther than the nearest are as near (or _TIE_ULPS float64 ulps of the
+_TIE_ULPS = 1024  # coordinates, 1e-6 m at a UTM northing of 5e6, if more)
 _TIES_CHECKED = 8  # the nearest locations looked at for ties
 
 
@@ -171,9 +172,10 @@ def nearest_locations(cliff: CliffMap, x, y, radius: float | None = None) -> np.
 
     Every location is a candidate: one without components (the XML has them)
     is a place the map saw nobody walk, so a point nearest to it has no
-    model. Among locations equally near (within 1 nm: a cell centre halfway
-    between four locations of a grid offset by half a cell), one with a
-    model wins, then the first in file order. `radius` defaults to
+    model. Among locations equally near (within 1 nm, or 1 micrometre at
+    UTM coordinates, whose cell centres carry rounding: a cell centre
+    halfway between four locations of a grid offset by half a cell), one
+    with a model wins, then the first in file order. `radius` defaults to
     `default_radius(cliff)`.
     """
     radius = default_radius(cliff) if radius is None else _check_radius(radius)
@@ -183,7 +185,9 @@ def nearest_locations(cliff: CliffMap, x, y, radius: float | None = None) -> np.
     tree = _kd_tree(np.asarray(cliff.xy, np.float64))
     distance, index = tree.query(np.column_stack([x, y]), k=k, distance_upper_bound=np.nextafter(radius, np.inf))
     distance, index = distance.reshape(len(x), k), index.reshape(len(x), k)
-    tie = np.isfinite(distance) & (distance <= distance[:, :1] + _TIE_M)  # beyond the bound: inf, index L
+    scale = max(float(np.abs(cliff.xy).max()), float(np.abs(x).max(initial=0)), float(np.abs(y).max(initial=0)))
+    tolerance = max(_TIE_M, _TIE_ULPS * float(np.spacing(scale)))  # cell centres of UTM grids carry ~1e-9 m of rounding
+    tie = np.isfinite(distance) & (distance <= distance[:, :1] + tolerance)  # beyond the bound: inf, index L
     index = np.where(tie, index, 0)
     has_model = np.asarray(cliff.weight).sum(-1) > 0
     rank = np.where(tie & has_model[index], index, 2 * n_locations)  # the first tied location with a model
@@ -219,6 +223,17 @@ def cliff_to_grid(cliff: CliffMap, grid: Grid, k: int = 8, radius: float | None 
     probabilities = location_probabilities(cliff, k)
     out = np.where((index >= 0)[:, None], probabilities[np.maximum(index, 0)], 0)
     return out.reshape(*grid.shape, k).astype(np.float32)
+
+
+def no_cell_modelled(cliff: CliffMap, grid: Grid, radius: float) -> str:
+    """Why no cell of `grid` took a location: both extents, for the error of a map of another place or frame."""
+    x0, x1, y0, y1 = grid.extent
+    lx, ly = np.asarray(cliff.xy).T
+    return (
+        f"no cell centre has a CLiFF location within {radius:g} m (locations: x {lx.min():.10g} to "
+        f"{lx.max():.10g}, y {ly.min():.10g} to {ly.max():.10g} m; grid: x {x0:.10g} to {x1:.10g}, y {y0:.10g} to "
+        f"{y1:.10g} m); another --origin, or a map of another place?"
+    )
 
 
 def observation_likelihood(

@@ -630,6 +630,7 @@ def test_update_by_period_writes_a_model_per_hour_with_the_all_day_prior(data, p
         assert period.n_observations == int((minutes == m).sum())  # every tiny track lies on the grid
         info = period.provenance["updates"][-1]["period"]
         assert info["alpha_t_fitted"] and info["alpha_t"] > 0
+        assert 0 < period.cells["people"].sum() <= period.n_observations  # the period's own people per cell
         np.testing.assert_allclose(np.asarray(period.dirichlet.prior).sum(-1), 1, atol=1e-5)
     assert all_day.n_observations == len(tracks)
     (tmp_path / "day_2359.npz").write_bytes(b"from an earlier run")  # a period the tracks do not reach
@@ -637,11 +638,16 @@ def test_update_by_period_writes_a_model_per_hour_with_the_all_day_prior(data, p
     with warnings.catch_warnings():
         warnings.simplefilter("always")
         assert bff(f"update --prior {prior_file} --tracks {tracks_file} --out {out} --period 1min --utc-offset 1") == 0
-    assert "bff: warning: --period: day_2359.npz are of periods without observations" in capsys.readouterr().err
+    assert "bff: warning: --period: day_2359.npz beside --out are not of this update" in capsys.readouterr().err
     hour_args = "--period hour --period-alpha 7"
     assert bff(f"update --prior {prior_file} --tracks {tracks_file} --out {tmp_path / 'h.npz'} {hour_args}") == 0
     hourly = sorted(tmp_path.glob("h_*.npz"))
     assert hourly and all(len(f.stem) == 4 for f in hourly)
+    with warnings.catch_warnings():
+        warnings.simplefilter("always")
+        assert bff(f"update --prior {prior_file} --tracks {tracks_file} --out {out} --period hour") == 0
+    err = capsys.readouterr().err
+    assert all(f.name in err for f in files)  # the minute files of the first run are not this update's
     assert {load_model(f).provenance["updates"][-1]["period"]["alpha_t"] for f in hourly} == {7.0}
 
 
@@ -658,6 +664,10 @@ def test_update_by_period_writes_a_model_per_hour_with_the_all_day_prior(data, p
         (
             "update --prior {prior} --tracks {tracks} --out {tmp}/o.npz --utc-offset 9",
             "--utc-offset: only with --period",
+        ),
+        (
+            "evaluate --model {tmp}/c.csv --map {map} --tracks {tracks}",  # its one location, (0, 0), is off the map
+            "no cell centre has a CLiFF location within",
         ),
     ],
 )

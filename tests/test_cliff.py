@@ -66,12 +66,12 @@ def test_wrapped_normal_bins_batch_point_mass_and_huge_variance():
 def test_csv_reader_groups_components_by_location(tmp_path):
     path = tmp_path / "m.csv"
     path.write_text(
-        "\ufeff"
+        "\ufeff"  # a byte-order mark, as some editors write
         + ROW.format(w=0.5)
         + "\n"
-        + "0,0,3.0,0.9,0.1,0,0,0.2,1,0.5,0.75\n"
         + ROW.replace("0.5,1.1", "2.0,1.3").format(w=0.25)
         + "\n"
+        + "0,0,3.0,0.9,0.1,0,0,0.2,1,0.5,0.75\n"
     )
     c = read_cliff_csv(path)
     assert isinstance(c, CliffMap) and c.n_locations == 2 and c.n_components == 3
@@ -270,6 +270,36 @@ def test_export_round_trip_within_the_bin_leak(tmp_path, write):
     write_cliff_csv(sharp, tmp_path / "sharp.csv")
     back = cm.cliff_to_grid(read_cliff(tmp_path / "sharp.csv"), grid, 8, radius=grid.resolution / 2)
     np.testing.assert_allclose(back, p, atol=1e-5)  # a narrow spread keeps the probabilities
+
+
+@pytest.mark.parametrize("write", ["csv", "xml"])
+def test_export_round_trip_at_utm_coordinates(tmp_path, write):
+    grid = Grid.covering(500_000.0, 5_000_000.0, 500_002.0, 5_000_001.0, 0.1)  # 0.05 m steps at a UTM northing
+    p = np.random.default_rng(4).dirichlet(np.ones(8), grid.shape).astype(np.float32)
+    path = tmp_path / f"utm.{write}"
+    cliff = cm.cliff_from_probabilities(p, grid, angle_sigma=0.05)
+    (write_cliff_csv(cliff, path) if write == "csv" else write_cliff_xml(cliff, path, grid.resolution))
+    back = read_cliff(path)
+    assert back.n_locations == grid.n_cells  # no two positions written as one
+    np.testing.assert_array_equal(back.xy, cliff.xy)
+    np.testing.assert_allclose(cm.cliff_to_grid(back, grid), p, atol=1e-5)
+
+
+def test_ties_hold_at_utm_coordinates():
+    one = [(0.0, 1.0, np.eye(2) * 0.1, 1.0)]
+    ox, oy = 500_000.3, 5_000_000.7
+    corners = [[ox, oy], [ox + 0.4, oy], [ox, oy + 0.4], [ox + 0.4, oy + 0.4]]
+    cliff = CliffMap.from_components([[], [], [], one], corners)
+    centre = cm.nearest_locations(cliff, [ox + 0.2], [oy + 0.2], 1.0)
+    assert centre.tolist() == [3]  # equally near all four: the one with a model, despite the rounding
+
+
+def test_csv_locations_must_be_consecutive(tmp_path):
+    other = ROW.replace("1.5,2.5", "3.5,2.5")
+    path = tmp_path / "split.csv"
+    path.write_text("\n".join([ROW.format(w=1), other.format(w=1), ROW.format(w=1)]) + "\n")
+    with pytest.raises(ValueError, match=r"line 3 .*began on line 1 and another came between"):
+        read_cliff_csv(path)
 
 
 def test_cliff_from_probabilities_shapes_and_errors():

@@ -32,6 +32,7 @@ from bff_jax.cliff_maps import (
     cliff_to_grid,
     default_radius,
     mean_speeds,
+    no_cell_modelled,
     observation_likelihood,
 )
 from bff_jax.dirichlet import DEFAULT_ALPHA, DirichletMap
@@ -434,6 +435,8 @@ def _update_periods(args, model, tracks, alpha, step: dict) -> list[Path]:
     written, lines = [], []
     for t, alpha_t in zip(present, alphas):
         start, path = files[t]
+        mask = index == t
+        people = people_per_cell(model.grid, tracks.person_id[mask], tracks.x[mask], tracks.y[mask])
         dirichlet = DirichletMap.create(maps[t] / maps[t].sum(-1, keepdims=True), float(alpha_t), q[t])
         period = {
             "period": args.period,
@@ -445,18 +448,21 @@ def _update_periods(args, model, tracks, alpha, step: dict) -> list[Path]:
             "all_day_map": f"{args.prior} updated with the tracks outside this period, alpha {_alpha_text(alpha)}",
             "observations_on_grid": int(q[t].sum()),
         }
-        save_model(path, dirichlet, model.grid, model.provenance | {"updates": [*earlier, step | {"period": period}]})
+        provenance = model.provenance | {"updates": [*earlier, step | {"period": period}]}
+        save_model(path, dirichlet, model.grid, provenance, cells={"people": people})
         written.append(path)
         lines.append([start, f"{int(q[t].sum()):,}", f"{float(alpha_t):.4g}", path.name])
     how = "fitted by empirical Bayes" if args.period_alpha is None else "given by --period-alpha"
     print(f"--period {args.period} (UTC{offset_h:+g} h): {len(present)} periods with observations; alpha_t {how}")
     print(markdown_table(["period (local)", "observations", "alpha_t", "file"], lines), end="")
-    written_periods = set(present.tolist())
-    stale = [path.name for t, (_, path) in enumerate(files) if t not in written_periods and path.exists()]
+    out = Path(args.out)
+    mine = {path.name for path in written}
+    pattern = re.compile(rf"{re.escape(out.stem)}_(\d{{2}}|\d{{4}}){re.escape(out.suffix)}")
+    stale = sorted(p.name for p in out.parent.glob("*") if pattern.fullmatch(p.name) and p.name not in mine)
     if stale:
         warnings.warn(
-            f"--period: {', '.join(stale)} are of periods without observations in --tracks: "
-            "left as they were (from an earlier run?)",
+            f"--period: {', '.join(stale)} beside --out are not of this update (periods without observations "
+            "in --tracks, or of another --period): left as they were",
             stacklevel=1,
         )
     return written
@@ -526,6 +532,8 @@ def _evaluated_model(args):
     radius = args.radius if args.radius is not None else default_radius(cliff, grid.resolution)
     probabilities = cliff_to_grid(cliff, grid, 8, radius)
     modelled = int((probabilities.sum(-1) > 0).sum())
+    if not modelled:
+        raise ValueError(f"--model {args.model}: {no_cell_modelled(cliff, grid, radius)}")
     print(
         f"{args.model}: CLiFF-map of {cliff.n_locations:,} locations ({cliff.n_components:,} components) on "
         f"{grid.shape[0]} x {grid.shape[1]} cells of {grid.resolution:g} m; {modelled:,} cells have a location "

@@ -16,7 +16,7 @@ from bff_jax.app import plots
 from bff_jax.app.rundir import RunDir
 from bff_jax.app.settings import Settings
 from bff_jax.app.tables import markdown_table
-from bff_jax.cliff_maps import CliffMap, cliff_to_grid, default_radius, observation_likelihood
+from bff_jax.cliff_maps import CliffMap, cliff_to_grid, default_radius, no_cell_modelled, observation_likelihood
 from bff_jax.effective_counts import effective_counts, people_per_cell
 from bff_jax.floor_field import floor_field, transition_counts
 from bff_jax.grid import Grid
@@ -311,6 +311,8 @@ def cliff_model(cliff: CliffMap, path: Path, env: Environment, label: str, radiu
     """
     radius = default_radius(cliff, env.grid.resolution) if radius is None else radius
     probabilities = cliff_to_grid(cliff, env.grid, 8, radius)
+    if not probabilities.any():
+        raise ValueError(f"cliff: {path}: {no_cell_modelled(cliff, env.grid, radius)}")
     ev = env.evaluation
     report = likelihood_report(probabilities, env.grid, ev.x, ev.y, ev.motion_angle)
     nearest = observation_likelihood(cliff, ev.x, ev.y, ev.motion_angle, 8, radius)

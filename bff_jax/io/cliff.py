@@ -85,6 +85,7 @@ def read_cliff_csv(path: str | Path) -> CliffMap:
     path = Path(path)
     _check_file(path)
     order: dict[tuple[float, float], list[tuple]] = {}
+    last = None
     ratios: dict[tuple[float, float], tuple[float, float, int]] = {}
     try:
         lines = path.read_text(encoding="utf-8-sig").splitlines()
@@ -106,7 +107,13 @@ def read_cliff_csv(path: str | Path) -> CliffMap:
             header = " (a header? CLiFF-map CSVs have none)" if line_no == 1 else ""
             raise ValueError(f"{path}: line {line_no}: not numbers{header}: {text[:80]!r}") from None
         key = (v[0], v[1])
-        where = f"{path}: line {line_no} (location x {v[0]:g}, y {v[1]:g})"
+        where = f"{path}: line {line_no} (location x {v[0]:.10g}, y {v[1]:.10g})"
+        if key in order and key != last:
+            raise ValueError(
+                f"{where}: this location began on line {ratios[key][2]} and another came between; a location's "
+                "lines are consecutive (two positions written to one by rounding?)"
+            )
+        last = key
         if not (math.isfinite(v[0]) and math.isfinite(v[1])):
             raise ValueError(f"{where}: the position is not finite")
         cov = np.array(v[4:8]).reshape(2, 2)
@@ -166,7 +173,7 @@ def read_cliff_xml(path: str | Path) -> CliffMap:
         x, y = _number(location, "pose/x", where), _number(location, "pose/y", where)
         if not (math.isfinite(x) and math.isfinite(y)):
             raise ValueError(f"{where}: the position is not finite")
-        where = f"{path}: location {index} (id {ident}, x {x:g}, y {y:g})"
+        where = f"{path}: location {index} (id {ident}, x {x:.10g}, y {y:.10g})"
         if (x, y) in seen:
             raise ValueError(f"{where}: the same position as the location with id {seen[x, y]}")
         seen[x, y] = ident
@@ -217,8 +224,8 @@ def write_cliff_csv(cliff: CliffMap, path: str | Path) -> Path:
     observed = np.nan_to_num(np.asarray(cliff.observation_ratio, np.float64), nan=1.0)
     lines = []
     for i, j in _rows(cliff):
-        values = (*xy[i], angle[i, j], speed[i, j], *cov[i, j].ravel(), weight[i, j], motion[i], observed[i])
-        lines.append(",".join(f"{v:.8g}" for v in values))
+        values = (angle[i, j], speed[i, j], *cov[i, j].ravel(), weight[i, j], motion[i], observed[i])
+        lines.append(",".join([_exact(xy[i, 0]), _exact(xy[i, 1]), *(_g(v) for v in values)]))
     with atomic_path(Path(path)) as tmp:
         tmp.write_text("\n".join(lines) + "\n", encoding="utf-8")
     return Path(path)
@@ -238,7 +245,7 @@ def write_cliff_xml(cliff: CliffMap, path: str | Path, step: float, radius: floa
     box = (xy[:, 0].min(), xy[:, 0].max(), xy[:, 1].min(), xy[:, 1].max())
     values = (*box, step, radius, 0)
     out = ['<?xml version="1.0" encoding="utf-8"?>', '<map version="0.1">', "   <parameters>"]
-    out += [f"      <{name}>{_g(v)}</{name}>" for name, v in zip(_XML_PARAMETERS, values)]
+    out += [f"      <{name}>{_exact(v)}</{name}>" for name, v in zip(_XML_PARAMETERS, values)]
     out += ["   </parameters>", "   <locations>"]
     for i in range(len(xy)):
         out += [
@@ -246,7 +253,10 @@ def write_cliff_xml(cliff: CliffMap, path: str | Path, step: float, radius: floa
             f"         <id>{i + 1}</id>",
             "         <p/>",
             "         <q/>",
-            f"         <pose>\n            <x>{_g(xy[i, 0])}</x>\n            <y>{_g(xy[i, 1])}</y>\n         </pose>",
+            "         <pose>",
+            f"            <x>{_exact(xy[i, 0])}</x>",
+            f"            <y>{_exact(xy[i, 1])}</y>",
+            "         </pose>",
             "         <p/>",
         ]
         for j in np.flatnonzero(weight[i] > 0):
@@ -270,4 +280,10 @@ def write_cliff_xml(cliff: CliffMap, path: str | Path, step: float, radius: floa
 
 
 def _g(value: float) -> str:
-    return f"{float(value):.8g}"
+    """A component's value: 9 significant digits keep a float32 exactly."""
+    return f"{float(value):.9g}"
+
+
+def _exact(value: float) -> str:
+    """A position: the shortest text that reads back as the same float64 (UTM coordinates need all digits)."""
+    return repr(float(value))
