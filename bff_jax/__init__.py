@@ -10,6 +10,7 @@ this package loads neither.
 from bff_jax.cliff_maps import (
     CliffMap,
     cliff_from_probabilities,
+    cliff_prior,
     cliff_to_grid,
     observation_likelihood,
     wrapped_normal_bins,
@@ -62,6 +63,7 @@ __all__ = [
     "bin_centres",
     "bin_vectors",
     "cliff_from_probabilities",
+    "cliff_prior",
     "cliff_to_grid",
     "count_outside",
     "cumulative_counts",

@@ -225,6 +225,21 @@ def cliff_to_grid(cliff: CliffMap, grid: Grid, k: int = 8, radius: float | None 
     return out.reshape(*grid.shape, k).astype(np.float32)
 
 
+def cliff_prior(
+    cliff: CliffMap, grid: Grid, k: int = 8, radius: float | None = None, uniform_weight: float = 1e-3
+) -> np.ndarray:
+    """The map as a BFF prior on `grid`: `cliff_to_grid`, uniform in cells without a model, and mixed with
+    uniform at `uniform_weight` so that no direction has probability 0 (alpha can then be fitted).
+
+    Returns (rows, cols, k) float32 rows summing to 1, for `posterior`, `DirichletMap` or `likelihood_curves`.
+    """
+    if not (isinstance(uniform_weight, (int, float)) and 0 <= uniform_weight <= 1):
+        raise ValueError(f"uniform_weight: expected a number from 0 to 1, got {uniform_weight!r}")
+    p = cliff_to_grid(cliff, grid, k, radius).astype(np.float64)
+    p = np.where(p.sum(-1, keepdims=True) > 0, p, 1.0 / k)
+    return ((1 - uniform_weight) * p + uniform_weight / k).astype(np.float32)
+
+
 def no_cell_modelled(cliff: CliffMap, grid: Grid, radius: float) -> str:
     """Why no cell of `grid` took a location: both extents, for the error of a map of another place or frame."""
     x0, x1, y0, y1 = grid.extent

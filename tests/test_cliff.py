@@ -237,6 +237,24 @@ def test_cliff_to_grid_matches_a_plain_loop():
     assert cm.default_radius(CliffMap.from_components([[(0, 1, np.eye(2), 1)]] * 3, [[0, 0], [0, 1], [0, 2]])) == 0.75
 
 
+def test_cliff_prior_serves_bff_curves():
+    from bff_jax.likelihood import likelihood_curves, likelihood_report
+
+    rng = np.random.default_rng(5)
+    cliff = random_cliff(rng, 12, 2)
+    grid = Grid((0.0, 0.0), 1.0, (5, 5))
+    prior = cm.cliff_prior(cliff, grid, 8, 0.6)
+    assert prior.shape == (5, 5, 8) and prior.dtype == np.float32 and prior.min() > 0
+    np.testing.assert_allclose(prior.sum(-1), 1, atol=1e-6)
+    x, y, a = rng.uniform(0, 5, 300), rng.uniform(0, 5, 300), rng.uniform(0, 7, 300)
+    curves = likelihood_curves(grid, (x, y, a), (x, y, a), [0, 100, 300], {"cliff": prior}, alpha="fit")
+    fixed = likelihood_report(cm.cliff_to_grid(cliff, grid, 8, 0.6), grid, x, y, a).value
+    assert curves.values["BFF(cliff)"][0] == pytest.approx(fixed, abs=2e-3)  # n = 0: the map (mixed at 1e-3)
+    assert curves.values["BFF(cliff)"][-1] > curves.values["BFF(cliff)"][0]
+    with pytest.raises(ValueError, match="uniform_weight"):
+        cm.cliff_prior(cliff, grid, uniform_weight=2)
+
+
 def test_observation_likelihood_matches_a_plain_loop():
     rng = np.random.default_rng(1)
     cliff = random_cliff(rng, 10, 2)
