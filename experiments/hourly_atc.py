@@ -11,14 +11,7 @@ from __future__ import annotations
 import argparse
 
 from bff_jax.app import hourly_atc
-from bff_jax.io import atc_hourly
-
-
-def _hours(text: str) -> tuple[int, ...]:
-    try:
-        return atc_hourly.parse_hours(text)
-    except ValueError as err:
-        raise argparse.ArgumentTypeError(str(err).removeprefix("hours: ")) from None
+from bff_jax.app import real_atc as real_atc_app
 
 
 def main(argv=None):
@@ -26,13 +19,13 @@ def main(argv=None):
     parser.add_argument("--data-dir", required=True, help="the hourly ATC folder, e.g. ../shared/data/atc-20121024")
     parser.add_argument(
         "--all-day-hours",
-        type=_hours,
+        type=real_atc_app.hours_argument,
         default=hourly_atc.DEFAULT_ALL_DAY_HOURS,
         help=f"hours whose files (train and test) build the all-day map (default {hourly_atc.DEFAULT_ALL_DAY_HOURS})",
     )
     parser.add_argument(
         "--hours",
-        type=_hours,
+        type=real_atc_app.hours_argument,
         default=hourly_atc.DEFAULT_HOURS,
         help=f"hours modelled one by one, from their _train files, scored on their _test files "
         f"(default {hourly_atc.DEFAULT_HOURS})",

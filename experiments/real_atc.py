@@ -15,14 +15,6 @@ import argparse
 
 from bff_jax.app import real_atc
 from bff_jax.app import settings as app_settings
-from bff_jax.io import atc_hourly
-
-
-def _hours(text: str) -> tuple[int, ...]:
-    try:
-        return atc_hourly.parse_hours(text)
-    except ValueError as err:
-        raise argparse.ArgumentTypeError(str(err).removeprefix("hours: ")) from None
 
 
 def main(argv=None):
@@ -37,14 +29,14 @@ def main(argv=None):
     hours = parser.add_argument_group("the hour split")
     hours.add_argument(
         "--train-hours",
-        type=_hours,
+        type=real_atc.hours_argument,
         default=real_atc.DEFAULT_TRAIN_HOURS,
         help=f"hours whose _train files train the priors and _test files validate them "
         f"(default {real_atc.DEFAULT_TRAIN_HOURS})",
     )
     hours.add_argument(
         "--test-hours",
-        type=_hours,
+        type=real_atc.hours_argument,
         default=real_atc.DEFAULT_TEST_HOURS,
         help=f"hours whose files (train and test) build and score the curves (default {real_atc.DEFAULT_TEST_HOURS})",
     )

@@ -13,6 +13,7 @@ empirical Bayes, and from the first n in time order (as a robot collects them).
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
 from collections.abc import Sequence
 from pathlib import Path
@@ -107,6 +108,14 @@ def curve_table(record: dict, models: list[str]) -> str:
         for i, (n, p) in enumerate(zip(record["n"], record["people"]))
     ]
     return markdown_table(header, body)
+
+
+def hours_argument(text: str) -> tuple[int, ...]:
+    """An argparse type for hours of the day ("9-14", "15,17"): `atc_hourly.parse_hours` with argparse's error."""
+    try:
+        return atc_hourly.parse_hours(text)
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(str(err).removeprefix("hours: ")) from None
 
 
 def _check_hours(train_hours, test_hours) -> None:
