@@ -17,6 +17,7 @@ import argparse
 import dataclasses
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -206,7 +207,7 @@ def run(
     time_env = dataclasses.replace(env, fit=test.tracks[np.argsort(test.tracks.time, kind="stable")])
     alphas = list(dict.fromkeys([settings.alpha, "fit"]))
     runs = {(order, alpha): (time_env if order == "time" else env, alpha) for order in ORDERS for alpha in alphas}
-    records = {}
+    records: dict[tuple[str, object], dict[str, Any]] = {}
     for (order, alpha), (e, a) in runs.items():
         s = dataclasses.replace(settings, alpha=a)
         curves = pipeline.evaluate(e, priors, s)
