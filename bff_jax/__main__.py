@@ -1,3 +1,3 @@
-from bff_jax.app.cli import run
+from bff_jax.cli.main import run
 
 run()

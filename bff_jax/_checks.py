@@ -5,13 +5,16 @@ from __future__ import annotations
 import jax
 import numpy as np
 
+from bff_jax.defaults import MAX_ALPHA as MAX_ALPHA
+from bff_jax.errors import InputError
+
 PRIOR_SUM_ATOL = 1e-3
 
 
 def check_k(k) -> int:
     """k as an int, or ValueError unless it is a positive integer number of direction bins."""
     if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 1:
-        raise ValueError(f"k must be a positive integer number of direction bins, got {k!r}")
+        raise InputError(f"k must be a positive integer number of direction bins, got {k!r}")
     return int(k)
 
 
@@ -25,20 +28,20 @@ def check_prior(prior, name: str = "prior") -> None:
     _check_real(prior, name)
     p = np.asarray(prior, dtype=np.float64)
     if p.ndim < 1 or p.shape[-1] < 1:
-        raise ValueError(f"{name}: expected shape (..., k), got {p.shape}")
+        raise InputError(f"{name}: expected shape (..., k), got {p.shape}")
     if not np.all(np.isfinite(p)):
-        raise ValueError(
+        raise InputError(
             f"{name}: {int((~np.isfinite(p)).sum())} entries are NaN or infinite{_first((~np.isfinite(p)).any(-1))}"
         )
     if np.any(p < 0):
-        raise ValueError(
+        raise InputError(
             f"{name}: {int((p < 0).sum())} entries are negative (min {p.min():.3g}){_first((p < 0).any(-1))}"
         )
     sums = p.sum(axis=-1)
     bad = np.abs(sums - 1.0) > PRIOR_SUM_ATOL
     if np.any(bad):
         worst = sums.flat[np.argmax(np.abs(sums - 1.0))]
-        raise ValueError(
+        raise InputError(
             f"{name}: {int(bad.sum())} of {bad.size} rows do not sum to 1 "
             f"(within {PRIOR_SUM_ATOL}); worst sums to {worst:.6g}{_first(bad)}"
         )
@@ -64,7 +67,7 @@ def check_model(model, name: str = "model") -> None:
     ok = empty | (np.all(np.isfinite(m) & (m >= 0), axis=-1) & (np.abs(sums - 1.0) <= PRIOR_SUM_ATOL))
     if not ok.all():
         cell = tuple(int(i) for i in np.argwhere(~ok)[0])
-        raise ValueError(
+        raise InputError(
             f"{name}: {int((~ok).sum())} of {ok.size} cells are neither all zero (no model) nor a distribution "
             f"(non-negative, summing to 1 within {PRIOR_SUM_ATOL}); the first is cell {cell}: "
             f"{m[cell].round(4).tolist()}"
@@ -73,18 +76,18 @@ def check_model(model, name: str = "model") -> None:
 
 def _check_real(value, name: str) -> None:
     if np.iscomplexobj(value):
-        raise ValueError(f"{name}: complex numbers are not allowed; pass real ones")
+        raise InputError(f"{name}: complex numbers are not allowed; pass real ones")
 
 
 def check_counts(counts, name: str = "counts") -> None:
     _check_real(counts, name)
     c = np.asarray(counts)
     if c.ndim < 1:
-        raise ValueError(f"{name}: expected shape (..., k), got a scalar")
+        raise InputError(f"{name}: expected shape (..., k), got a scalar")
     if not np.all(np.isfinite(c)):
-        raise ValueError(f"{name}: contains NaN or infinite entries")
+        raise InputError(f"{name}: contains NaN or infinite entries")
     if np.any(c < 0):
-        raise ValueError(f"{name}: {int((c < 0).sum())} entries are negative")
+        raise InputError(f"{name}: {int((c < 0).sum())} entries are negative")
 
 
 def check_prior_fits(prior, counts) -> None:
@@ -95,17 +98,13 @@ def check_prior_fits(prior, counts) -> None:
     except ValueError:
         fits = False
     if not fits:
-        raise ValueError(f"prior of shape {p} does not fit counts of shape {c} (one (k,) prior or one per cell)")
-
-
-# Beyond this a concentration overflows float32 arithmetic (alpha * prior + counts, N + alpha).
-MAX_ALPHA = 1e30
+        raise InputError(f"prior of shape {p} does not fit counts of shape {c} (one (k,) prior or one per cell)")
 
 
 def check_alpha_type(alpha, name: str = "alpha") -> None:
     """ValueError unless alpha is a number or an array (a str, list or tuple is not: jit takes arrays)."""
     if isinstance(alpha, (str, bytes, list, tuple)):
-        raise ValueError(
+        raise InputError(
             f"{name}: must be a number >= 0 or an array of them (not a {type(alpha).__name__}), got {alpha!r}"
         )
 
@@ -116,27 +115,27 @@ def check_alpha(alpha, name: str = "alpha") -> None:
     try:
         a = np.asarray(alpha, dtype=np.float64)
     except (TypeError, ValueError):
-        raise ValueError(f"{name}: must be a number >= 0 or an array of them, got {alpha!r}") from None
+        raise InputError(f"{name}: must be a number >= 0 or an array of them, got {alpha!r}") from None
     if not np.all(np.isfinite(a)):
-        raise ValueError(f"{name}: must be finite, got {alpha!r}")
+        raise InputError(f"{name}: must be finite, got {alpha!r}")
     if np.any(a > MAX_ALPHA):
-        raise ValueError(f"{name}: {a.max():.3g} is too large (at most {MAX_ALPHA:g}; float32 would overflow)")
+        raise InputError(f"{name}: {a.max():.3g} is too large (at most {MAX_ALPHA:g}; float32 would overflow)")
     if np.any(a < 0):
-        raise ValueError(f"{name}: must be >= 0, got min {a.min():.6g}")
+        raise InputError(f"{name}: must be >= 0, got min {a.min():.6g}")
 
 
 def check_points(x, y, angles) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Shapes equal and values finite; returns the inputs unchanged."""
     shapes = {np.shape(x), np.shape(y), np.shape(angles)}
     if len(shapes) != 1:
-        raise ValueError(
+        raise InputError(
             f"x, y and angles must have the same shape, got {np.shape(x)}, {np.shape(y)}, {np.shape(angles)}"
         )
     if not is_traced(x, y, angles):
         for name, v in (("x", x), ("y", y), ("angles", angles)):
             finite = np.isfinite(np.asarray(v))
             if not finite.all():
-                raise ValueError(
+                raise InputError(
                     f"{name}: {int(finite.size - finite.sum())} values are NaN or infinite "
                     "(the track readers drop such rows and count them)"
                 )
@@ -147,11 +146,11 @@ def check_sizes(sizes, name: str = "sizes") -> np.ndarray:
     """Sample sizes n_t of a curve: a non-empty, non-decreasing 1-D integer array >= 0, returned as int64."""
     s = np.asarray(sizes)
     if s.ndim != 1 or s.size == 0 or not np.issubdtype(s.dtype, np.integer):
-        raise ValueError(
+        raise InputError(
             f"{name}: expected a non-empty 1-D integer array of observation counts, got shape {s.shape} {s.dtype}"
         )
     if np.any(s < 0) or np.any(np.diff(s) < 0):
-        raise ValueError(f"{name}: must be non-negative and non-decreasing")
+        raise InputError(f"{name}: must be non-negative and non-decreasing")
     return s.astype(np.int64)
 
 
@@ -159,4 +158,4 @@ def check_sizes_within(sizes, n: int, what: str = "fit observations") -> None:
     """Sample sizes may not ask for more observations than there are."""
     sizes = np.asarray(sizes)
     if sizes.size and sizes.max() > n:
-        raise ValueError(f"sizes: largest {sizes.max()} exceeds the {n} {what}")
+        raise InputError(f"sizes: largest {sizes.max()} exceeds the {n} {what}")

@@ -10,6 +10,7 @@ import numpy as np
 from jax.scipy.special import gammaln
 
 from bff_jax._checks import check_counts, check_prior, check_prior_fits
+from bff_jax.errors import InputError
 from bff_jax.posterior import dirichlet_posterior_mean
 
 LOG_ALPHA_GRID = jnp.linspace(np.log(1e-2), np.log(1e4), 241)
@@ -76,7 +77,7 @@ def fit_alpha(prior, counts) -> float:
     counts = jnp.asarray(counts)
     prior = jnp.broadcast_to(prior, counts.shape)
     if float(counts.sum()) == 0:
-        raise ValueError("fit_alpha: counts are all zero; there is nothing to fit")
+        raise InputError("fit_alpha: counts are all zero; there is nothing to fit")
     return float(empirical_bayes_alpha(prior, counts))
 
 
@@ -162,6 +163,6 @@ def fit_alpha_heldout(prior, counts, heldout_counts) -> float:
     prior = jnp.broadcast_to(jnp.asarray(prior, jnp.result_type(float)), counts.shape)
     held = jnp.asarray(heldout_counts, prior.dtype)
     if float(held.sum()) == 0:
-        raise ValueError("fit_alpha_heldout: no held-out observations")
+        raise InputError("fit_alpha_heldout: no held-out observations")
     scores = _heldout_scores(prior, counts, held)
     return float(jnp.exp(LOG_ALPHA_GRID[jnp.argmax(scores)]))

@@ -19,7 +19,12 @@ import numpy as np
 from jax.scipy.special import ndtr
 
 from bff_jax._checks import check_k, check_model, check_points
+from bff_jax.defaults import DEFAULT_ANGLE_SIGMA as DEFAULT_ANGLE_SIGMA
+from bff_jax.defaults import DEFAULT_SPEED as DEFAULT_SPEED
+from bff_jax.defaults import DEFAULT_SPEED_SIGMA as DEFAULT_SPEED_SIGMA
+from bff_jax.defaults import RADIUS_OF_SPACING as RADIUS_OF_SPACING
 from bff_jax.directions import bin_centres, direction_bins
+from bff_jax.errors import InputError
 from bff_jax.grid import Grid
 from bff_jax.likelihood import LikelihoodReport, Missing, _check_missing, _combine
 
@@ -30,10 +35,6 @@ WRAPS = 9
 # coefficient): those components are taken as uniform.
 UNIFORM_SIGMA = 6.0
 _MIN_SIGMA = 1e-9  # a zero variance is a point mass: kept finite so the CDF differences stay defined
-DEFAULT_ANGLE_SIGMA = math.pi / 16  # the written components' angle spread: about 95 % of a bin's mass stays in it
-DEFAULT_SPEED = 1.0  # m/s, written where a map has no speeds
-DEFAULT_SPEED_SIGMA = 0.3  # m/s, the spread of walking speeds written with them
-RADIUS_OF_SPACING = 0.75  # default radius: this fraction of the spacing of the map's locations
 _TIE_M = 1e-9  # locations this much farther than the nearest are as near (or _TIE_ULPS float64 ulps of the
 _TIE_ULPS = 1024  # coordinates, 1e-6 m at a UTM northing of 5e6, if more)
 _TIES_CHECKED = 8  # the nearest locations looked at for ties
@@ -160,9 +161,9 @@ def default_radius(cliff: CliffMap, cell: float | None = None) -> float:
 
 def _check_radius(radius) -> float:
     if isinstance(radius, bool) or not isinstance(radius, (int, float, np.floating, np.integer)):
-        raise ValueError(f"radius: expected a positive number of metres, got {radius!r}")
+        raise InputError(f"radius: expected a positive number of metres, got {radius!r}")
     if not (math.isfinite(radius) and radius > 0):
-        raise ValueError(f"radius: expected a positive number of metres, got {radius!r}")
+        raise InputError(f"radius: expected a positive number of metres, got {radius!r}")
     return float(radius)
 
 
@@ -217,7 +218,7 @@ def cliff_to_grid(cliff: CliffMap, grid: Grid, k: int = 8, radius: float | None 
       (rows, cols, k) float32, rows summing to 1, or to 0 where a cell has no model.
     """
     if not isinstance(grid, Grid):
-        raise ValueError(f"grid: expected a bff_jax.Grid, got {type(grid).__name__}")
+        raise InputError(f"grid: expected a bff_jax.Grid, got {type(grid).__name__}")
     cx, cy = grid.cell_centres()
     index = nearest_locations(cliff, cx, cy, default_radius(cliff, grid.resolution) if radius is None else radius)
     probabilities = location_probabilities(cliff, k)
@@ -234,7 +235,7 @@ def cliff_prior(
     Returns (rows, cols, k) float32 rows summing to 1, for `posterior`, `DirichletMap` or `likelihood_curves`.
     """
     if not (isinstance(uniform_weight, (int, float)) and 0 <= uniform_weight <= 1):
-        raise ValueError(f"uniform_weight: expected a number from 0 to 1, got {uniform_weight!r}")
+        raise InputError(f"uniform_weight: expected a number from 0 to 1, got {uniform_weight!r}")
     p = cliff_to_grid(cliff, grid, k, radius).astype(np.float64)
     p = np.where(p.sum(-1, keepdims=True) > 0, p, 1.0 / k)
     return ((1 - uniform_weight) * p + uniform_weight / k).astype(np.float32)
@@ -264,7 +265,7 @@ def observation_likelihood(
     k = check_k(k)
     x, y, angles = check_points(x, y, angles)
     if not np.size(x):
-        raise ValueError("observation_likelihood: the dataset has no observations")
+        raise InputError("observation_likelihood: the dataset has no observations")
     index = nearest_locations(cliff, x, y, radius)
     probabilities = location_probabilities(cliff, k)
     found = index >= 0
@@ -299,14 +300,14 @@ def cliff_from_probabilities(
     """
     p = np.asarray(probabilities, np.float64)
     if p.ndim != 3 or p.shape[:2] != grid.shape:
-        raise ValueError(f"probabilities: expected shape {(*grid.shape, 'k')}, got {p.shape}")
+        raise InputError(f"probabilities: expected shape {(*grid.shape, 'k')}, got {p.shape}")
     check_model(p, "probabilities")
     for name, value in (("angle_sigma", angle_sigma), ("speed_sigma", speed_sigma)):
         if isinstance(value, bool) or not isinstance(value, (int, float, np.number)) or not 0 < value < math.inf:
-            raise ValueError(f"{name}: expected a positive number, got {value!r}")
+            raise InputError(f"{name}: expected a positive number, got {value!r}")
     speeds = np.broadcast_to(np.asarray(speed, np.float64), p.shape)
     if not np.isfinite(speeds).all() or (speeds < 0).any():
-        raise ValueError("speed: expected finite speeds >= 0 m/s")
+        raise InputError("speed: expected finite speeds >= 0 m/s")
     rows, cols, k = p.shape
     cx, cy = grid.cell_centres()
     modelled = p.sum(-1) > 0
@@ -339,11 +340,11 @@ def mean_speeds(grid: Grid, x, y, angles, speed, k: int = 8) -> np.ndarray:
     x, y, angles = check_points(x, y, angles)
     speed = np.asarray(speed, np.float64)
     if speed.shape != np.shape(x):
-        raise ValueError(f"speed: expected shape {np.shape(x)}, one per observation, got {speed.shape}")
+        raise InputError(f"speed: expected shape {np.shape(x)}, one per observation, got {speed.shape}")
     row, col, inside = (np.asarray(v) for v in grid.cell_index(x, y))
     keep = inside & np.isfinite(speed)
     if not keep.any():
-        raise ValueError("speed: no observation on the grid has a finite speed")
+        raise InputError("speed: no observation on the grid has a finite speed")
     flat = (row * grid.shape[1] + col)[keep] * k + np.asarray(direction_bins(np.asarray(angles)[keep], k))
     size = grid.n_cells * k
     total = np.bincount(flat, speed[keep], size).reshape(*grid.shape, k)

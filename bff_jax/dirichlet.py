@@ -10,10 +10,11 @@ import numpy as np
 
 from bff_jax._checks import check_alpha, check_alpha_type, check_counts, check_prior, is_traced
 from bff_jax.alpha import dirichlet_multinomial_log_marginals
+from bff_jax.defaults import DEFAULT_ALPHA as DEFAULT_ALPHA
+from bff_jax.errors import InputError
 from bff_jax.posterior import dirichlet_posterior_mean
 from bff_jax.uncertainty import dirichlet_entropy, expected_information_gain, posterior_variance
 
-DEFAULT_ALPHA = 5.0  # the paper's concentration
 _INT32_MAX = int(np.iinfo(np.int32).max)
 
 
@@ -21,7 +22,7 @@ def _check_int32(counts: np.ndarray, name: str = "counts") -> None:
     """Integer counts beyond int32 would wrap around in JAX's default integers: refuse them."""
     if np.issubdtype(counts.dtype, np.integer) and counts.size and int(counts.max()) > _INT32_MAX:
         cell = tuple(int(i) for i in np.unravel_index(np.argmax(counts), counts.shape))
-        raise ValueError(f"{name}: {int(counts.max()):,} at {cell} is beyond the int32 range ({_INT32_MAX:,})")
+        raise InputError(f"{name}: {int(counts.max()):,} at {cell} is beyond the int32 range ({_INT32_MAX:,})")
 
 
 @jax.tree_util.register_dataclass
@@ -55,25 +56,25 @@ class DirichletMap:
             check_alpha(alpha)  # before a cast to float32 could overflow
         for name, value in (("prior", prior), ("counts", counts)):
             if not is_traced(value) and value is not None and np.iscomplexobj(value):
-                raise ValueError(f"{name}: complex numbers are not allowed; pass real ones")
+                raise InputError(f"{name}: complex numbers are not allowed; pass real ones")
         if counts is not None and not is_traced(counts):
             _check_int32(np.asarray(counts))
         prior = jnp.asarray(prior)
         if not jnp.issubdtype(prior.dtype, jnp.floating):
             prior = prior.astype(jnp.result_type(float))
         if prior.ndim < 1:
-            raise ValueError(f"prior: expected shape (..., k), got {prior.shape}")
+            raise InputError(f"prior: expected shape (..., k), got {prior.shape}")
         counts = jnp.zeros(prior.shape, jnp.int32) if counts is None else jnp.asarray(counts)
         if counts.ndim < 1 or counts.shape[-1] != prior.shape[-1]:
-            raise ValueError(f"counts: expected shape (..., {prior.shape[-1]}) like the prior, got {counts.shape}")
+            raise InputError(f"counts: expected shape (..., {prior.shape[-1]}) like the prior, got {counts.shape}")
         if counts.dtype == jnp.bool_ or not jnp.issubdtype(counts.dtype, jnp.number):
-            raise ValueError(f"counts: expected numbers, got dtype {counts.dtype}")
+            raise InputError(f"counts: expected numbers, got dtype {counts.dtype}")
         alpha = jnp.asarray(alpha, prior.dtype)
         try:
             shape = jnp.broadcast_shapes(prior.shape, counts.shape)
             jnp.broadcast_shapes(shape[:-1], alpha.shape)
         except ValueError:
-            raise ValueError(
+            raise InputError(
                 f"shapes do not broadcast: prior {prior.shape}, counts {counts.shape}, alpha {alpha.shape} "
                 "(alpha broadcasts against the cell axes (...), not the k axis)"
             ) from None
@@ -108,7 +109,7 @@ class DirichletMap:
             except ValueError:
                 fits = False
             if not fits:
-                raise ValueError(f"counts: shape {np.shape(counts)} does not fit the map's {self.counts.shape}")
+                raise InputError(f"counts: shape {np.shape(counts)} does not fit the map's {self.counts.shape}")
             if np.issubdtype(np.asarray(counts).dtype, np.integer) and jnp.issubdtype(self.counts.dtype, jnp.integer):
                 _check_int32(
                     np.asarray(self.counts, np.int64) + np.asarray(counts, np.int64), "counts after the update"

@@ -19,6 +19,7 @@ from __future__ import annotations
 import numpy as np
 
 from bff_jax._checks import check_counts
+from bff_jax.errors import InputError
 from bff_jax.floor_field import transition_counts
 from bff_jax.grid import Grid
 
@@ -28,7 +29,7 @@ def people_per_cell(grid: Grid, person_id, x, y) -> np.ndarray:
     person_id = np.asarray(person_id)
     x, y = np.asarray(x, float), np.asarray(y, float)
     if not (person_id.shape == x.shape == y.shape) or x.ndim != 1:
-        raise ValueError(f"person_id, x, y: must be 1-D of equal length, got {person_id.shape}, {x.shape}, {y.shape}")
+        raise InputError(f"person_id, x, y: must be 1-D of equal length, got {person_id.shape}, {x.shape}, {y.shape}")
     row, col, inside = (np.asarray(a) for a in grid.cell_index(x, y))
     cell = row.astype(np.int64) * grid.shape[1] + col
     _, codes = np.unique(person_id[inside], return_inverse=True)
@@ -42,7 +43,7 @@ def cumulative_people_per_cell(grid: Grid, person_id, x, y, sizes) -> np.ndarray
     person_id = np.asarray(person_id)
     sizes = np.asarray(sizes, np.int64)
     if sizes.ndim != 1 or (sizes.size and (sizes.min() < 0 or sizes.max() > person_id.size)):
-        raise ValueError(f"sizes: must be 1-D, each in 0..{person_id.size}")
+        raise InputError(f"sizes: must be 1-D, each in 0..{person_id.size}")
     row, col, inside = (np.asarray(a) for a in grid.cell_index(np.asarray(x, float), np.asarray(y, float)))
     cell = np.where(inside, row.astype(np.int64) * grid.shape[1] + col, -1)
     _, codes = np.unique(person_id, return_inverse=True)
@@ -67,11 +68,11 @@ def effective_counts(counts, people) -> np.ndarray:
     q = np.asarray(counts, np.float64)
     p = np.asarray(people)
     if p.shape != q.shape[:-1]:
-        raise ValueError(f"people: expected shape {q.shape[:-1]} (one number per cell), got {p.shape}")
+        raise InputError(f"people: expected shape {q.shape[:-1]} (one number per cell), got {p.shape}")
     check_counts(p[..., None], "people")
     n = q.sum(-1)
     if np.any(p > n) or np.any((p == 0) & (n > 0)):
-        raise ValueError("people: every cell needs between 1 and N people where it has N > 0 observations, 0 elsewhere")
+        raise InputError("people: every cell needs between 1 and N people where it has N > 0 observations, 0 elsewhere")
     scale = np.divide(p, n, out=np.zeros_like(n), where=n > 0)
     return q * scale[..., None]
 

@@ -11,6 +11,7 @@ import numpy as np
 
 from bff_jax._checks import check_k, check_points, check_sizes, is_traced
 from bff_jax.directions import direction_bins
+from bff_jax.errors import InputError
 from bff_jax.grid import Grid
 
 
@@ -55,7 +56,7 @@ def transition_counts(grid: Grid, x, y, angles, k: int = 8):
       (see `count_outside`).
     """
     if not isinstance(grid, Grid):
-        raise ValueError(f"grid: expected a bff_jax.Grid, got {type(grid).__name__}")
+        raise InputError(f"grid: expected a bff_jax.Grid, got {type(grid).__name__}")
     k = check_k(k)
     check_points(x, y, angles)
     grid, x, y = _at_origin(grid, x, y)

@@ -10,6 +10,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from bff_jax._checks import is_traced
+from bff_jax.errors import InputError
 
 MAX_GRID_CELLS = 100_000_000  # 3.2 GB of float32 per (rows, cols, 8) array: far beyond any building at 1 m
 
@@ -41,16 +42,16 @@ class Grid:
             origin = tuple(float(v) for v in self.origin)
             resolution = float(self.resolution)
             if any(isinstance(v, (bool, str)) or not float(v).is_integer() for v in self.shape):
-                raise ValueError(f"shape must be whole numbers of cells, got {self.shape!r}")
+                raise InputError(f"shape must be whole numbers of cells, got {self.shape!r}")
             shape = tuple(int(v) for v in self.shape)
         except (TypeError, ValueError) as err:
-            raise ValueError(f"Grid: origin, resolution and shape must be numbers: {err}") from None
+            raise InputError(f"Grid: origin, resolution and shape must be numbers: {err}") from None
         if len(origin) != 2 or not all(math.isfinite(v) for v in origin):
-            raise ValueError(f"Grid: origin must be two finite numbers (x, y) in metres, got {self.origin!r}")
+            raise InputError(f"Grid: origin must be two finite numbers (x, y) in metres, got {self.origin!r}")
         if not (math.isfinite(resolution) and resolution > 0):
-            raise ValueError(f"Grid: resolution must be a positive number of metres, got {self.resolution!r}")
+            raise InputError(f"Grid: resolution must be a positive number of metres, got {self.resolution!r}")
         if len(shape) != 2 or min(shape) < 1:
-            raise ValueError(f"Grid: shape must be two positive integers (rows, cols), got {self.shape!r}")
+            raise InputError(f"Grid: shape must be two positive integers (rows, cols), got {self.shape!r}")
         object.__setattr__(self, "origin", origin)
         object.__setattr__(self, "resolution", resolution)
         object.__setattr__(self, "shape", shape)
@@ -64,18 +65,18 @@ class Grid:
         """
         box = (x_min, y_min, x_max, y_max)
         if not all(_is_real(v) and math.isfinite(v) for v in (*box, resolution)):
-            raise ValueError(f"Grid.covering: box {box} and resolution {resolution!r} must be finite numbers")
+            raise InputError(f"Grid.covering: box {box} and resolution {resolution!r} must be finite numbers")
         x_min, y_min, x_max, y_max, resolution = (float(v) for v in (*box, resolution))
         if resolution <= 0:
-            raise ValueError(f"Grid.covering: resolution must be a positive number of metres, got {resolution!r}")
+            raise InputError(f"Grid.covering: resolution must be a positive number of metres, got {resolution!r}")
         if not (x_min < x_max and y_min < y_max):
-            raise ValueError(
+            raise InputError(
                 f"Grid.covering: the box from ({x_min:g}, {y_min:g}) to ({x_max:g}, {y_max:g}) is empty "
                 "(the origin must lie below and left of the far corner)"
             )
         rows, cols = (y_max - y_min) / resolution, (x_max - x_min) / resolution
         if rows * cols > MAX_GRID_CELLS:
-            raise ValueError(
+            raise InputError(
                 f"Grid.covering: {rows:.3g} x {cols:.3g} cells of {resolution:g} m is more than the "
                 f"{MAX_GRID_CELLS:,} cells a grid may have; use larger cells"
             )

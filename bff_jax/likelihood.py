@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Mapping
-from typing import Literal, get_args
+from typing import Literal
 
 import jax
 import jax.numpy as jnp
@@ -12,13 +12,14 @@ import numpy as np
 
 from bff_jax._checks import check_alpha, check_k, check_model, check_points, check_prior, check_sizes_within
 from bff_jax.alpha import empirical_bayes_alpha
+from bff_jax.defaults import MISSING_POLICIES as MISSING_POLICIES
+from bff_jax.defaults import Missing as Missing
 from bff_jax.effective_counts import cumulative_people_per_cell
+from bff_jax.errors import InputError
 from bff_jax.floor_field import count_outside, cumulative_counts, floor_field, transition_counts
 from bff_jax.grid import Grid
 from bff_jax.posterior import dirichlet_posterior_mean, uniform_prior
 
-Missing = Literal["uniform", "skip", "zero"]
-MISSING_POLICIES: tuple[str, ...] = get_args(Missing)
 # A concentration >= 0; "fit" for empirical Bayes on the counts at every n; "fit-people" for empirical Bayes on the
 # effective counts (each person once per cell, `bff_jax.effective_counts`), whose posterior weighs the data by people.
 Alpha = float | Literal["fit", "fit-people"]
@@ -29,7 +30,7 @@ UNIFORM = "BFF(uniform)"
 
 def _check_missing(missing: str) -> None:
     if missing not in MISSING_POLICIES:
-        raise ValueError(f"missing: must be one of {', '.join(MISSING_POLICIES)}, got {missing!r}")
+        raise InputError(f"missing: must be one of {', '.join(MISSING_POLICIES)}, got {missing!r}")
 
 
 def _combine(numerator: float, n_missing: int, n_total: int, missing: str, k: int) -> float:
@@ -83,7 +84,7 @@ def likelihood_report(model, grid: Grid, x, y, angles, missing: Missing = "unifo
     _check_missing(missing)
     model = jnp.asarray(model)
     if model.ndim != 3 or model.shape[:2] != grid.shape:
-        raise ValueError(f"model: expected shape {(*grid.shape, 'k')}, got {model.shape}")
+        raise InputError(f"model: expected shape {(*grid.shape, 'k')}, got {model.shape}")
     if not jnp.issubdtype(model.dtype, jnp.floating):
         model = model.astype(jnp.result_type(float))
     check_model(model)
@@ -91,7 +92,7 @@ def likelihood_report(model, grid: Grid, x, y, angles, missing: Missing = "unifo
     check_points(x, y, angles)
     n = int(np.size(x))
     if n == 0:
-        raise ValueError("average_likelihood: the dataset has no observations")
+        raise InputError("average_likelihood: the dataset has no observations")
     e = transition_counts(grid, x, y, angles, k)
     numerator, n_no_model = _modelled_sums(model, e)
     n_outside = n - int(e.sum())
@@ -197,9 +198,9 @@ def sample_sizes(
     it is within `stop` (so the curve ends at the whole dataset).
     """
     if isinstance(every, bool) or not isinstance(every, (int, np.integer)) or every < 1:
-        raise ValueError(f"every: must be a positive number of observations, got {every!r}")
+        raise InputError(f"every: must be a positive number of observations, got {every!r}")
     if n_observations < 0:
-        raise ValueError(f"n_observations: must be >= 0, got {n_observations}")
+        raise InputError(f"n_observations: must be >= 0, got {n_observations}")
     last = n_observations if stop is None else min(stop, n_observations)
     n = np.arange(0, last + 1, every, dtype=np.int64)
     if include_all and last == n_observations and n[-1] != n_observations:
@@ -249,7 +250,7 @@ def likelihood_curves(
     cum_people = None
     if alpha == "fit-people":
         if fit_person_id is None or np.shape(fit_person_id) != np.shape(fx):
-            raise ValueError(
+            raise InputError(
                 f'alpha="fit-people" needs fit_person_id of shape {np.shape(fx)}, one id per fit observation'
             )
         cum_people = cumulative_people_per_cell(grid, fit_person_id, fx, fy, sizes)
@@ -296,14 +297,14 @@ def curves_from_counts(
     if alpha not in FITTED_ALPHAS:
         check_alpha(alpha)
     if n_eval == 0:
-        raise ValueError("likelihood_curves: the evaluation set has no observations")
+        raise InputError("likelihood_curves: the evaluation set has no observations")
     q = jnp.asarray(cum_counts)
     e = jnp.asarray(eval_counts)
     k = e.shape[-1]
     dtype = jnp.result_type(float)
     if alpha == "fit-people":
         if cum_people is None or np.shape(cum_people) != q.shape[:-1]:
-            raise ValueError(
+            raise InputError(
                 f'alpha="fit-people": cum_people must have shape {q.shape[:-1]}, got {np.shape(cum_people)}'
             )
         # The floor field q / N is unchanged and a cell weighs its people: q_eff = q P / N.
@@ -315,11 +316,11 @@ def curves_from_counts(
         check_prior(prior, name=f"priors[{name!r}]")
         prior = jnp.asarray(prior, dtype)
         if prior.shape[-1] != k:
-            raise ValueError(f"priors[{name!r}]: has k={prior.shape[-1]} bins, expected {k}")
+            raise InputError(f"priors[{name!r}]: has k={prior.shape[-1]} bins, expected {k}")
         try:
             rows.append(jnp.broadcast_to(prior, (*grid.shape, k)))
         except ValueError:
-            raise ValueError(
+            raise InputError(
                 f"priors[{name!r}]: shape {prior.shape} does not fit the grid {(*grid.shape, k)}"
             ) from None
         names.append(f"BFF({name})")

@@ -20,6 +20,7 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from bff_jax._checks import check_k, check_points, check_sizes, check_sizes_within
+from bff_jax.errors import InputError
 from bff_jax.floor_field import count_outside, cumulative_counts, pad_off_grid, transition_counts
 from bff_jax.grid import Grid
 from bff_jax.likelihood import Alpha, Curves, Missing, curves_from_counts
@@ -49,7 +50,7 @@ def replicated(mesh: Mesh) -> NamedSharding:
 def check_divisible(batch: int, mesh: Mesh, what: str = "batch"):
     n = mesh.devices.size
     if batch % n:
-        raise ValueError(f"{what} {batch} is not divisible by the {n} devices of the mesh")
+        raise InputError(f"{what} {batch} is not divisible by the {n} devices of the mesh")
 
 
 def batch_placer(mesh: Mesh | None, **batch_sizes: int):

@@ -19,19 +19,19 @@ import numpy as np
 
 from bff_jax._checks import check_alpha, check_counts, check_k, check_points, check_prior, is_traced
 from bff_jax.alpha import fit_alpha
+from bff_jax.defaults import DAY_S as DAY_S
+from bff_jax.defaults import HOUR_S as HOUR_S
+from bff_jax.errors import InputError
 from bff_jax.floor_field import _at_origin, _flat_index
 from bff_jax.grid import Grid
 from bff_jax.posterior import dirichlet_posterior_mean
 
-DAY_S = 86_400.0
-HOUR_S = 3_600.0
-
 
 def _positive(value, name: str) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise ValueError(f"{name}: expected a number of seconds, got {value!r}")
+        raise InputError(f"{name}: expected a number of seconds, got {value!r}")
     if not (math.isfinite(value) and value > 0):
-        raise ValueError(f"{name}: expected a positive number of seconds, got {value!r}")
+        raise InputError(f"{name}: expected a positive number of seconds, got {value!r}")
     return float(value)
 
 
@@ -40,7 +40,7 @@ def n_periods(period_s: float = HOUR_S, cycle_s: float = DAY_S) -> int:
     period_s, cycle_s = _positive(period_s, "period_s"), _positive(cycle_s, "cycle_s")
     t = cycle_s / period_s
     if abs(t - round(t)) > 1e-9 * t or round(t) < 1:
-        raise ValueError(f"period_s: {period_s:g} s does not divide the cycle of {cycle_s:g} s into whole periods")
+        raise InputError(f"period_s: {period_s:g} s does not divide the cycle of {cycle_s:g} s into whole periods")
     return int(round(t))
 
 
@@ -55,10 +55,10 @@ def period_index(time, period_s: float = HOUR_S, utc_offset_s: float = 0.0, cycl
     """
     t = n_periods(period_s, cycle_s)
     if isinstance(utc_offset_s, bool) or not np.isfinite(utc_offset_s):
-        raise ValueError(f"utc_offset_s: expected a finite number of seconds, got {utc_offset_s!r}")
+        raise InputError(f"utc_offset_s: expected a finite number of seconds, got {utc_offset_s!r}")
     time = np.asarray(time, np.float64)
     if not np.isfinite(time).all():
-        raise ValueError(f"time: {int(np.count_nonzero(~np.isfinite(time)))} times are not finite")
+        raise InputError(f"time: {int(np.count_nonzero(~np.isfinite(time)))} times are not finite")
     local = np.mod(time + float(utc_offset_s), float(cycle_s))
     return np.minimum(np.floor(local / float(period_s)), t - 1).astype(np.int32)
 
@@ -86,18 +86,18 @@ def period_counts(grid: Grid, x, y, angles, periods, n_periods: int, k: int = 8)
       (T, rows, cols, k) int32; observations off the grid are not counted.
     """
     if not isinstance(grid, Grid):
-        raise ValueError(f"grid: expected a bff_jax.Grid, got {type(grid).__name__}")
+        raise InputError(f"grid: expected a bff_jax.Grid, got {type(grid).__name__}")
     k = check_k(k)
     x, y, angles = check_points(x, y, angles)
     if isinstance(n_periods, bool) or not isinstance(n_periods, (int, np.integer)) or n_periods < 1:
-        raise ValueError(f"n_periods: expected a positive whole number, got {n_periods!r}")
+        raise InputError(f"n_periods: expected a positive whole number, got {n_periods!r}")
     periods = np.asarray(periods)
     if periods.shape != np.shape(x) or not np.issubdtype(periods.dtype, np.integer):
-        raise ValueError(
+        raise InputError(
             f"periods: expected {np.shape(x)} whole numbers, one per observation, got {periods.dtype} {periods.shape}"
         )
     if periods.size and (periods.min() < 0 or periods.max() >= n_periods):
-        raise ValueError(f"periods: must lie in 0..{n_periods - 1}, got {periods.min()}..{periods.max()}")
+        raise InputError(f"periods: must lie in 0..{n_periods - 1}, got {periods.min()}..{periods.max()}")
     grid, x, y = _at_origin(grid, x, y)
     return _period_counts(grid, x, y, angles, periods.astype(np.int32), int(n_periods), k)
 
@@ -155,14 +155,14 @@ def _check_hierarchy(prior, counts, alpha, alpha_t, base_counts) -> None:
     check_alpha(alpha)
     counts_shape, prior_shape = np.shape(counts), np.shape(prior)
     if len(counts_shape) < 2 or counts_shape[-1] != prior_shape[-1]:
-        raise ValueError(f"counts: expected (T, ..., {prior_shape[-1]}) like the prior, got {counts_shape}")
+        raise InputError(f"counts: expected (T, ..., {prior_shape[-1]}) like the prior, got {counts_shape}")
     check_alpha(alpha_t, "alpha_t")
     if np.shape(alpha_t) not in ((), counts_shape[:1]):
-        raise ValueError(f"alpha_t: expected a number or ({counts_shape[0]},) one per period, got {np.shape(alpha_t)}")
+        raise InputError(f"alpha_t: expected a number or ({counts_shape[0]},) one per period, got {np.shape(alpha_t)}")
     if base_counts is not None:
         check_counts(base_counts, "base_counts")
         if np.shape(base_counts) != counts_shape[1:]:
-            raise ValueError(f"base_counts: expected shape {counts_shape[1:]}, got {np.shape(base_counts)}")
+            raise InputError(f"base_counts: expected shape {counts_shape[1:]}, got {np.shape(base_counts)}")
 
 
 def fit_period_alphas(all_day, counts, default: float = float("nan")) -> np.ndarray:
@@ -175,5 +175,5 @@ def fit_period_alphas(all_day, counts, default: float = float("nan")) -> np.ndar
     """
     all_day, counts = np.asarray(all_day), np.asarray(counts)
     if all_day.shape != counts.shape:
-        raise ValueError(f"all_day and counts must have one shape (T, ..., k), got {all_day.shape} and {counts.shape}")
+        raise InputError(f"all_day and counts must have one shape (T, ..., k), got {all_day.shape} and {counts.shape}")
     return np.array([fit_alpha(m, q) if q.sum() > 0 else default for m, q in zip(all_day, counts)])

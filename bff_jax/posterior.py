@@ -6,6 +6,7 @@ import jax
 import jax.numpy as jnp
 
 from bff_jax._checks import check_alpha, check_alpha_type, check_counts, check_k, check_prior, is_traced
+from bff_jax.errors import InputError
 
 
 def _float_dtype(*arrays):
@@ -70,16 +71,16 @@ def posterior(prior, counts, alpha):
     check_alpha_type(alpha)
     prior_shape, counts_shape, alpha_shape = jnp.shape(prior), jnp.shape(counts), jnp.shape(alpha)
     if len(prior_shape) < 1 or len(counts_shape) < 1:
-        raise ValueError(
+        raise InputError(
             f"posterior: prior and counts need a last axis of k bins, got shapes {prior_shape} and {counts_shape}"
         )
     if prior_shape[-1] != counts_shape[-1]:
-        raise ValueError(f"posterior: prior has k={prior_shape[-1]} bins but counts has k={counts_shape[-1]}")
+        raise InputError(f"posterior: prior has k={prior_shape[-1]} bins but counts has k={counts_shape[-1]}")
     try:
         cells = jnp.broadcast_shapes(prior_shape[:-1], counts_shape[:-1])
         jnp.broadcast_shapes(cells, alpha_shape)
     except ValueError:
-        raise ValueError(
+        raise InputError(
             f"posterior: shapes do not broadcast: prior {prior_shape}, counts {counts_shape}, alpha {alpha_shape} "
             "(alpha must broadcast against the cell axes (...), not the k axis)"
         ) from None

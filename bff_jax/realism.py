@@ -13,6 +13,7 @@ import dataclasses
 import numpy as np
 
 from bff_jax.directions import direction_bins
+from bff_jax.errors import InputError
 from bff_jax.grid import Grid
 
 COMMON_PERIOD = 1.0  # seconds: the real ATC files' rate
@@ -31,10 +32,10 @@ def resample_index(person_id, time, period: float = COMMON_PERIOD) -> np.ndarray
       person_id, time: (n,) arrays.
     """
     if not period > 0:
-        raise ValueError(f"period: must be positive seconds, got {period}")
+        raise InputError(f"period: must be positive seconds, got {period}")
     person_id, time = np.asarray(person_id), np.asarray(time, float)
     if person_id.shape != time.shape or time.ndim != 1:
-        raise ValueError(f"person_id, time: must be 1-D of equal length, got {person_id.shape} and {time.shape}")
+        raise InputError(f"person_id, time: must be 1-D of equal length, got {person_id.shape} and {time.shape}")
     n = time.size
     if n == 0:
         return np.zeros(0, np.int64)
@@ -99,11 +100,11 @@ def learning_speed(grid: Grid, person_id, x, y, angles, level: float = 0.9, k: i
       person_id, x, y, angles: (n,) arrays (metres, radians).
     """
     if not 0 < level <= 1:
-        raise ValueError(f"level: must lie in (0, 1], got {level}")
+        raise InputError(f"level: must lie in (0, 1], got {level}")
     person_id = np.asarray(person_id)
     n = person_id.size
     if n == 0:
-        raise ValueError("no observations")
+        raise InputError("no observations")
     row, col, inside = grid.cell_index(x, y)
     inside = np.asarray(inside)
     cell = np.where(inside, np.asarray(row, np.int64) * grid.shape[1] + np.asarray(col, np.int64), 0)

@@ -9,6 +9,7 @@ from typing import Protocol
 import numpy as np
 
 from bff_jax._checks import check_k, check_sizes, check_sizes_within
+from bff_jax.errors import InputError
 from bff_jax.floor_field import cumulative_counts, pad_off_grid, transition_counts
 from bff_jax.grid import Grid
 from bff_jax.likelihood import Alpha, Curves, Missing, curves_from_counts
@@ -93,10 +94,10 @@ def stream_curves(
 ) -> tuple[Curves, StreamedCounts]:
     """The paper's curves (models from the first n observations, scored on all) in one pass over a stream."""
     if alpha == "fit-people":
-        raise ValueError('stream_curves: alpha="fit-people" needs person ids; use likelihood_curves(fit_person_id=...)')
+        raise InputError('stream_curves: alpha="fit-people" needs person ids; use likelihood_curves(fit_person_id=...)')
     counts = stream_counts(chunks, grid, sizes, k)
     if counts.n_observations == 0:
-        raise ValueError("stream_curves: the stream holds no observations")
+        raise InputError("stream_curves: the stream holds no observations")
     check_sizes_within(counts.sizes, counts.n_observations, "observations")
     curves = curves_from_counts(
         counts.cumulative,

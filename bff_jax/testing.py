@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from bff_jax.errors import InputError
 from bff_jax.grid import Grid
 from bff_jax.io import datasets
 from bff_jax.io.maps import OccupancyMap, write_ros_map
@@ -72,7 +73,7 @@ def walk_routes(
     names = sorted(routes)
     p = np.array([weights.get(n, 0.0) for n in names], float)
     if p.sum() <= 0:
-        raise ValueError("walk_routes: weights must give some route a positive weight")
+        raise InputError("walk_routes: weights must give some route a positive weight")
     choice = rng.choice(len(names), size=n_people, p=p / p.sum())
     starts = np.cumsum(rng.exponential(1.0 / arrival_rate, n_people))
     cols: dict[str, list[np.ndarray]] = {"time": [], "person_id": [], "x": [], "y": [], "velocity": []}

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from bff_jax.errors import InputError
+
 
 def person_steps(person_id, time) -> tuple[np.ndarray, np.ndarray]:
     """The observations sorted by person, then time, and which neighbours are one person's.
@@ -48,7 +50,7 @@ def _checked(person_id, time, x, y, name: str):
     arrays = [np.asarray(person_id), np.asarray(time, float), np.asarray(x, float), np.asarray(y, float)]
     n = arrays[2].shape[0] if arrays[2].ndim == 1 else -1
     if any(a.shape != (n,) for a in arrays):
-        raise ValueError(
+        raise InputError(
             f"{name}: person_id, time, x, y must be 1-D of equal length, got shapes {[a.shape for a in arrays]}"
         )
     return arrays
@@ -103,9 +105,9 @@ def people_seen(person_id, sizes) -> np.ndarray:
     person_id = np.asarray(person_id)
     sizes = np.asarray(sizes, dtype=np.int64)
     if person_id.ndim != 1:
-        raise ValueError(f"person_id: must be 1-D, got shape {person_id.shape}")
+        raise InputError(f"person_id: must be 1-D, got shape {person_id.shape}")
     if sizes.size and (sizes.min() < 0 or sizes.max() > person_id.size):
-        raise ValueError(f"sizes: must lie in 0..{person_id.size}, got {sizes.min()}..{sizes.max()}")
+        raise InputError(f"sizes: must lie in 0..{person_id.size}, got {sizes.min()}..{sizes.max()}")
     first = np.zeros(person_id.size + 1, np.int64)
     _, index = np.unique(person_id, return_index=True)
     first[index + 1] = 1

@@ -11,13 +11,14 @@ import warnings
 import numpy as np
 import pytest
 
-from bff_jax import Grid, testing
-from bff_jax.app import cli, rundir
+from bff_jax import Grid, pretrained, testing
+from bff_jax.cli import main as cli
+from bff_jax.io import model_file
 from bff_jax.io.model_file import load_model
 
 pytestmark = pytest.mark.slow
 
-PRIORS = rundir.pretrained().prior_dir(1.0)
+PRIORS = pretrained.load("sim-mall").checkpoint(1.0)
 
 
 def bff(command: str) -> int:
@@ -135,7 +136,7 @@ def test_sigterm_during_a_write_leaves_nothing_behind(prior_file, tmp_path):
     out = tmp_path / "slow.csv"
     script = textwrap.dedent(f"""
         import time, numpy as np
-        from bff_jax.app import cli
+        from bff_jax.cli import main as cli
         write = np.savetxt
         def slow(*args, **kwargs):
             write(*args, **kwargs)
@@ -328,14 +329,14 @@ def test_outputs_are_checked_before_anything_is_written(data, prior_file, tmp_pa
 
 def test_a_failure_after_the_first_write_removes_what_was_written(data, prior_file, tmp_path, monkeypatch, capsys):
     """The model is written, then a figure fails: the command exits 2 and leaves no output at all."""
-    from bff_jax.app import plots
+    from bff_jax import plots
 
     tracks, kth_map = data / "KTH_track/kth_trajectory_data.csv", data / "KTH_track/map.yaml"
     save = plots.save_figure
 
     def fail_on_uncertainty(fig, path):
         if "uncertainty" in str(path):
-            raise ValueError(f"{path}: cannot draw")
+            raise OSError(28, "No space left on device", str(path))
         return save(fig, path)
 
     monkeypatch.setattr(plots, "save_figure", fail_on_uncertainty)
@@ -343,7 +344,7 @@ def test_a_failure_after_the_first_write_removes_what_was_written(data, prior_fi
     kept = tmp_path / "post.csv"
     kept.write_text("an older export the failing command never reached\n")
     assert bff(f"update --prior {prior_file} --tracks {tracks} --out {out} --png --map {kth_map} --csv {kept}") == 2
-    assert "cannot draw" in capsys.readouterr().err
+    assert "--png post_uncertainty.png: No space left on device" in capsys.readouterr().err.replace(f"{tmp_path}/", "")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["post.csv"]  # post.npz and post.png removed
     assert kept.read_text().startswith("an older export")
 
@@ -364,7 +365,7 @@ def test_one_file_under_two_spellings_is_refused(data, prior_file, tmp_path, cap
 
 def test_a_failed_update_in_place_puts_the_input_back(data, prior_file, tmp_path, monkeypatch, capsys):
     """--out is the --prior (or an earlier result) and a later output fails: the file is what it was before."""
-    from bff_jax.app import plots
+    from bff_jax import plots
 
     def broken(fig, path):
         raise OSError(28, "No space left on device", str(path))
@@ -398,7 +399,7 @@ def test_ctrl_c_is_one_line_and_exit_130(prior_file, tmp_path, monkeypatch, caps
     def interrupted(model, path):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(cli, "export_csv", interrupted)
+    monkeypatch.setattr(model_file, "export_csv", interrupted)
     assert bff(f"export {prior_file} --out {tmp_path / 'e.csv'}") == 130
     assert capsys.readouterr().err == "bff export: interrupted; nothing written\n"
 
@@ -507,8 +508,8 @@ def test_shipped_prior_sets_by_name(data, prior_file, tmp_path, capsys):
     assert bff(f"prior --map {kth_map} --checkpoint pretrained:sim-mall --resolution 1.0 --out {out}") == 0
     np.testing.assert_array_equal(load_model(out).dirichlet.prior, load_model(prior_file).dirichlet.prior)
     for checkpoint, resolution, message in (
-        ("pretrained:sim-mall", "0.5", "no prior at --resolution 0.5; it has 0.4, 0.8, 1 m/px"),
-        ("pretrained:nowhere", "1", "pretrained:nowhere: no such prior set; known: sim-mall, atc-real, general"),
+        ("pretrained:sim-mall", "0.5", "pretrained:sim-mall: no network at 0.5 m/px; it has 0.4, 0.8, 1 m/px"),
+        ("pretrained:nowhere", "1", "pretrained:nowhere: no such prior set; shipped: general, atc-real, sim-mall"),
     ):
         assert bff(f"prior --map {kth_map} --checkpoint {checkpoint} --resolution {resolution} --out {out}") == 2
         assert message in capsys.readouterr().err
@@ -520,28 +521,26 @@ def test_shipped_prior_sets_by_name(data, prior_file, tmp_path, capsys):
     assert "bff: warning: --resolution 0.8 m/px, but" in capsys.readouterr().err
     assert bff("pretrained") == 0
     table = capsys.readouterr().out
-    history = json.loads((rundir.pretrained().prior_dir(0.4) / "history.json").read_text())
+    sim = pretrained.load("sim-mall")
+    history = json.loads((sim.checkpoint(0.4) / "history.json").read_text())
     best = min(history, key=lambda h: h["val_loss"])
-    mean = rundir.mean_transfer_percent(rundir.transfer_scores(rundir.pretrained()))[0.4]
+    assert sim.validation[0.4] == {"val_loss": best["val_loss"], "epoch": best["epoch"], "epochs": len(history)}
+    mean = sim.mean_percent()[0.4]
     assert (
         f"| pretrained:sim-mall | simulated scenes | cpu | 0.4 | {len(history)} | {best['val_loss']:.5f} (epoch "
         f"{best['epoch']}) | {mean:.1f} |" in table
     )
     assert "| pretrained:atc-real" in table and "real: ATC pedestrian tracking, hours 9-14 |" in table
-    assert rundir.choose_priors("pretrained:sim-mall")[0].path == rundir.pretrained().path
+    assert "atc-real: the ATC dataset is for research purposes only" in table
 
 
 def test_the_default_prior_set_is_the_best_on_unseen_real_scenes(data, tmp_path, capsys):
     """Without --checkpoint (and --resolution), bff prior takes the shipped set and resolution of the highest
     mean transfer %; the same as the transfer experiments' default set."""
-    means = {
-        (name, r): m
-        for name in rundir.installed_sets()
-        for r, m in rundir.mean_transfer_percent(rundir.transfer_scores(rundir.pretrained(name))).items()
-    }
+    means = {(name, r): m for name in pretrained.names() for r, m in pretrained.load(name).mean_percent().items()}
     name, resolution = max(means, key=lambda key: means[key])
-    assert rundir.default_pretrained()[:2] == (name, resolution)
-    assert rundir.choose_priors(None, latest_run=False)[0].path == rundir.pretrained(name).path
+    prior_set, chosen, _ = pretrained.default()
+    assert (prior_set.name, chosen) == (name, resolution)
     kth_map = data / "KTH_track/map.yaml"
     out, named = tmp_path / "default.npz", tmp_path / "named.npz"
     assert bff(f"prior --map {kth_map} --out {out}") == 0

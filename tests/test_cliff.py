@@ -364,7 +364,7 @@ def test_shared_atc_cliff_map_gives_the_readme_reference_point():
 
 
 def test_curves_figure_draws_fixed_maps_as_lines():
-    from bff_jax.app import plots
+    from bff_jax import plots
     from bff_jax.likelihood import Curves
 
     n = np.array([0, 10, 20])

@@ -2,8 +2,7 @@ import jax
 import numpy as np
 import pytest
 
-from bff_jax import DEFAULT_ALPHA, DirichletMap, Grid, OccupancyMap
-from bff_jax.app import plots
+from bff_jax import DEFAULT_ALPHA, DirichletMap, Grid, OccupancyMap, plots
 from bff_jax.io.model_file import MODEL_FORMAT, load_model, save_model
 from bff_jax.prior.inference import make_predict
 from bff_jax.prior.nets import init_variables, tiny_config

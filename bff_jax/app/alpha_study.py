@@ -14,12 +14,13 @@ from pathlib import Path
 import numpy as np
 
 from bff_jax import alpha as alpha_fit
-from bff_jax.app import pipeline, plots, transfer_eth
+from bff_jax import plots
+from bff_jax.app import pipeline, transfer_eth
 from bff_jax.app.rundir import RunDir, choose_priors
 from bff_jax.app.settings import Settings
-from bff_jax.app.tables import markdown_table
 from bff_jax.io import datasets, ewap
 from bff_jax.likelihood import FF, UNIFORM, Curves
+from bff_jax.tables import markdown_table
 
 REPORT_N = (0, 2000, 10000)
 DEFAULT_OUT = Path("runs/alpha_study")

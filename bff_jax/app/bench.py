@@ -48,11 +48,11 @@ import numpy as np
 import bff_jax
 from bff_jax._files import atomic_path
 from bff_jax._system import available_bytes, proc_mb
-from bff_jax.app.tables import markdown_table
 from bff_jax.io.tracks import Tracks, iter_curated_csv, write_curated_csv
 from bff_jax.prior import inference, nets, prior_maps, train
 from bff_jax.prior.conv import CONV_KERNELS
 from bff_jax.streaming import stream_curves
+from bff_jax.tables import markdown_table
 
 GRID = bff_jax.Grid((-42.0, -40.0), 1.0, (60, 100))
 SIZE_STEP = 2000

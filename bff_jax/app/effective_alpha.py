@@ -20,11 +20,11 @@ from bff_jax._files import atomic_path
 from bff_jax.app import pipeline, transfer_eth, transfer_thor
 from bff_jax.app.rundir import best_resolution, pretrained
 from bff_jax.app.settings import Settings
-from bff_jax.app.tables import markdown_table
 from bff_jax.directions import direction_bins
 from bff_jax.effective_counts import effective_counts, people_per_cell
 from bff_jax.io import atc_hourly, datasets, ewap, thor
 from bff_jax.likelihood import average_likelihood
+from bff_jax.tables import markdown_table
 
 DEFAULT_OUT = Path("runs/effective_alpha")
 SIZES = (100, 300, 1000, 3000, 10000, 30000)

@@ -22,17 +22,18 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
+from bff_jax import plots
 from bff_jax.alpha import fit_alpha
-from bff_jax.app import pipeline, plots, rundir
+from bff_jax.app import pipeline, rundir
 from bff_jax.app.pipeline import Environment
 from bff_jax.app.real_atc import CITATION, DATASET, TERMS
 from bff_jax.app.rundir import RunDir
-from bff_jax.app.tables import markdown_table
 from bff_jax.floor_field import count_outside, cumulative_counts, transition_counts
 from bff_jax.io import atc_hourly, datasets
 from bff_jax.io.tracks import DEFAULT_MIN_SPEED
 from bff_jax.likelihood import FF, curves_from_counts, percent_of_range
 from bff_jax.periods import HOUR_S, all_day_maps, period_counts, period_index
+from bff_jax.tables import markdown_table
 
 DEFAULT_OUT = Path("runs/hourly_atc")
 DEFAULT_ALL_DAY_HOURS = "9-14"

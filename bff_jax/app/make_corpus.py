@@ -5,8 +5,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from bff_jax import plots
 from bff_jax._files import atomic_path
-from bff_jax.app import plots
 from bff_jax.io import corpus
 
 DEFAULT_OUT = Path("runs/corpus")

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from bff_jax.app import plots
+from bff_jax import plots
 from bff_jax.io import datasets
 
 

@@ -10,12 +10,11 @@ from pathlib import Path
 
 import numpy as np
 
+from bff_jax import plots
 from bff_jax._files import atomic_path
 from bff_jax.alpha import fit_alpha
-from bff_jax.app import plots
 from bff_jax.app.rundir import RunDir
 from bff_jax.app.settings import Settings
-from bff_jax.app.tables import markdown_table
 from bff_jax.cliff_maps import CliffMap, cliff_to_grid, default_radius, no_cell_modelled, observation_likelihood
 from bff_jax.effective_counts import effective_counts, people_per_cell
 from bff_jax.floor_field import floor_field, transition_counts
@@ -41,6 +40,7 @@ from bff_jax.prior.nets import NetConfig
 from bff_jax.prior.prior_maps import PriorMap, prior_map_from_checkpoint
 from bff_jax.prior.train import fit
 from bff_jax.prior.windows import training_pairs, window_scales
+from bff_jax.tables import markdown_table
 
 PAPER_TABLE_I = {
     "ATC-S": {"uniform": 0.125, "0.4 m": 0.206, "0.8 m": 0.184, "1 m": 0.189, "upper bound": 0.236},

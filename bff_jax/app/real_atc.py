@@ -25,10 +25,10 @@ from bff_jax.app import pipeline
 from bff_jax.app.pipeline import Environment, NamedPrior
 from bff_jax.app.rundir import PRETRAINED_PREFIX, RunDir, run_dir
 from bff_jax.app.settings import Settings
-from bff_jax.app.tables import markdown_table
 from bff_jax.floor_field import floor_field
 from bff_jax.io import atc_hourly, datasets
 from bff_jax.likelihood import FF, UNIFORM, Curves
+from bff_jax.tables import markdown_table
 from bff_jax.trajectories import people_seen
 
 DEFAULT_OUT = Path("runs/real_atc")

@@ -15,8 +15,9 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
+from bff_jax import plots
 from bff_jax._files import atomic_path
-from bff_jax.app import plots, score_priors
+from bff_jax.app import score_priors
 from bff_jax.app.settings import preset
 from bff_jax.io import atc_hourly, corpus, datasets
 from bff_jax.realism import learning_speed, resample_index

@@ -9,18 +9,18 @@
     <run>/maps/<scene>.yaml (+ .pgm), scene_<scene>.png       world-frame maps of real scenes
     <run>/alpha_curves_<environment>.json, alpha_table.md, alpha_curves.png   the alpha study
 
-The priors shipped with the package are a run folder too (`pretrained()`).
+The priors shipped with the package are run folders too (`pretrained_run`).
 Every file name of a run is made here; the experiments ask for them.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import importlib.resources
 import json
 from pathlib import Path
 from typing import cast
 
+from bff_jax import pretrained
 from bff_jax._files import atomic_path
 from bff_jax.app.settings import PRESETS, Preset, Settings
 from bff_jax.prior.checkpoints import has_checkpoint
@@ -168,116 +168,48 @@ class RunDir:
         return dataclasses.replace(settings, net=net, train=train, resolutions=self.resolutions(), preset=preset)
 
 
-# The prior sets shipped with the package: name -> folder under bff_jax/ (a run folder each).
-PRETRAINED_SETS = {"sim-mall": "pretrained", "atc-real": "pretrained_atc_real", "general": "pretrained_general"}
-PRETRAINED_PREFIX = "pretrained:"
-# A shipped set's % of the uniform-to-upper-bound range at n = 0 on real scenes no network saw (score_priors).
 TRANSFER_SCORES = "transfer_scores.json"
-UNSEEN_REAL_SCENES = ("thor3", "eth", "hotel")
-FALLBACK_SET = "sim-mall"
 
 
-def pretrained_folder(name: str) -> RunDir:
-    """Where a shipped prior set lies (or is to be shipped to by `ship_priors`)."""
-    if name not in PRETRAINED_SETS:
-        raise ValueError(f"{PRETRAINED_PREFIX}{name}: no such prior set; known: {', '.join(PRETRAINED_SETS)}")
-    return RunDir(Path(str(importlib.resources.files("bff_jax") / PRETRAINED_SETS[name])))
-
-
-def installed_sets() -> list[str]:
-    """The names of the shipped sets present in this installation."""
-    return [name for name in PRETRAINED_SETS if pretrained_folder(name).settings_file.is_file()]
-
-
-def pretrained(name: str = "sim-mall") -> RunDir:
-    """A shipped prior set: "sim-mall" (trained on the embedded simulated mall), "atc-real" (the real ATC mall)
-    or "general" (many buildings: `train_corpus`)."""
-    run = pretrained_folder(name)
-    if not run.settings_file.is_file():
-        raise ValueError(f"{PRETRAINED_PREFIX}{name}: not installed ({run.path} lacks settings.json)")
-    return run
+def pretrained_run(name: str) -> RunDir:
+    """A shipped set (`bff_jax.pretrained`) as a run folder: settings.json and priors/<resolution>/."""
+    return RunDir(pretrained.load(name).folder)
 
 
 def run_dir(text: str | Path) -> RunDir:
     """A run folder, or a shipped set named `pretrained:<name>`."""
     text = str(text)
-    if text.startswith(PRETRAINED_PREFIX):
-        return pretrained(text.removeprefix(PRETRAINED_PREFIX))
+    if text.startswith(pretrained.PREFIX):
+        return pretrained_run(text)
     if not Path(text).is_dir():
-        raise ValueError(f"{text}: no such folder (expected a run folder or {PRETRAINED_PREFIX}NAME)")
+        raise ValueError(f"{text}: no such folder (expected a run folder or {pretrained.PREFIX}NAME)")
     return RunDir(Path(text))
 
 
-def transfer_scores(run: RunDir) -> dict | None:
-    """The set's recorded transfer scores ({"percent": {scene: {resolution: %}}, ...}), None when it has none."""
-    path = run.path / TRANSFER_SCORES
-    if not path.is_file():
-        return None
-    try:
-        return json.loads(path.read_text())
-    except ValueError as err:
-        raise ValueError(f"{path}: not valid JSON: {err}") from None
-
-
-def mean_transfer_percent(scores: dict) -> dict[float, float]:
-    """resolution -> mean % at n = 0 over the unseen real scenes (`UNSEEN_REAL_SCENES`) the scores hold all of."""
-    percent = scores.get("percent", {})
-    if not all(scene in percent for scene in UNSEEN_REAL_SCENES):
-        return {}
-    resolutions = set.intersection(*(set(percent[scene]) for scene in UNSEEN_REAL_SCENES))
-    return {
-        float(r): sum(percent[scene][r] for scene in UNSEEN_REAL_SCENES) / len(UNSEEN_REAL_SCENES)
-        for r in sorted(resolutions, key=float)
-    }
+def shipped_set(run: RunDir) -> pretrained.PriorSet | None:
+    """The shipped set a run folder is, or None."""
+    for name in pretrained.names():
+        prior_set = pretrained.load(name)
+        if prior_set.folder.resolve() == run.path.resolve():
+            return prior_set
+    return None
 
 
 def best_resolution(run: RunDir) -> tuple[float, float | None]:
-    """(resolution, its mean transfer %): the run's resolution with the highest mean transfer %, or its
-    largest resolution and None when it has no transfer scores."""
-    means = mean_transfer_percent(transfer_scores(run) or {})
-    if not means:
+    """(resolution, its mean transfer %): for a shipped set the manifest's choice; for another run the one
+    its transfer_scores.json (`score_priors`) rates best, or its largest resolution and None without one."""
+    prior_set = shipped_set(run)
+    if prior_set is not None:
+        return prior_set.best_resolution()
+    path = run.path / TRANSFER_SCORES
+    if not path.is_file():
         return max(run.resolutions()), None
+    try:
+        means = {float(r): float(v) for r, v in json.loads(path.read_text())["mean_percent"].items()}
+    except (ValueError, KeyError, TypeError) as err:
+        raise ValueError(f"{path}: no valid mean_percent ({err})") from None
     best = max(means, key=lambda r: means[r])
     return best, means[best]
-
-
-def default_pretrained() -> tuple[str, float, str]:
-    """(set, resolution, why): the shipped set and resolution with the highest mean transfer % at n = 0
-    over the unseen real scenes; the sim-mall set at its largest resolution when no set has scores."""
-    best = None
-    for name in installed_sets():
-        resolution, mean = best_resolution(pretrained(name))
-        if mean is not None and (best is None or mean > best[2]):
-            best = (name, resolution, mean)
-    if best is None:
-        return FALLBACK_SET, best_resolution(pretrained(FALLBACK_SET))[0], "no shipped set has transfer scores"
-    scenes = ", ".join(UNSEEN_REAL_SCENES)
-    return best[0], best[1], f"highest mean % at n = 0 over {scenes}: {best[2]:.1f} %"
-
-
-def describe_pretrained(name: str) -> dict:
-    """What a shipped set was trained on and how well: data, preset, per resolution the best validation
-    loss (held-out windows) with its epoch, and the mean transfer % on unseen real scenes when recorded."""
-    run = pretrained(name)
-    record = run.settings()
-    means = mean_transfer_percent(transfer_scores(run) or {})
-    scores = {}
-    for resolution, folder in run.prior_dirs().items():
-        history = json.loads((folder / "history.json").read_text())
-        best = min(history, key=lambda h: h["val_loss"])
-        scores[resolution] = {
-            "val_loss": best["val_loss"],
-            "epoch": best["epoch"],
-            "epochs": len(history),
-            "transfer_percent": means.get(resolution),
-        }
-    return {
-        "name": name,
-        "data_source": record.get("data_source", {}),
-        "preset": record.get("preset"),
-        "scales": list(run.trained()[1].scales),
-        "scores": scores,
-    }
 
 
 def choose_priors(path: str | Path | None, latest_run: bool = True) -> tuple[RunDir, str]:
@@ -287,5 +219,5 @@ def choose_priors(path: str | Path | None, latest_run: bool = True) -> tuple[Run
         return run_dir(path), "from --priors"
     if latest_run and RunDir(DEFAULT_TRAIN_RUN).has_trained_priors():
         return RunDir(DEFAULT_TRAIN_RUN), "the latest train_atc run"
-    name, _, why = default_pretrained()
-    return pretrained(name), f"the shipped set pretrained:{name} ({why})"
+    prior_set, _, why = pretrained.default()
+    return RunDir(prior_set.folder), f"the shipped set {pretrained.PREFIX}{prior_set.name} ({why})"

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from bff_jax.app.rundir import RunDir
-from bff_jax.app.tables import markdown_table
+from bff_jax.tables import markdown_table
 
 
 def _rows(run: RunDir) -> dict:

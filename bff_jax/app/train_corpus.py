@@ -12,7 +12,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from bff_jax.app import pipeline, plots, real_atc
+from bff_jax import plots
+from bff_jax.app import pipeline, real_atc
 from bff_jax.app.rundir import RunDir
 from bff_jax.app.settings import Settings
 from bff_jax.io import atc_hourly, corpus, datasets

@@ -11,7 +11,8 @@ from __future__ import annotations
 import dataclasses
 from pathlib import Path
 
-from bff_jax.app import pipeline, plots
+from bff_jax import plots
+from bff_jax.app import pipeline
 from bff_jax.app.rundir import RunDir, choose_priors
 from bff_jax.app.settings import Settings
 from bff_jax.io import ewap

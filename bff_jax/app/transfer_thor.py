@@ -12,7 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
-from bff_jax.app import pipeline, plots
+from bff_jax import plots
+from bff_jax.app import pipeline
 from bff_jax.app.pipeline import Environment
 from bff_jax.app.rundir import RunDir, choose_priors, installed_sets, pretrained
 from bff_jax.app.settings import Settings

@@ -15,6 +15,7 @@ import dataclasses
 import re
 from pathlib import Path
 
+from bff_jax.errors import FormatError
 from bff_jax.io.maps import OccupancyMap, read_ros_map
 from bff_jax.io.tracks import DEFAULT_MIN_SPEED, Tracks, read_headerless_csv
 from bff_jax.trajectories import by_person_order
@@ -34,10 +35,10 @@ def parse_hours(text: str, name: str = "hours") -> tuple[int, ...]:
         part = part.strip()
         match = re.fullmatch(r"(\d{1,2})(?:\s*-\s*(\d{1,2}))?", part)
         if not match:
-            raise ValueError(f"{name}: expected hours like 9-14 or 15,17, got {text!r}")
+            raise FormatError(f"{name}: expected hours like 9-14 or 15,17, got {text!r}")
         first, last = int(match.group(1)), int(match.group(2) or match.group(1))
         if not 0 <= first <= last <= 23:
-            raise ValueError(f"{name}: hours must run upwards within 0..23, got {part!r}")
+            raise FormatError(f"{name}: hours must run upwards within 0..23, got {part!r}")
         hours.update(range(first, last + 1))
     return tuple(sorted(hours))
 
@@ -58,7 +59,7 @@ def hour_files(data_dir: str | Path) -> dict[tuple[int, str], Path]:
     _check_folder(data_dir)
     folder = Path(data_dir) / "hourly"
     if not folder.is_dir():
-        raise ValueError(f"{folder}: no such folder; {LAYOUT}")
+        raise FormatError(f"{folder}: no such folder; {LAYOUT}")
     found: dict[tuple[int, str], Path] = {}
     days = set()
     for path in sorted(folder.iterdir()):
@@ -67,15 +68,15 @@ def hour_files(data_dir: str | Path) -> dict[tuple[int, str], Path]:
             continue
         key = (int(match.group(2)), match.group(3))
         if key[0] > 23:
-            raise ValueError(f"{path}: hour {key[0]} is not an hour of the day (0..23)")
+            raise FormatError(f"{path}: hour {key[0]} is not an hour of the day (0..23)")
         if key in found:
-            raise ValueError(f"{folder}: two files for hour {key[0]} {key[1]}: {found[key].name} and {path.name}")
+            raise FormatError(f"{folder}: two files for hour {key[0]} {key[1]}: {found[key].name} and {path.name}")
         days.add(match.group(1))
         found[key] = path
     if len(days) > 1:
-        raise ValueError(f"{folder}: files of several days ({', '.join(sorted(days))}); keep one day per folder")
+        raise FormatError(f"{folder}: files of several days ({', '.join(sorted(days))}); keep one day per folder")
     if not found:
-        raise ValueError(f"{folder}: no atc-<mmdd>-<h>_<train|test>.csv files; {LAYOUT}")
+        raise FormatError(f"{folder}: no atc-<mmdd>-<h>_<train|test>.csv files; {LAYOUT}")
     return found
 
 
@@ -111,7 +112,7 @@ def load_hours(
     """
     bad = [p for p in parts if p not in PARTS]
     if bad or not parts or isinstance(parts, str):
-        raise ValueError(f"parts: each must be one of {', '.join(PARTS)}, got {parts!r}")
+        raise FormatError(f"parts: each must be one of {', '.join(PARTS)}, got {parts!r}")
     hours = parse_hours_of(hours)
     files = hour_files(data_dir)
     chunks, used, missing = [], [], []
@@ -125,7 +126,7 @@ def load_hours(
             used.append(path.name)
     if not chunks:
         held = format_hours(sorted({h for h, part in files if part in parts})) or "none"
-        raise ValueError(
+        raise FormatError(
             f"{Path(data_dir) / 'hourly'}: no file for hours {format_hours(hours)} ({'/'.join(parts)}); "
             f"it holds {'/'.join(parts)} files for hours {held}"
         )
@@ -140,21 +141,21 @@ def parse_hours_of(hours) -> tuple[int, ...]:
     try:
         values = [int(h) for h in hours if int(h) == h]
     except (TypeError, ValueError):
-        raise ValueError(f"hours: expected hours of the day (0..23), got {hours!r}") from None
+        raise FormatError(f"hours: expected hours of the day (0..23), got {hours!r}") from None
     if not values or len(values) != len(list(hours)) or not all(0 <= h <= 23 for h in values):
-        raise ValueError(f"hours: expected one or more whole hours in 0..23, got {hours!r}")
+        raise FormatError(f"hours: expected one or more whole hours in 0..23, got {hours!r}")
     return tuple(sorted(set(values)))
 
 
 def _check_folder(data_dir: str | Path) -> None:
     if not Path(data_dir).is_dir():
         what = "is a file, not a folder" if Path(data_dir).exists() else "no such folder"
-        raise ValueError(f"{data_dir}: {what}; {LAYOUT}")
+        raise FormatError(f"{data_dir}: {what}; {LAYOUT}")
 
 
 def load_map(data_dir: str | Path) -> OccupancyMap:
     _check_folder(data_dir)
     path = Path(data_dir) / MAP_FILE
     if not path.is_file():
-        raise ValueError(f"missing file {path}; {LAYOUT}")
+        raise FormatError(f"missing file {path}; {LAYOUT}")
     return read_ros_map(path)

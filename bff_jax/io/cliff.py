@@ -24,6 +24,7 @@ import numpy as np
 
 from bff_jax._files import atomic_path
 from bff_jax.cliff_maps import CliffMap
+from bff_jax.errors import FormatError
 
 CSV_COLUMNS = (
     "x",
@@ -46,18 +47,18 @@ _XML_PARAMETERS = ("x_min", "x_max", "y_min", "y_max", "step", "radious", "wind"
 def _check_component(where: str, angle: float, speed: float, cov: np.ndarray, weight: float) -> None:
     values = [angle, speed, weight, *cov.ravel()]
     if not all(math.isfinite(v) for v in values):
-        raise ValueError(f"{where}: a value is not a finite number")
+        raise FormatError(f"{where}: a value is not a finite number")
     if weight < 0:
-        raise ValueError(f"{where}: weight {weight:g} is negative")
+        raise FormatError(f"{where}: weight {weight:g} is negative")
     if speed < 0:
-        raise ValueError(f"{where}: mean speed {speed:g} m/s is negative")
+        raise FormatError(f"{where}: mean speed {speed:g} m/s is negative")
     if cov[0, 0] < 0 or cov[1, 1] < 0:
-        raise ValueError(f"{where}: a variance is negative (cov11 {cov[0, 0]:g}, cov22 {cov[1, 1]:g})")
+        raise FormatError(f"{where}: a variance is negative (cov11 {cov[0, 0]:g}, cov22 {cov[1, 1]:g})")
     if not math.isclose(cov[0, 1], cov[1, 0], rel_tol=1e-6, abs_tol=1e-9):
-        raise ValueError(f"{where}: the covariance is not symmetric (cov12 {cov[0, 1]:g}, cov21 {cov[1, 0]:g})")
+        raise FormatError(f"{where}: the covariance is not symmetric (cov12 {cov[0, 1]:g}, cov21 {cov[1, 0]:g})")
     # Files round to 5 digits: the shared ones hold correlations up to 1.00004 in magnitude; 1.005 is rounding.
     if cov[0, 1] ** 2 > _MAX_CORRELATION**2 * cov[0, 0] * cov[1, 1] + 1e-12:
-        raise ValueError(
+        raise FormatError(
             f"{where}: the covariance is not positive semi-definite (cov11 {cov[0, 0]:g}, cov12 {cov[0, 1]:g}, "
             f"cov22 {cov[1, 1]:g}: a correlation beyond +-1)"
         )
@@ -66,13 +67,13 @@ def _check_component(where: str, angle: float, speed: float, cov: np.ndarray, we
 def _float(text: str) -> float:
     """A number as the formats write it (Python's float() also takes '1_0'; the formats do not)."""
     if "_" in text:
-        raise ValueError(text)
+        raise FormatError(text)
     return float(text)
 
 
 def _check_some_weight(path: Path, weights) -> None:
     if not any(w > 0 for w in weights):
-        raise ValueError(f"{path}: no component has a weight above 0: the map models no motion")
+        raise FormatError(f"{path}: no component has a weight above 0: the map models no motion")
 
 
 def read_cliff_csv(path: str | Path) -> CliffMap:
@@ -90,14 +91,14 @@ def read_cliff_csv(path: str | Path) -> CliffMap:
     try:
         lines = path.read_text(encoding="utf-8-sig").splitlines()
     except UnicodeDecodeError as err:
-        raise ValueError(f"{path}: not UTF-8 text (byte {err.start}): not a CLiFF-map CSV") from None
+        raise FormatError(f"{path}: not UTF-8 text (byte {err.start}): not a CLiFF-map CSV") from None
     for line_no, line in enumerate(lines, 1):
         text = line.strip()
         if not text:
             continue
         fields = text.split(",")
         if len(fields) != len(CSV_COLUMNS):
-            raise ValueError(
+            raise FormatError(
                 f"{path}: line {line_no}: {len(fields)} columns, expected {len(CSV_COLUMNS)} "
                 f"({', '.join(CSV_COLUMNS)}; no header)"
             )
@@ -105,30 +106,30 @@ def read_cliff_csv(path: str | Path) -> CliffMap:
             v = [_float(s) for s in fields]
         except ValueError:
             header = " (a header? CLiFF-map CSVs have none)" if line_no == 1 else ""
-            raise ValueError(f"{path}: line {line_no}: not numbers{header}: {text[:80]!r}") from None
+            raise FormatError(f"{path}: line {line_no}: not numbers{header}: {text[:80]!r}") from None
         key = (v[0], v[1])
         where = f"{path}: line {line_no} (location x {v[0]:.10g}, y {v[1]:.10g})"
         if key in order and key != last:
-            raise ValueError(
+            raise FormatError(
                 f"{where}: this location began on line {ratios[key][2]} and another came between; a location's "
                 "lines are consecutive (two positions written to one by rounding?)"
             )
         last = key
         if not (math.isfinite(v[0]) and math.isfinite(v[1])):
-            raise ValueError(f"{where}: the position is not finite")
+            raise FormatError(f"{where}: the position is not finite")
         cov = np.array(v[4:8]).reshape(2, 2)
         _check_component(where, v[2], v[3], cov, v[8])
         if not all(0 <= r <= 1 for r in v[9:]):
-            raise ValueError(f"{where}: motion_ratio {v[9]:g} and observation_ratio {v[10]:g} must lie in 0..1")
+            raise FormatError(f"{where}: motion_ratio {v[9]:g} and observation_ratio {v[10]:g} must lie in 0..1")
         if key in ratios and ratios[key][:2] != (v[9], v[10]):
-            raise ValueError(
+            raise FormatError(
                 f"{where}: motion_ratio, observation_ratio {v[9]:g}, {v[10]:g} differ from "
                 f"{ratios[key][0]:g}, {ratios[key][1]:g} on line {ratios[key][2]} of the same location"
             )
         ratios.setdefault(key, (v[9], v[10], line_no))
         order.setdefault(key, []).append((v[2], v[3], cov, v[8]))
     if not order:
-        raise ValueError(f"{path}: no components (an empty CLiFF-map CSV)")
+        raise FormatError(f"{path}: no components (an empty CLiFF-map CSV)")
     _check_some_weight(path, [c[3] for mixture in order.values() for c in mixture])
     keys = list(order)
     return CliffMap.from_components(
@@ -142,11 +143,11 @@ def read_cliff_csv(path: str | Path) -> CliffMap:
 def _number(element: ET.Element, tag: str, where: str) -> float:
     child = element.find(tag)
     if child is None or child.text is None or not child.text.strip():
-        raise ValueError(f"{where}: missing <{tag.replace('/', '><')}>")
+        raise FormatError(f"{where}: missing <{tag.replace('/', '><')}>")
     try:
         return _float(child.text.strip())
     except ValueError:
-        raise ValueError(f"{where}: <{tag}> is not a number: {child.text.strip()[:40]!r}") from None
+        raise FormatError(f"{where}: <{tag}> is not a number: {child.text.strip()[:40]!r}") from None
 
 
 def read_cliff_xml(path: str | Path) -> CliffMap:
@@ -161,10 +162,10 @@ def read_cliff_xml(path: str | Path) -> CliffMap:
     try:
         root = ET.parse(path).getroot()
     except ET.ParseError as err:
-        raise ValueError(f"{path}: not well-formed XML: {err}") from None
+        raise FormatError(f"{path}: not well-formed XML: {err}") from None
     locations = root.find("locations")
     if root.tag != "map" or locations is None:
-        raise ValueError(f"{path}: not a mod_ros CLiFF-map (expected <map> with <locations>, got <{root.tag}>)")
+        raise FormatError(f"{path}: not a mod_ros CLiFF-map (expected <map> with <locations>, got <{root.tag}>)")
     xy, components = [], []
     seen: dict[tuple[float, float], str] = {}
     for index, location in enumerate(locations.findall("location"), 1):
@@ -172,10 +173,10 @@ def read_cliff_xml(path: str | Path) -> CliffMap:
         where = f"{path}: location {index} (id {ident})"
         x, y = _number(location, "pose/x", where), _number(location, "pose/y", where)
         if not (math.isfinite(x) and math.isfinite(y)):
-            raise ValueError(f"{where}: the position is not finite")
+            raise FormatError(f"{where}: the position is not finite")
         where = f"{path}: location {index} (id {ident}, x {x:.10g}, y {y:.10g})"
         if (x, y) in seen:
-            raise ValueError(f"{where}: the same position as the location with id {seen[x, y]}")
+            raise FormatError(f"{where}: the same position as the location with id {seen[x, y]}")
         seen[x, y] = ident
         mixture = []
         for j, dist in enumerate(location.findall("distribution"), 1):
@@ -187,7 +188,7 @@ def read_cliff_xml(path: str | Path) -> CliffMap:
         xy.append((x, y))
         components.append(mixture)
     if not xy:
-        raise ValueError(f"{path}: <locations> holds no <location>")
+        raise FormatError(f"{path}: <locations> holds no <location>")
     _check_some_weight(path, [c[3] for mixture in components for c in mixture])
     return CliffMap.from_components(components, np.array(xy))
 
@@ -204,7 +205,7 @@ def cliff_format(path: str | Path) -> str:
 
 def _check_file(path: Path) -> None:
     if not path.is_file():
-        raise ValueError(f"{path}: {'is a folder, not a file' if path.is_dir() else 'no such file'}")
+        raise FormatError(f"{path}: {'is a folder, not a file' if path.is_dir() else 'no such file'}")
 
 
 def _rows(cliff: CliffMap):

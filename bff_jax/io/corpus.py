@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from bff_jax.errors import FormatError
 from bff_jax.grid import Grid
 from bff_jax.io.maps import OccupancyMap, read_ros_map
 from bff_jax.io.tracks import DEFAULT_MIN_SPEED, Tracks, read_curated_csv
@@ -61,7 +62,7 @@ class Building:
     def tracks(self, min_speed: float = MIN_SPEED) -> Tracks:
         """The 1 Hz tracks in time order (people standing, below `min_speed`, left out and counted)."""
         if not (self.folder / TRACKS).is_file():
-            raise ValueError(
+            raise FormatError(
                 f"{self.folder}: no {TRACKS}; a corpus keeps tracks of its {', '.join(TRACK_ROLES)} buildings"
             )
         return read_curated_csv(self.folder / TRACKS, length_unit="m", min_speed=min_speed)
@@ -75,18 +76,18 @@ def default_corpus_dir() -> Path:
 def read_index(corpus_dir: str | Path) -> dict:
     path = Path(corpus_dir) / INDEX
     if not path.is_file():
-        raise ValueError(
+        raise FormatError(
             f"{corpus_dir}: no {INDEX}; not a corpus folder (make one with python -m experiments.make_corpus)"
         )
     try:
         index = json.loads(path.read_text())
     except json.JSONDecodeError as e:
-        raise ValueError(f"{path}: not valid JSON ({e})") from None
+        raise FormatError(f"{path}: not valid JSON ({e})") from None
     if index.get("format") != FORMAT:
-        raise ValueError(f"{path}: format {index.get('format')!r}, expected {FORMAT!r}")
+        raise FormatError(f"{path}: format {index.get('format')!r}, expected {FORMAT!r}")
     for entry in index.get("buildings", []):
         if entry.get("role") not in ROLES:
-            raise ValueError(
+            raise FormatError(
                 f"{path}: building {entry.get('name')!r} has role {entry.get('role')!r}, not one of {ROLES}"
             )
     return index
@@ -96,7 +97,7 @@ def load_corpus(corpus_dir: str | Path, roles: tuple[str, ...] = ROLES) -> list[
     """The buildings of the given roles, in index order."""
     bad = [r for r in roles if r not in ROLES]
     if bad or isinstance(roles, str):
-        raise ValueError(f"roles: each must be one of {', '.join(ROLES)}, got {roles!r}")
+        raise FormatError(f"roles: each must be one of {', '.join(ROLES)}, got {roles!r}")
     index = read_index(corpus_dir)
     return [load_building(Path(corpus_dir) / e["name"], e["role"]) for e in index["buildings"] if e["role"] in roles]
 
@@ -105,7 +106,7 @@ def load_building(folder: str | Path, role: str | None = None) -> Building:
     folder = Path(folder)
     for name in (MAP_YAML, COUNTS, META):
         if not (folder / name).is_file():
-            raise ValueError(f"{folder}: missing {name}")
+            raise FormatError(f"{folder}: missing {name}")
     meta = json.loads((folder / META).read_text())
     occupancy = read_ros_map(folder / MAP_YAML)
     try:
@@ -113,15 +114,15 @@ def load_building(folder: str | Path, role: str | None = None) -> Building:
         grid = Grid((float(g["origin"][0]), float(g["origin"][1])), float(g["resolution"]), tuple(g["shape"]))
         name, family = meta["name"], meta["family"]
     except (KeyError, TypeError, ValueError, IndexError) as e:
-        raise ValueError(f"{folder / META}: no valid name, family and grid ({e!r})") from None
+        raise FormatError(f"{folder / META}: no valid name, family and grid ({e!r})") from None
     with np.load(folder / COUNTS) as data:
         missing = {"counts", "counts_1hz"} - set(data.files)
         if missing:
-            raise ValueError(f"{folder / COUNTS}: missing arrays {sorted(missing)}")
+            raise FormatError(f"{folder / COUNTS}: missing arrays {sorted(missing)}")
         counts, counts_1hz = data["counts"], data["counts_1hz"]
     for label, c in (("counts", counts), ("counts_1hz", counts_1hz)):
         if c.shape[:2] != grid.shape or c.ndim != 3 or c.dtype != np.int32 or (c < 0).any():
-            raise ValueError(
+            raise FormatError(
                 f"{folder / COUNTS}: {label} must be non-negative int32 of shape {grid.shape} + (k,), "
                 f"got {c.dtype} {c.shape}"
             )

@@ -12,6 +12,7 @@ import importlib.resources
 import json
 from pathlib import Path
 
+from bff_jax.errors import FormatError
 from bff_jax.grid import Grid
 from bff_jax.io.maps import OccupancyMap, read_ros_map
 from bff_jax.io.tracks import DEFAULT_MIN_SPEED, Tracks, read_atc_subsampled, read_kth_csv
@@ -40,7 +41,7 @@ def _require(path: Path) -> Path:
     gz = path.with_name(path.name + ".gz")
     if gz.is_file():
         return gz
-    raise ValueError(f"missing file {path} (or {gz.name}); {LAYOUT}")
+    raise FormatError(f"missing file {path} (or {gz.name}); {LAYOUT}")
 
 
 def atc_map_path(data_dir: str | Path) -> Path:

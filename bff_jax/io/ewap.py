@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
+from bff_jax.errors import FormatError
 from bff_jax.grid import Grid
 from bff_jax.io.maps import FREE, OCCUPIED, UNKNOWN, OccupancyMap
 from bff_jax.io.tracks import Tracks
@@ -41,10 +42,10 @@ def scene_dir(data_dir: str | Path, name: str) -> Path:
     """The scene's folder, with every needed file checked."""
     folder = Path(data_dir) / name
     if not folder.is_dir():
-        raise ValueError(f"{folder}: no such EWAP scene folder (expected {', '.join(SCENES)} under {data_dir})")
+        raise FormatError(f"{folder}: no such EWAP scene folder (expected {', '.join(SCENES)} under {data_dir})")
     for f in FILES:
         if not (folder / f).is_file():
-            raise ValueError(f"{folder}: missing {f} (an EWAP scene needs {', '.join(FILES)})")
+            raise FormatError(f"{folder}: missing {f} (an EWAP scene needs {', '.join(FILES)})")
     return folder
 
 
@@ -65,17 +66,17 @@ def read_obsmat(path: str | Path) -> Tracks:
             if not fields:
                 continue
             if len(fields) != OBSMAT_COLUMNS:
-                raise ValueError(f"{path}, line {line_no}: expected {OBSMAT_COLUMNS} numbers, found {len(fields)}")
+                raise FormatError(f"{path}, line {line_no}: expected {OBSMAT_COLUMNS} numbers, found {len(fields)}")
             try:
                 rows.append([float(v) for v in fields])
             except ValueError:
-                raise ValueError(f"{path}, line {line_no}: non-numeric field in {line.strip()[:120]!r}") from None
+                raise FormatError(f"{path}, line {line_no}: non-numeric field in {line.strip()[:120]!r}") from None
     if not rows:
-        raise ValueError(f"{path}: no observations")
+        raise FormatError(f"{path}: no observations")
     a = np.asarray(rows)
     if not np.all(np.isfinite(a)):
         bad = int(np.argmax(~np.all(np.isfinite(a), axis=1))) + 1
-        raise ValueError(f"{path}: non-finite values (first in data row {bad})")
+        raise FormatError(f"{path}: non-finite values (first in data row {bad})")
     frame, pid, x, y, vx, vy = a[:, 0], a[:, 1].astype(np.int64), a[:, 2], a[:, 4], a[:, 5], a[:, 7]
     time = frame / median_interval(pid, frame) * ANNOTATION_PERIOD_S
     angle = motion_angles_from_positions(pid, time, x, y)
@@ -97,11 +98,11 @@ def read_homography(path: str | Path) -> np.ndarray:
     try:
         h = np.loadtxt(path, ndmin=2)
     except ValueError as err:
-        raise ValueError(f"{path}: not a 3x3 matrix of numbers: {err}") from None
+        raise FormatError(f"{path}: not a 3x3 matrix of numbers: {err}") from None
     if h.shape != (3, 3) or not np.all(np.isfinite(h)):
-        raise ValueError(f"{path}: expected a finite 3x3 homography, got shape {h.shape}")
+        raise FormatError(f"{path}: expected a finite 3x3 homography, got shape {h.shape}")
     if 1.0 / np.linalg.cond(h) < MIN_CONDITION_RECIPROCAL:
-        raise ValueError(
+        raise FormatError(
             f"{path}: the homography is singular (condition number {np.linalg.cond(h):.3g}), it cannot be inverted"
         )
     return h
@@ -132,7 +133,7 @@ def world_occupancy(
         with Image.open(path) as img:
             pixels = np.asarray(img.convert("L"))
     except (OSError, ValueError) as err:
-        raise ValueError(f"{path}: cannot read the obstacle image: {err}") from None
+        raise FormatError(f"{path}: cannot read the obstacle image: {err}") from None
     rows, cols = pixels.shape
     corner_r = np.array([0, 0, rows - 1, rows - 1], float)
     corner_c = np.array([0, cols - 1, 0, cols - 1], float)

@@ -12,6 +12,7 @@ import yaml
 from PIL import Image
 
 from bff_jax._files import atomic_path
+from bff_jax.errors import FormatError
 from bff_jax.grid import Grid
 
 OCCUPIED = 100
@@ -41,7 +42,7 @@ class OccupancyMap:
     def __post_init__(self):
         values = np.asarray(self.values)
         if values.ndim != 2 or values.shape != self.grid.shape:
-            raise ValueError(f"OccupancyMap: values shape {values.shape} does not match grid shape {self.grid.shape}")
+            raise FormatError(f"OccupancyMap: values shape {values.shape} does not match grid shape {self.grid.shape}")
         object.__setattr__(self, "values", values.astype(np.int8, copy=False))
 
     @classmethod
@@ -93,7 +94,7 @@ class OccupancyMap:
     def crop(self, x_min: float, y_min: float, x_max: float, y_max: float) -> OccupancyMap:
         """The pixels that overlap the world box [x_min, x_max] x [y_min, y_max]."""
         if not (x_max > x_min and y_max > y_min):
-            raise ValueError(f"crop: empty box x [{x_min}, {x_max}], y [{y_min}, {y_max}]")
+            raise FormatError(f"crop: empty box x [{x_min}, {x_max}], y [{y_min}, {y_max}]")
         ox, oy = self.origin
         res = self.resolution
         rows, cols = self.grid.shape
@@ -102,13 +103,13 @@ class OccupancyMap:
         c1 = min(cols, math.ceil((x_max - ox) / res))
         r1 = min(rows, math.ceil((y_max - oy) / res))
         if c1 <= c0 or r1 <= r0:
-            raise ValueError(f"crop: box x [{x_min}, {x_max}], y [{y_min}, {y_max}] does not overlap the map")
+            raise FormatError(f"crop: box x [{x_min}, {x_max}], y [{y_min}, {y_max}] does not overlap the map")
         grid = Grid((ox + c0 * res, oy + r0 * res), res, (r1 - r0, c1 - c0))
         return OccupancyMap(self.values[r0:r1, c0:c1].copy(), grid)
 
 
 def _yaml_error(path, message):
-    return ValueError(f"{path}: {message}")
+    return FormatError(f"{path}: {message}")
 
 
 def _number(meta, key, path, default=None):
@@ -175,25 +176,25 @@ def _read_image(image_path: Path, yaml_path: Path) -> np.ndarray:
         with img:
             width, height = img.size
             if width * height > MAX_MAP_PIXELS:
-                raise ValueError(
+                raise FormatError(
                     f"{width} x {height} pixels is more than the {MAX_MAP_PIXELS:,} pixels a map may have; "
                     "crop or downsample it"
                 )
             mode = img.mode
             pixels = np.asarray(img.convert(_CONVERTED[mode]) if mode in _CONVERTED else img)
     except FileNotFoundError:
-        raise ValueError(f"{yaml_path}: image file {image_path} not found") from None
+        raise FormatError(f"{yaml_path}: image file {image_path} not found") from None
     except Image.DecompressionBombError as err:
-        raise ValueError(
+        raise FormatError(
             f"{image_path}: cannot read map image: more than the {MAX_MAP_PIXELS:,} pixels a map may have ({err}); "
             "crop or downsample it"
         ) from None
     except (OSError, SyntaxError, ValueError) as err:
-        raise ValueError(f"{image_path}: cannot read map image: {err}") from None
+        raise FormatError(f"{image_path}: cannot read map image: {err}") from None
     if pixels.dtype != np.uint8:
-        raise ValueError(f"{image_path}: unsupported image mode {mode} (need 8-bit grey or colour)")
+        raise FormatError(f"{image_path}: unsupported image mode {mode} (need 8-bit grey or colour)")
     if pixels.ndim < 2 or min(pixels.shape[:2]) < 1:
-        raise ValueError(f"{image_path}: image has no pixels (shape {pixels.shape})")
+        raise FormatError(f"{image_path}: image has no pixels (shape {pixels.shape})")
     return pixels
 
 
@@ -209,9 +210,9 @@ def read_ros_map(yaml_path: str | Path) -> OccupancyMap:
     try:
         meta = yaml.safe_load(path.read_text())
     except OSError as err:
-        raise ValueError(f"{path}: cannot read map YAML: {err.strerror}") from None
+        raise FormatError(f"{path}: cannot read map YAML: {err.strerror}") from None
     except UnicodeDecodeError as err:
-        raise ValueError(
+        raise FormatError(
             f"{path}: the map YAML is not UTF-8 text (byte {err.start}: {err.object[err.start : err.start + 1]!r})"
         ) from None
     except yaml.YAMLError as err:
@@ -272,7 +273,7 @@ def write_ros_map(occupancy: OccupancyMap, yaml_path: str | Path, image_name: st
     image_name = image_name or yaml_path.with_suffix(".pgm").name
     image_path = yaml_path.parent / image_name
     if image_path.suffix.lower() not in (".pgm", ".png"):
-        raise ValueError(f"write_ros_map: image {image_name} must end in .pgm or .png")
+        raise FormatError(f"write_ros_map: image {image_name} must end in .pgm or .png")
     values = np.flipud(occupancy.values)
     pixels = np.full(values.shape, 205, dtype=np.uint8)
     pixels[values == FREE] = 254

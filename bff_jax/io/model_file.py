@@ -27,6 +27,7 @@ import numpy as np
 
 from bff_jax._files import atomic_path
 from bff_jax.dirichlet import DEFAULT_ALPHA, DirichletMap
+from bff_jax.errors import FormatError
 from bff_jax.grid import Grid
 
 MODEL_FORMAT = "bff_jax.model/2"
@@ -92,17 +93,19 @@ def save_model(
     path = Path(path)
     prior, counts, alpha = (np.asarray(v) for v in (dirichlet.prior, dirichlet.counts, dirichlet.alpha))
     if prior.ndim != 3 or prior.shape[:2] != grid.shape:
-        raise ValueError(f"save_model: prior of shape {prior.shape} does not fit the grid {grid.shape}")
+        raise FormatError(f"save_model: prior of shape {prior.shape} does not fit the grid {grid.shape}")
     if alpha.shape not in ((), grid.shape):
-        raise ValueError(f"save_model: alpha must be a scalar or of shape {grid.shape}, got {alpha.shape}")
+        raise FormatError(f"save_model: alpha must be a scalar or of shape {grid.shape}, got {alpha.shape}")
     try:
         counts = _whole_counts(counts)
     except ValueError as err:
-        raise ValueError(f"save_model: {err} (a model file holds observation counts)") from None
+        raise FormatError(f"save_model: {err} (a model file holds observation counts)") from None
     extra: dict[str, Any] = {f"{CELL_PREFIX}{name}": np.asarray(v) for name, v in (cells or {}).items()}
     for name, v in extra.items():
         if v.shape[:2] != grid.shape:
-            raise ValueError(f"save_model: cell array {name[len(CELL_PREFIX) :]!r} {v.shape} does not fit {grid.shape}")
+            raise FormatError(
+                f"save_model: cell array {name[len(CELL_PREFIX) :]!r} {v.shape} does not fit {grid.shape}"
+            )
     with atomic_path(path) as tmp, open(tmp, "wb") as f:
         np.savez_compressed(
             f,
@@ -125,16 +128,16 @@ def _read_npz(path: Path) -> dict[str, np.ndarray]:
             magic = f.read(6)
             f.seek(0)
             if not magic.startswith(b"PK"):
-                raise ValueError(_not_a_zip(magic))
+                raise FormatError(_not_a_zip(magic))
             # Our own handle: np.load leaves its file open when the archive is truncated.
             with np.load(f, allow_pickle=False) as z:
                 return {name: z[name] for name in z.files}
     except FileNotFoundError:
-        raise ValueError(f"{path}: no such model file") from None
+        raise FormatError(f"{path}: no such model file") from None
     except IsADirectoryError:
-        raise ValueError(f"{path}: is a folder, not a model file") from None
+        raise FormatError(f"{path}: is a folder, not a model file") from None
     except (OSError, ValueError, EOFError, zipfile.BadZipFile) as err:
-        raise ValueError(f"{path}: not a model file (.npz): {err or type(err).__name__}") from None
+        raise FormatError(f"{path}: not a model file (.npz): {err or type(err).__name__}") from None
 
 
 def _not_a_zip(magic: bytes) -> str:
@@ -148,7 +151,7 @@ def _not_a_zip(magic: bytes) -> str:
 def _text(fields: dict, name: str) -> str:
     value = fields.pop(name)
     if value.shape != () or value.dtype.kind != "U":
-        raise ValueError(f"field {name!r} is not a string")
+        raise FormatError(f"field {name!r} is not a string")
     return str(value)
 
 
@@ -156,41 +159,41 @@ def _json_object(fields: dict, name: str) -> dict:
     try:
         value = json.loads(_text(fields, name)) if name in fields else {}
     except json.JSONDecodeError as err:
-        raise ValueError(f"field {name!r} is not valid JSON: {err}") from None
+        raise FormatError(f"field {name!r} is not valid JSON: {err}") from None
     if not isinstance(value, dict):
-        raise ValueError(f"field {name!r} is not a JSON object")
+        raise FormatError(f"field {name!r} is not a JSON object")
     return value
 
 
 def _grid(fields: dict) -> Grid:
     origin, resolution, shape = (fields.pop(name) for name in _GRID_FIELDS)
     if origin.shape != (2,) or resolution.shape != () or shape.shape != (2,):
-        raise ValueError(
+        raise FormatError(
             f"grid fields have the wrong shapes: origin {origin.shape}, resolution {resolution.shape}, "
             f"shape {shape.shape} (expected (2,), (), (2,))"
         )
     if not (np.issubdtype(origin.dtype, np.number) and np.issubdtype(resolution.dtype, np.number)):
-        raise ValueError("grid fields origin and resolution are not numbers")
+        raise FormatError("grid fields origin and resolution are not numbers")
     if not np.issubdtype(shape.dtype, np.integer):
-        raise ValueError(f"grid field shape is not integer ({shape.dtype})")
+        raise FormatError(f"grid field shape is not integer ({shape.dtype})")
     return Grid((float(origin[0]), float(origin[1])), float(resolution), (int(shape[0]), int(shape[1])))
 
 
 def _numeric(fields: dict, name: str) -> np.ndarray:
     value = fields.pop(name)
     if value.dtype == bool or not np.issubdtype(value.dtype, np.number) or np.iscomplexobj(value):
-        raise ValueError(f"field {name!r} is not real numbers ({value.dtype})")
+        raise FormatError(f"field {name!r} is not real numbers ({value.dtype})")
     return value
 
 
 def _whole_counts(counts: np.ndarray) -> np.ndarray:
     """Counts of a file as int32: whole numbers of observations from 0 to the int32 maximum."""
     if np.iscomplexobj(counts) or not np.all(np.isfinite(counts)):
-        raise ValueError("counts: must be finite real numbers")
+        raise FormatError("counts: must be finite real numbers")
     if not np.all(counts == np.round(counts)):
-        raise ValueError("counts: must be whole numbers of observations")
+        raise FormatError("counts: must be whole numbers of observations")
     if counts.size and (counts.min() < 0 or counts.max() > np.iinfo(np.int32).max):
-        raise ValueError(
+        raise FormatError(
             f"counts: must be from 0 to {np.iinfo(np.int32).max:,}, got {counts.min():g} to {counts.max():g}"
         )
     return counts.astype(np.int32)
@@ -199,14 +202,14 @@ def _whole_counts(counts: np.ndarray) -> np.ndarray:
 def _from_current(fields: dict) -> tuple[DirichletMap, dict, dict]:
     missing = _FIELDS - set(fields)
     if missing:
-        raise ValueError(f"lacks {', '.join(sorted(missing))}")
+        raise FormatError(f"lacks {', '.join(sorted(missing))}")
     fields.pop("format")
     prior, alpha = (_numeric(fields, name) for name in ("prior", "alpha"))
     counts = _whole_counts(_numeric(fields, "counts"))
     provenance = _json_object(fields, "provenance")
     cells = {name[len(CELL_PREFIX) :]: fields.pop(name) for name in list(fields) if name.startswith(CELL_PREFIX)}
     if fields:
-        raise ValueError(
+        raise FormatError(
             f"unknown fields {', '.join(sorted(fields))} (further per-cell arrays are named {CELL_PREFIX}*)"
         )
     return DirichletMap.create(prior, alpha, counts), provenance, cells
@@ -218,7 +221,7 @@ def _from_model_v1(fields: dict) -> tuple[DirichletMap, dict, dict]:
     kind = _text(fields, "kind") if "kind" in fields else "prior"
     provenance = _json_object(fields, "provenance")
     if "probabilities" not in fields:
-        raise ValueError("lacks probabilities")
+        raise FormatError("lacks probabilities")
     if kind == "prior":
         dirichlet = DirichletMap.create(_numeric(fields, "probabilities"), DEFAULT_ALPHA)
         provenance["alpha_default"] = DEFAULT_ALPHA
@@ -226,7 +229,7 @@ def _from_model_v1(fields: dict) -> tuple[DirichletMap, dict, dict]:
         prior, counts, alpha = (_numeric(fields, name) for name in ("prior", "counts", "alpha"))
         dirichlet = DirichletMap.create(prior, alpha, _whole_counts(counts))
     else:
-        raise ValueError(
+        raise FormatError(
             f"a {LEGACY_MODEL_FORMAT} file of kind {kind!r} without prior, counts and alpha: it holds no Dirichlet "
             "to convert; make it again with `bff prior` / `bff update` of this version"
         )
@@ -254,13 +257,13 @@ def _layout(fields: dict) -> str:
         if name in (MODEL_FORMAT, LEGACY_MODEL_FORMAT):
             return name
         if name.startswith("bff_jax.model/"):
-            raise ValueError(f"written in layout {name}, which this version of bff_jax cannot read; upgrade bff_jax")
-        raise ValueError(f"unknown format {name}")
+            raise FormatError(f"written in layout {name}, which this version of bff_jax cannot read; upgrade bff_jax")
+        raise FormatError(f"unknown format {name}")
     if "format_version" in fields and "prior" in fields:
         return LEGACY_PRIOR_MAP
     if "probabilities" in fields:
         return LEGACY_MODEL_FORMAT
-    raise ValueError("not a bff_jax model or prior map (no format field)")
+    raise FormatError("not a bff_jax model or prior map (no format field)")
 
 
 def load_model(path: str | Path) -> Model:
@@ -283,19 +286,19 @@ def load_model(path: str | Path) -> Model:
         layout = _layout(fields)
         missing = set(_GRID_FIELDS) - set(fields)
         if missing:
-            raise ValueError(f"lacks {', '.join(sorted(missing))}")
+            raise FormatError(f"lacks {', '.join(sorted(missing))}")
         grid = _grid(fields)
         read = {MODEL_FORMAT: _from_current, LEGACY_MODEL_FORMAT: _from_model_v1, LEGACY_PRIOR_MAP: _from_prior_map_v1}
         dirichlet, provenance, cells = read[layout](fields)
     except (TypeError, ValueError) as err:
-        raise ValueError(f"{path}: malformed model file: {err}") from None
+        raise FormatError(f"{path}: malformed model file: {err}") from None
     if dirichlet.prior.ndim != 3 or dirichlet.shape != grid.shape:
-        raise ValueError(f"{path}: prior of shape {dirichlet.prior.shape} does not fit the grid {grid.shape}")
+        raise FormatError(f"{path}: prior of shape {dirichlet.prior.shape} does not fit the grid {grid.shape}")
     if np.shape(dirichlet.alpha) not in ((), grid.shape):
-        raise ValueError(f"{path}: alpha of shape {np.shape(dirichlet.alpha)} does not fit the grid {grid.shape}")
+        raise FormatError(f"{path}: alpha of shape {np.shape(dirichlet.alpha)} does not fit the grid {grid.shape}")
     for name, value in cells.items():
         if value.shape[:2] != grid.shape:
-            raise ValueError(f"{path}: cell array {name!r} of shape {value.shape} does not fit the grid {grid.shape}")
+            raise FormatError(f"{path}: cell array {name!r} of shape {value.shape} does not fit the grid {grid.shape}")
     return Model(dirichlet, grid, provenance, cells, layout)
 
 

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
+from bff_jax.errors import FormatError
 from bff_jax.io.maps import OccupancyMap, read_ros_map
 from bff_jax.io.tracks import DEFAULT_MIN_SPEED, Tracks, read_headerless_csv
 
@@ -44,14 +45,14 @@ def load_room(data_dir: str | Path, min_speed: float = DEFAULT_MIN_SPEED) -> Roo
     folder = Path(data_dir)
     if not folder.is_dir():
         what = "is a file, not a folder" if folder.exists() else "no such folder"
-        raise ValueError(f"{folder}: {what}; {LAYOUT}")
+        raise FormatError(f"{folder}: {what}; {LAYOUT}")
     maps = sorted(p for p in folder.iterdir() if p.suffix in (".yaml", ".yml"))
     runs = sorted(p for p in folder.iterdir() if p.suffix == ".csv" or p.name.endswith(".csv.gz"))
     if len(maps) != 1:
         found = ", ".join(p.name for p in maps) or "none"
-        raise ValueError(f"{folder}: expected one map YAML, found {found}; {LAYOUT}")
+        raise FormatError(f"{folder}: expected one map YAML, found {found}; {LAYOUT}")
     if not runs:
-        raise ValueError(f"{folder}: no CSV runs; {LAYOUT}")
+        raise FormatError(f"{folder}: no CSV runs; {LAYOUT}")
     parts, offset = [], 0
     for path in runs:
         tracks = read_headerless_csv(path, min_speed=min_speed)

@@ -12,22 +12,21 @@ import re
 import warnings
 from collections.abc import Iterator
 from pathlib import Path
-from typing import Literal, get_args
 
 import numpy as np
 
 from bff_jax._files import atomic_path
+from bff_jax.defaults import ANGLE_UNITS as ANGLE_UNITS
+from bff_jax.defaults import DEFAULT_MIN_SPEED as DEFAULT_MIN_SPEED
+from bff_jax.defaults import LENGTH_UNITS as LENGTH_UNITS
+from bff_jax.defaults import TRACK_FORMATS as TRACK_FORMATS
+from bff_jax.defaults import AngleUnit as AngleUnit
+from bff_jax.defaults import LengthUnit as LengthUnit
+from bff_jax.defaults import TrackFormat as TrackFormat
+from bff_jax.errors import FormatError
 
 CURATED_COLUMNS = ("time", "person_id", "x", "y", "velocity", "motion_angle")
-TrackFormat = Literal["curated", "headerless", "atc-raw"]
-TRACK_FORMATS: tuple[str, ...] = get_args(TrackFormat)
-# Slower than this a person stands: the motion angle of the row carries no direction (THOR writes 0 there).
-DEFAULT_MIN_SPEED = 0.1
 ATC_RAW_COLUMNS = ("time", "person_id", "x", "y", "z", "velocity", "motion_angle", "facing_angle")
-LengthUnit = Literal["m", "mm", "cm"]
-LENGTH_UNITS: dict[str, float] = {"m": 1.0, "mm": 1e-3, "cm": 1e-2}
-AngleUnit = Literal["rad", "deg"]
-ANGLE_UNITS: tuple[str, ...] = get_args(AngleUnit)
 MAX_RADIANS = 2 * np.pi + 1e-3  # angles written to 3 or 4 decimals may round just past 2 pi
 DEFAULT_CHUNK_BYTES = 1 << 24
 
@@ -72,7 +71,7 @@ class Tracks:
     @staticmethod
     def concatenate(parts: list[Tracks]) -> Tracks:
         if not parts:
-            raise ValueError("Tracks.concatenate: no parts")
+            raise FormatError("Tracks.concatenate: no parts")
         cols = {f: np.concatenate([getattr(p, f) for p in parts]) for f in _ARRAY_FIELDS}
         return Tracks(**cols, n_dropped=sum(p.n_dropped for p in parts), n_slow=sum(p.n_slow for p in parts))
 
@@ -105,7 +104,7 @@ def _open_binary(path: Path):
         magic = probe.read(4)
     for start, what in _NOT_TEXT.items():
         if magic.startswith(start):
-            raise ValueError(f"{path}: not a CSV text file but {what}")
+            raise FormatError(f"{path}: not a CSV text file but {what}")
     pa, _ = _pyarrow()
     return pa.input_stream(str(path), compression="gzip" if magic[:2] == b"\x1f\x8b" else None)
 
@@ -161,7 +160,7 @@ def _parse_block(path: Path, first_line: int, block: bytes, names: list[str], wa
     if not whole.all():
         row = int(np.argmin(whole))
         line = _line_of_row(first_line, block, row)
-        raise ValueError(f"{path}, line {line}: person_id must be a whole number, got {float(pid[row])!r}")
+        raise FormatError(f"{path}, line {line}: person_id must be a whole number, got {float(pid[row])!r}")
     return cols
 
 
@@ -184,24 +183,24 @@ def _raise_bad_line(path: Path, first_line: int, block: bytes, names: list[str],
             continue
         where = f"{path}, line {first_line + offset}"
         if b"\r" in line:
-            raise ValueError(f"{where}: a carriage return inside the line: {line[:120]!r}")
+            raise FormatError(f"{where}: a carriage return inside the line: {line[:120]!r}")
         fields = _split(where, line.decode(errors="replace"))
         if len(fields) != len(names):
-            raise ValueError(
+            raise FormatError(
                 f"{where}: expected {len(names)} comma-separated fields, found {len(fields)}: {line[:120]!r}"
             )
         for i in index:
             field = fields[i].strip()
             if not field:
-                raise ValueError(f"{where}: empty field {names[i]!r} in {line[:120]!r}")
+                raise FormatError(f"{where}: empty field {names[i]!r} in {line[:120]!r}")
             if not _NUMBER.fullmatch(field.encode()):
-                raise ValueError(f"{where}: non-numeric field {names[i]!r}: {field[:60]!r}")
-    raise ValueError(f"{path}: cannot parse the lines from {first_line}: {why}")
+                raise FormatError(f"{where}: non-numeric field {names[i]!r}: {field[:60]!r}")
+    raise FormatError(f"{path}: cannot parse the lines from {first_line}: {why}")
 
 
 def _check_unit(length_unit: LengthUnit) -> float:
     if length_unit not in LENGTH_UNITS:
-        raise ValueError(f"length_unit must be one of {sorted(LENGTH_UNITS)}, got {length_unit!r}")
+        raise FormatError(f"length_unit must be one of {sorted(LENGTH_UNITS)}, got {length_unit!r}")
     return LENGTH_UNITS[length_unit]
 
 
@@ -236,24 +235,24 @@ def _split(where: str, line: str) -> list[str]:
     try:
         return next(csv.reader([line]), [])
     except csv.Error as err:
-        raise ValueError(f"{where}: {err}") from None
+        raise FormatError(f"{where}: {err}") from None
 
 
 def _header_columns(path: Path, first_line: bytes) -> list[str]:
     """The column names of a header line; a UTF-8 byte-order mark and quotes around names are fine."""
     text = first_line.removeprefix(_UTF8_BOM).decode(errors="replace").strip()
     if "\r" in text:
-        raise ValueError(
+        raise FormatError(
             f"{path}, line 1: a carriage return inside the line: the file's lines end with CR alone "
             "(classic Mac OS); convert its line ends to LF or CRLF"
         )
     names = [c.strip() for c in _split(f"{path}, line 1", text)]
     twice = sorted({c for c in CURATED_COLUMNS if names.count(c) > 1})
     if twice:
-        raise ValueError(f"{path}: header names column(s) {', '.join(twice)} more than once")
+        raise FormatError(f"{path}: header names column(s) {', '.join(twice)} more than once")
     missing = [c for c in CURATED_COLUMNS if c not in names]
     if missing:
-        raise ValueError(
+        raise FormatError(
             f"{path}: header {','.join(names)!r} lacks column(s) {', '.join(missing)}; "
             f"expected {','.join(CURATED_COLUMNS)}"
         )
@@ -336,13 +335,13 @@ def _iter_csv(
 ) -> Iterator[Tracks]:
     scale = _check_unit(length_unit)
     if path.is_dir():
-        raise ValueError(f"{path}: is a folder, not a track file")
+        raise FormatError(f"{path}: is a folder, not a track file")
     if not path.is_file():
-        raise ValueError(f"{path}: no such file")
+        raise FormatError(f"{path}: no such file")
     if angle_unit not in ANGLE_UNITS:
-        raise ValueError(f"angle_unit must be one of {', '.join(ANGLE_UNITS)}, got {angle_unit!r}")
+        raise FormatError(f"angle_unit must be one of {', '.join(ANGLE_UNITS)}, got {angle_unit!r}")
     if isinstance(min_speed, bool) or not isinstance(min_speed, (int, float)) or not 0 <= min_speed < math.inf:
-        raise ValueError(f"min_speed must be a finite number of m/s >= 0 (0 keeps every row), got {min_speed!r}")
+        raise FormatError(f"min_speed must be a finite number of m/s >= 0 (0 keeps every row), got {min_speed!r}")
     return _read_blocks(path, scale, angle_unit, chunk_bytes, float(min_speed), header, scaled, list(columns))
 
 
@@ -361,7 +360,7 @@ def _read_blocks(
         try:
             first_line_no, first = next(blocks)
         except StopIteration:
-            raise ValueError(f"{path}: empty file (expected header {','.join(CURATED_COLUMNS)})") from None
+            raise FormatError(f"{path}: empty file (expected header {','.join(CURATED_COLUMNS)})") from None
         header_end = first.index(b"\n") + 1
         names = _header_columns(path, first[:header_end])
         blocks = itertools.chain([(first_line_no + 1, first[header_end:])], blocks)
@@ -383,7 +382,7 @@ def _radians(path: Path, first_line: int, block: bytes, angle: np.ndarray, angle
     if bad.any():
         row = int(np.argmax(bad))
         line = _line_of_row(first_line, block, row)
-        raise ValueError(
+        raise FormatError(
             f"{path}, line {line}: motion_angle {float(angle[row])!r} is not in radians (beyond +-2 pi); "
             'for degrees read with angle_unit="deg" (--angle-unit deg)'
         )
@@ -394,7 +393,7 @@ def _chain(blocks, path):
     try:
         yield from blocks
     except (OSError, EOFError, ValueError) as err:  # pyarrow's read errors are OSError or ValueError
-        raise ValueError(f"{path}: cannot read: {err}") from None
+        raise FormatError(f"{path}: cannot read: {err}") from None
 
 
 def _make_tracks(cols: dict, min_speed: float) -> Tracks:
@@ -419,7 +418,7 @@ def _collect(path, chunks: Iterator[Tracks], length_unit: LengthUnit) -> Tracks:
     parts = list(chunks)
     if not parts or sum(len(p) for p in parts) == 0:
         dropped, slow = sum(p.n_dropped for p in parts), sum(p.n_slow for p in parts)
-        raise ValueError(
+        raise FormatError(
             f"{path}: no valid observations"
             + (f" ({dropped} rows dropped as non-finite)" if dropped else "")
             + (f" ({slow} rows slower than min_speed, standing)" if slow else "")
@@ -474,17 +473,17 @@ def detect_format(path: str | Path) -> TrackFormat:
     ("curated"); otherwise 6 fields are "headerless", 8 are "atc-raw". ValueError for anything else."""
     path = Path(path)
     if not path.is_file():
-        raise ValueError(f"{path}: {'is a folder, not a track file' if path.is_dir() else 'no such file'}")
+        raise FormatError(f"{path}: {'is a folder, not a track file' if path.is_dir() else 'no such file'}")
     first = next((block for _, block in _chain(_iter_text_blocks(path, 1 << 16), path)), b"")
     line = first.split(b"\n", 1)[0].removeprefix(_UTF8_BOM).strip()
     fields = [f.strip() for f in _split(f"{path}, line 1", line.decode(errors="replace"))]
     if not fields:
-        raise ValueError(f"{path}: empty file")
+        raise FormatError(f"{path}: empty file")
     if not all(_NUMBER.fullmatch(f.encode()) for f in fields):
         return "curated"
     if len(fields) in (6, 8):
         return "headerless" if len(fields) == 6 else "atc-raw"
-    raise ValueError(
+    raise FormatError(
         f"{path}, line 1: {len(fields)} numeric fields and no header: expected 6 (headerless "
         f"{','.join(CURATED_COLUMNS)}) or 8 (ATC raw {','.join(ATC_RAW_COLUMNS)})"
     )

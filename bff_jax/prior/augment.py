@@ -5,6 +5,8 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
+from bff_jax.errors import InputError
+
 
 def augment(key, windows, targets):
     """Random flips (each with probability 1/2) then a random quarter turn, per sample.
@@ -18,9 +20,9 @@ def augment(key, windows, targets):
       (windows, targets) of the same shapes. Jittable.
     """
     if windows.shape[1] != windows.shape[2]:
-        raise ValueError(f"augment: windows must be square, got {windows.shape}")
+        raise InputError(f"augment: windows must be square, got {windows.shape}")
     if targets.shape[-1] % 4:
-        raise ValueError(f"augment: quarter turns need k divisible by 4, got k={targets.shape[-1]}")
+        raise InputError(f"augment: quarter turns need k divisible by 4, got k={targets.shape[-1]}")
     b = windows.shape[0]
     kx, ky, kr = jax.random.split(key, 3)
     flip_x = jax.random.bernoulli(kx, 0.5, (b,))

@@ -30,6 +30,7 @@ import numpy as np
 import orbax.checkpoint as ocp
 from orbax.checkpoint import checkpoint_managers as policies
 
+from bff_jax.errors import ConfigError, FormatError, InputError
 from bff_jax.prior.nets import NetConfig
 
 Which = Literal["best", "latest"]
@@ -38,7 +39,7 @@ DIGEST = "variables_sha256"
 LEGACY_FOLDERS = ("best", "last")
 
 
-class LegacyLayoutError(ValueError):
+class LegacyLayoutError(FormatError):
     """A run folder in the checkpoint layout of bff_jax 0.1."""
 
 
@@ -110,7 +111,7 @@ def read_meta(mgr: ocp.CheckpointManager, step: int) -> dict:
     with unreadable_as_value_error(Path(mgr.directory) / str(step)):
         meta = mgr.restore(step, args=ocp.args.Composite(meta=ocp.args.JsonRestore()))["meta"]
     if not isinstance(meta, dict) or not isinstance(meta.get("net"), dict):
-        raise ValueError(f"{Path(mgr.directory) / str(step)}: checkpoint metadata without a network configuration")
+        raise InputError(f"{Path(mgr.directory) / str(step)}: checkpoint metadata without a network configuration")
     return meta
 
 
@@ -119,7 +120,7 @@ def net_of(meta: dict, where) -> NetConfig:
     try:
         return NetConfig.from_dict(meta["net"])
     except (TypeError, ValueError) as err:
-        raise ValueError(f"{where}: {err} (made by another version of bff_jax?)") from None
+        raise InputError(f"{where}: {err} (made by another version of bff_jax?)") from None
 
 
 @contextlib.contextmanager
@@ -131,10 +132,10 @@ def unreadable_as_value_error(where):
     try:
         yield
     except json.JSONDecodeError as err:
-        raise ValueError(f"{where}: cannot read the checkpoint: its metadata is not valid JSON ({err})") from None
+        raise InputError(f"{where}: cannot read the checkpoint: its metadata is not valid JSON ({err})") from None
     except Exception as err:  # orbax and TensorStore raise Exception or ValueError, with long specs
         first = str(err).splitlines()[0][:200] if str(err) else type(err).__name__
-        raise ValueError(f"{where}: cannot read the checkpoint (truncated or corrupted?): {first}") from None
+        raise InputError(f"{where}: cannot read the checkpoint (truncated or corrupted?): {first}") from None
 
 
 def restore(mgr: ocp.CheckpointManager, step: int, variables_target, train_target=None) -> tuple[Any, Any, dict]:
@@ -155,7 +156,7 @@ def check_digest(variables, meta: dict, where) -> None:
     (checkpoints written before digests were stored are not checked)."""
     saved = meta.get(DIGEST)
     if saved is not None and saved != variables_digest(variables):
-        raise ValueError(
+        raise InputError(
             f"{where}: the checkpoint's arrays do not match the digest saved with them: its files are corrupted"
         )
 
@@ -171,7 +172,7 @@ def check_net(meta: dict, net: NetConfig, where: str) -> None:
         saved = {k: v for k, v in (meta.get("net") or {}).items() if k != "conv"}
     if saved != net.architecture():
         diff = {k: (saved.get(k), v) for k, v in net.architecture().items() if saved.get(k) != v}
-        raise ValueError(
+        raise ConfigError(
             f"{where}: checkpoint was made for a different network configuration; "
             "differing fields (checkpoint, requested): "
             + ", ".join(f"{k}={a!r} vs {b!r}" for k, (a, b) in diff.items())
@@ -199,13 +200,13 @@ def checkpoints_dir(path: str | Path) -> Path:
     if path.name in LEGACY_FOLDERS and path.parent.name == "checkpoints":
         return path.parent
     if path.name.isdigit() and (path / "_CHECKPOINT_METADATA").is_file():
-        raise ValueError(
+        raise InputError(
             f"{path}: is one checkpoint (epoch {path.name}) of a run; give the run folder {path.parent.parent} "
             "(its best checkpoint is used) or its checkpoints/ folder"
         )
     if path.is_dir():
         return path
-    raise ValueError(f"{path}: no such run or checkpoint folder")
+    raise InputError(f"{path}: no such run or checkpoint folder")
 
 
 @contextlib.contextmanager
@@ -230,7 +231,7 @@ def read_legacy(folder: Path, target_for=None) -> tuple[int, dict, Any]:
     try:
         epoch = mgr.latest_step()
         if epoch is None:
-            raise ValueError(f"{folder}: holds no complete checkpoint")
+            raise InputError(f"{folder}: holds no complete checkpoint")
         meta = read_meta(mgr, epoch)
         target = None if target_for is None else target_for(meta)
         with unreadable_as_value_error(folder / str(epoch)):

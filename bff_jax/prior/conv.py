@@ -30,6 +30,8 @@ import jax.numpy as jnp
 import numpy as np
 from jax import lax
 
+from bff_jax.errors import InputError
+
 _DIMENSIONS = ("NHWC", "HWIO", "NHWC")
 
 ConvKernel = Literal["auto", "narrow", "cpu", "xla"]
@@ -175,7 +177,7 @@ def _checked(conv, name: str):
         }
         bad = [name for name, ok in checks.items() if not ok]
         if bad:
-            raise ValueError(f"{name}: unsupported {', '.join(bad)}")
+            raise InputError(f"{name}: unsupported {', '.join(bad)}")
         return conv(lhs, rhs)
 
     conv_general_dilated.__name__ = name
@@ -189,7 +191,7 @@ flax_conv_narrow = _checked(_narrow_or_same, "flax_conv_narrow")
 def resolve(kernel: ConvKernel) -> str:
     """ "narrow", "cpu" or "xla": "auto" is "narrow" when `jax.default_backend()` is the CPU, "xla" otherwise."""
     if kernel not in CONV_KERNELS:
-        raise ValueError(f"conv: must be one of {', '.join(CONV_KERNELS)}, got {kernel!r}")
+        raise InputError(f"conv: must be one of {', '.join(CONV_KERNELS)}, got {kernel!r}")
     if kernel == "auto":
         return "narrow" if jax.default_backend() == "cpu" else "xla"
     return kernel

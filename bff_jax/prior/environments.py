@@ -7,6 +7,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from bff_jax.errors import InputError
 from bff_jax.grid import Grid
 from bff_jax.io.maps import OccupancyMap
 from bff_jax.prior.windows import training_pairs, window_scales
@@ -71,10 +72,10 @@ def pair_set(
     of `scales` (`NetConfig.scales`).
     """
     if not environments:
-        raise ValueError("environments: none given")
+        raise InputError("environments: none given")
     names = [e.name for e in environments]
     if len(set(names)) != len(names):
-        raise ValueError(f"environments: names must differ, got {names}")
+        raise InputError(f"environments: names must differ, got {names}")
     parts = []
     for i, env in enumerate(environments):
         try:
@@ -83,7 +84,7 @@ def pair_set(
                 env.occupancy, env.grid, env.counts, scale, size, min_count, unknown
             )
         except ValueError as err:
-            raise ValueError(f"environment {env.name!r}: {err}") from None
+            raise InputError(f"environment {env.name!r}: {err}") from None
         observations = np.asarray(env.counts).sum(-1)[cells[:, 0], cells[:, 1]].astype(np.int32)
         parts.append((windows, targets, np.full(len(targets), i, np.int32), observations))
     return PairSet(
@@ -104,11 +105,11 @@ def balanced_weights(group: np.ndarray, power: float = 1.0) -> np.ndarray:
     """
     group = np.asarray(group)
     if group.ndim != 1 or group.size == 0 or not np.issubdtype(group.dtype, np.integer) or (group < 0).any():
-        raise ValueError(
+        raise InputError(
             f"group: must be a non-empty 1-D array of environment indices >= 0, got {group.dtype} {group.shape}"
         )
     if not 0.0 <= power <= 1.0:
-        raise ValueError(f"power: must lie in [0, 1], got {power}")
+        raise InputError(f"power: must lie in [0, 1], got {power}")
     size = np.bincount(group)[group].astype(np.float64)
     w = size**-power
     return w * (group.size / w.sum())
@@ -125,11 +126,11 @@ def observation_weights(observations: np.ndarray, group: np.ndarray, kind: str =
     environments (`balanced_weights`) is kept. Multiply the two.
     """
     if kind not in CELL_WEIGHTS:
-        raise ValueError(f"cell weight: must be one of {', '.join(CELL_WEIGHTS)}, got {kind!r}")
+        raise InputError(f"cell weight: must be one of {', '.join(CELL_WEIGHTS)}, got {kind!r}")
     observations = np.asarray(observations, np.float64)
     group = np.asarray(group)
     if observations.shape != group.shape or (observations < 0).any():
-        raise ValueError(f"observations: must be >= 0 with the shape of group {group.shape}, got {observations.shape}")
+        raise InputError(f"observations: must be >= 0 with the shape of group {group.shape}, got {observations.shape}")
     if kind == "none":
         return np.ones_like(observations)
     f = np.sqrt(observations) if kind == "sqrt" else np.log1p(observations)

@@ -9,6 +9,7 @@ import jax
 import numpy as np
 from tqdm.auto import tqdm
 
+from bff_jax.errors import InputError
 from bff_jax.parallel import Mesh, batch_sharding, replicated
 from bff_jax.prior import checkpoints
 from bff_jax.prior.checkpoints import Which
@@ -74,10 +75,12 @@ def load_variables(
     try:
         step = checkpoints.step_of(mgr, which)
         if step is None:
-            raise ValueError(f"{directory}: holds no complete checkpoint")
+            raise InputError(f"{directory}: holds no complete checkpoint")
         meta = checkpoints.read_meta(mgr, step)
         saved = checkpoints.net_for(meta, net, str(directory / str(step)))
-        target = abstract_variables(saved)
+        # A checkpoint with a digest is restored as saved: the digest covers every leaf's path, dtype and
+        # shape, so tracing the network for a target (a second on 2 cores) would check nothing more.
+        target = None if checkpoints.DIGEST in meta else abstract_variables(saved)
         variables, _, meta = checkpoints.restore(mgr, step, target)
     finally:
         mgr.close()
@@ -93,5 +96,5 @@ def _load_legacy(given: Path, directory: Path, net: NetConfig | None, which: Whi
     saved = checkpoints.net_for(meta, net, where)
     variables = {"params": state["params"], "batch_stats": state["batch_stats"]}
     if str(jax.tree_util.tree_structure(variables)) != str(jax.tree_util.tree_structure(abstract_variables(saved))):
-        raise ValueError(f"{where}: the stored variables do not fit the network it names")
+        raise InputError(f"{where}: the stored variables do not fit the network it names")
     return saved, variables, meta | {"checkpoint": where}

@@ -11,6 +11,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from bff_jax.errors import ConfigError, InputError
 from bff_jax.prior.conv import CONV_KERNELS, ConvKernel, conv_general_dilated_for
 
 Upsampling = Literal["nearest", "transposed"]
@@ -57,36 +58,36 @@ class NetConfig:
     def __post_init__(self):
         for name in ("window", "first_filters", "growth", "bottleneck_layers", "k"):
             if not _is_int(getattr(self, name)):
-                raise ValueError(f"NetConfig: {name} must be an integer, got {getattr(self, name)!r}")
+                raise ConfigError(f"NetConfig: {name} must be an integer, got {getattr(self, name)!r}")
         for name in ("down_layers", "up_layers"):
             layers = getattr(self, name)
             if isinstance(layers, (str, bytes)) or not all(_is_int(v) for v in layers):
-                raise ValueError(f"NetConfig: {name} must be integers (layers per block), got {layers!r}")
+                raise ConfigError(f"NetConfig: {name} must be integers (layers per block), got {layers!r}")
             object.__setattr__(self, name, tuple(int(v) for v in layers))
         if isinstance(self.scales, (str, bytes)) or not self.scales or not all(_is_int(v) for v in self.scales):
-            raise ValueError(
+            raise ConfigError(
                 f"NetConfig: scales must be positive integers (multiples of the resolution), got {self.scales!r}"
             )
         object.__setattr__(self, "scales", tuple(int(v) for v in self.scales))
         if min(self.scales) < 1 or len(set(self.scales)) != len(self.scales):
-            raise ValueError(f"NetConfig: scales must be distinct positive integers, got {self.scales}")
+            raise ConfigError(f"NetConfig: scales must be distinct positive integers, got {self.scales}")
         if len(self.down_layers) != len(self.up_layers) or not self.down_layers:
-            raise ValueError(
+            raise ConfigError(
                 f"NetConfig: down_layers {self.down_layers} and up_layers {self.up_layers} "
                 "need the same non-zero length"
             )
         if self.window % (2 ** len(self.down_layers)) or self.window < 2 ** len(self.down_layers):
-            raise ValueError(
+            raise ConfigError(
                 f"NetConfig: window {self.window} must be a multiple of 2 ** levels = {2 ** len(self.down_layers)}"
             )
         if min(self.first_filters, self.growth, self.k, self.bottleneck_layers, *self.down_layers, *self.up_layers) < 1:
-            raise ValueError("NetConfig: filters, growth, k and layer counts must be positive")
+            raise ConfigError("NetConfig: filters, growth, k and layer counts must be positive")
         if not 0 <= self.dropout < 1:
-            raise ValueError(f"NetConfig: dropout must be in [0, 1), got {self.dropout}")
+            raise ConfigError(f"NetConfig: dropout must be in [0, 1), got {self.dropout}")
         if self.upsampling not in UPSAMPLING:
-            raise ValueError(f"NetConfig: upsampling must be one of {UPSAMPLING}, got {self.upsampling!r}")
+            raise ConfigError(f"NetConfig: upsampling must be one of {UPSAMPLING}, got {self.upsampling!r}")
         if self.conv not in CONV_KERNELS:
-            raise ValueError(f"NetConfig: conv must be one of {CONV_KERNELS}, got {self.conv!r}")
+            raise ConfigError(f"NetConfig: conv must be one of {CONV_KERNELS}, got {self.conv!r}")
 
     @property
     def channels(self) -> int:
@@ -113,7 +114,7 @@ class NetConfig:
     def from_dict(cls, d: dict) -> NetConfig:
         unknown = set(d) - {f.name for f in dataclasses.fields(cls)}
         if unknown:
-            raise ValueError(f"NetConfig: unknown fields {sorted(unknown)}")
+            raise ConfigError(f"NetConfig: unknown fields {sorted(unknown)}")
         return cls(**d)
 
 
@@ -222,7 +223,7 @@ class FCDenseNet(nn.Module):
     def __call__(self, x, *, train: bool, centre_only: bool = False):
         cfg = self.config
         if x.ndim != 4 or x.shape[1:] != (cfg.window, cfg.window, cfg.channels):
-            raise ValueError(
+            raise InputError(
                 f"FCDenseNet: expected input (B, {cfg.window}, {cfg.window}, {cfg.channels}), got {x.shape}"
             )
         conv = cfg.conv

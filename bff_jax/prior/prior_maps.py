@@ -4,12 +4,14 @@ from __future__ import annotations
 
 import dataclasses
 from pathlib import Path
-from typing import Literal, get_args
 
 import jax
 import numpy as np
 
+from bff_jax.defaults import CELLS as CELLS
+from bff_jax.defaults import Cells as Cells
 from bff_jax.dirichlet import DEFAULT_ALPHA, DirichletMap
+from bff_jax.errors import InputError
 from bff_jax.grid import Grid
 from bff_jax.io.maps import OccupancyMap
 from bff_jax.io.model_file import load_model, save_model
@@ -20,8 +22,6 @@ from bff_jax.prior.nets import NetConfig
 from bff_jax.prior.windows import window_scale, window_scales, windows_at
 
 _MADE_BY = ("input_resolution", "window_scale")
-Cells = Literal["all", "free"]
-CELLS: tuple[str, ...] = get_args(Cells)
 CPU_BATCH_PER_DEVICE = 4
 OTHER_BATCH_PER_DEVICE = 16
 
@@ -64,7 +64,7 @@ class PriorMap:
             ["cell_computed"] if "computed" not in model.cells else []
         )
         if model.kind != "prior" or missing:
-            raise ValueError(
+            raise InputError(
                 f"{path}: not a prior map of the network"
                 + (f" (a posterior with {model.n_observations} observations)" if model.kind != "prior" else "")
                 + (f" (lacks {', '.join(missing)})" if missing else "")
@@ -117,10 +117,10 @@ def prior_map(
         devices (batch must divide over them).
     """
     if cells not in CELLS:
-        raise ValueError(f"cells: must be one of {', '.join(CELLS)}, got {cells!r}")
+        raise InputError(f"cells: must be one of {', '.join(CELLS)}, got {cells!r}")
     batch = default_batch(mesh) if batch is None else batch
     if not isinstance(batch, (int, np.integer)) or isinstance(batch, bool) or batch < 1:
-        raise ValueError(f"batch: must be a positive integer (windows per inference call), got {batch!r}")
+        raise InputError(f"batch: must be a positive integer (windows per inference call), got {batch!r}")
     scale = window_scale(input_resolution, occupancy.resolution)
     mask = np.ones(grid.shape, bool) if cells == "all" else free_cells(occupancy, grid)
     cx, cy = grid.cell_centres()

@@ -20,6 +20,7 @@ from jax.scipy.special import xlogy
 from tqdm.auto import tqdm
 
 from bff_jax._files import atomic_path
+from bff_jax.errors import ConfigError, InputError
 from bff_jax.parallel import Mesh, batch_placer, batch_sharding, replicated
 from bff_jax.prior import checkpoints
 from bff_jax.prior.augment import augment
@@ -72,13 +73,13 @@ class TrainConfig:
         for name in ("epochs", "batch_size", "eval_batch", "keep_last", "seed"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int):
-                raise ValueError(f"TrainConfig: {name} must be an integer, got {value!r}")
+                raise ConfigError(f"TrainConfig: {name} must be an integer, got {value!r}")
         if min(self.epochs, self.batch_size, self.eval_batch, self.keep_last) < 1:
-            raise ValueError("TrainConfig: epochs, batch_size, eval_batch and keep_last must be positive")
+            raise ConfigError("TrainConfig: epochs, batch_size, eval_batch and keep_last must be positive")
         if self.loss not in LOSSES:
-            raise ValueError(f"TrainConfig: loss must be one of {LOSSES}, got {self.loss!r}")
+            raise ConfigError(f"TrainConfig: loss must be one of {LOSSES}, got {self.loss!r}")
         if not (isinstance(self.learning_rate, (int, float)) and self.learning_rate > 0):
-            raise ValueError(f"TrainConfig: learning_rate must be a positive number, got {self.learning_rate!r}")
+            raise ConfigError(f"TrainConfig: learning_rate must be a positive number, got {self.learning_rate!r}")
 
 
 @flax.struct.dataclass
@@ -220,7 +221,7 @@ def restore_or_init(
     wanted = dataclasses.asdict(config)
     differ = [f"{k}={saved[k]!r} vs {wanted[k]!r}" for k in RESUME_FIELDS if saved[k] != wanted[k]]
     if differ:
-        raise ValueError(
+        raise ConfigError(
             f"{where}: checkpoint was made with other training settings (checkpoint, requested): " + ", ".join(differ)
         )
     target = jax.eval_shape(lambda: create_state(net, config))
@@ -319,11 +320,11 @@ def fit(
     if weights is not None:
         weights = np.asarray(weights, np.float64)
         if weights.shape != (windows.shape[0],) or not np.all(np.isfinite(weights)) or (weights < 0).any():
-            raise ValueError(
+            raise InputError(
                 f"weights: must be {windows.shape[0]} finite non-negative numbers, got shape {weights.shape}"
             )
         if weights.sum() <= 0:
-            raise ValueError("weights: all zero")
+            raise InputError("weights: all zero")
     run_dir = Path(run_dir)
     mgr = checkpoints.manager(run_dir / "checkpoints", config.keep_last)
     try:
@@ -367,13 +368,13 @@ def _show_step(bar, epoch: str, loss: float) -> None:
 
 def _check_data(windows, targets, net: NetConfig, name: str):
     if windows.ndim != 4 or windows.shape[1:] != (net.window, net.window, net.channels):
-        raise ValueError(
+        raise InputError(
             f"{name}: windows must be (n, {net.window}, {net.window}, {net.channels}), got {windows.shape}"
         )
     if targets.shape != (windows.shape[0], net.k):
-        raise ValueError(f"{name}: targets must be ({windows.shape[0]}, {net.k}), got {targets.shape}")
+        raise InputError(f"{name}: targets must be ({windows.shape[0]}, {net.k}), got {targets.shape}")
     if windows.shape[0] == 0:
-        raise ValueError(f"{name}: no training pairs")
+        raise InputError(f"{name}: no training pairs")
 
 
 def write_history(history: list[dict], run_dir: Path) -> None:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from bff_jax._system import available_bytes
+from bff_jax.errors import InputError
 from bff_jax.grid import Grid
 from bff_jax.io.maps import OccupancyMap
 
@@ -13,7 +14,7 @@ def window_scale(input_resolution: float, map_resolution: float) -> int:
     """s = input resolution / map resolution, which must be a whole number."""
     s = input_resolution / map_resolution
     if s < 1 - 1e-6 or abs(s - round(s)) > 1e-6:
-        raise ValueError(
+        raise InputError(
             f"input resolution {input_resolution} m/px must be a whole multiple of the map resolution "
             f"{map_resolution} m/px (ratio {s:.4g})"
         )
@@ -30,7 +31,7 @@ def window_scales(input_resolution: float, map_resolution: float, multiples=(1,)
 def occupancy_values(occupancy: OccupancyMap, unknown: float = 1.0) -> np.ndarray:
     """(rows, cols) float32: 1 occupied, 0 free, `unknown` (0..1) for unknown pixels."""
     if not 0.0 <= unknown <= 1.0:
-        raise ValueError(f"unknown: the value of unknown map pixels must be from 0 to 1, got {unknown!r}")
+        raise InputError(f"unknown: the value of unknown map pixels must be from 0 to 1, got {unknown!r}")
     return np.where(occupancy.occupied, 1.0, np.where(occupancy.unknown, unknown, 0.0)).astype(np.float32)
 
 
@@ -62,9 +63,9 @@ def windows_at(
     x = np.atleast_1d(np.asarray(x, float))
     y = np.atleast_1d(np.asarray(y, float))
     if x.shape != y.shape or x.ndim != 1:
-        raise ValueError(f"windows_at: x and y must be 1-D of equal length, got {x.shape} and {y.shape}")
+        raise InputError(f"windows_at: x and y must be 1-D of equal length, got {x.shape} and {y.shape}")
     if not (np.all(np.isfinite(x)) and np.all(np.isfinite(y))):
-        raise ValueError("windows_at: x and y must be finite")
+        raise InputError("windows_at: x and y must be finite")
     scale = int(scale)
     span = size * scale
     res = occupancy.resolution
@@ -76,39 +77,33 @@ def windows_at(
     values = occupancy_values(occupancy, unknown)
     pad = span + scale
     padded = np.pad(values, pad, constant_values=0.0)
-    out = np.empty((x.size, size, size, 1), np.float32)
     col0 = np.clip(col0 + pad, 0, padded.shape[1] - span)
     row0 = np.clip(row0 + pad, 0, padded.shape[0] - span)
-    # Box-filter the map once per phase (start mod scale) instead of once per window.
-    for pr in np.unique(row0 % scale):
-        for pc in np.unique(col0 % scale):
-            sel = np.flatnonzero((row0 % scale == pr) & (col0 % scale == pc))
-            if sel.size == 0:
-                continue
-            sub = padded[pr:, pc:]
-            h, w = sub.shape[0] // scale, sub.shape[1] // scale
-            coarse = sub[: h * scale, : w * scale].reshape(h, scale, w, scale).mean(axis=(1, 3))
-            r = (row0[sel] - pr) // scale
-            c = (col0[sel] - pc) // scale
-            idx = np.arange(size)
-            out[sel, :, :, 0] = coarse[r[:, None, None] + idx[None, :, None], c[:, None, None] + idx[None, None, :]]
-    return out
+    # Each window pixel is the mean of a scale x scale block: four lookups in the map's integral image
+    # (float64, exact for 0/1 maps), instead of box-filtering the whole map once per crop phase.
+    integral = np.zeros((padded.shape[0] + 1, padded.shape[1] + 1))
+    np.cumsum(np.cumsum(padded, 0, dtype=np.float64), 1, out=integral[1:, 1:])
+    steps = np.arange(size) * scale
+    r = (row0[:, None] + steps)[:, :, None]
+    c = (col0[:, None] + steps)[:, None, :]
+    sums = integral[r + scale, c + scale] - integral[r, c + scale] - integral[r + scale, c] + integral[r, c]
+    return (sums / scale**2).astype(np.float32)[..., None]
 
 
 def _check_memory(occupancy: OccupancyMap, n: int, size: int, scale: int) -> None:
-    """ValueError, with the figure, when the windows would need more than half the available memory.
+    """InputError, with the figure, when the windows would need more than half the available memory.
 
-    The map is padded by a window's span on every side and box-filtered once
-    per crop phase, so the float32 arrays are the padded map, one coarse copy
-    of it and the windows themselves.
+    The map is padded by a window's span on every side; the float32 padded
+    map, its float64 integral image and the windows' four float64 lookups
+    are what is held at once.
     """
     rows, cols = occupancy.grid.shape
     pad = 2.0 * (size * scale + scale)  # floats: an absurd scale must give a figure, not an overflow
     padded = (rows + pad) * (cols + pad) * 4
-    needed = 2 * padded + float(n) * size * size * 4
+    needed = 3 * padded + float(n) * size * size * 8 * 5
     available = available_bytes()
     if needed > available / 2:
-        raise ValueError(
+        raise InputError(
             f"windows of {size} px at {scale} map pixels each ({size * scale * occupancy.resolution:g} m) over a "
             f"{rows} x {cols} px map need about {needed / 1e9:.3g} GB, more than half of the {available / 1e9:.1f} GB "
             "available; use a coarser input resolution or crop the map"
@@ -137,11 +132,11 @@ def training_pairs(
     """
     counts = np.asarray(counts)
     if counts.ndim != 3 or counts.shape[:2] != grid.shape:
-        raise ValueError(f"counts: expected shape {(*grid.shape, 'k')}, got {counts.shape}")
+        raise InputError(f"counts: expected shape {(*grid.shape, 'k')}, got {counts.shape}")
     n = counts.sum(axis=-1)
     rows, cols = np.nonzero(n >= max(1, min_count))
     if rows.size == 0:
-        raise ValueError(f"training_pairs: no cell has at least {max(1, min_count)} observations")
+        raise InputError(f"training_pairs: no cell has at least {max(1, min_count)} observations")
     cx, cy = grid.cell_centres()
     windows = windows_at(occupancy, cx[rows, cols], cy[rows, cols], scale, size, unknown)
     targets = (counts[rows, cols] / n[rows, cols, None]).astype(np.float32)

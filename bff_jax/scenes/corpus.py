@@ -18,6 +18,7 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from bff_jax._files import atomic_path
+from bff_jax.errors import InputError
 from bff_jax.floor_field import transition_counts
 from bff_jax.io import corpus as layout
 from bff_jax.io.datasets import floor_field_grid
@@ -112,7 +113,7 @@ def draw(seed: int, index: int, people_scale: float = 1.0) -> Draw:
 def roles(n: int) -> list[str]:
     """Each building's role: the last few "test" (never trained on), the few before "validation", the rest "train"."""
     if n < 3:
-        raise ValueError(f"n: a corpus needs at least 3 buildings (train, validation, test), got {n}")
+        raise InputError(f"n: a corpus needs at least 3 buildings (train, validation, test), got {n}")
     held = max(1, min(5, n // 8))
     return ["train"] * (n - 2 * held) + ["validation"] * held + ["test"] * held
 
@@ -186,7 +187,7 @@ def build_corpus(out: str | Path, n: int, seed: int = 0, people_scale: float = 1
     their metadata) are kept, so an interrupted run resumes.
     """
     if not 0 < people_scale <= 1:
-        raise ValueError(f"people_scale: must lie in (0, 1], got {people_scale}")
+        raise InputError(f"people_scale: must lie in (0, 1], got {people_scale}")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     role_of = roles(n)

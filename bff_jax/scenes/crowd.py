@@ -9,6 +9,7 @@ import numpy as np
 from shapely.geometry import Point
 from tqdm.auto import tqdm
 
+from bff_jax.errors import InputError
 from bff_jax.io.tracks import Tracks
 from bff_jax.scenes.plans import FloorPlan
 from bff_jax.trajectories import motion_angles_from_positions, speeds_from_positions
@@ -77,7 +78,7 @@ class Demand:
 
     def __post_init__(self):
         if not self.duration_s > 0:
-            raise ValueError(f"Demand: duration_s must be positive, got {self.duration_s}")
+            raise InputError(f"Demand: duration_s must be positive, got {self.duration_s}")
         for name in (
             "browse_probability",
             "wander_probability",
@@ -86,20 +87,20 @@ class Demand:
             "group_probability",
         ):
             if not 0.0 <= getattr(self, name) <= 1.0:
-                raise ValueError(f"Demand: {name} must lie in [0, 1], got {getattr(self, name)}")
+                raise InputError(f"Demand: {name} must lie in [0, 1], got {getattr(self, name)}")
         for name in ("max_browse", "max_wander"):
             if getattr(self, name) < 1:
-                raise ValueError(f"Demand: {name} must be at least 1, got {getattr(self, name)}")
+                raise InputError(f"Demand: {name} must be at least 1, got {getattr(self, name)}")
         if self.max_group < 2:
-            raise ValueError(f"Demand: max_group must be at least 2 (a group), got {self.max_group}")
+            raise InputError(f"Demand: max_group must be at least 2 (a group), got {self.max_group}")
         for name in ("stand_s", "time_gap"):
             lo_hi = getattr(self, name)
             if lo_hi is not None and not 0 <= lo_hi[0] <= lo_hi[1]:
-                raise ValueError(f"Demand: {name} must be a range (low, high) with 0 <= low <= high, got {lo_hi}")
+                raise InputError(f"Demand: {name} must be a range (low, high) with 0 <= low <= high, got {lo_hi}")
         if not (self.service_s > 0 and self.speed_mean > 0 and self.speed_sd >= 0):
-            raise ValueError("Demand: service_s and speed_mean must be positive and speed_sd non-negative")
+            raise InputError("Demand: service_s and speed_mean must be positive and speed_sd non-negative")
         if any(f < 0 for phase in self.phases for f in phase.values()):
-            raise ValueError("Demand: phase factors must be non-negative")
+            raise InputError("Demand: phase factors must be non-negative")
 
     def phase_at(self, t: float) -> int:
         """The part of the period time t falls in (0 without phases)."""
@@ -139,19 +140,19 @@ def _arrivals(rng, plan: FloorPlan, demand: Demand) -> list[tuple[float, str, st
     places = set(plan.entrances) | {"shops"}
     unknown = sorted({k for phase in demand.phases for k in phase} - places)
     if unknown:
-        raise ValueError(f"demand: phases name {unknown}, which are neither entrances of plan {plan.name} nor 'shops'")
+        raise InputError(f"demand: phases name {unknown}, which are neither entrances of plan {plan.name} nor 'shops'")
     parts = max(1, len(demand.phases))
     length = demand.duration_s / parts
     for name, rate in demand.entrance_rates.items():
         if name not in plan.entrances:
-            raise ValueError(f"demand: unknown entrance {name!r} for plan {plan.name}")
+            raise InputError(f"demand: unknown entrance {name!r} for plan {plan.name}")
         for j in range(parts):
             n = rng.poisson(rate * demand.factor(j, name) * length)
             events += [(t, "entrance", name) for t in rng.uniform(j * length, (j + 1) * length, n)]
     shops = sorted(plan.shops)
     if not shops:
         if demand.shop_rate > 0:
-            raise ValueError(f"demand: shop_rate {demand.shop_rate} but plan {plan.name} has no shops")
+            raise InputError(f"demand: shop_rate {demand.shop_rate} but plan {plan.name} has no shops")
         return sorted(events)
     for j in range(parts):
         n = rng.poisson(demand.shop_rate * demand.factor(j, "shops") * length)

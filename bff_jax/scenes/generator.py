@@ -18,6 +18,7 @@ import shapely
 from shapely.affinity import rotate, translate
 from shapely.geometry import Point, Polygon, box
 
+from bff_jax.errors import InputError
 from bff_jax.scenes.plans import FloorPlan
 
 Points = dict[str, tuple[float, float]]
@@ -301,7 +302,7 @@ def generate(family: str, seed: int | tuple[int, ...], name: str | None = None) 
     from bff_jax.scenes.validity import PlanError, check_plan
 
     if family not in FAMILIES:
-        raise ValueError(f"family: must be one of {', '.join(FAMILIES)}, got {family!r}")
+        raise InputError(f"family: must be one of {', '.join(FAMILIES)}, got {family!r}")
     rng = np.random.default_rng(seed)
     errors = []
     for tries in range(MAX_TRIES):

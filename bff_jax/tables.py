@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
+from bff_jax.errors import InputError
+
 
 def markdown_table(header: Sequence[str], rows: Sequence[Sequence[object]]) -> str:
     """A GitHub-style Markdown table, one line per row, ending in a newline.
@@ -13,7 +15,7 @@ def markdown_table(header: Sequence[str], rows: Sequence[Sequence[object]]) -> s
     width = len(header)
     bad = [i for i, r in enumerate(rows) if len(r) != width]
     if bad:
-        raise ValueError(f"markdown_table: row {bad[0]} has {len(rows[bad[0]])} cells, the header {width}")
+        raise InputError(f"markdown_table: row {bad[0]} has {len(rows[bad[0]])} cells, the header {width}")
     lines = ["| " + " | ".join(str(h) for h in header) + " |", "|" + "---|" * width]
     lines += ["| " + " | ".join(str(c) for c in r) + " |" for r in rows]
     return "\n".join(lines) + "\n"

@@ -1,0 +1,33 @@
+"""What the `bff` command prints beside its results: warnings as one line, orbax's noise held back on failure."""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import sys
+
+
+def one_line_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    """`warnings.showwarning` for the command line: `bff: warning: <message>`, no source line."""
+    print(f"bff: warning: {message}", file=sys.stderr)
+
+
+@contextlib.contextmanager
+def stderr_kept_on_failure():
+    """Hold what is written to stderr while reading a checkpoint; on success pass it on, on failure keep holding.
+
+    A damaged checkpoint makes orbax fail with reads still in flight, and
+    those print tracebacks (from other threads, also after the error) that
+    say nothing the command's one error line does not; `main` puts stderr
+    back after it printed that line.
+    """
+    real = sys.stderr
+    sys.stderr = held = io.StringIO()
+    yield  # an exception leaves here, with stderr still held
+    sys.stderr = real
+    real.write(held.getvalue())
+
+
+def terminate(signum, frame):
+    """SIGTERM as an exception, so that every open atomic write removes its temporary on the way out."""
+    raise SystemExit(128 + signum)

@@ -1,0 +1,130 @@
+"""`bff evaluate`: the average likelihood of tracks under a model or a CLiFF-map, and its Table I row."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from bff_jax.cli import options
+from bff_jax.defaults import MISSING_POLICIES, RADIUS_OF_SPACING
+from bff_jax.errors import ConfigError, InputError
+from bff_jax.tables import markdown_table
+
+
+def add_parser(sub) -> argparse.ArgumentParser:
+    p = sub.add_parser("evaluate", help="average likelihood of tracks under a model, and its Table I row")
+    p.add_argument(
+        "--model",
+        required=True,
+        help="a model file (.npz), or a CLiFF-map (.xml for mod_ros, .csv for CLiFF-LHMP) on the grid of --map",
+    )
+    options.add_tracks(p)
+    p.add_argument(
+        "--missing",
+        choices=MISSING_POLICIES,
+        default="uniform",
+        help="what an observation off the grid or in a cell without a model scores: uniform (default) 1/k, "
+        "skip: left out, zero: 0",
+    )
+    cliff = p.add_argument_group("a CLiFF-map --model")
+    cliff.add_argument("--map", help="ROS map YAML whose grid the CLiFF-map is put on, as bff prior makes it")
+    cliff.add_argument("--cell", type=options.positive, help="grid cell size in metres (default 1.0)")
+    cliff.add_argument("--origin", type=options.pair, help="grid origin 'x,y' in metres (default: the map's origin)")
+    cliff.add_argument(
+        "--radius",
+        type=options.positive,
+        help="a cell takes the CLiFF location nearest its centre within this many metres, else it has no model "
+        f"(default {RADIUS_OF_SPACING:g} x the spacing of the locations, at least half a cell's diagonal)",
+    )
+    return p
+
+
+def run(args):
+    import numpy as np
+
+    from bff_jax.floor_field import floor_field, transition_counts
+    from bff_jax.likelihood import likelihood_report, percent_of_range
+    from bff_jax.posterior import uniform_prior
+
+    name, probabilities, grid, cliff = _evaluated_model(args)
+    tracks = options.read_tracks(args)
+    k = probabilities.shape[-1]
+    xy = (tracks.x, tracks.y, tracks.motion_angle)
+    report = likelihood_report(probabilities, grid, *xy, missing=args.missing)
+    if report.n_outside == report.n_observations:
+        raise options.off_grid(args, tracks, grid)
+    upper = likelihood_report(
+        np.asarray(floor_field(transition_counts(grid, *xy, k))), grid, *xy, missing=args.missing
+    ).value
+    uniform = likelihood_report(np.asarray(uniform_prior(k, grid.shape)), grid, *xy, missing=args.missing).value
+    print(
+        f"average likelihood L = {report.value:.4f} over {report.n_observations} observations "
+        f"({report.n_outside} outside the grid, {report.n_no_model} in cells without a model; missing={args.missing})"
+    )
+    pct = percent_of_range(report.value, uniform, upper)
+    rows = [[name, f"{report.value:.4f}", f"{pct:.1f}", f"{uniform:.4f}", f"{upper:.4f}"]]
+    if cliff is not None:
+        rows.append(_nearest_row(args, name, cliff, xy, k, uniform, upper))
+    print(markdown_table(["model", "L", "%", "uniform", "upper bound"], rows), end="")
+    return report
+
+
+def _nearest_row(args, name: str, cliff, xy, k: int, uniform: float, upper: float) -> list[str]:
+    """The CLiFF-map scored with each observation at its own nearest location, as a table row."""
+    from bff_jax.cliff_maps import observation_likelihood
+    from bff_jax.likelihood import percent_of_range
+
+    cliff_map, radius = cliff
+    nearest = observation_likelihood(cliff_map, *xy, k, radius, args.missing)
+    print(
+        f"each observation at its nearest location instead (within {radius:g} m): L = {nearest.value:.4f} "
+        f"({nearest.n_no_model} without one)"
+    )
+    share = percent_of_range(nearest.value, uniform, upper)
+    return [f"{name} (nearest location per observation)", f"{nearest.value:.4f}", f"{share:.1f}", "", ""]
+
+
+def is_cliff(path: str) -> bool:
+    return Path(path).suffix.lower() in (".xml", ".csv")
+
+
+def _evaluated_model(args):
+    """(name, probabilities, grid, (CLiFF-map, radius) or None) of --model: a model file, or a CLiFF-map on
+    the grid of --map."""
+    from bff_jax.io.model_file import load_model
+
+    grid_options = [f"--{o}" for o in ("map", "origin", "cell", "radius") if getattr(args, o) is not None]
+    if not is_cliff(args.model):
+        if grid_options:
+            raise ConfigError(
+                f"{', '.join(grid_options)}: only for a CLiFF-map --model (.xml or .csv); "
+                f"{args.model} is a model file with its own grid"
+            )
+        model = load_model(args.model)
+        return Path(args.model).name, model.probabilities, model.grid, None
+    if args.map is None:
+        raise ConfigError(
+            f"--model {args.model}: a CLiFF-map needs --map (the ROS map YAML whose grid it is put on, "
+            "with --origin and --cell as in bff prior)"
+        )
+    return _cliff_model(args)
+
+
+def _cliff_model(args):
+    from bff_jax.cliff_maps import cliff_to_grid, default_radius, no_cell_modelled
+    from bff_jax.io.cliff import read_cliff
+    from bff_jax.io.maps import read_ros_map
+
+    cliff = read_cliff(args.model)
+    grid = options.map_grid(read_ros_map(args.map), args, 1.0 if args.cell is None else args.cell)
+    radius = args.radius if args.radius is not None else default_radius(cliff, grid.resolution)
+    probabilities = cliff_to_grid(cliff, grid, 8, radius)
+    modelled = int((probabilities.sum(-1) > 0).sum())
+    if not modelled:
+        raise InputError(f"--model {args.model}: {no_cell_modelled(cliff, grid, radius)}")
+    print(
+        f"{args.model}: CLiFF-map of {cliff.n_locations:,} locations ({cliff.n_components:,} components) on "
+        f"{grid.shape[0]} x {grid.shape[1]} cells of {grid.resolution:g} m; {modelled:,} cells have a location "
+        f"within {radius:g} m of their centre"
+    )
+    return Path(args.model).name, probabilities, grid, (cliff, radius)

@@ -1,0 +1,98 @@
+"""`bff export`: a model as CSV, or as a CLiFF-map (mod_ros XML, CLiFF-LHMP CSV) for the planners that read those."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from bff_jax.cli import options
+from bff_jax.defaults import DEFAULT_ANGLE_SIGMA, DEFAULT_SPEED, DEFAULT_SPEED_SIGMA
+from bff_jax.errors import ConfigError, InputError
+
+FORMATS = ("csv", "cliff-xml", "cliff-csv")
+
+
+def add_parser(sub) -> argparse.ArgumentParser:
+    p = sub.add_parser(
+        "export", help="a model as CSV (x, y, n, p0..p7 per cell) or as a CLiFF-map (mod_ros XML, CLiFF-LHMP CSV)"
+    )
+    p.add_argument("model", help="model file (.npz)")
+    p.add_argument("--out", required=True, help="file to write")
+    p.add_argument(
+        "--to",
+        choices=FORMATS,
+        default="csv",
+        help="csv (default): x, y, n, p0..p7 per cell; cliff-xml: the mod_ros XML; cliff-csv: the CLiFF-LHMP CSV "
+        "(a location per cell, a component per direction bin weighted by its probability)",
+    )
+    p.add_argument(
+        "--speed", type=options.speed, help=f"mean speed of every CLiFF component, m/s (default {DEFAULT_SPEED:g})"
+    )
+    p.add_argument(
+        "--angle-sigma",
+        type=options.positive_angle,
+        help=f"angular standard deviation of the CLiFF components, rad (default pi/16 = {DEFAULT_ANGLE_SIGMA:.4f}: "
+        "95 %% of a bin's mass stays in it)",
+    )
+    p.add_argument(
+        "--speed-sigma",
+        type=options.positive_speed,
+        help=f"speed standard deviation of the components, m/s (default {DEFAULT_SPEED_SIGMA:g})",
+    )
+    options.add_tracks(p, required=False, purpose="tracks whose mean speed per cell and direction the components take")
+    return p
+
+
+def run(args) -> list[Path]:
+    import numpy as np
+
+    from bff_jax.cliff_maps import bin_leak, cliff_from_probabilities
+    from bff_jax.io.cliff import write_cliff_csv, write_cliff_xml
+    from bff_jax.io.model_file import export_csv, load_model
+
+    model = load_model(args.model)
+    cliff_only = [
+        f"--{o.replace('_', '-')}"
+        for o in ("speed", "tracks", "angle_sigma", "speed_sigma")
+        if getattr(args, o) is not None
+    ]
+    if args.to == "csv":
+        if cliff_only:
+            raise ConfigError(f"{', '.join(cliff_only)}: only with --to cliff-xml or --to cliff-csv")
+        return [export_csv(model, args.out)]
+    wanted = ".xml" if args.to == "cliff-xml" else ".csv"
+    if Path(args.out).suffix.lower() != wanted:
+        raise ConfigError(f"--out {args.out}: --to {args.to} writes a {wanted} file (readers tell the formats by it)")
+    speed, how = _speeds(args, model)
+    angle_sigma = DEFAULT_ANGLE_SIGMA if args.angle_sigma is None else args.angle_sigma
+    speed_sigma = DEFAULT_SPEED_SIGMA if args.speed_sigma is None else args.speed_sigma
+    observations = np.asarray(model.dirichlet.n_observations()) if model.n_observations else None
+    cliff = cliff_from_probabilities(model.probabilities, model.grid, speed, angle_sigma, speed_sigma, observations)
+    if args.to == "cliff-xml":
+        written = write_cliff_xml(cliff, args.out, model.grid.resolution)
+    else:
+        written = write_cliff_csv(cliff, args.out)
+    print(
+        f"{args.model}: one component per direction bin in each of {int((model.probabilities.sum(-1) > 0).sum()):,} "
+        f"cells; angle sigma {angle_sigma:.4g} rad (variance {angle_sigma**2:.4g} rad^2: read back, a bin keeps "
+        f"{100 * (1 - bin_leak(angle_sigma, model.k)):.1f} % of its mass), speed {how}, speed sigma {speed_sigma:g} m/s"
+    )
+    return [written]
+
+
+def _speeds(args, model):
+    """(speed of the components: one number or per cell and direction, how it was chosen)."""
+    from bff_jax.cliff_maps import mean_speeds
+
+    if args.speed is not None and args.tracks is not None:
+        raise ConfigError("--speed and --tracks: give one (a speed for every component, or the tracks' mean speeds)")
+    if args.tracks is not None:
+        tracks = options.read_tracks(args)
+        try:
+            speed = mean_speeds(model.grid, tracks.x, tracks.y, tracks.motion_angle, tracks.velocity, model.k)
+        except InputError as err:
+            raise InputError(f"--tracks {args.tracks}: {err}") from None
+        return speed, f"mean speeds per cell and direction of {args.tracks}"
+    if args.speed is not None:
+        return args.speed, f"{args.speed:g} m/s"
+    return DEFAULT_SPEED, f"{DEFAULT_SPEED:g} m/s (model files hold no speeds; --speed or --tracks)"

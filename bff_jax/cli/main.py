@@ -1,0 +1,89 @@
+"""The `bff` entry point: the parser of every command, and errors turned into exit codes."""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import os
+import signal
+import sys
+import warnings
+
+from bff_jax.cli import cache, console, evaluate, export, outputs, plot, pretrained, prior, update
+from bff_jax.errors import BffError
+
+COMMANDS = (prior, update, evaluate, plot, pretrained, export)
+# Commands that compute with JAX, and so use the compilation cache.
+COMPILING = ("prior", "update", "evaluate", "export")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="bff", description="Bayesian Floor Field maps of dynamics: priors, updates, evaluation and exports."
+    )
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for command in COMMANDS:
+        p = command.add_parser(sub)
+        p.set_defaults(module=command.__name__)
+        if p.prog.split()[-1] in COMPILING:
+            cache.add_arguments(p)
+    return parser
+
+
+def main(argv=None, mute_after_failure: bool = False) -> int:
+    """Run one `bff` command; 0 on success, 2 (one line on stderr) on bad input, 130 on Ctrl-C.
+
+    Bad input is a `BffError` or an `OSError` (a file system error the checks
+    could not foresee); any other exception is a bug and keeps its traceback.
+    With `mute_after_failure` (the console script), stderr stays muted after
+    a failure's line, for the background noise of `console.stderr_kept_on_failure`;
+    otherwise it is put back as it was.
+    """
+    args = build_parser().parse_args(argv)
+    stderr = sys.stderr
+    code = 2
+    previous = signal.signal(signal.SIGTERM, console.terminate)  # so that half-written temporaries are removed
+    try:
+        with warnings.catch_warnings():
+            warnings.showwarning = console.one_line_warning  # catch_warnings restores it
+            if args.command in COMPILING:
+                cache.enable(cache.folder(args.compile_cache, args.no_compile_cache))
+            outputs.check(args)
+            with outputs.all_or_nothing([path for _, path in outputs.planned(args)]):
+                result = importlib.import_module(args.module).run(args)
+        code = 0
+    except BffError as err:
+        print(f"bff {args.command}: {err}", file=stderr)
+    except OSError as err:
+        print(f"bff {args.command}: {outputs.owner(args, err.filename)}: {err.strerror or err}", file=stderr)
+    except KeyboardInterrupt:
+        print(f"bff {args.command}: interrupted; nothing written", file=stderr)
+        code = 130
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+        failed = sys.exc_info()[0] is not None or code != 0
+        stderr.flush()
+        sys.stderr = open(os.devnull, "w") if failed and mute_after_failure else stderr  # noqa: SIM115
+    if code:
+        return code
+    if isinstance(result, list):
+        print("wrote " + ", ".join(str(p) for p in result))
+    return 0
+
+
+def run() -> None:
+    """The console script `bff`.
+
+    After a failure or Ctrl-C the process ends at once (its temporaries are
+    already removed): finalising the interpreter while XLA still compiles
+    on other threads would abort with C++ runtime messages (exit 134).
+    """
+    code = main(sys.argv[1:], mute_after_failure=True)
+    if code:
+        sys.stdout.flush()
+        os._exit(code)
+    sys.exit(code)
+
+
+if __name__ == "__main__":
+    run()

@@ -1,0 +1,169 @@
+"""Argument types and the option groups several commands share (tracks, the grid of a map)."""
+
+from __future__ import annotations
+
+import argparse
+import math
+
+from bff_jax.defaults import ANGLE_UNITS, DEFAULT_MIN_SPEED, LENGTH_UNITS, MAX_ALPHA, TRACK_FORMATS
+from bff_jax.errors import InputError
+
+
+def pair(text: str) -> tuple[float, float]:
+    try:
+        x, y = (float(v) for v in text.split(","))
+    except ValueError:
+        x = y = float("nan")
+    if not (math.isfinite(x) and math.isfinite(y)):
+        raise argparse.ArgumentTypeError(f"expected two finite numbers 'x,y' in metres, got {text!r}")
+    return x, y
+
+
+def number(ok, requirement: str):
+    """An argparse type: a finite float for which `ok` holds, else an error saying `requirement`."""
+
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            value = math.nan
+        if not (math.isfinite(value) and ok(value)):
+            raise argparse.ArgumentTypeError(f"{requirement}, got {text!r}")
+        return value
+
+    return parse
+
+
+unit_interval = number(lambda v: 0 <= v <= 1, "expected a number from 0 to 1")
+
+
+non_negative = number(lambda v: 0 <= v <= MAX_ALPHA, f"must be a number from 0 to {MAX_ALPHA:g}")
+
+
+speed = number(lambda v: v >= 0, "must be a number of m/s >= 0")
+
+
+positive = number(lambda v: v > 0, "must be a positive number of metres")
+
+
+positive_angle = number(lambda v: 0 < v <= 2 * math.pi, "must be a positive angle of radians, at most 2 pi")
+
+
+positive_speed = number(lambda v: v > 0, "must be a positive number of m/s")
+
+
+def box(text: str) -> tuple[float, float, float, float]:
+    try:
+        values = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        values = ()
+    if (
+        len(values) != 4
+        or not all(math.isfinite(v) for v in values)
+        or not (values[0] < values[2] and values[1] < values[3])
+    ):
+        raise argparse.ArgumentTypeError(
+            f"expected four finite numbers 'x_min,y_min,x_max,y_max' in metres, got {text!r}"
+        )
+    return values
+
+
+_FOUND = {
+    "curated": "a header: curated CSV",
+    "headerless": "no header, 6 columns: time,person_id,x,y,velocity,motion_angle",
+    "atc-raw": "no header, 8 columns: ATC raw (mm unless --length-unit)",
+}
+
+
+def add_tracks(p: argparse.ArgumentParser, required: bool = True, purpose: str = "track CSV") -> None:
+    """--tracks and the options of how to read it."""
+    p.add_argument(
+        "--tracks",
+        required=required,
+        help=f"{purpose}: with header time,person_id,x,y,velocity,motion_angle, headerless with those 6 columns, "
+        "or ATC raw",
+    )
+    p.add_argument(
+        "--format",
+        choices=("auto", *TRACK_FORMATS),
+        default="auto",
+        help="auto (default): a first line with a non-number is a header; else 6 columns headerless, 8 ATC raw",
+    )
+    p.add_argument("--length-unit", choices=sorted(LENGTH_UNITS), help="unit of x, y (default m; mm for atc-raw)")
+    p.add_argument("--angle-unit", choices=ANGLE_UNITS, default="rad", help="unit of motion_angle (default rad)")
+    p.add_argument(
+        "--min-speed",
+        type=speed,
+        default=DEFAULT_MIN_SPEED,
+        help=f"rows slower than this (m/s) are people standing: left out, counted (default {DEFAULT_MIN_SPEED:g}; "
+        "0 keeps them)",
+    )
+
+
+def read_tracks(args):
+    """The --tracks file in its --format (auto: told by its first line), standing people left out and counted."""
+    from bff_jax.io.tracks import detect_format, read_atc_raw_csv, read_curated_csv, read_headerless_csv
+
+    readers = {"curated": read_curated_csv, "headerless": read_headerless_csv, "atc-raw": read_atc_raw_csv}
+    track_format = args.format
+    if track_format == "auto":
+        track_format = detect_format(args.tracks)
+        print(f"{args.tracks}: {_FOUND[track_format]} (--format auto)")
+    unit = args.length_unit or ("mm" if track_format == "atc-raw" else "m")
+    tracks = readers[track_format](args.tracks, unit, args.angle_unit, args.min_speed)
+    if tracks.n_slow:
+        print(
+            f"{args.tracks}: {tracks.n_slow:,} rows slower than --min-speed {args.min_speed:g} m/s left out (standing)"
+        )
+    return tracks
+
+
+def map_grid(occupancy, args, cell: float):
+    """The grid of `cell`-metre cells from --origin (default: the map's) over the map, as `bff prior` makes it."""
+    from bff_jax.grid import Grid
+
+    _, x1, _, y1 = occupancy.grid.extent
+    origin = args.origin or occupancy.origin
+    try:
+        return Grid.covering(origin[0], origin[1], x1, y1, cell)
+    except InputError as err:
+        raise InputError(
+            f"--map {args.map} (up to x {x1:g}, y {y1:g} m) from origin {origin[0]:g},{origin[1]:g} "
+            f"with --cell {cell:g}: {err}"
+        ) from None
+
+
+def off_grid(args, tracks, grid) -> InputError:
+    """The error for tracks that all miss the grid, with both extents and a hint at the likely cause."""
+    x0, x1, y0, y1 = grid.extent
+    where = (
+        f"x {tracks.x.min():.6g} to {tracks.x.max():.6g}, y {tracks.y.min():.6g} to {tracks.y.max():.6g} m"
+        if len(tracks)
+        else "no rows"
+    )
+    return InputError(
+        f"{args.tracks}: none of its {len(tracks)} observations lies on the model's grid "
+        f"(tracks: {where}; grid: x {x0:g} to {x1:g}, y {y0:g} to {y1:g} m); "
+        "another --length-unit (mm, cm), or tracks of another place?"
+    )
+
+
+def alpha_text(alpha) -> str:
+    """A concentration for messages: one number, or the range of a per-cell one."""
+    import numpy as np
+
+    a = np.asarray(alpha)
+    return f"{float(a):.4g}" if a.ndim == 0 else f"per cell {float(a.min()):.4g} to {float(a.max()):.4g}"
+
+
+def model_pngs(probabilities, grid, occupancy, out, title: str) -> list:
+    """OUT.png (arrows over the map) and OUT_directions.png (one panel per direction) of a model."""
+    from bff_jax import plots
+
+    arrows = plots.save_figure(
+        plots.map_of_dynamics_figure({title: probabilities}, grid, occupancy), out.with_suffix(".png")
+    )
+    dirs = plots.save_figure(
+        plots.directions_figure(probabilities, grid, title), out.with_name(out.stem + "_directions.png")
+    )
+    return [arrows, dirs]

@@ -1,0 +1,43 @@
+"""`bff plot`: a model's arrows over its map."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from bff_jax.cli import options
+from bff_jax.errors import InputError
+
+
+def add_parser(sub) -> argparse.ArgumentParser:
+    p = sub.add_parser("plot", help="arrows of a model over its map")
+    p.add_argument("model", help="model file (.npz)")
+    p.add_argument("--map", help="ROS map YAML drawn under the arrows")
+    p.add_argument("--out", required=True, help="PNG to write")
+    p.add_argument(
+        "--box",
+        type=options.box,
+        help="x_min,y_min,x_max,y_max in metres (default: the whole grid; --box=-5,-5,5,5 when x_min is negative)",
+    )
+    return p
+
+
+def run(args) -> list[Path]:
+    from bff_jax import plots
+    from bff_jax.io.maps import read_ros_map
+    from bff_jax.io.model_file import load_model
+
+    model = load_model(args.model)
+    if args.box is not None:
+        x0, x1, y0, y1 = model.grid.extent
+        bx0, by0, bx1, by1 = args.box
+        if bx1 <= x0 or bx0 >= x1 or by1 <= y0 or by0 >= y1:
+            raise InputError(
+                f"--box {bx0:g},{by0:g},{bx1:g},{by1:g}: lies outside the model's grid "
+                f"(x {x0:g} to {x1:g}, y {y0:g} to {y1:g} m)"
+            )
+    occupancy = read_ros_map(args.map) if args.map else None
+    fig = plots.map_of_dynamics_figure(
+        {f"{Path(args.model).name} ({model.kind})": model.probabilities}, model.grid, occupancy, box=args.box
+    )
+    return [plots.save_figure(fig, args.out)]

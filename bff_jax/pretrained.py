@@ -1,0 +1,155 @@
+"""The prior networks shipped with the package: a manifest, lookup, and the choice of set and resolution.
+
+    bff_jax/pretrained/manifest.json          the manifest (schema `bff_jax.pretrained/1`)
+    bff_jax/pretrained/<set>/settings.json    the settings of the run that trained the set
+    bff_jax/pretrained/<set>/priors/<m/px>/   one checkpoint folder per input resolution
+                                              (`bff_jax.prior.checkpoints`), with its history.json
+
+The manifest names each set's training data with its citation and terms,
+its resolutions, the best validation loss of each network, and its scores
+on real scenes no network of the set saw; `default` names the set and
+resolution `bff prior` uses and the score that chose them
+(`choose_default`). Nothing here imports JAX.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib.resources
+import json
+from collections.abc import Mapping
+from pathlib import Path
+
+from bff_jax.errors import ConfigError, FormatError
+
+PREFIX = "pretrained:"
+SCHEMA = "bff_jax.pretrained/1"
+MANIFEST = "manifest.json"
+# The score that picks the default: mean % of the uniform-to-upper-bound range at n = 0 over these scenes.
+SCORE = "mean_percent"
+SCORED_SCENES = ("thor3", "eth", "hotel")
+
+
+@dataclasses.dataclass(frozen=True)
+class PriorSet:
+    """One shipped set of prior networks, as the manifest describes it.
+
+    Attributes:
+      name: the set's name (`pretrained:<name>`).
+      folder: where its files lie.
+      description: one line on what it is.
+      training_data: what it was trained on: kind, dataset, hours, citation and terms where real.
+      resolutions: network input resolutions in m/px, one network each.
+      scales: the window scales each network reads, as multiples of its resolution ((1,) for one scale).
+      preset: the experiment preset the networks were trained with.
+      validation: m/px -> best validation loss of that network, its epoch and the epochs trained.
+      scores: % at n = 0 on real scenes no network of the set saw: {"percent": {scene: {m/px: %}},
+        "mean_percent": {m/px: %}}; empty when never scored.
+    """
+
+    name: str
+    folder: Path
+    description: str
+    training_data: dict
+    resolutions: tuple[float, ...]
+    scales: tuple[int, ...]
+    preset: str
+    validation: dict[float, dict]
+    scores: dict
+
+    def checkpoint(self, resolution: float) -> Path:
+        """The checkpoint folder of the network at `resolution` m/px; ConfigError naming the set's resolutions."""
+        for r in self.resolutions:
+            if abs(r - resolution) < 1e-9:
+                return self.folder / "priors" / f"{r:g}"
+        have = ", ".join(f"{r:g}" for r in self.resolutions)
+        raise ConfigError(f"{PREFIX}{self.name}: no network at {resolution:g} m/px; it has {have} m/px")
+
+    def mean_percent(self) -> dict[float, float]:
+        """m/px -> the default-choosing score (mean % at n = 0 over `SCORED_SCENES`); empty when unscored."""
+        return {float(r): float(v) for r, v in self.scores.get(SCORE, {}).items()}
+
+    def best_resolution(self) -> tuple[float, float | None]:
+        """(m/px, its score): the best-scoring resolution, or the largest and None for an unscored set."""
+        means = self.mean_percent()
+        if not means:
+            return max(self.resolutions), None
+        best = max(means, key=lambda r: means[r])
+        return best, means[best]
+
+
+def root() -> Path:
+    """The folder of the shipped sets inside the installed package."""
+    return Path(str(importlib.resources.files("bff_jax") / "pretrained"))
+
+
+def read_manifest(path: str | Path | None = None) -> dict:
+    """The manifest (default: the installed one); FormatError naming the file when it is unreadable."""
+    path = Path(path) if path is not None else root() / MANIFEST
+    try:
+        record = json.loads(path.read_text(encoding="utf-8"))
+    except OSError as err:
+        raise FormatError(f"{path}: cannot read the manifest of the shipped priors: {err.strerror}") from None
+    except ValueError as err:
+        raise FormatError(f"{path}: not valid JSON: {err}") from None
+    if not isinstance(record, dict) or record.get("schema") != SCHEMA or not isinstance(record.get("sets"), dict):
+        raise FormatError(f"{path}: not a manifest of schema {SCHEMA}")
+    return record
+
+
+def names() -> list[str]:
+    """The shipped sets, in the manifest's order."""
+    return list(read_manifest()["sets"])
+
+
+def load(name: str) -> PriorSet:
+    """A shipped set by name (with or without the `pretrained:` prefix); ConfigError naming the known sets."""
+    name = name.removeprefix(PREFIX)
+    sets = read_manifest()["sets"]
+    if name not in sets:
+        raise ConfigError(f"{PREFIX}{name}: no such prior set; shipped: {', '.join(sets)}")
+    return _prior_set(name, sets[name])
+
+
+def _prior_set(name: str, entry: Mapping) -> PriorSet:
+    try:
+        return PriorSet(
+            name=name,
+            folder=root() / entry["folder"],
+            description=entry["description"],
+            training_data=dict(entry["training_data"]),
+            resolutions=tuple(float(r) for r in entry["resolutions"]),
+            scales=tuple(int(m) for m in entry["scales"]),
+            preset=str(entry["preset"]),
+            validation={float(r): dict(v) for r, v in entry["validation"].items()},
+            scores=dict(entry.get("scores", {})),
+        )
+    except (KeyError, TypeError, ValueError) as err:
+        raise FormatError(f"{root() / MANIFEST}: set {name!r}: missing or bad field ({err})") from None
+
+
+def default() -> tuple[PriorSet, float, str]:
+    """(set, m/px, why) that `bff prior` and the experiments use when none is named."""
+    chosen = read_manifest()["default"]
+    return load(chosen["set"]), float(chosen["resolution"]), chosen["why"]
+
+
+def choose_default(sets: Mapping[str, Mapping]) -> dict:
+    """The manifest's `default` entry for these set entries: the set and resolution with the highest
+    `SCORE`; the first set at its largest resolution when none is scored."""
+    best = None
+    for name, entry in sets.items():
+        for r, value in entry.get("scores", {}).get(SCORE, {}).items():
+            if best is None or value > best[2]:
+                best = (name, float(r), float(value))
+    if best is None:
+        name = next(iter(sets))
+        return {"set": name, "resolution": max(map(float, sets[name]["resolutions"])), "why": "no set is scored"}
+    scenes = ", ".join(SCORED_SCENES)
+    return {
+        "set": best[0],
+        "resolution": best[1],
+        "score": SCORE,
+        "value": best[2],
+        "why": f"highest mean % at n = 0 over {scenes}: {best[2]:.1f} %",
+    }
