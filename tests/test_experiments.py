@@ -6,15 +6,16 @@ import shutil
 import jax
 import pytest
 
-from bff_jax import testing
-from bff_jax.app import rundir
-from bff_jax.app import settings as app_settings
+from bff_jax import pretrained, testing
 from bff_jax.prior import inference, nets
-from experiments import alpha_study, train_atc, transfer_kth
+from experiments.alpha_study import main as alpha_study
+from experiments.common import settings
+from experiments.train_atc import main as train_atc
+from experiments.transfer_kth import main as transfer_kth
 
 pytestmark = pytest.mark.slow
 
-COMMON = ["--preset", "quick", "--max-n", "100000", "--chunk", "1000", "--no-progress"]
+COMMON = ["--preset", "test", "--no-progress"]
 
 
 @pytest.fixture(scope="module")
@@ -25,7 +26,7 @@ def tiny(tmp_path_factory):
 @pytest.fixture(scope="module")
 def atc_run(tiny, tmp_path_factory):
     out = tmp_path_factory.mktemp("atc")
-    record = train_atc.main(["--data-dir", str(tiny), "--out", str(out), *COMMON])
+    record = train_atc.main(["--set", f"data_dir={tiny}", "--workdir", str(out), *COMMON])
     return out, record
 
 
@@ -33,19 +34,8 @@ def atc_run(tiny, tmp_path_factory):
 def kth_run(tiny, atc_run, tmp_path_factory):
     out = tmp_path_factory.mktemp("kth")
     record = transfer_kth.main(
-        [
-            "--data-dir",
-            str(tiny),
-            "--out",
-            str(out),
-            "--priors",
-            str(atc_run[0]),
-            "--max-n",
-            "100000",
-            "--chunk",
-            "1000",
-            "--no-progress",
-        ]
+        ["--preset", "test", "--set", f"data_dir={tiny}", "--workdir", str(out), "--set", f"priors={atc_run[0]}"]
+        + ["--no-progress"]
     )
     return out, record
 
@@ -95,19 +85,8 @@ def test_transfer_kth_outputs(kth_run):
 
 def test_fitted_alpha_end_to_end(tiny, atc_run, tmp_path):
     record = transfer_kth.main(
-        [
-            "--data-dir",
-            str(tiny),
-            "--out",
-            str(tmp_path),
-            "--priors",
-            str(atc_run[0]),
-            "--alpha",
-            "fit",
-            "--chunk",
-            "1000",
-            "--no-progress",
-        ]
+        ["--preset", "test", "--set", f"data_dir={tiny}", "--out", str(tmp_path), "--set", f"priors={atc_run[0]}"]
+        + ["--set", "alpha=fit", "--no-progress"]
     )
     assert record["alpha"] == "fit" and record["settings"]["alpha"] == "fit"
     alphas = record["alphas"]["BFF(1 m)"]
@@ -117,19 +96,8 @@ def test_fitted_alpha_end_to_end(tiny, atc_run, tmp_path):
 
 def test_fit_on_training_day(tiny, tmp_path):
     record = train_atc.main(
-        [
-            "--data-dir",
-            str(tiny),
-            "--out",
-            str(tmp_path),
-            *COMMON,
-            "--fit-on",
-            "train",
-            "--resolutions",
-            "1.0",
-            "--epochs",
-            "1",
-        ]
+        ["--set", f"data_dir={tiny}", "--workdir", str(tmp_path), *COMMON, "--set", "fit_on=train"]
+        + ["--set", "resolutions=1.0"]
     )
     assert record["settings"]["fit_on"] == "train" and "ATC-W" in record["label"]
     assert record["L"]["BFF(uniform)"][0] == 0.125
@@ -137,28 +105,13 @@ def test_fit_on_training_day(tiny, tmp_path):
 
 def test_missing_data_names_file_and_layout(tmp_path, capsys):
     with pytest.raises(SystemExit) as err:
-        train_atc.main(["--data-dir", str(tmp_path), "--out", str(tmp_path / "o"), *COMMON])
+        train_atc.main(["--set", f"data_dir={tmp_path}", "--workdir", str(tmp_path / "o"), *COMMON])
     assert err.value.code == 2
     message = capsys.readouterr().err
     assert "localization_grid.yaml" in message and "expected layout" in message
 
 
 def test_priors_of_another_network_are_refused(tiny, atc_run, tmp_path, capsys):
-    with pytest.raises(SystemExit) as err:
-        transfer_kth.main(
-            [
-                "--data-dir",
-                str(tiny),
-                "--out",
-                str(tmp_path / "a"),
-                "--priors",
-                str(atc_run[0]),
-                "--preset",
-                "cpu",
-                "--no-progress",
-            ]
-        )
-    assert err.value.code == 2 and "another network configuration" in capsys.readouterr().err
     forged = tmp_path / "forged"
     shutil.copytree(atc_run[0] / "priors", forged / "priors")
     settings = json.loads((atc_run[0] / "settings.json").read_text())
@@ -166,44 +119,34 @@ def test_priors_of_another_network_are_refused(tiny, atc_run, tmp_path, capsys):
     (forged / "settings.json").write_text(json.dumps(settings))
     with pytest.raises(SystemExit) as err:
         transfer_kth.main(
-            ["--data-dir", str(tiny), "--out", str(tmp_path / "b"), "--priors", str(forged), "--no-progress"]
+            ["--set", f"data_dir={tiny}", "--workdir", str(tmp_path / "b"), "--set", f"priors={forged}"]
+            + ["--no-progress"]
         )
     assert err.value.code == 2 and "different network configuration" in capsys.readouterr().err
     with pytest.raises(SystemExit):
-        transfer_kth.main(["--priors", str(tmp_path / "nothing"), "--no-progress"])
+        transfer_kth.main(["--set", f"priors={tmp_path / 'nothing'}", "--no-progress"])
     assert "nothing: no such folder (expected a run folder or pretrained:NAME)" in capsys.readouterr().err
     (tmp_path / "empty").mkdir()
     with pytest.raises(SystemExit):
-        transfer_kth.main(["--priors", str(tmp_path / "empty"), "--no-progress"])
+        transfer_kth.main(["--set", f"priors={tmp_path / 'empty'}", "--no-progress"])
     assert "holds no trained priors" in capsys.readouterr().err
 
 
 def test_shipped_pretrained_priors_load():
-    shipped = rundir.pretrained()
-    assert shipped.has_trained_priors()
-    settings = shipped.settings()
-    assert settings["preset"] == "cpu" and settings["data_source"]["kind"] == "simulated scenes"
-    assert nets.NetConfig.from_dict(settings["net"]) == app_settings.preset("cpu").net
-    for folder in shipped.prior_dirs().values():
-        net, variables, meta = inference.load_variables(folder)
-        assert net == app_settings.preset("cpu").net and meta["epoch"] >= 1
-        assert sum(v.size for v in jax.tree_util.tree_leaves(variables["params"])) == nets.parameter_count(net)
+    for name in pretrained.names():
+        shipped = pretrained.load(name)
+        assert shipped.preset == "cpu"
+        for resolution in shipped.resolutions:
+            net, variables, meta = inference.load_variables(shipped.checkpoint(resolution))
+            assert net == settings.preset("cpu").net and meta["epoch"] == shipped.validation[resolution]["epoch"]
+            leaves = jax.tree_util.tree_leaves(variables["params"])
+            assert sum(v.size for v in leaves) == nets.parameter_count(net)
 
 
 def test_alpha_study_on_tiny_scene(tiny, atc_run, tmp_path):
     records = alpha_study.main(
-        [
-            "--priors",
-            str(atc_run[0]),
-            "--data-dir",
-            str(tiny),
-            "--ewap-dir",
-            "",
-            "--max-n",
-            "4000",
-            "--out",
-            str(tmp_path),
-        ]
+        ["--preset", "test", "--set", f"priors={atc_run[0]}", "--set", f"data_dir={tiny}", "--set", "ewap_dir=none"]
+        + ["--set", "max_n=4000", "--workdir", str(tmp_path)]
     )
     assert [r["environment"] for r in records] == ["ATC-S", "KTH"]
     for r in records:

@@ -1,4 +1,5 @@
-"""real_atc, transfer_thor and score_priors end to end on the shared real data, quick preset, a slice of hours."""
+"""real_atc, transfer_thor, score_priors, ship_priors, hourly_atc and cliff_checks end to end on the shared real
+data, test preset, a slice of hours."""
 
 import json
 from pathlib import Path
@@ -7,9 +8,16 @@ import numpy as np
 import pytest
 from helpers import ON_CI
 
-from bff_jax.app import real_atc as real_atc_app
-from bff_jax.app import rundir
-from experiments import hourly_atc, real_atc, score_priors, transfer_thor
+from bff_jax import pretrained
+from experiments.cliff_checks import main as cliff_checks
+from experiments.common.rundir import RunDir
+from experiments.hourly_atc import main as hourly_atc
+from experiments.real_atc import main as real_atc
+from experiments.real_atc import run as real_atc_run
+from experiments.score_priors import main as score_priors
+from experiments.ship_priors import main as ship_priors
+from experiments.ship_priors import run as ship_priors_run
+from experiments.transfer_thor import main as transfer_thor
 
 SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 pytestmark = [
@@ -19,15 +27,15 @@ pytestmark = [
     ),
 ]
 XML = "shopping_center_20121024_1s.xml"
-QUICK = ["--preset", "quick", "--resolutions", "1", "--no-progress"]
+QUICK = ["--preset", "test", "--set", "resolutions=1", "--no-progress"]
+ATC = ["--set", f"data_dir={SHARED / 'atc-20121024'}", "--set", "train_hours=9", "--set", "test_hours=20"]
 
 
 @pytest.fixture(scope="module")
 def atc_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("real_atc")
-    argv = ["--data-dir", str(SHARED / "atc-20121024"), "--out", str(out), "--train-hours", "9", "--test-hours", "20"]
-    cliff = ["--cliff", str(SHARED / "cliff" / "atc-20121024-cliff.csv"), str(SHARED / "cliff" / XML)]
-    records = real_atc.main([*argv, "--max-n", "6000", "--chunk", "2000", *cliff, *QUICK])
+    cliff = ["--set", f"cliff={SHARED / 'cliff' / 'atc-20121024-cliff.csv'},{SHARED / 'cliff' / XML}"]
+    records = real_atc.main([*ATC, "--out", str(out), "--set", "max_n=6000", "--set", "chunk=2000", *cliff, *QUICK])
     return out, records
 
 
@@ -57,7 +65,7 @@ def test_real_atc_writes_curves_with_people_orders_and_both_alphas(atc_run):
         assert (out / name).stat().st_size > 0, name
     table = (out / "table1.md").read_text()
     assert "| oracle |" in table and "| 1 m sim-mall |" in table and "paper's ATC-S" in table
-    assert f"| {real_atc_app.cliff_label(XML)} |" in table and table.strip().splitlines()[-1].startswith(
+    assert f"| {real_atc_run.cliff_label(XML)} |" in table and table.strip().splitlines()[-1].startswith(
         "| upper bound"
     )
 
@@ -85,47 +93,49 @@ def test_the_oracle_prior_beats_uniform_on_other_hours(atc_run):
 
 def test_resuming_with_other_training_cells_is_refused(atc_run, capsys):
     out = atc_run[0]
-    argv = ["--data-dir", str(SHARED / "atc-20121024"), "--out", str(out), "--train-hours", "9", "--test-hours", "20"]
     with pytest.raises(SystemExit) as exit_info:
-        real_atc.main([*argv, "--min-cell-count", "3", *QUICK])
+        real_atc.main([*ATC, "--out", str(out), "--set", "min_cell_count=3", *QUICK])
     err = capsys.readouterr().err
     assert exit_info.value.code == 2 and "trained on other cells (min_cell_count 10 vs 3" in err
 
 
 def test_real_atc_refuses_overlapping_hours_and_bad_hours(tmp_path, capsys):
-    argv = ["--data-dir", str(SHARED / "atc-20121024"), "--out", str(tmp_path), *QUICK]
+    argv = ["--set", f"data_dir={SHARED / 'atc-20121024'}", "--out", str(tmp_path), *QUICK]
     with pytest.raises(SystemExit) as exit_info:
-        real_atc.main([*argv, "--train-hours", "9-15", "--test-hours", "15-20"])
+        real_atc.main([*argv, "--set", "train_hours=9-15", "--set", "test_hours=15-20"])
     assert exit_info.value.code == 2 and "overlap in hours 15" in capsys.readouterr().err
     with pytest.raises(SystemExit):
-        real_atc.main([*argv, "--train-hours", "25"])
-    assert "--train-hours" in capsys.readouterr().err
+        real_atc.main([*argv, "--set", "train_hours=25"])
+    assert "train_hours: " in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        real_atc.main(QUICK)
+    assert "data_dir is required" in capsys.readouterr().err
 
 
 def test_transfer_thor_and_score_priors_on_the_real_room(atc_run, tmp_path):
     out = tmp_path / "thor"
-    cliff = ["--cliff", str(SHARED / "cliff" / "thor3_cliff.csv")]
+    cliff = ["--set", f"cliff={SHARED / 'cliff' / 'thor3_cliff.csv'}"]
     record = transfer_thor.main(
-        ["--data-dir", str(SHARED / "thor"), "--priors", str(atc_run[0]), "--out", str(out), "--no-progress", *cliff]
+        ["--preset", "test", "--set", f"data_dir={SHARED / 'thor'}", "--set", f"priors={atc_run[0]}", "--out", str(out)]
+        + ["--no-progress", "--set", "max_n=140000", *cliff]
     )
     assert record["fixed_models"]["thor3_cliff.csv"]["source"]["components"] == 474
     assert "| CLiFF-map thor3_cliff.csv (given; built from THÖR3 runs" in (out / "table1.md").read_text()
     assert record["environment"] == "thor3" and record["paper_counterpart"] == "KTH"
     assert record["n"][:3] == [0, 100, 200] and record["n"][-1] == record["n_fit"] == record["n_eval"]
     assert record["data_source"]["observations"] + record["data_source"]["dropped_slow"] == 2721
-    shipped = {
-        f"BFF({r:g} m {name})" for name in rundir.installed_sets() for r in rundir.pretrained(name).resolutions()
-    }
+    shipped = {f"BFF({r:g} m {name})" for name in pretrained.names() for r in pretrained.load(name).resolutions}
     assert set(record["L"]) == {"FF", "BFF(uniform)", "BFF(1 m)"} | shipped
     for name in ("priors_thor3.png", "scene_thor3.png", "fig3.png", "fig4_thor3.png", "prior_thor3_1.npz"):
         assert (out / name).stat().st_size > 0, name
 
-    score_priors.main(["--priors", str(atc_run[0]), "--data-root", str(SHARED), "--no-progress"])
-    scores = json.loads((atc_run[0] / rundir.TRANSFER_SCORES).read_text())
+    scored = tmp_path / "scores"
+    score_priors.main(["--set", f"priors={atc_run[0]}", "--set", f"data_root={SHARED}", "--out", str(scored)])
+    scores = json.loads((scored / "transfer_scores.json").read_text())
     assert scores["percent"]["thor3"]["1"] == pytest.approx(_percent(record, "BFF(1 m)"), abs=1e-9)
-    assert set(scores["percent"]) == set(rundir.UNSEEN_REAL_SCENES)
-    mean = np.mean([scores["percent"][s]["1"] for s in rundir.UNSEEN_REAL_SCENES])
-    assert rundir.mean_transfer_percent(scores) == {1.0: pytest.approx(mean)}
+    assert set(scores["percent"]) == set(pretrained.SCORED_SCENES)
+    mean = np.mean([scores["percent"][s]["1"] for s in pretrained.SCORED_SCENES])
+    assert scores["mean_percent"] == {"1": pytest.approx(mean)}
 
 
 def _percent(record, name):
@@ -133,25 +143,56 @@ def _percent(record, name):
     return 100 * (L - uniform) / (upper - uniform)
 
 
-def test_ship_a_real_run_with_its_notice_and_best_checkpoints_only(atc_run, tmp_path):
-    from bff_jax.app import ship_priors
-
+def test_ship_a_real_run_with_its_notice_manifest_and_best_checkpoints_only(atc_run, tmp_path):
     out, _ = atc_run
-    target = ship_priors.run(rundir.RunDir(out), rundir.RunDir(tmp_path / "shipped"))
-    shipped = rundir.RunDir(target)
+    root = tmp_path / "sets"
+    scores = {"mean_percent": {"1": 12.5}, "percent": {"thor3": {"1": 12.5}}}
+    (tmp_path / "scores.json").write_text(json.dumps(scores))
+    argv = ["--set", f"run={out}", "--set", "name=mine", "--set", f"root={root}", "--workdir", str(tmp_path / "w")]
+    with pytest.raises(SystemExit):
+        ship_priors.main(argv)  # a new set needs a description
+    manifest = ship_priors.main([*argv, "--set", "description=a test set", "--set", f"scores={tmp_path}/scores.json"])
+    target = root / "mine"
+    shipped = RunDir(target)
     assert shipped.has_trained_priors() and shipped.resolutions() == (1.0,)
     assert len(list((target / "priors/1/checkpoints").iterdir())) == 1  # the best epoch only
-    for name in ("settings.json", "table1.md", "fig3.png", "curves_atc_real.json", "curves_atc_real.md"):
-        assert (target / name).is_file(), name
-    notice = (target / ship_priors.NOTICE).read_text()
+    assert sorted(p.name for p in target.iterdir()) == ["NOTICE.md", "priors", "settings.json"]  # no results
+    notice = (target / ship_priors_run.NOTICE).read_text()
     assert "Brščić" in notice and "research purposes only" in notice and "hours 9 " in notice
-    assert not list(target.rglob("*.csv")) or all(p.name == "history.csv" for p in target.rglob("*.csv"))
+    entry = manifest["sets"]["mine"]
+    assert entry["training_data"]["kind"] == "real" and "research purposes only" in entry["training_data"]["terms"]
+    assert entry["scores"]["mean_percent"] == {"1": 12.5} and entry["validation"]["1"]["epochs"] == 1
+    assert manifest["default"] == {
+        "set": "mine",
+        "resolution": 1.0,
+        "score": "mean_percent",
+        "value": 12.5,
+        "why": "highest mean % at n = 0 over thor3, eth, hotel: 12.5 %",
+    }
+    assert json.loads((root / "manifest.json").read_text()) == manifest
+
+
+def test_cliff_checks_on_the_shared_cliff_maps(atc_run, tmp_path):
+    out, _ = atc_run
+    record = cliff_checks.main(
+        ["--set", f"data={SHARED}", "--set", f"atc_prior={out / 'prior_atc_1.npz'}", "--workdir", str(tmp_path)]
+        + ["--set", f"thor_prior={out / 'prior_atc_1.npz'}"]
+    )
+    assert record["reference_point_all_rows"]["per_observation_radius_0.75"] == pytest.approx(0.2275, abs=1e-4)
+    assert record["west_part"]["cells"] > 0 and set(record["west_part"]) == {
+        "cells",
+        "xml",
+        "csv",
+        "atc-real 1 m prior",
+    }
+    assert record["round_trip_thor3"]["max_probability_change"] < 0.05
+    assert json.loads((tmp_path / "checks.json").read_text()) == record
 
 
 def test_hourly_atc_all_day_hourly_ff_and_hourly_bff(tmp_path):
     out = tmp_path / "hourly"
-    argv = ["--data-dir", str(SHARED / "atc-20121024"), "--all-day-hours", "9", "--hours", "19-20"]
-    records = hourly_atc.main([*argv, "--out", str(out), "--no-progress"])
+    argv = ["--set", f"data_dir={SHARED / 'atc-20121024'}", "--set", "all_day_hours=9", "--set", "hours=19-20"]
+    records = hourly_atc.main(["--preset", "test", *argv, "--out", str(out), "--no-progress"])
     assert set(records) == {19, 20}
     for r in records.values():
         L = {name: np.asarray(v) for name, v in r["L"].items()}
@@ -174,4 +215,4 @@ def test_hourly_atc_all_day_hourly_ff_and_hourly_bff(tmp_path):
     for name in ("hourly_atc.md", "hourly_atc.png"):
         assert (out / name).stat().st_size > 0
     with pytest.raises(SystemExit):
-        hourly_atc.main([*argv[:2], "--all-day-hours", "9-15", "--hours", "15", "--out", str(out)])
+        hourly_atc.main([*argv[:2], "--set", "all_day_hours=9-15", "--set", "hours=15", "--out", str(out)])

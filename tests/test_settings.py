@@ -1,4 +1,4 @@
-"""Experiment settings, their command line derived from the dataclasses, and run folders."""
+"""The experiments' one argument layer: presets, `--set` overrides of any field, help, and run folders."""
 
 import argparse
 import dataclasses
@@ -6,146 +6,158 @@ import dataclasses
 import numpy as np
 import pytest
 
-from bff_jax.app import config, rundir
-from bff_jax.app import settings as app_settings
+from bff_jax.errors import BffError, ConfigError
+from experiments.common import cli, fields, rundir, settings
+from experiments.real_atc import config as real_atc_config
+from experiments.train_atc import config as train_atc_config
+from experiments.transfer_kth import config as transfer_kth_config
+
+
+def configured(module, argv):
+    parser = cli.build_parser("experiments.x", module, "doc")
+    return cli.configure(module, parser.parse_args(argv))
 
 
 def test_presets_and_overrides():
-    name, why = app_settings.default_preset()
+    name, why = cli.default_preset(train_atc_config)
     assert name == "cpu" and "CPU" in why
-    parser = argparse.ArgumentParser()
-    app_settings.add_arguments(parser)
-    args = parser.parse_args(
+    s, why = configured(
+        train_atc_config,
         [
             "--preset",
             "paper",
-            "--epochs",
-            "3",
-            "--resolutions",
-            "0.4,1",
-            "--growth",
-            "8",
-            "--alpha",
-            "2",
-            "--down-layers",
-            "2,2,2,2,2",
-            "--upsampling",
-            "transposed",
-        ]
+            *("--set", "train.epochs=3", "--set", "resolutions=0.4,1", "--set", "net.growth=8"),
+            *("--set", "alpha=2", "--set", "net.down_layers=2,2,2,2,2", "--set", "net.upsampling=transposed"),
+        ],
     )
-    s, why = app_settings.settings_from_args(args)
     assert (s.train.epochs, s.resolutions, s.net.growth, s.alpha, s.train.batch_size) == (3, (0.4, 1.0), 8, 2.0, 32)
     assert s.net.down_layers == (2,) * 5 and s.net.upsampling == "transposed"
-    assert s.net.first_filters == 48 and "command line" in why
+    assert s.net.first_filters == 48 and why == "preset paper"
     assert not s.train.centre_only and not s.data_parallel and s.train.augment
-    s, _ = app_settings.settings_from_args(
-        parser.parse_args(
-            ["--quick", "--centre-only", "--data-parallel", "--no-augment", "--alpha", "fit", "--missing", "skip"]
-        )
+    s, _ = configured(
+        train_atc_config,
+        ["--preset", "quick", "--set", "train.centre_only=true", "--set", "data_parallel=yes", "--no-progress"]
+        + ["--set", "train.augment=false", "--set", "alpha=fit", "--set", "missing=skip", "--set", "data_dir=none"],
     )
     assert s.train.centre_only and s.data_parallel and not s.train.augment and s.preset == "quick"
-    assert s.alpha == "fit" and s.missing == "skip" and s.net == app_settings.preset("quick").net
-    assert app_settings.preset("paper").train.epochs == 120
-    with pytest.raises(ValueError, match="unknown preset"):
-        app_settings.preset("fast")
+    assert s.alpha == "fit" and s.missing == "skip" and s.net == settings.preset("quick").net
+    assert not s.progress and s.data_dir is None
+    assert settings.preset("paper").train.epochs == 120 and settings.preset("test").train.epochs == 1
+    with pytest.raises(ConfigError, match="unknown preset"):
+        settings.preset("fast")
 
 
 @pytest.mark.parametrize(
-    "argv",
+    "assignment, message",
     [
-        ["--upsampling", "bilinear"],
-        ["--missing", "drop"],
-        ["--alpha", "many"],
-        ["--down-layers", "4,x"],
-        ["--epochs", "2.5"],
+        ("net.upsampling=bilinear", "net.upsampling: must be one of"),
+        ("missing=drop", "missing: must be one of uniform, skip, zero"),
+        ("alpha=many", "alpha: cannot read 'many'"),
+        ("net.down_layers=4,x", "net.down_layers: expected int"),
+        ("train.epochs=2.5", "train.epochs: expected int"),
+        ("alpha=-1", "alpha: must be a number >= 0"),
+        ("chunk=0", "chunk"),
+        ("resolutions=0.4,-1", "resolutions"),
+        ("grid_resolution=0", "grid_resolution"),
+        ("train.epochs=0", "epochs"),
+        ("net.window=30", "window"),
+        ("net.dropout=1.5", "dropout"),
+        ("train.learning_rate=0", "learning_rate"),
+        ("min_speed=-0.1", "min_speed"),
+        ("chunks=5", "no such field; did you mean chunk"),
+        ("preset=paper", "not a setting of this experiment"),
+        ("epochs", "expected FIELD=VALUE"),
+        ("data_parallel=maybe", "expected true or false"),
     ],
 )
-def test_bad_options_are_refused_by_argparse(argv, capsys):
-    parser = argparse.ArgumentParser()
-    app_settings.add_arguments(parser)
-    with pytest.raises(SystemExit):
-        parser.parse_args(argv)
-    assert argv[0] in capsys.readouterr().err
+def test_bad_settings_are_config_errors_naming_the_field(assignment, message):
+    with pytest.raises(ConfigError, match=message):
+        configured(train_atc_config, ["--set", assignment])
 
 
-@pytest.mark.parametrize(
-    "argv, message",
-    [
-        (["--alpha", "-1"], "alpha"),
-        (["--chunk", "0"], "chunk"),
-        (["--resolutions", "0.4,-1"], "resolutions"),
-        (["--grid-resolution", "0"], "grid_resolution"),
-        (["--epochs", "0"], "epochs"),
-        (["--window", "30"], "window"),
-        (["--dropout", "1.5"], "dropout"),
-        (["--learning-rate", "0"], "learning_rate"),
-        (["--min-speed", "-0.1"], "min_speed"),
-    ],
-)
-def test_bad_values_are_refused_by_the_dataclasses(argv, message):
-    parser = argparse.ArgumentParser()
-    app_settings.add_arguments(parser)
-    with pytest.raises(ValueError, match=message):
-        app_settings.settings_from_args(parser.parse_args(argv))
+def test_a_bad_setting_ends_the_run_with_one_line_and_exit_2(capsys):
+    with pytest.raises(SystemExit) as stop:
+        cli.main("train_atc", ["--preset", "test", "--set", "alpha=-1"])
+    assert stop.value.code == 2
+    err = capsys.readouterr().err
+    assert err.strip().splitlines() == ["train_atc: alpha: must be a number >= 0, 'fit' or 'fit-people', got -1.0"]
+
+
+def test_fields_an_experiment_does_not_use_are_hidden_and_refused(capsys):
+    with pytest.raises(ConfigError, match="net.growth: not a setting of this experiment"):
+        configured(transfer_kth_config, ["--set", "net.growth=8"])
+    parser = cli.build_parser("experiments.transfer_kth", transfer_kth_config, "doc")
+    text = parser.format_help()
+    assert "  priors = none  (str or none)" in text and "net.growth" not in text and "train.epochs" not in text
+    assert "  net.conv = auto" in text  # a speed setting, the caller's
+
+
+def test_help_lists_every_field_with_its_default_and_text():
+    text = cli.build_parser("experiments.real_atc", real_atc_config, "doc").format_help()
+    for field in ("net.growth = 8", "train.keep_last = 3", "train.augment = true", "fig4_n = 10000", "cliff = "):
+        assert f"  {field}" in text, field
+    assert "min_cell_count = 10  (int)" in text  # the experiment's own default, over the preset's
+    assert "train_hours = 9-14  (str)" in text and "fit_on" not in text
+    assert "filters each dense layer adds." in " ".join(text.split())
+
+
+def test_an_experiments_own_defaults_hold_in_every_preset():
+    for name, preset in real_atc_config.presets().items():
+        assert preset.min_cell_count == real_atc_config.MIN_CELL_COUNT and preset.preset == name
+    s, _ = configured(real_atc_config, ["--preset", "quick", "--set", "min_cell_count=3"])
+    assert s.min_cell_count == 3
 
 
 def test_settings_are_checked_however_they_are_built():
-    s = app_settings.preset("quick")
-    with pytest.raises(ValueError, match="fit_on"):
+    s = settings.preset("quick")
+    with pytest.raises(ConfigError, match="fit_on"):
         dataclasses.replace(s, fit_on="tomorrow")
-    with pytest.raises(ValueError, match="max_n"):
+    with pytest.raises(ConfigError, match="max_n"):
         dataclasses.replace(s, max_n=-5)
-    with pytest.raises(ValueError, match="preset"):
+    with pytest.raises(ConfigError, match="preset"):
         dataclasses.replace(s, preset="fast")
     assert dataclasses.replace(s, resolutions=[1, 2]).resolutions == (1.0, 2.0)
+    assert isinstance(ConfigError("x"), BffError) and isinstance(ConfigError("x"), ValueError)
 
 
-def test_help_lists_every_setting(capsys):
-    parser = argparse.ArgumentParser()
-    app_settings.add_arguments(parser)
-    with pytest.raises(SystemExit):
-        parser.parse_args(["--help"])
-    text = capsys.readouterr().out
-    for flag in ("--growth", "--down-layers", "--keep-last", "--no-augment", "--fig4-n", "--grid-resolution"):
-        assert flag in text, flag
-    assert "--growth GROWTH filters each dense layer adds. (paper: 12)" in " ".join(text.split())
+def test_parse_value_reads_each_annotation():
+    assert fields.parse_value("0.4,0.8", tuple[float, ...], "r") == (0.4, 0.8)
+    assert fields.parse_value("none", str | None, "d") is None and fields.parse_value("x", str | None, "d") == "x"
+    assert fields.parse_value("fit", float | settings.Alpha, "a") == "fit"
+    assert fields.parse_value("3", float | settings.Alpha, "a") == 3.0
+    assert fields.parse_value("Off", bool, "p") is False
+    with pytest.raises(ConfigError, match="cannot be set from the command line"):
+        fields.parse_value("x", dict, "d")
+    assert fields.show_type(tuple[int, ...]) == "int,..." and fields.show_value((1, 2)) == "1,2"
 
 
 def test_run_dir_layout(tmp_path):
     run = rundir.RunDir(tmp_path)
     assert not run.has_trained_priors()
-    with pytest.raises(ValueError, match=r"settings\.json"):
+    with pytest.raises(ConfigError, match=r"settings\.json"):
         run.settings()
-    run.write_settings(app_settings.preset("quick").to_dict())
+    run.write_settings(settings.preset("quick").to_dict())
     assert run.resolutions() == (0.4, 0.8, 1.0) and run.prior_dir(1.0) == tmp_path / "priors" / "1"
     assert run.prior_map_file("ATC-S", 0.4, " mall") == tmp_path / "prior_atcs_0.4_mall.npz"
     assert run.prior_map_file("KTH", 1.0, suffix="_arrows.png") == tmp_path / "prior_kth_1_arrows.png"
-    assert not run.has_trained_priors()
+    assert "progress" not in run.settings()
     (tmp_path / "settings.json").write_text("{")
-    with pytest.raises(ValueError, match="not valid JSON"):
+    with pytest.raises(ConfigError, match="not valid JSON"):
         run.settings()
 
 
-def test_field_help_reads_the_attributes_section():
-    helps = config.field_help(app_settings.Settings)
+def test_field_help_reads_the_attributes_section_of_the_class_and_its_bases():
+    helps = fields.field_help(real_atc_config.Config)
     assert helps["chunk"] == "observations per curve step."
     assert helps["max_n"].startswith("the largest n of the curves (the whole dataset is added")
-    assert "net" in helps and "preset" in helps
-
-
-def test_overrides_only_what_was_given():
-    parser = argparse.ArgumentParser()
-    app_settings.add_arguments(parser)
-    args = parser.parse_args(["--chunk", "500"])
-    assert config.overrides(args, app_settings.Settings) == {"chunk": 500}
-    assert config.overrides(args, app_settings.NetConfig, "net.") == {}
+    assert helps["train_hours"].startswith("hours whose _train files train the priors")
 
 
 def test_min_speed_reaches_the_environments(tmp_path):
-    """The experiments read tracks with the readers' default speed filter, or the one --min-speed sets."""
+    """The experiments read tracks with the readers' default speed filter, or the one min_speed sets."""
     from bff_jax import testing, write_curated_csv
-    from bff_jax.app import pipeline
     from bff_jax.io import datasets
+    from experiments.common import pipeline
 
     data = testing.write_tiny_layout(tmp_path, people=20)
     day = datasets.atc_day_path(data, datasets.ATC_TRAIN_DAY)
@@ -153,10 +165,8 @@ def test_min_speed_reaches_the_environments(tmp_path):
     write_curated_csv(
         dataclasses.replace(tracks, velocity=np.where(np.arange(len(tracks)) < 5, 0.0, tracks.velocity)), day, "mm"
     )
-    parser = argparse.ArgumentParser()
-    app_settings.add_arguments(parser)
-    default, _ = app_settings.settings_from_args(parser.parse_args(["--preset", "quick"]))
-    keep_all, _ = app_settings.settings_from_args(parser.parse_args(["--preset", "quick", "--min-speed", "0"]))
+    default, _ = configured(train_atc_config, ["--preset", "quick"])
+    keep_all, _ = configured(train_atc_config, ["--preset", "quick", "--set", "min_speed=0"])
     assert default.min_speed == 0.1 and keep_all.min_speed == 0.0
     _, train_day = pipeline.load_atc(data, default)
     _, train_day0 = pipeline.load_atc(data, keep_all)
@@ -164,13 +174,7 @@ def test_min_speed_reaches_the_environments(tmp_path):
     assert len(pipeline.load_kth(data, keep_all).fit) >= len(pipeline.load_kth(data, default).fit)
 
 
-def test_an_experiments_own_defaults_beat_the_preset_and_show_in_the_help():
-    parser = argparse.ArgumentParser()
-    app_settings.add_arguments(parser, training=True, defaults={"min_cell_count": 10, "chunk": 100})
-    _, settings, _ = app_settings.parse(parser, ["--preset", "quick"])
-    assert settings.min_cell_count == 10 and settings.chunk == 100 and settings.preset == "quick"
-    _, settings, _ = app_settings.parse(parser, ["--preset", "quick", "--min-cell-count", "3"])
-    assert settings.min_cell_count == 3
-    assert "(default here: 10; paper: 1)" in " ".join(parser.format_help().split())
-    with pytest.raises(SystemExit):
-        app_settings.parse(parser, ["--min-cell-count", "0"])
+def test_out_is_the_workdir_and_the_default_is_runs_name():
+    parser = cli.build_parser("experiments.train_atc", train_atc_config, "doc")
+    assert parser.parse_args(["--out", "x"]).workdir == "x" and parser.parse_args([]).workdir is None
+    assert isinstance(parser, argparse.ArgumentParser)

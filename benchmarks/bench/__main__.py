@@ -1,0 +1,3 @@
+from benchmarks.bench.main import main
+
+main()

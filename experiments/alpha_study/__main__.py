@@ -1,0 +1,3 @@
+from experiments.alpha_study.main import main
+
+main()

@@ -1,0 +1,3 @@
+from experiments.cliff_checks.main import main
+
+main()

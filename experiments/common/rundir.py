@@ -1,0 +1,216 @@
+"""Run folders: where an experiment's settings, trained priors, curves, tables and figures lie.
+
+    <run>/settings.json                           the Settings (and data source) of the run
+    <run>/priors/<resolution>/                    one trained network per input resolution (m/px):
+        checkpoints/, history.json, history.csv, loss.png
+    <run>/prior_<environment>_<res>[_<tag>].npz   prior maps (+ _directions.png, _arrows.png)
+    <run>/curves_<name>.json                      curves, schema bff_jax.curves/1
+    <run>/table1.md, table1.json, fig3.png, fig4_<name>.png
+    <run>/maps/<scene>.yaml (+ .pgm), scene_<scene>.png       world-frame maps of real scenes
+    <run>/alpha_curves_<environment>.json, alpha_table.md, alpha_curves.png   the alpha study
+
+The priors shipped with the package are run folders too (`pretrained_run`).
+Every file name of a run is made here; the experiments ask for them.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+from typing import cast
+
+from bff_jax import pretrained
+from bff_jax._files import atomic_path
+from bff_jax.errors import ConfigError
+from bff_jax.prior.checkpoints import has_checkpoint
+from bff_jax.prior.nets import NetConfig
+from bff_jax.prior.train import TrainConfig
+from experiments.common.settings import PRESETS, Preset, Settings
+
+SETTINGS = "settings.json"
+DEFAULT_TRAIN_RUN = Path("runs/train_atc")
+
+
+def slug(name: str) -> str:
+    """A file-name form of an environment name: "ATC-S" -> "atcs"."""
+    return name.lower().replace("-", "").replace(" ", "_")
+
+
+@dataclasses.dataclass(frozen=True)
+class RunDir:
+    """One experiment's results folder: its file names, and reading and writing its records."""
+
+    path: Path
+
+    def __post_init__(self):
+        object.__setattr__(self, "path", Path(self.path))
+        if self.path.exists() and not self.path.is_dir():
+            raise ConfigError(f"{self.path}: is a file, not a run folder")
+
+    # Where things lie.
+
+    @property
+    def settings_file(self) -> Path:
+        return self.path / SETTINGS
+
+    def prior_dir(self, resolution: float) -> Path:
+        """priors/<resolution>/: the network trained at this input resolution (m/px)."""
+        return self.path / "priors" / f"{resolution:g}"
+
+    def prior_dirs(self, resolutions=None) -> dict[float, Path]:
+        """resolution -> trained network folder, for the given or the run's own resolutions."""
+        return {r: self.prior_dir(r) for r in (self.resolutions() if resolutions is None else resolutions)}
+
+    def prior_map_file(self, environment: str, resolution: float, tag: str = "", suffix: str = ".npz") -> Path:
+        """prior_<environment>_<res>[_<tag>]<suffix>, suffix ".npz", "_directions.png" or "_arrows.png"."""
+        extra = "_" + tag.strip().replace(" ", "_") if tag.strip() else ""
+        return self.path / f"prior_{slug(environment)}_{resolution:g}{extra}{suffix}"
+
+    def curves_file(self, name: str) -> Path:
+        """curves_<name>.json (name e.g. "atc", "kth", "eth", "hotel_mall_priors")."""
+        return self.path / f"curves_{name}.json"
+
+    @property
+    def table_files(self) -> tuple[Path, Path]:
+        """Table I as Markdown and JSON."""
+        return self.path / "table1.md", self.path / "table1.json"
+
+    @property
+    def fig3_file(self) -> Path:
+        return self.path / "fig3.png"
+
+    def fig4_file(self, name: str) -> Path:
+        return self.path / f"fig4_{name}.png"
+
+    def map_file(self, scene: str) -> Path:
+        """maps/<scene>.yaml: a scene's occupancy map as a ROS map (its image beside it)."""
+        return self.path / "maps" / f"{scene}.yaml"
+
+    def scene_figure_file(self, scene: str) -> Path:
+        return self.path / f"scene_{scene}.png"
+
+    def alpha_curves_file(self, environment: str) -> Path:
+        return self.path / f"alpha_curves_{environment}.json"
+
+    @property
+    def alpha_files(self) -> tuple[Path, Path]:
+        """The alpha study's table (Markdown) and figure."""
+        return self.path / "alpha_table.md", self.path / "alpha_curves.png"
+
+    # Records.
+
+    def write_json(self, path: Path, record) -> Path:
+        """Write `record` as JSON to `path` (one of this run's files), atomically."""
+        with atomic_path(path) as tmp:
+            tmp.write_text(json.dumps(record, indent=1))
+        return path
+
+    def write_text(self, path: Path, text: str) -> Path:
+        with atomic_path(path) as tmp:
+            tmp.write_text(text)
+        return path
+
+    def write_settings(self, record: dict) -> Path:
+        return self.write_json(self.settings_file, record)
+
+    def settings(self) -> dict:
+        """The settings.json record; ValueError naming the file when it is missing or unreadable."""
+        try:
+            return json.loads(self.settings_file.read_text())
+        except OSError:
+            raise ConfigError(f"{self.settings_file}: no settings file (not a run folder)") from None
+        except ValueError as err:
+            raise ConfigError(f"{self.settings_file}: not valid JSON: {err}") from None
+
+    def resolutions(self) -> tuple[float, ...]:
+        try:
+            return tuple(float(r) for r in self.settings()["resolutions"])
+        except (KeyError, TypeError, ValueError) as err:
+            raise ConfigError(f"{self.settings_file}: no valid resolutions ({err})") from None
+
+    def trained(self) -> tuple[Preset, NetConfig, TrainConfig]:
+        """(preset, network, training settings) the run's priors were trained with."""
+        record = self.settings()
+        preset = record.get("preset")
+        if preset not in PRESETS:
+            raise ConfigError(f"{self.settings_file}: unknown preset {preset!r}")
+        try:
+            return cast(Preset, preset), NetConfig.from_dict(record["net"]), TrainConfig(**record["train"])
+        except (KeyError, TypeError) as err:
+            raise ConfigError(f"{self.settings_file}: no valid network or training settings ({err})") from None
+
+    def has_trained_priors(self) -> bool:
+        """Whether the run is complete as a source of priors: settings.json and a checkpoint per resolution."""
+        try:
+            dirs = self.prior_dirs()
+        except ValueError:
+            return False
+        return all(has_checkpoint(d) for d in dirs.values())
+
+    def settings_for_priors(self, settings: Settings) -> Settings:
+        """`settings` with the network, training settings, resolutions and preset the run's priors were trained
+        with (the evaluation settings stay the caller's)."""
+        if not self.has_trained_priors():
+            raise ConfigError(
+                f"{self.path} holds no trained priors (settings.json and priors/<resolution>/checkpoints); "
+                "run experiments.train_atc first"
+            )
+        preset, net, train = self.trained()
+        net = dataclasses.replace(net, conv=settings.net.conv)  # a speed setting: the caller's, not the run's
+        return dataclasses.replace(settings, net=net, train=train, resolutions=self.resolutions(), preset=preset)
+
+
+TRANSFER_SCORES = "transfer_scores.json"
+
+
+def pretrained_run(name: str) -> RunDir:
+    """A shipped set (`bff_jax.pretrained`) as a run folder: settings.json and priors/<resolution>/."""
+    return RunDir(pretrained.load(name).folder)
+
+
+def run_dir(text: str | Path) -> RunDir:
+    """A run folder, or a shipped set named `pretrained:<name>`."""
+    text = str(text)
+    if text.startswith(pretrained.PREFIX):
+        return pretrained_run(text)
+    if not Path(text).is_dir():
+        raise ConfigError(f"{text}: no such folder (expected a run folder or {pretrained.PREFIX}NAME)")
+    return RunDir(Path(text))
+
+
+def shipped_set(run: RunDir) -> pretrained.PriorSet | None:
+    """The shipped set a run folder is, or None."""
+    for name in pretrained.names():
+        prior_set = pretrained.load(name)
+        if prior_set.folder.resolve() == run.path.resolve():
+            return prior_set
+    return None
+
+
+def best_resolution(run: RunDir) -> tuple[float, float | None]:
+    """(resolution, its mean transfer %): for a shipped set the manifest's choice; for another run the one
+    its transfer_scores.json (`score_priors`) rates best, or its largest resolution and None without one."""
+    prior_set = shipped_set(run)
+    if prior_set is not None:
+        return prior_set.best_resolution()
+    path = run.path / TRANSFER_SCORES
+    if not path.is_file():
+        return max(run.resolutions()), None
+    try:
+        means = {float(r): float(v) for r, v in json.loads(path.read_text())["mean_percent"].items()}
+    except (ValueError, KeyError, TypeError) as err:
+        raise ConfigError(f"{path}: no valid mean_percent ({err})") from None
+    best = max(means, key=lambda r: means[r])
+    return best, means[best]
+
+
+def choose_priors(path: str | Path | None, latest_run: bool = True) -> tuple[RunDir, str]:
+    """The run whose priors to use, and why: the given folder or `pretrained:<name>`, else (with
+    `latest_run`) a complete runs/train_atc, else the shipped set of `default_pretrained`."""
+    if path:
+        return run_dir(path), "from --priors"
+    if latest_run and RunDir(DEFAULT_TRAIN_RUN).has_trained_priors():
+        return RunDir(DEFAULT_TRAIN_RUN), "the latest train_atc run"
+    prior_set, _, why = pretrained.default()
+    return RunDir(prior_set.folder), f"the shipped set {pretrained.PREFIX}{prior_set.name} ({why})"

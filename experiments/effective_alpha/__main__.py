@@ -1,0 +1,3 @@
+from experiments.effective_alpha.main import main
+
+main()

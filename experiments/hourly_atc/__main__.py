@@ -1,0 +1,3 @@
+from experiments.hourly_atc.main import main
+
+main()

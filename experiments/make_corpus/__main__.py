@@ -1,0 +1,3 @@
+from experiments.make_corpus.main import main
+
+main()

@@ -1,0 +1,1 @@
+"""Regenerate the embedded default data: a simulated mall (two days) and library."""

@@ -1,0 +1,3 @@
+from experiments.make_scenes.main import main
+
+main()

@@ -1,0 +1,3 @@
+from experiments.real_atc.main import main
+
+main()

@@ -1,0 +1,1 @@
+"""How real is the corpus? Upper bound and people the floor field needs, for corpus buildings and real scenes."""

@@ -1,0 +1,3 @@
+from experiments.realism.main import main
+
+main()

@@ -1,0 +1,3 @@
+from experiments.score_priors.main import main
+
+main()

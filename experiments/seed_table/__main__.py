@@ -1,0 +1,3 @@
+from experiments.seed_table.main import main
+
+main()

@@ -1,0 +1,3 @@
+from experiments.ship_priors.main import main
+
+main()

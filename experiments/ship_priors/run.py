@@ -1,0 +1,135 @@
+"""Copy a run's best networks into the package as one of its shipped prior sets, and record it in the manifest.
+
+Copies settings.json and, per resolution, history.json and the best
+checkpoint only (runs in the checkpoint layout of bff_jax 0.1 are converted
+on the way); a set trained on real data gets a NOTICE.md naming the data,
+its citation and terms. Never the data, and no results or figures: those
+belong to the experiment that made the run. The set replaces what was there
+only once the copy is whole; then its manifest entry (training data, terms,
+validation losses and the scores of `score_priors`) is written and the
+default set chosen again (`bff_jax.pretrained.choose_default`).
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import tempfile
+from pathlib import Path
+
+from bff_jax import pretrained
+from bff_jax._files import atomic_path
+from bff_jax.errors import ConfigError
+from bff_jax.prior import checkpoints
+from bff_jax.prior.train import convert_legacy
+from experiments.common.rundir import RunDir
+from experiments.ship_priors.config import Config
+from experiments.ship_priors.notice import notice, training_data
+
+NOTICE = "NOTICE.md"
+
+
+def copy_best(prior_dir: Path, dest: Path) -> int:
+    """The best checkpoint of one trained network into dest/checkpoints/; returns its epoch."""
+    source = prior_dir / "checkpoints"
+    if checkpoints.is_legacy(source):
+        return convert_legacy(prior_dir, dest)
+    mgr = checkpoints.manager(source, read_only=True)
+    try:
+        epoch = mgr.best_step()
+    finally:
+        mgr.close()
+    if epoch is None:
+        raise ConfigError(f"{source}: holds no complete checkpoint")
+    shutil.copytree(source / str(epoch), dest / "checkpoints" / str(epoch))
+    return epoch
+
+
+def validation(folder: Path) -> dict:
+    """The best validation loss of a trained network, its epoch and the epochs trained."""
+    history = json.loads((folder / "history.json").read_text())
+    best = min(history, key=lambda h: h["val_loss"])
+    return {"val_loss": best["val_loss"], "epoch": best["epoch"], "epochs": len(history)}
+
+
+def manifest_entry(name: str, settings: dict, folders: dict[float, Path], description: str, scores: dict) -> dict:
+    """The manifest's record of a set: what it is, what it learnt from and how well it does."""
+    kept = ("scenes", "percent", "mean_percent", "L", "upper_bound", "n")
+    return {
+        "folder": name,
+        "description": description,
+        "preset": settings["preset"],
+        "training_data": training_data(settings.get("data_source", {})),
+        "resolutions": sorted(folders),
+        "scales": settings["net"].get("scales", [1]),
+        "validation": {f"{r:g}": validation(f) for r, f in folders.items()},
+        "scores": {k: scores[k] for k in kept if k in scores},
+    }
+
+
+def stage(run_dir: RunDir, staging: Path) -> None:
+    """Copy what a set ships of `run_dir` into the empty folder `staging`."""
+    shutil.copy2(run_dir.settings_file, staging / run_dir.settings_file.name)
+    text = notice(run_dir.settings())
+    if text is not None:
+        (staging / NOTICE).write_text(text, encoding="utf-8")
+    for resolution, prior in run_dir.prior_dirs().items():
+        dest = RunDir(staging).prior_dir(resolution)
+        dest.mkdir(parents=True)
+        shutil.copy2(prior / "history.json", dest / "history.json")
+        copy_best(prior, dest)
+
+
+def run(config: Config, workdir: Path) -> dict:
+    """Ship `config.run` as set `config.name`; returns the manifest written."""
+    if config.run is None:
+        raise ConfigError("run is required: the run folder to ship (--set run=runs/train_atc)")
+    source = RunDir(Path(config.run))
+    if not source.has_trained_priors():
+        raise ConfigError(f"{source.path} is not a complete run (settings.json and trained priors)")
+    scores = _scores(config, source)
+    base = Path(config.root) if config.root else pretrained.root()
+    manifest = _manifest(base)
+    description = config.description or manifest["sets"].get(config.name, {}).get("description")
+    if not description:
+        raise ConfigError(f"description: a new set ({config.name}) needs one line on what it is")
+    target = base / config.name
+    target.parent.mkdir(parents=True, exist_ok=True)
+    staging = Path(tempfile.mkdtemp(prefix=".pretrained-", dir=target.parent))
+    staging.chmod(0o755)  # mkdtemp's 0700 would hide the set from other users of an installation
+    try:
+        stage(source, staging)
+    except BaseException:
+        shutil.rmtree(staging, ignore_errors=True)
+        raise
+    if target.exists():
+        shutil.rmtree(target)
+    staging.rename(target)
+    shipped = RunDir(target)
+    entry = manifest_entry(config.name, shipped.settings(), shipped.prior_dirs(), description, scores)
+    sets = manifest["sets"] | {config.name: entry}
+    manifest = manifest | {"sets": sets, "default": pretrained.choose_default(sets)}
+    with atomic_path(base / pretrained.MANIFEST) as tmp:
+        tmp.write_text(json.dumps(manifest, indent=1) + "\n")
+    size = sum(p.stat().st_size for p in target.rglob("*") if p.is_file())
+    RunDir(workdir).write_json(Path(workdir) / "shipped.json", entry)
+    print(f"shipped {source.path} to {target} ({size / 1e6:.1f} MB); default: {manifest['default']['why']}")
+    return manifest
+
+
+def _manifest(base: Path) -> dict:
+    """The manifest under `base`; a new, empty one where a folder has none yet."""
+    if not (base / pretrained.MANIFEST).is_file() and base != pretrained.root():
+        return {"schema": pretrained.SCHEMA, "sets": {}}
+    return pretrained.read_manifest(base / pretrained.MANIFEST)
+
+
+def _scores(config: Config, source: RunDir) -> dict:
+    """The transfer scores to record: config.scores, else the run's own transfer_scores.json, else none."""
+    path = Path(config.scores) if config.scores else source.path / "transfer_scores.json"
+    if not path.is_file():
+        if config.scores:
+            raise ConfigError(f"scores: {path}: no such file (score_priors writes it)")
+        print(f"ship_priors: {path} not found: the set is shipped unscored (it cannot become the default)")
+        return {}
+    return json.loads(path.read_text())

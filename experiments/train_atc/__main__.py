@@ -1,0 +1,3 @@
+from experiments.train_atc.main import main
+
+main()

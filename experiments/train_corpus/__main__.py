@@ -1,0 +1,3 @@
+from experiments.train_corpus.main import main
+
+main()

@@ -1,0 +1,7 @@
+"""`python -m experiments.train_corpus`, run by `experiments.common.cli`."""
+
+from experiments.common import cli
+
+
+def main(argv=None):
+    return cli.main("train_corpus", argv)

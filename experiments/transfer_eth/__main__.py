@@ -1,0 +1,3 @@
+from experiments.transfer_eth.main import main
+
+main()

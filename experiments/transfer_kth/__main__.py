@@ -1,0 +1,3 @@
+from experiments.transfer_kth.main import main
+
+main()

@@ -1,0 +1,3 @@
+from experiments.transfer_table.main import main
+
+main()

@@ -1,0 +1,32 @@
+"""transfer_table's configuration: the rows (prior sets and runs) and the scenes."""
+
+from __future__ import annotations
+
+import dataclasses
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class Config:
+    """One transfer table on buildings no network saw: prior sets against uniform and FF.
+
+    Attributes:
+      rows: the table's rows besides uniform, each NAME=RUN[+RUN...] (one or more run folders or
+        pretrained:NAME, e.g. one per seed); comma-separated.
+      shared: the folder with thor/, ewap/, atc-20121024/ (each optional), e.g. ../shared/data;
+        none: the simulated library and the corpus only.
+      corpus: a corpus folder whose test buildings become scenes; none: the shipped corpus.
+      progress: show progress bars.
+    """
+
+    rows: tuple[str, ...] = ("sim-mall=pretrained:sim-mall", "atc-real=pretrained:atc-real")
+    shared: str | None = None
+    corpus: str | None = None
+    progress: bool = True
+
+
+DEFAULT_PRESET = "default"
+
+
+def presets() -> dict[str, Config]:
+    """default: the shipped sets on every scene found; test: the sim-mall set alone."""
+    return {"default": Config(), "test": Config(rows=("sim-mall=pretrained:sim-mall",))}

@@ -1,0 +1,3 @@
+from experiments.transfer_thor.main import main
+
+main()
