@@ -19,15 +19,26 @@ else:
 from shapely.geometry import box
 
 from bff_jax import average_likelihood, floor_field, transition_counts
-from bff_jax.app import make_corpus, real_atc, realism_report, ship_priors, train_corpus, transfer_table
-from bff_jax.app import settings as app_settings
-from bff_jax.app.rundir import RunDir
 from bff_jax.io import corpus as layout
 from bff_jax.likelihood import UNIFORM, likelihood_curves
 from bff_jax.realism import resample_index
 from bff_jax.scenes import corpus, crowd, plans
 from bff_jax.trajectories import trajectory_ends
-from experiments import make_corpus as make_corpus_cli
+from experiments.common import scenes as real
+from experiments.common import settings as common_settings
+from experiments.common.rundir import RunDir
+from experiments.make_corpus import config as make_corpus_config
+from experiments.make_corpus import main as make_corpus_cli
+from experiments.make_corpus import run as make_corpus
+from experiments.realism import main as realism_cli
+from experiments.ship_priors import config as ship_config
+from experiments.ship_priors import run as ship_priors
+from experiments.train_corpus import config as train_corpus_config
+from experiments.train_corpus import main as train_corpus_cli
+from experiments.train_corpus import run as train_corpus
+from experiments.transfer_table import config as transfer_table_config
+from experiments.transfer_table import main as transfer_table_cli
+from experiments.transfer_table import run as transfer_table
 
 pytestmark = pytest.mark.slow
 
@@ -37,7 +48,8 @@ N, SEED, SCALE = 3, 5, 0.04
 @pytest.fixture(scope="module")
 def built(tmp_path_factory):
     out = tmp_path_factory.mktemp("corpus")
-    index = make_corpus.run(out, N, SEED, SCALE, progress=False)
+    argv = ["--preset", "test", "--set", f"n={N}", "--set", f"seed={SEED}", "--set", f"people_scale={SCALE}"]
+    index = make_corpus_cli.main([*argv, "--workdir", str(out), "--no-progress"])
     return out, index
 
 
@@ -75,7 +87,7 @@ def test_loader_gives_maps_counts_and_tracks_that_agree(built):
 def test_same_seed_same_corpus_and_a_rerun_resumes(built, tmp_path):
     out, _ = built
     first = {p.name: p.stat().st_mtime_ns for p in out.glob("*/meta.json")}
-    make_corpus.run(out, N, SEED, SCALE, progress=False)
+    make_corpus.run(make_corpus_config.Config(n=N, seed=SEED, people_scale=SCALE, progress=False), out)
     assert {p.name: p.stat().st_mtime_ns for p in out.glob("*/meta.json")} == first
     again = tmp_path / "again"
     corpus.build_corpus(again, N, SEED, SCALE, progress=False)
@@ -182,14 +194,16 @@ SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 @pytest.fixture(scope="module")
 def corpus_run(built, tmp_path_factory):
     out, _ = built
-    settings = dataclasses.replace(app_settings.preset("quick"), resolutions=(0.8,))
     run = tmp_path_factory.mktemp("train_corpus")
-    dirs = train_corpus.run(settings, run, out, progress=False)
+    argv = ["--preset", "test", "--set", "resolutions=0.8", "--set", f"corpus={out}", "--no-progress"]
+    dirs = train_corpus_cli.main([*argv, "--workdir", str(run)])
+    settings = common_settings.preset("test", train_corpus_config.Config, resolutions=(0.8,), corpus=str(out))
+    settings = dataclasses.replace(settings, progress=False)
     return settings, run, dirs
 
 
 def test_train_corpus_trains_on_train_buildings_and_validates_on_validation_ones(built, corpus_run):
-    out, index = built
+    _, index = built
     settings, run, dirs = corpus_run
     record = json.loads((run / "settings.json").read_text())
     names = {b["role"]: b["name"] for b in index["buildings"]}
@@ -201,17 +215,17 @@ def test_train_corpus_trains_on_train_buildings_and_validates_on_validation_ones
     assert len(history) == settings.train.epochs and all(np.isfinite(h["val_loss"]) for h in history)
     assert (dirs[0.8] / "loss.png").is_file()
     assert RunDir(run).has_trained_priors()
-    again = train_corpus.run(settings, run, out, progress=False)  # resumes: nothing left to train
+    again = train_corpus.run(settings, run)  # resumes: nothing left to train
     assert json.loads((again[0.8] / "history.json").read_text()) == history
     before = (run / "settings.json").read_bytes()
     with pytest.raises(ValueError, match=r"balance 0\.5 vs 1\.0"):
-        train_corpus.run(settings, run, out, balance=1.0, progress=False)
+        train_corpus.run(dataclasses.replace(settings, balance=1.0), run)
     kl = dataclasses.replace(settings, train=dataclasses.replace(settings.train, loss="kl"))
     with pytest.raises(ValueError, match="loss 'mse' vs 'kl'"):
-        train_corpus.run(kl, run, out, progress=False)
+        train_corpus.run(kl, run)
     assert (run / "settings.json").read_bytes() == before  # a refused resume writes nothing
     with pytest.raises(ValueError, match="1 m cells"):
-        train_corpus.run(dataclasses.replace(settings, grid_resolution=0.5), run, out, progress=False)
+        train_corpus.run(dataclasses.replace(settings, grid_resolution=0.5), run)
 
 
 @pytest.mark.skipif(
@@ -219,34 +233,45 @@ def test_train_corpus_trains_on_train_buildings_and_validates_on_validation_ones
 )
 def test_train_corpus_adds_the_real_atc_hours_as_one_more_building(built, tmp_path):
     out, _ = built
-    settings = dataclasses.replace(app_settings.preset("quick"), resolutions=(1.0,))
-    settings = dataclasses.replace(settings, train=dataclasses.replace(settings.train, epochs=1))
-    dirs = train_corpus.run(settings, tmp_path, out, atc_dir=SHARED / "atc-20121024", progress=False)
+    settings = common_settings.preset(
+        "test", train_corpus_config.Config, resolutions=(1.0,), corpus=str(out), atc=str(SHARED / "atc-20121024")
+    )
+    dirs = train_corpus.run(dataclasses.replace(settings, progress=False), tmp_path)
     targets = json.loads((dirs[1.0] / "targets.json").read_text())
     assert targets["train_cells"][train_corpus.ATC_NAME] > 1000
     source = json.loads((tmp_path / "settings.json").read_text())["data_source"]
     assert source["atc"]["hours"] == "9-14" and all(f.endswith("_train.csv") for f in source["atc"]["files"])
-    shipped = ship_priors.run(RunDir(tmp_path), RunDir(tmp_path / "shipped"))
-    notice = (shipped / ship_priors.NOTICE).read_text()
-    assert "hours 9-14, beside procedurally generated buildings" in notice and real_atc.CITATION in notice
+    ship(tmp_path, tmp_path / "sets", "with-atc")
+    notice = (tmp_path / "sets" / "with-atc" / ship_priors.NOTICE).read_text()
+    assert "hours 9-14, beside procedurally generated buildings" in notice and real.ATC_CITATION in notice
+
+
+def ship(run, root, name):
+    config = ship_config.Config(run=str(run), name=name, root=str(root), description="a test set")
+    return ship_priors.run(config, root / "report")
 
 
 def test_a_corpus_run_ships_as_a_prior_set_without_a_notice(corpus_run, tmp_path):
     _, run, _ = corpus_run
-    shipped = RunDir(ship_priors.run(RunDir(run), RunDir(tmp_path / "general")))
+    manifest = ship(run, tmp_path / "sets", "general")
+    shipped = RunDir(tmp_path / "sets" / "general")
     assert shipped.has_trained_priors() and shipped.resolutions() == (0.8,)
     assert not (shipped.path / ship_priors.NOTICE).exists() and not (shipped.path / "table1.md").exists()
     assert shipped.settings() == RunDir(run).settings()
+    data = manifest["sets"]["general"]["training_data"]
+    assert data["kind"] == "corpus" and data["buildings"] == 1 and "MIT" in data["terms"]
+    assert manifest["default"]["why"] == "no set is scored" and manifest["sets"]["general"]["scores"] == {}
     (tmp_path / "unfinished").mkdir()
     (tmp_path / "unfinished" / "settings.json").write_text(json.dumps({"data_source": {"kind": "real"}}))
     with pytest.raises(ValueError, match="not a complete run"):
-        ship_priors.run(RunDir(tmp_path / "unfinished"), RunDir(tmp_path / "x"))
+        ship(tmp_path / "unfinished", tmp_path / "sets", "x")
 
 
 def test_transfer_table_scores_rows_on_unseen_buildings(built, corpus_run, tmp_path):
     out, index = built
     _, run, _ = corpus_run
-    record = transfer_table.run(tmp_path, {"corpus": [str(run), str(run)]}, None, out, progress=False)
+    argv = ["--preset", "test", "--set", f"rows=corpus={run}+{run}", "--set", f"corpus={out}", "--no-progress"]
+    record = transfer_table_cli.main([*argv, "--workdir", str(tmp_path)])
     test_name = next(b["name"] for b in index["buildings"] if b["role"] == "test")
     assert record["scenes"] == ["sim library", test_name]
     assert list(record["rows"]) == ["uniform", "corpus"]
@@ -257,7 +282,7 @@ def test_transfer_table_scores_rows_on_unseen_buildings(built, corpus_run, tmp_p
     a, b = record["rows"]["corpus"]["scores"][test_name]
     assert a == b  # the same run twice: no spread
     # FF's mean over the first 50 trajectories, from scratch
-    scene = next(s for s in transfer_table.scenes(None, out, app_settings.preset("cpu")) if s.name == test_name)
+    scene = next(s for s in transfer_table.scenes(None, out, common_settings.preset("cpu")) if s.name == test_name)
     t = scene.env.fit
     ends = trajectory_ends(t.person_id)[: transfer_table.TRAJECTORIES]
     ff = [
@@ -280,15 +305,18 @@ def test_transfer_table_scores_rows_on_unseen_buildings(built, corpus_run, tmp_p
     row = next(line for line in text.splitlines() if line.startswith(f"| {test_name} | corpus |"))
     assert row.count("|") == 10 and re.search(r"\| \d\.\d{4} \(\d\.\d{4}\.\.\d\.\d{4}\) \|", row)
     with pytest.raises(ValueError, match="table's own row"):
-        transfer_table.run(tmp_path, {"uniform": [str(run)]}, None, None, progress=False)
+        transfer_table.run(transfer_table_config.Config(rows=(f"uniform={run}",)), tmp_path)
     with pytest.raises(ValueError, match="holds no trained priors"):
-        transfer_table.run(tmp_path, {"empty": [str(tmp_path)]}, None, None, progress=False)
+        transfer_table.run(transfer_table_config.Config(rows=(f"empty={tmp_path}",)), tmp_path)
+    with pytest.raises(ValueError, match="expected NAME=RUN"):
+        transfer_table.run(transfer_table_config.Config(rows=("corpus",)), tmp_path)
 
 
 def test_realism_report_tabulates_the_corpus_beside_real_scenes(built, tmp_path):
     out, index = built
     shared = SHARED if (ON_CI or (SHARED / "thor").is_dir()) else None
-    record = realism_report.run(out, shared, tmp_path)
+    argv = ["--preset", "test", "--set", f"corpus={out}", "--set", f"data_dir={shared}" if shared else "data_dir=none"]
+    record = realism_cli.main([*argv, "--workdir", str(tmp_path)])
     assert set(record["buildings"]) == {b["name"] for b in index["buildings"]}
     for name, r in record["buildings"].items():
         assert r == {**layout.load_building(out / name).meta["realism_1hz"], "family": r["family"], "role": r["role"]}
@@ -303,7 +331,7 @@ def test_realism_report_tabulates_the_corpus_beside_real_scenes(built, tmp_path)
 
 def test_make_corpus_cli_rejects_a_corpus_too_small(capsys):
     with pytest.raises(SystemExit) as exit_:
-        make_corpus_cli.main(["--n", "2", "--out", "unused"])
+        make_corpus_cli.main(["--set", "n=2", "--out", "unused"])
     assert exit_.value.code == 2 and "at least 3" in capsys.readouterr().err
 
 

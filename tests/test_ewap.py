@@ -61,22 +61,12 @@ def test_angles_agree_with_stored_velocities(scenes, name):
 @pytest.mark.slow
 @needs_data
 def test_quick_experiment(tmp_path, capsys):
-    from experiments import transfer_eth
+    from experiments.transfer_eth import main as transfer_eth
 
     (tmp_path / "none").mkdir()  # a folder without priors: the mall rows are skipped, with a line saying so
     records = transfer_eth.main(
-        [
-            "--data-dir",
-            str(EWAP),
-            "--quick",
-            "--out",
-            str(tmp_path),
-            "--resolutions",
-            "1.0",
-            "--no-progress",
-            "--priors",
-            str(tmp_path / "none"),
-        ]
+        ["--preset", "test", "--set", f"data_dir={EWAP}", "--out", str(tmp_path), "--set", "resolutions=1.0"]
+        + ["--no-progress", "--set", f"priors={tmp_path / 'none'}"]
     )
     assert "no mall priors found" in capsys.readouterr().out and set(records) == {"eth"}
     record = records["eth"]

@@ -154,3 +154,17 @@ def test_alpha_study_on_tiny_scene(tiny, atc_run, tmp_path):
         assert r["L_fitted_alpha"]["BFF(uniform)"][0] == 0.125
         assert len(r["alpha_per_n"]["BFF(0.4 m)"]) == len(r["n"])
     assert (tmp_path / "alpha_curves.png").stat().st_size > 0 and "| KTH |" in (tmp_path / "alpha_table.md").read_text()
+
+
+def test_effective_alpha_on_the_simulated_scenes(tmp_path):
+    from experiments.effective_alpha import main as effective_alpha
+
+    records = effective_alpha.main(["--preset", "test", "--workdir", str(tmp_path), "--no-progress"])
+    assert set(records) == {"sim mall, day 2", "sim library"}
+    for record in records.values():
+        assert record["prior"].startswith("pretrained:sim-mall") and record["by_n"]
+        for row in record["by_n"].values():
+            assert set(row["log_likelihood"]) == {"raw, alpha 5", "raw, fitted alpha", "effective, fitted alpha"}
+            assert all(v < 0 for v in row["log_likelihood"].values()) and row["alpha"]["effective"] > 0
+    assert json.loads((tmp_path / "effective_alpha.json").read_text()) == json.loads(json.dumps(records))
+    assert "| sim library |" in (tmp_path / "effective_alpha.md").read_text()

@@ -130,7 +130,9 @@ def test_transfer_thor_and_score_priors_on_the_real_room(atc_run, tmp_path):
         assert (out / name).stat().st_size > 0, name
 
     scored = tmp_path / "scores"
-    score_priors.main(["--set", f"priors={atc_run[0]}", "--set", f"data_root={SHARED}", "--out", str(scored)])
+    score_priors.main(
+        ["--preset", "test", "--set", f"priors={atc_run[0]}", "--set", f"data_root={SHARED}", "--out", str(scored)]
+    )
     scores = json.loads((scored / "transfer_scores.json").read_text())
     assert scores["percent"]["thor3"]["1"] == pytest.approx(_percent(record, "BFF(1 m)"), abs=1e-9)
     assert set(scores["percent"]) == set(pretrained.SCORED_SCENES)
@@ -148,7 +150,18 @@ def test_ship_a_real_run_with_its_notice_manifest_and_best_checkpoints_only(atc_
     root = tmp_path / "sets"
     scores = {"mean_percent": {"1": 12.5}, "percent": {"thor3": {"1": 12.5}}}
     (tmp_path / "scores.json").write_text(json.dumps(scores))
-    argv = ["--set", f"run={out}", "--set", "name=mine", "--set", f"root={root}", "--workdir", str(tmp_path / "w")]
+    argv = [
+        "--preset",
+        "test",
+        "--set",
+        f"run={out}",
+        "--set",
+        "name=mine",
+        "--set",
+        f"root={root}",
+        "--workdir",
+        str(tmp_path / "w"),
+    ]
     with pytest.raises(SystemExit):
         ship_priors.main(argv)  # a new set needs a description
     manifest = ship_priors.main([*argv, "--set", "description=a test set", "--set", f"scores={tmp_path}/scores.json"])
@@ -175,7 +188,16 @@ def test_ship_a_real_run_with_its_notice_manifest_and_best_checkpoints_only(atc_
 def test_cliff_checks_on_the_shared_cliff_maps(atc_run, tmp_path):
     out, _ = atc_run
     record = cliff_checks.main(
-        ["--set", f"data={SHARED}", "--set", f"atc_prior={out / 'prior_atc_1.npz'}", "--workdir", str(tmp_path)]
+        [
+            "--preset",
+            "test",
+            "--set",
+            f"data={SHARED}",
+            "--set",
+            f"atc_prior={out / 'prior_atc_1.npz'}",
+            "--workdir",
+            str(tmp_path),
+        ]
         + ["--set", f"thor_prior={out / 'prior_atc_1.npz'}"]
     )
     assert record["reference_point_all_rows"]["per_observation_radius_0.75"] == pytest.approx(0.2275, abs=1e-4)

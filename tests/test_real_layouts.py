@@ -158,12 +158,12 @@ def test_the_shared_thor_room_reads_as_its_readme_says():
 
 
 def test_free_cells_against_a_loop(tmp_path):
-    from bff_jax.app import settings as app_settings
-    from bff_jax.app import transfer_thor
+    from experiments.common import scenes, settings
+    from experiments.transfer_thor import run as transfer_thor
 
     write_ros_map(testing.t_junction_map(), tmp_path / "room.yaml")
     write_rows(tmp_path / "run.csv", [row(0, 1, 1.0), row(1, 1, 1.5)])
-    env = transfer_thor.environment(thor.load_room(tmp_path), app_settings.preset("quick"))
+    env = scenes.thor_environment(thor.load_room(tmp_path), settings.preset("quick"))
     free = transfer_thor.free_cells(env)
     assert free.shape == env.grid.shape and free.dtype == bool and 0 < free.sum() < free.size
     occ, (ox, oy), res = env.occupancy, env.occupancy.origin, env.occupancy.resolution

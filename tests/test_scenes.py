@@ -14,9 +14,9 @@ else:
 from shapely.geometry import Point
 
 from bff_jax import read_kth_csv
-from bff_jax.app import make_scenes
 from bff_jax.io import datasets
 from bff_jax.scenes import build, plans
+from experiments.make_scenes import main as make_scenes
 
 pytestmark = pytest.mark.slow
 
@@ -32,7 +32,8 @@ def in_free_space(plan, x, y):
 @pytest.fixture(scope="module")
 def written(tmp_path_factory):
     out = tmp_path_factory.mktemp("scenes")
-    info = make_scenes.run(out, seed=0, scale=SCALE, figures_dir=out / "fig", progress=False)
+    argv = ["--preset", "test", "--set", f"data_dir={out}", "--set", f"scale={SCALE}", "--workdir", str(out / "fig")]
+    info = make_scenes.main([*argv, "--no-progress"])
     return out, info
 
 

@@ -5,9 +5,9 @@ import json
 import numpy as np
 import pytest
 
-from bff_jax.app import seed_table
-from bff_jax.app.rundir import RunDir
-from experiments import seed_table as seed_table_cli
+from experiments.common.rundir import RunDir
+from experiments.seed_table import main as seed_table_cli
+from experiments.seed_table import run as seed_table
 
 
 def write_run(path, seed, one_m, extra=True):
@@ -41,7 +41,7 @@ def test_mean_spread_and_range_of_each_row(tmp_path):
 
 def test_writes_both_files_and_refuses_one_run_or_a_missing_table(tmp_path, capsys):
     runs = [str(write_run(tmp_path / f"s{s}", s, L).path) for s, L in enumerate((0.19, 0.21))]
-    seed_table_cli.main([*runs, "--out", str(tmp_path / "out/table1_seeds")])
+    seed_table_cli.main(["--preset", "test", "--set", f"runs={','.join(runs)}", "--workdir", str(tmp_path / "out")])
     assert "| 1 m |" in (tmp_path / "out/table1_seeds.md").read_text()
     assert json.loads((tmp_path / "out/table1_seeds.json").read_text())["runs"] == runs
     with pytest.raises(ValueError, match="at least two runs"):
@@ -60,5 +60,5 @@ def test_writes_both_files_and_refuses_one_run_or_a_missing_table(tmp_path, caps
         seed_table.summarize([RunDir(tmp_path / "s1"), other])
     (tmp_path / "empty").mkdir()
     with pytest.raises(SystemExit) as exit_info:
-        seed_table_cli.main([runs[0], str(tmp_path / "empty")])
+        seed_table_cli.main(["--preset", "test", "--set", f"runs={runs[0]},{tmp_path / 'empty'}"])
     assert exit_info.value.code == 2 and "table1.json: no Table I" in capsys.readouterr().err

@@ -84,7 +84,7 @@ def test_a_bad_setting_ends_the_run_with_one_line_and_exit_2(capsys):
 
 
 def test_fields_an_experiment_does_not_use_are_hidden_and_refused(capsys):
-    with pytest.raises(ConfigError, match="net.growth: not a setting of this experiment"):
+    with pytest.raises(ConfigError, match=r"net\.growth: not a setting of this experiment"):
         configured(transfer_kth_config, ["--set", "net.growth=8"])
     parser = cli.build_parser("experiments.transfer_kth", transfer_kth_config, "doc")
     text = parser.format_help()

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 from bff_jax.errors import ConfigError
 from bff_jax.prior import prior_maps
 from bff_jax.prior.conv import CONV_KERNELS
@@ -9,6 +11,7 @@ from bff_jax.prior.conv import CONV_KERNELS
 SECTIONS = ("limits", "core", "ingest", "stream", "network", "profile", "peer", "cli")
 
 
+@dataclasses.dataclass(frozen=True, kw_only=True)
 class Config:
     """What the benchmark measures, and how big.
 
