@@ -269,6 +269,44 @@ def likelihood_curves(
     )
 
 
+def _effective(q, cum_people, dtype):
+    """Counts weighed by people: the floor field q / N is unchanged and a cell counts its P people, q P / N."""
+    if cum_people is None or np.shape(cum_people) != q.shape[:-1]:
+        raise InputError(f'alpha="fit-people": cum_people must have shape {q.shape[:-1]}, got {np.shape(cum_people)}')
+    n = q.sum(-1, keepdims=True).astype(dtype)
+    return q.astype(dtype) * jnp.where(n > 0, jnp.asarray(cum_people, dtype)[..., None] / jnp.maximum(n, 1), 0.0)
+
+
+def _stacked_priors(priors, grid: Grid, k: int, dtype) -> tuple[list[str], jax.Array]:
+    """(curve names, (models, rows, cols, k) priors): the uniform prior first, then each named prior."""
+    rows = [uniform_prior(k, grid.shape)]
+    names = [UNIFORM]
+    for name, prior in (priors or {}).items():
+        check_prior(prior, name=f"priors[{name!r}]")
+        prior = jnp.asarray(prior, dtype)
+        if prior.shape[-1] != k:
+            raise InputError(f"priors[{name!r}]: has k={prior.shape[-1]} bins, expected {k}")
+        try:
+            rows.append(jnp.broadcast_to(prior, (*grid.shape, k)))
+        except ValueError:
+            raise InputError(
+                f"priors[{name!r}]: shape {prior.shape} does not fit the grid {(*grid.shape, k)}"
+            ) from None
+        names.append(f"BFF({name})")
+    return names, jnp.stack(rows)
+
+
+def _alphas(alpha: Alpha, q, stacked, dtype):
+    """(models, T) concentrations: alpha itself, or fitted by empirical Bayes per prior and n."""
+    if alpha not in FITTED_ALPHAS:
+        return jnp.full((stacked.shape[0], q.shape[0]), float(alpha), dtype)
+    # Empirical Bayes on the first n observations, per prior and n (n = 0 gives the prior anyway), over the
+    # cells the fit ever reaches: a cell without counts adds exactly 0 to the marginal likelihood.
+    seen = np.asarray(q.sum(-1).max(0) > 0)
+    q_seen, p_seen = q[:, seen].astype(dtype), stacked[:, seen]
+    return jax.vmap(lambda p: jax.vmap(lambda c: empirical_bayes_alpha(p, c))(q_seen))(p_seen)
+
+
 def curves_from_counts(
     cum_counts,
     eval_counts,
@@ -303,41 +341,15 @@ def curves_from_counts(
     k = e.shape[-1]
     dtype = jnp.result_type(float)
     if alpha == "fit-people":
-        if cum_people is None or np.shape(cum_people) != q.shape[:-1]:
-            raise InputError(
-                f'alpha="fit-people": cum_people must have shape {q.shape[:-1]}, got {np.shape(cum_people)}'
-            )
-        # The floor field q / N is unchanged and a cell weighs its people: q_eff = q P / N.
-        n = q.sum(-1, keepdims=True).astype(dtype)
-        q = q.astype(dtype) * jnp.where(n > 0, jnp.asarray(cum_people, dtype)[..., None] / jnp.maximum(n, 1), 0.0)
-    rows = [uniform_prior(k, grid.shape)]
-    names = [UNIFORM]
-    for name, prior in (priors or {}).items():
-        check_prior(prior, name=f"priors[{name!r}]")
-        prior = jnp.asarray(prior, dtype)
-        if prior.shape[-1] != k:
-            raise InputError(f"priors[{name!r}]: has k={prior.shape[-1]} bins, expected {k}")
-        try:
-            rows.append(jnp.broadcast_to(prior, (*grid.shape, k)))
-        except ValueError:
-            raise InputError(
-                f"priors[{name!r}]: shape {prior.shape} does not fit the grid {(*grid.shape, k)}"
-            ) from None
-        names.append(f"BFF({name})")
+        q = _effective(q, cum_people, dtype)
+    names, stacked = _stacked_priors(priors, grid, k, dtype)
     n_eval_outside = n_eval - int(e.sum())
-    stacked = jnp.stack(rows)
-    if alpha in FITTED_ALPHAS:
-        # Empirical Bayes on the first n observations, per prior and n (n = 0 gives the prior anyway), over
-        # the cells the fit ever reaches: a cell without counts adds exactly 0 to the marginal likelihood.
-        seen = np.asarray(q.sum(-1).max(0) > 0)
-        q_seen, p_seen = q[:, seen].astype(dtype), stacked[:, seen]
-        alphas = jax.vmap(lambda p: jax.vmap(lambda c: empirical_bayes_alpha(p, c))(q_seen))(p_seen)
-    else:
-        alphas = jnp.full((stacked.shape[0], q.shape[0]), float(alpha), dtype)
+    alphas = _alphas(alpha, q, stacked, dtype)
     bff, ff, ff_no_model, upper = jax.device_get(_curve_sums(q, e, stacked, alphas))
     values = {FF: np.array([_combine(v, n_eval_outside + m, n_eval, missing, k) for v, m in zip(ff, ff_no_model)])}
-    for name, row in zip(names, bff):
-        values[name] = np.array([_combine(v, n_eval_outside, n_eval, missing, k) for v in row])
+    values |= {
+        name: np.array([_combine(v, n_eval_outside, n_eval, missing, k) for v in row]) for name, row in zip(names, bff)
+    }
     return Curves(
         n=np.asarray(sizes).astype(np.int64),
         values=values,

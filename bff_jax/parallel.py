@@ -73,11 +73,12 @@ def sharded_likelihood_curves(
     evaluation: tuple,
     sizes,
     priors: Mapping[str, object] | None = None,
+    *,
     alpha: Alpha = 5.0,
     missing: Missing = "uniform",
     k: int = 8,
 ) -> Curves:
-    """`likelihood.likelihood_curves` with the work split over the mesh's `data` axis.
+    """`likelihood.likelihood_curves` with the work split over the mesh's `data` axis (options by name).
 
     Both observation sets are split over the devices for counting (each
     device scatter-adds its share; XLA sums the partial counts), and the

@@ -88,6 +88,7 @@ def stream_curves(
     grid: Grid,
     sizes,
     priors: Mapping[str, object] | None = None,
+    *,
     alpha: Alpha = 5.0,
     missing: Missing = "uniform",
     k: int = 8,

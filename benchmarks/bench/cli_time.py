@@ -13,6 +13,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 from benchmarks.bench.measure import row
 from bff_jax.io import datasets
@@ -55,7 +56,7 @@ def bench_cli(args) -> tuple[list[dict], dict]:
             command += ["--compile-cache", str(cache)]
             cold.append(wall_s(command))
             warm.append(wall_s(command))
-    extra = {
+    extra: dict[str, Any] = {
         "import_bff_jax_s": imports,
         "bff_help_s": helps,
         "help_loads_jax": jax_free == "True",

@@ -56,38 +56,8 @@ def run_peer(python: str, net: nets.NetConfig, batch: int, infer_batch: int, rep
 
 def bench_peer(args) -> tuple[list[dict], dict]:
     """This network (each of args.peer_kernels) against its PyTorch twin: batch-32 train step and inference."""
-    base = nets.NetConfig()
-    batch = 32
-    rows, jax_times = [], {}
-    windows, _ = random_pairs(args.infer_batch, seed=1)
-    for kernel in args.peer_kernels:
-        net = dataclasses.replace(base, conv=kernel)
-        # Inference first: prior maps are made in a process that has not trained.
-        variables = nets.init_variables(net, jax.random.key(0))
-        infer = {}
-        for centre_only in (True, False):
-            mode = "centre-only" if centre_only else "whole network"
-            _, predict_compile, infer_s, infer_peak = timed_inference(
-                net, variables, windows, centre_only, args.repeats
-            )
-            infer[mode] = args.infer_batch / infer_s
-            rows.append(
-                row(
-                    f"JAX ({kernel}) inference, batch {args.infer_batch}, {mode}",
-                    predict_compile,
-                    infer_s,
-                    infer_peak,
-                    windows_per_s=infer[mode],
-                )
-            )
-        compiled, compile_s, inputs = compiled_train_step(net, train.TrainConfig(batch_size=batch), batch)
-        _, step_s, peak, _ = timed(functools.partial(compiled, *inputs), repeats=args.repeats)
-        rows.append(row(f"JAX ({kernel}) train step, batch {batch}, whole windows", compile_s, step_s, peak))
-        jax_times[kernel] = {
-            "train_step_s": step_s,
-            "windows_per_s": infer["centre-only"],
-            "whole_network_windows_per_s": infer["whole network"],
-        }
+    base, batch = nets.NetConfig(), 32
+    rows, jax_times = _jax_rows(args, base, batch)
     extra: dict = {"batch": batch, "infer_batch": args.infer_batch, "jax": jax_times}
     ours = jax_times[args.peer_kernels[0]]
     extra |= {"kernel": args.peer_kernels[0], "windows_per_s": ours["windows_per_s"]}
@@ -104,34 +74,17 @@ def bench_peer(args) -> tuple[list[dict], dict]:
     runs = {"same environment": env}
     if env.get("GLIBC_TUNABLES"):
         runs["default allocator"] = {k: v for k, v in env.items() if k != "GLIBC_TUNABLES"}
-    peers, parameters = {}, nets.parameter_count(base)
+    peers = {}
     for label, peer_env in runs.items():
         try:
             peer = run_peer(python, base, batch, args.infer_batch, args.repeats, peer_env)
         except RuntimeError as err:  # keep the JAX rows measured above
             rows.append(row(f"PyTorch twin ({label}): not run, {str(err).splitlines()[0]}", *[float("nan")] * 3))
             return rows, extra | {"torch": None, "peer_error": str(err)}
-        if peer["parameters"] != parameters:
-            raise RuntimeError(f"peer: the PyTorch twin has {peer['parameters']:,} parameters, JAX's {parameters:,}")
+        if peer["parameters"] != nets.parameter_count(base):
+            raise RuntimeError(f"peer: the PyTorch twin has {peer['parameters']:,} parameters, not JAX's")
         peers[label] = peer
-        note = f"torch {peer['torch']}, {peer['threads']} threads, {label}"
-        rows.append(
-            row(
-                f"PyTorch train step, batch {batch}, whole windows ({note})",
-                peer["train_step_first_s"],
-                peer["train_step_s"],
-                float("nan"),
-            )
-        )
-        rows.append(
-            row(
-                f"PyTorch inference, batch {args.infer_batch}, whole network ({note})",
-                peer["inference_first_s"],
-                peer["inference_s"],
-                float("nan"),
-                windows_per_s=peer["inference_windows_per_s"],
-            )
-        )
+        rows += _torch_rows(peer, label, batch, args.infer_batch)
     same = peers["same environment"]
     extra |= {
         "torch": peers,
@@ -141,3 +94,49 @@ def bench_peer(args) -> tuple[list[dict], dict]:
     if "default allocator" in peers:
         extra["train_step_ratio_default_allocator"] = peers["default allocator"]["train_step_s"] / ours["train_step_s"]
     return rows, extra
+
+
+def _jax_rows(args, base: nets.NetConfig, batch: int) -> tuple[list[dict], dict]:
+    """The JAX side under each convolution kernel: inference (centre-only, whole network) and a train step."""
+    rows, jax_times = [], {}
+    windows, _ = random_pairs(args.infer_batch, seed=1)
+    for kernel in args.peer_kernels:
+        net = dataclasses.replace(base, conv=kernel)
+        # Inference first: prior maps are made in a process that has not trained.
+        variables = nets.init_variables(net, jax.random.key(0))
+        infer = {}
+        for centre_only in (True, False):
+            mode = "centre-only" if centre_only else "whole network"
+            _, compile_s, infer_s, peak = timed_inference(net, variables, windows, centre_only, args.repeats)
+            infer[mode] = args.infer_batch / infer_s
+            step = f"JAX ({kernel}) inference, batch {args.infer_batch}, {mode}"
+            rows.append(row(step, compile_s, infer_s, peak, windows_per_s=infer[mode]))
+        compiled, compile_s, inputs = compiled_train_step(net, train.TrainConfig(batch_size=batch), batch)
+        _, step_s, peak, _ = timed(functools.partial(compiled, *inputs), repeats=args.repeats)
+        rows.append(row(f"JAX ({kernel}) train step, batch {batch}, whole windows", compile_s, step_s, peak))
+        jax_times[kernel] = {
+            "train_step_s": step_s,
+            "windows_per_s": infer["centre-only"],
+            "whole_network_windows_per_s": infer["whole network"],
+        }
+    return rows, jax_times
+
+
+def _torch_rows(peer: dict, label: str, batch: int, infer_batch: int) -> list[dict]:
+    note = f"torch {peer['torch']}, {peer['threads']} threads, {label}"
+    nan = float("nan")
+    return [
+        row(
+            f"PyTorch train step, batch {batch}, whole windows ({note})",
+            peer["train_step_first_s"],
+            peer["train_step_s"],
+            nan,
+        ),
+        row(
+            f"PyTorch inference, batch {infer_batch}, whole network ({note})",
+            peer["inference_first_s"],
+            peer["inference_s"],
+            nan,
+            windows_per_s=peer["inference_windows_per_s"],
+        ),
+    ]

@@ -75,7 +75,8 @@ def _nearest_row(args, name: str, cliff, xy, k: int, uniform: float, upper: floa
     from bff_jax.likelihood import percent_of_range
 
     cliff_map, radius = cliff
-    nearest = observation_likelihood(cliff_map, *xy, k, radius, args.missing)
+    x, y, angles = xy
+    nearest = observation_likelihood(cliff_map, x, y, angles, k, radius, args.missing)
     print(
         f"each observation at its nearest location instead (within {radius:g} m): L = {nearest.value:.4f} "
         f"({nearest.n_no_model} without one)"

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import math
 
-from bff_jax.defaults import ANGLE_UNITS, DEFAULT_MIN_SPEED, LENGTH_UNITS, MAX_ALPHA, TRACK_FORMATS
+from bff_jax.defaults import ANGLE_UNITS, DEFAULT_MIN_SPEED, LENGTH_UNITS, MAX_ALPHA, TRACK_FORMATS, LengthUnit
 from bff_jax.errors import InputError
 
 
@@ -109,7 +109,7 @@ def read_tracks(args):
     if track_format == "auto":
         track_format = detect_format(args.tracks)
         print(f"{args.tracks}: {_FOUND[track_format]} (--format auto)")
-    unit = args.length_unit or ("mm" if track_format == "atc-raw" else "m")
+    unit: LengthUnit = args.length_unit or ("mm" if track_format == "atc-raw" else "m")
     tracks = readers[track_format](args.tracks, unit, args.angle_unit, args.min_speed)
     if tracks.n_slow:
         print(

@@ -96,17 +96,7 @@ def read_cliff_csv(path: str | Path) -> CliffMap:
         text = line.strip()
         if not text:
             continue
-        fields = text.split(",")
-        if len(fields) != len(CSV_COLUMNS):
-            raise FormatError(
-                f"{path}: line {line_no}: {len(fields)} columns, expected {len(CSV_COLUMNS)} "
-                f"({', '.join(CSV_COLUMNS)}; no header)"
-            )
-        try:
-            v = [_float(s) for s in fields]
-        except ValueError:
-            header = " (a header? CLiFF-map CSVs have none)" if line_no == 1 else ""
-            raise FormatError(f"{path}: line {line_no}: not numbers{header}: {text[:80]!r}") from None
+        v = _csv_numbers(path, line_no, text)
         key = (v[0], v[1])
         where = f"{path}: line {line_no} (location x {v[0]:.10g}, y {v[1]:.10g})"
         if key in order and key != last:
@@ -138,6 +128,21 @@ def read_cliff_csv(path: str | Path) -> CliffMap:
         [ratios[k][0] for k in keys],
         [ratios[k][1] for k in keys],
     )
+
+
+def _csv_numbers(path: Path, line_no: int, text: str) -> list[float]:
+    """The 11 numbers of one CSV line; FormatError naming the file and line otherwise."""
+    fields = text.split(",")
+    if len(fields) != len(CSV_COLUMNS):
+        raise FormatError(
+            f"{path}: line {line_no}: {len(fields)} columns, expected {len(CSV_COLUMNS)} "
+            f"({', '.join(CSV_COLUMNS)}; no header)"
+        )
+    try:
+        return [_float(s) for s in fields]
+    except ValueError:
+        header = " (a header? CLiFF-map CSVs have none)" if line_no == 1 else ""
+        raise FormatError(f"{path}: line {line_no}: not numbers{header}: {text[:80]!r}") from None
 
 
 def _number(element: ET.Element, tag: str, where: str) -> float:

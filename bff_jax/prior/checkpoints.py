@@ -36,6 +36,8 @@ from bff_jax.prior.nets import NetConfig
 Which = Literal["best", "latest"]
 METRIC = "val_loss"
 DIGEST = "variables_sha256"
+# The digest of the network configuration together with the variables: the arrays were made by this network.
+NETWORK_DIGEST = "network_sha256"
 LEGACY_FOLDERS = ("best", "last")
 
 
@@ -91,12 +93,27 @@ def manager(directory: str | Path, keep_last: int = 3, read_only: bool = False) 
         return ocp.CheckpointManager(directory, options=options)
 
 
+def network_digest(net: NetConfig, variables_sha256: str) -> str:
+    """SHA-256 of a network's architecture (`conv` aside) and of its variables' digest."""
+    text = json.dumps(net.architecture(), sort_keys=True) + variables_sha256
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def digests(variables, meta: dict) -> dict[str, str]:
+    """The meta entries that let a restore check the arrays, and (when `meta` names the network) that they
+    are that network's."""
+    sha = variables_digest(variables)
+    if "net" not in meta:
+        return {DIGEST: sha}
+    return {DIGEST: sha, NETWORK_DIGEST: network_digest(NetConfig.from_dict(meta["net"]), sha)}
+
+
 def save(mgr: ocp.CheckpointManager, epoch: int, variables, train_state, meta: dict, val_loss: float) -> None:
-    """Write one epoch's checkpoint (and let the policy drop what it no longer keeps), with the variables' digest."""
+    """Write one epoch's checkpoint (and let the policy drop what it no longer keeps), with the variables' digests."""
     args = ocp.args.Composite(
         variables=ocp.args.StandardSave(variables),
         train=ocp.args.StandardSave(train_state),
-        meta=ocp.args.JsonSave(meta | {DIGEST: variables_digest(variables)}),
+        meta=ocp.args.JsonSave(meta | digests(variables, meta)),
     )
     mgr.save(epoch, args=args, metrics={METRIC: float(val_loss)}, force=True)
     mgr.wait_until_finished()
@@ -152,12 +169,21 @@ def restore(mgr: ocp.CheckpointManager, step: int, variables_target, train_targe
 
 
 def check_digest(variables, meta: dict, where) -> None:
-    """ValueError naming the checkpoint when its variables differ from the digest saved with them
-    (checkpoints written before digests were stored are not checked)."""
+    """InputError naming the checkpoint when its variables differ from the digest saved with them, or the
+    network its metadata names is not the one they were saved for (checkpoints written before the digests
+    were stored are not checked)."""
     saved = meta.get(DIGEST)
-    if saved is not None and saved != variables_digest(variables):
+    if saved is None:
+        return
+    sha = variables_digest(variables)
+    if saved != sha:
         raise InputError(
             f"{where}: the checkpoint's arrays do not match the digest saved with them: its files are corrupted"
+        )
+    if NETWORK_DIGEST in meta and meta[NETWORK_DIGEST] != network_digest(net_of(meta, where), sha):
+        raise InputError(
+            f"{where}: cannot read the checkpoint: the network its metadata names is not the one its arrays were "
+            "saved for (edited metadata?)"
         )
 
 

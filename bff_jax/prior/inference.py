@@ -78,9 +78,10 @@ def load_variables(
             raise InputError(f"{directory}: holds no complete checkpoint")
         meta = checkpoints.read_meta(mgr, step)
         saved = checkpoints.net_for(meta, net, str(directory / str(step)))
-        # A checkpoint with a digest is restored as saved: the digest covers every leaf's path, dtype and
-        # shape, so tracing the network for a target (a second on 2 cores) would check nothing more.
-        target = None if checkpoints.DIGEST in meta else abstract_variables(saved)
+        # A checkpoint with a network digest is restored as saved: the digest binds every leaf's path, dtype,
+        # shape and bytes to the network it names, so tracing that network for a target (about a second on
+        # 2 cores) would check nothing more.
+        target = None if checkpoints.NETWORK_DIGEST in meta else abstract_variables(saved)
         variables, _, meta = checkpoints.restore(mgr, step, target)
     finally:
         mgr.close()

@@ -317,48 +317,56 @@ def fit(
     _check_data(windows, targets, net, "train_data")
     val_windows, val_targets = (windows, targets) if val_data is None else (np.asarray(a, np.float32) for a in val_data)
     _check_data(val_windows, val_targets, net, "val_data")
-    if weights is not None:
-        weights = np.asarray(weights, np.float64)
-        if weights.shape != (windows.shape[0],) or not np.all(np.isfinite(weights)) or (weights < 0).any():
-            raise InputError(
-                f"weights: must be {windows.shape[0]} finite non-negative numbers, got shape {weights.shape}"
-            )
-        if weights.sum() <= 0:
-            raise InputError("weights: all zero")
+    weights = None if weights is None else _checked_weights(weights, windows.shape[0])
     run_dir = Path(run_dir)
     mgr = checkpoints.manager(run_dir / "checkpoints", config.keep_last)
     try:
         state, history = restore_or_init(mgr, net, config, run_dir, resume)
         start = len(history)
-        step_fn = jitted_train_step(net, config, mesh)
-        predict = jitted_predict(net, mesh)
-        batch = min(config.batch_size, windows.shape[0])
-        put = batch_placer(mesh, batch_size=batch, eval_batch=config.eval_batch)
-        if mesh is not None:
-            state = jax.device_put(state, replicated(mesh))
         end = config.epochs if stop_after_epochs is None else min(config.epochs, start + stop_after_epochs)
-        bar = tqdm(
-            total=(end - start) * (windows.shape[0] // batch),
-            desc=desc or "training",
-            unit="step",
-            disable=not progress,
+        data = (windows, targets, val_windows, val_targets)
+        state = _run_epochs(
+            mgr, run_dir, state, history, net, config, data, weights, mesh, range(start, end), desc, progress
         )
-        for epoch in range(start, end):
-            on_step = functools.partial(_show_step, bar, f"{epoch + 1}/{config.epochs}")
-            state, train_loss = train_epoch(
-                step_fn, state, windows, targets, epoch, config, batch, put, on_step, weights
-            )
-            val = eval_model(
-                lambda v, w: predict(v, put(w)), state.variables, val_windows, val_targets, config.eval_batch
-            )
-            history.append({"epoch": epoch + 1, "train_loss": train_loss, "val_loss": val, "step": int(state.step)})
-            end_epoch(mgr, run_dir, state, history, net, config)
-            bar.set_postfix(epoch=f"{epoch + 1}/{config.epochs}", loss=f"{train_loss:.5f}", val=f"{val:.5f}")
-        bar.close()
         best_epoch = min(history, key=lambda h: h["val_loss"])["epoch"] if history else 0
         return FitResult(state, history, best_epoch, run_dir)
     finally:
         mgr.close()
+
+
+def _run_epochs(mgr, run_dir, state, history, net, config, data, weights, mesh, epochs, desc, progress):
+    """Train and validate each of `epochs`, appending to `history` and checkpointing; returns the last state.
+
+    `data` is (windows, targets, validation windows, validation targets); one progress bar spans all steps.
+    """
+    windows, targets, val_windows, val_targets = data
+    batch = min(config.batch_size, windows.shape[0])
+    bar = tqdm(
+        total=len(epochs) * (windows.shape[0] // batch), desc=desc or "training", unit="step", disable=not progress
+    )
+    step_fn, predict = jitted_train_step(net, config, mesh), jitted_predict(net, mesh)
+    put = batch_placer(mesh, batch_size=batch, eval_batch=config.eval_batch)
+    if mesh is not None:
+        state = jax.device_put(state, replicated(mesh))
+    for epoch in epochs:
+        on_step = functools.partial(_show_step, bar, f"{epoch + 1}/{config.epochs}")
+        state, train_loss = train_epoch(step_fn, state, windows, targets, epoch, config, batch, put, on_step, weights)
+        val = eval_model(lambda v, w: predict(v, put(w)), state.variables, val_windows, val_targets, config.eval_batch)
+        history.append({"epoch": epoch + 1, "train_loss": train_loss, "val_loss": val, "step": int(state.step)})
+        end_epoch(mgr, run_dir, state, history, net, config)
+        bar.set_postfix(epoch=f"{epoch + 1}/{config.epochs}", loss=f"{train_loss:.5f}", val=f"{val:.5f}")
+    bar.close()
+    return state
+
+
+def _checked_weights(weights, n: int) -> np.ndarray:
+    """(n,) float64 sampling weights; InputError unless finite, non-negative and not all zero."""
+    weights = np.asarray(weights, np.float64)
+    if weights.shape != (n,) or not np.all(np.isfinite(weights)) or (weights < 0).any():
+        raise InputError(f"weights: must be {n} finite non-negative numbers, got shape {weights.shape}")
+    if weights.sum() <= 0:
+        raise InputError("weights: all zero")
+    return weights
 
 
 def _show_step(bar, epoch: str, loss: float) -> None:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import itertools
+from typing import Any
 
 import numpy as np
 from shapely.geometry import Point
@@ -190,6 +191,61 @@ def simulate(
     """
     import jupedsim as jps
 
+    world = _world(jps, plan, demand, seed, dt)
+    sim = world.sim
+    arrivals = _arrivals(world.rng, plan, demand)
+    pending: list[tuple[float, str, str]] = []
+    born: dict[int, float] = {}
+    samples: dict[str, list[float]] = {"time": [], "person_id": [], "x": [], "y": []}
+    every = max(1, round(sample_period / dt))
+    service_every = max(1, round(demand.service_s / dt))
+    stands = _Stands()
+    counts = {"groups": 0, "group_members_not_placed": 0, "queued": 0, "retries": 0}
+    stuck = next_arrival = 0
+    steps = int(np.ceil((demand.duration_s + max_age_s) / dt))
+    bar = tqdm(range(steps), desc=f"simulating {plan.name}", unit="step", disable=not progress, mininterval=1.0)
+    for step in bar:
+        now = step * dt
+        while next_arrival < len(arrivals) and arrivals[next_arrival][0] <= now:
+            pending.append(arrivals[next_arrival])
+            next_arrival += 1
+        pending = _admit(world, pending, now, born, stands, counts)
+        if world.queues and step % service_every == 0:
+            for stage in world.queues.values():
+                queue = sim.get_stage(stage)
+                if queue.count_enqueued() > 0:
+                    queue.pop(1)
+        if stands.active and step % every == 0:
+            stands.update(sim, now)
+        if step % every == 0:
+            stuck += _sample(sim, now, born, samples, max_age_s)
+            bar.set_postfix(people=len(born), walking=sim.agent_count(), refresh=False)
+        sim.iterate()
+        if next_arrival == len(arrivals) and not pending and sim.agent_count() == 0:
+            break
+    bar.close()
+    tracks, dropped = _to_tracks(samples, sample_period)
+    finished, retries = len(born) - sim.agent_count() - stuck, counts.pop("retries")
+    return tracks, SimulationReport(len(born), finished, stuck, retries, dropped, stood=stands.stood, **counts)
+
+
+@dataclasses.dataclass
+class _World:
+    """A simulation and what placing people in it needs: its stages, the demand's weights, the random stream."""
+
+    sim: Any
+    jps: Any
+    rng: np.random.Generator
+    plan: FloorPlan
+    demand: Demand
+    exits: dict
+    waypoints: dict
+    exit_weights: dict
+    browse_weights: dict
+    queues: dict
+
+
+def _world(jps, plan: FloorPlan, demand: Demand, seed: int, dt: float) -> _World:
     rng = np.random.default_rng(seed)
     sim = jps.Simulation(model=jps.CollisionFreeSpeedModel(), geometry=plan.walkable, dt=dt)
     exits = {name: sim.add_exit_stage(poly) for name, poly in plan.entrances.items()}
@@ -200,69 +256,42 @@ def simulate(
     shop_names = sorted(plan.shops)
     for name in shop_names:
         exit_weights[f"shop:{name}"] = demand.shop_weight / len(shop_names)
-
     queues = {name: sim.add_queue_stage(list(positions)) for name, positions in sorted(plan.queues.items())}
-    arrivals = _arrivals(rng, plan, demand)
-    pending: list[tuple[float, str, str]] = []
-    born: dict[int, float] = {}
-    samples: dict[str, list[float]] = {"time": [], "person_id": [], "x": [], "y": []}
-    every = max(1, round(sample_period / dt))
-    service_every = max(1, round(demand.service_s / dt))
-    stands = _Stands()
-    counts = {"groups": 0, "group_members_not_placed": 0, "queued": 0}
-    retries = stuck = 0
-    steps = int(np.ceil((demand.duration_s + max_age_s) / dt))
-    next_arrival = 0
-    bar = tqdm(range(steps), desc=f"simulating {plan.name}", unit="step", disable=not progress, mininterval=1.0)
-    for step in bar:
-        now = step * dt
-        while next_arrival < len(arrivals) and arrivals[next_arrival][0] <= now:
-            pending.append(arrivals[next_arrival])
-            next_arrival += 1
-        still_pending = []
-        for event in pending:
-            _, kind, origin = event
-            group = _add_person(
-                sim, jps, rng, plan, kind, origin, exits, waypoints, exit_weights, browse_weights, demand, queues
-            )
-            if group is None:
-                still_pending.append(event)
-                retries += 1
-                continue
-            for agent in group.agents:
-                born[agent] = now
-                stands.add(agent, group.stands)
-            counts["groups"] += len(group.agents) > 1 or group.missing > 0
-            counts["group_members_not_placed"] += group.missing
-            counts["queued"] += len(group.agents) if group.queued else 0
-        pending = still_pending
-        if queues and step % service_every == 0:
-            for stage in queues.values():
-                queue = sim.get_stage(stage)
-                if queue.count_enqueued() > 0:
-                    queue.pop(1)
-        if stands.active and step % every == 0:
-            stands.update(sim, now)
-        if step % every == 0:
-            for agent in sim.agents():
-                x, y = agent.position
-                samples["time"].append(now)
-                samples["person_id"].append(agent.id)
-                samples["x"].append(x)
-                samples["y"].append(y)
-                if now - born[agent.id] > max_age_s:
-                    sim.mark_agent_for_removal(agent.id)
-                    stuck += 1
-            bar.set_postfix(people=len(born), walking=sim.agent_count(), refresh=False)
-        sim.iterate()
-        if next_arrival == len(arrivals) and not pending and sim.agent_count() == 0:
-            break
-    bar.close()
-    tracks, dropped = _to_tracks(samples, sample_period)
-    report = SimulationReport(
-        len(born), len(born) - sim.agent_count() - stuck, stuck, retries, dropped, stood=stands.stood, **counts
-    )
-    return tracks, report
+    return _World(sim, jps, rng, plan, demand, exits, waypoints, exit_weights, browse_weights, queues)
+
+
+def _admit(world: _World, pending: list, now: float, born: dict, stands, counts: dict) -> list:
+    """Add the people whose arrival is due; returns those whose spawn point was taken (tried again next step)."""
+    still_pending = []
+    for event in pending:
+        _, kind, origin = event
+        group = _add_person(world, kind, origin)
+        if group is None:
+            still_pending.append(event)
+            counts["retries"] += 1
+            continue
+        for agent in group.agents:
+            born[agent] = now
+            stands.add(agent, group.stands)
+        counts["groups"] += len(group.agents) > 1 or group.missing > 0
+        counts["group_members_not_placed"] += group.missing
+        counts["queued"] += len(group.agents) if group.queued else 0
+    return still_pending
+
+
+def _sample(sim, now: float, born: dict, samples: dict, max_age_s: float) -> int:
+    """Record everybody's position; remove (and return how many) have walked longer than `max_age_s`."""
+    stuck = 0
+    for agent in sim.agents():
+        x, y = agent.position
+        samples["time"].append(now)
+        samples["person_id"].append(agent.id)
+        samples["x"].append(x)
+        samples["y"].append(y)
+        if now - born[agent.id] > max_age_s:
+            sim.mark_agent_for_removal(agent.id)
+            stuck += 1
+    return stuck
 
 
 @dataclasses.dataclass
@@ -319,35 +348,10 @@ class _Stands:
                     del self.todo[agent]
 
 
-def _add_person(sim, jps, rng, plan, kind, origin, exits, waypoints, exit_weights, browse_weights, demand, queues):
+def _add_person(world: _World, kind: str, origin: str):
     """Add one person, or a group, with a fresh journey; None if the spawn point is taken."""
-    phase = demand.phase_at(sim.elapsed_time())
-    weights = {
-        k: w * demand.factor(phase, "shops" if k.startswith("shop:") else k)
-        for k, w in exit_weights.items()
-        if k != origin and k != f"shop:{origin}"
-    }
-    weights = {k: w for k, w in weights.items() if w > 0}
-    destination = _choose(rng, weights)
-    stages = []
-    stands = []
-    if waypoints and rng.random() < demand.browse_probability:
-        for _ in range(rng.integers(1, demand.max_browse + 1)):
-            stages.append(waypoints[_choose(rng, browse_weights)])
-            if demand.stand_probability > 0 and rng.random() < demand.stand_probability:
-                stands.append((stages[-1], float(rng.uniform(*demand.stand_s))))
-    if rng.random() < demand.wander_probability:
-        for _ in range(rng.integers(1, demand.max_wander + 1)):
-            stages.insert(rng.integers(0, len(stages) + 1), sim.add_waypoint_stage(_random_point(rng, plan), 1.0))
-    queued = bool(queues) and kind == "entrance" and demand.queue_probability > 0
-    queued = queued and rng.random() < demand.queue_probability
-    if queued:
-        name = sorted(queues)[rng.integers(0, len(queues))]
-        queue = sim.get_stage(queues[name])
-        queued = queue.count_enqueued() + queue.count_targeting() < len(plan.queues[name])  # a full queue: walk on
-        if queued:
-            stages.insert(0, queues[name])
-    stages.append(exits[destination])
+    stages, stands, queued = _journey(world, kind, origin)
+    sim, jps, rng, plan, demand = world.sim, world.jps, world.rng, world.plan, world.demand
     size = 1
     if demand.group_probability > 0 and rng.random() < demand.group_probability:
         size = int(rng.integers(2, demand.max_group + 1))
@@ -388,6 +392,40 @@ def _add_person(sim, jps, rng, plan, kind, origin, exits, waypoints, exit_weight
     if not agents:
         return None
     return _Group(agents, stands, queued, size - len(agents))
+
+
+def _journey(world: _World, kind: str, origin: str) -> tuple[list, list, bool]:
+    """(stages, stands, queued) of a new person's journey: browsing and wandering waypoints, perhaps a queue
+    first, then an exit other than the one they came in by."""
+    sim, rng, plan, demand, queues = world.sim, world.rng, world.plan, world.demand, world.queues
+    phase = demand.phase_at(sim.elapsed_time())
+    weights = {
+        k: w * demand.factor(phase, "shops" if k.startswith("shop:") else k)
+        for k, w in world.exit_weights.items()
+        if k != origin and k != f"shop:{origin}"
+    }
+    weights = {k: w for k, w in weights.items() if w > 0}
+    destination = _choose(rng, weights)
+    stages = []
+    stands = []
+    if world.waypoints and rng.random() < demand.browse_probability:
+        for _ in range(rng.integers(1, demand.max_browse + 1)):
+            stages.append(world.waypoints[_choose(rng, world.browse_weights)])
+            if demand.stand_probability > 0 and rng.random() < demand.stand_probability:
+                stands.append((stages[-1], float(rng.uniform(*demand.stand_s))))
+    if rng.random() < demand.wander_probability:
+        for _ in range(rng.integers(1, demand.max_wander + 1)):
+            stages.insert(rng.integers(0, len(stages) + 1), sim.add_waypoint_stage(_random_point(rng, plan), 1.0))
+    queued = bool(queues) and kind == "entrance" and demand.queue_probability > 0
+    queued = queued and rng.random() < demand.queue_probability
+    if queued:
+        name = sorted(queues)[rng.integers(0, len(queues))]
+        queue = sim.get_stage(queues[name])
+        queued = queue.count_enqueued() + queue.count_targeting() < len(plan.queues[name])  # a full queue: walk on
+        if queued:
+            stages.insert(0, queues[name])
+    stages.append(world.exits[destination])
+    return stages, stands, queued
 
 
 def _beside(rng, plan: FloorPlan, position, taken, tries: int = 6):

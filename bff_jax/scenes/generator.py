@@ -69,13 +69,20 @@ def _rooms_along(
     return regions, inside, front
 
 
+def _lane(rng: np.random.Generator, length, width, wall, depth):
+    """(length, width, wall, depth, y0, regions, entrances) of a lane along x, rooms of `depth` on both sides
+    behind walls of `wall` metres, entered at both ends; each argument a (low, high) range in metres drawn from."""
+    length_m, width_m = _u(rng, *length), _u(rng, *width)
+    wall_m, depth_m = _u(rng, *wall), _u(rng, *depth)
+    y0 = depth_m + wall_m
+    regions = [box(0, y0, length_m, y0 + width_m)]
+    entrances = {"west": box(0, y0, 1, y0 + width_m), "east": box(length_m - 1, y0, length_m, y0 + width_m)}
+    return length_m, width_m, wall_m, depth_m, y0, regions, entrances
+
+
 def corridors(rng: np.random.Generator) -> FloorPlan:
     """Offices or a school: a corridor lined with rooms behind doors, often crossed by a second one."""
-    length, width = _u(rng, 30, 90), _u(rng, 1.8, 4.0)
-    wall, depth = _u(rng, 0.1, 0.5), _u(rng, 4, 8)
-    y0 = depth + wall
-    regions = [box(0, y0, length, y0 + width)]
-    entrances = {"west": box(0, y0, 1, y0 + width), "east": box(length - 1, y0, length, y0 + width)}
+    length, width, wall, depth, y0, regions, entrances = _lane(rng, (30, 90), (1.8, 4.0), (0.1, 0.5), (4, 8))
     branch = None
     if rng.random() < 0.6:
         xb, ext = _u(rng, 0.3, 0.7) * length, _u(rng, 3, 10)
@@ -131,11 +138,7 @@ def hall(rng: np.random.Generator) -> FloorPlan:
 
 def street(rng: np.random.Generator) -> FloorPlan:
     """A shop street or mall arcade: shops with wide doors on both sides, benches and planters, side passages."""
-    length, width = _u(rng, 40, 120), _u(rng, 5, 14)
-    wall, depth = _u(rng, 0.15, 0.5), _u(rng, 4, 9)
-    y0 = depth + wall
-    regions = [box(0, y0, length, y0 + width)]
-    entrances = {"west": box(0, y0, 1, y0 + width), "east": box(length - 1, y0, length, y0 + width)}
+    length, width, wall, depth, y0, regions, entrances = _lane(rng, (40, 120), (5, 14), (0.15, 0.5), (4, 9))
     passages = []
     for j in range(int(rng.integers(0, 3))):
         x, pw, ext = _u(rng, 0.2, 0.8) * length, _u(rng, 2.5, 5), _u(rng, 2, 6)

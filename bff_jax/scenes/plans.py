@@ -118,16 +118,7 @@ def mall_plan(origin: tuple[float, float] = (-42.0, -40.0)) -> FloorPlan:
         "hall-e": (46.5, 26),
         "plaza": (14, 47),
     }
-    dx, dy = origin
-    return FloorPlan(
-        name="mall",
-        family="mall",
-        walkable=_shift(area, dx, dy),
-        bounds=(dx, dy, dx + 72, dy + 52),
-        entrances={k: _shift(v, dx, dy) for k, v in entrances.items()},
-        shops=_shift_points(shops, dx, dy),
-        browse=_shift_points(browse, dx, dy),
-    )
+    return _placed("mall", area, (72, 52), origin, entrances, shops, browse)
 
 
 def library_plan(origin: tuple[float, float] = (-58.9, -30.75)) -> FloorPlan:
@@ -160,12 +151,17 @@ def library_plan(origin: tuple[float, float] = (-58.9, -30.75)) -> FloorPlan:
         f"aisle-{i}-{half}": (float(x), y) for i, x in enumerate(aisles) for half, y in (("s", 14.0), ("n", 24.0))
     }
     browse |= {"desk": (19.5, 9.4), "lounge": (41, 25.2), "catalogue": (22.5, 12.0), "reading-n": (32, 27.5)}
+    return _placed("library", area, (44, 30), origin, entrances, shops, browse)
+
+
+def _placed(name: str, area, size: tuple[float, float], origin, entrances, shops, browse) -> FloorPlan:
+    """A plan drawn from (0, 0), moved to `origin` (metres): its area, bounds, entrances and points."""
     dx, dy = origin
     return FloorPlan(
-        name="library",
-        family="library",
+        name=name,
+        family=name,
         walkable=_shift(area, dx, dy),
-        bounds=(dx, dy, dx + 44, dy + 30),
+        bounds=(dx, dy, dx + size[0], dy + size[1]),
         entrances={k: _shift(v, dx, dy) for k, v in entrances.items()},
         shops=_shift_points(shops, dx, dy),
         browse=_shift_points(browse, dx, dy),

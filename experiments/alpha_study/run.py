@@ -61,7 +61,7 @@ def study(env, priors, settings, out: RunDir) -> tuple[dict, Curves]:
         "fitted_on_all_data": fitted_alphas(env, priors, settings.net.k),
         "git_commit": pipeline.git_commit(),
     }
-    out.write_json(out.alpha_curves_file(env.name), record)
+    out.write_json(out.path / f"alpha_curves_{env.name}.json", record)
     return record, merged(fixed, fitted)
 
 
@@ -117,7 +117,7 @@ def run(config: Config, workdir: Path) -> list[dict]:
         record, merged_curves = study(env, maps, s, out)
         records.append(record)
         curves[env.name] = merged_curves
-    table_file, figure_file = out.alpha_files
+    table_file, figure_file = out.path / "alpha_table.md", out.path / "alpha_curves.png"
     plots.save_figure(plots.curves_figure(curves, [r["label"] for r in records]), figure_file)
     text = table(records)
     out.write_text(table_file, text)

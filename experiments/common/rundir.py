@@ -7,10 +7,9 @@
     <run>/curves_<name>.json                      curves, schema bff_jax.curves/1
     <run>/table1.md, table1.json, fig3.png, fig4_<name>.png
     <run>/maps/<scene>.yaml (+ .pgm), scene_<scene>.png       world-frame maps of real scenes
-    <run>/alpha_curves_<environment>.json, alpha_table.md, alpha_curves.png   the alpha study
 
 The priors shipped with the package are run folders too (`pretrained_run`).
-Every file name of a run is made here; the experiments ask for them.
+The file names every experiment shares are made here; an experiment names its own other files.
 """
 
 from __future__ import annotations
@@ -26,7 +25,7 @@ from bff_jax.errors import ConfigError
 from bff_jax.prior.checkpoints import has_checkpoint
 from bff_jax.prior.nets import NetConfig
 from bff_jax.prior.train import TrainConfig
-from experiments.common.settings import PRESETS, Preset, Settings
+from experiments.common.settings import PRESETS, Preset, S
 
 SETTINGS = "settings.json"
 DEFAULT_TRAIN_RUN = Path("runs/train_atc")
@@ -78,9 +77,11 @@ class RunDir:
 
     @property
     def fig3_file(self) -> Path:
+        """Fig. 3: the curves, one panel per environment."""
         return self.path / "fig3.png"
 
     def fig4_file(self, name: str) -> Path:
+        """Fig. 4 of one environment: prior, BFF, FF and the gold standard as arrows."""
         return self.path / f"fig4_{name}.png"
 
     def map_file(self, scene: str) -> Path:
@@ -88,15 +89,8 @@ class RunDir:
         return self.path / "maps" / f"{scene}.yaml"
 
     def scene_figure_file(self, scene: str) -> Path:
+        """A real scene's map with some of its people's tracks drawn over it."""
         return self.path / f"scene_{scene}.png"
-
-    def alpha_curves_file(self, environment: str) -> Path:
-        return self.path / f"alpha_curves_{environment}.json"
-
-    @property
-    def alpha_files(self) -> tuple[Path, Path]:
-        """The alpha study's table (Markdown) and figure."""
-        return self.path / "alpha_table.md", self.path / "alpha_curves.png"
 
     # Records.
 
@@ -148,7 +142,7 @@ class RunDir:
             return False
         return all(has_checkpoint(d) for d in dirs.values())
 
-    def settings_for_priors(self, settings: Settings) -> Settings:
+    def settings_for_priors(self, settings: S) -> S:
         """`settings` with the network, training settings, resolutions and preset the run's priors were trained
         with (the evaluation settings stay the caller's)."""
         if not self.has_trained_priors():

@@ -6,7 +6,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
-from typing import Literal, get_args
+from typing import Literal, TypeVar, cast, get_args
 
 from bff_jax.defaults import DEFAULT_MIN_SPEED, MISSING_POLICIES, Missing
 from bff_jax.errors import ConfigError
@@ -121,7 +121,10 @@ def _is_number(value) -> bool:
     return isinstance(value, (int, float)) and not isinstance(value, bool)
 
 
-def preset(name: str, cls: type[Settings] = Settings, **fields) -> Settings:
+S = TypeVar("S", bound=Settings)
+
+
+def preset(name: str, cls: type[S] = Settings, **fields) -> S:  # type: ignore[assignment]
     """The settings of a preset as `cls` (an experiment's Config), with `fields` set on top.
 
     paper: the paper's network and training; cpu: a compact network, 30
@@ -143,9 +146,9 @@ def preset(name: str, cls: type[Settings] = Settings, **fields) -> Settings:
         values = {"net": tiny_config(), "train": train, "max_n": 100_000, "chunk": 1000, "fig4_n": 500}
     else:
         raise ConfigError(f"unknown preset {name!r}; choose from {', '.join(PRESETS)}")
-    return cls(preset=name, **(values | fields))
+    return cls(preset=cast(Preset, name), **(values | fields))
 
 
-def presets(cls: type[Settings] = Settings, names=PRESETS, **fields) -> dict[str, Settings]:
+def presets(cls: type[S] = Settings, names=PRESETS, **fields) -> dict[str, S]:  # type: ignore[assignment]
     """name -> `preset(name, cls, **fields)` for each of `names`."""
     return {name: preset(name, cls, **fields) for name in names}

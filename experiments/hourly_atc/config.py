@@ -14,22 +14,22 @@ class Config:
 
     Attributes:
       data_dir: the hourly ATC folder, e.g. ../shared/data/atc-20121024; required.
+      min_speed: track rows slower than this (m/s) are people standing, left out and counted.
       all_day_hours: hours whose files (train and test) build the all-day map ("9-14").
       hours: hours modelled one by one, from their _train files, scored on their _test files ("15-20").
       priors: the learned prior's run folder or pretrained:NAME.
       resolution: its input resolution in m/px (1: atc-real's best on ATC).
       utc_offset: hours from the files' UTC times to local time (ATC is in Japan: 9).
-      min_speed: track rows slower than this (m/s) are people standing, left out and counted.
       progress: show progress bars.
     """
 
     data_dir: str | None = None
+    min_speed: float = DEFAULT_MIN_SPEED
     all_day_hours: str = "9-14"
     hours: str = "15-20"
     priors: str = "pretrained:atc-real"
     resolution: float = 1.0
     utc_offset: float = 9.0
-    min_speed: float = DEFAULT_MIN_SPEED
     progress: bool = True
 
     def __post_init__(self):

@@ -120,11 +120,12 @@ def run(config: Config, workdir: Path) -> dict:
     """
     if config.data_dir is None:
         raise ConfigError("data_dir is required: the hourly ATC folder (--set data_dir=../shared/data/atc-20121024)")
+    data_dir = config.data_dir
     train_hours, test_hours = _hours(config)
     cliff_maps = pipeline.read_cliffs(config.cliff)
     sim = _sim_priors(config.sim_priors)
     out = RunDir(workdir)
-    env, parts, source = _load(config, train_hours, test_hours)
+    env, parts, source = _load(config, data_dir, train_hours, test_hours)
     written = [out.write_settings(config.to_dict() | {"data_source": source})]
     try:
         networks = pipeline.train_priors(
@@ -138,7 +139,7 @@ def run(config: Config, workdir: Path) -> dict:
     )
     learned = list(priors)
     if sim is not None:
-        tag = " " + set_name(config.sim_priors)
+        tag = " " + set_name(str(config.sim_priors))
         priors |= pipeline.map_priors(sim.prior_dirs(), env, out, k, progress=config.progress, tag=tag)
     priors[ORACLE] = oracle_prior(env.grid, parts["train"].tracks, k, source["train_hours"])
     fixed = {name: pipeline.cliff_model(c, path, env, cliff_label(path)) for name, (path, c) in cliff_maps.items()}
@@ -168,10 +169,9 @@ def _sim_priors(text: str | None) -> RunDir | None:
     return sim
 
 
-def _load(config: Config, train_hours, test_hours) -> tuple[Environment, dict, dict]:
+def _load(config: Config, data_dir: str, train_hours, test_hours) -> tuple[Environment, dict, dict]:
     """(the evaluation environment, the train/validation/evaluation parts, the data source record)."""
     train_text, test_text = atc_hourly.format_hours(train_hours), atc_hourly.format_hours(test_hours)
-    data_dir = config.data_dir
     occupancy = atc_hourly.load_map(data_dir)
     grid = datasets.floor_field_grid(occupancy, datasets.ATC_GRID_ORIGIN, config.grid_resolution)
     parts = {

@@ -16,12 +16,12 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from bff_jax import plots
-from bff_jax._files import atomic_path
 from bff_jax.errors import ConfigError
 from bff_jax.io import atc_hourly, corpus, datasets
 from bff_jax.realism import learning_speed, resample_index
 from experiments.common import scenes
-from experiments.common.settings import preset
+from experiments.common.rundir import RunDir
+from experiments.common.settings import Settings, preset
 from experiments.realism.config import Config
 
 ATC_HOURS = "15-20"  # the hours the transfer table evaluates on
@@ -34,7 +34,7 @@ def real_scenes(data_dir: str | Path) -> dict[str, dict]:
     hours 15-20 (whole files), THÖR3 and the ETH scenes eth and hotel.
     """
     data = Path(data_dir)
-    settings = preset("cpu")
+    settings: Settings = preset("cpu")
     found: dict[str, tuple] = {}
     missing = [d for d in (scenes.ATC_DIR, scenes.THOR_DIR, scenes.EWAP_DIR) if not (data / d).is_dir()]
     if missing:
@@ -74,15 +74,12 @@ def run(config: Config, workdir: Path) -> dict:
         print(f"realism: {len(without)} buildings have no moving observations and no realism: {', '.join(without)}")
     real = real_scenes(data_dir) if data_dir is not None else {}
     record = {"corpus": str(corpus_dir), "level": 0.9, "period_s": 1.0, "real": real, "buildings": buildings}
-    out = Path(workdir)
-    out.mkdir(parents=True, exist_ok=True)
-    with atomic_path(out / "realism.json") as tmp:
-        tmp.write_text(json.dumps(record, indent=1))
-    with atomic_path(out / "realism.md") as tmp:
-        tmp.write_text(table(record))
-    plots.save_figure(figure(record), out / "realism.png")
+    out = RunDir(workdir)
+    out.write_json(out.path / "realism.json", record)
+    out.write_text(out.path / "realism.md", table(record))
+    plots.save_figure(figure(record), out.path / "realism.png")
     print(table(record))
-    print(f"wrote {out}/realism.json, realism.md, realism.png")
+    print(f"wrote {out.path}/realism.json, realism.md, realism.png")
     return record
 
 

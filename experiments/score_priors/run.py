@@ -16,7 +16,7 @@ from bff_jax.errors import ConfigError
 from bff_jax.likelihood import UNIFORM
 from experiments.common import pipeline, scenes
 from experiments.common.rundir import RunDir, run_dir
-from experiments.common.settings import preset
+from experiments.common.settings import Settings, preset
 from experiments.score_priors.config import Config
 
 SCORES = "transfer_scores.json"
@@ -24,7 +24,8 @@ SCORES = "transfer_scores.json"
 
 def score(run: RunDir, data_root: Path, progress: bool = True) -> dict:
     """{"percent": {scene: {resolution: %}}, "L": ..., "upper_bound": {scene: L}, "mean_percent": ...} at n = 0."""
-    settings = dataclasses.replace(run.settings_for_priors(preset("cpu")), max_n=0)
+    cpu: Settings = preset("cpu")
+    settings = dataclasses.replace(run.settings_for_priors(cpu), max_n=0)
     percent: dict[str, dict[str, float]] = {}
     values: dict[str, dict[str, float]] = {}
     upper = {}

@@ -20,7 +20,6 @@ from pathlib import Path
 
 import numpy as np
 
-from bff_jax._files import atomic_path
 from bff_jax.errors import ConfigError
 from bff_jax.io import atc_hourly, corpus, datasets
 from bff_jax.likelihood import FF, UNIFORM, Alpha, likelihood_curves, percent_of_range
@@ -28,7 +27,7 @@ from bff_jax.trajectories import by_person_order, trajectory_ends
 from experiments.common import pipeline
 from experiments.common import scenes as real
 from experiments.common.rundir import RunDir, run_dir
-from experiments.common.settings import preset
+from experiments.common.settings import Settings, preset
 from experiments.transfer_table.config import Config
 
 TRAJECTORIES = 50
@@ -133,7 +132,7 @@ def parse_rows(texts: tuple[str, ...]) -> dict[str, list[str]]:
 def run(config: Config, workdir: Path) -> dict:
     """Score every row's runs on every scene and write table_transfer.md and .json under `workdir`; the record."""
     rows = parse_rows(config.rows)
-    settings = preset("cpu")
+    settings: Settings = preset("cpu")
     shared = Path(config.shared) if config.shared else None
     corpus_dir = Path(config.corpus) if config.corpus else corpus.default_corpus_dir()
     table_scenes = scenes(shared, corpus_dir, settings)
@@ -164,14 +163,11 @@ def run(config: Config, workdir: Path) -> dict:
         if config.progress:
             print(f"transfer_table: {s.name} done", flush=True)
     record["git_commit"] = pipeline.git_commit()
-    out = Path(workdir)
-    out.mkdir(parents=True, exist_ok=True)
-    with atomic_path(out / "table_transfer.json") as tmp:
-        tmp.write_text(json.dumps(record, indent=1))
-    with atomic_path(out / "table_transfer.md") as tmp:
-        tmp.write_text(table(record))
+    out = RunDir(workdir)
+    out.write_json(out.path / "table_transfer.json", record)
+    out.write_text(out.path / "table_transfer.md", table(record))
     print(table(record))
-    print(f"wrote {out}/table_transfer.md and table_transfer.json")
+    print(f"wrote {out.path}/table_transfer.md and table_transfer.json")
     return record
 
 

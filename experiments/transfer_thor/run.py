@@ -53,17 +53,18 @@ def run(config: Config, workdir: Path) -> dict:
     """
     if config.data_dir is None:
         raise ConfigError("data_dir is required: the THÖR folder (--set data_dir=../shared/data/thor)")
+    data_dir = config.data_dir
     source_run, chosen = choose_priors(config.priors, latest_run=False)
     cliff_maps = pipeline.read_cliffs(config.cliff)
     config = source_run.settings_for_priors(config)
     print(f"priors: {chosen} ({source_run.path}), trained with the {config.preset} preset")
-    room = thor.load_room(config.data_dir, config.min_speed)
+    room = thor.load_room(data_dir, config.min_speed)
     env = scenes.thor_environment(room, config)
     out = RunDir(workdir)
     k = config.net.k
     source = {
         "kind": "real",
-        "path": str(config.data_dir),
+        "path": str(data_dir),
         "dataset": "THÖR (Rudenko et al., IEEE RA-L 2020)",
         "files": list(room.files),
         "observations": len(room.tracks),
