@@ -210,3 +210,23 @@ def test_max_pool_2x2_matches_flax(rng):
     out = max_pool_2x2(x)
     assert out.shape == (2, 3, 2, 3)
     np.testing.assert_array_equal(out, nn.max_pool(x, (2, 2), strides=(2, 2)))
+
+
+def test_the_model_registry_builds_and_names_the_fc_densenet_and_refuses_strangers():
+    from bff_jax.errors import ConfigError
+    from bff_jax.prior import models
+
+    net = tiny_config()
+    assert models.names() == ["fc-densenet"] and models.name_of(net) == "fc-densenet"
+    assert isinstance(models.build(net), FCDenseNet)
+    assert models.from_dict(net.to_dict()) == net
+    variables = models.init_variables(net, jax.random.key(0))
+    assert jax.tree_util.tree_structure(variables) == jax.tree_util.tree_structure(
+        init_variables(net, jax.random.key(0))
+    )
+    with pytest.raises(ConfigError, match="not a registered architecture"):
+        models.from_dict(net.to_dict(), "transformer")
+    with pytest.raises(ConfigError, match="not the configuration of a registered model"):
+        models.name_of(object())
+    with pytest.raises(ConfigError, match="already registered"):
+        models.register("fc-densenet", NetConfig, FCDenseNet)

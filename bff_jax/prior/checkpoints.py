@@ -31,6 +31,7 @@ import orbax.checkpoint as ocp
 from orbax.checkpoint import checkpoint_managers as policies
 
 from bff_jax.errors import ConfigError, FormatError, InputError
+from bff_jax.prior import models
 from bff_jax.prior.nets import NetConfig
 
 Which = Literal["best", "latest"]
@@ -105,7 +106,7 @@ def digests(variables, meta: dict) -> dict[str, str]:
     sha = variables_digest(variables)
     if "net" not in meta:
         return {DIGEST: sha}
-    return {DIGEST: sha, NETWORK_DIGEST: network_digest(NetConfig.from_dict(meta["net"]), sha)}
+    return {DIGEST: sha, NETWORK_DIGEST: network_digest(net_of(meta, "meta"), sha)}
 
 
 def save(mgr: ocp.CheckpointManager, epoch: int, variables, train_state, meta: dict, val_loss: float) -> None:
@@ -135,7 +136,7 @@ def read_meta(mgr: ocp.CheckpointManager, step: int) -> dict:
 def net_of(meta: dict, where) -> NetConfig:
     """The NetConfig a checkpoint names; ValueError naming the checkpoint for fields this version does not know."""
     try:
-        return NetConfig.from_dict(meta["net"])
+        return models.from_dict(meta["net"], meta.get("model", models.DEFAULT))
     except (TypeError, ValueError) as err:
         raise InputError(f"{where}: {err} (made by another version of bff_jax?)") from None
 
@@ -193,7 +194,7 @@ def check_net(meta: dict, net: NetConfig, where: str) -> None:
     Fields a checkpoint predates (e.g. `scales`) take their defaults, as when it is rebuilt.
     """
     try:
-        saved = NetConfig.from_dict(meta["net"]).architecture()
+        saved = net_of(meta, where).architecture()
     except (KeyError, TypeError, ValueError):  # not a configuration this version builds: compared as stored
         saved = {k: v for k, v in (meta.get("net") or {}).items() if k != "conv"}
     if saved != net.architecture():

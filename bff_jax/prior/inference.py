@@ -11,9 +11,9 @@ from tqdm.auto import tqdm
 
 from bff_jax.errors import InputError
 from bff_jax.parallel import Mesh, batch_sharding, replicated
-from bff_jax.prior import checkpoints
+from bff_jax.prior import checkpoints, models
 from bff_jax.prior.checkpoints import Which
-from bff_jax.prior.nets import FCDenseNet, NetConfig, abstract_variables, centre_output
+from bff_jax.prior.nets import NetConfig, abstract_variables, centre_output
 
 
 def make_predict(net: NetConfig, centre_only: bool = True):
@@ -22,7 +22,7 @@ def make_predict(net: NetConfig, centre_only: bool = True):
     centre_only (the default) runs the cropped up path; False runs the full
     network and takes its centre pixel (the same numbers, slower).
     """
-    model = FCDenseNet(net)
+    model = models.build(net)
 
     def predict(variables, windows):
         if centre_only:

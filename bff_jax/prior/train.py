@@ -22,10 +22,10 @@ from tqdm.auto import tqdm
 from bff_jax._files import atomic_path
 from bff_jax.errors import ConfigError, InputError
 from bff_jax.parallel import Mesh, batch_placer, batch_sharding, replicated
-from bff_jax.prior import checkpoints
+from bff_jax.prior import checkpoints, models
 from bff_jax.prior.augment import augment
 from bff_jax.prior.inference import batched, jitted_predict
-from bff_jax.prior.nets import FCDenseNet, NetConfig, centre_output, init_variables
+from bff_jax.prior.nets import NetConfig, centre_output
 
 Loss = Literal["mse", "kl"]
 LOSSES: tuple[str, ...] = get_args(Loss)
@@ -115,7 +115,7 @@ def optimizer(config: TrainConfig) -> optax.GradientTransformation:
 def create_state(net: NetConfig, config: TrainConfig) -> TrainState:
     """The initial state for a seed, compiled (initialising op by op is slow)."""
     init_key, rng = jax.random.split(jax.random.key(config.seed))
-    variables = init_variables(net, init_key)
+    variables = models.init_variables(net, init_key)
     params = variables["params"]
     return TrainState(
         step=jnp.zeros((), jnp.int32),
@@ -132,7 +132,7 @@ def make_train_step(net: NetConfig, config: TrainConfig):
     windows (B, w, w, 1), targets (B, k). Augmentation and dropout keys come
     from fold_in(state.rng, state.step), so a resumed run replays them.
     """
-    model = FCDenseNet(net)
+    model = models.build(net)
     tx = optimizer(config)
 
     def train_step(state: TrainState, windows, targets):
@@ -274,7 +274,8 @@ def eval_model(predict, variables, windows: np.ndarray, targets: np.ndarray, bat
 def end_epoch(mgr, run_dir: Path, state: TrainState, history: list[dict], net: NetConfig, config: TrainConfig) -> None:
     """Checkpoint the epoch just finished (the last entry of `history`) and write the history files."""
     last = history[-1]
-    meta = {"epoch": last["epoch"], "net": net.to_dict(), "train": dataclasses.asdict(config), "history": history}
+    meta = {"epoch": last["epoch"], "model": models.name_of(net), "net": net.to_dict()}
+    meta |= {"train": dataclasses.asdict(config), "history": history}
     checkpoints.save(mgr, last["epoch"], state.variables, state.optimisation, meta, last["val_loss"])
     write_history(history, run_dir)
 
@@ -407,7 +408,8 @@ def convert_legacy(run_dir: str | Path, dest_dir: str | Path) -> int:
     """
 
     def target_for(meta: dict):
-        return jax.eval_shape(lambda: create_state(NetConfig.from_dict(meta["net"]), TrainConfig(**meta["train"])))
+        net = models.from_dict(meta["net"], meta.get("model", models.DEFAULT))
+        return jax.eval_shape(lambda: create_state(net, TrainConfig(**meta["train"])))
 
     epoch, meta, state = checkpoints.read_legacy(Path(run_dir).absolute() / "checkpoints" / "best", target_for)
     val_loss = next(h["val_loss"] for h in meta["history"] if h["epoch"] == epoch)
