@@ -16,12 +16,12 @@ export GLIBC_TUNABLES ?= glibc.malloc.hugetlb=1
 JOB_XLA_FLAGS ?= --xla_cpu_experimental_ynn_fusion_type=eltwise,reduce
 demo quick bench bench-peer scenes: export XLA_FLAGS ?= $(JOB_XLA_FLAGS)
 
-.PHONY: demo quick test test-fast lint mutants bench bench-peer peer-env scenes scenes-deps clean
+.PHONY: demo quick test test-fast lint docs mutants bench bench-peer peer-env scenes scenes-deps clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -e '.[test,lint]'
+	$(PY) -m pip install --quiet -e '.[test,lint,docs]'
 	touch $(STAMP)
 
 demo: $(STAMP)
@@ -29,8 +29,8 @@ demo: $(STAMP)
 	$(PY) -m experiments.transfer_kth
 
 quick: $(STAMP)
-	$(PY) -m experiments.train_atc --preset quick --out runs/quick_atc
-	$(PY) -m experiments.transfer_kth --priors runs/quick_atc --out runs/quick_kth
+	$(PY) -m experiments.train_atc --preset quick --workdir runs/quick_atc
+	$(PY) -m experiments.transfer_kth --preset quick --set priors=runs/quick_atc --workdir runs/quick_kth
 
 test: $(STAMP)
 	$(PY) -m pytest -q
@@ -43,6 +43,13 @@ lint: $(STAMP)
 	$(VENV)/bin/ruff format --check .
 	$(VENV)/bin/mypy
 
+# The CLI reference from the parser, and the API reference from the docstrings (every public module).
+API_MODULES = bff_jax $(filter-out bff_jax._% bff_jax.__%,$(subst /,.,$(basename $(wildcard bff_jax/*.py)))) \
+	bff_jax.io bff_jax.prior bff_jax.scenes bff_jax.cli
+docs: $(STAMP)
+	$(PY) docs/make_cli_reference.py
+	$(VENV)/bin/pdoc --docformat google --output-directory docs/api $(API_MODULES)
+
 mutants: $(STAMP)
 	$(PY) tests/mutants.py
 
@@ -54,7 +61,7 @@ scenes: scenes-deps
 	$(PY) -m experiments.make_scenes
 
 bench: $(STAMP)
-	$(PY) -m experiments.bench
+	$(PY) -m benchmarks.bench
 
 # A throwaway environment with PyTorch for the bench's peer section; never a project dependency. On this
 # project's machines pip finds the CPU wheel of torch 2.13.0 on disk; from plain PyPI the same pin is the
@@ -67,7 +74,7 @@ $(PEER_VENV)/.installed:
 	touch $@
 
 bench-peer: $(STAMP) peer-env
-	$(PY) -m experiments.bench --sections peer --peer-python $(PEER_VENV)/bin/python --out runs/bench_peer
+	$(PY) -m benchmarks.bench --set sections=peer --set peer_python=$(PEER_VENV)/bin/python --workdir runs/bench_peer
 
 clean:
 	rm -rf $(VENV) $(PEER_VENV) runs

@@ -1,6 +1,6 @@
 """The default FC-DenseNet written in PyTorch, timed on the CPU: the bench's `peer` section runs this.
 
-python experiments/peer_torch.py --config '<NetConfig as JSON>' [--batch 32] [--infer-batch 4]
+python benchmarks/peer_torch.py --config '<NetConfig as JSON>' [--batch 32] [--infer-batch 4]
     [--infer-calls N] [--repeats 3]
 
 Needs only torch and NumPy (never the project's own environment: `make

@@ -48,7 +48,7 @@ MUTANTS = {
         ["tests/test_periods.py"],
     ),
     "update writes the prior": (
-        "bff_jax/app/cli.py",
+        "bff_jax/cli/update.py",
         "updated = model.dirichlet.update(counts)",
         "updated = model.dirichlet",
         ["tests/test_cli.py"],
@@ -59,10 +59,10 @@ MUTANTS = {
         "counts=0 * self.counts + jnp.broadcast_to(",
         ["tests/test_dirichlet.py"],
     ),
-    "--fit-alpha fits on the new counts only": (
-        "bff_jax/app/cli.py",
+    "--fit-alpha fits on no counts at all": (
+        "bff_jax/cli/update.py",
         "fit_alpha(updated.prior, updated.counts)",
-        "fit_alpha(updated.prior, counts)",
+        "fit_alpha(updated.prior, updated.counts - updated.counts)",
         ["tests/test_cli.py"],
     ),
     "old posteriors load without their counts": (
@@ -72,7 +72,7 @@ MUTANTS = {
         ["tests/test_model_file.py"],
     ),
     "evaluate prints uniform's L": (
-        "bff_jax/app/cli.py",
+        "bff_jax/cli/evaluate.py",
         'f"average likelihood L = {report.value:.4f}',
         'f"average likelihood L = {uniform:.4f}',
         ["tests/test_cli.py"],

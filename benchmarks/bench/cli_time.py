@@ -3,10 +3,13 @@
 Each is a fresh process, timed from outside, the best (imports, help) or the
 median (prior) of `repeats` runs. Cold: a compilation cache folder of its
 own, empty; warm: the same command again on the cache the cold call filled.
+The commands run as a user runs them: without the Makefile's XLA_FLAGS and
+GLIBC_TUNABLES, which are for training jobs.
 """
 
 from __future__ import annotations
 
+import os
 import statistics
 import subprocess
 import sys
@@ -26,9 +29,12 @@ def prior_map() -> Path:
     return THOR_MAP if THOR_MAP.is_file() else datasets.default_data_dir() / "KTH_track" / "map.yaml"
 
 
+USER_ENV = {k: v for k, v in os.environ.items() if k not in ("XLA_FLAGS", "GLIBC_TUNABLES")}
+
+
 def wall_s(command: list[str]) -> float:
     start = time.perf_counter()
-    done = subprocess.run(command, capture_output=True, text=True)
+    done = subprocess.run(command, capture_output=True, text=True, env=USER_ENV)
     elapsed = time.perf_counter() - start
     if done.returncode:
         raise RuntimeError(f"{' '.join(command)} failed: {done.stderr.strip()[-500:]}")

@@ -36,7 +36,7 @@ def peer_interpreter(given: str) -> str | None:
 
 
 def run_peer(python: str, net: nets.NetConfig, batch: int, infer_batch: int, repeats: int, env: dict) -> dict:
-    """The twin's JSON (experiments/peer_torch.py) from `python` with environment `env`."""
+    """The twin's JSON (benchmarks/peer_torch.py) from `python` with environment `env`."""
     command = [python, str(PEER_SCRIPT), "--config", json.dumps(net.architecture())]
     command += ["--batch", str(batch), "--infer-batch", str(infer_batch), "--repeats", str(repeats)]
     command += ["--infer-calls", str(inference_calls(infer_batch))]

@@ -25,7 +25,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     where.add_argument(
         "--compile-cache",
         metavar="DIR",
-        help=f"keep compiled XLA programs in DIR for later calls (default: ${ENVIRONMENT}, else {default_folder()})",
+        help=f"keep compiled XLA programs in DIR for later calls (default: ${ENVIRONMENT}, else "
+        "$XDG_CACHE_HOME/bff_jax/xla, ~/.cache/bff_jax/xla)",
     )
     where.add_argument(
         "--no-compile-cache", action="store_true", help=f"compile afresh, keep nothing (or {ENVIRONMENT}=off)"

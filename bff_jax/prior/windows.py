@@ -77,30 +77,36 @@ def windows_at(
     values = occupancy_values(occupancy, unknown)
     pad = span + scale
     padded = np.pad(values, pad, constant_values=0.0)
+    out = np.empty((x.size, size, size, 1), np.float32)
     col0 = np.clip(col0 + pad, 0, padded.shape[1] - span)
     row0 = np.clip(row0 + pad, 0, padded.shape[0] - span)
-    # Each window pixel is the mean of a scale x scale block: four lookups in the map's integral image
-    # (float64, exact for 0/1 maps), instead of box-filtering the whole map once per crop phase.
-    integral = np.zeros((padded.shape[0] + 1, padded.shape[1] + 1))
-    np.cumsum(np.cumsum(padded, 0, dtype=np.float64), 1, out=integral[1:, 1:])
-    steps = np.arange(size) * scale
-    r = (row0[:, None] + steps)[:, :, None]
-    c = (col0[:, None] + steps)[:, None, :]
-    sums = integral[r + scale, c + scale] - integral[r, c + scale] - integral[r + scale, c] + integral[r, c]
-    return (sums / scale**2).astype(np.float32)[..., None]
+    # Box-filter the map once per phase (start mod scale) instead of once per window.
+    for pr in np.unique(row0 % scale):
+        for pc in np.unique(col0 % scale):
+            sel = np.flatnonzero((row0 % scale == pr) & (col0 % scale == pc))
+            if sel.size == 0:
+                continue
+            sub = padded[pr:, pc:]
+            h, w = sub.shape[0] // scale, sub.shape[1] // scale
+            coarse = sub[: h * scale, : w * scale].reshape(h, scale, w, scale).mean(axis=(1, 3))
+            r = (row0[sel] - pr) // scale
+            c = (col0[sel] - pc) // scale
+            idx = np.arange(size)
+            out[sel, :, :, 0] = coarse[r[:, None, None] + idx[None, :, None], c[:, None, None] + idx[None, None, :]]
+    return out
 
 
 def _check_memory(occupancy: OccupancyMap, n: int, size: int, scale: int) -> None:
     """InputError, with the figure, when the windows would need more than half the available memory.
 
-    The map is padded by a window's span on every side; the float32 padded
-    map, its float64 integral image and the windows' four float64 lookups
-    are what is held at once.
+    The map is padded by a window's span on every side and box-filtered once
+    per crop phase, so the float32 arrays are the padded map, one coarse copy
+    of it and the windows themselves.
     """
     rows, cols = occupancy.grid.shape
     pad = 2.0 * (size * scale + scale)  # floats: an absurd scale must give a figure, not an overflow
     padded = (rows + pad) * (cols + pad) * 4
-    needed = 3 * padded + float(n) * size * size * 8 * 5
+    needed = 2 * padded + float(n) * size * size * 4
     available = available_bytes()
     if needed > available / 2:
         raise InputError(
