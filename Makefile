@@ -4,14 +4,14 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 PEER_VENV ?= .venv-peer
 # glibc malloc asks for transparent huge pages: without it each CPU train step
-# page-faults in its 3.5 GB of temporaries anew (docs/speed.md). A value of
+# page-faults in its 3.5 GB of temporaries anew (benchmarks/speed.md). A value of
 # your own is kept; other systems ignore it.
 export GLIBC_TUNABLES ?= glibc.malloc.hugetlb=1
 # XLA's CPU backend runs elementwise work (batch norm, ReLU, concatenations)
 # and reductions (batch statistics) as YNNPACK fusions, vectorised and on all
 # cores. Elementwise alone made XLA split each reduction into a slow
 # reduce-window; with both, the 2-core machine's train step read 3.3 to 3.7 s
-# against 3.6 to 4.9 s with elementwise alone (docs/speed.md). Only for the
+# against 3.6 to 4.9 s with elementwise alone (benchmarks/speed.md). Only for the
 # jobs, not the tests; a value of your own is kept.
 JOB_XLA_FLAGS ?= --xla_cpu_experimental_ynn_fusion_type=eltwise,reduce
 demo quick bench bench-peer scenes: export XLA_FLAGS ?= $(JOB_XLA_FLAGS)

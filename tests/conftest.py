@@ -4,6 +4,8 @@ import os
 
 # Tests build tiny networks: LLVM optimisation costs more compile time than it saves.
 os.environ.setdefault("XLA_FLAGS", "--xla_backend_optimization_level=0")
+# The bff command's compilation cache stays out of the user's home (the cache's own test turns it on).
+os.environ["BFF_COMPILE_CACHE"] = "off"
 
 import jax
 import numpy as np

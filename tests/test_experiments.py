@@ -1,4 +1,4 @@
-"""Both experiment modules end to end with --preset quick on a tiny scene, and their error paths."""
+"""Both paper experiment modules end to end with --preset test on a tiny scene, and their error paths."""
 
 import json
 import shutil

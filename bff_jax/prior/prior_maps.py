@@ -146,7 +146,7 @@ def default_batch(mesh: Mesh | None = None) -> int:
 
     On the 2-core CPU machine, interleaved in one process, batch 4 ran at 111
     to 124 windows/s against 105 to 119 at 8 and 16 and 87 to 92 at 64
-    (docs/speed.md); 16 elsewhere is unmeasured, kept from before.
+    (benchmarks/speed.md); 16 elsewhere is unmeasured, kept from before.
     """
     per_device = CPU_BATCH_PER_DEVICE if jax.default_backend() == "cpu" else OTHER_BATCH_PER_DEVICE
     return per_device * (1 if mesh is None else int(mesh.devices.size))

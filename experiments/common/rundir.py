@@ -203,7 +203,7 @@ def choose_priors(path: str | Path | None, latest_run: bool = True) -> tuple[Run
     """The run whose priors to use, and why: the given folder or `pretrained:<name>`, else (with
     `latest_run`) a complete runs/train_atc, else the shipped set of `default_pretrained`."""
     if path:
-        return run_dir(path), "from --priors"
+        return run_dir(path), "from the priors setting"
     if latest_run and RunDir(DEFAULT_TRAIN_RUN).has_trained_priors():
         return RunDir(DEFAULT_TRAIN_RUN), "the latest train_atc run"
     prior_set, _, why = pretrained.default()

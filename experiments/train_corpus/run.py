@@ -1,7 +1,7 @@
 """Train priors on many buildings: the corpus' training buildings, and the real ATC training hours if given.
 
 One network per input resolution of the settings, as `train_atc` does, in
-the same run layout (so `transfer_thor --priors`, `bff prior` and the
+the same run layout (so `transfer_thor --set priors=RUN`, `bff prior` and the
 transfer table read it). Each epoch samples pairs with weights that keep big
 buildings from dominating (`environments.balanced_weights`); the best epoch
 is chosen on the corpus' validation buildings, never on its test buildings.
