@@ -686,3 +686,23 @@ def test_period_must_divide_the_day(prior_file, tmp_path, capsys):
     with pytest.raises(SystemExit):
         bff(f"update --prior {prior_file} --tracks x.csv --out {tmp_path / 'o.npz'} --period 7min")
     assert "dividing the 1440 minutes" in capsys.readouterr().err
+
+
+def test_a_bug_keeps_its_traceback_while_bad_input_is_one_line(prior_file, tmp_path, monkeypatch, capsys):
+    """Only a BffError (or an OSError) is bad input; any other exception is a bug and propagates."""
+    from bff_jax.cli import export
+    from bff_jax.errors import FormatError
+
+    def buggy(args):
+        raise ValueError("a bug")
+
+    monkeypatch.setattr(export, "run", buggy)
+    with pytest.raises(ValueError, match="a bug"):
+        cli.main(["export", str(prior_file), "--out", str(tmp_path / "x.csv")])
+
+    def bad(args):
+        raise FormatError("x.npz: not a model file")
+
+    monkeypatch.setattr(export, "run", bad)
+    assert cli.main(["export", str(prior_file), "--out", str(tmp_path / "x.csv")]) == 2
+    assert capsys.readouterr().err.strip().splitlines()[-1] == "bff export: x.npz: not a model file"
