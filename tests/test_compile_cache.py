@@ -1,5 +1,5 @@
 """The bff command's persistent compilation cache: where it goes, how it is turned off, and that a second
-call reuses the first call's compiled network."""
+call reuses the first call's traced and compiled network, with the same numbers."""
 
 import os
 import subprocess
@@ -46,6 +46,7 @@ def test_a_second_bff_prior_reuses_the_compiled_network(tmp_path):
         entries = sorted(p.name for p in (tmp_path / "c").iterdir())
         outputs.append((np.load(out)["prior"], entries))
     (first, after_first), (second, after_second) = outputs
-    assert any(name.startswith("jit_predict") for name in after_first)  # the network's program was kept
+    assert any(name.endswith(".jaxexport") for name in after_first)  # the traced network was kept
+    assert any(name.startswith("jit_") for name in after_first)  # and its compiled program
     assert after_second == after_first  # and found again, not compiled anew
     np.testing.assert_array_equal(first, second)

@@ -96,3 +96,22 @@ def test_load_rejects_posteriors_and_models_without_the_network_fields(tmp_path)
     save_model(tmp_path / "bare.npz", DirichletMap.create(prior), grid, {})
     with pytest.raises(ValueError, match="lacks input_resolution, window_scale, cell_computed"):
         PriorMap.load(tmp_path / "bare.npz")
+
+
+def test_the_exported_network_gives_the_jitted_networks_numbers(tmp_path):
+    """With a compilation cache folder set, inference goes through jax.export (written once, read back later);
+    the priors equal the plain jitted network's, and a damaged export file is exported again."""
+    from bff_jax.prior import inference
+
+    net = NET
+    variables = init_variables(net, jax.random.key(3))
+    windows = np.random.default_rng(0).random((4, net.window, net.window, 1)).astype(np.float32)
+    plain = np.asarray(inference.jitted_predict(net)(variables, windows))
+    first = np.asarray(inference.cached_predict(net, variables, 4, tmp_path)(variables, windows))
+    (export,) = tmp_path.glob(f"*{inference.EXPORT_SUFFIX}")
+    again = np.asarray(inference.cached_predict(net, variables, 4, tmp_path)(variables, windows))
+    export.write_bytes(b"damaged")
+    redone = np.asarray(inference.cached_predict(net, variables, 4, tmp_path)(variables, windows))
+    for got in (first, again, redone):
+        np.testing.assert_allclose(got, plain, atol=1e-6)
+    assert export.stat().st_size > 100  # written again

@@ -61,9 +61,9 @@ def main(argv=None, mute_after_failure: bool = False) -> int:
         code = 130
     finally:
         signal.signal(signal.SIGTERM, previous)
-        failed = sys.exc_info()[0] is not None or code != 0
+        handled = code != 0 and sys.exc_info()[0] is None  # a bug (an exception still on its way) keeps stderr
         stderr.flush()
-        sys.stderr = open(os.devnull, "w") if failed and mute_after_failure else stderr  # noqa: SIM115
+        sys.stderr = open(os.devnull, "w") if handled and mute_after_failure else stderr  # noqa: SIM115
     if code:
         return code
     if isinstance(result, list):

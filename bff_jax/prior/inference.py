@@ -2,13 +2,17 @@
 
 from __future__ import annotations
 
+import contextlib
 import functools
+import hashlib
+import json
 from pathlib import Path
 
 import jax
 import numpy as np
 from tqdm.auto import tqdm
 
+from bff_jax._files import atomic_path
 from bff_jax.errors import InputError
 from bff_jax.parallel import Mesh, batch_sharding, replicated
 from bff_jax.prior import checkpoints, models
@@ -40,6 +44,35 @@ def jitted_predict(net: NetConfig, mesh: Mesh | None = None):
     return jax.jit(
         make_predict(net), in_shardings=(replicated(mesh), batch_sharding(mesh)), out_shardings=batch_sharding(mesh)
     )
+
+
+EXPORT_SUFFIX = ".bff_jax-predict.jaxexport"
+
+
+def cached_predict(net: NetConfig, variables, batch: int, folder: str | Path | None = None):
+    """`jitted_predict(net)`, or, where JAX's persistent compilation cache is on, that program exported once
+    (`jax.export`) into the cache folder and read back by later processes: a warm call skips tracing the
+    network (a second on 2 cores) and finds its compiled program in the cache.
+
+    The file is keyed by the network, the batch, the variables' shapes, JAX's version and the backend; one
+    that cannot be read is exported again. `folder` defaults to the compilation cache's.
+    """
+    folder = folder or jax.config.jax_compilation_cache_dir  # type: ignore[attr-defined]
+    if not folder:
+        return jitted_predict(net)
+    abstract = jax.tree_util.tree_map(lambda a: jax.ShapeDtypeStruct(np.shape(a), np.asarray(a).dtype), variables)
+    windows = jax.ShapeDtypeStruct((batch, net.window, net.window, net.channels), np.float32)
+    leaves = [(a.shape, str(a.dtype)) for a in jax.tree_util.tree_leaves(abstract)]
+    spec = [net.to_dict(), batch, leaves, str(jax.tree_util.tree_structure(abstract)), jax.__version__]
+    key = hashlib.sha256(json.dumps(spec + [jax.default_backend()], default=str).encode()).hexdigest()[:40]
+    path = Path(folder) / f"{key}{EXPORT_SUFFIX}"
+    try:
+        exported = jax.export.deserialize(bytearray(path.read_bytes()))
+    except Exception:  # absent, truncated or from another JAX: export it (again)
+        exported = jax.export.export(jax.jit(make_predict(net)))(abstract, windows)
+        with contextlib.suppress(OSError), atomic_path(path) as tmp:  # a read-only cache: just not kept
+            tmp.write_bytes(exported.serialize())
+    return jax.jit(exported.call)
 
 
 def batched(fn, inputs: np.ndarray, batch: int, progress: str | None = None) -> np.ndarray:

@@ -17,7 +17,7 @@ from bff_jax.io.maps import OccupancyMap
 from bff_jax.io.model_file import load_model, save_model
 from bff_jax.parallel import Mesh, batch_placer
 from bff_jax.prior.checkpoints import Which
-from bff_jax.prior.inference import batched, jitted_predict, load_variables
+from bff_jax.prior.inference import batched, cached_predict, jitted_predict, load_variables
 from bff_jax.prior.nets import NetConfig
 from bff_jax.prior.windows import window_scale, window_scales, windows_at
 
@@ -125,7 +125,7 @@ def prior_map(
     mask = np.ones(grid.shape, bool) if cells == "all" else free_cells(occupancy, grid)
     cx, cy = grid.cell_centres()
     rows, cols = np.nonzero(mask)
-    predict = jitted_predict(net, mesh)
+    predict = jitted_predict(net, mesh) if mesh is not None else cached_predict(net, variables, batch)
     put = batch_placer(mesh, batch=batch)
     scales = window_scales(input_resolution, occupancy.resolution, net.scales)
     windows = windows_at(occupancy, cx[rows, cols], cy[rows, cols], scales, net.window, unknown)
