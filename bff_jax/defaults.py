@@ -9,7 +9,6 @@ from __future__ import annotations
 import math
 from typing import Literal, get_args
 
-K = 8  # direction bins of the paper's maps of dynamics
 DEFAULT_ALPHA = 5.0  # the paper's concentration
 # Beyond this a concentration overflows float32 arithmetic (alpha * prior + counts, N + alpha).
 MAX_ALPHA = 1e30

@@ -8,7 +8,7 @@
     <run>/table1.md, table1.json, fig3.png, fig4_<name>.png
     <run>/maps/<scene>.yaml (+ .pgm), scene_<scene>.png       world-frame maps of real scenes
 
-The priors shipped with the package are run folders too (`pretrained_run`).
+The priors shipped with the package are run folders too (`run_dir("pretrained:NAME")`).
 The file names every experiment shares are made here; an experiment names its own other files.
 """
 
@@ -155,48 +155,14 @@ class RunDir:
         return dataclasses.replace(settings, net=net, train=train, resolutions=self.resolutions(), preset=preset)
 
 
-TRANSFER_SCORES = "transfer_scores.json"
-
-
-def pretrained_run(name: str) -> RunDir:
-    """A shipped set (`bff_jax.pretrained`) as a run folder: settings.json and priors/<resolution>/."""
-    return RunDir(pretrained.load(name).folder)
-
-
 def run_dir(text: str | Path) -> RunDir:
     """A run folder, or a shipped set named `pretrained:<name>`."""
     text = str(text)
-    if text.startswith(pretrained.PREFIX):
-        return pretrained_run(text)
+    if text.startswith(pretrained.PREFIX):  # a shipped set is a run folder: settings.json and priors/<res>/
+        return RunDir(pretrained.load(text).folder)
     if not Path(text).is_dir():
         raise ConfigError(f"{text}: no such folder (expected a run folder or {pretrained.PREFIX}NAME)")
     return RunDir(Path(text))
-
-
-def shipped_set(run: RunDir) -> pretrained.PriorSet | None:
-    """The shipped set a run folder is, or None."""
-    for name in pretrained.names():
-        prior_set = pretrained.load(name)
-        if prior_set.folder.resolve() == run.path.resolve():
-            return prior_set
-    return None
-
-
-def best_resolution(run: RunDir) -> tuple[float, float | None]:
-    """(resolution, its mean transfer %): for a shipped set the manifest's choice; for another run the one
-    its transfer_scores.json (`score_priors`) rates best, or its largest resolution and None without one."""
-    prior_set = shipped_set(run)
-    if prior_set is not None:
-        return prior_set.best_resolution()
-    path = run.path / TRANSFER_SCORES
-    if not path.is_file():
-        return max(run.resolutions()), None
-    try:
-        means = {float(r): float(v) for r, v in json.loads(path.read_text())["mean_percent"].items()}
-    except (ValueError, KeyError, TypeError) as err:
-        raise ConfigError(f"{path}: no valid mean_percent ({err})") from None
-    best = max(means, key=lambda r: means[r])
-    return best, means[best]
 
 
 def choose_priors(path: str | Path | None, latest_run: bool = True) -> tuple[RunDir, str]:
