@@ -7,21 +7,51 @@ import functools
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jax.scipy.special import gammaln
 
 from bff_jax._checks import check_counts, check_prior, check_prior_fits
+from bff_jax.defaults import DEFAULT_ALPHA
 from bff_jax.errors import InputError
 from bff_jax.posterior import dirichlet_posterior_mean
 
 LOG_ALPHA_GRID = jnp.linspace(np.log(1e-2), np.log(1e4), 241)
+# The weak log-normal prior of `fit_alpha` around DEFAULT_ALPHA: sd of log alpha (a factor of e^2 = 7.4 either way).
+ALPHA_SIGMA = 2.0
+
+
+# log_rising_factorial shifts x by this much before Stirling's series, whose truncation error at x >= 10 is < 1e-8.
+_SHIFT = 10
+
+
+def log_rising_factorial(x, q):
+    """log Gamma(x + q) - log Gamma(x), without the cancellation of two large lgamma values.
+
+    Exactly 0 where q = 0. For x >= 10 the difference of Stirling's series,
+    written with log1p so that every term is small relative to the result;
+    below, the recurrence Gamma(x + 1) = x Gamma(x) shifts x by 10 first. In
+    float32 the relative error stays near the dtype's epsilon for any alpha,
+    where lgamma(x + q) - lgamma(x) loses all digits once alpha is in the
+    thousands.
+
+    Args:
+      x: (...) > 0.
+      q: (...) >= 0, counts (not necessarily whole).
+    """
+    x, q = jnp.broadcast_arrays(*(jnp.asarray(v, jnp.result_type(x, q, float)) for v in (x, q)))
+    small = x < _SHIFT
+    shift = jnp.arange(_SHIFT, dtype=x.dtype).reshape((1,) * x.ndim + (_SHIFT,))
+    below = jnp.sum(jnp.log((x[..., None] + shift) / (x[..., None] + q[..., None] + shift)), -1)
+    z = jnp.where(small, x + _SHIFT, x)
+    zq = z + q
+    stirling = (z - 0.5) * jnp.log1p(q / z) + q * jnp.log(zq) - q + (1 / zq - 1 / z) / 12 - (1 / zq**3 - 1 / z**3) / 360
+    return jnp.where(q > 0, stirling + jnp.where(small, below, 0.0), 0.0)
 
 
 def dirichlet_multinomial_log_marginals(prior, counts, alpha):
     """(...,) log p(sequence of observations in the cell | alpha * prior), per cell.
 
-    lgamma(alpha) - lgamma(N + alpha) + sum_i [lgamma(q_i + alpha p_i) - lgamma(alpha p_i)]
-    (the probability of the observed sequence; the multinomial coefficient
-    does not depend on alpha).
+    sum_i R(alpha p_i, q_i) - R(alpha, N), R(x, q) = lgamma(x + q) - lgamma(x)
+    (`log_rising_factorial`; the probability of the observed sequence; the
+    multinomial coefficient does not depend on alpha).
 
     Args:
       prior: (..., k) probabilities (entries > 0 where counts > 0).
@@ -32,9 +62,8 @@ def dirichlet_multinomial_log_marginals(prior, counts, alpha):
     counts = jnp.asarray(counts, prior.dtype)
     alpha = jnp.broadcast_to(jnp.asarray(alpha, prior.dtype), counts.shape[:-1])
     a = alpha[..., None] * prior
-    n = counts.sum(-1)
-    per_bin = jnp.where(counts > 0, gammaln(counts + a) - gammaln(jnp.where(counts > 0, a, 1.0)), 0.0)
-    return gammaln(alpha) - gammaln(n + alpha) + per_bin.sum(-1)
+    per_bin = log_rising_factorial(jnp.where(counts > 0, a, 1.0), counts)
+    return per_bin.sum(-1) - log_rising_factorial(alpha, counts.sum(-1))
 
 
 def dirichlet_multinomial_log_marginal(prior, counts, alpha):
@@ -43,13 +72,14 @@ def dirichlet_multinomial_log_marginal(prior, counts, alpha):
 
 
 @jax.jit
-def empirical_bayes_alpha(prior, counts):
-    """Unchecked, traceable kernel of `fit_alpha`: prior and counts (..., k) of one shape."""
+def empirical_bayes_alpha(prior, counts, sigma=ALPHA_SIGMA):
+    """Unchecked, traceable kernel of `fit_alpha`: prior and counts (..., k) of one shape, sigma a scalar."""
+    centre = jnp.log(DEFAULT_ALPHA)
+    f = lambda la: dirichlet_multinomial_log_marginal(prior, counts, jnp.exp(la)) - 0.5 * ((la - centre) / sigma) ** 2
     # One grid point at a time: a vmap would hold (grid, ..., k) at once, and callers vmap this over many maps.
-    scores = jax.lax.map(lambda la: dirichlet_multinomial_log_marginal(prior, counts, jnp.exp(la)), LOG_ALPHA_GRID)
+    scores = jax.lax.map(f, LOG_ALPHA_GRID)
     start = LOG_ALPHA_GRID[jnp.argmax(scores)]
     # Refine between the grid's neighbours with Newton steps on log alpha.
-    f = lambda la: dirichlet_multinomial_log_marginal(prior, counts, jnp.exp(la))
     step = LOG_ALPHA_GRID[1] - LOG_ALPHA_GRID[0]
 
     def newton(la, _):
@@ -61,24 +91,35 @@ def empirical_bayes_alpha(prior, counts):
     return jnp.exp(jnp.where(f(la) >= f(start), la, start))
 
 
-def fit_alpha(prior, counts) -> float:
-    """The global alpha maximising the Dirichlet-multinomial marginal likelihood.
+def fit_alpha(prior, counts, sigma: float | None = ALPHA_SIGMA) -> float:
+    """The global alpha of highest posterior density: Dirichlet-multinomial marginal likelihood times a weak prior.
 
-    A log-spaced grid over [0.01, 10^4], then Newton steps on log alpha.
+    The prior on alpha is log-normal around the paper's alpha = 5 with
+    `sigma` (natural-log units; None: none, the plain marginal likelihood).
+    It matters only where the counts say little, e.g. a handful of people,
+    whose repeated observations of one cell share a direction and would
+    otherwise drive alpha to the grid's lower end. A log-spaced grid over
+    [0.01, 10^4], then Newton steps on log alpha; the marginal is computed
+    without cancellation (`log_rising_factorial`), so float32 finds the
+    float64 optimum.
 
     Args:
       prior: (..., k) or (k,) prior.
       counts: (..., k) counts; cells without observations do not matter.
+        Effective counts (`bff_jax.effective_counts`) count people instead.
+      sigma: spread of the prior on log alpha, > 0, or None.
     """
     check_prior(prior)
     check_counts(counts)
     check_prior_fits(prior, counts)
+    if sigma is not None and not (isinstance(sigma, (int, float)) and not isinstance(sigma, bool) and sigma > 0):
+        raise InputError(f"sigma: must be a positive number or None, got {sigma!r}")
     prior = jnp.asarray(prior, jnp.result_type(float))
     counts = jnp.asarray(counts)
     prior = jnp.broadcast_to(prior, counts.shape)
     if float(counts.sum()) == 0:
         raise InputError("fit_alpha: counts are all zero; there is nothing to fit")
-    return float(empirical_bayes_alpha(prior, counts))
+    return float(empirical_bayes_alpha(prior, counts, jnp.inf if sigma is None else float(sigma)))
 
 
 def entropy_feature(prior):

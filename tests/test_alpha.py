@@ -2,6 +2,7 @@ from math import lgamma
 
 import numpy as np
 import pytest
+from helpers import random_prior
 
 from bff_jax import Grid, likelihood_curves, posterior, transition_counts
 from bff_jax.alpha import (
@@ -10,8 +11,10 @@ from bff_jax.alpha import (
     fit_alpha,
     fit_alpha_heldout,
     fit_alpha_per_cell,
+    log_rising_factorial,
 )
 from bff_jax.effective_counts import counts_by_person, effective_counts
+from bff_jax.errors import InputError
 
 
 def sample(rng, prior, alpha, n_per_cell):
@@ -179,3 +182,46 @@ def test_fit_people_curves_match_a_loop_over_effective_counts(rng):
     assert curves.alphas["BFF(p)"][2] > plain.alphas["BFF(p)"][2]  # repeats no longer read as agreement
     with pytest.raises(ValueError, match="fit_person_id"):
         likelihood_curves(grid, (x, y, a), (x, y, a), sizes, {"p": p}, alpha="fit-people")
+
+
+def test_log_rising_factorial_matches_a_float64_loop_where_lgamma_differences_lose_their_digits(rng):
+    x = np.float32(np.exp(rng.uniform(np.log(1e-3), np.log(1e5), 500)))
+    q = np.float32(np.concatenate([rng.integers(0, 2000, 400), rng.uniform(0, 4, 100)]))
+    got = np.asarray(log_rising_factorial(x, q), np.float64)
+    want = np.array([lgamma(float(a) + float(b)) - lgamma(float(a)) for a, b in zip(x, q)])
+    assert got.dtype == np.float64 and got.shape == (500,)
+    np.testing.assert_allclose(got, want, rtol=2e-6, atol=1e-5)
+    assert np.all(got[q == 0] == 0)
+
+
+def test_the_marginal_is_exact_at_large_alpha_so_the_fit_finds_the_float64_optimum(rng):
+    prior = random_prior(rng, (400,), 8)
+    counts = np.zeros((400, 8))
+    seen = rng.random(400) < 0.2
+    counts[seen] = rng.multinomial(6, [1 / 8] * 8, seen.sum())
+
+    def loop(alpha):
+        total = 0.0
+        for p, q in zip(np.asarray(prior, np.float64), counts):
+            total += lgamma(alpha) - lgamma(q.sum() + alpha)
+            total += sum(lgamma(qi + alpha * pi) - lgamma(alpha * pi) for pi, qi in zip(p, q) if qi > 0)
+        return total
+
+    for alpha in (0.05, 5.0, 4731.5, 9000.0):
+        assert float(dirichlet_multinomial_log_marginal(prior, counts, alpha)) == pytest.approx(loop(alpha), abs=0.02)
+    grid = np.exp(np.linspace(np.log(0.01), np.log(1e4), 600))
+    best = grid[int(np.argmax([loop(a) for a in grid]))]
+    assert fit_alpha(prior, counts, sigma=None) == pytest.approx(best, rel=0.05)
+
+
+def test_counting_people_and_the_weak_prior_keep_a_handful_of_people_from_driving_alpha_to_the_floor(rng):
+    prior = random_prior(rng, (30,), 8)
+    counts = np.zeros((30, 8))
+    counts[np.arange(30), rng.integers(0, 8, 30)] = 6  # each cell: one person, seen six times, one direction
+    assert fit_alpha(prior, counts) < 0.05  # six "independent" draws that always agree: alpha collapses
+    # Counted as people, each cell holds one draw, whose probability p_i does not depend on alpha: the weak prior
+    # alone decides, and it says the paper's alpha.
+    people = effective_counts(counts, np.ones(30))
+    assert fit_alpha(prior, people) == pytest.approx(5.0, rel=1e-3)
+    with pytest.raises(InputError, match="sigma"):
+        fit_alpha(prior, counts, sigma=0)
