@@ -69,17 +69,21 @@ def test_zero_probability_observations_are_counted_and_make_the_log_score_minus_
     assert brier_score(model, GRID, x[:2], y[:2], angles[:2]) == 0.0
 
 
+def expected_scores(p, d):
+    """Expected L, log score and Brier loss of model d when directions come from p."""
+    return {
+        "L": float(p @ d),
+        "log": float(p @ np.log(np.maximum(d, 1e-300))),
+        "brier": float(sum(p[b] * np.sum((d - np.eye(8)[b]) ** 2) for b in range(8))),
+    }
+
+
 def test_a_proper_score_prefers_the_truth_and_l_prefers_the_sure_guess(rng):
     for _ in range(20):
         p = rng.dirichlet(np.full(8, 0.7))
         honest, sure = p, np.eye(8)[np.argmax(p)]
         other = rng.dirichlet(np.ones(8))
-        expected = lambda d: {  # noqa: E731
-            "L": float(p @ d),
-            "log": float(p @ np.log(np.maximum(d, 1e-300))),
-            "brier": float(sum(p[b] * np.sum((d - np.eye(8)[b]) ** 2) for b in range(8))),
-        }
-        truth, one_hot, rival = expected(honest), expected(sure), expected(other)
+        truth, one_hot, rival = (expected_scores(p, d) for d in (honest, sure, other))
         assert truth["log"] >= max(one_hot["log"], rival["log"])
         assert truth["brier"] <= min(one_hot["brier"], rival["brier"])
         assert one_hot["L"] >= truth["L"]
