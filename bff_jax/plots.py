@@ -9,12 +9,14 @@ import numpy as np
 from matplotlib.figure import Figure
 from matplotlib.ticker import MaxNLocator
 
+from bff_jax import heldout
 from bff_jax._files import atomic_path
 from bff_jax.directions import bin_vectors
 from bff_jax.floor_field import floor_field, transition_counts
 from bff_jax.grid import Grid
 from bff_jax.io.maps import OccupancyMap
 from bff_jax.likelihood import FF, UNIFORM, Curves
+from bff_jax.scores import LABELS
 
 
 def save_figure(fig: Figure, path: str | Path, dpi: int = 120) -> Path:
@@ -134,6 +136,50 @@ def _people_axis(ax, n: np.ndarray, people: np.ndarray):
     top = ax.secondary_xaxis("top", functions=(lambda v: np.interp(v, n, people), lambda p: np.interp(p, people, n)))
     top.xaxis.set_major_locator(MaxNLocator(5, integer=True))
     top.set_xlabel("people (trajectories) behind n")
+
+
+def heldout_figure(
+    curves: Mapping[str, heldout.HeldoutCurves],
+    titles: Sequence[str] | None = None,
+    score: str = "log",
+    fixed: Mapping[str, Mapping[str, float]] | None = None,
+    models: Sequence[str] | None = None,
+) -> Figure:
+    """One panel per scene: a held-out score against the pool people n the models were built from.
+
+    `models` names the curves to draw (default all).
+    The people axis is linear up to 1 and logarithmic beyond (n = 0 shows the
+    priors alone); the evaluation people's own floor field is dashed; the
+    raw floor field's log score is drawn only where it is finite (the legend
+    counts the sizes where it is not). `fixed` adds maps that do not learn
+    from n (label -> score) as dotted lines.
+    """
+    fig = Figure(figsize=(6 * len(curves), 4.4), layout="constrained")
+    axes = fig.subplots(1, len(curves), squeeze=False)[0]
+    for i, (ax, (scene, c)) in enumerate(zip(axes, curves.items())):
+        for name, row in c.scores.items():
+            if models is not None and name not in models:
+                continue
+            values = np.asarray(row[score], float)
+            style = {"color": "black", "lw": 1.5} if name == heldout.FF else {}
+            if name == heldout.UNIFORM:
+                style = {"color": "tab:gray", "ls": "-."}
+            elif name in (heldout.FF_ONE, heldout.FF_EB):
+                style = {"color": "black", "lw": 1.0, "ls": ":" if name == heldout.FF_ONE else "--"}
+            infinite = int(np.sum(~np.isfinite(values)))
+            label = name + (f" (-inf at {infinite} of {values.size} sizes)" if infinite else "")
+            ax.plot(c.people, np.where(np.isfinite(values), values, np.nan), marker=".", label=label, **style)
+        ax.axhline(c.upper[score], color="tab:red", ls="--", lw=1, label="evaluation people's own FF")
+        for j, (label, value) in enumerate(((fixed or {}).get(scene) or {}).items()):
+            ax.axhline(value, ls=":", lw=1.8, color=_FIXED_COLOURS[j % len(_FIXED_COLOURS)], label=label)
+        ax.set_xscale("symlog", linthresh=1)
+        ax.set_xlim(0, max(1, int(c.people[-1])))
+        ax.set_xlabel("pool people the models are built from")
+        ax.set_ylabel(f"held-out {LABELS[score]}")
+        ax.set_title(titles[i] if titles else scene)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, loc="upper right" if score == "brier" else "lower right")
+    return fig
 
 
 def loss_figure(history: Sequence[Mapping[str, float]]) -> Figure:

@@ -21,7 +21,7 @@ ALLOWED = {
     "plots": {"core", "io", "plots"},
     "cli": {"core", "io", "prior", "plots", "cli"},
 }
-COMMANDS = ("prior", "update", "evaluate", "plot", "pretrained", "export")
+COMMANDS = ("prior", "update", "evaluate", "curve", "plot", "pretrained", "export")
 
 
 def layer_of(module: str) -> str:

@@ -21,6 +21,11 @@ pytestmark = pytest.mark.slow
 PRIORS = pretrained.load("sim-mall").checkpoint(1.0)
 
 
+def _printed(text: str, key: str) -> float:
+    """The number bff printed after "key = "."""
+    return float(text.split(f"{key} = ")[1].split()[0].rstrip(","))
+
+
 def bff(command: str) -> int:
     """Run `bff <command>` (split like a shell line) and return its exit code."""
     return cli.main(shlex.split(command))
@@ -171,7 +176,7 @@ def test_cli_numbers_are_the_library_numbers(data, prior_file, tmp_path, capsys)
     np.testing.assert_array_equal(model.dirichlet.counts, counts)
     capsys.readouterr()
     assert bff(f"evaluate --model {post} --tracks {tracks_file}") == 0
-    printed = float(capsys.readouterr().out.split("average likelihood L = ")[1].split()[0])
+    printed = _printed(capsys.readouterr().out, "average likelihood L")
     want = average_likelihood(model.probabilities, model.grid, tracks.x, tracks.y, tracks.motion_angle)
     assert printed == pytest.approx(want, abs=5e-5) and abs(want - 0.125) > 0.01
     assert bff(f"export {post} --out {tmp_path / 'post.csv'}") == 0
@@ -594,10 +599,10 @@ def test_export_to_cliff_maps_and_evaluate_them_on_a_map_grid(data, prior_file, 
         assert bff(f"evaluate --model {out} --map {kth_map} --tracks {tracks}") == 0
         text = capsys.readouterr().out
         assert f"| {name} |" in text and "nearest location per observation" in text
-        scores[name] = float(text.split("average likelihood L = ")[1].split()[0])
+        scores[name] = _printed(text, "average likelihood L")
     capsys.readouterr()
     assert bff(f"evaluate --model {prior_file} --tracks {tracks}") == 0
-    direct = float(capsys.readouterr().out.split("average likelihood L = ")[1].split()[0])
+    direct = _printed(capsys.readouterr().out, "average likelihood L")
     # Written with sigma pi/16 each bin keeps 95 % of its mass: read back, L moves by less than the leak.
     assert scores["m.xml"] == pytest.approx(scores["m.csv"], abs=1e-4)
     assert abs(scores["m.csv"] - direct) < 0.05 * direct
@@ -706,3 +711,54 @@ def test_a_bug_keeps_its_traceback_while_bad_input_is_one_line(prior_file, tmp_p
     monkeypatch.setattr(export, "run", bad)
     assert cli.main(["export", str(prior_file), "--out", str(tmp_path / "x.csv")]) == 2
     assert capsys.readouterr().err.strip().splitlines()[-1] == "bff export: x.npz: not a model file"
+
+
+def test_curve_matches_update_then_evaluate_for_each_pool_size(data, prior_file, tmp_path, capsys):
+    """bff curve's held-out numbers, against bff update on the first n pool people and bff evaluate on the rest."""
+    import json
+
+    from bff_jax import read_kth_csv, write_curated_csv
+    from bff_jax.heldout import bff_name, first_appearance_order, split_people
+
+    tracks = read_kth_csv(data / "KTH_track/kth_trajectory_data.csv")
+    both = tmp_path / "tracks.csv"
+    write_curated_csv(tracks, both)
+    out, record = tmp_path / "curve.png", tmp_path / "curve.json"
+    command = f"curve --prior {prior_file} --tracks {both} --alpha 3 --people 0,2,7 --out {out} --json {record}"
+    assert bff(command) == 0
+    assert out.stat().st_size > 0 and "catches up" in capsys.readouterr().out
+    curves = json.loads(record.read_text())
+    pool = split_people(tracks.person_id, tracks.time)
+    write_curated_csv(tracks[~pool], tmp_path / "eval.csv")
+    order = first_appearance_order(tracks.person_id[pool], tracks.time[pool])
+    name = bff_name("prior", 3.0)
+    for t, n in enumerate((0, 2, 7)):
+        model = prior_file
+        if n:
+            first = tracks[pool][np.isin(tracks.person_id[pool], order[:n])]
+            write_curated_csv(first, tmp_path / f"first{n}.csv")
+            model = tmp_path / f"post{n}.npz"
+            assert bff(f"update --prior {prior_file} --tracks {tmp_path / f'first{n}.csv'} --alpha 3 --out {model}") == 0
+        capsys.readouterr()
+        assert bff(f"evaluate --model {model} --tracks {tmp_path / 'eval.csv'}") == 0
+        text = capsys.readouterr().out
+        assert curves["people"][t] == n
+        assert curves["scores"][name]["log"][t] == pytest.approx(_printed(text, "log score"), abs=2e-4)
+        assert curves["scores"][name]["L"][t] == pytest.approx(_printed(text, "average likelihood L"), abs=2e-4)
+        assert curves["scores"][name]["brier"][t] == pytest.approx(_printed(text, "Brier loss"), abs=2e-4)
+
+
+@pytest.mark.parametrize(
+    ("extra", "message"),
+    [
+        ("--alpha magic", "--alpha magic: expected one of"),
+        ("--people 5,2", "non-decreasing"),
+        ("--eval-tracks {tracks} --split random", "only without --eval-tracks"),
+    ],
+)
+def test_curve_rejects_bad_options_by_name(data, prior_file, tmp_path, capsys, extra, message):
+    tracks = data / "KTH_track/kth_trajectory_data.csv"
+    extra = extra.format(tracks=tracks)
+    assert bff(f"curve --prior {prior_file} --tracks {tracks} --out {tmp_path / 'c.png'} {extra}") == 2
+    assert message in capsys.readouterr().err
+    assert not (tmp_path / "c.png").exists()

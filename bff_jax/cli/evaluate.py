@@ -1,4 +1,4 @@
-"""`bff evaluate`: the average likelihood of tracks under a model or a CLiFF-map, and its Table I row."""
+"""`bff evaluate`: the average likelihood, log score and Brier loss of tracks under a model or a CLiFF-map."""
 
 from __future__ import annotations
 
@@ -12,7 +12,9 @@ from bff_jax.tables import markdown_table
 
 
 def add_parser(sub) -> argparse.ArgumentParser:
-    p = sub.add_parser("evaluate", help="average likelihood of tracks under a model, and its Table I row")
+    p = sub.add_parser(
+        "evaluate", help="L, log score and Brier loss of tracks under a model (or CLiFF-map), and its Table I row"
+    )
     p.add_argument(
         "--model",
         required=True,
@@ -43,29 +45,58 @@ def run(args):
     import numpy as np
 
     from bff_jax.floor_field import floor_field, transition_counts
-    from bff_jax.likelihood import likelihood_report, percent_of_range
+    from bff_jax.likelihood import percent_of_range
     from bff_jax.posterior import uniform_prior
+    from bff_jax.scores import scores_from_counts
 
     name, probabilities, grid, cliff = _evaluated_model(args)
     tracks = options.read_tracks(args)
     k = probabilities.shape[-1]
     xy = (tracks.x, tracks.y, tracks.motion_angle)
-    report = likelihood_report(probabilities, grid, *xy, missing=args.missing)
-    if report.n_outside == report.n_observations:
+    n = len(tracks)
+    if n == 0:
+        raise InputError(f"--tracks {args.tracks}: no observations to score")
+    e = np.asarray(transition_counts(grid, *xy, k))
+    report = scores_from_counts(probabilities, e, n, args.missing)
+    if report.n_outside == n:
         raise options.off_grid(args, tracks, grid)
-    upper = likelihood_report(
-        np.asarray(floor_field(transition_counts(grid, *xy, k))), grid, *xy, missing=args.missing
-    ).value
-    uniform = likelihood_report(np.asarray(uniform_prior(k, grid.shape)), grid, *xy, missing=args.missing).value
+    upper = scores_from_counts(np.asarray(floor_field(e)), e, n, args.missing)
+    uniform = scores_from_counts(np.asarray(uniform_prior(k, grid.shape)), e, n, args.missing)
     print(
-        f"average likelihood L = {report.value:.4f} over {report.n_observations} observations "
-        f"({report.n_outside} outside the grid, {report.n_no_model} in cells without a model; missing={args.missing})"
+        f"average likelihood L = {report.likelihood:.4f}, log score = {report.log_score:.4f} nats/obs, "
+        f"Brier loss = {report.brier:.4f} (lower is better) over {n} observations ({report.n_outside} outside "
+        f"the grid, {report.n_no_model} in cells without a model; missing={args.missing}; "
+        f"{report.n_zero} given probability 0)"
     )
-    pct = percent_of_range(report.value, uniform, upper)
-    rows = [[name, f"{report.value:.4f}", f"{pct:.1f}", f"{uniform:.4f}", f"{upper:.4f}"]]
+    if report.n_zero:
+        print(f"log score: minus infinity: the model gives {report.n_zero} of the observations probability 0")
+    pct = percent_of_range(report.likelihood, uniform.likelihood, upper.likelihood)
+    log_pct = percent_of_range(report.log_score, uniform.log_score, upper.log_score)
+    rows = [
+        [
+            name,
+            f"{report.likelihood:.4f}",
+            f"{pct:.1f}",
+            f"{report.log_score:.4f}",
+            f"{log_pct:.1f}",
+            f"{report.brier:.4f}",
+            str(report.n_zero),
+        ],
+        ["uniform", f"{uniform.likelihood:.4f}", "0.0", f"{uniform.log_score:.4f}", "0.0", f"{uniform.brier:.4f}", "0"],
+        [
+            "upper bound (FF of these tracks, in-sample)",
+            f"{upper.likelihood:.4f}",
+            "100.0",
+            f"{upper.log_score:.4f}",
+            "100.0",
+            f"{upper.brier:.4f}",
+            "0",
+        ],
+    ]
     if cliff is not None:
-        rows.append(_nearest_row(args, name, cliff, xy, k, uniform, upper))
-    print(markdown_table(["model", "L", "%", "uniform", "upper bound"], rows), end="")
+        rows.insert(1, _nearest_row(args, name, cliff, xy, k, uniform.likelihood, upper.likelihood))
+    header = ["model", "L", "L %", "log score, nats/obs", "log %", "Brier loss (lower is better)", "p = 0"]
+    print(markdown_table(header, rows), end="")
     return report
 
 
@@ -82,7 +113,7 @@ def _nearest_row(args, name: str, cliff, xy, k: int, uniform: float, upper: floa
         f"({nearest.n_no_model} without one)"
     )
     share = percent_of_range(nearest.value, uniform, upper)
-    return [f"{name} (nearest location per observation)", f"{nearest.value:.4f}", f"{share:.1f}", "", ""]
+    return [f"{name} (nearest location per observation)", f"{nearest.value:.4f}", f"{share:.1f}", "", "", "", ""]
 
 
 def is_cliff(path: str) -> bool:

@@ -13,7 +13,7 @@ from bff_jax.cli import periods, prior, update
 from bff_jax.errors import InputError
 
 _PNG_SUFFIXES = {"prior": prior.OUTPUT_SUFFIXES, "update": update.OUTPUT_SUFFIXES}
-_INPUTS = ("tracks", "map", "model", "checkpoint", "prior")
+_INPUTS = ("tracks", "eval_tracks", "map", "model", "checkpoint", "prior")
 _NAME_MAX = 255  # bytes in one file or folder name on Linux, macOS and Windows file systems
 
 
@@ -21,7 +21,11 @@ def _inputs(args) -> dict[str, str]:
     """Real path -> the option naming it, for every file the command reads (a map's image included)."""
     from bff_jax.io.maps import map_image_path
 
-    inputs = {_same_file_key(v): f"--{name}" for name in _INPUTS if (v := getattr(args, name, None)) is not None}
+    inputs = {}
+    for name in _INPUTS:
+        value = getattr(args, name, None)
+        for v in value if isinstance(value, list) else [] if value is None else [value]:
+            inputs[_same_file_key(v)] = f"--{name.replace('_', '-')}"
     image = map_image_path(args.map) if getattr(args, "map", None) else None
     if image is not None:
         inputs.setdefault(_same_file_key(image), f"the image of --map {args.map}")
@@ -30,7 +34,8 @@ def _inputs(args) -> dict[str, str]:
 
 def planned(args) -> list[tuple[str, Path]]:
     """(option, path) of every file the command will write: --out, --csv and the PNGs --png adds beside --out."""
-    outputs = [(f"--{option}", Path(v)) for option in ("out", "csv") if (v := getattr(args, option, None)) is not None]
+    written = ("out", "csv", "json")
+    outputs = [(f"--{option}", Path(v)) for option in written if (v := getattr(args, option, None)) is not None]
     if getattr(args, "period", None) is not None:
         outputs += [("--period", path) for _, path in periods.period_files(args)]
     if getattr(args, "png", False):

@@ -7,20 +7,26 @@ import dataclasses
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
 class Config:
-    """One transfer table on buildings no network saw: prior sets against uniform and FF.
+    """One transfer table on scenes no network saw: prior sets against uniform and the floor field.
 
     Attributes:
       rows: the table's rows besides uniform, each NAME=RUN[+RUN...] (one or more run folders or
         pretrained:NAME, e.g. one per seed); comma-separated.
-      shared: the folder with thor/, ewap/, atc-20121024/ (each optional), e.g. ../shared/data;
-        none: the simulated library and the corpus only.
+      shared: the folder with the real scenes' folders (thor/, ewap/, atc-20121024/, grand_central/, ...; each
+        optional), e.g. ../shared/data; none: the simulated library and the corpus only.
       corpus: a corpus folder whose test buildings become scenes; none: the shipped corpus.
+      cell: the floor-field grid's cell size in metres.
       progress: show progress bars.
     """
 
-    rows: tuple[str, ...] = ("sim-mall=pretrained:sim-mall", "atc-real=pretrained:atc-real")
+    rows: tuple[str, ...] = (
+        "sim-mall=pretrained:sim-mall",
+        "atc-real=pretrained:atc-real",
+        "general=pretrained:general",
+    )
     shared: str | None = None
     corpus: str | None = None
+    cell: float = 1.0
     progress: bool = True
 
 

@@ -1,14 +1,19 @@
-"""One transfer table on buildings no network saw: prior sets against uniform and FF, at n = 0 and over 50 trajectories.
+"""One transfer table on scenes no network saw: prior sets against uniform and the floor field, held out and in-sample.
 
-Scenes: the simulated library, the real THÖR3 room, the ETH scenes eth and
-hotel, the real ATC afternoon hours (for sets that never saw ATC) and the
-corpus' test buildings. Each scene's tracks are taken person after person
-(whole trajectories, in order of first appearance); the models after each of
-the first 50 trajectories use alpha fitted on effective counts
-("fit-people"), and beside them alpha fitted on the raw counts ("fit", which
-the paper's average likelihood favours: see the README). A set's resolution is the one with the lowest validation loss
-in its own run, so no test scene chooses anything. Trained rows with several
-runs (seeds) give the mean and the spread (min .. max).
+Scenes come from the registry (`bff_jax.io.registry`): the real scenes
+found under `shared`, the simulated library and a corpus's test buildings.
+Held out (the table's first part): each scene's people split into pool and
+evaluation (its own split where it has one: the ATC afternoon's `_train` and
+`_test` files), models built from the first n pool people and scored on
+the evaluation people with the log score (`bff_jax.heldout`); the columns
+are the log score at n = 0, the % of the way from uniform to the evaluation
+people's own floor field, and the people at which the smoothed floor field
+(uniform prior, alpha 1; and with alpha by empirical Bayes) catches up for
+good ("never" within the pool). Beside it the paper's protocol: L at n = 0
+and the mean L over the models after each of the first 50 whole
+trajectories, scored on all of the scene's tracks (in-sample). A set's
+resolution is the one with the lowest validation loss in its own run, so no
+test scene chooses anything; a set that saw ATC skips the ATC scene.
 """
 
 from __future__ import annotations
@@ -20,56 +25,53 @@ from pathlib import Path
 
 import numpy as np
 
+from bff_jax import plots
 from bff_jax.errors import ConfigError
-from bff_jax.io import atc_hourly, corpus, datasets
-from bff_jax.likelihood import FF, UNIFORM, Alpha, likelihood_curves, percent_of_range
+from bff_jax.heldout import ALPHA_RULES, FF, FF_EB, FF_ONE, UNIFORM, HeldoutCurves, bff_name, heldout_curves
+from bff_jax.io import corpus, registry
+from bff_jax.likelihood import FF as PAPER_FF
+from bff_jax.likelihood import UNIFORM as PAPER_UNIFORM
+from bff_jax.likelihood import Alpha, likelihood_curves, percent_of_range
 from bff_jax.trajectories import by_person_order, trajectory_ends
 from experiments.common import pipeline
-from experiments.common import scenes as real
 from experiments.common.rundir import RunDir, run_dir
-from experiments.common.settings import Settings, preset
+from experiments.common.settings import preset
 from experiments.transfer_table.config import Config
 
 TRAJECTORIES = 50
 ALPHA: Alpha = "fit-people"
 RAW_ALPHA: Alpha = "fit"
-ATC_SCENE = "ATC 15-20 h"
+# The held-out curves: alpha by empirical Bayes on people (the default) and each rival rule, and the paper's 5.
+RULES: tuple[str | float, ...] = ("eb-people", "heldout", "eb", "eb-flat", 5.0)
+MAIN_RULE = RULES[0]
 
 
 @dataclasses.dataclass(frozen=True)
 class Scene:
     name: str
+    loaded: registry.Scene
     env: pipeline.Environment
-    unknown: float
 
 
-def scenes(shared: Path | None, corpus_dir: Path | None, settings) -> list[Scene]:
-    """The scenes that are there: the embedded library always, real ones from `shared`, corpus test buildings."""
-    out = [Scene("sim library", pipeline.load_kth(datasets.default_data_dir(), settings), 1.0)]
+def _scene(loaded: registry.Scene, cell: float) -> Scene:
+    grid = loaded.grid(cell)
+    t = loaded.tracks[by_person_order(loaded.tracks.person_id, loaded.tracks.time)]
+    env = pipeline.Environment(loaded.entry.name, loaded.entry.description, loaded.occupancy, grid, t, t)
+    return Scene(loaded.entry.name, loaded, env)
+
+
+def scenes(shared: Path | None, corpus_dir: Path | None, cell: float = 1.0) -> list[Scene]:
+    """The scenes that are there: the simulated library always, real ones from `shared`, corpus test buildings."""
+    loaded = [registry.load_scene("sim-kth")]
     if shared is not None:
-        missing = [d for d in (real.THOR_DIR, real.EWAP_DIR, real.ATC_DIR) if not (shared / d).is_dir()]
+        missing = [e for e in registry.REAL if not (shared / e.folder).is_dir()]
         if missing:
-            print(f"transfer_table: {shared} has no {', '.join(missing)}/: those scenes are left out", flush=True)
-        if not {real.THOR_DIR, real.EWAP_DIR} & set(missing):
-            out += [Scene(n, env, u) for n, (env, u) in real.unseen_real_scenes(shared, settings).items()]
-        atc_dir = shared / real.ATC_DIR
-        if atc_dir.is_dir():
-            occupancy = atc_hourly.load_map(atc_dir)
-            grid = datasets.floor_field_grid(occupancy, datasets.ATC_GRID_ORIGIN)
-            test = atc_hourly.load_hours(atc_dir, atc_hourly.parse_hours("15-20"), atc_hourly.PARTS).tracks
-            out.append(Scene(ATC_SCENE, pipeline.Environment("atc", ATC_SCENE, occupancy, grid, test, test), 1.0))
+            names = ", ".join(f"{e.name} ({e.folder}/)" for e in missing)
+            print(f"transfer_table: {shared} lacks {names}: left out", flush=True)
+        loaded += [registry.load_scene(e.name, shared) for e in registry.REAL if e not in missing]
     if corpus_dir is not None:
-        for b in corpus.load_corpus(corpus_dir, roles=("test",)):
-            t = b.tracks()
-            env = pipeline.Environment(b.name, f"{b.name} (corpus test building)", b.occupancy, b.grid, t, t)
-            out.append(Scene(b.name, env, 1.0))
-    return [dataclasses.replace(s, env=_whole_trajectories(s.env)) for s in out]
-
-
-def _whole_trajectories(env: pipeline.Environment) -> pipeline.Environment:
-    t = env.evaluation
-    t = t[by_person_order(t.person_id, t.time)]
-    return dataclasses.replace(env, fit=t, evaluation=t)
+        loaded += [registry.load_scene(e) for e in registry.corpus_entries(corpus_dir)]
+    return [_scene(s, cell) for s in loaded]
 
 
 def chosen_resolution(run: RunDir) -> float:
@@ -87,9 +89,50 @@ def saw_atc(run: RunDir) -> bool:
     return "atc" in source or "ATC" in str(source.get("dataset", ""))
 
 
-def scene_scores(scene: Scene, priors: Mapping[str, np.ndarray]) -> dict[str, dict]:
-    """Per prior (and "uniform"): L and % at n = 0, and the mean L over the models after each of the first 50
-    trajectories, BFF's and FF's, with alpha `ALPHA` and ("_raw") `RAW_ALPHA`."""
+def heldout_of(scene: Scene, priors: Mapping[str, np.ndarray]) -> HeldoutCurves:
+    """The scene's held-out curves for these priors, over the pool's people."""
+    pool, ev = scene.loaded.pool_tracks(), scene.loaded.evaluation_tracks()
+    return heldout_curves(
+        scene.env.grid,
+        (pool.x, pool.y, pool.motion_angle, pool.person_id, pool.time),
+        (ev.x, ev.y, ev.motion_angle, ev.person_id),
+        priors=priors,
+        alphas=RULES,
+    )
+
+
+def _mean_over_people(values: np.ndarray) -> float:
+    """The mean over the curve's sizes with at least one person (the n = 0 prior is the same for every rule)."""
+    return float(np.mean(values[1:])) if values.size > 1 else float(values[0])
+
+
+def heldout_scores(curves: HeldoutCurves, name: str) -> dict:
+    """One row's held-out numbers: log score, Brier loss and L at n = 0, catch-up people, alpha rules' means."""
+    model = UNIFORM if name == "uniform" else bff_name(name, MAIN_RULE)
+    row = {
+        "log0": float(curves.scores[model]["log"][0]),
+        "log_percent0": curves.percent(model, 0, "log"),
+        "brier0": float(curves.scores[model]["brier"][0]),
+        "heldout_L0": float(curves.scores[model]["L"][0]),
+        "own_ff_log": curves.upper["log"],
+        "pool_people": curves.n_pool_people,
+        "eval_people": curves.n_eval_people,
+        "eval_observations": curves.n_eval,
+    }
+    if name == "uniform":
+        return row
+    row |= {
+        "ff_smoothed_catches_up": curves.catch_up(model, FF_ONE),
+        "ff_eb_catches_up": curves.catch_up(model, FF_EB),
+        "ff_catches_up_by_heldout_L": curves.catch_up(model, FF, "L"),
+        "rules_mean_log": {str(rule): _mean_over_people(curves.scores[bff_name(name, rule)]["log"]) for rule in RULES},
+    }
+    return row
+
+
+def paper_scores(scene: Scene, priors: Mapping[str, np.ndarray]) -> dict[str, dict]:
+    """The paper's protocol, in-sample: per prior (and "uniform") L and % at n = 0, and the mean L over the
+    models after each of the first 50 trajectories, BFF's and FF's, with alpha `ALPHA` and ("_raw") `RAW_ALPHA`."""
     env = scene.env
     ends = trajectory_ends(env.fit.person_id)[:TRAJECTORIES]
     sizes = np.concatenate([[0], ends])
@@ -98,17 +141,17 @@ def scene_scores(scene: Scene, priors: Mapping[str, np.ndarray]) -> dict[str, di
         likelihood_curves(env.grid, fit, fit, sizes, priors, alpha=a, fit_person_id=env.fit.person_id)
         for a in (ALPHA, RAW_ALPHA)
     )
-    uniform = float(curves.values[UNIFORM][0])
+    uniform = float(curves.values[PAPER_UNIFORM][0])
     out = {}
     for name in ["uniform", *priors]:
-        key = UNIFORM if name == "uniform" else f"BFF({name})"
+        key = PAPER_UNIFORM if name == "uniform" else f"BFF({name})"
         values = curves.values[key]
         out[name] = {
             "L0": float(values[0]),
             "percent0": percent_of_range(float(values[0]), uniform, curves.upper_bound),
             "mean_L_50": float(np.mean(values[1:])),
             "mean_L_50_raw": float(np.mean(raw.values[key][1:])),
-            "mean_L_50_ff": float(np.mean(curves.values[FF][1:])),
+            "mean_L_50_ff": float(np.mean(curves.values[PAPER_FF][1:])),
             "trajectories": int(ends.size),
             "observations_50": int(sizes[-1]),
             "upper_bound": curves.upper_bound,
@@ -129,21 +172,9 @@ def parse_rows(texts: tuple[str, ...]) -> dict[str, list[str]]:
     return rows
 
 
-def run(config: Config, workdir: Path) -> dict:
-    """Score every row's runs on every scene and write table_transfer.md and .json under `workdir`; the record."""
-    rows = parse_rows(config.rows)
-    settings: Settings = preset("cpu")
-    shared = Path(config.shared) if config.shared else None
-    corpus_dir = Path(config.corpus) if config.corpus else corpus.default_corpus_dir()
-    table_scenes = scenes(shared, corpus_dir, settings)
+def _runs(rows: dict[str, list[str]]) -> tuple[dict[str, list[tuple[RunDir, float]]], dict]:
     runs: dict[str, list[tuple[RunDir, float]]] = {}
-    record: dict = {
-        "alpha": ALPHA,
-        "raw_alpha": RAW_ALPHA,
-        "trajectories": TRAJECTORIES,
-        "scenes": [s.name for s in table_scenes],
-        "rows": {"uniform": {"runs": [], "scores": {}}},
-    }
+    entries = {}
     for row, paths in rows.items():
         runs[row] = []
         for path in paths:
@@ -151,42 +182,87 @@ def run(config: Config, workdir: Path) -> dict:
             if not run_.has_trained_priors():
                 raise ConfigError(f"row {row!r}: {path} holds no trained priors")
             runs[row].append((run_, chosen_resolution(run_)))
-        entries = [{"run": str(p), "resolution": r, "saw_atc": saw_atc(d)} for p, (d, r) in zip(paths, runs[row])]
-        record["rows"][row] = {"runs": entries, "scores": {}}
+        entries[row] = [{"run": str(p), "resolution": r, "saw_atc": saw_atc(d)} for p, (d, r) in zip(paths, runs[row])]
+    return runs, entries
+
+
+def run(config: Config, workdir: Path) -> dict:
+    """Score every row's runs on every scene; write table_transfer.md and .json, the curves and figures."""
+    rows = parse_rows(config.rows)
+    k = preset("cpu").net.k
+    shared = Path(config.shared) if config.shared else None
+    corpus_dir = Path(config.corpus) if config.corpus else corpus.default_corpus_dir()
+    table_scenes = scenes(shared, corpus_dir, config.cell)
+    runs, entries = _runs(rows)
+    out = RunDir(workdir)
+    record: dict = {
+        "alpha": ALPHA,
+        "raw_alpha": RAW_ALPHA,
+        "heldout_alpha": MAIN_RULE,
+        "rules": [str(r) for r in RULES],
+        "trajectories": TRAJECTORIES,
+        "cell": config.cell,
+        "scenes": [s.name for s in table_scenes],
+        "registry": {s.name: s.loaded.entry.to_dict() for s in table_scenes},
+        "rows": {"uniform": {"runs": [], "scores": {}, "heldout": {}}}
+        | {row: {"runs": e, "scores": {}, "heldout": {}} for row, e in entries.items()},
+    }
     for s in table_scenes:
-        scores = scene_scores(s, _scene_priors(s, runs, settings.net.k, config.progress))
-        record["rows"]["uniform"]["scores"][s.name] = [scores["uniform"]]
-        for row, row_runs in runs.items():
-            record["rows"][row]["scores"][s.name] = [
-                scores[k] for i in range(len(row_runs)) if (k := f"{row}#{i}") in scores
-            ]
+        priors = _scene_priors(s, runs, k, config.progress)
+        paper = paper_scores(s, priors)
+        curves = heldout_of(s, priors)
+        out.write_json(out.path / "curves" / f"{registry_slug(s.name)}.json", curves.to_dict() | {"scene": s.name})
+        shown = [UNIFORM, FF, FF_ONE, FF_EB, *(bff_name(p, MAIN_RULE) for p in priors)]
+        fig = plots.heldout_figure({s.name: curves}, [f"{s.name}: {s.loaded.entry.description}"], models=shown)
+        plots.save_figure(fig, out.path / "figures" / f"{registry_slug(s.name)}_log.png")
+        for row, row_runs in [("uniform", [None]), *runs.items()]:
+            keys = ["uniform"] if row == "uniform" else [_key(row, i, len(row_runs)) for i in range(len(row_runs))]
+            record["rows"][row]["scores"][s.name] = [paper[key] for key in keys if key in paper]
+            record["rows"][row]["heldout"][s.name] = [heldout_scores(curves, key) for key in keys if key in paper]
         if config.progress:
             print(f"transfer_table: {s.name} done", flush=True)
     record["git_commit"] = pipeline.git_commit()
-    out = RunDir(workdir)
     out.write_json(out.path / "table_transfer.json", record)
     out.write_text(out.path / "table_transfer.md", table(record))
+    out.write_text(out.path / "alpha_rules.md", alpha_table(record))
     print(table(record))
-    print(f"wrote {out.path}/table_transfer.md and table_transfer.json")
+    print(alpha_table(record))
+    print(f"wrote {out.path}/table_transfer.md, alpha_rules.md, table_transfer.json, curves/ and figures/")
     return record
 
 
+def registry_slug(name: str) -> str:
+    return name.replace(":", "_")
+
+
+def _key(row: str, i: int, runs: int) -> str:
+    """A prior's name in the curves: the row's, with "#i" where the row has several runs."""
+    return row if runs == 1 else f"{row}#{i}"
+
+
 def _scene_priors(scene: Scene, runs: dict, k: int, progress: bool) -> dict[str, np.ndarray]:
-    """ "<row>#<i>" -> the prior of each row's i-th run on the scene (a run that saw ATC skips the ATC scene)."""
+    """`_key` -> the prior of each row's i-th run on the scene (a run that saw ATC skips the ATC scene)."""
     priors = {}
+    unknown = scene.loaded.entry.unknown
     for row, row_runs in runs.items():
         for i, (run_, resolution) in enumerate(row_runs):
-            if scene.name == ATC_SCENE and saw_atc(run_):
+            if scene.name == "atc" and saw_atc(run_):
                 continue
             networks = {resolution: run_.prior_dir(resolution)}
-            maps = pipeline.map_priors(networks, scene.env, None, k, progress=progress, unknown=scene.unknown)
-            priors[f"{row}#{i}"] = next(iter(maps.values())).prior
+            maps = pipeline.map_priors(networks, scene.env, None, k, progress=progress, unknown=unknown)
+            priors[_key(row, i, len(row_runs))] = next(iter(maps.values())).prior
     return priors
 
 
-def _cell(values: list[float], fmt: str) -> str:
+def _cell(values: list, fmt: str) -> str:
     if not values:
         return "seen"
+    if any(v is None for v in values):
+        return (
+            "never"
+            if all(v is None for v in values)
+            else "/".join("never" if v is None else format(v, fmt) for v in values)
+        )
     if len(values) == 1:
         return format(values[0], fmt)
     return f"{format(np.mean(values), fmt)} ({format(min(values), fmt)}..{format(max(values), fmt)})"
@@ -197,12 +273,37 @@ def _wins(bff: list[float], ff: list[float]) -> str:
 
 
 def table(record: dict) -> str:
-    """Markdown: per scene a block of rows; columns L and % at n = 0, mean L over 50 trajectories with each
-    alpha, FF's, and whether BFF is at or above FF (in every run) with each."""
+    """Markdown: the held-out table (log score, catch-up people), then the paper's in-sample protocol."""
     a, raw = record["alpha"], record["raw_alpha"]
     lines = [
-        f"Models after each of the first {record['trajectories']} whole trajectories, alpha {a} and {raw}; "
-        "trained rows: mean (min..max) over their runs; 'seen': the set was trained on that building.",
+        f"**Held out** (models from the first n pool people, scored on the evaluation people; alpha "
+        f"{record['heldout_alpha']}; {record['cell']:g} m cells). Log score in nats/obs (higher is better); % of "
+        "the way from uniform to the evaluation people's own floor field; the people at which the smoothed "
+        "floor field (uniform prior, alpha 1 / alpha by empirical Bayes) first matches BFF for good, 'never' "
+        "within the pool; trained rows: mean (min..max) over their runs; 'seen': the set was trained on that building.",
+        "",
+        "| scene | prior | pool / eval. people | log score, n = 0 | % to own FF | Brier loss, n = 0 | "
+        "FF smoothed (α=1) catches up at | FF smoothed (EB) catches up at | raw FF by held-out L at |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for scene in record["scenes"]:
+        for row, entry in record["rows"].items():
+            h = entry["heldout"][scene]
+            people = f"{h[0]['pool_people']} / {h[0]['eval_people']}" if h else ""
+            catch = [
+                _cell([s[key] for s in h], "d") if row != "uniform" else ""
+                for key in ("ff_smoothed_catches_up", "ff_eb_catches_up", "ff_catches_up_by_heldout_L")
+            ]
+            lines.append(
+                f"| {scene} | {row} | {people} | {_cell([s['log0'] for s in h], '.3f')} | "
+                f"{_cell([s['log_percent0'] for s in h], '.1f')} | {_cell([s['brier0'] for s in h], '.3f')} | "
+                + " | ".join(catch)
+                + " |"
+            )
+    lines += [
+        "",
+        f"**Paper's protocol** (in-sample: models after each of the first {record['trajectories']} whole "
+        f"trajectories, scored on all of the scene's tracks, alpha {a} and {raw}; L, higher is better).",
         "",
         f"| scene | prior | L at n = 0 | % at n = 0 | mean L, 50 trajectories, {a} | BFF >= FF | "
         f"mean L, {raw} | BFF >= FF | FF's mean L |",
@@ -219,3 +320,51 @@ def table(record: dict) -> str:
                 f"{_cell(bff_raw, '.4f')} | {_wins(bff_raw, ff)} | {_cell(ff, '.4f')} |"
             )
     return "\n".join(lines) + "\n"
+
+
+def alpha_table(record: dict) -> str:
+    """Markdown: per row, each alpha rule's held-out log score averaged over the curve's sizes n >= 1, per scene,
+    and its mean gain over the paper's fixed alpha = 5."""
+    rules = record["rules"]
+    lines = [
+        "Alpha rules under the held-out log score (nats/obs, mean over the curve's sizes with n >= 1 pool "
+        f"people; rules: {', '.join(rules)}; `ALPHA_RULES` of bff_jax.heldout: {', '.join(ALPHA_RULES)}).",
+        "",
+        "| prior | scene | " + " | ".join(rules) + " | best |",
+        "|---|---|" + "---|" * (len(rules) + 1),
+    ]
+    for row, entry in record["rows"].items():
+        if row == "uniform":
+            continue
+        for scene in record["scenes"]:
+            h = entry["heldout"][scene]
+            if not h:
+                continue
+            means = {r: float(np.mean([s["rules_mean_log"][r] for s in h])) for r in rules}
+            best = max(means, key=lambda r: means[r])
+            lines.append(f"| {row} | {scene} | " + " | ".join(f"{means[r]:.4f}" for r in rules) + f" | {best} |")
+    summary = rule_summary(record)
+    lines += ["", "| rule | scenes won | mean gain over α = 5, nats/obs |", "|---|---|---|"]
+    lines += [f"| {r} | {s['wins']} of {s['cases']} | {s['gain_over_5']:+.4f} |" for r, s in summary.items()]
+    return "\n".join(lines) + "\n"
+
+
+def rule_summary(record: dict) -> dict[str, dict]:
+    """Per rule: on how many (row, scene) cases it has the best held-out log score, and its mean gain over α = 5."""
+    rules = record["rules"]
+    wins = dict.fromkeys(rules, 0)
+    gains: dict[str, list[float]] = {r: [] for r in rules}
+    cases = 0
+    for row, entry in record["rows"].items():
+        for h in entry["heldout"].values() if row != "uniform" else []:
+            if not h:
+                continue
+            means = {r: float(np.mean([s["rules_mean_log"][r] for s in h])) for r in rules}
+            wins[max(means, key=lambda r: means[r])] += 1
+            for r in rules:
+                gains[r].append(means[r] - means["5.0"])
+            cases += 1
+    return {
+        r: {"wins": wins[r], "cases": cases, "gain_over_5": float(np.mean(gains[r])) if gains[r] else 0.0}
+        for r in rules
+    }

@@ -1,0 +1,171 @@
+"""`bff curve`: the held-out curve of a user's own prior and tracks: models from n pool people, scored on the rest."""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+from pathlib import Path
+
+from bff_jax.cli import options
+from bff_jax.defaults import MISSING_POLICIES
+from bff_jax.errors import ConfigError, InputError
+
+SPLITS = ("alternate", "random", "time")
+RULES = ("eb", "eb-flat", "eb-people", "heldout")
+DEFAULT_RULES = ("eb-people", "heldout")
+SCORES = ("log", "L", "brier")
+
+
+def add_parser(sub) -> argparse.ArgumentParser:
+    p = sub.add_parser(
+        "curve",
+        help="held-out curve: models from the first n people of a pool, scored on other people (log score, "
+        "Brier loss, L), with a figure",
+    )
+    p.add_argument(
+        "--prior",
+        required=True,
+        action="append",
+        help="prior model file (.npz, from bff prior); repeat for several priors on one grid",
+    )
+    options.add_tracks(p, purpose="tracks to split into pool and evaluation people (or the pool, with --eval-tracks)")
+    p.add_argument(
+        "--eval-tracks",
+        help="score on these tracks instead (same format options as --tracks); --tracks is then the whole pool",
+    )
+    p.add_argument(
+        "--split",
+        choices=SPLITS,
+        default="alternate",
+        help="how people split into pool and evaluation: alternate (default: in order of first appearance, "
+        "alternately), random (half, by --seed), time (the first half to appear are the pool)",
+    )
+    p.add_argument("--seed", type=int, default=0, help="seed of --split random (default 0)")
+    p.add_argument(
+        "--alpha",
+        action="append",
+        help=f"an alpha rule for the BFF curves: {', '.join(RULES)}, or a number; repeat for several "
+        f"(default {' and '.join(DEFAULT_RULES)})",
+    )
+    p.add_argument("--people", help="pool sizes n, comma-separated (default 0, 1, 2, 5, 10, 20, 50, ... and all)")
+    p.add_argument("--score", choices=SCORES, default="log", help="the figure's score (default log)")
+    p.add_argument(
+        "--missing",
+        choices=MISSING_POLICIES,
+        default="uniform",
+        help="what an observation off the grid or in a cell without a model scores: uniform (default) 1/k, "
+        "skip: left out, zero: probability 0",
+    )
+    p.add_argument("--out", required=True, help="figure to write (.png)")
+    p.add_argument("--json", help="also write the curves to this JSON file")
+    return p
+
+
+def _rules(values) -> tuple:
+    if not values:
+        return DEFAULT_RULES
+    rules = []
+    for text in values:
+        if text in RULES:
+            rules.append(text)
+            continue
+        try:
+            number = float(text)
+        except ValueError:
+            raise ConfigError(f"--alpha {text}: expected one of {', '.join(RULES)} or a number >= 0") from None
+        if not number >= 0:
+            raise ConfigError(f"--alpha {text}: a fixed alpha must be >= 0")
+        rules.append(number)
+    return tuple(rules)
+
+
+def _people(text: str | None):
+    if text is None:
+        return None
+    try:
+        sizes = [int(v) for v in text.split(",")]
+    except ValueError:
+        raise ConfigError(f"--people {text}: expected whole numbers of people, comma-separated") from None
+    if any(b < a for a, b in itertools.pairwise(sizes)) or sizes[0] < 0:
+        raise ConfigError(f"--people {text}: sizes must be >= 0 and non-decreasing")
+    return sizes
+
+
+def _priors(paths: list[str]):
+    from bff_jax.io.model_file import load_model
+
+    models = {}
+    for path in paths:
+        name = Path(path).stem
+        if name in models:
+            raise ConfigError(f"--prior {path}: two priors named {name}; rename one (curves are named by the file)")
+        models[name] = load_model(path)
+    grids = {m.grid for m in models.values()}
+    if len(grids) != 1:
+        raise InputError(f"--prior: {', '.join(paths)} lie on different grids; give priors of one map and cell")
+    return models, grids.pop()
+
+
+def _split(args, tracks):
+    from bff_jax.heldout import split_people
+
+    if args.eval_tracks is None:
+        pool = split_people(tracks.person_id, tracks.time, args.split, args.seed)
+        return tracks[pool], tracks[~pool]
+    return tracks, options.read_tracks(argparse.Namespace(**{**vars(args), "tracks": args.eval_tracks}))
+
+
+def run(args):
+    from bff_jax import plots
+    from bff_jax._files import atomic_path
+    from bff_jax.heldout import bff_name, heldout_curves
+
+    if args.eval_tracks is not None and (args.split != "alternate" or args.seed != 0):
+        raise ConfigError("--split, --seed: only without --eval-tracks (then the tracks are split by people)")
+    rules, people = _rules(args.alpha), _people(args.people)
+    models, grid = _priors(args.prior)
+    tracks = options.read_tracks(args)
+    pool, evaluation = _split(args, tracks)
+    if len(pool) == 0 or len(evaluation) == 0:
+        raise InputError(f"--tracks {args.tracks}: the split leaves no pool or no evaluation observations")
+    curves = heldout_curves(
+        grid,
+        (pool.x, pool.y, pool.motion_angle, pool.person_id, pool.time),
+        (evaluation.x, evaluation.y, evaluation.motion_angle, evaluation.person_id),
+        people,
+        {name: m.dirichlet.prior for name, m in models.items()},
+        rules,
+        args.missing,
+        k=next(iter(models.values())).k,
+    )
+    if curves.n_eval_outside == curves.n_eval:
+        raise options.off_grid(args, evaluation, grid)
+    title = f"{Path(args.tracks).name}: {curves.n_pool_people} pool, {curves.n_eval_people} evaluation people"
+    plots.save_figure(plots.heldout_figure({"tracks": curves}, [title], args.score), Path(args.out))
+    if args.json:
+        import json
+
+        with atomic_path(Path(args.json)) as tmp:
+            tmp.write_text(json.dumps(curves.to_dict(), indent=1) + "\n")
+    _print(curves, [bff_name(name, rules[0]) for name in models], args.score)
+    print(f"wrote {args.out}" + (f" and {args.json}" if args.json else ""))
+    return curves
+
+
+def _print(curves, main: list[str], score: str) -> None:
+    from bff_jax.heldout import FF, FF_EB, FF_ONE, UNIFORM
+    from bff_jax.scores import LABELS
+    from bff_jax.tables import markdown_table
+
+    names = [UNIFORM, FF, FF_ONE, FF_EB, *[n for n in curves.scores if n not in (UNIFORM, FF, FF_ONE, FF_EB)]]
+    rows = []
+    for t, n in enumerate(curves.people):
+        rows.append([str(n), str(curves.observations[t])] + [f"{curves.scores[m][score][t]:.4f}" for m in names])
+    print(f"held-out {LABELS[score]}, on {curves.n_eval} observations of the evaluation people:")
+    print(markdown_table(["people n", "observations", *names], rows), end="")
+    for name in main:
+        at = curves.catch_up(name, FF_ONE)
+        print(
+            f"{name}: the smoothed floor field (α=1) "
+            + ("never catches up" if at is None else f"catches up at n = {at}")
+        )
