@@ -7,6 +7,7 @@ import functools
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.scipy.special import gammaln
 
 from bff_jax._checks import check_counts, check_prior, check_prior_fits
 from bff_jax.defaults import DEFAULT_ALPHA
@@ -14,12 +15,15 @@ from bff_jax.errors import InputError
 from bff_jax.posterior import dirichlet_posterior_mean
 
 LOG_ALPHA_GRID = jnp.linspace(np.log(1e-2), np.log(1e4), 241)
+# Empirical Bayes starts on every 5th point (a factor of 1.33 apart), then Newton steps within one of them.
+_EB_GRID = LOG_ALPHA_GRID[::5]
 # The weak log-normal prior of `fit_alpha` around DEFAULT_ALPHA: sd of log alpha (a factor of e^2 = 7.4 either way).
 ALPHA_SIGMA = 2.0
 
 
-# log_rising_factorial shifts x by this much before Stirling's series, whose truncation error at x >= 10 is < 1e-8.
-_SHIFT = 10
+# Below this x, log_rising_factorial takes the plain difference of lgamma values (both small, so no digits are
+# lost); from it on, Stirling's series, whose truncation error there is below 1e-8.
+_STIRLING_FROM = 10.0
 
 
 def log_rising_factorial(x, q):
@@ -27,23 +31,22 @@ def log_rising_factorial(x, q):
 
     Exactly 0 where q = 0. For x >= 10 the difference of Stirling's series,
     written with log1p so that every term is small relative to the result;
-    below, the recurrence Gamma(x + 1) = x Gamma(x) shifts x by 10 first. In
-    float32 the relative error stays near the dtype's epsilon for any alpha,
-    where lgamma(x + q) - lgamma(x) loses all digits once alpha is in the
-    thousands.
+    below, lgamma(x + q) - lgamma(x), where lgamma(x) is small. In float32 the
+    relative error stays near the dtype's epsilon for any alpha, where the
+    plain difference loses all digits once alpha is in the thousands.
 
     Args:
       x: (...) > 0.
       q: (...) >= 0, counts (not necessarily whole).
     """
     x, q = jnp.broadcast_arrays(*(jnp.asarray(v, jnp.result_type(x, q, float)) for v in (x, q)))
-    small = x < _SHIFT
-    shift = jnp.arange(_SHIFT, dtype=x.dtype).reshape((1,) * x.ndim + (_SHIFT,))
-    below = jnp.sum(jnp.log((x[..., None] + shift) / (x[..., None] + q[..., None] + shift)), -1)
-    z = jnp.where(small, x + _SHIFT, x)
+    small = x < _STIRLING_FROM
+    z = jnp.where(small, _STIRLING_FROM, x)
     zq = z + q
     stirling = (z - 0.5) * jnp.log1p(q / z) + q * jnp.log(zq) - q + (1 / zq - 1 / z) / 12 - (1 / zq**3 - 1 / z**3) / 360
-    return jnp.where(q > 0, stirling + jnp.where(small, below, 0.0), 0.0)
+    xs = jnp.where(small, x, 1.0)
+    plain = gammaln(xs + q) - gammaln(xs)
+    return jnp.where(q > 0, jnp.where(small, plain, stirling), 0.0)
 
 
 def dirichlet_multinomial_log_marginals(prior, counts, alpha):
@@ -77,17 +80,17 @@ def empirical_bayes_alpha(prior, counts, sigma=ALPHA_SIGMA):
     centre = jnp.log(DEFAULT_ALPHA)
     f = lambda la: dirichlet_multinomial_log_marginal(prior, counts, jnp.exp(la)) - 0.5 * ((la - centre) / sigma) ** 2
     # One grid point at a time: a vmap would hold (grid, ..., k) at once, and callers vmap this over many maps.
-    scores = jax.lax.map(f, LOG_ALPHA_GRID)
-    start = LOG_ALPHA_GRID[jnp.argmax(scores)]
+    scores = jax.lax.map(f, _EB_GRID)
+    start = _EB_GRID[jnp.argmax(scores)]
     # Refine between the grid's neighbours with Newton steps on log alpha.
-    step = LOG_ALPHA_GRID[1] - LOG_ALPHA_GRID[0]
+    step = _EB_GRID[1] - _EB_GRID[0]
 
     def newton(la, _):
         g, h = jax.grad(f)(la), jax.hessian(f)(la)
         la = jnp.where(h < 0, la - g / h, la)
         return jnp.clip(la, start - step, start + step), None
 
-    la, _ = jax.lax.scan(newton, start, None, length=8)
+    la, _ = jax.lax.scan(newton, start, None, length=10)
     return jnp.exp(jnp.where(f(la) >= f(start), la, start))
 
 

@@ -78,10 +78,22 @@ def pad_off_grid(grid: Grid, x, y, angles, multiple: int) -> tuple[np.ndarray, n
     )
 
 
-def count_outside(grid: Grid, x, y) -> int:
-    """Number of points outside the grid."""
+@functools.partial(jax.jit, static_argnames="grid")
+def _count_outside(grid: Grid, x, y):
     _, _, inside = grid.cell_index(x, y)
-    return int(inside.size - jnp.sum(inside))
+    return inside.size - jnp.sum(inside, dtype=jnp.int32)
+
+
+def count_outside(grid: Grid, x, y) -> int:
+    """Number of points outside the grid (one jitted pass, coordinates taken relative to the origin first)."""
+    if not isinstance(grid, Grid):
+        raise InputError(f"grid: expected a bff_jax.Grid, got {type(grid).__name__}")
+    if np.shape(x) != np.shape(y):
+        raise InputError(f"x, y: must have one shape, got {np.shape(x)} and {np.shape(y)}")
+    if np.size(x) == 0:
+        return 0
+    grid, x, y = _at_origin(grid, x, y)
+    return int(_count_outside(grid, x, y))
 
 
 @functools.partial(jax.jit, static_argnames=("grid", "k"))

@@ -310,9 +310,11 @@ def heldout_curves(
     qf = q.astype(dtype)
     n_cell = qf.sum(-1, keepdims=True)
     q_eff = qf * jnp.where(n_cell > 0, jnp.asarray(p_cells, dtype)[..., None] / jnp.maximum(n_cell, 1), 0.0)
-    half_a = half_a.astype(dtype)
+    # A cell the pool never reaches adds exactly 0 to every fit: fit on the cells it does reach.
+    seen = np.asarray(q[-1].sum(-1) > 0)
+    fit_q, fit_eff, fit_half = qf[:, seen], q_eff[:, seen], half_a.astype(dtype)[:, seen]
     alpha_rows = [
-        _rule_alphas(s.rule, stacked[s.prior], qf, q_eff, half_a, sigma)
+        _rule_alphas(s.rule, stacked[s.prior][seen], fit_q, fit_eff, fit_half, sigma)
         if isinstance(s.rule, str)
         else jnp.full(sizes.size, s.rule, dtype)
         for s in specs

@@ -25,9 +25,24 @@ from bff_jax.errors import ConfigError, FormatError
 PREFIX = "pretrained:"
 SCHEMA = "bff_jax.pretrained/1"
 MANIFEST = "manifest.json"
-# The score that picks the default: mean % of the uniform-to-upper-bound range at n = 0 over these scenes.
-SCORE = "mean_percent"
+# The score that picks the default: the mean over these scenes of the held-out log score at n = 0 (the prior
+# scored on the scene's evaluation people) as % of the way from uniform to their own floor field.
+SCORE = "mean_log_percent"
+SCORE_TEXT = "mean held-out log-score % at n = 0"
 SCORED_SCENES = ("thor3", "eth", "hotel")
+# What a manifest keeps of `experiments.score_priors`' record.
+SCORE_FIELDS = (
+    "scenes",
+    "log",
+    "log_percent",
+    "mean_log_percent",
+    "own_ff_log",
+    "percent",
+    "mean_percent",
+    "L",
+    "upper_bound",
+    "n",
+)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -43,8 +58,10 @@ class PriorSet:
       scales: the window scales each network reads, as multiples of its resolution ((1,) for one scale).
       preset: the experiment preset the networks were trained with.
       validation: m/px -> best validation loss of that network, its epoch and the epochs trained.
-      scores: % at n = 0 on real scenes no network of the set saw: {"percent": {scene: {m/px: %}},
-        "mean_percent": {m/px: %}}; empty when never scored.
+      scores: at n = 0 on real scenes no network of the set saw, per scene and m/px: the held-out log
+        score ("log", nats/obs) and its % of the way from uniform to the evaluation people's own floor field
+        ("log_percent", averaged in "mean_log_percent"), and the paper's in-sample L and % ("L",
+        "percent", "mean_percent"); empty when never scored.
     """
 
     name: str
@@ -65,13 +82,13 @@ class PriorSet:
         have = ", ".join(f"{r:g}" for r in self.resolutions)
         raise ConfigError(f"{PREFIX}{self.name}: no network at {resolution:g} m/px; it has {have} m/px")
 
-    def mean_percent(self) -> dict[float, float]:
-        """m/px -> the default-choosing score (mean % at n = 0 over `SCORED_SCENES`); empty when unscored."""
+    def mean_score(self) -> dict[float, float]:
+        """m/px -> the default-choosing `SCORE` over `SCORED_SCENES`; empty when unscored."""
         return {float(r): float(v) for r, v in self.scores.get(SCORE, {}).items()}
 
     def best_resolution(self) -> tuple[float, float | None]:
         """(m/px, its score): the best-scoring resolution, or the largest and None for an unscored set."""
-        means = self.mean_percent()
+        means = self.mean_score()
         if not means:
             return max(self.resolutions), None
         best = max(means, key=lambda r: means[r])
@@ -151,5 +168,5 @@ def choose_default(sets: Mapping[str, Mapping]) -> dict:
         "resolution": best[1],
         "score": SCORE,
         "value": best[2],
-        "why": f"highest mean % at n = 0 over {scenes}: {best[2]:.1f} %",
+        "why": f"highest {SCORE_TEXT} over {scenes}: {best[2]:.1f} %",
     }

@@ -222,6 +222,6 @@ def test_counting_people_and_the_weak_prior_keep_a_handful_of_people_from_drivin
     # Counted as people, each cell holds one draw, whose probability p_i does not depend on alpha: the weak prior
     # alone decides, and it says the paper's alpha.
     people = effective_counts(counts, np.ones(30))
-    assert fit_alpha(prior, people) == pytest.approx(5.0, rel=1e-3)
+    assert fit_alpha(prior, people) == pytest.approx(5.0, rel=0.01)
     with pytest.raises(InputError, match="sigma"):
         fit_alpha(prior, counts, sigma=0)

@@ -530,7 +530,7 @@ def test_shipped_prior_sets_by_name(data, prior_file, tmp_path, capsys):
     history = json.loads((sim.checkpoint(0.4) / "history.json").read_text())
     best = min(history, key=lambda h: h["val_loss"])
     assert sim.validation[0.4] == {"val_loss": best["val_loss"], "epoch": best["epoch"], "epochs": len(history)}
-    mean = sim.mean_percent()[0.4]
+    mean = sim.mean_score()[0.4]
     assert (
         f"| pretrained:sim-mall | simulated scenes | cpu | 0.4 | {len(history)} | {best['val_loss']:.5f} (epoch "
         f"{best['epoch']}) | {mean:.1f} |" in table
@@ -541,8 +541,8 @@ def test_shipped_prior_sets_by_name(data, prior_file, tmp_path, capsys):
 
 def test_the_default_prior_set_is_the_best_on_unseen_real_scenes(data, tmp_path, capsys):
     """Without --checkpoint (and --resolution), bff prior takes the shipped set and resolution of the highest
-    mean transfer %; the same as the transfer experiments' default set."""
-    means = {(name, r): m for name in pretrained.names() for r, m in pretrained.load(name).mean_percent().items()}
+    mean held-out log-score %; the same as the transfer experiments' default set."""
+    means = {(name, r): m for name in pretrained.names() for r, m in pretrained.load(name).mean_score().items()}
     name, resolution = max(means, key=lambda key: means[key])
     prior_set, chosen, _ = pretrained.default()
     assert (prior_set.name, chosen) == (name, resolution)
@@ -550,7 +550,7 @@ def test_the_default_prior_set_is_the_best_on_unseen_real_scenes(data, tmp_path,
     out, named = tmp_path / "default.npz", tmp_path / "named.npz"
     assert bff(f"prior --map {kth_map} --out {out}") == 0
     printed = capsys.readouterr().out
-    assert f"--checkpoint: pretrained:{name} (highest mean % at n = 0" in printed
+    assert f"--checkpoint: pretrained:{name} (highest mean held-out log-score % at n = 0" in printed
     assert f"--resolution: {resolution:g} m/px" in printed
     assert bff(f"prior --map {kth_map} --checkpoint pretrained:{name} --resolution {resolution} --out {named}") == 0
     np.testing.assert_array_equal(load_model(out).dirichlet.prior, load_model(named).dirichlet.prior)

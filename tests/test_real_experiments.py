@@ -135,9 +135,14 @@ def test_transfer_thor_and_score_priors_on_the_real_room(atc_run, tmp_path):
     )
     scores = json.loads((scored / "transfer_scores.json").read_text())
     assert scores["percent"]["thor3"]["1"] == pytest.approx(_percent(record, "BFF(1 m)"), abs=1e-9)
-    assert set(scores["percent"]) == set(pretrained.SCORED_SCENES)
-    mean = np.mean([scores["percent"][s]["1"] for s in pretrained.SCORED_SCENES])
-    assert scores["mean_percent"] == {"1": pytest.approx(mean)}
+    assert set(scores["percent"]) == set(scores["log_percent"]) == set(pretrained.SCORED_SCENES)
+    for key in ("percent", "log_percent"):
+        mean = np.mean([scores[key][s]["1"] for s in pretrained.SCORED_SCENES])
+        assert scores[f"mean_{key}"] == {"1": pytest.approx(mean)}
+    assert scores["log"]["thor3"]["uniform"] == pytest.approx(np.log(1 / 8))
+    assert scores["log_percent"]["thor3"]["1"] == pytest.approx(
+        100 * (scores["log"]["thor3"]["1"] - np.log(1 / 8)) / (scores["own_ff_log"]["thor3"] - np.log(1 / 8))
+    )
 
 
 def _percent(record, name):
@@ -148,7 +153,7 @@ def _percent(record, name):
 def test_ship_a_real_run_with_its_notice_manifest_and_best_checkpoints_only(atc_run, tmp_path):
     out, _ = atc_run
     root = tmp_path / "sets"
-    scores = {"mean_percent": {"1": 12.5}, "percent": {"thor3": {"1": 12.5}}}
+    scores = {"mean_log_percent": {"1": 12.5}, "log_percent": {"thor3": {"1": 12.5}}}
     (tmp_path / "scores.json").write_text(json.dumps(scores))
     argv = [
         "--preset",
@@ -174,13 +179,13 @@ def test_ship_a_real_run_with_its_notice_manifest_and_best_checkpoints_only(atc_
     assert "Brščić" in notice and "research purposes only" in notice and "hours 9 " in notice
     entry = manifest["sets"]["mine"]
     assert entry["training_data"]["kind"] == "real" and "research purposes only" in entry["training_data"]["terms"]
-    assert entry["scores"]["mean_percent"] == {"1": 12.5} and entry["validation"]["1"]["epochs"] == 1
+    assert entry["scores"]["mean_log_percent"] == {"1": 12.5} and entry["validation"]["1"]["epochs"] == 1
     assert manifest["default"] == {
         "set": "mine",
         "resolution": 1.0,
-        "score": "mean_percent",
+        "score": "mean_log_percent",
         "value": 12.5,
-        "why": "highest mean % at n = 0 over thor3, eth, hotel: 12.5 %",
+        "why": "highest mean held-out log-score % at n = 0 over thor3, eth, hotel: 12.5 %",
     }
     assert json.loads((root / "manifest.json").read_text()) == manifest
 

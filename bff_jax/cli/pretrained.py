@@ -19,7 +19,7 @@ def run(args) -> None:
     rows = []
     for name in pretrained.names():
         prior_set = pretrained.load(name)
-        means = prior_set.mean_percent()
+        means = prior_set.mean_score()
         for resolution in prior_set.resolutions:
             chosen = (name, resolution) == (default.name, default_resolution)
             best = prior_set.validation[resolution]
@@ -36,7 +36,15 @@ def run(args) -> None:
                 ]
             )
     scenes = ", ".join(pretrained.SCORED_SCENES)
-    header = ["set", "training data", "preset", "m/px", "epochs", "best validation MSE", f"mean % at n = 0 ({scenes})"]
+    header = [
+        "set",
+        "training data",
+        "preset",
+        "m/px",
+        "epochs",
+        "best validation MSE",
+        f"{pretrained.SCORE_TEXT} ({scenes})",
+    ]
     print(markdown_table(header, rows), end="")
     print(f"default of bff prior and the experiments: {default.name} at {default_resolution:g} m/px ({why})")
     for name in pretrained.names():

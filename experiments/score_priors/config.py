@@ -12,11 +12,14 @@ class Config:
     Attributes:
       priors: a run folder or pretrained:NAME; required.
       data_root: the folder holding thor/ and ewap/, e.g. ../shared/data; required.
+      manifest: write the scores into the package manifest's entry of the scored pretrained:NAME and
+        choose the default set again.
       progress: show progress bars.
     """
 
     priors: str | None = None
     data_root: str | None = None
+    manifest: bool = False
     progress: bool = True
 
 

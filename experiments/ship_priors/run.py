@@ -54,7 +54,7 @@ def validation(folder: Path) -> dict:
 
 def manifest_entry(name: str, settings: dict, folders: dict[float, Path], description: str, scores: dict) -> dict:
     """The manifest's record of a set: what it is, what it learnt from and how well it does."""
-    kept = ("scenes", "percent", "mean_percent", "L", "upper_bound", "n")
+    kept = pretrained.SCORE_FIELDS
     return {
         "folder": name,
         "description": description,

@@ -13,7 +13,8 @@ good ("never" within the pool). Beside it the paper's protocol: L at n = 0
 and the mean L over the models after each of the first 50 whole
 trajectories, scored on all of the scene's tracks (in-sample). A set's
 resolution is the one with the lowest validation loss in its own run, so no
-test scene chooses anything; a set that saw ATC skips the ATC scene.
+test scene chooses anything. A set trained on ATC (its morning hours) is
+scored on the ATC afternoon too, marked as having seen the building.
 """
 
 from __future__ import annotations
@@ -41,9 +42,11 @@ from experiments.transfer_table.config import Config
 TRAJECTORIES = 50
 ALPHA: Alpha = "fit-people"
 RAW_ALPHA: Alpha = "fit"
-# The held-out curves: alpha by empirical Bayes on people (the default) and each rival rule, and the paper's 5.
-RULES: tuple[str | float, ...] = ("eb-people", "heldout", "eb", "eb-flat", 5.0)
+# The held-out curves: the paper's fixed alpha = 5 (the CLI's default: it wins the table alpha_rules.md makes)
+# and each rule that fits alpha (bff_jax.heldout.ALPHA_RULES).
+RULES: tuple[str | float, ...] = (5.0, "eb-people", "eb", "heldout", "eb-flat")
 MAIN_RULE = RULES[0]
+DEFAULT_ROW = "general"  # the row whose BFF curves the figures draw with every alpha rule
 
 
 @dataclasses.dataclass(frozen=True)
@@ -213,6 +216,7 @@ def run(config: Config, workdir: Path) -> dict:
         curves = heldout_of(s, priors)
         out.write_json(out.path / "curves" / f"{registry_slug(s.name)}.json", curves.to_dict() | {"scene": s.name})
         shown = [UNIFORM, FF, FF_ONE, FF_EB, *(bff_name(p, MAIN_RULE) for p in priors)]
+        shown += [bff_name(p, rule) for p in priors if p == DEFAULT_ROW for rule in ("eb-people", "heldout")]
         fig = plots.heldout_figure({s.name: curves}, [f"{s.name}: {s.loaded.entry.description}"], models=shown)
         plots.save_figure(fig, out.path / "figures" / f"{registry_slug(s.name)}_log.png")
         for row, row_runs in [("uniform", [None]), *runs.items()]:
@@ -246,8 +250,6 @@ def _scene_priors(scene: Scene, runs: dict, k: int, progress: bool) -> dict[str,
     unknown = scene.loaded.entry.unknown
     for row, row_runs in runs.items():
         for i, (run_, resolution) in enumerate(row_runs):
-            if scene.name == "atc" and saw_atc(run_):
-                continue
             networks = {resolution: run_.prior_dir(resolution)}
             maps = pipeline.map_priors(networks, scene.env, None, k, progress=progress, unknown=unknown)
             priors[_key(row, i, len(row_runs))] = next(iter(maps.values())).prior
@@ -256,7 +258,7 @@ def _scene_priors(scene: Scene, runs: dict, k: int, progress: bool) -> dict[str,
 
 def _cell(values: list, fmt: str) -> str:
     if not values:
-        return "seen"
+        return ""
     if any(v is None for v in values):
         return (
             "never"
@@ -280,7 +282,7 @@ def table(record: dict) -> str:
         f"{record['heldout_alpha']}; {record['cell']:g} m cells). Log score in nats/obs (higher is better); % of "
         "the way from uniform to the evaluation people's own floor field; the people at which the smoothed "
         "floor field (uniform prior, alpha 1 / alpha by empirical Bayes) first matches BFF for good, 'never' "
-        "within the pool; trained rows: mean (min..max) over their runs; 'seen': the set was trained on that building.",
+        "within the pool; trained rows: mean (min..max) over their runs.",
         "",
         "| scene | prior | pool / eval. people | log score, n = 0 | % to own FF | Brier loss, n = 0 | "
         "FF smoothed (α=1) catches up at | FF smoothed (EB) catches up at | raw FF by held-out L at |",
@@ -289,6 +291,7 @@ def table(record: dict) -> str:
     for scene in record["scenes"]:
         for row, entry in record["rows"].items():
             h = entry["heldout"][scene]
+            row = row + (" (saw this building)" if scene == "atc" and any(r["saw_atc"] for r in entry["runs"]) else "")
             people = f"{h[0]['pool_people']} / {h[0]['eval_people']}" if h else ""
             catch = [
                 _cell([s[key] for s in h], "d") if row != "uniform" else ""
@@ -312,6 +315,7 @@ def table(record: dict) -> str:
     for scene in record["scenes"]:
         for row, entry in record["rows"].items():
             scores = entry["scores"][scene]
+            row = row + (" (saw this building)" if scene == "atc" and any(r["saw_atc"] for r in entry["runs"]) else "")
             bff, bff_raw = [s["mean_L_50"] for s in scores], [s["mean_L_50_raw"] for s in scores]
             ff = [s["mean_L_50_ff"] for s in scores]
             lines.append(
