@@ -207,12 +207,12 @@ def _specs(prior_names: Sequence[str], rules: Sequence[str | float]) -> list[_Sp
 def _heldout_alpha(prior, half_a, half_b):
     """Alpha on the log grid with the best log score of each half given the other."""
 
+    def one_way(fit, held, la):
+        d = dirichlet_posterior_mean(prior, fit, jnp.exp(la))
+        return jnp.sum(jnp.where(held > 0, held * jnp.log(jnp.where(held > 0, d, 1.0)), 0.0))
+
     def score(la):
-        total = 0.0
-        for fit, held in ((half_a, half_b), (half_b, half_a)):
-            d = dirichlet_posterior_mean(prior, fit, jnp.exp(la))
-            total += jnp.sum(jnp.where(held > 0, held * jnp.log(jnp.where(held > 0, d, 1.0)), 0.0))
-        return total
+        return one_way(half_a, half_b, la) + one_way(half_b, half_a, la)
 
     scores = jax.lax.map(score, LOG_ALPHA_GRID)
     both = (half_a.sum() > 0) & (half_b.sum() > 0)

@@ -39,10 +39,11 @@ def prefix_counts(grid: Grid, x, y, angles, sizes, k: int) -> np.ndarray:
 
 def likelihood_curves(grid: Grid, fit, evaluation, sizes, priors: dict, alpha: float, k: int = 8) -> dict:
     """name -> (T,) L on the evaluation set of FF and BFF(uniform and each prior) from the first n_t of `fit`."""
-    e = counts(grid, *evaluation, k).astype(np.float64)
-    n_eval = len(evaluation[0])
+    (ex, ey, ea), (fx, fy, fa) = evaluation, fit
+    e = counts(grid, ex, ey, ea, k).astype(np.float64)
+    n_eval = len(ex)
     n_out = n_eval - e.sum()
-    q = prefix_counts(grid, *fit, sizes, k).astype(np.float64)
+    q = prefix_counts(grid, fx, fy, fa, sizes, k).astype(np.float64)
     n = q.sum(-1, keepdims=True)
     ff = np.divide(q, n, out=np.zeros_like(q), where=n > 0)
     no_model = np.einsum("trc,rc->t", (n[..., 0] == 0).astype(np.float64), e.sum(-1))
@@ -56,11 +57,12 @@ def likelihood_curves(grid: Grid, fit, evaluation, sizes, priors: dict, alpha: f
 def heldout_scores(grid: Grid, pool, evaluation, sizes, priors: dict, alpha: float, k: int = 8) -> dict:
     """name -> {"L", "log", "brier"} (T,) of FF, the smoothed FF (alpha 1) and BFF(each prior, `alpha`),
     built from the first n_t pool observations (pool already ordered person after person)."""
-    e = counts(grid, *evaluation, k).astype(np.float64)
-    n_eval = len(evaluation[0])
+    (ex, ey, ea), (px, py, pa) = evaluation, pool
+    e = counts(grid, ex, ey, ea, k).astype(np.float64)
+    n_eval = len(ex)
     n_out = n_eval - e.sum()
     e_cell = e.sum(-1)
-    q = prefix_counts(grid, *pool, sizes, k).astype(np.float64)
+    q = prefix_counts(grid, px, py, pa, sizes, k).astype(np.float64)
     n = q.sum(-1, keepdims=True)
     models = {"FF": np.divide(q, n, out=np.zeros_like(q), where=n > 0)}
     models["FF smoothed"] = (q + 1.0 / k) / (n + 1.0)

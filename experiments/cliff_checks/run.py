@@ -1,6 +1,10 @@
 """The CLiFF-map side numbers of real_atc's README, measured: the reference point the CLiFF-map's own code
-gives, the mod_ros XML's west part against the CSV and the atc-real prior, and a THÖR3 prior written as a
-CLiFF-map and read back."""
+gives, the mod_ros XML's west part against the CSV and the atc-real prior (L, and the log score and Brier
+loss on the people of the _test files), and a THÖR3 prior written as a CLiFF-map and read back.
+
+The CLiFF-maps were built from the whole day (every hour, every person), so no score of theirs here is held
+out; the atc-real prior never saw hours 15-20.
+"""
 
 from __future__ import annotations
 
@@ -13,6 +17,7 @@ import numpy as np
 import bff_jax as bff
 from bff_jax.io import atc_hourly, thor
 from bff_jax.io.model_file import load_model
+from bff_jax.scores import score_report
 from experiments.cliff_checks.config import Config
 from experiments.common.rundir import RunDir
 
@@ -52,6 +57,17 @@ def reference_and_west(data: Path, atc_prior: np.ndarray) -> dict:
     for name, m in models.items():
         r = bff.likelihood_report(np.where(covered, m, 0), ATC_GRID, *xya, missing="skip")
         out["west_part"][name] = {"L": r.value, "observations": r.n_observations - r.n_outside - r.n_no_model}
+    test = atc_hourly.load_hours(data / "atc-20121024", range(15, 21), ("test",)).tracks
+    out["west_part_test_files"] = {"people": int(np.unique(test.person_id).size)}
+    for name, m in models.items():
+        r = score_report(np.where(covered, m, 0), ATC_GRID, test.x, test.y, test.motion_angle, missing="skip")
+        out["west_part_test_files"][name] = {
+            "L": r.likelihood,
+            "log_score": r.log_score,
+            "brier": r.brier,
+            "zero_probability": r.n_zero,
+            "observations": r.n_observations - r.n_outside - r.n_no_model,
+        }
     return out
 
 

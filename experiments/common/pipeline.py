@@ -15,9 +15,10 @@ from bff_jax._files import atomic_path
 from bff_jax.alpha import fit_alpha
 from bff_jax.cliff_maps import CliffMap, cliff_to_grid, default_radius, no_cell_modelled, observation_likelihood
 from bff_jax.effective_counts import effective_counts, people_per_cell
-from bff_jax.errors import InputError
+from bff_jax.errors import ConfigError, InputError
 from bff_jax.floor_field import floor_field, transition_counts
 from bff_jax.grid import Grid
+from bff_jax.heldout import FF_EB, FF_ONE, HeldoutCurves, bff_name, heldout_curves, split_people
 from bff_jax.io import datasets
 from bff_jax.io.cliff import read_cliff
 from bff_jax.io.maps import OccupancyMap
@@ -38,9 +39,10 @@ from bff_jax.prior.nets import NetConfig
 from bff_jax.prior.prior_maps import PriorMap, prior_map_from_checkpoint
 from bff_jax.prior.train import fit
 from bff_jax.prior.windows import training_pairs, window_scales
+from bff_jax.scores import score_report
 from bff_jax.tables import markdown_table
-from experiments.common.rundir import RunDir
-from experiments.common.settings import Settings
+from experiments.common.rundir import RunDir, run_dir
+from experiments.common.settings import S, Settings
 
 PAPER_TABLE_I = {
     "ATC-S": {"uniform": 0.125, "0.4 m": 0.206, "0.8 m": 0.184, "1 m": 0.189, "upper bound": 0.236},
@@ -182,6 +184,19 @@ def train_priors(
     return dirs
 
 
+def trained_or_given(given: str | None, train, settings: S) -> tuple[dict[float, Path], S]:
+    """(resolution -> network folder, the settings with the networks' own): `given`'s trained networks (a run
+    folder or pretrained:NAME) when set, else those `train()` trains."""
+    if given is None:
+        return train(), settings
+    source = run_dir(given)
+    if not source.has_trained_priors():
+        raise ConfigError(f"priors: {source.path} holds no trained priors (settings.json and priors/<res>/)")
+    settings = source.settings_for_priors(settings)
+    print(f"priors: {given} ({source.path}), trained with the {settings.preset} preset; not trained again")
+    return source.prior_dirs(settings.resolutions), settings
+
+
 TARGETS_FILE = "targets.json"
 
 
@@ -261,6 +276,72 @@ def evaluate(env: Environment, priors: Mapping[str, Prior], settings: Settings) 
     )
 
 
+# The held-out curves' alpha rules: the paper's 5 (the default, which wins transfer_table's alpha_rules.md), and
+# empirical Bayes on people and the held-out fit beside it.
+HELDOUT_RULES: tuple[str | float, ...] = (5.0, "eb-people", "heldout")
+
+
+def heldout_split(env: Environment) -> tuple[Tracks, Tracks, str]:
+    """(pool, evaluation, how): the fit tracks' people alternately, when the environment scores models on the
+    tracks they are built from; else the fit tracks as pool and the evaluation tracks as they are."""
+    if env.fit is not env.evaluation:
+        return env.fit, env.evaluation, f"pool: the models' tracks; evaluation: {env.name}'s"
+    pool = split_people(env.fit.person_id, env.fit.time, "alternate")
+    return env.fit[pool], env.fit[~pool], "people alternately (in order of first appearance) into pool and evaluation"
+
+
+def heldout_record(
+    env: Environment,
+    priors: Mapping[str, Prior],
+    settings: Settings,
+    fixed: Mapping[str, np.ndarray] | None = None,
+    how: str | None = None,
+) -> tuple[HeldoutCurves, dict]:
+    """The held-out curves of the environment (`bff_jax.heldout`, split by `heldout_split`), and their part of a
+    curves record.
+
+    `fixed` adds maps that do not learn from n (label -> (rows, cols, k)
+    probabilities, e.g. a CLiFF-map on the grid), scored on the evaluation
+    people; `how` describes the split where the caller made it.
+    """
+    pool, ev, split = heldout_split(env)
+    how = how or split
+    curves = heldout_curves(
+        env.grid,
+        (pool.x, pool.y, pool.motion_angle, pool.person_id, pool.time),
+        (ev.x, ev.y, ev.motion_angle, ev.person_id),
+        priors={label: pm.prior for label, pm in priors.items()},
+        alphas=HELDOUT_RULES,
+        missing=settings.missing,
+        k=settings.net.k,
+    )
+    summary = {}
+    for label in priors:
+        name = bff_name(label, HELDOUT_RULES[0])
+        summary[label] = {
+            "log0": float(curves.scores[name]["log"][0]),
+            "log_percent0": curves.percent(name, 0, "log"),
+            "brier0": float(curves.scores[name]["brier"][0]),
+            "ff_smoothed_catches_up": curves.catch_up(name, FF_ONE),
+            "ff_eb_catches_up": curves.catch_up(name, FF_EB),
+        }
+    scored = {
+        label: score_report(p, env.grid, ev.x, ev.y, ev.motion_angle, settings.missing).to_dict()
+        for label, p in (fixed or {}).items()
+    }
+    part = curves.to_dict() | {"split": how, "rules": [str(r) for r in HELDOUT_RULES], "summary": summary}
+    return curves, {"heldout": part | {"fixed_models": scored}}
+
+
+def heldout_figure(curves: Mapping[str, HeldoutCurves], records: Mapping[str, dict], path: Path) -> Path:
+    """The held-out log-score curves, one panel per environment, in the style of Fig. 3 (fixed maps dotted)."""
+    titles = [f"{r['label']}\nheld out: {r['heldout']['split']}" for r in records.values()]
+    fixed = {
+        env: {label: f["log_score"] for label, f in r["heldout"]["fixed_models"].items()} for env, r in records.items()
+    }
+    return plots.save_figure(plots.heldout_figure(curves, titles, "log", fixed), path)
+
+
 def curves_record(
     env: Environment, curves: Curves, settings: Settings, source: dict, priors: Mapping[str, Prior]
 ) -> dict:
@@ -303,6 +384,12 @@ def read_cliffs(paths) -> dict[str, tuple[Path, CliffMap]]:
     return maps
 
 
+def cliff_probabilities(cliff: CliffMap, env: Environment, radius: float | None = None) -> np.ndarray:
+    """(rows, cols, k) the CLiFF-map on the environment's grid, as `cliff_model` puts it there."""
+    radius = default_radius(cliff, env.grid.resolution) if radius is None else radius
+    return cliff_to_grid(cliff, env.grid, 8, radius)
+
+
 def cliff_model(cliff: CliffMap, path: Path, env: Environment, label: str, radius: float | None = None) -> dict:
     """A CLiFF-map on the environment's grid, scored on its evaluation set: a `fixed_models` entry.
 
@@ -343,8 +430,30 @@ def add_reached(fixed: dict, curves: Curves) -> dict:
     return fixed | {"percent": percent_of_range(fixed["L"], base, curves.upper_bound), "reached_at_n": reached}
 
 
+def _heldout_cells(record: dict, key: str) -> dict | None:
+    """Held-out log score, its % and the smoothed FF's catch-up for one Table I row (None: not held out)."""
+    held = record.get("heldout")
+    if held is None:
+        return None
+    if key == "uniform":
+        return {"log": held["scores"]["uniform"]["log"][0], "log_percent": 0.0, "catch_up": None}
+    if key == "upper bound":
+        return {"log": held["upper"]["log"], "log_percent": 100.0, "catch_up": None}
+    summary = held["summary"].get(key)
+    if summary is None:
+        return None
+    return {
+        "log": summary["log0"],
+        "log_percent": summary["log_percent0"],
+        "catch_up": summary["ff_smoothed_catches_up"],
+    }
+
+
 def table_one(records: dict[str, dict]) -> tuple[str, dict]:
-    """Table I (L and % at n = 0 per prior, upper bound) as Markdown and JSON, with the paper's values beside.
+    """Table I at n = 0 per prior, as Markdown and JSON: the paper's L and % (in-sample, the paper's values
+    beside), and where a record has held-out curves, the held-out log score (nats/obs), its % of the way from
+    uniform to the evaluation people's own floor field, and the pool people at which the smoothed floor field
+    (uniform prior, alpha 1) first matches BFF (alpha 5) for good ("never" within the pool).
 
     A record's "paper_counterpart" names the paper's environment to set beside it (default: its own name).
     """
@@ -355,15 +464,21 @@ def table_one(records: dict[str, dict]) -> tuple[str, dict]:
             if name == FF:
                 continue
             key = "uniform" if name == UNIFORM else name.removeprefix("BFF(").removesuffix(")")
-            rows.setdefault(key, {})[env] = cell | {"paper_L": PAPER_TABLE_I.get(paper[env], {}).get(key)}
+            held = _heldout_cells(record, key)
+            rows.setdefault(key, {})[env] = (
+                cell | {"paper_L": PAPER_TABLE_I.get(paper[env], {}).get(key)} | ({"heldout": held} if held else {})
+            )
         for fixed in record.get("fixed_models", {}).values():
             rows.setdefault(fixed["label"], {})[env] = {"L": fixed["L"], "percent": fixed["percent"], "paper_L": None}
     rows = {key: cells for key, cells in rows.items() if key != "upper bound"} | {"upper bound": rows["upper bound"]}
     envs = list(records)
+    held_envs = {e for e in envs if "heldout" in records[e]}
     header = ["prior"]
     for e in envs:
         named = "paper" if paper[e] == e else f"paper's {paper[e]}"
         header += [f"{e} L", f"{e} %"] + ([f"{e} {named} L"] if paper[e] in PAPER_TABLE_I else [])
+        if e in held_envs:
+            header += [f"{e} held-out log, nats/obs", f"{e} log %", f"{e} FF smoothed (α=1) catches up at"]
     body = []
     for key, cells in rows.items():
         line = [key]
@@ -372,6 +487,11 @@ def table_one(records: dict[str, dict]) -> tuple[str, dict]:
             line += ["", ""] if c is None else [f"{c['L']:.3f}", f"{c['percent']:.1f}"]
             if paper[e] in PAPER_TABLE_I:
                 line.append("" if c is None or c["paper_L"] is None else f"{c['paper_L']:.3f}")
+            if e in held_envs:
+                h = None if c is None else c.get("heldout")
+                catch = "" if h is None or key in ("uniform", "upper bound") else h["catch_up"]
+                line += ["", "", ""] if h is None else [f"{h['log']:.3f}", f"{h['log_percent']:.1f}"]
+                line += [] if h is None else ["never" if catch is None else str(catch)]
         body.append(line)
     return markdown_table(header, body), {"n": 0, "rows": rows}
 

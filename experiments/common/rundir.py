@@ -76,6 +76,11 @@ class RunDir:
         return self.path / "table1.md", self.path / "table1.json"
 
     @property
+    def heldout_figure_file(self) -> Path:
+        """The held-out log-score curves, one panel per environment."""
+        return self.path / "heldout.png"
+
+    @property
     def fig3_file(self) -> Path:
         """Fig. 3: the curves, one panel per environment."""
         return self.path / "fig3.png"

@@ -12,7 +12,14 @@ scored on its `_test` file:
   no time of day);
 - (b) the hourly FF: the floor field of the hour's n observations;
 - (c) the hourly BFF: Dir(alpha_t x all-day map) updated with the hour's n
-  observations, alpha_t fitted by empirical Bayes at every n.
+  observations, alpha_t fitted by empirical Bayes at every n;
+- and, for the log score (the raw floor field's is minus infinity once a
+  test observation meets a bin it never saw), the hourly FF smoothed with a
+  uniform prior and alpha = 1.
+
+The _train and _test files of an hour hold different people, so every score
+is held out; each is reported as L (the paper's), log score (nats/obs) and
+Brier loss (lower is better).
 """
 
 from __future__ import annotations
@@ -25,10 +32,12 @@ from matplotlib.figure import Figure
 from bff_jax import plots
 from bff_jax.alpha import fit_alpha
 from bff_jax.errors import ConfigError, InputError
-from bff_jax.floor_field import count_outside, cumulative_counts, transition_counts
+from bff_jax.floor_field import count_outside, cumulative_counts, floor_field, transition_counts
 from bff_jax.io import atc_hourly, datasets
 from bff_jax.likelihood import FF, curves_from_counts, percent_of_range
 from bff_jax.periods import HOUR_S, all_day_maps, period_counts, period_index
+from bff_jax.posterior import dirichlet_posterior_mean, uniform_prior
+from bff_jax.scores import scores_from_counts
 from bff_jax.tables import markdown_table
 from experiments.common import pipeline, rundir, scenes
 from experiments.common.pipeline import Environment
@@ -37,6 +46,7 @@ from experiments.hourly_atc.config import Config
 
 SIZES = (0, 50, 100, 200, 500, 1_000, 2_000, 5_000, 10_000, 20_000, 50_000)
 ALL_DAY, HOURLY_FF, HOURLY_BFF = "(a) all-day BFF", "(b) hourly FF", "(c) hourly BFF"
+SMOOTHED_FF = "(b') hourly FF smoothed (α=1)"
 TABLE_N = (0, 100, 1_000, 10_000)
 
 
@@ -73,9 +83,23 @@ def hour_curves(env: Environment, learned: np.ndarray, base: np.ndarray, alpha: 
         HOURLY_FF: hourly.values[FF],
         HOURLY_BFF: hourly.values["BFF(hourly)"],
     }
+    alpha_t = hourly.alphas["BFF(hourly)"]
+    models = {
+        ALL_DAY: lambda t: dirichlet_posterior_mean(learned, cum[t] + base, alpha),
+        HOURLY_FF: lambda t: floor_field(cum[t]),
+        SMOOTHED_FF: lambda t: dirichlet_posterior_mean(uniform_prior(k, grid.shape), cum[t], 1.0),
+        HOURLY_BFF: lambda t: dirichlet_posterior_mean(all_day_map, cum[t], alpha_t[t]),
+    }
+    proper = {
+        name: [scores_from_counts(np.asarray(model(t), np.float64), e, len(ev)) for t in range(sizes.size)]
+        for name, model in models.items()
+    }
     return {
         "n": sizes.tolist(),
         "L": {name: np.asarray(v).tolist() for name, v in values.items()},
+        "log": {name: [r.log_score for r in rows] for name, rows in proper.items()},
+        "brier": {name: [r.brier for r in rows] for name, rows in proper.items()},
+        "n_zero": {name: [r.n_zero for r in rows] for name, rows in proper.items()},
         "percent": {
             name: [percent_of_range(float(x), uniform, hourly.upper_bound) for x in v] for name, v in values.items()
         },
@@ -87,22 +111,29 @@ def hour_curves(env: Environment, learned: np.ndarray, base: np.ndarray, alpha: 
     }
 
 
-def figure(records: dict[int, dict], title: str) -> Figure:
-    """One panel per hour: L of the three models against n (log axis, n = 0 drawn at the left edge)."""
+def figure(records: dict[int, dict], title: str, score: str = "L") -> Figure:
+    """One panel per hour: a score of the models against n (log axis, n = 0 drawn at the left edge)."""
     columns = min(3, len(records))
     rows = -(-len(records) // columns)
     fig = Figure(figsize=(4.6 * columns, 3.6 * rows), layout="constrained")
     axes = np.atleast_1d(fig.subplots(rows, columns, squeeze=False)).ravel()
-    styles = {ALL_DAY: {"color": "tab:blue"}, HOURLY_FF: {"color": "black"}, HOURLY_BFF: {"color": "tab:red"}}
+    styles = {
+        ALL_DAY: {"color": "tab:blue"},
+        HOURLY_FF: {"color": "black"},
+        SMOOTHED_FF: {"color": "black", "ls": ":"},
+        HOURLY_BFF: {"color": "tab:red"},
+    }
     for ax, (hour, r) in zip(axes, records.items()):
         n = np.maximum(np.asarray(r["n"], float), 10.0)
-        for name, values in r["L"].items():
-            ax.plot(n, values, label=name, marker=".", **styles[name])
-        ax.axhline(r["upper_bound"], color="black", ls="--", lw=1, label="upper bound")
+        for name, values in r[score].items():
+            finite = np.where(np.isfinite(values), values, np.nan)
+            ax.plot(n, finite, label=name, marker=".", **styles[name])
+        if score == "L":
+            ax.axhline(r["upper_bound"], color="black", ls="--", lw=1, label="upper bound")
         ax.set_xscale("log")
         ax.set_title(f"{hour}:00-{hour + 1}:00 (test file: {r['n_eval']:,} obs.)", fontsize=10)
         ax.set_xlabel("observations of the hour used n (n = 0 at 10)")
-        ax.set_ylabel("average likelihood L")
+        ax.set_ylabel({"L": "average likelihood L", "log": "log score, nats/obs", "brier": "Brier loss"}[score])
         ax.grid(alpha=0.3)
     for ax in axes[len(records) :]:
         ax.set_visible(False)
@@ -121,6 +152,20 @@ def table(records: dict[int, dict]) -> str:
             for n in (*TABLE_N, r["n"][-1]):
                 i = r["n"].index(n) if n in r["n"] else None
                 cells.append("" if i is None else f"{r['L'][name][i]:.4f} ({r['percent'][name][i]:.0f} %)")
+            body.append([f"{hour}", name, *cells[:-1], f"{cells[-1]} at n = {r['n'][-1]:,}"])
+    return markdown_table(header, body)
+
+
+def log_table(records: dict[int, dict]) -> str:
+    """Per hour and model: the log score (nats/obs) and Brier loss at the table's n and at all of the hour."""
+    header = ["hour", "model", *(f"n = {n:,}" for n in TABLE_N), "all of the hour"]
+    body = []
+    for hour, r in records.items():
+        for name in r["log"]:
+            cells = []
+            for n in (*TABLE_N, r["n"][-1]):
+                i = r["n"].index(n) if n in r["n"] else None
+                cells.append("" if i is None else f"{r['log'][name][i]:.3f} / {r['brier'][name][i]:.3f}")
             body.append([f"{hour}", name, *cells[:-1], f"{cells[-1]} at n = {r['n'][-1]:,}"])
     return markdown_table(header, body)
 
@@ -223,13 +268,20 @@ def _write(out: RunDir, records: dict, checks: dict, source: dict, title: str, o
     written = [
         out.write_json(out.path / "hourly_atc.json", record),
         out.write_text(
-            out.path / "hourly_atc.md", table(records) + "\nMean % over the hours:\n\n" + mean_table(records)
+            out.path / "hourly_atc.md",
+            table(records)
+            + "\nMean % over the hours:\n\n"
+            + mean_table(records)
+            + "\nHeld-out log score, nats/obs (higher is better) / Brier loss (lower is better):\n\n"
+            + log_table(records),
         ),
         plots.save_figure(figure(records, title), out.path / "hourly_atc.png"),
+        plots.save_figure(figure(records, title, "log"), out.path / "hourly_atc_log.png"),
     ]
     print(f"== hourly_atc: {title} ==")
     print(table(records))
     print(mean_table(records))
+    print(log_table(records))
     for hour, c in checks.items():
         print(
             f"hour {hour}: {c['other_hours']:,} of {c['observations']:,} observations of its _train file have a "

@@ -17,6 +17,8 @@ class Config(settings.Settings):
         e.g. ../shared/data/atc-20121024; required.
       train_hours: hours whose _train files train the priors and _test files validate them ("9-14", "9,11").
       test_hours: hours whose files (train and test) build and score the curves; disjoint from train_hours.
+      priors: trained networks to score instead of training (a run folder or pretrained:NAME; the shipped
+        pretrained:atc-real is this experiment's cpu run); none: train them.
       sim_priors: priors trained elsewhere for extra Table I rows: a run folder, pretrained:NAME, or none.
       cliff: CLiFF-maps of the mall (mod_ros XML or CLiFF-LHMP CSV), each a Table I row beside FF and BFF,
         e.g. ../shared/data/cliff/atc-20121024-cliff.csv (comma-separated).
@@ -25,6 +27,7 @@ class Config(settings.Settings):
     data_dir: str | None = None
     train_hours: str = "9-14"
     test_hours: str = "15-20"
+    priors: str | None = None
     sim_priors: str | None = "pretrained:sim-mall"
     cliff: tuple[str, ...] = ()
 

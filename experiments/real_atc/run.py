@@ -127,12 +127,16 @@ def run(config: Config, workdir: Path) -> dict:
     out = RunDir(workdir)
     env, parts, source = _load(config, data_dir, train_hours, test_hours)
     written = [out.write_settings(config.to_dict() | {"data_source": source})]
-    try:
-        networks = pipeline.train_priors(
-            out, env.occupancy, env.grid, parts["train"].tracks, parts["validation"].tracks, config, config.progress
-        )
-    except ConfigError as err:
-        raise ConfigError(f"{err} (to start afresh, choose another --workdir or remove {out.path})") from None
+
+    def train():
+        try:
+            return pipeline.train_priors(
+                out, env.occupancy, env.grid, parts["train"].tracks, parts["validation"].tracks, config, config.progress
+            )
+        except ConfigError as err:
+            raise ConfigError(f"{err} (to start afresh, choose another --workdir or remove {out.path})") from None
+
+    networks, config = pipeline.trained_or_given(config.priors, train, config)
     k = config.net.k
     priors: dict[str, pipeline.Prior] = dict(
         pipeline.map_priors(networks, env, out, k, expected_net=config.net, progress=config.progress)
@@ -143,8 +147,12 @@ def run(config: Config, workdir: Path) -> dict:
         priors |= pipeline.map_priors(sim.prior_dirs(), env, out, k, progress=config.progress, tag=tag)
     priors[ORACLE] = oracle_prior(env.grid, parts["train"].tracks, k, source["train_hours"])
     fixed = {name: pipeline.cliff_model(c, path, env, cliff_label(path)) for name, (path, c) in cliff_maps.items()}
-    records = _curves(config, env, priors, fixed, source, out, written)
+    fixed_maps = {cliff_label(path): pipeline.cliff_probabilities(c, env) for path, c in cliff_maps.values()}
+    held_env, how = _heldout_env(config, data_dir, test_hours, env)
+    held, part = pipeline.heldout_record(held_env, priors, config, fixed_maps, how)
+    records = _curves(config, env, priors, fixed, source, out, written, part)
     main = records["trajectory", config.alpha]
+    written.append(pipeline.heldout_figure({NAME: held}, {NAME: main}, out.heldout_figure_file))
     written += _figures(config, records, out, source)
     table = pipeline.write_table(out, {NAME: main})
     best = max(learned, key=lambda name: main["L"][f"BFF({name})"][0])
@@ -202,8 +210,20 @@ def _load(config: Config, data_dir: str, train_hours, test_hours) -> tuple[Envir
     return Environment(NAME, label, occupancy, grid, test, test), parts, source
 
 
-def _curves(config: Config, env: Environment, priors, fixed, source, out: RunDir, written: list) -> dict:
-    """The curves records of both orders, at the configured alpha and fitted; each also written to `out`."""
+def _heldout_env(config: Config, data_dir: str, test_hours, env: Environment) -> tuple[Environment, str]:
+    """The evaluation hours held out: their _train files' people as pool, their _test files' as evaluation
+    (a person in both, walking across an hour's end, stays in the pool)."""
+    pool, ev = (atc_hourly.load_hours(data_dir, test_hours, (p,), config.min_speed).tracks for p in atc_hourly.PARTS)
+    ev = ev[~np.isin(ev.person_id, pool.person_id)]
+    text = atc_hourly.format_hours(test_hours)
+    return dataclasses.replace(
+        env, fit=pool, evaluation=ev
+    ), f"pool: the _train files of hours {text}; evaluation: their _test files"
+
+
+def _curves(config: Config, env: Environment, priors, fixed, source, out: RunDir, written: list, heldout: dict) -> dict:
+    """The curves records of both orders, at the configured alpha and fitted, the main one with `heldout`;
+    each also written to `out`."""
     time_env = dataclasses.replace(env, fit=env.fit[np.argsort(env.fit.time, kind="stable")])
     alphas = list(dict.fromkeys([config.alpha, "fit"]))
     records: dict[tuple[str, object], dict[str, Any]] = {}
@@ -224,6 +244,8 @@ def _curves(config: Config, env: Environment, priors, fixed, source, out: RunDir
             }
             if fixed:
                 record["fixed_models"] = {n: pipeline.add_reached(f, curves) for n, f in fixed.items()}
+            if (order, a) == ("trajectory", config.alpha):
+                record |= heldout
             suffix = ("" if order == "trajectory" else "_time") + ("" if a == config.alpha else "_alpha_fit")
             written.append(out.write_json(out.curves_file(f"atc_real{suffix}"), record))
             records[order, a] = record

@@ -120,7 +120,7 @@ def run(config: Config, workdir: Path) -> dict:
     if config.manifest and not config.priors.startswith(pretrained.PREFIX):
         raise ConfigError(f"manifest: only for a shipped set (priors={pretrained.PREFIX}NAME), got {config.priors}")
     source = run_dir(config.priors)
-    record = score(source, Path(config.data_root), config.progress) | {"priors": str(config.priors)}
+    record: dict = score(source, Path(config.data_root), config.progress) | {"priors": str(config.priors)}
     out = RunDir(workdir)
     path = out.write_json(out.path / SCORES, record)
     for scene in record["scenes"]:

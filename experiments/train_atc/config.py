@@ -14,9 +14,12 @@ class Config(settings.Settings):
 
     Attributes:
       data_dir: a folder in the published BFF layout (ATC/, KTH_track/); none: the embedded simulated scenes.
+      priors: trained networks to score instead of training (a run folder or pretrained:NAME; the shipped
+        pretrained:sim-mall is this experiment's cpu run); none: train them.
     """
 
     data_dir: str | None = None
+    priors: str | None = None
 
 
 DEFAULT_PRESET = AUTO

@@ -2,7 +2,9 @@
 
 Floor-field ground truth at 1 m from ATC-W (training day) and ATC-S (test
 day, validation); one network per input resolution; then the curves of
-BFF(prior, D[n]), BFF(uniform, D[n]) and FF(D[n]) on the whole of ATC-S.
+BFF(prior, D[n]), BFF(uniform, D[n]) and FF(D[n]) on the whole of ATC-S (the
+paper's protocol), and beside them the held-out curves: models from the first
+n people of ATC-W, scored with the log score on the people of ATC-S.
 """
 
 from __future__ import annotations
@@ -27,16 +29,22 @@ def run(config: Config, workdir: Path) -> dict:
     env, train_day = pipeline.load_atc(data_dir, config)
     source = pipeline.data_source(data_dir)
     written = [out.write_settings(config.to_dict() | {"data_source": source})]
-    try:
-        networks = pipeline.train_priors(
-            out, env.occupancy, env.grid, train_day, env.evaluation, config, config.progress
-        )
-    except ConfigError as err:
-        raise ConfigError(f"{err} (to start afresh, choose another --workdir or remove {out.path})") from None
+
+    def train():
+        try:
+            return pipeline.train_priors(
+                out, env.occupancy, env.grid, train_day, env.evaluation, config, config.progress
+            )
+        except ConfigError as err:
+            raise ConfigError(f"{err} (to start afresh, choose another --workdir or remove {out.path})") from None
+
+    networks, config = pipeline.trained_or_given(config.priors, train, config)
     priors = pipeline.map_priors(networks, env, out, config.net.k, expected_net=config.net, progress=config.progress)
     curves = pipeline.evaluate(env, priors, config)
-    record = pipeline.curves_record(env, curves, config, source, priors)
+    held, part = pipeline.heldout_record(env, priors, config)
+    record = pipeline.curves_record(env, curves, config, source, priors) | part
     written.append(out.write_json(out.curves_file("atc"), record))
+    written.append(pipeline.heldout_figure({env.name: held}, {env.name: record}, out.heldout_figure_file))
     written.append(pipeline.fig3({env.name: record}, out.fig3_file))
     table = pipeline.write_table(out, {env.name: record})
     best = pipeline.best_prior(curves)

@@ -64,8 +64,10 @@ def run(config: Config, workdir: Path) -> dict:
         tag=f" {train_env.name}",
     )
     curves = pipeline.evaluate(test_env, priors, config)
-    record = pipeline.curves_record(test_env, curves, config, source, priors) | {"trained_on": train_env.name}
+    held, part = pipeline.heldout_record(test_env, priors, config)
+    record = pipeline.curves_record(test_env, curves, config, source, priors) | {"trained_on": train_env.name} | part
     written.append(out.write_json(out.curves_file(test_env.name), record))
+    written.append(pipeline.heldout_figure({test_env.name: held}, {test_env.name: record}, out.heldout_figure_file))
     written.append(pipeline.fig3({test_env.name: record}, out.fig3_file))
     best = pipeline.best_prior(curves)
     written.append(pipeline.fig4(test_env, best, priors[best], config, out.fig4_file(test_env.name)))

@@ -27,8 +27,10 @@ def run(config: Config, workdir: Path) -> dict:
     networks = source_run.prior_dirs(config.resolutions)
     maps = pipeline.map_priors(networks, env, out, config.net.k, expected_net=config.net, progress=config.progress)
     curves = pipeline.evaluate(env, maps, config)
-    record = pipeline.curves_record(env, curves, config, source, maps) | {"priors_from": str(source_run.path)}
+    held, part = pipeline.heldout_record(env, maps, config)
+    record = pipeline.curves_record(env, curves, config, source, maps) | {"priors_from": str(source_run.path)} | part
     written = [out.write_json(out.curves_file("kth"), record)]
+    written.append(pipeline.heldout_figure({env.name: held}, {env.name: record}, out.heldout_figure_file))
     records = {env.name: record}
     if source_run.curves_file("atc").is_file():
         records = {"ATC-S": json.loads(source_run.curves_file("atc").read_text())} | records

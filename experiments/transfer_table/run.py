@@ -67,7 +67,7 @@ def scenes(shared: Path | None, corpus_dir: Path | None, cell: float = 1.0) -> l
     """The scenes that are there: the simulated library always, real ones from `shared`, corpus test buildings."""
     loaded = [registry.load_scene("sim-kth")]
     if shared is not None:
-        missing = [e for e in registry.REAL if not (shared / e.folder).is_dir()]
+        missing = [e for e in registry.REAL if not (shared / str(e.folder)).is_dir()]
         if missing:
             names = ", ".join(f"{e.name} ({e.folder}/)" for e in missing)
             print(f"transfer_table: {shared} lacks {names}: left out", flush=True)
@@ -112,7 +112,7 @@ def _mean_over_people(values: np.ndarray) -> float:
 def heldout_scores(curves: HeldoutCurves, name: str) -> dict:
     """One row's held-out numbers: log score, Brier loss and L at n = 0, catch-up people, alpha rules' means."""
     model = UNIFORM if name == "uniform" else bff_name(name, MAIN_RULE)
-    row = {
+    row: dict = {
         "log0": float(curves.scores[model]["log"][0]),
         "log_percent0": curves.percent(model, 0, "log"),
         "brier0": float(curves.scores[model]["brier"][0]),
@@ -192,7 +192,7 @@ def _runs(rows: dict[str, list[str]]) -> tuple[dict[str, list[tuple[RunDir, floa
 def run(config: Config, workdir: Path) -> dict:
     """Score every row's runs on every scene; write table_transfer.md and .json, the curves and figures."""
     rows = parse_rows(config.rows)
-    k = preset("cpu").net.k
+    k: int = preset("cpu").net.k
     shared = Path(config.shared) if config.shared else None
     corpus_dir = Path(config.corpus) if config.corpus else corpus.default_corpus_dir()
     table_scenes = scenes(shared, corpus_dir, config.cell)
@@ -219,7 +219,8 @@ def run(config: Config, workdir: Path) -> dict:
         shown += [bff_name(p, rule) for p in priors if p == DEFAULT_ROW for rule in ("eb-people", "heldout")]
         fig = plots.heldout_figure({s.name: curves}, [f"{s.name}: {s.loaded.entry.description}"], models=shown)
         plots.save_figure(fig, out.path / "figures" / f"{registry_slug(s.name)}_log.png")
-        for row, row_runs in [("uniform", [None]), *runs.items()]:
+        rows_and_runs: list[tuple[str, list]] = [("uniform", [None]), *runs.items()]
+        for row, row_runs in rows_and_runs:
             keys = ["uniform"] if row == "uniform" else [_key(row, i, len(row_runs)) for i in range(len(row_runs))]
             record["rows"][row]["scores"][s.name] = [paper[key] for key in keys if key in paper]
             record["rows"][row]["heldout"][s.name] = [heldout_scores(curves, key) for key in keys if key in paper]

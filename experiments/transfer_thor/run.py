@@ -92,7 +92,11 @@ def run(config: Config, workdir: Path) -> dict:
             name: pipeline.add_reached(pipeline.cliff_model(c, path, env, cliff_label(path)), curves)
             for name, (path, c) in cliff_maps.items()
         }
+    fixed = {cliff_label(path): pipeline.cliff_probabilities(c, env) for path, c in cliff_maps.values()}
+    held, part = pipeline.heldout_record(env, maps, config, fixed)
+    record |= part
     written.append(out.write_json(out.curves_file(room.name), record))
+    written.append(pipeline.heldout_figure({env.name: held}, {env.name: record}, out.heldout_figure_file))
     written.append(pipeline.fig3({env.name: record}, out.fig3_file))
     table = pipeline.write_table(out, {env.name: record})
     written.append(_priors_over_room(env, chosen_maps, out.path / f"priors_{room.name}.png"))
