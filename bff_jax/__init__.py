@@ -57,6 +57,8 @@ _MODULES = {
         "percent_of_range",
         "sample_sizes",
     ),
+    "bff_jax.heldout": ("HeldoutCurves", "heldout_curves", "people_sizes", "split_people"),
+    "bff_jax.scores": ("ScoreReport", "brier_score", "log_score", "score_report", "scores_from_counts"),
     "bff_jax.periods": ("all_day_maps", "fit_period_alphas", "hierarchical_posterior", "period_counts", "period_index"),
     "bff_jax.posterior": ("dirichlet_posterior_mean", "posterior", "uniform_prior"),
     "bff_jax.streaming": ("StreamedCounts", "stream_counts", "stream_curves"),

@@ -46,7 +46,7 @@ from bff_jax.scores import SCORES, combine, score_sums
 
 SPLITS = ("alternate", "random", "time")
 ALPHA_RULES = ("eb", "eb-flat", "eb-people", "heldout")
-DEFAULT_RULES = ("eb-people", "heldout")
+DEFAULT_RULES: tuple[str | float, ...] = (DEFAULT_ALPHA, "eb-people", "heldout")
 UNIFORM, FF, FF_ONE, FF_EB = "uniform", "FF", "FF smoothed (α=1)", "FF smoothed (EB)"
 UPPER = "own floor field"  # the evaluation people's floor field scored on themselves
 _RULE_LABELS = {"eb": "EB", "eb-flat": "EB, flat", "eb-people": "EB, people", "heldout": "held-out α"}
@@ -150,13 +150,10 @@ class HeldoutCurves:
     missing: Missing
 
     def catch_up(self, model: str, baseline: str = FF_ONE, score: str = "log") -> int | None:
-        """The first n at and after which `baseline` scores at least as well as `model` for good; None: never."""
+        """The first n at which `baseline` scores at least as well as `model`; None: at no n of the curve."""
         a, b = self.scores[model][score], self.scores[baseline][score]
-        ahead = b <= a if score == "brier" else b >= a
-        if not ahead[-1]:
-            return None
-        behind = np.flatnonzero(~ahead)
-        return int(self.people[0 if behind.size == 0 else behind[-1] + 1])
+        level = np.flatnonzero(b <= a if score == "brier" else b >= a)
+        return int(self.people[level[0]]) if level.size else None
 
     def percent(self, model: str, index: int = 0, score: str = "log") -> float:
         """100 (s - s_uniform) / (s_upper - s_uniform) at people[index]: how far from uniform to the own floor field."""

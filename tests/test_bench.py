@@ -5,6 +5,7 @@ import sys
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 import pytest
 
 from benchmarks.bench import config as bench_config
@@ -140,3 +141,28 @@ def test_the_pytorch_twin_has_the_networks_parameters():
     peer = bench_peer.run_peer(python, net, batch=2, infer_batch=2, repeats=1, env=dict(os.environ))
     assert peer["parameters"] == nets.parameter_count(net)
     assert peer["train_step_s"] > 0 and peer["inference_windows_per_s"] > 0
+
+
+def test_the_numpy_baseline_computes_what_the_library_computes():
+    """The bench's plain NumPy curves give the library's numbers, so timing them side by side is fair."""
+    from benchmarks.bench import numpy_curves
+    from bff_jax import Grid, likelihood_curves
+    from bff_jax.heldout import FF, FF_ONE, bff_name, heldout_curves
+
+    rng = np.random.default_rng(1)
+    grid = Grid((0.0, 0.0), 1.0, (4, 6))
+    x, y, a = rng.uniform(-1, 7, 900), rng.uniform(-1, 5, 900), rng.uniform(-np.pi, np.pi, 900)
+    priors = {"p": rng.dirichlet(np.ones(8), grid.shape)}
+    sizes = np.array([0, 100, 300, 600])
+    fit, ev = (x[:600], y[:600], a[:600]), (x, y, a)
+    lib = likelihood_curves(grid, fit, ev, sizes, priors, alpha=5.0)
+    plain = numpy_curves.likelihood_curves(grid, fit, ev, sizes, priors, 5.0)
+    np.testing.assert_allclose(plain["FF"], lib.values["FF"], rtol=1e-5)
+    np.testing.assert_allclose(plain["p"], lib.values["BFF(p)"], rtol=1e-5)
+    person = np.arange(600) // 20
+    held = heldout_curves(grid, (*fit, person, np.arange(600.0)), ev, sizes // 20, priors, alphas=(5.0,))
+    plain_held = numpy_curves.heldout_scores(grid, fit, ev, sizes, priors, 5.0)
+    for score in ("L", "log", "brier"):
+        np.testing.assert_allclose(plain_held["p"][score], held.scores[bff_name("p", 5.0)][score], rtol=1e-5)
+        np.testing.assert_allclose(plain_held["FF smoothed"][score], held.scores[FF_ONE][score], rtol=1e-5)
+    np.testing.assert_allclose(plain_held["FF"]["L"], held.scores[FF]["L"], rtol=1e-5)

@@ -109,14 +109,15 @@ def test_curve_shapes_and_alpha_rules(curves):
     assert c.to_dict()["scores"][FF]["log"][-1] == "-inf"
 
 
-def test_catch_up_is_the_first_n_from_which_the_baseline_stays_ahead(curves):
+def test_catch_up_is_the_first_n_at_which_the_baseline_draws_level(curves):
     c, _, _ = curves
-    c.scores["a"] = {"log": np.array([-2.0, -1.9, -1.5, -1.2])}
-    c.scores["b"] = {"log": np.array([-2.1, -1.8, -1.6, -1.1])}
-    assert c.catch_up("a", "b") == 15
-    c.scores["b"]["log"][2] = -1.4
-    assert c.catch_up("a", "b") == 1
-    assert c.catch_up("b", "a") is None
+    c.scores["a"] = {"log": np.array([-2.0, -1.9, -1.5, -1.2]), "brier": np.array([0.9, 0.8, 0.7, 0.6])}
+    c.scores["b"] = {"log": np.array([-2.1, -2.0, -1.5, -1.1]), "brier": np.array([0.95, 0.85, 0.65, 0.7])}
+    assert c.catch_up("a", "b") == 4  # level at people[2] = 4
+    assert c.catch_up("a", "b", "brier") == 4  # a lower loss counts as better
+    assert c.catch_up("b", "a") == 0
+    c.scores["b"]["log"][:] = -3.0
+    assert c.catch_up("a", "b") is None
 
 
 def test_bad_inputs_name_the_argument(curves, scene):

@@ -12,6 +12,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import bff_jax
+from benchmarks.bench import numpy_curves
 from benchmarks.bench.measure import (
     GRID,
     SIZE_STEP,
@@ -22,6 +23,7 @@ from benchmarks.bench.measure import (
     synthetic_priors,
     timed,
 )
+from bff_jax.heldout import heldout_curves
 from bff_jax.io.tracks import Tracks, iter_curated_csv, write_curated_csv
 from bff_jax.streaming import stream_curves
 
@@ -69,11 +71,18 @@ def bench_core(args) -> tuple[list[dict], dict]:
         lambda: bff_jax.likelihood_curves(GRID, fit, (x, y, a), sizes, priors, alpha=5.0)
     )
     n_models = len(curves.values)
+    plain = {name: np.asarray(p) for name, p in priors.items()}
+    _, best_np, peak_np, _ = timed(lambda: numpy_curves.likelihood_curves(GRID, fit, (x, y, a), sizes, plain, 5.0))
+    held = heldout_timing(args, (x, y, a), plain)
     per_obs = loop_seconds_per_observation(x, y, a, np.asarray(priors["prior0"]), args.loop_subset)
     loop_total = per_obs * args.n_eval * len(sizes) * n_models
     rows = [
         row(f"counts of {args.n_eval:,} observations", first_c, best_c, peak_c),
         row(f"counts + full curves ({len(sizes)} sample sizes x {n_models} models)", first_k, best_k, peak_k),
+        row(
+            "the same curves in plain vectorised NumPy (bincounts, an einsum per model)", float("nan"), best_np, peak_np
+        ),
+        *held["rows"],
         row(
             f"per-observation Python loop, estimated for the same curves "
             f"({per_obs * 1e6:.2f} us per observation and model, {args.loop_subset:,} timed)",
@@ -88,9 +97,32 @@ def bench_core(args) -> tuple[list[dict], dict]:
         "n_models": n_models,
         "loop_seconds_per_observation_and_model": per_obs,
         "speedup_vs_loop": loop_total / best_k,
+        "speedup_vs_numpy": best_np / best_k,
+        "heldout_speedup_vs_numpy": held["speedup"],
         "input_bytes": 3 * x.nbytes,
     }
     return rows, extra
+
+
+def heldout_timing(args, evaluation, priors: dict) -> dict:
+    """Held-out curves (L, log score, Brier; FF, smoothed FF, BFF at alpha 5 per prior) over people of 20
+    observations each, jitted and in plain NumPy."""
+    x, y, a = (v[: args.n_fit] for v in evaluation)
+    person = np.arange(args.n_fit) // 20
+    sizes = np.unique(np.linspace(0, person[-1] + 1, 71).astype(np.int64))
+    pool = (x, y, a, person, np.arange(args.n_fit, dtype=np.float64))
+    first, best, peak, _ = timed(lambda: heldout_curves(GRID, pool, evaluation, sizes, priors, alphas=(5.0,)))
+    _, best_np, peak_np, _ = timed(
+        lambda: numpy_curves.heldout_scores(GRID, (x, y, a), evaluation, sizes * 20, priors, 5.0)
+    )
+    what = f"{sizes.size} pool sizes x {len(priors) + 4} models, 3 scores"
+    return {
+        "rows": [
+            row(f"held-out curves, jitted ({what}, empirical-Bayes fits included)", first, best, peak),
+            row(f"held-out curves in plain NumPy ({what}, fixed alphas only)", float("nan"), best_np, peak_np),
+        ],
+        "speedup": best_np / best,
+    }
 
 
 def synthetic_tracks(n: int, seed: int) -> Tracks:

@@ -12,7 +12,7 @@ from bff_jax.errors import ConfigError, InputError
 
 SPLITS = ("alternate", "random", "time")
 RULES = ("eb", "eb-flat", "eb-people", "heldout")
-DEFAULT_RULES = ("eb-people", "heldout")
+DEFAULT_RULES = ("5", "eb-people", "heldout")
 SCORES = ("log", "L", "brier")
 
 
@@ -45,7 +45,7 @@ def add_parser(sub) -> argparse.ArgumentParser:
         "--alpha",
         action="append",
         help=f"an alpha rule for the BFF curves: {', '.join(RULES)}, or a number; repeat for several "
-        f"(default {' and '.join(DEFAULT_RULES)})",
+        f"(default {', '.join(DEFAULT_RULES)}: the paper's fixed 5, which wins on the real scenes, and two fits)",
     )
     p.add_argument("--people", help="pool sizes n, comma-separated (default 0, 1, 2, 5, 10, 20, 50, ... and all)")
     p.add_argument("--score", choices=SCORES, default="log", help="the figure's score (default log)")
@@ -62,10 +62,8 @@ def add_parser(sub) -> argparse.ArgumentParser:
 
 
 def _rules(values) -> tuple:
-    if not values:
-        return DEFAULT_RULES
-    rules = []
-    for text in values:
+    rules: list[str | float] = []
+    for text in values or DEFAULT_RULES:
         if text in RULES:
             rules.append(text)
             continue

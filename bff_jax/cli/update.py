@@ -20,13 +20,16 @@ def add_parser(sub) -> argparse.ArgumentParser:
         "--alpha", type=options.non_negative, help="concentration (default: the one in the --prior file)"
     )
     group.add_argument(
-        "--fit-alpha", action="store_true", help="refit alpha by empirical Bayes on all the counts, old and new"
+        "--fit-alpha",
+        action="store_true",
+        help="refit alpha by empirical Bayes on all the counts, old and new (with a weak prior around 5; held out, "
+        "the fixed default did better on most real scenes: docs/scores.md)",
     )
     group.add_argument(
         "--fit-alpha-people",
         action="store_true",
-        help="refit alpha on effective counts (each person once per cell; held out, the better fit on the "
-        "simulated and ETH scenes), stored per cell",
+        help="refit alpha on effective counts (each person once per cell; held out, the better of the two fits "
+        "on the real scenes, but still below the fixed default on most: docs/scores.md), stored per cell",
     )
     p.add_argument("--out", required=True, help="posterior model file to write (.npz)")
     p.add_argument("--png", action="store_true", help="also write OUT.png and OUT_uncertainty.png")

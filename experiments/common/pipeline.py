@@ -453,7 +453,7 @@ def table_one(records: dict[str, dict]) -> tuple[str, dict]:
     """Table I at n = 0 per prior, as Markdown and JSON: the paper's L and % (in-sample, the paper's values
     beside), and where a record has held-out curves, the held-out log score (nats/obs), its % of the way from
     uniform to the evaluation people's own floor field, and the pool people at which the smoothed floor field
-    (uniform prior, alpha 1) first matches BFF (alpha 5) for good ("never" within the pool).
+    (uniform prior, alpha 1) first matches BFF (alpha 5) ("never" within the pool).
 
     A record's "paper_counterpart" names the paper's environment to set beside it (default: its own name).
     """

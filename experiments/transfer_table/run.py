@@ -282,7 +282,7 @@ def table(record: dict) -> str:
         f"**Held out** (models from the first n pool people, scored on the evaluation people; alpha "
         f"{record['heldout_alpha']}; {record['cell']:g} m cells). Log score in nats/obs (higher is better); % of "
         "the way from uniform to the evaluation people's own floor field; the people at which the smoothed "
-        "floor field (uniform prior, alpha 1 / alpha by empirical Bayes) first matches BFF for good, 'never' "
+        "floor field (uniform prior, alpha 1 / alpha by empirical Bayes) first matches BFF, 'never' "
         "within the pool; trained rows: mean (min..max) over their runs.",
         "",
         "| scene | prior | pool / eval. people | log score, n = 0 | % to own FF | Brier loss, n = 0 | "
