@@ -154,7 +154,7 @@ def heldout_figure(
     counts the sizes where it is not). `fixed` adds maps that do not learn
     from n (label -> score) as dotted lines.
     """
-    fig = Figure(figsize=(6 * len(curves), 4.4), layout="constrained")
+    fig = Figure(figsize=(9.5 * len(curves), 4.6), layout="constrained")
     axes = fig.subplots(1, len(curves), squeeze=False)[0]
     for i, (ax, (scene, c)) in enumerate(zip(axes, curves.items())):
         for name, row in c.scores.items():
@@ -171,14 +171,18 @@ def heldout_figure(
             ax.plot(c.people, np.where(np.isfinite(values), values, np.nan), marker=".", label=label, **style)
         ax.axhline(c.upper[score], color="tab:red", ls="--", lw=1, label="evaluation people's own FF")
         for j, (label, value) in enumerate(((fixed or {}).get(scene) or {}).items()):
-            ax.axhline(value, ls=":", lw=1.8, color=_FIXED_COLOURS[j % len(_FIXED_COLOURS)], label=label)
+            colour = _FIXED_COLOURS[j % len(_FIXED_COLOURS)]
+            if isinstance(value, (int, float)) and np.isfinite(value):
+                ax.axhline(value, ls=":", lw=1.8, color=colour, label=label)
+            else:
+                ax.plot([], [], ls=":", lw=1.8, color=colour, label=f"{label}: {value} (off the axis)")
         ax.set_xscale("symlog", linthresh=1)
         ax.set_xlim(0, max(1, int(c.people[-1])))
         ax.set_xlabel("pool people the models are built from")
         ax.set_ylabel(f"held-out {LABELS[score]}")
         ax.set_title(titles[i] if titles else scene)
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=7, loc="upper right" if score == "brier" else "lower right")
+        ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     return fig
 
 

@@ -63,7 +63,11 @@ class ScoreReport:
     missing: Missing
 
     def to_dict(self) -> dict:
-        return dataclasses.asdict(self)
+        """The fields, with a non-finite score as the string "-inf" or "nan" (strict JSON has neither)."""
+        return {
+            k: (v if not isinstance(v, float) or np.isfinite(v) else ("-inf" if v < 0 else "nan"))
+            for k, v in dataclasses.asdict(self).items()
+        }
 
 
 def score_sums(model, eval_counts):

@@ -19,6 +19,7 @@ from bff_jax.errors import ConfigError, InputError
 from bff_jax.floor_field import floor_field, transition_counts
 from bff_jax.grid import Grid
 from bff_jax.heldout import FF_EB, FF_ONE, HeldoutCurves, bff_name, heldout_curves, split_people
+from bff_jax.heldout import UNIFORM as UNIFORM_CURVE
 from bff_jax.io import datasets
 from bff_jax.io.cliff import read_cliff
 from bff_jax.io.maps import OccupancyMap
@@ -334,12 +335,16 @@ def heldout_record(
 
 
 def heldout_figure(curves: Mapping[str, HeldoutCurves], records: Mapping[str, dict], path: Path) -> Path:
-    """The held-out log-score curves, one panel per environment, in the style of Fig. 3 (fixed maps dotted)."""
+    """The held-out log-score curves, one panel per environment, in the style of Fig. 3 (fixed maps dotted):
+    the baselines, every prior at alpha 5, and the first prior with the other alpha rules."""
     titles = [f"{r['label']}\nheld out: {r['heldout']['split']}" for r in records.values()]
     fixed = {
         env: {label: f["log_score"] for label, f in r["heldout"]["fixed_models"].items()} for env, r in records.items()
     }
-    return plots.save_figure(plots.heldout_figure(curves, titles, "log", fixed), path)
+    priors = list(next(iter(records.values()))["heldout"]["summary"])
+    shown = [UNIFORM_CURVE, FF, FF_ONE, FF_EB, *(bff_name(p, HELDOUT_RULES[0]) for p in priors)]
+    shown += [bff_name(priors[0], rule) for rule in HELDOUT_RULES[1:]] if priors else []
+    return plots.save_figure(plots.heldout_figure(curves, titles, "log", fixed, shown), path)
 
 
 def curves_record(
@@ -469,7 +474,14 @@ def table_one(records: dict[str, dict]) -> tuple[str, dict]:
                 cell | {"paper_L": PAPER_TABLE_I.get(paper[env], {}).get(key)} | ({"heldout": held} if held else {})
             )
         for fixed in record.get("fixed_models", {}).values():
-            rows.setdefault(fixed["label"], {})[env] = {"L": fixed["L"], "percent": fixed["percent"], "paper_L": None}
+            row: dict = {"L": fixed["L"], "percent": fixed["percent"], "paper_L": None}
+            fixed_held = record.get("heldout", {}).get("fixed_models", {}).get(fixed["label"])
+            if fixed_held is not None:
+                log = float(fixed_held["log_score"])
+                uniform, upper = record["heldout"]["scores"]["uniform"]["log"][0], record["heldout"]["upper"]["log"]
+                # A map that does not learn from n has no catch-up people: the empty cell.
+                row["heldout"] = {"log": log, "log_percent": percent_of_range(log, uniform, upper), "catch_up": ""}
+            rows.setdefault(fixed["label"], {})[env] = row
     rows = {key: cells for key, cells in rows.items() if key != "upper bound"} | {"upper bound": rows["upper bound"]}
     envs = list(records)
     held_envs = {e for e in envs if "heldout" in records[e]}
