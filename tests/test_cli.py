@@ -738,7 +738,9 @@ def test_curve_matches_update_then_evaluate_for_each_pool_size(data, prior_file,
             first = tracks[pool][np.isin(tracks.person_id[pool], order[:n])]
             write_curated_csv(first, tmp_path / f"first{n}.csv")
             model = tmp_path / f"post{n}.npz"
-            assert bff(f"update --prior {prior_file} --tracks {tmp_path / f'first{n}.csv'} --alpha 3 --out {model}") == 0
+            assert (
+                bff(f"update --prior {prior_file} --tracks {tmp_path / f'first{n}.csv'} --alpha 3 --out {model}") == 0
+            )
         capsys.readouterr()
         assert bff(f"evaluate --model {model} --tracks {tmp_path / 'eval.csv'}") == 0
         text = capsys.readouterr().out

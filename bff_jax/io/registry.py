@@ -126,7 +126,10 @@ def _thor(root: Path | None, min_speed: float):
 def _ewap(scene: str):
     def read(root: Path | None, min_speed: float):
         loaded = ewap.load_scene(_folder(root, "ewap"), f"seq_{scene}")
-        return loaded.occupancy, ewap.moving(loaded.tracks), None
+        tracks = ewap.moving(loaded.tracks)
+        slow = tracks.velocity < min_speed
+        kept = dataclasses.replace(tracks[~slow], n_slow=tracks.n_slow + int(slow.sum()))
+        return loaded.occupancy, kept, None
 
     return read
 
@@ -218,6 +221,9 @@ REAL = (
         _ewap("eth"),
         "free for academic and non-commercial use",
         "S. Pellegrini, A. Ess, K. Schindler, L. van Gool, ICCV 2009",
+        # Every annotated step moves (angles from successive positions; undefined ones dropped): no speed cut,
+        # as the transfer experiments read these scenes.
+        min_speed=0.0,
     ),
     _real(
         "hotel",
@@ -229,6 +235,9 @@ REAL = (
         _ewap("hotel"),
         "free for academic and non-commercial use",
         "S. Pellegrini, A. Ess, K. Schindler, L. van Gool, ICCV 2009",
+        # Every annotated step moves (angles from successive positions; undefined ones dropped): no speed cut,
+        # as the transfer experiments read these scenes.
+        min_speed=0.0,
     ),
     _real(
         "grand_central",

@@ -63,7 +63,7 @@ def score(run: RunDir, data_root: Path, progress: bool = True) -> dict:
     fields = ("log", "log_percent", "L", "percent")
     record: dict = {key: {} for key in (*fields, "own_ff_log", "upper_bound")}
     for name in pretrained.SCORED_SCENES:
-        scene = registry.load_scene(name, data_root, settings.min_speed)
+        scene = registry.load_scene(name, data_root)
         grid = scene.grid(settings.grid_resolution)
         for key in fields:
             record[key][name] = {}
@@ -91,7 +91,7 @@ def score(run: RunDir, data_root: Path, progress: bool = True) -> dict:
             "n": 0,
             "split": {s: registry.entry(s).split for s in scenes},
             "data_root": str(data_root),
-            "min_speed": settings.min_speed,
+            "min_speed": {s: registry.entry(s).min_speed for s in scenes},
             "missing": "uniform",
             "git_commit": pipeline.git_commit(),
         }
