@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 from pathlib import Path
 from typing import cast
 
@@ -100,9 +101,10 @@ class RunDir:
     # Records.
 
     def write_json(self, path: Path, record) -> Path:
-        """Write `record` as JSON to `path` (one of this run's files), atomically."""
+        """Write `record` as strict JSON to `path` (one of this run's files), atomically: a non-finite float
+        becomes the string "-inf", "inf" or "nan"."""
         with atomic_path(path) as tmp:
-            tmp.write_text(json.dumps(record, indent=1))
+            tmp.write_text(json.dumps(_finite(record), indent=1, allow_nan=False))
         return path
 
     def write_text(self, path: Path, text: str) -> Path:
@@ -158,6 +160,17 @@ class RunDir:
         preset, net, train = self.trained()
         net = dataclasses.replace(net, conv=settings.net.conv)  # a speed setting: the caller's, not the run's
         return dataclasses.replace(settings, net=net, train=train, resolutions=self.resolutions(), preset=preset)
+
+
+def _finite(value):
+    """`value` with every non-finite float inside it as a string, for strict JSON."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return "nan" if math.isnan(value) else ("inf" if value > 0 else "-inf")
+    if isinstance(value, dict):
+        return {k: _finite(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_finite(v) for v in value]
+    return value
 
 
 def run_dir(text: str | Path) -> RunDir:
