@@ -230,9 +230,10 @@ def run(config: Config, workdir: Path) -> dict:
     out.write_json(out.path / "table_transfer.json", record)
     out.write_text(out.path / "table_transfer.md", table(record))
     out.write_text(out.path / "alpha_rules.md", alpha_table(record))
+    out.write_json(out.path / "alpha_rules.json", rule_summary(record))
     print(table(record))
     print(alpha_table(record))
-    print(f"wrote {out.path}/table_transfer.md, alpha_rules.md, table_transfer.json, curves/ and figures/")
+    print(f"wrote {out.path}/table_transfer.md, alpha_rules.md and .json, table_transfer.json, curves/, figures/")
     return record
 
 
