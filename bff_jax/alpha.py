@@ -77,8 +77,24 @@ def dirichlet_multinomial_log_marginal(prior, counts, alpha):
 @jax.jit
 def empirical_bayes_alpha(prior, counts, sigma=ALPHA_SIGMA):
     """Unchecked, traceable kernel of `fit_alpha`: prior and counts (..., k) of one shape, sigma a scalar."""
+    k = counts.shape[-1]
+    counts = jnp.asarray(counts, prior.dtype)
+    return empirical_bayes_alpha_entries(prior.reshape(-1), counts.reshape(-1), counts.reshape(-1, k).sum(-1), sigma)
+
+
+@jax.jit
+def empirical_bayes_alpha_entries(prior_entries, count_entries, cell_totals, sigma=ALPHA_SIGMA):
+    """`empirical_bayes_alpha` from the (cell, bin) entries alone: (m,) prior values and counts of any entries
+    that include every non-zero count, and (c,) the totals N of the cells; entries and cells without counts
+    add exactly 0, so a caller may leave them out (traceable)."""
     centre = jnp.log(DEFAULT_ALPHA)
-    f = lambda la: dirichlet_multinomial_log_marginal(prior, counts, jnp.exp(la)) - 0.5 * ((la - centre) / sigma) ** 2
+
+    def f(la):
+        alpha = jnp.exp(la)
+        per_bin = log_rising_factorial(jnp.where(count_entries > 0, alpha * prior_entries, 1.0), count_entries)
+        marginal = per_bin.sum() - log_rising_factorial(alpha, cell_totals).sum()
+        return marginal - 0.5 * ((la - centre) / sigma) ** 2
+
     # One grid point at a time: a vmap would hold (grid, ..., k) at once, and callers vmap this over many maps.
     scores = jax.lax.map(f, _EB_GRID)
     start = _EB_GRID[jnp.argmax(scores)]

@@ -12,8 +12,10 @@ Models on every curve:
   FF                      the raw floor field (log score -inf as soon as one
                           evaluation observation meets a bin it never saw)
   FF smoothed (α=1)       uniform prior, alpha = 1
-  FF smoothed (EB)        uniform prior, alpha by the first empirical-Bayes
-                          rule asked for: BFF without a learned prior
+  FF smoothed (EB)        uniform prior and the first empirical-Bayes rule
+                          asked for ("eb" if none; with "eb-people" its
+                          posterior is on effective counts too): BFF
+                          without a learned prior
   BFF(<prior>) (<alpha>)  each prior, for each alpha rule asked for
 Alpha rules (`ALPHA_RULES`): "eb" (empirical Bayes on the counts with the weak
 prior of `bff_jax.alpha.fit_alpha`), "eb-flat" (without it), "eb-people"
@@ -35,7 +37,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from bff_jax._checks import check_k, check_points, check_prior
-from bff_jax.alpha import ALPHA_SIGMA, LOG_ALPHA_GRID, empirical_bayes_alpha
+from bff_jax.alpha import ALPHA_SIGMA, LOG_ALPHA_GRID, empirical_bayes_alpha_entries
 from bff_jax.defaults import DEFAULT_ALPHA, Missing
 from bff_jax.effective_counts import cumulative_people_per_cell
 from bff_jax.errors import InputError
@@ -189,14 +191,14 @@ class _Spec:
     rule: str | float
 
 
-def _specs(prior_names: Sequence[str], rules: Sequence[str | float]) -> list[_Spec]:
+def _specs(prior_names: Sequence[str], rules: Sequence[str | float], fit_baseline: bool) -> list[_Spec]:
     for rule in rules:
         if isinstance(rule, str) and rule not in ALPHA_RULES:
             raise InputError(f"alphas: each must be one of {', '.join(ALPHA_RULES)} or a number >= 0, got {rule!r}")
         if not isinstance(rule, str) and not (isinstance(rule, (int, float)) and rule >= 0):
             raise InputError(f"alphas: a fixed alpha must be a number >= 0, got {rule!r}")
     eb = next((r for r in rules if isinstance(r, str) and r != "heldout"), "eb")
-    specs = [_Spec(FF_ONE, 0, 1.0), _Spec(FF_EB, 0, eb)]
+    specs = [_Spec(FF_ONE, 0, 1.0)] + ([_Spec(FF_EB, 0, eb)] if fit_baseline else [])
     return specs + [_Spec(bff_name(name, rule), i + 1, rule) for i, name in enumerate(prior_names) for rule in rules]
 
 
@@ -217,13 +219,27 @@ def _heldout_alpha(prior, half_a, half_b):
 
 
 @functools.partial(jax.jit, static_argnames="rule")
-def _rule_alphas(rule: str, prior, q, q_eff, half_a, sigma):
-    """(T,) alphas of one prior at every size by one of ALPHA_RULES."""
+def _rule_alphas(rule: str, prior, q, q_eff, half_a, entries, sigma):
+    """(T,) alphas of one prior at every size by one of ALPHA_RULES; prior (cells, k) and the counts
+    (T, cells, k) of the cells the pool reaches; `entries` the flat (cell, bin) indices with counts."""
     if rule == "heldout":
         return jax.lax.map(lambda ab: _heldout_alpha(prior, ab[0], ab[1]), (half_a, q - half_a))
     counts, s = (q_eff, sigma) if rule == "eb-people" else (q, jnp.inf if rule == "eb-flat" else sigma)
-    fit = lambda c: jnp.where(c.sum() > 0, empirical_bayes_alpha(prior, c, s), DEFAULT_ALPHA)
+    p = prior.reshape(-1)[entries]
+
+    def fit(c):
+        alpha = empirical_bayes_alpha_entries(p, c.reshape(-1)[entries], c.sum(-1), s)
+        return jnp.where(c.sum() > 0, alpha, DEFAULT_ALPHA)
+
     return jax.lax.map(fit, counts)
+
+
+@functools.partial(jax.jit, static_argnames="dtype")
+def _float_and_effective(q, people, dtype):
+    """(counts as floats, effective counts: each cell's counts scaled to its people), both (T, rows, cols, k)."""
+    qf = q.astype(dtype)
+    n_cell = qf.sum(-1, keepdims=True)
+    return qf, qf * jnp.where(n_cell > 0, people.astype(dtype)[..., None] / jnp.maximum(n_cell, 1), 0.0)
 
 
 @jax.jit
@@ -261,6 +277,7 @@ def heldout_curves(
     missing: Missing = "uniform",
     k: int = 8,
     sigma: float = ALPHA_SIGMA,
+    fit_baseline: bool = True,
 ) -> HeldoutCurves:
     """Models from the first n pool people, scored on the evaluation observations, for each n of `people`.
 
@@ -275,6 +292,8 @@ def heldout_curves(
       missing: "uniform", "skip" or "zero", for observations off the grid or without a model.
       k: direction bins.
       sigma: the weak prior's spread on log alpha for the "eb" rules.
+      fit_baseline: include "FF smoothed (EB)"; False leaves it out, so that with fixed alphas only no
+        empirical-Bayes fit runs (the fits are most of the curves' time).
     """
     k = check_k(k)
     if len(pool) != 5 or len(evaluation) not in (3, 4):
@@ -303,15 +322,15 @@ def heldout_curves(
     e = transition_counts(grid, ex, ey, ea, k)
     dtype = jnp.result_type(float)
     names, stacked = _stack(priors, grid, k, dtype)
-    specs = _specs(names, list(alphas))
-    qf = q.astype(dtype)
-    n_cell = qf.sum(-1, keepdims=True)
-    q_eff = qf * jnp.where(n_cell > 0, jnp.asarray(p_cells, dtype)[..., None] / jnp.maximum(n_cell, 1), 0.0)
+    specs = _specs(names, list(alphas), fit_baseline)
+    qf, q_eff = _float_and_effective(q, jnp.asarray(p_cells), dtype)
     # A cell the pool never reaches adds exactly 0 to every fit: fit on the cells it does reach.
     seen = np.asarray(q[-1].sum(-1) > 0)
     fit_q, fit_eff, fit_half = qf[:, seen], q_eff[:, seen], half_a.astype(dtype)[:, seen]
+    # Counts only grow with n: the entries with counts at the last size hold every entry with counts.
+    entries = jnp.asarray(np.flatnonzero(np.asarray(q[-1])[seen].reshape(-1) > 0))
     alpha_rows = [
-        _rule_alphas(s.rule, stacked[s.prior][seen], fit_q, fit_eff, fit_half, sigma)
+        _rule_alphas(s.rule, stacked[s.prior][seen], fit_q, fit_eff, fit_half, entries, sigma)
         if isinstance(s.rule, str)
         else jnp.full(sizes.size, s.rule, dtype)
         for s in specs

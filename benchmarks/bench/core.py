@@ -111,15 +111,24 @@ def heldout_timing(args, evaluation, priors: dict) -> dict:
     person = np.arange(args.n_fit) // 20
     sizes = np.unique(np.linspace(0, person[-1] + 1, 71).astype(np.int64))
     pool = (x, y, a, person, np.arange(args.n_fit, dtype=np.float64))
-    first, best, peak, _ = timed(lambda: heldout_curves(GRID, pool, evaluation, sizes, priors, alphas=(5.0,)))
+    first, best, peak, _ = timed(
+        lambda: heldout_curves(GRID, pool, evaluation, sizes, priors, alphas=(5.0,), fit_baseline=False)
+    )
+    _, best_eb, peak_eb, _ = timed(lambda: heldout_curves(GRID, pool, evaluation, sizes, priors, alphas=(5.0,)), 1)
     _, best_np, peak_np, _ = timed(
         lambda: numpy_curves.heldout_scores(GRID, (x, y, a), evaluation, sizes * 20, priors, 5.0)
     )
-    what = f"{sizes.size} pool sizes x {len(priors) + 4} models, 3 scores"
+    what = f"{sizes.size} pool sizes x {len(priors) + 3} models, 3 scores, fixed alphas"
     return {
         "rows": [
-            row(f"held-out curves, jitted ({what}, empirical-Bayes fits included)", first, best, peak),
-            row(f"held-out curves in plain NumPy ({what}, fixed alphas only)", float("nan"), best_np, peak_np),
+            row(f"held-out curves, jitted ({what})", first, best, peak),
+            row(f"the same held-out curves in plain NumPy ({what})", float("nan"), best_np, peak_np),
+            row(
+                "held-out curves, jitted, with the smoothed FF's empirical-Bayes fit at every size",
+                float("nan"),
+                best_eb,
+                peak_eb,
+            ),
         ],
         "speedup": best_np / best,
     }

@@ -197,7 +197,7 @@ REAL = (
         "research use only; not redistributed",
         "D. Brščić, T. Kanda, T. Ikeda, T. Miyashita, IEEE THMS 43(6), 2013",
         split="files",
-        person="one id per person within the day (the _train and _test files share none)",
+        person="one id per person within the day (a walk across an hour's end can be in two files)",
         grid_origin=datasets.ATC_GRID_ORIGIN,
     ),
     _real(

@@ -3,8 +3,10 @@
 Floor-field ground truth at 1 m from ATC-W (training day) and ATC-S (test
 day, validation); one network per input resolution; then the curves of
 BFF(prior, D[n]), BFF(uniform, D[n]) and FF(D[n]) on the whole of ATC-S (the
-paper's protocol), and beside them the held-out curves: models from the first
-n people of ATC-W, scored with the log score on the people of ATC-S.
+paper's protocol), and beside them the held-out curves: the models' tracks'
+people split alternately into pool and evaluation (ATC-S's with the default
+`fit_on="test"`; with `fit_on="train"`, ATC-W's people are the pool and
+ATC-S's the evaluation), scored with the log score.
 """
 
 from __future__ import annotations

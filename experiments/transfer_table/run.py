@@ -8,8 +8,8 @@ evaluation (its own split where it has one: the ATC afternoon's `_train` and
 the evaluation people with the log score (`bff_jax.heldout`); the columns
 are the log score at n = 0, the % of the way from uniform to the evaluation
 people's own floor field, and the people at which the smoothed floor field
-(uniform prior, alpha 1; and with alpha by empirical Bayes) catches up for
-good ("never" within the pool). Beside it the paper's protocol: L at n = 0
+(uniform prior, alpha 1; and with alpha by empirical Bayes) first matches
+BFF ("never" within the pool). Beside it the paper's protocol: L at n = 0
 and the mean L over the models after each of the first 50 whole
 trajectories, scored on all of the scene's tracks (in-sample). A set's
 resolution is the one with the lowest validation loss in its own run, so no
@@ -283,11 +283,12 @@ def table(record: dict) -> str:
         f"**Held out** (models from the first n pool people, scored on the evaluation people; alpha "
         f"{record['heldout_alpha']}; {record['cell']:g} m cells). Log score in nats/obs (higher is better); % of "
         "the way from uniform to the evaluation people's own floor field; the people at which the smoothed "
-        "floor field (uniform prior, alpha 1 / alpha by empirical Bayes) first matches BFF, 'never' "
+        "floor field (uniform prior, alpha 1 / alpha by empirical Bayes) first matches BFF, read at the curve's "
+        "sizes (0, 1, 2, 5, 10, 20, 50, ...), 'never' "
         "within the pool; trained rows: mean (min..max) over their runs.",
         "",
-        "| scene | prior | pool / eval. people | log score, n = 0 | % to own FF | Brier loss, n = 0 | "
-        "FF smoothed (α=1) catches up at | FF smoothed (EB) catches up at | raw FF by held-out L at |",
+        "| scene | prior | pool / eval. people | log score, n = 0 | % to own FF | "
+        "Brier loss (lower is better), n = 0 | FF smoothed (α=1) catches up at | FF smoothed (EB) catches up at | raw FF by held-out L at |",
         "|---|---|---|---|---|---|---|---|---|",
     ]
     for scene in record["scenes"]:
