@@ -289,39 +289,32 @@ REAL = (
 )
 
 
+def _simulated_entry(name: str, description: str, person: str, split: str, reader, **extra) -> Entry:
+    """A scene this project simulated: 1 Hz, unknown space occupied, under the project's licence."""
+    return Entry(
+        name, description, "simulated", None, 1.0, 1.0, UNEXPLORED, person, split, _SIM, "this project", reader, **extra
+    )
+
+
 def _simulated() -> tuple[Entry, ...]:
-    entries = [
-        Entry(
+    entries = (
+        _simulated_entry(
             "sim-atc",
             "the embedded simulated mall (ATC layout): pool the training day, evaluation the test day",
-            "simulated",
-            None,
-            1.0,
-            1.0,
-            UNEXPLORED,
             "one id per simulated walker and day",
             "files",
-            _SIM,
-            "this project",
             _embedded_atc,
             grid_origin=datasets.ATC_GRID_ORIGIN,
         ),
-        Entry(
+        _simulated_entry(
             "sim-kth",
             "the embedded simulated library (KTH layout)",
-            "simulated",
-            None,
-            1.0,
-            1.0,
-            UNEXPLORED,
             "one id per simulated walker",
             "alternate",
-            _SIM,
-            "this project",
             _embedded_kth,
             grid_origin=datasets.KTH_GRID_ORIGIN,
         ),
-    ]
+    )
     return (*entries, *corpus_entries(corpus.default_corpus_dir()))
 
 
@@ -329,18 +322,11 @@ def corpus_entries(corpus_dir: str | Path) -> tuple[Entry, ...]:
     """An entry "corpus:<name>" for each test building of a corpus (the buildings whose tracks it keeps)."""
     index = corpus.read_index(corpus_dir)
     return tuple(
-        Entry(
+        _simulated_entry(
             f"corpus:{b['name']}",
             f"corpus test building {b['name']}",
-            "simulated",
-            None,
-            1.0,
-            1.0,
-            UNEXPLORED,
             "one id per simulated walker",
             "alternate",
-            _SIM,
-            "this project",
             _building(Path(corpus_dir) / b["name"]),
         )
         for b in index["buildings"]

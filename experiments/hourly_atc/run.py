@@ -142,32 +142,29 @@ def figure(records: dict[int, dict], title: str, score: str = "L") -> Figure:
     return fig
 
 
-def table(records: dict[int, dict]) -> str:
-    """Per hour and model: L (and % from uniform to the hour's upper bound) at a few n and at all of the hour."""
+def _per_hour(records: dict[int, dict], key: str, cell) -> str:
+    """A table with a row per hour and model of r[key], each cell `cell(r, name, i)` at the table's n and at all
+    of the hour."""
     header = ["hour", "model", *(f"n = {n:,}" for n in TABLE_N), "all of the hour"]
     body = []
     for hour, r in records.items():
-        for name in r["L"]:
+        for name in r[key]:
             cells = []
             for n in (*TABLE_N, r["n"][-1]):
                 i = r["n"].index(n) if n in r["n"] else None
-                cells.append("" if i is None else f"{r['L'][name][i]:.4f} ({r['percent'][name][i]:.0f} %)")
+                cells.append("" if i is None else cell(r, name, i))
             body.append([f"{hour}", name, *cells[:-1], f"{cells[-1]} at n = {r['n'][-1]:,}"])
     return markdown_table(header, body)
+
+
+def table(records: dict[int, dict]) -> str:
+    """Per hour and model: L (and % from uniform to the hour's upper bound) at a few n and at all of the hour."""
+    return _per_hour(records, "L", lambda r, name, i: f"{r['L'][name][i]:.4f} ({r['percent'][name][i]:.0f} %)")
 
 
 def log_table(records: dict[int, dict]) -> str:
     """Per hour and model: the log score (nats/obs) and Brier loss at the table's n and at all of the hour."""
-    header = ["hour", "model", *(f"n = {n:,}" for n in TABLE_N), "all of the hour"]
-    body = []
-    for hour, r in records.items():
-        for name in r["log"]:
-            cells = []
-            for n in (*TABLE_N, r["n"][-1]):
-                i = r["n"].index(n) if n in r["n"] else None
-                cells.append("" if i is None else f"{r['log'][name][i]:.3f} / {r['brier'][name][i]:.3f}")
-            body.append([f"{hour}", name, *cells[:-1], f"{cells[-1]} at n = {r['n'][-1]:,}"])
-    return markdown_table(header, body)
+    return _per_hour(records, "log", lambda r, name, i: f"{r['log'][name][i]:.3f} / {r['brier'][name][i]:.3f}")
 
 
 def mean_table(records: dict[int, dict]) -> str:

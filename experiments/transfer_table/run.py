@@ -288,7 +288,8 @@ def table(record: dict) -> str:
         "within the pool; trained rows: mean (min..max) over their runs.",
         "",
         "| scene | prior | pool / eval. people | log score, n = 0 | % to own FF | "
-        "Brier loss (lower is better), n = 0 | FF smoothed (α=1) catches up at | FF smoothed (EB) catches up at | raw FF by held-out L at |",
+        "Brier loss (lower is better), n = 0 | FF smoothed (α=1) catches up at | FF smoothed (EB) catches up at | "
+        "raw FF by held-out L at |",
         "|---|---|---|---|---|---|---|---|---|",
     ]
     for scene in record["scenes"]:
