@@ -131,14 +131,32 @@ def fit_alpha(prior, counts, sigma: float | None = ALPHA_SIGMA) -> float:
     check_prior(prior)
     check_counts(counts)
     check_prior_fits(prior, counts)
-    if sigma is not None and not (isinstance(sigma, (int, float)) and not isinstance(sigma, bool) and sigma > 0):
-        raise InputError(f"sigma: must be a positive number or None, got {sigma!r}")
+    check_sigma(sigma)
     prior = jnp.asarray(prior, jnp.result_type(float))
     counts = jnp.asarray(counts)
     prior = jnp.broadcast_to(prior, counts.shape)
     if float(counts.sum()) == 0:
         raise InputError("fit_alpha: counts are all zero; there is nothing to fit")
+    if bool(jnp.any((prior <= 0) & (counts > 0))):
+        raise InputError(
+            "prior: 0 in a bin with counts; the marginal likelihood is 0 for every alpha (mix the prior with uniform)"
+        )
     return float(empirical_bayes_alpha(prior, counts, jnp.inf if sigma is None else float(sigma)))
+
+
+SIGMA_MIN = 1e-3  # below it the weak prior's curvature overflows float32
+
+
+def check_sigma(sigma) -> None:
+    """InputError unless sigma (the weak prior's spread on log alpha) is a number >= SIGMA_MIN, inf, or None."""
+    if sigma is None:
+        return
+    if (
+        isinstance(sigma, bool)
+        or not isinstance(sigma, (int, float, np.integer, np.floating))
+        or not sigma >= SIGMA_MIN
+    ):
+        raise InputError(f"sigma: must be a number >= {SIGMA_MIN:g} (or None: no prior on alpha), got {sigma!r}")
 
 
 def entropy_feature(prior):

@@ -59,6 +59,8 @@ def transition_counts(grid: Grid, x, y, angles, k: int = 8):
         raise InputError(f"grid: expected a bff_jax.Grid, got {type(grid).__name__}")
     k = check_k(k)
     check_points(x, y, angles)
+    if not is_traced(x, y, angles):
+        x, y, angles = (np.asarray(v) for v in (x, y, angles))
     grid, x, y = _at_origin(grid, x, y)
     return _transition_counts(grid, x, y, angles, k)
 

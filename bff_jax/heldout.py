@@ -36,8 +36,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from bff_jax._checks import check_k, check_points, check_prior
-from bff_jax.alpha import ALPHA_SIGMA, LOG_ALPHA_GRID, empirical_bayes_alpha_entries
+from bff_jax._checks import check_alpha, check_k, check_points, check_prior
+from bff_jax.alpha import ALPHA_SIGMA, LOG_ALPHA_GRID, check_sigma, empirical_bayes_alpha_entries
 from bff_jax.defaults import DEFAULT_ALPHA, Missing
 from bff_jax.effective_counts import cumulative_people_per_cell
 from bff_jax.errors import InputError
@@ -73,7 +73,11 @@ def first_appearance_order(person_id, time) -> np.ndarray:
 
 
 def _ids_and_times(person_id, time) -> tuple[np.ndarray, np.ndarray]:
-    person_id, time = np.asarray(person_id), np.asarray(time, np.float64)
+    person_id = np.asarray(person_id)
+    try:
+        time = np.asarray(time, np.float64)
+    except (TypeError, ValueError):
+        raise InputError(f"time: must be numbers (seconds), got {np.asarray(time).dtype}") from None
     if person_id.ndim != 1 or person_id.shape != time.shape:
         raise InputError(f"person_id, time: must be 1-D of equal length, got {person_id.shape} and {time.shape}")
     if not np.issubdtype(person_id.dtype, np.integer):
@@ -98,6 +102,8 @@ def split_people(person_id, time, how: str = "alternate", seed: int = 0) -> np.n
     """
     if how not in SPLITS:
         raise InputError(f"how: must be one of {', '.join(SPLITS)}, got {how!r}")
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise InputError(f"seed: must be an int >= 0, got {seed!r}")
     order = first_appearance_order(person_id, time)
     if order.size < 2:
         raise InputError(f"person_id: a split needs at least 2 people, got {order.size}")
@@ -115,6 +121,8 @@ def people_sizes(n_people: int, per_decade: Sequence[int] = (1, 2, 5)) -> np.nda
     """0, 1, 2, 5, 10, 20, 50, ... below n_people, then n_people: sizes for a curve on a log axis."""
     if isinstance(n_people, bool) or not isinstance(n_people, (int, np.integer)) or n_people < 0:
         raise InputError(f"n_people: must be an int >= 0, got {n_people!r}")
+    if not per_decade or any(isinstance(m, bool) or not isinstance(m, (int, np.integer)) or m < 1 for m in per_decade):
+        raise InputError(f"per_decade: must be whole numbers >= 1, got {per_decade!r}")
     sizes, scale = [0], 1
     while scale < n_people:
         sizes += [m * scale for m in per_decade if m * scale < n_people]
@@ -164,13 +172,14 @@ class HeldoutCurves:
         return 100.0 * (float(self.scores[model][score][index]) - u) / span if span != 0 else float("nan")
 
     def to_dict(self) -> dict:
+        """The curves for strict JSON: non-finite numbers as the strings "-inf", "inf" and "nan"."""
         return {
             "people": self.people.tolist(),
             "observations": self.observations.tolist(),
             "scores": {m: {s: _json_floats(v) for s, v in row.items()} for m, row in self.scores.items()},
             "n_zero": {m: v.tolist() for m, v in self.n_zero.items()},
-            "alphas": {m: v.tolist() for m, v in self.alphas.items()},
-            "upper": self.upper,
+            "alphas": {m: _json_floats(v) for m, v in self.alphas.items()},
+            "upper": dict(zip(self.upper, _json_floats(np.array(list(self.upper.values()))))),
             "n_pool_people": self.n_pool_people,
             "n_eval_people": self.n_eval_people,
             "n_eval": self.n_eval,
@@ -180,8 +189,8 @@ class HeldoutCurves:
 
 
 def _json_floats(values: np.ndarray) -> list:
-    """Floats for JSON: minus infinity as the string "-inf"."""
-    return [v if np.isfinite(v) else ("-inf" if v < 0 else "nan") for v in values.tolist()]
+    """Floats for strict JSON: the non-finite ones as the strings "-inf", "inf" and "nan"."""
+    return [v if np.isfinite(v) else ("nan" if np.isnan(v) else "-inf" if v < 0 else "inf") for v in values.tolist()]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -192,13 +201,19 @@ class _Spec:
 
 
 def _specs(prior_names: Sequence[str], rules: Sequence[str | float], fit_baseline: bool) -> list[_Spec]:
+    if not rules:
+        raise InputError("alphas: give at least one rule")
     for rule in rules:
-        if isinstance(rule, str) and rule not in ALPHA_RULES:
-            raise InputError(f"alphas: each must be one of {', '.join(ALPHA_RULES)} or a number >= 0, got {rule!r}")
-        if not isinstance(rule, str) and not (isinstance(rule, (int, float)) and rule >= 0):
+        if isinstance(rule, str):
+            if rule not in ALPHA_RULES:
+                raise InputError(f"alphas: each must be one of {', '.join(ALPHA_RULES)} or a number >= 0, got {rule!r}")
+        elif isinstance(rule, bool) or not isinstance(rule, (int, float, np.integer, np.floating)):
             raise InputError(f"alphas: a fixed alpha must be a number >= 0, got {rule!r}")
+        else:
+            check_alpha(float(rule), "alphas")
     eb = next((r for r in rules if isinstance(r, str) and r != "heldout"), "eb")
     specs = [_Spec(FF_ONE, 0, 1.0)] + ([_Spec(FF_EB, 0, eb)] if fit_baseline else [])
+    rules = [r if isinstance(r, str) else float(r) for r in rules]
     return specs + [_Spec(bff_name(name, rule), i + 1, rule) for i, name in enumerate(prior_names) for rule in rules]
 
 
@@ -255,6 +270,27 @@ def _all_sums(priors, use_people, alphas, q, q_eff, e):
     return jnp.concatenate([ff[None], jax.lax.map(model, (priors, use_people, alphas))])
 
 
+def _sizes(people) -> np.ndarray:
+    """`people` as int64 sizes; InputError for anything but whole numbers."""
+    values = np.asarray(people)
+    numeric = np.issubdtype(values.dtype, np.integer) or np.issubdtype(values.dtype, np.floating)
+    if values.dtype == bool or not numeric or not np.all(np.isfinite(values)) or not np.all(np.mod(values, 1) == 0):
+        raise InputError(f"people: must be whole numbers of people, got {people!r}")
+    return values.astype(np.int64)
+
+
+def _check_evaluation_people(person_id: np.ndarray, shape: tuple, pool_people: np.ndarray) -> None:
+    """InputError unless the evaluation's person ids are one per observation and none is a pool person."""
+    if person_id.shape != shape:
+        raise InputError(f"evaluation: person_id has shape {person_id.shape}, the points {shape}")
+    shared = np.intersect1d(person_id, pool_people)
+    if shared.size:
+        raise InputError(
+            f"evaluation: {shared.size} of its people are pool people too (e.g. {shared[0]}); held-out scores "
+            "need other people (split them with split_people)"
+        )
+
+
 def _stack(priors: Mapping[str, object] | None, grid: Grid, k: int, dtype) -> tuple[list[str], jax.Array]:
     rows, names = [uniform_prior(k, grid.shape).astype(dtype)], []
     for name, prior in (priors or {}).items():
@@ -296,26 +332,35 @@ def heldout_curves(
         empirical-Bayes fit runs (the fits are most of the curves' time).
     """
     k = check_k(k)
+    check_sigma(sigma)
+    if not isinstance(pool, (tuple, list)) or not isinstance(evaluation, (tuple, list)):
+        raise InputError("pool and evaluation: tuples of arrays, (x, y, angles, person_id, time) and (x, y, angles)")
     if len(pool) != 5 or len(evaluation) not in (3, 4):
         raise InputError("pool: (x, y, angles, person_id, time); evaluation: (x, y, angles[, person_id])")
+    if priors is not None and not isinstance(priors, Mapping):
+        raise InputError(f"priors: a mapping name -> prior, got {type(priors).__name__}")
     px, py, pa = (np.asarray(v) for v in check_points(*pool[:3]))
     person, time = _ids_and_times(pool[3], pool[4])
     if person.shape != px.shape:
         raise InputError(f"pool: person_id has shape {person.shape}, the points {px.shape}")
-    ex, ey, ea = check_points(*evaluation[:3])
+    ex, ey, ea = (np.asarray(v) for v in check_points(*evaluation[:3]))
     n_eval = int(np.size(ex))
     if n_eval == 0:
         raise InputError("evaluation: no observations")
+    if len(evaluation) == 4:
+        _check_evaluation_people(np.asarray(evaluation[3]), ex.shape, person)
     order = first_appearance_order(person, time)
     position = np.argsort(order)
     rank = position[np.searchsorted(order[position], person)]
-    sizes = people_sizes(order.size) if people is None else np.asarray(people, np.int64)
+    sizes = people_sizes(order.size) if people is None else _sizes(people)
     if sizes.ndim != 1 or sizes.size == 0 or np.any(np.diff(sizes) < 0) or sizes[0] < 0 or sizes[-1] > order.size:
         raise InputError(f"people: must be non-decreasing numbers in 0..{order.size} (the pool's people)")
     by_person = np.lexsort((time, rank))
     px, py, pa, rank = px[by_person], py[by_person], pa[by_person], rank[by_person]
     n_obs = np.searchsorted(rank, sizes, side="left").astype(np.int64)
     q = cumulative_counts(grid, px, py, pa, n_obs, k)
+    if px.size and int(np.asarray(q[-1]).sum()) == 0 and sizes[-1] == order.size:
+        raise InputError(f"pool: none of its {px.size} observations lies on the grid {grid.extent} (x0, x1, y0, y1)")
     even = rank % 2 == 0
     half_a = cumulative_counts(grid, px[even], py[even], pa[even], np.searchsorted(rank[even], sizes), k)
     p_cells = cumulative_people_per_cell(grid, rank, px, py, n_obs)

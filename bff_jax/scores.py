@@ -42,7 +42,8 @@ class ScoreReport:
     """The three scores of one model on one set of observations, with the bookkeeping behind them.
 
     Attributes:
-      likelihood: the paper's L, mean d[cell, bin].
+      likelihood: the paper's L, mean d[cell, bin]. With missing="skip" and
+        nothing modelled, each score is NaN (as for `LikelihoodReport`).
       log_score: mean log d[cell, bin] in nats per observation; minus
         infinity when `n_zero` > 0 (or missing="zero" meets a missing one).
       brier: mean sum_i (d_i - [i = bin])^2, a loss in [0, 2].
@@ -150,10 +151,15 @@ def scores_from_counts(model, eval_counts, n_observations: int, missing: Missing
     """
     _check_missing(missing)
     check_counts(eval_counts, "eval_counts")
+    if np.ndim(eval_counts) != 3:
+        raise InputError(f"eval_counts: expected (rows, cols, k), got shape {np.shape(eval_counts)}")
     model = _float_model(model, np.shape(eval_counts)[:2])
     if np.shape(eval_counts) != model.shape:
         raise InputError(f"eval_counts: expected shape {model.shape} (the model's), got {np.shape(eval_counts)}")
-    on_grid = int(np.asarray(eval_counts).sum())
+    counts = np.asarray(eval_counts)
+    if not np.all(np.mod(counts, 1) == 0):
+        raise InputError("eval_counts: must be whole numbers of observations")
+    on_grid = int(counts.sum())
     if isinstance(n_observations, bool) or not isinstance(n_observations, (int, np.integer)):
         raise InputError(f"n_observations: must be an int, got {n_observations!r}")
     if n_observations < max(on_grid, 1):

@@ -750,12 +750,27 @@ def test_curve_matches_update_then_evaluate_for_each_pool_size(data, prior_file,
         assert curves["scores"][name]["brier"][t] == pytest.approx(_printed(text, "Brier loss"), abs=2e-4)
 
 
+def test_curve_never_overwrites_its_prior(prior_file, data, tmp_path, capsys):
+    import shutil
+
+    prior = tmp_path / "prior.npz"
+    shutil.copy(prior_file, prior)
+    tracks = data / "KTH_track/kth_trajectory_data.csv"
+    with pytest.raises(SystemExit):
+        bff(f"curve --prior {prior} --tracks {tracks} --out {prior}")  # not a .png: argparse refuses it
+    assert bff(f"curve --prior {prior} --tracks {tracks} --out {tmp_path / 'prior.png'} --json {prior}") == 2
+    assert "is also --prior" in capsys.readouterr().err
+    assert load_model(prior).kind == "prior"
+
+
 @pytest.mark.parametrize(
     ("extra", "message"),
     [
         ("--alpha magic", "--alpha magic: expected one of"),
         ("--people 5,2", "non-decreasing"),
         ("--eval-tracks {tracks} --split random", "only without --eval-tracks"),
+        ("--eval-tracks {tracks}", "is also --tracks"),
+        ("--alpha inf", "a fixed alpha must be a number in 0..1e+30"),
     ],
 )
 def test_curve_rejects_bad_options_by_name(data, prior_file, tmp_path, capsys, extra, message):

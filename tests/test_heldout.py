@@ -132,3 +132,27 @@ def test_bad_inputs_name_the_argument(curves, scene):
         split_people(pool[3], pool[4], "rows")
     with pytest.raises(InputError, match="person_id"):
         split_people(pool[3][:1], pool[4][:1])
+
+
+def test_refusals_of_what_would_be_silently_wrong(curves, scene):
+    _, pool, evaluation = curves
+    with pytest.raises(InputError, match="alphas: 1e\\+38 is too large"):
+        heldout_curves(GRID, pool, evaluation, [0, 1], alphas=(1e38,))
+    with pytest.raises(InputError, match="alphas"):
+        heldout_curves(GRID, pool, evaluation, [0, 1], alphas=(True,))
+    with pytest.raises(InputError, match="pool people too"):
+        heldout_curves(GRID, pool, (*evaluation[:3], pool[3][: evaluation[0].size]), [0, 1])
+    with pytest.raises(InputError, match="person_id has shape"):
+        heldout_curves(GRID, pool, (*evaluation[:3], evaluation[3][:2]), [0, 1])
+    off = (pool[0] + 100.0, *pool[1:])
+    with pytest.raises(InputError, match="pool: none of its"):
+        heldout_curves(GRID, off, evaluation)
+    with pytest.raises(InputError, match="people: must be whole numbers"):
+        heldout_curves(GRID, pool, evaluation, [0.0, 1.5])
+    with pytest.raises(InputError, match="sigma"):
+        heldout_curves(GRID, pool, evaluation, [0, 1], sigma=0)
+    with pytest.raises(InputError, match="seed"):
+        split_people(pool[3], pool[4], "random", seed=-1)
+    lists = tuple(v.tolist() for v in evaluation[:3])
+    assert heldout_curves(GRID, pool, lists, [0, 1], alphas=(5.0,)).n_eval == evaluation[0].size
+    assert heldout_curves(GRID, pool, evaluation, [0, 1], alphas=(5.0,)).to_dict()["upper"]["log"] != "nan"

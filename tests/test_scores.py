@@ -106,3 +106,18 @@ def test_scores_from_counts_agree_with_the_tracks_and_check_their_inputs(rng):
         score_report(model[:2], GRID, x, y, a)
     with pytest.raises(InputError, match="no observations"):
         score_report(model, GRID, x[:0], y[:0], a[:0])
+
+
+def test_fractional_counts_lists_and_a_prior_that_rules_out_a_seen_bin_are_refused_or_read(rng):
+    from bff_jax.alpha import fit_alpha
+
+    model = np.full((5, 7, 8), 1 / 8)
+    half = np.zeros((5, 7, 8))
+    half[0, 0, 0] = 0.5
+    with pytest.raises(InputError, match="whole numbers"):
+        scores_from_counts(model, half, 1)
+    assert score_report(model, GRID, [0.5], [0.5], [0.1]).likelihood == pytest.approx(1 / 8)
+    counts = np.zeros((3, 4))
+    counts[:, 1] = 2
+    with pytest.raises(InputError, match="prior: 0 in a bin with counts"):
+        fit_alpha(np.array([1.0, 0.0, 0.0, 0.0]), counts)

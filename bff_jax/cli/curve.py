@@ -7,7 +7,7 @@ import itertools
 from pathlib import Path
 
 from bff_jax.cli import options
-from bff_jax.defaults import MISSING_POLICIES
+from bff_jax.defaults import MAX_ALPHA, MISSING_POLICIES
 from bff_jax.errors import ConfigError, InputError
 
 SPLITS = ("alternate", "random", "time")
@@ -56,9 +56,15 @@ def add_parser(sub) -> argparse.ArgumentParser:
         help="what an observation off the grid or in a cell without a model scores: uniform (default) 1/k, "
         "skip: left out, zero: probability 0",
     )
-    p.add_argument("--out", required=True, help="figure to write (.png)")
+    p.add_argument("--out", required=True, type=_png, help="figure to write (.png)")
     p.add_argument("--json", help="also write the curves to this JSON file")
     return p
+
+
+def _png(text: str) -> str:
+    if Path(text).suffix.lower() != ".png":
+        raise argparse.ArgumentTypeError(f"{text}: the figure is a PNG; name it .png")
+    return text
 
 
 def _rules(values) -> tuple:
@@ -71,8 +77,8 @@ def _rules(values) -> tuple:
             number = float(text)
         except ValueError:
             raise ConfigError(f"--alpha {text}: expected one of {', '.join(RULES)} or a number >= 0") from None
-        if not number >= 0:
-            raise ConfigError(f"--alpha {text}: a fixed alpha must be >= 0")
+        if not 0 <= number <= MAX_ALPHA:
+            raise ConfigError(f"--alpha {text}: a fixed alpha must be a number in 0..{MAX_ALPHA:g}")
         rules.append(number)
     return tuple(rules)
 
@@ -110,7 +116,14 @@ def _split(args, tracks):
     if args.eval_tracks is None:
         pool = split_people(tracks.person_id, tracks.time, args.split, args.seed)
         return tracks[pool], tracks[~pool]
-    return tracks, options.read_tracks(argparse.Namespace(**{**vars(args), "tracks": args.eval_tracks}))
+    if Path(args.eval_tracks).resolve() == Path(args.tracks).resolve():
+        raise ConfigError(f"--eval-tracks {args.eval_tracks}: is also --tracks; held-out scores need other people")
+    return tracks, options.read_tracks(_eval_args(args))
+
+
+def _eval_args(args) -> argparse.Namespace:
+    """The arguments with --eval-tracks as --tracks: for reading it, and for messages that name it."""
+    return argparse.Namespace(**{**vars(args), "tracks": args.eval_tracks})
 
 
 def run(args):
@@ -126,10 +139,12 @@ def run(args):
     pool, evaluation = _split(args, tracks)
     if len(pool) == 0 or len(evaluation) == 0:
         raise InputError(f"--tracks {args.tracks}: the split leaves no pool or no evaluation observations")
+    # Two files may number their people independently: person ids tell them apart only within one file.
+    ids = (evaluation.person_id,) if args.eval_tracks is None else ()
     curves = heldout_curves(
         grid,
         (pool.x, pool.y, pool.motion_angle, pool.person_id, pool.time),
-        (evaluation.x, evaluation.y, evaluation.motion_angle, evaluation.person_id),
+        (evaluation.x, evaluation.y, evaluation.motion_angle, *ids),
         people,
         {name: m.dirichlet.prior for name, m in models.items()},
         rules,
@@ -137,8 +152,9 @@ def run(args):
         k=next(iter(models.values())).k,
     )
     if curves.n_eval_outside == curves.n_eval:
-        raise options.off_grid(args, evaluation, grid)
-    title = f"{Path(args.tracks).name}: {curves.n_pool_people} pool, {curves.n_eval_people} evaluation people"
+        raise options.off_grid(args if args.eval_tracks is None else _eval_args(args), evaluation, grid)
+    people = len(set(evaluation.person_id.tolist()))
+    title = f"{Path(args.tracks).name}: {curves.n_pool_people} pool, {people} evaluation people"
     plots.save_figure(plots.heldout_figure({"tracks": curves}, [title], args.score), Path(args.out))
     if args.json:
         import json

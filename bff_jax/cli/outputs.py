@@ -56,7 +56,8 @@ def check(args) -> None:
     seen: dict[str, str] = {}
     for option, path in planned(args):
         key = _same_file_key(path)
-        in_place = option == "--out" and inputs.get(key) == "--prior"  # an update in place: read first, then replaced
+        # An update in place: the --prior is read first, then replaced (only `bff update` does that).
+        in_place = args.command == "update" and option == "--out" and inputs.get(key) == "--prior"
         if key in seen or (key in inputs and not in_place):
             raise InputError(f"{option} {path}: is also {seen.get(key) or inputs[key]}; name another file")
         seen[key] = option

@@ -343,6 +343,8 @@ REAL_NAMES = tuple(e.name for e in REAL)
 
 
 def entry(name: str) -> Entry:
+    if not isinstance(name, str):
+        raise InputError(f"scene: a name must be a str, got {type(name).__name__}")
     known = entries()
     if name not in known:
         raise InputError(f"scene: unknown name {name!r}; known: {', '.join(known)}")
@@ -361,6 +363,8 @@ def load_scene(
       seed: for a "random" split.
     """
     e = name if isinstance(name, Entry) else entry(name)
+    if data_root is not None and not isinstance(data_root, (str, Path)):
+        raise InputError(f"data_root: a folder path, got {type(data_root).__name__}")
     speed = e.min_speed if min_speed is None else min_speed
     occupancy, tracks, pool = e.reader(None if data_root is None else Path(data_root), speed)
     if len(tracks) == 0:

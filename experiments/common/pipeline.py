@@ -306,11 +306,13 @@ def heldout_record(
     people; `how` describes the split where the caller made it.
     """
     pool, ev, split = heldout_split(env)
+    # Person ids tell pool from evaluation people only within one set of tracks (another day may reuse them).
+    ids = (ev.person_id,) if how is not None or env.fit is env.evaluation else ()
     how = how or split
     curves = heldout_curves(
         env.grid,
         (pool.x, pool.y, pool.motion_angle, pool.person_id, pool.time),
-        (ev.x, ev.y, ev.motion_angle, ev.person_id),
+        (ev.x, ev.y, ev.motion_angle, *ids),
         priors={label: pm.prior for label, pm in priors.items()},
         alphas=HELDOUT_RULES,
         missing=settings.missing,
