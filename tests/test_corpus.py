@@ -272,17 +272,17 @@ def test_transfer_table_scores_rows_on_unseen_buildings(built, corpus_run, tmp_p
     _, run, _ = corpus_run
     argv = ["--preset", "test", "--set", f"rows=corpus={run}+{run}", "--set", f"corpus={out}", "--no-progress"]
     record = transfer_table_cli.main([*argv, "--workdir", str(tmp_path)])
-    test_name = next(b["name"] for b in index["buildings"] if b["role"] == "test")
-    assert record["scenes"] == ["sim library", test_name]
+    test_name = "corpus:" + next(b["name"] for b in index["buildings"] if b["role"] == "test")
+    assert record["scenes"] == ["sim-kth", test_name]
     assert list(record["rows"]) == ["uniform", "corpus"]
-    uniform = record["rows"]["uniform"]["scores"]["sim library"][0]
+    uniform = record["rows"]["uniform"]["scores"]["sim-kth"][0]
     assert uniform["percent0"] == pytest.approx(0.0, abs=1e-9) and uniform["L0"] == pytest.approx(0.125)
     runs = record["rows"]["corpus"]["runs"]
     assert [r["resolution"] for r in runs] == [0.8, 0.8] and not runs[0]["saw_atc"]
     a, b = record["rows"]["corpus"]["scores"][test_name]
     assert a == b  # the same run twice: no spread
     # FF's mean over the first 50 trajectories, from scratch
-    scene = next(s for s in transfer_table.scenes(None, out, common_settings.preset("cpu")) if s.name == test_name)
+    scene = next(s for s in transfer_table.scenes(None, out) if s.name == test_name)
     t = scene.env.fit
     ends = trajectory_ends(t.person_id)[: transfer_table.TRAJECTORIES]
     ff = [
@@ -301,8 +301,15 @@ def test_transfer_table_scores_rows_on_unseen_buildings(built, corpus_run, tmp_p
     raw = likelihood_curves(scene.env.grid, fit, fit, np.concatenate([[0], ends]), alpha="fit").values[UNIFORM]
     u = record["rows"]["uniform"]["scores"][test_name][0]
     assert u["mean_L_50_raw"] == pytest.approx(np.mean(raw[1:]), rel=1e-5) and u["mean_L_50_raw"] != u["mean_L_50"]
+    # held out: the uniform row is log(1/8) at n = 0, and each run's row names its pool and catch-up
+    held = record["rows"]["uniform"]["heldout"][test_name][0]
+    assert held["log0"] == pytest.approx(np.log(1 / 8)) and held["pool_people"] + held["eval_people"] > 0
+    a_held = record["rows"]["corpus"]["heldout"][test_name][0]
+    assert {"log0", "log_percent0", "ff_smoothed_catches_up", "rules_mean_log"} <= set(a_held)
+    assert (tmp_path / "curves" / f"{test_name.replace(':', '_')}.json").is_file()
+    assert (tmp_path / "alpha_rules.json").is_file() and (tmp_path / "alpha_rules.md").is_file()
     text = (tmp_path / "table_transfer.md").read_text()
-    row = next(line for line in text.splitlines() if line.startswith(f"| {test_name} | corpus |"))
+    row = [line for line in text.splitlines() if line.startswith(f"| {test_name} | corpus |")][-1]
     assert row.count("|") == 10 and re.search(r"\| \d\.\d{4} \(\d\.\d{4}\.\.\d\.\d{4}\) \|", row)
     with pytest.raises(ValueError, match="table's own row"):
         transfer_table.run(transfer_table_config.Config(rows=(f"uniform={run}",)), tmp_path)

@@ -298,7 +298,7 @@ def table(record: dict) -> str:
             row = row + (" (saw this building)" if scene == "atc" and any(r["saw_atc"] for r in entry["runs"]) else "")
             people = f"{h[0]['pool_people']} / {h[0]['eval_people']}" if h else ""
             catch = [
-                _cell([s[key] for s in h], "d") if row != "uniform" else ""
+                _cell([s[key] for s in h], ".0f") if row != "uniform" else ""
                 for key in ("ff_smoothed_catches_up", "ff_eb_catches_up", "ff_catches_up_by_heldout_L")
             ]
             lines.append(
