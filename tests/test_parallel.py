@@ -117,7 +117,8 @@ def test_sharded_curves_equal_likelihood_curves(mesh, rng, alpha):
     assert set(got.values) == set(want.values)
     for name in want.values:
         np.testing.assert_allclose(got.values[name], want.values[name], rtol=1e-5)
-        np.testing.assert_allclose(got.alphas.get(name, 0), want.alphas.get(name, 0), rtol=1e-4)
+        # Sharded counts sum in another order; near a flat optimum the fitted alpha moves by float32 noise.
+        np.testing.assert_allclose(got.alphas.get(name, 0), want.alphas.get(name, 0), rtol=2e-3)
 
 
 def test_sharded_curves_reject_sizes_past_the_data(mesh):
