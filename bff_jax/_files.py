@@ -1,9 +1,10 @@
-"""Small file helpers: atomic writes."""
+"""Small file helpers: atomic writes, strict JSON."""
 
 from __future__ import annotations
 
 import contextlib
 import glob
+import math
 import os
 import tempfile
 from pathlib import Path
@@ -50,3 +51,15 @@ def _umask() -> int:
     mask = os.umask(0)
     os.umask(mask)
     return mask
+
+
+def json_safe(value):
+    """`value` with every non-finite float inside it (dicts, lists, tuples) as the string "-inf", "inf" or
+    "nan", so that it dumps as strict JSON."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return "nan" if math.isnan(value) else ("inf" if value > 0 else "-inf")
+    if isinstance(value, dict):
+        return {k: json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [json_safe(v) for v in value]
+    return value

@@ -217,12 +217,15 @@ def fit_alpha_per_cell(prior, counts, feature=None, steps: int = 1500) -> tuple[
 
 
 @jax.jit
-def _heldout_scores(prior, counts, heldout):
+def heldout_log_scores(prior, counts, heldout):
+    """(grid,) the log probability of the held-out counts under the posterior from `counts`, at each alpha of
+    LOG_ALPHA_GRID (traceable; one grid point at a time, so memory stays that of one map)."""
+
     def score(la):
         d = dirichlet_posterior_mean(prior, counts, jnp.exp(la))
         return jnp.sum(jnp.where(heldout > 0, heldout * jnp.log(jnp.where(heldout > 0, d, 1.0)), 0.0))
 
-    return jax.vmap(score)(LOG_ALPHA_GRID)
+    return jax.lax.map(score, LOG_ALPHA_GRID)
 
 
 def fit_alpha_heldout(prior, counts, heldout_counts) -> float:
@@ -242,5 +245,5 @@ def fit_alpha_heldout(prior, counts, heldout_counts) -> float:
     held = jnp.asarray(heldout_counts, prior.dtype)
     if float(held.sum()) == 0:
         raise InputError("fit_alpha_heldout: no held-out observations")
-    scores = _heldout_scores(prior, counts, held)
+    scores = heldout_log_scores(prior, counts, held)
     return float(jnp.exp(LOG_ALPHA_GRID[jnp.argmax(scores)]))

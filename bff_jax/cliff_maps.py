@@ -26,7 +26,8 @@ from bff_jax.defaults import RADIUS_OF_SPACING as RADIUS_OF_SPACING
 from bff_jax.directions import bin_centres, direction_bins
 from bff_jax.errors import InputError
 from bff_jax.grid import Grid
-from bff_jax.likelihood import LikelihoodReport, Missing, _check_missing, _combine
+from bff_jax.likelihood import LikelihoodReport, Missing, _combine
+from bff_jax.scores import check_missing
 
 # Wraps of the circle summed on each side: with sigma capped at UNIFORM_SIGMA the normal's mass beyond
 # WRAPS turns (9 x 2pi = 56 rad, over 9 sigma) is below 1e-19.
@@ -261,7 +262,7 @@ def observation_likelihood(
     `n_no_model` (`n_outside` is 0: no grid is involved) and count as the
     `missing` policy says.
     """
-    _check_missing(missing)
+    check_missing(missing)
     k = check_k(k)
     x, y, angles = check_points(x, y, angles)
     if not np.size(x):

@@ -37,3 +37,6 @@ RADIUS_OF_SPACING = 0.75  # default radius: this fraction of the spacing of the 
 
 HOUR_S = 3_600.0
 DAY_S = 86_400.0
+# Held-out curves (bff_jax.heldout, bff curve): how people split, and the alpha rules that fit alpha.
+SPLITS = ("alternate", "random", "time")
+ALPHA_RULES = ("eb", "eb-flat", "eb-people", "heldout")

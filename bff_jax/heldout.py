@@ -37,8 +37,11 @@ import jax.numpy as jnp
 import numpy as np
 
 from bff_jax._checks import check_alpha, check_k, check_points, check_prior
-from bff_jax.alpha import ALPHA_SIGMA, LOG_ALPHA_GRID, check_sigma, empirical_bayes_alpha_entries
+from bff_jax._files import json_safe
+from bff_jax.alpha import ALPHA_SIGMA, LOG_ALPHA_GRID, check_sigma, empirical_bayes_alpha_entries, heldout_log_scores
+from bff_jax.defaults import ALPHA_RULES as ALPHA_RULES
 from bff_jax.defaults import DEFAULT_ALPHA, Missing
+from bff_jax.defaults import SPLITS as SPLITS
 from bff_jax.effective_counts import cumulative_people_per_cell
 from bff_jax.errors import InputError
 from bff_jax.floor_field import cumulative_counts, floor_field, transition_counts
@@ -46,8 +49,6 @@ from bff_jax.grid import Grid
 from bff_jax.posterior import dirichlet_posterior_mean, uniform_prior
 from bff_jax.scores import SCORES, combine, score_sums
 
-SPLITS = ("alternate", "random", "time")
-ALPHA_RULES = ("eb", "eb-flat", "eb-people", "heldout")
 DEFAULT_RULES: tuple[str | float, ...] = (DEFAULT_ALPHA, "eb-people", "heldout")
 UNIFORM, FF, FF_ONE, FF_EB = "uniform", "FF", "FF smoothed (α=1)", "FF smoothed (EB)"
 UPPER = "own floor field"  # the evaluation people's floor field scored on themselves
@@ -171,26 +172,41 @@ class HeldoutCurves:
         span = self.upper[score] - u
         return 100.0 * (float(self.scores[model][score][index]) - u) / span if span != 0 else float("nan")
 
-    def to_dict(self) -> dict:
-        """The curves for strict JSON: non-finite numbers as the strings "-inf", "inf" and "nan"."""
-        return {
-            "people": self.people.tolist(),
-            "observations": self.observations.tolist(),
-            "scores": {m: {s: _json_floats(v) for s, v in row.items()} for m, row in self.scores.items()},
-            "n_zero": {m: v.tolist() for m, v in self.n_zero.items()},
-            "alphas": {m: _json_floats(v) for m, v in self.alphas.items()},
-            "upper": dict(zip(self.upper, _json_floats(np.array(list(self.upper.values()))))),
-            "n_pool_people": self.n_pool_people,
-            "n_eval_people": self.n_eval_people,
-            "n_eval": self.n_eval,
-            "n_eval_outside": self.n_eval_outside,
-            "missing": self.missing,
+    def summary(self, model: str) -> dict:
+        """A model's numbers at n = 0 ("log0", its "log_percent0", "brier0", "heldout_L0") and, but for
+        uniform, the people at which the smoothed floor field (alpha 1; empirical Bayes where the curves hold
+        it) and, by held-out L, the raw floor field first match it."""
+        row = {
+            "log0": float(self.scores[model]["log"][0]),
+            "log_percent0": self.percent(model, 0, "log"),
+            "brier0": float(self.scores[model]["brier"][0]),
+            "heldout_L0": float(self.scores[model]["L"][0]),
+        }
+        if model == UNIFORM:
+            return row
+        return row | {
+            "ff_smoothed_catches_up": self.catch_up(model, FF_ONE),
+            "ff_eb_catches_up": self.catch_up(model, FF_EB) if FF_EB in self.scores else None,
+            "ff_catches_up_by_heldout_L": self.catch_up(model, FF, "L"),
         }
 
-
-def _json_floats(values: np.ndarray) -> list:
-    """Floats for strict JSON: the non-finite ones as the strings "-inf", "inf" and "nan"."""
-    return [v if np.isfinite(v) else ("nan" if np.isnan(v) else "-inf" if v < 0 else "inf") for v in values.tolist()]
+    def to_dict(self) -> dict:
+        """The curves for strict JSON: non-finite numbers as the strings "-inf", "inf" and "nan"."""
+        return json_safe(
+            {
+                "people": self.people.tolist(),
+                "observations": self.observations.tolist(),
+                "scores": {m: {s: v.tolist() for s, v in row.items()} for m, row in self.scores.items()},
+                "n_zero": {m: v.tolist() for m, v in self.n_zero.items()},
+                "alphas": {m: v.tolist() for m, v in self.alphas.items()},
+                "upper": self.upper,
+                "n_pool_people": self.n_pool_people,
+                "n_eval_people": self.n_eval_people,
+                "n_eval": self.n_eval,
+                "n_eval_outside": self.n_eval_outside,
+                "missing": self.missing,
+            }
+        )
 
 
 @dataclasses.dataclass(frozen=True)
@@ -220,15 +236,7 @@ def _specs(prior_names: Sequence[str], rules: Sequence[str | float], fit_baselin
 @jax.jit
 def _heldout_alpha(prior, half_a, half_b):
     """Alpha on the log grid with the best log score of each half given the other."""
-
-    def one_way(fit, held, la):
-        d = dirichlet_posterior_mean(prior, fit, jnp.exp(la))
-        return jnp.sum(jnp.where(held > 0, held * jnp.log(jnp.where(held > 0, d, 1.0)), 0.0))
-
-    def score(la):
-        return one_way(half_a, half_b, la) + one_way(half_b, half_a, la)
-
-    scores = jax.lax.map(score, LOG_ALPHA_GRID)
+    scores = heldout_log_scores(prior, half_a, half_b) + heldout_log_scores(prior, half_b, half_a)
     both = (half_a.sum() > 0) & (half_b.sum() > 0)
     return jnp.where(both, jnp.exp(LOG_ALPHA_GRID[jnp.argmax(scores)]), DEFAULT_ALPHA)
 

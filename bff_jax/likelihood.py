@@ -10,7 +10,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from bff_jax._checks import check_alpha, check_k, check_model, check_points, check_prior, check_sizes_within
+from bff_jax._checks import check_alpha, check_k, check_points, check_prior, check_sizes_within
 from bff_jax.alpha import empirical_bayes_alpha
 from bff_jax.defaults import MISSING_POLICIES as MISSING_POLICIES
 from bff_jax.defaults import Missing as Missing
@@ -19,6 +19,7 @@ from bff_jax.errors import InputError
 from bff_jax.floor_field import count_outside, cumulative_counts, floor_field, transition_counts
 from bff_jax.grid import Grid
 from bff_jax.posterior import dirichlet_posterior_mean, uniform_prior
+from bff_jax.scores import check_missing, score_report
 
 # A concentration >= 0; "fit" for empirical Bayes on the counts at every n; "fit-people" for empirical Bayes on the
 # effective counts (each person once per cell, `bff_jax.effective_counts`), whose posterior weighs the data by people.
@@ -26,11 +27,6 @@ Alpha = float | Literal["fit", "fit-people"]
 FITTED_ALPHAS = ("fit", "fit-people")
 FF = "FF"
 UNIFORM = "BFF(uniform)"
-
-
-def _check_missing(missing: str) -> None:
-    if missing not in MISSING_POLICIES:
-        raise InputError(f"missing: must be one of {', '.join(MISSING_POLICIES)}, got {missing!r}")
 
 
 def _combine(numerator: float, n_missing: int, n_total: int, missing: str, k: int) -> float:
@@ -61,17 +57,9 @@ class LikelihoodReport:
     missing: Missing
 
 
-@jax.jit
-def _modelled_sums(model, eval_counts):
-    has_model = model.sum(axis=-1) > 0
-    e = eval_counts.astype(model.dtype)
-    numerator = jnp.sum(jnp.where(has_model[..., None], e * model, 0))
-    n_no_model = jnp.sum(jnp.where(has_model, 0, eval_counts.sum(axis=-1)))
-    return numerator, n_no_model
-
-
 def likelihood_report(model, grid: Grid, x, y, angles, missing: Missing = "uniform") -> LikelihoodReport:
-    """L(D | d) = (1/N) sum_j d[c_j, bin_j], computed as sum_{c,i} E[c,i] d[c,i] / N.
+    """L(D | d) = (1/N) sum_j d[c_j, bin_j], computed as sum_{c,i} E[c,i] d[c,i] / N (by `scores.score_report`,
+    which computes the proper scores in the same pass).
 
     Args:
       model: (rows, cols, k) transition probabilities on `grid`; a row
@@ -81,24 +69,8 @@ def likelihood_report(model, grid: Grid, x, y, angles, missing: Missing = "unifo
       missing: observations outside the grid or in a cell without a model
         count as 1/k ("uniform"), are left out ("skip"), or count 0 ("zero").
     """
-    _check_missing(missing)
-    model = jnp.asarray(model)
-    if model.ndim != 3 or model.shape[:2] != grid.shape:
-        raise InputError(f"model: expected shape {(*grid.shape, 'k')}, got {model.shape}")
-    if not jnp.issubdtype(model.dtype, jnp.floating):
-        model = model.astype(jnp.result_type(float))
-    check_model(model)
-    k = model.shape[-1]
-    check_points(x, y, angles)
-    n = int(np.size(x))
-    if n == 0:
-        raise InputError("average_likelihood: the dataset has no observations")
-    e = transition_counts(grid, x, y, angles, k)
-    numerator, n_no_model = _modelled_sums(model, e)
-    n_outside = n - int(e.sum())
-    n_no_model = int(n_no_model)
-    value = _combine(numerator, n_outside + n_no_model, n, missing, k)
-    return LikelihoodReport(value, n, n_outside, n_no_model, missing)
+    report = score_report(model, grid, x, y, angles, missing)
+    return LikelihoodReport(report.likelihood, report.n_observations, report.n_outside, report.n_no_model, missing)
 
 
 def average_likelihood(model, grid: Grid, x, y, angles, missing: Missing = "uniform") -> float:
@@ -331,7 +303,7 @@ def curves_from_counts(
       cum_people: (T, rows, cols) people seen per cell among the first n_t
         (`effective_counts.cumulative_people_per_cell`); alpha="fit-people" needs it.
     """
-    _check_missing(missing)
+    check_missing(missing)
     if alpha not in FITTED_ALPHAS:
         check_alpha(alpha)
     if n_eval == 0:

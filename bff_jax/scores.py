@@ -23,6 +23,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from bff_jax._checks import check_counts, check_model, check_points
+from bff_jax._files import json_safe
 from bff_jax.defaults import MISSING_POLICIES, Missing
 from bff_jax.errors import InputError
 from bff_jax.floor_field import transition_counts
@@ -65,10 +66,7 @@ class ScoreReport:
 
     def to_dict(self) -> dict:
         """The fields, with a non-finite score as the string "-inf" or "nan" (strict JSON has neither)."""
-        return {
-            k: (v if not isinstance(v, float) or np.isfinite(v) else ("-inf" if v < 0 else "nan"))
-            for k, v in dataclasses.asdict(self).items()
-        }
+        return json_safe(dataclasses.asdict(self))
 
 
 def score_sums(model, eval_counts):
@@ -104,7 +102,7 @@ def combine(sums, n_outside, n_total: int, missing: Missing, k: int) -> dict[str
 
     Returns {"L", "log", "brier", "n_no_model", "n_zero"}, each of shape (...) (float64; counts int64).
     """
-    _check_missing(missing)
+    check_missing(missing)
     s = np.asarray(sums, np.float64)
     n_no_model = np.rint(s[..., 3]).astype(np.int64)
     n_zero = np.rint(s[..., 4]).astype(np.int64)
@@ -124,7 +122,8 @@ def combine(sums, n_outside, n_total: int, missing: Missing, k: int) -> dict[str
     return {"L": likelihood, "log": log, "brier": brier, "n_no_model": n_no_model, "n_zero": n_zero}
 
 
-def _check_missing(missing: str) -> None:
+def check_missing(missing: str) -> None:
+    """InputError unless `missing` is one of MISSING_POLICIES."""
     if missing not in MISSING_POLICIES:
         raise InputError(f"missing: must be one of {', '.join(MISSING_POLICIES)}, got {missing!r}")
 
@@ -149,7 +148,7 @@ def scores_from_counts(model, eval_counts, n_observations: int, missing: Missing
       n_observations: all observations, those off the grid included (>= eval_counts' total).
       missing: "uniform", "skip" or "zero", for off-grid and no-model observations.
     """
-    _check_missing(missing)
+    check_missing(missing)
     check_counts(eval_counts, "eval_counts")
     if np.ndim(eval_counts) != 3:
         raise InputError(f"eval_counts: expected (rows, cols, k), got shape {np.shape(eval_counts)}")
@@ -194,7 +193,7 @@ def score_report(model, grid: Grid, x, y, angles, missing: Missing = "uniform") 
     check_points(x, y, angles)
     n = int(np.size(x))
     if n == 0:
-        raise InputError("score_report: the dataset has no observations")
+        raise InputError("the dataset has no observations")
     e = np.asarray(transition_counts(grid, x, y, angles, model.shape[-1]))
     return scores_from_counts(model, e, n, missing)
 

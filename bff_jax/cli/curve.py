@@ -7,12 +7,11 @@ import itertools
 from pathlib import Path
 
 from bff_jax.cli import options
-from bff_jax.defaults import MAX_ALPHA, MISSING_POLICIES
+from bff_jax.defaults import ALPHA_RULES as RULES
+from bff_jax.defaults import DEFAULT_ALPHA, MAX_ALPHA, MISSING_POLICIES, SPLITS
 from bff_jax.errors import ConfigError, InputError
 
-SPLITS = ("alternate", "random", "time")
-RULES = ("eb", "eb-flat", "eb-people", "heldout")
-DEFAULT_RULES = ("5", "eb-people", "heldout")
+DEFAULT_RULES = (f"{DEFAULT_ALPHA:g}", "eb-people", "heldout")
 SCORES = ("log", "L", "brier")
 
 

@@ -318,16 +318,7 @@ def heldout_record(
         missing=settings.missing,
         k=settings.net.k,
     )
-    summary = {}
-    for label in priors:
-        name = bff_name(label, HELDOUT_RULES[0])
-        summary[label] = {
-            "log0": float(curves.scores[name]["log"][0]),
-            "log_percent0": curves.percent(name, 0, "log"),
-            "brier0": float(curves.scores[name]["brier"][0]),
-            "ff_smoothed_catches_up": curves.catch_up(name, FF_ONE),
-            "ff_eb_catches_up": curves.catch_up(name, FF_EB),
-        }
+    summary = {label: curves.summary(bff_name(label, HELDOUT_RULES[0])) for label in priors}
     scored = {
         label: score_report(p, env.grid, ev.x, ev.y, ev.motion_angle, settings.missing).to_dict()
         for label, p in (fixed or {}).items()
@@ -404,7 +395,7 @@ def cliff_model(cliff: CliffMap, path: Path, env: Environment, label: str, radiu
     curve of `add_reached` the first n at which it is as good.
     """
     radius = default_radius(cliff, env.grid.resolution) if radius is None else radius
-    probabilities = cliff_to_grid(cliff, env.grid, 8, radius)
+    probabilities = cliff_probabilities(cliff, env, radius)
     if not probabilities.any():
         raise InputError(f"cliff: {path}: {no_cell_modelled(cliff, env.grid, radius)}")
     ev = env.evaluation

@@ -16,12 +16,11 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import math
 from pathlib import Path
 from typing import cast
 
 from bff_jax import pretrained
-from bff_jax._files import atomic_path
+from bff_jax._files import atomic_path, json_safe
 from bff_jax.errors import ConfigError
 from bff_jax.prior.checkpoints import has_checkpoint
 from bff_jax.prior.nets import NetConfig
@@ -104,7 +103,7 @@ class RunDir:
         """Write `record` as strict JSON to `path` (one of this run's files), atomically: a non-finite float
         becomes the string "-inf", "inf" or "nan"."""
         with atomic_path(path) as tmp:
-            tmp.write_text(json.dumps(_finite(record), indent=1, allow_nan=False))
+            tmp.write_text(json.dumps(json_safe(record), indent=1, allow_nan=False))
         return path
 
     def write_text(self, path: Path, text: str) -> Path:
@@ -160,17 +159,6 @@ class RunDir:
         preset, net, train = self.trained()
         net = dataclasses.replace(net, conv=settings.net.conv)  # a speed setting: the caller's, not the run's
         return dataclasses.replace(settings, net=net, train=train, resolutions=self.resolutions(), preset=preset)
-
-
-def _finite(value):
-    """`value` with every non-finite float inside it as a string, for strict JSON."""
-    if isinstance(value, float) and not math.isfinite(value):
-        return "nan" if math.isnan(value) else ("inf" if value > 0 else "-inf")
-    if isinstance(value, dict):
-        return {k: _finite(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_finite(v) for v in value]
-    return value
 
 
 def run_dir(text: str | Path) -> RunDir:

@@ -112,11 +112,7 @@ def _mean_over_people(values: np.ndarray) -> float:
 def heldout_scores(curves: HeldoutCurves, name: str) -> dict:
     """One row's held-out numbers: log score, Brier loss and L at n = 0, catch-up people, alpha rules' means."""
     model = UNIFORM if name == "uniform" else bff_name(name, MAIN_RULE)
-    row: dict = {
-        "log0": float(curves.scores[model]["log"][0]),
-        "log_percent0": curves.percent(model, 0, "log"),
-        "brier0": float(curves.scores[model]["brier"][0]),
-        "heldout_L0": float(curves.scores[model]["L"][0]),
+    row = curves.summary(model) | {
         "own_ff_log": curves.upper["log"],
         "pool_people": curves.n_pool_people,
         "eval_people": curves.n_eval_people,
@@ -124,13 +120,9 @@ def heldout_scores(curves: HeldoutCurves, name: str) -> dict:
     }
     if name == "uniform":
         return row
-    row |= {
-        "ff_smoothed_catches_up": curves.catch_up(model, FF_ONE),
-        "ff_eb_catches_up": curves.catch_up(model, FF_EB),
-        "ff_catches_up_by_heldout_L": curves.catch_up(model, FF, "L"),
-        "rules_mean_log": {str(rule): _mean_over_people(curves.scores[bff_name(name, rule)]["log"]) for rule in RULES},
+    return row | {
+        "rules_mean_log": {str(rule): _mean_over_people(curves.scores[bff_name(name, rule)]["log"]) for rule in RULES}
     }
-    return row
 
 
 def paper_scores(scene: Scene, priors: Mapping[str, np.ndarray]) -> dict[str, dict]:
