@@ -131,3 +131,26 @@ def trajectory_ends(person_id) -> np.ndarray:
         return np.zeros(0, np.int64)
     change = np.flatnonzero(person_id[1:] != person_id[:-1]) + 1
     return np.append(change, person_id.size).astype(np.int64)
+
+
+def resample_mask(person_id, time, rate_hz: float) -> np.ndarray:
+    """(n,) bool: the rows that keep each person's track at about `rate_hz` observations per second.
+
+    A person's rows fall in bins of 1 / rate_hz seconds from their first
+    row (shifted a quarter bin, so that tracks already at the rate, with
+    jitter, keep every row); the first row of each bin is kept. A track
+    at a lower rate keeps all its rows.
+    """
+    if not (isinstance(rate_hz, (int, float)) and np.isfinite(rate_hz) and rate_hz > 0):
+        raise InputError(f"rate_hz: must be a positive number of observations per second, got {rate_hz!r}")
+    person_id, time = np.asarray(person_id), np.asarray(time, float)
+    if person_id.shape != time.shape or person_id.ndim != 1:
+        raise InputError(f"person_id, time: must be 1-D of equal length, got {person_id.shape} and {time.shape}")
+    order, same = person_steps(person_id, time)
+    t = time[order]
+    start = np.maximum.accumulate(np.where(np.insert(~same, 0, True), np.arange(t.size), 0)) if t.size else order
+    bins = np.floor((t - t[start]) * rate_hz + 0.25)
+    new = np.insert(~same | (bins[1:] != bins[:-1]), 0, True)[: t.size]
+    keep = np.zeros(t.size, bool)
+    keep[order] = new
+    return keep

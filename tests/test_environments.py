@@ -99,3 +99,21 @@ def test_observation_weights_keep_each_environments_share(kind):
         observation_weights(obs, group, "square")
     with pytest.raises(ValueError, match="observations"):
         observation_weights(obs[:3], group)
+
+
+def test_each_environment_fills_its_unknown_space_with_its_own_value_and_counts_come_back_whole():
+    a = environment("a", 3, 3, 1)
+    values = a.occupancy.values.copy()
+    values[:] = -1  # all unknown
+    dark = OccupancyMap(values, a.occupancy.grid)
+    free = Environment("free", dark, a.grid, a.counts, unknown=0.0)
+    walls = Environment("walls", dark, a.grid, a.counts, unknown=1.0)
+    got = pair_set([free, walls], 0.4, size=8)
+    # Outside the map is free: the unknown map itself is 0 in one and 1 in the other.
+    assert np.all(got.windows[got.group == 0] == 0.0) and got.windows[got.group == 1].max() == 1.0
+    forced = pair_set([free, walls], 0.4, size=8, unknown=1.0)
+    np.testing.assert_array_equal(forced.windows[forced.group == 0], got.windows[got.group == 1])
+    counts = got.counts()
+    assert counts.dtype == np.float32 and counts.shape == got.targets.shape
+    cells = np.argwhere(a.counts.sum(-1) >= 1)
+    np.testing.assert_array_equal(counts[got.group == 0], a.counts[cells[:, 0], cells[:, 1]])

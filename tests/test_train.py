@@ -322,3 +322,66 @@ def test_kl_training_learns_and_a_run_does_not_resume_under_another_loss(data, s
     assert all(np.isfinite(h["train_loss"]) for h in result.history)
     with pytest.raises(ValueError, match="loss='kl' vs 'mse'"):
         train.fit(NET, dataclasses.replace(CONFIG, epochs=3), data, data, tmp_path, progress=False)
+
+
+def _loop_dm_loss(probs, counts, alpha):
+    """Minus the mean over cells of the sequential log predictive of the cell's observations, per observation."""
+    total = 0.0
+    for p, q in zip(np.asarray(probs, np.float64), np.asarray(counts)):
+        p = np.maximum(p, train.KL_FLOOR)
+        p = p / p.sum()
+        seen, logp = np.zeros(8), 0.0
+        for b in np.repeat(np.arange(8), q.astype(int)):  # any order: the marginal is exchangeable
+            logp += np.log((seen[b] + alpha * p[b]) / (seen.sum() + alpha))
+            seen[b] += 1
+        total += -logp / max(q.sum(), 1)
+    return total / len(probs)
+
+
+def test_dm_loss_is_the_mean_sequential_log_score_and_validates_on_counts():
+    rng = np.random.default_rng(7)
+    probs = rng.dirichlet(np.ones(8), 5).astype(np.float32)
+    counts = rng.poisson(2.0, (5, 8)).astype(np.float32)
+    counts[0] = 0
+    counts[0, 3] = 4  # one direction only
+    for alpha in (0.5, 5.0, 200.0):
+        got = float(train.centre_loss(probs, counts, "dm", alpha))
+        assert got == pytest.approx(_loop_dm_loss(probs, counts, alpha), rel=2e-5)
+    assert train.validation_loss(probs, counts, "dm", 5.0) == pytest.approx(_loop_dm_loss(probs, counts, 5.0), rel=2e-5)
+    # A large concentration: the prior's cross-entropy with the cell's directions.
+    ce = np.mean([-(q * np.log(p)).sum() / q.sum() for p, q in zip(probs, counts)])
+    assert float(train.centre_loss(probs, counts, "dm", 1e6)) == pytest.approx(ce, rel=1e-3)
+    grads = jax.grad(lambda p: train.centre_loss(p, counts, "dm", 5.0))(probs)
+    assert grads.shape == probs.shape and np.all(np.isfinite(grads))
+    for bad in (0.0, -1.0, float("inf"), True, "5"):
+        with pytest.raises(ValueError, match="concentration must be a positive number"):
+            train.TrainConfig(concentration=bad)
+
+
+def test_dm_training_learns_on_counts_and_resumes_only_with_its_concentration(data, tmp_path):
+    counts = np.rint(data[1] * 6).astype(np.float32)
+    dm = dataclasses.replace(CONFIG, loss="dm", epochs=2)
+    result = train.fit(NET, dm, (data[0], counts), None, tmp_path, progress=False)
+    assert all(np.isfinite(h["train_loss"]) and np.isfinite(h["val_loss"]) for h in result.history)
+    with pytest.raises(ValueError, match=r"concentration=5\.0 vs 1\.0"):
+        train.fit(NET, dataclasses.replace(dm, concentration=1.0, epochs=3), (data[0], counts), None, tmp_path)
+
+
+def test_a_warm_start_begins_at_the_given_network_and_a_checkpoint_wins(straight, data, tmp_path):
+    variables = jax.device_get(straight.state.variables)
+
+    def start(run, init):
+        mgr = checkpoints.manager(run / "checkpoints")
+        try:
+            return train.restore_or_init(mgr, NET, CONFIG, run, True, init)
+        finally:
+            mgr.close()
+
+    fresh, _ = start(tmp_path / "a", variables)
+    assert leaves_equal(jax.device_get(fresh.params), variables["params"])
+    assert int(fresh.step) == 0
+    resumed, history = start(straight.run_dir, jax.device_get(train.create_state(NET, CONFIG).variables))
+    assert len(history) == 4 and leaves_equal(jax.device_get(resumed.params), variables["params"])
+    other = jax.device_get(train.create_state(tiny_config(first_filters=4), CONFIG).variables)
+    with pytest.raises(ValueError, match="init: its params are not those of the network"):
+        train.fit(NET, CONFIG, data, None, tmp_path / "b", progress=False, init=other)

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from bff_jax import motion_angles_from_positions, speeds_from_positions
-from bff_jax.trajectories import by_person_order, median_interval, trajectory_ends
+from bff_jax.trajectories import by_person_order, median_interval, resample_mask, trajectory_ends
 
 
 def test_motion_angles_from_positions():
@@ -83,3 +83,35 @@ def test_by_person_order_and_trajectory_ends_match_loops():
     for e in ends[:-1]:
         assert sorted_pid[e] != sorted_pid[e - 1]
     assert trajectory_ends(np.zeros(0)).size == 0
+
+
+def _loop_resample(person_id, time, rate):
+    keep = np.zeros(len(time), bool)
+    for p in np.unique(person_id):
+        rows = np.flatnonzero(person_id == p)
+        rows = rows[np.argsort(time[rows], kind="stable")]
+        t0, last = time[rows[0]], None
+        for i in rows:
+            b = np.floor((time[i] - t0) * rate + 0.25)
+            if b != last:
+                keep[i], last = True, b
+    return keep
+
+
+def test_resample_mask_keeps_one_row_a_bin_per_person_as_a_loop_does():
+    rng = np.random.default_rng(3)
+    person = rng.integers(0, 6, 200)
+    time = np.round(rng.uniform(0, 30, 200) / 0.2) * 0.2 + rng.normal(0, 0.02, 200)
+    for rate in (1.0, 0.5, 2.5):
+        np.testing.assert_array_equal(resample_mask(person, time, rate), _loop_resample(person, time, rate))
+    at_rate = np.arange(10) + rng.normal(0, 0.05, 10)  # 1 Hz with jitter: every row stays
+    assert resample_mask(np.zeros(10, int), at_rate, 1.0).all()
+    five_hz = np.arange(51) * 0.2  # 0 to 10 s: the first row, then one a second (0.8 s, 1.8 s, ...)
+    kept = np.flatnonzero(resample_mask(np.zeros(51, int), five_hz, 1.0))
+    np.testing.assert_array_equal(kept, [0, *range(4, 51, 5)])
+    assert resample_mask(np.zeros(0, int), np.zeros(0), 1.0).shape == (0,)
+    for bad in (0.0, -1.0, float("inf"), "1"):
+        with pytest.raises(ValueError, match="rate_hz: must be a positive number"):
+            resample_mask(person, time, bad)
+    with pytest.raises(ValueError, match="equal length"):
+        resample_mask(person[:3], time, 1.0)

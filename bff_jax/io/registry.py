@@ -23,8 +23,12 @@ from bff_jax.heldout import split_people
 from bff_jax.io import atc_hourly, corpus, datasets, ewap, thor
 from bff_jax.io.maps import OccupancyMap, read_ros_map
 from bff_jax.io.tracks import Tracks, read_headerless_csv
+from bff_jax.trajectories import motion_angles_from_positions, resample_mask, speeds_from_positions
 
-ATC_AFTERNOON = "15-20"  # the hours the ATC scene holds: the shipped atc-real set was trained on 9-14
+ATC_AFTERNOON = "15-20"
+# Comparable scenes (`load_comparable`): one observation is one second of a walking person.
+COMPARABLE_RATE_HZ = 1.0
+COMPARABLE_MIN_SPEED = DEFAULT_MIN_SPEED  # the hours the ATC scene holds: the shipped atc-real set was trained on 9-14
 CAMERA = "outside the camera's view: ground nobody could be seen on, mapped as free (unknown = 0)"
 UNEXPLORED = "unexplored or outside the building: mapped as occupied (unknown = 1)"
 NONE_UNKNOWN = "the map has no unknown cells"
@@ -372,3 +376,43 @@ def load_scene(
     if pool is None:
         pool = split_people(tracks.person_id, tracks.time, e.split, seed)
     return Scene(e, occupancy, tracks, pool)
+
+
+def comparable(scene: Scene, rate_hz: float = COMPARABLE_RATE_HZ, min_speed: float = COMPARABLE_MIN_SPEED) -> Scene:
+    """The scene as every scene is measured for training and transfer: one observation a second of walking.
+
+    Each person's track is thinned to `rate_hz` (`resample_mask`); the
+    direction and speed of a kept row are those of the step to the person's
+    next kept row (the last row takes the step before), so the direction is
+    where the person is a second later, whatever the source's rate or its
+    tracker's angle; rows slower than `min_speed` (standing people) and a
+    person's only row (no step) are dropped and counted in `n_slow` and
+    `n_dropped`. Read the scene with min_speed 0 (`load_comparable` does).
+    """
+    t = scene.tracks
+    keep = resample_mask(t.person_id, t.time, rate_hz)
+    thin, pool = t[keep], scene.pool[keep]
+    angle = motion_angles_from_positions(thin.person_id, thin.time, thin.x, thin.y)
+    speed = speeds_from_positions(thin.person_id, thin.time, thin.x, thin.y)
+    defined = np.isfinite(angle) & np.isfinite(speed)
+    moving = defined & (speed >= min_speed)
+    tracks = dataclasses.replace(thin, motion_angle=angle, velocity=speed)[moving]
+    tracks = dataclasses.replace(
+        tracks,
+        n_dropped=t.n_dropped + int((~defined).sum()),
+        n_slow=t.n_slow + int((defined & ~moving).sum()),
+    )
+    if len(tracks) == 0:
+        raise FormatError(f"scene {scene.entry.name}: no observations of {min_speed:g} m/s or more at {rate_hz:g} Hz")
+    return Scene(scene.entry, scene.occupancy, tracks, pool[moving])
+
+
+def load_comparable(
+    name: str | Entry,
+    data_root: str | Path | None = None,
+    rate_hz: float = COMPARABLE_RATE_HZ,
+    min_speed: float = COMPARABLE_MIN_SPEED,
+    seed: int = 0,
+) -> Scene:
+    """`load_scene` with every row, made `comparable`: the same rate and standing rule for every scene."""
+    return comparable(load_scene(name, data_root, min_speed=0.0, seed=seed), rate_hz, min_speed)

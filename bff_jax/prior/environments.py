@@ -22,12 +22,14 @@ class Environment:
       occupancy: the map the windows come from.
       grid: the floor field's cells.
       counts: (rows, cols, k) observations per cell and direction on `grid`.
+      unknown: the value the map's unknown cells take in the windows (1 occupied, 0 free).
     """
 
     name: str
     occupancy: OccupancyMap
     grid: Grid
     counts: np.ndarray
+    unknown: float = 1.0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -51,6 +53,10 @@ class PairSet:
     def __len__(self) -> int:
         return int(self.targets.shape[0])
 
+    def counts(self) -> np.ndarray:
+        """(n, k) float32 observations per direction behind each target (the Dirichlet-multinomial loss's)."""
+        return np.rint(self.targets * self.observations[:, None]).astype(np.float32)
+
     def sizes(self) -> dict[str, int]:
         """Pairs per environment."""
         counts = np.bincount(self.group, minlength=len(self.names))
@@ -62,14 +68,15 @@ def pair_set(
     input_resolution: float,
     size: int = 64,
     min_count: int = 1,
-    unknown: float = 1.0,
+    unknown: float | None = None,
     scales=(1,),
 ) -> PairSet:
     """(window, target) for every cell with at least `min_count` observations of every environment.
 
     Each environment's windows are cut from its own map at `input_resolution`
     m/px (a whole multiple of that map's resolution), one channel per entry
-    of `scales` (`NetConfig.scales`).
+    of `scales` (`NetConfig.scales`); unknown map cells take `unknown`, or
+    None: each environment's own `Environment.unknown`.
     """
     if not environments:
         raise InputError("environments: none given")
@@ -81,7 +88,7 @@ def pair_set(
         try:
             scale = window_scales(input_resolution, env.occupancy.resolution, scales)
             windows, targets, cells = training_pairs(
-                env.occupancy, env.grid, env.counts, scale, size, min_count, unknown
+                env.occupancy, env.grid, env.counts, scale, size, min_count, env.unknown if unknown is None else unknown
             )
         except ValueError as err:
             raise InputError(f"environment {env.name!r}: {err}") from None

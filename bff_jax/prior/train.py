@@ -20,6 +20,7 @@ from jax.scipy.special import xlogy
 from tqdm.auto import tqdm
 
 from bff_jax._files import atomic_path
+from bff_jax.alpha import dirichlet_multinomial_log_marginals
 from bff_jax.errors import ConfigError, InputError
 from bff_jax.parallel import Mesh, batch_placer, batch_sharding, replicated
 from bff_jax.prior import checkpoints, models
@@ -27,16 +28,34 @@ from bff_jax.prior.augment import augment
 from bff_jax.prior.inference import batched, jitted_predict
 from bff_jax.prior.nets import NetConfig, centre_output
 
-Loss = Literal["mse", "kl"]
+Loss = Literal["mse", "kl", "dm"]
 LOSSES: tuple[str, ...] = get_args(Loss)
 KL_FLOOR = 1e-7  # predicted probabilities are floored here inside the KL's log
 
 
-def centre_loss(probs, targets, kind: str):
-    """Mean over the batch of the per-window loss of priors (B, k) against targets (B, k)."""
+def centre_loss(probs, targets, kind: str, concentration: float = 5.0):
+    """Mean over the batch of the per-window loss of priors (B, k) against targets (B, k).
+
+    targets are floor-field distributions for "mse" and "kl", and counts
+    for "dm": minus the Dirichlet-multinomial log probability of the cell's
+    observations under concentration * prior, per observation (the mean
+    log score of the cell's posterior as its observations arrive).
+    """
+    floored = jnp.maximum(probs, KL_FLOOR)
     if kind == "kl":
-        return jnp.mean(jnp.sum(xlogy(targets, targets) - xlogy(targets, jnp.maximum(probs, KL_FLOOR)), -1))
+        return jnp.mean(jnp.sum(xlogy(targets, targets) - xlogy(targets, floored), -1))
+    if kind == "dm":
+        floored = floored / jnp.sum(floored, -1, keepdims=True)
+        n = jnp.maximum(jnp.sum(targets, -1), 1.0)
+        return -jnp.mean(dirichlet_multinomial_log_marginals(floored, targets, concentration) / n)
     return jnp.mean((probs - targets) ** 2)
+
+
+def validation_loss(preds: np.ndarray, targets: np.ndarray, kind: str, concentration: float) -> float:
+    """The validation number of a run: MSE against floor-field targets, or for "dm" the DM loss on counts."""
+    if kind == "dm":
+        return float(centre_loss(jnp.asarray(preds), jnp.asarray(targets), kind, concentration))
+    return float(np.mean((preds - targets) ** 2))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -55,8 +74,11 @@ class TrainConfig:
         the loss and gradients are those of the centre pixel as before, but
         batch statistics come from the cropped regions instead of whole windows.
       loss: "mse" (the paper's: mean squared error of the centre prior
-        against the floor-field target) or "kl" (KL(target || prior), the
-        cross-entropy up to a constant). Validation is MSE either way.
+        against the floor-field target), "kl" (KL(target || prior), the
+        cross-entropy up to a constant), or "dm" (the Dirichlet-multinomial
+        log likelihood of the cell's counts, which `fit` then takes as
+        targets). Validation is MSE for "mse" and "kl", the DM loss for "dm".
+      concentration: the Dirichlet concentration of the "dm" loss (alpha).
     """
 
     epochs: int = 120
@@ -68,6 +90,7 @@ class TrainConfig:
     keep_last: int = 3
     centre_only: bool = False
     loss: Loss = "mse"
+    concentration: float = 5.0
 
     def __post_init__(self):
         for name in ("epochs", "batch_size", "eval_batch", "keep_last", "seed"):
@@ -78,8 +101,10 @@ class TrainConfig:
             raise ConfigError("TrainConfig: epochs, batch_size, eval_batch and keep_last must be positive")
         if self.loss not in LOSSES:
             raise ConfigError(f"TrainConfig: loss must be one of {LOSSES}, got {self.loss!r}")
-        if not (isinstance(self.learning_rate, (int, float)) and self.learning_rate > 0):
-            raise ConfigError(f"TrainConfig: learning_rate must be a positive number, got {self.learning_rate!r}")
+        for name in ("learning_rate", "concentration"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not (isinstance(value, (int, float)) and 0 < value < float("inf")):
+                raise ConfigError(f"TrainConfig: {name} must be a positive number, got {value!r}")
 
 
 @flax.struct.dataclass
@@ -152,7 +177,7 @@ def make_train_step(net: NetConfig, config: TrainConfig):
             )
             if not config.centre_only:
                 probs = centre_output(probs, net)
-            return centre_loss(probs, targets, config.loss), updates["batch_stats"]
+            return centre_loss(probs, targets, config.loss, config.concentration), updates["batch_stats"]
 
         (loss, batch_stats), grads = jax.value_and_grad(loss_fn, has_aux=True)(state.params)
         updates, opt_state = tx.update(grads, state.opt_state, state.params)
@@ -193,13 +218,16 @@ class FitResult:
 
 
 # Training settings that change what a run computes; the others (epochs, eval_batch, keep_last) may differ on resume.
-RESUME_FIELDS = ("batch_size", "learning_rate", "seed", "augment", "centre_only", "loss")
+RESUME_FIELDS = ("batch_size", "learning_rate", "seed", "augment", "centre_only", "loss", "concentration")
 
 
 def restore_or_init(
-    mgr, net: NetConfig, config: TrainConfig, run_dir: Path, resume: bool
+    mgr, net: NetConfig, config: TrainConfig, run_dir: Path, resume: bool, init: dict | None = None
 ) -> tuple[TrainState, list[dict]]:
     """The state and loss history to continue from: the latest checkpoint, or a fresh state.
+
+    A fresh state takes `init`'s {'params', 'batch_stats'} where given (a
+    warm start: the optimiser starts afresh); a checkpoint wins over it.
 
     Refuses (ValueError naming the differing fields) a checkpoint made for
     another network or with other training settings among RESUME_FIELDS,
@@ -213,7 +241,7 @@ def restore_or_init(
         )
     latest = mgr.latest_step() if resume else None
     if latest is None:
-        return create_state(net, config), []
+        return _fresh_state(net, config, init), []
     meta = checkpoints.read_meta(mgr, latest)
     where = str(ckpt_dir / str(latest))
     checkpoints.check_net(meta, net, where)
@@ -227,6 +255,22 @@ def restore_or_init(
     target = jax.eval_shape(lambda: create_state(net, config))
     variables, optimisation, meta = checkpoints.restore(mgr, latest, target.variables, target.optimisation)
     return TrainState.join(variables, optimisation), meta["history"]
+
+
+def _fresh_state(net: NetConfig, config: TrainConfig, init: dict | None) -> TrainState:
+    state = create_state(net, config)
+    if init is None:
+        return state
+    for part in ("params", "batch_stats"):
+        want = jax.tree.map(lambda a: (a.shape, a.dtype), getattr(state, part))
+        got = jax.tree.map(lambda a: (np.shape(a), jnp.asarray(a).dtype), init.get(part))
+        if want != got:
+            raise ConfigError(f"init: its {part} are not those of the network being trained ({models.name_of(net)})")
+    return dataclasses.replace(
+        state,
+        params=jax.tree.map(jnp.asarray, init["params"]),
+        batch_stats=jax.tree.map(jnp.asarray, init["batch_stats"]),
+    )
 
 
 def train_epoch(
@@ -265,10 +309,10 @@ def epoch_order(config: TrainConfig, epoch: int, n: int, weights: np.ndarray | N
     return np.asarray(jax.random.choice(key, n, (n,), replace=True, p=p / p.sum()))
 
 
-def eval_model(predict, variables, windows: np.ndarray, targets: np.ndarray, batch: int) -> float:
-    """Mean squared error of the centre priors against targets, inference mode."""
+def eval_model(predict, variables, windows: np.ndarray, targets: np.ndarray, batch: int, config: TrainConfig) -> float:
+    """The `validation_loss` of the centre priors, inference mode."""
     preds = batched(lambda w: predict(variables, w), windows, batch)
-    return float(np.mean((preds - targets) ** 2))
+    return validation_loss(preds, targets, config.loss, config.concentration)
 
 
 def end_epoch(mgr, run_dir: Path, state: TrainState, history: list[dict], net: NetConfig, config: TrainConfig) -> None:
@@ -292,12 +336,13 @@ def fit(
     desc: str | None = None,
     mesh: Mesh | None = None,
     weights: np.ndarray | None = None,
+    init: dict | None = None,
 ) -> FitResult:
     """Train for config.epochs, checkpointing every epoch; resumes from the last checkpoint.
 
     Args:
       net, config: the network and optimisation settings.
-      train_data: windows (n, w, w, 1) and targets (n, k).
+      train_data: windows (n, w, w, 1) and targets (n, k): distributions, or counts for the "dm" loss.
       val_data: the same for validation, or None to validate on train_data.
       run_dir: folder for checkpoints/, history.json and history.csv.
       resume: continue from run_dir's latest checkpoint if there is one.
@@ -310,6 +355,9 @@ def fit(
         epoch then draws n pairs with replacement in proportion (e.g.
         `environments.balanced_weights`, so that big buildings do not
         dominate); None visits every pair once per epoch.
+      init: {'params', 'batch_stats'} of this network to start from instead
+        of the seed's initialisation (e.g. a shipped network, fine-tuned);
+        a checkpoint in run_dir wins over it.
 
     Each epoch shuffles with fold_in(key, epoch) and drops the last partial
     batch; the result is deterministic given the seed.
@@ -322,7 +370,7 @@ def fit(
     run_dir = Path(run_dir)
     mgr = checkpoints.manager(run_dir / "checkpoints", config.keep_last)
     try:
-        state, history = restore_or_init(mgr, net, config, run_dir, resume)
+        state, history = restore_or_init(mgr, net, config, run_dir, resume, init)
         start = len(history)
         end = config.epochs if stop_after_epochs is None else min(config.epochs, start + stop_after_epochs)
         data = (windows, targets, val_windows, val_targets)
@@ -352,7 +400,9 @@ def _run_epochs(mgr, run_dir, state, history, net, config, data, weights, mesh, 
     for epoch in epochs:
         on_step = functools.partial(_show_step, bar, f"{epoch + 1}/{config.epochs}")
         state, train_loss = train_epoch(step_fn, state, windows, targets, epoch, config, batch, put, on_step, weights)
-        val = eval_model(lambda v, w: predict(v, put(w)), state.variables, val_windows, val_targets, config.eval_batch)
+        val = eval_model(
+            lambda v, w: predict(v, put(w)), state.variables, val_windows, val_targets, config.eval_batch, config
+        )
         history.append({"epoch": epoch + 1, "train_loss": train_loss, "val_loss": val, "step": int(state.step)})
         end_epoch(mgr, run_dir, state, history, net, config)
         bar.set_postfix(epoch=f"{epoch + 1}/{config.epochs}", loss=f"{train_loss:.5f}", val=f"{val:.5f}")

@@ -1,0 +1,3 @@
+from experiments.transfer_real.main import main
+
+main()

@@ -1,0 +1,68 @@
+"""transfer_real's configuration: the shared settings, the real scenes, the folds and the training variant."""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Literal
+
+from bff_jax.errors import ConfigError
+from bff_jax.io.registry import REAL_NAMES
+from experiments.common import settings
+from experiments.common.cli import AUTO
+
+ALL = "all"  # the fold that leaves no scene out: the network to ship
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class Config(settings.Settings):
+    """Leave one real building out: train on the other real scenes, score the one left out.
+
+    Attributes:
+      shared: the folder with the real scenes' folders (../shared/data); every scene of `scenes` must be there.
+      scenes: the real scenes (registry names) that train and are scored, each made comparable (1 Hz, one
+        standing rule).
+      folds: the scenes left out in turn (each of `scenes`), and "all" for the network trained on every one.
+      start: the network each fold starts from: none (the seed's initialisation) or a run folder or
+        pretrained:NAME of the same network (fine-tuned: e.g. pretrained:general, trained on the corpus).
+      balance: the sampler's power, 0..1: 0 samples every pair alike, 1 every scene alike.
+      cell_weight: also weigh cells by their observations (none, sqrt, log).
+      temper: mix each prior with uniform by a weight fitted on the other folds (the table shows both).
+      people: the largest number of pool people of the held-out curves (0: all of them).
+    """
+
+    shared: str | None = None
+    scenes: tuple[str, ...] = REAL_NAMES
+    folds: tuple[str, ...] = (*REAL_NAMES, ALL)
+    start: str | None = None
+    balance: float = 0.5
+    cell_weight: Literal["none", "sqrt", "log"] = "sqrt"
+    temper: bool = True
+    people: int = 0
+
+    def __post_init__(self):
+        super().__post_init__()
+        if not 0.0 <= self.balance <= 1.0:
+            raise ConfigError(f"balance: must lie in [0, 1], got {self.balance}")
+        unknown = [s for s in self.scenes if s not in REAL_NAMES]
+        if unknown or len(set(self.scenes)) != len(self.scenes) or len(self.scenes) < 2:
+            raise ConfigError(
+                f"scenes: two or more distinct real scenes of {', '.join(REAL_NAMES)}; got {', '.join(self.scenes)}"
+            )
+        bad = [f for f in self.folds if f != ALL and f not in self.scenes]
+        if bad or not self.folds or len(set(self.folds)) != len(self.folds):
+            raise ConfigError(f"folds: distinct names among scenes and {ALL!r}; got {', '.join(self.folds) or 'none'}")
+        if isinstance(self.people, bool) or not isinstance(self.people, int) or self.people < 0:
+            raise ConfigError(f"people: must be an integer >= 0, got {self.people!r}")
+
+
+DEFAULT_PRESET = AUTO
+HIDDEN = ("fit_on", "alpha", "chunk", "max_n", "missing", "fig4_n", "grid_resolution", "min_speed")
+
+
+def presets() -> dict[str, Config]:
+    """The shared presets at one input resolution (0.8 m/px, the shipped general set's), 12 epochs for cpu."""
+    out = {}
+    for name, config in settings.presets(Config).items():
+        train = dataclasses.replace(config.train, epochs=12) if name == "cpu" else config.train
+        out[name] = dataclasses.replace(config, resolutions=(0.8,), train=train)
+    return out

@@ -1,0 +1,344 @@
+"""Leave one real building out: train the prior on the other real scenes, score it on the one it never saw.
+
+Every scene is made comparable first (`registry.load_comparable`): tracks
+thinned to 1 Hz, directions from each second's step, standing (under
+0.2 m/s) dropped alike everywhere, unknown map space as the registry says
+(outside a camera's view free, unexplored space occupied). Fold `<scene>`
+trains one network on all the others' people (`workdir/folds/<scene>/`,
+resumable, checkpointed every epoch) and scores the scene: the paper's L at
+n = 0 (in-sample, % of the way from uniform to the scene's own floor field)
+and held-out log-score curves (models from the first n pool people, scored
+on the evaluation people). Tempered: the prior mixed with uniform by the
+weight that maximises the mean n = 0 log score of the other folds' priors
+on their own scenes (never the scene scored). Fold "all" trains on every
+scene, the network to ship, with the weight fitted on all folds.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+
+import numpy as np
+
+from bff_jax import plots
+from bff_jax.calibration import TEMPER_GRID, fit_temper, temper, temper_scores
+from bff_jax.errors import ConfigError
+from bff_jax.floor_field import floor_field, transition_counts
+from bff_jax.grid import Grid
+from bff_jax.heldout import FF_ONE, UNIFORM, HeldoutCurves, bff_name, heldout_curves, people_sizes
+from bff_jax.io import registry
+from bff_jax.likelihood import average_likelihood, percent_of_range
+from bff_jax.prior.environments import Environment, balanced_weights, observation_weights, pair_set
+from bff_jax.prior.inference import load_variables
+from bff_jax.prior.prior_maps import PriorMap
+from bff_jax.prior.train import fit
+from bff_jax.trajectories import by_person_order
+from experiments.common import pipeline
+from experiments.common.rundir import RunDir, run_dir
+from experiments.transfer_real.config import ALL, Config
+
+RULES: tuple[str | float, ...] = (5.0, "eb-people")
+RAW, TEMPERED = "left out", "left out, tempered"
+WITHIN = 100  # the held-out target: BFF at or above the smoothed floor field for the first 100 pool people
+
+
+@dataclasses.dataclass(frozen=True)
+class Scene:
+    """A comparable real scene with what training and scoring need.
+
+    Attributes:
+      loaded: the comparable scene (tracks, map, pool mask).
+      grid: its 1 m floor-field grid.
+      counts: (rows, cols, k) every person's observations: the training target when other folds train on it.
+      env: the experiments' environment (for prior maps).
+    """
+
+    loaded: registry.Scene
+    grid: Grid
+    counts: np.ndarray
+    env: pipeline.Environment
+
+    @property
+    def name(self) -> str:
+        return self.loaded.entry.name
+
+
+def load_scenes(config: Config) -> dict[str, Scene]:
+    """The configured scenes, comparable; ConfigError naming those absent from `shared`."""
+    if config.shared is None:
+        raise ConfigError("shared: the folder with the real scenes is needed (e.g. --set shared=../shared/data)")
+    shared = Path(config.shared)
+    entries = [registry.entry(name) for name in config.scenes]
+    missing = [f"{e.name} ({shared / str(e.folder)})" for e in entries if not (shared / str(e.folder)).is_dir()]
+    if missing:
+        raise ConfigError(f"shared: lacks {', '.join(missing)}; leave them out of --set scenes=...")
+    out = {}
+    for e in entries:
+        loaded = registry.load_comparable(e.name, shared)
+        order = by_person_order(loaded.tracks.person_id, loaded.tracks.time)
+        loaded = dataclasses.replace(loaded, tracks=loaded.tracks[order], pool=loaded.pool[order])
+        grid, t = loaded.grid(1.0), loaded.tracks
+        counts = np.asarray(transition_counts(grid, t.x, t.y, t.motion_angle, config.net.k))
+        env = pipeline.Environment(e.name, e.description, loaded.occupancy, grid, t, t)
+        out[e.name] = Scene(loaded, grid, counts, env)
+    return out
+
+
+def scene_source(scene: Scene) -> dict:
+    """What a network trained on the scene must say of it: registry entry (citation, terms) and sizes."""
+    t = scene.loaded.tracks
+    return scene.loaded.entry.to_dict() | {
+        "observations": len(t),
+        "people": int(np.unique(t.person_id).size),
+        "dropped_standing": t.n_slow,
+        "cells": int((scene.counts.sum(-1) > 0).sum()),
+    }
+
+
+def start_variables(config: Config) -> dict | None:
+    """{'params', 'batch_stats'} of `config.start`'s network at the configured resolution, or None."""
+    if config.start is None:
+        return None
+    folder = run_dir(config.start).prior_dir(config.resolutions[0])
+    _, variables, _ = load_variables(folder, net=config.net)
+    return variables
+
+
+def train_fold(config: Config, scenes: dict[str, Scene], fold: str, out: RunDir, init: dict | None) -> Path:
+    """Train (or resume) the fold's network on every scene but `fold`; returns its checkpoint folder."""
+    names = [n for n in scenes if n != fold]
+    record = config.to_dict() | {
+        "fold": fold,
+        "data_source": {"kind": "real", "scenes": {n: scene_source(scenes[n]) for n in names}},
+    }
+    if out.settings_file.is_file():
+        saved = out.settings()
+        same = {k: v for k, v in saved.items() if k not in ("progress", "folds", "people", "temper")}
+        wanted = {k: v for k, v in record.items() if k not in ("progress", "folds", "people", "temper")}
+        if same != wanted:
+            differ = sorted(k for k in set(same) | set(wanted) if same.get(k) != wanted.get(k))
+            raise ConfigError(
+                f"{out.path}: trained with other settings or data ({', '.join(differ)}); "
+                "choose another --workdir or remove it"
+            )
+    out.write_settings(record)
+    envs = [
+        Environment(n, scenes[n].loaded.occupancy, scenes[n].grid, scenes[n].counts, scenes[n].loaded.entry.unknown)
+        for n in names
+    ]
+    resolution = config.resolutions[0]
+    folder = out.prior_dir(resolution)
+    pairs = pair_set(envs, resolution, config.net.window, min_count=config.min_cell_count, scales=config.net.scales)
+    pipeline.check_targets(folder, {"min_cell_count": config.min_cell_count, "train_cells": pairs.sizes()})
+    weights = balanced_weights(pairs.group, config.balance) * observation_weights(
+        pairs.observations, pairs.group, config.cell_weight
+    )
+    targets = pairs.counts() if config.train.loss == "dm" else pairs.targets
+    result = fit(
+        config.net,
+        config.train,
+        (pairs.windows, targets),
+        None,
+        folder,
+        progress=config.progress,
+        desc=f"fold {fold}",
+        weights=weights,
+        init=init,
+    )
+    plots.save_figure(plots.loss_figure(result.history), folder / "loss.png")
+    return folder
+
+
+def evaluation_counts(scene: Scene, k: int) -> tuple[np.ndarray, int]:
+    """(rows, cols, k) counts of the scene's evaluation people, and all their observations (off-grid too)."""
+    ev = scene.loaded.evaluation_tracks()
+    return np.asarray(transition_counts(scene.grid, ev.x, ev.y, ev.motion_angle, k)), len(ev)
+
+
+def score_fold(config: Config, scene: Scene, folder: Path, out: RunDir) -> dict:
+    """The left-out scene's prior (saved as prior.npz) and its n = 0 numbers: the paper's L and % (in-sample,
+    all tracks) and the held-out log score of every tempering weight (`TEMPER_GRID`)."""
+    cached = out.path / "score.json"
+    resolution = config.resolutions[0]
+    maps = pipeline.map_priors(
+        {resolution: folder},
+        scene.env,
+        None,
+        config.net.k,
+        progress=config.progress,
+        unknown=scene.loaded.entry.unknown,
+    )
+    pm = next(iter(maps.values()))
+    if cached.is_file():
+        saved = json.loads(cached.read_text())
+        if saved.get("source") == pm.source:
+            return saved
+    pm.save(out.path / "prior.npz")
+    t = scene.loaded.tracks
+    upper = average_likelihood(floor_field(scene.counts), scene.grid, t.x, t.y, t.motion_angle)
+    L0 = average_likelihood(pm.prior, scene.grid, t.x, t.y, t.motion_angle)
+    counts, n_eval = evaluation_counts(scene, config.net.k)
+    record = {
+        "scene": scene.name,
+        "source": pm.source,
+        "L0": L0,
+        "upper_L": upper,
+        "percent0": percent_of_range(L0, 1.0 / config.net.k, upper),
+        "temper_grid": TEMPER_GRID.tolist(),
+        "temper_log": temper_scores(pm.prior, counts, n_eval).tolist(),
+    }
+    out.write_json(cached, record)
+    return record
+
+
+def curves_of(config: Config, scene: Scene, priors: dict[str, np.ndarray]) -> HeldoutCurves:
+    pool, ev = scene.loaded.pool_tracks(), scene.loaded.evaluation_tracks()
+    n_people = int(np.unique(pool.person_id).size)
+    sizes = people_sizes(n_people if config.people == 0 else min(n_people, config.people))
+    return heldout_curves(
+        scene.grid,
+        (pool.x, pool.y, pool.motion_angle, pool.person_id, pool.time),
+        (ev.x, ev.y, ev.motion_angle, ev.person_id),
+        people=sizes,
+        priors=priors,
+        alphas=RULES,
+        k=config.net.k,
+    )
+
+
+def holds_within(curves: HeldoutCurves, model: str, baseline: str = FF_ONE, within: int = WITHIN) -> bool:
+    """Whether `model`'s held-out log score is at or above `baseline`'s at every size up to `within` people."""
+    sizes = curves.people <= within
+    return bool(np.all(curves.scores[model]["log"][sizes] >= curves.scores[baseline]["log"][sizes]))
+
+
+def row_of(scene: Scene, score: dict, weight: float, curves: HeldoutCurves) -> dict:
+    """One scene's line of the table: n = 0 (paper and held-out log), the weight, and the curve checks."""
+    raw, tempered = bff_name(RAW, RULES[0]), bff_name(TEMPERED, RULES[0])
+    u = float(curves.scores[UNIFORM]["log"][0])
+    return {
+        "scene": scene.name,
+        "people": int(np.unique(scene.loaded.tracks.person_id).size),
+        "observations": len(scene.loaded.tracks),
+        "percent0": score["percent0"],
+        "L0": score["L0"],
+        "weight": weight,
+        "uniform_log0": u,
+        "raw": curves.summary(raw) | {"within_100": holds_within(curves, raw)},
+        "tempered": curves.summary(tempered) | {"within_100": holds_within(curves, tempered)},
+        "own_ff_log": curves.upper["log"],
+        "pool_people": curves.n_pool_people,
+        "eval_people": curves.n_eval_people,
+    }
+
+
+def run(config: Config, workdir: Path) -> dict:
+    """Train and score each fold, fit the tempering weights, write table.md and table.json, curves and figures."""
+    if len(config.resolutions) != 1:
+        raise ConfigError(f"resolutions: one input resolution per run, got {config.resolutions}")
+    scenes = load_scenes(config)
+    init = start_variables(config)
+    root = RunDir(workdir)
+    scores = {}
+    for fold in config.folds:
+        out = RunDir(root.path / "folds" / fold)
+        folder = train_fold(config, scenes, fold, out, init)
+        if fold != ALL:
+            scores[fold] = score_fold(config, scenes[fold], folder, out)
+        if config.progress:
+            print(f"transfer_real: fold {fold} done", flush=True)
+    record = table_record(config, scenes, scores, root)
+    root.write_json(root.path / "table.json", record)
+    root.write_text(root.path / "table.md", table(record))
+    print(table(record))
+    return record
+
+
+def fitted_weights(scores: dict[str, dict], temper_on: bool) -> tuple[dict[str, float], float | None]:
+    """(fold -> weight fitted on the other folds, weight fitted on all): 0 where tempering is off or one fold."""
+    rows = {f: np.asarray(s["temper_log"]) for f, s in scores.items()}
+    if not temper_on or len(rows) < 2:
+        return {f: 0.0 for f in rows}, None
+    per_fold = {f: fit_temper([r for g, r in rows.items() if g != f]) for f in rows}
+    return per_fold, fit_temper(list(rows.values()))
+
+
+def table_record(config: Config, scenes: dict[str, Scene], scores: dict[str, dict], root: RunDir) -> dict:
+    weights, weight_all = fitted_weights(scores, config.temper)
+    rows = []
+    for fold, score in scores.items():
+        scene = scenes[fold]
+        prior = PriorMap.load(root.path / "folds" / fold / "prior.npz").prior
+        priors = {RAW: prior, TEMPERED: np.asarray(temper(prior, weights[fold]))}
+        curves = curves_of(config, scene, priors)
+        root.write_json(root.path / "curves" / f"{fold}.json", curves.to_dict() | {"scene": fold})
+        shown = [UNIFORM, FF_ONE, *(bff_name(p, r) for p in priors for r in RULES)]
+        title = f"{fold} (left out): {scene.loaded.entry.description}"
+        plots.save_figure(
+            plots.heldout_figure({fold: curves}, [title], models=shown), root.path / "figures" / f"{fold}_heldout.png"
+        )
+        panels = {
+            f"{fold}: prior (left out, tempered {weights[fold]:.2f})": priors[TEMPERED],
+            f"{fold}: floor field (all people)": floor_field(scene.counts),
+        }
+        plots.save_figure(
+            plots.map_of_dynamics_figure(panels, scene.grid, scene.loaded.occupancy),
+            root.path / "figures" / f"{fold}_maps.png",
+        )
+        rows.append(row_of(scene, score, weights[fold], curves))
+    return {
+        "settings": config.to_dict(),
+        "rules": [str(r) for r in RULES],
+        "rows": rows,
+        "weight_all": weight_all,
+        "summary": summary(rows),
+        "git_commit": pipeline.git_commit(),
+    }
+
+
+def summary(rows: list[dict]) -> dict:
+    """Means and the issue's checks over the scored folds."""
+    if not rows:
+        return {}
+    out = {
+        "mean_percent0": float(np.mean([r["percent0"] for r in rows])),
+        "min_percent0": float(np.min([r["percent0"] for r in rows])),
+    }
+    for part in ("raw", "tempered"):
+        out[part] = {
+            "mean_log_percent0": float(np.mean([r[part]["log_percent0"] for r in rows])),
+            "above_uniform": sum(r[part]["log0"] > r["uniform_log0"] for r in rows),
+            "within_100": sum(r[part]["within_100"] for r in rows),
+        }
+    out["scenes"] = len(rows)
+    return out
+
+
+def _people(value) -> str:
+    return "never" if value is None else str(value)
+
+
+def table(record: dict) -> str:
+    """The leave-one-out table in Markdown."""
+    lines = [
+        "| left out | people | L % n=0 | log n=0 | uniform | log % | tempered w | log n=0 | log % "
+        "| ≥ FF(α=1) to 100 | FF(α=1) catches up |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in record["rows"]:
+        raw, tem = r["raw"], r["tempered"]
+        lines.append(
+            f"| {r['scene']} | {r['people']} | {r['percent0']:.1f} | {raw['log0']:.3f} | {r['uniform_log0']:.3f} "
+            f"| {raw['log_percent0']:.1f} | {r['weight']:.2f} | {tem['log0']:.3f} | {tem['log_percent0']:.1f} "
+            f"| {'yes' if tem['within_100'] else 'no'} | {_people(tem['ff_smoothed_catches_up'])} |"
+        )
+    s = record["summary"]
+    if s:
+        lines.append(
+            f"| mean ({s['scenes']}) | | {s['mean_percent0']:.1f} | | | {s['raw']['mean_log_percent0']:.1f} | "
+            f"{'' if record['weight_all'] is None else format(record['weight_all'], '.2f')} | | "
+            f"{s['tempered']['mean_log_percent0']:.1f} | {s['tempered']['within_100']} | |"
+        )
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,50 @@
+"""Tempering a prior toward uniform, and the weight fitted on other buildings."""
+
+import numpy as np
+import pytest
+from helpers import loop_counts, random_points, random_prior
+
+from bff_jax import Grid
+from bff_jax.calibration import TEMPER_GRID, check_weight, fit_temper, temper, temper_scores
+from bff_jax.floor_field import transition_counts
+
+
+def test_temper_mixes_with_uniform_in_the_priors_dtype():
+    rng = np.random.default_rng(0)
+    prior = random_prior(rng, (3, 4), 8).astype(np.float32)
+    for w in (0.0, 0.3, 1.0):
+        got = np.asarray(temper(prior, w))
+        assert got.shape == (3, 4, 8) and got.dtype == np.float32
+        np.testing.assert_allclose(got, (1 - w) * prior + w / 8, rtol=1e-6)
+        np.testing.assert_allclose(got.sum(-1), 1.0, rtol=1e-5)
+    for bad in (-0.1, 1.5, True, "0.5", float("nan")):
+        with pytest.raises(ValueError, match="weight: the uniform share must be a number in"):
+            temper(prior, bad)
+    with pytest.raises(ValueError, match="prior: must be"):
+        temper(np.ones((2, 8), np.int32), 0.5)
+    assert check_weight(np.float32(0.25)) == 0.25
+
+
+def test_temper_scores_match_a_loop_and_the_fit_takes_the_best_mean():
+    rng = np.random.default_rng(1)
+    grid = Grid((0.0, 0.0), 1.0, (4, 5))
+    prior = random_prior(rng, grid.shape, 8)
+    x, y, a = random_points(rng, grid, 300, margin=0.5)
+    counts = np.asarray(transition_counts(grid, x, y, a, 8))
+    np.testing.assert_array_equal(counts, loop_counts(grid, x, y, a, 8))
+    outside = int(300 - counts.sum())
+    grid_w = (0.0, 0.5, 1.0)
+    got = temper_scores(prior, counts, 300, grid_w)
+    for w, score in zip(grid_w, got):
+        mixed = (1 - w) * prior + w / 8
+        total = sum(np.log(mixed[r, c, b]) * counts[r, c, b] for r, c, b in np.argwhere(counts > 0))
+        assert score == pytest.approx((total + outside * np.log(1 / 8)) / 300, rel=1e-5)
+    assert got[-1] == pytest.approx(np.log(1 / 8), rel=1e-6)
+    rows = [np.array([-2.0, -1.5, -1.8]), np.array([-2.0, -1.9, -1.7])]
+    assert fit_temper(rows, grid_w) == 0.5  # means -2.0, -1.7, -1.75
+    assert fit_temper([np.array([-np.inf, -2.5, -2.1])], grid_w) == 1.0
+    with pytest.raises(ValueError, match="one row of 3 scores per building"):
+        fit_temper([np.zeros(4)], grid_w)
+    with pytest.raises(ValueError, match="no weight"):
+        fit_temper([np.full(3, -np.inf)], grid_w)
+    assert TEMPER_GRID[0] == 0.0 and TEMPER_GRID[-1] == 1.0

@@ -1,0 +1,115 @@
+"""Comparable scenes and the leave-one-building-out experiment."""
+
+import dataclasses
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from helpers import ON_CI
+
+from bff_jax.errors import ConfigError
+from bff_jax.io import registry
+from bff_jax.io.tracks import Tracks
+from experiments.transfer_real import config as transfer_config
+from experiments.transfer_real import main as transfer_cli
+from experiments.transfer_real import run as transfer
+
+SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "data"
+SMALL = ("hotel", "juelich_bicorridor", "juelich_bottleneck")
+
+
+def _tracks(rows):
+    t, pid, x, y = (np.array(c, float) for c in zip(*rows))
+    return Tracks(t, pid.astype(np.int64), x, y, np.full(t.size, np.nan), np.zeros(t.size), n_dropped=2, n_slow=1)
+
+
+def test_comparable_thins_to_the_rate_and_takes_directions_from_each_seconds_step():
+    walker = [(0.2 * i, 1, 0.2 * i, 0.0) for i in range(26)]  # 5 Hz, 1 m/s along +x for 5 s
+    turner = [(0.4 * i, 2, 0.0, 0.4 * i) for i in range(11)]  # 2.5 Hz, 1 m/s along +y
+    stander = [(0.2 * i, 3, 5.0, 5.0 + 0.001 * i) for i in range(11)]  # 5 mm/s: standing
+    once = [(0.0, 4, 3.0, 3.0)]
+    tracks = _tracks(walker + turner + stander + once)
+    pool = tracks.person_id != 2
+    scene = registry.Scene(registry.entry("sim-kth"), registry.load_scene("sim-kth").occupancy, tracks, pool)
+    got = registry.comparable(scene)
+    walked = got.tracks.person_id == 1
+    assert walked.sum() == 6 and np.allclose(np.diff(np.sort(got.tracks.time[walked]))[1:], 1.0)  # 0, 0.8, 1.8, ...
+    assert np.allclose(got.tracks.motion_angle[walked], 0.0) and np.allclose(got.tracks.velocity[walked], 1.0)
+    turned = got.tracks.person_id == 2
+    assert turned.sum() == 5 and np.allclose(got.tracks.motion_angle[turned], np.pi / 2)
+    assert not np.isin([3, 4], got.tracks.person_id).any()
+    assert got.tracks.n_slow == 1 + 3 and got.tracks.n_dropped == 2 + 1  # the stander at 0, 0.8, 1.8 s; the lone row
+    np.testing.assert_array_equal(got.pool, got.tracks.person_id != 2)
+    with pytest.raises(ValueError, match="no observations of 9 m/s or more at 1 Hz"):
+        registry.comparable(scene, min_speed=9.0)
+
+
+def test_the_configuration_names_what_it_refuses():
+    base = transfer_config.presets()["test"]
+    with pytest.raises(ConfigError, match="scenes: two or more distinct real scenes"):
+        dataclasses.replace(base, scenes=("hotel",))
+    with pytest.raises(ConfigError, match="scenes: two or more"):
+        dataclasses.replace(base, scenes=("hotel", "nowhere"))
+    with pytest.raises(ConfigError, match="folds: distinct names among scenes and 'all'; got eth"):
+        dataclasses.replace(base, scenes=("hotel", "thor3"), folds=("eth",))
+    with pytest.raises(ConfigError, match="people: must be an integer"):
+        dataclasses.replace(base, people=-1)
+    with pytest.raises(ConfigError, match="balance"):
+        dataclasses.replace(base, balance=2.0)
+    with pytest.raises(ConfigError, match="shared: the folder with the real scenes is needed"):
+        transfer.run(dataclasses.replace(base, scenes=SMALL, folds=SMALL), Path("unused"))
+    with pytest.raises(ConfigError, match=r"shared: lacks hotel \("):
+        transfer.run(dataclasses.replace(base, scenes=SMALL, folds=SMALL, shared="/nowhere"), Path("unused"))
+    with pytest.raises(ConfigError, match="resolutions: one input resolution per run"):
+        transfer.run(dataclasses.replace(base, resolutions=(0.4, 0.8)), Path("unused"))
+
+
+@pytest.fixture(scope="module")
+def small_run(tmp_path_factory):
+    if not ON_CI and not all((SHARED / registry.entry(s).folder).is_dir() for s in SMALL):
+        pytest.skip(f"{SHARED} lacks the small real scenes ({', '.join(SMALL)})")
+    workdir = tmp_path_factory.mktemp("transfer_real")
+    argv = ["--preset", "test", "--set", f"shared={SHARED}", "--set", f"scenes={','.join(SMALL)}"]
+    argv += ["--set", "folds=hotel,juelich_bottleneck,all", "--set", "people=20", "--no-progress"]
+    return argv, workdir, transfer_cli.main([*argv, "--workdir", str(workdir)])
+
+
+def test_each_fold_trains_without_its_scene_and_is_scored_with_weights_from_the_others(small_run):
+    _argv, workdir, record = small_run
+    rows = {r["scene"]: r for r in record["rows"]}
+    assert list(rows) == ["hotel", "juelich_bottleneck"]
+    for fold, other in (("hotel", "juelich_bottleneck"), ("juelich_bottleneck", "hotel")):
+        settings = json.loads((workdir / "folds" / fold / "settings.json").read_text())
+        assert set(settings["data_source"]["scenes"]) == set(SMALL) - {fold}
+        score = json.loads((workdir / "folds" / fold / "score.json").read_text())
+        other_scores = json.loads((workdir / "folds" / other / "score.json").read_text())
+        grid = np.asarray(score["temper_grid"])
+        assert rows[fold]["weight"] == grid[int(np.argmax(other_scores["temper_log"]))]
+        r = rows[fold]
+        assert r["raw"]["log0"] == pytest.approx(score["temper_log"][0], rel=1e-6)
+        tempered_at = int(np.argmin(np.abs(grid - r["weight"])))
+        assert r["tempered"]["log0"] == pytest.approx(score["temper_log"][tempered_at], rel=1e-6)
+        assert r["uniform_log0"] == pytest.approx(np.log(1 / 8))
+        curves = json.loads((workdir / "curves" / f"{fold}.json").read_text())
+        assert curves["people"][0] == 0 and curves["people"][-1] <= 20
+        assert (workdir / "figures" / f"{fold}_heldout.png").is_file()
+        assert (workdir / "figures" / f"{fold}_maps.png").is_file()
+    everyone = json.loads((workdir / "folds" / "all" / "settings.json").read_text())
+    assert set(everyone["data_source"]["scenes"]) == set(SMALL)
+    assert not (workdir / "folds" / "all" / "score.json").exists()
+    all_rows = [json.loads((workdir / "folds" / f / "score.json").read_text())["temper_log"] for f in rows]
+    assert record["weight_all"] == grid[int(np.argmax(np.mean(all_rows, axis=0)))]
+    table = (workdir / "table.md").read_text()
+    assert "| hotel | " in table and "| mean (2) |" in table
+    assert record["summary"]["scenes"] == 2
+
+
+def test_a_fold_resumes_and_refuses_other_settings(small_run):
+    argv, workdir, _ = small_run
+    history = workdir / "folds" / "hotel" / "priors" / "0.8" / "history.json"
+    before = history.read_text()
+    transfer_cli.main([*argv, "--set", "folds=hotel", "--workdir", str(workdir)])
+    assert history.read_text() == before
+    with pytest.raises(SystemExit):
+        transfer_cli.main([*argv, "--set", "folds=hotel", "--set", "balance=1.0", "--workdir", str(workdir)])
