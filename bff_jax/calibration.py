@@ -9,20 +9,25 @@ keeps every direction at probability w / k or more, so one surprising
 observation costs at most log(k / w) nats. `fit_temper` picks w on held-out
 buildings (in `experiments.transfer_real`, the leave-one-out folds other
 than the one scored), maximising the mean over buildings of the log score
-at n = 0.
+at n = 0. A network folder's `calibration.json` holds its weight;
+`prior_map_from_checkpoint` (so `bff prior` and every experiment) applies it.
 """
 
 from __future__ import annotations
 
+import json
 from collections.abc import Sequence
+from pathlib import Path
 
 import jax.numpy as jnp
 import numpy as np
 
-from bff_jax.errors import InputError
+from bff_jax._files import atomic_path
+from bff_jax.errors import FormatError, InputError
 from bff_jax.scores import scores_from_counts
 
 TEMPER_GRID = np.linspace(0.0, 1.0, 101)
+CALIBRATION_FILE = "calibration.json"
 
 
 def check_weight(weight) -> float:
@@ -71,3 +76,31 @@ def fit_temper(scores: Sequence[np.ndarray], grid: Sequence[float] = TEMPER_GRID
     if not np.isfinite(mean).any():
         raise InputError("scores: no weight of the grid gives a finite mean log score")
     return float(grid[int(np.nanargmax(np.where(np.isfinite(mean), mean, -np.inf)))])
+
+
+def _network_folder(folder: str | Path) -> Path:
+    """A network's folder (priors/<m/px>/) from it or its checkpoints/ folder."""
+    folder = Path(folder)
+    return folder.parent if folder.name == "checkpoints" else folder
+
+
+def write_calibration(folder: str | Path, weight: float, fitted: dict) -> Path:
+    """Write `folder`/calibration.json: the uniform share `weight` and how it was `fitted` (atomic)."""
+    record = {"temper": check_weight(weight), "fitted": fitted}
+    path = _network_folder(folder) / CALIBRATION_FILE
+    with atomic_path(path) as tmp:
+        tmp.write_text(json.dumps(record, indent=1) + "\n")
+    return path
+
+
+def read_calibration(folder: str | Path) -> dict:
+    """The network folder's calibration record ({"temper": weight, "fitted": ...}); {} where it has none."""
+    path = _network_folder(folder) / CALIBRATION_FILE
+    if not path.is_file():
+        return {}
+    try:
+        record = json.loads(path.read_text())
+        check_weight(record["temper"])
+    except (ValueError, KeyError, TypeError) as err:
+        raise FormatError(f"{path}: not a calibration record with a temper weight in [0, 1] ({err})") from None
+    return record

@@ -8,9 +8,11 @@ import numpy as np
 import pytest
 from helpers import ON_CI
 
+from bff_jax.calibration import read_calibration, temper
 from bff_jax.errors import ConfigError
 from bff_jax.io import registry
 from bff_jax.io.tracks import Tracks
+from bff_jax.prior.prior_maps import prior_map_from_checkpoint
 from experiments.transfer_real import config as transfer_config
 from experiments.transfer_real import main as transfer_cli
 from experiments.transfer_real import run as transfer
@@ -71,21 +73,23 @@ def small_run(tmp_path_factory):
         pytest.skip(f"{SHARED} lacks the small real scenes ({', '.join(SMALL)})")
     workdir = tmp_path_factory.mktemp("transfer_real")
     argv = ["--preset", "test", "--set", f"shared={SHARED}", "--set", f"scenes={','.join(SMALL)}"]
-    argv += ["--set", "folds=hotel,juelich_bottleneck,all", "--set", "people=20", "--no-progress"]
+    argv += ["--set", f"folds={','.join(SMALL)},all", "--set", "people=20", "--no-progress"]
     return argv, workdir, transfer_cli.main([*argv, "--workdir", str(workdir)])
 
 
 def test_each_fold_trains_without_its_scene_and_is_scored_with_weights_from_the_others(small_run):
     _argv, workdir, record = small_run
     rows = {r["scene"]: r for r in record["rows"]}
-    assert list(rows) == ["hotel", "juelich_bottleneck"]
-    for fold, other in (("hotel", "juelich_bottleneck"), ("juelich_bottleneck", "hotel")):
+    assert list(rows) == list(SMALL)
+    for fold in SMALL:
         settings = json.loads((workdir / "folds" / fold / "settings.json").read_text())
         assert set(settings["data_source"]["scenes"]) == set(SMALL) - {fold}
         score = json.loads((workdir / "folds" / fold / "score.json").read_text())
-        other_scores = json.loads((workdir / "folds" / other / "score.json").read_text())
+        others = [
+            json.loads((workdir / "folds" / o / "score.json").read_text())["temper_log"] for o in SMALL if o != fold
+        ]
         grid = np.asarray(score["temper_grid"])
-        assert rows[fold]["weight"] == grid[int(np.argmax(other_scores["temper_log"]))]
+        assert rows[fold]["weight"] == grid[int(np.argmax(np.mean(others, axis=0)))]
         r = rows[fold]
         assert r["raw"]["log0"] == pytest.approx(score["temper_log"][0], rel=1e-6)
         tempered_at = int(np.argmin(np.abs(grid - r["weight"])))
@@ -101,8 +105,23 @@ def test_each_fold_trains_without_its_scene_and_is_scored_with_weights_from_the_
     all_rows = [json.loads((workdir / "folds" / f / "score.json").read_text())["temper_log"] for f in rows]
     assert record["weight_all"] == grid[int(np.argmax(np.mean(all_rows, axis=0)))]
     table = (workdir / "table.md").read_text()
-    assert "| hotel | " in table and "| mean (2) |" in table
-    assert record["summary"]["scenes"] == 2
+    assert "| hotel | " in table and "| mean of 3 |" in table and " general log % |" in table
+    assert record["summary"]["scenes"] == 3
+    for r in record["rows"]:
+        old = r["baselines"]["pretrained:general"]
+        assert old["resolution"] == 0.8 and np.isfinite(old["log0"]) and np.isfinite(old["percent0"])
+
+
+def test_the_network_of_every_scene_carries_the_weight_fitted_on_all_folds(small_run):
+    _, workdir, record = small_run
+    folder = workdir / "folds" / "all" / "priors" / "0.8"
+    assert read_calibration(folder)["temper"] == record["weight_all"]
+    scene = registry.load_comparable("hotel", SHARED)
+    grid = scene.grid(1.0)
+    tempered = prior_map_from_checkpoint(folder, scene.occupancy, grid, 0.8, unknown=0.0)
+    raw = prior_map_from_checkpoint(folder, scene.occupancy, grid, 0.8, unknown=0.0, temper=0.0)
+    assert tempered.source["temper"] == record["weight_all"] and tempered.source["calibration"]["fitted"]["folds"]
+    np.testing.assert_allclose(tempered.prior, np.asarray(temper(raw.prior, record["weight_all"])), atol=1e-6)
 
 
 def test_a_fold_resumes_and_refuses_other_settings(small_run):

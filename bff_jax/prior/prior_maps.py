@@ -8,6 +8,7 @@ from pathlib import Path
 import jax
 import numpy as np
 
+from bff_jax.calibration import check_weight, read_calibration
 from bff_jax.defaults import CELLS as CELLS
 from bff_jax.defaults import Cells as Cells
 from bff_jax.dirichlet import DEFAULT_ALPHA, DirichletMap
@@ -100,6 +101,7 @@ def prior_map(
     progress: bool = False,
     source: dict | None = None,
     mesh: Mesh | None = None,
+    temper: float = 0.0,
 ) -> PriorMap:
     """The network's prior at the centre of each cell of `grid` over `occupancy`.
 
@@ -115,9 +117,12 @@ def prior_map(
       batch: windows per inference call; None is `default_batch(mesh)`.
       mesh: a `bff_jax.parallel.data_mesh()` to split each batch over its
         devices (batch must divide over them).
+      temper: the uniform share mixed into each computed cell (`bff_jax.calibration.temper`); 0 leaves
+        the network's output as it is.
     """
     if cells not in CELLS:
         raise InputError(f"cells: must be one of {', '.join(CELLS)}, got {cells!r}")
+    temper = check_weight(temper)
     batch = default_batch(mesh) if batch is None else batch
     if not isinstance(batch, (int, np.integer)) or isinstance(batch, bool) or batch < 1:
         raise InputError(f"batch: must be a positive integer (windows per inference call), got {batch!r}")
@@ -134,8 +139,10 @@ def prior_map(
     if rows.size:
         # Renormalise in float64: softmax outputs sum to 1 only to float32 rounding.
         p = probs.astype(np.float64)
-        prior[rows, cols] = p / p.sum(axis=-1, keepdims=True)
+        prior[rows, cols] = (1.0 - temper) * p / p.sum(axis=-1, keepdims=True) + temper / net.k
     src = {"net": net.to_dict(), "cells": cells, "unknown": unknown} | (source or {})
+    if temper > 0:
+        src["temper"] = temper
     if net.channels > 1:
         src["input_resolutions"] = [float(input_resolution) * m for m in net.scales]
     return PriorMap(prior, grid, float(input_resolution), scale, mask, src)
@@ -161,7 +168,14 @@ def prior_map_from_checkpoint(
     which: Which = "best",
     **kwargs,
 ) -> PriorMap:
-    """`prior_map` with the network restored from a run's checkpoints, recorded in `source`."""
+    """`prior_map` with the network restored from a run's checkpoints, recorded in `source`.
+
+    The network folder's calibration (`bff_jax.calibration.read_calibration`) sets `temper` unless given.
+    """
     net, variables, meta = load_variables(checkpoint_dir, net=net, which=which)
+    calibration = read_calibration(checkpoint_dir)
+    kwargs.setdefault("temper", calibration.get("temper", 0.0))
     source = {"checkpoint": meta["checkpoint"], "epoch": meta["epoch"]} | kwargs.pop("source", {})
+    if calibration:
+        source["calibration"] = calibration
     return prior_map(variables, net, occupancy, grid, input_resolution, source=source, **kwargs)

@@ -28,6 +28,8 @@ class Config(settings.Settings):
       cell_weight: also weigh cells by their observations (none, sqrt, log).
       temper: mix each prior with uniform by a weight fitted on the other folds (the table shows both).
       people: the largest number of pool people of the held-out curves (0: all of them).
+      baselines: prior sets scored beside, at n = 0 (pretrained:NAME or run folders; at the resolution of
+        their lowest validation loss).
     """
 
     shared: str | None = None
@@ -38,6 +40,7 @@ class Config(settings.Settings):
     cell_weight: Literal["none", "sqrt", "log"] = "sqrt"
     temper: bool = True
     people: int = 0
+    baselines: tuple[str, ...] = ("pretrained:general",)
 
     def __post_init__(self):
         super().__post_init__()

@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from bff_jax import plots
-from bff_jax.calibration import TEMPER_GRID, fit_temper, temper, temper_scores
+from bff_jax.calibration import TEMPER_GRID, fit_temper, temper, temper_scores, write_calibration
 from bff_jax.errors import ConfigError
 from bff_jax.floor_field import floor_field, transition_counts
 from bff_jax.grid import Grid
@@ -34,10 +34,12 @@ from bff_jax.prior.environments import Environment, balanced_weights, observatio
 from bff_jax.prior.inference import load_variables
 from bff_jax.prior.prior_maps import PriorMap
 from bff_jax.prior.train import fit
+from bff_jax.scores import scores_from_counts
 from bff_jax.trajectories import by_person_order
 from experiments.common import pipeline
 from experiments.common.rundir import RunDir, run_dir
 from experiments.transfer_real.config import ALL, Config
+from experiments.transfer_table.run import chosen_resolution
 
 RULES: tuple[str | float, ...] = (5.0, "eb-people")
 RAW, TEMPERED = "left out", "left out, tempered"
@@ -97,6 +99,28 @@ def scene_source(scene: Scene) -> dict:
     }
 
 
+# Settings that do not change what a fold trains on or how.
+NOT_TRAINING = ("progress", "folds", "people", "temper", "baselines")
+
+
+def fold_record(config: Config, scenes: dict[str, Scene], fold: str) -> dict:
+    """The settings.json of a fold: the settings and the scenes it trains on, with their sources and terms."""
+    names = [n for n in scenes if n != fold]
+    return config.to_dict() | {
+        "fold": fold,
+        "data_source": {"kind": "real", "scenes": {n: scene_source(scenes[n]) for n in names}},
+    }
+
+
+def settings_differ(out: RunDir, record: dict) -> list[str]:
+    """The fields in which a fold folder's settings.json differs from `record` (none where it has none)."""
+    if not out.settings_file.is_file():
+        return []
+    saved = {k: v for k, v in out.settings().items() if k not in NOT_TRAINING}
+    wanted = {k: v for k, v in record.items() if k not in NOT_TRAINING}
+    return sorted(k for k in set(saved) | set(wanted) if saved.get(k) != wanted.get(k))
+
+
 def start_variables(config: Config) -> dict | None:
     """{'params', 'batch_stats'} of `config.start`'s network at the configured resolution, or None."""
     if config.start is None:
@@ -109,20 +133,13 @@ def start_variables(config: Config) -> dict | None:
 def train_fold(config: Config, scenes: dict[str, Scene], fold: str, out: RunDir, init: dict | None) -> Path:
     """Train (or resume) the fold's network on every scene but `fold`; returns its checkpoint folder."""
     names = [n for n in scenes if n != fold]
-    record = config.to_dict() | {
-        "fold": fold,
-        "data_source": {"kind": "real", "scenes": {n: scene_source(scenes[n]) for n in names}},
-    }
-    if out.settings_file.is_file():
-        saved = out.settings()
-        same = {k: v for k, v in saved.items() if k not in ("progress", "folds", "people", "temper")}
-        wanted = {k: v for k, v in record.items() if k not in ("progress", "folds", "people", "temper")}
-        if same != wanted:
-            differ = sorted(k for k in set(same) | set(wanted) if same.get(k) != wanted.get(k))
-            raise ConfigError(
-                f"{out.path}: trained with other settings or data ({', '.join(differ)}); "
-                "choose another --workdir or remove it"
-            )
+    record = fold_record(config, scenes, fold)
+    differ = settings_differ(out, record)
+    if differ:
+        raise ConfigError(
+            f"{out.path}: trained with other settings or data ({', '.join(differ)}); "
+            "choose another --workdir or remove it"
+        )
     out.write_settings(record)
     envs = [
         Environment(n, scenes[n].loaded.occupancy, scenes[n].grid, scenes[n].counts, scenes[n].loaded.entry.unknown)
@@ -241,19 +258,49 @@ def run(config: Config, workdir: Path) -> dict:
     scenes = load_scenes(config)
     init = start_variables(config)
     root = RunDir(workdir)
-    scores = {}
     for fold in config.folds:
         out = RunDir(root.path / "folds" / fold)
         folder = train_fold(config, scenes, fold, out, init)
         if fold != ALL:
-            scores[fold] = score_fold(config, scenes[fold], folder, out)
-        if config.progress:
-            print(f"transfer_real: fold {fold} done", flush=True)
+            score_fold(config, scenes[fold], folder, out)
+        print(f"transfer_real: fold {fold} done", flush=True)
+    scores = scored_folds(config, scenes, root)
     record = table_record(config, scenes, scores, root)
+    calibrate_all(config, scenes, root, record)
     root.write_json(root.path / "table.json", record)
     root.write_text(root.path / "table.md", table(record))
     print(table(record))
     return record
+
+
+def scored_folds(config: Config, scenes: dict[str, Scene], root: RunDir) -> dict[str, dict]:
+    """fold -> score.json of every scene's fold scored so far in `root` (this call's or an earlier one's)."""
+    scores = {}
+    for name in scenes:
+        out = RunDir(root.path / "folds" / name)
+        path = out.path / "score.json"
+        if not path.is_file():
+            continue
+        differ = settings_differ(out, fold_record(config, scenes, name))
+        if differ:
+            print(f"transfer_real: fold {name} left out of the table: trained with other {', '.join(differ)}")
+            continue
+        scores[name] = json.loads(path.read_text())
+    return scores
+
+
+def calibrate_all(config: Config, scenes: dict[str, Scene], root: RunDir, record: dict) -> None:
+    """Give fold "all"'s network the weight fitted on every fold, once every scene's fold is scored."""
+    folder = RunDir(root.path / "folds" / ALL).prior_dir(config.resolutions[0])
+    scored = [r["scene"] for r in record["rows"]]
+    if record["weight_all"] is None or not (folder / "history.json").is_file():
+        return
+    if set(scored) != set(scenes):
+        print(f"transfer_real: fold {ALL} not calibrated: {len(scored)} of {len(scenes)} folds scored")
+        return
+    fitted = {"by": "experiments.transfer_real", "folds": scored, "score": "mean n = 0 held-out log score"}
+    path = write_calibration(folder, record["weight_all"], fitted)
+    print(f"transfer_real: {path}: temper {record['weight_all']:.2f}")
 
 
 def fitted_weights(scores: dict[str, dict], temper_on: bool) -> tuple[dict[str, float], float | None]:
@@ -287,7 +334,8 @@ def table_record(config: Config, scenes: dict[str, Scene], scores: dict[str, dic
             plots.map_of_dynamics_figure(panels, scene.grid, scene.loaded.occupancy),
             root.path / "figures" / f"{fold}_maps.png",
         )
-        rows.append(row_of(scene, score, weights[fold], curves))
+        row = row_of(scene, score, weights[fold], curves)
+        rows.append(row | {"baselines": baseline_scores(config, scene, curves)})
     return {
         "settings": config.to_dict(),
         "rules": [str(r) for r in RULES],
@@ -296,6 +344,36 @@ def table_record(config: Config, scenes: dict[str, Scene], scores: dict[str, dic
         "summary": summary(rows),
         "git_commit": pipeline.git_commit(),
     }
+
+
+def baseline_scores(config: Config, scene: Scene, curves: HeldoutCurves) -> dict[str, dict]:
+    """Each baseline set's n = 0 numbers on the scene: the paper's L % and the held-out log score and %."""
+    out = {}
+    counts, n_eval = evaluation_counts(scene, config.net.k)
+    t = scene.loaded.tracks
+    u, upper = float(curves.scores[UNIFORM]["log"][0]), curves.upper["log"]
+    upper_L = average_likelihood(floor_field(scene.counts), scene.grid, t.x, t.y, t.motion_angle)
+    for name in config.baselines:
+        run_ = run_dir(name)
+        resolution = chosen_resolution(run_)
+        maps = pipeline.map_priors(
+            {resolution: run_.prior_dir(resolution)},
+            scene.env,
+            None,
+            config.net.k,
+            progress=config.progress,
+            unknown=scene.loaded.entry.unknown,
+        )
+        prior = next(iter(maps.values())).prior
+        log0 = scores_from_counts(prior, counts, n_eval).log_score
+        L0 = average_likelihood(prior, scene.grid, t.x, t.y, t.motion_angle)
+        out[name] = {
+            "resolution": resolution,
+            "percent0": percent_of_range(L0, 1.0 / config.net.k, upper_L),
+            "log0": log0,
+            "log_percent0": 100.0 * (log0 - u) / (upper - u),
+        }
+    return out
 
 
 def summary(rows: list[dict]) -> dict:
@@ -313,32 +391,43 @@ def summary(rows: list[dict]) -> dict:
             "within_100": sum(r[part]["within_100"] for r in rows),
         }
     out["scenes"] = len(rows)
+    for name in rows[0].get("baselines", {}):
+        out[name] = {
+            "mean_percent0": float(np.mean([r["baselines"][name]["percent0"] for r in rows])),
+            "mean_log_percent0": float(np.mean([r["baselines"][name]["log_percent0"] for r in rows])),
+            "above_uniform": sum(r["baselines"][name]["log0"] > r["uniform_log0"] for r in rows),
+        }
     return out
 
 
-def _people(value) -> str:
-    return "never" if value is None else str(value)
-
-
 def table(record: dict) -> str:
-    """The leave-one-out table in Markdown."""
-    lines = [
-        "| left out | people | L % n=0 | log n=0 | uniform | log % | tempered w | log n=0 | log % "
-        "| ≥ FF(α=1) to 100 | FF(α=1) catches up |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
-    ]
-    for r in record["rows"]:
+    """The leave-one-out table in Markdown: the fold's prior raw and tempered, then each baseline at n = 0."""
+    rows, s = record["rows"], record["summary"]
+    baselines = list(rows[0]["baselines"]) if rows else []
+    head = "| left out | people | L % n=0 | log n=0 | uniform | log % | w | tempered log | log % | ≥ FF(α=1) to 100 |"
+    head += "".join(f" {_short(b)} L % | {_short(b)} log % |" for b in baselines)
+    lines = [head, "|" + "---|" * (10 + 2 * len(baselines))]
+    for r in rows:
         raw, tem = r["raw"], r["tempered"]
-        lines.append(
+        line = (
             f"| {r['scene']} | {r['people']} | {r['percent0']:.1f} | {raw['log0']:.3f} | {r['uniform_log0']:.3f} "
             f"| {raw['log_percent0']:.1f} | {r['weight']:.2f} | {tem['log0']:.3f} | {tem['log_percent0']:.1f} "
-            f"| {'yes' if tem['within_100'] else 'no'} | {_people(tem['ff_smoothed_catches_up'])} |"
+            f"| {'yes' if tem['within_100'] else 'no'} |"
         )
-    s = record["summary"]
+        line += "".join(
+            f" {r['baselines'][b]['percent0']:.1f} | {r['baselines'][b]['log_percent0']:.1f} |" for b in baselines
+        )
+        lines.append(line)
     if s:
-        lines.append(
-            f"| mean ({s['scenes']}) | | {s['mean_percent0']:.1f} | | | {s['raw']['mean_log_percent0']:.1f} | "
-            f"{'' if record['weight_all'] is None else format(record['weight_all'], '.2f')} | | "
-            f"{s['tempered']['mean_log_percent0']:.1f} | {s['tempered']['within_100']} | |"
+        w = "" if record["weight_all"] is None else format(record["weight_all"], ".2f")
+        line = (
+            f"| mean of {s['scenes']} | | {s['mean_percent0']:.1f} | | | {s['raw']['mean_log_percent0']:.1f} | {w} | "
+            f"| {s['tempered']['mean_log_percent0']:.1f} | {s['tempered']['within_100']} of {s['scenes']} |"
         )
+        line += "".join(f" {s[b]['mean_percent0']:.1f} | {s[b]['mean_log_percent0']:.1f} |" for b in baselines)
+        lines.append(line)
     return "\n".join(lines) + "\n"
+
+
+def _short(name: str) -> str:
+    return name.removeprefix("pretrained:")
