@@ -6,9 +6,11 @@
                                               (`bff_jax.prior.checkpoints`), with its history.json
 
 The manifest names each set's training data with its citation and terms,
-its resolutions, the best validation loss of each network, and its scores
-on real scenes no network of the set saw; `default` names the set and
-resolution `bff prior` uses and the score that chose them
+its resolutions, the best validation loss of each network, the tempering
+weight of each network where it has one (`calibration`, applied to every
+prior map made from it), and its scores on real scenes no network of the set
+saw; `default` names the set and resolution `bff prior` uses: fixed by
+hand ("fixed": true, kept by `default_entry`) or chosen by a score
 (`choose_default`). Nothing here imports JAX.
 """
 
@@ -58,6 +60,7 @@ class PriorSet:
       scales: the window scales each network reads, as multiples of its resolution ((1,) for one scale).
       preset: the experiment preset the networks were trained with.
       validation: m/px -> best validation loss of that network, its epoch and the epochs trained.
+      calibration: m/px -> the network's calibration record ({"temper": weight, "fitted": how}).
       scores: at n = 0 on real scenes no network of the set saw, per scene and m/px: the held-out log
         score ("log", nats/obs) and its % of the way from uniform to the evaluation people's own floor field
         ("log_percent", averaged in "mean_log_percent"), and the paper's in-sample L and % ("L",
@@ -73,6 +76,7 @@ class PriorSet:
     preset: str
     validation: dict[float, dict]
     scores: dict
+    calibration: dict[float, dict] = dataclasses.field(default_factory=dict)
 
     def checkpoint(self, resolution: float) -> Path:
         """The checkpoint folder of the network at `resolution` m/px; ConfigError naming the set's resolutions."""
@@ -140,6 +144,7 @@ def _prior_set(name: str, entry: Mapping) -> PriorSet:
             preset=str(entry["preset"]),
             validation={float(r): dict(v) for r, v in entry["validation"].items()},
             scores=dict(entry.get("scores", {})),
+            calibration={float(r): dict(v) for r, v in entry.get("calibration", {}).items()},
         )
     except (KeyError, TypeError, ValueError) as err:
         raise FormatError(f"{root() / MANIFEST}: set {name!r}: missing or bad field ({err})") from None
@@ -149,6 +154,16 @@ def default() -> tuple[PriorSet, float, str]:
     """(set, m/px, why) that `bff prior` and the experiments use when none is named."""
     chosen = read_manifest()["default"]
     return load(chosen["set"]), float(chosen["resolution"]), chosen["why"]
+
+
+def default_entry(sets: Mapping[str, Mapping], current: Mapping | None) -> dict:
+    """The manifest's `default` after its sets changed: `current` where it is fixed and its set and
+    resolution are still shipped, else `choose_default`."""
+    if current and current.get("fixed"):
+        entry = sets.get(current.get("set"), {})
+        if any(abs(float(r) - float(current["resolution"])) < 1e-9 for r in entry.get("resolutions", [])):
+            return dict(current)
+    return choose_default(sets)
 
 
 def choose_default(sets: Mapping[str, Mapping]) -> dict:

@@ -533,7 +533,7 @@ def test_shipped_prior_sets_by_name(data, prior_file, tmp_path, capsys):
     mean = sim.mean_score()[0.4]
     assert (
         f"| pretrained:sim-mall | simulated scenes | cpu | 0.4 | {len(history)} | {best['val_loss']:.5f} (epoch "
-        f"{best['epoch']}) | {mean:.1f} |" in table
+        f"{best['epoch']}) |  | {mean:.1f} |" in table
     )
     assert "| pretrained:atc-real" in table and "real: ATC pedestrian tracking, hours 9-14 |" in table
     assert "atc-real: the ATC dataset is for research purposes only" in table

@@ -12,7 +12,10 @@ from bff_jax.calibration import read_calibration, temper
 from bff_jax.errors import ConfigError
 from bff_jax.io import registry
 from bff_jax.io.tracks import Tracks
+from bff_jax.pretrained import default_entry
 from bff_jax.prior.prior_maps import prior_map_from_checkpoint
+from experiments.ship_priors import config as ship_config
+from experiments.ship_priors import run as ship_priors
 from experiments.transfer_real import config as transfer_config
 from experiments.transfer_real import main as transfer_cli
 from experiments.transfer_real import run as transfer
@@ -132,3 +135,46 @@ def test_a_fold_resumes_and_refuses_other_settings(small_run):
     assert history.read_text() == before
     with pytest.raises(SystemExit):
         transfer_cli.main([*argv, "--set", "folds=hotel", "--set", "balance=1.0", "--workdir", str(workdir)])
+
+
+def test_fold_all_ships_as_the_fixed_default_with_its_weight_table_and_terms(small_run, tmp_path):
+    _, workdir, record = small_run
+    root = tmp_path / "sets"
+    config = ship_config.Config(
+        run=str(workdir / "folds" / "all"),
+        name="general",
+        root=str(root),
+        description="trained on three real scenes",
+        default=True,
+        leave_one_out=str(workdir / "table.json"),
+    )
+    manifest = ship_priors.run(config, tmp_path / "report")
+    entry = manifest["sets"]["general"]
+    assert manifest["default"] == {
+        "set": "general",
+        "resolution": 0.8,
+        "fixed": True,
+        "why": "fixed by hand: trained on three real scenes",
+    }
+    assert entry["calibration"]["0.8"]["temper"] == record["weight_all"]
+    assert (root / "general" / "priors" / "0.8" / "calibration.json").is_file()
+    assert entry["leave_one_out"]["summary"] == record["summary"] and "core_hours" in entry["leave_one_out"]["compute"]
+    assert entry["training_data"]["kind"] == "real scenes" and set(entry["training_data"]["scenes"]) == set(SMALL)
+    notice = (root / "general" / ship_priors.NOTICE).read_text()
+    for name in SMALL:
+        assert registry.entry(name).citation in notice and registry.entry(name).licence in notice
+    # Another set shipped later, scored or not, leaves the fixed default alone.
+    again = ship_priors.run(dataclasses.replace(config, name="other", default=False), tmp_path / "report")
+    assert again["default"]["set"] == "general" and again["default"]["fixed"]
+
+
+def test_a_fixed_default_is_kept_while_its_set_and_resolution_are_shipped():
+    sets = {
+        "a": {"resolutions": [0.8], "scores": {}},
+        "b": {"resolutions": [0.4], "scores": {"mean_log_percent": {"0.4": 9.0}}},
+    }
+    fixed = {"set": "a", "resolution": 0.8, "fixed": True, "why": "by hand"}
+    assert default_entry(sets, fixed) == fixed
+    assert default_entry(sets, fixed | {"resolution": 0.4})["set"] == "b"
+    assert default_entry(sets, fixed | {"set": "gone"})["set"] == "b"
+    assert default_entry(sets, {"set": "a", "resolution": 0.8})["set"] == "b"  # not fixed: chosen by the score

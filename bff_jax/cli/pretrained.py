@@ -32,6 +32,7 @@ def run(args) -> None:
                     _resolution_text(resolution, prior_set.scales),
                     str(best["epochs"]),
                     f"{best['val_loss']:.5f} (epoch {best['epoch']})",
+                    _temper_text(prior_set.calibration.get(resolution)),
                     "" if score is None else f"{score:.1f}",
                 ]
             )
@@ -42,7 +43,8 @@ def run(args) -> None:
         "preset",
         "m/px",
         "epochs",
-        "best validation MSE",
+        "best validation loss",
+        "uniform share",
         f"{pretrained.SCORE_TEXT} ({scenes})",
     ]
     print(markdown_table(header, rows), end="")
@@ -50,12 +52,17 @@ def run(args) -> None:
     for name in pretrained.names():
         data = pretrained.load(name).training_data
         terms = data.get("terms") or data.get("atc", {}).get("terms")
+        if "scenes" in data:
+            terms = "; ".join(f"{scene} {e.get('licence', '?')}" for scene, e in data["scenes"].items())
         if terms:
             print(f"{name}: {terms}")
 
 
 def training_text(data: dict) -> str:
     """A set's training data in a few words: "real: ATC pedestrian tracking, hours 9-14", "corpus of 30 buildings"."""
+    if data.get("kind") == "real scenes":
+        start = f", from {data['start']}" if data.get("start") else ""
+        return f"{len(data.get('scenes', {}))} real scenes{start}"
     if data.get("kind") == "real":
         hours = f", hours {data['train_hours']}" if "train_hours" in data else ""
         return f"real: {data.get('dataset', '?').split(' (')[0]}{hours}"
@@ -63,6 +70,11 @@ def training_text(data: dict) -> str:
         atc = f" + real ATC hours {data['atc']['hours']}" if "atc" in data else ""
         return f"corpus of {data.get('buildings', '?')} buildings{atc}"
     return str(data.get("kind", "?"))
+
+
+def _temper_text(calibration: dict | None) -> str:
+    """The uniform share mixed into the network's priors ("" where it has no calibration)."""
+    return "" if not calibration else f"{calibration['temper']:.2f}"
 
 
 def _resolution_text(resolution: float, scales) -> str:

@@ -105,7 +105,7 @@ def record_in_manifest(name: str, scores: dict) -> dict:
     if name not in sets:
         raise ConfigError(f"manifest: no shipped set {name!r} to record scores for; shipped: {', '.join(sets)}")
     sets[name] = sets[name] | {"scores": {k: scores[k] for k in pretrained.SCORE_FIELDS if k in scores}}
-    manifest |= {"sets": sets, "default": pretrained.choose_default(sets)}
+    manifest |= {"sets": sets, "default": pretrained.default_entry(sets, manifest.get("default"))}
     with atomic_path(pretrained.root() / pretrained.MANIFEST) as tmp:
         tmp.write_text(json.dumps(manifest, indent=1) + "\n")
     return manifest

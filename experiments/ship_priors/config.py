@@ -15,6 +15,10 @@ class Config:
       scores: the set's transfer_scores.json (score_priors); none: the run's own, if it has one.
       description: one line on what the set is; none: the replaced set's.
       root: the folder of the sets and their manifest.json; none: the installed package's (bff_jax/pretrained).
+      default: make the set the manifest's fixed default (kept whatever scores other sets get later), at its
+        largest resolution.
+      leave_one_out: a transfer_real table.json to record with the set: the leave-one-building-out table
+        and the compute it took; none: nothing.
     """
 
     run: str | None = None
@@ -22,6 +26,8 @@ class Config:
     scores: str | None = None
     description: str | None = None
     root: str | None = None
+    default: bool = False
+    leave_one_out: str | None = None
 
 
 DEFAULT_PRESET = "default"

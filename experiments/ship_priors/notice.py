@@ -8,6 +8,10 @@ SIMULATED = "simulated by this project (JuPedSim); weights under the project's M
 def training_data(source: dict) -> dict:
     """The manifest's `training_data` of a run's data source: kind, dataset, hours, citation and terms."""
     kind = source.get("kind")
+    if kind == "real" and "scenes" in source:
+        keep = ("description", "licence", "citation", "people", "observations")
+        scenes = {n: {k: e[k] for k in keep if k in e} for n, e in source["scenes"].items()}
+        return {"kind": "real scenes", "scenes": scenes}
     if kind == "real":
         keep = ("dataset", "citation", "terms", "train_hours")
         return {"kind": "real"} | {k: source[k] for k in keep if k in source}
@@ -30,6 +34,8 @@ def notice(settings: dict) -> str | None:
     Real data is the whole source of a train_atc or real_atc run, or the ATC hours added to a corpus run.
     """
     source = settings.get("data_source", {})
+    if source.get("kind") == "real" and "scenes" in source:
+        return scenes_notice(source["scenes"])
     if source.get("kind") == "corpus":
         source = source.get("atc", {})
         hours = f", hours {source['hours']}" if "hours" in source else ""
@@ -55,4 +61,20 @@ def notice(settings: dict) -> str | None:
         lines += ["", f"Cite the data: {source['citation']}."]
     if "terms" in source:
         lines += ["", f"Terms: {source['terms']}."]
+    return "\n".join(lines) + "\n"
+
+
+def scenes_notice(scenes: dict) -> str:
+    """The NOTICE of a set trained on several real scenes: each one's source, citation and terms."""
+    lines = [
+        "# Trained on real data",
+        "",
+        f"These networks were trained on {len(scenes)} real scenes (experiments.transfer_real).",
+        "Only the trained weights, their training histories and the results are shipped, no data.",
+        "",
+    ]
+    for name, e in scenes.items():
+        lines += [
+            f"- {name}: {e.get('description', '')}. Cite: {e.get('citation', '?')}. Terms: {e.get('licence', '?')}."
+        ]
     return "\n".join(lines) + "\n"

@@ -19,6 +19,7 @@ from pathlib import Path
 
 from bff_jax import pretrained
 from bff_jax._files import atomic_path
+from bff_jax.calibration import CALIBRATION_FILE, read_calibration
 from bff_jax.errors import ConfigError
 from bff_jax.prior import checkpoints
 from bff_jax.prior.train import convert_legacy
@@ -59,10 +60,12 @@ def manifest_entry(name: str, settings: dict, folders: dict[float, Path], descri
         "folder": name,
         "description": description,
         "preset": settings["preset"],
-        "training_data": training_data(settings.get("data_source", {})),
+        "training_data": training_data(settings.get("data_source", {}))
+        | ({"start": settings["start"]} if settings.get("start") else {}),
         "resolutions": sorted(folders),
         "scales": settings["net"].get("scales", [1]),
         "validation": {f"{r:g}": validation(f) for r, f in folders.items()},
+        "calibration": {f"{r:g}": c for r, f in folders.items() if (c := read_calibration(f))},
         "scores": {k: scores[k] for k in kept if k in scores},
     }
 
@@ -77,6 +80,8 @@ def stage(run_dir: RunDir, staging: Path) -> None:
         dest = RunDir(staging).prior_dir(resolution)
         dest.mkdir(parents=True)
         shutil.copy2(prior / "history.json", dest / "history.json")
+        if (prior / CALIBRATION_FILE).is_file():
+            shutil.copy2(prior / CALIBRATION_FILE, dest / CALIBRATION_FILE)
         copy_best(prior, dest)
 
 
@@ -107,14 +112,39 @@ def run(config: Config, workdir: Path) -> dict:
     staging.rename(target)
     shipped = RunDir(target)
     entry = manifest_entry(config.name, shipped.settings(), shipped.prior_dirs(), description, scores)
+    if config.leave_one_out:
+        entry["leave_one_out"] = leave_one_out(Path(config.leave_one_out))
     sets = manifest["sets"] | {config.name: entry}
-    manifest = manifest | {"sets": sets, "default": pretrained.choose_default(sets)}
+    default = fixed_default(config.name, entry) if config.default else manifest.get("default")
+    manifest = manifest | {"sets": sets, "default": pretrained.default_entry(sets, default)}
     with atomic_path(base / pretrained.MANIFEST) as tmp:
         tmp.write_text(json.dumps(manifest, indent=1) + "\n")
     size = sum(p.stat().st_size for p in target.rglob("*") if p.is_file())
     RunDir(workdir).write_json(Path(workdir) / "shipped.json", entry)
     print(f"shipped {source.path} to {target} ({size / 1e6:.1f} MB); default: {manifest['default']['why']}")
     return manifest
+
+
+def fixed_default(name: str, entry: dict) -> dict:
+    """A manifest `default` that names the set at its largest resolution, fixed."""
+    return {
+        "set": name,
+        "resolution": max(entry["resolutions"]),
+        "fixed": True,
+        "why": f"fixed by hand: {entry['description']}",
+    }
+
+
+# What a set records of a transfer_real table.json.
+LEAVE_ONE_OUT_FIELDS = ("rows", "summary", "weight_all", "rules", "compute", "git_commit")
+
+
+def leave_one_out(path: Path) -> dict:
+    """The fields of a transfer_real table.json the manifest keeps; ConfigError naming a missing file."""
+    if not path.is_file():
+        raise ConfigError(f"leave_one_out: {path}: no such file (experiments.transfer_real writes table.json)")
+    record = json.loads(path.read_text())
+    return {"table": str(path)} | {k: record[k] for k in LEAVE_ONE_OUT_FIELDS if k in record}
 
 
 def _manifest(base: Path) -> dict:

@@ -18,6 +18,8 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
+import time
 from pathlib import Path
 
 import numpy as np
@@ -153,6 +155,7 @@ def train_fold(config: Config, scenes: dict[str, Scene], fold: str, out: RunDir,
         pairs.observations, pairs.group, config.cell_weight
     )
     targets = pairs.counts() if config.train.loss == "dm" else pairs.targets
+    started = time.perf_counter()
     result = fit(
         config.net,
         config.train,
@@ -165,7 +168,24 @@ def train_fold(config: Config, scenes: dict[str, Scene], fold: str, out: RunDir,
         init=init,
     )
     plots.save_figure(plots.loss_figure(result.history), folder / "loss.png")
+    add_compute(out, len(result.history), time.perf_counter() - started, len(pairs))
     return folder
+
+
+def add_compute(out: RunDir, epochs: int, seconds: float, pairs: int) -> dict:
+    """Add one call's training time to the fold's compute.json (calls that train no epoch add nothing)."""
+    path = out.path / "compute.json"
+    record = json.loads(path.read_text()) if path.is_file() else {"epochs": 0, "train_seconds": 0.0, "calls": 0}
+    if epochs > record["epochs"]:
+        record = {
+            "epochs": epochs,
+            "train_seconds": record["train_seconds"] + seconds,
+            "calls": record["calls"] + 1,
+            "pairs": pairs,
+            "cpus": os.cpu_count(),
+        }
+        out.write_json(path, record)
+    return record
 
 
 def evaluation_counts(scene: Scene, k: int) -> tuple[np.ndarray, int]:
@@ -338,6 +358,7 @@ def table_record(config: Config, scenes: dict[str, Scene], scores: dict[str, dic
         rows.append(row | {"baselines": baseline_scores(config, scene, curves)})
     return {
         "settings": config.to_dict(),
+        "compute": compute(root),
         "rules": [str(r) for r in RULES],
         "rows": rows,
         "weight_all": weight_all,
@@ -374,6 +395,13 @@ def baseline_scores(config: Config, scene: Scene, curves: HeldoutCurves) -> dict
             "log_percent0": 100.0 * (log0 - u) / (upper - u),
         }
     return out
+
+
+def compute(root: RunDir) -> dict:
+    """fold -> its compute.json, and the total training time in core-hours (seconds x CPUs / 3600)."""
+    folds = {p.parent.name: json.loads(p.read_text()) for p in sorted((root.path / "folds").glob("*/compute.json"))}
+    core_hours = sum(f["train_seconds"] * f.get("cpus", 1) for f in folds.values()) / 3600
+    return {"folds": folds, "core_hours": core_hours}
 
 
 def summary(rows: list[dict]) -> dict:
