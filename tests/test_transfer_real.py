@@ -127,16 +127,6 @@ def test_the_network_of_every_scene_carries_the_weight_fitted_on_all_folds(small
     np.testing.assert_allclose(tempered.prior, np.asarray(temper(raw.prior, record["weight_all"])), atol=1e-6)
 
 
-def test_a_fold_resumes_and_refuses_other_settings(small_run):
-    argv, workdir, _ = small_run
-    history = workdir / "folds" / "hotel" / "priors" / "0.8" / "history.json"
-    before = history.read_text()
-    transfer_cli.main([*argv, "--set", "folds=hotel", "--workdir", str(workdir)])
-    assert history.read_text() == before
-    with pytest.raises(SystemExit):
-        transfer_cli.main([*argv, "--set", "folds=hotel", "--set", "balance=1.0", "--workdir", str(workdir)])
-
-
 def test_fold_all_ships_as_the_fixed_default_with_its_weight_table_and_terms(small_run, tmp_path):
     _, workdir, record = small_run
     root = tmp_path / "sets"
@@ -178,3 +168,17 @@ def test_a_fixed_default_is_kept_while_its_set_and_resolution_are_shipped():
     assert default_entry(sets, fixed | {"resolution": 0.4})["set"] == "b"
     assert default_entry(sets, fixed | {"set": "gone"})["set"] == "b"
     assert default_entry(sets, {"set": "a", "resolution": 0.8})["set"] == "b"  # not fixed: chosen by the score
+
+
+def test_a_fold_resumes_and_refuses_other_settings(small_run):
+    argv, workdir, _ = small_run
+    history = workdir / "folds" / "hotel" / "priors" / "0.8" / "history.json"
+    before = history.read_text()
+    transfer_cli.main([*argv, "--set", "folds=hotel", "--workdir", str(workdir)])
+    assert history.read_text() == before
+    transfer_cli.main([*argv, "--set", "folds=hotel", "--set", "train.epochs=2", "--workdir", str(workdir)])
+    assert [h["epoch"] for h in json.loads(history.read_text())] == [1, 2]  # a chunk more: it resumes
+    compute = json.loads((workdir / "folds" / "hotel" / "compute.json").read_text())
+    assert compute["epochs"] == 2 and compute["calls"] == 2 and compute["train_seconds"] > 0
+    with pytest.raises(SystemExit):
+        transfer_cli.main([*argv, "--set", "folds=hotel", "--set", "balance=1.0", "--workdir", str(workdir)])

@@ -35,7 +35,7 @@ from bff_jax.likelihood import average_likelihood, percent_of_range
 from bff_jax.prior.environments import Environment, balanced_weights, observation_weights, pair_set
 from bff_jax.prior.inference import load_variables
 from bff_jax.prior.prior_maps import PriorMap
-from bff_jax.prior.train import fit
+from bff_jax.prior.train import RESUME_FIELDS, fit
 from bff_jax.scores import scores_from_counts
 from bff_jax.trajectories import by_person_order
 from experiments.common import pipeline
@@ -118,9 +118,15 @@ def settings_differ(out: RunDir, record: dict) -> list[str]:
     """The fields in which a fold folder's settings.json differs from `record` (none where it has none)."""
     if not out.settings_file.is_file():
         return []
-    saved = {k: v for k, v in out.settings().items() if k not in NOT_TRAINING}
-    wanted = {k: v for k, v in record.items() if k not in NOT_TRAINING}
+    saved, wanted = (_training_part(r) for r in (out.settings(), record))
     return sorted(k for k in set(saved) | set(wanted) if saved.get(k) != wanted.get(k))
+
+
+def _training_part(record: dict) -> dict:
+    """The fields of a fold's settings that fix what it trains (more epochs may follow: a run resumes)."""
+    out = {k: v for k, v in record.items() if k not in NOT_TRAINING}
+    out["train"] = {k: v for k, v in record.get("train", {}).items() if k in RESUME_FIELDS}
+    return out
 
 
 def start_variables(config: Config) -> dict | None:
