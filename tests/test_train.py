@@ -5,6 +5,7 @@ import sys
 import textwrap
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 import orbax.checkpoint as ocp
 import pytest
@@ -382,6 +383,11 @@ def test_a_warm_start_begins_at_the_given_network_and_a_checkpoint_wins(straight
     assert int(fresh.step) == 0
     resumed, history = start(straight.run_dir, jax.device_get(train.create_state(NET, CONFIG).variables))
     assert len(history) == 4 and leaves_equal(jax.device_get(resumed.params), variables["params"])
+    one = dataclasses.replace(CONFIG, epochs=1)
+    init = jax.tree.map(jnp.array, variables)  # device arrays: two runs from them, though training donates
+    first = train.fit(NET, one, data, None, tmp_path / "c", progress=False, init=init)
+    second = train.fit(NET, one, data, None, tmp_path / "d", progress=False, init=init)
+    assert leaves_equal(jax.device_get(first.state.params), jax.device_get(second.state.params))
     other = jax.device_get(train.create_state(tiny_config(first_filters=4), CONFIG).variables)
     with pytest.raises(ValueError, match="init: its params are not those of the network"):
         train.fit(NET, CONFIG, data, None, tmp_path / "b", progress=False, init=other)

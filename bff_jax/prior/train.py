@@ -266,10 +266,10 @@ def _fresh_state(net: NetConfig, config: TrainConfig, init: dict | None) -> Trai
         got = jax.tree.map(lambda a: (np.shape(a), jnp.asarray(a).dtype), init.get(part))
         if want != got:
             raise ConfigError(f"init: its {part} are not those of the network being trained ({models.name_of(net)})")
+    # Copies: the train step donates the state's buffers, and `init` may start several runs.
+    copy = functools.partial(jnp.array, copy=True)
     return dataclasses.replace(
-        state,
-        params=jax.tree.map(jnp.asarray, init["params"]),
-        batch_stats=jax.tree.map(jnp.asarray, init["batch_stats"]),
+        state, params=jax.tree.map(copy, init["params"]), batch_stats=jax.tree.map(copy, init["batch_stats"])
     )
 
 
