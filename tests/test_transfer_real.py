@@ -14,6 +14,7 @@ from bff_jax.io import registry
 from bff_jax.io.tracks import Tracks
 from bff_jax.pretrained import default_entry
 from bff_jax.prior.prior_maps import prior_map_from_checkpoint
+from experiments.common.rundir import RunDir
 from experiments.ship_priors import config as ship_config
 from experiments.ship_priors import run as ship_priors
 from experiments.transfer_real import config as transfer_config
@@ -48,6 +49,17 @@ def test_comparable_thins_to_the_rate_and_takes_directions_from_each_seconds_ste
     np.testing.assert_array_equal(got.pool, got.tracks.person_id != 2)
     with pytest.raises(ValueError, match="no observations of 9 m/s or more at 1 Hz"):
         registry.comparable(scene, min_speed=9.0)
+
+
+def test_settings_compare_as_written_and_name_what_differs(tmp_path):
+    record = {"preset": "test", "train": {"epochs": 3, "seed": 0}, "data_source": {"origin": (1.0, 2.0)}}
+    out = RunDir(tmp_path)
+    assert transfer.settings_differ(out, record) == []  # nothing written yet
+    out.write_settings(record)
+    assert transfer.settings_differ(out, record) == []  # the tuple reads back as a list
+    assert transfer.settings_differ(out, record | {"train": {"epochs": 9, "seed": 0}}) == []  # more epochs: resumes
+    assert transfer.settings_differ(out, record | {"train": {"epochs": 3, "seed": 1}}) == ["train"]
+    assert transfer.settings_differ(out, record | {"data_source": {"origin": (1.0, 3.0)}}) == ["data_source"]
 
 
 def test_the_configuration_names_what_it_refuses():

@@ -118,7 +118,8 @@ def settings_differ(out: RunDir, record: dict) -> list[str]:
     """The fields in which a fold folder's settings.json differs from `record` (none where it has none)."""
     if not out.settings_file.is_file():
         return []
-    saved, wanted = (_training_part(r) for r in (out.settings(), record))
+    as_read = json.loads(json.dumps(record))  # tuples as lists, as settings.json reads back
+    saved, wanted = (_training_part(r) for r in (out.settings(), as_read))
     return sorted(k for k in set(saved) | set(wanted) if saved.get(k) != wanted.get(k))
 
 
