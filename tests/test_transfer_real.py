@@ -10,7 +10,7 @@ from helpers import ON_CI
 
 from bff_jax.calibration import read_calibration, temper
 from bff_jax.errors import ConfigError
-from bff_jax.io import registry
+from bff_jax.io import corpus, registry
 from bff_jax.io.tracks import Tracks
 from bff_jax.pretrained import default_entry
 from bff_jax.prior.prior_maps import prior_map_from_checkpoint
@@ -194,3 +194,16 @@ def test_a_fold_resumes_and_refuses_other_settings(small_run):
     assert compute["epochs"] == 2 and compute["calls"] == 2 and compute["train_seconds"] > 0
     with pytest.raises(SystemExit):
         transfer_cli.main([*argv, "--set", "folds=hotel", "--set", "balance=1.0", "--workdir", str(workdir)])
+
+
+def test_the_corpus_joins_a_folds_training_buildings_and_its_record():
+    base = dataclasses.replace(transfer_config.presets()["test"], corpus="shipped")
+    envs = transfer.corpus_environments(base)
+    index = corpus.read_index(corpus.default_corpus_dir())
+    assert [e.name for e in envs] == [f"corpus:{b['name']}" for b in index["buildings"] if b["role"] == "train"]
+    assert all(e.unknown == 1.0 and e.counts.shape[-1] == 8 for e in envs)
+    record = transfer.fold_record(base, {}, "hotel")
+    assert record["data_source"]["corpus"]["folder"] == "shipped" and record["corpus"] == "shipped"
+    assert transfer.corpus_environments(dataclasses.replace(base, corpus=None)) == []
+    with pytest.raises(ValueError, match="nowhere: no corpus.json; not a corpus folder"):
+        transfer.corpus_environments(dataclasses.replace(base, corpus="/nowhere"))

@@ -11,7 +11,11 @@ def training_data(source: dict) -> dict:
     if kind == "real" and "scenes" in source:
         keep = ("description", "licence", "citation", "people", "observations")
         scenes = {n: {k: e[k] for k in keep if k in e} for n, e in source["scenes"].items()}
-        return {"kind": "real scenes", "scenes": scenes}
+        out = {"kind": "real scenes", "scenes": scenes}
+        if "corpus" in source:
+            simulator = source["corpus"].get("index", {}).get("simulator")
+            out["corpus"] = {"folder": source["corpus"].get("folder"), "simulator": simulator, "terms": SIMULATED}
+        return out
     if kind == "real":
         keep = ("dataset", "citation", "terms", "train_hours")
         return {"kind": "real"} | {k: source[k] for k in keep if k in source}

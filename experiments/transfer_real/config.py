@@ -24,6 +24,8 @@ class Config(settings.Settings):
       folds: the scenes left out in turn (each of `scenes`), and "all" for the network trained on every one.
       start: the network each fold starts from: none (the seed's initialisation) or a run folder or
         pretrained:NAME of the same network (fine-tuned: e.g. pretrained:general, trained on the corpus).
+      corpus: also train on a corpus's training buildings (simulated, 1 Hz, unknown space occupied): a corpus
+        folder, "shipped" for the package's, or none.
       balance: the sampler's power, 0..1: 0 samples every pair alike, 1 every scene alike.
       cell_weight: also weigh cells by their observations (none, sqrt, log).
       temper: mix each prior with uniform by a weight fitted on the other folds (the table shows both).
@@ -36,6 +38,7 @@ class Config(settings.Settings):
     scenes: tuple[str, ...] = REAL_NAMES
     folds: tuple[str, ...] = (*REAL_NAMES, ALL)
     start: str | None = None
+    corpus: str | None = None
     balance: float = 0.5
     cell_weight: Literal["none", "sqrt", "log"] = "sqrt"
     temper: bool = True

@@ -30,7 +30,7 @@ from bff_jax.errors import ConfigError
 from bff_jax.floor_field import floor_field, transition_counts
 from bff_jax.grid import Grid
 from bff_jax.heldout import FF_ONE, UNIFORM, HeldoutCurves, bff_name, heldout_curves, people_sizes
-from bff_jax.io import registry
+from bff_jax.io import corpus, registry
 from bff_jax.likelihood import average_likelihood, percent_of_range
 from bff_jax.prior.environments import Environment, balanced_weights, observation_weights, pair_set
 from bff_jax.prior.inference import load_variables
@@ -108,10 +108,20 @@ NOT_TRAINING = ("progress", "folds", "people", "temper", "baselines")
 def fold_record(config: Config, scenes: dict[str, Scene], fold: str) -> dict:
     """The settings.json of a fold: the settings and the scenes it trains on, with their sources and terms."""
     names = [n for n in scenes if n != fold]
-    return config.to_dict() | {
+    record = config.to_dict() | {
         "fold": fold,
         "data_source": {"kind": "real", "scenes": {n: scene_source(scenes[n]) for n in names}},
     }
+    if config.corpus:
+        record["data_source"]["corpus"] = corpus_source(config.corpus)
+    return record
+
+
+def corpus_source(name: str) -> dict:
+    """What a fold trained with a corpus says of it: its folder and index (simulator, seeds)."""
+    folder = corpus.default_corpus_dir() if name == SHIPPED else Path(name)
+    index = corpus.read_index(folder)
+    return {"folder": name, "index": {k: v for k, v in index.items() if k != "buildings"}}
 
 
 def settings_differ(out: RunDir, record: dict) -> list[str]:
@@ -139,8 +149,24 @@ def start_variables(config: Config) -> dict | None:
     return variables
 
 
-def train_fold(config: Config, scenes: dict[str, Scene], fold: str, out: RunDir, init: dict | None) -> Path:
-    """Train (or resume) the fold's network on every scene but `fold`; returns its checkpoint folder."""
+SHIPPED = "shipped"  # config.corpus: the package's corpus
+
+
+def corpus_environments(config: Config) -> list[Environment]:
+    """The training buildings of `config.corpus` (none: no corpus) as environments."""
+    if config.corpus is None:
+        return []
+    folder = corpus.default_corpus_dir() if config.corpus == SHIPPED else Path(config.corpus)
+    buildings = corpus.load_corpus(folder, roles=("train",))
+    if not buildings:
+        raise ConfigError(f"corpus: {folder} has no training buildings")
+    return [Environment(f"corpus:{b.name}", b.occupancy, b.grid, b.counts) for b in buildings]
+
+
+def train_fold(
+    config: Config, scenes: dict[str, Scene], fold: str, out: RunDir, init: dict | None, extra: list[Environment]
+) -> Path:
+    """Train (or resume) the fold's network on every scene but `fold` (and `extra`); returns its checkpoint folder."""
     names = [n for n in scenes if n != fold]
     record = fold_record(config, scenes, fold)
     differ = settings_differ(out, record)
@@ -153,7 +179,7 @@ def train_fold(config: Config, scenes: dict[str, Scene], fold: str, out: RunDir,
     envs = [
         Environment(n, scenes[n].loaded.occupancy, scenes[n].grid, scenes[n].counts, scenes[n].loaded.entry.unknown)
         for n in names
-    ]
+    ] + extra
     resolution = config.resolutions[0]
     folder = out.prior_dir(resolution)
     pairs = pair_set(envs, resolution, config.net.window, min_count=config.min_cell_count, scales=config.net.scales)
@@ -284,10 +310,11 @@ def run(config: Config, workdir: Path) -> dict:
         raise ConfigError(f"resolutions: one input resolution per run, got {config.resolutions}")
     scenes = load_scenes(config)
     init = start_variables(config)
+    extra = corpus_environments(config)
     root = RunDir(workdir)
     for fold in config.folds:
         out = RunDir(root.path / "folds" / fold)
-        folder = train_fold(config, scenes, fold, out, init)
+        folder = train_fold(config, scenes, fold, out, init, extra)
         if fold != ALL:
             score_fold(config, scenes[fold], folder, out)
         print(f"transfer_real: fold {fold} done", flush=True)
