@@ -207,3 +207,15 @@ def test_the_corpus_joins_a_folds_training_buildings_and_its_record():
     assert transfer.corpus_environments(dataclasses.replace(base, corpus=None)) == []
     with pytest.raises(ValueError, match="nowhere: no corpus.json; not a corpus folder"):
         transfer.corpus_environments(dataclasses.replace(base, corpus="/nowhere"))
+
+
+def test_a_start_network_that_saw_a_left_out_scene_is_refused(small_run):
+    argv, workdir, _ = small_run
+    start = workdir / "folds" / "all"
+    with pytest.raises(SystemExit):
+        transfer_cli.main([*argv, "--set", "folds=hotel", "--set", f"start={start}", "--workdir", str(workdir / "x")])
+    assert not (workdir / "x" / "folds").exists()
+    config = dataclasses.replace(transfer_config.presets()["test"], start=str(start), shared=str(SHARED))
+    config = dataclasses.replace(config, scenes=SMALL, folds=("hotel", "all"))
+    with pytest.raises(ConfigError, match="was trained on hotel, which a fold leaves out"):
+        transfer.run(config, workdir / "x")

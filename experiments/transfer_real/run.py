@@ -140,13 +140,18 @@ def _training_part(record: dict) -> dict:
     return out
 
 
-def start_variables(config: Config) -> dict | None:
-    """{'params', 'batch_stats'} of `config.start`'s network at the configured resolution, or None."""
+def start_variables(config: Config) -> tuple[dict | None, set[str]]:
+    """({'params', 'batch_stats'} of `config.start`'s network at the configured resolution, or None; the real
+    scenes that network was trained on, which no fold may leave out)."""
     if config.start is None:
-        return None
-    folder = run_dir(config.start).prior_dir(config.resolutions[0])
-    _, variables, _ = load_variables(folder, net=config.net)
-    return variables
+        return None, set()
+    run_ = run_dir(config.start)
+    _, variables, _ = load_variables(run_.prior_dir(config.resolutions[0]), net=config.net)
+    source = run_.settings().get("data_source", {})
+    seen = set(source.get("scenes", {}))
+    if "atc" in source or "ATC" in str(source.get("dataset", "")):
+        seen.add("atc")
+    return variables, seen
 
 
 SHIPPED = "shipped"  # config.corpus: the package's corpus
@@ -309,7 +314,13 @@ def run(config: Config, workdir: Path) -> dict:
     if len(config.resolutions) != 1:
         raise ConfigError(f"resolutions: one input resolution per run, got {config.resolutions}")
     scenes = load_scenes(config)
-    init = start_variables(config)
+    init, seen = start_variables(config)
+    leaks = sorted(seen & set(config.folds))
+    if leaks:
+        raise ConfigError(
+            f"start: {config.start} was trained on {', '.join(leaks)}, which a fold leaves out; start from a "
+            "network that never saw them (pretrained:corpus) or none"
+        )
     extra = corpus_environments(config)
     root = RunDir(workdir)
     for fold in config.folds:
