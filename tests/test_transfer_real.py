@@ -15,6 +15,8 @@ from bff_jax.io.tracks import Tracks
 from bff_jax.pretrained import default_entry
 from bff_jax.prior.prior_maps import prior_map_from_checkpoint
 from experiments.common.rundir import RunDir
+from experiments.score_priors import config as score_config
+from experiments.score_priors import run as score_priors
 from experiments.ship_priors import config as ship_config
 from experiments.ship_priors import run as ship_priors
 from experiments.transfer_real import config as transfer_config
@@ -205,7 +207,7 @@ def test_the_corpus_joins_a_folds_training_buildings_and_its_record():
     record = transfer.fold_record(base, {}, "hotel")
     assert record["data_source"]["corpus"]["folder"] == "shipped" and record["corpus"] == "shipped"
     assert transfer.corpus_environments(dataclasses.replace(base, corpus=None)) == []
-    with pytest.raises(ValueError, match="nowhere: no corpus.json; not a corpus folder"):
+    with pytest.raises(ValueError, match=r"nowhere: no corpus\.json; not a corpus folder"):
         transfer.corpus_environments(dataclasses.replace(base, corpus="/nowhere"))
 
 
@@ -219,3 +221,10 @@ def test_a_start_network_that_saw_a_left_out_scene_is_refused(small_run):
     config = dataclasses.replace(config, scenes=SMALL, folds=("hotel", "all"))
     with pytest.raises(ConfigError, match="was trained on hotel, which a fold leaves out"):
         transfer.run(config, workdir / "x")
+
+
+def test_score_priors_refuses_a_set_trained_on_the_scenes_it_scores(small_run, tmp_path):
+    _, workdir, _ = small_run
+    config = score_config.Config(priors=str(workdir / "folds" / "all"), data_root=str(SHARED))
+    with pytest.raises(ConfigError, match="was trained on hotel: its scores there would not be on unseen"):
+        score_priors.run(config, tmp_path)
