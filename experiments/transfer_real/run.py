@@ -477,7 +477,10 @@ def table(record: dict) -> str:
     """The leave-one-out table in Markdown: the fold's prior raw and tempered, then each baseline at n = 0."""
     rows, s = record["rows"], record["summary"]
     baselines = list(rows[0]["baselines"]) if rows else []
-    head = "| left out | people | L % n=0 | log n=0 | uniform | log % | w | tempered log | log % | ≥ FF(α=1) to 100 |"
+    head = (
+        "| left out | people | L % n=0 | log n=0 | uniform | log % | w | tempered log | log % "
+        "| ≥ FF(α=1) to 100 (raw, tempered) |"
+    )
     head += "".join(f" {_short(b)} L % | {_short(b)} log % |" for b in baselines)
     lines = [head, "|" + "---|" * (10 + 2 * len(baselines))]
     for r in rows:
@@ -485,7 +488,7 @@ def table(record: dict) -> str:
         line = (
             f"| {r['scene']} | {r['people']} | {r['percent0']:.1f} | {raw['log0']:.3f} | {r['uniform_log0']:.3f} "
             f"| {raw['log_percent0']:.1f} | {r['weight']:.2f} | {tem['log0']:.3f} | {tem['log_percent0']:.1f} "
-            f"| {'yes' if tem['within_100'] else 'no'} |"
+            f"| {_yes(raw['within_100'])}, {_yes(tem['within_100'])} |"
         )
         line += "".join(
             f" {r['baselines'][b]['percent0']:.1f} | {r['baselines'][b]['log_percent0']:.1f} |" for b in baselines
@@ -495,11 +498,16 @@ def table(record: dict) -> str:
         w = "" if record["weight_all"] is None else format(record["weight_all"], ".2f")
         line = (
             f"| mean of {s['scenes']} | | {s['mean_percent0']:.1f} | | | {s['raw']['mean_log_percent0']:.1f} | {w} | "
-            f"| {s['tempered']['mean_log_percent0']:.1f} | {s['tempered']['within_100']} of {s['scenes']} |"
+            f"| {s['tempered']['mean_log_percent0']:.1f} | {s['raw']['within_100']}, {s['tempered']['within_100']} "
+            f"of {s['scenes']} |"
         )
         line += "".join(f" {s[b]['mean_percent0']:.1f} | {s[b]['mean_log_percent0']:.1f} |" for b in baselines)
         lines.append(line)
     return "\n".join(lines) + "\n"
+
+
+def _yes(value: bool) -> str:
+    return "yes" if value else "no"
 
 
 def _short(name: str) -> str:
