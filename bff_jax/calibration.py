@@ -1,4 +1,4 @@
-"""Tempering a prior toward uniform, by a weight fitted on buildings it was not trained on.
+"""Tempering a prior toward uniform, and blending it with a companion network's, by weights fitted elsewhere.
 
 A network's prior on a building it never saw can be sure and wrong; its
 mixture with the uniform distribution,
@@ -6,49 +6,80 @@ mixture with the uniform distribution,
     tempered = (1 - w) * prior + w / k,
 
 keeps every direction at probability w / k or more, so one surprising
-observation costs at most log(k / w) nats. `fit_temper` picks w on held-out
-buildings (in `experiments.transfer_real`, the leave-one-out folds other
-than the one scored), maximising the mean over buildings of the log score
-at n = 0. A network folder's `calibration.json` holds its weight;
-`prior_map_from_checkpoint` (so `bff prior` and every experiment) applies it.
+observation costs at most log(k / w) nats. A blend adds a second network's
+prior q (e.g. one trained on other buildings):
+
+    blended = (1 - c - w) * prior + c * q + w / k.
+
+The weights are picked on held-out buildings (in
+`experiments.transfer_real`, the leave-one-out folds other than the one
+scored): those of a grid that maximise the mean over buildings of the log
+score at n = 0 (`fit_temper`, `fit_blend`). A network folder's
+`calibration.json` holds them; `prior_map_from_checkpoint` (so `bff prior`
+and every experiment) applies them.
 """
 
 from __future__ import annotations
 
 import json
+import math
 from collections.abc import Sequence
 from pathlib import Path
 
 import jax.numpy as jnp
 import numpy as np
 
+from bff_jax import pretrained
 from bff_jax._files import atomic_path
 from bff_jax.errors import FormatError, InputError
 from bff_jax.scores import scores_from_counts
 
 TEMPER_GRID = np.linspace(0.0, 1.0, 101)
+# (companion share c, uniform share w) in steps of 0.05 with c + w <= 1.
+BLEND_GRID = np.array([(c, w) for c in range(21) for w in range(21 - c)], np.float64) / 20
 CALIBRATION_FILE = "calibration.json"
 
 
-def check_weight(weight) -> float:
-    """The weight as a float in [0, 1]; InputError otherwise."""
+def check_weight(weight, name: str = "weight") -> float:
+    """The weight as a float in [0, 1]; InputError naming it otherwise."""
     if isinstance(weight, bool) or not isinstance(weight, (int, float, np.floating)) or not 0.0 <= weight <= 1.0:
-        raise InputError(f"weight: the uniform share must be a number in [0, 1], got {weight!r}")
+        raise InputError(f"{name}: the share must be a number in [0, 1], got {weight!r}")
     return float(weight)
 
 
-def temper(prior, weight: float):
-    """(..., k) the prior mixed with uniform: (1 - weight) * prior + weight / k, in the prior's dtype.
+def _probabilities(prior, name: str):
+    prior = jnp.asarray(prior)
+    if prior.ndim < 1 or prior.shape[-1] < 1 or not jnp.issubdtype(prior.dtype, jnp.floating):
+        raise InputError(f"{name}: must be (..., k) floating probabilities, got {prior.dtype} {prior.shape}")
+    return prior
+
+
+def blend(prior, companion=None, share: float = 0.0, uniform: float = 0.0):
+    """(..., k) (1 - share - uniform) * prior + share * companion + uniform / k, in the prior's dtype.
 
     Args:
       prior: (rows, cols, k) (or any (..., k)) probabilities.
-      weight: the uniform share, 0 (the prior) to 1 (uniform).
+      companion: probabilities of the prior's shape, or None when `share` is 0.
+      share: the companion's share; uniform: the uniform distribution's; each in [0, 1], together at most 1.
     """
-    weight = check_weight(weight)
-    prior = jnp.asarray(prior)
-    if prior.ndim < 1 or prior.shape[-1] < 1 or not jnp.issubdtype(prior.dtype, jnp.floating):
-        raise InputError(f"prior: must be (..., k) floating probabilities, got {prior.dtype} {prior.shape}")
-    return ((1.0 - weight) * prior + weight / prior.shape[-1]).astype(prior.dtype)
+    share, uniform = check_weight(share, "share"), check_weight(uniform, "uniform")
+    if share + uniform > 1.0 + 1e-9:
+        raise InputError(f"share, uniform: together at most 1, got {share} + {uniform}")
+    prior = _probabilities(prior, "prior")
+    out = (1.0 - share - uniform) * prior + uniform / prior.shape[-1]
+    if share > 0:
+        if companion is None:
+            raise InputError("companion: needed for a share above 0")
+        companion = _probabilities(companion, "companion")
+        if companion.shape != prior.shape:
+            raise InputError(f"companion: must have the prior's shape {prior.shape}, got {companion.shape}")
+        out = out + share * companion
+    return out.astype(prior.dtype)
+
+
+def temper(prior, weight: float):
+    """(..., k) the prior mixed with uniform: (1 - weight) * prior + weight / k (`blend` without a companion)."""
+    return blend(prior, uniform=check_weight(weight))
 
 
 def temper_scores(prior, eval_counts, n_observations: int, grid: Sequence[float] = TEMPER_GRID) -> np.ndarray:
@@ -62,20 +93,41 @@ def temper_scores(prior, eval_counts, n_observations: int, grid: Sequence[float]
     return np.array([scores_from_counts(temper(prior, w), eval_counts, n_observations).log_score for w in grid])
 
 
+def blend_scores(prior, companion, eval_counts, n_observations: int, grid=BLEND_GRID) -> np.ndarray:
+    """(len(grid),) log score at n = 0 of `blend(prior, companion, c, w)` for each (c, w) row of `grid`."""
+    return np.array(
+        [
+            scores_from_counts(blend(prior, companion, c, w), eval_counts, n_observations).log_score
+            for c, w in np.asarray(grid)
+        ]
+    )
+
+
+def _best(scores, size: int) -> int:
+    rows = np.asarray(scores, np.float64)
+    if rows.ndim != 2 or rows.shape[0] == 0 or rows.shape[1] != size:
+        raise InputError(f"scores: need one row of {size} scores per building, got shape {rows.shape}")
+    mean = np.mean(rows, axis=0)
+    if not np.isfinite(mean).any():
+        raise InputError("scores: no weight of the grid gives a finite mean log score")
+    return int(np.argmax(np.where(np.isfinite(mean), mean, -np.inf)))
+
+
 def fit_temper(scores: Sequence[np.ndarray], grid: Sequence[float] = TEMPER_GRID) -> float:
     """The weight of `grid` with the highest mean over buildings of their `temper_scores` rows.
 
     Args:
       scores: one (len(grid),) row per building (each building counts once, whatever its size).
     """
-    rows = np.asarray(scores, np.float64)
     grid = np.asarray(grid, np.float64)
-    if rows.ndim != 2 or rows.shape[0] == 0 or rows.shape[1] != grid.size:
-        raise InputError(f"scores: need one row of {grid.size} scores per building, got shape {rows.shape}")
-    mean = np.mean(rows, axis=0)
-    if not np.isfinite(mean).any():
-        raise InputError("scores: no weight of the grid gives a finite mean log score")
-    return float(grid[int(np.nanargmax(np.where(np.isfinite(mean), mean, -np.inf)))])
+    return float(grid[_best(scores, grid.size)])
+
+
+def fit_blend(scores: Sequence[np.ndarray], grid=BLEND_GRID) -> tuple[float, float]:
+    """(companion share, uniform share) of `grid` with the highest mean over buildings of their `blend_scores`."""
+    grid = np.asarray(grid, np.float64)
+    c, w = grid[_best(scores, grid.shape[0])]
+    return float(c), float(w)
 
 
 def _network_folder(folder: str | Path) -> Path:
@@ -84,23 +136,52 @@ def _network_folder(folder: str | Path) -> Path:
     return folder.parent if folder.name == "checkpoints" else folder
 
 
-def write_calibration(folder: str | Path, weight: float, fitted: dict) -> Path:
-    """Write `folder`/calibration.json: the uniform share `weight` and how it was `fitted` (atomic)."""
-    record = {"temper": check_weight(weight), "fitted": fitted}
+def write_calibration(folder: str | Path, weight: float, fitted: dict, companion: dict | None = None) -> Path:
+    """Write `folder`/calibration.json (atomic): the uniform share `weight`, how it was `fitted`, and a
+    companion {"network": pretrained:NAME or a folder relative to this one, "resolution": m/px, "share": c}."""
+    record: dict = {"temper": check_weight(weight), "fitted": fitted}
+    if companion is not None:
+        record["blend"] = _checked_companion(companion, "companion")
+        if record["temper"] + record["blend"]["share"] > 1.0 + 1e-9:
+            raise InputError("companion: its share and the uniform share add up to more than 1")
     path = _network_folder(folder) / CALIBRATION_FILE
     with atomic_path(path) as tmp:
         tmp.write_text(json.dumps(record, indent=1) + "\n")
     return path
 
 
+def _checked_companion(companion: dict, where: str) -> dict:
+    network, resolution = companion.get("network"), companion.get("resolution")
+    if not isinstance(network, str) or not network:
+        raise InputError(f"{where}: 'network' must name a network (pretrained:NAME or a folder)")
+    if not isinstance(resolution, (int, float)) or isinstance(resolution, bool) or not math.isfinite(resolution):
+        raise InputError(f"{where}: 'resolution' must be the companion's input resolution in m/px")
+    share = check_weight(companion.get("share"), f"{where} share")
+    return {"network": network, "resolution": float(resolution), "share": share}
+
+
 def read_calibration(folder: str | Path) -> dict:
-    """The network folder's calibration record ({"temper": weight, "fitted": ...}); {} where it has none."""
+    """The network folder's calibration record ({"temper": weight, "fitted": ..., "blend"?}); {} where none."""
     path = _network_folder(folder) / CALIBRATION_FILE
     if not path.is_file():
         return {}
     try:
         record = json.loads(path.read_text())
         check_weight(record["temper"])
-    except (ValueError, KeyError, TypeError) as err:
+        if "blend" in record:
+            record["blend"] = _checked_companion(record["blend"], "blend")
+            if record["temper"] + record["blend"]["share"] > 1.0 + 1e-9:
+                raise InputError("the blend's share and the uniform share add up to more than 1")
+    except (ValueError, KeyError, TypeError, AttributeError) as err:
         raise FormatError(f"{path}: not a calibration record with a temper weight in [0, 1] ({err})") from None
     return record
+
+
+def companion_folder(folder: str | Path, blend_record: dict) -> Path:
+    """The checkpoint folder of a calibration's companion: a shipped set's network, or a folder (relative to
+    the calibrated network's folder when not absolute)."""
+    network = blend_record["network"]
+    if network.startswith(pretrained.PREFIX):
+        return pretrained.load(network).checkpoint(blend_record["resolution"])
+    path = Path(network)
+    return path if path.is_absolute() else _network_folder(folder) / path

@@ -539,18 +539,22 @@ def test_shipped_prior_sets_by_name(data, prior_file, tmp_path, capsys):
     assert "atc-real: the ATC dataset is for research purposes only" in table
 
 
-def test_the_default_prior_set_is_the_best_on_unseen_real_scenes(data, tmp_path, capsys):
-    """Without --checkpoint (and --resolution), bff prior takes the shipped set and resolution of the highest
-    mean held-out log-score %; the same as the transfer experiments' default set."""
-    means = {(name, r): m for name in pretrained.names() for r, m in pretrained.load(name).mean_score().items()}
-    name, resolution = max(means, key=lambda key: means[key])
+def test_the_default_prior_set_is_the_manifests_fixed_one_or_the_best_scored(data, tmp_path, capsys):
+    """Without --checkpoint (and --resolution), bff prior takes the manifest's fixed default, or where none is
+    fixed the shipped set and resolution of the highest mean held-out log-score %."""
+    fixed = pretrained.read_manifest()["default"]
+    if fixed.get("fixed"):
+        name, resolution, why = fixed["set"], float(fixed["resolution"]), fixed["why"]
+    else:
+        means = {(n, r): m for n in pretrained.names() for r, m in pretrained.load(n).mean_score().items()}
+        (name, resolution), why = max(means, key=lambda key: means[key]), "highest mean held-out log-score %"
     prior_set, chosen, _ = pretrained.default()
     assert (prior_set.name, chosen) == (name, resolution)
     kth_map = data / "KTH_track/map.yaml"
     out, named = tmp_path / "default.npz", tmp_path / "named.npz"
     assert bff(f"prior --map {kth_map} --out {out}") == 0
     printed = capsys.readouterr().out
-    assert f"--checkpoint: pretrained:{name} (highest mean held-out log-score % at n = 0" in printed
+    assert f"--checkpoint: pretrained:{name} ({why}" in printed
     assert f"--resolution: {resolution:g} m/px" in printed
     assert bff(f"prior --map {kth_map} --checkpoint pretrained:{name} --resolution {resolution} --out {named}") == 0
     np.testing.assert_array_equal(load_model(out).dirichlet.prior, load_model(named).dirichlet.prior)

@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 from helpers import ON_CI
 
-from bff_jax.calibration import read_calibration, temper
+from bff_jax import pretrained
+from bff_jax.calibration import blend, read_calibration
 from bff_jax.errors import ConfigError
 from bff_jax.io import corpus, registry
 from bff_jax.io.tracks import Tracks
@@ -91,6 +92,7 @@ def small_run(tmp_path_factory):
     workdir = tmp_path_factory.mktemp("transfer_real")
     argv = ["--preset", "test", "--set", f"shared={SHARED}", "--set", f"scenes={','.join(SMALL)}"]
     argv += ["--set", f"folds={','.join(SMALL)},all", "--set", "people=20", "--no-progress"]
+    argv += ["--set", "companion=pretrained:sim-mall"]
     return argv, workdir, transfer_cli.main([*argv, "--workdir", str(workdir)])
 
 
@@ -103,14 +105,18 @@ def test_each_fold_trains_without_its_scene_and_is_scored_with_weights_from_the_
         assert set(settings["data_source"]["scenes"]) == set(SMALL) - {fold}
         score = json.loads((workdir / "folds" / fold / "score.json").read_text())
         others = [
-            json.loads((workdir / "folds" / o / "score.json").read_text())["temper_log"] for o in SMALL if o != fold
+            json.loads((workdir / "folds" / o / "score.json").read_text())["blend_log"] for o in SMALL if o != fold
         ]
-        grid = np.asarray(score["temper_grid"])
-        assert rows[fold]["weight"] == grid[int(np.argmax(np.mean(others, axis=0)))]
+        grid = np.asarray(score["blend_grid"])
         r = rows[fold]
+        best = grid[int(np.argmax(np.mean(others, axis=0)))]
+        assert (r["weights"]["share"], r["weights"]["uniform"]) == tuple(best)
         assert r["raw"]["log0"] == pytest.approx(score["temper_log"][0], rel=1e-6)
-        tempered_at = int(np.argmin(np.abs(grid - r["weight"])))
-        assert r["tempered"]["log0"] == pytest.approx(score["temper_log"][tempered_at], rel=1e-6)
+        assert r["raw"]["log0"] == pytest.approx(score["blend_log"][0], rel=1e-6)  # (0, 0): the raw prior
+        at = int(np.flatnonzero((grid == best).all(1))[0])
+        assert r["calibrated"]["log0"] == pytest.approx(score["blend_log"][at], rel=1e-6)
+        assert np.isfinite(r["calibrated"]["percent0"])
+        assert (workdir / "folds" / fold / "companion.npz").is_file() and score["companion"] == "pretrained:sim-mall"
         assert r["uniform_log0"] == pytest.approx(np.log(1 / 8))
         curves = json.loads((workdir / "curves" / f"{fold}.json").read_text())
         assert curves["people"][0] == 0 and curves["people"][-1] <= 20
@@ -119,8 +125,9 @@ def test_each_fold_trains_without_its_scene_and_is_scored_with_weights_from_the_
     everyone = json.loads((workdir / "folds" / "all" / "settings.json").read_text())
     assert set(everyone["data_source"]["scenes"]) == set(SMALL)
     assert not (workdir / "folds" / "all" / "score.json").exists()
-    all_rows = [json.loads((workdir / "folds" / f / "score.json").read_text())["temper_log"] for f in rows]
-    assert record["weight_all"] == grid[int(np.argmax(np.mean(all_rows, axis=0)))]
+    all_rows = [json.loads((workdir / "folds" / f / "score.json").read_text())["blend_log"] for f in rows]
+    best = grid[int(np.argmax(np.mean(all_rows, axis=0)))]
+    assert (record["weights_all"]["share"], record["weights_all"]["uniform"]) == tuple(best)
     table = (workdir / "table.md").read_text()
     assert "| hotel | " in table and "| mean of 3 |" in table and " general log % |" in table
     assert record["summary"]["scenes"] == 3
@@ -129,16 +136,24 @@ def test_each_fold_trains_without_its_scene_and_is_scored_with_weights_from_the_
         assert old["resolution"] == 0.8 and np.isfinite(old["log0"]) and np.isfinite(old["percent0"])
 
 
-def test_the_network_of_every_scene_carries_the_weight_fitted_on_all_folds(small_run):
+def test_the_network_of_every_scene_carries_the_weights_fitted_on_all_folds(small_run):
     _, workdir, record = small_run
     folder = workdir / "folds" / "all" / "priors" / "0.8"
-    assert read_calibration(folder)["temper"] == record["weight_all"]
+    w = record["weights_all"]
+    calibration = read_calibration(folder)
+    assert calibration["temper"] == w["uniform"]
+    assert calibration["blend"] == {"network": "pretrained:sim-mall", "resolution": 1.0, "share": w["share"]}
     scene = registry.load_comparable("hotel", SHARED)
     grid = scene.grid(1.0)
-    tempered = prior_map_from_checkpoint(folder, scene.occupancy, grid, 0.8, unknown=0.0)
+    calibrated = prior_map_from_checkpoint(folder, scene.occupancy, grid, 0.8, unknown=0.0)
     raw = prior_map_from_checkpoint(folder, scene.occupancy, grid, 0.8, unknown=0.0, temper=0.0)
-    assert tempered.source["temper"] == record["weight_all"] and tempered.source["calibration"]["fitted"]["folds"]
-    np.testing.assert_allclose(tempered.prior, np.asarray(temper(raw.prior, record["weight_all"])), atol=1e-6)
+    sim = prior_map_from_checkpoint(
+        pretrained.load("sim-mall").checkpoint(1.0), scene.occupancy, grid, 1.0, unknown=0.0
+    )
+    assert calibrated.source["temper"] == w["uniform"] and calibrated.source["calibration"]["fitted"]["folds"]
+    assert calibrated.source["companion"]["share"] == w["share"]
+    want = np.asarray(blend(raw.prior, sim.prior, w["share"], w["uniform"]))
+    np.testing.assert_allclose(calibrated.prior, want, atol=1e-6)
 
 
 def test_fold_all_ships_as_the_fixed_default_with_its_weight_table_and_terms(small_run, tmp_path):
@@ -160,7 +175,7 @@ def test_fold_all_ships_as_the_fixed_default_with_its_weight_table_and_terms(sma
         "fixed": True,
         "why": "fixed by hand: trained on three real scenes",
     }
-    assert entry["calibration"]["0.8"]["temper"] == record["weight_all"]
+    assert entry["calibration"]["0.8"]["temper"] == record["weights_all"]["uniform"]
     assert (root / "general" / "priors" / "0.8" / "calibration.json").is_file()
     assert entry["leave_one_out"]["summary"] == record["summary"] and "core_hours" in entry["leave_one_out"]["compute"]
     assert entry["training_data"]["kind"] == "real scenes" and set(entry["training_data"]["scenes"]) == set(SMALL)
@@ -211,7 +226,7 @@ def test_the_corpus_joins_a_folds_training_buildings_and_its_record():
         transfer.corpus_environments(dataclasses.replace(base, corpus="/nowhere"))
 
 
-def test_a_start_network_that_saw_a_left_out_scene_is_refused(small_run):
+def test_a_start_or_companion_network_that_saw_a_left_out_scene_is_refused(small_run):
     argv, workdir, _ = small_run
     start = workdir / "folds" / "all"
     with pytest.raises(SystemExit):
@@ -219,7 +234,10 @@ def test_a_start_network_that_saw_a_left_out_scene_is_refused(small_run):
     assert not (workdir / "x" / "folds").exists()
     config = dataclasses.replace(transfer_config.presets()["test"], start=str(start), shared=str(SHARED))
     config = dataclasses.replace(config, scenes=SMALL, folds=("hotel", "all"))
-    with pytest.raises(ConfigError, match="was trained on hotel, which a fold leaves out"):
+    with pytest.raises(ConfigError, match=r"start: .* was trained on hotel, which a fold leaves out"):
+        transfer.run(config, workdir / "x")
+    config = dataclasses.replace(config, start=None, companion=str(start))
+    with pytest.raises(ConfigError, match=r"companion: .* was trained on hotel, which a fold leaves out"):
         transfer.run(config, workdir / "x")
 
 

@@ -96,7 +96,7 @@ def network(checkpoint: str | None, resolution: float | None) -> tuple[Path, flo
         prior_set, best, why = pretrained.default()
         print(f"--checkpoint: {pretrained.PREFIX}{prior_set.name} ({why}; bff pretrained lists the sets)")
         if resolution is None:
-            print(f"--resolution: {best:g} m/px (that set's best)")
+            print(f"--resolution: {best:g} m/px (the default's)")
             resolution = best
         return _set_folder(prior_set, resolution), resolution
     if checkpoint.startswith(pretrained.PREFIX):

@@ -8,7 +8,7 @@ from pathlib import Path
 import jax
 import numpy as np
 
-from bff_jax.calibration import check_weight, read_calibration
+from bff_jax.calibration import blend, check_weight, companion_folder, read_calibration
 from bff_jax.defaults import CELLS as CELLS
 from bff_jax.defaults import Cells as Cells
 from bff_jax.dirichlet import DEFAULT_ALPHA, DirichletMap
@@ -170,12 +170,25 @@ def prior_map_from_checkpoint(
 ) -> PriorMap:
     """`prior_map` with the network restored from a run's checkpoints, recorded in `source`.
 
-    The network folder's calibration (`bff_jax.calibration.read_calibration`) sets `temper` unless given.
+    The network folder's calibration (`bff_jax.calibration.read_calibration`) applies unless `temper` is
+    given: its uniform share, and its companion network's prior map (on the same map and grid, at the
+    companion's own resolution, uncalibrated) blended in by its share.
     """
     net, variables, meta = load_variables(checkpoint_dir, net=net, which=which)
-    calibration = read_calibration(checkpoint_dir)
+    calibration = {} if "temper" in kwargs else read_calibration(checkpoint_dir)
     kwargs.setdefault("temper", calibration.get("temper", 0.0))
     source = {"checkpoint": meta["checkpoint"], "epoch": meta["epoch"]} | kwargs.pop("source", {})
     if calibration:
         source["calibration"] = calibration
-    return prior_map(variables, net, occupancy, grid, input_resolution, source=source, **kwargs)
+    companion = calibration.get("blend")
+    if companion is None:
+        return prior_map(variables, net, occupancy, grid, input_resolution, source=source, **kwargs)
+    uniform = kwargs.pop("temper")
+    pm = prior_map(variables, net, occupancy, grid, input_resolution, source=source, temper=0.0, **kwargs)
+    other = prior_map_from_checkpoint(
+        companion_folder(checkpoint_dir, companion), occupancy, grid, companion["resolution"], temper=0.0, **kwargs
+    )
+    mixed = blend(pm.prior, other.prior, companion["share"], uniform)
+    used = {"checkpoint": other.source["checkpoint"], "epoch": other.source["epoch"], "share": companion["share"]}
+    source = pm.source | {"temper": uniform, "companion": used}
+    return dataclasses.replace(pm, prior=np.asarray(mixed, np.float32), source=source)

@@ -29,7 +29,11 @@ class Config(settings.Settings):
         folder, "shipped" for the package's, or none.
       balance: the sampler's power, 0..1: 0 samples every pair alike, 1 every scene alike.
       cell_weight: also weigh cells by their observations (none, sqrt, log).
-      temper: mix each prior with uniform by a weight fitted on the other folds (the table shows both).
+      temper: calibrate each prior by weights fitted on the other folds (the table shows it beside the raw
+        one): mixed with uniform, and with `companion` where one is named.
+      companion: a network blended into each fold's prior by a share fitted on the other folds (pretrained:NAME
+        or a run folder, at the resolution of its lowest validation loss; e.g. pretrained:corpus); one
+        trained on a scene that a fold leaves out is refused; none: uniform alone.
       people: the largest number of pool people of the held-out curves (0: all of them).
       baselines: prior sets scored beside, at n = 0 (pretrained:NAME or run folders; at the resolution of
         their lowest validation loss).
@@ -43,6 +47,7 @@ class Config(settings.Settings):
     balance: float = 0.5
     cell_weight: Literal["none", "sqrt", "log"] = "sqrt"
     temper: bool = True
+    companion: str | None = None
     people: int = 0
     baselines: tuple[str, ...] = ("pretrained:general",)
 

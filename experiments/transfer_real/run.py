@@ -8,10 +8,12 @@ trains one network on all the others' people (`workdir/folds/<scene>/`,
 resumable, checkpointed every epoch) and scores the scene: the paper's L at
 n = 0 (in-sample, % of the way from uniform to the scene's own floor field)
 and held-out log-score curves (models from the first n pool people, scored
-on the evaluation people). Tempered: the prior mixed with uniform by the
+on the evaluation people). Calibrated: the prior mixed with uniform by the
 weight that maximises the mean n = 0 log score of the other folds' priors
-on their own scenes (never the scene scored). Fold "all" trains on every
-scene, the network to ship, with the weight fitted on all folds.
+on their own scenes (never the scene scored), and with a `companion`
+network (e.g. the corpus set) blended in by a share fitted the same way.
+Fold "all" trains on every scene, the network to ship, calibrated with the
+weights fitted on all folds.
 """
 
 from __future__ import annotations
@@ -25,7 +27,16 @@ from pathlib import Path
 import numpy as np
 
 from bff_jax import plots
-from bff_jax.calibration import TEMPER_GRID, fit_temper, temper, temper_scores, write_calibration
+from bff_jax.calibration import (
+    BLEND_GRID,
+    TEMPER_GRID,
+    blend,
+    blend_scores,
+    fit_blend,
+    fit_temper,
+    temper_scores,
+    write_calibration,
+)
 from bff_jax.errors import ConfigError
 from bff_jax.floor_field import floor_field, transition_counts
 from bff_jax.grid import Grid
@@ -44,7 +55,7 @@ from experiments.transfer_real.config import ALL, Config
 from experiments.transfer_table.run import chosen_resolution
 
 RULES: tuple[str | float, ...] = (5.0, "eb-people")
-RAW, TEMPERED = "left out", "left out, tempered"
+RAW, CALIBRATED = "left out", "left out, calibrated"
 WITHIN = 100  # the held-out target: BFF at or above the smoothed floor field for the first 100 pool people
 
 
@@ -102,7 +113,7 @@ def scene_source(scene: Scene) -> dict:
 
 
 # Settings that do not change what a fold trains on or how.
-NOT_TRAINING = ("progress", "folds", "people", "temper", "baselines")
+NOT_TRAINING = ("progress", "folds", "people", "temper", "baselines", "companion")
 
 
 def fold_record(config: Config, scenes: dict[str, Scene], fold: str) -> dict:
@@ -140,18 +151,33 @@ def _training_part(record: dict) -> dict:
     return out
 
 
-def start_variables(config: Config) -> tuple[dict | None, set[str]]:
-    """({'params', 'batch_stats'} of `config.start`'s network at the configured resolution, or None; the real
-    scenes that network was trained on, which no fold may leave out)."""
+def start_variables(config: Config) -> dict | None:
+    """{'params', 'batch_stats'} of `config.start`'s network at the configured resolution, or None."""
     if config.start is None:
-        return None, set()
-    run_ = run_dir(config.start)
-    _, variables, _ = load_variables(run_.prior_dir(config.resolutions[0]), net=config.net)
-    source = run_.settings().get("data_source", {})
+        return None
+    _, variables, _ = load_variables(run_dir(config.start).prior_dir(config.resolutions[0]), net=config.net)
+    return variables
+
+
+def seen_scenes(network: str) -> set[str]:
+    """The real scenes a run or shipped set was trained on (the ATC building for one trained on ATC hours)."""
+    source = run_dir(network).settings().get("data_source", {})
     seen = set(source.get("scenes", {}))
     if "atc" in source or "ATC" in str(source.get("dataset", "")):
         seen.add("atc")
-    return variables, seen
+    return seen
+
+
+def check_no_leak(config: Config) -> None:
+    """ConfigError where `start` or `companion` was trained on a scene that a fold leaves out."""
+    for field in ("start", "companion"):
+        network = getattr(config, field)
+        leaks = sorted(seen_scenes(network) & set(config.folds)) if network else []
+        if leaks:
+            raise ConfigError(
+                f"{field}: {network} was trained on {', '.join(leaks)}, which a fold leaves out; use a network "
+                "that never saw them (pretrained:corpus) or none"
+            )
 
 
 SHIPPED = "shipped"  # config.corpus: the package's corpus
@@ -248,7 +274,7 @@ def score_fold(config: Config, scene: Scene, folder: Path, out: RunDir) -> dict:
     pm = next(iter(maps.values()))
     if cached.is_file():
         saved = json.loads(cached.read_text())
-        if saved.get("source") == pm.source:
+        if saved.get("source") == pm.source and saved.get("companion") == config.companion:
             return saved
     pm.save(out.path / "prior.npz")
     t = scene.loaded.tracks
@@ -263,9 +289,30 @@ def score_fold(config: Config, scene: Scene, folder: Path, out: RunDir) -> dict:
         "percent0": percent_of_range(L0, 1.0 / config.net.k, upper),
         "temper_grid": TEMPER_GRID.tolist(),
         "temper_log": temper_scores(pm.prior, counts, n_eval).tolist(),
+        "companion": config.companion,
     }
+    if config.companion:
+        other = companion_prior(config, scene)
+        other.save(out.path / "companion.npz")
+        record["blend_grid"] = BLEND_GRID.tolist()
+        record["blend_log"] = blend_scores(pm.prior, other.prior, counts, n_eval).tolist()
     out.write_json(cached, record)
     return record
+
+
+def companion_prior(config: Config, scene: Scene) -> PriorMap:
+    """The companion network's prior map of the scene, at the resolution of its lowest validation loss."""
+    run_ = run_dir(str(config.companion))
+    resolution = chosen_resolution(run_)
+    maps = pipeline.map_priors(
+        {resolution: run_.prior_dir(resolution)},
+        scene.env,
+        None,
+        config.net.k,
+        progress=config.progress,
+        unknown=scene.loaded.entry.unknown,
+    )
+    return next(iter(maps.values()))
 
 
 def curves_of(config: Config, scene: Scene, priors: dict[str, np.ndarray]) -> HeldoutCurves:
@@ -289,9 +336,9 @@ def holds_within(curves: HeldoutCurves, model: str, baseline: str = FF_ONE, with
     return bool(np.all(curves.scores[model]["log"][sizes] >= curves.scores[baseline]["log"][sizes]))
 
 
-def row_of(scene: Scene, score: dict, weight: float, curves: HeldoutCurves) -> dict:
-    """One scene's line of the table: n = 0 (paper and held-out log), the weight, and the curve checks."""
-    raw, tempered = bff_name(RAW, RULES[0]), bff_name(TEMPERED, RULES[0])
+def row_of(scene: Scene, score: dict, weights: dict, curves: HeldoutCurves) -> dict:
+    """One scene's line of the table: n = 0 (paper and held-out log), the weights, and the curve checks."""
+    raw, calibrated = bff_name(RAW, RULES[0]), bff_name(CALIBRATED, RULES[0])
     u = float(curves.scores[UNIFORM]["log"][0])
     return {
         "scene": scene.name,
@@ -299,10 +346,10 @@ def row_of(scene: Scene, score: dict, weight: float, curves: HeldoutCurves) -> d
         "observations": len(scene.loaded.tracks),
         "percent0": score["percent0"],
         "L0": score["L0"],
-        "weight": weight,
+        "weights": weights,
         "uniform_log0": u,
         "raw": curves.summary(raw) | {"within_100": holds_within(curves, raw)},
-        "tempered": curves.summary(tempered) | {"within_100": holds_within(curves, tempered)},
+        "calibrated": curves.summary(calibrated) | {"within_100": holds_within(curves, calibrated)},
         "own_ff_log": curves.upper["log"],
         "pool_people": curves.n_pool_people,
         "eval_people": curves.n_eval_people,
@@ -314,13 +361,8 @@ def run(config: Config, workdir: Path) -> dict:
     if len(config.resolutions) != 1:
         raise ConfigError(f"resolutions: one input resolution per run, got {config.resolutions}")
     scenes = load_scenes(config)
-    init, seen = start_variables(config)
-    leaks = sorted(seen & set(config.folds))
-    if leaks:
-        raise ConfigError(
-            f"start: {config.start} was trained on {', '.join(leaks)}, which a fold leaves out; start from a "
-            "network that never saw them (pretrained:corpus) or none"
-        )
+    check_no_leak(config)
+    init = start_variables(config)
     extra = corpus_environments(config)
     root = RunDir(workdir)
     for fold in config.folds:
@@ -358,32 +400,50 @@ def calibrate_all(config: Config, scenes: dict[str, Scene], root: RunDir, record
     """Give fold "all"'s network the weight fitted on every fold, once every scene's fold is scored."""
     folder = RunDir(root.path / "folds" / ALL).prior_dir(config.resolutions[0])
     scored = [r["scene"] for r in record["rows"]]
-    if record["weight_all"] is None or not (folder / "history.json").is_file():
+    weights = record["weights_all"]
+    if weights is None or not (folder / "history.json").is_file():
         return
     if set(scored) != set(scenes):
         print(f"transfer_real: fold {ALL} not calibrated: {len(scored)} of {len(scenes)} folds scored")
         return
     fitted = {"by": "experiments.transfer_real", "folds": scored, "score": "mean n = 0 held-out log score"}
-    path = write_calibration(folder, record["weight_all"], fitted)
-    print(f"transfer_real: {path}: temper {record['weight_all']:.2f}")
+    companion = None
+    if config.companion:
+        resolution = chosen_resolution(run_dir(config.companion))
+        companion = {"network": config.companion, "resolution": resolution, "share": weights["share"]}
+    path = write_calibration(folder, weights["uniform"], fitted, companion)
+    print(f"transfer_real: {path}: uniform share {weights['uniform']:.2f}, companion share {weights['share']:.2f}")
 
 
-def fitted_weights(scores: dict[str, dict], temper_on: bool) -> tuple[dict[str, float], float | None]:
-    """(fold -> weight fitted on the other folds, weight fitted on all): 0 where tempering is off or one fold."""
-    rows = {f: np.asarray(s["temper_log"]) for f, s in scores.items()}
-    if not temper_on or len(rows) < 2:
-        return {f: 0.0 for f in rows}, None
-    per_fold = {f: fit_temper([r for g, r in rows.items() if g != f]) for f in rows}
-    return per_fold, fit_temper(list(rows.values()))
+Weights = dict[str, float]  # {"share": the companion's, "uniform": uniform's}
+
+
+def fitted_weights(scores: dict[str, dict], config: Config) -> tuple[dict[str, Weights], Weights | None]:
+    """(fold -> weights fitted on the other folds, weights fitted on all); zeros where calibration is off or
+    there is one fold. With a companion both shares are fitted (`fit_blend`), else the uniform one."""
+    if not config.temper or len(scores) < 2:
+        return {f: {"share": 0.0, "uniform": 0.0} for f in scores}, None
+
+    def fit(rows: list) -> Weights:
+        if config.companion:
+            share, uniform = fit_blend(rows)
+            return {"share": share, "uniform": uniform}
+        return {"share": 0.0, "uniform": fit_temper(rows)}
+
+    key = "blend_log" if config.companion else "temper_log"
+    rows = {f: np.asarray(s[key]) for f, s in scores.items()}
+    return {f: fit([r for g, r in rows.items() if g != f]) for f in rows}, fit(list(rows.values()))
 
 
 def table_record(config: Config, scenes: dict[str, Scene], scores: dict[str, dict], root: RunDir) -> dict:
-    weights, weight_all = fitted_weights(scores, config.temper)
+    weights, weights_all = fitted_weights(scores, config)
     rows = []
     for fold, score in scores.items():
         scene = scenes[fold]
         prior = PriorMap.load(root.path / "folds" / fold / "prior.npz").prior
-        priors = {RAW: prior, TEMPERED: np.asarray(temper(prior, weights[fold]))}
+        w = weights[fold]
+        other = PriorMap.load(root.path / "folds" / fold / "companion.npz").prior if w["share"] > 0 else None
+        priors = {RAW: prior, CALIBRATED: np.asarray(blend(prior, other, w["share"], w["uniform"]))}
         curves = curves_of(config, scene, priors)
         root.write_json(root.path / "curves" / f"{fold}.json", curves.to_dict() | {"scene": fold})
         shown = [UNIFORM, FF_ONE, *(bff_name(p, r) for p in priors for r in RULES)]
@@ -392,21 +452,24 @@ def table_record(config: Config, scenes: dict[str, Scene], scores: dict[str, dic
             plots.heldout_figure({fold: curves}, [title], models=shown), root.path / "figures" / f"{fold}_heldout.png"
         )
         panels = {
-            f"{fold}: prior (left out, tempered {weights[fold]:.2f})": priors[TEMPERED],
+            f"{fold}: prior (left out, calibrated {_weights_text(w)})": priors[CALIBRATED],
             f"{fold}: floor field (all people)": floor_field(scene.counts),
         }
         plots.save_figure(
             plots.map_of_dynamics_figure(panels, scene.grid, scene.loaded.occupancy),
             root.path / "figures" / f"{fold}_maps.png",
         )
-        row = row_of(scene, score, weights[fold], curves)
+        row = row_of(scene, score, w, curves)
+        t = scene.loaded.tracks
+        L0 = average_likelihood(priors[CALIBRATED], scene.grid, t.x, t.y, t.motion_angle)
+        row["calibrated"] |= {"L0": L0, "percent0": percent_of_range(L0, 1.0 / config.net.k, score["upper_L"])}
         rows.append(row | {"baselines": baseline_scores(config, scene, curves)})
     return {
         "settings": config.to_dict(),
         "compute": compute(root),
         "rules": [str(r) for r in RULES],
         "rows": rows,
-        "weight_all": weight_all,
+        "weights_all": weights_all,
         "summary": summary(rows),
         "git_commit": pipeline.git_commit(),
     }
@@ -457,8 +520,9 @@ def summary(rows: list[dict]) -> dict:
         "mean_percent0": float(np.mean([r["percent0"] for r in rows])),
         "min_percent0": float(np.min([r["percent0"] for r in rows])),
     }
-    for part in ("raw", "tempered"):
-        out[part] = {
+    out["calibrated"] = {"mean_percent0": float(np.mean([r["calibrated"]["percent0"] for r in rows]))}
+    for part in ("raw", "calibrated"):
+        out[part] = out.get(part, {}) | {
             "mean_log_percent0": float(np.mean([r[part]["log_percent0"] for r in rows])),
             "above_uniform": sum(r[part]["log0"] > r["uniform_log0"] for r in rows),
             "within_100": sum(r[part]["within_100"] for r in rows),
@@ -474,36 +538,41 @@ def summary(rows: list[dict]) -> dict:
 
 
 def table(record: dict) -> str:
-    """The leave-one-out table in Markdown: the fold's prior raw and tempered, then each baseline at n = 0."""
+    """The leave-one-out table in Markdown: the fold's prior raw and calibrated, then each baseline at n = 0."""
     rows, s = record["rows"], record["summary"]
     baselines = list(rows[0]["baselines"]) if rows else []
     head = (
-        "| left out | people | L % n=0 | log n=0 | uniform | log % | w | tempered log | log % "
-        "| ≥ FF(α=1) to 100 (raw, tempered) |"
+        "| left out | people | L % n=0 | log n=0 | log % | companion, uniform share | calibrated L % | log n=0 "
+        "| log % | ≥ FF(α=1) to 100 (raw, calibrated) |"
     )
     head += "".join(f" {_short(b)} L % | {_short(b)} log % |" for b in baselines)
     lines = [head, "|" + "---|" * (10 + 2 * len(baselines))]
     for r in rows:
-        raw, tem = r["raw"], r["tempered"]
+        raw, cal = r["raw"], r["calibrated"]
         line = (
-            f"| {r['scene']} | {r['people']} | {r['percent0']:.1f} | {raw['log0']:.3f} | {r['uniform_log0']:.3f} "
-            f"| {raw['log_percent0']:.1f} | {r['weight']:.2f} | {tem['log0']:.3f} | {tem['log_percent0']:.1f} "
-            f"| {_yes(raw['within_100'])}, {_yes(tem['within_100'])} |"
+            f"| {r['scene']} | {r['people']} | {r['percent0']:.1f} | {raw['log0']:.3f} | {raw['log_percent0']:.1f} "
+            f"| {_weights_text(r['weights'])} | {cal['percent0']:.1f} | {cal['log0']:.3f} | {cal['log_percent0']:.1f} "
+            f"| {_yes(raw['within_100'])}, {_yes(cal['within_100'])} |"
         )
         line += "".join(
             f" {r['baselines'][b]['percent0']:.1f} | {r['baselines'][b]['log_percent0']:.1f} |" for b in baselines
         )
         lines.append(line)
     if s:
-        w = "" if record["weight_all"] is None else format(record["weight_all"], ".2f")
+        w = "" if record["weights_all"] is None else _weights_text(record["weights_all"])
         line = (
-            f"| mean of {s['scenes']} | | {s['mean_percent0']:.1f} | | | {s['raw']['mean_log_percent0']:.1f} | {w} | "
-            f"| {s['tempered']['mean_log_percent0']:.1f} | {s['raw']['within_100']}, {s['tempered']['within_100']} "
-            f"of {s['scenes']} |"
+            f"| mean of {s['scenes']} | | {s['mean_percent0']:.1f} | | {s['raw']['mean_log_percent0']:.1f} | {w} "
+            f"| {s['calibrated']['mean_percent0']:.1f} | | {s['calibrated']['mean_log_percent0']:.1f} "
+            f"| {s['raw']['within_100']}, {s['calibrated']['within_100']} of {s['scenes']} |"
         )
         line += "".join(f" {s[b]['mean_percent0']:.1f} | {s[b]['mean_log_percent0']:.1f} |" for b in baselines)
         lines.append(line)
+    lines.append(f"\n(uniform: log score {np.log(1 / 8):.3f} nats/obs at n = 0, 0 %)")
     return "\n".join(lines) + "\n"
+
+
+def _weights_text(w: Weights) -> str:
+    return f"{w['share']:.2f}, {w['uniform']:.2f}"
 
 
 def _yes(value: bool) -> str:
