@@ -514,7 +514,11 @@ def test_shipped_prior_sets_by_name(data, prior_file, tmp_path, capsys):
     np.testing.assert_array_equal(load_model(out).dirichlet.prior, load_model(prior_file).dirichlet.prior)
     for checkpoint, resolution, message in (
         ("pretrained:sim-mall", "0.5", "pretrained:sim-mall: no network at 0.5 m/px; it has 0.4, 0.8, 1 m/px"),
-        ("pretrained:nowhere", "1", "pretrained:nowhere: no such prior set; shipped: general, atc-real, sim-mall"),
+        (
+            "pretrained:nowhere",
+            "1",
+            "pretrained:nowhere: no such prior set; shipped: general, corpus, atc-real, sim-mall",
+        ),
     ):
         assert bff(f"prior --map {kth_map} --checkpoint {checkpoint} --resolution {resolution} --out {out}") == 2
         assert message in capsys.readouterr().err
@@ -537,6 +541,11 @@ def test_shipped_prior_sets_by_name(data, prior_file, tmp_path, capsys):
     )
     assert "| pretrained:atc-real" in table and "real: ATC pedestrian tracking, hours 9-14 |" in table
     assert "atc-real: the ATC dataset is for research purposes only" in table
+    for name in pretrained.names():
+        for calibration in pretrained.load(name).calibration.values():
+            assert f"uniform {calibration['temper']:.2f}" in table
+            if "blend" in calibration:
+                assert f"{calibration['blend']['network']} {calibration['blend']['share']:.2f} |" in table
 
 
 def test_the_default_prior_set_is_the_manifests_fixed_one_or_the_best_scored(data, tmp_path, capsys):
@@ -559,6 +568,11 @@ def test_the_default_prior_set_is_the_manifests_fixed_one_or_the_best_scored(dat
     assert bff(f"prior --map {kth_map} --checkpoint pretrained:{name} --resolution {resolution} --out {named}") == 0
     np.testing.assert_array_equal(load_model(out).dirichlet.prior, load_model(named).dirichlet.prior)
     assert load_model(out).provenance["input_resolution"] == resolution
+    calibration = prior_set.calibration.get(resolution, {})
+    provenance = load_model(out).provenance
+    assert provenance.get("temper", 0.0) == calibration.get("temper", 0.0)
+    if "blend" in calibration:  # the companion network ran too, and its share is recorded
+        assert provenance["companion"]["share"] == calibration["blend"]["share"]
 
 
 def test_fit_alpha_people_keeps_people_per_cell_and_gives_the_effective_posterior(prior_file, days, tmp_path, capsys):

@@ -129,10 +129,10 @@ def test_each_fold_trains_without_its_scene_and_is_scored_with_weights_from_the_
     best = grid[int(np.argmax(np.mean(all_rows, axis=0)))]
     assert (record["weights_all"]["share"], record["weights_all"]["uniform"]) == tuple(best)
     table = (workdir / "table.md").read_text()
-    assert "| hotel | " in table and "| mean of 3 |" in table and " general log % |" in table
+    assert "| hotel | " in table and "| mean of 3 |" in table and " corpus log % |" in table
     assert record["summary"]["scenes"] == 3
     for r in record["rows"]:
-        old = r["baselines"]["pretrained:general"]
+        old = r["baselines"]["pretrained:corpus"]
         assert old["resolution"] == 0.8 and np.isfinite(old["log0"]) and np.isfinite(old["percent0"])
 
 

@@ -32,7 +32,7 @@ def run(args) -> None:
                     _resolution_text(resolution, prior_set.scales),
                     str(best["epochs"]),
                     f"{best['val_loss']:.5f} (epoch {best['epoch']})",
-                    _temper_text(prior_set.calibration.get(resolution)),
+                    _calibration_text(prior_set.calibration.get(resolution)),
                     "" if score is None else f"{score:.1f}",
                 ]
             )
@@ -44,7 +44,7 @@ def run(args) -> None:
         "m/px",
         "epochs",
         "best validation loss",
-        "uniform share",
+        "blended with",
         f"{pretrained.SCORE_TEXT} ({scenes})",
     ]
     print(markdown_table(header, rows), end="")
@@ -61,7 +61,7 @@ def run(args) -> None:
 def training_text(data: dict) -> str:
     """A set's training data in a few words: "real: ATC pedestrian tracking, hours 9-14", "corpus of 30 buildings"."""
     if data.get("kind") == "real scenes":
-        start = f", from {data['start']}" if data.get("start") else ""
+        start = f", from {data['start'].split(' ')[0]}" if data.get("start") else ""
         return f"{len(data.get('scenes', {}))} real scenes{start}"
     if data.get("kind") == "real":
         hours = f", hours {data['train_hours']}" if "train_hours" in data else ""
@@ -72,9 +72,14 @@ def training_text(data: dict) -> str:
     return str(data.get("kind", "?"))
 
 
-def _temper_text(calibration: dict | None) -> str:
-    """The uniform share mixed into the network's priors ("" where it has no calibration)."""
-    return "" if not calibration else f"{calibration['temper']:.2f}"
+def _calibration_text(calibration: dict | None) -> str:
+    """The shares mixed into the network's priors: uniform's, and a companion's ("" where it has none)."""
+    if not calibration:
+        return ""
+    text = f"uniform {calibration['temper']:.2f}"
+    if "blend" in calibration:
+        text += f", {calibration['blend']['network']} {calibration['blend']['share']:.2f}"
+    return text
 
 
 def _resolution_text(resolution: float, scales) -> str:

@@ -63,24 +63,26 @@ def run(args) -> list[Path]:
     from bff_jax.io.maps import read_ros_map
     from bff_jax.io.model_file import export_csv, load_model
     from bff_jax.prior.inference import load_variables
-    from bff_jax.prior.prior_maps import prior_map
+    from bff_jax.prior.prior_maps import calibrated_prior_map
 
     occupancy = read_ros_map(args.map)
     grid = options.map_grid(occupancy, args, args.cell)
     folder, resolution = network(args.checkpoint, args.resolution)
     with console.stderr_kept_on_failure():
         net, variables, meta = load_variables(folder)
-    source = {"map": str(args.map), "checkpoint": meta["checkpoint"], "epoch": meta["epoch"]}
-    pm = prior_map(
-        variables,
+    # The network's calibration (its uniform share, a companion network blended in) applies.
+    pm = calibrated_prior_map(
+        folder,
         net,
+        variables,
+        meta,
         occupancy,
         grid,
         resolution,
         cells=args.cells,
         unknown=args.unknown,
         progress=True,
-        source=source,
+        source={"map": str(args.map)},
     )
     written = [pm.save(args.out, alpha=args.alpha)]
     if args.png:

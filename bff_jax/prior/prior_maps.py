@@ -175,6 +175,21 @@ def prior_map_from_checkpoint(
     companion's own resolution, uncalibrated) blended in by its share.
     """
     net, variables, meta = load_variables(checkpoint_dir, net=net, which=which)
+    return calibrated_prior_map(checkpoint_dir, net, variables, meta, occupancy, grid, input_resolution, **kwargs)
+
+
+def calibrated_prior_map(
+    checkpoint_dir: str | Path,
+    net: NetConfig,
+    variables,
+    meta: dict,
+    occupancy: OccupancyMap,
+    grid: Grid,
+    input_resolution: float,
+    **kwargs,
+) -> PriorMap:
+    """`prior_map` of a network loaded from `checkpoint_dir` (`load_variables`'s net, variables and meta),
+    with the folder's calibration applied as `prior_map_from_checkpoint` says."""
     calibration = {} if "temper" in kwargs else read_calibration(checkpoint_dir)
     kwargs.setdefault("temper", calibration.get("temper", 0.0))
     source = {"checkpoint": meta["checkpoint"], "epoch": meta["epoch"]} | kwargs.pop("source", {})

@@ -160,6 +160,7 @@ def _scores(config: Config, source: RunDir) -> dict:
     if not path.is_file():
         if config.scores:
             raise ConfigError(f"scores: {path}: no such file (score_priors writes it)")
-        print(f"ship_priors: {path} not found: the set is shipped unscored (it cannot become the default)")
+        why = "its leave-one-out table is its score" if config.leave_one_out else "it cannot be chosen the default"
+        print(f"ship_priors: {path} not found: the set is shipped without score_priors' scores ({why})")
         return {}
     return json.loads(path.read_text())

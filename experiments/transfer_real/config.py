@@ -49,7 +49,7 @@ class Config(settings.Settings):
     temper: bool = True
     companion: str | None = None
     people: int = 0
-    baselines: tuple[str, ...] = ("pretrained:general",)
+    baselines: tuple[str, ...] = ("pretrained:corpus",)
 
     def __post_init__(self):
         super().__post_init__()

@@ -22,7 +22,7 @@ class Config:
     rows: tuple[str, ...] = (
         "sim-mall=pretrained:sim-mall",
         "atc-real=pretrained:atc-real",
-        "general=pretrained:general",
+        "corpus=pretrained:corpus",
     )
     shared: str | None = None
     corpus: str | None = None

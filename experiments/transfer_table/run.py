@@ -46,7 +46,7 @@ RAW_ALPHA: Alpha = "fit"
 # and each rule that fits alpha (bff_jax.heldout.ALPHA_RULES).
 RULES: tuple[str | float, ...] = (5.0, "eb-people", "eb", "heldout", "eb-flat")
 MAIN_RULE = RULES[0]
-DEFAULT_ROW = "general"  # the row whose BFF curves the figures draw with every alpha rule
+DEFAULT_ROW = "corpus"  # the row whose BFF curves the figures draw with every alpha rule
 
 
 @dataclasses.dataclass(frozen=True)
