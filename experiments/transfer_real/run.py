@@ -301,8 +301,13 @@ def score_fold(config: Config, scene: Scene, folder: Path, out: RunDir) -> dict:
 
 
 def companion_prior(config: Config, scene: Scene) -> PriorMap:
-    """The companion network's prior map of the scene, at the resolution of its lowest validation loss."""
-    run_ = run_dir(str(config.companion))
+    """The companion network's prior map of the scene."""
+    return network_prior(config, scene, str(config.companion))
+
+
+def network_prior(config: Config, scene: Scene, network: str) -> PriorMap:
+    """A run's or shipped set's prior map of the scene, at the resolution of its lowest validation loss."""
+    run_ = run_dir(network)
     resolution = chosen_resolution(run_)
     maps = pipeline.map_priors(
         {resolution: run_.prior_dir(resolution)},
@@ -483,17 +488,8 @@ def baseline_scores(config: Config, scene: Scene, curves: HeldoutCurves) -> dict
     u, upper = float(curves.scores[UNIFORM]["log"][0]), curves.upper["log"]
     upper_L = average_likelihood(floor_field(scene.counts), scene.grid, t.x, t.y, t.motion_angle)
     for name in config.baselines:
-        run_ = run_dir(name)
-        resolution = chosen_resolution(run_)
-        maps = pipeline.map_priors(
-            {resolution: run_.prior_dir(resolution)},
-            scene.env,
-            None,
-            config.net.k,
-            progress=config.progress,
-            unknown=scene.loaded.entry.unknown,
-        )
-        prior = next(iter(maps.values())).prior
+        pm = network_prior(config, scene, name)
+        prior, resolution = pm.prior, pm.input_resolution
         log0 = scores_from_counts(prior, counts, n_eval).log_score
         L0 = average_likelihood(prior, scene.grid, t.x, t.y, t.motion_angle)
         out[name] = {
