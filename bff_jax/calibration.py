@@ -82,7 +82,9 @@ def temper(prior, weight: float):
     return blend(prior, uniform=check_weight(weight))
 
 
-def temper_scores(prior, eval_counts, n_observations: int, grid: Sequence[float] = TEMPER_GRID) -> np.ndarray:
+def temper_scores(
+    prior, eval_counts, n_observations: int, grid: Sequence[float] | np.ndarray = TEMPER_GRID
+) -> np.ndarray:
     """(len(grid),) log score (nats/obs) at n = 0 of the prior tempered by each weight of `grid`.
 
     Args:
@@ -113,14 +115,14 @@ def _best(scores, size: int) -> int:
     return int(np.argmax(np.where(np.isfinite(mean), mean, -np.inf)))
 
 
-def fit_temper(scores: Sequence[np.ndarray], grid: Sequence[float] = TEMPER_GRID) -> float:
+def fit_temper(scores: Sequence[np.ndarray], grid: Sequence[float] | np.ndarray = TEMPER_GRID) -> float:
     """The weight of `grid` with the highest mean over buildings of their `temper_scores` rows.
 
     Args:
       scores: one (len(grid),) row per building (each building counts once, whatever its size).
     """
-    grid = np.asarray(grid, np.float64)
-    return float(grid[_best(scores, grid.size)])
+    values = np.asarray(grid, np.float64)
+    return float(values[_best(scores, values.size)])
 
 
 def fit_blend(scores: Sequence[np.ndarray], grid=BLEND_GRID) -> tuple[float, float]:

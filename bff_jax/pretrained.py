@@ -160,7 +160,7 @@ def default_entry(sets: Mapping[str, Mapping], current: Mapping | None) -> dict:
     """The manifest's `default` after its sets changed: `current` where it is fixed and its set and
     resolution are still shipped, else `choose_default`."""
     if current and current.get("fixed"):
-        entry = sets.get(current.get("set"), {})
+        entry = sets.get(str(current.get("set")), {})
         if any(abs(float(r) - float(current["resolution"])) < 1e-9 for r in entry.get("resolutions", [])):
             return dict(current)
     return choose_default(sets)

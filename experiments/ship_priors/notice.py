@@ -9,9 +9,9 @@ def training_data(source: dict) -> dict:
     """The manifest's `training_data` of a run's data source: kind, dataset, hours, citation and terms."""
     kind = source.get("kind")
     if kind == "real" and "scenes" in source:
-        keep = ("description", "licence", "citation", "people", "observations")
-        scenes = {n: {k: e[k] for k in keep if k in e} for n, e in source["scenes"].items()}
-        out = {"kind": "real scenes", "scenes": scenes}
+        fields = ("description", "licence", "citation", "people", "observations")
+        scenes = {n: {k: e[k] for k in fields if k in e} for n, e in source["scenes"].items()}
+        out: dict = {"kind": "real scenes", "scenes": scenes}
         if "corpus" in source:
             simulator = source["corpus"].get("index", {}).get("simulator")
             out["corpus"] = {"folder": source["corpus"].get("folder"), "simulator": simulator, "terms": SIMULATED}

@@ -119,7 +119,7 @@ NOT_TRAINING = ("progress", "folds", "people", "temper", "baselines", "companion
 def fold_record(config: Config, scenes: dict[str, Scene], fold: str) -> dict:
     """The settings.json of a fold: the settings and the scenes it trains on, with their sources and terms."""
     names = [n for n in scenes if n != fold]
-    record = config.to_dict() | {
+    record: dict = config.to_dict() | {
         "fold": fold,
         "data_source": {"kind": "real", "scenes": {n: scene_source(scenes[n]) for n in names}},
     }
@@ -512,7 +512,7 @@ def summary(rows: list[dict]) -> dict:
     """Means and the issue's checks over the scored folds."""
     if not rows:
         return {}
-    out = {
+    out: dict = {
         "mean_percent0": float(np.mean([r["percent0"] for r in rows])),
         "min_percent0": float(np.min([r["percent0"] for r in rows])),
     }
