@@ -107,6 +107,8 @@ def blend_scores(prior, companion, eval_counts, n_observations: int, grid=BLEND_
 
 def _best(scores, size: int) -> int:
     rows = np.asarray(scores, np.float64)
+    if size == 0:
+        raise InputError("grid: no weights to choose from")
     if rows.ndim != 2 or rows.shape[0] == 0 or rows.shape[1] != size:
         raise InputError(f"scores: need one row of {size} scores per building, got shape {rows.shape}")
     mean = np.mean(rows, axis=0)
@@ -128,6 +130,8 @@ def fit_temper(scores: Sequence[np.ndarray], grid: Sequence[float] | np.ndarray 
 def fit_blend(scores: Sequence[np.ndarray], grid=BLEND_GRID) -> tuple[float, float]:
     """(companion share, uniform share) of `grid` with the highest mean over buildings of their `blend_scores`."""
     grid = np.asarray(grid, np.float64)
+    if grid.ndim != 2 or grid.shape[1] != 2:
+        raise InputError(f"grid: rows of (companion share, uniform share), got shape {grid.shape}")
     c, w = grid[_best(scores, grid.shape[0])]
     return float(c), float(w)
 

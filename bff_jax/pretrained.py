@@ -6,7 +6,7 @@
                                               (`bff_jax.prior.checkpoints`), with its history.json
 
 The manifest names each set's training data with its citation and terms,
-its resolutions, the best validation loss of each network, the tempering
+its resolutions, the best validation loss of each network, the calibration
 weight of each network where it has one (`calibration`, applied to every
 prior map made from it), and its scores on real scenes no network of the set
 saw; `default` names the set and resolution `bff prior` uses: fixed by
@@ -60,7 +60,8 @@ class PriorSet:
       scales: the window scales each network reads, as multiples of its resolution ((1,) for one scale).
       preset: the experiment preset the networks were trained with.
       validation: m/px -> best validation loss of that network, its epoch and the epochs trained.
-      calibration: m/px -> the network's calibration record ({"temper": weight, "fitted": how}).
+      calibration: m/px -> the network's calibration record ({"temper": uniform share, "fitted": how, and
+        optionally "blend": {"network", "resolution", "share"}}).
       scores: at n = 0 on real scenes no network of the set saw, per scene and m/px: the held-out log
         score ("log", nats/obs) and its % of the way from uniform to the evaluation people's own floor field
         ("log_percent", averaged in "mean_log_percent"), and the paper's in-sample L and % ("L",

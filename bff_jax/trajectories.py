@@ -146,6 +146,8 @@ def resample_mask(person_id, time, rate_hz: float) -> np.ndarray:
     person_id, time = np.asarray(person_id), np.asarray(time, float)
     if person_id.shape != time.shape or person_id.ndim != 1:
         raise InputError(f"person_id, time: must be 1-D of equal length, got {person_id.shape} and {time.shape}")
+    if not np.all(np.isfinite(time)):
+        raise InputError(f"time: {int((~np.isfinite(time)).sum())} times are not finite")
     order, same = person_steps(person_id, time)
     t = time[order]
     start = np.maximum.accumulate(np.where(np.insert(~same, 0, True), np.arange(t.size), 0)) if t.size else order

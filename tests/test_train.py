@@ -364,6 +364,8 @@ def test_dm_training_learns_on_counts_and_resumes_only_with_its_concentration(da
     dm = dataclasses.replace(CONFIG, loss="dm", epochs=2)
     result = train.fit(NET, dm, (data[0], counts), None, tmp_path, progress=False)
     assert all(np.isfinite(h["train_loss"]) and np.isfinite(h["val_loss"]) for h in result.history)
+    with pytest.raises(ValueError, match="train_data: the dm loss takes counts"):
+        train.fit(NET, dm, data, None, tmp_path / "distributions", progress=False)
     with pytest.raises(ValueError, match=r"concentration=5\.0 vs 1\.0"):
         train.fit(NET, dataclasses.replace(dm, concentration=1.0, epochs=3), (data[0], counts), None, tmp_path)
 

@@ -115,3 +115,5 @@ def test_resample_mask_keeps_one_row_a_bin_per_person_as_a_loop_does():
             resample_mask(person, time, bad)
     with pytest.raises(ValueError, match="equal length"):
         resample_mask(person[:3], time, 1.0)
+    with pytest.raises(ValueError, match="time: 1 times are not finite"):
+        resample_mask(person[:2], np.array([0.0, np.nan]), 1.0)

@@ -48,6 +48,11 @@ def test_comparable_thins_to_the_rate_and_takes_directions_from_each_seconds_ste
     turned = got.tracks.person_id == 2
     assert turned.sum() == 5 and np.allclose(got.tracks.motion_angle[turned], np.pi / 2)
     assert not np.isin([3, 4], got.tracks.person_id).any()
+    frozen = _tracks(walker + [(float(i), 5, 1.0, 1.0) for i in range(3)])  # stands exactly still: speed 0
+    still = registry.comparable(registry.Scene(scene.entry, scene.occupancy, frozen, np.ones(len(frozen), bool)))
+    assert still.tracks.n_slow == 1 + 3 and still.tracks.n_dropped == 2 and 5 not in still.tracks.person_id
+    with pytest.raises(ValueError, match="min_speed: must be a number of m/s >= 0"):
+        registry.comparable(scene, min_speed=-1.0)
     assert got.tracks.n_slow == 1 + 3 and got.tracks.n_dropped == 2 + 1  # the stander at 0, 0.8, 1.8 s; the lone row
     np.testing.assert_array_equal(got.pool, got.tracks.person_id != 2)
     with pytest.raises(ValueError, match="no observations of 9 m/s or more at 1 Hz"):
@@ -176,6 +181,7 @@ def test_fold_all_ships_as_the_fixed_default_with_its_weight_table_and_terms(sma
         "why": "fixed by hand: trained on three real scenes",
     }
     assert entry["calibration"]["0.8"]["temper"] == record["weights_all"]["uniform"]
+    assert entry["leave_one_out"]["weights_all"] == record["weights_all"]
     assert (root / "general" / "priors" / "0.8" / "calibration.json").is_file()
     assert entry["leave_one_out"]["summary"] == record["summary"] and "core_hours" in entry["leave_one_out"]["compute"]
     assert entry["training_data"]["kind"] == "real scenes" and set(entry["training_data"]["scenes"]) == set(SMALL)
@@ -237,7 +243,10 @@ def test_a_start_or_companion_network_that_saw_a_left_out_scene_is_refused(small
     with pytest.raises(ConfigError, match=r"start: .* was trained on hotel, which a fold leaves out"):
         transfer.run(config, workdir / "x")
     config = dataclasses.replace(config, start=None, companion=str(start))
-    with pytest.raises(ConfigError, match=r"companion: .* was trained on hotel, which a fold leaves out"):
+    with pytest.raises(
+        ConfigError,
+        match=r"companion: .* was trained on hotel, juelich_bicorridor, juelich_bottleneck, which a fold leaves out",
+    ):
         transfer.run(config, workdir / "x")
 
 

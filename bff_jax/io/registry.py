@@ -25,10 +25,10 @@ from bff_jax.io.maps import OccupancyMap, read_ros_map
 from bff_jax.io.tracks import Tracks, read_headerless_csv
 from bff_jax.trajectories import motion_angles_from_positions, resample_mask, speeds_from_positions
 
-ATC_AFTERNOON = "15-20"
+ATC_AFTERNOON = "15-20"  # the hours the ATC scene holds: the shipped atc-real set was trained on 9-14
 # Comparable scenes (`load_comparable`): one observation is one second of a walking person.
 COMPARABLE_RATE_HZ = 1.0
-COMPARABLE_MIN_SPEED = DEFAULT_MIN_SPEED  # the hours the ATC scene holds: the shipped atc-real set was trained on 9-14
+COMPARABLE_MIN_SPEED = DEFAULT_MIN_SPEED
 CAMERA = "outside the camera's view: ground nobody could be seen on, mapped as free (unknown = 0)"
 UNEXPLORED = "unexplored or outside the building: mapped as occupied (unknown = 1)"
 NONE_UNKNOWN = "the map has no unknown cells"
@@ -389,13 +389,15 @@ def comparable(scene: Scene, rate_hz: float = COMPARABLE_RATE_HZ, min_speed: flo
     person's only row (no step) are dropped and counted in `n_slow` and
     `n_dropped`. Read the scene with min_speed 0 (`load_comparable` does).
     """
+    if isinstance(min_speed, bool) or not isinstance(min_speed, (int, float)) or not 0 <= min_speed < float("inf"):
+        raise InputError(f"min_speed: must be a number of m/s >= 0, got {min_speed!r}")
     t = scene.tracks
     keep = resample_mask(t.person_id, t.time, rate_hz)
     thin, pool = t[keep], scene.pool[keep]
     angle = motion_angles_from_positions(thin.person_id, thin.time, thin.x, thin.y)
     speed = speeds_from_positions(thin.person_id, thin.time, thin.x, thin.y)
-    defined = np.isfinite(angle) & np.isfinite(speed)
-    moving = defined & (speed >= min_speed)
+    defined = np.isfinite(speed)  # a person's only row has no step; one that stood exactly still has speed 0
+    moving = defined & (speed >= min_speed) & np.isfinite(angle)
     tracks = dataclasses.replace(thin, motion_angle=angle, velocity=speed)[moving]
     tracks = dataclasses.replace(
         tracks,

@@ -261,6 +261,8 @@ def _fresh_state(net: NetConfig, config: TrainConfig, init: dict | None) -> Trai
     state = create_state(net, config)
     if init is None:
         return state
+    if not isinstance(init, dict):
+        raise ConfigError(f"init: {{'params', 'batch_stats'}} of a network, got {type(init).__name__}")
     for part in ("params", "batch_stats"):
         want = jax.tree.map(lambda a: (a.shape, a.dtype), getattr(state, part))
         got = jax.tree.map(lambda a: (np.shape(a), jnp.asarray(a).dtype), init.get(part))
@@ -364,6 +366,10 @@ def fit(
     """
     windows, targets = (np.asarray(a, np.float32) for a in train_data)
     _check_data(windows, targets, net, "train_data")
+    if config.loss == "dm":
+        for name, t in (("train_data", targets), ("val_data", None if val_data is None else np.asarray(val_data[1]))):
+            if t is not None and not (np.all(t >= 0) and np.all(t == np.rint(t))):
+                raise InputError(f"{name}: the dm loss takes counts (whole numbers >= 0) as targets, not distributions")
     val_windows, val_targets = (windows, targets) if val_data is None else (np.asarray(a, np.float32) for a in val_data)
     _check_data(val_windows, val_targets, net, "val_data")
     weights = None if weights is None else _checked_weights(weights, windows.shape[0])

@@ -136,7 +136,7 @@ def fixed_default(name: str, entry: dict) -> dict:
 
 
 # What a set records of a transfer_real table.json.
-LEAVE_ONE_OUT_FIELDS = ("rows", "summary", "weight_all", "rules", "compute", "git_commit")
+LEAVE_ONE_OUT_FIELDS = ("rows", "summary", "weights_all", "rules", "compute", "git_commit")
 
 
 def leave_one_out(path: Path) -> dict:

@@ -45,7 +45,7 @@ from bff_jax.io import corpus, registry
 from bff_jax.likelihood import average_likelihood, percent_of_range
 from bff_jax.prior.environments import Environment, balanced_weights, observation_weights, pair_set
 from bff_jax.prior.inference import load_variables
-from bff_jax.prior.prior_maps import PriorMap
+from bff_jax.prior.prior_maps import PriorMap, prior_map_from_checkpoint
 from bff_jax.prior.train import RESUME_FIELDS, fit
 from bff_jax.scores import scores_from_counts
 from bff_jax.trajectories import by_person_order
@@ -170,9 +170,11 @@ def seen_scenes(network: str) -> set[str]:
 
 def check_no_leak(config: Config) -> None:
     """ConfigError where `start` or `companion` was trained on a scene that a fold leaves out."""
+    # A start network matters to the folds trained now; a companion to every fold the table scores.
+    scope = {"start": set(config.folds) - {ALL}, "companion": set(config.scenes)}
     for field in ("start", "companion"):
         network = getattr(config, field)
-        leaks = sorted(seen_scenes(network) & set(config.folds)) if network else []
+        leaks = sorted(seen_scenes(network) & scope[field]) if network else []
         if leaks:
             raise ConfigError(
                 f"{field}: {network} was trained on {', '.join(leaks)}, which a fold leaves out; use a network "
@@ -260,7 +262,8 @@ def evaluation_counts(scene: Scene, k: int) -> tuple[np.ndarray, int]:
 
 def score_fold(config: Config, scene: Scene, folder: Path, out: RunDir) -> dict:
     """The left-out scene's prior (saved as prior.npz) and its n = 0 numbers: the paper's L and % (in-sample,
-    all tracks) and the held-out log score of every tempering weight (`TEMPER_GRID`)."""
+    all tracks) and the held-out log score of every uniform share (`TEMPER_GRID`) and, with a companion,
+    of every (companion share, uniform share) (`BLEND_GRID`)."""
     cached = out.path / "score.json"
     resolution = config.resolutions[0]
     maps = pipeline.map_priors(
@@ -272,9 +275,11 @@ def score_fold(config: Config, scene: Scene, folder: Path, out: RunDir) -> dict:
         unknown=scene.loaded.entry.unknown,
     )
     pm = next(iter(maps.values()))
+    other = companion_prior(config, scene) if config.companion else None
     if cached.is_file():
         saved = json.loads(cached.read_text())
-        if saved.get("source") == pm.source and saved.get("companion") == config.companion:
+        same_companion = saved.get("companion_source") == (None if other is None else other.source)
+        if saved.get("source") == pm.source and saved.get("companion") == config.companion and same_companion:
             return saved
     pm.save(out.path / "prior.npz")
     t = scene.loaded.tracks
@@ -290,9 +295,9 @@ def score_fold(config: Config, scene: Scene, folder: Path, out: RunDir) -> dict:
         "temper_grid": TEMPER_GRID.tolist(),
         "temper_log": temper_scores(pm.prior, counts, n_eval).tolist(),
         "companion": config.companion,
+        "companion_source": None if other is None else other.source,
     }
-    if config.companion:
-        other = companion_prior(config, scene)
+    if other is not None:
         other.save(out.path / "companion.npz")
         record["blend_grid"] = BLEND_GRID.tolist()
         record["blend_log"] = blend_scores(pm.prior, other.prior, counts, n_eval).tolist()
@@ -301,8 +306,19 @@ def score_fold(config: Config, scene: Scene, folder: Path, out: RunDir) -> dict:
 
 
 def companion_prior(config: Config, scene: Scene) -> PriorMap:
-    """The companion network's prior map of the scene."""
-    return network_prior(config, scene, str(config.companion))
+    """The companion network's prior map of the scene, uncalibrated (as a calibration blends it in)."""
+    run_ = run_dir(str(config.companion))
+    resolution = chosen_resolution(run_)
+    return prior_map_from_checkpoint(
+        run_.prior_dir(resolution),
+        scene.loaded.occupancy,
+        scene.grid,
+        resolution,
+        unknown=scene.loaded.entry.unknown,
+        progress=config.progress,
+        temper=0.0,
+        source={"environment": scene.name},
+    )
 
 
 def network_prior(config: Config, scene: Scene, network: str) -> PriorMap:
@@ -362,7 +378,7 @@ def row_of(scene: Scene, score: dict, weights: dict, curves: HeldoutCurves) -> d
 
 
 def run(config: Config, workdir: Path) -> dict:
-    """Train and score each fold, fit the tempering weights, write table.md and table.json, curves and figures."""
+    """Train and score each fold, fit the calibration weights, write table.md and table.json, curves and figures."""
     if len(config.resolutions) != 1:
         raise ConfigError(f"resolutions: one input resolution per run, got {config.resolutions}")
     scenes = load_scenes(config)
@@ -397,7 +413,11 @@ def scored_folds(config: Config, scenes: dict[str, Scene], root: RunDir) -> dict
         if differ:
             print(f"transfer_real: fold {name} left out of the table: trained with other {', '.join(differ)}")
             continue
-        scores[name] = json.loads(path.read_text())
+        score = json.loads(path.read_text())
+        if score.get("companion") != config.companion:
+            print(f"transfer_real: fold {name} left out of the table: scored with companion {score.get('companion')}")
+            continue
+        scores[name] = score
     return scores
 
 
@@ -407,6 +427,10 @@ def calibrate_all(config: Config, scenes: dict[str, Scene], root: RunDir, record
     scored = [r["scene"] for r in record["rows"]]
     weights = record["weights_all"]
     if weights is None or not (folder / "history.json").is_file():
+        return
+    differ = settings_differ(RunDir(root.path / "folds" / ALL), fold_record(config, scenes, ALL))
+    if differ:
+        print(f"transfer_real: fold {ALL} not calibrated: trained with other {', '.join(differ)}")
         return
     if set(scored) != set(scenes):
         print(f"transfer_real: fold {ALL} not calibrated: {len(scored)} of {len(scenes)} folds scored")
