@@ -140,6 +140,14 @@ class RunDir:
         except (KeyError, TypeError) as err:
             raise ConfigError(f"{self.settings_file}: no valid network or training settings ({err})") from None
 
+    def best_resolution(self) -> float:
+        """The resolution whose network reached the lowest validation loss in this run (no test scene chooses)."""
+        best = {}
+        for resolution, folder in self.prior_dirs().items():
+            history = json.loads((folder / "history.json").read_text())
+            best[resolution] = min(h["val_loss"] for h in history)
+        return min(best, key=lambda r: best[r])
+
     def has_trained_priors(self) -> bool:
         """Whether the run is complete as a source of priors: settings.json and a checkpoint per resolution."""
         try:

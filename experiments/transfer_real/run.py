@@ -52,7 +52,6 @@ from bff_jax.trajectories import by_person_order
 from experiments.common import pipeline
 from experiments.common.rundir import RunDir, run_dir
 from experiments.transfer_real.config import ALL, Config
-from experiments.transfer_table.run import chosen_resolution
 
 RULES: tuple[str | float, ...] = (5.0, "eb-people")
 RAW, CALIBRATED = "left out", "left out, calibrated"
@@ -308,7 +307,7 @@ def score_fold(config: Config, scene: Scene, folder: Path, out: RunDir) -> dict:
 def companion_prior(config: Config, scene: Scene) -> PriorMap:
     """The companion network's prior map of the scene, uncalibrated (as a calibration blends it in)."""
     run_ = run_dir(str(config.companion))
-    resolution = chosen_resolution(run_)
+    resolution = run_.best_resolution()
     return prior_map_from_checkpoint(
         run_.prior_dir(resolution),
         scene.loaded.occupancy,
@@ -324,7 +323,7 @@ def companion_prior(config: Config, scene: Scene) -> PriorMap:
 def network_prior(config: Config, scene: Scene, network: str) -> PriorMap:
     """A run's or shipped set's prior map of the scene, at the resolution of its lowest validation loss."""
     run_ = run_dir(network)
-    resolution = chosen_resolution(run_)
+    resolution = run_.best_resolution()
     maps = pipeline.map_priors(
         {resolution: run_.prior_dir(resolution)},
         scene.env,
@@ -438,7 +437,7 @@ def calibrate_all(config: Config, scenes: dict[str, Scene], root: RunDir, record
     fitted = {"by": "experiments.transfer_real", "folds": scored, "score": "mean n = 0 held-out log score"}
     companion = None
     if config.companion:
-        resolution = chosen_resolution(run_dir(config.companion))
+        resolution = run_dir(config.companion).best_resolution()
         companion = {"network": config.companion, "resolution": resolution, "share": weights["share"]}
     path = write_calibration(folder, weights["uniform"], fitted, companion)
     print(f"transfer_real: {path}: uniform share {weights['uniform']:.2f}, companion share {weights['share']:.2f}")

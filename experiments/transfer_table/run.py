@@ -20,7 +20,6 @@ scored on the ATC afternoon too, marked as having seen the building.
 from __future__ import annotations
 
 import dataclasses
-import json
 from collections.abc import Mapping
 from pathlib import Path
 
@@ -75,15 +74,6 @@ def scenes(shared: Path | None, corpus_dir: Path | None, cell: float = 1.0) -> l
     if corpus_dir is not None:
         loaded += [registry.load_scene(e) for e in registry.corpus_entries(corpus_dir)]
     return [_scene(s, cell) for s in loaded]
-
-
-def chosen_resolution(run: RunDir) -> float:
-    """The run's resolution whose network reached the lowest validation loss."""
-    best = {}
-    for resolution, folder in run.prior_dirs().items():
-        history = json.loads((folder / "history.json").read_text())
-        best[resolution] = min(h["val_loss"] for h in history)
-    return min(best, key=lambda r: best[r])
 
 
 def saw_atc(run: RunDir) -> bool:
@@ -176,7 +166,7 @@ def _runs(rows: dict[str, list[str]]) -> tuple[dict[str, list[tuple[RunDir, floa
             run_ = run_dir(path)
             if not run_.has_trained_priors():
                 raise ConfigError(f"row {row!r}: {path} holds no trained priors")
-            runs[row].append((run_, chosen_resolution(run_)))
+            runs[row].append((run_, run_.best_resolution()))
         entries[row] = [{"run": str(p), "resolution": r, "saw_atc": saw_atc(d)} for p, (d, r) in zip(paths, runs[row])]
     return runs, entries
 
