@@ -17,6 +17,8 @@ Models on every curve:
                           posterior is on effective counts too): BFF
                           without a learned prior
   BFF(<prior>) (<alpha>)  each prior, for each alpha rule asked for
+  BFF(<prior>) (α map)    each prior given a concentration map (a network's
+                          concentration head), with that alpha in each cell
 Alpha rules (`ALPHA_RULES`): "eb" (empirical Bayes on the counts with the weak
 prior of `bff_jax.alpha.fit_alpha`), "eb-flat" (without it), "eb-people"
 (empirical Bayes and posterior on effective counts, each person once per
@@ -52,7 +54,14 @@ from bff_jax.scores import SCORES, combine, score_sums
 DEFAULT_RULES: tuple[str | float, ...] = (DEFAULT_ALPHA, "eb-people", "heldout")
 UNIFORM, FF, FF_ONE, FF_EB = "uniform", "FF", "FF smoothed (α=1)", "FF smoothed (EB)"
 UPPER = "own floor field"  # the evaluation people's floor field scored on themselves
-_RULE_LABELS = {"eb": "EB", "eb-flat": "EB, flat", "eb-people": "EB, people", "heldout": "held-out α"}
+MAP_RULE = "map"  # a curve's alpha rule where each cell has its own, from a concentration map
+_RULE_LABELS = {
+    "eb": "EB",
+    "eb-flat": "EB, flat",
+    "eb-people": "EB, people",
+    "heldout": "held-out α",
+    MAP_RULE: "α map",
+}
 
 
 def rule_label(rule: str | float) -> str:
@@ -216,7 +225,9 @@ class _Spec:
     rule: str | float
 
 
-def _specs(prior_names: Sequence[str], rules: Sequence[str | float], fit_baseline: bool) -> list[_Spec]:
+def _specs(
+    prior_names: Sequence[str], rules: Sequence[str | float], fit_baseline: bool, mapped: Sequence[str] = ()
+) -> list[_Spec]:
     if not rules:
         raise InputError("alphas: give at least one rule")
     for rule in rules:
@@ -230,7 +241,10 @@ def _specs(prior_names: Sequence[str], rules: Sequence[str | float], fit_baselin
     eb = next((r for r in rules if isinstance(r, str) and r != "heldout"), "eb")
     specs = [_Spec(FF_ONE, 0, 1.0)] + ([_Spec(FF_EB, 0, eb)] if fit_baseline else [])
     rules = [r if isinstance(r, str) else float(r) for r in rules]
-    return specs + [_Spec(bff_name(name, rule), i + 1, rule) for i, name in enumerate(prior_names) for rule in rules]
+    specs += [_Spec(bff_name(name, rule), i + 1, rule) for i, name in enumerate(prior_names) for rule in rules]
+    return specs + [
+        _Spec(bff_name(name, MAP_RULE), i + 1, MAP_RULE) for i, name in enumerate(prior_names) if name in mapped
+    ]
 
 
 @jax.jit
@@ -267,7 +281,8 @@ def _float_and_effective(q, people, dtype):
 
 @jax.jit
 def _all_sums(priors, use_people, alphas, q, q_eff, e):
-    """Score sums (models + 1, T, 5): the raw floor field first, then each model's posterior."""
+    """Score sums (models + 1, T, 5): the raw floor field first, then each model's posterior; alphas
+    (models, T, rows, cols)."""
     ff = jax.lax.map(lambda c: score_sums(floor_field(c), e), q)
 
     def model(args):
@@ -299,6 +314,24 @@ def _check_evaluation_people(person_id: np.ndarray, shape: tuple, pool_people: n
         )
 
 
+def _alpha_maps(concentrations: Mapping[str, object] | None, names: list[str], grid: Grid, dtype) -> dict:
+    """name -> (rows, cols) concentration map, checked against the priors and the grid."""
+    if concentrations is None:
+        return {}
+    if not isinstance(concentrations, Mapping):
+        raise InputError(f"concentrations: a mapping name -> alpha map, got {type(concentrations).__name__}")
+    out = {}
+    for name, alpha in concentrations.items():
+        if name not in names:
+            raise InputError(f"concentrations[{name!r}]: no prior of that name (priors: {', '.join(names) or 'none'})")
+        alpha = np.asarray(alpha)
+        if alpha.shape != grid.shape:
+            raise InputError(f"concentrations[{name!r}]: shape {alpha.shape} does not fit the grid {grid.shape}")
+        check_alpha(alpha, f"concentrations[{name!r}]")
+        out[name] = jnp.asarray(alpha, dtype)
+    return out
+
+
 def _stack(priors: Mapping[str, object] | None, grid: Grid, k: int, dtype) -> tuple[list[str], jax.Array]:
     rows, names = [uniform_prior(k, grid.shape).astype(dtype)], []
     for name, prior in (priors or {}).items():
@@ -322,6 +355,7 @@ def heldout_curves(
     k: int = 8,
     sigma: float = ALPHA_SIGMA,
     fit_baseline: bool = True,
+    concentrations: Mapping[str, object] | None = None,
 ) -> HeldoutCurves:
     """Models from the first n pool people, scored on the evaluation observations, for each n of `people`.
 
@@ -338,6 +372,8 @@ def heldout_curves(
       sigma: the weak prior's spread on log alpha for the "eb" rules.
       fit_baseline: include "FF smoothed (EB)"; False leaves it out, so that with fixed alphas only no
         empirical-Bayes fit runs (the fits are most of the curves' time).
+      concentrations: name of a prior -> (rows, cols) alpha map (a network's concentration head): adds
+        the curve "BFF(name) (α map)", whose `alphas` entry is the map's mean.
     """
     k = check_k(k)
     check_sigma(sigma)
@@ -375,7 +411,8 @@ def heldout_curves(
     e = transition_counts(grid, ex, ey, ea, k)
     dtype = jnp.result_type(float)
     names, stacked = _stack(priors, grid, k, dtype)
-    specs = _specs(names, list(alphas), fit_baseline)
+    maps = _alpha_maps(concentrations, names, grid, dtype)
+    specs = _specs(names, list(alphas), fit_baseline, list(maps))
     qf, q_eff = _float_and_effective(q, jnp.asarray(p_cells), dtype)
     # A cell the pool never reaches adds exactly 0 to every fit: fit on the cells it does reach.
     seen = np.asarray(q[-1].sum(-1) > 0)
@@ -383,15 +420,23 @@ def heldout_curves(
     # Counts only grow with n: the entries with counts at the last size hold every entry with counts.
     entries = jnp.asarray(np.flatnonzero(np.asarray(q[-1])[seen].reshape(-1) > 0))
     alpha_rows = [
-        _rule_alphas(s.rule, stacked[s.prior][seen], fit_q, fit_eff, fit_half, entries, sigma)
+        jnp.full(sizes.size, jnp.mean(maps[names[s.prior - 1]]), dtype)
+        if s.rule == MAP_RULE
+        else _rule_alphas(s.rule, stacked[s.prior][seen], fit_q, fit_eff, fit_half, entries, sigma)
         if isinstance(s.rule, str)
         else jnp.full(sizes.size, s.rule, dtype)
         for s in specs
     ]
-    use_people = jnp.array([s.rule == "eb-people" for s in specs])
-    sums = jax.device_get(
-        _all_sums(stacked[np.array([s.prior for s in specs])], use_people, jnp.stack(alpha_rows), qf, q_eff, e)
+    per_cell = jnp.stack(
+        [
+            jnp.broadcast_to(maps[names[s.prior - 1]], (sizes.size, *grid.shape))
+            if s.rule == MAP_RULE
+            else jnp.broadcast_to(a[:, None, None], (sizes.size, *grid.shape))
+            for s, a in zip(specs, alpha_rows)
+        ]
     )
+    use_people = jnp.array([s.rule == "eb-people" for s in specs])
+    sums = jax.device_get(_all_sums(stacked[np.array([s.prior for s in specs])], use_people, per_cell, qf, q_eff, e))
     n_outside = n_eval - int(np.asarray(e).sum())
     combined = combine(sums, n_outside, n_eval, missing, k)
     uniform = combine(jax.device_get(score_sums(stacked[0], e)), n_outside, n_eval, missing, k)

@@ -383,3 +383,37 @@ def test_demand_phases_and_checks():
     ):
         with pytest.raises(ValueError, match=match):
             crowd.Demand(**(base | bad))
+
+
+@pytest.mark.skipif(
+    not ON_CI and not (SHARED / "juelich_bottleneck").is_dir(), reason="../shared/data/juelich_bottleneck is not here"
+)
+def test_train_corpus_adds_comparable_registry_scenes_with_their_terms(built, tmp_path):
+    out, _ = built
+    settings = common_settings.preset(
+        "test",
+        train_corpus_config.Config,
+        resolutions=(0.8,),
+        corpus=str(out),
+        scenes=("juelich_bottleneck",),
+        shared=str(SHARED),
+        progress=False,
+    )
+    settings = dataclasses.replace(settings, train=dataclasses.replace(settings.train, loss="dm"))
+    dirs = train_corpus.run(settings, tmp_path)
+    targets = json.loads((dirs[0.8] / "targets.json").read_text())
+    assert targets["train_cells"]["juelich_bottleneck"] > 10
+    scene = json.loads((tmp_path / "settings.json").read_text())["data_source"]["scenes"]["juelich_bottleneck"]
+    assert scene["people"] == 75 and scene["observations"] > 0 and "licence" in scene
+    ship(tmp_path, tmp_path / "sets", "with-real")
+    notice = (tmp_path / "sets" / "with-real" / ship_priors.NOTICE).read_text()
+    assert "1 real scenes (experiments.train_corpus" in notice and scene["citation"] in notice
+    with pytest.raises(ValueError, match=r"real scenes \['juelich_bottleneck'\] vs \[\]"):
+        train_corpus.run(dataclasses.replace(settings, scenes=()), tmp_path)
+    for bad, match in (
+        (dict(scenes=("nowhere",)), "scenes: distinct real scenes"),
+        (dict(scenes=("hotel",), shared=None), "shared: the folder with the real scenes is needed"),
+        (dict(atc="x"), "atc and scenes: give one"),
+    ):
+        with pytest.raises(ValueError, match=match):
+            dataclasses.replace(settings, **bad)

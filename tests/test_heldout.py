@@ -35,16 +35,17 @@ def scene():
     rng = np.random.default_rng(3)
     obs = walkers(rng, 30)
     prior = random_prior(rng, (*GRID.shape,), 8)
-    return obs, np.asarray(prior)
+    return obs, np.asarray(prior), rng.uniform(0.2, 30.0, GRID.shape)
 
 
 @pytest.fixture(scope="module")
 def curves(scene):
-    obs, prior = scene
+    obs, prior, alpha_map = scene
     pool = split_people(obs[3], obs[4])
     p = tuple(v[pool] for v in obs)
     e = tuple(v[~pool] for v in obs[:4])
-    return heldout_curves(GRID, p, e, [0, 1, 4, 15], {"p": prior}, alphas=("eb", "heldout", 5.0)), p, e
+    rules = ("eb", "heldout", 5.0)
+    return heldout_curves(GRID, p, e, [0, 1, 4, 15], {"p": prior}, rules, concentrations={"p": alpha_map}), p, e
 
 
 @pytest.mark.parametrize("how", ["alternate", "random", "time"])
@@ -74,7 +75,7 @@ def test_first_appearance_order_and_sizes():
 
 def test_curves_match_models_built_and_scored_one_by_one(curves, scene):
     c, pool, evaluation = curves
-    _, prior = scene
+    _, prior, alpha_map = scene
     order = first_appearance_order(pool[3], pool[4])
     for t, n in enumerate(c.people):
         first = np.isin(pool[3], order[:n])
@@ -85,6 +86,7 @@ def test_curves_match_models_built_and_scored_one_by_one(curves, scene):
             FF_ONE: posterior(np.full(8, 1 / 8), counts, 1.0),
             bff_name("p", 5.0): posterior(prior, counts, 5.0),
             bff_name("p", "eb"): posterior(prior, counts, fit_alpha(prior, counts) if n else 5.0),
+            bff_name("p", "map"): posterior(prior, counts, alpha_map),
         }
         for name, model in models.items():
             want = score_report(np.asarray(model), GRID, *evaluation[:3])
@@ -96,9 +98,12 @@ def test_curves_match_models_built_and_scored_one_by_one(curves, scene):
     assert c.n_eval == evaluation[0].size and c.n_eval_people == 15 and c.n_pool_people == 15
 
 
-def test_curve_shapes_and_alpha_rules(curves):
+def test_curve_shapes_and_alpha_rules(curves, scene):
     c, _, _ = curves
     names = {UNIFORM, FF, FF_ONE, FF_EB, bff_name("p", "eb"), bff_name("p", "heldout"), bff_name("p", 5.0)}
+    names.add(bff_name("p", "map"))
+    assert bff_name("p", "map") == "BFF(p) (α map)"
+    assert c.alphas[bff_name("p", "map")] == pytest.approx(np.full(4, scene[2].mean()))
     assert set(c.scores) == names
     for name in names:
         for score in ("L", "log", "brier"):
@@ -151,6 +156,15 @@ def test_refusals_of_what_would_be_silently_wrong(curves, scene):
         heldout_curves(GRID, pool, evaluation, [0.0, 1.5])
     with pytest.raises(InputError, match="sigma"):
         heldout_curves(GRID, pool, evaluation, [0, 1], sigma=0)
+    prior, alpha_map = scene[1], scene[2]
+    for bad, match in (
+        ({"q": alpha_map}, r"concentrations\['q'\]: no prior of that name"),
+        ({"p": alpha_map[:2]}, r"concentrations\['p'\]: shape \(2, 5\) does not fit"),
+        ({"p": -alpha_map}, r"concentrations\['p'\]: must be >= 0"),
+        ([alpha_map], "concentrations: a mapping"),
+    ):
+        with pytest.raises(InputError, match=match):
+            heldout_curves(GRID, pool, evaluation, [0, 1], {"p": prior}, (5.0,), concentrations=bad)
     with pytest.raises(InputError, match="seed"):
         split_people(pool[3], pool[4], "random", seed=-1)
     lists = tuple(v.tolist() for v in evaluation[:3])

@@ -14,7 +14,7 @@ from bff_jax.errors import ConfigError
 from bff_jax.io import corpus, registry
 from bff_jax.io.tracks import Tracks
 from bff_jax.pretrained import default_entry
-from bff_jax.prior.prior_maps import prior_map_from_checkpoint
+from bff_jax.prior.prior_maps import PriorMap, prior_map_from_checkpoint
 from experiments.common.rundir import RunDir
 from experiments.score_priors import config as score_config
 from experiments.score_priors import run as score_priors
@@ -255,3 +255,21 @@ def test_score_priors_refuses_a_set_trained_on_the_scenes_it_scores(small_run, t
     config = score_config.Config(priors=str(workdir / "folds" / "all"), data_root=str(SHARED))
     with pytest.raises(ConfigError, match="was trained on hotel: its scores there would not be on unseen"):
         score_priors.run(config, tmp_path)
+
+
+def test_a_widened_network_with_a_concentration_head_is_scored_with_its_alpha_map(small_run):
+    argv, workdir, _ = small_run
+    start = workdir / "folds" / "hotel"  # trained on the other two: no leak into fold hotel
+    out = workdir / "head"
+    argv = [*argv, "--set", "folds=hotel", "--set", f"start={start}", "--set", "train.loss=dm"]
+    argv += ["--set", "net.inputs=occupancy,unknown,walls", "--set", "net.concentration_head=true"]
+    record = transfer_cli.main([*argv, "--workdir", str(out)])
+    settings = json.loads((out / "folds" / "hotel" / "settings.json").read_text())
+    assert settings["net"]["inputs"] == ["occupancy", "unknown", "walls"] and settings["net"]["concentration_head"]
+    pm = PriorMap.load(out / "folds" / "hotel" / "prior.npz")
+    assert pm.concentration.shape == pm.prior.shape[:2] and np.all(pm.concentration > 0)
+    (row,) = record["rows"]
+    assert set(row["alpha_map"]) == {"raw", "calibrated"} and np.isfinite(row["alpha_map"]["raw"]["log0"])
+    curves = json.loads((out / "curves" / "hotel.json").read_text())
+    assert "BFF(left out) (α map)" in curves["scores"]
+    assert "concentration map as each cell's alpha" in (out / "table.md").read_text()

@@ -70,13 +70,14 @@ def pair_set(
     min_count: int = 1,
     unknown: float | None = None,
     scales=(1,),
+    inputs: tuple[str, ...] = ("occupancy",),
 ) -> PairSet:
     """(window, target) for every cell with at least `min_count` observations of every environment.
 
     Each environment's windows are cut from its own map at `input_resolution`
     m/px (a whole multiple of that map's resolution), one channel per entry
-    of `scales` (`NetConfig.scales`); unknown map cells take `unknown`, or
-    None: each environment's own `Environment.unknown`.
+    of `scales` (`NetConfig.scales`) and map layer of `inputs` (`NetConfig.inputs`); unknown map cells
+    take `unknown`, or None: each environment's own `Environment.unknown`.
     """
     if not environments:
         raise InputError("environments: none given")
@@ -88,7 +89,14 @@ def pair_set(
         try:
             scale = window_scales(input_resolution, env.occupancy.resolution, scales)
             windows, targets, cells = training_pairs(
-                env.occupancy, env.grid, env.counts, scale, size, min_count, env.unknown if unknown is None else unknown
+                env.occupancy,
+                env.grid,
+                env.counts,
+                scale,
+                size,
+                min_count,
+                env.unknown if unknown is None else unknown,
+                inputs,
             )
         except ValueError as err:
             raise InputError(f"environment {env.name!r}: {err}") from None
@@ -143,3 +151,28 @@ def observation_weights(observations: np.ndarray, group: np.ndarray, kind: str =
     f = np.sqrt(observations) if kind == "sqrt" else np.log1p(observations)
     mean = np.bincount(group, f) / np.maximum(np.bincount(group), 1)
     return f / np.where(mean[group] > 0, mean[group], 1.0)
+
+
+def comparable_source(scene, counts: np.ndarray) -> dict:
+    """What a network trained on a comparable registry scene (`registry.load_comparable`) must say of it:
+    its registry entry (source, citation, terms) and sizes, given its (rows, cols, k) counts."""
+    t = scene.tracks
+    return scene.entry.to_dict() | {
+        "observations": len(t),
+        "people": int(np.unique(t.person_id).size),
+        "dropped_standing": t.n_slow,
+        "cells": int((np.asarray(counts).sum(-1) > 0).sum()),
+    }
+
+
+def comparable_environment(name: str, data_root, k: int = 8, cell: float = 1.0) -> tuple[Environment, dict]:
+    """A real scene of the registry, made comparable (1 Hz, one standing rule), as a training environment
+    on its `cell`-metre grid with every person's observations, and its `comparable_source` record."""
+    from bff_jax.floor_field import transition_counts
+    from bff_jax.io import registry
+
+    scene = registry.load_comparable(name, data_root)
+    grid, t = scene.grid(cell), scene.tracks
+    counts = np.asarray(transition_counts(grid, t.x, t.y, t.motion_angle, k))
+    env = Environment(name, scene.occupancy, grid, counts, scene.entry.unknown)
+    return env, comparable_source(scene, counts)

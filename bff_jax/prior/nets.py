@@ -37,6 +37,11 @@ class NetConfig:
       scales: input channels as multiples of the input resolution: (1,) is
         one window; (1, 2, 4) stacks windows of the same cell at r, 2r and 4r
         m/px (e.g. 0.4, 0.8 and 1.6) as three channels of one network.
+      inputs: the map layers of each scale's window (`bff_jax.prior.windows.map_layers`): "occupancy"
+        first (the paper's only input), then any of "unknown" (unknown map space, e.g. a camera view's
+        outside, as possible entrances) and "walls" (distance to the nearest wall, capped at 4 m).
+      concentration_head: also predict each cell's Dirichlet concentration (a learned alpha map): one
+        more output channel, exp'd (see `split_output`); trained only by the Dirichlet-multinomial loss.
       conv: which convolution kernels run (`bff_jax.prior.conv.ConvKernel`):
         "auto" (the wide-product "narrow" kernels on CPU, XLA's own on GPU and
         TPU), "narrow", "cpu" or "xla". A speed setting: every choice gives
@@ -53,6 +58,8 @@ class NetConfig:
     k: int = 8
     upsampling: Upsampling = "nearest"
     scales: tuple[int, ...] = (1,)
+    inputs: tuple[str, ...] = ("occupancy",)
+    concentration_head: bool = False
     conv: ConvKernel = "auto"
 
     def __post_init__(self):
@@ -86,13 +93,30 @@ class NetConfig:
             raise ConfigError(f"NetConfig: dropout must be in [0, 1), got {self.dropout}")
         if self.upsampling not in UPSAMPLING:
             raise ConfigError(f"NetConfig: upsampling must be one of {UPSAMPLING}, got {self.upsampling!r}")
+        if isinstance(self.inputs, (str, bytes)) or not all(isinstance(v, str) for v in self.inputs):
+            raise ConfigError(f"NetConfig: inputs must be names of map layers, got {self.inputs!r}")
+        object.__setattr__(self, "inputs", tuple(self.inputs))
+        extra = ("unknown", "walls")
+        if (
+            self.inputs[:1] != ("occupancy",)
+            or len(set(self.inputs)) != len(self.inputs)
+            or any(v not in extra for v in self.inputs[1:])
+        ):
+            raise ConfigError(f"NetConfig: inputs must be 'occupancy' then distinct ones of {extra}, got {self.inputs}")
+        if not isinstance(self.concentration_head, (bool, np.bool_)):
+            raise ConfigError(f"NetConfig: concentration_head must be true or false, got {self.concentration_head!r}")
         if self.conv not in CONV_KERNELS:
             raise ConfigError(f"NetConfig: conv must be one of {CONV_KERNELS}, got {self.conv!r}")
 
     @property
     def channels(self) -> int:
-        """Input channels: one window per scale."""
-        return len(self.scales)
+        """Input channels: per scale, one window per map layer."""
+        return len(self.scales) * len(self.inputs)
+
+    @property
+    def outputs(self) -> int:
+        """Output channels: k probabilities, and the concentration with `concentration_head`."""
+        return self.k + int(self.concentration_head)
 
     @property
     def centre(self) -> int:
@@ -100,14 +124,18 @@ class NetConfig:
         return self.window // 2
 
     def architecture(self) -> dict:
-        """`to_dict()` without the speed setting `conv`: what a checkpoint's arrays depend on."""
-        return {k: v for k, v in self.to_dict().items() if k != "conv"}
+        """`to_dict()` without the speed setting `conv`: what a checkpoint's arrays depend on. The fields
+        added after networks were shipped (`inputs`, `concentration_head`) appear only where not at their
+        defaults, so that those networks' checkpoint digests (`checkpoints.network_digest`) still hold."""
+        later = {"inputs": ["occupancy"], "concentration_head": False}
+        return {k: v for k, v in self.to_dict().items() if k != "conv" and (k not in later or later[k] != v)}
 
     def to_dict(self) -> dict:
         d = dataclasses.asdict(self)
         d["down_layers"] = list(self.down_layers)
         d["up_layers"] = list(self.up_layers)
         d["scales"] = list(self.scales)
+        d["inputs"] = list(self.inputs)
         return d
 
     @classmethod
@@ -208,7 +236,8 @@ class TransitionUp(nn.Module):
 
 
 class FCDenseNet(nn.Module):
-    """Occupancy windows (B, window, window, channels) -> per-pixel direction probabilities (B, window, window, k).
+    """Occupancy windows (B, window, window, channels) -> per-pixel direction probabilities (B, window, window, k),
+    and with `concentration_head` each pixel's concentration as a last channel: (B, window, window, k + 1).
 
     With centre_only=True the up path computes only the region that feeds the
     centre pixel (see `up_path_crops`) and the result is (B, k), the centre's
@@ -249,8 +278,23 @@ class FCDenseNet(nn.Module):
         if centre_only:
             c = cfg.centre - offset
             x = x[:, c : c + 1, c : c + 1, :]
-        x = nn.softmax(same_conv(cfg.k, (1, 1), conv)(x), axis=-1)
-        return x[:, 0, 0, :] if centre_only else x
+        x = same_conv(cfg.outputs, (1, 1), conv)(x)
+        probs = nn.softmax(x[..., : cfg.k], axis=-1)
+        if cfg.concentration_head:
+            log_alpha = jnp.clip(x[..., cfg.k :], -LOG_ALPHA_RANGE, LOG_ALPHA_RANGE)
+            probs = jnp.concatenate([probs, CONCENTRATION_SCALE * jnp.exp(log_alpha)], axis=-1)
+        return probs[:, 0, 0, :] if centre_only else probs
+
+
+CONCENTRATION_SCALE = 5.0  # the concentration head's output at a raw 0: the fixed alpha of the DM loss's default
+LOG_ALPHA_RANGE = 8.0  # its raw output is clipped to +-this: concentrations from 5 e^-8 to 5 e^8
+
+
+def split_output(output, config: NetConfig):
+    """A network output (..., outputs) as (probabilities (..., k), concentration (...) or None)."""
+    if not config.concentration_head:
+        return output, None
+    return output[..., : config.k], output[..., config.k]
 
 
 def _square(x, lo: int, hi: int):
@@ -301,6 +345,48 @@ def centre_output(probabilities, config: NetConfig):
     """(B, window, window, k) -> (B, k), the prior of each window's centre cell (full-output mode)."""
     c = config.centre
     return probabilities[:, c, c, :]
+
+
+def widen(variables, narrow: NetConfig, wide: NetConfig):
+    """`narrow`'s variables as a `wide` network's that computes the same priors: a warm start for a network
+    with more map layers (`inputs`) or a concentration head.
+
+    The new input channels get zero weights in the first convolution, so that they start ignored, and
+    the concentration head zero weights and bias (concentration CONCENTRATION_SCALE everywhere). The two
+    must agree in every other field (ConfigError naming those that differ).
+    """
+    free = ("inputs", "concentration_head", "conv")
+    differ = [k for k, v in wide.to_dict().items() if k not in free and narrow.to_dict()[k] != v]
+    if (
+        differ
+        or wide.inputs[: len(narrow.inputs)] != narrow.inputs
+        or (narrow.concentration_head and not wide.concentration_head)
+    ):
+        raise ConfigError(
+            f"widen: {_described(narrow)} does not extend to {_described(wide)} "
+            f"(differing: {', '.join(differ) or 'inputs or concentration head'})"
+        )
+    layers, old_layers = len(wide.inputs), len(narrow.inputs)
+    # Channel c of the narrow input is layer c % old_layers of scale c // old_layers.
+    channels = np.array([(c // old_layers) * layers + c % old_layers for c in range(narrow.channels)])
+
+    def embed(old, target):
+        old = np.asarray(old)
+        if old.shape == target.shape:
+            return jnp.array(old, copy=True)
+        new = np.zeros(target.shape, old.dtype)
+        if old.ndim == 4 and old.shape[:2] + old.shape[3:] == target.shape[:2] + target.shape[3:]:
+            new[:, :, channels, :] = old  # the first convolution: (3, 3, channels, filters)
+        else:
+            new[tuple(slice(0, n) for n in old.shape)] = old  # the output convolution: k -> k + 1
+        return jnp.asarray(new)
+
+    return jax.tree.map(embed, variables, abstract_variables(wide))
+
+
+def _described(config: NetConfig) -> str:
+    head = " with a concentration head" if config.concentration_head else ""
+    return f"a network of inputs {', '.join(config.inputs)}{head}"
 
 
 def tiny_config(**overrides) -> NetConfig:

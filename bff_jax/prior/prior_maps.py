@@ -19,7 +19,7 @@ from bff_jax.io.model_file import load_model, save_model
 from bff_jax.parallel import Mesh, batch_placer
 from bff_jax.prior.checkpoints import Which
 from bff_jax.prior.inference import batched, cached_predict, jitted_predict, load_variables
-from bff_jax.prior.nets import NetConfig
+from bff_jax.prior.nets import NetConfig, split_output
 from bff_jax.prior.windows import window_scale, window_scales, windows_at
 
 _MADE_BY = ("input_resolution", "window_scale")
@@ -40,6 +40,8 @@ class PriorMap:
       computed: (rows, cols) bool, cells the network was applied to (the rest
         are uniform).
       source: provenance, e.g. {"checkpoint": ..., "map": ..., "net": {...}}.
+      concentration: (rows, cols) float32 alpha map of a network with a concentration head (DEFAULT_ALPHA
+        where not computed), or None.
     """
 
     prior: np.ndarray
@@ -48,11 +50,15 @@ class PriorMap:
     window_scale: int
     computed: np.ndarray
     source: dict
+    concentration: np.ndarray | None = None
 
-    def save(self, path: str | Path, alpha=DEFAULT_ALPHA) -> Path:
-        """Write it as a `bff_jax.model/2` file: a prior (no counts) with concentration `alpha`,
-        `cell_computed`, and provenance `source` with input_resolution and window_scale. Atomic."""
+    def save(self, path: str | Path, alpha=None) -> Path:
+        """Write it as a `bff_jax.model/2` file: a prior (no counts) with concentration `alpha` (None: the
+        concentration map where there is one, else DEFAULT_ALPHA), `cell_computed`, and provenance `source`
+        with input_resolution and window_scale. Atomic."""
         provenance = self.source | {"input_resolution": self.input_resolution, "window_scale": self.window_scale}
+        if alpha is None:
+            alpha = DEFAULT_ALPHA if self.concentration is None else self.concentration
         dirichlet = DirichletMap.create(self.prior, alpha)
         return save_model(path, dirichlet, self.grid, provenance, cells={"computed": self.computed})
 
@@ -73,8 +79,10 @@ class PriorMap:
         input_resolution, scale = (source.pop(name) for name in _MADE_BY)
         source.pop("alpha_default", None)
         prior = np.asarray(model.dirichlet.prior, np.float32)
+        alpha = np.asarray(model.dirichlet.alpha, np.float32)
+        computed = np.asarray(model.cells["computed"], bool)
         return cls(
-            prior, model.grid, float(input_resolution), int(scale), np.asarray(model.cells["computed"], bool), source
+            prior, model.grid, float(input_resolution), int(scale), computed, source, alpha if alpha.ndim else None
         )
 
 
@@ -119,6 +127,8 @@ def prior_map(
         devices (batch must divide over them).
       temper: the uniform share mixed into each computed cell (`bff_jax.calibration.temper`); 0 leaves
         the network's output as it is.
+
+    A network with a concentration head also gives the map's `concentration`.
     """
     if cells not in CELLS:
         raise InputError(f"cells: must be one of {', '.join(CELLS)}, got {cells!r}")
@@ -133,9 +143,13 @@ def prior_map(
     predict = jitted_predict(net, mesh) if mesh is not None else cached_predict(net, variables, batch)
     put = batch_placer(mesh, batch=batch)
     scales = window_scales(input_resolution, occupancy.resolution, net.scales)
-    windows = windows_at(occupancy, cx[rows, cols], cy[rows, cols], scales, net.window, unknown)
-    probs = batched(lambda w: predict(variables, put(w)), windows, batch, progress="prior map" if progress else None)
+    windows = windows_at(occupancy, cx[rows, cols], cy[rows, cols], scales, net.window, unknown, net.inputs)
+    out = batched(lambda w: predict(variables, put(w)), windows, batch, progress="prior map" if progress else None)
+    probs, alpha = split_output(out.reshape(-1, net.outputs), net)
     prior = np.full((*grid.shape, net.k), 1.0 / net.k, np.float32)
+    concentration = None if alpha is None else np.full(grid.shape, DEFAULT_ALPHA, np.float32)
+    if concentration is not None:
+        concentration[rows, cols] = alpha
     if rows.size:
         # Renormalise in float64: softmax outputs sum to 1 only to float32 rounding.
         p = probs.astype(np.float64)
@@ -143,9 +157,9 @@ def prior_map(
     src = {"net": net.to_dict(), "cells": cells, "unknown": unknown} | (source or {})
     if temper > 0:
         src["temper"] = temper
-    if net.channels > 1:
+    if len(net.scales) > 1:
         src["input_resolutions"] = [float(input_resolution) * m for m in net.scales]
-    return PriorMap(prior, grid, float(input_resolution), scale, mask, src)
+    return PriorMap(prior, grid, float(input_resolution), scale, mask, src, concentration)
 
 
 def default_batch(mesh: Mesh | None = None) -> int:

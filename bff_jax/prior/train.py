@@ -26,20 +26,21 @@ from bff_jax.parallel import Mesh, batch_placer, batch_sharding, replicated
 from bff_jax.prior import checkpoints, models
 from bff_jax.prior.augment import augment
 from bff_jax.prior.inference import batched, jitted_predict
-from bff_jax.prior.nets import NetConfig, centre_output
+from bff_jax.prior.nets import NetConfig, centre_output, split_output
 
 Loss = Literal["mse", "kl", "dm"]
 LOSSES: tuple[str, ...] = get_args(Loss)
 KL_FLOOR = 1e-7  # predicted probabilities are floored here inside the KL's log
 
 
-def centre_loss(probs, targets, kind: str, concentration: float = 5.0):
+def centre_loss(probs, targets, kind: str, concentration=5.0):
     """Mean over the batch of the per-window loss of priors (B, k) against targets (B, k).
 
     targets are floor-field distributions for "mse" and "kl", and counts
     for "dm": minus the Dirichlet-multinomial log probability of the cell's
     observations under concentration * prior, per observation (the mean
-    log score of the cell's posterior as its observations arrive).
+    log score of the cell's posterior as its observations arrive);
+    concentration is a number or (B,), each window's own (a concentration head's).
     """
     floored = jnp.maximum(probs, KL_FLOOR)
     if kind == "kl":
@@ -51,8 +52,14 @@ def centre_loss(probs, targets, kind: str, concentration: float = 5.0):
     return jnp.mean((probs - targets) ** 2)
 
 
-def validation_loss(preds: np.ndarray, targets: np.ndarray, kind: str, concentration: float) -> float:
-    """The validation number of a run: MSE against floor-field targets, or for "dm" the DM loss on counts."""
+def validation_loss(preds: np.ndarray, targets: np.ndarray, kind: str, concentration) -> float:
+    """The validation number of a run: MSE against floor-field targets, or for "dm" the DM loss on counts.
+
+    preds are (n, k) priors, or (n, k + 1) with each window's concentration last (a concentration head's:
+    it replaces `concentration`).
+    """
+    if preds.shape[-1] == targets.shape[-1] + 1:
+        preds, concentration = preds[:, :-1], preds[:, -1]
     if kind == "dm":
         return float(centre_loss(jnp.asarray(preds), jnp.asarray(targets), kind, concentration))
     return float(np.mean((preds - targets) ** 2))
@@ -78,7 +85,8 @@ class TrainConfig:
         cross-entropy up to a constant), or "dm" (the Dirichlet-multinomial
         log likelihood of the cell's counts, which `fit` then takes as
         targets). Validation is MSE for "mse" and "kl", the DM loss for "dm".
-      concentration: the Dirichlet concentration of the "dm" loss (alpha).
+      concentration: the Dirichlet concentration of the "dm" loss (alpha); a network with a
+        concentration head (`NetConfig.concentration_head`) predicts its own instead.
     """
 
     epochs: int = 120
@@ -177,7 +185,9 @@ def make_train_step(net: NetConfig, config: TrainConfig):
             )
             if not config.centre_only:
                 probs = centre_output(probs, net)
-            return centre_loss(probs, targets, config.loss, config.concentration), updates["batch_stats"]
+            probs, alpha = split_output(probs, net)
+            concentration = config.concentration if alpha is None else alpha
+            return centre_loss(probs, targets, config.loss, concentration), updates["batch_stats"]
 
         (loss, batch_stats), grads = jax.value_and_grad(loss_fn, has_aux=True)(state.params)
         updates, opt_state = tx.update(grads, state.opt_state, state.params)
@@ -366,6 +376,10 @@ def fit(
     """
     windows, targets = (np.asarray(a, np.float32) for a in train_data)
     _check_data(windows, targets, net, "train_data")
+    if net.concentration_head and config.loss != "dm":
+        raise ConfigError(
+            f"loss: a network with a concentration head learns it from the dm loss only, got {config.loss!r}"
+        )
     if config.loss == "dm":
         for name, t in (("train_data", targets), ("val_data", None if val_data is None else np.asarray(val_data[1]))):
             if t is not None and not (np.all(t >= 0) and np.all(t == np.rint(t))):

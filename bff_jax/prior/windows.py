@@ -35,13 +35,56 @@ def occupancy_values(occupancy: OccupancyMap, unknown: float = 1.0) -> np.ndarra
     return np.where(occupancy.occupied, 1.0, np.where(occupancy.unknown, unknown, 0.0)).astype(np.float32)
 
 
+INPUTS = ("occupancy", "unknown", "walls")  # the map layers a window can stack (`NetConfig.inputs`)
+WALL_RANGE = 4.0  # metres: the "walls" layer is the distance to the nearest occupied pixel, capped here, / it
+
+
+def map_layers(occupancy: OccupancyMap, unknown: float = 1.0, inputs=("occupancy",)) -> list[tuple[np.ndarray, float]]:
+    """One (rows, cols) float32 layer per entry of `inputs`, each with the value it takes outside the map.
+
+    "occupancy" is `occupancy_values` (outside: free); "unknown" is 1 on the map's unknown pixels, else 0
+    (outside: 0); "walls" is the distance from each pixel to the nearest pixel the occupancy layer calls
+    occupied (value 0.5 or more), in metres, capped at WALL_RANGE and divided by it (outside: 1).
+    """
+    bad = [name for name in inputs if name not in INPUTS]
+    if bad or not inputs:
+        raise InputError(f"inputs: map layers among {', '.join(INPUTS)}, got {', '.join(map(str, inputs)) or 'none'}")
+    values = occupancy_values(occupancy, unknown)
+    layers = []
+    for name in inputs:
+        if name == "occupancy":
+            layers.append((values, 0.0))
+        elif name == "unknown":
+            layers.append((occupancy.unknown.astype(np.float32), 0.0))
+        else:
+            layers.append((_wall_distance(values >= 0.5, occupancy.resolution), 1.0))
+    return layers
+
+
+def _wall_distance(walls: np.ndarray, resolution: float) -> np.ndarray:
+    from scipy import ndimage  # imported here so that `import bff_jax.prior.windows` does not load scipy
+
+    if not walls.any():
+        return np.ones(walls.shape, np.float32)
+    metres = ndimage.distance_transform_edt(~walls) * resolution
+    return (np.minimum(metres, WALL_RANGE) / WALL_RANGE).astype(np.float32)
+
+
 def windows_at(
-    occupancy: OccupancyMap, x, y, scale: int | tuple[int, ...], size: int = 64, unknown: float = 1.0
+    occupancy: OccupancyMap,
+    x,
+    y,
+    scale: int | tuple[int, ...],
+    size: int = 64,
+    unknown: float = 1.0,
+    inputs: tuple[str, ...] = ("occupancy",),
 ) -> np.ndarray:
     """Occupancy windows centred on world points.
 
     With a tuple of scales, the windows of each scale are stacked as channels
-    (channel j is exactly the single-scale window at scale[j]).
+    (channels j * len(inputs) onwards are exactly the single-scale windows at
+    scale[j]); within a scale, one channel per map layer of `inputs`
+    (`map_layers`).
 
     Each window is a crop of (size * scale)^2 map pixels centred on (x, y),
     box-filtered (antialiased) down to size x size; outside the map counts as
@@ -53,30 +96,37 @@ def windows_at(
       x, y: (n,) metres.
       scale: map pixels per window pixel (see `window_scale`).
       size: window side in pixels.
-      unknown: value of unknown map pixels.
+      unknown: value of unknown map pixels in the occupancy layer.
+      inputs: the map layers, "occupancy" (the paper's only one), "unknown", "walls".
 
     Returns:
-      (n, size, size, 1) float32 in [0, 1], or (n, size, size, len(scale)).
+      (n, size, size, len(inputs)) float32 in [0, 1], or (n, size, size, len(scale) * len(inputs)).
     """
-    if isinstance(scale, tuple):
-        return np.concatenate([windows_at(occupancy, x, y, s, size, unknown) for s in scale], axis=-1)
     x = np.atleast_1d(np.asarray(x, float))
     y = np.atleast_1d(np.asarray(y, float))
     if x.shape != y.shape or x.ndim != 1:
         raise InputError(f"windows_at: x and y must be 1-D of equal length, got {x.shape} and {y.shape}")
     if not (np.all(np.isfinite(x)) and np.all(np.isfinite(y))):
         raise InputError("windows_at: x and y must be finite")
-    scale = int(scale)
+    layers = map_layers(occupancy, unknown, tuple(inputs))
+    scales = scale if isinstance(scale, tuple) else (scale,)
+    for s in scales:
+        _check_memory(occupancy, x.size, size, int(s), len(layers))
+    return np.concatenate(
+        [_cut(values, outside, occupancy, x, y, int(s), size) for s in scales for values, outside in layers], axis=-1
+    )
+
+
+def _cut(values: np.ndarray, outside: float, occupancy: OccupancyMap, x, y, scale: int, size: int) -> np.ndarray:
+    """(n, size, size, 1) box-filtered crops of one map layer (`windows_at`)."""
     span = size * scale
     res = occupancy.resolution
     ox, oy = occupancy.origin
-    _check_memory(occupancy, x.size, size, scale)
     # Top-left (lowest row, col) map pixel of each crop, in map pixels.
     col0 = np.round((x - ox) / res - span / 2).astype(np.int64)
     row0 = np.round((y - oy) / res - span / 2).astype(np.int64)
-    values = occupancy_values(occupancy, unknown)
     pad = span + scale
-    padded = np.pad(values, pad, constant_values=0.0)
+    padded = np.pad(values, pad, constant_values=outside)
     out = np.empty((x.size, size, size, 1), np.float32)
     col0 = np.clip(col0 + pad, 0, padded.shape[1] - span)
     row0 = np.clip(row0 + pad, 0, padded.shape[0] - span)
@@ -96,7 +146,7 @@ def windows_at(
     return out
 
 
-def _check_memory(occupancy: OccupancyMap, n: int, size: int, scale: int) -> None:
+def _check_memory(occupancy: OccupancyMap, n: int, size: int, scale: int, layers: int = 1) -> None:
     """InputError, with the figure, when the windows would need more than half the available memory.
 
     The map is padded by a window's span on every side and box-filtered once
@@ -106,7 +156,7 @@ def _check_memory(occupancy: OccupancyMap, n: int, size: int, scale: int) -> Non
     rows, cols = occupancy.grid.shape
     pad = 2.0 * (size * scale + scale)  # floats: an absurd scale must give a figure, not an overflow
     padded = (rows + pad) * (cols + pad) * 4
-    needed = 2 * padded + float(n) * size * size * 4
+    needed = (2 * padded + float(n) * size * size * 4) * layers
     available = available_bytes()
     if needed > available / 2:
         raise InputError(
@@ -124,6 +174,7 @@ def training_pairs(
     size: int = 64,
     min_count: int = 1,
     unknown: float = 1.0,
+    inputs: tuple[str, ...] = ("occupancy",),
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(window, target) for every grid cell with at least `min_count` observations.
 
@@ -131,9 +182,10 @@ def training_pairs(
       occupancy: the map the windows come from.
       grid: the floor field's cells (e.g. 1 m).
       counts: (rows, cols, k) transition counts on `grid`.
+      inputs: the windows' map layers (`windows_at`).
 
     Returns:
-      windows (n, size, size, channels) float32 (one channel per scale),
+      windows (n, size, size, channels) float32 (per scale, one channel per map layer),
       targets (n, k) float32 floor-field distributions, cells (n, 2) int (row, col).
     """
     counts = np.asarray(counts)
@@ -144,6 +196,6 @@ def training_pairs(
     if rows.size == 0:
         raise InputError(f"training_pairs: no cell has at least {max(1, min_count)} observations")
     cx, cy = grid.cell_centres()
-    windows = windows_at(occupancy, cx[rows, cols], cy[rows, cols], scale, size, unknown)
+    windows = windows_at(occupancy, cx[rows, cols], cy[rows, cols], scale, size, unknown, inputs)
     targets = (counts[rows, cols] / n[rows, cols, None]).astype(np.float32)
     return windows, targets, np.stack([rows, cols], axis=1)

@@ -163,10 +163,10 @@ def train_priors(
     dirs = run.prior_dirs(settings.resolutions)
     for resolution, folder in dirs.items():
         scale = window_scales(resolution, occupancy.resolution, settings.net.scales)
-        m = settings.min_cell_count
-        train_w, train_t, _ = training_pairs(occupancy, grid, train_counts, scale, w, min_count=m, unknown=unknown)
+        m, inputs = settings.min_cell_count, settings.net.inputs
+        train_w, train_t, _ = training_pairs(occupancy, grid, train_counts, scale, w, m, unknown, inputs)
         try:
-            val_w, val_t, _ = training_pairs(occupancy, grid, val_counts, scale, w, min_count=m, unknown=unknown)
+            val_w, val_t, _ = training_pairs(occupancy, grid, val_counts, scale, w, m, unknown, inputs)
         except ValueError as err:
             raise InputError(f"validation tracks: {err}") from None
         check_targets(folder, {"min_cell_count": m, "train_cells": len(train_t), "val_cells": len(val_t)})

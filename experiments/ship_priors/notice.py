@@ -8,9 +8,9 @@ SIMULATED = "simulated by this project (JuPedSim); weights under the project's M
 def training_data(source: dict) -> dict:
     """The manifest's `training_data` of a run's data source: kind, dataset, hours, citation and terms."""
     kind = source.get("kind")
+    fields = ("description", "licence", "citation", "people", "observations")
+    scenes = {n: {k: e[k] for k in fields if k in e} for n, e in source.get("scenes", {}).items()}
     if kind == "real" and "scenes" in source:
-        fields = ("description", "licence", "citation", "people", "observations")
-        scenes = {n: {k: e[k] for k in fields if k in e} for n, e in source["scenes"].items()}
         out: dict = {"kind": "real scenes", "scenes": scenes}
         if "corpus" in source:
             simulator = source["corpus"].get("index", {}).get("simulator")
@@ -28,6 +28,8 @@ def training_data(source: dict) -> dict:
         }
         if "atc" in source:
             out["atc"] = {k: source["atc"][k] for k in ("dataset", "citation", "terms", "hours") if k in source["atc"]}
+        if scenes:
+            out["scenes"] = scenes
         return out
     return {"kind": kind, "simulator": source.get("simulator"), "seed": source.get("seed"), "terms": SIMULATED}
 
@@ -35,11 +37,14 @@ def training_data(source: dict) -> dict:
 def notice(settings: dict) -> str | None:
     """What a set trained on real data owes its data: the dataset, its citation and terms (None for other sets).
 
-    Real data is the whole source of a train_atc or real_atc run, or the ATC hours added to a corpus run.
+    Real data is the whole source of a train_atc, real_atc or transfer_real run, or the ATC hours or real scenes
+    added to a corpus run.
     """
     source = settings.get("data_source", {})
     if source.get("kind") == "real" and "scenes" in source:
         return scenes_notice(source["scenes"])
+    if source.get("kind") == "corpus" and source.get("scenes"):
+        return scenes_notice(source["scenes"], "experiments.train_corpus, beside procedurally generated buildings")
     if source.get("kind") == "corpus":
         source = source.get("atc", {})
         hours = f", hours {source['hours']}" if "hours" in source else ""
@@ -68,12 +73,12 @@ def notice(settings: dict) -> str | None:
     return "\n".join(lines) + "\n"
 
 
-def scenes_notice(scenes: dict) -> str:
+def scenes_notice(scenes: dict, by: str = "experiments.transfer_real") -> str:
     """The NOTICE of a set trained on several real scenes: each one's source, citation and terms."""
     lines = [
         "# Trained on real data",
         "",
-        f"These networks were trained on {len(scenes)} real scenes (experiments.transfer_real).",
+        f"These networks were trained on {len(scenes)} real scenes ({by}).",
         "Only the trained weights, their training histories and the results are shipped, no data.",
         "",
     ]

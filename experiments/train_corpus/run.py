@@ -1,4 +1,5 @@
-"""Train priors on many buildings: the corpus' training buildings, and the real ATC training hours if given.
+"""Train priors on many buildings: the corpus' training buildings, and real scenes if given (the ATC
+training hours, or any real scene of the registry, made comparable).
 
 One network per input resolution of the settings, as `train_atc` does, in
 the same run layout (so `transfer_thor --set priors=RUN`, `bff prior` and the
@@ -19,6 +20,7 @@ from bff_jax.parallel import data_mesh
 from bff_jax.prior.environments import (
     Environment,
     balanced_weights,
+    comparable_environment,
     observation_weights,
     pair_set,
 )
@@ -68,6 +70,8 @@ def _check_same_run(out: RunDir, record: dict) -> None:
     saved = out.settings()
     old, new = saved.get("data_source", {}), record["data_source"]
     differ = [f"{k} {old.get(k)!r} vs {new.get(k)!r}" for k in RUN_FIELDS if old.get(k) != new.get(k)]
+    if sorted(old.get("scenes", {})) != sorted(new.get("scenes", {})):
+        differ.append(f"real scenes {sorted(old.get('scenes', {}))} vs {sorted(new.get('scenes', {}))}")
     if ("atc" in old) != ("atc" in new):
         differ.append(
             f"ATC hours {'given' if 'atc' in old else 'not given'} vs {'given' if 'atc' in new else 'not given'}"
@@ -108,6 +112,11 @@ def run(config: Config, workdir: Path) -> dict[float, Path]:
     if config.atc is not None:
         atc, source["atc"] = atc_environment(config.atc, config)
         train_envs.append(atc)
+    if config.scenes:
+        source["scenes"] = {}
+        for name in config.scenes:
+            env, source["scenes"][name] = comparable_environment(name, config.shared, config.net.k)
+            train_envs.append(env)
     out = RunDir(workdir)
     record = config.to_dict() | {"data_source": source}
     _check_same_run(out, record)
@@ -125,8 +134,8 @@ def run(config: Config, workdir: Path) -> dict[float, Path]:
 
 def _train_one(config: Config, train_envs, val_envs, resolution: float, folder: Path, out: RunDir) -> None:
     m, w = config.min_cell_count, config.net.window
-    train = pair_set(train_envs, resolution, w, min_count=m, scales=config.net.scales)
-    val = pair_set(val_envs, resolution, w, min_count=m, scales=config.net.scales)
+    train = pair_set(train_envs, resolution, w, min_count=m, scales=config.net.scales, inputs=config.net.inputs)
+    val = pair_set(val_envs, resolution, w, min_count=m, scales=config.net.scales, inputs=config.net.inputs)
     targets = {
         "min_cell_count": m,
         "train_cells": train.sizes(),
@@ -148,8 +157,8 @@ def _train_one(config: Config, train_envs, val_envs, resolution: float, folder: 
     result = fit(
         config.net,
         config.train,
-        (train.windows, train.targets),
-        (val.windows, val.targets),
+        (train.windows, train.counts() if config.train.loss == "dm" else train.targets),
+        (val.windows, val.counts() if config.train.loss == "dm" else val.targets),
         folder,
         progress=config.progress,
         desc=f"corpus prior {pipeline.resolution_label(resolution)}/px",

@@ -40,11 +40,18 @@ from bff_jax.calibration import (
 from bff_jax.errors import ConfigError
 from bff_jax.floor_field import floor_field, transition_counts
 from bff_jax.grid import Grid
-from bff_jax.heldout import FF_ONE, UNIFORM, HeldoutCurves, bff_name, heldout_curves, people_sizes
+from bff_jax.heldout import FF_ONE, MAP_RULE, UNIFORM, HeldoutCurves, bff_name, heldout_curves, people_sizes
 from bff_jax.io import corpus, registry
 from bff_jax.likelihood import average_likelihood, percent_of_range
-from bff_jax.prior.environments import Environment, balanced_weights, observation_weights, pair_set
+from bff_jax.prior.environments import (
+    Environment,
+    balanced_weights,
+    comparable_source,
+    observation_weights,
+    pair_set,
+)
 from bff_jax.prior.inference import load_variables
+from bff_jax.prior.nets import widen
 from bff_jax.prior.prior_maps import PriorMap, prior_map_from_checkpoint
 from bff_jax.prior.train import RESUME_FIELDS, fit
 from bff_jax.scores import scores_from_counts
@@ -100,17 +107,6 @@ def load_scenes(config: Config) -> dict[str, Scene]:
     return out
 
 
-def scene_source(scene: Scene) -> dict:
-    """What a network trained on the scene must say of it: registry entry (citation, terms) and sizes."""
-    t = scene.loaded.tracks
-    return scene.loaded.entry.to_dict() | {
-        "observations": len(t),
-        "people": int(np.unique(t.person_id).size),
-        "dropped_standing": t.n_slow,
-        "cells": int((scene.counts.sum(-1) > 0).sum()),
-    }
-
-
 # Settings that do not change what a fold trains on or how.
 NOT_TRAINING = ("progress", "folds", "people", "temper", "baselines", "companion")
 
@@ -120,7 +116,10 @@ def fold_record(config: Config, scenes: dict[str, Scene], fold: str) -> dict:
     names = [n for n in scenes if n != fold]
     record: dict = config.to_dict() | {
         "fold": fold,
-        "data_source": {"kind": "real", "scenes": {n: scene_source(scenes[n]) for n in names}},
+        "data_source": {
+            "kind": "real",
+            "scenes": {n: comparable_source(scenes[n].loaded, scenes[n].counts) for n in names},
+        },
     }
     if config.corpus:
         record["data_source"]["corpus"] = corpus_source(config.corpus)
@@ -151,11 +150,14 @@ def _training_part(record: dict) -> dict:
 
 
 def start_variables(config: Config) -> dict | None:
-    """{'params', 'batch_stats'} of `config.start`'s network at the configured resolution, or None."""
+    """{'params', 'batch_stats'} of `config.start`'s network at the configured resolution, or None; one with
+    fewer map layers or no concentration head is widened to the configured network (`nets.widen`)."""
     if config.start is None:
         return None
-    _, variables, _ = load_variables(run_dir(config.start).prior_dir(config.resolutions[0]), net=config.net)
-    return variables
+    saved, variables, _ = load_variables(run_dir(config.start).prior_dir(config.resolutions[0]))
+    if saved.architecture() == config.net.architecture():
+        return variables
+    return widen(variables, saved, config.net)
 
 
 def seen_scenes(network: str) -> set[str]:
@@ -214,7 +216,14 @@ def train_fold(
     ] + extra
     resolution = config.resolutions[0]
     folder = out.prior_dir(resolution)
-    pairs = pair_set(envs, resolution, config.net.window, min_count=config.min_cell_count, scales=config.net.scales)
+    pairs = pair_set(
+        envs,
+        resolution,
+        config.net.window,
+        min_count=config.min_cell_count,
+        scales=config.net.scales,
+        inputs=config.net.inputs,
+    )
     pipeline.check_targets(folder, {"min_cell_count": config.min_cell_count, "train_cells": pairs.sizes()})
     weights = balanced_weights(pairs.group, config.balance) * observation_weights(
         pairs.observations, pairs.group, config.cell_weight
@@ -335,7 +344,9 @@ def network_prior(config: Config, scene: Scene, network: str) -> PriorMap:
     return next(iter(maps.values()))
 
 
-def curves_of(config: Config, scene: Scene, priors: dict[str, np.ndarray]) -> HeldoutCurves:
+def curves_of(
+    config: Config, scene: Scene, priors: dict[str, np.ndarray], concentrations: dict | None = None
+) -> HeldoutCurves:
     pool, ev = scene.loaded.pool_tracks(), scene.loaded.evaluation_tracks()
     n_people = int(np.unique(pool.person_id).size)
     sizes = people_sizes(n_people if config.people == 0 else min(n_people, config.people))
@@ -347,6 +358,7 @@ def curves_of(config: Config, scene: Scene, priors: dict[str, np.ndarray]) -> He
         priors=priors,
         alphas=RULES,
         k=config.net.k,
+        concentrations=concentrations,
     )
 
 
@@ -357,10 +369,16 @@ def holds_within(curves: HeldoutCurves, model: str, baseline: str = FF_ONE, with
 
 
 def row_of(scene: Scene, score: dict, weights: dict, curves: HeldoutCurves) -> dict:
-    """One scene's line of the table: n = 0 (paper and held-out log), the weights, and the curve checks."""
+    """One scene's line of the table: n = 0 (paper and held-out log), the weights, and the curve checks
+    (with a concentration map, also of the curves with its alpha in each cell)."""
     raw, calibrated = bff_name(RAW, RULES[0]), bff_name(CALIBRATED, RULES[0])
     u = float(curves.scores[UNIFORM]["log"][0])
-    return {
+    mapped = {
+        part: curves.summary(name) | {"within_100": holds_within(curves, name)}
+        for part, name in (("raw", bff_name(RAW, MAP_RULE)), ("calibrated", bff_name(CALIBRATED, MAP_RULE)))
+        if name in curves.scores
+    }
+    return ({"alpha_map": mapped} if mapped else {}) | {
         "scene": scene.name,
         "people": int(np.unique(scene.loaded.tracks.person_id).size),
         "observations": len(scene.loaded.tracks),
@@ -468,13 +486,15 @@ def table_record(config: Config, scenes: dict[str, Scene], scores: dict[str, dic
     rows = []
     for fold, score in scores.items():
         scene = scenes[fold]
-        prior = PriorMap.load(root.path / "folds" / fold / "prior.npz").prior
+        pm = PriorMap.load(root.path / "folds" / fold / "prior.npz")
         w = weights[fold]
         other = PriorMap.load(root.path / "folds" / fold / "companion.npz").prior if w["share"] > 0 else None
-        priors = {RAW: prior, CALIBRATED: np.asarray(blend(prior, other, w["share"], w["uniform"]))}
-        curves = curves_of(config, scene, priors)
+        priors = {RAW: pm.prior, CALIBRATED: np.asarray(blend(pm.prior, other, w["share"], w["uniform"]))}
+        alpha_maps = None if pm.concentration is None else dict.fromkeys(priors, pm.concentration)
+        curves = curves_of(config, scene, priors, alpha_maps)
         root.write_json(root.path / "curves" / f"{fold}.json", curves.to_dict() | {"scene": fold})
-        shown = [UNIFORM, FF_ONE, *(bff_name(p, r) for p in priors for r in RULES)]
+        rules = (*RULES, MAP_RULE) if alpha_maps else RULES
+        shown = [UNIFORM, FF_ONE, *(bff_name(p, r) for p in priors for r in rules)]
         title = f"{fold} (left out): {scene.loaded.entry.description}"
         plots.save_figure(
             plots.heldout_figure({fold: curves}, [title], models=shown), root.path / "figures" / f"{fold}_heldout.png"
@@ -546,6 +566,8 @@ def summary(rows: list[dict]) -> dict:
             "above_uniform": sum(r[part]["log0"] > r["uniform_log0"] for r in rows),
             "within_100": sum(r[part]["within_100"] for r in rows),
         }
+        if all(part in r.get("alpha_map", {}) for r in rows):
+            out[part]["within_100_alpha_map"] = sum(r["alpha_map"][part]["within_100"] for r in rows)
     out["scenes"] = len(rows)
     for name in rows[0].get("baselines", {}):
         out[name] = {
@@ -587,6 +609,15 @@ def table(record: dict) -> str:
         line += "".join(f" {s[b]['mean_percent0']:.1f} | {s[b]['mean_log_percent0']:.1f} |" for b in baselines)
         lines.append(line)
     lines.append(f"\n(uniform: log score {np.log(1 / 8):.3f} nats/obs at n = 0, 0 %)")
+    if s and "within_100_alpha_map" in s["raw"]:
+        each = ", ".join(
+            f"{r['scene']} " + "/".join(_yes(r["alpha_map"][part]["within_100"]) for part in ("raw", "calibrated"))
+            for r in rows
+        )
+        lines.append(
+            f"\nWith the network's concentration map as each cell's alpha, ≥ FF(α=1) to 100 (raw/calibrated): {each}; "
+            f"{s['raw']['within_100_alpha_map']}, {s['calibrated']['within_100_alpha_map']} of {s['scenes']}."
+        )
     return "\n".join(lines) + "\n"
 
 
