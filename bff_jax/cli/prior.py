@@ -51,8 +51,9 @@ def add_parser(sub) -> argparse.ArgumentParser:
     p.add_argument(
         "--alpha",
         type=options.non_negative,
-        default=DEFAULT_ALPHA,
-        help=f"concentration stored with the prior (default {DEFAULT_ALPHA:g}, the paper's)",
+        default=None,
+        help=f"concentration stored with the prior (default: the network's alpha map where it has a concentration "
+        f"head, else {DEFAULT_ALPHA:g}, the paper's)",
     )
     p.add_argument("--png", action="store_true", help="also write OUT.png (arrows) and OUT_directions.png")
     p.add_argument("--csv", help="also export x, y, p0..p7 to this CSV")

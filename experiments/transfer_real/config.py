@@ -23,8 +23,9 @@ class Config(settings.Settings):
         standing rule).
       folds: the scenes left out in turn (each of `scenes`), and "all" for the network trained on every one.
       start: the network each fold starts from: none (the seed's initialisation) or a run folder or
-        pretrained:NAME of the same network, fine-tuned (e.g. pretrained:corpus, trained on the corpus alone);
-        one trained on a scene that a fold leaves out is refused.
+        pretrained:NAME of the same network, fine-tuned (e.g. pretrained:corpus, trained on the corpus alone),
+        or of one with fewer map layers (`net.inputs`) or no concentration head (`net.concentration_head`),
+        widened to this one (`bff_jax.prior.nets.widen`); one trained on a scene that a fold leaves out is refused.
       corpus: also train on a corpus's training buildings (simulated, 1 Hz, unknown space occupied): a corpus
         folder, "shipped" for the package's, or none.
       balance: the sampler's power, 0..1: 0 samples every pair alike, 1 every scene alike.
