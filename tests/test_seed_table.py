@@ -62,3 +62,58 @@ def test_writes_both_files_and_refuses_one_run_or_a_missing_table(tmp_path, caps
     with pytest.raises(SystemExit) as exit_info:
         seed_table_cli.main(["--preset", "test", "--set", f"runs={runs[0]},{tmp_path / 'empty'}"])
     assert exit_info.value.code == 2 and "table1.json: no Table I" in capsys.readouterr().err
+
+
+def write_folds(path, seed, logs, start="pretrained:corpus"):
+    """A transfer_real work folder's table.json: two scenes with calibrated log % `logs`."""
+    path.mkdir()
+    rows = [
+        {
+            "scene": scene,
+            "percent0": 10.0 + seed,
+            "uniform_log0": -2.079,
+            "raw": {"log_percent0": 5.0 * seed, "log0": -2.0},
+            "calibrated": {"percent0": 20.0, "log_percent0": log, "log0": -2.1 if log < 0 else -1.9},
+        }
+        for scene, log in zip(("hotel", "thor3"), logs)
+    ]
+    settings = {"train": {"seed": seed}, "start": start, "folds": ["hotel", "thor3"] + (["all"] if seed == 0 else [])}
+    (path / "table.json").write_text(json.dumps({"rows": rows, "settings": settings}))
+    return RunDir(path)
+
+
+def test_transfer_real_tables_give_each_scenes_spread_over_seeds(tmp_path):
+    runs = [write_folds(tmp_path / f"s{s}", s, logs) for s, logs in enumerate(((10.0, -4.0), (12.0, 2.0), (14.0, 5.0)))]
+    markdown, summary = seed_table.summarize_folds(runs)
+    hotel = summary["scenes"]["hotel"]["calibrated log %"]
+    assert (
+        hotel["mean"] == pytest.approx(12.0) and hotel["std"] == pytest.approx(2.0) and hotel["values"] == [10, 12, 14]
+    )
+    mean = summary["scenes"]["mean"]["calibrated log %"]
+    assert mean["values"] == pytest.approx([3.0, 7.0, 9.5]) and mean["std"] == pytest.approx(
+        np.std([3, 7, 9.5], ddof=1)
+    )
+    assert summary["scenes"]["mean"]["log %"]["values"] == [0.0, 5.0, 10.0]
+    assert summary["calibrated_above_uniform"] == [1, 2, 2]
+    assert (
+        "| hotel | 11.0 ± 1.0 (10.0 to 12.0) | 5.0 ± 5.0 (0.0 to 10.0) | 20.0 | 12.0 ± 2.0 (10.0 to 14.0) |" in markdown
+    )
+    assert "seeds 0, 1, 2" in markdown
+    seed_table_cli.main(["--set", f"runs={','.join(str(r.path) for r in runs)}", "--workdir", str(tmp_path / "out")])
+    assert json.loads((tmp_path / "out" / "table_seeds.json").read_text())["seeds"] == [0, 1, 2]
+
+
+def test_transfer_real_runs_that_differ_beyond_the_seed_are_refused_unless_ignored(tmp_path):
+    runs = [
+        write_folds(tmp_path / "a", 0, (1.0, 2.0), "pretrained:general"),
+        write_folds(tmp_path / "b", 1, (3.0, 4.0)),
+    ]
+    with pytest.raises(ValueError, match="differ in more than the seed: start"):
+        seed_table.summarize_folds(runs)
+    assert seed_table.summarize_folds(runs, ignore=("start",))[1]["ignored"] == ["start"]
+    with pytest.raises(ValueError, match="two runs have the same seed"):
+        seed_table.summarize_folds([runs[1], write_folds(tmp_path / "c", 1, (3.0, 4.0))])
+    (tmp_path / "bad").mkdir()
+    (tmp_path / "bad" / "table.json").write_text(json.dumps({"rows": {}}))
+    with pytest.raises(ValueError, match="not a transfer_real table record"):
+        seed_table.summarize_folds([runs[1], RunDir(tmp_path / "bad")])
