@@ -161,6 +161,7 @@ def test_refusals_of_what_would_be_silently_wrong(curves, scene):
         ({"q": alpha_map}, r"concentrations\['q'\]: no prior of that name"),
         ({"p": alpha_map[:2]}, r"concentrations\['p'\]: shape \(2, 5\) does not fit"),
         ({"p": -alpha_map}, r"concentrations\['p'\]: must be >= 0"),
+        ({"p": np.where(alpha_map > 5, np.nan, alpha_map)}, r"concentrations\['p'\]: must be finite"),
         ([alpha_map], "concentrations: a mapping"),
     ):
         with pytest.raises(InputError, match=match):

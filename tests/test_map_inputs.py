@@ -9,6 +9,7 @@ from bff_jax import Grid, OccupancyMap
 from bff_jax.alpha import dirichlet_multinomial_log_marginals
 from bff_jax.defaults import DEFAULT_ALPHA
 from bff_jax.prior import train
+from bff_jax.prior.checkpoints import check_net
 from bff_jax.prior.environments import Environment, pair_set
 from bff_jax.prior.nets import (
     CONCENTRATION_SCALE,
@@ -39,7 +40,8 @@ def test_map_layers_match_a_loop(occupancy):
     occ, unknown, walls = (v for v, _ in map_layers(occupancy, 1.0, ("occupancy", "unknown", "walls")))
     assert occ.dtype == unknown.dtype == walls.dtype == np.float32
     np.testing.assert_array_equal(unknown, occupancy.unknown.astype(np.float32))
-    blocked = np.argwhere(occ >= 0.5)
+    blocked = np.argwhere(occupancy.occupied)  # unknown space is not a wall, though occupied in `occ`
+    assert (occ[occupancy.unknown] == 1).all() and walls[occupancy.unknown].max() > 0
     rng = np.random.default_rng(1)
     for r, c in rng.integers(0, (40, 30), (25, 2)):
         d = np.sqrt(((blocked - (r, c)) ** 2).sum(1)).min() * occupancy.resolution
@@ -49,6 +51,8 @@ def test_map_layers_match_a_loop(occupancy):
     for bad in ((), ("occupancy", "doors")):
         with pytest.raises(ValueError, match="inputs: map layers among"):
             map_layers(occupancy, 1.0, bad)
+    with pytest.raises(ValueError, match="inputs: a sequence of map layer names, got the string 'walls'"):
+        windows_at(occupancy, [0.0], [3.0], 1, size=8, inputs="walls")
 
 
 def test_windows_stack_one_channel_per_layer_and_scale(occupancy):
@@ -85,6 +89,10 @@ def test_net_config_inputs_and_head():
             tiny_config(inputs=bad)
     with pytest.raises(ValueError, match="concentration_head"):
         tiny_config(concentration_head=1)
+    with pytest.raises(ValueError, match=r"differing fields .*: concentration_head=True vs False"):
+        check_net({"net": HEAD.to_dict()}, tiny_config(), "ckpt")
+    with pytest.raises(ValueError, match=r"differing fields .*: inputs=\['occupancy'\] vs \['occupancy', 'unknown'"):
+        check_net({"net": tiny_config().to_dict()}, INPUTS, "ckpt")
 
 
 def test_head_outputs_probabilities_and_a_positive_concentration():
@@ -144,6 +152,7 @@ def test_head_prior_map_has_a_concentration_map(trained_head, tmp_path):
     pm = prior_map(trained_head.state.variables, HEAD, occ, grid, 0.1, cells="free")
     assert pm.prior.shape == (6, 5, 8) and pm.concentration.shape == (6, 5)
     assert pm.concentration.dtype == np.float32 and np.all(pm.concentration > 0)
+    assert "concentration head" in pm.source["concentration"]
     assert not pm.computed.all() and np.all(pm.concentration[~pm.computed] == DEFAULT_ALPHA)
     assert np.any(pm.concentration[pm.computed] != DEFAULT_ALPHA)
     path = pm.save(tmp_path / "head.npz")
@@ -167,6 +176,14 @@ def test_widen_keeps_the_priors_and_starts_the_head_at_the_default_alpha():
     np.testing.assert_allclose(np.asarray(probs), np.asarray(before), atol=1e-6)
     np.testing.assert_allclose(np.asarray(alpha), CONCENTRATION_SCALE, rtol=1e-6)
     assert jax.tree.structure(widened) == jax.tree.structure(abstract_variables(wide))
+    middle = tiny_config(inputs=("occupancy", "unknown", "walls"))
+    from_walls = widen(
+        init_variables(tiny_config(inputs=("occupancy", "walls")), jax.random.key(2)),
+        tiny_config(inputs=("occupancy", "walls")),
+        middle,
+    )
+    kernel = next(v for v in jax.tree.leaves(from_walls["params"]) if v.ndim == 4 and v.shape[2] == 3)
+    assert np.all(np.asarray(kernel)[:, :, 1] == 0) and np.any(np.asarray(kernel)[:, :, 2] != 0)
     for bad in (tiny_config(growth=5), tiny_config(scales=(1, 2), inputs=("occupancy", "unknown"))):
         with pytest.raises(ValueError, match="widen: "):
             widen(

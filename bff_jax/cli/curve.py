@@ -149,6 +149,7 @@ def run(args):
         rules,
         args.missing,
         k=next(iter(models.values())).k,
+        concentrations={name: m.dirichlet.alpha for name, m in models.items() if m.dirichlet.alpha.ndim == 2},
     )
     if curves.n_eval_outside == curves.n_eval:
         raise options.off_grid(args if args.eval_tracks is None else _eval_args(args), evaluation, grid)

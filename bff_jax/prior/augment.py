@@ -13,8 +13,8 @@ def augment(key, windows, targets):
 
     Args:
       key: PRNG key.
-      windows: (B, h, h, 1) square windows, rows bottom-up.
-      targets: (B, k) distributions, k divisible by 4.
+      windows: (B, h, h, channels) square windows, rows bottom-up.
+      targets: (B, k) distributions or counts, k divisible by 4.
 
     Returns:
       (windows, targets) of the same shapes. Jittable.

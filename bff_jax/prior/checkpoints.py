@@ -197,8 +197,14 @@ def check_net(meta: dict, net: NetConfig, where: str) -> None:
         saved = net_of(meta, where).architecture()
     except (KeyError, TypeError, ValueError):  # not a configuration this version builds: compared as stored
         saved = {k: v for k, v in (meta.get("net") or {}).items() if k != "conv"}
-    if saved != net.architecture():
-        diff = {k: (saved.get(k), v) for k, v in net.architecture().items() if saved.get(k) != v}
+    wanted = net.architecture()
+    if saved != wanted:
+        defaults = NetConfig().to_dict()
+        diff = {
+            k: (saved.get(k, defaults.get(k)), wanted.get(k, defaults.get(k)))
+            for k in sorted(set(saved) | set(wanted))
+            if saved.get(k, defaults.get(k)) != wanted.get(k, defaults.get(k))
+        }
         raise ConfigError(
             f"{where}: checkpoint was made for a different network configuration; "
             "differing fields (checkpoint, requested): "

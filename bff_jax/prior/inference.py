@@ -21,7 +21,8 @@ from bff_jax.prior.nets import NetConfig, abstract_variables, centre_output
 
 
 def make_predict(net: NetConfig, centre_only: bool = True):
-    """A pure `predict(variables, windows) -> (B, k)` centre-pixel priors in inference mode.
+    """A pure `predict(variables, windows) -> (B, outputs)` centre-pixel priors in inference mode (k
+    probabilities, and the concentration last with a concentration head).
 
     centre_only (the default) runs the cropped up path; False runs the full
     network and takes its centre pixel (the same numbers, slower).

@@ -357,18 +357,16 @@ def widen(variables, narrow: NetConfig, wide: NetConfig):
     """
     free = ("inputs", "concentration_head", "conv")
     differ = [k for k, v in wide.to_dict().items() if k not in free and narrow.to_dict()[k] != v]
-    if (
-        differ
-        or wide.inputs[: len(narrow.inputs)] != narrow.inputs
-        or (narrow.concentration_head and not wide.concentration_head)
-    ):
-        raise ConfigError(
-            f"widen: {_described(narrow)} does not extend to {_described(wide)} "
-            f"(differing: {', '.join(differ) or 'inputs or concentration head'})"
-        )
+    lost = [name for name in narrow.inputs if name not in wide.inputs]
+    lost += ["a concentration head"] if narrow.concentration_head and not wide.concentration_head else []
+    if differ or lost:
+        why = [f"differing: {', '.join(differ)}"] * bool(differ) + [f"the wider lacks {', '.join(lost)}"] * bool(lost)
+        raise ConfigError(f"widen: {_described(narrow)} does not extend to {_described(wide)} ({'; '.join(why)})")
     layers, old_layers = len(wide.inputs), len(narrow.inputs)
     # Channel c of the narrow input is layer c % old_layers of scale c // old_layers.
-    channels = np.array([(c // old_layers) * layers + c % old_layers for c in range(narrow.channels)])
+    channels = np.array(
+        [(c // old_layers) * layers + wide.inputs.index(narrow.inputs[c % old_layers]) for c in range(narrow.channels)]
+    )
 
     def embed(old, target):
         old = np.asarray(old)

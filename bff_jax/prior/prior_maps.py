@@ -23,6 +23,8 @@ from bff_jax.prior.nets import NetConfig, split_output
 from bff_jax.prior.windows import window_scale, window_scales, windows_at
 
 _MADE_BY = ("input_resolution", "window_scale")
+# A calibrated prior keeps the network's alpha map as it is: the head learnt it for its own prior.
+CONCENTRATION_NOTE = "the network's concentration head, for its own prior (not calibrated, not blended)"
 CPU_BATCH_PER_DEVICE = 4
 OTHER_BATCH_PER_DEVICE = 16
 
@@ -157,6 +159,8 @@ def prior_map(
     src = {"net": net.to_dict(), "cells": cells, "unknown": unknown} | (source or {})
     if temper > 0:
         src["temper"] = temper
+    if concentration is not None:
+        src["concentration"] = CONCENTRATION_NOTE
     if len(net.scales) > 1:
         src["input_resolutions"] = [float(input_resolution) * m for m in net.scales]
     return PriorMap(prior, grid, float(input_resolution), scale, mask, src, concentration)

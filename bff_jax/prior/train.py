@@ -162,7 +162,7 @@ def create_state(net: NetConfig, config: TrainConfig) -> TrainState:
 def make_train_step(net: NetConfig, config: TrainConfig):
     """A pure `train_step(state, windows, targets) -> (state, metrics)`; jit it at the call site.
 
-    windows (B, w, w, 1), targets (B, k). Augmentation and dropout keys come
+    windows (B, w, w, channels), targets (B, k). Augmentation and dropout keys come
     from fold_in(state.rng, state.step), so a resumed run replays them.
     """
     model = models.build(net)
@@ -354,7 +354,7 @@ def fit(
 
     Args:
       net, config: the network and optimisation settings.
-      train_data: windows (n, w, w, 1) and targets (n, k): distributions, or counts for the "dm" loss.
+      train_data: windows (n, w, w, channels) and targets (n, k): distributions, or counts for the "dm" loss.
       val_data: the same for validation, or None to validate on train_data.
       run_dir: folder for checkpoints/, history.json and history.csv.
       resume: continue from run_dir's latest checkpoint if there is one.

@@ -43,9 +43,11 @@ def map_layers(occupancy: OccupancyMap, unknown: float = 1.0, inputs=("occupancy
     """One (rows, cols) float32 layer per entry of `inputs`, each with the value it takes outside the map.
 
     "occupancy" is `occupancy_values` (outside: free); "unknown" is 1 on the map's unknown pixels, else 0
-    (outside: 0); "walls" is the distance from each pixel to the nearest pixel the occupancy layer calls
-    occupied (value 0.5 or more), in metres, capped at WALL_RANGE and divided by it (outside: 1).
+    (outside: 0); "walls" is the distance from each pixel to the nearest occupied pixel (unknown ones are
+    not walls), in metres, capped at WALL_RANGE and divided by it (outside: 1).
     """
+    if isinstance(inputs, (str, bytes)):
+        raise InputError(f"inputs: a sequence of map layer names, got the string {inputs!r}")
     bad = [name for name in inputs if name not in INPUTS]
     if bad or not inputs:
         raise InputError(f"inputs: map layers among {', '.join(INPUTS)}, got {', '.join(map(str, inputs)) or 'none'}")
@@ -57,7 +59,7 @@ def map_layers(occupancy: OccupancyMap, unknown: float = 1.0, inputs=("occupancy
         elif name == "unknown":
             layers.append((occupancy.unknown.astype(np.float32), 0.0))
         else:
-            layers.append((_wall_distance(values >= 0.5, occupancy.resolution), 1.0))
+            layers.append((_wall_distance(occupancy.occupied, occupancy.resolution), 1.0))
     return layers
 
 
@@ -88,8 +90,8 @@ def windows_at(
 
     Each window is a crop of (size * scale)^2 map pixels centred on (x, y),
     box-filtered (antialiased) down to size x size; outside the map counts as
-    free. Rows run bottom-up like `OccupancyMap.values`, so the window's pixel
-    (size // 2, size // 2) covers [x, x + scale * res) x [y, y + scale * res).
+    free (far from walls, in the walls layer). Rows run bottom-up like `OccupancyMap.values`, so the
+    window's pixel (size // 2, size // 2) covers [x, x + scale * res) x [y, y + scale * res).
 
     Args:
       occupancy: the map.
@@ -108,7 +110,7 @@ def windows_at(
         raise InputError(f"windows_at: x and y must be 1-D of equal length, got {x.shape} and {y.shape}")
     if not (np.all(np.isfinite(x)) and np.all(np.isfinite(y))):
         raise InputError("windows_at: x and y must be finite")
-    layers = map_layers(occupancy, unknown, tuple(inputs))
+    layers = map_layers(occupancy, unknown, inputs)
     scales = scale if isinstance(scale, tuple) else (scale,)
     for s in scales:
         _check_memory(occupancy, x.size, size, int(s), len(layers))

@@ -64,6 +64,8 @@ def manifest_entry(name: str, settings: dict, folders: dict[float, Path], descri
         | ({"start": settings["start"]} if settings.get("start") else {}),
         "resolutions": sorted(folders),
         "scales": settings["net"].get("scales", [1]),
+        "inputs": settings["net"].get("inputs", ["occupancy"]),
+        "concentration_head": settings["net"].get("concentration_head", False),
         "validation": {f"{r:g}": validation(f) for r, f in folders.items()},
         "calibration": {f"{r:g}": c for r, f in folders.items() if (c := read_calibration(f))},
         "scores": {k: scores[k] for k in kept if k in scores},

@@ -3,10 +3,12 @@
 Training, inference and checkpoints build networks only through `build`,
 `from_dict` and `name_of`, so a second architecture plugs in with one
 `register` call: its configuration needs `window`, `channels`, `k`,
-`architecture()` and `to_dict()`/`from_dict()` as `NetConfig` has, and its
-module `__call__(x, *, train, centre_only=False)` returning (B, k) priors
-when `centre_only`. A checkpoint records the name (`meta["model"]`; one
-written before names were recorded is an FC-DenseNet).
+`outputs`, `scales`, `inputs`, `concentration_head`, `architecture()` and
+`to_dict()`/`from_dict()` as `NetConfig` has, and its module
+`__call__(x, *, train, centre_only=False)` returning (B, outputs) (k priors,
+then the concentration with a concentration head) when `centre_only`. A
+checkpoint records the name (`meta["model"]`; one written before names were
+recorded is an FC-DenseNet).
 """
 
 from __future__ import annotations
