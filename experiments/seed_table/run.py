@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -137,9 +138,10 @@ def summarize_folds(runs: list[RunDir], ignore=()) -> tuple[str, dict]:
         raise ConfigError("runs: no left-out scene is scored in every run")
 
     def value(row: dict, keys: tuple) -> float:
+        found: Any = row
         for key in keys:
-            row = row[key]
-        return float(row)
+            found = found[key]
+        return float(found)
 
     summary: dict = {"runs": [str(r.path) for r in runs], "seeds": seeds, "ignored": list(ignore), "scenes": {}}
     body = []
