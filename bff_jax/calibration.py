@@ -14,7 +14,9 @@ prior q (e.g. one trained on other buildings):
 The weights are picked on held-out buildings (in
 `experiments.transfer_real`, the leave-one-out folds other than the one
 scored): those of a grid that maximise the mean over buildings of the log
-score at n = 0 (`fit_temper`, `fit_blend`). A network folder's
+score at n = 0 (`fit_temper`, `fit_blend`), or, with objective "worst", the
+lowest building's score (weights that guard the building the prior knows
+least, at a cost to the others). A network folder's
 `calibration.json` holds them; `prior_map_from_checkpoint` (so `bff prior`
 and every experiment) applies them.
 """
@@ -38,6 +40,7 @@ TEMPER_GRID = np.linspace(0.0, 1.0, 101)
 # (companion share c, uniform share w) in steps of 0.05 with c + w <= 1.
 BLEND_GRID = np.array([(c, w) for c in range(21) for w in range(21 - c)], np.float64) / 20
 CALIBRATION_FILE = "calibration.json"
+OBJECTIVES = ("mean", "worst")  # what a fit maximises over buildings: their mean score, or their lowest
 
 
 def check_weight(weight, name: str = "weight") -> float:
@@ -105,34 +108,40 @@ def blend_scores(prior, companion, eval_counts, n_observations: int, grid=BLEND_
     )
 
 
-def _best(scores, size: int) -> int:
+def _best(scores, size: int, objective: str) -> int:
+    if objective not in OBJECTIVES:
+        raise InputError(f"objective: one of {', '.join(OBJECTIVES)}, got {objective!r}")
     rows = np.asarray(scores, np.float64)
     if size == 0:
         raise InputError("grid: no weights to choose from")
     if rows.ndim != 2 or rows.shape[0] == 0 or rows.shape[1] != size:
         raise InputError(f"scores: need one row of {size} scores per building, got shape {rows.shape}")
-    mean = np.mean(rows, axis=0)
-    if not np.isfinite(mean).any():
-        raise InputError("scores: no weight of the grid gives a finite mean log score")
-    return int(np.argmax(np.where(np.isfinite(mean), mean, -np.inf)))
+    value = np.mean(rows, axis=0) if objective == "mean" else np.min(rows, axis=0)
+    if not np.isfinite(value).any():
+        raise InputError(f"scores: no weight of the grid gives a finite {objective} log score")
+    return int(np.argmax(np.where(np.isfinite(value), value, -np.inf)))
 
 
-def fit_temper(scores: Sequence[np.ndarray], grid: Sequence[float] | np.ndarray = TEMPER_GRID) -> float:
-    """The weight of `grid` with the highest mean over buildings of their `temper_scores` rows.
+def fit_temper(
+    scores: Sequence[np.ndarray], grid: Sequence[float] | np.ndarray = TEMPER_GRID, objective: str = "mean"
+) -> float:
+    """The weight of `grid` with the highest mean (or, objective "worst", lowest) over buildings of their
+    `temper_scores` rows.
 
     Args:
       scores: one (len(grid),) row per building (each building counts once, whatever its size).
     """
     values = np.asarray(grid, np.float64)
-    return float(values[_best(scores, values.size)])
+    return float(values[_best(scores, values.size, objective)])
 
 
-def fit_blend(scores: Sequence[np.ndarray], grid=BLEND_GRID) -> tuple[float, float]:
-    """(companion share, uniform share) of `grid` with the highest mean over buildings of their `blend_scores`."""
+def fit_blend(scores: Sequence[np.ndarray], grid=BLEND_GRID, objective: str = "mean") -> tuple[float, float]:
+    """(companion share, uniform share) of `grid` with the highest mean (or, objective "worst", lowest) over
+    buildings of their `blend_scores`."""
     grid = np.asarray(grid, np.float64)
     if grid.ndim != 2 or grid.shape[1] != 2:
         raise InputError(f"grid: rows of (companion share, uniform share), got shape {grid.shape}")
-    c, w = grid[_best(scores, grid.shape[0])]
+    c, w = grid[_best(scores, grid.shape[0], objective)]
     return float(c), float(w)
 
 

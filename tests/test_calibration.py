@@ -80,7 +80,7 @@ def test_blend_mixes_three_distributions_and_checks_its_shares():
     assert BLEND_GRID.shape == (231, 2) and BLEND_GRID.sum(1).max() == 1.0
 
 
-def test_blend_scores_and_fit_take_the_best_mean_pair():
+def test_blend_scores_and_fit_take_the_best_mean_or_worst_pair():
     rng = np.random.default_rng(3)
     grid = Grid((0.0, 0.0), 1.0, (3, 3))
     p, q = random_prior(rng, grid.shape, 8), random_prior(rng, grid.shape, 8)
@@ -92,6 +92,10 @@ def test_blend_scores_and_fit_take_the_best_mean_pair():
     np.testing.assert_allclose(got, want, rtol=1e-6)
     rows = [np.array([-2.0, -1.5, -1.8]), np.array([-2.0, -1.9, -1.7])]
     assert fit_blend(rows, pairs) == (0.5, 0.25)
+    assert fit_blend(rows, pairs, objective="worst") == (1.0, 0.0)  # lowest -2.0, -1.9, -1.8
+    assert fit_temper(rows, (0.0, 0.5, 1.0), objective="worst") == 1.0
+    with pytest.raises(ValueError, match="objective: one of mean, worst, got 'median'"):
+        fit_blend(rows, pairs, objective="median")
 
 
 def test_a_calibration_file_round_trips_and_bad_ones_are_named(tmp_path):

@@ -2,6 +2,7 @@
 
 import dataclasses
 import json
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -217,6 +218,25 @@ def test_a_fold_resumes_and_refuses_other_settings(small_run):
     assert compute["epochs"] == 2 and compute["calls"] == 2 and compute["train_seconds"] > 0
     with pytest.raises(SystemExit):
         transfer_cli.main([*argv, "--set", "folds=hotel", "--set", "balance=1.0", "--workdir", str(workdir)])
+
+
+def test_no_folds_rebuilds_the_table_with_weights_for_the_worst_other_fold(small_run, tmp_path):
+    argv, workdir, _ = small_run
+    copy = tmp_path / "run"
+    shutil.copytree(workdir, copy)
+    history = copy / "folds" / "hotel" / "priors" / "0.8" / "history.json"
+    before = history.read_text()
+    record = transfer_cli.main([*argv, "--set", "folds=", "--set", "calibrate_by=worst", "--workdir", str(copy)])
+    assert history.read_text() == before  # nothing trained
+    logs = {f: json.loads((copy / "folds" / f / "score.json").read_text())["blend_log"] for f in SMALL}
+    grid = np.asarray(json.loads((copy / "folds" / "hotel" / "score.json").read_text())["blend_grid"])
+    for r in record["rows"]:
+        others = [logs[f] for f in SMALL if f != r["scene"]]
+        assert (r["weights"]["share"], r["weights"]["uniform"]) == tuple(grid[int(np.argmax(np.min(others, 0)))])
+    assert "other folds' lowest n = 0 held-out log score" in (copy / "table.md").read_text()
+    calibration = read_calibration(copy / "folds" / "all" / "priors" / "0.8")
+    assert calibration["fitted"]["score"] == "worst n = 0 held-out log score"
+    assert calibration["temper"] == record["weights_all"]["uniform"]
 
 
 def test_the_corpus_joins_a_folds_training_buildings_and_its_record():

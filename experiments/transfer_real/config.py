@@ -21,7 +21,8 @@ class Config(settings.Settings):
       shared: the folder with the real scenes' folders (../shared/data); every scene of `scenes` must be there.
       scenes: the real scenes (registry names) that train and are scored, each made comparable (1 Hz, one
         standing rule).
-      folds: the scenes left out in turn (each of `scenes`), and "all" for the network trained on every one.
+      folds: the scenes left out in turn (each of `scenes`), and "all" for the network trained on every one;
+        none (`--set folds=`) trains nothing and rebuilds the table from the folds scored so far.
       start: the network each fold starts from: none (the seed's initialisation) or a run folder or
         pretrained:NAME of the same network, fine-tuned (e.g. pretrained:corpus, trained on the corpus alone),
         or of one with fewer map layers (`net.inputs`) or no concentration head (`net.concentration_head`),
@@ -32,6 +33,8 @@ class Config(settings.Settings):
       cell_weight: also weigh cells by their observations (none, sqrt, log).
       temper: calibrate each prior by weights fitted on the other folds (the table shows it beside the raw
         one): mixed with uniform, and with `companion` where one is named.
+      calibrate_by: what those weights maximise over the other folds' n = 0 held-out log scores: their mean,
+        or their lowest ("worst": a guard for the building the prior knows least, at a cost to the rest).
       companion: a network blended into each fold's prior by a share fitted on the other folds (pretrained:NAME
         or a run folder, at the resolution of its lowest validation loss; e.g. pretrained:corpus); one
         trained on a scene that a fold leaves out is refused; none: uniform alone.
@@ -48,6 +51,7 @@ class Config(settings.Settings):
     balance: float = 0.5
     cell_weight: Literal["none", "sqrt", "log"] = "sqrt"
     temper: bool = True
+    calibrate_by: Literal["mean", "worst"] = "mean"
     companion: str | None = None
     people: int = 0
     baselines: tuple[str, ...] = ("pretrained:corpus",)
@@ -62,8 +66,8 @@ class Config(settings.Settings):
                 f"scenes: two or more distinct real scenes of {', '.join(REAL_NAMES)}; got {', '.join(self.scenes)}"
             )
         bad = [f for f in self.folds if f != ALL and f not in self.scenes]
-        if bad or not self.folds or len(set(self.folds)) != len(self.folds):
-            raise ConfigError(f"folds: distinct names among scenes and {ALL!r}; got {', '.join(self.folds) or 'none'}")
+        if bad or len(set(self.folds)) != len(self.folds):
+            raise ConfigError(f"folds: distinct names among scenes and {ALL!r}; got {', '.join(self.folds)}")
         if isinstance(self.people, bool) or not isinstance(self.people, int) or self.people < 0:
             raise ConfigError(f"people: must be an integer >= 0, got {self.people!r}")
 

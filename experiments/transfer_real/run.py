@@ -108,7 +108,7 @@ def load_scenes(config: Config) -> dict[str, Scene]:
 
 
 # Settings that do not change what a fold trains on or how.
-NOT_TRAINING = ("progress", "folds", "people", "temper", "baselines", "companion")
+NOT_TRAINING = ("progress", "folds", "people", "temper", "calibrate_by", "baselines", "companion")
 
 
 def fold_record(config: Config, scenes: dict[str, Scene], fold: str) -> dict:
@@ -452,7 +452,11 @@ def calibrate_all(config: Config, scenes: dict[str, Scene], root: RunDir, record
     if set(scored) != set(scenes):
         print(f"transfer_real: fold {ALL} not calibrated: {len(scored)} of {len(scenes)} folds scored")
         return
-    fitted = {"by": "experiments.transfer_real", "folds": scored, "score": "mean n = 0 held-out log score"}
+    fitted = {
+        "by": "experiments.transfer_real",
+        "folds": scored,
+        "score": f"{config.calibrate_by} n = 0 held-out log score",
+    }
     companion = None
     if config.companion:
         resolution = run_dir(config.companion).best_resolution()
@@ -472,9 +476,9 @@ def fitted_weights(scores: dict[str, dict], config: Config) -> tuple[dict[str, W
 
     def fit(rows: list) -> Weights:
         if config.companion:
-            share, uniform = fit_blend(rows)
+            share, uniform = fit_blend(rows, objective=config.calibrate_by)
             return {"share": share, "uniform": uniform}
-        return {"share": 0.0, "uniform": fit_temper(rows)}
+        return {"share": 0.0, "uniform": fit_temper(rows, objective=config.calibrate_by)}
 
     key = "blend_log" if config.companion else "temper_log"
     rows = {f: np.asarray(s[key]) for f, s in scores.items()}
@@ -609,6 +613,8 @@ def table(record: dict) -> str:
         line += "".join(f" {s[b]['mean_percent0']:.1f} | {s[b]['mean_log_percent0']:.1f} |" for b in baselines)
         lines.append(line)
     lines.append(f"\n(uniform: log score {np.log(1 / 8):.3f} nats/obs at n = 0, 0 %)")
+    by = {"mean": "mean", "worst": "lowest"}[record["settings"]["calibrate_by"]]
+    lines.append(f"\nCalibration: each fold's weights maximise the other folds' {by} n = 0 held-out log score.")
     if s and "within_100_alpha_map" in s["raw"]:
         each = ", ".join(
             f"{r['scene']} " + "/".join(_yes(r["alpha_map"][part]["within_100"]) for part in ("raw", "calibrated"))
