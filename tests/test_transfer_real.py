@@ -15,6 +15,7 @@ from bff_jax.errors import ConfigError
 from bff_jax.io import corpus, registry
 from bff_jax.io.tracks import Tracks
 from bff_jax.pretrained import default_entry
+from bff_jax.prior.nets import NetConfig
 from bff_jax.prior.prior_maps import PriorMap, prior_map_from_checkpoint
 from experiments.common.rundir import RunDir
 from experiments.score_priors import config as score_config
@@ -69,6 +70,12 @@ def test_settings_compare_as_written_and_name_what_differs(tmp_path):
     assert transfer.settings_differ(out, record | {"train": {"epochs": 9, "seed": 0}}) == []  # more epochs: resumes
     assert transfer.settings_differ(out, record | {"train": {"epochs": 3, "seed": 1}}) == ["train"]
     assert transfer.settings_differ(out, record | {"data_source": {"origin": (1.0, 3.0)}}) == ["data_source"]
+    net = NetConfig(window=8, first_filters=4, growth=2, down_layers=(1,), bottleneck_layers=1, up_layers=(1,))
+    older = {k: v for k, v in net.to_dict().items() if k not in ("inputs", "concentration_head")}
+    RunDir(tmp_path / "old").write_settings(record | {"net": older})  # written before those fields existed
+    assert transfer.settings_differ(RunDir(tmp_path / "old"), record | {"net": net.to_dict()}) == []
+    headed = dataclasses.replace(net, concentration_head=True).to_dict()
+    assert transfer.settings_differ(RunDir(tmp_path / "old"), record | {"net": headed}) == ["net"]
 
 
 def test_the_configuration_names_what_it_refuses():

@@ -51,7 +51,7 @@ from bff_jax.prior.environments import (
     pair_set,
 )
 from bff_jax.prior.inference import load_variables
-from bff_jax.prior.nets import widen
+from bff_jax.prior.nets import NetConfig, widen
 from bff_jax.prior.prior_maps import PriorMap, prior_map_from_checkpoint
 from bff_jax.prior.train import RESUME_FIELDS, fit
 from bff_jax.scores import scores_from_counts
@@ -146,6 +146,8 @@ def _training_part(record: dict) -> dict:
     """The fields of a fold's settings that fix what it trains (more epochs may follow: a run resumes)."""
     out = {k: v for k, v in record.items() if k not in NOT_TRAINING}
     out["train"] = {k: v for k, v in record.get("train", {}).items() if k in RESUME_FIELDS}
+    if "net" in record:  # folds written before a network field existed hold it at its default
+        out["net"] = NetConfig.from_dict(record["net"]).architecture()
     return out
 
 
