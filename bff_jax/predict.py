@@ -1,0 +1,276 @@
+"""Long-term motion prediction over a map of dynamics: sampled futures, CLiFF-LHMP's step on BFF maps.
+
+A sample starts at a person's current position, speed and heading and, at
+every step of `dt` seconds, draws a direction from the map cell under it,
+turns towards it and walks on at the same speed:
+
+    lam = confidence * exp(-beta * d**2),  d = the drawn direction minus the heading (wrapped),
+    heading' = circular mean of (drawn, heading) weighted (lam, 1 - lam).
+
+With confidence 1 this is the published step (Zhu et al., IROS 2023). A
+direction is drawn as one of the k bins, then (`within="uniform"`) uniformly
+inside the bin's 2 pi / k, or (`within="centre"`) at its centre. Cells with no
+model (all-zero probabilities) and positions off the map leave the heading
+as it is: a sample may walk out of a camera's view. A step that would end
+in (or cross the midpoint of) a blocked pixel is handled by `walls`: "none"
+walks through, "stop" halts the sample there for good, "resample" draws
+again (`tries` directions at once, the first free one taken; the sample
+waits a step when none is).
+
+Every sample's random stream is `fold_in(key, person id)` split per sample,
+then per step: a person's futures do not depend on who else is predicted.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from typing import Literal, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from bff_jax.errors import InputError
+from bff_jax.grid import Grid
+from bff_jax.io.maps import OccupancyMap
+
+Within = Literal["uniform", "centre"]
+Walls = Literal["none", "stop", "resample"]
+WITHIN: tuple[str, ...] = ("uniform", "centre")
+WALLS: tuple[str, ...] = ("none", "stop", "resample")
+PEER_SIGMA = 1.5  # the published current-motion filter: Gaussian weights over the observed steps
+
+
+class MotionMap(NamedTuple):
+    """A map of dynamics and the pixels a walker cannot enter, as arrays (a pytree).
+
+    Attributes:
+      probabilities: (rows, cols, k) float32 direction probabilities; all zero where a cell has no model.
+      confidence: (rows, cols) float32 in [0, 1], the map's weight against the current heading (1: the
+        published step).
+      origin: (2,) the grid's lower-left corner (metres); resolution: () its cell side.
+      blocked: (height, width) bool, pixels a walker cannot enter, row 0 at the lowest y.
+      blocked_origin: (2,) the pixels' lower-left corner; blocked_resolution: () the pixel side.
+    """
+
+    probabilities: jax.Array
+    confidence: jax.Array
+    origin: jax.Array
+    resolution: jax.Array
+    blocked: jax.Array
+    blocked_origin: jax.Array
+    blocked_resolution: jax.Array
+
+
+def motion_map(
+    probabilities, grid: Grid, occupancy: OccupancyMap | None = None, unknown: float = 1.0, confidence=None
+) -> MotionMap:
+    """A `MotionMap` from (rows, cols, k) probabilities on `grid` and an occupancy map.
+
+    Args:
+      probabilities: (rows, cols, k), each cell's row summing to 1, or all zero where it has no model.
+      grid: their cells.
+      occupancy: the walls (occupied pixels block); None: nothing blocks.
+      unknown: what unknown pixels are, as in prior maps: 1 occupied (unexplored space), 0 free (outside a
+        camera's view: a walker may leave it).
+      confidence: (rows, cols) in [0, 1] (`concentration_confidence`), default 1 everywhere.
+    """
+    if not isinstance(grid, Grid):
+        raise InputError(f"grid: expected a bff_jax.Grid, got {type(grid).__name__}")
+    p = np.asarray(probabilities)
+    if p.ndim != 3 or p.shape[:2] != grid.shape or p.shape[2] < 2 or not np.issubdtype(p.dtype, np.floating):
+        raise InputError(f"probabilities: must be (rows, cols, k) floats on the grid {grid.shape}, got {p.shape}")
+    sums = p.sum(-1)
+    if not np.all(np.isfinite(p)) or (p < 0).any() or not np.all((np.abs(sums - 1) < 1e-3) | (sums == 0)):
+        raise InputError("probabilities: each cell must sum to 1 (or be all zero: no model), finite and >= 0")
+    if isinstance(unknown, bool) or not isinstance(unknown, (int, float)) or not 0.0 <= unknown <= 1.0:
+        raise InputError(f"unknown: a number in [0, 1] (1: unknown space is occupied, 0: free), got {unknown!r}")
+    conf = np.ones(grid.shape, np.float32) if confidence is None else np.asarray(confidence, np.float32)
+    if conf.shape != grid.shape or not np.all((conf >= 0) & (conf <= 1)):
+        raise InputError(f"confidence: must be (rows, cols) {grid.shape} in [0, 1], got shape {conf.shape}")
+    if occupancy is None:
+        blocked, b_origin, b_res = np.zeros((1, 1), bool), grid.origin, grid.resolution
+    else:
+        if not isinstance(occupancy, OccupancyMap):
+            raise InputError(f"occupancy: expected an OccupancyMap, got {type(occupancy).__name__}")
+        blocked = occupancy.occupied | (occupancy.unknown & (unknown >= 0.5))
+        b_origin, b_res = occupancy.origin, occupancy.resolution
+    return MotionMap(
+        jnp.asarray(p, jnp.float32),
+        jnp.asarray(conf),
+        jnp.asarray(grid.origin, jnp.float32),
+        jnp.asarray(grid.resolution, jnp.float32),
+        jnp.asarray(blocked),
+        jnp.asarray(b_origin, jnp.float32),
+        jnp.asarray(b_res, jnp.float32),
+    )
+
+
+def concentration_confidence(concentration, half: float):
+    """(rows, cols) c / (c + half): a cell's weight against the heading from its concentration c = N + alpha
+    (half: the concentration that gets weight 1/2); an unsure map bends a path less."""
+    c = np.asarray(concentration, np.float64)
+    if isinstance(half, bool) or not isinstance(half, (int, float)) or not half > 0 or not math.isfinite(half):
+        raise InputError(f"half: a positive concentration, got {half!r}")
+    if not np.all(np.isfinite(c)) or (c < 0).any():
+        raise InputError("concentration: must be finite and >= 0")
+    return (c / (c + half)).astype(np.float32)
+
+
+def current_motion(speed, angle, sigma: float = PEER_SIGMA) -> tuple[np.ndarray, np.ndarray]:
+    """(people,) speed and heading (radians in [0, 2 pi)) from each person's observed steps, the latest
+    weighted most: Gaussian weights exp(-t**2 / (2 sigma**2)) for t = 1 (the latest) ... observe, a weighted
+    mean of the speeds and a weighted circular mean of the angles, as the published method filters them.
+
+    Args:
+      speed, angle: (people, observe) the observed rows' speed (m/s) and motion angle (radians), oldest first.
+    """
+    speed, angle = np.asarray(speed, np.float64), np.asarray(angle, np.float64)
+    if speed.ndim != 2 or speed.shape != angle.shape or speed.shape[1] < 1:
+        raise InputError(f"speed, angle: must both be (people, observe), got {speed.shape} and {angle.shape}")
+    if not (np.all(np.isfinite(speed)) and np.all(np.isfinite(angle))):
+        raise InputError("speed, angle: must be finite (the observed rows' velocity and motion angle)")
+    t = np.arange(speed.shape[1], 0, -1, dtype=np.float64)  # the latest row is t = 1
+    g = np.exp(-(t**2) / (2 * sigma**2))
+    g /= g.sum()
+    heading = np.arctan2((np.sin(angle) * g).sum(1), (np.cos(angle) * g).sum(1))
+    return (speed * g).sum(1), np.mod(heading, 2 * math.pi)
+
+
+def _lookup(origin, resolution, shape, xy):
+    col = jnp.floor((xy[..., 0] - origin[0]) / resolution).astype(jnp.int32)
+    row = jnp.floor((xy[..., 1] - origin[1]) / resolution).astype(jnp.int32)
+    inside = (row >= 0) & (row < shape[0]) & (col >= 0) & (col < shape[1])
+    return jnp.clip(row, 0, shape[0] - 1), jnp.clip(col, 0, shape[1] - 1), inside
+
+
+def _blocked(mod: MotionMap, xy):
+    row, col, inside = _lookup(mod.blocked_origin, mod.blocked_resolution, mod.blocked.shape, xy)
+    return inside & mod.blocked[row, col]
+
+
+def _sample(mod: MotionMap, key, start, speed, heading, steps: int, dt, beta, within: str, walls: str, tries: int):
+    k = mod.probabilities.shape[-1]
+    width = 2 * jnp.pi / k
+
+    def step(carry, key):
+        pos, theta, halted = carry
+        row, col, inside = _lookup(mod.origin, mod.resolution, mod.probabilities.shape[:2], pos)
+        p = mod.probabilities[row, col]
+        has = inside & (p.sum() > 0)
+        k_bin, k_off = jax.random.split(key)
+        bins = jax.random.categorical(k_bin, jnp.log(jnp.where(has, p, 1.0)), shape=(tries,))
+        offset = jax.random.uniform(k_off, (tries,), minval=-0.5, maxval=0.5) if within == "uniform" else 0.0
+        drawn = (bins + offset) * width
+        d = jnp.arctan2(jnp.sin(drawn - theta), jnp.cos(drawn - theta))
+        lam = mod.confidence[row, col] * jnp.exp(-beta * d**2)
+        turned = jnp.arctan2(
+            lam * jnp.sin(drawn) + (1 - lam) * jnp.sin(theta), lam * jnp.cos(drawn) + (1 - lam) * jnp.cos(theta)
+        )
+        turned = jnp.where(has, turned, theta)
+        moved = pos[None, :] + (speed * dt) * jnp.stack([jnp.cos(turned), jnp.sin(turned)], -1)
+        free = ~(_blocked(mod, moved) | _blocked(mod, 0.5 * (pos[None, :] + moved)))
+        if walls == "resample":
+            pick, ok = jnp.argmax(free), free.any()
+        else:
+            pick, ok = jnp.asarray(0), free[0] if walls == "stop" else jnp.asarray(True)
+        go = ok & ~halted
+        pos = jnp.where(go, moved[pick], pos)
+        theta = jnp.where(go, turned[pick], theta)
+        if walls == "stop":
+            halted = halted | ~ok
+        return (pos, theta, halted), pos
+
+    _, path = jax.lax.scan(step, (start, heading, jnp.asarray(False)), jax.random.split(key, steps))
+    return path
+
+
+def rollout(
+    key,
+    mod: MotionMap,
+    person_id,
+    start,
+    speed,
+    heading,
+    *,
+    steps: int,
+    samples: int,
+    dt,
+    beta=1.0,
+    within: Within = "uniform",
+    walls: Walls = "resample",
+    tries: int = 8,
+):
+    """(people, samples, steps, 2) float32 sampled positions at dt, 2 dt, ..., steps dt after the start.
+
+    Args:
+      key: a PRNG key; person_id: (people,) int ids, folded into it per person.
+      mod: the map (`motion_map`).
+      start: (people, 2) current positions (metres); speed: (people,) m/s; heading: (people,) radians.
+      steps, samples: static; dt: seconds a step; beta: the turning kernel's parameter (>= 0).
+      within, walls, tries: static, see the module's docstring.
+    """
+    people = np.shape(person_id)[0] if np.ndim(person_id) == 1 else -1
+    if people < 1:
+        raise InputError(f"person_id: must be (people,) ids with one or more people, got shape {np.shape(person_id)}")
+    check_rollout_args(people, start, speed, heading, steps, samples, dt, beta, within, walls, tries)
+    return _rollout(
+        key,
+        mod,
+        person_id,
+        start,
+        speed,
+        heading,
+        steps=steps,
+        samples=samples,
+        dt=dt,
+        beta=beta,
+        within=within,
+        walls=walls,
+        tries=tries if walls == "resample" else 1,
+    )
+
+
+@functools.partial(jax.jit, static_argnames=("steps", "samples", "within", "walls", "tries"))
+def _rollout(key, mod, person_id, start, speed, heading, *, steps, samples, dt, beta, within, walls, tries):
+    person_keys = jax.vmap(jax.random.fold_in, (None, 0))(key, jnp.asarray(person_id).astype(jnp.uint32))
+    sample_keys = jax.vmap(lambda k: jax.random.split(k, samples))(person_keys)
+    one = functools.partial(_sample, mod, steps=steps, dt=dt, beta=beta, within=within, walls=walls, tries=tries)
+    per_sample = jax.vmap(one, (0, None, None, None))
+    start, speed, heading = (jnp.asarray(a, jnp.float32) for a in (start, speed, heading))
+    return jax.vmap(per_sample)(sample_keys, start, speed, heading)
+
+
+def check_rollout_args(people: int, start, speed, heading, steps, samples, dt, beta, within, walls, tries) -> None:
+    """InputError naming the first argument of `rollout` that is wrong (concrete values)."""
+    for name, value, shape in (
+        ("start", start, (people, 2)),
+        ("speed", speed, (people,)),
+        ("heading", heading, (people,)),
+    ):
+        a = np.asarray(value)
+        if a.shape != shape or not np.all(np.isfinite(a)):
+            raise InputError(f"{name}: must be finite with shape {shape}, got {a.shape}")
+    if (np.asarray(speed) < 0).any():
+        raise InputError("speed: must be >= 0 m/s")
+    for name, value in (("steps", steps), ("samples", samples), ("tries", tries)):
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+            raise InputError(f"{name}: a whole number >= 1, got {value!r}")
+    for name, value in (("dt", dt), ("beta", beta)):
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
+            raise InputError(f"{name}: a finite number >= 0, got {value!r}")
+    if not dt > 0:
+        raise InputError(f"dt: the step must be positive seconds, got {dt!r}")
+    if within not in WITHIN:
+        raise InputError(f"within: one of {', '.join(WITHIN)}, got {within!r}")
+    if walls not in WALLS:
+        raise InputError(f"walls: one of {', '.join(WALLS)}, got {walls!r}")
+
+
+def constant_velocity(start, speed, heading, steps: int, dt: float) -> np.ndarray:
+    """(people, 1, steps, 2) the constant-velocity futures: the reference every map must beat."""
+    start, speed, heading = np.asarray(start, np.float64), np.asarray(speed, np.float64), np.asarray(heading)
+    t = dt * np.arange(1, steps + 1)
+    v = speed[:, None] * np.stack([np.cos(heading), np.sin(heading)], -1)
+    return (start[:, None, None, :] + t[None, None, :, None] * v[:, None, None, :]).astype(np.float32)

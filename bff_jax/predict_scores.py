@@ -1,0 +1,176 @@
+"""Scoring predicted futures: the people to predict, their true positions, ADE/FDE per horizon, paired intervals.
+
+A person is predicted once, from their first `observe` rows: the row after
+them is the start (position, time t0), the observed rows give speed and
+heading (`predict.current_motion`). Their true position at t0 + i dt is
+interpolated linearly in time between their rows; steps past their last row
+have no truth. People are kept as the published client keeps them: more
+than observe + 1 rows, at least dt of track after t0, and no stretch of 10
+rows over which they move less than 1 m (standing or loitering).
+
+ADE at horizon h is the mean displacement error over steps 1 .. h / dt, FDE
+the error at step h / dt, each per sample; "mean" averages the samples,
+"best" takes the best of them. A (person, horizon) pair counts where the
+truth reaches the horizon, the same pairs for every method.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from bff_jax.errors import InputError
+from bff_jax.io.tracks import Tracks
+from bff_jax.predict import current_motion
+
+IDLE_ROWS, IDLE_METRES = 10, 1.0  # the published client's filter of people who stand or loiter
+
+
+@dataclasses.dataclass(frozen=True)
+class Cases:
+    """The people to predict and their truth.
+
+    Attributes:
+      person_id: (people,) int64.
+      start: (people, 2) position at t0 (metres); t0: (people,) seconds.
+      speed, heading: (people,) the current motion from the observed rows.
+      truth: (people, steps, 2) true positions at t0 + dt, t0 + 2 dt, ... (NaN past the track's end).
+      valid: (people, steps) bool, where the truth exists.
+      dt: seconds a step; skipped: people left out by the filter, or with too few rows.
+    """
+
+    person_id: np.ndarray
+    start: np.ndarray
+    t0: np.ndarray
+    speed: np.ndarray
+    heading: np.ndarray
+    truth: np.ndarray
+    valid: np.ndarray
+    dt: float
+    skipped: int
+
+    def __len__(self) -> int:
+        return int(self.person_id.shape[0])
+
+
+def kept(time, x, y, observe: int, dt: float) -> bool:
+    """Whether a person's rows (time order) pass the published client's filter (module docstring)."""
+    time, x, y = (np.asarray(a, np.float64) for a in (time, x, y))
+    if time.size <= observe + 1 or time[-1] - time[observe] < dt:
+        return False
+    if time.size > IDLE_ROWS:
+        moved = np.hypot(x[IDLE_ROWS:] - x[:-IDLE_ROWS], y[IDLE_ROWS:] - y[:-IDLE_ROWS])
+        if (moved < IDLE_METRES).any():
+            return False
+    return True
+
+
+def prediction_cases(tracks: Tracks, observe: int, horizon: float, dt: float, people=None) -> Cases:
+    """Each kept person's start, current motion and truth to `horizon` seconds.
+
+    Args:
+      tracks: every row of the people (standing rows included: the reader's min_speed 0).
+      observe: rows observed before the start (>= 1); horizon: seconds to predict; dt: seconds a step.
+      people: person ids to consider (default all), e.g. those a map never saw.
+    """
+    if isinstance(observe, bool) or not isinstance(observe, (int, np.integer)) or observe < 1:
+        raise InputError(f"observe: a whole number of rows >= 1, got {observe!r}")
+    for name, value in (("horizon", horizon), ("dt", dt)):
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not (math.isfinite(value) and value > 0):
+            raise InputError(f"{name}: a positive number of seconds, got {value!r}")
+    if horizon < dt:
+        raise InputError(f"horizon: {horizon} s is shorter than one step of {dt} s")
+    steps = int(round(horizon / dt, 6))
+    order = np.lexsort((tracks.time, tracks.person_id))
+    pid, t, x, y = tracks.person_id[order], tracks.time[order], tracks.x[order], tracks.y[order]
+    v, a = tracks.velocity[order], tracks.motion_angle[order]
+    ids, first = np.unique(pid, return_index=True)
+    bounds = np.append(first, pid.size)
+    wanted = None if people is None else set(np.asarray(people).tolist())
+    rows: list[tuple] = []
+    skipped = 0
+    for i, person in enumerate(ids):
+        if wanted is not None and person not in wanted:
+            continue
+        s = slice(bounds[i], bounds[i + 1])
+        if not kept(t[s], x[s], y[s], observe, dt) or not np.isfinite(v[s][:observe]).all():
+            skipped += 1
+            continue
+        t0 = t[s][observe]
+        times = t0 + dt * np.arange(1, steps + 1)
+        ok = times <= t[s][-1] + 1e-9
+        truth = np.stack([np.interp(times, t[s], x[s]), np.interp(times, t[s], y[s])], -1)
+        truth[~ok] = np.nan
+        rows.append((person, (x[s][observe], y[s][observe]), t0, v[s][:observe], a[s][:observe], truth, ok))
+    if not rows:
+        raise InputError(f"tracks: no person passes the filter (observe {observe}, dt {dt} s); {skipped} left out")
+    speed, heading = current_motion(np.stack([r[3] for r in rows]), np.stack([r[4] for r in rows]))
+    return Cases(
+        person_id=np.array([r[0] for r in rows], np.int64),
+        start=np.array([r[1] for r in rows], np.float64),
+        t0=np.array([r[2] for r in rows], np.float64),
+        speed=speed,
+        heading=heading,
+        truth=np.stack([r[5] for r in rows]),
+        valid=np.stack([r[6] for r in rows]),
+        dt=float(dt),
+        skipped=skipped,
+    )
+
+
+def displacement_errors(predicted, truth) -> np.ndarray:
+    """(people, samples, steps) metres between predicted (people, samples, steps, 2) and true (people, steps, 2)
+    positions (NaN where the truth is)."""
+    predicted, truth = np.asarray(predicted, np.float64), np.asarray(truth, np.float64)
+    if (
+        predicted.ndim != 4
+        or truth.ndim != 3
+        or predicted.shape[2:] != truth.shape[1:]
+        or predicted.shape[0] != truth.shape[0]
+    ):
+        raise InputError(
+            f"predicted (people, samples, steps, 2), truth (people, steps, 2): got {predicted.shape}, {truth.shape}"
+        )
+    return np.linalg.norm(predicted - truth[:, None], axis=-1)
+
+
+def horizon_errors(errors, valid, steps: int) -> dict[str, np.ndarray]:
+    """{"ade_mean", "ade_best", "fde_mean", "fde_best"}: (people,) errors at the horizon of `steps` steps,
+    NaN for people whose truth does not reach it.
+
+    Args:
+      errors: (people, samples, total steps) `displacement_errors`; valid: (people, total steps).
+    """
+    errors, valid = np.asarray(errors, np.float64), np.asarray(valid, bool)
+    if not 1 <= steps <= errors.shape[2]:
+        raise InputError(f"steps: the horizon must be 1 to {errors.shape[2]} steps, got {steps}")
+    reach = valid[:, steps - 1]
+    ade = errors[:, :, :steps].mean(-1)
+    fde = errors[:, :, steps - 1]
+    out = {"ade_mean": ade.mean(1), "ade_best": ade.min(1), "fde_mean": fde.mean(1), "fde_best": fde.min(1)}
+    return {k: np.where(reach, v, np.nan) for k, v in out.items()}
+
+
+def paired_interval(a, b, rng: np.random.Generator, resamples: int = 2000, level: float = 0.95) -> dict:
+    """Mean of a - b over the pairs where both exist, with a bootstrap interval over the pairs.
+
+    Args:
+      a, b: (pairs,) per-person errors of two methods on the same (person, horizon) pairs (NaN: no pair).
+    """
+    a, b = np.asarray(a, np.float64), np.asarray(b, np.float64)
+    if a.shape != b.shape or a.ndim != 1:
+        raise InputError(f"a, b: must be (pairs,) of one shape, got {a.shape} and {b.shape}")
+    both = np.isfinite(a) & np.isfinite(b)
+    d = (a - b)[both]
+    if d.size == 0:
+        return {"pairs": 0, "mean": math.nan, "low": math.nan, "high": math.nan}
+    means = d[rng.integers(0, d.size, (resamples, d.size))].mean(1)
+    tail = 100 * (1 - level) / 2
+    return {
+        "pairs": int(d.size),
+        "mean": float(d.mean()),
+        "low": float(np.percentile(means, tail)),
+        "high": float(np.percentile(means, 100 - tail)),
+    }

@@ -1,0 +1,304 @@
+"""Sampled futures over a map of dynamics, and their scores."""
+
+import math
+
+import jax
+import numpy as np
+import pytest
+
+from bff_jax.grid import Grid
+from bff_jax.io.maps import OccupancyMap
+from bff_jax.io.tracks import Tracks
+from bff_jax.predict import (
+    concentration_confidence,
+    constant_velocity,
+    current_motion,
+    motion_map,
+    rollout,
+)
+from bff_jax.predict_scores import (
+    displacement_errors,
+    horizon_errors,
+    kept,
+    paired_interval,
+    prediction_cases,
+)
+
+GRID = Grid((0.0, 0.0), 1.0, (4, 5))
+STEPS, SAMPLES, DT = 6, 3, 0.5
+
+
+def _occupancy(wall_col=None, unknown_rows=()):
+    values = np.zeros((16, 20), np.int8)  # 0.25 m pixels over the 4 x 5 m grid
+    if wall_col is not None:
+        values[:, wall_col] = 100
+    for r in unknown_rows:
+        values[r] = -1
+    return OccupancyMap(values, Grid((0.0, 0.0), 0.25, (16, 20)))
+
+
+def _random_map(rng, k=8):
+    p = rng.dirichlet(np.ones(k), GRID.shape).astype(np.float32)
+    p[0, 0] = 0.0  # a cell with no model
+    return p
+
+
+def _loop(key, p, conf, blocked, person_id, start, speed, heading, beta, within, walls, tries):
+    """The rollout for one person at a time, one sample, one step, with the same random draws."""
+    k = p.shape[-1]
+    out = np.zeros((len(person_id), SAMPLES, STEPS, 2))
+    for i, pid in enumerate(person_id):
+        for s, sample_key in enumerate(jax.random.split(jax.random.fold_in(key, int(pid)), SAMPLES)):
+            pos, theta, halted = np.array(start[i], np.float64), float(heading[i]), False
+            for n, step_key in enumerate(jax.random.split(sample_key, STEPS)):
+                k_bin, k_off = jax.random.split(step_key)
+                row, col = math.floor(pos[1]), math.floor(pos[0])
+                inside = 0 <= row < GRID.shape[0] and 0 <= col < GRID.shape[1]
+                cell = p[min(max(row, 0), 3), min(max(col, 0), 4)]
+                has = inside and cell.sum() > 0
+                logits = np.log(cell) if has else np.zeros(k)
+                bins = np.asarray(jax.random.categorical(k_bin, logits, shape=(tries,)))
+                u = np.asarray(jax.random.uniform(k_off, (tries,), minval=-0.5, maxval=0.5))
+                candidates = []
+                for b, off in zip(bins, u):
+                    drawn = (b + (off if within == "uniform" else 0.0)) * 2 * math.pi / k
+                    d = math.atan2(math.sin(drawn - theta), math.cos(drawn - theta))
+                    lam = conf[min(max(row, 0), 3), min(max(col, 0), 4)] * math.exp(-beta * d * d)
+                    new = math.atan2(
+                        lam * math.sin(drawn) + (1 - lam) * math.sin(theta),
+                        lam * math.cos(drawn) + (1 - lam) * math.cos(theta),
+                    )
+                    new = new if has else theta
+                    moved = pos + speed[i] * DT * np.array([math.cos(new), math.sin(new)])
+                    free = not (blocked(moved) or blocked(0.5 * (pos + moved)))
+                    candidates.append((new, moved, free))
+                free_ones = [c for c in candidates if c[2]]
+                if walls == "none":
+                    choice = candidates[0]
+                elif walls == "stop":
+                    choice = candidates[0] if candidates[0][2] else None
+                else:
+                    choice = free_ones[0] if free_ones else None
+                if choice is None:
+                    halted = halted or walls == "stop"
+                elif not halted:
+                    theta, pos = choice[0], choice[1]
+                out[i, s, n] = pos
+    return out
+
+
+def _blocked_of(occupancy, unknown):
+    blocked = occupancy.occupied | (occupancy.unknown & (unknown >= 0.5))
+
+    def at(xy):
+        col, row = math.floor(xy[0] / 0.25), math.floor(xy[1] / 0.25)
+        return 0 <= row < 16 and 0 <= col < 20 and bool(blocked[row, col])
+
+    return at
+
+
+@pytest.mark.parametrize(
+    ("within", "walls", "unknown"), [("uniform", "resample", 1.0), ("centre", "stop", 0.0), ("uniform", "none", 1.0)]
+)
+def test_rollout_matches_a_plain_loop_with_the_same_draws(within, walls, unknown):
+    rng = np.random.default_rng(0)
+    p = _random_map(rng)
+    conf = rng.uniform(0, 1, GRID.shape).astype(np.float32)
+    occupancy = _occupancy(wall_col=12, unknown_rows=(15,))
+    mod = motion_map(p, GRID, occupancy, unknown=unknown, confidence=conf)
+    ids = np.array([3, 7, 11])
+    start = np.array([[1.2, 1.5], [2.6, 3.7], [0.3, 0.4]])
+    speed, heading = np.array([1.0, 0.6, 1.4]), np.array([0.2, 2.0, -1.0])
+    key = jax.random.key(4)
+    tries = 4 if walls == "resample" else 1
+    got = rollout(
+        key,
+        mod,
+        ids,
+        start,
+        speed,
+        heading,
+        steps=STEPS,
+        samples=SAMPLES,
+        dt=DT,
+        beta=1.5,
+        within=within,
+        walls=walls,
+        tries=tries,
+    )
+    assert got.shape == (3, SAMPLES, STEPS, 2) and got.dtype == np.float32
+    want = _loop(key, p, conf, _blocked_of(occupancy, unknown), ids, start, speed, heading, 1.5, within, walls, tries)
+    np.testing.assert_allclose(np.asarray(got), want, atol=2e-4)
+
+
+def test_without_confidence_or_a_model_a_sample_walks_at_constant_velocity():
+    rng = np.random.default_rng(1)
+    start, speed, heading = np.array([[1.0, 1.0], [2.5, 2.5]]), np.array([0.5, 0.8]), np.array([0.3, 4.0])
+    cv = constant_velocity(start, speed, heading, STEPS, DT)
+    assert cv.shape == (2, 1, STEPS, 2)
+    np.testing.assert_allclose(
+        cv[0, 0, -1], start[0] + STEPS * DT * 0.5 * np.array([np.cos(0.3), np.sin(0.3)]), rtol=1e-6
+    )
+    for mod in (
+        motion_map(_random_map(rng), GRID, confidence=np.zeros(GRID.shape)),
+        motion_map(np.zeros((*GRID.shape, 8), np.float32), GRID),
+    ):
+        got = rollout(jax.random.key(0), mod, np.array([0, 1]), start, speed, heading, steps=STEPS, samples=2, dt=DT)
+        np.testing.assert_allclose(np.asarray(got), np.repeat(cv, 2, axis=1), atol=1e-5)
+
+
+def test_a_sure_map_turns_the_walker_and_walls_are_respected():
+    p = np.zeros((*GRID.shape, 8), np.float32)
+    p[..., 0] = 1.0  # everyone goes east
+    start, speed, north = np.array([[0.5, 2.0]]), np.array([1.0]), np.array([math.pi / 2])
+    turned = rollout(
+        jax.random.key(0),
+        motion_map(p, GRID),
+        [0],
+        start,
+        speed,
+        north,
+        steps=4,
+        samples=1,
+        dt=DT,
+        beta=0.0,
+        within="centre",
+    )
+    np.testing.assert_allclose(
+        np.asarray(turned)[0, 0, :, 0], 0.5 + DT * np.arange(1, 5), atol=1e-5
+    )  # due east at once
+    walled = motion_map(p, GRID, _occupancy(wall_col=8))  # a wall at x in [2, 2.25)
+    args = (jax.random.key(0), walled, [0], start, speed, np.array([0.0]))
+    through = rollout(*args, steps=6, samples=1, dt=DT, walls="none", within="centre")
+    stopped = rollout(*args, steps=6, samples=1, dt=DT, walls="stop", within="centre")
+    assert np.asarray(through)[0, 0, -1, 0] > 3.0
+    np.testing.assert_allclose(np.asarray(stopped)[0, 0, :, 0], [1.0, 1.5, 1.5, 1.5, 1.5, 1.5], atol=1e-5)
+
+
+def test_unknown_space_blocks_or_lets_a_walker_leave_as_the_scene_says():
+    p = np.zeros((*GRID.shape, 8), np.float32)
+    p[..., 2] = 1.0  # north, towards the unknown top rows
+    occupancy = _occupancy(unknown_rows=(14, 15))
+    args = (jax.random.key(0), [0], np.array([[2.5, 2.5]]), np.array([1.0]), np.array([math.pi / 2]))
+    kw = dict(steps=6, samples=1, dt=DT, within="centre", walls="stop")
+    left = rollout(args[0], motion_map(p, GRID, occupancy, unknown=0.0), *args[1:], **kw)
+    kept_in = rollout(args[0], motion_map(p, GRID, occupancy, unknown=1.0), *args[1:], **kw)
+    assert np.asarray(left)[0, 0, -1, 1] == pytest.approx(5.5, abs=1e-5)  # off the map, on its way
+    assert np.asarray(kept_in)[0, 0, -1, 1] < 3.5
+
+
+def test_a_persons_futures_do_not_depend_on_who_else_is_predicted():
+    rng = np.random.default_rng(2)
+    mod = motion_map(_random_map(rng), GRID)
+    start, speed, heading = rng.uniform(0.5, 3.5, (3, 2)), np.full(3, 0.7), rng.uniform(0, 6, 3)
+    every = rollout(jax.random.key(9), mod, [5, 6, 7], start, speed, heading, steps=STEPS, samples=SAMPLES, dt=DT)
+    alone = rollout(
+        jax.random.key(9), mod, [6], start[1:2], speed[1:2], heading[1:2], steps=STEPS, samples=SAMPLES, dt=DT
+    )
+    np.testing.assert_array_equal(np.asarray(every)[1], np.asarray(alone)[0])
+    other = rollout(
+        jax.random.key(10), mod, [6], start[1:2], speed[1:2], heading[1:2], steps=STEPS, samples=SAMPLES, dt=DT
+    )
+    assert not np.array_equal(np.asarray(other), np.asarray(alone))
+
+
+def test_bad_arguments_are_named():
+    rng = np.random.default_rng(3)
+    p = _random_map(rng)
+    with pytest.raises(ValueError, match="probabilities: must be"):
+        motion_map(p[:2], GRID)
+    with pytest.raises(ValueError, match="each cell must sum to 1"):
+        motion_map(p * 2, GRID)
+    with pytest.raises(ValueError, match="unknown: a number in"):
+        motion_map(p, GRID, unknown=2.0)
+    with pytest.raises(ValueError, match="confidence: must be"):
+        motion_map(p, GRID, confidence=np.full(GRID.shape, 1.5))
+    mod = motion_map(p, GRID)
+    one = (jax.random.key(0), mod, [0], np.zeros((1, 2)), np.ones(1), np.zeros(1))
+    for kw, match in (
+        ({"steps": 0}, "steps: a whole number >= 1"),
+        ({"dt": 0.0}, "dt: the step must be positive"),
+        ({"within": "edge"}, "within: one of uniform, centre"),
+        ({"walls": "bounce"}, "walls: one of none, stop, resample"),
+        ({"beta": -1.0}, "beta: a finite number >= 0"),
+    ):
+        with pytest.raises(ValueError, match=match):
+            rollout(*one, **({"steps": 2, "samples": 1, "dt": 0.5} | kw))
+    with pytest.raises(ValueError, match=r"start: must be finite with shape \(1, 2\)"):
+        rollout(jax.random.key(0), mod, [0], np.zeros((1, 3)), np.ones(1), np.zeros(1), steps=2, samples=1, dt=0.5)
+    with pytest.raises(ValueError, match="half: a positive concentration"):
+        concentration_confidence(np.ones(3), 0.0)
+    np.testing.assert_allclose(concentration_confidence(np.array([0.0, 5.0, 15.0]), 5.0), [0.0, 0.5, 0.75])
+
+
+def test_current_motion_weighs_the_latest_rows_most():
+    speed = np.array([[1.0, 1.0, 1.0, 3.0]])
+    angle = np.array([[0.0, 0.0, 0.0, math.pi / 2]])
+    v, heading = current_motion(speed, angle)
+    t = np.array([4.0, 3.0, 2.0, 1.0])
+    g = np.exp(-(t**2) / 4.5)
+    g /= g.sum()
+    assert v[0] == pytest.approx((g * speed[0]).sum())
+    assert heading[0] == pytest.approx(math.atan2(g[3], g[:3].sum()))
+    with pytest.raises(ValueError, match="speed, angle: must both be"):
+        current_motion(speed, angle[:, :2])
+
+
+def _tracks(rows):
+    t, pid, x, y, v, a = (np.array(c, float) for c in zip(*rows))
+    return Tracks(t, pid.astype(np.int64), x, y, v, a)
+
+
+def test_cases_keep_walkers_and_interpolate_their_truth():
+    walker = [(0.4 * i, 1, 0.5 * i, 0.0, 1.25, 0.0) for i in range(30)]  # 1.25 m/s east, 0.4 s rows
+    loiterer = [(0.4 * i, 2, 0.01 * i, 0.0, 0.025, 0.0) for i in range(30)]
+    short = [(0.4 * i, 3, 0.5 * i, 1.0, 1.25, 0.0) for i in range(9)]
+    cases = prediction_cases(_tracks(walker + loiterer + short), observe=8, horizon=4.0, dt=0.5)
+    assert list(cases.person_id) == [1] and cases.skipped == 2
+    assert not kept([0.0, 1.0], [0, 1], [0, 0], 8, 0.4)
+    assert cases.t0[0] == pytest.approx(3.2) and np.allclose(cases.start[0], [4.0, 0.0])
+    assert cases.speed[0] == pytest.approx(1.25) and cases.heading[0] == pytest.approx(0.0)
+    times = 3.2 + 0.5 * np.arange(1, 9)
+    np.testing.assert_allclose(cases.truth[0, :, 0], 1.25 * times)
+    assert cases.valid.all()  # the track runs to 11.6 s
+    late = prediction_cases(_tracks(walker), observe=8, horizon=10.0, dt=0.5)
+    assert late.valid[0].sum() == int((11.6 - 3.2) / 0.5) and np.isnan(late.truth[0, -1]).all()
+    with pytest.raises(ValueError, match="no person passes the filter"):
+        prediction_cases(_tracks(loiterer), observe=8, horizon=4.0, dt=0.5)
+    with pytest.raises(ValueError, match=r"horizon: 0\.1 s is shorter than one step"):
+        prediction_cases(_tracks(walker), observe=8, horizon=0.1, dt=0.5)
+
+
+def test_horizon_errors_match_a_loop_and_count_only_pairs_the_truth_reaches():
+    rng = np.random.default_rng(5)
+    predicted = rng.normal(size=(4, 3, 6, 2))
+    truth = rng.normal(size=(4, 6, 2))
+    valid = np.ones((4, 6), bool)
+    valid[2, 4:] = False
+    truth[2, 4:] = np.nan
+    errors = displacement_errors(predicted, truth)
+    assert errors.shape == (4, 3, 6)
+    got = horizon_errors(errors, valid, 5)
+    for i in range(4):
+        if i == 2:
+            assert all(np.isnan(v[i]) for v in got.values())
+            continue
+        per_sample = [np.mean([np.linalg.norm(predicted[i, s, n] - truth[i, n]) for n in range(5)]) for s in range(3)]
+        assert got["ade_mean"][i] == pytest.approx(np.mean(per_sample))
+        assert got["ade_best"][i] == pytest.approx(min(per_sample))
+        assert got["fde_best"][i] == pytest.approx(
+            min(np.linalg.norm(predicted[i, s, 4] - truth[i, 4]) for s in range(3))
+        )
+    with pytest.raises(ValueError, match="steps: the horizon must be 1 to 6"):
+        horizon_errors(errors, valid, 7)
+
+
+def test_paired_interval_brackets_the_mean_difference_of_matched_pairs():
+    rng = np.random.default_rng(6)
+    a = rng.normal(1.0, 0.1, 200)
+    b = a - 0.3 + rng.normal(0, 0.05, 200)
+    b[:10] = np.nan
+    got = paired_interval(a, b, np.random.default_rng(0))
+    assert got["pairs"] == 190 and got["low"] < got["mean"] < got["high"]
+    assert 0.28 < got["mean"] < 0.32 and got["high"] - got["low"] < 0.03
+    assert paired_interval(np.array([np.nan]), np.array([1.0]), np.random.default_rng(0))["pairs"] == 0
