@@ -282,22 +282,26 @@ def cliff_from_probabilities(
     speed=DEFAULT_SPEED,
     angle_sigma: float = DEFAULT_ANGLE_SIGMA,
     speed_sigma: float = DEFAULT_SPEED_SIGMA,
-    observations=None,
+    evidence=None,
+    cells=None,
 ) -> CliffMap:
     """A map of direction probabilities as a CLiFF-map: a location at every cell centre, a component per bin.
 
     Component i of a cell has the bin's probability as weight, the bin centre
     as mean angle, covariance diag(angle_sigma^2, speed_sigma^2) and mean
-    speed `speed`. Cells without a model (rows summing to 0) become locations
-    without components.
+    speed `speed`. Cells without a model (rows summing to 0) and cells left
+    out by `cells` become locations without components (the CSV writes none).
 
     Args:
       probabilities: (rows, cols, k) rows summing to 1 or 0.
       grid: their cells.
       speed: m/s, a number or (rows, cols, k) per cell and bin.
       angle_sigma, speed_sigma: the components' spreads (rad, m/s), > 0.
-      observations: (rows, cols) observations behind each cell, for the CSV's
-        observation_ratio (a cell's share); None writes 1 / cells with a model.
+      evidence: (rows, cols) how much each cell's distribution rests on (its concentration N + alpha, or
+        its observations), written as observation_ratio: the cell's share of the written cells' total, so
+        that a client preferring the best-observed nearby location prefers the cell with the most
+        evidence; None: an equal share for every written cell.
+      cells: (rows, cols) bool, the cells to write (default: every cell with a model).
     """
     p = np.asarray(probabilities, np.float64)
     if p.ndim != 3 or p.shape[:2] != grid.shape:
@@ -312,11 +316,22 @@ def cliff_from_probabilities(
     rows, cols, k = p.shape
     cx, cy = grid.cell_centres()
     modelled = p.sum(-1) > 0
-    if observations is None:
-        share = np.where(modelled, 1.0 / max(int(modelled.sum()), 1), 0.0)
+    if cells is not None:
+        cells = np.asarray(cells)
+        if cells.shape != (rows, cols) or cells.dtype != bool:
+            raise InputError(
+                f"cells: expected a (rows, cols) = {(rows, cols)} bool mask, got {cells.dtype} {cells.shape}"
+            )
+        modelled &= cells
+        p = np.where(modelled[..., None], p, 0.0)
+    if evidence is None:
+        n = modelled.astype(np.float64)
     else:
-        n = np.asarray(observations, np.float64).reshape(rows, cols)
-        share = n / n.sum() if n.sum() > 0 else np.zeros_like(n)
+        n = np.broadcast_to(np.asarray(evidence, np.float64), (rows, cols))
+        if not np.isfinite(n).all() or (n < 0).any():
+            raise InputError("evidence: expected finite values >= 0 per cell")
+        n = np.where(modelled, n, 0.0)
+    share = n / n.sum() if n.sum() > 0 else np.zeros_like(n)
     cov = np.zeros((rows * cols, k, 2, 2))
     cov[..., 0, 0], cov[..., 1, 1] = angle_sigma**2, speed_sigma**2
     return CliffMap(

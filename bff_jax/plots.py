@@ -295,3 +295,32 @@ def corpus_figure(buildings, columns: int = 8) -> Figure:
     for ax in axes[len(buildings) :]:
         ax.set_axis_off()
     return fig
+
+
+def futures_figure(occupancy: OccupancyMap | None, observed, truth, predicted, titles: Sequence[str]) -> Figure:
+    """A panel per person: observed rows (black), the truth (green), the sampled futures (red).
+
+    Args:
+      observed: per person an (n, 2) array of observed positions; truth: (people, steps, 2) (NaN past the
+        track); predicted: (people, samples, steps, 2).
+    """
+    people = len(titles)
+    cols = min(people, 3)
+    rows = -(-people // cols)
+    fig = Figure(figsize=(4.2 * cols, 4.2 * rows))
+    axes = np.atleast_1d(fig.subplots(rows, cols)).ravel()
+    for ax in axes[people:]:
+        ax.set_axis_off()
+    for i, ax in enumerate(axes[:people]):
+        points = np.concatenate([observed[i], truth[i][np.isfinite(truth[i]).all(-1)], predicted[i].reshape(-1, 2)])
+        lo, hi = points.min(0) - 1.0, points.max(0) + 1.0
+        if occupancy is not None:
+            draw_occupancy(ax, occupancy, (lo[0], lo[1], hi[0], hi[1]))
+        for s in range(predicted.shape[1]):
+            ax.plot(predicted[i, s, :, 0], predicted[i, s, :, 1], color="tab:red", lw=0.6, alpha=0.5)
+        ax.plot(truth[i, :, 0], truth[i, :, 1], color="tab:green", lw=2, label="truth")
+        ax.plot(observed[i][:, 0], observed[i][:, 1], "k.-", lw=1.5, label="observed")
+        ax.set_aspect("equal")
+        ax.set_title(titles[i], fontsize=9)
+    axes[0].legend(loc="best", fontsize=8)
+    return fig

@@ -19,9 +19,10 @@ ALLOWED = {
     "scenes": {"core", "io", "scenes"},
     "testing": {"core", "io", "testing"},
     "plots": {"core", "io", "plots"},
-    "cli": {"core", "io", "prior", "plots", "cli"},
+    "predict": {"core", "io", "predict"},
+    "cli": {"core", "io", "prior", "plots", "predict", "cli"},
 }
-COMMANDS = ("prior", "update", "evaluate", "curve", "plot", "pretrained", "export")
+COMMANDS = ("prior", "update", "evaluate", "curve", "plot", "pretrained", "export", "predict")
 
 
 def layer_of(module: str) -> str:

@@ -323,10 +323,19 @@ def test_csv_locations_must_be_consecutive(tmp_path):
 def test_cliff_from_probabilities_shapes_and_errors():
     grid = Grid((0, 0), 1.0, (2, 3))
     p = np.full((2, 3, 8), 1 / 8, np.float32)
-    c = cm.cliff_from_probabilities(p, grid, speed=np.full((2, 3, 8), 0.8), observations=np.arange(6).reshape(2, 3))
+    c = cm.cliff_from_probabilities(p, grid, speed=np.full((2, 3, 8), 0.8), evidence=np.arange(6).reshape(2, 3))
     assert c.xy.shape == (6, 2) and c.angle.shape == (6, 8) and c.cov.shape == (6, 8, 2, 2)
     np.testing.assert_allclose(c.observation_ratio, np.arange(6) / 15)
     np.testing.assert_allclose(c.speed, 0.8)
+    some = np.array([[True, False, True], [False, False, True]])
+    c = cm.cliff_from_probabilities(p, grid, evidence=np.arange(6).reshape(2, 3) + 5.0, cells=some)
+    np.testing.assert_allclose(c.observation_ratio, np.where(some.ravel(), np.arange(6) + 5.0, 0) / 22)
+    np.testing.assert_array_equal(c.weight.sum(1) > 0, some.ravel())
+    np.testing.assert_allclose(cm.cliff_from_probabilities(p, grid, cells=some).observation_ratio, some.ravel() / 3)
+    with pytest.raises(ValueError, match="cells: expected a"):
+        cm.cliff_from_probabilities(p, grid, cells=some[0])
+    with pytest.raises(ValueError, match="evidence: expected finite"):
+        cm.cliff_from_probabilities(p, grid, evidence=-np.ones((2, 3)))
     with pytest.raises(ValueError, match="probabilities: expected shape"):
         cm.cliff_from_probabilities(p[0], grid)
     with pytest.raises(ValueError, match="angle_sigma"):

@@ -9,16 +9,17 @@ import pytest
 from bff_jax.grid import Grid
 from bff_jax.io.maps import OccupancyMap
 from bff_jax.io.tracks import Tracks
-from bff_jax.predict import (
+from bff_jax.predict.rollout import (
     concentration_confidence,
     constant_velocity,
     current_motion,
     motion_map,
     rollout,
 )
-from bff_jax.predict_scores import (
+from bff_jax.predict.scores import (
     displacement_errors,
     horizon_errors,
+    horizon_steps,
     kept,
     paired_interval,
     prediction_cases,
@@ -289,6 +290,8 @@ def test_horizon_errors_match_a_loop_and_count_only_pairs_the_truth_reaches():
         assert got["fde_best"][i] == pytest.approx(
             min(np.linalg.norm(predicted[i, s, 4] - truth[i, 4]) for s in range(3))
         )
+    assert horizon_steps((1.2, 4.8, 8.0, 10.0, 60.0), 0.4, 30) == {1.2: 3, 4.8: 12, 8.0: 20, 10.0: 25}
+    assert horizon_steps((1.2, 2.0), 0.5, 6) == {1.0: 2, 2.0: 4}
     with pytest.raises(ValueError, match="steps: the horizon must be 1 to 6"):
         horizon_errors(errors, valid, 7)
 

@@ -39,6 +39,17 @@ def add_parser(sub) -> argparse.ArgumentParser:
         type=options.positive_speed,
         help=f"speed standard deviation of the components, m/s (default {DEFAULT_SPEED_SIGMA:g})",
     )
+    p.add_argument(
+        "--cells",
+        choices=("computed", "all"),
+        help="which cells a CLiFF-map gets: computed (default) those the prior network was applied to (a model "
+        "file's cell_computed; every cell of one without it), all: every cell, uncomputed ones as uniform",
+    )
+    p.add_argument(
+        "--map",
+        help="occupancy map (ROS .yaml): a CLiFF-map leaves out the cells whose centre is on an occupied pixel "
+        "(for a model file that does not know its walls)",
+    )
     options.add_tracks(p, required=False, purpose="tracks whose mean speed per cell and direction the components take")
     return p
 
@@ -53,7 +64,7 @@ def run(args) -> list[Path]:
     model = load_model(args.model)
     cliff_only = [
         f"--{o.replace('_', '-')}"
-        for o in ("speed", "tracks", "angle_sigma", "speed_sigma")
+        for o in ("speed", "tracks", "angle_sigma", "speed_sigma", "cells", "map")
         if getattr(args, o) is not None
     ]
     if args.to == "csv":
@@ -66,18 +77,45 @@ def run(args) -> list[Path]:
     speed, how = _speeds(args, model)
     angle_sigma = DEFAULT_ANGLE_SIGMA if args.angle_sigma is None else args.angle_sigma
     speed_sigma = DEFAULT_SPEED_SIGMA if args.speed_sigma is None else args.speed_sigma
-    observations = np.asarray(model.dirichlet.n_observations()) if model.n_observations else None
-    cliff = cliff_from_probabilities(model.probabilities, model.grid, speed, angle_sigma, speed_sigma, observations)
+    cells, why = _cells(args, model)
+    evidence = np.asarray(model.dirichlet.n_observations() + model.dirichlet.alpha, np.float64)
+    cliff = cliff_from_probabilities(
+        model.probabilities, model.grid, speed, angle_sigma, speed_sigma, evidence=evidence, cells=cells
+    )
     if args.to == "cliff-xml":
         written = write_cliff_xml(cliff, args.out, model.grid.resolution)
     else:
         written = write_cliff_csv(cliff, args.out)
     print(
-        f"{args.model}: one component per direction bin in each of {int((model.probabilities.sum(-1) > 0).sum()):,} "
-        f"cells; angle sigma {angle_sigma:.4g} rad (variance {angle_sigma**2:.4g} rad^2: read back, a bin keeps "
+        f"{args.model}: one component per direction bin in each of {int((cliff.weight.sum(-1) > 0).sum()):,} "
+        f"cells ({why}); observation_ratio: each cell's share of the written cells' N + alpha; "
+        f"angle sigma {angle_sigma:.4g} rad (variance {angle_sigma**2:.4g} rad^2: read back, a bin keeps "
         f"{100 * (1 - bin_leak(angle_sigma, model.k)):.1f} % of its mass), speed {how}, speed sigma {speed_sigma:g} m/s"
     )
     return [written]
+
+
+def _cells(args, model):
+    """((rows, cols) bool cells to write, how they were chosen) for a CLiFF-map."""
+    import numpy as np
+
+    from bff_jax.io.maps import read_ros_map
+
+    computed = model.cells.get("computed")
+    if args.cells == "all" or computed is None:
+        cells = np.ones(model.grid.shape, bool)
+        why = "every cell" if args.cells == "all" else "every cell: the model file has no cell_computed"
+    else:
+        cells = np.asarray(computed, bool)
+        why = f"the {int(cells.sum()):,} computed of {cells.size:,}"
+    if args.map is not None:
+        occupancy = read_ros_map(args.map)
+        cx, cy = model.grid.cell_centres()
+        row, col, inside = occupancy.grid.cell_index(cx, cy)
+        walls = np.asarray(inside) & occupancy.occupied[np.asarray(row), np.asarray(col)]
+        cells = cells & ~walls
+        why += f", less {int(walls.sum()):,} on occupied pixels of --map {args.map}"
+    return cells, why
 
 
 def _speeds(args, model):

@@ -9,12 +9,12 @@ import signal
 import sys
 import warnings
 
-from bff_jax.cli import cache, console, curve, evaluate, export, outputs, plot, pretrained, prior, update
+from bff_jax.cli import cache, console, curve, evaluate, export, outputs, plot, predict, pretrained, prior, update
 from bff_jax.errors import BffError
 
-COMMANDS = (prior, update, evaluate, curve, plot, pretrained, export)
+COMMANDS = (prior, update, evaluate, curve, plot, pretrained, export, predict)
 # Commands that compute with JAX, and so use the compilation cache.
-COMPILING = ("prior", "update", "evaluate", "curve", "export")
+COMPILING = ("prior", "update", "evaluate", "curve", "export", "predict")
 
 
 def build_parser() -> argparse.ArgumentParser:

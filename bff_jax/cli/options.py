@@ -49,6 +49,9 @@ positive = number(lambda v: v > 0, "must be a positive number of metres")
 positive_angle = number(lambda v: 0 < v <= 2 * math.pi, "must be a positive angle of radians, at most 2 pi")
 
 
+positive_seconds = number(lambda v: v > 0, "must be a positive number of seconds")
+
+
 positive_speed = number(lambda v: v > 0, "must be a positive number of m/s")
 
 
@@ -75,7 +78,9 @@ _FOUND = {
 }
 
 
-def add_tracks(p: argparse.ArgumentParser, required: bool = True, purpose: str = "track CSV") -> None:
+def add_tracks(
+    p: argparse.ArgumentParser, required: bool = True, purpose: str = "track CSV", min_speed: float = DEFAULT_MIN_SPEED
+) -> None:
     """--tracks and the options of how to read it."""
     p.add_argument(
         "--tracks",
@@ -94,8 +99,8 @@ def add_tracks(p: argparse.ArgumentParser, required: bool = True, purpose: str =
     p.add_argument(
         "--min-speed",
         type=speed,
-        default=DEFAULT_MIN_SPEED,
-        help=f"rows slower than this (m/s) are people standing: left out, counted (default {DEFAULT_MIN_SPEED:g}; "
+        default=min_speed,
+        help=f"rows slower than this (m/s) are people standing: left out, counted (default {min_speed:g}; "
         "0 keeps them)",
     )
 

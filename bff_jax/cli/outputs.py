@@ -9,7 +9,7 @@ import tempfile
 from pathlib import Path
 
 from bff_jax._files import temp_prefix
-from bff_jax.cli import periods, prior, update
+from bff_jax.cli import periods, predict, prior, update
 from bff_jax.errors import InputError
 
 _PNG_SUFFIXES = {"prior": prior.OUTPUT_SUFFIXES, "update": update.OUTPUT_SUFFIXES}
@@ -34,6 +34,8 @@ def _inputs(args) -> dict[str, str]:
 
 def planned(args) -> list[tuple[str, Path]]:
     """(option, path) of every file the command will write: --out, --csv and the PNGs --png adds beside --out."""
+    if args.command == "predict":
+        return [("--out", path) for path in predict.outputs(args)]
     written = ("out", "csv", "json")
     outputs = [(f"--{option}", Path(v)) for option in written if (v := getattr(args, option, None)) is not None]
     if getattr(args, "period", None) is not None:

@@ -64,7 +64,12 @@ class MotionMap(NamedTuple):
 
 
 def motion_map(
-    probabilities, grid: Grid, occupancy: OccupancyMap | None = None, unknown: float = 1.0, confidence=None
+    probabilities,
+    grid: Grid,
+    occupancy: OccupancyMap | None = None,
+    unknown: float = 1.0,
+    confidence=None,
+    sharpen: float = 1.0,
 ) -> MotionMap:
     """A `MotionMap` from (rows, cols, k) probabilities on `grid` and an occupancy map.
 
@@ -75,6 +80,8 @@ def motion_map(
       unknown: what unknown pixels are, as in prior maps: 1 occupied (unexplored space), 0 free (outside a
         camera's view: a walker may leave it).
       confidence: (rows, cols) in [0, 1] (`concentration_confidence`), default 1 everywhere.
+      sharpen: draw directions from p**sharpen (renormalised): 1 the map as it is, above 1 its likely
+        directions more often (a prior made for the log score spreads its mass wide).
     """
     if not isinstance(grid, Grid):
         raise InputError(f"grid: expected a bff_jax.Grid, got {type(grid).__name__}")
@@ -84,6 +91,11 @@ def motion_map(
     sums = p.sum(-1)
     if not np.all(np.isfinite(p)) or (p < 0).any() or not np.all((np.abs(sums - 1) < 1e-3) | (sums == 0)):
         raise InputError("probabilities: each cell must sum to 1 (or be all zero: no model), finite and >= 0")
+    if isinstance(sharpen, bool) or not isinstance(sharpen, (int, float)) or not 0 < sharpen < 100:
+        raise InputError(f"sharpen: a number in (0, 100), got {sharpen!r}")
+    if sharpen != 1.0:
+        p = np.where(sums[..., None] > 0, p.astype(np.float64) ** sharpen, 0.0)
+        p = p / np.where(p.sum(-1, keepdims=True) > 0, p.sum(-1, keepdims=True), 1.0)
     if isinstance(unknown, bool) or not isinstance(unknown, (int, float)) or not 0.0 <= unknown <= 1.0:
         raise InputError(f"unknown: a number in [0, 1] (1: unknown space is occupied, 0: free), got {unknown!r}")
     conf = np.ones(grid.shape, np.float32) if confidence is None else np.asarray(confidence, np.float32)

@@ -23,7 +23,7 @@ import numpy as np
 
 from bff_jax.errors import InputError
 from bff_jax.io.tracks import Tracks
-from bff_jax.predict import current_motion
+from bff_jax.predict.rollout import current_motion
 
 IDLE_ROWS, IDLE_METRES = 10, 1.0  # the published client's filter of people who stand or loiter
 
@@ -34,6 +34,7 @@ class Cases:
 
     Attributes:
       person_id: (people,) int64.
+      observed: (people, observe, 2) the observed positions, oldest first.
       start: (people, 2) position at t0 (metres); t0: (people,) seconds.
       speed, heading: (people,) the current motion from the observed rows.
       truth: (people, steps, 2) true positions at t0 + dt, t0 + 2 dt, ... (NaN past the track's end).
@@ -42,6 +43,7 @@ class Cases:
     """
 
     person_id: np.ndarray
+    observed: np.ndarray
     start: np.ndarray
     t0: np.ndarray
     speed: np.ndarray
@@ -103,12 +105,14 @@ def prediction_cases(tracks: Tracks, observe: int, horizon: float, dt: float, pe
         ok = times <= t[s][-1] + 1e-9
         truth = np.stack([np.interp(times, t[s], x[s]), np.interp(times, t[s], y[s])], -1)
         truth[~ok] = np.nan
-        rows.append((person, (x[s][observe], y[s][observe]), t0, v[s][:observe], a[s][:observe], truth, ok))
+        seen = np.stack([x[s][:observe], y[s][:observe]], -1)
+        rows.append((person, (x[s][observe], y[s][observe]), t0, v[s][:observe], a[s][:observe], truth, ok, seen))
     if not rows:
         raise InputError(f"tracks: no person passes the filter (observe {observe}, dt {dt} s); {skipped} left out")
     speed, heading = current_motion(np.stack([r[3] for r in rows]), np.stack([r[4] for r in rows]))
     return Cases(
         person_id=np.array([r[0] for r in rows], np.int64),
+        observed=np.stack([r[7] for r in rows]),
         start=np.array([r[1] for r in rows], np.float64),
         t0=np.array([r[2] for r in rows], np.float64),
         speed=speed,
@@ -174,3 +178,55 @@ def paired_interval(a, b, rng: np.random.Generator, resamples: int = 2000, level
         "low": float(np.percentile(means, tail)),
         "high": float(np.percentile(means, 100 - tail)),
     }
+
+
+def horizon_steps(horizons, dt: float, steps: int) -> dict[float, int]:
+    """{seconds: steps} of each horizon (seconds) up to `steps` steps, as the nearest whole number of steps
+    (at least one), keyed by the time those steps take."""
+    wanted = {min(steps, max(1, round(h / dt))) for h in horizons if h <= steps * dt + 1e-9}
+    return {round(n * dt, 6): n for n in sorted(wanted)}
+
+
+def summary_table(errors: dict[str, np.ndarray], valid, horizons: dict[float, int]) -> dict:
+    """{method: {horizon: {"pairs", "ade_mean", "ade_best", "fde_mean", "fde_best"}}}: mean over the people
+    whose truth reaches the horizon, the same people for every method.
+
+    Args:
+      errors: method -> (people, samples, steps) `displacement_errors` (samples may differ between methods).
+      valid: (people, steps) where the truth exists; horizons: `horizon_steps`.
+    """
+    out: dict = {}
+    for method, e in errors.items():
+        out[method] = {}
+        for h, n in horizons.items():
+            per = horizon_errors(e, valid, n)
+            reach = np.isfinite(per["ade_mean"])
+            row: dict = {"pairs": int(reach.sum())}
+            row |= {k: float(np.mean(v[reach])) if reach.any() else math.nan for k, v in per.items()}
+            out[method][h] = row
+    return out
+
+
+def markdown_table(table: dict, part: str = "mean") -> str:
+    """`summary_table` as Markdown: a row per method, ADE / FDE (metres) per horizon; part "mean" or "best"."""
+    methods = list(table)
+    horizons = list(table[methods[0]]) if methods else []
+    head = "| method | " + " | ".join(f"{h:g} s" for h in horizons) + " |"
+    lines = [head, "|---|" + "---|" * len(horizons)]
+    for m in methods:
+        cells = [f"{table[m][h][f'ade_{part}']:.2f} / {table[m][h][f'fde_{part}']:.2f}" for h in horizons]
+        lines.append(f"| {m} | " + " | ".join(cells) + " |")
+    pairs = ", ".join(f"{h:g} s: {table[methods[0]][h]['pairs']}" for h in horizons) if methods else ""
+    what = "mean over the samples" if part == "mean" else "best of the samples"
+    return "\n".join(lines) + f"\n\nADE / FDE in metres, {what}; people per horizon: {pairs}.\n"
+
+
+def sampling_interval(tracks: Tracks) -> float:
+    """The tracks' sampling interval (seconds): the median time between a person's successive rows."""
+    order = np.lexsort((tracks.time, tracks.person_id))
+    t, pid = tracks.time[order], tracks.person_id[order]
+    gaps = np.diff(t)[pid[1:] == pid[:-1]]
+    gaps = gaps[gaps > 0]
+    if gaps.size == 0:
+        raise InputError("tracks: no person has two rows at different times; give the step (dt)")
+    return float(np.median(gaps))

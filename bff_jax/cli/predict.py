@@ -1,0 +1,230 @@
+"""`bff predict`: sampled futures of people from their first observed rows, over a map of dynamics, scored."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from bff_jax.cli import options
+from bff_jax.errors import ConfigError, InputError
+
+OUTPUT_FILES = ("predictions.csv", "table.md", "table.json", "futures.png")
+REPORTED = (1.2, 2.4, 4.8, 8.0, 10.0, 12.0, 20.0, 30.0, 40.0, 50.0, 60.0)
+FIGURE_PEOPLE = 6
+
+
+def add_parser(sub) -> argparse.ArgumentParser:
+    p = sub.add_parser(
+        "predict",
+        help="where people will walk: sampled futures from each person's first observed rows over a map of "
+        "dynamics (or constant velocity), with ADE/FDE per horizon",
+    )
+    which = p.add_mutually_exclusive_group(required=True)
+    which.add_argument(
+        "--model", help="the map: a model file (.npz, from bff prior or bff update) or a CLiFF-map (.xml, .csv)"
+    )
+    which.add_argument("--cvm", action="store_true", help="constant velocity instead of a map (the reference)")
+    p.add_argument("--map", help="occupancy map (ROS .yaml): walls a future may not cross (needed for a CLiFF-map)")
+    options.add_tracks(p, purpose="tracks of the people to predict", min_speed=0.0)
+    p.add_argument("--observe", type=_whole, default=8, help="rows observed before the prediction starts (default 8)")
+    p.add_argument("--horizon", type=options.positive_seconds, default=12.0, help="seconds to predict (default 12)")
+    p.add_argument("--samples", type=_whole, default=20, help="sampled futures per person (default 20)")
+    p.add_argument(
+        "--dt", type=options.positive_seconds, help="seconds a step (default: the tracks' sampling interval)"
+    )
+    p.add_argument(
+        "--beta",
+        type=options.number(lambda v: v >= 0, "must be a number >= 0"),
+        default=1.0,
+        help="turning kernel exp(-beta d^2): larger turns less towards a drawn direction far from the "
+        "heading (default 1, the published value)",
+    )
+    p.add_argument(
+        "--sharpen",
+        type=options.number(lambda v: 0 < v < 100, "must be a number in (0, 100)"),
+        default=1.0,
+        help="draw directions from p^sharpen, renormalised (default 1: the map as it is)",
+    )
+    p.add_argument(
+        "--within",
+        choices=("uniform", "centre"),
+        default="uniform",
+        help="a drawn direction bin's heading: uniform inside the bin (default) or its centre",
+    )
+    p.add_argument(
+        "--walls",
+        choices=("resample", "stop", "none"),
+        default="resample",
+        help="a step into a wall: draw again (default), stop the sample there, or walk through",
+    )
+    p.add_argument(
+        "--confidence-half",
+        type=options.number(lambda v: v > 0, "must be a positive number"),
+        help="weigh each cell against the heading by c / (c + this), c = N + alpha its concentration "
+        "(default: weight 1, the published step)",
+    )
+    p.add_argument(
+        "--unknown",
+        type=options.unit_interval,
+        default=1.0,
+        help="unknown map space: 1 occupied (default), 0 free (outside a camera's view: people leave)",
+    )
+    p.add_argument("--origin", type=options.pair, help="grid origin x,y in metres of a CLiFF-map (default: the map's)")
+    p.add_argument("--cell", type=options.positive, default=1.0, help="grid cell of a CLiFF-map, metres (default 1)")
+    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument("--out", required=True, help="folder to write predictions.csv, table.md, table.json, futures.png")
+    return p
+
+
+def _whole(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be a whole number >= 1, got {text!r}")
+    return value
+
+
+def outputs(args) -> list[Path]:
+    """The files `bff predict` writes into --out."""
+    return [Path(args.out) / name for name in OUTPUT_FILES]
+
+
+def _map_of(args, occupancy):
+    """(probabilities, grid, concentration or None) of --model."""
+    import numpy as np
+
+    from bff_jax.cliff_maps import cliff_to_grid
+    from bff_jax.io.cliff import read_cliff
+    from bff_jax.io.model_file import load_model
+
+    if Path(args.model).suffix.lower() in (".xml", ".csv"):
+        if occupancy is None:
+            raise ConfigError(f"--model {args.model}: a CLiFF-map needs --map for its grid")
+        grid = options.map_grid(occupancy, args, args.cell)
+        return cliff_to_grid(read_cliff(args.model), grid), grid, None
+    model = load_model(args.model)
+    p = np.asarray(model.probabilities)
+    computed = model.cells.get("computed")
+    if computed is not None:
+        p = np.where(np.asarray(computed, bool)[..., None], p, 0.0)
+    concentration = np.asarray(model.dirichlet.n_observations() + model.dirichlet.alpha, np.float64)
+    return p, model.grid, np.broadcast_to(concentration, model.grid.shape)
+
+
+def run(args) -> list[Path]:
+    import jax
+    import numpy as np
+
+    from bff_jax import plots
+    from bff_jax.io.maps import read_ros_map
+    from bff_jax.predict.rollout import concentration_confidence, constant_velocity, motion_map, rollout
+    from bff_jax.predict.scores import (
+        displacement_errors,
+        horizon_steps,
+        markdown_table,
+        prediction_cases,
+        sampling_interval,
+        summary_table,
+    )
+
+    occupancy = read_ros_map(args.map) if args.map else None
+    tracks = options.read_tracks(args)
+    dt = args.dt if args.dt is not None else sampling_interval(tracks)
+    try:
+        cases = prediction_cases(tracks, args.observe, args.horizon, dt)
+    except InputError as err:
+        raise InputError(f"--tracks {args.tracks}: {err}") from None
+    steps = cases.truth.shape[1]
+    print(
+        f"{args.tracks}: {len(cases):,} people to predict, {cases.skipped:,} left out (too short, or standing); "
+        f"{steps} steps of {dt:.3g} s"
+    )
+    if args.cvm:
+        method = "constant velocity"
+        predicted = constant_velocity(cases.start, cases.speed, cases.heading, steps, dt)
+    else:
+        method = f"map {Path(args.model).name}"
+        p, grid, concentration = _map_of(args, occupancy)
+        confidence = None
+        if args.confidence_half is not None:
+            if concentration is None:
+                raise ConfigError("--confidence-half: a CLiFF-map has no concentration; leave it out")
+            confidence = concentration_confidence(concentration, args.confidence_half)
+        mod = motion_map(p, grid, occupancy, args.unknown, confidence, args.sharpen)
+        predicted = np.asarray(
+            rollout(
+                jax.random.key(args.seed),
+                mod,
+                cases.person_id,
+                cases.start,
+                cases.speed,
+                cases.heading,
+                steps=steps,
+                samples=args.samples,
+                dt=dt,
+                beta=args.beta,
+                within=args.within,
+                walls=args.walls,
+            )
+        )
+    horizons = horizon_steps((*REPORTED, args.horizon), dt, steps)
+    table = summary_table({method: displacement_errors(predicted, cases.truth)}, cases.valid, horizons)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    written = [_write_csv(out / OUTPUT_FILES[0], cases, predicted, dt)]
+    text = f"# {method} on {args.tracks}\n\n" + markdown_table(table, "mean") + "\n" + markdown_table(table, "best")
+    written.append(_write_text(out / OUTPUT_FILES[1], text))
+    record = {
+        "method": method,
+        "settings": {k: v for k, v in vars(args).items() if k not in ("module", "func")},
+        "dt": dt,
+        "people": len(cases),
+        "left_out": cases.skipped,
+        "table": {m: {f"{h:g}": row for h, row in rows.items()} for m, rows in table.items()},
+    }
+    written.append(_write_text(out / OUTPUT_FILES[2], json.dumps(record, indent=1, default=str) + "\n"))
+    shown = np.argsort(-cases.valid.sum(1), kind="stable")[:FIGURE_PEOPLE]
+    fig = plots.futures_figure(
+        occupancy,
+        cases.observed[shown],
+        cases.truth[shown],
+        predicted[shown],
+        [f"person {cases.person_id[i]}" for i in shown],
+    )
+    written.append(plots.save_figure(fig, out / OUTPUT_FILES[3]))
+    print(text)
+    return written
+
+
+def _write_csv(path: Path, cases, predicted, dt: float) -> Path:
+    import numpy as np
+
+    from bff_jax._files import atomic_path
+
+    people, samples, steps, _ = predicted.shape
+    person = np.repeat(cases.person_id, samples * steps)
+    sample = np.tile(np.repeat(np.arange(samples), steps), people)
+    step = np.tile(np.arange(1, steps + 1), people * samples)
+    time = np.repeat(cases.t0, samples * steps) + dt * step
+    rows = np.column_stack([person, sample, step, time, predicted.reshape(-1, 2)])
+    with atomic_path(path) as tmp:
+        np.savetxt(
+            tmp,
+            rows,
+            fmt=["%d", "%d", "%d", "%.3f", "%.4f", "%.4f"],
+            delimiter=",",
+            header="person_id,sample,step,time,x,y",
+            comments="",
+        )
+    return path
+
+
+def _write_text(path: Path, text: str) -> Path:
+    from bff_jax._files import atomic_path
+
+    with atomic_path(path) as tmp:
+        tmp.write_text(text)
+    return path

@@ -1,0 +1,109 @@
+"""`bff predict` and the CLiFF-map export it reads: files, tables and the errors users hit."""
+
+import csv
+import json
+import shlex
+
+import numpy as np
+import pytest
+
+from bff_jax import pretrained, testing
+from bff_jax.cli import main as cli
+from bff_jax.io.cliff import read_cliff
+from bff_jax.io.model_file import load_model
+
+PRIORS = pretrained.load("sim-mall").checkpoint(1.0)
+
+
+def bff(command: str) -> int:
+    return cli.main(shlex.split(command))
+
+
+@pytest.fixture(scope="module")
+def layout(tmp_path_factory):
+    data = testing.write_tiny_layout(tmp_path_factory.mktemp("predict"), people=30)
+    kth = data / "KTH_track"
+    prior = data / "prior_free.npz"
+    assert bff(f"prior --map {kth}/map.yaml --checkpoint {PRIORS} --resolution 1.0 --cells free --out {prior}") == 0
+    post = data / "posterior.npz"
+    assert bff(f"update --prior {prior} --tracks {kth}/kth_trajectory_data.csv --out {post}") == 0
+    return kth / "map.yaml", kth / "kth_trajectory_data.csv", prior, post
+
+
+def test_predict_writes_futures_tables_and_a_figure(layout, tmp_path, capsys):
+    occupancy, tracks, prior, _ = layout
+    out = tmp_path / "bff"
+    args = f"--tracks {tracks} --observe 4 --horizon 3 --samples 5 --dt 0.5"
+    assert bff(f"predict --model {prior} --map {occupancy} {args} --out {out}") == 0
+    text = capsys.readouterr().out
+    assert "people to predict" in text and "| 1 s | 2.5 s | 3 s |" in text
+    with open(out / "predictions.csv") as f:
+        rows = list(csv.reader(f))
+    record = json.loads((out / "table.json").read_text())
+    people = record["people"]
+    assert rows[0] == ["person_id", "sample", "step", "time", "x", "y"] and len(rows) == 1 + people * 5 * 6
+    assert {int(r[1]) for r in rows[1:]} == set(range(5)) and {int(r[2]) for r in rows[1:]} == set(range(1, 7))
+    row = record["table"][f"map {prior.name}"]["3"]
+    assert row["pairs"] <= people and 0 < row["ade_best"] <= row["ade_mean"] and row["fde_best"] <= row["fde_mean"]
+    assert (out / "futures.png").stat().st_size > 0 and "| map prior_free.npz |" in (out / "table.md").read_text()
+    assert bff(f"predict --cvm {args} --out {tmp_path / 'cvm'}") == 0
+    cvm = json.loads((tmp_path / "cvm" / "table.json").read_text())["table"]["constant velocity"]["3"]
+    assert cvm["ade_mean"] == cvm["ade_best"] and cvm["pairs"] == row["pairs"]  # one future, the same people
+
+
+def test_predict_reads_a_cliff_map_on_the_maps_grid(layout, tmp_path, capsys):
+    occupancy, tracks, prior, _ = layout
+    cliff = tmp_path / "m.csv"
+    assert bff(f"export {prior} --to cliff-csv --out {cliff}") == 0
+    args = f"--tracks {tracks} --observe 4 --horizon 2 --samples 3 --dt 0.5"
+    assert bff(f"predict --model {cliff} --map {occupancy} {args} --out {tmp_path / 'c'}") == 0
+    assert (tmp_path / "c" / "table.json").is_file()
+    capsys.readouterr()
+    assert bff(f"predict --model {cliff} {args} --out {tmp_path / 'd'}") == 2
+    assert "a CLiFF-map needs --map for its grid" in capsys.readouterr().err
+    assert bff(f"predict --model {cliff} --map {occupancy} --confidence-half 5 {args} --out {tmp_path / 'd'}") == 2
+    assert "--confidence-half: a CLiFF-map has no concentration" in capsys.readouterr().err
+    assert not (tmp_path / "d").exists()
+
+
+def test_predict_refuses_bad_input_and_leaves_nothing(layout, tmp_path, capsys):
+    occupancy, tracks, prior, _ = layout
+    base = f"predict --model {prior} --map {occupancy} --tracks {tracks}"
+    assert bff(f"{base} --observe 500 --out {tmp_path / 'o'}") == 2
+    assert "no person passes the filter (observe 500" in capsys.readouterr().err
+    assert bff(f"{base} --out {prior}") == 2
+    assert "not a folder" in capsys.readouterr().err
+    for extra, message in (
+        ("--samples 0", "must be a whole number >= 1"),
+        ("--dt -1", "must be a positive number of seconds"),
+        ("--sharpen 0", "must be a number in (0, 100)"),
+        ("--walls bounce", "invalid choice: 'bounce'"),
+    ):
+        with pytest.raises(SystemExit):
+            bff(f"{base} {extra} --out {tmp_path / 'o'}")
+        assert message in capsys.readouterr().err
+    assert not (tmp_path / "o").exists() and load_model(prior).kind == "prior"
+
+
+def test_export_writes_computed_cells_with_their_evidence(layout, tmp_path, capsys):
+    occupancy, _, prior, post = layout
+    model = load_model(prior)
+    computed = np.asarray(model.cells["computed"])
+    assert 0 < computed.sum() < computed.size  # `--cells free` left the walls uncomputed
+    assert bff(f"export {prior} --to cliff-csv --out {tmp_path / 'p.csv'}") == 0
+    assert read_cliff(tmp_path / "p.csv").n_locations == computed.sum()
+    assert bff(f"export {prior} --to cliff-csv --cells all --out {tmp_path / 'a.csv'}") == 0
+    assert read_cliff(tmp_path / "a.csv").n_locations == computed.size
+    assert bff(f"export {prior} --to cliff-csv --cells all --map {occupancy} --out {tmp_path / 'm.csv'}") == 0
+    assert "on occupied pixels of --map" in capsys.readouterr().out
+    assert read_cliff(tmp_path / "m.csv").n_locations == computed.sum()  # the computed cells are the free ones
+    assert bff(f"export {post} --to cliff-csv --out {tmp_path / 'q.csv'}") == 0
+    posterior, written = load_model(post), read_cliff(tmp_path / "q.csv")
+    evidence = np.asarray(posterior.dirichlet.n_observations() + posterior.dirichlet.alpha)[computed]
+    cx, cy = posterior.grid.cell_centres()
+    order = np.lexsort((cx[computed], cy[computed]))
+    got = written.observation_ratio[np.lexsort((written.xy[:, 0], written.xy[:, 1]))]
+    np.testing.assert_allclose(got, evidence[order] / evidence.sum(), rtol=1e-5)
+    assert got.std() > 0  # observed cells stand out
+    assert bff(f"export {prior} --cells all --out {tmp_path / 'x.csv'}") == 2
+    assert "--cells: only with --to cliff-xml or --to cliff-csv" in capsys.readouterr().err
