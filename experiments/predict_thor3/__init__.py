@@ -1,0 +1,1 @@
+"""Long-term motion prediction in the THÖR3 room, beside the published client."""

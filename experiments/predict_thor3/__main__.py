@@ -1,0 +1,3 @@
+from experiments.predict_thor3.main import main
+
+main()
