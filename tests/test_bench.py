@@ -18,8 +18,8 @@ from benchmarks.bench import report as bench_report
 @pytest.fixture(scope="module")
 def small_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("bench")
-    sets = ["sections=limits,core,ingest,stream,cli", "n_eval=20000", "n_fit=20000", "stream_rows=60000"]
-    sets += ["loop_subset=2000", "ingest_rows=5000", "bandwidth_bytes=8000000", "repeats=1"]
+    sets = ["sections=limits,core,ingest,stream,cli,predict", "n_eval=20000", "n_fit=20000", "stream_rows=60000"]
+    sets += ["loop_subset=2000", "ingest_rows=5000", "bandwidth_bytes=8000000", "repeats=1", "predict_people=3"]
     bench.main(["--preset", "test", *[arg for s in sets for arg in ("--set", s)], "--workdir", str(out)])
     return out
 
@@ -27,7 +27,8 @@ def small_run(tmp_path_factory):
 @pytest.mark.slow
 def test_writes_json_and_markdown(small_run):
     result = json.loads((small_run / "bench.json").read_text())
-    assert result["config"]["sections"] == ["limits", "core", "ingest", "stream", "cli"]
+    assert result["config"]["sections"] == ["limits", "core", "ingest", "stream", "cli", "predict"]
+    assert result["predict"]["people"] == 3 and sum("predict: 3 people" in r["step"] for r in result["steps"]) == 3
     assert result["machine"]["jax"] == jax.__version__ and result["machine"]["cpus"] >= 1
     assert {r["step"] for r in result["steps"]} and all(math.isfinite(r["steady_s"]) for r in result["steps"])
     assert set(result["limits"]) >= {"memory_bandwidth_GB_per_s", "matmul_GFLOP_per_s"}

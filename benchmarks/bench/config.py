@@ -8,7 +8,7 @@ from bff_jax.errors import ConfigError
 from bff_jax.prior import prior_maps
 from bff_jax.prior.conv import CONV_KERNELS
 
-SECTIONS = ("limits", "core", "ingest", "stream", "network", "profile", "peer", "cli")
+SECTIONS = ("limits", "core", "ingest", "stream", "network", "profile", "peer", "cli", "predict")
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -16,7 +16,8 @@ class Config:
     """What the benchmark measures, and how big.
 
     Attributes:
-      sections: which sections to run, in order (limits, core, ingest, stream, network, profile, peer, cli).
+      sections: which sections to run, in order (limits, core, ingest, stream, network, profile, peer, cli,
+        predict).
       ingest_rows: rows of the ingest files.
       n_eval: observations of the core evaluation set.
       n_fit: observations the models are built from (<= n_eval).
@@ -31,9 +32,10 @@ class Config:
       peer_python: the interpreter that runs the PyTorch twin; "" takes this one
         if it can import torch, else .venv-peer/bin/python (`make peer-env`).
       peer_kernels: the NetConfig.conv choices timed in the peer section.
+      predict_people: people of the prediction section (THÖR3's 90).
     """
 
-    sections: tuple[str, ...] = ("limits", "core", "ingest", "stream", "network", "profile", "cli")
+    sections: tuple[str, ...] = ("limits", "core", "ingest", "stream", "network", "profile", "cli", "predict")
     ingest_rows: int = 2_000_000
     n_eval: int = 8_500_000
     n_fit: int = 140_000
@@ -47,6 +49,7 @@ class Config:
     tmp: str | None = None
     peer_python: str = ""
     peer_kernels: tuple[str, ...] = ("narrow", "cpu", "xla")
+    predict_people: int = 90
 
     def __post_init__(self):
         unknown = set(self.sections) - set(SECTIONS)

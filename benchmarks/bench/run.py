@@ -18,6 +18,7 @@ kind, from a profiler trace.
 peer: the same network written in PyTorch (benchmarks/peer_torch.py, run by
 an interpreter that has torch, never this project's) against this one.
 cli: `import bff_jax`, `bff --help`, and `bff prior` cold and warm (the compilation cache).
+predict: sampled futures of 90 people (20 samples, 30 steps of 0.4 s) in a THÖR3-sized room, per walls rule.
 Every step's peak resident memory is measured (Linux: VmHWM, reset before it).
 """
 
@@ -33,6 +34,7 @@ from benchmarks.bench.core import bench_core, bench_ingest, bench_limits, bench_
 from benchmarks.bench.measure import machine
 from benchmarks.bench.network import bench_network, bench_profile
 from benchmarks.bench.peer import bench_peer
+from benchmarks.bench.predict import bench_predict
 from benchmarks.bench.report import markdown
 from bff_jax._files import atomic_path
 
@@ -45,6 +47,7 @@ SECTIONS = {
     "profile": bench_profile,
     "peer": bench_peer,
     "cli": bench_cli,
+    "predict": bench_predict,
 }
 
 

@@ -1,0 +1,268 @@
+"""What the prediction experiments share: maps of a scene, futures over them, the published client, the tables."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import subprocess
+import time
+from pathlib import Path
+
+import jax
+import numpy as np
+
+from bff_jax import plots
+from bff_jax.cliff_maps import cliff_from_probabilities
+from bff_jax.defaults import DEFAULT_MIN_SPEED
+from bff_jax.errors import ConfigError
+from bff_jax.floor_field import floor_field, transition_counts
+from bff_jax.grid import Grid
+from bff_jax.io.cliff import write_cliff_csv
+from bff_jax.io.maps import OccupancyMap
+from bff_jax.io.tracks import Tracks
+from bff_jax.posterior import posterior
+from bff_jax.predict.rollout import concentration_confidence, motion_map, rollout
+from bff_jax.predict.scores import Cases, paired_interval
+from bff_jax.prior.prior_maps import prior_map_from_checkpoint
+from experiments.common.rundir import run_dir
+
+CV = "constant velocity"
+
+
+@dataclasses.dataclass(frozen=True)
+class Room:
+    """A scene: its map and what its unknown space is, the people to predict and the 1 m grid of the maps."""
+
+    name: str
+    occupancy: OccupancyMap
+    unknown: float
+    cases: Cases
+    grid: Grid
+
+
+@dataclasses.dataclass(frozen=True)
+class Map:
+    """A map: (rows, cols, k) probabilities (zero where no model) and (rows, cols) concentration N + alpha."""
+
+    probabilities: np.ndarray
+    concentration: np.ndarray
+
+
+@dataclasses.dataclass(frozen=True)
+class Step:
+    """The rollout's settings: futures per person, seconds a step, the turning kernel, the sharpening, and the
+    concentration that gets weight 1/2 against the heading (None: weight 1, the published step)."""
+
+    samples: int
+    dt: float
+    beta: float = 1.0
+    sharpen: float = 1.0
+    confidence_half: float | None = None
+
+
+def map_grid(occupancy: OccupancyMap) -> Grid:
+    """The 1 m grid over the map, from its lower-left corner (as `bff prior` makes it)."""
+    x0, x1, y0, y1 = occupancy.grid.extent
+    return Grid.covering(x0, y0, x1, y1, 1.0)
+
+
+def prior_map(room: Room, name: str, alpha: float) -> Map:
+    """The prior set's map of the room (at the set's best resolution), no model where not computed."""
+    run = run_dir(name)
+    resolution = run.best_resolution()
+    pm = prior_map_from_checkpoint(
+        run.prior_dir(resolution), room.occupancy, room.grid, resolution, unknown=room.unknown, progress=False
+    )
+    p = np.where(pm.computed[..., None], pm.prior, 0.0).astype(np.float32)
+    return Map(p, np.full(room.grid.shape, alpha))
+
+
+def maps_from(tracks: Tracks, grid: Grid, prior: Map, alpha: float) -> tuple[Map, Map]:
+    """(BFF posterior, floor field) from the tracks' moving rows: a cell with neither a prior nor an
+    observation has no model, and the floor field none where nobody was seen."""
+    moving = tracks.velocity >= DEFAULT_MIN_SPEED
+    counts = np.asarray(transition_counts(grid, tracks.x[moving], tracks.y[moving], tracks.motion_angle[moving], 8))
+    n = counts.sum(-1)
+    modelled = prior.probabilities.sum(-1) > 0
+    post = np.asarray(posterior(np.where(modelled[..., None], prior.probabilities, 1 / 8), counts, alpha))
+    bff = Map(np.where((modelled | (n > 0))[..., None], post, 0.0), n + alpha)
+    ff = Map(np.where((n > 0)[..., None], np.asarray(floor_field(counts)), 0.0), n.astype(np.float64))
+    return bff, ff
+
+
+def futures(room: Room, maps: list[Map], fold: np.ndarray, seed: int, step: Step) -> np.ndarray:
+    """(people, samples, steps, 2): each fold's people rolled out over their fold's map (`maps[fold]`)."""
+    c = room.cases
+    steps = c.truth.shape[1]
+    out = np.zeros((len(c), step.samples, steps, 2), np.float32)
+    for f in np.unique(fold):
+        m = maps[f]
+        half = step.confidence_half
+        confidence = None if half is None else concentration_confidence(m.concentration, half)
+        mod = motion_map(m.probabilities, room.grid, room.occupancy, room.unknown, confidence, step.sharpen)
+        sel = fold == f
+        pred = rollout(
+            jax.random.key(seed),
+            mod,
+            c.person_id[sel],
+            c.start[sel],
+            c.speed[sel],
+            c.heading[sel],
+            steps=steps,
+            samples=step.samples,
+            dt=step.dt,
+            beta=step.beta,
+        )
+        out[sel] = np.asarray(pred)
+    return out
+
+
+def summary(errors: np.ndarray, valid: np.ndarray, horizons: dict[float, int]) -> dict[float, dict]:
+    """horizon -> (people,) ADE and FDE, mean over the samples and best of them; NaN where the truth does not
+    reach the horizon. A sample that stopped before it (the client's, NaN errors) is left out, as the client
+    averages the samples still running.
+
+    Args:
+      errors: (people, samples, steps); valid: (people, steps) where the truth exists.
+    """
+    out = {}
+    for h, n in horizons.items():
+        e = errors[:, :, :n]
+        running = np.isfinite(e).all(-1)
+        with np.errstate(all="ignore"):
+            ade = np.where(running, e.mean(-1), np.nan)
+            fde = np.where(running, e[:, :, -1], np.nan)
+            row = {
+                "ade_mean": np.nanmean(ade, 1),
+                "ade_best": np.min(np.where(running, ade, np.inf), 1),
+                "fde_mean": np.nanmean(fde, 1),
+                "fde_best": np.min(np.where(running, fde, np.inf), 1),
+            }
+        ok = valid[:, n - 1] & running.any(1)
+        out[h] = {k: np.where(ok, v, np.nan) for k, v in row.items()}
+    return out
+
+
+def cost(rows: dict[float, dict], on: tuple[float, ...]) -> float:
+    """Mean over the horizons `on` of the mean ADE of the people whose truth reaches each (a `summary`)."""
+    return float(np.mean([np.nanmean(rows[h]["ade_mean"]) for h in on]))
+
+
+@dataclasses.dataclass(frozen=True)
+class Peer:
+    """The published client (`run_cliff_lhmp.py` in `folder`), run by `python` (a throwaway environment) over
+    `data` (its track CSV) with the given settings."""
+
+    folder: str
+    python: str
+    data: Path
+    observe: int
+    horizon: float
+    beta: float
+    radius: float
+    dt: float
+
+    def errors(self, cases: Cases, workdir: Path, tag: str, maps: list[Path] | Path | None, fold) -> dict:
+        """The client's errors JSON, with its wall time: a CLiFF-map file for everyone, one per fold
+        (`maps[fold]`), or None for its constant velocity."""
+        out = workdir / "peer"
+        out.mkdir(parents=True, exist_ok=True)
+        persons = out / "persons.txt"
+        persons.write_text(" ".join(str(p) for p in cases.person_id) + "\n")
+        errors = out / f"{tag}_errors.json"
+        command = [self.python, str(Path(self.folder) / "run_cliff_lhmp.py"), "--data", str(self.data)]
+        command += ["--persons", str(persons), "--out", str(out / f"{tag}_rows.csv"), "--errors", str(errors)]
+        command += ["--observe", str(self.observe), "--horizon", f"{self.horizon:g}", "--beta", f"{self.beta:g}"]
+        command += ["--radius", f"{self.radius:g}", "--dt", f"{self.dt:g}"]
+        if maps is None:
+            command += ["--method", "cvm"]
+        elif isinstance(maps, list):
+            per_person = {str(p): str(maps[f]) for p, f in zip(cases.person_id, fold)}
+            (out / f"{tag}_maps.json").write_text(json.dumps(per_person))
+            command += ["--method", "mod", "--mod-per-person", str(out / f"{tag}_maps.json")]
+        else:
+            command += ["--method", "mod", "--mod", str(maps)]
+        started = time.perf_counter()
+        done = subprocess.run(command, capture_output=True, text=True)
+        if done.returncode != 0:
+            raise ConfigError(f"the peer client failed ({' '.join(command)}): {done.stderr.strip()[-500:]}")
+        record = json.loads(errors.read_text())
+        record["wall_s"] = time.perf_counter() - started
+        return record
+
+
+def peer_as_errors(record: dict, cases: Cases) -> np.ndarray:
+    """(people, samples, steps) the client's errors, NaN where a sample stopped or a person was not predicted."""
+    steps = cases.truth.shape[1]
+    samples = max((len(v["errors"]) for v in record["persons"].values()), default=1)
+    e = np.full((len(cases), samples, steps), np.nan)
+    for i, pid in enumerate(cases.person_id):
+        for s, row in enumerate(record["persons"].get(str(pid), {"errors": []})["errors"]):
+            e[i, s, : min(len(row), steps)] = row[:steps]
+    return e
+
+
+def export(m: Map, grid: Grid, path: Path) -> Path:
+    """A map as the client's CSV, as `bff export` writes it: cells with a model, observation_ratio from N + alpha."""
+    return write_cliff_csv(cliff_from_probabilities(m.probabilities, grid, evidence=m.concentration), path)
+
+
+def table_record(methods: dict[str, list[dict]], horizons: dict[float, int], pairs: list[tuple[str, str]]) -> dict:
+    """Per method and horizon: mean ADE/FDE over the people every method has there (the matched set), their
+    spread over runs (seeds), and paired intervals of mean ADE for `pairs` (a, b) of methods."""
+    matched = {h: np.all([np.isfinite(r[0][h]["ade_mean"]) for r in methods.values()], axis=0) for h in horizons}
+    rows: dict = {}
+    for name, runs in methods.items():
+        rows[name] = {}
+        for h in horizons:
+            m = matched[h]
+            values = {k: [float(np.mean(r[h][k][m])) for r in runs] for k in ("ade_mean", "fde_mean", "ade_best")}
+            rows[name][f"{h:g}"] = {k: float(np.mean(v)) for k, v in values.items()} | {
+                "ade_sd": float(np.std(values["ade_mean"])),
+                "pairs": int(m.sum()),
+            }
+    rng = np.random.default_rng(0)
+    intervals = {}
+    for a, b in pairs:
+        if a in methods and b in methods:
+            for h in horizons:
+                m = matched[h]
+                mean_a = np.mean([r[h]["ade_mean"] for r in methods[a]], 0)
+                mean_b = np.mean([r[h]["ade_mean"] for r in methods[b]], 0)
+                intervals[f"{a} - {b} @ {h:g}"] = paired_interval(
+                    np.where(m, mean_a, np.nan), np.where(m, mean_b, np.nan), rng
+                )
+    return {"horizons": [f"{h:g}" for h in horizons], "rows": rows, "intervals": intervals}
+
+
+def table_text(record: dict) -> str:
+    """The table and the intervals in Markdown."""
+    hs = record["horizons"]
+    lines = ["| method | " + " | ".join(f"{h} s" for h in hs) + " |", "|---|" + "---|" * len(hs)]
+    for name, row in record["rows"].items():
+        cells = []
+        for h in hs:
+            r = row[h]
+            spread = f" ± {r['ade_sd']:.2f}" if r["ade_sd"] > 0 else ""
+            cells.append(f"{r['ade_mean']:.2f}{spread} / {r['fde_mean']:.2f}")
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    first = next(iter(record["rows"].values()))
+    pairs = ", ".join(f"{h} s: {first[h]['pairs']}" for h in hs)
+    lines.append(
+        f"\nMean ADE / FDE (m), mean over each person's samples, ± the spread (sd) of the ADE over sampling "
+        f"seeds; the same people for every method (matched), per horizon: {pairs}.\n"
+    )
+    lines.append("| paired difference of mean ADE (m) | mean | 95 % interval | people |\n|---|---|---|---|")
+    for name, i in record["intervals"].items():
+        lines.append(f"| {name} s | {i['mean']:+.3f} | {i['low']:+.3f} to {i['high']:+.3f} | {i['pairs']} |")
+    return "\n".join(lines) + "\n"
+
+
+def figure(room: Room, pred: np.ndarray, title: str, people: int = 6):
+    """`people` of the room's people with the longest truth: observed, truth and `pred` futures."""
+    c = room.cases
+    shown = np.argsort(-c.valid.sum(1), kind="stable")[:people]
+    observed = np.concatenate([c.observed, c.start[:, None]], axis=1)
+    truth = np.concatenate([c.start[:, None], c.truth], axis=1)
+    titles = [f"person {c.person_id[i]}: {title}" for i in shown]
+    return plots.futures_figure(room.occupancy, observed[shown], truth[shown], pred[shown], titles)
