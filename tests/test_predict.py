@@ -71,7 +71,7 @@ def _loop(key, p, conf, blocked, person_id, start, speed, heading, beta, within,
                     )
                     new = new if has else theta
                     moved = pos + speed[i] * DT * np.array([math.cos(new), math.sin(new)])
-                    free = not (blocked(moved) or blocked(0.5 * (pos + moved)))
+                    free = not (blocked(moved) or blocked(0.5 * (pos + moved))) or blocked(pos)
                     candidates.append((new, moved, free))
                 free_ones = [c for c in candidates if c[2]]
                 if walls == "none":
@@ -174,6 +174,20 @@ def test_a_sure_map_turns_the_walker_and_walls_are_respected():
     stopped = rollout(*args, steps=6, samples=1, dt=DT, walls="stop", within="centre")
     assert np.asarray(through)[0, 0, -1, 0] > 3.0
     np.testing.assert_allclose(np.asarray(stopped)[0, 0, :, 0], [1.0, 1.5, 1.5, 1.5, 1.5, 1.5], atol=1e-5)
+    in_wall = rollout(
+        jax.random.key(0),
+        walled,
+        [0],
+        np.array([[2.1, 2.0]]),
+        speed,
+        np.array([0.0]),
+        steps=2,
+        samples=1,
+        dt=DT,
+        walls="stop",
+        within="centre",
+    )
+    np.testing.assert_allclose(np.asarray(in_wall)[0, 0, :, 0], [2.6, 3.1], atol=1e-5)  # walks out of it
 
 
 def test_unknown_space_blocks_or_lets_a_walker_leave_as_the_scene_says():

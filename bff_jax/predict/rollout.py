@@ -12,7 +12,7 @@ direction is drawn as one of the k bins, then (`within="uniform"`) uniformly
 inside the bin's 2 pi / k, or (`within="centre"`) at its centre. Cells with no
 model (all-zero probabilities) and positions off the map leave the heading
 as it is: a sample may walk out of a camera's view. A step that would end
-in (or cross the midpoint of) a blocked pixel is handled by `walls`: "none"
+in (or cross the midpoint of) a blocked pixel, from a free one, is handled by `walls`: "none"
 walks through, "stop" halts the sample there for good, "resample" draws
 again (`tries` directions at once, the first free one taken; the sample
 waits a step when none is).
@@ -182,7 +182,8 @@ def _sample(mod: MotionMap, key, start, speed, heading, steps: int, dt, beta, wi
         )
         turned = jnp.where(has, turned, theta)
         moved = pos[None, :] + (speed * dt) * jnp.stack([jnp.cos(turned), jnp.sin(turned)], -1)
-        free = ~(_blocked(mod, moved) | _blocked(mod, 0.5 * (pos[None, :] + moved)))
+        inside_wall = _blocked(mod, pos)  # tracking noise, or walls a laser saw thick: walk out freely
+        free = ~(_blocked(mod, moved) | _blocked(mod, 0.5 * (pos[None, :] + moved))) | inside_wall
         if walls == "resample":
             pick, ok = jnp.argmax(free), free.any()
         else:
