@@ -6,6 +6,7 @@ import dataclasses
 import json
 import subprocess
 import time
+import warnings
 from pathlib import Path
 
 import jax
@@ -129,7 +130,8 @@ def summary(errors: np.ndarray, valid: np.ndarray, horizons: dict[float, int]) -
     for h, n in horizons.items():
         e = errors[:, :, :n]
         running = np.isfinite(e).all(-1)
-        with np.errstate(all="ignore"):
+        with np.errstate(all="ignore"), warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)  # a person no sample reaches: NaN, masked below
             ade = np.where(running, e.mean(-1), np.nan)
             fde = np.where(running, e[:, :, -1], np.nan)
             row = {
@@ -144,8 +146,10 @@ def summary(errors: np.ndarray, valid: np.ndarray, horizons: dict[float, int]) -
 
 
 def cost(rows: dict[float, dict], on: tuple[float, ...]) -> float:
-    """Mean over the horizons `on` of the mean ADE of the people whose truth reaches each (a `summary`)."""
-    return float(np.mean([np.nanmean(rows[h]["ade_mean"]) for h in on]))
+    """Mean over the horizons `on` (those the `summary` has; all of its own where none) of the mean ADE of the
+    people whose truth reaches each."""
+    horizons = [h for h in on if h in rows] or list(rows)
+    return float(np.mean([np.nanmean(rows[h]["ade_mean"]) for h in horizons]))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -202,9 +206,11 @@ def peer_as_errors(record: dict, cases: Cases) -> np.ndarray:
     return e
 
 
-def export(m: Map, grid: Grid, path: Path) -> Path:
-    """A map as the client's CSV, as `bff export` writes it: cells with a model, observation_ratio from N + alpha."""
-    return write_cliff_csv(cliff_from_probabilities(m.probabilities, grid, evidence=m.concentration), path)
+def export(m: Map, grid: Grid, path: Path, cells=None) -> Path:
+    """A map as the client's CSV, as `bff export` writes it: cells with a model (of `cells`, a (rows, cols) mask,
+    where given), observation_ratio from N + alpha."""
+    cliff = cliff_from_probabilities(m.probabilities, grid, evidence=m.concentration, cells=cells)
+    return write_cliff_csv(cliff, path)
 
 
 def table_record(methods: dict[str, list[dict]], horizons: dict[float, int], pairs: list[tuple[str, str]]) -> dict:

@@ -41,8 +41,8 @@ class Config:
     folds: int = 10
     seeds: tuple[int, ...] = (0, 1, 2)
     tune_on: tuple[str, ...] = ("eth", "hotel", "ucy_zara")
-    sharpen_grid: tuple[float, ...] = (1.0, 2.0, 4.0)
-    beta_grid: tuple[float, ...] = (0.5, 1.0, 2.0, 4.0)
+    sharpen_grid: tuple[float, ...] = (1.0, 2.0, 4.0, 8.0)
+    beta_grid: tuple[float, ...] = (0.5, 1.0, 2.0, 4.0, 8.0)
     confidence_half: float = 5.0
     peer: str | None = None
     peer_python: str | None = None

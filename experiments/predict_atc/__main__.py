@@ -1,0 +1,3 @@
+from experiments.predict_atc.main import main
+
+main()

@@ -1,0 +1,209 @@
+"""Motion prediction in the ATC mall to 60 s: BFF maps (prior, morning) against constant velocity and the client.
+
+Afternoon shoppers (the hours' test files, a random draw of them) are
+predicted from their first 8 rows at 1 Hz. The morning maps are built from
+every person of the morning hours, none of whom is predicted. The step's
+sharpening and beta are chosen on the morning's test people with the prior's
+map (nobody observed). The client's own CLiFF-map was built from the whole
+day, the predicted people included; the morning BFF goes to the client as
+its observed cells (the client scans every location at every step: the
+whole 1 m map would take it half an hour); `pretrained:general` was trained with
+this day's floor field, `pretrained:corpus` on simulated buildings only.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from pathlib import Path
+
+import numpy as np
+
+from bff_jax import plots
+from bff_jax.errors import ConfigError
+from bff_jax.io.maps import read_ros_map
+from bff_jax.io.tracks import Tracks, read_headerless_csv
+from bff_jax.predict.rollout import constant_velocity
+from bff_jax.predict.scores import Cases, displacement_errors, horizon_steps, prediction_cases
+from experiments.common.prediction import (
+    CV,
+    Peer,
+    Room,
+    Step,
+    cost,
+    export,
+    figure,
+    futures,
+    map_grid,
+    maps_from,
+    peer_as_errors,
+    prior_map,
+    summary,
+    table_record,
+    table_text,
+)
+from experiments.common.rundir import RunDir
+from experiments.predict_atc.config import Config
+
+DAY, MAP, PEER_MAP = "atc-20121024", "atc-20121024/localization_grid.yaml", "cliff/atc-20121024-cliff.csv"
+HORIZONS = (1.0, 5.0, 10.0, 20.0, 30.0, 40.0, 50.0, 60.0)
+CHOSEN_ON = (10.0, 20.0, 30.0)  # the horizons whose mean ADE the morning's people minimise
+MORNING, MORNING_TUNED, FF = (
+    "BFF morning (prior + the morning's people), published step",
+    "BFF morning, step chosen on the morning",
+    "floor field of the morning, published step",
+)
+PEER_OWN, PEER_MORNING, PEER_CV = (
+    "client, its own CLiFF-map (the whole day)",
+    "client, bff export of the morning BFF (observed cells)",
+    "client, constant velocity",
+)
+
+
+def hour_files(config: Config, hours, parts) -> list[Path]:
+    if config.shared is None:
+        raise ConfigError("shared: the folder with atc-20121024/ is needed (e.g. --set shared=../shared/data)")
+    folder = Path(config.shared) / DAY / "hourly"
+    files = [folder / f"atc-1024-{h}_{p}.csv" for h in hours for p in parts]
+    found = [f for f in files if f.is_file()]
+    if not found:
+        raise ConfigError(f"shared: no hourly files of hours {', '.join(map(str, hours))} in {folder}")
+    return found
+
+
+def read(files: list[Path]) -> Tracks:
+    """Every row of the files (standing ones are part of a track)."""
+    return Tracks.concatenate([read_headerless_csv(f, "m", "rad", 0.0) for f in files])
+
+
+def cases_of(config: Config, tracks: Tracks, people: int) -> Cases:
+    """The people the client's filter keeps, `people` of them drawn at random (0: all)."""
+    cases = prediction_cases(tracks, config.observe, config.horizon, config.dt)
+    if people and people < len(cases):
+        keep = np.sort(np.random.default_rng(config.seeds[0]).choice(len(cases), people, replace=False))
+        ids = cases.person_id[keep]
+        cases = prediction_cases(tracks, config.observe, config.horizon, config.dt, people=ids)
+    return cases
+
+
+def prior_row(name: str, tuned: bool = False) -> str:
+    step = "step chosen on the morning" if tuned else "published step"
+    return f"BFF prior {name.removeprefix('pretrained:')}, nobody observed, {step}"
+
+
+def tuned_step(config: Config, room: Room, prior_name: str) -> tuple[Step, dict]:
+    """(sharpen, beta) of the grids with the lowest `cost` on the morning room's people (prior map only)."""
+    m = prior_map(room, prior_name, config.alpha)
+    horizons = horizon_steps(HORIZONS, config.dt, room.cases.truth.shape[1])
+    single = np.zeros(len(room.cases), int)
+    costs = {}
+    for s in config.sharpen_grid:
+        for b in config.beta_grid:
+            step = Step(config.samples, config.dt, b, s)
+            pred = futures(room, [m], single, config.seeds[0], step)
+            costs[f"{s:g},{b:g}"] = cost(
+                summary(displacement_errors(pred, room.cases.truth), room.cases.valid, horizons), CHOSEN_ON
+            )
+    s, b = (float(v) for v in min(costs, key=lambda sb: costs[sb]).split(","))
+    return Step(config.samples, config.dt, b, s), costs
+
+
+def run(config: Config, workdir: Path) -> dict:
+    root = RunDir(workdir)
+    root.path.mkdir(parents=True, exist_ok=True)
+    occupancy = read_ros_map(Path(str(config.shared)) / MAP)
+    grid = map_grid(occupancy)
+    morning = read(hour_files(config, config.map_hours, ("train", "test")))
+    afternoon = read(hour_files(config, config.test_hours, ("test",)))
+    if np.isin(afternoon.person_id, morning.person_id).any():
+        raise ConfigError("test_hours: people of the afternoon are also in the morning's files")
+    room = Room("atc", occupancy, 1.0, cases_of(config, afternoon, config.people), grid)
+    tune_room = Room(
+        "atc morning",
+        occupancy,
+        1.0,
+        cases_of(config, read(hour_files(config, config.map_hours, ("test",))), config.people),
+        grid,
+    )
+    c = room.cases
+    horizons = horizon_steps(HORIZONS, config.dt, c.truth.shape[1])
+    print(
+        f"predict_atc: {len(c)} afternoon people, {c.truth.shape[1]} steps of {config.dt} s; morning maps from "
+        f"{len(np.unique(morning.person_id)):,} people"
+    )
+    priors = {name: prior_map(room, name, config.alpha) for name in config.priors}
+    tuned = {name: tuned_step(config, tune_room, name) for name in config.priors}
+    first = config.priors[0]
+    bff, ff = maps_from(morning, grid, priors[first], config.alpha)
+    single = np.zeros(len(c), int)
+    published = Step(config.samples, config.dt, config.beta)
+    methods: dict[str, list[dict]] = {}
+    seconds = []
+    for seed in config.seeds:
+        made = {}
+        for name, m in priors.items():
+            started = time.perf_counter()
+            made[prior_row(name)] = futures(room, [m], single, seed, published)
+            seconds.append(time.perf_counter() - started)
+            made[prior_row(name, tuned=True)] = futures(room, [m], single, seed, tuned[name][0])
+        made[MORNING] = futures(room, [bff], single, seed, published)
+        made[MORNING_TUNED] = futures(room, [bff], single, seed, tuned[first][0])
+        made[FF] = futures(room, [ff], single, seed, published)
+        for name, pred in made.items():
+            methods.setdefault(name, []).append(summary(displacement_errors(pred, c.truth), c.valid, horizons))
+        print(f"predict_atc: seed {seed} done", flush=True)
+    cv = constant_velocity(c.start, c.speed, c.heading, c.truth.shape[1], config.dt)
+    methods = {CV: [summary(displacement_errors(cv, c.truth), c.valid, horizons)]} | methods
+    peer = {}
+    if config.peer is not None and config.peer_python is not None:
+        data = root.path / "peer" / "afternoon_people.csv"  # the predicted people's rows: a derived file, not shipped
+        data.parent.mkdir(parents=True, exist_ok=True)
+        rows = afternoon[np.isin(afternoon.person_id, c.person_id)]
+        write_headerless(rows, data)
+        client = Peer(
+            config.peer, config.peer_python, data, config.observe, config.horizon, config.beta, config.radius, config.dt
+        )
+        exports = root.path / "exports"
+        exports.mkdir(exist_ok=True)
+        maps: dict[str, Path | None] = {
+            PEER_OWN: Path(str(config.shared)) / PEER_MAP,
+            PEER_MORNING: export(bff, grid, exports / "morning.csv", cells=ff.concentration > 0),
+            PEER_CV: None,
+        }
+        for tag, (name, files) in zip(("own", "morning", "cvm"), maps.items()):
+            record = client.errors(c, root.path, tag, files, single)
+            methods[name] = [summary(peer_as_errors(record, c), c.valid, horizons)]
+            peer[name] = {
+                "wall_s": record["wall_s"],
+                "skipped": len(record["skipped"]),
+                "predicted": len(record["persons"]),
+            }
+    pairs = [(prior_row(first), CV), (prior_row(first, tuned=True), CV), (MORNING_TUNED, CV), (MORNING, PEER_OWN)]
+    pairs += [(MORNING_TUNED, PEER_OWN), (PEER_MORNING, PEER_OWN)]
+    record = table_record(methods, horizons, pairs) | {
+        "settings": dataclasses.asdict(config),
+        "tuned": {name: {"step": dataclasses.asdict(step), "costs": costs} for name, (step, costs) in tuned.items()},
+        "rollout_seconds": {"median": float(np.median(seconds)), "all": seconds},
+        "peer": peer,
+        "people": len(c),
+        "left_out": c.skipped,
+    }
+    root.write_json(root.path / "table.json", record)
+    root.write_text(root.path / "table.md", table_text(record))
+    pred = futures(room, [bff], single, config.seeds[0], tuned[first][0])
+    plots.save_figure(figure(room, pred, "BFF morning"), root.path / "futures.png")
+    print(table_text(record))
+    return record
+
+
+def write_headerless(tracks: Tracks, path: Path) -> Path:
+    """Rows as the client reads them: time, person_id, x, y, velocity, motion_angle, no header, by person."""
+    order = np.lexsort((tracks.time, tracks.person_id))
+    cols = [tracks.time, tracks.person_id, tracks.x, tracks.y, tracks.velocity, tracks.motion_angle]
+    np.savetxt(
+        path,
+        np.column_stack([np.asarray(a, np.float64)[order] for a in cols]),
+        fmt=["%.3f", "%d", "%.4f", "%.4f", "%.4f", "%.5f"],
+        delimiter=",",
+    )
+    return path
