@@ -22,7 +22,7 @@ from bff_jax.io.cliff import write_cliff_csv
 from bff_jax.io.maps import OccupancyMap
 from bff_jax.io.tracks import Tracks
 from bff_jax.posterior import posterior
-from bff_jax.predict.rollout import concentration_confidence, motion_map, rollout
+from bff_jax.predict.rollout import Walls, Within, concentration_confidence, motion_map, rollout
 from bff_jax.predict.scores import Cases, paired_interval
 from bff_jax.prior.prior_maps import prior_map_from_checkpoint
 from experiments.common.rundir import run_dir
@@ -51,14 +51,17 @@ class Map:
 
 @dataclasses.dataclass(frozen=True)
 class Step:
-    """The rollout's settings: futures per person, seconds a step, the turning kernel, the sharpening, and the
-    concentration that gets weight 1/2 against the heading (None: weight 1, the published step)."""
+    """The rollout's settings: futures per person, seconds a step, the turning kernel, the sharpening, the
+    concentration that gets weight 1/2 against the heading (None: weight 1, the published step), how a heading
+    is drawn within a bin and what a step into a wall does (`bff_jax.predict.rollout`)."""
 
     samples: int
     dt: float
     beta: float = 1.0
     sharpen: float = 1.0
     confidence_half: float | None = None
+    within: Within = "uniform"
+    walls: Walls = "resample"
 
 
 def map_grid(occupancy: OccupancyMap) -> Grid:
@@ -113,6 +116,8 @@ def futures(room: Room, maps: list[Map], fold: np.ndarray, seed: int, step: Step
             samples=step.samples,
             dt=step.dt,
             beta=step.beta,
+            within=step.within,
+            walls=step.walls,
         )
         out[sel] = np.asarray(pred)
     return out

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -55,6 +56,12 @@ CROSS, CROSS_TUNED, WEIGHTED, FF = (
     "BFF cross-fitted, published step weighted by N + alpha",
     "floor field cross-fitted (the other people), published step",
 )
+# The step's choices, measured on the first prior with the chosen step (whose own are uniform, resample).
+ABLATIONS: dict[str, Callable[[Step], Step]] = {
+    "bin centres": lambda s: dataclasses.replace(s, within="centre"),
+    "walls walked through": lambda s: dataclasses.replace(s, walls="none"),
+    "stopped at walls": lambda s: dataclasses.replace(s, walls="stop"),
+}
 PEER_OWN, PEER_CROSS, PEER_PRIOR, PEER_CV = (
     "client, its own CLiFF-map",
     "client, bff export of the cross-fitted BFF",
@@ -148,6 +155,11 @@ def run(config: Config, workdir: Path) -> dict:
         made[CROSS_TUNED] = futures(room, bff, fold, seed, tuned[first][0])
         made[WEIGHTED] = futures(room, bff, fold, seed, step_of(config, confidence_half=config.confidence_half))
         made[FF] = futures(room, ff, fold, seed, published)
+        tuned_first = tuned[first][0]
+        for label, change in ABLATIONS.items():
+            made[f"{prior_row(first, tuned=True)}, {label}"] = futures(
+                room, [priors[first]], single, seed, change(tuned_first)
+            )
         for name, pred in made.items():
             methods.setdefault(name, []).append(summary(displacement_errors(pred, c.truth), c.valid, horizons))
         print(f"predict_thor3: seed {seed} done", flush=True)

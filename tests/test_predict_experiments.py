@@ -1,0 +1,78 @@
+"""The prediction experiments end to end on their test presets (real scenes of ../shared/data)."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from helpers import ON_CI
+
+from bff_jax.errors import ConfigError
+from experiments.predict_atc import config as atc_config
+from experiments.predict_atc import main as atc_cli
+from experiments.predict_thor3 import config as thor_config
+from experiments.predict_thor3 import main as thor_cli
+
+SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "data"
+pytestmark = pytest.mark.slow
+
+
+def _needs(*folders):
+    if not ON_CI and not all((SHARED / f).is_dir() for f in folders):
+        pytest.skip(f"{SHARED} lacks {', '.join(folders)}")
+
+
+@pytest.fixture(scope="module")
+def thor_run(tmp_path_factory):
+    _needs("thor", "ewap")
+    workdir = tmp_path_factory.mktemp("predict_thor3")
+    record = thor_cli.main(
+        ["--preset", "test", "--set", f"shared={SHARED}", "--no-progress", "--workdir", str(workdir)]
+    )
+    return workdir, record
+
+
+def test_thor3_scores_every_method_on_the_same_people(thor_run):
+    workdir, record = thor_run
+    assert record["people"] == 90 and record["horizons"] == ["1.2", "2.4", "4.8", "8", "10", "12"]
+    rows = record["rows"]
+    assert {"constant velocity", "BFF cross-fitted (prior + the other people), published step"} <= set(rows)
+    for name, row in rows.items():
+        assert [row[h]["pairs"] for h in record["horizons"]] == [86, 64, 42, 31, 20, 4], name
+        assert all(0 < row[h]["ade_best"] <= row[h]["ade_mean"] for h in record["horizons"]), name
+    cv = rows["constant velocity"]
+    assert cv["8"]["ade_sd"] == 0.0 and 1.0 < cv["8"]["ade_mean"] < 2.0  # one deterministic future
+    step = record["tuned"]["pretrained:corpus"]["step"]
+    costs = record["tuned"]["pretrained:corpus"]["costs"]
+    best = min(costs, key=lambda sb: np.mean(list(costs[sb].values())))
+    assert f"{step['sharpen']:g},{step['beta']:g}" == best and set(costs[best]) == {"hotel"}
+    interval = record["intervals"]["BFF prior corpus, nobody observed, published step - constant velocity @ 8"]
+    assert interval["low"] <= interval["mean"] <= interval["high"] and interval["pairs"] == 31
+    table = (workdir / "table.md").read_text()
+    assert "| constant velocity |" in table and "paired difference of mean ADE" in table
+    assert (workdir / "futures.png").stat().st_size > 0
+    assert json.loads((workdir / "table.json").read_text())["rows"] == rows
+
+
+def test_atc_predicts_afternoon_people_with_maps_of_the_morning(tmp_path):
+    _needs("atc-20121024")
+    record = atc_cli.main(
+        ["--preset", "test", "--set", f"shared={SHARED}", "--no-progress", "--workdir", str(tmp_path)]
+    )
+    assert record["people"] == 20 and record["horizons"] == ["1", "5", "10", "20"]
+    rows = record["rows"]
+    morning = rows["BFF morning (prior + the morning's people), published step"]
+    assert all(morning[h]["pairs"] == rows["constant velocity"][h]["pairs"] for h in record["horizons"])
+    assert rows["constant velocity"]["1"]["ade_mean"] == pytest.approx(rows["constant velocity"]["1"]["fde_mean"])
+    assert (tmp_path / "futures.png").is_file() and not (tmp_path / "peer").exists()
+
+
+def test_the_configurations_name_what_they_refuse():
+    with pytest.raises(ConfigError, match="an hour may not be both"):
+        atc_config.Config(map_hours=(9, 13))
+    with pytest.raises(ConfigError, match="peer, peer_python: give both"):
+        atc_config.Config(peer="x")
+    with pytest.raises(ConfigError, match="tune_on: not thor3"):
+        thor_config.Config(tune_on=("thor3",))
+    with pytest.raises(ConfigError, match="folds: at least 2"):
+        thor_config.Config(folds=1)
