@@ -73,11 +73,24 @@ def test_predict_refuses_bad_input_and_leaves_nothing(layout, tmp_path, capsys):
     assert "no person passes the filter (observe 500" in capsys.readouterr().err
     assert bff(f"{base} --out {prior}") == 2
     assert "not a folder" in capsys.readouterr().err
+    assert bff(f"{base} --horizon 0.1 --dt 0.5 --out {tmp_path / 'o'}") == 2
+    assert "--horizon 0.1: shorter than one step of 0.5 s" in capsys.readouterr().err
+    far = tmp_path / "far.csv"  # the same people 10 km away: no cell of the map under them
+    far.write_text(
+        "".join(
+            f"{float(t) + 1e4 if i in (2, 3) else t}," if i < 5 else f"{t}\n"
+            for line in tracks.read_text().splitlines()[1:]
+            for i, t in enumerate(line.split(","))
+        )
+    )
+    assert bff(f"predict --model {prior} --tracks {far} --out {tmp_path / 'o'}") == 2
+    assert "no person starts in a cell with a model" in capsys.readouterr().err
     for extra, message in (
         ("--samples 0", "must be a whole number >= 1"),
         ("--dt -1", "must be a positive number of seconds"),
         ("--sharpen 0", "must be a number in (0, 100)"),
         ("--walls bounce", "invalid choice: 'bounce'"),
+        ("--seed 99999999999999999999", "must be a whole number from 0 to 2^32 - 1"),
     ):
         with pytest.raises(SystemExit):
             bff(f"{base} {extra} --out {tmp_path / 'o'}")

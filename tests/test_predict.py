@@ -47,9 +47,11 @@ def _random_map(rng, k=8):
 def _loop(key, p, conf, blocked, person_id, start, speed, heading, beta, within, walls, tries):
     """The rollout for one person at a time, one sample, one step, with the same random draws."""
     k = p.shape[-1]
+    checks = 1 if walls == "none" else min(32, max(2, math.ceil(max(speed) * DT / 0.125)))
     out = np.zeros((len(person_id), SAMPLES, STEPS, 2))
     for i, pid in enumerate(person_id):
-        for s, sample_key in enumerate(jax.random.split(jax.random.fold_in(key, int(pid)), SAMPLES)):
+        person_key = jax.random.fold_in(jax.random.fold_in(key, int(pid) >> 32), int(pid) & 0xFFFFFFFF)
+        for s, sample_key in enumerate(jax.random.split(person_key, SAMPLES)):
             pos, theta, halted = np.array(start[i], np.float64), float(heading[i]), False
             for n, step_key in enumerate(jax.random.split(sample_key, STEPS)):
                 k_bin, k_off = jax.random.split(step_key)
@@ -60,7 +62,7 @@ def _loop(key, p, conf, blocked, person_id, start, speed, heading, beta, within,
                 logits = np.log(cell) if has else np.zeros(k)
                 bins = np.asarray(jax.random.categorical(k_bin, logits, shape=(tries,)))
                 u = np.asarray(jax.random.uniform(k_off, (tries,), minval=-0.5, maxval=0.5))
-                candidates = []
+                headings, drawns = [], []
                 for b, off in zip(bins, u):
                     drawn = (b + (off if within == "uniform" else 0.0)) * 2 * math.pi / k
                     d = math.atan2(math.sin(drawn - theta), math.cos(drawn - theta))
@@ -69,9 +71,13 @@ def _loop(key, p, conf, blocked, person_id, start, speed, heading, beta, within,
                         lam * math.sin(drawn) + (1 - lam) * math.sin(theta),
                         lam * math.cos(drawn) + (1 - lam) * math.cos(theta),
                     )
-                    new = new if has else theta
+                    headings.append(new if has else theta)
+                    drawns.append(drawn)
+                candidates = []
+                for new in headings + (drawns if walls == "resample" else []):
                     moved = pos + speed[i] * DT * np.array([math.cos(new), math.sin(new)])
-                    free = not (blocked(moved) or blocked(0.5 * (pos + moved))) or blocked(pos)
+                    on_way = [pos + (j / checks) * (moved - pos) for j in range(1, checks + 1)]
+                    free = not any(blocked(q) for q in on_way) or blocked(pos)
                     candidates.append((new, moved, free))
                 free_ones = [c for c in candidates if c[2]]
                 if walls == "none":
@@ -107,7 +113,7 @@ def test_rollout_matches_a_plain_loop_with_the_same_draws(within, walls, unknown
     conf = rng.uniform(0, 1, GRID.shape).astype(np.float32)
     occupancy = _occupancy(wall_col=12, unknown_rows=(15,))
     mod = motion_map(p, GRID, occupancy, unknown=unknown, confidence=conf)
-    ids = np.array([3, 7, 11])
+    ids = np.array([3, 7, 2**40 + 11])
     start = np.array([[1.2, 1.5], [2.6, 3.7], [0.3, 0.4]])
     speed, heading = np.array([1.0, 0.6, 1.4]), np.array([0.2, 2.0, -1.0])
     key = jax.random.key(4)
@@ -127,7 +133,7 @@ def test_rollout_matches_a_plain_loop_with_the_same_draws(within, walls, unknown
         walls=walls,
         tries=tries,
     )
-    assert got.shape == (3, SAMPLES, STEPS, 2) and got.dtype == np.float32
+    assert got.shape == (3, SAMPLES, STEPS, 2) and got.dtype == np.float64
     want = _loop(key, p, conf, _blocked_of(occupancy, unknown), ids, start, speed, heading, 1.5, within, walls, tries)
     np.testing.assert_allclose(np.asarray(got), want, atol=2e-4)
 
@@ -188,6 +194,50 @@ def test_a_sure_map_turns_the_walker_and_walls_are_respected():
         within="centre",
     )
     np.testing.assert_allclose(np.asarray(in_wall)[0, 0, :, 0], [2.6, 3.1], atol=1e-5)  # walks out of it
+
+
+def test_thin_walls_stop_long_steps_and_a_walker_facing_one_turns_away():
+    p = np.zeros((*GRID.shape, 8), np.float32)
+    p[..., 0] = 1.0  # everyone east, into the wall
+    thin = _occupancy(wall_col=9)  # one 0.25 m pixel: x in [2.25, 2.5)
+    start, fast = np.array([[1.6, 2.0]]), np.array([2.6])  # a 1.3 m step jumps the pixel at both checked ends
+    args = (jax.random.key(1), motion_map(p, GRID, thin), [0], start, fast, np.array([0.0]))
+    stopped = rollout(*args, steps=3, samples=1, dt=DT, walls="stop", within="centre")
+    np.testing.assert_allclose(np.asarray(stopped)[0, 0, :, 0], 1.6, atol=1e-5)
+    uniform = motion_map(np.full((*GRID.shape, 8), 1 / 8, np.float32), GRID, thin)
+    around = rollout(
+        jax.random.key(1),
+        uniform,
+        [0],
+        np.array([[2.0, 2.0]]),
+        np.array([1.0]),
+        np.array([0.0]),
+        steps=6,
+        samples=8,
+        dt=DT,
+        beta=50.0,
+        walls="resample",
+    )  # a kernel that barely turns
+    assert (np.asarray(around)[0, :, :, 0] < 2.25).all()  # never across
+    moved = np.linalg.norm(np.diff(np.asarray(around)[0], axis=1), axis=-1)
+    assert (moved > 0.4).mean() > 0.9  # turned away by the full turn, not frozen facing the wall
+
+
+def test_futures_keep_centimetres_in_utm_coordinates():
+    origin = (5.0e6, 3.0e5)
+    grid = Grid(origin, 1.0, (4, 5))
+    mod = motion_map(np.zeros((*grid.shape, 8), np.float32), grid)
+    start = np.array([[origin[0] + 1.0, origin[1] + 1.0]])
+    got = rollout(jax.random.key(0), mod, [1], start, np.array([1.2]), np.array([0.0]), steps=5, samples=1, dt=0.1)
+    np.testing.assert_allclose(np.asarray(got)[0, 0, :, 0] - start[0, 0], 0.12 * np.arange(1, 6), atol=1e-4)
+
+
+def test_person_ids_that_share_their_low_32_bits_get_their_own_futures():
+    rng = np.random.default_rng(7)
+    mod = motion_map(_random_map(rng), GRID)
+    start, speed, heading = np.full((2, 2), 2.0), np.full(2, 0.8), np.zeros(2)
+    got = np.asarray(rollout(jax.random.key(0), mod, [5, 5 + 2**32], start, speed, heading, steps=4, samples=2, dt=DT))
+    assert not np.array_equal(got[0], got[1])
 
 
 def test_unknown_space_blocks_or_lets_a_walker_leave_as_the_scene_says():
@@ -304,8 +354,9 @@ def test_horizon_errors_match_a_loop_and_count_only_pairs_the_truth_reaches():
         assert got["fde_best"][i] == pytest.approx(
             min(np.linalg.norm(predicted[i, s, 4] - truth[i, 4]) for s in range(3))
         )
-    assert horizon_steps((1.2, 4.8, 8.0, 10.0, 60.0), 0.4, 30) == {1.2: 3, 4.8: 12, 8.0: 20, 10.0: 25}
-    assert horizon_steps((1.2, 2.0), 0.5, 6) == {1.0: 2, 2.0: 4}
+    assert horizon_steps((1.2, 4.8, 8.0, 10.0, 60.0), 0.4, 30) == {1.2: 3, 4.8: 12, 8.0: 20, 10.0: 25, 12.0: 30}
+    assert horizon_steps((1.2, 2.0), 0.5, 6) == {1.0: 2, 2.0: 4, 3.0: 6}
+    assert horizon_steps((1.0,), 0.4, 2) == {0.8: 2}  # the longest horizon always, the asked one rounded
     with pytest.raises(ValueError, match="steps: the horizon must be 1 to 6"):
         horizon_errors(errors, valid, 7)
 

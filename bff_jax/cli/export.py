@@ -43,7 +43,8 @@ def add_parser(sub) -> argparse.ArgumentParser:
         "--cells",
         choices=("computed", "all"),
         help="which cells a CLiFF-map gets: computed (default) those the prior network was applied to (a model "
-        "file's cell_computed; every cell of one without it), all: every cell, uncomputed ones as uniform",
+        "file's cell_computed; every cell of one without it) or where people were observed, all: every cell, "
+        "uncomputed ones as uniform",
     )
     p.add_argument(
         "--map",
@@ -106,8 +107,8 @@ def _cells(args, model):
         cells = np.ones(model.grid.shape, bool)
         why = "every cell" if args.cells == "all" else "every cell: the model file has no cell_computed"
     else:
-        cells = np.asarray(computed, bool)
-        why = f"the {int(cells.sum()):,} computed of {cells.size:,}"
+        cells = np.asarray(computed, bool) | (np.asarray(model.dirichlet.n_observations()) > 0)
+        why = f"the {int(cells.sum()):,} of {cells.size:,} computed or observed"
     if args.map is not None:
         occupancy = read_ros_map(args.map)
         cx, cy = model.grid.cell_centres()

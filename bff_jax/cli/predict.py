@@ -72,7 +72,7 @@ def add_parser(sub) -> argparse.ArgumentParser:
     )
     p.add_argument("--origin", type=options.pair, help="grid origin x,y in metres of a CLiFF-map (default: the map's)")
     p.add_argument("--cell", type=options.positive, default=1.0, help="grid cell of a CLiFF-map, metres (default 1)")
-    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument("--seed", type=_seed, default=0, help="random seed, 0 to 2^32 - 1 (default 0)")
     p.add_argument("--out", required=True, help="folder to write predictions.csv, table.md, table.json, futures.png")
     return p
 
@@ -84,6 +84,16 @@ def _whole(text: str) -> int:
         value = 0
     if value < 1:
         raise argparse.ArgumentTypeError(f"must be a whole number >= 1, got {text!r}")
+    return value
+
+
+def _seed(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        value = -1
+    if not 0 <= value < 2**32:
+        raise argparse.ArgumentTypeError(f"must be a whole number from 0 to 2^32 - 1, got {text!r}")
     return value
 
 
@@ -107,11 +117,27 @@ def _map_of(args, occupancy):
         return cliff_to_grid(read_cliff(args.model), grid), grid, None
     model = load_model(args.model)
     p = np.asarray(model.probabilities)
+    observed = np.asarray(model.dirichlet.n_observations()) > 0
     computed = model.cells.get("computed")
-    if computed is not None:
-        p = np.where(np.asarray(computed, bool)[..., None], p, 0.0)
+    if computed is not None:  # a cell the network skipped has a model only where someone was observed
+        p = np.where((np.asarray(computed, bool) | observed)[..., None], p, 0.0)
     concentration = np.asarray(model.dirichlet.n_observations() + model.dirichlet.alpha, np.float64)
     return p, model.grid, np.broadcast_to(concentration, model.grid.shape)
+
+
+def _check_overlap(args, p, grid, cases) -> None:
+    """ConfigError unless some people start in a cell with a model (a map in another frame predicts nothing)."""
+    import numpy as np
+
+    row, col, inside = grid.cell_index(cases.start[:, 0], cases.start[:, 1])
+    modelled = np.asarray(inside) & (p.sum(-1)[np.asarray(row), np.asarray(col)] > 0)
+    if not modelled.any():
+        x0, x1, y0, y1 = grid.extent
+        raise ConfigError(
+            f"--model {args.model}: no person starts in a cell with a model (grid x {x0:g}..{x1:g}, "
+            f"y {y0:g}..{y1:g}); is it the tracks' frame?"
+        )
+    print(f"--model {args.model}: {modelled.mean():.0%} of the people start in a cell with a model")
 
 
 def run(args) -> list[Path]:
@@ -133,6 +159,8 @@ def run(args) -> list[Path]:
     occupancy = read_ros_map(args.map) if args.map else None
     tracks = options.read_tracks(args)
     dt = args.dt if args.dt is not None else sampling_interval(tracks)
+    if args.horizon < dt:
+        raise ConfigError(f"--horizon {args.horizon:g}: shorter than one step of {dt:g} s")
     try:
         cases = prediction_cases(tracks, args.observe, args.horizon, dt)
     except InputError as err:
@@ -148,6 +176,7 @@ def run(args) -> list[Path]:
     else:
         method = f"map {Path(args.model).name}"
         p, grid, concentration = _map_of(args, occupancy)
+        _check_overlap(args, p, grid, cases)
         confidence = None
         if args.confidence_half is not None:
             if concentration is None:
@@ -187,10 +216,12 @@ def run(args) -> list[Path]:
     }
     written.append(_write_text(out / OUTPUT_FILES[2], json.dumps(record, indent=1, default=str) + "\n"))
     shown = np.argsort(-cases.valid.sum(1), kind="stable")[:FIGURE_PEOPLE]
+    observed = np.concatenate([cases.observed, cases.start[:, None]], axis=1)
+    truth = np.concatenate([cases.start[:, None], cases.truth], axis=1)
     fig = plots.futures_figure(
         occupancy,
-        cases.observed[shown],
-        cases.truth[shown],
+        observed[shown],
+        truth[shown],
         predicted[shown],
         [f"person {cases.person_id[i]}" for i in shown],
     )

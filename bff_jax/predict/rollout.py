@@ -12,13 +12,16 @@ direction is drawn as one of the k bins, then (`within="uniform"`) uniformly
 inside the bin's 2 pi / k, or (`within="centre"`) at its centre. Cells with no
 model (all-zero probabilities) and positions off the map leave the heading
 as it is: a sample may walk out of a camera's view. A step that would end
-in (or cross the midpoint of) a blocked pixel, from a free one, is handled by `walls`: "none"
+in or crosses a blocked pixel (the segment checked every half pixel, at
+most `MAX_CHECKS` points), from a free one, is handled by `walls`: "none"
 walks through, "stop" halts the sample there for good, "resample" draws
-again (`tries` directions at once, the first free one taken; the sample
-waits a step when none is).
+again (`tries` directions at once, each turned by the kernel and then fully,
+the first free one taken; the sample waits a step when none is).
 
-Every sample's random stream is `fold_in(key, person id)` split per sample,
-then per step: a person's futures do not depend on who else is predicted.
+Every sample's random stream is `key` folded with the person id's two
+32-bit halves, split per sample, then per step: a person's futures do not
+depend on who else is predicted. Futures are rolled out from the grid's
+origin in float32 and returned in world metres as float64.
 """
 
 from __future__ import annotations
@@ -40,6 +43,7 @@ Walls = Literal["none", "stop", "resample"]
 WITHIN: tuple[str, ...] = ("uniform", "centre")
 WALLS: tuple[str, ...] = ("none", "stop", "resample")
 PEER_SIGMA = 1.5  # the published current-motion filter: Gaussian weights over the observed steps
+MAX_CHECKS = 32  # points a step's segment is checked at against walls: every half pixel, at most this many
 
 
 class MotionMap(NamedTuple):
@@ -49,9 +53,12 @@ class MotionMap(NamedTuple):
       probabilities: (rows, cols, k) float32 direction probabilities; all zero where a cell has no model.
       confidence: (rows, cols) float32 in [0, 1], the map's weight against the current heading (1: the
         published step).
-      origin: (2,) the grid's lower-left corner (metres); resolution: () its cell side.
+      origin: (2,) the grid's lower-left corner (metres, from `reference`); resolution: () its cell side.
       blocked: (height, width) bool, pixels a walker cannot enter, row 0 at the lowest y.
-      blocked_origin: (2,) the pixels' lower-left corner; blocked_resolution: () the pixel side.
+      blocked_origin: (2,) the pixels' lower-left corner (from `reference`); blocked_resolution: () the
+        pixel side.
+      reference: (2,) float64, the world point (the grid's origin) the futures are rolled out from, so that
+        float32 keeps centimetres in UTM-sized coordinates.
     """
 
     probabilities: jax.Array
@@ -61,6 +68,7 @@ class MotionMap(NamedTuple):
     blocked: jax.Array
     blocked_origin: jax.Array
     blocked_resolution: jax.Array
+    reference: np.ndarray
 
 
 def motion_map(
@@ -108,14 +116,16 @@ def motion_map(
             raise InputError(f"occupancy: expected an OccupancyMap, got {type(occupancy).__name__}")
         blocked = occupancy.occupied | (occupancy.unknown & (unknown >= 0.5))
         b_origin, b_res = occupancy.origin, occupancy.resolution
+    reference = np.asarray(grid.origin, np.float64)
     return MotionMap(
         jnp.asarray(p, jnp.float32),
         jnp.asarray(conf),
-        jnp.asarray(grid.origin, jnp.float32),
+        jnp.zeros(2, jnp.float32),
         jnp.asarray(grid.resolution, jnp.float32),
         jnp.asarray(blocked),
-        jnp.asarray(b_origin, jnp.float32),
+        jnp.asarray(np.asarray(b_origin, np.float64) - reference, jnp.float32),
         jnp.asarray(b_res, jnp.float32),
+        reference,
     )
 
 
@@ -162,7 +172,9 @@ def _blocked(mod: MotionMap, xy):
     return inside & mod.blocked[row, col]
 
 
-def _sample(mod: MotionMap, key, start, speed, heading, steps: int, dt, beta, within: str, walls: str, tries: int):
+def _sample(
+    mod: MotionMap, key, start, speed, heading, steps: int, dt, beta, within: str, walls: str, tries: int, checks: int
+):
     k = mod.probabilities.shape[-1]
     width = 2 * jnp.pi / k
 
@@ -181,9 +193,13 @@ def _sample(mod: MotionMap, key, start, speed, heading, steps: int, dt, beta, wi
             lam * jnp.sin(drawn) + (1 - lam) * jnp.sin(theta), lam * jnp.cos(drawn) + (1 - lam) * jnp.cos(theta)
         )
         turned = jnp.where(has, turned, theta)
+        if walls == "resample":  # then a full turn to each drawn direction, the way round a wall head-on
+            turned = jnp.concatenate([turned, drawn])
         moved = pos[None, :] + (speed * dt) * jnp.stack([jnp.cos(turned), jnp.sin(turned)], -1)
+        along = jnp.arange(1, checks + 1, dtype=moved.dtype) / checks  # points along each step's segment
+        points = pos[None, None, :] + along[None, :, None] * (moved - pos[None, :])[:, None, :]
         inside_wall = _blocked(mod, pos)  # tracking noise, or walls a laser saw thick: walk out freely
-        free = ~(_blocked(mod, moved) | _blocked(mod, 0.5 * (pos[None, :] + moved))) | inside_wall
+        free = ~_blocked(mod, points).any(-1) | inside_wall
         if walls == "resample":
             pick, ok = jnp.argmax(free), free.any()
         else:
@@ -215,10 +231,10 @@ def rollout(
     walls: Walls = "resample",
     tries: int = 8,
 ):
-    """(people, samples, steps, 2) float32 sampled positions at dt, 2 dt, ..., steps dt after the start.
+    """(people, samples, steps, 2) float64 sampled positions at dt, 2 dt, ..., steps dt after the start.
 
     Args:
-      key: a PRNG key; person_id: (people,) int ids, folded into it per person.
+      key: a PRNG key; person_id: (people,) int ids, folded into it per person (both 32-bit halves).
       mod: the map (`motion_map`).
       start: (people, 2) current positions (metres); speed: (people,) m/s; heading: (people,) radians.
       steps, samples: static; dt: seconds a step; beta: the turning kernel's parameter (>= 0).
@@ -228,11 +244,19 @@ def rollout(
     if people < 1:
         raise InputError(f"person_id: must be (people,) ids with one or more people, got shape {np.shape(person_id)}")
     check_rollout_args(people, start, speed, heading, steps, samples, dt, beta, within, walls, tries)
-    return _rollout(
+    ids = np.asarray(person_id)
+    if not np.issubdtype(ids.dtype, np.integer):
+        raise InputError(f"person_id: must be integers, got {ids.dtype}")
+    ids = ids.astype(np.int64).view(np.uint64)
+    halves = np.stack([ids >> np.uint64(32), ids & np.uint64(0xFFFFFFFF)], -1).astype(np.uint32)
+    step_max = float(np.max(speed)) * float(dt)
+    checks = int(min(MAX_CHECKS, max(2, math.ceil(step_max / (0.5 * float(mod.blocked_resolution))))))
+    relative = np.asarray(start, np.float64) - mod.reference
+    path = _rollout(
         key,
         mod,
-        person_id,
-        start,
+        halves,
+        relative,
         speed,
         heading,
         steps=steps,
@@ -242,14 +266,21 @@ def rollout(
         within=within,
         walls=walls,
         tries=tries if walls == "resample" else 1,
+        checks=checks if walls != "none" else 1,
     )
+    return np.asarray(path, np.float64) + mod.reference
 
 
-@functools.partial(jax.jit, static_argnames=("steps", "samples", "within", "walls", "tries"))
-def _rollout(key, mod, person_id, start, speed, heading, *, steps, samples, dt, beta, within, walls, tries):
-    person_keys = jax.vmap(jax.random.fold_in, (None, 0))(key, jnp.asarray(person_id).astype(jnp.uint32))
+@functools.partial(jax.jit, static_argnames=("steps", "samples", "within", "walls", "tries", "checks"))
+def _rollout(key, mod, halves, start, speed, heading, *, steps, samples, dt, beta, within, walls, tries, checks):
+    def person_key(h):
+        return jax.random.fold_in(jax.random.fold_in(key, h[0]), h[1])
+
+    person_keys = jax.vmap(person_key)(halves)
     sample_keys = jax.vmap(lambda k: jax.random.split(k, samples))(person_keys)
-    one = functools.partial(_sample, mod, steps=steps, dt=dt, beta=beta, within=within, walls=walls, tries=tries)
+    one = functools.partial(
+        _sample, mod, steps=steps, dt=dt, beta=beta, within=within, walls=walls, tries=tries, checks=checks
+    )
     per_sample = jax.vmap(one, (0, None, None, None))
     start, speed, heading = (jnp.asarray(a, jnp.float32) for a in (start, speed, heading))
     return jax.vmap(per_sample)(sample_keys, start, speed, heading)
@@ -286,4 +317,4 @@ def constant_velocity(start, speed, heading, steps: int, dt: float) -> np.ndarra
     start, speed, heading = np.asarray(start, np.float64), np.asarray(speed, np.float64), np.asarray(heading)
     t = dt * np.arange(1, steps + 1)
     v = speed[:, None] * np.stack([np.cos(heading), np.sin(heading)], -1)
-    return (start[:, None, None, :] + t[None, None, :, None] * v[:, None, None, :]).astype(np.float32)
+    return start[:, None, None, :] + t[None, None, :, None] * v[:, None, None, :]

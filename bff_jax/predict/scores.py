@@ -102,7 +102,7 @@ def prediction_cases(tracks: Tracks, observe: int, horizon: float, dt: float, pe
             continue
         t0 = t[s][observe]
         times = t0 + dt * np.arange(1, steps + 1)
-        ok = times <= t[s][-1] + 1e-9
+        ok = times <= t[s][-1] + 1e-6 * dt
         truth = np.stack([np.interp(times, t[s], x[s]), np.interp(times, t[s], y[s])], -1)
         truth[~ok] = np.nan
         seen = np.stack([x[s][:observe], y[s][:observe]], -1)
@@ -181,10 +181,10 @@ def paired_interval(a, b, rng: np.random.Generator, resamples: int = 2000, level
 
 
 def horizon_steps(horizons, dt: float, steps: int) -> dict[float, int]:
-    """{seconds: steps} of each horizon (seconds) up to `steps` steps, as the nearest whole number of steps
-    (at least one), keyed by the time those steps take."""
-    wanted = {min(steps, max(1, round(h / dt))) for h in horizons if h <= steps * dt + 1e-9}
-    return {round(n * dt, 6): n for n in sorted(wanted)}
+    """{seconds: steps} of each horizon (seconds) as the nearest whole number of steps (at least one), those
+    within `steps`, and `steps` itself; keyed by the time those steps take."""
+    wanted = {max(1, round(h / dt)) for h in horizons} | {steps}
+    return {round(n * dt, 6): n for n in sorted(wanted) if n <= steps}
 
 
 def summary_table(errors: dict[str, np.ndarray], valid, horizons: dict[float, int]) -> dict:
