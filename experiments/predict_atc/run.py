@@ -54,8 +54,8 @@ MORNING, MORNING_TUNED, FF = (
     "floor field of the morning, published step",
 )
 PEER_OWN, PEER_MORNING, PEER_CV = (
-    "client, its own CLiFF-map (the whole day)",
-    "client, bff export of the morning BFF (observed cells)",
+    "client, its own CLiFF-map of the whole day",
+    "client, bff export of the morning BFF, observed cells",
     "client, constant velocity",
 )
 
