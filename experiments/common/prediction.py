@@ -25,7 +25,7 @@ from bff_jax.posterior import posterior
 from bff_jax.predict.rollout import Walls, Within, concentration_confidence, motion_map, rollout
 from bff_jax.predict.scores import Cases, paired_interval
 from bff_jax.prior.prior_maps import prior_map_from_checkpoint
-from experiments.common.rundir import run_dir
+from experiments.common.rundir import RunDir, run_dir
 
 CV = "constant velocity"
 
@@ -277,3 +277,29 @@ def figure(room: Room, pred: np.ndarray, title: str, people: int = 6):
     truth = np.concatenate([c.start[:, None], c.truth], axis=1)
     titles = [f"person {c.person_id[i]}: {title}" for i in shown]
     return plots.futures_figure(room.occupancy, observed[shown], truth[shown], pred[shown], titles)
+
+
+def prior_futures(room: Room, priors: dict[str, Map], tuned: dict[str, Step], seed: int, published: Step, row):
+    """({row(name, tuned): futures} of every prior with the published step and with its tuned one, the seconds
+    each published rollout took); `row(name, tuned: bool)` names the rows."""
+    single = np.zeros(len(room.cases), int)
+    made, seconds = {}, []
+    for name, m in priors.items():
+        started = time.perf_counter()
+        made[row(name, False)] = futures(room, [m], single, seed, published)
+        seconds.append(time.perf_counter() - started)
+        made[row(name, True)] = futures(room, [m], single, seed, tuned[name])
+    return made, seconds
+
+
+def write_results(root: RunDir, methods: dict[str, list[dict]], horizons, pairs, extra: dict, shown, title: str):
+    """table.json (`table_record` with `extra`), table.md, and futures.png of `shown` (a room's futures)."""
+    room, pred = shown
+    record = (
+        table_record(methods, horizons, pairs) | extra | {"people": len(room.cases), "left_out": room.cases.skipped}
+    )
+    root.write_json(root.path / "table.json", record)
+    root.write_text(root.path / "table.md", table_text(record))
+    plots.save_figure(figure(room, pred, title), root.path / "futures.png")
+    print(table_text(record))
+    return record

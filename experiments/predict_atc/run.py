@@ -14,12 +14,10 @@ this day's floor field, `pretrained:corpus` on simulated buildings only.
 from __future__ import annotations
 
 import dataclasses
-import time
 from pathlib import Path
 
 import numpy as np
 
-from bff_jax import plots
 from bff_jax.errors import ConfigError
 from bff_jax.io.maps import read_ros_map
 from bff_jax.io.tracks import Tracks, read_headerless_csv
@@ -32,15 +30,14 @@ from experiments.common.prediction import (
     Step,
     cost,
     export,
-    figure,
     futures,
     map_grid,
     maps_from,
     peer_as_errors,
+    prior_futures,
     prior_map,
     summary,
-    table_record,
-    table_text,
+    write_results,
 )
 from experiments.common.rundir import RunDir
 from experiments.predict_atc.config import Config
@@ -140,12 +137,8 @@ def run(config: Config, workdir: Path) -> dict:
     methods: dict[str, list[dict]] = {}
     seconds = []
     for seed in config.seeds:
-        made = {}
-        for name, m in priors.items():
-            started = time.perf_counter()
-            made[prior_row(name)] = futures(room, [m], single, seed, published)
-            seconds.append(time.perf_counter() - started)
-            made[prior_row(name, tuned=True)] = futures(room, [m], single, seed, tuned[name][0])
+        made, took = prior_futures(room, priors, {n: t[0] for n, t in tuned.items()}, seed, published, prior_row)
+        seconds += took
         made[MORNING] = futures(room, [bff], single, seed, published)
         made[MORNING_TUNED] = futures(room, [bff], single, seed, tuned[first][0])
         made[FF] = futures(room, [ff], single, seed, published)
@@ -180,20 +173,14 @@ def run(config: Config, workdir: Path) -> dict:
             }
     pairs = [(prior_row(first), CV), (prior_row(first, tuned=True), CV), (MORNING_TUNED, CV), (MORNING, PEER_OWN)]
     pairs += [(MORNING_TUNED, PEER_OWN), (PEER_MORNING, PEER_OWN)]
-    record = table_record(methods, horizons, pairs) | {
+    extra = {
         "settings": dataclasses.asdict(config),
         "tuned": {name: {"step": dataclasses.asdict(step), "costs": costs} for name, (step, costs) in tuned.items()},
         "rollout_seconds": {"median": float(np.median(seconds)), "all": seconds},
         "peer": peer,
-        "people": len(c),
-        "left_out": c.skipped,
     }
-    root.write_json(root.path / "table.json", record)
-    root.write_text(root.path / "table.md", table_text(record))
     pred = futures(room, [bff], single, config.seeds[0], tuned[first][0])
-    plots.save_figure(figure(room, pred, "BFF morning"), root.path / "futures.png")
-    print(table_text(record))
-    return record
+    return write_results(root, methods, horizons, pairs, extra, (room, pred), "BFF morning")
 
 
 def write_headerless(tracks: Tracks, path: Path) -> Path:

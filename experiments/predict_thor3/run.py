@@ -13,13 +13,11 @@ with THÖR3's floor field, `pretrained:corpus` on simulated buildings only.
 from __future__ import annotations
 
 import dataclasses
-import time
 from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 
-from bff_jax import plots
 from bff_jax.errors import ConfigError
 from bff_jax.io import registry
 from bff_jax.io.tracks import Tracks, read_headerless_csv
@@ -33,15 +31,14 @@ from experiments.common.prediction import (
     Step,
     cost,
     export,
-    figure,
     futures,
     map_grid,
     maps_from,
     peer_as_errors,
+    prior_futures,
     prior_map,
     summary,
-    table_record,
-    table_text,
+    write_results,
 )
 from experiments.common.rundir import RunDir
 from experiments.predict_thor3.config import Config
@@ -145,12 +142,8 @@ def run(config: Config, workdir: Path) -> dict:
     methods: dict[str, list[dict]] = {}
     seconds = []
     for seed in config.seeds:
-        made = {}
-        for name, m in priors.items():
-            started = time.perf_counter()
-            made[prior_row(name)] = futures(room, [m], single, seed, published)
-            seconds.append(time.perf_counter() - started)
-            made[prior_row(name, tuned=True)] = futures(room, [m], single, seed, tuned[name][0])
+        made, took = prior_futures(room, priors, {n: t[0] for n, t in tuned.items()}, seed, published, prior_row)
+        seconds += took
         made[CROSS] = futures(room, bff, fold, seed, published)
         made[CROSS_TUNED] = futures(room, bff, fold, seed, tuned[first][0])
         made[WEIGHTED] = futures(room, bff, fold, seed, step_of(config, confidence_half=config.confidence_half))
@@ -185,17 +178,11 @@ def run(config: Config, workdir: Path) -> dict:
             peer[name] = {"wall_s": record["wall_s"], "skipped": record["skipped"], "predicted": len(record["persons"])}
     pairs = [(prior_row(first), CV), (prior_row(first, tuned=True), CV), (CROSS, PEER_OWN), (CROSS_TUNED, PEER_OWN)]
     pairs += [(PEER_CROSS, PEER_OWN), (PEER_CV, CV)]
-    record = table_record(methods, horizons, pairs) | {
+    extra = {
         "settings": dataclasses.asdict(config),
         "tuned": {name: {"step": dataclasses.asdict(step), "costs": costs} for name, (step, costs) in tuned.items()},
         "rollout_seconds": {"median": float(np.median(seconds)), "all": seconds},
         "peer": peer,
-        "people": len(c),
-        "left_out": c.skipped,
     }
-    root.write_json(root.path / "table.json", record)
-    root.write_text(root.path / "table.md", table_text(record))
     pred = futures(room, [priors[first]], single, config.seeds[0], tuned[first][0])
-    plots.save_figure(figure(room, pred, "BFF prior, nobody observed"), root.path / "futures.png")
-    print(table_text(record))
-    return record
+    return write_results(root, methods, horizons, pairs, extra, (room, pred), "BFF prior, nobody observed")
