@@ -62,7 +62,7 @@ def _loop(key, p, conf, blocked, person_id, start, speed, heading, beta, within,
                 logits = np.log(cell) if has else np.zeros(k)
                 bins = np.asarray(jax.random.categorical(k_bin, logits, shape=(tries,)))
                 u = np.asarray(jax.random.uniform(k_off, (tries,), minval=-0.5, maxval=0.5))
-                headings, drawns = [], []
+                headings = []
                 for b, off in zip(bins, u):
                     drawn = (b + (off if within == "uniform" else 0.0)) * 2 * math.pi / k
                     d = math.atan2(math.sin(drawn - theta), math.cos(drawn - theta))
@@ -72,9 +72,9 @@ def _loop(key, p, conf, blocked, person_id, start, speed, heading, beta, within,
                         lam * math.cos(drawn) + (1 - lam) * math.cos(theta),
                     )
                     headings.append(new if has else theta)
-                    drawns.append(drawn)
                 candidates = []
-                for new in headings + (drawns if walls == "resample" else []):
+                fan = [sign * j * math.pi / 6 for j in range(1, 7) for sign in (1, -1)][:-1]
+                for new in headings + ([theta + f for f in fan] if walls == "resample" else []):
                     moved = pos + speed[i] * DT * np.array([math.cos(new), math.sin(new)])
                     on_way = [pos + (j / checks) * (moved - pos) for j in range(1, checks + 1)]
                     free = not any(blocked(q) for q in on_way) or blocked(pos)
@@ -220,7 +220,7 @@ def test_thin_walls_stop_long_steps_and_a_walker_facing_one_turns_away():
     )  # a kernel that barely turns
     assert (np.asarray(around)[0, :, :, 0] < 2.25).all()  # never across
     moved = np.linalg.norm(np.diff(np.asarray(around)[0], axis=1), axis=-1)
-    assert (moved > 0.4).mean() > 0.9  # turned away by the full turn, not frozen facing the wall
+    assert (moved > 0.4).mean() > 0.9  # turned along the wall, not frozen facing it
 
 
 def test_futures_keep_centimetres_in_utm_coordinates():

@@ -15,8 +15,10 @@ as it is: a sample may walk out of a camera's view. A step that would end
 in or crosses a blocked pixel (the segment checked every half pixel, at
 most `MAX_CHECKS` points), from a free one, is handled by `walls`: "none"
 walks through, "stop" halts the sample there for good, "resample" draws
-again (`tries` directions at once, each turned by the kernel and then fully,
-the first free one taken; the sample waits a step when none is).
+again (`tries` directions at once, turned by the kernel, the first free one
+taken; when none is, the least turn from the heading that is free, in steps
+of 30 degrees: along a wall met head-on; the sample waits a step when no
+turn is free).
 
 Every sample's random stream is `key` folded with the person id's two
 32-bit halves, split per sample, then per step: a person's futures do not
@@ -44,6 +46,8 @@ WITHIN: tuple[str, ...] = ("uniform", "centre")
 WALLS: tuple[str, ...] = ("none", "stop", "resample")
 PEER_SIGMA = 1.5  # the published current-motion filter: Gaussian weights over the observed steps
 MAX_CHECKS = 32  # points a step's segment is checked at against walls: every half pixel, at most this many
+# Turns tried, least first, when every drawn direction of a "resample" step is blocked: +-30, +-60, ... 180 degrees.
+FAN = np.array([sign * j * np.pi / 6 for j in range(1, 7) for sign in (1, -1)][:-1], np.float32)
 
 
 class MotionMap(NamedTuple):
@@ -193,8 +197,8 @@ def _sample(
             lam * jnp.sin(drawn) + (1 - lam) * jnp.sin(theta), lam * jnp.cos(drawn) + (1 - lam) * jnp.cos(theta)
         )
         turned = jnp.where(has, turned, theta)
-        if walls == "resample":  # then a full turn to each drawn direction, the way round a wall head-on
-            turned = jnp.concatenate([turned, drawn])
+        if walls == "resample":  # then the least turn from the heading that is free: along a wall met head-on
+            turned = jnp.concatenate([turned, theta + FAN])
         moved = pos[None, :] + (speed * dt) * jnp.stack([jnp.cos(turned), jnp.sin(turned)], -1)
         along = jnp.arange(1, checks + 1, dtype=moved.dtype) / checks  # points along each step's segment
         points = pos[None, None, :] + along[None, :, None] * (moved - pos[None, :])[:, None, :]
