@@ -45,7 +45,7 @@ lint: $(STAMP)
 
 # The CLI reference from the parser, and the API reference from the docstrings (every public module).
 API_MODULES = bff_jax $(filter-out bff_jax._% bff_jax.__%,$(subst /,.,$(basename $(wildcard bff_jax/*.py)))) \
-	bff_jax.io bff_jax.prior bff_jax.scenes bff_jax.cli
+	bff_jax.io bff_jax.prior bff_jax.predict bff_jax.scenes bff_jax.cli
 docs: $(STAMP)
 	$(PY) docs/make_cli_reference.py
 	$(VENV)/bin/pdoc --docformat google --output-directory docs/api $(API_MODULES)
