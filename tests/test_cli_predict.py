@@ -118,5 +118,10 @@ def test_export_writes_computed_cells_with_their_evidence(layout, tmp_path, caps
     got = written.observation_ratio[np.lexsort((written.xy[:, 0], written.xy[:, 1]))]
     np.testing.assert_allclose(got, evidence[order] / evidence.sum(), rtol=1e-5)
     assert got.std() > 0  # observed cells stand out
+    assert bff(f"export {post} --to cliff-csv --cells observed --out {tmp_path / 'o.csv'}") == 0
+    seen = np.asarray(posterior.dirichlet.n_observations()) > 0
+    assert 0 < read_cliff(tmp_path / "o.csv").n_locations == seen.sum() < computed.sum()
+    assert bff(f"export {prior} --to cliff-csv --cells observed --out {tmp_path / 'n.csv'}") == 2
+    assert "holds no observations" in capsys.readouterr().err
     assert bff(f"export {prior} --cells all --out {tmp_path / 'x.csv'}") == 2
     assert "--cells: only with --to cliff-xml or --to cliff-csv" in capsys.readouterr().err

@@ -41,10 +41,11 @@ def add_parser(sub) -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--cells",
-        choices=("computed", "all"),
+        choices=("computed", "observed", "all"),
         help="which cells a CLiFF-map gets: computed (default) those the prior network was applied to (a model "
-        "file's cell_computed; every cell of one without it) or where people were observed, all: every cell, "
-        "uncomputed ones as uniform",
+        "file's cell_computed; every cell of one without it) or where people were observed, observed: only "
+        "where people were observed (a posterior's evidence; fewer locations for a client that scans them all), "
+        "all: every cell, uncomputed ones as uniform",
     )
     p.add_argument(
         "--map",
@@ -103,11 +104,17 @@ def _cells(args, model):
     from bff_jax.io.maps import read_ros_map
 
     computed = model.cells.get("computed")
-    if args.cells == "all" or computed is None:
+    observed = np.asarray(model.dirichlet.n_observations()) > 0
+    if args.cells == "observed":
+        if not observed.any():
+            raise InputError(f"--cells observed: {args.model} holds no observations (a prior); use computed or all")
+        cells = observed
+        why = f"the {int(cells.sum()):,} of {cells.size:,} observed"
+    elif args.cells == "all" or computed is None:
         cells = np.ones(model.grid.shape, bool)
         why = "every cell" if args.cells == "all" else "every cell: the model file has no cell_computed"
     else:
-        cells = np.asarray(computed, bool) | (np.asarray(model.dirichlet.n_observations()) > 0)
+        cells = np.asarray(computed, bool) | observed
         why = f"the {int(cells.sum()):,} of {cells.size:,} computed or observed"
     if args.map is not None:
         occupancy = read_ros_map(args.map)
