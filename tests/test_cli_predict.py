@@ -66,6 +66,23 @@ def test_predict_reads_a_cliff_map_on_the_maps_grid(layout, tmp_path, capsys):
     assert not (tmp_path / "d").exists()
 
 
+def test_futures_end_where_the_map_ends_with_unmapped_end(layout, tmp_path, capsys):
+    occupancy, tracks, _, post = layout
+    cliff = tmp_path / "seen.csv"  # only the cells people were seen in: much of the room has no model
+    assert bff(f"export {post} --to cliff-csv --cells observed --out {cliff}") == 0
+    args = f"--model {cliff} --map {occupancy} --tracks {tracks} --observe 4 --horizon 3 --samples 5 --dt 0.5"
+    assert bff(f"predict {args} --out {tmp_path / 'walk'}") == 0
+    assert bff(f"predict {args} --unmapped end --out {tmp_path / 'end'}") == 0
+    assert "of the futures left the modelled cells before 3 s" in capsys.readouterr().out
+    walk, end = (np.loadtxt(tmp_path / d / "predictions.csv", delimiter=",", skiprows=1) for d in ("walk", "end"))
+    assert len(end) < len(walk) and np.isfinite(end).all()
+    ended = json.loads((tmp_path / "end" / "table.json").read_text())["table"][f"map {cliff.name}"]
+    walked = json.loads((tmp_path / "walk" / "table.json").read_text())["table"][f"map {cliff.name}"]
+    assert ended["3"]["pairs"] <= walked["3"]["pairs"] and ended["1"]["ade_mean"] > 0
+    assert bff(f"predict --cvm --tracks {tracks} --unmapped end --out {tmp_path / 'cvm'}") == 2
+    assert "--unmapped: constant velocity has no map" in capsys.readouterr().err
+
+
 def test_predict_refuses_bad_input_and_leaves_nothing(layout, tmp_path, capsys):
     occupancy, tracks, prior, _ = layout
     base = f"predict --model {prior} --map {occupancy} --tracks {tracks}"

@@ -23,6 +23,7 @@ from bff_jax.predict.scores import (
     kept,
     paired_interval,
     prediction_cases,
+    summary_table,
 )
 
 GRID = Grid((0.0, 0.0), 1.0, (4, 5))
@@ -44,7 +45,7 @@ def _random_map(rng, k=8):
     return p
 
 
-def _loop(key, p, conf, blocked, person_id, start, speed, heading, beta, within, walls, tries):
+def _loop(key, p, conf, blocked, person_id, start, speed, heading, beta, within, walls, tries, unmapped="walk"):
     """The rollout for one person at a time, one sample, one step, with the same random draws."""
     k = p.shape[-1]
     checks = 1 if walls == "none" else min(32, max(2, math.ceil(max(speed) * DT / 0.125)))
@@ -52,13 +53,14 @@ def _loop(key, p, conf, blocked, person_id, start, speed, heading, beta, within,
     for i, pid in enumerate(person_id):
         person_key = jax.random.fold_in(jax.random.fold_in(key, int(pid) >> 32), int(pid) & 0xFFFFFFFF)
         for s, sample_key in enumerate(jax.random.split(person_key, SAMPLES)):
-            pos, theta, halted = np.array(start[i], np.float64), float(heading[i]), False
+            pos, theta, halted, ended = np.array(start[i], np.float64), float(heading[i]), False, False
             for n, step_key in enumerate(jax.random.split(sample_key, STEPS)):
                 k_bin, k_off = jax.random.split(step_key)
                 row, col = math.floor(pos[1]), math.floor(pos[0])
                 inside = 0 <= row < GRID.shape[0] and 0 <= col < GRID.shape[1]
                 cell = p[min(max(row, 0), 3), min(max(col, 0), 4)]
                 has = inside and cell.sum() > 0
+                ended = ended or (unmapped == "end" and not has)
                 logits = np.log(cell) if has else np.zeros(k)
                 bins = np.asarray(jax.random.categorical(k_bin, logits, shape=(tries,)))
                 u = np.asarray(jax.random.uniform(k_off, (tries,), minval=-0.5, maxval=0.5))
@@ -90,7 +92,7 @@ def _loop(key, p, conf, blocked, person_id, start, speed, heading, beta, within,
                     halted = halted or walls == "stop"
                 elif not halted:
                     theta, pos = choice[0], choice[1]
-                out[i, s, n] = pos
+                out[i, s, n] = np.nan if ended else pos
     return out
 
 
@@ -105,11 +107,19 @@ def _blocked_of(occupancy, unknown):
 
 
 @pytest.mark.parametrize(
-    ("within", "walls", "unknown"), [("uniform", "resample", 1.0), ("centre", "stop", 0.0), ("uniform", "none", 1.0)]
+    ("within", "walls", "unknown", "unmapped"),
+    [
+        ("uniform", "resample", 1.0, "walk"),
+        ("centre", "stop", 0.0, "walk"),
+        ("uniform", "none", 1.0, "walk"),
+        ("uniform", "resample", 0.0, "end"),
+    ],
 )
-def test_rollout_matches_a_plain_loop_with_the_same_draws(within, walls, unknown):
+def test_rollout_matches_a_plain_loop_with_the_same_draws(within, walls, unknown, unmapped):
     rng = np.random.default_rng(0)
     p = _random_map(rng)
+    if unmapped == "end":
+        p[1:3, 2] = 0.0  # no model across the middle: futures that reach it end
     conf = rng.uniform(0, 1, GRID.shape).astype(np.float32)
     occupancy = _occupancy(wall_col=12, unknown_rows=(15,))
     mod = motion_map(p, GRID, occupancy, unknown=unknown, confidence=conf)
@@ -131,11 +141,17 @@ def test_rollout_matches_a_plain_loop_with_the_same_draws(within, walls, unknown
         beta=1.5,
         within=within,
         walls=walls,
+        unmapped=unmapped,
         tries=tries,
     )
     assert got.shape == (3, SAMPLES, STEPS, 2) and got.dtype == np.float64
-    want = _loop(key, p, conf, _blocked_of(occupancy, unknown), ids, start, speed, heading, 1.5, within, walls, tries)
+    blocked = _blocked_of(occupancy, unknown)
+    want = _loop(key, p, conf, blocked, ids, start, speed, heading, 1.5, within, walls, tries, unmapped)
     np.testing.assert_allclose(np.asarray(got), want, atol=2e-4)
+    if unmapped == "end":
+        ended = np.isnan(want).any(-1)
+        assert ended.any() and not ended.all()  # some futures end, some run on: the case is exercised
+        assert (np.diff(ended.astype(int), axis=-1) >= 0).all()  # an ended future stays ended
 
 
 def test_without_confidence_or_a_model_a_sample_walks_at_constant_velocity():
@@ -285,6 +301,7 @@ def test_bad_arguments_are_named():
         ({"dt": 0.0}, "dt: the step must be positive"),
         ({"within": "edge"}, "within: one of uniform, centre"),
         ({"walls": "bounce"}, "walls: one of none, stop, resample"),
+        ({"unmapped": "stop"}, "unmapped: one of walk, end"),
         ({"beta": -1.0}, "beta: a finite number >= 0"),
     ):
         with pytest.raises(ValueError, match=match):
@@ -354,6 +371,17 @@ def test_horizon_errors_match_a_loop_and_count_only_pairs_the_truth_reaches():
         assert got["fde_best"][i] == pytest.approx(
             min(np.linalg.norm(predicted[i, s, 4] - truth[i, 4]) for s in range(3))
         )
+    ended = predicted.copy()
+    ended[0, 1, 3:] = np.nan  # sample 1 of person 0 ends after step 3; every sample of person 1 after step 2
+    ended[1, :, 2:] = np.nan
+    short = horizon_errors(displacement_errors(ended, truth), valid, 5)
+    running = [np.mean([np.linalg.norm(predicted[0, s, n] - truth[0, n]) for n in range(5)]) for s in (0, 2)]
+    assert short["ade_mean"][0] == pytest.approx(np.mean(running))
+    assert short["ade_best"][0] == pytest.approx(min(running))
+    assert np.isnan(short["ade_mean"][1]) and short["ade_mean"][3] == pytest.approx(got["ade_mean"][3])
+    table = summary_table({"all": errors, "ended": displacement_errors(ended, truth)}, valid, {2.5: 5})
+    assert table["all"][2.5]["pairs"] == table["ended"][2.5]["pairs"] == 2  # persons 0 and 3: both methods
+    assert table["all"][2.5]["ade_mean"] == pytest.approx(np.mean(got["ade_mean"][[0, 3]]))
     assert horizon_steps((1.2, 4.8, 8.0, 10.0, 60.0), 0.4, 30) == {1.2: 3, 4.8: 12, 8.0: 20, 10.0: 25, 12.0: 30}
     assert horizon_steps((1.2, 2.0), 0.5, 6) == {1.0: 2, 2.0: 4, 3.0: 6}
     assert horizon_steps((1.0,), 0.4, 2) == {0.8: 2}  # the longest horizon always, the asked one rounded

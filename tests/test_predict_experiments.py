@@ -37,8 +37,12 @@ def test_thor3_scores_every_method_on_the_same_people(thor_run):
     assert record["people"] == 90 and record["horizons"] == ["1.2", "2.4", "4.8", "8", "10", "12"]
     rows = record["rows"]
     assert {"constant velocity", "BFF cross-fitted (prior + the other people), published step"} <= set(rows)
+    pairs = [rows["constant velocity"][h]["pairs"] for h in record["horizons"]]
+    assert all(p <= most for p, most in zip(pairs, [86, 64, 42, 31, 20, 4])) and pairs[-1] >= 1
+    ending = [name for name in rows if "futures end off" in name]
+    assert len(ending) == 4  # observed cells and the client's map: people whose futures all ended are left out
     for name, row in rows.items():
-        assert [row[h]["pairs"] for h in record["horizons"]] == [86, 64, 42, 31, 20, 4], name
+        assert [row[h]["pairs"] for h in record["horizons"]] == pairs, name
         assert all(0 < row[h]["ade_best"] <= row[h]["ade_mean"] for h in record["horizons"]), name
     cv = rows["constant velocity"]
     assert cv["8"]["ade_sd"] == 0.0 and 1.0 < cv["8"]["ade_mean"] < 2.0  # one deterministic future
@@ -47,7 +51,7 @@ def test_thor3_scores_every_method_on_the_same_people(thor_run):
     best = min(costs, key=lambda sb: np.mean(list(costs[sb].values())))
     assert f"{step['sharpen']:g},{step['beta']:g}" == best and set(costs[best]) == {"hotel"}
     interval = record["intervals"]["BFF prior corpus, nobody observed, published step - constant velocity @ 8"]
-    assert interval["low"] <= interval["mean"] <= interval["high"] and interval["pairs"] == 31
+    assert interval["low"] <= interval["mean"] <= interval["high"] and interval["pairs"] == pairs[3]
     table = (workdir / "table.md").read_text()
     assert "| constant velocity |" in table and "paired difference of mean ADE" in table
     assert (workdir / "futures.png").stat().st_size > 0
@@ -62,6 +66,7 @@ def test_atc_predicts_afternoon_people_with_maps_of_the_morning(tmp_path):
     assert record["people"] == 20 and record["horizons"] == ["1", "5", "10", "20"]
     rows = record["rows"]
     morning = rows["BFF morning (prior + the morning's people), published step"]
+    assert any("whole-day CLiFF-map" in name for name in rows)
     assert all(morning[h]["pairs"] == rows["constant velocity"][h]["pairs"] for h in record["horizons"])
     assert rows["constant velocity"]["1"]["ade_mean"] == pytest.approx(rows["constant velocity"]["1"]["fde_mean"])
     assert (tmp_path / "futures.png").is_file() and not (tmp_path / "peer").exists()

@@ -59,6 +59,13 @@ def add_parser(sub) -> argparse.ArgumentParser:
         help="a step into a wall: draw again (default), stop the sample there, or walk through",
     )
     p.add_argument(
+        "--unmapped",
+        choices=("walk", "end"),
+        default="walk",
+        help="a future in a cell with no model or off the map: walks on at its heading (default), or ends there, "
+        "as the published client's do (later steps are not written; ADE/FDE average the futures still running)",
+    )
+    p.add_argument(
         "--confidence-half",
         type=options.number(lambda v: v > 0, "must be a positive number"),
         help="weigh each cell against the heading by c / (c + this), c = N + alpha its concentration "
@@ -171,6 +178,8 @@ def run(args) -> list[Path]:
         f"{steps} steps of {dt:.3g} s"
     )
     if args.cvm:
+        if args.unmapped != "walk":
+            raise ConfigError("--unmapped: constant velocity has no map to leave; leave it out with --cvm")
         method = "constant velocity"
         predicted = constant_velocity(cases.start, cases.speed, cases.heading, steps, dt)
     else:
@@ -197,8 +206,12 @@ def run(args) -> list[Path]:
                 beta=args.beta,
                 within=args.within,
                 walls=args.walls,
+                unmapped=args.unmapped,
             )
         )
+        if args.unmapped == "end":
+            ended = np.isnan(predicted[:, :, -1, 0]).mean()
+            print(f"--unmapped end: {ended:.0%} of the futures left the modelled cells before {args.horizon:g} s")
     horizons = horizon_steps((*REPORTED, args.horizon), dt, steps)
     table = summary_table({method: displacement_errors(predicted, cases.truth)}, cases.valid, horizons)
     out = Path(args.out)
@@ -241,6 +254,7 @@ def _write_csv(path: Path, cases, predicted, dt: float) -> Path:
     step = np.tile(np.arange(1, steps + 1), people * samples)
     time = np.repeat(cases.t0, samples * steps) + dt * step
     rows = np.column_stack([person, sample, step, time, predicted.reshape(-1, 2)])
+    rows = rows[np.isfinite(rows[:, 4])]  # a future that ended (--unmapped end) has no later rows
     with atomic_path(path) as tmp:
         np.savetxt(
             tmp,

@@ -11,7 +11,10 @@ With confidence 1 this is the published step (Zhu et al., IROS 2023). A
 direction is drawn as one of the k bins, then (`within="uniform"`) uniformly
 inside the bin's 2 pi / k, or (`within="centre"`) at its centre. Cells with no
 model (all-zero probabilities) and positions off the map leave the heading
-as it is: a sample may walk out of a camera's view. A step that would end
+as it is (`unmapped="walk"`: a sample may walk out of a camera's view), or
+end the sample there (`unmapped="end"`, the published client's rule: a
+future is only as long as the map under it; its later positions are NaN
+and scoring averages the samples still running). A step that would end
 in or crosses a blocked pixel (the segment checked every half pixel, at
 most `MAX_CHECKS` points), from a free one, is handled by `walls`: "none"
 walks through, "stop" halts the sample there for good, "resample" draws
@@ -42,8 +45,10 @@ from bff_jax.io.maps import OccupancyMap
 
 Within = Literal["uniform", "centre"]
 Walls = Literal["none", "stop", "resample"]
+Unmapped = Literal["walk", "end"]
 WITHIN: tuple[str, ...] = ("uniform", "centre")
 WALLS: tuple[str, ...] = ("none", "stop", "resample")
+UNMAPPED: tuple[str, ...] = ("walk", "end")
 PEER_SIGMA = 1.5  # the published current-motion filter: Gaussian weights over the observed steps
 MAX_CHECKS = 32  # points a step's segment is checked at against walls: every half pixel, at most this many
 # Turns tried, least first, when every drawn direction of a "resample" step is blocked: +-30, +-60, ... 180 degrees.
@@ -177,16 +182,30 @@ def _blocked(mod: MotionMap, xy):
 
 
 def _sample(
-    mod: MotionMap, key, start, speed, heading, steps: int, dt, beta, within: str, walls: str, tries: int, checks: int
+    mod: MotionMap,
+    key,
+    start,
+    speed,
+    heading,
+    steps: int,
+    dt,
+    beta,
+    within: str,
+    walls: str,
+    unmapped: str,
+    tries: int,
+    checks: int,
 ):
     k = mod.probabilities.shape[-1]
     width = 2 * jnp.pi / k
 
     def step(carry, key):
-        pos, theta, halted = carry
+        pos, theta, halted, ended = carry
         row, col, inside = _lookup(mod.origin, mod.resolution, mod.probabilities.shape[:2], pos)
         p = mod.probabilities[row, col]
         has = inside & (p.sum() > 0)
+        if unmapped == "end":
+            ended = ended | ~has
         k_bin, k_off = jax.random.split(key)
         bins = jax.random.categorical(k_bin, jnp.log(jnp.where(has, p, 1.0)), shape=(tries,))
         offset = jax.random.uniform(k_off, (tries,), minval=-0.5, maxval=0.5) if within == "uniform" else 0.0
@@ -213,9 +232,10 @@ def _sample(
         theta = jnp.where(go, turned[pick], theta)
         if walls == "stop":
             halted = halted | ~ok
-        return (pos, theta, halted), pos
+        return (pos, theta, halted, ended), jnp.where(ended, jnp.nan, pos)
 
-    _, path = jax.lax.scan(step, (start, heading, jnp.asarray(False)), jax.random.split(key, steps))
+    no = jnp.asarray(False)
+    _, path = jax.lax.scan(step, (start, heading, no, no), jax.random.split(key, steps))
     return path
 
 
@@ -233,21 +253,25 @@ def rollout(
     beta=1.0,
     within: Within = "uniform",
     walls: Walls = "resample",
+    unmapped: Unmapped = "walk",
     tries: int = 8,
 ):
-    """(people, samples, steps, 2) float64 sampled positions at dt, 2 dt, ..., steps dt after the start.
+    """(people, samples, steps, 2) float64 sampled positions at dt, 2 dt, ..., steps dt after the start (NaN
+    from where a sample ended, with `unmapped="end"`).
 
     Args:
       key: a PRNG key; person_id: (people,) int ids, folded into it per person (both 32-bit halves).
       mod: the map (`motion_map`).
       start: (people, 2) current positions (metres); speed: (people,) m/s; heading: (people,) radians.
       steps, samples: static; dt: seconds a step; beta: the turning kernel's parameter (>= 0).
-      within, walls, tries: static, see the module's docstring.
+      within, walls, unmapped, tries: static, see the module's docstring.
     """
     people = np.shape(person_id)[0] if np.ndim(person_id) == 1 else -1
     if people < 1:
         raise InputError(f"person_id: must be (people,) ids with one or more people, got shape {np.shape(person_id)}")
     check_rollout_args(people, start, speed, heading, steps, samples, dt, beta, within, walls, tries)
+    if unmapped not in UNMAPPED:
+        raise InputError(f"unmapped: one of {', '.join(UNMAPPED)}, got {unmapped!r}")
     ids = np.asarray(person_id)
     if not np.issubdtype(ids.dtype, np.integer):
         raise InputError(f"person_id: must be integers, got {ids.dtype}")
@@ -269,21 +293,33 @@ def rollout(
         beta=beta,
         within=within,
         walls=walls,
+        unmapped=unmapped,
         tries=tries if walls == "resample" else 1,
         checks=checks if walls != "none" else 1,
     )
     return np.asarray(path, np.float64) + mod.reference
 
 
-@functools.partial(jax.jit, static_argnames=("steps", "samples", "within", "walls", "tries", "checks"))
-def _rollout(key, mod, halves, start, speed, heading, *, steps, samples, dt, beta, within, walls, tries, checks):
+@functools.partial(jax.jit, static_argnames=("steps", "samples", "within", "walls", "unmapped", "tries", "checks"))
+def _rollout(
+    key, mod, halves, start, speed, heading, *, steps, samples, dt, beta, within, walls, unmapped, tries, checks
+):
     def person_key(h):
         return jax.random.fold_in(jax.random.fold_in(key, h[0]), h[1])
 
     person_keys = jax.vmap(person_key)(halves)
     sample_keys = jax.vmap(lambda k: jax.random.split(k, samples))(person_keys)
     one = functools.partial(
-        _sample, mod, steps=steps, dt=dt, beta=beta, within=within, walls=walls, tries=tries, checks=checks
+        _sample,
+        mod,
+        steps=steps,
+        dt=dt,
+        beta=beta,
+        within=within,
+        walls=walls,
+        unmapped=unmapped,
+        tries=tries,
+        checks=checks,
     )
     per_sample = jax.vmap(one, (0, None, None, None))
     start, speed, heading = (jnp.asarray(a, jnp.float32) for a in (start, speed, heading))

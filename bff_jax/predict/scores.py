@@ -10,7 +10,9 @@ rows over which they move less than 1 m (standing or loitering).
 
 ADE at horizon h is the mean displacement error over steps 1 .. h / dt, FDE
 the error at step h / dt, each per sample; "mean" averages the samples,
-"best" takes the best of them. A (person, horizon) pair counts where the
+"best" takes the best of them, both over the samples still running at the
+horizon (a future that ended, off the map, is left out as the published
+client leaves it out). A (person, horizon) pair counts where the
 truth reaches the horizon, the same pairs for every method.
 """
 
@@ -142,18 +144,31 @@ def displacement_errors(predicted, truth) -> np.ndarray:
 
 def horizon_errors(errors, valid, steps: int) -> dict[str, np.ndarray]:
     """{"ade_mean", "ade_best", "fde_mean", "fde_best"}: (people,) errors at the horizon of `steps` steps,
-    NaN for people whose truth does not reach it.
+    over the samples still running there (a sample that ended before it, NaN errors, is left out, as the
+    published client averages its futures); NaN for people whose truth does not reach the horizon or whose
+    samples all ended.
 
     Args:
       errors: (people, samples, total steps) `displacement_errors`; valid: (people, total steps).
     """
     errors, valid = np.asarray(errors, np.float64), np.asarray(valid, bool)
+    if errors.ndim != 3 or valid.shape != (errors.shape[0], errors.shape[2]):
+        raise InputError(f"errors (people, samples, steps), valid (people, steps): got {errors.shape}, {valid.shape}")
     if not 1 <= steps <= errors.shape[2]:
         raise InputError(f"steps: the horizon must be 1 to {errors.shape[2]} steps, got {steps}")
-    reach = valid[:, steps - 1]
-    ade = errors[:, :, :steps].mean(-1)
-    fde = errors[:, :, steps - 1]
-    out = {"ade_mean": ade.mean(1), "ade_best": ade.min(1), "fde_mean": fde.mean(1), "fde_best": fde.min(1)}
+    e = errors[:, :, :steps]
+    running = np.isfinite(e).all(-1)
+    count = running.sum(1)
+    ade = np.where(running, e.mean(-1), 0.0)
+    fde = np.where(running, e[:, :, -1], 0.0)
+    some = count > 0
+    out = {
+        "ade_mean": ade.sum(1) / np.maximum(count, 1),
+        "ade_best": np.where(running, ade, np.inf).min(1),
+        "fde_mean": fde.sum(1) / np.maximum(count, 1),
+        "fde_best": np.where(running, fde, np.inf).min(1),
+    }
+    reach = valid[:, steps - 1] & some
     return {k: np.where(reach, v, np.nan) for k, v in out.items()}
 
 
@@ -189,18 +204,19 @@ def horizon_steps(horizons, dt: float, steps: int) -> dict[float, int]:
 
 def summary_table(errors: dict[str, np.ndarray], valid, horizons: dict[float, int]) -> dict:
     """{method: {horizon: {"pairs", "ade_mean", "ade_best", "fde_mean", "fde_best"}}}: mean over the people
-    whose truth reaches the horizon, the same people for every method.
+    every method has at the horizon (their truth reaches it and some sample is still running).
 
     Args:
       errors: method -> (people, samples, steps) `displacement_errors` (samples may differ between methods).
       valid: (people, steps) where the truth exists; horizons: `horizon_steps`.
     """
+    per_method = {m: {h: horizon_errors(e, valid, n) for h, n in horizons.items()} for m, e in errors.items()}
     out: dict = {}
-    for method, e in errors.items():
+    for method, rows in per_method.items():
         out[method] = {}
-        for h, n in horizons.items():
-            per = horizon_errors(e, valid, n)
-            reach = np.isfinite(per["ade_mean"])
+        for h in horizons:
+            per = rows[h]
+            reach = np.all([np.isfinite(r[h]["ade_mean"]) for r in per_method.values()], axis=0)
             row: dict = {"pairs": int(reach.sum())}
             row |= {k: float(np.mean(v[reach])) if reach.any() else math.nan for k, v in per.items()}
             out[method][h] = row

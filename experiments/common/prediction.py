@@ -6,24 +6,23 @@ import dataclasses
 import json
 import subprocess
 import time
-import warnings
 from pathlib import Path
 
 import jax
 import numpy as np
 
 from bff_jax import plots
-from bff_jax.cliff_maps import cliff_from_probabilities
+from bff_jax.cliff_maps import cliff_from_probabilities, cliff_to_grid
 from bff_jax.defaults import DEFAULT_MIN_SPEED
 from bff_jax.errors import ConfigError
 from bff_jax.floor_field import floor_field, transition_counts
 from bff_jax.grid import Grid
-from bff_jax.io.cliff import write_cliff_csv
+from bff_jax.io.cliff import read_cliff, write_cliff_csv
 from bff_jax.io.maps import OccupancyMap
 from bff_jax.io.tracks import Tracks
 from bff_jax.posterior import posterior
-from bff_jax.predict.rollout import Walls, Within, concentration_confidence, motion_map, rollout
-from bff_jax.predict.scores import Cases, paired_interval
+from bff_jax.predict.rollout import Unmapped, Walls, Within, concentration_confidence, motion_map, rollout
+from bff_jax.predict.scores import Cases, horizon_errors, paired_interval
 from bff_jax.prior.prior_maps import prior_map_from_checkpoint
 from experiments.common.rundir import RunDir, run_dir
 
@@ -43,17 +42,24 @@ class Room:
 
 @dataclasses.dataclass(frozen=True)
 class Map:
-    """A map: (rows, cols, k) probabilities (zero where no model) and (rows, cols) concentration N + alpha."""
+    """A map: (rows, cols, k) probabilities (zero where no model) and (rows, cols) concentration N + alpha, on
+    `grid` (None: the room's)."""
 
     probabilities: np.ndarray
     concentration: np.ndarray
+    grid: Grid | None = None
+
+    def only(self, cells: np.ndarray) -> Map:
+        """The map with no model outside `cells`, a (rows, cols) mask (e.g. where people were seen)."""
+        return dataclasses.replace(self, probabilities=np.where(cells[..., None], self.probabilities, 0.0))
 
 
 @dataclasses.dataclass(frozen=True)
 class Step:
     """The rollout's settings: futures per person, seconds a step, the turning kernel, the sharpening, the
     concentration that gets weight 1/2 against the heading (None: weight 1, the published step), how a heading
-    is drawn within a bin and what a step into a wall does (`bff_jax.predict.rollout`)."""
+    is drawn within a bin, what a step into a wall does and whether a future ends where the map has no model
+    (`bff_jax.predict.rollout`)."""
 
     samples: int
     dt: float
@@ -62,6 +68,7 @@ class Step:
     confidence_half: float | None = None
     within: Within = "uniform"
     walls: Walls = "resample"
+    unmapped: Unmapped = "walk"
 
 
 def map_grid(occupancy: OccupancyMap) -> Grid:
@@ -94,6 +101,11 @@ def maps_from(tracks: Tracks, grid: Grid, prior: Map, alpha: float) -> tuple[Map
     return bff, ff
 
 
+def cliff_map(path: Path, grid: Grid) -> Map:
+    """A CLiFF-map file on `grid` (`cliff_to_grid`: each cell its nearest location, none where none is near)."""
+    return Map(cliff_to_grid(read_cliff(path), grid), np.ones(grid.shape), grid)
+
+
 def futures(room: Room, maps: list[Map], fold: np.ndarray, seed: int, step: Step) -> np.ndarray:
     """(people, samples, steps, 2): each fold's people rolled out over their fold's map (`maps[fold]`)."""
     c = room.cases
@@ -103,7 +115,8 @@ def futures(room: Room, maps: list[Map], fold: np.ndarray, seed: int, step: Step
         m = maps[f]
         half = step.confidence_half
         confidence = None if half is None else concentration_confidence(m.concentration, half)
-        mod = motion_map(m.probabilities, room.grid, room.occupancy, room.unknown, confidence, step.sharpen)
+        grid = room.grid if m.grid is None else m.grid
+        mod = motion_map(m.probabilities, grid, room.occupancy, room.unknown, confidence, step.sharpen)
         sel = fold == f
         pred = rollout(
             jax.random.key(seed),
@@ -118,36 +131,20 @@ def futures(room: Room, maps: list[Map], fold: np.ndarray, seed: int, step: Step
             beta=step.beta,
             within=step.within,
             walls=step.walls,
+            unmapped=step.unmapped,
         )
         out[sel] = np.asarray(pred)
     return out
 
 
 def summary(errors: np.ndarray, valid: np.ndarray, horizons: dict[float, int]) -> dict[float, dict]:
-    """horizon -> (people,) ADE and FDE, mean over the samples and best of them; NaN where the truth does not
-    reach the horizon. A sample that stopped before it (the client's, NaN errors) is left out, as the client
-    averages the samples still running.
+    """horizon -> `horizon_errors` there: (people,) ADE and FDE, mean over the samples still running and best
+    of them (NaN where the truth does not reach the horizon, or every sample ended: the client's stop).
 
     Args:
       errors: (people, samples, steps); valid: (people, steps) where the truth exists.
     """
-    out = {}
-    for h, n in horizons.items():
-        e = errors[:, :, :n]
-        running = np.isfinite(e).all(-1)
-        with np.errstate(all="ignore"), warnings.catch_warnings():
-            warnings.simplefilter("ignore", RuntimeWarning)  # a person no sample reaches: NaN, masked below
-            ade = np.where(running, e.mean(-1), np.nan)
-            fde = np.where(running, e[:, :, -1], np.nan)
-            row = {
-                "ade_mean": np.nanmean(ade, 1),
-                "ade_best": np.min(np.where(running, ade, np.inf), 1),
-                "fde_mean": np.nanmean(fde, 1),
-                "fde_best": np.min(np.where(running, fde, np.inf), 1),
-            }
-        ok = valid[:, n - 1] & running.any(1)
-        out[h] = {k: np.where(ok, v, np.nan) for k, v in row.items()}
-    return out
+    return {h: horizon_errors(errors, valid, n) for h, n in horizons.items()}
 
 
 def cost(rows: dict[float, dict], on: tuple[float, ...]) -> float:

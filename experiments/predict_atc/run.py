@@ -28,6 +28,7 @@ from experiments.common.prediction import (
     Peer,
     Room,
     Step,
+    cliff_map,
     cost,
     export,
     futures,
@@ -49,6 +50,14 @@ MORNING, MORNING_TUNED, FF = (
     "BFF morning (prior + the morning's people), published step",
     "BFF morning, step chosen on the morning",
     "floor field of the morning, published step",
+)
+SEEN_END, SEEN_END_TUNED = (
+    "BFF morning, observed cells, published step, futures end off them (the client's rule)",
+    "BFF morning, observed cells, step chosen on the morning, futures end off them",
+)
+OWN_END, OWN_END_TUNED = (
+    "bff_jax over the client's whole-day CLiFF-map, published step, futures end off it",
+    "bff_jax over the client's whole-day CLiFF-map, step chosen on the morning, futures end off it",
 )
 PEER_OWN, PEER_MORNING, PEER_CV = (
     "client, its own CLiFF-map of the whole day",
@@ -132,8 +141,11 @@ def run(config: Config, workdir: Path) -> dict:
     tuned = {name: tuned_step(config, tune_room, name) for name in config.priors}
     first = config.priors[0]
     bff, ff = maps_from(morning, grid, priors[first], config.alpha)
+    seen = bff.only(ff.concentration > 0)
+    own = cliff_map(Path(str(config.shared)) / PEER_MAP, grid)
     single = np.zeros(len(c), int)
     published = Step(config.samples, config.dt, config.beta)
+    published_end, tuned_end = (dataclasses.replace(st, unmapped="end") for st in (published, tuned[first][0]))
     methods: dict[str, list[dict]] = {}
     seconds = []
     for seed in config.seeds:
@@ -142,6 +154,10 @@ def run(config: Config, workdir: Path) -> dict:
         made[MORNING] = futures(room, [bff], single, seed, published)
         made[MORNING_TUNED] = futures(room, [bff], single, seed, tuned[first][0])
         made[FF] = futures(room, [ff], single, seed, published)
+        made[SEEN_END] = futures(room, [seen], single, seed, published_end)
+        made[SEEN_END_TUNED] = futures(room, [seen], single, seed, tuned_end)
+        made[OWN_END] = futures(room, [own], single, seed, published_end)
+        made[OWN_END_TUNED] = futures(room, [own], single, seed, tuned_end)
         for name, pred in made.items():
             methods.setdefault(name, []).append(summary(displacement_errors(pred, c.truth), c.valid, horizons))
         print(f"predict_atc: seed {seed} done", flush=True)
@@ -172,7 +188,8 @@ def run(config: Config, workdir: Path) -> dict:
                 "predicted": len(record["persons"]),
             }
     pairs = [(prior_row(first), CV), (prior_row(first, tuned=True), CV), (MORNING_TUNED, CV), (MORNING, PEER_OWN)]
-    pairs += [(MORNING_TUNED, PEER_OWN), (PEER_MORNING, PEER_OWN)]
+    pairs += [(MORNING_TUNED, PEER_OWN), (PEER_MORNING, PEER_OWN), (SEEN_END, PEER_MORNING), (OWN_END, PEER_OWN)]
+    pairs += [(SEEN_END_TUNED, PEER_OWN), (OWN_END_TUNED, PEER_OWN), (SEEN_END_TUNED, CV)]
     extra = {
         "settings": dataclasses.asdict(config),
         "tuned": {name: {"step": dataclasses.asdict(step), "costs": costs} for name, (step, costs) in tuned.items()},

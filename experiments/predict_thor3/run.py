@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from bff_jax.errors import ConfigError
+from bff_jax.grid import Grid
 from bff_jax.io import registry
 from bff_jax.io.tracks import Tracks, read_headerless_csv
 from bff_jax.predict.rollout import constant_velocity
@@ -29,6 +30,7 @@ from experiments.common.prediction import (
     Peer,
     Room,
     Step,
+    cliff_map,
     cost,
     export,
     futures,
@@ -53,15 +55,24 @@ CROSS, CROSS_TUNED, WEIGHTED, FF = (
     "BFF cross-fitted, published step weighted by N + alpha",
     "floor field cross-fitted (the other people), published step",
 )
+SEEN_END, SEEN_END_TUNED = (
+    "BFF cross-fitted, observed cells, published step, futures end off them (the client's rule)",
+    "BFF cross-fitted, observed cells, step chosen on other scenes, futures end off them",
+)
+OWN_END, OWN_END_TUNED = (
+    "bff_jax over the client's CLiFF-map (0.5 m cells), published step, futures end off it",
+    "bff_jax over the client's CLiFF-map (0.5 m cells), step chosen on other scenes, futures end off it",
+)
 # The step's choices, measured on the first prior with the chosen step (whose own are uniform, resample).
 ABLATIONS: dict[str, Callable[[Step], Step]] = {
     "bin centres": lambda s: dataclasses.replace(s, within="centre"),
     "walls walked through": lambda s: dataclasses.replace(s, walls="none"),
     "stopped at walls": lambda s: dataclasses.replace(s, walls="stop"),
 }
-PEER_OWN, PEER_CROSS, PEER_PRIOR, PEER_CV = (
+PEER_OWN, PEER_CROSS, PEER_SEEN, PEER_PRIOR, PEER_CV = (
     "client, its own CLiFF-map",
     "client, bff export of the cross-fitted BFF",
+    "client, bff export of the cross-fitted BFF, observed cells",
     "client, bff export of the prior",
     "client, constant velocity",
 )
@@ -137,8 +148,12 @@ def run(config: Config, workdir: Path) -> dict:
     first = config.priors[0]
     fold = fold_of(c, config.folds)
     bff, ff = fold_maps(config, room, tracks, priors[first], fold)
+    seen = [b.only(f.concentration > 0) for b, f in zip(bff, ff)]
+    x0, x1, y0, y1 = room.occupancy.grid.extent
+    own = cliff_map(Path(str(config.shared)) / PEER_MAP, Grid.covering(x0, y0, x1, y1, 0.5))
     single = np.zeros(len(c), int)
     published = step_of(config)
+    published_end, tuned_end = (dataclasses.replace(st, unmapped="end") for st in (published, tuned[first][0]))
     methods: dict[str, list[dict]] = {}
     seconds = []
     for seed in config.seeds:
@@ -148,6 +163,10 @@ def run(config: Config, workdir: Path) -> dict:
         made[CROSS_TUNED] = futures(room, bff, fold, seed, tuned[first][0])
         made[WEIGHTED] = futures(room, bff, fold, seed, step_of(config, confidence_half=config.confidence_half))
         made[FF] = futures(room, ff, fold, seed, published)
+        made[SEEN_END] = futures(room, seen, fold, seed, published_end)
+        made[SEEN_END_TUNED] = futures(room, seen, fold, seed, tuned_end)
+        made[OWN_END] = futures(room, [own], single, seed, published_end)
+        made[OWN_END_TUNED] = futures(room, [own], single, seed, tuned_end)
         tuned_first = tuned[first][0]
         for label, change in ABLATIONS.items():
             made[f"{prior_row(first, tuned=True)}, {label}"] = futures(
@@ -169,15 +188,20 @@ def run(config: Config, workdir: Path) -> dict:
         maps: dict[str, list[Path] | Path | None] = {
             PEER_OWN: Path(str(config.shared)) / PEER_MAP,
             PEER_CROSS: [export(m, room.grid, exports / f"cross_{f}.csv") for f, m in enumerate(bff)],
+            PEER_SEEN: [
+                export(m, room.grid, exports / f"seen_{f}.csv", cells=floor.concentration > 0)
+                for f, (m, floor) in enumerate(zip(bff, ff))
+            ],
             PEER_PRIOR: export(priors[first], room.grid, exports / "prior.csv"),
             PEER_CV: None,
         }
-        for tag, (name, files) in zip(("own", "cross", "prior", "cvm"), maps.items()):
+        for tag, (name, files) in zip(("own", "cross", "seen", "prior", "cvm"), maps.items()):
             record = client.errors(c, root.path, tag, files, fold)
             methods[name] = [summary(peer_as_errors(record, c), c.valid, horizons)]
             peer[name] = {"wall_s": record["wall_s"], "skipped": record["skipped"], "predicted": len(record["persons"])}
     pairs = [(prior_row(first), CV), (prior_row(first, tuned=True), CV), (CROSS, PEER_OWN), (CROSS_TUNED, PEER_OWN)]
-    pairs += [(PEER_CROSS, PEER_OWN), (PEER_CV, CV)]
+    pairs += [(PEER_CROSS, PEER_OWN), (PEER_SEEN, PEER_OWN), (PEER_CV, CV), (SEEN_END, PEER_SEEN)]
+    pairs += [(SEEN_END_TUNED, PEER_OWN), (OWN_END, PEER_OWN), (OWN_END_TUNED, PEER_OWN)]
     extra = {
         "settings": dataclasses.asdict(config),
         "tuned": {name: {"step": dataclasses.asdict(step), "costs": costs} for name, (step, costs) in tuned.items()},
