@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 import functools
 
 import jax
@@ -15,30 +14,15 @@ from bff_jax.errors import InputError
 from bff_jax.grid import Grid
 
 
-def _at_origin(grid: Grid, x, y) -> tuple[Grid, object, object]:
-    """Concrete coordinates relative to the grid's origin, subtracted in float64, and the grid moved to (0, 0).
-
-    Jitted counting then works in float32 on small numbers, so any origin
-    (e.g. UTM, 1e5 to 1e6 m) gives the cells a float64 computation gives.
-    Traced coordinates are left as they are: inside a caller's jit the
-    caller's dtype rules.
-    """
-    if is_traced(x, y) or grid.origin == (0.0, 0.0):
-        return grid, x, y
-    ox, oy = grid.origin
-    moved = dataclasses.replace(grid, origin=(0.0, 0.0))
-    return moved, np.asarray(x, np.float64) - ox, np.asarray(y, np.float64) - oy
-
-
-def _flat_index(grid: Grid, x, y, angles, k: int):
-    row, col, inside = grid.cell_index(x, y)
+def _flat_index(grid: Grid, cells, angles, k: int):  # cells: `Grid.cell_index`, found outside the jit
+    row, col, inside = cells
     flat = (row * grid.shape[1] + col) * k + direction_bins(angles, k)
     return flat.ravel(), inside.ravel()
 
 
 @functools.partial(jax.jit, static_argnames=("grid", "k"))
-def _transition_counts(grid: Grid, x, y, angles, k: int):
-    flat, inside = _flat_index(grid, x, y, angles, k)
+def _transition_counts(grid: Grid, cells, angles, k: int):
+    flat, inside = _flat_index(grid, cells, angles, k)
     counts = jnp.zeros(grid.n_cells * k, jnp.int32).at[flat].add(inside.astype(jnp.int32))
     return counts.reshape(*grid.shape, k)
 
@@ -61,8 +45,7 @@ def transition_counts(grid: Grid, x, y, angles, k: int = 8):
     check_points(x, y, angles)
     if not is_traced(x, y, angles):
         x, y, angles = (np.asarray(v) for v in (x, y, angles))
-    grid, x, y = _at_origin(grid, x, y)
-    return _transition_counts(grid, x, y, angles, k)
+    return _transition_counts(grid, grid.cell_index(x, y), angles, k)
 
 
 def pad_off_grid(grid: Grid, x, y, angles, multiple: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -80,12 +63,6 @@ def pad_off_grid(grid: Grid, x, y, angles, multiple: int) -> tuple[np.ndarray, n
     )
 
 
-@functools.partial(jax.jit, static_argnames="grid")
-def _count_outside(grid: Grid, x, y):
-    _, _, inside = grid.cell_index(x, y)
-    return inside.size - jnp.sum(inside, dtype=jnp.int32)
-
-
 def count_outside(grid: Grid, x, y) -> int:
     """Number of points outside the grid (one jitted pass, coordinates taken relative to the origin first)."""
     if not isinstance(grid, Grid):
@@ -94,13 +71,13 @@ def count_outside(grid: Grid, x, y) -> int:
         raise InputError(f"x, y: must have one shape, got {np.shape(x)} and {np.shape(y)}")
     if np.size(x) == 0:
         return 0
-    grid, x, y = _at_origin(grid, x, y)
-    return int(_count_outside(grid, x, y))
+    _, _, inside = grid.cell_index(x, y)
+    return int(np.size(inside) - np.count_nonzero(np.asarray(inside)))
 
 
 @functools.partial(jax.jit, static_argnames=("grid", "k"))
-def _cumulative_counts(grid: Grid, x, y, angles, sizes, index_offset, k: int):
-    flat, inside = _flat_index(grid, x, y, angles, k)
+def _cumulative_counts(grid: Grid, cells, angles, sizes, index_offset, k: int):
+    flat, inside = _flat_index(grid, cells, angles, k)
     n_sizes = sizes.shape[0]
     obs_index = index_offset + jnp.arange(flat.shape[0])
     # Observation j is among the first n_t for every n_t > j: bucket it at the first such t.
@@ -135,8 +112,7 @@ def cumulative_counts(grid: Grid, x, y, angles, sizes, k: int = 8, index_offset:
     if not is_traced(sizes):
         sizes = check_sizes(sizes)
     sizes = jnp.asarray(sizes, jnp.int32)
-    grid, x, y = _at_origin(grid, x, y)
-    return _cumulative_counts(grid, x, y, angles, sizes, index_offset, k)
+    return _cumulative_counts(grid, grid.cell_index(x, y), angles, sizes, index_offset, k)
 
 
 def floor_field(counts):

@@ -6,6 +6,7 @@ import dataclasses
 import math
 import numbers
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -20,12 +21,35 @@ def _is_real(v) -> bool:
     return isinstance(v, (numbers.Real, np.floating, np.integer)) and not isinstance(v, (bool, np.bool_))
 
 
+EDGE_ULPS = 4  # a point this many rounding errors from a cell edge is on it
+
+
+def cell_floor(v, origin: float, resolution: float):
+    """floor((v - origin) / resolution) as a float array, a point on an edge counted in the cell above it.
+
+    A coordinate written as an edge (y = 13.95 on a grid from 6.95 at 0.05 m) is
+    rarely one in binary; within `EDGE_ULPS` rounding errors of the array's
+    dtype at the inputs' magnitude, (v - origin) / resolution is taken as the
+    whole number it is near, so the cell does not depend on how the
+    subtraction rounded. Works on NumPy arrays and on traced JAX arrays.
+    `Grid.cell_index` widens concrete inputs to float64 first (exactly): a
+    float32 coordinate counts at its exact binary value.
+    """
+    xp = np if isinstance(v, np.ndarray) else jnp
+    q = (v - origin) / resolution
+    nearest = xp.round(q)
+    eps = xp.finfo(q.dtype).eps
+    slack = EDGE_ULPS * eps * ((xp.abs(v) + abs(origin)) / resolution + xp.abs(q))
+    return xp.where(xp.abs(q - nearest) <= slack, nearest, xp.floor(q))
+
+
 @dataclasses.dataclass(frozen=True)
 class Grid:
     """A regular grid of square cells, rows counted bottom-up.
 
     Cell (row, col) covers x in [ox + col * res, ox + (col + 1) * res) and
-    y in [oy + row * res, oy + (row + 1) * res), so row 0 is the lowest y.
+    y in [oy + row * res, oy + (row + 1) * res), so row 0 is the lowest y; a
+    point on an edge (to rounding, `cell_floor`) is in the cell above it.
 
     Attributes:
       origin: (ox, oy), world position in metres of the grid's lower-left corner.
@@ -93,8 +117,18 @@ class Grid:
         rows, cols = self.shape
         return ox, ox + cols * self.resolution, oy, oy + rows * self.resolution
 
+    def cells(self, x, y) -> tuple[np.ndarray, np.ndarray]:
+        """Unclipped int64 (row, col) of world points (NumPy, computed in float64), by `cell_floor`.
+
+        Args:
+          x, y: (...) metres, any real dtype (float32 is widened exactly first).
+        """
+        row = cell_floor(np.asarray(y, np.float64), self.origin[1], self.resolution)
+        col = cell_floor(np.asarray(x, np.float64), self.origin[0], self.resolution)
+        return row.astype(np.int64), col.astype(np.int64)
+
     def cell_index(self, x, y):
-        """Cells of world points.
+        """Cells of world points: the one convention every function that maps points to cells uses.
 
         Args:
           x, y: (...) metres.
@@ -104,17 +138,18 @@ class Grid:
           points inside the grid; indices of outside points are clipped into
           range, so mask them before use.
         """
-        if is_traced(x, y):  # inside a caller's jit the caller's dtype rules
-            row = jnp.floor((jnp.asarray(y) - self.origin[1]) / self.resolution)
-            col = jnp.floor((jnp.asarray(x) - self.origin[0]) / self.resolution)
-        else:  # in float64, so that far-away origins (e.g. UTM) lose nothing to float32
-            row = jnp.asarray(np.floor((np.asarray(y, np.float64) - self.origin[1]) / self.resolution))
-            col = jnp.asarray(np.floor((np.asarray(x, np.float64) - self.origin[0]) / self.resolution))
         rows, cols = self.shape
+        if is_traced(x, y):  # inside a caller's jit the caller's dtype rules
+            row = cell_floor(jnp.asarray(y), self.origin[1], self.resolution)
+            col = cell_floor(jnp.asarray(x), self.origin[0], self.resolution)
+            inside = (row >= 0) & (row < rows) & (col >= 0) & (col < cols)
+            return jnp.clip(row, 0, rows - 1).astype(jnp.int32), jnp.clip(col, 0, cols - 1).astype(jnp.int32), inside
+        row, col = self.cells(x, y)  # in float64 and int64: far origins (UTM) and long sides lose nothing
         inside = (row >= 0) & (row < rows) & (col >= 0) & (col < cols)
-        row = jnp.clip(row, 0, rows - 1).astype(jnp.int32)
-        col = jnp.clip(col, 0, cols - 1).astype(jnp.int32)
-        return row, col, inside
+        cells = np.clip(row, 0, rows - 1).astype(np.int32), np.clip(col, 0, cols - 1).astype(np.int32), inside
+        if isinstance(x, jax.Array):  # points already placed on devices (sharded) keep their placement
+            return tuple(jax.device_put(a, x.sharding) for a in cells)
+        return tuple(jnp.asarray(a) for a in cells)
 
     def cell_centres(self) -> tuple[np.ndarray, np.ndarray]:
         """World (x, y) of every cell centre, each (rows, cols) float64 metres."""

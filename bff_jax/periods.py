@@ -22,7 +22,7 @@ from bff_jax.alpha import fit_alpha
 from bff_jax.defaults import DAY_S as DAY_S
 from bff_jax.defaults import HOUR_S as HOUR_S
 from bff_jax.errors import InputError
-from bff_jax.floor_field import _at_origin, _flat_index
+from bff_jax.floor_field import _flat_index
 from bff_jax.grid import Grid
 from bff_jax.posterior import dirichlet_posterior_mean
 
@@ -64,8 +64,8 @@ def period_index(time, period_s: float = HOUR_S, utc_offset_s: float = 0.0, cycl
 
 
 @functools.partial(jax.jit, static_argnames=("grid", "n_periods", "k"))
-def _period_counts(grid: Grid, x, y, angles, periods, n_periods: int, k: int):
-    flat, inside = _flat_index(grid, x, y, angles, k)
+def _period_counts(grid: Grid, cells, angles, periods, n_periods: int, k: int):
+    flat, inside = _flat_index(grid, cells, angles, k)
     size = grid.n_cells * k
     target = jnp.asarray(periods).ravel() * size + flat
     counts = jnp.zeros(n_periods * size, jnp.int32).at[target].add(inside.astype(jnp.int32))
@@ -98,8 +98,7 @@ def period_counts(grid: Grid, x, y, angles, periods, n_periods: int, k: int = 8)
         )
     if periods.size and (periods.min() < 0 or periods.max() >= n_periods):
         raise InputError(f"periods: must lie in 0..{n_periods - 1}, got {periods.min()}..{periods.max()}")
-    grid, x, y = _at_origin(grid, x, y)
-    return _period_counts(grid, x, y, angles, periods.astype(np.int32), int(n_periods), k)
+    return _period_counts(grid, grid.cell_index(x, y), angles, periods.astype(np.int32), int(n_periods), k)
 
 
 def all_day_maps(prior, counts, alpha, base_counts=None):

@@ -168,6 +168,84 @@ MUTANTS = {
         "if needed > available * 1000:",
         ["tests/test_windows.py"],
     ),
+    "a point just below a cell edge lands in the cell above": (
+        "bff_jax/grid.py",
+        "return xp.where(xp.abs(q - nearest) <= slack, nearest, xp.floor(q))",
+        "return xp.where(xp.abs(q - nearest) <= slack, nearest, xp.floor(q + 1e-6))",
+        ["tests/test_cell_edges.py"],
+    ),
+    "cells found in float32": (
+        "bff_jax/grid.py",
+        "row = cell_floor(np.asarray(y, np.float64), self.origin[1], self.resolution)",
+        "row = cell_floor(np.asarray(y, np.float32), np.float32(self.origin[1]), np.float32(self.resolution))",
+        ["tests/test_cell_edges.py"],
+    ),
+    "an empty direction bin takes the grid's mean speed": (
+        "bff_jax/cliff_maps.py",
+        "return np.where(count > 0, total / np.maximum(count, 1), cell)",
+        "return np.where(count > 0, total / np.maximum(count, 1), overall)",
+        ["tests/test_cliff.py"],
+    ),
+    "the CSV writer swaps the ratios": (
+        "bff_jax/io/cliff.py",
+        "weight[i, j], motion[i], observed[i])",
+        "weight[i, j], observed[i], motion[i])",
+        ["tests/test_cliff.py"],
+    ),
+    "the XML writer rounds positions to 9 digits": (
+        "bff_jax/io/cliff.py",
+        'f"            <x>{_exact(xy[i, 0])}</x>"',
+        'f"            <x>{_g(xy[i, 0])}</x>"',
+        ["tests/test_cliff.py"],
+    ),
+    "period maps forget the model file's counts": (
+        "bff_jax/cli/periods.py",
+        "all_day_maps(model.dirichlet.prior, q, alpha, np.asarray(model.dirichlet.counts))",
+        "all_day_maps(model.dirichlet.prior, q, alpha)",
+        ["tests/test_cli.py"],
+    ),
+    "export writes the prior of a posterior": (
+        "bff_jax/cli/export.py",
+        "        model.probabilities, model.grid, speed, angle_sigma,",
+        "        model.dirichlet.prior, model.grid, speed, angle_sigma,",
+        ["tests/test_cli_predict.py"],
+    ),
+    "export ignores --angle-sigma": (
+        "bff_jax/cli/export.py",
+        "angle_sigma = DEFAULT_ANGLE_SIGMA if args.angle_sigma is None else args.angle_sigma",
+        "angle_sigma = DEFAULT_ANGLE_SIGMA",
+        ["tests/test_cli_predict.py"],
+    ),
+    "training validates on its training pairs": (
+        "bff_jax/prior/train.py",
+        "(windows, targets) if val_data is None else",
+        "(windows, targets) if True else",
+        ["tests/test_train.py"],
+    ),
+    "curated CSVs written in metres whatever the unit": (
+        "bff_jax/io/tracks.py",
+        "tracks.x / scale, tracks.y / scale",
+        "tracks.x, tracks.y",
+        ["tests/test_tracks.py"],
+    ),
+    "a quarter turn turns windows the other way": (
+        "bff_jax/prior/augment.py",
+        "jnp.rot90(windows, k=-q, axes=(1, 2))",
+        "jnp.rot90(windows, k=q, axes=(1, 2))",
+        ["tests/test_augment.py"],
+    ),
+    "futures walk on off the map with unmapped end": (
+        "bff_jax/predict/rollout.py",
+        "ended = ended | ~has",
+        "ended = ended | (~has & False)",
+        ["tests/test_predict.py"],
+    ),
+    "ended futures count as zero error": (
+        "bff_jax/predict/scores.py",
+        '"ade_mean": ade.sum(1) / np.maximum(count, 1),',
+        '"ade_mean": ade.sum(1) / errors.shape[1],',
+        ["tests/test_predict.py"],
+    ),
 }
 
 

@@ -77,3 +77,13 @@ def test_augment_rejects_bad_shapes():
         augment(jax.random.key(0), jnp.zeros((1, 8, 4, 1)), jnp.zeros((1, 8)))
     with pytest.raises(ValueError, match="divisible by 4"):
         augment(jax.random.key(0), jnp.zeros((1, 8, 8, 1)), jnp.zeros((1, 6)))
+
+
+def test_augment_moves_each_target_with_its_geometry():
+    bins = np.tile(np.arange(8), 16)  # 128 samples: every direction, each with its own random transform
+    windows = jnp.asarray(np.stack([blob_window(b * math.pi / 4) for b in bins]))
+    targets = jax.nn.one_hot(bins, 8)
+    new_windows, new_targets = jax.jit(augment)(jax.random.key(3), windows, targets)
+    moved = [int(direction_bins(blob_direction(np.asarray(w)))) for w in new_windows]
+    np.testing.assert_array_equal(np.argmax(np.asarray(new_targets), -1), moved)
+    assert all(len({m for m, b in zip(moved, bins) if b == j}) >= 4 for j in range(8))  # transforms vary

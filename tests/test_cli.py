@@ -797,3 +797,43 @@ def test_curve_rejects_bad_options_by_name(data, prior_file, tmp_path, capsys, e
     assert bff(f"curve --prior {prior_file} --tracks {tracks} --out {tmp_path / 'c.png'} {extra}") == 2
     assert message in capsys.readouterr().err
     assert not (tmp_path / "c.png").exists()
+
+
+def test_periods_of_a_posterior_start_from_its_counts(data, prior_file, tmp_path):
+    from bff_jax.io.tracks import read_curated_csv
+    from bff_jax.periods import period_counts, period_index
+
+    tracks_file = data / "KTH_track/kth_trajectory_data.csv"
+    post = tmp_path / "post.npz"
+    assert bff(f"update --prior {prior_file} --tracks {tracks_file} --out {post} --alpha 3") == 0
+    base = load_model(post)
+    assert base.n_observations > 0
+    out = tmp_path / "day.npz"
+    assert bff(f"update --prior {post} --tracks {tracks_file} --out {out} --period 1min --period-alpha 7") == 0
+    tracks = read_curated_csv(tracks_file, "m")
+    index = period_index(tracks.time, 60, 0)
+    minutes = np.unique(index)
+    q = np.asarray(period_counts(base.grid, tracks.x, tracks.y, tracks.motion_angle, index, 1440, base.k), float)
+    prior, counts = np.asarray(base.dirichlet.prior, float), np.asarray(base.dirichlet.counts, float)
+    for m in minutes:
+        others = counts + q.sum(0) - q[m]  # the file's counts and every other minute's
+        want = (others + 3.0 * prior) / (others.sum(-1, keepdims=True) + 3.0)
+        got = load_model(tmp_path / f"day_{m // 60:02d}{m % 60:02d}.npz")
+        np.testing.assert_allclose(np.asarray(got.dirichlet.prior), want, atol=1e-5)
+        np.testing.assert_array_equal(np.asarray(got.dirichlet.counts), q[m])
+
+
+def test_every_option_says_its_default():
+    import argparse
+
+    sub = next(a for a in cli.build_parser()._actions if isinstance(a, argparse._SubParsersAction))
+    flags = (argparse._HelpAction, argparse._StoreTrueAction, argparse._StoreFalseAction, argparse._StoreConstAction)
+    silent = [
+        f"bff {name} {action.option_strings[0]}"
+        for name, parser in sub.choices.items()
+        for action in parser._actions
+        if action.option_strings and not action.required and not isinstance(action, flags)
+        if not any(g.required and action in g._group_actions for g in parser._mutually_exclusive_groups)
+        if "default" not in (action.help or "") and "needed for" not in (action.help or "")
+    ]
+    assert not silent, f"options whose help names no default: {silent}"

@@ -9,6 +9,7 @@ import pytest
 
 from bff_jax import pretrained, testing
 from bff_jax.cli import main as cli
+from bff_jax.cliff_maps import cliff_to_grid
 from bff_jax.io.cliff import read_cliff
 from bff_jax.io.model_file import load_model
 
@@ -142,3 +143,23 @@ def test_export_writes_computed_cells_with_their_evidence(layout, tmp_path, caps
     assert "holds no observations" in capsys.readouterr().err
     assert bff(f"export {prior} --cells all --out {tmp_path / 'x.csv'}") == 2
     assert "--cells: only with --to cliff-xml or --to cliff-csv" in capsys.readouterr().err
+
+
+def test_export_writes_the_posterior_with_the_spread_asked_for(layout, tmp_path):
+    _, _, prior, post = layout
+    sigma = 0.05  # narrow: every bin keeps its mass when read back, so the written map is the posterior's
+    assert bff(f"export {post} --to cliff-csv --angle-sigma {sigma} --out {tmp_path / 'q.csv'}") == 0
+    written = read_cliff(tmp_path / "q.csv")
+    np.testing.assert_allclose(written.cov[..., 0, 0][written.weight > 0], sigma**2, rtol=1e-6)
+    posterior, before = load_model(post), load_model(prior)
+    grid = posterior.grid
+    back = cliff_to_grid(written, grid, radius=grid.resolution / 2)
+    computed = np.asarray(posterior.cells["computed"])
+    p = np.asarray(posterior.probabilities)
+    np.testing.assert_allclose(back[computed], p[computed], atol=1e-4)
+    moved = np.abs(p - np.asarray(before.probabilities)).max(-1)[computed]
+    assert moved.max() > 0.05  # the update moved some cells: writing the prior would fail the check above
+    assert bff(f"export {post} --to cliff-xml --angle-sigma {sigma} --out {tmp_path / 'q.xml'}") == 0
+    np.testing.assert_allclose(
+        cliff_to_grid(read_cliff(tmp_path / "q.xml"), grid, radius=grid.resolution / 2)[computed], back[computed]
+    )

@@ -1,5 +1,6 @@
 """CLiFF-maps: the readers, the bin integration, the map onto a grid, the export round trip."""
 
+import dataclasses
 import itertools
 import math
 from pathlib import Path
@@ -392,3 +393,51 @@ def test_curves_figure_draws_fixed_maps_as_lines():
     lines = {line.get_label(): line for line in fig.axes[0].get_lines()}
     assert set(lines) == {"FF", "BFF(uniform)", "upper bound", "CLiFF-map m.csv"}
     np.testing.assert_allclose(lines["CLiFF-map m.csv"].get_ydata(), 0.27)
+
+
+@pytest.mark.parametrize("write", ["csv", "xml"])
+def test_every_field_reads_back_as_written(tmp_path, write):
+    rng = np.random.default_rng(8)
+    xy = np.array([[512_345.678_9, 6_123_456.789_01], [512_346.178_9, 6_123_456.789_01], [-0.000_123_456_789, 3.25]])
+    components = []
+    for n in (2, 1, 3):  # mixtures of different sizes, every value distinct
+        a = np.array([[0.02, 0.003], [0.003, 0.05]]) * rng.uniform(1, 2)
+        components.append([(rng.uniform(0, 6.28), rng.uniform(0.2, 2), a, rng.uniform(0.1, 0.9)) for _ in range(n)])
+    cliff = CliffMap.from_components(components, xy)
+    cliff = dataclasses.replace(
+        cliff, motion_ratio=np.array([0.9, 0.4, 0.7]), observation_ratio=np.array([0.2, 0.5, 0.3])
+    )
+    path = tmp_path / f"m.{write}"
+    (write_cliff_csv(cliff, path) if write == "csv" else write_cliff_xml(cliff, path, 0.5))
+    back = read_cliff(path)
+    np.testing.assert_array_equal(back.xy, xy)  # positions to the last digit: UTM needs 10 or more
+    for field in ("angle", "speed", "cov", "weight"):
+        np.testing.assert_allclose(getattr(back, field), getattr(cliff, field), rtol=1e-8, err_msg=field)
+    if write == "csv":
+        np.testing.assert_allclose(back.motion_ratio, cliff.motion_ratio, rtol=1e-8)
+        np.testing.assert_allclose(back.observation_ratio, cliff.observation_ratio, rtol=1e-8)
+    else:  # the XML has no ratios
+        np.testing.assert_array_equal(back.motion_ratio, 1.0)
+        assert np.isnan(back.observation_ratio).all()
+
+
+def test_mean_speeds_match_a_loop_with_empty_bins_and_an_empty_cell():
+    grid = Grid((0.0, 0.0), 1.0, (2, 2))
+    # cell (0, 0): bins 0 and 2; cell (0, 1): bin 4 only; cell (1, 0): nobody; cell (1, 1): bin 0, one NaN speed
+    x = np.array([0.5, 0.2, 0.7, 1.5, 1.6, 1.5, 1.5, 9.0])
+    y = np.array([0.5, 0.4, 0.5, 0.5, 0.3, 1.5, 1.5, 0.5])
+    angles = np.array([0.0, 0.0, math.pi / 2, math.pi, math.pi, 0.0, 0.0, 0.0])
+    speed = np.array([1.0, 2.0, 0.5, 1.2, 1.6, 0.9, np.nan, 5.0])
+    got = cm.mean_speeds(grid, x, y, angles, speed)
+    assert got.shape == (2, 2, 8) and got.dtype == np.float64
+    on_grid = [(0, 0, 0, 1.0), (0, 0, 0, 2.0), (0, 0, 2, 0.5), (0, 1, 4, 1.2), (0, 1, 4, 1.6), (1, 1, 0, 0.9)]
+    overall = np.mean([s for *_, s in on_grid])
+    for r in range(2):
+        for c in range(2):
+            cell = [s for rr, cc, _, s in on_grid if (rr, cc) == (r, c)]
+            for b in range(8):
+                here = [s for rr, cc, bb, s in on_grid if (rr, cc, bb) == (r, c, b)]
+                want = np.mean(here) if here else np.mean(cell) if cell else overall
+                assert got[r, c, b] == pytest.approx(want), (r, c, b)
+    with pytest.raises(ValueError, match="no observation on the grid has a finite speed"):
+        cm.mean_speeds(grid, x[-1:], y[-1:], angles[-1:], speed[-1:])

@@ -115,3 +115,15 @@ def test_the_exported_network_gives_the_jitted_networks_numbers(tmp_path):
     for got in (first, again, redone):
         np.testing.assert_allclose(got, plain, atol=1e-6)
     assert export.stat().st_size > 100  # written again
+
+
+def test_batches_report_compilation_apart_from_the_bar(capsys):
+    from bff_jax.prior.inference import batched
+
+    inputs = np.arange(10.0).reshape(10, 1)
+    out = batched(jax.jit(lambda w: 2 * w), inputs, 4, progress="prior map")
+    np.testing.assert_array_equal(out, 2 * inputs)  # three batches, the last padded and cut
+    err = capsys.readouterr().err
+    assert "prior map: compiling, with the first of 3 batches" in err and "compiled and ran the first batch" in err
+    assert "0/2 [" in err  # the bar counts the batches after the first
+    assert batched(jax.jit(lambda w: w), inputs[:0], 4).shape == (0,)

@@ -12,7 +12,9 @@ from bff_jax import (
     read_atc_subsampled,
     read_curated_csv,
     read_kth_csv,
+    write_curated_csv,
 )
+from bff_jax.io.tracks import Tracks
 
 HEADER = "time,person_id,x,y,velocity,motion_angle\n"
 SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "data"
@@ -262,3 +264,28 @@ def test_the_real_headerless_files_read_as_their_readmes_say():
     assert standing.n_slow + len(standing) == 2721 and 0.02 < standing.n_slow / 2721 < 0.05  # "about 3 %"
     atc = read_headerless_csv(SHARED / "atc-20121024/hourly/atc-1024-15_test.csv", min_speed=0)
     assert np.abs(atc.motion_angle).max() <= np.pi + 1e-3 and atc.x.min() >= -60 and atc.x.max() <= 80
+
+
+@pytest.mark.parametrize(("unit", "scale", "tolerance"), [("m", 1.0, 5e-4), ("cm", 0.01, 5e-6), ("mm", 0.001, 5e-4)])
+def test_curated_csv_in_every_length_unit_reads_back_in_metres(tmp_path, unit, scale, tolerance):
+    rng = np.random.default_rng(3)
+    n = 50
+    tracks = Tracks(
+        np.round(np.sort(rng.uniform(0, 100, n)), 2),
+        rng.integers(1, 9, n),
+        rng.uniform(-40, 60, n),
+        rng.uniform(-5, 30, n),
+        rng.uniform(0.5, 2.0, n),
+        rng.uniform(0, 6.28, n),
+    )
+    path = write_curated_csv(tracks, tmp_path / f"t_{unit}.csv.gz", length_unit=unit)
+    with gzip.open(path, "rt") as f:
+        rows = np.loadtxt(f, delimiter=",", skiprows=1)
+    np.testing.assert_allclose(rows[:, 2] * scale, tracks.x, atol=tolerance)  # the file holds the unit asked for
+    np.testing.assert_allclose(rows[:, 3] * scale, tracks.y, atol=tolerance)
+    back = read_curated_csv(path, unit, min_speed=0.0)
+    order = np.lexsort((back.time, back.person_id))
+    want = np.lexsort((tracks.time, tracks.person_id))
+    np.testing.assert_allclose(back.x[order], tracks.x[want], atol=tolerance)
+    np.testing.assert_allclose(back.y[order], tracks.y[want], atol=tolerance)
+    np.testing.assert_array_equal(back.person_id[order], tracks.person_id[want])

@@ -393,3 +393,16 @@ def test_a_warm_start_begins_at_the_given_network_and_a_checkpoint_wins(straight
     other = jax.device_get(train.create_state(tiny_config(first_filters=4), CONFIG).variables)
     with pytest.raises(ValueError, match="init: its params are not those of the network"):
         train.fit(NET, CONFIG, data, None, tmp_path / "b", progress=False, init=other)
+
+
+def test_validation_uses_the_validation_pairs_given(data, tmp_path):
+    windows, targets = data
+    rng = np.random.default_rng(1)
+    held = ((rng.random((24, 16, 16, 1)) < 0.5).astype(np.float32), rng.dirichlet(np.ones(8), 24).astype(np.float32))
+    config = dataclasses.replace(CONFIG, epochs=1)
+    result = train.fit(NET, config, data, held, tmp_path / "run", progress=False)
+    predict = train.jitted_predict(NET)
+    on_held = train.eval_model(predict, result.state.variables, *held, config.eval_batch, config)
+    on_train = train.eval_model(predict, result.state.variables, windows, targets, config.eval_batch, config)
+    assert result.history[-1]["val_loss"] == pytest.approx(on_held, rel=1e-5)
+    assert abs(on_held - on_train) > 1e-4 * on_held  # the two sets score apart: validating on the wrong one shows

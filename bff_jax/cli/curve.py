@@ -30,7 +30,8 @@ def add_parser(sub) -> argparse.ArgumentParser:
     options.add_tracks(p, purpose="tracks to split into pool and evaluation people (or the pool, with --eval-tracks)")
     p.add_argument(
         "--eval-tracks",
-        help="score on these tracks instead (same format options as --tracks); --tracks is then the whole pool",
+        help="score on these tracks instead (same format options as --tracks); --tracks is then the whole pool "
+        "(default: none, --split divides --tracks)",
     )
     p.add_argument(
         "--split",
@@ -56,7 +57,7 @@ def add_parser(sub) -> argparse.ArgumentParser:
         "skip: left out, zero: probability 0",
     )
     p.add_argument("--out", required=True, type=_png, help="figure to write (.png)")
-    p.add_argument("--json", help="also write the curves to this JSON file")
+    p.add_argument("--json", help="also write the curves to this JSON file (default: none)")
     return p
 
 

@@ -29,7 +29,9 @@ def add_parser(sub) -> argparse.ArgumentParser:
         "skip: left out, zero: 0",
     )
     cliff = p.add_argument_group("a CLiFF-map --model")
-    cliff.add_argument("--map", help="ROS map YAML whose grid the CLiFF-map is put on, as bff prior makes it")
+    cliff.add_argument(
+        "--map", help="ROS map YAML whose grid the CLiFF-map is put on, as bff prior makes it (needed for one)"
+    )
     cliff.add_argument("--cell", type=options.positive, help="grid cell size in metres (default 1.0)")
     cliff.add_argument("--origin", type=options.pair, help="grid origin 'x,y' in metres (default: the map's origin)")
     cliff.add_argument(

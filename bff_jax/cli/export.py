@@ -50,9 +50,13 @@ def add_parser(sub) -> argparse.ArgumentParser:
     p.add_argument(
         "--map",
         help="occupancy map (ROS .yaml): a CLiFF-map leaves out the cells whose centre is on an occupied pixel "
-        "(for a model file that does not know its walls)",
+        "(for a model file that does not know its walls; default: none)",
     )
-    options.add_tracks(p, required=False, purpose="tracks whose mean speed per cell and direction the components take")
+    options.add_tracks(
+        p,
+        required=False,
+        purpose="tracks whose mean speed per cell and direction the components take (default: none, --speed)",
+    )
     return p
 
 

@@ -19,7 +19,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--period",
         type=_period_text,
         help="also write one model per period of the day, OUT_<hh>.npz (hour) or OUT_<hhmm>.npz (<N>min), each "
-        "a BFF whose prior is the all-day map (the posterior from the tracks outside the period)",
+        "a BFF whose prior is the all-day map (the posterior from the tracks outside the period; default: none)",
     )
     times.add_argument(
         "--utc-offset",

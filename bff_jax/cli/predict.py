@@ -22,10 +22,13 @@ def add_parser(sub) -> argparse.ArgumentParser:
     )
     which = p.add_mutually_exclusive_group(required=True)
     which.add_argument(
-        "--model", help="the map: a model file (.npz, from bff prior or bff update) or a CLiFF-map (.xml, .csv)"
+        "--model",
+        help="the map: a model file (.npz, from bff prior or bff update) or a CLiFF-map (.xml, .csv); this or --cvm",
     )
     which.add_argument("--cvm", action="store_true", help="constant velocity instead of a map (the reference)")
-    p.add_argument("--map", help="occupancy map (ROS .yaml): walls a future may not cross (needed for a CLiFF-map)")
+    p.add_argument(
+        "--map", help="occupancy map (ROS .yaml): walls a future may not cross (default: none; needed for a CLiFF-map)"
+    )
     options.add_tracks(p, purpose="tracks of the people to predict", min_speed=0.0)
     p.add_argument("--observe", type=_whole, default=8, help="rows observed before the prediction starts (default 8)")
     p.add_argument("--horizon", type=options.positive_seconds, default=12.0, help="seconds to predict (default 12)")

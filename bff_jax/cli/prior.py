@@ -26,8 +26,8 @@ def add_parser(sub) -> argparse.ArgumentParser:
     p.add_argument(
         "--resolution",
         type=options.positive,
-        help="the network's input resolution in m/px, as trained (required with a folder; default for a shipped "
-        "set: its best-scoring one)",
+        help="metres per pixel of the network's input windows, as it was trained (not the grid cell: --cell); "
+        "required with a folder (default for a shipped set: its best-scoring one)",
     )
     p.add_argument("--out", required=True, help="model file to write (.npz)")
     p.add_argument("--cell", type=options.positive, default=1.0, help="grid cell size in metres (default 1.0)")
@@ -56,7 +56,7 @@ def add_parser(sub) -> argparse.ArgumentParser:
         f"head, else {DEFAULT_ALPHA:g}, the paper's)",
     )
     p.add_argument("--png", action="store_true", help="also write OUT.png (arrows) and OUT_directions.png")
-    p.add_argument("--csv", help="also export x, y, p0..p7 to this CSV")
+    p.add_argument("--csv", help="also export x, y (metres), p0..p7 to this CSV (default: none)")
     return p
 
 

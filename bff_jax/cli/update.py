@@ -17,7 +17,9 @@ def add_parser(sub) -> argparse.ArgumentParser:
     options.add_tracks(p)
     group = p.add_mutually_exclusive_group()
     group.add_argument(
-        "--alpha", type=options.non_negative, help="concentration (default: the one in the --prior file)"
+        "--alpha",
+        type=options.non_negative,
+        help="concentration, in pseudo-observations (default: the one in the --prior file)",
     )
     group.add_argument(
         "--fit-alpha",
@@ -33,8 +35,8 @@ def add_parser(sub) -> argparse.ArgumentParser:
     )
     p.add_argument("--out", required=True, help="posterior model file to write (.npz)")
     p.add_argument("--png", action="store_true", help="also write OUT.png and OUT_uncertainty.png")
-    p.add_argument("--map", help="ROS map YAML drawn under the PNGs")
-    p.add_argument("--csv", help="also export x, y, p0..p7 to this CSV")
+    p.add_argument("--map", help="ROS map YAML drawn under the PNGs (default: none)")
+    p.add_argument("--csv", help="also export x, y (metres), p0..p7 to this CSV (default: none)")
     periods.add_arguments(p)
     return p
 

@@ -79,10 +79,8 @@ class OccupancyMap:
           int64 (...) image row and column; points off the map give indices
           outside [0, height) x [0, width).
         """
-        rows = self.grid.shape[0]
-        col = np.floor((np.asarray(x, float) - self.origin[0]) / self.resolution).astype(np.int64)
-        row = np.floor((np.asarray(y, float) - self.origin[1]) / self.resolution).astype(np.int64)
-        return rows - 1 - row, col
+        row, col = self.grid.cells(x, y)
+        return self.grid.shape[0] - 1 - row, col
 
     def pixel_centre(self, image_row, image_col) -> tuple[np.ndarray, np.ndarray]:
         """World (x, y) in metres of image pixel centres (rows top-down)."""

@@ -40,7 +40,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from bff_jax.errors import InputError
-from bff_jax.grid import Grid
+from bff_jax.grid import Grid, cell_floor
 from bff_jax.io.maps import OccupancyMap
 
 Within = Literal["uniform", "centre"]
@@ -170,8 +170,8 @@ def current_motion(speed, angle, sigma: float = PEER_SIGMA) -> tuple[np.ndarray,
 
 
 def _lookup(origin, resolution, shape, xy):
-    col = jnp.floor((xy[..., 0] - origin[0]) / resolution).astype(jnp.int32)
-    row = jnp.floor((xy[..., 1] - origin[1]) / resolution).astype(jnp.int32)
+    col = cell_floor(xy[..., 0], origin[0], resolution).astype(jnp.int32)
+    row = cell_floor(xy[..., 1], origin[1], resolution).astype(jnp.int32)
     inside = (row >= 0) & (row < shape[0]) & (col >= 0) & (col < shape[1])
     return jnp.clip(row, 0, shape[0] - 1), jnp.clip(col, 0, shape[1] - 1), inside
 

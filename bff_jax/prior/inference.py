@@ -6,6 +6,8 @@ import contextlib
 import functools
 import hashlib
 import json
+import sys
+import time
 from pathlib import Path
 
 import jax
@@ -77,17 +79,33 @@ def cached_predict(net: NetConfig, variables, batch: int, folder: str | Path | N
 
 
 def batched(fn, inputs: np.ndarray, batch: int, progress: str | None = None) -> np.ndarray:
-    """Apply fn to fixed-size batches (the last one padded), so fn compiles once."""
+    """Apply fn to fixed-size batches (the last one padded), so fn compiles once.
+
+    With `progress` (a label), the first batch, which compiles, is reported as its own step, and the bar
+    with its time left counts the batches after it.
+    """
     n = inputs.shape[0]
-    outputs = []
-    steps = range(0, n, batch)
-    for start in tqdm(steps, desc=progress, unit="batch", leave=False, disable=progress is None):
+    starts = range(0, n, batch)
+    if not starts:
+        return np.zeros((0,))
+
+    def run(start: int) -> np.ndarray:
         chunk = inputs[start : start + batch]
         pad = batch - chunk.shape[0]
         if pad:
             chunk = np.concatenate([chunk, np.zeros((pad, *chunk.shape[1:]), chunk.dtype)])
-        outputs.append(np.asarray(fn(chunk))[: batch - pad])
-    return np.concatenate(outputs) if outputs else np.zeros((0,))
+        return np.asarray(fn(chunk))[: batch - pad]
+
+    if progress is not None:
+        tqdm.write(f"{progress}: compiling, with the first of {len(starts):,} batches ...", file=sys.stderr)
+    began = time.perf_counter()
+    outputs = [run(starts[0])]
+    if progress is not None:
+        took = time.perf_counter() - began
+        tqdm.write(f"{progress}: compiled and ran the first batch in {took:.1f} s", file=sys.stderr)
+    for start in tqdm(starts[1:], desc=progress, unit="batch", leave=False, disable=progress is None):
+        outputs.append(run(start))
+    return np.concatenate(outputs)
 
 
 def load_variables(

@@ -216,9 +216,14 @@ def export(m: Map, grid: Grid, path: Path, cells=None) -> Path:
 
 
 def table_record(methods: dict[str, list[dict]], horizons: dict[float, int], pairs: list[tuple[str, str]]) -> dict:
-    """Per method and horizon: mean ADE/FDE over the people every method has there (the matched set), their
-    spread over runs (seeds), and paired intervals of mean ADE for `pairs` (a, b) of methods."""
-    matched = {h: np.all([np.isfinite(r[0][h]["ade_mean"]) for r in methods.values()], axis=0) for h in horizons}
+    """Per method and horizon: mean ADE/FDE over the people every method has there in every run (the matched
+    set), their spread over runs (seeds), and paired intervals of mean ADE for `pairs` (a, b) of methods, each
+    over the people both of its methods have (a future that ended elsewhere does not shrink it)."""
+
+    def has(names) -> dict:
+        return {h: np.all([np.isfinite(r[h]["ade_mean"]) for n in names for r in methods[n]], axis=0) for h in horizons}
+
+    matched = has(methods)
     rows: dict = {}
     for name, runs in methods.items():
         rows[name] = {}
@@ -233,8 +238,9 @@ def table_record(methods: dict[str, list[dict]], horizons: dict[float, int], pai
     intervals = {}
     for a, b in pairs:
         if a in methods and b in methods:
+            both = has((a, b))
             for h in horizons:
-                m = matched[h]
+                m = both[h]
                 mean_a = np.mean([r[h]["ade_mean"] for r in methods[a]], 0)
                 mean_b = np.mean([r[h]["ade_mean"] for r in methods[b]], 0)
                 intervals[f"{a} - {b} @ {h:g}"] = paired_interval(
