@@ -15,17 +15,19 @@ def atomic_path(path: str | os.PathLike):
     """Yield a temporary path beside `path`; rename it onto `path` on success.
 
     A crash or exception leaves `path` as it was, never half-written, and the
-    temporary is removed. A temporary a killed process (SIGKILL) could not
-    remove, `.<name>.*.tmp` (the name cut to 239 characters), is removed by
-    the next write of the same path.
+    temporary is removed. Temporaries are `.<name>.<pid>.*.tmp` (the name cut
+    to `_MAX_TEMP_STEM` characters): a write removes those of processes that
+    no longer run (killed with SIGKILL), never another live writer's. Two
+    writers of one path: the last rename wins, each file complete.
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     prefix = temp_prefix(path)
     for stale in path.parent.glob(f"{glob.escape(prefix)}*.tmp"):
-        with contextlib.suppress(FileNotFoundError):
-            stale.unlink()
-    fd, tmp = tempfile.mkstemp(prefix=prefix, suffix=".tmp", dir=path.parent)
+        if not _alive(stale.name[len(prefix) :].split(".", 1)[0]):
+            with contextlib.suppress(FileNotFoundError):
+                stale.unlink()
+    fd, tmp = tempfile.mkstemp(prefix=f"{prefix}{os.getpid()}.", suffix=".tmp", dir=path.parent)
     os.close(fd)
     try:
         yield Path(tmp)
@@ -38,8 +40,65 @@ def atomic_path(path: str | os.PathLike):
         raise
 
 
-# A temporary's name adds 14 characters to its file's; names are kept to what file systems allow (255).
-_MAX_TEMP_STEM = 255 - 14 - 2
+def _alive(pid_text: str) -> bool:
+    """Whether the process a temporary's name gives still runs (an older name without a pid: no)."""
+    if not pid_text.isdigit():
+        return False
+    try:
+        os.kill(int(pid_text), 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, OverflowError):
+        return True
+    return True
+
+
+class Busy(Exception):
+    """Another process holds the lock of an output."""
+
+
+@contextlib.contextmanager
+def exclusive(path: Path):
+    """Hold `path`'s lock (`.<name>.lock` beside it) while the block runs, or raise `Busy` at once with the
+    holder's pid: two commands never write one output at the same time. No lock where the system has none."""
+    try:
+        import fcntl
+    except ImportError:  # Windows: no advisory locks; atomic renames still keep each file whole
+        yield
+        return
+    lock = path.with_name(f"{temp_prefix(path)}lock")
+    made = [folder for folder in (lock.parent, *lock.parent.parents) if not folder.exists()]
+    lock.parent.mkdir(parents=True, exist_ok=True)
+    while True:
+        fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o666 & ~_umask())
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            holder = os.pread(fd, 32, 0).decode(errors="replace").strip() or "unknown"
+            os.close(fd)
+            raise Busy(f"{path}: another process (pid {holder}) is writing it; nothing written") from None
+        try:  # the holder before may have removed the file we opened: lock the one at the path
+            same = os.stat(lock).st_ino == os.fstat(fd).st_ino
+        except FileNotFoundError:
+            same = False
+        if same:
+            break
+        os.close(fd)
+    try:
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, str(os.getpid()).encode(), 0)
+        yield
+    finally:
+        with contextlib.suppress(FileNotFoundError):
+            lock.unlink()
+        os.close(fd)
+        for folder in made:  # folders made for the lock alone go again; one the command wrote into stays
+            with contextlib.suppress(OSError):
+                folder.rmdir()
+
+
+# A temporary's name adds up to 14 + 11 characters (a pid) to its file's; names are kept to what file systems allow.
+_MAX_TEMP_STEM = 255 - 14 - 11 - 2
 
 
 def temp_prefix(path: Path) -> str:

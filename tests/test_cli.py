@@ -837,3 +837,18 @@ def test_every_option_says_its_default():
         if "default" not in (action.help or "") and "needed for" not in (action.help or "")
     ]
     assert not silent, f"options whose help names no default: {silent}"
+
+
+def test_people_per_cell_that_would_overflow_are_refused(data, prior_file, tmp_path, capsys):
+    from bff_jax.io.model_file import save_model
+
+    tracks = data / "KTH_track/kth_trajectory_data.csv"
+    post = tmp_path / "post.npz"
+    assert bff(f"update --prior {prior_file} --tracks {tracks} --out {post}") == 0
+    model = load_model(post)
+    full = np.full(model.grid.shape, np.iinfo(np.int32).max, np.int64)
+    cells = dict(model.cells) | {"people": full}
+    save_model(post, model.dirichlet, model.grid, model.provenance, cells=cells)
+    assert bff(f"update --prior {post} --tracks {tracks} --out {tmp_path / 'again.npz'}") == 2
+    assert "more than the 2,147,483,647 a model file keeps" in capsys.readouterr().err
+    assert not (tmp_path / "again.npz").exists()

@@ -76,3 +76,51 @@ def test_a_killed_writers_temporary_goes_with_the_next_write(tmp_path):
     (tmp_path / ".other.npz.x1y2.tmp").write_bytes(b"not ours")
     save_model(tmp_path / "m.npz", DirichletMap.create(np.full((2, 3, 8), 1 / 8)), GRID, {})
     assert leftovers(tmp_path) == [".other.npz.x1y2.tmp", "m.npz"]
+
+
+def test_a_write_leaves_live_writers_temporaries_and_removes_dead_ones(tmp_path):
+    import os
+    import subprocess
+    import sys
+
+    from bff_jax._files import atomic_path
+
+    gone = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True)
+    dead = tmp_path / f".m.txt.{int(gone.stdout)}.abc.tmp"  # a writer killed with SIGKILL
+    live = tmp_path / f".m.txt.{os.getppid()}.def.tmp"  # a writer still running (our parent stands in for it)
+    dead.write_text("left behind")
+    live.write_text("being written")
+    with atomic_path(tmp_path / "m.txt") as tmp:
+        tmp.write_text("new")
+    assert (tmp_path / "m.txt").read_text() == "new" and live.exists() and not dead.exists()
+
+
+def test_two_commands_writing_one_output_never_clobber_each_other(tmp_path):
+    import os
+    import subprocess
+    import sys
+
+    from bff_jax import testing
+    from bff_jax._files import exclusive
+
+    data = testing.write_tiny_layout(tmp_path, people=20)
+    kth = data / "KTH_track"
+    prior = tmp_path / "prior.npz"
+    x0, x1, y0, y1 = read_ros_map(kth / "map.yaml").grid.extent
+    grid = Grid.covering(x0, y0, x1, y1, 1.0)
+    save_model(prior, DirichletMap.create(np.full((*grid.shape, 8), 1 / 8, np.float32)), grid, {})
+    out = tmp_path / "post.npz"
+    command = [sys.executable, "-m", "bff_jax.cli.main", "update", "--prior", str(prior), "--out", str(out)]
+    command += ["--tracks", str(kth / "kth_trajectory_data.csv"), "--no-compile-cache"]
+    env = os.environ | {"JAX_PLATFORMS": "cpu"}
+    with exclusive(out):  # this process writes post.npz: another command must refuse, not wait or clobber
+        held = subprocess.run(command, capture_output=True, text=True, env=env)
+    assert held.returncode == 2 and f"another process (pid {os.getpid()}) is writing it" in held.stderr
+    assert not out.exists()
+    runs = [subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env) for _ in "ab"]
+    errors = [p.communicate()[1] for p in runs]
+    results = [(p.returncode, err) for p, err in zip(runs, errors)]
+    assert all(code == 0 or (code == 2 and "is writing it" in err) for code, err in results), results
+    assert any(code == 0 for code, _ in results)
+    assert load_model(out).n_observations > 0  # whole, whichever finished last
+    assert not [name for name in leftovers(tmp_path) if name.startswith(".")]  # no temporary, backup or lock left

@@ -101,7 +101,7 @@ def test_pixel_conversions_and_crop():
         ({"image": "m.pgm", "resolution": 1, "origin": [0, 0, 0], "mode": "fancy"}, "mode"),
         ({"image": "m.pgm", "resolution": 1, "origin": [0, 0, 0], "negate": 3}, "negate"),
         ({"image": "m.pgm", "resolution": 1, "origin": [0, 0, 0], "free_thresh": 0.9}, "free_thresh"),
-        ({"image": "gone.pgm", "resolution": 1, "origin": [0, 0, 0]}, "not found"),
+        ({"image": "gone.pgm", "resolution": 1, "origin": [0, 0, 0]}, "no such map image"),
     ],
 )
 def test_bad_yaml(tmp_path, meta, message):
@@ -120,7 +120,7 @@ def test_unreadable_image_and_yaml(tmp_path):
     (tmp_path / "broken.yaml").write_text("image: [unclosed")
     with pytest.raises(ValueError, match="invalid YAML"):
         read_ros_map(tmp_path / "broken.yaml")
-    with pytest.raises(ValueError, match="cannot read"):
+    with pytest.raises(ValueError, match=r"none\.yaml: no such map YAML"):
         read_ros_map(tmp_path / "none.yaml")
 
 
@@ -198,3 +198,46 @@ def test_jpeg_and_rgba_maps_at_a_centimetre_give_bounded_windows(tmp_path):
     # The same room at 0.1 m/px (each pixel a 10 x 10 block) gives the same windows: the box filter is exact.
     coarse = OccupancyMap(room.values[::10, ::10].copy(), Grid((0.0, 0.0), 0.1, (60, 50)))
     np.testing.assert_array_equal(windows_at(coarse, cx.ravel(), cy.ravel(), 4, 64, 1.0), windows)
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("image: m.pgm\nresolution: 0.5\nresolution: 0.1\norigin: [0, 0, 0]\n", "key 'resolution' appears twice"),
+        (
+            "a: &a [x, x, x, x, x, x, x, x, x]\nb: &b [*a, *a, *a, *a, *a, *a, *a, *a, *a]\n"
+            "image: m.pgm\nresolution: *b\norigin: [0, 0, 0]\n",
+            r"an alias \(\*a\) at line 2",
+        ),
+        ("image: m.pgm\nresolution: 0.5\norigin: [" + "9" * 400 + ", 0, 0]\n", "origin entries must be finite numbers"),
+        ("image: m.pgm\nresolution: " + "9" * 400 + "\norigin: [0, 0, 0]\n", "key 'resolution' must be a finite"),
+        ("image: m.pgm\nresolution: '" + "x" * 10_000 + "'\norigin: [0, 0, 0]\n", "must be a finite number, got 'xxx"),
+    ],
+)
+def test_tiny_yamls_that_would_mislead_or_exhaust_are_refused_in_one_bounded_line(image_map, text, message):
+    path = image_map.parent / "bad.yaml"
+    path.write_text(text)
+    with pytest.raises(ValueError, match=message) as err:
+        read_ros_map(path)
+    assert str(err.value).startswith(str(path)) and len(str(err.value)) < 300
+
+
+def test_numbers_read_as_ros_reads_them(image_map):
+    path = image_map.parent / "exp.yaml"
+    path.write_text("image: m.pgm\nresolution: 5e-1\norigin: [-1E0, 2, 0]\n")
+    m = read_ros_map(path)
+    assert m.resolution == 0.5 and m.origin == (-1.0, 2.0)
+
+
+def test_pipes_are_refused_not_waited_on(image_map):
+    import os
+
+    fifo = image_map.parent / "fifo.yaml"
+    os.mkfifo(fifo)
+    with pytest.raises(ValueError, match=r"fifo\.yaml: is not a regular file"):
+        read_ros_map(fifo)
+    os.mkfifo(image_map.parent / "pipe.pgm")
+    named = image_map.parent / "pipe.yaml"
+    named.write_text("image: pipe.pgm\nresolution: 0.5\norigin: [0, 0, 0]\n")
+    with pytest.raises(ValueError, match=r"pipe.pgm: is not a regular file .*named by .*pipe.yaml"):
+        read_ros_map(named)

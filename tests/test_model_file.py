@@ -186,3 +186,64 @@ def test_save_refuses_counts_a_file_could_not_read_back(tmp_path):
     with pytest.raises(ValueError, match="save_model: counts: must be whole numbers of observations"):
         save_model(tmp_path / "w.npz", weighted, GRID, {})
     assert not list(tmp_path.iterdir())
+
+
+def _npy(array) -> bytes:
+    import io
+
+    buffer = io.BytesIO()
+    np.save(buffer, array, allow_pickle=True)
+    return buffer.getvalue()
+
+
+def test_archives_that_lie_or_repeat_are_refused_before_anything_is_allocated(dirichlet, tmp_path):
+    import io
+    import warnings
+    import zipfile
+
+    header = io.BytesIO()
+    np.lib.format.write_array_header_1_0(header, {"descr": "<f4", "fortran_order": False, "shape": (20000, 20000, 200)})
+    members = {
+        "huge": [("prior.npy", header.getvalue())],
+        "twice": [("prior.npy", _npy(np.ones(3))), ("prior.npy", _npy(np.ones(3)))],
+        "pickle": [("prior.npy", _npy(np.array([{"a": 1}], dtype=object)))],
+        "raw": [("prior.npy", b"raw bytes")],
+        "folder": [("prior.npy/", b"")],
+    }
+    messages = {
+        "huge": r"member 'prior.npy' declares a \(20000, 20000, 200\) float32 array of 320 GB",
+        "twice": "holds 'prior.npy' more than once",
+        "pickle": "holds Python objects",
+        "raw": "not a model file",
+        "folder": "member 'prior.npy/' is not a .npy array",
+    }
+    for name, files in members.items():
+        path = tmp_path / f"{name}.npz"
+        with zipfile.ZipFile(path, "w") as z, warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # zipfile warns of the duplicate name
+            for member, data in files:
+                z.writestr(member, data)
+        with pytest.raises(ValueError, match=messages[name]) as err:
+            load_model(path)
+        assert str(err.value).startswith(str(path)), name
+
+
+def test_provenance_nested_too_deep_is_a_clear_error(dirichlet, tmp_path):
+    path = save_model(tmp_path / "m.npz", dirichlet, GRID, {"made": "here"})
+    fields = dict(np.load(path))
+    fields["provenance"] = np.array("[" * 100_000 + "]" * 100_000)
+    deep = tmp_path / "deep.npz"
+    np.savez(deep, **fields)
+    with pytest.raises(ValueError, match="field 'provenance' is JSON nested too deep"):
+        load_model(deep)
+
+
+@pytest.mark.parametrize("bad", [-1.0, 2.5, np.nan, 2.0**31])
+def test_people_per_cell_must_be_whole_counts(dirichlet, tmp_path, bad):
+    people = np.ones(GRID.shape)
+    people[0, 1] = bad
+    path = save_model(tmp_path / "m.npz", dirichlet, GRID, {}, cells={"people": people})
+    with pytest.raises(ValueError, match=r"m.npz: cell_people \(people seen per cell\): must be"):
+        load_model(path)
+    fine = save_model(tmp_path / "ok.npz", dirichlet, GRID, {}, cells={"people": np.full(GRID.shape, 3.0)})
+    assert load_model(fine).cells["people"].dtype == np.int32

@@ -178,3 +178,10 @@ def test_out_is_the_workdir_and_the_default_is_runs_name():
     parser = cli.build_parser("experiments.train_atc", train_atc_config, "doc")
     assert parser.parse_args(["--out", "x"]).workdir == "x" and parser.parse_args([]).workdir is None
     assert isinstance(parser, argparse.ArgumentParser)
+
+
+def test_transfer_eth_refuses_to_score_the_scene_it_trains_on():
+    from experiments.transfer_eth.config import presets
+
+    with pytest.raises(ConfigError, match="both 'eth': scoring on the scene trained on is no transfer"):
+        dataclasses.replace(presets()["test"], train_scene="eth", test_scene="eth")

@@ -228,7 +228,8 @@ def test_headerless_six_columns_and_standing_rows(tmp_path):
     np.testing.assert_allclose(t.x, [1.5, 3.0])
     assert len(read_headerless_csv(path, min_speed=0)) == 4
     (tmp_path / "odd.csv").write_text("0.0,7,1.5,2.5,-0.2,0.5\n")
-    assert len(read_headerless_csv(tmp_path / "odd.csv", min_speed=0)) == 1  # 0 keeps every row, odd ones too
+    with pytest.raises(ValueError, match=r"velocity -0\.2 m/s is negative"):  # a speed, not a signed velocity
+        read_headerless_csv(tmp_path / "odd.csv", min_speed=0)
     assert len(read_headerless_csv(path, min_speed=0.01)) == 3
     mm = read_headerless_csv(path, length_unit="mm", min_speed=0)
     np.testing.assert_allclose(mm.velocity[:1], [1.2e-3])  # velocity in the length unit per second, as x and y
@@ -289,3 +290,48 @@ def test_curated_csv_in_every_length_unit_reads_back_in_metres(tmp_path, unit, s
     np.testing.assert_allclose(back.x[order], tracks.x[want], atol=tolerance)
     np.testing.assert_allclose(back.y[order], tracks.y[want], atol=tolerance)
     np.testing.assert_array_equal(back.person_id[order], tracks.person_id[want])
+
+
+def test_person_ids_beyond_2_to_53_stay_apart_or_are_refused(tmp_path):
+    big = 2**53
+    rows = [f"{0.4 * i:.1f},{big + (i % 3)},{0.5 * i},0,1.2,0.0" for i in range(9)]
+    path = tmp_path / "ids.csv"
+    path.write_text(HEADER + "\n".join(rows) + "\n")
+    tracks = read_curated_csv(path, "m")
+    assert tracks.person_id.dtype == np.int64
+    assert sorted(set(tracks.person_id.tolist())) == [big, big + 1, big + 2]  # float64 would merge big and big + 1
+    decimal = tmp_path / "decimal.csv"
+    decimal.write_text(HEADER + "0,1.0,0,0,1,0\n0.4," + f"{float(big + 2)}" + ",0,0,1,0\n")
+    with pytest.raises(ValueError, match=r"line 3: person_id '9007199254740994\.0' is written as a decimal beyond"):
+        read_curated_csv(decimal, "m")
+    small = tmp_path / "small.csv"
+    small.write_text(HEADER + "0,3.0,0,0,1,0\n0.4,3.0,1,0,1,0\n")
+    assert read_curated_csv(small, "m", min_speed=0.0).person_id.tolist() == [3, 3]  # "3.0" is still 3
+
+
+def test_radians_read_as_degrees_are_warned_about(tmp_path):
+    rows = [f"{0.4 * i:.1f},1,{0.5 * i},0,1.2,{(0.3 * i) % 6.2:.3f}" for i in range(40)]
+    path = tmp_path / "rad.csv"
+    path.write_text(HEADER + "\n".join(rows) + "\n")
+    with pytest.warns(UserWarning, match=r"all lie within \+-2 pi .* with angle_unit='deg'; are they radians"):
+        read_curated_csv(path, "m", angle_unit="deg")
+    degrees = tmp_path / "deg.csv"
+    degrees.write_text(HEADER + "\n".join(r.rsplit(",", 1)[0] + f",{(9 * i) % 360}" for i, r in enumerate(rows)) + "\n")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        read_curated_csv(degrees, "m", angle_unit="deg")
+
+
+def test_a_file_of_one_endless_line_is_refused_quickly(tmp_path):
+    path = tmp_path / "one_line.csv.gz"
+    with gzip.open(path, "wb") as f:
+        f.write(HEADER.encode() + b"1," * 10_000_000)  # 20 MB, more than a read, and no line end
+    with pytest.raises(ValueError, match=r"line 2: more than 1,000,000 bytes without a line end"):
+        read_curated_csv(path, "m")
+
+
+def test_a_negative_speed_is_named_not_called_standing(tmp_path):
+    path = tmp_path / "signed.csv"
+    path.write_text(HEADER + "0,1,0,0,1.2,0\n0.4,1,0.5,0,-1.5,0\n")
+    with pytest.raises(ValueError, match=r"line 3: velocity -1.5 m/s is negative: the column is a speed"):
+        read_curated_csv(path, "m")

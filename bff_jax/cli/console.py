@@ -26,8 +26,3 @@ def stderr_kept_on_failure():
     yield  # an exception leaves here, with stderr still held
     sys.stderr = real
     real.write(held.getvalue())
-
-
-def terminate(signum, frame):
-    """SIGTERM as an exception, so that every open atomic write removes its temporary on the way out."""
-    raise SystemExit(128 + signum)

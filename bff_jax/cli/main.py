@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import os
 import signal
 import sys
 import warnings
 
+from bff_jax._files import Busy, exclusive
 from bff_jax.cli import cache, console, curve, evaluate, export, outputs, plot, predict, pretrained, prior, update
 from bff_jax.errors import BffError
 
@@ -42,20 +44,33 @@ def main(argv=None, mute_after_failure: bool = False) -> int:
     args = build_parser().parse_args(argv)
     stderr = sys.stderr
     code = 2
-    previous = signal.signal(signal.SIGTERM, console.terminate)  # so that half-written temporaries are removed
+    received: list[int] = []
+
+    def terminate(signum, frame):  # as an exception, so that half-written temporaries are removed
+        received.append(signum)
+        raise SystemExit(128 + signum)
+
+    previous = signal.signal(signal.SIGTERM, terminate)
     try:
-        with warnings.catch_warnings():
+        with warnings.catch_warnings(), contextlib.ExitStack() as locks:
             warnings.showwarning = console.one_line_warning  # catch_warnings restores it
             if args.command in COMPILING:
                 cache.enable(cache.folder(args.compile_cache, args.no_compile_cache))
             outputs.check(args)
-            with outputs.all_or_nothing([path for _, path in outputs.planned(args)]):
+            paths = [path for _, path in outputs.planned(args)]
+            for path in paths:
+                locks.enter_context(exclusive(path))
+            with outputs.all_or_nothing(paths):
                 result = importlib.import_module(args.module).run(args)
         code = 0
     except BffError as err:
         print(f"bff {args.command}: {err}", file=stderr)
+    except Busy as err:
+        print(f"bff {args.command}: {err}", file=stderr)
     except OSError as err:
         print(f"bff {args.command}: {outputs.owner(args, err.filename)}: {err.strerror or err}", file=stderr)
+    except MemoryError as err:
+        print(f"bff {args.command}: out of memory ({err or 'MemoryError'}); nothing written", file=stderr)
     except KeyboardInterrupt:
         print(f"bff {args.command}: interrupted; nothing written", file=stderr)
         code = 130
@@ -66,6 +81,9 @@ def main(argv=None, mute_after_failure: bool = False) -> int:
         sys.stderr = open(os.devnull, "w") if handled and mute_after_failure else stderr  # noqa: SIM115
     if code:
         return code
+    if received:  # a SIGTERM whose exception was swallowed (raised inside a callback): the files are whole
+        print(f"bff {args.command}: terminated; what it wrote is complete", file=stderr)
+        return 128 + received[0]
     if isinstance(result, list):
         print("wrote " + ", ".join(str(p) for p in result))
     return 0

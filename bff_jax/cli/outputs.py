@@ -129,7 +129,10 @@ def all_or_nothing(paths: list[Path]):
 def owner(args, filename) -> str:
     """The option whose output an OSError's file (or its temporary) belongs to, for the message."""
     name = Path(filename or "").name
-    for option, path in planned(args):
+    written = planned(args)
+    for option, path in written:
         if name == path.name or name.startswith(f".{path.name}."):
             return f"{option} {path}"
-    return str(filename or "")
+    if not name:  # the system named no file (a full disk, from a write): the outputs under way
+        return "writing " + ", ".join(f"{option} {path}" for option, path in written) if written else "a file"
+    return str(filename)

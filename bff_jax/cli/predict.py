@@ -12,6 +12,8 @@ from bff_jax.errors import ConfigError, InputError
 OUTPUT_FILES = ("predictions.csv", "table.md", "table.json", "futures.png")
 REPORTED = (1.2, 2.4, 4.8, 8.0, 10.0, 12.0, 20.0, 30.0, 40.0, 50.0, 60.0)
 FIGURE_PEOPLE = 6
+# The step chosen with pretrained:general on the people of ETH, hotel and Zara (experiments/predict_thor3).
+CHOSEN_BETA, CHOSEN_SHARPEN = 8.0, 4.0
 
 
 def add_parser(sub) -> argparse.ArgumentParser:
@@ -39,15 +41,17 @@ def add_parser(sub) -> argparse.ArgumentParser:
     p.add_argument(
         "--beta",
         type=options.number(lambda v: v >= 0, "must be a number >= 0"),
-        default=1.0,
-        help="turning kernel exp(-beta d^2): larger turns less towards a drawn direction far from the "
-        "heading (default 1, the published value)",
+        default=CHOSEN_BETA,
+        help="turning kernel exp(-beta d^2), d in radians: larger turns less towards a drawn direction far from "
+        f"the heading (default {CHOSEN_BETA:g}, chosen with pretrained:general on ETH, hotel and Zara; the "
+        "published step: 1)",
     )
     p.add_argument(
         "--sharpen",
         type=options.number(lambda v: 0 < v < 100, "must be a number in (0, 100)"),
-        default=1.0,
-        help="draw directions from p^sharpen, renormalised (default 1: the map as it is)",
+        default=CHOSEN_SHARPEN,
+        help=f"draw directions from p^sharpen, renormalised (default {CHOSEN_SHARPEN:g}, chosen with --beta; "
+        "the published step: 1, the map as it is)",
     )
     p.add_argument(
         "--within",

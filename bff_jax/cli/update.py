@@ -125,8 +125,14 @@ def _people_after(model, tracks, args):
                 "--fit-alpha-people needs them: update the prior with all the tracks instead"
             )
         return None
-    new = people_per_cell(model.grid, tracks.person_id, tracks.x, tracks.y)
-    return (np.zeros(model.grid.shape, np.int32) if stored is None else np.asarray(stored, np.int32)) + new
+    new = people_per_cell(model.grid, tracks.person_id, tracks.x, tracks.y).astype(np.int64)
+    total = new if stored is None else np.asarray(stored, np.int64) + new
+    if total.max(initial=0) > np.iinfo(np.int32).max:
+        raise InputError(
+            f"{args.prior}: with --tracks {args.tracks}, a cell would hold {int(total.max()):,} people, more than "
+            f"the {np.iinfo(np.int32).max:,} a model file keeps"
+        )
+    return total.astype(np.int32)
 
 
 def _effective_alpha(dirichlet, people) -> tuple:

@@ -41,6 +41,7 @@ CSV_COLUMNS = (
 )
 FORMATS = ("xml", "csv")
 _MAX_CORRELATION = 1.005
+_MAX_RADIANS = 2 * math.pi + 1e-3  # the files' rounding, no more
 _XML_PARAMETERS = ("x_min", "x_max", "y_min", "y_max", "step", "radious", "wind")
 
 
@@ -48,6 +49,8 @@ def _check_component(where: str, angle: float, speed: float, cov: np.ndarray, we
     values = [angle, speed, weight, *cov.ravel()]
     if not all(math.isfinite(v) for v in values):
         raise FormatError(f"{where}: a value is not a finite number")
+    if abs(angle) > _MAX_RADIANS:
+        raise FormatError(f"{where}: mean angle {angle:g} is beyond +-2 pi: CLiFF-maps hold radians (degrees?)")
     if weight < 0:
         raise FormatError(f"{where}: weight {weight:g} is negative")
     if speed < 0:
@@ -145,14 +148,36 @@ def _csv_numbers(path: Path, line_no: int, text: str) -> list[float]:
         raise FormatError(f"{path}: line {line_no}: not numbers{header}: {text[:80]!r}") from None
 
 
-def _number(element: ET.Element, tag: str, where: str) -> float:
-    child = element.find(tag)
-    if child is None or child.text is None or not child.text.strip():
+def _number(fields: dict, tag: str, where: str) -> float:
+    """The number of child `tag` ("M/th": a grandchild) from `_children` of an element."""
+    head, _, rest = tag.partition("/")
+    child = fields.get(head)
+    if rest and child is not None:
+        child = _children(child).get(rest)
+    text = None if child is None or child.text is None else child.text.strip()
+    if not text:
         raise FormatError(f"{where}: missing <{tag.replace('/', '><')}>")
     try:
-        return _float(child.text.strip())
+        return _float(text)
     except ValueError:
-        raise FormatError(f"{where}: <{tag}> is not a number: {child.text.strip()[:40]!r}") from None
+        raise FormatError(f"{where}: <{tag}> is not a number: {text[:40]!r}") from None
+
+
+def _children(element: ET.Element) -> dict:
+    """{tag: the first child of that tag}: one pass over the children (ElementPath searches are slow)."""
+    out: dict = {}
+    for child in element:
+        out.setdefault(child.tag, child)
+    return out
+
+
+def _distribution(dist: ET.Element, where: str) -> tuple:
+    """(angle, speed, cov, weight) of a <distribution>, checked."""
+    fields = _children(dist)
+    cov = np.array([[_number(fields, f"Cov/e_{r}{c}", where) for c in (1, 2)] for r in (1, 2)])
+    angle, speed, weight = _number(fields, "M/th", where), _number(fields, "M/r", where), _number(fields, "P", where)
+    _check_component(where, angle, speed, cov, weight)
+    return angle, speed, cov, weight
 
 
 def read_cliff_xml(path: str | Path) -> CliffMap:
@@ -160,38 +185,43 @@ def read_cliff_xml(path: str | Path) -> CliffMap:
 
     Raises ValueError naming the file and the location (id and position) for
     malformed XML, a missing field, a value that is not a finite number, two
-    locations at one position, and a map without any weight above 0.
+    locations at one position, and a map without any weight above 0. Read in
+    one streaming pass (each location dropped once read), so the time is
+    linear in the file's size.
     """
     path = Path(path)
     _check_file(path)
-    try:
-        root = ET.parse(path).getroot()
-    except ET.ParseError as err:
-        raise FormatError(f"{path}: not well-formed XML: {err}") from None
-    locations = root.find("locations")
-    if root.tag != "map" or locations is None:
-        raise FormatError(f"{path}: not a mod_ros CLiFF-map (expected <map> with <locations>, got <{root.tag}>)")
     xy, components = [], []
     seen: dict[tuple[float, float], str] = {}
-    for index, location in enumerate(locations.findall("location"), 1):
-        ident = location.findtext("id", default=str(index)).strip()
-        where = f"{path}: location {index} (id {ident})"
-        x, y = _number(location, "pose/x", where), _number(location, "pose/y", where)
-        if not (math.isfinite(x) and math.isfinite(y)):
-            raise FormatError(f"{where}: the position is not finite")
-        where = f"{path}: location {index} (id {ident}, x {x:.10g}, y {y:.10g})"
-        if (x, y) in seen:
-            raise FormatError(f"{where}: the same position as the location with id {seen[x, y]}")
-        seen[x, y] = ident
-        mixture = []
-        for j, dist in enumerate(location.findall("distribution"), 1):
-            at = f"{where}: distribution {j}"
-            cov = np.array([[_number(dist, f"Cov/e_{r}{c}", at) for c in (1, 2)] for r in (1, 2)])
-            angle, speed, weight = _number(dist, "M/th", at), _number(dist, "M/r", at), _number(dist, "P", at)
-            _check_component(at, angle, speed, cov, weight)
-            mixture.append((angle, speed, cov, weight))
-        xy.append((x, y))
-        components.append(mixture)
+    root_tag, in_locations = None, False
+    try:
+        for _, element in ET.iterparse(path, events=("end",)):
+            root_tag = element.tag  # the last element to end is the root
+            in_locations = in_locations or element.tag == "locations"
+            if element.tag != "location":
+                continue
+            index = len(xy) + 1
+            location = _children(element)
+            ident = (location["id"].text or str(index)).strip() if "id" in location else str(index)
+            where = f"{path}: location {index} (id {ident})"
+            x, y = _number(location, "pose/x", where), _number(location, "pose/y", where)
+            if not (math.isfinite(x) and math.isfinite(y)):
+                raise FormatError(f"{where}: the position is not finite")
+            where = f"{path}: location {index} (id {ident}, x {x:.10g}, y {y:.10g})"
+            if (x, y) in seen:
+                raise FormatError(f"{where}: the same position as the location with id {seen[x, y]}")
+            seen[x, y] = ident
+            mixture = [
+                _distribution(dist, f"{where}: distribution {j}")
+                for j, dist in enumerate((c for c in element if c.tag == "distribution"), 1)
+            ]
+            xy.append((x, y))
+            components.append(mixture)
+            element.clear()
+    except ET.ParseError as err:
+        raise FormatError(f"{path}: not well-formed XML: {err}") from None
+    if root_tag != "map" or not in_locations:
+        raise FormatError(f"{path}: not a mod_ros CLiFF-map (expected <map> with <locations>, got <{root_tag}>)")
     if not xy:
         raise FormatError(f"{path}: <locations> holds no <location>")
     _check_some_weight(path, [c[3] for mixture in components for c in mixture])

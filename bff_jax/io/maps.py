@@ -14,6 +14,7 @@ from PIL import Image
 from bff_jax._files import atomic_path
 from bff_jax.errors import FormatError
 from bff_jax.grid import Grid
+from bff_jax.io.map_yaml import load_map_yaml, regular_file, show
 
 OCCUPIED = 100
 FREE = 0
@@ -116,9 +117,19 @@ def _number(meta, key, path, default=None):
             raise _yaml_error(path, f"missing key '{key}'")
         return default
     value = meta[key]
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise _yaml_error(path, f"key '{key}' must be a finite number, got {value!r}")
+    if not _finite(value):
+        raise _yaml_error(path, f"key '{key}' must be a finite number, got {show(value)}")
     return float(value)
+
+
+def _finite(value) -> bool:
+    """A number (not a bool) that is finite as a float (a 400-digit integer is not)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return False
+    try:
+        return math.isfinite(float(value))
+    except OverflowError:
+        return False
 
 
 def _occupancy_from_pixels(pixels: np.ndarray, negate: bool, occ_th: float, free_th: float, mode: str) -> np.ndarray:
@@ -205,18 +216,7 @@ def read_ros_map(yaml_path: str | Path) -> OccupancyMap:
     (trinary, scale or raw). Binarised as map_server does.
     """
     path = Path(yaml_path)
-    try:
-        meta = yaml.safe_load(path.read_text())
-    except OSError as err:
-        raise FormatError(f"{path}: cannot read map YAML: {err.strerror}") from None
-    except UnicodeDecodeError as err:
-        raise FormatError(
-            f"{path}: the map YAML is not UTF-8 text (byte {err.start}: {err.object[err.start : err.start + 1]!r})"
-        ) from None
-    except yaml.YAMLError as err:
-        mark = getattr(err, "problem_mark", None)
-        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
-        raise _yaml_error(path, f"invalid YAML{where}: {getattr(err, 'problem', None) or err}") from None
+    meta = load_map_yaml(path)
     if not isinstance(meta, dict):
         raise _yaml_error(path, "expected a mapping with keys image, resolution, origin")
     for key in _REQUIRED_KEYS:
@@ -227,24 +227,25 @@ def read_ros_map(yaml_path: str | Path) -> OccupancyMap:
         raise _yaml_error(path, f"resolution must be positive, got {resolution}")
     origin = meta["origin"]
     if not isinstance(origin, (list, tuple)) or len(origin) not in (2, 3):
-        raise _yaml_error(path, f"origin must be a list [x, y, yaw], got {origin!r}")
-    if not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in origin):
-        raise _yaml_error(path, f"origin entries must be finite numbers, got {origin!r}")
+        raise _yaml_error(path, f"origin must be a list [x, y, yaw], got {show(origin)}")
+    if not all(_finite(v) for v in origin):
+        raise _yaml_error(path, f"origin entries must be finite numbers, got {show(origin)}")
     if len(origin) == 3 and origin[2] != 0:
         raise _yaml_error(path, f"origin yaw {origin[2]} is not supported: rotated maps cannot be gridded axis-aligned")
     negate = meta.get("negate", 0)
     if negate not in (0, 1, True, False):
-        raise _yaml_error(path, f"negate must be 0 or 1, got {negate!r}")
+        raise _yaml_error(path, f"negate must be 0 or 1, got {show(negate)}")
     occ_th = _number(meta, "occupied_thresh", path, 0.65)
     free_th = _number(meta, "free_thresh", path, 0.196)
     if not 0 <= free_th < occ_th <= 1:
         raise _yaml_error(path, f"need 0 <= free_thresh < occupied_thresh <= 1, got {free_th} and {occ_th}")
     mode = meta.get("mode", "trinary")
     if mode not in _MODES:
-        raise _yaml_error(path, f"mode must be one of {', '.join(_MODES)}, got {mode!r}")
+        raise _yaml_error(path, f"mode must be one of {', '.join(_MODES)}, got {show(mode)}")
     if not isinstance(meta["image"], str) or not meta["image"]:
-        raise _yaml_error(path, f"image must be a file name, got {meta['image']!r}")
+        raise _yaml_error(path, f"image must be a file name, got {show(meta['image'])}")
     image_path = path.parent / meta["image"]
+    regular_file(image_path, f"map image (named by {path})")
     pixels = _read_image(image_path, path)
     values = _occupancy_from_pixels(pixels, bool(negate), occ_th, free_th, mode)
     grid = Grid((float(origin[0]), float(origin[1])), resolution, values.shape)
@@ -255,8 +256,8 @@ def map_image_path(yaml_path: str | Path) -> Path | None:
     """The image a ROS map YAML names, or None when the YAML cannot say (`read_ros_map` explains why)."""
     path = Path(yaml_path)
     try:
-        meta = yaml.safe_load(path.read_text())
-    except (OSError, UnicodeDecodeError, yaml.YAMLError):
+        meta = load_map_yaml(path)
+    except FormatError:
         return None
     image = meta.get("image") if isinstance(meta, dict) else None
     return path.parent / image if isinstance(image, str) and image else None

@@ -19,6 +19,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import json
+import math
 import zipfile
 from pathlib import Path
 from typing import Any
@@ -26,14 +27,16 @@ from typing import Any
 import numpy as np
 
 from bff_jax._files import atomic_path
+from bff_jax._system import available_bytes
 from bff_jax.dirichlet import DEFAULT_ALPHA, DirichletMap
 from bff_jax.errors import FormatError
-from bff_jax.grid import Grid
+from bff_jax.grid import MAX_GRID_CELLS, Grid
 
 MODEL_FORMAT = "bff_jax.model/2"
 LEGACY_MODEL_FORMAT = "bff_jax.model/1"
 LEGACY_PRIOR_MAP = "prior map (format_version 1)"
 CELL_PREFIX = "cell_"
+MAX_MEMBER_BYTES = 8 * MAX_GRID_CELLS * 8  # the largest grid's (rows, cols, 8) float64: anything bigger is no model
 _GRID_FIELDS = ("origin", "resolution", "shape")
 _FIELDS = {"format", "prior", "alpha", "counts", "provenance"}
 # Derived arrays bff_jax 0.2 stored beside a posterior; the Dirichlet gives them again.
@@ -123,15 +126,17 @@ def save_model(
 
 
 def _read_npz(path: Path) -> dict[str, np.ndarray]:
+    """Every array of a model file, each member's declared size checked before anything is allocated."""
     try:
         with open(path, "rb") as f:
             magic = f.read(6)
             f.seek(0)
             if not magic.startswith(b"PK"):
-                raise FormatError(_not_a_zip(magic))
-            # Our own handle: np.load leaves its file open when the archive is truncated.
-            with np.load(f, allow_pickle=False) as z:
-                return {name: z[name] for name in z.files}
+                raise FormatError(f"{path}: not a model file (.npz): {_not_a_zip(magic)}")
+            with zipfile.ZipFile(f) as archive:
+                return _members(path, archive)
+    except FormatError:
+        raise
     except FileNotFoundError:
         raise FormatError(f"{path}: no such model file") from None
     except IsADirectoryError:
@@ -148,6 +153,36 @@ def _not_a_zip(magic: bytes) -> str:
     return f"not a zip archive (it starts with {magic!r})"
 
 
+def _members(path: Path, archive: zipfile.ZipFile) -> dict[str, np.ndarray]:
+    """The .npy members of an open archive, refusing duplicates, non-arrays, pickles and oversized arrays."""
+    budget = min(MAX_MEMBER_BYTES, available_bytes() / 2)
+    names = [info.filename for info in archive.infolist()]
+    twice = sorted({n for n in names if names.count(n) > 1})
+    if twice:
+        raise FormatError(f"{path}: holds {', '.join(map(repr, twice))} more than once (which one is meant?)")
+    fields = {}
+    for info in archive.infolist():
+        if info.is_dir() or not info.filename.endswith(".npy"):
+            raise FormatError(f"{path}: member {info.filename!r} is not a .npy array")
+        with archive.open(info) as member:
+            version = np.lib.format.read_magic(member)
+            if version not in ((1, 0), (2, 0)):
+                raise FormatError(f"{path}: member {info.filename!r} is .npy version {version}, not 1.0 or 2.0")
+            header = np.lib.format.read_array_header_1_0 if version == (1, 0) else np.lib.format.read_array_header_2_0
+            shape, _, dtype = header(member)
+        if dtype.hasobject:
+            raise FormatError(f"{path}: member {info.filename!r} holds Python objects (a pickle), not numbers")
+        declared = math.prod(shape) * dtype.itemsize
+        if declared > budget:
+            raise FormatError(
+                f"{path}: member {info.filename!r} declares a {shape} {dtype} array of {declared / 1e9:.3g} GB, "
+                f"more than the {budget / 1e9:.3g} GB a model file may hold here"
+            )
+        with archive.open(info) as member:
+            fields[info.filename[: -len(".npy")]] = np.lib.format.read_array(member, allow_pickle=False)
+    return fields
+
+
 def _text(fields: dict, name: str) -> str:
     value = fields.pop(name)
     if value.shape != () or value.dtype.kind != "U":
@@ -160,6 +195,8 @@ def _json_object(fields: dict, name: str) -> dict:
         value = json.loads(_text(fields, name)) if name in fields else {}
     except json.JSONDecodeError as err:
         raise FormatError(f"field {name!r} is not valid JSON: {err}") from None
+    except RecursionError:
+        raise FormatError(f"field {name!r} is JSON nested too deep to read") from None
     if not isinstance(value, dict):
         raise FormatError(f"field {name!r} is not a JSON object")
     return value
@@ -186,15 +223,16 @@ def _numeric(fields: dict, name: str) -> np.ndarray:
     return value
 
 
-def _whole_counts(counts: np.ndarray) -> np.ndarray:
-    """Counts of a file as int32: whole numbers of observations from 0 to the int32 maximum."""
-    if np.iscomplexobj(counts) or not np.all(np.isfinite(counts)):
-        raise FormatError("counts: must be finite real numbers")
+def _whole_counts(counts: np.ndarray, name: str = "counts") -> np.ndarray:
+    """Counts of a file as int32: whole numbers from 0 to the int32 maximum."""
+    counts = np.asarray(counts)
+    if np.iscomplexobj(counts) or not np.issubdtype(counts.dtype, np.number) or not np.all(np.isfinite(counts)):
+        raise FormatError(f"{name}: must be finite real numbers")
     if not np.all(counts == np.round(counts)):
-        raise FormatError("counts: must be whole numbers of observations")
+        raise FormatError(f"{name}: must be whole numbers")
     if counts.size and (counts.min() < 0 or counts.max() > np.iinfo(np.int32).max):
         raise FormatError(
-            f"counts: must be from 0 to {np.iinfo(np.int32).max:,}, got {counts.min():g} to {counts.max():g}"
+            f"{name}: must be from 0 to {np.iinfo(np.int32).max:,}, got {counts.min():g} to {counts.max():g}"
         )
     return counts.astype(np.int32)
 
@@ -299,6 +337,11 @@ def load_model(path: str | Path) -> Model:
     for name, value in cells.items():
         if value.shape[:2] != grid.shape:
             raise FormatError(f"{path}: cell array {name!r} of shape {value.shape} does not fit the grid {grid.shape}")
+    if "people" in cells:
+        try:
+            cells["people"] = _whole_counts(cells["people"], "cell_people (people seen per cell)")
+        except FormatError as err:
+            raise FormatError(f"{path}: {err}") from None
     return Model(dirichlet, grid, provenance, cells, layout)
 
 

@@ -96,6 +96,7 @@ _NOT_TEXT = {
     b"\xfe\xff": 'UTF-16 text: save it as UTF-8 ("CSV UTF-8" in spreadsheet programs)',
 }
 _UTF8_BOM = b"\xef\xbb\xbf"
+MAX_LINE_BYTES = 1_000_000  # a track row is under 200 bytes; a longer "line" is some other file
 
 
 def _open_binary(path: Path):
@@ -112,22 +113,30 @@ def _open_binary(path: Path):
 def _iter_text_blocks(path: Path, chunk_bytes: int) -> Iterator[tuple[int, bytes]]:
     """Yield (first line number, block of whole lines) from a plain or gzip file."""
     line_no = 1
-    tail = b""
+    tail: list[bytes] = []  # the unfinished line, in pieces (never rescanned)
+    pending = 0
     with _open_binary(path) as f:
         while True:
-            block = f.read(chunk_bytes)
-            if not block:
+            chunk = f.read(chunk_bytes)
+            if not chunk:
                 break
-            block = tail + block
-            cut = block.rfind(b"\n") + 1
+            cut = chunk.rfind(b"\n") + 1
             if cut == 0:
-                tail = block
+                tail.append(chunk)
+                pending += len(chunk)
+                if pending > MAX_LINE_BYTES:
+                    raise FormatError(
+                        f"{path}, line {line_no}: more than {MAX_LINE_BYTES:,} bytes without a line end: "
+                        "not a track CSV"
+                    )
                 continue
-            tail = block[cut:]
-            yield line_no, block[:cut]
-            line_no += block.count(b"\n", 0, cut)
-    if tail.strip():
-        yield line_no, tail + b"\n"
+            block = b"".join([*tail, chunk[:cut]])
+            tail, pending = [chunk[cut:]], len(chunk) - cut
+            yield line_no, block
+            line_no += block.count(b"\n")
+    rest = b"".join(tail)
+    if rest.strip():
+        yield line_no, rest + b"\n"
 
 
 # pyarrow trims spaces around numbers and reads nan and inf; only an empty field is missing.
@@ -142,26 +151,48 @@ def _parse_block(path: Path, first_line: int, block: bytes, names: list[str], wa
     the wanted ones must be numbers. Parsed by pyarrow on all cores.
     """
     pa, pcsv = _pyarrow()
+    types = {c: pa.float64() for c in wanted} | {"person_id": pa.string()}  # ids as text: int64 is exact, float64 not
     try:
         table = pcsv.read_csv(
             pa.BufferReader(block),
             read_options=pcsv.ReadOptions(column_names=names, use_threads=True),
-            convert_options=pcsv.ConvertOptions(
-                column_types={c: pa.float64() for c in wanted}, include_columns=list(wanted), **_CONVERT
-            ),
+            convert_options=pcsv.ConvertOptions(column_types=types, include_columns=list(wanted), **_CONVERT),
         )
     except pa.ArrowInvalid as err:
         _raise_bad_line(path, first_line, block, names, wanted, str(err))
     if any(table.column(c).null_count for c in wanted):
         _raise_bad_line(path, first_line, block, names, wanted, "an empty field")
-    cols = {c: table.column(c).to_numpy() for c in wanted}
-    pid = cols["person_id"]
-    whole = np.isfinite(pid) & (pid == np.round(pid))
-    if not whole.all():
-        row = int(np.argmin(whole))
-        line = _line_of_row(first_line, block, row)
-        raise FormatError(f"{path}, line {line}: person_id must be a whole number, got {float(pid[row])!r}")
+    cols = {c: table.column(c).to_numpy() for c in wanted if c != "person_id"}
+    cols["person_id"] = _person_ids(path, first_line, block, names, wanted, table.column("person_id"))
     return cols
+
+
+def _person_ids(path: Path, first_line: int, block: bytes, names, wanted, text) -> np.ndarray:
+    """(rows,) int64 ids from their text: digits exactly; decimals ("3.0") only while a float64 holds them."""
+    import pyarrow.compute as pc
+
+    pa, _ = _pyarrow()
+    text = pc.utf8_trim_whitespace(text)
+    try:
+        return pc.cast(text, pa.int64()).to_numpy()
+    except (pa.ArrowInvalid, pa.ArrowNotImplementedError):
+        pass
+    try:
+        pid = pc.cast(text, pa.float64()).to_numpy()
+    except (pa.ArrowInvalid, pa.ArrowNotImplementedError):
+        _raise_bad_line(path, first_line, block, names, wanted, "a person_id that is no number")
+    whole = np.isfinite(pid) & (pid == np.round(pid))
+    exact = whole & (np.abs(pid) < 2.0**53)
+    if not exact.all():
+        row = int(np.argmin(exact))
+        line = _line_of_row(first_line, block, row)
+        if not whole[row]:
+            raise FormatError(f"{path}, line {line}: person_id must be a whole number, got {text[row].as_py()}")
+        raise FormatError(
+            f"{path}, line {line}: person_id {text[row].as_py()!r} is written as a decimal beyond 2^53, where "
+            "decimals cannot tell ids apart: write ids that large as digits only"
+        )
+    return pid.astype(np.int64)
 
 
 def _line_of_row(first_line: int, block: bytes, row: int) -> int:
@@ -371,12 +402,27 @@ def _read_blocks(
         for c in scaled:
             cols[c] = cols[c] * scale
         cols["motion_angle"] = _radians(path, line_no, block, cols["motion_angle"], angle_unit)
+        negative = cols["velocity"] < 0
+        if negative.any():
+            row = int(np.argmax(negative))
+            raise FormatError(
+                f"{path}, line {_line_of_row(line_no, block, row)}: velocity {float(cols['velocity'][row]):g} m/s is "
+                "negative: the column is a speed (the velocity's magnitude), 0 or more"
+            )
         yield _make_tracks(cols, min_speed)
 
 
 def _radians(path: Path, first_line: int, block: bytes, angle: np.ndarray, angle_unit: AngleUnit) -> np.ndarray:
-    """Motion angles in radians; in "rad", a value beyond +-2 pi (more than rounding) is an error naming its line."""
+    """Motion angles in radians; in "rad", a value beyond +-2 pi (more than rounding) is an error naming its line;
+    in "deg", many angles that all lie within +-2 pi (radians, read as degrees?) are a warning."""
     if angle_unit == "deg":
+        finite = angle[np.isfinite(angle)]
+        if finite.size >= _MIN_ROWS_FOR_SPAN_CHECK and np.ptp(finite) > 1 and np.abs(finite).max() <= MAX_RADIANS:
+            warnings.warn(
+                f"{path}: {finite.size:,} motion angles from line {first_line} all lie within +-2 pi "
+                f"(max {np.abs(finite).max():.3g}) with angle_unit='deg'; are they radians?",
+                stacklevel=4,
+            )
         return np.deg2rad(angle)
     bad = np.isfinite(angle) & (np.abs(angle) > MAX_RADIANS)
     if bad.any():

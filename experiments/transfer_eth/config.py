@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 from typing import Literal
 
+from bff_jax.errors import ConfigError
 from experiments.common import scenes, settings
 from experiments.common.cli import AUTO
 
@@ -26,6 +27,13 @@ class Config(settings.Settings):
     train_scene: Scene = "hotel"
     test_scene: Scene = "eth"
     priors: str | None = None
+
+    def __post_init__(self):
+        super().__post_init__()
+        if self.train_scene == self.test_scene:
+            raise ConfigError(
+                f"train_scene, test_scene: both {self.train_scene!r}: scoring on the scene trained on is no transfer"
+            )
 
 
 DEFAULT_PRESET = AUTO

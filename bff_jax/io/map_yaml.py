@@ -1,0 +1,90 @@
+"""Reading a ROS map YAML safely: a small regular file, no aliases, no duplicate keys, numbers as ROS reads them."""
+
+from __future__ import annotations
+
+import re
+import reprlib
+import stat
+from pathlib import Path
+
+import yaml
+
+from bff_jax.errors import FormatError
+
+MAX_YAML_BYTES = 1_000_000  # a map YAML is a few lines
+_SHOW = reprlib.Repr()  # bounded: an error message never expands a huge value
+_SHOW.maxstring, _SHOW.maxother, _SHOW.maxlist, _SHOW.maxdict, _SHOW.maxlevel = 60, 60, 6, 6, 2
+# YAML 1.2 (yaml-cpp, which ROS uses) reads 1e-1 and 5E3 as numbers; PyYAML's YAML 1.1 wants a dot.
+_FLOAT = re.compile(r"^[-+]?(\.[0-9]+|[0-9]+(\.[0-9]*)?)([eE][-+]?[0-9]+)?$|^[-+]?\.(inf|Inf|INF)$|^\.(nan|NaN|NAN)$")
+
+
+class _DuplicateKey(Exception):
+    pass
+
+
+class _MapLoader(yaml.SafeLoader):
+    """SafeLoader that refuses duplicate keys and reads YAML 1.2 floats."""
+
+    def construct_mapping(self, node, deep=False):
+        seen: dict = {}
+        for key_node, _ in node.value:
+            key = self.construct_object(key_node, deep=deep)
+            if key in seen:
+                raise _DuplicateKey(
+                    f"key {show(key)} appears twice (lines {seen[key]} and {key_node.start_mark.line + 1}): "
+                    "which value is meant?"
+                )
+            seen[key] = key_node.start_mark.line + 1
+        return super().construct_mapping(node, deep)
+
+
+_MapLoader.yaml_implicit_resolvers = {k: list(v) for k, v in yaml.SafeLoader.yaml_implicit_resolvers.items()}
+_MapLoader.add_implicit_resolver("tag:yaml.org,2002:float", _FLOAT, list("-+0123456789."))
+
+
+def show(value) -> str:
+    """A value for an error message, bounded however large it is."""
+    return _SHOW.repr(value)
+
+
+def regular_file(path: Path, what: str) -> None:
+    """FormatError unless `path` is a regular file (a FIFO or a device would block or never end)."""
+    try:
+        mode = path.stat().st_mode
+    except FileNotFoundError:
+        raise FormatError(f"{path}: no such {what}") from None
+    except OSError as err:
+        raise FormatError(f"{path}: cannot read {what}: {err.strerror}") from None
+    if stat.S_ISDIR(mode):
+        raise FormatError(f"{path}: is a folder, not a {what}")
+    if not stat.S_ISREG(mode):
+        raise FormatError(f"{path}: is not a regular file (a pipe or a device?), not a {what}")
+
+
+def load_map_yaml(path: Path):
+    """The parsed YAML of a map file, or FormatError naming the file and what is wrong."""
+    regular_file(path, "map YAML")
+    size = path.stat().st_size
+    if size > MAX_YAML_BYTES:
+        raise FormatError(f"{path}: {size:,} bytes is not a map YAML (a few lines; at most {MAX_YAML_BYTES:,} bytes)")
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as err:
+        raise FormatError(f"{path}: cannot read map YAML: {err.strerror}") from None
+    except UnicodeDecodeError as err:
+        raise FormatError(
+            f"{path}: the map YAML is not UTF-8 text (byte {err.start}: {err.object[err.start : err.start + 1]!r})"
+        ) from None
+    try:
+        alias = next((e for e in yaml.parse(text, Loader=_MapLoader) if isinstance(e, yaml.AliasEvent)), None)
+        if alias is None:
+            return yaml.load(text, Loader=_MapLoader)
+    except _DuplicateKey as err:
+        raise FormatError(f"{path}: {err}") from None
+    except yaml.YAMLError as err:
+        mark = getattr(err, "problem_mark", None)
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
+        raise FormatError(f"{path}: invalid YAML{where}: {getattr(err, 'problem', None) or err}") from None
+    mark = alias.start_mark
+    where = f" at line {mark.line + 1}" if mark is not None else ""
+    raise FormatError(f"{path}: an alias (*{alias.anchor}){where}: a map YAML holds plain values only")
