@@ -73,8 +73,8 @@ MUTANTS = {
     ),
     "evaluate prints uniform's L": (
         "bff_jax/cli/evaluate.py",
-        'f"average likelihood L = {report.value:.4f}',
-        'f"average likelihood L = {uniform:.4f}',
+        'f"average likelihood L = {report.likelihood:.4f}',
+        'f"average likelihood L = {uniform.likelihood:.4f}',
         ["tests/test_cli.py"],
     ),
     "fitted alpha leaks the evaluation set": (
@@ -97,7 +97,7 @@ MUTANTS = {
     ),
     "fit_alpha without Newton": (
         "bff_jax/alpha.py",
-        "jax.lax.scan(newton, start, None, length=8)",
+        "jax.lax.scan(newton, start, None, length=10)",
         "jax.lax.scan(newton, start, None, length=0)",
         ["tests/test_alpha.py"],
     ),
@@ -144,16 +144,16 @@ MUTANTS = {
         ["tests/test_tracks.py"],
     ),
     "UTM origins in float32": (
-        "bff_jax/floor_field.py",
-        "if is_traced(x, y) or grid.origin == (0.0, 0.0):",
-        "if True:",
+        "bff_jax/grid.py",
+        "col = cell_floor(np.asarray(x, np.float64), self.origin[0], self.resolution)",
+        "col = cell_floor(np.asarray(x, np.float32), np.float32(self.origin[0]), np.float32(self.resolution))",
         ["tests/test_floor_field.py"],
     ),
-    "models not validated": ("bff_jax/likelihood.py", "    check_model(model)\n", "\n", ["tests/test_likelihood.py"]),
+    "models not validated": ("bff_jax/scores.py", "    check_model(model)\n", "\n", ["tests/test_likelihood.py"]),
     "cells by rounding": (
         "bff_jax/grid.py",
-        "row = jnp.asarray(np.floor(",
-        "row = jnp.asarray(np.round(",
+        "return xp.where(xp.abs(q - nearest) <= slack, nearest, xp.floor(q))",
+        "return xp.round(q)",
         ["tests/test_grid.py"],
     ),
     "flip of x moves targets wrongly": (
@@ -245,6 +245,24 @@ MUTANTS = {
         '"ade_mean": ade.sum(1) / np.maximum(count, 1),',
         '"ade_mean": ade.sum(1) / errors.shape[1],',
         ["tests/test_predict.py"],
+    ),
+    "a duplicate YAML key takes its last value": (
+        "bff_jax/io/map_yaml.py",
+        "            if key in seen:",
+        "            if key in seen and False:",
+        ["tests/test_maps.py"],
+    ),
+    "a model file's declared array sizes go unchecked": (
+        "bff_jax/io/model_file.py",
+        "        if declared > budget:",
+        "        if declared > budget * 1e6:",
+        ["tests/test_model_file.py"],
+    ),
+    "a dead writer's temporary is kept, a live one's removed": (
+        "bff_jax/_files.py",
+        "        if not _alive(stale.name[len(prefix) :].split(\".\", 1)[0]):",
+        "        if True:",
+        ["tests/test_interrupted_writes.py"],
     ),
 }
 

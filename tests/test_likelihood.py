@@ -50,12 +50,12 @@ def test_bad_likelihood_input():
         average_likelihood(model[:2], GRID, np.zeros(1), np.zeros(1), np.zeros(1))
 
 
-def loop_curves(grid, fit, evaluation, sizes, prior, alpha, missing):
+def loop_curves(grid, fit, evaluation, sizes, prior, alpha, missing, k=8):
     fx, fy, fa = fit
     out = {FF: [], UNIFORM: [], "BFF(p)": []}
-    uniform = np.full((*grid.shape, 8), 1 / 8)
+    uniform = np.full((*grid.shape, k), 1 / k)
     for n in sizes:
-        q = loop_counts(grid, fx[:n], fy[:n], fa[:n], 8)
+        q = loop_counts(grid, fx[:n], fy[:n], fa[:n], k)
         n_c = q.sum(-1, keepdims=True)
         ff = np.where(n_c > 0, q / np.maximum(n_c, 1), 0)
         out[FF].append(loop_likelihood(ff, grid, *evaluation, missing))
@@ -64,20 +64,20 @@ def loop_curves(grid, fit, evaluation, sizes, prior, alpha, missing):
     return out
 
 
-@pytest.mark.parametrize("missing", ["uniform", "skip", "zero"])
+@pytest.mark.parametrize(("missing", "k"), [("uniform", 8), ("skip", 8), ("zero", 8), ("uniform", 4)])
 @pytest.mark.parametrize("same", [True, False])
-def test_curves_match_per_observation_loop(rng, missing, same):
+def test_curves_match_per_observation_loop(rng, missing, same, k):
     fit = random_points(rng, GRID, 300, margin=1.0)
     evaluation = fit if same else random_points(rng, GRID, 250, margin=1.0)
-    prior = random_prior(rng, GRID.shape, 8)
+    prior = random_prior(rng, GRID.shape, k)
     sizes = sample_sizes(300, 50)
-    curves = likelihood_curves(GRID, fit, evaluation, sizes, {"p": prior}, alpha=3.0, missing=missing)
-    expected = loop_curves(GRID, fit, evaluation, sizes, prior, 3.0, missing)
+    curves = likelihood_curves(GRID, fit, evaluation, sizes, {"p": prior}, alpha=3.0, missing=missing, k=k)
+    expected = loop_curves(GRID, fit, evaluation, sizes, prior, 3.0, missing, k)
     assert set(curves.values) == set(expected)
     for name, values in expected.items():
         assert curves.values[name].shape == (len(sizes),)
         np.testing.assert_allclose(curves.values[name], values, rtol=1e-5, err_msg=name)
-    e_counts = loop_counts(GRID, *evaluation, 8)
+    e_counts = loop_counts(GRID, *evaluation, k)
     n_c = e_counts.sum(-1, keepdims=True)
     upper = loop_likelihood(np.where(n_c > 0, e_counts / np.maximum(n_c, 1), 0), GRID, *evaluation, missing)
     assert curves.upper_bound == pytest.approx(upper, rel=1e-5)

@@ -223,13 +223,13 @@ def _numeric(fields: dict, name: str) -> np.ndarray:
     return value
 
 
-def _whole_counts(counts: np.ndarray, name: str = "counts") -> np.ndarray:
+def _whole_counts(counts: np.ndarray, name: str = "counts", what: str = "observations") -> np.ndarray:
     """Counts of a file as int32: whole numbers from 0 to the int32 maximum."""
     counts = np.asarray(counts)
     if np.iscomplexobj(counts) or not np.issubdtype(counts.dtype, np.number) or not np.all(np.isfinite(counts)):
         raise FormatError(f"{name}: must be finite real numbers")
     if not np.all(counts == np.round(counts)):
-        raise FormatError(f"{name}: must be whole numbers")
+        raise FormatError(f"{name}: must be whole numbers of {what}")
     if counts.size and (counts.min() < 0 or counts.max() > np.iinfo(np.int32).max):
         raise FormatError(
             f"{name}: must be from 0 to {np.iinfo(np.int32).max:,}, got {counts.min():g} to {counts.max():g}"
@@ -339,7 +339,7 @@ def load_model(path: str | Path) -> Model:
             raise FormatError(f"{path}: cell array {name!r} of shape {value.shape} does not fit the grid {grid.shape}")
     if "people" in cells:
         try:
-            cells["people"] = _whole_counts(cells["people"], "cell_people (people seen per cell)")
+            cells["people"] = _whole_counts(cells["people"], "cell_people (people seen per cell)", "people")
         except FormatError as err:
             raise FormatError(f"{path}: {err}") from None
     return Model(dirichlet, grid, provenance, cells, layout)

@@ -181,21 +181,20 @@ def _blocked(mod: MotionMap, xy):
     return inside & mod.blocked[row, col]
 
 
-def _sample(
-    mod: MotionMap,
-    key,
-    start,
-    speed,
-    heading,
-    steps: int,
-    dt,
-    beta,
-    within: str,
-    walls: str,
-    unmapped: str,
-    tries: int,
-    checks: int,
-):
+class _Static(NamedTuple):
+    """The rollout's settings that shape its program (one compilation each)."""
+
+    steps: int
+    samples: int
+    within: str
+    walls: str
+    unmapped: str
+    tries: int
+    checks: int
+
+
+def _sample(mod: MotionMap, key, start, speed, heading, dt, beta, static: _Static):
+    within, walls, unmapped, tries, checks = static.within, static.walls, static.unmapped, static.tries, static.checks
     k = mod.probabilities.shape[-1]
     width = 2 * jnp.pi / k
 
@@ -235,7 +234,7 @@ def _sample(
         return (pos, theta, halted, ended), jnp.where(ended, jnp.nan, pos)
 
     no = jnp.asarray(False)
-    _, path = jax.lax.scan(step, (start, heading, no, no), jax.random.split(key, steps))
+    _, path = jax.lax.scan(step, (start, heading, no, no), jax.random.split(key, static.steps))
     return path
 
 
@@ -280,47 +279,21 @@ def rollout(
     step_max = float(np.max(speed)) * float(dt)
     checks = int(min(MAX_CHECKS, max(2, math.ceil(step_max / (0.5 * float(mod.blocked_resolution))))))
     relative = np.asarray(start, np.float64) - mod.reference
-    path = _rollout(
-        key,
-        mod,
-        halves,
-        relative,
-        speed,
-        heading,
-        steps=steps,
-        samples=samples,
-        dt=dt,
-        beta=beta,
-        within=within,
-        walls=walls,
-        unmapped=unmapped,
-        tries=tries if walls == "resample" else 1,
-        checks=checks if walls != "none" else 1,
+    static = _Static(
+        steps, samples, within, walls, unmapped, tries if walls == "resample" else 1, checks if walls != "none" else 1
     )
+    path = _rollout(key, mod, halves, relative, speed, heading, dt, beta, static=static)
     return np.asarray(path, np.float64) + mod.reference
 
 
-@functools.partial(jax.jit, static_argnames=("steps", "samples", "within", "walls", "unmapped", "tries", "checks"))
-def _rollout(
-    key, mod, halves, start, speed, heading, *, steps, samples, dt, beta, within, walls, unmapped, tries, checks
-):
+@functools.partial(jax.jit, static_argnames="static")
+def _rollout(key, mod, halves, start, speed, heading, dt, beta, *, static: _Static):
     def person_key(h):
         return jax.random.fold_in(jax.random.fold_in(key, h[0]), h[1])
 
     person_keys = jax.vmap(person_key)(halves)
-    sample_keys = jax.vmap(lambda k: jax.random.split(k, samples))(person_keys)
-    one = functools.partial(
-        _sample,
-        mod,
-        steps=steps,
-        dt=dt,
-        beta=beta,
-        within=within,
-        walls=walls,
-        unmapped=unmapped,
-        tries=tries,
-        checks=checks,
-    )
+    sample_keys = jax.vmap(lambda k: jax.random.split(k, static.samples))(person_keys)
+    one = functools.partial(_sample, mod, dt=dt, beta=beta, static=static)
     per_sample = jax.vmap(one, (0, None, None, None))
     start, speed, heading = (jnp.asarray(a, jnp.float32) for a in (start, speed, heading))
     return jax.vmap(per_sample)(sample_keys, start, speed, heading)
