@@ -6,8 +6,11 @@ import contextlib
 import glob
 import math
 import os
+import stat
 import tempfile
 from pathlib import Path
+
+from bff_jax.errors import FormatError
 
 
 @contextlib.contextmanager
@@ -122,3 +125,17 @@ def json_safe(value):
     if isinstance(value, (list, tuple)):
         return [json_safe(v) for v in value]
     return value
+
+
+def regular_file(path: Path, what: str) -> None:
+    """FormatError unless `path` is a regular file (a FIFO or a device would block or never end)."""
+    try:
+        mode = path.stat().st_mode
+    except FileNotFoundError:
+        raise FormatError(f"{path}: no such file (a {what})") from None
+    except OSError as err:
+        raise FormatError(f"{path}: cannot read {what}: {err.strerror}") from None
+    if stat.S_ISDIR(mode):
+        raise FormatError(f"{path}: is a folder, not a {what}")
+    if not stat.S_ISREG(mode):
+        raise FormatError(f"{path}: is not a regular file (a pipe or a device?), not a {what}")

@@ -852,3 +852,36 @@ def test_people_per_cell_that_would_overflow_are_refused(data, prior_file, tmp_p
     assert bff(f"update --prior {post} --tracks {tracks} --out {tmp_path / 'again.npz'}") == 2
     assert "more than the 2,147,483,647 a model file keeps" in capsys.readouterr().err
     assert not (tmp_path / "again.npz").exists()
+
+
+def test_a_sigterm_whose_exception_was_swallowed_still_ends_with_143(prior_file, tmp_path, monkeypatch, capsys):
+    import contextlib
+    import os
+    import signal
+
+    from bff_jax.cli import plot
+
+    def swallowing(args):  # as a callback run from C would: the handler's SystemExit never reaches main
+        with contextlib.suppress(SystemExit):
+            os.kill(os.getpid(), signal.SIGTERM)
+        return []
+
+    monkeypatch.setattr(plot, "run", swallowing)
+    before = signal.getsignal(signal.SIGTERM)
+    assert bff(f"plot {prior_file} --out {tmp_path / 'p.png'}") == 128 + signal.SIGTERM
+    assert "terminated; what it wrote is complete" in capsys.readouterr().err
+    assert signal.getsignal(signal.SIGTERM) is before  # the command's handler is gone again
+
+
+def test_a_full_disk_names_the_output_being_written(prior_file, tmp_path, monkeypatch, capsys):
+    import errno
+
+    from bff_jax.cli import plot
+
+    def full(args):
+        raise OSError(errno.ENOSPC, "No space left on device")  # as a write reports it: no file name
+
+    monkeypatch.setattr(plot, "run", full)
+    assert bff(f"plot {prior_file} --out {tmp_path / 'p.png'}") == 2
+    err = capsys.readouterr().err
+    assert f"bff plot: writing --out {tmp_path / 'p.png'}: No space left on device" in err

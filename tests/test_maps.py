@@ -101,7 +101,7 @@ def test_pixel_conversions_and_crop():
         ({"image": "m.pgm", "resolution": 1, "origin": [0, 0, 0], "mode": "fancy"}, "mode"),
         ({"image": "m.pgm", "resolution": 1, "origin": [0, 0, 0], "negate": 3}, "negate"),
         ({"image": "m.pgm", "resolution": 1, "origin": [0, 0, 0], "free_thresh": 0.9}, "free_thresh"),
-        ({"image": "gone.pgm", "resolution": 1, "origin": [0, 0, 0]}, "no such map image"),
+        ({"image": "gone.pgm", "resolution": 1, "origin": [0, 0, 0]}, "no such file"),
     ],
 )
 def test_bad_yaml(tmp_path, meta, message):
@@ -120,7 +120,7 @@ def test_unreadable_image_and_yaml(tmp_path):
     (tmp_path / "broken.yaml").write_text("image: [unclosed")
     with pytest.raises(ValueError, match="invalid YAML"):
         read_ros_map(tmp_path / "broken.yaml")
-    with pytest.raises(ValueError, match=r"none\.yaml: no such map YAML"):
+    with pytest.raises(ValueError, match=r"none\.yaml: no such file"):
         read_ros_map(tmp_path / "none.yaml")
 
 
@@ -241,3 +241,22 @@ def test_pipes_are_refused_not_waited_on(image_map):
     named.write_text("image: pipe.pgm\nresolution: 0.5\norigin: [0, 0, 0]\n")
     with pytest.raises(ValueError, match=r"pipe.pgm: is not a regular file .*named by .*pipe.yaml"):
         read_ros_map(named)
+
+
+def test_every_reader_refuses_a_pipe_instead_of_waiting_on_it(tmp_path):
+    import os
+
+    from bff_jax import read_curated_csv
+    from bff_jax.io.cliff import read_cliff
+    from bff_jax.io.model_file import load_model
+
+    for name, read in (
+        ("t.csv", lambda p: read_curated_csv(p, "m")),
+        ("m.npz", load_model),
+        ("c.csv", read_cliff),
+        ("c.xml", read_cliff),
+    ):
+        fifo = tmp_path / name
+        os.mkfifo(fifo)
+        with pytest.raises(ValueError, match=rf"{name}: is not a regular file"):
+            read(fifo)

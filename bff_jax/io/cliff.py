@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bff_jax._files import atomic_path
+from bff_jax._files import atomic_path, regular_file
 from bff_jax.cliff_maps import CliffMap
 from bff_jax.errors import FormatError
 
@@ -191,7 +191,8 @@ def read_cliff_xml(path: str | Path) -> CliffMap:
     """
     path = Path(path)
     _check_file(path)
-    xy, components = [], []
+    xy: list[tuple[float, float]] = []
+    components: list[list[tuple]] = []
     seen: dict[tuple[float, float], str] = {}
     root_tag, in_locations = None, False
     try:
@@ -239,8 +240,7 @@ def cliff_format(path: str | Path) -> str:
 
 
 def _check_file(path: Path) -> None:
-    if not path.is_file():
-        raise FormatError(f"{path}: {'is a folder, not a file' if path.is_dir() else 'no such file'}")
+    regular_file(path, "CLiFF-map file")
 
 
 def _rows(cliff: CliffMap):

@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import re
 import reprlib
-import stat
 from pathlib import Path
 
 import yaml
 
+from bff_jax._files import regular_file
 from bff_jax.errors import FormatError
 
 MAX_YAML_BYTES = 1_000_000  # a map YAML is a few lines
@@ -45,20 +45,6 @@ _MapLoader.add_implicit_resolver("tag:yaml.org,2002:float", _FLOAT, list("-+0123
 def show(value) -> str:
     """A value for an error message, bounded however large it is."""
     return _SHOW.repr(value)
-
-
-def regular_file(path: Path, what: str) -> None:
-    """FormatError unless `path` is a regular file (a FIFO or a device would block or never end)."""
-    try:
-        mode = path.stat().st_mode
-    except FileNotFoundError:
-        raise FormatError(f"{path}: no such {what}") from None
-    except OSError as err:
-        raise FormatError(f"{path}: cannot read {what}: {err.strerror}") from None
-    if stat.S_ISDIR(mode):
-        raise FormatError(f"{path}: is a folder, not a {what}")
-    if not stat.S_ISREG(mode):
-        raise FormatError(f"{path}: is not a regular file (a pipe or a device?), not a {what}")
 
 
 def load_map_yaml(path: Path):

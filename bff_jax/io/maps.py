@@ -11,10 +11,10 @@ import numpy as np
 import yaml
 from PIL import Image
 
-from bff_jax._files import atomic_path
+from bff_jax._files import atomic_path, regular_file
 from bff_jax.errors import FormatError
 from bff_jax.grid import Grid
-from bff_jax.io.map_yaml import load_map_yaml, regular_file, show
+from bff_jax.io.map_yaml import load_map_yaml, show
 
 OCCUPIED = 100
 FREE = 0

@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from bff_jax._files import atomic_path
+from bff_jax._files import atomic_path, regular_file
 from bff_jax._system import available_bytes
 from bff_jax.dirichlet import DEFAULT_ALPHA, DirichletMap
 from bff_jax.errors import FormatError
@@ -128,6 +128,7 @@ def save_model(
 def _read_npz(path: Path) -> dict[str, np.ndarray]:
     """Every array of a model file, each member's declared size checked before anything is allocated."""
     try:
+        regular_file(path, "model file")
         with open(path, "rb") as f:
             magic = f.read(6)
             f.seek(0)

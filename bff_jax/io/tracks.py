@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bff_jax._files import atomic_path
+from bff_jax._files import atomic_path, regular_file
 from bff_jax.defaults import ANGLE_UNITS as ANGLE_UNITS
 from bff_jax.defaults import DEFAULT_MIN_SPEED as DEFAULT_MIN_SPEED
 from bff_jax.defaults import LENGTH_UNITS as LENGTH_UNITS
@@ -365,10 +365,7 @@ def _iter_csv(
     columns: tuple[str, ...] = ATC_RAW_COLUMNS,
 ) -> Iterator[Tracks]:
     scale = _check_unit(length_unit)
-    if path.is_dir():
-        raise FormatError(f"{path}: is a folder, not a track file")
-    if not path.is_file():
-        raise FormatError(f"{path}: no such file")
+    regular_file(path, "track file")
     if angle_unit not in ANGLE_UNITS:
         raise FormatError(f"angle_unit must be one of {', '.join(ANGLE_UNITS)}, got {angle_unit!r}")
     if isinstance(min_speed, bool) or not isinstance(min_speed, (int, float)) or not 0 <= min_speed < math.inf:
@@ -518,8 +515,7 @@ def detect_format(path: str | Path) -> TrackFormat:
     """The format of a track file from its first line: a field that is not a number means a header
     ("curated"); otherwise 6 fields are "headerless", 8 are "atc-raw". ValueError for anything else."""
     path = Path(path)
-    if not path.is_file():
-        raise FormatError(f"{path}: {'is a folder, not a track file' if path.is_dir() else 'no such file'}")
+    regular_file(path, "track file")
     first = next((block for _, block in _chain(_iter_text_blocks(path, 1 << 16), path)), b"")
     line = first.split(b"\n", 1)[0].removeprefix(_UTF8_BOM).strip()
     fields = [f.strip() for f in _split(f"{path}, line 1", line.decode(errors="replace"))]
