@@ -260,7 +260,7 @@ MUTANTS = {
     ),
     "a dead writer's temporary is kept, a live one's removed": (
         "bff_jax/_files.py",
-        "        if not _alive(stale.name[len(prefix) :].split(\".\", 1)[0]):",
+        '        if not _alive(stale.name[len(prefix) :].split(".", 1)[0]):',
         "        if True:",
         ["tests/test_interrupted_writes.py"],
     ),
