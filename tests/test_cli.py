@@ -89,7 +89,7 @@ def test_error_paths(data, prior_file, tmp_path, capsys):
     tracks, kth_map = data / "KTH_track/kth_trajectory_data.csv", data / "KTH_track/map.yaml"
     out, prior_out = tmp_path / "o.npz", tmp_path / "p.npz"
     assert bff(f"update --prior {tmp_path / 'none.npz'} --tracks {tracks} --out {out}") == 2
-    assert "no such model file" in capsys.readouterr().err
+    assert "none.npz: no such file (a model file)" in capsys.readouterr().err
     (tmp_path / "bad.csv").write_text("time,person_id,x\n1,2,3\n")
     assert bff(f"evaluate --model {prior_file} --tracks {tmp_path / 'bad.csv'}") == 2
     assert "lacks column" in capsys.readouterr().err
@@ -885,3 +885,43 @@ def test_a_full_disk_names_the_output_being_written(prior_file, tmp_path, monkey
     assert bff(f"plot {prior_file} --out {tmp_path / 'p.png'}") == 2
     err = capsys.readouterr().err
     assert f"bff plot: writing --out {tmp_path / 'p.png'}: No space left on device" in err
+
+
+def test_second_adversarial_pass_inputs_end_in_one_line(data, prior_file, tmp_path, capsys):
+    import subprocess
+    import sys
+
+    kth = data / "KTH_track"
+    tracks = kth / "kth_trajectory_data.csv"
+    cases = [
+        (f"update --prior {prior_file} --tracks '' --out {tmp_path / 'a.npz'}", "--tracks: an empty value"),
+        (f"update --prior {prior_file} --tracks {tracks} --out {tmp_path / 'a.csv'}", "a model file is written as"),
+        (f"predict --cvm --tracks {tracks} --horizon 1e9 --out {tmp_path / 'p'}", "would need about"),
+        (f"predict --cvm --tracks {tracks} --out ''", "--out: an empty value"),
+    ]
+    for command, message in cases:
+        assert bff(command) == 2, command
+        err = capsys.readouterr().err
+        assert message in err and err.count("\n") == 1, (command, err)
+    assert not list(tmp_path.iterdir())
+    far = tmp_path / "far.yaml"
+    image = kth / read_yaml_image(kth / "map.yaml")
+    far.write_text(f"image: {image}\nresolution: 0.05\norigin: [5000.0, 5000.0, 0]\n")
+    with warnings.catch_warnings():
+        warnings.simplefilter("always")
+        assert bff(f"plot {prior_file} --map {far} --out {tmp_path / 'p.png'}") == 0
+    assert "does not overlap the model's grid" in capsys.readouterr().err
+    closed = subprocess.run(  # a reader that stops at once: the work is still done and written
+        f"{sys.executable} -m bff_jax.cli.main update --prior {prior_file} --tracks {tracks} "
+        f"--out {tmp_path / 'piped.npz'} --no-compile-cache | head -c 0",
+        shell=True,
+        capture_output=True,
+        text=True,
+    )
+    assert closed.stderr.strip() == "" and load_model(tmp_path / "piped.npz").n_observations > 0
+
+
+def read_yaml_image(path):
+    import yaml
+
+    return yaml.safe_load(path.read_text())["image"]

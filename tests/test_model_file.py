@@ -247,3 +247,12 @@ def test_people_per_cell_must_be_whole_counts(dirichlet, tmp_path, bad):
         load_model(path)
     fine = save_model(tmp_path / "ok.npz", dirichlet, GRID, {}, cells={"people": np.full(GRID.shape, 3.0)})
     assert load_model(fine).cells["people"].dtype == np.int32
+
+
+def test_a_complex_origin_is_refused(dirichlet, tmp_path):
+    path = save_model(tmp_path / "m.npz", dirichlet, GRID, {})
+    fields = dict(np.load(path))
+    fields["origin"] = fields["origin"] + 5j
+    np.savez(tmp_path / "complex.npz", **fields)
+    with pytest.raises(ValueError, match="origin: must be real numbers, got complex128"):
+        load_model(tmp_path / "complex.npz")

@@ -228,7 +228,7 @@ def test_headerless_six_columns_and_standing_rows(tmp_path):
     np.testing.assert_allclose(t.x, [1.5, 3.0])
     assert len(read_headerless_csv(path, min_speed=0)) == 4
     (tmp_path / "odd.csv").write_text("0.0,7,1.5,2.5,-0.2,0.5\n")
-    with pytest.raises(ValueError, match=r"velocity -0\.2 m/s is negative"):  # a speed, not a signed velocity
+    with pytest.raises(ValueError, match=r"velocity -0\.2 m/s: the column is a speed"):  # not a signed velocity
         read_headerless_csv(tmp_path / "odd.csv", min_speed=0)
     assert len(read_headerless_csv(path, min_speed=0.01)) == 3
     mm = read_headerless_csv(path, length_unit="mm", min_speed=0)
@@ -333,5 +333,17 @@ def test_a_file_of_one_endless_line_is_refused_quickly(tmp_path):
 def test_a_negative_speed_is_named_not_called_standing(tmp_path):
     path = tmp_path / "signed.csv"
     path.write_text(HEADER + "0,1,0,0,1.2,0\n0.4,1,0.5,0,-1.5,0\n")
-    with pytest.raises(ValueError, match=r"line 3: velocity -1.5 m/s is negative: the column is a speed"):
+    with pytest.raises(ValueError, match=r"line 3: velocity -1.5 m/s: the column is a speed"):
         read_curated_csv(path, "m")
+
+
+def test_repeated_rows_are_warned_about_and_infinite_speeds_refused(tmp_path):
+    rows = [f"{0.4 * i:.1f},1,{0.5 * i},0,1.2,0.0" for i in range(5)]
+    twice = tmp_path / "twice.csv"
+    twice.write_text(HEADER + "\n".join(rows + rows[:3]) + "\n")
+    with pytest.warns(UserWarning, match="3 rows repeat the person_id and time of an earlier row"):
+        assert len(read_curated_csv(twice, "m")) == 8
+    inf = tmp_path / "inf.csv"
+    inf.write_text(HEADER + "0,1,0,0,inf,0\n")
+    with pytest.raises(ValueError, match=r"line 2: velocity inf m/s: the column is a speed"):
+        read_curated_csv(inf, "m")

@@ -26,3 +26,28 @@ def stderr_kept_on_failure():
     yield  # an exception leaves here, with stderr still held
     sys.stderr = real
     real.write(held.getvalue())
+
+
+class Closable(io.TextIOBase):
+    """stdout that goes quiet, instead of raising, once its reader has gone (a broken pipe)."""
+
+    def __init__(self, stream):
+        self._stream = stream
+
+    def write(self, text: str) -> int:
+        if self._stream is not None:
+            try:
+                self._stream.write(text)
+            except BrokenPipeError:
+                self._stream = None
+        return len(text)
+
+    def flush(self) -> None:
+        if self._stream is not None:
+            try:
+                self._stream.flush()
+            except BrokenPipeError:
+                self._stream = None
+
+    def isatty(self) -> bool:
+        return self._stream is not None and self._stream.isatty()

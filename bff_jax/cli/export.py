@@ -127,6 +127,8 @@ def _cells(args, model):
         walls = np.asarray(inside) & occupancy.occupied[np.asarray(row), np.asarray(col)]
         cells = cells & ~walls
         why += f", less {int(walls.sum()):,} on occupied pixels of --map {args.map}"
+    if not (cells & (np.asarray(model.probabilities).sum(-1) > 0)).any():
+        raise InputError(f"--to {args.to}: no cell with a model is left to write ({why}); nothing written")
     return cells, why
 
 

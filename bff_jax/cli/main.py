@@ -51,6 +51,8 @@ def main(argv=None, mute_after_failure: bool = False) -> int:
         raise SystemExit(128 + signum)
 
     previous = signal.signal(signal.SIGTERM, terminate)
+    stdout = sys.stdout
+    sys.stdout = console.Closable(stdout)  # a reader that stops early (| head) must not stop the work
     try:
         with warnings.catch_warnings(), contextlib.ExitStack() as locks:
             warnings.showwarning = console.one_line_warning  # catch_warnings restores it
@@ -76,6 +78,7 @@ def main(argv=None, mute_after_failure: bool = False) -> int:
         code = 130
     finally:
         signal.signal(signal.SIGTERM, previous)
+        sys.stdout = stdout
         handled = code != 0 and sys.exc_info()[0] is None  # a bug (an exception still on its way) keeps stderr
         stderr.flush()
         sys.stderr = open(os.devnull, "w") if handled and mute_after_failure else stderr  # noqa: SIM115
@@ -85,7 +88,8 @@ def main(argv=None, mute_after_failure: bool = False) -> int:
         print(f"bff {args.command}: terminated; what it wrote is complete", file=stderr)
         return 128 + received[0]
     if isinstance(result, list):
-        print("wrote " + ", ".join(str(p) for p in result))
+        with contextlib.suppress(BrokenPipeError):
+            print("wrote " + ", ".join(str(p) for p in result), flush=True)
     return 0
 
 

@@ -54,9 +54,14 @@ def check(args) -> None:
     Writability is tried, not guessed: a temporary file is made and removed in each output's folder (or the
     nearest folder that exists), which also catches names too long for the file system.
     """
+    for name, value in vars(args).items():
+        if isinstance(value, str) and not value.strip():
+            raise InputError(f"--{name.replace('_', '-')}: an empty value (a path or a name is needed)")
     inputs = _inputs(args)
     seen: dict[str, str] = {}
     for option, path in planned(args):
+        if args.command in ("prior", "update") and option == "--out" and path.suffix.lower() != ".npz":
+            raise InputError(f"--out {path}: a model file is written as .npz (readers tell the formats by it)")
         key = _same_file_key(path)
         # An update in place: the --prior is read first, then replaced (only `bff update` does that).
         in_place = args.command == "update" and option == "--out" and inputs.get(key) == "--prior"

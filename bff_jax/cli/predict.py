@@ -111,6 +111,23 @@ def _seed(text: str) -> int:
     return value
 
 
+BYTES_PER_POINT = 96  # a future's point: float32 rollout, float64 copy and errors, its CSV row and text
+
+
+def _check_memory(args, people: int, steps: int) -> None:
+    """ConfigError, before any work, when people x samples x steps would need more than half the free memory."""
+    from bff_jax._system import available_bytes
+
+    needed = float(people) * (1 if args.cvm else args.samples) * steps * BYTES_PER_POINT
+    available = available_bytes()
+    if needed > available / 2:
+        raise ConfigError(
+            f"--horizon {args.horizon:g} s, --samples {args.samples}, --dt: {people:,} people x {steps:,} steps "
+            f"would need about {needed / 1e9:.3g} GB, more than half of the {available / 1e9:.1f} GB free; "
+            "predict fewer futures, a shorter horizon or longer steps"
+        )
+
+
 def outputs(args) -> list[Path]:
     """The files `bff predict` writes into --out."""
     return [Path(args.out) / name for name in OUTPUT_FILES]
@@ -175,6 +192,7 @@ def run(args) -> list[Path]:
     dt = args.dt if args.dt is not None else sampling_interval(tracks)
     if args.horizon < dt:
         raise ConfigError(f"--horizon {args.horizon:g}: shorter than one step of {dt:g} s")
+    _check_memory(args, len(np.unique(tracks.person_id)), round(args.horizon / dt))
     try:
         cases = prediction_cases(tracks, args.observe, args.horizon, dt)
     except InputError as err:

@@ -205,6 +205,9 @@ def _json_object(fields: dict, name: str) -> dict:
 
 def _grid(fields: dict) -> Grid:
     origin, resolution, shape = (fields.pop(name) for name in _GRID_FIELDS)
+    for name, value in zip(_GRID_FIELDS, (origin, resolution, shape)):
+        if not (np.issubdtype(value.dtype, np.number) and not np.iscomplexobj(value)):
+            raise FormatError(f"{name}: must be real numbers, got {value.dtype}")
     if origin.shape != (2,) or resolution.shape != () or shape.shape != (2,):
         raise FormatError(
             f"grid fields have the wrong shapes: origin {origin.shape}, resolution {resolution.shape}, "

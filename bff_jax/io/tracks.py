@@ -253,6 +253,15 @@ def _warn_if_implausible(path: Path, tracks: Tracks, length_unit: LengthUnit):
         )
 
 
+def _repeated_rows(tracks: Tracks) -> int:
+    """Rows whose (person_id, time) an earlier row already has."""
+    if len(tracks) < 2:
+        return 0
+    order = np.lexsort((tracks.time, tracks.person_id))
+    pid, t = tracks.person_id[order], tracks.time[order]
+    return int(np.count_nonzero((pid[1:] == pid[:-1]) & (t[1:] == t[:-1])))
+
+
 def _finite_rows(cols: dict) -> tuple[dict, int]:
     ok = np.isfinite(cols["x"]) & np.isfinite(cols["y"]) & np.isfinite(cols["motion_angle"])
     n_bad = int(ok.size - ok.sum())
@@ -399,12 +408,13 @@ def _read_blocks(
         for c in scaled:
             cols[c] = cols[c] * scale
         cols["motion_angle"] = _radians(path, line_no, block, cols["motion_angle"], angle_unit)
-        negative = cols["velocity"] < 0
-        if negative.any():
-            row = int(np.argmax(negative))
+        v = cols["velocity"]
+        bad = (v < 0) | np.isinf(v)  # NaN is an unknown speed, kept
+        if bad.any():
+            row = int(np.argmax(bad))
             raise FormatError(
-                f"{path}, line {_line_of_row(line_no, block, row)}: velocity {float(cols['velocity'][row]):g} m/s is "
-                "negative: the column is a speed (the velocity's magnitude), 0 or more"
+                f"{path}, line {_line_of_row(line_no, block, row)}: velocity {float(v[row]):g} m/s: the column "
+                "is a speed (the velocity's magnitude), a finite number from 0, or nan where unknown"
             )
         yield _make_tracks(cols, min_speed)
 
@@ -467,6 +477,13 @@ def _collect(path, chunks: Iterator[Tracks], length_unit: LengthUnit) -> Tracks:
             + (f" ({slow} rows slower than min_speed, standing)" if slow else "")
         )
     tracks = Tracks.concatenate(parts)
+    repeated = _repeated_rows(tracks)
+    if repeated:
+        warnings.warn(
+            f"{path}: {repeated:,} rows repeat the person_id and time of an earlier row; they are counted again "
+            "(drop the repeats if the file holds them twice)",
+            stacklevel=3,
+        )
     if tracks.n_dropped:
         warnings.warn(f"{path}: dropped {tracks.n_dropped} rows with non-finite x, y or motion_angle", stacklevel=3)
     _warn_if_implausible(Path(path), tracks, length_unit)
