@@ -115,7 +115,13 @@ def read_tracks(args):
         track_format = detect_format(args.tracks)
         print(f"{args.tracks}: {_FOUND[track_format]} (--format auto)")
     unit: LengthUnit = args.length_unit or ("mm" if track_format == "atc-raw" else "m")
-    tracks = readers[track_format](args.tracks, unit, args.angle_unit, args.min_speed)
+    try:
+        tracks = readers[track_format](args.tracks, unit, args.angle_unit, args.min_speed)
+    except InputError as err:
+        if args.format != "auto":
+            raise
+        told = f"read as {track_format} in {unit}, told by its first line: --format names another"
+        raise type(err)(f"{err} ({told})") from None
     if tracks.n_slow:
         print(
             f"{args.tracks}: {tracks.n_slow:,} rows slower than --min-speed {args.min_speed:g} m/s left out (standing)"
