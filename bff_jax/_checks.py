@@ -88,6 +88,8 @@ def check_counts(counts, name: str = "counts") -> None:
         raise InputError(f"{name}: contains NaN or infinite entries")
     if np.any(c < 0):
         raise InputError(f"{name}: {int((c < 0).sum())} entries are negative")
+    if np.issubdtype(c.dtype, np.integer) and c.size and c.max() > np.iinfo(np.int32).max:
+        raise InputError(f"{name}: {c.max():,} is beyond the int32 counts JAX computes with (2,147,483,647)")
 
 
 def check_prior_fits(prior, counts) -> None:

@@ -220,6 +220,8 @@ def cliff_to_grid(cliff: CliffMap, grid: Grid, k: int = 8, radius: float | None 
     """
     if not isinstance(grid, Grid):
         raise InputError(f"grid: expected a bff_jax.Grid, got {type(grid).__name__}")
+    if not isinstance(cliff, CliffMap):
+        raise InputError(f"cliff: expected a CliffMap (io.cliff.read_cliff), got {type(cliff).__name__}")
     cx, cy = grid.cell_centres()
     index = nearest_locations(cliff, cx, cy, default_radius(cliff, grid.resolution) if radius is None else radius)
     probabilities = location_probabilities(cliff, k)
@@ -303,6 +305,8 @@ def cliff_from_probabilities(
         evidence; None: an equal share for every written cell.
       cells: (rows, cols) bool, the cells to write (default: every cell with a model).
     """
+    if not isinstance(grid, Grid):
+        raise InputError(f"grid: expected a bff_jax.Grid, got {type(grid).__name__}")
     p = np.asarray(probabilities, np.float64)
     if p.ndim != 3 or p.shape[:2] != grid.shape:
         raise InputError(f"probabilities: expected shape {(*grid.shape, 'k')}, got {p.shape}")

@@ -8,7 +8,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from bff_jax._checks import check_k, check_points, check_sizes, is_traced
+from bff_jax._checks import check_counts, check_k, check_points, check_sizes, is_traced
 from bff_jax.directions import direction_bins
 from bff_jax.errors import InputError
 from bff_jax.grid import Grid
@@ -124,6 +124,8 @@ def floor_field(counts):
     Returns:
       (..., k) float; rows sum to 1 where N > 0 and to 0 ("no model") elsewhere.
     """
+    if not is_traced(counts):
+        check_counts(counts)
     q = jnp.asarray(counts)
     q = q.astype(jnp.result_type(q.dtype, float)) if not jnp.issubdtype(q.dtype, jnp.floating) else q
     n = q.sum(axis=-1, keepdims=True)

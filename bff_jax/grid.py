@@ -76,6 +76,10 @@ class Grid:
             raise InputError(f"Grid: resolution must be a positive number of metres, got {self.resolution!r}")
         if len(shape) != 2 or min(shape) < 1:
             raise InputError(f"Grid: shape must be two positive integers (rows, cols), got {self.shape!r}")
+        if shape[0] * shape[1] > MAX_GRID_CELLS:
+            raise InputError(f"Grid: {shape[0]:,} x {shape[1]:,} cells, more than the {MAX_GRID_CELLS:,} allowed")
+        if any(isinstance(v, (str, bytes)) for v in (*self.origin, self.resolution)):
+            raise InputError(f"Grid: origin and resolution must be numbers, got {self.origin!r}, {self.resolution!r}")
         object.__setattr__(self, "origin", origin)
         object.__setattr__(self, "resolution", resolution)
         object.__setattr__(self, "shape", shape)

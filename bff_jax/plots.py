@@ -312,7 +312,8 @@ def futures_figure(occupancy: OccupancyMap | None, observed, truth, predicted, t
     for ax in axes[people:]:
         ax.set_axis_off()
     for i, ax in enumerate(axes[:people]):
-        points = np.concatenate([observed[i], truth[i][np.isfinite(truth[i]).all(-1)], predicted[i].reshape(-1, 2)])
+        points = np.concatenate([observed[i], truth[i], predicted[i].reshape(-1, 2)])
+        points = points[np.isfinite(points).all(-1)]  # futures that ended are NaN
         lo, hi = points.min(0) - 1.0, points.max(0) + 1.0
         if occupancy is not None:
             draw_occupancy(ax, occupancy, (lo[0], lo[1], hi[0], hi[1]))

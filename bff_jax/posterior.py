@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from bff_jax._checks import check_alpha, check_alpha_type, check_counts, check_k, check_prior, is_traced
 from bff_jax.errors import InputError
@@ -69,6 +70,7 @@ def posterior(prior, counts, alpha):
       float32, or float64 when x64 is enabled and an input is float64.
     """
     check_alpha_type(alpha)
+    prior, counts = (np.asarray(v) if isinstance(v, (list, tuple)) else v for v in (prior, counts))
     prior_shape, counts_shape, alpha_shape = jnp.shape(prior), jnp.shape(counts), jnp.shape(alpha)
     if len(prior_shape) < 1 or len(counts_shape) < 1:
         raise InputError(

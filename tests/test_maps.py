@@ -260,3 +260,17 @@ def test_every_reader_refuses_a_pipe_instead_of_waiting_on_it(tmp_path):
         os.mkfifo(fifo)
         with pytest.raises(ValueError, match=rf"{name}: is not a regular file"):
             read(fifo)
+
+
+def test_occupancy_values_and_ros_map_paths_are_checked(tmp_path):
+    from bff_jax import Grid
+
+    grid = Grid((0.0, 0.0), 0.5, (2, 2))
+    with pytest.raises(ValueError, match="values must be numbers from -1"):
+        OccupancyMap(np.full((2, 2), 200), grid)
+    occupancy = OccupancyMap(np.zeros((2, 2), np.int8), grid)
+    with pytest.raises(ValueError, match="the YAML needs a file name of its own"):
+        write_ros_map(occupancy, tmp_path / "same.pgm")
+    with pytest.raises(ValueError, match="occupancy must be an OccupancyMap"):
+        write_ros_map(None, tmp_path / "x.yaml")
+    assert not list(tmp_path.iterdir())

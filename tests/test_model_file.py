@@ -256,3 +256,20 @@ def test_a_complex_origin_is_refused(dirichlet, tmp_path):
     np.savez(tmp_path / "complex.npz", **fields)
     with pytest.raises(ValueError, match="origin: must be real numbers, got complex128"):
         load_model(tmp_path / "complex.npz")
+
+
+def test_save_model_writes_nothing_load_model_would_refuse(dirichlet, tmp_path):
+    nan_alpha = DirichletMap(dirichlet.prior, np.float32("nan"), dirichlet.counts)  # past create's checks
+    for args, match in (
+        ((tmp_path / "a.npz", nan_alpha, GRID, {}), "alpha"),
+        ((tmp_path / "b.npz", dirichlet, GRID, {"x": float("nan")}), "read back"),
+        ((tmp_path / "c.npz", dirichlet, GRID, ["not", "a", "dict"]), "provenance: a JSON object"),
+        ((tmp_path / "d.npz", dirichlet, GRID, {"s": {1, 2}}), "read back"),
+        ((tmp_path, dirichlet, GRID, {}), "is a folder"),
+        ((tmp_path / "e.npz", None, GRID, {}), "a DirichletMap and a Grid"),
+    ):
+        with pytest.raises(ValueError, match=match):
+            save_model(*args)
+    assert not list(tmp_path.glob("*.npz"))
+    with pytest.raises(ValueError, match="load_model: path: a file name"):
+        load_model(None)

@@ -130,3 +130,10 @@ def test_uniform_prior():
     u = uniform_prior(8, (2, 3))
     assert u.shape == (2, 3, 8)
     np.testing.assert_allclose(u.sum(-1), 1.0)
+
+
+def test_lists_are_read_and_counts_beyond_int32_refused():
+    got = posterior([0.125] * 8, [2, 0, 0, 0, 0, 0, 0, 0], 8.0)
+    np.testing.assert_allclose(got, [0.3] + [0.1] * 7, rtol=1e-6)  # (q + alpha p) / (N + alpha)
+    with pytest.raises(ValueError, match="beyond the int32 counts"):
+        posterior(np.full(8, 0.125), np.array([2**40, 0, 0, 0, 0, 0, 0, 0]), 5.0)

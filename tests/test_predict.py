@@ -398,3 +398,28 @@ def test_paired_interval_brackets_the_mean_difference_of_matched_pairs():
     assert got["pairs"] == 190 and got["low"] < got["mean"] < got["high"]
     assert 0.28 < got["mean"] < 0.32 and got["high"] - got["low"] < 0.03
     assert paired_interval(np.array([np.nan]), np.array([1.0]), np.random.default_rng(0))["pairs"] == 0
+
+
+def test_scoring_and_rollout_arguments_are_named_not_leaked():
+    rng = np.random.default_rng(9)
+    errors, valid = rng.random((2, 3, 4)), np.ones((2, 4), bool)
+    mod = motion_map(_random_map(rng), GRID)
+    one = (np.zeros((1, 2)) + 1.5, np.ones(1), np.zeros(1))
+    for call, match in (
+        (lambda: horizon_steps([1.0], 0.0, 12), "dt: a positive number"),
+        (lambda: horizon_steps([float("inf")], 0.4, 12), "horizons: a sequence of positive seconds"),
+        (lambda: horizon_errors(errors, valid, 1.5), "steps: a whole number"),
+        (lambda: paired_interval(np.ones(3), np.zeros(3), None), "rng: a numpy Generator"),
+        (lambda: paired_interval(np.ones(3), np.zeros(3), rng, resamples=0), "resamples: a whole number"),
+        (lambda: paired_interval(np.ones(3), np.zeros(3), rng, level=2.0), "level: a coverage"),
+        (lambda: prediction_cases(None, 2, 2.0, 1.0), "tracks: a bff_jax Tracks"),
+        (lambda: rollout(0, mod, [1], *one, steps=2, samples=1, dt=0.5), "key: a PRNG key"),
+        (lambda: rollout(jax.random.key(0), None, [1], *one, steps=2, samples=1, dt=0.5), "mod: a MotionMap"),
+        (lambda: rollout(jax.random.key(0), mod, [1], *one, steps=10**6, samples=10**6, dt=0.5), "would need about"),
+        (lambda: constant_velocity(*one, "2", 0.5), "steps: a whole number"),
+        (lambda: constant_velocity(*one, 2, float("nan")), "dt: a finite number"),
+        (lambda: current_motion(np.ones((1, 3)), np.zeros((1, 3)), sigma=0), "sigma: a positive number"),
+    ):
+        with pytest.raises(ValueError, match=match):
+            call()
+    assert rollout(jax.random.PRNGKey(0), mod, [1], *one, steps=2, samples=1, dt=np.float32(0.5)).shape == (1, 1, 2, 2)

@@ -65,6 +65,8 @@ def reference_read(text: str):
             raise ValueError("person id")
         if math.isfinite(values["motion_angle"]) and abs(values["motion_angle"]) > 2 * math.pi + 1e-3:
             raise ValueError("angle")
+        if values["velocity"] < 0 or math.isinf(values["velocity"]):
+            raise ValueError("speed")
         if all(math.isfinite(values[c]) for c in ("x", "y", "motion_angle")):
             rows.append([values[c] for c in COLUMNS])
     if not rows:

@@ -128,6 +128,24 @@ def _check_memory(args, people: int, steps: int) -> None:
         )
 
 
+def _warn_walled_in(args, occupancy, start) -> None:
+    """Warn when people start on blocked pixels of --map: their futures walk out of them freely."""
+    import warnings
+
+    import numpy as np
+
+    row, col, on = (np.asarray(a) for a in occupancy.grid.cell_index(start[:, 0], start[:, 1]))
+    blocked = occupancy.occupied | (occupancy.unknown & (args.unknown >= 0.5))
+    walled = on & blocked[row, col]
+    if walled.any():
+        warnings.warn(
+            f"--map {args.map}: {int(walled.sum()):,} of {len(start):,} people start on occupied "
+            f"{'or unknown ' if args.unknown >= 0.5 else ''}pixels; their futures walk out of walls freely "
+            "(is it the tracks' map and frame?)",
+            stacklevel=2,
+        )
+
+
 def outputs(args) -> list[Path]:
     """The files `bff predict` writes into --out."""
     return [Path(args.out) / name for name in OUTPUT_FILES]
@@ -192,7 +210,10 @@ def run(args) -> list[Path]:
     dt = args.dt if args.dt is not None else sampling_interval(tracks)
     if args.horizon < dt:
         raise ConfigError(f"--horizon {args.horizon:g}: shorter than one step of {dt:g} s")
-    _check_memory(args, len(np.unique(tracks.person_id)), round(args.horizon / dt))
+    steps = args.horizon / dt
+    if not steps < 1e9:
+        raise ConfigError(f"--horizon {args.horizon:g} s in steps of {dt:.3g} s: {steps:.3g} steps, too many")
+    _check_memory(args, len(np.unique(tracks.person_id)), round(steps))
     try:
         cases = prediction_cases(tracks, args.observe, args.horizon, dt)
     except InputError as err:
@@ -217,6 +238,8 @@ def run(args) -> list[Path]:
                 raise ConfigError("--confidence-half: a CLiFF-map has no concentration; leave it out")
             confidence = concentration_confidence(concentration, args.confidence_half)
         mod = motion_map(p, grid, occupancy, args.unknown, confidence, args.sharpen)
+        if occupancy is not None:
+            _warn_walled_in(args, occupancy, cases.start)
         predicted = np.asarray(
             rollout(
                 jax.random.key(args.seed),

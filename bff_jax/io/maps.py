@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 import warnings
 from pathlib import Path
 
@@ -41,9 +42,13 @@ class OccupancyMap:
     grid: Grid
 
     def __post_init__(self):
+        if not isinstance(self.grid, Grid):
+            raise FormatError(f"OccupancyMap: grid must be a bff_jax.Grid, got {type(self.grid).__name__}")
         values = np.asarray(self.values)
         if values.ndim != 2 or values.shape != self.grid.shape:
             raise FormatError(f"OccupancyMap: values shape {values.shape} does not match grid shape {self.grid.shape}")
+        if not np.issubdtype(values.dtype, np.number) or (values.size and (values.min() < -1 or values.max() > 100)):
+            raise FormatError("OccupancyMap: values must be numbers from -1 (unknown) to 100 (occupied)")
         object.__setattr__(self, "values", values.astype(np.int8, copy=False))
 
     @classmethod
@@ -268,11 +273,17 @@ def write_ros_map(occupancy: OccupancyMap, yaml_path: str | Path, image_name: st
 
     Returns the YAML path. Both files are written atomically, together.
     """
+    if not isinstance(occupancy, OccupancyMap):
+        raise FormatError(f"write_ros_map: occupancy must be an OccupancyMap, got {type(occupancy).__name__}")
+    if not isinstance(yaml_path, (str, os.PathLike)):
+        raise FormatError(f"write_ros_map: yaml_path: a file name, got {type(yaml_path).__name__}")
     yaml_path = Path(yaml_path)
     image_name = image_name or yaml_path.with_suffix(".pgm").name
     image_path = yaml_path.parent / image_name
     if image_path.suffix.lower() not in (".pgm", ".png"):
         raise FormatError(f"write_ros_map: image {image_name} must end in .pgm or .png")
+    if image_path == yaml_path or yaml_path.is_dir():
+        raise FormatError(f"write_ros_map: {yaml_path}: the YAML needs a file name of its own, beside the image")
     values = np.flipud(occupancy.values)
     pixels = np.full(values.shape, 205, dtype=np.uint8)
     pixels[values == FREE] = 254

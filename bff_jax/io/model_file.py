@@ -20,12 +20,14 @@ import dataclasses
 import functools
 import json
 import math
+import os
 import zipfile
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from bff_jax._checks import check_alpha, check_prior
 from bff_jax._files import atomic_path, regular_file
 from bff_jax._system import available_bytes
 from bff_jax.dirichlet import DEFAULT_ALPHA, DirichletMap
@@ -93,10 +95,27 @@ def save_model(
       provenance: a JSON object: how the map was made.
       cells: further per-cell arrays (rows, cols, ...), stored as `cell_<name>`.
     """
+    if not isinstance(path, (str, os.PathLike)):
+        raise FormatError(f"save_model: path: a file name, got {type(path).__name__}")
     path = Path(path)
+    if path.is_dir():
+        raise FormatError(f"save_model: {path}: is a folder, not a model file")
+    if not isinstance(dirichlet, DirichletMap) or not isinstance(grid, Grid):
+        raise FormatError(
+            f"save_model: dirichlet, grid: a DirichletMap and a Grid, got {type(dirichlet).__name__} and "
+            f"{type(grid).__name__}"
+        )
     prior, counts, alpha = (np.asarray(v) for v in (dirichlet.prior, dirichlet.counts, dirichlet.alpha))
     if prior.ndim != 3 or prior.shape[:2] != grid.shape:
         raise FormatError(f"save_model: prior of shape {prior.shape} does not fit the grid {grid.shape}")
+    try:  # what load_model would refuse is never written
+        check_prior(prior)
+        check_alpha(alpha)
+        text = json.dumps(provenance, allow_nan=False)
+    except (ValueError, TypeError) as err:
+        raise FormatError(f"save_model: {err} (a model file could not be read back)") from None
+    if not isinstance(provenance, dict):
+        raise FormatError(f"save_model: provenance: a JSON object (a dict), got {type(provenance).__name__}")
     if alpha.shape not in ((), grid.shape):
         raise FormatError(f"save_model: alpha must be a scalar or of shape {grid.shape}, got {alpha.shape}")
     try:
@@ -119,7 +138,7 @@ def save_model(
             origin=np.array(grid.origin),
             resolution=np.array(grid.resolution),
             shape=np.array(grid.shape),
-            provenance=np.array(json.dumps(provenance)),
+            provenance=np.array(text),
             **extra,
         )
     return path
@@ -322,6 +341,8 @@ def load_model(path: str | Path) -> Model:
     whose rows are not distributions, negative counts or alpha, a layout
     newer than this version.
     """
+    if not isinstance(path, (str, os.PathLike)):
+        raise FormatError(f"load_model: path: a file name, got {type(path).__name__}")
     path = Path(path)
     fields = _read_npz(path)
     try:

@@ -39,6 +39,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from bff_jax._system import available_bytes
 from bff_jax.errors import InputError
 from bff_jax.grid import Grid, cell_floor
 from bff_jax.io.maps import OccupancyMap
@@ -157,6 +158,8 @@ def current_motion(speed, angle, sigma: float = PEER_SIGMA) -> tuple[np.ndarray,
     Args:
       speed, angle: (people, observe) the observed rows' speed (m/s) and motion angle (radians), oldest first.
     """
+    if isinstance(sigma, bool) or not isinstance(sigma, (int, float)) or not (math.isfinite(sigma) and sigma > 0):
+        raise InputError(f"sigma: a positive number of rows, got {sigma!r}")
     speed, angle = np.asarray(speed, np.float64), np.asarray(angle, np.float64)
     if speed.ndim != 2 or speed.shape != angle.shape or speed.shape[1] < 1:
         raise InputError(f"speed, angle: must both be (people, observe), got {speed.shape} and {angle.shape}")
@@ -265,10 +268,22 @@ def rollout(
       steps, samples: static; dt: seconds a step; beta: the turning kernel's parameter (>= 0).
       within, walls, unmapped, tries: static, see the module's docstring.
     """
+    typed = isinstance(key, jax.Array) and jnp.issubdtype(key.dtype, jax.dtypes.prng_key)
+    legacy = isinstance(key, jax.Array) and key.dtype == jnp.uint32 and key.shape == (2,)  # jax.random.PRNGKey
+    if not (typed or legacy):
+        raise InputError(f"key: a PRNG key (jax.random.key(seed)), got {type(key).__name__}")
+    if not isinstance(mod, MotionMap):
+        raise InputError(f"mod: a MotionMap (predict.rollout.motion_map), got {type(mod).__name__}")
     people = np.shape(person_id)[0] if np.ndim(person_id) == 1 else -1
     if people < 1:
         raise InputError(f"person_id: must be (people,) ids with one or more people, got shape {np.shape(person_id)}")
     check_rollout_args(people, start, speed, heading, steps, samples, dt, beta, within, walls, tries)
+    needed = 12.0 * people * samples * steps * 2  # float32 on the device, float64 returned
+    if needed > available_bytes() / 2:
+        raise InputError(
+            f"steps, samples: {people:,} people x {samples:,} futures x {steps:,} steps would need about "
+            f"{needed / 1e9:.3g} GB, more than half the memory free"
+        )
     if unmapped not in UNMAPPED:
         raise InputError(f"unmapped: one of {', '.join(UNMAPPED)}, got {unmapped!r}")
     ids = np.asarray(person_id)
@@ -315,7 +330,9 @@ def check_rollout_args(people: int, start, speed, heading, steps, samples, dt, b
         if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
             raise InputError(f"{name}: a whole number >= 1, got {value!r}")
     for name, value in (("dt", dt), ("beta", beta)):
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
+        if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
+            raise InputError(f"{name}: a finite number >= 0, got {value!r}")
+        if not math.isfinite(value) or value < 0:
             raise InputError(f"{name}: a finite number >= 0, got {value!r}")
     if not dt > 0:
         raise InputError(f"dt: the step must be positive seconds, got {dt!r}")
@@ -327,6 +344,10 @@ def check_rollout_args(people: int, start, speed, heading, steps, samples, dt, b
 
 def constant_velocity(start, speed, heading, steps: int, dt: float) -> np.ndarray:
     """(people, 1, steps, 2) the constant-velocity futures: the reference every map must beat."""
+    people = np.shape(start)[0] if np.ndim(start) == 2 else -1
+    check_rollout_args(people, start, speed, heading, steps, 1, dt, 0.0, "uniform", "none", 1)
+    if 8.0 * people * steps * 2 > available_bytes() / 2:
+        raise InputError(f"steps: {people:,} people x {steps:,} steps would need more than half the memory free")
     start, speed, heading = np.asarray(start, np.float64), np.asarray(speed, np.float64), np.asarray(heading)
     t = dt * np.arange(1, steps + 1)
     v = speed[:, None] * np.stack([np.cos(heading), np.sin(heading)], -1)

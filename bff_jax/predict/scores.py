@@ -28,6 +28,8 @@ from bff_jax.io.tracks import Tracks
 from bff_jax.predict.rollout import current_motion
 
 IDLE_ROWS, IDLE_METRES = 10, 1.0  # the published client's filter of people who stand or loiter
+MAX_STEPS = 10_000_000  # steps of one prediction: past this the truth alone would not fit in memory
+MAX_BOOTSTRAP = 100_000_000  # pairs x resamples of one interval (0.8 GB of float64)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -79,6 +81,8 @@ def prediction_cases(tracks: Tracks, observe: int, horizon: float, dt: float, pe
       observe: rows observed before the start (>= 1); horizon: seconds to predict; dt: seconds a step.
       people: person ids to consider (default all), e.g. those a map never saw.
     """
+    if not isinstance(tracks, Tracks):
+        raise InputError(f"tracks: a bff_jax Tracks (read_curated_csv, ...), got {type(tracks).__name__}")
     if isinstance(observe, bool) or not isinstance(observe, (int, np.integer)) or observe < 1:
         raise InputError(f"observe: a whole number of rows >= 1, got {observe!r}")
     for name, value in (("horizon", horizon), ("dt", dt)):
@@ -86,6 +90,10 @@ def prediction_cases(tracks: Tracks, observe: int, horizon: float, dt: float, pe
             raise InputError(f"{name}: a positive number of seconds, got {value!r}")
     if horizon < dt:
         raise InputError(f"horizon: {horizon} s is shorter than one step of {dt} s")
+    if not horizon / dt < MAX_STEPS:
+        raise InputError(f"horizon, dt: {horizon / dt:.3g} steps of {dt:g} s, more than {MAX_STEPS:,}")
+    if people is not None and np.ndim(people) != 1:
+        raise InputError(f"people: a sequence of person ids, got {type(people).__name__}")
     steps = int(round(horizon / dt, 6))
     order = np.lexsort((tracks.time, tracks.person_id))
     pid, t, x, y = tracks.person_id[order], tracks.time[order], tracks.x[order], tracks.y[order]
@@ -152,7 +160,9 @@ def horizon_errors(errors, valid, steps: int) -> dict[str, np.ndarray]:
       errors: (people, samples, total steps) `displacement_errors`; valid: (people, total steps).
     """
     errors, valid = np.asarray(errors, np.float64), np.asarray(valid, bool)
-    if errors.ndim != 3 or valid.shape != (errors.shape[0], errors.shape[2]):
+    if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)):
+        raise InputError(f"steps: a whole number of steps, got {steps!r}")
+    if errors.ndim != 3 or valid.shape != (errors.shape[0], errors.shape[2]) or errors.shape[1] < 1:
         raise InputError(f"errors (people, samples, steps), valid (people, steps): got {errors.shape}, {valid.shape}")
     if not 1 <= steps <= errors.shape[2]:
         raise InputError(f"steps: the horizon must be 1 to {errors.shape[2]} steps, got {steps}")
@@ -181,6 +191,14 @@ def paired_interval(a, b, rng: np.random.Generator, resamples: int = 2000, level
     a, b = np.asarray(a, np.float64), np.asarray(b, np.float64)
     if a.shape != b.shape or a.ndim != 1:
         raise InputError(f"a, b: must be (pairs,) of one shape, got {a.shape} and {b.shape}")
+    if not isinstance(rng, np.random.Generator):
+        raise InputError(f"rng: a numpy Generator (np.random.default_rng(seed)), got {type(rng).__name__}")
+    if isinstance(resamples, bool) or not isinstance(resamples, (int, np.integer)) or not 1 <= resamples <= 100_000:
+        raise InputError(f"resamples: a whole number from 1 to 100,000, got {resamples!r}")
+    if not (isinstance(level, (int, float)) and 0 < level < 1):
+        raise InputError(f"level: a coverage between 0 and 1, got {level!r}")
+    if a.size * resamples > MAX_BOOTSTRAP:
+        raise InputError(f"a, b: {a.size:,} pairs x {resamples:,} resamples is more than {MAX_BOOTSTRAP:,} draws")
     both = np.isfinite(a) & np.isfinite(b)
     d = (a - b)[both]
     if d.size == 0:
@@ -198,7 +216,14 @@ def paired_interval(a, b, rng: np.random.Generator, resamples: int = 2000, level
 def horizon_steps(horizons, dt: float, steps: int) -> dict[float, int]:
     """{seconds: steps} of each horizon (seconds) as the nearest whole number of steps (at least one), those
     within `steps`, and `steps` itself; keyed by the time those steps take."""
-    wanted = {max(1, round(h / dt)) for h in horizons} | {steps}
+    if isinstance(dt, bool) or not isinstance(dt, (int, float)) or not (math.isfinite(dt) and dt > 0):
+        raise InputError(f"dt: a positive number of seconds, got {dt!r}")
+    if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 1:
+        raise InputError(f"steps: a whole number >= 1, got {steps!r}")
+    h = np.asarray(horizons, np.float64) if np.ndim(horizons) == 1 else np.array([np.nan])
+    if not (np.all(np.isfinite(h)) and np.all(h > 0)):
+        raise InputError(f"horizons: a sequence of positive seconds, got {horizons!r}")
+    wanted = {max(1, round(float(x) / dt)) for x in h if x / dt <= steps} | {steps}
     return {round(n * dt, 6): n for n in sorted(wanted) if n <= steps}
 
 
