@@ -314,7 +314,10 @@ def cliff_from_probabilities(
     for name, value in (("angle_sigma", angle_sigma), ("speed_sigma", speed_sigma)):
         if isinstance(value, bool) or not isinstance(value, (int, float, np.number)) or not 0 < value < math.inf:
             raise InputError(f"{name}: expected a positive number, got {value!r}")
-    speeds = np.broadcast_to(np.asarray(speed, np.float64), p.shape)
+    try:
+        speeds = np.broadcast_to(np.asarray(speed, np.float64), p.shape)
+    except ValueError:
+        raise InputError(f"speed: a number or {p.shape} per cell and bin, got shape {np.shape(speed)}") from None
     if not np.isfinite(speeds).all() or (speeds < 0).any():
         raise InputError("speed: expected finite speeds >= 0 m/s")
     rows, cols, k = p.shape
@@ -331,7 +334,10 @@ def cliff_from_probabilities(
     if evidence is None:
         n = modelled.astype(np.float64)
     else:
-        n = np.broadcast_to(np.asarray(evidence, np.float64), (rows, cols))
+        try:
+            n = np.broadcast_to(np.asarray(evidence, np.float64), (rows, cols))
+        except ValueError:
+            raise InputError(f"evidence: expected {(rows, cols)} per cell, got shape {np.shape(evidence)}") from None
         if not np.isfinite(n).all() or (n < 0).any():
             raise InputError("evidence: expected finite values >= 0 per cell")
         n = np.where(modelled, n, 0.0)

@@ -127,8 +127,14 @@ class Grid:
         Args:
           x, y: (...) metres, any real dtype (float32 is widened exactly first).
         """
-        row = cell_floor(np.asarray(y, np.float64), self.origin[1], self.resolution)
-        col = cell_floor(np.asarray(x, np.float64), self.origin[0], self.resolution)
+        try:
+            x, y = np.asarray(x, np.float64), np.asarray(y, np.float64)
+        except (TypeError, ValueError):
+            raise InputError(f"x, y: must be numbers, got {type(x).__name__} and {type(y).__name__}") from None
+        if x.shape != y.shape:
+            raise InputError(f"x, y: must have one shape, got {x.shape} and {y.shape}")
+        row = cell_floor(y, self.origin[1], self.resolution)
+        col = cell_floor(x, self.origin[0], self.resolution)
         return row.astype(np.int64), col.astype(np.int64)
 
     def cell_index(self, x, y):

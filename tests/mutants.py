@@ -145,8 +145,8 @@ MUTANTS = {
     ),
     "UTM origins in float32": (
         "bff_jax/grid.py",
-        "col = cell_floor(np.asarray(x, np.float64), self.origin[0], self.resolution)",
-        "col = cell_floor(np.asarray(x, np.float32), np.float32(self.origin[0]), np.float32(self.resolution))",
+        "col = cell_floor(x, self.origin[0], self.resolution)",
+        "col = cell_floor(x.astype(np.float32), np.float32(self.origin[0]), np.float32(self.resolution))",
         ["tests/test_floor_field.py"],
     ),
     "models not validated": ("bff_jax/scores.py", "    check_model(model)\n", "\n", ["tests/test_likelihood.py"]),
@@ -176,8 +176,8 @@ MUTANTS = {
     ),
     "cells found in float32": (
         "bff_jax/grid.py",
-        "row = cell_floor(np.asarray(y, np.float64), self.origin[1], self.resolution)",
-        "row = cell_floor(np.asarray(y, np.float32), np.float32(self.origin[1]), np.float32(self.resolution))",
+        "row = cell_floor(y, self.origin[1], self.resolution)",
+        "row = cell_floor(y.astype(np.float32), np.float32(self.origin[1]), np.float32(self.resolution))",
         ["tests/test_cell_edges.py"],
     ),
     "an empty direction bin takes the grid's mean speed": (

@@ -99,3 +99,11 @@ def test_cells_past_float32s_whole_numbers_are_exact():
     _, col, inside = wide.cell_index(x, np.full(2, 0.5))
     np.testing.assert_array_equal(np.asarray(col), [2**24 + 1, 2**25 - 1])
     assert np.asarray(inside).all()
+
+
+def test_points_of_two_shapes_or_not_numbers_are_named():
+    grid = Grid((0.0, 0.0), 1.0, (2, 2))
+    with pytest.raises(ValueError, match=r"x, y: must have one shape, got \(3,\) and \(2,\)"):
+        grid.cell_index(np.zeros(3), np.zeros(2))
+    with pytest.raises(ValueError, match="x, y: must be numbers"):
+        grid.cell_index("a", "b")

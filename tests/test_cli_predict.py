@@ -163,3 +163,10 @@ def test_export_writes_the_posterior_with_the_spread_asked_for(layout, tmp_path)
     np.testing.assert_allclose(
         cliff_to_grid(read_cliff(tmp_path / "q.xml"), grid, radius=grid.resolution / 2)[computed], back[computed]
     )
+
+
+def test_grid_options_are_only_for_a_cliff_map(layout, tmp_path, capsys):
+    _, tracks, prior, _ = layout
+    assert bff(f"predict --model {prior} --tracks {tracks} --origin=0,0 --cell 2 --out {tmp_path / 'o'}") == 2
+    assert "--origin, --cell: only for a CLiFF-map --model" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()

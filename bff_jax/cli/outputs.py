@@ -56,7 +56,7 @@ def check(args) -> None:
     """
     for name, value in vars(args).items():
         if isinstance(value, str) and not value.strip():
-            raise InputError(f"--{name.replace('_', '-')}: an empty value (a path or a name is needed)")
+            raise InputError(f"--{name.replace('_', '-')}: an empty value")
     inputs = _inputs(args)
     seen: dict[str, str] = {}
     for option, path in planned(args):

@@ -85,7 +85,7 @@ def add_parser(sub) -> argparse.ArgumentParser:
         help="unknown map space: 1 occupied (default), 0 free (outside a camera's view: people leave)",
     )
     p.add_argument("--origin", type=options.pair, help="grid origin x,y in metres of a CLiFF-map (default: the map's)")
-    p.add_argument("--cell", type=options.positive, default=1.0, help="grid cell of a CLiFF-map, metres (default 1)")
+    p.add_argument("--cell", type=options.positive, help="grid cell of a CLiFF-map, metres (default 1)")
     p.add_argument("--seed", type=_seed, default=0, help="random seed, 0 to 2^32 - 1 (default 0)")
     p.add_argument("--out", required=True, help="folder to write predictions.csv, table.md, table.json, futures.png")
     return p
@@ -162,8 +162,11 @@ def _map_of(args, occupancy):
     if Path(args.model).suffix.lower() in (".xml", ".csv"):
         if occupancy is None:
             raise ConfigError(f"--model {args.model}: a CLiFF-map needs --map for its grid")
-        grid = options.map_grid(occupancy, args, args.cell)
+        grid = options.map_grid(occupancy, args, 1.0 if args.cell is None else args.cell)
         return cliff_to_grid(read_cliff(args.model), grid), grid, None
+    given = [f"--{o}" for o in ("origin", "cell") if getattr(args, o) is not None]
+    if given:
+        raise ConfigError(f"{', '.join(given)}: only for a CLiFF-map --model; {args.model} has its own grid")
     model = load_model(args.model)
     p = np.asarray(model.probabilities)
     observed = np.asarray(model.dirichlet.n_observations()) > 0

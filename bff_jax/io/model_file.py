@@ -162,7 +162,8 @@ def _read_npz(path: Path) -> dict[str, np.ndarray]:
     except IsADirectoryError:
         raise FormatError(f"{path}: is a folder, not a model file") from None
     except (OSError, ValueError, EOFError, zipfile.BadZipFile) as err:
-        raise FormatError(f"{path}: not a model file (.npz): {err or type(err).__name__}") from None
+        why = str(err).strip().splitlines()[0][:200] if str(err).strip() else type(err).__name__
+        raise FormatError(f"{path}: not a model file (.npz): {why}") from None
 
 
 def _not_a_zip(magic: bytes) -> str:

@@ -241,7 +241,7 @@ def _warn_if_implausible(path: Path, tracks: Tracks, length_unit: LengthUnit):
     span = max(np.ptp(tracks.x), np.ptp(tracks.y))
     if span > _MAX_PLAUSIBLE_SPAN_M:
         warnings.warn(
-            f"{path}: positions span {span:.0f} m with length_unit={length_unit!r}; "
+            f"{path}: positions span {span:.4g} m with length_unit={length_unit!r}; "
             "are the coordinates in a smaller unit (e.g. millimetres)?",
             stacklevel=3,
         )
