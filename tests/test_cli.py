@@ -896,7 +896,8 @@ def test_second_adversarial_pass_inputs_end_in_one_line(data, prior_file, tmp_pa
     cases = [
         (f"update --prior {prior_file} --tracks '' --out {tmp_path / 'a.npz'}", "--tracks: an empty value"),
         (f"update --prior {prior_file} --tracks {tracks} --out {tmp_path / 'a.csv'}", "a model file is written as"),
-        (f"predict --cvm --tracks {tracks} --horizon 1e9 --out {tmp_path / 'p'}", "would need about"),
+        (f"predict --cvm --tracks {tracks} --horizon 1e7 --out {tmp_path / 'p'}", "would need about"),
+        (f"predict --cvm --tracks {tracks} --horizon 1e300 --dt 1e-300 --out {tmp_path / 'p'}", "steps, too many"),
         (f"predict --cvm --tracks {tracks} --out ''", "--out: an empty value"),
     ]
     for command, message in cases:
