@@ -23,6 +23,13 @@ taken; when none is, the least turn from the heading that is free, in steps
 of 30 degrees: along a wall met head-on; the sample waits a step when no
 turn is free).
 
+Over a CLiFF-map itself (`cliff_motion_map`), a step does what the
+published client does: of the locations within `radius`, it takes the best
+observed (highest observation_ratio; ties go to the nearest, not to file
+order) or the nearest, draws one of its components by weight and a heading
+from that component's wrapped normal (mean angle, variance cov11), then
+turns as above. No location within the radius is a cell with no model.
+
 Every sample's random stream is `key` folded with the person id's two
 32-bit halves, split per sample, then per step: a person's futures do not
 depend on who else is predicted. Futures are rolled out from the grid's
@@ -40,6 +47,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from bff_jax._system import available_bytes
+from bff_jax.cliff_maps import CliffMap
 from bff_jax.errors import InputError
 from bff_jax.grid import Grid, cell_floor
 from bff_jax.io.maps import OccupancyMap
@@ -47,9 +55,12 @@ from bff_jax.io.maps import OccupancyMap
 Within = Literal["uniform", "centre"]
 Walls = Literal["none", "stop", "resample"]
 Unmapped = Literal["walk", "end"]
+Choose = Literal["observed", "nearest"]
 WITHIN: tuple[str, ...] = ("uniform", "centre")
 WALLS: tuple[str, ...] = ("none", "stop", "resample")
 UNMAPPED: tuple[str, ...] = ("walk", "end")
+CHOOSE: tuple[str, ...] = ("observed", "nearest")
+MAX_INDEX_SIDE = 2048  # cells a side of a CLiFF-map's location index, at most (larger maps get larger cells)
 PEER_SIGMA = 1.5  # the published current-motion filter: Gaussian weights over the observed steps
 MAX_CHECKS = 32  # points a step's segment is checked at against walls: every half pixel, at most this many
 # Turns tried, least first, when every drawn direction of a "resample" step is blocked: +-30, +-60, ... 180 degrees.
@@ -114,29 +125,155 @@ def motion_map(
     if sharpen != 1.0:
         p = np.where(sums[..., None] > 0, p.astype(np.float64) ** sharpen, 0.0)
         p = p / np.where(p.sum(-1, keepdims=True) > 0, p.sum(-1, keepdims=True), 1.0)
-    if isinstance(unknown, bool) or not isinstance(unknown, (int, float)) or not 0.0 <= unknown <= 1.0:
-        raise InputError(f"unknown: a number in [0, 1] (1: unknown space is occupied, 0: free), got {unknown!r}")
+    _check_unknown(unknown)
     conf = np.ones(grid.shape, np.float32) if confidence is None else np.asarray(confidence, np.float32)
     if conf.shape != grid.shape or not np.all((conf >= 0) & (conf <= 1)):
         raise InputError(f"confidence: must be (rows, cols) {grid.shape} in [0, 1], got shape {conf.shape}")
-    if occupancy is None:
-        blocked, b_origin, b_res = np.zeros((1, 1), bool), grid.origin, grid.resolution
-    else:
-        if not isinstance(occupancy, OccupancyMap):
-            raise InputError(f"occupancy: expected an OccupancyMap, got {type(occupancy).__name__}")
-        blocked = occupancy.occupied | (occupancy.unknown & (unknown >= 0.5))
-        b_origin, b_res = occupancy.origin, occupancy.resolution
     reference = np.asarray(grid.origin, np.float64)
     return MotionMap(
         jnp.asarray(p, jnp.float32),
         jnp.asarray(conf),
         jnp.zeros(2, jnp.float32),
         jnp.asarray(grid.resolution, jnp.float32),
-        jnp.asarray(blocked),
-        jnp.asarray(np.asarray(b_origin, np.float64) - reference, jnp.float32),
-        jnp.asarray(b_res, jnp.float32),
+        *_walls(occupancy, unknown, reference, grid.resolution),
         reference,
     )
+
+
+def blocked_pixels(occupancy: OccupancyMap, unknown: float) -> np.ndarray:
+    """(height, width) bool, the pixels a walker cannot enter: occupied ones, and unknown ones where `unknown`
+    says unknown space is occupied (>= 0.5)."""
+    if not isinstance(occupancy, OccupancyMap):
+        raise InputError(f"occupancy: expected an OccupancyMap, got {type(occupancy).__name__}")
+    _check_unknown(unknown)
+    return occupancy.occupied | (occupancy.unknown & (unknown >= 0.5))
+
+
+def _check_unknown(unknown) -> None:
+    if isinstance(unknown, bool) or not isinstance(unknown, (int, float)) or not 0.0 <= unknown <= 1.0:
+        raise InputError(f"unknown: a number in [0, 1] (1: unknown space is occupied, 0: free), got {unknown!r}")
+
+
+def _walls(occupancy: OccupancyMap | None, unknown: float, reference: np.ndarray, resolution: float):
+    """(blocked, blocked_origin, blocked_resolution) device arrays, the origin from `reference`."""
+    if occupancy is None:
+        blocked, origin, res = np.zeros((1, 1), bool), reference, resolution
+    else:
+        blocked, origin, res = blocked_pixels(occupancy, unknown), occupancy.origin, occupancy.resolution
+    offset = np.asarray(origin, np.float64) - reference
+    return jnp.asarray(blocked), jnp.asarray(offset, jnp.float32), jnp.asarray(res, jnp.float32)
+
+
+class CliffMotionMap(NamedTuple):
+    """A CLiFF-map's locations and mixtures as arrays, stepped on as the published client does (a pytree).
+
+    Attributes:
+      xy: (L, 2) float32 locations, metres from `reference`.
+      angle: (L, M) mean motion angle of each component; sigma: (L, M) its spread, sqrt(cov11), radians.
+      log_weight: (L, M) log of the normalised (and sharpened) weights, -inf for padding.
+      rank: (L,) what a step prefers among the locations within reach: observation_ratio ("observed"), or 0
+        everywhere ("nearest"); ties go to the nearest.
+      radius: () metres a location reaches.
+      candidates: (rows, cols, C) int32, the locations within reach of each cell of an index grid (-1 pads):
+        a step looks at these C locations only.
+      index_origin: (2,) the index grid's lower-left corner (from `reference`); index_cell: () its cell side,
+        at least `radius`.
+      blocked, blocked_origin, blocked_resolution, reference: as in `MotionMap`.
+    """
+
+    xy: jax.Array
+    angle: jax.Array
+    sigma: jax.Array
+    log_weight: jax.Array
+    rank: jax.Array
+    radius: jax.Array
+    candidates: jax.Array
+    index_origin: jax.Array
+    index_cell: jax.Array
+    blocked: jax.Array
+    blocked_origin: jax.Array
+    blocked_resolution: jax.Array
+    reference: np.ndarray
+
+
+def cliff_motion_map(
+    cliff: CliffMap,
+    radius: float,
+    occupancy: OccupancyMap | None = None,
+    unknown: float = 1.0,
+    choose: Choose = "observed",
+    sharpen: float = 1.0,
+) -> CliffMotionMap:
+    """A `CliffMotionMap` of a CLiFF-map's locations with a component weight above 0.
+
+    Args:
+      cliff: the map (`bff_jax.io.cliff.read_cliff`).
+      radius: metres within which a location is found (the published client compares a squared distance
+        with its radius: its `--radius r` is a distance of sqrt(r)).
+      occupancy, unknown: the walls, as in `motion_map`.
+      choose: "observed", the location with the highest observation_ratio within the radius (the client's
+        rule; a map without ratios falls back to the nearest), or "nearest".
+      sharpen: components tempered as a power of the mixture would be: weights**sharpen, variances / sharpen.
+    """
+    if not isinstance(cliff, CliffMap):
+        raise InputError(f"cliff: expected a bff_jax.cliff_maps.CliffMap, got {type(cliff).__name__}")
+    if isinstance(radius, bool) or not isinstance(radius, (int, float)) or not 0 < radius < math.inf:
+        raise InputError(f"radius: a positive distance in metres, got {radius!r}")
+    if choose not in CHOOSE:
+        raise InputError(f"choose: one of {', '.join(CHOOSE)}, got {choose!r}")
+    if isinstance(sharpen, bool) or not isinstance(sharpen, (int, float)) or not 0 < sharpen < 100:
+        raise InputError(f"sharpen: a number in (0, 100), got {sharpen!r}")
+    _check_unknown(unknown)
+    weight = np.asarray(cliff.weight, np.float64)
+    kept = (weight > 0).any(1)
+    if not kept.any():
+        raise InputError("cliff: no location has a component with a weight above 0")
+    xy = np.asarray(cliff.xy, np.float64)[kept]
+    w = np.where(weight[kept] > 0, weight[kept], 0.0) ** sharpen
+    w = w / w.sum(1, keepdims=True)
+    with np.errstate(divide="ignore"):
+        log_w = np.where(w > 0, np.log(np.where(w > 0, w, 1.0)), -np.inf)
+    sigma = np.sqrt(np.asarray(cliff.cov, np.float64)[kept][..., 0, 0] / sharpen)
+    ratio = np.asarray(cliff.observation_ratio, np.float64)[kept]
+    rank = np.zeros(len(xy)) if choose == "nearest" or not np.isfinite(ratio).all() else ratio
+    reference = xy.min(0)
+    candidates, index_origin, index_cell = _location_index(xy - reference, float(radius))
+    return CliffMotionMap(
+        jnp.asarray(xy - reference, jnp.float32),
+        jnp.asarray(np.asarray(cliff.angle, np.float64)[kept], jnp.float32),
+        jnp.asarray(sigma, jnp.float32),
+        jnp.asarray(log_w, jnp.float32),
+        jnp.asarray(rank, jnp.float32),
+        jnp.asarray(radius, jnp.float32),
+        jnp.asarray(candidates),
+        jnp.asarray(index_origin, jnp.float32),
+        jnp.asarray(index_cell, jnp.float32),
+        *_walls(occupancy, unknown, reference, float(radius)),
+        reference,
+    )
+
+
+def _location_index(xy: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndarray, float]:
+    """(rows, cols, C) the locations in each index cell's 3 x 3 neighbourhood, -1 padded, in file order; the
+    index's origin and cell side (>= radius, so a neighbourhood holds every location within reach)."""
+    span = float(np.max(xy.max(0) - xy.min(0)))
+    cell = max(radius, span / (MAX_INDEX_SIDE - 2))
+    origin = xy.min(0) - cell
+    home = np.floor((xy - origin) / cell).astype(np.int64)
+    rows, cols = int(home[:, 1].max()) + 2, int(home[:, 0].max()) + 2
+    offsets = np.array([(dr, dc) for dr in (-1, 0, 1) for dc in (-1, 0, 1)])
+    r = (home[None, :, 1] + offsets[:, None, 0]).ravel()
+    c = (home[None, :, 0] + offsets[:, None, 1]).ravel()
+    loc = np.tile(np.arange(len(xy)), len(offsets))
+    flat = r * cols + c
+    order = np.lexsort((loc, flat))
+    flat, loc = flat[order], loc[order]
+    starts = np.searchsorted(flat, flat, side="left")
+    slot = np.arange(len(flat)) - starts
+    width = int(slot.max()) + 1
+    out = np.full((rows * cols, width), -1, np.int32)
+    out[flat, slot] = loc
+    return out.reshape(rows, cols, width), origin, cell
 
 
 def concentration_confidence(concentration, half: float):
@@ -196,24 +333,45 @@ class _Static(NamedTuple):
     checks: int
 
 
-def _sample(mod: MotionMap, key, start, speed, heading, dt, beta, static: _Static):
+def _grid_directions(mod: MotionMap, key, pos, tries: int, within: str):
+    """((tries,) drawn headings, whether the cell under `pos` has a model, its confidence)."""
+    row, col, inside = _lookup(mod.origin, mod.resolution, mod.probabilities.shape[:2], pos)
+    p = mod.probabilities[row, col]
+    has = inside & (p.sum() > 0)
+    k_bin, k_off = jax.random.split(key)
+    bins = jax.random.categorical(k_bin, jnp.log(jnp.where(has, p, 1.0)), shape=(tries,))
+    offset = jax.random.uniform(k_off, (tries,), minval=-0.5, maxval=0.5) if within == "uniform" else 0.0
+    return (bins + offset) * (2 * jnp.pi / p.shape[-1]), has, mod.confidence[row, col]
+
+
+def _cliff_directions(mod: CliffMotionMap, key, pos, tries: int):
+    """((tries,) headings drawn from the chosen location's mixture, whether a location is within reach, 1)."""
+    row, col, inside = _lookup(mod.index_origin, mod.index_cell, mod.candidates.shape[:2], pos)
+    index = mod.candidates[row, col]
+    safe = jnp.maximum(index, 0)
+    d2 = jnp.sum((mod.xy[safe] - pos) ** 2, -1)
+    near = inside & (index >= 0) & (d2 < mod.radius**2)
+    rank = jnp.where(near, mod.rank[safe], -jnp.inf)
+    best = safe[jnp.argmax(jnp.where(near & (rank == rank.max()), -d2, -jnp.inf))]
+    k_comp, k_angle = jax.random.split(key)
+    component = jax.random.categorical(k_comp, mod.log_weight[best], shape=(tries,))
+    drawn = mod.angle[best, component] + mod.sigma[best, component] * jax.random.normal(k_angle, (tries,))
+    return drawn, near.any(), jnp.asarray(1.0)
+
+
+def _sample(mod: MotionMap | CliffMotionMap, key, start, speed, heading, dt, beta, static: _Static):
     within, walls, unmapped, tries, checks = static.within, static.walls, static.unmapped, static.tries, static.checks
-    k = mod.probabilities.shape[-1]
-    width = 2 * jnp.pi / k
 
     def step(carry, key):
         pos, theta, halted, ended = carry
-        row, col, inside = _lookup(mod.origin, mod.resolution, mod.probabilities.shape[:2], pos)
-        p = mod.probabilities[row, col]
-        has = inside & (p.sum() > 0)
+        if isinstance(mod, CliffMotionMap):
+            drawn, has, confidence = _cliff_directions(mod, key, pos, tries)
+        else:
+            drawn, has, confidence = _grid_directions(mod, key, pos, tries, within)
         if unmapped == "end":
             ended = ended | ~has
-        k_bin, k_off = jax.random.split(key)
-        bins = jax.random.categorical(k_bin, jnp.log(jnp.where(has, p, 1.0)), shape=(tries,))
-        offset = jax.random.uniform(k_off, (tries,), minval=-0.5, maxval=0.5) if within == "uniform" else 0.0
-        drawn = (bins + offset) * width
         d = jnp.arctan2(jnp.sin(drawn - theta), jnp.cos(drawn - theta))
-        lam = mod.confidence[row, col] * jnp.exp(-beta * d**2)
+        lam = confidence * jnp.exp(-beta * d**2)
         turned = jnp.arctan2(
             lam * jnp.sin(drawn) + (1 - lam) * jnp.sin(theta), lam * jnp.cos(drawn) + (1 - lam) * jnp.cos(theta)
         )
@@ -243,7 +401,7 @@ def _sample(mod: MotionMap, key, start, speed, heading, dt, beta, static: _Stati
 
 def rollout(
     key,
-    mod: MotionMap,
+    mod: MotionMap | CliffMotionMap,
     person_id,
     start,
     speed,
@@ -263,7 +421,7 @@ def rollout(
 
     Args:
       key: a PRNG key; person_id: (people,) int ids, folded into it per person (both 32-bit halves).
-      mod: the map (`motion_map`).
+      mod: the map (`motion_map`, or `cliff_motion_map`: then `within` does not apply).
       start: (people, 2) current positions (metres); speed: (people,) m/s; heading: (people,) radians.
       steps, samples: static; dt: seconds a step; beta: the turning kernel's parameter (>= 0).
       within, walls, unmapped, tries: static, see the module's docstring.
@@ -272,8 +430,11 @@ def rollout(
     legacy = isinstance(key, jax.Array) and key.dtype == jnp.uint32 and key.shape == (2,)  # jax.random.PRNGKey
     if not (typed or legacy):
         raise InputError(f"key: a PRNG key (jax.random.key(seed)), got {type(key).__name__}")
-    if not isinstance(mod, MotionMap):
-        raise InputError(f"mod: a MotionMap (predict.rollout.motion_map), got {type(mod).__name__}")
+    if not isinstance(mod, (MotionMap, CliffMotionMap)):
+        raise InputError(
+            f"mod: a MotionMap or CliffMotionMap (predict.rollout.motion_map, cliff_motion_map), got "
+            f"{type(mod).__name__}"
+        )
     people = np.shape(person_id)[0] if np.ndim(person_id) == 1 else -1
     if people < 1:
         raise InputError(f"person_id: must be (people,) ids with one or more people, got shape {np.shape(person_id)}")

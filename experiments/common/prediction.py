@@ -7,12 +7,13 @@ import json
 import subprocess
 import time
 from pathlib import Path
+from typing import Literal
 
 import jax
 import numpy as np
 
 from bff_jax import plots
-from bff_jax.cliff_maps import cliff_from_probabilities, cliff_to_grid
+from bff_jax.cliff_maps import CliffMap, cliff_from_probabilities, cliff_to_grid
 from bff_jax.defaults import DEFAULT_MIN_SPEED
 from bff_jax.errors import ConfigError
 from bff_jax.floor_field import floor_field, transition_counts
@@ -21,7 +22,16 @@ from bff_jax.io.cliff import read_cliff, write_cliff_csv
 from bff_jax.io.maps import OccupancyMap
 from bff_jax.io.tracks import Tracks
 from bff_jax.posterior import posterior
-from bff_jax.predict.rollout import Unmapped, Walls, Within, concentration_confidence, motion_map, rollout
+from bff_jax.predict.rollout import (
+    Choose,
+    Unmapped,
+    Walls,
+    Within,
+    cliff_motion_map,
+    concentration_confidence,
+    motion_map,
+    rollout,
+)
 from bff_jax.predict.scores import Cases, horizon_errors, paired_interval
 from bff_jax.prior.prior_maps import prior_map_from_checkpoint
 from experiments.common.rundir import RunDir, run_dir
@@ -43,15 +53,17 @@ class Room:
 @dataclasses.dataclass(frozen=True)
 class Map:
     """A map: (rows, cols, k) probabilities (zero where no model) and (rows, cols) concentration N + alpha, on
-    `grid` (None: the room's)."""
+    `grid` (None: the room's); `cliff`: the CLiFF-map it was binned from, if it was (stepped on as it is by
+    `Step(lookup="locations")`)."""
 
     probabilities: np.ndarray
     concentration: np.ndarray
     grid: Grid | None = None
+    cliff: CliffMap | None = None
 
     def only(self, cells: np.ndarray) -> Map:
         """The map with no model outside `cells`, a (rows, cols) mask (e.g. where people were seen)."""
-        return dataclasses.replace(self, probabilities=np.where(cells[..., None], self.probabilities, 0.0))
+        return dataclasses.replace(self, probabilities=np.where(cells[..., None], self.probabilities, 0.0), cliff=None)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -59,7 +71,9 @@ class Step:
     """The rollout's settings: futures per person, seconds a step, the turning kernel, the sharpening, the
     concentration that gets weight 1/2 against the heading (None: weight 1, the published step), how a heading
     is drawn within a bin, what a step into a wall does and whether a future ends where the map has no model
-    (`bff_jax.predict.rollout`)."""
+    (`bff_jax.predict.rollout`); `lookup`: "cells", a step draws from the cell under it (`motion_map`), or
+    "locations", the client's step (`cliff_motion_map`: the map's own CLiFF locations, or a grid map exported as
+    `bff export` does) with its `radius` (metres) and `choose` rule."""
 
     samples: int
     dt: float
@@ -69,6 +83,15 @@ class Step:
     within: Within = "uniform"
     walls: Walls = "resample"
     unmapped: Unmapped = "walk"
+    lookup: Literal["cells", "locations"] = "cells"
+    radius: float = 1.0
+    choose: Choose = "observed"
+
+    def __post_init__(self):
+        if self.lookup not in ("cells", "locations"):
+            raise ConfigError(f"lookup: cells or locations, got {self.lookup!r}")
+        if self.lookup == "locations" and self.confidence_half is not None:
+            raise ConfigError("confidence_half: the client's step (lookup locations) has no per-cell confidence")
 
 
 def map_grid(occupancy: OccupancyMap) -> Grid:
@@ -103,7 +126,8 @@ def maps_from(tracks: Tracks, grid: Grid, prior: Map, alpha: float) -> tuple[Map
 
 def cliff_map(path: Path, grid: Grid) -> Map:
     """A CLiFF-map file on `grid` (`cliff_to_grid`: each cell its nearest location, none where none is near)."""
-    return Map(cliff_to_grid(read_cliff(path), grid), np.ones(grid.shape), grid)
+    cliff = read_cliff(path)
+    return Map(cliff_to_grid(cliff, grid), np.ones(grid.shape), grid, cliff)
 
 
 def futures(room: Room, maps: list[Map], fold: np.ndarray, seed: int, step: Step) -> np.ndarray:
@@ -116,7 +140,11 @@ def futures(room: Room, maps: list[Map], fold: np.ndarray, seed: int, step: Step
         half = step.confidence_half
         confidence = None if half is None else concentration_confidence(m.concentration, half)
         grid = room.grid if m.grid is None else m.grid
-        mod = motion_map(m.probabilities, grid, room.occupancy, room.unknown, confidence, step.sharpen)
+        if step.lookup == "locations":
+            cliff = m.cliff or cliff_from_probabilities(m.probabilities, grid, evidence=m.concentration)
+            mod = cliff_motion_map(cliff, step.radius, room.occupancy, room.unknown, step.choose, step.sharpen)
+        else:
+            mod = motion_map(m.probabilities, grid, room.occupancy, room.unknown, confidence, step.sharpen)
         sel = fold == f
         pred = rollout(
             jax.random.key(seed),

@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 
 from bff_jax.errors import ConfigError
+from bff_jax.predict.rollout import WALLS
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -15,7 +16,8 @@ class Config:
     Attributes:
       shared: the folder with atc-20121024/ (and cliff/atc-20121024-cliff.csv for the peer's map).
       map_hours: the hours whose people (train and test files) make the morning maps, and whose test people
-        choose the step's sharpening and beta (prior map, nobody observed) from sharpen_grid and beta_grid.
+        choose the step's sharpening, beta and walls rule (prior map, nobody observed) from sharpen_grid,
+        beta_grid and walls_grid.
       test_hours: the hours whose test files give the people predicted; people: how many of them (drawn at
         random by `seeds[0]`; 0: all).
       priors: BFF prior sets (the first also makes the morning posterior).
@@ -23,7 +25,8 @@ class Config:
         the turning kernel); alpha: the posterior's concentration.
       seeds: sampling seeds (the tables give their mean and spread).
       peer, peer_python: the client's folder (../shared/peers) and a Python with its packages; none: no peer.
-      radius: the client's search radius (the paper's ATC setting 1).
+      radius: the client's search radius (the paper's ATC setting 1; the client compares it with a squared
+        distance, so bff_jax's client step reaches sqrt(radius) metres).
       progress: progress lines.
     """
 
@@ -41,6 +44,7 @@ class Config:
     seeds: tuple[int, ...] = (0, 1, 2)
     sharpen_grid: tuple[float, ...] = (1.0, 2.0, 4.0, 8.0)
     beta_grid: tuple[float, ...] = (0.5, 1.0, 2.0, 4.0, 8.0)
+    walls_grid: tuple[str, ...] = ("none", "resample")
     peer: str | None = None
     peer_python: str | None = None
     radius: float = 1.0
@@ -51,6 +55,8 @@ class Config:
             raise ConfigError("map_hours, test_hours: an hour may not be both (the maps would see the people)")
         if not self.map_hours or not self.test_hours or not self.priors or not self.seeds:
             raise ConfigError("map_hours, test_hours, priors, seeds: at least one each")
+        if not self.walls_grid or any(w not in WALLS for w in self.walls_grid):
+            raise ConfigError(f"walls_grid: one or more of {', '.join(WALLS)}, got {self.walls_grid}")
         if self.people < 0:
             raise ConfigError(f"people: 0 (all) or more, got {self.people}")
         if (self.peer is None) != (self.peer_python is None):

@@ -59,6 +59,11 @@ OWN_END, OWN_END_TUNED = (
     "bff_jax over the client's whole-day CLiFF-map, published step, futures end off it",
     "bff_jax over the client's whole-day CLiFF-map, step chosen on the morning, futures end off it",
 )
+AT_OWN, AT_OWN_TUNED, AT_SEEN_TUNED = (
+    "bff_jax, the client's step (locations), its whole-day CLiFF-map, published settings",
+    "bff_jax, the client's step (locations), its whole-day CLiFF-map, step chosen on the morning",
+    "bff_jax, the client's step (locations), BFF morning's observed cells, step chosen on the morning",
+)
 PEER_OWN, PEER_MORNING, PEER_CV = (
     "client, its own CLiFF-map of the whole day",
     "client, bff export of the morning BFF, observed cells",
@@ -97,21 +102,32 @@ def prior_row(name: str, tuned: bool = False) -> str:
     return f"BFF prior {name.removeprefix('pretrained:')}, nobody observed, {step}"
 
 
-def tuned_step(config: Config, room: Room, prior_name: str) -> tuple[Step, dict]:
-    """(sharpen, beta) of the grids with the lowest `cost` on the morning room's people (prior map only)."""
+def published_step(config: Config, lookup: str = "cells") -> Step:
+    """The client's step: its beta, no walls, futures ending where the map has no model (its radius, a
+    squared distance, as metres for `lookup="locations"`)."""
+    return Step(
+        config.samples, config.dt, config.beta, walls="none", unmapped="end", lookup=lookup, radius=config.radius**0.5
+    )
+
+
+def tuned_step(config: Config, room: Room, prior_name: str, lookup: str = "cells") -> tuple[Step, dict]:
+    """The (sharpen, beta, walls) of the grids with the lowest `cost` on the morning room's people (prior map
+    only, futures running to the horizon), the rest as `published_step`."""
     m = prior_map(room, prior_name, config.alpha)
     horizons = horizon_steps(HORIZONS, config.dt, room.cases.truth.shape[1])
     single = np.zeros(len(room.cases), int)
+    base = dataclasses.replace(published_step(config, lookup), unmapped="walk")
     costs = {}
     for s in config.sharpen_grid:
         for b in config.beta_grid:
-            step = Step(config.samples, config.dt, b, s)
-            pred = futures(room, [m], single, config.seeds[0], step)
-            costs[f"{s:g},{b:g}"] = cost(
-                summary(displacement_errors(pred, room.cases.truth), room.cases.valid, horizons), CHOSEN_ON
-            )
-    s, b = (float(v) for v in min(costs, key=lambda sb: costs[sb]).split(","))
-    return Step(config.samples, config.dt, b, s), costs
+            for w in config.walls_grid:
+                step = dataclasses.replace(base, beta=b, sharpen=s, walls=w)
+                pred = futures(room, [m], single, config.seeds[0], step)
+                costs[f"{s:g},{b:g},{w}"] = cost(
+                    summary(displacement_errors(pred, room.cases.truth), room.cases.valid, horizons), CHOSEN_ON
+                )
+    s, b, w = min(costs, key=lambda sbw: costs[sbw]).split(",")
+    return dataclasses.replace(base, sharpen=float(s), beta=float(b), walls=w), costs
 
 
 def run(config: Config, workdir: Path) -> dict:
@@ -140,12 +156,15 @@ def run(config: Config, workdir: Path) -> dict:
     priors = {name: prior_map(room, name, config.alpha) for name in config.priors}
     tuned = {name: tuned_step(config, tune_room, name) for name in config.priors}
     first = config.priors[0]
+    at_tuned = tuned_step(config, tune_room, first, "locations")
     bff, ff = maps_from(morning, grid, priors[first], config.alpha)
     seen = bff.only(ff.concentration > 0)
     own = cliff_map(Path(str(config.shared)) / PEER_MAP, grid)
     single = np.zeros(len(c), int)
-    published = Step(config.samples, config.dt, config.beta)
-    published_end, tuned_end = (dataclasses.replace(st, unmapped="end") for st in (published, tuned[first][0]))
+    published_end = published_step(config)
+    published = dataclasses.replace(published_end, unmapped="walk")
+    tuned_end = dataclasses.replace(tuned[first][0], unmapped="end")
+    at_published, at_tuned_end = published_step(config, "locations"), dataclasses.replace(at_tuned[0], unmapped="end")
     methods: dict[str, list[dict]] = {}
     seconds = []
     for seed in config.seeds:
@@ -158,6 +177,9 @@ def run(config: Config, workdir: Path) -> dict:
         made[SEEN_END_TUNED] = futures(room, [seen], single, seed, tuned_end)
         made[OWN_END] = futures(room, [own], single, seed, published_end)
         made[OWN_END_TUNED] = futures(room, [own], single, seed, tuned_end)
+        made[AT_OWN] = futures(room, [own], single, seed, at_published)
+        made[AT_OWN_TUNED] = futures(room, [own], single, seed, at_tuned_end)
+        made[AT_SEEN_TUNED] = futures(room, [seen], single, seed, at_tuned_end)
         for name, pred in made.items():
             methods.setdefault(name, []).append(summary(displacement_errors(pred, c.truth), c.valid, horizons))
         print(f"predict_atc: seed {seed} done", flush=True)
@@ -190,9 +212,11 @@ def run(config: Config, workdir: Path) -> dict:
     pairs = [(prior_row(first), CV), (prior_row(first, tuned=True), CV), (MORNING_TUNED, CV), (MORNING, PEER_OWN)]
     pairs += [(MORNING_TUNED, PEER_OWN), (PEER_MORNING, PEER_OWN), (SEEN_END, PEER_MORNING), (OWN_END, PEER_OWN)]
     pairs += [(SEEN_END_TUNED, PEER_OWN), (OWN_END_TUNED, PEER_OWN), (SEEN_END_TUNED, CV)]
+    pairs += [(AT_OWN, PEER_OWN), (AT_OWN_TUNED, PEER_OWN), (AT_SEEN_TUNED, PEER_OWN), (AT_SEEN_TUNED, CV)]
     extra = {
         "settings": dataclasses.asdict(config),
         "tuned": {name: {"step": dataclasses.asdict(step), "costs": costs} for name, (step, costs) in tuned.items()},
+        "tuned_locations": {"step": dataclasses.asdict(at_tuned[0]), "costs": at_tuned[1]},
         "rollout_seconds": {"median": float(np.median(seconds)), "all": seconds},
         "peer": peer,
     }
