@@ -25,3 +25,17 @@ def available_bytes() -> float:
         return float(os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
     except (ValueError, OSError, AttributeError):
         return float("inf")
+
+
+def check_memory(needed: float, what: str, hint: str = "", error: type[Exception] | None = None) -> None:
+    """Raise `error` (default InputError) before any work when `what` would need `needed` bytes, more than half
+    the memory available; `hint` says what to change."""
+    from bff_jax.errors import InputError
+
+    available = available_bytes()
+    if needed > available / 2:
+        tail = f"; {hint}" if hint else ""
+        raise (error or InputError)(
+            f"{what} would need about {needed / 1e9:.3g} GB, more than half of the {available / 1e9:.1f} GB "
+            f"available{tail}"
+        )

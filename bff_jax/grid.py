@@ -133,9 +133,11 @@ class Grid:
             raise InputError(f"x, y: must be numbers, got {type(x).__name__} and {type(y).__name__}") from None
         if x.shape != y.shape:
             raise InputError(f"x, y: must have one shape, got {x.shape} and {y.shape}")
-        row = cell_floor(y, self.origin[1], self.resolution)
-        col = cell_floor(x, self.origin[0], self.resolution)
-        return row.astype(np.int64), col.astype(np.int64)
+        with np.errstate(over="ignore", invalid="ignore"):  # 1e308 m: a cell past float64, far off the grid
+            row = cell_floor(y, self.origin[1], self.resolution)
+            col = cell_floor(x, self.origin[0], self.resolution)
+        far = 2.0**62  # a NaN point is off the grid too
+        return tuple(np.clip(np.nan_to_num(a, nan=-far), -far, far).astype(np.int64) for a in (row, col))
 
     def cell_index(self, x, y):
         """Cells of world points: the one convention every function that maps points to cells uses.

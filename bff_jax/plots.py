@@ -297,6 +297,9 @@ def corpus_figure(buildings, columns: int = 8) -> Figure:
     return fig
 
 
+PANEL_REACH = 1e4  # metres from a panel's median point that set its extent
+
+
 def futures_figure(occupancy: OccupancyMap | None, observed, truth, predicted, titles: Sequence[str]) -> Figure:
     """A panel per person: observed rows (black), the truth (green), the sampled futures (red).
 
@@ -314,7 +317,14 @@ def futures_figure(occupancy: OccupancyMap | None, observed, truth, predicted, t
     for i, ax in enumerate(axes[:people]):
         points = np.concatenate([observed[i], truth[i], predicted[i].reshape(-1, 2)])
         points = points[np.isfinite(points).all(-1)]  # futures that ended are NaN
-        lo, hi = points.min(0) - 1.0, points.max(0) + 1.0
+        near = points[(np.abs(points - np.median(points, 0)) < PANEL_REACH).all(-1)]  # a wild row off the panel
+        lo, hi = near.min(0) - 1.0, near.max(0) + 1.0
+        if not (hi - lo > 0).all():  # coordinates so large that a metre is below their rounding
+            ax.text(0.5, 0.5, "positions too large to draw", ha="center", va="center", transform=ax.transAxes)
+            ax.set_title(titles[i], fontsize=9)
+            continue
+        ax.set_xlim(lo[0], hi[0])
+        ax.set_ylim(lo[1], hi[1])
         if occupancy is not None:
             draw_occupancy(ax, occupancy, (lo[0], lo[1], hi[0], hi[1]))
         for s in range(predicted.shape[1]):

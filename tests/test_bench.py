@@ -28,7 +28,7 @@ def small_run(tmp_path_factory):
 def test_writes_json_and_markdown(small_run):
     result = json.loads((small_run / "bench.json").read_text())
     assert result["config"]["sections"] == ["limits", "core", "ingest", "stream", "cli", "predict"]
-    assert result["predict"]["people"] == 3 and sum("predict: 3 people" in r["step"] for r in result["steps"]) == 3
+    assert result["predict"]["people"] == 3 and sum("predict: 3 people" in r["step"] for r in result["steps"]) == 4
     assert result["machine"]["jax"] == jax.__version__ and result["machine"]["cpus"] >= 1
     assert {r["step"] for r in result["steps"]} and all(math.isfinite(r["steady_s"]) for r in result["steps"])
     assert set(result["limits"]) >= {"memory_bandwidth_GB_per_s", "matmul_GFLOP_per_s"}

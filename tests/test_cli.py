@@ -286,6 +286,18 @@ def test_track_formats_and_units_give_the_same_counts(prior_file, days, tmp_path
     assert bff(f"update --prior {prior_file} --tracks {mm} --out {tmp_path / 'wrong.npz'}") == 2  # mm read as m
 
 
+def test_a_negative_origin_needs_no_equals_sign(data, tmp_path):
+    from bff_jax import read_ros_map
+
+    kth = data / "KTH_track"
+    ox, oy = read_ros_map(kth / "map.yaml").origin
+    assert ox + 1 < 0 and oy + 1.5 < 0  # a pair of negative numbers, which argparse takes for an option
+    out = tmp_path / "p.npz"
+    command = f"prior --map {kth}/map.yaml --checkpoint {PRIORS} --resolution 1.0 --cell 4 --cells free --out {out}"
+    assert bff(f"{command} --origin {ox + 1:g},{oy + 1.5:g}") == 0
+    assert load_model(out).grid.origin == (ox + 1, oy + 1.5)
+
+
 def test_prior_options_are_the_library_prior(data, prior_file, tmp_path):
     """--origin, --cell, --cells free and --unknown give what prior_map_from_checkpoint gives for them."""
     from bff_jax import OccupancyMap, read_ros_map, write_ros_map

@@ -3,6 +3,7 @@
 import csv
 import json
 import shlex
+import warnings
 
 import numpy as np
 import pytest
@@ -67,6 +68,36 @@ def test_predict_reads_a_cliff_map_on_the_maps_grid(layout, tmp_path, capsys):
     assert not (tmp_path / "d").exists()
 
 
+def test_predict_steps_as_the_client_over_locations(layout, tmp_path, capsys):
+    occupancy, tracks, _, post = layout
+    cliff = tmp_path / "seen.csv"
+    assert bff(f"export {post} --to cliff-csv --cells observed --out {cliff}") == 0
+    args = f"--tracks {tracks} --observe 4 --horizon 3 --samples 5 --dt 0.5 --lookup locations --unmapped end"
+    assert bff(f"predict --model {cliff} {args} --radius 0.75 --out {tmp_path / 'file'}") == 0  # no --map needed
+    assert "of the people start within 0.75 m of a location" in capsys.readouterr().out
+    assert bff(f"predict --model {post} --map {occupancy} {args} --choose nearest --out {tmp_path / 'model'}") == 0
+    for folder in ("file", "model"):
+        rows = np.loadtxt(tmp_path / folder / "predictions.csv", delimiter=",", skiprows=1)
+        assert rows.shape[1] == 6 and np.isfinite(rows).all()
+        record = json.loads((tmp_path / folder / "table.json").read_text())
+        assert record["settings"]["lookup"] == "locations" and record["table"]
+    assert json.loads((tmp_path / "model" / "table.json").read_text())["settings"]["choose"] == "nearest"
+    capsys.readouterr()
+    for extra, message in (
+        ("--within centre", "--within: only with --lookup cells"),
+        ("--confidence-half 4", "--confidence-half: only with --lookup cells"),
+        ("--cell 2", "--cell: not with --lookup locations"),
+    ):
+        assert bff(f"predict --model {cliff} {args} {extra} --out {tmp_path / 'bad'}") == 2
+        assert message in capsys.readouterr().err
+    cells = f"--tracks {tracks} --observe 4 --horizon 3 --dt 0.5"
+    assert bff(f"predict --model {post} {cells} --radius 1 --out {tmp_path / 'bad'}") == 2
+    assert "--radius: only with --lookup locations" in capsys.readouterr().err
+    assert bff(f"predict --model {cliff} {args} --radius 0.01 --out {tmp_path / 'bad'}") == 2
+    assert "no person starts within --radius 0.01 m of a location" in capsys.readouterr().err
+    assert not (tmp_path / "bad").exists()
+
+
 def test_futures_end_where_the_map_ends_with_unmapped_end(layout, tmp_path, capsys):
     occupancy, tracks, _, post = layout
     cliff = tmp_path / "seen.csv"  # only the cells people were seen in: much of the room has no model
@@ -74,7 +105,7 @@ def test_futures_end_where_the_map_ends_with_unmapped_end(layout, tmp_path, caps
     args = f"--model {cliff} --map {occupancy} --tracks {tracks} --observe 4 --horizon 3 --samples 5 --dt 0.5"
     assert bff(f"predict {args} --out {tmp_path / 'walk'}") == 0
     assert bff(f"predict {args} --unmapped end --out {tmp_path / 'end'}") == 0
-    assert "of the futures left the modelled cells before 3 s" in capsys.readouterr().out
+    assert "of the futures left the map's model before 3 s" in capsys.readouterr().out
     walk, end = (np.loadtxt(tmp_path / d / "predictions.csv", delimiter=",", skiprows=1) for d in ("walk", "end"))
     assert len(end) < len(walk) and np.isfinite(end).all()
     ended = json.loads((tmp_path / "end" / "table.json").read_text())["table"][f"map {cliff.name}"]
@@ -114,6 +145,24 @@ def test_predict_refuses_bad_input_and_leaves_nothing(layout, tmp_path, capsys):
             bff(f"{base} {extra} --out {tmp_path / 'o'}")
         assert message in capsys.readouterr().err
     assert not (tmp_path / "o").exists() and load_model(prior).kind == "prior"
+
+
+def test_a_wild_row_is_warned_about_and_every_output_still_written(layout, tmp_path, capsys):
+    occupancy, tracks, prior, _ = layout
+    lines = tracks.read_text().splitlines()
+    t, pid, *_ = lines[5].split(",")
+    wild = tmp_path / "wild.csv"  # one row of a person 1e308 m away: past float64 once cells are computed
+    wild.write_text("\n".join([*lines[:5], f"{t},{pid},1e308,-1e308,1.0,0.5", *lines[6:]]) + "\n")
+    args = f"--tracks {wild} --observe 4 --horizon 3 --samples 2 --dt 0.5"
+    capsys.readouterr()
+    with warnings.catch_warnings():
+        warnings.simplefilter("always")  # printed by the command, one line each
+        assert bff(f"update --prior {prior} --tracks {wild} --out {tmp_path / 'u.npz'}") == 0
+        err = capsys.readouterr().err
+        assert bff(f"predict --model {prior} --map {occupancy} {args} --out {tmp_path / 'p'}") == 0
+        err += capsys.readouterr().err
+    assert err.count("bff: warning: ") == 2 and err.count("positions span 1e+308 m") == 2, err  # and no overflow
+    assert (tmp_path / "p" / "futures.png").stat().st_size > 0
 
 
 def test_export_writes_computed_cells_with_their_evidence(layout, tmp_path, capsys):

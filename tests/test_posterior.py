@@ -119,6 +119,8 @@ def test_float64_under_x64():
         (np.full(8, 1 / 8), np.zeros(8), 1e39, "too large"),
         (np.full(8, 1 / 8), np.zeros(8), "5", "alpha: must be a number"),
         (np.full(8, 1 / 8), np.zeros(8), [5.0], "alpha: must be a number"),
+        (np.full(8, 1 / 8), np.zeros(8), True, "alpha: must be a number >= 0 or an array of them, not a bool"),
+        (np.full(8, 1 / 8), np.zeros(8), np.ones(8, bool), "not a bool"),
     ],
 )
 def test_bad_input(prior, counts, alpha, message):

@@ -6,10 +6,13 @@ import jax
 import numpy as np
 import pytest
 
+from bff_jax.cliff_maps import CliffMap
+from bff_jax.errors import InputError
 from bff_jax.grid import Grid
 from bff_jax.io.maps import OccupancyMap
 from bff_jax.io.tracks import Tracks
 from bff_jax.predict.rollout import (
+    cliff_motion_map,
     concentration_confidence,
     constant_velocity,
     current_motion,
@@ -45,9 +48,27 @@ def _random_map(rng, k=8):
     return p
 
 
-def _loop(key, p, conf, blocked, person_id, start, speed, heading, beta, within, walls, tries, unmapped="walk"):
-    """The rollout for one person at a time, one sample, one step, with the same random draws."""
+def _grid_draw(p, conf, within, tries):
+    """draw(step key, position) -> (drawn headings, has a model, confidence), as a grid map's cell does."""
     k = p.shape[-1]
+
+    def draw(step_key, pos):
+        k_bin, k_off = jax.random.split(step_key)
+        row, col = math.floor(pos[1]), math.floor(pos[0])
+        inside = 0 <= row < GRID.shape[0] and 0 <= col < GRID.shape[1]
+        cell = p[min(max(row, 0), 3), min(max(col, 0), 4)]
+        has = inside and cell.sum() > 0
+        logits = np.log(cell) if has else np.zeros(k)
+        bins = np.asarray(jax.random.categorical(k_bin, logits, shape=(tries,)))
+        u = np.asarray(jax.random.uniform(k_off, (tries,), minval=-0.5, maxval=0.5))
+        drawn = [(b + (off if within == "uniform" else 0.0)) * 2 * math.pi / k for b, off in zip(bins, u)]
+        return drawn, has, conf[min(max(row, 0), 3), min(max(col, 0), 4)]
+
+    return draw
+
+
+def _loop(key, draw, blocked, person_id, start, speed, heading, beta, walls, unmapped="walk"):
+    """The rollout for one person at a time, one sample, one step, with the same random draws (`draw`)."""
     checks = 1 if walls == "none" else min(32, max(2, math.ceil(max(speed) * DT / 0.125)))
     out = np.zeros((len(person_id), SAMPLES, STEPS, 2))
     for i, pid in enumerate(person_id):
@@ -55,20 +76,12 @@ def _loop(key, p, conf, blocked, person_id, start, speed, heading, beta, within,
         for s, sample_key in enumerate(jax.random.split(person_key, SAMPLES)):
             pos, theta, halted, ended = np.array(start[i], np.float64), float(heading[i]), False, False
             for n, step_key in enumerate(jax.random.split(sample_key, STEPS)):
-                k_bin, k_off = jax.random.split(step_key)
-                row, col = math.floor(pos[1]), math.floor(pos[0])
-                inside = 0 <= row < GRID.shape[0] and 0 <= col < GRID.shape[1]
-                cell = p[min(max(row, 0), 3), min(max(col, 0), 4)]
-                has = inside and cell.sum() > 0
+                drawn_all, has, confidence = draw(step_key, pos)
                 ended = ended or (unmapped == "end" and not has)
-                logits = np.log(cell) if has else np.zeros(k)
-                bins = np.asarray(jax.random.categorical(k_bin, logits, shape=(tries,)))
-                u = np.asarray(jax.random.uniform(k_off, (tries,), minval=-0.5, maxval=0.5))
                 headings = []
-                for b, off in zip(bins, u):
-                    drawn = (b + (off if within == "uniform" else 0.0)) * 2 * math.pi / k
+                for drawn in drawn_all:
                     d = math.atan2(math.sin(drawn - theta), math.cos(drawn - theta))
-                    lam = conf[min(max(row, 0), 3), min(max(col, 0), 4)] * math.exp(-beta * d * d)
+                    lam = confidence * math.exp(-beta * d * d)
                     new = math.atan2(
                         lam * math.sin(drawn) + (1 - lam) * math.sin(theta),
                         lam * math.cos(drawn) + (1 - lam) * math.cos(theta),
@@ -146,12 +159,134 @@ def test_rollout_matches_a_plain_loop_with_the_same_draws(within, walls, unknown
     )
     assert got.shape == (3, SAMPLES, STEPS, 2) and got.dtype == np.float64
     blocked = _blocked_of(occupancy, unknown)
-    want = _loop(key, p, conf, blocked, ids, start, speed, heading, 1.5, within, walls, tries, unmapped)
+    want = _loop(key, _grid_draw(p, conf, within, tries), blocked, ids, start, speed, heading, 1.5, walls, unmapped)
     np.testing.assert_allclose(np.asarray(got), want, atol=2e-4)
     if unmapped == "end":
         ended = np.isnan(want).any(-1)
         assert ended.any() and not ended.all()  # some futures end, some run on: the case is exercised
         assert (np.diff(ended.astype(int), axis=-1) >= 0).all()  # an ended future stays ended
+
+
+def _random_cliff(rng, n=14, m=3):
+    """A CLiFF-map over the 4 x 5 m grid: scattered locations with 1 to m components, some with equal
+    observation_ratio (ties), one without any weight."""
+    xy = rng.uniform([0.2, 0.2], [4.8, 2.8], (n, 2))
+    components = []
+    for i in range(n):
+        count = 0 if i == 3 else int(rng.integers(1, m + 1))
+        components.append(
+            [
+                (rng.uniform(0, 2 * math.pi), 1.0, np.diag([rng.uniform(0.01, 0.3), 0.1]), rng.uniform(0.1, 1))
+                for _ in range(count)
+            ]
+        )
+    ratio = rng.choice([0.1, 0.2, 0.4], n)
+    return CliffMap.from_components(components, xy, observation_ratio=ratio)
+
+
+def _cliff_draw(cliff, radius, choose, tries):
+    """draw(step key, position) -> (drawn headings, a location within reach, 1) by a scan of every location."""
+    weight = np.asarray(cliff.weight)
+    kept = np.flatnonzero((weight > 0).any(1))
+
+    def draw(step_key, pos):
+        k_comp, k_angle = jax.random.split(step_key)
+        near = [i for i in kept if np.sum((cliff.xy[i] - pos) ** 2) < radius**2]
+        if not near:
+            return [0.0] * tries, False, 1.0
+        rank = {i: (cliff.observation_ratio[i] if choose == "observed" else 0.0) for i in near}
+        top = max(rank.values())
+        best = min((i for i in near if rank[i] == top), key=lambda i: (np.sum((cliff.xy[i] - pos) ** 2), i))
+        w = weight[best] / weight[best].sum()
+        with np.errstate(divide="ignore"):
+            logits = np.where(w > 0, np.log(w), -np.inf)
+        comp = np.asarray(jax.random.categorical(k_comp, logits, shape=(tries,)))
+        z = np.asarray(jax.random.normal(k_angle, (tries,)))
+        sigma = np.sqrt(cliff.cov[best, :, 0, 0])
+        return [cliff.angle[best, c] + sigma[c] * zc for c, zc in zip(comp, z)], True, 1.0
+
+    return draw
+
+
+@pytest.mark.parametrize(
+    ("choose", "walls", "unmapped"), [("observed", "none", "end"), ("nearest", "resample", "walk")]
+)
+def test_the_clients_step_over_locations_matches_a_scan_of_every_location(choose, walls, unmapped):
+    rng = np.random.default_rng(5)
+    cliff = _random_cliff(rng)
+    occupancy = _occupancy(wall_col=12)
+    mod = cliff_motion_map(cliff, 0.8, occupancy, unknown=1.0, choose=choose)
+    assert mod.candidates.dtype == np.int32 and mod.xy.shape == (13, 2) and mod.log_weight.shape == (13, 3)
+    ids = np.array([1, 9, 2**33 + 5])
+    start = np.array([[1.2, 1.5], [3.6, 2.2], [0.5, 0.5]])
+    speed, heading = np.array([1.0, 0.7, 1.2]), np.array([0.2, 2.5, -1.0])
+    key = jax.random.key(2)
+    tries = 4 if walls == "resample" else 1
+    got = rollout(
+        key,
+        mod,
+        ids,
+        start,
+        speed,
+        heading,
+        steps=STEPS,
+        samples=SAMPLES,
+        dt=DT,
+        beta=1.5,
+        walls=walls,
+        unmapped=unmapped,
+        tries=tries,
+    )
+    assert got.shape == (3, SAMPLES, STEPS, 2) and got.dtype == np.float64
+    draw = _cliff_draw(cliff, 0.8, choose, tries)
+    want = _loop(key, draw, _blocked_of(occupancy, 1.0), ids, start, speed, heading, 1.5, walls, unmapped)
+    np.testing.assert_allclose(got, want, atol=2e-4)
+    if unmapped == "end":
+        ended = np.isnan(want).any(-1)
+        assert ended.any() and not ended.all()
+
+
+def test_the_location_index_finds_every_location_in_reach_on_a_large_sparse_map():
+    rng = np.random.default_rng(6)
+    xy = np.concatenate([rng.uniform(0, 3, (40, 2)), [[5000.0, 4000.0]]])  # one far location: coarse index cells
+    cliff = CliffMap.from_components([[(0.0, 1.0, np.eye(2) * 0.1, 1.0)]] * len(xy), xy)
+    mod = cliff_motion_map(cliff, 0.3)
+    assert max(mod.candidates.shape[:2]) <= 2048
+    points = rng.uniform(-0.5, 3.5, (200, 2)).astype(np.float32)
+    cell = float(mod.index_cell)
+    home = np.floor((points - np.asarray(mod.index_origin)) / cell).astype(int)
+    for p, (c, r) in zip(points, home):
+        listed = set(np.asarray(mod.candidates[r, c])) - {-1}
+        within = {i for i in range(len(xy)) if np.sum((np.asarray(mod.xy[i]) - p) ** 2) < 0.3**2}
+        assert within <= listed
+
+
+def test_the_clients_step_arguments_are_named():
+    cliff = _random_cliff(np.random.default_rng(7))
+    for kwargs, match in (
+        ({"radius": 0.0}, "radius"),
+        ({"radius": float("inf")}, "radius"),
+        ({"radius": 1.0, "choose": "best"}, "choose"),
+        ({"radius": 1.0, "sharpen": 0.0}, "sharpen"),
+        ({"radius": 1.0, "unknown": 2.0}, "unknown"),
+        ({"radius": 1.0, "occupancy": np.zeros((2, 2))}, "occupancy"),
+    ):
+        with pytest.raises(InputError, match=match):
+            cliff_motion_map(cliff, **kwargs)
+    with pytest.raises(InputError, match="cliff"):
+        cliff_motion_map(np.zeros((3, 2)), 1.0)
+    empty = CliffMap.from_components([[(0.0, 1.0, np.eye(2), 0.0)]], [[0.0, 0.0]])
+    with pytest.raises(InputError, match="no location has a component"):
+        cliff_motion_map(empty, 1.0)
+
+
+def test_sharpening_a_mixture_tempers_weights_and_variances():
+    cliff = CliffMap.from_components(
+        [[(0.0, 1.0, np.diag([0.2, 0.1]), 3.0), (2.0, 1.0, np.diag([0.4, 0.1]), 1.0)]], [[0.0, 0.0]]
+    )
+    mod = cliff_motion_map(cliff, 1.0, sharpen=2.0)
+    np.testing.assert_allclose(np.exp(np.asarray(mod.log_weight[0])), [0.9, 0.1], rtol=1e-6)
+    np.testing.assert_allclose(np.asarray(mod.sigma[0]) ** 2, [0.1, 0.2], rtol=1e-6)
 
 
 def test_without_confidence_or_a_model_a_sample_walks_at_constant_velocity():
@@ -303,6 +438,7 @@ def test_bad_arguments_are_named():
         ({"walls": "bounce"}, "walls: one of none, stop, resample"),
         ({"unmapped": "stop"}, "unmapped: one of walk, end"),
         ({"beta": -1.0}, "beta: a finite number >= 0"),
+        ({"steps": 10**6, "dt": 1e297}, "speed, dt, steps: a future would walk 1e\\+303 m"),
     ):
         with pytest.raises(ValueError, match=match):
             rollout(*one, **({"steps": 2, "samples": 1, "dt": 0.5} | kw))
@@ -349,6 +485,11 @@ def test_cases_keep_walkers_and_interpolate_their_truth():
         prediction_cases(_tracks(loiterer), observe=8, horizon=4.0, dt=0.5)
     with pytest.raises(ValueError, match=r"horizon: 0\.1 s is shorter than one step"):
         prediction_cases(_tracks(walker), observe=8, horizon=0.1, dt=0.5)
+    for column in (0, 2):  # a time or a position that is not a number: no truth can be made of it
+        broken = [list(r) for r in walker]
+        broken[12][column] = math.nan
+        with pytest.raises(ValueError, match=f"tracks: {('time', '', 'x')[column]} holds values that are not finite"):
+            prediction_cases(_tracks([tuple(r) for r in broken]), observe=8, horizon=4.0, dt=0.5)
 
 
 def test_horizon_errors_match_a_loop_and_count_only_pairs_the_truth_reaches():

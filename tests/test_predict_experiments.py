@@ -74,8 +74,12 @@ def test_atc_predicts_afternoon_people_with_maps_of_the_morning(tmp_path):
 
 
 def test_the_configurations_name_what_they_refuse():
-    with pytest.raises(ConfigError, match="an hour may not be both"):
+    with pytest.raises(ConfigError, match="an hour may be in one of them only"):
         atc_config.Config(map_hours=(9, 13))
+    with pytest.raises(ConfigError, match="an hour may be in one of them only"):
+        atc_config.Config(tune_hours=(11,))
+    with pytest.raises(ConfigError, match="walls_grid: one or more of none, stop, resample"):
+        atc_config.Config(walls_grid=("bounce",))
     with pytest.raises(ConfigError, match="peer, peer_python: give both"):
         atc_config.Config(peer="x")
     with pytest.raises(ConfigError, match="tune_on: not thor3"):

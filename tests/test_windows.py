@@ -87,7 +87,7 @@ def test_unknown_must_be_between_0_and_1(unknown):
 
 def test_windows_that_would_not_fit_in_memory_are_refused():
     occupancy = OccupancyMap.from_occupied(np.zeros((200, 300), bool), resolution=0.05)
-    with pytest.raises(ValueError, match=r"need about [0-9.]+ GB, more than half of the"):
+    with pytest.raises(ValueError, match=r"would need about [0-9.]+ GB, more than half of the"):
         windows_at(occupancy, [1.0], [1.0], scale=1000, size=64)  # 50 m/px windows on a 0.05 m/px map
     # THÖR's case: a 0.01 m/px map, 64 px windows at 1 m/px (scale 100) still fits.
     thor = OccupancyMap.from_occupied(np.zeros((1200, 1500), bool), resolution=0.01)

@@ -6,6 +6,7 @@ import argparse
 import contextlib
 import importlib
 import os
+import re
 import signal
 import sys
 import warnings
@@ -15,6 +16,8 @@ from bff_jax.cli import cache, console, curve, evaluate, export, outputs, plot, 
 from bff_jax.errors import BffError
 
 COMMANDS = (prior, update, evaluate, curve, plot, pretrained, export, predict)
+# A value such as -40,-20 (a pair of negative numbers), which argparse would take for an option.
+NEGATIVE_LIST = re.compile(r"-(\d|\.\d)[^,]*,")
 # Commands that compute with JAX, and so use the compilation cache.
 COMPILING = ("prior", "update", "evaluate", "curve", "export", "predict")
 
@@ -32,6 +35,17 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _joined_negative_lists(argv: list[str]) -> list[str]:
+    """`--origin -40,-20` as `--origin=-40,-20`: a list of negative numbers is the option's value."""
+    out: list[str] = []
+    for token in argv:
+        if out and out[-1].startswith("--") and "=" not in out[-1] and NEGATIVE_LIST.match(token):
+            out[-1] = f"{out[-1]}={token}"
+        else:
+            out.append(token)
+    return out
+
+
 def main(argv=None, mute_after_failure: bool = False) -> int:
     """Run one `bff` command; 0 on success, 2 (one line on stderr) on bad input, 130 on Ctrl-C.
 
@@ -41,7 +55,7 @@ def main(argv=None, mute_after_failure: bool = False) -> int:
     a failure's line, for the background noise of `console.stderr_kept_on_failure`;
     otherwise it is put back as it was.
     """
-    args = build_parser().parse_args(argv)
+    args = build_parser().parse_args(_joined_negative_lists(sys.argv[1:] if argv is None else list(argv)))
     stderr = sys.stderr
     code = 2
     received: list[int] = []

@@ -29,7 +29,9 @@ def add_parser(sub) -> argparse.ArgumentParser:
     )
     which.add_argument("--cvm", action="store_true", help="constant velocity instead of a map (the reference)")
     p.add_argument(
-        "--map", help="occupancy map (ROS .yaml): walls a future may not cross (default: none; needed for a CLiFF-map)"
+        "--map",
+        help="occupancy map (ROS .yaml): walls a future may not cross (default: none; a CLiFF-map with --lookup "
+        "cells needs it for its grid)",
     )
     options.add_tracks(p, purpose="tracks of the people to predict", min_speed=0.0)
     p.add_argument("--observe", type=_whole, default=8, help="rows observed before the prediction starts (default 8)")
@@ -54,10 +56,29 @@ def add_parser(sub) -> argparse.ArgumentParser:
         "the published step: 1, the map as it is)",
     )
     p.add_argument(
+        "--lookup",
+        choices=("cells", "locations"),
+        default="cells",
+        help="what a step draws from: the grid cell under the future (default), or as the published client "
+        "the best-observed location within --radius and a heading from its mixture (a CLiFF-map's own "
+        "locations; a model file's cells as bff export writes them)",
+    )
+    p.add_argument(
+        "--radius",
+        type=options.positive,
+        help="with --lookup locations: metres within which a location is found (default: the locations' "
+        "spacing; the client's --radius r reaches sqrt(r) m)",
+    )
+    p.add_argument(
+        "--choose",
+        choices=("observed", "nearest"),
+        help="with --lookup locations: the location within --radius with the highest observation_ratio "
+        "(default, the client's rule; ties go to the nearest) or the nearest",
+    )
+    p.add_argument(
         "--within",
         choices=("uniform", "centre"),
-        default="uniform",
-        help="a drawn direction bin's heading: uniform inside the bin (default) or its centre",
+        help="with --lookup cells: a drawn direction bin's heading, uniform inside the bin (default) or its centre",
     )
     p.add_argument(
         "--walls",
@@ -116,16 +137,14 @@ BYTES_PER_POINT = 96  # a future's point: float32 rollout, float64 copy and erro
 
 def _check_memory(args, people: int, steps: int) -> None:
     """ConfigError, before any work, when people x samples x steps would need more than half the free memory."""
-    from bff_jax._system import available_bytes
+    from bff_jax._system import check_memory
 
-    needed = float(people) * (1 if args.cvm else args.samples) * steps * BYTES_PER_POINT
-    available = available_bytes()
-    if needed > available / 2:
-        raise ConfigError(
-            f"--horizon {args.horizon:g} s, --samples {args.samples}, --dt: {people:,} people x {steps:,} steps "
-            f"would need about {needed / 1e9:.3g} GB, more than half of the {available / 1e9:.1f} GB free; "
-            "predict fewer futures, a shorter horizon or longer steps"
-        )
+    check_memory(
+        float(people) * (1 if args.cvm else args.samples) * steps * BYTES_PER_POINT,
+        f"--horizon {args.horizon:g} s, --samples {args.samples}, --dt: {people:,} people x {steps:,} steps",
+        "predict fewer futures, a shorter horizon or longer steps",
+        ConfigError,
+    )
 
 
 def _warn_walled_in(args, occupancy, start) -> None:
@@ -134,9 +153,10 @@ def _warn_walled_in(args, occupancy, start) -> None:
 
     import numpy as np
 
+    from bff_jax.predict.rollout import blocked_pixels
+
     row, col, on = (np.asarray(a) for a in occupancy.grid.cell_index(start[:, 0], start[:, 1]))
-    blocked = occupancy.occupied | (occupancy.unknown & (args.unknown >= 0.5))
-    walled = on & blocked[row, col]
+    walled = on & blocked_pixels(occupancy, args.unknown)[row, col]
     if walled.any():
         warnings.warn(
             f"--map {args.map}: {int(walled.sum()):,} of {len(start):,} people start on occupied "
@@ -177,6 +197,53 @@ def _map_of(args, occupancy):
     return p, model.grid, np.broadcast_to(concentration, model.grid.shape)
 
 
+def _check_lookup(args) -> None:
+    """ConfigError for options of the other --lookup."""
+    if args.lookup == "locations":
+        given = [f"--{o.replace('_', '-')}" for o in ("within", "confidence_half") if getattr(args, o) is not None]
+        if given:
+            raise ConfigError(f"{', '.join(given)}: only with --lookup cells (a location's mixture has no bins)")
+    else:
+        given = [f"--{o}" for o in ("radius", "choose") if getattr(args, o) is not None]
+        if given:
+            raise ConfigError(f"{', '.join(given)}: only with --lookup locations")
+
+
+def _locations_of(args, occupancy):
+    """(`CliffMotionMap` of --model, the CLiFF-map it steps on) for --lookup locations."""
+    from bff_jax.cliff_maps import cliff_from_probabilities, location_spacing
+    from bff_jax.io.cliff import read_cliff
+    from bff_jax.predict.rollout import cliff_motion_map
+
+    if Path(args.model).suffix.lower() in (".xml", ".csv"):
+        given = [f"--{o}" for o in ("origin", "cell") if getattr(args, o) is not None]
+        if given:
+            raise ConfigError(f"{', '.join(given)}: not with --lookup locations (the CLiFF-map's own locations)")
+        cliff = read_cliff(args.model)
+    else:
+        p, grid, concentration = _map_of(args, occupancy)
+        cliff = cliff_from_probabilities(p, grid, evidence=concentration)
+    radius = float(args.radius if args.radius is not None else location_spacing(cliff))
+    mod = cliff_motion_map(cliff, radius, occupancy, args.unknown, args.choose or "observed", args.sharpen)
+    return mod, cliff, radius
+
+
+def _check_reach(args, cliff, radius: float, cases) -> None:
+    """ConfigError unless some people start within `radius` of a location with a model."""
+    import numpy as np
+
+    from bff_jax.cliff_maps import nearest_locations
+
+    found = nearest_locations(cliff, cases.start[:, 0], cases.start[:, 1], radius) >= 0
+    if not found.any():
+        lx, ly = np.asarray(cliff.xy).T
+        raise ConfigError(
+            f"--model {args.model}: no person starts within --radius {radius:g} m of a location with a model "
+            f"(locations x {lx.min():g}..{lx.max():g}, y {ly.min():g}..{ly.max():g}); is it the tracks' frame?"
+        )
+    print(f"--model {args.model}: {found.mean():.0%} of the people start within {radius:g} m of a location")
+
+
 def _check_overlap(args, p, grid, cases) -> None:
     """ConfigError unless some people start in a cell with a model (a map in another frame predicts nothing)."""
     import numpy as np
@@ -208,6 +275,8 @@ def run(args) -> list[Path]:
         summary_table,
     )
 
+    if not args.cvm:
+        _check_lookup(args)
     occupancy = read_ros_map(args.map) if args.map else None
     tracks = options.read_tracks(args)
     dt = args.dt if args.dt is not None else sampling_interval(tracks)
@@ -233,14 +302,18 @@ def run(args) -> list[Path]:
         predicted = constant_velocity(cases.start, cases.speed, cases.heading, steps, dt)
     else:
         method = f"map {Path(args.model).name}"
-        p, grid, concentration = _map_of(args, occupancy)
-        _check_overlap(args, p, grid, cases)
-        confidence = None
-        if args.confidence_half is not None:
-            if concentration is None:
-                raise ConfigError("--confidence-half: a CLiFF-map has no concentration; leave it out")
-            confidence = concentration_confidence(concentration, args.confidence_half)
-        mod = motion_map(p, grid, occupancy, args.unknown, confidence, args.sharpen)
+        if args.lookup == "locations":
+            mod, cliff, radius = _locations_of(args, occupancy)
+            _check_reach(args, cliff, radius, cases)
+        else:
+            p, grid, concentration = _map_of(args, occupancy)
+            _check_overlap(args, p, grid, cases)
+            confidence = None
+            if args.confidence_half is not None:
+                if concentration is None:
+                    raise ConfigError("--confidence-half: a CLiFF-map has no concentration; leave it out")
+                confidence = concentration_confidence(concentration, args.confidence_half)
+            mod = motion_map(p, grid, occupancy, args.unknown, confidence, args.sharpen)
         if occupancy is not None:
             _warn_walled_in(args, occupancy, cases.start)
         predicted = np.asarray(
@@ -255,14 +328,14 @@ def run(args) -> list[Path]:
                 samples=args.samples,
                 dt=dt,
                 beta=args.beta,
-                within=args.within,
+                within=args.within or "uniform",
                 walls=args.walls,
                 unmapped=args.unmapped,
             )
         )
         if args.unmapped == "end":
             ended = np.isnan(predicted[:, :, -1, 0]).mean()
-            print(f"--unmapped end: {ended:.0%} of the futures left the modelled cells before {args.horizon:g} s")
+            print(f"--unmapped end: {ended:.0%} of the futures left the map's model before {args.horizon:g} s")
     horizons = horizon_steps((*REPORTED, args.horizon), dt, steps)
     table = summary_table({method: displacement_errors(predicted, cases.truth)}, cases.valid, horizons)
     out = Path(args.out)

@@ -238,10 +238,12 @@ def _check_unit(length_unit: LengthUnit) -> float:
 def _warn_if_implausible(path: Path, tracks: Tracks, length_unit: LengthUnit):
     if len(tracks) < 2:
         return
-    span = max(np.ptp(tracks.x), np.ptp(tracks.y))
+    with np.errstate(over="ignore"):  # -1e308 to 1e308: a span past float64, still a span to warn about
+        span = max(np.ptp(tracks.x), np.ptp(tracks.y))
     if span > _MAX_PLAUSIBLE_SPAN_M:
+        size = f"{span:.4g} m" if np.isfinite(span) else "more than 1e308 m"
         warnings.warn(
-            f"{path}: positions span {span:.4g} m with length_unit={length_unit!r}; "
+            f"{path}: positions span {size} with length_unit={length_unit!r}; "
             "are the coordinates in a smaller unit (e.g. millimetres)?",
             stacklevel=3,
         )

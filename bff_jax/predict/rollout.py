@@ -46,7 +46,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from bff_jax._system import available_bytes
+from bff_jax._system import check_memory
 from bff_jax.cliff_maps import CliffMap
 from bff_jax.errors import InputError
 from bff_jax.grid import Grid, cell_floor
@@ -62,6 +62,7 @@ UNMAPPED: tuple[str, ...] = ("walk", "end")
 CHOOSE: tuple[str, ...] = ("observed", "nearest")
 MAX_INDEX_SIDE = 2048  # cells a side of a CLiFF-map's location index, at most (larger maps get larger cells)
 PEER_SIGMA = 1.5  # the published current-motion filter: Gaussian weights over the observed steps
+MAX_REACH = 1e7  # metres a future may walk at most: float32 positions from the reference keep decimetres there
 MAX_CHECKS = 32  # points a step's segment is checked at against walls: every half pixel, at most this many
 # Turns tried, least first, when every drawn direction of a "resample" step is blocked: +-30, +-60, ... 180 degrees.
 FAN = np.array([sign * j * np.pi / 6 for j in range(1, 7) for sign in (1, -1)][:-1], np.float32)
@@ -349,7 +350,7 @@ def _cliff_directions(mod: CliffMotionMap, key, pos, tries: int):
     row, col, inside = _lookup(mod.index_origin, mod.index_cell, mod.candidates.shape[:2], pos)
     index = mod.candidates[row, col]
     safe = jnp.maximum(index, 0)
-    d2 = jnp.sum((mod.xy[safe] - pos) ** 2, -1)
+    d2 = jnp.sum((mod.xy[safe] - pos[None, :]) ** 2, -1)
     near = inside & (index >= 0) & (d2 < mod.radius**2)
     rank = jnp.where(near, mod.rank[safe], -jnp.inf)
     best = safe[jnp.argmax(jnp.where(near & (rank == rank.max()), -d2, -jnp.inf))]
@@ -440,11 +441,7 @@ def rollout(
         raise InputError(f"person_id: must be (people,) ids with one or more people, got shape {np.shape(person_id)}")
     check_rollout_args(people, start, speed, heading, steps, samples, dt, beta, within, walls, tries)
     needed = 12.0 * people * samples * steps * 2  # float32 on the device, float64 returned
-    if needed > available_bytes() / 2:
-        raise InputError(
-            f"steps, samples: {people:,} people x {samples:,} futures x {steps:,} steps would need about "
-            f"{needed / 1e9:.3g} GB, more than half the memory free"
-        )
+    check_memory(needed, f"steps, samples: {people:,} people x {samples:,} futures x {steps:,} steps")
     if unmapped not in UNMAPPED:
         raise InputError(f"unmapped: one of {', '.join(UNMAPPED)}, got {unmapped!r}")
     ids = np.asarray(person_id)
@@ -497,6 +494,12 @@ def check_rollout_args(people: int, start, speed, heading, steps, samples, dt, b
             raise InputError(f"{name}: a finite number >= 0, got {value!r}")
     if not dt > 0:
         raise InputError(f"dt: the step must be positive seconds, got {dt!r}")
+    reach = float(np.max(speed, initial=0.0)) * float(dt) * float(steps)
+    if not reach < MAX_REACH:
+        raise InputError(
+            f"speed, dt, steps: a future would walk {reach:.3g} m, more than {MAX_REACH:.0e} m (metres per second "
+            "of people, and seconds?)"
+        )
     if within not in WITHIN:
         raise InputError(f"within: one of {', '.join(WITHIN)}, got {within!r}")
     if walls not in WALLS:
@@ -507,8 +510,7 @@ def constant_velocity(start, speed, heading, steps: int, dt: float) -> np.ndarra
     """(people, 1, steps, 2) the constant-velocity futures: the reference every map must beat."""
     people = np.shape(start)[0] if np.ndim(start) == 2 else -1
     check_rollout_args(people, start, speed, heading, steps, 1, dt, 0.0, "uniform", "none", 1)
-    if 8.0 * people * steps * 2 > available_bytes() / 2:
-        raise InputError(f"steps: {people:,} people x {steps:,} steps would need more than half the memory free")
+    check_memory(8.0 * people * steps * 2, f"steps: {people:,} people x {steps:,} steps")
     start, speed, heading = np.asarray(start, np.float64), np.asarray(speed, np.float64), np.asarray(heading)
     t = dt * np.arange(1, steps + 1)
     v = speed[:, None] * np.stack([np.cos(heading), np.sin(heading)], -1)

@@ -95,6 +95,9 @@ def prediction_cases(tracks: Tracks, observe: int, horizon: float, dt: float, pe
     if people is not None and np.ndim(people) != 1:
         raise InputError(f"people: a sequence of person ids, got {type(people).__name__}")
     steps = int(round(horizon / dt, 6))
+    for name in ("time", "x", "y"):
+        if not np.isfinite(getattr(tracks, name)).all():
+            raise InputError(f"tracks: {name} holds values that are not finite numbers (the readers drop such rows)")
     order = np.lexsort((tracks.time, tracks.person_id))
     pid, t, x, y = tracks.person_id[order], tracks.time[order], tracks.x[order], tracks.y[order]
     v, a = tracks.velocity[order], tracks.motion_angle[order]

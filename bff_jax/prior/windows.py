@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from bff_jax._system import available_bytes
+from bff_jax._system import check_memory
 from bff_jax.errors import InputError
 from bff_jax.grid import Grid
 from bff_jax.io.maps import OccupancyMap
@@ -159,13 +159,12 @@ def _check_memory(occupancy: OccupancyMap, n: int, size: int, scale: int, layers
     pad = 2.0 * (size * scale + scale)  # floats: an absurd scale must give a figure, not an overflow
     padded = (rows + pad) * (cols + pad) * 4
     needed = (2 * padded + float(n) * size * size * 4) * layers
-    available = available_bytes()
-    if needed > available / 2:
-        raise InputError(
-            f"windows of {size} px at {scale} map pixels each ({size * scale * occupancy.resolution:g} m) over a "
-            f"{rows} x {cols} px map need about {needed / 1e9:.3g} GB, more than half of the {available / 1e9:.1f} GB "
-            "available; use a coarser input resolution or crop the map"
-        )
+    check_memory(
+        needed,
+        f"windows of {size} px at {scale} map pixels each ({size * scale * occupancy.resolution:g} m) over a "
+        f"{rows} x {cols} px map",
+        "use a coarser input resolution or crop the map",
+    )
 
 
 def training_pairs(

@@ -15,9 +15,10 @@ class Config:
 
     Attributes:
       shared: the folder with atc-20121024/ (and cliff/atc-20121024-cliff.csv for the peer's map).
-      map_hours: the hours whose people (train and test files) make the morning maps, and whose test people
-        choose the step's sharpening, beta and walls rule (prior map, nobody observed) from sharpen_grid,
-        beta_grid and walls_grid.
+      map_hours: the hours whose people (train and test files) make the morning maps.
+      tune_hours: the hours whose test files' people choose the steps (sharpening, beta, walls rule and, over
+        locations, the choice rule) from sharpen_grid, beta_grid, walls_grid and both choice rules; they are in
+        no map and not predicted.
       test_hours: the hours whose test files give the people predicted; people: how many of them (drawn at
         random by `seeds[0]`; 0: all).
       priors: BFF prior sets (the first also makes the morning posterior).
@@ -32,8 +33,9 @@ class Config:
 
     shared: str | None = None
     map_hours: tuple[int, ...] = (9, 10, 11)
+    tune_hours: tuple[int, ...] = (12,)
     test_hours: tuple[int, ...] = (13, 14, 15, 16, 17, 18, 19, 20)
-    people: int = 300
+    people: int = 0
     priors: tuple[str, ...] = ("pretrained:general", "pretrained:corpus")
     observe: int = 8
     horizon: float = 60.0
@@ -51,10 +53,14 @@ class Config:
     progress: bool = True
 
     def __post_init__(self):
-        if set(self.map_hours) & set(self.test_hours):
-            raise ConfigError("map_hours, test_hours: an hour may not be both (the maps would see the people)")
-        if not self.map_hours or not self.test_hours or not self.priors or not self.seeds:
-            raise ConfigError("map_hours, test_hours, priors, seeds: at least one each")
+        hours = (self.map_hours, self.tune_hours, self.test_hours)
+        if len(set().union(*hours)) < sum(len(h) for h in hours):
+            raise ConfigError(
+                "map_hours, tune_hours, test_hours: an hour may be in one of them only (the maps or the steps would "
+                "see the people)"
+            )
+        if not all(hours) or not self.priors or not self.seeds:
+            raise ConfigError("map_hours, tune_hours, test_hours, priors, seeds: at least one each")
         if not self.walls_grid or any(w not in WALLS for w in self.walls_grid):
             raise ConfigError(f"walls_grid: one or more of {', '.join(WALLS)}, got {self.walls_grid}")
         if self.people < 0:
@@ -67,13 +73,14 @@ DEFAULT_PRESET = "default"
 
 
 def presets() -> dict[str, Config]:
-    """default: 300 afternoon people, three seeds; test: 20 people of one hour, 4 samples, to 20 s."""
+    """default: every afternoon person, three seeds; test: 20 people of one hour, 4 samples, to 20 s."""
     return {
         "default": Config(),
         "test": Config(
             map_hours=(9,),
             test_hours=(13,),
             people=20,
+            walls_grid=("none",),
             priors=("pretrained:corpus",),
             horizon=20.0,
             samples=4,

@@ -1,19 +1,23 @@
 """Motion prediction in the ATC mall to 60 s: BFF maps (prior, morning) against constant velocity and the client.
 
-Afternoon shoppers (the hours' test files, a random draw of them) are
+Afternoon shoppers (the hours' test files; all of them by default) are
 predicted from their first 8 rows at 1 Hz. The morning maps are built from
-every person of the morning hours, none of whom is predicted. The step's
-sharpening and beta are chosen on the morning's test people with the prior's
-map (nobody observed). The client's own CLiFF-map was built from the whole
-day, the predicted people included; the morning BFF goes to the client as
-its observed cells (the client scans every location at every step: the
-whole 1 m map would take it half an hour); `pretrained:general` was trained with
-this day's floor field, `pretrained:corpus` on simulated buildings only.
+every person of the morning hours, none of whom is predicted. The steps are
+chosen on the people of the tuning hour (noon), who are in no map and not
+predicted: for the prior rows over the prior (futures running on), for the
+rows that end futures off the observed cells over the morning's observed
+cells, with both lookups. The client's own CLiFF-map was built from the
+whole day, the predicted people included; the morning BFF goes to the
+client as its observed cells (the client scans every location at every
+step: the whole 1 m map would take it half an hour); `pretrained:general`
+was trained with this day's floor field, `pretrained:corpus` on simulated
+buildings only.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import itertools
 from pathlib import Path
 
 import numpy as np
@@ -21,10 +25,11 @@ import numpy as np
 from bff_jax.errors import ConfigError
 from bff_jax.io.maps import read_ros_map
 from bff_jax.io.tracks import Tracks, read_headerless_csv
-from bff_jax.predict.rollout import constant_velocity
+from bff_jax.predict.rollout import CHOOSE, constant_velocity
 from bff_jax.predict.scores import Cases, displacement_errors, horizon_steps, prediction_cases
 from experiments.common.prediction import (
     CV,
+    Map,
     Peer,
     Room,
     Step,
@@ -45,24 +50,24 @@ from experiments.predict_atc.config import Config
 
 DAY, MAP, PEER_MAP = "atc-20121024", "atc-20121024/localization_grid.yaml", "cliff/atc-20121024-cliff.csv"
 HORIZONS = (1.0, 5.0, 10.0, 20.0, 30.0, 40.0, 50.0, 60.0)
-CHOSEN_ON = (10.0, 20.0, 30.0)  # the horizons whose mean ADE the morning's people minimise
+CHOSEN_ON = (10.0, 20.0, 30.0)  # the horizons whose mean ADE the tuning hours' people minimise
 MORNING, MORNING_TUNED, FF = (
     "BFF morning (prior + the morning's people), published step",
-    "BFF morning, step chosen on the morning",
+    "BFF morning, step chosen at noon",
     "floor field of the morning, published step",
 )
 SEEN_END, SEEN_END_TUNED = (
     "BFF morning, observed cells, published step, futures end off them (the client's rule)",
-    "BFF morning, observed cells, step chosen on the morning, futures end off them",
+    "BFF morning, observed cells, step chosen at noon, futures end off them",
 )
 OWN_END, OWN_END_TUNED = (
     "bff_jax over the client's whole-day CLiFF-map, published step, futures end off it",
-    "bff_jax over the client's whole-day CLiFF-map, step chosen on the morning, futures end off it",
+    "bff_jax over the client's whole-day CLiFF-map, step chosen at noon, futures end off it",
 )
 AT_OWN, AT_OWN_TUNED, AT_SEEN_TUNED = (
     "bff_jax, the client's step (locations), its whole-day CLiFF-map, published settings",
-    "bff_jax, the client's step (locations), its whole-day CLiFF-map, step chosen on the morning",
-    "bff_jax, the client's step (locations), BFF morning's observed cells, step chosen on the morning",
+    "bff_jax, the client's step (locations), its whole-day CLiFF-map, step chosen at noon",
+    "bff_jax, the client's step (locations), BFF morning's observed cells, step chosen at noon",
 )
 PEER_OWN, PEER_MORNING, PEER_CV = (
     "client, its own CLiFF-map of the whole day",
@@ -98,7 +103,7 @@ def cases_of(config: Config, tracks: Tracks, people: int) -> Cases:
 
 
 def prior_row(name: str, tuned: bool = False) -> str:
-    step = "step chosen on the morning" if tuned else "published step"
+    step = "step chosen at noon" if tuned else "published step"
     return f"BFF prior {name.removeprefix('pretrained:')}, nobody observed, {step}"
 
 
@@ -110,24 +115,20 @@ def published_step(config: Config, lookup: str = "cells") -> Step:
     )
 
 
-def tuned_step(config: Config, room: Room, prior_name: str, lookup: str = "cells") -> tuple[Step, dict]:
-    """The (sharpen, beta, walls) of the grids with the lowest `cost` on the morning room's people (prior map
-    only, futures running to the horizon), the rest as `published_step`."""
-    m = prior_map(room, prior_name, config.alpha)
+def tuned_step(config: Config, room: Room, m: Map, lookup: str = "cells", unmapped: str = "walk") -> tuple[Step, dict]:
+    """The step of the grids (sharpen, beta, walls, and for locations the choice rule) with the lowest `cost`
+    on `room`'s people over the map `m`, futures ending as `unmapped` says, the rest as `published_step`."""
     horizons = horizon_steps(HORIZONS, config.dt, room.cases.truth.shape[1])
     single = np.zeros(len(room.cases), int)
-    base = dataclasses.replace(published_step(config, lookup), unmapped="walk")
-    costs = {}
-    for s in config.sharpen_grid:
-        for b in config.beta_grid:
-            for w in config.walls_grid:
-                step = dataclasses.replace(base, beta=b, sharpen=s, walls=w)
-                pred = futures(room, [m], single, config.seeds[0], step)
-                costs[f"{s:g},{b:g},{w}"] = cost(
-                    summary(displacement_errors(pred, room.cases.truth), room.cases.valid, horizons), CHOSEN_ON
-                )
-    s, b, w = min(costs, key=lambda sbw: costs[sbw]).split(",")
-    return dataclasses.replace(base, sharpen=float(s), beta=float(b), walls=w), costs
+    base = dataclasses.replace(published_step(config, lookup), unmapped=unmapped)
+    chooses = CHOOSE if lookup == "locations" else ("observed",)
+    costs, steps = {}, {}
+    for s, b, w, c in itertools.product(config.sharpen_grid, config.beta_grid, config.walls_grid, chooses):
+        name = f"{s:g},{b:g},{w}" + (f",{c}" if lookup == "locations" else "")
+        steps[name] = dataclasses.replace(base, beta=b, sharpen=s, walls=w, choose=c)
+        pred = futures(room, [m], single, config.seeds[0], steps[name])
+        costs[name] = cost(summary(displacement_errors(pred, room.cases.truth), room.cases.valid, horizons), CHOSEN_ON)
+    return steps[min(costs, key=lambda name: costs[name])], costs
 
 
 def run(config: Config, workdir: Path) -> dict:
@@ -140,31 +141,28 @@ def run(config: Config, workdir: Path) -> dict:
     if np.isin(afternoon.person_id, morning.person_id).any():
         raise ConfigError("test_hours: people of the afternoon are also in the morning's files")
     room = Room("atc", occupancy, 1.0, cases_of(config, afternoon, config.people), grid)
-    tune_room = Room(
-        "atc morning",
-        occupancy,
-        1.0,
-        cases_of(config, read(hour_files(config, config.map_hours, ("test",))), config.people),
-        grid,
-    )
+    noon = read(hour_files(config, config.tune_hours, ("test",)))
+    if np.isin(noon.person_id, np.concatenate([morning.person_id, afternoon.person_id])).any():
+        raise ConfigError("tune_hours: people of the tuning hours are also in the maps' or the predicted files")
+    tune_room = Room("atc tuning hours", occupancy, 1.0, cases_of(config, noon, config.people), grid)
     c = room.cases
     horizons = horizon_steps(HORIZONS, config.dt, c.truth.shape[1])
     print(
         f"predict_atc: {len(c)} afternoon people, {c.truth.shape[1]} steps of {config.dt} s; morning maps from "
-        f"{len(np.unique(morning.person_id)):,} people"
+        f"{len(np.unique(morning.person_id)):,} people; steps chosen on {len(tune_room.cases)} other people"
     )
     priors = {name: prior_map(room, name, config.alpha) for name in config.priors}
-    tuned = {name: tuned_step(config, tune_room, name) for name in config.priors}
     first = config.priors[0]
-    at_tuned = tuned_step(config, tune_room, first, "locations")
     bff, ff = maps_from(morning, grid, priors[first], config.alpha)
     seen = bff.only(ff.concentration > 0)
     own = cliff_map(Path(str(config.shared)) / PEER_MAP, grid)
+    tuned = {name: tuned_step(config, tune_room, m) for name, m in priors.items()}
+    seen_tuned = tuned_step(config, tune_room, seen, unmapped="end")
+    at_tuned = tuned_step(config, tune_room, seen, "locations", "end")
     single = np.zeros(len(c), int)
     published_end = published_step(config)
     published = dataclasses.replace(published_end, unmapped="walk")
-    tuned_end = dataclasses.replace(tuned[first][0], unmapped="end")
-    at_published, at_tuned_end = published_step(config, "locations"), dataclasses.replace(at_tuned[0], unmapped="end")
+    tuned_end, at_published, at_tuned_end = seen_tuned[0], published_step(config, "locations"), at_tuned[0]
     methods: dict[str, list[dict]] = {}
     seconds = []
     for seed in config.seeds:
@@ -216,6 +214,7 @@ def run(config: Config, workdir: Path) -> dict:
     extra = {
         "settings": dataclasses.asdict(config),
         "tuned": {name: {"step": dataclasses.asdict(step), "costs": costs} for name, (step, costs) in tuned.items()},
+        "tuned_observed_cells": {"step": dataclasses.asdict(seen_tuned[0]), "costs": seen_tuned[1]},
         "tuned_locations": {"step": dataclasses.asdict(at_tuned[0]), "costs": at_tuned[1]},
         "rollout_seconds": {"median": float(np.median(seconds)), "all": seconds},
         "peer": peer,
