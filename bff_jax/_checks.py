@@ -77,6 +77,10 @@ def check_model(model, name: str = "model") -> None:
 def _check_real(value, name: str) -> None:
     if np.iscomplexobj(value):
         raise InputError(f"{name}: complex numbers are not allowed; pass real ones")
+    if not is_traced(value):
+        dtype = np.asarray(value).dtype
+        if not (np.issubdtype(dtype, np.integer) or np.issubdtype(dtype, np.floating)):
+            raise InputError(f"{name}: must be real numbers, got {dtype}")
 
 
 def check_counts(counts, name: str = "counts") -> None:
@@ -90,6 +94,8 @@ def check_counts(counts, name: str = "counts") -> None:
         raise InputError(f"{name}: {int((c < 0).sum())} entries are negative")
     if np.issubdtype(c.dtype, np.integer) and c.size and c.max() > np.iinfo(np.int32).max:
         raise InputError(f"{name}: {c.max():,} is beyond the int32 counts JAX computes with (2,147,483,647)")
+    if np.issubdtype(c.dtype, np.floating) and c.size and c.max() > MAX_ALPHA:
+        raise InputError(f"{name}: {c.max():.3g} is too large (counts and alpha at most {MAX_ALPHA:g})")
 
 
 def check_prior_fits(prior, counts) -> None:
@@ -137,6 +143,9 @@ def check_points(x, y, angles) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         )
     if not is_traced(x, y, angles):
         for name, v in (("x", x), ("y", y), ("angles", angles)):
+            dtype = np.asarray(v).dtype
+            if not np.issubdtype(dtype, np.integer) and not np.issubdtype(dtype, np.floating):
+                raise InputError(f"{name}: must be real numbers, got {dtype}")
             finite = np.isfinite(np.asarray(v))
             if not finite.all():
                 raise InputError(
@@ -163,3 +172,41 @@ def check_sizes_within(sizes, n: int, what: str = "fit observations") -> None:
     sizes = np.asarray(sizes)
     if sizes.size and sizes.max() > n:
         raise InputError(f"sizes: largest {sizes.max()} exceeds the {n} {what}")
+
+
+def _shown(value) -> str:
+    """A value's repr, at most 60 characters (a 400-digit number is not echoed whole)."""
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def scalar(value, name: str, ok=lambda v: True, requirement: str = "a finite number") -> float:
+    """A real number (int, float or NumPy scalar; not a bool) as a finite float for which `ok` holds, else
+    InputError "name: requirement, got value"."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise InputError(f"{name}: {requirement}, got {_shown(value)}")
+    try:
+        v = float(value)
+    except OverflowError:
+        raise InputError(f"{name}: {requirement}, got {_shown(value)} (beyond float64)") from None
+    if not (np.isfinite(v) and ok(v)):
+        raise InputError(f"{name}: {requirement}, got {_shown(value)}")
+    return v
+
+
+def real_array(value, name: str, shape: tuple | None = None, limit: float = np.inf) -> np.ndarray:
+    """A finite real float64 array (of `shape` where given, each |entry| < `limit`), else InputError naming it:
+    complex numbers, strings, ragged lists, NaN and infinities are refused."""
+    if np.iscomplexobj(value):
+        raise InputError(f"{name}: complex numbers are not allowed; pass real ones")
+    try:
+        a = np.asarray(value, np.float64)
+    except (TypeError, ValueError, OverflowError):
+        raise InputError(f"{name}: must be real numbers, got {type(value).__name__}") from None
+    if shape is not None and a.shape != shape:
+        raise InputError(f"{name}: must be finite with shape {shape}, got {a.shape}")
+    if not np.isfinite(a).all():
+        raise InputError(f"{name}: must be finite numbers, got {int((~np.isfinite(a)).sum())} NaN or infinite")
+    if limit < np.inf and a.size and np.abs(a).max() >= limit:
+        raise InputError(f"{name}: entries must be below {limit:.0e} in magnitude, got {np.abs(a).max():.3g}")
+    return a

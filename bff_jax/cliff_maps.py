@@ -18,7 +18,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.scipy.special import ndtr
 
-from bff_jax._checks import check_k, check_model, check_points
+from bff_jax._checks import check_k, check_model, check_points, real_array, scalar
 from bff_jax.defaults import DEFAULT_ANGLE_SIGMA as DEFAULT_ANGLE_SIGMA
 from bff_jax.defaults import DEFAULT_SPEED as DEFAULT_SPEED
 from bff_jax.defaults import DEFAULT_SPEED_SIGMA as DEFAULT_SPEED_SIGMA
@@ -83,18 +83,69 @@ class CliffMap:
         angle, speed, weight = np.zeros((n, m)), np.zeros((n, m)), np.zeros((n, m))
         cov = np.tile(np.eye(2), (n, m, 1, 1))
         for i, mixture in enumerate(components):
-            for j, (a, s, c, w) in enumerate(mixture):
-                angle[i, j], speed[i, j], cov[i, j], weight[i, j] = a, s, c, w
+            for j, component in enumerate(mixture):
+                if not isinstance(component, (tuple, list)) or len(component) != 4:
+                    raise InputError(f"components[{i}][{j}]: expected (angle, speed, 2x2 cov, weight)")
+                a, s, c, w = component
+                angle[i, j], speed[i, j], weight[i, j] = (scalar(v, f"components[{i}][{j}]") for v in (a, s, w))
+                cov[i, j] = real_array(c, f"components[{i}][{j}] cov", (2, 2))
         ones, nans = np.ones(n), np.full(n, np.nan)
-        return cls(
-            np.asarray(xy, np.float64).reshape(n, 2),
+        cliff = cls(
+            real_array(xy, "xy", (n, 2)),
             angle,
             speed,
             cov,
             weight,
-            ones if motion_ratio is None else np.asarray(motion_ratio, np.float64),
+            ones if motion_ratio is None else real_array(motion_ratio, "motion_ratio", (n,)),
             nans if observation_ratio is None else np.asarray(observation_ratio, np.float64),
         )
+        check_cliff(cliff, "components")
+        return cliff
+
+
+MAX_RADIANS = 2 * math.pi + 1e-3  # a mean angle's magnitude at most (the files' rounding, no more)
+MAX_CORRELATION = 1.005  # files round to 5 digits: correlations up to 1.00004 in the shared ones
+
+
+def check_cliff(cliff, name: str = "cliff", files: bool = False) -> None:
+    """InputError unless `cliff` is a CliffMap whose arrays fit together and hold a map: finite values, speeds,
+    variances and weights >= 0 with some weight above 0, covariances symmetric and positive semi-definite (to
+    the files' rounding), ratios in 0..1 or NaN; with `files`, also what the readers require: mean angles
+    within +-2 pi (radians)."""
+    if not isinstance(cliff, CliffMap):
+        raise InputError(f"{name}: expected a bff_jax.cliff_maps.CliffMap, got {type(cliff).__name__}")
+    arrays = {f: np.asarray(getattr(cliff, f)) for f in ("xy", "angle", "speed", "cov", "weight")}
+    if any(np.iscomplexobj(a) or not np.issubdtype(a.dtype, np.number) for a in arrays.values()):
+        raise InputError(f"{name}: every field must hold real numbers")
+    n = arrays["xy"].shape[0] if arrays["xy"].ndim == 2 and arrays["xy"].shape[1] == 2 else -1
+    m = arrays["weight"].shape[1] if arrays["weight"].ndim == 2 else -1
+    shapes = {"xy": (n, 2), "angle": (n, m), "speed": (n, m), "cov": (n, m, 2, 2), "weight": (n, m)}
+    shapes |= {"motion_ratio": (n,), "observation_ratio": (n,)}
+    for field, shape in shapes.items():
+        if n < 1 or m < 1 or np.shape(getattr(cliff, field)) != shape:
+            raise InputError(
+                f"{name}: {field} must be {shape} for {n} locations of up to {m} components, got "
+                f"{np.shape(getattr(cliff, field))}"
+            )
+    for field, a in arrays.items():
+        if not np.isfinite(a.astype(np.float64)).all():
+            raise InputError(f"{name}: {field} holds values that are not finite numbers")
+    angle, speed, cov, weight = (arrays[f].astype(np.float64) for f in ("angle", "speed", "cov", "weight"))
+    if files and (np.abs(angle) > MAX_RADIANS).any():
+        raise InputError(f"{name}: a mean angle of {np.abs(angle).max():g} is beyond +-2 pi: radians (degrees?)")
+    for field, a in (("speed", speed), ("weight", weight), ("cov11", cov[..., 0, 0]), ("cov22", cov[..., 1, 1])):
+        if (a < 0).any():
+            raise InputError(f"{name}: {field} holds negative values (min {a.min():g})")
+    if not (weight > 0).any():
+        raise InputError(f"{name}: no component has a weight above 0: the map models no motion")
+    if not np.allclose(cov[..., 0, 1], cov[..., 1, 0], rtol=1e-6, atol=1e-9):
+        raise InputError(f"{name}: a covariance is not symmetric (cov12 differs from cov21)")
+    if (cov[..., 0, 1] ** 2 > MAX_CORRELATION**2 * cov[..., 0, 0] * cov[..., 1, 1] + 1e-12).any():
+        raise InputError(f"{name}: a covariance is not positive semi-definite (a correlation beyond +-1)")
+    for field in ("motion_ratio", "observation_ratio"):
+        r = np.asarray(getattr(cliff, field), np.float64)
+        if ((r < 0) | (r > 1) | np.isinf(r)).any():
+            raise InputError(f"{name}: {field} must lie in 0..1 (or be NaN: not in the file)")
 
 
 @functools.partial(jax.jit, static_argnames="k")
@@ -161,11 +212,7 @@ def default_radius(cliff: CliffMap, cell: float | None = None) -> float:
 
 
 def _check_radius(radius) -> float:
-    if isinstance(radius, bool) or not isinstance(radius, (int, float, np.floating, np.integer)):
-        raise InputError(f"radius: expected a positive number of metres, got {radius!r}")
-    if not (math.isfinite(radius) and radius > 0):
-        raise InputError(f"radius: expected a positive number of metres, got {radius!r}")
-    return float(radius)
+    return scalar(radius, "radius", lambda v: v > 0, "expected a positive number of metres")
 
 
 def nearest_locations(cliff: CliffMap, x, y, radius: float | None = None) -> np.ndarray:
@@ -180,8 +227,12 @@ def nearest_locations(cliff: CliffMap, x, y, radius: float | None = None) -> np.
     with a model wins, then the first in file order. `radius` defaults to
     `default_radius(cliff)`.
     """
+    check_cliff(cliff)
     radius = default_radius(cliff) if radius is None else _check_radius(radius)
-    x, y = np.asarray(x, np.float64).ravel(), np.asarray(y, np.float64).ravel()
+    x, y = real_array(x, "x"), real_array(y, "y")
+    if x.shape != y.shape:
+        raise InputError(f"x, y: must have one shape, got {x.shape} and {y.shape}")
+    x, y = x.ravel(), y.ravel()
     n_locations = cliff.n_locations
     k = min(_TIES_CHECKED, n_locations)
     tree = _kd_tree(np.asarray(cliff.xy, np.float64))
@@ -307,16 +358,17 @@ def cliff_from_probabilities(
     """
     if not isinstance(grid, Grid):
         raise InputError(f"grid: expected a bff_jax.Grid, got {type(grid).__name__}")
-    p = np.asarray(probabilities, np.float64)
+    p = real_array(probabilities, "probabilities")
     if p.ndim != 3 or p.shape[:2] != grid.shape:
         raise InputError(f"probabilities: expected shape {(*grid.shape, 'k')}, got {p.shape}")
     check_model(p, "probabilities")
     for name, value in (("angle_sigma", angle_sigma), ("speed_sigma", speed_sigma)):
-        if isinstance(value, bool) or not isinstance(value, (int, float, np.number)) or not 0 < value < math.inf:
-            raise InputError(f"{name}: expected a positive number, got {value!r}")
+        scalar(value, name, lambda v: 0 < v <= 1e6, "expected a positive number (at most 1e6)")
+    if np.iscomplexobj(speed):
+        raise InputError("speed: complex numbers are not allowed; pass real ones")
     try:
         speeds = np.broadcast_to(np.asarray(speed, np.float64), p.shape)
-    except ValueError:
+    except (TypeError, ValueError):
         raise InputError(f"speed: a number or {p.shape} per cell and bin, got shape {np.shape(speed)}") from None
     if not np.isfinite(speeds).all() or (speeds < 0).any():
         raise InputError("speed: expected finite speeds >= 0 m/s")
@@ -335,12 +387,13 @@ def cliff_from_probabilities(
         n = modelled.astype(np.float64)
     else:
         try:
-            n = np.broadcast_to(np.asarray(evidence, np.float64), (rows, cols))
+            n = np.broadcast_to(real_array(evidence, "evidence"), (rows, cols))
         except ValueError:
             raise InputError(f"evidence: expected {(rows, cols)} per cell, got shape {np.shape(evidence)}") from None
         if not np.isfinite(n).all() or (n < 0).any():
             raise InputError("evidence: expected finite values >= 0 per cell")
         n = np.where(modelled, n, 0.0)
+    n = n / n.max() if n.max() > 0 else n  # shares of 1e308s do not overflow
     share = n / n.sum() if n.sum() > 0 else np.zeros_like(n)
     cov = np.zeros((rows * cols, k, 2, 2))
     cov[..., 0, 0], cov[..., 1, 1] = angle_sigma**2, speed_sigma**2
@@ -362,9 +415,16 @@ def mean_speeds(grid: Grid, x, y, angles, speed, k: int = 8) -> np.ndarray:
     of all observations on the grid. Rows with a non-finite speed are left out.
     ValueError when no observation on the grid has a speed.
     """
+    if not isinstance(grid, Grid):
+        raise InputError(f"grid: expected a bff_jax.Grid, got {type(grid).__name__}")
     k = check_k(k)
     x, y, angles = check_points(x, y, angles)
-    speed = np.asarray(speed, np.float64)
+    if np.iscomplexobj(speed):
+        raise InputError("speed: complex numbers are not allowed; pass real ones")
+    try:
+        speed = np.asarray(speed, np.float64)
+    except (TypeError, ValueError):
+        raise InputError(f"speed: must be real numbers, got {type(speed).__name__}") from None
     if speed.shape != np.shape(x):
         raise InputError(f"speed: expected shape {np.shape(x)}, one per observation, got {speed.shape}")
     row, col, inside = (np.asarray(v) for v in grid.cell_index(x, y))

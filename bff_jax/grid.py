@@ -16,6 +16,14 @@ from bff_jax.errors import InputError
 MAX_GRID_CELLS = 100_000_000  # 3.2 GB of float32 per (rows, cols, 8) array: far beyond any building at 1 m
 
 
+def _finite(value) -> bool:
+    """Whether a real number is finite in float64 (a 400-digit int is not)."""
+    try:
+        return math.isfinite(value)
+    except OverflowError:
+        return False
+
+
 def _is_real(v) -> bool:
     """A real number, Python's or NumPy's (np.float32 included), not a bool."""
     return isinstance(v, (numbers.Real, np.floating, np.integer)) and not isinstance(v, (bool, np.bool_))
@@ -68,8 +76,8 @@ class Grid:
             if any(isinstance(v, (bool, str)) or not float(v).is_integer() for v in self.shape):
                 raise InputError(f"shape must be whole numbers of cells, got {self.shape!r}")
             shape = tuple(int(v) for v in self.shape)
-        except (TypeError, ValueError) as err:
-            raise InputError(f"Grid: origin, resolution and shape must be numbers: {err}") from None
+        except (TypeError, ValueError, OverflowError) as err:
+            raise InputError(f"Grid: origin, resolution and shape must be finite numbers: {err}") from None
         if len(origin) != 2 or not all(math.isfinite(v) for v in origin):
             raise InputError(f"Grid: origin must be two finite numbers (x, y) in metres, got {self.origin!r}")
         if not (math.isfinite(resolution) and resolution > 0):
@@ -92,7 +100,7 @@ class Grid:
         number, or a grid of more than MAX_GRID_CELLS cells.
         """
         box = (x_min, y_min, x_max, y_max)
-        if not all(_is_real(v) and math.isfinite(v) for v in (*box, resolution)):
+        if not all(_is_real(v) and _finite(v) for v in (*box, resolution)):
             raise InputError(f"Grid.covering: box {box} and resolution {resolution!r} must be finite numbers")
         x_min, y_min, x_max, y_max, resolution = (float(v) for v in (*box, resolution))
         if resolution <= 0:
@@ -129,7 +137,7 @@ class Grid:
         """
         try:
             x, y = np.asarray(x, np.float64), np.asarray(y, np.float64)
-        except (TypeError, ValueError):
+        except (TypeError, ValueError, OverflowError):
             raise InputError(f"x, y: must be numbers, got {type(x).__name__} and {type(y).__name__}") from None
         if x.shape != y.shape:
             raise InputError(f"x, y: must have one shape, got {x.shape} and {y.shape}")

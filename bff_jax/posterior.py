@@ -92,6 +92,8 @@ def posterior(prior, counts, alpha):
         check_counts(counts)
     if not is_traced(alpha):
         check_alpha(alpha)
+    if jnp.finfo(jnp.result_type(prior, counts, float)).bits < 32:  # float16 overflows at 65504 observations
+        prior, counts = jnp.asarray(prior, jnp.float32), jnp.asarray(counts, jnp.float32)
     return _posterior_jit(prior, counts, alpha)
 
 

@@ -443,3 +443,39 @@ def test_mean_speeds_match_a_loop_with_empty_bins_and_an_empty_cell():
                 assert got[r, c, b] == pytest.approx(want), (r, c, b)
     with pytest.raises(ValueError, match="no observation on the grid has a finite speed"):
         cm.mean_speeds(grid, x[-1:], y[-1:], angles[-1:], speed[-1:])
+
+
+def test_maps_the_readers_would_refuse_are_not_built_or_written(tmp_path):
+    from bff_jax.io.cliff import read_cliff, write_cliff_csv, write_cliff_xml
+
+    one = [[(0.5, 1.0, np.diag([0.1, 0.1]), 1.0)]]
+    for components, xy, kwargs, match in (
+        ([[(0.5, 1.0, np.diag([-0.1, 0.1]), 1.0)]], [[0, 0]], {}, "cov11 holds negative values"),
+        ([[(np.nan, 1.0, np.eye(2), 1.0)]], [[0, 0]], {}, r"components\[0\]\[0\]: a finite number, got nan"),
+        ([[(0.5, 1.0, np.eye(2), np.inf)]], [[0, 0]], {}, r"components\[0\]\[0\]: a finite number, got inf"),
+        (one, [[np.nan, 0]], {}, "xy: must be finite numbers"),
+        (one, [[0, 0]], {"observation_ratio": [0.5, 0.5]}, r"observation_ratio must be \(1,\)"),
+        (one, [[0, 0]], {"observation_ratio": [2.0]}, "observation_ratio must lie in 0..1"),
+        ([[(0.5, 1.0, np.eye(2))]], [[0, 0]], {}, r"components\[0\]\[0\]: expected \(angle, speed, 2x2 cov, weight\)"),
+        ([[(0.5, 1.0, 0.5, 1.0)]], [[0, 0]], {}, r"cov: must be finite with shape \(2, 2\)"),
+    ):
+        with pytest.raises(ValueError, match=match):
+            CliffMap.from_components(components, xy, **kwargs)
+    degrees = CliffMap.from_components([[(10.0, 1.0, np.eye(2), 1.0)]], [[0, 0]])  # a library map may wrap
+    for write in (write_cliff_csv, lambda c, p: write_cliff_xml(c, p, 1.0)):
+        with pytest.raises(ValueError, match=r"a mean angle of 10 is beyond \+-2 pi"):
+            write(degrees, tmp_path / "m.csv")
+        with pytest.raises(ValueError, match=r"expected a bff_jax\.cliff_maps\.CliffMap"):
+            write(None, tmp_path / "m.csv")
+    assert not list(tmp_path.iterdir())
+    good = CliffMap.from_components(one, [[0, 0]])
+    with pytest.raises(ValueError, match="step: the locations' spacing"):
+        write_cliff_xml(good, tmp_path / "m.xml", float("nan"))
+    with pytest.raises(ValueError, match="path: a CLiFF-map file's path"):
+        read_cliff(5)
+    with pytest.raises(ValueError, match="x: must be finite numbers"):
+        cm.nearest_locations(good, [np.nan], [0.0])
+    with pytest.raises(ValueError, match="x, y: must have one shape"):
+        cm.nearest_locations(good, [0.0, 1.0], [0.0])
+    with pytest.raises(ValueError, match=r"grid: expected a bff_jax\.Grid"):
+        cm.mean_speeds("g", [0.0], [0.0], [0.0], [1.0])

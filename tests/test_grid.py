@@ -54,6 +54,7 @@ def test_covering():
         (((float("nan"), 0), 1.0, (2, 2)), "origin"),
         (((0, 0), 1.0, (0, 2)), "shape"),
         (((0, 0), "a", (2, 2)), "numbers"),
+        (((10**400, 0), 1.0, (2, 2)), "finite numbers"),
     ],
 )
 def test_bad_grid(args, message):
@@ -85,3 +86,7 @@ def test_covering_takes_numpy_numbers_and_refuses_empty_or_huge_grids():
             Grid.covering(0.0, 0.0, 16.0, 20.0, resolution)
     with pytest.raises(ValueError, match="finite numbers"):
         Grid.covering(0.0, 0.0, 1.0, True, 1.0)
+    with pytest.raises(ValueError, match="finite numbers"):
+        Grid.covering(0.0, 0.0, 10**400, 1.0, 1.0)
+    with pytest.raises(ValueError, match="x, y: must be numbers"):
+        g.cells([10**400], [0])

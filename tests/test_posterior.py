@@ -121,11 +121,19 @@ def test_float64_under_x64():
         (np.full(8, 1 / 8), np.zeros(8), [5.0], "alpha: must be a number"),
         (np.full(8, 1 / 8), np.zeros(8), True, "alpha: must be a number >= 0 or an array of them, not a bool"),
         (np.full(8, 1 / 8), np.zeros(8), np.ones(8, bool), "not a bool"),
+        (np.full(8, 1 / 8), np.full(8, 1e39), 5.0, "counts: 1e.39 is too large"),
+        (np.array(["a"] * 8), np.zeros(8), 5.0, "prior: must be real numbers"),
     ],
 )
 def test_bad_input(prior, counts, alpha, message):
     with pytest.raises(ValueError, match=message):
         posterior(prior, counts, alpha)
+
+
+def test_a_half_precision_prior_is_computed_in_float32():
+    out = posterior(np.full(8, 1 / 8, np.float16), np.full(8, 10_000, np.int32), 5.0)  # float16 overflows at 65504
+    assert out.dtype == jnp.float32
+    np.testing.assert_allclose(out, 0.125, rtol=1e-6)
 
 
 def test_uniform_prior():

@@ -6,7 +6,7 @@ import jax
 import numpy as np
 import pytest
 
-from bff_jax.cliff_maps import CliffMap
+from bff_jax.cliff_maps import CliffMap, nearest_locations
 from bff_jax.errors import InputError
 from bff_jax.grid import Grid
 from bff_jax.io.maps import OccupancyMap
@@ -275,9 +275,8 @@ def test_the_clients_step_arguments_are_named():
             cliff_motion_map(cliff, **kwargs)
     with pytest.raises(InputError, match="cliff"):
         cliff_motion_map(np.zeros((3, 2)), 1.0)
-    empty = CliffMap.from_components([[(0.0, 1.0, np.eye(2), 0.0)]], [[0.0, 0.0]])
-    with pytest.raises(InputError, match="no location has a component"):
-        cliff_motion_map(empty, 1.0)
+    with pytest.raises(InputError, match="no component has a weight above 0"):
+        CliffMap.from_components([[(0.0, 1.0, np.eye(2), 0.0)]], [[0.0, 0.0]])
 
 
 def test_sharpening_a_mixture_tempers_weights_and_variances():
@@ -449,6 +448,58 @@ def test_bad_arguments_are_named():
     np.testing.assert_allclose(concentration_confidence(np.array([0.0, 5.0, 15.0]), 5.0), [0.0, 0.5, 0.75])
 
 
+def test_what_the_second_adversarial_pass_found_is_computed_right():
+    speed, heading = current_motion(np.ones((2, 4)), np.full((2, 4), -1e-17), sigma=0.02)  # weights underflowed
+    np.testing.assert_allclose(speed, 1.0)
+    assert np.all((heading >= 0) & (heading < 2 * math.pi))
+    big = CliffMap.from_components([[(0.0, 1.0, np.eye(2) * 0.1, 1e200), (2.0, 1.0, np.eye(2) * 0.1, 1e200)]], [[0, 0]])
+    np.testing.assert_allclose(np.exp(np.asarray(cliff_motion_map(big, 1.0, sharpen=2.0).log_weight[0])), 0.5)
+    assert set(horizon_steps([1e-7, 2e-7, 3e-7], 1e-7, 3).values()) == {1, 2, 3}
+
+
+def _walked(mod, start=(0.4, 0.0)):
+    """The heading every future of one slow walker takes on its first step (beta 0: the drawn one)."""
+    futures = rollout(
+        jax.random.key(0),
+        mod,
+        np.array([1]),
+        np.array([start]),
+        np.array([0.01]),
+        np.zeros(1),
+        steps=1,
+        samples=4,
+        dt=1.0,
+        beta=0.0,
+    )
+    d = futures[0, :, 0] - np.array(start)
+    return np.round(np.arctan2(d[:, 1], d[:, 0]), 3)
+
+
+def test_the_best_observed_location_is_ranked_in_float64_and_one_without_a_ratio_last():
+    sure = np.diag([1e-12, 0.1])
+    locations = [[(math.pi / 2, 1.0, sure, 1.0)], [(0.0, 1.0, sure, 1.0)], [(math.pi, 1.0, sure, 1.0)]]
+    xy = [[0.0, 0.6], [0.5, 0.0], [0.0, -0.5]]  # north (farther), east (nearest), west
+    for ratio, want in (
+        ([0.5 + 1e-9, 0.5, np.nan], math.pi / 2),  # ratios apart by 1e-9 still rank; no ratio ranks last
+        ([0.5, 0.5, 0.5], 0.0),  # a tie goes to the nearest
+        ([np.nan, np.nan, np.nan], 0.0),  # no ratios at all: the nearest
+    ):
+        cliff = CliffMap.from_components(locations, xy, observation_ratio=ratio)
+        assert set(_walked(cliff_motion_map(cliff, 1.0))) == {round(want, 3)}, ratio
+    exactly = CliffMap.from_components([[(math.pi / 2, 1.0, sure, 1.0)]], [[1.4, 0.0]])
+    assert set(_walked(cliff_motion_map(exactly, 1.0))) == {round(math.pi / 2, 3)}  # at the radius: in reach
+    assert nearest_locations(exactly, [0.4], [0.0], 1.0)[0] == 0  # as nearest_locations counts it
+
+
+def test_a_location_index_too_large_for_memory_is_refused(monkeypatch):
+    import bff_jax._system
+
+    cliff = CliffMap.from_components([[(0.0, 1.0, np.eye(2), 1.0)]] * 2, [[0.0, 0.0], [1e4, 1e4]])
+    monkeypatch.setattr(bff_jax._system, "available_bytes", lambda: 1e6)
+    with pytest.raises(InputError, match=r"the index of 2 locations .* would need about .* a larger radius"):
+        cliff_motion_map(cliff, 0.5)
+
+
 def test_current_motion_weighs_the_latest_rows_most():
     speed = np.array([[1.0, 1.0, 1.0, 3.0]])
     angle = np.array([[0.0, 0.0, 0.0, math.pi / 2]])
@@ -547,19 +598,29 @@ def test_scoring_and_rollout_arguments_are_named_not_leaked():
     mod = motion_map(_random_map(rng), GRID)
     one = (np.zeros((1, 2)) + 1.5, np.ones(1), np.zeros(1))
     for call, match in (
-        (lambda: horizon_steps([1.0], 0.0, 12), "dt: a positive number"),
+        (lambda: horizon_steps([1.0], 0.0, 12), "dt: a number of seconds >= 1e-9"),
         (lambda: horizon_steps([float("inf")], 0.4, 12), "horizons: a sequence of positive seconds"),
         (lambda: horizon_errors(errors, valid, 1.5), "steps: a whole number"),
         (lambda: paired_interval(np.ones(3), np.zeros(3), None), "rng: a numpy Generator"),
         (lambda: paired_interval(np.ones(3), np.zeros(3), rng, resamples=0), "resamples: a whole number"),
         (lambda: paired_interval(np.ones(3), np.zeros(3), rng, level=2.0), "level: a coverage"),
         (lambda: prediction_cases(None, 2, 2.0, 1.0), "tracks: a bff_jax Tracks"),
-        (lambda: rollout(0, mod, [1], *one, steps=2, samples=1, dt=0.5), "key: a PRNG key"),
+        (lambda: rollout(0, mod, [1], *one, steps=2, samples=1, dt=0.5), "key: one PRNG key"),
+        (lambda: rollout(jax.random.split(jax.random.key(0)), mod, [1], *one, steps=2, samples=1, dt=0.5), "key: one"),
         (lambda: rollout(jax.random.key(0), None, [1], *one, steps=2, samples=1, dt=0.5), "mod: a MotionMap"),
         (lambda: rollout(jax.random.key(0), mod, [1], *one, steps=10**6, samples=10**6, dt=0.5), "would need about"),
         (lambda: constant_velocity(*one, "2", 0.5), "steps: a whole number"),
-        (lambda: constant_velocity(*one, 2, float("nan")), "dt: a finite number"),
-        (lambda: current_motion(np.ones((1, 3)), np.zeros((1, 3)), sigma=0), "sigma: a positive number"),
+        (lambda: constant_velocity(*one, 2, float("nan")), "dt: the step must be positive seconds"),
+        (lambda: constant_velocity(one[0], one[1], np.array([1j]), 2, 0.5), "heading: complex numbers"),
+        (lambda: constant_velocity(one[0], np.array([1e300]), one[2], 2, 0.5), "speed: must be from 0 to 1000"),
+        (lambda: rollout(jax.random.key(0), mod, [1], *one, steps=2, samples=1, dt=0.5, beta=1e39), "beta: a finite"),
+        (lambda: rollout(jax.random.key(0), mod, [1], [[1e300, 0.0]], *one[1:], steps=2, samples=1, dt=0.5), "start"),
+        (lambda: rollout(jax.random.key(0), mod, [1], *one, steps=2, samples=1, dt=10**400), "beyond float64"),
+        (lambda: current_motion(np.ones((1, 3)), np.zeros((1, 3)), sigma=0), "sigma: a number of rows from 0.001"),
+        (lambda: current_motion(np.ones((1, 3)), [["a", "b", "c"]]), "angle: must be real numbers"),
+        (lambda: displacement_errors(np.zeros((1, 1, 2, 3)), np.zeros((1, 2, 3))), "predicted .people, samples"),
+        (lambda: horizon_errors(errors, valid.astype(str), 2), "valid: a bool array"),
+        (lambda: paired_interval(np.array([1e300]), np.zeros(1), rng), "errors beyond 1e"),
     ):
         with pytest.raises(ValueError, match=match):
             call()

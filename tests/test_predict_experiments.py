@@ -73,7 +73,7 @@ def test_atc_predicts_afternoon_people_with_maps_of_the_morning(tmp_path):
     assert (tmp_path / "futures.png").is_file() and not (tmp_path / "peer").exists()
 
 
-def test_the_configurations_name_what_they_refuse():
+def test_the_configurations_name_what_they_refuse(tmp_path):
     with pytest.raises(ConfigError, match="an hour may be in one of them only"):
         atc_config.Config(map_hours=(9, 13))
     with pytest.raises(ConfigError, match="an hour may be in one of them only"):
@@ -82,6 +82,11 @@ def test_the_configurations_name_what_they_refuse():
         atc_config.Config(walls_grid=("bounce",))
     with pytest.raises(ConfigError, match="peer, peer_python: give both"):
         atc_config.Config(peer="x")
+    with pytest.raises(ConfigError, match=r"peer: nowhere holds no run_cliff_lhmp\.py"):
+        atc_config.Config(peer="nowhere", peer_python="python")
+    (tmp_path / "run_cliff_lhmp.py").write_text("")
+    with pytest.raises(ConfigError, match=r"peer_python: /no/python is not a program"):
+        thor_config.Config(peer=str(tmp_path), peer_python="/no/python")
     with pytest.raises(ConfigError, match="tune_on: not thor3"):
         thor_config.Config(tune_on=("thor3",))
     with pytest.raises(ConfigError, match="folds: at least 2"):

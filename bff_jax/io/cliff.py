@@ -22,8 +22,9 @@ from pathlib import Path
 
 import numpy as np
 
+from bff_jax._checks import scalar
 from bff_jax._files import atomic_path, regular_file
-from bff_jax.cliff_maps import CliffMap
+from bff_jax.cliff_maps import MAX_CORRELATION, MAX_RADIANS, CliffMap, check_cliff
 from bff_jax.errors import FormatError
 
 CSV_COLUMNS = (
@@ -40,8 +41,6 @@ CSV_COLUMNS = (
     "observation_ratio",
 )
 FORMATS = ("xml", "csv")
-_MAX_CORRELATION = 1.005
-_MAX_RADIANS = 2 * math.pi + 1e-3  # the files' rounding, no more
 _XML_PARAMETERS = ("x_min", "x_max", "y_min", "y_max", "step", "radious", "wind")
 
 
@@ -49,7 +48,7 @@ def _check_component(where: str, angle: float, speed: float, cov: np.ndarray, we
     values = [angle, speed, weight, *cov.ravel()]
     if not all(math.isfinite(v) for v in values):
         raise FormatError(f"{where}: a value is not a finite number")
-    if abs(angle) > _MAX_RADIANS:
+    if abs(angle) > MAX_RADIANS:
         raise FormatError(f"{where}: mean angle {angle:g} is beyond +-2 pi: CLiFF-maps hold radians (degrees?)")
     if weight < 0:
         raise FormatError(f"{where}: weight {weight:g} is negative")
@@ -60,7 +59,7 @@ def _check_component(where: str, angle: float, speed: float, cov: np.ndarray, we
     if not math.isclose(cov[0, 1], cov[1, 0], rel_tol=1e-6, abs_tol=1e-9):
         raise FormatError(f"{where}: the covariance is not symmetric (cov12 {cov[0, 1]:g}, cov21 {cov[1, 0]:g})")
     # Files round to 5 digits: the shared ones hold correlations up to 1.00004 in magnitude; 1.005 is rounding.
-    if cov[0, 1] ** 2 > _MAX_CORRELATION**2 * cov[0, 0] * cov[1, 1] + 1e-12:
+    if cov[0, 1] ** 2 > MAX_CORRELATION**2 * cov[0, 0] * cov[1, 1] + 1e-12:
         raise FormatError(
             f"{where}: the covariance is not positive semi-definite (cov11 {cov[0, 0]:g}, cov12 {cov[0, 1]:g}, "
             f"cov22 {cov[1, 1]:g}: a correlation beyond +-1)"
@@ -231,6 +230,8 @@ def read_cliff_xml(path: str | Path) -> CliffMap:
 
 def read_cliff(path: str | Path) -> CliffMap:
     """A CLiFF-map file, XML or CSV by its suffix (.xml; anything else is read as CSV)."""
+    if not isinstance(path, (str, Path)):
+        raise FormatError(f"path: a CLiFF-map file's path, got {type(path).__name__}")
     return read_cliff_xml(path) if cliff_format(path) == "xml" else read_cliff_csv(path)
 
 
@@ -253,6 +254,7 @@ def write_cliff_csv(cliff: CliffMap, path: str | Path) -> Path:
 
     Ratios the map lacks (NaN) are written as 1.
     """
+    check_cliff(cliff, files=True)
     xy, angle, speed, cov, weight = (
         np.asarray(a, np.float64) for a in (cliff.xy, cliff.angle, cliff.speed, cliff.cov, cliff.weight)
     )
@@ -275,9 +277,11 @@ def write_cliff_xml(cliff: CliffMap, path: str | Path, step: float, radius: floa
       radius: `<radious>`, the radius each location stood for when the map
         was built (default: `step`).
     """
+    check_cliff(cliff, files=True)
+    step = scalar(step, "step", lambda v: v > 0, "the locations' spacing, positive metres")
+    radius = step if radius is None else scalar(radius, "radius", lambda v: v > 0, "positive metres")
     xy = np.asarray(cliff.xy, np.float64)
     angle, speed, cov, weight = (np.asarray(a, np.float64) for a in (cliff.angle, cliff.speed, cliff.cov, cliff.weight))
-    radius = step if radius is None else radius
     box = (xy[:, 0].min(), xy[:, 0].max(), xy[:, 1].min(), xy[:, 1].max())
     values = (*box, step, radius, 0)
     out = ['<?xml version="1.0" encoding="utf-8"?>', '<map version="0.1">', "   <parameters>"]

@@ -46,8 +46,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from bff_jax._checks import real_array, scalar
 from bff_jax._system import check_memory
-from bff_jax.cliff_maps import CliffMap
+from bff_jax.cliff_maps import CliffMap, check_cliff
 from bff_jax.errors import InputError
 from bff_jax.grid import Grid, cell_floor
 from bff_jax.io.maps import OccupancyMap
@@ -62,6 +63,8 @@ UNMAPPED: tuple[str, ...] = ("walk", "end")
 CHOOSE: tuple[str, ...] = ("observed", "nearest")
 MAX_INDEX_SIDE = 2048  # cells a side of a CLiFF-map's location index, at most (larger maps get larger cells)
 PEER_SIGMA = 1.5  # the published current-motion filter: Gaussian weights over the observed steps
+MAX_SPEED = 1e3  # m/s: faster is no walker (a unit or a column mistaken)
+MAX_BETA = 1e6  # the kernel exp(-beta d^2) at this beta is a delta already; past it float32 overflows
 MAX_REACH = 1e7  # metres a future may walk at most: float32 positions from the reference keep decimetres there
 MAX_CHECKS = 32  # points a step's segment is checked at against walls: every half pixel, at most this many
 # Turns tried, least first, when every drawn direction of a "resample" step is blocked: +-30, +-60, ... 180 degrees.
@@ -121,22 +124,24 @@ def motion_map(
     sums = p.sum(-1)
     if not np.all(np.isfinite(p)) or (p < 0).any() or not np.all((np.abs(sums - 1) < 1e-3) | (sums == 0)):
         raise InputError("probabilities: each cell must sum to 1 (or be all zero: no model), finite and >= 0")
-    if isinstance(sharpen, bool) or not isinstance(sharpen, (int, float)) or not 0 < sharpen < 100:
-        raise InputError(f"sharpen: a number in (0, 100), got {sharpen!r}")
+    sharpen = scalar(sharpen, "sharpen", lambda v: 0 < v < 100, "a number in (0, 100)")
     if sharpen != 1.0:
         p = np.where(sums[..., None] > 0, p.astype(np.float64) ** sharpen, 0.0)
         p = p / np.where(p.sum(-1, keepdims=True) > 0, p.sum(-1, keepdims=True), 1.0)
     _check_unknown(unknown)
-    conf = np.ones(grid.shape, np.float32) if confidence is None else np.asarray(confidence, np.float32)
-    if conf.shape != grid.shape or not np.all((conf >= 0) & (conf <= 1)):
+    conf = np.ones(grid.shape) if confidence is None else real_array(confidence, "confidence", grid.shape)
+    if not np.all((conf >= 0) & (conf <= 1)):
         raise InputError(f"confidence: must be (rows, cols) {grid.shape} in [0, 1], got shape {conf.shape}")
     reference = np.asarray(grid.origin, np.float64)
+    blocked, blocked_origin, blocked_resolution = _walls(occupancy, unknown, reference, grid.resolution)
     return MotionMap(
         jnp.asarray(p, jnp.float32),
         jnp.asarray(conf),
         jnp.zeros(2, jnp.float32),
         jnp.asarray(grid.resolution, jnp.float32),
-        *_walls(occupancy, unknown, reference, grid.resolution),
+        blocked,
+        blocked_origin,
+        blocked_resolution,
         reference,
     )
 
@@ -146,22 +151,23 @@ def blocked_pixels(occupancy: OccupancyMap, unknown: float) -> np.ndarray:
     says unknown space is occupied (>= 0.5)."""
     if not isinstance(occupancy, OccupancyMap):
         raise InputError(f"occupancy: expected an OccupancyMap, got {type(occupancy).__name__}")
-    _check_unknown(unknown)
+    unknown = _check_unknown(unknown)
     return occupancy.occupied | (occupancy.unknown & (unknown >= 0.5))
 
 
-def _check_unknown(unknown) -> None:
-    if isinstance(unknown, bool) or not isinstance(unknown, (int, float)) or not 0.0 <= unknown <= 1.0:
-        raise InputError(f"unknown: a number in [0, 1] (1: unknown space is occupied, 0: free), got {unknown!r}")
+def _check_unknown(unknown) -> float:
+    return scalar(
+        unknown, "unknown", lambda v: 0 <= v <= 1, "a number in [0, 1] (1: unknown space is occupied, 0: free)"
+    )
 
 
 def _walls(occupancy: OccupancyMap | None, unknown: float, reference: np.ndarray, resolution: float):
     """(blocked, blocked_origin, blocked_resolution) device arrays, the origin from `reference`."""
     if occupancy is None:
-        blocked, origin, res = np.zeros((1, 1), bool), reference, resolution
+        blocked, origin, res = np.zeros((1, 1), bool), np.asarray(reference), resolution
     else:
-        blocked, origin, res = blocked_pixels(occupancy, unknown), occupancy.origin, occupancy.resolution
-    offset = np.asarray(origin, np.float64) - reference
+        blocked, origin, res = blocked_pixels(occupancy, unknown), np.asarray(occupancy.origin), occupancy.resolution
+    offset = origin.astype(np.float64) - reference
     return jnp.asarray(blocked), jnp.asarray(offset, jnp.float32), jnp.asarray(res, jnp.float32)
 
 
@@ -216,29 +222,34 @@ def cliff_motion_map(
         rule; a map without ratios falls back to the nearest), or "nearest".
       sharpen: components tempered as a power of the mixture would be: weights**sharpen, variances / sharpen.
     """
-    if not isinstance(cliff, CliffMap):
-        raise InputError(f"cliff: expected a bff_jax.cliff_maps.CliffMap, got {type(cliff).__name__}")
-    if isinstance(radius, bool) or not isinstance(radius, (int, float)) or not 0 < radius < math.inf:
-        raise InputError(f"radius: a positive distance in metres, got {radius!r}")
+    check_cliff(cliff)
+    radius = scalar(
+        radius, "radius", lambda v: 0 < v < MAX_REACH, f"a positive distance in metres, below {MAX_REACH:.0e}"
+    )
     if choose not in CHOOSE:
         raise InputError(f"choose: one of {', '.join(CHOOSE)}, got {choose!r}")
-    if isinstance(sharpen, bool) or not isinstance(sharpen, (int, float)) or not 0 < sharpen < 100:
-        raise InputError(f"sharpen: a number in (0, 100), got {sharpen!r}")
+    sharpen = scalar(sharpen, "sharpen", lambda v: 0 < v < 100, "a number in (0, 100)")
     _check_unknown(unknown)
     weight = np.asarray(cliff.weight, np.float64)
     kept = (weight > 0).any(1)
-    if not kept.any():
-        raise InputError("cliff: no location has a component with a weight above 0")
     xy = np.asarray(cliff.xy, np.float64)[kept]
-    w = np.where(weight[kept] > 0, weight[kept], 0.0) ** sharpen
+    top = weight[kept].max(1, keepdims=True)
+    with np.errstate(under="ignore"):
+        w = (weight[kept] / top) ** sharpen  # in [0, 1] before the power: no overflow
+    w = np.where(w.max(1, keepdims=True) > 0, w, weight[kept] == top)  # all but the largest underflowed
     w = w / w.sum(1, keepdims=True)
     with np.errstate(divide="ignore"):
         log_w = np.where(w > 0, np.log(np.where(w > 0, w, 1.0)), -np.inf)
     sigma = np.sqrt(np.asarray(cliff.cov, np.float64)[kept][..., 0, 0] / sharpen)
     ratio = np.asarray(cliff.observation_ratio, np.float64)[kept]
-    rank = np.zeros(len(xy)) if choose == "nearest" or not np.isfinite(ratio).all() else ratio
+    rank = np.zeros(len(xy))
+    if choose == "observed" and np.isfinite(ratio).any():  # whole ranks, exact in float32; no ratio: last
+        order = np.unique(ratio[np.isfinite(ratio)], return_inverse=True)[1]
+        rank = np.full(len(xy), -1.0)
+        rank[np.isfinite(ratio)] = order
     reference = xy.min(0)
-    candidates, index_origin, index_cell = _location_index(xy - reference, float(radius))
+    candidates, index_origin, index_cell = _location_index(xy - reference, radius)
+    blocked, blocked_origin, blocked_resolution = _walls(occupancy, unknown, reference, radius)
     return CliffMotionMap(
         jnp.asarray(xy - reference, jnp.float32),
         jnp.asarray(np.asarray(cliff.angle, np.float64)[kept], jnp.float32),
@@ -249,7 +260,9 @@ def cliff_motion_map(
         jnp.asarray(candidates),
         jnp.asarray(index_origin, jnp.float32),
         jnp.asarray(index_cell, jnp.float32),
-        *_walls(occupancy, unknown, reference, float(radius)),
+        blocked,
+        blocked_origin,
+        blocked_resolution,
         reference,
     )
 
@@ -272,6 +285,11 @@ def _location_index(xy: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndarr
     starts = np.searchsorted(flat, flat, side="left")
     slot = np.arange(len(flat)) - starts
     width = int(slot.max()) + 1
+    check_memory(
+        4.0 * rows * cols * width,
+        f"the index of {len(xy):,} locations ({rows:,} x {cols:,} cells of {cell:.3g} m, up to {width:,} each)",
+        "a larger radius, or a map without stray far locations",
+    )
     out = np.full((rows * cols, width), -1, np.int32)
     out[flat, slot] = loc
     return out.reshape(rows, cols, width), origin, cell
@@ -280,12 +298,12 @@ def _location_index(xy: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndarr
 def concentration_confidence(concentration, half: float):
     """(rows, cols) c / (c + half): a cell's weight against the heading from its concentration c = N + alpha
     (half: the concentration that gets weight 1/2); an unsure map bends a path less."""
-    c = np.asarray(concentration, np.float64)
-    if isinstance(half, bool) or not isinstance(half, (int, float)) or not half > 0 or not math.isfinite(half):
-        raise InputError(f"half: a positive concentration, got {half!r}")
-    if not np.all(np.isfinite(c)) or (c < 0).any():
+    c = real_array(concentration, "concentration")
+    half = scalar(half, "half", lambda v: v > 0, "a positive concentration")
+    if (c < 0).any():
         raise InputError("concentration: must be finite and >= 0")
-    return (c / (c + half)).astype(np.float32)
+    with np.errstate(over="ignore"):  # half / c past float64 is a weight of 0
+        return np.where(c > 0, 1.0 / (1.0 + half / np.where(c > 0, c, 1.0)), 0.0).astype(np.float32)
 
 
 def current_motion(speed, angle, sigma: float = PEER_SIGMA) -> tuple[np.ndarray, np.ndarray]:
@@ -296,18 +314,16 @@ def current_motion(speed, angle, sigma: float = PEER_SIGMA) -> tuple[np.ndarray,
     Args:
       speed, angle: (people, observe) the observed rows' speed (m/s) and motion angle (radians), oldest first.
     """
-    if isinstance(sigma, bool) or not isinstance(sigma, (int, float)) or not (math.isfinite(sigma) and sigma > 0):
-        raise InputError(f"sigma: a positive number of rows, got {sigma!r}")
-    speed, angle = np.asarray(speed, np.float64), np.asarray(angle, np.float64)
+    sigma = scalar(sigma, "sigma", lambda v: 1e-3 <= v <= 1e6, "a number of rows from 0.001 to 1e6")
+    speed, angle = real_array(speed, "speed"), real_array(angle, "angle")
     if speed.ndim != 2 or speed.shape != angle.shape or speed.shape[1] < 1:
         raise InputError(f"speed, angle: must both be (people, observe), got {speed.shape} and {angle.shape}")
-    if not (np.all(np.isfinite(speed)) and np.all(np.isfinite(angle))):
-        raise InputError("speed, angle: must be finite (the observed rows' velocity and motion angle)")
     t = np.arange(speed.shape[1], 0, -1, dtype=np.float64)  # the latest row is t = 1
-    g = np.exp(-(t**2) / (2 * sigma**2))
+    with np.errstate(under="ignore"):
+        g = np.exp(-(t**2 - 1) / (2 * sigma**2))  # relative to the latest row's: never all zero
     g /= g.sum()
-    heading = np.arctan2((np.sin(angle) * g).sum(1), (np.cos(angle) * g).sum(1))
-    return (speed * g).sum(1), np.mod(heading, 2 * math.pi)
+    heading = np.mod(np.arctan2((np.sin(angle) * g).sum(1), (np.cos(angle) * g).sum(1)), 2 * math.pi)
+    return (speed * g).sum(1), np.where(heading >= 2 * math.pi, 0.0, heading)
 
 
 def _lookup(origin, resolution, shape, xy):
@@ -317,7 +333,7 @@ def _lookup(origin, resolution, shape, xy):
     return jnp.clip(row, 0, shape[0] - 1), jnp.clip(col, 0, shape[1] - 1), inside
 
 
-def _blocked(mod: MotionMap, xy):
+def _blocked(mod: MotionMap | CliffMotionMap, xy):
     row, col, inside = _lookup(mod.blocked_origin, mod.blocked_resolution, mod.blocked.shape, xy)
     return inside & mod.blocked[row, col]
 
@@ -351,7 +367,7 @@ def _cliff_directions(mod: CliffMotionMap, key, pos, tries: int):
     index = mod.candidates[row, col]
     safe = jnp.maximum(index, 0)
     d2 = jnp.sum((mod.xy[safe] - pos[None, :]) ** 2, -1)
-    near = inside & (index >= 0) & (d2 < mod.radius**2)
+    near = inside & (index >= 0) & (d2 <= mod.radius**2)
     rank = jnp.where(near, mod.rank[safe], -jnp.inf)
     best = safe[jnp.argmax(jnp.where(near & (rank == rank.max()), -d2, -jnp.inf))]
     k_comp, k_angle = jax.random.split(key)
@@ -427,10 +443,10 @@ def rollout(
       steps, samples: static; dt: seconds a step; beta: the turning kernel's parameter (>= 0).
       within, walls, unmapped, tries: static, see the module's docstring.
     """
-    typed = isinstance(key, jax.Array) and jnp.issubdtype(key.dtype, jax.dtypes.prng_key)
+    typed = isinstance(key, jax.Array) and jnp.issubdtype(key.dtype, jax.dtypes.prng_key) and key.shape == ()
     legacy = isinstance(key, jax.Array) and key.dtype == jnp.uint32 and key.shape == (2,)  # jax.random.PRNGKey
     if not (typed or legacy):
-        raise InputError(f"key: a PRNG key (jax.random.key(seed)), got {type(key).__name__}")
+        raise InputError(f"key: one PRNG key (jax.random.key(seed)), got {type(key).__name__} {np.shape(key)}")
     if not isinstance(mod, (MotionMap, CliffMotionMap)):
         raise InputError(
             f"mod: a MotionMap or CliffMotionMap (predict.rollout.motion_map, cliff_motion_map), got "
@@ -452,6 +468,10 @@ def rollout(
     step_max = float(np.max(speed)) * float(dt)
     checks = int(min(MAX_CHECKS, max(2, math.ceil(step_max / (0.5 * float(mod.blocked_resolution))))))
     relative = np.asarray(start, np.float64) - mod.reference
+    if np.abs(relative).max() >= MAX_REACH:
+        raise InputError(
+            f"start: {np.abs(relative).max():.3g} m from the map, more than {MAX_REACH:.0e} m (its frame?)"
+        )
     static = _Static(
         steps, samples, within, walls, unmapped, tries if walls == "resample" else 1, checks if walls != "none" else 1
     )
@@ -479,21 +499,14 @@ def check_rollout_args(people: int, start, speed, heading, steps, samples, dt, b
         ("speed", speed, (people,)),
         ("heading", heading, (people,)),
     ):
-        a = np.asarray(value)
-        if a.shape != shape or not np.all(np.isfinite(a)):
-            raise InputError(f"{name}: must be finite with shape {shape}, got {a.shape}")
-    if (np.asarray(speed) < 0).any():
-        raise InputError("speed: must be >= 0 m/s")
+        real_array(value, name, shape)
+    if (np.asarray(speed) < 0).any() or (np.asarray(speed) >= MAX_SPEED).any():
+        raise InputError(f"speed: must be from 0 to {MAX_SPEED:g} m/s (people's metres per second?)")
     for name, value in (("steps", steps), ("samples", samples), ("tries", tries)):
         if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
             raise InputError(f"{name}: a whole number >= 1, got {value!r}")
-    for name, value in (("dt", dt), ("beta", beta)):
-        if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
-            raise InputError(f"{name}: a finite number >= 0, got {value!r}")
-        if not math.isfinite(value) or value < 0:
-            raise InputError(f"{name}: a finite number >= 0, got {value!r}")
-    if not dt > 0:
-        raise InputError(f"dt: the step must be positive seconds, got {dt!r}")
+    dt = scalar(dt, "dt", lambda v: v > 0, "the step must be positive seconds")
+    scalar(beta, "beta", lambda v: 0 <= v <= MAX_BETA, f"a finite number >= 0 (at most {MAX_BETA:g})")
     reach = float(np.max(speed, initial=0.0)) * float(dt) * float(steps)
     if not reach < MAX_REACH:
         raise InputError(
@@ -511,7 +524,7 @@ def constant_velocity(start, speed, heading, steps: int, dt: float) -> np.ndarra
     people = np.shape(start)[0] if np.ndim(start) == 2 else -1
     check_rollout_args(people, start, speed, heading, steps, 1, dt, 0.0, "uniform", "none", 1)
     check_memory(8.0 * people * steps * 2, f"steps: {people:,} people x {steps:,} steps")
-    start, speed, heading = np.asarray(start, np.float64), np.asarray(speed, np.float64), np.asarray(heading)
+    start, speed, heading = (np.asarray(a, np.float64) for a in (start, speed, heading))
     t = dt * np.arange(1, steps + 1)
     v = speed[:, None] * np.stack([np.cos(heading), np.sin(heading)], -1)
     return start[:, None, None, :] + t[None, None, :, None] * v[:, None, None, :]

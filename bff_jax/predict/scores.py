@@ -23,12 +23,14 @@ import math
 
 import numpy as np
 
+from bff_jax._checks import scalar
 from bff_jax.errors import InputError
 from bff_jax.io.tracks import Tracks
 from bff_jax.predict.rollout import current_motion
 
 IDLE_ROWS, IDLE_METRES = 10, 1.0  # the published client's filter of people who stand or loiter
 MAX_STEPS = 10_000_000  # steps of one prediction: past this the truth alone would not fit in memory
+MAX_ERROR = 1e12  # metres of a displacement error at most (sums of them stay finite)
 MAX_BOOTSTRAP = 100_000_000  # pairs x resamples of one interval (0.8 GB of float64)
 
 
@@ -61,6 +63,16 @@ class Cases:
         return int(self.person_id.shape[0])
 
 
+def _floats(value, name: str) -> np.ndarray:
+    """A float64 array of real numbers (NaN allowed: no truth, or a future that ended), else InputError."""
+    if np.iscomplexobj(value):
+        raise InputError(f"{name}: complex numbers are not allowed; pass real ones")
+    try:
+        return np.asarray(value, np.float64)
+    except (TypeError, ValueError, OverflowError):
+        raise InputError(f"{name}: must be real numbers, got {type(value).__name__}") from None
+
+
 def kept(time, x, y, observe: int, dt: float) -> bool:
     """Whether a person's rows (time order) pass the published client's filter (module docstring)."""
     time, x, y = (np.asarray(a, np.float64) for a in (time, x, y))
@@ -85,9 +97,9 @@ def prediction_cases(tracks: Tracks, observe: int, horizon: float, dt: float, pe
         raise InputError(f"tracks: a bff_jax Tracks (read_curated_csv, ...), got {type(tracks).__name__}")
     if isinstance(observe, bool) or not isinstance(observe, (int, np.integer)) or observe < 1:
         raise InputError(f"observe: a whole number of rows >= 1, got {observe!r}")
-    for name, value in (("horizon", horizon), ("dt", dt)):
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not (math.isfinite(value) and value > 0):
-            raise InputError(f"{name}: a positive number of seconds, got {value!r}")
+    horizon, dt = (
+        scalar(v, n, lambda v: v > 0, "a positive number of seconds") for n, v in (("horizon", horizon), ("dt", dt))
+    )
     if horizon < dt:
         raise InputError(f"horizon: {horizon} s is shorter than one step of {dt} s")
     if not horizon / dt < MAX_STEPS:
@@ -140,17 +152,19 @@ def prediction_cases(tracks: Tracks, observe: int, horizon: float, dt: float, pe
 def displacement_errors(predicted, truth) -> np.ndarray:
     """(people, samples, steps) metres between predicted (people, samples, steps, 2) and true (people, steps, 2)
     positions (NaN where the truth is)."""
-    predicted, truth = np.asarray(predicted, np.float64), np.asarray(truth, np.float64)
+    predicted, truth = _floats(predicted, "predicted"), _floats(truth, "truth")
     if (
         predicted.ndim != 4
         or truth.ndim != 3
+        or truth.shape[-1] != 2
         or predicted.shape[2:] != truth.shape[1:]
         or predicted.shape[0] != truth.shape[0]
     ):
         raise InputError(
             f"predicted (people, samples, steps, 2), truth (people, steps, 2): got {predicted.shape}, {truth.shape}"
         )
-    return np.linalg.norm(predicted - truth[:, None], axis=-1)
+    d = predicted - truth[:, None]
+    return np.hypot(d[..., 0], d[..., 1])  # no overflow where the squares would
 
 
 def horizon_errors(errors, valid, steps: int) -> dict[str, np.ndarray]:
@@ -162,7 +176,9 @@ def horizon_errors(errors, valid, steps: int) -> dict[str, np.ndarray]:
     Args:
       errors: (people, samples, total steps) `displacement_errors`; valid: (people, total steps).
     """
-    errors, valid = np.asarray(errors, np.float64), np.asarray(valid, bool)
+    errors, valid = _floats(errors, "errors"), np.asarray(valid)
+    if valid.dtype != bool:
+        raise InputError(f"valid: a bool array (where the truth exists), got {valid.dtype}")
     if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)):
         raise InputError(f"steps: a whole number of steps, got {steps!r}")
     if errors.ndim != 3 or valid.shape != (errors.shape[0], errors.shape[2]) or errors.shape[1] < 1:
@@ -191,18 +207,19 @@ def paired_interval(a, b, rng: np.random.Generator, resamples: int = 2000, level
     Args:
       a, b: (pairs,) per-person errors of two methods on the same (person, horizon) pairs (NaN: no pair).
     """
-    a, b = np.asarray(a, np.float64), np.asarray(b, np.float64)
+    a, b = _floats(a, "a"), _floats(b, "b")
     if a.shape != b.shape or a.ndim != 1:
         raise InputError(f"a, b: must be (pairs,) of one shape, got {a.shape} and {b.shape}")
     if not isinstance(rng, np.random.Generator):
         raise InputError(f"rng: a numpy Generator (np.random.default_rng(seed)), got {type(rng).__name__}")
     if isinstance(resamples, bool) or not isinstance(resamples, (int, np.integer)) or not 1 <= resamples <= 100_000:
         raise InputError(f"resamples: a whole number from 1 to 100,000, got {resamples!r}")
-    if not (isinstance(level, (int, float)) and 0 < level < 1):
-        raise InputError(f"level: a coverage between 0 and 1, got {level!r}")
+    scalar(level, "level", lambda v: 0 < v < 1, "a coverage between 0 and 1")
     if a.size * resamples > MAX_BOOTSTRAP:
         raise InputError(f"a, b: {a.size:,} pairs x {resamples:,} resamples is more than {MAX_BOOTSTRAP:,} draws")
     both = np.isfinite(a) & np.isfinite(b)
+    if both.any() and np.abs(np.concatenate([a[both], b[both]])).max() > MAX_ERROR:
+        raise InputError(f"a, b: errors beyond {MAX_ERROR:.0e} m (a map in another frame?)")
     d = (a - b)[both]
     if d.size == 0:
         return {"pairs": 0, "mean": math.nan, "low": math.nan, "high": math.nan}
@@ -219,15 +236,14 @@ def paired_interval(a, b, rng: np.random.Generator, resamples: int = 2000, level
 def horizon_steps(horizons, dt: float, steps: int) -> dict[float, int]:
     """{seconds: steps} of each horizon (seconds) as the nearest whole number of steps (at least one), those
     within `steps`, and `steps` itself; keyed by the time those steps take."""
-    if isinstance(dt, bool) or not isinstance(dt, (int, float)) or not (math.isfinite(dt) and dt > 0):
-        raise InputError(f"dt: a positive number of seconds, got {dt!r}")
+    dt = scalar(dt, "dt", lambda v: v >= 1e-9, "a number of seconds >= 1e-9")
     if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 1:
         raise InputError(f"steps: a whole number >= 1, got {steps!r}")
-    h = np.asarray(horizons, np.float64) if np.ndim(horizons) == 1 else np.array([np.nan])
+    h = _floats(horizons, "horizons") if np.ndim(horizons) == 1 else np.array([np.nan])
     if not (np.all(np.isfinite(h)) and np.all(h > 0)):
         raise InputError(f"horizons: a sequence of positive seconds, got {horizons!r}")
     wanted = {max(1, round(float(x) / dt)) for x in h if x / dt <= steps} | {steps}
-    return {round(n * dt, 6): n for n in sorted(wanted) if n <= steps}
+    return {float(f"{n * dt:.10g}"): n for n in sorted(wanted) if n <= steps}
 
 
 def summary_table(errors: dict[str, np.ndarray], valid, horizons: dict[float, int]) -> dict:
@@ -238,6 +254,8 @@ def summary_table(errors: dict[str, np.ndarray], valid, horizons: dict[float, in
       errors: method -> (people, samples, steps) `displacement_errors` (samples may differ between methods).
       valid: (people, steps) where the truth exists; horizons: `horizon_steps`.
     """
+    if not isinstance(errors, dict) or not errors or not isinstance(horizons, dict):
+        raise InputError("errors, horizons: a dict {method: errors} with one or more methods, and horizon_steps' dict")
     per_method = {m: {h: horizon_errors(e, valid, n) for h, n in horizons.items()} for m, e in errors.items()}
     out: dict = {}
     for method, rows in per_method.items():
@@ -267,6 +285,8 @@ def markdown_table(table: dict, part: str = "mean") -> str:
 
 def sampling_interval(tracks: Tracks) -> float:
     """The tracks' sampling interval (seconds): the median time between a person's successive rows."""
+    if not isinstance(tracks, Tracks):
+        raise InputError(f"tracks: a bff_jax Tracks (read_curated_csv, ...), got {type(tracks).__name__}")
     order = np.lexsort((tracks.time, tracks.person_id))
     t, pid = tracks.time[order], tracks.person_id[order]
     gaps = np.diff(t)[pid[1:] == pid[:-1]]

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
 import subprocess
 import time
 from pathlib import Path
@@ -24,6 +25,8 @@ from bff_jax.io.tracks import Tracks
 from bff_jax.posterior import posterior
 from bff_jax.predict.rollout import (
     Choose,
+    CliffMotionMap,
+    MotionMap,
     Unmapped,
     Walls,
     Within,
@@ -37,6 +40,7 @@ from bff_jax.prior.prior_maps import prior_map_from_checkpoint
 from experiments.common.rundir import RunDir, run_dir
 
 CV = "constant velocity"
+Lookup = Literal["cells", "locations"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -83,7 +87,7 @@ class Step:
     within: Within = "uniform"
     walls: Walls = "resample"
     unmapped: Unmapped = "walk"
-    lookup: Literal["cells", "locations"] = "cells"
+    lookup: Lookup = "cells"
     radius: float = 1.0
     choose: Choose = "observed"
 
@@ -140,6 +144,7 @@ def futures(room: Room, maps: list[Map], fold: np.ndarray, seed: int, step: Step
         half = step.confidence_half
         confidence = None if half is None else concentration_confidence(m.concentration, half)
         grid = room.grid if m.grid is None else m.grid
+        mod: MotionMap | CliffMotionMap
         if step.lookup == "locations":
             cliff = m.cliff or cliff_from_probabilities(m.probabilities, grid, evidence=m.concentration)
             mod = cliff_motion_map(cliff, step.radius, room.occupancy, room.unknown, step.choose, step.sharpen)
@@ -223,6 +228,15 @@ class Peer:
         record = json.loads(errors.read_text())
         record["wall_s"] = time.perf_counter() - started
         return record
+
+
+def check_peer(folder: str, python: str) -> None:
+    """ConfigError, before any work, unless `folder` holds the client's runner and `python` is a program."""
+    runner = Path(folder) / "run_cliff_lhmp.py"
+    if not runner.is_file():
+        raise ConfigError(f"peer: {folder} holds no run_cliff_lhmp.py (the folder ../shared/peers)")
+    if not (Path(python).is_file() and os.access(python, os.X_OK)):
+        raise ConfigError(f"peer_python: {python} is not a program (a Python with numpy<2, pandas and scipy)")
 
 
 def peer_as_errors(record: dict, cases: Cases) -> np.ndarray:

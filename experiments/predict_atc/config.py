@@ -6,6 +6,7 @@ import dataclasses
 
 from bff_jax.errors import ConfigError
 from bff_jax.predict.rollout import WALLS
+from experiments.common.prediction import check_peer
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -67,6 +68,8 @@ class Config:
             raise ConfigError(f"people: 0 (all) or more, got {self.people}")
         if (self.peer is None) != (self.peer_python is None):
             raise ConfigError("peer, peer_python: give both (the client's folder and a Python to run it) or neither")
+        if self.peer is not None and self.peer_python is not None:
+            check_peer(self.peer, self.peer_python)
 
 
 DEFAULT_PRESET = "default"

@@ -19,16 +19,18 @@ from __future__ import annotations
 import dataclasses
 import itertools
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 
 from bff_jax.errors import ConfigError
 from bff_jax.io.maps import read_ros_map
 from bff_jax.io.tracks import Tracks, read_headerless_csv
-from bff_jax.predict.rollout import CHOOSE, constant_velocity
+from bff_jax.predict.rollout import CHOOSE, Choose, Unmapped, Walls, constant_velocity
 from bff_jax.predict.scores import Cases, displacement_errors, horizon_steps, prediction_cases
 from experiments.common.prediction import (
     CV,
+    Lookup,
     Map,
     Peer,
     Room,
@@ -107,7 +109,7 @@ def prior_row(name: str, tuned: bool = False) -> str:
     return f"BFF prior {name.removeprefix('pretrained:')}, nobody observed, {step}"
 
 
-def published_step(config: Config, lookup: str = "cells") -> Step:
+def published_step(config: Config, lookup: Lookup = "cells") -> Step:
     """The client's step: its beta, no walls, futures ending where the map has no model (its radius, a
     squared distance, as metres for `lookup="locations"`)."""
     return Step(
@@ -115,7 +117,9 @@ def published_step(config: Config, lookup: str = "cells") -> Step:
     )
 
 
-def tuned_step(config: Config, room: Room, m: Map, lookup: str = "cells", unmapped: str = "walk") -> tuple[Step, dict]:
+def tuned_step(
+    config: Config, room: Room, m: Map, lookup: Lookup = "cells", unmapped: Unmapped = "walk"
+) -> tuple[Step, dict]:
     """The step of the grids (sharpen, beta, walls, and for locations the choice rule) with the lowest `cost`
     on `room`'s people over the map `m`, futures ending as `unmapped` says, the rest as `published_step`."""
     horizons = horizon_steps(HORIZONS, config.dt, room.cases.truth.shape[1])
@@ -125,7 +129,7 @@ def tuned_step(config: Config, room: Room, m: Map, lookup: str = "cells", unmapp
     costs, steps = {}, {}
     for s, b, w, c in itertools.product(config.sharpen_grid, config.beta_grid, config.walls_grid, chooses):
         name = f"{s:g},{b:g},{w}" + (f",{c}" if lookup == "locations" else "")
-        steps[name] = dataclasses.replace(base, beta=b, sharpen=s, walls=w, choose=c)
+        steps[name] = dataclasses.replace(base, beta=b, sharpen=s, walls=cast(Walls, w), choose=cast(Choose, c))
         pred = futures(room, [m], single, config.seeds[0], steps[name])
         costs[name] = cost(summary(displacement_errors(pred, room.cases.truth), room.cases.valid, horizons), CHOSEN_ON)
     return steps[min(costs, key=lambda name: costs[name])], costs

@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 
 from bff_jax.errors import ConfigError
+from experiments.common.prediction import check_peer
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -60,6 +61,8 @@ class Config:
             raise ConfigError("seeds: at least one sampling seed")
         if (self.peer is None) != (self.peer_python is None):
             raise ConfigError("peer, peer_python: give both (the client's folder and a Python to run it) or neither")
+        if self.peer is not None and self.peer_python is not None:
+            check_peer(self.peer, self.peer_python)
         for name in ("horizon", "dt", "alpha", "confidence_half", "radius"):
             if not getattr(self, name) > 0:
                 raise ConfigError(f"{name}: must be positive, got {getattr(self, name)}")
