@@ -113,7 +113,7 @@ def check_alpha_type(alpha, name: str = "alpha") -> None:
     """ValueError unless alpha is a number or an array (a str, list or tuple is not: jit takes arrays)."""
     if isinstance(alpha, (bool, np.bool_)) or (isinstance(alpha, np.ndarray) and alpha.dtype == bool):
         raise InputError(f"{name}: must be a number >= 0 or an array of them, not a bool, got {alpha!r}")
-    if isinstance(alpha, (str, bytes, list, tuple)):
+    if alpha is None or isinstance(alpha, (str, bytes, list, tuple, dict, set)):
         raise InputError(
             f"{name}: must be a number >= 0 or an array of them (not a {type(alpha).__name__}), got {alpha!r}"
         )

@@ -138,14 +138,19 @@ def check_cliff(cliff, name: str = "cliff", files: bool = False) -> None:
             raise InputError(f"{name}: {field} holds negative values (min {a.min():g})")
     if not (weight > 0).any():
         raise InputError(f"{name}: no component has a weight above 0: the map models no motion")
-    if not np.allclose(cov[..., 0, 1], cov[..., 1, 0], rtol=1e-6, atol=1e-9):
-        raise InputError(f"{name}: a covariance is not symmetric (cov12 differs from cov21)")
-    if (cov[..., 0, 1] ** 2 > MAX_CORRELATION**2 * cov[..., 0, 0] * cov[..., 1, 1] + 1e-12).any():
-        raise InputError(f"{name}: a covariance is not positive semi-definite (a correlation beyond +-1)")
+    with np.errstate(over="ignore"):  # variances of 1e200: their products are inf, and still a covariance
+        _check_covariances(cov, name)
     for field in ("motion_ratio", "observation_ratio"):
         r = np.asarray(getattr(cliff, field), np.float64)
         if ((r < 0) | (r > 1) | np.isinf(r)).any():
             raise InputError(f"{name}: {field} must lie in 0..1 (or be NaN: not in the file)")
+
+
+def _check_covariances(cov: np.ndarray, name: str) -> None:
+    if not np.allclose(cov[..., 0, 1], cov[..., 1, 0], rtol=1e-6, atol=1e-9):
+        raise InputError(f"{name}: a covariance is not symmetric (cov12 differs from cov21)")
+    if (cov[..., 0, 1] ** 2 > MAX_CORRELATION**2 * cov[..., 0, 0] * cov[..., 1, 1] + 1e-12).any():
+        raise InputError(f"{name}: a covariance is not positive semi-definite (a correlation beyond +-1)")
 
 
 @functools.partial(jax.jit, static_argnames="k")
@@ -238,9 +243,11 @@ def nearest_locations(cliff: CliffMap, x, y, radius: float | None = None) -> np.
     tree = _kd_tree(np.asarray(cliff.xy, np.float64))
     distance, index = tree.query(np.column_stack([x, y]), k=k, distance_upper_bound=np.nextafter(radius, np.inf))
     distance, index = distance.reshape(len(x), k), index.reshape(len(x), k)
-    scale = max(float(np.abs(cliff.xy).max()), float(np.abs(x).max(initial=0)), float(np.abs(y).max(initial=0)))
-    tolerance = max(_TIE_M, _TIE_ULPS * float(np.spacing(scale)))  # cell centres of UTM grids carry ~1e-9 m of rounding
-    tie = np.isfinite(distance) & (distance <= distance[:, :1] + tolerance)  # beyond the bound: inf, index L
+    xy = np.asarray(cliff.xy, np.float64)
+    nearest = xy[np.minimum(index[:, 0], n_locations - 1)]
+    scale = np.maximum(np.maximum(np.abs(x), np.abs(y)), np.abs(nearest).max(1))  # each point's own magnitude
+    tolerance = np.maximum(_TIE_M, _TIE_ULPS * np.spacing(scale))  # UTM cell centres carry ~1e-9 m of rounding
+    tie = np.isfinite(distance) & (distance <= distance[:, :1] + tolerance[:, None])  # beyond the bound: inf
     index = np.where(tie, index, 0)
     has_model = np.asarray(cliff.weight).sum(-1) > 0
     rank = np.where(tie & has_model[index], index, 2 * n_locations)  # the first tied location with a model

@@ -29,6 +29,8 @@ def _is_real(v) -> bool:
     return isinstance(v, (numbers.Real, np.floating, np.integer)) and not isinstance(v, (bool, np.bool_))
 
 
+MAX_COORDINATE = 1e9  # metres from 0 a grid may reach: far past any UTM zone, still centimetres in float64
+CELL_ULPS = 2**20  # a cell at least this many rounding errors of its coordinates wide: its edges are exact enough
 EDGE_ULPS = 4  # a point this many rounding errors from a cell edge is on it
 
 
@@ -88,6 +90,14 @@ class Grid:
             raise InputError(f"Grid: {shape[0]:,} x {shape[1]:,} cells, more than the {MAX_GRID_CELLS:,} allowed")
         if any(isinstance(v, (str, bytes)) for v in (*self.origin, self.resolution)):
             raise InputError(f"Grid: origin and resolution must be numbers, got {self.origin!r}, {self.resolution!r}")
+        far = max(abs(v) + resolution * n for v, n in zip(origin, shape[::-1]))
+        if not far < MAX_COORDINATE:
+            raise InputError(f"Grid: its far corner lies {far:.3g} m out, beyond the {MAX_COORDINATE:.0e} m allowed")
+        if resolution < CELL_ULPS * math.ulp(far):
+            raise InputError(
+                f"Grid: cells of {resolution:g} m at {far:.3g} m from 0 are below float64's rounding there "
+                f"({math.ulp(far):.3g} m): another origin, or metres?"
+            )
         object.__setattr__(self, "origin", origin)
         object.__setattr__(self, "resolution", resolution)
         object.__setattr__(self, "shape", shape)

@@ -297,11 +297,13 @@ def corpus_figure(buildings, columns: int = 8) -> Figure:
     return fig
 
 
+MAX_FUTURES_DRAWN = 50  # a panel's futures drawn at most (thousands of lines take minutes to lay out)
 PANEL_REACH = 1e4  # metres from a panel's median point that set its extent
 
 
 def futures_figure(occupancy: OccupancyMap | None, observed, truth, predicted, titles: Sequence[str]) -> Figure:
-    """A panel per person: observed rows (black), the truth (green), the sampled futures (red).
+    """A panel per person: observed rows (black), the truth (green), the sampled futures (red; the first
+    `MAX_FUTURES_DRAWN`).
 
     Args:
       observed: per person an (n, 2) array of observed positions; truth: (people, steps, 2) (NaN past the
@@ -327,7 +329,7 @@ def futures_figure(occupancy: OccupancyMap | None, observed, truth, predicted, t
         ax.set_ylim(lo[1], hi[1])
         if occupancy is not None:
             draw_occupancy(ax, occupancy, (lo[0], lo[1], hi[0], hi[1]))
-        for s in range(predicted.shape[1]):
+        for s in range(min(predicted.shape[1], MAX_FUTURES_DRAWN)):
             ax.plot(predicted[i, s, :, 0], predicted[i, s, :, 1], color="tab:red", lw=0.6, alpha=0.5)
         ax.plot(truth[i, :, 0], truth[i, :, 1], color="tab:green", lw=2, label="truth")
         ax.plot(observed[i][:, 0], observed[i][:, 1], "k.-", lw=1.5, label="observed")

@@ -164,9 +164,27 @@ MUTANTS = {
     ),
     "window memory never checked": (
         "bff_jax/prior/windows.py",
-        "if needed > available / 2:",
-        "if needed > available * 1000:",
+        "needed = (2 * padded + float(n) * size * size * 4) * layers",
+        "needed = 0.0 * layers",
         ["tests/test_windows.py"],
+    ),
+    "the client's step takes the nearest location, not the best observed": (
+        "bff_jax/predict/rollout.py",
+        "best = safe[jnp.argmax(jnp.where(near & (rank == rank.max()), -d2, -jnp.inf))]",
+        "best = safe[jnp.argmax(jnp.where(near, -d2, -jnp.inf))]",
+        ["tests/test_predict.py"],
+    ),
+    "a location at the radius is out of reach": (
+        "bff_jax/predict/rollout.py",
+        "near = inside & (index >= 0) & (d2 <= mod.radius**2)",
+        "near = inside & (index >= 0) & (d2 < mod.radius**2)",
+        ["tests/test_predict.py"],
+    ),
+    "a mixture's weights are not sharpened": (
+        "bff_jax/predict/rollout.py",
+        "w = (weight[kept] / top) ** sharpen",
+        "w = (weight[kept] / top) ** 1.0",
+        ["tests/test_predict.py"],
     ),
     "a point just below a cell edge lands in the cell above": (
         "bff_jax/grid.py",

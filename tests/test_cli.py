@@ -148,7 +148,7 @@ def test_sigterm_during_a_write_leaves_nothing_behind(prior_file, tmp_path):
             print("writing", flush=True)
             time.sleep(30)
         np.savetxt = slow
-        cli.main(["export", {str(prior_file)!r}, "--out", {str(out)!r}])
+        raise SystemExit(cli.main(["export", {str(prior_file)!r}, "--out", {str(out)!r}]))
         """)
     with subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, text=True) as proc:
         assert proc.stdout.readline().strip() == "writing"
@@ -328,8 +328,10 @@ def test_prior_options_are_the_library_prior(data, prior_file, tmp_path):
 def test_outputs_are_checked_before_anything_is_written(data, prior_file, tmp_path, capsys):
     tracks = data / "KTH_track/kth_trajectory_data.csv"
     out = tmp_path / "post.npz"
+    with pytest.raises(SystemExit):  # a model file named as the CSV export: refused before anything runs
+        bff(f"update --prior {prior_file} --tracks {tracks} --out {tmp_path / 'other.npz'} --csv {out}")
+    assert f"{out}: the export is .csv; name it .csv" in capsys.readouterr().err
     for extra, message in (
-        (f"--csv {out}", f"--csv {out}: is also --out"),
         (f"--csv {tracks}", f"--csv {tracks}: is also --tracks"),
         ("--png", "--png " + str(tmp_path / "post.png") + ": is a folder"),
     ):
@@ -375,8 +377,6 @@ def test_one_file_under_two_spellings_is_refused(data, prior_file, tmp_path, cap
     for csv_path, what in ((tmp_path / "sub/../t.csv", "--tracks"), (tmp_path / "link.csv", "--tracks")):
         assert bff(f"update --prior {prior_file} --tracks {tracks} --out {out} --csv {csv_path}") == 2
         assert f"is also {what}" in capsys.readouterr().err
-    assert bff(f"update --prior {prior_file} --tracks {tracks} --out {out} --csv {tmp_path / 'sub/../post.npz'}") == 2
-    assert "is also --out" in capsys.readouterr().err
     assert tracks.read_bytes() == (data / "KTH_track/kth_trajectory_data.csv").read_bytes() and not out.exists()
 
 
@@ -464,13 +464,17 @@ def test_outputs_may_not_overwrite_the_prior_or_the_maps_image(data, prior_file,
     model.write_bytes(prior_file.read_bytes())
     assert bff(f"update --prior {model} --tracks {tracks} --out {tmp_path / 'post.npz'} --png") == 2
     assert "--png " + str(model) + ": is also --prior" in capsys.readouterr().err
-    assert bff(f"update --prior {model} --tracks {tracks} --out {tmp_path / 'x.npz'} --csv {model}") == 2
-    assert "is also --prior" in capsys.readouterr().err
     kth_map = data / "KTH_track/map.yaml"
     image = data / "KTH_track/map.pgm"
     before = image.read_bytes()
-    assert bff(f"plot {prior_file} --map {kth_map} --out {image}") == 2
-    assert f"--out {image}: is also the image of --map {kth_map}" in capsys.readouterr().err
+    with pytest.raises(SystemExit):  # a figure named as the map's image: refused before anything runs
+        bff(f"plot {prior_file} --map {kth_map} --out {image}")
+    assert f"{image}: the figure is .png; name it .png" in capsys.readouterr().err
+    png_map = tmp_path / "png_map.yaml"
+    png_map.write_text(kth_map.read_text().replace("map.pgm", str(tmp_path / "map.png")))
+    (tmp_path / "map.png").write_bytes(b"")
+    assert bff(f"plot {prior_file} --map {png_map} --out {tmp_path / 'map.png'}") == 2
+    assert f"--out {tmp_path / 'map.png'}: is also the image of --map {png_map}" in capsys.readouterr().err
     assert image.read_bytes() == before and model.read_bytes() == prior_file.read_bytes()
 
 
@@ -513,7 +517,7 @@ def test_format_auto_and_min_speed(data, prior_file, tmp_path, capsys):
     assert load_model(out).n_observations == len(tracks)
     with pytest.raises(SystemExit):
         bff(f"update --prior {prior_file} --tracks {headerless} --min-speed -1 --out {out}")
-    assert "--min-speed: must be a number of m/s >= 0" in capsys.readouterr().err
+    assert "--min-speed: must be a number of m/s from 0 to 1000" in capsys.readouterr().err
 
 
 def test_shipped_prior_sets_by_name(data, prior_file, tmp_path, capsys):
@@ -883,6 +887,32 @@ def test_a_sigterm_whose_exception_was_swallowed_still_ends_with_143(prior_file,
     assert bff(f"plot {prior_file} --out {tmp_path / 'p.png'}") == 128 + signal.SIGTERM
     assert "terminated; what it wrote is complete" in capsys.readouterr().err
     assert signal.getsignal(signal.SIGTERM) is before  # the command's handler is gone again
+
+
+def test_a_sigterm_is_said_once_wherever_it_lands(prior_file, tmp_path, monkeypatch, capsys):
+    import os
+    import signal
+
+    from bff_jax.cli import plot
+
+    def killed(args):  # the handler's exception on its way out of the command
+        os.kill(os.getpid(), signal.SIGTERM)
+        return []
+
+    class Dying:
+        def __del__(self):  # the handler's exception raised inside a finaliser: Python would print it as ignored
+            os.kill(os.getpid(), signal.SIGTERM)
+
+    def dying(args):
+        Dying()
+        return []
+
+    monkeypatch.setattr(plot, "run", killed)
+    assert bff(f"plot {prior_file} --out {tmp_path / 'p.png'}") == 128 + signal.SIGTERM
+    assert capsys.readouterr().err.strip() == "bff plot: terminated; nothing written"
+    monkeypatch.setattr(plot, "run", dying)
+    assert bff(f"plot {prior_file} --out {tmp_path / 'p.png'}") == 128 + signal.SIGTERM
+    assert capsys.readouterr().err.strip() == "bff plot: terminated; what it wrote is complete"
 
 
 def test_a_full_disk_names_the_output_being_written(prior_file, tmp_path, monkeypatch, capsys):

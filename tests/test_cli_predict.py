@@ -165,6 +165,32 @@ def test_a_wild_row_is_warned_about_and_every_output_still_written(layout, tmp_p
     assert (tmp_path / "p" / "futures.png").stat().st_size > 0
 
 
+def test_options_that_would_do_nothing_are_refused_and_empty_tables_warned(layout, tmp_path, capsys):
+    occupancy, tracks, prior, _ = layout
+    args = f"--tracks {tracks} --observe 4 --horizon 3 --samples 2 --dt 0.5"
+    for extra, message in (
+        ("--cvm --lookup locations --radius 2", "--lookup, --radius: not with --cvm"),
+        ("--cvm --beta 2 --walls stop", "--beta, --walls: not with --cvm"),
+        (f"--model {prior} --walls stop", "--walls: only with --map"),
+        (f"--model {prior} --unknown 0", "--unknown: only with --map"),
+    ):
+        assert bff(f"predict {extra} {args} --out {tmp_path / 'o'}") == 2, extra
+        assert message in capsys.readouterr().err, extra
+    far = tmp_path / "far.yaml"  # the room's map 10 km away: no person starts on it
+    far.write_text(f"image: {occupancy.parent / 'map.pgm'}\nresolution: 0.05\norigin: [1.0e4, 1.0e4, 0.0]\n")
+    with warnings.catch_warnings():
+        warnings.simplefilter("always")
+        assert bff(f"predict --model {prior} --map {far} {args} --out {tmp_path / 'far'}") == 0
+    assert "no person starts on it" in capsys.readouterr().err
+    short = f"--tracks {tracks} --observe 4 --horizon 300 --samples 2 --dt 0.5"  # nobody's track is 300 s long
+    with warnings.catch_warnings():
+        warnings.simplefilter("always")
+        assert bff(f"predict --cvm {short} --out {tmp_path / 'empty'}") == 0
+    assert "no person has a score at any horizon" not in capsys.readouterr().err  # the short horizons have people
+    record = json.loads((tmp_path / "empty" / "table.json").read_text(), parse_constant=lambda c: 1 / 0)
+    assert record["table"]["constant velocity"]["300"]["ade_mean"] is None  # null, not NaN: strict JSON
+
+
 def test_export_writes_computed_cells_with_their_evidence(layout, tmp_path, capsys):
     occupancy, _, prior, post = layout
     model = load_model(prior)

@@ -479,3 +479,13 @@ def test_maps_the_readers_would_refuse_are_not_built_or_written(tmp_path):
         cm.nearest_locations(good, [0.0, 1.0], [0.0])
     with pytest.raises(ValueError, match=r"grid: expected a bff_jax\.Grid"):
         cm.mean_speeds("g", [0.0], [0.0], [0.0], [1.0])
+
+
+def test_one_far_location_leaves_every_other_lookup_as_it_was():
+    rng = np.random.default_rng(11)
+    near = rng.uniform(0, 10, (30, 2))
+    components = [[(rng.uniform(0, 6), 1.0, np.eye(2) * 0.1, 1.0)] for _ in range(31)]
+    cliff = CliffMap.from_components(components[:30], near)
+    stray = CliffMap.from_components(components, np.concatenate([near, [[1e13, 0.0]]]))
+    x, y = rng.uniform(0, 10, 200), rng.uniform(0, 10, 200)
+    np.testing.assert_array_equal(cm.nearest_locations(stray, x, y, 3.0), cm.nearest_locations(cliff, x, y, 3.0))

@@ -55,6 +55,9 @@ def test_covering():
         (((0, 0), 1.0, (0, 2)), "shape"),
         (((0, 0), "a", (2, 2)), "numbers"),
         (((10**400, 0), 1.0, (2, 2)), "finite numbers"),
+        (((1e308, 0), 1.0, (2, 2)), "its far corner lies 1e.308 m out"),
+        (((0, 0), 1e300, (2, 2)), "far corner"),
+        (((6e6, 0), 1e-12, (2, 2)), "below float64's rounding there"),
     ],
 )
 def test_bad_grid(args, message):

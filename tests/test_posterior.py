@@ -121,6 +121,7 @@ def test_float64_under_x64():
         (np.full(8, 1 / 8), np.zeros(8), [5.0], "alpha: must be a number"),
         (np.full(8, 1 / 8), np.zeros(8), True, "alpha: must be a number >= 0 or an array of them, not a bool"),
         (np.full(8, 1 / 8), np.zeros(8), np.ones(8, bool), "not a bool"),
+        (np.full(8, 1 / 8), np.zeros(8), None, "alpha: must be a number >= 0 or an array of them .not a NoneType"),
         (np.full(8, 1 / 8), np.full(8, 1e39), 5.0, "counts: 1e.39 is too large"),
         (np.array(["a"] * 8), np.zeros(8), 5.0, "prior: must be real numbers"),
     ],

@@ -455,6 +455,8 @@ def test_what_the_second_adversarial_pass_found_is_computed_right():
     big = CliffMap.from_components([[(0.0, 1.0, np.eye(2) * 0.1, 1e200), (2.0, 1.0, np.eye(2) * 0.1, 1e200)]], [[0, 0]])
     np.testing.assert_allclose(np.exp(np.asarray(cliff_motion_map(big, 1.0, sharpen=2.0).log_weight[0])), 0.5)
     assert set(horizon_steps([1e-7, 2e-7, 3e-7], 1e-7, 3).values()) == {1, 2, 3}
+    wide = CliffMap.from_components([[(0.0, 1.0, np.diag([1e200, 1e200]), 1.0)]], [[0, 0]])  # a uniform spread
+    assert np.isfinite(_walked(cliff_motion_map(wide, 5.0))).all()
 
 
 def _walked(mod, start=(0.4, 0.0)):

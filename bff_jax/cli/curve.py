@@ -40,7 +40,7 @@ def add_parser(sub) -> argparse.ArgumentParser:
         help="how people split into pool and evaluation: alternate (default: in order of first appearance, "
         "alternately), random (half, by --seed), time (the first half to appear are the pool)",
     )
-    p.add_argument("--seed", type=int, default=0, help="seed of --split random (default 0)")
+    p.add_argument("--seed", type=options.whole(0), default=0, help="seed of --split random (default 0)")
     p.add_argument(
         "--alpha",
         action="append",
@@ -56,15 +56,9 @@ def add_parser(sub) -> argparse.ArgumentParser:
         help="what an observation off the grid or in a cell without a model scores: uniform (default) 1/k, "
         "skip: left out, zero: probability 0",
     )
-    p.add_argument("--out", required=True, type=_png, help="figure to write (.png)")
+    p.add_argument("--out", required=True, type=options.suffixed(".png", "figure"), help="figure to write (.png)")
     p.add_argument("--json", help="also write the curves to this JSON file (default: none)")
     return p
-
-
-def _png(text: str) -> str:
-    if Path(text).suffix.lower() != ".png":
-        raise argparse.ArgumentTypeError(f"{text}: the figure is a PNG; name it .png")
-    return text
 
 
 def _rules(values) -> tuple:
@@ -114,7 +108,10 @@ def _split(args, tracks):
     from bff_jax.heldout import split_people
 
     if args.eval_tracks is None:
-        pool = split_people(tracks.person_id, tracks.time, args.split, args.seed)
+        try:
+            pool = split_people(tracks.person_id, tracks.time, args.split, args.seed)
+        except InputError as err:
+            raise InputError(f"--tracks {args.tracks}: {err}") from None
         return tracks[pool], tracks[~pool]
     if Path(args.eval_tracks).resolve() == Path(args.tracks).resolve():
         raise ConfigError(f"--eval-tracks {args.eval_tracks}: is also --tracks; held-out scores need other people")
@@ -129,7 +126,7 @@ def _eval_args(args) -> argparse.Namespace:
 def run(args):
     from bff_jax import plots
     from bff_jax._files import atomic_path
-    from bff_jax.heldout import bff_name, heldout_curves
+    from bff_jax.heldout import bff_name
 
     if args.eval_tracks is not None and (args.split != "alternate" or args.seed != 0):
         raise ConfigError("--split, --seed: only without --eval-tracks (then the tracks are split by people)")
@@ -139,19 +136,15 @@ def run(args):
     pool, evaluation = _split(args, tracks)
     if len(pool) == 0 or len(evaluation) == 0:
         raise InputError(f"--tracks {args.tracks}: the split leaves no pool or no evaluation observations")
-    # Two files may number their people independently: person ids tell them apart only within one file.
-    ids = (evaluation.person_id,) if args.eval_tracks is None else ()
-    curves = heldout_curves(
-        grid,
-        (pool.x, pool.y, pool.motion_angle, pool.person_id, pool.time),
-        (evaluation.x, evaluation.y, evaluation.motion_angle, *ids),
-        people,
-        {name: m.dirichlet.prior for name, m in models.items()},
-        rules,
-        args.missing,
-        k=next(iter(models.values())).k,
-        concentrations={name: m.dirichlet.alpha for name, m in models.items() if m.dirichlet.alpha.ndim == 2},
-    )
+    try:
+        curves = _curves(args, grid, pool, evaluation, people, models, rules)
+    except InputError as err:
+        text = str(err)
+        given = {"people": args.people, "priors": ", ".join(args.prior), "tracks": args.tracks}
+        option = next((o for o in given if text.startswith(o)), "tracks")
+        raise InputError(
+            f"--{option.removesuffix('s') if option == 'priors' else option} {given[option]}: {text}"
+        ) from None
     if curves.n_eval_outside == curves.n_eval:
         raise options.off_grid(args if args.eval_tracks is None else _eval_args(args), evaluation, grid)
     people = len(set(evaluation.person_id.tolist()))
@@ -165,6 +158,25 @@ def run(args):
     _print(curves, [bff_name(name, rules[0]) for name in models], args.score)
     print(f"wrote {args.out}" + (f" and {args.json}" if args.json else ""))
     return curves
+
+
+def _curves(args, grid, pool, evaluation, people, models, rules):
+    """`heldout_curves` of the pool and evaluation tracks for the priors and alpha rules."""
+    from bff_jax.heldout import heldout_curves
+
+    # Two files may number their people independently: person ids tell them apart only within one file.
+    ids = (evaluation.person_id,) if args.eval_tracks is None else ()
+    return heldout_curves(
+        grid,
+        (pool.x, pool.y, pool.motion_angle, pool.person_id, pool.time),
+        (evaluation.x, evaluation.y, evaluation.motion_angle, *ids),
+        people,
+        {name: m.dirichlet.prior for name, m in models.items()},
+        rules,
+        args.missing,
+        k=next(iter(models.values())).k,
+        concentrations={name: m.dirichlet.alpha for name, m in models.items() if m.dirichlet.alpha.ndim == 2},
+    )
 
 
 def _print(curves, main: list[str], score: str) -> None:

@@ -64,7 +64,12 @@ def main(argv=None, mute_after_failure: bool = False) -> int:
         received.append(signum)
         raise SystemExit(128 + signum)
 
+    def unraisable(event):  # the SIGTERM's exception raised inside a callback (a GC hook): said below, once
+        if not (received and isinstance(event.exc_value, SystemExit)):
+            hook(event)
+
     previous = signal.signal(signal.SIGTERM, terminate)
+    hook, sys.unraisablehook = sys.unraisablehook, unraisable
     stdout = sys.stdout
     sys.stdout = console.Closable(stdout)  # a reader that stops early (| head) must not stop the work
     try:
@@ -90,8 +95,14 @@ def main(argv=None, mute_after_failure: bool = False) -> int:
     except KeyboardInterrupt:
         print(f"bff {args.command}: interrupted; nothing written", file=stderr)
         code = 130
+    except SystemExit:
+        if not received:
+            raise
+        print(f"bff {args.command}: terminated; nothing written", file=stderr)
+        code = 128 + received[0]
     finally:
         signal.signal(signal.SIGTERM, previous)
+        sys.unraisablehook = hook
         sys.stdout = stdout
         handled = code != 0 and sys.exc_info()[0] is None  # a bug (an exception still on its way) keeps stderr
         stderr.flush()

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import math
+from pathlib import Path
 
 from bff_jax.defaults import ANGLE_UNITS, DEFAULT_MIN_SPEED, LENGTH_UNITS, MAX_ALPHA, TRACK_FORMATS, LengthUnit
 from bff_jax.errors import InputError
@@ -17,6 +18,32 @@ def pair(text: str) -> tuple[float, float]:
     if not (math.isfinite(x) and math.isfinite(y)):
         raise argparse.ArgumentTypeError(f"expected two finite numbers 'x,y' in metres, got {text!r}")
     return x, y
+
+
+def suffixed(suffix: str, what: str):
+    """An argparse type: a path ending in `suffix` (any case), else an error naming what the file is."""
+
+    def parse(text: str) -> str:
+        if Path(text).suffix.lower() != suffix:
+            raise argparse.ArgumentTypeError(f"{text}: the {what} is {suffix}; name it {suffix}")
+        return text
+
+    return parse
+
+
+def whole(minimum: int = 0):
+    """An argparse type: a whole number >= `minimum`."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            value = minimum - 1
+        if value < minimum:
+            raise argparse.ArgumentTypeError(f"must be a whole number >= {minimum}, got {text!r}")
+        return value
+
+    return parse
 
 
 def number(ok, requirement: str):
@@ -40,7 +67,7 @@ unit_interval = number(lambda v: 0 <= v <= 1, "expected a number from 0 to 1")
 non_negative = number(lambda v: 0 <= v <= MAX_ALPHA, f"must be a number from 0 to {MAX_ALPHA:g}")
 
 
-speed = number(lambda v: v >= 0, "must be a number of m/s >= 0")
+speed = number(lambda v: 0 <= v <= 1e3, "must be a number of m/s from 0 to 1000")
 
 
 positive = number(lambda v: v > 0, "must be a positive number of metres")
@@ -52,7 +79,7 @@ positive_angle = number(lambda v: 0 < v <= 2 * math.pi, "must be a positive angl
 positive_seconds = number(lambda v: v > 0, "must be a positive number of seconds")
 
 
-positive_speed = number(lambda v: v > 0, "must be a positive number of m/s")
+positive_speed = number(lambda v: 0 < v <= 1e3, "must be a positive number of m/s, at most 1000")
 
 
 def box(text: str) -> tuple[float, float, float, float]:

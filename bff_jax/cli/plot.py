@@ -14,7 +14,7 @@ def add_parser(sub) -> argparse.ArgumentParser:
     p = sub.add_parser("plot", help="arrows of a model over its map")
     p.add_argument("model", help="model file (.npz)")
     p.add_argument("--map", help="ROS map YAML drawn under the arrows (default: none, arrows alone)")
-    p.add_argument("--out", required=True, help="PNG to write")
+    p.add_argument("--out", required=True, type=options.suffixed(".png", "figure"), help="PNG to write")
     p.add_argument(
         "--box",
         type=options.box,

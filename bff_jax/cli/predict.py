@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import warnings
 from pathlib import Path
 
 from bff_jax.cli import options
@@ -42,8 +43,8 @@ def add_parser(sub) -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--beta",
-        type=options.number(lambda v: v >= 0, "must be a number >= 0"),
-        default=CHOSEN_BETA,
+        type=options.number(lambda v: 0 <= v <= 1e6, "must be a number from 0 to 1e6"),
+        default=None,
         help="turning kernel exp(-beta d^2), d in radians: larger turns less towards a drawn direction far from "
         f"the heading (default {CHOSEN_BETA:g}, chosen with pretrained:general on ETH, hotel and Zara; the "
         "published step: 1)",
@@ -51,14 +52,14 @@ def add_parser(sub) -> argparse.ArgumentParser:
     p.add_argument(
         "--sharpen",
         type=options.number(lambda v: 0 < v < 100, "must be a number in (0, 100)"),
-        default=CHOSEN_SHARPEN,
+        default=None,
         help=f"draw directions from p^sharpen, renormalised (default {CHOSEN_SHARPEN:g}, chosen with --beta; "
         "the published step: 1, the map as it is)",
     )
     p.add_argument(
         "--lookup",
         choices=("cells", "locations"),
-        default="cells",
+        default=None,
         help="what a step draws from: the grid cell under the future (default), or as the published client "
         "the best-observed location within --radius and a heading from its mixture (a CLiFF-map's own "
         "locations; a model file's cells as bff export writes them)",
@@ -83,7 +84,7 @@ def add_parser(sub) -> argparse.ArgumentParser:
     p.add_argument(
         "--walls",
         choices=("resample", "stop", "none"),
-        default="resample",
+        default=None,
         help="a step into a wall: draw again (default), stop the sample there, or walk through",
     )
     p.add_argument(
@@ -102,7 +103,7 @@ def add_parser(sub) -> argparse.ArgumentParser:
     p.add_argument(
         "--unknown",
         type=options.unit_interval,
-        default=1.0,
+        default=None,
         help="unknown map space: 1 occupied (default), 0 free (outside a camera's view: people leave)",
     )
     p.add_argument("--origin", type=options.pair, help="grid origin x,y in metres of a CLiFF-map (default: the map's)")
@@ -148,14 +149,21 @@ def _check_memory(args, people: int, steps: int) -> None:
 
 
 def _warn_walled_in(args, occupancy, start) -> None:
-    """Warn when people start on blocked pixels of --map: their futures walk out of them freely."""
-    import warnings
-
+    """Warn when no person starts on --map, or people start on its blocked pixels (their futures walk out of
+    them freely)."""
     import numpy as np
 
     from bff_jax.predict.rollout import blocked_pixels
 
     row, col, on = (np.asarray(a) for a in occupancy.grid.cell_index(start[:, 0], start[:, 1]))
+    if not on.any():
+        x0, x1, y0, y1 = occupancy.grid.extent
+        warnings.warn(
+            f"--map {args.map}: no person starts on it (map x {x0:g}..{x1:g}, y {y0:g}..{y1:g}); its walls bound "
+            "nothing (is it the tracks' map and frame?)",
+            stacklevel=2,
+        )
+        return
     walled = on & blocked_pixels(occupancy, args.unknown)[row, col]
     if walled.any():
         warnings.warn(
@@ -195,6 +203,31 @@ def _map_of(args, occupancy):
         p = np.where((np.asarray(computed, bool) | observed)[..., None], p, 0.0)
     concentration = np.asarray(model.dirichlet.n_observations() + model.dirichlet.alpha, np.float64)
     return p, model.grid, np.broadcast_to(concentration, model.grid.shape)
+
+
+DEFAULTS = {"beta": CHOSEN_BETA, "sharpen": CHOSEN_SHARPEN, "lookup": "cells", "walls": "resample", "unknown": 1.0}
+MAP_ONLY = ("lookup", "radius", "choose", "within", "confidence_half", "cell", "origin", "beta", "sharpen", "walls")
+
+
+def _settle(args) -> None:
+    """ConfigError for options that do nothing in this run (map options with --cvm, walls without --map, the
+    other --lookup's); then the defaults of those left out."""
+    given = [o for o in MAP_ONLY if getattr(args, o) is not None]
+    if args.cvm and given:
+        raise ConfigError(f"{', '.join(_flag(o) for o in given)}: not with --cvm (constant velocity reads no map)")
+    if args.map is None:
+        without = [o for o in ("walls", "unknown") if getattr(args, o) is not None]
+        if without:
+            raise ConfigError(f"{', '.join(_flag(o) for o in without)}: only with --map (the walls they are about)")
+    for option, value in DEFAULTS.items():
+        if getattr(args, option) is None:
+            setattr(args, option, value)
+    if not args.cvm:
+        _check_lookup(args)
+
+
+def _flag(option: str) -> str:
+    return "--" + option.replace("_", "-")
 
 
 def _check_lookup(args) -> None:
@@ -275,8 +308,7 @@ def run(args) -> list[Path]:
         summary_table,
     )
 
-    if not args.cvm:
-        _check_lookup(args)
+    _settle(args)
     occupancy = read_ros_map(args.map) if args.map else None
     tracks = options.read_tracks(args)
     dt = args.dt if args.dt is not None else sampling_interval(tracks)
@@ -351,7 +383,13 @@ def run(args) -> list[Path]:
         "left_out": cases.skipped,
         "table": {m: {f"{h:g}": row for h, row in rows.items()} for m, rows in table.items()},
     }
-    written.append(_write_text(out / OUTPUT_FILES[2], json.dumps(record, indent=1, default=str) + "\n"))
+    if not any(row["pairs"] for rows in table.values() for row in rows.values()):
+        warnings.warn(
+            f"--tracks {args.tracks}: no person has a score at any horizon (no truth that far, or every future "
+            "ended): the tables are empty",
+            stacklevel=2,
+        )
+    written.append(_write_text(out / OUTPUT_FILES[2], json.dumps(_nulls(record), indent=1, default=str) + "\n"))
     shown = np.argsort(-cases.valid.sum(1), kind="stable")[:FIGURE_PEOPLE]
     observed = np.concatenate([cases.observed, cases.start[:, None]], axis=1)
     truth = np.concatenate([cases.start[:, None], cases.truth], axis=1)
@@ -365,6 +403,17 @@ def run(args) -> list[Path]:
     written.append(plots.save_figure(fig, out / OUTPUT_FILES[3]))
     print(text)
     return written
+
+
+def _nulls(value):
+    """The record with NaN (a horizon nobody reaches) as null: strict JSON."""
+    if isinstance(value, dict):
+        return {k: _nulls(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_nulls(v) for v in value]
+    if isinstance(value, float) and value != value:
+        return None
+    return value
 
 
 def _write_csv(path: Path, cases, predicted, dt: float) -> Path:

@@ -36,7 +36,11 @@ def add_parser(sub) -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="posterior model file to write (.npz)")
     p.add_argument("--png", action="store_true", help="also write OUT.png and OUT_uncertainty.png")
     p.add_argument("--map", help="ROS map YAML drawn under the PNGs (default: none)")
-    p.add_argument("--csv", help="also export x, y (metres), p0..p7 to this CSV (default: none)")
+    p.add_argument(
+        "--csv",
+        type=options.suffixed(".csv", "export"),
+        help="also export x, y (metres), p0..p7 to this CSV (default: none)",
+    )
     periods.add_arguments(p)
     return p
 

@@ -59,7 +59,9 @@ def _check_component(where: str, angle: float, speed: float, cov: np.ndarray, we
     if not math.isclose(cov[0, 1], cov[1, 0], rel_tol=1e-6, abs_tol=1e-9):
         raise FormatError(f"{where}: the covariance is not symmetric (cov12 {cov[0, 1]:g}, cov21 {cov[1, 0]:g})")
     # Files round to 5 digits: the shared ones hold correlations up to 1.00004 in magnitude; 1.005 is rounding.
-    if cov[0, 1] ** 2 > MAX_CORRELATION**2 * cov[0, 0] * cov[1, 1] + 1e-12:
+    with np.errstate(over="ignore"):  # variances of 1e200: an infinite product is still a bound
+        beyond = cov[0, 1] ** 2 > MAX_CORRELATION**2 * cov[0, 0] * cov[1, 1] + 1e-12
+    if beyond:
         raise FormatError(
             f"{where}: the covariance is not positive semi-definite (cov11 {cov[0, 0]:g}, cov12 {cov[0, 1]:g}, "
             f"cov22 {cov[1, 1]:g}: a correlation beyond +-1)"

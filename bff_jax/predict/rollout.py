@@ -63,6 +63,7 @@ UNMAPPED: tuple[str, ...] = ("walk", "end")
 CHOOSE: tuple[str, ...] = ("observed", "nearest")
 MAX_INDEX_SIDE = 2048  # cells a side of a CLiFF-map's location index, at most (larger maps get larger cells)
 PEER_SIGMA = 1.5  # the published current-motion filter: Gaussian weights over the observed steps
+MAX_SIGMA = 100.0  # radians: a wrapped normal this wide is uniform already (and float32 keeps its draws)
 MAX_SPEED = 1e3  # m/s: faster is no walker (a unit or a column mistaken)
 MAX_BETA = 1e6  # the kernel exp(-beta d^2) at this beta is a delta already; past it float32 overflows
 MAX_REACH = 1e7  # metres a future may walk at most: float32 positions from the reference keep decimetres there
@@ -220,7 +221,8 @@ def cliff_motion_map(
       occupancy, unknown: the walls, as in `motion_map`.
       choose: "observed", the location with the highest observation_ratio within the radius (the client's
         rule; a map without ratios falls back to the nearest), or "nearest".
-      sharpen: components tempered as a power of the mixture would be: weights**sharpen, variances / sharpen.
+      sharpen: components tempered as a power of the mixture would be: weights**sharpen, variances / sharpen
+        (a spread beyond `MAX_SIGMA` radians is that one: uniform).
     """
     check_cliff(cliff)
     radius = scalar(
@@ -240,7 +242,7 @@ def cliff_motion_map(
     w = w / w.sum(1, keepdims=True)
     with np.errstate(divide="ignore"):
         log_w = np.where(w > 0, np.log(np.where(w > 0, w, 1.0)), -np.inf)
-    sigma = np.sqrt(np.asarray(cliff.cov, np.float64)[kept][..., 0, 0] / sharpen)
+    sigma = np.minimum(np.sqrt(np.asarray(cliff.cov, np.float64)[kept][..., 0, 0] / sharpen), MAX_SIGMA)
     ratio = np.asarray(cliff.observation_ratio, np.float64)[kept]
     rank = np.zeros(len(xy))
     if choose == "observed" and np.isfinite(ratio).any():  # whole ranks, exact in float32; no ratio: last

@@ -63,6 +63,10 @@ OWN_END, OWN_END_TUNED = (
     "bff_jax over the client's CLiFF-map (0.5 m cells), published step, futures end off it",
     "bff_jax over the client's CLiFF-map (0.5 m cells), step chosen on other scenes, futures end off it",
 )
+AT_OWN, AT_SEEN_TUNED = (
+    "bff_jax, the client's step (locations), its CLiFF-map, published settings",
+    "bff_jax, the client's step (locations), cross-fitted BFF's observed cells, step chosen on other scenes",
+)
 # The step's choices, measured on the first prior with the chosen step (whose own are uniform, resample).
 ABLATIONS: dict[str, Callable[[Step], Step]] = {
     "bin centres": lambda s: dataclasses.replace(s, within="centre"),
@@ -154,6 +158,9 @@ def run(config: Config, workdir: Path) -> dict:
     single = np.zeros(len(c), int)
     published = step_of(config)
     published_end, tuned_end = (dataclasses.replace(st, unmapped="end") for st in (published, tuned[first][0]))
+    reach = config.radius**0.5  # the client compares a squared distance with its radius
+    at_published = dataclasses.replace(published_end, walls="none", lookup="locations", radius=reach)
+    at_tuned = dataclasses.replace(tuned_end, lookup="locations", radius=reach)
     methods: dict[str, list[dict]] = {}
     seconds = []
     for seed in config.seeds:
@@ -167,6 +174,8 @@ def run(config: Config, workdir: Path) -> dict:
         made[SEEN_END_TUNED] = futures(room, seen, fold, seed, tuned_end)
         made[OWN_END] = futures(room, [own], single, seed, published_end)
         made[OWN_END_TUNED] = futures(room, [own], single, seed, tuned_end)
+        made[AT_OWN] = futures(room, [own], single, seed, at_published)
+        made[AT_SEEN_TUNED] = futures(room, seen, fold, seed, at_tuned)
         tuned_first = tuned[first][0]
         for label, change in ABLATIONS.items():
             made[f"{prior_row(first, tuned=True)}, {label}"] = futures(
@@ -202,6 +211,7 @@ def run(config: Config, workdir: Path) -> dict:
     pairs = [(prior_row(first), CV), (prior_row(first, tuned=True), CV), (CROSS, PEER_OWN), (CROSS_TUNED, PEER_OWN)]
     pairs += [(PEER_CROSS, PEER_OWN), (PEER_SEEN, PEER_OWN), (PEER_CV, CV), (SEEN_END, PEER_SEEN)]
     pairs += [(SEEN_END_TUNED, PEER_OWN), (OWN_END, PEER_OWN), (OWN_END_TUNED, PEER_OWN)]
+    pairs += [(AT_OWN, PEER_OWN), (AT_SEEN_TUNED, PEER_OWN)]
     extra = {
         "settings": dataclasses.asdict(config),
         "tuned": {name: {"step": dataclasses.asdict(step), "costs": costs} for name, (step, costs) in tuned.items()},
