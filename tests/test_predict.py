@@ -109,6 +109,13 @@ def _loop(key, draw, blocked, person_id, start, speed, heading, beta, walls, unm
     return out
 
 
+def _rolled(key, mod, ids, start, speed, heading, **settings):
+    """The rollout at the loop's sizes and beta 1.5, its shape and dtype checked."""
+    got = rollout(key, mod, ids, start, speed, heading, steps=STEPS, samples=SAMPLES, dt=DT, beta=1.5, **settings)
+    assert got.shape == (len(ids), SAMPLES, STEPS, 2) and got.dtype == np.float64
+    return got
+
+
 def _blocked_of(occupancy, unknown):
     blocked = occupancy.occupied | (occupancy.unknown & (unknown >= 0.5))
 
@@ -141,23 +148,7 @@ def test_rollout_matches_a_plain_loop_with_the_same_draws(within, walls, unknown
     speed, heading = np.array([1.0, 0.6, 1.4]), np.array([0.2, 2.0, -1.0])
     key = jax.random.key(4)
     tries = 4 if walls == "resample" else 1
-    got = rollout(
-        key,
-        mod,
-        ids,
-        start,
-        speed,
-        heading,
-        steps=STEPS,
-        samples=SAMPLES,
-        dt=DT,
-        beta=1.5,
-        within=within,
-        walls=walls,
-        unmapped=unmapped,
-        tries=tries,
-    )
-    assert got.shape == (3, SAMPLES, STEPS, 2) and got.dtype == np.float64
+    got = _rolled(key, mod, ids, start, speed, heading, within=within, walls=walls, unmapped=unmapped, tries=tries)
     blocked = _blocked_of(occupancy, unknown)
     want = _loop(key, _grid_draw(p, conf, within, tries), blocked, ids, start, speed, heading, 1.5, walls, unmapped)
     np.testing.assert_allclose(np.asarray(got), want, atol=2e-4)
@@ -222,22 +213,7 @@ def test_the_clients_step_over_locations_matches_a_scan_of_every_location(choose
     speed, heading = np.array([1.0, 0.7, 1.2]), np.array([0.2, 2.5, -1.0])
     key = jax.random.key(2)
     tries = 4 if walls == "resample" else 1
-    got = rollout(
-        key,
-        mod,
-        ids,
-        start,
-        speed,
-        heading,
-        steps=STEPS,
-        samples=SAMPLES,
-        dt=DT,
-        beta=1.5,
-        walls=walls,
-        unmapped=unmapped,
-        tries=tries,
-    )
-    assert got.shape == (3, SAMPLES, STEPS, 2) and got.dtype == np.float64
+    got = _rolled(key, mod, ids, start, speed, heading, walls=walls, unmapped=unmapped, tries=tries)
     draw = _cliff_draw(cliff, 0.8, choose, tries)
     want = _loop(key, draw, _blocked_of(occupancy, 1.0), ids, start, speed, heading, 1.5, walls, unmapped)
     np.testing.assert_allclose(got, want, atol=2e-4)
