@@ -10,7 +10,7 @@ import stat
 import tempfile
 from pathlib import Path
 
-from bff_jax.errors import FormatError
+from bff_jax.errors import FormatError, InputError
 
 
 @contextlib.contextmanager
@@ -24,6 +24,7 @@ def atomic_path(path: str | os.PathLike):
     writers of one path: the last rename wins, each file complete.
     """
     path = Path(path)
+    _check_replaceable(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     prefix = temp_prefix(path)
     for stale in path.parent.glob(f"{glob.escape(prefix)}*.tmp"):
@@ -41,6 +42,18 @@ def atomic_path(path: str | os.PathLike):
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
         raise
+
+
+def _check_replaceable(path: Path) -> None:
+    """InputError when `path` is a link, a folder, a device or a pipe: the rename would replace it, not write
+    through it (a name the file system refuses is left to the write to report)."""
+    try:
+        link, there, regular = path.is_symlink(), path.exists(), path.is_file()
+    except OSError:
+        return
+    if link or (there and not regular):
+        kind = "a link" if link else "a folder" if path.is_dir() else "not a regular file (a device or pipe?)"
+        raise InputError(f"{path}: is {kind}; a write would replace it: name a regular file")
 
 
 def _alive(pid_text: str) -> bool:

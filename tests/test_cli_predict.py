@@ -191,6 +191,29 @@ def test_options_that_would_do_nothing_are_refused_and_empty_tables_warned(layou
     assert record["table"]["constant velocity"]["300"]["ade_mean"] is None  # null, not NaN: strict JSON
 
 
+def test_outputs_that_are_not_regular_files_are_refused_and_large_ids_kept(layout, tmp_path, capsys):
+    import os
+
+    _, tracks, _, post = layout
+    link = tmp_path / "link.csv"
+    link.symlink_to(tmp_path / "elsewhere.csv")
+    fifo = tmp_path / "pipe.csv"
+    os.mkfifo(fifo)
+    for out, kind in ((link, "a link"), (fifo, "not a regular file")):
+        assert bff(f"export {post} --out {out}") == 2
+        assert f"--out {out}: is {kind}" in capsys.readouterr().err
+    assert fifo.is_fifo() and link.is_symlink()
+    assert bff(f"curve --prior {post} --tracks {tracks} --out {tmp_path / 'c.png'}") == 2
+    assert "a posterior: the curves build BFF from a prior" in capsys.readouterr().err
+    lines = tracks.read_text().splitlines()
+    big = tmp_path / "big_ids.csv"  # ids past 2^53, where float64 would merge neighbours
+    rows = [line.split(",") for line in lines[1:]]
+    big.write_text(lines[0] + "\n" + "".join(f"{r[0]},{2**53 + int(r[1])},{','.join(r[2:])}\n" for r in rows))
+    assert bff(f"predict --cvm --tracks {big} --observe 4 --horizon 1 --dt 0.5 --out {tmp_path / 'p'}") == 0
+    written = {line.split(",")[0] for line in (tmp_path / "p" / "predictions.csv").read_text().splitlines()[1:]}
+    assert written <= {str(2**53 + int(r[1])) for r in rows} and len(written) > 1
+
+
 def test_export_writes_computed_cells_with_their_evidence(layout, tmp_path, capsys):
     occupancy, _, prior, post = layout
     model = load_model(prior)

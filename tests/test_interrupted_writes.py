@@ -124,3 +124,20 @@ def test_two_commands_writing_one_output_never_clobber_each_other(tmp_path):
     assert any(code == 0 for code, _ in results)
     assert load_model(out).n_observations > 0  # whole, whichever finished last
     assert not [name for name in leftovers(tmp_path) if name.startswith(".")]  # no temporary, backup or lock left
+
+
+def test_a_write_never_replaces_a_link_a_pipe_or_a_folder(tmp_path):
+    import os
+
+    from bff_jax._files import atomic_path
+
+    (tmp_path / "target.csv").write_text("kept")
+    (tmp_path / "link.csv").symlink_to(tmp_path / "target.csv")
+    os.mkfifo(tmp_path / "pipe.csv")
+    (tmp_path / "folder.csv").mkdir()
+    for name, kind in (("link.csv", "a link"), ("pipe.csv", "not a regular file"), ("folder.csv", "a folder")):
+        with pytest.raises(ValueError, match=f"{name}: is {kind}"), atomic_path(tmp_path / name) as tmp:
+            tmp.write_text("new")
+    assert (tmp_path / "link.csv").is_symlink() and (tmp_path / "target.csv").read_text() == "kept"
+    assert (tmp_path / "pipe.csv").is_fifo() and (tmp_path / "folder.csv").is_dir()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["folder.csv", "link.csv", "pipe.csv", "target.csv"]

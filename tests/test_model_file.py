@@ -273,3 +273,20 @@ def test_save_model_writes_nothing_load_model_would_refuse(dirichlet, tmp_path):
     assert not list(tmp_path.glob("*.npz"))
     with pytest.raises(ValueError, match="load_model: path: a file name"):
         load_model(None)
+
+
+def test_the_cell_arrays_the_commands_read_are_one_value_per_cell(tmp_path):
+    grid = Grid((0.0, 0.0), 1.0, (2, 3))
+    d = DirichletMap.create(np.full((2, 3, 8), 1 / 8), 5.0)
+    for cells, match in (
+        ({"computed": np.ones((2, 3, 3), bool)}, "'computed' .* does not fit"),
+        ({"people": np.ones((2, 3, 2), np.int32)}, "'people' .* does not fit"),
+    ):
+        with pytest.raises(ValueError, match=match):
+            save_model(tmp_path / "m.npz", d, grid, {}, cells)
+    save_model(tmp_path / "m.npz", d, grid, {}, {"computed": np.ones((2, 3), bool)})
+    fields = dict(np.load(tmp_path / "m.npz"))
+    fields["cell_computed"] = np.ones((2, 3, 3), bool)
+    np.savez(tmp_path / "bad.npz", **fields)
+    with pytest.raises(ValueError, match=r"bad\.npz: cell array 'computed' of shape \(2, 3, 3\)"):
+        load_model(tmp_path / "bad.npz")

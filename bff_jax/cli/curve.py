@@ -98,6 +98,11 @@ def _priors(paths: list[str]):
         if name in models:
             raise ConfigError(f"--prior {path}: two priors named {name}; rename one (curves are named by the file)")
         models[name] = load_model(path)
+        if models[name].kind != "prior":
+            raise ConfigError(
+                f"--prior {path}: a {models[name].kind}: the curves build BFF from a prior and the pool's people "
+                "(its counts would be left out); give the prior it was made from"
+            )
     grids = {m.grid for m in models.values()}
     if len(grids) != 1:
         raise InputError(f"--prior: {', '.join(paths)} lie on different grids; give priors of one map and cell")

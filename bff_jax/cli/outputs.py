@@ -72,6 +72,11 @@ def check(args) -> None:
             _check_writable(option, path)
         except OSError as err:  # e.g. a folder name too long for the file system
             raise InputError(f"{option} {path}: cannot write there: {err.strerror or err}") from None
+        if path.is_symlink() or (path.exists() and not path.is_file()):
+            raise InputError(
+                f"{option} {path}: is {'a link' if path.is_symlink() else 'not a regular file (a device or pipe?)'}; "
+                "writing would replace it: name a regular file"
+            )
 
 
 def _check_writable(option: str, path: Path) -> None:

@@ -422,21 +422,19 @@ def _write_csv(path: Path, cases, predicted, dt: float) -> Path:
     from bff_jax._files import atomic_path
 
     people, samples, steps, _ = predicted.shape
-    person = np.repeat(cases.person_id, samples * steps)
+    person = np.repeat(cases.person_id, samples * steps)  # int64: ids past 2^53 stay exact
     sample = np.tile(np.repeat(np.arange(samples), steps), people)
     step = np.tile(np.arange(1, steps + 1), people * samples)
     time = np.repeat(cases.t0, samples * steps) + dt * step
-    rows = np.column_stack([person, sample, step, time, predicted.reshape(-1, 2)])
-    rows = rows[np.isfinite(rows[:, 4])]  # a future that ended (--unmapped end) has no later rows
+    xy = predicted.reshape(-1, 2)
+    kept = np.isfinite(xy[:, 0])  # a future that ended (--unmapped end) has no later rows
+    columns = [("%d", person), ("%d", sample), ("%d", step), ("%.3f", time), ("%.4f", xy[:, 0]), ("%.4f", xy[:, 1])]
+    text = [np.char.mod(fmt, values[kept]) for fmt, values in columns]
+    lines = text[0]
+    for column in text[1:]:
+        lines = np.char.add(np.char.add(lines, ","), column)
     with atomic_path(path) as tmp:
-        np.savetxt(
-            tmp,
-            rows,
-            fmt=["%d", "%d", "%d", "%.3f", "%.4f", "%.4f"],
-            delimiter=",",
-            header="person_id,sample,step,time,x,y",
-            comments="",
-        )
+        tmp.write_text("person_id,sample,step,time,x,y\n" + "".join(f"{line}\n" for line in lines.tolist()))
     return path
 
 

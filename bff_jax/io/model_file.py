@@ -38,6 +38,7 @@ MODEL_FORMAT = "bff_jax.model/2"
 LEGACY_MODEL_FORMAT = "bff_jax.model/1"
 LEGACY_PRIOR_MAP = "prior map (format_version 1)"
 CELL_PREFIX = "cell_"
+ONE_PER_CELL = ("computed", "people")  # the cell arrays the commands read: one value per cell
 MAX_MEMBER_BYTES = 8 * MAX_GRID_CELLS * 8  # the largest grid's (rows, cols, 8) float64: anything bigger is no model
 _GRID_FIELDS = ("origin", "resolution", "shape")
 _FIELDS = {"format", "prior", "alpha", "counts", "provenance"}
@@ -124,7 +125,7 @@ def save_model(
         raise FormatError(f"save_model: {err} (a model file holds observation counts)") from None
     extra: dict[str, Any] = {f"{CELL_PREFIX}{name}": np.asarray(v) for name, v in (cells or {}).items()}
     for name, v in extra.items():
-        if v.shape[:2] != grid.shape:
+        if v.shape[:2] != grid.shape or (name[len(CELL_PREFIX) :] in ONE_PER_CELL and v.shape != grid.shape):
             raise FormatError(
                 f"save_model: cell array {name[len(CELL_PREFIX) :]!r} {v.shape} does not fit {grid.shape}"
             )
@@ -361,8 +362,10 @@ def load_model(path: str | Path) -> Model:
     if np.shape(dirichlet.alpha) not in ((), grid.shape):
         raise FormatError(f"{path}: alpha of shape {np.shape(dirichlet.alpha)} does not fit the grid {grid.shape}")
     for name, value in cells.items():
-        if value.shape[:2] != grid.shape:
+        if value.shape[:2] != grid.shape or (name in ONE_PER_CELL and value.shape != grid.shape):
             raise FormatError(f"{path}: cell array {name!r} of shape {value.shape} does not fit the grid {grid.shape}")
+    if "computed" in cells and cells["computed"].dtype != bool:
+        raise FormatError(f"{path}: cell array 'computed' must be bool, got {cells['computed'].dtype}")
     if "people" in cells:
         try:
             cells["people"] = _whole_counts(cells["people"], "cell_people (people seen per cell)", "people")
