@@ -194,9 +194,10 @@ def scalar(value, name: str, ok=lambda v: True, requirement: str = "a finite num
     return v
 
 
-def real_array(value, name: str, shape: tuple | None = None, limit: float = np.inf) -> np.ndarray:
+def real_array(value, name: str, shape: tuple | None = None, limit: float = np.inf, finite: bool = True) -> np.ndarray:
     """A finite real float64 array (of `shape` where given, each |entry| < `limit`), else InputError naming it:
-    complex numbers, strings, ragged lists, NaN and infinities are refused."""
+    complex numbers, strings, ragged lists, NaN and infinities (unless not `finite`: NaN marking no value) are
+    refused."""
     if np.iscomplexobj(value):
         raise InputError(f"{name}: complex numbers are not allowed; pass real ones")
     try:
@@ -205,7 +206,7 @@ def real_array(value, name: str, shape: tuple | None = None, limit: float = np.i
         raise InputError(f"{name}: must be real numbers, got {type(value).__name__}") from None
     if shape is not None and a.shape != shape:
         raise InputError(f"{name}: must be finite with shape {shape}, got {a.shape}")
-    if not np.isfinite(a).all():
+    if finite and not np.isfinite(a).all():
         raise InputError(f"{name}: must be finite numbers, got {int((~np.isfinite(a)).sum())} NaN or infinite")
     if limit < np.inf and a.size and np.abs(a).max() >= limit:
         raise InputError(f"{name}: entries must be below {limit:.0e} in magnitude, got {np.abs(a).max():.3g}")

@@ -23,7 +23,7 @@ import math
 
 import numpy as np
 
-from bff_jax._checks import scalar
+from bff_jax._checks import real_array, scalar
 from bff_jax.errors import InputError
 from bff_jax.io.tracks import Tracks
 from bff_jax.predict.rollout import current_motion
@@ -61,16 +61,6 @@ class Cases:
 
     def __len__(self) -> int:
         return int(self.person_id.shape[0])
-
-
-def _floats(value, name: str) -> np.ndarray:
-    """A float64 array of real numbers (NaN allowed: no truth, or a future that ended), else InputError."""
-    if np.iscomplexobj(value):
-        raise InputError(f"{name}: complex numbers are not allowed; pass real ones")
-    try:
-        return np.asarray(value, np.float64)
-    except (TypeError, ValueError, OverflowError):
-        raise InputError(f"{name}: must be real numbers, got {type(value).__name__}") from None
 
 
 def kept(time, x, y, observe: int, dt: float) -> bool:
@@ -152,7 +142,7 @@ def prediction_cases(tracks: Tracks, observe: int, horizon: float, dt: float, pe
 def displacement_errors(predicted, truth) -> np.ndarray:
     """(people, samples, steps) metres between predicted (people, samples, steps, 2) and true (people, steps, 2)
     positions (NaN where the truth is)."""
-    predicted, truth = _floats(predicted, "predicted"), _floats(truth, "truth")
+    predicted, truth = real_array(predicted, "predicted", finite=False), real_array(truth, "truth", finite=False)
     if (
         predicted.ndim != 4
         or truth.ndim != 3
@@ -176,7 +166,7 @@ def horizon_errors(errors, valid, steps: int) -> dict[str, np.ndarray]:
     Args:
       errors: (people, samples, total steps) `displacement_errors`; valid: (people, total steps).
     """
-    errors, valid = _floats(errors, "errors"), np.asarray(valid)
+    errors, valid = real_array(errors, "errors", finite=False), np.asarray(valid)
     if valid.dtype != bool:
         raise InputError(f"valid: a bool array (where the truth exists), got {valid.dtype}")
     if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)):
@@ -207,7 +197,7 @@ def paired_interval(a, b, rng: np.random.Generator, resamples: int = 2000, level
     Args:
       a, b: (pairs,) per-person errors of two methods on the same (person, horizon) pairs (NaN: no pair).
     """
-    a, b = _floats(a, "a"), _floats(b, "b")
+    a, b = real_array(a, "a", finite=False), real_array(b, "b", finite=False)
     if a.shape != b.shape or a.ndim != 1:
         raise InputError(f"a, b: must be (pairs,) of one shape, got {a.shape} and {b.shape}")
     if not isinstance(rng, np.random.Generator):
@@ -239,7 +229,7 @@ def horizon_steps(horizons, dt: float, steps: int) -> dict[float, int]:
     dt = scalar(dt, "dt", lambda v: v >= 1e-9, "a number of seconds >= 1e-9")
     if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 1:
         raise InputError(f"steps: a whole number >= 1, got {steps!r}")
-    h = _floats(horizons, "horizons") if np.ndim(horizons) == 1 else np.array([np.nan])
+    h = real_array(horizons, "horizons", finite=False) if np.ndim(horizons) == 1 else np.array([np.nan])
     if not (np.all(np.isfinite(h)) and np.all(h > 0)):
         raise InputError(f"horizons: a sequence of positive seconds, got {horizons!r}")
     wanted = {max(1, round(float(x) / dt)) for x in h if x / dt <= steps} | {steps}
