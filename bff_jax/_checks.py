@@ -181,10 +181,14 @@ def _shown(value) -> str:
 
 
 def scalar(value, name: str, ok=lambda v: True, requirement: str = "a finite number") -> float:
-    """A real number (int, float or NumPy scalar; not a bool) as a finite float for which `ok` holds, else
+    """A real number (int, float, NumPy or 0-d JAX scalar; not a bool) as a finite float for which `ok` holds, else
     InputError "name: requirement, got value"."""
+    concrete = isinstance(value, (jax.Array, np.ndarray)) and value.ndim == 0 and not is_traced(value)
+    if concrete and (np.issubdtype(value.dtype, np.integer) or np.issubdtype(value.dtype, np.floating)):
+        value = value.item()
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise InputError(f"{name}: {requirement}, got {_shown(value)}")
+        kind = " (a traced value: pass it as a static argument)" if is_traced(value) else ""
+        raise InputError(f"{name}: {requirement}, got {_shown(value)}{kind}")
     try:
         v = float(value)
     except OverflowError:

@@ -18,7 +18,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.scipy.special import ndtr
 
-from bff_jax._checks import check_k, check_model, check_points, real_array, scalar
+from bff_jax._checks import check_k, check_model, check_points, is_traced, real_array, scalar
 from bff_jax.defaults import DEFAULT_ANGLE_SIGMA as DEFAULT_ANGLE_SIGMA
 from bff_jax.defaults import DEFAULT_SPEED as DEFAULT_SPEED
 from bff_jax.defaults import DEFAULT_SPEED_SIGMA as DEFAULT_SPEED_SIGMA
@@ -121,6 +121,8 @@ def check_cliff(cliff, name: str = "cliff", files: bool = False) -> None:
     m = arrays["weight"].shape[1] if arrays["weight"].ndim == 2 else -1
     shapes = {"xy": (n, 2), "angle": (n, m), "speed": (n, m), "cov": (n, m, 2, 2), "weight": (n, m)}
     shapes |= {"motion_ratio": (n,), "observation_ratio": (n,)}
+    if n == 0 or m == 0:
+        raise InputError(f"{name}: no {'location' if n == 0 else 'component'}: a map needs at least one of each")
     for field, shape in shapes.items():
         if n < 1 or m < 1 or np.shape(getattr(cliff, field)) != shape:
             raise InputError(
@@ -153,18 +155,31 @@ def _check_covariances(cov: np.ndarray, name: str) -> None:
         raise InputError(f"{name}: a covariance is not positive semi-definite (a correlation beyond +-1)")
 
 
-@functools.partial(jax.jit, static_argnames="k")
 def wrapped_normal_bins(mean, variance, k: int = 8):
-    """The mass of a wrapped normal in each of k direction bins.
+    """The mass of a wrapped normal in each of k direction bins, jit-compiled.
 
     Args:
       mean: (...) mean angles, radians.
-      variance: (...) angle variances, rad^2 (>= 0; 0 is a point mass).
+      variance: (...) angle variances, rad^2 (>= 0; 0 is a point mass; at or
+        past UNIFORM_SIGMA**2 the bins are uniform).
       k: number of bins (static).
 
     Returns:
-      (..., k) probabilities summing to 1.
+      (..., k) probabilities summing to 1. Concrete inputs are checked
+      (finite real means, variances >= 0); traced ones are not.
     """
+    k = check_k(k)
+    if not is_traced(mean, variance):
+        mean = real_array(mean, "mean")
+        variance = real_array(variance, "variance")
+        if np.any(variance < 0):
+            raise InputError(f"variance: must be >= 0 (rad^2), got min {variance.min():.3g}")
+        variance = np.minimum(variance, UNIFORM_SIGMA**2)
+    return _wrapped_normal_bins(mean, variance, k)
+
+
+@functools.partial(jax.jit, static_argnames="k")
+def _wrapped_normal_bins(mean, variance, k: int):
     mean, variance = jnp.asarray(mean, float), jnp.asarray(variance, float)
     shape = jnp.broadcast_shapes(mean.shape, variance.shape)
     mean, variance = jnp.broadcast_to(mean, shape).ravel(), jnp.broadcast_to(variance, shape).ravel()
@@ -187,7 +202,8 @@ def bin_leak(angle_sigma: float, k: int = 8) -> float:
     Written as one component per bin, a map read back moves at most this
     much probability in any bin: the round trip's tolerance.
     """
-    return float(1.0 - wrapped_normal_bins(0.0, angle_sigma**2, check_k(k))[0])
+    angle_sigma = scalar(angle_sigma, "angle_sigma", lambda v: v >= 0, "an angle spread >= 0 rad")
+    return float(1.0 - wrapped_normal_bins(0.0, min(angle_sigma, UNIFORM_SIGMA) ** 2, check_k(k))[0])
 
 
 def location_probabilities(cliff: CliffMap, k: int = 8) -> np.ndarray:

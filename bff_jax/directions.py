@@ -7,7 +7,7 @@ import math
 import jax.numpy as jnp
 import numpy as np
 
-from bff_jax._checks import check_k
+from bff_jax._checks import _check_real, check_k, is_traced
 
 # Angles this many float ulps (relative) from a bin edge count as on the edge,
 # so pi/8 lands in bin 1 whether it was rounded to float32 or not.
@@ -30,6 +30,8 @@ def direction_bins(angles, k: int = 8):
       them before binning.
     """
     k = check_k(k)
+    if not is_traced(angles):
+        _check_real(angles, "angles")
     angles = jnp.asarray(angles)
     if not jnp.issubdtype(angles.dtype, jnp.floating):
         angles = angles.astype(jnp.result_type(float))

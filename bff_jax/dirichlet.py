@@ -12,7 +12,7 @@ from bff_jax._checks import check_alpha, check_alpha_type, check_counts, check_p
 from bff_jax.alpha import dirichlet_multinomial_log_marginals
 from bff_jax.defaults import DEFAULT_ALPHA as DEFAULT_ALPHA
 from bff_jax.errors import InputError
-from bff_jax.posterior import dirichlet_posterior_mean
+from bff_jax.posterior import _fits, dirichlet_posterior_mean
 from bff_jax.uncertainty import dirichlet_entropy, expected_information_gain, posterior_variance
 
 _INT32_MAX = int(np.iinfo(np.int32).max)
@@ -23,6 +23,11 @@ def _check_int32(counts: np.ndarray, name: str = "counts") -> None:
     if np.issubdtype(counts.dtype, np.integer) and counts.size and int(counts.max()) > _INT32_MAX:
         cell = tuple(int(i) for i in np.unravel_index(np.argmax(counts), counts.shape))
         raise InputError(f"{name}: {int(counts.max()):,} at {cell} is beyond the int32 range ({_INT32_MAX:,})")
+
+
+def _check_alpha_fits(shape: tuple, cells: tuple) -> None:
+    if not _fits(shape, cells):
+        raise InputError(f"alpha: shape {shape} does not fit the cells {cells}: () or one per cell, without the k axis")
 
 
 @jax.tree_util.register_dataclass
@@ -72,12 +77,9 @@ class DirichletMap:
         alpha = jnp.asarray(alpha, prior.dtype)
         try:
             shape = jnp.broadcast_shapes(prior.shape, counts.shape)
-            jnp.broadcast_shapes(shape[:-1], alpha.shape)
         except ValueError:
-            raise InputError(
-                f"shapes do not broadcast: prior {prior.shape}, counts {counts.shape}, alpha {alpha.shape} "
-                "(alpha broadcasts against the cell axes (...), not the k axis)"
-            ) from None
+            raise InputError(f"shapes do not broadcast: prior {prior.shape}, counts {counts.shape}") from None
+        _check_alpha_fits(alpha.shape, shape[:-1])
         if not is_traced(prior, counts):
             check_prior(prior)
             check_counts(counts)
@@ -117,7 +119,11 @@ class DirichletMap:
         return dataclasses.replace(self, counts=self.counts + jnp.broadcast_to(jnp.asarray(counts), self.counts.shape))
 
     def with_alpha(self, alpha) -> DirichletMap:
-        """The same prior and counts under another concentration () or (...)."""
+        """The same prior and counts under another concentration () or (...), checked when concrete."""
+        check_alpha_type(alpha)
+        if not is_traced(alpha):
+            check_alpha(alpha)
+        _check_alpha_fits(jnp.shape(alpha), self.shape)
         return dataclasses.replace(self, alpha=jnp.asarray(alpha, self.prior.dtype))
 
     def concentrations(self) -> jax.Array:

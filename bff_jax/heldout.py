@@ -228,6 +228,19 @@ class _Spec:
 def _specs(
     prior_names: Sequence[str], rules: Sequence[str | float], fit_baseline: bool, mapped: Sequence[str] = ()
 ) -> list[_Spec]:
+    eb = next((r for r in rules if isinstance(r, str) and r != "heldout"), "eb")
+    specs = [_Spec(FF_ONE, 0, 1.0)] + ([_Spec(FF_EB, 0, eb)] if fit_baseline else [])
+    rules = [r if isinstance(r, str) else float(r) for r in rules]
+    specs += [_Spec(bff_name(name, rule), i + 1, rule) for i, name in enumerate(prior_names) for rule in rules]
+    return specs + [
+        _Spec(bff_name(name, MAP_RULE), i + 1, MAP_RULE) for i, name in enumerate(prior_names) if name in mapped
+    ]
+
+
+def _check_rules(rules) -> list[str | float]:
+    """The alpha rules as a list, or InputError naming the bad one."""
+    if isinstance(rules, (str, bytes)) or not isinstance(rules, Sequence):
+        raise InputError(f"alphas: a sequence of rules ({', '.join(ALPHA_RULES)} or numbers >= 0), got {rules!r}")
     if not rules:
         raise InputError("alphas: give at least one rule")
     for rule in rules:
@@ -238,13 +251,7 @@ def _specs(
             raise InputError(f"alphas: a fixed alpha must be a number >= 0, got {rule!r}")
         else:
             check_alpha(float(rule), "alphas")
-    eb = next((r for r in rules if isinstance(r, str) and r != "heldout"), "eb")
-    specs = [_Spec(FF_ONE, 0, 1.0)] + ([_Spec(FF_EB, 0, eb)] if fit_baseline else [])
-    rules = [r if isinstance(r, str) else float(r) for r in rules]
-    specs += [_Spec(bff_name(name, rule), i + 1, rule) for i, name in enumerate(prior_names) for rule in rules]
-    return specs + [
-        _Spec(bff_name(name, MAP_RULE), i + 1, MAP_RULE) for i, name in enumerate(prior_names) if name in mapped
-    ]
+    return list(rules)
 
 
 @jax.jit
@@ -377,6 +384,7 @@ def heldout_curves(
     """
     k = check_k(k)
     check_sigma(sigma)
+    rules = _check_rules(alphas)
     if not isinstance(pool, (tuple, list)) or not isinstance(evaluation, (tuple, list)):
         raise InputError("pool and evaluation: tuples of arrays, (x, y, angles, person_id, time) and (x, y, angles)")
     if len(pool) != 5 or len(evaluation) not in (3, 4):
@@ -412,7 +420,7 @@ def heldout_curves(
     dtype = jnp.result_type(float)
     names, stacked = _stack(priors, grid, k, dtype)
     maps = _alpha_maps(concentrations, names, grid, dtype)
-    specs = _specs(names, list(alphas), fit_baseline, list(maps))
+    specs = _specs(names, rules, fit_baseline, list(maps))
     qf, q_eff = _float_and_effective(q, jnp.asarray(p_cells), dtype)
     # A cell the pool never reaches adds exactly 0 to every fit: fit on the cells it does reach.
     seen = np.asarray(q[-1].sum(-1) > 0)

@@ -215,6 +215,9 @@ def likelihood_curves(
       fit_person_id: (n,) person ids of `fit` (for alpha="fit-people").
     """
     k = check_k(k)
+    for name, value in (("fit", fit), ("evaluation", evaluation)):
+        if not isinstance(value, (tuple, list)) or len(value) != 3:
+            raise InputError(f"{name}: an (x, y, angles) tuple of (n,) arrays, got {_kind(value)}")
     fx, fy, fa = check_points(*fit)
     ex, ey, ea = check_points(*evaluation)
     sizes = np.asarray(sizes)
@@ -239,6 +242,10 @@ def likelihood_curves(
         missing,
         cum_people,
     )
+
+
+def _kind(value) -> str:
+    return f"a {len(value)}-tuple" if isinstance(value, (tuple, list)) else f"a {type(value).__name__}"
 
 
 def _effective(q, cum_people, dtype):

@@ -63,7 +63,8 @@ def posterior(prior, counts, alpha):
     Args:
       prior: (..., k) probabilities; one (k,) vector serves a whole map.
       counts: (..., k) observation counts (int or float).
-      alpha: scalar or array broadcasting against (...), the concentration.
+      alpha: scalar or array broadcasting to the cell axes (...), the concentration
+        (a batch of alphas is a jax.vmap away).
 
     Returns:
       (..., k) expected transitions in the broadcast shape of prior and counts;
@@ -80,12 +81,15 @@ def posterior(prior, counts, alpha):
         raise InputError(f"posterior: prior has k={prior_shape[-1]} bins but counts has k={counts_shape[-1]}")
     try:
         cells = jnp.broadcast_shapes(prior_shape[:-1], counts_shape[:-1])
-        jnp.broadcast_shapes(cells, alpha_shape)
     except ValueError:
         raise InputError(
-            f"posterior: shapes do not broadcast: prior {prior_shape}, counts {counts_shape}, alpha {alpha_shape} "
-            "(alpha must broadcast against the cell axes (...), not the k axis)"
+            f"posterior: prior of shape {prior_shape} and counts of shape {counts_shape} do not broadcast"
         ) from None
+    if not _fits(alpha_shape, cells):
+        raise InputError(
+            f"posterior: alpha of shape {alpha_shape} does not fit the cells {cells} of prior {prior_shape} and "
+            f"counts {counts_shape}: alpha is () or one per cell, without the k axis (jax.vmap gives many alphas)"
+        )
     if not is_traced(prior):
         check_prior(prior)
     if not is_traced(counts):
@@ -97,9 +101,21 @@ def posterior(prior, counts, alpha):
     return _posterior_jit(prior, counts, alpha)
 
 
+def _fits(shape: tuple, cells: tuple) -> bool:
+    """True if an array of `shape` broadcasts to `cells` without adding or growing axes."""
+    try:
+        return jnp.broadcast_shapes(cells, shape) == cells
+    except ValueError:
+        return False
+
+
 def uniform_prior(k: int = 8, shape: tuple[int, ...] = ()):
-    """(*shape, k) float prior with every entry 1/k."""
+    """(*shape, k) float prior with every entry 1/k; shape is a tuple of cell-axis sizes >= 0."""
     k = check_k(k)
+    if not isinstance(shape, (tuple, list)) or not all(
+        isinstance(n, (int, np.integer)) and not isinstance(n, bool) and n >= 0 for n in shape
+    ):
+        raise InputError(f"shape: expected a tuple of sizes >= 0 for the cell axes, e.g. (rows, cols), got {shape!r}")
     return jnp.full((*shape, k), 1.0 / k, dtype=jnp.result_type(float))
 
 

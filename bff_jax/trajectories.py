@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from bff_jax._checks import real_array
 from bff_jax.errors import InputError
 
 
@@ -47,7 +48,9 @@ def to_observations(step, order: np.ndarray, same: np.ndarray) -> np.ndarray:
 
 
 def _checked(person_id, time, x, y, name: str):
-    arrays = [np.asarray(person_id), np.asarray(time, float), np.asarray(x, float), np.asarray(y, float)]
+    arrays = [np.asarray(person_id)] + [
+        real_array(v, f"{name}: {n}", finite=False) for n, v in zip(("time", "x", "y"), (time, x, y))
+    ]
     n = arrays[2].shape[0] if arrays[2].ndim == 1 else -1
     if any(a.shape != (n,) for a in arrays):
         raise InputError(
@@ -76,11 +79,15 @@ def motion_angles_from_positions(person_id, time, x, y) -> np.ndarray:
 
 
 def speeds_from_positions(person_id, time, x, y) -> np.ndarray:
-    """Speed (m/s) of each observation to its person's next one (the last uses the step before); (n,) float64."""
+    """Speed (m/s) of each observation to its person's next one (the last uses the step before); (n,) float64.
+
+    A step between two observations at the same time has no speed: NaN.
+    """
     person_id, time, x, y = _checked(person_id, time, x, y, "speeds_from_positions")
     order, same = person_steps(person_id, time)
-    dt = np.maximum(np.diff(time[order]), 1e-9)
-    return to_observations(np.hypot(np.diff(x[order]), np.diff(y[order])) / dt, order, same)
+    dt = np.diff(time[order])
+    distance = np.hypot(np.diff(x[order]), np.diff(y[order]))
+    return to_observations(np.divide(distance, dt, out=np.full(dt.shape, np.nan), where=dt > 0), order, same)
 
 
 def median_interval(person_id, time) -> float:

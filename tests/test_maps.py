@@ -266,8 +266,14 @@ def test_occupancy_values_and_ros_map_paths_are_checked(tmp_path):
     from bff_jax import Grid
 
     grid = Grid((0.0, 0.0), 0.5, (2, 2))
-    with pytest.raises(ValueError, match="values must be numbers from -1"):
-        OccupancyMap(np.full((2, 2), 200), grid)
+    for values, first in (
+        (np.full((2, 2), 200), "200"),
+        (np.full((2, 2), np.nan), "nan"),
+        (np.full((2, 2), 50.7), "50.7"),
+    ):
+        with pytest.raises(ValueError, match=f"values must be whole numbers from -1 .* 4 are not, the first {first}"):
+            OccupancyMap(values, grid)
+    assert OccupancyMap(np.full((2, 2), 51.0), grid).occupied.all()
     occupancy = OccupancyMap(np.zeros((2, 2), np.int8), grid)
     with pytest.raises(ValueError, match="the YAML needs a file name of its own"):
         write_ros_map(occupancy, tmp_path / "same.pgm")

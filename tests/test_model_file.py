@@ -240,13 +240,52 @@ def test_provenance_nested_too_deep_is_a_clear_error(dirichlet, tmp_path):
 
 @pytest.mark.parametrize("bad", [-1.0, 2.5, np.nan, 2.0**31])
 def test_people_per_cell_must_be_whole_counts(dirichlet, tmp_path, bad):
-    people = np.ones(GRID.shape)
+    seen = np.minimum(np.asarray(dirichlet.counts).sum(-1), 1).astype(np.float64)
+    people = seen.copy()
     people[0, 1] = bad
-    path = save_model(tmp_path / "m.npz", dirichlet, GRID, {}, cells={"people": people})
+    with pytest.raises(ValueError, match=r"save_model: cell_people \(people seen per cell\): must be"):
+        save_model(tmp_path / "m.npz", dirichlet, GRID, {}, cells={"people": people})
+    written = _written_past_save(tmp_path, dirichlet, cell_people=people)
     with pytest.raises(ValueError, match=r"m.npz: cell_people \(people seen per cell\): must be"):
-        load_model(path)
-    fine = save_model(tmp_path / "ok.npz", dirichlet, GRID, {}, cells={"people": np.full(GRID.shape, 3.0)})
+        load_model(written)
+    fine = save_model(tmp_path / "ok.npz", dirichlet, GRID, {}, cells={"people": seen})
     assert load_model(fine).cells["people"].dtype == np.int32
+
+
+def _written_past_save(tmp_path, dirichlet, **cells):
+    """A model file with the given cell arrays, written with NumPy so that save_model's checks are not run."""
+    fields = dict(np.load(save_model(tmp_path / "base.npz", dirichlet, GRID, {})))
+    np.savez(tmp_path / "m.npz", **fields, **cells)
+    return tmp_path / "m.npz"
+
+
+def test_no_cell_counts_more_people_than_observations(dirichlet, tmp_path):
+    people = np.asarray(dirichlet.counts).sum(-1)
+    people[1, 2] += 1
+    message = r"cell_people: 1 cells count more people than observations, the first \(1, 2\)"
+    with pytest.raises(ValueError, match="save_model: " + message):
+        save_model(tmp_path / "m.npz", dirichlet, GRID, {}, cells={"people": people})
+    with pytest.raises(ValueError, match="m.npz: " + message):
+        load_model(_written_past_save(tmp_path, dirichlet, cell_people=people))
+    prior_only = DirichletMap.create(dirichlet.prior, 5.0)
+    with pytest.raises(ValueError, match="cells count more people than observations"):
+        save_model(tmp_path / "m.npz", prior_only, GRID, {}, cells={"people": np.ones(GRID.shape)})
+
+
+@pytest.mark.parametrize(
+    "cells, message",
+    [
+        ({"notes": np.full((2, 3), "x", object)}, "cell array 'notes': must hold real numbers or bools, got object"),
+        ({"notes": np.full((2, 3), "x")}, "cell array 'notes': must hold real numbers or bools, got <U1"),
+        ({"z": np.ones((2, 3)) * 1j}, "cell array 'z': must hold real numbers"),
+        ({"a b": np.ones((2, 3))}, "cell array name 'a b'"),
+        ({"computed": np.ones((2, 3))}, "cell array 'computed' must be bool"),
+    ],
+)
+def test_save_model_refuses_cell_arrays_no_reader_takes(dirichlet, tmp_path, cells, message):
+    with pytest.raises(ValueError, match=f"save_model: {message}"):
+        save_model(tmp_path / "m.npz", dirichlet, GRID, {}, cells=cells)
+    assert not (tmp_path / "m.npz").exists()
 
 
 def test_a_complex_origin_is_refused(dirichlet, tmp_path):

@@ -48,7 +48,6 @@ def test_many_observations_approach_floor_field(rng):
         ((4, 5, 8), (8,), (), (4, 5, 8)),
         ((4, 5, 8), (4, 5, 8), (4, 5), (4, 5, 8)),
         ((1, 5, 8), (4, 1, 8), (4, 1), (4, 5, 8)),
-        ((8,), (8,), (3,), (3, 8)),
     ],
 )
 def test_broadcasting(rng, prior_shape, counts_shape, alpha_shape, out_shape):
@@ -114,7 +113,9 @@ def test_float64_under_x64():
         (np.full(8, 1 / 8), np.zeros(4), 5.0, "k=8 bins but counts has k=4"),
         (np.full(8, 1 / 8), -np.ones(8), 5.0, "counts: 8 entries are negative"),
         (np.full((3, 8), 1 / 8), np.zeros((4, 8)), 5.0, "do not broadcast"),
-        (np.full((3, 8), 1 / 8), np.zeros((3, 8)), np.ones(8), "do not broadcast"),
+        (np.full((3, 8), 1 / 8), np.zeros((3, 8)), np.ones(8), "alpha of shape .8,. does not fit the cells .3,."),
+        (np.full(8, 1 / 8), np.zeros(8), np.ones(3), "alpha of shape .3,. does not fit the cells"),
+        (np.full((2, 2, 8), 1 / 8), np.zeros((2, 2, 8)), np.ones((2, 2, 1)), "without the k axis"),
         (np.float32(1.0), np.zeros(8), 5.0, "last axis"),
         (np.full(8, 1 / 8), np.zeros(8), 1e39, "too large"),
         (np.full(8, 1 / 8), np.zeros(8), "5", "alpha: must be a number"),

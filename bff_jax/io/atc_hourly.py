@@ -110,8 +110,7 @@ def load_hours(
 
     Raises ValueError when none of the asked files exists or one is malformed.
     """
-    bad = [p for p in parts if p not in PARTS]
-    if bad or not parts or isinstance(parts, str):
+    if not isinstance(parts, (tuple, list)) or not parts or any(p not in PARTS for p in parts):
         raise FormatError(f"parts: each must be one of {', '.join(PARTS)}, got {parts!r}")
     hours = parse_hours_of(hours)
     files = hour_files(data_dir)

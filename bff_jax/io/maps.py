@@ -47,8 +47,15 @@ class OccupancyMap:
         values = np.asarray(self.values)
         if values.ndim != 2 or values.shape != self.grid.shape:
             raise FormatError(f"OccupancyMap: values shape {values.shape} does not match grid shape {self.grid.shape}")
-        if not np.issubdtype(values.dtype, np.number) or (values.size and (values.min() < -1 or values.max() > 100)):
-            raise FormatError("OccupancyMap: values must be numbers from -1 (unknown) to 100 (occupied)")
+        if not (np.issubdtype(values.dtype, np.integer) or np.issubdtype(values.dtype, np.floating)):
+            raise FormatError(f"OccupancyMap: values must be whole numbers from -1 to 100, got dtype {values.dtype}")
+        whole = np.isfinite(values) & (values == np.round(values)) & (values >= -1) & (values <= 100)
+        if not whole.all():
+            bad = values[~whole].flat[0].item()
+            raise FormatError(
+                f"OccupancyMap: values must be whole numbers from -1 (unknown) to 100 (occupied); "
+                f"{int((~whole).sum())} are not, the first {bad!r}"
+            )
         object.__setattr__(self, "values", values.astype(np.int8, copy=False))
 
     @classmethod

@@ -123,12 +123,14 @@ def save_model(
         counts = _whole_counts(counts)
     except ValueError as err:
         raise FormatError(f"save_model: {err} (a model file holds observation counts)") from None
-    extra: dict[str, Any] = {f"{CELL_PREFIX}{name}": np.asarray(v) for name, v in (cells or {}).items()}
-    for name, v in extra.items():
-        if v.shape[:2] != grid.shape or (name[len(CELL_PREFIX) :] in ONE_PER_CELL and v.shape != grid.shape):
-            raise FormatError(
-                f"save_model: cell array {name[len(CELL_PREFIX) :]!r} {v.shape} does not fit {grid.shape}"
-            )
+    if cells is not None and not isinstance(cells, dict):
+        raise FormatError(f"save_model: cells: a dict name -> (rows, cols, ...) array, got {type(cells).__name__}")
+    cells = {name: np.asarray(v) for name, v in (cells or {}).items()}
+    try:
+        _check_cells(cells, grid, counts)
+    except FormatError as err:
+        raise FormatError(f"save_model: {err} (a model file could not be read back)") from None
+    extra: dict[str, Any] = {f"{CELL_PREFIX}{name}": v for name, v in cells.items()}
     with atomic_path(path) as tmp, open(tmp, "wb") as f:
         np.savez_compressed(
             f,
@@ -361,17 +363,36 @@ def load_model(path: str | Path) -> Model:
         raise FormatError(f"{path}: prior of shape {dirichlet.prior.shape} does not fit the grid {grid.shape}")
     if np.shape(dirichlet.alpha) not in ((), grid.shape):
         raise FormatError(f"{path}: alpha of shape {np.shape(dirichlet.alpha)} does not fit the grid {grid.shape}")
-    for name, value in cells.items():
-        if value.shape[:2] != grid.shape or (name in ONE_PER_CELL and value.shape != grid.shape):
-            raise FormatError(f"{path}: cell array {name!r} of shape {value.shape} does not fit the grid {grid.shape}")
-    if "computed" in cells and cells["computed"].dtype != bool:
-        raise FormatError(f"{path}: cell array 'computed' must be bool, got {cells['computed'].dtype}")
+    try:
+        _check_cells(cells, grid, np.asarray(dirichlet.counts))
+    except FormatError as err:
+        raise FormatError(f"{path}: {err}") from None
     if "people" in cells:
-        try:
-            cells["people"] = _whole_counts(cells["people"], "cell_people (people seen per cell)", "people")
-        except FormatError as err:
-            raise FormatError(f"{path}: {err}") from None
+        cells["people"] = cells["people"].astype(np.int32)
     return Model(dirichlet, grid, provenance, cells, layout)
+
+
+def _check_cells(cells: dict[str, np.ndarray], grid: Grid, counts: np.ndarray) -> None:
+    """FormatError unless every per-cell array fits the grid, holds numbers (or bools), `computed` is bool and
+    `people` whole numbers, none above the observations of its cell (a person seen there left one at least)."""
+    for name, value in cells.items():
+        if not isinstance(name, str) or not name.isidentifier():
+            raise FormatError(f"cell array name {name!r}: letters, digits and underscores")
+        if value.dtype != bool and (np.iscomplexobj(value) or not np.issubdtype(value.dtype, np.number)):
+            raise FormatError(f"cell array {name!r}: must hold real numbers or bools, got {value.dtype}")
+        if value.shape[:2] != grid.shape or (name in ONE_PER_CELL and value.shape != grid.shape):
+            raise FormatError(f"cell array {name!r} of shape {value.shape} does not fit the grid {grid.shape}")
+    if "computed" in cells and cells["computed"].dtype != bool:
+        raise FormatError(f"cell array 'computed' must be bool, got {cells['computed'].dtype}")
+    if "people" in cells:
+        people = _whole_counts(cells["people"], "cell_people (people seen per cell)", "people")
+        more = people > counts.sum(-1)
+        if more.any():
+            cell = tuple(int(i) for i in np.argwhere(more)[0])
+            raise FormatError(
+                f"cell_people: {int(more.sum())} cells count more people than observations, the first {cell} "
+                f"({people[cell]} people, {int(counts[cell].sum())} observations)"
+            )
 
 
 def export_csv(model: Model, path: str | Path) -> Path:

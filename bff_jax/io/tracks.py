@@ -381,6 +381,8 @@ def _iter_csv(
         raise FormatError(f"angle_unit must be one of {', '.join(ANGLE_UNITS)}, got {angle_unit!r}")
     if isinstance(min_speed, bool) or not isinstance(min_speed, (int, float)) or not 0 <= min_speed < math.inf:
         raise FormatError(f"min_speed must be a finite number of m/s >= 0 (0 keeps every row), got {min_speed!r}")
+    if isinstance(chunk_bytes, bool) or not isinstance(chunk_bytes, (int, np.integer)) or chunk_bytes < 1:
+        raise FormatError(f"chunk_bytes must be a whole number of bytes >= 1, got {chunk_bytes!r}")
     return _read_blocks(path, scale, angle_unit, chunk_bytes, float(min_speed), header, scaled, list(columns))
 
 
@@ -555,11 +557,15 @@ def write_curated_csv(tracks: Tracks, path: str | Path, length_unit: LengthUnit 
 
     A path ending in .gz is gzip-compressed. Written atomically.
     """
+    if not isinstance(tracks, Tracks):
+        raise FormatError(f"tracks: expected a Tracks (as the readers return), got {type(tracks).__name__}")
     path = Path(path)
     scale = _check_unit(length_unit)
-    table = np.column_stack(
-        [tracks.time, tracks.person_id, tracks.x / scale, tracks.y / scale, tracks.velocity, tracks.motion_angle]
-    )
+    # A structured table keeps person ids int64: a float64 column would round ids past 2^53.
+    columns = (tracks.time, tracks.person_id, tracks.x / scale, tracks.y / scale, tracks.velocity, tracks.motion_angle)
+    table = np.empty(len(tracks), [(name, "i8" if name == "person_id" else "f8") for name in CURATED_COLUMNS])
+    for name, column in zip(CURATED_COLUMNS, columns):
+        table[name] = column
     xy_format = "%.0f" if length_unit == "mm" else "%.3f"
     with atomic_path(path) as tmp, open(tmp, "wb") as raw:
         # mtime=0 and no file name in the gzip header: the same tracks give the same bytes.

@@ -1,0 +1,124 @@
+"""Public functions given arguments of the wrong kind: a ValueError naming the argument, never a TypeError from deep
+inside NumPy or JAX, and never a result of a silently wrong shape."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from bff_jax import (
+    CliffMap,
+    DirichletMap,
+    Grid,
+    direction_bins,
+    heldout_curves,
+    iter_curated_csv,
+    likelihood_curves,
+    posterior,
+    speeds_from_positions,
+    uniform_prior,
+    wrapped_normal_bins,
+    write_curated_csv,
+)
+from bff_jax._checks import scalar
+from bff_jax.cliff_maps import bin_leak, location_probabilities
+from bff_jax.io import atc_hourly
+
+GRID = Grid((0.0, 0.0), 1.0, (2, 2))
+POINTS = (np.array([0.5, 1.5]), np.array([0.5, 0.5]), np.array([0.0, 1.0]))
+POOL = (*POINTS, np.array([1, 2]), np.array([0.0, 1.0]))
+
+
+@pytest.mark.parametrize(
+    "call, message",
+    [
+        (lambda: uniform_prior(shape=(-1,)), r"shape: expected a tuple of sizes >= 0 .* got \(-1,\)"),
+        (lambda: uniform_prior(shape=3), "shape: expected a tuple of sizes >= 0"),
+        (lambda: direction_bins(np.array(["a", "b"])), "angles: must be real numbers"),
+        (lambda: wrapped_normal_bins(0.0, 0.1, k=0), "k must be a positive integer"),
+        (lambda: wrapped_normal_bins(0.0, -1.0), r"variance: must be >= 0 \(rad\^2\)"),
+        (lambda: wrapped_normal_bins(np.nan, 1.0), "mean: must be finite numbers"),
+        (lambda: bin_leak(-1.0), "angle_sigma: an angle spread >= 0 rad, got -1"),
+        (lambda: heldout_curves(GRID, POOL, POINTS, alphas=5.0), "alphas: a sequence of rules"),
+        (lambda: heldout_curves(GRID, POOL, POINTS, alphas=["eb", "nope"]), "alphas: each must be one of"),
+        (lambda: likelihood_curves(GRID, POINTS[:2], POINTS, [1]), r"fit: an \(x, y, angles\) tuple .* got a 2-tuple"),
+        (lambda: likelihood_curves(GRID, POINTS, None, [1]), "evaluation: an .* got a NoneType"),
+        (lambda: atc_hourly.load_hours(".", [9], None), "parts: each must be one of train, test, got None"),
+        (lambda: write_curated_csv({}, "x.csv"), r"tracks: expected a Tracks .*, got dict"),
+        (lambda: speeds_from_positions([1], ["a"], [1.0], [1.0]), "speeds_from_positions: time: must be real numbers"),
+        (lambda: CliffMap.from_components([], np.zeros((0, 2))), "components: no location"),
+    ],
+)
+def test_a_wrong_argument_is_named(call, message):
+    with pytest.raises(ValueError, match=message):
+        call()
+
+
+@pytest.mark.parametrize("chunk_bytes", [-1, 0, 2.5, True])
+def test_chunk_bytes_must_be_a_positive_whole_number(tmp_path, chunk_bytes):
+    path = tmp_path / "t.csv"
+    path.write_text("time,person_id,x,y,velocity,motion_angle\n0,1,0,0,1,0\n")
+    with pytest.raises(ValueError, match="chunk_bytes must be a whole number of bytes >= 1"):
+        iter_curated_csv(path, "m", chunk_bytes=chunk_bytes)
+    assert sum(len(t) for t in iter_curated_csv(path, "m", chunk_bytes=1)) == 1
+
+
+@pytest.fixture(scope="module")
+def dirichlet():
+    return DirichletMap.create(uniform_prior(shape=(2, 2)), 5.0)
+
+
+@pytest.mark.parametrize(
+    "alpha, message",
+    [
+        (-1.0, "alpha: must be >= 0"),
+        ("a", "alpha: must be a number >= 0 or an array of them"),
+        (np.nan, "alpha: must be finite"),
+        (np.ones(3), r"alpha: shape \(3,\) does not fit the cells \(2, 2\)"),
+        (np.ones((2, 2, 1)), "without the k axis"),
+    ],
+)
+def test_with_alpha_checks_like_create(dirichlet, alpha, message):
+    with pytest.raises(ValueError, match=message):
+        dirichlet.with_alpha(alpha)
+
+
+def test_with_alpha_stays_traceable(dirichlet):
+    grad = jax.grad(lambda a: dirichlet.with_alpha(a).log_marginal().sum())(2.0)
+    assert np.isfinite(grad)
+    assert dirichlet.with_alpha(np.full((2, 2), 3.0)).mean().shape == (2, 2, 8)
+
+
+def test_posterior_never_grows_the_cell_axes():
+    prior, counts = uniform_prior(shape=(2, 2)), np.zeros((2, 2, 8))
+    with pytest.raises(ValueError, match=r"alpha of shape \(2, 2, 1\) does not fit the cells \(2, 2\)"):
+        posterior(prior, counts, np.ones((2, 2, 1)))
+    assert posterior(prior, counts, np.ones((2, 1))).shape == (2, 2, 8)
+
+
+def test_wrapped_normal_bins_take_any_spread_without_overflow():
+    with np.errstate(over="raise"):
+        huge = wrapped_normal_bins(0.3, 1e300)
+    np.testing.assert_allclose(huge, np.full(8, 1 / 8), rtol=1e-6)
+    assert wrapped_normal_bins(jnp.zeros(3), jnp.ones(3)).shape == (3, 8)
+    np.testing.assert_allclose(jax.jit(wrapped_normal_bins)(0.1, 0.2), wrapped_normal_bins(0.1, 0.2), rtol=1e-6)
+    assert bin_leak(1e200) == pytest.approx(7 / 8)
+    wide = CliffMap.from_components([[(0.0, 1.0, np.eye(2) * 1e300, 1.0)]], np.zeros((1, 2)))
+    with np.errstate(over="raise"):
+        np.testing.assert_allclose(location_probabilities(wide)[0], np.full(8, 1 / 8), rtol=1e-6)
+
+
+def test_two_observations_at_one_time_have_no_speed():
+    speed = speeds_from_positions([1, 1, 1], [0.0, 1.0, 1.0], [0.0, 1.0, 2.0], [0.0, 0.0, 0.0])
+    np.testing.assert_array_equal(speed, [1.0, np.nan, np.nan])
+
+
+def test_zero_dimensional_jax_and_numpy_numbers_are_scalars():
+    assert scalar(jnp.float32(2.5), "x") == 2.5
+    assert scalar(np.array(3), "x") == 3.0
+    assert scalar(jnp.int32(4), "x") == 4.0
+    for bad in (jnp.bool_(True), jnp.array([1.0]), jnp.complex64(1)):
+        with pytest.raises(ValueError, match="x: a finite number"):
+            scalar(bad, "x")
+    with pytest.raises(ValueError, match="a traced value"):
+        jax.jit(lambda v: scalar(v, "x"))(1.0)
