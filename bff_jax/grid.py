@@ -92,11 +92,12 @@ class Grid:
             raise InputError(f"Grid: origin and resolution must be numbers, got {self.origin!r}, {self.resolution!r}")
         far = max(abs(v) + resolution * n for v, n in zip(origin, shape[::-1]))
         if not far < MAX_COORDINATE:
-            raise InputError(f"Grid: its far corner lies {far:.3g} m out, beyond the {MAX_COORDINATE:.0e} m allowed")
+            raise InputError(f"Grid: its far corner lies {far:.10g} m out, beyond the {MAX_COORDINATE:.0e} m allowed")
         if resolution < CELL_ULPS * math.ulp(far):
             raise InputError(
-                f"Grid: cells of {resolution:g} m at {far:.3g} m from 0 are below float64's rounding there "
-                f"({math.ulp(far):.3g} m): another origin, or metres?"
+                f"Grid: cells of {resolution:g} m at {far:.3g} m from 0 are too small for float64 to place their "
+                f"edges (it rounds by {math.ulp(far):.3g} m there; cells need {CELL_ULPS * math.ulp(far):.3g} m): "
+                "another origin, or metres?"
             )
         object.__setattr__(self, "origin", origin)
         object.__setattr__(self, "resolution", resolution)

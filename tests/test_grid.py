@@ -57,7 +57,7 @@ def test_covering():
         (((10**400, 0), 1.0, (2, 2)), "finite numbers"),
         (((1e308, 0), 1.0, (2, 2)), "its far corner lies 1e.308 m out"),
         (((0, 0), 1e300, (2, 2)), "far corner"),
-        (((6e6, 0), 1e-12, (2, 2)), "below float64's rounding there"),
+        (((6e6, 0), 1e-12, (2, 2)), "too small for float64 to place their edges"),
     ],
 )
 def test_bad_grid(args, message):

@@ -212,6 +212,18 @@ def test_jpeg_and_rgba_maps_at_a_centimetre_give_bounded_windows(tmp_path):
         ("image: m.pgm\nresolution: 0.5\norigin: [" + "9" * 400 + ", 0, 0]\n", "origin entries must be finite numbers"),
         ("image: m.pgm\nresolution: " + "9" * 400 + "\norigin: [0, 0, 0]\n", "key 'resolution' must be a finite"),
         ("image: m.pgm\nresolution: '" + "x" * 10_000 + "'\norigin: [0, 0, 0]\n", "must be a finite number, got 'xxx"),
+        ("image: m.pgm\nresolution: 0x10\norigin: [0, 0, 0]\n", "key 'resolution' must be a finite number, got '0x10'"),
+        (
+            "image: m.pgm\nresolution: 0.5\norigin: [1:30, 0, 0]\n",
+            r"origin entries must be finite numbers, got \['1:30'",
+        ),
+        (
+            "image: m.pgm\nresolution: 0.5\norigin: [1_000, 0, 0]\n",
+            r"origin entries must be finite numbers, got \['1_000'",
+        ),
+        ("image: m.pgm\nresolution: 1e-300\norigin: [0, 0, 0]\n", "resolution must be positive metres per pixel, from"),
+        ("image: m.pgm\nresolution: 0.5\norigin: [2e9, 0, 0]\n", r"bad.yaml: Grid: its far corner lies 2000000002 m out"),
+        ("image: m.pgm\nresolution: 0.001\norigin: [1e8, 0, 0]\n", "too small for float64 to place their edges"),
     ],
 )
 def test_tiny_yamls_that_would_mislead_or_exhaust_are_refused_in_one_bounded_line(image_map, text, message):
@@ -227,6 +239,8 @@ def test_numbers_read_as_ros_reads_them(image_map):
     path.write_text("image: m.pgm\nresolution: 5e-1\norigin: [-1E0, 2, 0]\n")
     m = read_ros_map(path)
     assert m.resolution == 0.5 and m.origin == (-1.0, 2.0)
+    path.write_text("image: m.pgm\nresolution: 1\norigin: [010, -07, 0]\n")  # decimal, not YAML 1.1's octal
+    assert read_ros_map(path).origin == (10.0, -7.0)
 
 
 def test_pipes_are_refused_not_waited_on(image_map):

@@ -23,7 +23,7 @@ class _DuplicateKey(Exception):
 
 
 class _MapLoader(yaml.SafeLoader):
-    """SafeLoader that refuses duplicate keys and reads YAML 1.2 floats."""
+    """SafeLoader that refuses duplicate keys and reads numbers as YAML 1.2 (and ROS) do."""
 
     def construct_mapping(self, node, deep=False):
         seen: dict = {}
@@ -38,7 +38,26 @@ class _MapLoader(yaml.SafeLoader):
         return super().construct_mapping(node, deep)
 
 
-_MapLoader.yaml_implicit_resolvers = {k: list(v) for k, v in yaml.SafeLoader.yaml_implicit_resolvers.items()}
+# YAML 1.1's other integers (0x10, 0o17, 0b101, 1_000, sexagesimal 1:30 = 90) are no numbers to ROS: text here;
+# 010 is ten, not octal eight.
+_INT = re.compile(r"^[-+]?[0-9]+$")
+_NUMBER_TAGS = ("tag:yaml.org,2002:int", "tag:yaml.org,2002:float")
+_MapLoader.yaml_implicit_resolvers = {
+    k: [(tag, regexp) for tag, regexp in v if tag not in _NUMBER_TAGS]
+    for k, v in yaml.SafeLoader.yaml_implicit_resolvers.items()
+}
+_MapLoader.add_implicit_resolver("tag:yaml.org,2002:int", _INT, list("-+0123456789"))
+
+
+def _decimal(loader, node):
+    text = loader.construct_scalar(node)
+    try:
+        return int(text, 10)
+    except ValueError:  # past Python's 4300 digits: left as text, which the map reader refuses by name
+        return text
+
+
+_MapLoader.add_constructor("tag:yaml.org,2002:int", _decimal)
 _MapLoader.add_implicit_resolver("tag:yaml.org,2002:float", _FLOAT, list("-+0123456789."))
 
 

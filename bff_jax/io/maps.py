@@ -24,6 +24,7 @@ UNKNOWN = -1
 _MODES = ("trinary", "scale", "raw")
 # 10,000 x 10,000 pixels: 500 m x 500 m at 0.05 m/px, or 100 m x 100 m at 0.01 m/px.
 MAX_MAP_PIXELS = 100_000_000
+MIN_MAP_RESOLUTION, MAX_MAP_RESOLUTION = 1e-4, 1e3  # m/px: a tenth of a millimetre to a kilometre per pixel
 _REQUIRED_KEYS = ("image", "resolution", "origin")
 
 
@@ -235,8 +236,12 @@ def read_ros_map(yaml_path: str | Path) -> OccupancyMap:
         if key not in meta:
             raise _yaml_error(path, f"missing key '{key}' (a ROS map YAML needs {', '.join(_REQUIRED_KEYS)})")
     resolution = _number(meta, "resolution", path)
-    if resolution <= 0:
-        raise _yaml_error(path, f"resolution must be positive, got {resolution}")
+    if not MIN_MAP_RESOLUTION <= resolution <= MAX_MAP_RESOLUTION:
+        raise _yaml_error(
+            path,
+            f"resolution must be positive metres per pixel, from {MIN_MAP_RESOLUTION:g} to {MAX_MAP_RESOLUTION:g}, "
+            f"got {resolution:.6g}",
+        )
     origin = meta["origin"]
     if not isinstance(origin, (list, tuple)) or len(origin) not in (2, 3):
         raise _yaml_error(path, f"origin must be a list [x, y, yaw], got {show(origin)}")
@@ -260,7 +265,10 @@ def read_ros_map(yaml_path: str | Path) -> OccupancyMap:
     regular_file(image_path, f"map image (named by {path})")
     pixels = _read_image(image_path, path)
     values = _occupancy_from_pixels(pixels, bool(negate), occ_th, free_th, mode)
-    grid = Grid((float(origin[0]), float(origin[1])), resolution, values.shape)
+    try:
+        grid = Grid((float(origin[0]), float(origin[1])), resolution, values.shape)
+    except ValueError as err:
+        raise _yaml_error(path, f"{err} (origin {show(origin)}, resolution {resolution:.6g} m/px)") from None
     return OccupancyMap(np.flipud(values), grid)
 
 
