@@ -48,12 +48,20 @@ def _check_replaceable(path: Path) -> None:
     """InputError when `path` is a link, a folder, a device or a pipe: the rename would replace it, not write
     through it (a name the file system refuses is left to the write to report)."""
     try:
-        link, there, regular = path.is_symlink(), path.exists(), path.is_file()
+        link, mode = path.is_symlink(), path.stat().st_mode
     except OSError:
         return
-    if link or (there and not regular):
-        kind = "a link" if link else "a folder" if path.is_dir() else "not a regular file (a device or pipe?)"
-        raise InputError(f"{path}: is {kind}; a write would replace it: name a regular file")
+    if link or not stat.S_ISREG(mode):
+        raise InputError(
+            f"{path}: is {'a link' if link else file_kind(mode)}; a write would replace it: name a regular file"
+        )
+
+
+def file_kind(mode: int) -> str:
+    """What a file that is not a regular one is, from its st_mode."""
+    kinds = [(stat.S_ISDIR, "a folder"), (stat.S_ISCHR, "a character device"), (stat.S_ISBLK, "a block device")]
+    kinds += [(stat.S_ISFIFO, "a pipe (FIFO)"), (stat.S_ISSOCK, "a socket")]
+    return next((kind for test, kind in kinds if test(mode)), "not a regular file")
 
 
 def _alive(pid_text: str) -> bool:
@@ -148,7 +156,5 @@ def regular_file(path: Path, what: str) -> None:
         raise FormatError(f"{path}: no such file (a {what})") from None
     except OSError as err:
         raise FormatError(f"{path}: cannot read {what}: {err.strerror}") from None
-    if stat.S_ISDIR(mode):
-        raise FormatError(f"{path}: is a folder, not a {what}")
     if not stat.S_ISREG(mode):
-        raise FormatError(f"{path}: is not a regular file (a pipe or a device?), not a {what}")
+        raise FormatError(f"{path}: is {file_kind(mode)}, not a {what}")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
@@ -39,22 +40,34 @@ def draw_occupancy(ax, occupancy: OccupancyMap, box=None):
     ax.set_ylabel("y [m]")
 
 
-def draw_arrows(ax, model, grid: Grid, box=None, color="tab:red", scale: float = 0.9):
+MAX_ARROW_CELLS = 20_000  # cells drawn with arrows at most; a larger view is drawn in blocks of cells
+
+
+def draw_arrows(ax, model, grid: Grid, box=None, color="tab:red", scale: float = 0.9) -> int:
     """One arrow per cell and direction, length proportional to its probability.
+
+    A view of more than `MAX_ARROW_CELLS` cells is drawn in square blocks of
+    cells (`block_means`), one arrow per block and direction: the figure stays
+    readable, and its memory bounded, on any grid.
 
     Args:
       model: (rows, cols, k) probabilities on `grid`; rows summing to 0 are not drawn.
       box: optional (x_min, y_min, x_max, y_max) in metres; cells outside are skipped.
+
+    Returns:
+      The side of the blocks, in cells (1: every cell drawn).
     """
     model = np.asarray(model, dtype=float)
-    k = model.shape[-1]
-    cx, cy = grid.cell_centres()
-    keep = model.sum(-1) > 0
     if box is not None:
-        keep &= (cx >= box[0]) & (cx <= box[2]) & (cy >= box[1]) & (cy <= box[3])
+        model, grid = _cells_in_box(model, grid, box)
+    block = max(1, math.ceil(math.sqrt(grid.n_cells / MAX_ARROW_CELLS))) if model.size else 1
+    if block > 1:
+        model, grid = block_means(model, grid, block)
+    k = model.shape[-1]
+    cx, cy = grid.cell_centres() if model.size else (np.zeros(model.shape[:2]), np.zeros(model.shape[:2]))
+    keep = model.sum(-1) > 0
     vec = bin_vectors(k)
-    p = model[keep]
-    length = p * grid.resolution * scale
+    length = model[keep] * grid.resolution * scale
     x = np.repeat(cx[keep][:, None], k, 1)
     y = np.repeat(cy[keep][:, None], k, 1)
     ax.quiver(
@@ -70,6 +83,41 @@ def draw_arrows(ax, model, grid: Grid, box=None, color="tab:red", scale: float =
         headwidth=3,
         headlength=3,
     )
+    return block
+
+
+def _cells_in_box(model: np.ndarray, grid: Grid, box) -> tuple[np.ndarray, Grid]:
+    """The cells whose centre lies in box (x_min, y_min, x_max, y_max), and their grid ((0, 0, k) if none)."""
+    ox, oy = grid.origin
+    res = grid.resolution
+    rows, cols = grid.shape
+    c0 = max(0, math.ceil((box[0] - ox) / res - 0.5))
+    c1 = min(cols, math.floor((box[2] - ox) / res - 0.5) + 1)
+    r0 = max(0, math.ceil((box[1] - oy) / res - 0.5))
+    r1 = min(rows, math.floor((box[3] - oy) / res - 0.5) + 1)
+    if c1 <= c0 or r1 <= r0:
+        return model[:0, :0], grid
+    return model[r0:r1, c0:c1], Grid((ox + c0 * res, oy + r0 * res), res, (r1 - r0, c1 - c0))
+
+
+def block_means(model, grid: Grid, block: int) -> tuple[np.ndarray, Grid]:
+    """The mean of each `block` x `block` square of cells (over its cells with a model), on the coarser grid.
+
+    Args:
+      model: (rows, cols, k) probabilities; all-zero rows have no model.
+
+    Returns:
+      (ceil(rows / block), ceil(cols / block), k) float64 means (all zero for a block without a model),
+      and their grid.
+    """
+    model = np.asarray(model, np.float64)
+    rows, cols, k = model.shape
+    padded = np.pad(model, ((0, -rows % block), (0, -cols % block), (0, 0)))
+    r, c = padded.shape[0] // block, padded.shape[1] // block
+    sums = padded.reshape(r, block, c, block, k).sum((1, 3))
+    n = (padded.sum(-1) > 0).reshape(r, block, c, block).sum((1, 3))
+    means = sums / np.maximum(n, 1)[..., None]
+    return means, Grid(grid.origin, grid.resolution * block, (r, c))
 
 
 def map_of_dynamics_figure(
@@ -84,8 +132,8 @@ def map_of_dynamics_figure(
         elif box is not None:
             ax.set_xlim(box[0], box[2])
             ax.set_ylim(box[1], box[3])
-        draw_arrows(ax, model, grid, box)
-        ax.set_title(name)
+        block = draw_arrows(ax, model, grid, box)
+        ax.set_title(name if block == 1 else f"{name}\narrows: means of {block} x {block} cells")
         ax.set_aspect("equal")
     if title:
         fig.suptitle(title)

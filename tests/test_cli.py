@@ -1,6 +1,7 @@
 """Every `bff` command end to end on a small map and tracks, and its error paths."""
 
 import csv
+import os
 import shlex
 import signal
 import subprocess
@@ -11,7 +12,7 @@ import warnings
 import numpy as np
 import pytest
 
-from bff_jax import Grid, pretrained, testing
+from bff_jax import DirichletMap, Grid, pretrained, testing
 from bff_jax.cli import main as cli
 from bff_jax.io import model_file
 from bff_jax.io.model_file import load_model
@@ -669,6 +670,7 @@ def test_update_by_period_writes_a_model_per_hour_with_the_all_day_prior(data, p
         info = period.provenance["updates"][-1]["period"]
         assert info["alpha_t_fitted"] and info["alpha_t"] > 0
         assert 0 < period.cells["people"].sum() <= period.n_observations  # the period's own people per cell
+        np.testing.assert_array_equal(period.cells["computed"], load_model(prior_file).cells["computed"])
         np.testing.assert_allclose(np.asarray(period.dirichlet.prior).sum(-1), 1, atol=1e-5)
     assert all_day.n_observations == len(tracks)
     (tmp_path / "day_2359.npz").write_bytes(b"from an earlier run")  # a period the tracks do not reach
@@ -864,7 +866,9 @@ def test_people_per_cell_that_would_overflow_are_refused(data, prior_file, tmp_p
     model = load_model(post)
     full = np.full(model.grid.shape, np.iinfo(np.int32).max, np.int64)
     cells = dict(model.cells) | {"people": full}
-    save_model(post, model.dirichlet, model.grid, model.provenance, cells=cells)
+    counts = np.full((*model.grid.shape, model.k), 2**28, np.int32)  # as many observations as people, at least
+    dirichlet = DirichletMap.create(model.dirichlet.prior, model.dirichlet.alpha, counts)
+    save_model(post, dirichlet, model.grid, model.provenance, cells=cells)
     assert bff(f"update --prior {post} --tracks {tracks} --out {tmp_path / 'again.npz'}") == 2
     assert "more than the 2,147,483,647 a model file keeps" in capsys.readouterr().err
     assert not (tmp_path / "again.npz").exists()
@@ -968,3 +972,62 @@ def read_yaml_image(path):
     import yaml
 
     return yaml.safe_load(path.read_text())["image"]
+
+
+def test_third_adversarial_pass_inputs_end_in_one_line(data, prior_file, tmp_path, capsys, monkeypatch):
+    import subprocess
+    import sys
+
+    from PIL import Image
+
+    kth = data / "KTH_track"
+    tracks = kth / "kth_trajectory_data.csv"
+    Image.fromarray(np.zeros((40, 40), np.uint8), "L").save(tmp_path / "black.pgm")
+    black = tmp_path / "black.yaml"
+    black.write_text("image: black.pgm\nresolution: 0.1\norigin: [0, 0, 0]\n")
+    out = tmp_path / "o"
+    cases = [
+        (f"curve --prior '' --tracks {tracks} --out {out}.png", "--prior: an empty value"),
+        (
+            f"update --prior {prior_file} --tracks {tracks} --out {out}.npz --map {kth}/map.yaml",
+            "--map: only with --png",
+        ),
+        (f"export {prior_file} --out {out}.xml", "--to csv writes a .csv file"),
+        (f"export {prior_file} --out {out}.csv --length-unit mm", "--length-unit: only with --tracks"),
+        (f"export {prior_file} --out {out}.csv --angle-unit rad", "--angle-unit: only with --tracks"),
+        (f"update --prior {prior_file} --tracks {os.devnull} --out {out}.npz", "is a character device, not a track"),
+        (f"prior --map {black} --cells free --checkpoint {PRIORS} --resolution 1.0 --out {out}.npz", "no cell of"),
+        (
+            f"prior --map {black} --origin=-500,-500 --checkpoint {PRIORS} --resolution 1.0 --out {out}.npz",
+            "% of the grid's 254,016 cells lie off the map",
+        ),
+    ]
+    for command, message in cases:
+        assert bff(command) == 2, command
+        err = capsys.readouterr().err
+        assert message in err and err.count("\n") == 1, (command, err)
+    with warnings.catch_warnings():
+        warnings.simplefilter("always")
+        assert bff(f"prior --map {black} --origin=-4,-4 --checkpoint {PRIORS} --resolution 1.0 --out {out}w.npz") == 0
+    assert "75.0 % of the grid's 64 cells lie off the map" in capsys.readouterr().err
+    monkeypatch.setattr("bff_jax._system.available_bytes", lambda: 1e5)
+    for command in (f"export {prior_file} --to cliff-xml --out {out}.xml", f"plot {prior_file} --out {out}.png"):
+        assert bff(command) == 2
+        assert "would need about" in capsys.readouterr().err
+    assert not list(tmp_path.glob("o.*"))
+    closed = subprocess.run(  # stderr closed by the shell: the work is still done, and the exit code says how
+        f"{sys.executable} -c 'from bff_jax.cli.main import run; run()' update --prior {prior_file} "
+        f"--tracks {tracks} --out {out}.npz --no-compile-cache 2>&-",
+        shell=True,
+        capture_output=True,
+        text=True,
+    )
+    assert closed.returncode == 0 and load_model(f"{out}.npz").n_observations > 0
+    failed = subprocess.run(
+        f"{sys.executable} -c 'from bff_jax.cli.main import run; run()' update --prior {tmp_path}/none.npz "
+        f"--tracks {tracks} --out {out}2.npz 2>&-",
+        shell=True,
+        capture_output=True,
+        text=True,
+    )
+    assert failed.returncode == 2

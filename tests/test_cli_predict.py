@@ -199,7 +199,7 @@ def test_outputs_that_are_not_regular_files_are_refused_and_large_ids_kept(layou
     link.symlink_to(tmp_path / "elsewhere.csv")
     fifo = tmp_path / "pipe.csv"
     os.mkfifo(fifo)
-    for out, kind in ((link, "a link"), (fifo, "not a regular file")):
+    for out, kind in ((link, "a link"), (fifo, r"a pipe (FIFO)")):
         assert bff(f"export {post} --out {out}") == 2
         assert f"--out {out}: is {kind}" in capsys.readouterr().err
     assert fifo.is_fifo() and link.is_symlink()

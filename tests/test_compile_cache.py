@@ -24,6 +24,18 @@ def test_the_folder_from_the_options_the_environment_and_the_default(tmp_path):
     assert cache.default_folder().parts[-2:] == ("bff_jax", "xla")
 
 
+def test_a_cache_that_is_a_file_or_empty_is_refused_by_name(tmp_path):
+    afile = tmp_path / "afile"
+    afile.write_text("not a folder")
+    with pytest.raises(ValueError, match=f"--compile-cache {afile}: is a file, not a folder"):
+        cache.folder(str(afile), False, {})
+    with pytest.raises(ValueError, match=f"BFF_COMPILE_CACHE {afile}: is a file"):
+        cache.folder(None, False, {"BFF_COMPILE_CACHE": str(afile)})
+    with pytest.raises(ValueError, match="--compile-cache: an empty value"):
+        cache.folder(" ", False, {})
+    assert afile.read_text() == "not a folder"
+
+
 def test_only_the_commands_that_compile_take_the_cache_options():
     parser = build_parser()
     args = parser.parse_args(["prior", "--map", "m.yaml", "--out", "o.npz", "--no-compile-cache"])

@@ -135,7 +135,7 @@ def test_a_write_never_replaces_a_link_a_pipe_or_a_folder(tmp_path):
     (tmp_path / "link.csv").symlink_to(tmp_path / "target.csv")
     os.mkfifo(tmp_path / "pipe.csv")
     (tmp_path / "folder.csv").mkdir()
-    for name, kind in (("link.csv", "a link"), ("pipe.csv", "not a regular file"), ("folder.csv", "a folder")):
+    for name, kind in (("link.csv", "a link"), ("pipe.csv", r"a pipe \(FIFO\)"), ("folder.csv", "a folder")):
         with pytest.raises(ValueError, match=f"{name}: is {kind}"), atomic_path(tmp_path / name) as tmp:
             tmp.write_text("new")
     assert (tmp_path / "link.csv").is_symlink() and (tmp_path / "target.csv").read_text() == "kept"

@@ -222,7 +222,7 @@ def test_jpeg_and_rgba_maps_at_a_centimetre_give_bounded_windows(tmp_path):
             r"origin entries must be finite numbers, got \['1_000'",
         ),
         ("image: m.pgm\nresolution: 1e-300\norigin: [0, 0, 0]\n", "resolution must be positive metres per pixel, from"),
-        ("image: m.pgm\nresolution: 0.5\norigin: [2e9, 0, 0]\n", r"bad.yaml: Grid: its far corner lies 2000000002 m out"),
+        ("image: m.pgm\nresolution: 0.5\norigin: [2e9, 0, 0]\n", "bad.yaml: Grid: its far corner lies 2000000002 m"),
         ("image: m.pgm\nresolution: 0.001\norigin: [1e8, 0, 0]\n", "too small for float64 to place their edges"),
     ],
 )
@@ -248,12 +248,12 @@ def test_pipes_are_refused_not_waited_on(image_map):
 
     fifo = image_map.parent / "fifo.yaml"
     os.mkfifo(fifo)
-    with pytest.raises(ValueError, match=r"fifo\.yaml: is not a regular file"):
+    with pytest.raises(ValueError, match=r"fifo\.yaml: is a pipe \(FIFO\), not a map YAML"):
         read_ros_map(fifo)
     os.mkfifo(image_map.parent / "pipe.pgm")
     named = image_map.parent / "pipe.yaml"
     named.write_text("image: pipe.pgm\nresolution: 0.5\norigin: [0, 0, 0]\n")
-    with pytest.raises(ValueError, match=r"pipe.pgm: is not a regular file .*named by .*pipe.yaml"):
+    with pytest.raises(ValueError, match=r"pipe.pgm: is a pipe \(FIFO\), not a map image .*named by .*pipe.yaml"):
         read_ros_map(named)
 
 
@@ -272,7 +272,7 @@ def test_every_reader_refuses_a_pipe_instead_of_waiting_on_it(tmp_path):
     ):
         fifo = tmp_path / name
         os.mkfifo(fifo)
-        with pytest.raises(ValueError, match=rf"{name}: is not a regular file"):
+        with pytest.raises(ValueError, match=rf"{name}: is a pipe \(FIFO\), not a"):
             read(fifo)
 
 

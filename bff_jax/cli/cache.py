@@ -13,6 +13,8 @@ import argparse
 import os
 from pathlib import Path
 
+from bff_jax.errors import ConfigError
+
 ENVIRONMENT = "BFF_COMPILE_CACHE"
 _OFF = ("", "0", "off", "no", "none", "false")
 # Compilations shorter than this are not worth a file: the cache keeps the network's, not every small kernel's.
@@ -42,12 +44,22 @@ def folder(option: str | None, disabled: bool, environ=os.environ) -> Path | Non
     """The cache folder the options and the environment ask for; None when the cache is off."""
     if disabled:
         return None
-    if option:
-        return Path(option)
+    if option is not None:
+        return _folder(option, "--compile-cache")
     value = environ.get(ENVIRONMENT)
     if value is not None:
-        return None if value.strip().lower() in _OFF else Path(value)
+        return None if value.strip().lower() in _OFF else _folder(value, ENVIRONMENT)
     return default_folder()
+
+
+def _folder(text: str, name: str) -> Path:
+    """`text` as the cache folder, or ConfigError naming `name` when it is empty or a file."""
+    if not text.strip():
+        raise ConfigError(f"{name}: an empty value (name a folder, or turn the cache off with --no-compile-cache)")
+    path = Path(text)
+    if path.exists() and not path.is_dir():
+        raise ConfigError(f"{name} {path}: is a file, not a folder for the compilation cache")
+    return path
 
 
 def enable(path: Path | None) -> None:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from bff_jax._system import check_memory
 from bff_jax.cli import options
 from bff_jax.defaults import DEFAULT_ANGLE_SIGMA, DEFAULT_SPEED, DEFAULT_SPEED_SIGMA
 from bff_jax.errors import ConfigError, InputError
@@ -60,6 +61,10 @@ def add_parser(sub) -> argparse.ArgumentParser:
     return p
 
 
+# Peak memory per grid cell, measured on 360,000 cells (the CLiFF-map's arrays and their checks, or the table).
+BYTES_PER_CELL = {"csv": 400, "cliff-xml": 1500, "cliff-csv": 1500}
+
+
 def run(args) -> list[Path]:
     import numpy as np
 
@@ -67,7 +72,18 @@ def run(args) -> list[Path]:
     from bff_jax.io.cliff import write_cliff_csv, write_cliff_xml
     from bff_jax.io.model_file import export_csv, load_model
 
+    unread = options.track_options_without_tracks(args)
+    if unread is not None:
+        raise unread
+    wanted = {"csv": ".csv", "cliff-xml": ".xml", "cliff-csv": ".csv"}[args.to]
+    if Path(args.out).suffix.lower() != wanted:
+        raise ConfigError(f"--out {args.out}: --to {args.to} writes a {wanted} file (readers tell the formats by it)")
     model = load_model(args.model)
+    check_memory(
+        BYTES_PER_CELL[args.to] * model.grid.n_cells,
+        f"--to {args.to} of the {model.grid.n_cells:,} cells of {args.model}",
+        "export a coarser model (bff prior --cell)",
+    )
     cliff_only = [
         f"--{o.replace('_', '-')}"
         for o in ("speed", "tracks", "angle_sigma", "speed_sigma", "cells", "map")
@@ -77,9 +93,6 @@ def run(args) -> list[Path]:
         if cliff_only:
             raise ConfigError(f"{', '.join(cliff_only)}: only with --to cliff-xml or --to cliff-csv")
         return [export_csv(model, args.out)]
-    wanted = ".xml" if args.to == "cliff-xml" else ".csv"
-    if Path(args.out).suffix.lower() != wanted:
-        raise ConfigError(f"--out {args.out}: --to {args.to} writes a {wanted} file (readers tell the formats by it)")
     speed, how = _speeds(args, model)
     angle_sigma = DEFAULT_ANGLE_SIGMA if args.angle_sigma is None else args.angle_sigma
     speed_sigma = DEFAULT_SPEED_SIGMA if args.speed_sigma is None else args.speed_sigma

@@ -121,10 +121,14 @@ def main(argv=None, mute_after_failure: bool = False) -> int:
 def run() -> None:
     """The console script `bff`.
 
-    After a failure or Ctrl-C the process ends at once (its temporaries are
+    A standard stream the shell closed is written to the null device. After a failure or Ctrl-C the process
+    ends at once (its temporaries are
     already removed): finalising the interpreter while XLA still compiles
     on other threads would abort with C++ runtime messages (exit 134).
     """
+    for name in ("stdout", "stderr"):  # closed by the shell (2>&-): Python has None there; the work still runs
+        if getattr(sys, name) is None:
+            setattr(sys, name, open(os.devnull, "w"))  # noqa: SIM115
     code = main(sys.argv[1:], mute_after_failure=True)
     if code:
         sys.stdout.flush()

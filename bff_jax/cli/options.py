@@ -7,7 +7,7 @@ import math
 from pathlib import Path
 
 from bff_jax.defaults import ANGLE_UNITS, DEFAULT_MIN_SPEED, LENGTH_UNITS, MAX_ALPHA, TRACK_FORMATS, LengthUnit
-from bff_jax.errors import InputError
+from bff_jax.errors import ConfigError, InputError
 
 
 def pair(text: str) -> tuple[float, float]:
@@ -108,7 +108,8 @@ _FOUND = {
 def add_tracks(
     p: argparse.ArgumentParser, required: bool = True, purpose: str = "track CSV", min_speed: float = DEFAULT_MIN_SPEED
 ) -> None:
-    """--tracks and the options of how to read it."""
+    """--tracks and the options of how to read it (with an optional --tracks, their defaults are filled in by
+    `read_tracks`, so that `track_options_without_tracks` can tell which were given)."""
     p.add_argument(
         "--tracks",
         required=required,
@@ -118,18 +119,35 @@ def add_tracks(
     p.add_argument(
         "--format",
         choices=("auto", *TRACK_FORMATS),
-        default="auto",
+        default="auto" if required else None,
         help="auto (default): a first line with a non-number is a header; else 6 columns headerless, 8 ATC raw",
     )
     p.add_argument("--length-unit", choices=sorted(LENGTH_UNITS), help="unit of x, y (default m; mm for atc-raw)")
-    p.add_argument("--angle-unit", choices=ANGLE_UNITS, default="rad", help="unit of motion_angle (default rad)")
+    p.add_argument(
+        "--angle-unit",
+        choices=ANGLE_UNITS,
+        default="rad" if required else None,
+        help="unit of motion_angle (default rad)",
+    )
     p.add_argument(
         "--min-speed",
         type=speed,
-        default=min_speed,
+        default=min_speed if required else None,
         help=f"rows slower than this (m/s) are people standing: left out, counted (default {min_speed:g}; "
         "0 keeps them)",
     )
+    p.set_defaults(track_defaults={"format": "auto", "angle_unit": "rad", "min_speed": min_speed})
+
+
+TRACK_OPTIONS = ("format", "length_unit", "angle_unit", "min_speed")
+
+
+def track_options_without_tracks(args) -> ConfigError | None:
+    """The error for options of how to read --tracks given without --tracks, None when there is none."""
+    given = [f"--{o.replace('_', '-')}" for o in TRACK_OPTIONS if getattr(args, o) is not None]
+    if args.tracks is None and given:
+        return ConfigError(f"{', '.join(given)}: only with --tracks (they say how to read it)")
+    return None
 
 
 def read_tracks(args):
@@ -137,6 +155,9 @@ def read_tracks(args):
     from bff_jax.io.tracks import detect_format, read_atc_raw_csv, read_curated_csv, read_headerless_csv
 
     readers = {"curated": read_curated_csv, "headerless": read_headerless_csv, "atc-raw": read_atc_raw_csv}
+    for option, default in args.track_defaults.items():
+        if getattr(args, option) is None:
+            setattr(args, option, default)
     track_format = args.format
     if track_format == "auto":
         track_format = detect_format(args.tracks)

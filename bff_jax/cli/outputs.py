@@ -8,7 +8,7 @@ import shutil
 import tempfile
 from pathlib import Path
 
-from bff_jax._files import temp_prefix
+from bff_jax._files import file_kind, temp_prefix
 from bff_jax.cli import periods, predict, prior, update
 from bff_jax.errors import InputError
 
@@ -55,7 +55,8 @@ def check(args) -> None:
     nearest folder that exists), which also catches names too long for the file system.
     """
     for name, value in vars(args).items():
-        if isinstance(value, str) and not value.strip():
+        values = value if isinstance(value, list) else [value]  # an option given more than once (append)
+        if any(isinstance(v, str) and not v.strip() for v in values):
             raise InputError(f"--{name.replace('_', '-')}: an empty value")
     inputs = _inputs(args)
     seen: dict[str, str] = {}
@@ -74,7 +75,7 @@ def check(args) -> None:
             raise InputError(f"{option} {path}: cannot write there: {err.strerror or err}") from None
         if path.is_symlink() or (path.exists() and not path.is_file()):
             raise InputError(
-                f"{option} {path}: is {'a link' if path.is_symlink() else 'not a regular file (a device or pipe?)'}; "
+                f"{option} {path}: is {'a link' if path.is_symlink() else file_kind(path.stat().st_mode)}; "
                 "writing would replace it: name a regular file"
             )
 

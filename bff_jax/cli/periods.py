@@ -142,7 +142,8 @@ def _save_period(path: Path, model, tracks, mask, all_day, counts, alpha_t: floa
 
     people = people_per_cell(model.grid, tracks.person_id[mask], tracks.x[mask], tracks.y[mask])
     dirichlet = DirichletMap.create(all_day / all_day.sum(-1, keepdims=True), alpha_t, counts)
-    save_model(path, dirichlet, model.grid, with_step(model.provenance, step), cells={"people": people})
+    kept = {name: model.cells[name] for name in ("computed",) if name in model.cells}  # where the network ran
+    save_model(path, dirichlet, model.grid, with_step(model.provenance, step), cells=kept | {"people": people})
 
 
 def _warn_stale(out: Path, written: list[Path]) -> None:

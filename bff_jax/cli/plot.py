@@ -6,6 +6,7 @@ import argparse
 import warnings
 from pathlib import Path
 
+from bff_jax._system import check_memory
 from bff_jax.cli import options
 from bff_jax.errors import InputError
 
@@ -23,12 +24,18 @@ def add_parser(sub) -> argparse.ArgumentParser:
     return p
 
 
+BYTES_PER_CELL = 400  # peak memory per grid cell, measured on 360,000 cells (arrows are drawn in blocks)
+
+
 def run(args) -> list[Path]:
     from bff_jax import plots
     from bff_jax.io.maps import read_ros_map
     from bff_jax.io.model_file import load_model
 
     model = load_model(args.model)
+    check_memory(
+        BYTES_PER_CELL * model.grid.n_cells, f"a figure of the {model.grid.n_cells:,} cells of {args.model}", ""
+    )
     if args.box is not None:
         x0, x1, y0, y1 = model.grid.extent
         bx0, by0, bx1, by1 = args.box

@@ -7,10 +7,12 @@ import math
 import warnings
 from pathlib import Path
 
+import numpy as np
+
 from bff_jax import pretrained
 from bff_jax.cli import console, options
 from bff_jax.defaults import CELLS, DEFAULT_ALPHA
-from bff_jax.errors import ConfigError
+from bff_jax.errors import ConfigError, InputError
 
 OUTPUT_SUFFIXES = ("_directions.png",)  # beside OUT.png, with --png
 
@@ -68,6 +70,7 @@ def run(args) -> list[Path]:
 
     occupancy = read_ros_map(args.map)
     grid = options.map_grid(occupancy, args, args.cell)
+    _check_cells_on_map(args, occupancy, grid)
     folder, resolution = network(args.checkpoint, args.resolution)
     with console.stderr_kept_on_failure():
         net, variables, meta = load_variables(folder)
@@ -91,6 +94,28 @@ def run(args) -> list[Path]:
     if args.csv:
         written.append(export_csv(load_model(args.out), args.csv))
     return written
+
+
+MOSTLY_OFF_MAP, ALL_BUT_OFF_MAP = 0.5, 0.99  # shares of the grid's cells off the map: warned of, refused
+
+
+def _check_cells_on_map(args, occupancy, grid) -> None:
+    """Refuse, before any network runs, a grid nearly all off the map or --cells free with no free cell."""
+    from bff_jax.prior.prior_maps import free_cells
+
+    x0, x1, y0, y1 = occupancy.grid.extent
+    cx, cy = grid.cell_centres()
+    off = float(np.mean((cx < x0) | (cx > x1) | (cy < y0) | (cy > y1)))
+    where = f"--origin {grid.origin[0]:g},{grid.origin[1]:g} and --cell {args.cell:g} over --map {args.map}"
+    if off >= ALL_BUT_OFF_MAP:
+        raise InputError(
+            f"{where}: {100 * off:.1f} % of the grid's {grid.n_cells:,} cells lie off the map "
+            f"(x {x0:g} to {x1:g}, y {y0:g} to {y1:g} m); an --origin on or near the map?"
+        )
+    if off >= MOSTLY_OFF_MAP:
+        warnings.warn(f"{where}: {100 * off:.1f} % of the grid's {grid.n_cells:,} cells lie off the map", stacklevel=2)
+    if args.cells == "free" and not free_cells(occupancy, grid).any():
+        raise InputError(f"--cells free: no cell of the grid holds a free pixel of --map {args.map}; --cells all?")
 
 
 def network(checkpoint: str | None, resolution: float | None) -> tuple[Path, float]:

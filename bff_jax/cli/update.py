@@ -6,7 +6,7 @@ import argparse
 from pathlib import Path
 
 from bff_jax.cli import options, periods
-from bff_jax.errors import InputError
+from bff_jax.errors import ConfigError, InputError
 
 OUTPUT_SUFFIXES = ("_uncertainty.png",)  # beside OUT.png, with --png
 
@@ -53,6 +53,8 @@ def run(args) -> list[Path]:
     from bff_jax.io.model_file import export_csv, load_model, save_model
 
     periods.check_options(args)
+    if args.map is not None and not args.png:
+        raise ConfigError("--map: only with --png (the map is drawn under the figures)")
     model = load_model(args.prior)
     tracks = options.read_tracks(args)
     occupancy = read_ros_map(args.map) if args.png and args.map else None  # read before anything is written

@@ -262,12 +262,10 @@ def write_cliff_csv(cliff: CliffMap, path: str | Path) -> Path:
     )
     motion = np.nan_to_num(np.asarray(cliff.motion_ratio, np.float64), nan=1.0)
     observed = np.nan_to_num(np.asarray(cliff.observation_ratio, np.float64), nan=1.0)
-    lines = []
-    for i, j in _rows(cliff):
-        values = (angle[i, j], speed[i, j], *cov[i, j].ravel(), weight[i, j], motion[i], observed[i])
-        lines.append(",".join([_exact(xy[i, 0]), _exact(xy[i, 1]), *(_g(v) for v in values)]))
-    with atomic_path(Path(path)) as tmp:
-        tmp.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    with atomic_path(Path(path)) as tmp, open(tmp, "w", encoding="utf-8", newline="\n") as f:
+        for i, j in _rows(cliff):  # written as made: memory stays that of the map, however many rows
+            values = (angle[i, j], speed[i, j], *cov[i, j].ravel(), weight[i, j], motion[i], observed[i])
+            f.write(",".join([_exact(xy[i, 0]), _exact(xy[i, 1]), *(_g(v) for v in values)]) + "\n")
     return Path(path)
 
 
@@ -286,39 +284,44 @@ def write_cliff_xml(cliff: CliffMap, path: str | Path, step: float, radius: floa
     angle, speed, cov, weight = (np.asarray(a, np.float64) for a in (cliff.angle, cliff.speed, cliff.cov, cliff.weight))
     box = (xy[:, 0].min(), xy[:, 0].max(), xy[:, 1].min(), xy[:, 1].max())
     values = (*box, step, radius, 0)
-    out = ['<?xml version="1.0" encoding="utf-8"?>', '<map version="0.1">', "   <parameters>"]
-    out += [f"      <{name}>{_exact(v)}</{name}>" for name, v in zip(_XML_PARAMETERS, values)]
-    out += ["   </parameters>", "   <locations>"]
-    for i in range(len(xy)):
-        out += [
-            "      <location>",
-            f"         <id>{i + 1}</id>",
-            "         <p/>",
-            "         <q/>",
-            "         <pose>",
-            f"            <x>{_exact(xy[i, 0])}</x>",
-            f"            <y>{_exact(xy[i, 1])}</y>",
-            "         </pose>",
-            "         <p/>",
-        ]
-        for j in np.flatnonzero(weight[i] > 0):
-            c = cov[i, j]
-            out += [
-                "         <distribution>",
-                "            <Cluster>-1</Cluster>",
-                f"            <P>{_g(weight[i, j])}</P>",
-                f"            <M>\n               <th>{_g(angle[i, j])}</th>\n               <r>{_g(speed[i, j])}</r>",
-                "            </M>",
-                "            <Cov>",
-                *(f"               <e_{r + 1}{s + 1}>{_g(c[r, s])}</e_{r + 1}{s + 1}>" for r in (0, 1) for s in (0, 1)),
-                "            </Cov>",
-                "         </distribution>",
-            ]
-        out.append("      </location>")
-    out += ["   </locations>", "</map>"]
-    with atomic_path(Path(path)) as tmp:
-        tmp.write_text("\n".join(out) + "\n", encoding="utf-8")
+    head = ['<?xml version="1.0" encoding="utf-8"?>', '<map version="0.1">', "   <parameters>"]
+    head += [f"      <{name}>{_exact(v)}</{name}>" for name, v in zip(_XML_PARAMETERS, values)]
+    head += ["   </parameters>", "   <locations>"]
+    with atomic_path(Path(path)) as tmp, open(tmp, "w", encoding="utf-8", newline="\n") as f:
+        f.write("\n".join(head) + "\n")
+        for i in range(len(xy)):  # written location by location: memory stays that of the map
+            f.write("\n".join(_xml_location(i, xy[i], angle[i], speed[i], cov[i], weight[i])) + "\n")
+        f.write("   </locations>\n</map>\n")
     return Path(path)
+
+
+def _xml_location(i: int, xy, angle, speed, cov, weight) -> list[str]:
+    """The lines of location i (its components of weight above 0) in the mod_ros XML."""
+    out = [
+        "      <location>",
+        f"         <id>{i + 1}</id>",
+        "         <p/>",
+        "         <q/>",
+        "         <pose>",
+        f"            <x>{_exact(xy[0])}</x>",
+        f"            <y>{_exact(xy[1])}</y>",
+        "         </pose>",
+        "         <p/>",
+    ]
+    for j in np.flatnonzero(weight > 0):
+        c = cov[j]
+        out += [
+            "         <distribution>",
+            "            <Cluster>-1</Cluster>",
+            f"            <P>{_g(weight[j])}</P>",
+            f"            <M>\n               <th>{_g(angle[j])}</th>\n               <r>{_g(speed[j])}</r>",
+            "            </M>",
+            "            <Cov>",
+            *(f"               <e_{r + 1}{s + 1}>{_g(c[r, s])}</e_{r + 1}{s + 1}>" for r in (0, 1) for s in (0, 1)),
+            "            </Cov>",
+            "         </distribution>",
+        ]
+    return out + ["      </location>"]
 
 
 def _g(value: float) -> str:
