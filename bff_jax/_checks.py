@@ -11,10 +11,13 @@ from bff_jax.errors import InputError
 PRIOR_SUM_ATOL = 1e-3
 
 
+MAX_K = 1024  # direction bins at most: a third of a degree each, far finer than any track resolves
+
+
 def check_k(k) -> int:
-    """k as an int, or ValueError unless it is a positive integer number of direction bins."""
-    if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 1:
-        raise InputError(f"k must be a positive integer number of direction bins, got {k!r}")
+    """k as an int, or ValueError unless it is a whole number of direction bins from 1 to MAX_K."""
+    if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or not 1 <= k <= MAX_K:
+        raise InputError(f"k must be a positive integer number of direction bins (at most {MAX_K}), got {_shown(k)}")
     return int(k)
 
 
@@ -94,7 +97,7 @@ def check_counts(counts, name: str = "counts") -> None:
         raise InputError(f"{name}: {int((c < 0).sum())} entries are negative")
     if np.issubdtype(c.dtype, np.integer) and c.size and c.max() > np.iinfo(np.int32).max:
         raise InputError(f"{name}: {c.max():,} is beyond the int32 counts JAX computes with (2,147,483,647)")
-    if np.issubdtype(c.dtype, np.floating) and c.size and c.max() > MAX_ALPHA:
+    if np.issubdtype(c.dtype, np.floating) and c.size and float(c.max()) > MAX_ALPHA:
         raise InputError(f"{name}: {c.max():.3g} is too large (counts and alpha at most {MAX_ALPHA:g})")
 
 

@@ -13,6 +13,13 @@ from pathlib import Path
 from bff_jax.errors import FormatError, InputError
 
 
+def as_path(value, name: str = "path") -> Path:
+    """`value` (a str or os.PathLike, not empty) as a Path, else InputError naming it."""
+    if isinstance(value, bytes) or not isinstance(value, (str, os.PathLike)) or not str(value).strip():
+        raise InputError(f"{name}: a file name, got {value!r:.60}")
+    return Path(value)
+
+
 @contextlib.contextmanager
 def atomic_path(path: str | os.PathLike):
     """Yield a temporary path beside `path`; rename it onto `path` on success.
@@ -23,7 +30,7 @@ def atomic_path(path: str | os.PathLike):
     no longer run (killed with SIGKILL), never another live writer's. Two
     writers of one path: the last rename wins, each file complete.
     """
-    path = Path(path)
+    path = as_path(path)
     _check_replaceable(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     prefix = temp_prefix(path)

@@ -78,6 +78,8 @@ class CliffMap:
     @classmethod
     def from_components(cls, components: list[list[tuple]], xy, motion_ratio=None, observation_ratio=None) -> CliffMap:
         """A map from per-location lists of (angle, speed, cov 2x2, weight); ratios default to 1 and NaN."""
+        if not isinstance(components, (list, tuple)) or not all(isinstance(c, (list, tuple)) for c in components):
+            raise InputError("components: a list with one list of (angle, speed, 2x2 cov, weight) per location")
         n = len(components)
         m = max([len(c) for c in components] + [1])
         angle, speed, weight = np.zeros((n, m)), np.zeros((n, m)), np.zeros((n, m))
@@ -311,8 +313,7 @@ def cliff_prior(
 
     Returns (rows, cols, k) float32 rows summing to 1, for `posterior`, `DirichletMap` or `likelihood_curves`.
     """
-    if not (isinstance(uniform_weight, (int, float)) and 0 <= uniform_weight <= 1):
-        raise InputError(f"uniform_weight: expected a number from 0 to 1, got {uniform_weight!r}")
+    uniform_weight = scalar(uniform_weight, "uniform_weight", lambda v: 0 <= v <= 1, "a number from 0 to 1")
     p = cliff_to_grid(cliff, grid, k, radius).astype(np.float64)
     p = np.where(p.sum(-1, keepdims=True) > 0, p, 1.0 / k)
     return ((1 - uniform_weight) * p + uniform_weight / k).astype(np.float32)

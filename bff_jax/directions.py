@@ -4,10 +4,12 @@ from __future__ import annotations
 
 import math
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
-from bff_jax._checks import _check_real, check_k, is_traced
+from bff_jax._checks import _check_real, check_k
+from bff_jax.errors import InputError
 
 # Angles this many float ulps (relative) from a bin edge count as on the edge,
 # so pi/8 lands in bin 1 whether it was rounded to float32 or not.
@@ -30,8 +32,14 @@ def direction_bins(angles, k: int = 8):
       them before binning.
     """
     k = check_k(k)
-    if not is_traced(angles):
-        _check_real(angles, "angles")
+    if not isinstance(angles, jax.Array):  # a NumPy array, a number or a list, maybe of traced values
+        try:
+            _check_real(np.asarray(angles), "angles")
+        except (jax.errors.TracerArrayConversionError, InputError) as err:
+            if isinstance(err, InputError):
+                raise
+        except (TypeError, ValueError) as err:
+            raise InputError(f"angles: must be real numbers, got {type(angles).__name__} ({err})") from None
     angles = jnp.asarray(angles)
     if not jnp.issubdtype(angles.dtype, jnp.floating):
         angles = angles.astype(jnp.result_type(float))

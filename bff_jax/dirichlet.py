@@ -64,9 +64,12 @@ class DirichletMap:
                 raise InputError(f"{name}: complex numbers are not allowed; pass real ones")
         if counts is not None and not is_traced(counts):
             _check_int32(np.asarray(counts))
-        prior = jnp.asarray(prior)
-        if not jnp.issubdtype(prior.dtype, jnp.floating):
-            prior = prior.astype(jnp.result_type(float))
+        try:
+            prior = jnp.asarray(prior)
+        except (TypeError, ValueError):
+            raise InputError(f"prior: must be real numbers of shape (..., k), got {type(prior).__name__}") from None
+        if not jnp.issubdtype(prior.dtype, jnp.floating) or jnp.finfo(prior.dtype).bits < 32:  # float16 overflows
+            prior = prior.astype(jnp.result_type(jnp.float32, float))
         if prior.ndim < 1:
             raise InputError(f"prior: expected shape (..., k), got {prior.shape}")
         counts = jnp.zeros(prior.shape, jnp.int32) if counts is None else jnp.asarray(counts)

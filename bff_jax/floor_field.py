@@ -8,7 +8,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from bff_jax._checks import check_counts, check_k, check_points, check_sizes, is_traced
+from bff_jax._checks import check_counts, check_k, check_points, check_sizes, is_traced, scalar
 from bff_jax.directions import direction_bins
 from bff_jax.errors import InputError
 from bff_jax.grid import Grid
@@ -107,10 +107,16 @@ def cumulative_counts(grid: Grid, x, y, angles, sizes, k: int = 8, index_offset:
     Returns:
       (T, rows, cols, k) int32.
     """
+    if not isinstance(grid, Grid):
+        raise InputError(f"grid: expected a bff_jax.Grid, got {type(grid).__name__}")
     k = check_k(k)
     check_points(x, y, angles)
     if not is_traced(sizes):
         sizes = check_sizes(sizes)
+    if not is_traced(index_offset):
+        index_offset = int(
+            scalar(index_offset, "index_offset", lambda v: v == int(v) and 0 <= v < 2**31, "a row index from 0 to 2^31")
+        )
     sizes = jnp.asarray(sizes, jnp.int32)
     return _cumulative_counts(grid, grid.cell_index(x, y), angles, sizes, index_offset, k)
 
@@ -127,6 +133,7 @@ def floor_field(counts):
     if not is_traced(counts):
         check_counts(counts)
     q = jnp.asarray(counts)
-    q = q.astype(jnp.result_type(q.dtype, float)) if not jnp.issubdtype(q.dtype, jnp.floating) else q
+    if not jnp.issubdtype(q.dtype, jnp.floating) or jnp.finfo(q.dtype).bits < 32:  # a float16 sum overflows
+        q = q.astype(jnp.result_type(jnp.float32, float))
     n = q.sum(axis=-1, keepdims=True)
     return jnp.where(n > 0, q / jnp.where(n > 0, n, 1), 0)

@@ -129,8 +129,8 @@ def split_people(person_id, time, how: str = "alternate", seed: int = 0) -> np.n
 
 def people_sizes(n_people: int, per_decade: Sequence[int] = (1, 2, 5)) -> np.ndarray:
     """0, 1, 2, 5, 10, 20, 50, ... below n_people, then n_people: sizes for a curve on a log axis."""
-    if isinstance(n_people, bool) or not isinstance(n_people, (int, np.integer)) or n_people < 0:
-        raise InputError(f"n_people: must be an int >= 0, got {n_people!r}")
+    if isinstance(n_people, bool) or not isinstance(n_people, (int, np.integer)) or not 0 <= n_people < 2**62:
+        raise InputError(f"n_people: must be an int from 0 to 2^62, got {n_people!r:.60}")
     if not per_decade or any(isinstance(m, bool) or not isinstance(m, (int, np.integer)) or m < 1 for m in per_decade):
         raise InputError(f"per_decade: must be whole numbers >= 1, got {per_decade!r}")
     sizes, scale = [0], 1

@@ -10,7 +10,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from bff_jax._checks import check_alpha, check_k, check_points, check_prior, check_sizes_within
+from bff_jax._checks import check_alpha, check_k, check_points, check_prior, check_sizes_within, scalar
 from bff_jax.alpha import empirical_bayes_alpha
 from bff_jax.defaults import MISSING_POLICIES as MISSING_POLICIES
 from bff_jax.defaults import Missing as Missing
@@ -135,6 +135,7 @@ class Curves:
 
 def percent_of_range(value: float, uniform: float, upper: float) -> float:
     """Table I's "%": 100 (L - L_uniform) / (L_upper - L_uniform)."""
+    value, uniform, upper = (scalar(v, n) for v, n in ((value, "value"), (uniform, "uniform"), (upper, "upper")))
     span = upper - uniform
     return 100.0 * (value - uniform) / span if span != 0 else float("nan")
 
@@ -161,6 +162,9 @@ def _curve_sums(cum_counts, eval_counts, priors, alphas):
     return bff, ff, ff_no_model, upper
 
 
+MAX_SIZES = 1_000_000  # sample sizes of one curve at most (each is a (rows, cols, k) count array)
+
+
 def sample_sizes(
     n_observations: int, every: int = 2000, stop: int | None = None, include_all: bool = False
 ) -> np.ndarray:
@@ -169,11 +173,16 @@ def sample_sizes(
     With include_all, n_observations itself is added as the last size when
     it is within `stop` (so the curve ends at the whole dataset).
     """
-    if isinstance(every, bool) or not isinstance(every, (int, np.integer)) or every < 1:
-        raise InputError(f"every: must be a positive number of observations, got {every!r}")
-    if n_observations < 0:
-        raise InputError(f"n_observations: must be >= 0, got {n_observations}")
+    for name, value in (("n_observations", n_observations), ("every", every), ("stop", stop)):
+        if (value is not None or name != "stop") and (
+            isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0
+        ):
+            raise InputError(f"{name}: must be a whole number of observations >= 0, got {value!r:.60}")
+    if every < 1:
+        raise InputError(f"every: must be a positive number of observations, got {every}")
     last = n_observations if stop is None else min(stop, n_observations)
+    if last // every >= MAX_SIZES:
+        raise InputError(f"every: {every} makes {last // every + 1:,} sample sizes, more than {MAX_SIZES:,}")
     n = np.arange(0, last + 1, every, dtype=np.int64)
     if include_all and last == n_observations and n[-1] != n_observations:
         n = np.append(n, n_observations)

@@ -17,7 +17,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from bff_jax._checks import check_alpha, check_counts, check_k, check_points, check_prior, is_traced
+from bff_jax._checks import check_alpha, check_counts, check_k, check_points, check_prior, is_traced, real_array, scalar
 from bff_jax.alpha import fit_alpha
 from bff_jax.defaults import DAY_S as DAY_S
 from bff_jax.defaults import HOUR_S as HOUR_S
@@ -39,6 +39,8 @@ def n_periods(period_s: float = HOUR_S, cycle_s: float = DAY_S) -> int:
     """Periods in a cycle (24 hours in a day); ValueError unless the period divides the cycle."""
     period_s, cycle_s = _positive(period_s, "period_s"), _positive(cycle_s, "cycle_s")
     t = cycle_s / period_s
+    if not t < 2**31:
+        raise InputError(f"period_s: {period_s:g} s makes {t:.3g} periods of the cycle, more than 2^31")
     if abs(t - round(t)) > 1e-9 * t or round(t) < 1:
         raise InputError(f"period_s: {period_s:g} s does not divide the cycle of {cycle_s:g} s into whole periods")
     return int(round(t))
@@ -54,9 +56,8 @@ def period_index(time, period_s: float = HOUR_S, utc_offset_s: float = 0.0, cycl
       cycle_s: the cycle the periods repeat in (a day).
     """
     t = n_periods(period_s, cycle_s)
-    if isinstance(utc_offset_s, bool) or not np.isfinite(utc_offset_s):
-        raise InputError(f"utc_offset_s: expected a finite number of seconds, got {utc_offset_s!r}")
-    time = np.asarray(time, np.float64)
+    utc_offset_s = scalar(utc_offset_s, "utc_offset_s", lambda v: abs(v) <= cycle_s, "seconds within one cycle")
+    time = real_array(time, "time", finite=False)
     if not np.isfinite(time).all():
         raise InputError(f"time: {int(np.count_nonzero(~np.isfinite(time)))} times are not finite")
     local = np.mod(time + float(utc_offset_s), float(cycle_s))

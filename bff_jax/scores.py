@@ -161,8 +161,10 @@ def scores_from_counts(model, eval_counts, n_observations: int, missing: Missing
     on_grid = int(counts.sum())
     if isinstance(n_observations, bool) or not isinstance(n_observations, (int, np.integer)):
         raise InputError(f"n_observations: must be an int, got {n_observations!r}")
-    if n_observations < max(on_grid, 1):
-        raise InputError(f"n_observations: {n_observations} is fewer than the {on_grid} counted on the grid, or 0")
+    if n_observations < 1:
+        raise InputError(f"n_observations: {n_observations}; there is nothing to score")
+    if n_observations < on_grid:
+        raise InputError(f"n_observations: {n_observations} is fewer than the {on_grid} counted on the grid")
     sums = jax.device_get(_score_sums(model, jnp.asarray(eval_counts)))
     n_outside = n_observations - on_grid
     values = combine(sums, n_outside, n_observations, missing, model.shape[-1])

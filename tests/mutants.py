@@ -212,8 +212,8 @@ MUTANTS = {
     ),
     "the XML writer rounds positions to 9 digits": (
         "bff_jax/io/cliff.py",
-        'f"            <x>{_exact(xy[i, 0])}</x>"',
-        'f"            <x>{_g(xy[i, 0])}</x>"',
+        'f"            <x>{_exact(xy[0])}</x>"',
+        'f"            <x>{_g(xy[0])}</x>"',
         ["tests/test_cliff.py"],
     ),
     "period maps forget the model file's counts": (
@@ -281,6 +281,24 @@ MUTANTS = {
         '        if not _alive(stale.name[len(prefix) :].split(".", 1)[0]):',
         "        if True:",
         ["tests/test_interrupted_writes.py"],
+    ),
+    "the curated writer rounds person ids through float64": (
+        "bff_jax/io/tracks.py",
+        '"i8" if name == "person_id" else "f8"',
+        '"f8"',
+        ["tests/test_tracks.py"],
+    ),
+    "a block's mean divides by its cells without a model too": (
+        "bff_jax/plots.py",
+        "means = sums / np.maximum(n, 1)[..., None]",
+        "means = sums / (block * block)",
+        ["tests/test_plots.py"],
+    ),
+    "alpha may add cell axes": (
+        "bff_jax/posterior.py",
+        "return jnp.broadcast_shapes(cells, shape) == cells",
+        "return jnp.broadcast_shapes(cells, shape) is not None",
+        ["tests/test_posterior.py", "tests/test_bad_arguments.py"],
     ),
 }
 

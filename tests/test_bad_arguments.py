@@ -10,11 +10,23 @@ from bff_jax import (
     CliffMap,
     DirichletMap,
     Grid,
+    Tracks,
+    bin_centres,
+    cumulative_counts,
     direction_bins,
+    floor_field,
     heldout_curves,
     iter_curated_csv,
     likelihood_curves,
+    people_sizes,
+    percent_of_range,
+    period_counts,
+    period_index,
     posterior,
+    read_curated_csv,
+    read_ros_map,
+    sample_sizes,
+    scores_from_counts,
     speeds_from_positions,
     uniform_prior,
     wrapped_normal_bins,
@@ -58,7 +70,7 @@ def test_a_wrong_argument_is_named(call, message):
 def test_chunk_bytes_must_be_a_positive_whole_number(tmp_path, chunk_bytes):
     path = tmp_path / "t.csv"
     path.write_text("time,person_id,x,y,velocity,motion_angle\n0,1,0,0,1,0\n")
-    with pytest.raises(ValueError, match="chunk_bytes must be a whole number of bytes >= 1"):
+    with pytest.raises(ValueError, match="chunk_bytes must be a whole number of bytes from 1 to 2\\^31"):
         iter_curated_csv(path, "m", chunk_bytes=chunk_bytes)
     assert sum(len(t) for t in iter_curated_csv(path, "m", chunk_bytes=1)) == 1
 
@@ -122,3 +134,58 @@ def test_zero_dimensional_jax_and_numpy_numbers_are_scalars():
             scalar(bad, "x")
     with pytest.raises(ValueError, match="a traced value"):
         jax.jit(lambda v: scalar(v, "x"))(1.0)
+
+
+GRID_23 = Grid((0.0, 0.0), 1.0, (2, 3))
+
+
+@pytest.mark.parametrize(
+    "call, message",
+    [
+        (lambda: cumulative_counts(None, *POINTS, [1]), "grid: expected a bff_jax.Grid, got NoneType"),
+        (lambda: cumulative_counts(GRID_23, *POINTS, [1], index_offset="a"), "index_offset: a row index"),
+        (lambda: cumulative_counts(GRID_23, *POINTS, [1], index_offset=2**40), "index_offset: a row index"),
+        (lambda: direction_bins(0.1, k=2**31), r"k must be a positive integer number of direction bins \(at most"),
+        (lambda: bin_centres(10**9), "at most 1024"),
+        (lambda: sample_sizes(None), "n_observations: must be a whole number"),
+        (lambda: sample_sizes(10, stop="a"), "stop: must be a whole number"),
+        (lambda: sample_sizes(10**12, 1), "sample sizes, more than 1,000,000"),
+        (lambda: sample_sizes(10.5, 3), "n_observations: must be a whole number"),
+        (lambda: percent_of_range(None, 0.1, 1), "value: a finite number"),
+        (lambda: period_index(np.zeros(1), 3600, utc_offset_s=None), "utc_offset_s: seconds within one cycle"),
+        (lambda: period_index(np.zeros(1), 5e-324), "more than 2\\^31"),
+        (lambda: people_sizes(2**63), "n_people: must be an int from 0 to 2\\^62"),
+        (lambda: CliffMap.from_components(None, [[0, 0]]), "components: a list with one list"),
+        (lambda: CliffMap.from_components([5], [[0, 0]]), "components: a list with one list"),
+        (lambda: DirichletMap.create("x", 5.0), "prior: must be real numbers"),
+        (lambda: read_curated_csv(None, "m"), "path: a file name, got None"),
+        (lambda: read_ros_map(5), "yaml_path: a file name, got 5"),
+        (lambda: scores_from_counts(uniform_prior(shape=(2, 3)), np.zeros((2, 3, 8), np.int32), 0), "nothing to score"),
+    ],
+)
+def test_a_wrong_argument_is_named_too(call, message):
+    with pytest.raises(ValueError, match=message):
+        call()
+
+
+def test_lists_stay_valid_inside_the_jitted_counts():
+    np.testing.assert_array_equal(
+        cumulative_counts(GRID_23, [0.5], [0.5], [0.0], [1]),
+        cumulative_counts(GRID_23, *map(np.array, ([0.5], [0.5], [0.0])), [1]),
+    )
+    assert period_counts(GRID_23, [0.5], [0.5], [0.0], [0], 1).shape == (1, 2, 3, 8)
+
+
+def test_half_precision_counts_and_priors_are_computed_in_float32():
+    np.testing.assert_allclose(floor_field(np.array([40000, 40000], np.float16)), [0.5, 0.5])
+    dm = DirichletMap.create(np.full(8, 1 / 8, np.float16), 5.0, np.full(8, 10_000))
+    np.testing.assert_allclose(dm.mean(), np.full(8, 1 / 8), rtol=1e-6)
+    assert np.isfinite(dm.variance()).all()
+
+
+def test_tracks_columns_must_fit_together():
+    one, two = np.ones(1), np.ones(2)
+    with pytest.raises(ValueError, match="the columns must be 1-D of one length"):
+        Tracks(one, np.array([1]), two, one, one, one)
+    with pytest.raises(ValueError, match="person_id must be integers, got float64"):
+        Tracks(one, np.array([1.5]), one, one, one, one)

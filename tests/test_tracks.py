@@ -307,6 +307,8 @@ def test_person_ids_beyond_2_to_53_stay_apart_or_are_refused(tmp_path):
     small = tmp_path / "small.csv"
     small.write_text(HEADER + "0,3.0,0,0,1,0\n0.4,3.0,1,0,1,0\n")
     assert read_curated_csv(small, "m", min_speed=0.0).person_id.tolist() == [3, 3]  # "3.0" is still 3
+    written = write_curated_csv(tracks, tmp_path / "again.csv")
+    np.testing.assert_array_equal(read_curated_csv(written, "m").person_id, tracks.person_id)  # not via float64
 
 
 def test_radians_read_as_degrees_are_warned_about(tmp_path):

@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from bff_jax._checks import scalar
-from bff_jax._files import atomic_path, regular_file
+from bff_jax._files import as_path, atomic_path, regular_file
 from bff_jax.cliff_maps import MAX_CORRELATION, MAX_RADIANS, CliffMap, check_cliff
 from bff_jax.errors import FormatError
 
@@ -87,7 +87,7 @@ def read_cliff_csv(path: str | Path) -> CliffMap:
     (ratios outside 0..1 included), for components of one location that
     disagree on its ratios, and for a map without any weight above 0.
     """
-    path = Path(path)
+    path = as_path(path)
     _check_file(path)
     order: dict[tuple[float, float], list[tuple]] = {}
     last = None
@@ -190,7 +190,7 @@ def read_cliff_xml(path: str | Path) -> CliffMap:
     one streaming pass (each location dropped once read), so the time is
     linear in the file's size.
     """
-    path = Path(path)
+    path = as_path(path)
     _check_file(path)
     xy: list[tuple[float, float]] = []
     components: list[list[tuple]] = []

@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
+from bff_jax._files import as_path
 from bff_jax.errors import FormatError
 from bff_jax.grid import Grid
 from bff_jax.io.maps import FREE, OCCUPIED, UNKNOWN, OccupancyMap
@@ -58,7 +59,7 @@ def read_obsmat(path: str | Path) -> Tracks:
     from the stored velocity, and is NaN when that is zero too: use
     `moving(tracks)` before counting.
     """
-    path = Path(path)
+    path = as_path(path)
     rows = []
     with open(path) as f:
         for line_no, line in enumerate(f, 1):
@@ -94,7 +95,7 @@ def moving(tracks: Tracks) -> Tracks:
 
 def read_homography(path: str | Path) -> np.ndarray:
     """The 3x3 image-to-world homography, rejected when singular."""
-    path = Path(path)
+    path = as_path(path)
     try:
         h = np.loadtxt(path, ndmin=2)
     except ValueError as err:

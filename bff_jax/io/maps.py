@@ -12,7 +12,7 @@ import numpy as np
 import yaml
 from PIL import Image
 
-from bff_jax._files import atomic_path, regular_file
+from bff_jax._files import as_path, atomic_path, regular_file
 from bff_jax.errors import FormatError
 from bff_jax.grid import Grid
 from bff_jax.io.map_yaml import load_map_yaml, show
@@ -228,7 +228,7 @@ def read_ros_map(yaml_path: str | Path) -> OccupancyMap:
     `negate` (0), `occupied_thresh` (0.65), `free_thresh` (0.196), `mode`
     (trinary, scale or raw). Binarised as map_server does.
     """
-    path = Path(yaml_path)
+    path = as_path(yaml_path, "yaml_path")
     meta = load_map_yaml(path)
     if not isinstance(meta, dict):
         raise _yaml_error(path, "expected a mapping with keys image, resolution, origin")
@@ -274,7 +274,7 @@ def read_ros_map(yaml_path: str | Path) -> OccupancyMap:
 
 def map_image_path(yaml_path: str | Path) -> Path | None:
     """The image a ROS map YAML names, or None when the YAML cannot say (`read_ros_map` explains why)."""
-    path = Path(yaml_path)
+    path = as_path(yaml_path, "yaml_path")
     try:
         meta = load_map_yaml(path)
     except FormatError:
@@ -292,7 +292,7 @@ def write_ros_map(occupancy: OccupancyMap, yaml_path: str | Path, image_name: st
         raise FormatError(f"write_ros_map: occupancy must be an OccupancyMap, got {type(occupancy).__name__}")
     if not isinstance(yaml_path, (str, os.PathLike)):
         raise FormatError(f"write_ros_map: yaml_path: a file name, got {type(yaml_path).__name__}")
-    yaml_path = Path(yaml_path)
+    yaml_path = as_path(yaml_path, "yaml_path")
     image_name = image_name or yaml_path.with_suffix(".pgm").name
     image_path = yaml_path.parent / image_name
     if image_path.suffix.lower() not in (".pgm", ".png"):

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bff_jax._files import atomic_path, regular_file
+from bff_jax._files import as_path, atomic_path, regular_file
 from bff_jax.defaults import ANGLE_UNITS as ANGLE_UNITS
 from bff_jax.defaults import DEFAULT_MIN_SPEED as DEFAULT_MIN_SPEED
 from bff_jax.defaults import LENGTH_UNITS as LENGTH_UNITS
@@ -59,6 +59,13 @@ class Tracks:
     motion_angle: np.ndarray
     n_dropped: int = 0
     n_slow: int = 0
+
+    def __post_init__(self):
+        lengths = {f: np.shape(getattr(self, f)) for f in _ARRAY_FIELDS}
+        if len(set(lengths.values())) != 1 or len(next(iter(lengths.values()))) != 1:
+            raise FormatError(f"Tracks: the columns must be 1-D of one length, got shapes {lengths}")
+        if not np.issubdtype(np.asarray(self.person_id).dtype, np.integer):
+            raise FormatError(f"Tracks: person_id must be integers, got {np.asarray(self.person_id).dtype}")
 
     def __len__(self) -> int:
         return int(self.x.shape[0])
@@ -321,7 +328,7 @@ def iter_curated_csv(
     Yields:
       Tracks of about `chunk_bytes` of text each, in file order.
     """
-    return _iter_csv(Path(path), length_unit, angle_unit, chunk_bytes, min_speed, header=True, scaled=("x", "y"))
+    return _iter_csv(as_path(path), length_unit, angle_unit, chunk_bytes, min_speed, header=True, scaled=("x", "y"))
 
 
 def iter_headerless_csv(
@@ -337,7 +344,7 @@ def iter_headerless_csv(
     The same rules as `iter_curated_csv` otherwise.
     """
     return _iter_csv(
-        Path(path),
+        as_path(path),
         length_unit,
         angle_unit,
         chunk_bytes,
@@ -361,7 +368,7 @@ def iter_atc_raw_csv(
     Yields Tracks in file order, x, y in metres and velocity in m/s.
     """
     return _iter_csv(
-        Path(path), length_unit, angle_unit, chunk_bytes, min_speed, header=False, scaled=("x", "y", "velocity")
+        as_path(path), length_unit, angle_unit, chunk_bytes, min_speed, header=False, scaled=("x", "y", "velocity")
     )
 
 
@@ -381,8 +388,8 @@ def _iter_csv(
         raise FormatError(f"angle_unit must be one of {', '.join(ANGLE_UNITS)}, got {angle_unit!r}")
     if isinstance(min_speed, bool) or not isinstance(min_speed, (int, float)) or not 0 <= min_speed < math.inf:
         raise FormatError(f"min_speed must be a finite number of m/s >= 0 (0 keeps every row), got {min_speed!r}")
-    if isinstance(chunk_bytes, bool) or not isinstance(chunk_bytes, (int, np.integer)) or chunk_bytes < 1:
-        raise FormatError(f"chunk_bytes must be a whole number of bytes >= 1, got {chunk_bytes!r}")
+    if isinstance(chunk_bytes, bool) or not isinstance(chunk_bytes, (int, np.integer)) or not 1 <= chunk_bytes <= 2**31:
+        raise FormatError(f"chunk_bytes must be a whole number of bytes from 1 to 2^31, got {chunk_bytes!r}")
     return _read_blocks(path, scale, angle_unit, chunk_bytes, float(min_speed), header, scaled, list(columns))
 
 
@@ -490,7 +497,7 @@ def _collect(path, chunks: Iterator[Tracks], length_unit: LengthUnit) -> Tracks:
         )
     if tracks.n_dropped:
         warnings.warn(f"{path}: dropped {tracks.n_dropped} rows with non-finite x, y or motion_angle", stacklevel=3)
-    _warn_if_implausible(Path(path), tracks, length_unit)
+    _warn_if_implausible(as_path(path), tracks, length_unit)
     return tracks
 
 
@@ -535,7 +542,7 @@ def read_atc_raw_csv(
 def detect_format(path: str | Path) -> TrackFormat:
     """The format of a track file from its first line: a field that is not a number means a header
     ("curated"); otherwise 6 fields are "headerless", 8 are "atc-raw". ValueError for anything else."""
-    path = Path(path)
+    path = as_path(path)
     regular_file(path, "track file")
     first = next((block for _, block in _chain(_iter_text_blocks(path, 1 << 16), path)), b"")
     line = first.split(b"\n", 1)[0].removeprefix(_UTF8_BOM).strip()
@@ -559,7 +566,7 @@ def write_curated_csv(tracks: Tracks, path: str | Path, length_unit: LengthUnit 
     """
     if not isinstance(tracks, Tracks):
         raise FormatError(f"tracks: expected a Tracks (as the readers return), got {type(tracks).__name__}")
-    path = Path(path)
+    path = as_path(path)
     scale = _check_unit(length_unit)
     # A structured table keeps person ids int64: a float64 column would round ids past 2^53.
     columns = (tracks.time, tracks.person_id, tracks.x / scale, tracks.y / scale, tracks.velocity, tracks.motion_angle)
