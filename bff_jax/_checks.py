@@ -130,8 +130,9 @@ def check_alpha(alpha, name: str = "alpha") -> None:
     except (TypeError, ValueError):
         raise InputError(f"{name}: must be a number >= 0 or an array of them, got {alpha!r}") from None
     if not np.all(np.isfinite(a)):
-        raise InputError(f"{name}: must be finite, got {alpha!r}")
-    if np.any(a > MAX_ALPHA):
+        bad = int((~np.isfinite(a)).sum())
+        raise InputError(f"{name}: must be finite, got {_shown(alpha) if a.ndim == 0 else f'{bad} NaN or infinite'}")
+    if np.any(a > float(np.float32(MAX_ALPHA))):  # MAX_ALPHA as float32 stores it, which is a little above
         raise InputError(f"{name}: {a.max():.3g} is too large (at most {MAX_ALPHA:g}; float32 would overflow)")
     if np.any(a < 0):
         raise InputError(f"{name}: must be >= 0, got min {a.min():.6g}")
@@ -183,9 +184,9 @@ def _shown(value) -> str:
     return text if len(text) <= 60 else text[:57] + "..."
 
 
-def scalar(value, name: str, ok=lambda v: True, requirement: str = "a finite number") -> float:
+def scalar(value, name: str, ok=lambda v: True, requirement: str = "a finite number", finite: bool = True) -> float:
     """A real number (int, float, NumPy or 0-d JAX scalar; not a bool) as a finite float for which `ok` holds, else
-    InputError "name: requirement, got value"."""
+    InputError "name: requirement, got value". With `finite` False, infinities and NaN are numbers too."""
     concrete = isinstance(value, (jax.Array, np.ndarray)) and value.ndim == 0 and not is_traced(value)
     if concrete and (np.issubdtype(value.dtype, np.integer) or np.issubdtype(value.dtype, np.floating)):
         value = value.item()
@@ -196,7 +197,7 @@ def scalar(value, name: str, ok=lambda v: True, requirement: str = "a finite num
         v = float(value)
     except OverflowError:
         raise InputError(f"{name}: {requirement}, got {_shown(value)} (beyond float64)") from None
-    if not (np.isfinite(v) and ok(v)):
+    if not ((np.isfinite(v) or not finite) and ok(v)):
         raise InputError(f"{name}: {requirement}, got {_shown(value)}")
     return v
 

@@ -22,6 +22,7 @@ from bff_jax._checks import check_k, check_model, check_points, is_traced, real_
 from bff_jax.defaults import DEFAULT_ANGLE_SIGMA as DEFAULT_ANGLE_SIGMA
 from bff_jax.defaults import DEFAULT_SPEED as DEFAULT_SPEED
 from bff_jax.defaults import DEFAULT_SPEED_SIGMA as DEFAULT_SPEED_SIGMA
+from bff_jax.defaults import MAX_SPEED
 from bff_jax.defaults import RADIUS_OF_SPACING as RADIUS_OF_SPACING
 from bff_jax.directions import bin_centres, direction_bins
 from bff_jax.errors import InputError
@@ -452,9 +453,18 @@ def mean_speeds(grid: Grid, x, y, angles, speed, k: int = 8) -> np.ndarray:
     if speed.shape != np.shape(x):
         raise InputError(f"speed: expected shape {np.shape(x)}, one per observation, got {speed.shape}")
     row, col, inside = (np.asarray(v) for v in grid.cell_index(x, y))
+    if not inside.any():
+        raise InputError(
+            f"x, y: none of the {inside.size:,} observations lies on the grid {grid.extent} (x0, x1, y0, y1)"
+        )
     keep = inside & np.isfinite(speed)
     if not keep.any():
         raise InputError("speed: no observation on the grid has a finite speed")
+    if speed[keep].max() >= MAX_SPEED:
+        raise InputError(
+            f"speed: {int((speed[keep] >= MAX_SPEED).sum()):,} observations at {MAX_SPEED:g} m/s or more "
+            f"(the fastest {speed[keep].max():.3g}): velocities are m/s; another unit?"
+        )
     flat = (row * grid.shape[1] + col)[keep] * k + np.asarray(direction_bins(np.asarray(angles)[keep], k))
     size = grid.n_cells * k
     total = np.bincount(flat, speed[keep], size).reshape(*grid.shape, k)

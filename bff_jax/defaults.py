@@ -40,3 +40,4 @@ DAY_S = 86_400.0
 # Held-out curves (bff_jax.heldout, bff curve): how people split, and the alpha rules that fit alpha.
 SPLITS = ("alternate", "random", "time")
 ALPHA_RULES = ("eb", "eb-flat", "eb-people", "heldout")
+MAX_SPEED = 1e3  # m/s: faster is no walker (a unit or a column mistaken)

@@ -10,7 +10,16 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from bff_jax._checks import check_alpha, check_k, check_points, check_prior, check_sizes_within, scalar
+from bff_jax._checks import (
+    check_alpha,
+    check_counts,
+    check_k,
+    check_points,
+    check_prior,
+    check_sizes,
+    check_sizes_within,
+    scalar,
+)
 from bff_jax.alpha import empirical_bayes_alpha
 from bff_jax.defaults import MISSING_POLICIES as MISSING_POLICIES
 from bff_jax.defaults import Missing as Missing
@@ -135,7 +144,9 @@ class Curves:
 
 def percent_of_range(value: float, uniform: float, upper: float) -> float:
     """Table I's "%": 100 (L - L_uniform) / (L_upper - L_uniform)."""
-    value, uniform, upper = (scalar(v, n) for v, n in ((value, "value"), (uniform, "uniform"), (upper, "upper")))
+    value, uniform, upper = (
+        scalar(v, n, finite=False) for v, n in ((value, "value"), (uniform, "uniform"), (upper, "upper"))
+    )
     span = upper - uniform
     return 100.0 * (value - uniform) / span if span != 0 else float("nan")
 
@@ -224,6 +235,9 @@ def likelihood_curves(
       fit_person_id: (n,) person ids of `fit` (for alpha="fit-people").
     """
     k = check_k(k)
+    alpha = _check_curve_alpha(alpha)
+    if not isinstance(grid, Grid):
+        raise InputError(f"grid: expected a bff_jax.Grid, got {type(grid).__name__}")
     for name, value in (("fit", fit), ("evaluation", evaluation)):
         if not isinstance(value, (tuple, list)) or len(value) != 3:
             raise InputError(f"{name}: an (x, y, angles) tuple of (n,) arrays, got {_kind(value)}")
@@ -253,6 +267,18 @@ def likelihood_curves(
     )
 
 
+def _check_curve_alpha(alpha):
+    """alpha as a float, or one of FITTED_ALPHAS; InputError otherwise (one alpha for every curve)."""
+    if isinstance(alpha, str):
+        if alpha not in FITTED_ALPHAS:
+            raise InputError(f"alpha: a number >= 0 or one of {', '.join(FITTED_ALPHAS)}, got {alpha!r:.60}")
+        return alpha
+    if np.ndim(alpha) != 0:
+        raise InputError(f"alpha: one number >= 0 for every curve, got shape {np.shape(alpha)}")
+    check_alpha(alpha)
+    return float(alpha)
+
+
 def _kind(value) -> str:
     return f"a {len(value)}-tuple" if isinstance(value, (tuple, list)) else f"a {type(value).__name__}"
 
@@ -267,6 +293,8 @@ def _effective(q, cum_people, dtype):
 
 def _stacked_priors(priors, grid: Grid, k: int, dtype) -> tuple[list[str], jax.Array]:
     """(curve names, (models, rows, cols, k) priors): the uniform prior first, then each named prior."""
+    if priors is not None and not isinstance(priors, Mapping):
+        raise InputError(f"priors: a mapping name -> prior, got {type(priors).__name__}")
     rows = [uniform_prior(k, grid.shape)]
     names = [UNIFORM]
     for name, prior in (priors or {}).items():
@@ -320,12 +348,30 @@ def curves_from_counts(
         (`effective_counts.cumulative_people_per_cell`); alpha="fit-people" needs it.
     """
     check_missing(missing)
-    if alpha not in FITTED_ALPHAS:
-        check_alpha(alpha)
-    if n_eval == 0:
-        raise InputError("likelihood_curves: the evaluation set has no observations")
-    q = jnp.asarray(cum_counts)
+    alpha = _check_curve_alpha(alpha)
+    if not isinstance(grid, Grid):
+        raise InputError(f"grid: expected a bff_jax.Grid, got {type(grid).__name__}")
+    sizes = check_sizes(sizes)
+    check_counts(eval_counts, "eval_counts")
+    check_counts(cum_counts, "cum_counts")
     e = jnp.asarray(eval_counts)
+    if e.ndim != 3 or e.shape[:2] != grid.shape:
+        raise InputError(f"eval_counts: expected shape ({grid.shape[0]}, {grid.shape[1]}, k), got {e.shape}")
+    if np.shape(cum_counts) != (sizes.size, *e.shape):
+        raise InputError(
+            f"cum_counts: expected shape {(sizes.size, *e.shape)} (one per size), got {np.shape(cum_counts)}"
+        )
+    on_grid = int(e.sum())
+    for name, value, least in (
+        ("n_eval", n_eval, max(on_grid, 1)),
+        ("n_fit", n_fit, 0),
+        ("n_fit_outside", n_fit_outside, 0),
+    ):
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < least:
+            raise InputError(f"{name}: must be a whole number of observations >= {least}, got {value!r:.60}")
+    if n_fit_outside > n_fit:
+        raise InputError(f"n_fit_outside: {n_fit_outside} is more than the {n_fit} fit observations")
+    q = jnp.asarray(cum_counts)
     k = e.shape[-1]
     dtype = jnp.result_type(float)
     if alpha == "fit-people":

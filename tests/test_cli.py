@@ -518,7 +518,7 @@ def test_format_auto_and_min_speed(data, prior_file, tmp_path, capsys):
     assert load_model(out).n_observations == len(tracks)
     with pytest.raises(SystemExit):
         bff(f"update --prior {prior_file} --tracks {headerless} --min-speed -1 --out {out}")
-    assert "--min-speed: must be a number of m/s from 0 to 1000" in capsys.readouterr().err
+    assert "--min-speed: must be a number of m/s from 0 to below 1000" in capsys.readouterr().err
 
 
 def test_shipped_prior_sets_by_name(data, prior_file, tmp_path, capsys):
@@ -1031,3 +1031,76 @@ def test_third_adversarial_pass_inputs_end_in_one_line(data, prior_file, tmp_pat
         text=True,
     )
     assert failed.returncode == 2
+
+
+def test_fourth_adversarial_pass_inputs(data, prior_file, tmp_path, capsys):
+    import dataclasses
+    import gzip
+
+    from bff_jax.io.model_file import save_model
+    from bff_jax.io.tracks import read_curated_csv, write_curated_csv
+
+    kth = data / "KTH_track"
+    tracks = kth / "kth_trajectory_data.csv"
+    model = load_model(prior_file)
+    onehot = np.zeros_like(model.probabilities)
+    onehot[..., 0] = 1
+    sure = save_model(tmp_path / "sure.npz", DirichletMap.create(onehot, 5.0), model.grid, {})
+    nan_alpha = np.full(model.grid.shape, 5.0)
+    nan_alpha[0, 0] = np.nan
+    bad_alpha = tmp_path / "nan_alpha.npz"
+    np.savez(bad_alpha, **(dict(np.load(prior_file)) | {"alpha": nan_alpha}))
+    fast = write_curated_csv(
+        dataclasses.replace(t := read_curated_csv(tracks, "m"), velocity=np.full(len(t), 1e300)), tmp_path / "fast.csv"
+    )
+    (tmp_path / "twice.csv.gz").write_bytes(gzip.compress(gzip.compress(tracks.read_bytes())))
+    out = tmp_path / "o"
+    cases = [
+        (f"update --prior {prior_file} --tracks {tracks} --tracks {tracks} --out {out}.npz", "--tracks: given twice"),
+        (f"evaluate --model {prior_file} --tracks {tracks} --cell abc", "argument --cell: must be a positive number"),
+        (f"plot {prior_file} --out {out}.png --bogus", "bff plot: error: unrecognized arguments: --bogus"),
+        (f"update --prior {prior_file} --tra {tracks} --out {out}.npz", "required: --tracks"),
+        (f"update --prior {prior_file} --tracks {tracks} --out {out}.npz --min-speed 0_5", "--min-speed"),
+        (f"update --prior {bad_alpha} --tracks {tracks} --out {out}.npz", "alpha: must be finite, got 1 NaN"),
+        (f"curve --prior {prior_file} --tracks {tracks} --out {out}.png --seed 7", "--seed: only with --split random"),
+        (
+            f"curve --prior {prior_file} --tracks {tracks} --out {out}.png --alpha 5 --alpha 5.0",
+            "--alpha 5: given twice",
+        ),
+        (f"curve --prior {prior_file} --tracks {tracks} --out {out}.png --people 3,3", "sizes must increase"),
+        (f"curve --prior {prior_file} --tracks {tracks} --out {out}.png --people 1_0", "expected whole numbers"),
+        (f"curve --prior {prior_file} --tracks {tracks} --out {out}.png --json {out}.npz", "is .json"),
+        (f"prior --map {kth}/map.yaml --out {out}.npz --csv {out}.npz", "the table is .csv"),
+        (f"export {prior_file} --to cliff-csv --out {out}.csv --tracks {fast}", "velocities are m/s; another unit?"),
+        (f"plot {prior_file} --out {out}.png --box=-40,-20,-39.9999,-19.9999", "holds no cell centre"),
+        (f"update --prior {prior_file} --tracks {tmp_path}/twice.csv.gz --out {out}.npz", "gzip-compressed twice"),
+        (f"evaluate --model {sure} --tracks {tracks} --missing skip", None),
+    ]
+    for command, message in cases:
+        try:
+            code = bff(command)
+        except SystemExit as exit:  # argparse's errors end the parse
+            code = exit.code
+        err = capsys.readouterr().err
+        if message is None:
+            assert code == 0, (command, err)
+            continue
+        assert code == 2 and message in err and err.count("\n") == 1, (command, err)
+    assert not list(tmp_path.glob("o*"))
+    assert bff(f"evaluate --model {sure} --tracks {tracks}") == 0  # probability 0: log score minus infinity
+    text = capsys.readouterr().out
+    assert "log score: minus infinity: the model gives" in text and "| -inf |" in text
+    assert bff(f"update --prior {prior_file} --tracks {tracks} --out {out}.npz --alpha 1e30") == 0
+    assert float(load_model(f"{out}.npz").dirichlet.alpha) == np.float32(1e30)
+    typo = tmp_path / "typo.yaml"
+    typo.write_text(
+        f"image: {kth / read_yaml_image(kth / 'map.yaml')}\nresolution: 1.0\norigin: [0, 0, 0]\nocupied_thresh: 0.9\n"
+    )
+    far = tmp_path / "far.yaml"
+    far.write_text(f"image: {kth / read_yaml_image(kth / 'map.yaml')}\nresolution: 0.05\norigin: [5000.0, 5000.0, 0]\n")
+    with warnings.catch_warnings():
+        warnings.simplefilter("always")
+        assert bff(f"plot {prior_file} --map {typo} --out {tmp_path / 't.png'}") == 0
+        assert "key 'ocupied_thresh' is not read (did you mean occupied_thresh?)" in capsys.readouterr().err
+        assert bff(f"export {prior_file} --to cliff-csv --map {far} --out {tmp_path / 'far.csv'}") == 0
+        assert "does not overlap the model's grid" in capsys.readouterr().err

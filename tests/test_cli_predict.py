@@ -48,9 +48,11 @@ def test_predict_writes_futures_tables_and_a_figure(layout, tmp_path, capsys):
     row = record["table"][f"map {prior.name}"]["3"]
     assert row["pairs"] <= people and 0 < row["ade_best"] <= row["ade_mean"] and row["fde_best"] <= row["fde_mean"]
     assert (out / "futures.png").stat().st_size > 0 and "| map prior_free.npz |" in (out / "table.md").read_text()
-    assert bff(f"predict --cvm {args} --out {tmp_path / 'cvm'}") == 0
-    cvm = json.loads((tmp_path / "cvm" / "table.json").read_text())["table"]["constant velocity"]["3"]
+    assert bff(f"predict --cvm {args.replace(' --samples 5', '')} --out {tmp_path / 'cvm'}") == 0
+    record = json.loads((tmp_path / "cvm" / "table.json").read_text())
+    cvm = record["table"]["constant velocity"]["3"]
     assert cvm["ade_mean"] == cvm["ade_best"] and cvm["pairs"] == row["pairs"]  # one future, the same people
+    assert record["settings"]["samples"] == 1 and record["settings"]["seed"] is None
 
 
 def test_predict_reads_a_cliff_map_on_the_maps_grid(layout, tmp_path, capsys):
@@ -167,10 +169,12 @@ def test_a_wild_row_is_warned_about_and_every_output_still_written(layout, tmp_p
 
 def test_options_that_would_do_nothing_are_refused_and_empty_tables_warned(layout, tmp_path, capsys):
     occupancy, tracks, prior, _ = layout
-    args = f"--tracks {tracks} --observe 4 --horizon 3 --samples 2 --dt 0.5"
+    args = f"--tracks {tracks} --observe 4 --horizon 3 --dt 0.5"
     for extra, message in (
         ("--cvm --lookup locations --radius 2", "--lookup, --radius: not with --cvm"),
         ("--cvm --beta 2 --walls stop", "--beta, --walls: not with --cvm"),
+        ("--cvm --samples 50 --seed 3", "--samples, --seed: not with --cvm (constant velocity has one future)"),
+        ("--cvm --unknown 0", "--unknown: not with --cvm"),
         (f"--model {prior} --walls stop", "--walls: only with --map"),
         (f"--model {prior} --unknown 0", "--unknown: only with --map"),
     ):
@@ -182,7 +186,7 @@ def test_options_that_would_do_nothing_are_refused_and_empty_tables_warned(layou
         warnings.simplefilter("always")
         assert bff(f"predict --model {prior} --map {far} {args} --out {tmp_path / 'far'}") == 0
     assert "no person starts on it" in capsys.readouterr().err
-    short = f"--tracks {tracks} --observe 4 --horizon 300 --samples 2 --dt 0.5"  # nobody's track is 300 s long
+    short = f"--tracks {tracks} --observe 4 --horizon 300 --dt 0.5"  # nobody's track is 300 s long
     with warnings.catch_warnings():
         warnings.simplefilter("always")
         assert bff(f"predict --cvm {short} --out {tmp_path / 'empty'}") == 0

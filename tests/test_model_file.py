@@ -131,7 +131,7 @@ def test_newer_and_foreign_layouts_are_refused(dirichlet, tmp_path):
         fields = dict(z)
     for name, change, message in (
         ("newer.npz", {"format": np.array("bff_jax.model/9")}, "layout bff_jax.model/9.*upgrade bff_jax"),
-        ("other.npz", {"format": np.array("somebody.else/1")}, "unknown format somebody.else/1"),
+        ("other.npz", {"format": np.array("somebody.else/1")}, "unknown format 'somebody.else/1'"),
         ("extra.npz", {"mystery": np.ones(3)}, r"unknown fields mystery \(further per-cell arrays are named cell_\*\)"),
         ("json.npz", {"provenance": np.array("{not json")}, "field 'provenance' is not valid JSON"),
         ("list.npz", {"provenance": np.array("[1, 2]")}, "field 'provenance' is not a JSON object"),

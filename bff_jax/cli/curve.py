@@ -40,7 +40,7 @@ def add_parser(sub) -> argparse.ArgumentParser:
         help="how people split into pool and evaluation: alternate (default: in order of first appearance, "
         "alternately), random (half, by --seed), time (the first half to appear are the pool)",
     )
-    p.add_argument("--seed", type=options.whole(0), default=0, help="seed of --split random (default 0)")
+    p.add_argument("--seed", type=options.whole(0), default=None, help="seed of --split random (default 0)")
     p.add_argument(
         "--alpha",
         action="append",
@@ -57,7 +57,11 @@ def add_parser(sub) -> argparse.ArgumentParser:
         "skip: left out, zero: probability 0",
     )
     p.add_argument("--out", required=True, type=options.suffixed(".png", "figure"), help="figure to write (.png)")
-    p.add_argument("--json", help="also write the curves to this JSON file (default: none)")
+    p.add_argument(
+        "--json",
+        type=options.suffixed(".json", "curves file"),
+        help="also write the curves to this JSON file (default: none)",
+    )
     return p
 
 
@@ -68,24 +72,31 @@ def _rules(values) -> tuple:
             rules.append(text)
             continue
         try:
-            number = float(text)
+            number = options.to_float(text)
         except ValueError:
             raise ConfigError(f"--alpha {text}: expected one of {', '.join(RULES)} or a number >= 0") from None
         if not 0 <= number <= MAX_ALPHA:
             raise ConfigError(f"--alpha {text}: a fixed alpha must be a number in 0..{MAX_ALPHA:g}")
         rules.append(number)
+    if len(set(rules)) < len(rules):
+        twice = next(r for i, r in enumerate(rules) if r in rules[:i])
+        raise ConfigError(
+            f"--alpha {twice:g}: given twice" if isinstance(twice, float) else f"--alpha {twice}: given twice"
+        )
     return tuple(rules)
 
 
 def _people(text: str | None):
     if text is None:
         return None
-    try:
-        sizes = [int(v) for v in text.split(",")]
-    except ValueError:
-        raise ConfigError(f"--people {text}: expected whole numbers of people, comma-separated") from None
-    if any(b < a for a, b in itertools.pairwise(sizes)) or sizes[0] < 0:
-        raise ConfigError(f"--people {text}: sizes must be >= 0 and non-decreasing")
+    values = [v.strip() for v in text.split(",")]
+    if not all(v.isdigit() and v.isascii() for v in values):
+        raise ConfigError(f"--people {text:.60}: expected whole numbers of people, comma-separated")
+    if any(len(v) > 18 for v in values):
+        raise ConfigError(f"--people {text:.60}: a size past 10^18 people")
+    sizes = [int(v) for v in values]
+    if any(b <= a for a, b in itertools.pairwise(sizes)):
+        raise ConfigError(f"--people {text:.60}: sizes must increase (each size once)")
     return sizes
 
 
@@ -133,8 +144,11 @@ def run(args):
     from bff_jax._files import atomic_path
     from bff_jax.heldout import bff_name
 
-    if args.eval_tracks is not None and (args.split != "alternate" or args.seed != 0):
+    if args.eval_tracks is not None and (args.split != "alternate" or args.seed is not None):
         raise ConfigError("--split, --seed: only without --eval-tracks (then the tracks are split by people)")
+    if args.seed is not None and args.split != "random":
+        raise ConfigError(f"--seed: only with --split random (--split {args.split} draws nothing)")
+    args.seed = 0 if args.seed is None else args.seed
     rules, people = _rules(args.alpha), _people(args.people)
     models, grid = _priors(args.prior)
     tracks = options.read_tracks(args)

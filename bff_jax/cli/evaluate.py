@@ -62,6 +62,11 @@ def run(args):
     report = scores_from_counts(probabilities, e, n, args.missing)
     if report.n_outside == n:
         raise options.off_grid(args, tracks, grid)
+    if args.missing == "skip" and report.n_outside + report.n_no_model == n:
+        raise InputError(
+            f"--missing skip: each of the {n:,} observations is off the grid ({report.n_outside:,}) or in a cell "
+            f"without a model ({report.n_no_model:,}): nothing is scored (--missing uniform scores them as uniform)"
+        )
     upper = scores_from_counts(np.asarray(floor_field(e)), e, n, args.missing)
     uniform = scores_from_counts(np.asarray(uniform_prior(k, grid.shape)), e, n, args.missing)
     print(

@@ -135,6 +135,7 @@ def _cells(args, model):
         why = f"the {int(cells.sum()):,} of {cells.size:,} computed or observed"
     if args.map is not None:
         occupancy = read_ros_map(args.map)
+        options.warn_if_apart(args.map, occupancy, model.grid)
         cx, cy = model.grid.cell_centres()
         row, col, inside = occupancy.grid.cell_index(cx, cy)
         walls = np.asarray(inside) & occupancy.occupied[np.asarray(row), np.asarray(col)]

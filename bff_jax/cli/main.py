@@ -22,11 +22,46 @@ NEGATIVE_LIST = re.compile(r"-(\d|\.\d)[^,]*,")
 COMPILING = ("prior", "update", "evaluate", "curve", "export", "predict")
 
 
+class OneLineParser(argparse.ArgumentParser):
+    """argparse with errors on one line (no usage block), no abbreviated options (`--tra` is no `--tracks`),
+    and an option that takes one value refused when given twice (argparse would keep the last silently)."""
+
+    def __init__(self, *args, **kwargs):
+        kwargs.setdefault("allow_abbrev", False)
+        super().__init__(*args, **kwargs)
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+    def parse_known_args(self, args=None, namespace=None):
+        tokens = sys.argv[1:] if args is None else list(args)
+        seen: set[argparse.Action] = set()
+        for token in tokens:
+            if token == "--":
+                break
+            action = self._option_string_actions.get(token.split("=", 1)[0])
+            if action is None or isinstance(action, (argparse._AppendAction, argparse._HelpAction)):
+                continue
+            if action in seen:
+                self.error(f"{'/'.join(action.option_strings)}: given twice (it takes one value)")
+            seen.add(action)
+        return super().parse_known_args(args, namespace)
+
+    def parse_args(self, args=None, namespace=None):  # an unknown option is the command's error, not bff's
+        namespace, extras = self.parse_known_args(args, namespace)
+        if extras:
+            commands = next((a.choices for a in self._actions if isinstance(a, argparse._SubParsersAction)), {})
+            commands.get(getattr(namespace, "command", None) or "", self).error(
+                f"unrecognized arguments: {' '.join(extras)}"
+            )
+        return namespace
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = OneLineParser(
         prog="bff", description="Bayesian Floor Field maps of dynamics: priors, updates, evaluation and exports."
     )
-    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND", parser_class=OneLineParser)
     for command in COMMANDS:
         p = command.add_parser(sub)
         p.set_defaults(module=command.__name__)

@@ -4,15 +4,38 @@ from __future__ import annotations
 
 import argparse
 import math
+import warnings
 from pathlib import Path
 
-from bff_jax.defaults import ANGLE_UNITS, DEFAULT_MIN_SPEED, LENGTH_UNITS, MAX_ALPHA, TRACK_FORMATS, LengthUnit
+from bff_jax.defaults import (
+    ANGLE_UNITS,
+    DEFAULT_MIN_SPEED,
+    LENGTH_UNITS,
+    MAX_ALPHA,
+    MAX_SPEED,
+    TRACK_FORMATS,
+    LengthUnit,
+)
 from bff_jax.errors import ConfigError, InputError
+
+
+def to_float(text: str) -> float:
+    """float(text), without Python's digit separators: `0_5` is no number on the command line (float says 5)."""
+    if "_" in text:
+        raise ValueError(f"not a number: {text!r}")
+    return float(text)
+
+
+def to_int(text: str) -> int:
+    """int(text), without digit separators."""
+    if "_" in text:
+        raise ValueError(f"not a whole number: {text!r}")
+    return int(text)
 
 
 def pair(text: str) -> tuple[float, float]:
     try:
-        x, y = (float(v) for v in text.split(","))
+        x, y = (to_float(v) for v in text.split(","))
     except ValueError:
         x = y = float("nan")
     if not (math.isfinite(x) and math.isfinite(y)):
@@ -36,7 +59,7 @@ def whole(minimum: int = 0):
 
     def parse(text: str) -> int:
         try:
-            value = int(text)
+            value = to_int(text)
         except ValueError:
             value = minimum - 1
         if value < minimum:
@@ -51,7 +74,7 @@ def number(ok, requirement: str):
 
     def parse(text: str) -> float:
         try:
-            value = float(text)
+            value = to_float(text)
         except ValueError:
             value = math.nan
         if not (math.isfinite(value) and ok(value)):
@@ -67,7 +90,7 @@ unit_interval = number(lambda v: 0 <= v <= 1, "expected a number from 0 to 1")
 non_negative = number(lambda v: 0 <= v <= MAX_ALPHA, f"must be a number from 0 to {MAX_ALPHA:g}")
 
 
-speed = number(lambda v: 0 <= v <= 1e3, "must be a number of m/s from 0 to 1000")
+speed = number(lambda v: 0 <= v < MAX_SPEED, f"must be a number of m/s from 0 to below {MAX_SPEED:g}")
 
 
 positive = number(lambda v: v > 0, "must be a positive number of metres")
@@ -79,12 +102,12 @@ positive_angle = number(lambda v: 0 < v <= 2 * math.pi, "must be a positive angl
 positive_seconds = number(lambda v: v > 0, "must be a positive number of seconds")
 
 
-positive_speed = number(lambda v: 0 < v <= 1e3, "must be a positive number of m/s, at most 1000")
+positive_speed = number(lambda v: 0 < v < MAX_SPEED, f"must be a positive number of m/s, below {MAX_SPEED:g}")
 
 
 def box(text: str) -> tuple[float, float, float, float]:
     try:
-        values = tuple(float(v) for v in text.split(","))
+        values = tuple(to_float(v) for v in text.split(","))
     except ValueError:
         values = ()
     if (
@@ -226,3 +249,19 @@ def model_pngs(probabilities, grid, occupancy, out, title: str) -> list:
         plots.directions_figure(probabilities, grid, title), out.with_name(out.stem + "_directions.png")
     )
     return [arrows, dirs]
+
+
+def warn_if_apart(map_path, occupancy, grid) -> None:
+    """Warn when --map and the model's grid share no area: another place, or another frame."""
+    a, b = occupancy.grid.extent, grid.extent
+    if not (a[0] < b[1] and b[0] < a[1] and a[2] < b[3] and b[2] < a[3]):
+        warnings.warn(
+            f"--map {map_path}: does not overlap the model's grid (map x {_span(a)}, grid x {_span(b)}): "
+            "another place or frame?",
+            stacklevel=3,
+        )
+
+
+def _span(extent) -> str:
+    x0, x1, y0, y1 = extent
+    return f"{x0:g}..{x1:g}, y {y0:g}..{y1:g}"

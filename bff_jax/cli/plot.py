@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import warnings
 from pathlib import Path
 
 from bff_jax._system import check_memory
@@ -44,24 +43,16 @@ def run(args) -> list[Path]:
                 f"--box {bx0:g},{by0:g},{bx1:g},{by1:g}: lies outside the model's grid "
                 f"(x {x0:g} to {x1:g}, y {y0:g} to {y1:g} m)"
             )
+        cx, cy = model.grid.cell_centres()
+        if not ((cx[0] >= bx0) & (cx[0] <= bx1)).any() or not ((cy[:, 0] >= by0) & (cy[:, 0] <= by1)).any():
+            raise InputError(
+                f"--box {bx0:g},{by0:g},{bx1:g},{by1:g}: holds no cell centre of the model's grid "
+                f"({model.grid.resolution:g} m cells); a larger box?"
+            )
     occupancy = read_ros_map(args.map) if args.map else None
-    if occupancy is not None and not _overlap(occupancy.grid.extent, model.grid.extent):
-        warnings.warn(
-            f"--map {args.map}: does not overlap the model's grid (map x {_span(occupancy.grid.extent)}, grid x "
-            f"{_span(model.grid.extent)}): another place or frame?",
-            stacklevel=2,
-        )
+    if occupancy is not None:
+        options.warn_if_apart(args.map, occupancy, model.grid)
     fig = plots.map_of_dynamics_figure(
         {f"{Path(args.model).name} ({model.kind})": model.probabilities}, model.grid, occupancy, box=args.box
     )
     return [plots.save_figure(fig, args.out)]
-
-
-def _overlap(a, b) -> bool:
-    """Whether two (x_min, x_max, y_min, y_max) boxes share some area."""
-    return a[0] < b[1] and b[0] < a[1] and a[2] < b[3] and b[2] < a[3]
-
-
-def _span(extent) -> str:
-    x0, x1, y0, y1 = extent
-    return f"{x0:g}..{x1:g}, y {y0:g}..{y1:g}"

@@ -37,7 +37,7 @@ def add_parser(sub) -> argparse.ArgumentParser:
     options.add_tracks(p, purpose="tracks of the people to predict", min_speed=0.0)
     p.add_argument("--observe", type=_whole, default=8, help="rows observed before the prediction starts (default 8)")
     p.add_argument("--horizon", type=options.positive_seconds, default=12.0, help="seconds to predict (default 12)")
-    p.add_argument("--samples", type=_whole, default=20, help="sampled futures per person (default 20)")
+    p.add_argument("--samples", type=_whole, default=None, help="sampled futures per person (default 20)")
     p.add_argument(
         "--dt", type=options.positive_seconds, help="seconds a step (default: the tracks' sampling interval)"
     )
@@ -108,14 +108,14 @@ def add_parser(sub) -> argparse.ArgumentParser:
     )
     p.add_argument("--origin", type=options.pair, help="grid origin x,y in metres of a CLiFF-map (default: the map's)")
     p.add_argument("--cell", type=options.positive, help="grid cell of a CLiFF-map, metres (default 1)")
-    p.add_argument("--seed", type=_seed, default=0, help="random seed, 0 to 2^32 - 1 (default 0)")
+    p.add_argument("--seed", type=_seed, default=None, help="random seed, 0 to 2^32 - 1 (default 0)")
     p.add_argument("--out", required=True, help="folder to write predictions.csv, table.md, table.json, futures.png")
     return p
 
 
 def _whole(text: str) -> int:
     try:
-        value = int(text)
+        value = options.to_int(text)
     except ValueError:
         value = 0
     if value < 1:
@@ -125,7 +125,7 @@ def _whole(text: str) -> int:
 
 def _seed(text: str) -> int:
     try:
-        value = int(text)
+        value = options.to_int(text)
     except ValueError:
         value = -1
     if not 0 <= value < 2**32:
@@ -206,7 +206,10 @@ def _map_of(args, occupancy):
 
 
 DEFAULTS = {"beta": CHOSEN_BETA, "sharpen": CHOSEN_SHARPEN, "lookup": "cells", "walls": "resample", "unknown": 1.0}
-MAP_ONLY = ("lookup", "radius", "choose", "within", "confidence_half", "cell", "origin", "beta", "sharpen", "walls")
+DEFAULTS |= {"samples": 20, "seed": 0}
+MAP_ONLY: tuple[str, ...] = ("lookup", "radius", "choose", "within", "confidence_half", "cell", "origin", "beta")
+MAP_ONLY += ("sharpen", "walls", "unknown")
+SAMPLED = ("samples", "seed")  # constant velocity has one future, drawn from nothing
 
 
 def _settle(args) -> None:
@@ -215,6 +218,9 @@ def _settle(args) -> None:
     given = [o for o in MAP_ONLY if getattr(args, o) is not None]
     if args.cvm and given:
         raise ConfigError(f"{', '.join(_flag(o) for o in given)}: not with --cvm (constant velocity reads no map)")
+    sampled = [o for o in SAMPLED if getattr(args, o) is not None]
+    if args.cvm and sampled:
+        raise ConfigError(f"{', '.join(_flag(o) for o in sampled)}: not with --cvm (constant velocity has one future)")
     if args.map is None:
         without = [o for o in ("walls", "unknown") if getattr(args, o) is not None]
         if without:
@@ -222,7 +228,9 @@ def _settle(args) -> None:
     for option, value in DEFAULTS.items():
         if getattr(args, option) is None:
             setattr(args, option, value)
-    if not args.cvm:
+    if args.cvm:
+        args.samples, args.seed = 1, None  # as table.json records the run
+    else:
         _check_lookup(args)
 
 
@@ -345,7 +353,10 @@ def run(args) -> list[Path]:
                 if concentration is None:
                     raise ConfigError("--confidence-half: a CLiFF-map has no concentration; leave it out")
                 confidence = concentration_confidence(concentration, args.confidence_half)
-            mod = motion_map(p, grid, occupancy, args.unknown, confidence, args.sharpen)
+            try:
+                mod = motion_map(p, grid, occupancy, args.unknown, confidence, args.sharpen)
+            except InputError as err:
+                raise InputError(f"--model {args.model}: {err}") from None
         if occupancy is not None:
             _warn_walled_in(args, occupancy, cases.start)
         predicted = np.asarray(

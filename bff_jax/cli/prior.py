@@ -58,7 +58,11 @@ def add_parser(sub) -> argparse.ArgumentParser:
         f"head, else {DEFAULT_ALPHA:g}, the paper's)",
     )
     p.add_argument("--png", action="store_true", help="also write OUT.png (arrows) and OUT_directions.png")
-    p.add_argument("--csv", help="also export x, y (metres), p0..p7 to this CSV (default: none)")
+    p.add_argument(
+        "--csv",
+        type=options.suffixed(".csv", "table"),
+        help="also export x, y (metres), p0..p7 to this CSV (default: none)",
+    )
     return p
 
 

@@ -58,6 +58,8 @@ def run(args) -> list[Path]:
     model = load_model(args.prior)
     tracks = options.read_tracks(args)
     occupancy = read_ros_map(args.map) if args.png and args.map else None  # read before anything is written
+    if occupancy is not None:
+        options.warn_if_apart(args.map, occupancy, model.grid)
     before = model.n_observations
     origin = "a prior" if before == 0 else f"a posterior with {before:,} observations already in"
     print(f"{args.prior}: {origin}, alpha {options.alpha_text(model.dirichlet.alpha)}")

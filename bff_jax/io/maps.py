@@ -120,6 +120,20 @@ class OccupancyMap:
         return OccupancyMap(self.values[r0:r1, c0:c1].copy(), grid)
 
 
+_KNOWN_KEYS = (*_REQUIRED_KEYS, "negate", "occupied_thresh", "free_thresh", "mode")
+
+
+def _warn_unknown_keys(meta: dict, path: Path) -> None:
+    """A key map_server does not read is most likely a misspelt one, whose default would be used silently."""
+    import difflib
+
+    for key in meta:
+        if key not in _KNOWN_KEYS:
+            near = difflib.get_close_matches(str(key), _KNOWN_KEYS, n=1)
+            hint = f" (did you mean {near[0]}?)" if near else ""
+            warnings.warn(f"{path}: key {show(key)} is not read{hint}", stacklevel=3)
+
+
 def _yaml_error(path, message):
     return FormatError(f"{path}: {message}")
 
@@ -235,6 +249,7 @@ def read_ros_map(yaml_path: str | Path) -> OccupancyMap:
     for key in _REQUIRED_KEYS:
         if key not in meta:
             raise _yaml_error(path, f"missing key '{key}' (a ROS map YAML needs {', '.join(_REQUIRED_KEYS)})")
+    _warn_unknown_keys(meta, path)
     resolution = _number(meta, "resolution", path)
     if not MIN_MAP_RESOLUTION <= resolution <= MAX_MAP_RESOLUTION:
         raise _yaml_error(

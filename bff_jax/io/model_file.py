@@ -21,6 +21,7 @@ import functools
 import json
 import math
 import os
+import re
 import zipfile
 from pathlib import Path
 from typing import Any
@@ -321,9 +322,9 @@ def _layout(fields: dict) -> str:
         name = str(value) if value.shape == () and value.dtype.kind == "U" else repr(value)
         if name in (MODEL_FORMAT, LEGACY_MODEL_FORMAT):
             return name
-        if name.startswith("bff_jax.model/"):
+        if re.fullmatch(r"bff_jax\.model/[0-9]+", name):
             raise FormatError(f"written in layout {name}, which this version of bff_jax cannot read; upgrade bff_jax")
-        raise FormatError(f"unknown format {name}")
+        raise FormatError(f"unknown format {name!r:.80}")
     if "format_version" in fields and "prior" in fields:
         return LEGACY_PRIOR_MAP
     if "probabilities" in fields:

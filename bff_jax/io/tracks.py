@@ -127,6 +127,8 @@ def _iter_text_blocks(path: Path, chunk_bytes: int) -> Iterator[tuple[int, bytes
             chunk = f.read(chunk_bytes)
             if not chunk:
                 break
+            if line_no == 1 and not tail and chunk.startswith(b"\x1f\x8b"):
+                raise FormatError(f"{path}: gzip-compressed twice: decompress it once (gunzip)")
             cut = chunk.rfind(b"\n") + 1
             if cut == 0:
                 tail.append(chunk)
@@ -456,6 +458,8 @@ def _radians(path: Path, first_line: int, block: bytes, angle: np.ndarray, angle
 def _chain(blocks, path):
     try:
         yield from blocks
+    except FormatError:
+        raise
     except (OSError, EOFError, ValueError) as err:  # pyarrow's read errors are OSError or ValueError
         raise FormatError(f"{path}: cannot read: {err}") from None
 

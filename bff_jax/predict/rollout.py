@@ -49,6 +49,7 @@ import numpy as np
 from bff_jax._checks import real_array, scalar
 from bff_jax._system import check_memory
 from bff_jax.cliff_maps import CliffMap, check_cliff
+from bff_jax.defaults import MAX_SPEED as MAX_SPEED
 from bff_jax.errors import InputError
 from bff_jax.grid import Grid, cell_floor
 from bff_jax.io.maps import OccupancyMap
@@ -64,7 +65,6 @@ CHOOSE: tuple[str, ...] = ("observed", "nearest")
 MAX_INDEX_SIDE = 2048  # cells a side of a CLiFF-map's location index, at most (larger maps get larger cells)
 PEER_SIGMA = 1.5  # the published current-motion filter: Gaussian weights over the observed steps
 MAX_SIGMA = 100.0  # radians: a wrapped normal this wide is uniform already (and float32 keeps its draws)
-MAX_SPEED = 1e3  # m/s: faster is no walker (a unit or a column mistaken)
 MAX_BETA = 1e6  # the kernel exp(-beta d^2) at this beta is a delta already; past it float32 overflows
 MAX_REACH = 1e7  # metres a future may walk at most: float32 positions from the reference keep decimetres there
 MAX_CHECKS = 32  # points a step's segment is checked at against walls: every half pixel, at most this many
@@ -121,7 +121,10 @@ def motion_map(
         raise InputError(f"grid: expected a bff_jax.Grid, got {type(grid).__name__}")
     p = np.asarray(probabilities)
     if p.ndim != 3 or p.shape[:2] != grid.shape or p.shape[2] < 2 or not np.issubdtype(p.dtype, np.floating):
-        raise InputError(f"probabilities: must be (rows, cols, k) floats on the grid {grid.shape}, got {p.shape}")
+        raise InputError(
+            f"probabilities: must be (rows, cols, k) floats on the grid {grid.shape} with k >= 2 directions, "
+            f"got {p.shape} {p.dtype}"
+        )
     sums = p.sum(-1)
     if not np.all(np.isfinite(p)) or (p < 0).any() or not np.all((np.abs(sums - 1) < 1e-3) | (sums == 0)):
         raise InputError("probabilities: each cell must sum to 1 (or be all zero: no model), finite and >= 0")
