@@ -206,8 +206,15 @@ def real_array(value, name: str, shape: tuple | None = None, limit: float = np.i
     """A finite real float64 array (of `shape` where given, each |entry| < `limit`), else InputError naming it:
     complex numbers, strings, ragged lists, NaN and infinities (unless not `finite`: NaN marking no value) are
     refused."""
+    if value is None or not hasattr(value, "dtype"):
+        try:
+            value = np.asarray(value)
+        except (TypeError, ValueError, OverflowError):
+            raise InputError(f"{name}: must be real numbers of one shape, got {type(value).__name__}") from None
     if np.iscomplexobj(value):
         raise InputError(f"{name}: complex numbers are not allowed; pass real ones")
+    if value.dtype.kind in "US" or (value.dtype.kind == "O" and any(v is None for v in value.flat)):
+        raise InputError(f"{name}: must be real numbers, got {'text' if value.dtype.kind in 'US' else 'None'}")
     try:
         a = np.asarray(value, np.float64)
     except (TypeError, ValueError, OverflowError):

@@ -100,7 +100,9 @@ class CliffMap:
             cov,
             weight,
             ones if motion_ratio is None else real_array(motion_ratio, "motion_ratio", (n,)),
-            nans if observation_ratio is None else np.asarray(observation_ratio, np.float64),
+            nans
+            if observation_ratio is None
+            else real_array(observation_ratio, "observation_ratio", (n,), finite=False),
         )
         check_cliff(cliff, "components")
         return cliff
@@ -178,6 +180,11 @@ def wrapped_normal_bins(mean, variance, k: int = 8):
         if np.any(variance < 0):
             raise InputError(f"variance: must be >= 0 (rad^2), got min {variance.min():.3g}")
         variance = np.minimum(variance, UNIFORM_SIGMA**2)
+        mean = np.mod(mean, 2 * math.pi)  # in float64: a mean past float32's range stays finite
+        try:
+            np.broadcast_shapes(mean.shape, variance.shape)
+        except ValueError:
+            raise InputError(f"mean {mean.shape} and variance {variance.shape}: shapes do not broadcast") from None
     return _wrapped_normal_bins(mean, variance, k)
 
 
@@ -389,14 +396,15 @@ def cliff_from_probabilities(
     check_model(p, "probabilities")
     for name, value in (("angle_sigma", angle_sigma), ("speed_sigma", speed_sigma)):
         scalar(value, name, lambda v: 0 < v <= 1e6, "expected a positive number (at most 1e6)")
-    if np.iscomplexobj(speed):
-        raise InputError("speed: complex numbers are not allowed; pass real ones")
+    if isinstance(speed, (str, bytes)):
+        raise InputError(f"speed: a number of m/s or an array of them, got {speed!r:.60}")
+    speed = real_array(speed, "speed", finite=False)
     try:
-        speeds = np.broadcast_to(np.asarray(speed, np.float64), p.shape)
+        speeds = np.broadcast_to(speed, p.shape)
     except (TypeError, ValueError):
         raise InputError(f"speed: a number or {p.shape} per cell and bin, got shape {np.shape(speed)}") from None
-    if not np.isfinite(speeds).all() or (speeds < 0).any():
-        raise InputError("speed: expected finite speeds >= 0 m/s")
+    if not np.isfinite(speeds).all() or (speeds < 0).any() or (speeds >= MAX_SPEED).any():
+        raise InputError(f"speed: expected finite speeds from 0 to below {MAX_SPEED:g} m/s")
     rows, cols, k = p.shape
     cx, cy = grid.cell_centres()
     modelled = p.sum(-1) > 0

@@ -14,6 +14,7 @@ from bff_jax.errors import InputError
 # Angles this many float ulps (relative) from a bin edge count as on the edge,
 # so pi/8 lands in bin 1 whether it was rounded to float32 or not.
 _EDGE_ULPS = 8
+_WRAP_FIRST = 1e6  # radians past which a float64 angle is wrapped before JAX's float32 sees it
 
 
 def direction_bins(angles, k: int = 8):
@@ -34,12 +35,16 @@ def direction_bins(angles, k: int = 8):
     k = check_k(k)
     if not isinstance(angles, jax.Array):  # a NumPy array, a number or a list, maybe of traced values
         try:
-            _check_real(np.asarray(angles), "angles")
-        except (jax.errors.TracerArrayConversionError, InputError) as err:
-            if isinstance(err, InputError):
-                raise
+            concrete = np.asarray(angles)
+        except jax.errors.TracerArrayConversionError:
+            concrete = None
         except (TypeError, ValueError) as err:
             raise InputError(f"angles: must be real numbers, got {type(angles).__name__} ({err})") from None
+        if concrete is not None:
+            _check_real(concrete, "angles")
+            if np.issubdtype(concrete.dtype, np.floating):  # past float32's range: wrapped in float64 first
+                with np.errstate(invalid="ignore"):
+                    angles = np.where(np.abs(concrete) > _WRAP_FIRST, np.mod(concrete, 2 * math.pi), concrete)
     angles = jnp.asarray(angles)
     if not jnp.issubdtype(angles.dtype, jnp.floating):
         angles = angles.astype(jnp.result_type(float))

@@ -10,7 +10,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from bff_jax._checks import is_traced
+from bff_jax._checks import _shown, is_traced
 from bff_jax.errors import InputError
 
 MAX_GRID_CELLS = 100_000_000  # 3.2 GB of float32 per (rows, cols, 8) array: far beyond any building at 1 m
@@ -76,18 +76,22 @@ class Grid:
             origin = tuple(float(v) for v in self.origin)
             resolution = float(self.resolution)
             if any(isinstance(v, (bool, str)) or not float(v).is_integer() for v in self.shape):
-                raise InputError(f"shape must be whole numbers of cells, got {self.shape!r}")
+                raise InputError(f"shape must be whole numbers of cells, got {_shown(self.shape)}")
             shape = tuple(int(v) for v in self.shape)
         except (TypeError, ValueError, OverflowError) as err:
             raise InputError(f"Grid: origin, resolution and shape must be finite numbers: {err}") from None
         if len(origin) != 2 or not all(math.isfinite(v) for v in origin):
-            raise InputError(f"Grid: origin must be two finite numbers (x, y) in metres, got {self.origin!r}")
+            raise InputError(f"Grid: origin must be two finite numbers (x, y) in metres, got {_shown(self.origin)}")
         if not (math.isfinite(resolution) and resolution > 0):
-            raise InputError(f"Grid: resolution must be a positive number of metres, got {self.resolution!r}")
+            raise InputError(f"Grid: resolution must be a positive number of metres, got {_shown(self.resolution)}")
         if len(shape) != 2 or min(shape) < 1:
-            raise InputError(f"Grid: shape must be two positive integers (rows, cols), got {self.shape!r}")
+            raise InputError(f"Grid: shape must be two positive integers (rows, cols), got {_shown(self.shape)}")
         if shape[0] * shape[1] > MAX_GRID_CELLS:
-            raise InputError(f"Grid: {shape[0]:,} x {shape[1]:,} cells, more than the {MAX_GRID_CELLS:,} allowed")
+            raise InputError(
+                f"Grid: {shape[0]:.3g} x {shape[1]:.3g} cells, more than the {MAX_GRID_CELLS:,} allowed"
+                if max(shape) > MAX_GRID_CELLS
+                else f"Grid: {shape[0]:,} x {shape[1]:,} cells, more than the {MAX_GRID_CELLS:,} allowed"
+            )
         if any(isinstance(v, (str, bytes)) for v in (*self.origin, self.resolution)):
             raise InputError(f"Grid: origin and resolution must be numbers, got {self.origin!r}, {self.resolution!r}")
         far = max(abs(v) + resolution * n for v, n in zip(origin, shape[::-1]))
@@ -112,7 +116,9 @@ class Grid:
         """
         box = (x_min, y_min, x_max, y_max)
         if not all(_is_real(v) and _finite(v) for v in (*box, resolution)):
-            raise InputError(f"Grid.covering: box {box} and resolution {resolution!r} must be finite numbers")
+            raise InputError(
+                f"Grid.covering: box {_shown(box)} and resolution {_shown(resolution)} must be finite numbers"
+            )
         x_min, y_min, x_max, y_max, resolution = (float(v) for v in (*box, resolution))
         if resolution <= 0:
             raise InputError(f"Grid.covering: resolution must be a positive number of metres, got {resolution!r}")
@@ -146,10 +152,10 @@ class Grid:
         Args:
           x, y: (...) metres, any real dtype (float32 is widened exactly first).
         """
-        try:
-            x, y = np.asarray(x, np.float64), np.asarray(y, np.float64)
-        except (TypeError, ValueError, OverflowError):
-            raise InputError(f"x, y: must be numbers, got {type(x).__name__} and {type(y).__name__}") from None
+        kinds = [np.asarray(v).dtype for v in (x, y)]
+        if not all(np.issubdtype(d, np.integer) or np.issubdtype(d, np.floating) for d in kinds):
+            raise InputError(f"x, y: must be real numbers of metres, got {kinds[0]} and {kinds[1]}")
+        x, y = np.asarray(x, np.float64), np.asarray(y, np.float64)
         if x.shape != y.shape:
             raise InputError(f"x, y: must have one shape, got {x.shape} and {y.shape}")
         with np.errstate(over="ignore", invalid="ignore"):  # 1e308 m: a cell past float64, far off the grid

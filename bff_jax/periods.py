@@ -156,6 +156,16 @@ def _check_hierarchy(prior, counts, alpha, alpha_t, base_counts) -> None:
     counts_shape, prior_shape = np.shape(counts), np.shape(prior)
     if len(counts_shape) < 2 or counts_shape[-1] != prior_shape[-1]:
         raise InputError(f"counts: expected (T, ..., {prior_shape[-1]}) like the prior, got {counts_shape}")
+    try:
+        cells = np.broadcast_shapes(prior_shape, counts_shape[1:])
+    except ValueError:
+        raise InputError(f"prior {prior_shape} and counts {counts_shape}: the cells do not broadcast") from None
+    try:
+        fits = np.broadcast_shapes(cells[:-1], np.shape(alpha)) == cells[:-1]
+    except ValueError:
+        fits = False
+    if not fits:
+        raise InputError(f"alpha: shape {np.shape(alpha)} does not fit the cells {cells[:-1]}")
     check_alpha(alpha_t, "alpha_t")
     if np.shape(alpha_t) not in ((), counts_shape[:1]):
         raise InputError(f"alpha_t: expected a number or ({counts_shape[0]},) one per period, got {np.shape(alpha_t)}")

@@ -71,6 +71,9 @@ def posterior(prior, counts, alpha):
       float32, or float64 when x64 is enabled and an input is float64.
     """
     check_alpha_type(alpha)
+    for name, value in (("prior", prior), ("counts", counts)):
+        if value is None or isinstance(value, (str, bytes, dict, set)):
+            raise InputError(f"{name}: must be an array of shape (..., k), got {type(value).__name__}")
     prior, counts = (np.asarray(v) if isinstance(v, (list, tuple)) else v for v in (prior, counts))
     prior_shape, counts_shape, alpha_shape = jnp.shape(prior), jnp.shape(counts), jnp.shape(alpha)
     if len(prior_shape) < 1 or len(counts_shape) < 1:

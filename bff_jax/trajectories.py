@@ -48,9 +48,12 @@ def to_observations(step, order: np.ndarray, same: np.ndarray) -> np.ndarray:
 
 
 def _checked(person_id, time, x, y, name: str):
-    arrays = [np.asarray(person_id)] + [
-        real_array(v, f"{name}: {n}", finite=False) for n, v in zip(("time", "x", "y"), (time, x, y))
-    ]
+    ids = np.asarray(person_id)
+    if not (np.issubdtype(ids.dtype, np.integer) or np.issubdtype(ids.dtype, np.floating)) or ids.dtype == bool:
+        raise InputError(f"{name}: person_id must be numbers (one id per person), got {ids.dtype}")
+    if np.issubdtype(ids.dtype, np.floating) and not np.isfinite(ids).all():
+        raise InputError(f"{name}: person_id holds {int((~np.isfinite(ids)).sum())} NaN or infinite ids")
+    arrays = [ids] + [real_array(v, f"{name}: {n}", finite=False) for n, v in zip(("time", "x", "y"), (time, x, y))]
     n = arrays[2].shape[0] if arrays[2].ndim == 1 else -1
     if any(a.shape != (n,) for a in arrays):
         raise InputError(
@@ -74,8 +77,10 @@ def motion_angles_from_positions(person_id, time, x, y) -> np.ndarray:
     """
     person_id, time, x, y = _checked(person_id, time, x, y, "motion_angles_from_positions")
     order, same = person_steps(person_id, time)
-    dx, dy = np.diff(x[order]), np.diff(y[order])
-    return to_observations(np.where((dx != 0) | (dy != 0), np.arctan2(dy, dx), np.nan), order, same)
+    with np.errstate(over="ignore", invalid="ignore"):  # steps past float64 (1e308 m) have no direction: NaN
+        dx, dy = np.diff(x[order]), np.diff(y[order])
+    moved = ((dx != 0) | (dy != 0)) & np.isfinite(dx) & np.isfinite(dy)
+    return to_observations(np.where(moved, np.arctan2(dy, dx), np.nan), order, same)
 
 
 def speeds_from_positions(person_id, time, x, y) -> np.ndarray:
@@ -85,9 +90,11 @@ def speeds_from_positions(person_id, time, x, y) -> np.ndarray:
     """
     person_id, time, x, y = _checked(person_id, time, x, y, "speeds_from_positions")
     order, same = person_steps(person_id, time)
-    dt = np.diff(time[order])
-    distance = np.hypot(np.diff(x[order]), np.diff(y[order]))
-    return to_observations(np.divide(distance, dt, out=np.full(dt.shape, np.nan), where=dt > 0), order, same)
+    with np.errstate(over="ignore", invalid="ignore"):  # a step too large or too quick for float64: inf
+        dt = np.diff(time[order])
+        distance = np.hypot(np.diff(x[order]), np.diff(y[order]))
+        speed = np.divide(distance, dt, out=np.full(dt.shape, np.nan), where=dt > 0)
+    return to_observations(speed, order, same)
 
 
 def median_interval(person_id, time) -> float:

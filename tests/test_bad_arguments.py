@@ -1,6 +1,8 @@
 """Public functions given arguments of the wrong kind: a ValueError naming the argument, never a TypeError from deep
 inside NumPy or JAX, and never a result of a silently wrong shape."""
 
+import warnings
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -10,14 +12,21 @@ from bff_jax import (
     CliffMap,
     DirichletMap,
     Grid,
+    OccupancyMap,
     Tracks,
     bin_centres,
+    cliff_from_probabilities,
+    cliff_prior,
+    count_outside,
     cumulative_counts,
+    curves_from_counts,
     direction_bins,
     floor_field,
     heldout_curves,
+    hierarchical_posterior,
     iter_curated_csv,
     likelihood_curves,
+    motion_angles_from_positions,
     people_sizes,
     percent_of_range,
     period_counts,
@@ -26,6 +35,7 @@ from bff_jax import (
     read_curated_csv,
     read_ros_map,
     sample_sizes,
+    score_report,
     scores_from_counts,
     speeds_from_positions,
     uniform_prior,
@@ -189,3 +199,108 @@ def test_tracks_columns_must_fit_together():
         Tracks(one, np.array([1]), two, one, one, one)
     with pytest.raises(ValueError, match="person_id must be integers, got float64"):
         Tracks(one, np.array([1.5]), one, one, one, one)
+
+
+A = np.array([0.5])
+
+
+@pytest.mark.parametrize(
+    "call, message",
+    [
+        (lambda: GRID_23.cell_index("1", "1"), "x, y: must be real numbers of metres, got <U1"),
+        (lambda: GRID_23.cell_index(True, False), "x, y: must be real numbers of metres, got bool"),
+        (lambda: count_outside(GRID_23, None, None), "x, y: must be real numbers of metres, got object"),
+        (lambda: Grid((0, 0), 1.0, (1e308, 3)), r"Grid: 1e\+308 x 3 cells, more than"),
+        (lambda: Grid.covering(0, 0, 1, 1, 2**1100), r"resolution 1358298529049385849277351428359266778603\d+\.\.\."),
+        (lambda: OccupancyMap.from_occupied([["a"]]), "occupied must be bools"),
+        (lambda: OccupancyMap.from_occupied([[np.nan]]), "occupied must be bools"),
+        (lambda: OccupancyMap.from_occupied(np.zeros((2, 2))).crop(None, 0, 1, 1), "crop: x_min: a finite number"),
+        (lambda: OccupancyMap.from_occupied(np.zeros((2, 2))).pixel_centre(1.5, "a"), "image_col: must be real"),
+        (lambda: motion_angles_from_positions(np.array([None, None]), [0, 1], [0, 1], [0, 0]), "person_id must be"),
+        (lambda: motion_angles_from_positions([np.nan, 1], [0, 1], [0, 1], [0, 0]), "1 NaN or infinite ids"),
+        (lambda: speeds_from_positions([1, 1], [0, 1], [0, 3], [0, 4j]), "y: complex numbers are not allowed"),
+        (lambda: score_report(np.full((2, 3, 8), "x", object), GRID_23, A, A, A), "model: must be real numbers"),
+        (lambda: score_report("abc", GRID_23, A, A, A), "model: must be real numbers"),
+        (lambda: posterior(None, np.ones(8), 5.0), "prior: must be an array of shape"),
+        (lambda: hierarchical_posterior(np.full(8, 1 / 8), np.ones((1, 2, 3, 8)), np.ones(5), 1.0), "alpha: shape"),
+        (lambda: wrapped_normal_bins([0.0, 1.0], [0.1, 0.2, 0.3]), "shapes do not broadcast"),
+        (lambda: cliff_from_probabilities(uniform_prior(shape=(2, 3)), GRID_23, speed="1"), "speed: a number of m/s"),
+        (lambda: cliff_from_probabilities(uniform_prior(shape=(2, 3)), GRID_23, speed=np.array(["1"])), "got text"),
+        (lambda: cliff_prior(_one_location(), GRID_23, uniform_weight=True), "uniform_weight: a number from 0 to 1"),
+        (
+            lambda: CliffMap.from_components([[(0, 1, np.eye(2) * 0.1, 1)]], [[0, 0]], observation_ratio=["x"]),
+            "observation_ratio: must be real numbers, got text",
+        ),
+        (lambda: likelihood_curves(GRID_23, POINTS, POINTS, [0, 1], priors=[1]), "priors: a mapping name -> prior"),
+        (lambda: likelihood_curves(GRID_23, POINTS, POINTS, [0, 1], alpha=np.ones(2)), "alpha: one number >= 0"),
+    ],
+)
+def test_a_wrong_argument_is_named_in_the_fourth_pass(call, message):
+    with pytest.raises(ValueError, match=message):
+        call()
+
+
+def _one_location():
+    return CliffMap.from_components([[(0.0, 1.0, np.eye(2) * 0.1, 1.0)]], np.array([[0.5, 0.5]]))
+
+
+def test_a_cliff_prior_takes_numpy_numbers():
+    prior = cliff_prior(_one_location(), GRID_23, uniform_weight=np.float32(0.5))
+    np.testing.assert_allclose(np.asarray(prior).sum(-1), 1, rtol=1e-6)
+
+
+def test_curves_from_counts_checks_its_counts():
+    q, e = np.zeros((1, 2, 3, 8), np.int32), np.ones((2, 3, 8), np.int32)
+    with pytest.raises(ValueError, match="n_eval: must be a whole number of observations >= 48"):
+        curves_from_counts(q, e, [0], GRID_23, 10, 0, 0)
+    with pytest.raises(ValueError, match=r"n_eval: must be a whole number of observations >= 48, got 48\.5"):
+        curves_from_counts(q, e, [0], GRID_23, 48.5, 0, 0)
+    with pytest.raises(ValueError, match="cum_counts: 48 entries are negative"):
+        curves_from_counts(-np.ones((1, 2, 3, 8)), e, [0], GRID_23, 48, 0, 0)
+    with pytest.raises(ValueError, match=r"cum_counts: expected shape \(2, 2, 3, 8\) \(one per size\)"):
+        curves_from_counts(q, e, [0, 1], GRID_23, 48, 1, 0)
+    with pytest.raises(ValueError, match=r"eval_counts: expected shape \(2, 3, k\)"):
+        curves_from_counts(q, e[:1], [0], GRID_23, 48, 0, 0)
+    assert curves_from_counts(q, e, [0], GRID_23, 48, 0, 0).n_eval_outside == 0
+
+
+def test_huge_values_give_no_overflow_warning():
+    with np.errstate(all="raise"):
+        assert int(direction_bins(1e308)) in range(8)
+        np.testing.assert_allclose(np.asarray(wrapped_normal_bins(1e308, 0.1)).sum(), 1, rtol=1e-6)
+        assert np.isnan(motion_angles_from_positions([1, 1], [0, 1], [-1e308, 1e308], [0, 1e308])).all()
+        assert np.isinf(speeds_from_positions([1, 1], [0, 5e-324], [0, 3], [0, 4])).all()
+    np.testing.assert_allclose(
+        direction_bins(np.array([np.pi / 8, 1e7])), direction_bins(np.array([np.pi / 8, 1e7 % (2 * np.pi)]))
+    )
+
+
+def test_text_keys_only_in_provenance(tmp_path):
+    from bff_jax.io.model_file import save_model
+
+    dm = DirichletMap.create(uniform_prior(shape=(2, 3)), 5.0)
+    for provenance in ({1: 2}, {"a": [{None: 1}]}):
+        with pytest.raises(ValueError, match="is not text"):
+            save_model(tmp_path / "m.npz", dm, GRID_23, provenance)
+    assert not (tmp_path / "m.npz").exists()
+
+
+def test_writers_refuse_images_elsewhere_and_positions_past_their_unit(tmp_path):
+    from bff_jax.io.maps import OccupancyMap, write_ros_map
+
+    occupancy = OccupancyMap.from_occupied(np.zeros((2, 2), bool))
+    with pytest.raises(ValueError, match="image_name must be a file name beside the YAML"):
+        write_ros_map(occupancy, tmp_path / "m.yaml", image_name="../x.pgm")
+    far = Tracks(np.zeros(1), np.array([1]), np.array([1e308]), np.zeros(1), np.ones(1), np.zeros(1))
+    with pytest.raises(ValueError, match="positions past 1e308 mm cannot be written in mm"):
+        write_curated_csv(far, tmp_path / "far.csv", "mm")
+    assert not list(tmp_path.iterdir())
+
+
+def test_readers_drop_rows_of_non_finite_time(tmp_path):
+    path = tmp_path / "t.csv"
+    path.write_text("time,person_id,x,y,velocity,motion_angle\n1e400,1,0,0,1,0\n1,1,1,0,1,0\n")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        tracks = read_curated_csv(path, "m")
+    assert tracks.time.tolist() == [1.0] and tracks.n_dropped == 1

@@ -12,6 +12,7 @@ import numpy as np
 import yaml
 from PIL import Image
 
+from bff_jax._checks import real_array, scalar
 from bff_jax._files import as_path, atomic_path, regular_file
 from bff_jax.errors import FormatError
 from bff_jax.grid import Grid
@@ -61,8 +62,13 @@ class OccupancyMap:
 
     @classmethod
     def from_occupied(cls, occupied, origin=(0.0, 0.0), resolution: float = 0.05) -> OccupancyMap:
-        """A trinary map from a bool (rows, cols) array, row 0 at the lowest y."""
-        occupied = np.asarray(occupied, dtype=bool)
+        """A trinary map from a bool (rows, cols) array (or 0s and 1s), row 0 at the lowest y."""
+        occupied = np.asarray(occupied)
+        if occupied.dtype != bool and not (
+            np.issubdtype(occupied.dtype, np.number) and np.isin(occupied, (0, 1)).all()
+        ):
+            raise FormatError(f"from_occupied: occupied must be bools (or 0 and 1), got {occupied.dtype}")
+        occupied = occupied.astype(bool)
         values = np.where(occupied, OCCUPIED, FREE).astype(np.int8)
         return cls(values, Grid(origin, resolution, occupied.shape))
 
@@ -99,12 +105,16 @@ class OccupancyMap:
     def pixel_centre(self, image_row, image_col) -> tuple[np.ndarray, np.ndarray]:
         """World (x, y) in metres of image pixel centres (rows top-down)."""
         rows = self.grid.shape[0]
-        x = self.origin[0] + (np.asarray(image_col, float) + 0.5) * self.resolution
-        y = self.origin[1] + (rows - 1 - np.asarray(image_row, float) + 0.5) * self.resolution
+        image_row, image_col = real_array(image_row, "image_row"), real_array(image_col, "image_col")
+        x = self.origin[0] + (image_col + 0.5) * self.resolution
+        y = self.origin[1] + (rows - 1 - image_row + 0.5) * self.resolution
         return x, y
 
     def crop(self, x_min: float, y_min: float, x_max: float, y_max: float) -> OccupancyMap:
         """The pixels that overlap the world box [x_min, x_max] x [y_min, y_max]."""
+        x_min, y_min, x_max, y_max = (
+            scalar(v, f"crop: {n}") for v, n in zip((x_min, y_min, x_max, y_max), ("x_min", "y_min", "x_max", "y_max"))
+        )
         if not (x_max > x_min and y_max > y_min):
             raise FormatError(f"crop: empty box x [{x_min}, {x_max}], y [{y_min}, {y_max}]")
         ox, oy = self.origin
@@ -308,6 +318,8 @@ def write_ros_map(occupancy: OccupancyMap, yaml_path: str | Path, image_name: st
     if not isinstance(yaml_path, (str, os.PathLike)):
         raise FormatError(f"write_ros_map: yaml_path: a file name, got {type(yaml_path).__name__}")
     yaml_path = as_path(yaml_path, "yaml_path")
+    if image_name is not None and (not isinstance(image_name, str) or Path(image_name).name != image_name):
+        raise FormatError(f"write_ros_map: image_name must be a file name beside the YAML, got {image_name!r:.60}")
     image_name = image_name or yaml_path.with_suffix(".pgm").name
     image_path = yaml_path.parent / image_name
     if image_path.suffix.lower() not in (".pgm", ".png"):

@@ -118,6 +118,7 @@ def save_model(
         raise FormatError(f"save_model: {err} (a model file could not be read back)") from None
     if not isinstance(provenance, dict):
         raise FormatError(f"save_model: provenance: a JSON object (a dict), got {type(provenance).__name__}")
+    _check_text_keys(provenance)
     if alpha.shape not in ((), grid.shape):
         raise FormatError(f"save_model: alpha must be a scalar or of shape {grid.shape}, got {alpha.shape}")
     try:
@@ -330,6 +331,15 @@ def _layout(fields: dict) -> str:
     if "probabilities" in fields:
         return LEGACY_MODEL_FORMAT
     raise FormatError("not a bff_jax model or prior map (no format field)")
+
+
+def _check_text_keys(value) -> None:
+    """FormatError at the first dict key inside `value` that is not a str (JSON would read it back as one)."""
+    items = value.items() if isinstance(value, dict) else enumerate(value) if isinstance(value, (list, tuple)) else ()
+    for key, item in items:
+        if isinstance(value, dict) and not isinstance(key, str):
+            raise FormatError(f"save_model: provenance: key {key!r:.60} is not text (JSON would read it back as text)")
+        _check_text_keys(item)
 
 
 def load_model(path: str | Path) -> Model:

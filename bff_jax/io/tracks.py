@@ -46,7 +46,7 @@ class Tracks:
       x, y: metres.
       velocity: m/s (NaN where the source has none).
       motion_angle: radians, counter-clockwise from +x.
-      n_dropped: rows the reader dropped for non-finite x, y or motion angle.
+      n_dropped: rows the reader dropped for a non-finite time, x, y or motion angle.
       n_slow: rows the reader dropped for a velocity below its `min_speed`
         (standing people: their motion angle is no direction).
     """
@@ -274,7 +274,7 @@ def _repeated_rows(tracks: Tracks) -> int:
 
 
 def _finite_rows(cols: dict) -> tuple[dict, int]:
-    ok = np.isfinite(cols["x"]) & np.isfinite(cols["y"]) & np.isfinite(cols["motion_angle"])
+    ok = np.isfinite(cols["x"]) & np.isfinite(cols["y"]) & np.isfinite(cols["motion_angle"]) & np.isfinite(cols["time"])
     n_bad = int(ok.size - ok.sum())
     if n_bad:
         cols = {name: v[ok] for name, v in cols.items()}
@@ -323,7 +323,7 @@ def iter_curated_csv(
     `length_unit` ("mm" in the published ATC subsampled files, "m" in the KTH
     file); velocity is m/s, motion angles in `angle_unit` ("rad": within
     +-2 pi, a larger value is an error pointing to "deg"). Plain or gzip. Rows with
-    non-finite x, y or motion_angle are dropped and counted in `n_dropped`
+    non-finite time, x, y or motion_angle are dropped and counted in `n_dropped`
     (and warned about), rows with a velocity below `min_speed` m/s (0: keep
     all) in `n_slow`; a NaN velocity (unknown) is kept.
 
@@ -500,7 +500,9 @@ def _collect(path, chunks: Iterator[Tracks], length_unit: LengthUnit) -> Tracks:
             stacklevel=3,
         )
     if tracks.n_dropped:
-        warnings.warn(f"{path}: dropped {tracks.n_dropped} rows with non-finite x, y or motion_angle", stacklevel=3)
+        warnings.warn(
+            f"{path}: dropped {tracks.n_dropped} rows with non-finite time, x, y or motion_angle", stacklevel=3
+        )
     _warn_if_implausible(as_path(path), tracks, length_unit)
     return tracks
 
@@ -573,7 +575,11 @@ def write_curated_csv(tracks: Tracks, path: str | Path, length_unit: LengthUnit 
     path = as_path(path)
     scale = _check_unit(length_unit)
     # A structured table keeps person ids int64: a float64 column would round ids past 2^53.
-    columns = (tracks.time, tracks.person_id, tracks.x / scale, tracks.y / scale, tracks.velocity, tracks.motion_angle)
+    with np.errstate(over="ignore"):
+        x, y = np.asarray(tracks.x, np.float64) / scale, np.asarray(tracks.y, np.float64) / scale
+    if not (np.isfinite(x) == np.isfinite(tracks.x)).all() or not (np.isfinite(y) == np.isfinite(tracks.y)).all():
+        raise FormatError(f"{path}: positions past 1e308 {length_unit} cannot be written in {length_unit}")
+    columns = (tracks.time, tracks.person_id, x, y, tracks.velocity, tracks.motion_angle)
     table = np.empty(len(tracks), [(name, "i8" if name == "person_id" else "f8") for name in CURATED_COLUMNS])
     for name, column in zip(CURATED_COLUMNS, columns):
         table[name] = column

@@ -153,8 +153,9 @@ def displacement_errors(predicted, truth) -> np.ndarray:
         raise InputError(
             f"predicted (people, samples, steps, 2), truth (people, steps, 2): got {predicted.shape}, {truth.shape}"
         )
-    d = predicted - truth[:, None]
-    return np.hypot(d[..., 0], d[..., 1])  # no overflow where the squares would
+    with np.errstate(over="ignore", invalid="ignore"):  # a point past float64's range is infinitely far: inf
+        d = predicted - truth[:, None]
+        return np.hypot(d[..., 0], d[..., 1])  # no overflow where the squares would
 
 
 def horizon_errors(errors, valid, steps: int) -> dict[str, np.ndarray]:
@@ -232,7 +233,8 @@ def horizon_steps(horizons, dt: float, steps: int) -> dict[float, int]:
     h = real_array(horizons, "horizons", finite=False) if np.ndim(horizons) == 1 else np.array([np.nan])
     if not (np.all(np.isfinite(h)) and np.all(h > 0)):
         raise InputError(f"horizons: a sequence of positive seconds, got {horizons!r}")
-    wanted = {max(1, round(float(x) / dt)) for x in h if x / dt <= steps} | {steps}
+    with np.errstate(over="ignore"):  # a horizon of 1e308 s is past every step
+        wanted = {max(1, round(float(x) / dt)) for x in h if x / dt <= steps} | {steps}
     return {float(f"{n * dt:.10g}"): n for n in sorted(wanted) if n <= steps}
 
 
