@@ -1,4 +1,9 @@
-"""How sure a posterior is, per cell: Dirichlet variance and entropy, and the value of one more observation."""
+"""How sure a posterior is, per cell: Dirichlet variance and entropy, and the value of one more observation.
+
+A cell whose concentrations are all 0 (alpha 0 and no observations) holds no distribution: NaN there. In
+float32 (JAX's default) the entropy of concentrations past about 1e6 keeps only a few digits (the log-gamma
+terms cancel); enable `jax_enable_x64` and pass float64 inputs where such cells matter.
+"""
 
 from __future__ import annotations
 

@@ -105,5 +105,5 @@ def test_points_of_two_shapes_or_not_numbers_are_named():
     grid = Grid((0.0, 0.0), 1.0, (2, 2))
     with pytest.raises(ValueError, match=r"x, y: must have one shape, got \(3,\) and \(2,\)"):
         grid.cell_index(np.zeros(3), np.zeros(2))
-    with pytest.raises(ValueError, match="x, y: must be numbers"):
+    with pytest.raises(ValueError, match="x, y: must be real numbers"):
         grid.cell_index("a", "b")

@@ -441,8 +441,10 @@ def test_mean_speeds_match_a_loop_with_empty_bins_and_an_empty_cell():
                 here = [s for rr, cc, bb, s in on_grid if (rr, cc, bb) == (r, c, b)]
                 want = np.mean(here) if here else np.mean(cell) if cell else overall
                 assert got[r, c, b] == pytest.approx(want), (r, c, b)
-    with pytest.raises(ValueError, match="no observation on the grid has a finite speed"):
+    with pytest.raises(ValueError, match="none of the 1 observations lies on the grid"):
         cm.mean_speeds(grid, x[-1:], y[-1:], angles[-1:], speed[-1:])
+    with pytest.raises(ValueError, match="no observation on the grid has a finite speed"):
+        cm.mean_speeds(grid, x[:1], y[:1], angles[:1], np.full(1, np.nan))
 
 
 def test_maps_the_readers_would_refuse_are_not_built_or_written(tmp_path):
@@ -454,7 +456,7 @@ def test_maps_the_readers_would_refuse_are_not_built_or_written(tmp_path):
         ([[(np.nan, 1.0, np.eye(2), 1.0)]], [[0, 0]], {}, r"components\[0\]\[0\]: a finite number, got nan"),
         ([[(0.5, 1.0, np.eye(2), np.inf)]], [[0, 0]], {}, r"components\[0\]\[0\]: a finite number, got inf"),
         (one, [[np.nan, 0]], {}, "xy: must be finite numbers"),
-        (one, [[0, 0]], {"observation_ratio": [0.5, 0.5]}, r"observation_ratio must be \(1,\)"),
+        (one, [[0, 0]], {"observation_ratio": [0.5, 0.5]}, r"observation_ratio: must be finite with shape \(1,\)"),
         (one, [[0, 0]], {"observation_ratio": [2.0]}, "observation_ratio must lie in 0..1"),
         ([[(0.5, 1.0, np.eye(2))]], [[0, 0]], {}, r"components\[0\]\[0\]: expected \(angle, speed, 2x2 cov, weight\)"),
         ([[(0.5, 1.0, 0.5, 1.0)]], [[0, 0]], {}, r"cov: must be finite with shape \(2, 2\)"),

@@ -91,5 +91,5 @@ def test_covering_takes_numpy_numbers_and_refuses_empty_or_huge_grids():
         Grid.covering(0.0, 0.0, 1.0, True, 1.0)
     with pytest.raises(ValueError, match="finite numbers"):
         Grid.covering(0.0, 0.0, 10**400, 1.0, 1.0)
-    with pytest.raises(ValueError, match="x, y: must be numbers"):
+    with pytest.raises(ValueError, match="x, y: must be real numbers"):
         g.cells([10**400], [0])

@@ -126,7 +126,7 @@ def test_learning_speed_finds_the_exact_crossing_of_a_growing_curve():
 
 def test_learning_speed_rejects_bad_input():
     grid = Grid((0.0, 0.0), 1.0, (2, 2))
-    empty = Tracks(*(np.zeros(0) for _ in range(2)), np.zeros(0), np.zeros(0), np.zeros(0), np.zeros(0))
+    empty = Tracks(np.zeros(0), np.zeros(0, np.int64), np.zeros(0), np.zeros(0), np.zeros(0), np.zeros(0))
     with pytest.raises(ValueError, match="no observations"):
         learning_speed(grid, empty)
     one = Tracks(np.zeros(1), np.ones(1, np.int64), np.ones(1), np.ones(1), np.ones(1), np.zeros(1))
