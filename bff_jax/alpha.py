@@ -9,7 +9,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.scipy.special import gammaln
 
-from bff_jax._checks import check_counts, check_prior, check_prior_fits
+from bff_jax._checks import check_counts, check_prior, check_prior_fits, real_array
 from bff_jax.defaults import DEFAULT_ALPHA
 from bff_jax.errors import InputError
 from bff_jax.posterior import dirichlet_posterior_mean
@@ -191,6 +191,9 @@ def _fit_feature(prior, counts, feature, init, steps: int):
     return params
 
 
+MAX_STEPS = 100_000  # Adam steps of a per-cell fit at most (1,500 by default; 2^31 would run for days)
+
+
 def fit_alpha_per_cell(prior, counts, feature=None, steps: int = 1500) -> tuple[np.ndarray, np.ndarray]:
     """Per-cell alpha_c = exp(a + b * feature_c) by empirical Bayes (optax Adam on a, b).
 
@@ -204,13 +207,17 @@ def fit_alpha_per_cell(prior, counts, feature=None, steps: int = 1500) -> tuple[
     check_prior(prior)
     check_counts(counts)
     check_prior_fits(prior, counts)
+    if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or not 1 <= steps <= MAX_STEPS:
+        raise InputError(f"steps: a whole number of Adam steps from 1 to {MAX_STEPS:,}, got {steps!r:.60}")
     counts = jnp.asarray(counts)
     prior = jnp.broadcast_to(jnp.asarray(prior, jnp.result_type(float)), counts.shape)
-    feature = (
-        entropy_feature(prior)
-        if feature is None
-        else jnp.broadcast_to(jnp.asarray(feature, prior.dtype), counts.shape[:-1])
-    )
+    if feature is not None:
+        feature = real_array(feature, "feature")
+        try:
+            feature = np.broadcast_to(feature, counts.shape[:-1])
+        except ValueError:
+            raise InputError(f"feature: shape {feature.shape} does not fit the cells {counts.shape[:-1]}") from None
+    feature = entropy_feature(prior) if feature is None else jnp.asarray(feature, prior.dtype)
     init = jnp.array([jnp.log(fit_alpha(prior, counts)), 0.0], prior.dtype)
     params = _fit_feature(prior, counts, feature, init, steps)
     return np.asarray(params), np.asarray(alpha_from_feature(params, feature))
@@ -240,10 +247,19 @@ def fit_alpha_heldout(prior, counts, heldout_counts) -> float:
     check_counts(counts)
     check_prior_fits(prior, counts)
     check_counts(heldout_counts, "heldout_counts")
+    if np.shape(heldout_counts) != np.shape(counts):
+        raise InputError(
+            f"heldout_counts: expected the counts' shape {np.shape(counts)}, got {np.shape(heldout_counts)}"
+        )
     counts = jnp.asarray(counts)
     prior = jnp.broadcast_to(jnp.asarray(prior, jnp.result_type(float)), counts.shape)
     held = jnp.asarray(heldout_counts, prior.dtype)
     if float(held.sum()) == 0:
         raise InputError("fit_alpha_heldout: no held-out observations")
     scores = heldout_log_scores(prior, counts, held)
+    if not np.isfinite(np.asarray(scores)).any():
+        raise InputError(
+            "fit_alpha_heldout: every alpha gives a held-out observation probability 0 (the prior is 0 where "
+            "only held-out observations go): no alpha is better than another"
+        )
     return float(jnp.exp(LOG_ALPHA_GRID[jnp.argmax(scores)]))

@@ -32,7 +32,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from bff_jax import pretrained
-from bff_jax._files import atomic_path
+from bff_jax._checks import check_prior, is_traced, scalar
+from bff_jax._files import as_path, atomic_path
 from bff_jax.errors import FormatError, InputError
 from bff_jax.scores import scores_from_counts
 
@@ -45,12 +46,15 @@ OBJECTIVES = ("mean", "worst")  # what a fit maximises over buildings: their mea
 
 def check_weight(weight, name: str = "weight") -> float:
     """The weight as a float in [0, 1]; InputError naming it otherwise."""
-    if isinstance(weight, bool) or not isinstance(weight, (int, float, np.floating)) or not 0.0 <= weight <= 1.0:
-        raise InputError(f"{name}: the share must be a number in [0, 1], got {weight!r}")
-    return float(weight)
+    return scalar(weight, name, lambda v: 0 <= v <= 1, "the share must be a number in [0, 1]")
 
 
 def _probabilities(prior, name: str):
+    if not is_traced(prior):
+        kind = np.asarray(prior).dtype
+        if not np.issubdtype(kind, np.floating):
+            raise InputError(f"{name}: must be (..., k) floating probabilities, got {kind}")
+        check_prior(prior, name)
     prior = jnp.asarray(prior)
     if prior.ndim < 1 or prior.shape[-1] < 1 or not jnp.issubdtype(prior.dtype, jnp.floating):
         raise InputError(f"{name}: must be (..., k) floating probabilities, got {prior.dtype} {prior.shape}")
@@ -156,12 +160,18 @@ def write_calibration(folder: str | Path, weight: float, fitted: dict, companion
     companion {"network": pretrained:NAME or a folder relative to this one, "resolution": m/px, "share": c}."""
     record: dict = {"temper": check_weight(weight), "fitted": fitted}
     if companion is not None:
+        if not isinstance(companion, dict):
+            raise InputError(f"companion: a dict with network, resolution and share, got {type(companion).__name__}")
         record["blend"] = _checked_companion(companion, "companion")
         if record["temper"] + record["blend"]["share"] > 1.0 + 1e-9:
             raise InputError("companion: its share and the uniform share add up to more than 1")
-    path = _network_folder(folder) / CALIBRATION_FILE
+    try:  # before any folder is made
+        text = json.dumps(record, indent=1, allow_nan=False) + "\n"
+    except (TypeError, ValueError) as err:
+        raise InputError(f"fitted: must be strict JSON (numbers, text, lists, dicts): {err}") from None
+    path = _network_folder(as_path(folder, "folder")) / CALIBRATION_FILE
     with atomic_path(path) as tmp:
-        tmp.write_text(json.dumps(record, indent=1) + "\n")
+        tmp.write_text(text)
     return path
 
 
@@ -169,7 +179,12 @@ def _checked_companion(companion: dict, where: str) -> dict:
     network, resolution = companion.get("network"), companion.get("resolution")
     if not isinstance(network, str) or not network:
         raise InputError(f"{where}: 'network' must name a network (pretrained:NAME or a folder)")
-    if not isinstance(resolution, (int, float)) or isinstance(resolution, bool) or not math.isfinite(resolution):
+    if (
+        not isinstance(resolution, (int, float))
+        or isinstance(resolution, bool)
+        or not math.isfinite(resolution)
+        or resolution <= 0
+    ):
         raise InputError(f"{where}: 'resolution' must be the companion's input resolution in m/px")
     share = check_weight(companion.get("share"), f"{where} share")
     return {"network": network, "resolution": float(resolution), "share": share}
@@ -177,7 +192,9 @@ def _checked_companion(companion: dict, where: str) -> dict:
 
 def read_calibration(folder: str | Path) -> dict:
     """The network folder's calibration record ({"temper": weight, "fitted": ..., "blend"?}); {} where none."""
-    path = _network_folder(folder) / CALIBRATION_FILE
+    path = _network_folder(as_path(folder, "folder")) / CALIBRATION_FILE
+    if path.is_dir():
+        raise InputError(f"{path}: is a folder, not a calibration record")
     if not path.is_file():
         return {}
     try:

@@ -72,6 +72,12 @@ class DirichletMap:
             prior = prior.astype(jnp.result_type(jnp.float32, float))
         if prior.ndim < 1:
             raise InputError(f"prior: expected shape (..., k), got {prior.shape}")
+        if counts is not None and not is_traced(counts):
+            counts = np.asarray(counts)
+            if counts.dtype == bool or not np.issubdtype(counts.dtype, np.number):
+                raise InputError(f"counts: expected numbers, got dtype {counts.dtype}")
+            if np.issubdtype(counts.dtype, np.floating) and counts.dtype.itemsize < 4:  # float16 sums overflow
+                counts = counts.astype(np.float32)
         counts = jnp.zeros(prior.shape, jnp.int32) if counts is None else jnp.asarray(counts)
         if counts.ndim < 1 or counts.shape[-1] != prior.shape[-1]:
             raise InputError(f"counts: expected shape (..., {prior.shape[-1]}) like the prior, got {counts.shape}")

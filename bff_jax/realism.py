@@ -12,6 +12,7 @@ import dataclasses
 
 import numpy as np
 
+from bff_jax._checks import check_points, real_array, scalar
 from bff_jax.directions import direction_bins
 from bff_jax.errors import InputError
 from bff_jax.grid import Grid
@@ -31,9 +32,8 @@ def resample_index(person_id, time, period: float = COMMON_PERIOD) -> np.ndarray
     Args:
       person_id, time: (n,) arrays.
     """
-    if not period > 0:
-        raise InputError(f"period: must be positive seconds, got {period}")
-    person_id, time = np.asarray(person_id), np.asarray(time, float)
+    period = scalar(period, "period", lambda v: v >= 1e-6, "positive seconds (at least 1e-6)")
+    person_id, time = np.asarray(person_id), real_array(time, "time")
     if person_id.shape != time.shape or time.ndim != 1:
         raise InputError(f"person_id, time: must be 1-D of equal length, got {person_id.shape} and {time.shape}")
     n = time.size
@@ -99,10 +99,14 @@ def learning_speed(grid: Grid, person_id, x, y, angles, level: float = 0.9, k: i
       grid: the floor field's cells.
       person_id, x, y, angles: (n,) arrays (metres, radians).
     """
-    if not 0 < level <= 1:
-        raise InputError(f"level: must lie in (0, 1], got {level}")
+    if not isinstance(grid, Grid):
+        raise InputError(f"grid: expected a bff_jax.Grid, got {type(grid).__name__}")
+    level = scalar(level, "level", lambda v: 0 < v <= 1, "must lie in (0, 1]")
     person_id = np.asarray(person_id)
+    check_points(x, y, angles)
     n = person_id.size
+    if person_id.shape != np.shape(x):
+        raise InputError(f"person_id: shape {person_id.shape}, the points {np.shape(x)}: one id per observation")
     if n == 0:
         raise InputError("no observations")
     row, col, inside = grid.cell_index(x, y)

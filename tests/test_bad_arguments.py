@@ -43,8 +43,11 @@ from bff_jax import (
     write_curated_csv,
 )
 from bff_jax._checks import scalar
+from bff_jax.alpha import fit_alpha_heldout, fit_alpha_per_cell
 from bff_jax.cliff_maps import bin_leak, location_probabilities
 from bff_jax.io import atc_hourly
+from bff_jax.prior.windows import window_scale, window_scales
+from bff_jax.realism import learning_speed, resample_index
 
 GRID = Grid((0.0, 0.0), 1.0, (2, 2))
 POINTS = (np.array([0.5, 1.5]), np.array([0.5, 0.5]), np.array([0.0, 1.0]))
@@ -65,7 +68,7 @@ POOL = (*POINTS, np.array([1, 2]), np.array([0.0, 1.0]))
         (lambda: heldout_curves(GRID, POOL, POINTS, alphas=["eb", "nope"]), "alphas: each must be one of"),
         (lambda: likelihood_curves(GRID, POINTS[:2], POINTS, [1]), r"fit: an \(x, y, angles\) tuple .* got a 2-tuple"),
         (lambda: likelihood_curves(GRID, POINTS, None, [1]), "evaluation: an .* got a NoneType"),
-        (lambda: atc_hourly.load_hours(".", [9], None), "parts: each must be one of train, test, got None"),
+        (lambda: atc_hourly.load_hours(".", [9], None), "parts: each of train, test at most once, got None"),
         (lambda: write_curated_csv({}, "x.csv"), r"tracks: expected a Tracks .*, got dict"),
         (lambda: speeds_from_positions([1], ["a"], [1.0], [1.0]), "speeds_from_positions: time: must be real numbers"),
         (lambda: CliffMap.from_components([], np.zeros((0, 2))), "components: no location"),
@@ -304,3 +307,123 @@ def test_readers_drop_rows_of_non_finite_time(tmp_path):
         warnings.simplefilter("ignore")
         tracks = read_curated_csv(path, "m")
     assert tracks.time.tolist() == [1.0] and tracks.n_dropped == 1
+
+
+P4 = np.full((2, 3, 4), 0.25)
+C4 = np.ones((2, 3, 4), np.int32)
+
+
+def _motion_map():
+    from bff_jax.predict.rollout import motion_map
+
+    return motion_map(np.full((2, 2, 4), 0.25), Grid((0.0, 0.0), 1.0, (2, 2)))
+
+
+def _rollout(**kwargs):
+    from bff_jax.predict.rollout import rollout
+
+    args = {"steps": 3, "samples": 2, "dt": 0.4} | kwargs
+    heading = args.pop("heading", [0.0])
+    return rollout(jax.random.key(0), _motion_map(), [1], [[1.0, 1.0]], [1.0], heading, **args)
+
+
+@pytest.mark.parametrize(
+    "call, message",
+    [
+        (lambda: fit_alpha_per_cell(P4, C4, steps=2**31 - 1), "steps: a whole number of Adam steps from 1 to"),
+        (lambda: fit_alpha_per_cell(P4, C4, steps=0), "steps: a whole number of Adam steps"),
+        (lambda: fit_alpha_per_cell(P4, C4, steps=2.5), "steps: a whole number of Adam steps"),
+        (lambda: fit_alpha_per_cell(P4, C4, feature=np.ones(5)), "feature: shape"),
+        (lambda: fit_alpha_heldout(P4, C4, np.ones(4)), "heldout_counts: expected the counts' shape"),
+        (lambda: _rollout(tries=10**9), "tries: at most 64"),
+        (lambda: _rollout(heading=[1e39]), "heading: radians within"),
+        (lambda: resample_index([1, 1, 1], [0.0, np.nan, 1.0]), "time: must be finite numbers"),
+        (lambda: resample_index([1, 1], [0.0, 1.0], period="1"), "period: positive seconds"),
+        (lambda: resample_index([1, 1], [0.0, 1.0], period=1e-300), "period: positive seconds"),
+        (lambda: learning_speed(GRID_23, [1], [0.5], [0.5], [0.0, 1.0]), "x, y and angles must have the same shape"),
+        (lambda: learning_speed(GRID_23, [1, 1], A, A, A), "person_id: shape"),
+        (lambda: learning_speed(GRID_23, [1], A, A, A, level="0.9"), "level: must lie in"),
+        (lambda: window_scale(0.4, 0), "map_resolution: positive metres per pixel"),
+        (lambda: window_scale(np.nan, 0.1), "input_resolution: positive metres per pixel"),
+        (lambda: window_scale(-0.4, -0.1), "positive metres per pixel"),
+        (lambda: window_scales(0.4, 0.1, multiples="ab"), "multiples: whole numbers >= 1"),
+        (lambda: DirichletMap.create(P4, 5.0, counts="x"), "counts: expected numbers"),
+        (lambda: Tracks(["a"], [1], [0.0], [0.0], [1.0], [0.0]), "Tracks: time must be real numbers"),
+        (lambda: atc_hourly.load_hours(".", [9], ("train", "train")), "parts: each of train, test at most once"),
+        (lambda: CliffMap.from_components([[(0.0, 1.0, np.eye(2), 1.0)]] * 2, [[-1e308, 0], [1e308, 0]]), "past 1e"),
+    ],
+)
+def test_a_wrong_argument_is_named_in_the_fifth_pass(call, message):
+    with pytest.raises(ValueError, match=message):
+        call()
+
+
+def test_no_alpha_is_fitted_where_every_alpha_scores_minus_infinity():
+    prior = P4.copy()
+    prior[0, 0] = [0.5, 0.5, 0.0, 0.0]
+    held = np.zeros((2, 3, 4))
+    held[0, 0, 3] = 1
+    with pytest.raises(ValueError, match="every alpha gives a held-out observation probability 0"):
+        fit_alpha_heldout(prior, np.zeros((2, 3, 4), np.int32), held)
+
+
+def test_float16_counts_are_updated_in_float32():
+    dm = DirichletMap.create(np.full((2, 4), 0.25), 5.0, counts=np.full((2, 4), 6e4, np.float16))
+    np.testing.assert_allclose(dm.update(np.full((2, 4), 6e4, np.float16)).mean(), 0.25, rtol=1e-6)
+
+
+def test_list_columns_become_arrays():
+    tracks = Tracks([0.0, 1.0], [1, 1], [0.0, 1.0], [0.0, 0.0], [1.0, 1.0], [0.0, 0.0])
+    assert isinstance(tracks.x, np.ndarray) and len(tracks[1:]) == 1
+
+
+def test_ewap_readers_refuse_pipes_folders_and_binary(tmp_path):
+    import os
+
+    from bff_jax.io import ewap
+
+    os.mkfifo(tmp_path / "fifo")
+    (tmp_path / "binary.txt").write_bytes(b"\xff\xfe\x00\x01")
+    for read in (ewap.read_obsmat, ewap.read_homography):
+        with pytest.raises(ValueError, match="fifo: is a pipe"):
+            read(tmp_path / "fifo")
+        with pytest.raises(ValueError, match="is a folder"):
+            read(tmp_path)
+    with pytest.raises(ValueError, match=r"binary\.txt: not text"):
+        ewap.read_obsmat(tmp_path / "binary.txt")
+    (tmp_path / "ids.txt").write_text("0 1.5 0 0 0 0 0 0\n")
+    with pytest.raises(ValueError, match=r"person id 1\.5 is no whole number"):
+        ewap.read_obsmat(tmp_path / "ids.txt")
+
+
+def test_a_model_file_with_an_encrypted_or_unknown_member_is_named(tmp_path):
+    from bff_jax.io.model_file import load_model, save_model
+
+    good = save_model(tmp_path / "m.npz", DirichletMap.create(uniform_prior(shape=(2, 3)), 5.0), GRID_23, {})
+    data = bytearray(good.read_bytes())
+    central = data.index(b"PK\x01\x02")
+    for offset, value, name in ((8, data[central + 8] | 1, "encrypted"), (10, 97, "method")):
+        bad = bytearray(data)
+        bad[central + offset] = value
+        (tmp_path / f"{name}.npz").write_bytes(bytes(bad))
+        with pytest.raises(ValueError, match=f"{name}.npz: not a model file"):
+            load_model(tmp_path / f"{name}.npz")
+
+
+def test_a_calibration_that_is_no_json_makes_no_folder(tmp_path):
+    from bff_jax.calibration import read_calibration, write_calibration
+
+    with pytest.raises(ValueError, match="fitted: must be strict JSON"):
+        write_calibration(tmp_path / "new" / "deep", 0.1, {"how": {1, 2}})
+    assert not (tmp_path / "new").exists()
+    (tmp_path / "odd" / "calibration.json").mkdir(parents=True)
+    with pytest.raises(ValueError, match="is a folder, not a calibration record"):
+        read_calibration(tmp_path / "odd")
+
+
+def test_checkpoints_are_best_or_latest():
+    from bff_jax import pretrained
+    from bff_jax.prior.inference import load_variables
+
+    with pytest.raises(ValueError, match='which: "best" or "latest", got \'worst\''):
+        load_variables(pretrained.load("sim-mall").checkpoint(1.0), which="worst")

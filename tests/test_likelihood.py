@@ -128,7 +128,10 @@ def test_sample_sizes():
         ({"priors": {"p": np.full((3, 3, 8), 1 / 8)}}, "does not fit the grid"),
         ({"alpha": -1.0}, "alpha"),
         ({"sizes": [0, 99]}, "exceeds"),
-        ({"evaluation": (np.zeros(0), np.zeros(0), np.zeros(0))}, "n_eval: must be a whole number of observations >= 1"),
+        (
+            {"evaluation": (np.zeros(0), np.zeros(0), np.zeros(0))},
+            "n_eval: must be a whole number of observations >= 1",
+        ),
     ],
 )
 def test_bad_curve_input(rng, kwargs, message):

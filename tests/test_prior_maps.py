@@ -44,7 +44,7 @@ def test_default_batch_and_bad_batches(setup):
     one = prior_map(variables, NET, occupancy, grid, input_resolution=0.1)  # 12 cells: three batches of 4
     np.testing.assert_allclose(one.prior, prior_map(variables, NET, occupancy, grid, 0.1, batch=5).prior, atol=1e-6)
     for bad in (0, -3, 2.5, True, "4"):
-        with pytest.raises(ValueError, match="batch: must be a positive integer"):
+        with pytest.raises(ValueError, match="batch: windows per inference call, a whole number from 1 to 65,536"):
             prior_map(variables, NET, occupancy, grid, 0.1, batch=bad)
 
 

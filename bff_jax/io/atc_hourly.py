@@ -110,8 +110,13 @@ def load_hours(
 
     Raises ValueError when none of the asked files exists or one is malformed.
     """
-    if not isinstance(parts, (tuple, list)) or not parts or any(p not in PARTS for p in parts):
-        raise FormatError(f"parts: each must be one of {', '.join(PARTS)}, got {parts!r}")
+    if (
+        not isinstance(parts, (tuple, list))
+        or not parts
+        or any(p not in PARTS for p in parts)
+        or len(set(parts)) < len(parts)
+    ):
+        raise FormatError(f"parts: each of {', '.join(PARTS)} at most once, got {parts!r}")
     hours = parse_hours_of(hours)
     files = hour_files(data_dir)
     chunks, used, missing = [], [], []

@@ -11,12 +11,13 @@ circles). Ground outside the camera's view is marked unknown (-1).
 from __future__ import annotations
 
 import dataclasses
+import warnings
 from pathlib import Path
 
 import numpy as np
 from PIL import Image
 
-from bff_jax._files import as_path
+from bff_jax._files import as_path, regular_file
 from bff_jax.errors import FormatError
 from bff_jax.grid import Grid
 from bff_jax.io.maps import FREE, OCCUPIED, UNKNOWN, OccupancyMap
@@ -60,25 +61,35 @@ def read_obsmat(path: str | Path) -> Tracks:
     `moving(tracks)` before counting.
     """
     path = as_path(path)
+    regular_file(path, "obsmat file")
     rows = []
-    with open(path) as f:
-        for line_no, line in enumerate(f, 1):
-            fields = line.split()
-            if not fields:
-                continue
-            if len(fields) != OBSMAT_COLUMNS:
-                raise FormatError(f"{path}, line {line_no}: expected {OBSMAT_COLUMNS} numbers, found {len(fields)}")
-            try:
-                rows.append([float(v) for v in fields])
-            except ValueError:
-                raise FormatError(f"{path}, line {line_no}: non-numeric field in {line.strip()[:120]!r}") from None
+    try:
+        lines = path.read_text(encoding="utf-8").splitlines()
+    except UnicodeDecodeError as err:
+        raise FormatError(f"{path}: not text (byte {err.start} is no UTF-8): an obsmat.txt is text") from None
+    for line_no, line in enumerate(lines, 1):
+        fields = line.split()
+        if not fields:
+            continue
+        if len(fields) != OBSMAT_COLUMNS:
+            raise FormatError(f"{path}, line {line_no}: expected {OBSMAT_COLUMNS} numbers, found {len(fields)}")
+        try:
+            rows.append([float(v) for v in fields])
+        except ValueError:
+            raise FormatError(f"{path}, line {line_no}: non-numeric field in {line.strip()[:120]!r}") from None
     if not rows:
         raise FormatError(f"{path}: no observations")
     a = np.asarray(rows)
     if not np.all(np.isfinite(a)):
         bad = int(np.argmax(~np.all(np.isfinite(a), axis=1))) + 1
         raise FormatError(f"{path}: non-finite values (first in data row {bad})")
-    frame, pid, x, y, vx, vy = a[:, 0], a[:, 1].astype(np.int64), a[:, 2], a[:, 4], a[:, 5], a[:, 7]
+    ids = a[:, 1]
+    whole = (ids == np.round(ids)) & (np.abs(ids) < 2**53)
+    if not whole.all():
+        raise FormatError(
+            f"{path}, data row {int(np.argmin(whole)) + 1}: person id {float(ids[~whole][0])!r} is no whole number"
+        )
+    frame, pid, x, y, vx, vy = a[:, 0], ids.astype(np.int64), a[:, 2], a[:, 4], a[:, 5], a[:, 7]
     time = frame / median_interval(pid, frame) * ANNOTATION_PERIOD_S
     angle = motion_angles_from_positions(pid, time, x, y)
     from_velocity = np.where((vx != 0) | (vy != 0), np.arctan2(vy, vx), np.nan)
@@ -96,9 +107,12 @@ def moving(tracks: Tracks) -> Tracks:
 def read_homography(path: str | Path) -> np.ndarray:
     """The 3x3 image-to-world homography, rejected when singular."""
     path = as_path(path)
+    regular_file(path, "homography file")
     try:
-        h = np.loadtxt(path, ndmin=2)
-    except ValueError as err:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # an empty file: refused below, not warned about
+            h = np.loadtxt(path, ndmin=2)
+    except (ValueError, UnicodeDecodeError) as err:
         raise FormatError(f"{path}: not a 3x3 matrix of numbers: {err}") from None
     if h.shape != (3, 3) or not np.all(np.isfinite(h)):
         raise FormatError(f"{path}: expected a finite 3x3 homography, got shape {h.shape}")

@@ -20,7 +20,6 @@ import dataclasses
 import functools
 import json
 import math
-import os
 import re
 import zipfile
 from pathlib import Path
@@ -29,7 +28,7 @@ from typing import Any
 import numpy as np
 
 from bff_jax._checks import check_alpha, check_prior
-from bff_jax._files import atomic_path, regular_file
+from bff_jax._files import as_path, atomic_path, regular_file
 from bff_jax._system import available_bytes
 from bff_jax.dirichlet import DEFAULT_ALPHA, DirichletMap
 from bff_jax.errors import FormatError
@@ -97,9 +96,7 @@ def save_model(
       provenance: a JSON object: how the map was made.
       cells: further per-cell arrays (rows, cols, ...), stored as `cell_<name>`.
     """
-    if not isinstance(path, (str, os.PathLike)):
-        raise FormatError(f"save_model: path: a file name, got {type(path).__name__}")
-    path = Path(path)
+    path = as_path(path, "save_model: path")
     if path.is_dir():
         raise FormatError(f"save_model: {path}: is a folder, not a model file")
     if not isinstance(dirichlet, DirichletMap) or not isinstance(grid, Grid):
@@ -166,7 +163,7 @@ def _read_npz(path: Path) -> dict[str, np.ndarray]:
         raise FormatError(f"{path}: no such model file") from None
     except IsADirectoryError:
         raise FormatError(f"{path}: is a folder, not a model file") from None
-    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as err:
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile, RuntimeError, NotImplementedError) as err:
         why = str(err).strip().splitlines()[0][:200] if str(err).strip() else type(err).__name__
         raise FormatError(f"{path}: not a model file (.npz): {why}") from None
 
@@ -356,9 +353,7 @@ def load_model(path: str | Path) -> Model:
     whose rows are not distributions, negative counts or alpha, a layout
     newer than this version.
     """
-    if not isinstance(path, (str, os.PathLike)):
-        raise FormatError(f"load_model: path: a file name, got {type(path).__name__}")
-    path = Path(path)
+    path = as_path(path, "load_model: path")
     fields = _read_npz(path)
     try:
         layout = _layout(fields)

@@ -61,6 +61,13 @@ class Tracks:
     n_slow: int = 0
 
     def __post_init__(self):
+        for field in _ARRAY_FIELDS:
+            column = np.asarray(getattr(self, field))
+            if column.dtype == bool or not (
+                np.issubdtype(column.dtype, np.integer) or np.issubdtype(column.dtype, np.floating)
+            ):
+                raise FormatError(f"Tracks: {field} must be real numbers, got {column.dtype}")
+            object.__setattr__(self, field, column)  # lists become arrays: every reader of a column indexes it
         lengths = {f: np.shape(getattr(self, f)) for f in _ARRAY_FIELDS}
         if len(set(lengths.values())) != 1 or len(next(iter(lengths.values()))) != 1:
             raise FormatError(f"Tracks: the columns must be 1-D of one length, got shapes {lengths}")

@@ -497,6 +497,10 @@ def _rollout(key, mod, halves, start, speed, heading, dt, beta, *, static: _Stat
     return jax.vmap(per_sample)(sample_keys, start, speed, heading)
 
 
+MAX_HEADING = 1e6  # radians: a heading is an angle, not a count of turns
+MAX_TRIES = 64  # direction draws per step at most for walls="resample" (8 by default)
+
+
 def check_rollout_args(people: int, start, speed, heading, steps, samples, dt, beta, within, walls, tries) -> None:
     """InputError naming the first argument of `rollout` that is wrong (concrete values)."""
     for name, value, shape in (
@@ -507,9 +511,13 @@ def check_rollout_args(people: int, start, speed, heading, steps, samples, dt, b
         real_array(value, name, shape)
     if (np.asarray(speed) < 0).any() or (np.asarray(speed) >= MAX_SPEED).any():
         raise InputError(f"speed: must be from 0 to {MAX_SPEED:g} m/s (people's metres per second?)")
+    if np.abs(np.asarray(heading, np.float64)).max(initial=0.0) >= MAX_HEADING:
+        raise InputError(f"heading: radians within +-{MAX_HEADING:g} (degrees? a unit mistaken?)")
     for name, value in (("steps", steps), ("samples", samples), ("tries", tries)):
         if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-            raise InputError(f"{name}: a whole number >= 1, got {value!r}")
+            raise InputError(f"{name}: a whole number >= 1, got {value!r:.60}")
+    if tries > MAX_TRIES:
+        raise InputError(f"tries: at most {MAX_TRIES} draws of a direction per step, got {tries:,}")
     dt = scalar(dt, "dt", lambda v: v > 0, "the step must be positive seconds")
     scalar(beta, "beta", lambda v: 0 <= v <= MAX_BETA, f"a finite number >= 0 (at most {MAX_BETA:g})")
     reach = float(np.max(speed, initial=0.0)) * float(dt) * float(steps)

@@ -14,7 +14,7 @@ import jax
 import numpy as np
 from tqdm.auto import tqdm
 
-from bff_jax._files import atomic_path
+from bff_jax._files import as_path, atomic_path
 from bff_jax.errors import InputError
 from bff_jax.parallel import Mesh, batch_sharding, replicated
 from bff_jax.prior import checkpoints, models
@@ -119,7 +119,9 @@ def load_variables(
       net: if given, the checkpoint must have been made for it (clear error otherwise).
       which: "best" (lowest validation loss) or "latest".
     """
-    given = Path(path)
+    if which not in ("best", "latest"):
+        raise InputError(f'which: "best" or "latest", got {which!r:.60}')
+    given = as_path(path)
     directory = checkpoints.checkpoints_dir(path)
     if checkpoints.is_legacy(directory):
         return _load_legacy(given, directory, net, which)

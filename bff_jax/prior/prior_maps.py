@@ -99,6 +99,9 @@ def free_cells(occupancy: OccupancyMap, grid: Grid) -> np.ndarray:
     return out
 
 
+MAX_BATCH = 65_536  # windows per inference call at most (each call pads its batch to this size)
+
+
 def prior_map(
     variables,
     net: NetConfig,
@@ -136,8 +139,10 @@ def prior_map(
         raise InputError(f"cells: must be one of {', '.join(CELLS)}, got {cells!r}")
     temper = check_weight(temper)
     batch = default_batch(mesh) if batch is None else batch
-    if not isinstance(batch, (int, np.integer)) or isinstance(batch, bool) or batch < 1:
-        raise InputError(f"batch: must be a positive integer (windows per inference call), got {batch!r}")
+    if not isinstance(batch, (int, np.integer)) or isinstance(batch, bool) or not 1 <= batch <= MAX_BATCH:
+        raise InputError(
+            f"batch: windows per inference call, a whole number from 1 to {MAX_BATCH:,}, got {batch!r:.60}"
+        )
     scale = window_scale(input_resolution, occupancy.resolution)
     mask = np.ones(grid.shape, bool) if cells == "all" else free_cells(occupancy, grid)
     cx, cy = grid.cell_centres()

@@ -4,15 +4,22 @@ from __future__ import annotations
 
 import numpy as np
 
+from bff_jax._checks import real_array, scalar
 from bff_jax._system import check_memory
 from bff_jax.errors import InputError
-from bff_jax.grid import Grid
+from bff_jax.grid import MAX_COORDINATE, Grid
 from bff_jax.io.maps import OccupancyMap
+
+MAX_SCALE = 100_000  # map pixels per window pixel at most
 
 
 def window_scale(input_resolution: float, map_resolution: float) -> int:
     """s = input resolution / map resolution, which must be a whole number."""
+    input_resolution = scalar(input_resolution, "input_resolution", lambda v: v > 0, "positive metres per pixel")
+    map_resolution = scalar(map_resolution, "map_resolution", lambda v: v > 0, "positive metres per pixel")
     s = input_resolution / map_resolution
+    if not s < MAX_SCALE:
+        raise InputError(f"input resolution {input_resolution:g} m/px is {s:.3g} map pixels of {map_resolution:g} m")
     if s < 1 - 1e-6 or abs(s - round(s)) > 1e-6:
         raise InputError(
             f"input resolution {input_resolution} m/px must be a whole multiple of the map resolution "
@@ -25,13 +32,14 @@ def window_scales(input_resolution: float, map_resolution: float, multiples=(1,)
     """`window_scale`, or for a multi-scale network (`NetConfig.scales` other than (1,)) one scale per channel."""
     base = window_scale(input_resolution, map_resolution)
     multiples = tuple(multiples)
+    if not multiples or any(isinstance(m, bool) or not isinstance(m, (int, np.integer)) or m < 1 for m in multiples):
+        raise InputError(f"multiples: whole numbers >= 1, one per scale, got {multiples!r:.60}")
     return base if multiples == (1,) else tuple(base * m for m in multiples)
 
 
 def occupancy_values(occupancy: OccupancyMap, unknown: float = 1.0) -> np.ndarray:
     """(rows, cols) float32: 1 occupied, 0 free, `unknown` (0..1) for unknown pixels."""
-    if not 0.0 <= unknown <= 1.0:
-        raise InputError(f"unknown: the value of unknown map pixels must be from 0 to 1, got {unknown!r}")
+    unknown = scalar(unknown, "unknown", lambda v: 0 <= v <= 1, "the value of unknown map pixels, from 0 to 1")
     return np.where(occupancy.occupied, 1.0, np.where(occupancy.unknown, unknown, 0.0)).astype(np.float32)
 
 
@@ -104,14 +112,20 @@ def windows_at(
     Returns:
       (n, size, size, len(inputs)) float32 in [0, 1], or (n, size, size, len(scale) * len(inputs)).
     """
-    x = np.atleast_1d(np.asarray(x, float))
-    y = np.atleast_1d(np.asarray(y, float))
+    x = np.atleast_1d(real_array(x, "windows_at: x", finite=False))
+    y = np.atleast_1d(real_array(y, "windows_at: y", finite=False))
+    scales = scale if isinstance(scale, tuple) else (scale,)
+    if not scales or any(isinstance(s, bool) or not isinstance(s, (int, np.integer)) or s < 1 for s in scales):
+        raise InputError(f"windows_at: scale: whole numbers of map pixels >= 1, got {scale!r:.60}")
+    if isinstance(size, bool) or not isinstance(size, (int, np.integer)) or not 1 <= size <= 4096:
+        raise InputError(f"windows_at: size: a whole number of pixels from 1 to 4096, got {size!r:.60}")
     if x.shape != y.shape or x.ndim != 1:
         raise InputError(f"windows_at: x and y must be 1-D of equal length, got {x.shape} and {y.shape}")
     if not (np.all(np.isfinite(x)) and np.all(np.isfinite(y))):
         raise InputError("windows_at: x and y must be finite")
+    if np.abs(x).max(initial=0) >= MAX_COORDINATE or np.abs(y).max(initial=0) >= MAX_COORDINATE:
+        raise InputError(f"windows_at: x and y must lie within {MAX_COORDINATE:.0e} m")
     layers = map_layers(occupancy, unknown, inputs)
-    scales = scale if isinstance(scale, tuple) else (scale,)
     for s in scales:
         _check_memory(occupancy, x.size, size, int(s), len(layers))
     return np.concatenate(
