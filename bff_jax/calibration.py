@@ -32,7 +32,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from bff_jax import pretrained
-from bff_jax._checks import check_prior, is_traced, scalar
+from bff_jax._checks import check_prior, is_traced, real_array, scalar
 from bff_jax._files import as_path, atomic_path
 from bff_jax.errors import FormatError, InputError
 from bff_jax.scores import scores_from_counts
@@ -99,17 +99,28 @@ def temper_scores(
       eval_counts: (rows, cols, k) the evaluation observations per cell and direction.
       n_observations: all evaluation observations, those off the grid included (scored as uniform).
     """
-    return np.array([scores_from_counts(temper(prior, w), eval_counts, n_observations).log_score for w in grid])
+    weights = _weights(grid, "grid")
+    if weights.ndim != 1:
+        raise InputError(f"grid: one uniform share per entry, got shape {weights.shape}")
+    return np.array([scores_from_counts(temper(prior, w), eval_counts, n_observations).log_score for w in weights])
 
 
 def blend_scores(prior, companion, eval_counts, n_observations: int, grid=BLEND_GRID) -> np.ndarray:
     """(len(grid),) log score at n = 0 of `blend(prior, companion, c, w)` for each (c, w) row of `grid`."""
+    rows = _weights(grid, "grid")
+    if rows.ndim != 2 or rows.shape[1] != 2:
+        raise InputError(f"grid: rows of (companion share, uniform share), got shape {rows.shape}")
     return np.array(
-        [
-            scores_from_counts(blend(prior, companion, c, w), eval_counts, n_observations).log_score
-            for c, w in np.asarray(grid)
-        ]
+        [scores_from_counts(blend(prior, companion, c, w), eval_counts, n_observations).log_score for c, w in rows]
     )
+
+
+def _weights(grid, name: str) -> np.ndarray:
+    """A grid of shares as float64, each in [0, 1]; InputError naming it otherwise."""
+    values = real_array(grid, name)
+    if ((values < 0) | (values > 1)).any():
+        raise InputError(f"{name}: shares must lie in [0, 1], got {values.min():g} to {values.max():g}")
+    return values
 
 
 def _best(scores, size: int, objective: str) -> int:
@@ -135,16 +146,20 @@ def fit_temper(
     Args:
       scores: one (len(grid),) row per building (each building counts once, whatever its size).
     """
-    values = np.asarray(grid, np.float64)
+    values = _weights(grid, "grid")
+    if values.ndim != 1:
+        raise InputError(f"grid: one uniform share per entry, got shape {values.shape}")
     return float(values[_best(scores, values.size, objective)])
 
 
 def fit_blend(scores: Sequence[np.ndarray], grid=BLEND_GRID, objective: str = "mean") -> tuple[float, float]:
     """(companion share, uniform share) of `grid` with the highest mean (or, objective "worst", lowest) over
     buildings of their `blend_scores`."""
-    grid = np.asarray(grid, np.float64)
+    grid = _weights(grid, "grid")
     if grid.ndim != 2 or grid.shape[1] != 2:
         raise InputError(f"grid: rows of (companion share, uniform share), got shape {grid.shape}")
+    if (grid.sum(1) > 1 + 1e-9).any():
+        raise InputError("grid: a row's companion and uniform shares add up to more than 1")
     c, w = grid[_best(scores, grid.shape[0], objective)]
     return float(c), float(w)
 

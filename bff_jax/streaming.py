@@ -66,10 +66,18 @@ def stream_counts(chunks: Iterable[Chunk], grid: Grid, sizes, k: int = 8) -> Str
     """
     k = check_k(k)
     sizes = check_sizes(sizes)
+    if not isinstance(grid, Grid):
+        raise InputError(f"grid: expected a bff_jax.Grid, got {type(grid).__name__}")
+    if isinstance(chunks, (str, bytes)) or not isinstance(chunks, Iterable):
+        raise InputError(f"chunks: an iterable of Tracks (iter_curated_csv, ...), got {type(chunks).__name__}")
     cumulative = np.zeros((sizes.size, *grid.shape, k), np.int64)
     total = np.zeros((*grid.shape, k), np.int64)
     offset = outside = dropped = 0
     for chunk in chunks:
+        if not all(hasattr(chunk, f) for f in ("x", "y", "motion_angle", "n_dropped")):
+            raise InputError(
+                f"chunks: each must be a Tracks (x, y, motion_angle, n_dropped), got {type(chunk).__name__}"
+            )
         dropped += chunk.n_dropped
         if len(chunk) == 0:
             continue

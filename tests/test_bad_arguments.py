@@ -38,8 +38,10 @@ from bff_jax import (
     score_report,
     scores_from_counts,
     speeds_from_positions,
+    stream_counts,
     uniform_prior,
     wrapped_normal_bins,
+    write_cliff_csv,
     write_curated_csv,
 )
 from bff_jax._checks import scalar
@@ -427,3 +429,74 @@ def test_checkpoints_are_best_or_latest():
 
     with pytest.raises(ValueError, match='which: "best" or "latest", got \'worst\''):
         load_variables(pretrained.load("sim-mall").checkpoint(1.0), which="worst")
+
+
+@pytest.mark.parametrize(
+    "call, message",
+    [
+        (lambda: _calibration().fit_temper([np.zeros(2)], grid=[0.0, 5.0]), r"grid: shares must lie in \[0, 1\]"),
+        (lambda: _calibration().fit_blend([np.zeros(1)], grid=[[2.0, 0.0]]), r"grid: shares must lie in \[0, 1\]"),
+        (lambda: _calibration().fit_blend([np.zeros(1)], grid=[[0.6, 0.6]]), "add up to more than 1"),
+        (lambda: _calibration().blend("x", uniform=0.1), "prior: must be"),
+        (lambda: _calibration().blend(np.full(4, np.nan), uniform=0.1), "prior: 4 entries are NaN"),
+        (lambda: _calibration().check_weight(np.int64(2)), r"the share must be a number in \[0, 1\]"),
+        (lambda: _calibration().write_calibration(None, 0.1, {}), "folder: a file name"),
+        (lambda: _calibration().read_calibration(None), "folder: a file name"),
+        (lambda: _scores().markdown_table({}, part="median"), 'part: "mean" or "best"'),
+        (lambda: _scores().markdown_table("x"), "table: summary_table's dict"),
+        (lambda: _scores().kept([0, 1, 2], [0, 1, 2], [0, 0, 0], "a", 0.4), "observe: a whole number"),
+        (lambda: _scores().kept([0, 1, 2], [0, 1, 2], [0, 0, 0], -10, 0.4), "observe: a whole number"),
+        (lambda: _scores().horizon_errors(-np.ones((1, 1, 2)), np.ones((1, 2), bool), 1), "errors: distances"),
+        (lambda: _current_motion(-np.ones((1, 2)), np.zeros((1, 2))), "speed: must be >= 0"),
+        (lambda: stream_counts(None, GRID_23, [1]), "chunks: an iterable of Tracks"),
+        (lambda: stream_counts(["abc"], GRID_23, [1]), "chunks: each must be a Tracks"),
+        (lambda: stream_counts([], None, [1]), "grid: expected a bff_jax.Grid"),
+        (lambda: _people().people_per_cell(None, [1], [0.5], [0.5]), "grid: expected a bff_jax.Grid"),
+        (lambda: _people().cumulative_people_per_cell(GRID_23, [1, 1], A, A, [1.7]), "sizes: expected"),
+        (lambda: atc_hourly.parse_hours_of([float("inf")]), "hours: expected one or more whole hours"),
+        (lambda: atc_hourly.parse_hours_of([True]), "hours: expected hours of the day"),
+        (lambda: atc_hourly.parse_hours_of(h for h in [1]), "hours: a list of hours"),
+        (lambda: write_cliff_csv(_one_location(), None), "path: a file name"),
+    ],
+)
+def test_a_wrong_argument_is_named_in_the_fifth_pass_too(call, message):
+    with pytest.raises(ValueError, match=message):
+        call()
+
+
+def _calibration():
+    from bff_jax import calibration
+
+    return calibration
+
+
+def _scores():
+    from bff_jax.predict import scores
+
+    return scores
+
+
+def _current_motion(speed, angle):
+    from bff_jax.predict.rollout import current_motion
+
+    return current_motion(speed, angle)
+
+
+def _people():
+    from bff_jax import effective_counts
+
+    return effective_counts
+
+
+def test_hours_are_formatted_sorted_and_once():
+    assert atc_hourly.format_hours([3, 2, 1, 2]) == "1-3" and atc_hourly.format_hours([9, 11]) == "9,11"
+
+
+def test_a_model_file_with_counts_of_another_shape_is_refused(tmp_path):
+    from bff_jax.io.model_file import load_model, save_model
+
+    path = save_model(tmp_path / "m.npz", DirichletMap.create(uniform_prior(shape=(2, 3)), 5.0), GRID_23, {})
+    fields = dict(np.load(path)) | {"counts": np.ones(8, np.int32)}
+    np.savez(tmp_path / "k.npz", **fields)
+    with pytest.raises(ValueError, match=r"k.npz: malformed model file: counts of shape \(8,\) are not one row"):
+        load_model(tmp_path / "k.npz")

@@ -12,8 +12,11 @@ were missing.
 from __future__ import annotations
 
 import dataclasses
+import math
 import re
 from pathlib import Path
+
+import numpy as np
 
 from bff_jax.errors import FormatError
 from bff_jax.io.maps import OccupancyMap, read_ros_map
@@ -44,9 +47,9 @@ def parse_hours(text: str, name: str = "hours") -> tuple[int, ...]:
 
 
 def format_hours(hours) -> str:
-    """The shortest "9-14" / "9-11,13" form of sorted hours."""
+    """The shortest "9-14" / "9-11,13" form of hours (sorted and made distinct first)."""
     runs: list[list[int]] = []
-    for h in hours:
+    for h in sorted(set(parse_hours_of(hours))) if hours else []:
         if runs and h == runs[-1][-1] + 1:
             runs[-1].append(h)
         else:
@@ -142,11 +145,13 @@ def parse_hours_of(hours) -> tuple[int, ...]:
     """Hours (ints in 0..23, or text like "9-14") as sorted distinct ints; ValueError otherwise."""
     if isinstance(hours, str):
         return parse_hours(hours)
-    try:
-        values = [int(h) for h in hours if int(h) == h]
-    except (TypeError, ValueError):
-        raise FormatError(f"hours: expected hours of the day (0..23), got {hours!r}") from None
-    if not values or len(values) != len(list(hours)) or not all(0 <= h <= 23 for h in values):
+    if not isinstance(hours, (list, tuple, range, np.ndarray)):
+        raise FormatError(f"hours: a list of hours of the day (0..23) or text like 9-14, got {type(hours).__name__}")
+    hours = list(hours)
+    if any(isinstance(h, (bool, np.bool_)) or not isinstance(h, (int, float, np.integer, np.floating)) for h in hours):
+        raise FormatError(f"hours: expected hours of the day (0..23), got {hours!r:.80}")
+    values = [int(h) for h in hours if math.isfinite(h) and int(h) == h]
+    if not values or len(values) != len(hours) or not all(0 <= h <= 23 for h in values):
         raise FormatError(f"hours: expected one or more whole hours in 0..23, got {hours!r}")
     return tuple(sorted(set(values)))
 

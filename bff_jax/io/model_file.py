@@ -276,6 +276,8 @@ def _from_current(fields: dict) -> tuple[DirichletMap, dict, dict]:
         raise FormatError(
             f"unknown fields {', '.join(sorted(fields))} (further per-cell arrays are named {CELL_PREFIX}*)"
         )
+    if counts.shape != prior.shape:
+        raise FormatError(f"counts of shape {counts.shape} are not one row per cell of the prior {prior.shape}")
     return DirichletMap.create(prior, alpha, counts), provenance, cells
 
 
@@ -409,6 +411,6 @@ def export_csv(model: Model, path: str | Path) -> Path:
     table = np.column_stack([cx.ravel(), cy.ravel(), n.ravel(), p.reshape(-1, model.k)])
     header = ",".join(["x", "y", "n", *(f"p{i}" for i in range(model.k))])
     fmt = ["%.3f", "%.3f", "%.10g", *["%.6f"] * model.k]
-    with atomic_path(Path(path)) as tmp:
+    with atomic_path(as_path(path)) as tmp:
         np.savetxt(tmp, table, delimiter=",", header=header, comments="", fmt=fmt)
-    return Path(path)
+    return as_path(path)

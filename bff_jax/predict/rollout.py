@@ -323,6 +323,8 @@ def current_motion(speed, angle, sigma: float = PEER_SIGMA) -> tuple[np.ndarray,
     speed, angle = real_array(speed, "speed"), real_array(angle, "angle")
     if speed.ndim != 2 or speed.shape != angle.shape or speed.shape[1] < 1:
         raise InputError(f"speed, angle: must both be (people, observe), got {speed.shape} and {angle.shape}")
+    if (speed < 0).any():
+        raise InputError(f"speed: must be >= 0 m/s, got min {speed.min():g}")
     t = np.arange(speed.shape[1], 0, -1, dtype=np.float64)  # the latest row is t = 1
     with np.errstate(under="ignore"):
         g = np.exp(-(t**2 - 1) / (2 * sigma**2))  # relative to the latest row's: never all zero

@@ -65,7 +65,10 @@ class Cases:
 
 def kept(time, x, y, observe: int, dt: float) -> bool:
     """Whether a person's rows (time order) pass the published client's filter (module docstring)."""
-    time, x, y = (np.asarray(a, np.float64) for a in (time, x, y))
+    time, x, y = (real_array(a, n, finite=False) for a, n in ((time, "time"), (x, "x"), (y, "y")))
+    if isinstance(observe, bool) or not isinstance(observe, (int, np.integer)) or observe < 0:
+        raise InputError(f"observe: a whole number of rows >= 0, got {observe!r:.60}")
+    dt = scalar(dt, "dt", lambda v: v > 0, "a positive number of seconds")
     if time.size <= observe + 1 or time[-1] - time[observe] < dt:
         return False
     if time.size > IDLE_ROWS:
@@ -122,6 +125,8 @@ def prediction_cases(tracks: Tracks, observe: int, horizon: float, dt: float, pe
         truth[~ok] = np.nan
         seen = np.stack([x[s][:observe], y[s][:observe]], -1)
         rows.append((person, (x[s][observe], y[s][observe]), t0, v[s][:observe], a[s][:observe], truth, ok, seen))
+    if not rows and wanted is not None and not wanted & set(ids.tolist()):
+        raise InputError(f"people: none of the {len(wanted):,} ids given is a person of the tracks")
     if not rows:
         raise InputError(f"tracks: no person passes the filter (observe {observe}, dt {dt} s); {skipped} left out")
     speed, heading = current_motion(np.stack([r[3] for r in rows]), np.stack([r[4] for r in rows]))
@@ -176,6 +181,8 @@ def horizon_errors(errors, valid, steps: int) -> dict[str, np.ndarray]:
         raise InputError(f"errors (people, samples, steps), valid (people, steps): got {errors.shape}, {valid.shape}")
     if not 1 <= steps <= errors.shape[2]:
         raise InputError(f"steps: the horizon must be 1 to {errors.shape[2]} steps, got {steps}")
+    if (errors < 0).any():
+        raise InputError(f"errors: distances must be >= 0 m, got min {np.nanmin(errors):g}")
     e = errors[:, :, :steps]
     running = np.isfinite(e).all(-1)
     count = running.sum(1)
@@ -263,6 +270,10 @@ def summary_table(errors: dict[str, np.ndarray], valid, horizons: dict[float, in
 
 def markdown_table(table: dict, part: str = "mean") -> str:
     """`summary_table` as Markdown: a row per method, ADE / FDE (metres) per horizon; part "mean" or "best"."""
+    if part not in ("mean", "best"):
+        raise InputError(f'part: "mean" or "best", got {part!r:.60}')
+    if not isinstance(table, dict) or not all(isinstance(rows, dict) for rows in table.values()):
+        raise InputError("table: summary_table's dict {method: {horizon: row}}")
     methods = list(table)
     horizons = list(table[methods[0]]) if methods else []
     head = "| method | " + " | ".join(f"{h:g} s" for h in horizons) + " |"
