@@ -464,9 +464,7 @@ def mean_speeds(grid: Grid, x, y, angles, speed, k: int = 8) -> np.ndarray:
         raise InputError(f"speed: expected shape {np.shape(x)}, one per observation, got {speed.shape}")
     row, col, inside = (np.asarray(v) for v in grid.cell_index(x, y))
     if not inside.any():
-        raise InputError(
-            f"x, y: none of the {inside.size:,} observations lies on the grid {grid.extent} (x0, x1, y0, y1)"
-        )
+        raise InputError(f"x, y: none of the {inside.size:,} observations lies on the grid ({grid.describe()})")
     keep = inside & np.isfinite(speed)
     if not keep.any():
         raise InputError("speed: no observation on the grid has a finite speed")

@@ -146,6 +146,11 @@ class Grid:
         rows, cols = self.shape
         return ox, ox + cols * self.resolution, oy, oy + rows * self.resolution
 
+    def describe(self) -> str:
+        """The grid's span for a message: "x -58.9 to -14.9, y -30.75 to -0.75 m"."""
+        x0, x1, y0, y1 = self.extent
+        return f"x {x0:.6g} to {x1:.6g}, y {y0:.6g} to {y1:.6g} m"
+
     def cells(self, x, y) -> tuple[np.ndarray, np.ndarray]:
         """Unclipped int64 (row, col) of world points (NumPy, computed in float64), by `cell_floor`.
 

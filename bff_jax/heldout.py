@@ -412,7 +412,7 @@ def heldout_curves(
     n_obs = np.searchsorted(rank, sizes, side="left").astype(np.int64)
     q = cumulative_counts(grid, px, py, pa, n_obs, k)
     if px.size and int(np.asarray(q[-1]).sum()) == 0 and sizes[-1] == order.size:
-        raise InputError(f"pool: none of its {px.size} observations lies on the grid {grid.extent} (x0, x1, y0, y1)")
+        raise InputError(f"pool: none of its {px.size} observations lies on the grid ({grid.describe()})")
     even = rank % 2 == 0
     half_a = cumulative_counts(grid, px[even], py[even], pa[even], np.searchsorted(rank[even], sizes), k)
     p_cells = cumulative_people_per_cell(grid, rank, px, py, n_obs)

@@ -500,3 +500,31 @@ def test_a_model_file_with_counts_of_another_shape_is_refused(tmp_path):
     np.savez(tmp_path / "k.npz", **fields)
     with pytest.raises(ValueError, match=r"k.npz: malformed model file: counts of shape \(8,\) are not one row"):
         load_model(tmp_path / "k.npz")
+
+
+def test_a_model_of_one_direction_is_no_map_of_dynamics(tmp_path):
+    from bff_jax.io.model_file import load_model, save_model
+
+    one = DirichletMap.create(np.ones((2, 3, 1)), 5.0)
+    with pytest.raises(ValueError, match="save_model: k = 1 direction bin: a map of dynamics needs 2 or more"):
+        save_model(tmp_path / "m.npz", one, GRID_23, {})
+    fields = dict(
+        np.load(save_model(tmp_path / "m8.npz", DirichletMap.create(uniform_prior(shape=(2, 3)), 5.0), GRID_23, {}))
+    )
+    np.savez(
+        tmp_path / "k1.npz",
+        **(fields | {"prior": np.ones((2, 3, 1), np.float32), "counts": np.zeros((2, 3, 1), np.int32)}),
+    )
+    with pytest.raises(ValueError, match=r"k1.npz: k = 1 direction bin"):
+        load_model(tmp_path / "k1.npz")
+
+
+def test_a_cliff_value_given_twice_is_refused(tmp_path):
+    from bff_jax.io.cliff import read_cliff, write_cliff_xml
+
+    path = write_cliff_xml(_one_location(), tmp_path / "c.xml", 1.0)
+    text = path.read_text()
+    assert read_cliff(path).n_locations == 1 and text.count("<P>") == 1
+    (tmp_path / "twice.xml").write_text(text.replace("<P>", "<P>0.5</P>\n<P>", 1))
+    with pytest.raises(ValueError, match=r"twice.xml: location 1: <distribution> holds <P> twice"):
+        read_cliff(tmp_path / "twice.xml")

@@ -1104,3 +1104,34 @@ def test_fourth_adversarial_pass_inputs(data, prior_file, tmp_path, capsys):
         assert "key 'ocupied_thresh' is not read (did you mean occupied_thresh?)" in capsys.readouterr().err
         assert bff(f"export {prior_file} --to cliff-csv --map {far} --out {tmp_path / 'far.csv'}") == 0
         assert "does not overlap the model's grid" in capsys.readouterr().err
+
+
+def test_fifth_adversarial_pass_inputs(data, prior_file, tmp_path, capsys):
+    from PIL import Image
+
+    Image.fromarray(np.full((40, 40), 254, np.uint8), "L").save(tmp_path / "free.pgm")
+    free = tmp_path / "free.yaml"
+    free.write_text("image: free.pgm\nresolution: 0.1\norigin: [0, 0, 0]\n")
+    tracks = data / "KTH_track/kth_trajectory_data.csv"
+    cases = [
+        (
+            f"update --pri {prior_file} --tracks {tracks} --out {tmp_path}/o.npz",
+            "unrecognized option --pri (did you mean",
+        ),
+        (
+            f"export {prior_file} --to cliff-csv --speed 0 --out {tmp_path}/o.csv",
+            "argument --speed: must be a positive",
+        ),
+        (
+            f"prior --map {free} --cell 1000 --checkpoint {PRIORS} --resolution 1.0 --out {tmp_path}/o.npz",
+            "the cells are larger than the map",
+        ),
+    ]
+    for command, message in cases:
+        try:
+            code = bff(command)
+        except SystemExit as exit:
+            code = exit.code
+        err = capsys.readouterr().err
+        assert code == 2 and message in err and err.count("\n") == 1, (command, err)
+    assert not list(tmp_path.glob("o.*"))

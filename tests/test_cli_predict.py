@@ -272,3 +272,26 @@ def test_grid_options_are_only_for_a_cliff_map(layout, tmp_path, capsys):
     assert bff(f"predict --model {prior} --tracks {tracks} --origin=0,0 --cell 2 --out {tmp_path / 'o'}") == 2
     assert "--origin, --cell: only for a CLiFF-map --model" in capsys.readouterr().err
     assert not (tmp_path / "o").exists()
+
+
+def test_track_problems_name_the_tracks_and_the_reason(layout, tmp_path, capsys):
+    import dataclasses
+
+    from bff_jax.io.tracks import read_curated_csv, write_curated_csv
+
+    _, tracks, prior, _ = layout
+    rows = read_curated_csv(tracks, "m", min_speed=0.0)
+    fast = write_curated_csv(dataclasses.replace(rows, velocity=np.full(len(rows), 1e6)), tmp_path / "fast.csv")
+    unknown = write_curated_csv(dataclasses.replace(rows, velocity=np.full(len(rows), np.nan)), tmp_path / "nan.csv")
+    still = write_curated_csv(dataclasses.replace(rows, time=np.ones(len(rows))), tmp_path / "still.csv")
+    for path, message in (
+        (fast, f"--tracks {fast}: tracks: {len(rows):,} rows have a velocity of 1000 m/s or more"),
+        (unknown, "for an unknown (NaN) velocity in their observed rows"),
+        (still, f"--tracks {still}: tracks: no person has two rows at different times; give the step with --dt"),
+    ):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            assert bff(f"predict --model {prior} --tracks {path} --out {tmp_path / 'p'}") == 2
+        err = capsys.readouterr().err
+        assert message in err.splitlines()[-1], err  # the error is the last line (a warning may come first)
+    assert not (tmp_path / "p").exists()

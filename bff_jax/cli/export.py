@@ -27,7 +27,9 @@ def add_parser(sub) -> argparse.ArgumentParser:
         "(a location per cell, a component per direction bin weighted by its probability)",
     )
     p.add_argument(
-        "--speed", type=options.speed, help=f"mean speed of every CLiFF component, m/s (default {DEFAULT_SPEED:g})"
+        "--speed",
+        type=options.positive_speed,
+        help=f"mean speed of every CLiFF component, m/s (default {DEFAULT_SPEED:g})",
     )
     p.add_argument(
         "--angle-sigma",

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import difflib
 import importlib
 import os
 import re
@@ -36,10 +37,15 @@ class OneLineParser(argparse.ArgumentParser):
     def parse_known_args(self, args=None, namespace=None):
         tokens = sys.argv[1:] if args is None else list(args)
         seen: set[argparse.Action] = set()
+        commands = any(isinstance(a, argparse._SubParsersAction) for a in self._actions)
         for token in tokens:
             if token == "--":
                 break
-            action = self._option_string_actions.get(token.split("=", 1)[0])
+            name = token.split("=", 1)[0]
+            if not commands and name.startswith("--") and name not in self._option_string_actions:
+                near = difflib.get_close_matches(name, list(self._option_string_actions), n=1, cutoff=0.75)
+                self.error(f"unrecognized option {name}" + (f" (did you mean {near[0]}?)" if near else ""))
+            action = self._option_string_actions.get(name)
             if action is None or isinstance(action, (argparse._AppendAction, argparse._HelpAction)):
                 continue
             if action in seen:

@@ -142,7 +142,8 @@ def _check_memory(args, people: int, steps: int) -> None:
 
     check_memory(
         float(people) * (1 if args.cvm else args.samples) * steps * BYTES_PER_POINT,
-        f"--horizon {args.horizon:g} s, --samples {args.samples}, --dt: {people:,} people x {steps:,} steps",
+        f"--horizon {args.horizon:g} s, --samples {args.samples}, --dt {args.dt or 'of the tracks'}: "
+        f"{people:,} people x {steps:,} steps",
         "predict fewer futures, a shorter horizon or longer steps",
         ConfigError,
     )
@@ -319,7 +320,10 @@ def run(args) -> list[Path]:
     _settle(args)
     occupancy = read_ros_map(args.map) if args.map else None
     tracks = options.read_tracks(args)
-    dt = args.dt if args.dt is not None else sampling_interval(tracks)
+    try:
+        dt = args.dt if args.dt is not None else sampling_interval(tracks)
+    except InputError as err:
+        raise InputError(f"--tracks {args.tracks}: {err} with --dt") from None
     if args.horizon < dt:
         raise ConfigError(f"--horizon {args.horizon:g}: shorter than one step of {dt:g} s")
     steps = args.horizon / dt

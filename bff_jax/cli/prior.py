@@ -111,6 +111,11 @@ def _check_cells_on_map(args, occupancy, grid) -> None:
     cx, cy = grid.cell_centres()
     off = float(np.mean((cx < x0) | (cx > x1) | (cy < y0) | (cy > y1)))
     where = f"--origin {grid.origin[0]:g},{grid.origin[1]:g} and --cell {args.cell:g} over --map {args.map}"
+    if off >= ALL_BUT_OFF_MAP and (args.cell > x1 - x0 or args.cell > y1 - y0):
+        raise InputError(
+            f"--cell {args.cell:g} m over --map {args.map} ({x1 - x0:g} x {y1 - y0:g} m): the cells are larger "
+            "than the map, so no cell centre lies on it; smaller cells?"
+        )
     if off >= ALL_BUT_OFF_MAP:
         raise InputError(
             f"{where}: {100 * off:.1f} % of the grid's {grid.n_cells:,} cells lie off the map "

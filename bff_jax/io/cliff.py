@@ -164,10 +164,20 @@ def _number(fields: dict, tag: str, where: str) -> float:
         raise FormatError(f"{where}: <{tag}> is not a number: {text[:40]!r}") from None
 
 
+class _Twice(FormatError):
+    """A value element given twice (named by the reader with its file and location)."""
+
+
+_ONCE = {"P", "M", "Cov", "th", "r", "e_11", "e_12", "e_21", "e_22", "pose", "x", "y", "id"}  # values, not <p/>
+
+
 def _children(element: ET.Element) -> dict:
-    """{tag: the first child of that tag}: one pass over the children (ElementPath searches are slow)."""
+    """{tag: the child of that tag}: one pass over the children (ElementPath searches are slow); a value
+    (`_ONCE`) given twice is refused, as which one is meant is unknown."""
     out: dict = {}
     for child in element:
+        if child.tag in out and child.tag in _ONCE:
+            raise _Twice(f"<{element.tag}> holds <{child.tag}> twice: which is meant?")
         out.setdefault(child.tag, child)
     return out
 
@@ -222,6 +232,8 @@ def read_cliff_xml(path: str | Path) -> CliffMap:
             element.clear()
     except ET.ParseError as err:
         raise FormatError(f"{path}: not well-formed XML: {err}") from None
+    except _Twice as err:
+        raise FormatError(f"{path}: location {len(xy) + 1}: {err}") from None
     if root_tag != "map" or not in_locations:
         raise FormatError(f"{path}: not a mod_ros CLiFF-map (expected <map> with <locations>, got <{root_tag}>)")
     if not xy:

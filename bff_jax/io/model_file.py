@@ -38,6 +38,7 @@ MODEL_FORMAT = "bff_jax.model/2"
 LEGACY_MODEL_FORMAT = "bff_jax.model/1"
 LEGACY_PRIOR_MAP = "prior map (format_version 1)"
 CELL_PREFIX = "cell_"
+MIN_K = 2  # direction bins a model needs: with one, every person "walks" that way and scores perfectly
 ONE_PER_CELL = ("computed", "people")  # the cell arrays the commands read: one value per cell
 MAX_MEMBER_BYTES = 8 * MAX_GRID_CELLS * 8  # the largest grid's (rows, cols, 8) float64: anything bigger is no model
 _GRID_FIELDS = ("origin", "resolution", "shape")
@@ -107,6 +108,8 @@ def save_model(
     prior, counts, alpha = (np.asarray(v) for v in (dirichlet.prior, dirichlet.counts, dirichlet.alpha))
     if prior.ndim != 3 or prior.shape[:2] != grid.shape:
         raise FormatError(f"save_model: prior of shape {prior.shape} does not fit the grid {grid.shape}")
+    if prior.shape[2] < MIN_K:
+        raise FormatError(f"save_model: k = {prior.shape[2]} direction bin: a map of dynamics needs {MIN_K} or more")
     try:  # what load_model would refuse is never written
         check_prior(prior)
         check_alpha(alpha)
@@ -369,6 +372,8 @@ def load_model(path: str | Path) -> Model:
         raise FormatError(f"{path}: malformed model file: {err}") from None
     if dirichlet.prior.ndim != 3 or dirichlet.shape != grid.shape:
         raise FormatError(f"{path}: prior of shape {dirichlet.prior.shape} does not fit the grid {grid.shape}")
+    if dirichlet.k < MIN_K:
+        raise FormatError(f"{path}: k = {dirichlet.k} direction bin: a map of dynamics needs {MIN_K} or more")
     if np.shape(dirichlet.alpha) not in ((), grid.shape):
         raise FormatError(f"{path}: alpha of shape {np.shape(dirichlet.alpha)} does not fit the grid {grid.shape}")
     try:

@@ -24,6 +24,7 @@ import math
 import numpy as np
 
 from bff_jax._checks import real_array, scalar
+from bff_jax.defaults import MAX_SPEED
 from bff_jax.errors import InputError
 from bff_jax.io.tracks import Tracks
 from bff_jax.predict.rollout import current_motion
@@ -103,6 +104,9 @@ def prediction_cases(tracks: Tracks, observe: int, horizon: float, dt: float, pe
     for name in ("time", "x", "y"):
         if not np.isfinite(getattr(tracks, name)).all():
             raise InputError(f"tracks: {name} holds values that are not finite numbers (the readers drop such rows)")
+    if (tracks.velocity >= MAX_SPEED).any():
+        fast = int((tracks.velocity >= MAX_SPEED).sum())
+        raise InputError(f"tracks: {fast:,} rows have a velocity of {MAX_SPEED:g} m/s or more: velocities are m/s")
     order = np.lexsort((tracks.time, tracks.person_id))
     pid, t, x, y = tracks.person_id[order], tracks.time[order], tracks.x[order], tracks.y[order]
     v, a = tracks.velocity[order], tracks.motion_angle[order]
@@ -110,13 +114,14 @@ def prediction_cases(tracks: Tracks, observe: int, horizon: float, dt: float, pe
     bounds = np.append(first, pid.size)
     wanted = None if people is None else set(np.asarray(people).tolist())
     rows: list[tuple] = []
-    skipped = 0
+    skipped = unknown = 0
     for i, person in enumerate(ids):
         if wanted is not None and person not in wanted:
             continue
         s = slice(bounds[i], bounds[i + 1])
         if not kept(t[s], x[s], y[s], observe, dt) or not np.isfinite(v[s][:observe]).all():
             skipped += 1
+            unknown += kept(t[s], x[s], y[s], observe, dt)
             continue
         t0 = t[s][observe]
         times = t0 + dt * np.arange(1, steps + 1)
@@ -128,7 +133,10 @@ def prediction_cases(tracks: Tracks, observe: int, horizon: float, dt: float, pe
     if not rows and wanted is not None and not wanted & set(ids.tolist()):
         raise InputError(f"people: none of the {len(wanted):,} ids given is a person of the tracks")
     if not rows:
-        raise InputError(f"tracks: no person passes the filter (observe {observe}, dt {dt} s); {skipped} left out")
+        why = f", {unknown:,} of them for an unknown (NaN) velocity in their observed rows" if unknown else ""
+        raise InputError(
+            f"tracks: no person passes the filter (observe {observe} rows, dt {dt:.4g} s); {skipped:,} left out{why}"
+        )
     speed, heading = current_motion(np.stack([r[3] for r in rows]), np.stack([r[4] for r in rows]))
     return Cases(
         person_id=np.array([r[0] for r in rows], np.int64),
@@ -295,5 +303,5 @@ def sampling_interval(tracks: Tracks) -> float:
     gaps = np.diff(t)[pid[1:] == pid[:-1]]
     gaps = gaps[gaps > 0]
     if gaps.size == 0:
-        raise InputError("tracks: no person has two rows at different times; give the step (dt)")
+        raise InputError("tracks: no person has two rows at different times; give the step")
     return float(np.median(gaps))
