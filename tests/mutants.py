@@ -242,8 +242,8 @@ MUTANTS = {
     ),
     "curated CSVs written in metres whatever the unit": (
         "bff_jax/io/tracks.py",
-        "tracks.x / scale, tracks.y / scale",
-        "tracks.x, tracks.y",
+        "np.asarray(tracks.x, np.float64) / scale, np.asarray(tracks.y, np.float64) / scale",
+        "np.asarray(tracks.x, np.float64), np.asarray(tracks.y, np.float64)",
         ["tests/test_tracks.py"],
     ),
     "a quarter turn turns windows the other way": (
@@ -303,7 +303,7 @@ MUTANTS = {
 }
 
 
-def run(name: str, file: str, old: str, new: str, tests: list[str]) -> bool:
+def run(name: str, file: str, old: str, new: str, tests: list[str]) -> subprocess.CompletedProcess:
     with tempfile.TemporaryDirectory(prefix="bff-mutant-") as tmp:
         copy = Path(tmp) / "tree"
         shutil.copytree(ROOT, copy, ignore=shutil.ignore_patterns(".venv", ".git", "runs", "__pycache__", "*.egg-info"))
@@ -316,7 +316,7 @@ def run(name: str, file: str, old: str, new: str, tests: list[str]) -> bool:
         proc = subprocess.run(
             command, cwd=copy, env={"PYTHONPATH": str(copy), "PATH": "/usr/bin:/bin"}, capture_output=True, text=True
         )
-    return proc.returncode != 0
+    return proc
 
 
 def main(names: list[str]) -> int:
@@ -326,13 +326,15 @@ def main(names: list[str]) -> int:
             raise SystemExit(f"mutant {name!r}: {old!r} is not in {file} exactly once (stale mutant)")
     # The control: the unmutated copy must pass the same tests, or a "kill" would mean nothing.
     tests = sorted({t for *_, files in chosen.values() for t in files})
-    if run("control", "pyproject.toml", "[project]", "[project]", tests):
-        raise SystemExit(f"the unmutated tree fails {', '.join(tests)}: fix that first")
+    control = run("control", "pyproject.toml", "[project]", "[project]", tests)
+    if control.returncode != 0:
+        print(control.stdout[-3000:], control.stderr[-1000:], sep="\n")
+        raise SystemExit(f"the unmutated tree fails {', '.join(tests)}: fix that first (its output is above)")
     print(f"control: the unmutated tree passes {len(tests)} test files", flush=True)
     killed = 0
     for name, (file, old, new, tests) in chosen.items():
         t0 = time.perf_counter()
-        dead = run(name, file, old, new, tests)
+        dead = run(name, file, old, new, tests).returncode != 0
         killed += dead
         verdict = "killed  " if dead else "SURVIVED"
         print(f"{verdict} {name} ({file}; {', '.join(tests)}; {time.perf_counter() - t0:.0f} s)", flush=True)

@@ -117,8 +117,9 @@ def test_error_paths(data, prior_file, tmp_path, capsys):
         ("--resolution", "0", "--resolution: must be a positive number"),
         ("--origin", "nan,0", "--origin: expected two finite numbers"),
     ):
+        resolution = "" if option == "--resolution" else "--resolution 1"  # an option given twice is refused
         with pytest.raises(SystemExit):
-            bff(f"prior --map {kth_map} --checkpoint {PRIORS} --resolution 1 {option} {value} --out {prior_out}")
+            bff(f"prior --map {kth_map} --checkpoint {PRIORS} {resolution} {option} {value} --out {prior_out}")
         assert message in capsys.readouterr().err
     with pytest.raises(SystemExit):
         bff(f"plot {prior_file} --box nan,0,1,1 --out {tmp_path / 'x.png'}")
@@ -794,16 +795,21 @@ def test_curve_never_overwrites_its_prior(prior_file, data, tmp_path, capsys):
     tracks = data / "KTH_track/kth_trajectory_data.csv"
     with pytest.raises(SystemExit):
         bff(f"curve --prior {prior} --tracks {tracks} --out {prior}")  # not a .png: argparse refuses it
-    assert bff(f"curve --prior {prior} --tracks {tracks} --out {tmp_path / 'prior.png'} --json {prior}") == 2
+    with pytest.raises(SystemExit):  # a .npz is no curves file: argparse refuses it
+        bff(f"curve --prior {prior} --tracks {tracks} --out {tmp_path / 'prior.png'} --json {prior}")
+    assert "the curves file is .json" in capsys.readouterr().err
+    named = tmp_path / "prior.json"  # a model file read by its content, whatever its name
+    shutil.copy(prior_file, named)
+    assert bff(f"curve --prior {named} --tracks {tracks} --out {tmp_path / 'c.png'} --json {named}") == 2
     assert "is also --prior" in capsys.readouterr().err
-    assert load_model(prior).kind == "prior"
+    assert load_model(prior).kind == "prior" and load_model(named).kind == "prior"
 
 
 @pytest.mark.parametrize(
     ("extra", "message"),
     [
         ("--alpha magic", "--alpha magic: expected one of"),
-        ("--people 5,2", "non-decreasing"),
+        ("--people 5,2", "sizes must increase"),
         ("--eval-tracks {tracks} --split random", "only without --eval-tracks"),
         ("--eval-tracks {tracks}", "is also --tracks"),
         ("--alpha inf", "a fixed alpha must be a number in 0..1e+30"),
@@ -1058,8 +1064,11 @@ def test_fourth_adversarial_pass_inputs(data, prior_file, tmp_path, capsys):
     cases = [
         (f"update --prior {prior_file} --tracks {tracks} --tracks {tracks} --out {out}.npz", "--tracks: given twice"),
         (f"evaluate --model {prior_file} --tracks {tracks} --cell abc", "argument --cell: must be a positive number"),
-        (f"plot {prior_file} --out {out}.png --bogus", "bff plot: error: unrecognized arguments: --bogus"),
-        (f"update --prior {prior_file} --tra {tracks} --out {out}.npz", "required: --tracks"),
+        (f"plot {prior_file} --out {out}.png --bogus", "bff plot: error: unrecognized option --bogus"),
+        (
+            f"update --prior {prior_file} --tra {tracks} --out {out}.npz",
+            "unrecognized option --tra (did you mean --tracks?)",
+        ),
         (f"update --prior {prior_file} --tracks {tracks} --out {out}.npz --min-speed 0_5", "--min-speed"),
         (f"update --prior {bad_alpha} --tracks {tracks} --out {out}.npz", "alpha: must be finite, got 1 NaN"),
         (f"curve --prior {prior_file} --tracks {tracks} --out {out}.png --seed 7", "--seed: only with --split random"),
