@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import io
+import os
 import sys
 
 
@@ -39,7 +40,7 @@ class Closable(io.TextIOBase):
             try:
                 self._stream.write(text)
             except BrokenPipeError:
-                self._stream = None
+                self._gone()
         return len(text)
 
     def flush(self) -> None:
@@ -47,7 +48,13 @@ class Closable(io.TextIOBase):
             try:
                 self._stream.flush()
             except BrokenPipeError:
-                self._stream = None
+                self._gone()
+
+    def _gone(self) -> None:
+        """The reader left: what is still buffered, and the interpreter's last flush, go to the null device."""
+        with contextlib.suppress(OSError, ValueError, AttributeError):
+            os.dup2(os.open(os.devnull, os.O_WRONLY), self._stream.fileno())
+        self._stream = None
 
     def isatty(self) -> bool:
         return self._stream is not None and self._stream.isatty()

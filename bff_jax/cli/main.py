@@ -154,8 +154,9 @@ def main(argv=None, mute_after_failure: bool = False) -> int:
         print(f"bff {args.command}: terminated; what it wrote is complete", file=stderr)
         return 128 + received[0]
     if isinstance(result, list):
-        with contextlib.suppress(BrokenPipeError):
-            print("wrote " + ", ".join(str(p) for p in result), flush=True)
+        out = console.Closable(sys.stdout)  # a reader that stopped early (| head) sees nothing more
+        out.write("wrote " + ", ".join(str(p) for p in result) + "\n")
+        out.flush()
     return 0
 
 
