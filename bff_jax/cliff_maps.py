@@ -26,7 +26,7 @@ from bff_jax.defaults import MAX_SPEED
 from bff_jax.defaults import RADIUS_OF_SPACING as RADIUS_OF_SPACING
 from bff_jax.directions import bin_centres, direction_bins
 from bff_jax.errors import InputError
-from bff_jax.grid import MAX_COORDINATE, Grid
+from bff_jax.grid import Grid
 from bff_jax.likelihood import LikelihoodReport, Missing, _combine
 from bff_jax.scores import check_missing
 
@@ -108,6 +108,7 @@ class CliffMap:
         return cliff
 
 
+MAX_LOCATION = 1e15  # metres from 0: float64 still places a location to 0.125 m there; past it, distances overflow
 MAX_RADIANS = 2 * math.pi + 1e-3  # a mean angle's magnitude at most (the files' rounding, no more)
 MAX_CORRELATION = 1.005  # files round to 5 digits: correlations up to 1.00004 in the shared ones
 
@@ -137,8 +138,8 @@ def check_cliff(cliff, name: str = "cliff", files: bool = False) -> None:
     for field, a in arrays.items():
         if not np.isfinite(a.astype(np.float64)).all():
             raise InputError(f"{name}: {field} holds values that are not finite numbers")
-    if np.abs(arrays["xy"].astype(np.float64)).max() >= MAX_COORDINATE:
-        raise InputError(f"{name}: a location lies {np.abs(arrays['xy']).max():.3g} m out, past {MAX_COORDINATE:.0e} m")
+    if np.abs(arrays["xy"].astype(np.float64)).max() >= MAX_LOCATION:
+        raise InputError(f"{name}: a location lies {np.abs(arrays['xy']).max():.3g} m out, past {MAX_LOCATION:.0e} m")
     angle, speed, cov, weight = (arrays[f].astype(np.float64) for f in ("angle", "speed", "cov", "weight"))
     if files and (np.abs(angle) > MAX_RADIANS).any():
         raise InputError(f"{name}: a mean angle of {np.abs(angle).max():g} is beyond +-2 pi: radians (degrees?)")
