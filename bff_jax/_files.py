@@ -165,3 +165,11 @@ def regular_file(path: Path, what: str) -> None:
         raise FormatError(f"{path}: cannot read {what}: {err.strerror}") from None
     if not stat.S_ISREG(mode):
         raise FormatError(f"{path}: is {file_kind(mode)}, not a {what}")
+
+
+def text_lines(path: Path, what: str, encoding: str = "utf-8") -> list[str]:
+    """The lines of a text file, or FormatError naming it when it is not UTF-8 text (`what` it should be)."""
+    try:
+        return path.read_text(encoding=encoding).splitlines()
+    except UnicodeDecodeError as err:
+        raise FormatError(f"{path}: not UTF-8 text (byte {err.start}): not {what}") from None

@@ -391,7 +391,7 @@ def test_ewap_readers_refuse_pipes_folders_and_binary(tmp_path):
             read(tmp_path / "fifo")
         with pytest.raises(ValueError, match="is a folder"):
             read(tmp_path)
-    with pytest.raises(ValueError, match=r"binary\.txt: not text"):
+    with pytest.raises(ValueError, match=r"binary\.txt: not UTF-8 text \(byte 0\): not an obsmat\.txt"):
         ewap.read_obsmat(tmp_path / "binary.txt")
     (tmp_path / "ids.txt").write_text("0 1.5 0 0 0 0 0 0\n")
     with pytest.raises(ValueError, match=r"person id 1\.5 is no whole number"):

@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from bff_jax._checks import scalar
-from bff_jax._files import as_path, atomic_path, regular_file
+from bff_jax._files import as_path, atomic_path, regular_file, text_lines
 from bff_jax.cliff_maps import MAX_CORRELATION, MAX_RADIANS, CliffMap, check_cliff
 from bff_jax.errors import FormatError
 
@@ -92,11 +92,7 @@ def read_cliff_csv(path: str | Path) -> CliffMap:
     order: dict[tuple[float, float], list[tuple]] = {}
     last = None
     ratios: dict[tuple[float, float], tuple[float, float, int]] = {}
-    try:
-        lines = path.read_text(encoding="utf-8-sig").splitlines()
-    except UnicodeDecodeError as err:
-        raise FormatError(f"{path}: not UTF-8 text (byte {err.start}): not a CLiFF-map CSV") from None
-    for line_no, line in enumerate(lines, 1):
+    for line_no, line in enumerate(text_lines(path, "a CLiFF-map CSV", "utf-8-sig"), 1):
         text = line.strip()
         if not text:
             continue

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
-from bff_jax._files import as_path, regular_file
+from bff_jax._files import as_path, regular_file, text_lines
 from bff_jax.errors import FormatError
 from bff_jax.grid import Grid
 from bff_jax.io.maps import FREE, OCCUPIED, UNKNOWN, OccupancyMap
@@ -63,11 +63,7 @@ def read_obsmat(path: str | Path) -> Tracks:
     path = as_path(path)
     regular_file(path, "obsmat file")
     rows = []
-    try:
-        lines = path.read_text(encoding="utf-8").splitlines()
-    except UnicodeDecodeError as err:
-        raise FormatError(f"{path}: not text (byte {err.start} is no UTF-8): an obsmat.txt is text") from None
-    for line_no, line in enumerate(lines, 1):
+    for line_no, line in enumerate(text_lines(path, "an obsmat.txt"), 1):
         fields = line.split()
         if not fields:
             continue
