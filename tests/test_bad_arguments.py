@@ -528,3 +528,17 @@ def test_a_cliff_value_given_twice_is_refused(tmp_path):
     (tmp_path / "twice.xml").write_text(text.replace("<P>", "<P>0.5</P>\n<P>", 1))
     with pytest.raises(ValueError, match=r"twice.xml: location 1: <distribution> holds <P> twice"):
         read_cliff(tmp_path / "twice.xml")
+
+
+def test_cliff_xml_locations_belong_in_locations_and_encodings_are_known(tmp_path):
+    from bff_jax.io.cliff import read_cliff, write_cliff_xml
+
+    text = write_cliff_xml(_one_location(), tmp_path / "c.xml", 1.0).read_text()
+    (tmp_path / "outside.xml").write_text(
+        text.replace("   <locations>\n", "").replace("   </locations>\n", "<locations/>\n")
+    )
+    with pytest.raises(ValueError, match=r"outside\.xml: location 1 lies outside <locations>"):
+        read_cliff(tmp_path / "outside.xml")
+    (tmp_path / "bogus.xml").write_text(text.replace('encoding="utf-8"', 'encoding="bogus"'))
+    with pytest.raises(ValueError, match=r"bogus\.xml: not well-formed XML"):
+        read_cliff(tmp_path / "bogus.xml")

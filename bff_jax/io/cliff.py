@@ -201,14 +201,20 @@ def read_cliff_xml(path: str | Path) -> CliffMap:
     xy: list[tuple[float, float]] = []
     components: list[list[tuple]] = []
     seen: dict[tuple[float, float], str] = {}
-    root_tag, in_locations = None, False
+    root_tag, in_locations, open_locations = None, False, 0
     try:
-        for _, element in ET.iterparse(path, events=("end",)):
+        for event, element in ET.iterparse(path, events=("start", "end")):
+            if element.tag == "locations":
+                open_locations += 1 if event == "start" else -1
+            if event == "start":
+                continue
             root_tag = element.tag  # the last element to end is the root
             in_locations = in_locations or element.tag == "locations"
             if element.tag != "location":
                 continue
             index = len(xy) + 1
+            if not open_locations:
+                raise FormatError(f"{path}: location {index} lies outside <locations>")
             location = _children(element)
             ident = (location["id"].text or str(index)).strip() if "id" in location else str(index)
             where = f"{path}: location {index} (id {ident})"
@@ -226,7 +232,7 @@ def read_cliff_xml(path: str | Path) -> CliffMap:
             xy.append((x, y))
             components.append(mixture)
             element.clear()
-    except ET.ParseError as err:
+    except (ET.ParseError, LookupError) as err:  # LookupError: an encoding Python does not know
         raise FormatError(f"{path}: not well-formed XML: {err}") from None
     except _Twice as err:
         raise FormatError(f"{path}: location {len(xy) + 1}: {err}") from None
