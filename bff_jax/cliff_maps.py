@@ -26,7 +26,7 @@ from bff_jax.defaults import MAX_SPEED
 from bff_jax.defaults import RADIUS_OF_SPACING as RADIUS_OF_SPACING
 from bff_jax.directions import bin_centres, direction_bins
 from bff_jax.errors import InputError
-from bff_jax.grid import Grid
+from bff_jax.grid import Grid, check_grid
 from bff_jax.likelihood import LikelihoodReport, Missing, _combine
 from bff_jax.scores import check_missing
 
@@ -305,8 +305,7 @@ def cliff_to_grid(cliff: CliffMap, grid: Grid, k: int = 8, radius: float | None 
     Returns:
       (rows, cols, k) float32, rows summing to 1, or to 0 where a cell has no model.
     """
-    if not isinstance(grid, Grid):
-        raise InputError(f"grid: expected a bff_jax.Grid, got {type(grid).__name__}")
+    check_grid(grid)
     if not isinstance(cliff, CliffMap):
         raise InputError(f"cliff: expected a CliffMap (io.cliff.read_cliff), got {type(cliff).__name__}")
     cx, cy = grid.cell_centres()
@@ -391,8 +390,7 @@ def cliff_from_probabilities(
         evidence; None: an equal share for every written cell.
       cells: (rows, cols) bool, the cells to write (default: every cell with a model).
     """
-    if not isinstance(grid, Grid):
-        raise InputError(f"grid: expected a bff_jax.Grid, got {type(grid).__name__}")
+    check_grid(grid)
     p = real_array(probabilities, "probabilities")
     if p.ndim != 3 or p.shape[:2] != grid.shape:
         raise InputError(f"probabilities: expected shape {(*grid.shape, 'k')}, got {p.shape}")
@@ -451,8 +449,7 @@ def mean_speeds(grid: Grid, x, y, angles, speed, k: int = 8) -> np.ndarray:
     of all observations on the grid. Rows with a non-finite speed are left out.
     ValueError when no observation on the grid has a speed.
     """
-    if not isinstance(grid, Grid):
-        raise InputError(f"grid: expected a bff_jax.Grid, got {type(grid).__name__}")
+    check_grid(grid)
     k = check_k(k)
     x, y, angles = check_points(x, y, angles)
     if np.iscomplexobj(speed):

@@ -21,17 +21,12 @@ import numpy as np
 from bff_jax._checks import check_counts, check_sizes
 from bff_jax.errors import InputError
 from bff_jax.floor_field import transition_counts
-from bff_jax.grid import Grid
-
-
-def _check_grid(grid) -> None:
-    if not isinstance(grid, Grid):
-        raise InputError(f"grid: expected a bff_jax.Grid, got {type(grid).__name__}")
+from bff_jax.grid import Grid, check_grid
 
 
 def people_per_cell(grid: Grid, person_id, x, y) -> np.ndarray:
     """(rows, cols) int32: distinct people with at least one observation in each cell (outside points ignored)."""
-    _check_grid(grid)
+    check_grid(grid)
     person_id = np.asarray(person_id)
     x, y = np.asarray(x, float), np.asarray(y, float)
     if not (person_id.shape == x.shape == y.shape) or x.ndim != 1:
@@ -46,7 +41,7 @@ def people_per_cell(grid: Grid, person_id, x, y) -> np.ndarray:
 
 def cumulative_people_per_cell(grid: Grid, person_id, x, y, sizes) -> np.ndarray:
     """(T, rows, cols) int32: `people_per_cell` of the first n observations, for each n of `sizes`."""
-    _check_grid(grid)
+    check_grid(grid)
     person_id = np.asarray(person_id)
     sizes = check_sizes(sizes)
     if sizes.ndim != 1 or (sizes.size and (sizes.min() < 0 or sizes.max() > person_id.size)):

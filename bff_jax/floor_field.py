@@ -11,7 +11,7 @@ import numpy as np
 from bff_jax._checks import check_counts, check_k, check_points, check_sizes, is_traced, scalar
 from bff_jax.directions import direction_bins
 from bff_jax.errors import InputError
-from bff_jax.grid import Grid
+from bff_jax.grid import Grid, check_grid
 
 
 def _flat_index(grid: Grid, cells, angles, k: int):  # cells: `Grid.cell_index`, found outside the jit
@@ -39,8 +39,7 @@ def transition_counts(grid: Grid, x, y, angles, k: int = 8):
       (rows, cols, k) int32; observations outside the grid are not counted
       (see `count_outside`).
     """
-    if not isinstance(grid, Grid):
-        raise InputError(f"grid: expected a bff_jax.Grid, got {type(grid).__name__}")
+    check_grid(grid)
     k = check_k(k)
     check_points(x, y, angles)
     if not is_traced(x, y, angles):
@@ -65,8 +64,7 @@ def pad_off_grid(grid: Grid, x, y, angles, multiple: int) -> tuple[np.ndarray, n
 
 def count_outside(grid: Grid, x, y) -> int:
     """Number of points outside the grid (one jitted pass, coordinates taken relative to the origin first)."""
-    if not isinstance(grid, Grid):
-        raise InputError(f"grid: expected a bff_jax.Grid, got {type(grid).__name__}")
+    check_grid(grid)
     if np.shape(x) != np.shape(y):
         raise InputError(f"x, y: must have one shape, got {np.shape(x)} and {np.shape(y)}")
     if np.size(x) == 0:
@@ -107,8 +105,7 @@ def cumulative_counts(grid: Grid, x, y, angles, sizes, k: int = 8, index_offset:
     Returns:
       (T, rows, cols, k) int32.
     """
-    if not isinstance(grid, Grid):
-        raise InputError(f"grid: expected a bff_jax.Grid, got {type(grid).__name__}")
+    check_grid(grid)
     k = check_k(k)
     check_points(x, y, angles)
     if not is_traced(sizes):

@@ -204,3 +204,9 @@ class Grid:
 
     def to_dict(self) -> dict:
         return {"origin": list(self.origin), "resolution": self.resolution, "shape": list(self.shape)}
+
+
+def check_grid(grid) -> None:
+    """InputError unless `grid` is a `Grid` (the one check every function taking a grid makes)."""
+    if not isinstance(grid, Grid):
+        raise InputError(f"grid: expected a bff_jax.Grid, got {type(grid).__name__}")

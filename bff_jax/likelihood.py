@@ -26,7 +26,7 @@ from bff_jax.defaults import Missing as Missing
 from bff_jax.effective_counts import cumulative_people_per_cell
 from bff_jax.errors import InputError
 from bff_jax.floor_field import count_outside, cumulative_counts, floor_field, transition_counts
-from bff_jax.grid import Grid
+from bff_jax.grid import Grid, check_grid
 from bff_jax.posterior import dirichlet_posterior_mean, uniform_prior
 from bff_jax.scores import check_missing, score_report
 
@@ -236,8 +236,7 @@ def likelihood_curves(
     """
     k = check_k(k)
     alpha = _check_curve_alpha(alpha)
-    if not isinstance(grid, Grid):
-        raise InputError(f"grid: expected a bff_jax.Grid, got {type(grid).__name__}")
+    check_grid(grid)
     for name, value in (("fit", fit), ("evaluation", evaluation)):
         if not isinstance(value, (tuple, list)) or len(value) != 3:
             raise InputError(f"{name}: an (x, y, angles) tuple of (n,) arrays, got {_kind(value)}")
@@ -349,8 +348,7 @@ def curves_from_counts(
     """
     check_missing(missing)
     alpha = _check_curve_alpha(alpha)
-    if not isinstance(grid, Grid):
-        raise InputError(f"grid: expected a bff_jax.Grid, got {type(grid).__name__}")
+    check_grid(grid)
     sizes = check_sizes(sizes)
     check_counts(eval_counts, "eval_counts")
     check_counts(cum_counts, "cum_counts")

@@ -23,7 +23,7 @@ from bff_jax.defaults import DAY_S as DAY_S
 from bff_jax.defaults import HOUR_S as HOUR_S
 from bff_jax.errors import InputError
 from bff_jax.floor_field import _flat_index
-from bff_jax.grid import Grid
+from bff_jax.grid import Grid, check_grid
 from bff_jax.posterior import dirichlet_posterior_mean
 
 
@@ -86,8 +86,7 @@ def period_counts(grid: Grid, x, y, angles, periods, n_periods: int, k: int = 8)
     Returns:
       (T, rows, cols, k) int32; observations off the grid are not counted.
     """
-    if not isinstance(grid, Grid):
-        raise InputError(f"grid: expected a bff_jax.Grid, got {type(grid).__name__}")
+    check_grid(grid)
     k = check_k(k)
     x, y, angles = check_points(x, y, angles)
     if isinstance(n_periods, bool) or not isinstance(n_periods, (int, np.integer)) or n_periods < 1:

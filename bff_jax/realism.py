@@ -15,7 +15,7 @@ import numpy as np
 from bff_jax._checks import check_points, real_array, scalar
 from bff_jax.directions import direction_bins
 from bff_jax.errors import InputError
-from bff_jax.grid import Grid
+from bff_jax.grid import Grid, check_grid
 
 COMMON_PERIOD = 1.0  # seconds: the real ATC files' rate
 SLACK = 0.1  # of a period: how early a sample may come and still open the next period
@@ -99,8 +99,7 @@ def learning_speed(grid: Grid, person_id, x, y, angles, level: float = 0.9, k: i
       grid: the floor field's cells.
       person_id, x, y, angles: (n,) arrays (metres, radians).
     """
-    if not isinstance(grid, Grid):
-        raise InputError(f"grid: expected a bff_jax.Grid, got {type(grid).__name__}")
+    check_grid(grid)
     level = scalar(level, "level", lambda v: 0 < v <= 1, "must lie in (0, 1]")
     person_id = np.asarray(person_id)
     check_points(x, y, angles)

@@ -27,7 +27,7 @@ from bff_jax._files import json_safe
 from bff_jax.defaults import MISSING_POLICIES, Missing
 from bff_jax.errors import InputError
 from bff_jax.floor_field import transition_counts
-from bff_jax.grid import Grid
+from bff_jax.grid import Grid, check_grid
 
 SCORES = ("L", "log", "brier")
 # What each score is, for tables and axes: higher is better for L and log, lower for the Brier loss.
@@ -191,8 +191,7 @@ def score_report(model, grid: Grid, x, y, angles, missing: Missing = "uniform") 
       x, y: (n,) metres; angles: (n,) radians.
       missing: "uniform" (default), "skip" or "zero", for off-grid and no-model observations.
     """
-    if not isinstance(grid, Grid):
-        raise InputError(f"grid: expected a bff_jax.Grid, got {type(grid).__name__}")
+    check_grid(grid)
     model = _float_model(model, grid.shape)
     check_points(x, y, angles)
     n = int(np.size(x))

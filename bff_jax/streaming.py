@@ -11,7 +11,7 @@ import numpy as np
 from bff_jax._checks import check_k, check_sizes, check_sizes_within
 from bff_jax.errors import InputError
 from bff_jax.floor_field import cumulative_counts, pad_off_grid, transition_counts
-from bff_jax.grid import Grid
+from bff_jax.grid import Grid, check_grid
 from bff_jax.likelihood import Alpha, Curves, Missing, curves_from_counts
 
 
@@ -66,8 +66,7 @@ def stream_counts(chunks: Iterable[Chunk], grid: Grid, sizes, k: int = 8) -> Str
     """
     k = check_k(k)
     sizes = check_sizes(sizes)
-    if not isinstance(grid, Grid):
-        raise InputError(f"grid: expected a bff_jax.Grid, got {type(grid).__name__}")
+    check_grid(grid)
     if isinstance(chunks, (str, bytes)) or not isinstance(chunks, Iterable):
         raise InputError(f"chunks: an iterable of Tracks (iter_curated_csv, ...), got {type(chunks).__name__}")
     cumulative = np.zeros((sizes.size, *grid.shape, k), np.int64)

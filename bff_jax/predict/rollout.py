@@ -51,7 +51,7 @@ from bff_jax._system import check_memory
 from bff_jax.cliff_maps import CliffMap, check_cliff
 from bff_jax.defaults import MAX_SPEED as MAX_SPEED
 from bff_jax.errors import InputError
-from bff_jax.grid import Grid, cell_floor
+from bff_jax.grid import Grid, cell_floor, check_grid
 from bff_jax.io.maps import OccupancyMap
 
 Within = Literal["uniform", "centre"]
@@ -117,8 +117,7 @@ def motion_map(
       sharpen: draw directions from p**sharpen (renormalised): 1 the map as it is, above 1 its likely
         directions more often (a prior made for the log score spreads its mass wide).
     """
-    if not isinstance(grid, Grid):
-        raise InputError(f"grid: expected a bff_jax.Grid, got {type(grid).__name__}")
+    check_grid(grid)
     p = np.asarray(probabilities)
     if p.ndim != 3 or p.shape[:2] != grid.shape or p.shape[2] < 2 or not np.issubdtype(p.dtype, np.floating):
         raise InputError(
