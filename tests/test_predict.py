@@ -207,7 +207,11 @@ def test_the_clients_step_over_locations_matches_a_scan_of_every_location(choose
     cliff = _random_cliff(rng)
     occupancy = _occupancy(wall_col=12)
     mod = cliff_motion_map(cliff, 0.8, occupancy, unknown=1.0, choose=choose)
-    assert mod.candidates.dtype == np.int32 and mod.xy.shape == (13, 2) and mod.log_weight.shape == (13, 3)
+    assert (
+        mod.candidates.dtype == mod.bucket.dtype == np.int32
+        and mod.xy.shape == (13, 2)
+        and mod.log_weight.shape == (13, 3)
+    )
     ids = np.array([1, 9, 2**33 + 5])
     start = np.array([[1.2, 1.5], [3.6, 2.2], [0.5, 0.5]])
     speed, heading = np.array([1.0, 0.7, 1.2]), np.array([0.2, 2.5, -1.0])
@@ -227,14 +231,26 @@ def test_the_location_index_finds_every_location_in_reach_on_a_large_sparse_map(
     xy = np.concatenate([rng.uniform(0, 3, (40, 2)), [[5000.0, 4000.0]]])  # one far location: coarse index cells
     cliff = CliffMap.from_components([[(0.0, 1.0, np.eye(2) * 0.1, 1.0)]] * len(xy), xy)
     mod = cliff_motion_map(cliff, 0.3)
-    assert max(mod.candidates.shape[:2]) <= 2048
+    assert max(mod.bucket.shape) <= 2048
     points = rng.uniform(-0.5, 3.5, (200, 2)).astype(np.float32)
     cell = float(mod.index_cell)
     home = np.floor((points - np.asarray(mod.index_origin)) / cell).astype(int)
     for p, (c, r) in zip(points, home):
-        listed = set(np.asarray(mod.candidates[r, c])) - {-1}
+        listed = set(np.asarray(mod.candidates[mod.bucket[r, c]])) - {-1}
         within = {i for i in range(len(xy)) if np.sum((np.asarray(mod.xy[i]) - p) ** 2) < 0.3**2}
         assert within <= listed
+
+
+def test_the_location_index_of_a_dense_cluster_and_one_far_location_stays_small():
+    rng = np.random.default_rng(8)
+    xy = np.concatenate([rng.uniform(0, 0.5, (300, 2)), [[1e6, 1e6]]])  # every cluster location in one index cell
+    cliff = CliffMap.from_components([[(0.0, 1.0, np.eye(2) * 0.1, 1.0)]] * len(xy), xy)
+    mod = cliff_motion_map(cliff, 0.3)
+    assert max(mod.bucket.shape) <= 2048 and min(mod.bucket.shape) > 2000 and mod.candidates.shape[1] == 300
+    assert mod.candidates.nbytes < 1e6  # a dense (rows, cols, 300) index would take 5 GB
+    point = np.asarray(xy[:1] - mod.reference, np.float32)[0]
+    r, c = np.floor((point - np.asarray(mod.index_origin)) / float(mod.index_cell)).astype(int)[::-1]
+    assert set(np.asarray(mod.candidates[mod.bucket[r, c]])) - {-1} == set(range(300))
 
 
 def test_the_clients_step_arguments_are_named():

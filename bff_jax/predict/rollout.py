@@ -184,8 +184,9 @@ class CliffMotionMap(NamedTuple):
       rank: (L,) what a step prefers among the locations within reach: observation_ratio ("observed"), or 0
         everywhere ("nearest"); ties go to the nearest.
       radius: () metres a location reaches.
-      candidates: (rows, cols, C) int32, the locations within reach of each cell of an index grid (-1 pads):
-        a step looks at these C locations only.
+      bucket: (rows, cols) int32, each cell of an index grid's row in `candidates` (0: no location in reach).
+      candidates: (B, C) int32, the locations of each bucket (-1 pads): a step looks at the C locations of its
+        index cell's bucket only. Empty cells share bucket 0, so a map with a few far locations stays small.
       index_origin: (2,) the index grid's lower-left corner (from `reference`); index_cell: () its cell side,
         at least `radius`.
       blocked, blocked_origin, blocked_resolution, reference: as in `MotionMap`.
@@ -197,6 +198,7 @@ class CliffMotionMap(NamedTuple):
     log_weight: jax.Array
     rank: jax.Array
     radius: jax.Array
+    bucket: jax.Array
     candidates: jax.Array
     index_origin: jax.Array
     index_cell: jax.Array
@@ -252,7 +254,7 @@ def cliff_motion_map(
         rank = np.full(len(xy), -1.0)
         rank[np.isfinite(ratio)] = order
     reference = xy.min(0)
-    candidates, index_origin, index_cell = _location_index(xy - reference, radius)
+    bucket, candidates, index_origin, index_cell = _location_index(xy - reference, radius)
     blocked, blocked_origin, blocked_resolution = _walls(occupancy, unknown, reference, radius)
     return CliffMotionMap(
         jnp.asarray(xy - reference, jnp.float32),
@@ -261,6 +263,7 @@ def cliff_motion_map(
         jnp.asarray(log_w, jnp.float32),
         jnp.asarray(rank, jnp.float32),
         jnp.asarray(radius, jnp.float32),
+        jnp.asarray(bucket),
         jnp.asarray(candidates),
         jnp.asarray(index_origin, jnp.float32),
         jnp.asarray(index_cell, jnp.float32),
@@ -271,11 +274,12 @@ def cliff_motion_map(
     )
 
 
-def _location_index(xy: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndarray, float]:
-    """(rows, cols, C) the locations in each index cell's 3 x 3 neighbourhood, -1 padded, in file order; the
-    index's origin and cell side (>= radius, so a neighbourhood holds every location within reach)."""
+def _location_index(xy: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    """(rows, cols) each index cell's bucket, (B, C) each bucket's locations in the cell's 3 x 3 neighbourhood
+    (-1 padded, in file order, bucket 0 empty), the index's origin and cell side (>= radius, so a neighbourhood
+    holds every location within reach)."""
     span = float(np.max(xy.max(0) - xy.min(0)))
-    cell = max(radius, span / (MAX_INDEX_SIDE - 2))
+    cell = max(radius, span / (MAX_INDEX_SIDE - 3))  # home cells 1 .. side - 2, with rounding to spare
     origin = xy.min(0) - cell
     home = np.floor((xy - origin) / cell).astype(np.int64)
     rows, cols = int(home[:, 1].max()) + 2, int(home[:, 0].max()) + 2
@@ -283,20 +287,21 @@ def _location_index(xy: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndarr
     r = (home[None, :, 1] + offsets[:, None, 0]).ravel()
     c = (home[None, :, 0] + offsets[:, None, 1]).ravel()
     loc = np.tile(np.arange(len(xy)), len(offsets))
-    flat = r * cols + c
-    order = np.lexsort((loc, flat))
-    flat, loc = flat[order], loc[order]
-    starts = np.searchsorted(flat, flat, side="left")
-    slot = np.arange(len(flat)) - starts
+    order = np.lexsort((loc, r * cols + c))
+    flat, loc = (r * cols + c)[order], loc[order]
+    cells, which = np.unique(flat, return_inverse=True)
+    slot = np.arange(len(flat)) - np.searchsorted(flat, flat, side="left")
     width = int(slot.max()) + 1
     check_memory(
-        4.0 * rows * cols * width,
+        4.0 * (rows * cols + (len(cells) + 1) * width),
         f"the index of {len(xy):,} locations ({rows:,} x {cols:,} cells of {cell:.3g} m, up to {width:,} each)",
         "a larger radius, or a map without stray far locations",
     )
-    out = np.full((rows * cols, width), -1, np.int32)
-    out[flat, slot] = loc
-    return out.reshape(rows, cols, width), origin, cell
+    candidates = np.full((len(cells) + 1, width), -1, np.int32)
+    candidates[which + 1, slot] = loc
+    bucket = np.zeros(rows * cols, np.int32)
+    bucket[cells] = np.arange(1, len(cells) + 1)
+    return bucket.reshape(rows, cols), candidates, origin, cell
 
 
 def concentration_confidence(concentration, half: float):
@@ -369,8 +374,8 @@ def _grid_directions(mod: MotionMap, key, pos, tries: int, within: str):
 
 def _cliff_directions(mod: CliffMotionMap, key, pos, tries: int):
     """((tries,) headings drawn from the chosen location's mixture, whether a location is within reach, 1)."""
-    row, col, inside = _lookup(mod.index_origin, mod.index_cell, mod.candidates.shape[:2], pos)
-    index = mod.candidates[row, col]
+    row, col, inside = _lookup(mod.index_origin, mod.index_cell, mod.bucket.shape, pos)
+    index = mod.candidates[mod.bucket[row, col]]
     safe = jnp.maximum(index, 0)
     d2 = jnp.sum((mod.xy[safe] - pos[None, :]) ** 2, -1)
     near = inside & (index >= 0) & (d2 <= mod.radius**2)
