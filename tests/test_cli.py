@@ -690,6 +690,12 @@ def test_update_by_period_writes_a_model_per_hour_with_the_all_day_prior(data, p
     err = capsys.readouterr().err
     assert all(f.name in err for f in files)  # the minute files of the first run are not this update's
     assert {load_model(f).provenance["updates"][-1]["period"]["alpha_t"] for f in hourly} == {7.0}
+    with warnings.catch_warnings():
+        warnings.simplefilter("always")
+        assert bff(f"update --prior {prior_file} --tracks {tracks_file} --out {out}") == 0
+    err = capsys.readouterr().err
+    assert "beside it are of an earlier update with --period, not of this one" in err
+    assert all(f.name in err for f in files)  # an update without --period leaves the period files stale too
 
 
 @pytest.mark.parametrize(

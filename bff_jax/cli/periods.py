@@ -117,7 +117,7 @@ def update_periods(args, model, tracks, alpha, step: dict) -> list[Path]:
     how = "fitted by empirical Bayes" if args.period_alpha is None else "given by --period-alpha"
     print(f"--period {args.period} (UTC{offset_h:+g} h): {len(present)} periods with observations; alpha_t {how}")
     print(markdown_table(["period (local)", "observations", "alpha_t", "file"], lines), end="")
-    _warn_stale(Path(args.out), written)
+    warn_stale(Path(args.out), written)
     return written
 
 
@@ -146,14 +146,21 @@ def _save_period(path: Path, model, tracks, mask, all_day, counts, alpha_t: floa
     save_model(path, dirichlet, model.grid, with_step(model.provenance, step), cells=kept | {"people": people})
 
 
-def _warn_stale(out: Path, written: list[Path]) -> None:
+def warn_stale(out: Path, written: list[Path]) -> None:
     """Say which period files beside --out this update did not write (they are left as they were)."""
     mine = {path.name for path in written}
     pattern = re.compile(rf"{re.escape(out.stem)}_(\d{{2}}|\d{{4}}){re.escape(out.suffix)}")
     stale = sorted(p.name for p in out.parent.glob("*") if pattern.fullmatch(p.name) and p.name not in mine)
-    if stale:
-        warnings.warn(
-            f"--period: {', '.join(stale)} beside --out are not of this update (periods without observations "
-            "in --tracks, or of another --period): left as they were",
-            stacklevel=1,
+    if not stale:
+        return
+    if written:
+        message = (
+            f"--period: {', '.join(stale)} beside --out are not of this update (periods without observations in "
+            "--tracks, or of another --period): left as they were"
         )
+    else:
+        message = (
+            f"--out: {', '.join(stale)} beside it are of an earlier update with --period, not of this one: "
+            "left as they were"
+        )
+    warnings.warn(message, stacklevel=1)

@@ -92,6 +92,8 @@ def run(args) -> list[Path]:
     written = [Path(args.out)]
     if args.period is not None:
         written += periods.update_periods(args, model, tracks, updated.alpha, step)
+    else:
+        periods.warn_stale(Path(args.out), [])
     if args.png:
         written += _pngs(updated, model.grid, occupancy, Path(args.out))
     if args.csv:
