@@ -125,6 +125,24 @@ def test_old_files_without_a_dirichlet_say_how_to_remake_them(tmp_path):
         load_model(ff)
 
 
+def test_layouts_of_bff_jax_0_2_are_read_as_strictly_as_the_current_one(dirichlet, tmp_path):
+    prior = np.asarray(dirichlet.prior)
+    good_map = dict(prior=prior, format_version=np.array(1), source=np.array(json.dumps({"checkpoint": "c"})))
+    v1 = dict(probabilities=prior, provenance=np.array("{}"))  # no format field: 0.2's earliest files
+    assert load_model(write_v1(tmp_path / "plain.npz", **v1)).layout == LEGACY_MODEL_FORMAT
+    for name, fields, message in (
+        ("version.npz", good_map | {"format_version": np.array(99)}, "format_version array.99.*version 1"),
+        ("extra_map.npz", good_map | {"mystery": np.ones(3)}, "unknown fields mystery for a file of bff_jax 0.2"),
+        ("extra_v1.npz", v1 | {"mystery": np.ones(3)}, "unknown fields mystery for a file of bff_jax 0.2"),
+        ("nan.npz", v1 | {"provenance": np.array('{"a": NaN}')}, "'provenance' is not valid JSON: NaN is not JSON"),
+        ("inf.npz", good_map | {"source": np.array('{"a": -Infinity}')}, "'source' is not valid JSON"),
+        ("scale.npz", v1 | {"window_scale": np.arange(3)}, "'window_scale' must be one positive number"),
+        ("res.npz", good_map | {"input_resolution": np.array(np.nan)}, "'input_resolution' must be one positive"),
+    ):
+        with pytest.raises(ValueError, match=rf"{name}: malformed model file: .*{message}"):
+            load_model(write_v1(tmp_path / name, **fields))
+
+
 def test_newer_and_foreign_layouts_are_refused(dirichlet, tmp_path):
     path = save_model(tmp_path / "m.npz", dirichlet, GRID, {})
     with np.load(path) as z:

@@ -44,7 +44,7 @@ MAX_MEMBER_BYTES = 8 * MAX_GRID_CELLS * 8  # the largest grid's (rows, cols, 8) 
 _GRID_FIELDS = ("origin", "resolution", "shape")
 _FIELDS = {"format", "prior", "alpha", "counts", "provenance"}
 # Derived arrays bff_jax 0.2 stored beside a posterior; the Dirichlet gives them again.
-_LEGACY_DERIVED = ("probabilities", "variance", "entropy", "information_gain", "k", "kind", "format")
+_LEGACY_DERIVED = ("probabilities", "variance", "entropy", "information_gain", "k")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -216,10 +216,14 @@ def _text(fields: dict, name: str) -> str:
     return str(value)
 
 
+def _no_constant(name: str):
+    raise ValueError(f"{name} is not JSON")
+
+
 def _json_object(fields: dict, name: str) -> dict:
     try:
-        value = json.loads(_text(fields, name)) if name in fields else {}
-    except json.JSONDecodeError as err:
+        value = json.loads(_text(fields, name), parse_constant=_no_constant) if name in fields else {}
+    except ValueError as err:
         raise FormatError(f"field {name!r} is not valid JSON: {err}") from None
     except RecursionError:
         raise FormatError(f"field {name!r} is JSON nested too deep to read") from None
@@ -287,6 +291,7 @@ def _from_current(fields: dict) -> tuple[DirichletMap, dict, dict]:
 def _from_model_v1(fields: dict) -> tuple[DirichletMap, dict, dict]:
     """bff_jax 0.2's `bff prior` / `bff update` files: probabilities, kind, provenance, and for a posterior
     prior, counts and alpha."""
+    fields.pop("format", None)
     kind = _text(fields, "kind") if "kind" in fields else "prior"
     provenance = _json_object(fields, "provenance")
     if "probabilities" not in fields:
@@ -302,21 +307,35 @@ def _from_model_v1(fields: dict) -> tuple[DirichletMap, dict, dict]:
             f"a {LEGACY_MODEL_FORMAT} file of kind {kind!r} without prior, counts and alpha: it holds no Dirichlet "
             "to convert; make it again with `bff prior` / `bff update` of this version"
         )
-    for name in ("input_resolution", "window_scale"):
-        if name in fields:
-            provenance[name] = fields.pop(name).item()
-    cells = {"computed": fields.pop("computed")} if "computed" in fields else {}
+    provenance, cells = _legacy_rest(fields, provenance, _LEGACY_DERIVED)
     return dirichlet, provenance, cells
 
 
 def _from_prior_map_v1(fields: dict) -> tuple[DirichletMap, dict, dict]:
     """bff_jax 0.2's `PriorMap.save`: prior, computed, input_resolution, window_scale, source."""
+    version = _numeric(fields, "format_version")
+    if version.shape != () or version != 1:
+        raise FormatError(f"format_version {version!r:.40}: this version of bff_jax reads prior maps of version 1")
     provenance = _json_object(fields, "source") | {"alpha_default": DEFAULT_ALPHA}
+    dirichlet = DirichletMap.create(_numeric(fields, "prior"), DEFAULT_ALPHA)
+    provenance, cells = _legacy_rest(fields, provenance, ())
+    return dirichlet, provenance, cells
+
+
+def _legacy_rest(fields: dict, provenance: dict, derived: tuple[str, ...]) -> tuple[dict, dict]:
+    """(provenance with the window's input_resolution and window_scale, cells) from what a 0.2 file has left;
+    FormatError for a field 0.2 never wrote."""
     for name in ("input_resolution", "window_scale"):
         if name in fields:
-            provenance[name] = fields.pop(name).item()
+            value = _numeric(fields, name)
+            if value.shape != () or not np.isfinite(value) or value <= 0:
+                raise FormatError(f"field {name!r} must be one positive number, got {value!r:.60}")
+            provenance[name] = value.item()
     cells = {"computed": fields.pop("computed")} if "computed" in fields else {}
-    return DirichletMap.create(_numeric(fields, "prior"), DEFAULT_ALPHA), provenance, cells
+    unknown = sorted(set(fields) - set(derived))
+    if unknown:
+        raise FormatError(f"unknown fields {', '.join(unknown)} for a file of bff_jax 0.2")
+    return provenance, cells
 
 
 def _layout(fields: dict) -> str:
