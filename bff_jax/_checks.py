@@ -14,9 +14,16 @@ PRIOR_SUM_ATOL = 1e-3
 MAX_K = 1024  # direction bins at most: a third of a degree each, far finer than any track resolves
 
 
+def whole(value, least: int | None = None, most: int | None = None) -> bool:
+    """True if value is an int or NumPy integer (a bool is not) from least to most, where they are given."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        return False
+    return bool((least is None or value >= least) and (most is None or value <= most))
+
+
 def check_k(k) -> int:
     """k as an int, or ValueError unless it is a whole number of direction bins from 1 to MAX_K."""
-    if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or not 1 <= k <= MAX_K:
+    if not whole(k, 1, MAX_K):
         raise InputError(f"k must be a positive integer number of direction bins (at most {MAX_K}), got {_shown(k)}")
     return int(k)
 

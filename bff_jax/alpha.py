@@ -9,7 +9,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.scipy.special import gammaln
 
-from bff_jax._checks import check_counts, check_prior, check_prior_fits, real_array
+from bff_jax._checks import check_counts, check_prior, check_prior_fits, real_array, whole
 from bff_jax.defaults import DEFAULT_ALPHA
 from bff_jax.errors import InputError
 from bff_jax.posterior import dirichlet_posterior_mean
@@ -207,7 +207,7 @@ def fit_alpha_per_cell(prior, counts, feature=None, steps: int = 1500) -> tuple[
     check_prior(prior)
     check_counts(counts)
     check_prior_fits(prior, counts)
-    if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or not 1 <= steps <= MAX_STEPS:
+    if not whole(steps, 1, MAX_STEPS):
         raise InputError(f"steps: a whole number of Adam steps from 1 to {MAX_STEPS:,}, got {steps!r:.60}")
     counts = jnp.asarray(counts)
     prior = jnp.broadcast_to(jnp.asarray(prior, jnp.result_type(float)), counts.shape)

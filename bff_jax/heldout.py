@@ -38,7 +38,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from bff_jax._checks import check_alpha, check_k, check_points, check_prior
+from bff_jax._checks import check_alpha, check_k, check_points, check_prior, whole
 from bff_jax._files import json_safe
 from bff_jax.alpha import ALPHA_SIGMA, LOG_ALPHA_GRID, check_sigma, empirical_bayes_alpha_entries, heldout_log_scores
 from bff_jax.defaults import ALPHA_RULES as ALPHA_RULES
@@ -112,7 +112,7 @@ def split_people(person_id, time, how: str = "alternate", seed: int = 0) -> np.n
     """
     if how not in SPLITS:
         raise InputError(f"how: must be one of {', '.join(SPLITS)}, got {how!r}")
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+    if not whole(seed, 0):
         raise InputError(f"seed: must be an int >= 0, got {seed!r}")
     order = first_appearance_order(person_id, time)
     if order.size < 2:
@@ -129,9 +129,9 @@ def split_people(person_id, time, how: str = "alternate", seed: int = 0) -> np.n
 
 def people_sizes(n_people: int, per_decade: Sequence[int] = (1, 2, 5)) -> np.ndarray:
     """0, 1, 2, 5, 10, 20, 50, ... below n_people, then n_people: sizes for a curve on a log axis."""
-    if isinstance(n_people, bool) or not isinstance(n_people, (int, np.integer)) or not 0 <= n_people < 2**62:
+    if not whole(n_people, 0, 2**62 - 1):
         raise InputError(f"n_people: must be an int from 0 to 2^62, got {n_people!r:.60}")
-    if not per_decade or any(isinstance(m, bool) or not isinstance(m, (int, np.integer)) or m < 1 for m in per_decade):
+    if not per_decade or any(not whole(m, 1) for m in per_decade):
         raise InputError(f"per_decade: must be whole numbers >= 1, got {per_decade!r}")
     sizes, scale = [0], 1
     while scale < n_people:

@@ -19,6 +19,7 @@ from bff_jax._checks import (
     check_sizes,
     check_sizes_within,
     scalar,
+    whole,
 )
 from bff_jax.alpha import empirical_bayes_alpha
 from bff_jax.defaults import MISSING_POLICIES as MISSING_POLICIES
@@ -185,9 +186,7 @@ def sample_sizes(
     it is within `stop` (so the curve ends at the whole dataset).
     """
     for name, value in (("n_observations", n_observations), ("every", every), ("stop", stop)):
-        if (value is not None or name != "stop") and (
-            isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0
-        ):
+        if (value is not None or name != "stop") and (not whole(value, 0)):
             raise InputError(f"{name}: must be a whole number of observations >= 0, got {value!r:.60}")
     if every < 1:
         raise InputError(f"every: must be a positive number of observations, got {every}")
@@ -365,7 +364,7 @@ def curves_from_counts(
         ("n_fit", n_fit, 0),
         ("n_fit_outside", n_fit_outside, 0),
     ):
-        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < least:
+        if not whole(value, least):
             raise InputError(f"{name}: must be a whole number of observations >= {least}, got {value!r:.60}")
     if n_fit_outside > n_fit:
         raise InputError(f"n_fit_outside: {n_fit_outside} is more than the {n_fit} fit observations")

@@ -17,7 +17,17 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from bff_jax._checks import check_alpha, check_counts, check_k, check_points, check_prior, is_traced, real_array, scalar
+from bff_jax._checks import (
+    check_alpha,
+    check_counts,
+    check_k,
+    check_points,
+    check_prior,
+    is_traced,
+    real_array,
+    scalar,
+    whole,
+)
 from bff_jax.alpha import fit_alpha
 from bff_jax.defaults import DAY_S as DAY_S
 from bff_jax.defaults import HOUR_S as HOUR_S
@@ -89,7 +99,7 @@ def period_counts(grid: Grid, x, y, angles, periods, n_periods: int, k: int = 8)
     check_grid(grid)
     k = check_k(k)
     x, y, angles = check_points(x, y, angles)
-    if isinstance(n_periods, bool) or not isinstance(n_periods, (int, np.integer)) or n_periods < 1:
+    if not whole(n_periods, 1):
         raise InputError(f"n_periods: expected a positive whole number, got {n_periods!r}")
     periods = np.asarray(periods)
     if periods.shape != np.shape(x) or not np.issubdtype(periods.dtype, np.integer):

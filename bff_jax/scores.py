@@ -22,7 +22,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from bff_jax._checks import _check_real, check_counts, check_model, check_points, is_traced
+from bff_jax._checks import _check_real, check_counts, check_model, check_points, is_traced, whole
 from bff_jax._files import json_safe
 from bff_jax.defaults import MISSING_POLICIES, Missing
 from bff_jax.errors import InputError
@@ -161,7 +161,7 @@ def scores_from_counts(model, eval_counts, n_observations: int, missing: Missing
     if not np.all(np.mod(counts, 1) == 0):
         raise InputError("eval_counts: must be whole numbers of observations")
     on_grid = int(counts.sum())
-    if isinstance(n_observations, bool) or not isinstance(n_observations, (int, np.integer)):
+    if not whole(n_observations):
         raise InputError(f"n_observations: must be an int, got {n_observations!r}")
     if n_observations < 1:
         raise InputError(f"n_observations: {n_observations}; there is nothing to score")

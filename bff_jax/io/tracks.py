@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from bff_jax._checks import whole
 from bff_jax._files import as_path, atomic_path, regular_file
 from bff_jax.defaults import ANGLE_UNITS as ANGLE_UNITS
 from bff_jax.defaults import DEFAULT_MIN_SPEED as DEFAULT_MIN_SPEED
@@ -397,7 +398,7 @@ def _iter_csv(
         raise FormatError(f"angle_unit must be one of {', '.join(ANGLE_UNITS)}, got {angle_unit!r}")
     if isinstance(min_speed, bool) or not isinstance(min_speed, (int, float)) or not 0 <= min_speed < math.inf:
         raise FormatError(f"min_speed must be a finite number of m/s >= 0 (0 keeps every row), got {min_speed!r}")
-    if isinstance(chunk_bytes, bool) or not isinstance(chunk_bytes, (int, np.integer)) or not 1 <= chunk_bytes <= 2**31:
+    if not whole(chunk_bytes, 1, 2**31):
         raise FormatError(f"chunk_bytes must be a whole number of bytes from 1 to 2^31, got {chunk_bytes!r}")
     return _read_blocks(path, scale, angle_unit, chunk_bytes, float(min_speed), header, scaled, list(columns))
 

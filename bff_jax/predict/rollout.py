@@ -46,7 +46,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from bff_jax._checks import real_array, scalar
+from bff_jax._checks import real_array, scalar, whole
 from bff_jax._system import check_memory
 from bff_jax.cliff_maps import CliffMap, check_cliff
 from bff_jax.defaults import MAX_SPEED as MAX_SPEED
@@ -520,7 +520,7 @@ def check_rollout_args(people: int, start, speed, heading, steps, samples, dt, b
     if np.abs(np.asarray(heading, np.float64)).max(initial=0.0) >= MAX_HEADING:
         raise InputError(f"heading: radians within +-{MAX_HEADING:g} (degrees? a unit mistaken?)")
     for name, value in (("steps", steps), ("samples", samples), ("tries", tries)):
-        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+        if not whole(value, 1):
             raise InputError(f"{name}: a whole number >= 1, got {value!r:.60}")
     if tries > MAX_TRIES:
         raise InputError(f"tries: at most {MAX_TRIES} draws of a direction per step, got {tries:,}")

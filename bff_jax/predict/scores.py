@@ -23,7 +23,7 @@ import math
 
 import numpy as np
 
-from bff_jax._checks import real_array, scalar
+from bff_jax._checks import real_array, scalar, whole
 from bff_jax.defaults import MAX_SPEED
 from bff_jax.errors import InputError
 from bff_jax.io.tracks import Tracks
@@ -67,7 +67,7 @@ class Cases:
 def kept(time, x, y, observe: int, dt: float) -> bool:
     """Whether a person's rows (time order) pass the published client's filter (module docstring)."""
     time, x, y = (real_array(a, n, finite=False) for a, n in ((time, "time"), (x, "x"), (y, "y")))
-    if isinstance(observe, bool) or not isinstance(observe, (int, np.integer)) or observe < 0:
+    if not whole(observe, 0):
         raise InputError(f"observe: a whole number of rows >= 0, got {observe!r:.60}")
     dt = scalar(dt, "dt", lambda v: v > 0, "a positive number of seconds")
     if time.size <= observe + 1 or time[-1] - time[observe] < dt:
@@ -89,7 +89,7 @@ def prediction_cases(tracks: Tracks, observe: int, horizon: float, dt: float, pe
     """
     if not isinstance(tracks, Tracks):
         raise InputError(f"tracks: a bff_jax Tracks (read_curated_csv, ...), got {type(tracks).__name__}")
-    if isinstance(observe, bool) or not isinstance(observe, (int, np.integer)) or observe < 1:
+    if not whole(observe, 1):
         raise InputError(f"observe: a whole number of rows >= 1, got {observe!r}")
     horizon, dt = (
         scalar(v, n, lambda v: v > 0, "a positive number of seconds") for n, v in (("horizon", horizon), ("dt", dt))
@@ -183,7 +183,7 @@ def horizon_errors(errors, valid, steps: int) -> dict[str, np.ndarray]:
     errors, valid = real_array(errors, "errors", finite=False), np.asarray(valid)
     if valid.dtype != bool:
         raise InputError(f"valid: a bool array (where the truth exists), got {valid.dtype}")
-    if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)):
+    if not whole(steps):
         raise InputError(f"steps: a whole number of steps, got {steps!r}")
     if errors.ndim != 3 or valid.shape != (errors.shape[0], errors.shape[2]) or errors.shape[1] < 1:
         raise InputError(f"errors (people, samples, steps), valid (people, steps): got {errors.shape}, {valid.shape}")
@@ -218,7 +218,7 @@ def paired_interval(a, b, rng: np.random.Generator, resamples: int = 2000, level
         raise InputError(f"a, b: must be (pairs,) of one shape, got {a.shape} and {b.shape}")
     if not isinstance(rng, np.random.Generator):
         raise InputError(f"rng: a numpy Generator (np.random.default_rng(seed)), got {type(rng).__name__}")
-    if isinstance(resamples, bool) or not isinstance(resamples, (int, np.integer)) or not 1 <= resamples <= 100_000:
+    if not whole(resamples, 1, 100_000):
         raise InputError(f"resamples: a whole number from 1 to 100,000, got {resamples!r}")
     scalar(level, "level", lambda v: 0 < v < 1, "a coverage between 0 and 1")
     if a.size * resamples > MAX_BOOTSTRAP:
@@ -243,7 +243,7 @@ def horizon_steps(horizons, dt: float, steps: int) -> dict[float, int]:
     """{seconds: steps} of each horizon (seconds) as the nearest whole number of steps (at least one), those
     within `steps`, and `steps` itself; keyed by the time those steps take."""
     dt = scalar(dt, "dt", lambda v: v >= 1e-9, "a number of seconds >= 1e-9")
-    if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 1:
+    if not whole(steps, 1):
         raise InputError(f"steps: a whole number >= 1, got {steps!r}")
     h = real_array(horizons, "horizons", finite=False) if np.ndim(horizons) == 1 else np.array([np.nan])
     if not (np.all(np.isfinite(h)) and np.all(h > 0)):

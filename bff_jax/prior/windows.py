@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from bff_jax._checks import real_array, scalar
+from bff_jax._checks import real_array, scalar, whole
 from bff_jax._system import check_memory
 from bff_jax.errors import InputError
 from bff_jax.grid import MAX_COORDINATE, Grid
@@ -32,7 +32,7 @@ def window_scales(input_resolution: float, map_resolution: float, multiples=(1,)
     """`window_scale`, or for a multi-scale network (`NetConfig.scales` other than (1,)) one scale per channel."""
     base = window_scale(input_resolution, map_resolution)
     multiples = tuple(multiples)
-    if not multiples or any(isinstance(m, bool) or not isinstance(m, (int, np.integer)) or m < 1 for m in multiples):
+    if not multiples or any(not whole(m, 1) for m in multiples):
         raise InputError(f"multiples: whole numbers >= 1, one per scale, got {multiples!r:.60}")
     return base if multiples == (1,) else tuple(base * m for m in multiples)
 
@@ -115,9 +115,9 @@ def windows_at(
     x = np.atleast_1d(real_array(x, "windows_at: x", finite=False))
     y = np.atleast_1d(real_array(y, "windows_at: y", finite=False))
     scales = scale if isinstance(scale, tuple) else (scale,)
-    if not scales or any(isinstance(s, bool) or not isinstance(s, (int, np.integer)) or s < 1 for s in scales):
+    if not scales or any(not whole(s, 1) for s in scales):
         raise InputError(f"windows_at: scale: whole numbers of map pixels >= 1, got {scale!r:.60}")
-    if isinstance(size, bool) or not isinstance(size, (int, np.integer)) or not 1 <= size <= 4096:
+    if not whole(size, 1, 4096):
         raise InputError(f"windows_at: size: a whole number of pixels from 1 to 4096, got {size!r:.60}")
     if x.shape != y.shape or x.ndim != 1:
         raise InputError(f"windows_at: x and y must be 1-D of equal length, got {x.shape} and {y.shape}")
