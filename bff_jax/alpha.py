@@ -15,7 +15,7 @@ from bff_jax.errors import InputError
 from bff_jax.posterior import dirichlet_posterior_mean
 
 LOG_ALPHA_GRID = jnp.linspace(np.log(1e-2), np.log(1e4), 241)
-# Empirical Bayes starts on every 5th point (a factor of 1.33 apart), then Newton steps within one of them.
+# Empirical Bayes starts on every 5th point (a factor of 1.33 apart), then bisects within one of them.
 _EB_GRID = LOG_ALPHA_GRID[::5]
 # The weak log-normal prior of `fit_alpha` around DEFAULT_ALPHA: sd of log alpha (a factor of e^2 = 7.4 either way).
 ALPHA_SIGMA = 2.0
@@ -95,19 +95,25 @@ def empirical_bayes_alpha_entries(prior_entries, count_entries, cell_totals, sig
         marginal = per_bin.sum() - log_rising_factorial(alpha, cell_totals).sum()
         return marginal - 0.5 * ((la - centre) / sigma) ** 2
 
+    # The objective's values are sums of terms as large as the counts: in float32 they lose every digit that
+    # tells one alpha from the next once cells hold 1e5 observations. Its derivative keeps them, so the grid is
+    # compared by the trapezoid integral of the derivative, and the maximum found by bisecting its root.
     # One grid point at a time: a vmap would hold (grid, ..., k) at once, and callers vmap this over many maps.
-    scores = jax.lax.map(f, _EB_GRID)
-    start = _EB_GRID[jnp.argmax(scores)]
-    # Refine between the grid's neighbours with Newton steps on log alpha.
-    step = _EB_GRID[1] - _EB_GRID[0]
+    slope = jax.grad(f)
+    slopes = jax.lax.map(slope, _EB_GRID)
+    rise = jnp.cumsum(0.5 * (slopes[1:] + slopes[:-1]) * jnp.diff(_EB_GRID))
+    best = jnp.argmax(jnp.concatenate([jnp.zeros(1, rise.dtype), rise]))
+    last = _EB_GRID.size - 1
 
-    def newton(la, _):
-        g, h = jax.grad(f)(la), jax.hessian(f)(la)
-        la = jnp.where(h < 0, la - g / h, la)
-        return jnp.clip(la, start - step, start + step), None
+    def bisect(bounds, _):
+        lo, hi = bounds
+        mid = 0.5 * (lo + hi)
+        up = slope(mid) > 0
+        return (jnp.where(up, mid, lo), jnp.where(up, hi, mid)), None
 
-    la, _ = jax.lax.scan(newton, start, None, length=10)
-    return jnp.exp(jnp.where(f(la) >= f(start), la, start))
+    bounds = (_EB_GRID[jnp.maximum(best - 1, 0)], _EB_GRID[jnp.minimum(best + 1, last)])
+    (lo, hi), _ = jax.lax.scan(bisect, bounds, None, length=30)
+    return jnp.exp(0.5 * (lo + hi))
 
 
 def fit_alpha(prior, counts, sigma: float | None = ALPHA_SIGMA) -> float:
@@ -118,9 +124,11 @@ def fit_alpha(prior, counts, sigma: float | None = ALPHA_SIGMA) -> float:
     It matters only where the counts say little, e.g. a handful of people,
     whose repeated observations of one cell share a direction and would
     otherwise drive alpha to the grid's lower end. A log-spaced grid over
-    [0.01, 10^4], then Newton steps on log alpha; the marginal is computed
-    without cancellation (`log_rising_factorial`), so float32 finds the
-    float64 optimum.
+    [0.01, 10^4], compared by the integral of the marginal's derivative, then
+    bisection of the derivative's root on log alpha. The marginal's values
+    lose their digits in float32 once cells hold 1e5 observations; its
+    derivative (without cancellation, `log_rising_factorial`) does not, so
+    float32 finds the float64 optimum.
 
     Args:
       prior: (..., k) or (k,) prior.

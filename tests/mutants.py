@@ -95,10 +95,10 @@ MUTANTS = {
         "base = float(self.values[UNIFORM][0])",
         ["tests/test_likelihood.py"],
     ),
-    "fit_alpha without Newton": (
+    "fit_alpha without bisection": (
         "bff_jax/alpha.py",
-        "jax.lax.scan(newton, start, None, length=10)",
-        "jax.lax.scan(newton, start, None, length=0)",
+        "jax.lax.scan(bisect, bounds, None, length=30)",
+        "jax.lax.scan(bisect, bounds, None, length=0)",
         ["tests/test_alpha.py"],
     ),
     "cumulative counts off by one": (

@@ -88,7 +88,7 @@ def test_curves_with_fitted_alpha(rng):
     assert curves.values["BFF(uniform)"][1] > fixed.values["BFF(uniform)"][1]
 
 
-def test_newton_refines_between_grid_points(prior):
+def test_the_fit_refines_between_grid_points(prior):
     """The fitted alpha is the marginal's maximum to 0.1 %, finer than the 6 % steps of the starting grid.
 
     (The optimum here, 7.18, is 1.4 % from the nearest grid point, 7.08; float32 sums of lgamma are flat to
@@ -212,6 +212,25 @@ def test_the_marginal_is_exact_at_large_alpha_so_the_fit_finds_the_float64_optim
     grid = np.exp(np.linspace(np.log(0.01), np.log(1e4), 600))
     best = grid[int(np.argmax([loop(a) for a in grid]))]
     assert fit_alpha(prior, counts, sigma=None) == pytest.approx(best, rel=0.05)
+
+
+@pytest.mark.parametrize("per_cell", [1e5, 1e7])
+def test_the_fit_finds_the_float64_optimum_when_cells_hold_millions_of_observations(per_cell):
+    """The marginal's values carry no digits to tell alphas apart in float32 there; the fit must not use them."""
+    shares = np.random.default_rng(0).dirichlet(np.full(8, 2.0), size=20)
+    counts = np.round(shares * per_cell)
+    prior = np.full(8, 1 / 8)
+
+    def loop(alpha):
+        total = -0.5 * ((np.log(alpha) - np.log(5.0)) / 2.0) ** 2  # the weak prior of fit_alpha's default sigma
+        for q in counts:
+            total += lgamma(alpha) - lgamma(q.sum() + alpha)
+            total += sum(lgamma(qi + alpha / 8) - lgamma(alpha / 8) for qi in q if qi > 0)
+        return total
+
+    grid = np.exp(np.linspace(np.log(10.0), np.log(30.0), 2001))
+    best = grid[int(np.argmax([loop(a) for a in grid]))]
+    assert fit_alpha(prior, counts.astype(np.int64)) == pytest.approx(best, rel=1e-3)
 
 
 def test_counting_people_and_the_weak_prior_keep_a_handful_of_people_from_driving_alpha_to_the_floor(rng):
