@@ -19,10 +19,18 @@ _INT32_MAX = int(np.iinfo(np.int32).max)
 
 
 def _check_int32(counts: np.ndarray, name: str = "counts") -> None:
-    """Integer counts beyond int32 would wrap around in JAX's default integers: refuse them."""
-    if np.issubdtype(counts.dtype, np.integer) and counts.size and int(counts.max()) > _INT32_MAX:
+    """Integer counts, or a cell's total of them, beyond int32 would wrap around in JAX's default integers."""
+    if not (np.issubdtype(counts.dtype, np.integer) and counts.size):
+        return
+    if int(counts.max()) > _INT32_MAX:
         cell = tuple(int(i) for i in np.unravel_index(np.argmax(counts), counts.shape))
         raise InputError(f"{name}: {int(counts.max()):,} at {cell} is beyond the int32 range ({_INT32_MAX:,})")
+    totals = counts.sum(-1, dtype=np.int64) if counts.ndim else counts.astype(np.int64)
+    if int(totals.max()) > _INT32_MAX:
+        cell = tuple(int(i) for i in np.unravel_index(np.argmax(totals), totals.shape))
+        raise InputError(
+            f"{name}: the cell {cell} holds {int(totals.max()):,} observations, beyond the int32 range ({_INT32_MAX:,})"
+        )
 
 
 def _check_alpha_fits(shape: tuple, cells: tuple) -> None:

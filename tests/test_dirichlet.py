@@ -110,7 +110,12 @@ def test_update_checks_concrete_counts(dm):
     for shape in ((2, 3, 4, 8), (3, 4, 4), (4, 3, 8)):
         with pytest.raises(ValueError, match=rf"counts: shape \({', '.join(map(str, shape))}\) does not fit the map's"):
             dm.update(np.ones(shape, np.int32))
-    full = DirichletMap.create(dm.prior, 5.0, np.full((3, 4, 8), 2**31 - 1, np.int32))
+    full = DirichletMap.create(dm.prior, 5.0, np.full((3, 4, 8), 2**31 - 1, np.int32) * (np.arange(8) == 0))
     with pytest.raises(ValueError, match="counts after the update: 2,147,483,648 at"):
-        full.update(np.ones((3, 4, 8), np.int32))
+        full.update(np.ones((3, 4, 8), np.int32) * (np.arange(8) == 0))
+    with pytest.raises(ValueError, match=r"counts after the update: the cell \(0, 0\) holds 2,147,483,648 obs"):
+        full.update(np.ones((3, 4, 8), np.int32) * (np.arange(8) == 1))  # every entry fits, the cell's total not
+    quarter = np.array([2**30] * 3 + [0] * 5, np.int32)
+    with pytest.raises(ValueError, match="counts: the cell \\(\\) holds 3,221,225,472 observations, beyond the int32"):
+        DirichletMap.create(np.full(8, 1 / 8), 1.0, quarter)  # its n_observations would wrap to -1,073,741,824
     np.testing.assert_array_equal(dm.update(np.ones(8, np.int32)).counts, np.asarray(dm.counts) + 1)  # (k,) broadcasts
