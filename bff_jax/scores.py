@@ -77,6 +77,7 @@ def score_sums(model, eval_counts):
       model: (rows, cols, k) float; eval_counts: (rows, cols, k) counts.
     """
     d = jnp.asarray(model)
+    d = d.astype(jnp.promote_types(d.dtype, jnp.float32))  # float16 sums overflow at 65,504 observations
     e = jnp.asarray(eval_counts).astype(d.dtype)
     has_model = d.sum(-1, keepdims=True) > 0
     e_model = jnp.where(has_model, e, 0)

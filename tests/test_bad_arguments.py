@@ -374,6 +374,20 @@ def test_float16_counts_are_updated_in_float32():
     np.testing.assert_allclose(dm.update(np.full((2, 4), 6e4, np.float16)).mean(), 0.25, rtol=1e-6)
 
 
+def test_a_float16_model_is_scored_in_float32():
+    from bff_jax.calibration import temper_scores
+    from bff_jax.scores import scores_from_counts
+
+    model = np.zeros((1, 1, 8))
+    model[0, 0] = [0.7] + [0.3 / 7] * 7
+    held = np.zeros((1, 1, 8), np.int64)
+    held[0, 0, 0] = 70_000  # past float16's 65,504
+    half, single = (scores_from_counts(model.astype(t), held, 70_000) for t in (np.float16, np.float32))
+    assert half.likelihood == pytest.approx(single.likelihood, rel=1e-3)
+    assert half.log_score == pytest.approx(single.log_score, rel=1e-3) and half.brier == pytest.approx(0.1029, abs=1e-3)
+    assert np.isfinite(temper_scores(model.astype(np.float16), held, 70_000, [0.0, 1.0])).all()
+
+
 def test_list_columns_become_arrays():
     tracks = Tracks([0.0, 1.0], [1, 1], [0.0, 1.0], [0.0, 0.0], [1.0, 1.0], [0.0, 0.0])
     assert isinstance(tracks.x, np.ndarray) and len(tracks[1:]) == 1
