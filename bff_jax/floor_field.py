@@ -114,6 +114,12 @@ def cumulative_counts(grid: Grid, x, y, angles, sizes, k: int = 8, index_offset:
         index_offset = int(
             scalar(index_offset, "index_offset", lambda v: v == int(v) and 0 <= v < 2**31, "a row index from 0 to 2^31")
         )
+        if index_offset + np.size(x) > 2**31 - 1:
+            raise InputError(
+                f"index_offset: {index_offset:,} + {np.size(x):,} observations pass the int32 row indices (2^31 - 1)"
+            )
+    if not is_traced(sizes, index_offset):  # a size past the last row counts every row: as int32, the same
+        sizes = np.minimum(sizes, index_offset + np.size(x))
     sizes = jnp.asarray(sizes, jnp.int32)
     return _cumulative_counts(grid, grid.cell_index(x, y), angles, sizes, index_offset, k)
 

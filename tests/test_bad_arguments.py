@@ -388,6 +388,16 @@ def test_a_float16_model_is_scored_in_float32():
     assert np.isfinite(temper_scores(model.astype(np.float16), held, 70_000, [0.0, 1.0])).all()
 
 
+def test_cumulative_counts_sizes_and_offsets_past_int32_do_not_wrap():
+    from bff_jax.floor_field import cumulative_counts
+
+    grid, x, a = Grid((0.0, 0.0), 1.0, (1, 1)), np.full(10, 0.5), np.zeros(10)
+    totals = np.asarray(cumulative_counts(grid, x, x, a, [0, 3, 2**31, 2**40])).sum((1, 2, 3))
+    np.testing.assert_array_equal(totals, [0, 3, 10, 10])
+    with pytest.raises(ValueError, match=r"index_offset: 2,147,483,643 \+ 10 observations pass the int32 row"):
+        cumulative_counts(grid, x, x, a, [2**31 - 1], index_offset=2**31 - 5)
+
+
 def test_list_columns_become_arrays():
     tracks = Tracks([0.0, 1.0], [1, 1], [0.0, 1.0], [0.0, 0.0], [1.0, 1.0], [0.0, 0.0])
     assert isinstance(tracks.x, np.ndarray) and len(tracks[1:]) == 1
