@@ -42,9 +42,12 @@ def direction_bins(angles, k: int = 8):
             raise InputError(f"angles: must be real numbers, got {type(angles).__name__} ({err})") from None
         if concrete is not None:
             _check_real(concrete, "angles")
-            if np.issubdtype(concrete.dtype, np.floating):  # past float32's range: wrapped in float64 first
+            if np.issubdtype(concrete.dtype, np.number) and concrete.dtype != bool:  # past float32: wrapped first
+                wide = concrete.astype(np.float64)  # integers too: JAX would cut int64 to int32
+                floating = np.issubdtype(concrete.dtype, np.floating) and concrete.dtype.itemsize <= 8
                 with np.errstate(invalid="ignore"):
-                    angles = np.where(np.abs(concrete) > _WRAP_FIRST, np.mod(concrete, 2 * math.pi), concrete)
+                    angles = np.where(np.abs(wide) > _WRAP_FIRST, np.mod(wide, 2 * math.pi), wide)
+                angles = angles.astype(concrete.dtype if floating else np.float64)
     angles = jnp.asarray(angles)
     if not jnp.issubdtype(angles.dtype, jnp.floating):
         angles = angles.astype(jnp.result_type(float))

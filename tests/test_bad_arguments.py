@@ -398,6 +398,15 @@ def test_cumulative_counts_sizes_and_offsets_past_int32_do_not_wrap():
         cumulative_counts(grid, x, x, a, [2**31 - 1], index_offset=2**31 - 5)
 
 
+def test_integer_and_float16_angles_bin_as_their_float64_values():
+    from bff_jax.directions import direction_bins
+
+    ints = np.array([-8, -1, 0, 3, 123_456_789, 2**40, 2**62])
+    np.testing.assert_array_equal(direction_bins(ints), direction_bins(ints.astype(np.float64)))
+    assert int(direction_bins(2**40)) == int(direction_bins(2.0**40)) == 5
+    assert int(direction_bins(np.float16(1.0))) == 1  # no overflow warning from the float16 comparison
+
+
 def test_list_columns_become_arrays():
     tracks = Tracks([0.0, 1.0], [1, 1], [0.0, 1.0], [0.0, 0.0], [1.0, 1.0], [0.0, 0.0])
     assert isinstance(tracks.x, np.ndarray) and len(tracks[1:]) == 1
