@@ -407,6 +407,31 @@ def test_integer_and_float16_angles_bin_as_their_float64_values():
     assert int(direction_bins(np.float16(1.0))) == 1  # no overflow warning from the float16 comparison
 
 
+def test_the_curated_writer_keeps_what_the_reader_reads_and_refuses_what_it_would_refuse(tmp_path):
+    from bff_jax.io.tracks import read_curated_csv
+
+    one = np.ones(3)
+    times = np.array([1351651349.348, 1351651349.351, 1351651349.354])  # ATC milliseconds, 3 ms apart
+    angle = np.array([np.pi / 8 - 2e-6, 0.1, -6.28])  # just below a bin edge stays below it
+    tracks = Tracks(times, np.array([1, 1, 2]), np.array([0.0, 1.2345678, 2.5]), one, one, angle)
+    for unit in ("m", "cm", "mm"):
+        back = read_curated_csv(write_curated_csv(tracks, tmp_path / f"t_{unit}.csv", unit), unit)
+        np.testing.assert_allclose(back.time, times, rtol=0, atol=1e-6)
+        np.testing.assert_allclose(back.x, tracks.x, rtol=0, atol=1e-6)
+        np.testing.assert_allclose(back.motion_angle, angle, rtol=0, atol=1e-9)
+    for change, message in (
+        ({"person_id": np.array([2**63 + 5, 1, 2], np.uint64)}, "person_id 9,223,372,036,854,775,813 does not fit"),
+        ({"velocity": np.array([1.0, -1.0, 1.0])}, r"velocity: a speed is below 0 or infinite \(row 1\)"),
+        ({"motion_angle": np.array([0.0, 0.0, 100.0])}, r"motion_angle: an angle lies beyond \+-2 pi \(row 2\)"),
+    ):
+        fields = {f: getattr(tracks, f) for f in ("time", "person_id", "x", "y", "velocity", "motion_angle")}
+        with pytest.raises(ValueError, match=message):
+            write_curated_csv(Tracks(**(fields | change)), tmp_path / "bad.csv")
+    with pytest.raises(ValueError, match="no rows to write"):
+        write_curated_csv(tracks[:0], tmp_path / "empty.csv")
+    assert not (tmp_path / "bad.csv").exists() and not (tmp_path / "empty.csv").exists()
+
+
 def test_list_columns_become_arrays():
     tracks = Tracks([0.0, 1.0], [1, 1], [0.0, 1.0], [0.0, 0.0], [1.0, 1.0], [0.0, 0.0])
     assert isinstance(tracks.x, np.ndarray) and len(tracks[1:]) == 1

@@ -75,7 +75,7 @@ def test_angles_match_positions(written):
     moved = same & (np.hypot(np.diff(x), np.diff(y)) > 0.05)
     step = np.arctan2(np.diff(y), np.diff(x))
     diff = np.angle(np.exp(1j * (a[:-1] - step)))[moved]
-    # The file stores angles to 4 decimals and positions to the millimetre.
+    # The file stores angles to 9 decimals and positions to the micrometre; the steps are the simulation's.
     assert np.abs(diff).max() < 0.05
     assert np.nanmedian(t.velocity) == pytest.approx(1.2, abs=0.3)
 

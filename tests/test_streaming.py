@@ -15,7 +15,7 @@ GRID = Grid((0.0, 0.0), 1.0, (6, 8))
 def csv_file(tmp_path_factory):
     rng = np.random.default_rng(5)
     x, y, a = random_points(rng, GRID, 5000, margin=1.0)
-    a = np.round(np.mod(a, 2 * np.pi), 4)  # radians in [0, 2 pi], as readers accept; the file stores 4 decimals
+    a = np.round(np.mod(a, 2 * np.pi), 4)  # radians in [0, 2 pi], as readers accept, stored exactly
     tracks = Tracks(
         time=np.arange(5000.0),
         person_id=np.arange(5000) // 50,

@@ -582,6 +582,7 @@ def write_curated_csv(tracks: Tracks, path: str | Path, length_unit: LengthUnit 
         raise FormatError(f"tracks: expected a Tracks (as the readers return), got {type(tracks).__name__}")
     path = as_path(path)
     scale = _check_unit(length_unit)
+    _check_writable(tracks, path)
     # A structured table keeps person ids int64: a float64 column would round ids past 2^53.
     with np.errstate(over="ignore"):
         x, y = np.asarray(tracks.x, np.float64) / scale, np.asarray(tracks.y, np.float64) / scale
@@ -591,11 +592,29 @@ def write_curated_csv(tracks: Tracks, path: str | Path, length_unit: LengthUnit 
     table = np.empty(len(tracks), [(name, "i8" if name == "person_id" else "f8") for name in CURATED_COLUMNS])
     for name, column in zip(CURATED_COLUMNS, columns):
         table[name] = column
-    xy_format = "%.0f" if length_unit == "mm" else "%.3f"
+    xy_format = {"m": "%.6f", "cm": "%.4f", "mm": "%.3f"}[length_unit]  # to a micrometre
     with atomic_path(path) as tmp, open(tmp, "wb") as raw:
         # mtime=0 and no file name in the gzip header: the same tracks give the same bytes.
         binary = gzip.GzipFile(fileobj=raw, mode="wb", mtime=0, filename="") if path.suffix == ".gz" else raw
         with io.TextIOWrapper(binary, encoding="ascii", newline="\n") as f:
             f.write(",".join(CURATED_COLUMNS) + "\n")
-            np.savetxt(f, table, fmt=["%.2f", "%d", xy_format, xy_format, "%.3f", "%.4f"], delimiter=",")
+            np.savetxt(f, table, fmt=["%.6f", "%d", xy_format, xy_format, "%.6f", "%.9f"], delimiter=",")
     return path
+
+
+def _check_writable(tracks: Tracks, path: Path) -> None:
+    """FormatError for tracks that `read_curated_csv` would refuse once written: none, ids past int64, speeds
+    below 0 or infinite, angles beyond +-2 pi."""
+    if len(tracks) == 0:
+        raise FormatError(f"{path}: tracks: no rows to write (the reader refuses a file without observations)")
+    ids = np.asarray(tracks.person_id)
+    if ids.dtype.kind == "u" and ids.max() > np.iinfo(np.int64).max:
+        raise FormatError(f"{path}: person_id {int(ids.max()):,} does not fit the format's int64 ids")
+    velocity, angle = np.asarray(tracks.velocity, np.float64), np.asarray(tracks.motion_angle, np.float64)
+    for bad, what in (
+        ((velocity < 0) | np.isinf(velocity), "velocity: a speed is below 0 or infinite"),
+        (np.isfinite(angle) & (np.abs(angle) > MAX_RADIANS), "motion_angle: an angle lies beyond +-2 pi"),
+    ):
+        if bad.any():
+            row = int(np.argmax(bad))
+            raise FormatError(f"{path}: {what} (row {row}), which the reader refuses")
