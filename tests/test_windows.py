@@ -92,3 +92,14 @@ def test_windows_that_would_not_fit_in_memory_are_refused():
     # THÖR's case: a 0.01 m/px map, 64 px windows at 1 m/px (scale 100) still fits.
     thor = OccupancyMap.from_occupied(np.zeros((1200, 1500), bool), resolution=0.01)
     assert windows_at(thor, [5.0], [5.0], scale=100, size=64).shape == (1, 64, 64, 1)
+
+
+@pytest.mark.parametrize("size", [1, 2, 3, 4, 5])
+def test_the_centre_pixel_starts_at_the_point_whatever_the_size_or_the_columns_parity(size):
+    values = np.zeros((20, 20), np.int8)
+    values[:, ::2] = 100  # occupied even columns
+    occupancy = OccupancyMap(values, Grid((0.0, 0.0), 0.5, (20, 20)))
+    cols = np.arange(6, 14)
+    for x, col in ((cols * 0.5, cols), (cols * 0.5 + 0.25, cols + 1)):  # on column c's left edge; on its centre
+        got = windows_at(occupancy, x, np.full(cols.size, 5.0), 1, size)[:, size // 2, size // 2, 0]
+        np.testing.assert_array_equal(got, (col % 2 == 0).astype(np.float32))  # a tie goes to the next column

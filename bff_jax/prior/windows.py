@@ -139,8 +139,10 @@ def _cut(values: np.ndarray, outside: float, occupancy: OccupancyMap, x, y, scal
     res = occupancy.resolution
     ox, oy = occupancy.origin
     # Top-left (lowest row, col) map pixel of each crop, in map pixels.
-    col0 = np.round((x - ox) / res - span / 2).astype(np.int64)
-    row0 = np.round((y - oy) / res - span / 2).astype(np.int64)
+    # Pixel size // 2 starts at the map pixel edge nearest (x, y), ties upwards (np.round's ties to even would
+    # shift every other point of a row by a pixel).
+    col0 = np.floor((x - ox) / res - (size // 2) * scale + 0.5).astype(np.int64)
+    row0 = np.floor((y - oy) / res - (size // 2) * scale + 0.5).astype(np.int64)
     pad = span + scale
     padded = np.pad(values, pad, constant_values=outside)
     out = np.empty((x.size, size, size, 1), np.float32)
