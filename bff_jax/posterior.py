@@ -70,6 +70,13 @@ def posterior(prior, counts, alpha):
       (..., k) expected transitions in the broadcast shape of prior and counts;
       float32, or float64 when x64 is enabled and an input is float64.
     """
+    prior, counts = checked_dirichlet(prior, counts, alpha, "posterior")
+    return _posterior_jit(prior, counts, alpha)
+
+
+def checked_dirichlet(prior, counts, alpha, what: str):
+    """(prior, counts) of a Dirichlet map's arguments, checked where concrete (`posterior`'s rules; `what`
+    names the function in messages), float16 widened to float32."""
     check_alpha_type(alpha)
     for name, value in (("prior", prior), ("counts", counts)):
         if value is None or isinstance(value, (str, bytes, dict, set)):
@@ -78,19 +85,19 @@ def posterior(prior, counts, alpha):
     prior_shape, counts_shape, alpha_shape = jnp.shape(prior), jnp.shape(counts), jnp.shape(alpha)
     if len(prior_shape) < 1 or len(counts_shape) < 1:
         raise InputError(
-            f"posterior: prior and counts need a last axis of k bins, got shapes {prior_shape} and {counts_shape}"
+            f"{what}: prior and counts need a last axis of k bins, got shapes {prior_shape} and {counts_shape}"
         )
     if prior_shape[-1] != counts_shape[-1]:
-        raise InputError(f"posterior: prior has k={prior_shape[-1]} bins but counts has k={counts_shape[-1]}")
+        raise InputError(f"{what}: prior has k={prior_shape[-1]} bins but counts has k={counts_shape[-1]}")
     try:
         cells = jnp.broadcast_shapes(prior_shape[:-1], counts_shape[:-1])
     except ValueError:
         raise InputError(
-            f"posterior: prior of shape {prior_shape} and counts of shape {counts_shape} do not broadcast"
+            f"{what}: prior of shape {prior_shape} and counts of shape {counts_shape} do not broadcast"
         ) from None
     if not _fits(alpha_shape, cells):
         raise InputError(
-            f"posterior: alpha of shape {alpha_shape} does not fit the cells {cells} of prior {prior_shape} and "
+            f"{what}: alpha of shape {alpha_shape} does not fit the cells {cells} of prior {prior_shape} and "
             f"counts {counts_shape}: alpha is () or one per cell, without the k axis (jax.vmap gives many alphas)"
         )
     if not is_traced(prior):
@@ -101,7 +108,7 @@ def posterior(prior, counts, alpha):
         check_alpha(alpha)
     if jnp.finfo(jnp.result_type(prior, counts, float)).bits < 32:  # float16 overflows at 65504 observations
         prior, counts = jnp.asarray(prior, jnp.float32), jnp.asarray(counts, jnp.float32)
-    return _posterior_jit(prior, counts, alpha)
+    return prior, counts
 
 
 def _fits(shape: tuple, cells: tuple) -> bool:

@@ -1,6 +1,9 @@
+from math import lgamma
+
 import jax
 import numpy as np
 import pytest
+from scipy.special import digamma
 
 from bff_jax.uncertainty import dirichlet_entropy, expected_information_gain, posterior_variance
 
@@ -40,3 +43,28 @@ def test_information_gain_monte_carlo_and_shapes(rng):
     few, lots = expected_information_gain(np.full((2, 8), 1 / 8), np.array([np.zeros(8), np.full(8, 100)]), 5.0)
     assert few > lots  # a cell with no data teaches most
     assert jax.jit(posterior_variance)(p, q, 1.0).shape == (8,)
+
+
+def test_bins_without_concentration_are_left_out_not_nan():
+    """A prior of 0 in bins nobody walked: the Dirichlet lives on the other bins, as with a prior of 1e-12."""
+    prior, counts = np.array([0.5, 0.5, 0.0, 0.0]), np.array([3, 1, 0, 0])
+    tiny = np.array([0.5, 0.5, 1e-12, 1e-12]) / (1 + 2e-12)
+    assert float(expected_information_gain(prior, counts, 2.0)) == pytest.approx(
+        float(expected_information_gain(tiny, counts, 2.0)), rel=1e-5
+    )
+    a = np.array([4.0, 2.0])  # Beta(4, 2) on the two bins with mass
+    want = lgamma(4) + lgamma(2) - lgamma(6) + 4 * digamma(6.0) - float(((a - 1) * digamma(a)).sum())
+    assert float(dirichlet_entropy(prior, counts, 2.0)) == pytest.approx(want, rel=1e-5)
+
+
+@pytest.mark.parametrize("function", [posterior_variance, dirichlet_entropy, expected_information_gain])
+def test_the_uncertainty_functions_check_their_arguments(function):
+    p = np.full(4, 0.25)
+    for args, message in (
+        (("x", [1, 0, 0, 0], 1.0), "prior: must be an array"),
+        ((p, [1, 0, 0, 0], -1.0), "alpha: must be >= 0"),
+        ((p, [-1, 0, 0, 0], 1.0), "counts: 1 entries are negative"),
+        ((p, np.ones(3), 1.0), f"{function.__name__}: prior has k=4 bins but counts has k=3"),
+    ):
+        with pytest.raises(ValueError, match=message):
+            function(*args)
