@@ -432,6 +432,15 @@ def test_the_curated_writer_keeps_what_the_reader_reads_and_refuses_what_it_woul
     assert not (tmp_path / "bad.csv").exists() and not (tmp_path / "empty.csv").exists()
 
 
+def test_a_hex_person_id_is_refused_not_merged_with_its_decimal_twin(tmp_path):
+    from bff_jax.io.tracks import read_curated_csv
+
+    path = tmp_path / "hex.csv"
+    path.write_text("time,person_id,x,y,velocity,motion_angle\n0,0x10,1,2,1.0,0.5\n1,16,2,2,1.0,0.5\n")
+    with pytest.raises(ValueError, match=r"hex\.csv, line 2: non-numeric field 'person_id': '0x10'"):
+        read_curated_csv(path, "m")
+
+
 def test_list_columns_become_arrays():
     tracks = Tracks([0.0, 1.0], [1, 1], [0.0, 1.0], [0.0, 0.0], [1.0, 1.0], [0.0, 0.0])
     assert isinstance(tracks.x, np.ndarray) and len(tracks[1:]) == 1

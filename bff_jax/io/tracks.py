@@ -159,6 +159,7 @@ def _iter_text_blocks(path: Path, chunk_bytes: int) -> Iterator[tuple[int, bytes
 # pyarrow trims spaces around numbers and reads nan and inf; only an empty field is missing.
 _CONVERT = {"null_values": [""], "strings_can_be_null": False, "quoted_strings_can_be_null": False}
 _NUMBER = re.compile(rb"[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?|[+-]?(nan|inf|infinity)", re.IGNORECASE)
+_DECIMAL = r"(?i)^[+-]?((\d+\.?\d*|\.\d+)(e[+-]?\d+)?|nan|inf|infinity)$"  # as _NUMBER: no hex
 
 
 def _parse_block(path: Path, first_line: int, block: bytes, names: list[str], wanted: tuple[str, ...]) -> dict:
@@ -190,6 +191,8 @@ def _person_ids(path: Path, first_line: int, block: bytes, names, wanted, text) 
 
     pa, _ = _pyarrow()
     text = pc.utf8_trim_whitespace(text)
+    if not pc.all(pc.match_substring_regex(text, _DECIMAL)).as_py():  # pyarrow's cast would read 0x10 as 16
+        _raise_bad_line(path, first_line, block, names, wanted, "a person_id that is no decimal number")
     try:
         return pc.cast(text, pa.int64()).to_numpy()
     except (pa.ArrowInvalid, pa.ArrowNotImplementedError):
