@@ -466,6 +466,11 @@ def mean_speeds(grid: Grid, x, y, angles, speed, k: int = 8) -> np.ndarray:
     keep = inside & np.isfinite(speed)
     if not keep.any():
         raise InputError("speed: no observation on the grid has a finite speed")
+    if speed[keep].min() < 0:
+        raise InputError(
+            f"speed: {int((speed[keep] < 0).sum()):,} observations below 0 m/s (the slowest {speed[keep].min():.3g}): "
+            "a speed is the velocity's magnitude"
+        )
     if speed[keep].max() >= MAX_SPEED:
         raise InputError(
             f"speed: {int((speed[keep] >= MAX_SPEED).sum()):,} observations at {MAX_SPEED:g} m/s or more "

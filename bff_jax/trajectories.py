@@ -67,7 +67,7 @@ def motion_angles_from_positions(person_id, time, x, y) -> np.ndarray:
 
     For each person in time order the angle points to the next position
     (the last observation uses the step from the previous one). A person seen
-    once, or a step of zero length, gives NaN.
+    once, a step of zero length, or a step to or from a NaN time gives NaN.
 
     Args:
       person_id, time, x, y: (n,) arrays; x, y in metres.
@@ -78,8 +78,8 @@ def motion_angles_from_positions(person_id, time, x, y) -> np.ndarray:
     person_id, time, x, y = _checked(person_id, time, x, y, "motion_angles_from_positions")
     order, same = person_steps(person_id, time)
     with np.errstate(over="ignore", invalid="ignore"):  # steps past float64 (1e308 m) have no direction: NaN
-        dx, dy = np.diff(x[order]), np.diff(y[order])
-    moved = ((dx != 0) | (dy != 0)) & np.isfinite(dx) & np.isfinite(dy)
+        dx, dy, dt = np.diff(x[order]), np.diff(y[order]), np.diff(time[order])
+    moved = ((dx != 0) | (dy != 0)) & np.isfinite(dx) & np.isfinite(dy) & ~np.isnan(dt)  # NaN time: unplaced
     return to_observations(np.where(moved, np.arctan2(dy, dx), np.nan), order, same)
 
 

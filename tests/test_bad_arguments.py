@@ -441,6 +441,30 @@ def test_a_hex_person_id_is_refused_not_merged_with_its_decimal_twin(tmp_path):
         read_curated_csv(path, "m")
 
 
+def test_a_step_to_or_from_a_row_of_unknown_time_has_no_direction():
+    from bff_jax.trajectories import motion_angles_from_positions
+
+    angles = motion_angles_from_positions([1, 1, 1], [0.0, np.nan, 2.0], [0.0, 1.0, 2.0], [0.0, 0.0, 0.0])
+    assert angles[0] == 0.0 and np.isnan(angles[1])  # the NaN row was ordered last and given a step's angle
+
+
+def test_mean_speeds_refuse_a_negative_speed():
+    from bff_jax.cliff_maps import mean_speeds
+
+    with pytest.raises(ValueError, match=r"speed: 1 observations below 0 m/s \(the slowest -5\)"):
+        mean_speeds(Grid((0.0, 0.0), 1.0, (2, 2)), [0.5, 1.5], [0.5, 0.5], [0.0, 0.0], [-5.0, 1.0])
+
+
+def test_a_rollout_step_past_a_day_is_refused_not_nan():
+    from bff_jax.predict.rollout import motion_map, rollout
+
+    p = np.zeros((2, 2, 8), np.float32)
+    p[..., 0] = 1
+    mod = motion_map(p, Grid((0.0, 0.0), 1.0, (2, 2)))
+    with pytest.raises(ValueError, match="dt: the step must be positive seconds, at most 1e"):
+        rollout(jax.random.key(0), mod, [1], [[0.5, 0.5]], [0.0], [0.0], steps=1, samples=1, dt=1e300)
+
+
 def test_list_columns_become_arrays():
     tracks = Tracks([0.0, 1.0], [1, 1], [0.0, 1.0], [0.0, 0.0], [1.0, 1.0], [0.0, 0.0])
     assert isinstance(tracks.x, np.ndarray) and len(tracks[1:]) == 1

@@ -67,6 +67,7 @@ PEER_SIGMA = 1.5  # the published current-motion filter: Gaussian weights over t
 MAX_SIGMA = 100.0  # radians: a wrapped normal this wide is uniform already (and float32 keeps its draws)
 MAX_BETA = 1e6  # the kernel exp(-beta d^2) at this beta is a delta already; past it float32 overflows
 MAX_REACH = 1e7  # metres a future may walk at most: float32 positions from the reference keep decimetres there
+MAX_DT = 1e5  # seconds a step, at most (a day and more): float32 keeps speed x dt finite
 MAX_CHECKS = 32  # points a step's segment is checked at against walls: every half pixel, at most this many
 # Turns tried, least first, when every drawn direction of a "resample" step is blocked: +-30, +-60, ... 180 degrees.
 FAN = np.array([sign * j * np.pi / 6 for j in range(1, 7) for sign in (1, -1)][:-1], np.float32)
@@ -524,7 +525,7 @@ def check_rollout_args(people: int, start, speed, heading, steps, samples, dt, b
             raise InputError(f"{name}: a whole number >= 1, got {value!r:.60}")
     if tries > MAX_TRIES:
         raise InputError(f"tries: at most {MAX_TRIES} draws of a direction per step, got {tries:,}")
-    dt = scalar(dt, "dt", lambda v: v > 0, "the step must be positive seconds")
+    dt = scalar(dt, "dt", lambda v: 0 < v <= MAX_DT, f"the step must be positive seconds, at most {MAX_DT:.0e}")
     scalar(beta, "beta", lambda v: 0 <= v <= MAX_BETA, f"a finite number >= 0 (at most {MAX_BETA:g})")
     reach = float(np.max(speed, initial=0.0)) * float(dt) * float(steps)
     if not reach < MAX_REACH:
