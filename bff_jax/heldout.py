@@ -131,6 +131,10 @@ def people_sizes(n_people: int, per_decade: Sequence[int] = (1, 2, 5)) -> np.nda
     """0, 1, 2, 5, 10, 20, 50, ... below n_people, then n_people: sizes for a curve on a log axis."""
     if not whole(n_people, 0, 2**62 - 1):
         raise InputError(f"n_people: must be an int from 0 to 2^62, got {n_people!r:.60}")
+    try:
+        per_decade = tuple(per_decade)  # a generator is read once
+    except TypeError:
+        raise InputError(f"per_decade: must be whole numbers >= 1, got {per_decade!r:.60}") from None
     if not per_decade or any(not whole(m, 1) for m in per_decade):
         raise InputError(f"per_decade: must be whole numbers >= 1, got {per_decade!r}")
     sizes, scale = [0], 1

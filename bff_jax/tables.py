@@ -12,6 +12,12 @@ def markdown_table(header: Sequence[str], rows: Sequence[Sequence[object]]) -> s
 
     Cells are written with str(); format numbers before passing them.
     """
+    if isinstance(header, (str, bytes)) or isinstance(rows, (str, bytes)):
+        raise InputError("markdown_table: header and rows are sequences of cells, not text")
+    try:
+        header, rows = list(header), [list(r) for r in rows]  # a generator is read once
+    except TypeError:
+        raise InputError("markdown_table: header must be a sequence of cells and rows a sequence of them") from None
     width = len(header)
     bad = [i for i, r in enumerate(rows) if len(r) != width]
     if bad:

@@ -465,6 +465,17 @@ def test_a_rollout_step_past_a_day_is_refused_not_nan():
         rollout(jax.random.key(0), mod, [1], [[0.5, 0.5]], [0.0], [0.0], steps=1, samples=1, dt=1e300)
 
 
+def test_generators_are_read_once_not_used_up_by_a_check():
+    from bff_jax.heldout import people_sizes
+    from bff_jax.tables import markdown_table
+
+    assert markdown_table(["a"], (r for r in [[1], [2]])) == "| a |\n|---|\n| 1 |\n| 2 |\n"
+    np.testing.assert_array_equal(people_sizes(100, (m for m in (1, 2, 5))), people_sizes(100, (1, 2, 5)))
+    for bad in (lambda: markdown_table(["a"], None), lambda: markdown_table(["a"], [1]), lambda: people_sizes(9, 2)):
+        with pytest.raises(ValueError, match="markdown_table: header must be|per_decade: must be whole numbers"):
+            bad()
+
+
 def test_list_columns_become_arrays():
     tracks = Tracks([0.0, 1.0], [1, 1], [0.0, 1.0], [0.0, 0.0], [1.0, 1.0], [0.0, 0.0])
     assert isinstance(tracks.x, np.ndarray) and len(tracks[1:]) == 1
