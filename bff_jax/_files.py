@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import glob
+import json
 import math
 import os
 import stat
@@ -17,6 +18,8 @@ def as_path(value, name: str = "path") -> Path:
     """`value` (a str or os.PathLike, not empty) as a Path, else InputError naming it."""
     if isinstance(value, bytes) or not isinstance(value, (str, os.PathLike)) or not str(value).strip():
         raise InputError(f"{name}: a file name, got {value!r:.60}")
+    if "\x00" in str(value):
+        raise InputError(f"{name}: a file name cannot hold a NUL byte, got {str(value)!r:.60}")
     return Path(value)
 
 
@@ -163,6 +166,8 @@ def regular_file(path: Path, what: str) -> None:
         raise FormatError(f"{path}: no such file (a {what})") from None
     except OSError as err:
         raise FormatError(f"{path}: cannot read {what}: {err.strerror}") from None
+    except ValueError:  # a NUL byte in the name
+        raise FormatError(f"{str(path)!r:.80}: no file name holds a NUL byte (a {what})") from None
     if not stat.S_ISREG(mode):
         raise FormatError(f"{path}: is {file_kind(mode)}, not a {what}")
 
@@ -173,3 +178,18 @@ def text_lines(path: Path, what: str, encoding: str = "utf-8") -> list[str]:
         return path.read_text(encoding=encoding).splitlines()
     except UnicodeDecodeError as err:
         raise FormatError(f"{path}: not UTF-8 text (byte {err.start}): not {what}") from None
+
+
+def read_json(path: Path, what: str):
+    """The JSON value of a UTF-8 file, or FormatError naming it (`what` it should be): unreadable, not UTF-8,
+    not JSON, or nested too deep to read."""
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except OSError as err:
+        raise FormatError(f"{path}: cannot read {what}: {err.strerror}") from None
+    except UnicodeDecodeError as err:
+        raise FormatError(f"{path}: not UTF-8 text (byte {err.start}): not {what}") from None
+    except ValueError as err:
+        raise FormatError(f"{path}: not valid JSON ({err}): not {what}") from None
+    except RecursionError:
+        raise FormatError(f"{path}: JSON nested too deep to read: not {what}") from None

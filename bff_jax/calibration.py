@@ -33,7 +33,7 @@ import numpy as np
 
 from bff_jax import pretrained
 from bff_jax._checks import check_prior, is_traced, real_array, scalar
-from bff_jax._files import as_path, atomic_path
+from bff_jax._files import as_path, atomic_path, read_json
 from bff_jax.errors import FormatError, InputError
 from bff_jax.scores import scores_from_counts
 
@@ -212,8 +212,8 @@ def read_calibration(folder: str | Path) -> dict:
         raise InputError(f"{path}: is a folder, not a calibration record")
     if not path.is_file():
         return {}
+    record = read_json(path, "a calibration record")
     try:
-        record = json.loads(path.read_text())
         check_weight(record["temper"])
         if "blend" in record:
             record["blend"] = _checked_companion(record["blend"], "blend")

@@ -18,10 +18,10 @@ from __future__ import annotations
 
 import dataclasses
 import importlib.resources
-import json
 from collections.abc import Mapping
 from pathlib import Path
 
+from bff_jax._files import read_json
 from bff_jax.errors import ConfigError, FormatError
 
 PREFIX = "pretrained:"
@@ -108,12 +108,7 @@ def root() -> Path:
 def read_manifest(path: str | Path | None = None) -> dict:
     """The manifest (default: the installed one); FormatError naming the file when it is unreadable."""
     path = Path(path) if path is not None else root() / MANIFEST
-    try:
-        record = json.loads(path.read_text(encoding="utf-8"))
-    except OSError as err:
-        raise FormatError(f"{path}: cannot read the manifest of the shipped priors: {err.strerror}") from None
-    except ValueError as err:
-        raise FormatError(f"{path}: not valid JSON: {err}") from None
+    record = read_json(path, "a manifest of the shipped priors")
     if not isinstance(record, dict) or record.get("schema") != SCHEMA or not isinstance(record.get("sets"), dict):
         raise FormatError(f"{path}: not a manifest of schema {SCHEMA}")
     return record

@@ -472,8 +472,43 @@ def test_generators_are_read_once_not_used_up_by_a_check():
     assert markdown_table(["a"], (r for r in [[1], [2]])) == "| a |\n|---|\n| 1 |\n| 2 |\n"
     np.testing.assert_array_equal(people_sizes(100, (m for m in (1, 2, 5))), people_sizes(100, (1, 2, 5)))
     for bad in (lambda: markdown_table(["a"], None), lambda: markdown_table(["a"], [1]), lambda: people_sizes(9, 2)):
-        with pytest.raises(ValueError, match="markdown_table: header must be|per_decade: must be whole numbers"):
+        with pytest.raises(ValueError, match=r"markdown_table: header must be|per_decade: must be whole numbers"):
             bad()
+
+
+def test_deep_nesting_nul_bytes_and_complex_keys_are_named(tmp_path):
+    from bff_jax import read_ros_map
+    from bff_jax.calibration import read_calibration
+    from bff_jax.io.model_file import save_model
+    from bff_jax.io.tracks import read_curated_csv
+    from bff_jax.pretrained import read_manifest
+
+    deep = tmp_path / "deep.yaml"
+    deep.write_text("image: m.pgm\nx: " + "[" * 20_000 + "]" * 20_000 + "\n")
+    keyed = tmp_path / "keyed.yaml"
+    keyed.write_text("? [a, b]\n: 1\n")
+    (tmp_path / "net").mkdir()
+    (tmp_path / "net" / "calibration.json").write_text("[" * 100_000)
+    manifest = tmp_path / "manifest.json"
+    manifest.write_text("[" * 100_000)
+    nested: list = []
+    for _ in range(100_000):
+        nested = [nested]
+    dirichlet = DirichletMap.create(np.full((1, 1, 8), 1 / 8), 5.0)
+    for call, message in (
+        (lambda: read_ros_map(deep), r"deep\.yaml: lists and mappings nest more than 16 deep \(line 2\)"),
+        (lambda: read_ros_map(keyed), r"keyed\.yaml: a key at line 1 is a list or mapping, not a name"),
+        (lambda: read_calibration(tmp_path / "net"), r"calibration\.json: JSON nested too deep to read"),
+        (lambda: read_manifest(manifest), r"manifest\.json: JSON nested too deep to read"),
+        (
+            lambda: save_model(tmp_path / "m.npz", dirichlet, Grid((0.0, 0.0), 1.0, (1, 1)), {"a": nested}),
+            "save_model: provenance is nested too deep to write as JSON",
+        ),
+        (lambda: read_curated_csv(tmp_path / "a\x00b.csv", "m"), "path: a file name cannot hold a NUL byte"),
+    ):
+        with pytest.raises(ValueError, match=message):
+            call()
+    assert not (tmp_path / "m.npz").exists()
 
 
 def test_list_columns_become_arrays():

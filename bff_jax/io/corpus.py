@@ -13,11 +13,11 @@ from __future__ import annotations
 
 import dataclasses
 import importlib.resources
-import json
 from pathlib import Path
 
 import numpy as np
 
+from bff_jax._files import read_json
 from bff_jax.errors import FormatError
 from bff_jax.grid import Grid
 from bff_jax.io.maps import OccupancyMap, read_ros_map
@@ -79,11 +79,8 @@ def read_index(corpus_dir: str | Path) -> dict:
         raise FormatError(
             f"{corpus_dir}: no {INDEX}; not a corpus folder (make one with python -m experiments.make_corpus)"
         )
-    try:
-        index = json.loads(path.read_text())
-    except json.JSONDecodeError as e:
-        raise FormatError(f"{path}: not valid JSON ({e})") from None
-    if index.get("format") != FORMAT:
+    index = read_json(path, "a corpus index")
+    if not isinstance(index, dict) or index.get("format") != FORMAT:
         raise FormatError(f"{path}: format {index.get('format')!r}, expected {FORMAT!r}")
     for entry in index.get("buildings", []):
         if entry.get("role") not in ROLES:
@@ -107,7 +104,7 @@ def load_building(folder: str | Path, role: str | None = None) -> Building:
     for name in (MAP_YAML, COUNTS, META):
         if not (folder / name).is_file():
             raise FormatError(f"{folder}: missing {name}")
-    meta = json.loads((folder / META).read_text())
+    meta = read_json(folder / META, "a building's metadata")
     occupancy = read_ros_map(folder / MAP_YAML)
     try:
         g = meta["grid"]

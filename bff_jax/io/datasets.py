@@ -9,9 +9,9 @@
 from __future__ import annotations
 
 import importlib.resources
-import json
 from pathlib import Path
 
+from bff_jax._files import read_json
 from bff_jax.errors import FormatError
 from bff_jax.grid import Grid
 from bff_jax.io.maps import OccupancyMap, read_ros_map
@@ -87,4 +87,4 @@ def floor_field_grid(occupancy: OccupancyMap, origin: tuple[float, float], resol
 def scenes_info(data_dir: str | Path) -> dict | None:
     """The metadata of simulated scenes (seeds, demand, counts), None for real data."""
     path = Path(data_dir) / SCENES_INFO
-    return json.loads(path.read_text()) if path.is_file() else None
+    return read_json(path, "the scenes' metadata") if path.is_file() else None

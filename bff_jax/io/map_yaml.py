@@ -18,8 +18,8 @@ _SHOW.maxstring, _SHOW.maxother, _SHOW.maxlist, _SHOW.maxdict, _SHOW.maxlevel = 
 _FLOAT = re.compile(r"^[-+]?(\.[0-9]+|[0-9]+(\.[0-9]*)?)([eE][-+]?[0-9]+)?$|^[-+]?\.(inf|Inf|INF)$|^\.(nan|NaN|NAN)$")
 
 
-class _DuplicateKey(Exception):
-    pass
+class _BadKey(Exception):
+    """A mapping key that is given twice, or is no name."""
 
 
 class _MapLoader(yaml.SafeLoader):
@@ -29,8 +29,10 @@ class _MapLoader(yaml.SafeLoader):
         seen: dict = {}
         for key_node, _ in node.value:
             key = self.construct_object(key_node, deep=deep)
+            if isinstance(key, (list, dict)):
+                raise _BadKey(f"a key at line {key_node.start_mark.line + 1} is a list or mapping, not a name")
             if key in seen:
-                raise _DuplicateKey(
+                raise _BadKey(
                     f"key {show(key)} appears twice (lines {seen[key]} and {key_node.start_mark.line + 1}): "
                     "which value is meant?"
                 )
@@ -81,10 +83,10 @@ def load_map_yaml(path: Path):
             f"{path}: the map YAML is not UTF-8 text (byte {err.start}: {err.object[err.start : err.start + 1]!r})"
         ) from None
     try:
-        alias = next((e for e in yaml.parse(text, Loader=_MapLoader) if isinstance(e, yaml.AliasEvent)), None)
+        alias = _first_alias(path, text)
         if alias is None:
             return yaml.load(text, Loader=_MapLoader)
-    except _DuplicateKey as err:
+    except _BadKey as err:
         raise FormatError(f"{path}: {err}") from None
     except yaml.YAMLError as err:
         mark = getattr(err, "problem_mark", None)
@@ -93,3 +95,23 @@ def load_map_yaml(path: Path):
     mark = alias.start_mark
     where = f" at line {mark.line + 1}" if mark is not None else ""
     raise FormatError(f"{path}: an alias (*{alias.anchor}){where}: a map YAML holds plain values only")
+
+
+MAX_DEPTH = 16  # lists and mappings in one another, at most: a map YAML is flat
+
+
+def _first_alias(path, text: str):
+    """The first alias event of a YAML text, or None; FormatError once lists and mappings nest past MAX_DEPTH
+    (PyYAML would recurse, slowly, into a RecursionError)."""
+    depth = 0
+    for event in yaml.parse(text, Loader=_MapLoader):
+        if isinstance(event, yaml.AliasEvent):
+            return event
+        if isinstance(event, (yaml.SequenceStartEvent, yaml.MappingStartEvent)):
+            depth += 1
+            if depth > MAX_DEPTH:
+                line = event.start_mark.line + 1 if event.start_mark is not None else "?"
+                raise FormatError(f"{path}: lists and mappings nest more than {MAX_DEPTH} deep (line {line})")
+        elif isinstance(event, (yaml.SequenceEndEvent, yaml.MappingEndEvent)):
+            depth -= 1
+    return None

@@ -116,6 +116,8 @@ def save_model(
         text = json.dumps(provenance, allow_nan=False)
     except (ValueError, TypeError) as err:
         raise FormatError(f"save_model: {err} (a model file could not be read back)") from None
+    except RecursionError:
+        raise FormatError("save_model: provenance is nested too deep to write as JSON") from None
     if not isinstance(provenance, dict):
         raise FormatError(f"save_model: provenance: a JSON object (a dict), got {type(provenance).__name__}")
     _check_text_keys(provenance)
