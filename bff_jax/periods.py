@@ -28,6 +28,7 @@ from bff_jax._checks import (
     scalar,
     whole,
 )
+from bff_jax._system import check_memory
 from bff_jax.alpha import fit_alpha
 from bff_jax.defaults import DAY_S as DAY_S
 from bff_jax.defaults import HOUR_S as HOUR_S
@@ -35,6 +36,8 @@ from bff_jax.errors import InputError
 from bff_jax.floor_field import _flat_index
 from bff_jax.grid import Grid, check_grid
 from bff_jax.posterior import dirichlet_posterior_mean
+
+MAX_PERIODS = 86_400  # periods of a cycle at most: one a second of a day
 
 
 def _positive(value, name: str) -> float:
@@ -99,8 +102,9 @@ def period_counts(grid: Grid, x, y, angles, periods, n_periods: int, k: int = 8)
     check_grid(grid)
     k = check_k(k)
     x, y, angles = check_points(x, y, angles)
-    if not whole(n_periods, 1):
-        raise InputError(f"n_periods: expected a positive whole number, got {n_periods!r}")
+    if not whole(n_periods, 1, MAX_PERIODS):
+        raise InputError(f"n_periods: expected a whole number from 1 to {MAX_PERIODS:,}, got {n_periods!r:.60}")
+    check_memory(4.0 * n_periods * grid.n_cells * k, f"period_counts: {n_periods:,} periods x {grid.n_cells:,} cells")
     periods = np.asarray(periods)
     if periods.shape != np.shape(x) or not np.issubdtype(periods.dtype, np.integer):
         raise InputError(

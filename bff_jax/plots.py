@@ -11,18 +11,26 @@ from matplotlib.figure import Figure
 from matplotlib.ticker import MaxNLocator
 
 from bff_jax import heldout
-from bff_jax._files import atomic_path
+from bff_jax._checks import real_array, whole
+from bff_jax._files import as_path, atomic_path
 from bff_jax.directions import bin_vectors
+from bff_jax.errors import InputError
 from bff_jax.floor_field import floor_field, transition_counts
-from bff_jax.grid import Grid
+from bff_jax.grid import Grid, check_grid
 from bff_jax.io.maps import OccupancyMap
 from bff_jax.likelihood import FF, UNIFORM, Curves
 from bff_jax.scores import LABELS
 
+MAX_DPI = 1200  # dots per inch at most: a print's resolution
+
 
 def save_figure(fig: Figure, path: str | Path, dpi: int = 120) -> Path:
     """Write a figure as PNG atomically."""
-    path = Path(path)
+    if not isinstance(fig, Figure):
+        raise InputError(f"fig: a matplotlib Figure, got {type(fig).__name__}")
+    path = as_path(path, "save_figure: path")
+    if not whole(dpi, 10, MAX_DPI):
+        raise InputError(f"dpi: a whole number of dots per inch from 10 to {MAX_DPI}, got {dpi!r:.60}")
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format="png", dpi=dpi, bbox_inches="tight")
     return path
@@ -110,8 +118,14 @@ def block_means(model, grid: Grid, block: int) -> tuple[np.ndarray, Grid]:
       (ceil(rows / block), ceil(cols / block), k) float64 means (all zero for a block without a model),
       and their grid.
     """
-    model = np.asarray(model, np.float64)
+    check_grid(grid)
+    model = real_array(model, "block_means: model")
+    if model.ndim != 3 or model.shape[:2] != grid.shape:
+        raise InputError(f"block_means: model of shape {model.shape} is not (rows, cols, k) on the grid {grid.shape}")
     rows, cols, k = model.shape
+    if not whole(block, 1):
+        raise InputError(f"block: a whole number of cells >= 1, got {block!r:.60}")
+    block = min(int(block), max(rows, cols))  # one block holds the whole grid already
     padded = np.pad(model, ((0, -rows % block), (0, -cols % block), (0, 0)))
     r, c = padded.shape[0] // block, padded.shape[1] // block
     sums = padded.reshape(r, block, c, block, k).sum((1, 3))

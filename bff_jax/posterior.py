@@ -2,12 +2,16 @@
 
 from __future__ import annotations
 
+import math
+
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 from bff_jax._checks import check_alpha, check_alpha_type, check_counts, check_k, check_prior, is_traced
+from bff_jax._system import check_memory
 from bff_jax.errors import InputError
+from bff_jax.grid import MAX_GRID_CELLS
 
 
 def _float_dtype(*arrays):
@@ -126,6 +130,10 @@ def uniform_prior(k: int = 8, shape: tuple[int, ...] = ()):
         isinstance(n, (int, np.integer)) and not isinstance(n, bool) and n >= 0 for n in shape
     ):
         raise InputError(f"shape: expected a tuple of sizes >= 0 for the cell axes, e.g. (rows, cols), got {shape!r}")
+    cells = math.prod(int(n) for n in shape)
+    if cells > MAX_GRID_CELLS:
+        raise InputError(f"shape: {shape} holds {cells:.3g} cells, more than the {MAX_GRID_CELLS:,} of a grid")
+    check_memory(4.0 * cells * k, f"uniform_prior: {cells:,} cells x {k} bins")
     return jnp.full((*shape, k), 1.0 / k, dtype=jnp.result_type(float))
 
 

@@ -511,6 +511,29 @@ def test_deep_nesting_nul_bytes_and_complex_keys_are_named(tmp_path):
     assert not (tmp_path / "m.npz").exists()
 
 
+def test_sizes_that_would_take_the_machine_are_refused_before_any_allocation(tmp_path):
+    from matplotlib.figure import Figure
+
+    from bff_jax.periods import period_counts
+    from bff_jax.plots import block_means, save_figure
+
+    grid = Grid((0.0, 0.0), 1.0, (3, 3))
+    for call, message in (
+        (lambda: uniform_prior(8, (10**6, 10**6)), r"shape: \(1000000, 1000000\) holds 1e\+12 cells, more than"),
+        (lambda: uniform_prior(1024, (10**4, 10**4)), "uniform_prior: 100,000,000 cells x 1024 bins would need"),
+        (lambda: period_counts(grid, [0.5], [0.5], [0.0], np.array([0]), 2 * 10**7), "n_periods: .* from 1 to 86,400"),
+        (lambda: save_figure(Figure(), tmp_path / "f.png", dpi=10**6), "dpi: a whole number of dots per inch"),
+        (lambda: save_figure(Figure(), None), "save_figure: path: a file name"),
+        (lambda: block_means(np.full((3, 3, 8), 1 / 8), grid, 0), "block: a whole number of cells >= 1"),
+        (lambda: block_means(np.full((2, 3, 8), 1 / 8), grid, 2), r"model of shape \(2, 3, 8\) is not"),
+    ):
+        with pytest.raises(ValueError, match=message):
+            call()
+    means, coarse = block_means(np.full((3, 3, 8), 1 / 8), grid, 10**6)  # one block holds the grid already
+    assert means.shape == (1, 1, 8) and coarse.shape == (1, 1)
+    assert not list(tmp_path.iterdir())
+
+
 def test_list_columns_become_arrays():
     tracks = Tracks([0.0, 1.0], [1, 1], [0.0, 1.0], [0.0, 0.0], [1.0, 1.0], [0.0, 0.0])
     assert isinstance(tracks.x, np.ndarray) and len(tracks[1:]) == 1
