@@ -84,13 +84,24 @@ def check_model(model, name: str = "model") -> None:
         )
 
 
+def check_real(value, name: str) -> None:
+    """InputError unless value holds real numbers JAX can take, in one shape (tracers: not complex)."""
+    _check_real(value, name)
+
+
 def _check_real(value, name: str) -> None:
-    if np.iscomplexobj(value):
+    try:
+        dtype = value.dtype if hasattr(value, "dtype") else np.asarray(value).dtype
+    except (TypeError, ValueError, OverflowError):  # a ragged list, or ints past int64
+        raise InputError(f"{name}: must be real numbers of one shape, got {type(value).__name__}") from None
+    if np.issubdtype(dtype, np.complexfloating):
         raise InputError(f"{name}: complex numbers are not allowed; pass real ones")
-    if not is_traced(value):
-        dtype = np.asarray(value).dtype
-        if not (np.issubdtype(dtype, np.integer) or np.issubdtype(dtype, np.floating)):
-            raise InputError(f"{name}: must be real numbers, got {dtype}")
+    if is_traced(value):
+        return
+    if dtype.kind in "mM" or not (np.issubdtype(dtype, np.integer) or np.issubdtype(dtype, np.floating)):
+        raise InputError(f"{name}: must be real numbers, got {dtype}")
+    if dtype.itemsize > 8:
+        raise InputError(f"{name}: {dtype} is wider than the float64 JAX computes with; pass float64")
 
 
 def check_counts(counts, name: str = "counts") -> None:
@@ -147,6 +158,9 @@ def check_alpha(alpha, name: str = "alpha") -> None:
 
 def check_points(x, y, angles) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Shapes equal and values finite; returns the inputs unchanged."""
+    if not is_traced(x, y, angles):
+        for name, v in (("x", x), ("y", y), ("angles", angles)):
+            _check_real(v, name)
     shapes = {np.shape(x), np.shape(y), np.shape(angles)}
     if len(shapes) != 1:
         raise InputError(
@@ -154,9 +168,6 @@ def check_points(x, y, angles) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         )
     if not is_traced(x, y, angles):
         for name, v in (("x", x), ("y", y), ("angles", angles)):
-            dtype = np.asarray(v).dtype
-            if not np.issubdtype(dtype, np.integer) and not np.issubdtype(dtype, np.floating):
-                raise InputError(f"{name}: must be real numbers, got {dtype}")
             finite = np.isfinite(np.asarray(v))
             if not finite.all():
                 raise InputError(

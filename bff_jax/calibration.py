@@ -32,7 +32,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from bff_jax import pretrained
-from bff_jax._checks import check_prior, is_traced, real_array, scalar
+from bff_jax._checks import check_prior, check_real, is_traced, real_array, scalar
 from bff_jax._files import as_path, atomic_path, read_json
 from bff_jax.errors import FormatError, InputError
 from bff_jax.scores import scores_from_counts
@@ -51,6 +51,7 @@ def check_weight(weight, name: str = "weight") -> float:
 
 def _probabilities(prior, name: str):
     if not is_traced(prior):
+        check_real(prior, name)
         kind = np.asarray(prior).dtype
         if not np.issubdtype(kind, np.floating):
             raise InputError(f"{name}: must be (..., k) floating probabilities, got {kind}")

@@ -8,7 +8,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from bff_jax._checks import check_alpha, check_alpha_type, check_counts, check_prior, is_traced
+from bff_jax._checks import check_alpha, check_alpha_type, check_counts, check_prior, check_real, is_traced
 from bff_jax.alpha import dirichlet_multinomial_log_marginals
 from bff_jax.defaults import DEFAULT_ALPHA as DEFAULT_ALPHA
 from bff_jax.errors import InputError
@@ -68,8 +68,8 @@ class DirichletMap:
         if not is_traced(alpha):
             check_alpha(alpha)  # before a cast to float32 could overflow
         for name, value in (("prior", prior), ("counts", counts)):
-            if not is_traced(value) and value is not None and np.iscomplexobj(value):
-                raise InputError(f"{name}: complex numbers are not allowed; pass real ones")
+            if not is_traced(value) and value is not None:
+                check_real(value, name)
         if counts is not None and not is_traced(counts):
             _check_int32(np.asarray(counts))
         try:

@@ -8,7 +8,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from bff_jax._checks import check_counts, check_k, check_points, check_sizes, is_traced, scalar
+from bff_jax._checks import check_counts, check_k, check_points, check_real, check_sizes, is_traced, scalar
 from bff_jax.directions import direction_bins
 from bff_jax.errors import InputError
 from bff_jax.grid import Grid, check_grid
@@ -65,6 +65,8 @@ def pad_off_grid(grid: Grid, x, y, angles, multiple: int) -> tuple[np.ndarray, n
 def count_outside(grid: Grid, x, y) -> int:
     """Number of points outside the grid (one jitted pass, coordinates taken relative to the origin first)."""
     check_grid(grid)
+    check_real(x, "x")
+    check_real(y, "y")
     if np.shape(x) != np.shape(y):
         raise InputError(f"x, y: must have one shape, got {np.shape(x)} and {np.shape(y)}")
     if np.size(x) == 0:

@@ -8,7 +8,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from bff_jax._checks import check_alpha, check_alpha_type, check_counts, check_k, check_prior, is_traced
+from bff_jax._checks import check_alpha, check_alpha_type, check_counts, check_k, check_prior, check_real, is_traced
 from bff_jax._system import check_memory
 from bff_jax.errors import InputError
 from bff_jax.grid import MAX_GRID_CELLS
@@ -85,6 +85,9 @@ def checked_dirichlet(prior, counts, alpha, what: str):
     for name, value in (("prior", prior), ("counts", counts)):
         if value is None or isinstance(value, (str, bytes, dict, set)):
             raise InputError(f"{name}: must be an array of shape (..., k), got {type(value).__name__}")
+    for name, value in (("prior", prior), ("counts", counts)):
+        if not is_traced(value):
+            check_real(value, name)
     prior, counts = (np.asarray(v) if isinstance(v, (list, tuple)) else v for v in (prior, counts))
     prior_shape, counts_shape, alpha_shape = jnp.shape(prior), jnp.shape(counts), jnp.shape(alpha)
     if len(prior_shape) < 1 or len(counts_shape) < 1:

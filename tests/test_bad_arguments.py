@@ -214,7 +214,7 @@ A = np.array([0.5])
     [
         (lambda: GRID_23.cell_index("1", "1"), "x, y: must be real numbers of metres, got <U1"),
         (lambda: GRID_23.cell_index(True, False), "x, y: must be real numbers of metres, got bool"),
-        (lambda: count_outside(GRID_23, None, None), "x, y: must be real numbers of metres, got object"),
+        (lambda: count_outside(GRID_23, None, None), "x: must be real numbers, got object"),
         (lambda: Grid((0, 0), 1.0, (1e308, 3)), r"Grid: 1e\+308 x 3 cells, more than"),
         (lambda: Grid.covering(0, 0, 1, 1, 2**1100), r"resolution 1358298529049385849277351428359266778603\d+\.\.\."),
         (lambda: OccupancyMap.from_occupied([["a"]]), "occupied must be bools"),
@@ -349,8 +349,8 @@ def _rollout(**kwargs):
         (lambda: window_scale(np.nan, 0.1), "input_resolution: positive metres per pixel"),
         (lambda: window_scale(-0.4, -0.1), "positive metres per pixel"),
         (lambda: window_scales(0.4, 0.1, multiples="ab"), "multiples: whole numbers >= 1"),
-        (lambda: DirichletMap.create(P4, 5.0, counts="x"), "counts: expected numbers"),
-        (lambda: Tracks(["a"], [1], [0.0], [0.0], [1.0], [0.0]), "Tracks: time must be real numbers"),
+        (lambda: DirichletMap.create(P4, 5.0, counts="x"), "counts: must be real numbers"),
+        (lambda: Tracks(["a"], [1], [0.0], [0.0], [1.0], [0.0]), "Tracks: time: must be real numbers"),
         (lambda: atc_hourly.load_hours(".", [9], ("train", "train")), "parts: each of train, test at most once"),
         (lambda: CliffMap.from_components([[(0.0, 1.0, np.eye(2), 1.0)]] * 2, [[-1e308, 0], [1e308, 0]]), "past 1e"),
     ],
@@ -532,6 +532,32 @@ def test_sizes_that_would_take_the_machine_are_refused_before_any_allocation(tmp
     means, coarse = block_means(np.full((3, 3, 8), 1 / 8), grid, 10**6)  # one block holds the grid already
     assert means.shape == (1, 1, 8) and coarse.shape == (1, 1)
     assert not list(tmp_path.iterdir())
+
+
+def test_float128_timedelta_and_ragged_inputs_are_named():
+    from bff_jax.calibration import temper
+    from bff_jax.floor_field import count_outside, transition_counts
+    from bff_jax.scores import scores_from_counts
+
+    p8, ones, wide = np.full(8, 1 / 8), np.ones(8), np.longdouble
+    grid = Grid((0.0, 0.0), 1.0, (1, 1))
+    for call, message in (
+        (lambda: posterior(p8.astype(wide), ones, 1.0), "prior: float128 is wider than the float64 JAX computes"),
+        (lambda: posterior(p8, ones, wide(1)), "alpha: float128 is wider"),
+        (lambda: posterior(p8, ones.astype("m8[s]"), 1.0), r"counts: must be real numbers, got timedelta64\[s\]"),
+        (lambda: posterior([[0.5, 0.5], [1.0]], ones, 1.0), "prior: must be real numbers of one shape, got list"),
+        (lambda: DirichletMap.create(p8, 1.0, ones.astype("m8[s]")), "counts: must be real numbers, got timedelta"),
+        (lambda: DirichletMap.create(p8, 1.0, ones.astype(wide)), "counts: float128 is wider"),
+        (lambda: direction_bins(np.ones(3, wide)), "angles: float128 is wider"),
+        (lambda: transition_counts(grid, [0.5], [0.5], np.ones(1, wide)), "angles: float128 is wider"),
+        (lambda: scores_from_counts([[[1.0]] * 8, [1.0]], np.ones((1, 1, 8)), 8), "model: must be real numbers of"),
+        (lambda: temper([[0.5, 0.5], [1.0]], 0.5), "prior: must be real numbers of one shape"),
+        (lambda: count_outside(grid, [[0.5], [1.0, 2.0]], [0.5]), "x: must be real numbers of one shape"),
+        (lambda: OccupancyMap([[0, 0], [0]], grid), "OccupancyMap: values: must be real numbers of one shape"),
+        (lambda: Tracks([[0.0], [1.0, 2.0]], [1], [0.0], [0.0], [1.0], [0.0]), "Tracks: time: must be real numbers"),
+    ):
+        with pytest.raises(ValueError, match=message):
+            call()
 
 
 def test_list_columns_become_arrays():

@@ -12,7 +12,7 @@ import numpy as np
 import yaml
 from PIL import Image
 
-from bff_jax._checks import real_array, scalar
+from bff_jax._checks import check_real, real_array, scalar
 from bff_jax._files import as_path, atomic_path, regular_file
 from bff_jax.errors import FormatError
 from bff_jax.grid import Grid
@@ -46,6 +46,7 @@ class OccupancyMap:
     def __post_init__(self):
         if not isinstance(self.grid, Grid):
             raise FormatError(f"OccupancyMap: grid must be a bff_jax.Grid, got {type(self.grid).__name__}")
+        check_real(self.values, "OccupancyMap: values")
         values = np.asarray(self.values)
         if values.ndim != 2 or values.shape != self.grid.shape:
             raise FormatError(f"OccupancyMap: values shape {values.shape} does not match grid shape {self.grid.shape}")

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bff_jax._checks import whole
+from bff_jax._checks import check_real, whole
 from bff_jax._files import as_path, atomic_path, regular_file
 from bff_jax.defaults import ANGLE_UNITS as ANGLE_UNITS
 from bff_jax.defaults import DEFAULT_MIN_SPEED as DEFAULT_MIN_SPEED
@@ -63,6 +63,7 @@ class Tracks:
 
     def __post_init__(self):
         for field in _ARRAY_FIELDS:
+            check_real(getattr(self, field), f"Tracks: {field}")
             column = np.asarray(getattr(self, field))
             if column.dtype == bool or not (
                 np.issubdtype(column.dtype, np.integer) or np.issubdtype(column.dtype, np.floating)
