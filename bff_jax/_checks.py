@@ -21,6 +21,15 @@ def whole(value, least: int | None = None, most: int | None = None) -> bool:
     return bool((least is None or value >= least) and (most is None or value <= most))
 
 
+def person_ids(value, name: str = "person_id") -> np.ndarray:
+    """(n,) integer person ids as an array, or InputError naming them: text, floats, NaN and bools are no ids."""
+    _check_real(value, name)
+    ids = np.asarray(value)
+    if ids.ndim != 1 or ids.dtype == bool or not np.issubdtype(ids.dtype, np.integer):
+        raise InputError(f"{name}: a 1-D array of whole-number ids, got {ids.dtype} of shape {ids.shape}")
+    return ids
+
+
 def check_k(k) -> int:
     """k as an int, or ValueError unless it is a whole number of direction bins from 1 to MAX_K."""
     if not whole(k, 1, MAX_K):

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from bff_jax._checks import check_counts, check_sizes
+from bff_jax._checks import check_counts, check_sizes, person_ids, real_array
 from bff_jax.errors import InputError
 from bff_jax.floor_field import transition_counts
 from bff_jax.grid import Grid, check_grid
@@ -27,8 +27,8 @@ from bff_jax.grid import Grid, check_grid
 def people_per_cell(grid: Grid, person_id, x, y) -> np.ndarray:
     """(rows, cols) int32: distinct people with at least one observation in each cell (outside points ignored)."""
     check_grid(grid)
-    person_id = np.asarray(person_id)
-    x, y = np.asarray(x, float), np.asarray(y, float)
+    person_id = person_ids(person_id)
+    x, y = real_array(x, "x"), real_array(y, "y")
     if not (person_id.shape == x.shape == y.shape) or x.ndim != 1:
         raise InputError(f"person_id, x, y: must be 1-D of equal length, got {person_id.shape}, {x.shape}, {y.shape}")
     row, col, inside = (np.asarray(a) for a in grid.cell_index(x, y))
@@ -42,11 +42,14 @@ def people_per_cell(grid: Grid, person_id, x, y) -> np.ndarray:
 def cumulative_people_per_cell(grid: Grid, person_id, x, y, sizes) -> np.ndarray:
     """(T, rows, cols) int32: `people_per_cell` of the first n observations, for each n of `sizes`."""
     check_grid(grid)
-    person_id = np.asarray(person_id)
+    person_id = person_ids(person_id)
+    x, y = real_array(x, "x"), real_array(y, "y")
+    if not (person_id.shape == x.shape == y.shape):
+        raise InputError(f"person_id, x, y: must be 1-D of equal length, got {person_id.shape}, {x.shape}, {y.shape}")
     sizes = check_sizes(sizes)
     if sizes.ndim != 1 or (sizes.size and (sizes.min() < 0 or sizes.max() > person_id.size)):
         raise InputError(f"sizes: must be 1-D, each in 0..{person_id.size}")
-    row, col, inside = (np.asarray(a) for a in grid.cell_index(np.asarray(x, float), np.asarray(y, float)))
+    row, col, inside = (np.asarray(a) for a in grid.cell_index(x, y))
     cell = np.where(inside, row.astype(np.int64) * grid.shape[1] + col, -1)
     _, codes = np.unique(person_id, return_inverse=True)
     key = codes.ravel().astype(np.int64) * (grid.shape[0] * grid.shape[1] + 1) + (cell + 1)

@@ -38,7 +38,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from bff_jax._checks import check_alpha, check_k, check_points, check_prior, whole
+from bff_jax._checks import check_alpha, check_k, check_points, check_prior, person_ids, whole
 from bff_jax._files import json_safe
 from bff_jax.alpha import ALPHA_SIGMA, LOG_ALPHA_GRID, check_sigma, empirical_bayes_alpha_entries, heldout_log_scores
 from bff_jax.defaults import ALPHA_RULES as ALPHA_RULES
@@ -315,6 +315,7 @@ def _sizes(people) -> np.ndarray:
 
 def _check_evaluation_people(person_id: np.ndarray, shape: tuple, pool_people: np.ndarray) -> None:
     """InputError unless the evaluation's person ids are one per observation and none is a pool person."""
+    person_id = person_ids(person_id, "evaluation: person_id")
     if person_id.shape != shape:
         raise InputError(f"evaluation: person_id has shape {person_id.shape}, the points {shape}")
     shared = np.intersect1d(person_id, pool_people)

@@ -18,6 +18,7 @@ from bff_jax._checks import (
     check_prior,
     check_sizes,
     check_sizes_within,
+    is_traced,
     scalar,
     whole,
 )
@@ -285,6 +286,13 @@ def _effective(q, cum_people, dtype):
     """Counts weighed by people: the floor field q / N is unchanged and a cell counts its P people, q P / N."""
     if cum_people is None or np.shape(cum_people) != q.shape[:-1]:
         raise InputError(f'alpha="fit-people": cum_people must have shape {q.shape[:-1]}, got {np.shape(cum_people)}')
+    if not is_traced(cum_people, q):
+        check_counts(np.asarray(cum_people)[..., None], "cum_people")
+        people, n_obs = np.asarray(cum_people, np.float64), np.asarray(q, np.float64).sum(-1)
+        if (people != np.round(people)).any() or (people > n_obs).any() or ((people == 0) & (n_obs > 0)).any():
+            raise InputError(
+                "cum_people: whole numbers of people, from 1 to N in every cell with N > 0 observations, 0 elsewhere"
+            )
     n = q.sum(-1, keepdims=True).astype(dtype)
     return q.astype(dtype) * jnp.where(n > 0, jnp.asarray(cum_people, dtype)[..., None] / jnp.maximum(n, 1), 0.0)
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from bff_jax._checks import real_array
+from bff_jax._checks import person_ids, real_array
 from bff_jax.errors import InputError
 
 
@@ -116,10 +116,13 @@ def people_seen(person_id, sizes) -> np.ndarray:
     Returns:
       (T,) int64.
     """
-    person_id = np.asarray(person_id)
-    sizes = np.asarray(sizes, dtype=np.int64)
-    if person_id.ndim != 1:
-        raise InputError(f"person_id: must be 1-D, got shape {person_id.shape}")
+    person_id = person_ids(person_id)
+    try:
+        sizes = np.asarray(sizes)
+    except (TypeError, ValueError):
+        sizes = np.asarray(None)
+    if sizes.ndim != 1 or sizes.dtype == bool or not np.issubdtype(sizes.dtype, np.integer):
+        raise InputError(f"sizes: a 1-D array of whole numbers of observations, got {sizes.dtype} {sizes.shape}")
     if sizes.size and (sizes.min() < 0 or sizes.max() > person_id.size):
         raise InputError(f"sizes: must lie in 0..{person_id.size}, got {sizes.min()}..{sizes.max()}")
     first = np.zeros(person_id.size + 1, np.int64)

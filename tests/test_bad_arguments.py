@@ -560,6 +560,34 @@ def test_float128_timedelta_and_ragged_inputs_are_named():
             call()
 
 
+def test_person_ids_and_people_counts_are_checked_where_people_are_counted():
+    from bff_jax.effective_counts import people_per_cell
+    from bff_jax.likelihood import curves_from_counts
+    from bff_jax.trajectories import people_seen
+
+    grid = Grid((0.0, 0.0), 1.0, (1, 1))
+    cum = np.zeros((1, 1, 1, 8), np.int32)
+    cum[0, 0, 0, 0] = 4
+    held = np.ones((1, 1, 8), np.int32)
+    for call, message in (
+        (lambda: people_seen([3, 3, 1, 2], [1.7]), "sizes: a 1-D array of whole numbers of observations"),
+        (lambda: people_per_cell(grid, [np.nan, 1.0], [0.5, 0.5], [0.5, 0.5]), "person_id: a 1-D array of whole"),
+        (lambda: people_per_cell(grid, ["a", "b"], [0.5, 0.5], [0.5, 0.5]), "person_id: must be real numbers"),
+        (
+            lambda: curves_from_counts(cum, held, [4], grid, 8, 4, 0, {}, "fit-people", cum_people=-np.ones((1, 1, 1))),
+            "cum_people: 1 entries are negative",
+        ),
+        (
+            lambda: curves_from_counts(
+                cum, held, [4], grid, 8, 4, 0, {}, "fit-people", cum_people=np.full((1, 1, 1), 9)
+            ),
+            "cum_people: whole numbers of people, from 1 to N",
+        ),
+    ):
+        with pytest.raises(ValueError, match=message):
+            call()
+
+
 def test_list_columns_become_arrays():
     tracks = Tracks([0.0, 1.0], [1, 1], [0.0, 1.0], [0.0, 0.0], [1.0, 1.0], [0.0, 0.0])
     assert isinstance(tracks.x, np.ndarray) and len(tracks[1:]) == 1
