@@ -12,7 +12,7 @@ import dataclasses
 
 import numpy as np
 
-from bff_jax._checks import check_points, real_array, scalar
+from bff_jax._checks import check_points, person_ids, real_array, scalar
 from bff_jax.directions import direction_bins
 from bff_jax.errors import InputError
 from bff_jax.grid import Grid, check_grid
@@ -33,7 +33,7 @@ def resample_index(person_id, time, period: float = COMMON_PERIOD) -> np.ndarray
       person_id, time: (n,) arrays.
     """
     period = scalar(period, "period", lambda v: v >= 1e-6, "positive seconds (at least 1e-6)")
-    person_id, time = np.asarray(person_id), real_array(time, "time")
+    person_id, time = person_ids(person_id), real_array(time, "time")
     if person_id.shape != time.shape or time.ndim != 1:
         raise InputError(f"person_id, time: must be 1-D of equal length, got {person_id.shape} and {time.shape}")
     n = time.size
@@ -101,7 +101,7 @@ def learning_speed(grid: Grid, person_id, x, y, angles, level: float = 0.9, k: i
     """
     check_grid(grid)
     level = scalar(level, "level", lambda v: 0 < v <= 1, "must lie in (0, 1]")
-    person_id = np.asarray(person_id)
+    person_id = person_ids(person_id)
     check_points(x, y, angles)
     n = person_id.size
     if person_id.shape != np.shape(x):

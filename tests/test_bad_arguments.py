@@ -588,6 +588,27 @@ def test_person_ids_and_people_counts_are_checked_where_people_are_counted():
             call()
 
 
+def test_maps_grids_and_counts_of_the_training_windows_are_checked():
+    from bff_jax.prior.prior_maps import free_cells
+    from bff_jax.prior.windows import occupancy_values, training_pairs, windows_at
+
+    grid = Grid((0.0, 0.0), 1.0, (2, 2))
+    occupancy = OccupancyMap(np.zeros((20, 20), np.int8), Grid((0.0, 0.0), 0.1, (20, 20)))
+    negative = np.zeros((2, 2, 8))
+    negative[..., 0], negative[..., 1] = 2, -1
+    for call, message in (
+        (lambda: training_pairs(occupancy, grid, negative, 1, 4), "counts: 4 entries are negative"),
+        (lambda: training_pairs(occupancy, grid, np.ones((2, 2, 8)), 1, 4, min_count="1"), "min_count: a whole"),
+        (lambda: training_pairs(occupancy, None, np.ones((2, 2, 8)), 1, 4), "grid"),
+        (lambda: occupancy_values(None), "occupancy: an OccupancyMap"),
+        (lambda: windows_at(None, [0.0], [0.0], 1, 4), "windows_at: occupancy: an OccupancyMap"),
+        (lambda: free_cells(None, grid), "occupancy: an OccupancyMap"),
+        (lambda: learning_speed(grid, np.ones((2, 2), int), *np.ones((3, 2, 2)), 0.9), "person_id: a 1-D array"),
+    ):
+        with pytest.raises(ValueError, match=message):
+            call()
+
+
 def test_list_columns_become_arrays():
     tracks = Tracks([0.0, 1.0], [1, 1], [0.0, 1.0], [0.0, 0.0], [1.0, 1.0], [0.0, 0.0])
     assert isinstance(tracks.x, np.ndarray) and len(tracks[1:]) == 1

@@ -14,7 +14,7 @@ from PIL import Image
 
 from bff_jax._checks import check_real, real_array, scalar
 from bff_jax._files import as_path, atomic_path, regular_file
-from bff_jax.errors import FormatError
+from bff_jax.errors import FormatError, InputError
 from bff_jax.grid import Grid
 from bff_jax.io.map_yaml import load_map_yaml, show
 
@@ -132,6 +132,12 @@ class OccupancyMap:
 
 
 _KNOWN_KEYS = (*_REQUIRED_KEYS, "negate", "occupied_thresh", "free_thresh", "mode")
+
+
+def check_occupancy(occupancy, name: str = "occupancy") -> None:
+    """InputError unless `occupancy` is an OccupancyMap (`read_ros_map`, ...)."""
+    if not isinstance(occupancy, OccupancyMap):
+        raise InputError(f"{name}: an OccupancyMap (read_ros_map, ...), got {type(occupancy).__name__}")
 
 
 def _warn_unknown_keys(meta: dict, path: Path) -> None:

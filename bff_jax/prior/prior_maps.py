@@ -13,8 +13,8 @@ from bff_jax.defaults import CELLS as CELLS
 from bff_jax.defaults import Cells as Cells
 from bff_jax.dirichlet import DEFAULT_ALPHA, DirichletMap
 from bff_jax.errors import InputError
-from bff_jax.grid import Grid
-from bff_jax.io.maps import OccupancyMap
+from bff_jax.grid import Grid, check_grid
+from bff_jax.io.maps import OccupancyMap, check_occupancy
 from bff_jax.io.model_file import load_model, save_model
 from bff_jax.parallel import Mesh, batch_placer
 from bff_jax.prior.checkpoints import Which
@@ -90,6 +90,8 @@ class PriorMap:
 
 def free_cells(occupancy: OccupancyMap, grid: Grid) -> np.ndarray:
     """(rows, cols) bool: cells with at least one free map pixel."""
+    check_occupancy(occupancy)
+    check_grid(grid)
     rows, cols = np.nonzero(occupancy.values == 0)
     x, y = occupancy.grid.cell_centres()
     row, col, inside = grid.cell_index(x[rows, cols], y[rows, cols])
@@ -135,6 +137,10 @@ def prior_map(
 
     A network with a concentration head also gives the map's `concentration`.
     """
+    check_occupancy(occupancy)
+    check_grid(grid)
+    if source is not None and not isinstance(source, dict):
+        raise InputError(f"source: a dict of how the map was made, or None, got {type(source).__name__}")
     if cells not in CELLS:
         raise InputError(f"cells: must be one of {', '.join(CELLS)}, got {cells!r}")
     temper = check_weight(temper)

@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from bff_jax._checks import real_array, scalar, whole
+from bff_jax._checks import check_counts, real_array, scalar, whole
 from bff_jax._system import check_memory
 from bff_jax.errors import InputError
-from bff_jax.grid import MAX_COORDINATE, Grid
-from bff_jax.io.maps import OccupancyMap
+from bff_jax.grid import MAX_COORDINATE, Grid, check_grid
+from bff_jax.io.maps import OccupancyMap, check_occupancy
 
 MAX_SCALE = 100_000  # map pixels per window pixel at most
 
@@ -39,6 +39,7 @@ def window_scales(input_resolution: float, map_resolution: float, multiples=(1,)
 
 def occupancy_values(occupancy: OccupancyMap, unknown: float = 1.0) -> np.ndarray:
     """(rows, cols) float32: 1 occupied, 0 free, `unknown` (0..1) for unknown pixels."""
+    check_occupancy(occupancy)
     unknown = scalar(unknown, "unknown", lambda v: 0 <= v <= 1, "the value of unknown map pixels, from 0 to 1")
     return np.where(occupancy.occupied, 1.0, np.where(occupancy.unknown, unknown, 0.0)).astype(np.float32)
 
@@ -112,6 +113,7 @@ def windows_at(
     Returns:
       (n, size, size, len(inputs)) float32 in [0, 1], or (n, size, size, len(scale) * len(inputs)).
     """
+    check_occupancy(occupancy, "windows_at: occupancy")
     x = np.atleast_1d(real_array(x, "windows_at: x", finite=False))
     y = np.atleast_1d(real_array(y, "windows_at: y", finite=False))
     scales = scale if isinstance(scale, tuple) else (scale,)
@@ -205,9 +207,14 @@ def training_pairs(
       windows (n, size, size, channels) float32 (per scale, one channel per map layer),
       targets (n, k) float32 floor-field distributions, cells (n, 2) int (row, col).
     """
+    check_occupancy(occupancy)
+    check_grid(grid)
+    check_counts(counts)
     counts = np.asarray(counts)
     if counts.ndim != 3 or counts.shape[:2] != grid.shape:
         raise InputError(f"counts: expected shape {(*grid.shape, 'k')}, got {counts.shape}")
+    if not whole(min_count, 0):
+        raise InputError(f"min_count: a whole number of observations >= 0, got {min_count!r:.60}")
     n = counts.sum(axis=-1)
     rows, cols = np.nonzero(n >= max(1, min_count))
     if rows.size == 0:
