@@ -72,6 +72,13 @@ class Grid:
     shape: tuple[int, int]
 
     def __post_init__(self):
+        values = (
+            *np.ravel(np.asarray(self.origin, dtype=object)),
+            self.resolution,
+            *np.ravel(np.asarray(self.shape, dtype=object)),
+        )
+        if any(isinstance(v, (bool, np.bool_)) for v in values):
+            raise InputError(f"Grid: origin, resolution and shape are numbers, not bools: {_shown(values)}")
         try:
             origin = tuple(float(v) for v in self.origin)
             resolution = float(self.resolution)
@@ -109,7 +116,7 @@ class Grid:
 
     @classmethod
     def covering(cls, x_min: float, y_min: float, x_max: float, y_max: float, resolution: float) -> Grid:
-        """The smallest grid with origin (x_min, y_min) whose cells cover the box (x_min < x_max, y_min < y_max).
+        """The smallest grid with origin (x_min, y_min) whose cells cover the box [x_min, x_max) x [y_min, y_max).
 
         ValueError for an empty box, a resolution that is not a positive
         number, or a grid of more than MAX_GRID_CELLS cells.
@@ -133,7 +140,12 @@ class Grid:
                 f"Grid.covering: {rows:.3g} x {cols:.3g} cells of {resolution:g} m is more than the "
                 f"{MAX_GRID_CELLS:,} cells a grid may have; use larger cells"
             )
-        return cls((x_min, y_min), resolution, (max(1, math.ceil(rows)), max(1, math.ceil(cols))))
+        # A far side that is an edge to rounding (0.07 / 0.01 = 7.000000000000001) ends the grid there.
+        sides = []
+        for n, lo, hi in ((rows, y_min, y_max), (cols, x_min, x_max)):
+            slack = EDGE_ULPS * np.finfo(np.float64).eps * ((abs(lo) + abs(hi)) / resolution + n)
+            sides.append(max(1, round(n) if abs(n - round(n)) <= slack else math.ceil(n)))
+        return cls((x_min, y_min), resolution, (sides[0], sides[1]))
 
     @property
     def n_cells(self) -> int:

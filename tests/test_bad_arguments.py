@@ -609,6 +609,20 @@ def test_maps_grids_and_counts_of_the_training_windows_are_checked():
             call()
 
 
+def test_a_covering_grid_ends_at_a_far_side_that_is_an_edge_to_rounding():
+    assert Grid.covering(0.0, 0.0, 0.07, 0.07, 0.01).shape == (7, 7)  # 0.07 / 0.01 = 7.000000000000001
+    assert Grid.covering(0.0, 0.0, 1.0, 1.0, 0.1).shape == (10, 10)
+    assert Grid.covering(0.0, 0.0, 1.05, 0.5, 0.1).shape == (5, 11)
+    sides = [(n, r) for n in range(1, 120) for r in (0.01, 0.05, 0.1, 0.3, 0.7)]
+    assert all(Grid.covering(0.3, -2.1, 0.3 + n * r, -2.1 + n * r, r).shape == (n, n) for n, r in sides)
+
+
+def test_a_grid_takes_no_bools():
+    for args in (((0, 0), 1.0, (np.True_, 3)), ((0, 0), True, (1, 3)), ((np.False_, 0), 1.0, (1, 3))):
+        with pytest.raises(ValueError, match="Grid: origin, resolution and shape are numbers, not bools"):
+            Grid(*args)
+
+
 def test_list_columns_become_arrays():
     tracks = Tracks([0.0, 1.0], [1, 1], [0.0, 1.0], [0.0, 0.0], [1.0, 1.0], [0.0, 0.0])
     assert isinstance(tracks.x, np.ndarray) and len(tracks[1:]) == 1
