@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from bff_jax._checks import person_ids, real_array
+from bff_jax._checks import check_real, person_ids, real_array, scalar
 from bff_jax.errors import InputError
 
 
@@ -18,10 +18,19 @@ def person_steps(person_id, time) -> tuple[np.ndarray, np.ndarray]:
       order (n,) indices sorting the observations, and same (n - 1,) bool:
       sorted observations i and i + 1 belong to one person.
     """
-    person_id = np.asarray(person_id)
-    order = np.lexsort((np.asarray(time), person_id))
+    person_id, time = _ids_and_times(person_id, time)
+    order = np.lexsort((time, person_id))
     pid = person_id[order]
     return order, pid[1:] == pid[:-1]
+
+
+def _ids_and_times(person_id, time) -> tuple[np.ndarray, np.ndarray]:
+    """(n,) ids (real numbers) and float64 times, or InputError naming them."""
+    check_real(person_id, "person_id")
+    person_id, time = np.asarray(person_id), real_array(time, "time", finite=False)
+    if person_id.ndim != 1 or person_id.shape != time.shape:
+        raise InputError(f"person_id, time: must be 1-D of equal length, got {person_id.shape} and {time.shape}")
+    return person_id, time
 
 
 def to_observations(step, order: np.ndarray, same: np.ndarray) -> np.ndarray:
@@ -99,8 +108,8 @@ def speeds_from_positions(person_id, time, x, y) -> np.ndarray:
 
 def median_interval(person_id, time) -> float:
     """The median positive time between a person's consecutive observations (1.0 if there is none)."""
-    time = np.asarray(time, float)
     order, same = person_steps(person_id, time)
+    time = np.asarray(time, np.float64)
     steps = np.diff(time[order])[same]
     steps = steps[steps > 0]
     return float(np.median(steps)) if steps.size else 1.0
@@ -136,14 +145,17 @@ def by_person_order(person_id, time) -> np.ndarray:
 
     "First appearance" is the first row of a person in the given order.
     """
-    person_id = np.asarray(person_id)
+    person_id, time = _ids_and_times(person_id, time)
     _, first, inverse = np.unique(person_id, return_index=True, return_inverse=True)
-    return np.lexsort((np.asarray(time), first[inverse.ravel()]))
+    return np.lexsort((time, first[inverse.ravel()]))
 
 
 def trajectory_ends(person_id) -> np.ndarray:
     """(P,) int64: for observations already person after person, the number of observations up to each person's end."""
+    check_real(person_id, "person_id")
     person_id = np.asarray(person_id)
+    if person_id.ndim != 1:
+        raise InputError(f"person_id: must be 1-D, got shape {person_id.shape}")
     if person_id.size == 0:
         return np.zeros(0, np.int64)
     change = np.flatnonzero(person_id[1:] != person_id[:-1]) + 1
@@ -158,9 +170,8 @@ def resample_mask(person_id, time, rate_hz: float) -> np.ndarray:
     jitter, keep every row); the first row of each bin is kept. A track
     at a lower rate keeps all its rows.
     """
-    if not (isinstance(rate_hz, (int, float)) and np.isfinite(rate_hz) and rate_hz > 0):
-        raise InputError(f"rate_hz: must be a positive number of observations per second, got {rate_hz!r}")
-    person_id, time = np.asarray(person_id), np.asarray(time, float)
+    rate_hz = scalar(rate_hz, "rate_hz", lambda v: 0 < v < 1e9, "must be a positive number of observations per second")
+    person_id, time = person_ids(person_id), real_array(time, "time", finite=False)
     if person_id.shape != time.shape or person_id.ndim != 1:
         raise InputError(f"person_id, time: must be 1-D of equal length, got {person_id.shape} and {time.shape}")
     if not np.all(np.isfinite(time)):

@@ -623,6 +623,30 @@ def test_a_grid_takes_no_bools():
             Grid(*args)
 
 
+def test_track_helpers_name_their_arguments(tmp_path):
+    ones = np.ones(1, np.int64)
+    from bff_jax.io.tracks import read_curated_csv
+    from bff_jax.trajectories import median_interval, resample_mask, trajectory_ends
+
+    path = tmp_path / "t.csv"
+    path.write_text("time,person_id,x,y,velocity,motion_angle\n0,1,0,0,1.0,0.5\n1,1,1,0,1.0,0.5\n")
+    assert len(read_curated_csv(path, "m", min_speed=np.float32(0.5))) == 2  # NumPy scalars are numbers
+    assert resample_mask([1, 1], [0.0, 1.0], np.int64(1)).all()
+    for call, message in (
+        (lambda: Tracks.concatenate([1, 2]), "Tracks.concatenate: parts must be a list of Tracks"),
+        (
+            lambda: Tracks(ones, ones, ones, ones, ones, ones, n_dropped=-1),
+            "Tracks: n_dropped must be a whole number of rows >= 0",
+        ),
+        (lambda: trajectory_ends(5), "person_id: must be 1-D"),
+        (lambda: median_interval([1, 1], ["a", "b"]), "time: must be real numbers"),
+        (lambda: median_interval([1, 1, 2], [0.0, 1.0]), "person_id, time: must be 1-D of equal length"),
+        (lambda: resample_mask([1, 1], [0.0, 1.0], True), "rate_hz: must be a positive number"),
+    ):
+        with pytest.raises(ValueError, match=message):
+            call()
+
+
 def test_list_columns_become_arrays():
     tracks = Tracks([0.0, 1.0], [1, 1], [0.0, 1.0], [0.0, 0.0], [1.0, 1.0], [0.0, 0.0])
     assert isinstance(tracks.x, np.ndarray) and len(tracks[1:]) == 1
@@ -701,7 +725,7 @@ def test_checkpoints_are_best_or_latest():
         (lambda: stream_counts(["abc"], GRID_23, [1]), "chunks: each must be a Tracks"),
         (lambda: stream_counts([], None, [1]), "grid: expected a bff_jax.Grid"),
         (lambda: _people().people_per_cell(None, [1], [0.5], [0.5]), "grid: expected a bff_jax.Grid"),
-        (lambda: _people().cumulative_people_per_cell(GRID_23, [1, 1], A, A, [1.7]), "sizes: expected"),
+        (lambda: _people().cumulative_people_per_cell(GRID_23, [1], A, A, [1.7]), "sizes: expected"),
         (lambda: atc_hourly.parse_hours_of([float("inf")]), "hours: expected one or more whole hours"),
         (lambda: atc_hourly.parse_hours_of([True]), "hours: expected hours of the day"),
         (lambda: atc_hourly.parse_hours_of(h for h in [1]), "hours: a list of hours"),

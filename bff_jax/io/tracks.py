@@ -75,6 +75,11 @@ class Tracks:
             raise FormatError(f"Tracks: the columns must be 1-D of one length, got shapes {lengths}")
         if not np.issubdtype(np.asarray(self.person_id).dtype, np.integer):
             raise FormatError(f"Tracks: person_id must be integers, got {np.asarray(self.person_id).dtype}")
+        for name in ("n_dropped", "n_slow"):
+            if not whole(getattr(self, name), 0):
+                raise FormatError(
+                    f"Tracks: {name} must be a whole number of rows >= 0, got {getattr(self, name)!r:.60}"
+                )
 
     def __len__(self) -> int:
         return int(self.x.shape[0])
@@ -86,6 +91,9 @@ class Tracks:
 
     @staticmethod
     def concatenate(parts: list[Tracks]) -> Tracks:
+        parts = list(parts) if isinstance(parts, (list, tuple)) else parts
+        if not isinstance(parts, list) or not all(isinstance(p, Tracks) for p in parts):
+            raise FormatError("Tracks.concatenate: parts must be a list of Tracks")
         if not parts:
             raise FormatError("Tracks.concatenate: no parts")
         cols = {f: np.concatenate([getattr(p, f) for p in parts]) for f in _ARRAY_FIELDS}
@@ -400,7 +408,11 @@ def _iter_csv(
     regular_file(path, "track file")
     if angle_unit not in ANGLE_UNITS:
         raise FormatError(f"angle_unit must be one of {', '.join(ANGLE_UNITS)}, got {angle_unit!r}")
-    if isinstance(min_speed, bool) or not isinstance(min_speed, (int, float)) or not 0 <= min_speed < math.inf:
+    if (
+        isinstance(min_speed, (bool, np.bool_))
+        or not isinstance(min_speed, (int, float, np.integer, np.floating))
+        or not 0 <= min_speed < math.inf
+    ):
         raise FormatError(f"min_speed must be a finite number of m/s >= 0 (0 keeps every row), got {min_speed!r}")
     if not whole(chunk_bytes, 1, 2**31):
         raise FormatError(f"chunk_bytes must be a whole number of bytes from 1 to 2^31, got {chunk_bytes!r}")
