@@ -175,12 +175,25 @@ class HeldoutCurves:
 
     def catch_up(self, model: str, baseline: str = FF_ONE, score: str = "log") -> int | None:
         """The first n at which `baseline` scores at least as well as `model`; None: at no n of the curve."""
+        self._check_model(model)
+        self._check_model(baseline)
+        if score not in self.upper:
+            raise InputError(f"score: one of {', '.join(self.upper)}, got {score!r:.40}")
         a, b = self.scores[model][score], self.scores[baseline][score]
         level = np.flatnonzero(b <= a if score == "brier" else b >= a)
         return int(self.people[level[0]]) if level.size else None
 
+    def _check_model(self, model) -> None:
+        if not isinstance(model, str) or model not in self.scores:
+            raise InputError(f"model: one of {', '.join(self.scores)}, got {model!r:.60}")
+
     def percent(self, model: str, index: int = 0, score: str = "log") -> float:
         """100 (s - s_uniform) / (s_upper - s_uniform) at people[index]: how far from uniform to the own floor field."""
+        self._check_model(model)
+        if score not in self.upper:
+            raise InputError(f"score: one of {', '.join(self.upper)}, got {score!r:.40}")
+        if not whole(index, -len(self.people), len(self.people) - 1):
+            raise InputError(f"index: a whole number below the {len(self.people)} pool sizes, got {index!r:.40}")
         u = float(self.scores[UNIFORM][score][index])
         span = self.upper[score] - u
         return 100.0 * (float(self.scores[model][score][index]) - u) / span if span != 0 else float("nan")
@@ -189,6 +202,7 @@ class HeldoutCurves:
         """A model's numbers at n = 0 ("log0", its "log_percent0", "brier0", "heldout_L0") and, but for
         uniform, the people at which the smoothed floor field (alpha 1; empirical Bayes where the curves hold
         it) and, by held-out L, the raw floor field first match it."""
+        self._check_model(model)
         row = {
             "log0": float(self.scores[model]["log"][0]),
             "log_percent0": self.percent(model, 0, "log"),

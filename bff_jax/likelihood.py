@@ -123,6 +123,8 @@ class Curves:
         percent = 100 (L - L_uniform) / (L_upper - L_uniform), with L_uniform
         the BFF(uniform) value at the same n.
         """
+        if not whole(index, -self.n.size, self.n.size - 1):
+            raise InputError(f"index: a whole number below the {self.n.size} sample sizes, got {index!r:.40}")
         base = float(self.values[UNIFORM][index])
         return {
             name: {"L": float(v[index]), "percent": percent_of_range(float(v[index]), base, self.upper_bound)}

@@ -171,3 +171,15 @@ def test_refusals_of_what_would_be_silently_wrong(curves, scene):
     lists = tuple(v.tolist() for v in evaluation[:3])
     assert heldout_curves(GRID, pool, lists, [0, 1], alphas=(5.0,)).n_eval == evaluation[0].size
     assert heldout_curves(GRID, pool, evaluation, [0, 1], alphas=(5.0,)).to_dict()["upper"]["log"] != "nan"
+
+
+def test_the_curves_name_an_unknown_model_score_or_index(curves):
+    held = curves[0]
+    for call, message in (
+        (lambda: held.summary("nope"), "model: one of .*, got 'nope'"),
+        (lambda: held.percent("uniform", 99), "index: a whole number below the 4 pool sizes, got 99"),
+        (lambda: held.percent("uniform", 0, "mse"), "score: one of L, log, brier, got 'mse'"),
+        (lambda: held.catch_up("uniform", "nope"), "model: one of"),
+    ):
+        with pytest.raises(ValueError, match=message):
+            call()

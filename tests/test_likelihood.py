@@ -173,3 +173,5 @@ def test_table_percent_is_against_uniform_at_the_same_n():
     )
     assert curves.table(1)["BFF(p)"]["percent"] == pytest.approx(100 * (0.3 - 0.2) / (0.4 - 0.2))
     assert curves.table(0)["BFF(p)"]["percent"] == pytest.approx(100 * (0.2 - 0.125) / (0.4 - 0.125))
+    with pytest.raises(ValueError, match="index: a whole number below the 2 sample sizes, got 99"):
+        curves.table(99)
