@@ -128,6 +128,12 @@ def all_day_maps(prior, counts, alpha, base_counts=None):
       alpha: the all-day concentration, scalar or (...).
       base_counts: (..., k) further all-day counts (e.g. other days), or None.
     """
+    if not is_traced(prior, counts, alpha, base_counts):
+        check_prior(prior)
+        check_counts(counts)
+        check_alpha(alpha)
+        if base_counts is not None:
+            check_counts(base_counts, "base_counts")
     counts = jnp.asarray(counts)
     others = counts.sum(0, keepdims=True) - counts
     if base_counts is not None:
@@ -196,6 +202,7 @@ def fit_period_alphas(all_day, counts, default: float = float("nan")) -> np.ndar
       counts: (T, ..., k) counts per period.
       default: alpha_t of a period without observations (nothing to fit).
     """
+    default = scalar(default, "default", lambda v: np.isnan(v) or v >= 0, "an alpha >= 0, or NaN", finite=False)
     all_day, counts = np.asarray(all_day), np.asarray(counts)
     if all_day.shape != counts.shape:
         raise InputError(f"all_day and counts must have one shape (T, ..., k), got {all_day.shape} and {counts.shape}")

@@ -647,6 +647,23 @@ def test_track_helpers_name_their_arguments(tmp_path):
             call()
 
 
+def test_period_and_training_helpers_refuse_what_they_would_use_wrongly():
+    from bff_jax.periods import all_day_maps, fit_period_alphas
+    from bff_jax.prior.train import TrainConfig, centre_loss, epoch_order
+
+    p8, ones = np.full(8, 1 / 8), np.ones((2, 8))
+    for call, message in (
+        (lambda: all_day_maps(p8, ones, -5.0), "alpha: must be >= 0"),  # gave negative probabilities
+        (lambda: all_day_maps("x", ones, 5.0), "prior: must be real numbers"),
+        (lambda: fit_period_alphas(p8[None], ones[:1], default="x"), "default: an alpha >= 0, or NaN"),
+        (lambda: centre_loss(ones, ones, "x"), "kind: one of mse, kl, dm"),  # was MSE, silently
+        (lambda: epoch_order(TrainConfig(), 0, 3, [np.nan, 1, 1]), "weights: must be finite numbers"),
+        (lambda: epoch_order(TrainConfig(), 0, 3, [0, 0, 0]), r"weights: \(3,\) numbers >= 0, not all 0"),
+    ):
+        with pytest.raises(ValueError, match=message):
+            call()
+
+
 def test_list_columns_become_arrays():
     tracks = Tracks([0.0, 1.0], [1, 1], [0.0, 1.0], [0.0, 0.0], [1.0, 1.0], [0.0, 0.0])
     assert isinstance(tracks.x, np.ndarray) and len(tracks[1:]) == 1

@@ -19,6 +19,7 @@ import optax
 from jax.scipy.special import xlogy
 from tqdm.auto import tqdm
 
+from bff_jax._checks import real_array
 from bff_jax._files import atomic_path
 from bff_jax.alpha import dirichlet_multinomial_log_marginals
 from bff_jax.errors import ConfigError, InputError
@@ -42,6 +43,8 @@ def centre_loss(probs, targets, kind: str, concentration=5.0):
     log score of the cell's posterior as its observations arrive);
     concentration is a number or (B,), each window's own (a concentration head's).
     """
+    if kind not in LOSSES:
+        raise InputError(f"kind: one of {', '.join(LOSSES)}, got {kind!r:.40}")
     floored = jnp.maximum(probs, KL_FLOOR)
     if kind == "kl":
         return jnp.mean(jnp.sum(xlogy(targets, targets) - xlogy(targets, floored), -1))
@@ -317,7 +320,10 @@ def epoch_order(config: TrainConfig, epoch: int, n: int, weights: np.ndarray | N
     key = jax.random.fold_in(jax.random.fold_in(jax.random.key(config.seed), 1), epoch)
     if weights is None:
         return np.asarray(jax.random.permutation(key, n))
-    p = jnp.asarray(weights, jnp.float32)
+    w = real_array(weights, "weights")
+    if w.shape != (n,) or (w < 0).any() or not w.sum() > 0:
+        raise InputError(f"weights: ({n},) numbers >= 0, not all 0, one per pair, got shape {w.shape}")
+    p = jnp.asarray(w, jnp.float32)
     return np.asarray(jax.random.choice(key, n, (n,), replace=True, p=p / p.sum()))
 
 
