@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import dataclasses
 import importlib.resources
+import numbers
 from collections.abc import Mapping
 from pathlib import Path
 
@@ -81,6 +82,8 @@ class PriorSet:
 
     def checkpoint(self, resolution: float) -> Path:
         """The checkpoint folder of the network at `resolution` m/px; ConfigError naming the set's resolutions."""
+        if isinstance(resolution, bool) or not isinstance(resolution, numbers.Real):
+            raise ConfigError(f"resolution: a number of metres per pixel, got {resolution!r:.40}")
         for r in self.resolutions:
             if abs(r - resolution) < 1e-9:
                 return self.folder / "priors" / f"{r:g}"
@@ -121,6 +124,8 @@ def names() -> list[str]:
 
 def load(name: str) -> PriorSet:
     """A shipped set by name (with or without the `pretrained:` prefix); ConfigError naming the known sets."""
+    if not isinstance(name, str):
+        raise ConfigError(f"name: a prior set's name (text), got {type(name).__name__}")
     name = name.removeprefix(PREFIX)
     sets = read_manifest()["sets"]
     if name not in sets:
@@ -165,6 +170,8 @@ def default_entry(sets: Mapping[str, Mapping], current: Mapping | None) -> dict:
 def choose_default(sets: Mapping[str, Mapping]) -> dict:
     """The manifest's `default` entry for these set entries: the set and resolution with the highest
     `SCORE`; the first set at its largest resolution when none is scored."""
+    if not sets:
+        raise ConfigError("sets: no prior set to choose a default from")
     best = None
     for name, entry in sets.items():
         for r, value in entry.get("scores", {}).get(SCORE, {}).items():

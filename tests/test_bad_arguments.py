@@ -664,6 +664,20 @@ def test_period_and_training_helpers_refuse_what_they_would_use_wrongly():
             call()
 
 
+def test_the_shipped_priors_and_the_csv_export_name_a_wrong_argument():
+    from bff_jax import pretrained
+    from bff_jax.io.model_file import export_csv
+
+    for call, message in (
+        (lambda: pretrained.load(None), "name: a prior set's name"),
+        (lambda: pretrained.load("general").checkpoint("0.8"), "resolution: a number of metres per pixel"),
+        (lambda: pretrained.choose_default({}), "sets: no prior set to choose a default from"),
+        (lambda: export_csv(None, "x.csv"), "export_csv: model: a Model"),
+    ):
+        with pytest.raises(ValueError, match=message):
+            call()
+
+
 def test_list_columns_become_arrays():
     tracks = Tracks([0.0, 1.0], [1, 1], [0.0, 1.0], [0.0, 0.0], [1.0, 1.0], [0.0, 0.0])
     assert isinstance(tracks.x, np.ndarray) and len(tracks[1:]) == 1

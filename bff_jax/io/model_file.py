@@ -431,6 +431,9 @@ def _check_cells(cells: dict[str, np.ndarray], grid: Grid, counts: np.ndarray) -
 
 def export_csv(model: Model, path: str | Path) -> Path:
     """CSV with x, y (cell centre, metres), n (observations in the cell) and p0..p{k-1}, one row per cell."""
+    if not isinstance(model, Model):
+        raise FormatError(f"export_csv: model: a Model (load_model), got {type(model).__name__}")
+    path = as_path(path, "export_csv: path")
     cx, cy = model.grid.cell_centres()
     p = model.probabilities
     n = np.asarray(model.dirichlet.n_observations(), np.float64)
