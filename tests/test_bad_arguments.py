@@ -678,6 +678,22 @@ def test_the_shipped_priors_and_the_csv_export_name_a_wrong_argument():
             call()
 
 
+def test_prediction_tables_and_filters_name_a_wrong_argument():
+    from bff_jax.predict.scores import kept
+    from bff_jax.predict.scores import markdown_table as prediction_table
+
+    row = {"pairs": 3, "ade_mean": 0.1, "fde_mean": 0.2}
+    for call, message in (
+        (lambda: prediction_table({"a": {1.0: {}}}), "every row needs ade_mean, fde_mean, pairs"),
+        (lambda: prediction_table({"a": {1.0: row}, "b": {2.0: row}}), "method 'b' has other horizons than 'a'"),
+        (lambda: prediction_table({"a": {"1": row}}), "horizons are seconds"),
+        (lambda: kept(np.arange(5.0), np.arange(20.0), np.arange(5.0), 3, 0.5), "time, x, y: one person's rows"),
+    ):
+        with pytest.raises(ValueError, match=message):
+            call()
+    assert "| a | 0.10 / 0.20 |" in prediction_table({"a": {1.0: row}})
+
+
 def test_list_columns_become_arrays():
     tracks = Tracks([0.0, 1.0], [1, 1], [0.0, 1.0], [0.0, 0.0], [1.0, 1.0], [0.0, 0.0])
     assert isinstance(tracks.x, np.ndarray) and len(tracks[1:]) == 1

@@ -67,6 +67,8 @@ class Cases:
 def kept(time, x, y, observe: int, dt: float) -> bool:
     """Whether a person's rows (time order) pass the published client's filter (module docstring)."""
     time, x, y = (real_array(a, n, finite=False) for a, n in ((time, "time"), (x, "x"), (y, "y")))
+    if time.ndim != 1 or time.shape != x.shape or time.shape != y.shape:
+        raise InputError(f"time, x, y: one person's rows, 1-D of one length, got {time.shape}, {x.shape}, {y.shape}")
     if not whole(observe, 0):
         raise InputError(f"observe: a whole number of rows >= 0, got {observe!r:.60}")
     dt = scalar(dt, "dt", lambda v: v > 0, "a positive number of seconds")
@@ -284,6 +286,14 @@ def markdown_table(table: dict, part: str = "mean") -> str:
         raise InputError("table: summary_table's dict {method: {horizon: row}}")
     methods = list(table)
     horizons = list(table[methods[0]]) if methods else []
+    keys = {"pairs", f"ade_{part}", f"fde_{part}"}
+    for m in methods:
+        if list(table[m]) != horizons:
+            raise InputError(f"table: method {m!r:.40} has other horizons than {methods[0]!r:.40}")
+        if not all(isinstance(h, (int, float)) and isinstance(table[m][h], dict) for h in horizons):
+            raise InputError(f"table: method {m!r:.40}: horizons are seconds, rows dicts (summary_table's)")
+        if not all(keys <= table[m][h].keys() for h in horizons):
+            raise InputError(f"table: method {m!r:.40}: every row needs {', '.join(sorted(keys))} (summary_table's)")
     head = "| method | " + " | ".join(f"{h:g} s" for h in horizons) + " |"
     lines = [head, "|---|" + "---|" * len(horizons)]
     for m in methods:
