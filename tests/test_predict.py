@@ -429,7 +429,8 @@ def test_bad_arguments_are_named():
         ({"walls": "bounce"}, "walls: one of none, stop, resample"),
         ({"unmapped": "stop"}, "unmapped: one of walk, end"),
         ({"beta": -1.0}, "beta: a finite number >= 0"),
-        ({"steps": 10**6, "dt": 1e297}, "speed, dt, steps: a future would walk 1e\\+303 m"),
+        ({"steps": 10**8, "dt": 1e5}, "speed, dt, steps: a future would walk 1e\\+13 m"),
+        ({"dt": 1e297}, "dt: the step must be positive seconds, at most 1e\\+05"),
     ):
         with pytest.raises(ValueError, match=match):
             rollout(*one, **({"steps": 2, "samples": 1, "dt": 0.5} | kw))
