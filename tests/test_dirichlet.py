@@ -89,7 +89,7 @@ def test_create_rejects_bad_input(rng):
         ({"prior": 0.5}, r"prior: expected shape \(..., k\)"),
         ({"counts": -np.ones((2, 3, 8))}, "counts: 48 entries are negative"),
         ({"counts": np.ones((2, 3, 4))}, r"counts: expected shape \(..., 8\)"),
-        ({"counts": np.ones((2, 3, 8), bool)}, "counts: expected numbers"),
+        ({"counts": np.ones((2, 3, 8), bool)}, "counts: must be real numbers, got bool"),
         ({"alpha": -1.0}, "alpha: must be >= 0"),
         ({"alpha": 1e39}, "too large"),
         ({"alpha": "5"}, "alpha: must be a number >= 0"),
