@@ -65,8 +65,9 @@ def draw_arrows(ax, model, grid: Grid, box=None, color="tab:red", scale: float =
     Returns:
       The side of the blocks, in cells (1: every cell drawn).
     """
-    model = np.asarray(model, dtype=float)
+    model = _model_on(model, grid, "draw_arrows")
     if box is not None:
+        box = tuple(real_array(box, "box", shape=(4,)))
         model, grid = _cells_in_box(model, grid, box)
     block = max(1, math.ceil(math.sqrt(grid.n_cells / MAX_ARROW_CELLS))) if model.size else 1
     if block > 1:
@@ -94,6 +95,15 @@ def draw_arrows(ax, model, grid: Grid, box=None, color="tab:red", scale: float =
     return block
 
 
+def _model_on(model, grid: Grid, what: str) -> np.ndarray:
+    """(rows, cols, k) float64 probabilities on `grid`, or InputError naming `what` and the mismatch."""
+    check_grid(grid)
+    model = real_array(model, f"{what}: model")
+    if model.ndim != 3 or model.shape[:2] != grid.shape or model.shape[2] < 1:
+        raise InputError(f"{what}: model of shape {model.shape} is not (rows, cols, k) on the grid {grid.shape}")
+    return model
+
+
 def _cells_in_box(model: np.ndarray, grid: Grid, box) -> tuple[np.ndarray, Grid]:
     """The cells whose centre lies in box (x_min, y_min, x_max, y_max), and their grid ((0, 0, k) if none)."""
     ox, oy = grid.origin
@@ -118,10 +128,7 @@ def block_means(model, grid: Grid, block: int) -> tuple[np.ndarray, Grid]:
       (ceil(rows / block), ceil(cols / block), k) float64 means (all zero for a block without a model),
       and their grid.
     """
-    check_grid(grid)
-    model = real_array(model, "block_means: model")
-    if model.ndim != 3 or model.shape[:2] != grid.shape:
-        raise InputError(f"block_means: model of shape {model.shape} is not (rows, cols, k) on the grid {grid.shape}")
+    model = _model_on(model, grid, "block_means")
     rows, cols, k = model.shape
     if not whole(block, 1):
         raise InputError(f"block: a whole number of cells >= 1, got {block!r:.60}")
@@ -250,6 +257,9 @@ def heldout_figure(
 
 def loss_figure(history: Sequence[Mapping[str, float]]) -> Figure:
     """Training and validation loss per epoch."""
+    keys = ("epoch", "train_loss", "val_loss")
+    if not all(isinstance(h, Mapping) and all(key in h for key in keys) for h in history):
+        raise InputError(f"history: one mapping per epoch with {', '.join(keys)} (train's history)")
     fig = Figure(figsize=(5.5, 3.8))
     ax = fig.subplots()
     epochs = [h["epoch"] for h in history]
@@ -268,7 +278,7 @@ DIRECTION_NAMES_8 = ("E", "NE", "N", "NW", "W", "SW", "S", "SE")
 
 def directions_figure(prior, grid: Grid, title: str | None = None) -> Figure:
     """One image per direction bin of a (rows, cols, k) map, shared colour scale."""
-    prior = np.asarray(prior)
+    prior = _model_on(prior, grid, "directions_figure")
     k = prior.shape[-1]
     names = DIRECTION_NAMES_8 if k == 8 else [f"bin {i}" for i in range(k)]
     cols = min(k, 4)

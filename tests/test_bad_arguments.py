@@ -694,6 +694,24 @@ def test_prediction_tables_and_filters_name_a_wrong_argument():
     assert "| a | 0.10 / 0.20 |" in prediction_table({"a": {1.0: row}})
 
 
+def test_figures_name_a_model_off_their_grid_and_a_malformed_history():
+    from matplotlib.figure import Figure
+
+    from bff_jax.plots import directions_figure, draw_arrows, loss_figure
+
+    grid, p8 = Grid((0.0, 0.0), 1.0, (2, 2)), np.full((2, 2, 8), 1 / 8)
+    ax = Figure().subplots()
+    for call, message in (
+        (lambda: draw_arrows(ax, p8[:1], grid), r"draw_arrows: model of shape \(1, 2, 8\) is not"),
+        (lambda: draw_arrows(ax, p8, grid, box="abcd"), "box: must be real numbers"),
+        (lambda: directions_figure(np.full(8, 1 / 8), grid), r"directions_figure: model of shape \(8,\)"),
+        (lambda: loss_figure([{"x": 1}]), "history: one mapping per epoch with epoch, train_loss, val_loss"),
+    ):
+        with pytest.raises(ValueError, match=message):
+            call()
+    assert draw_arrows(ax, p8, grid, box=(0, 0, 1, 1)) == 1
+
+
 def test_list_columns_become_arrays():
     tracks = Tracks([0.0, 1.0], [1, 1], [0.0, 1.0], [0.0, 0.0], [1.0, 1.0], [0.0, 0.0])
     assert isinstance(tracks.x, np.ndarray) and len(tracks[1:]) == 1
