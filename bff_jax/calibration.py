@@ -127,7 +127,7 @@ def _weights(grid, name: str) -> np.ndarray:
 def _best(scores, size: int, objective: str) -> int:
     if objective not in OBJECTIVES:
         raise InputError(f"objective: one of {', '.join(OBJECTIVES)}, got {objective!r}")
-    rows = np.asarray(scores, np.float64)
+    rows = real_array(scores, "scores", finite=False)  # -inf: a weight that gives some observation 0
     if size == 0:
         raise InputError("grid: no weights to choose from")
     if rows.ndim != 2 or rows.shape[0] == 0 or rows.shape[1] != size:

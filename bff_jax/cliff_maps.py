@@ -151,7 +151,7 @@ def check_cliff(cliff, name: str = "cliff", files: bool = False) -> None:
     with np.errstate(over="ignore"):  # variances of 1e200: their products are inf, and still a covariance
         _check_covariances(cov, name)
     for field in ("motion_ratio", "observation_ratio"):
-        r = np.asarray(getattr(cliff, field), np.float64)
+        r = real_array(getattr(cliff, field), f"{name}: {field}", finite=False)
         if ((r < 0) | (r > 1) | np.isinf(r)).any():
             raise InputError(f"{name}: {field} must lie in 0..1 (or be NaN: not in the file)")
 

@@ -1,6 +1,7 @@
 """Public functions given arguments of the wrong kind: a ValueError naming the argument, never a TypeError from deep
 inside NumPy or JAX, and never a result of a silently wrong shape."""
 
+import dataclasses
 import warnings
 
 import jax
@@ -710,6 +711,35 @@ def test_figures_name_a_model_off_their_grid_and_a_malformed_history():
         with pytest.raises(ValueError, match=message):
             call()
     assert draw_arrows(ax, p8, grid, box=(0, 0, 1, 1)) == 1
+
+
+def test_reader_helpers_and_calibration_name_a_wrong_argument(tmp_path):
+    from bff_jax.calibration import fit_temper
+    from bff_jax.cliff_maps import CliffMap
+    from bff_jax.io.atc_hourly import format_hours
+    from bff_jax.io.cliff import write_cliff_csv
+    from bff_jax.io.datasets import floor_field_grid
+    from bff_jax.io.ewap import world_to_image
+    from bff_jax.prior.windows import window_scales
+
+    cliff = CliffMap.from_components([[(0.0, 1.0, np.eye(2) * 0.1, 1.0)]], [[0.0, 0.0]])
+    cliff = dataclasses.replace(cliff, motion_ratio=np.array(["a"]))
+    occupancy = OccupancyMap(np.zeros((4, 4), np.int8), Grid((0.0, 0.0), 0.5, (4, 4)))
+    for call, message in (
+        (lambda: window_scales(0.4, 0.1, 2), "multiples: whole numbers >= 1"),
+        (lambda: format_hours(np.array([9, 10]) > 0), "hours: expected hours of the day"),
+        (lambda: format_hours(0), "hours: a list of hours of the day"),
+        (lambda: world_to_image(np.zeros((3, 3)), [1.0], [1.0]), "h: the homography is singular"),
+        (lambda: world_to_image("h", [1.0], [1.0]), "h: must be real numbers"),
+        (lambda: floor_field_grid(occupancy, ("a", 0)), "origin: must be real numbers"),
+        (lambda: floor_field_grid(None, (0, 0)), "occupancy: an OccupancyMap"),
+        (lambda: fit_temper([[0j, 1, 2]], [0.0, 0.5, 1.0]), "scores: complex numbers are not allowed"),
+        (lambda: fit_temper([["a", "b", "c"]], [0.0, 0.5, 1.0]), "scores: must be real numbers"),
+        (lambda: write_cliff_csv(cliff, tmp_path / "c.csv"), "cliff: motion_ratio: must be real numbers"),
+    ):
+        with pytest.raises(ValueError, match=message):
+            call()
+    assert format_hours(np.array([9, 10, 11, 13])) == "9-11,13"
 
 
 def test_list_columns_become_arrays():

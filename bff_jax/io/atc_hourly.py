@@ -49,7 +49,7 @@ def parse_hours(text: str, name: str = "hours") -> tuple[int, ...]:
 def format_hours(hours) -> str:
     """The shortest "9-14" / "9-11,13" form of hours (sorted and made distinct first)."""
     runs: list[list[int]] = []
-    for h in sorted(set(parse_hours_of(hours))) if hours else []:
+    for h in parse_hours_of(hours):
         if runs and h == runs[-1][-1] + 1:
             runs[-1].append(h)
         else:

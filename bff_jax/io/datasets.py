@@ -11,10 +11,11 @@ from __future__ import annotations
 import importlib.resources
 from pathlib import Path
 
+from bff_jax._checks import real_array
 from bff_jax._files import read_json
 from bff_jax.errors import FormatError
 from bff_jax.grid import Grid
-from bff_jax.io.maps import OccupancyMap, read_ros_map
+from bff_jax.io.maps import OccupancyMap, check_occupancy, read_ros_map
 from bff_jax.io.tracks import DEFAULT_MIN_SPEED, Tracks, read_atc_subsampled, read_kth_csv
 
 ATC_TRAIN_DAY = "20121114"  # the paper's ATC-W (a Wednesday)
@@ -78,6 +79,8 @@ def load_kth_tracks(data_dir: str | Path, min_speed: float = DEFAULT_MIN_SPEED) 
 
 def floor_field_grid(occupancy: OccupancyMap, origin: tuple[float, float], resolution: float = 1.0) -> Grid:
     """The grid from `origin` that covers the whole map."""
+    check_occupancy(occupancy)
+    origin = tuple(real_array(origin, "origin", shape=(2,)))
     _, x1, _, y1 = occupancy.grid.extent
     return Grid.covering(
         origin[0], origin[1], max(x1, origin[0] + resolution), max(y1, origin[1] + resolution), resolution

@@ -17,8 +17,9 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
+from bff_jax._checks import real_array
 from bff_jax._files import as_path, regular_file, text_lines
-from bff_jax.errors import FormatError
+from bff_jax.errors import FormatError, InputError
 from bff_jax.grid import Grid
 from bff_jax.io.maps import FREE, OCCUPIED, UNKNOWN, OccupancyMap
 from bff_jax.io.tracks import Tracks
@@ -125,7 +126,15 @@ def image_to_world(h: np.ndarray, row, col) -> tuple[np.ndarray, np.ndarray]:
 
 
 def world_to_image(h: np.ndarray, x, y) -> tuple[np.ndarray, np.ndarray]:
-    inv = np.linalg.inv(h)
+    """Image (row, col) of world points (x, y): the inverse of `image_to_world` under the homography h (3 x 3)."""
+    h = real_array(h, "h", shape=(3, 3))
+    x, y = real_array(x, "x", finite=False), real_array(y, "y", finite=False)
+    if x.shape != y.shape:
+        raise InputError(f"x, y: must have one shape, got {x.shape} and {y.shape}")
+    try:
+        inv = np.linalg.inv(h)
+    except np.linalg.LinAlgError:
+        raise InputError("h: the homography is singular (no inverse): not a camera's image-to-world map") from None
     p = inv @ np.stack([np.ravel(x), np.ravel(y), np.ones(np.size(x))])
     return (p[0] / p[2]).reshape(np.shape(x)), (p[1] / p[2]).reshape(np.shape(x))
 

@@ -31,7 +31,10 @@ def window_scale(input_resolution: float, map_resolution: float) -> int:
 def window_scales(input_resolution: float, map_resolution: float, multiples=(1,)) -> int | tuple[int, ...]:
     """`window_scale`, or for a multi-scale network (`NetConfig.scales` other than (1,)) one scale per channel."""
     base = window_scale(input_resolution, map_resolution)
-    multiples = tuple(multiples)
+    try:
+        multiples = tuple(multiples)
+    except TypeError:
+        raise InputError(f"multiples: whole numbers >= 1, one per scale, got {multiples!r:.60}") from None
     if not multiples or any(not whole(m, 1) for m in multiples):
         raise InputError(f"multiples: whole numbers >= 1, one per scale, got {multiples!r:.60}")
     return base if multiples == (1,) else tuple(base * m for m in multiples)
