@@ -742,6 +742,17 @@ def test_reader_helpers_and_calibration_name_a_wrong_argument(tmp_path):
     assert format_hours(np.array([9, 10, 11, 13])) == "9-11,13"
 
 
+def test_a_line_of_spaces_in_a_track_file_is_blank(tmp_path):
+    from bff_jax.io.tracks import read_curated_csv
+
+    path = tmp_path / "spaces.csv"
+    path.write_text("time,person_id,x,y,velocity,motion_angle\n0,1,1,2,1.0,0.5\n  \t\n1,1,2,2,1.0,0.5\n")
+    np.testing.assert_array_equal(read_curated_csv(path, "m").time, [0.0, 1.0])
+    path.write_text("time,person_id,x,y,velocity,motion_angle\n0,1,1,2,1.0,0.5\n  \n1,1,2,2,1.0,x\n")
+    with pytest.raises(ValueError, match=r"spaces\.csv, line 4: non-numeric field 'motion_angle'"):
+        read_curated_csv(path, "m")
+
+
 def test_list_columns_become_arrays():
     tracks = Tracks([0.0, 1.0], [1, 1], [0.0, 1.0], [0.0, 0.0], [1.0, 1.0], [0.0, 0.0])
     assert isinstance(tracks.x, np.ndarray) and len(tracks[1:]) == 1

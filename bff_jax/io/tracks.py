@@ -168,6 +168,7 @@ def _iter_text_blocks(path: Path, chunk_bytes: int) -> Iterator[tuple[int, bytes
 # pyarrow trims spaces around numbers and reads nan and inf; only an empty field is missing.
 _CONVERT = {"null_values": [""], "strings_can_be_null": False, "quoted_strings_can_be_null": False}
 _NUMBER = re.compile(rb"[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?|[+-]?(nan|inf|infinity)", re.IGNORECASE)
+_BLANK = re.compile(rb"(?m)^[ \t]+(?=\r?$)")
 _DECIMAL = r"(?i)^[+-]?((\d+\.?\d*|\.\d+)(e[+-]?\d+)?|nan|inf|infinity)$"  # as _NUMBER: no hex
 
 
@@ -178,6 +179,7 @@ def _parse_block(path: Path, first_line: int, block: bytes, names: list[str], wa
     the wanted ones must be numbers. Parsed by pyarrow on all cores.
     """
     pa, pcsv = _pyarrow()
+    block = _BLANK.sub(b"", block)  # a line of spaces is blank too (pyarrow skips only empty ones); lines stay
     types = {c: pa.float64() for c in wanted} | {"person_id": pa.string()}  # ids as text: int64 is exact, float64 not
     try:
         table = pcsv.read_csv(
