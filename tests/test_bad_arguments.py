@@ -753,6 +753,15 @@ def test_a_line_of_spaces_in_a_track_file_is_blank(tmp_path):
         read_curated_csv(path, "m")
 
 
+def test_a_cliff_location_past_the_supported_range_is_named_by_file_and_line(tmp_path):
+    from bff_jax.io.cliff import read_cliff
+
+    path = tmp_path / "far.csv"
+    path.write_text("1e16,2.5,0.5,1.1,0.2,0.01,0.01,0.3,1,1,0.25\n")
+    with pytest.raises(ValueError, match=r"far\.csv: line 1 \(location x 1e\+16, y 2\.5\): the position lies past"):
+        read_cliff(path)
+
+
 def test_list_columns_become_arrays():
     tracks = Tracks([0.0, 1.0], [1, 1], [0.0, 1.0], [0.0, 0.0], [1.0, 1.0], [0.0, 0.0])
     assert isinstance(tracks.x, np.ndarray) and len(tracks[1:]) == 1

@@ -24,7 +24,7 @@ import numpy as np
 
 from bff_jax._checks import scalar
 from bff_jax._files import as_path, atomic_path, regular_file, text_lines
-from bff_jax.cliff_maps import MAX_CORRELATION, MAX_RADIANS, CliffMap, check_cliff
+from bff_jax.cliff_maps import MAX_CORRELATION, MAX_LOCATION, MAX_RADIANS, CliffMap, check_cliff
 from bff_jax.errors import FormatError
 
 CSV_COLUMNS = (
@@ -107,6 +107,8 @@ def read_cliff_csv(path: str | Path) -> CliffMap:
         last = key
         if not (math.isfinite(v[0]) and math.isfinite(v[1])):
             raise FormatError(f"{where}: the position is not finite")
+        if max(abs(v[0]), abs(v[1])) >= MAX_LOCATION:
+            raise FormatError(f"{where}: the position lies past {MAX_LOCATION:.0e} m from 0")
         cov = np.array(v[4:8]).reshape(2, 2)
         _check_component(where, v[2], v[3], cov, v[8])
         if not all(0 <= r <= 1 for r in v[9:]):
@@ -221,6 +223,8 @@ def read_cliff_xml(path: str | Path) -> CliffMap:
             x, y = _number(location, "pose/x", where), _number(location, "pose/y", where)
             if not (math.isfinite(x) and math.isfinite(y)):
                 raise FormatError(f"{where}: the position is not finite")
+            if max(abs(x), abs(y)) >= MAX_LOCATION:
+                raise FormatError(f"{where}: the position lies past {MAX_LOCATION:.0e} m from 0")
             where = f"{path}: location {index} (id {ident}, x {x:.10g}, y {y:.10g})"
             if (x, y) in seen:
                 raise FormatError(f"{where}: the same position as the location with id {seen[x, y]}")
