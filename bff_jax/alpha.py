@@ -9,7 +9,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.scipy.special import gammaln
 
-from bff_jax._checks import check_counts, check_prior, check_prior_fits, real_array, whole
+from bff_jax._checks import check_counts, check_prior, check_prior_fits, real_array, scalar, whole
 from bff_jax.defaults import DEFAULT_ALPHA
 from bff_jax.errors import InputError
 from bff_jax.posterior import dirichlet_posterior_mean
@@ -159,12 +159,8 @@ def check_sigma(sigma) -> None:
     """InputError unless sigma (the weak prior's spread on log alpha) is a number >= SIGMA_MIN, inf, or None."""
     if sigma is None:
         return
-    if (
-        isinstance(sigma, bool)
-        or not isinstance(sigma, (int, float, np.integer, np.floating))
-        or not sigma >= SIGMA_MIN
-    ):
-        raise InputError(f"sigma: must be a number >= {SIGMA_MIN:g} (or None: no prior on alpha), got {sigma!r}")
+    requirement = f"must be a number >= {SIGMA_MIN:g} (or None: no prior on alpha)"
+    scalar(sigma, "sigma", lambda v: v >= SIGMA_MIN, requirement, finite=False)
 
 
 def entropy_feature(prior):

@@ -189,8 +189,8 @@ def sample_sizes(
     it is within `stop` (so the curve ends at the whole dataset).
     """
     for name, value in (("n_observations", n_observations), ("every", every), ("stop", stop)):
-        if (value is not None or name != "stop") and (not whole(value, 0)):
-            raise InputError(f"{name}: must be a whole number of observations >= 0, got {value!r:.60}")
+        if (value is not None or name != "stop") and (not whole(value, 0, 2**62)):
+            raise InputError(f"{name}: must be a whole number of observations from 0 to 2^62, got {value!r:.60}")
     if every < 1:
         raise InputError(f"every: must be a positive number of observations, got {every}")
     last = n_observations if stop is None else min(stop, n_observations)
@@ -374,7 +374,7 @@ def curves_from_counts(
         ("n_fit", n_fit, 0),
         ("n_fit_outside", n_fit_outside, 0),
     ):
-        if not whole(value, least):
+        if not whole(value, least, 2**62):
             raise InputError(f"{name}: must be a whole number of observations >= {least}, got {value!r:.60}")
     if n_fit_outside > n_fit:
         raise InputError(f"n_fit_outside: {n_fit_outside} is more than the {n_fit} fit observations")

@@ -11,7 +11,6 @@ period's map is the flat BFF.
 from __future__ import annotations
 
 import functools
-import math
 
 import jax
 import jax.numpy as jnp
@@ -41,11 +40,7 @@ MAX_PERIODS = 86_400  # periods of a cycle at most: one a second of a day
 
 
 def _positive(value, name: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise InputError(f"{name}: expected a number of seconds, got {value!r}")
-    if not (math.isfinite(value) and value > 0):
-        raise InputError(f"{name}: expected a positive number of seconds, got {value!r}")
-    return float(value)
+    return scalar(value, name, lambda v: v > 0, "expected a positive number of seconds")
 
 
 def n_periods(period_s: float = HOUR_S, cycle_s: float = DAY_S) -> int:

@@ -162,8 +162,8 @@ def scores_from_counts(model, eval_counts, n_observations: int, missing: Missing
     if not np.all(np.mod(counts, 1) == 0):
         raise InputError("eval_counts: must be whole numbers of observations")
     on_grid = int(counts.sum())
-    if not whole(n_observations):
-        raise InputError(f"n_observations: must be an int, got {n_observations!r}")
+    if not whole(n_observations, None, 2**62):
+        raise InputError(f"n_observations: must be an int of at most 2^62, got {n_observations!r:.60}")
     if n_observations < 1:
         raise InputError(f"n_observations: {n_observations}; there is nothing to score")
     if n_observations < on_grid:

@@ -46,7 +46,7 @@ from bff_jax import (
     write_curated_csv,
 )
 from bff_jax._checks import scalar
-from bff_jax.alpha import fit_alpha_heldout, fit_alpha_per_cell
+from bff_jax.alpha import fit_alpha, fit_alpha_heldout, fit_alpha_per_cell
 from bff_jax.cliff_maps import bin_leak, location_probabilities
 from bff_jax.io import atc_hourly
 from bff_jax.prior.windows import window_scale, window_scales
@@ -760,6 +760,24 @@ def test_a_cliff_location_past_the_supported_range_is_named_by_file_and_line(tmp
     path.write_text("1e16,2.5,0.5,1.1,0.2,0.01,0.01,0.3,1,1,0.25\n")
     with pytest.raises(ValueError, match=r"far\.csv: line 1 \(location x 1e\+16, y 2\.5\): the position lies past"):
         read_cliff(path)
+
+
+def test_python_ints_past_float64_and_int64_are_named():
+    from bff_jax.periods import n_periods
+    from bff_jax.scores import scores_from_counts
+
+    model, held = np.full((1, 1, 8), 1 / 8), np.ones((1, 1, 8), np.int64)
+    for call, message in (
+        (lambda: scores_from_counts(model, held, 2**70), "n_observations: must be an int of at most 2"),
+        (lambda: sample_sizes(2**64), "n_observations: must be a whole number of observations from 0 to 2"),
+        (lambda: fit_alpha(np.full(8, 1 / 8), np.ones(8), sigma=10**400), "sigma: must be a number >= 0.001"),
+        (lambda: n_periods(10**400), "period_s: expected a positive number of seconds"),
+    ):
+        with pytest.raises(ValueError, match=message):
+            call()
+    assert fit_alpha(np.full(8, 1 / 8), np.ones(8), sigma=float("inf")) > 0
+    tiny = OccupancyMap(np.zeros((2, 2), np.int8), Grid((0.0, 0.0), 1e-300, (2, 2)))
+    assert tiny.crop(-1e10, -1e10, 1e10, 1e10).grid.shape == (2, 2)  # overflowed into an OverflowError
 
 
 def test_list_columns_become_arrays():

@@ -121,10 +121,11 @@ class OccupancyMap:
         ox, oy = self.origin
         res = self.resolution
         rows, cols = self.grid.shape
-        c0 = max(0, math.floor((x_min - ox) / res))
-        r0 = max(0, math.floor((y_min - oy) / res))
-        c1 = min(cols, math.ceil((x_max - ox) / res))
-        r1 = min(rows, math.ceil((y_max - oy) / res))
+        with np.errstate(over="ignore"):  # a box far beyond tiny pixels: clipped to the map all the same
+            edges = np.array([(x_min - ox) / res, (y_min - oy) / res, (x_max - ox) / res, (y_max - oy) / res])
+        edges = np.clip(edges, -1.0, float(max(rows, cols)) + 1.0)
+        c0, r0 = max(0, math.floor(edges[0])), max(0, math.floor(edges[1]))
+        c1, r1 = min(cols, math.ceil(edges[2])), min(rows, math.ceil(edges[3]))
         if c1 <= c0 or r1 <= r0:
             raise FormatError(f"crop: box x [{x_min}, {x_max}], y [{y_min}, {y_max}] does not overlap the map")
         grid = Grid((ox + c0 * res, oy + r0 * res), res, (r1 - r0, c1 - c0))
