@@ -93,12 +93,20 @@ def check_model(model, name: str = "model") -> None:
         )
 
 
+def _check_unmasked(value, name: str) -> None:
+    """InputError for a NumPy masked array: JAX refuses them, and NumPy's functions would use masked entries."""
+    if isinstance(value, np.ma.MaskedArray):
+        masked = int(np.ma.count_masked(value))
+        raise InputError(f"{name}: a masked array ({masked:,} masked entries); pass its unmasked entries or .filled()")
+
+
 def check_real(value, name: str) -> None:
     """InputError unless value holds real numbers JAX can take, in one shape (tracers: not complex)."""
     _check_real(value, name)
 
 
 def _check_real(value, name: str) -> None:
+    _check_unmasked(value, name)
     try:
         dtype = value.dtype if hasattr(value, "dtype") else np.asarray(value).dtype
     except (TypeError, ValueError, OverflowError):  # a ragged list, or ints past int64
@@ -233,6 +241,7 @@ def real_array(value, name: str, shape: tuple | None = None, limit: float = np.i
     """A finite real float64 array (of `shape` where given, each |entry| < `limit`), else InputError naming it:
     complex numbers, strings, ragged lists, NaN and infinities (unless not `finite`: NaN marking no value) are
     refused."""
+    _check_unmasked(value, name)
     if value is None or not hasattr(value, "dtype"):
         try:
             value = np.asarray(value)

@@ -780,6 +780,23 @@ def test_python_ints_past_float64_and_int64_are_named():
     assert tiny.crop(-1e10, -1e10, 1e10, 1e10).grid.shape == (2, 2)  # overflowed into an OverflowError
 
 
+def test_masked_arrays_are_refused_by_name_not_used_with_their_masked_entries():
+    from bff_jax.floor_field import transition_counts
+
+    p8 = np.full(8, 1 / 8)
+    masked = np.ma.masked_array(np.array([5.0] + [1.0] * 7), mask=[1] + [0] * 7)
+    grid = Grid((0.0, 0.0), 1.0, (1, 2))
+    for call, message in (
+        (lambda: DirichletMap.create(p8, 1e-9, masked), r"counts: a masked array \(1 masked entries\)"),
+        (lambda: posterior(p8, masked, 1.0), "counts: a masked array"),
+        (lambda: floor_field(masked), "counts: a masked array"),
+        (lambda: transition_counts(grid, np.ma.masked_array([0.5, 1.5], mask=[0, 1]), [0.5, 0.5], [0.0, 0.0]), "x: a"),
+        (lambda: posterior(p8, np.ma.masked_array(np.ones(8)), 1.0), r"counts: a masked array \(0 masked entries\)"),
+    ):
+        with pytest.raises(ValueError, match=message):
+            call()
+
+
 def test_list_columns_become_arrays():
     tracks = Tracks([0.0, 1.0], [1, 1], [0.0, 1.0], [0.0, 0.0], [1.0, 1.0], [0.0, 0.0])
     assert isinstance(tracks.x, np.ndarray) and len(tracks[1:]) == 1
