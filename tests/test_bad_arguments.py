@@ -797,6 +797,22 @@ def test_masked_arrays_are_refused_by_name_not_used_with_their_masked_entries():
             call()
 
 
+def test_network_configs_and_augmentation_name_a_wrong_argument():
+    from bff_jax.prior.augment import augment
+    from bff_jax.prior.nets import NetConfig
+
+    for call, message in (
+        (lambda: NetConfig(dropout="0.2"), "NetConfig: dropout must be a number"),
+        (lambda: NetConfig(down_layers=4), "NetConfig: down_layers must be a list or tuple"),
+        (lambda: NetConfig(scales=(m for m in (1, 2))), "NetConfig: scales must be a list or tuple"),
+        (lambda: NetConfig.from_dict(None), "NetConfig.from_dict: a dict of its fields"),
+        (lambda: augment(jax.random.key(0), [[1]], [[1]]), r"augment: windows must be \(B, h, h, channels\)"),
+        (lambda: augment(jax.random.key(0), np.zeros((2, 4, 4, 1)), np.zeros((3, 8))), "augment: targets must be"),
+    ):
+        with pytest.raises(ValueError, match=message):
+            call()
+
+
 def test_list_columns_become_arrays():
     tracks = Tracks([0.0, 1.0], [1, 1], [0.0, 1.0], [0.0, 0.0], [1.0, 1.0], [0.0, 0.0])
     assert isinstance(tracks.x, np.ndarray) and len(tracks[1:]) == 1

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from bff_jax.errors import InputError
 
@@ -19,8 +20,13 @@ def augment(key, windows, targets):
     Returns:
       (windows, targets) of the same shapes. Jittable.
     """
-    if windows.shape[1] != windows.shape[2]:
-        raise InputError(f"augment: windows must be square, got {windows.shape}")
+    windows, targets = (jnp.asarray(v) if isinstance(v, (list, tuple, np.ndarray)) else v for v in (windows, targets))
+    if not (hasattr(windows, "shape") and hasattr(targets, "shape")):
+        raise InputError("augment: windows and targets must be arrays")
+    if windows.ndim != 4 or windows.shape[1] != windows.shape[2]:
+        raise InputError(f"augment: windows must be (B, h, h, channels) square windows, got {windows.shape}")
+    if targets.ndim != 2 or targets.shape[0] != windows.shape[0]:
+        raise InputError(f"augment: targets must be (B, k), one per window, got {targets.shape} for {windows.shape}")
     if targets.shape[-1] % 4:
         raise InputError(f"augment: quarter turns need k divisible by 4, got k={targets.shape[-1]}")
     b = windows.shape[0]

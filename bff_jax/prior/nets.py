@@ -66,12 +66,17 @@ class NetConfig:
         for name in ("window", "first_filters", "growth", "bottleneck_layers", "k"):
             if not _is_int(getattr(self, name)):
                 raise ConfigError(f"NetConfig: {name} must be an integer, got {getattr(self, name)!r}")
+        for name in ("down_layers", "up_layers", "scales", "inputs"):  # a generator is read once
+            value = getattr(self, name)
+            if not isinstance(value, (list, tuple)):
+                raise ConfigError(f"NetConfig: {name} must be a list or tuple, got {value!r:.60}")
+            object.__setattr__(self, name, tuple(value))
         for name in ("down_layers", "up_layers"):
             layers = getattr(self, name)
-            if isinstance(layers, (str, bytes)) or not all(_is_int(v) for v in layers):
+            if not all(_is_int(v) for v in layers):
                 raise ConfigError(f"NetConfig: {name} must be integers (layers per block), got {layers!r}")
             object.__setattr__(self, name, tuple(int(v) for v in layers))
-        if isinstance(self.scales, (str, bytes)) or not self.scales or not all(_is_int(v) for v in self.scales):
+        if not self.scales or not all(_is_int(v) for v in self.scales):
             raise ConfigError(
                 f"NetConfig: scales must be positive integers (multiples of the resolution), got {self.scales!r}"
             )
@@ -89,8 +94,11 @@ class NetConfig:
             )
         if min(self.first_filters, self.growth, self.k, self.bottleneck_layers, *self.down_layers, *self.up_layers) < 1:
             raise ConfigError("NetConfig: filters, growth, k and layer counts must be positive")
-        if not 0 <= self.dropout < 1:
-            raise ConfigError(f"NetConfig: dropout must be in [0, 1), got {self.dropout}")
+        dropout = self.dropout
+        if isinstance(dropout, bool) or not isinstance(dropout, (int, float, np.integer, np.floating)):
+            raise ConfigError(f"NetConfig: dropout must be a number in [0, 1), got {dropout!r:.40}")
+        if not 0 <= dropout < 1:
+            raise ConfigError(f"NetConfig: dropout must be in [0, 1), got {dropout}")
         if self.upsampling not in UPSAMPLING:
             raise ConfigError(f"NetConfig: upsampling must be one of {UPSAMPLING}, got {self.upsampling!r}")
         if isinstance(self.inputs, (str, bytes)) or not all(isinstance(v, str) for v in self.inputs):
@@ -140,6 +148,8 @@ class NetConfig:
 
     @classmethod
     def from_dict(cls, d: dict) -> NetConfig:
+        if not isinstance(d, dict):
+            raise ConfigError(f"NetConfig.from_dict: a dict of its fields, got {type(d).__name__}")
         unknown = set(d) - {f.name for f in dataclasses.fields(cls)}
         if unknown:
             raise ConfigError(f"NetConfig: unknown fields {sorted(unknown)}")
