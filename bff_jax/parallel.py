@@ -19,10 +19,10 @@ import jax
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-from bff_jax._checks import check_k, check_points, check_sizes, check_sizes_within
+from bff_jax._checks import check_k, check_points, check_sizes, check_sizes_within, whole
 from bff_jax.errors import InputError
 from bff_jax.floor_field import count_outside, cumulative_counts, pad_off_grid, transition_counts
-from bff_jax.grid import Grid
+from bff_jax.grid import Grid, check_grid
 from bff_jax.likelihood import Alpha, Curves, Missing, curves_from_counts
 
 DATA = "data"
@@ -35,7 +35,12 @@ def data_mesh(devices=None) -> Mesh:
     draws of augmentation and dropout follow the batch's), rather than every
     operation having to state them.
     """
-    devices = jax.devices() if devices is None else list(devices)
+    try:
+        devices = jax.devices() if devices is None else list(devices)
+    except TypeError:
+        raise InputError(f"devices: a list of JAX devices, got {type(devices).__name__}") from None
+    if not devices or not all(isinstance(d, jax.Device) for d in devices):
+        raise InputError(f"devices: one or more JAX devices (jax.devices()), got {devices!r:.80}")
     return jax.make_mesh((len(devices),), (DATA,), devices=devices, axis_types=(jax.sharding.AxisType.Auto,))
 
 
@@ -48,9 +53,17 @@ def replicated(mesh: Mesh) -> NamedSharding:
 
 
 def check_divisible(batch: int, mesh: Mesh, what: str = "batch"):
+    _check_mesh(mesh)
+    if not whole(batch, 1):
+        raise InputError(f"{what}: a whole number >= 1, got {batch!r:.40}")
     n = mesh.devices.size
     if batch % n:
         raise InputError(f"{what} {batch} is not divisible by the {n} devices of the mesh")
+
+
+def _check_mesh(mesh) -> None:
+    if not isinstance(mesh, Mesh):
+        raise InputError(f"mesh: a jax Mesh (data_mesh()), got {type(mesh).__name__}")
 
 
 def batch_placer(mesh: Mesh | None, **batch_sizes: int):
@@ -86,7 +99,12 @@ def sharded_likelihood_curves(
     device evaluates its sizes' models for all priors. The result
     equals `likelihood_curves` (counts exactly, curves to float rounding).
     """
+    _check_mesh(mesh)
+    check_grid(grid)
     k = check_k(k)
+    for name, points in (("fit", fit), ("evaluation", evaluation)):
+        if not isinstance(points, (tuple, list)) or len(points) != 3:
+            raise InputError(f"{name}: a tuple (x, y, angles) of equal-length arrays")
     fit, evaluation = check_points(*fit), check_points(*evaluation)
     sizes = check_sizes(sizes)
     n_fit, n_eval = int(np.size(fit[0])), int(np.size(evaluation[0]))

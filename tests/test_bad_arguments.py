@@ -813,6 +813,22 @@ def test_network_configs_and_augmentation_name_a_wrong_argument():
             call()
 
 
+def test_the_parallel_helpers_name_a_wrong_argument():
+    from bff_jax.parallel import batch_placer, check_divisible, data_mesh, sharded_likelihood_curves
+
+    mesh = data_mesh()
+    for call, message in (
+        (lambda: sharded_likelihood_curves(None, None, (1,), (1,), [0]), "mesh: a jax Mesh"),
+        (lambda: sharded_likelihood_curves(mesh, GRID_23, (1,), (1,), [0]), r"fit: a tuple \(x, y, angles\)"),
+        (lambda: check_divisible("3", mesh), "batch: a whole number >= 1"),
+        (lambda: batch_placer(mesh, batch="3"), "batch: a whole number >= 1"),
+        (lambda: data_mesh([]), "devices: one or more JAX devices"),
+        (lambda: data_mesh(3), "devices: a list of JAX devices"),
+    ):
+        with pytest.raises(ValueError, match=message):
+            call()
+
+
 def test_list_columns_become_arrays():
     tracks = Tracks([0.0, 1.0], [1, 1], [0.0, 1.0], [0.0, 0.0], [1.0, 1.0], [0.0, 0.0])
     assert isinstance(tracks.x, np.ndarray) and len(tracks[1:]) == 1
