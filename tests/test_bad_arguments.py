@@ -650,7 +650,7 @@ def test_track_helpers_name_their_arguments(tmp_path):
 
 def test_period_and_training_helpers_refuse_what_they_would_use_wrongly():
     from bff_jax.periods import all_day_maps, fit_period_alphas
-    from bff_jax.prior.train import TrainConfig, centre_loss, epoch_order
+    from bff_jax.prior.train import TrainConfig, centre_loss, epoch_order, validation_loss
 
     p8, ones = np.full(8, 1 / 8), np.ones((2, 8))
     for call, message in (
@@ -660,6 +660,7 @@ def test_period_and_training_helpers_refuse_what_they_would_use_wrongly():
         (lambda: centre_loss(ones, ones, "x"), "kind: one of mse, kl, dm"),  # was MSE, silently
         (lambda: epoch_order(TrainConfig(), 0, 3, [np.nan, 1, 1]), "weights: must be finite numbers"),
         (lambda: epoch_order(TrainConfig(), 0, 3, [0, 0, 0]), r"weights: \(3,\) numbers >= 0, not all 0"),
+        (lambda: validation_loss(np.ones((2, 8)), np.ones((3, 8)), "mse", 5.0), r"preds \(n, k\) or \(n, k \+ 1\)"),
     ):
         with pytest.raises(ValueError, match=message):
             call()

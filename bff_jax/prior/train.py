@@ -61,8 +61,13 @@ def validation_loss(preds: np.ndarray, targets: np.ndarray, kind: str, concentra
     preds are (n, k) priors, or (n, k + 1) with each window's concentration last (a concentration head's:
     it replaces `concentration`).
     """
+    preds, targets = real_array(preds, "preds"), real_array(targets, "targets")
+    if preds.ndim != 2 or targets.ndim != 2 or preds.shape[0] != targets.shape[0]:
+        raise InputError(f"preds (n, k) or (n, k + 1) and targets (n, k): got {preds.shape} and {targets.shape}")
     if preds.shape[-1] == targets.shape[-1] + 1:
         preds, concentration = preds[:, :-1], preds[:, -1]
+    if preds.shape != targets.shape:
+        raise InputError(f"preds (n, k) or (n, k + 1) and targets (n, k): got {preds.shape} and {targets.shape}")
     if kind == "dm":
         return float(centre_loss(jnp.asarray(preds), jnp.asarray(targets), kind, concentration))
     return float(np.mean((preds - targets) ** 2))
