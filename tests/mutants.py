@@ -139,8 +139,8 @@ MUTANTS = {
     ),
     "degrees taken as radians": (
         "bff_jax/io/tracks.py",
-        "(np.abs(angle) > MAX_RADIANS)",
-        "(np.abs(angle) > 1e9)",
+        "bad = np.isfinite(angle) & (np.abs(angle) > MAX_RADIANS)",
+        "bad = np.isfinite(angle) & (np.abs(angle) > 1e9)",
         ["tests/test_tracks.py"],
     ),
     "UTM origins in float32": (
