@@ -1,5 +1,6 @@
 """Both paper experiment modules end to end with --preset test on a tiny scene, and their error paths."""
 
+import dataclasses
 import json
 import shutil
 
@@ -130,6 +131,12 @@ def test_priors_of_another_network_are_refused(tiny, atc_run, tmp_path, capsys):
     with pytest.raises(SystemExit):
         transfer_kth.main(["--set", f"priors={tmp_path / 'empty'}", "--no-progress"])
     assert "holds no trained priors" in capsys.readouterr().err
+    copy = tmp_path / "copy"
+    shutil.copytree(atc_run[0], copy)
+    before = (copy / "settings.json").read_bytes()
+    with pytest.raises(SystemExit):  # a refused run does not rewrite the finished run's settings first
+        train_atc.main(["--set", f"data_dir={tiny}", "--set", f"priors={tmp_path / 'nothing'}", "--workdir", str(copy)])
+    assert "nothing: no such folder" in capsys.readouterr().err and (copy / "settings.json").read_bytes() == before
 
 
 def test_shipped_pretrained_priors_load():
@@ -168,3 +175,24 @@ def test_effective_alpha_on_the_simulated_scenes(tmp_path):
             assert all(v < 0 for v in row["log_likelihood"].values()) and row["alpha"]["effective"] > 0
     assert json.loads((tmp_path / "effective_alpha.json").read_text()) == json.loads(json.dumps(records))
     assert "| sim library |" in (tmp_path / "effective_alpha.md").read_text()
+
+
+def test_shipping_refuses_a_name_root_or_table_that_would_harm_the_sets_before_touching_them(tmp_path):
+    from experiments.ship_priors import config as ship_config
+    from experiments.ship_priors import run as ship_priors
+
+    root = tmp_path / "root"
+    (root / "other").mkdir(parents=True)
+    (root / "other" / "keep.txt").write_text("k")
+    (tmp_path / "afile").write_text("x")
+    for change, message in (
+        ({"name": ""}, "name: a set's name is letters"),  # root / "" is the root: every set was removed
+        ({"name": ".."}, "name: a set's name is letters"),  # the root's parent
+        ({"name": "a/b"}, "name: a set's name is letters"),
+        ({"root": str(tmp_path / "afile")}, "root: .*afile is a file"),
+        ({"leave_one_out": str(tmp_path / "none.json")}, "leave_one_out: .*none.json: no such file"),
+    ):
+        config = ship_config.Config(run=str(tmp_path), root=str(root), description="d")
+        with pytest.raises(ValueError, match=message):
+            ship_priors.run(dataclasses.replace(config, **change), tmp_path / "report")
+    assert (root / "other" / "keep.txt").read_text() == "k" and sorted(p.name for p in root.iterdir()) == ["other"]

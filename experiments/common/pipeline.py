@@ -185,14 +185,23 @@ def train_priors(
     return dirs
 
 
-def trained_or_given(given: str | None, train, settings: S) -> tuple[dict[float, Path], S]:
-    """(resolution -> network folder, the settings with the networks' own): `given`'s trained networks (a run
-    folder or pretrained:NAME) when set, else those `train()` trains."""
+def given_priors(given: str | None) -> RunDir | None:
+    """The run folder of `priors` (a run folder or pretrained:NAME) when set, checked: call it before writing
+    anything, so that a refused run leaves its work folder as it was."""
     if given is None:
-        return train(), settings
+        return None
     source = run_dir(given)
     if not source.has_trained_priors():
         raise ConfigError(f"priors: {source.path} holds no trained priors (settings.json and priors/<res>/)")
+    return source
+
+
+def trained_or_given(given: str | None, train, settings: S) -> tuple[dict[float, Path], S]:
+    """(resolution -> network folder, the settings with the networks' own): `given`'s trained networks (a run
+    folder or pretrained:NAME) when set, else those `train()` trains."""
+    source = given_priors(given)
+    if source is None:
+        return train(), settings
     settings = source.settings_for_priors(settings)
     print(f"priors: {given} ({source.path}), trained with the {settings.preset} preset; not trained again")
     return source.prior_dirs(settings.resolutions), settings

@@ -13,12 +13,13 @@ default set chosen again (`bff_jax.pretrained.choose_default`).
 from __future__ import annotations
 
 import json
+import re
 import shutil
 import tempfile
 from pathlib import Path
 
 from bff_jax import pretrained
-from bff_jax._files import atomic_path
+from bff_jax._files import atomic_path, read_json
 from bff_jax.calibration import CALIBRATION_FILE, read_calibration
 from bff_jax.errors import ConfigError
 from bff_jax.prior import checkpoints
@@ -91,11 +92,16 @@ def run(config: Config, workdir: Path) -> dict:
     """Ship `config.run` as set `config.name`; returns the manifest written."""
     if config.run is None:
         raise ConfigError("run is required: the run folder to ship (--set run=runs/train_atc)")
+    if not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9_.-]*", config.name):
+        raise ConfigError(f"name: a set's name is letters, digits, '.', '_' and '-', got {config.name!r:.60}")
+    base = Path(config.root) if config.root else pretrained.root()
+    if base.exists() and not base.is_dir():
+        raise ConfigError(f"root: {base} is a file, not a folder of prior sets")
+    loo = leave_one_out(Path(config.leave_one_out)) if config.leave_one_out else None  # before anything changes
     source = RunDir(Path(config.run))
     if not source.has_trained_priors():
         raise ConfigError(f"{source.path} is not a complete run (settings.json and trained priors)")
     scores = _scores(config, source)
-    base = Path(config.root) if config.root else pretrained.root()
     manifest = _manifest(base)
     description = config.description or manifest["sets"].get(config.name, {}).get("description")
     if not description:
@@ -114,8 +120,8 @@ def run(config: Config, workdir: Path) -> dict:
     staging.rename(target)
     shipped = RunDir(target)
     entry = manifest_entry(config.name, shipped.settings(), shipped.prior_dirs(), description, scores)
-    if config.leave_one_out:
-        entry["leave_one_out"] = leave_one_out(Path(config.leave_one_out))
+    if loo is not None:
+        entry["leave_one_out"] = loo
     sets = manifest["sets"] | {config.name: entry}
     default = fixed_default(config.name, entry) if config.default else manifest.get("default")
     manifest = manifest | {"sets": sets, "default": pretrained.default_entry(sets, default)}
@@ -145,7 +151,9 @@ def leave_one_out(path: Path) -> dict:
     """The fields of a transfer_real table.json the manifest keeps; ConfigError naming a missing file."""
     if not path.is_file():
         raise ConfigError(f"leave_one_out: {path}: no such file (experiments.transfer_real writes table.json)")
-    record = json.loads(path.read_text())
+    record = read_json(path, "a transfer_real table.json")
+    if not isinstance(record, dict):
+        raise ConfigError(f"leave_one_out: {path}: not a transfer_real table (a JSON object)")
     return {"table": str(path)} | {k: record[k] for k in LEAVE_ONE_OUT_FIELDS if k in record}
 
 
