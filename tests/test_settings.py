@@ -2,6 +2,7 @@
 
 import argparse
 import dataclasses
+import importlib
 
 import numpy as np
 import pytest
@@ -68,6 +69,8 @@ def test_presets_and_overrides():
         ("preset=paper", "not a setting of this experiment"),
         ("epochs", "expected FIELD=VALUE"),
         ("data_parallel=maybe", "expected true or false"),
+        ("alpha=0_5", r"alpha: .*no digit separators|alpha: cannot read '0_5'"),  # Python's float reads 5.0
+        ("resolutions=0_4", "resolutions: expected float, got '0_4' .no digit separators"),
     ],
 )
 def test_bad_settings_are_config_errors_naming_the_field(assignment, message):
@@ -185,3 +188,24 @@ def test_transfer_eth_refuses_to_score_the_scene_it_trains_on():
 
     with pytest.raises(ConfigError, match="both 'eth': scoring on the scene trained on is no transfer"):
         dataclasses.replace(presets()["test"], train_scene="eth", test_scene="eth")
+
+
+def test_an_option_or_field_given_twice_and_odd_work_folders_are_refused(tmp_path, capsys):
+    with pytest.raises(ConfigError, match="--set alpha: given twice"):
+        configured(train_atc_config, ["--set", "alpha=-1", "--set", "alpha=1"])
+    with pytest.raises(ConfigError, match="--no-progress and --set progress: give one"):
+        configured(train_atc_config, ["--no-progress", "--set", "progress=true"])
+    (tmp_path / "afile").write_text("x")
+    for argv, message in (
+        (["--preset", "cpu", "--preset", "test"], "--preset: given twice"),
+        (["--workdir", "A", "--out", "B"], "--workdir/--out: given twice"),
+        (["--workdir", ""], "--workdir: an empty folder name"),
+        (["--workdir", str(tmp_path / "afile")], "afile: is a file, not a folder"),
+    ):
+        with pytest.raises(SystemExit) as stop:
+            cli.main("train_atc", ["--set", f"data_dir={tmp_path}", *argv])
+        assert stop.value.code == 2 and message in capsys.readouterr().err
+    seed_table = cli.build_parser(
+        "experiments.seed_table", importlib.import_module("experiments.seed_table.config"), "d"
+    )
+    assert "--no-progress" not in seed_table.format_help()  # it has no progress bars to turn off

@@ -18,6 +18,7 @@ import sys
 import textwrap
 from pathlib import Path
 
+from bff_jax.cli.main import OneLineParser
 from bff_jax.errors import BffError, ConfigError
 from experiments.common import fields
 
@@ -35,8 +36,13 @@ def main(name: str, argv=None):
     args = parser.parse_args(argv)
     try:
         config, why = configure(config_module, args)
+        if args.workdir is not None and not args.workdir.strip():
+            raise ConfigError("--workdir: an empty folder name")
+        workdir = Path(args.workdir or f"runs/{name}")
+        if workdir.exists() and not workdir.is_dir():
+            raise ConfigError(f"--workdir {workdir}: is a file, not a folder")
         print(f"{name}: {why}")
-        return run_module.run(config, Path(args.workdir or f"runs/{name}"))
+        return run_module.run(config, workdir)
     except BffError as err:
         print(f"{name}: {err}", file=sys.stderr)
         raise SystemExit(2) from None
@@ -51,7 +57,9 @@ def configure(config_module, args: argparse.Namespace):
     if name not in presets:
         raise ConfigError(f"--preset {name}: no such preset; choose from {', '.join(presets)}")
     assignments = list(args.set or [])
-    if args.no_progress:
+    if getattr(args, "no_progress", False):
+        if any(a.partition("=")[0].strip() == "progress" for a in assignments):
+            raise ConfigError("--no-progress and --set progress: give one")
         assignments.append("progress=false")
     return fields.with_overrides(presets[name], assignments, hidden(config_module)), why
 
@@ -78,7 +86,7 @@ def build_parser(package: str, config_module, doc: str) -> argparse.ArgumentPars
     presets = config_module.presets()
     default = config_module.DEFAULT_PRESET
     shown = "cpu" if default == AUTO else default
-    parser = argparse.ArgumentParser(
+    parser = OneLineParser(
         prog=f"python -m {package}",
         description=doc.strip().splitlines()[0],
         epilog=_fields_text(presets[shown], hidden(config_module), shown),
@@ -94,7 +102,8 @@ def build_parser(package: str, config_module, doc: str) -> argparse.ArgumentPars
     )
     name = package.rsplit(".", 1)[-1]
     parser.add_argument("--workdir", "--out", dest="workdir", help=f"results folder (default runs/{name})")
-    parser.add_argument("--no-progress", action="store_true", help="no progress bars (--set progress=false)")
+    if "progress" in fields.flat_fields(presets[shown]):
+        parser.add_argument("--no-progress", action="store_true", help="no progress bars (--set progress=false)")
     return parser
 
 

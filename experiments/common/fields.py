@@ -86,6 +86,8 @@ def parse_value(text: str, hint, name: str):
         if text.lower() in _TRUE + _FALSE:
             return text.lower() in _TRUE
         raise ConfigError(f"{name}: expected true or false, got {text!r}")
+    if hint in (int, float) and "_" in text:  # Python reads 0_5 as 5
+        raise ConfigError(f"{name}: expected {hint.__name__}, got {text!r} (no digit separators)")
     if hint in (int, float, str):
         try:
             return hint(text)
@@ -132,6 +134,8 @@ def with_overrides(config, assignments: list[str], hidden: frozenset[str] = froz
             close = difflib.get_close_matches(name, fields, n=3)
             hint = f"; did you mean {' or '.join(close)}?" if close else "; --help lists the fields"
             raise ConfigError(f"--set {name}: no such field{hint}")
+        if name in changes:
+            raise ConfigError(f"--set {name}: given twice (which value is meant?)")
         changes[name] = parse_value(text.strip(), fields[name][1], name)
     return _replace(config, changes)
 
