@@ -69,6 +69,8 @@ def test_presets_and_overrides():
         ("preset=paper", "not a setting of this experiment"),
         ("epochs", "expected FIELD=VALUE"),
         ("data_parallel=maybe", "expected true or false"),
+        ("train.seed=99999999999999999999999", "seed must be from 0 to 2"),
+        ("train.eval_batch=100000000", "eval_batch must be at most 65,536"),
         ("alpha=0_5", r"alpha: .*no digit separators|alpha: cannot read '0_5'"),  # Python's float reads 5.0
         ("resolutions=0_4", "resolutions: expected float, got '0_4' .no digit separators"),
     ],
@@ -209,3 +211,10 @@ def test_an_option_or_field_given_twice_and_odd_work_folders_are_refused(tmp_pat
         "experiments.seed_table", importlib.import_module("experiments.seed_table.config"), "d"
     )
     assert "--no-progress" not in seed_table.format_help()  # it has no progress bars to turn off
+
+
+@pytest.mark.parametrize("name", ["predict_atc", "predict_thor3"])
+def test_prediction_experiments_refuse_a_negative_sampling_seed(name):
+    module = importlib.import_module(f"experiments.{name}.config")
+    with pytest.raises(ConfigError, match="seeds: sampling seeds are whole numbers >= 0"):
+        configured(module, ["--preset", "test", "--set", "seeds=0,-1"])

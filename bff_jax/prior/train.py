@@ -115,6 +115,11 @@ class TrainConfig:
                 raise ConfigError(f"TrainConfig: {name} must be an integer, got {value!r}")
         if min(self.epochs, self.batch_size, self.eval_batch, self.keep_last) < 1:
             raise ConfigError("TrainConfig: epochs, batch_size, eval_batch and keep_last must be positive")
+        if not 0 <= self.seed < 2**32:
+            raise ConfigError(f"TrainConfig: seed must be from 0 to 2^32 - 1 (a PRNG key's), got {self.seed}")
+        for name, most in (("batch_size", 65_536), ("eval_batch", 65_536), ("epochs", 1_000_000)):
+            if getattr(self, name) > most:
+                raise ConfigError(f"TrainConfig: {name} must be at most {most:,}, got {getattr(self, name):,}")
         if self.loss not in LOSSES:
             raise ConfigError(f"TrainConfig: loss must be one of {LOSSES}, got {self.loss!r}")
         for name in ("learning_rate", "concentration"):

@@ -62,6 +62,8 @@ class Config:
             )
         if not all(hours) or not self.priors or not self.seeds:
             raise ConfigError("map_hours, tune_hours, test_hours, priors, seeds: at least one each")
+        if any(seed < 0 for seed in self.seeds):
+            raise ConfigError(f"seeds: sampling seeds are whole numbers >= 0, got {self.seeds}")
         if not self.walls_grid or any(w not in WALLS for w in self.walls_grid):
             raise ConfigError(f"walls_grid: one or more of {', '.join(WALLS)}, got {self.walls_grid}")
         if self.people < 0:

@@ -59,6 +59,8 @@ class Config:
             raise ConfigError("tune_on: not thor3, the room predicted")
         if not self.seeds:
             raise ConfigError("seeds: at least one sampling seed")
+        if any(seed < 0 for seed in self.seeds):
+            raise ConfigError(f"seeds: sampling seeds are whole numbers >= 0, got {self.seeds}")
         if (self.peer is None) != (self.peer_python is None):
             raise ConfigError("peer, peer_python: give both (the client's folder and a Python to run it) or neither")
         if self.peer is not None and self.peer_python is not None:
