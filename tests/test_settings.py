@@ -70,6 +70,8 @@ def test_presets_and_overrides():
         ("epochs", "expected FIELD=VALUE"),
         ("data_parallel=maybe", "expected true or false"),
         ("train.seed=99999999999999999999999", "seed must be from 0 to 2"),
+        ("net.k=6", "net.k: augmentation's quarter turns need k divisible by 4"),
+        ("net.k=1", "net.k: a map of dynamics needs 2 or more"),
         ("train.eval_batch=100000000", "eval_batch must be at most 65,536"),
         ("alpha=0_5", r"alpha: .*no digit separators|alpha: cannot read '0_5'"),  # Python's float reads 5.0
         ("resolutions=0_4", "resolutions: expected float, got '0_4' .no digit separators"),

@@ -90,6 +90,10 @@ def _check(settings: Settings) -> None:
         raise ConfigError(f"preset: must be one of {', '.join(PRESETS)}, got {settings.preset!r}")
     if not isinstance(settings.net, NetConfig) or not isinstance(settings.train, TrainConfig):
         raise ConfigError("Settings: net must be a NetConfig and train a TrainConfig")
+    if settings.net.k < 2:
+        raise ConfigError(f"net.k: a map of dynamics needs 2 or more direction bins, got {settings.net.k}")
+    if settings.train.augment and settings.net.k % 4:
+        raise ConfigError(f"net.k: augmentation's quarter turns need k divisible by 4, got {settings.net.k}")
     if not settings.resolutions or not all(math.isfinite(r) and r > 0 for r in settings.resolutions):
         raise ConfigError(f"resolutions: need at least one positive resolution in m/px, got {settings.resolutions}")
     if len(set(settings.resolutions)) != len(settings.resolutions):
