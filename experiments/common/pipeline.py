@@ -190,7 +190,7 @@ def given_priors(given: str | None) -> RunDir | None:
     anything, so that a refused run leaves its work folder as it was."""
     if given is None:
         return None
-    source = run_dir(given)
+    source = run_dir(given, "priors")
     if not source.has_trained_priors():
         raise ConfigError(f"priors: {source.path} holds no trained priors (settings.json and priors/<res>/)")
     return source

@@ -106,7 +106,7 @@ def map_grid(occupancy: OccupancyMap) -> Grid:
 
 def prior_map(room: Room, name: str, alpha: float) -> Map:
     """The prior set's map of the room (at the set's best resolution), no model where not computed."""
-    run = run_dir(name)
+    run = run_dir(name, "priors")
     resolution = run.best_resolution()
     pm = prior_map_from_checkpoint(
         run.prior_dir(resolution), room.occupancy, room.grid, resolution, unknown=room.unknown, progress=False

@@ -169,13 +169,17 @@ class RunDir:
         return dataclasses.replace(settings, net=net, train=train, resolutions=self.resolutions(), preset=preset)
 
 
-def run_dir(text: str | Path) -> RunDir:
-    """A run folder, or a shipped set named `pretrained:<name>`."""
+def run_dir(text: str | Path, field: str | None = None) -> RunDir:
+    """A run folder, or a shipped set named `pretrained:<name>`; errors name the setting `field` it came from."""
     text = str(text)
+    named = f"{field}: " if field else ""
     if text.startswith(pretrained.PREFIX):  # a shipped set is a run folder: settings.json and priors/<res>/
-        return RunDir(pretrained.load(text).folder)
+        try:
+            return RunDir(pretrained.load(text).folder)
+        except ConfigError as err:
+            raise ConfigError(f"{named}{err}") from None
     if not Path(text).is_dir():
-        raise ConfigError(f"{text}: no such folder (expected a run folder or {pretrained.PREFIX}NAME)")
+        raise ConfigError(f"{named}{text}: no such folder (expected a run folder or {pretrained.PREFIX}NAME)")
     return RunDir(Path(text))
 
 
@@ -183,7 +187,7 @@ def choose_priors(path: str | Path | None, latest_run: bool = True) -> tuple[Run
     """The run whose priors to use, and why: the given folder or `pretrained:<name>`, else (with
     `latest_run`) a complete runs/train_atc, else the shipped set of `default_pretrained`."""
     if path:
-        return run_dir(path), "from the priors setting"
+        return run_dir(path, "priors"), "from the priors setting"
     if latest_run and RunDir(DEFAULT_TRAIN_RUN).has_trained_priors():
         return RunDir(DEFAULT_TRAIN_RUN), "the latest train_atc run"
     prior_set, _, why = pretrained.default()

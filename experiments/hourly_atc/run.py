@@ -250,7 +250,7 @@ def _hours(config: Config) -> tuple[tuple[int, ...], tuple[int, ...]]:
 
 def _network(config: Config) -> Path:
     """The checkpoint folder of the learned prior at config.resolution."""
-    source_run = rundir.run_dir(config.priors)
+    source_run = rundir.run_dir(config.priors, "priors")
     if not source_run.has_trained_priors():
         raise ConfigError(f"priors: {source_run.path} holds no trained priors")
     networks = source_run.prior_dirs()

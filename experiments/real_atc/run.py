@@ -172,7 +172,7 @@ def _sim_priors(text: str | None) -> RunDir | None:
     """The run of priors trained elsewhere that get Table I rows too (None: none)."""
     if text is None or text.lower() == "none":
         return None
-    sim = run_dir(text)
+    sim = run_dir(text, "sim_priors")
     if not sim.has_trained_priors():
         raise ConfigError(f"sim_priors: {sim.path} holds no trained priors (settings.json and priors/<res>/)")
     return sim

@@ -156,7 +156,7 @@ def start_variables(config: Config) -> dict | None:
     fewer map layers or no concentration head is widened to the configured network (`nets.widen`)."""
     if config.start is None:
         return None
-    saved, variables, _ = load_variables(run_dir(config.start).prior_dir(config.resolutions[0]))
+    saved, variables, _ = load_variables(run_dir(config.start, "start").prior_dir(config.resolutions[0]))
     if saved.architecture() == config.net.architecture():
         return variables
     return widen(variables, saved, config.net)
@@ -317,7 +317,7 @@ def score_fold(config: Config, scene: Scene, folder: Path, out: RunDir) -> dict:
 
 def companion_prior(config: Config, scene: Scene) -> PriorMap:
     """The companion network's prior map of the scene, uncalibrated (as a calibration blends it in)."""
-    run_ = run_dir(str(config.companion))
+    run_ = run_dir(str(config.companion), "companion")
     resolution = run_.best_resolution()
     return prior_map_from_checkpoint(
         run_.prior_dir(resolution),
@@ -333,7 +333,7 @@ def companion_prior(config: Config, scene: Scene) -> PriorMap:
 
 def network_prior(config: Config, scene: Scene, network: str) -> PriorMap:
     """A run's or shipped set's prior map of the scene, at the resolution of its lowest validation loss."""
-    run_ = run_dir(network)
+    run_ = run_dir(network, "baselines")
     resolution = run_.best_resolution()
     maps = pipeline.map_priors(
         {resolution: run_.prior_dir(resolution)},
@@ -400,6 +400,7 @@ def run(config: Config, workdir: Path) -> dict:
     """Train and score each fold, fit the calibration weights, write table.md and table.json, curves and figures."""
     if len(config.resolutions) != 1:
         raise ConfigError(f"resolutions: one input resolution per run, got {config.resolutions}")
+    check_networks(config)
     scenes = load_scenes(config)
     check_no_leak(config)
     init = start_variables(config)
@@ -418,6 +419,14 @@ def run(config: Config, workdir: Path) -> dict:
     root.write_text(root.path / "table.md", table(record))
     print(table(record))
     return record
+
+
+def check_networks(config: Config) -> None:
+    """ConfigError, before any fold is trained, for a start, companion or baseline without trained networks."""
+    named = [("start", config.start), ("companion", config.companion)] + [("baselines", b) for b in config.baselines]
+    for field, network in named:
+        if network is not None and not run_dir(network, field).has_trained_priors():
+            raise ConfigError(f"{field}: {network} holds no trained priors (settings.json and priors/<res>/)")
 
 
 def scored_folds(config: Config, scenes: dict[str, Scene], root: RunDir) -> dict[str, dict]:
@@ -461,7 +470,7 @@ def calibrate_all(config: Config, scenes: dict[str, Scene], root: RunDir, record
     }
     companion = None
     if config.companion:
-        resolution = run_dir(config.companion).best_resolution()
+        resolution = run_dir(config.companion, "companion").best_resolution()
         companion = {"network": config.companion, "resolution": resolution, "share": weights["share"]}
     path = write_calibration(folder, weights["uniform"], fitted, companion)
     print(f"transfer_real: {path}: uniform share {weights['uniform']:.2f}, companion share {weights['share']:.2f}")

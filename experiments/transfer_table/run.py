@@ -163,7 +163,7 @@ def _runs(rows: dict[str, list[str]]) -> tuple[dict[str, list[tuple[RunDir, floa
     for row, paths in rows.items():
         runs[row] = []
         for path in paths:
-            run_ = run_dir(path)
+            run_ = run_dir(path, "rows")
             if not run_.has_trained_priors():
                 raise ConfigError(f"row {row!r}: {path} holds no trained priors")
             runs[row].append((run_, run_.best_resolution()))
