@@ -220,3 +220,16 @@ def test_prediction_experiments_refuse_a_negative_sampling_seed(name):
     module = importlib.import_module(f"experiments.{name}.config")
     with pytest.raises(ConfigError, match="seeds: sampling seeds are whole numbers >= 0"):
         configured(module, ["--preset", "test", "--set", "seeds=0,-1"])
+
+
+def test_a_transfer_table_row_named_twice_or_with_an_empty_run_is_refused():
+    from experiments.transfer_table.run import parse_rows
+
+    assert parse_rows(("a=x+y", "b=z")) == {"a": ["x", "y"], "b": ["z"]}
+    for rows, message in (
+        (("a=pretrained:nope", "a=pretrained:sim-mall"), "the row 'a' is named twice"),
+        (("x=+",), "rows: an empty run in 'x=\\+'"),
+        (("x=a++b",), "rows: an empty run"),
+    ):
+        with pytest.raises(ConfigError, match=message):
+            parse_rows(rows)

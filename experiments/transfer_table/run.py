@@ -153,7 +153,12 @@ def parse_rows(texts: tuple[str, ...]) -> dict[str, list[str]]:
             raise ConfigError(f"rows: expected NAME=RUN[+RUN...], got {text!r}")
         if name.strip() == "uniform":
             raise ConfigError("rows: 'uniform' is the table's own row; name yours otherwise")
-        rows[name.strip()] = [r for r in runs.split("+") if r]
+        if name.strip() in rows:
+            raise ConfigError(f"rows: the row {name.strip()!r} is named twice")
+        paths = [r.strip() for r in runs.split("+")]
+        if not all(paths):
+            raise ConfigError(f"rows: an empty run in {text!r} (NAME=RUN[+RUN...])")
+        rows[name.strip()] = paths
     return rows
 
 
