@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 import bff_jax as bff
+from bff_jax.errors import ConfigError
 from bff_jax.io import atc_hourly, thor
 from bff_jax.io.model_file import load_model
 from bff_jax.scores import score_report
@@ -27,7 +28,13 @@ ATC_GRID = bff.Grid((-42.0, -40.0), 1.0, (60, 122))
 def run(config: Config, workdir: Path) -> dict:
     """Write `workdir`/checks.json; returns its record."""
     data = Path(config.data)
-    out = reference_and_west(data, load_model(config.atc_prior).probabilities)
+    atc_prior = load_model(config.atc_prior)
+    if atc_prior.grid != ATC_GRID:
+        raise ConfigError(
+            f"atc_prior: {config.atc_prior} is on {atc_prior.grid.describe()}, not the ATC grid of the checks"
+        )
+    load_model(config.thor_prior)  # read (and refused) before the long work
+    out = reference_and_west(data, atc_prior.probabilities)
     out["round_trip_thor3"] = round_trip(data, config.thor_prior)
     RunDir(workdir).write_json(Path(workdir) / "checks.json", out)
     print(json.dumps(out, indent=1))

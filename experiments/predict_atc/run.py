@@ -84,8 +84,9 @@ def hour_files(config: Config, hours, parts) -> list[Path]:
     folder = Path(config.shared) / DAY / "hourly"
     files = [folder / f"atc-1024-{h}_{p}.csv" for h in hours for p in parts]
     found = [f for f in files if f.is_file()]
-    if not found:
-        raise ConfigError(f"shared: no hourly files of hours {', '.join(map(str, hours))} in {folder}")
+    missing = [h for h in hours if not any(f.is_file() for f in files if f.name.startswith(f"atc-1024-{h}_"))]
+    if missing:
+        raise ConfigError(f"hours {', '.join(map(str, missing))}: no hourly file in {folder}")
     return found
 
 
