@@ -233,3 +233,22 @@ def test_a_transfer_table_row_named_twice_or_with_an_empty_run_is_refused():
     ):
         with pytest.raises(ConfigError, match=message):
             parse_rows(rows)
+
+
+@pytest.mark.parametrize("name", ["predict_atc", "predict_thor3"])
+@pytest.mark.parametrize(
+    ("assignment", "message"),
+    [
+        ("samples=0", "samples: at least 1"),
+        ("alpha=-1", "alpha: must be a positive number"),
+        ("beta=-1", "beta: a number >= 0"),
+        ("beta_grid=-1", "beta_grid: one or more numbers >= 0"),
+        ("radius=-1", "radius: must be a positive number"),
+        ("sharpen_grid=", "sharpen_grid: one or more numbers in"),
+        ("priors=pretrained:corpus,pretrained:nope", "priors: pretrained:nope: no such prior set"),
+    ],
+)
+def test_prediction_settings_are_checked_before_any_work(name, assignment, message):
+    module = importlib.import_module(f"experiments.{name}.config")
+    with pytest.raises(ConfigError, match=message):
+        configured(module, ["--preset", "test", "--set", assignment])

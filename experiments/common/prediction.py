@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import os
 import subprocess
 import time
@@ -228,6 +229,26 @@ class Peer:
         record = json.loads(errors.read_text())
         record["wall_s"] = time.perf_counter() - started
         return record
+
+
+def check_prediction(config) -> None:
+    """ConfigError, before any work, for a prediction experiment's setting no run can use: the shared
+    counts, steps and spreads of predict_atc and predict_thor3, and prior sets that cannot be found."""
+    for name in ("observe", "samples"):
+        if getattr(config, name) < 1:
+            raise ConfigError(f"{name}: at least 1, got {getattr(config, name)}")
+    for name in ("horizon", "dt", "alpha", "radius"):
+        if not 0 < getattr(config, name) < math.inf:
+            raise ConfigError(f"{name}: must be a positive number, got {getattr(config, name)}")
+    if not 0 <= config.beta < math.inf:
+        raise ConfigError(f"beta: a number >= 0, got {config.beta}")
+    if not config.beta_grid or not all(0 <= b < math.inf for b in config.beta_grid):
+        raise ConfigError(f"beta_grid: one or more numbers >= 0, got {config.beta_grid}")
+    if not config.sharpen_grid or not all(0 < v < 100 for v in config.sharpen_grid):
+        raise ConfigError(f"sharpen_grid: one or more numbers in (0, 100), got {config.sharpen_grid}")
+    for name in config.priors:
+        if not run_dir(name, "priors").has_trained_priors():
+            raise ConfigError(f"priors: {name} holds no trained priors (settings.json and priors/<res>/)")
 
 
 def check_peer(folder: str, python: str) -> None:

@@ -6,7 +6,7 @@ import dataclasses
 
 from bff_jax.errors import ConfigError
 from bff_jax.predict.rollout import WALLS
-from experiments.common.prediction import check_peer
+from experiments.common.prediction import check_peer, check_prediction
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -72,6 +72,7 @@ class Config:
             raise ConfigError("peer, peer_python: give both (the client's folder and a Python to run it) or neither")
         if self.peer is not None and self.peer_python is not None:
             check_peer(self.peer, self.peer_python)
+        check_prediction(self)
 
 
 DEFAULT_PRESET = "default"

@@ -5,7 +5,7 @@ from __future__ import annotations
 import dataclasses
 
 from bff_jax.errors import ConfigError
-from experiments.common.prediction import check_peer
+from experiments.common.prediction import check_peer, check_prediction
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -65,6 +65,7 @@ class Config:
             raise ConfigError("peer, peer_python: give both (the client's folder and a Python to run it) or neither")
         if self.peer is not None and self.peer_python is not None:
             check_peer(self.peer, self.peer_python)
+        check_prediction(self)
         for name in ("horizon", "dt", "alpha", "confidence_half", "radius"):
             if not getattr(self, name) > 0:
                 raise ConfigError(f"{name}: must be positive, got {getattr(self, name)}")
