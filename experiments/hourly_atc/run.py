@@ -191,6 +191,9 @@ def run(config: Config, workdir: Path) -> dict:
     all_day_hours, hours = _hours(config)
     network = _network(config)
     data_dir, offset = config.data_dir, config.utc_offset
+    files = atc_hourly.hour_files(data_dir)
+    if not any((h, "train") in files and (h, "test") in files for h in hours):  # before the prior map
+        raise InputError(f"{data_dir}: none of hours {atc_hourly.format_hours(hours)} has both files")
     occupancy = atc_hourly.load_map(data_dir)
     grid = datasets.floor_field_grid(occupancy, datasets.ATC_GRID_ORIGIN, 1.0)
     day = atc_hourly.load_hours(data_dir, all_day_hours, atc_hourly.PARTS, config.min_speed)
@@ -201,7 +204,6 @@ def run(config: Config, workdir: Path) -> dict:
     per_hour = np.asarray(period_counts(grid, day.tracks.x, day.tracks.y, day.tracks.motion_angle, local, 24))
     base = per_hour.sum(0)
     alpha = fit_alpha(learned, base)
-    files = atc_hourly.hour_files(data_dir)
     records, checks = {}, {}
     for hour in hours:
         if (hour, "train") not in files or (hour, "test") not in files:
