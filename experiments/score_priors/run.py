@@ -62,8 +62,8 @@ def score(run: RunDir, data_root: Path, progress: bool = True) -> dict:
     settings = run.settings_for_priors(cpu)
     fields = ("log", "log_percent", "L", "percent")
     record: dict = {key: {} for key in (*fields, "own_ff_log", "upper_bound")}
-    for name in pretrained.SCORED_SCENES:
-        scene = registry.load_scene(name, data_root)
+    loaded = {name: registry.load_scene(name, data_root) for name in pretrained.SCORED_SCENES}  # all, before work
+    for name, scene in loaded.items():
         grid = scene.grid(settings.grid_resolution)
         for key in fields:
             record[key][name] = {}
