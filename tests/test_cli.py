@@ -878,11 +878,12 @@ def test_people_per_cell_that_would_overflow_are_refused(data, prior_file, tmp_p
     model = load_model(post)
     full = np.full(model.grid.shape, np.iinfo(np.int32).max, np.int64)
     cells = dict(model.cells) | {"people": full}
-    counts = np.full((*model.grid.shape, model.k), 2**28, np.int32)  # as many observations as people, at least
+    counts = np.zeros((*model.grid.shape, model.k), np.int32)
+    counts[..., 0] = np.iinfo(np.int32).max  # as many observations as people: a cell's total at its limit
     dirichlet = DirichletMap.create(model.dirichlet.prior, model.dirichlet.alpha, counts)
     save_model(post, dirichlet, model.grid, model.provenance, cells=cells)
     assert bff(f"update --prior {post} --tracks {tracks} --out {tmp_path / 'again.npz'}") == 2
-    assert "more than the 2,147,483,647 a model file keeps" in capsys.readouterr().err
+    assert "beyond the int32 range (2,147,483,647)" in capsys.readouterr().err  # the counts pass it first
     assert not (tmp_path / "again.npz").exists()
 
 
