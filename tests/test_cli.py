@@ -163,6 +163,46 @@ def test_sigterm_during_a_write_leaves_nothing_behind(prior_file, tmp_path):
     assert out.exists() and not list(tmp_path.glob(".slow.csv.*.tmp"))
 
 
+def test_a_hangup_leaves_nothing_behind_and_a_link_is_no_lock(prior_file, tmp_path, monkeypatch, capsys):
+    out = tmp_path / "slow.csv"
+    script = textwrap.dedent(f"""
+        import time, numpy as np
+        from bff_jax.cli import main as cli
+        write = np.savetxt
+        def slow(*args, **kwargs):
+            write(*args, **kwargs)
+            print("writing", flush=True)
+            time.sleep(30)
+        np.savetxt = slow
+        raise SystemExit(cli.main(["export", {str(prior_file)!r}, "--out", {str(out)!r}]))
+        """)
+    with subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, text=True) as proc:
+        assert proc.stdout.readline().strip() == "writing"
+        proc.send_signal(signal.SIGHUP)  # a closed terminal: as a SIGTERM, not a half-finished set of outputs
+        assert proc.wait(timeout=30) == 128 + signal.SIGHUP
+    assert not out.exists() and not list(tmp_path.glob(".slow.csv.*"))
+    victim = tmp_path / "victim.txt"
+    victim.write_text("mine")
+    (tmp_path / ".slow.csv.lock").symlink_to(victim)
+    assert bff(f"export {prior_file} --out {out}") == 2
+    assert "--out" in capsys.readouterr().err and victim.read_text() == "mine" and not out.exists()
+    (tmp_path / ".slow.csv.lock").unlink()
+    monkeypatch.setenv("MPLBACKEND", "bogus")  # figures are files: no backend of the user's is needed
+    assert bff(f"plot {prior_file} --out {tmp_path / 'p.png'}") == 0
+
+
+def test_a_warning_to_a_stderr_whose_reader_has_gone_stops_nothing(data, prior_file, tmp_path):
+    rows = (data / "KTH_track/kth_trajectory_data.csv").read_text().splitlines()
+    tracks = tmp_path / "t.csv"
+    tracks.write_text("\n".join([*rows, rows[-1]]) + "\n")  # a repeated row: one warning
+    command = [sys.executable, "-m", "bff_jax", "update", "--prior", str(prior_file), "--tracks", str(tracks)]
+    read, write = os.pipe()
+    os.close(read)  # the reader has gone before the first line
+    done = subprocess.run([*command, "--out", str(tmp_path / "o.npz")], stderr=write, stdout=subprocess.DEVNULL)
+    os.close(write)
+    assert done.returncode == 0 and (tmp_path / "o.npz").is_file()
+
+
 def test_cli_numbers_are_the_library_numbers(data, prior_file, tmp_path, capsys):
     """bff update's posterior and bff evaluate's L, checked against the library on the same inputs."""
     from bff_jax import average_likelihood, posterior, read_kth_csv, transition_counts

@@ -97,7 +97,9 @@ def main(argv=None, mute_after_failure: bool = False) -> int:
     otherwise it is put back as it was.
     """
     args = build_parser().parse_args(_joined_negative_lists(sys.argv[1:] if argv is None else list(argv)))
+    os.environ["MPLBACKEND"] = "Agg"  # figures are files: a display backend (or a misspelt one) is never needed
     stderr = sys.stderr
+    sys.stderr = said = console.Closable(stderr)  # a warning or error to a reader that has gone stops nothing
     code = 2
     received: list[int] = []
 
@@ -109,7 +111,8 @@ def main(argv=None, mute_after_failure: bool = False) -> int:
         if not (received and isinstance(event.exc_value, SystemExit)):
             hook(event)
 
-    previous = signal.signal(signal.SIGTERM, terminate)
+    hangup = getattr(signal, "SIGHUP", None)  # a closed terminal or ssh session: as a SIGTERM
+    previous = {sig: signal.signal(sig, terminate) for sig in (signal.SIGTERM, hangup) if sig is not None}
     hook, sys.unraisablehook = sys.unraisablehook, unraisable
     stdout = sys.stdout
     sys.stdout = console.Closable(stdout)  # a reader that stops early (| head) must not stop the work
@@ -126,32 +129,34 @@ def main(argv=None, mute_after_failure: bool = False) -> int:
                 result = importlib.import_module(args.module).run(args)
         code = 0
     except BffError as err:
-        print(f"bff {args.command}: {err}", file=stderr)
+        print(f"bff {args.command}: {err}", file=said)
     except Busy as err:
-        print(f"bff {args.command}: {err}", file=stderr)
+        print(f"bff {args.command}: {err}", file=said)
     except OSError as err:
-        print(f"bff {args.command}: {outputs.owner(args, err.filename)}: {err.strerror or err}", file=stderr)
+        print(f"bff {args.command}: {outputs.owner(args, err.filename)}: {err.strerror or err}", file=said)
     except MemoryError as err:
-        print(f"bff {args.command}: out of memory ({err or 'MemoryError'}); nothing written", file=stderr)
+        print(f"bff {args.command}: out of memory ({err or 'MemoryError'}); nothing written", file=said)
     except KeyboardInterrupt:
-        print(f"bff {args.command}: interrupted; nothing written", file=stderr)
+        print(f"bff {args.command}: interrupted; nothing written", file=said)
         code = 130
     except SystemExit:
         if not received:
             raise
-        print(f"bff {args.command}: terminated; nothing written", file=stderr)
+        print(f"bff {args.command}: terminated; nothing written", file=said)
         code = 128 + received[0]
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
         sys.unraisablehook = hook
         sys.stdout = stdout
         handled = code != 0 and sys.exc_info()[0] is None  # a bug (an exception still on its way) keeps stderr
-        stderr.flush()
+        with contextlib.suppress(OSError, ValueError):  # a reader of stderr that has gone
+            stderr.flush()
         sys.stderr = open(os.devnull, "w") if handled and mute_after_failure else stderr  # noqa: SIM115
     if code:
         return code
     if received:  # a SIGTERM whose exception was swallowed (raised inside a callback): the files are whole
-        print(f"bff {args.command}: terminated; what it wrote is complete", file=stderr)
+        print(f"bff {args.command}: terminated; what it wrote is complete", file=said)
         return 128 + received[0]
     if isinstance(result, list):
         out = console.Closable(sys.stdout)  # a reader that stopped early (| head) sees nothing more
