@@ -88,7 +88,7 @@ class PriorSet:
             if abs(r - resolution) < 1e-9:
                 return self.folder / "priors" / f"{r:g}"
         have = ", ".join(f"{r:g}" for r in self.resolutions)
-        raise ConfigError(f"{PREFIX}{self.name}: no network at {resolution:g} m/px; it has {have} m/px")
+        raise ConfigError(f"{PREFIX}{self.name}: no network at {resolution:.10g} m/px; it has {have} m/px")
 
     def mean_score(self) -> dict[float, float]:
         """m/px -> the default-choosing `SCORE` over `SCORED_SCENES`; empty when unscored."""

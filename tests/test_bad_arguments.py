@@ -830,6 +830,26 @@ def test_the_parallel_helpers_name_a_wrong_argument():
             call()
 
 
+def test_model_files_big_endian_or_of_too_many_bins_and_ids_past_int64(tmp_path):
+    from bff_jax.io.model_file import load_model, save_model
+    from bff_jax.io.tracks import read_curated_csv
+
+    grid = Grid((0.0, 0.0), 1.0, (1, 2))
+    path = save_model(tmp_path / "m.npz", DirichletMap.create(np.full((1, 2, 8), 1 / 8), 5.0), grid, {})
+    with np.load(path) as z:
+        fields = dict(z)
+    np.savez(tmp_path / "big.npz", **(fields | {"prior": fields["prior"].astype(">f4")}))
+    np.testing.assert_allclose(load_model(tmp_path / "big.npz").probabilities, 1 / 8)
+    wide = {"prior": np.full((1, 2, 1025), 1 / 1025, np.float32), "counts": np.zeros((1, 2, 1025), np.int32)}
+    np.savez(tmp_path / "wide.npz", **(fields | wide))
+    with pytest.raises(ValueError, match=r"wide\.npz: k = 1025 direction bins, more than the 1024"):
+        load_model(tmp_path / "wide.npz")
+    ids = tmp_path / "ids.csv"
+    ids.write_text("time,person_id,x,y,velocity,motion_angle\n0,9223372036854775808,1,2,1.0,0.5\n")
+    with pytest.raises(ValueError, match="person_id 9223372036854775808 is past the 64-bit integer ids"):
+        read_curated_csv(ids, "m")
+
+
 def test_list_columns_become_arrays():
     tracks = Tracks([0.0, 1.0], [1, 1], [0.0, 1.0], [0.0, 0.0], [1.0, 1.0], [0.0, 0.0])
     assert isinstance(tracks.x, np.ndarray) and len(tracks[1:]) == 1

@@ -191,6 +191,14 @@ def test_a_hangup_leaves_nothing_behind_and_a_link_is_no_lock(prior_file, tmp_pa
     assert bff(f"plot {prior_file} --out {tmp_path / 'p.png'}") == 0
 
 
+def test_eval_tracks_that_are_a_hard_link_of_the_tracks_are_refused(data, prior_file, tmp_path, capsys):
+    tracks = data / "KTH_track/kth_trajectory_data.csv"
+    os.link(tracks, tmp_path / "same.csv")
+    command = f"curve --prior {prior_file} --tracks {tracks} --eval-tracks {tmp_path / 'same.csv'}"
+    assert bff(f"{command} --out {tmp_path / 'c.png'}") == 2
+    assert "is also --tracks; held-out scores need other people" in capsys.readouterr().err
+
+
 def test_a_warning_to_a_stderr_whose_reader_has_gone_stops_nothing(data, prior_file, tmp_path):
     rows = (data / "KTH_track/kth_trajectory_data.csv").read_text().splitlines()
     tracks = tmp_path / "t.csv"

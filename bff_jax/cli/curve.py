@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import itertools
+import os
 from pathlib import Path
 
 from bff_jax.cli import options
@@ -129,7 +131,10 @@ def _split(args, tracks):
         except InputError as err:
             raise InputError(f"--tracks {args.tracks}: {err}") from None
         return tracks[pool], tracks[~pool]
-    if Path(args.eval_tracks).resolve() == Path(args.tracks).resolve():
+    same = Path(args.eval_tracks).resolve() == Path(args.tracks).resolve()
+    with contextlib.suppress(OSError):  # a hard link is the same file too
+        same = same or os.path.samefile(args.eval_tracks, args.tracks)
+    if same:
         raise ConfigError(f"--eval-tracks {args.eval_tracks}: is also --tracks; held-out scores need other people")
     return tracks, options.read_tracks(_eval_args(args))
 

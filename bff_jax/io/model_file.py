@@ -21,13 +21,14 @@ import functools
 import json
 import math
 import re
+import sys
 import zipfile
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from bff_jax._checks import check_alpha, check_prior
+from bff_jax._checks import MAX_K, check_alpha, check_prior
 from bff_jax._files import as_path, atomic_path, regular_file
 from bff_jax._system import available_bytes
 from bff_jax.dirichlet import DEFAULT_ALPHA, DirichletMap
@@ -207,7 +208,10 @@ def _members(path: Path, archive: zipfile.ZipFile) -> dict[str, np.ndarray]:
                 f"more than the {budget / 1e9:.3g} GB a model file may hold here"
             )
         with archive.open(info) as member:
-            fields[info.filename[: -len(".npy")]] = np.lib.format.read_array(member, allow_pickle=False)
+            value = np.lib.format.read_array(member, allow_pickle=False)
+            if value.dtype.byteorder == (">" if sys.byteorder == "little" else "<"):  # JAX reads native order only
+                value = value.astype(value.dtype.newbyteorder("="))
+            fields[info.filename[: -len(".npy")]] = value
     return fields
 
 
@@ -395,6 +399,8 @@ def load_model(path: str | Path) -> Model:
         raise FormatError(f"{path}: prior of shape {dirichlet.prior.shape} does not fit the grid {grid.shape}")
     if dirichlet.k < MIN_K:
         raise FormatError(f"{path}: k = {dirichlet.k} direction bin: a map of dynamics needs {MIN_K} or more")
+    if dirichlet.k > MAX_K:
+        raise FormatError(f"{path}: k = {dirichlet.k} direction bins, more than the {MAX_K} bff_jax works with")
     if np.shape(dirichlet.alpha) not in ((), grid.shape):
         raise FormatError(f"{path}: alpha of shape {np.shape(dirichlet.alpha)} does not fit the grid {grid.shape}")
     try:

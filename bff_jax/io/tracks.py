@@ -219,6 +219,8 @@ def _person_ids(path: Path, first_line: int, block: bytes, names, wanted, text) 
         line = _line_of_row(first_line, block, row)
         if not whole[row]:
             raise FormatError(f"{path}, line {line}: person_id must be a whole number, got {text[row].as_py()}")
+        if re.fullmatch(r"[+-]?\d+", text[row].as_py()):
+            raise FormatError(f"{path}, line {line}: person_id {text[row].as_py()} is past the 64-bit integer ids")
         raise FormatError(
             f"{path}, line {line}: person_id {text[row].as_py()!r} is written as a decimal beyond 2^53, where "
             "decimals cannot tell ids apart: write ids that large as digits only"
