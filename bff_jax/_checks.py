@@ -208,7 +208,7 @@ def check_sizes(sizes, name: str = "sizes") -> np.ndarray:
 
 def check_sizes_within(sizes, n: int, what: str = "fit observations") -> None:
     """Sample sizes may not ask for more observations than there are."""
-    sizes = np.asarray(sizes)
+    sizes = check_sizes(sizes)
     if sizes.size and sizes.max() > n:
         raise InputError(f"sizes: largest {sizes.max()} exceeds the {n} {what}")
 

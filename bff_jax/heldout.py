@@ -38,7 +38,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from bff_jax._checks import check_alpha, check_k, check_points, check_prior, person_ids, whole
+from bff_jax._checks import check_alpha, check_k, check_points, check_prior, check_real, person_ids, whole
 from bff_jax._files import json_safe
 from bff_jax.alpha import ALPHA_SIGMA, LOG_ALPHA_GRID, check_sigma, empirical_bayes_alpha_entries, heldout_log_scores
 from bff_jax.defaults import ALPHA_RULES as ALPHA_RULES
@@ -84,6 +84,7 @@ def first_appearance_order(person_id, time) -> np.ndarray:
 
 def _ids_and_times(person_id, time) -> tuple[np.ndarray, np.ndarray]:
     person_id = np.asarray(person_id)
+    check_real(time, "time")
     try:
         time = np.asarray(time, np.float64)
     except (TypeError, ValueError):

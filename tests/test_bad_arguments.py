@@ -850,6 +850,22 @@ def test_model_files_big_endian_or_of_too_many_bins_and_ids_past_int64(tmp_path)
         read_curated_csv(ids, "m")
 
 
+def test_units_sizes_and_times_of_the_wrong_kind_are_named():
+    from bff_jax.heldout import split_people
+    from bff_jax.io.tracks import read_curated_csv
+
+    fit = (np.array([0.5]), np.array([0.5]), np.array([0.0]))
+    grid = Grid((0.0, 0.0), 1.0, (1, 1))
+    for call, message in (
+        (lambda: read_curated_csv("x.csv", ["m"]), r"length_unit must be one of \['cm', 'm', 'mm'\], got \['m'\]"),
+        (lambda: likelihood_curves(grid, fit, fit, ["5"]), "sizes: expected a non-empty 1-D integer array"),
+        (lambda: likelihood_curves(grid, fit, fit, None), "sizes: expected a non-empty 1-D integer array"),
+        (lambda: split_people(np.array([1, 2]), np.array([0, 1]).astype(complex)), "time: complex numbers"),
+    ):
+        with pytest.raises(ValueError, match=message):
+            call()
+
+
 def test_list_columns_become_arrays():
     tracks = Tracks([0.0, 1.0], [1, 1], [0.0, 1.0], [0.0, 0.0], [1.0, 1.0], [0.0, 0.0])
     assert isinstance(tracks.x, np.ndarray) and len(tracks[1:]) == 1

@@ -263,7 +263,7 @@ def _raise_bad_line(path: Path, first_line: int, block: bytes, names: list[str],
 
 
 def _check_unit(length_unit: LengthUnit) -> float:
-    if length_unit not in LENGTH_UNITS:
+    if not isinstance(length_unit, str) or length_unit not in LENGTH_UNITS:
         raise FormatError(f"length_unit must be one of {sorted(LENGTH_UNITS)}, got {length_unit!r}")
     return LENGTH_UNITS[length_unit]
 
