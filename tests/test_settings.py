@@ -194,25 +194,7 @@ def test_transfer_eth_refuses_to_score_the_scene_it_trains_on():
         dataclasses.replace(presets()["test"], train_scene="eth", test_scene="eth")
 
 
-def test_transfer_eth_checks_its_mall_priors_before_training(tmp_path):
-    from experiments.transfer_eth import run as transfer_eth
-    from experiments.transfer_eth.config import presets
-
-    (tmp_path / "fake").mkdir()
-    (tmp_path / "fake" / "settings.json").write_text('{"resolutions": [1.0], "preset": "test"}')
-    for priors, message in (
-        (tmp_path / "nothing", "priors: .*nothing: no such folder"),
-        (tmp_path / "fake", "holds no"),
-    ):
-        config = dataclasses.replace(presets()["test"], data_dir=str(tmp_path), priors=str(priors))
-        with pytest.raises(ConfigError, match=message):
-            transfer_eth.run(config, tmp_path / "out")
-    assert not (tmp_path / "out").exists()
-
-
 def test_an_option_or_field_given_twice_and_odd_work_folders_are_refused(tmp_path, capsys):
-    with pytest.raises(ConfigError, match="--set alpha: given twice"):
-        configured(train_atc_config, ["--set", "alpha=-1", "--set", "alpha=1"])
     with pytest.raises(ConfigError, match="--no-progress and --set progress: give one"):
         configured(train_atc_config, ["--no-progress", "--set", "progress=true"])
     (tmp_path / "afile").write_text("x")

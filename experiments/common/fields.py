@@ -134,8 +134,6 @@ def with_overrides(config, assignments: list[str], hidden: frozenset[str] = froz
             close = difflib.get_close_matches(name, fields, n=3)
             hint = f"; did you mean {' or '.join(close)}?" if close else "; --help lists the fields"
             raise ConfigError(f"--set {name}: no such field{hint}")
-        if name in changes:
-            raise ConfigError(f"--set {name}: given twice (which value is meant?)")
         changes[name] = parse_value(text.strip(), fields[name][1], name)
     return _replace(config, changes)
 

@@ -26,10 +26,6 @@ def run(config: Config, workdir: Path) -> dict:
     """Train on `train_scene`, evaluate on `test_scene`, and a mall run's priors on both; the records."""
     if config.data_dir is None:
         raise ConfigError("data_dir is required: the folder holding seq_eth/ and seq_hotel/ (../shared/data/ewap)")
-    if config.priors is not None:  # a given set is checked now, not after the training it follows
-        given, _ = choose_priors(config.priors, latest_run=False)
-        if not given.has_trained_priors():
-            raise ConfigError(f"priors: {config.priors} holds no trained priors (settings.json and priors/<res>/)")
     out = RunDir(workdir)
     loaded = {n: ewap.load_scene(config.data_dir, f"seq_{n}") for n in ewap.SCENE_NAMES}
     envs = {n: scenes.ewap_environment(s, config) for n, s in loaded.items()}
