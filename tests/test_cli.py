@@ -138,10 +138,9 @@ def test_error_paths(data, prior_file, tmp_path, capsys):
     assert not out.exists() and not prior_out.exists()
 
 
-def test_sigterm_during_a_write_leaves_nothing_behind(prior_file, tmp_path):
-    """bff export killed (SIGTERM) while it writes: no output and no temporary; a SIGKILL leftover goes next time."""
-    out = tmp_path / "slow.csv"
-    script = textwrap.dedent(f"""
+def _slow_export(prior_file, out) -> str:
+    """A script running bff export that prints "writing" once its CSV is written, then waits 30 s."""
+    return textwrap.dedent(f"""
         import time, numpy as np
         from bff_jax.cli import main as cli
         write = np.savetxt
@@ -152,6 +151,12 @@ def test_sigterm_during_a_write_leaves_nothing_behind(prior_file, tmp_path):
         np.savetxt = slow
         raise SystemExit(cli.main(["export", {str(prior_file)!r}, "--out", {str(out)!r}]))
         """)
+
+
+def test_sigterm_during_a_write_leaves_nothing_behind(prior_file, tmp_path):
+    """bff export killed (SIGTERM) while it writes: no output and no temporary; a SIGKILL leftover goes next time."""
+    out = tmp_path / "slow.csv"
+    script = _slow_export(prior_file, out)
     with subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, text=True) as proc:
         assert proc.stdout.readline().strip() == "writing"
         assert list(tmp_path.glob(".slow.csv.*.tmp"))  # the temporary exists while the write is under way
@@ -165,17 +170,7 @@ def test_sigterm_during_a_write_leaves_nothing_behind(prior_file, tmp_path):
 
 def test_a_hangup_leaves_nothing_behind_and_a_link_is_no_lock(prior_file, tmp_path, monkeypatch, capsys):
     out = tmp_path / "slow.csv"
-    script = textwrap.dedent(f"""
-        import time, numpy as np
-        from bff_jax.cli import main as cli
-        write = np.savetxt
-        def slow(*args, **kwargs):
-            write(*args, **kwargs)
-            print("writing", flush=True)
-            time.sleep(30)
-        np.savetxt = slow
-        raise SystemExit(cli.main(["export", {str(prior_file)!r}, "--out", {str(out)!r}]))
-        """)
+    script = _slow_export(prior_file, out)
     with subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, text=True) as proc:
         assert proc.stdout.readline().strip() == "writing"
         proc.send_signal(signal.SIGHUP)  # a closed terminal: as a SIGTERM, not a half-finished set of outputs
