@@ -23,7 +23,7 @@ def whole(value, least: int | None = None, most: int | None = None) -> bool:
 
 def person_ids(value, name: str = "person_id") -> np.ndarray:
     """(n,) integer person ids as an array, or InputError naming them: text, floats, NaN and bools are no ids."""
-    _check_real(value, name)
+    check_real(value, name)
     ids = np.asarray(value)
     if ids.ndim != 1 or ids.dtype == bool or not np.issubdtype(ids.dtype, np.integer):
         raise InputError(f"{name}: a 1-D array of whole-number ids, got {ids.dtype} of shape {ids.shape}")
@@ -44,7 +44,7 @@ def is_traced(*values) -> bool:
 
 def check_prior(prior, name: str = "prior") -> None:
     """Raise ValueError unless prior (..., k) is non-negative with rows summing to 1."""
-    _check_real(prior, name)
+    check_real(prior, name)
     p = np.asarray(prior, dtype=np.float64)
     if p.ndim < 1 or p.shape[-1] < 1:
         raise InputError(f"{name}: expected shape (..., k), got {p.shape}")
@@ -102,10 +102,6 @@ def _check_unmasked(value, name: str) -> None:
 
 def check_real(value, name: str) -> None:
     """InputError unless value holds real numbers JAX can take, in one shape (tracers: not complex)."""
-    _check_real(value, name)
-
-
-def _check_real(value, name: str) -> None:
     _check_unmasked(value, name)
     try:
         dtype = value.dtype if hasattr(value, "dtype") else np.asarray(value).dtype
@@ -122,7 +118,7 @@ def _check_real(value, name: str) -> None:
 
 
 def check_counts(counts, name: str = "counts") -> None:
-    _check_real(counts, name)
+    check_real(counts, name)
     c = np.asarray(counts)
     if c.ndim < 1:
         raise InputError(f"{name}: expected shape (..., k), got a scalar")
@@ -159,7 +155,7 @@ def check_alpha_type(alpha, name: str = "alpha") -> None:
 
 def check_alpha(alpha, name: str = "alpha") -> None:
     check_alpha_type(alpha, name)
-    _check_real(alpha, name)
+    check_real(alpha, name)
     try:
         a = np.asarray(alpha, dtype=np.float64)
     except (TypeError, ValueError):
@@ -177,7 +173,7 @@ def check_points(x, y, angles) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Shapes equal and values finite; returns the inputs unchanged."""
     if not is_traced(x, y, angles):
         for name, v in (("x", x), ("y", y), ("angles", angles)):
-            _check_real(v, name)
+            check_real(v, name)
     shapes = {np.shape(x), np.shape(y), np.shape(angles)}
     if len(shapes) != 1:
         raise InputError(

@@ -8,7 +8,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from bff_jax._checks import _check_real, check_k
+from bff_jax._checks import check_k, check_real
 from bff_jax.errors import InputError
 
 # Angles this many float ulps (relative) from a bin edge count as on the edge,
@@ -41,7 +41,7 @@ def direction_bins(angles, k: int = 8):
         except (TypeError, ValueError) as err:
             raise InputError(f"angles: must be real numbers, got {type(angles).__name__} ({err})") from None
         if concrete is not None:
-            _check_real(concrete, "angles")
+            check_real(concrete, "angles")
             if np.issubdtype(concrete.dtype, np.number) and concrete.dtype != bool:  # past float32: wrapped first
                 wide = concrete.astype(np.float64)  # integers too: JAX would cut int64 to int32
                 floating = np.issubdtype(concrete.dtype, np.floating) and concrete.dtype.itemsize <= 8

@@ -22,7 +22,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from bff_jax._checks import _check_real, check_counts, check_model, check_points, is_traced, whole
+from bff_jax._checks import check_counts, check_model, check_points, check_real, is_traced, whole
 from bff_jax._files import json_safe
 from bff_jax.defaults import MISSING_POLICIES, Missing
 from bff_jax.errors import InputError
@@ -131,7 +131,7 @@ def check_missing(missing: str) -> None:
 
 def _float_model(model, shape=None):
     if not is_traced(model):
-        _check_real(model, "model")
+        check_real(model, "model")
     model = jnp.asarray(model)
     if model.ndim != 3 or (shape is not None and model.shape[:2] != tuple(shape)):
         want = (*shape, "k") if shape is not None else "(rows, cols, k)"
