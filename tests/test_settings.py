@@ -3,6 +3,9 @@
 import argparse
 import dataclasses
 import importlib
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -12,6 +15,8 @@ from experiments.common import cli, fields, rundir, settings
 from experiments.real_atc import config as real_atc_config
 from experiments.train_atc import config as train_atc_config
 from experiments.transfer_kth import config as transfer_kth_config
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def configured(module, argv):
@@ -88,6 +93,14 @@ def test_a_bad_setting_ends_the_run_with_one_line_and_exit_2(capsys):
     assert stop.value.code == 2
     err = capsys.readouterr().err
     assert err.strip().splitlines() == ["train_atc: alpha: must be a number >= 0, 'fit' or 'fit-people', got -1.0"]
+
+
+def test_a_refused_run_from_the_shell_ends_with_its_own_status_and_line():
+    """As `python -m experiments.<name>`: exit 2 and the one line, never an abort while XLA winds down."""
+    command = [sys.executable, "-m", "experiments.transfer_table", "--set", "nosuch=1"]
+    done = subprocess.run(command, capture_output=True, text=True, timeout=120, check=False, cwd=ROOT)
+    assert done.returncode == 2
+    assert done.stderr == "transfer_table: --set nosuch: no such field; --help lists the fields\n"
 
 
 def test_fields_an_experiment_does_not_use_are_hidden_and_refused(capsys):

@@ -1,3 +1,4 @@
 from experiments.cliff_checks.main import main
+from experiments.common.cli import as_program
 
-main()
+as_program(main)

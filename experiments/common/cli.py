@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 import textwrap
 from pathlib import Path
@@ -46,6 +47,26 @@ def main(name: str, argv=None):
     except BffError as err:
         print(f"{name}: {err}", file=sys.stderr)
         raise SystemExit(2) from None
+
+
+def as_program(main) -> None:
+    """Run `main()` as `python -m experiments.<name>`: a run that ends with a non-zero status ends at once.
+
+    Finalising the interpreter while XLA threads still run aborts now and
+    then with C++ runtime messages (exit 134) instead of the status said;
+    the run's files are whole by then, so nothing is left to clean up.
+    """
+    try:
+        main()
+    except SystemExit as stop:
+        if stop.code in (0, None):
+            raise
+        code = stop.code if isinstance(stop.code, int) else 1
+        if not isinstance(stop.code, int):
+            print(stop.code, file=sys.stderr)
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
 
 
 def configure(config_module, args: argparse.Namespace):

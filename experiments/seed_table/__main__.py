@@ -1,3 +1,4 @@
+from experiments.common.cli import as_program
 from experiments.seed_table.main import main
 
-main()
+as_program(main)

@@ -1,3 +1,4 @@
+from experiments.common.cli import as_program
 from experiments.train_corpus.main import main
 
-main()
+as_program(main)

@@ -1,3 +1,4 @@
+from experiments.common.cli import as_program
 from experiments.transfer_eth.main import main
 
-main()
+as_program(main)

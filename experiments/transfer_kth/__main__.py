@@ -1,3 +1,4 @@
+from experiments.common.cli import as_program
 from experiments.transfer_kth.main import main
 
-main()
+as_program(main)
