@@ -195,6 +195,21 @@ def test_options_that_would_do_nothing_are_refused_and_empty_tables_warned(layou
     assert record["table"]["constant velocity"]["300"]["ade_mean"] is None  # null, not NaN: strict JSON
 
 
+def test_a_horizon_between_steps_says_how_far_it_predicts(layout, tmp_path, capsys):
+    _, tracks, _, _ = layout
+    with warnings.catch_warnings():
+        warnings.simplefilter("always")
+        assert bff(f"predict --cvm --tracks {tracks} --observe 4 --horizon 1.3 --dt 0.4 --out {tmp_path / 'o'}") == 0
+    captured = capsys.readouterr()
+    assert "--horizon 1.3 s is 3.25 steps of 0.4 s: predicting 3 (1.2 s)" in captured.err
+    assert (
+        "3 steps of 0.4 s" in captured.out
+        and "1.2" in json.loads((tmp_path / "o" / "table.json").read_text())["table"]["constant velocity"]
+    )
+    assert bff(f"predict --cvm --tracks {tracks} --observe 4 --horizon 1.2 --dt 0.4 --out {tmp_path / 'w'}") == 0
+    assert "steps of 0.4 s: predicting" not in capsys.readouterr().err
+
+
 def test_outputs_that_are_not_regular_files_are_refused_and_large_ids_kept(layout, tmp_path, capsys):
     import os
 

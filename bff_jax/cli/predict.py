@@ -329,6 +329,12 @@ def run(args) -> list[Path]:
     steps = args.horizon / dt
     if not steps < 1e9:
         raise ConfigError(f"--horizon {args.horizon:g} s in steps of {dt:.3g} s: {steps:.3g} steps, too many")
+    if abs(steps - round(steps)) > 1e-6 * steps:
+        warnings.warn(
+            f"--horizon {args.horizon:g} s is {steps:.4g} steps of {dt:.3g} s: predicting {int(steps)} "
+            f"({int(steps) * dt:.4g} s)",
+            stacklevel=1,
+        )
     _check_memory(args, len(np.unique(tracks.person_id)), round(steps))
     try:
         cases = prediction_cases(tracks, args.observe, args.horizon, dt)

@@ -86,7 +86,8 @@ def prediction_cases(tracks: Tracks, observe: int, horizon: float, dt: float, pe
 
     Args:
       tracks: every row of the people (standing rows included: the reader's min_speed 0).
-      observe: rows observed before the start (>= 1); horizon: seconds to predict; dt: seconds a step.
+      observe: rows observed before the start (>= 1); horizon: seconds to predict, cut to whole steps of
+        `dt` seconds (the truth has `floor(horizon / dt)` steps); dt: seconds a step.
       people: person ids to consider (default all), e.g. those a map never saw.
     """
     if not isinstance(tracks, Tracks):
