@@ -28,7 +28,12 @@ def add_parser(sub) -> argparse.ArgumentParser:
         "--model",
         help="the map: a model file (.npz, from bff prior or bff update) or a CLiFF-map (.xml, .csv); this or --cvm",
     )
-    which.add_argument("--cvm", action="store_true", help="constant velocity instead of a map (the reference)")
+    which.add_argument(
+        "--cvm",
+        action="store_true",
+        help="constant velocity instead of a map (the reference): straight through walls; a --map with it is only "
+        "the figure's background",
+    )
     p.add_argument(
         "--map",
         help="occupancy map (ROS .yaml): walls a future may not cross (default: none; a CLiFF-map with --lookup "
