@@ -177,6 +177,8 @@ def test_options_that_would_do_nothing_are_refused_and_empty_tables_warned(layou
         ("--cvm --unknown 0", "--unknown: not with --cvm"),
         (f"--model {prior} --walls stop", "--walls: only with --map"),
         (f"--model {prior} --unknown 0", "--unknown: only with --map"),
+        (f"--model {prior} --map {occupancy} --walls none --unknown 0", "--unknown: not with --walls none"),
+        (f"--model {prior} --map {occupancy} --unknown 0.3", "--unknown: 0 or 1 for the walls a future meets"),
     ):
         assert bff(f"predict {extra} {args} --out {tmp_path / 'o'}") == 2, extra
         assert message in capsys.readouterr().err, extra

@@ -231,6 +231,12 @@ def _settle(args) -> None:
         without = [o for o in ("walls", "unknown") if getattr(args, o) is not None]
         if without:
             raise ConfigError(f"{', '.join(_flag(o) for o in without)}: only with --map (the walls they are about)")
+    if args.unknown is not None and args.walls == "none":
+        raise ConfigError("--unknown: not with --walls none (no pixel blocks a future then)")
+    if args.unknown not in (None, 0.0, 1.0):
+        raise ConfigError(
+            f"--unknown: 0 or 1 for the walls a future meets (a pixel blocks or not), got {args.unknown:g}"
+        )
     for option, value in DEFAULTS.items():
         if getattr(args, option) is None:
             setattr(args, option, value)
