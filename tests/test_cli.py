@@ -563,6 +563,14 @@ def test_format_auto_and_min_speed(data, prior_file, tmp_path, capsys):
     with pytest.raises(SystemExit):
         bff(f"update --prior {prior_file} --tracks {headerless} --min-speed -1 --out {out}")
     assert "--min-speed: must be a number of m/s from 0 to below 1000" in capsys.readouterr().err
+    rows[:, 4] *= 1000  # a velocity column in mm/s beside positions in metres: nobody is left out as standing
+    np.savetxt(headerless, rows, delimiter=",", fmt=["%.2f", "%d", "%.3f", "%.3f", "%.3f", "%.4f"])
+    with warnings.catch_warnings():
+        warnings.simplefilter("always")
+        assert bff(f"update --prior {prior_file} --tracks {headerless} --out {out}") == 0
+        assert bff(f"evaluate --model {out} --tracks {headerless}") == 0
+    err = capsys.readouterr().err
+    assert err.count(f"{headerless}: its median speed is ") == 2 and "a velocity column in mm/s or cm/s?" in err, err
 
 
 def test_shipped_prior_sets_by_name(data, prior_file, tmp_path, capsys):

@@ -18,6 +18,8 @@ from bff_jax.defaults import (
 )
 from bff_jax.errors import ConfigError, InputError
 
+WALKING_AT_MOST = 10.0  # m/s: a median speed above it is no crowd's walking
+
 
 def to_float(text: str) -> float:
     """float(text), without Python's digit separators: `0_5` is no number on the command line (float says 5)."""
@@ -197,7 +199,21 @@ def read_tracks(args):
         print(
             f"{args.tracks}: {tracks.n_slow:,} rows slower than --min-speed {args.min_speed:g} m/s left out (standing)"
         )
+    _warn_speed_unit(args, tracks)
     return tracks
+
+
+def _warn_speed_unit(args, tracks) -> None:
+    """A warning where the median speed is no walker's (people walk about 1.3 m/s): another unit's velocities."""
+    import numpy as np
+
+    known = tracks.velocity[np.isfinite(tracks.velocity)]
+    if known.size and (median := float(np.median(known))) > WALKING_AT_MOST:
+        warnings.warn(
+            f"{args.tracks}: its median speed is {median:.4g} m/s (people walk about 1.3): a velocity column in "
+            f"mm/s or cm/s? --min-speed {args.min_speed:g} compares m/s",
+            stacklevel=2,
+        )
 
 
 def map_grid(occupancy, args, cell: float):
