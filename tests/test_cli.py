@@ -1,6 +1,7 @@
 """Every `bff` command end to end on a small map and tracks, and its error paths."""
 
 import csv
+import dataclasses
 import os
 import shlex
 import signal
@@ -703,7 +704,7 @@ def test_export_to_cliff_maps_and_evaluate_them_on_a_map_grid(data, prior_file, 
 
 
 def test_update_by_period_writes_a_model_per_hour_with_the_all_day_prior(data, prior_file, tmp_path, capsys):
-    from bff_jax.io.tracks import read_curated_csv
+    from bff_jax.io.tracks import read_curated_csv, write_curated_csv
     from bff_jax.periods import period_index
 
     tracks_file = data / "KTH_track/kth_trajectory_data.csv"
@@ -747,6 +748,12 @@ def test_update_by_period_writes_a_model_per_hour_with_the_all_day_prior(data, p
     err = capsys.readouterr().err
     assert "beside it are of an earlier update with --period, not of this one" in err
     assert all(f.name in err for f in files)  # an update without --period leaves the period files stale too
+    ms = tmp_path / "ms.csv"  # the same day with times in milliseconds: "hours" of 3.6 s
+    write_curated_csv(dataclasses.replace(tracks, time=tracks.time * 1000), ms)
+    with warnings.catch_warnings():
+        warnings.simplefilter("always")
+        assert bff(f"update --prior {prior_file} --tracks {ms} --out {tmp_path / 'ms.npz'} --period hour") == 0
+    assert f"--tracks {ms}: a person's rows are a median of " in capsys.readouterr().err
 
 
 @pytest.mark.parametrize(
