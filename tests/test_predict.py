@@ -517,8 +517,9 @@ def test_cases_keep_walkers_and_interpolate_their_truth():
     walker = [(0.4 * i, 1, 0.5 * i, 0.0, 1.25, 0.0) for i in range(30)]  # 1.25 m/s east, 0.4 s rows
     loiterer = [(0.4 * i, 2, 0.01 * i, 0.0, 0.025, 0.0) for i in range(30)]
     short = [(0.4 * i, 3, 0.5 * i, 1.0, 1.25, 0.0) for i in range(9)]
-    cases = prediction_cases(_tracks(walker + loiterer + short), observe=8, horizon=4.0, dt=0.5)
-    assert list(cases.person_id) == [1] and cases.skipped == 2
+    unknown = [(0.4 * i, 4, 0.5 * i, 2.0, np.nan if i == 3 else 1.25, 0.0) for i in range(30)]
+    cases = prediction_cases(_tracks(walker + loiterer + short + unknown), observe=8, horizon=4.0, dt=0.5)
+    assert list(cases.person_id) == [1] and cases.skipped == 3 and cases.unknown_velocity == 1
     assert not kept([0.0, 1.0], [0, 1], [0, 0], 8, 0.4)
     assert cases.t0[0] == pytest.approx(3.2) and np.allclose(cases.start[0], [4.0, 0.0])
     assert cases.speed[0] == pytest.approx(1.25) and cases.heading[0] == pytest.approx(0.0)

@@ -352,9 +352,10 @@ def run(args) -> list[Path]:
     except InputError as err:
         raise InputError(f"--tracks {args.tracks}: {err}") from None
     steps = cases.truth.shape[1]
+    unknown = f"; {cases.unknown_velocity:,} of them for an unknown velocity" if cases.unknown_velocity else ""
     print(
-        f"{args.tracks}: {len(cases):,} people to predict, {cases.skipped:,} left out (too short, or standing); "
-        f"{steps} steps of {dt:.3g} s"
+        f"{args.tracks}: {len(cases):,} people to predict, {cases.skipped:,} left out (too short, or standing"
+        f"{unknown}); {steps} steps of {dt:.3g} s"
     )
     if args.cvm:
         if args.unmapped != "walk":
@@ -413,6 +414,7 @@ def run(args) -> list[Path]:
         "dt": dt,
         "people": len(cases),
         "left_out": cases.skipped,
+        "left_out_unknown_velocity": cases.unknown_velocity,
         "table": {m: {f"{h:g}": row for h, row in rows.items()} for m, rows in table.items()},
     }
     if not any(row["pairs"] for rows in table.values() for row in rows.values()):

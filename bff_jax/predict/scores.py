@@ -47,6 +47,7 @@ class Cases:
       truth: (people, steps, 2) true positions at t0 + dt, t0 + 2 dt, ... (NaN past the track's end).
       valid: (people, steps) bool, where the truth exists.
       dt: seconds a step; skipped: people left out by the filter, or with too few rows.
+      unknown_velocity: those of `skipped` the filter keeps, left out for a NaN velocity in an observed row.
     """
 
     person_id: np.ndarray
@@ -59,6 +60,7 @@ class Cases:
     valid: np.ndarray
     dt: float
     skipped: int
+    unknown_velocity: int = 0
 
     def __len__(self) -> int:
         return int(self.person_id.shape[0])
@@ -152,6 +154,7 @@ def prediction_cases(tracks: Tracks, observe: int, horizon: float, dt: float, pe
         valid=np.stack([r[6] for r in rows]),
         dt=float(dt),
         skipped=skipped,
+        unknown_velocity=unknown,
     )
 
 
