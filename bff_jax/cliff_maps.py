@@ -223,6 +223,8 @@ def location_probabilities(cliff: CliffMap, k: int = 8) -> np.ndarray:
     """(L, k) float32 direction probabilities per location; all 0 where a location has no weight."""
     k = check_k(k)
     weight = np.asarray(cliff.weight, np.float64)
+    top = weight.max(-1, keepdims=True)
+    weight = np.divide(weight, top, out=np.zeros_like(weight), where=top > 0)  # in [0, 1]: sums of 1e308 stay finite
     total = weight.sum(-1, keepdims=True)
     share = np.divide(weight, total, out=np.zeros_like(weight), where=total > 0)
     bins = np.asarray(wrapped_normal_bins(np.asarray(cliff.angle), np.asarray(cliff.cov)[..., 0, 0], k))

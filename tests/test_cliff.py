@@ -137,6 +137,10 @@ def test_xml_reader_keeps_locations_without_distributions(tmp_path):
     assert p.shape == (2, 8) and p.dtype == np.float32
     np.testing.assert_allclose(p[0].sum(), 1, atol=1e-6)  # weights 0.6 + 0.2 normalised
     assert p[1].sum() == 0
+    huge = dataclasses.replace(
+        c, weight=np.array([[1.5e308, 0.5e308], [0, 0]])
+    )  # the ratio 0.6 : 0.2, past float64 summed
+    np.testing.assert_allclose(cm.location_probabilities(huge, 8), p, rtol=1e-6)
 
 
 @pytest.mark.parametrize(
