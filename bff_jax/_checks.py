@@ -235,7 +235,7 @@ def scalar(value, name: str, ok=lambda v: True, requirement: str = "a finite num
 
 def real_array(value, name: str, shape: tuple | None = None, limit: float = np.inf, finite: bool = True) -> np.ndarray:
     """A finite real float64 array (of `shape` where given, each |entry| < `limit`), else InputError naming it:
-    complex numbers, strings, ragged lists, NaN and infinities (unless not `finite`: NaN marking no value) are
+    complex numbers, strings, bools, ragged lists, NaN and infinities (unless not `finite`: NaN marking no value) are
     refused."""
     _check_unmasked(value, name)
     if value is None or not hasattr(value, "dtype"):
@@ -245,8 +245,9 @@ def real_array(value, name: str, shape: tuple | None = None, limit: float = np.i
             raise InputError(f"{name}: must be real numbers of one shape, got {type(value).__name__}") from None
     if np.iscomplexobj(value):
         raise InputError(f"{name}: complex numbers are not allowed; pass real ones")
-    if value.dtype.kind in "US" or (value.dtype.kind == "O" and any(v is None for v in value.flat)):
-        raise InputError(f"{name}: must be real numbers, got {'text' if value.dtype.kind in 'US' else 'None'}")
+    if value.dtype.kind in "USb" or (value.dtype.kind == "O" and any(v is None for v in value.flat)):
+        got = {"U": "text", "S": "text", "b": "bools"}.get(value.dtype.kind, "None")
+        raise InputError(f"{name}: must be real numbers, got {got}")
     try:
         a = np.asarray(value, np.float64)
     except (TypeError, ValueError, OverflowError):

@@ -66,6 +66,7 @@ POOL = (*POINTS, np.array([1, 2]), np.array([0.0, 1.0]))
         (lambda: wrapped_normal_bins(0.0, 0.1, k=0), "k must be a positive integer"),
         (lambda: wrapped_normal_bins(0.0, -1.0), r"variance: must be >= 0 \(rad\^2\)"),
         (lambda: wrapped_normal_bins(np.nan, 1.0), "mean: must be finite numbers"),
+        (lambda: wrapped_normal_bins(0.0, np.array([True, False])), "variance: must be real numbers, got bools"),
         (lambda: bin_leak(-1.0), "angle_sigma: an angle spread >= 0 rad, got -1"),
         (lambda: heldout_curves(GRID, POOL, POINTS, alphas=5.0), "alphas: a sequence of rules"),
         (lambda: heldout_curves(GRID, POOL, POINTS, alphas=["eb", "nope"]), "alphas: each must be one of"),
