@@ -263,3 +263,16 @@ def test_prediction_settings_are_checked_before_any_work(name, assignment, messa
     module = importlib.import_module(f"experiments.{name}.config")
     with pytest.raises(ConfigError, match=message):
         configured(module, ["--preset", "test", "--set", assignment])
+
+
+@pytest.mark.parametrize(
+    ("assignment", "message"),
+    [
+        ("tune_on=hotel,nope", "tune_on: scene: unknown name 'nope'"),
+        ("dt=0.1", "tune_on, dt: hotel is recorded at 2.5 Hz, not one row per dt = 0.1 s"),
+    ],
+)
+def test_predict_thor3_checks_the_tuning_scenes_before_any_work(assignment, message):
+    module = importlib.import_module("experiments.predict_thor3.config")
+    with pytest.raises(ConfigError, match=message):
+        configured(module, ["--preset", "test", "--set", assignment])

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import dataclasses
 
-from bff_jax.errors import ConfigError
+from bff_jax.errors import ConfigError, InputError
+from bff_jax.io import registry
 from experiments.common.prediction import check_peer, check_prediction
 
 
@@ -69,6 +70,13 @@ class Config:
         for name in ("horizon", "dt", "alpha", "confidence_half", "radius"):
             if not getattr(self, name) > 0:
                 raise ConfigError(f"{name}: must be positive, got {getattr(self, name)}")
+        for name in (*self.tune_on, "thor3"):
+            try:
+                rate = registry.entry(name).rate_hz
+            except InputError as err:
+                raise ConfigError(f"tune_on: {err}") from None
+            if abs(1 / rate - self.dt) > 0.05 * self.dt:
+                raise ConfigError(f"tune_on, dt: {name} is recorded at {rate:g} Hz, not one row per dt = {self.dt:g} s")
 
 
 DEFAULT_PRESET = "default"
