@@ -109,7 +109,7 @@ def test_missing_data_names_file_and_layout(tmp_path, capsys):
         train_atc.main(["--set", f"data_dir={tmp_path}", "--workdir", str(tmp_path / "o"), *COMMON])
     assert err.value.code == 2
     message = capsys.readouterr().err
-    assert "localization_grid.yaml" in message and "expected layout" in message
+    assert "localization_grid.yaml" in message and "expected layout" in message and message.count("\n") == 1
 
 
 def test_priors_of_another_network_are_refused(tiny, atc_run, tmp_path, capsys):

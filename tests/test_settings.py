@@ -276,3 +276,12 @@ def test_predict_thor3_checks_the_tuning_scenes_before_any_work(assignment, mess
     module = importlib.import_module("experiments.predict_thor3.config")
     with pytest.raises(ConfigError, match=message):
         configured(module, ["--preset", "test", "--set", assignment])
+
+
+def test_predict_atc_without_the_shared_folder_says_which_setting(tmp_path, capsys):
+    with pytest.raises(SystemExit) as stop:
+        cli.main("predict_atc", ["--preset", "test", "--workdir", str(tmp_path / "run")])
+    assert stop.value.code == 2 and not (tmp_path / "run").exists()
+    assert capsys.readouterr().err == (
+        "predict_atc: shared: the folder with atc-20121024/ is needed (e.g. --set shared=../shared/data)\n"
+    )

@@ -25,9 +25,10 @@ from bff_jax.trajectories import by_person_order
 
 PARTS = ("train", "test")
 MAP_FILE = "localization_grid.yaml"
-LAYOUT = """expected layout under the data folder:
-  localization_grid.yaml (+ its image)
-  hourly/atc-<mmdd>-<h>_train.csv and hourly/atc-<mmdd>-<h>_test.csv (headerless, x and y in m)"""
+LAYOUT = (
+    "expected layout under the data folder: localization_grid.yaml (+ its image), "
+    "hourly/atc-<mmdd>-<h>_train.csv and hourly/atc-<mmdd>-<h>_test.csv (headerless, x and y in m)"
+)
 _FILE = re.compile(r"atc-(\d{4})-(\d{1,2})_(train|test)\.csv(\.gz)?$")
 
 

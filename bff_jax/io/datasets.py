@@ -24,11 +24,11 @@ ATC_GRID_ORIGIN = (-42.0, -40.0)
 KTH_GRID_ORIGIN = (-58.9, -30.75)
 SCENES_INFO = "scenes.json"
 
-LAYOUT = """expected layout under the data folder:
-  ATC/localization_grid.yaml (+ its image)
-  ATC/subsampled/atc-<day>_5.csv or .csv.gz (x, y in mm)
-  KTH_track/map.yaml (+ its image)
-  KTH_track/kth_trajectory_data.csv or .csv.gz (x, y in m)"""
+LAYOUT = (
+    "expected layout under the data folder: ATC/localization_grid.yaml (+ its image), "
+    "ATC/subsampled/atc-<day>_5.csv or .csv.gz (x, y in mm), KTH_track/map.yaml (+ its image), "
+    "KTH_track/kth_trajectory_data.csv or .csv.gz (x, y in m)"
+)
 
 
 def default_data_dir() -> Path:

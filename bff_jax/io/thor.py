@@ -15,9 +15,10 @@ from bff_jax.errors import FormatError
 from bff_jax.io.maps import OccupancyMap, read_ros_map
 from bff_jax.io.tracks import DEFAULT_MIN_SPEED, Tracks, read_headerless_csv
 
-LAYOUT = """expected layout under the data folder:
-  one ROS map (<name>.yaml + its image)
-  one or more headerless CSV runs (*.csv: time, person_id, x, y, velocity, motion_angle in s, m, m/s, rad)"""
+LAYOUT = (
+    "expected layout under the data folder: one ROS map (<name>.yaml + its image), one or more headerless CSV "
+    "runs (*.csv: time, person_id, x, y, velocity, motion_angle in s, m, m/s, rad)"
+)
 
 
 @dataclasses.dataclass(frozen=True)

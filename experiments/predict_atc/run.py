@@ -78,10 +78,15 @@ PEER_OWN, PEER_MORNING, PEER_CV = (
 )
 
 
-def hour_files(config: Config, hours, parts) -> list[Path]:
-    if config.shared is None:
+def shared_folder(config: Config) -> Path:
+    """The `shared` folder; ConfigError where none is set."""
+    if config.shared is None or not config.shared.strip():
         raise ConfigError("shared: the folder with atc-20121024/ is needed (e.g. --set shared=../shared/data)")
-    folder = Path(config.shared) / DAY / "hourly"
+    return Path(config.shared)
+
+
+def hour_files(config: Config, hours, parts) -> list[Path]:
+    folder = shared_folder(config) / DAY / "hourly"
     files = [folder / f"atc-1024-{h}_{p}.csv" for h in hours for p in parts]
     found = [f for f in files if f.is_file()]
     missing = [h for h in hours if not any(f.is_file() for f in files if f.name.startswith(f"atc-1024-{h}_"))]
@@ -137,9 +142,10 @@ def tuned_step(
 
 
 def run(config: Config, workdir: Path) -> dict:
+    shared = shared_folder(config)
     root = RunDir(workdir)
     root.path.mkdir(parents=True, exist_ok=True)
-    occupancy = read_ros_map(Path(str(config.shared)) / MAP)
+    occupancy = read_ros_map(shared / MAP)
     grid = map_grid(occupancy)
     morning = read(hour_files(config, config.map_hours, ("train", "test")))
     afternoon = read(hour_files(config, config.test_hours, ("test",)))
@@ -160,7 +166,7 @@ def run(config: Config, workdir: Path) -> dict:
     first = config.priors[0]
     bff, ff = maps_from(morning, grid, priors[first], config.alpha)
     seen = bff.only(ff.concentration > 0)
-    own = cliff_map(Path(str(config.shared)) / PEER_MAP, grid)
+    own = cliff_map(shared / PEER_MAP, grid)
     tuned = {name: tuned_step(config, tune_room, m) for name, m in priors.items()}
     seen_tuned = tuned_step(config, tune_room, seen, unmapped="end")
     at_tuned = tuned_step(config, tune_room, seen, "locations", "end")
@@ -200,7 +206,7 @@ def run(config: Config, workdir: Path) -> dict:
         exports = root.path / "exports"
         exports.mkdir(exist_ok=True)
         maps: dict[str, Path | None] = {
-            PEER_OWN: Path(str(config.shared)) / PEER_MAP,
+            PEER_OWN: shared / PEER_MAP,
             PEER_MORNING: export(bff, grid, exports / "morning.csv", cells=ff.concentration > 0),
             PEER_CV: None,
         }
