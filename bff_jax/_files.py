@@ -30,18 +30,20 @@ def atomic_path(path: str | os.PathLike):
 
     A crash or exception leaves `path` as it was, never half-written, and the
     temporary is removed. Temporaries are `.<name>.<pid>.*.tmp` (the name cut
-    to `_MAX_TEMP_STEM` characters): a write removes those of processes that
-    no longer run (killed with SIGKILL), never another live writer's. Two
+    to `_MAX_TEMP_STEM` characters): a write removes those, and the
+    `.<name>.<pid>.backup` of an update in place, of processes that no
+    longer run (killed with SIGKILL), never another live writer's. Two
     writers of one path: the last rename wins, each file complete.
     """
     path = as_path(path)
     _check_replaceable(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     prefix = temp_prefix(path)
-    for stale in path.parent.glob(f"{glob.escape(prefix)}*.tmp"):
-        if not _alive(stale.name[len(prefix) :].split(".", 1)[0]):
-            with contextlib.suppress(FileNotFoundError):
-                stale.unlink()
+    for pattern in ("*.tmp", "*.backup"):
+        for stale in path.parent.glob(f"{glob.escape(prefix)}{pattern}"):
+            if not _alive(stale.name[len(prefix) :].split(".", 1)[0]):
+                with contextlib.suppress(FileNotFoundError):
+                    stale.unlink()
     fd, tmp = tempfile.mkstemp(prefix=f"{prefix}{os.getpid()}.", suffix=".tmp", dir=path.parent)
     os.close(fd)
     try:

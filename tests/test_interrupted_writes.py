@@ -78,7 +78,7 @@ def test_a_killed_writers_temporary_goes_with_the_next_write(tmp_path):
     assert leftovers(tmp_path) == [".other.npz.x1y2.tmp", "m.npz"]
 
 
-def test_a_write_leaves_live_writers_temporaries_and_removes_dead_ones(tmp_path):
+def test_a_write_leaves_live_writers_temporaries_and_removes_dead_ones_and_their_backups(tmp_path):
     import os
     import subprocess
     import sys
@@ -88,11 +88,14 @@ def test_a_write_leaves_live_writers_temporaries_and_removes_dead_ones(tmp_path)
     gone = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True)
     dead = tmp_path / f".m.txt.{int(gone.stdout)}.abc.tmp"  # a writer killed with SIGKILL
     live = tmp_path / f".m.txt.{os.getppid()}.def.tmp"  # a writer still running (our parent stands in for it)
-    dead.write_text("left behind")
-    live.write_text("being written")
+    backup = tmp_path / f".m.txt.{int(gone.stdout)}.backup"  # the old file kept by an update in place, killed
+    live_backup = tmp_path / f".m.txt.{os.getppid()}.backup"
+    for path in (dead, live, backup, live_backup):
+        path.write_text("left behind")
     with atomic_path(tmp_path / "m.txt") as tmp:
         tmp.write_text("new")
-    assert (tmp_path / "m.txt").read_text() == "new" and live.exists() and not dead.exists()
+    assert (tmp_path / "m.txt").read_text() == "new" and live.exists() and live_backup.exists()
+    assert not dead.exists() and not backup.exists()
 
 
 def test_two_commands_writing_one_output_never_clobber_each_other(tmp_path):
