@@ -138,7 +138,7 @@ def _seed(text: str) -> int:
     return value
 
 
-BYTES_PER_POINT = 96  # a future's point: float32 rollout, float64 copy and errors, its CSV row and text
+BYTES_PER_POINT = 540  # a future's point: peak memory grew 513 B a point from 1.8 to 5.4 million (CPU, with its CSV)
 
 
 def _check_memory(args, people: int, steps: int) -> None:
