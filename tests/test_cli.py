@@ -1086,6 +1086,16 @@ def test_third_adversarial_pass_inputs_end_in_one_line(data, prior_file, tmp_pat
         assert bff(command) == 2
         assert "would need about" in capsys.readouterr().err
     assert not list(tmp_path.glob("o.*"))
+    from bff_jax.cli.plot import BYTES_PER_CELL
+    from bff_jax.io.maps import read_ros_map
+
+    kth_map = data / "KTH_track/map.yaml"
+    cells, pixels = load_model(prior_file).grid.n_cells, read_ros_map(kth_map).values.size
+    monkeypatch.setattr("bff_jax._system.available_bytes", lambda: 2 * (BYTES_PER_CELL * cells + pixels))
+    assert bff(f"plot {prior_file} --map {kth_map} --out {out}.png") == 2  # the cells fit, the map beneath does not
+    assert f"over the {pixels:,} pixels of {kth_map} would need about" in capsys.readouterr().err
+    assert not list(tmp_path.glob("o.*"))
+    monkeypatch.undo()
     closed = subprocess.run(  # stderr closed by the shell: the work is still done, and the exit code says how
         f"{sys.executable} -c 'from bff_jax.cli.main import run; run()' update --prior {prior_file} "
         f"--tracks {tracks} --out {out}.npz --no-compile-cache 2>&-",

@@ -24,6 +24,7 @@ def add_parser(sub) -> argparse.ArgumentParser:
 
 
 BYTES_PER_CELL = 400  # peak memory per grid cell, measured on 360,000 cells (arrows are drawn in blocks)
+BYTES_PER_PIXEL = 80  # and per pixel of --map, drawn beneath them (about 75 measured)
 
 
 def run(args) -> list[Path]:
@@ -51,6 +52,12 @@ def run(args) -> list[Path]:
             )
     occupancy = read_ros_map(args.map) if args.map else None
     if occupancy is not None:
+        pixels = occupancy.values.size
+        check_memory(
+            BYTES_PER_CELL * model.grid.n_cells + BYTES_PER_PIXEL * pixels,
+            f"a figure of the {model.grid.n_cells:,} cells of {args.model} over the {pixels:,} pixels of {args.map}",
+            "",
+        )
         options.warn_if_apart(args.map, occupancy, model.grid)
     fig = plots.map_of_dynamics_figure(
         {f"{Path(args.model).name} ({model.kind})": model.probabilities}, model.grid, occupancy, box=args.box
