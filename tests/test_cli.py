@@ -703,7 +703,9 @@ def test_export_to_cliff_maps_and_evaluate_them_on_a_map_grid(data, prior_file, 
     assert speeds.min() > 0 and speeds.std() > 0  # the tracks' mean speeds, per cell and direction
 
 
-def test_update_by_period_writes_a_model_per_hour_with_the_all_day_prior(data, prior_file, tmp_path, capsys):
+def test_update_by_period_writes_a_model_per_hour_with_the_all_day_prior(
+    data, prior_file, tmp_path, capsys, monkeypatch
+):
     from bff_jax.io.tracks import read_curated_csv, write_curated_csv
     from bff_jax.periods import period_index
 
@@ -754,6 +756,9 @@ def test_update_by_period_writes_a_model_per_hour_with_the_all_day_prior(data, p
         warnings.simplefilter("always")
         assert bff(f"update --prior {prior_file} --tracks {ms} --out {tmp_path / 'ms.npz'} --period hour") == 0
     assert f"--tracks {ms}: a person's rows are a median of " in capsys.readouterr().err
+    monkeypatch.setattr("bff_jax._system.available_bytes", lambda: 1e6)
+    assert bff(f"update --prior {prior_file} --tracks {tracks_file} --out {tmp_path / 'mm.npz'} --period 1min") == 2
+    assert "--period 1min: 1,440 periods x " in capsys.readouterr().err and not list(tmp_path.glob("mm*.npz"))
 
 
 @pytest.mark.parametrize(

@@ -7,11 +7,13 @@ import re
 import warnings
 from pathlib import Path
 
+from bff_jax._system import check_memory
 from bff_jax.cli import options
 from bff_jax.defaults import HOUR_S
 from bff_jax.errors import ConfigError, InputError
 from bff_jax.tables import markdown_table
 
+BYTES_PER_PERIOD_BIN = 16  # a period's count, all-day map and temporaries: 14.4 measured (1,440 periods, 5,120 cells)
 ROWS_APART_AT_MOST = 60.0  # s: the median gap of a person's rows above it is no tracker's rate
 
 
@@ -96,6 +98,12 @@ def update_periods(args, model, tracks, alpha, step: dict) -> list[Path]:
         raise InputError(f"--tracks {args.tracks}: {err}") from None
     _warn_time_unit(args, tracks, period_s)
     files = period_files(args)
+    check_memory(
+        BYTES_PER_PERIOD_BIN * len(files) * model.grid.n_cells * model.k,
+        f"--period {args.period}: {len(files):,} periods x {model.grid.n_cells:,} cells x {model.k} directions",
+        "a longer --period or larger cells",
+        ConfigError,
+    )
     q = np.asarray(period_counts(model.grid, tracks.x, tracks.y, tracks.motion_angle, index, len(files), model.k))
     maps = np.asarray(all_day_maps(model.dirichlet.prior, q, alpha, np.asarray(model.dirichlet.counts)), np.float32)
     present = np.flatnonzero(q.sum((1, 2, 3)) > 0)
