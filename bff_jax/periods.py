@@ -124,15 +124,11 @@ def all_day_maps(prior, counts, alpha, base_counts=None):
       base_counts: (..., k) further all-day counts (e.g. other days), or None.
     """
     if not is_traced(prior, counts, alpha, base_counts):
-        check_prior(prior)
-        check_counts(counts)
-        check_alpha(alpha)
-        if base_counts is not None:
-            check_counts(base_counts, "base_counts")
-    counts = jnp.asarray(counts)
+        _check_all_day(prior, counts, alpha, base_counts)
+    counts = jnp.asarray(counts, jnp.float32)  # summed over periods: int32 would wrap where float32 rounds
     others = counts.sum(0, keepdims=True) - counts
     if base_counts is not None:
-        others = others + jnp.asarray(base_counts)[None]
+        others = others + jnp.asarray(base_counts, jnp.float32)[None]
     return jax.vmap(lambda c: dirichlet_posterior_mean(prior, c, alpha))(others)
 
 
@@ -164,6 +160,14 @@ def _hierarchical(prior, counts, alpha, alpha_t, base_counts):
 
 
 def _check_hierarchy(prior, counts, alpha, alpha_t, base_counts) -> None:
+    _check_all_day(prior, counts, alpha, base_counts)
+    counts_shape = np.shape(counts)
+    check_alpha(alpha_t, "alpha_t")
+    if np.shape(alpha_t) not in ((), counts_shape[:1]):
+        raise InputError(f"alpha_t: expected a number or ({counts_shape[0]},) one per period, got {np.shape(alpha_t)}")
+
+
+def _check_all_day(prior, counts, alpha, base_counts) -> None:
     check_prior(prior)
     check_counts(counts)
     check_alpha(alpha)
@@ -180,9 +184,6 @@ def _check_hierarchy(prior, counts, alpha, alpha_t, base_counts) -> None:
         fits = False
     if not fits:
         raise InputError(f"alpha: shape {np.shape(alpha)} does not fit the cells {cells[:-1]}")
-    check_alpha(alpha_t, "alpha_t")
-    if np.shape(alpha_t) not in ((), counts_shape[:1]):
-        raise InputError(f"alpha_t: expected a number or ({counts_shape[0]},) one per period, got {np.shape(alpha_t)}")
     if base_counts is not None:
         check_counts(base_counts, "base_counts")
         if np.shape(base_counts) != counts_shape[1:]:

@@ -657,6 +657,10 @@ def test_period_and_training_helpers_refuse_what_they_would_use_wrongly():
     for call, message in (
         (lambda: all_day_maps(p8, ones, -5.0), "alpha: must be >= 0"),  # gave negative probabilities
         (lambda: all_day_maps("x", ones, 5.0), "prior: must be real numbers"),
+        (lambda: all_day_maps(np.full(4, 0.25), np.array([3, 0, 0, 0]), 5.0), r"counts: expected \(T, \.\.\., 4\)"),
+        (lambda: all_day_maps(np.full(4, 0.25), np.zeros((2, 3)), 5.0), r"counts: expected \(T, \.\.\., 4\)"),
+        (lambda: all_day_maps(p8, np.zeros((2, 1, 8)), 5.0, np.zeros((3, 8))), r"base_counts: expected shape"),
+        (lambda: all_day_maps(p8, np.zeros((2, 1, 8)), np.full(3, 5.0)), r"alpha: shape \(3,\) does not fit"),
         (lambda: fit_period_alphas(p8[None], ones[:1], default="x"), "default: an alpha >= 0, or NaN"),
         (lambda: centre_loss(ones, ones, "x"), "kind: one of mse, kl, dm"),  # was MSE, silently
         (lambda: epoch_order(TrainConfig(), 0, 3, [np.nan, 1, 1]), "weights: must be finite numbers"),

@@ -110,3 +110,11 @@ def test_fit_period_alphas_default_for_periods_without_data_and_errors():
         periods.hierarchical_posterior(prior, counts, 5.0, 1.0, np.zeros((2, 8)))
     with pytest.raises(ValueError, match="counts"):
         periods.hierarchical_posterior(prior, -counts, 5.0, 1.0)
+
+
+def test_counts_summed_over_periods_past_int32_do_not_wrap():
+    """Each period's count is a valid int32; their sum over the day is not."""
+    q = np.array([[[2**30, 2**30 - 1, 0, 0]]] * 3, np.int32)
+    uniform = np.full(4, 0.25)
+    np.testing.assert_allclose(periods.all_day_maps(uniform, q, 5.0)[0, 0], [0.5, 0.5, 0, 0], atol=1e-6)
+    np.testing.assert_allclose(periods.hierarchical_posterior(uniform, q, 5.0, 1.0)[0, 0], [0.5, 0.5, 0, 0], atol=1e-6)
