@@ -316,6 +316,8 @@ def _stacked_priors(priors, grid: Grid, k: int, dtype) -> tuple[list[str], jax.A
             raise InputError(
                 f"priors[{name!r}]: shape {prior.shape} does not fit the grid {(*grid.shape, k)}"
             ) from None
+        if f"BFF({name})" == UNIFORM:
+            raise InputError(f"priors[{name!r}]: the name of the built-in uniform curve, {UNIFORM}; name it otherwise")
         names.append(f"BFF({name})")
     return names, jnp.stack(rows)
 

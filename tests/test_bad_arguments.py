@@ -239,6 +239,10 @@ A = np.array([0.5])
             "observation_ratio: must be real numbers, got text",
         ),
         (lambda: likelihood_curves(GRID_23, POINTS, POINTS, [0, 1], priors=[1]), "priors: a mapping name -> prior"),
+        (
+            lambda: likelihood_curves(GRID_23, POINTS, POINTS, [0, 1], priors={"uniform": np.full(8, 1 / 8)}),
+            r"priors\[.uniform.\]: the name of the built-in uniform curve",
+        ),
         (lambda: likelihood_curves(GRID_23, POINTS, POINTS, [0, 1], alpha=np.ones(2)), "alpha: one number >= 0"),
     ],
 )
