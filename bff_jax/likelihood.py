@@ -191,6 +191,8 @@ def sample_sizes(
     for name, value in (("n_observations", n_observations), ("every", every), ("stop", stop)):
         if (value is not None or name != "stop") and (not whole(value, 0, 2**62)):
             raise InputError(f"{name}: must be a whole number of observations from 0 to 2^62, got {value!r:.60}")
+    n_observations, every = int(n_observations), int(every)  # Python ints: an int8 `every` would overflow
+    stop = None if stop is None else int(stop)
     if every < 1:
         raise InputError(f"every: must be a positive number of observations, got {every}")
     last = n_observations if stop is None else min(stop, n_observations)

@@ -116,6 +116,7 @@ def test_sample_sizes():
     np.testing.assert_array_equal(sample_sizes(9000, 2000, stop=4500, include_all=True), [0, 2000, 4000])
     assert sample_sizes(254_982, 2000, stop=140_000, include_all=True)[-1] == 140_000
     assert sample_sizes(0).tolist() == [0]
+    np.testing.assert_array_equal(sample_sizes(np.int16(300), every=np.int8(100)), [0, 100, 200, 300])  # no int8 sums
     with pytest.raises(ValueError, match="every"):
         sample_sizes(10, 0)
 
