@@ -70,6 +70,10 @@ def test_round_trip(tmp_path, rng):
     np.testing.assert_array_equal(back.values, m.values)
     assert back.grid == m.grid
     assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["map.pgm", "map.yaml"]
+    graded = OccupancyMap(np.array([[0, 1, 30, 50], [51, 99, 100, -1]], np.int8), Grid((3.25, -1.5), 0.05, (2, 4)))
+    back = read_ros_map(write_ros_map(graded, tmp_path / "graded.yaml"))  # a scale map's values between
+    np.testing.assert_array_equal(back.values, graded.values)
+    np.testing.assert_array_equal(back.unknown, graded.unknown)
 
 
 def test_pixel_conversions_and_crop():

@@ -317,7 +317,9 @@ def map_image_path(yaml_path: str | Path) -> Path | None:
 
 
 def write_ros_map(occupancy: OccupancyMap, yaml_path: str | Path, image_name: str | None = None) -> Path:
-    """Write a trinary map as map_saver does: PGM (0 occupied, 254 free, 205 unknown) + YAML.
+    """Write a map as map_saver does: PGM (0 occupied, 254 free, 205 unknown) + YAML, trinary; a map with
+    values between free and occupied (1..99, a "scale" map's) in mode raw (each pixel its value, 255 unknown),
+    so that they read back as they were.
 
     Returns the YAML path. Both files are written atomically, together.
     """
@@ -335,12 +337,16 @@ def write_ros_map(occupancy: OccupancyMap, yaml_path: str | Path, image_name: st
     if image_path == yaml_path or yaml_path.is_dir():
         raise FormatError(f"write_ros_map: {yaml_path}: the YAML needs a file name of its own, beside the image")
     values = np.flipud(occupancy.values)
-    pixels = np.full(values.shape, 205, dtype=np.uint8)
-    pixels[values == FREE] = 254
-    pixels[values > 50] = 0
+    graded = bool(((values > FREE) & (values < OCCUPIED)).any())
+    if graded:
+        pixels = np.where(values == UNKNOWN, 255, values).astype(np.uint8)
+    else:
+        pixels = np.full(values.shape, 205, dtype=np.uint8)
+        pixels[values == FREE] = 254
+        pixels[values == OCCUPIED] = 0
     meta = {
         "image": image_name,
-        "mode": "trinary",
+        "mode": "raw" if graded else "trinary",
         "resolution": occupancy.resolution,
         "origin": [occupancy.origin[0], occupancy.origin[1], 0.0],
         "negate": 0,
