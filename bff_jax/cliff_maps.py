@@ -116,8 +116,8 @@ MAX_CORRELATION = 1.005  # files round to 5 digits: correlations up to 1.00004 i
 def check_cliff(cliff, name: str = "cliff", files: bool = False) -> None:
     """InputError unless `cliff` is a CliffMap whose arrays fit together and hold a map: finite values, speeds,
     variances and weights >= 0 with some weight above 0, covariances symmetric and positive semi-definite (to
-    the files' rounding), ratios in 0..1 or NaN; with `files`, also what the readers require: mean angles
-    within +-2 pi (radians)."""
+    the files' rounding), ratios in 0..1 or NaN, one location a position; with `files`, also what the readers
+    require: mean angles within +-2 pi (radians)."""
     if not isinstance(cliff, CliffMap):
         raise InputError(f"{name}: expected a bff_jax.cliff_maps.CliffMap, got {type(cliff).__name__}")
     arrays = {f: np.asarray(getattr(cliff, f)) for f in ("xy", "angle", "speed", "cov", "weight")}
@@ -140,6 +140,13 @@ def check_cliff(cliff, name: str = "cliff", files: bool = False) -> None:
             raise InputError(f"{name}: {field} holds values that are not finite numbers")
     if np.abs(arrays["xy"].astype(np.float64)).max() >= MAX_LOCATION:
         raise InputError(f"{name}: a location lies {np.abs(arrays['xy']).max():.3g} m out, past {MAX_LOCATION:.0e} m")
+    _, first, seen = np.unique(arrays["xy"].astype(np.float64), axis=0, return_index=True, return_counts=True)
+    if (seen > 1).any():
+        i = int(first[np.argmax(seen > 1)])
+        raise InputError(
+            f"{name}: {int((seen > 1).sum()):,} positions hold more than one location (e.g. location {i} at "
+            f"{arrays['xy'][i][0]:g}, {arrays['xy'][i][1]:g}): a location's components belong in one mixture"
+        )
     angle, speed, cov, weight = (arrays[f].astype(np.float64) for f in ("angle", "speed", "cov", "weight"))
     if files and (np.abs(angle) > MAX_RADIANS).any():
         raise InputError(f"{name}: a mean angle of {np.abs(angle).max():g} is beyond +-2 pi: radians (degrees?)")

@@ -495,3 +495,27 @@ def test_one_far_location_leaves_every_other_lookup_as_it_was():
     stray = CliffMap.from_components(components, np.concatenate([near, [[1e13, 0.0]]]))
     x, y = rng.uniform(0, 10, 200), rng.uniform(0, 10, 200)
     np.testing.assert_array_equal(cm.nearest_locations(stray, x, y, 3.0), cm.nearest_locations(cliff, x, y, 3.0))
+
+
+def test_writers_refuse_what_read_cliff_would_read_otherwise(tmp_path):
+    """Two locations at one position (the CSV would merge them, the XML reader refuses them) and a suffix
+    that read_cliff takes for the other format."""
+    cov = np.eye(2) * 0.01
+    components = [[(0.0, 1.0, cov, 1.0)], [(np.pi, 1.0, cov, 1.0)]]
+    duplicate = r"1 positions hold more than one location \(e.g. location 0 at 0, 0\)"
+    with pytest.raises(ValueError, match=duplicate):
+        CliffMap.from_components(components, [[0.0, 0.0], [0.0, 0.0]])
+    once = CliffMap.from_components(components, [[0.0, 0.0], [1.0, 0.0]])
+    twice = dataclasses.replace(once, xy=np.zeros((2, 2)))
+    for write in (
+        lambda: write_cliff_csv(twice, tmp_path / "m.csv"),
+        lambda: write_cliff_xml(twice, tmp_path / "m.xml", 1),
+    ):
+        with pytest.raises(ValueError, match=duplicate):
+            write()
+    with pytest.raises(ValueError, match=r"m.xml: read_cliff reads a .xml file as XML"):
+        write_cliff_csv(once, tmp_path / "m.xml")
+    with pytest.raises(ValueError, match=r"m.csv: read_cliff reads only a .xml file as XML"):
+        write_cliff_xml(once, tmp_path / "m.csv", 1.0)
+    assert not list(tmp_path.iterdir())
+    assert read_cliff(write_cliff_csv(once, tmp_path / "m.txt")).n_locations == 2

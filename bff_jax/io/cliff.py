@@ -275,6 +275,8 @@ def write_cliff_csv(cliff: CliffMap, path: str | Path) -> Path:
     Ratios the map lacks (NaN) are written as 1.
     """
     check_cliff(cliff, files=True)
+    if cliff_format(path) == "xml":
+        raise FormatError(f"{path}: read_cliff reads a .xml file as XML; name the CSV otherwise (.csv)")
     xy, angle, speed, cov, weight = (
         np.asarray(a, np.float64) for a in (cliff.xy, cliff.angle, cliff.speed, cliff.cov, cliff.weight)
     )
@@ -296,6 +298,8 @@ def write_cliff_xml(cliff: CliffMap, path: str | Path, step: float, radius: floa
         was built (default: `step`).
     """
     check_cliff(cliff, files=True)
+    if cliff_format(path) != "xml":
+        raise FormatError(f"{path}: read_cliff reads only a .xml file as XML; end its name in .xml")
     step = scalar(step, "step", lambda v: v > 0, "the locations' spacing, positive metres")
     radius = step if radius is None else scalar(radius, "radius", lambda v: v > 0, "positive metres")
     xy = np.asarray(cliff.xy, np.float64)
