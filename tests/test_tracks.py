@@ -14,7 +14,7 @@ from bff_jax import (
     read_kth_csv,
     write_curated_csv,
 )
-from bff_jax.io.tracks import Tracks
+from bff_jax.io.tracks import Tracks, read_headerless_csv
 
 HEADER = "time,person_id,x,y,velocity,motion_angle\n"
 SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "data"
@@ -206,6 +206,15 @@ def test_line_ends_and_headers_that_cannot_be_read(tmp_path, text, message):
     path.write_bytes(text.encode())
     with pytest.raises(ValueError, match=message):
         read_curated_csv(path, "m")
+
+
+@pytest.mark.parametrize("size", [3, 200_000])  # one block, and past the longest line a reader takes
+def test_lines_ending_in_cr_alone_are_named_by_every_reader(tmp_path, size):
+    path = tmp_path / "h.csv"
+    path.write_bytes(b"0.0,1,0.5,0.5,1.2,0.1\r" * size)
+    for read in (read_headerless_csv, read_atc_raw_csv):
+        with pytest.raises(ValueError, match=r"h.csv, line 1: a carriage return inside the line.*CR alone"):
+            read(path)
 
 
 def test_a_folder_is_not_a_track_file(tmp_path):

@@ -147,6 +147,8 @@ def _iter_text_blocks(path: Path, chunk_bytes: int) -> Iterator[tuple[int, bytes
             if line_no == 1 and not tail and chunk.startswith(b"\x1f\x8b"):
                 raise FormatError(f"{path}: gzip-compressed twice: decompress it once (gunzip)")
             cut = chunk.rfind(b"\n") + 1
+            if line_no == 1 and not tail:
+                _check_line_ends(path, chunk)
             if cut == 0:
                 tail.append(chunk)
                 pending += len(chunk)
@@ -163,6 +165,16 @@ def _iter_text_blocks(path: Path, chunk_bytes: int) -> Iterator[tuple[int, bytes
     rest = b"".join(tail)
     if rest.strip():
         yield line_no, rest + b"\n"
+
+
+def _check_line_ends(path: Path, start: bytes) -> None:
+    """FormatError for a file whose lines end with CR alone (classic Mac OS): one line to every reader here."""
+    first = start.split(b"\n", 1)[0].rstrip(b"\r")
+    if b"\r" in first:
+        raise FormatError(
+            f"{path}, line 1: a carriage return inside the line: the file's lines end with CR alone "
+            "(classic Mac OS); convert its line ends to LF or CRLF"
+        )
 
 
 # pyarrow trims spaces around numbers and reads nan and inf; only an empty field is missing.
@@ -316,11 +328,6 @@ def _split(where: str, line: str) -> list[str]:
 def _header_columns(path: Path, first_line: bytes) -> list[str]:
     """The column names of a header line; a UTF-8 byte-order mark and quotes around names are fine."""
     text = first_line.removeprefix(_UTF8_BOM).decode(errors="replace").strip()
-    if "\r" in text:
-        raise FormatError(
-            f"{path}, line 1: a carriage return inside the line: the file's lines end with CR alone "
-            "(classic Mac OS); convert its line ends to LF or CRLF"
-        )
     names = [c.strip() for c in _split(f"{path}, line 1", text)]
     twice = sorted({c for c in CURATED_COLUMNS if names.count(c) > 1})
     if twice:
