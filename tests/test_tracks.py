@@ -256,12 +256,26 @@ def test_detect_format(tmp_path):
         ("\ufefftime,person_id,x,y,velocity,motion_angle\n0,1,2,3,1,0\n", "curated"),
         ("0,1,2,3,1,0\n", "headerless"),
         ("0,1,2000,3000,0,1000,0.5,0.1\n", "atc-raw"),
+        ("\n\n0,1,2,3,1,0\n", "headerless"),  # blank lines first: the first row tells
     ):
         (tmp_path / "t.csv").write_text(text, encoding="utf-8")
         assert detect_format(tmp_path / "t.csv") == want, text
-    (tmp_path / "t.csv").write_text("0,1,2,3\n")
-    with pytest.raises(ValueError, match=r"line 1: 4 numeric fields and no header: expected 6"):
-        detect_format(tmp_path / "t.csv")
+    for text, message in (
+        ("0,1,2,3\n", r"line 1: 4 numeric fields and no header: expected 6"),
+        ("\n0,1,2,3\n", r"line 2: 4 numeric fields"),
+        ("\n \n", r"t.csv: blank lines only"),
+        ("0\t1\t2\t3\t1\t0\n", r"t.csv, line 1: tab-separated fields; the track readers read comma-separated"),
+    ):
+        (tmp_path / "t.csv").write_text(text)
+        with pytest.raises(ValueError, match=message):
+            detect_format(tmp_path / "t.csv")
+    for text, message in (
+        ("\ntime,person_id,x,y,velocity,motion_angle\n0,1,2,3,1,0\n", r"line 1: blank, where the header must be"),
+        ("time\tperson_id\tx\ty\tvelocity\tmotion_angle\n", r"line 1: tab-separated fields"),
+    ):
+        (tmp_path / "t.csv").write_text(text)
+        with pytest.raises(ValueError, match=message):
+            read_curated_csv(tmp_path / "t.csv", "m")
 
 
 @pytest.mark.skipif(not ON_CI and not SHARED.is_dir(), reason="../shared/data (real THOR and ATC files) is not here")

@@ -167,6 +167,12 @@ def _iter_text_blocks(path: Path, chunk_bytes: int) -> Iterator[tuple[int, bytes
         yield line_no, rest + b"\n"
 
 
+def _check_separator(path: Path, number: int, line: str) -> None:
+    """FormatError for a line of tab-separated fields: the readers split at commas."""
+    if "\t" in line and "," not in line:
+        raise FormatError(f"{path}, line {number}: tab-separated fields; the track readers read comma-separated ones")
+
+
 def _check_line_ends(path: Path, start: bytes) -> None:
     """FormatError for a file whose lines end with CR alone (classic Mac OS): one line to every reader here."""
     first = start.split(b"\n", 1)[0].rstrip(b"\r")
@@ -328,6 +334,9 @@ def _split(where: str, line: str) -> list[str]:
 def _header_columns(path: Path, first_line: bytes) -> list[str]:
     """The column names of a header line; a UTF-8 byte-order mark and quotes around names are fine."""
     text = first_line.removeprefix(_UTF8_BOM).decode(errors="replace").strip()
+    if not text:
+        raise FormatError(f"{path}, line 1: blank, where the header must be (the curated format's first line)")
+    _check_separator(path, 1, text)
     names = [c.strip() for c in _split(f"{path}, line 1", text)]
     twice = sorted({c for c in CURATED_COLUMNS if names.count(c) > 1})
     if twice:
@@ -581,21 +590,23 @@ def read_atc_raw_csv(
 
 
 def detect_format(path: str | Path) -> TrackFormat:
-    """The format of a track file from its first line: a field that is not a number means a header
+    """The format of a track file from its first non-blank line: a field that is not a number means a header
     ("curated"); otherwise 6 fields are "headerless", 8 are "atc-raw". ValueError for anything else."""
     path = as_path(path)
     regular_file(path, "track file")
     first = next((block for _, block in _chain(_iter_text_blocks(path, 1 << 16), path)), b"")
-    line = first.split(b"\n", 1)[0].removeprefix(_UTF8_BOM).strip()
-    fields = [f.strip() for f in _split(f"{path}, line 1", line.decode(errors="replace"))]
-    if not fields:
-        raise FormatError(f"{path}: empty file")
+    lines = first.removeprefix(_UTF8_BOM).split(b"\n")
+    number, line = next(((i + 1, s.strip()) for i, s in enumerate(lines) if s.strip()), (1, b""))
+    if not line:
+        raise FormatError(f"{path}: empty file" if not first.strip() else f"{path}: blank lines only")
+    _check_separator(path, number, line.decode(errors="replace"))
+    fields = [f.strip() for f in _split(f"{path}, line {number}", line.decode(errors="replace"))]
     if not all(_NUMBER.fullmatch(f.encode()) for f in fields):
         return "curated"
     if len(fields) in (6, 8):
         return "headerless" if len(fields) == 6 else "atc-raw"
     raise FormatError(
-        f"{path}, line 1: {len(fields)} numeric fields and no header: expected 6 (headerless "
+        f"{path}, line {number}: {len(fields)} numeric fields and no header: expected 6 (headerless "
         f"{','.join(CURATED_COLUMNS)}) or 8 (ATC raw {','.join(ATC_RAW_COLUMNS)})"
     )
 
