@@ -598,7 +598,7 @@ def detect_format(path: str | Path) -> TrackFormat:
     lines = first.removeprefix(_UTF8_BOM).split(b"\n")
     number, line = next(((i + 1, s.strip()) for i, s in enumerate(lines) if s.strip()), (1, b""))
     if not line:
-        raise FormatError(f"{path}: empty file" if not first.strip() else f"{path}: blank lines only")
+        raise FormatError(f"{path}: empty file" if not first else f"{path}: blank lines only")
     _check_separator(path, number, line.decode(errors="replace"))
     fields = [f.strip() for f in _split(f"{path}, line {number}", line.decode(errors="replace"))]
     if not all(_NUMBER.fullmatch(f.encode()) for f in fields):
