@@ -112,6 +112,25 @@ def test_missing_data_names_file_and_layout(tmp_path, capsys):
     assert "localization_grid.yaml" in message and "expected layout" in message and message.count("\n") == 1
 
 
+@pytest.mark.parametrize(
+    ("assignment", "message"),
+    [
+        ("resolutions=0.33", "resolutions 0.33, net.window 16: input resolution 0.33 m/px must be a whole multiple"),
+        ("net.k=1048576", "net.k: k must be a positive integer number of direction bins (at most 1024)"),
+    ],
+)
+def test_networks_the_map_cannot_take_are_refused_before_the_run_folder_changes(
+    tiny, atc_run, tmp_path, capsys, assignment, message
+):
+    done = tmp_path / "done"
+    shutil.copytree(atc_run[0], done)
+    before = (done / "settings.json").read_bytes()
+    with pytest.raises(SystemExit) as stop:
+        train_atc.main(["--set", f"data_dir={tiny}", "--workdir", str(done), *COMMON, "--set", assignment])
+    assert stop.value.code == 2 and message in capsys.readouterr().err
+    assert (done / "settings.json").read_bytes() == before
+
+
 def test_priors_of_another_network_are_refused(tiny, atc_run, tmp_path, capsys):
     forged = tmp_path / "forged"
     shutil.copytree(atc_run[0] / "priors", forged / "priors")

@@ -132,7 +132,7 @@ def windows_at(
         raise InputError(f"windows_at: x and y must lie within {MAX_COORDINATE:.0e} m")
     layers = map_layers(occupancy, unknown, inputs)
     for s in scales:
-        _check_memory(occupancy, x.size, size, int(s), len(layers))
+        check_window_memory(occupancy, x.size, size, int(s), len(layers))
     return np.concatenate(
         [_cut(values, outside, occupancy, x, y, int(s), size) for s in scales for values, outside in layers], axis=-1
     )
@@ -169,8 +169,9 @@ def _cut(values: np.ndarray, outside: float, occupancy: OccupancyMap, x, y, scal
     return out
 
 
-def _check_memory(occupancy: OccupancyMap, n: int, size: int, scale: int, layers: int = 1) -> None:
-    """InputError, with the figure, when the windows would need more than half the available memory.
+def check_window_memory(occupancy: OccupancyMap, n: int, size: int, scale: int, layers: int = 1) -> None:
+    """InputError, with the figure, when `n` windows of `size` px at `scale` map pixels would need more than
+    half the available memory.
 
     The map is padded by a window's span on every side and box-filtered once
     per crop phase, so the float32 arrays are the padded map, one coarse copy

@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from bff_jax import plots
+from bff_jax._checks import check_k
 from bff_jax._files import atomic_path
 from bff_jax.alpha import fit_alpha
 from bff_jax.cliff_maps import CliffMap, cliff_to_grid, default_radius, no_cell_modelled, observation_likelihood
@@ -39,7 +40,7 @@ from bff_jax.posterior import posterior
 from bff_jax.prior.nets import NetConfig
 from bff_jax.prior.prior_maps import PriorMap, prior_map_from_checkpoint
 from bff_jax.prior.train import fit
-from bff_jax.prior.windows import training_pairs, window_scales
+from bff_jax.prior.windows import check_window_memory, training_pairs, window_scales
 from bff_jax.scores import score_report
 from bff_jax.tables import markdown_table
 from experiments.common.rundir import RunDir, run_dir
@@ -183,6 +184,23 @@ def train_priors(
         )
         plots.save_figure(plots.loss_figure(result.history), folder / "loss.png")
     return dirs
+
+
+def check_networks_fit(settings: Settings, occupancies) -> None:
+    """ConfigError, before anything is written, for networks the maps cannot take: a `net.k` out of range, an
+    input resolution that is no whole multiple of a map's, or windows that would not fit in memory."""
+    try:
+        check_k(settings.net.k)
+    except InputError as err:
+        raise ConfigError(f"net.k: {err}") from None
+    for occupancy in occupancies:
+        for resolution in settings.resolutions:
+            try:
+                scales = window_scales(resolution, occupancy.resolution, settings.net.scales)
+                for scale in scales if isinstance(scales, tuple) else (scales,):
+                    check_window_memory(occupancy, 1, settings.net.window, scale, len(settings.net.inputs))
+            except InputError as err:
+                raise ConfigError(f"resolutions {resolution:g}, net.window {settings.net.window}: {err}") from None
 
 
 def given_priors(given: str | None) -> RunDir | None:

@@ -127,6 +127,7 @@ def run(config: Config, workdir: Path) -> dict:
     out = RunDir(workdir)
     env, parts, source = _load(config, data_dir, train_hours, test_hours)
     pipeline.given_priors(config.priors)  # a refused --set priors leaves the work folder as it was
+    pipeline.check_networks_fit(config, [env.occupancy])
     written = [out.write_settings(config.to_dict() | {"data_source": source})]
 
     def train():

@@ -31,6 +31,7 @@ def run(config: Config, workdir: Path) -> dict:
     env, train_day = pipeline.load_atc(data_dir, config)
     source = pipeline.data_source(data_dir)
     pipeline.given_priors(config.priors)  # a refused --set priors leaves the work folder as it was
+    pipeline.check_networks_fit(config, [env.occupancy])
     written = [out.write_settings(config.to_dict() | {"data_source": source})]
 
     def train():

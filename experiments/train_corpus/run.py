@@ -117,6 +117,7 @@ def run(config: Config, workdir: Path) -> dict[float, Path]:
         for name in config.scenes:
             env, source["scenes"][name] = comparable_environment(name, config.shared, config.net.k)
             train_envs.append(env)
+    pipeline.check_networks_fit(config, [e.occupancy for e in train_envs + val_envs])
     out = RunDir(workdir)
     record = config.to_dict() | {"data_source": source}
     _check_same_run(out, record)

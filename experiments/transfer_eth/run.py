@@ -29,6 +29,7 @@ def run(config: Config, workdir: Path) -> dict:
     out = RunDir(workdir)
     loaded = {n: ewap.load_scene(config.data_dir, f"seq_{n}") for n in ewap.SCENE_NAMES}
     envs = {n: scenes.ewap_environment(s, config) for n, s in loaded.items()}
+    pipeline.check_networks_fit(config, [s.occupancy for s in loaded.values()])
     written = []
     for name, sc in loaded.items():
         written.append(write_ros_map(sc.occupancy, out.map_file(name)))

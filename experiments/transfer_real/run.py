@@ -402,6 +402,7 @@ def run(config: Config, workdir: Path) -> dict:
         raise ConfigError(f"resolutions: one input resolution per run, got {config.resolutions}")
     check_networks(config)
     scenes = load_scenes(config)
+    pipeline.check_networks_fit(config, [s.loaded.occupancy for s in scenes.values()])
     check_no_leak(config)
     init = start_variables(config)
     extra = corpus_environments(config)
