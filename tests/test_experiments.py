@@ -215,3 +215,38 @@ def test_shipping_refuses_a_name_root_or_table_that_would_harm_the_sets_before_t
         with pytest.raises(ValueError, match=message):
             ship_priors.run(dataclasses.replace(config, **change), tmp_path / "report")
     assert (root / "other" / "keep.txt").read_text() == "k" and sorted(p.name for p in root.iterdir()) == ["other"]
+
+
+def test_shipping_a_run_with_broken_records_leaves_the_shipped_set_as_it_was(atc_run, tmp_path):
+    """A run whose history, settings or scores cannot be read is refused before the set is replaced."""
+    from experiments.ship_priors import config as ship_config
+    from experiments.ship_priors import run as ship_priors
+
+    root = tmp_path / "root"
+    config = ship_config.Config(run=str(atc_run[0]), root=str(root), name="mine", description="d")
+    ship_priors.run(config, tmp_path / "report")
+    shipped = {p.relative_to(root): p.read_bytes() for p in root.rglob("*") if p.is_file()}
+    broken = tmp_path / "broken"
+
+    def empty_history(run):
+        for history in run.glob("priors/*/history.json"):
+            history.write_text("[]")
+
+    def no_preset(run):
+        settings = json.loads((run / "settings.json").read_text())
+        (run / "settings.json").write_text(json.dumps({k: v for k, v in settings.items() if k != "preset"}))
+
+    def bad_scores(run):
+        (run / "transfer_scores.json").write_text("{bad")
+
+    for spoil, message in (
+        (empty_history, r"history.json: not a training history"),
+        (no_preset, r"settings.json: lacks preset"),
+        (bad_scores, r"transfer_scores.json: not valid JSON"),
+    ):
+        shutil.rmtree(broken, ignore_errors=True)
+        shutil.copytree(atc_run[0], broken)
+        spoil(broken)
+        with pytest.raises(ValueError, match=message):
+            ship_priors.run(dataclasses.replace(config, run=str(broken)), tmp_path / "report")
+        assert {p.relative_to(root): p.read_bytes() for p in root.rglob("*") if p.is_file()} == shipped, message

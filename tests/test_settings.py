@@ -211,11 +211,19 @@ def test_an_option_or_field_given_twice_and_odd_work_folders_are_refused(tmp_pat
     with pytest.raises(ConfigError, match="--no-progress and --set progress: give one"):
         configured(train_atc_config, ["--no-progress", "--set", "progress=true"])
     (tmp_path / "afile").write_text("x")
+    (tmp_path / "dangling").symlink_to(tmp_path / "gone")
     for argv, message in (
         (["--preset", "cpu", "--preset", "test"], "--preset: given twice"),
         (["--workdir", "A", "--out", "B"], "--workdir/--out: given twice"),
         (["--workdir", ""], "--workdir: an empty folder name"),
         (["--workdir", str(tmp_path / "afile")], "afile: is a file, not a folder"),
+        (
+            ["--workdir", str(tmp_path / "afile" / "sub")],
+            f"sub: {tmp_path / 'afile'} on its way is a file, not a folder",
+        ),
+        (["--workdir", str(tmp_path / "dangling")], "dangling: a link to nothing"),
+        (["--workdir", str(tmp_path / "dangling" / "sub")], "dangling on its way is a link to nothing"),
+        (["--workdir", str(tmp_path / ("x" * 300))], "--workdir: a name of 300 bytes, more than the 255 allowed"),
     ):
         with pytest.raises(SystemExit) as stop:
             cli.main("train_atc", ["--set", f"data_dir={tmp_path}", *argv])

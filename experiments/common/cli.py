@@ -40,13 +40,34 @@ def main(name: str, argv=None):
         if args.workdir is not None and not args.workdir.strip():
             raise ConfigError("--workdir: an empty folder name")
         workdir = Path(args.workdir or f"runs/{name}")
-        if workdir.exists() and not workdir.is_dir():
-            raise ConfigError(f"--workdir {workdir}: is a file, not a folder")
+        check_workdir(workdir)
         print(f"{name}: {why}")
         return run_module.run(config, workdir)
     except BffError as err:
         print(f"{name}: {err}", file=sys.stderr)
         raise SystemExit(2) from None
+
+
+NAME_MAX = 255  # bytes of one file name on the common file systems
+
+
+def check_workdir(workdir: Path) -> None:
+    """ConfigError, before any work, for a work folder that cannot be made or written: a file or a link to
+    nothing on its way, a name too long, a folder that is not writable."""
+    long = next((part for part in workdir.parts if len(os.fsencode(part)) > NAME_MAX), None)
+    if long is not None:
+        raise ConfigError(f"--workdir: a name of {len(os.fsencode(long)):,} bytes, more than the {NAME_MAX} allowed")
+    on_its_way = (workdir, *workdir.absolute().parents)
+    dangling = next((p for p in on_its_way if p.is_symlink() and not p.exists()), None)
+    if dangling is not None:
+        where = "" if dangling == workdir else f"{dangling} on its way is "
+        raise ConfigError(f"--workdir {workdir}: {where}a link to nothing ({os.readlink(dangling)})")
+    existing = next(p for p in on_its_way if p.exists())
+    if not existing.is_dir():
+        which = "is a file" if existing == workdir else f"{existing} on its way is a file"
+        raise ConfigError(f"--workdir {workdir}: {which}, not a folder")
+    if not os.access(existing, os.W_OK | os.X_OK):
+        raise ConfigError(f"--workdir {workdir}: {existing} is not writable")
 
 
 def as_program(main) -> None:

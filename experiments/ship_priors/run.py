@@ -49,13 +49,24 @@ def copy_best(prior_dir: Path, dest: Path) -> int:
 
 def validation(folder: Path) -> dict:
     """The best validation loss of a trained network, its epoch and the epochs trained."""
-    history = json.loads((folder / "history.json").read_text())
-    best = min(history, key=lambda h: h["val_loss"])
-    return {"val_loss": best["val_loss"], "epoch": best["epoch"], "epochs": len(history)}
+    path = folder / "history.json"
+    history = read_json(path, "a training history")
+    epochs = [h for h in history if isinstance(h, dict)] if isinstance(history, list) else []
+    if (
+        not epochs
+        or len(epochs) != len(history)
+        or any(not isinstance(h.get("val_loss"), (int, float)) or not isinstance(h.get("epoch"), int) for h in epochs)
+    ):
+        raise ConfigError(f"{path}: not a training history (a list of epochs, each with its epoch and val_loss)")
+    best = min(epochs, key=lambda h: h["val_loss"])
+    return {"val_loss": best["val_loss"], "epoch": best["epoch"], "epochs": len(epochs)}
 
 
 def manifest_entry(name: str, settings: dict, folders: dict[float, Path], description: str, scores: dict) -> dict:
     """The manifest's record of a set: what it is, what it learnt from and how well it does."""
+    missing = [key for key in ("preset", "net") if key not in settings]
+    if missing or not isinstance(settings["net"], dict):
+        raise ConfigError(f"settings.json: lacks {', '.join(missing) or 'net as an object'}")
     kept = pretrained.SCORE_FIELDS
     return {
         "folder": name,
@@ -106,6 +117,15 @@ def run(config: Config, workdir: Path) -> dict:
     description = config.description or manifest["sets"].get(config.name, {}).get("description")
     if not description:
         raise ConfigError(f"description: a new set ({config.name}) needs one line on what it is")
+    try:
+        entry = manifest_entry(config.name, source.settings(), source.prior_dirs(), description, scores)
+    except ConfigError as err:
+        raise ConfigError(f"run {source.path}: {err}") from None
+    if loo is not None:
+        entry["leave_one_out"] = loo
+    sets = manifest["sets"] | {config.name: entry}
+    default = fixed_default(config.name, entry) if config.default else manifest.get("default")
+    manifest = manifest | {"sets": sets, "default": pretrained.default_entry(sets, default)}
     target = base / config.name
     target.parent.mkdir(parents=True, exist_ok=True)
     staging = Path(tempfile.mkdtemp(prefix=".pretrained-", dir=target.parent))
@@ -118,13 +138,6 @@ def run(config: Config, workdir: Path) -> dict:
     if target.exists():
         shutil.rmtree(target)
     staging.rename(target)
-    shipped = RunDir(target)
-    entry = manifest_entry(config.name, shipped.settings(), shipped.prior_dirs(), description, scores)
-    if loo is not None:
-        entry["leave_one_out"] = loo
-    sets = manifest["sets"] | {config.name: entry}
-    default = fixed_default(config.name, entry) if config.default else manifest.get("default")
-    manifest = manifest | {"sets": sets, "default": pretrained.default_entry(sets, default)}
     with atomic_path(base / pretrained.MANIFEST) as tmp:
         tmp.write_text(json.dumps(manifest, indent=1) + "\n")
     size = sum(p.stat().st_size for p in target.rglob("*") if p.is_file())
@@ -173,4 +186,7 @@ def _scores(config: Config, source: RunDir) -> dict:
         why = "its leave-one-out table is its score" if config.leave_one_out else "it cannot be chosen the default"
         print(f"ship_priors: {path} not found: the set is shipped without score_priors' scores ({why})")
         return {}
-    return json.loads(path.read_text())
+    scores = read_json(path, "score_priors' scores")
+    if not isinstance(scores, dict):
+        raise ConfigError(f"scores: {path}: not score_priors' scores (a JSON object)")
+    return scores
