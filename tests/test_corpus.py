@@ -278,7 +278,7 @@ def test_transfer_table_scores_rows_on_unseen_buildings(built, corpus_run, tmp_p
     uniform = record["rows"]["uniform"]["scores"]["sim-kth"][0]
     assert uniform["percent0"] == pytest.approx(0.0, abs=1e-9) and uniform["L0"] == pytest.approx(0.125)
     runs = record["rows"]["corpus"]["runs"]
-    assert [r["resolution"] for r in runs] == [0.8, 0.8] and not runs[0]["saw_atc"]
+    assert [r["resolution"] for r in runs] == [0.8, 0.8] and runs[0]["saw"] == []
     a, b = record["rows"]["corpus"]["scores"][test_name]
     assert a == b  # the same run twice: no spread
     # FF's mean over the first 50 trajectories, from scratch

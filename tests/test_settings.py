@@ -293,3 +293,15 @@ def test_predict_atc_without_the_shared_folder_says_which_setting(tmp_path, caps
     assert capsys.readouterr().err == (
         "predict_atc: shared: the folder with atc-20121024/ is needed (e.g. --set shared=../shared/data)\n"
     )
+
+
+def test_priors_trained_on_a_scene_scored_as_unseen_are_refused_and_the_default_chosen_among_the_others():
+    from bff_jax import pretrained
+
+    trained_on = rundir.run_dir("pretrained:general").seen_scenes()
+    assert {"atc", "thor3", "eth", "hotel"} <= trained_on  # its data_source names them under "scenes"
+    with pytest.raises(ConfigError, match="priors: pretrained:general was trained on thor3, which this run scores"):
+        rundir.choose_priors("pretrained:general", latest_run=False, unseen=frozenset({"thor3"}))
+    chosen, why = rundir.choose_priors(None, latest_run=False, unseen=frozenset({"eth", "hotel"}))
+    assert not chosen.seen_scenes() & {"eth", "hotel"} and pretrained.PREFIX in why
+    assert rundir.run_dir("pretrained:corpus").seen_scenes() == set()

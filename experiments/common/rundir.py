@@ -114,6 +114,17 @@ class RunDir:
     def write_settings(self, record: dict) -> Path:
         return self.write_json(self.settings_file, record)
 
+    def seen_scenes(self) -> set[str]:
+        """The real scenes the run's networks were trained on, by registry name ("atc" for ATC hours); none for
+        a folder without settings.json (no run)."""
+        if not self.settings_file.is_file():
+            return set()
+        source = self.settings().get("data_source", {})
+        seen = set(source.get("scenes", {})) if isinstance(source, dict) else set()
+        if isinstance(source, dict) and ("atc" in source or "ATC" in str(source.get("dataset", ""))):
+            seen.add("atc")
+        return seen
+
     def settings(self) -> dict:
         """The settings.json record; ValueError naming the file when it is missing or unreadable."""
         try:
@@ -183,12 +194,32 @@ def run_dir(text: str | Path, field: str | None = None) -> RunDir:
     return RunDir(Path(text))
 
 
-def choose_priors(path: str | Path | None, latest_run: bool = True) -> tuple[RunDir, str]:
+def choose_priors(
+    path: str | Path | None, latest_run: bool = True, unseen: frozenset = frozenset()
+) -> tuple[RunDir, str]:
     """The run whose priors to use, and why: the given folder or `pretrained:<name>`, else (with
-    `latest_run`) a complete runs/train_atc, else the shipped set of `default_pretrained`."""
+    `latest_run`) a complete runs/train_atc, else the shipped set of `default_pretrained`.
+
+    With `unseen` (registry scene names the run scores), given priors trained on one of them are refused and
+    the default is chosen among the shipped sets that never saw them.
+    """
     if path:
-        return run_dir(path, "priors"), "from the priors setting"
+        chosen = run_dir(path, "priors")
+        if seen := sorted(chosen.seen_scenes() & unseen):
+            raise ConfigError(
+                f"priors: {path} was trained on {', '.join(seen)}, which this run scores as unseen; use a network "
+                "that never saw it (pretrained:corpus)"
+            )
+        return chosen, "from the priors setting"
     if latest_run and RunDir(DEFAULT_TRAIN_RUN).has_trained_priors():
         return RunDir(DEFAULT_TRAIN_RUN), "the latest train_atc run"
     prior_set, _, why = pretrained.default()
+    if RunDir(prior_set.folder).seen_scenes() & unseen:
+        sets = pretrained.read_manifest()["sets"]
+        blind = {n: e for n, e in sets.items() if not RunDir(pretrained.load(n).folder).seen_scenes() & unseen}
+        if not blind:
+            raise ConfigError(f"priors: every shipped set was trained on {', '.join(sorted(unseen))}; give a run")
+        entry = pretrained.choose_default(blind)
+        prior_set = pretrained.load(entry["set"])
+        why = f"the default set saw {', '.join(sorted(unseen))}; {entry['why']}, among the sets that never did"
     return RunDir(prior_set.folder), f"the shipped set {pretrained.PREFIX}{prior_set.name} ({why})"

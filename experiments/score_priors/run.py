@@ -120,7 +120,7 @@ def run(config: Config, workdir: Path) -> dict:
     if config.manifest and not config.priors.startswith(pretrained.PREFIX):
         raise ConfigError(f"manifest: only for a shipped set (priors={pretrained.PREFIX}NAME), got {config.priors}")
     source = run_dir(config.priors, "priors")
-    seen = sorted(set(source.settings().get("data_source", {}).get("scenes", {})) & set(pretrained.SCORED_SCENES))
+    seen = sorted(source.seen_scenes() & set(pretrained.SCORED_SCENES))
     if seen:
         raise ConfigError(
             f"priors: {config.priors} was trained on {', '.join(seen)}: its scores there would not be on unseen "

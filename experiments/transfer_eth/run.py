@@ -30,6 +30,7 @@ def run(config: Config, workdir: Path) -> dict:
     loaded = {n: ewap.load_scene(config.data_dir, f"seq_{n}") for n in ewap.SCENE_NAMES}
     envs = {n: scenes.ewap_environment(s, config) for n, s in loaded.items()}
     pipeline.check_networks_fit(config, [s.occupancy for s in loaded.values()])
+    mall = choose_priors(config.priors, latest_run=False, unseen=frozenset(envs))
     written = []
     for name, sc in loaded.items():
         written.append(write_ros_map(sc.occupancy, out.map_file(name)))
@@ -72,7 +73,7 @@ def run(config: Config, workdir: Path) -> dict:
     written.append(pipeline.fig3({test_env.name: record}, out.fig3_file))
     best = pipeline.best_prior(curves)
     written.append(pipeline.fig4(test_env, best, priors[best], config, out.fig4_file(test_env.name)))
-    records = {test_env.name: record} | _mall_rows(config, envs, source, out, written)
+    records = {test_env.name: record} | _mall_rows(config, mall, envs, source, out, written)
     table = pipeline.write_table(out, records)
     written += list(out.table_files)
     title = f"transfer_eth: {train_env.name} -> {test_env.name}"
@@ -80,9 +81,9 @@ def run(config: Config, workdir: Path) -> dict:
     return records
 
 
-def _mall_rows(config: Config, envs: dict, source: dict, out: RunDir, written: list) -> dict:
-    """The mall priors (config.priors, else the default shipped set) on both scenes at n = 0."""
-    mall_run, chosen = choose_priors(config.priors, latest_run=False)
+def _mall_rows(config: Config, mall: tuple[RunDir, str], envs: dict, source: dict, out: RunDir, written: list) -> dict:
+    """The mall priors (config.priors, else the default shipped set; `choose_priors`) on both scenes at n = 0."""
+    mall_run, chosen = mall
     if not mall_run.has_trained_priors():
         print(f"no mall priors found ({chosen}: {mall_run.path}); skipping the mall priors' rows")
         return {}

@@ -162,22 +162,13 @@ def start_variables(config: Config) -> dict | None:
     return widen(variables, saved, config.net)
 
 
-def seen_scenes(network: str) -> set[str]:
-    """The real scenes a run or shipped set was trained on (the ATC building for one trained on ATC hours)."""
-    source = run_dir(network).settings().get("data_source", {})
-    seen = set(source.get("scenes", {}))
-    if "atc" in source or "ATC" in str(source.get("dataset", "")):
-        seen.add("atc")
-    return seen
-
-
 def check_no_leak(config: Config) -> None:
     """ConfigError where `start` or `companion` was trained on a scene that a fold leaves out."""
     # A start network matters to the folds trained now; a companion to every fold the table scores.
     scope = {"start": set(config.folds) - {ALL}, "companion": set(config.scenes)}
     for field in ("start", "companion"):
         network = getattr(config, field)
-        leaks = sorted(seen_scenes(network) & scope[field]) if network else []
+        leaks = sorted(run_dir(network).seen_scenes() & scope[field]) if network else []
         if leaks:
             raise ConfigError(
                 f"{field}: {network} was trained on {', '.join(leaks)}, which a fold leaves out; use a network "

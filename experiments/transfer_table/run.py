@@ -76,12 +76,6 @@ def scenes(shared: Path | None, corpus_dir: Path | None, cell: float = 1.0) -> l
     return [_scene(s, cell) for s in loaded]
 
 
-def saw_atc(run: RunDir) -> bool:
-    """Whether the run's networks were trained on (real) ATC data."""
-    source = run.settings().get("data_source", {})
-    return "atc" in source or "ATC" in str(source.get("dataset", ""))
-
-
 def heldout_of(scene: Scene, priors: Mapping[str, np.ndarray]) -> HeldoutCurves:
     """The scene's held-out curves for these priors, over the pool's people."""
     pool, ev = scene.loaded.pool_tracks(), scene.loaded.evaluation_tracks()
@@ -172,7 +166,9 @@ def _runs(rows: dict[str, list[str]]) -> tuple[dict[str, list[tuple[RunDir, floa
             if not run_.has_trained_priors():
                 raise ConfigError(f"row {row!r}: {path} holds no trained priors")
             runs[row].append((run_, run_.best_resolution()))
-        entries[row] = [{"run": str(p), "resolution": r, "saw_atc": saw_atc(d)} for p, (d, r) in zip(paths, runs[row])]
+        entries[row] = [
+            {"run": str(p), "resolution": r, "saw": sorted(d.seen_scenes())} for p, (d, r) in zip(paths, runs[row])
+        ]
     return runs, entries
 
 
@@ -282,7 +278,7 @@ def table(record: dict) -> str:
     for scene in record["scenes"]:
         for row, entry in record["rows"].items():
             h = entry["heldout"][scene]
-            row = row + (" (saw this building)" if scene == "atc" and any(r["saw_atc"] for r in entry["runs"]) else "")
+            row = row + (" (saw this scene)" if any(scene in r["saw"] for r in entry["runs"]) else "")
             people = f"{h[0]['pool_people']} / {h[0]['eval_people']}" if h else ""
             catch = [
                 _cell([s[key] for s in h], ".0f") if row != "uniform" else ""
@@ -306,7 +302,7 @@ def table(record: dict) -> str:
     for scene in record["scenes"]:
         for row, entry in record["rows"].items():
             scores = entry["scores"][scene]
-            row = row + (" (saw this building)" if scene == "atc" and any(r["saw_atc"] for r in entry["runs"]) else "")
+            row = row + (" (saw this scene)" if any(scene in r["saw"] for r in entry["runs"]) else "")
             bff, bff_raw = [s["mean_L_50"] for s in scores], [s["mean_L_50_raw"] for s in scores]
             ff = [s["mean_L_50_ff"] for s in scores]
             lines.append(

@@ -36,13 +36,20 @@ def free_cells(env: Environment) -> np.ndarray:
     return np.asarray(inside) & (values == 0)
 
 
+ROOM = "thor3"  # the registry's name of the room scored
+
+
 def shipped_sets_besides(run: RunDir) -> dict[str, RunDir]:
-    """The shipped sets other than `run` that exist, by name."""
+    """The shipped sets other than `run` that exist and never saw the room, by name; those that did are named."""
     sets = {}
     for name in pretrained.names():
         other = RunDir(pretrained.load(name).folder)
-        if other.path.resolve() != run.path.resolve():
-            sets[name] = other
+        if other.path.resolve() == run.path.resolve():
+            continue
+        if ROOM in other.seen_scenes():
+            print(f"transfer_thor: {pretrained.PREFIX}{name} left out: it was trained on {ROOM}, the room scored")
+            continue
+        sets[name] = other
     return sets
 
 
@@ -54,7 +61,7 @@ def run(config: Config, workdir: Path) -> dict:
     if config.data_dir is None:
         raise ConfigError("data_dir is required: the THÖR folder (--set data_dir=../shared/data/thor)")
     data_dir = config.data_dir
-    source_run, chosen = choose_priors(config.priors, latest_run=False)
+    source_run, chosen = choose_priors(config.priors, latest_run=False, unseen=frozenset({ROOM}))
     cliff_maps = pipeline.read_cliffs(config.cliff)
     config = source_run.settings_for_priors(config)
     print(f"priors: {chosen} ({source_run.path}), trained with the {config.preset} preset")
