@@ -305,3 +305,19 @@ def test_priors_trained_on_a_scene_scored_as_unseen_are_refused_and_the_default_
     chosen, why = rundir.choose_priors(None, latest_run=False, unseen=frozenset({"eth", "hotel"}))
     assert not chosen.seen_scenes() & {"eth", "hotel"} and pretrained.PREFIX in why
     assert rundir.run_dir("pretrained:corpus").seen_scenes() == set()
+
+
+def test_transfer_thor_refuses_a_cliff_map_of_another_place():
+    from types import SimpleNamespace
+
+    from bff_jax.cliff_maps import CliffMap
+    from bff_jax.io.maps import OccupancyMap
+    from experiments.transfer_thor.run import check_cliffs_of_room
+
+    room = SimpleNamespace(occupancy=OccupancyMap.from_occupied(np.zeros((20, 20), bool), (0.0, 0.0), 0.5))
+    component = [(0.0, 1.0, np.eye(2) * 0.1, 1.0)]
+    here = CliffMap.from_components([component] * 2, [[1.0, 1.0], [9.0, 9.0]])
+    elsewhere = CliffMap.from_components([component] * 3, [[1.0, 1.0], [90.0, 9.0], [9.0, -50.0]])
+    check_cliffs_of_room({"here.csv": ("here.csv", here)}, room)
+    with pytest.raises(ConfigError, match=r"cliff: far.csv: 33% of its locations lie on the room's map .* another"):
+        check_cliffs_of_room({"far.csv": ("far.csv", elsewhere)}, room)

@@ -28,6 +28,20 @@ def cliff_label(path: str | Path) -> str:
     return f"CLiFF-map {Path(path).name} ({CLIFF_NOTE})"
 
 
+def check_cliffs_of_room(cliff_maps: dict, env: Environment) -> None:
+    """ConfigError for a CLiFF-map whose locations mostly lie off the room's map: a map of another place,
+    which the rows' label ("built from THÖR3 runs") would misname."""
+    x0, x1, y0, y1 = env.occupancy.grid.extent
+    for path, cliff in cliff_maps.values():
+        xy = np.asarray(cliff.xy)
+        on = (xy[:, 0] >= x0) & (xy[:, 0] <= x1) & (xy[:, 1] >= y0) & (xy[:, 1] <= y1)
+        if on.mean() < 0.5:
+            raise ConfigError(
+                f"cliff: {path}: {on.mean():.0%} of its locations lie on the room's map (x {x0:g}..{x1:g}, "
+                f"y {y0:g}..{y1:g} m): a CLiFF-map of another place"
+            )
+
+
 def free_cells(env: Environment) -> np.ndarray:
     """(rows, cols) bool: cells whose centre lies on a free map pixel."""
     cx, cy = env.grid.cell_centres()
@@ -67,6 +81,7 @@ def run(config: Config, workdir: Path) -> dict:
     print(f"priors: {chosen} ({source_run.path}), trained with the {config.preset} preset")
     room = thor.load_room(data_dir, config.min_speed)
     env = scenes.thor_environment(room, config)
+    check_cliffs_of_room(cliff_maps, env)
     out = RunDir(workdir)
     k = config.net.k
     source = {
