@@ -91,3 +91,19 @@ def test_the_configurations_name_what_they_refuse(tmp_path):
         thor_config.Config(tune_on=("thor3",))
     with pytest.raises(ConfigError, match="folds: at least 2"):
         thor_config.Config(folds=1)
+
+
+def test_a_peer_that_is_not_the_published_client_is_refused_before_any_work(tmp_path):
+    import sys
+
+    from experiments.common.prediction import probe_peer
+
+    runner = tmp_path / "run_cliff_lhmp.py"
+    runner.write_text("print('hello')\n")  # runs, but takes none of the client's options
+    with pytest.raises(ConfigError, match=r"--help: not the published client's runner \(its --help does not name"):
+        probe_peer(str(tmp_path), sys.executable)
+    runner.write_text("raise SystemExit('needs pandas')\n")
+    with pytest.raises(ConfigError, match=r"not the published client's runner \(needs pandas\)"):
+        probe_peer(str(tmp_path), sys.executable)
+    runner.write_text("print('--data --persons --errors --method --mod')\n")
+    probe_peer(str(tmp_path), sys.executable)

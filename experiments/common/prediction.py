@@ -15,6 +15,7 @@ import jax
 import numpy as np
 
 from bff_jax import plots
+from bff_jax._files import read_json
 from bff_jax.cliff_maps import CliffMap, cliff_from_probabilities, cliff_to_grid
 from bff_jax.defaults import DEFAULT_MIN_SPEED
 from bff_jax.errors import ConfigError
@@ -226,9 +227,29 @@ class Peer:
         done = subprocess.run(command, capture_output=True, text=True)
         if done.returncode != 0:
             raise ConfigError(f"the peer client failed ({' '.join(command)}): {done.stderr.strip()[-500:]}")
-        record = json.loads(errors.read_text())
+        if not errors.is_file():
+            raise ConfigError(
+                f"peer: {self.folder}: its client ended well but wrote no {errors} (not the published one?)"
+            )
+        record = read_json(errors, "the peer client's errors")
+        if not isinstance(record, dict) or not isinstance(record.get("persons"), dict):
+            raise ConfigError(f"peer: {errors}: no errors per person (a JSON object with persons)")
         record["wall_s"] = time.perf_counter() - started
         return record
+
+
+def probe_peer(folder: str, python: str) -> None:
+    """ConfigError, before any work, unless `python` runs the client's runner in `folder` and it takes the
+    options this code gives it (its --help names them)."""
+    runner = Path(folder) / "run_cliff_lhmp.py"
+    try:
+        done = subprocess.run([python, str(runner), "--help"], capture_output=True, text=True, timeout=120)
+    except (OSError, subprocess.TimeoutExpired) as err:
+        raise ConfigError(f"peer_python: {python} cannot run {runner}: {err}") from None
+    wanted = ("--data", "--persons", "--errors", "--method", "--mod")
+    if done.returncode != 0 or not all(option in done.stdout for option in wanted):
+        why = done.stderr.strip()[-300:] or "its --help does not name " + ", ".join(wanted)
+        raise ConfigError(f"peer: {python} {runner} --help: not the published client's runner ({why})")
 
 
 def check_prediction(config) -> None:

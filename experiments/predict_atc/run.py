@@ -44,6 +44,7 @@ from experiments.common.prediction import (
     peer_as_errors,
     prior_futures,
     prior_map,
+    probe_peer,
     summary,
     write_results,
 )
@@ -143,8 +144,8 @@ def tuned_step(
 
 def run(config: Config, workdir: Path) -> dict:
     shared = shared_folder(config)
-    root = RunDir(workdir)
-    root.path.mkdir(parents=True, exist_ok=True)
+    if config.peer is not None and config.peer_python is not None:
+        probe_peer(config.peer, config.peer_python)
     occupancy = read_ros_map(shared / MAP)
     grid = map_grid(occupancy)
     morning = read(hour_files(config, config.map_hours, ("train", "test")))
@@ -156,6 +157,8 @@ def run(config: Config, workdir: Path) -> dict:
     if np.isin(noon.person_id, np.concatenate([morning.person_id, afternoon.person_id])).any():
         raise ConfigError("tune_hours: people of the tuning hours are also in the maps' or the predicted files")
     tune_room = Room("atc tuning hours", occupancy, 1.0, cases_of(config, noon, config.people), grid)
+    root = RunDir(workdir)
+    root.path.mkdir(parents=True, exist_ok=True)
     c = room.cases
     horizons = horizon_steps(HORIZONS, config.dt, c.truth.shape[1])
     print(

@@ -39,6 +39,7 @@ from experiments.common.prediction import (
     peer_as_errors,
     prior_futures,
     prior_map,
+    probe_peer,
     summary,
     write_results,
 )
@@ -139,6 +140,8 @@ def prior_row(name: str, tuned: bool = False) -> str:
 
 
 def run(config: Config, workdir: Path) -> dict:
+    if config.peer is not None and config.peer_python is not None:
+        probe_peer(config.peer, config.peer_python)
     room, tracks = load_room(config, SCENE)
     root = RunDir(workdir)
     root.path.mkdir(parents=True, exist_ok=True)
