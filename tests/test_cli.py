@@ -1166,11 +1166,13 @@ def test_fourth_adversarial_pass_inputs(data, prior_file, tmp_path, capsys):
         (f"evaluate --model {sure} --tracks {tracks} --missing skip", None),
     ]
     for command, message in cases:
-        try:
-            code = bff(command)
-        except SystemExit as exit:  # argparse's errors end the parse
-            code = exit.code
-        err = capsys.readouterr().err
+        with warnings.catch_warnings():
+            warnings.simplefilter("always")  # fast.csv's speeds are also warned about as another unit's
+            try:
+                code = bff(command)
+            except SystemExit as exit:  # argparse's errors end the parse
+                code = exit.code
+        err = "".join(line for line in capsys.readouterr().err.splitlines(True) if not line.startswith("bff: warning"))
         if message is None:
             assert code == 0, (command, err)
             continue
