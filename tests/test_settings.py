@@ -141,7 +141,11 @@ def test_settings_are_checked_however_they_are_built():
 
 
 def test_parse_value_reads_each_annotation():
-    assert fields.parse_value("0.4,0.8", tuple[float, ...], "r") == (0.4, 0.8)
+    assert fields.parse_value("0.4, 0.8", tuple[float, ...], "r") == (0.4, 0.8)
+    assert fields.parse_value("", tuple[float, ...], "r") == ()
+    for text in ("0.4,,0.8", "0.4,", ",0.4"):
+        with pytest.raises(ConfigError, match=f"r: an empty entry in {text!r}"):
+            fields.parse_value(text, tuple[float, ...], "r")
     assert fields.parse_value("none", str | None, "d") is None and fields.parse_value("x", str | None, "d") == "x"
     assert fields.parse_value("fit", float | settings.Alpha, "a") == "fit"
     assert fields.parse_value("3", float | settings.Alpha, "a") == 3.0
@@ -321,3 +325,19 @@ def test_transfer_thor_refuses_a_cliff_map_of_another_place():
     check_cliffs_of_room({"here.csv": ("here.csv", here)}, room)
     with pytest.raises(ConfigError, match=r"cliff: far.csv: 33% of its locations lie on the room's map .* another"):
         check_cliffs_of_room({"far.csv": ("far.csv", elsewhere)}, room)
+
+
+def test_a_run_terminated_from_the_shell_removes_the_file_it_was_writing(tmp_path):
+    script = (
+        "import os, signal\n"
+        "from bff_jax._files import atomic_path\n"
+        "from experiments.common.cli import as_program\n"
+        "def main():\n"
+        f"    with atomic_path({str(tmp_path / 'out.json')!r}) as tmp:\n"
+        "        tmp.write_text('half')\n"
+        "        os.kill(os.getpid(), signal.SIGTERM)\n"
+        "as_program(main)\n"
+    )
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=60, cwd=ROOT)
+    assert done.returncode == 128 + 15 and "terminated (signal 15); nothing half-written" in done.stderr
+    assert not list(tmp_path.iterdir())

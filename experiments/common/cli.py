@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import os
+import signal
 import sys
 import textwrap
 from pathlib import Path
@@ -73,17 +74,33 @@ def check_workdir(workdir: Path) -> None:
 def as_program(main) -> None:
     """Run `main()` as `python -m experiments.<name>`: a run that ends with a non-zero status ends at once.
 
+    SIGTERM and SIGHUP end the run as an exception would (exit 128 + the
+    signal), so that the temporary of a file being written is removed.
     Finalising the interpreter while XLA threads still run aborts now and
     then with C++ runtime messages (exit 134) instead of the status said;
     the run's files are whole by then, so nothing is left to clean up.
     """
+    received: list[int] = []
+
+    def terminate(signum, frame):
+        received.append(signum)
+        raise SystemExit(128 + signum)
+
+    for sig in (signal.SIGTERM, getattr(signal, "SIGHUP", None)):
+        if sig is not None:
+            signal.signal(sig, terminate)
     try:
         main()
     except SystemExit as stop:
         if stop.code in (0, None):
             raise
         code = stop.code if isinstance(stop.code, int) else 1
-        if not isinstance(stop.code, int):
+        if received:
+            print(
+                f"{Path(sys.argv[0]).parent.name}: terminated (signal {received[0]}); nothing half-written",
+                file=sys.stderr,
+            )
+        elif not isinstance(stop.code, int):
             print(stop.code, file=sys.stderr)
         sys.stdout.flush()
         sys.stderr.flush()

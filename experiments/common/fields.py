@@ -81,7 +81,12 @@ def parse_value(text: str, hint, name: str):
         raise ConfigError(f"{name}: must be one of {', '.join(map(str, choices))}, got {text!r}")
     if origin is tuple:
         element = get_args(hint)[0]
-        return tuple(parse_value(v.strip(), element, name) for v in text.split(",") if v.strip())
+        if not text.strip():
+            return ()
+        parts = [v.strip() for v in text.split(",")]
+        if not all(parts):
+            raise ConfigError(f"{name}: an empty entry in {text!r} (entries are separated by single commas)")
+        return tuple(parse_value(v, element, name) for v in parts)
     if hint is bool:
         if text.lower() in _TRUE + _FALSE:
             return text.lower() in _TRUE
