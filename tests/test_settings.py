@@ -69,6 +69,7 @@ def test_presets_and_overrides():
         ("net.window=30", "window"),
         ("net.dropout=1.5", "dropout"),
         ("train.learning_rate=0", "learning_rate"),
+        ("train.learning_rate=1e300", "learning_rate must be at most 1 "),
         ("min_speed=-0.1", "min_speed"),
         ("chunks=5", "no such field; did you mean chunk"),
         ("preset=paper", "not a setting of this experiment"),

@@ -32,6 +32,7 @@ from bff_jax.prior.nets import NetConfig, centre_output, split_output
 Loss = Literal["mse", "kl", "dm"]
 LOSSES: tuple[str, ...] = get_args(Loss)
 KL_FLOOR = 1e-7  # predicted probabilities are floored here inside the KL's log
+MAX_LEARNING_RATE = 1.0  # Adam moves each parameter about this much a step: more only diverges
 
 
 def centre_loss(probs, targets, kind: str, concentration=5.0):
@@ -126,6 +127,11 @@ class TrainConfig:
             value = getattr(self, name)
             if isinstance(value, bool) or not (isinstance(value, (int, float)) and 0 < value < float("inf")):
                 raise ConfigError(f"TrainConfig: {name} must be a positive number, got {value!r}")
+        if self.learning_rate > MAX_LEARNING_RATE:
+            raise ConfigError(
+                f"TrainConfig: learning_rate must be at most {MAX_LEARNING_RATE:g} (Adam's steps are that many "
+                f"parameter units; the network diverges), got {self.learning_rate:g}"
+            )
 
 
 @flax.struct.dataclass
