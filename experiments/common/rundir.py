@@ -190,7 +190,8 @@ def run_dir(text: str | Path, field: str | None = None) -> RunDir:
         except ConfigError as err:
             raise ConfigError(f"{named}{err}") from None
     if not Path(text).is_dir():
-        raise ConfigError(f"{named}{text}: no such folder (expected a run folder or {pretrained.PREFIX}NAME)")
+        what = "a file, not a folder" if Path(text).exists() else "no such folder"
+        raise ConfigError(f"{named}{text}: {what} (expected a run folder or {pretrained.PREFIX}NAME)")
     return RunDir(Path(text))
 
 

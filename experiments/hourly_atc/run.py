@@ -24,6 +24,7 @@ Brier loss (lower is better).
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -194,6 +195,12 @@ def run(config: Config, workdir: Path) -> dict:
     files = atc_hourly.hour_files(data_dir)
     if not any((h, "train") in files and (h, "test") in files for h in hours):  # before the prior map
         raise InputError(f"{data_dir}: none of hours {atc_hourly.format_hours(hours)} has both files")
+    lacking = [h for h in hours if (h, "train") not in files or (h, "test") not in files]
+    if lacking:
+        print(
+            f"hourly_atc: hours {atc_hourly.format_hours(lacking)} lack a _train or _test file in {data_dir}: left out",
+            file=sys.stderr,
+        )
     occupancy = atc_hourly.load_map(data_dir)
     grid = datasets.floor_field_grid(occupancy, datasets.ATC_GRID_ORIGIN, 1.0)
     day = atc_hourly.load_hours(data_dir, all_day_hours, atc_hourly.PARTS, config.min_speed)
@@ -206,8 +213,7 @@ def run(config: Config, workdir: Path) -> dict:
     alpha = fit_alpha(learned, base)
     records, checks = {}, {}
     for hour in hours:
-        if (hour, "train") not in files or (hour, "test") not in files:
-            print(f"hourly_atc: hour {hour} lacks its _train or _test file (left out)")
+        if hour in lacking:
             continue
         fit = atc_hourly.load_hours(data_dir, [hour], ("train",), config.min_speed).tracks
         fit = fit[np.argsort(fit.time, kind="stable")]
