@@ -342,3 +342,17 @@ def test_a_run_terminated_from_the_shell_removes_the_file_it_was_writing(tmp_pat
     done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=60, cwd=ROOT)
     assert done.returncode == 128 + 15 and "terminated (signal 15); nothing half-written" in done.stderr
     assert not list(tmp_path.iterdir())
+
+
+@pytest.mark.parametrize(
+    ("assignment", "message"),
+    [
+        ("n=2", "n: at least 3 buildings"),
+        ("people_scale=nan", r"people_scale: must lie in \(0, 1\]"),
+        ("seed=-1", "seed"),
+    ],
+)
+def test_make_corpus_settings_are_checked_without_its_extra(assignment, message):
+    module = importlib.import_module("experiments.make_corpus.config")
+    with pytest.raises(ConfigError, match=message):
+        configured(module, ["--preset", "test", "--set", assignment])

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import dataclasses
 
+from bff_jax.errors import ConfigError
+
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
 class Config:
@@ -20,6 +22,14 @@ class Config:
     seed: int = 0
     people_scale: float = 1.0
     progress: bool = True
+
+    def __post_init__(self):
+        if self.n < 3:
+            raise ConfigError(f"n: at least 3 buildings (one each to train, validate and test on), got {self.n}")
+        if self.seed < 0:
+            raise ConfigError(f"seed: a whole number >= 0, got {self.seed}")
+        if not 0 < self.people_scale <= 1:
+            raise ConfigError(f"people_scale: must lie in (0, 1], got {self.people_scale}")
 
 
 DEFAULT_PRESET = "default"
