@@ -20,6 +20,7 @@ scored on the ATC afternoon too, marked as having seen the building.
 from __future__ import annotations
 
 import dataclasses
+import sys
 from collections.abc import Mapping
 from pathlib import Path
 
@@ -166,6 +167,9 @@ def _runs(rows: dict[str, list[str]]) -> tuple[dict[str, list[tuple[RunDir, floa
             if not run_.has_trained_priors():
                 raise ConfigError(f"row {row!r}: {path} holds no trained priors")
             runs[row].append((run_, run_.best_resolution()))
+        folders = [d.path.resolve() for d, _ in runs[row]]
+        if len(set(folders)) < len(folders):
+            print(f"transfer_table: row {row!r} names a run twice: its spread is not over seeds", file=sys.stderr)
         entries[row] = [
             {"run": str(p), "resolution": r, "saw": sorted(d.seen_scenes())} for p, (d, r) in zip(paths, runs[row])
         ]
