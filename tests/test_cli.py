@@ -187,6 +187,27 @@ def test_a_hangup_leaves_nothing_behind_and_a_link_is_no_lock(prior_file, tmp_pa
     assert bff(f"plot {prior_file} --out {tmp_path / 'p.png'}") == 0
 
 
+def test_a_signal_after_the_files_are_written_changes_nothing(prior_file, tmp_path):
+    """Ctrl-C or SIGTERM just after "wrote": exit 0, the files whole, no traceback and no silent 130 or 143."""
+    out = tmp_path / "done.csv"
+    script = textwrap.dedent(f"""
+        import os, signal, sys
+        from bff_jax.cli import main as cli
+        work = cli.main
+        def main(*args, **kwargs):
+            code = work(*args, **kwargs)
+            os.kill(os.getpid(), signal.SIGINT)
+            os.kill(os.getpid(), signal.SIGTERM)
+            return code
+        cli.main = main
+        sys.argv = ["bff", "export", {str(prior_file)!r}, "--out", {str(out)!r}]
+        cli.run()
+        """)
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0 and done.stderr == "" and f"wrote {out}" in done.stdout, done.stderr
+    assert out.stat().st_size > 0 and not list(tmp_path.glob(".done.csv.*"))
+
+
 def test_eval_tracks_that_are_a_hard_link_of_the_tracks_are_refused(data, prior_file, tmp_path, capsys):
     tracks = data / "KTH_track/kth_trajectory_data.csv"
     os.link(tracks, tmp_path / "same.csv")

@@ -93,8 +93,9 @@ def main(argv=None, mute_after_failure: bool = False) -> int:
     Bad input is a `BffError` or an `OSError` (a file system error the checks
     could not foresee); any other exception is a bug and keeps its traceback.
     With `mute_after_failure` (the console script), stderr stays muted after
-    a failure's line, for the background noise of `console.stderr_kept_on_failure`;
-    otherwise it is put back as it was.
+    a failure's line, for the background noise of `console.stderr_kept_on_failure`,
+    and after a success Ctrl-C, SIGTERM and SIGHUP are ignored (its files are
+    written: the exit status says so); otherwise both are put back as they were.
     """
     args = build_parser().parse_args(_joined_negative_lists(sys.argv[1:] if argv is None else list(argv)))
     os.environ["MPLBACKEND"] = "Agg"  # figures are files: a display backend (or a misspelt one) is never needed
@@ -147,6 +148,9 @@ def main(argv=None, mute_after_failure: bool = False) -> int:
     finally:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
+        if code == 0 and mute_after_failure:  # the console script's files are whole: a late signal changes nothing
+            for sig in (signal.SIGINT, *previous):
+                signal.signal(sig, signal.SIG_IGN)
         sys.unraisablehook = hook
         sys.stdout = stdout
         handled = code != 0 and sys.exc_info()[0] is None  # a bug (an exception still on its way) keeps stderr
