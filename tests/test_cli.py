@@ -208,12 +208,27 @@ def test_a_signal_after_the_files_are_written_changes_nothing(prior_file, tmp_pa
     assert out.stat().st_size > 0 and not list(tmp_path.glob(".done.csv.*"))
 
 
-def test_eval_tracks_that_are_a_hard_link_of_the_tracks_are_refused(data, prior_file, tmp_path, capsys):
+def test_eval_tracks_that_are_the_tracks_are_refused_and_shared_rows_warned(data, prior_file, tmp_path, capsys):
     tracks = data / "KTH_track/kth_trajectory_data.csv"
     os.link(tracks, tmp_path / "same.csv")
     command = f"curve --prior {prior_file} --tracks {tracks} --eval-tracks {tmp_path / 'same.csv'}"
     assert bff(f"{command} --out {tmp_path / 'c.png'}") == 2
     assert "is also --tracks; held-out scores need other people" in capsys.readouterr().err
+    copy = tmp_path / "copy.csv"
+    copy.write_bytes(tracks.read_bytes())
+    assert bff(f"curve --prior {prior_file} --tracks {tracks} --eval-tracks {copy} --out {tmp_path / 'c.png'}") == 2
+    assert "every row is a row of --tracks (a copy?)" in capsys.readouterr().err
+    lines = tracks.read_text().splitlines(True)
+    half = tmp_path / "half.csv"
+    half.write_text("".join(lines[:1] + lines[1 : len(lines) // 2]))
+    rest = tmp_path / "rest.csv"
+    rest.write_text("".join(lines[:1] + lines[len(lines) // 3 :]))  # a sixth of its rows are also half.csv's
+    with warnings.catch_warnings():
+        warnings.simplefilter("always")
+        assert bff(f"curve --prior {prior_file} --tracks {half} --eval-tracks {rest} --out {tmp_path / 'c.png'}") == 0
+    assert (
+        "rows are rows of --tracks (person, time and place): their scores are not held out" in capsys.readouterr().err
+    )
 
 
 def test_a_warning_to_a_stderr_whose_reader_has_gone_stops_nothing(data, prior_file, tmp_path):

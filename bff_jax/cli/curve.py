@@ -6,6 +6,7 @@ import argparse
 import contextlib
 import itertools
 import os
+import warnings
 from pathlib import Path
 
 from bff_jax.cli import options
@@ -136,7 +137,31 @@ def _split(args, tracks):
         same = same or os.path.samefile(args.eval_tracks, args.tracks)
     if same:
         raise ConfigError(f"--eval-tracks {args.eval_tracks}: is also --tracks; held-out scores need other people")
-    return tracks, options.read_tracks(_eval_args(args))
+    evaluation = options.read_tracks(_eval_args(args))
+    _check_apart(args, tracks, evaluation)
+    return tracks, evaluation
+
+
+def _check_apart(args, pool, evaluation) -> None:
+    """ConfigError where every row of --eval-tracks is a row of --tracks (the same person, time and place: a
+    copy); a warning where some are."""
+    import numpy as np
+
+    def rows(t):
+        return np.rec.fromarrays([t.person_id, t.time, t.x, t.y])
+
+    shared = int(np.isin(rows(evaluation), rows(pool)).sum())
+    if shared and shared == len(evaluation):
+        raise ConfigError(
+            f"--eval-tracks {args.eval_tracks}: every row is a row of --tracks (a copy?); held-out scores need "
+            "other people"
+        )
+    if shared:
+        warnings.warn(
+            f"--eval-tracks {args.eval_tracks}: {shared:,} of its {len(evaluation):,} rows are rows of --tracks "
+            "(person, time and place): their scores are not held out",
+            stacklevel=2,
+        )
 
 
 def _eval_args(args) -> argparse.Namespace:
