@@ -125,6 +125,9 @@ def test_error_paths(data, prior_file, tmp_path, capsys):
     with pytest.raises(SystemExit):
         bff(f"plot {prior_file} --box nan,0,1,1 --out {tmp_path / 'x.png'}")
     assert "--box: expected four finite numbers" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        bff(f"plot {prior_file} --box=-40,-20,-50,-25 --out {tmp_path / 'x.png'}")
+    assert "--box: x_min,y_min,x_max,y_max: each minimum below its maximum" in capsys.readouterr().err
     for bad_model, content in (("empty.npz", b""), ("trunc.npz", prior_file.read_bytes()[:300])):
         (tmp_path / bad_model).write_bytes(content)
         assert bff(f"evaluate --model {tmp_path / bad_model} --tracks {tracks}") == 2

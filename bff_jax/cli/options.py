@@ -112,14 +112,12 @@ def box(text: str) -> tuple[float, float, float, float]:
         values = tuple(to_float(v) for v in text.split(","))
     except ValueError:
         values = ()
-    if (
-        len(values) != 4
-        or not all(math.isfinite(v) for v in values)
-        or not (values[0] < values[2] and values[1] < values[3])
-    ):
+    if len(values) != 4 or not all(math.isfinite(v) for v in values):
         raise argparse.ArgumentTypeError(
             f"expected four finite numbers 'x_min,y_min,x_max,y_max' in metres, got {text!r}"
         )
+    if not (values[0] < values[2] and values[1] < values[3]):
+        raise argparse.ArgumentTypeError(f"x_min,y_min,x_max,y_max: each minimum below its maximum, got {text!r}")
     return values
 
 
