@@ -247,6 +247,12 @@ def test_export_writes_computed_cells_with_their_evidence(layout, tmp_path, caps
     assert bff(f"export {prior} --to cliff-csv --cells all --map {occupancy} --out {tmp_path / 'm.csv'}") == 0
     assert "on occupied pixels of --map" in capsys.readouterr().out
     assert read_cliff(tmp_path / "m.csv").n_locations == computed.sum()  # the computed cells are the free ones
+    assert bff(f"export {prior} --to cliff-csv --map {occupancy} --out {tmp_path / 'n.csv'}") == 0
+    n = int(computed.sum())
+    assert (
+        f"the {n:,} of {computed.size:,} computed or observed, less the 0 of them on occupied"
+        in capsys.readouterr().out
+    )
     assert bff(f"export {post} --to cliff-csv --out {tmp_path / 'q.csv'}") == 0
     posterior, written = load_model(post), read_cliff(tmp_path / "q.csv")
     evidence = np.asarray(posterior.dirichlet.n_observations() + posterior.dirichlet.alpha)[computed]

@@ -141,8 +141,8 @@ def _cells(args, model):
         cx, cy = model.grid.cell_centres()
         row, col, inside = occupancy.grid.cell_index(cx, cy)
         walls = np.asarray(inside) & occupancy.occupied[np.asarray(row), np.asarray(col)]
+        why += f", less the {int((cells & walls).sum()):,} of them on occupied pixels of --map {args.map}"
         cells = cells & ~walls
-        why += f", less {int(walls.sum()):,} on occupied pixels of --map {args.map}"
     if not (cells & (np.asarray(model.probabilities).sum(-1) > 0)).any():
         raise InputError(f"--to {args.to}: no cell with a model is left to write ({why}); nothing written")
     return cells, why
