@@ -419,6 +419,7 @@ def test_outputs_are_checked_before_anything_is_written(data, prior_file, tmp_pa
     for extra, message in (
         (f"--csv {tracks}", f"--csv {tracks}: is also --tracks"),
         ("--png", "--png " + str(tmp_path / "post.png") + ": is a folder"),
+        (f"--csv {tmp_path / 'c.csv'}/", f"--csv {tmp_path / 'c.csv'}/: ends in /, a folder's name; name a file"),
     ):
         (tmp_path / "post.png").mkdir(exist_ok=True)
         assert bff(f"update --prior {prior_file} --tracks {tracks} --out {out} {extra}") == 2, extra

@@ -61,6 +61,9 @@ def check(args) -> None:
     inputs = _inputs(args)
     seen: dict[str, str] = {}
     for option, path in planned(args):
+        given = getattr(args, option[2:].replace("-", "_"), None)
+        if isinstance(given, str) and given.endswith(("/", os.sep)) and Path(given) == path:
+            raise InputError(f"{option} {given}: ends in {given[-1]}, a folder's name; name a file")
         if args.command in ("prior", "update") and option == "--out" and path.suffix.lower() != ".npz":
             raise InputError(f"--out {path}: a model file is written as .npz (readers tell the formats by it)")
         key = _same_file_key(path)
