@@ -1266,3 +1266,10 @@ def test_fifth_adversarial_pass_inputs(data, prior_file, tmp_path, capsys):
         err = capsys.readouterr().err
         assert code == 2 and message in err and err.count("\n") == 1, (command, err)
     assert not list(tmp_path.glob("o.*"))
+
+
+def test_number_options_read_minus_zero_as_zero():
+    from bff_jax.cli import options
+
+    value = options.non_negative("-0")
+    assert value == 0.0 and str(value) == "0.0"  # printed as 0, not -0

@@ -81,7 +81,7 @@ def number(ok, requirement: str):
             value = math.nan
         if not (math.isfinite(value) and ok(value)):
             raise argparse.ArgumentTypeError(f"{requirement}, got {text!r}")
-        return value
+        return value + 0.0  # -0 is 0
 
     return parse
 
