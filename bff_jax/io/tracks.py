@@ -539,8 +539,8 @@ def _collect(path, chunks: Iterator[Tracks], length_unit: LengthUnit) -> Tracks:
     repeated = _repeated_rows(tracks)
     if repeated:
         warnings.warn(
-            f"{path}: {repeated:,} rows repeat the person_id and time of an earlier row; they are counted again "
-            "(drop the repeats if the file holds them twice)",
+            f"{path}: {repeated:,} rows repeat the person_id and time of an earlier row; they are counted again, "
+            "and a prediction's observed rows hold them twice (drop the repeats if the file holds them twice)",
             stacklevel=3,
         )
     if tracks.n_dropped:
