@@ -72,6 +72,11 @@ class Grid:
     shape: tuple[int, int]
 
     def __post_init__(self):
+        for name in ("origin", "shape"):
+            if isinstance(getattr(self, name), (set, frozenset, dict)):
+                raise InputError(
+                    f"Grid: {name} must be an ordered pair (a tuple), got a {type(getattr(self, name)).__name__}"
+                )
         values = (
             *np.ravel(np.asarray(self.origin, dtype=object)),
             self.resolution,

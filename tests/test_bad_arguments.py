@@ -623,9 +623,12 @@ def test_a_covering_grid_ends_at_a_far_side_that_is_an_edge_to_rounding():
     assert all(Grid.covering(0.3, -2.1, 0.3 + n * r, -2.1 + n * r, r).shape == (n, n) for n, r in sides)
 
 
-def test_a_grid_takes_no_bools():
+def test_a_grid_takes_no_bools_and_no_unordered_pairs():
     for args in (((0, 0), 1.0, (np.True_, 3)), ((0, 0), True, (1, 3)), ((np.False_, 0), 1.0, (1, 3))):
         with pytest.raises(ValueError, match="Grid: origin, resolution and shape are numbers, not bools"):
+            Grid(*args)
+    for args, name in ((({0.0, 1.0}, 1.0, (2, 2)), "origin"), (((0, 0), 1.0, {"rows": 2, "cols": 2}), "shape")):
+        with pytest.raises(ValueError, match=f"Grid: {name} must be an ordered pair"):  # a set has no order
             Grid(*args)
 
 
