@@ -313,6 +313,15 @@ def test_curated_csv_in_every_length_unit_reads_back_in_metres(tmp_path, unit, s
     np.testing.assert_allclose(back.x[order], tracks.x[want], atol=tolerance)
     np.testing.assert_allclose(back.y[order], tracks.y[want], atol=tolerance)
     np.testing.assert_array_equal(back.person_id[order], tracks.person_id[want])
+    np.testing.assert_allclose(back.velocity[order], tracks.velocity[want], rtol=1e-8)
+
+
+def test_a_speed_just_below_the_filter_stays_below_it_after_a_round_trip(tmp_path):
+    slow = Tracks(
+        np.array([0.0, 0.4]), np.array([1, 1]), np.zeros(2), np.zeros(2), np.array([0.09999996, 1.2]), np.zeros(2)
+    )
+    back = read_curated_csv(write_curated_csv(slow, tmp_path / "slow.csv"), "m")  # the default min_speed 0.1
+    assert len(back) == 1 and back.n_slow == 1
 
 
 def test_person_ids_beyond_2_to_53_stay_apart_or_are_refused(tmp_path):

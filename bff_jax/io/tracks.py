@@ -636,7 +636,7 @@ def write_curated_csv(tracks: Tracks, path: str | Path, length_unit: LengthUnit 
         binary = gzip.GzipFile(fileobj=raw, mode="wb", mtime=0, filename="") if path.suffix == ".gz" else raw
         with io.TextIOWrapper(binary, encoding="ascii", newline="\n") as f:
             f.write(",".join(CURATED_COLUMNS) + "\n")
-            np.savetxt(f, table, fmt=["%.6f", "%d", xy_format, xy_format, "%.6f", "%.9f"], delimiter=",")
+            np.savetxt(f, table, fmt=["%.6f", "%d", xy_format, xy_format, "%.9g", "%.9f"], delimiter=",")
     return path
 
 
