@@ -641,8 +641,11 @@ def test_track_helpers_name_their_arguments(tmp_path):
     path.write_text("time,person_id,x,y,velocity,motion_angle\n0,1,0,0,1.0,0.5\n1,1,1,0,1.0,0.5\n")
     assert len(read_curated_csv(path, "m", min_speed=np.float32(0.5))) == 2  # NumPy scalars are numbers
     assert resample_mask([1, 1], [0.0, 1.0], np.int64(1)).all()
+    part = Tracks(ones, ones.astype(np.int64), ones, ones, ones, ones, n_dropped=np.int8(100))
+    assert Tracks.concatenate([part, part]).n_dropped == 200  # not int8's -56
     for call, message in (
         (lambda: Tracks.concatenate([1, 2]), "Tracks.concatenate: parts must be a list of Tracks"),
+        (lambda: Tracks(ones, ones, ones, ones, ones, ones)[0], "Tracks: rows are selected by a slice, index array"),
         (
             lambda: Tracks(ones, ones, ones, ones, ones, ones, n_dropped=-1),
             "Tracks: n_dropped must be a whole number of rows >= 0",

@@ -86,6 +86,8 @@ class Tracks:
 
     def __getitem__(self, index) -> Tracks:
         """Rows selected by a slice, index array or bool mask."""
+        if np.ndim(index) == 0 and not isinstance(index, slice):
+            raise FormatError(f"Tracks: rows are selected by a slice, index array or mask, not {index!r:.40}")
         cols = {f: getattr(self, f)[index] for f in _ARRAY_FIELDS}
         return Tracks(**cols, n_dropped=self.n_dropped, n_slow=self.n_slow)
 
@@ -97,7 +99,8 @@ class Tracks:
         if not parts:
             raise FormatError("Tracks.concatenate: no parts")
         cols = {f: np.concatenate([getattr(p, f) for p in parts]) for f in _ARRAY_FIELDS}
-        return Tracks(**cols, n_dropped=sum(p.n_dropped for p in parts), n_slow=sum(p.n_slow for p in parts))
+        dropped, slow = (sum(int(getattr(p, n)) for p in parts) for n in ("n_dropped", "n_slow"))  # no int8 sums
+        return Tracks(**cols, n_dropped=dropped, n_slow=slow)
 
 
 _ARRAY_FIELDS = ("time", "person_id", "x", "y", "velocity", "motion_angle")
