@@ -59,14 +59,21 @@ def dirichlet_multinomial_log_marginals(prior, counts, alpha):
     Args:
       prior: (..., k) probabilities (entries > 0 where counts > 0).
       counts: (..., k) counts.
-      alpha: scalar or (...) concentration > 0.
+      alpha: scalar or (...) concentration >= 0; at 0 the limit, log p_i for a cell whose observations all
+        fall in bin i, minus infinity for one whose observations differ (0 for a cell without any).
     """
     prior = jnp.asarray(prior)
     counts = jnp.asarray(counts, prior.dtype)
     alpha = jnp.broadcast_to(jnp.asarray(alpha, prior.dtype), counts.shape[:-1])
-    a = alpha[..., None] * prior
+    positive = alpha > 0
+    safe = jnp.where(positive, alpha, 1.0)  # the limit's cells: no lgamma(0) - lgamma(0), in values or gradients
+    a = safe[..., None] * prior
     per_bin = log_rising_factorial(jnp.where(counts > 0, a, 1.0), counts)
-    return per_bin.sum(-1) - log_rising_factorial(alpha, counts.sum(-1))
+    regular = per_bin.sum(-1) - log_rising_factorial(safe, counts.sum(-1))
+    bins = (counts > 0).sum(-1)
+    one_bin = jnp.log(jnp.sum(jnp.where(counts > 0, prior, 0.0), -1))
+    limit = jnp.where(bins == 0, 0.0, jnp.where(bins == 1, one_bin, -jnp.inf))
+    return jnp.where(positive, regular, limit)
 
 
 def dirichlet_multinomial_log_marginal(prior, counts, alpha):

@@ -164,5 +164,6 @@ class DirichletMap:
         return expected_information_gain(self.prior, self.counts, self.alpha)
 
     def log_marginal(self) -> jax.Array:
-        """(...,) log probability of each cell's observed sequence under Dir(alpha * prior) (alpha > 0)."""
+        """(...,) log probability of each cell's observed sequence under Dir(alpha * prior); at alpha 0 its limit
+        (`alpha.dirichlet_multinomial_log_marginals`)."""
         return dirichlet_multinomial_log_marginals(self.prior, self.counts, self.alpha)

@@ -147,7 +147,8 @@ class Curves:
 
 
 def percent_of_range(value: float, uniform: float, upper: float) -> float:
-    """Table I's "%": 100 (L - L_uniform) / (L_upper - L_uniform)."""
+    """Table I's "%": 100 (L - L_uniform) / (L_upper - L_uniform); NaN where L_upper is L_uniform (no range to
+    measure in: the evaluation's own floor field is uniform)."""
     value, uniform, upper = (
         scalar(v, n, finite=False) for v, n in ((value, "value"), (uniform, "uniform"), (upper, "upper"))
     )

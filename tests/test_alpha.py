@@ -244,3 +244,14 @@ def test_counting_people_and_the_weak_prior_keep_a_handful_of_people_from_drivin
     assert fit_alpha(prior, people) == pytest.approx(5.0, rel=0.01)
     with pytest.raises(InputError, match="sigma"):
         fit_alpha(prior, counts, sigma=0)
+
+
+def test_the_marginal_at_alpha_zero_is_its_limit():
+    from bff_jax.alpha import dirichlet_multinomial_log_marginals
+
+    prior = np.array([[0.25, 0.25, 0.3, 0.2]] * 4)
+    counts = np.array([[3, 0, 0, 0], [0, 0, 2, 0], [1, 1, 0, 0], [0, 0, 0, 0]])
+    at_zero = np.asarray(dirichlet_multinomial_log_marginals(prior, counts, 0.0))
+    near = np.asarray(dirichlet_multinomial_log_marginals(prior, counts, 1e-7))
+    np.testing.assert_allclose(at_zero[[0, 1, 3]], near[[0, 1, 3]], atol=1e-5)  # log 0.25, log 0.3, 0
+    assert at_zero[2] == -np.inf and near[2] < -15  # two bins: impossible in the limit
