@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import functools
+import warnings
 
 import jax
 import jax.numpy as jnp
@@ -156,7 +157,15 @@ def fit_alpha(prior, counts, sigma: float | None = ALPHA_SIGMA) -> float:
         raise InputError(
             "prior: 0 in a bin with counts; the marginal likelihood is 0 for every alpha (mix the prior with uniform)"
         )
-    return float(empirical_bayes_alpha(prior, counts, jnp.inf if sigma is None else float(sigma)))
+    alpha = float(empirical_bayes_alpha(prior, counts, jnp.inf if sigma is None else float(sigma)))
+    low, high = (float(np.exp(LOG_ALPHA_GRID[i])) for i in (0, -1))
+    if not low * 1.001 < alpha < high / 1.001:
+        warnings.warn(
+            f"fit_alpha: the optimum is the end of the search, alpha {alpha:.4g} (the grid spans {low:g} to "
+            f"{high:g}): the counts ask for {'less' if alpha < 1 else 'more'} (a weak prior, sigma, holds it)",
+            stacklevel=2,
+        )
+    return alpha
 
 
 SIGMA_MIN = 1e-3  # below it the weak prior's curvature overflows float32

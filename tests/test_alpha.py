@@ -255,3 +255,10 @@ def test_the_marginal_at_alpha_zero_is_its_limit():
     near = np.asarray(dirichlet_multinomial_log_marginals(prior, counts, 1e-7))
     np.testing.assert_allclose(at_zero[[0, 1, 3]], near[[0, 1, 3]], atol=1e-5)  # log 0.25, log 0.3, 0
     assert at_zero[2] == -np.inf and near[2] < -15  # two bins: impossible in the limit
+
+
+def test_an_optimum_at_the_end_of_the_search_is_warned_about():
+    uniform = np.full(4, 0.25)
+    with pytest.warns(UserWarning, match=r"fit_alpha: the optimum is the end of the search, alpha 1e\+04"):
+        fit_alpha(uniform, [[1, 1, 1, 1], [2, 2, 2, 2]], sigma=None)  # uniform counts on a uniform prior: infinity
+    assert 5 < fit_alpha(uniform, [[1, 1, 1, 1], [2, 2, 2, 2]]) < 100  # the weak prior holds it, unwarned
