@@ -212,7 +212,9 @@ def _wrapped_normal_bins(mean, variance, k: int):
     hi = (centres + half + shifts - offset) / sigma
     # Above 0 the difference is taken in the lower tail, where the CDF keeps its precision.
     mass = jnp.where(lo > 0, ndtr(-lo) - ndtr(-hi), ndtr(hi) - ndtr(lo)).sum(-1)
-    mass = jnp.where(sigma[:, :, 0] >= UNIFORM_SIGMA, 1.0 / k, mass).reshape(*shape, k)
+    mass = jnp.where(sigma[:, :, 0] >= UNIFORM_SIGMA, 1.0 / k, mass)
+    point = jax.nn.one_hot(direction_bins(mean, k), k, dtype=mass.dtype)  # a point mass: the bin of its angle
+    mass = jnp.where((variance == 0)[:, None], point, mass).reshape(*shape, k)
     return mass / mass.sum(-1, keepdims=True)
 
 

@@ -58,6 +58,10 @@ def test_wrapped_normal_bins_batch_point_mass_and_huge_variance():
     assert got.shape == (2, 2, 4)
     np.testing.assert_allclose(got.sum(-1), 1, atol=1e-6)
     np.testing.assert_allclose(got[0, 0], [1, 0, 0, 0], atol=1e-6)  # a point mass lands in its bin
+    edges = np.array([-math.pi / 4, math.pi / 4, 3 * math.pi / 4, -3 * math.pi / 4])  # a point mass on an edge
+    points = np.asarray(cm.wrapped_normal_bins(edges, 0.0, 4))
+    np.testing.assert_array_equal(points.argmax(-1), [loop_bin(a, 4) for a in edges])  # the bin direction_bins says
+    np.testing.assert_array_equal(points.max(-1), 1.0)
     np.testing.assert_allclose(got[0, 1], 0.25, atol=1e-6)  # a huge spread is uniform
     assert np.argmax(got[1, 0]) == loop_bin(1.0, 4)
     jitted = jax.jit(lambda m, v: cm.wrapped_normal_bins(m, v, 4))
