@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import decimal
 import math
 import numbers
 
@@ -25,8 +26,11 @@ def _finite(value) -> bool:
 
 
 def _is_real(v) -> bool:
-    """A real number, Python's or NumPy's (np.float32 included), not a bool."""
-    return isinstance(v, (numbers.Real, np.floating, np.integer)) and not isinstance(v, (bool, np.bool_))
+    """A real number, Python's, NumPy's (np.float32 and 0-d arrays included) or a Decimal, not a bool."""
+    if isinstance(v, np.ndarray) and v.ndim == 0:
+        v = v[()]
+    real = isinstance(v, (numbers.Real, np.floating, np.integer, decimal.Decimal))
+    return real and not isinstance(v, (bool, np.bool_))
 
 
 MAX_COORDINATE = 1e9  # metres from 0 a grid may reach: far past any UTM zone, still centimetres in float64

@@ -618,6 +618,9 @@ def test_maps_grids_and_counts_of_the_training_windows_are_checked():
 def test_a_covering_grid_ends_at_a_far_side_that_is_an_edge_to_rounding():
     assert Grid.covering(0.0, 0.0, 0.07, 0.07, 0.01).shape == (7, 7)  # 0.07 / 0.01 = 7.000000000000001
     assert Grid.covering(0.0, 0.0, 1.0, 1.0, 0.1).shape == (10, 10)
+    from decimal import Decimal
+
+    assert Grid.covering(np.array(0.0), 0, Decimal(1), 1, Decimal("0.5")).shape == (2, 2)  # what Grid takes
     assert Grid.covering(0.0, 0.0, 1.05, 0.5, 0.1).shape == (5, 11)
     sides = [(n, r) for n in range(1, 120) for r in (0.01, 0.05, 0.1, 0.3, 0.7)]
     assert all(Grid.covering(0.3, -2.1, 0.3 + n * r, -2.1 + n * r, r).shape == (n, n) for n, r in sides)
