@@ -2,16 +2,21 @@
 
 A cell whose concentrations are all 0 (alpha 0 and no observations) holds no distribution: NaN there. Bins
 of concentration 0 (a prior of 0 there, no observations) hold no mass: a cell's Dirichlet lives on its other
-bins. In float32 (JAX's default) the entropy of concentrations past about 1e6 keeps only a few digits (the
-log-gamma terms cancel); enable `jax_enable_x64` and pass float64 inputs where such cells matter.
+bins. In float32 (JAX's default) the entropy of concentrations past about 1e6 keeps few digits or none (the
+log-gamma terms cancel; concrete inputs are warned about); enable `jax_enable_x64` and pass float64 inputs
+where such cells matter.
 """
 
 from __future__ import annotations
 
+import warnings
+
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jax.scipy.special import digamma, gammaln
 
+from bff_jax._checks import is_traced
 from bff_jax.posterior import broadcast_dirichlet, checked_dirichlet
 
 
@@ -36,7 +41,9 @@ def dirichlet_entropy(prior, counts, alpha):
 
     Args:
       prior, counts, alpha: as in `bff_jax.posterior` (checked where concrete)."""
-    return _entropy(*checked_dirichlet(prior, counts, alpha, "dirichlet_entropy"), alpha)
+    prior, counts = checked_dirichlet(prior, counts, alpha, "dirichlet_entropy")
+    _warn_cancelling("dirichlet_entropy", prior, counts, alpha)
+    return _entropy(prior, counts, alpha)
 
 
 def expected_information_gain(prior, counts, alpha):
@@ -47,7 +54,25 @@ def expected_information_gain(prior, counts, alpha):
 
     Args:
       prior, counts, alpha: as in `bff_jax.posterior` (checked where concrete)."""
-    return _information_gain(*checked_dirichlet(prior, counts, alpha, "expected_information_gain"), alpha)
+    prior, counts = checked_dirichlet(prior, counts, alpha, "expected_information_gain")
+    _warn_cancelling("expected_information_gain", prior, counts, alpha)
+    return _information_gain(prior, counts, alpha)
+
+
+FLOAT32_CONCENTRATION = 1e6  # past it the float32 log-gamma terms of an entropy cancel to a few digits, or none
+
+
+def _warn_cancelling(what: str, prior, counts, alpha) -> None:
+    """A warning where concrete float32 inputs reach concentrations whose entropy float32 cannot give."""
+    if is_traced(prior, counts, alpha) or jnp.result_type(prior, counts, float) == jnp.float64:
+        return
+    total = float(np.max(np.asarray(counts, np.float64).sum(-1) + np.asarray(alpha, np.float64), initial=0.0))
+    if total > FLOAT32_CONCENTRATION:
+        warnings.warn(
+            f"{what}: concentrations up to {total:.3g} in float32: past {FLOAT32_CONCENTRATION:g} the result keeps "
+            "few digits or none (even its sign); enable jax_enable_x64 and pass float64 inputs",
+            stacklevel=3,
+        )
 
 
 @jax.jit

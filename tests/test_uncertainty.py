@@ -68,3 +68,11 @@ def test_the_uncertainty_functions_check_their_arguments(function):
     ):
         with pytest.raises(ValueError, match=message):
             function(*args)
+
+
+def test_float32_entropies_past_a_million_are_warned_about():
+    from bff_jax.uncertainty import dirichlet_entropy, expected_information_gain
+
+    for call in (dirichlet_entropy, expected_information_gain):
+        with pytest.warns(UserWarning, match=r"concentrations up to 1e\+07 in float32: past 1e\+06"):
+            call(np.full(2, 0.5, np.float32), np.zeros(2, np.float32), 1e7)
