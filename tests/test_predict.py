@@ -1,5 +1,6 @@
 """Sampled futures over a map of dynamics, and their scores."""
 
+import dataclasses
 import math
 
 import jax
@@ -431,6 +432,7 @@ def test_bad_arguments_are_named():
         ({"beta": -1.0}, "beta: a finite number >= 0"),
         ({"steps": 10**8, "dt": 1e5}, "speed, dt, steps: a future would walk 1e\\+13 m"),
         ({"dt": 1e297}, "dt: the step must be positive seconds, at most 1e\\+05"),
+        ({"steps": 20, "dt": 1e4}, "futures would reach 2e\\+05 m from the map's origin, past the 1e\\+05 m"),
     ):
         with pytest.raises(ValueError, match=match):
             rollout(*one, **({"steps": 2, "samples": 1, "dt": 0.5} | kw))
@@ -621,3 +623,22 @@ def test_scoring_and_rollout_arguments_are_named_not_leaked():
         with pytest.raises(ValueError, match=match):
             call()
     assert rollout(jax.random.PRNGKey(0), mod, [1], *one, steps=2, samples=1, dt=np.float32(0.5)).shape == (1, 1, 2, 2)
+
+
+def test_cases_refuse_odd_rows_and_ids_and_do_not_depend_on_row_order():
+    walker = [(0.4 * i, 1, 0.5 * i, 0.0, 1.25, 0.0) for i in range(12)]
+    tracks = _tracks(walker)
+    for people, message in ((np.array([True]), "people: must be real numbers"), ([1.5], "people: a 1-D array")):
+        with pytest.raises(ValueError, match=message):
+            prediction_cases(tracks, 4, 2.0, 0.4, people=people)
+    for field, value, message in (
+        ("motion_angle", np.nan, "tracks: motion_angle holds values that are not finite"),
+        ("velocity", -1.0, "tracks: 1 rows have a negative velocity"),
+    ):
+        column = getattr(tracks, field).copy()
+        column[2] = value
+        with pytest.raises(ValueError, match=message):
+            prediction_cases(dataclasses.replace(tracks, **{field: column}), 4, 2.0, 0.4)
+    twice = walker + [(2.0, 1, 999.0, 999.0, 1.25, 0.0)]  # a second row at t = 2.0, far away
+    one, other = (prediction_cases(_tracks(rows), 4, 2.0, 0.4) for rows in (twice, twice[::-1]))
+    np.testing.assert_array_equal(one.truth, other.truth)

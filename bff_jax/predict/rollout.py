@@ -66,7 +66,8 @@ MAX_INDEX_SIDE = 2048  # cells a side of a CLiFF-map's location index, at most (
 PEER_SIGMA = 1.5  # the published current-motion filter: Gaussian weights over the observed steps
 MAX_SIGMA = 100.0  # radians: a wrapped normal this wide is uniform already (and float32 keeps its draws)
 MAX_BETA = 1e6  # the kernel exp(-beta d^2) at this beta is a delta already; past it float32 overflows
-MAX_REACH = 1e7  # metres a future may walk at most: float32 positions from the reference keep decimetres there
+MAX_REACH = 1e7  # metres a future may walk at most (a unit mistaken past it)
+FLOAT32_REACH = 1e5  # metres from the map's origin a sampled future may reach: float32 keeps millimetres within it
 MAX_DT = 1e5  # seconds a step, at most (a day and more): float32 keeps speed x dt finite
 MAX_CHECKS = 32  # points a step's segment is checked at against walls: every half pixel, at most this many
 # Turns tried, least first, when every drawn direction of a "resample" step is blocked: +-30, +-60, ... 180 degrees.
@@ -483,6 +484,13 @@ def rollout(
     if np.abs(relative).max() >= MAX_REACH:
         raise InputError(
             f"start: {np.abs(relative).max():.3g} m from the map, more than {MAX_REACH:.0e} m (its frame?)"
+        )
+    far = np.abs(relative).max() + float(np.max(speed, initial=0.0)) * float(dt) * steps
+    if far >= FLOAT32_REACH:
+        raise InputError(
+            f"start, speed, dt, steps: futures would reach {far:.3g} m from the map's origin, past the "
+            f"{FLOAT32_REACH:.0e} m within which float32 steps keep millimetres (people far off the map, or a "
+            "horizon that long?)"
         )
     static = _Static(
         steps, samples, within, walls, unmapped, tries if walls == "resample" else 1, checks if walls != "none" else 1

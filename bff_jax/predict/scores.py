@@ -23,7 +23,7 @@ import math
 
 import numpy as np
 
-from bff_jax._checks import real_array, scalar, whole
+from bff_jax._checks import person_ids, real_array, scalar, whole
 from bff_jax.defaults import MAX_SPEED
 from bff_jax.errors import InputError
 from bff_jax.io.tracks import Tracks
@@ -103,16 +103,21 @@ def prediction_cases(tracks: Tracks, observe: int, horizon: float, dt: float, pe
         raise InputError(f"horizon: {horizon} s is shorter than one step of {dt} s")
     if not horizon / dt < MAX_STEPS:
         raise InputError(f"horizon, dt: {horizon / dt:.3g} steps of {dt:g} s, more than {MAX_STEPS:,}")
-    if people is not None and np.ndim(people) != 1:
-        raise InputError(f"people: a sequence of person ids, got {type(people).__name__}")
+    if people is not None:
+        people = person_ids(people, "people")
     steps = int(round(horizon / dt, 6))
-    for name in ("time", "x", "y"):
+    for name in ("time", "x", "y", "motion_angle"):
         if not np.isfinite(getattr(tracks, name)).all():
             raise InputError(f"tracks: {name} holds values that are not finite numbers (the readers drop such rows)")
     if (tracks.velocity >= MAX_SPEED).any():
         fast = int((tracks.velocity >= MAX_SPEED).sum())
         raise InputError(f"tracks: {fast:,} rows have a velocity of {MAX_SPEED:g} m/s or more: velocities are m/s")
-    order = np.lexsort((tracks.time, tracks.person_id))
+    if (tracks.velocity < 0).any():
+        raise InputError(f"tracks: {int((tracks.velocity < 0).sum()):,} rows have a negative velocity (a speed, >= 0)")
+    if tracks.person_id.dtype.kind == "u" and tracks.person_id.max(initial=0) > np.iinfo(np.int64).max:
+        raise InputError("tracks: person ids past 2^63 - 1 (int64 holds the ids)")
+    # Rows of one person at one time go by place: the same cases whatever the file's order.
+    order = np.lexsort((tracks.y, tracks.x, tracks.time, tracks.person_id))
     pid, t, x, y = tracks.person_id[order], tracks.time[order], tracks.x[order], tracks.y[order]
     v, a = tracks.velocity[order], tracks.motion_angle[order]
     ids, first = np.unique(pid, return_index=True)
