@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import dataclasses
 import importlib.resources
+import math
 import numbers
 from collections.abc import Mapping
 from pathlib import Path
@@ -82,10 +83,15 @@ class PriorSet:
 
     def checkpoint(self, resolution: float) -> Path:
         """The checkpoint folder of the network at `resolution` m/px; ConfigError naming the set's resolutions."""
+        if (
+            getattr(resolution, "shape", None) == ()
+            and getattr(getattr(resolution, "dtype", None), "kind", "") in "iuf"
+        ):
+            resolution = float(resolution)  # a 0-d NumPy or JAX number
         if isinstance(resolution, bool) or not isinstance(resolution, numbers.Real):
             raise ConfigError(f"resolution: a number of metres per pixel, got {resolution!r:.40}")
         for r in self.resolutions:
-            if abs(r - resolution) < 1e-9:
+            if abs(r - resolution) < 1e-6 * r:  # float32 0.8 is 0.800000012
                 return self.folder / "priors" / f"{r:g}"
         have = ", ".join(f"{r:g}" for r in self.resolutions)
         raise ConfigError(f"{PREFIX}{self.name}: no network at {resolution:.10g} m/px; it has {have} m/px")
@@ -175,6 +181,8 @@ def choose_default(sets: Mapping[str, Mapping]) -> dict:
     best = None
     for name, entry in sets.items():
         for r, value in entry.get("scores", {}).get(SCORE, {}).items():
+            if not math.isfinite(value):  # an unscored resolution (NaN) is no best
+                continue
             if best is None or value > best[2]:
                 best = (name, float(r), float(value))
     if best is None:

@@ -1052,3 +1052,16 @@ def test_cliff_xml_locations_belong_in_locations_and_encodings_are_known(tmp_pat
     (tmp_path / "bogus.xml").write_text(text.replace('encoding="utf-8"', 'encoding="bogus"'))
     with pytest.raises(ValueError, match=r"bogus\.xml: not well-formed XML"):
         read_cliff(tmp_path / "bogus.xml")
+
+
+def test_shipped_sets_take_numpy_resolutions_and_skip_unscored_resolutions_when_choosing():
+    import jax.numpy as jnp
+
+    from bff_jax import pretrained
+
+    general = pretrained.load("general")
+    assert general.checkpoint(np.array(0.8)) == general.checkpoint(jnp.asarray(0.8)) == general.checkpoint(0.8)
+    scored = {"scores": {pretrained.SCORE: {"0.4": float("nan")}}, "resolutions": [0.4]}
+    other = {"scores": {pretrained.SCORE: {"0.2": 50.0}}, "resolutions": [0.2]}
+    assert pretrained.choose_default({"a": scored, "b": other})["set"] == "b"  # NaN is no best, in any order
+    assert pretrained.choose_default({"b": other, "a": scored})["set"] == "b"
