@@ -574,6 +574,7 @@ def test_horizon_errors_match_a_loop_and_count_only_pairs_the_truth_reaches():
     assert table["all"][2.5]["ade_mean"] == pytest.approx(np.mean(got["ade_mean"][[0, 3]]))
     assert horizon_steps((1.2, 4.8, 8.0, 10.0, 60.0), 0.4, 30) == {1.2: 3, 4.8: 12, 8.0: 20, 10.0: 25, 12.0: 30}
     assert horizon_steps((1.2, 2.0), 0.5, 6) == {1.0: 2, 2.0: 4, 3.0: 6}
+    assert horizon_steps((0.25, 0.35, 0.45), 0.1, 30) == {0.3: 3, 0.4: 4, 0.5: 5, 3.0: 30}  # halves up, past rounding
     assert horizon_steps((1.0,), 0.4, 2) == {0.8: 2}  # the longest horizon always, the asked one rounded
     with pytest.raises(ValueError, match="steps: the horizon must be 1 to 6"):
         horizon_errors(errors, valid, 7)

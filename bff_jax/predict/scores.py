@@ -251,7 +251,7 @@ def paired_interval(a, b, rng: np.random.Generator, resamples: int = 2000, level
 
 
 def horizon_steps(horizons, dt: float, steps: int) -> dict[float, int]:
-    """{seconds: steps} of each horizon (seconds) as the nearest whole number of steps (at least one), those
+    """{seconds: steps} of each horizon (seconds) as the nearest whole number of steps (halves up; at least one), those
     within `steps`, and `steps` itself; keyed by the time those steps take."""
     dt = scalar(dt, "dt", lambda v: v >= 1e-9, "a number of seconds >= 1e-9")
     if not whole(steps, 1):
@@ -260,7 +260,8 @@ def horizon_steps(horizons, dt: float, steps: int) -> dict[float, int]:
     if not (np.all(np.isfinite(h)) and np.all(h > 0)):
         raise InputError(f"horizons: a sequence of positive seconds, got {horizons!r}")
     with np.errstate(over="ignore"):  # a horizon of 1e308 s is past every step
-        wanted = {max(1, round(float(x) / dt)) for x in h if x / dt <= steps} | {steps}
+        # Halves go up, past the rounding of x / dt (0.35 / 0.1 is 3.4999999999999996): 0.25 s of 0.1 s is 3 steps.
+        wanted = {max(1, math.floor(float(x) / dt + 0.5 + 1e-9)) for x in h if x / dt <= steps} | {steps}
     return {float(f"{n * dt:.10g}"): n for n in sorted(wanted) if n <= steps}
 
 
