@@ -406,6 +406,8 @@ def cliff_from_probabilities(
     if p.ndim != 3 or p.shape[:2] != grid.shape:
         raise InputError(f"probabilities: expected shape {(*grid.shape, 'k')}, got {p.shape}")
     check_model(p, "probabilities")
+    if not (p.sum(-1) > 0).any():
+        raise InputError("probabilities: no cell has a model (every row is 0): the CLiFF-map would model no motion")
     for name, value in (("angle_sigma", angle_sigma), ("speed_sigma", speed_sigma)):
         scalar(value, name, lambda v: 0 < v <= 1e6, "expected a positive number (at most 1e6)")
     if isinstance(speed, (str, bytes)):

@@ -233,6 +233,7 @@ A = np.array([0.5])
         (lambda: wrapped_normal_bins([0.0, 1.0], [0.1, 0.2, 0.3]), "shapes do not broadcast"),
         (lambda: cliff_from_probabilities(uniform_prior(shape=(2, 3)), GRID_23, speed="1"), "speed: a number of m/s"),
         (lambda: cliff_from_probabilities(uniform_prior(shape=(2, 3)), GRID_23, speed=np.array(["1"])), "got text"),
+        (lambda: cliff_from_probabilities(np.zeros((2, 3, 8)), GRID_23), "probabilities: no cell has a model"),
         (lambda: cliff_prior(_one_location(), GRID_23, uniform_weight=True), "uniform_weight: a number from 0 to 1"),
         (
             lambda: CliffMap.from_components([[(0, 1, np.eye(2) * 0.1, 1)]], [[0, 0]], observation_ratio=["x"]),
@@ -794,7 +795,8 @@ def test_python_ints_past_float64_and_int64_are_named():
     ):
         with pytest.raises(ValueError, match=message):
             call()
-    assert fit_alpha(np.full(8, 1 / 8), np.ones(8), sigma=float("inf")) > 0
+    with pytest.warns(UserWarning, match="the optimum is the end of the search"):  # uniform counts: alpha infinite
+        assert fit_alpha(np.full(8, 1 / 8), np.ones(8), sigma=float("inf")) > 0
     tiny = OccupancyMap(np.zeros((2, 2), np.int8), Grid((0.0, 0.0), 1e-300, (2, 2)))
     assert tiny.crop(-1e10, -1e10, 1e10, 1e10).grid.shape == (2, 2)  # overflowed into an OverflowError
 

@@ -275,6 +275,7 @@ def write_cliff_csv(cliff: CliffMap, path: str | Path) -> Path:
     Ratios the map lacks (NaN) are written as 1.
     """
     check_cliff(cliff, files=True)
+    path = as_path(path)
     if cliff_format(path) == "xml":
         raise FormatError(f"{path}: read_cliff reads a .xml file as XML; name the CSV otherwise (.csv)")
     xy, angle, speed, cov, weight = (
@@ -282,11 +283,11 @@ def write_cliff_csv(cliff: CliffMap, path: str | Path) -> Path:
     )
     motion = np.nan_to_num(np.asarray(cliff.motion_ratio, np.float64), nan=1.0)
     observed = np.nan_to_num(np.asarray(cliff.observation_ratio, np.float64), nan=1.0)
-    with atomic_path(as_path(path)) as tmp, open(tmp, "w", encoding="utf-8", newline="\n") as f:
+    with atomic_path(path) as tmp, open(tmp, "w", encoding="utf-8", newline="\n") as f:
         for i, j in _rows(cliff):  # written as made: memory stays that of the map, however many rows
             values = (angle[i, j], speed[i, j], *cov[i, j].ravel(), weight[i, j], motion[i], observed[i])
             f.write(",".join([_exact(xy[i, 0]), _exact(xy[i, 1]), *(_g(v) for v in values)]) + "\n")
-    return as_path(path)
+    return path
 
 
 def write_cliff_xml(cliff: CliffMap, path: str | Path, step: float, radius: float | None = None) -> Path:
@@ -298,6 +299,7 @@ def write_cliff_xml(cliff: CliffMap, path: str | Path, step: float, radius: floa
         was built (default: `step`).
     """
     check_cliff(cliff, files=True)
+    path = as_path(path)
     if cliff_format(path) != "xml":
         raise FormatError(f"{path}: read_cliff reads only a .xml file as XML; end its name in .xml")
     step = scalar(step, "step", lambda v: v > 0, "the locations' spacing, positive metres")
@@ -309,12 +311,12 @@ def write_cliff_xml(cliff: CliffMap, path: str | Path, step: float, radius: floa
     head = ['<?xml version="1.0" encoding="utf-8"?>', '<map version="0.1">', "   <parameters>"]
     head += [f"      <{name}>{_exact(v)}</{name}>" for name, v in zip(_XML_PARAMETERS, values)]
     head += ["   </parameters>", "   <locations>"]
-    with atomic_path(as_path(path)) as tmp, open(tmp, "w", encoding="utf-8", newline="\n") as f:
+    with atomic_path(path) as tmp, open(tmp, "w", encoding="utf-8", newline="\n") as f:
         f.write("\n".join(head) + "\n")
         for i in range(len(xy)):  # written location by location: memory stays that of the map
             f.write("\n".join(_xml_location(i, xy[i], angle[i], speed[i], cov[i], weight[i])) + "\n")
         f.write("   </locations>\n</map>\n")
-    return as_path(path)
+    return path
 
 
 def _xml_location(i: int, xy, angle, speed, cov, weight) -> list[str]:
