@@ -180,6 +180,9 @@ def test_alpha_study_on_tiny_scene(tiny, atc_run, tmp_path):
         assert r["L_fitted_alpha"]["BFF(uniform)"][0] == 0.125
         assert len(r["alpha_per_n"]["BFF(0.4 m)"]) == len(r["n"])
     assert (tmp_path / "alpha_curves.png").stat().st_size > 0 and "| KTH |" in (tmp_path / "alpha_table.md").read_text()
+    table = (tmp_path / "alpha_table.md").read_text()
+    ff = next(line for line in table.splitlines() if line.startswith("| KTH | FF |"))
+    assert ff.count("n/a") == (10000 not in records[1]["n"]) + (2000 not in records[1]["n"])  # unreached sizes
 
 
 def test_effective_alpha_on_the_simulated_scenes(tmp_path):

@@ -75,11 +75,15 @@ def table(records: list[dict]) -> str:
     ]
     rows = []
     for r in records:
-        n = np.asarray(r["n"])
-        idx = [int(np.argmin(np.abs(n - v))) for v in REPORT_N]
+        n = list(r["n"])
+        idx = [n.index(v) if v in n else None for v in REPORT_N]  # a size the curves did not reach: no value
+
+        def shown(values, i):
+            return "n/a" if i is None else f"{values[i]:.3f}"
+
         for name, fixed in r["L_fixed_alpha_5"].items():
             if name == FF:
-                rows.append([r["environment"], "FF", *[c for i in idx for c in (f"{fixed[i]:.3f}", "-")], "-", "-"])
+                rows.append([r["environment"], "FF", *[c for i in idx for c in (shown(fixed, i), "-")], "-", "-"])
                 continue
             fitted = r["L_fitted_alpha"][name]
             label = "uniform" if name == UNIFORM else name.removeprefix("BFF(").removesuffix(")")
@@ -87,7 +91,7 @@ def table(records: list[dict]) -> str:
             eb = f"{fa['empirical_bayes']:.3g}" if fa else "-"
             ho = f"{fa['held_out_log_likelihood']:.3g}" if fa else "-"
             rows.append(
-                [r["environment"], name, *[c for i in idx for c in (f"{fixed[i]:.3f}", f"{fitted[i]:.3f}")], eb, ho]
+                [r["environment"], name, *[c for i in idx for c in (shown(fixed, i), shown(fitted, i))], eb, ho]
             )
     return markdown_table(header, rows)
 
