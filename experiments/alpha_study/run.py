@@ -11,8 +11,6 @@ from __future__ import annotations
 import dataclasses
 from pathlib import Path
 
-import numpy as np
-
 from bff_jax import alpha as alpha_fit
 from bff_jax import plots
 from bff_jax.io import datasets, ewap

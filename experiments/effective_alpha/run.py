@@ -11,6 +11,7 @@ q P / N, P the people seen per cell (`bff_jax.effective_counts`).
 from __future__ import annotations
 
 import json
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -69,6 +70,9 @@ def scene_study(name, env, prior, k) -> dict:
     return {"scene": name, "label": env.label, "observations": len(tracks), "by_n": rows}
 
 
+REAL_FOLDERS = ("atc-20121024", "thor", "ewap")  # under `shared`, the real scenes read
+
+
 def environments(settings: Config, shared: Path | None) -> dict[str, tuple[pipeline.Environment, str]]:
     """Scene name -> (environment, the shipped prior set scored on it)."""
     data = datasets.default_data_dir()
@@ -96,6 +100,12 @@ def run(config: Config, workdir: Path) -> dict:
     shared = Path(config.shared) if config.shared else None
     if shared is not None and not shared.is_dir():
         raise ConfigError(f"shared: {shared}: no such folder")
+    if shared is not None:
+        missing = [d for d in REAL_FOLDERS if not (shared / d).is_dir()]
+        if len(missing) == len(REAL_FOLDERS):
+            raise ConfigError(f"shared: {shared} holds none of {', '.join(REAL_FOLDERS)}/ (the folder above them?)")
+        if missing:
+            print(f"effective_alpha: {shared} has no {', '.join(missing)}/: those scenes are left out", file=sys.stderr)
     out = Path(workdir)
     out.mkdir(parents=True, exist_ok=True)
     records = {}
