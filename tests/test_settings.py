@@ -65,6 +65,7 @@ def test_presets_and_overrides():
         ("chunk=0", "chunk"),
         ("resolutions=0.4,-1", "resolutions"),
         ("grid_resolution=0", "grid_resolution"),
+        ("grid_resolution=1e-9", "grid_resolution: a cell size from 0.01 to 100 m"),
         ("train.epochs=0", "epochs"),
         ("net.window=30", "window"),
         ("net.dropout=1.5", "dropout"),

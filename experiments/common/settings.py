@@ -24,6 +24,8 @@ TRAINING_FIELDS = frozenset({"resolutions", "fit_on", "data_parallel", "min_cell
     + [f"train.{f.name}" for f in dataclasses.fields(TrainConfig)]
 )
 
+MIN_GRID_RESOLUTION, MAX_GRID_RESOLUTION = 0.01, 100.0  # metres: a floor-field cell, a person to a hall
+
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
 class Settings:
@@ -114,9 +116,12 @@ def _check(settings: Settings) -> None:
     if not (
         _is_number(settings.grid_resolution)
         and math.isfinite(settings.grid_resolution)
-        and settings.grid_resolution > 0
+        and MIN_GRID_RESOLUTION <= settings.grid_resolution <= MAX_GRID_RESOLUTION
     ):
-        raise ConfigError(f"grid_resolution: must be a positive number of metres, got {settings.grid_resolution!r}")
+        raise ConfigError(
+            f"grid_resolution: a cell size from {MIN_GRID_RESOLUTION:g} to {MAX_GRID_RESOLUTION:g} m, "
+            f"got {settings.grid_resolution!r}"
+        )
     if not isinstance(settings.data_parallel, bool):
         raise ConfigError(f"data_parallel: must be true or false, got {settings.data_parallel!r}")
 
