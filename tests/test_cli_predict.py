@@ -67,7 +67,14 @@ def test_predict_reads_a_cliff_map_on_the_maps_grid(layout, tmp_path, capsys):
     assert "a CLiFF-map needs --map for its grid" in capsys.readouterr().err
     assert bff(f"predict --model {cliff} --map {occupancy} --confidence-half 5 {args} --out {tmp_path / 'd'}") == 2
     assert "--confidence-half: a CLiFF-map has no concentration" in capsys.readouterr().err
+    xml = tmp_path / "m.xml"
+    assert bff(f"export {prior} --to cliff-xml --out {xml}") == 0
+    capsys.readouterr()
+    locations = f"--model {xml} --map {occupancy} --lookup locations {args}"
+    assert bff(f"predict {locations} --choose observed --out {tmp_path / 'd'}") == 2
+    assert "--choose observed: " in capsys.readouterr().err  # the XML keeps no observation ratios
     assert not (tmp_path / "d").exists()
+    assert bff(f"predict {locations} --out {tmp_path / 'x'}") == 0  # left out: the nearest, as the client does
 
 
 def test_predict_steps_as_the_client_over_locations(layout, tmp_path, capsys):

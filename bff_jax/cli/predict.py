@@ -264,6 +264,8 @@ def _check_lookup(args) -> None:
 
 def _locations_of(args, occupancy):
     """(`CliffMotionMap` of --model, the CLiFF-map it steps on) for --lookup locations."""
+    import numpy as np
+
     from bff_jax.cliff_maps import cliff_from_probabilities, location_spacing
     from bff_jax.io.cliff import read_cliff
     from bff_jax.predict.rollout import cliff_motion_map
@@ -276,6 +278,11 @@ def _locations_of(args, occupancy):
     else:
         p, grid, concentration = _map_of(args, occupancy)
         cliff = cliff_from_probabilities(p, grid, evidence=concentration)
+    if args.choose == "observed" and not np.isfinite(np.asarray(cliff.observation_ratio, float)).any():
+        raise ConfigError(
+            f"--choose observed: {args.model} has no observation ratios (a mod_ros XML keeps none), so every step "
+            "would take the nearest location: leave --choose out or give --choose nearest"
+        )
     radius = float(args.radius if args.radius is not None else location_spacing(cliff))
     mod = cliff_motion_map(cliff, radius, occupancy, args.unknown, args.choose or "observed", args.sharpen)
     return mod, cliff, radius
