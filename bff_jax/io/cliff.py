@@ -135,6 +135,11 @@ def read_cliff_csv(path: str | Path) -> CliffMap:
 def _csv_numbers(path: Path, line_no: int, text: str) -> list[float]:
     """The 11 numbers of one CSV line; FormatError naming the file and line otherwise."""
     fields = text.split(",")
+    if line_no == 1 and [f.strip() for f in fields[:4]] == ["x", "y", "n", "p0"]:
+        raise FormatError(
+            f"{path}: bff export's table of probabilities (x, y, n, p0, ...), not a CLiFF-map; "
+            "bff export --to cliff-csv writes one"
+        )
     if len(fields) != len(CSV_COLUMNS):
         raise FormatError(
             f"{path}: line {line_no}: {len(fields)} columns, expected {len(CSV_COLUMNS)} "
