@@ -124,8 +124,10 @@ def test_transfer_thor_and_score_priors_on_the_real_room(atc_run, tmp_path):
     assert record["environment"] == "thor3" and record["paper_counterpart"] == "KTH"
     assert record["n"][:3] == [0, 100, 200] and record["n"][-1] == record["n_fit"] == record["n_eval"]
     assert record["data_source"]["observations"] + record["data_source"]["dropped_slow"] == 2721
-    shipped = {f"BFF({r:g} m {name})" for name in pretrained.names() for r in pretrained.load(name).resolutions}
-    assert set(record["L"]) == {"FF", "BFF(uniform)", "BFF(1 m)"} | shipped
+    blind = [n for n in pretrained.names() if "thor3" not in RunDir(pretrained.load(n).folder).seen_scenes()]
+    shipped = {f"BFF({r:g} m {name})" for name in blind for r in pretrained.load(name).resolutions}
+    assert set(record["L"]) == {"FF", "BFF(uniform)", "BFF(1 m)"} | shipped  # sets that saw the room: left out
+    assert len(blind) < len(pretrained.names())  # pretrained:general was trained on THÖR3
     for name in ("priors_thor3.png", "scene_thor3.png", "fig3.png", "fig4_thor3.png", "prior_thor3_1.npz"):
         assert (out / name).stat().st_size > 0, name
 
