@@ -199,7 +199,9 @@ def test_options_that_would_do_nothing_are_refused_and_empty_tables_warned(layou
     with warnings.catch_warnings():
         warnings.simplefilter("always")
         assert bff(f"predict --cvm {short} --out {tmp_path / 'empty'}") == 0
-    assert "no person has a score at any horizon" not in capsys.readouterr().err  # the short horizons have people
+    err = capsys.readouterr().err
+    assert "no person has a score at any horizon" not in err  # the short horizons have people
+    assert "--horizon 300: no person's truth reaches past " in err  # said before the work
     record = json.loads((tmp_path / "empty" / "table.json").read_text(), parse_constant=lambda c: 1 / 0)
     assert record["table"]["constant velocity"]["300"]["ade_mean"] is None  # null, not NaN: strict JSON
 
@@ -217,6 +219,20 @@ def test_a_horizon_between_steps_says_how_far_it_predicts(layout, tmp_path, caps
     )
     assert bff(f"predict --cvm --tracks {tracks} --observe 4 --horizon 1.2 --dt 0.4 --out {tmp_path / 'w'}") == 0
     assert "steps of 0.4 s: predicting" not in capsys.readouterr().err
+
+
+def test_times_in_milliseconds_are_warned_about(layout, tmp_path, capsys):
+    import dataclasses
+
+    from bff_jax.io.tracks import read_curated_csv, write_curated_csv
+
+    _, tracks, _, _ = layout
+    rows = read_curated_csv(tracks, "m")
+    ms = write_curated_csv(dataclasses.replace(rows, time=rows.time * 1000), tmp_path / "ms.csv")
+    with warnings.catch_warnings():
+        warnings.simplefilter("always")
+        assert bff(f"predict --cvm --tracks {ms} --observe 4 --horizon 6000 --out {tmp_path / 'o'}") == 0
+    assert f"--tracks {ms}: a person's rows are a median of " in capsys.readouterr().err
 
 
 def test_outputs_that_are_not_regular_files_are_refused_and_large_ids_kept(layout, tmp_path, capsys):

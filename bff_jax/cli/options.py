@@ -19,6 +19,7 @@ from bff_jax.defaults import (
 from bff_jax.errors import ConfigError, InputError
 
 WALKING_AT_MOST = 10.0  # m/s: a median speed above it is no crowd's walking
+ROWS_APART_AT_MOST = 60.0  # s: the median gap of a person's rows above it is no tracker's rate
 
 
 def to_float(text: str) -> float:
@@ -199,6 +200,22 @@ def read_tracks(args):
         )
     _warn_speed_unit(args, tracks)
     return tracks
+
+
+def warn_time_unit(args, tracks, why: str) -> None:
+    """A warning where a person's rows are minutes apart: a time column in milliseconds; `why` says what the
+    command takes the times for."""
+    from bff_jax.predict.scores import sampling_interval
+
+    try:
+        step = sampling_interval(tracks)
+    except InputError:
+        return
+    if step > ROWS_APART_AT_MOST:
+        warnings.warn(
+            f"--tracks {args.tracks}: a person's rows are a median of {step:.4g} s apart: times in milliseconds? {why}",
+            stacklevel=2,
+        )
 
 
 def _warn_speed_unit(args, tracks) -> None:

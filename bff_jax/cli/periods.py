@@ -14,7 +14,6 @@ from bff_jax.errors import ConfigError, InputError
 from bff_jax.tables import markdown_table
 
 BYTES_PER_PERIOD_BIN = 16  # a period's count, all-day map and temporaries: 14.4 measured (1,440 periods, 5,120 cells)
-ROWS_APART_AT_MOST = 60.0  # s: the median gap of a person's rows above it is no tracker's rate
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -96,7 +95,7 @@ def update_periods(args, model, tracks, alpha, step: dict) -> list[Path]:
         index = period_index(tracks.time, period_s, offset_h * HOUR_S)
     except InputError as err:
         raise InputError(f"--tracks {args.tracks}: {err}") from None
-    _warn_time_unit(args, tracks, period_s)
+    options.warn_time_unit(args, tracks, f"--period {args.period} counts {period_s:g} s of the time column")
     files = period_files(args)
     check_memory(
         BYTES_PER_PERIOD_BIN * len(files) * model.grid.n_cells * model.k,
@@ -130,22 +129,6 @@ def update_periods(args, model, tracks, alpha, step: dict) -> list[Path]:
     print(markdown_table(["period (local)", "observations", "alpha_t", "file"], lines), end="")
     warn_stale(Path(args.out), written)
     return written
-
-
-def _warn_time_unit(args, tracks, period_s: float) -> None:
-    """A warning where a person's rows are minutes apart: times in milliseconds would make every period short."""
-    from bff_jax.predict.scores import sampling_interval
-
-    try:
-        step = sampling_interval(tracks)
-    except InputError:
-        return
-    if step > ROWS_APART_AT_MOST:
-        warnings.warn(
-            f"--tracks {args.tracks}: a person's rows are a median of {step:.4g} s apart: times in milliseconds? "
-            f"--period {args.period} counts {period_s:g} s of the time column",
-            stacklevel=2,
-        )
 
 
 def _period_alphas(args, maps, q):

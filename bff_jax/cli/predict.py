@@ -338,6 +338,7 @@ def run(args) -> list[Path]:
     _settle(args)
     occupancy = read_ros_map(args.map) if args.map else None
     tracks = options.read_tracks(args)
+    options.warn_time_unit(args, tracks, "its steps and horizons are seconds")
     try:
         dt = args.dt if args.dt is not None else sampling_interval(tracks)
     except InputError as err:
@@ -364,6 +365,13 @@ def run(args) -> list[Path]:
         f"{args.tracks}: {len(cases):,} people to predict, {cases.skipped:,} left out (too short, or standing"
         f"{unknown}); {steps} steps of {dt:.3g} s"
     )
+    reached = np.flatnonzero(cases.valid.any(0))
+    if reached.size and reached[-1] + 1 < steps:
+        warnings.warn(
+            f"--horizon {args.horizon:g}: no person's truth reaches past {(reached[-1] + 1) * dt:.4g} s; the "
+            f"{steps - reached[-1] - 1:,} steps beyond are predicted and never scored (a shorter --horizon?)",
+            stacklevel=1,
+        )
     if args.cvm:
         if args.unmapped != "walk":
             raise ConfigError("--unmapped: constant velocity has no map to leave; leave it out with --cvm")
