@@ -111,7 +111,7 @@ def test_csv_reader_groups_components_by_location(tmp_path):
         (ROW.format(w=1).replace("1,0.25", "1.5,0.25"), "must lie in 0..1"),
         (ROW.replace("0.01,0.01", "0.9,0.9").format(w=1), "not positive semi-definite"),
         ("x,y,motion_angle,speed,a,b,c,d,e,f,g\n" + ROW.format(w=1), "line 1: not numbers (a header?"),
-        ("x,y,n,p0,p1,p2,p3,p4,p5,p6,p7\n0,0,1,1,0,0,0,0,0,0,0\n", r"export.s table of probabilities \(x, y, n, p0"),
+        ("x,y,n,p0,p1,p2,p3,p4,p5,p6,p7\n0,0,1,1,0,0,0,0,0,0,0\n", "export's table of probabilities (x, y, n, p0"),
         (ROW.format(w="1_0"), "line 1: not numbers"),
         (ROW.replace("2.5,0.5,1.1", "2.5,270,1.1").format(w=1), "mean angle 270 is beyond +-2 pi"),
         (ROW.replace("2.5,0.5,1.1", "2.5,1e300,1.1").format(w=1), "mean angle 1e+300 is beyond +-2 pi"),
