@@ -168,6 +168,8 @@ def default_entry(sets: Mapping[str, Mapping], current: Mapping | None) -> dict:
     resolution are still shipped, else `choose_default`."""
     if current and current.get("fixed"):
         entry = sets.get(str(current.get("set")), {})
+        if "resolution" not in current:
+            raise ConfigError(f"default: a fixed default names its set and resolution, got {dict(current)!r:.80}")
         if any(abs(float(r) - float(current["resolution"])) < 1e-9 for r in entry.get("resolutions", [])):
             return dict(current)
     return choose_default(sets)
@@ -187,6 +189,8 @@ def choose_default(sets: Mapping[str, Mapping]) -> dict:
                 best = (name, float(r), float(value))
     if best is None:
         name = next(iter(sets))
+        if not sets[name].get("resolutions"):
+            raise ConfigError(f"sets: {name} lists no resolutions (a manifest entry of ship_priors has them)")
         return {"set": name, "resolution": max(map(float, sets[name]["resolutions"])), "why": "no set is scored"}
     scenes = ", ".join(SCORED_SCENES)
     return {

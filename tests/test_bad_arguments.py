@@ -708,6 +708,7 @@ def test_prediction_tables_and_filters_name_a_wrong_argument():
         (lambda: prediction_table({"a": {1.0: {}}}), "every row needs ade_mean, fde_mean, pairs"),
         (lambda: prediction_table({"a": {1.0: row}, "b": {2.0: row}}), "method 'b' has other horizons than 'a'"),
         (lambda: prediction_table({"a": {"1": row}}), "horizons are seconds"),
+        (lambda: prediction_table({"a": {1.0: row | {"fde_mean": "x"}}}), "its rows. pairs and errors must be numbers"),
         (lambda: kept(np.arange(5.0), np.arange(20.0), np.arange(5.0), 3, 0.5), "time, x, y: one person's rows"),
     ):
         with pytest.raises(ValueError, match=message):
@@ -1067,3 +1068,7 @@ def test_shipped_sets_take_numpy_resolutions_and_skip_unscored_resolutions_when_
     other = {"scores": {pretrained.SCORE: {"0.2": 50.0}}, "resolutions": [0.2]}
     assert pretrained.choose_default({"a": scored, "b": other})["set"] == "b"  # NaN is no best, in any order
     assert pretrained.choose_default({"b": other, "a": scored})["set"] == "b"
+    with pytest.raises(ValueError, match="sets: a lists no resolutions"):
+        pretrained.choose_default({"a": {}})
+    with pytest.raises(ValueError, match="default: a fixed default names its set and resolution"):
+        pretrained.default_entry({"a": {"resolutions": [0.4]}}, {"fixed": True, "set": "a"})

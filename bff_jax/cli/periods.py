@@ -26,7 +26,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     times.add_argument(
         "--utc-offset",
-        type=options.number(lambda v: -24 < v < 24, "expected hours between -24 and 24"),
+        type=options.number(lambda v: -24 < v < 24, "expected hours above -24 and below 24"),
         help="hours added to the tracks' times to get local time (ATC, Unix seconds in UTC: 9; default 0)",
     )
     times.add_argument(

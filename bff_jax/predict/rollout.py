@@ -450,7 +450,8 @@ def rollout(
     from where a sample ended, with `unmapped="end"`).
 
     Args:
-      key: a PRNG key; person_id: (people,) int ids, folded into it per person (both 32-bit halves).
+      key: a PRNG key; person_id: (people,) int ids, folded into it per person (both 32-bit halves): a
+        person's futures do not depend on who else is predicted, and two rows of one id share their draws.
       mod: the map (`motion_map`, or `cliff_motion_map`: then `within` does not apply).
       start: (people, 2) current positions (metres); speed: (people,) m/s; heading: (people,) radians.
       steps, samples: static; dt: seconds a step; beta: the turning kernel's parameter (>= 0).

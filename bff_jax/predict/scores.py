@@ -304,6 +304,9 @@ def markdown_table(table: dict, part: str = "mean") -> str:
             raise InputError(f"table: method {m!r:.40}: horizons are seconds, rows dicts (summary_table's)")
         if not all(keys <= table[m][h].keys() for h in horizons):
             raise InputError(f"table: method {m!r:.40}: every row needs {', '.join(sorted(keys))} (summary_table's)")
+        values = [table[m][h][k] for h in horizons for k in keys]
+        if not all(isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool) for v in values):
+            raise InputError(f"table: method {m!r:.40}: its rows' pairs and errors must be numbers")
     head = "| method | " + " | ".join(f"{h:g} s" for h in horizons) + " |"
     lines = [head, "|---|" + "---|" * len(horizons)]
     for m in methods:
