@@ -120,8 +120,10 @@ class RunDir:
         if not self.settings_file.is_file():
             return set()
         source = self.settings().get("data_source", {})
-        seen = set(source.get("scenes", {})) if isinstance(source, dict) else set()
-        if isinstance(source, dict) and ("atc" in source or "ATC" in str(source.get("dataset", ""))):
+        if not isinstance(source, dict):
+            return set()
+        seen = set(source.get("scenes", {}))
+        if "atc" in source or "ATC" in str(source.get("dataset", "")):
             seen.add("atc")
         return seen
 

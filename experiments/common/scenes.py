@@ -13,6 +13,14 @@ from experiments.common.pipeline import Environment
 from experiments.common.settings import Settings
 
 THOR_DIR, EWAP_DIR, ATC_DIR = "thor", "ewap", "atc-20121024"
+REAL_DIRS = (ATC_DIR, THOR_DIR, EWAP_DIR)  # the real scenes' folders under a data root
+
+
+def missing_real_dirs(data_root: Path) -> list[str]:
+    """The folders of `REAL_DIRS` that `data_root` lacks."""
+    return [d for d in REAL_DIRS if not (data_root / d).is_dir()]
+
+
 # The real ATC day: what any record built from it says of its source.
 ATC_DATASET = "ATC pedestrian tracking (Brscic et al., IEEE THMS 2013)"
 ATC_CITATION = (

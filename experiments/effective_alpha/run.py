@@ -70,9 +70,6 @@ def scene_study(name, env, prior, k) -> dict:
     return {"scene": name, "label": env.label, "observations": len(tracks), "by_n": rows}
 
 
-REAL_FOLDERS = ("atc-20121024", "thor", "ewap")  # under `shared`, the real scenes read
-
-
 def environments(settings: Config, shared: Path | None) -> dict[str, tuple[pipeline.Environment, str]]:
     """Scene name -> (environment, the shipped prior set scored on it)."""
     data = datasets.default_data_dir()
@@ -80,17 +77,17 @@ def environments(settings: Config, shared: Path | None) -> dict[str, tuple[pipel
     envs["sim library"] = (pipeline.load_kth(data, settings), "sim-mall")
     if shared is None:
         return envs
-    atc_dir = shared / "atc-20121024"
+    atc_dir = shared / scenes.ATC_DIR
     if atc_dir.is_dir():
         occupancy = atc_hourly.load_map(atc_dir)
         grid = datasets.floor_field_grid(occupancy, datasets.ATC_GRID_ORIGIN)
         test = atc_hourly.load_hours(atc_dir, atc_hourly.parse_hours("15-20"), atc_hourly.PARTS).tracks
         envs["ATC real, 15-20 h"] = (pipeline.Environment("atc", "ATC 15-20", occupancy, grid, test, test), "atc-real")
-    if (shared / "thor").is_dir():
-        envs["THÖR3"] = (scenes.thor_environment(thor.load_room(shared / "thor"), settings), "atc-real")
-    if (shared / "ewap").is_dir():
+    if (shared / scenes.THOR_DIR).is_dir():
+        envs["THÖR3"] = (scenes.thor_environment(thor.load_room(shared / scenes.THOR_DIR), settings), "atc-real")
+    if (shared / scenes.EWAP_DIR).is_dir():
         for scene in ewap.SCENE_NAMES:
-            env = scenes.ewap_environment(ewap.load_scene(shared / "ewap", f"seq_{scene}"), settings)
+            env = scenes.ewap_environment(ewap.load_scene(shared / scenes.EWAP_DIR, f"seq_{scene}"), settings)
             envs[scene] = (env, "atc-real")
     return envs
 
@@ -101,9 +98,9 @@ def run(config: Config, workdir: Path) -> dict:
     if shared is not None and not shared.is_dir():
         raise ConfigError(f"shared: {shared}: no such folder")
     if shared is not None:
-        missing = [d for d in REAL_FOLDERS if not (shared / d).is_dir()]
-        if len(missing) == len(REAL_FOLDERS):
-            raise ConfigError(f"shared: {shared} holds none of {', '.join(REAL_FOLDERS)}/ (the folder above them?)")
+        missing = scenes.missing_real_dirs(shared)
+        if len(missing) == len(scenes.REAL_DIRS):
+            raise ConfigError(f"shared: {shared} holds none of {', '.join(scenes.REAL_DIRS)}/ (the folder above them?)")
         if missing:
             print(f"effective_alpha: {shared} has no {', '.join(missing)}/: those scenes are left out", file=sys.stderr)
     out = Path(workdir)

@@ -36,7 +36,7 @@ def real_scenes(data_dir: str | Path) -> dict[str, dict]:
     data = Path(data_dir)
     settings: Settings = preset("cpu")
     found: dict[str, tuple] = {}
-    missing = [d for d in (scenes.ATC_DIR, scenes.THOR_DIR, scenes.EWAP_DIR) if not (data / d).is_dir()]
+    missing = scenes.missing_real_dirs(data)
     if missing:
         print(f"realism: {data} has no {', '.join(missing)}/: those scenes are left out", flush=True)
     if (data / scenes.ATC_DIR).is_dir():
