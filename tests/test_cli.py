@@ -520,6 +520,11 @@ def test_messages_for_tracks_off_the_grid_a_box_off_the_map_and_an_origin_past_i
     assert "none of its" in err and "(tracks: x -0.05" in err and "another --length-unit (mm, cm)" in err
     assert bff(f"plot {prior_file} --box=100,100,110,110 --out {tmp_path / 'f.png'}") == 2
     assert "--box 100,100,110,110: lies outside the model's grid" in capsys.readouterr().err
+    with warnings.catch_warnings():
+        warnings.simplefilter("always")
+        assert bff(f"plot {prior_file} --box=-1e6,-1e6,1e6,1e6 --out {tmp_path / 'f.png'}") == 0
+    assert "the model's grid fills 0.0" in capsys.readouterr().err
+    (tmp_path / "f.png").unlink()
     kth_map = data / "KTH_track/map.yaml"
     assert (
         bff(f"prior --map {kth_map} --checkpoint {PRIORS} --resolution 1 --origin=100,100 --out {tmp_path / 'p.npz'}")

@@ -572,6 +572,11 @@ def test_horizon_errors_match_a_loop_and_count_only_pairs_the_truth_reaches():
     table = summary_table({"all": errors, "ended": displacement_errors(ended, truth)}, valid, {2.5: 5})
     assert table["all"][2.5]["pairs"] == table["ended"][2.5]["pairs"] == 2  # persons 0 and 3: both methods
     assert table["all"][2.5]["ade_mean"] == pytest.approx(np.mean(got["ade_mean"][[0, 3]]))
+    far = errors.copy()
+    far[3, 0, 1] = np.inf  # a sample past float64's range is infinitely wrong, not ended
+    infinite = horizon_errors(far, valid, 5)
+    assert infinite["ade_mean"][3] == np.inf
+    assert infinite["ade_best"][3] == pytest.approx(min(errors[3, s, :5].mean() for s in (1, 2)))
     assert horizon_steps((1.2, 4.8, 8.0, 10.0, 60.0), 0.4, 30) == {1.2: 3, 4.8: 12, 8.0: 20, 10.0: 25, 12.0: 30}
     assert horizon_steps((1.2, 2.0), 0.5, 6) == {1.0: 2, 2.0: 4, 3.0: 6}
     assert horizon_steps((0.25, 0.35, 0.45), 0.1, 30) == {0.3: 3, 0.4: 4, 0.5: 5, 3.0: 30}  # halves up, past rounding
@@ -589,6 +594,8 @@ def test_paired_interval_brackets_the_mean_difference_of_matched_pairs():
     assert got["pairs"] == 190 and got["low"] < got["mean"] < got["high"]
     assert 0.28 < got["mean"] < 0.32 and got["high"] - got["low"] < 0.03
     assert paired_interval(np.array([np.nan]), np.array([1.0]), np.random.default_rng(0))["pairs"] == 0
+    with pytest.raises(ValueError, match="errors beyond"):
+        paired_interval(np.array([np.inf, 1.0]), np.array([1.0, 1.0]), np.random.default_rng(0))
 
 
 def test_scoring_and_rollout_arguments_are_named_not_leaked():

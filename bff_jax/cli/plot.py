@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import warnings
 from pathlib import Path
 
 from bff_jax._system import check_memory
@@ -49,6 +50,13 @@ def run(args) -> list[Path]:
             raise InputError(
                 f"--box {bx0:g},{by0:g},{bx1:g},{by1:g}: holds no cell centre of the model's grid "
                 f"({model.grid.resolution:g} m cells); a larger box?"
+            )
+        shown = min((min(bx1, x1) - max(bx0, x0)) / (bx1 - bx0), (min(by1, y1) - max(by0, y0)) / (by1 - by0))
+        if shown < 0.01:
+            warnings.warn(
+                f"--box {bx0:g},{by0:g},{bx1:g},{by1:g}: the model's grid fills {100 * shown:.2g} % of its width or "
+                f"height (grid x {x0:g} to {x1:g}, y {y0:g} to {y1:g} m): its arrows will be too small to see",
+                stacklevel=2,
             )
     occupancy = read_ros_map(args.map) if args.map else None
     if occupancy is not None:

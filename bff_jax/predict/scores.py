@@ -203,7 +203,7 @@ def horizon_errors(errors, valid, steps: int) -> dict[str, np.ndarray]:
     if (errors < 0).any():
         raise InputError(f"errors: distances must be >= 0 m, got min {np.nanmin(errors):g}")
     e = errors[:, :, :steps]
-    running = np.isfinite(e).all(-1)
+    running = ~np.isnan(e).any(-1)  # an infinite error (a sample past float64's range) still counts
     count = running.sum(1)
     ade = np.where(running, e.mean(-1), 0.0)
     fde = np.where(running, e[:, :, -1], 0.0)
@@ -222,7 +222,8 @@ def paired_interval(a, b, rng: np.random.Generator, resamples: int = 2000, level
     """Mean of a - b over the pairs where both exist, with a bootstrap interval over the pairs.
 
     Args:
-      a, b: (pairs,) per-person errors of two methods on the same (person, horizon) pairs (NaN: no pair).
+      a, b: (pairs,) per-person errors of two methods on the same (person, horizon) pairs (NaN: no pair; an
+        infinite error is refused).
     """
     a, b = real_array(a, "a", finite=False), real_array(b, "b", finite=False)
     if a.shape != b.shape or a.ndim != 1:
@@ -234,7 +235,7 @@ def paired_interval(a, b, rng: np.random.Generator, resamples: int = 2000, level
     scalar(level, "level", lambda v: 0 < v < 1, "a coverage between 0 and 1")
     if a.size * resamples > MAX_BOOTSTRAP:
         raise InputError(f"a, b: {a.size:,} pairs x {resamples:,} resamples is more than {MAX_BOOTSTRAP:,} draws")
-    both = np.isfinite(a) & np.isfinite(b)
+    both = ~np.isnan(a) & ~np.isnan(b)
     if both.any() and np.abs(np.concatenate([a[both], b[both]])).max() > MAX_ERROR:
         raise InputError(f"a, b: errors beyond {MAX_ERROR:.0e} m (a map in another frame?)")
     d = (a - b)[both]
@@ -281,7 +282,7 @@ def summary_table(errors: dict[str, np.ndarray], valid, horizons: dict[float, in
         out[method] = {}
         for h in horizons:
             per = rows[h]
-            reach = np.all([np.isfinite(r[h]["ade_mean"]) for r in per_method.values()], axis=0)
+            reach = np.all([~np.isnan(r[h]["ade_mean"]) for r in per_method.values()], axis=0)
             row: dict = {"pairs": int(reach.sum())}
             row |= {k: float(np.mean(v[reach])) if reach.any() else math.nan for k, v in per.items()}
             out[method][h] = row
