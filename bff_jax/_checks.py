@@ -199,6 +199,8 @@ def check_sizes(sizes, name: str = "sizes") -> np.ndarray:
         )
     if np.any(s < 0) or np.any(np.diff(s) < 0):
         raise InputError(f"{name}: must be non-negative and non-decreasing")
+    if s.dtype == np.uint64:  # sizes past int64 are past any data: every observation, as 2**62 is
+        s = np.minimum(s, np.uint64(np.iinfo(np.int64).max))
     return s.astype(np.int64)
 
 

@@ -33,6 +33,18 @@ def _check_int32(counts: np.ndarray, name: str = "counts") -> None:
         )
 
 
+def _widened(counts: jax.Array) -> jax.Array:
+    """Counts in a dtype whose sums do not overflow: float16 as float32, narrow or unsigned integers as int32
+    (values beyond int32 are refused before)."""
+    if jnp.issubdtype(counts.dtype, jnp.floating) and jnp.finfo(counts.dtype).bits < 32:
+        return counts.astype(jnp.float32)
+    if jnp.issubdtype(counts.dtype, jnp.integer) and (
+        jnp.iinfo(counts.dtype).bits < 32 or jnp.issubdtype(counts.dtype, jnp.unsignedinteger)
+    ):
+        return counts.astype(jnp.int32)
+    return counts
+
+
 def _check_alpha_fits(shape: tuple, cells: tuple) -> None:
     if not _fits(shape, cells):
         raise InputError(f"alpha: shape {shape} does not fit the cells {cells}: () or one per cell, without the k axis")
@@ -50,7 +62,8 @@ class DirichletMap:
       prior: (..., k) float, rows summing to 1.
       alpha: () or (...) float concentration >= 0.
       counts: (..., k) observations per cell and direction (int32 unless
-        given otherwise; integer counts add exactly).
+        given otherwise; integer counts add exactly; float16 is kept as
+        float32 and narrower or unsigned integers as int32).
     """
 
     prior: jax.Array
@@ -84,13 +97,12 @@ class DirichletMap:
             counts = np.asarray(counts)
             if counts.dtype == bool or not np.issubdtype(counts.dtype, np.number):
                 raise InputError(f"counts: expected numbers, got dtype {counts.dtype}")
-            if np.issubdtype(counts.dtype, np.floating) and counts.dtype.itemsize < 4:  # float16 sums overflow
-                counts = counts.astype(np.float32)
         counts = jnp.zeros(prior.shape, jnp.int32) if counts is None else jnp.asarray(counts)
         if counts.ndim < 1 or counts.shape[-1] != prior.shape[-1]:
             raise InputError(f"counts: expected shape (..., {prior.shape[-1]}) like the prior, got {counts.shape}")
         if counts.dtype == jnp.bool_ or not jnp.issubdtype(counts.dtype, jnp.number):
             raise InputError(f"counts: expected numbers, got dtype {counts.dtype}")
+        counts = _widened(counts)
         alpha = jnp.asarray(alpha, prior.dtype)
         try:
             shape = jnp.broadcast_shapes(prior.shape, counts.shape)
@@ -133,7 +145,8 @@ class DirichletMap:
                 _check_int32(
                     np.asarray(self.counts, np.int64) + np.asarray(counts, np.int64), "counts after the update"
                 )
-        return dataclasses.replace(self, counts=self.counts + jnp.broadcast_to(jnp.asarray(counts), self.counts.shape))
+        added = _widened(jnp.asarray(counts))
+        return dataclasses.replace(self, counts=_widened(self.counts) + jnp.broadcast_to(added, self.counts.shape))
 
     def with_alpha(self, alpha) -> DirichletMap:
         """The same prior and counts under another concentration () or (...), checked when concrete."""

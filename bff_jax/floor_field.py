@@ -48,16 +48,22 @@ def transition_counts(grid: Grid, x, y, angles, k: int = 8):
 
 
 def pad_off_grid(grid: Grid, x, y, angles, multiple: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """NumPy x, y, angles padded to a multiple of `multiple` with points one cell left of the grid.
+    """NumPy x, y, angles padded to a multiple of `multiple` with points left of the grid.
 
     The padding is never counted, so counts are unchanged; it lets jitted
     counting see a few shapes (streamed chunks) or split evenly (devices).
+    The padding lies far enough left to stay off the grid once rounded to
+    the coordinates' dtype (float32 next to a UTM origin); integer
+    coordinates are padded as float64.
     """
     x, y, angles = (np.asarray(a) for a in (x, y, angles))
     pad = -x.size % multiple
+    dtype = x.dtype if np.issubdtype(x.dtype, np.floating) else np.float64
+    ox, res = grid.origin[0], grid.resolution
+    left = ox - max(res, 1.0, abs(ox) * 2.0**-8)  # past float16's and float32's rounding of ox
     return (
-        np.concatenate([x, np.full(pad, grid.origin[0] - grid.resolution, x.dtype)]),
-        np.concatenate([y, np.full(pad, grid.origin[1], y.dtype)]),
+        np.concatenate([x, np.full(pad, left, dtype)]),
+        np.concatenate([y, np.full(pad, grid.origin[1], np.result_type(y.dtype, dtype))]),
         np.concatenate([angles, np.zeros(pad, angles.dtype)]),
     )
 

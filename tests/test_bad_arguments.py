@@ -401,6 +401,8 @@ def test_cumulative_counts_sizes_and_offsets_past_int32_do_not_wrap():
     grid, x, a = Grid((0.0, 0.0), 1.0, (1, 1)), np.full(10, 0.5), np.zeros(10)
     totals = np.asarray(cumulative_counts(grid, x, x, a, [0, 3, 2**31, 2**40])).sum((1, 2, 3))
     np.testing.assert_array_equal(totals, [0, 3, 10, 10])
+    past = np.asarray(cumulative_counts(grid, x, x, a, np.array([0, 5, 2**63, 2**64 - 1], np.uint64)))
+    np.testing.assert_array_equal(past.sum((1, 2, 3)), [0, 5, 10, 10])  # not wrapped to negative sizes
     with pytest.raises(ValueError, match=r"index_offset: 2,147,483,643 \+ 10 observations pass the int32 row"):
         cumulative_counts(grid, x, x, a, [2**31 - 1], index_offset=2**31 - 5)
 

@@ -124,6 +124,15 @@ def test_loader_rejects_broken_corpora(built, tmp_path):
     (tmp_path / layout.INDEX).write_text(json.dumps(bad_role))
     with pytest.raises(ValueError, match="holdout"):
         layout.load_corpus(tmp_path)
+    for broken, message in (
+        ([], "a JSON list, not a corpus index"),
+        ({**index, "buildings": ["x"]}, "building 0 must be an object with a name, got 'x'"),
+        ({**index, "buildings": [{"role": "train"}]}, "building 0 must be an object with a name"),
+        ({**index, "buildings": {"role": "train"}}, "buildings must be a list"),
+    ):
+        (tmp_path / layout.INDEX).write_text(json.dumps(broken))
+        with pytest.raises(ValueError, match=message):
+            layout.load_corpus(tmp_path)
     with pytest.raises(ValueError, match="roles"):
         layout.load_corpus(out, roles=("tests",))
     name = index["buildings"][0]["name"]
@@ -138,6 +147,12 @@ def test_loader_rejects_broken_corpora(built, tmp_path):
         layout.load_building(folder)
     np.savez(folder / layout.COUNTS, counts=np.zeros((2, 2, 8), np.int32))
     with pytest.raises(ValueError, match="counts_1hz"):
+        layout.load_building(folder)
+    (folder / layout.COUNTS).write_text("not a zip")
+    with pytest.raises(ValueError, match=r"counts\.npz: not a building's counts file \(\.npz\)"):
+        layout.load_building(folder)
+    np.savez(folder / layout.COUNTS, counts=np.array([object()]), counts_1hz=np.zeros(1))
+    with pytest.raises(ValueError, match=r"counts\.npy' holds Python objects"):
         layout.load_building(folder)
 
 

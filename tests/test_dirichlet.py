@@ -119,3 +119,15 @@ def test_update_checks_concrete_counts(dm):
     with pytest.raises(ValueError, match="counts: the cell \\(\\) holds 3,221,225,472 observations, beyond the int32"):
         DirichletMap.create(np.full(8, 1 / 8), 1.0, quarter)  # its n_observations would wrap to -1,073,741,824
     np.testing.assert_array_equal(dm.update(np.ones(8, np.int32)).counts, np.asarray(dm.counts) + 1)  # (k,) broadcasts
+
+
+@pytest.mark.parametrize("dtype", [np.int8, np.uint8, np.int16, np.uint16, np.float16])
+def test_narrow_counts_add_without_wrapping(dtype):
+    prior = np.full(8, 1 / 8)
+    one = np.array([100, 0, 0, 0, 0, 0, 0, 3], dtype)
+    twice = DirichletMap.create(prior, 5.0, one).update(one)
+    assert np.asarray(twice.counts).dtype in (np.int32, np.float32)
+    np.testing.assert_array_equal(twice.counts, [200, 0, 0, 0, 0, 0, 0, 6])
+    assert float(twice.mean()[0]) == pytest.approx((200 + 5 / 8) / 211, rel=1e-6)
+    many = DirichletMap.create(prior, 5.0, np.array([70_000] + [0] * 7, np.int32)).update(np.zeros(8, dtype))
+    assert float(many.n_observations()) == 70_000  # int32 + float16 is float16 in JAX: 70,000 would be inf

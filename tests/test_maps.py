@@ -92,6 +92,16 @@ def test_pixel_conversions_and_crop():
         m.crop(100, 100, 101, 101)
 
 
+@pytest.mark.parametrize("origin", [0.0, -1.1])
+def test_a_crop_on_pixel_edges_keeps_the_pixels_of_the_box(origin):
+    m = OccupancyMap.from_occupied(np.zeros((10, 20), bool), origin=(origin, 0.0), resolution=0.1)
+    for i in range(18):
+        for width in (1, 3):
+            x_min = origin + i / 10  # decimal edges: rarely exact in binary (0.3 / 0.1 is 2.9999999999999996)
+            crop = m.crop(x_min, 0.0, x_min + width / 10, 1.0)
+            assert crop.grid.shape[1] == width and crop.origin[0] == pytest.approx(x_min, abs=1e-12)
+
+
 @pytest.mark.parametrize(
     "meta, message",
     [

@@ -75,3 +75,29 @@ def test_pad_off_grid_is_never_counted(rng):
     px, py, pa = pad_off_grid(GRID, x, y, a, 16)
     assert px.shape == py.shape == pa.shape == (48,) and px.dtype == x.dtype
     np.testing.assert_array_equal(transition_counts(GRID, px, py, pa), transition_counts(GRID, x, y, a))
+
+
+@pytest.mark.parametrize(
+    ("grid", "x", "y"),
+    [
+        (Grid((-10.3, -10.3), 0.2, (120, 120)), np.array([0, 1, 2, 3]), np.array([0, 0, 1, 1])),  # int points
+        (Grid((999_999.99, 0.0), 0.02, (5, 5)), np.full(3, 1_000_000.04, np.float32), np.full(3, 0.05, np.float32)),
+    ],
+)
+def test_padding_stays_off_the_grid_for_integer_and_far_float32_points(grid, x, y):
+    from bff_jax.floor_field import count_outside, pad_off_grid, transition_counts
+
+    angles = np.zeros(x.size)
+    padded = pad_off_grid(grid, x, y, angles, 16)
+    assert count_outside(grid, *padded[:2]) == 16 - x.size + count_outside(grid, x, y)
+    chunk = Tracks(
+        time=np.arange(x.size, dtype=float),
+        person_id=np.zeros(x.size, int),
+        x=x,
+        y=y,
+        velocity=np.ones(x.size),
+        motion_angle=angles,
+    )
+    streamed = stream_counts([chunk], grid, np.array([0, x.size]))
+    np.testing.assert_array_equal(streamed.total, transition_counts(grid, x, y, angles))
+    assert streamed.n_outside == count_outside(grid, x, y)

@@ -21,6 +21,7 @@ from bff_jax._files import read_json
 from bff_jax.errors import FormatError
 from bff_jax.grid import Grid
 from bff_jax.io.maps import OccupancyMap, read_ros_map
+from bff_jax.io.model_file import read_npz
 from bff_jax.io.tracks import DEFAULT_MIN_SPEED, Tracks, read_curated_csv
 
 FORMAT = "bff-corpus-1"
@@ -80,12 +81,19 @@ def read_index(corpus_dir: str | Path) -> dict:
             f"{corpus_dir}: no {INDEX}; not a corpus folder (make one with python -m experiments.make_corpus)"
         )
     index = read_json(path, "a corpus index")
-    if not isinstance(index, dict) or index.get("format") != FORMAT:
-        raise FormatError(f"{path}: format {index.get('format')!r}, expected {FORMAT!r}")
-    for entry in index.get("buildings", []):
+    if not isinstance(index, dict):
+        raise FormatError(f"{path}: a JSON {type(index).__name__}, not a corpus index (an object, format {FORMAT!r})")
+    if index.get("format") != FORMAT:
+        raise FormatError(f"{path}: format {index.get('format')!r:.60}, expected {FORMAT!r}")
+    buildings = index.get("buildings", [])
+    if not isinstance(buildings, list):
+        raise FormatError(f"{path}: buildings must be a list of {{name, family, role}}, got {type(buildings).__name__}")
+    for i, entry in enumerate(buildings):
+        if not isinstance(entry, dict) or not isinstance(entry.get("name"), str) or not entry["name"]:
+            raise FormatError(f"{path}: building {i} must be an object with a name, got {entry!r:.60}")
         if entry.get("role") not in ROLES:
             raise FormatError(
-                f"{path}: building {entry.get('name')!r} has role {entry.get('role')!r}, not one of {ROLES}"
+                f"{path}: building {entry['name']!r:.60} has role {entry.get('role')!r:.60}, not one of {ROLES}"
             )
     return index
 
@@ -110,13 +118,14 @@ def load_building(folder: str | Path, role: str | None = None) -> Building:
         g = meta["grid"]
         grid = Grid((float(g["origin"][0]), float(g["origin"][1])), float(g["resolution"]), tuple(g["shape"]))
         name, family = meta["name"], meta["family"]
+        role = role or meta["role"]
     except (KeyError, TypeError, ValueError, IndexError) as e:
-        raise FormatError(f"{folder / META}: no valid name, family and grid ({e!r})") from None
-    with np.load(folder / COUNTS) as data:
-        missing = {"counts", "counts_1hz"} - set(data.files)
-        if missing:
-            raise FormatError(f"{folder / COUNTS}: missing arrays {sorted(missing)}")
-        counts, counts_1hz = data["counts"], data["counts_1hz"]
+        raise FormatError(f"{folder / META}: no valid name, family, role and grid ({e!r:.100})") from None
+    data = read_npz(folder / COUNTS, "building's counts file")
+    missing = {"counts", "counts_1hz"} - set(data)
+    if missing:
+        raise FormatError(f"{folder / COUNTS}: missing arrays {sorted(missing)}")
+    counts, counts_1hz = data["counts"], data["counts_1hz"]
     for label, c in (("counts", counts), ("counts_1hz", counts_1hz)):
         if c.shape[:2] != grid.shape or c.ndim != 3 or c.dtype != np.int32 or (c < 0).any():
             raise FormatError(
@@ -126,7 +135,7 @@ def load_building(folder: str | Path, role: str | None = None) -> Building:
     return Building(
         name=name,
         family=family,
-        role=role or meta["role"],
+        role=role,
         occupancy=occupancy,
         grid=grid,
         counts=counts,

@@ -15,7 +15,7 @@ from PIL import Image
 from bff_jax._checks import check_real, real_array, scalar
 from bff_jax._files import as_path, atomic_path, regular_file
 from bff_jax.errors import FormatError, InputError
-from bff_jax.grid import Grid
+from bff_jax.grid import Grid, cell_floor
 from bff_jax.io.map_yaml import load_map_yaml, show
 
 OCCUPIED = 100
@@ -121,9 +121,12 @@ class OccupancyMap:
         ox, oy = self.origin
         res = self.resolution
         rows, cols = self.grid.shape
-        with np.errstate(over="ignore"):  # a box far beyond tiny pixels: clipped to the map all the same
-            edges = np.array([(x_min - ox) / res, (y_min - oy) / res, (x_max - ox) / res, (y_max - oy) / res])
-        edges = np.clip(edges, -1.0, float(max(rows, cols)) + 1.0)
+        with np.errstate(over="ignore", invalid="ignore"):  # a box far beyond tiny pixels: clipped all the same
+            edges = np.array(  # an edge within rounding is one: ceil(q) is -floor(-q)
+                [cell_floor(np.array(v), o, res) for v, o in ((x_min, ox), (y_min, oy))]
+                + [-cell_floor(-np.array(v), -o, res) for v, o in ((x_max, ox), (y_max, oy))]
+            )
+        edges = np.clip(np.nan_to_num(edges), -1.0, float(max(rows, cols)) + 1.0)
         c0, r0 = max(0, math.floor(edges[0])), max(0, math.floor(edges[1]))
         c1, r1 = min(cols, math.ceil(edges[2])), min(rows, math.ceil(edges[3]))
         if c1 <= c0 or r1 <= r0:

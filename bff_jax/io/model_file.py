@@ -152,26 +152,27 @@ def save_model(
     return path
 
 
-def _read_npz(path: Path) -> dict[str, np.ndarray]:
-    """Every array of a model file, each member's declared size checked before anything is allocated."""
+def read_npz(path: Path, what: str = "model file") -> dict[str, np.ndarray]:
+    """Every array of an .npz (`what` names it in errors), each member's declared size checked before anything is
+    allocated."""
     try:
-        regular_file(path, "model file")
+        regular_file(path, what)
         with open(path, "rb") as f:
             magic = f.read(6)
             f.seek(0)
             if not magic.startswith(b"PK"):
-                raise FormatError(f"{path}: not a model file (.npz): {_not_a_zip(magic)}")
+                raise FormatError(f"{path}: not a {what} (.npz): {_not_a_zip(magic)}")
             with zipfile.ZipFile(f) as archive:
-                return _members(path, archive)
+                return _members(path, archive, what)
     except FormatError:
         raise
     except FileNotFoundError:
-        raise FormatError(f"{path}: no such model file") from None
+        raise FormatError(f"{path}: no such {what}") from None
     except IsADirectoryError:
-        raise FormatError(f"{path}: is a folder, not a model file") from None
+        raise FormatError(f"{path}: is a folder, not a {what}") from None
     except (OSError, ValueError, EOFError, zipfile.BadZipFile, RuntimeError, NotImplementedError) as err:
         why = str(err).strip().splitlines()[0][:200] if str(err).strip() else type(err).__name__
-        raise FormatError(f"{path}: not a model file (.npz): {why}") from None
+        raise FormatError(f"{path}: not a {what} (.npz): {why}") from None
 
 
 def _not_a_zip(magic: bytes) -> str:
@@ -182,7 +183,7 @@ def _not_a_zip(magic: bytes) -> str:
     return f"not a zip archive (it starts with {magic!r})"
 
 
-def _members(path: Path, archive: zipfile.ZipFile) -> dict[str, np.ndarray]:
+def _members(path: Path, archive: zipfile.ZipFile, what: str) -> dict[str, np.ndarray]:
     """The .npy members of an open archive, refusing duplicates, non-arrays, pickles and oversized arrays."""
     budget = min(MAX_MEMBER_BYTES, available_bytes() / 2)
     names = [info.filename for info in archive.infolist()]
@@ -205,7 +206,7 @@ def _members(path: Path, archive: zipfile.ZipFile) -> dict[str, np.ndarray]:
         if declared > budget:
             raise FormatError(
                 f"{path}: member {info.filename!r} declares a {shape} {dtype} array of {declared / 1e9:.3g} GB, "
-                f"more than the {budget / 1e9:.3g} GB a model file may hold here"
+                f"more than the {budget / 1e9:.3g} GB a {what} may hold here"
             )
         with archive.open(info) as member:
             value = np.lib.format.read_array(member, allow_pickle=False)
@@ -384,7 +385,7 @@ def load_model(path: str | Path) -> Model:
     newer than this version.
     """
     path = as_path(path, "load_model: path")
-    fields = _read_npz(path)
+    fields = read_npz(path)
     try:
         layout = _layout(fields)
         missing = set(_GRID_FIELDS) - set(fields)
