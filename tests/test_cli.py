@@ -663,6 +663,38 @@ def test_shipped_prior_sets_by_name(data, prior_file, tmp_path, capsys):
                 assert f"{calibration['blend']['network']} {calibration['blend']['share']:.2f} |" in table
 
 
+def test_a_console_without_the_tables_letters_gets_escapes_not_a_traceback(monkeypatch):
+    import io
+
+    raw = io.BytesIO()
+    ascii_console = io.TextIOWrapper(raw, encoding="ascii", write_through=True)
+    monkeypatch.setattr(sys, "stdout", ascii_console)
+    assert bff("pretrained") == 0  # the table names THÖR and alpha
+    printed = raw.getvalue().decode("ascii")
+    assert "TH\\xd6R" in printed and "| pretrained:atc-real" in printed
+
+
+def test_a_backend_jax_cannot_start_and_warnings_raised_as_errors_are_one_line(
+    prior_file, tmp_path, monkeypatch, capsys
+):
+    import jax
+
+    def no_plugin():
+        raise AssertionError  # what JAX raises for JAX_PLATFORMS=cuda without the CUDA plugin
+
+    monkeypatch.setenv("JAX_PLATFORMS", "cuda")
+    monkeypatch.setattr(jax, "devices", no_plugin)
+    assert bff(f"export {prior_file} --out {tmp_path / 'x.csv'}") == 2
+    assert capsys.readouterr().err == (
+        "bff export: JAX_PLATFORMS=cuda: JAX cannot start it here (its plugin is not installed); unset it to use "
+        "the CPU\n"
+    )
+    monkeypatch.undo()
+    assert bff(f"plot {prior_file} --box=-1e6,-1e6,1e6,1e6 --out {tmp_path / 'x.png'}") == 2  # -W error: it raises
+    err = capsys.readouterr().err
+    assert err.startswith("bff plot: --box") and err.endswith("(UserWarning, raised as an error by -W error)\n")
+
+
 def test_the_default_prior_set_is_the_manifests_fixed_one_or_the_best_scored(data, tmp_path, capsys):
     """Without --checkpoint (and --resolution), bff prior takes the manifest's fixed default, or where none is
     fixed the shipped set and resolution of the highest mean held-out log-score %."""
@@ -746,6 +778,10 @@ def test_export_to_cliff_maps_and_evaluate_them_on_a_map_grid(data, prior_file, 
     assert bff(f"export {prior_file} --to cliff-csv --out {tmp_path / 's.csv'} --tracks {tracks}") == 0
     speeds = read_cliff(tmp_path / "s.csv").speed
     assert speeds.min() > 0 and speeds.std() > 0  # the tracks' mean speeds, per cell and direction
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr("bff_jax._system.available_bytes", lambda: 1e8)  # 0.01 m cells of the KTH map need ~0.2 GB
+        assert bff(f"evaluate --model {tmp_path / 'm.csv'} --map {kth_map} --tracks {tracks} --cell 0.01") == 2
+    assert f"cells of 0.01 m over --map {kth_map} would need about" in capsys.readouterr().err
 
 
 def test_update_by_period_writes_a_model_per_hour_with_the_all_day_prior(

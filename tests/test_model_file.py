@@ -184,6 +184,14 @@ def test_export_csv(dirichlet, tmp_path):
     np.testing.assert_allclose(table[:, :2], np.column_stack([cx.ravel(), cy.ravel()]), atol=1e-3)
     np.testing.assert_array_equal(table[:, 2], np.asarray(dirichlet.counts).sum(-1).ravel())
     np.testing.assert_allclose(table[:, 3:], model.probabilities.reshape(-1, 8), atol=1e-6)
+    for resolution in (0.001, 0.003, 0.05):
+        fine = Grid((0.0, 6e5), resolution, (2, 3))  # millimetre cells, far out: every centre still its own
+        model = load_model(save_model(tmp_path / "f.npz", dirichlet, fine, {}))
+        table = np.loadtxt(export_csv(model, tmp_path / "f.csv"), delimiter=",", skiprows=1)
+        cx, cy = fine.cell_centres()
+        np.testing.assert_allclose(
+            table[:, :2], np.column_stack([cx.ravel(), cy.ravel()]), rtol=0, atol=resolution / 200
+        )
 
 
 def test_files_that_are_not_zip_archives_are_named_for_what_they_are(tmp_path):

@@ -227,6 +227,17 @@ def test_the_clients_step_over_locations_matches_a_scan_of_every_location(choose
         assert ended.any() and not ended.all()
 
 
+def test_futures_are_the_same_with_jax_enable_x64():
+    rng = np.random.default_rng(8)
+    start, speed, heading = np.array([[1.2, 1.5], [3.6, 2.2]]), np.array([1.0, 0.7]), np.array([0.2, 2.5])
+    for mod in (motion_map(_random_map(rng), GRID, _occupancy(wall_col=12)), cliff_motion_map(_random_cliff(rng), 0.8)):
+        settings = {"walls": "resample", "tries": 4, "within": "uniform"}
+        plain = _rolled(jax.random.key(3), mod, [1, 2], start, speed, heading, **settings)
+        with jax.enable_x64(True):
+            wide = _rolled(jax.random.key(3), mod, [1, 2], start, speed, heading, **settings)
+        np.testing.assert_array_equal(wide, plain)
+
+
 def test_the_location_index_finds_every_location_in_reach_on_a_large_sparse_map():
     rng = np.random.default_rng(6)
     xy = np.concatenate([rng.uniform(0, 3, (40, 2)), [[5000.0, 4000.0]]])  # one far location: coarse index cells

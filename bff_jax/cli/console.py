@@ -7,6 +7,8 @@ import io
 import os
 import sys
 
+from bff_jax.errors import InputError
+
 
 def one_line_warning(message, category, filename, lineno, file=None, line=None) -> None:
     """`warnings.showwarning` for the command line: `bff: warning: <message>`, no source line."""
@@ -30,7 +32,8 @@ def stderr_kept_on_failure():
 
 
 class Closable(io.TextIOBase):
-    """stdout that goes quiet, instead of raising, once its reader has gone (a broken pipe)."""
+    """stdout that goes quiet, instead of raising, once its reader has gone (a broken pipe), and that writes
+    what its encoding lacks (an "α" to an ASCII or cp1252 console) as escapes, as Python's stderr does."""
 
     def __init__(self, stream):
         self._stream = stream
@@ -38,7 +41,11 @@ class Closable(io.TextIOBase):
     def write(self, text: str) -> int:
         if self._stream is not None:
             try:
-                self._stream.write(text)
+                try:
+                    self._stream.write(text)
+                except UnicodeEncodeError:
+                    encoding = getattr(self._stream, "encoding", None) or "ascii"
+                    self._stream.write(text.encode(encoding, "backslashreplace").decode(encoding))
             except BrokenPipeError:
                 self._gone()
         return len(text)
@@ -58,3 +65,18 @@ class Closable(io.TextIOBase):
 
     def isatty(self) -> bool:
         return self._stream is not None and self._stream.isatty()
+
+
+def check_jax_platform() -> None:
+    """InputError naming JAX_PLATFORMS (or JAX_PLATFORM_NAME) when JAX cannot start the backend it asks for."""
+    name = "JAX_PLATFORMS" if os.environ.get("JAX_PLATFORMS") else "JAX_PLATFORM_NAME"
+    chosen = os.environ.get(name)
+    if not chosen:
+        return
+    import jax
+
+    try:
+        jax.devices()
+    except (RuntimeError, AssertionError) as err:  # a platform whose plugin is not installed fails an assertion
+        why = str(err).strip().splitlines()[0][:200] if str(err).strip() else "its plugin is not installed"
+        raise InputError(f"{name}={chosen:.40}: JAX cannot start it here ({why}); unset it to use the CPU") from None

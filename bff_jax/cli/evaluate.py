@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from bff_jax._system import check_memory
 from bff_jax.cli import options
 from bff_jax.defaults import MISSING_POLICIES, RADIUS_OF_SPACING
 from bff_jax.errors import ConfigError, InputError
@@ -149,6 +150,9 @@ def _evaluated_model(args):
     return _cliff_model(args)
 
 
+BYTES_PER_CLIFF_CELL = 450  # peak memory per cell of a CLiFF-map put on a grid: 1.09 GB for 2.4 million cells
+
+
 def _cliff_model(args):
     from bff_jax.cliff_maps import cliff_to_grid, default_radius, no_cell_modelled
     from bff_jax.io.cliff import read_cliff
@@ -156,6 +160,11 @@ def _cliff_model(args):
 
     cliff = read_cliff(args.model)
     grid = options.map_grid(read_ros_map(args.map), args, 1.0 if args.cell is None else args.cell)
+    check_memory(
+        BYTES_PER_CLIFF_CELL * grid.n_cells,
+        f"--model {args.model} on the {grid.n_cells:,} cells of {grid.resolution:g} m over --map {args.map}",
+        "a larger --cell",
+    )
     radius = args.radius if args.radius is not None else default_radius(cliff, grid.resolution)
     probabilities = cliff_to_grid(cliff, grid, 8, radius)
     modelled = int((probabilities.sum(-1) > 0).sum())

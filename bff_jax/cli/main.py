@@ -121,6 +121,7 @@ def main(argv=None, mute_after_failure: bool = False) -> int:
         with warnings.catch_warnings(), contextlib.ExitStack() as locks:
             warnings.showwarning = console.one_line_warning  # catch_warnings restores it
             if args.command in COMPILING:
+                console.check_jax_platform()
                 cache.enable(cache.folder(args.compile_cache, args.no_compile_cache))
             outputs.check(args)
             paths = [path for _, path in outputs.planned(args)]
@@ -135,6 +136,8 @@ def main(argv=None, mute_after_failure: bool = False) -> int:
         print(f"bff {args.command}: {err}", file=said)
     except OSError as err:
         print(f"bff {args.command}: {outputs.owner(args, err.filename)}: {err.strerror or err}", file=said)
+    except Warning as err:  # raised as an error by the user's PYTHONWARNINGS=error or -W error
+        print(f"bff {args.command}: {err} ({type(err).__name__}, raised as an error by -W error)", file=said)
     except MemoryError as err:
         print(f"bff {args.command}: out of memory ({err or 'MemoryError'}); nothing written", file=said)
     except KeyboardInterrupt:

@@ -437,7 +437,9 @@ def _check_cells(cells: dict[str, np.ndarray], grid: Grid, counts: np.ndarray) -
 
 
 def export_csv(model: Model, path: str | Path) -> Path:
-    """CSV with x, y (cell centre, metres), n (observations in the cell) and p0..p{k-1}, one row per cell."""
+    """CSV with x, y (cell centre, metres), n (observations in the cell) and p0..p{k-1}, one row per cell.
+
+    Centres are written to millimetres, or finer on cells under 0.5 m: to within a thousandth of a cell."""
     if not isinstance(model, Model):
         raise FormatError(f"export_csv: model: a Model (load_model), got {type(model).__name__}")
     path = as_path(path, "export_csv: path")
@@ -446,7 +448,8 @@ def export_csv(model: Model, path: str | Path) -> Path:
     n = np.asarray(model.dirichlet.n_observations(), np.float64)
     table = np.column_stack([cx.ravel(), cy.ravel(), n.ravel(), p.reshape(-1, model.k)])
     header = ",".join(["x", "y", "n", *(f"p{i}" for i in range(model.k))])
-    fmt = ["%.3f", "%.3f", "%.10g", *["%.6f"] * model.k]
+    decimals = max(3, math.ceil(-math.log10(model.grid.resolution)) + 2)
+    fmt = [f"%.{decimals}f"] * 2 + ["%.10g", *["%.6f"] * model.k]
     with atomic_path(as_path(path)) as tmp:
         np.savetxt(tmp, table, delimiter=",", header=header, comments="", fmt=fmt)
     return as_path(path)

@@ -370,7 +370,7 @@ def _grid_directions(mod: MotionMap, key, pos, tries: int, within: str):
     has = inside & (p.sum() > 0)
     k_bin, k_off = jax.random.split(key)
     bins = jax.random.categorical(k_bin, jnp.log(jnp.where(has, p, 1.0)), shape=(tries,))
-    offset = jax.random.uniform(k_off, (tries,), minval=-0.5, maxval=0.5) if within == "uniform" else 0.0
+    offset = jax.random.uniform(k_off, (tries,), jnp.float32, -0.5, 0.5) if within == "uniform" else 0.0
     return (bins + offset) * (2 * jnp.pi / p.shape[-1]), has, mod.confidence[row, col]
 
 
@@ -385,7 +385,7 @@ def _cliff_directions(mod: CliffMotionMap, key, pos, tries: int):
     best = safe[jnp.argmax(jnp.where(near & (rank == rank.max()), -d2, -jnp.inf))]
     k_comp, k_angle = jax.random.split(key)
     component = jax.random.categorical(k_comp, mod.log_weight[best], shape=(tries,))
-    drawn = mod.angle[best, component] + mod.sigma[best, component] * jax.random.normal(k_angle, (tries,))
+    drawn = mod.angle[best, component] + mod.sigma[best, component] * jax.random.normal(k_angle, (tries,), jnp.float32)
     return drawn, near.any(), jnp.asarray(1.0)
 
 
@@ -500,6 +500,11 @@ def rollout(
     return np.asarray(path, np.float64) + mod.reference
 
 
+def _float32(a):
+    a = jnp.asarray(a)
+    return a.astype(jnp.float32) if jnp.issubdtype(a.dtype, jnp.floating) else a
+
+
 @functools.partial(jax.jit, static_argnames="static")
 def _rollout(key, mod, halves, start, speed, heading, dt, beta, *, static: _Static):
     def person_key(h):
@@ -507,6 +512,7 @@ def _rollout(key, mod, halves, start, speed, heading, dt, beta, *, static: _Stat
 
     person_keys = jax.vmap(person_key)(halves)
     sample_keys = jax.vmap(lambda k: jax.random.split(k, static.samples))(person_keys)
+    mod, dt, beta = jax.tree.map(_float32, (mod, dt, beta))  # one program, and one draw, with or without x64
     one = functools.partial(_sample, mod, dt=dt, beta=beta, static=static)
     per_sample = jax.vmap(one, (0, None, None, None))
     start, speed, heading = (jnp.asarray(a, jnp.float32) for a in (start, speed, heading))
