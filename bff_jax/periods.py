@@ -33,7 +33,7 @@ from bff_jax.defaults import DAY_S as DAY_S
 from bff_jax.defaults import HOUR_S as HOUR_S
 from bff_jax.errors import InputError
 from bff_jax.floor_field import _flat_index
-from bff_jax.grid import Grid, check_grid
+from bff_jax.grid import Grid, cell_floor, check_grid
 from bff_jax.posterior import dirichlet_posterior_mean
 
 MAX_PERIODS = 86_400  # periods of a cycle at most: one a second of a day
@@ -55,7 +55,9 @@ def n_periods(period_s: float = HOUR_S, cycle_s: float = DAY_S) -> int:
 
 
 def period_index(time, period_s: float = HOUR_S, utc_offset_s: float = 0.0, cycle_s: float = DAY_S) -> np.ndarray:
-    """(n,) int32 period of each time: floor(((time + utc_offset_s) mod cycle_s) / period_s).
+    """(n,) int32 period of each time: floor(((time + utc_offset_s) mod cycle_s) / period_s), a time on a
+    period's edge to rounding in the period it starts (0.6 s in 0.2 s periods is period 3, as `Grid` puts a
+    point on an edge in the cell above).
 
     Args:
       time: (n,) seconds (e.g. Unix seconds in UTC, or seconds from the start of a run).
@@ -69,7 +71,7 @@ def period_index(time, period_s: float = HOUR_S, utc_offset_s: float = 0.0, cycl
     if not np.isfinite(time).all():
         raise InputError(f"time: {int(np.count_nonzero(~np.isfinite(time)))} times are not finite")
     local = np.mod(time + float(utc_offset_s), float(cycle_s))
-    return np.minimum(np.floor(local / float(period_s)), t - 1).astype(np.int32)
+    return np.mod(cell_floor(local, 0.0, float(period_s)), t).astype(np.int32)  # the cycle's end is its start
 
 
 @functools.partial(jax.jit, static_argnames=("grid", "n_periods", "k"))

@@ -97,8 +97,13 @@ class PriorSet:
         raise ConfigError(f"{PREFIX}{self.name}: no network at {resolution:.10g} m/px; it has {have} m/px")
 
     def mean_score(self) -> dict[float, float]:
-        """m/px -> the default-choosing `SCORE` over `SCORED_SCENES`; empty when unscored."""
-        return {float(r): float(v) for r, v in self.scores.get(SCORE, {}).items()}
+        """m/px -> the default-choosing `SCORE` over `SCORED_SCENES`; empty when unscored (a NaN score, or one
+        that is not a number, leaves its resolution out)."""
+        out = {}
+        for r, v in self.scores.get(SCORE, {}).items():
+            if isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v):
+                out[float(r)] = float(v)
+        return out
 
     def best_resolution(self) -> tuple[float, float | None]:
         """(m/px, its score): the best-scoring resolution, or the largest and None for an unscored set."""
@@ -183,9 +188,11 @@ def choose_default(sets: Mapping[str, Mapping]) -> dict:
     best = None
     for name, entry in sets.items():
         for r, value in entry.get("scores", {}).get(SCORE, {}).items():
+            if not isinstance(value, numbers.Real) or isinstance(value, bool):
+                raise ConfigError(f"sets: {name}: score {SCORE} at {r}: a number, got {value!r:.40}")
             if not math.isfinite(value):  # an unscored resolution (NaN) is no best
                 continue
-            if best is None or value > best[2]:
+            if best is None or float(value) > best[2]:
                 best = (name, float(r), float(value))
     if best is None:
         name = next(iter(sets))

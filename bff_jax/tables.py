@@ -10,7 +10,8 @@ from bff_jax.errors import InputError
 def markdown_table(header: Sequence[str], rows: Sequence[Sequence[object]]) -> str:
     """A GitHub-style Markdown table, one line per row, ending in a newline.
 
-    Cells are written with str(); format numbers before passing them.
+    Cells are written with str() (format numbers before passing them); a "|" in a cell is escaped and a line
+    break becomes a space, so every row stays one line of its cells.
     """
     if isinstance(header, (str, bytes)) or isinstance(rows, (str, bytes)):
         raise InputError("markdown_table: header and rows are sequences of cells, not text")
@@ -19,9 +20,15 @@ def markdown_table(header: Sequence[str], rows: Sequence[Sequence[object]]) -> s
     except TypeError:
         raise InputError("markdown_table: header must be a sequence of cells and rows a sequence of them") from None
     width = len(header)
+    if width == 0:
+        raise InputError("markdown_table: header: one or more cells")
     bad = [i for i, r in enumerate(rows) if len(r) != width]
     if bad:
         raise InputError(f"markdown_table: row {bad[0]} has {len(rows[bad[0]])} cells, the header {width}")
-    lines = ["| " + " | ".join(str(h) for h in header) + " |", "|" + "---|" * width]
-    lines += ["| " + " | ".join(str(c) for c in r) + " |" for r in rows]
+    lines = [_row(header), "|" + "---|" * width] + [_row(r) for r in rows]
     return "\n".join(lines) + "\n"
+
+
+def _row(cells) -> str:
+    text = (" ".join(str(c).replace("|", "\\|").splitlines()) for c in cells)
+    return "| " + " | ".join(text) + " |"

@@ -479,6 +479,9 @@ def test_generators_are_read_once_not_used_up_by_a_check():
     from bff_jax.tables import markdown_table
 
     assert markdown_table(["a"], (r for r in [[1], [2]])) == "| a |\n|---|\n| 1 |\n| 2 |\n"
+    assert markdown_table(["a", "b"], [["x|y", "z\nw"]]) == "| a | b |\n|---|---|\n| x\\|y | z w |\n"
+    with pytest.raises(ValueError, match="markdown_table: header: one or more cells"):
+        markdown_table([], [])
     np.testing.assert_array_equal(people_sizes(100, (m for m in (1, 2, 5))), people_sizes(100, (1, 2, 5)))
     for bad in (lambda: markdown_table(["a"], None), lambda: markdown_table(["a"], [1]), lambda: people_sizes(9, 2)):
         with pytest.raises(ValueError, match=r"markdown_table: header must be|per_decade: must be whole numbers"):
@@ -711,11 +714,15 @@ def test_prediction_tables_and_filters_name_a_wrong_argument():
         (lambda: prediction_table({"a": {1.0: row}, "b": {2.0: row}}), "method 'b' has other horizons than 'a'"),
         (lambda: prediction_table({"a": {"1": row}}), "horizons are seconds"),
         (lambda: prediction_table({"a": {1.0: row | {"fde_mean": "x"}}}), "its rows. pairs and errors must be numbers"),
+        (lambda: prediction_table({"a": {True: row}}), "horizons are seconds"),
+        (lambda: prediction_table({"a": {1.0: row | {"ade_mean": -1.0}}}), "pairs and errors are >= 0"),
+        (lambda: prediction_table({}), "table: summary_table's dict with one or more methods"),
         (lambda: kept(np.arange(5.0), np.arange(20.0), np.arange(5.0), 3, 0.5), "time, x, y: one person's rows"),
     ):
         with pytest.raises(ValueError, match=message):
             call()
     assert "| a | 0.10 / 0.20 |" in prediction_table({"a": {1.0: row}})
+    assert "| a\\|b | 0.10 / 0.20 |" in prediction_table({"a|b": {1.0: row}})  # a method's | is escaped
 
 
 def test_figures_name_a_model_off_their_grid_and_a_malformed_history():
@@ -1072,5 +1079,10 @@ def test_shipped_sets_take_numpy_resolutions_and_skip_unscored_resolutions_when_
     assert pretrained.choose_default({"b": other, "a": scored})["set"] == "b"
     with pytest.raises(ValueError, match="sets: a lists no resolutions"):
         pretrained.choose_default({"a": {}})
+    with pytest.raises(ValueError, match=f"sets: a: score {pretrained.SCORE} at 1.0: a number, got '5'"):
+        pretrained.choose_default({"a": {"resolutions": [1.0], "scores": {pretrained.SCORE: {"1.0": "5"}}}})
+    atc = pretrained.load("atc-real")
+    unscored = dataclasses.replace(atc, scores={pretrained.SCORE: {"0.4": float("nan"), "0.8": 5.0, "1.0": 3.0}})
+    assert unscored.best_resolution() == (0.8, 5.0)  # as choose_default: NaN is no best
     with pytest.raises(ValueError, match="default: a fixed default names its set and resolution"):
         pretrained.default_entry({"a": {"resolutions": [0.4]}}, {"fixed": True, "set": "a"})

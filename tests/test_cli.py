@@ -617,6 +617,12 @@ def test_format_auto_and_min_speed(data, prior_file, tmp_path, capsys):
         assert bff(f"evaluate --model {out} --tracks {headerless}") == 0
     err = capsys.readouterr().err
     assert err.count(f"{headerless}: its median speed is ") == 2 and "a velocity column in mm/s or cm/s?" in err, err
+    rows[:, 4] /= 1000 * 1000  # m/s read as if in mm/s (a headerless file takes its velocity in --length-unit)
+    np.savetxt(headerless, rows, delimiter=",", fmt=["%.2f", "%d", "%.3f", "%.3f", "%.9f", "%.4f"])
+    with warnings.catch_warnings():
+        warnings.simplefilter("always")
+        assert bff(f"evaluate --model {out} --tracks {headerless} --min-speed 0") == 0
+    assert "people standing, or m/s divided by --length-unit" in capsys.readouterr().err
 
 
 def test_shipped_prior_sets_by_name(data, prior_file, tmp_path, capsys):
@@ -1314,3 +1320,27 @@ def test_number_options_read_minus_zero_as_zero():
 
     value = options.non_negative("-0")
     assert value == 0.0 and str(value) == "0.0"  # printed as 0, not -0
+
+
+def test_evaluate_leaves_cells_the_network_skipped_to_the_missing_policy(tmp_path, capsys):
+    from bff_jax import Tracks
+    from bff_jax.io.model_file import save_model
+    from bff_jax.io.tracks import write_curated_csv
+
+    grid = Grid((0.0, 0.0), 1.0, (1, 2))
+    prior = np.array([[[0.5, 0.5 / 7, *[0.5 / 7] * 6], [1 / 8] * 8]], np.float32)
+    computed = np.array([[True, False]])  # cell (0, 1) was left uniform, no network ran there
+    model = save_model(tmp_path / "m.npz", DirichletMap.create(prior), grid, {}, cells={"computed": computed})
+    x = np.array([0.5] * 4 + [1.5] * 6)
+    tracks = Tracks(
+        time=np.arange(10.0),
+        person_id=np.arange(10),
+        x=x,
+        y=np.full(10, 0.5),
+        velocity=np.ones(10),
+        motion_angle=np.zeros(10),
+    )
+    write_curated_csv(tracks, tmp_path / "t.csv")
+    assert bff(f"evaluate --model {model} --tracks {tmp_path / 't.csv'} --missing skip") == 0
+    out = capsys.readouterr().out
+    assert "average likelihood L = 0.5000" in out and "6 in cells without a model; missing=skip" in out

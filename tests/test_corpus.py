@@ -129,6 +129,11 @@ def test_loader_rejects_broken_corpora(built, tmp_path):
         ({**index, "buildings": ["x"]}, "building 0 must be an object with a name, got 'x'"),
         ({**index, "buildings": [{"role": "train"}]}, "building 0 must be an object with a name"),
         ({**index, "buildings": {"role": "train"}}, "buildings must be a list"),
+        (
+            {**index, "buildings": [{"name": "b", "role": "train"}, {"name": "b", "role": "test"}]},
+            "'b' is listed twice",
+        ),
+        ({**index, "buildings": [{"name": "../b", "role": "train"}]}, "is not a folder name inside the corpus"),
     ):
         (tmp_path / layout.INDEX).write_text(json.dumps(broken))
         with pytest.raises(ValueError, match=message):

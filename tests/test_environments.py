@@ -99,6 +99,15 @@ def test_observation_weights_keep_each_environments_share(kind):
         observation_weights(obs, group, "square")
     with pytest.raises(ValueError, match="observations"):
         observation_weights(obs[:3], group)
+    for call, message in (
+        (lambda: observation_weights(obs, group.astype(float), kind), "group: must be a non-empty 1-D array"),
+        (lambda: observation_weights(obs, group - 1, kind), "group: must be a non-empty 1-D array"),
+        (lambda: observation_weights(np.where(obs == 0, np.nan, obs), group, kind), "observations: must be finite"),
+        (lambda: balanced_weights(group, "1"), "power: a number in"),
+        (lambda: balanced_weights(group, None), "power: a number in"),
+    ):
+        with pytest.raises(ValueError, match=message):
+            call()
 
 
 def test_each_environment_fills_its_unknown_space_with_its_own_value_and_counts_come_back_whole():

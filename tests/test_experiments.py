@@ -5,6 +5,7 @@ import json
 import shutil
 
 import jax
+import numpy as np
 import pytest
 
 from bff_jax import pretrained, testing
@@ -117,6 +118,13 @@ def test_missing_data_names_file_and_layout(tmp_path, capsys):
     [
         ("resolutions=0.33", "resolutions 0.33, net.window 16: input resolution 0.33 m/px must be a whole multiple"),
         ("net.k=1048576", "net.k: k must be a positive integer number of direction bins (at most 1024)"),
+        ("train.learning_rate=0.01", "other settings or data (run folder, requested): train.learning_rate 0.001 vs"),
+        ("train.seed=5", "train.seed 0 vs 5"),
+        ("net.dropout=0.3", "network settings (net)"),
+        ("grid_resolution=2", "grid_resolution 1.0 vs 2.0"),
+        ("min_cell_count=3", "min_cell_count 1 vs 3"),
+        ("min_speed=0.5", "min_speed"),
+        ("train.epochs=2", None),  # more epochs: the run resumes (here the refusal below, of fewer, is checked)
     ],
 )
 def test_networks_the_map_cannot_take_are_refused_before_the_run_folder_changes(
@@ -124,11 +132,30 @@ def test_networks_the_map_cannot_take_are_refused_before_the_run_folder_changes(
 ):
     done = tmp_path / "done"
     shutil.copytree(atc_run[0], done)
+    if message is None:  # networks that had three epochs are not to be labelled with two
+        for history in (done / "priors").glob("*/history.json"):
+            history.write_text(json.dumps(json.loads(history.read_text()) * 3))
+        message = "train.epochs: 3 already trained vs 2"
     before = (done / "settings.json").read_bytes()
     with pytest.raises(SystemExit) as stop:
         train_atc.main(["--set", f"data_dir={tiny}", "--workdir", str(done), *COMMON, "--set", assignment])
     assert stop.value.code == 2 and message in capsys.readouterr().err
     assert (done / "settings.json").read_bytes() == before
+
+
+def test_a_network_is_not_resumed_on_other_counts_in_the_same_cells(tmp_path):
+    from experiments.common.pipeline import check_targets, digest
+
+    counts = np.zeros((2, 3, 8), np.int32)
+    counts[0, 1, 2] = 4
+    check_targets(tmp_path, {"train_cells": 1, "train_counts": digest(counts)})
+    check_targets(tmp_path, {"train_cells": 1, "train_counts": digest(counts.copy())})  # the same data resumes
+    turned = np.roll(counts, 4, axis=-1)  # every motion turned by pi: the same cells, other targets
+    with pytest.raises(ValueError, match=r"trained on other cells or counts .*train_counts"):
+        check_targets(tmp_path, {"train_cells": 1, "train_counts": digest(turned)})
+    (tmp_path / "old").mkdir()
+    (tmp_path / "old" / "targets.json").write_text(json.dumps({"train_cells": 1}))  # kept before fingerprints
+    check_targets(tmp_path / "old", {"train_cells": 1, "train_counts": digest(turned)})
 
 
 def test_priors_of_another_network_are_refused(tiny, atc_run, tmp_path, capsys):
@@ -195,6 +222,7 @@ def test_effective_alpha_on_the_simulated_scenes(tmp_path):
         for row in record["by_n"].values():
             assert set(row["log_likelihood"]) == {"raw, alpha 5", "raw, fitted alpha", "effective, fitted alpha"}
             assert all(v < 0 for v in row["log_likelihood"].values()) and row["alpha"]["effective"] > 0
+    assert all(r["settings"]["grid_resolution"] == 1.0 for r in records.values())
     assert json.loads((tmp_path / "effective_alpha.json").read_text()) == json.loads(json.dumps(records))
     assert "| sim library |" in (tmp_path / "effective_alpha.md").read_text()
 

@@ -39,16 +39,17 @@ def test_read_binarises_like_map_server(image_map):
 
 
 def test_negate_and_scale_and_raw(tmp_path):
-    pixels = np.array([[0, 128, 255, 50, 100, 101]], np.uint8)
+    pixels = np.array([[0, 128, 255, 50, 100, 101, 146]], np.uint8)
     Image.fromarray(pixels, "L").save(tmp_path / "m.png")
     neg = read_ros_map(write_yaml(tmp_path / "a.yaml", image="m.png", resolution=1, origin=[0, 0, 0], negate=1))
     np.testing.assert_array_equal(neg.values[0, :3], [FREE, UNKNOWN, OCCUPIED])
     scale = read_ros_map(write_yaml(tmp_path / "b.yaml", image="m.png", resolution=1, origin=[0, 0, 0], mode="scale"))
     occ = (255 - 128) / 255
-    assert scale.values[0, 1] == round(1 + 98 * (occ - 0.196) / (0.65 - 0.196))
+    assert scale.values[0, 1] == int(1 + 98 * (occ - 0.196) / (0.65 - 0.196))
+    assert scale.values[0, 6] == 50  # 1 + 98 ratio is 50.6: map_server truncates (51 would count as occupied)
     raw = read_ros_map(write_yaml(tmp_path / "c.yaml", image="m.png", resolution=1, origin=[0, 0, 0], mode="raw"))
     # Raw values outside 0..100 are unknown, as ROS map servers read them (not clipped to 127, "occupied").
-    np.testing.assert_array_equal(raw.values[0], [0, UNKNOWN, UNKNOWN, 50, 100, UNKNOWN])
+    np.testing.assert_array_equal(raw.values[0], [0, UNKNOWN, UNKNOWN, 50, 100, UNKNOWN, UNKNOWN])
 
 
 def test_rgb_image_is_averaged(tmp_path):

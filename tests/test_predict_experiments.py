@@ -91,6 +91,24 @@ def test_the_configurations_name_what_they_refuse(tmp_path):
         thor_config.Config(tune_on=("thor3",))
     with pytest.raises(ConfigError, match="folds: at least 2"):
         thor_config.Config(folds=1)
+    for config, fields, message in (
+        (thor_config.Config, {"seeds": (0, 0)}, "seeds: 0 given more than once"),
+        (atc_config.Config, {"priors": ("pretrained:corpus",) * 2}, "priors: pretrained:corpus given more than once"),
+        (atc_config.Config, {"seeds": (2**64,)}, r"seeds: sampling seeds are whole numbers from 0 to 2\^63 - 1"),
+        (thor_config.Config, {"radius": 1e300}, "radius: the client's squared distance .* got 1e\\+300"),
+        (thor_config.Config, {"confidence_half": float("inf")}, "confidence_half: must be a positive number"),
+    ):
+        with pytest.raises(ConfigError, match=message):
+            config(**fields)
+
+
+def test_rooms_too_large_for_memory_and_more_folds_than_people_are_refused_before_any_future(tmp_path, capsys):
+    _needs("thor")
+    argv = ["--preset", "test", "--set", f"shared={SHARED}", "--no-progress", "--workdir", str(tmp_path)]
+    for setting, message in (("samples=1000000000", "samples, horizon: thor3: "), ("folds=100000", "folds: 100000")):
+        with pytest.raises(SystemExit) as stop:
+            thor_cli.main([*argv, "--set", setting])
+        assert stop.value.code == 2 and message in capsys.readouterr().err
 
 
 def test_a_peer_that_is_not_the_published_client_is_refused_before_any_work(tmp_path):

@@ -62,6 +62,26 @@ def test_free_cells_only(setup):
         prior_map(variables, NET, occupancy, grid, 0.12)
 
 
+@pytest.mark.parametrize(
+    ("pixel", "cell", "shift"), [(0.1, 0.5, 0.0), (1.0, 0.5, 0.3), (0.3, 0.2, 0.05), (0.5, 0.5, 0.0)]
+)
+def test_free_cells_are_those_a_free_pixel_overlaps(pixel, cell, shift):
+    rng = np.random.default_rng(4)
+    occupied = rng.random((7, 9)) < 0.7
+    occupancy = OccupancyMap.from_occupied(occupied, origin=(shift, -shift), resolution=pixel)
+    grid = Grid((0.0, 0.0), cell, (int(7 * pixel / cell) + 2, int(9 * pixel / cell) + 2))
+    want = np.zeros(grid.shape, bool)
+    x0, y0 = occupancy.origin
+    for r, c in zip(*np.nonzero(occupancy.values == 0)):
+        px, py = x0 + c * pixel, y0 + r * pixel
+        for i in range(grid.shape[0]):
+            for j in range(grid.shape[1]):
+                overlap_x = min(px + pixel, (j + 1) * cell) - max(px, j * cell)
+                overlap_y = min(py + pixel, (i + 1) * cell) - max(py, i * cell)
+                want[i, j] |= overlap_x > 1e-9 and overlap_y > 1e-9
+    np.testing.assert_array_equal(free_cells(occupancy, grid), want)
+
+
 def test_save_load_and_figures(setup, tmp_path):
     occupancy, grid, variables = setup
     pm = prior_map(variables, NET, occupancy, grid, 0.1, source={"checkpoint": "somewhere"})

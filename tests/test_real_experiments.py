@@ -1,6 +1,7 @@
 """real_atc, transfer_thor, score_priors, ship_priors, hourly_atc and cliff_checks end to end on the shared real
 data, test preset, a slice of hours."""
 
+import dataclasses
 import json
 from pathlib import Path
 
@@ -96,7 +97,31 @@ def test_resuming_with_other_training_cells_is_refused(atc_run, capsys):
     with pytest.raises(SystemExit) as exit_info:
         real_atc.main([*ATC, "--out", str(out), "--set", "min_cell_count=3", *QUICK])
     err = capsys.readouterr().err
-    assert exit_info.value.code == 2 and "trained on other cells (min_cell_count 10 vs 3" in err
+    assert (
+        exit_info.value.code == 2
+        and "trained with other settings or data (run folder, requested): min_cell_count 10 vs 3" in err
+    )
+
+
+def test_alpha_study_scores_the_eth_scenes_with_priors_that_never_saw_them(tmp_path, capsys):
+    from experiments.alpha_study import main as alpha_study
+
+    argv = ["--preset", "test", "--set", f"ewap_dir={SHARED / 'ewap'}", "--workdir", str(tmp_path)]
+    with pytest.raises(SystemExit) as stop:
+        alpha_study.main([*argv, "--set", "priors=pretrained:general"])
+    assert stop.value.code == 2 and "pretrained:general was trained on eth, hotel" in capsys.readouterr().err
+    assert not list(tmp_path.iterdir())
+
+
+def test_effective_alpha_puts_the_real_atc_hours_on_the_settings_grid(tmp_path):
+    from experiments.common import scenes
+    from experiments.effective_alpha import config as effective_config
+    from experiments.effective_alpha import run as effective_run
+
+    (tmp_path / scenes.ATC_DIR).symlink_to(SHARED / scenes.ATC_DIR)
+    config = dataclasses.replace(effective_config.presets()["test"], grid_resolution=2.0, min_speed=0.5)
+    env, _ = effective_run.environments(config, tmp_path)["ATC real, 15-20 h"]
+    assert env.grid.resolution == 2.0 and env.evaluation.velocity.min() >= 0.5
 
 
 def test_real_atc_refuses_overlapping_hours_and_bad_hours(tmp_path, capsys):
@@ -110,6 +135,12 @@ def test_real_atc_refuses_overlapping_hours_and_bad_hours(tmp_path, capsys):
     with pytest.raises(SystemExit):
         real_atc.main(QUICK)
     assert "data_dir is required" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as exit_info:  # atc-real learnt from hours 9-14: they are no test of it
+        real_atc.main(
+            [*argv, "--set", "priors=pretrained:atc-real", "--set", "train_hours=15", "--set", "test_hours=9-14"]
+        )
+    assert exit_info.value.code == 2
+    assert "pretrained:atc-real was trained on ATC hours 9-14 of this day, which test_hours" in capsys.readouterr().err
 
 
 def test_transfer_thor_and_score_priors_on_the_real_room(atc_run, tmp_path):
@@ -192,21 +223,23 @@ def test_ship_a_real_run_with_its_notice_manifest_and_best_checkpoints_only(atc_
     assert json.loads((root / "manifest.json").read_text()) == manifest
 
 
-def test_cliff_checks_on_the_shared_cliff_maps(atc_run, tmp_path):
+def test_cliff_checks_on_the_shared_cliff_maps(atc_run, tmp_path, capsys):
+    from bff_jax import DirichletMap
+    from bff_jax.io import thor
+    from bff_jax.io.model_file import save_model
+    from experiments.common import scenes, settings
+
     out, _ = atc_run
-    record = cliff_checks.main(
-        [
-            "--preset",
-            "test",
-            "--set",
-            f"data={SHARED}",
-            "--set",
-            f"atc_prior={out / 'prior_atc_1.npz'}",
-            "--workdir",
-            str(tmp_path),
-        ]
-        + ["--set", f"thor_prior={out / 'prior_atc_1.npz'}"]
-    )
+    room = thor.load_room(SHARED / "thor")
+    grid = scenes.thor_environment(room, settings.preset("test")).grid
+    rng = np.random.default_rng(0)
+    smooth = rng.dirichlet(np.full(8, 20.0), grid.shape).astype(np.float32)  # near uniform, as priors of rooms are
+    thor_prior = save_model(tmp_path / "thor_prior.npz", DirichletMap.create(smooth), grid, {})
+    argv = ["--preset", "test", "--set", f"data={SHARED}", "--set", f"atc_prior={out / 'prior_atc_1.npz'}"]
+    with pytest.raises(SystemExit) as stop:
+        cliff_checks.main([*argv, "--workdir", str(tmp_path), "--set", f"thor_prior={out / 'prior_atc_1.npz'}"])
+    assert stop.value.code == 2 and "not THÖR3's floor-field grid" in capsys.readouterr().err
+    record = cliff_checks.main([*argv, "--workdir", str(tmp_path), "--set", f"thor_prior={thor_prior}"])
     assert record["reference_point_all_rows"]["per_observation_radius_0.75"] == pytest.approx(0.2275, abs=1e-4)
     assert record["west_part"]["cells"] > 0 and set(record["west_part"]) == {
         "cells",
@@ -218,7 +251,7 @@ def test_cliff_checks_on_the_shared_cliff_maps(atc_run, tmp_path):
     assert json.loads((tmp_path / "checks.json").read_text()) == record
 
 
-def test_hourly_atc_all_day_hourly_ff_and_hourly_bff(tmp_path):
+def test_hourly_atc_all_day_hourly_ff_and_hourly_bff(tmp_path, capsys):
     out = tmp_path / "hourly"
     argv = ["--set", f"data_dir={SHARED / 'atc-20121024'}", "--set", "all_day_hours=9", "--set", "hours=19-20"]
     records = hourly_atc.main(["--preset", "test", *argv, "--out", str(out), "--no-progress"])
@@ -245,3 +278,7 @@ def test_hourly_atc_all_day_hourly_ff_and_hourly_bff(tmp_path):
         assert (out / name).stat().st_size > 0
     with pytest.raises(SystemExit):
         hourly_atc.main([*argv[:2], "--set", "all_day_hours=9-15", "--set", "hours=15", "--out", str(out)])
+    with pytest.raises(SystemExit) as stop:  # atc-real learnt from hours 9-14 of this day
+        hourly_atc.main([*argv[:2], "--set", "all_day_hours=15-20", "--set", "hours=8-9", "--out", str(out)])
+    assert stop.value.code == 2
+    assert "pretrained:atc-real was trained on ATC hours 9 of this day" in capsys.readouterr().err

@@ -41,6 +41,9 @@ def test_unknown_names_and_missing_roots_are_named():
         registry.load_scene("nowhere")
     with pytest.raises(InputError, match="data_root"):
         registry.load_scene("thor3")
+    for speed in (float("nan"), "x", -1.0):  # every scene's reader, the ETH ones too, is given a checked one
+        with pytest.raises(ValueError, match="min_speed must be a finite number of m/s >= 0"):
+            registry.load_scene("eth", "/nowhere", min_speed=speed)
 
 
 @pytest.mark.parametrize("name", ["sim-kth", "sim-atc"])

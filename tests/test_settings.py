@@ -61,7 +61,8 @@ def test_presets_and_overrides():
         ("alpha=many", "alpha: cannot read 'many'"),
         ("net.down_layers=4,x", "net.down_layers: expected int"),
         ("train.epochs=2.5", "train.epochs: expected int"),
-        ("alpha=-1", "alpha: must be a number >= 0"),
+        ("alpha=-1", "alpha: must be a number from 0 to 1e"),
+        ("alpha=1e31", r"alpha: must be a number from 0 to 1e\+30, 'fit' or 'fit-people', got 1e\+31"),
         ("chunk=0", "chunk"),
         ("resolutions=0.4,-1", "resolutions"),
         ("grid_resolution=0", "grid_resolution"),
@@ -94,7 +95,9 @@ def test_a_bad_setting_ends_the_run_with_one_line_and_exit_2(capsys):
         cli.main("train_atc", ["--preset", "test", "--set", "alpha=-1"])
     assert stop.value.code == 2
     err = capsys.readouterr().err
-    assert err.strip().splitlines() == ["train_atc: alpha: must be a number >= 0, 'fit' or 'fit-people', got -1.0"]
+    assert err.strip().splitlines() == [
+        "train_atc: alpha: must be a number from 0 to 1e+30, 'fit' or 'fit-people', got -1.0"
+    ]
 
 
 def test_a_refused_run_from_the_shell_ends_with_its_own_status_and_line():
@@ -258,6 +261,14 @@ def test_a_transfer_table_row_named_twice_or_with_an_empty_run_is_refused():
     ):
         with pytest.raises(ConfigError, match=message):
             parse_rows(rows)
+
+
+def test_transfer_table_refuses_a_shared_folder_without_any_real_scene(tmp_path):
+    from experiments.transfer_table.run import scenes
+
+    for shared, message in ((tmp_path / "nowhere", "no such folder"), (tmp_path, "holds none of the real scenes")):
+        with pytest.raises(ConfigError, match=f"shared: {shared}: {message}"):
+            scenes(shared, None)
 
 
 @pytest.mark.parametrize("name", ["predict_atc", "predict_thor3"])

@@ -275,6 +275,9 @@ def test_a_start_or_companion_network_that_saw_a_left_out_scene_is_refused(small
         match=r"companion: .* was trained on hotel, juelich_bicorridor, juelich_bottleneck, which a fold leaves out",
     ):
         transfer.run(config, workdir / "x")
+    config = dataclasses.replace(config, companion=None, baselines=("pretrained:general",))
+    with pytest.raises(ConfigError, match=r"baselines: pretrained:general was trained on hotel, which a fold leaves"):
+        transfer.run(config, workdir / "x")  # general saw eth and hotel: no baseline on them
 
 
 def test_score_priors_refuses_a_set_trained_on_the_scenes_it_scores(small_run, tmp_path):

@@ -141,7 +141,7 @@ def _evaluated_model(args):
                 f"{args.model} is a model file with its own grid"
             )
         model = load_model(args.model)
-        return Path(args.model).name, model.probabilities, model.grid, None
+        return Path(args.model).name, model.modelled_probabilities(), model.grid, None
     if args.map is None:
         raise ConfigError(
             f"--model {args.model}: a CLiFF-map needs --map (the ROS map YAML whose grid it is put on, "

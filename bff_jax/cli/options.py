@@ -19,6 +19,7 @@ from bff_jax.defaults import (
 from bff_jax.errors import ConfigError, InputError
 
 WALKING_AT_MOST = 10.0  # m/s: a median speed above it is no crowd's walking
+MOVING_AT_LEAST = 0.01  # m/s: one below it is people standing, or a velocity divided by a length unit
 ROWS_APART_AT_MOST = 60.0  # s: the median gap of a person's rows above it is no tracker's rate
 
 
@@ -146,7 +147,12 @@ def add_tracks(
         default="auto" if required else None,
         help="auto (default): a first line with a non-number is a header; else 6 columns headerless, 8 ATC raw",
     )
-    p.add_argument("--length-unit", choices=sorted(LENGTH_UNITS), help="unit of x, y (default m; mm for atc-raw)")
+    p.add_argument(
+        "--length-unit",
+        choices=sorted(LENGTH_UNITS),
+        help="unit of x, y, and of the velocity of headerless and atc-raw files (per second; default m, mm for "
+        "atc-raw); a curated CSV's velocity is m/s",
+    )
     p.add_argument(
         "--angle-unit",
         choices=ANGLE_UNITS,
@@ -223,10 +229,17 @@ def _warn_speed_unit(args, tracks) -> None:
     import numpy as np
 
     known = tracks.velocity[np.isfinite(tracks.velocity)]
-    if known.size and (median := float(np.median(known))) > WALKING_AT_MOST:
+    median = float(np.median(known)) if known.size else 1.3
+    if median > WALKING_AT_MOST:
         warnings.warn(
             f"{args.tracks}: its median speed is {median:.4g} m/s (people walk about 1.3): a velocity column in "
             f"mm/s or cm/s? --min-speed {args.min_speed:g} compares m/s",
+            stacklevel=2,
+        )
+    elif median < MOVING_AT_LEAST:
+        warnings.warn(
+            f"{args.tracks}: its median speed is {median:.4g} m/s (people walk about 1.3): people standing, or "
+            "m/s divided by --length-unit (headerless and ATC raw files take their velocity in that unit too)?",
             stacklevel=2,
         )
 

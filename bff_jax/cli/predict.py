@@ -202,11 +202,7 @@ def _map_of(args, occupancy):
     if given:
         raise ConfigError(f"{', '.join(given)}: only for a CLiFF-map --model; {args.model} has its own grid")
     model = load_model(args.model)
-    p = np.asarray(model.probabilities)
-    observed = np.asarray(model.dirichlet.n_observations()) > 0
-    computed = model.cells.get("computed")
-    if computed is not None:  # a cell the network skipped has a model only where someone was observed
-        p = np.where((np.asarray(computed, bool) | observed)[..., None], p, 0.0)
+    p = model.modelled_probabilities()  # a cell the network skipped has a model only where someone was observed
     concentration = np.asarray(model.dirichlet.n_observations() + model.dirichlet.alpha, np.float64)
     return p, model.grid, np.broadcast_to(concentration, model.grid.shape)
 

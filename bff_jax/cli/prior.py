@@ -7,8 +7,6 @@ import math
 import warnings
 from pathlib import Path
 
-import numpy as np
-
 from bff_jax import pretrained
 from bff_jax.cli import console, options
 from bff_jax.defaults import CELLS, DEFAULT_ALPHA
@@ -100,16 +98,16 @@ def run(args) -> list[Path]:
     return written
 
 
-MOSTLY_OFF_MAP, ALL_BUT_OFF_MAP = 0.5, 0.99  # shares of the grid's cells off the map: warned of, refused
+ALL_BUT_OFF_MAP = 0.99  # the share of the grid's cells off the map that is refused (prior_map warns from half)
 
 
 def _check_cells_on_map(args, occupancy, grid) -> None:
     """Refuse, before any network runs, a grid nearly all off the map or --cells free with no free cell."""
-    from bff_jax.prior.prior_maps import free_cells
+    from bff_jax.prior.prior_maps import free_cells, off_map_share
 
     x0, x1, y0, y1 = occupancy.grid.extent
     cx, cy = grid.cell_centres()
-    off = float(np.mean((cx < x0) | (cx > x1) | (cy < y0) | (cy > y1)))
+    off = off_map_share(occupancy, cx, cy)
     where = f"--origin {grid.origin[0]:g},{grid.origin[1]:g} and --cell {args.cell:g} over --map {args.map}"
     if off >= ALL_BUT_OFF_MAP and (args.cell > x1 - x0 or args.cell > y1 - y0):
         raise InputError(
@@ -121,8 +119,6 @@ def _check_cells_on_map(args, occupancy, grid) -> None:
             f"{where}: {100 * off:.1f} % of the grid's {grid.n_cells:,} cells lie off the map "
             f"(x {x0:g} to {x1:g}, y {y0:g} to {y1:g} m); an --origin on or near the map?"
         )
-    if off >= MOSTLY_OFF_MAP:
-        warnings.warn(f"{where}: {100 * off:.1f} % of the grid's {grid.n_cells:,} cells lie off the map", stacklevel=2)
     if args.cells == "free" and not free_cells(occupancy, grid).any():
         raise InputError(f"--cells free: no cell of the grid holds a free pixel of --map {args.map}; --cells all?")
 

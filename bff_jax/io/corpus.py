@@ -88,9 +88,15 @@ def read_index(corpus_dir: str | Path) -> dict:
     buildings = index.get("buildings", [])
     if not isinstance(buildings, list):
         raise FormatError(f"{path}: buildings must be a list of {{name, family, role}}, got {type(buildings).__name__}")
+    names: set[str] = set()
     for i, entry in enumerate(buildings):
         if not isinstance(entry, dict) or not isinstance(entry.get("name"), str) or not entry["name"]:
             raise FormatError(f"{path}: building {i} must be an object with a name, got {entry!r:.60}")
+        if Path(entry["name"]).name != entry["name"] or entry["name"] in (".", ".."):
+            raise FormatError(f"{path}: building {entry['name']!r:.60} is not a folder name inside the corpus")
+        if entry["name"] in names:
+            raise FormatError(f"{path}: building {entry['name']!r:.60} is listed twice (one role a building)")
+        names.add(entry["name"])
         if entry.get("role") not in ROLES:
             raise FormatError(
                 f"{path}: building {entry['name']!r:.60} has role {entry.get('role')!r:.60}, not one of {ROLES}"
@@ -121,6 +127,14 @@ def load_building(folder: str | Path, role: str | None = None) -> Building:
         role = role or meta["role"]
     except (KeyError, TypeError, ValueError, IndexError) as e:
         raise FormatError(f"{folder / META}: no valid name, family, role and grid ({e!r:.100})") from None
+    if not (isinstance(name, str) and isinstance(family, str) and role in ROLES):
+        raise FormatError(
+            f"{folder / META}: name and family must be text and role one of {', '.join(ROLES)}, got "
+            f"{name!r:.40}, {family!r:.40}, {role!r:.40}"
+        )
+    (x0, x1, y0, y1), (mx0, mx1, my0, my1) = grid.extent, occupancy.grid.extent
+    if not (x0 < mx1 and mx0 < x1 and y0 < my1 and my0 < y1):
+        raise FormatError(f"{folder / META}: its grid ({grid.describe()}) does not overlap the map {MAP_YAML}")
     data = read_npz(folder / COUNTS, "building's counts file")
     missing = {"counts", "counts_1hz"} - set(data)
     if missing:
@@ -132,6 +146,8 @@ def load_building(folder: str | Path, role: str | None = None) -> Building:
                 f"{folder / COUNTS}: {label} must be non-negative int32 of shape {grid.shape} + (k,), "
                 f"got {c.dtype} {c.shape}"
             )
+    if counts.shape != counts_1hz.shape:
+        raise FormatError(f"{folder / COUNTS}: counts {counts.shape} and counts_1hz {counts_1hz.shape} differ in k")
     return Building(
         name=name,
         family=family,

@@ -78,7 +78,8 @@ def load_kth_tracks(data_dir: str | Path, min_speed: float = DEFAULT_MIN_SPEED) 
 
 
 def floor_field_grid(occupancy: OccupancyMap, origin: tuple[float, float], resolution: float = 1.0) -> Grid:
-    """The grid from `origin` that covers the whole map."""
+    """The grid from `origin` to the map's far corner (its top right), at least one cell: the part of the map
+    left of or below `origin` is not covered (ATC's grid starts at (-42, -40) m, inside its map)."""
     check_occupancy(occupancy)
     origin = tuple(real_array(origin, "origin", shape=(2,)))
     _, x1, _, y1 = occupancy.grid.extent

@@ -204,7 +204,7 @@ def _occupancy_from_pixels(pixels: np.ndarray, negate: bool, occ_th: float, free
         if alpha is not None:
             between &= alpha > 0
         ratio = (occ - free_th) / (occ_th - free_th)
-        values[between] = np.round(1 + 98 * ratio[between]).astype(np.int8)
+        values[between] = np.floor(1 + 98 * ratio[between]).astype(np.int8)  # map_server's cast truncates
     return values
 
 
@@ -261,7 +261,11 @@ def read_ros_map(yaml_path: str | Path) -> OccupancyMap:
     Keys: `image` (path relative to the YAML), `resolution` (m/px), `origin`
     [x, y, yaw] of the lower-left pixel (yaw must be 0), and optional
     `negate` (0), `occupied_thresh` (0.65), `free_thresh` (0.196), `mode`
-    (trinary, scale or raw). Binarised as map_server does.
+    (trinary, scale or raw). Binarised as map_server does (scale values
+    1 + 98 ratio truncated, a transparent pixel unknown in scale mode), with
+    one deliberate difference: the alpha channel is never averaged into the
+    colour (map_server does so in trinary mode, which reads the opaque black
+    walls of a grey+alpha image as unknown and transparent white as unknown).
     """
     path = as_path(yaml_path, "yaml_path")
     meta = load_map_yaml(path)

@@ -71,6 +71,15 @@ class Model:
         """(rows, cols, k) float32 expected transitions (the posterior mean)."""
         return np.asarray(self.dirichlet.mean(), np.float32)
 
+    def modelled_probabilities(self) -> np.ndarray:
+        """`probabilities` with 0 in the cells that have no model: those the prior network skipped
+        (`cell_computed` false) where nobody was observed."""
+        computed = self.cells.get("computed")
+        if computed is None:
+            return self.probabilities
+        observed = np.asarray(self.dirichlet.n_observations()) > 0
+        return np.where((np.asarray(computed, bool) | observed)[..., None], self.probabilities, np.float32(0))
+
     @property
     def k(self) -> int:
         return self.dirichlet.k

@@ -22,7 +22,7 @@ from bff_jax.errors import FormatError, InputError
 from bff_jax.heldout import split_people
 from bff_jax.io import atc_hourly, corpus, datasets, ewap, thor
 from bff_jax.io.maps import OccupancyMap, read_ros_map
-from bff_jax.io.tracks import Tracks, read_headerless_csv
+from bff_jax.io.tracks import Tracks, check_min_speed, read_headerless_csv
 from bff_jax.trajectories import motion_angles_from_positions, resample_mask, speeds_from_positions
 
 ATC_AFTERNOON = "15-20"  # the hours the ATC scene holds: the shipped atc-real set was trained on 9-14
@@ -370,6 +370,7 @@ def load_scene(
     if data_root is not None and not isinstance(data_root, (str, Path)):
         raise InputError(f"data_root: a folder path, got {type(data_root).__name__}")
     speed = e.min_speed if min_speed is None else min_speed
+    check_min_speed(speed)
     occupancy, tracks, pool = e.reader(None if data_root is None else Path(data_root), speed)
     if len(tracks) == 0:
         raise FormatError(f"scene {e.name}: no observations at or above {speed:g} m/s")

@@ -417,6 +417,16 @@ def iter_atc_raw_csv(
     )
 
 
+def check_min_speed(min_speed) -> None:
+    """FormatError unless `min_speed` is a finite number of m/s >= 0."""
+    if (
+        isinstance(min_speed, (bool, np.bool_))
+        or not isinstance(min_speed, (int, float, np.integer, np.floating))
+        or not 0 <= min_speed < math.inf
+    ):
+        raise FormatError(f"min_speed must be a finite number of m/s >= 0 (0 keeps every row), got {min_speed!r:.40}")
+
+
 def _iter_csv(
     path: Path,
     length_unit: LengthUnit,
@@ -431,12 +441,7 @@ def _iter_csv(
     regular_file(path, "track file")
     if angle_unit not in ANGLE_UNITS:
         raise FormatError(f"angle_unit must be one of {', '.join(ANGLE_UNITS)}, got {angle_unit!r}")
-    if (
-        isinstance(min_speed, (bool, np.bool_))
-        or not isinstance(min_speed, (int, float, np.integer, np.floating))
-        or not 0 <= min_speed < math.inf
-    ):
-        raise FormatError(f"min_speed must be a finite number of m/s >= 0 (0 keeps every row), got {min_speed!r}")
+    check_min_speed(min_speed)
     if not whole(chunk_bytes, 1, 2**31):
         raise FormatError(f"chunk_bytes must be a whole number of bytes from 1 to 2^31, got {chunk_bytes!r}")
     return _read_blocks(path, scale, angle_unit, chunk_bytes, float(min_speed), header, scaled, list(columns))

@@ -23,6 +23,7 @@ import math
 
 import numpy as np
 
+from bff_jax import tables
 from bff_jax._checks import person_ids, real_array, scalar, whole
 from bff_jax.defaults import MAX_SPEED
 from bff_jax.errors import InputError
@@ -296,26 +297,32 @@ def markdown_table(table: dict, part: str = "mean") -> str:
     if not isinstance(table, dict) or not all(isinstance(rows, dict) for rows in table.values()):
         raise InputError("table: summary_table's dict {method: {horizon: row}}")
     methods = list(table)
-    horizons = list(table[methods[0]]) if methods else []
+    if not methods:
+        raise InputError("table: summary_table's dict with one or more methods")
+    horizons = list(table[methods[0]])
     keys = {"pairs", f"ade_{part}", f"fde_{part}"}
     for m in methods:
         if list(table[m]) != horizons:
             raise InputError(f"table: method {m!r:.40} has other horizons than {methods[0]!r:.40}")
-        if not all(isinstance(h, (int, float)) and isinstance(table[m][h], dict) for h in horizons):
+        if not all(isinstance(h, (int, float)) and not isinstance(h, bool) and h > 0 for h in horizons) or not all(
+            isinstance(table[m][h], dict) for h in horizons
+        ):
             raise InputError(f"table: method {m!r:.40}: horizons are seconds, rows dicts (summary_table's)")
         if not all(keys <= table[m][h].keys() for h in horizons):
             raise InputError(f"table: method {m!r:.40}: every row needs {', '.join(sorted(keys))} (summary_table's)")
         values = [table[m][h][k] for h in horizons for k in keys]
         if not all(isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool) for v in values):
             raise InputError(f"table: method {m!r:.40}: its rows' pairs and errors must be numbers")
-    head = "| method | " + " | ".join(f"{h:g} s" for h in horizons) + " |"
-    lines = [head, "|---|" + "---|" * len(horizons)]
-    for m in methods:
-        cells = [f"{table[m][h][f'ade_{part}']:.2f} / {table[m][h][f'fde_{part}']:.2f}" for h in horizons]
-        lines.append(f"| {m} | " + " | ".join(cells) + " |")
-    pairs = ", ".join(f"{h:g} s: {table[methods[0]][h]['pairs']}" for h in horizons) if methods else ""
+        if any(v < 0 for v in values):
+            raise InputError(f"table: method {m!r:.40}: pairs and errors are >= 0 (metres, people)")
+    header = ["method", *(f"{h:g} s" for h in horizons)]
+    rows = [
+        [m, *(f"{table[m][h][f'ade_{part}']:.2f} / {table[m][h][f'fde_{part}']:.2f}" for h in horizons)]
+        for m in methods
+    ]
+    pairs = ", ".join(f"{h:g} s: {table[methods[0]][h]['pairs']}" for h in horizons)
     what = "mean over the samples" if part == "mean" else "best of the samples"
-    return "\n".join(lines) + f"\n\nADE / FDE in metres, {what}; people per horizon: {pairs}.\n"
+    return tables.markdown_table(header, rows) + f"\nADE / FDE in metres, {what}; people per horizon: {pairs}.\n"
 
 
 def sampling_interval(tracks: Tracks) -> float:

@@ -7,6 +7,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from bff_jax._checks import real_array, scalar
 from bff_jax.errors import InputError
 from bff_jax.grid import Grid
 from bff_jax.io.maps import OccupancyMap
@@ -111,6 +112,15 @@ def pair_set(
     )
 
 
+def _group(group) -> np.ndarray:
+    group = np.asarray(group)
+    if group.ndim != 1 or group.size == 0 or not np.issubdtype(group.dtype, np.integer) or (group < 0).any():
+        raise InputError(
+            f"group: must be a non-empty 1-D array of environment indices >= 0, got {group.dtype} {group.shape}"
+        )
+    return group
+
+
 def balanced_weights(group: np.ndarray, power: float = 1.0) -> np.ndarray:
     """(n,) sampling weights 1 / (pairs of the pair's environment) ** power, summing to n.
 
@@ -118,13 +128,8 @@ def balanced_weights(group: np.ndarray, power: float = 1.0) -> np.ndarray:
     to their size); power 1 gives every environment the same share; between,
     an environment's share grows as size ** (1 - power).
     """
-    group = np.asarray(group)
-    if group.ndim != 1 or group.size == 0 or not np.issubdtype(group.dtype, np.integer) or (group < 0).any():
-        raise InputError(
-            f"group: must be a non-empty 1-D array of environment indices >= 0, got {group.dtype} {group.shape}"
-        )
-    if not 0.0 <= power <= 1.0:
-        raise InputError(f"power: must lie in [0, 1], got {power}")
+    group = _group(group)
+    power = scalar(power, "power", lambda v: 0 <= v <= 1, "a number in [0, 1]")
     size = np.bincount(group)[group].astype(np.float64)
     w = size**-power
     return w * (group.size / w.sum())
@@ -142,8 +147,7 @@ def observation_weights(observations: np.ndarray, group: np.ndarray, kind: str =
     """
     if kind not in CELL_WEIGHTS:
         raise InputError(f"cell weight: must be one of {', '.join(CELL_WEIGHTS)}, got {kind!r}")
-    observations = np.asarray(observations, np.float64)
-    group = np.asarray(group)
+    observations, group = real_array(observations, "observations"), _group(group)
     if observations.shape != group.shape or (observations < 0).any():
         raise InputError(f"observations: must be >= 0 with the shape of group {group.shape}, got {observations.shape}")
     if kind == "none":

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import warnings
 from pathlib import Path
 
 import jax
@@ -13,7 +14,7 @@ from bff_jax.defaults import CELLS as CELLS
 from bff_jax.defaults import Cells as Cells
 from bff_jax.dirichlet import DEFAULT_ALPHA, DirichletMap
 from bff_jax.errors import InputError
-from bff_jax.grid import Grid, check_grid
+from bff_jax.grid import Grid, cell_floor, check_grid
 from bff_jax.io.maps import OccupancyMap, check_occupancy
 from bff_jax.io.model_file import load_model, save_model
 from bff_jax.parallel import Mesh, batch_placer
@@ -89,16 +90,48 @@ class PriorMap:
 
 
 def free_cells(occupancy: OccupancyMap, grid: Grid) -> np.ndarray:
-    """(rows, cols) bool: cells with at least one free map pixel."""
+    """(rows, cols) bool: cells that overlap at least one free map pixel (by area: a pixel larger than the
+    cells frees every cell it covers; edges that only touch, to rounding, do not count)."""
     check_occupancy(occupancy)
     check_grid(grid)
     rows, cols = np.nonzero(occupancy.values == 0)
-    x, y = occupancy.grid.cell_centres()
-    row, col, inside = grid.cell_index(x[rows, cols], y[rows, cols])
+    (ox, oy), pixel = occupancy.grid.origin, occupancy.grid.resolution
+    (gx, gy), cell = grid.origin, grid.resolution
+    spans = []
+    for index, o, g in ((cols, ox, gx), (rows, oy, gy)):
+        start = o + index * pixel
+        first = cell_floor(start, g, cell).astype(np.int64)
+        last = (-cell_floor(-(start + pixel), -g, cell)).astype(np.int64) - 1  # ceil of the far edge, less one
+        spans.append((first, np.maximum(last, first)))
     out = np.zeros(grid.shape, bool)
-    inside = np.asarray(inside)
-    out[np.asarray(row)[inside], np.asarray(col)[inside]] = True
+    (c0, c1), (r0, r1) = spans
+    for dr in range(int((r1 - r0).max(initial=0)) + 1):
+        for dc in range(int((c1 - c0).max(initial=0)) + 1):
+            r, c = r0 + dr, c0 + dc
+            keep = (r <= r1) & (c <= c1) & (r >= 0) & (r < grid.shape[0]) & (c >= 0) & (c < grid.shape[1])
+            out[r[keep], c[keep]] = True
     return out
+
+
+MOSTLY_OFF_MAP = 0.5  # the share of a grid's cell centres off the map that is warned of
+
+
+def off_map_share(occupancy: OccupancyMap, cx, cy) -> float:
+    """The share of cell centres (cx, cy) outside the map's extent."""
+    x0, x1, y0, y1 = occupancy.grid.extent
+    return float(np.mean((cx < x0) | (cx > x1) | (cy < y0) | (cy > y1)))
+
+
+def warn_off_map(occupancy: OccupancyMap, grid: Grid, cx, cy) -> None:
+    """A warning where most of the grid lies off the map: those cells' windows see nothing of it."""
+    off = off_map_share(occupancy, cx, cy)
+    if off >= MOSTLY_OFF_MAP:
+        x0, x1, y0, y1 = occupancy.grid.extent
+        warnings.warn(
+            f"{100 * off:.1f} % of the grid's {grid.n_cells:,} cells lie off the map (x {x0:g} to {x1:g}, "
+            f"y {y0:g} to {y1:g} m): their priors see no wall; another frame?",
+            stacklevel=3,
+        )
 
 
 MAX_BATCH = 65_536  # windows per inference call at most (each call pads its batch to this size)
@@ -152,6 +185,7 @@ def prior_map(
     scale = window_scale(input_resolution, occupancy.resolution)
     mask = np.ones(grid.shape, bool) if cells == "all" else free_cells(occupancy, grid)
     cx, cy = grid.cell_centres()
+    warn_off_map(occupancy, grid, cx, cy)
     rows, cols = np.nonzero(mask)
     predict = jitted_predict(net, mesh) if mesh is not None else cached_predict(net, variables, batch)
     put = batch_placer(mesh, batch=batch)

@@ -22,6 +22,7 @@ from tqdm.auto import tqdm
 from bff_jax._checks import real_array
 from bff_jax._files import atomic_path
 from bff_jax.alpha import dirichlet_multinomial_log_marginals
+from bff_jax.defaults import MAX_ALPHA
 from bff_jax.errors import ConfigError, InputError
 from bff_jax.parallel import Mesh, batch_placer, batch_sharding, replicated
 from bff_jax.prior import checkpoints, models
@@ -69,6 +70,8 @@ def validation_loss(preds: np.ndarray, targets: np.ndarray, kind: str, concentra
         preds, concentration = preds[:, :-1], preds[:, -1]
     if preds.shape != targets.shape:
         raise InputError(f"preds (n, k) or (n, k + 1) and targets (n, k): got {preds.shape} and {targets.shape}")
+    if kind not in LOSSES:
+        raise InputError(f"kind: one of {', '.join(LOSSES)}, got {kind!r:.40}")
     if kind == "dm":
         return float(centre_loss(jnp.asarray(preds), jnp.asarray(targets), kind, concentration))
     return float(np.mean((preds - targets) ** 2))
@@ -127,6 +130,14 @@ class TrainConfig:
             value = getattr(self, name)
             if isinstance(value, bool) or not (isinstance(value, (int, float)) and 0 < value < float("inf")):
                 raise ConfigError(f"TrainConfig: {name} must be a positive number, got {value!r}")
+        for name in ("augment", "centre_only"):
+            if not isinstance(getattr(self, name), bool):
+                raise ConfigError(f"TrainConfig: {name} must be true or false, got {getattr(self, name)!r:.40}")
+        if self.concentration > MAX_ALPHA:
+            raise ConfigError(
+                f"TrainConfig: concentration must be at most {MAX_ALPHA:g} (float32 overflows past it), "
+                f"got {self.concentration:g}"
+            )
         if self.learning_rate > MAX_LEARNING_RATE:
             raise ConfigError(
                 f"TrainConfig: learning_rate must be at most {MAX_LEARNING_RATE:g} (Adam's steps are that many "
@@ -402,12 +413,16 @@ def fit(
         raise ConfigError(
             f"loss: a network with a concentration head learns it from the dm loss only, got {config.loss!r}"
         )
-    if config.loss == "dm":
-        for name, t in (("train_data", targets), ("val_data", None if val_data is None else np.asarray(val_data[1]))):
-            if t is not None and not (np.all(t >= 0) and np.all(t == np.rint(t))):
-                raise InputError(f"{name}: the dm loss takes counts (whole numbers >= 0) as targets, not distributions")
     val_windows, val_targets = (windows, targets) if val_data is None else (np.asarray(a, np.float32) for a in val_data)
     _check_data(val_windows, val_targets, net, "val_data")
+    for name, t in (("train_data", targets), ("val_data", val_targets)):
+        if config.loss == "dm" and not (np.all(t >= 0) and np.all(t == np.rint(t))):
+            raise InputError(f"{name}: the dm loss takes counts (whole numbers >= 0) as targets, not distributions")
+        if config.loss != "dm" and not (np.all(t >= 0) and np.allclose(t.sum(-1), 1, atol=1e-3)):
+            raise InputError(
+                f"{name}: the {config.loss} loss takes distributions (rows >= 0 summing to 1) as targets; counts "
+                "are the dm loss's"
+            )
     weights = None if weights is None else _checked_weights(weights, windows.shape[0])
     run_dir = Path(run_dir)
     mgr = checkpoints.manager(run_dir / "checkpoints", config.keep_last)
@@ -476,6 +491,9 @@ def _check_data(windows, targets, net: NetConfig, name: str):
         raise InputError(f"{name}: targets must be ({windows.shape[0]}, {net.k}), got {targets.shape}")
     if windows.shape[0] == 0:
         raise InputError(f"{name}: no training pairs")
+    for part, values in (("windows", windows), ("targets", targets)):
+        if not np.isfinite(values).all():
+            raise InputError(f"{name}: {part} hold {int((~np.isfinite(values)).sum()):,} NaN or infinite values")
 
 
 def write_history(history: list[dict], run_dir: Path) -> None:

@@ -100,7 +100,8 @@ def run(config: Config, workdir: Path) -> list[dict]:
     The network and resolutions come from the priors' run; the ETH scenes
     use curve steps of `scenes.EWAP_CHUNK` observations.
     """
-    source_run, chosen = choose_priors(config.priors)
+    unseen = frozenset(ewap.SCENE_NAMES) if config.ewap_dir else frozenset()  # the real scenes it scores
+    source_run, chosen = choose_priors(config.priors, unseen=unseen)
     config = source_run.settings_for_priors(config)
     print(f"priors: {chosen} ({source_run.path})")
     out = RunDir(workdir)

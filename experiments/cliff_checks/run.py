@@ -16,7 +16,7 @@ import numpy as np
 
 import bff_jax as bff
 from bff_jax.errors import ConfigError
-from bff_jax.io import atc_hourly, thor
+from bff_jax.io import atc_hourly, datasets, thor
 from bff_jax.io.model_file import load_model
 from bff_jax.scores import score_report
 from experiments.cliff_checks.config import Config
@@ -33,9 +33,16 @@ def run(config: Config, workdir: Path) -> dict:
         raise ConfigError(
             f"atc_prior: {config.atc_prior} is on {atc_prior.grid.describe()}, not the ATC grid of the checks"
         )
-    load_model(config.thor_prior)  # read (and refused) before the long work
+    room = thor.load_room(data / "thor")
+    thor_prior = load_model(config.thor_prior)  # read (and refused) before the long work
+    room_grid = datasets.floor_field_grid(room.occupancy, room.occupancy.origin, thor_prior.grid.resolution)
+    if thor_prior.grid != room_grid:
+        raise ConfigError(
+            f"thor_prior: {config.thor_prior} is on {thor_prior.grid.describe()}, not THÖR3's floor-field grid "
+            f"({room_grid.describe()}): not a prior of the THÖR3 room"
+        )
     out = reference_and_west(data, atc_prior.probabilities)
-    out["round_trip_thor3"] = round_trip(data, config.thor_prior)
+    out["round_trip_thor3"] = round_trip(room, thor_prior, config.thor_prior)
     RunDir(workdir).write_json(Path(workdir) / "checks.json", out)
     print(json.dumps(out, indent=1))
     return out
@@ -78,10 +85,9 @@ def reference_and_west(data: Path, atc_prior: np.ndarray) -> dict:
     return out
 
 
-def round_trip(data: Path, prior_file: str) -> dict:
-    """A THÖR3 prior written as a mod_ros XML and read back onto its grid: L before and after."""
-    room = thor.load_room(data / "thor")
-    prior = load_model(prior_file)
+def round_trip(room: thor.Room, prior, prior_file: str) -> dict:
+    """A THÖR3 prior (a loaded model file) written as a mod_ros XML and read back onto its grid: L before and
+    after."""
     xya = (room.tracks.x, room.tracks.y, room.tracks.motion_angle)
     with tempfile.TemporaryDirectory() as folder:
         path = bff.write_cliff_xml(

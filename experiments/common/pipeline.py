@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import json
 import subprocess
 from collections.abc import Mapping
@@ -170,7 +171,8 @@ def train_priors(
             val_w, val_t, _ = training_pairs(occupancy, grid, val_counts, scale, w, m, unknown, inputs)
         except ValueError as err:
             raise InputError(f"validation tracks: {err}") from None
-        check_targets(folder, {"min_cell_count": m, "train_cells": len(train_t), "val_cells": len(val_t)})
+        targets = {"min_cell_count": m, "train_cells": len(train_t), "val_cells": len(val_t)}
+        check_targets(folder, targets | {"train_counts": digest(train_counts), "val_counts": digest(val_counts)})
         desc = f"prior {resolution_label(resolution)}/px"
         result = fit(
             settings.net,
@@ -226,16 +228,24 @@ def trained_or_given(given: str | None, train, settings: S) -> tuple[dict[float,
 
 
 TARGETS_FILE = "targets.json"
+# The settings a run's networks learn from beside the network and training ones: a resume must keep them.
+TRAINING_FIELDS = ("grid_resolution", "min_cell_count", "min_speed")
+
+
+def digest(counts) -> str:
+    """A short fingerprint of a floor field's counts: other data with the same cells has another."""
+    return hashlib.sha256(np.ascontiguousarray(counts, np.int64).tobytes()).hexdigest()[:16]
 
 
 def check_targets(folder: Path, targets: dict) -> None:
-    """Record what a network trains on; refuse to resume one that was trained on other cells."""
+    """Record what a network trains on; refuse to resume one that was trained on other cells or counts (a
+    record written before the counts' fingerprints were kept is checked on its cells)."""
     path = folder / TARGETS_FILE
     if path.is_file():
         saved = json.loads(path.read_text())
-        differ = [f"{k} {saved.get(k)} vs {v}" for k, v in targets.items() if saved.get(k) != v]
+        differ = [f"{k} {saved.get(k)} vs {v}" for k, v in targets.items() if k in saved and saved[k] != v]
         if differ:
-            raise InputError(f"{folder}: its network was trained on other cells ({', '.join(differ)})")
+            raise InputError(f"{folder}: its network was trained on other cells or counts ({', '.join(differ)})")
         return
     folder.mkdir(parents=True, exist_ok=True)
     with atomic_path(path) as tmp:

@@ -16,9 +16,10 @@ import numpy as np
 
 from bff_jax import plots
 from bff_jax._files import read_json
+from bff_jax._system import check_memory
 from bff_jax.cliff_maps import CliffMap, cliff_from_probabilities, cliff_to_grid
 from bff_jax.defaults import DEFAULT_MIN_SPEED
-from bff_jax.errors import ConfigError
+from bff_jax.errors import ConfigError, InputError
 from bff_jax.floor_field import floor_field, transition_counts
 from bff_jax.grid import Grid
 from bff_jax.io.cliff import read_cliff, write_cliff_csv
@@ -26,6 +27,7 @@ from bff_jax.io.maps import OccupancyMap
 from bff_jax.io.tracks import Tracks
 from bff_jax.posterior import posterior
 from bff_jax.predict.rollout import (
+    MAX_REACH,
     Choose,
     CliffMotionMap,
     MotionMap,
@@ -258,9 +260,21 @@ def check_prediction(config) -> None:
     for name in ("observe", "samples"):
         if getattr(config, name) < 1:
             raise ConfigError(f"{name}: at least 1, got {getattr(config, name)}")
-    for name in ("horizon", "dt", "alpha", "radius"):
-        if not 0 < getattr(config, name) < math.inf:
+    for name in ("horizon", "dt", "alpha", "radius", "confidence_half"):
+        if hasattr(config, name) and not 0 < getattr(config, name) < math.inf:
             raise ConfigError(f"{name}: must be a positive number, got {getattr(config, name)}")
+    if not config.radius < MAX_REACH**2:
+        raise ConfigError(
+            f"radius: the client's squared distance (m^2), below {MAX_REACH**2:.0e} (a reach of {MAX_REACH:.0e} m), "
+            f"got {config.radius:g}"
+        )
+    if not all(isinstance(s, int) and 0 <= s < 2**63 for s in config.seeds):
+        raise ConfigError(f"seeds: sampling seeds are whole numbers from 0 to 2^63 - 1, got {config.seeds!r:.80}")
+    for name in ("seeds", "priors"):
+        values = getattr(config, name)
+        if len(set(values)) < len(values):
+            twice = sorted({str(v) for v in values if values.count(v) > 1})
+            raise ConfigError(f"{name}: {', '.join(twice)} given more than once (each run or row once)")
     if not 0 <= config.beta < math.inf:
         raise ConfigError(f"beta: a number >= 0, got {config.beta}")
     if not config.beta_grid or not all(0 <= b < math.inf for b in config.beta_grid):
@@ -270,6 +284,23 @@ def check_prediction(config) -> None:
     for name in config.priors:
         if not run_dir(name, "priors").has_trained_priors():
             raise ConfigError(f"priors: {name} holds no trained priors (settings.json and priors/<res>/)")
+
+
+FUTURE_BYTES = 64  # memory per point of a future: the rollout's float32, its float64 copy and the errors
+
+
+def check_room(config, room: Room) -> None:
+    """ConfigError, before its futures are sampled, where a room's people, samples and steps would not fit in
+    memory."""
+    people, steps = len(room.cases), room.cases.truth.shape[1]
+    try:
+        check_memory(
+            FUTURE_BYTES * people * config.samples * steps,
+            f"{room.name}: {people:,} people x {config.samples:,} samples x {steps:,} steps",
+            "fewer samples or a shorter horizon",
+        )
+    except InputError as err:
+        raise ConfigError(f"samples, horizon: {err}") from None
 
 
 def check_peer(folder: str, python: str) -> None:
@@ -305,7 +336,7 @@ def table_record(methods: dict[str, list[dict]], horizons: dict[float, int], pai
     over the people both of its methods have (a future that ended elsewhere does not shrink it)."""
 
     def has(names) -> dict:
-        return {h: np.all([np.isfinite(r[h]["ade_mean"]) for n in names for r in methods[n]], axis=0) for h in horizons}
+        return {h: np.all([~np.isnan(r[h]["ade_mean"]) for n in names for r in methods[n]], axis=0) for h in horizons}
 
     matched = has(methods)
     rows: dict = {}

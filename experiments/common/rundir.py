@@ -22,9 +22,10 @@ from typing import cast
 from bff_jax import pretrained
 from bff_jax._files import atomic_path, json_safe
 from bff_jax.errors import ConfigError
+from bff_jax.io import atc_hourly, registry
 from bff_jax.prior.checkpoints import has_checkpoint
 from bff_jax.prior.nets import NetConfig
-from bff_jax.prior.train import TrainConfig
+from bff_jax.prior.train import RESUME_FIELDS, TrainConfig
 from experiments.common.settings import PRESETS, Preset, S
 
 SETTINGS = "settings.json"
@@ -111,8 +112,49 @@ class RunDir:
             tmp.write_text(text)
         return path
 
-    def write_settings(self, record: dict) -> Path:
+    def write_settings(self, record: dict, training: tuple[str, ...] = ()) -> Path:
+        """settings.json; refused (ConfigError, the folder left as it was) where networks trained in this folder
+        were made with another network, other training settings (`RESUME_FIELDS`), more epochs than `record`
+        asks for, or other values of the top-level `training` fields (what the networks learn from)."""
+        differ = self._training_differs(record, training)
+        if differ:
+            raise ConfigError(
+                f"{self.path}: its networks were trained with other settings or data (run folder, requested): "
+                f"{'; '.join(differ)} (to start afresh, choose another --workdir or remove {self.path})"
+            )
         return self.write_json(self.settings_file, record)
+
+    def _training_differs(self, record: dict, training: tuple[str, ...]) -> list[str]:
+        trained = (self.path / "priors").is_dir() and any(has_checkpoint(d) for d in (self.path / "priors").iterdir())
+        if not (trained and self.settings_file.is_file()):
+            return []
+        saved, wanted = self.settings(), json.loads(json.dumps(json_safe(record)))  # tuples as lists, as read back
+        differ = [
+            f"{k} {saved.get(k)!r:.80} vs {wanted.get(k)!r:.80}" for k in training if saved.get(k) != wanted.get(k)
+        ]
+        if self._architecture(saved) != self._architecture(wanted):
+            differ.append("network settings (net)")
+        old, new = saved.get("train", {}), wanted.get("train", {})
+        differ += [f"train.{k} {old.get(k)!r} vs {new.get(k)!r}" for k in RESUME_FIELDS if old.get(k) != new.get(k)]
+        done = max((self._epochs_trained(d) for d in (self.path / "priors").iterdir()), default=0)
+        if isinstance(new.get("epochs"), int) and new["epochs"] < done:
+            differ.append(f"train.epochs: {done} already trained vs {new['epochs']}")
+        return differ
+
+    @staticmethod
+    def _architecture(record: dict):
+        try:
+            return NetConfig.from_dict(record["net"]).architecture()
+        except (KeyError, TypeError, ValueError):
+            return record.get("net")
+
+    @staticmethod
+    def _epochs_trained(folder: Path) -> int:
+        try:
+            history = json.loads((folder / "history.json").read_text())
+        except (OSError, ValueError):
+            return 0
+        return len(history) if isinstance(history, list) else 0
 
     def seen_scenes(self) -> set[str]:
         """The real scenes the run's networks were trained on, by registry name ("atc" for ATC hours); none for
@@ -126,6 +168,28 @@ class RunDir:
         if "atc" in source or "ATC" in str(source.get("dataset", "")):
             seen.add("atc")
         return seen
+
+    def seen_atc_hours(self, data_dir: str | Path) -> set[int]:
+        """The hours of the ATC day in `data_dir` (a folder of that day's name) whose tracks the run's networks
+        were trained or validated on; none for a folder without settings.json."""
+        if not self.settings_file.is_file():
+            return set()
+        source = self.settings().get("data_source", {})
+        if not isinstance(source, dict):
+            return set()
+        day, texts = Path(data_dir).name, []
+        if "ATC" in str(source.get("dataset", "")) and Path(str(source.get("path"))).name == day:  # real_atc
+            texts.append(source.get("train_hours", ""))  # their _train files trained, their _test files validated
+        atc = source.get("atc")
+        if isinstance(atc, dict) and Path(str(atc.get("path"))).name == day:  # train_corpus with the ATC hours
+            texts.append(atc.get("hours", ""))
+        scene = (source.get("scenes") or {}).get("atc")
+        if isinstance(scene, dict) and scene.get("folder") == day:  # the registry's ATC scene
+            texts.append(registry.ATC_AFTERNOON)
+        try:
+            return {h for text in texts for h in atc_hourly.parse_hours(text)}
+        except ValueError as err:
+            raise ConfigError(f"{self.settings_file}: data_source: ATC hours: {err}") from None
 
     def settings(self) -> dict:
         """The settings.json record; ValueError naming the file when it is missing or unreadable."""

@@ -8,7 +8,7 @@ import json
 import math
 from typing import Literal, TypeVar, cast, get_args
 
-from bff_jax.defaults import DEFAULT_MIN_SPEED, MISSING_POLICIES, Missing
+from bff_jax.defaults import DEFAULT_MIN_SPEED, MAX_ALPHA, MISSING_POLICIES, Missing
 from bff_jax.errors import ConfigError
 from bff_jax.likelihood import FITTED_ALPHAS, Alpha
 from bff_jax.prior.nets import NetConfig, tiny_config
@@ -101,8 +101,10 @@ def _check(settings: Settings) -> None:
     if len(set(settings.resolutions)) != len(settings.resolutions):
         raise ConfigError(f"resolutions: each may appear once, got {settings.resolutions}")
     a = settings.alpha
-    if a not in FITTED_ALPHAS and not (isinstance(a, (int, float)) and _is_number(a) and math.isfinite(a) and a >= 0):
-        raise ConfigError(f"alpha: must be a number >= 0, 'fit' or 'fit-people', got {settings.alpha!r}")
+    if a not in FITTED_ALPHAS and not (isinstance(a, (int, float)) and _is_number(a) and 0 <= a <= MAX_ALPHA):
+        raise ConfigError(
+            f"alpha: must be a number from 0 to {MAX_ALPHA:g}, 'fit' or 'fit-people', got {settings.alpha!r:.40}"
+        )
     if not (_is_number(settings.min_speed) and math.isfinite(settings.min_speed) and settings.min_speed >= 0):
         raise ConfigError(f"min_speed: must be a number of m/s >= 0 (0 keeps every row), got {settings.min_speed!r}")
     for name in ("chunk", "max_n", "fig4_n", "min_cell_count"):

@@ -80,8 +80,9 @@ def environments(settings: Config, shared: Path | None) -> dict[str, tuple[pipel
     atc_dir = shared / scenes.ATC_DIR
     if atc_dir.is_dir():
         occupancy = atc_hourly.load_map(atc_dir)
-        grid = datasets.floor_field_grid(occupancy, datasets.ATC_GRID_ORIGIN)
-        test = atc_hourly.load_hours(atc_dir, atc_hourly.parse_hours("15-20"), atc_hourly.PARTS).tracks
+        grid = datasets.floor_field_grid(occupancy, datasets.ATC_GRID_ORIGIN, settings.grid_resolution)
+        hours = atc_hourly.parse_hours("15-20")
+        test = atc_hourly.load_hours(atc_dir, hours, atc_hourly.PARTS, settings.min_speed).tracks
         envs["ATC real, 15-20 h"] = (pipeline.Environment("atc", "ATC 15-20", occupancy, grid, test, test), "atc-real")
     if (shared / scenes.THOR_DIR).is_dir():
         envs["THÖR3"] = (scenes.thor_environment(thor.load_room(shared / scenes.THOR_DIR), settings), "atc-real")
@@ -114,7 +115,10 @@ def run(config: Config, workdir: Path) -> dict:
         networks = {resolution: prior_set.checkpoint(resolution)}
         pm = pipeline.map_priors(networks, env, None, k, progress=config.progress, unknown=unknown)
         prior = np.asarray(next(iter(pm.values())).prior, np.float64)
-        records[name] = scene_study(name, env, prior, k) | {"prior": f"pretrained:{set_name} {resolution:g} m"}
+        records[name] = scene_study(name, env, prior, k) | {
+            "prior": f"pretrained:{set_name} {resolution:g} m",
+            "settings": config.to_dict(),
+        }
         print(f"{name}: done", flush=True)
     with atomic_path(out / "effective_alpha.json") as tmp:
         tmp.write_text(json.dumps(records, indent=1))

@@ -191,6 +191,13 @@ def run(config: Config, workdir: Path) -> dict:
         raise ConfigError("data_dir is required: the hourly ATC folder (--set data_dir=../shared/data/atc-20121024)")
     all_day_hours, hours = _hours(config)
     network = _network(config)
+    seen = rundir.run_dir(config.priors, "priors").seen_atc_hours(config.data_dir) & set(hours)
+    if seen:
+        seen_text = atc_hourly.format_hours(sorted(seen))
+        raise ConfigError(
+            f"priors: {config.priors} was trained on ATC hours {seen_text} of this day, which "
+            "hours would score: choose hours it never saw or other priors"
+        )
     data_dir, offset = config.data_dir, config.utc_offset
     files = atc_hourly.hour_files(data_dir)
     if not any((h, "train") in files and (h, "test") in files for h in hours):  # before the prior map

@@ -35,6 +35,7 @@ from experiments.common.prediction import (
     Peer,
     Room,
     Step,
+    check_room,
     cliff_map,
     cost,
     export,
@@ -157,6 +158,8 @@ def run(config: Config, workdir: Path) -> dict:
     if np.isin(noon.person_id, np.concatenate([morning.person_id, afternoon.person_id])).any():
         raise ConfigError("tune_hours: people of the tuning hours are also in the maps' or the predicted files")
     tune_room = Room("atc tuning hours", occupancy, 1.0, cases_of(config, noon, config.people), grid)
+    for r in (room, tune_room):
+        check_room(config, r)
     root = RunDir(workdir)
     root.path.mkdir(parents=True, exist_ok=True)
     c = room.cases

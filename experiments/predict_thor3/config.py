@@ -67,9 +67,6 @@ class Config:
         if self.peer is not None and self.peer_python is not None:
             check_peer(self.peer, self.peer_python)
         check_prediction(self)
-        for name in ("horizon", "dt", "alpha", "confidence_half", "radius"):
-            if not getattr(self, name) > 0:
-                raise ConfigError(f"{name}: must be positive, got {getattr(self, name)}")
         for name in (*self.tune_on, "thor3"):
             try:
                 rate = registry.entry(name).rate_hz

@@ -30,6 +30,7 @@ from experiments.common.prediction import (
     Peer,
     Room,
     Step,
+    check_room,
     cliff_map,
     cost,
     export,
@@ -121,6 +122,7 @@ def tuned_step(config: Config, prior: str) -> tuple[Step, dict]:
     costs: dict = {}
     for name in config.tune_on:
         room, _ = load_room(config, name)
+        check_room(config, room)
         m = prior_map(room, prior, config.alpha)
         horizons = horizon_steps(HORIZONS, config.dt, room.cases.truth.shape[1])
         single = np.zeros(len(room.cases), int)
@@ -146,6 +148,9 @@ def run(config: Config, workdir: Path) -> dict:
     root = RunDir(workdir)
     root.path.mkdir(parents=True, exist_ok=True)
     c = room.cases
+    check_room(config, room)
+    if config.folds > len(c):
+        raise ConfigError(f"folds: {config.folds} folds of {len(c)} people; at most one fold a person")
     horizons = horizon_steps(HORIZONS, config.dt, c.truth.shape[1])
     print(f"predict_thor3: {len(c)} people ({c.skipped} left out), {c.truth.shape[1]} steps of {config.dt} s")
     priors = {name: prior_map(room, name, config.alpha) for name in config.priors}

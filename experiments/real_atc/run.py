@@ -122,13 +122,22 @@ def run(config: Config, workdir: Path) -> dict:
         raise ConfigError("data_dir is required: the hourly ATC folder (--set data_dir=../shared/data/atc-20121024)")
     data_dir = config.data_dir
     train_hours, test_hours = _hours(config)
+    if config.priors is not None:
+        seen = run_dir(config.priors, "priors").seen_atc_hours(data_dir) & set(test_hours)
+        if seen:
+            seen_text = atc_hourly.format_hours(sorted(seen))
+            raise ConfigError(
+                f"priors: {config.priors} was trained on ATC hours {seen_text} of this day, "
+                "which test_hours would score: choose test hours it never saw or other priors"
+            )
     cliff_maps = pipeline.read_cliffs(config.cliff)
     sim = _sim_priors(config.sim_priors)
     out = RunDir(workdir)
     env, parts, source = _load(config, data_dir, train_hours, test_hours)
     pipeline.given_priors(config.priors)  # a refused --set priors leaves the work folder as it was
     pipeline.check_networks_fit(config, [env.occupancy])
-    written = [out.write_settings(config.to_dict() | {"data_source": source})]
+    training = (*pipeline.TRAINING_FIELDS, "data_dir", "train_hours")  # its data_source names the test hours too
+    written = [out.write_settings(config.to_dict() | {"data_source": source}, training)]
 
     def train():
         try:
@@ -190,7 +199,8 @@ def _load(config: Config, data_dir: str, train_hours, test_hours) -> tuple[Envir
         "evaluation": atc_hourly.load_hours(data_dir, test_hours, atc_hourly.PARTS, config.min_speed),
     }
     test = parts["evaluation"].tracks
-    label = f"ATC, hours {test_text} (priors from hours {train_text})"
+    trained = f"priors from hours {train_text}" if config.priors is None else f"priors {config.priors}"
+    label = f"ATC, hours {test_text} ({trained})"
     source = {
         "kind": "real",
         "path": str(data_dir),

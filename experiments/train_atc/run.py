@@ -32,7 +32,8 @@ def run(config: Config, workdir: Path) -> dict:
     source = pipeline.data_source(data_dir)
     pipeline.given_priors(config.priors)  # a refused --set priors leaves the work folder as it was
     pipeline.check_networks_fit(config, [env.occupancy])
-    written = [out.write_settings(config.to_dict() | {"data_source": source})]
+    record = config.to_dict() | {"data_source": source}
+    written = [out.write_settings(record, (*pipeline.TRAINING_FIELDS, "data_source"))]
 
     def train():
         try:

@@ -43,7 +43,8 @@ def run(config: Config, workdir: Path) -> dict:
         "dropped_stationary": {n: e.fit.n_dropped for n, e in envs.items()},
     }
     train_env, test_env = envs[config.train_scene], envs[config.test_scene]
-    written.append(out.write_settings(config.to_dict() | {"data_source": source, "unknown_as": UNKNOWN_AS}))
+    record = config.to_dict() | {"data_source": source, "unknown_as": UNKNOWN_AS}
+    written.append(out.write_settings(record, (*pipeline.TRAINING_FIELDS, "data_source", "train_scene", "unknown_as")))
     # Only two scenes: validate on the training scene itself so the test scene stays unseen.
     networks = pipeline.train_priors(
         out,

@@ -163,12 +163,13 @@ def start_variables(config: Config) -> dict | None:
 
 
 def check_no_leak(config: Config) -> None:
-    """ConfigError where `start` or `companion` was trained on a scene that a fold leaves out."""
-    # A start network matters to the folds trained now; a companion to every fold the table scores.
-    scope = {"start": set(config.folds) - {ALL}, "companion": set(config.scenes)}
-    for field in ("start", "companion"):
-        network = getattr(config, field)
-        leaks = sorted(run_dir(network).seen_scenes() & scope[field]) if network else []
+    """ConfigError where `start`, `companion` or a baseline was trained on a scene that a fold leaves out."""
+    # A start network matters to the folds trained now; a companion to every fold the table scores; a
+    # baseline to the left-out scene of each fold it is scored on.
+    left_out = set(config.folds) - {ALL}
+    scope = {"start": left_out, "companion": set(config.scenes), "baselines": left_out}
+    for field, network in _networks(config):
+        leaks = sorted(run_dir(network, field).seen_scenes() & scope[field]) if network else []
         if leaks:
             raise ConfigError(
                 f"{field}: {network} was trained on {', '.join(leaks)}, which a fold leaves out; use a network "
@@ -413,10 +414,14 @@ def run(config: Config, workdir: Path) -> dict:
     return record
 
 
+def _networks(config: Config) -> list[tuple[str, str | None]]:
+    """(setting, network) of the networks a run takes from elsewhere: start, companion and each baseline."""
+    return [("start", config.start), ("companion", config.companion), *(("baselines", b) for b in config.baselines)]
+
+
 def check_networks(config: Config) -> None:
     """ConfigError, before any fold is trained, for a start, companion or baseline without trained networks."""
-    named = [("start", config.start), ("companion", config.companion)] + [("baselines", b) for b in config.baselines]
-    for field, network in named:
+    for field, network in _networks(config):
         if network is not None and not run_dir(network, field).has_trained_priors():
             raise ConfigError(f"{field}: {network} holds no trained priors (settings.json and priors/<res>/)")
 

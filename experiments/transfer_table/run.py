@@ -68,9 +68,12 @@ def scenes(shared: Path | None, corpus_dir: Path | None, cell: float = 1.0) -> l
     loaded = [registry.load_scene("sim-kth")]
     if shared is not None:
         missing = [e for e in registry.REAL if not (shared / str(e.folder)).is_dir()]
+        if len(missing) == len(registry.REAL):
+            what = "no such folder" if not shared.is_dir() else "holds none of the real scenes' folders"
+            raise ConfigError(f"shared: {shared}: {what} (../shared/data holds thor/, ewap/, ...)")
         if missing:
             names = ", ".join(f"{e.name} ({e.folder}/)" for e in missing)
-            print(f"transfer_table: {shared} lacks {names}: left out", flush=True)
+            print(f"transfer_table: {shared} lacks {names}: left out", file=sys.stderr, flush=True)
         loaded += [registry.load_scene(e.name, shared) for e in registry.REAL if e not in missing]
     if corpus_dir is not None:
         loaded += [registry.load_scene(e) for e in registry.corpus_entries(corpus_dir)]
