@@ -98,3 +98,9 @@ def test_bad_folders_and_files(tmp_path):
     (scene / "obsmat.txt").write_text("\n".join(lines))
     with pytest.raises(ValueError, match="line 5: non-numeric"):
         ewap.read_obsmat(scene / "obsmat.txt")
+
+
+def test_a_map_resolution_that_is_no_pixel_size_is_named():
+    for resolution in (0, -0.05, float("nan"), 100):
+        with pytest.raises(ValueError, match=r"resolution: the map.s metres per pixel, 0\.001 to 10"):
+            ewap.load_scene(EWAP, "seq_eth", resolution)  # before the folder is read: it need not be there

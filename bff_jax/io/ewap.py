@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
-from bff_jax._checks import real_array
+from bff_jax._checks import real_array, scalar
 from bff_jax._files import as_path, regular_file, text_lines
 from bff_jax.errors import FormatError, InputError
 from bff_jax.grid import Grid
@@ -174,6 +174,8 @@ def world_occupancy(
 
 
 def load_scene(data_dir: str | Path, name: str, resolution: float = 0.05) -> Scene:
+    """The scene in `data_dir`/`name`: its tracks and its world-frame map of `resolution`-metre pixels."""
+    resolution = scalar(resolution, "resolution", lambda v: 1e-3 <= v <= 10, "the map's metres per pixel, 0.001 to 10")
     folder = scene_dir(data_dir, name)
     tracks = read_obsmat(folder / "obsmat.txt")
     h = read_homography(folder / "H.txt")
