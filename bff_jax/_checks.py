@@ -111,7 +111,8 @@ def check_real(value, name: str) -> None:
         raise InputError(f"{name}: complex numbers are not allowed; pass real ones")
     if is_traced(value):
         return
-    if dtype.kind in "mM" or not (np.issubdtype(dtype, np.integer) or np.issubdtype(dtype, np.floating)):
+    floating = np.issubdtype(dtype, np.floating) or dtype == jax.numpy.bfloat16  # no NumPy float type
+    if dtype.kind in "mM" or not (np.issubdtype(dtype, np.integer) or floating):
         raise InputError(f"{name}: must be real numbers, got {dtype}")
     if dtype.itemsize > 8:
         raise InputError(f"{name}: {dtype} is wider than the float64 JAX computes with; pass float64")

@@ -190,11 +190,22 @@ def text_lines(path: Path, what: str, encoding: str = "utf-8") -> list[str]:
         raise FormatError(f"{path}: not UTF-8 text (byte {err.start}): not {what}") from None
 
 
+def _unique_keys(pairs: list) -> dict:
+    value = dict(pairs)
+    if len(value) < len(pairs):
+        seen: set = set()
+        for key, _ in pairs:
+            if key in seen:
+                raise ValueError(f"the key {key!r:.40} is given twice")
+            seen.add(key)
+    return value
+
+
 def read_json(path: Path, what: str):
     """The JSON value of a UTF-8 file, or FormatError naming it (`what` it should be): unreadable, not UTF-8,
-    not JSON, or nested too deep to read."""
+    not JSON, an object that gives a key twice (which value is meant?), or nested too deep to read."""
     try:
-        return json.loads(path.read_text(encoding="utf-8"))
+        return json.loads(path.read_text(encoding="utf-8"), object_pairs_hook=_unique_keys)
     except OSError as err:
         raise FormatError(f"{path}: cannot read {what}: {err.strerror}") from None
     except UnicodeDecodeError as err:

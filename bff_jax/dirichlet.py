@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import warnings
 
 import jax
 import jax.numpy as jnp
@@ -16,6 +17,7 @@ from bff_jax.posterior import _fits, dirichlet_posterior_mean
 from bff_jax.uncertainty import dirichlet_entropy, expected_information_gain, posterior_variance
 
 _INT32_MAX = int(np.iinfo(np.int32).max)
+FLOAT32_EXACT = 2**24  # float32 counts past it no longer add one observation exactly
 
 
 def _check_int32(counts: np.ndarray, name: str = "counts") -> None:
@@ -93,10 +95,6 @@ class DirichletMap:
             prior = prior.astype(jnp.result_type(jnp.float32, float))
         if prior.ndim < 1:
             raise InputError(f"prior: expected shape (..., k), got {prior.shape}")
-        if counts is not None and not is_traced(counts):
-            counts = np.asarray(counts)
-            if counts.dtype == bool or not np.issubdtype(counts.dtype, np.number):
-                raise InputError(f"counts: expected numbers, got dtype {counts.dtype}")
         counts = jnp.zeros(prior.shape, jnp.int32) if counts is None else jnp.asarray(counts)
         if counts.ndim < 1 or counts.shape[-1] != prior.shape[-1]:
             raise InputError(f"counts: expected shape (..., {prior.shape[-1]}) like the prior, got {counts.shape}")
@@ -144,6 +142,12 @@ class DirichletMap:
             if np.issubdtype(np.asarray(counts).dtype, np.integer) and jnp.issubdtype(self.counts.dtype, jnp.integer):
                 _check_int32(
                     np.asarray(self.counts, np.int64) + np.asarray(counts, np.int64), "counts after the update"
+                )
+            elif self.counts.dtype == jnp.float32 and float(jnp.max(self.counts, initial=0)) >= FLOAT32_EXACT:
+                warnings.warn(
+                    f"counts: float32 counts reach {float(jnp.max(self.counts)):.4g}; past {FLOAT32_EXACT:,} an "
+                    "observation more may not change them (give integer counts, which add exactly)",
+                    stacklevel=2,
                 )
         added = _widened(jnp.asarray(counts))
         return dataclasses.replace(self, counts=_widened(self.counts) + jnp.broadcast_to(added, self.counts.shape))

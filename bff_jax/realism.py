@@ -44,7 +44,7 @@ def resample_index(person_id, time, period: float = COMMON_PERIOD) -> np.ndarray
     new_person = np.ones(n, bool)
     new_person[1:] = pid[1:] != pid[:-1]
     start = np.maximum.accumulate(np.where(new_person, np.arange(n), 0))
-    slot = np.floor((t - t[start]) / period + SLACK).astype(np.int64)
+    slot = np.floor((t - t[start]) / period + SLACK)  # float64: a long track in tiny periods passes int64
     keep = new_person.copy()
     keep[1:] |= slot[1:] != slot[:-1]
     rows = order[keep]

@@ -8,18 +8,19 @@ from bff_jax._checks import check_real, person_ids, real_array, scalar
 from bff_jax.errors import InputError
 
 
-def person_steps(person_id, time) -> tuple[np.ndarray, np.ndarray]:
-    """The observations sorted by person, then time, and which neighbours are one person's.
+def person_steps(person_id, time, *ties) -> tuple[np.ndarray, np.ndarray]:
+    """The observations sorted by person, then time (then by `ties`, e.g. x and y, so that rows of one person at
+    one time do not keep the file's order), and which neighbours are one person's.
 
     Args:
-      person_id, time: (n,) arrays.
+      person_id, time: (n,) arrays; ties: (n,) arrays, the last the first tie-break.
 
     Returns:
       order (n,) indices sorting the observations, and same (n - 1,) bool:
       sorted observations i and i + 1 belong to one person.
     """
     person_id, time = _ids_and_times(person_id, time)
-    order = np.lexsort((time, person_id))
+    order = np.lexsort((*ties, time, person_id))
     pid = person_id[order]
     return order, pid[1:] == pid[:-1]
 
@@ -47,6 +48,12 @@ def to_observations(step, order: np.ndarray, same: np.ndarray) -> np.ndarray:
     Returns:
       (n,) float64, aligned with the unsorted inputs.
     """
+    step, order, same = np.asarray(step, np.float64), np.asarray(order), np.asarray(same)
+    if step.ndim != 1 or same.shape != step.shape or order.shape != (step.size + 1,) or same.dtype != bool:
+        raise InputError(
+            f"to_observations: step and same (n - 1,), same bool, order (n,) (person_steps'), got {step.shape}, "
+            f"{same.shape} {same.dtype} and {order.shape}"
+        )
     step = np.where(same, step, np.nan)
     forward = np.append(step, np.nan)
     backward = np.insert(step, 0, np.nan)
@@ -75,8 +82,9 @@ def motion_angles_from_positions(person_id, time, x, y) -> np.ndarray:
     """Motion angle of each observation from consecutive positions of its person.
 
     For each person in time order the angle points to the next position
-    (the last observation uses the step from the previous one). A person seen
-    once, a step of zero length, or a step to or from a NaN time gives NaN.
+    (the last observation uses the step from the previous one); rows of one
+    time are taken in order of place. A person seen once, a step of zero
+    length, or a step to or from a NaN or infinite time gives NaN.
 
     Args:
       person_id, time, x, y: (n,) arrays; x, y in metres.
@@ -85,24 +93,24 @@ def motion_angles_from_positions(person_id, time, x, y) -> np.ndarray:
       (n,) float64 radians, aligned with the inputs.
     """
     person_id, time, x, y = _checked(person_id, time, x, y, "motion_angles_from_positions")
-    order, same = person_steps(person_id, time)
+    order, same = person_steps(person_id, time, y, x)
     with np.errstate(over="ignore", invalid="ignore"):  # steps past float64 (1e308 m) have no direction: NaN
         dx, dy, dt = np.diff(x[order]), np.diff(y[order]), np.diff(time[order])
-    moved = ((dx != 0) | (dy != 0)) & np.isfinite(dx) & np.isfinite(dy) & ~np.isnan(dt)  # NaN time: unplaced
+    moved = ((dx != 0) | (dy != 0)) & np.isfinite(dx) & np.isfinite(dy) & np.isfinite(dt)  # no time: unplaced
     return to_observations(np.where(moved, np.arctan2(dy, dx), np.nan), order, same)
 
 
 def speeds_from_positions(person_id, time, x, y) -> np.ndarray:
     """Speed (m/s) of each observation to its person's next one (the last uses the step before); (n,) float64.
 
-    A step between two observations at the same time has no speed: NaN.
+    A step between two observations at the same time, or to or from a NaN or infinite time, has no speed: NaN.
     """
     person_id, time, x, y = _checked(person_id, time, x, y, "speeds_from_positions")
-    order, same = person_steps(person_id, time)
+    order, same = person_steps(person_id, time, y, x)
     with np.errstate(over="ignore", invalid="ignore"):  # a step too large or too quick for float64: inf
         dt = np.diff(time[order])
         distance = np.hypot(np.diff(x[order]), np.diff(y[order]))
-        speed = np.divide(distance, dt, out=np.full(dt.shape, np.nan), where=dt > 0)
+        speed = np.divide(distance, dt, out=np.full(dt.shape, np.nan), where=(dt > 0) & np.isfinite(dt))
     return to_observations(speed, order, same)
 
 
@@ -128,6 +136,8 @@ def people_seen(person_id, sizes) -> np.ndarray:
     person_id = person_ids(person_id)
     try:
         sizes = np.asarray(sizes)
+        if sizes.size == 0:  # no size asked: no count (an empty list reads as float64)
+            sizes = sizes.astype(np.int64)
     except (TypeError, ValueError):
         sizes = np.asarray(None)
     if sizes.ndim != 1 or sizes.dtype == bool or not np.issubdtype(sizes.dtype, np.integer):

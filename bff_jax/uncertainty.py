@@ -59,7 +59,9 @@ def expected_information_gain(prior, counts, alpha):
     return _information_gain(prior, counts, alpha)
 
 
-FLOAT32_CONCENTRATION = 1e6  # past it the float32 log-gamma terms of an entropy cancel to a few digits, or none
+# Past it float32 log-gamma and digamma terms cancel: an information gain 0.2 % off at 1e4, 4 % at 1e5 (of a
+# float64 one), an entropy 0.02 and 0.14 nats off; past 1e6 few digits are left, or none.
+FLOAT32_CONCENTRATION = 1e4
 
 
 def _warn_cancelling(what: str, prior, counts, alpha) -> None:
@@ -69,8 +71,9 @@ def _warn_cancelling(what: str, prior, counts, alpha) -> None:
     total = float(np.max(np.asarray(counts, np.float64).sum(-1) + np.asarray(alpha, np.float64), initial=0.0))
     if total > FLOAT32_CONCENTRATION:
         warnings.warn(
-            f"{what}: concentrations up to {total:.3g} in float32: past {FLOAT32_CONCENTRATION:g} the result keeps "
-            "few digits or none (even its sign); enable jax_enable_x64 and pass float64 inputs",
+            f"{what}: concentrations up to {total:.3g} in float32: past {FLOAT32_CONCENTRATION:.0e} the result loses "
+            "digits (a percent of an information gain at 1e5; all of them past 1e6); enable jax_enable_x64 and pass "
+            "float64 inputs",
             stacklevel=3,
         )
 

@@ -114,4 +114,7 @@ def test_a_calibration_file_round_trips_and_bad_ones_are_named(tmp_path):
     path.write_text('{"temper": 0.5, "blend": {"network": "x", "resolution": 0.8, "share": 0.6}}')
     with pytest.raises(ValueError, match="add up to more than 1"):
         read_calibration(tmp_path)
+    path.write_text('{"temper": 0.1, "temper": 0.9}')  # a hand edit that leaves the old weight in
+    with pytest.raises(ValueError, match="the key 'temper' is given twice"):
+        read_calibration(tmp_path)
     assert companion_folder(tmp_path, {"network": "other/priors/0.8"}) == tmp_path / "other/priors/0.8"

@@ -121,7 +121,7 @@ def test_update_checks_concrete_counts(dm):
     np.testing.assert_array_equal(dm.update(np.ones(8, np.int32)).counts, np.asarray(dm.counts) + 1)  # (k,) broadcasts
 
 
-@pytest.mark.parametrize("dtype", [np.int8, np.uint8, np.int16, np.uint16, np.float16])
+@pytest.mark.parametrize("dtype", [np.int8, np.uint8, np.int16, np.uint16, np.float16, jnp.bfloat16])
 def test_narrow_counts_add_without_wrapping(dtype):
     prior = np.full(8, 1 / 8)
     one = np.array([100, 0, 0, 0, 0, 0, 0, 3], dtype)
@@ -131,3 +131,11 @@ def test_narrow_counts_add_without_wrapping(dtype):
     assert float(twice.mean()[0]) == pytest.approx((200 + 5 / 8) / 211, rel=1e-6)
     many = DirichletMap.create(prior, 5.0, np.array([70_000] + [0] * 7, np.int32)).update(np.zeros(8, dtype))
     assert float(many.n_observations()) == 70_000  # int32 + float16 is float16 in JAX: 70,000 would be inf
+    wide = posterior(prior.astype(dtype) if jnp.issubdtype(dtype, jnp.floating) else prior, one, 5.0)
+    assert wide.dtype == jnp.float32 and float(wide[0]) == pytest.approx((100 + 5 / 8) / 108, rel=1e-3)
+
+
+def test_float32_counts_past_their_exact_range_warn_on_update():
+    big = DirichletMap.create(np.full(8, 1 / 8), 5.0, np.full(8, 1e8, np.float32))
+    with pytest.warns(UserWarning, match="float32 counts reach 1e\\+08; past 16,777,216"):
+        big.update(np.ones(8, np.int32))

@@ -104,3 +104,13 @@ def test_a_map_resolution_that_is_no_pixel_size_is_named():
     for resolution in (0, -0.05, float("nan"), 100):
         with pytest.raises(ValueError, match=r"resolution: the map.s metres per pixel, 0\.001 to 10"):
             ewap.load_scene(EWAP, "seq_eth", resolution)  # before the folder is read: it need not be there
+
+
+@needs_data
+def test_a_file_mixing_annotation_rates_is_warned_about(tmp_path):
+    lines = (EWAP / "seq_eth" / "obsmat.txt").read_text().splitlines()[:60]
+    every_frame = [f"{f:.7e} 9.99e+02 1.0e+00 0.0e+00 {0.01 * f:.7e} 0.0e+00 0.0e+00 1.0e-01" for f in range(1, 400)]
+    mixed = tmp_path / "obsmat.txt"
+    mixed.write_text("\n".join(lines + every_frame) + "\n")
+    with pytest.warns(UserWarning, match="the file mixes annotation rates"):
+        ewap.read_obsmat(mixed)

@@ -3,6 +3,7 @@
 import dataclasses
 import json
 import shutil
+from pathlib import Path
 
 import jax
 import numpy as np
@@ -141,6 +142,27 @@ def test_networks_the_map_cannot_take_are_refused_before_the_run_folder_changes(
         train_atc.main(["--set", f"data_dir={tiny}", "--workdir", str(done), *COMMON, "--set", assignment])
     assert stop.value.code == 2 and message in capsys.readouterr().err
     assert (done / "settings.json").read_bytes() == before
+
+
+def test_a_resume_compares_the_data_folder_not_its_spelling_and_the_epochs_of_the_resolutions_asked(
+    atc_run, tmp_path, monkeypatch
+):
+    from experiments.common.pipeline import TRAINING_FIELDS
+    from experiments.common.rundir import RunDir
+
+    done = tmp_path / "done"
+    shutil.copytree(atc_run[0], done)
+    run = RunDir(done)
+    saved = run.settings()
+    monkeypatch.chdir(Path(saved["data_source"]["path"]).parent)
+    relative = saved | {"data_source": saved["data_source"] | {"path": Path(saved["data_source"]["path"]).name}}
+    run.write_settings(relative, (*TRAINING_FIELDS, "data_source"))  # the same folder, written relative to here
+    history = done / "priors" / "0.4" / "history.json"
+    history.write_text(json.dumps(json.loads(history.read_text()) * 3))
+    fewer = saved | {"train": saved["train"] | {"epochs": 2}}
+    run.write_settings(fewer | {"resolutions": [0.8, 1.0]})  # their networks had one epoch each
+    with pytest.raises(ValueError, match=r"train\.epochs: 3 already trained vs 2"):
+        run.write_settings(fewer)
 
 
 def test_a_network_is_not_resumed_on_other_counts_in_the_same_cells(tmp_path):

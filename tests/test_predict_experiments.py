@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 from helpers import ON_CI
 
+from bff_jax import pretrained
 from bff_jax.errors import ConfigError
 from experiments.predict_atc import config as atc_config
 from experiments.predict_atc import main as atc_cli
@@ -94,6 +95,11 @@ def test_the_configurations_name_what_they_refuse(tmp_path):
     for config, fields, message in (
         (thor_config.Config, {"seeds": (0, 0)}, "seeds: 0 given more than once"),
         (atc_config.Config, {"priors": ("pretrained:corpus",) * 2}, "priors: pretrained:corpus given more than once"),
+        (
+            atc_config.Config,
+            {"priors": ("pretrained:corpus", str(pretrained.load("corpus").folder))},
+            "priors: pretrained:corpus and .* are one run folder",
+        ),
         (atc_config.Config, {"seeds": (2**64,)}, r"seeds: sampling seeds are whole numbers from 0 to 2\^63 - 1"),
         (thor_config.Config, {"radius": 1e300}, "radius: the client's squared distance .* got 1e\\+300"),
         (thor_config.Config, {"confidence_half": float("inf")}, "confidence_half: must be a positive number"),

@@ -103,6 +103,14 @@ def test_resuming_with_other_training_cells_is_refused(atc_run, capsys):
     )
 
 
+def test_the_atc_hours_a_set_saw_are_known_through_links_and_dots(tmp_path):
+    (tmp_path / "mall").symlink_to(SHARED / "atc-20121024")
+    atc_real = RunDir(pretrained.load("atc-real").folder)
+    for folder in (tmp_path / "mall", SHARED / "atc-20121024" / ".." / "atc-20121024"):
+        assert atc_real.seen_atc_hours(folder) == set(range(9, 15))
+    assert atc_real.seen_atc_hours(tmp_path) == set()
+
+
 def test_alpha_study_scores_the_eth_scenes_with_priors_that_never_saw_them(tmp_path, capsys):
     from experiments.alpha_study import main as alpha_study
 
@@ -183,10 +191,10 @@ def _percent(record, name):
     return 100 * (L - uniform) / (upper - uniform)
 
 
-def test_ship_a_real_run_with_its_notice_manifest_and_best_checkpoints_only(atc_run, tmp_path):
+def test_ship_a_real_run_with_its_notice_manifest_and_best_checkpoints_only(atc_run, tmp_path, capsys):
     out, _ = atc_run
     root = tmp_path / "sets"
-    scores = {"mean_log_percent": {"1": 12.5}, "log_percent": {"thor3": {"1": 12.5}}}
+    scores = {"mean_log_percent": {"1": 12.5}, "log_percent": {"thor3": {"1": 12.5}}, "priors": str(out)}
     (tmp_path / "scores.json").write_text(json.dumps(scores))
     argv = [
         "--preset",
@@ -202,6 +210,14 @@ def test_ship_a_real_run_with_its_notice_manifest_and_best_checkpoints_only(atc_
     ]
     with pytest.raises(SystemExit):
         ship_priors.main(argv)  # a new set needs a description
+    for other, message in (
+        (scores | {"priors": "pretrained:corpus"}, "scores priors 'pretrained:corpus', not the run shipped"),
+        (scores | {"mean_log_percent": {"0.4": 1.0, "1": 12.5}}, "mean_log_percent scores resolutions 0.4, 1, the"),
+    ):
+        (tmp_path / "other.json").write_text(json.dumps(other))
+        with pytest.raises(SystemExit):
+            ship_priors.main([*argv, "--set", "description=x", "--set", f"scores={tmp_path}/other.json"])
+        assert message in capsys.readouterr().err and not root.exists()
     manifest = ship_priors.main([*argv, "--set", "description=a test set", "--set", f"scores={tmp_path}/scores.json"])
     target = root / "mine"
     shipped = RunDir(target)

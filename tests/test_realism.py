@@ -70,6 +70,8 @@ def test_resample_keeps_a_jittered_one_hertz_tracker_and_thins_a_fast_one():
         resample(fast, 0.0)
     with pytest.raises(ValueError, match="equal length"):
         resample_index(fast.person_id[:-1], fast.time)
+    far = resample_index([1] * 4, [0.0, 1e13, 2e13, 3e13], period=1e-6)  # 1e19 periods: past int64
+    np.testing.assert_array_equal(far, [0, 1, 2, 3])
 
 
 def loop_likelihood(grid, tracks, n, k=8):

@@ -117,3 +117,21 @@ def test_resample_mask_keeps_one_row_a_bin_per_person_as_a_loop_does():
         resample_mask(person[:3], time, 1.0)
     with pytest.raises(ValueError, match="time: 1 times are not finite"):
         resample_mask(person[:2], np.array([0.0, np.nan]), 1.0)
+
+
+@pytest.mark.parametrize("function", [motion_angles_from_positions, speeds_from_positions])
+def test_rows_of_one_time_give_the_same_steps_in_any_order_and_an_infinite_time_none(function):
+    rows = np.array([[0.0, 0.0, 0.0], [0.0, 1.0, 0.0], [1.0, 1.0, 5.0]])  # time, x, y of one person
+    swapped = rows[[1, 0, 2]]
+    forward = function(np.ones(3), rows[:, 0], rows[:, 1], rows[:, 2])
+    backward = function(np.ones(3), swapped[:, 0], swapped[:, 1], swapped[:, 2])
+    np.testing.assert_array_equal(forward, backward[[1, 0, 2]])
+    assert np.isnan(function(np.ones(2), [0.0, np.inf], [0.0, 1.0], [0.0, 0.0])).all()
+
+
+def test_steps_of_other_lengths_and_no_sizes_are_named_or_empty():
+    from bff_jax.trajectories import people_seen, to_observations
+
+    with pytest.raises(ValueError, match=r"to_observations: step and same \(n - 1,\)"):
+        to_observations(np.ones(3), np.arange(3), np.ones(2, bool))
+    assert people_seen([3, 3, 1], []).shape == (0,)

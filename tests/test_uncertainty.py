@@ -70,9 +70,15 @@ def test_the_uncertainty_functions_check_their_arguments(function):
             function(*args)
 
 
-def test_float32_entropies_past_a_million_are_warned_about():
+def test_float32_entropies_that_lose_digits_are_warned_about():
     from bff_jax.uncertainty import dirichlet_entropy, expected_information_gain
 
+    counts = np.random.default_rng(0).multinomial(300_000, [0.6, 0.2, 0.1, 0.05, 0.03, 0.01, 0.005, 0.005])
     for call in (dirichlet_entropy, expected_information_gain):
-        with pytest.warns(UserWarning, match=r"concentrations up to 1e\+07 in float32: past 1e\+06"):
+        with pytest.warns(UserWarning, match=r"concentrations up to 1e\+07 in float32: past 1e\+04"):
             call(np.full(2, 0.5, np.float32), np.zeros(2, np.float32), 1e7)
+        with pytest.warns(UserWarning, match=r"concentrations up to 3e\+05 in float32"):
+            narrow = call(np.full(8, 1 / 8, np.float32), counts.astype(np.float32), 5.0)  # 9 % off, for the gain
+        with jax.enable_x64(True):
+            wide = call(np.full(8, 1 / 8), counts.astype(np.float64), np.float64(5.0))
+        assert abs(float(narrow) - float(wide)) > 1e-4 * abs(float(wide))  # what the warning is about

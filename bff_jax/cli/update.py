@@ -170,9 +170,13 @@ def _pngs(updated, grid, occupancy, out: Path) -> list[Path]:
     title = f"posterior, alpha {options.alpha_text(updated.alpha)}"
     fig = plots.map_of_dynamics_figure({title: np.asarray(updated.mean())}, grid, occupancy)
     written = [plots.save_figure(fig, out.with_suffix(".png"))]
-    variance, entropy, gain = (
-        np.asarray(v) for v in (updated.variance().sum(-1), updated.entropy(), updated.information_gain())
-    )
+    import jax
+
+    with jax.enable_x64(True):  # float64: float32 entropies of busy cells (concentrations past 1e4) lose digits
+        wide = jax.tree.map(lambda a: np.asarray(a, np.float64) if np.issubdtype(a.dtype, np.floating) else a, updated)
+        variance, entropy, gain = (
+            np.asarray(v) for v in (wide.variance().sum(-1), wide.entropy(), wide.information_gain())
+        )
     undefined = int((~np.isfinite(entropy) | ~np.isfinite(gain) | ~np.isfinite(variance)).sum())
     if undefined:
         warnings.warn(

@@ -23,7 +23,7 @@ from bff_jax.errors import FormatError, InputError
 from bff_jax.grid import Grid
 from bff_jax.io.maps import FREE, OCCUPIED, UNKNOWN, OccupancyMap
 from bff_jax.io.tracks import Tracks
-from bff_jax.trajectories import median_interval, motion_angles_from_positions
+from bff_jax.trajectories import median_interval, motion_angles_from_positions, person_steps
 
 SCENES = ("seq_eth", "seq_hotel")
 SCENE_NAMES = tuple(s.removeprefix("seq_") for s in SCENES)  # "eth", "hotel"
@@ -87,7 +87,17 @@ def read_obsmat(path: str | Path) -> Tracks:
             f"{path}, data row {int(np.argmin(whole)) + 1}: person id {float(ids[~whole][0])!r} is no whole number"
         )
     frame, pid, x, y, vx, vy = a[:, 0], ids.astype(np.int64), a[:, 2], a[:, 4], a[:, 5], a[:, 7]
-    time = frame / median_interval(pid, frame) * ANNOTATION_PERIOD_S
+    step = median_interval(pid, frame)
+    order, same = person_steps(pid, frame)
+    gaps = np.diff(frame[order])[same]
+    odd = int(np.count_nonzero((gaps > 0) & (gaps != step)))
+    if odd > 0.1 * max(gaps.size, 1):
+        warnings.warn(
+            f"{path}: {odd:,} of {gaps.size:,} steps between a person's rows are not the median {step:g} frames "
+            f"taken as {ANNOTATION_PERIOD_S:g} s: the file mixes annotation rates (times may be scaled wrongly)",
+            stacklevel=2,
+        )
+    time = frame / step * ANNOTATION_PERIOD_S
     angle = motion_angles_from_positions(pid, time, x, y)
     from_velocity = np.where((vx != 0) | (vy != 0), np.arctan2(vy, vx), np.nan)
     angle = np.where(np.isfinite(angle), angle, from_velocity)
@@ -139,6 +149,10 @@ def world_to_image(h: np.ndarray, x, y) -> tuple[np.ndarray, np.ndarray]:
     return (p[0] / p[2]).reshape(np.shape(x)), (p[1] / p[2]).reshape(np.shape(x))
 
 
+def _pixel_size(resolution) -> float:
+    return scalar(resolution, "resolution", lambda v: 1e-3 <= v <= 10, "the map's metres per pixel, 0.001 to 10")
+
+
 def world_occupancy(
     map_png: str | Path, h: np.ndarray, resolution: float = 0.05, margin: float = 1.0, tracks: Tracks | None = None
 ) -> OccupancyMap:
@@ -148,6 +162,8 @@ def world_occupancy(
     plus `margin` metres. Bright image pixels are occupied, dark ones free;
     world pixels whose centre falls outside the image are unknown.
     """
+    resolution = _pixel_size(resolution)
+    margin = scalar(margin, "margin", lambda v: 0 <= v <= 1e4, "metres from 0 to 10,000")
     path = Path(map_png)
     try:
         with Image.open(path) as img:
@@ -175,7 +191,7 @@ def world_occupancy(
 
 def load_scene(data_dir: str | Path, name: str, resolution: float = 0.05) -> Scene:
     """The scene in `data_dir`/`name`: its tracks and its world-frame map of `resolution`-metre pixels."""
-    resolution = scalar(resolution, "resolution", lambda v: 1e-3 <= v <= 10, "the map's metres per pixel, 0.001 to 10")
+    _pixel_size(resolution)  # before the files are read
     folder = scene_dir(data_dir, name)
     tracks = read_obsmat(folder / "obsmat.txt")
     h = read_homography(folder / "H.txt")

@@ -281,9 +281,13 @@ def check_prediction(config) -> None:
         raise ConfigError(f"beta_grid: one or more numbers >= 0, got {config.beta_grid}")
     if not config.sharpen_grid or not all(0 < v < 100 for v in config.sharpen_grid):
         raise ConfigError(f"sharpen_grid: one or more numbers in (0, 100), got {config.sharpen_grid}")
+    folders: dict = {}
     for name in config.priors:
-        if not run_dir(name, "priors").has_trained_priors():
+        source = run_dir(name, "priors")
+        if not source.has_trained_priors():
             raise ConfigError(f"priors: {name} holds no trained priors (settings.json and priors/<res>/)")
+        if (same := folders.setdefault(source.path.resolve(), name)) != name:
+            raise ConfigError(f"priors: {same} and {name} are one run folder ({source.path.resolve()})")
 
 
 FUTURE_BYTES = 64  # memory per point of a future: the rollout's float32, its float64 copy and the errors

@@ -130,13 +130,16 @@ class RunDir:
             return []
         saved, wanted = self.settings(), json.loads(json.dumps(json_safe(record)))  # tuples as lists, as read back
         differ = [
-            f"{k} {saved.get(k)!r:.80} vs {wanted.get(k)!r:.80}" for k in training if saved.get(k) != wanted.get(k)
+            f"{k} {saved.get(k)!r:.80} vs {wanted.get(k)!r:.80}"
+            for k in training
+            if _resolved(saved.get(k)) != _resolved(wanted.get(k))
         ]
         if self._architecture(saved) != self._architecture(wanted):
             differ.append("network settings (net)")
         old, new = saved.get("train", {}), wanted.get("train", {})
         differ += [f"train.{k} {old.get(k)!r} vs {new.get(k)!r}" for k in RESUME_FIELDS if old.get(k) != new.get(k)]
-        done = max((self._epochs_trained(d) for d in (self.path / "priors").iterdir()), default=0)
+        asked = wanted.get("resolutions") or []
+        done = max((self._epochs_trained(self.prior_dir(float(r))) for r in asked), default=0)
         if isinstance(new.get("epochs"), int) and new["epochs"] < done:
             differ.append(f"train.epochs: {done} already trained vs {new['epochs']}")
         return differ
@@ -177,7 +180,7 @@ class RunDir:
         source = self.settings().get("data_source", {})
         if not isinstance(source, dict):
             return set()
-        day, texts = Path(data_dir).name, []
+        day, texts = Path(data_dir).resolve().name, []  # a link to the day's folder, or ../ in it, is that day
         if "ATC" in str(source.get("dataset", "")) and Path(str(source.get("path"))).name == day:  # real_atc
             texts.append(source.get("train_hours", ""))  # their _train files trained, their _test files validated
         atc = source.get("atc")
@@ -244,6 +247,15 @@ class RunDir:
         preset, net, train = self.trained()
         net = dataclasses.replace(net, conv=settings.net.conv)  # a speed setting: the caller's, not the run's
         return dataclasses.replace(settings, net=net, train=train, resolutions=self.resolutions(), preset=preset)
+
+
+def _resolved(value):
+    """A setting with the folders it names made absolute: `bff_jax/data` and its absolute path are one data source."""
+    if isinstance(value, dict):
+        return {k: _resolved(v) if k in ("path", "data_dir") else v for k, v in value.items()}
+    if isinstance(value, str) and value and Path(value).exists():
+        return str(Path(value).resolve())
+    return value
 
 
 def run_dir(text: str | Path, field: str | None = None) -> RunDir:

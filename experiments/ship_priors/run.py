@@ -24,7 +24,7 @@ from bff_jax.calibration import CALIBRATION_FILE, read_calibration
 from bff_jax.errors import ConfigError
 from bff_jax.prior import checkpoints
 from bff_jax.prior.train import convert_legacy
-from experiments.common.rundir import RunDir
+from experiments.common.rundir import RunDir, run_dir
 from experiments.ship_priors.config import Config
 from experiments.ship_priors.notice import notice, training_data
 
@@ -189,4 +189,18 @@ def _scores(config: Config, source: RunDir) -> dict:
     scores = read_json(path, "score_priors' scores")
     if not isinstance(scores, dict):
         raise ConfigError(f"scores: {path}: not score_priors' scores (a JSON object)")
+    scored = scores.get("priors")
+    try:
+        same = isinstance(scored, str) and run_dir(scored).path.resolve() == source.path.resolve()
+    except ConfigError:
+        same = False
+    if not same:
+        raise ConfigError(f"scores: {path}: scores priors {scored!r:.80}, not the run shipped ({source.path})")
+    want = {f"{r:g}" for r in source.resolutions()}
+    for key in (k for k in pretrained.SCORE_FIELDS if k.startswith("mean_")):  # keyed by resolution
+        if isinstance(scores.get(key), dict) and set(scores[key]) != want:
+            raise ConfigError(
+                f"scores: {path}: {key} scores resolutions {', '.join(sorted(scores[key]))}, the run has "
+                f"{', '.join(sorted(want))}"
+            )
     return scores

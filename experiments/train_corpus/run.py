@@ -13,6 +13,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
+
 from bff_jax import plots
 from bff_jax.errors import ConfigError
 from bff_jax.io import atc_hourly, corpus, datasets
@@ -70,6 +72,10 @@ def _check_same_run(out: RunDir, record: dict) -> None:
     saved = out.settings()
     old, new = saved.get("data_source", {}), record["data_source"]
     differ = [f"{k} {old.get(k)!r} vs {new.get(k)!r}" for k in RUN_FIELDS if old.get(k) != new.get(k)]
+    if Path(str(old.get("corpus"))).resolve() != Path(str(new.get("corpus"))).resolve():
+        differ.append(f"corpus {old.get('corpus')!r} vs {new.get('corpus')!r}")
+    if old.get("corpus_index") != new.get("corpus_index"):
+        differ.append("the corpus index (format, seed, size or simulator)")
     if sorted(old.get("scenes", {})) != sorted(new.get("scenes", {})):
         differ.append(f"real scenes {sorted(old.get('scenes', {}))} vs {sorted(new.get('scenes', {}))}")
     if ("atc" in old) != ("atc" in new):
@@ -143,6 +149,8 @@ def _train_one(config: Config, train_envs, val_envs, resolution: float, folder: 
         "val_cells": val.sizes(),
         "balance": config.balance,
         "cell_weight": config.cell_weight,
+        "train_counts": pipeline.digest(np.concatenate([np.ravel(e.counts) for e in train_envs])),
+        "val_counts": pipeline.digest(np.concatenate([np.ravel(e.counts) for e in val_envs])),
     }
     try:
         pipeline.check_targets(folder, targets)
