@@ -55,8 +55,8 @@ MUTANTS = {
     ),
     "an update forgets the counts already in": (
         "bff_jax/dirichlet.py",
-        "counts=self.counts + jnp.broadcast_to(",
-        "counts=0 * self.counts + jnp.broadcast_to(",
+        "counts=_widened(self.counts) + jnp.broadcast_to(",
+        "counts=0 * _widened(self.counts) + jnp.broadcast_to(",
         ["tests/test_dirichlet.py"],
     ),
     "--fit-alpha fits on no counts at all": (
