@@ -57,13 +57,31 @@ def check_prior(prior, name: str = "prior") -> None:
             f"{name}: {int((p < 0).sum())} entries are negative (min {p.min():.3g}){_first((p < 0).any(-1))}"
         )
     sums = p.sum(axis=-1)
-    bad = np.abs(sums - 1.0) > PRIOR_SUM_ATOL
+    atol = PRIOR_SUM_ATOL
+    dtype = getattr(prior, "dtype", None)
+    if dtype is not None and narrow_float(dtype):  # a float16 or bfloat16 row sums to 1 only to its rounding
+        atol = max(atol, p.shape[-1] * float(jax.numpy.finfo(dtype).eps))
+    bad = np.abs(sums - 1.0) > atol
     if np.any(bad):
         worst = sums.flat[np.argmax(np.abs(sums - 1.0))]
         raise InputError(
             f"{name}: {int(bad.sum())} of {bad.size} rows do not sum to 1 "
-            f"(within {PRIOR_SUM_ATOL}); worst sums to {worst:.6g}{_first(bad)}"
+            f"(within {atol:.3g}); worst sums to {worst:.6g}{_first(bad)}"
         )
+
+
+def narrow_float(dtype) -> bool:
+    """Whether `dtype` is a float of fewer than 32 bits (float16, bfloat16): computed in float32 here."""
+    return bool(jax.numpy.issubdtype(dtype, jax.numpy.floating) and jax.numpy.finfo(dtype).bits < 32)
+
+
+def widened_prior(prior):
+    """A float16 or bfloat16 prior as float32 rows renormalised to sum to 1 (they did only to their rounding);
+    any other prior as it is."""
+    if not narrow_float(jax.numpy.result_type(prior)):
+        return prior
+    wide = jax.numpy.asarray(prior, jax.numpy.float32)
+    return wide / wide.sum(-1, keepdims=True)
 
 
 def _first(bad_cells) -> str:

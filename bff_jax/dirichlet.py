@@ -9,7 +9,15 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from bff_jax._checks import check_alpha, check_alpha_type, check_counts, check_prior, check_real, is_traced
+from bff_jax._checks import (
+    check_alpha,
+    check_alpha_type,
+    check_counts,
+    check_prior,
+    check_real,
+    is_traced,
+    widened_prior,
+)
 from bff_jax.alpha import dirichlet_multinomial_log_marginals
 from bff_jax.defaults import DEFAULT_ALPHA as DEFAULT_ALPHA
 from bff_jax.errors import InputError
@@ -91,8 +99,12 @@ class DirichletMap:
             prior = jnp.asarray(prior)
         except (TypeError, ValueError):
             raise InputError(f"prior: must be real numbers of shape (..., k), got {type(prior).__name__}") from None
-        if not jnp.issubdtype(prior.dtype, jnp.floating) or jnp.finfo(prior.dtype).bits < 32:  # float16 overflows
+        if not jnp.issubdtype(prior.dtype, jnp.floating):
             prior = prior.astype(jnp.result_type(jnp.float32, float))
+        else:
+            if not is_traced(prior):
+                check_prior(prior)  # at its own rounding, before float32 rows are made to sum to 1
+            prior = widened_prior(prior)
         if prior.ndim < 1:
             raise InputError(f"prior: expected shape (..., k), got {prior.shape}")
         counts = jnp.zeros(prior.shape, jnp.int32) if counts is None else jnp.asarray(counts)
@@ -143,12 +155,14 @@ class DirichletMap:
                 _check_int32(
                     np.asarray(self.counts, np.int64) + np.asarray(counts, np.int64), "counts after the update"
                 )
-            elif self.counts.dtype == jnp.float32 and float(jnp.max(self.counts, initial=0)) >= FLOAT32_EXACT:
-                warnings.warn(
-                    f"counts: float32 counts reach {float(jnp.max(self.counts)):.4g}; past {FLOAT32_EXACT:,} an "
-                    "observation more may not change them (give integer counts, which add exactly)",
-                    stacklevel=2,
-                )
+            elif jnp.result_type(_widened(self.counts), _widened(jnp.asarray(counts))) == jnp.float32:
+                reach = float(jnp.max(self.counts, initial=0)) + float(np.max(np.asarray(counts), initial=0))
+                if reach >= FLOAT32_EXACT:
+                    warnings.warn(
+                        f"counts: float32 counts reach {reach:.4g}; past {FLOAT32_EXACT:,} an observation more may "
+                        "not change them (give integer counts, which add exactly)",
+                        stacklevel=2,
+                    )
         added = _widened(jnp.asarray(counts))
         return dataclasses.replace(self, counts=_widened(self.counts) + jnp.broadcast_to(added, self.counts.shape))
 

@@ -8,7 +8,16 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from bff_jax._checks import check_alpha, check_alpha_type, check_counts, check_k, check_prior, check_real, is_traced
+from bff_jax._checks import (
+    check_alpha,
+    check_alpha_type,
+    check_counts,
+    check_k,
+    check_prior,
+    check_real,
+    is_traced,
+    widened_prior,
+)
 from bff_jax._system import check_memory
 from bff_jax.errors import InputError
 from bff_jax.grid import MAX_GRID_CELLS
@@ -114,7 +123,10 @@ def checked_dirichlet(prior, counts, alpha, what: str):
     if not is_traced(alpha):
         check_alpha(alpha)
     if jnp.finfo(jnp.result_type(prior, counts, float)).bits < 32:  # float16 overflows at 65504 observations
-        prior, counts = jnp.asarray(prior, jnp.float32), jnp.asarray(counts, jnp.float32)
+        prior, counts = (
+            widened_prior(jnp.asarray(prior, jnp.result_type(prior, float))),
+            jnp.asarray(counts, jnp.float32),
+        )
     return prior, counts
 
 

@@ -1344,3 +1344,8 @@ def test_evaluate_leaves_cells_the_network_skipped_to_the_missing_policy(tmp_pat
     assert bff(f"evaluate --model {model} --tracks {tmp_path / 't.csv'} --missing skip") == 0
     out = capsys.readouterr().out
     assert "average likelihood L = 0.5000" in out and "6 in cells without a model; missing=skip" in out
+    assert "| m.npz | 0.5000 | 42.9 |" in out  # uniform and the upper bound on the same 4 observations
+    assert "| upper bound (FF of these tracks, in-sample) | 1.0000 |" in out
+    argv = f"curve --prior {model} --tracks {tmp_path / 't.csv'} --people 0,2 --alpha 5 --out {tmp_path / 'c.png'}"
+    assert bff(f"{argv} --missing skip") == 2
+    assert "--prior m's network skipped 1 cells (--cells free)" in capsys.readouterr().err

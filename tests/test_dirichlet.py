@@ -139,3 +139,17 @@ def test_float32_counts_past_their_exact_range_warn_on_update():
     big = DirichletMap.create(np.full(8, 1 / 8), 5.0, np.full(8, 1e8, np.float32))
     with pytest.warns(UserWarning, match="float32 counts reach 1e\\+08; past 16,777,216"):
         big.update(np.ones(8, np.int32))
+    exact = DirichletMap.create(np.full(8, 1 / 8), 5.0, np.full(8, 2**24, np.int32))
+    with pytest.warns(UserWarning, match="float32 counts reach 1.678e\\+07"):  # int32 + float32 is float32
+        exact.update(np.eye(8, dtype=np.float32)[0])
+
+
+def test_a_bfloat16_softmax_prior_is_taken_at_its_rounding_and_made_to_sum_to_one():
+    logits = np.random.default_rng(3).normal(size=(20, 8))
+    prior = jax.nn.softmax(jnp.asarray(logits, jnp.bfloat16), -1)  # rows sum to 1 within about 0.005
+    dm = DirichletMap.create(prior, 5.0)
+    assert dm.prior.dtype == jnp.float32 and float(jnp.abs(dm.prior.sum(-1) - 1).max()) < 1e-6
+    mean = posterior(prior, np.zeros((20, 8), np.int32), 5.0)
+    assert mean.dtype == jnp.float32 and float(jnp.abs(mean.sum(-1) - 1).max()) < 1e-6
+    with pytest.raises(ValueError, match="rows do not sum to 1"):
+        DirichletMap.create(jnp.full(8, 0.1, jnp.bfloat16), 5.0)  # 0.8 is no rounding

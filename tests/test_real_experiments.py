@@ -109,6 +109,11 @@ def test_the_atc_hours_a_set_saw_are_known_through_links_and_dots(tmp_path):
     for folder in (tmp_path / "mall", SHARED / "atc-20121024" / ".." / "atc-20121024"):
         assert atc_real.seen_atc_hours(folder) == set(range(9, 15))
     assert atc_real.seen_atc_hours(tmp_path) == set()
+    run = tmp_path / "run"  # a run trained through the link: its hours are the day's too
+    run.mkdir()
+    source = {"dataset": "ATC pedestrian tracking", "path": str(tmp_path / "mall"), "train_hours": "9-10"}
+    (run / "settings.json").write_text(json.dumps({"data_source": source}))
+    assert RunDir(run).seen_atc_hours(SHARED / "atc-20121024") == {9, 10}
 
 
 def test_alpha_study_scores_the_eth_scenes_with_priors_that_never_saw_them(tmp_path, capsys):

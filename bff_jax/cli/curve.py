@@ -123,6 +123,23 @@ def _priors(paths: list[str]):
     return models, grids.pop()
 
 
+def _check_skipped_cells(args, models) -> None:
+    """ConfigError for --missing skip or zero over a prior whose network skipped cells (--cells free): the
+    curves score those cells as the uniform prior the file holds there, not as cells without a model."""
+    import numpy as np
+
+    if args.missing == "uniform":
+        return
+    for name, model in models.items():
+        computed = model.cells.get("computed")
+        if computed is not None and not np.asarray(computed, bool).all():
+            skipped = int((~np.asarray(computed, bool)).sum())
+            raise ConfigError(
+                f"--missing {args.missing}: --prior {name}'s network skipped {skipped:,} cells (--cells free), which "
+                "the curves would score as uniform models; use --missing uniform, or a prior made with --cells all"
+            )
+
+
 def _split(args, tracks):
     from bff_jax.heldout import split_people
 
@@ -181,6 +198,7 @@ def run(args):
     args.seed = 0 if args.seed is None else args.seed
     rules, people = _rules(args.alpha), _people(args.people)
     models, grid = _priors(args.prior)
+    _check_skipped_cells(args, models)
     tracks = options.read_tracks(args)
     pool, evaluation = _split(args, tracks)
     if len(pool) == 0 or len(evaluation) == 0:

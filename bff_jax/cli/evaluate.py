@@ -68,8 +68,13 @@ def run(args):
             f"--missing skip: each of the {n:,} observations is off the grid ({report.n_outside:,}) or in a cell "
             f"without a model ({report.n_no_model:,}): nothing is scored (--missing uniform scores them as uniform)"
         )
-    upper = scores_from_counts(np.asarray(floor_field(e)), e, n, args.missing)
-    uniform = scores_from_counts(np.asarray(uniform_prior(k, grid.shape)), e, n, args.missing)
+    # With skip the references score the observations the model scores: those of the cells it has a model in.
+    e_ref, n_ref = e, n
+    if args.missing == "skip":
+        e_ref = np.where((np.asarray(probabilities).sum(-1) > 0)[..., None], e, 0)
+        n_ref = n - int(e.sum()) + int(e_ref.sum())
+    upper = scores_from_counts(np.asarray(floor_field(e_ref)), e_ref, n_ref, args.missing)
+    uniform = scores_from_counts(np.asarray(uniform_prior(k, grid.shape)), e_ref, n_ref, args.missing)
     print(
         f"average likelihood L = {report.likelihood:.4f}, log score = {report.log_score:.4f} nats/obs, "
         f"Brier loss = {report.brier:.4f} (lower is better) over {n} observations ({report.n_outside} outside "

@@ -180,11 +180,11 @@ class RunDir:
         source = self.settings().get("data_source", {})
         if not isinstance(source, dict):
             return set()
-        day, texts = Path(data_dir).resolve().name, []  # a link to the day's folder, or ../ in it, is that day
-        if "ATC" in str(source.get("dataset", "")) and Path(str(source.get("path"))).name == day:  # real_atc
+        day, texts = _day(data_dir), []  # a link to the day's folder, or ../ in it, is that day
+        if "ATC" in str(source.get("dataset", "")) and _day(source.get("path")) == day:  # real_atc
             texts.append(source.get("train_hours", ""))  # their _train files trained, their _test files validated
         atc = source.get("atc")
-        if isinstance(atc, dict) and Path(str(atc.get("path"))).name == day:  # train_corpus with the ATC hours
+        if isinstance(atc, dict) and _day(atc.get("path")) == day:  # train_corpus with the ATC hours
             texts.append(atc.get("hours", ""))
         scene = (source.get("scenes") or {}).get("atc")
         if isinstance(scene, dict) and scene.get("folder") == day:  # the registry's ATC scene
@@ -247,6 +247,12 @@ class RunDir:
         preset, net, train = self.trained()
         net = dataclasses.replace(net, conv=settings.net.conv)  # a speed setting: the caller's, not the run's
         return dataclasses.replace(settings, net=net, train=train, resolutions=self.resolutions(), preset=preset)
+
+
+def _day(folder) -> str:
+    """The name of the folder a path leads to (through links and ..), or its own name where it leads nowhere."""
+    path = Path(str(folder))
+    return path.resolve().name if path.exists() else path.name
 
 
 def _resolved(value):
