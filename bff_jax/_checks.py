@@ -57,10 +57,7 @@ def check_prior(prior, name: str = "prior") -> None:
             f"{name}: {int((p < 0).sum())} entries are negative (min {p.min():.3g}){_first((p < 0).any(-1))}"
         )
     sums = p.sum(axis=-1)
-    atol = PRIOR_SUM_ATOL
-    dtype = getattr(prior, "dtype", None)
-    if dtype is not None and narrow_float(dtype):  # a float16 or bfloat16 row sums to 1 only to its rounding
-        atol = max(atol, p.shape[-1] * float(jax.numpy.finfo(dtype).eps))
+    atol = sum_tolerance(prior)
     bad = np.abs(sums - 1.0) > atol
     if np.any(bad):
         worst = sums.flat[np.argmax(np.abs(sums - 1.0))]
@@ -68,6 +65,15 @@ def check_prior(prior, name: str = "prior") -> None:
             f"{name}: {int(bad.sum())} of {bad.size} rows do not sum to 1 "
             f"(within {atol:.3g}); worst sums to {worst:.6g}{_first(bad)}"
         )
+
+
+def sum_tolerance(value) -> float:
+    """How far from 1 a row of `value` may sum: PRIOR_SUM_ATOL, or a float16 or bfloat16 row's rounding (each
+    entry is rounded to its relative eps / 2, so the sum is too: a bfloat16 softmax is within about 0.005)."""
+    dtype = getattr(value, "dtype", None)
+    if dtype is None or not narrow_float(dtype):
+        return PRIOR_SUM_ATOL
+    return max(PRIOR_SUM_ATOL, float(jax.numpy.finfo(dtype).eps))
 
 
 def narrow_float(dtype) -> bool:
@@ -78,7 +84,7 @@ def narrow_float(dtype) -> bool:
 def widened_prior(prior):
     """A float16 or bfloat16 prior as float32 rows renormalised to sum to 1 (they did only to their rounding);
     any other prior as it is."""
-    if not narrow_float(jax.numpy.result_type(prior)):
+    if not hasattr(prior, "dtype") or not narrow_float(prior.dtype):
         return prior
     wide = jax.numpy.asarray(prior, jax.numpy.float32)
     return wide / wide.sum(-1, keepdims=True)
@@ -101,12 +107,13 @@ def check_model(model, name: str = "model") -> None:
     m = np.asarray(model, dtype=np.float64)
     sums = m.sum(axis=-1)
     empty = np.all(m == 0, axis=-1)
-    ok = empty | (np.all(np.isfinite(m) & (m >= 0), axis=-1) & (np.abs(sums - 1.0) <= PRIOR_SUM_ATOL))
+    atol = sum_tolerance(model)
+    ok = empty | (np.all(np.isfinite(m) & (m >= 0), axis=-1) & (np.abs(sums - 1.0) <= atol))
     if not ok.all():
         cell = tuple(int(i) for i in np.argwhere(~ok)[0])
         raise InputError(
             f"{name}: {int((~ok).sum())} of {ok.size} cells are neither all zero (no model) nor a distribution "
-            f"(non-negative, summing to 1 within {PRIOR_SUM_ATOL}); the first is cell {cell}: "
+            f"(non-negative, summing to 1 within {atol:.3g}); the first is cell {cell}: "
             f"{m[cell].round(4).tolist()}"
         )
 

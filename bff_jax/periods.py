@@ -70,8 +70,10 @@ def period_index(time, period_s: float = HOUR_S, utc_offset_s: float = 0.0, cycl
     time = real_array(time, "time", finite=False)
     if not np.isfinite(time).all():
         raise InputError(f"time: {int(np.count_nonzero(~np.isfinite(time)))} times are not finite")
-    local = np.mod(time + float(utc_offset_s), float(cycle_s))
-    return np.mod(cell_floor(local, 0.0, float(period_s)), t).astype(np.int32)  # the cycle's end is its start
+    # floor(t / p) mod n is floor((t mod cycle) / p) (p divides the cycle); the edge's rounding is that of t,
+    # so Unix seconds (1.35e9: steps of 2e-7 s) and seconds of the day find the same edges.
+    index = cell_floor(time + float(utc_offset_s), 0.0, float(period_s))
+    return np.mod(index, t).astype(np.int32)
 
 
 @functools.partial(jax.jit, static_argnames=("grid", "n_periods", "k"))

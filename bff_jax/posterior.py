@@ -122,11 +122,9 @@ def checked_dirichlet(prior, counts, alpha, what: str):
         check_counts(counts)
     if not is_traced(alpha):
         check_alpha(alpha)
+    prior = widened_prior(prior)  # float16 or bfloat16 rows, made to sum to 1 in float32
     if jnp.finfo(jnp.result_type(prior, counts, float)).bits < 32:  # float16 overflows at 65504 observations
-        prior, counts = (
-            widened_prior(jnp.asarray(prior, jnp.result_type(prior, float))),
-            jnp.asarray(counts, jnp.float32),
-        )
+        counts = jnp.asarray(counts, jnp.float32)
     return prior, counts
 
 

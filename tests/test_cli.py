@@ -1346,6 +1346,10 @@ def test_evaluate_leaves_cells_the_network_skipped_to_the_missing_policy(tmp_pat
     assert "average likelihood L = 0.5000" in out and "6 in cells without a model; missing=skip" in out
     assert "| m.npz | 0.5000 | 42.9 |" in out  # uniform and the upper bound on the same 4 observations
     assert "| upper bound (FF of these tracks, in-sample) | 1.0000 |" in out
+    write_curated_csv(dataclasses.replace(tracks, x=np.where(np.arange(10) == 0, 9.5, x)), tmp_path / "off.csv")
+    assert bff(f"evaluate --model {model} --tracks {tmp_path / 'off.csv'} --missing zero") == 0
+    rows = [line for line in capsys.readouterr().out.splitlines() if line.startswith("| uniform |")]
+    assert rows and rows[0].split(" | ")[4] == "n/a"  # an observation off the grid: log scores of -inf, no range
     argv = f"curve --prior {model} --tracks {tmp_path / 't.csv'} --people 0,2 --alpha 5 --out {tmp_path / 'c.png'}"
     assert bff(f"{argv} --missing skip") == 2
     assert "--prior m's network skipped 1 cells (--cells free)" in capsys.readouterr().err

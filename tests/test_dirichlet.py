@@ -153,3 +153,16 @@ def test_a_bfloat16_softmax_prior_is_taken_at_its_rounding_and_made_to_sum_to_on
     assert mean.dtype == jnp.float32 and float(jnp.abs(mean.sum(-1) - 1).max()) < 1e-6
     with pytest.raises(ValueError, match="rows do not sum to 1"):
         DirichletMap.create(jnp.full(8, 0.1, jnp.bfloat16), 5.0)  # 0.8 is no rounding
+    off = np.full((1, 8), 1 / 8)
+    off[0, 0] += 0.05
+    for bad in (jnp.zeros((2, 1024), jnp.float16), jnp.zeros((2, 128), jnp.bfloat16), jnp.asarray(off, jnp.bfloat16)):
+        with pytest.raises(ValueError, match="rows do not sum to 1"):  # a row of 0, or 1.05, is no rounding either
+            posterior(bad, np.zeros(bad.shape, np.int32), 5.0)
+    near = np.full((2, 8), 1 / 8)
+    near[:, 0] += 0.0004
+    half = posterior(near.astype(np.float16), np.zeros((2, 8), np.float32), 5.0)  # float32 counts too
+    assert float(jnp.abs(half.sum(-1) - 1).max()) < 1e-6
+    from bff_jax.scores import scores_from_counts
+
+    model = jax.nn.softmax(jax.random.normal(jax.random.key(0), (4, 4, 8)).astype(jnp.bfloat16), -1)
+    assert np.isfinite(scores_from_counts(model, np.ones((4, 4, 8), np.int32), 128).log_score)

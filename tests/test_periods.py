@@ -23,6 +23,8 @@ def test_period_index_hours_of_the_day_with_an_offset():
     np.testing.assert_array_equal(periods.period_index([0, 1799, 1800, 7000], period_s=1800), [0, 0, 1, 3])
     edges = periods.period_index([0.6, 0.3, 0.59, 86_400 - 1e-11], period_s=0.2)  # 0.6 / 0.2 is 2.9999999999999996
     np.testing.assert_array_equal(edges, [3, 1, 2, 0])  # an edge to rounding starts its period; the day's end is 0
+    unix = periods.period_index([1_351_036_800.6, 1_351_036_800.3], period_s=0.2)  # whole days later: the same
+    np.testing.assert_array_equal(unix, [3, 1])
     assert periods.n_periods() == 24 and periods.n_periods(900) == 96
     with pytest.raises(ValueError, match="does not divide"):
         periods.n_periods(7000)

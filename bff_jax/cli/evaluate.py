@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 from pathlib import Path
 
 from bff_jax._system import check_memory
@@ -85,25 +86,34 @@ def run(args):
         print(f"log score: minus infinity: the model gives {report.n_zero} of the observations probability 0")
     pct = percent_of_range(report.likelihood, uniform.likelihood, upper.likelihood)
     log_pct = percent_of_range(report.log_score, uniform.log_score, upper.log_score)
+    anchored = math.isfinite(uniform.log_score) and math.isfinite(upper.log_score)  # --missing zero: -inf, no range
     rows = [
         [
             name,
             f"{report.likelihood:.4f}",
-            f"{pct:.1f}",
+            _percent(pct),
             f"{report.log_score:.4f}",
-            f"{log_pct:.1f}",
+            _percent(log_pct),
             f"{report.brier:.4f}",
             str(report.n_zero),
         ],
-        ["uniform", f"{uniform.likelihood:.4f}", "0.0", f"{uniform.log_score:.4f}", "0.0", f"{uniform.brier:.4f}", "0"],
+        [
+            "uniform",
+            f"{uniform.likelihood:.4f}",
+            "0.0",
+            f"{uniform.log_score:.4f}",
+            "0.0" if anchored else "n/a",
+            f"{uniform.brier:.4f}",
+            str(uniform.n_zero),
+        ],
         [
             "upper bound (FF of these tracks, in-sample)",
             f"{upper.likelihood:.4f}",
             "100.0",
             f"{upper.log_score:.4f}",
-            "100.0",
+            "100.0" if anchored else "n/a",
             f"{upper.brier:.4f}",
-            "0",
+            str(upper.n_zero),
         ],
     ]
     if cliff is not None:
@@ -153,6 +163,11 @@ def _evaluated_model(args):
             "with --origin and --cell as in bff prior)"
         )
     return _cliff_model(args)
+
+
+def _percent(value: float) -> str:
+    """A percent of the range, or n/a where the range has no finite ends (a log score of -inf)."""
+    return f"{value:.1f}" if math.isfinite(value) else "n/a"
 
 
 BYTES_PER_CLIFF_CELL = 450  # peak memory per cell of a CLiFF-map put on a grid: 1.09 GB for 2.4 million cells
