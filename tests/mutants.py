@@ -43,8 +43,8 @@ MUTANTS = {
     ),
     "periods ignore the time-zone offset": (
         "bff_jax/periods.py",
-        "local = np.mod(time + float(utc_offset_s), float(cycle_s))",
-        "local = np.mod(time, float(cycle_s))",
+        "index = cell_floor(time + float(utc_offset_s), 0.0, float(period_s))",
+        "index = cell_floor(time, 0.0, float(period_s))",
         ["tests/test_periods.py"],
     ),
     "update writes the prior": (
