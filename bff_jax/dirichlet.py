@@ -16,6 +16,7 @@ from bff_jax._checks import (
     check_prior,
     check_real,
     is_traced,
+    narrow_float,
     widened_prior,
 )
 from bff_jax.alpha import dirichlet_multinomial_log_marginals
@@ -46,7 +47,7 @@ def _check_int32(counts: np.ndarray, name: str = "counts") -> None:
 def _widened(counts: jax.Array) -> jax.Array:
     """Counts in a dtype whose sums do not overflow: float16 as float32, narrow or unsigned integers as int32
     (values beyond int32 are refused before)."""
-    if jnp.issubdtype(counts.dtype, jnp.floating) and jnp.finfo(counts.dtype).bits < 32:
+    if narrow_float(counts.dtype):
         return counts.astype(jnp.float32)
     if jnp.issubdtype(counts.dtype, jnp.integer) and (
         jnp.iinfo(counts.dtype).bits < 32 or jnp.issubdtype(counts.dtype, jnp.unsignedinteger)
@@ -102,7 +103,7 @@ class DirichletMap:
         if not jnp.issubdtype(prior.dtype, jnp.floating):
             prior = prior.astype(jnp.result_type(jnp.float32, float))
         else:
-            if not is_traced(prior):
+            if narrow_float(prior.dtype) and not is_traced(prior):
                 check_prior(prior)  # at its own rounding, before float32 rows are made to sum to 1
             prior = widened_prior(prior)
         if prior.ndim < 1:
@@ -151,11 +152,13 @@ class DirichletMap:
                 fits = False
             if not fits:
                 raise InputError(f"counts: shape {np.shape(counts)} does not fit the map's {self.counts.shape}")
+        before, added = _widened(self.counts), _widened(jnp.asarray(counts))
+        if not is_traced(counts, self.counts):
             if np.issubdtype(np.asarray(counts).dtype, np.integer) and jnp.issubdtype(self.counts.dtype, jnp.integer):
                 _check_int32(
                     np.asarray(self.counts, np.int64) + np.asarray(counts, np.int64), "counts after the update"
                 )
-            elif jnp.result_type(_widened(self.counts), _widened(jnp.asarray(counts))) == jnp.float32:
+            elif jnp.result_type(before, added) == jnp.float32:
                 reach = float(jnp.max(self.counts, initial=0)) + float(np.max(np.asarray(counts), initial=0))
                 if reach >= FLOAT32_EXACT:
                     warnings.warn(
@@ -163,8 +166,7 @@ class DirichletMap:
                         "not change them (give integer counts, which add exactly)",
                         stacklevel=2,
                     )
-        added = _widened(jnp.asarray(counts))
-        return dataclasses.replace(self, counts=_widened(self.counts) + jnp.broadcast_to(added, self.counts.shape))
+        return dataclasses.replace(self, counts=before + jnp.broadcast_to(added, self.counts.shape))
 
     def with_alpha(self, alpha) -> DirichletMap:
         """The same prior and counts under another concentration () or (...), checked when concrete."""
